@@ -1,0 +1,20 @@
+"""pm1r's numeric core: the PM1R plant, ADRC, MFC and PD/PID, fixed-step solvers, scenarios and metrics.
+
+    >>> from sim_core import preset, simulate
+    >>> result = simulate(preset("C2", overrides={"lanes.adrc.omega": 200}))
+    >>> result.lanes["adrc"].metrics["iae"]
+"""
+
+from .engine import SIGNALS, Chunk, LaneResult, Result, Run, simulate, simulate_many, simulate_readable
+from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetError
+from .metrics import METRICS, UNITS, lane_metrics
+from .presets import DEFAULT_PRESET, PRESETS, preset
+from .scenario import Limits, Scenario, validate, with_overrides
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DEFAULT_PRESET", "METRICS", "PRESETS", "SIGNALS", "UNITS", "Chunk", "LaneResult", "Limits", "Pm1rError",
+    "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "UnknownPresetError", "lane_metrics",
+    "preset", "simulate", "simulate_many", "simulate_readable", "validate", "with_overrides",
+]

@@ -1,0 +1,570 @@
+"""Run scenarios: one-shot, resumable (advance in chunks, retune between them) and in batches.
+
+Everything here packs validated scenarios into the compiled kernel's arrays (``_kernel``) and unpacks its
+output into result objects; ``simulate_readable`` is the plain-Python model the kernel is held equal to.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _kernel as kn
+from . import disturbances, references
+from .controllers import ADRC, MFC, PD
+from .controllers.adrc import N_MAX, ADRCController, discretize
+from .controllers.derivative import OutputDerivative, algebraic_weights
+from .exceptions import RunStateError, ScenarioError
+from .metrics import METRIC_NAMES, UNITS, lane_metrics
+from .plant import Plant, rhs
+from .scenario import DEFAULT_LIMITS, Limits, Scenario, with_overrides
+from .solvers import SOLVERS, rk_step
+
+Array = NDArray[np.float64]
+
+SOLVER_ORDER = ("ode1", "ode2", "ode3", "ode4", "ode5")
+_TA = np.zeros((5, 6, 6))
+_TB = np.zeros((5, 6))
+_TC = np.zeros((5, 6))
+_TS = np.zeros(5, dtype=np.int64)
+for _i, _name in enumerate(SOLVER_ORDER):
+    _tab = SOLVERS[_name]
+    _s = _tab.stages
+    _TA[_i, :_s, :_s] = _tab.A
+    _TB[_i, :_s] = _tab.B
+    _TC[_i, :_s] = _tab.C
+    _TS[_i] = _s
+
+HIST_LEN = 1001  # y history per lane: room for the longest algebraic window, so it can be retuned live
+
+SIGNALS: dict[str, tuple[str, str]] = {
+    "t": ("s", "sample time t_n = n T_s"),
+    "q_ref": ("rad", "reference q_ref"),
+    "dq_ref": ("rad/s", "reference velocity q_ref'"),
+    "ddq_ref": ("rad/s^2", "reference acceleration q_ref'' (fed forward)"),
+    "q": ("rad", "true controlled angle (link, or motor with plant.output = motor)"),
+    "dq": ("rad/s", "true controlled angular velocity"),
+    "y": ("rad", "measured output: q + output disturbance + noise, quantised"),
+    "u": ("V", "applied (saturated) voltage, held over [t_n, t_n + T_s)"),
+    "u_cmd": ("V", "commanded voltage before saturation"),
+    "e": ("rad", "e = q_ref - y, the error the controller sees"),
+    "e_true": ("rad", "e_true = q_ref - q, where the link really is"),
+    "d_hat": ("rad/s^2", "disturbance estimate: ESO x3 (ADRC), F (MFC), 0 (PD)"),
+    "d_true": ("rad/s^2", "true lumped disturbance q'' - b_hat u at t_n+"),
+    "d_total": ("rad/s^2", "what the estimator chases: d_true plus the output disturbance's y''"),
+    "qm": ("rad", "motor shaft angle"),
+    "dqm": ("rad/s", "motor shaft velocity"),
+    "q_link": ("rad", "link angle eta qm (for drawing the arm)"),
+    "current": ("A", "armature current at t_n+"),
+    "energy": ("J", "electrical energy delivered since t = 0"),
+}
+
+_OUT_COLS = {
+    "q": kn.O_Q, "dq": kn.O_DQ, "y": kn.O_Y, "u": kn.O_U, "u_cmd": kn.O_UCMD, "d_hat": kn.O_DHAT,
+    "d_true": kn.O_DTRUE, "d_total": kn.O_DTOT, "qm": kn.O_QM, "dqm": kn.O_DQM, "energy": kn.O_E,
+}
+
+
+@dataclass
+class LaneResult:
+    """One lane's signals (named arrays, units in ``SIGNALS``) and metrics (units in ``metrics.UNITS``)."""
+
+    name: str
+    controller: str
+    signals: dict[str, Array] | None
+    metrics: dict[str, float]
+    status: str = "completed"  # or "diverged"
+    diverged_at: float | None = None
+    message: str = ""
+
+    @property
+    def success(self) -> bool:
+        return self.status == "completed"
+
+
+@dataclass
+class Result:
+    """What a run produced: the scenario, per-lane signals and metrics, ``success`` and a ``message``."""
+
+    scenario: Scenario
+    lanes: dict[str, LaneResult]
+    t_end: float
+    message: str = ""
+
+    @property
+    def success(self) -> bool:
+        return all(lane.success for lane in self.lanes.values())
+
+    @property
+    def status(self) -> str:
+        return "completed" if self.success else "diverged"
+
+    def metrics(self) -> dict[str, dict[str, float]]:
+        return {name: dict(lane.metrics) for name, lane in self.lanes.items()}
+
+    def to_columns(self) -> dict[str, NDArray[Any]]:
+        """Tidy long format, one row per lane and sample (the columns of ``pm1r run --csv``)."""
+        cols: dict[str, list[NDArray[Any]]] = {"lane": []}
+        for name, lane in self.lanes.items():
+            if lane.signals is None:
+                raise RunStateError("this result kept no signals (simulate_many(..., keep_signals=False))")
+            n = lane.signals["t"].shape[0]
+            cols["lane"].append(np.full(n, name, dtype=object))
+            for key, arr in lane.signals.items():
+                cols.setdefault(key, []).append(arr)
+        return {k: np.concatenate(v) if v else np.array([]) for k, v in cols.items()}
+
+    def to_arrow(self) -> Any:
+        import pyarrow as pa
+
+        cols = self.to_columns()
+        return pa.table({k: (list(v) if k == "lane" else v) for k, v in cols.items()})
+
+    def to_pandas(self) -> Any:
+        return self.to_arrow().to_pandas()
+
+
+# --------------------------------------------------------------------------------------------- packing
+
+
+def _lane_b_hat(lane: ADRC | MFC | PD) -> float:
+    return lane.beta_hat if isinstance(lane, ADRC) else lane.alpha_hat if isinstance(lane, MFC) else lane.b_hat
+
+
+def _plant_params(p: Plant, row: Array) -> None:
+    row[kn.P_J] = p.J
+    row[kn.P_FC] = p.f_c
+    row[kn.P_FV] = p.f_v
+    row[kn.P_ETA] = p.eta
+    row[kn.P_MGL] = p.M * p.G * p.L
+    row[kn.P_KI] = p.k_i
+    row[kn.P_KE] = p.k_e
+    row[kn.P_R] = p.R
+    row[kn.P_EMF] = p.emf_sign
+    row[kn.P_FRIC] = 0.0 if p.friction == "sign" else 1.0
+    row[kn.P_FEPS] = p.friction_eps
+    row[kn.P_OUTG] = p.out_gain
+    row[kn.P_UMAX] = math.inf if p.u_max is None else p.u_max
+
+
+class _Pack:
+    """The kernel's per-lane arrays for a list of (scenario, lane name) pairs."""
+
+    def __init__(self, items: Sequence[tuple[Scenario, str]], group_of: Sequence[int], noise_of: Sequence[int]):
+        n = len(items)
+        self.P = np.zeros((n, kn.NP))
+        self.D = np.zeros((n, 9, 6))
+        self.PHI = np.zeros((n, N_MAX, N_MAX))
+        self.GAM = np.zeros((n, N_MAX))
+        self.LP = np.zeros((n, N_MAX))
+        self.LC = np.zeros((n, N_MAX))
+        self.W1 = np.zeros((n, HIST_LEN))
+        self.W2 = np.zeros((n, HIST_LEN))
+        for i, (sc, name) in enumerate(items):
+            self.fill(i, sc, name, group_of[i], noise_of[i])
+
+    def fill(self, i: int, sc: Scenario, name: str, group: int, noise: int) -> None:
+        lane = sc.lanes[name]
+        row = self.P[i]
+        row[kn.P_TS] = sc.ts
+        row[kn.P_SUB] = sc.substeps
+        row[kn.P_TAB] = SOLVER_ORDER.index(sc.solver)
+        _plant_params(sc.plant, row)
+        row[kn.P_QUANT] = sc.measurement.quantization
+        row[kn.P_KP] = lane.kp
+        row[kn.P_KD] = lane.kd
+        row[kn.P_B] = _lane_b_hat(lane)
+        row[kn.P_SETTLE] = sc.settle
+        row[kn.P_GROUP] = group
+        row[kn.P_NOISE] = noise
+        self.PHI[i] = 0.0
+        self.GAM[i] = 0.0
+        self.LP[i] = 0.0
+        self.LC[i] = 0.0
+        if isinstance(lane, ADRC):
+            row[kn.P_CTRL] = kn.CTRL_ADRC
+            row[kn.P_NOBS] = lane.order
+            eso = discretize(lane.omega, lane.beta_hat, lane.order, sc.ts, lane.discretization)
+            o = lane.order
+            self.PHI[i, :o, :o] = eso.Phi
+            self.GAM[i, :o] = eso.Gamma
+            self.LP[i, :o] = eso.Lp
+            self.LC[i, :o] = eso.Lc
+        else:
+            row[kn.P_CTRL] = kn.CTRL_MFC if isinstance(lane, MFC) else kn.CTRL_PD
+            row[kn.P_KINT] = lane.ki if isinstance(lane, PD) else 0.0
+            row[kn.P_DERIV] = ("exact", "difference", "algebraic").index(lane.derivative)
+            row[kn.P_WIN] = lane.window
+            if lane.derivative == "algebraic":
+                w1, w2 = algebraic_weights(lane.window, sc.ts)
+                self.W1[i, : lane.window] = w1
+                self.W2[i, : lane.window] = w2
+        terms = [t for t in sc.disturbance.terms() if t.where != "output"]
+        row[kn.P_NDIST] = len(terms)
+        self.D[i] = 0.0
+        for j, term in enumerate(terms):
+            self.D[i, j] = disturbances.term_row(term)
+
+
+def _sample_inputs(sc: Scenario, k0: int, n: int) -> tuple[Array, Array]:
+    """Reference (3, n) and output disturbance (3, n) at the samples k0 .. k0 + n - 1."""
+    t: Array = (k0 + np.arange(n, dtype=np.float64)) * sc.ts
+    return references.evaluate(sc.reference, t), disturbances.evaluate(sc.disturbance, t, "output")
+
+
+def _metrics_from_acc(acc: Array, energy: float) -> dict[str, float]:
+    n = max(acc[kn.A_N], 1.0)
+    return {
+        "iae": float(acc[kn.A_IAE]),
+        "iae_true": float(acc[kn.A_IAE_T]),
+        "ise": float(acc[kn.A_ISE]),
+        "itae": float(acc[kn.A_ITAE]),
+        "ise_e": float(acc[kn.A_ISE_E]),
+        "max_e": float(acc[kn.A_MAXE]),
+        "max_e_true": float(acc[kn.A_MAXE_T]),
+        "tv_u": float(acc[kn.A_TV]),
+        "sat_frac": float(acc[kn.A_NSAT] / n),
+        "energy": float(energy),
+    }
+
+
+def _initial_state(sc: Scenario, n_lanes: int) -> Array:
+    X = np.zeros((n_lanes, kn.NX))
+    X[:, kn.X_QM] = sc.plant.qm0
+    X[:, kn.X_DQM] = sc.plant.dqm0
+    return X
+
+
+@dataclass
+class Chunk:
+    """Signals of samples k0 .. k0 + n - 1 of every lane (``signals[lane][name]``)."""
+
+    k0: int
+    t: Array
+    signals: dict[str, dict[str, Array]]
+    status: dict[str, str] = field(default_factory=dict)
+
+
+class Run:
+    """A resumable run: ``advance(n)`` simulates the next n samples and returns them; ``retune`` changes
+    the scenario between two samples. Advancing in chunks without changes is bit-identical to one shot."""
+
+    def __init__(self, scenario: Scenario, limits: Limits = DEFAULT_LIMITS, keep: bool = True) -> None:
+        self.scenario = scenario
+        self.limits = limits
+        self.names = list(scenario.lanes)
+        self.k = 0
+        self._keep = keep
+        self._pack = _Pack([(scenario, n) for n in self.names], [0] * len(self.names), self._noise_ids())
+        self.X = _initial_state(scenario, len(self.names))
+        self.HIST = np.zeros((len(self.names), HIST_LEN))
+        self.ACC = np.zeros((len(self.names), kn.NA))
+        self.STATUS = np.zeros((len(self.names), 2), dtype=np.int64)
+        self._rng = np.random.default_rng(scenario.measurement.seed)
+        self._chunks: list[Chunk] = []
+        self.events: list[dict[str, Any]] = []
+
+    def _noise_ids(self) -> list[int]:
+        return [0 if self.scenario.measurement.noise_std > 0 else -1] * len(self.names)
+
+    @property
+    def n_total(self) -> int:
+        return self.scenario.n_samples
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.n_total or bool(np.all(self.STATUS[:, 0] != kn.STATUS_OK))
+
+    @property
+    def t(self) -> float:
+        """Simulated time reached [s]."""
+        return self.k * self.scenario.ts
+
+    def advance(self, n: int | None = None) -> Chunk:
+        """Simulate the next ``n`` samples (all that remain by default)."""
+        sc = self.scenario
+        remaining = self.n_total - self.k
+        n = remaining if n is None else min(int(n), remaining)
+        if n <= 0:
+            raise RunStateError(f"the run is finished at t = {self.t:g} s")
+        ref, dout = _sample_inputs(sc, self.k, n)
+        noise = self._rng.standard_normal(n)[None, :] * sc.measurement.noise_std
+        out = np.full((len(self.names), kn.NO, n), np.nan)
+        before = self.STATUS[:, 0].copy()
+        kn.run_serial(
+            self.k, n, self._pack.P, _TA, _TB, _TC, _TS, self._pack.D, ref[None], dout[None], noise,
+            self._pack.PHI, self._pack.GAM, self._pack.LP, self._pack.LC, self._pack.W1, self._pack.W2,
+            self.X, self.HIST, self.ACC, self.STATUS, out,
+        )
+        t: Array = (self.k + np.arange(n, dtype=np.float64)) * sc.ts
+        chunk = Chunk(self.k, t, {}, {})
+        for i, name in enumerate(self.names):
+            sig = {key: out[i, col] for key, col in _OUT_COLS.items()}
+            sig["t"] = t
+            sig["q_ref"], sig["dq_ref"], sig["ddq_ref"] = ref[0], ref[1], ref[2]
+            sig["e"] = ref[0] - sig["y"]
+            sig["e_true"] = ref[0] - sig["q"]
+            sig["q_link"] = sc.plant.eta * sig["qm"]
+            p = sc.plant
+            sig["current"] = (sig["u"] + p.emf_sign * p.k_e * sig["dqm"]) / p.R
+            if before[i] != kn.STATUS_OK:
+                for arr in sig.values():
+                    if arr is not t and arr is not ref[0] and arr is not ref[1] and arr is not ref[2]:
+                        arr[:] = np.nan
+            chunk.signals[name] = sig
+            chunk.status[name] = "diverged" if self.STATUS[i, 0] != kn.STATUS_OK else "running"
+        self.k += n
+        if self._keep:
+            self._chunks.append(chunk)
+        return chunk
+
+    def retune(self, overrides: Mapping[str, Any]) -> Scenario:
+        """Apply dotted-path overrides from the next sample on; returns the new scenario.
+
+        The controllers' states carry over in physical units, so a retune causes no jump of its own: a new
+        beta_hat re-expresses the ESO's D estimate for the new gain, a new observer order keeps the states
+        both orders share, a new window reuses the stored history.
+        """
+        new = with_overrides(self.scenario, overrides, self.limits)
+        old = self.scenario
+        for key in ("ts",):
+            if getattr(new, key) != getattr(old, key):
+                raise ScenarioError(f"{key} = {getattr(new, key)!r}: cannot change during a run")
+        if list(new.lanes) != self.names:
+            raise ScenarioError(f"lanes: cannot add or remove lanes during a run (lanes: {', '.join(self.names)})")
+        for i, name in enumerate(self.names):
+            a, b = old.lanes[name], new.lanes[name]
+            if type(a) is not type(b):
+                raise ScenarioError(f"lanes.{name}.controller: cannot change the controller during a run")
+            if isinstance(a, ADRC) and isinstance(b, ADRC):
+                obs = self.X[i, kn.X_OBS : kn.X_OBS + N_MAX]
+                obs[b.order :] = 0.0
+                obs[2] += (a.beta_hat - b.beta_hat) * self.X[i, kn.X_UPREV]
+        if new.measurement.seed != old.measurement.seed:
+            self._rng = np.random.default_rng(new.measurement.seed)
+        self.scenario = new
+        self._pack = _Pack([(new, n) for n in self.names], [0] * len(self.names), self._noise_ids())
+        self.events.append({"t": self.t, "sample": self.k, "overrides": dict(overrides)})
+        return new
+
+    def lane_status(self) -> dict[str, tuple[str, float | None]]:
+        out: dict[str, tuple[str, float | None]] = {}
+        for i, name in enumerate(self.names):
+            if self.STATUS[i, 0] != kn.STATUS_OK:
+                out[name] = ("diverged", float(self.STATUS[i, 1] * self.scenario.ts))
+            else:
+                out[name] = ("completed" if self.k >= self.n_total else "running", None)
+        return out
+
+    def metrics(self) -> dict[str, dict[str, float]]:
+        """Metrics of every lane over the samples simulated so far."""
+        return {name: _metrics_from_acc(self.ACC[i], self.X[i, kn.X_E]) for i, name in enumerate(self.names)}
+
+    def result(self) -> Result:
+        sc = self.scenario
+        lanes: dict[str, LaneResult] = {}
+        metrics = self.metrics()
+        for name, (_status, at) in self.lane_status().items():
+            signals = None
+            if self._keep and self._chunks:
+                signals = {
+                    key: np.concatenate([c.signals[name][key] for c in self._chunks])
+                    for key in self._chunks[0].signals[name]
+                }
+                if at is not None:
+                    n_keep = int(round(at / sc.ts)) + 1
+                    signals = {key: arr[:n_keep] for key, arr in signals.items()}
+            msg = f"diverged at t = {at:g} s: the state went non-finite" if at is not None else ""
+            lanes[name] = LaneResult(name, sc.lanes[name].controller, signals, metrics[name],
+                                     "diverged" if at is not None else "completed", at, msg)
+        bad = [f"{n}: {lane.message}" for n, lane in lanes.items() if not lane.success]
+        return Result(sc, lanes, self.t, "; ".join(bad))
+
+
+def simulate(scenario: Scenario) -> Result:
+    """Run ``scenario`` over its whole horizon; returns signals and metrics of every lane."""
+    run = Run(scenario)
+    run.advance()
+    return run.result()
+
+
+def simulate_many(
+    scenarios: Sequence[Scenario], keep_signals: bool = False, parallel: bool = True, block: int = 2048
+) -> list[Result]:
+    """Run many scenarios through the batch path: every lane of every scenario in one parallel kernel call
+    per block. Metrics always; signals only with ``keep_signals`` (memory: 11 x 8 bytes per lane-sample)."""
+    results: list[Result] = []
+    for start in range(0, len(scenarios), block):
+        results.extend(_batch(list(scenarios[start : start + block]), keep_signals, parallel))
+    return results
+
+
+def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result]:
+    items: list[tuple[Scenario, str]] = []
+    groups: dict[str, int] = {}
+    group_of: list[int] = []
+    noises: dict[tuple[int, float], int] = {}
+    noise_of: list[int] = []
+    group_src: list[Scenario] = []
+    noise_src: list[Scenario] = []
+    for sc in scenarios:
+        key = repr((sc.ts, sc.n_samples, sc.reference.model_dump(), sc.disturbance.model_dump()))
+        if key not in groups:
+            groups[key] = len(groups)
+            group_src.append(sc)
+        nkey = (sc.measurement.seed, sc.measurement.noise_std)
+        if sc.measurement.noise_std > 0 and nkey not in noises:
+            noises[nkey] = len(noises)
+            noise_src.append(sc)
+        for name in sc.lanes:
+            items.append((sc, name))
+            group_of.append(groups[key])
+            noise_of.append(noises[nkey] if sc.measurement.noise_std > 0 else -1)
+    n = max(sc.n_samples for sc in scenarios)
+    pack = _Pack(items, group_of, noise_of)
+    pack.P[:, kn.P_GROUP] = group_of
+    REF = np.zeros((len(group_src), 3, n))
+    DOUT = np.zeros((len(group_src), 3, n))
+    for g, sc in enumerate(group_src):
+        REF[g, :, : sc.n_samples], DOUT[g, :, : sc.n_samples] = _sample_inputs(sc, 0, sc.n_samples)
+    NOISE = np.zeros((max(len(noise_src), 1), n))
+    for j, sc in enumerate(noise_src):
+        m = sc.n_samples
+        NOISE[j, :m] = np.random.default_rng(sc.measurement.seed).standard_normal(m) * sc.measurement.noise_std
+    X = np.concatenate([_initial_state(sc, 1) for sc, _ in items])
+    HIST = np.zeros((len(items), HIST_LEN))
+    ACC = np.zeros((len(items), kn.NA))
+    STATUS = np.zeros((len(items), 2), dtype=np.int64)
+    OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
+    # lanes with shorter horizons stop at their own end: run them in groups of equal length
+    by_len: dict[int, list[int]] = {}
+    for i, (sc, _) in enumerate(items):
+        by_len.setdefault(sc.n_samples, []).append(i)
+    kernel = kn.run_parallel if parallel else kn.run_serial
+    for m, idx_list in by_len.items():
+        idx = np.array(idx_list)
+        sub_out = np.ascontiguousarray(OUT[idx][:, :, :m]) if keep else OUT[idx]
+        sub_x, sub_h, sub_a, sub_s = X[idx], HIST[idx], ACC[idx], STATUS[idx]
+        c = np.ascontiguousarray
+        kernel(
+            0, m, c(pack.P[idx]), _TA, _TB, _TC, _TS, c(pack.D[idx]), REF, DOUT, NOISE, c(pack.PHI[idx]),
+            c(pack.GAM[idx]), c(pack.LP[idx]), c(pack.LC[idx]), c(pack.W1[idx]), c(pack.W2[idx]),
+            sub_x, sub_h, sub_a, sub_s, sub_out,
+        )
+        X[idx], ACC[idx], STATUS[idx] = sub_x, sub_a, sub_s
+        if keep:
+            OUT[idx, :, :m] = sub_out
+    results: list[Result] = []
+    i = 0
+    for sc in scenarios:
+        lanes: dict[str, LaneResult] = {}
+        for name in sc.lanes:
+            diverged = STATUS[i, 0] != kn.STATUS_OK
+            at = float(STATUS[i, 1] * sc.ts) if diverged else None
+            signals = None
+            if keep:
+                m = sc.n_samples if at is None else int(STATUS[i, 1]) + 1
+                t = np.arange(m) * sc.ts
+                g = group_of[i]
+                signals = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
+                signals["t"] = t
+                signals["q_ref"] = REF[g, 0, :m].copy()
+                signals["e"] = signals["q_ref"] - signals["y"]
+                signals["e_true"] = signals["q_ref"] - signals["q"]
+            lanes[name] = LaneResult(
+                name, sc.lanes[name].controller, signals, _metrics_from_acc(ACC[i], X[i, kn.X_E]),
+                "diverged" if diverged else "completed", at,
+                f"diverged at t = {at:g} s: the state went non-finite" if at is not None else "",
+            )
+            i += 1
+        t_end = min((lane.diverged_at for lane in lanes.values() if lane.diverged_at is not None),
+                    default=sc.n_samples * sc.ts)
+        results.append(Result(sc, lanes, t_end))
+    return results
+
+
+# ------------------------------------------------------------------------------------- readable model
+
+
+def simulate_readable(scenario: Scenario) -> dict[str, dict[str, Array]]:
+    """The same simulation in plain Python (plant.rhs, solvers.rk_step, controller objects): slow, readable,
+    and the reference the compiled kernel is tested against. Signals only, no divergence handling."""
+    sc = scenario
+    n = sc.n_samples
+    table = SOLVERS[sc.solver]
+    p = sc.plant
+    u_max = math.inf if p.u_max is None else p.u_max
+    ref, dout = _sample_inputs(sc, 0, n)
+    noise = np.random.default_rng(sc.measurement.seed).standard_normal(n) * sc.measurement.noise_std
+    terms = [t for t in sc.disturbance.terms() if t.where != "output"]
+
+    def inputs(t: float) -> tuple[float, float]:
+        v = tau = 0.0
+        for term in terms:
+            dist = disturbances.Disturbance(**term.model_dump())
+            val = float(disturbances.evaluate(dist, np.array([t]), term.where)[0, 0])
+            if term.where == "input":
+                v += val
+            else:
+                tau += val
+        return v, tau
+
+    out: dict[str, dict[str, Array]] = {}
+    for name, lane in sc.lanes.items():
+        x = np.array([p.qm0, p.dqm0, 0.0])
+        cols = {key: np.zeros(n) for key in ("q", "y", "u", "u_cmd", "d_hat", "d_true", "qm", "dqm", "energy")}
+        ctrl: Any = ADRCController(lane, sc.ts) if isinstance(lane, ADRC) else None
+        deriv = None if isinstance(lane, ADRC) else OutputDerivative(lane.derivative, lane.window, sc.ts)
+        u_prev = 0.0
+        integral = 0.0
+        b_hat = _lane_b_hat(lane)
+        for k in range(n):
+            t = k * sc.ts
+            q = p.out_gain * x[0]
+            y = q + dout[0, k] + noise[k]
+            if sc.measurement.quantization > 0:
+                y = sc.measurement.quantization * math.floor(y / sc.measurement.quantization + 0.5)
+            r, dr, ddr = ref[:, k]
+            if ctrl is not None:
+                u, u_cmd, d_hat = ctrl.step(y, r, dr, ddr, u_max)
+            else:
+                assert deriv is not None
+                v_in, tau = inputs(t)
+                a_prev = p.out_gain * rhs(t, x, np.array([u_prev + v_in, tau]), p)[1]
+                dy, ddy = deriv.update(y, exact=(p.out_gain * x[1] + dout[1, k], a_prev + dout[2, k]))
+                e = r - y
+                if isinstance(lane, MFC):
+                    d_hat = ddy - b_hat * u_prev  # eq. (24)
+                    u_cmd = (ddr + lane.kp * e + lane.kd * (dr - dy) - d_hat) / b_hat  # eq. (17)
+                else:
+                    d_hat = 0.0
+                    u_cmd = (ddr + lane.kp * e + lane.kd * (dr - dy) + integral) / b_hat
+                u = min(max(u_cmd, -u_max), u_max)
+                if isinstance(lane, PD) and not (u != u_cmd and e * u_cmd > 0):
+                    integral += lane.ki * e * sc.ts
+            v_in, tau = inputs(t)
+            acc_now = p.out_gain * rhs(t, x, np.array([u + v_in, tau]), p)[1]
+            for key, val in (("q", q), ("y", y), ("u", u), ("u_cmd", u_cmd), ("d_hat", d_hat),
+                             ("d_true", acc_now - b_hat * u), ("qm", x[0]), ("dqm", x[1]), ("energy", x[2])):
+                cols[key][k] = val
+            h = sc.ts / sc.substeps
+            for sub in range(sc.substeps):
+                def f(tt: float, xx: Array, u: float = u) -> Array:
+                    v_in, tau = inputs(tt)
+                    return rhs(tt, xx, np.array([u + v_in, tau]), p)
+
+                x = rk_step(f, t + sub * h, x, h, table)
+            u_prev = u
+        cols["t"] = np.arange(n, dtype=np.float64) * sc.ts
+        cols["q_ref"] = ref[0]
+        out[name] = cols
+    return out
+
+
+__all__ = ["METRIC_NAMES", "SIGNALS", "UNITS", "Chunk", "LaneResult", "Result", "Run", "lane_metrics",
+           "simulate", "simulate_many", "simulate_readable"]
