@@ -52,8 +52,9 @@ def _demo() -> dict[str, Any]:
         "name": "demo",
         "description": (
             "The link follows 0.5 sin(t) with the controllers' input gain matched to the link "
-            "(eta k_i/(J R) = 0.062 rad/(s^2 V)); at t = 4 s a 3 Nm load torque pushes the arm and at t = 10 s "
-            "a 0.05 rad, 12 rad/s sine appears on the sensor. ADRC, MFC and PD side by side."
+            "(beta_hat = eta k_i/(J R) = 0.062 rad/(s^2 V); MFC's alpha_hat = 4x that, for a damped F loop). "
+            "At t = 4 s a 3 Nm load torque pushes the arm, from t = 10 s the load also swings by 1.5 Nm at "
+            "3 rad/s. ADRC and MFC reject both; the PD baseline cannot."
         ),
         "duration": 16.0,
         "ts": 0.001,
@@ -61,14 +62,14 @@ def _demo() -> dict[str, Any]:
         "reference": {"kind": "sine", "amplitude": 0.5, "frequency": 1.0},
         "disturbance": {
             "kind": "step", "amplitude": 3.0, "t0": 4.0, "where": "load",
-            "extra": [{"kind": "sine", "amplitude": 0.05, "frequency": 12.0, "t0": 10.0, "where": "output"}],
+            "extra": [{"kind": "sine", "amplitude": 1.5, "frequency": 3.0, "t0": 10.0, "where": "load"}],
         },
         "lanes": {
             "adrc": {"controller": "adrc", "omega": 60.0, "beta_hat": 0.062, "kp": 16.0, "kd": 8.0},
-            "mfc": {"controller": "mfc", "alpha_hat": 0.062, "kp": 16.0, "kd": 8.0, "derivative": "algebraic",
-                    "window": 40},
+            "mfc": {"controller": "mfc", "alpha_hat": 0.25, "kp": 16.0, "kd": 8.0, "derivative": "algebraic",
+                    "window": 10},
             "pd": {"controller": "pd", "b_hat": 0.062, "kp": 16.0, "kd": 8.0, "derivative": "algebraic",
-                   "window": 40},
+                   "window": 10},
         },
     }
 

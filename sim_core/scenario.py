@@ -123,5 +123,5 @@ def with_overrides(
     scenario: Scenario | Mapping[str, Any], overrides: Mapping[str, Any], limits: Limits = DEFAULT_LIMITS
 ) -> Scenario:
     """The scenario with dotted-path overrides applied, validated again."""
-    data = scenario.to_data() if isinstance(scenario, Scenario) else dict(scenario)
-    return validate(apply_overrides(data, overrides), limits)
+    base = scenario if isinstance(scenario, Scenario) else validate(scenario, limits)
+    return validate(apply_overrides(base.to_data(), overrides), limits)

@@ -1,0 +1,192 @@
+"""The compiled engine against the readable model, and the engine's own contracts (chunks, batches, retunes)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim_core import Run, RunStateError, preset, simulate, simulate_many, simulate_readable, with_overrides
+
+KEYS = ("q", "y", "u", "u_cmd", "d_hat", "d_true", "qm", "dqm", "energy")
+
+CASES = {
+    "C3-euler-difference": ("C3", {"duration": 1.0}),
+    "demo-noise-quantised-algebraic": (
+        "demo",
+        {"duration": 3.0, "measurement.noise_std": 1e-4, "measurement.quantization": 2e-4, "measurement.seed": 7},
+    ),
+    "motor-zoh-n3-exact-ode3-substeps-input-sine-pid": (
+        "C2-motor",
+        {
+            "duration": 1.0, "solver": "ode3", "substeps": 3, "plant.back_emf": "physical", "plant.friction": "tanh",
+            "lanes.adrc.discretization": "zoh", "lanes.adrc.n_ext": 3, "lanes.mfc.derivative": "exact",
+            "lanes.pd": {"controller": "pd", "ki": 5.0},
+            "disturbance.extra": [{"kind": "sine", "amplitude": 2.0, "frequency": 5.0, "t0": 0.3, "where": "input"},
+                                  {"kind": "step", "amplitude": 1.0, "t0": 0.5, "where": "load"}],
+        },
+    ),
+    "ode1-ode2-ode4-unsaturated": ("C1-motor", {"duration": 0.5, "solver": "ode2", "plant.u_max": None}),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_kernel_equals_readable_model(case: str) -> None:
+    name, overrides = CASES[case]
+    sc = preset(name, overrides)
+    fast = simulate(sc)
+    slow = simulate_readable(sc)
+    for lane in sc.lanes:
+        sig = fast.lanes[lane].signals
+        assert sig is not None
+        for key in KEYS:
+            ref = slow[lane][key]
+            scale = max(1.0, float(np.max(np.abs(ref))))
+            np.testing.assert_allclose(sig[key], ref, rtol=0, atol=1e-9 * scale, err_msg=f"{lane}.{key}")
+
+
+@pytest.mark.parametrize("solver", ["ode1", "ode4", "ode5"])
+def test_every_solver_in_the_kernel_equals_the_readable_stepper(solver: str) -> None:
+    sc = preset("demo", {"duration": 0.5, "solver": solver})
+    fast, slow = simulate(sc), simulate_readable(sc)
+    for lane in sc.lanes:
+        sig = fast.lanes[lane].signals
+        assert sig is not None
+        np.testing.assert_allclose(sig["qm"], slow[lane]["qm"], rtol=0, atol=1e-11)
+
+
+def test_chunked_run_is_bit_identical_to_one_shot() -> None:
+    sc = preset("demo", {"duration": 2.0, "measurement.noise_std": 1e-4, "measurement.seed": 3})
+    whole = simulate(sc)
+    run = Run(sc)
+    sizes = [1, 7, 100, 333, 2, 1000]
+    for n in sizes:
+        run.advance(n)
+    run.advance()
+    assert run.done
+    chunked = run.result()
+    for lane in sc.lanes:
+        a, b = whole.lanes[lane].signals, chunked.lanes[lane].signals
+        assert a is not None and b is not None
+        for key in a:
+            assert np.array_equal(a[key], b[key]), key
+        assert whole.lanes[lane].metrics == chunked.lanes[lane].metrics
+    with pytest.raises(RunStateError):
+        run.advance(1)
+
+
+def test_batch_path_equals_single_runs() -> None:
+    scenarios = [preset("C3", {"duration": 1.0, "lanes.adrc.omega": w, "plant.J": j})
+                 for w, j in [(100.0, 0.083), (300.0, 0.09), (600.0, 0.07)]]
+    scenarios.append(preset("demo", {"duration": 0.7, "measurement.noise_std": 1e-4}))
+    batch = simulate_many(scenarios, keep_signals=True)
+    serial = simulate_many(scenarios, keep_signals=False, parallel=False)
+    for sc, b, s in zip(scenarios, batch, serial, strict=True):
+        one = simulate(sc)
+        for lane in sc.lanes:
+            # the serial batch runs the very code of a single run; the parallel one may contract differently
+            assert s.lanes[lane].metrics == one.lanes[lane].metrics
+            for key, value in one.lanes[lane].metrics.items():
+                assert b.lanes[lane].metrics[key] == pytest.approx(value, rel=1e-11, abs=1e-14), key
+            sig_b, sig_1 = b.lanes[lane].signals, one.lanes[lane].signals
+            assert sig_b is not None and sig_1 is not None
+            np.testing.assert_allclose(sig_b["u"], sig_1["u"], rtol=0, atol=1e-9)
+            assert s.lanes[lane].signals is None
+
+
+def test_retune_leaves_samples_before_it_untouched() -> None:
+    sc = preset("C3-motor", {"duration": 2.0})
+    base = simulate(sc)
+    run = Run(sc)
+    run.advance(1234)
+    run.retune({"lanes.adrc.kp": 20.0, "disturbance.amplitude": 0.2})
+    run.advance()
+    res = run.result()
+    for lane in sc.lanes:
+        a, b = base.lanes[lane].signals, res.lanes[lane].signals
+        assert a is not None and b is not None
+        assert np.array_equal(a["u"][:1234], b["u"][:1234])
+        assert not np.array_equal(a["y"][1234:], b["y"][1234:])  # the new disturbance arrived
+    assert run.events == [{"t": pytest.approx(1.234), "sample": 1234,
+                           "overrides": {"lanes.adrc.kp": 20.0, "disturbance.amplitude": 0.2}}]
+
+
+def _jump_at(overrides: dict[str, object], lane: str, k: int = 1500) -> tuple[float, float]:
+    """|u(k) - u(k-1)| with the retune at sample k, and the largest such step of the untouched run nearby."""
+    sc = preset("demo", {"duration": 2.0, "disturbance.enabled": False})
+    base = simulate(sc).lanes[lane].signals
+    assert base is not None
+    run = Run(sc)
+    run.advance(k)
+    run.retune(overrides)
+    run.advance(50)
+    u = np.concatenate([c.signals[lane]["u"] for c in run._chunks])
+    typical = float(np.max(np.abs(np.diff(base["u"][k - 50 : k + 50]))))
+    return abs(float(u[k] - u[k - 1])), typical
+
+
+@pytest.mark.parametrize(
+    ("lane", "overrides"),
+    [
+        ("adrc", {"lanes.adrc.omega": 120.0}),
+        ("adrc", {"lanes.adrc.beta_hat": 0.1}),
+        ("adrc", {"lanes.adrc.n_ext": 3}),
+        ("adrc", {"lanes.adrc.discretization": "euler"}),
+        ("mfc", {"lanes.mfc.alpha_hat": 0.1}),
+        ("mfc", {"lanes.mfc.window": 80}),
+        ("pd", {"lanes.pd.ki": 50.0}),
+    ],
+)
+def test_retune_causes_no_jump_in_u(lane: str, overrides: dict[str, object]) -> None:
+    # bumpless: no bigger than the run's own sample-to-sample steps, give or take 0.1 V (1% of the 12 V range)
+    jump, typical = _jump_at(overrides, lane)
+    assert jump <= 3.0 * typical + 0.1, (jump, typical)
+
+
+def test_naive_beta_hat_change_would_jump() -> None:
+    """The check above can fail: changing beta_hat without re-expressing D_hat moves u by a lot."""
+    sc = preset("demo", {"duration": 2.0, "disturbance.enabled": False})
+    run = Run(sc)
+    run.advance(1500)
+    obs_before = run.X[0].copy()
+    run.retune({"lanes.adrc.beta_hat": 0.1})
+    run.X[0] = obs_before  # undo the re-expression of the disturbance state
+    run.advance(2)
+    u = np.concatenate([c.signals["adrc"]["u"] for c in run._chunks])
+    assert abs(u[1500] - u[1499]) > 1.0
+
+
+def test_retune_refuses_what_cannot_change_live() -> None:
+    run = Run(preset("C1", {"duration": 1.0}))
+    run.advance(10)
+    for bad in ({"ts": 0.002}, {"lanes.pd": {"controller": "pd"}}, {"lanes.adrc.controller": "mfc"}):
+        with pytest.raises(ValueError):
+            run.retune(bad)
+    assert run.scenario.ts == 0.001 and list(run.scenario.lanes) == ["adrc", "mfc"]
+
+
+def test_unstable_gains_end_as_diverged_at_a_time() -> None:
+    sc = preset("C1-motor", {"duration": 5.0, "plant.u_max": None, "lanes.mfc.alpha_hat": 0.05})
+    res = simulate(sc)
+    mfc = res.lanes["mfc"]
+    assert mfc.status == "diverged" and not res.success
+    assert mfc.diverged_at is not None and 0.0 < mfc.diverged_at < 5.0
+    assert mfc.signals is not None and np.all(np.isfinite(mfc.signals["u"][:-1]))
+    assert mfc.signals["t"][-1] == pytest.approx(mfc.diverged_at)
+    assert res.lanes["adrc"].status == "completed"  # the other lane carries on
+    adrc = res.lanes["adrc"].signals
+    assert adrc is not None and adrc["t"].shape[0] == sc.n_samples
+
+
+def test_metrics_so_far_grow_with_the_run() -> None:
+    run = Run(preset("C2", {"duration": 2.0}))
+    run.advance(500)
+    early = run.metrics()["adrc"]["ise"]
+    run.advance()
+    assert run.metrics()["adrc"]["ise"] > early > 0
+
+
+def test_output_option_switches_the_controlled_angle() -> None:
+    link = with_overrides(preset("C1-motor"), {"duration": 0.5, "plant.output": "link"})
+    res = simulate(link).lanes["adrc"].signals
+    assert res is not None
+    np.testing.assert_allclose(res["q"], link.plant.eta * res["qm"], rtol=1e-15)
