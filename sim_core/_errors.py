@@ -59,8 +59,11 @@ def scenario_error(exc: ValidationError, model: type[BaseModel]) -> ScenarioErro
         shown = "(missing)" if err["type"] == "missing" else repr(value)
         if len(shown) > 80:
             shown = shown[:77] + "..."
-        msg = err["msg"]
+        msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown field"
+        if not loc:  # a check across fields: its message names them
+            lines.append(msg)
+            continue
         lines.append(f"{path} = {shown}: {msg}{_bounds(lookup_model, lookup_loc)}")
     return ScenarioError("; ".join(lines))
