@@ -55,8 +55,8 @@ def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
             elif len(parts) == 3 and parts[0] == "lanes" and last == "controller":
                 node.clear()
                 node["controller"] = value
-            elif last in node or in_lanes:
-                node[last] = value
+            elif last in node or in_lanes or (len(parts) == 3 and parts[0] == "lanes"):
+                node[last] = value  # a lane's fields are checked by its controller's model
             else:
                 raise ScenarioError(f"{path} = {value!r}: unknown field {last!r}; known: {', '.join(node)}")
         else:

@@ -40,6 +40,7 @@ for _i, _name in enumerate(SOLVER_ORDER):
     _TC[_i, :_s] = _tab.C
     _TS[_i] = _s
 
+_NO_NOISE = np.zeros((1, 1))
 HIST_LEN = 1001  # y history per lane: room for the longest algebraic window, so it can be retuned live
 
 SIGNALS: dict[str, tuple[str, str]] = {
@@ -217,6 +218,18 @@ def _sample_inputs(sc: Scenario, k0: int, n: int) -> tuple[Array, Array]:
     return references.evaluate(sc.reference, t), disturbances.evaluate(sc.disturbance, t, "output")
 
 
+def _lane_signals(sc: Scenario, t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Array]:
+    """Every signal of ``SIGNALS`` from the kernel's columns and the reference."""
+    p = sc.plant
+    sig = {"t": t, "q_ref": ref[0], "dq_ref": ref[1], "ddq_ref": ref[2], **raw}
+    sig["e"] = ref[0] - sig["y"]
+    sig["e_true"] = ref[0] - sig["q"]
+    sig["q_link"] = p.eta * sig["qm"]
+    v = sig["u"] + disturbances.evaluate(sc.disturbance, t, "input")[0]  # motor terminal voltage at t_n+
+    sig["current"] = (v + p.emf_sign * p.k_e * sig["dqm"]) / p.R
+    return {key: sig[key] for key in SIGNALS}
+
+
 def _metrics_from_acc(acc: Array, energy: float) -> dict[str, float]:
     n = max(acc[kn.A_N], 1.0)
     return {
@@ -293,8 +306,11 @@ class Run:
         if n <= 0:
             raise RunStateError(f"the run is finished at t = {self.t:g} s")
         ref, dout = _sample_inputs(sc, self.k, n)
-        noise = self._rng.standard_normal(n)[None, :] * sc.measurement.noise_std
-        out = np.full((len(self.names), kn.NO, n), np.nan)
+        if sc.measurement.noise_std > 0:
+            noise = self._rng.standard_normal(n)[None, :] * sc.measurement.noise_std
+        else:
+            noise = _NO_NOISE
+        out = np.empty((len(self.names), kn.NO, n))
         before = self.STATUS[:, 0].copy()
         kn.run_serial(
             self.k, n, self._pack.P, _TA, _TB, _TC, _TS, self._pack.D, ref[None], dout[None], noise,
@@ -304,18 +320,12 @@ class Run:
         t: Array = (self.k + np.arange(n, dtype=np.float64)) * sc.ts
         chunk = Chunk(self.k, t, {}, {})
         for i, name in enumerate(self.names):
-            sig = {key: out[i, col] for key, col in _OUT_COLS.items()}
-            sig["t"] = t
-            sig["q_ref"], sig["dq_ref"], sig["ddq_ref"] = ref[0], ref[1], ref[2]
-            sig["e"] = ref[0] - sig["y"]
-            sig["e_true"] = ref[0] - sig["q"]
-            sig["q_link"] = sc.plant.eta * sig["qm"]
-            p = sc.plant
-            sig["current"] = (sig["u"] + p.emf_sign * p.k_e * sig["dqm"]) / p.R
-            if before[i] != kn.STATUS_OK:
-                for arr in sig.values():
-                    if arr is not t and arr is not ref[0] and arr is not ref[1] and arr is not ref[2]:
-                        arr[:] = np.nan
+            sig = _lane_signals(sc, t, ref, {key: out[i, col] for key, col in _OUT_COLS.items()})
+            if self.STATUS[i, 0] != kn.STATUS_OK:  # nothing after the divergence is a signal
+                first_bad = 0 if before[i] != kn.STATUS_OK else int(self.STATUS[i, 1]) - self.k + 1
+                for key, arr in sig.items():
+                    if key not in ("t", "q_ref", "dq_ref", "ddq_ref"):
+                        arr[first_bad:] = np.nan
             chunk.signals[name] = sig
             chunk.status[name] = "diverged" if self.STATUS[i, 0] != kn.STATUS_OK else "running"
         self.k += n
@@ -469,13 +479,10 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
             signals = None
             if keep:
                 m = sc.n_samples if at is None else int(STATUS[i, 1]) + 1
-                t = np.arange(m) * sc.ts
                 g = group_of[i]
-                signals = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
-                signals["t"] = t
-                signals["q_ref"] = REF[g, 0, :m].copy()
-                signals["e"] = signals["q_ref"] - signals["y"]
-                signals["e_true"] = signals["q_ref"] - signals["q"]
+                t = np.arange(m, dtype=np.float64) * sc.ts
+                raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
+                signals = _lane_signals(sc, t, REF[g, :, :m], raw)
             lanes[name] = LaneResult(
                 name, sc.lanes[name].controller, signals, _metrics_from_acc(ACC[i], X[i, kn.X_E]),
                 "diverged" if diverged else "completed", at,

@@ -1,0 +1,298 @@
+"""``pm1r``: run a scenario, reproduce the paper's comparison, list the presets.
+
+    pm1r run --preset C2 --set lanes.adrc.omega=200 --duration 5 --csv c2.csv
+    pm1r reproduce --out results/
+    pm1r presets
+
+Exit codes: 0 success, 1 an output file could not be written or an optional dependency is missing, 2 a bad
+command line or scenario (the message names the field, its value and its allowed range).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import textwrap
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import sim_core
+from sim_core import paper
+from sim_core._overrides import parse_assignment
+
+TABLE_METRICS = ("iae", "iae_true", "ise", "itae", "max_e", "tv_u", "sat_frac", "energy")
+INDEX_LABEL = {"iae": "IAE", "ise": "ISE", "iae_true": "IAE_true"}
+READING_TEXT = {"link": "link angle as output (the paper as printed)", "motor": "motor angle as output"}
+
+
+class CliError(Exception):
+    """An error outside the scenario (a file that cannot be written, pyarrow missing): exit code 1."""
+
+
+# --------------------------------------------------------------------------------------------- parser
+
+
+def _parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    top = argparse.ArgumentParser(
+        prog="pm1r", formatter_class=fmt,
+        description="Simulate the PM1R testbed (DC motor, 1:21 gear, unbalanced link) under ADRC and MFC.",
+        epilog="Run 'pm1r COMMAND --help' for the options of a command.",
+    )
+    top.add_argument("--version", action="version", version=f"pm1r {sim_core.__version__}")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser(
+        "run", formatter_class=fmt, help="simulate one scenario and print its metrics",
+        description="Simulate one preset, changed by --controller/--set/--duration, and print each lane's metrics.",
+        epilog=textwrap.dedent("""\
+            --set examples (units as in the scenario; see 'pm1r presets' for the cases):
+              lanes.adrc.omega=200              ESO bandwidth [rad/s]
+              lanes.adrc.n_ext=3                extended ESO states (1 = the paper's 3-state ESO)
+              lanes.mfc.alpha_hat=0.062         MFC input-gain estimate [rad/(s^2 V)]
+              lanes.pd={"controller":"pd"}      add a lane; lanes.pd=null removes it
+              disturbance.amplitude=5           disturbance size [rad at the output, Nm as load, V as input]
+              ts=0.0005                         sampling time T_s [s]
+              solver=ode4                       fixed-step solver, ode1 .. ode5
+              plant.u_max=24                    voltage saturation [V] (null: none)
+              measurement.noise_std=0.001       sensor noise [rad]
+            Metrics: iae, iae_true [rad s], ise [V^2 s], itae [rad s^2], max_e [rad], tv_u [V], sat_frac [1],
+            energy [J]."""),
+    )
+    run.add_argument("--preset", default=sim_core.DEFAULT_PRESET, metavar="NAME",
+                     help=f"scenario to start from (default {sim_core.DEFAULT_PRESET}; list: pm1r presets)")
+    run.add_argument("--controller", metavar="LIST",
+                     help="comma-separated lanes to keep, e.g. adrc,mfc; a name that is not a lane of the preset "
+                          "adds a lane with that controller's defaults (adrc, mfc or pd)")
+    run.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
+                     help="override a scenario field by dotted path, in the field's unit (repeatable); VALUE is JSON "
+                          "(number, true/false, null, object) or a plain string")
+    run.add_argument("--duration", type=float, metavar="S", help="simulated horizon [s] (same as --set duration=S)")
+    run.add_argument("--csv", type=Path, metavar="FILE",
+                     help="write the signals, one row per lane and sample: lane, t [s], q_ref, q, y, e [rad], "
+                          "u [V], d_hat, d_true [rad/s^2], qm [rad], dqm [rad/s], ...")
+    run.add_argument("--parquet", type=Path, metavar="FILE",
+                     help="write the same table as Parquet (needs pyarrow: pip install 'pm1r[parquet]')")
+    run.add_argument("--json", action="store_true", help="print metrics, lane status and scenario as JSON")
+
+    rep = sub.add_parser(
+        "reproduce", formatter_class=fmt, help="run the paper's cases C1-C3 and check its claims",
+        description=textwrap.dedent("""\
+            Run the paper's cases C1-C3 with the link angle as output (as printed) and with the motor angle as
+            output (C1-motor .. C3-motor), plus each C3 case again with a 5-state ESO (lanes.adrc.n_ext=3).
+            Prints this project's IAE [rad s] and ISE [V^2 s] beside the paper's Table II (reported values,
+            not targets), then whether each of the paper's qualitative claims holds for each reading."""),
+    )
+    rep.add_argument("--json", action="store_true", help="print cases, Table II and claims as JSON")
+    rep.add_argument("--out", type=Path, metavar="DIR",
+                     help="also write DIR/reproduce.json and DIR/<case>.csv (the signals of each case)")
+
+    sub.add_parser("presets", help="list the preset scenarios", description="List the preset scenarios.")
+    return top
+
+
+# ------------------------------------------------------------------------------------------ formatting
+
+
+def _num(x: float) -> float | None:
+    """A JSON-safe float: None for nan/inf."""
+    return x if math.isfinite(x) else None
+
+
+def _status(lane: sim_core.LaneResult) -> str:
+    return "completed" if lane.diverged_at is None else f"diverged at t={lane.diverged_at:g} s"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
+    """A plain text table: the first ``left`` columns left-aligned, the others right-aligned."""
+    widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header))]
+    lines = []
+    for row in (header, *rows):
+        cells = [c.ljust(w) if i < left else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))]
+        lines.append("  ".join(cells).rstrip())
+    return "\n".join(lines)
+
+
+def _metrics_table(result: sim_core.Result) -> str:
+    header = ["lane", *(f"{m} [{sim_core.UNITS[m]}]" for m in TABLE_METRICS), "status"]
+    rows = [[name, *(f"{lane.metrics[m]:.4g}" for m in TABLE_METRICS), _status(lane)]
+            for name, lane in result.lanes.items()]
+    return _table(header, rows)
+
+
+def _run_data(result: sim_core.Result) -> dict[str, Any]:
+    lanes = {
+        name: {**{k: _num(v) for k, v in lane.metrics.items()}, "status": lane.status,
+               "diverged_at": lane.diverged_at}
+        for name, lane in result.lanes.items()
+    }
+    return {"lanes": lanes, "scenario": result.scenario.to_data()}
+
+
+# ----------------------------------------------------------------------------------------------- files
+
+
+def write_csv(result: sim_core.Result, path: Path) -> int:
+    """Tidy long format (``Result.to_columns``), floats at repr precision; returns the number of rows."""
+    cols = result.to_columns()
+    names = ["lane", "t", *(k for k in cols if k not in ("lane", "t"))]
+    columns = [cols[k].tolist() for k in names]
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        writer.writerows(zip(*columns, strict=True))
+    return len(columns[0]) if columns else 0
+
+
+def write_parquet(result: sim_core.Result, path: Path) -> int:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise CliError("--parquet needs pyarrow: pip install 'pm1r[parquet]' (or pyarrow)") from None
+    table = result.to_arrow()
+    table = table.select(["lane", "t", *(k for k in table.column_names if k not in ("lane", "t"))])
+    pq.write_table(table, str(path))
+    return int(table.num_rows)
+
+
+def write_json(data: dict[str, Any], path: Path) -> None:
+    path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def _write(what: str, path: Path, fn: Callable[..., int | None], *args: Any) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rows = fn(*args, path)
+    except OSError as exc:
+        raise CliError(f"cannot write {what} {path}: {exc.strerror or exc}") from None
+    print(f"wrote {path}" + (f" ({rows} rows)" if rows is not None else ""), file=sys.stderr)
+
+
+# -------------------------------------------------------------------------------------------- commands
+
+
+def _lane_overrides(preset: str, controllers: str) -> dict[str, Any]:
+    """--controller as overrides: remove the preset's lanes not listed, add listed ones it lacks."""
+    wanted = [c.strip() for c in controllers.split(",") if c.strip()]
+    if not wanted:
+        raise sim_core.ScenarioError(f"--controller {controllers!r}: list at least one lane, e.g. adrc,mfc")
+    lanes = sim_core.preset(preset).lanes
+    out: dict[str, Any] = {f"lanes.{name}": None for name in lanes if name not in wanted}
+    out.update({f"lanes.{name}": {"controller": name} for name in wanted if name not in lanes})
+    return out
+
+
+def _scenario(args: argparse.Namespace) -> sim_core.Scenario:
+    """The preset; then --controller; then --set and --duration (which see the added lanes' defaults)."""
+    lanes = _lane_overrides(args.preset, args.controller) if args.controller is not None else None
+    scenario = sim_core.preset(args.preset, overrides=lanes)
+    overrides = dict(parse_assignment(text) for text in args.sets)
+    if args.duration is not None:
+        overrides["duration"] = args.duration
+    return sim_core.with_overrides(scenario, overrides) if overrides else scenario
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    result = sim_core.simulate(_scenario(args))
+    if args.csv is not None:
+        _write("CSV", args.csv, write_csv, result)
+    if args.parquet is not None:
+        _write("Parquet", args.parquet, write_parquet, result)
+    if args.json:
+        print(json.dumps(_run_data(result), indent=2))
+    else:
+        sc = result.scenario
+        print(f"{sc.name}: {sc.duration:g} s, ts = {sc.ts:g} s, {sc.solver}, {sc.n_samples} samples per lane")
+        print(_metrics_table(result))
+    return 0
+
+
+def reproduce() -> tuple[dict[str, sim_core.Result], list[paper.Verdict]]:
+    """Run every case of ``paper.CASES`` (and the extended re-runs) and check the claims."""
+    results = {name: sim_core.simulate(sim_core.preset(name)) for name in paper.CASES}
+    extended = {name: sim_core.simulate(sim_core.preset(name, overrides=paper.EXTENDED_OVERRIDES))
+                for name in paper.CASES if paper.needs_extended(name)}
+    return results, paper.evaluate_all(results, extended)
+
+
+def _reproduce_data(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict]) -> dict[str, Any]:
+    cases = {
+        name: {lane.controller: {k: _num(lane.metrics[k]) for k in ("iae", "ise", "iae_true")}
+               for lane in result.lanes.values()}
+        for name, result in results.items()
+    }
+    return {"cases": cases, "paper": paper.table_ii_data(), "claims": [v.to_data() for v in verdicts]}
+
+
+def _reproduce_text(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict]) -> str:
+    out = []
+    for reading, names in paper.READINGS.items():
+        out.append(f"== {reading} reading: {READING_TEXT[reading]}")
+        rows = []
+        for name in names:
+            lanes = {lane.controller: lane for lane in results[name].lanes.values()}
+            ref = paper.TABLE_II[paper.PAPER_CASE[name]]
+            for key in ("iae", "ise", "iae_true"):
+                cells = [name if key == "iae" else "", f"{INDEX_LABEL[key]} [{sim_core.UNITS[key]}]"]
+                for ctrl in ("adrc", "mfc"):
+                    cells.append(f"{lanes[ctrl].metrics[key]:.4g}")
+                    cells.append(f"{ref[ctrl][key]:g}" if key in ref[ctrl] else "-")
+                rows.append(cells)
+        out.append(_table(["case", "index", "ADRC ours", "ADRC paper", "MFC ours", "MFC paper"], rows, left=2))
+        for v in verdicts:
+            if v.reading == reading:
+                out.append(f"[{'holds' if v.holds else 'fails'}] {v.preset}: {v.claim} — {v.detail}")
+        out.append("")
+    n_hold = sum(v.holds for v in verdicts)
+    out.append(f"{n_hold} of {len(verdicts)} claim checks hold. Paper values are Table II as reported, not targets.")
+    return "\n".join(out)
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    results, verdicts = reproduce()
+    data = _reproduce_data(results, verdicts)
+    if args.out is not None:
+        _write("JSON", args.out / "reproduce.json", write_json, data)
+        for name, result in results.items():
+            _write("CSV", args.out / f"{name}.csv", write_csv, result)
+    print(json.dumps(data, indent=2) if args.json else _reproduce_text(results, verdicts))
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    width = max(len(name) for name in sim_core.PRESETS)
+    for name in sim_core.PRESETS:
+        sc = sim_core.preset(name)
+        mark = " (default)" if name == sim_core.DEFAULT_PRESET else ""
+        head = f"{name.ljust(width)}  {sc.duration:g} s, lanes {', '.join(sc.lanes)}{mark}"
+        print(head)
+        print(textwrap.fill(sc.description, width=100, initial_indent=" " * (width + 2),
+                            subsequent_indent=" " * (width + 2)))
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``pm1r`` console script; returns the exit code."""
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or an argparse usage error (already printed)
+        return exc.code if isinstance(exc.code, int) else 2
+    try:
+        return COMMANDS[args.command](args)
+    except sim_core.ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (CliError, sim_core.Pm1rError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
