@@ -13,9 +13,12 @@ electrical energy delivered to the motor since t = 0 [J]. Input ``u = [v, tau_d]
 
 Coulomb friction: ``friction="sign"`` is eq. (2) exactly, with sign(0) = 0. At a velocity reversal a fixed step
 may straddle the zero crossing, so the friction torque flips inside the step: the velocity then dithers around
-zero, but the dither is bounded by f_c h / J (3.6e-5 rad/s at Table I values and h = 1 ms) because the torque
-is bounded, and it cannot grow. ``friction="tanh"`` replaces sign(w) by tanh(w / friction_eps) for a smooth
-right-hand side (what the solver order tests need); it converges to eq. (2) as friction_eps -> 0.
+zero, but the dither is bounded by f_c h / J (3.6e-5 rad/s at Table I values and h = 1 ms) when friction acts
+alone, by (f_c + |other torques|) h / J <= 2 f_c h / J while a smaller static torque (gravity) holds the link,
+because the torque is bounded, and it cannot grow. Its mean need not be zero: a resting link creeps by at most
+that velocity (a fixed-step artefact that vanishes as h -> 0). ``friction="tanh"`` replaces sign(w) by
+tanh(w / friction_eps) for a smooth right-hand side (what the solver order tests need); it converges to eq. (2)
+as friction_eps -> 0.
 """
 
 from __future__ import annotations

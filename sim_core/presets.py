@@ -9,6 +9,7 @@ exact sign(). Every choice is a field that can be overridden.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -51,7 +52,8 @@ def _demo() -> dict[str, Any]:
     return {
         "name": "demo",
         "description": (
-            "The link follows 0.5 sin(t) with the controllers' input gain matched to the link "
+            "The link swings between 0 and 1 rad, q_ref = 0.5 (1 - cos t), with the controllers' input gain "
+            "matched to the link "
             "(beta_hat = eta k_i/(J R) = 0.062 rad/(s^2 V); MFC's alpha_hat = 4x that, for a damped F loop). "
             "At t = 4 s a 3 Nm load torque pushes the arm, from t = 10 s the load also swings by 1.5 Nm at "
             "3 rad/s. ADRC and MFC reject both; the PD baseline cannot."
@@ -59,7 +61,9 @@ def _demo() -> dict[str, Any]:
         "duration": 16.0,
         "ts": 0.001,
         "plant": {"output": "link"},
-        "reference": {"kind": "sine", "amplitude": 0.5, "frequency": 1.0},
+        # 0.5 (1 - cos t): starts at rest where the arm is, so no start-up transient saturates the voltage
+        "reference": {"kind": "sine", "amplitude": 0.5, "frequency": 1.0, "phase": -math.pi / 2,
+                      "extra": [{"kind": "constant", "amplitude": 0.5}]},
         "disturbance": {
             "kind": "step", "amplitude": 3.0, "t0": 4.0, "where": "load",
             "extra": [{"kind": "sine", "amplitude": 1.5, "frequency": 3.0, "t0": 10.0, "where": "load"}],

@@ -42,8 +42,10 @@ class Reference(ReferenceTerm):
 def _term(term: ReferenceTerm, t: Array) -> tuple[Array, Array, Array]:
     a = term.amplitude
     if term.kind == "sine":
-        w, arg = term.frequency, term.frequency * t + term.phase
-        return a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg)
+        w = term.frequency
+        arg = w * t + term.phase
+        sin = np.sin(arg)
+        return a * sin, a * w * np.cos(arg), -a * w * w * sin
     if term.kind == "constant":
         return np.full_like(t, a), np.zeros_like(t), np.zeros_like(t)
     s = np.clip((t - term.t0) / term.rise, 0.0, 1.0)

@@ -83,10 +83,10 @@ def test_batch_path_equals_single_runs() -> None:
     for sc, b, s in zip(scenarios, batch, serial, strict=True):
         one = simulate(sc)
         for lane in sc.lanes:
-            # the serial batch runs the very code of a single run; the parallel one may contract differently
-            assert s.lanes[lane].metrics == one.lanes[lane].metrics
+            # the batch kernels (SIMD-friendly sine, other operation order) agree to rounding, not bit for bit
             for key, value in one.lanes[lane].metrics.items():
                 assert b.lanes[lane].metrics[key] == pytest.approx(value, rel=1e-11, abs=1e-14), key
+                assert s.lanes[lane].metrics[key] == pytest.approx(value, rel=1e-11, abs=1e-14), key
             sig_b, sig_1 = b.lanes[lane].signals, one.lanes[lane].signals
             assert sig_b is not None and sig_1 is not None
             np.testing.assert_allclose(sig_b["u"], sig_1["u"], rtol=0, atol=1e-9)
@@ -143,16 +143,18 @@ def test_retune_causes_no_jump_in_u(lane: str, overrides: dict[str, object]) -> 
 
 
 def test_naive_beta_hat_change_would_jump() -> None:
-    """The check above can fail: changing beta_hat without re-expressing D_hat moves u by a lot."""
+    """The check above can fail: changing beta_hat without re-expressing D_hat moves u by far more."""
+    jump, typical = _jump_at({"lanes.adrc.beta_hat": 0.1}, "adrc")
     sc = preset("demo", {"duration": 2.0, "disturbance.enabled": False})
     run = Run(sc)
     run.advance(1500)
-    obs_before = run.X[0].copy()
+    state_before = run.X[0].copy()
     run.retune({"lanes.adrc.beta_hat": 0.1})
-    run.X[0] = obs_before  # undo the re-expression of the disturbance state
+    run.X[0] = state_before  # undo the re-expression of the disturbance state
     run.advance(2)
     u = np.concatenate([c.signals["adrc"]["u"] for c in run._chunks])
-    assert abs(u[1500] - u[1499]) > 1.0
+    naive = abs(u[1500] - u[1499])
+    assert naive > 3.0 * typical + 0.1 and naive > 20 * jump, (naive, jump, typical)
 
 
 def test_retune_refuses_what_cannot_change_live() -> None:
@@ -190,3 +192,27 @@ def test_output_option_switches_the_controlled_angle() -> None:
     res = simulate(link).lanes["adrc"].signals
     assert res is not None
     np.testing.assert_allclose(res["q"], link.plant.eta * res["qm"], rtol=1e-15)
+
+
+def test_batch_blocks_cover_every_controller_estimator_and_disturbance_point() -> None:
+    scenarios = [preset(name, overrides) for name, overrides in CASES.values()]
+    scenarios += [preset("C3-motor", {"duration": 1.0, "lanes.mfc.derivative": d, "lanes.adrc.n_ext": n,
+                                      "lanes.adrc.discretization": "zoh", "plant.friction": "tanh"})
+                  for d, n in [("exact", 2), ("algebraic", 3)]]
+    for parallel in (True, False):
+        for sc, batch in zip(scenarios, simulate_many(scenarios, parallel=parallel), strict=True):
+            one = simulate(sc)
+            for lane in sc.lanes:
+                for key, value in one.lanes[lane].metrics.items():
+                    assert batch.lanes[lane].metrics[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (lane, key)
+
+
+def test_batch_reports_divergence_per_lane() -> None:
+    good = preset("C1-motor", {"duration": 5.0})
+    bad = preset("C1-motor", {"duration": 5.0, "plant.u_max": None, "lanes.mfc.alpha_hat": 0.05})
+    single = simulate(bad).lanes["mfc"]
+    r_good, r_bad = simulate_many([good, bad, good])[:2]
+    assert r_good.success and not r_bad.success
+    assert r_bad.lanes["mfc"].status == "diverged"
+    assert r_bad.lanes["mfc"].diverged_at == single.diverged_at
+    assert r_bad.lanes["adrc"].status == "completed"
