@@ -3,6 +3,7 @@
     pm1r run --preset C2 --set lanes.adrc.omega=200 --duration 5 --csv c2.csv
     pm1r reproduce --out results/
     pm1r presets
+    pm1r serve --port 8000 --data-dir ./data
 
 Exit codes: 0 success, 1 an output file could not be written or an optional dependency is missing, 2 a bad
 command line or scenario (the message names the field, its value and its allowed range).
@@ -92,6 +93,21 @@ def _parser() -> argparse.ArgumentParser:
                      help="also write DIR/reproduce.json and DIR/<case>.csv (the signals of each case)")
 
     sub.add_parser("presets", help="list the preset scenarios", description="List the preset scenarios.")
+
+    srv = sub.add_parser(
+        "serve", formatter_class=fmt, help="start the REST/WebSocket server",
+        description=textwrap.dedent("""\
+            Start the pm1r server (FastAPI under uvicorn): batch and live runs in worker processes, live changes,
+            WebSocket streams, and a store of every finished run. Every option is also an environment variable
+            (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_API_TOKEN, PM1R_CORS_ORIGINS and the limits
+            PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION, PM1R_MAX_SAMPLES).
+            API docs at /docs once it runs."""),
+    )
+    srv.add_argument("--host", metavar="ADDR", help="address to bind (default 127.0.0.1: this machine only)")
+    srv.add_argument("--port", type=int, metavar="PORT", help="TCP port (default 8000)")
+    srv.add_argument("--data-dir", type=Path, metavar="PATH",
+                     help="where runs are kept (default $XDG_DATA_HOME/pm1r or ~/.local/share/pm1r)")
+    srv.add_argument("--workers", type=int, metavar="N", help="processes in the batch pool")
     return top
 
 
@@ -275,7 +291,40 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets}
+def _startup_message(host: str, port: int, token: bool) -> str:
+    url = f"http://{'[' + host + ']' if ':' in host else host}:{port}"
+    if host in ("127.0.0.1", "localhost", "::1"):
+        where = "this machine only (use --host to share it)"
+    else:
+        where = f"every machine that can reach {host}" + ("" if token else
+                                                         "; without PM1R_API_TOKEN anyone there can start runs")
+    return f"pm1r {sim_core.__version__} serving {url} (API docs {url}/docs), reachable from {where}"
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import pydantic
+    import uvicorn
+
+    from server.config import Settings
+    from server.main import create_app
+
+    given = {"host": args.host, "port": args.port, "data_dir": args.data_dir, "workers": args.workers}
+    try:
+        settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    except pydantic.ValidationError as exc:
+        raise sim_core.ScenarioError(
+            "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())) from None
+    try:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create the data directory {settings.data_dir}: {exc.strerror or exc}") from None
+    print(_startup_message(settings.host, settings.port, settings.api_token is not None), file=sys.stderr)
+    print(f"runs are kept in {settings.data_dir}", file=sys.stderr)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,60 @@
+"""What routes depend on: the settings, the store, the run manager (all on ``app.state``) and the token."""
+
+from __future__ import annotations
+
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, WebSocket
+
+from server.config import Settings
+from server.services.runs import RunManager
+from server.store import Store
+
+
+def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_store(request: Request) -> Store:
+    store: Store = request.app.state.store
+    return store
+
+
+def get_manager(request: Request) -> RunManager:
+    manager: RunManager = request.app.state.manager
+    return manager
+
+
+def token_ok(settings: Settings, presented: str | None) -> bool:
+    if settings.api_token is None:
+        return True
+    expected = settings.api_token.get_secret_value()
+    return presented is not None and hmac.compare_digest(presented.encode(), expected.encode())
+
+
+def bearer(header: str | None) -> str | None:
+    if header and header[:7].lower() == "bearer ":
+        return header[7:].strip()
+    return None
+
+
+def require_token(request: Request) -> None:
+    """With PM1R_API_TOKEN set, a mutating request needs ``Authorization: Bearer <token>``."""
+    if not token_ok(get_settings(request), bearer(request.headers.get("authorization"))):
+        raise HTTPException(401, "this request needs Authorization: Bearer <PM1R_API_TOKEN>",
+                            headers={"WWW-Authenticate": "Bearer"})
+
+
+def ws_token_ok(ws: WebSocket) -> bool:
+    """A stream's token: the Authorization header or the ``token`` query parameter."""
+    settings: Settings = ws.app.state.settings
+    presented = bearer(ws.headers.get("authorization")) or ws.query_params.get("token")
+    return token_ok(settings, presented)
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[Store, Depends(get_store)]
+ManagerDep = Annotated[RunManager, Depends(get_manager)]
+Authorized = Depends(require_token)

@@ -1,0 +1,13 @@
+"""Every router of the API under /api."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api.routes import health, presets, runs, stream
+
+api_router = APIRouter(prefix="/api")
+api_router.include_router(health.router)
+api_router.include_router(presets.router)
+api_router.include_router(runs.router)
+api_router.include_router(stream.router)

@@ -1,0 +1,21 @@
+"""GET /api/health: version, worker pool, store and limits."""
+
+from __future__ import annotations
+
+import time
+
+from fastapi import APIRouter
+
+import sim_core
+from server.api.deps import ManagerDep, SettingsDep
+from server.models import Health
+
+router = APIRouter(prefix="/health", tags=["health"])
+
+
+@router.get("", response_model=Health)
+def health(manager: ManagerDep, settings: SettingsDep) -> Health:
+    """Version, worker pool state, store state and the configured limits."""
+    return Health(status="ok", version=sim_core.__version__, uptime_s=time.monotonic() - manager.started_at,
+                  auth=settings.api_token is not None, workers=manager.health(), store=dict(manager.store.state()),
+                  limits=settings.limits_data())

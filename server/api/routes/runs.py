@@ -1,0 +1,98 @@
+"""/api/runs: create, list, read, change, pause/resume/stop and delete runs, and read their signals."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Path, Query, Response, status
+
+from server.api.deps import Authorized, ManagerDep
+from server.models import RunCreate, RunOut, RunPage, RunPatch
+from server.services import signals as sig
+from server.store import STATUSES
+
+router = APIRouter(prefix="/runs", tags=["runs"])
+RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
+StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
+assert set(StatusName.__args__) == set(STATUSES)  # type: ignore[attr-defined]
+
+MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/vnd.apache.parquet"}
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, dependencies=[Authorized])
+def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
+    """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
+    run = manager.create(body)
+    response.headers["Location"] = run["links"]["self"]
+    return run
+
+
+@router.get("", response_model=RunPage)
+def list_runs(
+    manager: ManagerDep,
+    status: StatusName | None = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> dict[str, Any]:
+    """Runs, newest first, optionally of one status."""
+    items, total = manager.list(status, limit, offset)
+    return {"items": items, "total": total, "limit": limit, "offset": offset}
+
+
+@router.get("/{run_id}", response_model=RunOut)
+def get_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+    """A run's status, scenario, simulated time reached, per-lane metrics and events."""
+    return manager.get(run_id)
+
+
+@router.patch("/{run_id}", response_model=RunOut, dependencies=[Authorized])
+async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> dict[str, Any]:
+    """Change a live run (dotted-path overrides, realtime_factor) from its next sample on."""
+    return await manager.patch(run_id, body)
+
+
+@router.post("/{run_id}/pause", response_model=RunOut, dependencies=[Authorized])
+async def pause_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+    """Pause a live run."""
+    return await manager.pause(run_id)
+
+
+@router.post("/{run_id}/resume", response_model=RunOut, dependencies=[Authorized])
+async def resume_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+    """Resume a paused live run."""
+    return await manager.resume(run_id)
+
+
+@router.post("/{run_id}/stop", response_model=RunOut, dependencies=[Authorized])
+async def stop_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+    """Stop a queued or running run; it keeps what it recorded."""
+    return await manager.stop(run_id)
+
+
+@router.delete("/{run_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized])
+async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
+    """Remove a finished run and its files."""
+    await manager.delete(run_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/{run_id}/signals", response_model=None)
+async def get_signals(
+    run_id: RunId,
+    manager: ManagerDep,
+    format: Literal["json", "csv", "parquet"] = "json",
+    lanes: Annotated[str | None, Query(description="comma-separated lanes (default: all)")] = None,
+    every: Annotated[int, Query(ge=1, le=1_000_000, description="keep samples k with k % every == 0")] = 1,
+    t0: Annotated[float | None, Query(description="from this time [s]")] = None,
+    t1: Annotated[float | None, Query(description="to this time [s]")] = None,
+) -> Response | dict[str, Any]:
+    """The recorded signals (the columns of `pm1r run --csv`), for finished and for running runs."""
+    recorded, ts = await manager.signals(run_id)
+    wanted = [x.strip() for x in lanes.split(",") if x.strip()] if lanes else None
+    chosen = sig.select(recorded, wanted, every, t0, t1, ts)
+    if format == "json":
+        return {"run": run_id, "every": every, "columns": list(sig.NAMES), "lanes": sig.to_json(chosen)}
+    filename = f"{run_id}.{format}"
+    headers = {"Content-Disposition": f'attachment; filename="{filename}"'}
+    body: str | bytes = sig.to_csv(chosen) if format == "csv" else sig.to_parquet(chosen)
+    return Response(body, media_type=MEDIA[format], headers=headers)

@@ -1,0 +1,70 @@
+"""The server's settings: one ``Settings`` class, every field also a ``PM1R_<FIELD>`` environment variable."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+import sim_core
+
+
+def default_data_dir() -> Path:
+    """The per-user data folder: $XDG_DATA_HOME/pm1r, else ~/.local/share/pm1r."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "pm1r"
+
+
+def _default_workers() -> int:
+    return max(1, min(4, (os.cpu_count() or 2) - 1))
+
+
+class Settings(BaseSettings):
+    """Where to listen, where to keep runs, how many workers, and the limits every request is held to."""
+
+    model_config = SettingsConfigDict(env_prefix="PM1R_", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="address to bind; 127.0.0.1 keeps the server on this machine")
+    port: Annotated[int, Field(ge=0, le=65535)] = Field(8000, description="TCP port")
+    data_dir: Path = Field(default_factory=default_data_dir, description="SQLite index and Parquet signals")
+    workers: Annotated[int, Field(ge=1, le=64)] = Field(
+        default_factory=_default_workers, description="processes in the batch pool"
+    )
+    api_token: SecretStr | None = Field(None, description="when set, mutating requests and streams need it")
+    cors_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="origins allowed by CORS (comma-separated); none: CORS off"
+    )
+
+    max_live_runs: Annotated[int, Field(ge=1, le=256)] = Field(8, description="live runs at once")
+    max_queued_batch: Annotated[int, Field(ge=1, le=100_000)] = Field(64, description="batch runs waiting")
+    max_lanes: Annotated[int, Field(ge=1, le=64)] = Field(8, description="lanes per run")
+    max_duration: Annotated[float, Field(gt=0)] = Field(3600.0, description="simulated horizon per run [s]")
+    max_samples: Annotated[int, Field(ge=1)] = Field(2_000_000, description="samples per run")
+    max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
+
+    frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
+    client_queue: Annotated[int, Field(ge=1, le=10_000)] = Field(64, description="frames a slow client may lag")
+    batch_chunk: Annotated[int, Field(ge=1)] = Field(20_000, description="samples per batch chunk")
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [o.strip() for o in value.split(",") if o.strip()]
+        return value
+
+    @property
+    def limits(self) -> sim_core.Limits:
+        """The limits sim_core validates every scenario and retune against."""
+        return sim_core.Limits(max_duration=self.max_duration, max_samples=self.max_samples,
+                               max_lanes=self.max_lanes)
+
+    def limits_data(self) -> dict[str, float | int]:
+        return {
+            "max_live_runs": self.max_live_runs, "max_queued_batch": self.max_queued_batch,
+            "max_lanes": self.max_lanes, "max_duration": self.max_duration, "max_samples": self.max_samples,
+            "max_realtime_factor": self.max_realtime_factor,
+        }

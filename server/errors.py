@@ -1,0 +1,23 @@
+"""The server's own errors; ``server.api.errors`` maps each (and sim_core's) to one HTTP status."""
+
+from __future__ import annotations
+
+
+class ServerError(Exception):
+    """Base of the errors the service raises on purpose."""
+
+
+class NotFound(ServerError, LookupError):
+    """No such run or preset."""
+
+
+class Conflict(ServerError):
+    """The request does not fit the run's state (patching a run that is not live, deleting a live run)."""
+
+
+class LimitReached(ServerError):
+    """A configured limit would be exceeded; the message names the limit and its setting."""
+
+
+class Unauthorized(ServerError):
+    """A mutating request or a stream without the API token."""

@@ -1,0 +1,39 @@
+"""The FastAPI app: settings, store and run manager in the lifespan, middleware, routers."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+import sim_core
+from server.api import errors
+from server.api.main import api_router
+from server.config import Settings
+from server.middleware import SettingsCORS
+from server.services.runs import RunManager
+from server.store import Store
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The app; ``settings`` for tests and the CLI, else built from PM1R_* variables in the lifespan."""
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.settings = chosen = settings or Settings()
+        app.state.store = store = Store(chosen.data_dir)
+        app.state.manager = manager = RunManager(chosen, store)
+        await manager.start()
+        try:
+            yield
+        finally:
+            await manager.shutdown()
+            store.close()
+
+    app = FastAPI(title="pm1r", version=sim_core.__version__, lifespan=lifespan,
+                  description="Simulate the PM1R testbed under ADRC and MFC: batch and live runs, streams, store.")
+    app.add_middleware(SettingsCORS)
+    errors.install(app)
+    app.include_router(api_router)
+    return app

@@ -1,0 +1,437 @@
+"""The run manager: creates runs, hands them to worker processes, follows their chunks, applies changes,
+and persists every finished run to the store.
+
+Everything here runs on the event loop; the engine runs in the workers (``server.worker``), file writes in
+threads. Live runs get a worker process each; batch runs wait for a worker of the batch pool.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import secrets
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import sim_core
+from server.config import Settings
+from server.errors import Conflict, LimitReached, NotFound
+from server.models import RunCreate, RunPatch
+from server.services.signals import SignalBuffer
+from server.services.streams import End, Publisher
+from server.services.workers import BatchPool, WorkerHandle
+from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
+
+REPLY_TIMEOUT_S = 10.0
+
+
+def now() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+@dataclass
+class ActiveRun:
+    """A run the server is following: queued, running, paused, or finished and being saved."""
+
+    id: str
+    mode: str
+    preset: str | None
+    realtime_factor: float | None
+    scenario: sim_core.Scenario
+    created: str
+    buffer: SignalBuffer
+    publisher: Publisher
+    status: str = "queued"
+    t: float = 0.0
+    lanes: dict[str, Any] = field(default_factory=dict)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    message: str = ""
+    started: str | None = None
+    finished: str | None = None
+    worker: WorkerHandle | None = None
+    pending: dict[int, asyncio.Future[dict[str, Any]]] = field(default_factory=dict)
+    ended: asyncio.Event = field(default_factory=asyncio.Event)
+
+    @property
+    def finished_state(self) -> bool:
+        return self.status in FINISHED
+
+
+def _links(run_id: str) -> dict[str, str]:
+    base = f"/api/runs/{run_id}"
+    return {"self": base, "signals": f"{base}/signals", "stream": f"{base}/stream"}
+
+
+def check_id(run_id: str) -> str:
+    if not RUN_ID.match(run_id):
+        raise NotFound(f"run {run_id!r}: not a run id (16 hex digits)")
+    return run_id
+
+
+class RunManager:
+    """Every run of this server: the active ones in memory, all of them in the store."""
+
+    def __init__(self, settings: Settings, store: Store) -> None:
+        self.settings = settings
+        self.store = store
+        self.active: dict[str, ActiveRun] = {}
+        self.live_workers: set[WorkerHandle] = set()
+        self._req = itertools.count(1)
+        self._saving: set[asyncio.Task[None]] = set()
+        self.closing = False
+        self.started_at = time.monotonic()
+
+    async def start(self) -> None:
+        self.loop = asyncio.get_running_loop()
+        self.pool = BatchPool(self.settings.workers, self.loop, self._on_message, self._on_exit)
+
+    # ------------------------------------------------------------------------------------------ create
+
+    def _scenario(self, req: RunCreate) -> sim_core.Scenario:
+        limits = self.settings.limits
+        if req.scenario is not None and req.preset is not None:
+            raise sim_core.ScenarioError("give either preset or scenario, not both")
+        if req.scenario is not None:
+            base = sim_core.validate(req.scenario, limits)
+            return sim_core.with_overrides(base, req.overrides, limits) if req.overrides else base
+        return sim_core.preset(req.preset or sim_core.DEFAULT_PRESET, overrides=req.overrides or None,
+                               limits=limits)
+
+    def create(self, req: RunCreate) -> dict[str, Any]:
+        s = self.settings
+        if self.closing:
+            raise Conflict("the server is shutting down")
+        scenario = self._scenario(req)
+        if req.mode == "live":
+            if req.realtime_factor > s.max_realtime_factor:
+                raise sim_core.ScenarioError(
+                    f"realtime_factor = {req.realtime_factor}: allowed 0 < realtime_factor <= "
+                    f"{s.max_realtime_factor} (server limit max_realtime_factor)")
+            live = sum(1 for r in self.active.values() if r.mode == "live" and not r.finished_state)
+            if live >= s.max_live_runs:
+                raise LimitReached(f"limit max_live_runs = {s.max_live_runs}: {live} live runs are active; stop "
+                                   "one, or raise PM1R_MAX_LIVE_RUNS")
+        elif len(self.pool.queue) >= s.max_queued_batch:
+            raise LimitReached(f"limit max_queued_batch = {s.max_queued_batch}: {len(self.pool.queue)} batch runs "
+                               "are waiting; try again later, or raise PM1R_MAX_QUEUED_BATCH")
+        run_id = secrets.token_hex(8)
+        run = ActiveRun(
+            id=run_id, mode=req.mode, preset=None if req.scenario is not None else (req.preset or
+                                                                                     sim_core.DEFAULT_PRESET),
+            realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
+            created=now(), buffer=SignalBuffer(list(scenario.lanes)),
+            publisher=Publisher(s.frame_rate, s.client_queue),
+        )
+        self.store.insert(RunRow(id=run.id, created=run.created, status=run.status, mode=run.mode,
+                                 scenario=scenario.to_data(), preset=run.preset,
+                                 realtime_factor=run.realtime_factor))
+        self.active[run_id] = run
+        if req.mode == "live":
+            worker = WorkerHandle("live", self.loop, self._on_message, self._on_exit)
+            worker.run_id = run_id
+            run.worker = worker
+            self.live_workers.add(worker)
+        else:
+            self.pool.queue.append(run_id)
+            self.pool.ensure_started()
+            self._dispatch()
+        return self.view(run)
+
+    def _job(self, run: ActiveRun, once: bool) -> dict[str, Any]:
+        s = self.settings
+        limits = s.limits
+        return {"type": "start", "run": run.id, "scenario": run.scenario.to_data(), "mode": run.mode,
+                "realtime_factor": run.realtime_factor, "frame_rate": s.frame_rate, "batch_chunk": s.batch_chunk,
+                "limits": {"max_duration": limits.max_duration, "max_samples": limits.max_samples,
+                           "max_lanes": limits.max_lanes}, "once": once}
+
+    def _dispatch(self) -> None:
+        for worker in self.pool.idle():
+            while self.pool.queue:
+                run = self.active.get(self.pool.queue.popleft())
+                if run is None or run.status != "queued":
+                    continue
+                worker.run_id = run.id
+                run.worker = worker
+                if not worker.send(self._job(run, once=False)):
+                    self._finish(run, "failed", "the batch worker could not be reached")
+                break
+            if not self.pool.queue:
+                return
+
+    # -------------------------------------------------------------------------------- worker messages
+
+    def _on_message(self, worker: WorkerHandle, msg: dict[str, Any]) -> None:
+        kind = msg.get("type")
+        if kind == "ready":
+            worker.ready = True
+            if worker.kind == "batch":
+                self._dispatch()
+                return
+            run = self.active.get(worker.run_id or "")
+            if run is None or run.status != "queued" or self.closing:
+                worker.run_id = None
+                worker.close()
+                return
+            worker.send(self._job(run, once=True))
+            return
+        run = self.active.get(str(msg.get("run") or worker.run_id or ""))
+        if kind == "reply":
+            if run is not None:
+                fut = run.pending.pop(int(msg.get("req") or 0), None)
+                if fut is not None and not fut.done():
+                    fut.set_result(msg)
+            return
+        if run is None or run.finished_state:
+            if kind == "end" and worker.run_id == str(msg.get("run")):
+                self._worker_free(worker)
+            return
+        if kind == "started":
+            run.status = "running"
+            run.started = now()
+            self.store.update(run.id, status=run.status)
+        elif kind == "chunk":
+            run.buffer.append(int(msg["k0"]), msg["signals"])
+            run.t = float(msg["t"])
+            run.lanes = msg["lanes"]
+            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
+        elif kind == "end":
+            if msg.get("t") is not None:
+                run.t = float(msg["t"])
+            if msg.get("lanes"):
+                run.lanes = msg["lanes"]
+            if msg.get("events") is not None:
+                run.events = list(msg["events"])
+            self._finish(run, str(msg["status"]), str(msg.get("message") or ""))
+            self._worker_free(worker)
+
+    def _worker_free(self, worker: WorkerHandle) -> None:
+        worker.run_id = None
+        if worker.kind == "batch":
+            self._dispatch()
+
+    def _on_exit(self, worker: WorkerHandle, reason: str) -> None:
+        worker.alive = False
+        run = self.active.get(worker.run_id or "")
+        if run is not None and not run.finished_state:
+            self._finish(run, "failed", f"{reason} (pid {worker.pid}) at t = {run.t:g} s")
+        worker.run_id = None
+        if worker.kind == "batch":
+            self.pool.replace(worker)
+            self._dispatch()
+        else:
+            self.live_workers.discard(worker)
+
+    def _finish(self, run: ActiveRun, status: str, message: str) -> None:
+        """The run's end: tell its clients, fail its pending commands, save it (in the background)."""
+        run.status = status
+        run.message = message
+        run.finished = now()
+        for fut in run.pending.values():
+            if not fut.done():
+                fut.set_exception(Conflict(f"run {run.id} ended ({status}) before the command was applied"))
+        run.pending.clear()
+        run.publisher.end(run.buffer.n, End(status, run.t, message, run.lanes, run.events))
+        run.ended.set()
+        task = self.loop.create_task(self._save(run))
+        self._saving.add(task)
+        task.add_done_callback(self._saving.discard)
+
+    async def _save(self, run: ActiveRun) -> None:
+        signals = run.buffer.lane_signals(run.lanes, run.scenario.ts)
+        name: str | None = None
+        message = run.message
+        if run.buffer.n:
+            try:
+                name = await asyncio.to_thread(self.store.write_signals, run.id, signals)
+            except OSError as exc:
+                message = f"{message}; signals not saved: {exc}".lstrip("; ")
+        self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
+                          scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events, message=message,
+                          signals=name)
+        self.active.pop(run.id, None)
+
+    # ------------------------------------------------------------------------------------------- reads
+
+    def view(self, run: ActiveRun | RunRow, detail: bool = True) -> dict[str, Any]:
+        if isinstance(run, ActiveRun):
+            scenario = run.scenario.to_data()
+            pid = run.worker.pid if run.worker is not None and not run.finished_state else None
+            data: dict[str, Any] = {
+                "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
+                "created": run.created, "started": run.started, "finished": run.finished,
+                "realtime_factor": run.realtime_factor, "t": run.t, "message": run.message, "worker_pid": pid,
+                "lanes": run.lanes, "events": run.events,
+            }
+        else:
+            scenario = run.scenario
+            data = {
+                "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
+                "created": run.created, "finished": run.finished, "realtime_factor": run.realtime_factor,
+                "t": run.t, "message": run.message, "lanes": run.lanes, "events": run.events,
+            }
+        data["name"] = scenario.get("name", "")
+        data["duration"] = scenario.get("duration", 0.0)
+        data["links"] = _links(run.id)
+        if detail:
+            data["scenario"] = scenario
+        else:
+            data["events"] = []
+        return data
+
+    def _lookup(self, run_id: str) -> ActiveRun | RunRow:
+        check_id(run_id)
+        run = self.active.get(run_id)
+        if run is not None:
+            return run
+        row = self.store.get(run_id)
+        if row is None:
+            raise NotFound(f"run {run_id}: no such run")
+        return row
+
+    def get(self, run_id: str) -> dict[str, Any]:
+        return self.view(self._lookup(run_id))
+
+    def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
+        rows, total = self.store.list(status, limit, offset)
+        items = []
+        for row in rows:
+            run = self.active.get(row.id)
+            items.append(self.view(run if run is not None else row, detail=False))
+        return items, total
+
+    async def signals(self, run_id: str) -> tuple[LaneSignals, float]:
+        """Every recorded sample of a run (finished or running) and its sampling time."""
+        run = self._lookup(run_id)
+        if isinstance(run, ActiveRun):
+            return run.buffer.lane_signals(run.lanes, run.scenario.ts), run.scenario.ts
+        ts = float(run.scenario["ts"])
+        if not run.signals:
+            return {name: {} for name in run.scenario.get("lanes", {})}, ts
+        return await asyncio.to_thread(self.store.read_signals, run.signals), ts
+
+    # ---------------------------------------------------------------------------------------- commands
+
+    def _live(self, run_id: str, what: str) -> ActiveRun:
+        run = self._lookup(run_id)
+        if not isinstance(run, ActiveRun) or run.mode != "live" or run.status not in ("running", "paused"):
+            status = run.status
+            mode = run.mode
+            raise Conflict(f"run {run_id} is {status} ({mode}): only a live run that is running or paused "
+                           f"accepts {what}")
+        return run
+
+    async def _command(self, run: ActiveRun, msg: dict[str, Any]) -> dict[str, Any]:
+        assert run.worker is not None
+        req = next(self._req)
+        fut: asyncio.Future[dict[str, Any]] = self.loop.create_future()
+        run.pending[req] = fut
+        if not run.worker.send({**msg, "req": req}):
+            run.pending.pop(req, None)
+            raise Conflict(f"run {run.id}: its worker is gone")
+        try:
+            return await asyncio.wait_for(fut, REPLY_TIMEOUT_S)
+        except TimeoutError:
+            run.pending.pop(req, None)
+            raise Conflict(f"run {run.id}: the worker did not answer within {REPLY_TIMEOUT_S:g} s") from None
+
+    async def patch(self, run_id: str, patch: RunPatch) -> dict[str, Any]:
+        run = self._live(run_id, "changes")
+        if patch.overrides:
+            # validated here exactly like a new scenario, then by the worker's Run.retune (ts, lanes, ...)
+            sim_core.with_overrides(run.scenario, patch.overrides, self.settings.limits)
+        if patch.realtime_factor is not None:
+            if patch.realtime_factor > self.settings.max_realtime_factor:
+                raise sim_core.ScenarioError(
+                    f"realtime_factor = {patch.realtime_factor}: allowed 0 < realtime_factor <= "
+                    f"{self.settings.max_realtime_factor} (server limit max_realtime_factor)")
+            await self._command(run, {"type": "rate", "realtime_factor": patch.realtime_factor})
+            run.realtime_factor = patch.realtime_factor
+        event = None
+        if patch.overrides:
+            reply = await self._command(run, {"type": "patch", "overrides": patch.overrides})
+            if not reply.get("ok"):
+                raise sim_core.ScenarioError(str(reply.get("error")))
+            event = dict(reply["event"])
+            run.scenario = sim_core.validate(reply["scenario"], self.settings.limits)
+            run.events.append(event)
+            run.publisher.event(event)
+            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
+            self.store.update(run.id, events=run.events, scenario=run.scenario.to_data())
+        out = self.view(run)
+        out["event"] = event
+        return out
+
+    async def pause(self, run_id: str) -> dict[str, Any]:
+        run = self._live(run_id, "pause")
+        await self._command(run, {"type": "pause"})
+        if not run.finished_state:
+            run.status = "paused"
+            self.store.update(run.id, status=run.status)
+            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
+        return self.view(run)
+
+    async def resume(self, run_id: str) -> dict[str, Any]:
+        run = self._live(run_id, "resume")
+        await self._command(run, {"type": "resume"})
+        if not run.finished_state:
+            run.status = "running"
+            self.store.update(run.id, status=run.status)
+        return self.view(run)
+
+    async def stop(self, run_id: str) -> dict[str, Any]:
+        run = self._lookup(run_id)
+        if not isinstance(run, ActiveRun) or run.finished_state:
+            raise Conflict(f"run {run_id} is {run.status}: it has already ended")
+        if run.status == "queued":
+            if run.id in self.pool.queue:
+                self.pool.queue.remove(run.id)
+            self._finish(run, "stopped", "stopped before it started")
+            return self.view(run)
+        try:
+            await self._command(run, {"type": "stop"})
+        except Conflict:
+            if not run.finished_state:
+                raise
+        # the worker's "end" message follows the reply; wait for it so the answer shows the final state
+        try:
+            await asyncio.wait_for(run.ended.wait(), REPLY_TIMEOUT_S)
+        except TimeoutError:
+            pass
+        return self.view(run)
+
+    async def delete(self, run_id: str) -> None:
+        run = self._lookup(run_id)
+        if isinstance(run, ActiveRun):
+            raise Conflict(f"run {run_id} is {run.status}: stop it before deleting it"
+                           if not run.finished_state else f"run {run_id} is still being saved; try again")
+        await asyncio.to_thread(self.store.delete, run_id)
+
+    # ------------------------------------------------------------------------------------ health, stop
+
+    def health(self) -> dict[str, Any]:
+        live = [r for r in self.active.values() if r.mode == "live" and not r.finished_state]
+        return {
+            "batch": self.pool.state(),
+            "live": {"active": len(live), "max": self.settings.max_live_runs,
+                     "processes": len(self.live_workers)},
+        }
+
+    async def shutdown(self) -> None:
+        """Mark every active run interrupted and save what it recorded; then stop every worker."""
+        self.closing = True
+        self.pool.closing = True
+        for run in list(self.active.values()):
+            if not run.finished_state:
+                self._finish(run, "interrupted", f"the server stopped while the run was {run.status}")
+        workers = [*self.pool.workers, *self.live_workers]
+        for worker in workers:
+            worker.close()
+        await asyncio.gather(*(asyncio.to_thread(w.join, 5.0) for w in workers))
+        if self._saving:
+            await asyncio.gather(*list(self._saving))
+
+
+__all__ = ["ACTIVE", "FINISHED", "ActiveRun", "RunManager", "check_id"]

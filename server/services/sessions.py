@@ -1,0 +1,188 @@
+"""One WebSocket client watching one run: a hello, optionally the history from t = 0, then batched chunk
+frames as the run goes, and an end frame before the socket closes with the run's final status.
+
+Frames (JSON text):
+
+- ``{"type": "hello", "run", "status", "mode", "ts", "duration", "lanes", "signals", "every", "history",
+  "frame_rate", "events"}``
+- ``{"type": "chunk", "seq", "history", "k0", "k1", "t": [...], "lanes": {lane: {signal: [...]}},
+  "metrics": {lane: {...}}, "lane_status": {lane: {"status", "diverged_at"}}, "status", "t_reached",
+  "events": [...], "dropped": {"frames", "samples"}}`` -- samples k0 .. k1 - 1 (those with k % every == 0);
+  ``dropped`` only when this client lagged and lost frames since its last one; nan/inf are null
+- ``{"type": "end", "status", "t_reached", "message", "metrics", "lane_status", "events"}``
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from fastapi import WebSocket, WebSocketDisconnect
+
+from server.services.runs import ActiveRun, RunManager
+from server.services.signals import NAMES, Array, floats
+from server.services.streams import End, Subscriber
+from server.store import RunRow
+
+HISTORY_PIECE = 50_000  # samples per history frame
+_T = NAMES.index("t")
+
+
+@dataclass
+class StreamOptions:
+    history: bool = False
+    every: int = 1
+    lanes: Sequence[str] | None = None
+    signals: Sequence[str] | None = None
+
+
+def _metrics(lanes: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    metrics = {n: lane.get("metrics", {}) for n, lane in lanes.items()}
+    status = {n: {"status": lane.get("status"), "diverged_at": lane.get("diverged_at")} for n, lane in lanes.items()}
+    return metrics, status
+
+
+class Session:
+    def __init__(self, ws: WebSocket, opts: StreamOptions, lanes: Sequence[str]) -> None:
+        self.ws = ws
+        self.opts = opts
+        self.lanes = [lane for lane in lanes if not opts.lanes or lane in opts.lanes]
+        wanted = opts.signals or [n for n in NAMES if n != "t"]
+        self.rows = [(name, NAMES.index(name)) for name in wanted if name != "t"]
+        self.seq = 0
+
+    def _data(self, k0: int, arrays: dict[str, Array]) -> tuple[list[float | None], dict[str, Any]]:
+        any_lane = next(iter(arrays.values()))
+        m = any_lane.shape[1]
+        idx = np.nonzero((k0 + np.arange(m)) % self.opts.every == 0)[0]
+        t = floats(any_lane[_T, idx])
+        lanes = {lane: {name: floats(arrays[lane][row, idx]) for name, row in self.rows} for lane in self.lanes
+                 if lane in arrays}
+        return t, lanes
+
+    async def send_chunk(self, k0: int, k1: int, arrays: dict[str, Array], *, history: bool, status: str,
+                         t_reached: float, lanes: dict[str, Any], events: list[dict[str, Any]],
+                         dropped: dict[str, int] | None = None) -> None:
+        t, data = self._data(k0, arrays) if arrays else ([], {})
+        metrics, lane_status = _metrics(lanes)
+        frame: dict[str, Any] = {
+            "type": "chunk", "seq": self.seq, "history": history, "k0": k0, "k1": k1, "t": t, "lanes": data,
+            "metrics": metrics, "lane_status": lane_status, "status": status, "t_reached": t_reached,
+            "events": events,
+        }
+        if dropped:
+            frame["dropped"] = dropped
+        self.seq += 1
+        await self.ws.send_text(json.dumps(frame, allow_nan=False))
+
+    async def send_end(self, end: End) -> None:
+        metrics, lane_status = _metrics(end.lanes)
+        await self.ws.send_text(json.dumps({
+            "type": "end", "status": end.status, "t_reached": end.t, "message": end.message, "metrics": metrics,
+            "lane_status": lane_status, "events": end.events,
+        }, allow_nan=False))
+        await self.ws.close(code=1000, reason=end.status)
+
+
+def _stored_arrays(signals: dict[str, dict[str, Array]]) -> tuple[dict[str, Array], int]:
+    arrays: dict[str, Array] = {}
+    n = 0
+    for lane, sig in signals.items():
+        if not sig:
+            continue
+        arrays[lane] = np.stack([sig[name] for name in NAMES])
+        n = max(n, arrays[lane].shape[1])
+    # a diverged lane ends early: pad it with nan (and the run's sample times) to the run's length
+    t_all = next((arr[_T] for arr in arrays.values() if arr.shape[1] == n), None)
+    for lane, arr in arrays.items():
+        if arr.shape[1] < n and t_all is not None:
+            pad = np.full((arr.shape[0], n - arr.shape[1]), np.nan)
+            pad[_T] = t_all[arr.shape[1]:]
+            arrays[lane] = np.concatenate([arr, pad], axis=1)
+    return arrays, n
+
+
+async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: StreamOptions) -> None:
+    session = Session(ws, opts, list(row.scenario.get("lanes", {})))
+    await ws.send_text(json.dumps(_hello(row.id, row.status, row.mode, row.scenario, row.events, row.t, opts,
+                                         manager.settings.frame_rate)))
+    if opts.history:
+        signals, _ts = await manager.signals(row.id)
+        arrays, n = _stored_arrays(signals)
+        for a in range(0, n, HISTORY_PIECE):
+            b = min(a + HISTORY_PIECE, n)
+            await session.send_chunk(a, b, {k: v[:, a:b] for k, v in arrays.items()}, history=True,
+                                     status=row.status, t_reached=row.t, lanes=row.lanes, events=[])
+    await session.send_end(End(row.status, row.t, row.message, row.lanes, row.events))
+
+
+def _hello(run_id: str, status: str, mode: str, scenario: dict[str, Any], events: list[dict[str, Any]], t: float,
+           opts: StreamOptions, frame_rate: float) -> dict[str, Any]:
+    lanes = [lane for lane in scenario.get("lanes", {}) if not opts.lanes or lane in opts.lanes]
+    return {"type": "hello", "run": run_id, "status": status, "mode": mode, "ts": scenario.get("ts"),
+            "duration": scenario.get("duration"), "t_reached": t, "lanes": lanes,
+            "signals": ["t", *[n for n in (opts.signals or NAMES) if n != "t"]], "every": opts.every,
+            "history": opts.history, "frame_rate": frame_rate, "events": events}
+
+
+async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -> None:
+    if session.opts.history:
+        for a in range(0, start, HISTORY_PIECE):
+            b = min(a + HISTORY_PIECE, start)
+            await session.send_chunk(a, b, run.buffer.slice(a, b), history=True, status=run.status,
+                                     t_reached=run.t, lanes=run.lanes, events=[])
+    while True:
+        await sub.wake.wait()
+        frames, dropped = sub.take()
+        if frames:
+            k0, k1 = frames[0].k0, frames[-1].k1
+            last = frames[-1]
+            events = [e for f in frames for e in f.events]
+            await session.send_chunk(k0, k1, run.buffer.slice(k0, k1), history=False, status=last.status,
+                                     t_reached=last.t, lanes=last.lanes, events=events, dropped=dropped)
+        if sub.end is not None and not sub.frames:
+            await session.send_end(sub.end)
+            return
+
+
+async def _drain(ws: WebSocket) -> None:
+    """Read (and ignore) what the client sends, so a disconnect is noticed."""
+    with contextlib.suppress(WebSocketDisconnect):
+        while True:
+            msg = await ws.receive()
+            if msg["type"] == "websocket.disconnect":
+                return
+
+
+async def serve(ws: WebSocket, manager: RunManager, run_id: str, opts: StreamOptions) -> None:
+    """Stream one run to one accepted WebSocket until the run ends or the client leaves."""
+    run = manager.active.get(run_id)
+    if run is None:
+        row = manager.store.get(run_id)
+        assert row is not None  # the route looked it up
+        await _finished(ws, manager, row, opts)
+        return
+    session = Session(ws, opts, run.buffer.lanes)
+    start = run.publisher.published  # history below this sample, frames from it on: same loop step, no gap
+    sub = run.publisher.subscribe()
+    await ws.send_text(json.dumps(_hello(run.id, run.status, run.mode, run.scenario.to_data(), run.events, run.t,
+                                         opts, manager.settings.frame_rate)))
+    pump = asyncio.ensure_future(_pump(session, run, sub, start))
+    drain = asyncio.ensure_future(_drain(ws))
+    try:
+        done, _ = await asyncio.wait({pump, drain}, return_when=asyncio.FIRST_COMPLETED)
+        for task in done:
+            if task is pump and not task.cancelled():
+                exc = task.exception()
+                if exc is not None and not isinstance(exc, WebSocketDisconnect | RuntimeError):
+                    raise exc
+    finally:
+        run.publisher.unsubscribe(sub)
+        for task in (pump, drain):
+            task.cancel()
+        await asyncio.gather(pump, drain, return_exceptions=True)

@@ -1,0 +1,123 @@
+"""Recorded signals: the growing buffer of a running run, and the selection and export of any run's signals."""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import io
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sim_core
+from server.store import COLUMNS, LaneSignals
+
+NAMES = tuple(sim_core.SIGNALS)
+Array = NDArray[np.float64]
+
+
+class SignalBuffer:
+    """Chunks of every lane's signals as they arrive from a worker: samples 0 .. n - 1, append-only."""
+
+    def __init__(self, lanes: Sequence[str]) -> None:
+        self.lanes = list(lanes)
+        self.n = 0
+        self._k0: list[int] = []
+        self._chunks: list[dict[str, Array]] = []  # lane -> (len(NAMES), m)
+
+    def append(self, k0: int, arrays: dict[str, Array]) -> None:
+        if k0 != self.n:
+            raise ValueError(f"chunk at sample {k0}, expected {self.n}")
+        m = next(iter(arrays.values())).shape[1]
+        self._k0.append(k0)
+        self._chunks.append(arrays)
+        self.n += m
+
+    def slice(self, a: int, b: int) -> dict[str, Array]:
+        """Samples a .. b - 1 of every lane, one (len(NAMES), b - a) array each."""
+        b = min(b, self.n)
+        if a >= b:
+            return {lane: np.zeros((len(NAMES), 0)) for lane in self.lanes}
+        i = max(0, bisect.bisect_right(self._k0, a) - 1)
+        j = bisect.bisect_left(self._k0, b)
+        parts: dict[str, list[Array]] = {lane: [] for lane in self.lanes}
+        for k0, chunk in zip(self._k0[i:j], self._chunks[i:j], strict=True):
+            for lane in self.lanes:
+                arr = chunk[lane]
+                lo, hi = max(a - k0, 0), min(b - k0, arr.shape[1])
+                parts[lane].append(arr[:, lo:hi])
+        return {lane: np.concatenate(p, axis=1) for lane, p in parts.items()}
+
+    def lane_signals(self, lanes_status: dict[str, Any], ts: float) -> LaneSignals:
+        """Everything so far as named arrays; a diverged lane ends at its divergence, as in ``Run.result``."""
+        whole = self.slice(0, self.n)
+        out: LaneSignals = {}
+        for lane, arr in whole.items():
+            at = (lanes_status.get(lane) or {}).get("diverged_at")
+            if at is not None:
+                arr = arr[:, : int(round(at / ts)) + 1]
+            out[lane] = {name: arr[i] for i, name in enumerate(NAMES)}
+        return out
+
+
+def select(signals: LaneSignals, lanes: Sequence[str] | None, every: int, t0: float | None,
+           t1: float | None, ts: float) -> LaneSignals:
+    """The chosen lanes, every ``every``-th sample (sample index k with k % every == 0), t0 <= t <= t1."""
+    out: LaneSignals = {}
+    for lane, sig in signals.items():
+        if lanes and lane not in lanes:
+            continue
+        t = sig["t"]
+        k = np.rint(t / ts).astype(np.int64)
+        mask = k % every == 0
+        if t0 is not None:
+            mask &= t >= t0
+        if t1 is not None:
+            mask &= t <= t1
+        out[lane] = {name: arr[mask] for name, arr in sig.items()}
+    return out
+
+
+def floats(arr: Array) -> list[float | None]:
+    """JSON-safe list: nan/inf become null."""
+    values: list[float | None] = arr.tolist()
+    if not np.isfinite(arr).all():
+        values = [v if v is not None and math.isfinite(v) else None for v in values]
+    return values
+
+
+def to_json(signals: LaneSignals) -> dict[str, dict[str, list[float | None]]]:
+    return {lane: {name: floats(arr) for name, arr in sig.items()} for lane, sig in signals.items()}
+
+
+def _columns(signals: LaneSignals) -> dict[str, Any]:
+    cols: dict[str, list[Any]] = {c: [] for c in COLUMNS}
+    for lane, sig in signals.items():
+        cols["lane"].append(np.full(len(sig["t"]), lane, dtype=object))
+        for name in NAMES:
+            cols[name].append(sig[name])
+    return {k: (np.concatenate(v) if v else np.array([])) for k, v in cols.items()}
+
+
+def to_csv(signals: LaneSignals) -> str:
+    """The CLI's CSV: one row per lane and sample, floats at repr precision."""
+    cols = _columns(signals)
+    fh = io.StringIO()
+    writer = csv.writer(fh)
+    writer.writerow(COLUMNS)
+    writer.writerows(zip(*(cols[c].tolist() for c in COLUMNS), strict=True))
+    return fh.getvalue()
+
+
+def to_parquet(signals: LaneSignals) -> bytes:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = _columns(signals)
+    table = pa.table({k: (pa.array(list(v), pa.string()) if k == "lane" else v) for k, v in cols.items()})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return bytes(sink.getvalue().to_pybytes())

@@ -1,0 +1,141 @@
+"""The server's side of the worker processes: a handle per process (two pipes and a reader thread) and the
+batch pool that keeps ``size`` of them, replacing any that dies.
+
+Everything a worker says is handed to the event loop with ``call_soon_threadsafe``; the reader thread is the
+only code that blocks on a pipe.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing as mp
+import signal
+import threading
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from server.worker import worker_main
+
+SPAWN = mp.get_context("spawn")
+
+OnMessage = Callable[["WorkerHandle", dict[str, Any]], None]
+OnExit = Callable[["WorkerHandle", str], None]
+
+
+def describe_exit(code: int | None) -> str:
+    if code is None:
+        return "the worker process closed its channel and did not exit"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"the worker process was killed by {name}"
+    return f"the worker process exited with code {code}"
+
+
+class WorkerHandle:
+    """One spawn-started worker process: a command pipe to it, a message pipe from it."""
+
+    def __init__(self, kind: str, loop: asyncio.AbstractEventLoop, on_message: OnMessage, on_exit: OnExit) -> None:
+        self.kind = kind  # "live" or "batch"
+        self.loop = loop
+        self._on_message = on_message
+        self._on_exit = on_exit
+        self.ready = False
+        self.alive = True
+        self.run_id: str | None = None
+        cmd_r, cmd_w = SPAWN.Pipe(duplex=False)
+        out_r, out_w = SPAWN.Pipe(duplex=False)
+        self.process = SPAWN.Process(target=worker_main, args=(cmd_r, out_w), name=f"pm1r-{kind}-worker",
+                                     daemon=True)
+        self.process.start()
+        cmd_r.close()  # the child holds these ends now; closing ours lets EOF tell us the child is gone
+        out_w.close()
+        self._cmd = cmd_w
+        self._out = out_r
+        self._send_lock = threading.Lock()
+        self.pid = self.process.pid
+        self._thread = threading.Thread(target=self._read, name=f"pm1r-reader-{self.pid}", daemon=True)
+        self._thread.start()
+
+    def _post(self, fn: Callable[..., None], *args: Any) -> None:
+        try:
+            self.loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:  # the loop is closed: the server is gone
+            pass
+
+    def _read(self) -> None:
+        while True:
+            try:
+                msg = self._out.recv()
+            except (EOFError, OSError):
+                break
+            self._post(self._on_message, self, msg)
+        self.process.join(10)
+        self._out.close()
+        self._post(self._on_exit, self, describe_exit(self.process.exitcode))
+
+    def send(self, msg: dict[str, Any]) -> bool:
+        """Send a command; False if the worker is gone."""
+        try:
+            with self._send_lock:
+                self._cmd.send(msg)
+        except (OSError, ValueError):
+            return False
+        return True
+
+    def close(self) -> None:
+        """Ask the worker to exit and close our end of its command pipe."""
+        self.send({"type": "exit"})
+        with self._send_lock:
+            self._cmd.close()
+
+    def join(self, timeout: float) -> None:
+        """Wait for the process (then kill it) and for the reader thread; blocking, so call it off the loop."""
+        self.process.join(timeout)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout)
+        self._thread.join(timeout)
+
+
+class BatchPool:
+    """``size`` batch workers, started on first use; runs wait in ``queue`` for an idle one."""
+
+    def __init__(self, size: int, loop: asyncio.AbstractEventLoop, on_message: OnMessage, on_exit: OnExit) -> None:
+        self.size = size
+        self.loop = loop
+        self._on_message = on_message
+        self._on_exit = on_exit
+        self.workers: list[WorkerHandle] = []
+        self.queue: deque[str] = deque()
+        self.replaced = 0
+        self.closing = False
+
+    def _spawn(self) -> WorkerHandle:
+        worker = WorkerHandle("batch", self.loop, self._on_message, self._on_exit)
+        self.workers.append(worker)
+        return worker
+
+    def ensure_started(self) -> None:
+        while not self.closing and len(self.workers) < self.size:
+            self._spawn()
+
+    def idle(self) -> list[WorkerHandle]:
+        return [w for w in self.workers if w.ready and w.alive and w.run_id is None]
+
+    def replace(self, worker: WorkerHandle) -> None:
+        if worker in self.workers:
+            self.workers.remove(worker)
+            if not self.closing:
+                self.replaced += 1
+                self._spawn()
+
+    def state(self) -> dict[str, int | bool]:
+        return {
+            "size": self.size, "started": len(self.workers), "ready": sum(w.ready for w in self.workers),
+            "busy": sum(w.run_id is not None for w in self.workers), "queued": len(self.queue),
+            "replaced": self.replaced,
+        }

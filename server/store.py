@@ -1,0 +1,208 @@
+"""Nothing finished is lost: an SQLite index of every run (stdlib sqlite3, WAL) and one Parquet file of
+signals per run, written to a temporary name and renamed into place.
+
+File names come from run ids the server generated (``RUN_ID``), never from request text.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import sqlite3
+import threading
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sim_core
+
+RUN_ID = re.compile(r"^[0-9a-f]{16}$")
+ACTIVE = ("queued", "running", "paused")
+FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
+STATUSES = (*ACTIVE, *FINISHED)
+COLUMNS = ("lane", *sim_core.SIGNALS)  # the columns of `pm1r run --csv`
+
+LaneSignals = dict[str, dict[str, NDArray[np.float64]]]
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    id TEXT NOT NULL UNIQUE,
+    created TEXT NOT NULL,
+    finished TEXT,
+    status TEXT NOT NULL,
+    mode TEXT NOT NULL,
+    preset TEXT,
+    realtime_factor REAL,
+    t REAL NOT NULL DEFAULT 0,
+    scenario TEXT NOT NULL,
+    lanes TEXT NOT NULL DEFAULT '{}',
+    events TEXT NOT NULL DEFAULT '[]',
+    message TEXT NOT NULL DEFAULT '',
+    signals TEXT
+);
+CREATE INDEX IF NOT EXISTS runs_status ON runs (status, seq);
+"""
+
+
+@dataclass
+class RunRow:
+    """One run as the index holds it."""
+
+    id: str
+    created: str
+    status: str
+    mode: str
+    scenario: dict[str, Any]
+    preset: str | None = None
+    realtime_factor: float | None = None
+    t: float = 0.0
+    lanes: dict[str, Any] = field(default_factory=dict)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    message: str = ""
+    finished: str | None = None
+    signals: str | None = None
+
+
+def _row(r: sqlite3.Row) -> RunRow:
+    return RunRow(
+        id=r["id"], created=r["created"], status=r["status"], mode=r["mode"], scenario=json.loads(r["scenario"]),
+        preset=r["preset"], realtime_factor=r["realtime_factor"], t=r["t"], lanes=json.loads(r["lanes"]),
+        events=json.loads(r["events"]), message=r["message"], finished=r["finished"], signals=r["signals"],
+    )
+
+
+class Store:
+    """The run index and the signal files under ``root``."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.signal_dir = root / "runs"
+        self.signal_dir.mkdir(parents=True, exist_ok=True)
+        self.path = root / "index.sqlite3"
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        self._db.row_factory = sqlite3.Row
+        self.journal_mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
+        self._db.execute("PRAGMA synchronous=NORMAL")
+        self._db.executescript(_SCHEMA)
+        self.recovered = self._recover()
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    @contextmanager
+    def _tx(self) -> Iterator[sqlite3.Connection]:
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+
+    def _recover(self) -> int:
+        """Runs the index still holds as active were cut off by a stop of the server: now ``interrupted``."""
+        with self._tx() as db:
+            cur = db.execute(
+                "UPDATE runs SET status = 'interrupted', message = 'the server stopped while the run was ' || status "
+                f"WHERE status IN ({','.join('?' * len(ACTIVE))})", ACTIVE,
+            )
+            return cur.rowcount
+
+    # ---------------------------------------------------------------------------------------- index
+
+    def insert(self, row: RunRow) -> None:
+        with self._tx() as db:
+            db.execute(
+                "INSERT INTO runs (id, created, status, mode, preset, realtime_factor, t, scenario, lanes, events, "
+                "message) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (row.id, row.created, row.status, row.mode, row.preset, row.realtime_factor, row.t,
+                 json.dumps(row.scenario), json.dumps(row.lanes), json.dumps(row.events), row.message),
+            )
+
+    def update(self, run_id: str, **fields: Any) -> None:
+        allowed = {"status", "finished", "t", "scenario", "lanes", "events", "message", "signals"}
+        if not fields or not set(fields) <= allowed:
+            raise ValueError(f"update: fields {sorted(fields)} not in {sorted(allowed)}")
+        values = [json.dumps(v) if k in ("scenario", "lanes", "events") else v for k, v in fields.items()]
+        with self._tx() as db:
+            db.execute(f"UPDATE runs SET {', '.join(f'{k} = ?' for k in fields)} WHERE id = ?", (*values, run_id))
+
+    def get(self, run_id: str) -> RunRow | None:
+        with self._lock:
+            r = self._db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+        return None if r is None else _row(r)
+
+    def list(self, status: str | None = None, limit: int = 50, offset: int = 0) -> tuple[list[RunRow], int]:
+        """Runs newest first, optionally of one status, and how many there are in all."""
+        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
+        with self._lock:
+            total = int(self._db.execute(f"SELECT COUNT(*) FROM runs {where}", args).fetchone()[0])
+            rows = self._db.execute(
+                f"SELECT * FROM runs {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
+            ).fetchall()
+        return [_row(r) for r in rows], total
+
+    def counts(self) -> dict[str, int]:
+        with self._lock:
+            rows = self._db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall()
+        return {str(r[0]): int(r[1]) for r in rows}
+
+    def delete(self, run_id: str) -> None:
+        row = self.get(run_id)
+        with self._tx() as db:
+            db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
+        if row is not None and row.signals:
+            self._file(row.signals).unlink(missing_ok=True)
+
+    # -------------------------------------------------------------------------------------- signals
+
+    def _file(self, name: str) -> Path:
+        stem = name.removesuffix(".parquet")
+        if not RUN_ID.match(stem) or name != f"{stem}.parquet":
+            raise ValueError(f"signal file {name!r} is not a run's file")
+        return self.signal_dir / name
+
+    def write_signals(self, run_id: str, signals: LaneSignals) -> str:
+        """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        name = f"{run_id}.parquet"
+        path = self._file(name)
+        cols: dict[str, list[Any]] = {c: [] for c in COLUMNS}
+        for lane, sig in signals.items():
+            n = len(sig["t"])
+            cols["lane"].append(np.full(n, lane, dtype=object))
+            for key in sim_core.SIGNALS:
+                cols[key].append(sig[key])
+        data = {k: (np.concatenate(v) if v else np.array([], dtype=np.float64)) for k, v in cols.items()}
+        table = pa.table({k: (pa.array(list(v), pa.string()) if k == "lane" else v) for k, v in data.items()})
+        tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
+        pq.write_table(table, str(tmp))
+        os.replace(tmp, path)
+        return name
+
+    def read_signals(self, name: str) -> LaneSignals:
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(str(self._file(name)))
+        lanes = table.column("lane").to_numpy(zero_copy_only=False)
+        out: LaneSignals = {}
+        for lane in dict.fromkeys(lanes.tolist()):
+            mask = lanes == lane
+            out[str(lane)] = {key: np.asarray(table.column(key).to_numpy())[mask] for key in sim_core.SIGNALS}
+        return out
+
+    def state(self) -> Mapping[str, Any]:
+        return {"path": str(self.root), "journal_mode": self.journal_mode, "runs": self.counts(),
+                "recovered_at_start": self.recovered}

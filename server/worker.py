@@ -1,0 +1,173 @@
+"""What runs inside a worker process (spawn start method): the engine, never on the server's event loop.
+
+A worker reads commands from one pipe and writes messages to another. It waits for ``start`` jobs and runs
+each to its end, between chunks handling ``patch`` (``Run.retune``, applied at the next sample), ``pause``,
+``resume``, ``rate`` and ``stop``. Live jobs are paced to ``realtime_factor`` with chunks of about one frame
+of wall time; batch jobs go as fast as the engine can, in chunks of ``batch_chunk`` samples.
+
+Messages to the server (plain picklable data): ``ready``, ``started``, ``chunk`` (the signals of samples
+k0 .. k0 + n - 1 of every lane as one (len(SIGNALS), n) array per lane, metrics and lane status so far),
+``reply`` (to a command with a ``req`` id), ``end`` (final status, metrics, message).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import traceback
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+
+def _finite(d: dict[str, float]) -> dict[str, float | None]:
+    return {k: (v if np.isfinite(v) else None) for k, v in d.items()}
+
+
+def lane_report(run: Any) -> dict[str, dict[str, Any]]:
+    """Each lane's controller, status, divergence time and metrics so far (JSON-safe)."""
+    metrics = run.metrics()
+    out: dict[str, dict[str, Any]] = {}
+    for name, (status, at) in run.lane_status().items():
+        out[name] = {"controller": run.scenario.lanes[name].controller, "status": status, "diverged_at": at,
+                     "metrics": _finite(metrics[name])}
+    return out
+
+
+def final_status(run: Any) -> tuple[str, str]:
+    lanes = run.lane_status()
+    bad = {n: at for n, (s, at) in lanes.items() if s == "diverged"}
+    if not bad:
+        return "completed", ""
+    text = "; ".join(f"{n}: diverged at t = {at:g} s (the state went non-finite)" for n, at in bad.items())
+    return "diverged", text
+
+
+class _Job:
+    def __init__(self, msg: dict[str, Any], cmd: Connection, out: Connection) -> None:
+        import sim_core
+
+        self.cmd, self.out = cmd, out
+        self.run_id: str = msg["run"]
+        limits = sim_core.Limits(**msg["limits"])
+        self.run = sim_core.Run(sim_core.validate(msg["scenario"], limits), limits, keep=False)
+        self.live = msg["mode"] == "live"
+        self.rate = float(msg.get("realtime_factor") or 1.0)
+        self.frame_s = 1.0 / float(msg.get("frame_rate", 30.0))
+        self.batch_chunk = int(msg.get("batch_chunk", 20_000))
+        self.paused = False
+        self.stopped = False
+        self._rebase()
+
+    def _rebase(self) -> None:
+        self.base_wall = time.monotonic()
+        self.base_t = self.run.t
+
+    def _chunk_samples(self) -> int:
+        if not self.live:
+            return self.batch_chunk
+        return max(1, round(self.rate * self.frame_s / self.run.scenario.ts))
+
+    def _due(self) -> float:
+        """Seconds of wall time until the next chunk is due (live pacing)."""
+        if not self.live:
+            return 0.0
+        return self.base_wall + (self.run.t - self.base_t) / self.rate - time.monotonic()
+
+    def _reply(self, msg: dict[str, Any], **data: Any) -> None:
+        self.out.send({"type": "reply", "req": msg.get("req"), **data})
+
+    def handle(self, msg: dict[str, Any]) -> None:
+        import sim_core
+
+        kind = msg.get("type")
+        if kind == "patch":
+            try:
+                scenario = self.run.retune(msg["overrides"])
+            except sim_core.ScenarioError as exc:
+                self._reply(msg, ok=False, error=str(exc))
+                return
+            self._reply(msg, ok=True, event=self.run.events[-1], scenario=scenario.to_data())
+        elif kind == "pause":
+            self.paused = True
+            self._reply(msg, ok=True, t=self.run.t)
+        elif kind == "resume":
+            self.paused = False
+            self._rebase()
+            self._reply(msg, ok=True, t=self.run.t)
+        elif kind == "rate":
+            self.rate = float(msg["realtime_factor"])
+            self._rebase()
+            self._reply(msg, ok=True, t=self.run.t)
+        elif kind == "stop":
+            self.stopped = True
+            self._reply(msg, ok=True, t=self.run.t)
+        else:
+            self._reply(msg, ok=False, error=f"unknown command {kind!r}")
+
+    def _commands(self) -> None:
+        """Handle every waiting command; while paused or ahead of the pace, wait for one (or the pace)."""
+        while not self.stopped:
+            timeout = None if self.paused else max(0.0, self._due())
+            try:
+                if not self.cmd.poll(timeout):
+                    return
+                msg = self.cmd.recv()
+            except (EOFError, OSError):  # the server is gone
+                raise SystemExit(0) from None
+            if msg.get("type") == "exit":
+                self.stopped = True
+                raise SystemExit(0)
+            self.handle(msg)
+
+    def execute(self) -> None:
+        import sim_core
+
+        run = self.run
+        self.out.send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
+        while True:
+            self._commands()
+            if self.stopped or run.done:
+                break
+            chunk = run.advance(self._chunk_samples())
+            names = list(sim_core.SIGNALS)
+            arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
+            self.out.send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
+                           "signals": arrays, "t": run.t, "lanes": lane_report(run)})
+        status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
+            else final_status(run)
+        self.out.send({"type": "end", "run": self.run_id, "status": status, "message": message, "t": run.t,
+                       "lanes": lane_report(run), "events": run.events})
+
+
+def worker_main(cmd: Connection, out: Connection) -> None:
+    """The worker's loop: announce readiness, then run each ``start`` job until told to ``exit``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
+    import sim_core
+
+    # load the compiled kernel now, so the first job does not pay for it
+    sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
+    out.send({"type": "ready", "pid": os.getpid()})
+    while True:
+        try:
+            msg = cmd.recv()
+        except (EOFError, OSError):
+            return
+        kind = msg.get("type")
+        if kind == "exit":
+            return
+        if kind != "start":
+            out.send({"type": "reply", "req": msg.get("req"), "ok": False, "error": "no job is running"})
+            continue
+        try:
+            _Job(msg, cmd, out).execute()
+        except SystemExit:
+            return
+        except BaseException as exc:  # a crash of the job is the run's failure, not the worker's
+            detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+            out.send({"type": "end", "run": msg.get("run"), "status": "failed", "message": detail,
+                      "t": None, "lanes": None, "events": None})
+        if msg.get("once"):
+            return

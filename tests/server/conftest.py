@@ -1,0 +1,71 @@
+"""Fixtures for the server: settings on a temporary data directory, a TestClient with its lifespan, polling."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any, TypeVar
+
+import pytest
+
+# Starlette 1.x prefers httpx2 for its TestClient and warns once, at import, when it finds httpx; the project's
+# test dependencies have httpx. Only this one warning is silenced; every other stays an error.
+with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
+    from fastapi.testclient import TestClient
+
+from server.config import Settings
+from server.main import create_app
+
+T = TypeVar("T")
+DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
+
+
+def wait_for(fn: Callable[[], T | None], what: str, timeout: float = DEADLINE_S) -> T:
+    """Poll ``fn`` until it returns something truthy, or fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = fn()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def make_settings(data_dir: Path, **kw: Any) -> Settings:
+    return Settings(data_dir=data_dir, workers=1, **kw)
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    """One app per test module (its batch worker is started once), on the module's own data directory."""
+    app = create_app(make_settings(tmp_path_factory.mktemp("data")))
+    with TestClient(app) as c:
+        yield c
+
+
+def wait_status(client: TestClient, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S
+                ) -> dict[str, Any]:
+    def check() -> dict[str, Any] | None:
+        data: dict[str, Any] = client.get(f"/api/runs/{run_id}").json()
+        return data if data["status"] in statuses else None
+
+    return wait_for(check, f"run {run_id} to be {' or '.join(statuses)}", timeout)
+
+
+FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
+
+
+@pytest.fixture(scope="session")
+def poll() -> Callable[..., Any]:
+    """``poll(fn, what, timeout=...)``: wait for ``fn()`` to be truthy, with a deadline."""
+    return wait_for
+
+
+@pytest.fixture(scope="session")
+def until_status() -> Callable[..., dict[str, Any]]:
+    """``until_status(client, run_id, ("completed",))``: poll GET /api/runs/{id} until the status is one of those."""
+    return wait_status

@@ -1,0 +1,34 @@
+"""GET /api/health, /openapi.json, /docs."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+import sim_core
+
+
+def test_health_reports_version_workers_store_and_limits(client: TestClient) -> None:
+    r = client.get("/api/health")
+    assert r.status_code == 200
+    data = r.json()
+    assert data["status"] == "ok"
+    assert data["version"] == sim_core.__version__
+    assert data["auth"] is False
+    assert data["workers"]["batch"]["size"] == 1
+    assert data["workers"]["live"]["max"] == 8
+    assert data["store"]["journal_mode"] == "wal"
+    limits = data["limits"]
+    assert limits["max_live_runs"] == 8
+    assert {"max_queued_batch", "max_lanes", "max_duration", "max_samples"} <= set(limits)
+
+
+def test_openapi_and_docs(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    paths = spec["paths"]
+    for path in ("/api/health", "/api/presets", "/api/presets/{name}", "/api/runs", "/api/runs/{run_id}",
+                 "/api/runs/{run_id}/signals", "/api/runs/{run_id}/pause", "/api/runs/{run_id}/resume",
+                 "/api/runs/{run_id}/stop"):
+        assert path in paths, path
+    assert {"get", "patch", "delete"} <= set(paths["/api/runs/{run_id}"])
+    docs = client.get("/docs")
+    assert docs.status_code == 200 and "swagger" in docs.text.lower()
