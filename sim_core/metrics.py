@@ -72,7 +72,7 @@ def lane_metrics(
         e_end = energy[last + 1] if last + 1 < energy.size else (energy_end if energy_end is not None else np.nan)
         d_energy = float(e_end - energy[first])
         du = np.abs(np.diff(u[max(first - 1, 0) : last + 1]))
-        tv = float(du.sum()) if first > 0 else float(du.sum())
+        tv = float(du.sum())  # includes the step into the window from the sample before it
     else:
         d_energy, tv = 0.0, 0.0
     n = max(int(sel.sum()), 1)

@@ -81,7 +81,7 @@ class Scenario(Model):
             raise ValueError(f"ts = {self.ts} s is longer than duration = {self.duration} s")
         for name, lane in self.lanes.items():
             if isinstance(lane, ADRC) and lane.discretization == "euler":
-                limit = euler_omega_limit(self.ts / 1.0)
+                limit = euler_omega_limit(self.ts)
                 if lane.omega >= limit:
                     raise ValueError(
                         f"lanes.{name}.omega = {lane.omega} rad/s with ts = {self.ts} s: the forward-Euler "

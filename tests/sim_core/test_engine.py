@@ -216,3 +216,15 @@ def test_batch_reports_divergence_per_lane() -> None:
     assert r_bad.lanes["mfc"].status == "diverged"
     assert r_bad.lanes["mfc"].diverged_at == single.diverged_at
     assert r_bad.lanes["adrc"].status == "completed"
+
+
+def test_result_as_arrow_and_pandas_tables() -> None:
+    res = simulate(preset("demo", {"duration": 0.5}))
+    table = res.to_arrow()
+    assert table.num_rows == 3 * 500 and {"lane", "t", "q_ref", "q", "y", "u", "e", "d_hat", "d_true"} <= set(
+        table.column_names)
+    frame = res.to_pandas()
+    pd_lane = frame[frame["lane"] == "mfc"]
+    sig = res.lanes["mfc"].signals
+    assert sig is not None
+    np.testing.assert_array_equal(pd_lane["u"].to_numpy(), sig["u"])
