@@ -1,0 +1,309 @@
+"""The live paths against a real ``pm1r serve`` subprocess on a free loopback port: streams, mid-run changes,
+killed workers and a restarted server."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from websockets.exceptions import ConnectionClosedOK
+from websockets.sync.client import ClientConnection, connect
+
+import sim_core
+
+DEADLINE_S = 60.0
+FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+    return port
+
+
+def pm1r_command() -> list[str]:
+    script = Path(sys.executable).with_name("pm1r")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "server.cli"]
+
+
+def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> Any:
+    deadline = time.monotonic() + timeout
+    while True:
+        value = fn()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.02)
+
+
+class Served:
+    """``pm1r serve`` in a subprocess on its own data directory."""
+
+    def __init__(self, data_dir: Path, log: Path, env: dict[str, str] | None = None) -> None:
+        self.data_dir = data_dir
+        self.log = log
+        self.env = {**os.environ, **(env or {})}
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> Served:
+        self.port = free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        with self.log.open("ab") as log:
+            self.proc = subprocess.Popen(
+                [*pm1r_command(), "serve", "--port", str(self.port), "--data-dir", str(self.data_dir),
+                 "--workers", "1"], stdout=log, stderr=subprocess.STDOUT, env=self.env)
+        self.http = httpx.Client(base_url=self.base, timeout=30)
+        wait_for(self._up, "the server to answer /api/health")
+        return self
+
+    def _up(self) -> bool:
+        assert self.proc is not None
+        if self.proc.poll() is not None:
+            raise AssertionError(f"pm1r serve exited with {self.proc.returncode}:\n{self.log.read_text()}")
+        try:
+            return self.http.get("/api/health").status_code == 200
+        except httpx.TransportError:
+            return False
+
+    def stop(self, sig: int = signal.SIGTERM) -> int:
+        assert self.proc is not None
+        self.http.close()
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        return self.proc.returncode
+
+    def create(self, **body: Any) -> dict[str, Any]:
+        r = self.http.post("/api/runs", json=body)
+        assert r.status_code == 201, r.text
+        data: dict[str, Any] = r.json()
+        return data
+
+    def run(self, run_id: str) -> dict[str, Any]:
+        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}").json()
+        return data
+
+    def until(self, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S) -> dict[str, Any]:
+        def check() -> dict[str, Any] | None:
+            data = self.run(run_id)
+            return data if data["status"] in statuses else None
+
+        result: dict[str, Any] = wait_for(check, f"run {run_id} to be {statuses}", timeout)
+        return result
+
+    def stream(self, run_id: str, query: str = "") -> ClientConnection:
+        return connect(f"ws://127.0.0.1:{self.port}/api/runs/{run_id}/stream{query}", open_timeout=30)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    root = tmp_path_factory.mktemp("served")
+    srv = Served(root / "data", root / "server.log").start()
+    yield srv
+    srv.stop()
+
+
+def receive_all(ws: ClientConnection, on_chunk: Callable[[dict[str, Any]], None] | None = None
+                ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
+    """hello, the chunk frames and the end frame of one stream, until the server closes it."""
+    hello = json.loads(ws.recv(timeout=DEADLINE_S))
+    chunks: list[dict[str, Any]] = []
+    while True:
+        frame = json.loads(ws.recv(timeout=DEADLINE_S))
+        if frame["type"] == "end":
+            with pytest.raises(ConnectionClosedOK):  # the server closes the socket after the end frame
+                ws.recv(timeout=DEADLINE_S)
+            return hello, chunks, frame
+        assert frame["type"] == "chunk"
+        chunks.append(frame)
+        if on_chunk is not None:
+            on_chunk(frame)
+
+
+def stitch(chunks: list[dict[str, Any]], lane: str, key: str) -> tuple[np.ndarray, np.ndarray]:
+    t = np.concatenate([np.array(c["t"], dtype=float) for c in chunks])
+    v = np.concatenate([np.array(c["lanes"][lane][key], dtype=float) for c in chunks])
+    return t, v
+
+
+# --------------------------------------------------------------------------------------------- streams
+
+
+def test_stream_delivers_the_whole_run_and_closes_with_its_status(server: Served) -> None:
+    overrides = {"duration": 1.5}
+    run = server.create(preset="demo", mode="live", realtime_factor=3.0, overrides=overrides)
+    expected = sim_core.simulate(sim_core.preset("demo", overrides=overrides))
+    with server.stream(run["id"], "?history=true") as ws, \
+            server.stream(run["id"], "?history=true&every=10&lanes=mfc&signals=u,y") as thin:
+        start = time.monotonic()
+        hello, chunks, end = receive_all(ws)
+        wall = time.monotonic() - start
+        assert ws.close_code == 1000 and ws.close_reason == "completed"
+        _, thin_chunks, thin_end = receive_all(thin)
+    assert hello["lanes"] == ["adrc", "mfc", "pd"] and hello["ts"] == 0.001
+    assert end["status"] == "completed" and end["t_reached"] == pytest.approx(1.5)
+    # every sample exactly once, in order, equal to the engine's own run bit for bit
+    assert chunks[0]["k0"] == 0 and all(a["k1"] == b["k0"] for a, b in itertools_pairs(chunks))
+    for lane, result in expected.lanes.items():
+        assert result.signals is not None
+        for key in ("u", "y", "d_hat", "q"):
+            t, v = stitch(chunks, lane, key)
+            np.testing.assert_array_equal(t, result.signals["t"])
+            np.testing.assert_array_equal(v, result.signals[key])
+        assert end["metrics"][lane] == result.metrics
+    live = [c for c in chunks if not c["history"]]
+    assert len(live) <= 30 * wall + 3  # at most ~30 frames per second
+    assert chunks[-1]["metrics"]["adrc"]["iae"] == pytest.approx(expected.lanes["adrc"].metrics["iae"])
+    # the decimated client: one lane, two signals, samples k with k % 10 == 0
+    assert thin_end["status"] == "completed"
+    assert set(thin_chunks[0]["lanes"]) == {"mfc"} and set(thin_chunks[0]["lanes"]["mfc"]) == {"u", "y"}
+    t, u = stitch(thin_chunks, "mfc", "u")
+    assert expected.lanes["mfc"].signals is not None
+    np.testing.assert_array_equal(t, expected.lanes["mfc"].signals["t"][::10])
+    np.testing.assert_array_equal(u, expected.lanes["mfc"].signals["u"][::10])
+
+
+def itertools_pairs(items: list[dict[str, Any]]) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    return list(zip(items, items[1:], strict=False))
+
+
+def test_finished_run_streams_its_history_then_closes(server: Served) -> None:
+    run = server.create(preset="C1", overrides={"duration": 0.3})
+    server.until(run["id"], FINISHED)
+    with server.stream(run["id"], "?history=true&signals=u") as ws:
+        hello, chunks, end = receive_all(ws)
+    assert hello["status"] == "completed" and end["status"] == "completed"
+    t, _ = stitch(chunks, "adrc", "u")
+    assert len(t) == 300
+
+
+def test_patch_mid_run_shows_in_the_stream_from_its_time_on(server: Served) -> None:
+    overrides = {"duration": 2.0}
+    change = {"lanes.adrc.kp": 40.0, "lanes.adrc.kd": 14.0}
+    run = server.create(preset="demo", mode="live", realtime_factor=2.0, overrides=overrides)
+    events: list[dict[str, Any]] = []
+
+    def maybe_patch(frame: dict[str, Any]) -> None:
+        if not events and frame["t_reached"] >= 0.5:
+            r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": change})
+            assert r.status_code == 200, r.text
+            events.append(r.json()["event"])
+
+    with server.stream(run["id"], "?history=true&signals=u,q") as ws:
+        _, chunks, end = receive_all(ws, maybe_patch)
+    assert end["status"] == "completed" and len(events) == 1
+    event = events[0]
+    assert end["events"] == events and server.run(run["id"])["events"] == events
+    assert any(e == event for c in chunks for e in c["events"])  # the stream says so too
+    k = event["sample"]
+    assert 500 <= k < 2000 and event["t"] == pytest.approx(k * 0.001)
+    # what the engine gives for the same change at the same sample
+    ref = sim_core.Run(sim_core.preset("demo", overrides=overrides))
+    ref.advance(k)
+    ref.retune(change)
+    ref.advance()
+    patched = ref.result().lanes["adrc"].signals
+    plain = sim_core.simulate(sim_core.preset("demo", overrides=overrides)).lanes["adrc"].signals
+    assert patched is not None and plain is not None
+    _, u = stitch(chunks, "adrc", "u")
+    np.testing.assert_array_equal(u, patched["u"])
+    np.testing.assert_array_equal(u[:k], plain["u"][:k])  # before the patch: bit-identical to no patch
+    assert u[k] != plain["u"][k]  # from the patch time on: the new gains act
+    _, u_mfc = stitch(chunks, "mfc", "u")
+    assert plain is not None
+    mfc_plain = sim_core.simulate(sim_core.preset("demo", overrides=overrides)).lanes["mfc"].signals
+    assert mfc_plain is not None
+    np.testing.assert_array_equal(u_mfc, mfc_plain["u"])  # the other lanes are untouched
+
+
+# ------------------------------------------------------------------------------------------- failures
+
+
+def test_killed_live_worker_fails_its_run_only(server: Served) -> None:
+    a = server.create(preset="demo", mode="live", overrides={"duration": 120})
+    b = server.create(preset="demo", mode="live", overrides={"duration": 120})
+    a = wait_for(lambda: (r := server.run(a["id"]))["worker_pid"] and r["status"] == "running" and r,
+                 "run a to run")
+    server.until(b["id"], ("running",))
+    with server.stream(a["id"]) as ws:
+        json.loads(ws.recv(timeout=DEADLINE_S))  # hello
+        os.kill(a["worker_pid"], signal.SIGKILL)
+        end = None
+        while end is None:
+            frame = json.loads(ws.recv(timeout=DEADLINE_S))
+            end = frame if frame["type"] == "end" else None
+        with pytest.raises(ConnectionClosedOK):
+            ws.recv(timeout=DEADLINE_S)
+        assert ws.close_code == 1000 and ws.close_reason == "failed"
+    failed = server.until(a["id"], ("failed",))
+    assert "SIGKILL" in failed["message"] and end["status"] == "failed" and "SIGKILL" in end["message"]
+    t_b = server.run(b["id"])["t"]
+    wait_for(lambda: server.run(b["id"])["t"] > t_b, "run b to go on")
+    assert server.run(b["id"])["status"] == "running"
+    assert server.http.post(f"/api/runs/{b['id']}/stop").json()["status"] == "stopped"
+    assert server.http.get("/api/health").json()["status"] == "ok"
+
+
+def test_killed_batch_worker_fails_its_run_and_is_replaced(server: Served) -> None:
+    slow = {"duration": 100, "substeps": 1000, "lanes.mfc": None}  # some seconds of engine time
+    run = server.create(preset="C1", overrides=slow)
+    info = wait_for(lambda: (r := server.run(run["id"]))["status"] == "running" and r["worker_pid"] and r,
+                    "the batch run to start")
+    os.kill(info["worker_pid"], signal.SIGKILL)
+    failed = server.until(run["id"], ("failed",))
+    assert "SIGKILL" in failed["message"]
+    health = wait_for(lambda: (h := server.http.get("/api/health").json())["workers"]["batch"]["replaced"] and h,
+                      "the pool to replace its worker")
+    assert health["workers"]["batch"]["replaced"] == 1
+    after = server.create(preset="C1", overrides={"duration": 0.2})
+    assert server.until(after["id"], FINISHED)["status"] == "completed"
+
+
+# -------------------------------------------------------------------------------------------- restart
+
+
+def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: Path) -> None:
+    srv = Served(tmp_path / "data", tmp_path / "server.log").start()
+    done = srv.create(preset="C2", overrides={"duration": 0.5})
+    srv.until(done["id"], FINISHED)
+    before = srv.http.get(f"/api/runs/{done['id']}/signals").json()
+    live = srv.create(preset="demo", mode="live", overrides={"duration": 120})
+    wait_for(lambda: srv.run(live["id"])["t"] > 0.2, "the live run to record something")
+    assert srv.stop(signal.SIGTERM) in (0, -signal.SIGTERM)  # uvicorn re-raises the signal after shutting down
+
+    srv.start()
+    listed = {item["id"]: item for item in srv.http.get("/api/runs").json()["items"]}
+    assert listed[done["id"]]["status"] == "completed"
+    assert srv.http.get(f"/api/runs/{done['id']}/signals").json() == before
+    cut = srv.run(live["id"])
+    assert cut["status"] == "interrupted" and 0.2 < cut["t"] < 120
+    assert "server stopped" in cut["message"]
+    kept = srv.http.get(f"/api/runs/{live['id']}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
+    assert len(kept["t"]) == round(cut["t"] / 0.001)
+
+    # a server that dies without shutting down: its live run is interrupted at the next start
+    lost = srv.create(preset="demo", mode="live", overrides={"duration": 120})
+    srv.until(lost["id"], ("running",))
+    srv.stop(signal.SIGKILL)
+    srv.start()
+    gone = srv.run(lost["id"])
+    assert gone["status"] == "interrupted" and "server stopped while the run was running" in gone["message"]
+    assert srv.run(done["id"])["status"] == "completed"
+    srv.stop()

@@ -1,0 +1,110 @@
+"""The run store: SQLite index in WAL mode, Parquet signals written atomically, recovery after a stop."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+import sim_core
+from server.store import COLUMNS, RunRow, Store
+
+
+def row(run_id: str, status: str = "queued") -> RunRow:
+    return RunRow(id=run_id, created="2026-01-01T00:00:00", status=status, mode="batch",
+                  scenario=sim_core.preset("C1").to_data(), preset="C1")
+
+
+def signals() -> dict[str, dict[str, np.ndarray]]:
+    result = sim_core.simulate(sim_core.preset("C3", overrides={"duration": 0.2}))
+    return {name: dict(lane.signals or {}) for name, lane in result.lanes.items()}
+
+
+def test_index_round_trip_newest_first(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    assert store.journal_mode == "wal"
+    for i in range(5):
+        store.insert(row(f"{i:016x}", "completed" if i % 2 else "failed"))
+    store.update(f"{1:016x}", t=1.5, lanes={"adrc": {"metrics": {"iae": 1.0}}}, events=[{"t": 0.5}], message="m")
+    got = store.get(f"{1:016x}")
+    assert got is not None and got.t == 1.5 and got.events == [{"t": 0.5}] and got.message == "m"
+    assert got.lanes["adrc"]["metrics"]["iae"] == 1.0 and got.scenario["name"] == "C1"
+    rows, total = store.list(limit=2)
+    assert total == 5 and [r.id for r in rows] == [f"{4:016x}", f"{3:016x}"]
+    rows, total = store.list(status="completed", limit=10, offset=1)
+    assert total == 2 and [r.id for r in rows] == [f"{1:016x}"]
+    assert store.counts() == {"completed": 2, "failed": 3}
+    with pytest.raises(ValueError, match="fields"):
+        store.update(f"{1:016x}", id="x")
+    store.close()
+
+
+def test_signals_are_written_atomically_and_read_back(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    sig = signals()
+    name = store.write_signals("00000000000000aa", sig)
+    assert name == "00000000000000aa.parquet"
+    assert [p.name for p in store.signal_dir.iterdir()] == [name]  # no temporary file left behind
+    table = pq.read_table(store.signal_dir / name)
+    assert tuple(table.column_names) == COLUMNS
+    back = store.read_signals(name)
+    assert list(back) == list(sig)
+    for lane in sig:
+        for key in sim_core.SIGNALS:
+            np.testing.assert_array_equal(back[lane][key], sig[lane][key])
+    store.close()
+
+
+def test_file_names_must_be_run_ids(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    for bad in ("../index.sqlite3", "x.parquet", "00000000000000aa.csv", "/etc/passwd"):
+        with pytest.raises(ValueError, match="not a run's file"):
+            store.read_signals(bad)
+    with pytest.raises(ValueError):
+        store.write_signals("../../escape", signals())
+    store.close()
+
+
+def test_restart_marks_active_runs_interrupted_and_keeps_finished(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.insert(row("00000000000000a1", "running"))
+    store.insert(row("00000000000000a2", "paused"))
+    store.insert(row("00000000000000a3", "queued"))
+    store.insert(row("00000000000000a4", "completed"))
+    store.update("00000000000000a4", signals=store.write_signals("00000000000000a4", signals()))
+    store.close()  # as if the server had died: nothing else is written
+
+    again = Store(tmp_path)
+    assert again.recovered == 3
+    statuses = {r.id: r.status for r in again.list(limit=10)[0]}
+    assert statuses == {"00000000000000a1": "interrupted", "00000000000000a2": "interrupted",
+                        "00000000000000a3": "interrupted", "00000000000000a4": "completed"}
+    a1 = again.get("00000000000000a1")
+    assert a1 is not None and a1.message == "the server stopped while the run was running"
+    done = again.get("00000000000000a4")
+    assert done is not None and done.signals is not None
+    assert set(again.read_signals(done.signals)) == {"adrc", "mfc"}
+    again.close()
+
+
+def test_delete_removes_row_and_file(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.insert(row("00000000000000b1", "completed"))
+    name = store.write_signals("00000000000000b1", signals())
+    store.update("00000000000000b1", signals=name)
+    store.delete("00000000000000b1")
+    assert store.get("00000000000000b1") is None
+    assert not (store.signal_dir / name).exists()
+    store.close()
+
+
+def test_index_is_plain_sqlite(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.insert(row("00000000000000c1", "completed"))
+    store.close()
+    with sqlite3.connect(tmp_path / "index.sqlite3") as db:
+        assert db.execute("SELECT id, status FROM runs").fetchall() == [("00000000000000c1", "completed")]
+    db.close()
