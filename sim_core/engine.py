@@ -451,10 +451,7 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     ACC = np.zeros((len(items), kn.NA))
     STATUS = np.zeros((len(items), 2), dtype=np.int64)
     OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
-    if keep:
-        _run_lanes(items, pack, REF, DOUT, NOISE, X, HIST, ACC, STATUS, OUT, parallel)
-    else:
-        _run_blocks(items, pack, REF, DOUT, NOISE, X, ACC, STATUS, parallel)
+    _run_lanes(items, pack, REF, DOUT, NOISE, X, HIST, ACC, STATUS, OUT, parallel)
     results: list[Result] = []
     i = 0
     for sc in scenarios:
@@ -483,7 +480,7 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
 
 def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
                HIST: Array, ACC: Array, STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
-    """The per-lane kernel over every lane, in groups of equal horizon; keeps signals."""
+    """The per-lane kernel over every lane, in groups of equal horizon; signals only if OUT has room."""
     by_len: dict[int, list[int]] = {}
     for i, (sc, _) in enumerate(items):
         by_len.setdefault(sc.n_samples, []).append(i)
@@ -500,42 +497,6 @@ def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT:
         )
         X[idx], ACC[idx], STATUS[idx] = sub_x, sub_a, sub_s
         OUT[idx, :, :m] = sub_out
-
-
-# what the lanes of one block must share; everything else in P may differ lane by lane
-_BLOCK_KEY = [kn.P_CTRL, kn.P_DERIV, kn.P_WIN, kn.P_TAB, kn.P_SUB, kn.P_NOBS, kn.P_FRIC, kn.P_TS, kn.P_GROUP,
-              kn.P_NOISE, kn.P_NDIST, kn.P_SETTLE]
-
-
-def _run_blocks(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
-                ACC: Array, STATUS: NDArray[np.int64], parallel: bool) -> None:
-    """The block kernel: lanes that differ only in their numbers run side by side (SIMD); metrics only."""
-    keys = [(items[i][0].n_samples, *pack.P[i, _BLOCK_KEY].tolist()) for i in range(len(items))]
-    order = sorted(range(len(items)), key=lambda i: keys[i])
-    c = np.ascontiguousarray
-    groups: dict[tuple[float, ...], list[int]] = {}
-    for i in order:
-        groups.setdefault(keys[i], []).append(i)
-    by_len: dict[int, list[int]] = {}
-    for key, members in groups.items():
-        by_len.setdefault(int(key[0]), []).extend(members)
-    for m, idx_list in by_len.items():
-        idx = np.array(idx_list)
-        starts: list[int] = []
-        counts: list[int] = []
-        for pos, i in enumerate(idx_list):
-            if pos == 0 or keys[i] != keys[idx_list[pos - 1]] or counts[-1] == kn.LB:
-                starts.append(pos)
-                counts.append(0)
-            counts[-1] += 1
-        sub_x, sub_a, sub_s = X[idx], ACC[idx], STATUS[idx]
-        kernel = kn.run_blocks if parallel else kn.run_blocks_serial
-        kernel(
-            np.array(starts, dtype=np.int64), np.array(counts, dtype=np.int64), m, c(pack.P[idx]), _TA, _TB, _TC,
-            _TS, c(pack.D[idx]), REF, DOUT, NOISE, c(pack.PHI[idx]), c(pack.GAM[idx]), c(pack.LP[idx]),
-            c(pack.LC[idx]), c(pack.W1[idx]), c(pack.W2[idx]), sub_x, sub_a, sub_s,
-        )
-        X[idx], ACC[idx], STATUS[idx] = sub_x, sub_a, sub_s
 
 
 # ------------------------------------------------------------------------------------- readable model
