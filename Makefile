@@ -23,6 +23,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install -e '.[bench]'
 	$(BIN)/python benchmarks/bench_engine.py
 
 reproduce: $(STAMP)
