@@ -42,7 +42,9 @@ class Settings(BaseSettings):
     max_queued_batch: Annotated[int, Field(ge=1, le=100_000)] = Field(64, description="batch runs waiting")
     max_lanes: Annotated[int, Field(ge=1, le=64)] = Field(8, description="lanes per run")
     max_duration: Annotated[float, Field(gt=0)] = Field(3600.0, description="simulated horizon per run [s]")
-    max_samples: Annotated[int, Field(ge=1)] = Field(2_000_000, description="samples per run")
+    max_samples: Annotated[int, Field(ge=1)] = Field(
+        1_000_000, description="samples per run (a running run's signals are kept in memory)"
+    )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
 
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")

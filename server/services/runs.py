@@ -53,6 +53,7 @@ class ActiveRun:
     worker: WorkerHandle | None = None
     pending: dict[int, asyncio.Future[dict[str, Any]]] = field(default_factory=dict)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
+    saved: asyncio.Event = field(default_factory=asyncio.Event)
 
     @property
     def finished_state(self) -> bool:
@@ -90,14 +91,13 @@ class RunManager:
     # ------------------------------------------------------------------------------------------ create
 
     def _scenario(self, req: RunCreate) -> sim_core.Scenario:
-        limits = self.settings.limits
+        """The preset or full scenario, then the overrides; the server's limits apply to the result only
+        (so overrides may bring a preset within them, e.g. a shorter duration)."""
         if req.scenario is not None and req.preset is not None:
             raise sim_core.ScenarioError("give either preset or scenario, not both")
-        if req.scenario is not None:
-            base = sim_core.validate(req.scenario, limits)
-            return sim_core.with_overrides(base, req.overrides, limits) if req.overrides else base
-        return sim_core.preset(req.preset or sim_core.DEFAULT_PRESET, overrides=req.overrides or None,
-                               limits=limits)
+        base = (sim_core.validate(req.scenario) if req.scenario is not None
+                else sim_core.preset(req.preset or sim_core.DEFAULT_PRESET))
+        return sim_core.with_overrides(base, req.overrides, self.settings.limits)
 
     def create(self, req: RunCreate) -> dict[str, Any]:
         s = self.settings
@@ -240,18 +240,21 @@ class RunManager:
         task.add_done_callback(self._saving.discard)
 
     async def _save(self, run: ActiveRun) -> None:
-        signals = run.buffer.lane_signals(run.lanes, run.scenario.ts)
-        name: str | None = None
-        message = run.message
-        if run.buffer.n:
-            try:
-                name = await asyncio.to_thread(self.store.write_signals, run.id, signals)
-            except OSError as exc:
-                message = f"{message}; signals not saved: {exc}".lstrip("; ")
-        self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
-                          scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events, message=message,
-                          signals=name)
-        self.active.pop(run.id, None)
+        try:
+            signals = run.buffer.lane_signals(run.lanes, run.scenario.ts)
+            name: str | None = None
+            message = run.message
+            if run.buffer.n:
+                try:
+                    name = await asyncio.to_thread(self.store.write_signals, run.id, signals)
+                except OSError as exc:
+                    message = f"{message}; signals not saved: {exc}".lstrip("; ")
+            self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
+                              scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
+                              message=message, signals=name)
+        finally:
+            self.active.pop(run.id, None)
+            run.saved.set()
 
     # ------------------------------------------------------------------------------------------- reads
 
@@ -405,8 +408,9 @@ class RunManager:
     async def delete(self, run_id: str) -> None:
         run = self._lookup(run_id)
         if isinstance(run, ActiveRun):
-            raise Conflict(f"run {run_id} is {run.status}: stop it before deleting it"
-                           if not run.finished_state else f"run {run_id} is still being saved; try again")
+            if not run.finished_state:
+                raise Conflict(f"run {run_id} is {run.status}: stop it before deleting it")
+            await run.saved.wait()  # it has just ended: let its files be written first
         await asyncio.to_thread(self.store.delete, run_id)
 
     # ------------------------------------------------------------------------------------ health, stop

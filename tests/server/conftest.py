@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 import warnings
 from collections.abc import Callable, Iterator
@@ -36,7 +37,7 @@ def wait_for(fn: Callable[[], T | None], what: str, timeout: float = DEADLINE_S)
 
 
 def make_settings(data_dir: Path, **kw: Any) -> Settings:
-    return Settings(data_dir=data_dir, workers=1, **kw)
+    return Settings(data_dir=data_dir, **{"workers": 1, **kw})
 
 
 @pytest.fixture(scope="module")
@@ -69,3 +70,16 @@ def poll() -> Callable[..., Any]:
 def until_status() -> Callable[..., dict[str, Any]]:
     """``until_status(client, run_id, ("completed",))``: poll GET /api/runs/{id} until the status is one of those."""
     return wait_status
+
+
+@pytest.fixture
+def client_with(tmp_path: Path) -> Callable[..., contextlib.AbstractContextManager[TestClient]]:
+    """``with client_with(max_live_runs=1) as c:`` a TestClient on an app with those settings."""
+
+    @contextlib.contextmanager
+    def make(**kw: Any) -> Iterator[TestClient]:
+        app = create_app(make_settings(tmp_path / "data", **kw))
+        with TestClient(app) as c:
+            yield c
+
+    return make

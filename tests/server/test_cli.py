@@ -366,3 +366,23 @@ def test_paper_data() -> None:
     assert [paper.reading_of(c) for c in paper.CASES] == ["link"] * 3 + ["motor"] * 3
     assert [c for c in paper.CASES if paper.needs_extended(c)] == ["C3", "C3-motor"]
     assert all(c in sim_core.PRESETS for c in paper.CASES)
+
+
+# ---------------------------------------------------------------------------------------------- serve
+
+
+def test_serve_help_lists_its_options(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    assert "serve" in capsys.readouterr().out
+    assert main(["serve", "--help"]) == 0
+    out = capsys.readouterr().out
+    for option in ("--host", "--port", "--data-dir", "--workers", "PM1R_API_TOKEN", "127.0.0.1", "/docs"):
+        assert option in out
+
+
+def test_serve_refuses_bad_options_before_starting(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert "workers" in fails(capsys, ["serve", "--workers", "0", "--data-dir", str(tmp_path)])
+    assert "port" in fails(capsys, ["serve", "--port", "70000", "--data-dir", str(tmp_path)])
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert "cannot create the data directory" in fails(capsys, ["serve", "--data-dir", str(blocker / "d")], code=1)

@@ -1,0 +1,82 @@
+"""The optional API token (REST and streams), CORS off unless configured, loopback by default."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+
+from server.cli import _startup_message
+from server.config import Settings
+
+ClientWith = Callable[..., AbstractContextManager[TestClient]]
+TOKEN = "s3cret-token"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def test_token_guards_mutating_requests_and_streams(client_with: ClientWith,
+                                                    until_status: Callable[..., dict[str, Any]]) -> None:
+    with client_with(api_token=TOKEN) as client:
+        assert client.get("/api/health").json()["auth"] is True
+        body = {"preset": "C1", "overrides": {"duration": 0.05}}
+        r = client.post("/api/runs", json=body)
+        assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+        assert "PM1R_API_TOKEN" in r.json()["detail"]
+        assert client.post("/api/runs", json=body, headers={"Authorization": "Bearer wrong"}).status_code == 401
+        assert client.post("/api/runs", json=body, headers={"Authorization": TOKEN}).status_code == 401
+        run = client.post("/api/runs", json=body, headers=AUTH).json()
+        done = until_status(client, run["id"], ("completed",))  # reading needs no token
+        url = f"/api/runs/{run['id']}"
+        assert client.get(f"{url}/signals").status_code == 200
+        for method, path in (("PATCH", url), ("DELETE", url), ("POST", f"{url}/stop"), ("POST", f"{url}/pause"),
+                             ("POST", f"{url}/resume")):
+            assert client.request(method, path, json={}).status_code == 401, (method, path)
+        with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"{url}/stream") as ws:
+            ws.receive_text()
+        assert info.value.code == 1008
+        with client.websocket_connect(f"{url}/stream?token={TOKEN}") as ws:
+            assert ws.receive_json()["type"] == "hello"
+            assert ws.receive_json() == {"type": "end", "status": "completed", "t_reached": done["t"],
+                                         "message": "", "metrics": {n: lane["metrics"] for n, lane in
+                                                                    done["lanes"].items()},
+                                         "lane_status": {n: {"status": "completed", "diverged_at": None}
+                                                         for n in done["lanes"]}, "events": []}
+        with client.websocket_connect(f"{url}/stream", headers=dict(AUTH)) as ws:
+            assert ws.receive_json()["type"] == "hello"
+        assert client.delete(url, headers=AUTH).status_code == 204
+
+
+def test_without_token_nothing_is_asked(client: TestClient) -> None:
+    assert client.get("/api/health").json()["auth"] is False
+
+
+def test_stream_of_an_unknown_run_is_refused(client: TestClient) -> None:
+    for bad in ("0123456789abcdef", "not-an-id"):
+        with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"/api/runs/{bad}/stream") as ws:
+            ws.receive_text()
+        assert info.value.code == 1008
+
+
+def test_cors_is_off_unless_origins_are_configured(client_with: ClientWith) -> None:
+    preflight = {"Origin": "http://example.org", "Access-Control-Request-Method": "POST"}
+    with client_with() as client:
+        r = client.get("/api/health", headers={"Origin": "http://example.org"})
+        assert "access-control-allow-origin" not in r.headers
+        assert "access-control-allow-origin" not in client.options("/api/runs", headers=preflight).headers
+    with client_with(cors_origins=["http://example.org"]) as client:
+        r = client.options("/api/runs", headers=preflight)
+        assert r.headers["access-control-allow-origin"] == "http://example.org"
+        other = client.get("/api/health", headers={"Origin": "http://evil.example"})
+        assert "access-control-allow-origin" not in other.headers
+
+
+def test_loopback_by_default_and_a_warning_otherwise() -> None:
+    assert Settings().host == "127.0.0.1"
+    assert "this machine only" in _startup_message("127.0.0.1", 8000, token=False)
+    shared = _startup_message("0.0.0.0", 8000, token=False)
+    assert "every machine" in shared and "PM1R_API_TOKEN" in shared
+    assert "PM1R_API_TOKEN" not in _startup_message("0.0.0.0", 8000, token=True)
