@@ -35,6 +35,7 @@ CREATE TABLE IF NOT EXISTS runs (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     id TEXT NOT NULL UNIQUE,
     created TEXT NOT NULL,
+    started TEXT,
     finished TEXT,
     status TEXT NOT NULL,
     mode TEXT NOT NULL,
@@ -66,15 +67,36 @@ class RunRow:
     lanes: dict[str, Any] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     message: str = ""
+    started: str | None = None
     finished: str | None = None
     signals: str | None = None
+
+
+def tidy_columns(signals: LaneSignals) -> dict[str, NDArray[Any]]:
+    """One row per lane and sample, the columns of ``pm1r run --csv`` (``COLUMNS``)."""
+    cols: dict[str, list[NDArray[Any]]] = {c: [] for c in COLUMNS}
+    for lane, sig in signals.items():
+        cols["lane"].append(np.full(len(sig["t"]), lane, dtype=object))
+        for key in sim_core.SIGNALS:
+            cols[key].append(sig[key])
+    return {k: (np.concatenate(v) if v else np.array([], dtype=object if k == "lane" else np.float64))
+            for k, v in cols.items()}
+
+
+def arrow_table(signals: LaneSignals) -> Any:
+    """``tidy_columns`` as a pyarrow Table (lane as a string column)."""
+    import pyarrow as pa
+
+    cols = tidy_columns(signals)
+    return pa.table({k: (pa.array(v.tolist(), pa.string()) if k == "lane" else v) for k, v in cols.items()})
 
 
 def _row(r: sqlite3.Row) -> RunRow:
     return RunRow(
         id=r["id"], created=r["created"], status=r["status"], mode=r["mode"], scenario=json.loads(r["scenario"]),
         preset=r["preset"], realtime_factor=r["realtime_factor"], t=r["t"], lanes=json.loads(r["lanes"]),
-        events=json.loads(r["events"]), message=r["message"], finished=r["finished"], signals=r["signals"],
+        events=json.loads(r["events"]), message=r["message"], started=r["started"], finished=r["finished"],
+        signals=r["signals"],
     )
 
 
@@ -130,7 +152,7 @@ class Store:
             )
 
     def update(self, run_id: str, **fields: Any) -> None:
-        allowed = {"status", "finished", "t", "scenario", "lanes", "events", "message", "signals"}
+        allowed = {"status", "started", "finished", "t", "scenario", "lanes", "events", "message", "signals"}
         if not fields or not set(fields) <= allowed:
             raise ValueError(f"update: fields {sorted(fields)} not in {sorted(allowed)}")
         values = [json.dumps(v) if k in ("scenario", "lanes", "events") else v for k, v in fields.items()]
@@ -174,19 +196,11 @@ class Store:
 
     def write_signals(self, run_id: str, signals: LaneSignals) -> str:
         """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
         name = f"{run_id}.parquet"
         path = self._file(name)
-        cols: dict[str, list[Any]] = {c: [] for c in COLUMNS}
-        for lane, sig in signals.items():
-            n = len(sig["t"])
-            cols["lane"].append(np.full(n, lane, dtype=object))
-            for key in sim_core.SIGNALS:
-                cols[key].append(sig[key])
-        data = {k: (np.concatenate(v) if v else np.array([], dtype=np.float64)) for k, v in cols.items()}
-        table = pa.table({k: (pa.array(list(v), pa.string()) if k == "lane" else v) for k, v in data.items()})
+        table = arrow_table(signals)
         tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
         pq.write_table(table, str(tmp))
         os.replace(tmp, path)

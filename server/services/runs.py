@@ -191,7 +191,7 @@ class RunManager:
         if kind == "started":
             run.status = "running"
             run.started = now()
-            self.store.update(run.id, status=run.status)
+            self.store.update(run.id, status=run.status, started=run.started)
         elif kind == "chunk":
             run.buffer.append(int(msg["k0"]), msg["signals"])
             run.t = float(msg["t"])
@@ -272,7 +272,8 @@ class RunManager:
             scenario = run.scenario
             data = {
                 "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
-                "created": run.created, "finished": run.finished, "realtime_factor": run.realtime_factor,
+                "created": run.created, "started": run.started, "finished": run.finished,
+                "realtime_factor": run.realtime_factor,
                 "t": run.t, "message": run.message, "lanes": run.lanes, "events": run.events,
             }
         data["name"] = scenario.get("name", "")

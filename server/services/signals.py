@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
-from server.store import COLUMNS, LaneSignals
+from server.store import COLUMNS, LaneSignals, arrow_table, tidy_columns
 
 NAMES = tuple(sim_core.SIGNALS)
 Array = NDArray[np.float64]
@@ -93,18 +93,9 @@ def to_json(signals: LaneSignals) -> dict[str, dict[str, list[float | None]]]:
     return {lane: {name: floats(arr) for name, arr in sig.items()} for lane, sig in signals.items()}
 
 
-def _columns(signals: LaneSignals) -> dict[str, Any]:
-    cols: dict[str, list[Any]] = {c: [] for c in COLUMNS}
-    for lane, sig in signals.items():
-        cols["lane"].append(np.full(len(sig["t"]), lane, dtype=object))
-        for name in NAMES:
-            cols[name].append(sig[name])
-    return {k: (np.concatenate(v) if v else np.array([])) for k, v in cols.items()}
-
-
 def to_csv(signals: LaneSignals) -> str:
     """The CLI's CSV: one row per lane and sample, floats at repr precision."""
-    cols = _columns(signals)
+    cols = tidy_columns(signals)
     fh = io.StringIO()
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
@@ -116,8 +107,6 @@ def to_parquet(signals: LaneSignals) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    cols = _columns(signals)
-    table = pa.table({k: (pa.array(list(v), pa.string()) if k == "lane" else v) for k, v in cols.items()})
     sink = pa.BufferOutputStream()
-    pq.write_table(table, sink)
+    pq.write_table(arrow_table(signals), sink)
     return bytes(sink.getvalue().to_pybytes())

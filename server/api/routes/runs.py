@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
-from fastapi import APIRouter, Path, Query, Response, status
+from fastapi import APIRouter, HTTPException, Path, Query, Response, status
 
 from server.api.deps import Authorized, ManagerDep
 from server.models import RunCreate, RunOut, RunPage, RunPatch
@@ -14,7 +14,7 @@ from server.store import STATUSES
 router = APIRouter(prefix="/runs", tags=["runs"])
 RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
 StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
-assert set(StatusName.__args__) == set(STATUSES)  # type: ignore[attr-defined]
+assert set(get_args(StatusName)) == set(STATUSES)
 
 MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/vnd.apache.parquet"}
 
@@ -89,6 +89,9 @@ async def get_signals(
     """The recorded signals (the columns of `pm1r run --csv`), for finished and for running runs."""
     recorded, ts = await manager.signals(run_id)
     wanted = [x.strip() for x in lanes.split(",") if x.strip()] if lanes else None
+    unknown = sorted(set(wanted or ()) - set(recorded))
+    if unknown:
+        raise HTTPException(422, f"lanes = {','.join(unknown)}: not a lane of this run; lanes: {', '.join(recorded)}")
     chosen = sig.select(recorded, wanted, every, t0, t1, ts)
     if format == "json":
         return {"run": run_id, "every": every, "columns": list(sig.NAMES), "lanes": sig.to_json(chosen)}

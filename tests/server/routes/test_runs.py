@@ -57,6 +57,7 @@ def test_batch_run_completes_with_the_engines_metrics(c2_run: dict[str, Any], c2
         assert got["status"] == "completed" and got["controller"] == lane.controller
         assert got["metrics"] == lane.metrics  # bit for bit: the same engine, the same scenario
     assert c2_run["events"] == []
+    assert c2_run["created"] <= c2_run["started"] <= c2_run["finished"]
     assert c2_run["links"]["signals"] == f"/api/runs/{c2_run['id']}/signals"
 
 
@@ -161,6 +162,8 @@ def test_signals_lanes_every_and_window(client: TestClient, c2_run: dict[str, An
     assert t[0] == pytest.approx(0.2) and t[-1] == pytest.approx(0.5) and len(t) == 31
     assert np.allclose(np.diff(t), 0.01)
     assert client.get(f"/api/runs/{c2_run['id']}/signals", params={"every": 0}).status_code == 422
+    r = client.get(f"/api/runs/{c2_run['id']}/signals", params={"lanes": "adrc,pd"})
+    assert r.status_code == 422 and "pd" in r.json()["detail"] and "adrc, mfc" in r.json()["detail"]
     assert client.get(f"/api/runs/{c2_run['id']}/signals", params={"format": "xml"}).status_code == 422
 
 

@@ -1,0 +1,506 @@
+"""Rerun recordings of runs: one ``.rrd`` per run with a ready layout, and optionally a live stream to a viewer.
+
+A recording has application id ``pm1r`` and recording id = the run id. Two timelines index every sample n:
+``time``, a duration of exactly n * round(T_s 1e9) nanoseconds (integer steps; float seconds would leave
+999999/1000001 ns steps), and ``sample``, the sequence n.
+
+Entities (``<lane>`` is the lane's name, units those of ``sim_core.SIGNALS``)::
+
+    scenario                          static TextDocument: the scenario as markdown with its JSON
+    metrics                           static TextDocument at the end: a table of every lane's metrics
+    events                            TextLog: live changes (retunes) and notes, at their simulated time
+    lanes/<lane>/output/{q_ref,q,y}                 rad      Scalars, every sample
+    lanes/<lane>/control/{u,u_cmd}                  V        Scalars, every sample
+    lanes/<lane>/control/{u_max,u_min}              V        the saturation limits +-u_max: two points per
+                                                             logged chunk (absent when plant.u_max is null)
+    lanes/<lane>/error/{e,e_true}                   rad      Scalars, every sample
+    lanes/<lane>/disturbance/{d_hat,d_true,d_total} rad/s^2  Scalars, every sample
+    lanes/<lane>/state/{dq_ref,ddq_ref,dq,qm,dqm,q_link,current,energy}   Scalars, every sample
+    lanes/<lane>/metrics              static AnyValues at the end: one field per metric (``sim_core.UNITS``)
+    lanes/<lane>/arm/link             LineStrips2D: the link from its pivot to its tip, ARM_HZ of simulated time
+    lanes/<lane>/arm/reference        LineStrips2D: the link where the reference would put it (a ghost)
+    lanes/<lane>/arm/pivot            static Points2D
+
+Each series is styled once with a static ``SeriesLines`` named ``"<lane> <signal>"``, in the lane's colour
+(``lane_colors``: adrc blue, mfc orange, pd green, as on the dashboard): what the controller acts on or
+estimates (q, u, e, d_hat) in the full colour and wide, references and truths (q_ref, u_cmd, e_true, d_total)
+lighter, the measurement y and the true disturbance d_true darker and thin.
+
+The arm: the link angle q_link = 0 hangs straight down from the pivot and positive angles swing it to the
+right: in physical coordinates (x right, y up) the tip is at (L sin q_link, -L cos q_link). Rerun's 2D views
+draw y pointing down (view coordinates are ignored in 2D, rerun-io/rerun#1387), so the strips are logged with
+y negated, tip (L sin q_link, L cos q_link), and the arm hangs down on screen. Lane i's pivot sits at
+(i * ARM_SPACING * L, 0) so the arms stand side by side. The ghost is at eta / out_gain * q_ref, the link
+angle at which the controlled output equals its reference.
+
+Liveness: the file always gets everything, logged synchronously. A gRPC URL adds a second recording stream with
+the same ids, fed by a daemon thread through a bounded queue, so a viewer that is down or goes away never
+blocks or fails the run: Rerun 0.41 blocks about 5 s in ``set_sinks`` and again in ``disconnect`` when the URL
+does not answer, and raises from ``flush`` on timeout; all of that happens on the thread, and ``finish``
+waits at most ``live_timeout`` seconds for it, then returns a warning instead.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import socket
+import threading
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from numpy.typing import NDArray
+
+import sim_core
+
+APP_ID = "pm1r"
+ARM_HZ = 50.0  # arm frames per second of simulated time
+ARM_SPACING = 2.5  # lane pivots apart, in link lengths
+ARM_DRAW_L = 0.25  # [m] drawn link length when plant.L = 0
+CHUNK_SAMPLES = 10_000  # samples per send_columns call in write_recording
+LIVE_QUEUE = 1024  # pending live operations; beyond this the live stream drops them (the file never does)
+
+LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e", "pd": "#2ca02c"}  # by lane name, then by controller
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
+LIMIT_COLOR = "#7f7f7f"
+
+GROUPS: dict[str, tuple[str, ...]] = {
+    "output": ("q_ref", "q", "y"),
+    "control": ("u", "u_cmd"),
+    "error": ("e", "e_true"),
+    "disturbance": ("d_hat", "d_true", "d_total"),
+    "state": ("dq_ref", "ddq_ref", "dq", "qm", "dqm", "q_link", "current", "energy"),
+}
+GROUP_OF = {sig: group for group, sigs in GROUPS.items() for sig in sigs}
+_STATE_SIGNALS = tuple(s for s in GROUP_OF if s not in ("q_ref", "dq_ref", "ddq_ref"))  # NaN after a divergence
+
+# (shade, width): shade > 0 lightens towards white, < 0 darkens towards black
+_STYLE: dict[str, tuple[float, float]] = {
+    "q_ref": (0.5, 1.5), "q": (0.0, 2.0), "y": (-0.35, 1.0),
+    "u": (0.0, 2.0), "u_cmd": (0.5, 1.0),
+    "e": (0.0, 2.0), "e_true": (0.5, 1.5),
+    "d_hat": (0.0, 2.0), "d_true": (-0.35, 1.0), "d_total": (0.5, 1.0),
+}
+
+Rgba = tuple[int, int, int, int]
+Op = Callable[[rr.RecordingStream], None]
+Event = tuple[float, str] | Mapping[str, Any]
+
+
+def entity(lane: str, signal: str) -> str:
+    """The entity path of a lane's signal, e.g. ``lanes/adrc/output/q``."""
+    return f"lanes/{lane}/{GROUP_OF[signal]}/{signal}"
+
+
+def lane_colors(scenario: sim_core.Scenario) -> dict[str, str]:
+    """A colour per lane: by lane name (adrc, mfc, pd), else by controller if free, else the next free one."""
+    out: dict[str, str] = {}
+    for name in scenario.lanes:
+        if name in LANE_COLORS:
+            out[name] = LANE_COLORS[name]
+    for name, lane in scenario.lanes.items():
+        if name in out:
+            continue
+        free = [c for c in PALETTE if c not in out.values()] or list(PALETTE)
+        by_ctrl = LANE_COLORS.get(lane.controller)
+        out[name] = by_ctrl if by_ctrl in free else free[0]
+    return {name: out[name] for name in scenario.lanes}
+
+
+def rgba(color: str, shade: float = 0.0, alpha: int = 255) -> Rgba:
+    """``#rrggbb`` as RGBA bytes, lightened (shade > 0) or darkened (shade < 0) by |shade|."""
+    rgb = [int(color[i : i + 2], 16) for i in (1, 3, 5)]
+    target = 255 if shade > 0 else 0
+    r, g, b = (round(c + (target - c) * abs(shade)) for c in rgb)
+    return (r, g, b, alpha)
+
+
+def time_ns_step(ts: float) -> int:
+    """The ``time`` timeline's step per sample [ns]."""
+    return round(ts * 1e9)
+
+
+def default_blueprint(lanes: Sequence[str]) -> rrb.Blueprint:
+    """Four time-series views (output vs reference, voltage, disturbance estimate vs truth, error) with their
+    time axes linked, the arm, and the scenario, metrics and events as text; the time panel on ``time``."""
+    link = rrb.archetypes.TimeAxis(link=rrb.components.LinkAxis.LinkToGlobal)
+
+    def series(name: str, group: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            origin="/", contents=[f"/lanes/{lane}/{group}/**" for lane in lanes], name=name, axis_x=link,
+            plot_legend=rrb.PlotLegend(visible=True),
+        )
+
+    plots = rrb.Vertical(
+        series("Output vs reference [rad]", "output"),
+        series("Control voltage [V]", "control"),
+        series("Disturbance estimate vs truth [rad/s^2]", "disturbance"),
+        series("Tracking error [rad]", "error"),
+    )
+    arm = rrb.Spatial2DView(origin="/", contents=[f"/lanes/{lane}/arm/**" for lane in lanes], name="Arm")
+    text = rrb.Tabs(
+        rrb.TextDocumentView(origin="/scenario", name="Scenario"),
+        rrb.TextLogView(origin="/events", name="Events"),
+        rrb.TextDocumentView(origin="/metrics", name="Metrics"),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(plots, rrb.Vertical(arm, text, row_shares=[3, 2]), column_shares=[3, 2]),
+        rrb.TimePanel(timeline="time"),
+        collapse_panels=False,
+    )
+
+
+def scenario_markdown(scenario: sim_core.Scenario, title: str = "Scenario") -> str:
+    data = json.dumps(scenario.to_data(), indent=2)
+    return f"# {title}: `{scenario.name}`\n\n{scenario.description}\n\n```json\n{data}\n```\n"
+
+
+def metrics_markdown(metrics: Mapping[str, Mapping[str, float]], message: str = "") -> str:
+    names = [m for m in sim_core.UNITS if any(m in lane for lane in metrics.values())]
+    lines = ["# Metrics", "", "| lane | " + " | ".join(f"{m} [{sim_core.UNITS[m]}]" for m in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for lane, values in metrics.items():
+        lines.append(f"| {lane} | " + " | ".join(f"{values[m]:.6g}" if m in values else "" for m in names) + " |")
+    if message:
+        lines += ["", message]
+    return "\n".join(lines) + "\n"
+
+
+def _host_port(url: str) -> tuple[str, int]:
+    """Host and port of a ``rerun://``, ``rerun+http://`` or ``rerun+https://`` URL."""
+    parts = urlsplit(url)
+    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or not parts.hostname:
+        raise ValueError(f"{url!r} is not a Rerun gRPC URL (rerun+http://HOST:PORT/proxy)")
+    return parts.hostname, parts.port or (80 if parts.scheme == "rerun+http" else 443)
+
+
+class _Live:
+    """A second recording stream with the run's ids, streaming to ``url`` from a daemon thread.
+
+    Operations queue up (bounded: when full they are dropped and counted) and the thread applies them; a URL
+    that does not answer is detected by a bounded flush after connecting, after which the queue is drained
+    unsent so nothing piles up.
+    """
+
+    def __init__(self, url: str, recording_id: str, timeout: float) -> None:
+        self.url = url
+        self.timeout = timeout
+        self.dropped = 0
+        self.error: str | None = None
+        self._queue: queue.Queue[Op] = queue.Queue(maxsize=LIVE_QUEUE)
+        self._closing = threading.Event()
+        self._done = threading.Event()
+        self._recording_id = recording_id
+        self._thread = threading.Thread(target=self._work, name=f"rerun-live-{recording_id}", daemon=True)
+        self._thread.start()
+
+    def submit(self, op: Op) -> None:
+        if self.error is not None:
+            return
+        try:
+            self._queue.put_nowait(op)
+        except queue.Full:
+            self.dropped += 1
+
+    def _work(self) -> None:
+        rec: rr.RecordingStream | None = None
+        try:
+            # Rerun's gRPC client blocks ~5 s in set_sinks and again at shutdown (also the interpreter's) when
+            # nothing listens; a plain TCP connect first finds a viewer that is down without starting it at all
+            host, port = _host_port(self.url)
+            socket.create_connection((host, port), timeout=self.timeout).close()
+            rec = rr.RecordingStream(APP_ID, recording_id=self._recording_id)
+            rec.set_sinks(rr.GrpcSink(self.url))
+            rec.flush(timeout_sec=self.timeout)  # raises when what answered is not taking the stream
+            while not (self._closing.is_set() and self._queue.empty()):
+                try:
+                    op = self._queue.get(timeout=0.05)
+                except queue.Empty:
+                    continue
+                op(rec)
+            rec.flush(timeout_sec=self.timeout)
+        except Exception as exc:  # noqa: BLE001 - a viewer must never fail a run
+            self.error = f"{type(exc).__name__}: {exc}"
+            while not self._queue.empty():
+                self._queue.get_nowait()
+        finally:
+            self._done.set()
+            if rec is not None:
+                rec.disconnect()  # may block ~5 s more on a URL that never answered; nobody waits for it
+
+    def close(self) -> list[str]:
+        """Let the thread send what is queued, wait at most ``timeout`` s; warnings, if any."""
+        self._closing.set()
+        finished = self._done.wait(self.timeout)
+        out: list[str] = []
+        if self.error is not None:
+            out.append(f"live Rerun viewer at {self.url}: {self.error}; the recording file is complete")
+        elif not finished:
+            out.append(f"live Rerun viewer at {self.url} did not take the recording within {self.timeout:g} s; "
+                       "the recording file is complete")
+        if self.dropped:
+            out.append(f"live Rerun viewer at {self.url}: {self.dropped} updates dropped (the viewer fell behind)")
+        return out
+
+
+class RecordingSink:
+    """The Rerun recording of one run: a file at ``path`` and, with ``grpc_url``, a live stream to a viewer.
+
+    Call ``start(scenario)`` first, then ``log_chunk`` for each chunk in order, ``log_event`` for live
+    changes, and ``finish(metrics)`` (or ``close()``) at the end; ``finish`` and ``close`` return warnings
+    about the live stream (never raise for it). Usable as a context manager, which closes it.
+    Never touches Rerun's global recording, never spawns or serves a viewer.
+    """
+
+    def __init__(self, path: str | Path, run_id: str, grpc_url: str | None = None,
+                 live_timeout: float = 2.0) -> None:
+        self.path = Path(path)
+        self.run_id = run_id
+        self.warnings: list[str] = []
+        self._rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+        self._rec.set_sinks(rr.FileSink(str(self.path)))
+        self._live = _Live(grpc_url, run_id, live_timeout) if grpc_url else None
+        self._scenario: sim_core.Scenario | None = None
+        self._colors: dict[str, str] = {}
+        self._lane_index: dict[str, int] = {}
+        self._closed = False
+
+    # ------------------------------------------------------------------------------------------ plumbing
+
+    def _emit(self, op: Op) -> None:
+        if self._closed:
+            raise RuntimeError(f"the recording of run {self.run_id} is closed")
+        op(self._rec)
+        if self._live is not None:
+            self._live.submit(op)
+
+    def _indexes(self, k: NDArray[np.int64]) -> list[rr.TimeColumn]:
+        step = time_ns_step(self._need_scenario().ts)
+        return [rr.TimeColumn("time", duration=(k * step).astype("timedelta64[ns]")),
+                rr.TimeColumn("sample", sequence=k)]
+
+    def _need_scenario(self) -> sim_core.Scenario:
+        if self._scenario is None:
+            raise RuntimeError("RecordingSink.start(scenario) must come first")
+        return self._scenario
+
+    # ------------------------------------------------------------------------------------------ logging
+
+    def start(self, scenario: sim_core.Scenario, title: str = "Scenario") -> None:
+        """Static content: the scenario document, series styles, arm pivots and the default blueprint."""
+        self._scenario = scenario
+        self._colors = lane_colors(scenario)
+        self._lane_index = {name: i for i, name in enumerate(scenario.lanes)}
+        lanes = list(scenario.lanes)
+        blueprint = default_blueprint(lanes)
+        doc = scenario_markdown(scenario, title)
+        colors = dict(self._colors)
+        u_limits = scenario.plant.u_max is not None
+        pivots = {name: self._pivot(name) for name in lanes}
+        size = self._arm_length()
+
+        def op(rec: rr.RecordingStream) -> None:
+            rec.send_recording_name(f"{scenario.name} {self.run_id}")
+            rec.send_blueprint(blueprint, make_active=True, make_default=True)
+            rec.log("scenario", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
+            for lane in lanes:
+                base = colors[lane]
+                for sig in GROUP_OF:
+                    shade, width = _STYLE.get(sig, (0.0, 1.5))
+                    rec.log(entity(lane, sig), rr.SeriesLines(colors=[rgba(base, shade)], widths=[width],
+                                                              names=[f"{lane} {sig}"]), static=True, strict=True)
+                if u_limits:
+                    for name, label in (("u_max", "+u_max"), ("u_min", "-u_max")):
+                        rec.log(f"lanes/{lane}/control/{name}",
+                                rr.SeriesLines(colors=[rgba(LIMIT_COLOR)], widths=[1.0], names=[f"{lane} {label}"]),
+                                static=True, strict=True)
+                rec.log(f"lanes/{lane}/arm/pivot",
+                        rr.Points2D([pivots[lane]], radii=[0.06 * size], colors=[rgba(base, -0.35)], labels=[lane],
+                                    show_labels=True), static=True, strict=True)
+
+        self._emit(op)
+
+    def _arm_length(self) -> float:
+        length = self._need_scenario().plant.L
+        return length if length > 0 else ARM_DRAW_L
+
+    def _pivot(self, lane: str) -> tuple[float, float]:
+        return (self._lane_index.get(lane, 0) * ARM_SPACING * self._arm_length(), 0.0)
+
+    def log_chunk(self, chunk: sim_core.Chunk) -> None:
+        """One chunk of every lane with ``send_columns``: all signals, the limits and the decimated arm.
+
+        Samples after a lane diverged (NaN-filled by the engine) are not logged, so a lane has the samples its
+        ``LaneResult`` keeps.
+        """
+        sc = self._need_scenario()
+        ops: list[Op] = []
+        for lane, sig in chunk.signals.items():
+            n = len(sig["q"])
+            if chunk.status.get(lane) == "diverged":  # the engine NaN-fills the lane's samples after it
+                finite = np.zeros(n, dtype=bool)
+                for name in _STATE_SIGNALS:
+                    finite |= np.isfinite(sig[name])
+                where = np.flatnonzero(finite)
+                n = int(where[-1]) + 1 if where.size else 0
+            if n == 0:
+                continue
+            k = chunk.k0 + np.arange(n, dtype=np.int64)
+            ops.append(self._signals_op(lane, sig, k, n))
+            if sc.plant.u_max is not None:
+                ops.append(self._limits_op(lane, k, sc.plant.u_max))
+            arm = self._arm_op(lane, sig, k, n)
+            if arm is not None:
+                ops.append(arm)
+        for op in ops:
+            self._emit(op)
+
+    def _signals_op(self, lane: str, sig: Mapping[str, NDArray[np.float64]], k: NDArray[np.int64], n: int) -> Op:
+        indexes = self._indexes(k)
+        columns = {entity(lane, name): np.ascontiguousarray(sig[name][:n], dtype=np.float64) for name in GROUP_OF}
+
+        def op(rec: rr.RecordingStream) -> None:
+            for path, values in columns.items():
+                rec.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=values), strict=True)
+
+        return op
+
+    def _limits_op(self, lane: str, k: NDArray[np.int64], u_max: float) -> Op:
+        ends = np.unique(k[[0, -1]])
+        indexes = self._indexes(ends)
+
+        def op(rec: rr.RecordingStream) -> None:
+            for name, value in (("u_max", u_max), ("u_min", -u_max)):
+                rec.send_columns(f"lanes/{lane}/control/{name}", indexes=indexes,
+                                 columns=rr.Scalars.columns(scalars=np.full(ends.size, value)), strict=True)
+
+        return op
+
+    def _arm_op(self, lane: str, sig: Mapping[str, NDArray[np.float64]], k: NDArray[np.int64], n: int) -> Op | None:
+        sc = self._need_scenario()
+        stride = max(1, round(1.0 / (ARM_HZ * sc.ts)))
+        pick = np.flatnonzero((k % stride == 0) & np.isfinite(sig["q_link"][:n]) & np.isfinite(sig["q_ref"][:n]))
+        if pick.size == 0:
+            return None
+        length = self._arm_length()
+        x0, y0 = self._pivot(lane)
+        ghost_gain = sc.plant.eta / sc.plant.out_gain
+
+        def strips(angle: NDArray[np.float64]) -> NDArray[np.float32]:
+            out = np.empty((angle.size, 2, 2), dtype=np.float32)
+            out[:, 0, 0], out[:, 0, 1] = x0, y0
+            out[:, 1, 0] = x0 + length * np.sin(angle)
+            out[:, 1, 1] = y0 + length * np.cos(angle)  # y down on screen: see the module docstring
+            return out
+
+        link = strips(sig["q_link"][:n][pick])
+        ghost = strips(ghost_gain * sig["q_ref"][:n][pick])
+        indexes = self._indexes(k[pick])
+        base = self._colors.get(lane, PALETTE[0])
+        m = pick.size
+
+        def op(rec: rr.RecordingStream) -> None:
+            rec.send_columns(f"lanes/{lane}/arm/link", indexes=indexes, columns=rr.LineStrips2D.columns(
+                strips=link, radii=np.full(m, 0.04 * length, dtype=np.float32), colors=[rgba(base)] * m,
+                draw_order=np.full(m, 2.0, dtype=np.float32)), strict=True)
+            rec.send_columns(f"lanes/{lane}/arm/reference", indexes=indexes, columns=rr.LineStrips2D.columns(
+                strips=ghost, radii=np.full(m, 0.025 * length, dtype=np.float32), colors=[rgba(base, 0.3, 80)] * m,
+                draw_order=np.full(m, 1.0, dtype=np.float32)), strict=True)
+
+        return op
+
+    def log_event(self, t: float, text: str, level: str = "INFO", scenario: sim_core.Scenario | None = None) -> None:
+        """A text log entry at simulated time ``t`` [s] (snapped to its sample), e.g. a live retune.
+
+        ``scenario``: the scenario in force from then on, if it changed (the saturation limits follow it).
+        """
+        sc = self._need_scenario()
+        if scenario is not None:
+            self._scenario = scenario
+        k = np.array([max(0, round(t / sc.ts))], dtype=np.int64)
+        indexes = self._indexes(k)
+
+        def op(rec: rr.RecordingStream) -> None:
+            rec.send_columns("events", indexes=indexes, columns=rr.TextLog.columns(text=[text], level=[level]),
+                             strict=True)
+
+        self._emit(op)
+
+    def finish(self, metrics: Mapping[str, Mapping[str, float]], message: str = "") -> list[str]:
+        """Log the metrics (a static table, and per lane static values) and close; returns warnings."""
+        doc = metrics_markdown(metrics, message)
+        values = {lane: {m: float(v) for m, v in vals.items()} for lane, vals in metrics.items()}
+
+        def op(rec: rr.RecordingStream) -> None:
+            rec.log("metrics", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
+            for lane, vals in values.items():
+                record = rr.AnyValues()
+                for name, value in vals.items():
+                    record = record.with_component_from_data(name, [value])
+                rec.log(f"lanes/{lane}/metrics", record, static=True, strict=True)
+
+        self._emit(op)
+        return self.close()
+
+    def close(self) -> list[str]:
+        """Flush and close the file; give the live stream at most ``live_timeout`` s. Returns the warnings."""
+        if self._closed:
+            return list(self.warnings)
+        self._closed = True
+        try:
+            self._rec.flush(timeout_sec=120.0)
+        finally:
+            self._rec.disconnect()
+        if self._live is not None:
+            self.warnings.extend(self._live.close())
+        return list(self.warnings)
+
+    def __enter__(self) -> RecordingSink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _event(event: Event) -> tuple[float, str]:
+    if isinstance(event, tuple):
+        return float(event[0]), str(event[1])
+    text = event.get("text")
+    if text is None:
+        text = "retune " + json.dumps(event.get("overrides", {}), sort_keys=True)
+    return float(event["t"]), str(text)
+
+
+def write_recording(result: sim_core.Result, path: str | Path, run_id: str, events: Iterable[Event] = (),
+                    chunk_samples: int = CHUNK_SAMPLES) -> list[str]:
+    """Write a finished result as a recording at ``path``, in chunks of at most ``chunk_samples`` samples.
+
+    ``events``: ``(t, text)`` pairs or ``Run.events`` entries (``{"t", "overrides"}`` or ``{"t", "text"}``),
+    logged as text at their simulated time. The scenario document shows ``result.scenario``, which is the
+    scenario at the end of the run when it was retuned. Returns warnings (none for a file).
+    """
+    lanes = {name: lane.signals for name, lane in result.lanes.items()}
+    if any(sig is None for sig in lanes.values()):
+        raise sim_core.RunStateError("this result kept no signals (simulate_many(..., keep_signals=False))")
+    signals = {name: sig for name, sig in lanes.items() if sig is not None}
+    evs = [_event(e) for e in events]
+    title = "Scenario at the end of the run" if evs else "Scenario"
+    n_max = max((len(sig["t"]) for sig in signals.values()), default=0)
+    step = max(1, int(chunk_samples))
+    with RecordingSink(path, run_id) as sink:
+        sink.start(result.scenario, title)
+        for t, text in evs:
+            sink.log_event(t, text)
+        for k0 in range(0, n_max, step):
+            part = {name: {key: arr[k0 : k0 + step] for key, arr in sig.items()}
+                    for name, sig in signals.items() if len(sig["t"]) > k0}
+            first = next(iter(part.values()))
+            sink.log_chunk(sim_core.Chunk(k0, first["t"], part, {}))
+        statuses = [f"{name}: {lane.message}" for name, lane in result.lanes.items() if lane.message]
+        return sink.finish(result.metrics(), result.message or "; ".join(statuses))
+
