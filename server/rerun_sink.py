@@ -15,7 +15,7 @@ Entities (``<lane>`` is the lane's name, units those of ``sim_core.SIGNALS``)::
                                                              logged chunk (absent when plant.u_max is null)
     lanes/<lane>/error/{e,e_true}                   rad      Scalars, every sample
     lanes/<lane>/disturbance/{d_hat,d_true,d_total} rad/s^2  Scalars, every sample
-    lanes/<lane>/state/{dq_ref,ddq_ref,dq,qm,dqm,q_link,current,energy}   Scalars, every sample
+    lanes/<lane>/state/{dq_ref,ddq_ref,dq,qm,dqm,q_link,current,energy}   only with signals=tuple(GROUP_OF)
     lanes/<lane>/metrics              static AnyValues at the end: one field per metric (``sim_core.UNITS``)
     lanes/<lane>/arm/link             LineStrips2D: the link from its pivot to its tip, ARM_HZ of simulated time
     lanes/<lane>/arm/reference        LineStrips2D: the link where the reference would put it (a ghost)
@@ -77,7 +77,8 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "state": ("dq_ref", "ddq_ref", "dq", "qm", "dqm", "q_link", "current", "energy"),
 }
 GROUP_OF = {sig: group for group, sigs in GROUPS.items() for sig in sigs}
-_STATE_SIGNALS = tuple(s for s in GROUP_OF if s not in ("q_ref", "dq_ref", "ddq_ref"))  # NaN after a divergence
+DEFAULT_SIGNALS = tuple(s for s, group in GROUP_OF.items() if group != "state")  # what a recording holds
+_NAN_AFTER_DIVERGENCE = tuple(s for s in GROUP_OF if s not in ("q_ref", "dq_ref", "ddq_ref"))
 
 # (shade, width): shade > 0 lightens towards white, < 0 darkens towards black
 _STYLE: dict[str, tuple[float, float]] = {
@@ -257,10 +258,14 @@ class RecordingSink:
     Never touches Rerun's global recording, never spawns or serves a viewer.
     """
 
-    def __init__(self, path: str | Path, run_id: str, grpc_url: str | None = None,
-                 live_timeout: float = 2.0) -> None:
+    def __init__(self, path: str | Path, run_id: str, grpc_url: str | None = None, live_timeout: float = 2.0,
+                 signals: Sequence[str] = DEFAULT_SIGNALS) -> None:
+        unknown = [s for s in signals if s not in GROUP_OF]
+        if unknown:
+            raise ValueError(f"signals: {', '.join(unknown)} unknown; allowed: {', '.join(GROUP_OF)}")
         self.path = Path(path)
         self.run_id = run_id
+        self.signals = tuple(signals)
         self.warnings: list[str] = []
         self._rec = rr.RecordingStream(APP_ID, recording_id=run_id)
         self._rec.set_sinks(rr.FileSink(str(self.path)))
@@ -300,6 +305,7 @@ class RecordingSink:
         blueprint = default_blueprint(lanes)
         doc = scenario_markdown(scenario, title)
         colors = dict(self._colors)
+        signals = self.signals
         u_limits = scenario.plant.u_max is not None
         pivots = {name: self._pivot(name) for name in lanes}
         size = self._arm_length()
@@ -310,7 +316,7 @@ class RecordingSink:
             rec.log("scenario", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
             for lane in lanes:
                 base = colors[lane]
-                for sig in GROUP_OF:
+                for sig in signals:
                     shade, width = _STYLE.get(sig, (0.0, 1.5))
                     rec.log(entity(lane, sig), rr.SeriesLines(colors=[rgba(base, shade)], widths=[width],
                                                               names=[f"{lane} {sig}"]), static=True, strict=True)
@@ -344,7 +350,7 @@ class RecordingSink:
             n = len(sig["q"])
             if chunk.status.get(lane) == "diverged":  # the engine NaN-fills the lane's samples after it
                 finite = np.zeros(n, dtype=bool)
-                for name in _STATE_SIGNALS:
+                for name in _NAN_AFTER_DIVERGENCE:
                     finite |= np.isfinite(sig[name])
                 where = np.flatnonzero(finite)
                 n = int(where[-1]) + 1 if where.size else 0
@@ -362,7 +368,8 @@ class RecordingSink:
 
     def _signals_op(self, lane: str, sig: Mapping[str, NDArray[np.float64]], k: NDArray[np.int64], n: int) -> Op:
         indexes = self._indexes(k)
-        columns = {entity(lane, name): np.ascontiguousarray(sig[name][:n], dtype=np.float64) for name in GROUP_OF}
+        columns = {entity(lane, name): np.ascontiguousarray(sig[name][:n], dtype=np.float64)
+                   for name in self.signals}
 
         def op(rec: rr.RecordingStream) -> None:
             for path, values in columns.items():
@@ -477,7 +484,7 @@ def _event(event: Event) -> tuple[float, str]:
 
 
 def write_recording(result: sim_core.Result, path: str | Path, run_id: str, events: Iterable[Event] = (),
-                    chunk_samples: int = CHUNK_SAMPLES) -> list[str]:
+                    chunk_samples: int = CHUNK_SAMPLES, signals: Sequence[str] = DEFAULT_SIGNALS) -> list[str]:
     """Write a finished result as a recording at ``path``, in chunks of at most ``chunk_samples`` samples.
 
     ``events``: ``(t, text)`` pairs or ``Run.events`` entries (``{"t", "overrides"}`` or ``{"t", "text"}``),
@@ -492,7 +499,7 @@ def write_recording(result: sim_core.Result, path: str | Path, run_id: str, even
     title = "Scenario at the end of the run" if evs else "Scenario"
     n_max = max((len(sig["t"]) for sig in signals.values()), default=0)
     step = max(1, int(chunk_samples))
-    with RecordingSink(path, run_id) as sink:
+    with RecordingSink(path, run_id, signals=signals) as sink:
         sink.start(result.scenario, title)
         for t, text in evs:
             sink.log_event(t, text)

@@ -383,6 +383,7 @@ class RunManager:
         if not run.finished_state:
             run.status = "running"
             self.store.update(run.id, status=run.status)
+            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
         return self.view(run)
 
     async def stop(self, run_id: str) -> dict[str, Any]:
@@ -422,6 +423,7 @@ class RunManager:
             "batch": self.pool.state(),
             "live": {"active": len(live), "max": self.settings.max_live_runs,
                      "processes": len(self.live_workers)},
+            "streams": sum(len(r.publisher.subscribers) for r in self.active.values()),
         }
 
     async def shutdown(self) -> None:

@@ -87,6 +87,7 @@ class Publisher:
         self._events: list[dict[str, Any]] = []
         self.ended: End | None = None
         self._state: tuple[int, float, str, dict[str, Any]] | None = None
+        self._status = ""  # the status in the last frame: a change (e.g. paused) is worth a frame of its own
 
     def subscribe(self) -> Subscriber:
         sub = Subscriber(self.maxlen)
@@ -118,11 +119,12 @@ class Publisher:
         if self._state is None:
             return
         n, t, status, lanes = self._state
-        if n == self.published and not self._events:
+        if n == self.published and not self._events and status == self._status:
             return
         frame = Frame(self.published, n, t, status, lanes, self._events)
         self._events = []
         self.published = n
+        self._status = status
         self._last = asyncio.get_running_loop().time()
         for sub in self.subscribers:
             sub.offer(Frame(frame.k0, frame.k1, frame.t, frame.status, frame.lanes, list(frame.events)))

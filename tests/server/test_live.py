@@ -307,3 +307,18 @@ def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: P
     assert gone["status"] == "interrupted" and "server stopped while the run was running" in gone["message"]
     assert srv.run(done["id"])["status"] == "completed"
     srv.stop()
+
+
+def test_late_joiner_gets_the_history_from_zero(server: Served) -> None:
+    overrides = {"duration": 1.5}
+    run = server.create(preset="demo", mode="live", realtime_factor=2.0, overrides=overrides)
+    wait_for(lambda: server.run(run["id"])["t"] > 0.5, "the run to be under way")
+    with server.stream(run["id"], "?history=true&signals=y") as ws:
+        hello, chunks, end = receive_all(ws)
+    assert hello["t_reached"] > 0.5 and chunks[0]["history"] and chunks[0]["k0"] == 0
+    assert not chunks[-1]["history"] and end["status"] == "completed"
+    expected = sim_core.simulate(sim_core.preset("demo", overrides=overrides)).lanes["pd"].signals
+    assert expected is not None
+    t, y = stitch(chunks, "pd", "y")
+    np.testing.assert_array_equal(t, expected["t"])
+    np.testing.assert_array_equal(y, expected["y"])

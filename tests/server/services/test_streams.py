@@ -53,6 +53,10 @@ def test_publisher_coalesces_chunks_to_the_frame_rate() -> None:
         assert [(f.k0, f.k1) for f in sub.frames] == [(0, 10)]  # the first at once, the rest held back
         await poll(lambda: len(sub.frames) == 2)
         assert [(f.k0, f.k1) for f in sub.frames] == [(0, 10), (10, 500)]
+        await poll(lambda: pub._pending is None)
+        pub.changed(500, 0.5, "paused", {})  # no new samples, but a new status: clients hear of it
+        await poll(lambda: len(sub.frames) == 3)
+        assert (sub.frames[-1].k0, sub.frames[-1].k1, sub.frames[-1].status) == (500, 500, "paused")
         pub.end(500, End("completed", 0.5, "", {}, []))
         assert sub.end is not None and sub.end.status == "completed"
         late = pub.subscribe()
