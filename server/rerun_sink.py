@@ -33,6 +33,9 @@ y negated, tip (L sin q_link, L cos q_link), and the arm hangs down on screen. L
 (i * ARM_SPACING * L, 0) so the arms stand side by side. The ghost is at eta / out_gain * q_ref, the link
 angle at which the controlled output equals its reference.
 
+Size: each recorded signal is its own entity, about 0.026 MB per lane-signal and simulated second at
+T_s = 1 ms (the ten ``DEFAULT_SIGNALS`` of three lanes: 13 MB for the 16 s demo).
+
 Liveness: the file always gets everything, logged synchronously. A gRPC URL adds a second recording stream with
 the same ids, fed by a daemon thread through a bounded queue, so a viewer that is down or goes away never
 blocks or fails the run: Rerun 0.41 blocks about 5 s in ``set_sinks`` and again in ``disconnect`` when the URL
@@ -183,9 +186,10 @@ def _host_port(url: str) -> tuple[str, int]:
 class _Live:
     """A second recording stream with the run's ids, streaming to ``url`` from a daemon thread.
 
-    Operations queue up (bounded: when full they are dropped and counted) and the thread applies them; a URL
-    that does not answer is detected by a bounded flush after connecting, after which the queue is drained
-    unsent so nothing piles up.
+    Operations queue up (bounded: when full they are dropped and counted) and the thread applies them. A
+    viewer that is down is found by a TCP connect (bounded by ``timeout``), one that answers but does not take
+    the stream by a bounded flush; either way ``error`` is set and queued and later operations are dropped, so
+    nothing piles up.
     """
 
     def __init__(self, url: str, recording_id: str, timeout: float) -> None:
@@ -225,7 +229,7 @@ class _Live:
                     continue
                 op(rec)
             rec.flush(timeout_sec=self.timeout)
-        except Exception as exc:  # noqa: BLE001 - a viewer must never fail a run
+        except Exception as exc:  # whatever the viewer does, it must never fail the run
             self.error = f"{type(exc).__name__}: {exc}"
             while not self._queue.empty():
                 self._queue.get_nowait()
@@ -256,6 +260,14 @@ class RecordingSink:
     changes, and ``finish(metrics)`` (or ``close()``) at the end; ``finish`` and ``close`` return warnings
     about the live stream (never raise for it). Usable as a context manager, which closes it.
     Never touches Rerun's global recording, never spawns or serves a viewer.
+
+    Parameters
+    ----------
+    path : the ``.rrd`` file to write (overwritten; its folder must exist)
+    run_id : the recording id
+    grpc_url : a viewer or proxy to stream to as well, ``rerun+http://HOST:PORT/proxy``; None for the file only
+    live_timeout : [s] the longest ``finish``/``close`` waits for the live stream, and each of its flushes
+    signals : the lane signals recorded (``DEFAULT_SIGNALS``; ``tuple(GROUP_OF)`` adds the ``state`` group)
     """
 
     def __init__(self, path: str | Path, run_id: str, grpc_url: str | None = None, live_timeout: float = 2.0,
@@ -277,9 +289,14 @@ class RecordingSink:
 
     # ------------------------------------------------------------------------------------------ plumbing
 
+    @property
+    def live_error(self) -> str | None:
+        """Why the live stream stopped (the viewer is down, ...), as soon as that is known; None while fine."""
+        return None if self._live is None else self._live.error
+
     def _emit(self, op: Op) -> None:
         if self._closed:
-            raise RuntimeError(f"the recording of run {self.run_id} is closed")
+            raise sim_core.RunStateError(f"the recording of run {self.run_id} is closed")
         op(self._rec)
         if self._live is not None:
             self._live.submit(op)
@@ -291,7 +308,7 @@ class RecordingSink:
 
     def _need_scenario(self) -> sim_core.Scenario:
         if self._scenario is None:
-            raise RuntimeError("RecordingSink.start(scenario) must come first")
+            raise sim_core.RunStateError("RecordingSink.start(scenario) must come first")
         return self._scenario
 
     # ------------------------------------------------------------------------------------------ logging
@@ -494,10 +511,10 @@ def write_recording(result: sim_core.Result, path: str | Path, run_id: str, even
     lanes = {name: lane.signals for name, lane in result.lanes.items()}
     if any(sig is None for sig in lanes.values()):
         raise sim_core.RunStateError("this result kept no signals (simulate_many(..., keep_signals=False))")
-    signals = {name: sig for name, sig in lanes.items() if sig is not None}
+    data = {name: sig for name, sig in lanes.items() if sig is not None}
     evs = [_event(e) for e in events]
     title = "Scenario at the end of the run" if evs else "Scenario"
-    n_max = max((len(sig["t"]) for sig in signals.values()), default=0)
+    n_max = max((len(sig["t"]) for sig in data.values()), default=0)
     step = max(1, int(chunk_samples))
     with RecordingSink(path, run_id, signals=signals) as sink:
         sink.start(result.scenario, title)
@@ -505,7 +522,7 @@ def write_recording(result: sim_core.Result, path: str | Path, run_id: str, even
             sink.log_event(t, text)
         for k0 in range(0, n_max, step):
             part = {name: {key: arr[k0 : k0 + step] for key, arr in sig.items()}
-                    for name, sig in signals.items() if len(sig["t"]) > k0}
+                    for name, sig in data.items() if len(sig["t"]) > k0}
             first = next(iter(part.values()))
             sink.log_chunk(sim_core.Chunk(k0, first["t"], part, {}))
         statuses = [f"{name}: {lane.message}" for name, lane in result.lanes.items() if lane.message]

@@ -30,7 +30,7 @@ from rerun.chunk import RrdReader
 from rerun.error_utils import RerunWarning
 
 import sim_core
-from server.rerun_sink import ARM_HZ, ARM_SPACING, GROUP_OF, RecordingSink, entity, write_recording
+from server.rerun_sink import ARM_HZ, ARM_SPACING, DEFAULT_SIGNALS, GROUP_OF, RecordingSink, entity, write_recording
 
 RUN_ID = "0123456789abcdef"
 LIVE_ID = "fedcba9876543210"
@@ -154,10 +154,11 @@ def test_ids_and_stores(demo_rec: Recording) -> None:
 
 
 def test_every_signal_of_every_lane_is_an_entity(demo: sim_core.Result, demo_rec: Recording) -> None:
+    assert set(DEFAULT_SIGNALS) == {"q_ref", "q", "y", "u", "u_cmd", "e", "e_true", "d_hat", "d_true", "d_total"}
     for lane in demo.lanes:
         for sig in sim_core.SIGNALS:
             if sig != "t":  # the sample time is the `time` timeline
-                assert f"/{entity(lane, sig)}" in demo_rec.timed, sig
+                assert (f"/{entity(lane, sig)}" in demo_rec.timed) == (sig in DEFAULT_SIGNALS), sig
         for path in ("control/u_max", "control/u_min", "arm/link", "arm/reference"):
             assert f"/lanes/{lane}/{path}" in demo_rec.timed
         assert f"/lanes/{lane}/arm/pivot" in demo_rec.static
@@ -171,7 +172,7 @@ def test_timelines_are_exact_and_counts_and_values_equal_the_run(demo: sim_core.
     for lane, res in demo.lanes.items():
         assert res.signals is not None
         n = res.signals["t"].shape[0]
-        for sig in GROUP_OF:
+        for sig in DEFAULT_SIGNALS:
             k, t_ns, values = demo_rec.scalars(entity(lane, sig))
             assert k.tolist() == list(range(n)), sig
             assert np.array_equal(t_ns, k * STEP_NS)  # integer nanoseconds, no 999999/1000001 steps
@@ -180,6 +181,17 @@ def test_timelines_are_exact_and_counts_and_values_equal_the_run(demo: sim_core.
     for rb in demo_rec.timed[f"/{entity('adrc', 'u')}"]:
         assert rb.schema.field("time").type == pa.duration("ns")
         assert rb.schema.field("sample").type == pa.int64()
+
+
+def test_the_recorded_signals_can_be_chosen(demo: sim_core.Result, tmp_path: Path) -> None:
+    write_recording(demo, tmp_path / "all.rrd", RUN_ID, signals=tuple(GROUP_OF))
+    rec = read(tmp_path / "all.rrd")
+    signals = demo.lanes["mfc"].signals
+    assert signals is not None
+    for sig in ("energy", "q_link", "current"):
+        np.testing.assert_array_equal(rec.scalars(entity("mfc", sig))[2], signals[sig])
+    with pytest.raises(ValueError, match="signals: nope unknown"):
+        RecordingSink(tmp_path / "bad.rrd", RUN_ID, signals=("q", "nope"))
 
 
 def test_saturation_limits_span_the_run(demo: sim_core.Result, demo_rec: Recording) -> None:
@@ -302,7 +314,8 @@ def test_a_diverged_lane_has_the_samples_its_result_keeps(tmp_path: Path) -> Non
 # ------------------------------------------------------------------------------------------------ live
 
 
-def test_an_unreachable_viewer_never_blocks_and_the_file_is_complete(tmp_path: Path) -> None:
+def test_an_unreachable_viewer_never_blocks_and_the_file_is_complete(tmp_path: Path, poll: Callable[..., Any]
+                                                                    ) -> None:
     url = f"rerun+http://127.0.0.1:{free_port()}/proxy"
     run = sim_core.Run(sim_core.preset("demo", {"duration": 1.0}))
     start = time.monotonic()
@@ -310,6 +323,8 @@ def test_an_unreachable_viewer_never_blocks_and_the_file_is_complete(tmp_path: P
     sink.start(run.scenario)
     while not run.done:
         sink.log_chunk(run.advance(100))
+    poll(lambda: sink.live_error, "the sink to notice the viewer is down", timeout=3.0)  # known during the run
+    assert "ConnectionRefusedError" in str(sink.live_error)
     out = sink.finish(run.metrics())
     assert time.monotonic() - start < 4.0
     assert len(out) == 1 and url in out[0] and "the recording file is complete" in out[0]
