@@ -15,6 +15,7 @@ import argparse
 import csv
 import json
 import math
+import secrets
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
@@ -78,6 +79,8 @@ def _parser() -> argparse.ArgumentParser:
                           "u [V], d_hat, d_true [rad/s^2], qm [rad], dqm [rad/s], ...")
     run.add_argument("--parquet", type=Path, metavar="FILE",
                      help="write the same table as Parquet (needs pyarrow: pip install 'pm1r[parquet]')")
+    run.add_argument("--rrd", type=Path, metavar="FILE",
+                     help="write a Rerun recording (every lane, the arm, a ready layout): open with `rerun FILE`")
     run.add_argument("--json", action="store_true", help="print metrics, lane status and scenario as JSON")
 
     rep = sub.add_parser(
@@ -90,7 +93,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--json", action="store_true", help="print cases, Table II and claims as JSON")
     rep.add_argument("--out", type=Path, metavar="DIR",
-                     help="also write DIR/reproduce.json and DIR/<case>.csv (the signals of each case)")
+                     help="also write DIR/reproduce.json, and DIR/<case>.csv and DIR/<case>.rrd (signals and a "
+                          "Rerun recording of each case, both lanes in each)")
 
     sub.add_parser("presets", help="list the preset scenarios", description="List the preset scenarios.")
 
@@ -175,6 +179,13 @@ def write_parquet(result: sim_core.Result, path: Path) -> int:
     return int(table.num_rows)
 
 
+def write_rrd(result: sim_core.Result, path: Path) -> None:
+    """A Rerun recording of the whole result; its recording id is new for every file."""
+    from .rerun_sink import write_recording
+
+    write_recording(result, path, secrets.token_hex(8))
+
+
 def write_json(data: dict[str, Any], path: Path) -> None:
     path.write_text(json.dumps(data, indent=2) + "\n")
 
@@ -218,6 +229,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         _write("CSV", args.csv, write_csv, result)
     if args.parquet is not None:
         _write("Parquet", args.parquet, write_parquet, result)
+    if args.rrd is not None:
+        _write("recording", args.rrd, write_rrd, result)
     if args.json:
         print(json.dumps(_run_data(result), indent=2))
     else:
@@ -275,6 +288,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         _write("JSON", args.out / "reproduce.json", write_json, data)
         for name, result in results.items():
             _write("CSV", args.out / f"{name}.csv", write_csv, result)
+            _write("recording", args.out / f"{name}.rrd", write_rrd, result)
     print(json.dumps(data, indent=2) if args.json else _reproduce_text(results, verdicts))
     return 0
 
