@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/pm1r reproduce --out data/reproduce
+	$(BIN)/pm1r serve --data-dir data
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -27,7 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_engine.py
 
 reproduce: $(STAMP)
-	$(BIN)/pm1r reproduce
+	$(BIN)/pm1r reproduce --out data/reproduce
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .pytest_cache .ruff_cache
