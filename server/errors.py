@@ -21,3 +21,7 @@ class LimitReached(ServerError):
 
 class Unauthorized(ServerError):
     """A mutating request or a stream without the API token."""
+
+
+class Unavailable(ServerError):
+    """The service cannot take the request now (its batch workers cannot start)."""

@@ -14,6 +14,7 @@ from server.config import Settings
 from server.middleware import SettingsCORS
 from server.services.runs import RunManager
 from server.store import Store
+from server.web import mount as mount_web
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -36,4 +37,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(SettingsCORS)
     errors.install(app)
     app.include_router(api_router)
+    mount_web(app)
     return app

@@ -6,13 +6,14 @@ from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
 import sim_core
-from server.errors import Conflict, LimitReached, NotFound, ServerError, Unauthorized
+from server.errors import Conflict, LimitReached, NotFound, ServerError, Unauthorized, Unavailable
 
 STATUS: tuple[tuple[type[Exception], int], ...] = (
     (NotFound, 404),
     (Conflict, 409),
     (LimitReached, 429),
     (Unauthorized, 401),
+    (Unavailable, 503),
     (sim_core.ScenarioError, 422),  # includes UnknownPresetError when a run names an unknown preset
     (sim_core.RunStateError, 409),
 )

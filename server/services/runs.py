@@ -17,7 +17,7 @@ from typing import Any
 
 import sim_core
 from server.config import Settings
-from server.errors import Conflict, LimitReached, NotFound
+from server.errors import Conflict, LimitReached, NotFound, Unavailable
 from server.models import RunCreate, RunPatch
 from server.services.signals import SignalBuffer
 from server.services.streams import End, Publisher
@@ -25,6 +25,7 @@ from server.services.workers import BatchPool, WorkerHandle
 from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
 
 REPLY_TIMEOUT_S = 10.0
+CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
 
 
 def now() -> str:
@@ -54,6 +55,7 @@ class ActiveRun:
     pending: dict[int, asyncio.Future[dict[str, Any]]] = field(default_factory=dict)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
     saved: asyncio.Event = field(default_factory=asyncio.Event)
+    checkpoint: float = 0.0  # loop time of the last progress write
 
     @property
     def finished_state(self) -> bool:
@@ -113,6 +115,8 @@ class RunManager:
             if live >= s.max_live_runs:
                 raise LimitReached(f"limit max_live_runs = {s.max_live_runs}: {live} live runs are active; stop "
                                    "one, or raise PM1R_MAX_LIVE_RUNS")
+        elif self.pool.broken is not None:
+            raise Unavailable(f"batch runs cannot start: {self.pool.broken}")
         elif len(self.pool.queue) >= s.max_queued_batch:
             raise LimitReached(f"limit max_queued_batch = {s.max_queued_batch}: {len(self.pool.queue)} batch runs "
                                "are waiting; try again later, or raise PM1R_MAX_QUEUED_BATCH")
@@ -197,6 +201,9 @@ class RunManager:
             run.t = float(msg["t"])
             run.lanes = msg["lanes"]
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
+            if self.loop.time() - run.checkpoint > CHECKPOINT_S:  # so a crash of the server loses little
+                run.checkpoint = self.loop.time()
+                self.store.update(run.id, t=run.t, lanes=run.lanes, events=run.events)
         elif kind == "end":
             if msg.get("t") is not None:
                 run.t = float(msg["t"])
@@ -219,7 +226,13 @@ class RunManager:
             self._finish(run, "failed", f"{reason} (pid {worker.pid}) at t = {run.t:g} s")
         worker.run_id = None
         if worker.kind == "batch":
-            self.pool.replace(worker)
+            self.pool.replace(worker, reason)
+            if self.pool.broken is not None:
+                for run_id in list(self.pool.queue):
+                    queued = self.active.get(run_id)
+                    if queued is not None and not queued.finished_state:
+                        self._finish(queued, "failed", f"batch runs cannot start: {self.pool.broken}")
+                self.pool.queue.clear()
             self._dispatch()
         else:
             self.live_workers.discard(worker)

@@ -18,6 +18,7 @@ from typing import Any
 from server.worker import worker_main
 
 SPAWN = mp.get_context("spawn")
+MAX_FAILED_STARTS = 3
 
 OnMessage = Callable[["WorkerHandle", dict[str, Any]], None]
 OnExit = Callable[["WorkerHandle", str], None]
@@ -113,6 +114,8 @@ class BatchPool:
         self.queue: deque[str] = deque()
         self.replaced = 0
         self.closing = False
+        self.failed_starts = 0  # workers in a row that died before they were ready
+        self.broken: str | None = None  # why the pool gave up replacing workers
 
     def _spawn(self) -> WorkerHandle:
         worker = WorkerHandle("batch", self.loop, self._on_message, self._on_exit)
@@ -120,22 +123,27 @@ class BatchPool:
         return worker
 
     def ensure_started(self) -> None:
-        while not self.closing and len(self.workers) < self.size:
+        while not self.closing and self.broken is None and len(self.workers) < self.size:
             self._spawn()
 
     def idle(self) -> list[WorkerHandle]:
         return [w for w in self.workers if w.ready and w.alive and w.run_id is None]
 
-    def replace(self, worker: WorkerHandle) -> None:
-        if worker in self.workers:
-            self.workers.remove(worker)
-            if not self.closing:
-                self.replaced += 1
-                self._spawn()
+    def replace(self, worker: WorkerHandle, reason: str) -> None:
+        """A worker is gone: start another, unless workers keep dying before they are ready."""
+        if worker not in self.workers:
+            return
+        self.workers.remove(worker)
+        self.failed_starts = 0 if worker.ready else self.failed_starts + 1
+        if self.failed_starts >= MAX_FAILED_STARTS:
+            self.broken = f"{self.failed_starts} batch workers in a row died while starting; the last: {reason}"
+        if not self.closing and self.broken is None:
+            self.replaced += 1
+            self._spawn()
 
-    def state(self) -> dict[str, int | bool]:
+    def state(self) -> dict[str, int | str | None]:
         return {
             "size": self.size, "started": len(self.workers), "ready": sum(w.ready for w in self.workers),
             "busy": sum(w.run_id is not None for w in self.workers), "queued": len(self.queue),
-            "replaced": self.replaced,
+            "replaced": self.replaced, "broken": self.broken,
         }

@@ -305,6 +305,7 @@ def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: P
     srv.start()
     gone = srv.run(lost["id"])
     assert gone["status"] == "interrupted" and "server stopped while the run was running" in gone["message"]
+    assert gone["t"] > 0 and set(gone["lanes"]) == {"adrc", "mfc", "pd"}  # its progress, as last checkpointed
     assert srv.run(done["id"])["status"] == "completed"
     srv.stop()
 

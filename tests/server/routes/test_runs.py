@@ -201,11 +201,11 @@ def test_patch_pause_resume_on_a_batch_run_are_409(client: TestClient, c2_run: d
     assert client.post(f"{url}/stop").status_code == 409
 
 
-def test_delete_removes_a_finished_run_and_its_file(client: TestClient, until_status: Until) -> None:
+def test_delete_removes_a_finished_run_and_its_file(client: TestClient, until_status: Until, poll: Any) -> None:
     run = create(client, preset="C1", overrides={"duration": 0.05})
     until_status(client, run["id"], FINISHED)
     store = client.app.state.store  # type: ignore[attr-defined]
-    files = list(store.signal_dir.glob(f"{run['id']}*"))
+    files = poll(lambda: list(store.signal_dir.glob(f"{run['id']}*")), "the run's signal file")  # saved just after
     assert len(files) == 1
     assert client.delete(f"/api/runs/{run['id']}").status_code == 204
     assert client.get(f"/api/runs/{run['id']}").status_code == 404
