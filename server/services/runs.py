@@ -308,6 +308,10 @@ class RunManager:
             raise NotFound(f"run {run_id}: no such run")
         return row
 
+    def lanes_of(self, run_id: str) -> list[str]:
+        run = self._lookup(run_id)
+        return list(run.scenario.lanes) if isinstance(run, ActiveRun) else list(run.scenario.get("lanes", {}))
+
     def get(self, run_id: str) -> dict[str, Any]:
         return self.view(self._lookup(run_id))
 

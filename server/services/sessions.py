@@ -41,6 +41,20 @@ class StreamOptions:
     signals: Sequence[str] | None = None
 
 
+def options(known: Sequence[str], history: bool, every: int, lanes: str | None, signals: str | None
+            ) -> StreamOptions:
+    """Stream options from the query; ValueError naming what is unknown."""
+    wanted = [x.strip() for x in lanes.split(",") if x.strip()] if lanes else None
+    bad = sorted(set(wanted or ()) - set(known))
+    if bad:
+        raise ValueError(f"lanes {','.join(bad)}: not in this run ({', '.join(known)})")
+    names = [x.strip() for x in signals.split(",") if x.strip()] if signals else None
+    bad = [n for n in names or () if n not in NAMES]
+    if bad:
+        raise ValueError(f"signals {','.join(bad)}: unknown; e.g. t, q, y, u, e, d_hat")
+    return StreamOptions(history=history, every=every, lanes=wanted, signals=names)
+
+
 def _metrics(lanes: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     metrics = {n: lane.get("metrics", {}) for n, lane in lanes.items()}
     status = {n: {"status": lane.get("status"), "diverged_at": lane.get("diverged_at")} for n, lane in lanes.items()}

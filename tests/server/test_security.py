@@ -54,11 +54,15 @@ def test_without_token_nothing_is_asked(client: TestClient) -> None:
     assert client.get("/api/health").json()["auth"] is False
 
 
-def test_stream_of_an_unknown_run_is_refused(client: TestClient) -> None:
-    for bad in ("0123456789abcdef", "not-an-id"):
-        with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"/api/runs/{bad}/stream") as ws:
+def test_stream_of_an_unknown_run_or_lane_or_signal_is_refused(client: TestClient,
+                                                              until_status: Callable[..., dict[str, Any]]) -> None:
+    run = client.post("/api/runs", json={"preset": "C1", "overrides": {"duration": 0.05}}).json()
+    until_status(client, run["id"], ("completed",))
+    for path, named in (("0123456789abcdef/stream", "no such run"), ("not-an-id/stream", "not a run id"),
+                        (f"{run['id']}/stream?lanes=pd", "lanes pd"), (f"{run['id']}/stream?signals=x", "signals x")):
+        with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"/api/runs/{path}") as ws:
             ws.receive_text()
-        assert info.value.code == 1008
+        assert info.value.code == 1008 and named in info.value.reason, path
 
 
 def test_cors_is_off_unless_origins_are_configured(client_with: ClientWith) -> None:

@@ -6,11 +6,10 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, WebSocket
 
-import sim_core
 from server.api.deps import ws_token_ok
+from server.errors import NotFound
 from server.services import sessions
 from server.services.runs import RunManager
-from server.store import RUN_ID
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 
@@ -29,15 +28,10 @@ async def stream_run(
     if not ws_token_ok(ws):
         await ws.close(code=1008, reason="this stream needs the API token (?token=... or Authorization: Bearer)")
         return
-    if not RUN_ID.match(run_id) or (run_id not in manager.active and manager.store.get(run_id) is None):
-        await ws.close(code=1008, reason=f"no such run: {run_id[:40]!r}")
-        return
-    names = [s.strip() for s in signals.split(",") if s.strip()] if signals else None
-    unknown = [n for n in names or [] if n not in sim_core.SIGNALS]
-    if unknown:
-        await ws.close(code=1008, reason=f"unknown signals {unknown}; known: {', '.join(sim_core.SIGNALS)}"[:120])
+    try:
+        opts = sessions.options(manager.lanes_of(run_id), history, every, lanes, signals)
+    except (NotFound, ValueError) as exc:
+        await ws.close(code=1008, reason=str(exc)[:120])  # a close reason has room for 123 bytes
         return
     await ws.accept()
-    opts = sessions.StreamOptions(history=history, every=every, signals=names,
-                                  lanes=[s.strip() for s in lanes.split(",") if s.strip()] if lanes else None)
     await sessions.serve(ws, manager, run_id, opts)

@@ -235,6 +235,12 @@ def test_live_run_patch_pause_resume_stop(client: TestClient, until_status: Unti
     assert client.get(url).json()["t"] == t_paused
     assert client.post(f"{url}/resume").json()["status"] == "running"
     poll(lambda: client.get(url).json()["t"] > t_paused, "the run to go on after resume")
+    faster = client.patch(url, json={"realtime_factor": 50})
+    assert faster.status_code == 200 and faster.json()["realtime_factor"] == 50 and faster.json()["event"] is None
+    t_fast = client.get(url).json()["t"]
+    # 10 simulated seconds: 0.2 s at the new pace, 10 s at the old one
+    poll(lambda: client.get(url).json()["t"] > t_fast + 10.0, "the run to speed up", timeout=5.0)
+    assert client.patch(url, json={"realtime_factor": 1e6}).status_code == 422
     signals = client.get(f"{url}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
     assert len(signals["t"]) > 0  # a running run's signals so far
     stopped = client.post(f"{url}/stop").json()
