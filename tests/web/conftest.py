@@ -1,0 +1,142 @@
+"""Fixtures for the dashboard: a real ``pm1r serve`` on a free loopback port with its own data directory, and
+headless Chromium (Debian's ``chromium``) driven by Playwright."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = os.environ.get("PM1R_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
+
+
+def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> Any:
+    """Poll ``fn`` until it returns something truthy, or fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = fn()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def missing(what: str) -> None:
+    """Skip on a developer machine; in CI (``CI`` set) the browser tests must run, so fail instead."""
+    message = f"{what}; see the dashboard section of the README for the install steps"
+    if os.environ.get("CI"):
+        pytest.fail(message)
+    pytest.skip(message)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+    return port
+
+
+class Served:
+    """``pm1r serve`` in a subprocess: its base URL, an HTTP client on it, and its log."""
+
+    def __init__(self, root: Path) -> None:
+        self.log = root / "server.log"
+        self.port = free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        script = Path(sys.executable).with_name("pm1r")
+        command = [str(script)] if script.exists() else [sys.executable, "-m", "server.cli"]
+        with self.log.open("ab") as log:
+            self.proc = subprocess.Popen(
+                [*command, "serve", "--port", str(self.port), "--data-dir", str(root / "data"), "--workers", "1"],
+                stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+        self.http = httpx.Client(base_url=self.base, timeout=30)
+        wait_for(self._up, "pm1r serve to answer /api/health")
+
+    def _up(self) -> bool:
+        if self.proc.poll() is not None:
+            raise AssertionError(f"pm1r serve exited with {self.proc.returncode}:\n{self.log.read_text()}")
+        try:
+            return self.http.get("/api/health").status_code == 200
+        except httpx.TransportError:
+            return False
+
+    def run(self, run_id: str) -> dict[str, Any]:
+        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}").json()
+        return data
+
+    def stop(self) -> None:
+        self.http.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    if not (REPO / "web" / "node_modules" / "uplot" / "dist" / "uPlot.esm.js").exists():
+        missing("uPlot is not installed: run `npm install` in web/")
+    srv = Served(tmp_path_factory.mktemp("served"))
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[Any]:
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        missing("Python Playwright is not installed (pip install playwright; never `playwright install`)")
+    if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
+        missing(f"no Chromium at {CHROMIUM} (apt-get install -y chromium)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class Console:
+    """What the page said on its console and what it threw."""
+
+    def __init__(self) -> None:
+        self.messages: list[tuple[str, str]] = []
+        self.page_errors: list[str] = []
+
+    def errors(self) -> list[str]:
+        return [text for kind, text in self.messages if kind == "error"] + self.page_errors
+
+
+@pytest.fixture
+def console() -> Console:
+    return Console()
+
+
+@pytest.fixture
+def page(browser: Any, server: Served, console: Console) -> Iterator[Any]:
+    """A fresh page (its own storage) on the dashboard, loaded and ready."""
+    context = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+    pg = context.new_page()
+    pg.set_default_timeout(20_000)
+    pg.on("console", lambda m: console.messages.append((m.type, m.text)))
+    pg.on("pageerror", lambda e: console.page_errors.append(str(e)))
+    pg.goto(server.base + "/")
+    pg.wait_for_selector("body[data-ready='1']")
+    yield pg
+    context.close()

@@ -1,0 +1,234 @@
+"""The dashboard in a real browser (headless Chromium) against a real ``pm1r serve``: loading, live runs, mid-run
+changes, the disturbance switch, history and downloads, errors in words; and the JavaScript unit tests."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import shutil
+import subprocess
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+DEADLINE_S = 60.0
+Served = Console = Any  # the conftest's fixtures: pm1r serve in a subprocess, the page's console
+
+
+def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> Any:
+    deadline = time.monotonic() + timeout
+    while True:
+        value = fn()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.02)
+
+PRESETS = {"C1", "C2", "C3", "C1-motor", "C2-motor", "C3-motor", "demo"}
+
+
+def load_preset(page: Any, name: str) -> None:
+    page.select_option("#preset", name)
+    page.wait_for_function("n => window.pm1r.state.presetName === n && window.pm1r.state.base.name === n", arg=name)
+
+
+def set_number(page: Any, path: str, value: float | str) -> None:
+    """Type into the number field of a control and commit it, as a user does."""
+    box = page.locator(f'[data-path="{path}"] input[type=number]')
+    page.evaluate("p => { const d = document.querySelector(`[data-path='${p}']`).closest('details');"
+                  " if (d) d.open = true; }", path)
+    box.fill(str(value))
+    box.press("Tab")
+
+
+def start(page: Any) -> str:
+    page.click("#btn-start")
+    page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
+    run_id: str = page.evaluate("() => window.pm1r.state.run.id")
+    return run_id
+
+
+def reached(page: Any, t: float) -> None:
+    page.wait_for_function("t => window.pm1r.state.run.length > 0 && window.pm1r.state.run.tReached >= t", arg=t)
+
+
+def finished(server: Served, run_id: str) -> dict[str, Any]:
+    def check() -> dict[str, Any] | None:
+        run = server.run(run_id)
+        return run if run["status"] not in ("queued", "running", "paused") else None
+
+    result: dict[str, Any] = wait_for(check, f"run {run_id} to finish")
+    return result
+
+
+def stop(page: Any, server: Served, run_id: str) -> dict[str, Any]:
+    page.keyboard.press("Escape")
+    run = finished(server, run_id)
+    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    return run
+
+
+def test_page_loads_without_console_errors(page: Any, console: Console, server: Served) -> None:
+    options = set(page.eval_on_selector_all("#preset option", "els => els.map(e => e.value)"))
+    assert PRESETS <= options
+    assert page.input_value("#preset") == "demo"
+    assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "60"
+    assert page.locator("#dist-switch").is_checked()
+    page.wait_for_selector("#charts .uplot")
+    assert page.locator("#charts figure.chart").count() == 4
+    assert "rad/s" in page.locator('[data-path="lanes.adrc.omega"]').inner_text()
+    assert page.locator("#banner").is_hidden()
+    assert console.errors() == []
+
+
+def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served) -> None:
+    load_preset(page, "C2")
+    set_number(page, "duration", 2)
+    page.select_option("#pace", "5")
+    run_id = start(page)
+    page.wait_for_function("""() => {
+        const run = window.pm1r.state.run;
+        const plots = window.pm1r.charts().plots;
+        return run.length > 20 && ['adrc', 'mfc'].every(l => run.data[l].y.some(v => v !== null))
+            && plots.every(p => p.plot.data[0].length > 20
+                && p.plot.data.slice(1).every(s => s.length === p.plot.data[0].length));
+    }""")
+    labels = page.evaluate("() => window.pm1r.charts().plots[0].plot.series.map(s => s.label)")
+    assert {"ADRC y", "MFC y", "q_ref"} <= set(labels)
+    colours = page.evaluate("() => window.pm1r.charts().plots[1].plot.series.slice(1).map(s => s.stroke())")
+    assert colours == ["#1f77b4", "#ff7f0e"]
+    run = finished(server, run_id)
+    assert run["status"] == "completed" and set(run["lanes"]) == {"adrc", "mfc"}
+    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    iae = page.locator('#metrics tr[data-lane="adrc"] td[data-key="iae"]').inner_text()
+    assert float(iae) == pytest.approx(run["lanes"]["adrc"]["metrics"]["iae"], rel=1e-3)
+
+
+def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served) -> None:
+    set_number(page, "duration", 30)
+    run_id = start(page)
+    reached(page, 0.3)
+    page.locator('[data-path="lanes.adrc.omega"] input[type=range]').fill("800")
+    omega = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
+    assert omega != 60
+
+    def patched() -> list[dict[str, Any]]:
+        return [e for e in server.run(run_id)["events"] if "lanes.adrc.omega" in e["overrides"]]
+
+    events = wait_for(patched, "the run's events to show the new omega")
+    assert events[-1]["overrides"]["lanes.adrc.omega"] == pytest.approx(omega)
+    assert events[-1]["t"] > 0
+    page.wait_for_selector('#charts[data-events="1"]')
+    assert "ADRC ω" in page.locator("#event-list").inner_text()
+    page.wait_for_function("() => window.pm1r.state.run.events.length === 1")
+    assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == pytest.approx(omega)
+    stop(page, server, run_id)
+    screenshot(page, "dashboard-live.png")
+
+
+def test_the_disturbance_switch_hits_the_running_system(page: Any, server: Served) -> None:
+    load_preset(page, "C2")
+    set_number(page, "duration", 30)
+    run_id = start(page)
+    reached(page, 0.3)
+    page.click('label[for="dist-switch"]')
+    assert page.locator('[data-path="disturbance.enabled"] .state').inner_text().lower() == "off"
+
+    def switched() -> dict[str, Any] | None:
+        events = [e for e in server.run(run_id)["events"] if e["overrides"].get("disturbance.enabled") is False]
+        return events[0] if events else None
+
+    event = wait_for(switched, "the run's events to show the disturbance switched off")
+    page.wait_for_function("t => window.pm1r.state.run.tReached > t + 0.2", arg=event["t"])
+    run = stop(page, server, run_id)
+    assert run["scenario"]["disturbance"]["enabled"] is False
+    # C2 adds 10 rad to the sensor: before the switch y - q = 10, from the switch on the sensor is the link.
+    table = server.http.get(f"/api/runs/{run_id}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
+    offset = [y - q for t, y, q in zip(table["t"], table["y"], table["q"], strict=True)]
+    before = [d for t, d in zip(table["t"], offset, strict=True) if t < event["t"] - 1e-9]
+    after = [d for t, d in zip(table["t"], offset, strict=True) if t >= event["t"] + 1e-9]
+    assert before and after
+    assert all(d == pytest.approx(10.0) for d in before)
+    assert all(abs(d) < 1e-9 for d in after)
+    assert "disturbance off" in page.locator("#event-list").inner_text()
+
+
+def test_a_finished_run_is_in_history_with_its_csv(page: Any, server: Served, tmp_path: Path) -> None:
+    load_preset(page, "C1")
+    set_number(page, "duration", 1.5)
+    page.select_option("#pace", "max")
+    run_id = start(page)
+    run = finished(server, run_id)
+    row = page.locator(f'#history-list tr[data-run="{run_id}"]')
+    row.wait_for()
+    assert "completed" in row.inner_text()
+    with page.expect_download() as info:
+        row.locator("a[data-act=csv]").click()
+    path = tmp_path / "run.csv"
+    info.value.save_as(path)
+    rows = list(csv.DictReader(io.StringIO(path.read_text())))
+    samples = round(run["duration"] / run["scenario"]["ts"])
+    assert len(rows) == samples * len(run["lanes"])
+    assert {r["lane"] for r in rows} == set(run["lanes"])
+    assert {"t", "q_ref", "y", "u", "d_hat", "d_true"} <= set(rows[0])
+    # Opening it from the history draws the whole run.
+    row.locator("button[data-act=open]").click()
+    page.wait_for_function("id => window.pm1r.state.run.id === id && window.pm1r.state.run.finished", arg=run_id)
+    x_max = page.evaluate("() => window.pm1r.charts().plots[0].plot.scales.x.max")
+    assert x_max == pytest.approx(1.5, abs=0.01)
+
+
+def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: Served) -> None:
+    load_preset(page, "C1")
+    set_number(page, "lanes.adrc.omega", 2500)
+    runs_before = server.http.get("/api/runs").json()["total"]
+    page.click("#btn-start")
+    error = page.locator('[data-path="lanes.adrc.omega"] > .error')
+    error.wait_for(state="visible")
+    text = error.inner_text()
+    assert "lanes.adrc.omega = 2500" in text and "unstable" in text
+    assert page.locator('[data-path="lanes.adrc.omega"]').get_attribute("class") == "field invalid"
+    assert server.http.get("/api/runs").json()["total"] == runs_before
+    assert page.evaluate("() => window.pm1r.state.phase") == "idle"
+    # Fixing the value clears the message.
+    set_number(page, "lanes.adrc.omega", 300)
+    assert error.is_hidden()
+
+
+def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
+    load_preset(page, "C3-motor")
+    set_number(page, "lanes.adrc.n_ext", 3)
+    page.select_option("#pace", "2")
+    link = page.evaluate("() => location.href")
+    assert "preset=C3-motor" in link and "lanes.adrc.n_ext=3" in link
+    fresh = page.context.new_page()
+    fresh.goto(link)
+    fresh.wait_for_selector("body[data-ready='1']")
+    fresh.wait_for_function("() => window.pm1r.state.presetName === 'C3-motor'")
+    assert fresh.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "3"
+    assert fresh.input_value("#pace") == "2"
+    fresh.close()
+
+
+def screenshot(page: Any, name: str) -> None:
+    """Into the test's output; also to $PM1R_SCREENSHOTS/<name> when set (docs/ is refreshed that way)."""
+    target = os.environ.get("PM1R_SCREENSHOTS")
+    if target:
+        Path(target).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(target) / name), full_page=False)
+
+
+def test_javascript_units() -> None:
+    node = shutil.which("node")
+    if node is None:
+        if os.environ.get("CI"):
+            pytest.fail("Node.js is not installed")
+        pytest.skip("Node.js is not installed")
+    done = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr

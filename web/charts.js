@@ -1,0 +1,315 @@
+// The four charts (output vs reference, voltage with its limits, error, disturbance estimate vs truth) with uPlot:
+// lanes in fixed colours, one time axis for all (zoom one, all follow; the cursor moves on all), a rolling window
+// while a run goes and the whole run when it is over, and the changes applied during a run marked at their time.
+
+import { eventLabel } from './frames.js';
+import { LANE_COLORS, LANE_TITLES } from './controls.js';
+
+const REF_COLOR = '#444b57';
+const EVENT_COLOR = '#8e44ad';
+const LIMIT_COLOR = '#d62728';
+
+/** Which series each chart draws for a lane of a given controller. */
+export const CHARTS = [
+  { id: 'output', title: 'Output y and reference q_ref', unit: 'rad', reference: true,
+    series: () => [{ sig: 'y', label: 'y' }, { sig: 'q', label: 'q (true link)', dash: [2, 4], width: 1.25, optional: 'showTrue' }] },
+  { id: 'voltage', title: 'Control voltage u (saturated)', unit: 'V', limits: true,
+    series: () => [{ sig: 'u', label: 'u' }] },
+  { id: 'error', title: 'Tracking error e = q_ref − y', unit: 'rad',
+    series: () => [{ sig: 'e', label: 'e' }] },
+  { id: 'disturbance', title: 'Disturbance: estimate d̂ (solid) vs true lumped d (dashed)', unit: 'rad/s²', robust: true,
+    series: (controller) => [
+      controller === 'pd' ? null : { sig: 'd_hat', label: 'd̂' },
+      { sig: 'd_true', label: 'd (true)', dash: [6, 4], width: 1.25 },
+    ].filter(Boolean) },
+];
+
+const laneColor = (lane, controller) => LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? '#7f7f7f';
+
+function fade(hex, alpha) {
+  const n = parseInt(hex.slice(1), 16);
+  return `rgba(${(n >> 16) & 255}, ${(n >> 8) & 255}, ${n & 255}, ${alpha})`;
+}
+
+export class Charts {
+  /** `root`: the container; `uPlot`: the library (imported by the caller, so a missing one is its message). */
+  constructor(root, uPlot, { onCursor = () => {}, onZoom = () => {} } = {}) {
+    this.root = root;
+    this.uPlot = uPlot;
+    this.onCursor = onCursor;
+    this.onZoom = onZoom;
+    this.plots = [];
+    this.runs = [];
+    this.window = 10;
+    this.follow = true;
+    this.userZoom = false;
+    this.options = { uMax: 12, showTrue: false, controllers: {} };
+    new ResizeObserver(() => this.resize()).observe(root);
+  }
+
+  /**
+   * Draw these runs (the first solid, a second one dashed for comparison). `options.controllers`: lane -> controller;
+   * `options.uMax`: the voltage limit drawn; `options.showTrue`: draw the true angle q beside y.
+   */
+  setRuns(runs, options = {}) {
+    this.runs = runs.filter(Boolean);
+    this.options = { ...this.options, ...options };
+    this.userZoom = false;
+    this.build();
+    this.update();
+  }
+
+  build() {
+    for (const p of this.plots) p.plot.destroy();
+    this.plots = [];
+    this.root.replaceChildren();
+    const width = this.width();
+    for (const spec of CHARTS) {
+      const box = document.createElement('figure');
+      box.className = `chart chart-${spec.id}`;
+      const cap = document.createElement('figcaption');
+      cap.innerHTML = `${spec.title} <span class="unit">[${spec.unit}]</span>`;
+      box.append(cap);
+      this.root.append(box);
+      const { series, columns } = this.seriesFor(spec);
+      const plot = new this.uPlot({
+        width, height: this.height(), series, pxAlign: 0,
+        scales: { x: { time: false }, y: spec.limits ? { range: (u, min, max) => this.voltageRange(min, max) }
+          : spec.robust ? { range: (u, min, max) => robustRange(u, min, max) } : {} },
+        axes: [
+          { label: 't [s]', labelSize: 18, size: 36, grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' } },
+          { size: 56, grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' }, values: (u, ticks) => ticks.map(fmtTick) },
+        ],
+        cursor: { sync: { key: 'pm1r', setSeries: false }, drag: { x: true, y: false, setScale: false } },
+        legend: { live: true },
+        hooks: {
+          draw: [(u) => this.drawMarks(u, spec)],
+          setSelect: [(u) => this.selected(u)],
+          setCursor: [(u) => { if (u.cursor.idx !== null && u.cursor.idx !== undefined) this.onCursor(u.cursor.idx, u.data[0][u.cursor.idx]); }],
+        },
+      }, this.table(columns), box);
+      box.addEventListener('dblclick', () => {
+        this.userZoom = false;
+        this.update();
+      });
+      this.plots.push({ spec, plot, columns });
+    }
+  }
+
+  /** uPlot series and, for each, where its values come from: [runIndex, lane, signal]. */
+  seriesFor(spec) {
+    const series = [{ label: 't [s]', value: (u, v) => (v === null || v === undefined ? '–' : v.toFixed(3)) }];
+    const columns = [];
+    this.runs.forEach((run, r) => {
+      const tag = this.runs.length > 1 ? `${'AB'[r] ?? r + 1} ` : '';
+      const width = r === 0 ? 2 : 1.5;
+      if (spec.reference && run.lanes.length) {
+        series.push({ label: `${tag}q_ref`, stroke: REF_COLOR, width: r === 0 ? 2 : 1.25, dash: r === 0 ? [8, 5] : [2, 3],
+          value: valueFmt });
+        columns.push([r, run.lanes[0], 'q_ref']);
+      }
+      for (const lane of run.lanes) {
+        const controller = this.options.controllers?.[lane] ?? lane;
+        const color = laneColor(lane, controller);
+        for (const s of spec.series(controller)) {
+          const show = s.optional ? Boolean(this.options[s.optional]) : true;
+          series.push({
+            label: `${tag}${LANE_TITLES[lane] ?? lane} ${s.label}`,
+            stroke: r === 0 ? color : fade(color, 0.75),
+            width: s.width ?? width,
+            dash: r === 0 ? s.dash : s.dash ?? [5, 4],
+            show,
+            value: valueFmt,
+            spanGaps: false,
+          });
+          columns.push([r, lane, s.sig]);
+        }
+      }
+    });
+    return { series, columns };
+  }
+
+  /** The aligned data table: [t, ...series]; two runs are joined on their sample times. */
+  table(columns) {
+    if (this.runs.length <= 1) {
+      const run = this.runs[0];
+      if (!run) return [[]];
+      return [run.t, ...columns.map(([, lane, sig]) => run.data[lane]?.[sig] ?? [])];
+    }
+    const parts = this.runs.map((run, r) => [run.t, ...columns.filter(([ri]) => ri === r)
+      .map(([, lane, sig]) => run.data[lane]?.[sig] ?? [])]);
+    return this.uPlot.join(parts);
+  }
+
+  /** New samples arrived (or the window moved): redraw every chart on the current x range. */
+  update() {
+    if (!this.plots.length) return;
+    const run = this.runs[0];
+    const range = this.xRange();
+    for (const { plot, columns } of this.plots) {
+      plot.setData(this.table(columns), !this.userZoom && !range);
+      // Setting x re-fits every y scale to the samples inside the window.
+      const x = range ?? (this.userZoom ? [plot.scales.x.min, plot.scales.x.max] : null);
+      if (x) plot.setScale('x', { min: x[0], max: x[1] });
+    }
+    this.root.dataset.events = String(run ? run.events.length : 0);
+    this.root.dataset.samples = String(run ? run.length : 0);
+  }
+
+  xRange() {
+    const run = this.runs[0];
+    if (!run) return null;
+    if (this.userZoom) return null;
+    const tEnd = Math.max(...this.runs.map((r) => (r.t.length ? r.t[r.t.length - 1] : 0)), 0);
+    if (!run.finished && this.follow) {
+      const w = Math.max(0.5, this.window);
+      return [Math.max(0, tEnd - w), Math.max(w, tEnd)];
+    }
+    return [0, Math.max(tEnd, run.finished ? 0 : run.duration, 1e-3)];
+  }
+
+  setX(min, max) {
+    for (const { plot } of this.plots) plot.setScale('x', { min, max });
+  }
+
+  /** A drag on any chart zooms every chart to that time span, and the view stops following the run. */
+  selected(u) {
+    const { left, width } = u.select;
+    if (width < 3) return;
+    const min = u.posToVal(left, 'x');
+    const max = u.posToVal(left + width, 'x');
+    u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
+    this.userZoom = true;
+    this.setX(min, max);
+    this.onZoom(min, max);
+  }
+
+  voltageRange(min, max) {
+    const lim = this.options.uMax;
+    if (!lim) return [min ?? -1, max ?? 1];
+    return [Math.min(min ?? 0, -lim) - 0.12 * lim, Math.max(max ?? 0, lim) + 0.12 * lim];
+  }
+
+  /** The limits ±u_max on the voltage chart and a dashed line with a label at every change applied to the run. */
+  drawMarks(u, spec) {
+    const { ctx } = u;
+    const { left, top, width, height } = u.bbox;
+    const px = devicePixelRatio || 1;
+    ctx.save();
+    ctx.font = `${11 * px}px system-ui, sans-serif`;
+    if (spec.limits && this.options.uMax) {
+      ctx.strokeStyle = LIMIT_COLOR;
+      ctx.fillStyle = LIMIT_COLOR;
+      ctx.lineWidth = 1.25 * px;
+      ctx.setLineDash([6 * px, 4 * px]);
+      for (const v of [this.options.uMax, -this.options.uMax]) {
+        const y = u.valToPos(v, 'y', true);
+        ctx.beginPath();
+        ctx.moveTo(left, y);
+        ctx.lineTo(left + width, y);
+        ctx.stroke();
+        ctx.fillText(`${v > 0 ? '+' : '−'}u_max = ${Math.abs(v)} V`, left + 6 * px, v > 0 ? y - 4 * px : y + 13 * px);
+      }
+    }
+    const run = this.runs[0];
+    if (run) {
+      ctx.strokeStyle = EVENT_COLOR;
+      ctx.fillStyle = EVENT_COLOR;
+      ctx.lineWidth = 1.5 * px;
+      ctx.setLineDash([3 * px, 3 * px]);
+      const { min, max } = u.scales.x;
+      run.events.forEach((ev, i) => {
+        if (ev.t < min || ev.t > max) return;
+        const x = u.valToPos(ev.t, 'x', true);
+        ctx.beginPath();
+        ctx.moveTo(x, top);
+        ctx.lineTo(x, top + height);
+        ctx.stroke();
+        const label = spec.id === 'output' ? `${i + 1}: ${eventLabel(ev.overrides)}` : `${i + 1}`;
+        const w = ctx.measureText(label).width;
+        const tx = x + 4 * px + w > left + width ? x - 4 * px - w : x + 4 * px;
+        ctx.fillText(label, tx, top + 12 * px);
+      });
+    }
+    ctx.restore();
+  }
+
+  width() {
+    const w = this.root.clientWidth;
+    const cols = w > 900 ? 2 : 1;
+    return Math.max(280, Math.floor((w - (cols - 1) * 16) / cols) - 2);
+  }
+
+  height() {
+    return Math.max(170, Math.min(260, Math.round(window.innerHeight * 0.22)));
+  }
+
+  resize() {
+    const width = this.width();
+    const height = this.height();
+    for (const { plot } of this.plots) if (plot.width !== width || plot.height !== height) plot.setSize({ width, height });
+  }
+
+  /** The charts as one PNG (a Blob), titles included, on white. */
+  async png() {
+    const px = devicePixelRatio || 1;
+    const canvases = this.plots.map((p) => p.plot.ctx.canvas);
+    if (!canvases.length) return null;
+    const cols = this.root.clientWidth > 900 ? 2 : 1;
+    const cw = Math.max(...canvases.map((c) => c.width));
+    const ch = Math.max(...canvases.map((c) => c.height)) + 28 * px;
+    const out = document.createElement('canvas');
+    out.width = cw * cols;
+    out.height = ch * Math.ceil(canvases.length / cols);
+    const ctx = out.getContext('2d');
+    ctx.fillStyle = '#fff';
+    ctx.fillRect(0, 0, out.width, out.height);
+    ctx.fillStyle = '#1b2330';
+    ctx.font = `600 ${14 * px}px system-ui, sans-serif`;
+    canvases.forEach((c, i) => {
+      const x = (i % cols) * cw;
+      const y = Math.floor(i / cols) * ch;
+      const spec = this.plots[i].spec;
+      ctx.fillText(`${spec.title} [${spec.unit}]`, x + 10 * px, y + 19 * px);
+      ctx.drawImage(c, x, y + 28 * px);
+    });
+    return new Promise((resolve) => out.toBlob(resolve, 'image/png'));
+  }
+}
+
+// A derivative estimator's spike (MFC's differences at a jump of the sensor) would flatten everything else: when
+// the extremes are far outside the bulk of the visible samples, the range covers the 1st..99th percentile.
+function robustRange(u, min, max) {
+  if (min === null || max === null) return [-1, 1];
+  const t = u.data[0];
+  const { min: x0, max: x1 } = u.scales.x;
+  let i0 = 0;
+  let i1 = t.length;
+  if (x0 !== null && x0 !== undefined) { while (i0 < t.length && t[i0] < x0) i0++; }
+  if (x1 !== null && x1 !== undefined) { while (i1 > i0 && t[i1 - 1] > x1) i1--; }
+  const stride = Math.max(1, Math.floor((i1 - i0) / 3000));
+  const values = [];
+  for (let s = 1; s < u.data.length; s++) {
+    if (u.series[s] && u.series[s].show === false) continue;
+    const d = u.data[s];
+    for (let i = i0; i < i1; i += stride) if (d[i] !== null && d[i] !== undefined) values.push(d[i]);
+  }
+  const pad = (lo, hi) => { const p = (hi - lo) * 0.08 || Math.abs(hi) * 0.1 || 1; return [lo - p, hi + p]; };
+  if (values.length < 20) return pad(min, max);
+  values.sort((a, b) => a - b);
+  const lo = values[Math.floor(values.length * 0.01)];
+  const hi = values[Math.ceil(values.length * 0.99) - 1];
+  return hi - lo < 0.1 * (max - min) ? pad(lo, hi) : pad(min, max);
+}
+
+function valueFmt(u, v) {
+  if (v === null || v === undefined) return '–';
+  const a = Math.abs(v);
+  return a !== 0 && (a < 1e-3 || a >= 1e5) ? v.toExponential(2) : v.toPrecision(4);
+}
+
+function fmtTick(v) {
+  if (v === null) return '';
+  const a = Math.abs(v);
+  return a !== 0 && (a < 1e-3 || a >= 1e5) ? v.toExponential(1) : String(Number(v.toPrecision(6)));
+}

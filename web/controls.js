@@ -1,0 +1,324 @@
+// The scenario panel and the lane cards: every control is bound to one dotted path of the scenario (the server's
+// override syntax), shows its unit and a one-line explanation, and shows the server's error about it in words.
+
+import { getPath } from './scenario.js';
+
+export const LANE_COLORS = { adrc: '#1f77b4', mfc: '#ff7f0e', pd: '#2ca02c' };
+export const LANE_TITLES = { adrc: 'ADRC', mfc: 'MFC', pd: 'PD' };
+export const LANE_SUBTITLES = {
+  adrc: 'active disturbance rejection: an extended state observer estimates the disturbance',
+  mfc: 'model-free control: an ultra-local model y″ = F + α u, F estimated each sample',
+  pd: 'the baseline: the same PD law with no disturbance estimate',
+};
+export const LANES = ['adrc', 'mfc', 'pd'];
+
+const DERIVATIVES = [['algebraic', 'algebraic fit'], ['difference', 'differences'], ['exact', 'exact (ideal)']];
+
+const gains = (lane) => [
+  { key: 'kp', label: 'k_p', name: 'proportional gain', unit: '1/s²', min: 0, max: 400, step: 0.5,
+    help: 'Pulls the error to zero: larger is stiffer and faster, and asks for more voltage.' },
+  { key: 'kd', label: 'k_d', name: 'derivative gain', unit: '1/s', min: 0, max: 60, step: 0.1,
+    help: lane === 'adrc' ? 'Damps the motion, using the observer\'s velocity estimate.'
+      : 'Damps the motion, using the estimated velocity of the measurement.' },
+];
+
+/** The parameters of each lane, in the order shown. */
+export const LANE_PARAMS = {
+  adrc: [
+    { key: 'omega', label: 'ω', name: 'observer bandwidth', unit: 'rad/s', min: 5, max: 1500, step: 1, scale: 'log',
+      help: 'How fast the ESO tracks the disturbance; too high with Euler and the loop goes unstable.' },
+    { key: 'beta_hat', label: 'β̂', name: 'input gain estimate', unit: 'rad/s²/V', min: 0.01, max: 10, step: 0.001,
+      scale: 'log', help: 'What ADRC believes one volt does to the acceleration; the link\'s true value is 0.062.' },
+    { key: 'n_ext', label: 'ESO extra states', name: '', unit: '', min: 1, max: 3, step: 1, int: true,
+      help: '1 estimates the disturbance D; 2 and 3 add D′ and D″, so a sine is cancelled better (C3).' },
+    ...gains('adrc'),
+    { key: 'discretization', label: 'ESO discretisation', kind: 'select',
+      options: [['zoh', 'exact (ZOH)'], ['euler', 'forward Euler']],
+      help: 'Euler is the textbook observer; the exact one stays stable at any bandwidth.' },
+  ],
+  mfc: [
+    { key: 'alpha_hat', label: 'α̂', name: 'input gain of the ultra-local model', unit: 'rad/s²/V', min: 0.01,
+      max: 10, step: 0.001, scale: 'log',
+      help: 'Below the plant\'s true gain the F loop oscillates; above it, it converges more slowly.' },
+    ...gains('mfc'),
+    { key: 'derivative', label: 'y″ estimator', kind: 'select', options: DERIVATIVES,
+      help: 'How MFC gets y″ from the samples: an algebraic (least-squares) fit, or differences, which amplify noise.' },
+    { key: 'window', label: 'window', name: 'estimator samples', unit: 'samples', min: 3, max: 200, step: 1, int: true,
+      help: 'Longer windows filter noise but lag behind fast signals (algebraic estimator).' },
+  ],
+  pd: [
+    ...gains('pd'),
+    { key: 'ki', label: 'k_i', name: 'integral gain', unit: '1/s³', min: 0, max: 200, step: 0.5,
+      help: 'Removes a constant offset slowly; PD alone cannot reject a load.' },
+    { key: 'b_hat', label: 'b̂', name: 'input gain scaling', unit: 'rad/s²/V', min: 0.01, max: 10, step: 0.001,
+      scale: 'log', help: 'Turns the desired acceleration into volts, like β̂ for ADRC.' },
+    { key: 'derivative', label: 'velocity estimator', kind: 'select', options: DERIVATIVES,
+      help: 'How PD estimates the velocity of the measurement.' },
+    { key: 'window', label: 'window', name: 'estimator samples', unit: 'samples', min: 3, max: 200, step: 1, int: true,
+      help: 'Samples used by the algebraic estimator.' },
+  ],
+};
+
+const DIST_UNITS = { output: 'rad', input: 'V', load: 'Nm' };
+
+export const SCENARIO_FIELDS = {
+  disturbance: [
+    { path: 'disturbance.kind', label: 'shape', kind: 'select',
+      options: [['constant', 'constant'], ['step', 'step at t₀'], ['sine', 'sine'], ['none', 'none']],
+      help: 'The main disturbance term.' },
+    { path: 'disturbance.where', label: 'enters at', kind: 'select',
+      options: [['output', 'the sensor (added to y)'], ['input', 'the motor voltage'], ['load', 'the load torque']],
+      help: 'The paper adds it to the measured output; a load torque is what a real arm feels.' },
+    { path: 'disturbance.amplitude', label: 'amplitude', unit: 'rad', min: -20, max: 20, step: 0.01,
+      help: 'Height of the step or constant, amplitude of the sine (units follow where it enters).' },
+    { path: 'disturbance.frequency', label: 'frequency', unit: 'rad/s', min: 0, max: 50, step: 0.1,
+      help: 'Of a sine disturbance: C3 uses 12 rad/s, too fast for a 3-state observer.' },
+    { path: 'disturbance.t0', label: 'onset t₀', unit: 's', min: 0, max: 60, step: 0.1,
+      help: 'When a step or sine disturbance starts.' },
+  ],
+  reference: [
+    { path: 'reference.kind', label: 'shape', kind: 'select',
+      options: [['sine', 'sine'], ['step', 'smooth step'], ['constant', 'constant']], help: 'What the link should follow.' },
+    { path: 'reference.amplitude', label: 'amplitude', unit: 'rad', min: -3, max: 3, step: 0.01,
+      help: 'Amplitude of the sine, or height of the step.' },
+    { path: 'reference.frequency', label: 'frequency', unit: 'rad/s', min: 0, max: 10, step: 0.05,
+      help: 'Of the sine: sin(t) is 1 rad/s, one swing every 6.3 s.' },
+    { path: 'reference.t0', label: 'step at', unit: 's', min: 0, max: 60, step: 0.1, help: 'When a step starts.' },
+  ],
+  sensor: [
+    { path: 'measurement.noise_std', label: 'sensor noise', unit: 'rad', min: 0, max: 0.001, step: 0.00001,
+      help: 'Standard deviation of white noise on the measurement; try 1e-4 and watch MFC.' },
+  ],
+  horizon: [
+    { path: 'duration', label: 'horizon', unit: 's', min: 1, max: 120, step: 1,
+      help: 'Simulated time of a run; it can be extended while the run goes.' },
+  ],
+};
+
+const idOf = (path) => `f-${path.replace(/[^\w]+/g, '-')}`;
+
+function el(tag, attrs = {}, children = []) {
+  const node = document.createElement(tag);
+  for (const [key, value] of Object.entries(attrs)) {
+    if (value === undefined || value === null || value === false) continue;
+    if (key === 'text') node.textContent = value;
+    else if (key === 'className') node.className = value;
+    else node.setAttribute(key, value === true ? '' : value);
+  }
+  for (const child of children) if (child) node.append(child);
+  return node;
+}
+
+// Slider position 0..1000 <-> value, linear or logarithmic.
+const POS = 1000;
+function toPos(f, value) {
+  const v = Math.min(f.max, Math.max(f.min, value));
+  if (f.scale === 'log') return Math.round((POS * Math.log(v / f.min)) / Math.log(f.max / f.min));
+  return Math.round((POS * (v - f.min)) / (f.max - f.min));
+}
+function fromPos(f, pos) {
+  let v = f.scale === 'log' ? f.min * (f.max / f.min) ** (pos / POS) : f.min + ((f.max - f.min) * pos) / POS;
+  if (f.int) return Math.round(v);
+  const digits = Math.max(0, -Math.floor(Math.log10(Math.abs(v) || 1)) + 2);
+  v = Number(v.toFixed(Math.min(6, digits)));
+  return v;
+}
+
+export class Controls {
+  /** `onChange(path, value)` on every edit by the user; `onLane(lane, on)` when a lane is switched. */
+  constructor({ onChange, onLane }) {
+    this.onChange = onChange;
+    this.onLane = onLane;
+    this.fields = new Map(); // path -> {f, row, update(value)}
+    this.scenario = null;
+    for (const [section, fields] of Object.entries(SCENARIO_FIELDS)) {
+      const root = document.getElementById(`${section}-fields`);
+      for (const f of fields) root.append(this.field(f.path, f));
+    }
+    this.buildSwitch();
+    this.buildLanes();
+  }
+
+  buildSwitch() {
+    const root = document.getElementById('disturbance-switch');
+    const input = el('input', { type: 'checkbox', id: 'dist-switch', role: 'switch', 'aria-describedby': 'dist-switch-help' });
+    const row = el('div', { className: 'field big-switch', 'data-path': 'disturbance.enabled' }, [
+      el('label', { for: 'dist-switch', className: 'switch' }, [input, el('span', { className: 'track', 'aria-hidden': 'true' }),
+        el('span', { className: 'switch-text' }, [el('strong', { text: 'Disturbance' }), el('span', { className: 'state', text: 'on' })])]),
+      el('p', { className: 'help', id: 'dist-switch-help', text: 'Hits the running system now (key D).' }),
+      el('p', { className: 'error', role: 'alert', hidden: true }),
+    ]);
+    input.addEventListener('change', () => {
+      row.querySelector('.state').textContent = input.checked ? 'on' : 'off';
+      this.onChange('disturbance.enabled', input.checked);
+    });
+    this.fields.set('disturbance.enabled', { row, update: (v) => {
+      input.checked = Boolean(v);
+      row.querySelector('.state').textContent = input.checked ? 'on' : 'off';
+    } });
+    root.append(row);
+  }
+
+  buildLanes() {
+    const root = document.getElementById('lane-cards');
+    for (const lane of LANES) {
+      const toggle = el('input', { type: 'checkbox', id: `lane-${lane}`, 'aria-describedby': `lane-${lane}-sub` });
+      const body = el('div', { className: 'lane-body' });
+      for (const p of LANE_PARAMS[lane]) body.append(this.field(`lanes.${lane}.${p.key}`, p));
+      const card = el('div', { className: `lane-card lane-${lane}`, 'data-path': `lanes.${lane}`, style: `--lane: ${LANE_COLORS[lane]}` }, [
+        el('div', { className: 'lane-head' }, [
+          el('label', { for: `lane-${lane}`, className: 'lane-toggle' }, [toggle, el('strong', { text: LANE_TITLES[lane] })]),
+          el('p', { className: 'lane-sub', id: `lane-${lane}-sub`, text: LANE_SUBTITLES[lane] }),
+        ]),
+        el('p', { className: 'error', role: 'alert', hidden: true }),
+        el('p', { className: 'lane-status', hidden: true }),
+        body,
+      ]);
+      toggle.addEventListener('change', () => {
+        card.classList.toggle('off', !toggle.checked);
+        this.onLane(lane, toggle.checked);
+      });
+      root.append(card);
+    }
+  }
+
+  /** One labelled control row: slider + number, or a select, bound to `path`. */
+  field(path, f) {
+    const id = idOf(path);
+    const helpId = `${id}-help`;
+    const label = el('label', { for: id }, [el('span', { className: 'sym', text: f.label }),
+      f.name ? el('span', { className: 'name', text: ` ${f.name}` }) : null]);
+    const unit = el('span', { className: 'unit', text: f.unit ?? '' });
+    const row = el('div', { className: 'field', 'data-path': path });
+    let update;
+    if (f.kind === 'select') {
+      const select = el('select', { id, 'aria-describedby': helpId },
+        f.options.map(([value, text]) => el('option', { value, text })));
+      select.addEventListener('change', () => this.onChange(path, select.value));
+      update = (v) => { select.value = v ?? ''; };
+      row.append(label, el('div', { className: 'inputs' }, [select]));
+    } else {
+      const range = el('input', { type: 'range', min: 0, max: POS, step: 1, 'aria-label': `${f.label} ${f.name ?? ''} slider`.trim(),
+        'aria-describedby': helpId });
+      const number = el('input', { type: 'number', id, step: f.int ? 1 : 'any', inputmode: 'decimal', 'aria-describedby': helpId });
+      range.addEventListener('input', () => {
+        const v = fromPos(f, Number(range.value));
+        number.value = String(v);
+        this.onChange(path, v, { sliding: true });
+      });
+      number.addEventListener('change', () => {
+        if (number.value.trim() === '') return;
+        const v = f.int ? Math.round(Number(number.value)) : Number(number.value);
+        if (!Number.isFinite(v)) return;
+        range.value = String(toPos(f, v));
+        this.onChange(path, v);
+      });
+      update = (v) => {
+        if (v === undefined || v === null) { number.value = ''; return; }
+        number.value = String(v);
+        range.value = String(toPos(f, v));
+      };
+      row.append(label, el('div', { className: 'inputs' }, [range, number, unit]));
+    }
+    row.append(el('p', { className: 'help', id: helpId, text: f.help }), el('p', { className: 'error', role: 'alert', hidden: true }));
+    this.fields.set(path, { f, row, update, unit });
+    return row;
+  }
+
+  /** Show `scenario` in every control; lanes missing from it are off (their cards keep `laneStore`'s values). */
+  show(scenario, laneStore) {
+    this.scenario = scenario;
+    for (const [path, { update }] of this.fields) {
+      const parts = path.split('.');
+      const value = parts[0] === 'lanes' && !scenario.lanes?.[parts[1]]
+        ? getPath(laneStore, parts.slice(1).join('.')) : getPath(scenario, path);
+      update(value);
+    }
+    for (const lane of LANES) {
+      const on = Boolean(scenario.lanes?.[lane]);
+      document.getElementById(`lane-${lane}`).checked = on;
+      document.querySelector(`.lane-card.lane-${lane}`).classList.toggle('off', !on);
+    }
+    this.refreshUnits(scenario);
+  }
+
+  refreshUnits(scenario) {
+    const where = scenario.disturbance?.where ?? 'output';
+    this.fields.get('disturbance.amplitude').unit.textContent = DIST_UNITS[where] ?? '';
+    const kind = scenario.disturbance?.kind;
+    this.fields.get('disturbance.frequency').row.classList.toggle('dim', kind !== 'sine');
+    this.fields.get('disturbance.t0').row.classList.toggle('dim', kind === 'constant' || kind === 'none');
+    const rk = scenario.reference?.kind;
+    this.fields.get('reference.frequency').row.classList.toggle('dim', rk !== 'sine');
+    this.fields.get('reference.t0').row.classList.toggle('dim', rk !== 'step');
+    const extraNote = (section, count) => {
+      const root = document.getElementById(`${section}-fields`);
+      let note = root.querySelector('.extra-note');
+      if (!note) { note = el('p', { className: 'help extra-note' }); root.append(note); }
+      note.hidden = !count;
+      note.textContent = count ? `The preset adds ${count} more term${count > 1 ? 's' : ''} to this ${section} (kept as they are).` : '';
+    };
+    extraNote('disturbance', scenario.disturbance?.extra?.length ?? 0);
+    extraNote('reference', scenario.reference?.extra?.length ?? 0);
+  }
+
+  /** While a run goes: the lanes and the preset are fixed (the server refuses to change them mid-run). */
+  setRunning(running) {
+    document.getElementById('preset').disabled = running;
+    for (const lane of LANES) {
+      const t = document.getElementById(`lane-${lane}`);
+      t.disabled = running;
+      t.title = running ? 'Lanes are fixed while a run goes: stop or restart to change them' : '';
+    }
+  }
+
+  /** The row that shows an error about `path`: the control itself, else the nearest enclosing one. */
+  rowFor(path) {
+    let parts = String(path).split('.');
+    while (parts.length) {
+      const p = parts.join('.');
+      const row = this.fields.get(p)?.row ?? document.querySelector(`[data-path="${CSS.escape(p)}"]`);
+      if (row) return row;
+      parts = parts.slice(0, -1);
+    }
+    return null;
+  }
+
+  /** Show `message` next to the control of `path`; returns false when no control matches. */
+  showError(path, message) {
+    const row = path ? this.rowFor(path) : null;
+    if (!row) return false;
+    const box = row.querySelector(':scope > .error');
+    box.textContent = message;
+    box.hidden = false;
+    row.classList.add('invalid');
+    const details = row.closest('details');
+    if (details) details.open = true;
+    return true;
+  }
+
+  clearError(path) {
+    const row = this.rowFor(path);
+    if (!row) return;
+    const box = row.querySelector(':scope > .error');
+    if (box) { box.hidden = true; box.textContent = ''; }
+    row.classList.remove('invalid');
+  }
+
+  clearErrors() {
+    for (const row of document.querySelectorAll('.invalid')) {
+      row.classList.remove('invalid');
+      const box = row.querySelector(':scope > .error');
+      if (box) { box.hidden = true; box.textContent = ''; }
+    }
+  }
+
+  /** A line under each lane's title: diverged, completed, ... */
+  laneStatus(lane, text, bad = false) {
+    const p = document.querySelector(`.lane-card.lane-${lane} .lane-status`);
+    if (!p) return;
+    p.hidden = !text;
+    p.textContent = text ?? '';
+    p.classList.toggle('bad', bad);
+  }
+}

@@ -1,0 +1,187 @@
+// A run's signals as the browser holds them, built from stream frames (hello, chunk, end; docs/server.md) or from
+// GET /api/runs/{id}/signals. Pure: no DOM, no uPlot, so `node --test web/tests/` covers the decoding.
+
+export const FINISHED = new Set(['completed', 'stopped', 'failed', 'diverged', 'interrupted']);
+
+// The signals the dashboard draws: output and reference, voltage, errors, disturbance estimate and truth, the arm.
+export const DRAWN = ['q_ref', 'y', 'q', 'u', 'e', 'e_true', 'd_hat', 'd_true', 'q_link'];
+
+export class RunData {
+  /** `lanes`: lane names in order; `signals`: signal names kept per lane (t is shared). */
+  constructor({ id = null, lanes = [], signals = DRAWN, status = 'queued', duration = 0, ts = 0.001 } = {}) {
+    this.id = id;
+    this.signals = signals.filter((s) => s !== 't');
+    this.status = status;
+    this.duration = duration;
+    this.ts = ts;
+    this.tReached = 0;
+    this.message = '';
+    this.metrics = {};
+    this.laneStatus = {};
+    this.events = [];
+    this.dropped = { frames: 0, samples: 0 };
+    this.reset(lanes);
+  }
+
+  /** Forget every sample (a new history is coming); keep the run's identity. */
+  reset(lanes = this.lanes) {
+    this.lanes = [...lanes];
+    this.t = [];
+    this.data = Object.fromEntries(this.lanes.map((lane) => [lane, this.emptyLane()]));
+    this.lastK = -1;
+  }
+
+  emptyLane() {
+    return Object.fromEntries(this.signals.map((s) => [s, []]));
+  }
+
+  get finished() {
+    return FINISHED.has(this.status);
+  }
+
+  get length() {
+    return this.t.length;
+  }
+
+  /** Apply one decoded frame; returns its type. A frame whose JSON does not parse throws a SyntaxError. */
+  apply(frame) {
+    const f = typeof frame === 'string' ? JSON.parse(frame) : frame;
+    if (f.type === 'hello') this.hello(f);
+    else if (f.type === 'chunk') this.chunk(f);
+    else if (f.type === 'end') this.end(f);
+    return f.type;
+  }
+
+  hello(f) {
+    this.id = f.run ?? this.id;
+    this.status = f.status ?? this.status;
+    this.ts = f.ts ?? this.ts;
+    this.duration = f.duration ?? this.duration;
+    this.every = f.every ?? 1;
+    if (Array.isArray(f.signals)) this.signals = f.signals.filter((s) => s !== 't');
+    this.reset(f.lanes ?? this.lanes);
+    this.events = [];
+    this.addEvents(f.events);
+  }
+
+  chunk(f) {
+    // A chunk may repeat samples we hold (a reconnect replays history from t = 0): keep only the new ones.
+    const t = f.t ?? [];
+    const every = this.every ?? 1;
+    const kFirst = f.k0 === undefined ? null : Math.ceil(f.k0 / every) * every;  // k of t[0]
+    let start = 0;
+    if (kFirst !== null && this.lastK >= kFirst) start = Math.min(t.length, Math.floor((this.lastK - kFirst) / every) + 1);
+    if (f.dropped && this.t.length) this.gap();
+    for (let i = start; i < t.length; i++) this.t.push(t[i]);
+    for (const lane of this.lanes) {
+      const got = f.lanes?.[lane];
+      const store = this.data[lane];
+      for (const s of this.signals) {
+        const values = got?.[s];
+        for (let i = start; i < t.length; i++) store[s].push(values ? num(values[i]) : null);
+      }
+    }
+    if (kFirst !== null && t.length > start) this.lastK = kFirst + (t.length - 1) * every;
+    if (f.dropped) {
+      this.dropped.frames += f.dropped.frames ?? 0;
+      this.dropped.samples += f.dropped.samples ?? 0;
+    }
+    this.status = f.status ?? this.status;
+    this.tReached = f.t_reached ?? (t.length ? t[t.length - 1] : this.tReached);
+    if (f.metrics) this.metrics = f.metrics;
+    if (f.lane_status) this.laneStatus = f.lane_status;
+    this.addEvents(f.events);
+  }
+
+  end(f) {
+    this.status = f.status ?? 'completed';
+    this.tReached = f.t_reached ?? this.tReached;
+    this.message = f.message ?? '';
+    if (f.metrics) this.metrics = f.metrics;
+    if (f.lane_status) this.laneStatus = f.lane_status;
+    this.addEvents(f.events);
+  }
+
+  /** A row of nulls: uPlot breaks the lines there, so lost frames never draw as a straight segment. */
+  gap() {
+    const last = this.t[this.t.length - 1];
+    this.t.push(last + this.ts * 1e-3);
+    for (const lane of this.lanes) for (const s of this.signals) this.data[lane][s].push(null);
+  }
+
+  /** Events (changes applied to the run), each once, in time order. */
+  addEvents(events) {
+    for (const ev of events ?? []) {
+      if (!this.events.some((e) => e.sample === ev.sample && JSON.stringify(e.overrides) === JSON.stringify(ev.overrides))) {
+        this.events.push(ev);
+      }
+    }
+    this.events.sort((a, b) => a.t - b.t);
+  }
+
+  /** The latest finite value of a lane's signal, or null. */
+  latest(lane, signal) {
+    const values = this.data[lane]?.[signal];
+    if (!values) return null;
+    for (let i = values.length - 1; i >= 0 && i >= values.length - 50; i--) if (values[i] !== null) return values[i];
+    return null;
+  }
+
+  /** The value of a lane's signal at index i (null outside). */
+  at(lane, signal, i) {
+    return this.data[lane]?.[signal]?.[i] ?? null;
+  }
+
+  /** A finished run from GET /api/runs/{id} and its GET .../signals?format=json answer. */
+  static fromSignals(run, table) {
+    const lanes = Object.keys(table.lanes ?? {});
+    const out = new RunData({ id: run.id, lanes, status: run.status, duration: run.duration,
+      ts: run.scenario?.ts ?? 0.001 });
+    const first = lanes.length ? table.lanes[lanes[0]] : { t: [] };
+    // Lanes share the sample times, but a diverged lane ends early: index everything by the longest lane.
+    let longest = first;
+    for (const lane of lanes) if ((table.lanes[lane].t ?? []).length > (longest.t ?? []).length) longest = table.lanes[lane];
+    out.t = [...(longest.t ?? [])];
+    for (const lane of lanes) {
+      const src = table.lanes[lane];
+      for (const s of out.signals) {
+        const values = src[s] ?? [];
+        out.data[lane][s] = out.t.map((_, i) => (i < values.length ? num(values[i]) : null));
+      }
+    }
+    out.tReached = run.t ?? (out.t.length ? out.t[out.t.length - 1] : 0);
+    out.message = run.message ?? '';
+    out.metrics = Object.fromEntries(Object.entries(run.lanes ?? {}).map(([lane, l]) => [lane, l.metrics]));
+    out.laneStatus = Object.fromEntries(Object.entries(run.lanes ?? {}).map(([lane, l]) =>
+      [lane, { status: l.status, diverged_at: l.diverged_at }]));
+    out.addEvents(run.events);
+    return out;
+  }
+}
+
+function num(v) {
+  return typeof v === 'number' && Number.isFinite(v) ? v : null;
+}
+
+/** A short label of an event's overrides: "ADRC ω 200, disturbance off". */
+export function eventLabel(overrides) {
+  const names = { omega: 'ω', beta_hat: 'β̂', alpha_hat: 'α̂', n_ext: 'ESO+', kp: 'kp', kd: 'kd', ki: 'ki',
+    b_hat: 'b̂', window: 'window', derivative: 'y″', discretization: 'ESO', noise_std: 'noise' };
+  return Object.entries(overrides ?? {}).map(([path, value]) => {
+    const parts = path.split('.');
+    if (path === 'disturbance.enabled') return value ? 'disturbance on' : 'disturbance off';
+    if (parts[0] === 'lanes' && parts.length === 3) return `${parts[1].toUpperCase()} ${names[parts[2]] ?? parts[2]} ${fmt(value)}`;
+    const leaf = parts[parts.length - 1];
+    return `${parts[0] === 'disturbance' ? 'd ' : parts[0] === 'reference' ? 'ref ' : ''}${names[leaf] ?? leaf} ${fmt(value)}`;
+  }).join(', ');
+}
+
+/** A number in at most 4 significant digits, anything else as text. */
+export function fmt(value, digits = 4) {
+  if (typeof value !== 'number') return value === null || value === undefined ? '–' : String(value);
+  if (!Number.isFinite(value)) return '–';
+  if (value === 0) return '0';
+  const abs = Math.abs(value);
+  if (abs >= 1e5 || abs < 1e-3) return value.toExponential(digits - 2).replace('e+', 'e');
+  return String(Number(value.toPrecision(digits)));
+}

@@ -1,0 +1,122 @@
+// Learn: the block diagrams of ADRC and MFC (the paper's Fig. 2 and Fig. 3, drawn anew), their equations, and
+// what to look for in each preset. The signals the charts draw are highlighted in the diagrams.
+
+export const PRESET_NOTES = {
+  demo: 'At t = 4 s a 3 Nm load torque pushes the arm. ADRC and MFC estimate it (in the disturbance chart d̂ jumps '
+    + 'to meet the true d) and the arm barely moves; PD has no estimate and sags. From t = 10 s the load also swings: '
+    + 'raise ADRC\'s "ESO extra states" to 2 while it runs. Then add sensor noise 1e-4 rad and watch MFC\'s short '
+    + 'derivative window struggle while ADRC barely notices.',
+  C1: 'No disturbance: ADRC and MFC track sin(t) about equally well (similar IAE and ISE). Read literally, the link '
+    + 'needs about 16 V to follow sin(t) and the supply gives 12 V, so the voltage sits at its limit most of the time '
+    + '(see "saturated" in the metrics). C1-motor is the well-posed reading.',
+  C2: 'A constant 10 is added to the sensor from t = 0. Both controllers drive the measured y onto the reference, so '
+    + 'the true link (the dotted q) ends 10 rad away from where they believe it is: compare IAE with IAE true. '
+    + 'Switch the disturbance off mid-run and watch both estimates fall back.',
+  C3: 'A fast sine 0.05 sin(12 t) on the sensor. The 3-state ESO models the disturbance as constant and lags the sine; '
+    + 'MFC re-estimates F at every sample and tracks better (lower IAE). Raise ADRC\'s "ESO extra states" to 3 while '
+    + 'it runs: the error shrinks, as the paper suggests.',
+};
+const MOTOR_NOTE = 'The motor angle as the output: its input gain k_i/(J R) = 1.30 rad/(s² V), so β̂ = α̂ = 1 fit and '
+  + 'the voltage stays inside its limits. ';
+
+export function presetNote(name) {
+  if (!name) return '';
+  if (name.endsWith('-motor')) return MOTOR_NOTE + (PRESET_NOTES[name.replace('-motor', '')] ?? '');
+  return PRESET_NOTES[name] ?? 'Pick a preset and press Start; every control says what it does.';
+}
+
+const DEFS = `<defs><marker id="arr" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="7" markerHeight="7" orient="auto-start-reverse">
+  <path d="M0,0 L10,5 L0,10 z" fill="#1b2330"/></marker></defs>`;
+
+function block(x, y, w, h, lines, cls = '') {
+  const text = lines.map((line, i) => `<text x="${x + w / 2}" y="${y + h / 2 + (i - (lines.length - 1) / 2) * 17 + 5}" text-anchor="middle">${line}</text>`).join('');
+  return `<rect class="blk ${cls}" x="${x}" y="${y}" width="${w}" height="${h}" rx="8"/>${text}`;
+}
+const wire = (d, cls = '') => `<path class="wire ${cls}" d="${d}" marker-end="url(#arr)"/>`;
+const label = (x, y, text, cls = '') => `<text class="sig ${cls}" x="${x}" y="${y}">${text}</text>`;
+const sum = (x, y) => `<circle class="sum" cx="${x}" cy="${y}" r="10"/><text x="${x}" y="${y + 5}" text-anchor="middle">Σ</text>`;
+
+const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fig">
+  <title id="adrc-fig">ADRC: PD with feed-forward, minus the observer's disturbance estimate, scaled by 1/β̂; the ESO sees u and y</title>
+  ${DEFS}
+  ${label(8, 66, 'q_ref, q̇_ref, q̈_ref', 'plotted')}
+  ${wire('M20 75 H88')}
+  ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
+  ${wire('M240 75 H288')}
+  ${sum(300, 75)}
+  ${label(306, 120, '− d̂', 'plotted est')}
+  ${wire('M310 75 H358')}
+  ${block(360, 50, 60, 50, ['1/β̂'])}
+  ${wire('M420 75 H458')}
+  ${block(460, 50, 64, 50, ['±u_max'], 'sat')}
+  ${wire('M524 75 H586')}
+  ${label(540, 66, 'u', 'plotted')}
+  ${block(588, 40, 110, 70, ['PM1R plant', 'motor + link'], 'plant')}
+  ${wire('M698 75 H752')}
+  ${label(712, 66, 'y', 'plotted')}
+  ${wire('M730 75 V200 H560')}
+  ${wire('M555 75 V170 H560', 'thin')}
+  ${block(330, 150, 228, 72, ['ESO (eq. 8)', 'x̂₁ ≈ y, x̂₂ ≈ ẏ, x̂₃ ≈ D'], 'obs')}
+  ${wire('M330 186 H300 V87')}
+  ${label(230, 178, 'd̂ = x̂₃, x̂₂', 'plotted est')}
+</svg>`;
+
+const MFC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="mfc-fig">
+  <title id="mfc-fig">MFC: PD with feed-forward, minus the estimate of F, scaled by 1/α̂; F is estimated from y'' and the last u</title>
+  ${DEFS}
+  ${label(8, 66, 'q_ref, q̇_ref, q̈_ref', 'plotted')}
+  ${wire('M20 75 H88')}
+  ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
+  ${wire('M240 75 H288')}
+  ${sum(300, 75)}
+  ${label(306, 120, '− F̂', 'plotted est')}
+  ${wire('M310 75 H358')}
+  ${block(360, 50, 60, 50, ['1/α̂'])}
+  ${wire('M420 75 H458')}
+  ${block(460, 50, 64, 50, ['±u_max'], 'sat')}
+  ${wire('M524 75 H586')}
+  ${label(540, 66, 'u', 'plotted')}
+  ${block(588, 40, 110, 70, ['PM1R plant', 'motor + link'], 'plant')}
+  ${wire('M698 75 H752')}
+  ${label(712, 66, 'y', 'plotted')}
+  ${wire('M730 75 V200 H662')}
+  ${block(560, 168, 100, 56, ['y″ estimator', 'ŷ″'], 'obs')}
+  ${wire('M560 196 H482')}
+  ${wire('M555 75 V130 H420 V166', 'thin')}
+  ${label(428, 150, 'u(n−1)')}
+  ${block(330, 168, 150, 56, ['F̂ = ŷ″ − α̂ u(n−1)', '(eq. 24)'], 'obs')}
+  ${wire('M330 196 H300 V87')}
+  ${label(236, 190, 'd̂ = F̂', 'plotted est')}
+</svg>`;
+
+export function renderLearn(root, preset = null) {
+  root.innerHTML = `
+    <div class="card-head"><h2 id="learn-h">Learn: how the two controllers see the disturbance</h2></div>
+    <p class="note" id="preset-note"><strong>${preset ?? 'This preset'}:</strong> ${presetNote(preset)}</p>
+    <div class="learn-grid">
+      <figure class="diagram">
+        <figcaption><strong>ADRC</strong> (the paper's Fig. 2): an extended state observer estimates the lumped disturbance D
+          from u and y, and the control law subtracts it.</figcaption>
+        ${ADRC_SVG}
+        <div class="eqs">
+          <p><span class="eq">x̂̇₁ = x̂₂ + l₁ (y − x̂₁),&nbsp; x̂̇₂ = x̂₃ + β̂ u + l₂ (y − x̂₁),&nbsp; x̂̇₃ = l₃ (y − x̂₁)</span> <span class="ref">(8)</span></p>
+          <p><span class="eq">(s + ω)³ → l₁ = 3ω, l₂ = 3ω², l₃ = ω³</span> <span class="ref">(23)</span></p>
+          <p><span class="eq">u = (q̈_ref + k_p (q_ref − y) + k_d (q̇_ref − x̂₂) − x̂₃) / β̂</span> <span class="ref">(9)</span></p>
+          <p class="help">"ESO extra states" 2 and 3 add x̂₄ ≈ Ḋ and x̂₅ ≈ D̈: a sine disturbance is then followed, not lagged.</p>
+        </div>
+      </figure>
+      <figure class="diagram">
+        <figcaption><strong>MFC</strong> (the paper's Fig. 3): an ultra-local model lumps everything unknown into F, re-estimated
+          at every sample from the measured acceleration and the last voltage.</figcaption>
+        ${MFC_SVG}
+        <div class="eqs">
+          <p><span class="eq">y″ = F + α u</span> <span class="ref">(15)</span></p>
+          <p><span class="eq">F̂(n) = ŷ″(n) − α̂ u(n − 1)</span> <span class="ref">(24)</span></p>
+          <p><span class="eq">u = (q̈_ref − F̂ + k_p e + k_d ė) / α̂</span> <span class="ref">(17)</span></p>
+          <p class="help">ŷ″ comes from the samples of y: backward differences (the paper's) or a sliding least-squares fit.</p>
+        </div>
+      </figure>
+    </div>
+    <p class="help"><span class="plotted-key">Highlighted</span> signals are the ones on the charts: y and q_ref (output), u
+      (voltage), d̂ (disturbance chart, beside the true lumped disturbance d = q″ − b̂ u).</p>`;
+}

@@ -1,0 +1,609 @@
+// The dashboard: loads the presets, keeps the scenario being edited, starts and steers live runs, draws their
+// stream, and opens finished runs from the history.
+
+import { api, ApiError, NetworkError, setToken } from './api.js';
+import { Arms } from './arm.js';
+import { Charts } from './charts.js';
+import { Controls, LANES } from './controls.js';
+import { DRAWN, eventLabel, fmt, RunData } from './frames.js';
+import { History } from './history.js';
+import { renderLearn, PRESET_NOTES } from './learn.js';
+import { renderMetrics } from './metrics.js';
+import { applyOverrides, clone, decodeShare, diffOverrides, encodeShare, errorField, getPath, setPath } from './scenario.js';
+import { RunStream, streamUrl } from './socket.js';
+
+const $ = (id) => document.getElementById(id);
+const TARGET_POINTS = 10000; // per signal over a whole run: keeps the stream and the charts light
+const PATCH_DELAY_MS = 120; // a dragged slider sends at most one change per this
+
+const state = {
+  presets: [],
+  limits: { max_realtime_factor: 1000 },
+  presetName: null,
+  base: null, // the preset's scenario, as the server gave it
+  scenario: null, // what the controls show, sent as the preset plus overrides
+  laneStore: {}, // every lane's settings, also of lanes switched off
+  pace: '1',
+  run: null, // RunData of the run on screen
+  compare: null, // RunData drawn dashed beside it
+  stream: null,
+  phase: 'idle', // idle | starting | running | paused | finished
+  pending: {},
+  pendingTimer: null,
+  dirty: false,
+  cursorIdx: null,
+};
+
+let charts = null;
+const arms = new Arms($('arms'));
+const controls = new Controls({ onChange, onLane });
+const history = new History($('history-list'), { onOpen: openRun, onOverlay: overlayRun, onError: apiFailed });
+
+// ---- start-up --------------------------------------------------------------------------------------------------
+
+async function boot() {
+  wireButtons();
+  wireKeys();
+  if (localStorage.getItem('pm1r-big') === '1') setBig(true);
+  renderLearn($('learn'));
+  loadCharts();
+  try {
+    const [presets, health] = await Promise.all([api.presets(), api.health()]);
+    state.presets = presets;
+    state.limits = health.limits ?? state.limits;
+    const select = $('preset');
+    select.replaceChildren(...presets.map((p) => new Option(p.name, p.name)));
+    const shared = decodeShare(location.hash);
+    const fallback = presets.find((p) => p.default)?.name ?? presets[0]?.name;
+    const name = presets.some((p) => p.name === shared.preset) ? shared.preset : fallback;
+    if (shared.pace) state.pace = String(shared.pace);
+    $('pace').value = ['1', '2', '5', 'max'].includes(state.pace) ? state.pace : '1';
+    state.pace = $('pace').value;
+    await loadPreset(name, shared.overrides);
+    hideBanner();
+  } catch (err) {
+    apiFailed(err);
+  }
+  history.refresh();
+  renderMetrics($('metrics'), []);
+  document.body.dataset.ready = '1';
+}
+
+async function loadCharts() {
+  let uPlot;
+  try {
+    uPlot = (await import('./vendor/uplot/uPlot.esm.js')).default;
+  } catch {
+    $('charts').innerHTML = '<div class="missing"><strong>The charts need uPlot, which is not installed.</strong>'
+      + '<p>Run <code>npm install</code> in <code>web/</code> (or <code>make run</code>), then reload this page. '
+      + 'Everything else works without it.</p></div>';
+    return;
+  }
+  const link = document.createElement('link');
+  link.rel = 'stylesheet';
+  link.href = 'vendor/uplot/uPlot.min.css';
+  document.head.prepend(link);
+  charts = new Charts($('charts'), uPlot, {
+    onCursor: (idx) => { state.cursorIdx = idx; if (state.run?.finished) arms.show(state.run, idx); },
+    onZoom: () => { $('follow').checked = false; },
+  });
+  if (state.run) charts.setRuns([state.run, state.compare], state.chartOptions);
+  else preview();
+  redrawAll();
+}
+
+/** Load a preset into the controls, with the overrides of a shared link on top. */
+async function loadPreset(name, overrides = {}) {
+  const [base, demo] = await Promise.all([api.preset(name), state.laneStore.__demo ? null : api.preset('demo').catch(() => null)]);
+  if (demo) state.laneStore.__demo = demo.lanes;
+  state.presetName = name;
+  state.base = base;
+  state.scenario = applyOverrides(base, overrides);
+  // Lanes the preset lacks start from the demo's settings, with the preset's own gains where it has them.
+  const first = Object.values(base.lanes)[0] ?? {};
+  state.laneStore = { __demo: state.laneStore.__demo };
+  for (const lane of LANES) {
+    const fallback = clone(state.laneStore.__demo?.[lane] ?? { controller: lane });
+    state.laneStore[lane] = clone(state.scenario.lanes[lane] ?? base.lanes[lane])
+      ?? { ...fallback, kp: first.kp ?? fallback.kp, kd: first.kd ?? fallback.kd };
+  }
+  $('preset').value = name;
+  const summary = state.presets.find((p) => p.name === name);
+  $('preset-description').textContent = summary?.description ?? base.description ?? '';
+  controls.clearErrors();
+  controls.show(state.scenario, state.laneStore);
+  renderLearn($('learn'), name);
+  updateShare();
+  preview();
+}
+
+/** Before the first run: empty charts and arms at rest for the lanes switched on, so the page shows what is coming. */
+function preview() {
+  if (state.run || !state.scenario) return;
+  const sc = state.scenario;
+  state.placeholder = new RunData({ lanes: Object.keys(sc.lanes ?? {}), duration: sc.duration, ts: sc.ts });
+  const controllers = Object.fromEntries(Object.entries(sc.lanes ?? {}).map(([lane, l]) => [lane, l.controller]));
+  state.chartOptions = { controllers, uMax: sc.plant?.u_max ?? null, showTrue: sc.disturbance?.where === 'output' };
+  charts?.setRuns([state.placeholder], state.chartOptions);
+  arms.setLanes(Object.keys(sc.lanes ?? {}), { controllers });
+}
+
+// ---- editing -----------------------------------------------------------------------------------------------------
+
+function onChange(path, value) {
+  state.scenario = setPath(state.scenario, path, value);
+  const parts = path.split('.');
+  if (parts[0] === 'lanes') state.laneStore[parts[1]] = setPath(state.laneStore[parts[1]], parts.slice(2).join('.'), value);
+  controls.clearError(path);
+  controls.refreshUnits(state.scenario);
+  updateShare();
+  if (live()) queuePatch({ [path]: value });
+}
+
+function onLane(lane, on) {
+  state.scenario = setPath(state.scenario, `lanes.${lane}`, on ? state.laneStore[lane] : null);
+  controls.clearError(`lanes.${lane}`);
+  updateShare();
+  preview();
+}
+
+const live = () => state.phase === 'running' || state.phase === 'paused';
+
+function queuePatch(overrides) {
+  Object.assign(state.pending, overrides);
+  if (state.pendingTimer) return;
+  state.pendingTimer = setTimeout(sendPatch, PATCH_DELAY_MS);
+}
+
+async function sendPatch() {
+  state.pendingTimer = null;
+  const overrides = state.pending;
+  state.pending = {};
+  if (!live() || !state.run || !Object.keys(overrides).length) return;
+  const { realtime_factor: pace, ...rest } = overrides;
+  const body = { overrides: rest };
+  if (pace !== undefined) body.realtime_factor = pace;
+  try {
+    const answer = await api.patch(state.run.id, body);
+    if (answer.event) {
+      state.run.addEvents([answer.event]);
+      redrawAll();
+    }
+  } catch (err) {
+    const paths = Object.keys(rest);
+    showApiError(err, paths.length ? paths[0] : 'pace');
+  }
+}
+
+function updateShare() {
+  if (!state.base) return;
+  const hash = encodeShare({ preset: state.presetName, overrides: diffOverrides(state.base, state.scenario), pace: state.pace });
+  history_replace(`#${hash}`);
+  $('share-url').value = location.href;
+}
+
+function history_replace(hash) {
+  window.history.replaceState(null, '', hash);
+}
+
+// ---- runs --------------------------------------------------------------------------------------------------------
+
+function paceValue() {
+  return state.pace === 'max' ? state.limits.max_realtime_factor ?? 1000 : Number(state.pace);
+}
+
+async function start() {
+  if (state.phase === 'starting' || live() || !state.base) return;
+  controls.clearErrors();
+  hideRunError();
+  const lanes = Object.keys(state.scenario.lanes ?? {});
+  if (!lanes.length) {
+    controls.showError('lanes', 'Switch on at least one controller: a run needs a lane.');
+    return;
+  }
+  setPhase('starting');
+  const overrides = diffOverrides(state.base, state.scenario);
+  let run;
+  try {
+    run = await api.createRun({ preset: state.presetName, overrides, mode: 'live', realtime_factor: paceValue() });
+  } catch (err) {
+    setPhase(state.run?.finished ? 'finished' : 'idle');
+    showApiError(err, null);
+    return;
+  }
+  const sc = run.scenario;
+  const every = Math.max(1, Math.ceil(sc.duration / sc.ts / TARGET_POINTS));
+  state.compare = null;
+  state.run = new RunData({ id: run.id, lanes: Object.keys(sc.lanes), status: run.status, duration: sc.duration, ts: sc.ts });
+  state.viewScenario = sc;
+  showRun(sc);
+  $('viewing').hidden = true;
+  openStream(run.id, every);
+  setPhase('running');
+}
+
+function openStream(id, every) {
+  state.stream?.close();
+  const url = streamUrl(document.baseURI, id, { history: 'true', every, signals: DRAWN.join(',') });
+  state.stream = new RunStream(url, {
+    onFrame: (frame) => {
+      if (!state.run || state.run.id !== id) return;
+      state.run.apply(frame);
+      if (frame.type === 'end') finished();
+      else if (frame.status === 'paused' && state.phase === 'running') setPhase('paused');
+      else if (frame.status === 'running' && state.phase === 'paused') setPhase('running');
+      state.dirty = true;
+    },
+    onState: (s, detail) => {
+      if (s === 'open') hideBanner();
+      else if (s === 'reconnecting') showBanner(`The connection to the server was lost. Reconnecting in ${detail} s; the charts resume where the run is.`);
+      else if (s === 'refused') showRunError(`The server refused the stream: ${detail}`);
+    },
+  });
+  state.stream.open();
+}
+
+function finished() {
+  setPhase('finished');
+  const run = state.run;
+  const bad = ['failed', 'diverged', 'interrupted'].includes(run.status);
+  const msg = run.message || (run.status === 'stopped' ? `Stopped at t = ${fmt(run.tReached, 3)} s.` : '');
+  if (bad || msg) showRunError(`Run ${run.status}${msg ? `: ${msg}` : ''}`, !bad);
+  laneStatuses(run);
+  showDownloads(run.id);
+  history.refresh();
+  redrawAll();
+}
+
+async function pauseOrResume() {
+  if (!state.run) return;
+  try {
+    if (state.phase === 'running') {
+      await api.pause(state.run.id);
+      setPhase('paused');
+    } else if (state.phase === 'paused') {
+      await api.resume(state.run.id);
+      setPhase('running');
+    }
+  } catch (err) {
+    showApiError(err, null);
+  }
+}
+
+async function stop() {
+  if (!state.run || !live()) return;
+  try {
+    await api.stop(state.run.id);
+  } catch (err) {
+    showApiError(err, null);
+  }
+}
+
+async function restart() {
+  if (live()) {
+    const id = state.run.id;
+    await stop();
+    // The new run starts once the old one has ended (its end frame sets the phase).
+    const deadline = Date.now() + 5000;
+    while (live() && state.run?.id === id && Date.now() < deadline) await new Promise((r) => setTimeout(r, 50));
+    if (live()) setPhase('finished');
+  }
+  await start();
+}
+
+function setPhase(phase) {
+  state.phase = phase;
+  document.body.dataset.phase = phase;
+  const running = phase === 'running' || phase === 'paused' || phase === 'starting';
+  $('btn-start').disabled = running;
+  $('btn-pause').disabled = !(phase === 'running' || phase === 'paused');
+  $('btn-pause').innerHTML = phase === 'paused'
+    ? '<span aria-hidden="true">▶</span> Resume <kbd>Space</kbd>' : '<span aria-hidden="true">❚❚</span> Pause <kbd>Space</kbd>';
+  $('btn-stop').disabled = !(phase === 'running' || phase === 'paused');
+  $('btn-restart').disabled = phase === 'starting' || !state.run;
+  controls.setRunning(running);
+  statusLine();
+}
+
+function statusLine() {
+  const run = state.run;
+  const box = $('run-status');
+  const status = state.phase === 'starting' ? 'starting' : run ? run.status : 'ready';
+  box.dataset.status = status;
+  const t = run ? ` t = ${run.tReached.toFixed(2)} / ${fmt(run.duration)} s` : '';
+  box.querySelector('.text').textContent = `${status}${t}`;
+}
+
+// ---- drawing -----------------------------------------------------------------------------------------------------
+
+function showRun(sc) {
+  const controllers = Object.fromEntries(Object.entries(sc.lanes).map(([lane, l]) => [lane, l.controller]));
+  state.chartOptions = {
+    controllers,
+    uMax: sc.plant?.u_max ?? null,
+    showTrue: sc.disturbance?.where === 'output' || (sc.measurement?.noise_std ?? 0) > 0,
+  };
+  const eta = sc.plant?.eta ?? 1 / 21;
+  arms.setLanes(Object.keys(sc.lanes), { controllers, toLink: sc.plant?.output === 'motor' ? (q) => eta * q : (q) => q });
+  for (const lane of LANES) controls.laneStatus(lane, '');
+  charts?.setRuns([state.run, state.compare], state.chartOptions);
+  $('downloads').hidden = true;
+  redrawAll();
+}
+
+function redrawAll() {
+  state.dirty = true;
+}
+
+function frame() {
+  if (state.dirty) {
+    state.dirty = false;
+    charts?.update();
+    if (state.run) {
+      if (!state.run.finished || state.cursorIdx === null) arms.show(state.run);
+      renderMetrics($('metrics'), [state.run, state.compare]);
+      renderEvents(state.run);
+      statusLine();
+      if (!state.run.finished) laneStatuses(state.run);
+    }
+  }
+  requestAnimationFrame(frame);
+}
+
+function renderEvents(run) {
+  const list = $('event-list');
+  if (list.childElementCount === run.events.length && list.dataset.run === run.id) return;
+  list.dataset.run = run.id;
+  list.replaceChildren(...run.events.map((ev, i) => {
+    const li = document.createElement('li');
+    li.innerHTML = `<span class="num">${i + 1}</span> t = ${ev.t.toFixed(3)} s: ${eventLabel(ev.overrides)}`;
+    return li;
+  }));
+}
+
+function laneStatuses(run) {
+  for (const lane of LANES) {
+    const st = run.laneStatus?.[lane];
+    if (st?.status === 'diverged') controls.laneStatus(lane, `Diverged at t = ${fmt(st.diverged_at, 3)} s: its state went non-finite. Lower the gains or the bandwidth.`, true);
+    else controls.laneStatus(lane, '');
+  }
+}
+
+function showDownloads(id) {
+  const box = $('downloads');
+  box.hidden = false;
+  box.innerHTML = `<span>Download this run:</span>
+    <a class="button" href="${api.signalsUrl(id, 'csv')}" download="${id}.csv">CSV</a>
+    <a class="button" href="${api.signalsUrl(id, 'parquet')}" download="${id}.parquet">Parquet</a>`;
+}
+
+// ---- history -----------------------------------------------------------------------------------------------------
+
+async function loadFinished(id) {
+  const run = await api.run(id);
+  const every = Math.max(1, Math.ceil(run.duration / (run.scenario?.ts ?? 0.001) / TARGET_POINTS));
+  const table = await api.signals(id, { every });
+  return { run, data: RunData.fromSignals(run, table) };
+}
+
+async function openRun(id) {
+  if (live()) {
+    showRunError('A run is going: stop it before opening another one.', true);
+    return;
+  }
+  try {
+    const { run, data } = await loadFinished(id);
+    state.stream?.close();
+    state.run = data;
+    state.compare = null;
+    showRun(run.scenario);
+    setPhase('finished');
+    laneStatuses(data);
+    showDownloads(id);
+    $('viewing').hidden = false;
+    $('viewing').textContent = `Viewing run ${run.name} (${id.slice(0, 6)}), ${run.status}, from ${new Date(run.created).toLocaleString()}.`;
+    history.mark(id, null);
+    hideRunError();
+  } catch (err) {
+    apiFailed(err);
+  }
+}
+
+async function overlayRun(id) {
+  if (!state.run || live()) {
+    showRunError(state.run ? 'Overlay works on finished runs: stop the live run first.' : 'Open a run first, then overlay another.', true);
+    return;
+  }
+  if (id === state.run.id) return;
+  try {
+    const { data } = await loadFinished(id);
+    state.compare = data;
+    charts?.setRuns([state.run, state.compare], state.chartOptions);
+    $('viewing').hidden = false;
+    $('viewing').textContent = `Comparing A = ${state.run.id.slice(0, 6)} (solid) with B = ${id.slice(0, 6)} (dashed).`;
+    history.mark(state.run.id, id);
+    redrawAll();
+  } catch (err) {
+    apiFailed(err);
+  }
+}
+
+// ---- errors and banners ------------------------------------------------------------------------------------------
+
+/** An API error in words, next to the control it names (or the one that caused it), else under the run controls. */
+function showApiError(err, fallbackPath) {
+  if (err instanceof NetworkError) {
+    apiFailed(err);
+    return;
+  }
+  if (err instanceof ApiError && err.status === 401) {
+    askToken(err.detail);
+    return;
+  }
+  const detail = err instanceof ApiError ? err.detail : String(err.message ?? err);
+  const field = errorField(detail);
+  if (controls.showError(field ?? fallbackPath, detail)) return;
+  showRunError(detail);
+}
+
+function apiFailed(err) {
+  if (err instanceof NetworkError) {
+    showBanner(`The server does not answer. Is pm1r serve running? Retrying…`);
+    waitForServer();
+  } else {
+    showRunError(err instanceof ApiError ? err.detail : String(err.message ?? err));
+  }
+}
+
+let serverWait = null;
+function waitForServer() {
+  if (serverWait) return;
+  serverWait = setInterval(async () => {
+    try {
+      await api.health();
+      clearInterval(serverWait);
+      serverWait = null;
+      hideBanner();
+      if (!state.base) boot();
+      else history.refresh();
+    } catch { /* still down */ }
+  }, 2000);
+}
+
+function showBanner(text) {
+  $('banner').textContent = text;
+  $('banner').hidden = false;
+}
+
+function hideBanner() {
+  $('banner').hidden = true;
+}
+
+function showRunError(text, soft = false) {
+  const p = $('run-error');
+  p.textContent = text;
+  p.hidden = false;
+  p.classList.toggle('soft', soft);
+}
+
+function hideRunError() {
+  $('run-error').hidden = true;
+}
+
+function askToken(detail) {
+  const value = window.prompt(`${detail}\n\nThis server needs its API token (PM1R_API_TOKEN):`);
+  if (value) setToken(value.trim());
+}
+
+// ---- buttons and keys --------------------------------------------------------------------------------------------
+
+function wireButtons() {
+  $('btn-start').addEventListener('click', start);
+  $('btn-pause').addEventListener('click', pauseOrResume);
+  $('btn-stop').addEventListener('click', stop);
+  $('btn-restart').addEventListener('click', restart);
+  $('btn-history').addEventListener('click', () => history.refresh());
+  $('btn-big').addEventListener('click', () => setBig(!document.documentElement.classList.contains('big')));
+  $('btn-learn').addEventListener('click', toggleLearn);
+  $('btn-share').addEventListener('click', share);
+  $('btn-png').addEventListener('click', downloadPng);
+  $('preset').addEventListener('change', async (e) => {
+    try { await loadPreset(e.target.value); } catch (err) { showApiError(err, 'preset'); }
+  });
+  $('pace').addEventListener('change', (e) => {
+    state.pace = e.target.value;
+    updateShare();
+    if (live()) queuePatch({ realtime_factor: paceValue() });
+  });
+  $('window-s').addEventListener('change', (e) => {
+    if (!charts) return;
+    charts.window = Math.max(0.5, Number(e.target.value) || 10);
+    redrawAll();
+  });
+  $('follow').addEventListener('change', (e) => {
+    if (!charts) return;
+    charts.follow = e.target.checked;
+    if (e.target.checked) charts.userZoom = false;
+    redrawAll();
+  });
+}
+
+function wireKeys() {
+  document.addEventListener('keydown', (e) => {
+    if (e.ctrlKey || e.metaKey || e.altKey) return;
+    const t = e.target;
+    const typing = t instanceof HTMLElement && (t.isContentEditable || t.tagName === 'TEXTAREA' || t.tagName === 'SELECT'
+      || (t.tagName === 'INPUT' && !['range', 'checkbox'].includes(t.type)));
+    if (e.key === 'Escape' && live()) { e.preventDefault(); stop(); return; }
+    if (typing) return;
+    if (e.key === ' ' && !(t instanceof HTMLButtonElement) && !(t instanceof HTMLInputElement)) {
+      e.preventDefault();
+      if (live()) pauseOrResume(); else start();
+    } else if (e.key === 'r' || e.key === 'R') {
+      if (state.run) restart();
+    } else if (e.key === 'd' || e.key === 'D') {
+      const sw = $('dist-switch');
+      sw.checked = !sw.checked;
+      sw.dispatchEvent(new Event('change'));
+    } else if (e.key === 'l' || e.key === 'L') {
+      setBig(!document.documentElement.classList.contains('big'));
+    } else if (e.key === '?') {
+      const dlg = $('shortcuts');
+      if (dlg.open) dlg.close(); else dlg.showModal();
+    }
+  });
+}
+
+function setBig(on) {
+  document.documentElement.classList.toggle('big', on);
+  $('btn-big').setAttribute('aria-pressed', String(on));
+  localStorage.setItem('pm1r-big', on ? '1' : '0');
+  setTimeout(() => charts?.resize(), 0);
+}
+
+function toggleLearn() {
+  const learn = $('learn');
+  learn.hidden = !learn.hidden;
+  $('btn-learn').setAttribute('aria-expanded', String(!learn.hidden));
+  if (!learn.hidden) learn.scrollIntoView({ behavior: 'smooth', block: 'start' });
+}
+
+async function share() {
+  updateShare();
+  const box = $('share-box');
+  box.hidden = false;
+  const input = $('share-url');
+  input.value = location.href;
+  input.select();
+  try {
+    await navigator.clipboard.writeText(location.href);
+    $('share-note').textContent = 'Copied. Anyone opening it gets this preset with these settings.';
+  } catch {
+    $('share-note').textContent = 'Copy this link: it reproduces the preset with these settings.';
+  }
+}
+
+async function downloadPng() {
+  const blob = await charts?.png();
+  if (!blob) return;
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = `pm1r-${state.run?.id ?? 'charts'}.png`;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+
+window.addEventListener('hashchange', async () => {
+  if (live() || !state.presets.length) return;
+  const shared = decodeShare(location.hash);
+  const current = encodeShare({ preset: state.presetName, overrides: diffOverrides(state.base, state.scenario), pace: state.pace });
+  if (location.hash.replace(/^#/, '') === current) return;
+  if (shared.pace) { state.pace = String(shared.pace); $('pace').value = state.pace; }
+  try { await loadPreset(shared.preset ?? state.presetName, shared.overrides); } catch (err) { showApiError(err, 'preset'); }
+});
+
+// For the browser tests and curious users: the state, read-only by convention.
+window.pm1r = { state, getPath, PRESET_NOTES, charts: () => charts };
+
+requestAnimationFrame(frame);
+boot();

@@ -1,0 +1,65 @@
+// The stream of one run (WS /api/runs/{id}/stream): decoded frames to `onFrame`, and a connection that comes back
+// by itself. A reconnect asks for the history again, so the charts are whole after it.
+
+/** ws:// or wss:// URL of a run's stream, from the page's location. */
+export function streamUrl(base, runId, params = {}) {
+  const url = new URL(`api/runs/${runId}/stream`, base);
+  url.protocol = url.protocol === 'https:' ? 'wss:' : 'ws:';
+  for (const [key, value] of Object.entries(params)) {
+    if (value !== undefined && value !== null && value !== '') url.searchParams.set(key, String(value));
+  }
+  return url.href;
+}
+
+export class RunStream {
+  /**
+   * `onFrame(frame)` for every decoded frame; `onState(state, detail)` with 'open', 'reconnecting' (detail: the
+   * seconds until the next try), 'closed' (the run ended) or 'refused' (detail: the close reason).
+   */
+  constructor(url, { onFrame, onState = () => {} }) {
+    this.url = url;
+    this.onFrame = onFrame;
+    this.onState = onState;
+    this.tries = 0;
+    this.closed = false;
+    this.ended = false;
+    this.ws = null;
+    this.timer = null;
+  }
+
+  open() {
+    this.closed = false;
+    const ws = new WebSocket(this.url);
+    this.ws = ws;
+    ws.onopen = () => {
+      this.tries = 0;
+      this.onState('open');
+    };
+    ws.onmessage = (msg) => {
+      let frame;
+      try { frame = JSON.parse(msg.data); } catch { return; }
+      if (frame.type === 'end') this.ended = true;
+      this.onFrame(frame);
+    };
+    ws.onclose = (ev) => {
+      if (this.ws !== ws) return;
+      this.ws = null;
+      if (this.closed || this.ended) {
+        this.onState('closed');
+      } else if (ev.code === 1008) {
+        this.onState('refused', ev.reason || 'the server refused the stream');
+      } else {
+        const delay = Math.min(5, 0.5 * 2 ** this.tries++);
+        this.onState('reconnecting', delay);
+        this.timer = setTimeout(() => this.open(), delay * 1000);
+      }
+    };
+  }
+
+  close() {
+    this.closed = true;
+    clearTimeout(this.timer);
+    if (this.ws) this.ws.close(1000);
+    this.ws = null;
+  }
+}
