@@ -27,7 +27,7 @@ def test_live_runs_at_once(client_with: ClientWith, until_status: Callable[..., 
 
 
 def test_queued_batch_runs(client_with: ClientWith, until_status: Callable[..., dict[str, Any]]) -> None:
-    with client_with(max_queued_batch=1, workers=1) as client:
+    with client_with(max_queued_batch=1, workers=1, batch_chunk=500) as client:  # short chunks: quick stop
         busy = client.post("/api/runs", json={"preset": "C1", "overrides": SLOW}).json()
         until_status(client, busy["id"], ("running",))
         waiting = client.post("/api/runs", json={"preset": "C1", "overrides": SLOW}).json()
