@@ -102,13 +102,14 @@ export class Charts {
     const columns = [];
     this.runs.forEach((run, r) => {
       const tag = this.runs.length > 1 ? `${'AB'[r] ?? r + 1} ` : '';
-      const width = r === 0 ? 2 : 1.5;
       if (spec.reference && run.lanes.length) {
         series.push({ label: `${tag}q_ref`, stroke: REF_COLOR, width: r === 0 ? 2 : 1.25, dash: r === 0 ? [8, 5] : [2, 3],
           value: valueFmt });
         columns.push([r, run.lanes[0], 'q_ref']);
       }
-      for (const lane of run.lanes) {
+      run.lanes.forEach((lane, li) => {
+        // Lanes that track alike would hide each other: earlier lanes are drawn wider, underneath the later ones.
+        const laneWidth = r === 0 ? 1.6 + 1.1 * (run.lanes.length - 1 - li) : 1.5;
         const controller = this.options.controllers?.[lane] ?? lane;
         const color = laneColor(lane, controller);
         for (const s of spec.series(controller)) {
@@ -116,7 +117,7 @@ export class Charts {
           series.push({
             label: `${tag}${LANE_TITLES[lane] ?? lane} ${s.label}`,
             stroke: r === 0 ? color : fade(color, 0.75),
-            width: s.width ?? width,
+            width: s.width ?? laneWidth,
             dash: r === 0 ? s.dash : s.dash ?? [5, 4],
             show,
             value: valueFmt,
@@ -124,7 +125,7 @@ export class Charts {
           });
           columns.push([r, lane, s.sig]);
         }
-      }
+      });
     });
     return { series, columns };
   }
@@ -208,7 +209,9 @@ export class Charts {
         ctx.moveTo(left, y);
         ctx.lineTo(left + width, y);
         ctx.stroke();
-        ctx.fillText(`${v > 0 ? '+' : '−'}u_max = ${Math.abs(v)} V`, left + 6 * px, v > 0 ? y - 4 * px : y + 13 * px);
+        ctx.textAlign = 'right';
+        ctx.fillText(`${v > 0 ? '+' : '−'}u_max = ${Math.abs(v)} V`, left + width - 6 * px, v > 0 ? y - 4 * px : y + 13 * px);
+        ctx.textAlign = 'left';
       }
     }
     const run = this.runs[0];

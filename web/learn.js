@@ -39,7 +39,7 @@ const sum = (x, y) => `<circle class="sum" cx="${x}" cy="${y}" r="10"/><text x="
 const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fig">
   <title id="adrc-fig">ADRC: PD with feed-forward, minus the observer's disturbance estimate, scaled by 1/β̂; the ESO sees u and y</title>
   ${DEFS}
-  ${label(8, 66, 'q_ref, q̇_ref, q̈_ref', 'plotted')}
+  ${label(14, 66, 'q_ref', 'plotted')}
   ${wire('M20 75 H88')}
   ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
   ${wire('M240 75 H288')}
@@ -55,16 +55,16 @@ const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fi
   ${wire('M698 75 H752')}
   ${label(712, 66, 'y', 'plotted')}
   ${wire('M730 75 V200 H560')}
-  ${wire('M555 75 V170 H560', 'thin')}
+  ${wire('M548 75 V148', 'thin')}
   ${block(330, 150, 228, 72, ['ESO (eq. 8)', 'x̂₁ ≈ y, x̂₂ ≈ ẏ, x̂₃ ≈ D'], 'obs')}
   ${wire('M330 186 H300 V87')}
-  ${label(230, 178, 'd̂ = x̂₃, x̂₂', 'plotted est')}
+  ${label(322, 176, 'd̂ = x̂₃', 'plotted est end')}
 </svg>`;
 
 const MFC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="mfc-fig">
   <title id="mfc-fig">MFC: PD with feed-forward, minus the estimate of F, scaled by 1/α̂; F is estimated from y'' and the last u</title>
   ${DEFS}
-  ${label(8, 66, 'q_ref, q̇_ref, q̈_ref', 'plotted')}
+  ${label(14, 66, 'q_ref', 'plotted')}
   ${wire('M20 75 H88')}
   ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
   ${wire('M240 75 H288')}
@@ -86,7 +86,7 @@ const MFC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="mfc-fig"
   ${label(428, 150, 'u(n−1)')}
   ${block(330, 168, 150, 56, ['F̂ = ŷ″ − α̂ u(n−1)', '(eq. 24)'], 'obs')}
   ${wire('M330 196 H300 V87')}
-  ${label(236, 190, 'd̂ = F̂', 'plotted est')}
+  ${label(322, 188, 'd̂ = F̂', 'plotted est end')}
 </svg>`;
 
 export function renderLearn(root, preset = null) {

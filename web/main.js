@@ -212,6 +212,7 @@ async function start() {
     return;
   }
   const sc = run.scenario;
+  state.links = run.links;
   const every = Math.max(1, Math.ceil(sc.duration / sc.ts / TARGET_POINTS));
   state.compare = null;
   state.run = new RunData({ id: run.id, lanes: Object.keys(sc.lanes), status: run.status, duration: sc.duration, ts: sc.ts });
@@ -369,12 +370,18 @@ function laneStatuses(run) {
   }
 }
 
-function showDownloads(id) {
+function showDownloads(id, links = state.links) {
   const box = $('downloads');
   box.hidden = false;
+  // A recording and a viewer are offered when the server links them (GET /api/runs/{id} -> links).
+  const rrd = links?.rrd ?? links?.recording;
+  const viewer = links?.viewer ?? links?.rerun;
+  const safe = (href) => new URL(href, document.baseURI).href;
   box.innerHTML = `<span>Download this run:</span>
     <a class="button" href="${api.signalsUrl(id, 'csv')}" download="${id}.csv">CSV</a>
-    <a class="button" href="${api.signalsUrl(id, 'parquet')}" download="${id}.parquet">Parquet</a>`;
+    <a class="button" href="${api.signalsUrl(id, 'parquet')}" download="${id}.parquet">Parquet</a>
+    ${rrd ? `<a class="button" href="${safe(rrd)}" download="${id}.rrd">Rerun .rrd</a>` : ''}
+    ${viewer ? `<a class="button" href="${safe(viewer)}" target="_blank" rel="noopener">Open in Rerun</a>` : ''}`;
 }
 
 // ---- history -----------------------------------------------------------------------------------------------------
@@ -399,7 +406,7 @@ async function openRun(id) {
     showRun(run.scenario);
     setPhase('finished');
     laneStatuses(data);
-    showDownloads(id);
+    showDownloads(id, run.links);
     $('viewing').hidden = false;
     $('viewing').textContent = `Viewing run ${run.name} (${id.slice(0, 6)}), ${run.status}, from ${new Date(run.created).toLocaleString()}.`;
     history.mark(id, null);

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -111,9 +112,10 @@ def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served) -> N
 
 
 def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served) -> None:
-    set_number(page, "duration", 30)
+    # The demo at 5x: retune ADRC after the load step at t = 4 s and let the run go on into the swinging load.
+    page.select_option("#pace", "5")
     run_id = start(page)
-    reached(page, 0.3)
+    reached(page, 4.5)
     page.locator('[data-path="lanes.adrc.omega"] input[type=range]').fill("800")
     omega = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
     assert omega != 60
@@ -123,13 +125,14 @@ def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served)
 
     events = wait_for(patched, "the run's events to show the new omega")
     assert events[-1]["overrides"]["lanes.adrc.omega"] == pytest.approx(omega)
-    assert events[-1]["t"] > 0
+    assert events[-1]["t"] >= 4.5
     page.wait_for_selector('#charts[data-events="1"]')
     assert "ADRC ω" in page.locator("#event-list").inner_text()
     page.wait_for_function("() => window.pm1r.state.run.events.length === 1")
     assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == pytest.approx(omega)
+    reached(page, 12.5)
+    screenshot(page, "dashboard.png")
     stop(page, server, run_id)
-    screenshot(page, "dashboard-live.png")
 
 
 def test_the_disturbance_switch_hits_the_running_system(page: Any, server: Served) -> None:
@@ -214,6 +217,65 @@ def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
     assert fresh.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "3"
     assert fresh.input_value("#pace") == "2"
     fresh.close()
+
+
+def test_a_lost_stream_shows_a_banner_and_resumes(page: Any, server: Served) -> None:
+    cut: dict[str, int] = {"streams": 0}
+
+    def flaky(ws: Any) -> None:
+        # The first stream is cut after a few frames, as a dropped connection would; the next one passes through.
+        cut["streams"] += 1
+        upstream = ws.connect_to_server()
+        if cut["streams"] > 1:
+            return
+        frames = {"n": 0}
+
+        def forward(message: str | bytes) -> None:
+            frames["n"] += 1
+            if frames["n"] <= 4:
+                ws.send(message)
+            elif frames["n"] == 5:
+                ws.close(code=1011, reason="cut by the test")
+                upstream.close()
+
+        upstream.on_message(forward)
+
+    page.route_web_socket(re.compile(r".*/api/runs/[0-9a-f]+/stream.*"), flaky)
+    load_preset(page, "C2")
+    set_number(page, "duration", 30)
+    run_id = start(page)
+    banner = page.locator("#banner")
+    banner.wait_for(state="visible")
+    assert "Reconnecting" in banner.inner_text()
+    banner.wait_for(state="hidden")
+    reached(page, 1.0)
+    assert cut["streams"] == 2
+    times = page.evaluate("() => window.pm1r.state.run.t")
+    assert times[0] == 0 and all(b > a for a, b in zip(times, times[1:], strict=False))
+    stop(page, server, run_id)
+
+
+def test_two_runs_overlay_and_large_font(page: Any, server: Served) -> None:
+    ids = [server.http.post("/api/runs", json={"preset": "C3-motor", "overrides": {"duration": 1, **o}}).json()["id"]
+           for o in ({}, {"lanes.adrc.n_ext": 3})]
+    for run_id in ids:
+        finished(server, run_id)
+    page.click("#btn-history")
+    first = page.locator(f'#history-list tr[data-run="{ids[0]}"]')
+    first.wait_for()
+    first.locator("button[data-act=open]").click()
+    page.wait_for_function("id => window.pm1r.state.run && window.pm1r.state.run.id === id", arg=ids[0])
+    page.locator(f'#history-list tr[data-run="{ids[1]}"] button[data-act=overlay]').click()
+    page.wait_for_function("id => window.pm1r.state.compare && window.pm1r.state.compare.id === id", arg=ids[1])
+    labels = page.evaluate("() => window.pm1r.charts().plots[0].plot.series.map(s => s.label)")
+    assert {"A ADRC y", "B ADRC y", "A MFC y", "B MFC y"} <= set(labels)
+    assert page.locator("#metrics tbody tr").count() == 4
+    assert "Comparing" in page.locator("#viewing").inner_text()
+    size = page.evaluate("() => parseFloat(getComputedStyle(document.documentElement).fontSize)")
+    page.keyboard.press("l")
+    page.wait_for_function("s => parseFloat(getComputedStyle(document.documentElement).fontSize) > s", arg=size)
+    assert page.get_attribute("#btn-big", "aria-pressed") == "true"
+    assert page.evaluate("() => document.documentElement.scrollWidth <= window.innerWidth")
 
 
 def screenshot(page: Any, name: str) -> None:
