@@ -1,7 +1,7 @@
 // The dashboard: loads the presets, keeps the scenario being edited, starts and steers live runs, draws their
 // stream, and opens finished runs from the history.
 
-import { api, ApiError, NetworkError, setToken } from './api.js';
+import { api, ApiError, NetworkError, setToken, token } from './api.js';
 import { Arms } from './arm.js';
 import { Charts } from './charts.js';
 import { Controls, LANES } from './controls.js';
@@ -178,12 +178,8 @@ async function sendPatch() {
 function updateShare() {
   if (!state.base) return;
   const hash = encodeShare({ preset: state.presetName, overrides: diffOverrides(state.base, state.scenario), pace: state.pace });
-  history_replace(`#${hash}`);
+  window.history.replaceState(null, '', `#${hash}`);
   $('share-url').value = location.href;
-}
-
-function history_replace(hash) {
-  window.history.replaceState(null, '', hash);
 }
 
 // ---- runs --------------------------------------------------------------------------------------------------------
@@ -216,7 +212,6 @@ async function start() {
   const every = Math.max(1, Math.ceil(sc.duration / sc.ts / TARGET_POINTS));
   state.compare = null;
   state.run = new RunData({ id: run.id, lanes: Object.keys(sc.lanes), status: run.status, duration: sc.duration, ts: sc.ts });
-  state.viewScenario = sc;
   showRun(sc);
   $('viewing').hidden = true;
   openStream(run.id, every);
@@ -225,7 +220,7 @@ async function start() {
 
 function openStream(id, every) {
   state.stream?.close();
-  const url = streamUrl(document.baseURI, id, { history: 'true', every, signals: DRAWN.join(',') });
+  const url = streamUrl(document.baseURI, id, { history: 'true', every, signals: DRAWN.join(','), token: token() || null });
   state.stream = new RunStream(url, {
     onFrame: (frame) => {
       if (!state.run || state.run.id !== id) return;
@@ -309,7 +304,7 @@ function setPhase(phase) {
 function statusLine() {
   const run = state.run;
   const box = $('run-status');
-  const status = state.phase === 'starting' ? 'starting' : run ? run.status : 'ready';
+  const status = ['starting', 'running', 'paused'].includes(state.phase) ? state.phase : run ? run.status : 'ready';
   box.dataset.status = status;
   const t = run ? ` t = ${run.tReached.toFixed(2)} / ${fmt(run.duration)} s` : '';
   box.querySelector('.text').textContent = `${status}${t}`;

@@ -48,6 +48,12 @@ def set_number(page: Any, path: str, value: float | str) -> None:
     box.press("Tab")
 
 
+def key(page: Any, name: str) -> None:
+    """A shortcut pressed with nothing focused, as after a click on the page's background."""
+    page.evaluate("() => document.activeElement && document.activeElement.blur()")
+    page.keyboard.press(name)
+
+
 def start(page: Any) -> str:
     page.click("#btn-start")
     page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
@@ -88,7 +94,7 @@ def test_page_loads_without_console_errors(page: Any, console: Console, server: 
     assert console.errors() == []
 
 
-def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served) -> None:
+def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served, console: Console) -> None:
     load_preset(page, "C2")
     set_number(page, "duration", 2)
     page.select_option("#pace", "5")
@@ -109,6 +115,7 @@ def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served) -> N
     page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
     iae = page.locator('#metrics tr[data-lane="adrc"] td[data-key="iae"]').inner_text()
     assert float(iae) == pytest.approx(run["lanes"]["adrc"]["metrics"]["iae"], rel=1e-3)
+    assert console.errors() == []
 
 
 def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served) -> None:
@@ -132,7 +139,14 @@ def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served)
     assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == pytest.approx(omega)
     reached(page, 12.5)
     screenshot(page, "dashboard.png")
-    stop(page, server, run_id)
+    # While it runs the charts show the last 10 s, on every chart alike; when it is over, the whole run.
+    x_min, x_max = page.evaluate("() => [window.pm1r.charts().plots[0].plot.scales.x.min,"
+                                 " window.pm1r.charts().plots[0].plot.scales.x.max]")
+    assert x_max - x_min == pytest.approx(10.0) and x_min > 2
+    assert page.evaluate("() => new Set(window.pm1r.charts().plots.map(p => p.plot.scales.x.min)).size") == 1
+    run = stop(page, server, run_id)
+    page.wait_for_function("t => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
+                           " && Math.abs(p.plot.scales.x.max - t) < 0.01)", arg=run["t"])
 
 
 def test_the_disturbance_switch_hits_the_running_system(page: Any, server: Served) -> None:
@@ -202,6 +216,29 @@ def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: 
     # Fixing the value clears the message.
     set_number(page, "lanes.adrc.omega", 300)
     assert error.is_hidden()
+
+
+def test_keys_pause_and_resume_a_live_run_that_takes_pace_and_refuses_bad_gains(page: Any, server: Served) -> None:
+    load_preset(page, "C1")
+    set_number(page, "duration", 30)
+    key(page, "Space")
+    page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
+    run_id: str = page.evaluate("() => window.pm1r.state.run.id")
+    reached(page, 0.2)
+    key(page, "Space")
+    wait_for(lambda: server.run(run_id)["status"] == "paused", "the run to pause")
+    page.wait_for_function("() => document.querySelector('#run-status').textContent.startsWith('paused')")
+    key(page, "Space")
+    wait_for(lambda: server.run(run_id)["status"] == "running", "the run to resume")
+    page.select_option("#pace", "5")
+    wait_for(lambda: server.run(run_id)["realtime_factor"] == 5.0, "the new pace to reach the run")
+    # C1's observer is forward Euler: 2500 rad/s would make it unstable, and the live run refuses it in words.
+    set_number(page, "lanes.adrc.omega", 2500)
+    error = page.locator('[data-path="lanes.adrc.omega"] > .error')
+    error.wait_for(state="visible")
+    assert "unstable" in error.inner_text()
+    assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == 300
+    stop(page, server, run_id)
 
 
 def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
@@ -276,6 +313,16 @@ def test_two_runs_overlay_and_large_font(page: Any, server: Served) -> None:
     page.wait_for_function("s => parseFloat(getComputedStyle(document.documentElement).fontSize) > s", arg=size)
     assert page.get_attribute("#btn-big", "aria-pressed") == "true"
     assert page.evaluate("() => document.documentElement.scrollWidth <= window.innerWidth")
+
+
+def test_without_npm_packages_the_page_says_what_to_do(page: Any, server: Served) -> None:
+    page.route("**/vendor/uplot/**", lambda route: route.fulfill(status=404, body="not found"))
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    message = page.locator("#charts .missing")
+    message.wait_for()
+    assert "npm install" in message.inner_text()
+    assert page.locator("#preset option").count() >= 7  # the rest of the page still works
 
 
 def screenshot(page: Any, name: str) -> None:
