@@ -60,6 +60,7 @@ export class Charts {
   }
 
   build() {
+    this.root.style.gridTemplateColumns = `repeat(${this.columns()}, minmax(0, 1fr))`;
     for (const p of this.plots) p.plot.destroy();
     this.plots = [];
     this.root.replaceChildren();
@@ -239,8 +240,13 @@ export class Charts {
 
   width() {
     const w = this.root.clientWidth;
-    const cols = w > 900 ? 2 : 1;
+    const cols = this.columns();
     return Math.max(280, Math.floor((w - (cols - 1) * 16) / cols) - 2);
+  }
+
+  /** As the stylesheet lays them out: two columns once two charts of 380 px fit. */
+  columns() {
+    return this.root.clientWidth >= 2 * 380 + 16 ? 2 : 1;
   }
 
   height() {
@@ -248,6 +254,7 @@ export class Charts {
   }
 
   resize() {
+    this.root.style.gridTemplateColumns = `repeat(${this.columns()}, minmax(0, 1fr))`;
     const width = this.width();
     const height = this.height();
     for (const { plot } of this.plots) if (plot.width !== width || plot.height !== height) plot.setSize({ width, height });
@@ -258,7 +265,7 @@ export class Charts {
     const px = devicePixelRatio || 1;
     const canvases = this.plots.map((p) => p.plot.ctx.canvas);
     if (!canvases.length) return null;
-    const cols = this.root.clientWidth > 900 ? 2 : 1;
+    const cols = this.columns();
     const cw = Math.max(...canvases.map((c) => c.width));
     const ch = Math.max(...canvases.map((c) => c.height)) + 28 * px;
     const out = document.createElement('canvas');

@@ -56,7 +56,7 @@ export class History {
         `<span class="chip" style="--lane:${LANE_COLORS[lane] ?? '#7f7f7f'}">${LANE_TITLES[lane] ?? lane} ${fmt(l.metrics?.iae)}</span>`).join(' ');
       tr.innerHTML = `<td><strong>${escapeHtml(run.name)}</strong> <code>${run.id.slice(0, 6)}</code></td>
         <td><span class="badge ${run.status}">${run.status}</span></td>
-        <td>${when.toLocaleTimeString([], { hour: '2-digit', minute: '2-digit', second: '2-digit' })}</td>
+        <td>${when.toLocaleTimeString([], { hour: '2-digit', minute: '2-digit', second: '2-digit', hour12: false })}</td>
         <td>${fmt(run.t, 3)}</td><td>${iae}</td>
         <td class="actions"><button data-act="open">Open</button> <button data-act="overlay" title="Draw dashed on top of the open run">Overlay</button>
         <a href="${api.signalsUrl(run.id, 'csv')}" download="${run.id}.csv" data-act="csv">CSV</a>
