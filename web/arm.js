@@ -43,10 +43,16 @@ export class Arms {
       const mass = svg('circle', { cx: 60, cy: 60 + R, r: 8, fill: color });
       drawing.append(ghost, link, mass, svg('circle', { cx: 60, cy: 60, r: 5, fill: '#1b2330' }));
       const cap = document.createElement('figcaption');
-      cap.innerHTML = `<strong style="color:${color}">${LANE_TITLES[lane] ?? lane}</strong> <span class="angle">q = –</span>`;
+      const name = document.createElement('strong');
+      name.style.color = color;
+      name.textContent = LANE_TITLES[lane] ?? lane;
+      const angle = document.createElement('span');
+      angle.className = 'angle';
+      angle.textContent = 'q = –';
+      cap.append(name, ' ', angle);
       fig.append(drawing, cap);
       this.root.append(fig);
-      this.items.set(lane, { ghost, link, mass, angle: cap.querySelector('.angle') });
+      this.items.set(lane, { ghost, link, mass, angle });
     }
   }
 

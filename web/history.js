@@ -18,7 +18,8 @@ export class History {
     this.overlayId = null;
   }
 
-  async refresh() {
+  /** Reload the list; with `expect`, retry a few times until that run is listed as finished (the store may lag). */
+  async refresh(expect = null, tries = 10) {
     let page;
     try {
       page = await api.runs({ limit: 25 });
@@ -26,7 +27,11 @@ export class History {
       this.onError(err);
       return;
     }
-    this.render(page.items.filter((run) => FINISHED.has(run.status)));
+    const runs = page.items.filter((run) => FINISHED.has(run.status));
+    this.render(runs);
+    if (expect && tries > 1 && !runs.some((run) => run.id === expect)) {
+      setTimeout(() => this.refresh(expect, tries - 1), 300);
+    }
   }
 
   mark(openId, overlayId) {
@@ -53,7 +58,7 @@ export class History {
       tr.dataset.run = run.id;
       const when = new Date(run.created);
       const iae = Object.entries(run.lanes ?? {}).map(([lane, l]) =>
-        `<span class="chip" style="--lane:${LANE_COLORS[lane] ?? '#7f7f7f'}">${LANE_TITLES[lane] ?? lane} ${fmt(l.metrics?.iae)}</span>`).join(' ');
+        `<span class="chip" style="--lane:${LANE_COLORS[lane] ?? '#7f7f7f'}">${escapeHtml(LANE_TITLES[lane] ?? lane)} ${fmt(l.metrics?.iae)}</span>`).join(' ');
       tr.innerHTML = `<td><strong>${escapeHtml(run.name)}</strong> <code>${run.id.slice(0, 6)}</code></td>
         <td><span class="badge ${run.status}">${run.status}</span></td>
         <td>${when.toLocaleTimeString([], { hour: '2-digit', minute: '2-digit', second: '2-digit', hour12: false })}</td>

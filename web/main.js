@@ -7,7 +7,7 @@ import { Charts } from './charts.js';
 import { Controls, LANES } from './controls.js';
 import { DRAWN, eventLabel, fmt, RunData } from './frames.js';
 import { History } from './history.js';
-import { renderLearn, PRESET_NOTES } from './learn.js';
+import { presetNote, renderLearn, PRESET_NOTES } from './learn.js';
 import { renderMetrics } from './metrics.js';
 import { applyOverrides, clone, decodeShare, diffOverrides, encodeShare, errorField, getPath, setPath } from './scenario.js';
 import { RunStream, streamUrl } from './socket.js';
@@ -23,6 +23,7 @@ const state = {
   base: null, // the preset's scenario, as the server gave it
   scenario: null, // what the controls show, sent as the preset plus overrides
   laneStore: {}, // every lane's settings, also of lanes switched off
+  demoLanes: null, // the demo's lanes: where a lane the preset lacks starts from
   pace: '1',
   run: null, // RunData of the run on screen
   compare: null, // RunData drawn dashed beside it
@@ -41,12 +42,18 @@ const history = new History($('history-list'), { onOpen: openRun, onOverlay: ove
 
 // ---- start-up --------------------------------------------------------------------------------------------------
 
-async function boot() {
+function boot() {
   wireButtons();
   wireKeys();
   if (localStorage.getItem('pm1r-big') === '1') setBig(true);
   renderLearn($('learn'));
+  renderMetrics($('metrics'), []);
   loadCharts();
+  load();
+}
+
+/** Presets, limits and the shared setup from the server; again once it answers, if it did not at first. */
+async function load() {
   try {
     const [presets, health] = await Promise.all([api.presets(), api.health()]);
     state.presets = presets;
@@ -65,7 +72,6 @@ async function boot() {
     apiFailed(err);
   }
   history.refresh();
-  renderMetrics($('metrics'), []);
   document.body.dataset.ready = '1';
 }
 
@@ -94,22 +100,23 @@ async function loadCharts() {
 
 /** Load a preset into the controls, with the overrides of a shared link on top. */
 async function loadPreset(name, overrides = {}) {
-  const [base, demo] = await Promise.all([api.preset(name), state.laneStore.__demo ? null : api.preset('demo').catch(() => null)]);
-  if (demo) state.laneStore.__demo = demo.lanes;
+  const [base, demo] = await Promise.all([api.preset(name), state.demoLanes ? null : api.preset('demo').catch(() => null)]);
+  if (demo) state.demoLanes = demo.lanes;
   state.presetName = name;
   state.base = base;
   state.scenario = applyOverrides(base, overrides);
   // Lanes the preset lacks start from the demo's settings, with the preset's own gains where it has them.
   const first = Object.values(base.lanes)[0] ?? {};
-  state.laneStore = { __demo: state.laneStore.__demo };
+  state.laneStore = {};
   for (const lane of LANES) {
-    const fallback = clone(state.laneStore.__demo?.[lane] ?? { controller: lane });
+    const fallback = clone(state.demoLanes?.[lane] ?? { controller: lane });
     state.laneStore[lane] = clone(state.scenario.lanes[lane] ?? base.lanes[lane])
       ?? { ...fallback, kp: first.kp ?? fallback.kp, kd: first.kd ?? fallback.kd };
   }
   $('preset').value = name;
   const summary = state.presets.find((p) => p.name === name);
   $('preset-description').textContent = summary?.description ?? base.description ?? '';
+  $('preset-hint').innerHTML = `<strong>What to look for:</strong> ${presetNote(name)}`;
   controls.clearErrors();
   controls.show(state.scenario, state.laneStore);
   renderLearn($('learn'), name);
@@ -131,9 +138,13 @@ function preview() {
 // ---- editing -----------------------------------------------------------------------------------------------------
 
 function onChange(path, value) {
-  state.scenario = setPath(state.scenario, path, value);
   const parts = path.split('.');
-  if (parts[0] === 'lanes') state.laneStore[parts[1]] = setPath(state.laneStore[parts[1]], parts.slice(2).join('.'), value);
+  if (parts[0] === 'lanes') {
+    state.laneStore[parts[1]] = setPath(state.laneStore[parts[1]], parts.slice(2).join('.'), value);
+    // A lane switched off keeps its settings aside until it is switched on again.
+    if (!state.scenario.lanes?.[parts[1]]) return;
+  }
+  state.scenario = setPath(state.scenario, path, value);
   controls.clearError(path);
   controls.refreshUnits(state.scenario);
   updateShare();
@@ -165,6 +176,7 @@ async function sendPatch() {
   if (pace !== undefined) body.realtime_factor = pace;
   try {
     const answer = await api.patch(state.run.id, body);
+    if (answer.duration) state.run.duration = answer.duration;
     if (answer.event) {
       state.run.addEvents([answer.event]);
       redrawAll();
@@ -225,9 +237,8 @@ function openStream(id, every) {
     onFrame: (frame) => {
       if (!state.run || state.run.id !== id) return;
       state.run.apply(frame);
+      // Pause and resume are this page's own actions (a chunk already on its way may still say 'running').
       if (frame.type === 'end') finished();
-      else if (frame.status === 'paused' && state.phase === 'running') setPhase('paused');
-      else if (frame.status === 'running' && state.phase === 'paused') setPhase('running');
       state.dirty = true;
     },
     onState: (s, detail) => {
@@ -247,7 +258,7 @@ function finished() {
   if (bad || msg) showRunError(`Run ${run.status}${msg ? `: ${msg}` : ''}`, !bad);
   laneStatuses(run);
   showDownloads(run.id);
-  history.refresh();
+  history.refresh(run.id);
   redrawAll();
 }
 
@@ -352,7 +363,10 @@ function renderEvents(run) {
   list.dataset.run = run.id;
   list.replaceChildren(...run.events.map((ev, i) => {
     const li = document.createElement('li');
-    li.innerHTML = `<span class="num">${i + 1}</span> t = ${ev.t.toFixed(3)} s: ${eventLabel(ev.overrides)}`;
+    const num = document.createElement('span');
+    num.className = 'num';
+    num.textContent = String(i + 1);
+    li.append(num, ` t = ${ev.t.toFixed(3)} s: ${eventLabel(ev.overrides)}`);
     return li;
   }));
 }
@@ -466,7 +480,7 @@ function waitForServer() {
       clearInterval(serverWait);
       serverWait = null;
       hideBanner();
-      if (!state.base) boot();
+      if (!state.base) load();
       else history.refresh();
     } catch { /* still down */ }
   }, 2000);

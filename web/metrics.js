@@ -3,6 +3,7 @@
 
 import { LANE_COLORS, LANE_TITLES } from './controls.js';
 import { fmt } from './frames.js';
+import { escapeHtml } from './history.js';
 
 export const COLUMNS = [
   { key: 'iae', label: 'IAE', unit: 'rad s', title: 'integral of |q_ref − y|: the paper\'s tracking index' },
@@ -35,7 +36,7 @@ export function renderMetrics(root, runs) {
     const tr = document.createElement('tr');
     tr.dataset.lane = row.lane;
     const diverged = row.st.status === 'diverged';
-    tr.innerHTML = `<th scope="row"><span class="swatch" style="background:${LANE_COLORS[row.lane] ?? '#7f7f7f'}"></span>${row.tag}${LANE_TITLES[row.lane] ?? row.lane}${
+    tr.innerHTML = `<th scope="row"><span class="swatch" style="background:${LANE_COLORS[row.lane] ?? '#7f7f7f'}"></span>${row.tag}${escapeHtml(LANE_TITLES[row.lane] ?? row.lane)}${
       diverged ? ` <span class="bad">diverged at ${fmt(row.st.diverged_at, 3)} s</span>` : ''}</th>${COLUMNS.map((c) => {
       const v = row.m[c.key];
       const shown = typeof v === 'number' ? fmt(v * (c.scale ?? 1)) : '–';

@@ -119,7 +119,9 @@ def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served, cons
 
 
 def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served) -> None:
-    # The demo at 5x: retune ADRC after the load step at t = 4 s and let the run go on into the swinging load.
+    # The demo at 5x: retune ADRC after the load step at t = 4 s and let the run go on into the swinging load
+    # (a long horizon, so it still runs when the window is checked, however slow the machine).
+    set_number(page, "duration", 40)
     page.select_option("#pace", "5")
     run_id = start(page)
     reached(page, 4.5)
@@ -199,6 +201,11 @@ def test_a_finished_run_is_in_history_with_its_csv(page: Any, server: Served, tm
     page.wait_for_function("id => window.pm1r.state.run.id === id && window.pm1r.state.run.finished", arg=run_id)
     x_max = page.evaluate("() => window.pm1r.charts().plots[0].plot.scales.x.max")
     assert x_max == pytest.approx(1.5, abs=0.01)
+    with page.expect_download() as png:
+        page.click("#btn-png")
+    image = tmp_path / "charts.png"
+    png.value.save_as(image)
+    assert image.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and image.stat().st_size > 10_000
 
 
 def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: Served) -> None:
