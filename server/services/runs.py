@@ -81,6 +81,7 @@ class RunManager:
         self.store = store
         self.active: dict[str, ActiveRun] = {}
         self.live_workers: set[WorkerHandle] = set()
+        self.spare: WorkerHandle | None = None  # a started live worker waiting for the next live run
         self._req = itertools.count(1)
         self._saving: set[asyncio.Task[None]] = set()
         self.closing = False
@@ -133,15 +134,31 @@ class RunManager:
                                  realtime_factor=run.realtime_factor))
         self.active[run_id] = run
         if req.mode == "live":
-            worker = WorkerHandle("live", self.loop, self._on_message, self._on_exit)
-            worker.run_id = run_id
-            run.worker = worker
-            self.live_workers.add(worker)
+            self._start_live(run)
         else:
             self.pool.queue.append(run_id)
             self.pool.ensure_started()
             self._dispatch()
         return self.view(run)
+
+    def _live_worker(self) -> WorkerHandle:
+        worker = WorkerHandle("live", self.loop, self._on_message, self._on_exit)
+        self.live_workers.add(worker)
+        return worker
+
+    def _start_live(self, run: ActiveRun) -> None:
+        """Hand the run to the spare live worker if it is ready (no start-up wait), else to a new one; then
+        make sure a spare is on its way for the next live run."""
+        spare = self.spare
+        if spare is not None and spare.ready and spare.alive and spare.send(self._job(run, once=True)):
+            self.spare = None
+            spare.run_id = run.id
+            run.worker = spare
+        else:
+            run.worker = self._live_worker()
+            run.worker.run_id = run.id  # the job is sent when the worker says it is ready
+        if self.spare is None:
+            self.spare = self._live_worker()
 
     def _job(self, run: ActiveRun, once: bool) -> dict[str, Any]:
         s = self.settings
@@ -174,6 +191,8 @@ class RunManager:
             if worker.kind == "batch":
                 self._dispatch()
                 return
+            if worker is self.spare and not self.closing:
+                return  # it waits for the next live run
             run = self.active.get(worker.run_id or "")
             if run is None or run.status != "queued" or self.closing:
                 worker.run_id = None
@@ -236,6 +255,8 @@ class RunManager:
             self._dispatch()
         else:
             self.live_workers.discard(worker)
+            if worker is self.spare:
+                self.spare = None  # the next live run starts a new one
 
     def _finish(self, run: ActiveRun, status: str, message: str) -> None:
         """The run's end: tell its clients, fail its pending commands, save it (in the background)."""
@@ -439,7 +460,8 @@ class RunManager:
         return {
             "batch": self.pool.state(),
             "live": {"active": len(live), "max": self.settings.max_live_runs,
-                     "processes": len(self.live_workers)},
+                     "processes": len(self.live_workers),
+                     "spare_pid": self.spare.pid if self.spare is not None and self.spare.ready else None},
             "streams": sum(len(r.publisher.subscribers) for r in self.active.values()),
         }
 

@@ -88,10 +88,13 @@ class WorkerHandle:
         return True
 
     def close(self) -> None:
-        """Ask the worker to exit and close our end of its command pipe."""
+        """Ask the worker to exit and close our end of its command pipe; one still starting up holds nothing
+        worth waiting for and is terminated."""
         self.send({"type": "exit"})
         with self._send_lock:
             self._cmd.close()
+        if not self.ready and self.run_id is None and self.process.is_alive():
+            self.process.terminate()
 
     def join(self, timeout: float) -> None:
         """Wait for the process (then kill it) and for the reader thread; blocking, so call it off the loop."""

@@ -240,6 +240,7 @@ def test_live_run_patch_pause_resume_stop(client: TestClient, until_status: Unti
     t_fast = client.get(url).json()["t"]
     # 10 simulated seconds: 0.2 s at the new pace, 10 s at the old one
     poll(lambda: client.get(url).json()["t"] > t_fast + 10.0, "the run to speed up", timeout=5.0)
+    assert client.patch(url, json={"realtime_factor": 1}).json()["t"] < 40  # back to the wall clock's pace
     assert client.patch(url, json={"realtime_factor": 1e6}).status_code == 422
     signals = client.get(f"{url}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
     assert len(signals["t"]) > 0  # a running run's signals so far
@@ -249,3 +250,13 @@ def test_live_run_patch_pause_resume_stop(client: TestClient, until_status: Unti
     final = until_status(client, run["id"], ("stopped",))
     assert final["events"] == [event] and final["t"] < 60
     assert math.isfinite(final["lanes"]["adrc"]["metrics"]["iae"])
+
+
+def test_live_runs_start_on_a_spare_worker(client: TestClient, until_status: Until, poll: Any) -> None:
+    first = create(client, mode="live", overrides={"duration": 60})
+    until_status(client, first["id"], ("running",))
+    spare = poll(lambda: client.get("/api/health").json()["workers"]["live"]["spare_pid"], "a spare live worker")
+    second = create(client, mode="live", overrides={"duration": 60})
+    assert until_status(client, second["id"], ("running",))["worker_pid"] == spare
+    for run in (first, second):
+        assert client.post(f"/api/runs/{run['id']}/stop").json()["status"] == "stopped"
