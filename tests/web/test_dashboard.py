@@ -335,9 +335,15 @@ def test_without_npm_packages_the_page_says_what_to_do(page: Any, server: Served
 def screenshot(page: Any, name: str) -> None:
     """Into the test's output; also to $PM1R_SCREENSHOTS/<name> when set (docs/ is refreshed that way)."""
     target = os.environ.get("PM1R_SCREENSHOTS")
-    if target:
-        Path(target).mkdir(parents=True, exist_ok=True)
-        page.screenshot(path=str(Path(target) / name), full_page=False)
+    if not target:
+        return
+    Path(target).mkdir(parents=True, exist_ok=True)
+    # Tall enough for the charts, the controllers and the arms: the page as a class sees it on a big screen.
+    page.set_viewport_size({"width": 1600, "height": 1760})
+    page.evaluate("() => { document.activeElement && document.activeElement.blur(); window.scrollTo(0, 0); }")
+    page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+    page.screenshot(path=str(Path(target) / name), full_page=False)
+    page.set_viewport_size({"width": 1600, "height": 1000})
 
 
 def test_javascript_units() -> None:
