@@ -3,6 +3,7 @@
     pm1r run --preset C2 --set lanes.adrc.omega=200 --duration 5 --csv c2.csv
     pm1r reproduce --out results/
     pm1r presets
+    pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
     pm1r serve --port 8000 --data-dir ./data
 
 Exit codes: 0 success, 1 an output file could not be written or an optional dependency is missing, 2 a bad
@@ -25,6 +26,8 @@ from typing import Any
 import sim_core
 from sim_core import paper
 from sim_core._overrides import parse_assignment
+
+from . import sweep_cli
 
 TABLE_METRICS = ("iae", "iae_true", "ise", "itae", "max_e", "tv_u", "sat_frac", "energy")
 INDEX_LABEL = {"iae": "IAE", "ise": "ISE", "iae_true": "IAE_true"}
@@ -112,6 +115,8 @@ def _parser() -> argparse.ArgumentParser:
     srv.add_argument("--data-dir", type=Path, metavar="PATH",
                      help="where runs are kept (default $XDG_DATA_HOME/pm1r or ~/.local/share/pm1r)")
     srv.add_argument("--workers", type=int, metavar="N", help="processes in the batch pool")
+
+    sweep_cli.add_parser(sub, fmt)
     return top
 
 
@@ -338,7 +343,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve}
+COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
+            "sweep": sweep_cli.cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,11 +10,13 @@ from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetEr
 from .metrics import METRICS, UNITS, lane_metrics
 from .presets import DEFAULT_PRESET, PRESETS, preset
 from .scenario import Limits, Scenario, validate, with_overrides
+from .sweep import Sweep, SweepResult, run_sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_PRESET", "METRICS", "PRESETS", "SIGNALS", "UNITS", "Chunk", "LaneResult", "Limits", "Pm1rError",
-    "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "UnknownPresetError", "lane_metrics",
-    "preset", "simulate", "simulate_many", "simulate_readable", "validate", "with_overrides",
+    "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "Sweep", "SweepResult", "UnknownPresetError",
+    "lane_metrics", "preset", "run_sweep", "simulate", "simulate_many", "simulate_readable", "validate",
+    "with_overrides",
 ]

@@ -1,0 +1,300 @@
+"""``pm1r sweep``: a parameter sweep and/or Monte Carlo study from the command line.
+
+    pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 \\
+        --monte-carlo plant.J=rel:0.3,plant.f_c=rel:0.5 --samples 200 --seed 1 --out sweep.parquet --plot iae.png
+
+Progress on stderr (runs done, rate, time left), the best and worst configuration per lane on stdout, the table
+as Parquet (``--out``) and/or CSV (``--csv``), and ``--plot`` a heat map (two axes) or line plot (one axis) of
+``--metric``, one panel per lane (needs matplotlib: ``pip install 'pm1r[plot]'``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import textwrap
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+import sim_core
+from sim_core.metrics import METRIC_NAMES
+from sim_core.sweep import AXIS_FORMS, MC_FORMS, Pick, Sweep, SweepResult, parse_axis, parse_monte_carlo, run_sweep
+
+PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
+
+
+def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
+    """Register ``sweep`` on the ``pm1r`` subparsers ``sub``."""
+    p = sub.add_parser(
+        "sweep", formatter_class=fmt, help="run a parameter sweep / Monte Carlo study and tabulate the metrics",
+        description=textwrap.dedent("""\
+            Run every combination of the --axis values (a grid), each with --samples Monte Carlo draws of the
+            --monte-carlo fields, through the batch engine; write one row per run (the values used and every
+            metric of every lane) and print the best and worst configuration per lane for --metric."""),
+        epilog="\n".join(textwrap.fill(text, width=100, subsequent_indent="  ") for text in (
+            f"--axis PATH=VALUES: {AXIS_FORMS}.",
+            f"--monte-carlo FIELD=SPREAD,...: {MC_FORMS}. Every grid point gets the same draws (the same seed "
+            "gives the same numbers); a configuration's value is the mean over its samples, and it is ranked "
+            "only if the lane completed in all of them.",
+            f"Metrics: {', '.join(METRIC_NAMES)} (lower is better).",
+            "Exit codes: 0 done (runs that diverged are in the table), 1 a file could not be written or "
+            "matplotlib is missing for --plot, 2 a bad axis, spread or option.",
+        )),
+    )
+    p.add_argument("--preset", default=sim_core.DEFAULT_PRESET, metavar="NAME",
+                   help=f"base scenario (default {sim_core.DEFAULT_PRESET}; list: pm1r presets)")
+    p.add_argument("--controller", metavar="LIST", help="comma-separated lanes to keep or add, as for pm1r run")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a field of the base scenario (repeatable), as for pm1r run")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated horizon of every run [s]")
+    p.add_argument("--axis", dest="axes", action="append", default=[], metavar="PATH=VALUES",
+                   help="a grid axis (repeatable), e.g. lanes.adrc.omega=50:600:12 or lanes.adrc.n_ext=1,2,3")
+    p.add_argument("--monte-carlo", dest="monte_carlo", action="append", default=[], metavar="FIELD=SPREAD,...",
+                   help="Monte Carlo spreads (repeatable), e.g. plant.J=rel:0.3,plant.f_c=normal:abs:0.001")
+    p.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="Monte Carlo draws per grid point (default 100 with --monte-carlo)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="Monte Carlo seed (default 0)")
+    p.add_argument("--out", type=Path, metavar="FILE", help="write the table as Parquet")
+    p.add_argument("--csv", type=Path, metavar="FILE", help="write the table as CSV")
+    p.add_argument("--metric", default="iae", metavar="NAME",
+                   help="metric for the summary and the plot (default iae)")
+    p.add_argument("--plot", type=Path, metavar="FILE.png",
+                   help="heat map (two axes) or line plot (one axis) of --metric, one panel per lane")
+    p.add_argument("--chunk", type=int, default=1000, metavar="N", help="runs per batch call (default 1000)")
+
+
+# ---------------------------------------------------------------------------------------------- progress
+
+
+class Progress:
+    """A progress line on ``stream``: runs done, rate, time left; rewritten in place on a terminal."""
+
+    def __init__(self, total: int, stream: TextIO | None = None) -> None:
+        self.total = total
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = self.stream.isatty()
+        self.t0 = time.monotonic()
+
+    def __call__(self, done: int, total: int) -> None:
+        elapsed = time.monotonic() - self.t0
+        rate = done / elapsed if elapsed > 0 else math.inf
+        left = (total - done) / rate if rate > 0 else math.inf
+        line = (f"sweep: {done}/{total} runs ({100 * done / max(total, 1):.0f}%), {rate:.4g} runs/s, "
+                f"{_duration(left)} left")
+        if self.tty:
+            self.stream.write("\r" + line.ljust(72) + ("\n" if done >= total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    @property
+    def elapsed(self) -> float:
+        return time.monotonic() - self.t0
+
+
+def _say(msg: str, stream: TextIO | None = None) -> None:
+    """One line to stderr (or ``stream``); the CLI's output, written without print so the linter's no-print
+    rule holds for this module too."""
+    out = sys.stderr if stream is None else stream
+    out.write(msg + "\n")
+    out.flush()
+
+
+def _duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    if s < 60:
+        return f"{s:.1f} s"
+    return f"{int(s // 60)} min {int(s % 60):02d} s"
+
+
+# ----------------------------------------------------------------------------------------------- summary
+
+
+def _value(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _at(pick: Pick) -> str:
+    where = ", ".join(f"{k}={_value(v)}" for k, v in pick.axes.items()) or "(the base scenario)"
+    return f"{where} (run {pick.runs[0]})"
+
+
+def _spread(pick: Pick, samples: int) -> str:
+    return f"{pick.value:.4g}" + (f" [{pick.low:.4g} .. {pick.high:.4g}]" if samples > 1 else "")
+
+
+def summary(result: SweepResult, metric: str) -> str:
+    """Best and worst configuration of each lane for ``metric`` (lower is better), and how many failed."""
+    s = result.sweep
+    unit = sim_core.UNITS[metric]
+    head = (f"{s.base.name}: {s.n_configs} configuration(s) x {s.samples} sample(s) = {s.n_runs} runs of "
+            f"{s.base.duration:g} s; {metric} [{unit}]" + (", mean over the samples" if s.samples > 1 else ""))
+    rows: list[list[str]] = []
+    for lane in result.lanes:
+        best, worst = result.best(lane, metric), result.worst(lane, metric)
+        failed = f"failed in {result.failed_configs(lane)} of {s.n_configs}"
+        if best is None or worst is None:
+            rows.append([lane, "-", "-", f"no configuration completed ({failed})"])
+            continue
+        if best.value == worst.value:
+            rows.append([lane, "all", f"{best.value:.4g}", f"the same in every configuration; {failed}"])
+            continue
+        rows.append([lane, "best", _spread(best, s.samples), _at(best)])
+        rows.append(["", "worst", _spread(worst, s.samples), f"{_at(worst)}; {failed}"])
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    lines = [head] + ["  ".join(c.ljust(w) for c, w in zip(r[:3], widths, strict=True)) + "  " + r[3]
+                      for r in rows]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------------- files
+
+
+def write_csv(result: SweepResult, path: Path) -> int:
+    cols = result.to_columns()
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(cols)
+        writer.writerows(zip(*(c.tolist() for c in cols.values()), strict=True))
+    return len(result)
+
+
+def write_parquet(result: SweepResult, path: Path) -> int:
+    from .cli import CliError
+
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise CliError("--out needs pyarrow: pip install 'pm1r[parquet]' (or pyarrow)") from None
+    pq.write_table(result.to_arrow(), str(path))
+    return len(result)
+
+
+def write_plot(result: SweepResult, metric: str, path: Path) -> None:
+    """A heat map (two axes) or a line plot (one axis) of ``metric``, one panel per lane, on one colour/y scale."""
+    from matplotlib import colormaps
+    from matplotlib.colors import LogNorm, Normalize
+    from matplotlib.figure import Figure
+
+    s = result.sweep
+    lanes = list(result.lanes)
+    grids = {lane: result.grid(lane, metric) for lane in lanes}
+    finite = np.concatenate([g[0][np.isfinite(g[0])] for g in grids.values()] + [np.zeros(0)])
+    label = f"{metric} [{sim_core.UNITS[metric]}]" + (f", mean of {s.samples} samples" if s.samples > 1 else "")
+    log = finite.size > 0 and finite.min() > 0 and finite.max() / finite.min() > 100
+    fig = Figure(figsize=(4.8 * len(lanes) + 1.2, 4.2), layout="constrained")
+    axs = fig.subplots(1, len(lanes), sharey=True, squeeze=False)[0]
+    ax0 = s.axes[0]
+    numeric0 = all(isinstance(v, int | float) and not isinstance(v, bool) for v in ax0.values)
+    if len(s.axes) == 1:
+        for ax, lane in zip(axs, lanes, strict=True):
+            mean, low, high = grids[lane]
+            x = np.array(ax0.values, dtype=float) if numeric0 else np.arange(len(ax0))
+            ax.plot(x, mean, marker="o", ms=3)
+            if s.samples > 1:
+                ax.fill_between(x, low, high, alpha=0.25, label=f"min-max over {s.samples} samples")
+                ax.legend(loc="best", fontsize="small")
+            if numeric0 and ax0.kind == "log":
+                ax.set_xscale("log")
+            if not numeric0:
+                ax.set_xticks(x, [_value(v) for v in ax0.values], rotation=45, ha="right")
+            if log:
+                ax.set_yscale("log")
+            failed = result.failed_configs(lane)
+            ax.set_title(f"{lane} ({result.lanes[lane]})" + (f": {failed} failed" if failed else ""))
+            ax.set_xlabel(ax0.path)
+            ax.grid(True, alpha=0.3)
+        axs[0].set_ylabel(label)
+    else:
+        ax1 = s.axes[1]
+        cmap = colormaps["viridis"].with_extremes(bad="lightgrey")  # failed configurations
+        norm: Normalize = Normalize()
+        if finite.size:
+            norm = LogNorm(finite.min(), finite.max()) if log else Normalize(finite.min(), finite.max())
+        image = None
+        for ax, lane in zip(axs, lanes, strict=True):
+            mean = grids[lane][0]
+            image = ax.imshow(np.ma.masked_invalid(mean.T), origin="lower", aspect="auto", norm=norm,
+                              cmap=cmap, interpolation="nearest")
+            ax.set_xticks(range(len(ax0)), [_value(v) for v in ax0.values], rotation=45, ha="right")
+            ax.set_yticks(range(len(ax1)), [_value(v) for v in ax1.values])
+            ax.set_xlabel(ax0.path)
+            if mean.size <= 150:  # small grids: the numbers too
+                for (i, j), v in np.ndenumerate(mean):
+                    if math.isfinite(v):
+                        light = float(norm(v)) > 0.6  # viridis is light at its top
+                        ax.text(i, j, f"{v:.3g}", ha="center", va="center", fontsize=6, color="k" if light else "w")
+            failed = result.failed_configs(lane)
+            ax.set_title(f"{lane} ({result.lanes[lane]})" + (f": {failed} failed (grey)" if failed else ""))
+        axs[0].set_ylabel(ax1.path)
+        if image is not None:
+            fig.colorbar(image, ax=list(axs), label=label)
+    fig.suptitle(f"{s.base.name}: {metric}")
+    fig.savefig(str(path), dpi=120)
+
+
+# ----------------------------------------------------------------------------------------------- command
+
+
+def _sweep(args: argparse.Namespace) -> Sweep:
+    from .cli import _scenario
+
+    base = _scenario(args)
+    axes = tuple(parse_axis(text) for text in args.axes)
+    mc = parse_monte_carlo(",".join(args.monte_carlo)) if args.monte_carlo else ()
+    samples = args.samples if args.samples is not None else (100 if mc else 1)
+    return Sweep(base, axes, mc, samples=samples, seed=args.seed)
+
+
+def _check_plot(args: argparse.Namespace, n_axes: int) -> None:
+    from .cli import CliError
+
+    if args.plot is None:
+        return
+    if n_axes not in (1, 2):
+        raise sim_core.ScenarioError(f"--plot: needs one axis (line plot) or two (heat map); this sweep has "
+                                     f"{n_axes}")
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise CliError(PLOT_HINT) from None
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .cli import CliError, _write
+
+    if args.metric not in METRIC_NAMES:
+        raise sim_core.ScenarioError(f"--metric {args.metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
+    if args.chunk < 1:
+        raise sim_core.ScenarioError(f"--chunk {args.chunk}: must be >= 1")
+    sweep = _sweep(args)
+    _check_plot(args, len(sweep.axes))
+    for path in (args.out, args.csv, args.plot):  # fail before a long sweep, not after it
+        if path is not None:
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise CliError(f"cannot create {path.parent}: {exc.strerror or exc}") from None
+    progress = Progress(sweep.n_runs)
+    _say(f"sweep: {sweep.n_runs} runs ({sweep.n_configs} configuration(s) x {sweep.samples} sample(s)) of "
+         f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each")
+    result = run_sweep(sweep, chunk=args.chunk, progress=progress)
+    _say(f"sweep: {sweep.n_runs} runs in {progress.elapsed:.2f} s ({sweep.n_runs / progress.elapsed:.4g} runs/s)")
+    if result.invalid:
+        first, why = next(iter(result.invalid.items()))
+        _say(f"warning: {len(result.invalid)} run(s) had an invalid scenario and were not simulated "
+             f"(status 'invalid'); first, run {first}: {why}")
+    if args.out is not None:
+        _write("Parquet", args.out, write_parquet, result)
+    if args.csv is not None:
+        _write("CSV", args.csv, write_csv, result)
+    if args.plot is not None:
+        _write("plot", args.plot, write_plot, result, args.metric)
+    _say(summary(result, args.metric), sys.stdout)
+    return 0

@@ -1,0 +1,566 @@
+"""Parameter sweeps and Monte Carlo robustness studies: many scenarios from one, run through the batch path.
+
+A ``Sweep`` is a base scenario, grid *axes* over any field given by its dotted path (``lanes.adrc.omega``,
+``plant.J``, ``ts``, ...) and Monte Carlo spreads of numeric fields with a seed. Run ``i`` is the base with
+the overrides ``Sweep.overrides(i)`` applied by the one override mechanism (``with_overrides``), so a sweep run
+is exactly the scenario ``pm1r run --set ...`` would simulate. ``run_sweep`` simulates them in chunks through
+``simulate_many`` and returns a ``SweepResult``: one row per run with the values used and every metric per
+lane.
+
+Axis forms (``parse_axis``): ``a:b:n`` n values from a to b inclusive, ``a:b:n:log`` log-spaced,
+``v1,v2,...`` a list (each item JSON or a plain string, as ``--set`` reads it), ``[...]`` a JSON list.
+Monte Carlo forms (``parse_monte_carlo``): ``field=rel:s`` uniform in base (1 +- s), ``field=abs:s`` uniform in
+base +- s, ``field=normal:rel:s`` and ``field=normal:abs:s`` normal with standard deviation s (relative or
+absolute). Every grid point gets the same ``samples`` draws (common random numbers), so configurations are
+compared on the same perturbed plants; each field's draws come from their own stream seeded by ``seed`` and
+the field's path, so the same seed gives the same numbers whatever other fields are drawn.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._overrides import apply_overrides, parse_value
+from .engine import simulate_many
+from .exceptions import ScenarioError
+from .metrics import METRIC_NAMES
+from .scenario import DEFAULT_LIMITS, Limits, Scenario, validate, with_overrides
+
+Array = NDArray[np.float64]
+
+AXIS_FORMS = ("a:b:n (n >= 2 values from a to b inclusive), a:b:n:log (log-spaced, a and b > 0), "
+              "v1,v2,... (a list of numbers or strings) or a JSON list [...]")
+MC_FORMS = ("rel:s (uniform, base (1 +- s)), abs:s (uniform, base +- s), normal:rel:s or normal:abs:s "
+            "(normal, standard deviation s relative or absolute), s >= 0")
+STATUSES = ("completed", "diverged", "invalid", "absent")  # "absent": the run's scenario has no such lane
+_COMPLETED, _DIVERGED, _INVALID, _ABSENT = range(4)
+
+
+# ------------------------------------------------------------------------------------------------- axes
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One grid axis: a dotted path and the values it takes, in order.
+
+    ``kind`` is ``"linear"`` or ``"log"`` for ranges, ``"list"`` for listed values (plots use it).
+    """
+
+    path: str
+    values: tuple[Any, ...]
+    kind: Literal["linear", "log", "list"] = "list"
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+
+def _number(text: str, what: str, path: str, spec: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise ScenarioError(f"axis {path} = {spec!r}: {what} {text!r} is not a number; allowed: {AXIS_FORMS}") from None
+    if not math.isfinite(x):
+        raise ScenarioError(f"axis {path} = {spec!r}: {what} {text!r} is not finite; allowed: {AXIS_FORMS}")
+    return x
+
+
+def _is_int_literal(text: str) -> bool:
+    return text.strip().lstrip("+-").isdigit()
+
+
+def parse_axis_values(path: str, spec: str) -> Axis:
+    """The axis ``path`` over the values ``spec`` describes (see the module docstring for the forms).
+
+    Parameters
+    ----------
+    path : str
+        Dotted path of the field, e.g. ``"lanes.adrc.omega"``.
+    spec : str
+        ``"a:b:n"``, ``"a:b:n:log"``, ``"v1,v2,..."`` or a JSON list.
+
+    Returns
+    -------
+    Axis
+        Range values are floats, or ints when a, b are integers and every value is whole (``1:3:3``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the axis, the value and the allowed forms.
+    """
+    text = spec.strip()
+    if not text:
+        raise ScenarioError(f"axis {path} = {spec!r}: no values; allowed: {AXIS_FORMS}")
+    if text.startswith("["):
+        try:
+            items = json.loads(text)
+        except json.JSONDecodeError:
+            raise ScenarioError(f"axis {path} = {spec!r}: not a valid JSON list; allowed: {AXIS_FORMS}") from None
+        if not isinstance(items, list) or not items:
+            raise ScenarioError(f"axis {path} = {spec!r}: the JSON list is empty; allowed: {AXIS_FORMS}")
+        return Axis(path, tuple(items), "list")
+    if text.startswith("{"):  # one JSON object (several: a JSON list)
+        try:
+            return Axis(path, (json.loads(text),), "list")
+        except json.JSONDecodeError:
+            raise ScenarioError(f"axis {path} = {spec!r}: not one JSON object; several objects go in a JSON list "
+                                f"[{{...}}, {{...}}]; allowed: {AXIS_FORMS}") from None
+    if ":" in text and "," not in text:
+        parts = text.split(":")
+        log = len(parts) == 4 and parts[3].strip() == "log"
+        if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
+            raise ScenarioError(f"axis {path} = {spec!r}: not a range; allowed: {AXIS_FORMS}")
+        a = _number(parts[0], "start", path, spec)
+        b = _number(parts[1], "end", path, spec)
+        n_text = parts[2].strip()
+        if not n_text.isdigit() or int(n_text) < 2:
+            raise ScenarioError(
+                f"axis {path} = {spec!r}: the count {n_text!r} must be an integer >= 2; allowed: {AXIS_FORMS}")
+        n = int(n_text)
+        if log:
+            if a <= 0 or b <= 0:
+                raise ScenarioError(
+                    f"axis {path} = {spec!r}: a log range needs a > 0 and b > 0; allowed: {AXIS_FORMS}")
+            grid = np.geomspace(a, b, n)
+            grid[0], grid[-1] = a, b  # geomspace's ends can be off by an ulp
+        else:
+            grid = np.linspace(a, b, n)
+        if _is_int_literal(parts[0]) and _is_int_literal(parts[1]) and np.all(grid == np.round(grid)):
+            return Axis(path, tuple(int(round(v)) for v in grid), "log" if log else "linear")
+        return Axis(path, tuple(float(v) for v in grid), "log" if log else "linear")
+    items_text = [item.strip() for item in text.split(",")]
+    if any(not item for item in items_text):
+        raise ScenarioError(f"axis {path} = {spec!r}: an empty item in the list; allowed: {AXIS_FORMS}")
+    return Axis(path, tuple(parse_value(item) for item in items_text), "list")
+
+
+def parse_axis(text: str) -> Axis:
+    """An axis from ``PATH=VALUES``, as ``pm1r sweep --axis`` takes it.
+
+    Parameters
+    ----------
+    text : str
+        e.g. ``"lanes.adrc.omega=50:600:12"``, ``"lanes.adrc.n_ext=1,2,3"``, ``"solver=ode4,ode5"``.
+
+    Returns
+    -------
+    Axis
+        ``parse_axis("lanes.adrc.omega=50:600:12")`` is ``Axis("lanes.adrc.omega", (50, 100, ..., 600),
+        "linear")``.
+    """
+    path, sep, spec = text.partition("=")
+    if not sep or not path.strip():
+        raise ScenarioError(f"axis {text!r}: expected PATH=VALUES, e.g. lanes.adrc.omega=50:600:12; "
+                            f"VALUES: {AXIS_FORMS}")
+    return parse_axis_values(path.strip(), spec)
+
+
+# ------------------------------------------------------------------------------------------ Monte Carlo
+
+
+@dataclass(frozen=True)
+class MonteCarloField:
+    """A random spread of one numeric field: ``uniform`` on [-1, 1] or standard ``normal`` draws z, scaled
+    by ``spread`` and applied relative (base (1 + s z)) or absolute (base + s z)."""
+
+    path: str
+    distribution: Literal["uniform", "normal"]
+    mode: Literal["rel", "abs"]
+    spread: float
+
+    def unit_draws(self, samples: int, seed: int) -> Array:
+        """The ``samples`` unit draws z of this field for ``seed``: its own stream, seeded by seed and path."""
+        rng = np.random.default_rng(np.random.SeedSequence([seed, *self.path.encode()]))
+        if self.distribution == "uniform":
+            return rng.uniform(-1.0, 1.0, samples)
+        return rng.standard_normal(samples)
+
+    def values(self, base: float, samples: int, seed: int) -> Array:
+        """The field's value in each of the ``samples`` runs of a grid point, around ``base``."""
+        z = self.unit_draws(samples, seed)
+        out: Array = base * (1.0 + self.spread * z) if self.mode == "rel" else base + self.spread * z
+        return out
+
+
+def _parse_mc_item(text: str) -> MonteCarloField:
+    path, sep, spec = text.partition("=")
+    path = path.strip()
+    if not sep or not path:
+        raise ScenarioError(f"Monte Carlo {text!r}: expected FIELD=SPREAD, e.g. plant.J=rel:0.3; "
+                            f"SPREAD: {MC_FORMS}")
+    parts = [p.strip() for p in spec.split(":")]
+    dist = "uniform"
+    if len(parts) == 3 and parts[0] in ("normal", "uniform"):
+        dist = parts[0]
+        parts = parts[1:]
+    if len(parts) != 2 or parts[0] not in ("rel", "abs"):
+        raise ScenarioError(f"Monte Carlo {path} = {spec.strip()!r}: not a spread; allowed: {MC_FORMS}")
+    try:
+        s = float(parts[1])
+    except ValueError:
+        raise ScenarioError(
+            f"Monte Carlo {path} = {spec.strip()!r}: s = {parts[1]!r} is not a number; allowed: {MC_FORMS}"
+        ) from None
+    if not (math.isfinite(s) and s >= 0):
+        raise ScenarioError(f"Monte Carlo {path} = {spec.strip()!r}: s must be finite and >= 0; allowed: {MC_FORMS}")
+    return MonteCarloField(path, "normal" if dist == "normal" else "uniform",
+                           "rel" if parts[0] == "rel" else "abs", s)
+
+
+def parse_monte_carlo(text: str) -> tuple[MonteCarloField, ...]:
+    """Monte Carlo spreads from ``FIELD=SPREAD,...``, as ``pm1r sweep --monte-carlo`` takes them.
+
+    Parameters
+    ----------
+    text : str
+        e.g. ``"plant.J=rel:0.3,plant.f_c=normal:abs:0.001"``; forms in ``MC_FORMS``.
+
+    Returns
+    -------
+    tuple of MonteCarloField
+        One per comma-separated item, in order.
+    """
+    items = [item for item in (t.strip() for t in text.split(",")) if item]
+    if not items:
+        raise ScenarioError(f"Monte Carlo {text!r}: no fields; expected FIELD=SPREAD,...; SPREAD: {MC_FORMS}")
+    return tuple(_parse_mc_item(item) for item in items)
+
+
+# ------------------------------------------------------------------------------------------------ sweep
+
+
+def _lookup(data: Mapping[str, Any], path: str) -> Any:
+    node: Any = data
+    for part in path.split("."):
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            raise ScenarioError(f"Monte Carlo {path}: no such field in the base scenario")
+    return node
+
+
+def _overlaps(a: str, b: str) -> bool:
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A base scenario, grid axes and Monte Carlo spreads: ``n_runs = prod(len(axis)) * samples`` runs.
+
+    Run ``i`` is grid point ``i // samples`` (axes in C order: the first axis varies slowest) and Monte Carlo
+    sample ``i % samples``. Construction checks the axes and spreads: every axis value must apply and be valid
+    on its own with the base, every Monte Carlo field must be a real number in the base. A combination of
+    valid values that is not valid together, or a draw outside a field's range, makes that run ``invalid``
+    (``SweepResult.invalid``), not the sweep.
+    """
+
+    base: Scenario
+    axes: tuple[Axis, ...] = ()
+    monte_carlo: tuple[MonteCarloField, ...] = ()
+    samples: int = 1
+    seed: int = 0
+    limits: Limits = DEFAULT_LIMITS
+    _base_data: dict[str, Any] = field(init=False, repr=False, compare=False)
+    _mc_values: Array = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "axes", tuple(self.axes))
+        object.__setattr__(self, "monte_carlo", tuple(self.monte_carlo))
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
+            raise ScenarioError(f"samples = {self.samples!r}: must be an integer >= 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ScenarioError(f"seed = {self.seed!r}: must be an integer >= 0")
+        if self.samples > 1 and not self.monte_carlo:
+            raise ScenarioError(f"samples = {self.samples}: Monte Carlo samples need at least one Monte Carlo "
+                                "field, e.g. plant.J=rel:0.3")
+        paths = [a.path for a in self.axes] + [m.path for m in self.monte_carlo]
+        for i, p in enumerate(paths):
+            for q in paths[:i]:
+                if _overlaps(p, q):
+                    raise ScenarioError(f"{p}: swept twice (also {q}); give each field one axis or one spread")
+        data = self.base.to_data()
+        object.__setattr__(self, "_base_data", data)
+        for axis in self.axes:
+            if not axis.values:
+                raise ScenarioError(f"axis {axis.path}: no values; allowed: {AXIS_FORMS}")
+            for value in axis.values:
+                try:
+                    with_overrides(self.base, {axis.path: value}, self.limits)
+                except ScenarioError as exc:
+                    raise ScenarioError(f"axis {axis.path} = {json.dumps(value)}: {exc}") from None
+        columns = []
+        for mc in self.monte_carlo:
+            base = _lookup(data, mc.path)
+            if isinstance(base, bool) or not isinstance(base, float):
+                raise ScenarioError(f"Monte Carlo {mc.path}: the base value {base!r} is not a real number; "
+                                    "spread real-valued fields (sweep integers and choices as an axis)")
+            columns.append(mc.values(base, self.samples, self.seed))
+        mc_values = np.stack(columns, axis=1) if columns else np.zeros((self.samples, 0))
+        object.__setattr__(self, "_mc_values", mc_values)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid shape: one length per axis (``()`` without axes)."""
+        return tuple(len(a) for a in self.axes)
+
+    @property
+    def n_configs(self) -> int:
+        """Grid points (configurations)."""
+        return math.prod(self.shape)
+
+    @property
+    def n_runs(self) -> int:
+        return self.n_configs * self.samples
+
+    def grid_index(self, run: int) -> tuple[int, ...]:
+        """Index of run ``run`` along each axis."""
+        return tuple(int(i) for i in np.unravel_index(run // self.samples, self.shape)) if self.axes else ()
+
+    def overrides(self, run: int) -> dict[str, Any]:
+        """The dotted-path overrides that turn the base into run ``run``: axis values, then Monte Carlo draws."""
+        if not 0 <= run < self.n_runs:
+            raise IndexError(f"run {run} is out of range 0..{self.n_runs - 1}")
+        out = {a.path: a.values[i] for a, i in zip(self.axes, self.grid_index(run), strict=True)}
+        sample = run % self.samples
+        for j, mc in enumerate(self.monte_carlo):
+            out[mc.path] = float(self._mc_values[sample, j])
+        return out
+
+    def scenario(self, run: int) -> Scenario:
+        """Run ``run``'s scenario, i.e. ``with_overrides(base, overrides(run))``; ScenarioError if invalid."""
+        return validate(apply_overrides(self._base_data, self.overrides(run)), self.limits)
+
+    def scenarios(self, start: int, stop: int) -> list[Scenario | ScenarioError]:
+        """The scenarios of runs start .. stop - 1; an invalid run's entry is its ScenarioError."""
+        out: list[Scenario | ScenarioError] = []
+        for run in range(start, stop):
+            try:
+                out.append(self.scenario(run))
+            except ScenarioError as exc:
+                out.append(exc)
+        return out
+
+    def inputs(self) -> dict[str, NDArray[Any]]:
+        """The values each run uses: ``run``, one column per axis, ``sample`` and one per Monte Carlo field."""
+        n = self.n_runs
+        run = np.arange(n, dtype=np.int64)
+        cols: dict[str, NDArray[Any]] = {"run": run}
+        if self.axes:
+            idx = np.unravel_index(run // self.samples, self.shape)
+            for axis, i in zip(self.axes, idx, strict=True):
+                cols[axis.path] = _value_column(axis.values)[i]
+        if self.monte_carlo:
+            sample = run % self.samples
+            cols["sample"] = sample
+            for j, mc in enumerate(self.monte_carlo):
+                cols[mc.path] = self._mc_values[sample, j]
+        return cols
+
+
+def _value_column(values: Sequence[Any]) -> NDArray[Any]:
+    """A column for axis values: bool, int64 or float64 when they all are, else objects (JSON for nested)."""
+    if all(isinstance(v, bool) for v in values):
+        return np.array(values, dtype=bool)
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.int64)
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.float64)
+    out = np.empty(len(values), dtype=object)
+    numbers = all(v is None or (isinstance(v, int | float) and not isinstance(v, bool)) for v in values)
+    for i, v in enumerate(values):  # one type per column: numbers (with None), else text (with None)
+        out[i] = v if v is None or numbers or isinstance(v, str) else json.dumps(v)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class Pick:
+    """A configuration (grid point) picked by ``SweepResult.best`` or ``worst``.
+
+    ``value`` is the metric's mean over the configuration's Monte Carlo samples (the run's value without
+    Monte Carlo), ``low``/``high`` its extremes over them; ``runs`` are the run indices of the configuration.
+    """
+
+    lane: str
+    metric: str
+    value: float
+    low: float
+    high: float
+    config: int
+    runs: tuple[int, ...]
+    axes: dict[str, Any]
+
+
+@dataclass
+class SweepResult:
+    """The table of a sweep: one row per run, with the values used and every metric of every lane.
+
+    Columns (``to_columns``): ``run``, one per axis (the value used), ``sample`` and one per Monte Carlo field
+    when there are any, then per lane ``<lane>.<metric>`` for each of ``metrics.METRIC_NAMES`` (NaN unless the
+    lane completed or diverged: a diverged lane's metrics cover the run up to the divergence),
+    ``<lane>.status`` (``completed``, ``diverged``, ``invalid`` or ``absent``) and ``<lane>.diverged_at`` [s].
+    """
+
+    sweep: Sweep
+    inputs: dict[str, NDArray[Any]]
+    lanes: dict[str, str]  # lane name -> controller
+    metrics: dict[str, Array]  # lane -> (n_runs, len(METRIC_NAMES))
+    status: dict[str, NDArray[np.int8]]
+    diverged_at: dict[str, Array]
+    invalid: dict[int, str] = field(default_factory=dict)  # run -> why its scenario is not valid
+
+    def __len__(self) -> int:
+        return self.sweep.n_runs
+
+    def column(self, name: str) -> NDArray[Any]:
+        """One column by name, e.g. ``"adrc.iae"``, ``"lanes.adrc.omega"`` or ``"mfc.status"``."""
+        if name in self.inputs:
+            return self.inputs[name]
+        lane, _, key = name.rpartition(".")
+        if lane in self.lanes:
+            if key in METRIC_NAMES:
+                col: NDArray[Any] = self.metrics[lane][:, METRIC_NAMES.index(key)]
+                return col
+            if key == "status":
+                return np.array(STATUSES, dtype=object)[self.status[lane]]
+            if key == "diverged_at":
+                return self.diverged_at[lane]
+        raise KeyError(f"{name!r}: no such column; columns: {', '.join(self.column_names())}")
+
+    def column_names(self) -> list[str]:
+        names = list(self.inputs)
+        for lane in self.lanes:
+            names += [f"{lane}.{m}" for m in METRIC_NAMES] + [f"{lane}.status", f"{lane}.diverged_at"]
+        return names
+
+    def to_columns(self) -> dict[str, NDArray[Any]]:
+        """Every column as a numpy array of length ``len(self)``, in table order."""
+        return {name: self.column(name) for name in self.column_names()}
+
+    def to_arrow(self) -> Any:
+        """A ``pyarrow.Table`` of ``to_columns`` (needs pyarrow)."""
+        import pyarrow as pa
+
+        return pa.table({k: (list(v) if v.dtype == object else v) for k, v in self.to_columns().items()})
+
+    def to_pandas(self) -> Any:
+        return self.to_arrow().to_pandas()
+
+    def grid(self, lane: str, metric: str) -> tuple[Array, Array, Array]:
+        """Mean, min and max of ``metric`` over each configuration's samples, each shaped ``sweep.shape``.
+
+        A configuration counts only if the lane completed in every one of its samples: NaN otherwise (one
+        diverged plant makes a configuration fail).
+        """
+        if lane not in self.lanes:
+            raise KeyError(f"lane {lane!r}: not in this sweep; lanes: {', '.join(self.lanes)}")
+        if metric not in METRIC_NAMES:
+            raise KeyError(f"metric {metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
+        s = self.sweep
+        values = self.metrics[lane][:, METRIC_NAMES.index(metric)].reshape(s.n_configs, s.samples)
+        ok = np.all(self.status[lane].reshape(s.n_configs, s.samples) == _COMPLETED, axis=1)
+        mean = np.where(ok, values.mean(axis=1), np.nan)
+        low = np.where(ok, values.min(axis=1), np.nan)
+        high = np.where(ok, values.max(axis=1), np.nan)
+        return mean.reshape(s.shape), low.reshape(s.shape), high.reshape(s.shape)
+
+    def failed_configs(self, lane: str) -> int:
+        """Configurations in which the lane did not complete in every sample (diverged, invalid or absent)."""
+        s = self.sweep
+        return int(np.sum(np.any(self.status[lane].reshape(s.n_configs, s.samples) != _COMPLETED, axis=1)))
+
+    def _pick(self, lane: str, metric: str, worst: bool) -> Pick | None:
+        mean, low, high = self.grid(lane, metric)
+        flat = mean.reshape(-1)
+        if not np.any(np.isfinite(flat)):
+            return None
+        config = int(np.nanargmax(flat) if worst else np.nanargmin(flat))
+        s = self.sweep
+        runs = tuple(range(config * s.samples, (config + 1) * s.samples))
+        axes = s.overrides(runs[0])
+        return Pick(lane, metric, float(flat[config]), float(low.reshape(-1)[config]),
+                    float(high.reshape(-1)[config]), config, runs, {a.path: axes[a.path] for a in s.axes})
+
+    def best(self, lane: str, metric: str = "iae") -> Pick | None:
+        """The configuration with the lowest mean ``metric`` among those where ``lane`` always completed."""
+        return self._pick(lane, metric, worst=False)
+
+    def worst(self, lane: str, metric: str = "iae") -> Pick | None:
+        """The configuration with the highest mean ``metric`` among those where ``lane`` always completed
+        (configurations that diverged are counted by ``failed_configs``, not ranked)."""
+        return self._pick(lane, metric, worst=True)
+
+
+def run_sweep(
+    sweep: Sweep, chunk: int = 1000, progress: Callable[[int, int], None] | None = None, parallel: bool = True
+) -> SweepResult:
+    """Simulate every run of ``sweep`` through ``simulate_many`` (metrics only), ``chunk`` runs at a time.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        What to run.
+    chunk : int
+        Runs built and simulated per batch call. Memory grows with it (about 25 kB per lane, plus
+        6 x 8 bytes per sample for every distinct reference/disturbance in the chunk); the default keeps a
+        chunk of C3 runs of 20 s well under 100 MB.
+    progress : callable, optional
+        ``progress(done, total)`` after each chunk, in runs. An exception it raises stops the sweep there.
+    parallel : bool
+        Run the lanes of a chunk on all cores (numba ``prange``).
+
+    Returns
+    -------
+    SweepResult
+        One row per run, in run order; identical to simulating each ``sweep.scenario(i)`` alone.
+    """
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ScenarioError(f"chunk = {chunk!r}: must be an integer >= 1")
+    n = sweep.n_runs
+    lanes: dict[str, str] = {}
+    metrics: dict[str, Array] = {}
+    status: dict[str, NDArray[np.int8]] = {}
+    diverged_at: dict[str, Array] = {}
+    invalid: dict[int, str] = {}
+    for start in range(0, n, chunk):
+        stop = min(start + chunk, n)
+        built = sweep.scenarios(start, stop)
+        runs = [start + i for i, sc in enumerate(built) if isinstance(sc, Scenario)]
+        for i, sc in enumerate(built):
+            if isinstance(sc, ScenarioError):
+                invalid[start + i] = str(sc)
+        valid = [sc for sc in built if isinstance(sc, Scenario)]
+        results = simulate_many(valid, keep_signals=False, parallel=parallel, block=chunk) if valid else []
+        for run, result in zip(runs, results, strict=True):
+            for name, lane in result.lanes.items():
+                if name not in lanes:
+                    lanes[name] = lane.controller
+                    metrics[name] = np.full((n, len(METRIC_NAMES)), np.nan)
+                    status[name] = np.full(n, _ABSENT, dtype=np.int8)
+                    diverged_at[name] = np.full(n, np.nan)
+                metrics[name][run] = [lane.metrics[m] for m in METRIC_NAMES]
+                status[name][run] = _COMPLETED if lane.success else _DIVERGED
+                if lane.diverged_at is not None:
+                    diverged_at[name][run] = lane.diverged_at
+        if progress is not None:
+            progress(stop, n)
+    if invalid:
+        bad = np.fromiter(invalid, dtype=np.int64, count=len(invalid))
+        for name in lanes:
+            status[name][bad] = _INVALID
+    return SweepResult(sweep, sweep.inputs(), lanes, metrics, status, diverged_at, invalid)
+
+
+__all__ = ["AXIS_FORMS", "MC_FORMS", "STATUSES", "Axis", "MonteCarloField", "Pick", "Sweep", "SweepResult",
+           "parse_axis", "parse_axis_values", "parse_monte_carlo", "run_sweep"]

@@ -1,0 +1,118 @@
+"""``pm1r sweep`` end to end on small sweeps (``main([...])`` in-process): files, summary, progress, errors."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from server.cli import main
+from sim_core import METRICS
+
+SMALL = ["sweep", "--preset", "C3", "--duration", "0.2"]
+METRIC_NAMES = [m.name for m in METRICS]
+
+
+def test_sweep_writes_parquet_csv_and_prints_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, csv_path = tmp_path / "sub" / "sweep.parquet", tmp_path / "sweep.csv"
+    argv = [*SMALL, "--axis", "lanes.adrc.omega=100:300:3", "--axis", "lanes.adrc.n_ext=1,2",
+            "--set", "lanes.mfc.kp=5", "--out", str(out), "--csv", str(csv_path), "--chunk", "4"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    table = pq.read_table(out)
+    assert table.num_rows == 6
+    expected = ["run", "lanes.adrc.omega", "lanes.adrc.n_ext"]
+    for lane in ("adrc", "mfc"):
+        expected += [f"{lane}.{m}" for m in METRIC_NAMES] + [f"{lane}.status", f"{lane}.diverged_at"]
+    assert table.column_names == expected
+    assert table.column("lanes.adrc.omega").to_pylist() == [100, 100, 200, 200, 300, 300]
+    assert table.column("lanes.adrc.n_ext").to_pylist() == [1, 2] * 3
+    assert set(table.column("adrc.status").to_pylist()) == {"completed"}
+    with csv_path.open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == expected and len(rows) == 7
+    assert float(rows[1][expected.index("adrc.iae")]) == table.column("adrc.iae")[0].as_py()
+    # the summary: best and worst ADRC configuration (its own table row), MFC the same everywhere
+    iae = table.column("adrc.iae").to_pylist()
+    best, worst = iae.index(min(iae)), iae.index(max(iae))
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("C3: 6 configuration(s) x 1 sample(s) = 6 runs of 0.2 s; iae [rad s]")
+    assert lines[1].split()[:3] == ["adrc", "best", f"{min(iae):.4g}"] and f"(run {best})" in lines[1]
+    assert lines[2].split()[:2] == ["worst", f"{max(iae):.4g}"] and f"(run {worst})" in lines[2]
+    assert "failed in 0 of 6" in lines[2]
+    assert lines[3].split()[:2] == ["mfc", "all"]
+    # progress after each chunk, then the files
+    assert "sweep: 4/6 runs" in captured.err and "sweep: 6/6 runs (100%)" in captured.err
+    assert "runs/s" in captured.err and "left" in captured.err
+    assert f"wrote {out} (6 rows)" in captured.err
+
+
+def test_monte_carlo_from_the_command_line_is_seeded(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def sweep(seed: str, name: str) -> list[float]:
+        path = tmp_path / name
+        assert main([*SMALL, "--axis", "lanes.adrc.omega=100,200", "--monte-carlo", "plant.J=rel:0.3",
+                     "--monte-carlo", "plant.f_c=normal:rel:0.5", "--samples", "3", "--seed", seed,
+                     "--metric", "ise", "--out", str(path)]) == 0
+        table = pq.read_table(path)
+        assert table.num_rows == 6
+        assert table.column_names[:5] == ["run", "lanes.adrc.omega", "sample", "plant.J", "plant.f_c"]
+        values: list[float] = table.column("plant.J").to_pylist()
+        assert values[:3] == values[3:]
+        return values
+
+    a, b, c = sweep("1", "a.parquet"), sweep("1", "b.parquet"), sweep("2", "c.parquet")
+    assert a == b and a != c
+    assert "ise [V^2 s], mean over the samples" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--axis", "lanes.adrc.omega=50:600"], "axis lanes.adrc.omega = '50:600': not a range"),
+        (["--axis", "lanes.adrc.omgea=1,2"], "axis lanes.adrc.omgea = 1: "),
+        (["--axis", "lanes.adrc.n_ext=1,7"], "axis lanes.adrc.n_ext = 7: "),
+        (["--monte-carlo", "plant.J=rel"], "Monte Carlo plant.J = 'rel': not a spread"),
+        (["--samples", "5"], "samples = 5: Monte Carlo samples need"),
+        (["--metric", "nope"], "--metric 'nope': unknown"),
+        (["--axis", "ts=0.001,0.002", "--axis", "solver=ode4,ode5", "--axis", "substeps=1,2", "--plot", "x.png"],
+         "--plot: needs one axis (line plot) or two (heat map); this sweep has 3"),
+    ],
+)
+def test_bad_sweeps_exit_2_naming_the_problem(args: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+                                               ) -> None:
+    assert main([*SMALL, *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and "Traceback" not in err
+    assert "sweep: " not in err  # refused before running anything
+
+
+def test_plot_heat_map_and_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("matplotlib")
+    heat, line = tmp_path / "heat.png", tmp_path / "line.png"
+    assert main([*SMALL, "--axis", "lanes.adrc.omega=100:300:3", "--axis", "lanes.adrc.n_ext=1,2",
+                 "--plot", str(heat)]) == 0
+    assert main([*SMALL, "--axis", "lanes.adrc.omega=10:1000:3:log", "--set", "lanes.adrc.discretization=zoh",
+                 "--monte-carlo", "plant.J=rel:0.2", "--samples", "2", "--plot", str(line)]) == 0
+    for path in (heat, line):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"wrote {heat}" in capsys.readouterr().err
+
+
+def test_plot_without_matplotlib_says_how_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
+    assert main([*SMALL, "--axis", "lanes.adrc.omega=100,200", "--plot", str(tmp_path / "p.png")]) == 1
+    err = capsys.readouterr().err
+    assert "pip install 'pm1r[plot]'" in err and "sweep: " not in err
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_invalid_draws_are_reported_not_fatal(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sweep", "--preset", "C3", "--duration", "0.1", "--monte-carlo", "plant.J=normal:rel:3",
+                 "--samples", "12"]) == 0
+    captured = capsys.readouterr()
+    assert "run(s) had an invalid scenario" in captured.err and "plant.J = -" in captured.err
+    assert "no configuration completed (failed in 1 of 1)" in captured.out
