@@ -32,6 +32,7 @@ test: $(STAMP) $(WEB_STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install -e '.[bench]'
 	$(BIN)/python benchmarks/bench_engine.py
+	$(BIN)/python benchmarks/bench_sweep.py
 
 reproduce: $(STAMP)
 	$(BIN)/pm1r reproduce --out data/reproduce

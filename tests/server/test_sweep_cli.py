@@ -90,7 +90,7 @@ def test_bad_sweeps_exit_2_naming_the_problem(args: list[str], needle: str, caps
 
 
 def test_plot_heat_map_and_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("matplotlib")
+    # matplotlib is a test dependency: this runs in CI
     heat, line = tmp_path / "heat.png", tmp_path / "line.png"
     assert main([*SMALL, "--axis", "lanes.adrc.omega=100:300:3", "--axis", "lanes.adrc.n_ext=1,2",
                  "--plot", str(heat)]) == 0
