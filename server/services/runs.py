@@ -1,8 +1,9 @@
 """The run manager: creates runs, hands them to worker processes, follows their chunks, applies changes,
 and persists every finished run to the store.
 
-Everything here runs on the event loop; the engine runs in the workers (``server.worker``), file writes in
-threads. Live runs get a worker process each; batch runs wait for a worker of the batch pool.
+Everything here runs on the event loop (so the routes that call it are ``async def``, never run in FastAPI's
+thread pool); the engine runs in the workers (``server.worker``), file writes in threads. Live runs get a
+worker process each; batch runs wait for a worker of the batch pool.
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ from server.services.streams import End, Subscriber
 from server.store import RunRow
 
 HISTORY_PIECE = 50_000  # samples per history frame
+ENCODE_INLINE = 2_000  # frames of more samples are encoded in a thread
 _T = NAMES.index("t")
 
 
@@ -79,20 +80,26 @@ class Session:
                  if lane in arrays}
         return t, lanes
 
+    def _encode(self, k0: int, k1: int, arrays: dict[str, Array], head: dict[str, Any], tail: dict[str, Any]
+                ) -> str:
+        t, data = self._data(k0, arrays) if arrays else ([], {})
+        return json.dumps({**head, "k0": k0, "k1": k1, "t": t, "lanes": data, **tail}, allow_nan=False)
+
     async def send_chunk(self, k0: int, k1: int, arrays: dict[str, Array], *, history: bool, status: str,
                          t_reached: float, lanes: dict[str, Any], events: list[dict[str, Any]],
                          dropped: dict[str, int] | None = None) -> None:
-        t, data = self._data(k0, arrays) if arrays else ([], {})
         metrics, lane_status = _metrics(lanes)
-        frame: dict[str, Any] = {
-            "type": "chunk", "seq": self.seq, "history": history, "k0": k0, "k1": k1, "t": t, "lanes": data,
-            "metrics": metrics, "lane_status": lane_status, "status": status, "t_reached": t_reached,
-            "events": events,
-        }
+        tail: dict[str, Any] = {"metrics": metrics, "lane_status": lane_status, "status": status,
+                                "t_reached": t_reached, "events": events}
         if dropped:
-            frame["dropped"] = dropped
+            tail["dropped"] = dropped
+        head = {"type": "chunk", "seq": self.seq, "history": history}
         self.seq += 1
-        await self.ws.send_text(json.dumps(frame, allow_nan=False))
+        if k1 - k0 > ENCODE_INLINE:  # a big frame (history) is encoded off the loop
+            text = await asyncio.to_thread(self._encode, k0, k1, arrays, head, tail)
+        else:
+            text = self._encode(k0, k1, arrays, head, tail)
+        await self.ws.send_text(text)
 
     async def send_end(self, end: End) -> None:
         metrics, lane_status = _metrics(end.lanes)

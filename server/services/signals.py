@@ -5,6 +5,7 @@ from __future__ import annotations
 import bisect
 import csv
 import io
+import json
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -110,3 +111,16 @@ def to_parquet(signals: LaneSignals) -> bytes:
     sink = pa.BufferOutputStream()
     pq.write_table(arrow_table(signals), sink)
     return bytes(sink.getvalue().to_pybytes())
+
+
+MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/vnd.apache.parquet"}
+
+
+def export(run_id: str, signals: LaneSignals, fmt: str, lanes: Sequence[str] | None, every: int,
+           t0: float | None, t1: float | None, ts: float) -> bytes:
+    """The chosen signals encoded as ``fmt`` (json, csv or parquet); CPU-bound, so call it off the loop."""
+    chosen = select(signals, lanes, every, t0, t1, ts)
+    if fmt == "json":
+        data = {"run": run_id, "every": every, "columns": list(NAMES), "lanes": to_json(chosen)}
+        return json.dumps(data, allow_nan=False).encode()
+    return to_csv(chosen).encode() if fmt == "csv" else to_parquet(chosen)

@@ -14,7 +14,7 @@ router = APIRouter(prefix="/health", tags=["health"])
 
 
 @router.get("", response_model=Health)
-def health(manager: ManagerDep, settings: SettingsDep) -> Health:
+async def health(manager: ManagerDep, settings: SettingsDep) -> Health:
     """Version, worker pool state, store state and the configured limits."""
     return Health(status="ok", version=sim_core.__version__, uptime_s=time.monotonic() - manager.started_at,
                   auth=settings.api_token is not None, workers=manager.health(), store=dict(manager.store.state()),

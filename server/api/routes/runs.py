@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any, Literal, get_args
 
 from fastapi import APIRouter, HTTPException, Path, Query, Response, status
@@ -16,11 +17,9 @@ RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 h
 StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
 assert set(get_args(StatusName)) == set(STATUSES)
 
-MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/vnd.apache.parquet"}
-
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, dependencies=[Authorized])
-def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
+async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
     """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
     run = manager.create(body)
     response.headers["Location"] = run["links"]["self"]
@@ -28,7 +27,7 @@ def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict
 
 
 @router.get("", response_model=RunPage)
-def list_runs(
+async def list_runs(
     manager: ManagerDep,
     status: StatusName | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
@@ -40,7 +39,7 @@ def list_runs(
 
 
 @router.get("/{run_id}", response_model=RunOut)
-def get_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+async def get_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """A run's status, scenario, simulated time reached, per-lane metrics and events."""
     return manager.get(run_id)
 
@@ -76,7 +75,8 @@ async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
-@router.get("/{run_id}/signals", response_model=None)
+@router.get("/{run_id}/signals", response_model=None, responses={200: {"content": {
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}})
 async def get_signals(
     run_id: RunId,
     manager: ManagerDep,
@@ -85,17 +85,13 @@ async def get_signals(
     every: Annotated[int, Query(ge=1, le=1_000_000, description="keep samples k with k % every == 0")] = 1,
     t0: Annotated[float | None, Query(description="from this time [s]")] = None,
     t1: Annotated[float | None, Query(description="to this time [s]")] = None,
-) -> Response | dict[str, Any]:
+) -> Response:
     """The recorded signals (the columns of `pm1r run --csv`), for finished and for running runs."""
     recorded, ts = await manager.signals(run_id)
     wanted = [x.strip() for x in lanes.split(",") if x.strip()] if lanes else None
     unknown = sorted(set(wanted or ()) - set(recorded))
     if unknown:
         raise HTTPException(422, f"lanes = {','.join(unknown)}: not a lane of this run; lanes: {', '.join(recorded)}")
-    chosen = sig.select(recorded, wanted, every, t0, t1, ts)
-    if format == "json":
-        return {"run": run_id, "every": every, "columns": list(sig.NAMES), "lanes": sig.to_json(chosen)}
-    filename = f"{run_id}.{format}"
-    headers = {"Content-Disposition": f'attachment; filename="{filename}"'}
-    body: str | bytes = sig.to_csv(chosen) if format == "csv" else sig.to_parquet(chosen)
-    return Response(body, media_type=MEDIA[format], headers=headers)
+    body = await asyncio.to_thread(sig.export, run_id, recorded, format, wanted, every, t0, t1, ts)
+    headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="{run_id}.{format}"'}
+    return Response(body, media_type=sig.MEDIA[format], headers=headers)
