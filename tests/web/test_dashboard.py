@@ -322,6 +322,43 @@ def test_two_runs_overlay_and_large_font(page: Any, server: Served) -> None:
     assert page.evaluate("() => document.documentElement.scrollWidth <= window.innerWidth")
 
 
+def test_every_control_is_labelled_and_reachable_by_keyboard(page: Any, server: Served) -> None:
+    unlabelled = page.evaluate("""() => [...document.querySelectorAll('input, select, button')]
+        .filter(el => el.offsetParent !== null || el.closest('.switch'))
+        .filter(el => !(el.labels && el.labels.length) && !el.getAttribute('aria-label') && !el.textContent.trim())
+        .map(el => el.outerHTML.slice(0, 80))""")
+    assert unlabelled == []
+    page.focus('[data-path="lanes.adrc.kp"] input[type=number]')
+    page.keyboard.press("Shift+Tab")
+    assert page.evaluate("() => document.activeElement.type") == "range"
+
+
+def test_a_drag_zooms_every_chart_and_a_double_click_shows_the_whole_run(page: Any, server: Served) -> None:
+    load_preset(page, "C1-motor")
+    set_number(page, "duration", 2)
+    page.select_option("#pace", "max")
+    run_id = start(page)
+    finished(server, run_id)
+    page.wait_for_function("() => window.pm1r.state.phase === 'finished'"
+                           " && window.pm1r.charts().plots[0].plot.scales.x.max > 1.9")
+    plot = page.locator(".chart-error .u-over")
+    plot.scroll_into_view_if_needed()
+    box = plot.bounding_box()
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(box["x"] + box["width"] * 0.25, y)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * 0.5, y, steps=5)
+    page.mouse.up()
+    ranges = page.evaluate("() => window.pm1r.charts().plots.map(p => [p.plot.scales.x.min, p.plot.scales.x.max])")
+    assert len({tuple(r) for r in ranges}) == 1, "every chart shows the same span"
+    x0, x1 = ranges[0]
+    assert 0.3 < x0 < 0.7 and 0.8 < x1 < 1.2, ranges
+    assert not page.locator("#follow").is_checked()
+    page.locator(".chart-output .u-over").dblclick()
+    page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
+                           " && p.plot.scales.x.max > 1.9)")
+
+
 def test_without_npm_packages_the_page_says_what_to_do(page: Any, server: Served) -> None:
     page.route("**/vendor/uplot/**", lambda route: route.fulfill(status=404, body="not found"))
     page.reload()
