@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -324,3 +325,24 @@ def test_late_joiner_gets_the_history_from_zero(server: Served) -> None:
     t, y = stitch(chunks, "pd", "y")
     np.testing.assert_array_equal(t, expected["t"])
     np.testing.assert_array_equal(y, expected["y"])
+
+
+def test_concurrent_batch_runs_each_complete_once(server: Served) -> None:
+    omegas = [100.0 + 25 * i for i in range(12)]
+
+    def post(omega: float) -> str:
+        with httpx.Client(base_url=server.base, timeout=30) as http:
+            r = http.post("/api/runs", json={"preset": "C3", "overrides": {"duration": 0.3, "lanes.adrc.omega": omega}})
+            assert r.status_code == 201, r.text
+            run_id: str = r.json()["id"]
+            return run_id
+
+    with ThreadPoolExecutor(6) as pool:
+        ids = list(pool.map(post, omegas))
+    assert len(set(ids)) == len(ids)
+    runs = [server.until(run_id, FINISHED) for run_id in ids]
+    expected = sim_core.simulate_many([sim_core.preset("C3", overrides={"duration": 0.3, "lanes.adrc.omega": w})
+                                       for w in omegas])
+    for run, result in zip(runs, expected, strict=True):
+        assert run["status"] == "completed"
+        assert run["lanes"]["adrc"]["metrics"]["iae"] == pytest.approx(result.lanes["adrc"].metrics["iae"], rel=1e-9)
