@@ -65,6 +65,10 @@ export class Charts {
     this.plots = [];
     this.root.replaceChildren();
     const width = this.width();
+    // Axis text follows the page's font size, so large-font mode reaches the canvas too.
+    const rem = parseFloat(getComputedStyle(document.documentElement).fontSize) || 15;
+    const font = `${Math.round(rem * 0.8)}px system-ui, sans-serif`;
+    const labelFont = `600 ${Math.round(rem * 0.85)}px system-ui, sans-serif`;
     for (const spec of CHARTS) {
       const box = document.createElement('figure');
       box.className = `chart chart-${spec.id}`;
@@ -78,8 +82,10 @@ export class Charts {
         scales: { x: { time: false }, y: spec.limits ? { range: (u, min, max) => this.voltageRange(min, max) }
           : spec.robust ? { range: (u, min, max) => robustRange(u, min, max) } : {} },
         axes: [
-          { label: 't [s]', labelSize: 18, size: 36, grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' } },
-          { size: 56, grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' }, values: (u, ticks) => ticks.map(fmtTick) },
+          { label: 't [s]', labelSize: Math.round(rem * 1.2), size: Math.round(rem * 2.4), font, labelFont,
+            grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' } },
+          { size: Math.round(rem * 3.8), font, grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' },
+            values: (u, ticks) => ticks.map(fmtTick) },
         ],
         cursor: { sync: { key: 'pm1r', setSeries: false }, drag: { x: true, y: false, setScale: false } },
         legend: { live: true },
@@ -143,6 +149,12 @@ export class Charts {
     return this.uPlot.join(parts);
   }
 
+  /** Draw everything anew (the page's font size changed). */
+  rebuild() {
+    this.build();
+    this.update();
+  }
+
   /** New samples arrived (or the window moved): redraw every chart on the current x range. */
   update() {
     if (!this.plots.length) return;
@@ -198,7 +210,8 @@ export class Charts {
     const { left, top, width, height } = u.bbox;
     const px = devicePixelRatio || 1;
     ctx.save();
-    ctx.font = `${11 * px}px system-ui, sans-serif`;
+    const rem = parseFloat(getComputedStyle(document.documentElement).fontSize) || 15;
+    ctx.font = `${Math.round(rem * 0.75) * px}px system-ui, sans-serif`;
     if (spec.limits && this.options.uMax) {
       ctx.strokeStyle = LIMIT_COLOR;
       ctx.fillStyle = LIMIT_COLOR;
@@ -250,7 +263,8 @@ export class Charts {
   }
 
   height() {
-    return Math.max(170, Math.min(260, Math.round(window.innerHeight * 0.22)));
+    const big = document.documentElement.classList.contains('big');
+    return Math.max(170, Math.min(big ? 340 : 260, Math.round(window.innerHeight * (big ? 0.27 : 0.22))));
   }
 
   resize() {

@@ -574,7 +574,7 @@ function setBig(on) {
   document.documentElement.classList.toggle('big', on);
   $('btn-big').setAttribute('aria-pressed', String(on));
   localStorage.setItem('pm1r-big', on ? '1' : '0');
-  setTimeout(() => charts?.resize(), 0);
+  setTimeout(() => charts?.rebuild(), 0);
 }
 
 function toggleLearn() {
