@@ -33,6 +33,7 @@ class Settings(BaseSettings):
     workers: Annotated[int, Field(ge=1, le=64)] = Field(
         default_factory=_default_workers, description="processes in the batch pool"
     )
+    warm_workers: bool = Field(True, description="start the batch pool and a spare live worker at start-up")
     api_token: SecretStr | None = Field(None, description="when set, mutating requests and streams need it")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="origins allowed by CORS (comma-separated); none: CORS off"

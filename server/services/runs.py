@@ -91,6 +91,9 @@ class RunManager:
     async def start(self) -> None:
         self.loop = asyncio.get_running_loop()
         self.pool = BatchPool(self.settings.workers, self.loop, self._on_message, self._on_exit)
+        if self.settings.warm_workers:  # else they start with the first run of their kind
+            self.pool.ensure_started()
+            self.spare = self._live_worker()
 
     # ------------------------------------------------------------------------------------------ create
 

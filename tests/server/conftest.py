@@ -37,7 +37,8 @@ def wait_for(fn: Callable[[], T | None], what: str, timeout: float = DEADLINE_S)
 
 
 def make_settings(data_dir: Path, **kw: Any) -> Settings:
-    return Settings(data_dir=data_dir, **{"workers": 1, **kw})
+    # workers start on demand: most tests need few of them, and 2 cores are shared by the whole suite
+    return Settings(data_dir=data_dir, **{"workers": 1, "warm_workers": False, **kw})
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ def test_defaults(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     s = Settings()
     assert (s.host, s.port, s.api_token, s.cors_origins) == ("127.0.0.1", 8000, None, [])
     assert s.data_dir == tmp_path / "pm1r" == default_data_dir()
-    assert s.max_live_runs == 8 and s.workers >= 1
+    assert s.max_live_runs == 8 and s.workers >= 1 and s.warm_workers is True
     monkeypatch.delenv("XDG_DATA_HOME")
     assert default_data_dir() == Path.home() / ".local" / "share" / "pm1r"
 

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from typing import Any
+
 from fastapi.testclient import TestClient
 
 import sim_core
@@ -32,3 +36,14 @@ def test_openapi_and_docs(client: TestClient) -> None:
     assert {"get", "patch", "delete"} <= set(paths["/api/runs/{run_id}"])
     docs = client.get("/docs")
     assert docs.status_code == 200 and "swagger" in docs.text.lower()
+
+
+def test_warm_workers_are_started_with_the_app(client_with: Callable[..., AbstractContextManager[TestClient]],
+                                               poll: Callable[..., Any]) -> None:
+    with client_with(warm_workers=True) as client:
+        def warm() -> dict[str, Any] | None:
+            workers: dict[str, Any] = client.get("/api/health").json()["workers"]
+            return workers if workers["batch"]["ready"] == 1 and workers["live"]["spare_pid"] else None
+
+        workers = poll(warm, "the batch worker and a spare live worker to be ready")
+        assert workers["live"]["active"] == 0 and workers["batch"]["busy"] == 0
