@@ -200,7 +200,7 @@ function paceValue() {
   return state.pace === 'max' ? state.limits.max_realtime_factor ?? 1000 : Number(state.pace);
 }
 
-async function start() {
+async function start(retried = false) {
   if (state.phase === 'starting' || live() || !state.base) return;
   controls.clearErrors();
   hideRunError();
@@ -216,6 +216,11 @@ async function start() {
     run = await api.createRun({ preset: state.presetName, overrides, mode: 'live', realtime_factor: paceValue() });
   } catch (err) {
     setPhase(state.run?.finished ? 'finished' : 'idle');
+    // A server with PM1R_API_TOKEN: ask for it once, then start again with it.
+    if (err instanceof ApiError && err.status === 401 && !retried && askToken(err.detail)) {
+      await start(true);
+      return;
+    }
     showApiError(err, null);
     return;
   }
@@ -453,7 +458,8 @@ function showApiError(err, fallbackPath) {
     return;
   }
   if (err instanceof ApiError && err.status === 401) {
-    askToken(err.detail);
+    if (askToken(err.detail)) showRunError('Token saved: try again.', true);
+    else showRunError(err.detail);
     return;
   }
   const detail = err instanceof ApiError ? err.detail : String(err.message ?? err);
@@ -506,15 +512,18 @@ function hideRunError() {
   $('run-error').hidden = true;
 }
 
+/** Ask for the server's API token; true when one was given (kept for this browser tab only). */
 function askToken(detail) {
   const value = window.prompt(`${detail}\n\nThis server needs its API token (PM1R_API_TOKEN):`);
-  if (value) setToken(value.trim());
+  if (!value || !value.trim()) return false;
+  setToken(value.trim());
+  return true;
 }
 
 // ---- buttons and keys --------------------------------------------------------------------------------------------
 
 function wireButtons() {
-  $('btn-start').addEventListener('click', start);
+  $('btn-start').addEventListener('click', () => start());
   $('btn-pause').addEventListener('click', pauseOrResume);
   $('btn-stop').addEventListener('click', stop);
   $('btn-restart').addEventListener('click', restart);

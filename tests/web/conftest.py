@@ -53,7 +53,7 @@ def free_port() -> int:
 class Served:
     """``pm1r serve`` in a subprocess: its base URL, an HTTP client on it, and its log."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, env: dict[str, str] | None = None) -> None:
         self.log = root / "server.log"
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
@@ -62,7 +62,7 @@ class Served:
         with self.log.open("ab") as log:
             self.proc = subprocess.Popen(
                 [*command, "serve", "--port", str(self.port), "--data-dir", str(root / "data"), "--workers", "1"],
-                stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+                stdout=log, stderr=subprocess.STDOUT, cwd=REPO, env={**os.environ, **(env or {})})
         self.http = httpx.Client(base_url=self.base, timeout=30)
         wait_for(self._up, "pm1r serve to answer /api/health")
 
@@ -94,6 +94,17 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     if not (REPO / "web" / "node_modules" / "uplot" / "dist" / "uPlot.esm.js").exists():
         missing("uPlot is not installed: run `npm install` in web/")
     srv = Served(tmp_path_factory.mktemp("served"))
+    yield srv
+    srv.stop()
+
+
+TOKEN = "class-of-2026"
+
+
+@pytest.fixture(scope="session")
+def token_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    """A second server that wants ``TOKEN`` for every change (PM1R_API_TOKEN)."""
+    srv = Served(tmp_path_factory.mktemp("token"), env={"PM1R_API_TOKEN": TOKEN})
     yield srv
     srv.stop()
 

@@ -359,6 +359,42 @@ def test_a_drag_zooms_every_chart_and_a_double_click_shows_the_whole_run(page: A
                            " && p.plot.scales.x.max > 1.9)")
 
 
+def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any, token_server: Served) -> None:
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    try:
+        page = context.new_page()
+        asked: list[str] = []
+
+        def answer(dialog: Any) -> None:
+            asked.append(dialog.message)
+            dialog.accept("class-of-2026")
+
+        page.on("dialog", answer)
+        page.goto(token_server.base + "/#preset=C1&duration=1&pace=max")
+        page.wait_for_selector("body[data-ready='1']")
+        run_id = start(page)
+        assert len(asked) == 1 and "token" in asked[0].lower()
+        run = finished(token_server, run_id)
+        assert run["status"] == "completed"
+        page.wait_for_function("() => window.pm1r.state.phase === 'finished' && window.pm1r.state.run.length > 100")
+    finally:
+        context.close()
+
+
+def test_the_learn_panel_explains_the_preset_with_both_diagrams(page: Any, server: Served) -> None:
+    load_preset(page, "C3")
+    page.click("#btn-learn")
+    learn = page.locator("#learn")
+    learn.wait_for()
+    assert page.get_attribute("#btn-learn", "aria-expanded") == "true"
+    assert learn.locator("svg[role=img]").count() == 2
+    text = learn.inner_text()
+    assert "ESO extra states" in text and "(24)" in text and "(8)" in text
+    assert "C3" in page.locator("#preset-note").inner_text()
+    load_preset(page, "C2-motor")
+    assert "motor angle" in page.locator("#preset-note").inner_text()
+
+
 def test_without_npm_packages_the_page_says_what_to_do(page: Any, server: Served) -> None:
     page.route("**/vendor/uplot/**", lambda route: route.fulfill(status=404, body="not found"))
     page.reload()
