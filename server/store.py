@@ -6,6 +6,7 @@ File names come from run ids the server generated (``RUN_ID``), never from reque
 
 from __future__ import annotations
 
+import builtins
 import json
 import os
 import re
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 import sim_core
 
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
+SIGNAL_FILE = re.compile(r"^[0-9a-f]{16}(\.part[0-9]{6})?\.parquet$")  # a run's file, or a checkpoint part
 ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 STATUSES = (*ACTIVE, *FINISHED)
@@ -132,13 +134,35 @@ class Store:
             self._db.execute("COMMIT")
 
     def _recover(self) -> int:
-        """Runs the index still holds as active were cut off by a stop of the server: now ``interrupted``."""
+        """Runs the index still holds as active were cut off by a stop of the server: now ``interrupted``, with
+        the signals of their checkpoint parts (if any) joined into the run's file."""
+        marks = ",".join("?" * len(ACTIVE))
+        with self._lock:
+            cut = [str(r[0]) for r in self._db.execute(f"SELECT id FROM runs WHERE status IN ({marks})", ACTIVE)]
         with self._tx() as db:
-            cur = db.execute(
+            db.execute(
                 "UPDATE runs SET status = 'interrupted', message = 'the server stopped while the run was ' || status "
-                f"WHERE status IN ({','.join('?' * len(ACTIVE))})", ACTIVE,
+                f"WHERE status IN ({marks})", ACTIVE,
             )
-            return cur.rowcount
+        for run_id in cut:
+            parts = self.parts(run_id)
+            row = self.get(run_id)
+            if parts and row is not None and row.signals is None:
+                self.update(run_id, signals=self.write_signals(run_id, self._join(parts, row)))
+            self.drop_parts(run_id)
+        return len(cut)
+
+    def _join(self, parts: builtins.list[str], row: RunRow) -> LaneSignals:
+        pieces = [self.read_signals(name) for name in parts]
+        ts = float(row.scenario.get("ts", 1.0))
+        out: LaneSignals = {}
+        for lane in pieces[0]:
+            sig = {key: np.concatenate([p[lane][key] for p in pieces]) for key in sim_core.SIGNALS}
+            at = (row.lanes.get(lane) or {}).get("diverged_at")
+            if at is not None:  # a diverged lane ends at its divergence, as in a finished run
+                sig = {key: arr[: int(round(at / ts)) + 1] for key, arr in sig.items()}
+            out[lane] = sig
+        return out
 
     # ---------------------------------------------------------------------------------------- index
 
@@ -185,20 +209,34 @@ class Store:
             db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
         if row is not None and row.signals:
             self._file(row.signals).unlink(missing_ok=True)
+        self.drop_parts(run_id)
 
     # -------------------------------------------------------------------------------------- signals
 
     def _file(self, name: str) -> Path:
-        stem = name.removesuffix(".parquet")
-        if not RUN_ID.match(stem) or name != f"{stem}.parquet":
+        if not SIGNAL_FILE.match(name):
             raise ValueError(f"signal file {name!r} is not a run's file")
         return self.signal_dir / name
 
-    def write_signals(self, run_id: str, signals: LaneSignals) -> str:
+    def parts(self, run_id: str) -> builtins.list[str]:  # (``list`` is a method here)
+        """A running run's checkpoint parts, in order."""
+        if not RUN_ID.match(run_id):
+            raise ValueError(f"run id {run_id!r}")
+        return sorted(p.name for p in self.signal_dir.glob(f"{run_id}.part*.parquet") if SIGNAL_FILE.match(p.name))
+
+    def drop_parts(self, run_id: str) -> None:
+        for name in self.parts(run_id):
+            self._file(name).unlink(missing_ok=True)
+
+    def write_part(self, run_id: str, index: int, signals: LaneSignals) -> str:
+        """Checkpoint some samples of a running run, so a crash of the server does not lose them."""
+        return self.write_signals(run_id, signals, name=f"{run_id}.part{index:06d}.parquet")
+
+    def write_signals(self, run_id: str, signals: LaneSignals, name: str | None = None) -> str:
         """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
         import pyarrow.parquet as pq
 
-        name = f"{run_id}.parquet"
+        name = name or f"{run_id}.parquet"
         path = self._file(name)
         table = arrow_table(signals)
         tmp = path.with_name(f".{name}.{os.getpid()}.tmp")

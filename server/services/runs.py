@@ -20,7 +20,7 @@ import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound, Unavailable
 from server.models import RunCreate, RunPatch
-from server.services.signals import SignalBuffer
+from server.services.signals import NAMES, SignalBuffer
 from server.services.streams import End, Publisher
 from server.services.workers import BatchPool, WorkerHandle
 from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
@@ -57,6 +57,8 @@ class ActiveRun:
     ended: asyncio.Event = field(default_factory=asyncio.Event)
     saved: asyncio.Event = field(default_factory=asyncio.Event)
     checkpoint: float = 0.0  # loop time of the last progress write
+    parts_k: int = 0  # samples already written as checkpoint parts
+    part_tasks: list[asyncio.Task[str]] = field(default_factory=list)
 
     @property
     def finished_state(self) -> bool:
@@ -227,6 +229,7 @@ class RunManager:
             if self.loop.time() - run.checkpoint > CHECKPOINT_S:  # so a crash of the server loses little
                 run.checkpoint = self.loop.time()
                 self.store.update(run.id, t=run.t, lanes=run.lanes, events=run.events)
+                self._write_part(run)
         elif kind == "end":
             if msg.get("t") is not None:
                 run.t = float(msg["t"])
@@ -236,6 +239,14 @@ class RunManager:
                 run.events = list(msg["events"])
             self._finish(run, str(msg["status"]), str(msg.get("message") or ""))
             self._worker_free(worker)
+
+    def _write_part(self, run: ActiveRun) -> None:
+        """The samples since the last part, written in a thread as the next part file."""
+        arrays = run.buffer.slice(run.parts_k, run.buffer.n)
+        part = {lane: {name: arr[i] for i, name in enumerate(NAMES)} for lane, arr in arrays.items()}
+        task = self.loop.create_task(asyncio.to_thread(self.store.write_part, run.id, len(run.part_tasks), part))
+        run.part_tasks.append(task)
+        run.parts_k = run.buffer.n
 
     def _worker_free(self, worker: WorkerHandle) -> None:
         worker.run_id = None
@@ -279,6 +290,7 @@ class RunManager:
 
     async def _save(self, run: ActiveRun) -> None:
         try:
+            await asyncio.gather(*run.part_tasks, return_exceptions=True)  # no part may land after the cleanup
             signals = run.buffer.lane_signals(run.lanes, run.scenario.ts)
             name: str | None = None
             message = run.message
@@ -290,6 +302,8 @@ class RunManager:
             self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
                               scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
                               message=message, signals=name)
+            if name is not None:
+                await asyncio.to_thread(self.store.drop_parts, run.id)
         finally:
             self.active.pop(run.id, None)
             run.saved.set()

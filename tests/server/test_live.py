@@ -283,6 +283,13 @@ def test_killed_batch_worker_fails_its_run_and_is_replaced(server: Served) -> No
 
 def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: Path) -> None:
     srv = Served(tmp_path / "data", tmp_path / "server.log").start()
+    try:
+        restart_and_check(srv)
+    finally:
+        srv.stop()
+
+
+def restart_and_check(srv: Served) -> None:
     done = srv.create(preset="C2", overrides={"duration": 0.5})
     srv.until(done["id"], FINISHED)
     before = srv.http.get(f"/api/runs/{done['id']}/signals").json()
@@ -302,14 +309,16 @@ def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: P
 
     # a server that dies without shutting down: its live run is interrupted at the next start
     lost = srv.create(preset="demo", mode="live", overrides={"duration": 120})
-    srv.until(lost["id"], ("running",))
+    first_part = srv.data_dir / "runs" / f"{lost['id']}.part000000.parquet"
+    wait_for(first_part.exists, "the live run's first checkpoint")
     srv.stop(signal.SIGKILL)
     srv.start()
     gone = srv.run(lost["id"])
     assert gone["status"] == "interrupted" and "server stopped while the run was running" in gone["message"]
     assert gone["t"] > 0 and set(gone["lanes"]) == {"adrc", "mfc", "pd"}  # its progress, as last checkpointed
+    cut_off = srv.http.get(f"/api/runs/{lost['id']}/signals", params={"lanes": "pd"}).json()["lanes"]["pd"]
+    assert 0 < len(cut_off["t"]) <= round(gone["t"] / 0.001)  # and its signals up to the last checkpoint
     assert srv.run(done["id"])["status"] == "completed"
-    srv.stop()
 
 
 def test_late_joiner_gets_the_history_from_zero(server: Served) -> None:

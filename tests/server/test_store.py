@@ -108,3 +108,25 @@ def test_index_is_plain_sqlite(tmp_path: Path) -> None:
     with sqlite3.connect(tmp_path / "index.sqlite3") as db:
         assert db.execute("SELECT id, status FROM runs").fetchall() == [("00000000000000c1", "completed")]
     db.close()
+
+
+def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.insert(row("00000000000000d1", "running"))
+    sig = signals()
+    first = {lane: {k: v[:120] for k, v in s.items()} for lane, s in sig.items()}
+    second = {lane: {k: v[120:] for k, v in s.items()} for lane, s in sig.items()}
+    assert store.write_part("00000000000000d1", 0, first) == "00000000000000d1.part000000.parquet"
+    store.write_part("00000000000000d1", 1, second)
+    assert store.parts("00000000000000d1") == ["00000000000000d1.part000000.parquet",
+                                               "00000000000000d1.part000001.parquet"]
+    store.close()
+
+    again = Store(tmp_path)
+    got = again.get("00000000000000d1")
+    assert got is not None and got.status == "interrupted" and got.signals == "00000000000000d1.parquet"
+    back = again.read_signals(got.signals)
+    for lane in sig:
+        np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
+    assert again.parts("00000000000000d1") == []  # joined, then removed
+    again.close()
