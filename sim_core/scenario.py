@@ -123,5 +123,6 @@ def with_overrides(
     scenario: Scenario | Mapping[str, Any], overrides: Mapping[str, Any], limits: Limits = DEFAULT_LIMITS
 ) -> Scenario:
     """The scenario with dotted-path overrides applied, validated again."""
-    base = scenario if isinstance(scenario, Scenario) else validate(scenario, limits)
+    # the base may exceed the limits the overrides bring it within: only the result must respect them
+    base = scenario if isinstance(scenario, Scenario) else validate(scenario)
     return validate(apply_overrides(base.to_data(), overrides), limits)

@@ -107,3 +107,10 @@ def test_a_scenario_is_a_frozen_value() -> None:
     with pytest.raises(ValueError):
         sc.duration = 5.0  # type: ignore[misc]
     assert sc.n_samples == 10_000 and list(sc.lanes) == ["adrc", "mfc"]
+
+
+def test_overrides_may_bring_a_preset_within_the_limits() -> None:
+    limits = Limits(max_duration=5.0)
+    assert preset("demo", {"duration": 1.0}, limits=limits).duration == 1.0
+    with pytest.raises(ScenarioError, match=r"duration = 16.0: allowed 0 < duration <= 5.0 s"):
+        preset("demo", limits=limits)
