@@ -1,4 +1,4 @@
-// The REST API of docs/server.md, with URLs built from the page's own location (never localhost), so the
+// The REST API of the README's Server section, with URLs built from the page's own location (never localhost), so the
 // dashboard works wherever `pm1r serve` listens, also behind a path prefix.
 
 const TOKEN_KEY = 'pm1r-token';

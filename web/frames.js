@@ -1,4 +1,4 @@
-// A run's signals as the browser holds them, built from stream frames (hello, chunk, end; docs/server.md) or from
+// A run's signals as the browser holds them, built from stream frames (hello, chunk, end; the README's Server section) or from
 // GET /api/runs/{id}/signals. Pure: no DOM, no uPlot, so `node --test web/tests/` covers the decoding.
 
 export const FINISHED = new Set(['completed', 'stopped', 'failed', 'diverged', 'interrupted']);

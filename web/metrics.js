@@ -1,4 +1,4 @@
-// The metrics table: one row per lane, the numbers sim_core computes over the samples so far (docs/server.md),
+// The metrics table: one row per lane, the numbers sim_core computes over the samples so far (the README's Server section),
 // the best of each column in bold.
 
 import { LANE_COLORS, LANE_TITLES } from './controls.js';
