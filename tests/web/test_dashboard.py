@@ -178,7 +178,7 @@ def test_the_disturbance_switch_hits_the_running_system(page: Any, server: Serve
     assert "disturbance off" in page.locator("#event-list").inner_text()
 
 
-def test_a_finished_run_is_in_history_with_its_csv(page: Any, server: Served, tmp_path: Path) -> None:
+def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: Served, tmp_path: Path) -> None:
     load_preset(page, "C1")
     set_number(page, "duration", 1.5)
     page.select_option("#pace", "max")
@@ -199,6 +199,7 @@ def test_a_finished_run_is_in_history_with_its_csv(page: Any, server: Served, tm
     # Opening it from the history draws the whole run.
     row.locator("button[data-act=open]").click()
     page.wait_for_function("id => window.pm1r.state.run.id === id && window.pm1r.state.run.finished", arg=run_id)
+    page.wait_for_function("() => document.querySelector('#viewing').textContent.startsWith('Viewing run')")
     x_max = page.evaluate("() => window.pm1r.charts().plots[0].plot.scales.x.max")
     assert x_max == pytest.approx(1.5, abs=0.01)
     with page.expect_download() as png:
@@ -206,6 +207,59 @@ def test_a_finished_run_is_in_history_with_its_csv(page: Any, server: Served, tm
     image = tmp_path / "charts.png"
     png.value.save_as(image)
     assert image.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and image.stat().st_size > 10_000
+    # A drag on one chart zooms all of them alike; a double click shows the whole run again.
+    plot = page.locator(".chart-error .u-over")
+    plot.scroll_into_view_if_needed()
+    box = plot.bounding_box()
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(box["x"] + box["width"] * 0.25, y)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * 0.5, y, steps=5)
+    page.mouse.up()
+    ranges = page.evaluate("() => window.pm1r.charts().plots.map(p => [p.plot.scales.x.min, p.plot.scales.x.max])")
+    assert len({tuple(r) for r in ranges}) == 1, "every chart shows the same span"
+    x0, x1 = ranges[0]
+    assert 0.25 < x0 < 0.5 and 0.6 < x1 < 0.9, ranges  # a quarter to a half of the 1.5 s run
+    assert not page.locator("#follow").is_checked()
+    page.locator(".chart-output .u-over").dblclick()
+    page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
+                           " && p.plot.scales.x.max > 1.49)")
+
+
+def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any, token_server: Served) -> None:
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    try:
+        page = context.new_page()
+        asked: list[str] = []
+
+        def answer(dialog: Any) -> None:
+            asked.append(dialog.message)
+            dialog.accept("class-of-2026")
+
+        page.on("dialog", answer)
+        page.goto(token_server.base + "/#preset=C1&duration=1&pace=max")
+        page.wait_for_selector("body[data-ready='1']")
+        run_id = start(page)
+        assert len(asked) == 1 and "token" in asked[0].lower()
+        run = finished(token_server, run_id)
+        assert run["status"] == "completed"
+        page.wait_for_function("() => window.pm1r.state.phase === 'finished' && window.pm1r.state.run.length > 100")
+    finally:
+        context.close()
+
+
+def test_the_learn_panel_explains_the_preset_with_both_diagrams(page: Any, server: Served) -> None:
+    load_preset(page, "C3")
+    page.click("#btn-learn")
+    learn = page.locator("#learn")
+    learn.wait_for()
+    assert page.get_attribute("#btn-learn", "aria-expanded") == "true"
+    assert learn.locator("svg[role=img]").count() == 2
+    text = learn.inner_text()
+    assert "ESO extra states" in text and "(24)" in text and "(8)" in text
+    assert "C3" in page.locator("#preset-note").inner_text()
+    load_preset(page, "C2-motor")
+    assert "motor angle" in page.locator("#preset-note").inner_text()
 
 
 def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: Served) -> None:
@@ -225,7 +279,8 @@ def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: 
     assert error.is_hidden()
 
 
-def test_keys_pause_and_resume_a_live_run_that_takes_pace_and_refuses_bad_gains(page: Any, server: Served) -> None:
+def test_keys_pause_resume_and_restart_a_live_run_that_takes_pace_and_refuses_bad_gains(page: Any, server: Served
+                                                                                      ) -> None:
     load_preset(page, "C1")
     set_number(page, "duration", 30)
     key(page, "Space")
@@ -245,7 +300,17 @@ def test_keys_pause_and_resume_a_live_run_that_takes_pace_and_refuses_bad_gains(
     error.wait_for(state="visible")
     assert "unstable" in error.inner_text()
     assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == 300
-    stop(page, server, run_id)
+    # R: stop this run and start a new one with the settings as they are now.
+    set_number(page, "lanes.adrc.omega", 400)
+    set_number(page, "lanes.mfc.kp", 9)
+    key(page, "r")
+    page.wait_for_function("id => window.pm1r.state.run.id !== id && window.pm1r.state.phase === 'running'", arg=run_id)
+    second: str = page.evaluate("() => window.pm1r.state.run.id")
+    assert server.run(run_id)["status"] == "stopped"
+    assert server.run(second)["scenario"]["lanes"]["mfc"]["kp"] == 9
+    assert server.run(second)["scenario"]["lanes"]["adrc"]["omega"] == 400
+    assert server.run(second)["events"] == []
+    stop(page, server, second)
 
 
 def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
@@ -331,68 +396,6 @@ def test_every_control_is_labelled_and_reachable_by_keyboard(page: Any, server: 
     page.focus('[data-path="lanes.adrc.kp"] input[type=number]')
     page.keyboard.press("Shift+Tab")
     assert page.evaluate("() => document.activeElement.type") == "range"
-
-
-def test_a_drag_zooms_every_chart_and_a_double_click_shows_the_whole_run(page: Any, server: Served) -> None:
-    load_preset(page, "C1-motor")
-    set_number(page, "duration", 2)
-    page.select_option("#pace", "max")
-    run_id = start(page)
-    finished(server, run_id)
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'"
-                           " && window.pm1r.charts().plots[0].plot.scales.x.max > 1.9")
-    plot = page.locator(".chart-error .u-over")
-    plot.scroll_into_view_if_needed()
-    box = plot.bounding_box()
-    y = box["y"] + box["height"] / 2
-    page.mouse.move(box["x"] + box["width"] * 0.25, y)
-    page.mouse.down()
-    page.mouse.move(box["x"] + box["width"] * 0.5, y, steps=5)
-    page.mouse.up()
-    ranges = page.evaluate("() => window.pm1r.charts().plots.map(p => [p.plot.scales.x.min, p.plot.scales.x.max])")
-    assert len({tuple(r) for r in ranges}) == 1, "every chart shows the same span"
-    x0, x1 = ranges[0]
-    assert 0.3 < x0 < 0.7 and 0.8 < x1 < 1.2, ranges
-    assert not page.locator("#follow").is_checked()
-    page.locator(".chart-output .u-over").dblclick()
-    page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
-                           " && p.plot.scales.x.max > 1.9)")
-
-
-def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any, token_server: Served) -> None:
-    context = browser.new_context(viewport={"width": 1600, "height": 1000})
-    try:
-        page = context.new_page()
-        asked: list[str] = []
-
-        def answer(dialog: Any) -> None:
-            asked.append(dialog.message)
-            dialog.accept("class-of-2026")
-
-        page.on("dialog", answer)
-        page.goto(token_server.base + "/#preset=C1&duration=1&pace=max")
-        page.wait_for_selector("body[data-ready='1']")
-        run_id = start(page)
-        assert len(asked) == 1 and "token" in asked[0].lower()
-        run = finished(token_server, run_id)
-        assert run["status"] == "completed"
-        page.wait_for_function("() => window.pm1r.state.phase === 'finished' && window.pm1r.state.run.length > 100")
-    finally:
-        context.close()
-
-
-def test_the_learn_panel_explains_the_preset_with_both_diagrams(page: Any, server: Served) -> None:
-    load_preset(page, "C3")
-    page.click("#btn-learn")
-    learn = page.locator("#learn")
-    learn.wait_for()
-    assert page.get_attribute("#btn-learn", "aria-expanded") == "true"
-    assert learn.locator("svg[role=img]").count() == 2
-    text = learn.inner_text()
-    assert "ESO extra states" in text and "(24)" in text and "(8)" in text
-    assert "C3" in page.locator("#preset-note").inner_text()
-    load_preset(page, "C2-motor")
-    assert "motor angle" in page.locator("#preset-note").inner_text()
 
 
 def test_without_npm_packages_the_page_says_what_to_do(page: Any, server: Served) -> None:
