@@ -51,6 +51,11 @@ class Settings(BaseSettings):
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
     client_queue: Annotated[int, Field(ge=1, le=10_000)] = Field(64, description="frames a slow client may lag")
     batch_chunk: Annotated[int, Field(ge=1)] = Field(20_000, description="samples per batch chunk")
+    record: bool = Field(True, description="write a Rerun recording (.rrd) of every run beside its signals")
+    rerun_url: str | None = Field(
+        None, description="a Rerun viewer or gRPC proxy that live runs also stream to, e.g. "
+        "rerun+http://127.0.0.1:9876/proxy; a viewer that is down never blocks or fails a run"
+    )
 
     @field_validator("cors_origins", mode="before")
     @classmethod

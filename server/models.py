@@ -42,7 +42,9 @@ class EventOut(BaseModel):
 
     t: float = Field(description="simulated time the change took effect [s]")
     sample: int = Field(description="index of the first sample simulated with the change")
-    overrides: dict[str, Any]
+    # a warning (something that went wrong without failing the run, e.g. a Rerun viewer that is down) comes as
+    # an event with a "warning" text and no overrides
+    overrides: dict[str, Any] = Field(default_factory=dict, description="the change; none for a warning")
 
 
 class RunOut(BaseModel):

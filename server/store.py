@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 import sim_core
 
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
+RUN_ID = re.compile(r"^[0-9a-f]{16}$")
 SIGNAL_FILE = re.compile(r"^[0-9a-f]{16}(\.part[0-9]{6})?\.parquet$")  # a run's file, or a checkpoint part
 ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
@@ -209,6 +210,7 @@ class Store:
             db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
         if row is not None and row.signals:
             self._file(row.signals).unlink(missing_ok=True)
+        self.recording_path(run_id).unlink(missing_ok=True)
         self.drop_parts(run_id)
 
     # -------------------------------------------------------------------------------------- signals
@@ -217,6 +219,12 @@ class Store:
         if not SIGNAL_FILE.match(name):
             raise ValueError(f"signal file {name!r} is not a run's file")
         return self.signal_dir / name
+
+    def recording_path(self, run_id: str) -> Path:
+        """Where a run's Rerun recording is kept (ids are server-made: 16 hex digits)."""
+        if not RUN_ID.match(run_id):
+            raise ValueError(f"run id {run_id!r} is not 16 hex digits")
+        return self.signal_dir / f"{run_id}.rrd"
 
     def parts(self, run_id: str) -> builtins.list[str]:  # (``list`` is a method here)
         """A running run's checkpoint parts, in order."""

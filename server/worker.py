@@ -17,6 +17,7 @@ import signal
 import time
 import traceback
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -60,6 +61,14 @@ class _Job:
         self.paused = False
         self.stopped = False
         self._rebase()
+        self.sink: Any = None
+        if msg.get("recording"):
+            from server.rerun_sink import RecordingSink
+
+            self.recording = Path(msg["recording"])
+            self.sink = RecordingSink(self.recording.with_suffix(".rrd.tmp"), self.run_id,
+                                      grpc_url=msg.get("rerun_url"))
+            self.sink.start(self.run.scenario)
 
     def _rebase(self) -> None:
         self.base_wall = time.monotonic()
@@ -89,7 +98,11 @@ class _Job:
             except sim_core.ScenarioError as exc:
                 self._reply(msg, ok=False, error=str(exc))
                 return
-            self._reply(msg, ok=True, event=self.run.events[-1], scenario=scenario.to_data())
+            event = self.run.events[-1]
+            if self.sink is not None:
+                changes = ", ".join(f"{k} = {v!r}" for k, v in msg["overrides"].items())
+                self.sink.log_event(self.run.t, f"t = {self.run.t:g} s: {changes}", scenario=scenario)
+            self._reply(msg, ok=True, event=event, scenario=scenario.to_data())
         elif kind == "pause":
             self.paused = True
             self._reply(msg, ok=True, t=self.run.t)
@@ -132,14 +145,21 @@ class _Job:
             if self.stopped or run.done:
                 break
             chunk = run.advance(self._chunk_samples())
+            if self.sink is not None:
+                self.sink.log_chunk(chunk)
             names = list(sim_core.SIGNALS)
             arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
             self.out.send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
                            "signals": arrays, "t": run.t, "lanes": lane_report(run)})
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
+        events = list(run.events)
+        if self.sink is not None:
+            for warning in self.sink.finish(run.metrics(), message):
+                events.append({"t": run.t, "sample": run.k, "warning": f"Rerun: {warning}"})
+            os.replace(self.recording.with_suffix(".rrd.tmp"), self.recording)  # complete, or not there at all
         self.out.send({"type": "end", "run": self.run_id, "status": status, "message": message, "t": run.t,
-                       "lanes": lane_report(run), "events": run.events})
+                       "lanes": lane_report(run), "events": events})
 
 
 def worker_main(cmd: Connection, out: Connection) -> None:

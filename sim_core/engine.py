@@ -222,11 +222,12 @@ def _lane_signals(sc: Scenario, t: Array, ref: Array, raw: dict[str, Array]) -> 
     """Every signal of ``SIGNALS`` from the kernel's columns and the reference."""
     p = sc.plant
     sig = {"t": t, "q_ref": ref[0], "dq_ref": ref[1], "ddq_ref": ref[2], **raw}
-    sig["e"] = ref[0] - sig["y"]
-    sig["e_true"] = ref[0] - sig["q"]
-    sig["q_link"] = p.eta * sig["qm"]
-    v = sig["u"] + disturbances.evaluate(sc.disturbance, t, "input")[0]  # motor terminal voltage at t_n+
-    sig["current"] = (v + p.emf_sign * p.k_e * sig["dqm"]) / p.R
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging lane's last samples may overflow
+        sig["e"] = ref[0] - sig["y"]
+        sig["e_true"] = ref[0] - sig["q"]
+        sig["q_link"] = p.eta * sig["qm"]
+        v = sig["u"] + disturbances.evaluate(sc.disturbance, t, "input")[0]  # motor terminal voltage at t_n+
+        sig["current"] = (v + p.emf_sign * p.k_e * sig["dqm"]) / p.R
     return {key: sig[key] for key in SIGNALS}
 
 

@@ -14,6 +14,7 @@ import secrets
 import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 import sim_core
@@ -172,7 +173,9 @@ class RunManager:
         return {"type": "start", "run": run.id, "scenario": run.scenario.to_data(), "mode": run.mode,
                 "realtime_factor": run.realtime_factor, "frame_rate": s.frame_rate, "batch_chunk": s.batch_chunk,
                 "limits": {"max_duration": limits.max_duration, "max_samples": limits.max_samples,
-                           "max_lanes": limits.max_lanes}, "once": once}
+                           "max_lanes": limits.max_lanes}, "once": once,
+                "recording": str(self.store.recording_path(run.id)) if s.record else None,
+                "rerun_url": s.rerun_url if run.mode == "live" else None}
 
     def _dispatch(self) -> None:
         for worker in self.pool.idle():
@@ -331,6 +334,10 @@ class RunManager:
         data["name"] = scenario.get("name", "")
         data["duration"] = scenario.get("duration", 0.0)
         data["links"] = _links(run.id)
+        if data["status"] in FINISHED and self.store.recording_path(run.id).exists():
+            data["links"]["recording"] = f"/api/runs/{run.id}/recording.rrd"
+        elif data["mode"] == "live" and self.settings.rerun_url and data["status"] not in FINISHED:
+            data["links"]["viewer"] = self.settings.rerun_url
         if detail:
             data["scenario"] = scenario
         else:
@@ -346,6 +353,17 @@ class RunManager:
         if row is None:
             raise NotFound(f"run {run_id}: no such run")
         return row
+
+    def recording(self, run_id: str) -> Path:
+        """The path of a finished run's recording, or NotFound saying why there is none."""
+        run = self._lookup(run_id)
+        path = self.store.recording_path(run_id)
+        if isinstance(run, ActiveRun) and run.status not in FINISHED:
+            raise NotFound(f"run {run_id}: its recording is written when it ends (status {run.status})")
+        if not path.exists():
+            why = "recordings are off (PM1R_RECORD=false)" if not self.settings.record else "it has none"
+            raise NotFound(f"run {run_id}: no recording ({why})")
+        return path
 
     def lanes_of(self, run_id: str) -> list[str]:
         run = self._lookup(run_id)

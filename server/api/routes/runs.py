@@ -6,6 +6,7 @@ import asyncio
 from typing import Annotated, Any, Literal, get_args
 
 from fastapi import APIRouter, HTTPException, Path, Query, Response, status
+from fastapi.responses import FileResponse
 
 from server.api.deps import Authorized, ManagerDep
 from server.models import RunCreate, RunOut, RunPage, RunPatch
@@ -95,3 +96,11 @@ async def get_signals(
     body = await asyncio.to_thread(sig.export, run_id, recorded, format, wanted, every, t0, t1, ts)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="{run_id}.{format}"'}
     return Response(body, media_type=sig.MEDIA[format], headers=headers)
+
+
+@router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={
+    200: {"content": {"application/octet-stream": {}}, "description": "the run's Rerun recording"}})
+async def get_recording(run_id: RunId, manager: ManagerDep) -> FileResponse:
+    """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended."""
+    path = manager.recording(run_id)
+    return FileResponse(path, media_type="application/octet-stream", filename=f"pm1r-{run_id}.rrd")

@@ -205,11 +205,12 @@ def test_delete_removes_a_finished_run_and_its_file(client: TestClient, until_st
     run = create(client, preset="C1", overrides={"duration": 0.05})
     until_status(client, run["id"], FINISHED)
     store = client.app.state.store  # type: ignore[attr-defined]
-    files = poll(lambda: list(store.signal_dir.glob(f"{run['id']}*")), "the run's signal file")  # saved just after
-    assert len(files) == 1
+    poll(lambda: list(store.signal_dir.glob(f"{run['id']}.parquet")), "the run's signal file")  # saved just after
+    files = sorted(store.signal_dir.glob(f"{run['id']}*"))
+    assert [f.suffix for f in files] == [".parquet", ".rrd"]  # its signals and its recording
     assert client.delete(f"/api/runs/{run['id']}").status_code == 204
     assert client.get(f"/api/runs/{run['id']}").status_code == 404
-    assert not files[0].exists()
+    assert not any(f.exists() for f in files)
     assert client.delete(f"/api/runs/{run['id']}").status_code == 404
 
 
