@@ -115,6 +115,12 @@ def _parser() -> argparse.ArgumentParser:
     srv.add_argument("--data-dir", type=Path, metavar="PATH",
                      help="where runs are kept (default $XDG_DATA_HOME/pm1r or ~/.local/share/pm1r)")
     srv.add_argument("--workers", type=int, metavar="N", help="processes in the batch pool")
+    srv.add_argument("--rerun", action="store_true",
+                     help="also start the Rerun viewer that ships with rerun-sdk, on 127.0.0.1 only: a gRPC proxy "
+                          "(--rerun-port, default 9876) that live runs stream to, and its web viewer "
+                          "(--rerun-web-port, default 9090); stopped with the server")
+    srv.add_argument("--rerun-port", type=int, metavar="PORT", help="the bundled viewer's gRPC port (9876)")
+    srv.add_argument("--rerun-web-port", type=int, metavar="PORT", help="the bundled web viewer's port (9090)")
     srv.add_argument("--rerun-url", metavar="URL",
                      help="a Rerun viewer or gRPC proxy live runs also stream to, e.g. "
                           "rerun+http://127.0.0.1:9876/proxy (PM1R_RERUN_URL); a viewer that is down never blocks "
@@ -332,7 +338,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from server.main import create_app
 
     given = {"host": args.host, "port": args.port, "data_dir": args.data_dir, "workers": args.workers,
-             "rerun_url": args.rerun_url}
+             "rerun_url": args.rerun_url, "rerun": args.rerun or None, "rerun_port": args.rerun_port,
+             "rerun_web_port": args.rerun_web_port}
     try:
         settings = Settings(**{k: v for k, v in given.items() if v is not None})
     except pydantic.ValidationError as exc:
@@ -344,7 +351,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise CliError(f"cannot create the data directory {settings.data_dir}: {exc.strerror or exc}") from None
     print(_startup_message(settings.host, settings.port, settings.api_token is not None), file=sys.stderr)
     print(f"runs are kept in {settings.data_dir}", file=sys.stderr)
-    if settings.rerun_url:
+    if settings.rerun:
+        print(f"Rerun web viewer at http://127.0.0.1:{settings.rerun_web_port} (live runs stream to its gRPC "
+              f"proxy, 127.0.0.1:{settings.rerun_port})", file=sys.stderr)
+    elif settings.rerun_url:
         print(f"live runs also stream to the Rerun viewer at {settings.rerun_url}", file=sys.stderr)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
     return 0

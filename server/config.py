@@ -52,6 +52,10 @@ class Settings(BaseSettings):
     client_queue: Annotated[int, Field(ge=1, le=10_000)] = Field(64, description="frames a slow client may lag")
     batch_chunk: Annotated[int, Field(ge=1)] = Field(20_000, description="samples per batch chunk")
     record: bool = Field(True, description="write a Rerun recording (.rrd) of every run beside its signals")
+    rerun: bool = Field(False, description="start the bundled Rerun viewer (gRPC proxy and web viewer) on loopback")
+    rerun_port: Annotated[int, Field(ge=1, le=65535)] = Field(9876, description="the bundled viewer's gRPC port")
+    rerun_web_port: Annotated[int, Field(ge=1, le=65535)] = Field(9090, description="its web viewer's port")
+    rerun_viewer_url: str | None = Field(None, description="a web viewer showing rerun_url (set by --rerun)")
     rerun_url: str | None = Field(
         None, description="a Rerun viewer or gRPC proxy that live runs also stream to, e.g. "
         "rerun+http://127.0.0.1:9876/proxy; a viewer that is down never blocks or fails a run"

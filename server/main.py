@@ -12,6 +12,7 @@ from server.api import errors
 from server.api.main import api_router
 from server.config import Settings
 from server.middleware import SettingsCORS
+from server.rerun_viewer import BundledViewer
 from server.services.runs import RunManager
 from server.store import Store
 from server.web import mount as mount_web
@@ -22,7 +23,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        app.state.settings = chosen = settings or Settings()
+        chosen = settings or Settings()
+        app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
+            if chosen.rerun else None
+        if viewer is not None:  # live runs stream into it
+            chosen = chosen.model_copy(update={"rerun_url": viewer.grpc_url, "rerun_viewer_url": viewer.web_url})
+        app.state.settings = chosen
         app.state.store = store = Store(chosen.data_dir)
         app.state.manager = manager = RunManager(chosen, store)
         await manager.start()
@@ -31,6 +37,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             await manager.shutdown()
             store.close()
+            if viewer is not None:
+                viewer.stop()
 
     app = FastAPI(title="pm1r", version=sim_core.__version__, lifespan=lifespan,
                   description="Simulate the PM1R testbed under ADRC and MFC: batch and live runs, streams, store.")

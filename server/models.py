@@ -93,3 +93,4 @@ class Health(BaseModel):
     workers: dict[str, Any]
     store: dict[str, Any]
     limits: dict[str, float | int]
+    rerun: dict[str, Any] | None = None

@@ -337,7 +337,7 @@ class RunManager:
         if data["status"] in FINISHED and self.store.recording_path(run.id).exists():
             data["links"]["recording"] = f"/api/runs/{run.id}/recording.rrd"
         elif data["mode"] == "live" and self.settings.rerun_url and data["status"] not in FINISHED:
-            data["links"]["viewer"] = self.settings.rerun_url
+            data["links"]["viewer"] = self.settings.rerun_viewer_url or self.settings.rerun_url
         if detail:
             data["scenario"] = scenario
         else:

@@ -355,3 +355,45 @@ def test_concurrent_batch_runs_each_complete_once(server: Served) -> None:
     for run, result in zip(runs, expected, strict=True):
         assert run["status"] == "completed"
         assert run["lanes"]["adrc"]["metrics"]["iae"] == pytest.approx(result.lanes["adrc"].metrics["iae"], rel=1e-9)
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """Local addresses that listen on TCP ``port`` (from /proc/net/tcp: no traffic sent anywhere)."""
+    found = set()
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, _remote, state = line.split()[1:4]
+        addr, hex_port = local.split(":")
+        if state == "0A" and int(hex_port, 16) == port:  # LISTEN
+            found.add(".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+    return found
+
+
+def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_to_it(
+        tmp_path: Path) -> None:
+    grpc_port, web_port = free_port(), free_port()
+    srv = Served(tmp_path / "data", tmp_path / "server.log", env={
+        "PM1R_RERUN": "true", "PM1R_RERUN_PORT": str(grpc_port), "PM1R_RERUN_WEB_PORT": str(web_port)}).start()
+    try:
+        rerun = srv.http.get("/api/health").json()["rerun"]
+        assert rerun["running"] and rerun["grpc"] == f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+        assert _listening_addresses(grpc_port) == {"127.0.0.1"} and _listening_addresses(web_port) == {"127.0.0.1"}
+        assert httpx.get(f"http://127.0.0.1:{web_port}/", timeout=10).status_code == 200  # the web viewer
+        run = srv.create(preset="demo", mode="live", realtime_factor=5.0, overrides={"duration": 1.0})
+        running = srv.until(run["id"], ("running", "completed"))
+        if running["status"] == "running":
+            assert running["links"]["viewer"] == rerun["viewer"]
+        done = srv.until(run["id"], ("completed", "failed", "stopped", "diverged"))
+        assert done["status"] == "completed"
+        assert not [e for e in done["events"] if e.get("warning")]  # the viewer was there: nothing to warn of
+    finally:
+        srv.stop()
+    pid = int(rerun["pid"])
+
+    def gone() -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    wait_for(gone, "the bundled viewer to stop with the server", timeout=15)
