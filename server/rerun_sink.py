@@ -129,7 +129,7 @@ def time_ns_step(ts: float) -> int:
     return round(ts * 1e9)
 
 
-def default_blueprint(lanes: Sequence[str]) -> rrb.Blueprint:
+def default_blueprint(lanes: Sequence[str], arm_length: float = 1.0) -> rrb.Blueprint:
     """Four time-series views (output vs reference, voltage, disturbance estimate vs truth, error) with their
     time axes linked, the arm, and the scenario, metrics and events as text; the time panel on ``time``."""
     link = rrb.archetypes.TimeAxis(link=rrb.components.LinkAxis.LinkToGlobal)
@@ -146,7 +146,12 @@ def default_blueprint(lanes: Sequence[str]) -> rrb.Blueprint:
         series("Disturbance estimate vs truth [rad/s^2]", "disturbance"),
         series("Tracking error [rad]", "error"),
     )
-    arm = rrb.Spatial2DView(origin="/", contents=[f"/lanes/{lane}/arm/**" for lane in lanes], name="Arm")
+    # every arm in view whatever the time cursor: pivots ARM_SPACING link lengths apart, links hang or swing up
+    reach = 1.25 * arm_length
+    bounds = rrb.VisualBounds2D(x_range=[-reach, (len(lanes) - 1) * ARM_SPACING * arm_length + reach],
+                                y_range=[-reach, reach])
+    arm = rrb.Spatial2DView(origin="/", contents=[f"/lanes/{lane}/arm/**" for lane in lanes], name="Arm",
+                            visual_bounds=bounds)
     text = rrb.Tabs(
         rrb.TextDocumentView(origin="/scenario", name="Scenario"),
         rrb.TextLogView(origin="/events", name="Events"),
@@ -319,13 +324,13 @@ class RecordingSink:
         self._colors = lane_colors(scenario)
         self._lane_index = {name: i for i, name in enumerate(scenario.lanes)}
         lanes = list(scenario.lanes)
-        blueprint = default_blueprint(lanes)
+        size = self._arm_length()
+        blueprint = default_blueprint(lanes, size)
         doc = scenario_markdown(scenario, title)
         colors = dict(self._colors)
         signals = self.signals
         u_limits = scenario.plant.u_max is not None
         pivots = {name: self._pivot(name) for name in lanes}
-        size = self._arm_length()
 
         def op(rec: rr.RecordingStream) -> None:
             rec.send_recording_name(f"{scenario.name} {self.run_id}")
