@@ -152,7 +152,7 @@ def test_csv_is_tidy_long_format(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 
 def test_parquet_has_the_same_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pq = pytest.importorskip("pyarrow.parquet")
+    import pyarrow.parquet as pq  # a dependency of pm1r: no skip
     out = tmp_path / "run.parquet"
     csv_out = tmp_path / "run.csv"
     argv = ["run", "--preset", "C3", "--duration", "0.5", "--controller", "adrc,mfc"]
