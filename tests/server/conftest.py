@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import contextlib
-import time
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import pytest
 
@@ -17,23 +16,10 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
     from fastapi.testclient import TestClient
 
+from support import DEADLINE_S, wait_for
+
 from server.config import Settings
 from server.main import create_app
-
-T = TypeVar("T")
-DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
-
-
-def wait_for(fn: Callable[[], T | None], what: str, timeout: float = DEADLINE_S) -> T:
-    """Poll ``fn`` until it returns something truthy, or fail after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = fn()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def make_settings(data_dir: Path, **kw: Any) -> Settings:

@@ -6,9 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -18,6 +16,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from support import free_port, pm1r_command, wait_for
 from websockets.exceptions import ConnectionClosedOK
 from websockets.sync.client import ClientConnection, connect
 
@@ -25,29 +24,6 @@ import sim_core
 
 DEADLINE_S = 60.0
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-    return port
-
-
-def pm1r_command() -> list[str]:
-    script = Path(sys.executable).with_name("pm1r")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "server.cli"]
-
-
-def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> Any:
-    deadline = time.monotonic() + timeout
-    while True:
-        value = fn()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(0.02)
 
 
 class Served:

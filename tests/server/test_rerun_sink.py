@@ -28,6 +28,7 @@ import pytest
 from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 from rerun.error_utils import RerunWarning
+from support import free_port
 
 import sim_core
 from server.rerun_sink import ARM_HZ, ARM_SPACING, DEFAULT_SIGNALS, GROUP_OF, RecordingSink, entity, write_recording
@@ -98,13 +99,6 @@ def read_streamed(path: Path) -> Recording:
 
 def packed(color: str, alpha: int = 255) -> int:
     return int(color[1:], 16) << 8 | alpha
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-    return port  # closed again: nothing listens there
 
 
 # ------------------------------------------------------------------------------------------------ fixtures

@@ -5,16 +5,15 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
+from support import free_port, wait_for
 
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = os.environ.get("PM1R_CHROMIUM", "/usr/bin/chromium")
@@ -23,31 +22,12 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
 
 
-def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> Any:
-    """Poll ``fn`` until it returns something truthy, or fail after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = fn()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(0.02)
-
-
 def missing(what: str) -> None:
     """Skip on a developer machine; in CI (``CI`` set) the browser tests must run, so fail instead."""
     message = f"{what}; see the dashboard section of the README for the install steps"
     if os.environ.get("CI"):
         pytest.fail(message)
     pytest.skip(message)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-    return port
 
 
 class Served:

@@ -9,27 +9,16 @@ import os
 import re
 import shutil
 import subprocess
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
+from support import wait_for
 
 REPO = Path(__file__).resolve().parents[2]
 DEADLINE_S = 60.0
 Served = Console = Any  # the conftest's fixtures: pm1r serve in a subprocess, the page's console
 
-
-def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> Any:
-    deadline = time.monotonic() + timeout
-    while True:
-        value = fn()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(0.02)
 
 PRESETS = {"C1", "C2", "C3", "C1-motor", "C2-motor", "C3-motor", "demo"}
 

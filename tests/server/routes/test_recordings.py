@@ -3,7 +3,6 @@ viewer that is not there never fails a run."""
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 from rerun.chunk import RrdReader
+from support import free_port
 
 from server.config import Settings
 from server.main import create_app
@@ -18,16 +18,9 @@ from server.main import create_app
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 
 
-def _closed_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-    return port  # nothing listens there once the socket is closed
-
-
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    url = f"rerun+http://127.0.0.1:{_closed_port()}/proxy"
+    url = f"rerun+http://127.0.0.1:{free_port()}/proxy"
     app = create_app(Settings(data_dir=tmp_path_factory.mktemp("data"), workers=1, warm_workers=False,
                               rerun_url=url))
     with TestClient(app) as c:
