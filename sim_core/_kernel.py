@@ -20,7 +20,8 @@ P_TS, P_SUB, P_TAB = 0, 1, 2
 P_J, P_FC, P_FV, P_ETA, P_MGL, P_KI, P_KE, P_R, P_EMF, P_FRIC, P_FEPS, P_OUTG, P_UMAX = range(3, 16)
 P_QUANT, P_CTRL, P_KP, P_KD, P_KINT, P_B, P_NOBS, P_DERIV, P_WIN, P_SETTLE, P_NDIST = range(16, 27)
 P_GROUP, P_NOISE = 27, 28
-NP = 29
+P_CST = 29  # NC plant constants (C_* order), derived by ``constants`` when the row is filled
+NP = P_CST + 10
 
 # state X[lane, :]
 X_QM, X_DQM, X_E, X_UPREV, X_INT, X_HPOS, X_OBS = 0, 1, 2, 3, 4, 5, 6
@@ -46,6 +47,28 @@ DER_EXACT, DER_DIFF, DER_ALG = 0, 1, 2
 STATUS_OK, STATUS_DIVERGED = 0, 1
 
 
+@njit(cache=True, inline="always", fastmath=_FAST)
+def sin(x):  # type: ignore[no-untyped-def]
+    """sin(x), branch-free: three-part Cody-Waite reduction by pi/2 (fdlibm's 33-bit parts, exact products for
+    |x| < 1e6), then fdlibm's kernel polynomials for sin and cos on [-pi/4, pi/4], chosen by the quadrant.
+    Within one ulp of glibc's sin for |x| < 1e4 (tested)."""
+    k = math.floor(x * 0.6366197723675814 + 0.5)
+    r = ((x - k * 1.57079632673412561417e+00) - k * 6.07710050630396597660e-11) - k * 2.02226624871116645580e-21
+    # beyond |x| ~ 1e15 the reduction is meaningless; keep the result in [-1, 1] as libm's is (a diverging
+    # lane must go non-finite when its state does, not when its angle passes 1e16 rad)
+    r = math.copysign(0.8, r) if abs(r) > 0.8 else r
+    z = r * r
+    s = r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (
+        -1.98412698298579493134e-04 + z * (2.75573137070700676789e-06 + z * (
+            -2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))))
+    c = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * (
+        2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07 + z * (
+            2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))))
+    q = k - 4.0 * math.floor(k * 0.25)  # quadrant 0..3
+    v = c if (q == 1.0 or q == 3.0) else s
+    return (-v if q >= 2.0 else v) + (x - x)  # x - x: NaN for a non-finite x, whatever the selects did
+
+
 @njit(cache=True, inline="always")
 def _inputs(D, nd, t):  # type: ignore[no-untyped-def]
     """Input-voltage and load-torque disturbances at time t (terms: kind, a, w, phase, t0, where)."""
@@ -59,7 +82,7 @@ def _inputs(D, nd, t):  # type: ignore[no-untyped-def]
             if kind == 2.0:  # step
                 val = D[j, 1]
             else:  # sine
-                val = D[j, 1] * math.sin(D[j, 2] * (t - D[j, 4]) + D[j, 3])
+                val = D[j, 1] * sin(D[j, 2] * (t - D[j, 4]) + D[j, 3])
         else:
             val = 0.0
         if D[j, 5] == 1.0:
@@ -81,25 +104,27 @@ def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
         coulomb = 0.0 if dqm == 0.0 else math.copysign(1.0, dqm)
     else:
         coulomb = math.tanh(dqm * c[C_INVEPS])
-    ddqm = (c[C_KV] * v - c[C_KT] * tau_d) + c[C_BETA] * dqm - c[C_GAMMA] * coulomb - c[C_DELTA] * math.sin(
-        c[C_ETA] * qm)
+    ddqm = (c[C_KV] * v - c[C_KT] * tau_d) + c[C_BETA] * dqm - c[C_GAMMA] * coulomb - c[C_DELTA] * sin(c[C_ETA] * qm)
     return ddqm, v * ((v + c[C_EMFKE] * dqm) * c[C_INVR])
 
 
-@njit(cache=True, inline="always")
-def _constants(p):  # type: ignore[no-untyped-def]
-    """The plant's constants as ``_accel`` uses them (products and reciprocals), by C_* index."""
-    inv_j = 1.0 / p[P_J]
-    inv_r = 1.0 / p[P_R]
-    emf_ke = p[P_EMF] * p[P_KE]
-    return (
-        emf_ke, inv_r, p[P_FRIC], 1.0 / p[P_FEPS], p[P_ETA],
-        p[P_KI] * inv_r * inv_j,  # C_KV: acceleration per volt
-        p[P_ETA] * inv_j,  # C_KT: per unit of load torque
-        (p[P_KI] * inv_r * emf_ke - p[P_FV]) * inv_j,  # C_BETA: back-EMF and viscous damping
-        p[P_FC] * inv_j,  # C_GAMMA: Coulomb friction
-        p[P_ETA] * p[P_MGL] * inv_j,  # C_DELTA: gravity
-    )
+def constants(p: np.ndarray) -> None:
+    """Fill the row's plant constants (products and reciprocals ``_accel`` uses, by C_* index) from its plant
+    parameters: once per row, in plain IEEE arithmetic, so that every kernel reads the same bits."""
+    inv_j = 1.0 / float(p[P_J])
+    inv_r = 1.0 / float(p[P_R])
+    emf_ke = float(p[P_EMF]) * float(p[P_KE])
+    c = p[P_CST:]
+    c[C_EMFKE] = emf_ke
+    c[C_INVR] = inv_r
+    c[C_FRIC] = p[P_FRIC]
+    c[C_INVEPS] = 1.0 / float(p[P_FEPS])
+    c[C_ETA] = p[P_ETA]
+    c[C_KV] = float(p[P_KI]) * inv_r * inv_j  # acceleration per volt
+    c[C_KT] = float(p[P_ETA]) * inv_j  # per unit of load torque
+    c[C_BETA] = (float(p[P_KI]) * inv_r * emf_ke - float(p[P_FV])) * inv_j  # back-EMF and viscous damping
+    c[C_GAMMA] = float(p[P_FC]) * inv_j  # Coulomb friction
+    c[C_DELTA] = float(p[P_ETA]) * float(p[P_MGL]) * inv_j  # gravity
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
@@ -110,7 +135,8 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         return
     store = OUT.shape[2] > 0
     p = P[lane]
-    cst = _constants(p)
+    o = P_CST
+    cst = (p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4], p[o + 5], p[o + 6], p[o + 7], p[o + 8], p[o + 9])
     hist = HIST[lane]
     g = int(p[P_GROUP])
     ts = p[P_TS]

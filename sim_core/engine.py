@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _block as bk
 from . import _kernel as kn
 from . import disturbances, references
 from .controllers import ADRC, MFC, PD
@@ -40,6 +41,7 @@ for _i, _name in enumerate(SOLVER_ORDER):
     _TC[_i, :_s] = _tab.C
     _TS[_i] = _s
 
+_TBLOCK = bk.padded_tables(_TA, _TB, _TC)
 _NO_NOISE = np.zeros((1, 1))
 HIST_LEN = 1001  # y history per lane: room for the longest algebraic window, so it can be retuned live
 
@@ -151,6 +153,7 @@ def _plant_params(p: Plant, row: Array) -> None:
     row[kn.P_FEPS] = p.friction_eps
     row[kn.P_OUTG] = p.out_gain
     row[kn.P_UMAX] = math.inf if p.u_max is None else p.u_max
+    kn.constants(row)
 
 
 class _Pack:
@@ -481,13 +484,22 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
 
 def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
                HIST: Array, ACC: Array, STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
-    """The per-lane kernel over every lane, in groups of equal horizon; signals only if OUT has room."""
+    """Every lane, in groups of equal horizon; signals only if OUT has room.
+
+    Without signals, lanes the block kernel takes run in SIMD blocks of lanes of one structure (``_block``),
+    whatever their number, so that a lane's result does not depend on the company it is batched in; the
+    rest, and every lane when signals are kept, run one by one in the lane kernel."""
     by_len: dict[int, list[int]] = {}
     for i, (sc, _) in enumerate(items):
         by_len.setdefault(sc.n_samples, []).append(i)
     kernel = kn.run_parallel if parallel else kn.run_serial
     c = np.ascontiguousarray
+    blocks = OUT.shape[2] == 0
     for m, idx_list in by_len.items():
+        if blocks:
+            idx_list = _run_blocks(idx_list, m, pack, REF, DOUT, NOISE, X, ACC, STATUS, parallel)
+            if not idx_list:
+                continue
         idx = np.array(idx_list)
         sub_out = c(OUT[idx][:, :, :m])
         sub_x, sub_h, sub_a, sub_s = X[idx], HIST[idx], ACC[idx], STATUS[idx]
@@ -498,6 +510,28 @@ def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT:
         )
         X[idx], ACC[idx], STATUS[idx] = sub_x, sub_a, sub_s
         OUT[idx, :, :m] = sub_out
+
+
+def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
+                ACC: Array, STATUS: NDArray[np.int64], parallel: bool) -> list[int]:
+    """Run the lanes ``idx_list`` (horizon m samples) that the block kernel takes; returns the others."""
+    by_key: dict[tuple[int, ...], list[int]] = {}
+    rest: list[int] = []
+    for i in idx_list:
+        key = bk.block_key(pack.P[i])
+        if key is None:
+            rest.append(i)
+        else:
+            by_key.setdefault(key, []).append(i)
+    noise = np.concatenate([NOISE, np.zeros((1, NOISE.shape[1]))])
+    for (tab, nsub, ctrl, der, win), lanes in by_key.items():
+        idx = np.array(lanes)
+        PB, W, W1, W2 = bk.pack(idx, pack.P, pack.PHI, pack.GAM, pack.LP, pack.LC, pack.W1, pack.W2, X,
+                                ACC, max(win, 1), noise.shape[0] - 1)
+        run = bk.run_blocks if parallel else bk.run_blocks_serial
+        run(m, ctrl, der, win, nsub, _TBLOCK[tab], PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
+        bk.unpack(idx, W, X, ACC, STATUS)
+    return sorted(rest)
 
 
 # ------------------------------------------------------------------------------------- readable model
