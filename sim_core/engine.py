@@ -229,7 +229,9 @@ def _lane_signals(sc: Scenario, t: Array, ref: Array, raw: dict[str, Array]) -> 
         sig["e"] = ref[0] - sig["y"]
         sig["e_true"] = ref[0] - sig["q"]
         sig["q_link"] = p.eta * sig["qm"]
-        v = sig["u"] + disturbances.evaluate(sc.disturbance, t, "input")[0]  # motor terminal voltage at t_n+
+        v = sig["u"]  # motor terminal voltage at t_n+
+        if any(term.where == "input" for term in sc.disturbance.terms()):
+            v = v + disturbances.evaluate(sc.disturbance, t, "input")[0]
         sig["current"] = (v + p.emf_sign * p.k_e * sig["dqm"]) / p.R
     return {key: sig[key] for key in SIGNALS}
 

@@ -58,10 +58,23 @@ def _term(term: ReferenceTerm, t: Array) -> tuple[Array, Array, Array]:
 
 def evaluate(reference: Reference, t: Array) -> Array:
     """q_ref, q_ref', q_ref'' at times ``t`` [s]: array (3, len(t)) in [rad], [rad/s], [rad/s^2]."""
-    out = np.zeros((3, t.shape[0]))
-    for term in reference.terms():
+    out = np.empty((3, t.shape[0]))
+    for i, term in enumerate(reference.terms()):
+        if i == 0 and term.kind == "sine":  # the common case, without temporaries
+            a, w = term.amplitude, term.frequency
+            arg = np.multiply(t, w)
+            arg += term.phase
+            np.sin(arg, out=out[0])
+            np.cos(arg, out=out[1])
+            np.multiply(out[0], -a * w * w, out=out[2])
+            out[0] *= a
+            out[1] *= a * w
+            continue
         r, dr, ddr = _term(term, t)
-        out[0] += r
-        out[1] += dr
-        out[2] += ddr
+        if i == 0:
+            out[0], out[1], out[2] = r, dr, ddr
+        else:
+            out[0] += r
+            out[1] += dr
+            out[2] += ddr
     return out
