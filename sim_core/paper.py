@@ -41,6 +41,12 @@ READINGS: Final[Mapping[str, tuple[str, ...]]] = {
     "motor": ("C1-motor", "C2-motor", "C3-motor"),
 }
 
+#: What each reading takes as the controlled output.
+READING_TEXT: Final[Mapping[str, str]] = {
+    "link": "link angle as output (the paper as printed)",
+    "motor": "motor angle as output",
+}
+
 #: Every preset the reproduction runs, link reading first.
 CASES: Final[tuple[str, ...]] = READINGS["link"] + READINGS["motor"]
 
@@ -55,6 +61,26 @@ SIMILAR_TOLERANCE: Final = 0.25
 
 #: Settling band of the C2 claim, as a fraction of the reference's peak |q_ref| (0.05 rad for sin(t)).
 SETTLE_FRACTION: Final = 0.05
+
+
+class PaperFigure(NamedTuple):
+    """One of the paper's result figures: its number, case, which signals it plots and its caption."""
+
+    number: int
+    case: str
+    signals: str  # "output" (q_ref and each controller's output) or "control" (each controller's voltage)
+    caption: str
+
+
+#: Figures 4-9 of the paper as its text gives them (captions only: the plots themselves are not in the text).
+FIGURES: Final[tuple[PaperFigure, ...]] = (
+    PaperFigure(4, "C1", "output", "C1: output signals in the case of no external disturbance."),
+    PaperFigure(5, "C1", "control", "C1: control signals in the case of no external disturbance."),
+    PaperFigure(6, "C2", "output", "C2: output signals in the case of external disturbance d = 10."),
+    PaperFigure(7, "C2", "control", "C2: control signals in the case of external disturbance d = 10."),
+    PaperFigure(8, "C3", "output", "C3: output signals in the case of ext. dist. d = 0.05 sin(12t)."),
+    PaperFigure(9, "C3", "control", "C3: control signals in the case of ext. dist. d = 0.05 sin(12t)."),
+)
 
 
 def table_ii_data() -> dict[str, dict[str, dict[str, float]]]:
