@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench reproduce clean
+.PHONY: run test bench reproduce reproduce-docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,8 +34,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_engine.py
 	$(BIN)/python benchmarks/bench_sweep.py
 
+# report.md, the paper's figures, JSON, CSV and recordings; reproduce-docs refreshes the committed report and figures
 reproduce: $(STAMP)
 	$(BIN)/pm1r reproduce --out data/reproduce
+
+reproduce-docs: $(STAMP)
+	$(BIN)/pm1r reproduce --report-only --out docs/reproduce
 
 clean:
 	rm -rf $(VENV) web/node_modules build *.egg-info .mypy_cache .pytest_cache .ruff_cache

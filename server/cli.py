@@ -1,7 +1,7 @@
 """``pm1r``: run a scenario, reproduce the paper's comparison, list the presets.
 
     pm1r run --preset C2 --set lanes.adrc.omega=200 --duration 5 --csv c2.csv
-    pm1r reproduce --out results/
+    pm1r reproduce --out results/          (report.md, the paper's figures, CSV and recordings)
     pm1r presets
     pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
     pm1r serve --port 8000 --data-dir ./data
@@ -31,7 +31,6 @@ from . import sweep_cli
 
 TABLE_METRICS = ("iae", "iae_true", "ise", "itae", "max_e", "tv_u", "sat_frac", "energy")
 INDEX_LABEL = {"iae": "IAE", "ise": "ISE", "iae_true": "IAE_true"}
-READING_TEXT = {"link": "link angle as output (the paper as printed)", "motor": "motor angle as output"}
 
 
 class CliError(Exception):
@@ -96,8 +95,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--json", action="store_true", help="print cases, Table II and claims as JSON")
     rep.add_argument("--out", type=Path, metavar="DIR",
-                     help="also write DIR/reproduce.json, and DIR/<case>.csv and DIR/<case>.rrd (signals and a "
-                          "Rerun recording of each case, both lanes in each)")
+                     help="also write DIR/report.md (settings, Table II beside the paper's, the claims, the "
+                          "figures), the paper's Figs. 4-9 redrawn as DIR/fig4.png .. fig9.png (link reading) and "
+                          "fig4-motor.png .. (motor reading), DIR/disturbance-<case>.png, DIR/reproduce.json, and "
+                          "DIR/<case>.csv and DIR/<case>.rrd (signals and a Rerun recording of each case, both "
+                          "lanes in each)")
+    rep.add_argument("--report-only", action="store_true",
+                     help="with --out: write only report.md and its figures (no JSON, CSV or recordings)")
 
     sub.add_parser("presets", help="list the preset scenarios", description="List the preset scenarios.")
 
@@ -274,8 +278,11 @@ def _reproduce_data(results: dict[str, sim_core.Result], verdicts: list[paper.Ve
 
 def _reproduce_text(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict]) -> str:
     out = []
-    for reading, names in paper.READINGS.items():
-        out.append(f"== {reading} reading: {READING_TEXT[reading]}")
+    for reading, cases in paper.READINGS.items():
+        names = [name for name in cases if name in results]
+        if not names:
+            continue
+        out.append(f"== {reading} reading: {paper.READING_TEXT[reading]}")
         rows = []
         for name in names:
             lanes = {lane.controller: lane for lane in results[name].lanes.values()}
@@ -296,14 +303,37 @@ def _reproduce_text(results: dict[str, sim_core.Result], verdicts: list[paper.Ve
     return "\n".join(out)
 
 
+MATPLOTLIB_HINT = ("pm1r reproduce --out draws its figures with matplotlib, which is missing: "
+                   "pip install matplotlib (a dependency of pm1r)")
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    results, verdicts = reproduce()
+    if args.report_only and args.out is None:
+        raise sim_core.ScenarioError("--report-only: needs --out DIR, where the report and its figures go")
+    if args.out is not None:  # fail before the runs, not after them
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise CliError(MATPLOTLIB_HINT) from None
+    results, verdicts = reproduce()  # run once: the table, the claims, the files and the figures all use these
     data = _reproduce_data(results, verdicts)
     if args.out is not None:
-        _write("JSON", args.out / "reproduce.json", write_json, data)
-        for name, result in results.items():
-            _write("CSV", args.out / f"{name}.csv", write_csv, result)
-            _write("recording", args.out / f"{name}.rrd", write_rrd, result)
+        from . import report
+
+        data_files: list[tuple[str, str]] = []
+        if not args.report_only:
+            _write("JSON", args.out / "reproduce.json", write_json, data)
+            data_files.append(("reproduce.json", "our indices, Table II and the claim checks (as `--json` prints)"))
+            for name, result in results.items():
+                _write("CSV", args.out / f"{name}.csv", write_csv, result)
+                _write("recording", args.out / f"{name}.rrd", write_rrd, result)
+                data_files += [(f"{name}.csv", f"{name}: every signal of both lanes, one row per lane and sample"),
+                               (f"{name}.rrd", f"{name}: a Rerun recording of both lanes (`rerun {name}.rrd`)")]
+        figure_list = report.figures(results)
+        for spec in figure_list:
+            _write("figure", args.out / spec.file, report.save_figure, report.draw(spec, results[spec.preset]))
+        text = report.markdown(results, verdicts, figure_list, data_files)
+        _write("report", args.out / "report.md", report.write_markdown, text)
     print(json.dumps(data, indent=2) if args.json else _reproduce_text(results, verdicts))
     return 0
 

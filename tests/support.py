@@ -1,4 +1,5 @@
-"""Helpers shared by the test packages (on pytest's pythonpath): polling with a deadline and loopback ports."""
+"""Helpers shared by the test packages (on pytest's pythonpath): polling with a deadline, loopback ports, reading
+Rerun recordings back."""
 
 from __future__ import annotations
 
@@ -36,3 +37,14 @@ def pm1r_command() -> list[str]:
     """The ``pm1r`` command of this environment."""
     script = Path(sys.executable).with_name("pm1r")
     return [str(script)] if script.exists() else [sys.executable, "-m", "server.cli"]
+
+
+def recorded_lanes(path: Path) -> set[str]:
+    """Lanes whose applied voltage a Rerun recording holds, read back without a viewer."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    (app_id, _rec_id), = [(s.application_id, s.recording_id) for s in reader.recordings()]
+    assert app_id == "pm1r"
+    paths = {str(chunk.entity_path) for chunk in reader.stream()}
+    return {p.split("/")[2] for p in paths if p.startswith("/lanes/") and p.endswith("/control/u")}

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from support import recorded_lanes
 
 import sim_core
 from server.cli import main
@@ -297,38 +298,10 @@ def test_reproduce_text(capsys: pytest.CaptureFixture[str]) -> None:
     assert "link reading" in out and "motor reading" in out
 
 
-def test_reproduce_out_writes_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "results"
-    assert main(["reproduce", "--json", "--out", str(out)]) == 0
-    printed = json.loads(capsys.readouterr().out)
-    written = json.loads((out / "reproduce.json").read_text())
-    assert written == printed
-    check_reproduce_data(written)
-    for case in paper.CASES:
-        with (out / f"{case}.csv").open(newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader)
-            assert SIGNAL_COLUMNS <= set(header)
-            assert sum(1 for _ in reader) == 2 * 10_000
-        recorded = _recorded_lanes(out / f"{case}.rrd")
-        assert recorded == {"adrc", "mfc"}  # one recording per case, both lanes in it
-
-
-def _recorded_lanes(path: Path) -> set[str]:
-    """Lanes whose applied voltage a Rerun recording holds, read back without a viewer."""
-    from rerun.chunk import RrdReader
-
-    reader = RrdReader(path)
-    (app_id, _rec_id), = [(s.application_id, s.recording_id) for s in reader.recordings()]
-    assert app_id == "pm1r"
-    paths = {str(chunk.entity_path) for chunk in reader.stream()}
-    return {p.split("/")[2] for p in paths if p.startswith("/lanes/") and p.endswith("/control/u")}
-
-
 def test_run_rrd_writes_a_recording_of_every_lane(tmp_path: Path) -> None:
     path = tmp_path / "run.rrd"
     assert main(["run", "--duration", "1", "--rrd", str(path)]) == 0
-    assert _recorded_lanes(path) == {"adrc", "mfc", "pd"}
+    assert recorded_lanes(path) == {"adrc", "mfc", "pd"}
 
 
 # ----------------------------------------------------------------------------------- sim_core.paper
