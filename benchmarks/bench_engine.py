@@ -84,10 +84,12 @@ def kernel_clock() -> Iterator[list[float]]:
     Informational only: it relies on the engine looking them up as module attributes per call; if it sees no
     calls, the share is reported as n/a.
     """
+    import sim_core._block as bk
     import sim_core._kernel as kn
 
     acc = [0.0, 0.0]  # seconds, calls
-    originals = {name: obj for name, obj in vars(kn).items() if name.startswith("run") and hasattr(obj, "stats")}
+    originals = {(mod, name): obj for mod in (kn, bk) for name, obj in vars(mod).items()
+                 if name.startswith("run") and hasattr(obj, "stats")}
 
     def wrap(orig: Callable[..., Any]) -> Callable[..., Any]:
         def wrapped(*args: Any, **kwargs: Any) -> Any:
@@ -100,13 +102,13 @@ def kernel_clock() -> Iterator[list[float]]:
 
         return wrapped
 
-    for name, orig in originals.items():
-        setattr(kn, name, wrap(orig))
+    for (mod, name), orig in originals.items():
+        setattr(mod, name, wrap(orig))
     try:
         yield acc
     finally:
-        for name, orig in originals.items():
-            setattr(kn, name, orig)
+        for (mod, name), orig in originals.items():
+            setattr(mod, name, orig)
 
 
 def numba_cache_report() -> str:
@@ -346,12 +348,24 @@ def bench_batch(n_runs: int, quick: bool) -> dict[str, Any]:
     sub_serial = min(timed(lambda: sim_core.simulate_many(sub, parallel=False), 2))
     sub_parallel = min(timed(lambda: sim_core.simulate_many(sub, parallel=True), 2))
     serial_rate = sum(sc.n_samples for sc in sub) / sub_serial
+    # the same tenth through the one-lane-at-a-time kernel alone (what batches ran before the SIMD blocks)
+    import sim_core._block as bk
+
+    block_key = bk.block_key
+    bk.block_key = lambda p: None  # type: ignore[assignment]
+    try:
+        sim_core.simulate_many(sub[:2])
+        lane_only = min(timed(lambda: sim_core.simulate_many(sub, parallel=True), 2))
+    finally:
+        bk.block_key = block_key
+    lane_rate = sum(sc.n_samples for sc in sub) / lane_only
 
     best = min(runs)
     out: dict[str, Any] = {
         "runs": n_runs, "plant_steps": steps, "scenario_build_s": build, "first_call_s": first, "cache": cache,
         "times_s": runs, "best_s": best, "median_s": statistics.median(runs), "steps_per_s": steps / best,
         "serial_steps_per_s": serial_rate, "serial_runs": len(sub), "parallel_speedup": sub_serial / sub_parallel,
+        "lane_kernel_steps_per_s": lane_rate, "block_speedup": lane_only / sub_parallel,
         "completed": n_ok,
     }
     if len(kernel) == len(runs):
@@ -471,6 +485,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"   parallel=False on {batch['serial_runs']} of the runs            "
           f"{batch['serial_steps_per_s']:.3g} plant-steps/s; parallel speed-up on them "
           f"{batch['parallel_speedup']:.2f}x")
+    print(f"   lane kernel only, on the same runs          {batch['lane_kernel_steps_per_s']:.3g} plant-steps/s; "
+          f"the SIMD blocks are {batch['block_speedup']:.2f}x faster")
     print(f"   runs completed (not diverged)               {batch['completed']} / {batch['runs']}")
     total = time.perf_counter() - t_script
     try:
