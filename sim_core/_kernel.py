@@ -108,6 +108,93 @@ def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
     return ddqm, v * ((v + c[C_EMFKE] * dqm) * c[C_INVR])
 
 
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _rk6(qm, dqm, en, u, t0, h, A, B, C, Dl, nd, cst):  # type: ignore[no-untyped-def]
+    """One step of a six-stage table (ode5) in straight lines: the sums of the stage loop below in its order
+    (``s += h A[st, m] K[m]``), so the same bits, with the stages in registers. Returns the new state and
+    the first stage's acceleration."""
+    vin, tau = _inputs(Dl, nd, t0 + C[0] * h)
+    a0, p0 = _accel(qm, dqm, u + vin, tau, cst)
+    k00 = dqm
+    s0 = qm
+    s1 = dqm
+    s0 += h * A[1, 0] * k00
+    s1 += h * A[1, 0] * a0
+    vin, tau = _inputs(Dl, nd, t0 + C[1] * h)
+    a1, p1 = _accel(s0, s1, u + vin, tau, cst)
+    k10 = s1
+    s0 = qm
+    s1 = dqm
+    s0 += h * A[2, 0] * k00
+    s1 += h * A[2, 0] * a0
+    s0 += h * A[2, 1] * k10
+    s1 += h * A[2, 1] * a1
+    vin, tau = _inputs(Dl, nd, t0 + C[2] * h)
+    a2, p2 = _accel(s0, s1, u + vin, tau, cst)
+    k20 = s1
+    s0 = qm
+    s1 = dqm
+    s0 += h * A[3, 0] * k00
+    s1 += h * A[3, 0] * a0
+    s0 += h * A[3, 1] * k10
+    s1 += h * A[3, 1] * a1
+    s0 += h * A[3, 2] * k20
+    s1 += h * A[3, 2] * a2
+    vin, tau = _inputs(Dl, nd, t0 + C[3] * h)
+    a3, p3 = _accel(s0, s1, u + vin, tau, cst)
+    k30 = s1
+    s0 = qm
+    s1 = dqm
+    s0 += h * A[4, 0] * k00
+    s1 += h * A[4, 0] * a0
+    s0 += h * A[4, 1] * k10
+    s1 += h * A[4, 1] * a1
+    s0 += h * A[4, 2] * k20
+    s1 += h * A[4, 2] * a2
+    s0 += h * A[4, 3] * k30
+    s1 += h * A[4, 3] * a3
+    vin, tau = _inputs(Dl, nd, t0 + C[4] * h)
+    a4, p4 = _accel(s0, s1, u + vin, tau, cst)
+    k40 = s1
+    s0 = qm
+    s1 = dqm
+    s0 += h * A[5, 0] * k00
+    s1 += h * A[5, 0] * a0
+    s0 += h * A[5, 1] * k10
+    s1 += h * A[5, 1] * a1
+    s0 += h * A[5, 2] * k20
+    s1 += h * A[5, 2] * a2
+    s0 += h * A[5, 3] * k30
+    s1 += h * A[5, 3] * a3
+    s0 += h * A[5, 4] * k40
+    s1 += h * A[5, 4] * a4
+    vin, tau = _inputs(Dl, nd, t0 + C[5] * h)
+    a5, p5 = _accel(s0, s1, u + vin, tau, cst)
+    k50 = s1
+    x0 = qm
+    x1 = dqm
+    x2 = en
+    x0 += h * B[0] * k00
+    x1 += h * B[0] * a0
+    x2 += h * B[0] * p0
+    x0 += h * B[1] * k10
+    x1 += h * B[1] * a1
+    x2 += h * B[1] * p1
+    x0 += h * B[2] * k20
+    x1 += h * B[2] * a2
+    x2 += h * B[2] * p2
+    x0 += h * B[3] * k30
+    x1 += h * B[3] * a3
+    x2 += h * B[3] * p3
+    x0 += h * B[4] * k40
+    x1 += h * B[4] * a4
+    x2 += h * B[4] * p4
+    x0 += h * B[5] * k50
+    x1 += h * B[5] * a5
+    x2 += h * B[5] * p5
+    return x0, x1, x2, a0
+
+
 def constants(p: np.ndarray) -> None:
     """Fill the row's plant constants (products and reciprocals ``_accel`` uses, by C_* index) from its plant
     parameters: once per row, in plain IEEE arithmetic, so that every kernel reads the same bits."""
@@ -288,6 +375,13 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         # plant over [t, t + T_s], u held
         for sub in range(nsub):
             t0 = t + sub * h
+            if stages == 6:
+                qm, dqm, en, a_s = _rk6(qm, dqm, en, u, t0, h, A, B, C, Dl, nd, cst)
+                if store and sub == 0:
+                    d_true = outg * a_s - bh * u
+                    o_dtrue[i] = d_true
+                    o_dtot[i] = d_true + DOUT[g, 2, i]
+                continue
             x0 = qm
             x1 = dqm
             x2 = en
