@@ -61,6 +61,14 @@ class Settings(BaseSettings):
         "rerun+http://127.0.0.1:9876/proxy; a viewer that is down never blocks or fails a run"
     )
 
+    dask_address: str | None = Field(
+        None, description="run sweeps on the Dask scheduler at this address (tcp://host:8786) instead of local "
+        "processes; its workers need pm1r installed. pm1r sweep reads it too (--dask overrides it)"
+    )
+    dask_retries: Annotated[int, Field(ge=0, le=10)] = Field(
+        2, description="times Dask runs a sweep chunk again after its task failed"
+    )
+
     @field_validator("cors_origins", mode="before")
     @classmethod
     def _split_origins(cls, value: object) -> object:

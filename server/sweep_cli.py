@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 import sys
 import textwrap
 import time
@@ -23,7 +24,9 @@ import numpy as np
 
 import sim_core
 from sim_core.metrics import METRIC_NAMES
-from sim_core.sweep import AXIS_FORMS, MC_FORMS, Pick, Sweep, SweepResult, parse_axis, parse_monte_carlo, run_sweep
+from sim_core.sweep import AXIS_FORMS, MC_FORMS, Pick, Sweep, SweepResult, parse_axis, parse_monte_carlo
+
+from .services.sweep_backends import SweepFailed, backend_for
 
 PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
 
@@ -65,7 +68,13 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
                    help="metric for the summary and the plot (default iae)")
     p.add_argument("--plot", type=Path, metavar="FILE.png",
                    help="heat map (two axes) or line plot (one axis) of --metric, one panel per lane")
-    p.add_argument("--chunk", type=int, default=1000, metavar="N", help="runs per batch call (default 1000)")
+    p.add_argument("--chunk", type=int, default=None, metavar="N",
+                   help="runs per chunk (one batch call; default: about four chunks per worker, at most 1000)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per CPU); 0: run the chunks in this process")
+    p.add_argument("--dask", default=os.environ.get("PM1R_DASK_ADDRESS") or None, metavar="ADDRESS",
+                   help="run the chunks on the Dask scheduler at ADDRESS, e.g. tcp://scheduler:8786 (default: "
+                        "$PM1R_DASK_ADDRESS, else the local processes); its workers need pm1r installed")
 
 
 # ---------------------------------------------------------------------------------------------- progress
@@ -271,8 +280,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.metric not in METRIC_NAMES:
         raise sim_core.ScenarioError(f"--metric {args.metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
-    if args.chunk < 1:
+    if args.chunk is not None and args.chunk < 1:
         raise sim_core.ScenarioError(f"--chunk {args.chunk}: must be >= 1")
+    if args.workers is not None and not 0 <= args.workers <= 256:
+        raise sim_core.ScenarioError(f"--workers {args.workers}: allowed 0 .. 256")
     sweep = _sweep(args)
     _check_plot(args, len(sweep.axes))
     for path in (args.out, args.csv, args.plot):  # fail before a long sweep, not after it
@@ -281,10 +292,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 path.parent.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise CliError(f"cannot create {path.parent}: {exc.strerror or exc}") from None
-    progress = Progress(sweep.n_runs)
+    backend = backend_for(args.dask, args.workers)
     _say(f"sweep: {sweep.n_runs} runs ({sweep.n_configs} configuration(s) x {sweep.samples} sample(s)) of "
-         f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each")
-    result = run_sweep(sweep, chunk=args.chunk, progress=progress)
+         f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each, on "
+         f"{backend.describe()}")
+    progress = Progress(sweep.n_runs)
+    try:
+        result = backend.run(sweep, args.chunk, progress)
+    except SweepFailed as exc:
+        raise CliError(f"sweep failed: {exc}") from None
+    finally:
+        backend.close()
     _say(f"sweep: {sweep.n_runs} runs in {progress.elapsed:.2f} s ({sweep.n_runs / progress.elapsed:.4g} runs/s)")
     if result.invalid:
         first, why = next(iter(result.invalid.items()))

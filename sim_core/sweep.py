@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -297,15 +297,27 @@ class Sweep:
                     with_overrides(self.base, {axis.path: value}, self.limits)
                 except ScenarioError as exc:
                     raise ScenarioError(f"axis {axis.path} = {json.dumps(value)}: {exc}") from None
-        columns = []
         for mc in self.monte_carlo:
             base = _lookup(data, mc.path)
             if isinstance(base, bool) or not isinstance(base, float):
                 raise ScenarioError(f"Monte Carlo {mc.path}: the base value {base!r} is not a real number; "
                                     "spread real-valued fields (sweep integers and choices as an axis)")
-            columns.append(mc.values(base, self.samples, self.seed))
-        mc_values = np.stack(columns, axis=1) if columns else np.zeros((self.samples, 0))
-        object.__setattr__(self, "_mc_values", mc_values)
+        object.__setattr__(self, "_mc_values", self._draw(data))
+
+    def _draw(self, data: Mapping[str, Any]) -> Array:
+        columns = [mc.values(_lookup(data, mc.path), self.samples, self.seed) for mc in self.monte_carlo]
+        return np.stack(columns, axis=1) if columns else np.zeros((self.samples, 0))
+
+    # A sweep travels to worker processes and cluster workers once per chunk: its pickle leaves out what the
+    # seed and the base give back (the draws can be millions of numbers), and the checks already passed.
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_base_data", "_mc_values")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        data = self.base.to_data()
+        self.__dict__["_base_data"] = data
+        self.__dict__["_mc_values"] = self._draw(data)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -502,10 +514,113 @@ class SweepResult:
         return self._pick(lane, metric, worst=True)
 
 
+@dataclass(frozen=True)
+class SweepPart:
+    """The outcome of runs ``start .. stop - 1`` of a sweep (``run_chunk``): plain arrays, picklable, so a
+    process pool or a cluster can compute parts anywhere and ``assemble`` them in any order.
+
+    ``lanes`` maps each lane seen in these runs to its controller, in order of first appearance; the arrays
+    hold one row per run of the part (``metrics``: ``(stop - start, len(METRIC_NAMES))``).
+    """
+
+    start: int
+    stop: int
+    lanes: dict[str, str]
+    metrics: dict[str, Array]
+    status: dict[str, NDArray[np.int8]]
+    diverged_at: dict[str, Array]
+    invalid: dict[int, str]
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+
+def chunk_bounds(n_runs: int, chunk: int) -> list[tuple[int, int]]:
+    """``[(0, chunk), (chunk, 2 chunk), ...]`` covering runs 0 .. n_runs - 1, the last one shorter."""
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ScenarioError(f"chunk = {chunk!r}: must be an integer >= 1")
+    return [(start, min(start + chunk, n_runs)) for start in range(0, n_runs, chunk)]
+
+
+def run_chunk(sweep: Sweep, start: int, stop: int, parallel: bool = True) -> SweepPart:
+    """Simulate runs ``start .. stop - 1`` of ``sweep`` in one ``simulate_many`` call (metrics only).
+
+    Pure: the same arguments give the same part wherever it runs. ``parallel`` runs the lanes on all cores
+    (numba ``prange``); give False where several chunks run at once in one process (threads of a cluster
+    worker), which is also what a pool of single-threaded processes wants.
+    """
+    if not 0 <= start <= stop <= sweep.n_runs:
+        raise IndexError(f"runs {start}..{stop}: out of range 0..{sweep.n_runs}")
+    n = stop - start
+    built = sweep.scenarios(start, stop)
+    invalid = {start + i: str(sc) for i, sc in enumerate(built) if isinstance(sc, ScenarioError)}
+    offsets = [i for i, sc in enumerate(built) if isinstance(sc, Scenario)]
+    valid = [sc for sc in built if isinstance(sc, Scenario)]
+    results = simulate_many(valid, keep_signals=False, parallel=parallel, block=max(1, n)) if valid else []
+    lanes: dict[str, str] = {}
+    metrics: dict[str, Array] = {}
+    status: dict[str, NDArray[np.int8]] = {}
+    diverged_at: dict[str, Array] = {}
+    for i, result in zip(offsets, results, strict=True):
+        for name, lane in result.lanes.items():
+            if name not in lanes:
+                lanes[name] = lane.controller
+                metrics[name] = np.full((n, len(METRIC_NAMES)), np.nan)
+                status[name] = np.full(n, _ABSENT, dtype=np.int8)
+                diverged_at[name] = np.full(n, np.nan)
+            metrics[name][i] = [lane.metrics[m] for m in METRIC_NAMES]
+            status[name][i] = _COMPLETED if lane.success else _DIVERGED
+            if lane.diverged_at is not None:
+                diverged_at[name][i] = lane.diverged_at
+    if invalid:
+        bad = np.array([run - start for run in invalid], dtype=np.int64)
+        for name in lanes:
+            status[name][bad] = _INVALID
+    return SweepPart(start, stop, lanes, metrics, status, diverged_at, invalid)
+
+
+def assemble(sweep: Sweep, parts: Iterable[SweepPart]) -> SweepResult:
+    """The ``SweepResult`` of parts that cover every run of ``sweep`` once, given in any order.
+
+    Lanes are ordered by the first run that has them, as if the runs had been simulated in order; a lane a
+    part lacks is ``absent`` in that part's runs, or ``invalid`` where the run's scenario was invalid.
+    """
+    ordered = sorted(parts, key=lambda p: p.start)
+    at = 0
+    for part in ordered:
+        if part.start != at:
+            what = "missing" if part.start > at else "given twice"
+            raise ValueError(f"sweep parts: runs {min(at, part.start)}..{max(at, part.start)} are {what}")
+        at = part.stop
+    if at != sweep.n_runs:
+        raise ValueError(f"sweep parts: runs {at}..{sweep.n_runs} are missing")
+    n = sweep.n_runs
+    lanes: dict[str, str] = {}
+    for part in ordered:
+        for name, controller in part.lanes.items():
+            lanes.setdefault(name, controller)
+    metrics = {name: np.full((n, len(METRIC_NAMES)), np.nan) for name in lanes}
+    status = {name: np.full(n, _ABSENT, dtype=np.int8) for name in lanes}
+    diverged_at = {name: np.full(n, np.nan) for name in lanes}
+    invalid: dict[int, str] = {}
+    for part in ordered:
+        rows = slice(part.start, part.stop)
+        for name in part.lanes:
+            metrics[name][rows] = part.metrics[name]
+            status[name][rows] = part.status[name]
+            diverged_at[name][rows] = part.diverged_at[name]
+        invalid.update(part.invalid)
+    if invalid:
+        bad = np.fromiter(invalid, dtype=np.int64, count=len(invalid))
+        for name in lanes:
+            status[name][bad] = _INVALID
+    return SweepResult(sweep, sweep.inputs(), lanes, metrics, status, diverged_at, dict(sorted(invalid.items())))
+
+
 def run_sweep(
     sweep: Sweep, chunk: int = 1000, progress: Callable[[int, int], None] | None = None, parallel: bool = True
 ) -> SweepResult:
-    """Simulate every run of ``sweep`` through ``simulate_many`` (metrics only), ``chunk`` runs at a time.
+    """Simulate every run of ``sweep`` in this process, ``chunk`` runs at a time (``run_chunk``).
 
     Parameters
     ----------
@@ -523,44 +638,17 @@ def run_sweep(
     Returns
     -------
     SweepResult
-        One row per run, in run order; identical to simulating each ``sweep.scenario(i)`` alone.
+        One row per run, in run order; identical to simulating each ``sweep.scenario(i)`` alone, and to
+        ``assemble`` of the same chunks computed elsewhere.
     """
-    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise ScenarioError(f"chunk = {chunk!r}: must be an integer >= 1")
-    n = sweep.n_runs
-    lanes: dict[str, str] = {}
-    metrics: dict[str, Array] = {}
-    status: dict[str, NDArray[np.int8]] = {}
-    diverged_at: dict[str, Array] = {}
-    invalid: dict[int, str] = {}
-    for start in range(0, n, chunk):
-        stop = min(start + chunk, n)
-        built = sweep.scenarios(start, stop)
-        runs = [start + i for i, sc in enumerate(built) if isinstance(sc, Scenario)]
-        for i, sc in enumerate(built):
-            if isinstance(sc, ScenarioError):
-                invalid[start + i] = str(sc)
-        valid = [sc for sc in built if isinstance(sc, Scenario)]
-        results = simulate_many(valid, keep_signals=False, parallel=parallel, block=chunk) if valid else []
-        for run, result in zip(runs, results, strict=True):
-            for name, lane in result.lanes.items():
-                if name not in lanes:
-                    lanes[name] = lane.controller
-                    metrics[name] = np.full((n, len(METRIC_NAMES)), np.nan)
-                    status[name] = np.full(n, _ABSENT, dtype=np.int8)
-                    diverged_at[name] = np.full(n, np.nan)
-                metrics[name][run] = [lane.metrics[m] for m in METRIC_NAMES]
-                status[name][run] = _COMPLETED if lane.success else _DIVERGED
-                if lane.diverged_at is not None:
-                    diverged_at[name][run] = lane.diverged_at
+    parts: list[SweepPart] = []
+    for start, stop in chunk_bounds(sweep.n_runs, chunk):
+        parts.append(run_chunk(sweep, start, stop, parallel))
         if progress is not None:
-            progress(stop, n)
-    if invalid:
-        bad = np.fromiter(invalid, dtype=np.int64, count=len(invalid))
-        for name in lanes:
-            status[name][bad] = _INVALID
-    return SweepResult(sweep, sweep.inputs(), lanes, metrics, status, diverged_at, invalid)
+            progress(stop, sweep.n_runs)
+    return assemble(sweep, parts)
 
 
-__all__ = ["AXIS_FORMS", "MC_FORMS", "STATUSES", "Axis", "MonteCarloField", "Pick", "Sweep", "SweepResult",
-           "parse_axis", "parse_axis_values", "parse_monte_carlo", "run_sweep"]
+__all__ = ["AXIS_FORMS", "MC_FORMS", "STATUSES", "Axis", "MonteCarloField", "Pick", "Sweep", "SweepPart",
+           "SweepResult", "assemble", "chunk_bounds", "parse_axis", "parse_axis_values", "parse_monte_carlo",
+           "run_chunk", "run_sweep"]

@@ -70,3 +70,14 @@ def client_with(tmp_path: Path) -> Callable[..., contextlib.AbstractContextManag
             yield c
 
     return make
+
+
+@pytest.fixture(scope="session")
+def dask_cluster() -> Iterator[Any]:
+    """A real Dask cluster on loopback: a scheduler and two single-threaded worker processes (nannies), shared
+    by the tests that need one (it takes seconds to start)."""
+    from distributed import LocalCluster
+
+    with LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        yield cluster

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import sys
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -12,7 +13,7 @@ import pytest
 from server.cli import main
 from sim_core import METRICS
 
-SMALL = ["sweep", "--preset", "C3", "--duration", "0.2"]
+SMALL = ["sweep", "--preset", "C3", "--duration", "0.2", "--workers", "0"]  # in this process: no pool to start
 METRIC_NAMES = [m.name for m in METRICS]
 
 
@@ -46,7 +47,7 @@ def test_sweep_writes_parquet_csv_and_prints_summary(tmp_path: Path, capsys: pyt
     assert lines[3].split()[:2] == ["mfc", "all"]
     # progress after each chunk, then the files
     assert "sweep: 4/6 runs" in captured.err and "sweep: 6/6 runs (100%)" in captured.err
-    assert "runs/s" in captured.err and "left" in captured.err
+    assert "runs/s" in captured.err and "left" in captured.err and "on this process" in captured.err
     assert f"wrote {out} (6 rows)" in captured.err
 
 
@@ -116,3 +117,16 @@ def test_invalid_draws_are_reported_not_fatal(capsys: pytest.CaptureFixture[str]
     captured = capsys.readouterr()
     assert "run(s) had an invalid scenario" in captured.err and "plant.J = -" in captured.err
     assert "no configuration completed (failed in 1 of 1)" in captured.out
+
+
+def test_sweep_on_a_dask_cluster_writes_the_same_table(tmp_path: Path, dask_cluster: Any,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [*SMALL, "--axis", "lanes.adrc.omega=100:300:3", "--monte-carlo", "plant.J=rel:0.3", "--samples", "2"]
+    assert main([*argv, "--out", str(tmp_path / "local.parquet")]) == 0
+    assert main([*argv, "--dask", dask_cluster.scheduler_address, "--out", str(tmp_path / "dask.parquet")]) == 0
+    err = capsys.readouterr().err
+    assert f"on the Dask scheduler at {dask_cluster.scheduler_address}" in err and "sweep: 6/6 runs" in err
+    local, dask = pq.read_table(tmp_path / "local.parquet"), pq.read_table(tmp_path / "dask.parquet")
+    assert dask.schema == local.schema and dask.num_rows == 6
+    assert dask.to_pandas().equals(local.to_pandas())  # every value identical (NaN where NaN)
+

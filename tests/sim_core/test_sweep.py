@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -13,9 +14,13 @@ from sim_core.sweep import (
     Axis,
     MonteCarloField,
     Sweep,
+    SweepResult,
+    assemble,
+    chunk_bounds,
     parse_axis,
     parse_axis_values,
     parse_monte_carlo,
+    run_chunk,
     run_sweep,
 )
 
@@ -322,3 +327,69 @@ def test_monte_carlo_draws_out_of_range_are_invalid_runs() -> None:
     assert negative and sorted(res.invalid) == negative
     assert all(msg.startswith("plant.J = -") for msg in res.invalid.values())
     assert res.failed_configs("adrc") == 1 and res.best("adrc") is None  # one config, some samples invalid
+
+
+# ----------------------------------------------------------------------------------------------- chunks
+
+
+def _equal_tables(a: SweepResult, b: SweepResult) -> None:
+    ca, cb = a.to_columns(), b.to_columns()
+    assert list(ca) == list(cb)
+    for key, col in ca.items():
+        if col.dtype == object:
+            assert col.tolist() == cb[key].tolist(), key
+        else:
+            assert col.dtype == cb[key].dtype, key
+            np.testing.assert_array_equal(col, cb[key], err_msg=key)
+    assert a.lanes == b.lanes and a.invalid == b.invalid
+
+
+def test_chunks_assembled_in_any_order_are_the_sweep() -> None:
+    base = preset("C3", {**SHORT, "lanes.adrc.omega": 100})
+    # run 3 (ts = 0.01, omega = 300) is invalid; the pd lane exists only where lanes.mfc is replaced
+    sweep = Sweep(base, (parse_axis("ts=0.001,0.01"), parse_axis("lanes.adrc.omega=100,300"),
+                         Axis("lanes.mfc", (None, {"controller": "pd"}))),
+                  parse_monte_carlo("plant.J=rel:0.3"), samples=2, seed=3)
+    whole = run_sweep(sweep, chunk=sweep.n_runs)
+    assert whole.lanes == {"adrc": "adrc", "mfc": "pd"} and sorted(whole.invalid) == [12, 13, 14, 15]
+    assert chunk_bounds(sweep.n_runs, 3)[-1] == (15, 16)
+    bounds = chunk_bounds(sweep.n_runs, 2)
+    assert bounds[:2] == [(0, 2), (2, 4)] and sum(b - a for a, b in bounds) == 16
+    parts = [run_chunk(sweep, a, b, parallel=False) for a, b in bounds]
+    first = parts[0]  # lanes.mfc = null: no mfc lane here; the next part brings it
+    assert (first.start, first.stop, len(first)) == (0, 2, 2) and first.lanes == {"adrc": "adrc"}
+    assert first.metrics["adrc"].shape == (2, len(METRIC_NAMES))
+    assert parts[-1].lanes == {} and parts[-1].invalid.keys() == {14, 15}
+    for order in (parts, parts[::-1], [parts[i] for i in np.random.default_rng(0).permutation(len(parts))]):
+        _equal_tables(assemble(sweep, order), whole)
+
+
+def test_sweeps_and_parts_survive_pickling() -> None:
+    sweep = Sweep(preset("C3", SHORT), (parse_axis("lanes.adrc.omega=100,200"),),
+                  parse_monte_carlo("plant.J=normal:rel:0.2,plant.f_c=rel:0.5"), samples=500, seed=11)
+    blob = pickle.dumps(sweep)
+    assert len(blob) < 20_000  # the draws are made again from the seed, not carried
+    again = pickle.loads(blob)
+    assert again == sweep and again.n_runs == 1000
+    for key, col in sweep.inputs().items():
+        np.testing.assert_array_equal(again.inputs()[key], col)
+    assert again.scenario(777) == sweep.scenario(777)
+    part = run_chunk(again, 998, 1000)
+    back = pickle.loads(pickle.dumps(part))
+    np.testing.assert_array_equal(back.metrics["adrc"], part.metrics["adrc"])
+    assert back.lanes == part.lanes and back.start == 998
+
+
+def test_assemble_refuses_gaps_and_overlaps() -> None:
+    sweep = Sweep(preset("C3", SHORT), (parse_axis("lanes.adrc.omega=100:300:3"),))
+    a, b, c = (run_chunk(sweep, i, i + 1) for i in range(3))
+    with pytest.raises(ValueError, match=r"runs 1\.\.2 are missing"):
+        assemble(sweep, [a, c])
+    with pytest.raises(ValueError, match="given twice"):
+        assemble(sweep, [a, b, b, c])
+    with pytest.raises(ValueError, match=r"runs 2\.\.3 are missing"):
+        assemble(sweep, [a, b])
+    with pytest.raises(IndexError):
+        run_chunk(sweep, 2, 4)
+    with pytest.raises(ScenarioError, match="chunk = 0"):
+        chunk_bounds(3, 0)

@@ -1,0 +1,262 @@
+"""Where a sweep's chunks run: a pool of local worker processes (the default) or a Dask cluster.
+
+Both hand out the same pure calls, ``sim_core.sweep.run_chunk(sweep, start, stop)`` over ``chunk_bounds``,
+gather the parts as they complete (reporting progress after each) and ``assemble`` them, so a sweep gives the
+same table on either. Distribution is Dask's own: tasks, ``as_completed``, and ``retries=`` plus the scheduler's
+rescheduling when a worker is lost. The chunks run single-threaded (``parallel=False``): a pool has one process
+per core, a Dask worker one task per thread.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+import multiprocessing as mp
+import os
+import secrets
+import signal
+import threading
+from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Protocol
+
+from sim_core.sweep import Sweep, SweepPart, SweepResult, assemble, chunk_bounds, run_chunk
+
+Progress = Callable[[int, int], None]
+POLL_S = 0.2  # how often a waiting backend looks at the cancel flag
+
+
+class SweepCancelled(Exception):
+    """The sweep was cancelled before all its chunks were done."""
+
+
+class SweepFailed(Exception):
+    """A chunk could not be computed (a worker process died, the cluster is unreachable, ...)."""
+
+
+class Control:
+    """Cancellation shared between the caller and a running backend (thread-safe)."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._hooks: list[Callable[[], None]] = []
+        self._lock = threading.Lock()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._event.is_set()
+
+    def cancel(self) -> None:
+        with self._lock:
+            self._event.set()
+            hooks = list(self._hooks)
+        for hook in hooks:
+            hook()
+
+    def on_cancel(self, hook: Callable[[], None]) -> None:
+        """Call ``hook`` when the sweep is cancelled (at once if it already is)."""
+        with self._lock:
+            self._hooks.append(hook)
+            now = self._event.is_set()
+        if now:
+            hook()
+
+
+class Backend(Protocol):
+    name: str
+
+    def describe(self) -> str: ...
+
+    def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
+            control: Control | None = None) -> SweepResult:
+        """Every run of ``sweep``, ``chunk`` runs per task (default ``auto_chunk``); ``progress(done, total)``
+        after each chunk (an exception it raises stops the sweep); SweepCancelled, SweepFailed."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def auto_chunk(n_runs: int, workers: int, largest: int = 1000) -> int:
+    """Runs per chunk: about four chunks per worker (so they share the work and progress moves), at most
+    ``largest`` (memory), at least one."""
+    return max(1, min(largest, math.ceil(n_runs / (4 * max(1, workers)))))
+
+
+def _worker_init(nice: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the parent stops us
+    if nice:
+        os.nice(nice)  # below live runs, which must keep their pace
+
+
+class InProcess:
+    """The chunks one after another in the calling thread, each on all cores (numba threads over the lanes):
+    no processes to start, for small sweeps and scripts."""
+
+    name = "inline"
+    workers = 1
+
+    def describe(self) -> str:
+        return "this process"
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+    def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
+            control: Control | None = None) -> SweepResult:
+        parts: list[SweepPart] = []
+        for a, b in chunk_bounds(sweep.n_runs, chunk or 1000):
+            if control is not None and control.cancelled:
+                raise SweepCancelled(f"cancelled after {a} of {sweep.n_runs} runs")
+            parts.append(run_chunk(sweep, a, b, parallel=True))
+            if progress is not None:
+                progress(b, sweep.n_runs)
+        return assemble(sweep, parts)
+
+
+class LocalPool:
+    """``workers`` spawn-started processes on this machine, each running one chunk at a time.
+
+    ``nice`` lowers their priority (the server keeps them below its live runs). The processes are started on
+    the first sweep and kept for the next ones until ``close``.
+    """
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None, nice: int = 0) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        self.nice = nice
+        self._executor: cf.ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+
+    def describe(self) -> str:
+        return f"{self.workers} local process(es)"
+
+    def _pool(self) -> cf.ProcessPoolExecutor:
+        with self._lock:
+            if self._executor is None:
+                self._executor = cf.ProcessPoolExecutor(self.workers, mp.get_context("spawn"),
+                                                        initializer=_worker_init, initargs=(self.nice,))
+            return self._executor
+
+    def _drop(self, executor: cf.ProcessPoolExecutor) -> None:
+        with self._lock:
+            if self._executor is executor:
+                self._executor = None
+        executor.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        """Stop the processes (waiting for the chunks they are running)."""
+        with self._lock:
+            executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+    def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
+            control: Control | None = None) -> SweepResult:
+        bounds = chunk_bounds(sweep.n_runs, chunk or auto_chunk(sweep.n_runs, self.workers))
+        executor = self._pool()
+        try:
+            pending = {executor.submit(run_chunk, sweep, a, b, False) for a, b in bounds}
+        except BrokenProcessPool as exc:
+            self._drop(executor)
+            raise SweepFailed(f"the local worker processes are gone: {exc}") from None
+        parts: list[SweepPart] = []
+        done = 0
+        try:
+            while pending:
+                if control is not None and control.cancelled:
+                    raise SweepCancelled(f"cancelled after {done} of {sweep.n_runs} runs")
+                finished, pending = cf.wait(pending, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+                for fut in finished:
+                    try:
+                        part = fut.result()
+                    except BrokenProcessPool:
+                        self._drop(executor)
+                        raise SweepFailed("a local worker process died (killed, or out of memory) while "
+                                          "simulating a chunk") from None
+                    parts.append(part)
+                    done += len(part)
+                    if progress is not None:
+                        progress(done, sweep.n_runs)
+        finally:
+            for fut in pending:
+                fut.cancel()
+        return assemble(sweep, parts)
+
+
+class DaskCluster:
+    """A Dask distributed scheduler at ``address`` (``tcp://host:8786``): one task per chunk.
+
+    ``retries`` is Dask's ``submit(..., retries=)``: a chunk whose task fails is run again; a chunk on a worker
+    that is lost is rescheduled by the scheduler. ``timeout`` [s] bounds connecting to the scheduler. The
+    workers need pm1r installed (the same version as here).
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str, retries: int = 2, timeout: float = 30.0) -> None:
+        self.address = address
+        self.retries = retries
+        self.timeout = timeout
+
+    def describe(self) -> str:
+        return f"the Dask scheduler at {self.address}"
+
+    def close(self) -> None:
+        """Nothing to stop: each sweep has its own client."""
+
+    def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
+            control: Control | None = None) -> SweepResult:
+        import distributed
+
+        dask: Any = distributed  # partly typed: used through Any
+        try:
+            client = dask.Client(self.address, timeout=self.timeout, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise SweepFailed(f"cannot reach the Dask scheduler at {self.address}: {exc}") from None
+        with client:
+            threads = sum(client.nthreads().values())
+            tag = secrets.token_hex(6)
+            chunk = chunk or auto_chunk(sweep.n_runs, threads)
+            futures: list[Any] = [
+                client.submit(run_chunk, sweep, a, b, False, key=f"pm1r-sweep-{tag}-{a}", retries=self.retries,
+                              pure=False)
+                for a, b in chunk_bounds(sweep.n_runs, chunk)
+            ]
+            if control is not None:
+                control.on_cancel(lambda: client.cancel(futures))
+            parts: list[SweepPart] = []
+            done = 0
+            try:
+                for fut in dask.as_completed(futures, loop=client.loop):
+                    if control is not None and control.cancelled:
+                        raise SweepCancelled(f"cancelled after {done} of {sweep.n_runs} runs")
+                    try:
+                        part: SweepPart = fut.result()
+                    except dask.CancelledError:
+                        raise SweepCancelled(f"cancelled after {done} of {sweep.n_runs} runs") from None
+                    except Exception as exc:  # the task's own error, or KilledWorker after repeated losses
+                        raise SweepFailed(f"chunk {fut.key} failed on the cluster: {type(exc).__name__}: {exc}"
+                                          ) from None
+                    parts.append(part)
+                    done += len(part)
+                    if progress is not None:
+                        progress(done, sweep.n_runs)
+            finally:
+                client.cancel([f for f in futures if not f.done()])
+        return assemble(sweep, parts)
+
+
+def backend_for(dask_address: str | None, workers: int | None = None, nice: int = 0, retries: int = 2
+                ) -> Backend:
+    """The Dask backend when an address is given, else the local process pool (``workers = 0``: this
+    process)."""
+    if dask_address:
+        return DaskCluster(dask_address, retries=retries)
+    if workers == 0:
+        return InProcess()
+    return LocalPool(workers, nice)
+
+
+__all__ = ["Backend", "Control", "DaskCluster", "InProcess", "LocalPool", "SweepCancelled", "SweepFailed", "auto_chunk",
+           "backend_for"]
