@@ -61,6 +61,15 @@ class Settings(BaseSettings):
         "rerun+http://127.0.0.1:9876/proxy; a viewer that is down never blocks or fails a run"
     )
 
+    sweep_workers: Annotated[int, Field(ge=1, le=256)] = Field(
+        default_factory=_default_workers, description="local processes that run sweep chunks"
+    )
+    sweep_nice: Annotated[int, Field(ge=0, le=19)] = Field(
+        10, description="niceness of the sweep processes, so that live runs keep their pace"
+    )
+    sweep_chunk: Annotated[int, Field(ge=1, le=100_000)] = Field(1000, description="most runs in one sweep chunk")
+    max_sweep_runs: Annotated[int, Field(ge=1)] = Field(1_000_000, description="runs in one sweep")
+    max_queued_sweeps: Annotated[int, Field(ge=1, le=10_000)] = Field(16, description="sweeps waiting or running")
     dask_address: str | None = Field(
         None, description="run sweeps on the Dask scheduler at this address (tcp://host:8786) instead of local "
         "processes; its workers need pm1r installed. pm1r sweep reads it too (--dask overrides it)"
@@ -86,5 +95,6 @@ class Settings(BaseSettings):
         return {
             "max_live_runs": self.max_live_runs, "max_queued_batch": self.max_queued_batch,
             "max_lanes": self.max_lanes, "max_duration": self.max_duration, "max_samples": self.max_samples,
-            "max_realtime_factor": self.max_realtime_factor,
+            "max_realtime_factor": self.max_realtime_factor, "max_sweep_runs": self.max_sweep_runs,
+            "max_queued_sweeps": self.max_queued_sweeps,
         }

@@ -1,4 +1,4 @@
-"""The FastAPI app: settings, store and run manager in the lifespan, middleware, routers."""
+"""The FastAPI app: settings, store, run and sweep managers in the lifespan, middleware, routers."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from server.config import Settings
 from server.middleware import SettingsCORS
 from server.rerun_viewer import BundledViewer
 from server.services.runs import RunManager
+from server.services.sweeps import SweepManager
 from server.store import Store
 from server.web import mount as mount_web
 
@@ -32,9 +33,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.store = store = Store(chosen.data_dir)
         app.state.manager = manager = RunManager(chosen, store)
         await manager.start()
+        app.state.sweeps = sweeps = SweepManager(chosen, store)
         try:
             yield
         finally:
+            await sweeps.shutdown()
             await manager.shutdown()
             store.close()
             if viewer is not None:

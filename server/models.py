@@ -94,3 +94,105 @@ class Health(BaseModel):
     store: dict[str, Any]
     limits: dict[str, float | int]
     rerun: dict[str, Any] | None = None
+
+
+class AxisSpec(BaseModel):
+    """A grid axis given as data: listed ``values``, or ``start``, ``stop`` and ``num`` (linear or log)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    path: str = Field(min_length=1, description="dotted path of the field, e.g. lanes.adrc.omega")
+    values: list[Any] | None = Field(None, min_length=1, description="the values, in order")
+    start: float | None = Field(None, description="first value of a range")
+    stop: float | None = Field(None, description="last value of a range (included)")
+    num: Annotated[int | None, Field(ge=2)] = Field(None, description="values in the range")
+    scale: Literal["linear", "log"] = Field("linear", description="range spacing")
+
+
+class MonteCarloSpec(BaseModel):
+    """A random spread of one real-valued field: uniform on +-spread or normal with standard deviation spread,
+    relative to the base value (rel) or absolute (abs)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    path: str = Field(min_length=1, description="dotted path, e.g. plant.J")
+    distribution: Literal["uniform", "normal"] = "uniform"
+    mode: Literal["rel", "abs"] = "rel"
+    spread: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(description="s: base (1 +- s) or base +- s")
+
+
+class SweepCreate(BaseModel):
+    """A sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads, as for
+    ``pm1r sweep``; axes and spreads as the CLI's strings or as data."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    preset: str | None = Field(None, description="preset to start from (GET /api/presets); default: demo")
+    scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths applied to the base first")
+    axes: list[str | AxisSpec] = Field(
+        default_factory=list, description='e.g. "lanes.adrc.omega=50:600:12" or {"path": ..., "values": [...]}'
+    )
+    monte_carlo: list[str | MonteCarloSpec] = Field(
+        default_factory=list, description='e.g. "plant.J=rel:0.3,plant.f_c=normal:rel:0.5" or structured'
+    )
+    samples: Annotated[int | None, Field(ge=1)] = Field(
+        None, description="Monte Carlo draws per grid point (default 100 with monte_carlo, else 1)"
+    )
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="Monte Carlo seed: the same seed, the same draws")
+
+
+class SweepOut(BaseModel):
+    """A sweep: its definition, its state and progress, and where its results are."""
+
+    id: str
+    status: str = Field(description="queued, running, completed, cancelled, failed, interrupted")
+    preset: str | None
+    name: str
+    created: str
+    started: str | None = None
+    finished: str | None = None
+    total: int = Field(description="runs in the sweep")
+    done: int = Field(description="runs simulated so far")
+    rate: float | None = Field(None, description="runs per second so far (or over the whole sweep)")
+    eta: float | None = Field(None, description="seconds left at the current rate")
+    elapsed: float | None = Field(None, description="wall-clock seconds spent simulating")
+    backend: str = Field(description="where the chunks run")
+    message: str = ""
+    n_configs: int
+    samples: int
+    seed: int
+    duration: float = Field(description="simulated horizon of each run [s]")
+    axes: list[dict[str, Any]]
+    monte_carlo: list[dict[str, Any]]
+    lanes: dict[str, str] = Field(default_factory=dict, description="lane -> controller, once completed")
+    overrides: dict[str, Any] = Field(default_factory=dict)
+    scenario: dict[str, Any] | None = Field(None, description="the base scenario (with the overrides)")
+    links: dict[str, str] = Field(default_factory=dict)
+
+
+class SweepPage(BaseModel):
+    items: list[SweepOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class GridLane(BaseModel):
+    controller: str
+    z: Any = Field(description="mean of the metric over each configuration's samples, nested like the axes "
+                               "(axis 0 outermost); null where the lane did not complete in every sample")
+    low: Any = Field(description="its minimum over the samples, same shape")
+    high: Any = Field(description="its maximum over the samples, same shape")
+    failed: int = Field(description="configurations with null")
+
+
+class SweepGrid(BaseModel):
+    """What a heat map (two axes) or a line plot (one axis) of one metric needs."""
+
+    metric: str
+    unit: str
+    samples: int
+    axes: list[dict[str, Any]] = Field(description="path, values and kind of each axis, in grid order")
+    shape: list[int]
+    lanes: dict[str, GridLane]

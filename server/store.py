@@ -1,5 +1,5 @@
-"""Nothing finished is lost: an SQLite index of every run (stdlib sqlite3, WAL) and one Parquet file of
-signals per run, written to a temporary name and renamed into place.
+"""Nothing finished is lost: an SQLite index of every run and sweep (stdlib sqlite3, WAL), one Parquet file of
+signals per run and one Parquet table per sweep, each written to a temporary name and renamed into place.
 
 File names come from run ids the server generated (``RUN_ID``), never from request text.
 """
@@ -24,11 +24,13 @@ from numpy.typing import NDArray
 import sim_core
 
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
-RUN_ID = re.compile(r"^[0-9a-f]{16}$")
 SIGNAL_FILE = re.compile(r"^[0-9a-f]{16}(\.part[0-9]{6})?\.parquet$")  # a run's file, or a checkpoint part
 ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 STATUSES = (*ACTIVE, *FINISHED)
+SWEEP_ACTIVE = ("queued", "running")
+SWEEP_FINISHED = ("completed", "cancelled", "failed", "interrupted")
+SWEEP_STATUSES = (*SWEEP_ACTIVE, *SWEEP_FINISHED)
 COLUMNS = ("lane", *sim_core.SIGNALS)  # the columns of `pm1r run --csv`
 
 LaneSignals = dict[str, dict[str, NDArray[np.float64]]]
@@ -52,6 +54,22 @@ CREATE TABLE IF NOT EXISTS runs (
     signals TEXT
 );
 CREATE INDEX IF NOT EXISTS runs_status ON runs (status, seq);
+CREATE TABLE IF NOT EXISTS sweeps (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    id TEXT NOT NULL UNIQUE,
+    created TEXT NOT NULL,
+    started TEXT,
+    finished TEXT,
+    status TEXT NOT NULL,
+    spec TEXT NOT NULL,
+    total INTEGER NOT NULL,
+    done INTEGER NOT NULL DEFAULT 0,
+    elapsed REAL,
+    backend TEXT NOT NULL DEFAULT '',
+    lanes TEXT NOT NULL DEFAULT '{}',
+    message TEXT NOT NULL DEFAULT '',
+    results TEXT
+);
 """
 
 
@@ -73,6 +91,33 @@ class RunRow:
     started: str | None = None
     finished: str | None = None
     signals: str | None = None
+
+
+@dataclass
+class SweepRow:
+    """One sweep as the index holds it: what it is (``spec``), how far it got, and its table's file."""
+
+    id: str
+    created: str
+    status: str
+    spec: dict[str, Any]
+    total: int
+    done: int = 0
+    elapsed: float | None = None
+    backend: str = ""
+    lanes: dict[str, str] = field(default_factory=dict)
+    message: str = ""
+    started: str | None = None
+    finished: str | None = None
+    results: str | None = None
+
+
+def _sweep_row(r: sqlite3.Row) -> SweepRow:
+    return SweepRow(
+        id=r["id"], created=r["created"], status=r["status"], spec=json.loads(r["spec"]), total=r["total"],
+        done=r["done"], elapsed=r["elapsed"], backend=r["backend"], lanes=json.loads(r["lanes"]),
+        message=r["message"], started=r["started"], finished=r["finished"], results=r["results"],
+    )
 
 
 def tidy_columns(signals: LaneSignals) -> dict[str, NDArray[Any]]:
@@ -110,6 +155,8 @@ class Store:
         self.root = root
         self.signal_dir = root / "runs"
         self.signal_dir.mkdir(parents=True, exist_ok=True)
+        self.sweep_dir = root / "sweeps"
+        self.sweep_dir.mkdir(parents=True, exist_ok=True)
         self.path = root / "index.sqlite3"
         self._lock = threading.Lock()
         self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
@@ -117,6 +164,7 @@ class Store:
         self.journal_mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(_SCHEMA)
+        self.recovered_sweeps = 0
         self.recovered = self._recover()
 
     def close(self) -> None:
@@ -145,6 +193,13 @@ class Store:
                 "UPDATE runs SET status = 'interrupted', message = 'the server stopped while the run was ' || status "
                 f"WHERE status IN ({marks})", ACTIVE,
             )
+        marks_s = ",".join("?" * len(SWEEP_ACTIVE))
+        with self._tx() as db:
+            self.recovered_sweeps = db.execute(
+                "UPDATE sweeps SET status = 'interrupted', message = 'the server stopped while the sweep was ' || "
+                f"status || ' (' || done || ' of ' || total || ' runs done)' WHERE status IN ({marks_s})",
+                SWEEP_ACTIVE,
+            ).rowcount
         for run_id in cut:
             parts = self.parts(run_id)
             row = self.get(run_id)
@@ -262,6 +317,73 @@ class Store:
             mask = lanes == lane
             out[str(lane)] = {key: np.asarray(table.column(key).to_numpy())[mask] for key in sim_core.SIGNALS}
         return out
+
+    # ----------------------------------------------------------------------------------------- sweeps
+
+    def insert_sweep(self, row: SweepRow) -> None:
+        with self._tx() as db:
+            db.execute(
+                "INSERT INTO sweeps (id, created, status, spec, total, done, backend, message) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (row.id, row.created, row.status, json.dumps(row.spec), row.total, row.done, row.backend,
+                 row.message),
+            )
+
+    def update_sweep(self, sweep_id: str, **fields: Any) -> None:
+        allowed = {"status", "started", "finished", "done", "elapsed", "lanes", "message", "results"}
+        if not fields or not set(fields) <= allowed:
+            raise ValueError(f"update_sweep: fields {sorted(fields)} not in {sorted(allowed)}")
+        values = [json.dumps(v) if k == "lanes" else v for k, v in fields.items()]
+        with self._tx() as db:
+            db.execute(f"UPDATE sweeps SET {', '.join(f'{k} = ?' for k in fields)} WHERE id = ?",
+                       (*values, sweep_id))
+
+    def get_sweep(self, sweep_id: str) -> SweepRow | None:
+        with self._lock:
+            r = self._db.execute("SELECT * FROM sweeps WHERE id = ?", (sweep_id,)).fetchone()
+        return None if r is None else _sweep_row(r)
+
+    def list_sweeps(self, status: str | None = None, limit: int = 50, offset: int = 0
+                    ) -> tuple[builtins.list[SweepRow], int]:
+        """Sweeps newest first, optionally of one status, and how many there are in all."""
+        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
+        with self._lock:
+            total = int(self._db.execute(f"SELECT COUNT(*) FROM sweeps {where}", args).fetchone()[0])
+            rows = self._db.execute(
+                f"SELECT * FROM sweeps {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
+            ).fetchall()
+        return [_sweep_row(r) for r in rows], total
+
+    def delete_sweep(self, sweep_id: str) -> None:
+        with self._tx() as db:
+            db.execute("DELETE FROM sweeps WHERE id = ?", (sweep_id,))
+        self.sweep_path(sweep_id).unlink(missing_ok=True)
+
+    def sweep_path(self, sweep_id: str) -> Path:
+        """Where a sweep's table is kept (ids are server-made: 16 hex digits)."""
+        if not RUN_ID.match(sweep_id):
+            raise ValueError(f"sweep id {sweep_id!r} is not 16 hex digits")
+        return self.sweep_dir / f"{sweep_id}.parquet"
+
+    def write_sweep_table(self, sweep_id: str, table: Any) -> str:
+        """Write a sweep's table (a pyarrow Table) atomically; returns the file name."""
+        import pyarrow.parquet as pq
+
+        path = self.sweep_path(sweep_id)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        pq.write_table(table, str(tmp))
+        os.replace(tmp, path)
+        return path.name
+
+    def read_sweep_table(self, sweep_id: str) -> Any:
+        import pyarrow.parquet as pq
+
+        return pq.read_table(str(self.sweep_path(sweep_id)))
+
+    def sweep_counts(self) -> dict[str, int]:
+        with self._lock:
+            rows = self._db.execute("SELECT status, COUNT(*) FROM sweeps GROUP BY status").fetchall()
+        return {str(r[0]): int(r[1]) for r in rows}
 
     def state(self) -> Mapping[str, Any]:
         return {"path": str(self.root), "journal_mode": self.journal_mode, "runs": self.counts(),

@@ -460,6 +460,28 @@ class SweepResult:
         """Every column as a numpy array of length ``len(self)``, in table order."""
         return {name: self.column(name) for name in self.column_names()}
 
+    @classmethod
+    def from_columns(cls, sweep: Sweep, columns: Mapping[str, Sequence[Any] | NDArray[Any]],
+                     lanes: Mapping[str, str]) -> SweepResult:
+        """The result back from its table (``to_columns``, e.g. read from Parquet) and its lanes (lane ->
+        controller). The inputs are made again from ``sweep``; why a run was invalid is not in the table, so
+        ``invalid`` maps those runs to ``"invalid scenario"``."""
+        n = sweep.n_runs
+        metrics: dict[str, Array] = {}
+        status: dict[str, NDArray[np.int8]] = {}
+        diverged_at: dict[str, Array] = {}
+        codes = {name: code for code, name in enumerate(STATUSES)}
+        for lane in lanes:
+            metrics[lane] = np.stack([np.asarray(columns[f"{lane}.{m}"], dtype=np.float64) for m in METRIC_NAMES],
+                                     axis=1).reshape(n, len(METRIC_NAMES))
+            status[lane] = np.array([codes[str(v)] for v in columns[f"{lane}.status"]], dtype=np.int8)
+            diverged_at[lane] = np.asarray(columns[f"{lane}.diverged_at"], dtype=np.float64)
+            if len(status[lane]) != n or len(diverged_at[lane]) != n:
+                raise ValueError(f"lane {lane}: the table has {len(status[lane])} rows, the sweep {n} runs")
+        bad = sorted({int(i) for lane in lanes for i in np.flatnonzero(status[lane] == _INVALID)})
+        return cls(sweep, sweep.inputs(), dict(lanes), metrics, status, diverged_at,
+                   {i: "invalid scenario" for i in bad})
+
     def to_arrow(self) -> Any:
         """A ``pyarrow.Table`` of ``to_columns`` (needs pyarrow)."""
         import pyarrow as pa

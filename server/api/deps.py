@@ -1,4 +1,5 @@
-"""What routes depend on: the settings, the store, the run manager (all on ``app.state``) and the token."""
+"""What routes depend on: the settings, the store, the run and sweep managers (all on ``app.state``) and the
+token."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from fastapi import Depends, HTTPException, Request, WebSocket
 
 from server.config import Settings
 from server.services.runs import RunManager
+from server.services.sweeps import SweepManager
 from server.store import Store
 
 
@@ -25,6 +27,11 @@ def get_store(request: Request) -> Store:
 def get_manager(request: Request) -> RunManager:
     manager: RunManager = request.app.state.manager
     return manager
+
+
+def get_sweeps(request: Request) -> SweepManager:
+    sweeps: SweepManager = request.app.state.sweeps
+    return sweeps
 
 
 def token_ok(settings: Settings, presented: str | None) -> bool:
@@ -57,4 +64,5 @@ def ws_token_ok(ws: WebSocket) -> bool:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
+SweepsDep = Annotated[SweepManager, Depends(get_sweeps)]
 Authorized = Depends(require_token)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from server.api.routes import health, presets, runs, stream
+from server.api.routes import health, presets, runs, stream, sweeps
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
 api_router.include_router(presets.router)
 api_router.include_router(runs.router)
 api_router.include_router(stream.router)
+api_router.include_router(sweeps.router)

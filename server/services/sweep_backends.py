@@ -76,10 +76,10 @@ class Backend(Protocol):
     def close(self) -> None: ...
 
 
-def auto_chunk(n_runs: int, workers: int, largest: int = 1000) -> int:
-    """Runs per chunk: about four chunks per worker (so they share the work and progress moves), at most
-    ``largest`` (memory), at least one."""
-    return max(1, min(largest, math.ceil(n_runs / (4 * max(1, workers)))))
+def auto_chunk(n_runs: int, workers: int, largest: int = 1000, per_worker: int = 4) -> int:
+    """Runs per chunk: about ``per_worker`` chunks per worker (so they share the work and progress moves), at
+    most ``largest`` (memory), at least one."""
+    return max(1, min(largest, math.ceil(n_runs / (per_worker * max(1, workers)))))
 
 
 def _worker_init(nice: int) -> None:

@@ -393,3 +393,19 @@ def test_assemble_refuses_gaps_and_overlaps() -> None:
         run_chunk(sweep, 2, 4)
     with pytest.raises(ScenarioError, match="chunk = 0"):
         chunk_bounds(3, 0)
+
+
+def test_a_result_comes_back_from_its_table() -> None:
+    base = preset("C3", {**SHORT, "lanes.adrc.omega": 100})
+    sweep = Sweep(base, (parse_axis("ts=0.001,0.01"), parse_axis("lanes.adrc.omega=100,300")))
+    res = run_sweep(sweep)
+    table = res.to_arrow()
+    back = SweepResult.from_columns(sweep, table.to_pydict(), res.lanes)
+    assert back.invalid == {3: "invalid scenario"} and back.lanes == res.lanes
+    for key, col in res.to_columns().items():
+        if col.dtype == object:
+            assert back.column(key).tolist() == col.tolist()
+        else:
+            np.testing.assert_array_equal(back.column(key), col)
+    for got, want in zip(back.grid("adrc", "iae"), res.grid("adrc", "iae"), strict=True):
+        np.testing.assert_array_equal(got, want)

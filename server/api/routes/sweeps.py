@@ -1,0 +1,77 @@
+"""/api/sweeps: start, list, follow, cancel and delete parameter sweeps, and read their tables and grids."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, get_args
+
+from fastapi import APIRouter, Path, Query, Response, status
+
+from server.api.deps import Authorized, SweepsDep
+from server.models import SweepCreate, SweepGrid, SweepOut, SweepPage
+from server.services.sweeps import MEDIA
+from server.store import SWEEP_STATUSES
+
+router = APIRouter(prefix="/sweeps", tags=["sweeps"])
+SweepId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="sweep id: 16 hex digits")]
+StatusName = Literal["queued", "running", "completed", "cancelled", "failed", "interrupted"]
+assert set(get_args(StatusName)) == set(SWEEP_STATUSES)
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=SweepOut, dependencies=[Authorized])
+async def create_sweep(body: SweepCreate, sweeps: SweepsDep, response: Response) -> dict[str, Any]:
+    """Queue a sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads."""
+    sweep = sweeps.create(body)
+    response.headers["Location"] = sweep["links"]["self"]
+    return sweep
+
+
+@router.get("", response_model=SweepPage)
+async def list_sweeps(
+    sweeps: SweepsDep,
+    status: StatusName | None = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> dict[str, Any]:
+    """Sweeps, newest first, optionally of one status."""
+    items, total = sweeps.list(status, limit, offset)
+    return {"items": items, "total": total, "limit": limit, "offset": offset}
+
+
+@router.get("/{sweep_id}", response_model=SweepOut)
+async def get_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
+    """A sweep's definition, status and progress (done/total, rate, ETA)."""
+    return sweeps.get(sweep_id)
+
+
+@router.post("/{sweep_id}/cancel", response_model=SweepOut, dependencies=[Authorized])
+async def cancel_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
+    """Cancel a queued or running sweep (its partial results are not kept)."""
+    return await sweeps.cancel(sweep_id)
+
+
+@router.delete("/{sweep_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized])
+async def delete_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> Response:
+    """Remove a finished sweep and its table."""
+    await sweeps.delete(sweep_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/{sweep_id}/results", response_model=None, responses={200: {"content": {
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}})
+async def get_results(sweep_id: SweepId, sweeps: SweepsDep,
+                      format: Literal["json", "csv", "parquet"] = "json") -> Response:
+    """The table of a completed sweep: one row per run, the values used and every metric of every lane."""
+    body = await sweeps.results(sweep_id, format)
+    headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="sweep-{sweep_id}.{format}"'}
+    return Response(body, media_type=MEDIA[format], headers=headers)
+
+
+@router.get("/{sweep_id}/grid", response_model=SweepGrid)
+async def get_grid(
+    sweep_id: SweepId,
+    sweeps: SweepsDep,
+    lane: Annotated[str | None, Query(description="one lane (default: every lane)")] = None,
+    metric: Annotated[str, Query(description="iae, ise, ... (GET /api/presets lists the units)")] = "iae",
+) -> dict[str, Any]:
+    """One metric per configuration (mean over its samples), shaped like the axes: a heat map or a line."""
+    return await sweeps.grid(sweep_id, lane, metric)

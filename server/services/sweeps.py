@@ -1,0 +1,357 @@
+"""The sweep manager: checks a sweep up front, queues it, runs it on a backend (local worker processes or Dask)
+from a thread so the event loop never waits, follows its progress, and keeps every sweep in the store (the
+index row and, once completed, its table as Parquet).
+
+Sweeps run one at a time, each on all the backend's workers; the local processes run at a lower priority
+(``sweep_nice``) than the live runs, which must keep their pace.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import io
+import json
+import math
+import secrets
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import sim_core
+from server.config import Settings
+from server.errors import Conflict, LimitReached, NotFound
+from server.models import AxisSpec, MonteCarloSpec, SweepCreate
+from server.services.runs import now
+from server.services.sweep_backends import Backend, Control, SweepCancelled, SweepFailed, auto_chunk, backend_for
+from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
+from sim_core.metrics import METRIC_NAMES
+from sim_core.sweep import Axis, MonteCarloField, Sweep, SweepResult, parse_axis, parse_axis_values, parse_monte_carlo
+
+PROGRESS_WRITE_S = 2.0  # how often a running sweep's progress is written to the index
+CANCEL_WAIT_S = 10.0
+MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/vnd.apache.parquet"}
+
+
+def check_id(sweep_id: str) -> str:
+    if not RUN_ID.match(sweep_id):
+        raise NotFound(f"sweep {sweep_id!r}: not a sweep id (16 hex digits)")
+    return sweep_id
+
+
+def _axis(item: str | AxisSpec, i: int) -> Axis:
+    if isinstance(item, str):
+        return parse_axis(item)
+    if item.values is not None:
+        if any(x is not None for x in (item.start, item.stop, item.num)):
+            raise sim_core.ScenarioError(f"axes[{i}] ({item.path}): give values, or start, stop and num; not both")
+        return Axis(item.path, tuple(item.values), "list")
+    if item.start is None or item.stop is None or item.num is None:
+        raise sim_core.ScenarioError(f"axes[{i}] ({item.path}): give values, or start, stop and num")
+    spec = f"{json.dumps(item.start)}:{json.dumps(item.stop)}:{item.num}" + (":log" if item.scale == "log" else "")
+    return parse_axis_values(item.path, spec)
+
+
+def _monte_carlo(items: list[str | MonteCarloSpec]) -> tuple[MonteCarloField, ...]:
+    out: list[MonteCarloField] = []
+    for item in items:
+        if isinstance(item, str):
+            out.extend(parse_monte_carlo(item))
+        else:
+            out.append(MonteCarloField(item.path, item.distribution, item.mode, item.spread))
+    return tuple(out)
+
+
+def spec_data(sweep: Sweep, preset: str | None, overrides: dict[str, Any]) -> dict[str, Any]:
+    """What the index keeps of a sweep: enough to make the same ``Sweep`` again (``sweep_from_spec``)."""
+    return {
+        "preset": preset, "overrides": overrides, "scenario": sweep.base.to_data(),
+        "axes": [{"path": a.path, "values": list(a.values), "kind": a.kind} for a in sweep.axes],
+        "monte_carlo": [{"path": m.path, "distribution": m.distribution, "mode": m.mode, "spread": m.spread}
+                        for m in sweep.monte_carlo],
+        "samples": sweep.samples, "seed": sweep.seed,
+    }
+
+
+def sweep_from_spec(spec: dict[str, Any]) -> Sweep:
+    return Sweep(
+        sim_core.validate(spec["scenario"]),
+        tuple(Axis(a["path"], tuple(a["values"]), a["kind"]) for a in spec["axes"]),
+        tuple(MonteCarloField(m["path"], m["distribution"], m["mode"], float(m["spread"]))
+              for m in spec["monte_carlo"]),
+        samples=int(spec["samples"]), seed=int(spec["seed"]),
+    )
+
+
+def _json_safe(value: Any) -> Any:
+    """Nested lists of numbers with NaN as None."""
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+@dataclass
+class ActiveSweep:
+    id: str
+    row: SweepRow
+    sweep: Sweep
+    control: Control = field(default_factory=Control)
+    t0: float | None = None  # monotonic start of the simulation
+    last_write: float = 0.0
+    ended: asyncio.Event = field(default_factory=asyncio.Event)
+
+
+class SweepManager:
+    """Every sweep of this server: those queued or running in memory, all of them in the store."""
+
+    def __init__(self, settings: Settings, store: Store) -> None:
+        self.settings = settings
+        self.store = store
+        self.backend: Backend = backend_for(settings.dask_address, settings.sweep_workers, settings.sweep_nice,
+                                            settings.dask_retries)
+        self.active: dict[str, ActiveSweep] = {}
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._slot = asyncio.Lock()  # one sweep at a time: each takes every worker
+        self.closing = False
+
+    # ------------------------------------------------------------------------------------------ create
+
+    def _build(self, req: SweepCreate) -> tuple[Sweep, str | None]:
+        s = self.settings
+        if req.scenario is not None and req.preset is not None:
+            raise sim_core.ScenarioError("give either preset or scenario, not both")
+        preset = None if req.scenario is not None else (req.preset or sim_core.DEFAULT_PRESET)
+        base = sim_core.validate(req.scenario) if req.scenario is not None else sim_core.preset(preset or "")
+        base = sim_core.with_overrides(base, req.overrides, s.limits)
+        axes = tuple(_axis(item, i) for i, item in enumerate(req.axes))
+        mc = _monte_carlo(req.monte_carlo)
+        samples = req.samples if req.samples is not None else (100 if mc else 1)
+        n_runs = math.prod(len(a) for a in axes) * samples
+        if n_runs > s.max_sweep_runs:
+            shape = " x ".join(str(len(a)) for a in axes) or "1"
+            raise sim_core.ScenarioError(
+                f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed <= {s.max_sweep_runs} "
+                "(server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS)")
+        return Sweep(base, axes, mc, samples=samples, seed=req.seed, limits=s.limits), preset
+
+    def create(self, req: SweepCreate) -> dict[str, Any]:
+        if self.closing:
+            raise Conflict("the server is shutting down")
+        waiting = len(self.active)
+        if waiting >= self.settings.max_queued_sweeps:
+            raise LimitReached(f"limit max_queued_sweeps = {self.settings.max_queued_sweeps}: {waiting} sweeps are "
+                               "queued or running; cancel one, or raise PM1R_MAX_QUEUED_SWEEPS")
+        sweep, preset = self._build(req)
+        row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued",
+                       spec=spec_data(sweep, preset, req.overrides), total=sweep.n_runs,
+                       backend=self.backend.describe())
+        self.store.insert_sweep(row)
+        job = ActiveSweep(row.id, row, sweep)
+        self.active[row.id] = job
+        task = asyncio.get_running_loop().create_task(self._run(job))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+        return self.view(row)
+
+    # --------------------------------------------------------------------------------------------- run
+
+    def _progress(self, job: ActiveSweep, done: int, total: int) -> None:
+        """Called by the backend (in its thread) after each chunk."""
+        job.row.done = done
+        t = time.monotonic()
+        if t - job.last_write > PROGRESS_WRITE_S or done >= total:
+            job.last_write = t
+            self.store.update_sweep(job.id, done=done)
+
+    def _chunk(self, n_runs: int) -> int | None:
+        if self.settings.dask_address:
+            return None  # the backend sizes chunks by the cluster's threads
+        # small chunks: progress moves often, and a cancel waits for no more than one chunk per process
+        return auto_chunk(n_runs, self.settings.sweep_workers, self.settings.sweep_chunk, per_worker=16)
+
+    async def _run(self, job: ActiveSweep) -> None:
+        row = job.row
+        try:
+            async with self._slot:
+                if row.status != "queued":
+                    return
+                row.status, row.started = "running", now()
+                self.store.update_sweep(job.id, status=row.status, started=row.started)
+                job.t0 = time.monotonic()
+                try:
+                    result = await asyncio.to_thread(
+                        self.backend.run, job.sweep, self._chunk(job.sweep.n_runs),
+                        lambda done, total: self._progress(job, done, total), job.control)
+                except SweepCancelled:
+                    self._end(job, "interrupted" if self.closing else "cancelled",
+                              f"{'the server stopped' if self.closing else 'cancelled'} after {row.done} of "
+                              f"{row.total} runs")
+                    return
+                except SweepFailed as exc:
+                    self._end(job, "failed", str(exc))
+                    return
+                row.elapsed = time.monotonic() - job.t0
+                row.done = row.total
+                try:
+                    row.results = await asyncio.to_thread(self.store.write_sweep_table, job.id, result.to_arrow())
+                except OSError as exc:
+                    self._end(job, "failed", f"the table could not be saved: {exc}")
+                    return
+                row.lanes = dict(result.lanes)
+                message = ""
+                if result.invalid:
+                    first, why = next(iter(result.invalid.items()))
+                    message = (f"{len(result.invalid)} run(s) had an invalid scenario and were not simulated "
+                               f"(status 'invalid'); first, run {first}: {why}")
+                self._end(job, "completed", message)
+        except Exception as exc:  # a bug must fail the sweep, never leave it running forever
+            self._end(job, "failed", f"{type(exc).__name__}: {exc}")
+        finally:
+            self.active.pop(job.id, None)
+            job.ended.set()
+
+    def _end(self, job: ActiveSweep, status: str, message: str) -> None:
+        row = job.row
+        row.status, row.message, row.finished = status, message, now()
+        if job.t0 is not None and row.elapsed is None:
+            row.elapsed = time.monotonic() - job.t0
+        self.store.update_sweep(job.id, status=status, message=message, finished=row.finished, done=row.done,
+                                elapsed=row.elapsed, lanes=row.lanes, results=row.results)
+
+    # ------------------------------------------------------------------------------------------- reads
+
+    def view(self, row: SweepRow) -> dict[str, Any]:
+        spec = row.spec
+        scenario = spec["scenario"]
+        job = self.active.get(row.id)
+        elapsed = row.elapsed
+        if job is not None and job.t0 is not None and row.status == "running":
+            elapsed = time.monotonic() - job.t0
+        rate = row.done / elapsed if elapsed and row.done else None
+        eta: float | None = None
+        if row.status == "completed":
+            eta = 0.0
+        elif row.status == "running" and rate:
+            eta = (row.total - row.done) / rate
+        base = f"/api/sweeps/{row.id}"
+        links = {"self": base, "cancel": f"{base}/cancel"}
+        if row.status == "completed":
+            links |= {"results": f"{base}/results", "grid": f"{base}/grid"}
+        return {
+            "id": row.id, "status": row.status, "preset": spec.get("preset"), "name": scenario.get("name", ""),
+            "created": row.created, "started": row.started, "finished": row.finished, "total": row.total,
+            "done": row.done, "rate": rate, "eta": eta, "elapsed": elapsed, "backend": row.backend,
+            "message": row.message, "n_configs": math.prod(len(a["values"]) for a in spec["axes"]),
+            "samples": spec["samples"], "seed": spec["seed"], "duration": scenario.get("duration", 0.0),
+            "axes": spec["axes"], "monte_carlo": spec["monte_carlo"], "lanes": row.lanes,
+            "overrides": spec.get("overrides", {}), "scenario": scenario, "links": links,
+        }
+
+    def _row(self, sweep_id: str) -> SweepRow:
+        check_id(sweep_id)
+        job = self.active.get(sweep_id)
+        if job is not None:
+            return job.row
+        row = self.store.get_sweep(sweep_id)
+        if row is None:
+            raise NotFound(f"sweep {sweep_id}: no such sweep")
+        return row
+
+    def get(self, sweep_id: str) -> dict[str, Any]:
+        return self.view(self._row(sweep_id))
+
+    def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
+        rows, total = self.store.list_sweeps(status, limit, offset)
+        items = []
+        for row in rows:
+            job = self.active.get(row.id)
+            item = self.view(job.row if job is not None else row)
+            item["scenario"] = None  # the list stays small; GET /api/sweeps/{id} has it
+            items.append(item)
+        return items, total
+
+    def _completed(self, sweep_id: str) -> SweepRow:
+        row = self._row(sweep_id)
+        if row.status != "completed" or not row.results:
+            raise Conflict(f"sweep {sweep_id} is {row.status}: results exist once it has completed")
+        return row
+
+    async def results(self, sweep_id: str, fmt: str) -> bytes:
+        """The table as JSON (columns), CSV or Parquet."""
+        self._completed(sweep_id)
+        return await asyncio.to_thread(self._export, sweep_id, fmt)
+
+    def _export(self, sweep_id: str, fmt: str) -> bytes:
+        if fmt == "parquet":
+            return self.store.sweep_path(sweep_id).read_bytes()
+        columns = self.store.read_sweep_table(sweep_id).to_pydict()
+        if fmt == "csv":
+            out = io.StringIO()
+            writer = csv.writer(out)
+            writer.writerow(columns)
+            writer.writerows(zip(*columns.values(), strict=True))
+            return out.getvalue().encode()
+        cols = {k: [None if isinstance(v, float) and not math.isfinite(v) else v for v in col]
+                for k, col in columns.items()}
+        rows = len(next(iter(cols.values()))) if cols else 0
+        return json.dumps({"id": sweep_id, "rows": rows, "columns": cols}).encode()
+
+    async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
+        row = self._completed(sweep_id)
+        if metric not in METRIC_NAMES:
+            raise sim_core.ScenarioError(f"metric = {metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
+        if lane is not None and lane not in row.lanes:
+            raise sim_core.ScenarioError(f"lane = {lane!r}: not a lane of this sweep; lanes: {', '.join(row.lanes)}")
+        result = await asyncio.to_thread(self._result, row)
+        lanes = [lane] if lane is not None else list(row.lanes)
+        out: dict[str, Any] = {}
+        for name in lanes:
+            mean, low, high = result.grid(name, metric)
+            out[name] = {"controller": row.lanes[name], "z": _json_safe(mean.tolist()),
+                         "low": _json_safe(low.tolist()), "high": _json_safe(high.tolist()),
+                         "failed": result.failed_configs(name)}
+        return {"metric": metric, "unit": sim_core.UNITS[metric], "samples": row.spec["samples"],
+                "axes": row.spec["axes"], "shape": list(result.sweep.shape), "lanes": out}
+
+    def _result(self, row: SweepRow) -> SweepResult:
+        table = self.store.read_sweep_table(row.id)
+        return SweepResult.from_columns(sweep_from_spec(row.spec), table.to_pydict(), row.lanes)
+
+    # ---------------------------------------------------------------------------------------- commands
+
+    async def cancel(self, sweep_id: str) -> dict[str, Any]:
+        row = self._row(sweep_id)
+        job = self.active.get(sweep_id)
+        if job is None or row.status in SWEEP_FINISHED:
+            raise Conflict(f"sweep {sweep_id} is {row.status}: it has already ended")
+        if row.status == "queued":
+            self._end(job, "cancelled", "cancelled before it started")
+        else:
+            job.control.cancel()
+            try:
+                await asyncio.wait_for(job.ended.wait(), CANCEL_WAIT_S)
+            except TimeoutError:
+                pass
+        return self.view(job.row)
+
+    async def delete(self, sweep_id: str) -> None:
+        row = self._row(sweep_id)
+        if row.status in SWEEP_ACTIVE:
+            raise Conflict(f"sweep {sweep_id} is {row.status}: cancel it before deleting it")
+        await asyncio.to_thread(self.store.delete_sweep, sweep_id)
+
+    async def shutdown(self) -> None:
+        """Cancel what is queued or running (``interrupted``), then stop the worker processes."""
+        self.closing = True
+        for job in list(self.active.values()):
+            if job.row.status == "queued":
+                self._end(job, "interrupted", "the server stopped before the sweep started")
+            job.control.cancel()
+        if self._tasks:
+            await asyncio.wait(list(self._tasks), timeout=30)
+        await asyncio.to_thread(self.backend.close)
+
+
+__all__ = ["MEDIA", "SweepManager", "check_id", "spec_data", "sweep_from_spec"]
