@@ -1,0 +1,104 @@
+"""The sweep page in a real browser (headless Chromium) against a real ``pm1r serve``: define a sweep, see its
+progress reach the total, the heat maps of ADRC and MFC with one cell per configuration, a click on a cell that
+opens that configuration in the live view; a line plot for one axis; the server's 422 in the form."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+Served = Console = Any  # the conftest's fixtures: pm1r serve in a subprocess, the page's console
+
+
+@pytest.fixture
+def sweep_page(browser: Any, server: Served, console: Console) -> Iterator[Any]:
+    """A fresh page on the sweep page, loaded and ready."""
+    context = browser.new_context(viewport={"width": 1500, "height": 1000})
+    pg = context.new_page()
+    pg.set_default_timeout(20_000)
+    pg.on("console", lambda m: console.messages.append((m.type, m.text)))
+    pg.on("pageerror", lambda e: console.page_errors.append(str(e)))
+    pg.goto(server.base + "/sweep.html")
+    pg.wait_for_selector("body[data-ready='1']")
+    yield pg
+    context.close()
+
+
+def define(page: Any, axes: list[tuple[str, str]], duration: str = "1") -> None:
+    page.select_option("#preset", "C3")
+    page.fill("#duration", duration)
+    while page.locator(".axis-row").count() > len(axes):
+        page.locator(".axis-remove").last.click()
+    for i, (path, values) in enumerate(axes):
+        page.locator(".axis-path").nth(i).fill(path)
+        page.locator(".axis-values").nth(i).fill(values)
+
+
+def run_to_the_end(page: Any, total: int) -> str:
+    page.click("#btn-run")
+    page.wait_for_selector("#sweep-status[data-status='completed']", timeout=120_000)
+    assert page.inner_text("#done") == page.inner_text("#total") == str(total)
+    assert page.eval_on_selector("#bar", "b => b.value === b.max")
+    page.wait_for_selector("body[data-drawn]")
+    sweep_id: str = page.evaluate("() => window.pm1rSweep.state.sweep.id")
+    return sweep_id
+
+
+def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
+        sweep_page: Any, server: Served, console: Console) -> None:
+    page = sweep_page
+    define(page, [("lanes.adrc.omega", "100:300:3"), ("lanes.adrc.n_ext", "1,2")])
+    assert "6 configuration(s) × 1 sample(s) = 6 runs" in page.inner_text("#runs-count")
+    sweep_id = run_to_the_end(page, 6)
+    assert server.http.get(f"/api/sweeps/{sweep_id}").json()["status"] == "completed"
+    grid = server.http.get(f"/api/sweeps/{sweep_id}/grid").json()
+    for lane in ("adrc", "mfc"):
+        cells = page.locator(f"svg.heat[data-lane='{lane}'] rect.cell")
+        assert cells.count() == 6 and page.locator(f"svg.heat[data-lane='{lane}'] rect.cell.failed").count() == 0
+        # the cell of omega = 300, n_ext = 2 says the server's number
+        title = page.locator(f"svg.heat[data-lane='{lane}'] rect[data-i='2'][data-j='1'] title").text_content()
+        assert title.startswith("lanes.adrc.omega = 300, lanes.adrc.n_ext = 2: iae ")
+        assert float(title.split("iae ")[1].split()[0]) == pytest.approx(grid["lanes"][lane]["z"][2][1], rel=2e-3)
+    assert page.locator("figure.plot figcaption").all_inner_texts() == ["ADRC", "MFC"]
+    assert page.locator("#sweep-list tr[data-id]").first.get_attribute("data-id") == sweep_id
+
+    page.click("svg.heat[data-lane='adrc'] rect[data-i='2'][data-j='1']")
+    page.wait_for_url("**/#*")
+    page.wait_for_selector("body[data-ready='1']")
+    page.wait_for_function("() => window.pm1r && window.pm1r.state.presetName === 'C3'")
+    assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "300"
+    assert page.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "2"
+    assert page.locator('[data-path="duration"] input[type=number]').input_value() == "1"
+    assert page.evaluate("() => window.pm1r.state.scenario.lanes.adrc.omega") == 300
+    assert console.errors() == []
+
+
+def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: Any, console: Console) -> None:
+    page = sweep_page
+    define(page, [("lanes.adrc.omega", "100,200,400")])
+    run_to_the_end(page, 3)
+    page.wait_for_selector(".line-plot[data-points='3']")
+    assert page.locator(".line-plot .uplot").count() == 2
+    over = page.locator("figure.plot[data-lane='adrc'] .u-over")
+    box = over.bounding_box()
+    page.mouse.move(box["x"] + 2, box["y"] + box["height"] / 2)  # the cursor snaps to the first point
+    page.mouse.click(box["x"] + 2, box["y"] + box["height"] / 2)
+    page.wait_for_url("**/#*")
+    page.wait_for_function("() => window.pm1r && window.pm1r.state.presetName === 'C3'")
+    assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "100"
+    assert console.errors() == []
+
+
+def test_a_bad_axis_is_shown_in_the_form(sweep_page: Any, console: Console) -> None:
+    page = sweep_page
+    define(page, [("lanes.adrc.omega", "50:600")])
+    page.click("#btn-run")
+    page.wait_for_selector("#form-error:not([hidden])")
+    assert "axis lanes.adrc.omega = '50:600': not a range" in page.inner_text("#form-error")
+    assert page.locator(".axis-row.invalid").count() == 1
+    assert page.is_enabled("#btn-run")
+    # the 422 is the only console message (the browser logs the failed request), nothing thrown
+    assert console.page_errors == []
+    assert all("422" in text for text in console.errors())
