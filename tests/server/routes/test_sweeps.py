@@ -19,6 +19,7 @@ from fastapi.testclient import TestClient
 from support import wait_for
 
 import sim_core
+from server.config import Settings
 from server.main import create_app
 from server.store import Store, SweepRow
 from sim_core.sweep import Sweep, SweepResult, parse_axis, parse_monte_carlo, run_sweep
@@ -47,9 +48,8 @@ def same_sweep() -> Sweep:
 
 @pytest.fixture(scope="module")
 def app_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    from conftest import make_settings
-
-    app = create_app(make_settings(tmp_path_factory.mktemp("data"), sweep_workers=1))
+    settings = Settings(data_dir=tmp_path_factory.mktemp("data"), workers=1, warm_workers=False, sweep_workers=1)
+    app = create_app(settings)
     with TestClient(app) as c:
         yield c
 
