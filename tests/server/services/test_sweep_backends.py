@@ -125,7 +125,10 @@ def test_dask_reruns_the_chunks_of_a_lost_worker(dask_cluster: Any) -> None:
             seen(done, total)
             if killed or done >= total:
                 return
-            busy = {w for w, keys in watcher.processing().items() if keys}
+            # a worker running a chunk, or holding finished chunks the sweep has not fetched yet: either way
+            # its chunks are lost with it, and the scheduler must run them again
+            busy = {w for w, keys in watcher.processing().items() if keys} | \
+                {w for w, keys in watcher.has_what().items() if keys}
             for nanny in dask_cluster.workers.values():
                 if nanny.worker_address in busy and nanny.pid:
                     killed.append(nanny.pid)
@@ -133,7 +136,7 @@ def test_dask_reruns_the_chunks_of_a_lost_worker(dask_cluster: Any) -> None:
                     return
 
         got = DaskCluster(dask_cluster.scheduler_address, retries=2, timeout=30).run(sweep, 1, kill_a_busy_worker)
-    assert killed, "no worker was busy to be killed"
+    assert killed, "no worker had a chunk to lose"
     assert_same_table(got, want)
     assert seen.calls[-1] == (24, 24)
 
