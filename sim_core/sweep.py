@@ -660,8 +660,9 @@ def run_sweep(
     Returns
     -------
     SweepResult
-        One row per run, in run order; identical to simulating each ``sweep.scenario(i)`` alone, and to
-        ``assemble`` of the same chunks computed elsewhere.
+        One row per run, in run order; bit-identical whatever the chunking, serial or parallel, and to
+        ``assemble`` of chunks computed elsewhere (the batch path's SIMD blocks give a lane the same bits in any
+        company); equal to rounding (about 1e-15 relative) to simulating each ``sweep.scenario(i)`` alone.
     """
     parts: list[SweepPart] = []
     for start, stop in chunk_bounds(sweep.n_runs, chunk):
