@@ -129,6 +129,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="a Rerun viewer or gRPC proxy live runs also stream to, e.g. "
                           "rerun+http://127.0.0.1:9876/proxy (PM1R_RERUN_URL); a viewer that is down never blocks "
                           "or fails a run")
+    srv.add_argument("--dask", metavar="ADDRESS",
+                     help="run sweeps on this Dask scheduler, e.g. tcp://scheduler:8786 (PM1R_DASK_ADDRESS); "
+                          "by default on a local process pool")
 
     sweep_cli.add_parser(sub, fmt)
     return top
@@ -369,7 +372,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     given = {"host": args.host, "port": args.port, "data_dir": args.data_dir, "workers": args.workers,
              "rerun_url": args.rerun_url, "rerun": args.rerun or None, "rerun_port": args.rerun_port,
-             "rerun_web_port": args.rerun_web_port}
+             "rerun_web_port": args.rerun_web_port, "dask_address": args.dask}
     try:
         settings = Settings(**{k: v for k, v in given.items() if v is not None})
     except pydantic.ValidationError as exc:
@@ -386,6 +389,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
               f"proxy, 127.0.0.1:{settings.rerun_port})", file=sys.stderr)
     elif settings.rerun_url:
         print(f"live runs also stream to the Rerun viewer at {settings.rerun_url}", file=sys.stderr)
+    if settings.dask_address:
+        print(f"sweeps run on the Dask scheduler at {settings.dask_address}", file=sys.stderr)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
     return 0
 

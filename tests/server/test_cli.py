@@ -372,6 +372,22 @@ def test_serve_help_lists_its_options(capsys: pytest.CaptureFixture[str]) -> Non
         assert option in out
 
 
+def test_serve_dask_option_reaches_the_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    import uvicorn
+
+    import server.main
+    from server.config import Settings
+
+    seen: dict[str, Any] = {}
+    monkeypatch.setattr(server.main, "create_app", lambda settings: seen.setdefault("settings", settings))
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: seen.setdefault("app", app))
+    assert main(["serve", "--data-dir", str(tmp_path), "--dask", "tcp://10.0.0.5:8786"]) == 0
+    assert isinstance(seen["settings"], Settings) and seen["settings"].dask_address == "tcp://10.0.0.5:8786"
+    assert seen["app"] is seen["settings"]  # what create_app returned is what uvicorn ran
+    assert "Dask scheduler at tcp://10.0.0.5:8786" in capsys.readouterr().err
+
+
 def test_serve_refuses_bad_options_before_starting(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "workers" in fails(capsys, ["serve", "--workers", "0", "--data-dir", str(tmp_path)])
     assert "port" in fails(capsys, ["serve", "--port", "70000", "--data-dir", str(tmp_path)])
