@@ -139,6 +139,7 @@ class _Job:
         import sim_core
 
         run = self.run
+        self._rebase()  # the pace counts from here: setting up the recording may have taken seconds
         self.out.send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
         while True:
             self._commands()
