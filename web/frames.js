@@ -171,8 +171,14 @@ export function eventLabel(overrides) {
     const parts = path.split('.');
     if (path === 'disturbance.enabled') return value ? 'disturbance on' : 'disturbance off';
     if (parts[0] === 'lanes' && parts.length === 3) return `${parts[1].toUpperCase()} ${names[parts[2]] ?? parts[2]} ${fmt(value)}`;
+    const section = parts[0] === 'disturbance' ? 'd' : parts[0] === 'reference' ? 'ref' : '';
+    // the terms a reference or disturbance adds: "ref term 2 amplitude 0.7", a term added or removed "d: 1 term"
+    if (parts[1] === 'extra' && parts.length === 2 && Array.isArray(value)) {
+      return `${section}: ${value.length + 1} term${value.length ? 's' : ''}`;
+    }
+    const term = parts[1] === 'extra' && /^\d+$/.test(parts[2] ?? '') ? `term ${Number(parts[2]) + 2} ` : '';
     const leaf = parts[parts.length - 1];
-    return `${parts[0] === 'disturbance' ? 'd ' : parts[0] === 'reference' ? 'ref ' : ''}${names[leaf] ?? leaf} ${fmt(value)}`;
+    return `${section ? `${section} ` : ''}${term}${names[leaf] ?? leaf} ${fmt(value)}`;
   }).join(', ');
 }
 

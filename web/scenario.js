@@ -45,7 +45,8 @@ const IGNORED = new Set(['name', 'description']);
 
 /**
  * The dotted-path overrides that turn `base` into `current`: changed leaves by path, a lane added as its whole
- * object, a lane removed as null, a changed list (reference.extra, ...) as the whole list.
+ * object, a lane removed as null; a list (reference.extra, ...) item by item while it keeps its length
+ * (`reference.extra.0.amplitude`), else as the whole list.
  */
 export function diffOverrides(base, current, prefix = '') {
   const out = {};
@@ -54,7 +55,11 @@ export function diffOverrides(base, current, prefix = '') {
     const path = prefix ? `${prefix}.${key}` : key;
     const a = base?.[key];
     const b = current[key];
-    if (isObject(a) && isObject(b) && !(prefix === 'lanes' && a.controller !== b.controller)) {
+    const sameList = Array.isArray(a) && Array.isArray(b) && a.length === b.length
+      && a.every((item, i) => isObject(item) && isObject(b[i]));
+    if (sameList) {
+      a.forEach((item, i) => Object.assign(out, diffOverrides(item, b[i], `${path}.${i}`)));
+    } else if (isObject(a) && isObject(b) && !(prefix === 'lanes' && a.controller !== b.controller)) {
       Object.assign(out, diffOverrides(a, b, path));
     } else if (!same(a, b)) {
       out[path] = clone(b);

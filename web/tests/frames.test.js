@@ -100,6 +100,9 @@ test('a finished run from the signals endpoint, with a diverged lane that ends e
 
 test('labels and numbers for people', () => {
   assert.equal(eventLabel({ 'lanes.adrc.omega': 200, 'disturbance.enabled': false }), 'ADRC ω 200, disturbance off');
+  assert.equal(eventLabel({ 'reference.extra.0.amplitude': 0.7 }), 'ref term 2 amplitude 0.7');
+  assert.equal(eventLabel({ 'disturbance.extra': [] }), 'd: 1 term');
+  assert.equal(eventLabel({ 'disturbance.amplitude': 5 }), 'd amplitude 5');
   assert.equal(fmt(0.000123456), '1.23e-4');
   assert.equal(fmt(1371.234), '1371');
   assert.equal(fmt(null), '–');

@@ -46,6 +46,22 @@ test('a lane that changes controller is sent whole', () => {
   assert.deepEqual(diffOverrides(C2, edited), { 'lanes.mfc': { controller: 'pd', kp: 1 } });
 });
 
+test('an extra term edited in place is one dotted path per leaf; a term added or removed sends the list', () => {
+  const demo = setPath(setPath(C2, 'reference.extra', [{ kind: 'constant', amplitude: 0.5 }]),
+    'disturbance.extra', [{ kind: 'sine', amplitude: 1.5, frequency: 3, where: 'load' }]);
+  const edited = setPath(setPath(demo, 'reference.extra.0.amplitude', 0.7), 'disturbance.extra.0.where', 'input');
+  const overrides = diffOverrides(demo, edited);
+  assert.deepEqual(overrides, { 'reference.extra.0.amplitude': 0.7, 'disturbance.extra.0.where': 'input' });
+  assert.deepEqual(applyOverrides(demo, overrides), edited);
+  assert.match(encodeShare({ preset: 'demo', overrides }), /reference\.extra\.0\.amplitude=0\.7/);
+  const removed = setPath(demo, 'disturbance.extra', []);
+  assert.deepEqual(diffOverrides(demo, removed), { 'disturbance.extra': [] });
+  const added = setPath(demo, 'reference.extra', [...demo.reference.extra, { kind: 'sine', amplitude: 0.1 }]);
+  assert.deepEqual(diffOverrides(demo, added), { 'reference.extra': added.reference.extra });
+  const back = decodeShare(encodeShare({ preset: 'demo', overrides: diffOverrides(demo, added) }));
+  assert.deepEqual(applyOverrides(demo, back.overrides), added);
+});
+
 test('a share link round-trips the preset, the pace and every override type', () => {
   const share = {
     preset: 'C3-motor', pace: 5,
