@@ -1,6 +1,8 @@
 // The four charts (output vs reference, voltage with its limits, error, disturbance estimate vs truth) with uPlot:
 // lanes in fixed colours, one time axis for all (zoom one, all follow; the cursor moves on all), a rolling window
 // while a run goes and the whole run when it is over, and the changes applied during a run marked at their time.
+// A lane switched off is left out; a diverged lane is marked where it diverged and leaves the y ranges to the
+// lanes that carry on.
 
 import { eventLabel } from './frames.js';
 import { LANE_COLORS, LANE_TITLES } from './controls.js';
@@ -43,6 +45,7 @@ export class Charts {
     this.window = 10;
     this.follow = true;
     this.userZoom = false;
+    this.hidden = new Set();
     this.options = { uMax: 12, showTrue: false, controllers: {} };
     new ResizeObserver(() => this.resize()).observe(root);
   }
@@ -77,10 +80,10 @@ export class Charts {
       box.append(cap);
       this.root.append(box);
       const { series, columns } = this.seriesFor(spec);
+      this.pendingColumns = columns;
       const plot = new this.uPlot({
         width, height: this.height(), series, pxAlign: 0,
-        scales: { x: { time: false }, y: spec.limits ? { range: (u, min, max) => this.voltageRange(min, max) }
-          : spec.robust ? { range: (u, min, max) => robustRange(u, min, max) } : {} },
+        scales: { x: { time: false }, y: { range: (u, min, max) => this.yRange(u, min, max, spec) } },
         axes: [
           { label: 't [s]', labelSize: Math.round(rem * 1.2), size: Math.round(rem * 2.4), font, labelFont,
             grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' } },
@@ -114,9 +117,10 @@ export class Charts {
           value: valueFmt });
         columns.push([r, run.lanes[0], 'q_ref']);
       }
-      run.lanes.forEach((lane, li) => {
+      const lanes = run.lanes.filter((lane) => !this.hidden.has(lane));
+      lanes.forEach((lane, li) => {
         // Lanes that track alike would hide each other: earlier lanes are drawn wider, underneath the later ones.
-        const laneWidth = r === 0 ? 1.6 + 1.1 * (run.lanes.length - 1 - li) : 1.5;
+        const laneWidth = r === 0 ? 1.6 + 1.1 * (lanes.length - 1 - li) : 1.5;
         const controller = this.options.controllers?.[lane] ?? lane;
         const color = laneColor(lane, controller);
         for (const s of spec.series(controller)) {
@@ -153,6 +157,18 @@ export class Charts {
   rebuild() {
     this.build();
     this.update();
+  }
+
+  /** Leave out the lanes in `hidden` (switched off on the page), keeping the time span shown. */
+  setHidden(hidden) {
+    const same = hidden.size === this.hidden.size && [...hidden].every((lane) => this.hidden.has(lane));
+    if (same) return;
+    this.hidden = new Set(hidden);
+    if (!this.plots.length) return;
+    const x = this.userZoom ? [this.plots[0].plot.scales.x.min, this.plots[0].plot.scales.x.max] : null;
+    this.build();
+    this.update();
+    if (x) this.setX(x[0], x[1]);
   }
 
   /** New samples arrived (or the window moved): redraw every chart on the current x range. */
@@ -198,6 +214,32 @@ export class Charts {
     this.onZoom(min, max);
   }
 
+  /**
+   * The y range of a chart: of the lanes that have not diverged when some have (a lane's last samples before it
+   * went non-finite are huge), with the voltage limits in view, robust to derivative spikes where asked.
+   */
+  yRange(u, min, max, spec) {
+    const skip = this.divergedSeries(u);
+    if (skip.size) [min, max] = visibleBounds(u, skip);
+    if (spec.limits) return this.voltageRange(min, max);
+    if (spec.robust) return robustRange(u, min, max, skip);
+    if (min === null || max === null) return [null, null];
+    return this.uPlot.rangeNum(min, max, 0.1, true);
+  }
+
+  /** Indices of the series of diverged lanes, when at least one drawn lane has not diverged (else none). */
+  divergedSeries(u) {
+    const entry = this.plots.find((p) => p.plot === u);
+    const columns = entry ? entry.columns : this.pendingColumns ?? [];
+    const bad = new Set();
+    let good = 0;
+    columns.forEach(([r, lane], i) => {
+      if (this.runs[r]?.laneStatus?.[lane]?.status === 'diverged') bad.add(i + 1);
+      else good++;
+    });
+    return good ? bad : new Set();
+  }
+
   voltageRange(min, max) {
     const lim = this.options.uMax;
     if (!lim) return [min ?? -1, max ?? 1];
@@ -210,6 +252,8 @@ export class Charts {
     const { left, top, width, height } = u.bbox;
     const px = devicePixelRatio || 1;
     ctx.save();
+    ctx.textAlign = 'left'; // uPlot leaves its axes' alignment on the context
+    ctx.textBaseline = 'alphabetic';
     const rem = parseFloat(getComputedStyle(document.documentElement).fontSize) || 15;
     ctx.font = `${Math.round(rem * 0.75) * px}px system-ui, sans-serif`;
     if (spec.limits && this.options.uMax) {
@@ -247,6 +291,28 @@ export class Charts {
         const tx = x + 4 * px + w > left + width ? x - 4 * px - w : x + 4 * px;
         ctx.fillText(label, tx, top + 12 * px);
       });
+      // Where a lane diverged: a line in its colour, named on the output chart.
+      ctx.setLineDash([8 * px, 3 * px]);
+      ctx.lineWidth = 2 * px;
+      for (const lane of run.lanes) {
+        const st = run.laneStatus?.[lane];
+        if (this.hidden.has(lane) || st?.status !== 'diverged' || st.diverged_at === null || st.diverged_at === undefined) continue;
+        if (st.diverged_at < min || st.diverged_at > max) continue;
+        const color = laneColor(lane, this.options.controllers?.[lane]);
+        const x = u.valToPos(st.diverged_at, 'x', true);
+        ctx.strokeStyle = color;
+        ctx.fillStyle = color;
+        ctx.beginPath();
+        ctx.moveTo(x, top);
+        ctx.lineTo(x, top + height);
+        ctx.stroke();
+        if (spec.id === 'output') {
+          const label = `${LANE_TITLES[lane] ?? lane} diverged`;
+          const w = ctx.measureText(label).width;
+          const tx = x + 4 * px + w > left + width ? x - 4 * px - w : x + 4 * px;
+          ctx.fillText(label, tx, top + height - 6 * px);
+        }
+      }
     }
     ctx.restore();
   }
@@ -303,18 +369,13 @@ export class Charts {
 
 // A derivative estimator's spike (MFC's differences at a jump of the sensor) would flatten everything else: when
 // the extremes are far outside the bulk of the visible samples, the range covers the 1st..99th percentile.
-function robustRange(u, min, max) {
+function robustRange(u, min, max, skip = new Set()) {
   if (min === null || max === null) return [-1, 1];
-  const t = u.data[0];
-  const { min: x0, max: x1 } = u.scales.x;
-  let i0 = 0;
-  let i1 = t.length;
-  if (x0 !== null && x0 !== undefined) { while (i0 < t.length && t[i0] < x0) i0++; }
-  if (x1 !== null && x1 !== undefined) { while (i1 > i0 && t[i1 - 1] > x1) i1--; }
+  const [i0, i1] = visibleSpan(u);
   const stride = Math.max(1, Math.floor((i1 - i0) / 3000));
   const values = [];
   for (let s = 1; s < u.data.length; s++) {
-    if (u.series[s] && u.series[s].show === false) continue;
+    if ((u.series[s] && u.series[s].show === false) || skip.has(s)) continue;
     const d = u.data[s];
     for (let i = i0; i < i1; i += stride) if (d[i] !== null && d[i] !== undefined) values.push(d[i]);
   }
@@ -324,6 +385,35 @@ function robustRange(u, min, max) {
   const lo = values[Math.floor(values.length * 0.01)];
   const hi = values[Math.ceil(values.length * 0.99) - 1];
   return hi - lo < 0.1 * (max - min) ? pad(lo, hi) : pad(min, max);
+}
+
+/** The sample indices [i0, i1) inside the chart's x range. */
+function visibleSpan(u) {
+  const t = u.data[0];
+  const { min: x0, max: x1 } = u.scales.x;
+  let i0 = 0;
+  let i1 = t.length;
+  if (x0 !== null && x0 !== undefined) { while (i0 < t.length && t[i0] < x0) i0++; }
+  if (x1 !== null && x1 !== undefined) { while (i1 > i0 && t[i1 - 1] > x1) i1--; }
+  return [i0, i1];
+}
+
+/** Smallest and largest value in the x range of the shown series not in `skip`; nulls when there is none. */
+function visibleBounds(u, skip) {
+  const [i0, i1] = visibleSpan(u);
+  let lo = Infinity;
+  let hi = -Infinity;
+  for (let s = 1; s < u.data.length; s++) {
+    if ((u.series[s] && u.series[s].show === false) || skip.has(s)) continue;
+    const d = u.data[s];
+    for (let i = i0; i < i1; i++) {
+      const v = d[i];
+      if (v === null || v === undefined) continue;
+      if (v < lo) lo = v;
+      if (v > hi) hi = v;
+    }
+  }
+  return lo <= hi ? [lo, hi] : [null, null];
 }
 
 function valueFmt(u, v) {

@@ -73,6 +73,8 @@ export const SCENARIO_FIELDS = {
       help: 'Height of the step or constant, amplitude of the sine (units follow where it enters).' },
     { path: 'disturbance.frequency', label: 'frequency', unit: 'rad/s', min: 0, max: 50, step: 0.1,
       help: 'Of a sine disturbance: C3 uses 12 rad/s, too fast for a 3-state observer.' },
+    { path: 'disturbance.phase', label: 'phase', unit: 'rad', min: -3.15, max: 3.15, step: 0.01,
+      help: 'Of a sine disturbance, at its onset.' },
     { path: 'disturbance.t0', label: 'onset t₀', unit: 's', min: 0, max: 60, step: 0.1,
       help: 'When a step or sine disturbance starts.' },
   ],
@@ -83,6 +85,8 @@ export const SCENARIO_FIELDS = {
       help: 'Amplitude of the sine, or height of the step.' },
     { path: 'reference.frequency', label: 'frequency', unit: 'rad/s', min: 0, max: 10, step: 0.05,
       help: 'Of the sine: sin(t) is 1 rad/s, one swing every 6.3 s.' },
+    { path: 'reference.phase', label: 'phase', unit: 'rad', min: -3.15, max: 3.15, step: 0.01,
+      help: 'Of the sine at t = 0: −π/2 with a constant of the same height starts at rest (the demo).' },
     { path: 'reference.t0', label: 'step at', unit: 's', min: 0, max: 60, step: 0.1, help: 'When a step starts.' },
   ],
   sensor: [
@@ -94,6 +98,27 @@ export const SCENARIO_FIELDS = {
       help: 'Simulated time of a run; it can be extended while the run goes.' },
   ],
 };
+
+// The terms a reference or disturbance adds to its main one (`reference.extra.0.amplitude`, ...): the same
+// controls, shorter help.
+const TERM_KEYS = {
+  reference: ['kind', 'amplitude', 'frequency', 'phase', 't0'],
+  disturbance: ['kind', 'where', 'amplitude', 'frequency', 'phase', 't0'],
+};
+const TERM_HELP = {
+  kind: 'The shape of this term.', where: 'Where this term enters.', amplitude: 'Its height or sine amplitude.',
+  frequency: 'Of a sine term.', phase: 'Of a sine term.', t0: 'When a step (or a sine disturbance) starts.',
+};
+export const NEW_TERM = {
+  reference: { kind: 'sine', amplitude: 0.1, frequency: 3, phase: 0, t0: 0, rise: 0.5 },
+  disturbance: { kind: 'sine', amplitude: 0.5, frequency: 3, phase: 0, t0: 0, where: 'load' },
+};
+export const MAX_TERMS = 8; // extra terms per reference or disturbance (the scenario's limit)
+
+function termField(section, i, key) {
+  const main = SCENARIO_FIELDS[section].find((f) => f.path === `${section}.${key}`);
+  return { ...main, path: `${section}.extra.${i}.${key}`, help: TERM_HELP[key] };
+}
 
 const idOf = (path) => `f-${path.replace(/[^\w]+/g, '-')}`;
 
@@ -125,7 +150,10 @@ function fromPos(f, pos) {
 }
 
 export class Controls {
-  /** `onChange(path, value)` on every edit by the user; `onLane(lane, on)` when a lane is switched. */
+  /**
+   * `onChange(path, value)` on every edit by the user (a term added or removed: the whole `<section>.extra`
+   * list); `onLane(lane, on)` when a lane is switched.
+   */
   constructor({ onChange, onLane }) {
     this.onChange = onChange;
     this.onLane = onLane;
@@ -134,6 +162,19 @@ export class Controls {
     for (const [section, fields] of Object.entries(SCENARIO_FIELDS)) {
       const root = document.getElementById(`${section}-fields`);
       for (const f of fields) root.append(this.field(f.path, f));
+    }
+    this.terms = {};
+    for (const section of Object.keys(TERM_KEYS)) {
+      const list = el('div', { className: 'terms', 'data-path': `${section}.extra` }, [
+        el('p', { className: 'error', role: 'alert', hidden: true })]);
+      const add = el('button', { type: 'button', className: 'add-term', text: `+ add a ${section} term`,
+        title: `Add a term to the ${section}: they are summed` });
+      add.addEventListener('click', () => {
+        const extra = [...(this.scenario?.[section]?.extra ?? []), { ...NEW_TERM[section] }];
+        this.onChange(`${section}.extra`, extra);
+      });
+      document.getElementById(`${section}-fields`).append(list, add);
+      this.terms[section] = { list, add, count: -1 };
     }
     this.buildSwitch();
     this.buildLanes();
@@ -225,9 +266,35 @@ export class Controls {
     return row;
   }
 
+  /** The controls of the extra terms of `scenario`'s reference and disturbance, one group per term. */
+  buildTerms(scenario) {
+    for (const [section, keys] of Object.entries(TERM_KEYS)) {
+      const box = this.terms[section];
+      const extra = scenario?.[section]?.extra ?? [];
+      box.add.disabled = extra.length >= MAX_TERMS;
+      if (box.count === extra.length) continue;
+      box.count = extra.length;
+      for (const path of [...this.fields.keys()]) if (path.startsWith(`${section}.extra.`)) this.fields.delete(path);
+      box.list.querySelectorAll(':scope > fieldset').forEach((node) => node.remove());
+      extra.forEach((_, i) => {
+        const title = `${section} term ${i + 2}`;
+        const remove = el('button', { type: 'button', className: 'remove-term', text: 'remove', 'aria-label': `Remove ${title}` });
+        remove.addEventListener('click', () => {
+          const list = (this.scenario?.[section]?.extra ?? []).filter((__, j) => j !== i);
+          this.onChange(`${section}.extra`, list);
+        });
+        const group = el('fieldset', { className: 'term', 'data-term': `${section}.extra.${i}` }, [
+          el('legend', {}, [el('span', { text: `+ term ${i + 2}` }), remove])]);
+        for (const key of keys) group.append(this.field(`${section}.extra.${i}.${key}`, termField(section, i, key)));
+        box.list.append(group);
+      });
+    }
+  }
+
   /** Show `scenario` in every control; lanes missing from it are off (their cards keep `laneStore`'s values). */
   show(scenario, laneStore) {
     this.scenario = scenario;
+    this.buildTerms(scenario);
     for (const [path, { update }] of this.fields) {
       const parts = path.split('.');
       const value = parts[0] === 'lanes' && !scenario.lanes?.[parts[1]]
@@ -242,33 +309,37 @@ export class Controls {
     this.refreshUnits(scenario);
   }
 
+  /** Units and dimmed fields that follow the shape and injection point of each term. */
   refreshUnits(scenario) {
-    const where = scenario.disturbance?.where ?? 'output';
-    this.fields.get('disturbance.amplitude').unit.textContent = DIST_UNITS[where] ?? '';
-    const kind = scenario.disturbance?.kind;
-    this.fields.get('disturbance.frequency').row.classList.toggle('dim', kind !== 'sine');
-    this.fields.get('disturbance.t0').row.classList.toggle('dim', kind === 'constant' || kind === 'none');
-    const rk = scenario.reference?.kind;
-    this.fields.get('reference.frequency').row.classList.toggle('dim', rk !== 'sine');
-    this.fields.get('reference.t0').row.classList.toggle('dim', rk !== 'step');
-    const extraNote = (section, count) => {
-      const root = document.getElementById(`${section}-fields`);
-      let note = root.querySelector('.extra-note');
-      if (!note) { note = el('p', { className: 'help extra-note' }); root.append(note); }
-      note.hidden = !count;
-      note.textContent = count ? `The preset adds ${count} more term${count > 1 ? 's' : ''} to this ${section} (kept as they are).` : '';
+    this.scenario = scenario;
+    const dim = (path, off) => this.fields.get(path)?.row.classList.toggle('dim', off);
+    const disturbance = (prefix, term) => {
+      const unit = this.fields.get(`${prefix}.amplitude`)?.unit;
+      if (unit) unit.textContent = DIST_UNITS[term?.where ?? 'output'] ?? '';
+      dim(`${prefix}.frequency`, term?.kind !== 'sine');
+      dim(`${prefix}.phase`, term?.kind !== 'sine');
+      dim(`${prefix}.t0`, term?.kind === 'constant' || term?.kind === 'none');
     };
-    extraNote('disturbance', scenario.disturbance?.extra?.length ?? 0);
-    extraNote('reference', scenario.reference?.extra?.length ?? 0);
+    const reference = (prefix, term) => {
+      dim(`${prefix}.frequency`, term?.kind !== 'sine');
+      dim(`${prefix}.phase`, term?.kind !== 'sine');
+      dim(`${prefix}.t0`, term?.kind !== 'step');
+    };
+    disturbance('disturbance', scenario.disturbance);
+    reference('reference', scenario.reference);
+    (scenario.disturbance?.extra ?? []).forEach((term, i) => disturbance(`disturbance.extra.${i}`, term));
+    (scenario.reference?.extra ?? []).forEach((term, i) => reference(`reference.extra.${i}`, term));
   }
 
-  /** While a run goes: the lanes and the preset are fixed (the server refuses to change them mid-run). */
+  /**
+   * While a run goes the preset is fixed. Lanes stay switchable: off hides a lane of the run, on shows it again;
+   * a lane the run does not have waits for the next start (the page says so).
+   */
   setRunning(running) {
     document.getElementById('preset').disabled = running;
     for (const lane of LANES) {
-      const t = document.getElementById(`lane-${lane}`);
-      t.disabled = running;
-      t.title = running ? 'Lanes are fixed while a run goes: stop or restart to change them' : '';
+      document.getElementById(`lane-${lane}`).title = running
+        ? 'Off hides this lane of the running run; a lane the run lacks joins at the next start (R)' : '';
     }
   }
 
@@ -313,7 +384,7 @@ export class Controls {
     }
   }
 
-  /** A line under each lane's title: diverged, completed, ... */
+  /** A line under each lane's title: diverged, hidden, waiting for a restart, ... */
   laneStatus(lane, text, bad = false) {
     const p = document.querySelector(`.lane-card.lane-${lane} .lane-status`);
     if (!p) return;

@@ -4,7 +4,7 @@
 import { api, ApiError, NetworkError, setToken, token } from './api.js';
 import { Arms } from './arm.js';
 import { Charts } from './charts.js';
-import { Controls, LANES } from './controls.js';
+import { Controls, LANE_TITLES, LANES } from './controls.js';
 import { DRAWN, eventLabel, fmt, RunData } from './frames.js';
 import { History } from './history.js';
 import { presetNote, renderLearn, PRESET_NOTES } from './learn.js';
@@ -33,6 +33,9 @@ const state = {
   pendingTimer: null,
   dirty: false,
   cursorIdx: null,
+  hidden: new Set(), // lanes of the run on screen switched off: not drawn, not in the table
+  laneNotes: {}, // lane -> a line under its title about switching it during a run
+  viewer: null, // the Rerun web viewer the server runs (pm1r serve --rerun), if any
 };
 
 let charts = null;
@@ -58,6 +61,7 @@ async function load() {
     const [presets, health] = await Promise.all([api.presets(), api.health()]);
     state.presets = presets;
     state.limits = health.limits ?? state.limits;
+    showViewer(health.rerun?.viewer);
     const select = $('preset');
     select.replaceChildren(...presets.map((p) => new Option(p.name, p.name)));
     const shared = decodeShare(location.hash);
@@ -139,23 +143,62 @@ function preview() {
 
 function onChange(path, value) {
   const parts = path.split('.');
+  let patch = live();
   if (parts[0] === 'lanes') {
-    state.laneStore[parts[1]] = setPath(state.laneStore[parts[1]], parts.slice(2).join('.'), value);
-    // A lane switched off keeps its settings aside until it is switched on again.
-    if (!state.scenario.lanes?.[parts[1]]) return;
+    const lane = parts[1];
+    state.laneStore[lane] = setPath(state.laneStore[lane], parts.slice(2).join('.'), value);
+    // The live run gets the change when it has the lane, also one hidden on the page (it still computes it);
+    // a lane switched off keeps its settings aside until it is switched on again.
+    patch = patch && state.run.lanes.includes(lane);
+    controls.clearError(path);
+    if (!state.scenario.lanes?.[lane]) {
+      if (patch) queuePatch({ [path]: value });
+      return;
+    }
   }
   state.scenario = setPath(state.scenario, path, value);
   controls.clearError(path);
-  controls.refreshUnits(state.scenario);
+  if (/\.extra$/.test(path)) controls.show(state.scenario, state.laneStore); // a term added or removed
+  else controls.refreshUnits(state.scenario);
   updateShare();
-  if (live()) queuePatch({ [path]: value });
+  if (patch) queuePatch({ [path]: value });
 }
 
+/**
+ * A lane switched on or off. The next run has exactly the lanes switched on; the run on screen hides a lane
+ * switched off at once and shows it again when it is switched back on. A running run cannot add a lane, so a
+ * lane it lacks says that it joins at the next start.
+ */
 function onLane(lane, on) {
   state.scenario = setPath(state.scenario, `lanes.${lane}`, on ? state.laneStore[lane] : null);
   controls.clearError(`lanes.${lane}`);
+  controls.clearError('lanes');
   updateShare();
-  preview();
+  const run = state.run;
+  const inRun = Boolean(run && (run.lanes.includes(lane) || state.compare?.lanes.includes(lane)));
+  if (on) state.hidden.delete(lane);
+  else if (inRun) state.hidden.add(lane);
+  delete state.laneNotes[lane];
+  const name = LANE_TITLES[lane] ?? lane;
+  if (run && live()) {
+    if (on && !inRun) {
+      state.laneNotes[lane] = `${name} was not in this run when it started, and a running run cannot add a lane: `
+        + `press Restart (R) to run it with ${name}.`;
+    } else if (!on && inRun) {
+      state.laneNotes[lane] = `Hidden: the run goes on computing ${name}; Restart (R) runs without it.`;
+    }
+  }
+  laneStatuses(run);
+  if (run) applyHidden();
+  else preview();
+}
+
+/** Draw the run on screen without the lanes switched off. */
+function applyHidden() {
+  charts?.setHidden(state.hidden);
+  const lanes = (state.run?.lanes ?? []).filter((lane) => !state.hidden.has(lane));
+  arms.setLanes(lanes, state.armOptions);
+  redrawAll();
 }
 
 const live = () => state.phase === 'running' || state.phase === 'paused';
@@ -226,6 +269,7 @@ async function start(retried = false) {
   }
   const sc = run.scenario;
   state.links = run.links;
+  if (run.links?.viewer) showViewer(run.links.viewer);
   const every = Math.max(1, Math.ceil(sc.duration / sc.ts / TARGET_POINTS));
   state.compare = null;
   state.run = new RunData({ id: run.id, lanes: Object.keys(sc.lanes), status: run.status, duration: sc.duration, ts: sc.ts });
@@ -265,6 +309,10 @@ function finished() {
   showDownloads(run.id);
   history.refresh(run.id);
   redrawAll();
+  // The recording is linked once the run has ended and its file is complete.
+  api.run(run.id).then((done) => {
+    if (state.run === run) showDownloads(run.id, done.links);
+  }).catch(() => {});
 }
 
 async function pauseOrResume() {
@@ -329,6 +377,9 @@ function statusLine() {
 // ---- drawing -----------------------------------------------------------------------------------------------------
 
 function showRun(sc) {
+  state.hidden = new Set();
+  state.laneNotes = {};
+  charts?.setHidden(state.hidden);
   const controllers = Object.fromEntries(Object.entries(sc.lanes).map(([lane, l]) => [lane, l.controller]));
   state.chartOptions = {
     controllers,
@@ -336,7 +387,8 @@ function showRun(sc) {
     showTrue: sc.disturbance?.where === 'output' || (sc.measurement?.noise_std ?? 0) > 0,
   };
   const eta = sc.plant?.eta ?? 1 / 21;
-  arms.setLanes(Object.keys(sc.lanes), { controllers, toLink: sc.plant?.output === 'motor' ? (q) => eta * q : (q) => q });
+  state.armOptions = { controllers, toLink: sc.plant?.output === 'motor' ? (q) => eta * q : (q) => q };
+  arms.setLanes(Object.keys(sc.lanes), state.armOptions);
   for (const lane of LANES) controls.laneStatus(lane, '');
   charts?.setRuns([state.run, state.compare], state.chartOptions);
   $('downloads').hidden = true;
@@ -353,7 +405,8 @@ function frame() {
     charts?.update();
     if (state.run) {
       if (!state.run.finished || state.cursorIdx === null) arms.show(state.run);
-      renderMetrics($('metrics'), [state.run, state.compare]);
+      renderMetrics($('metrics'), [state.run, state.compare], state.hidden);
+      $('metrics-sub').hidden = state.run.finished;
       renderEvents(state.run);
       statusLine();
       if (!state.run.finished) laneStatuses(state.run);
@@ -378,9 +431,16 @@ function renderEvents(run) {
 
 function laneStatuses(run) {
   for (const lane of LANES) {
-    const st = run.laneStatus?.[lane];
-    if (st?.status === 'diverged') controls.laneStatus(lane, `Diverged at t = ${fmt(st.diverged_at, 3)} s: its state went non-finite. Lower the gains or the bandwidth.`, true);
-    else controls.laneStatus(lane, '');
+    const st = run?.laneStatus?.[lane];
+    const note = live() ? state.laneNotes[lane] : '';
+    if (st?.status === 'diverged') {
+      const others = run.lanes.filter((l) => l !== lane && run.laneStatus?.[l]?.status !== 'diverged');
+      const going = others.length && !run.finished ? ` ${others.map((l) => LANE_TITLES[l] ?? l).join(' and ')} carr${others.length > 1 ? 'y' : 'ies'} on.` : '';
+      controls.laneStatus(lane, `${LANE_TITLES[lane] ?? lane} diverged at t = ${fmt(st.diverged_at, 3)} s: its state went non-finite. `
+        + `Lower the gains or the bandwidth.${going}${note ? ` ${note}` : ''}`, true);
+    } else {
+      controls.laneStatus(lane, note ?? '');
+    }
   }
 }
 
@@ -388,14 +448,26 @@ function showDownloads(id, links = state.links) {
   const box = $('downloads');
   box.hidden = false;
   // A recording and a viewer are offered when the server links them (GET /api/runs/{id} -> links).
-  const rrd = links?.rrd ?? links?.recording;
-  const viewer = links?.viewer ?? links?.rerun;
+  const rrd = links?.recording;
   const safe = (href) => new URL(href, document.baseURI).href;
   box.innerHTML = `<span>Download this run:</span>
-    <a class="button" href="${api.signalsUrl(id, 'csv')}" download="${id}.csv">CSV</a>
-    <a class="button" href="${api.signalsUrl(id, 'parquet')}" download="${id}.parquet">Parquet</a>
-    ${rrd ? `<a class="button" href="${safe(rrd)}" download="${id}.rrd">Rerun .rrd</a>` : ''}
-    ${viewer ? `<a class="button" href="${safe(viewer)}" target="_blank" rel="noopener">Open in Rerun</a>` : ''}`;
+    <a class="button" href="${api.signalsUrl(id, 'csv')}" download="${id}.csv" data-act="csv">CSV</a>
+    <a class="button" href="${api.signalsUrl(id, 'parquet')}" download="${id}.parquet" data-act="parquet">Parquet</a>
+    ${rrd ? `<a class="button" href="${safe(rrd)}" download="${id}.rrd" data-act="rrd" title="The run as a Rerun recording">Rerun .rrd</a>` : ''}`;
+}
+
+/**
+ * "Open in Rerun": the web viewer that `pm1r serve --rerun` runs beside the server, which shows the live runs
+ * as they stream to it. Only a viewer a browser can open (http or https) gets the button.
+ */
+function showViewer(href) {
+  let url = null;
+  try { url = href ? new URL(href, document.baseURI) : null; } catch { url = null; }
+  state.viewer = url && ['http:', 'https:'].includes(url.protocol) ? url.href : null;
+  const link = $('btn-rerun');
+  link.hidden = !state.viewer;
+  if (state.viewer) link.href = state.viewer;
+  else link.removeAttribute('href');
 }
 
 // ---- history -----------------------------------------------------------------------------------------------------

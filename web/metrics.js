@@ -14,11 +14,13 @@ export const COLUMNS = [
   { key: 'sat_frac', label: 'saturated', unit: '%', title: 'share of the time the voltage sits at its limit', scale: 100 },
 ];
 
-export function renderMetrics(root, runs) {
+/** One row per lane of each run, except the lanes in `hidden` (switched off on the page). */
+export function renderMetrics(root, runs, hidden = new Set()) {
   const rows = [];
   runs = runs.filter(Boolean);
   runs.forEach((run, r) => {
     for (const lane of run.lanes) {
+      if (hidden.has(lane)) continue;
       rows.push({ tag: runs.length > 1 ? `${'AB'[r]} ` : '', lane, m: run.metrics?.[lane] ?? {}, st: run.laneStatus?.[lane] ?? {} });
     }
   });
@@ -44,7 +46,8 @@ export function renderMetrics(root, runs) {
     }).join('')}`;
     body.append(tr);
   }
-  if (!rows.length) body.innerHTML = `<tr><td colspan="${COLUMNS.length + 1}" class="empty">Start a run to see its metrics.</td></tr>`;
+  const empty = runs.length ? 'Every lane of this run is switched off.' : 'Start a run to see its metrics.';
+  if (!rows.length) body.innerHTML = `<tr><td colspan="${COLUMNS.length + 1}" class="empty">${empty}</td></tr>`;
   table.append(body);
   root.replaceChildren(table);
 }

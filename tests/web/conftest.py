@@ -90,6 +90,16 @@ def token_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
 
 
 @pytest.fixture(scope="session")
+def rerun_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    """A server that runs the Rerun viewer of the rerun-sdk wheel beside it (``pm1r serve --rerun``)."""
+    srv = Served(tmp_path_factory.mktemp("rerun"), env={
+        "PM1R_RERUN": "true", "PM1R_RERUN_PORT": str(free_port()), "PM1R_RERUN_WEB_PORT": str(free_port()),
+        "PM1R_WARM_WORKERS": "false"})  # one live run and no batch run: no pool to start
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="session")
 def browser() -> Iterator[Any]:
     try:
         from playwright.sync_api import sync_playwright
@@ -123,8 +133,8 @@ def console() -> Console:
 def page(browser: Any, server: Served, console: Console) -> Iterator[Any]:
     """A fresh page (its own storage) on the dashboard, loaded and ready."""
     context = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+    context.set_default_timeout(DEADLINE_S * 1000)  # a run's first samples may wait for a worker to load the kernel
     pg = context.new_page()
-    pg.set_default_timeout(20_000)
     pg.on("console", lambda m: console.messages.append((m.type, m.text)))
     pg.on("pageerror", lambda e: console.page_errors.append(str(e)))
     pg.goto(server.base + "/")

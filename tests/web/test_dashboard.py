@@ -1,10 +1,12 @@
 """The dashboard in a real browser (headless Chromium) against a real ``pm1r serve``: loading, live runs, mid-run
-changes, the disturbance switch, history and downloads, errors in words; and the JavaScript unit tests."""
+changes, the disturbance switch, lanes switched while a run goes, a diverged lane, the extra terms of a preset,
+history and downloads, the Rerun viewer, errors in words; and the JavaScript unit tests."""
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 import os
 import re
 import shutil
@@ -13,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from rerun.chunk import RrdReader
 from support import wait_for
 
 REPO = Path(__file__).resolve().parents[2]
@@ -63,6 +66,34 @@ def finished(server: Served, run_id: str) -> dict[str, Any]:
     return result
 
 
+def labels(page: Any, chart: int = 0) -> list[str]:
+    """The series a chart draws (its legend), the time axis left out."""
+    names: list[str] = page.evaluate("i => window.pm1r.charts().plots[i].plot.series.slice(1).map(s => s.label)", chart)
+    return names
+
+
+def shown_lanes(page: Any) -> dict[str, list[str]]:
+    """Which lanes each part of the page shows: the arms and the rows of the metrics table."""
+    found: dict[str, list[str]] = page.evaluate("""() => ({
+        arms: [...document.querySelectorAll('#arms figure.arm')].map(f => f.dataset.lane),
+        metrics: [...document.querySelectorAll('#metrics tbody tr[data-lane]')].map(r => r.dataset.lane)})""")
+    return found
+
+
+# Pixels of a chart's canvas in a colour, in a column 5 px wide at time t (the marks are drawn on the canvas).
+MARK_PIXELS = """([i, t, rgb]) => {
+    const u = window.pm1r.charts().plots[i].plot;
+    const x = Math.round(u.valToPos(t, 'x', true));
+    const px = u.ctx.getImageData(x - 2, u.bbox.top, 5, u.bbox.height).data;
+    let n = 0;
+    for (let k = 0; k < px.length; k += 4) {
+        if ([0, 1, 2].every(c => Math.abs(px[k + c] - rgb[c]) < 40)) n++;
+    }
+    return n;
+}"""
+EVENT_RGB = (0x8E, 0x44, 0xAD)  # the colour of the changes marked on the charts
+
+
 def stop(page: Any, server: Served, run_id: str) -> dict[str, Any]:
     page.keyboard.press("Escape")
     run = finished(server, run_id)
@@ -80,6 +111,7 @@ def test_page_loads_without_console_errors(page: Any, console: Console, server: 
     assert page.locator("#charts figure.chart").count() == 4
     assert "rad/s" in page.locator('[data-path="lanes.adrc.omega"]').inner_text()
     assert page.locator("#banner").is_hidden()
+    assert page.locator("#btn-rerun").is_hidden()  # this server runs no Rerun viewer
     assert console.errors() == []
 
 
@@ -110,7 +142,7 @@ def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served, cons
 def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served) -> None:
     # The demo at 5x: retune ADRC after the load step at t = 4 s and let the run go on into the swinging load
     # (a long horizon, so it still runs when the window is checked, however slow the machine).
-    set_number(page, "duration", 40)
+    set_number(page, "duration", 60)
     page.select_option("#pace", "5")
     run_id = start(page)
     reached(page, 4.5)
@@ -127,14 +159,21 @@ def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served)
     page.wait_for_selector('#charts[data-events="1"]')
     assert "ADRC ω" in page.locator("#event-list").inner_text()
     page.wait_for_function("() => window.pm1r.state.run.events.length === 1")
+    # The mark is drawn on the charts at the change's time, and nowhere else.
+    assert page.evaluate(MARK_PIXELS, [0, events[-1]["t"], EVENT_RGB]) > 20
+    assert page.evaluate(MARK_PIXELS, [0, events[-1]["t"] - 1.0, EVENT_RGB]) == 0
     assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == pytest.approx(omega)
-    reached(page, 12.5)
+    reached(page, events[-1]["t"] + 6)  # the change still in the window, 4 s from its left edge
     screenshot(page, "dashboard.png")
     # While it runs the charts show the last 10 s, on every chart alike; when it is over, the whole run.
     x_min, x_max = page.evaluate("() => [window.pm1r.charts().plots[0].plot.scales.x.min,"
                                  " window.pm1r.charts().plots[0].plot.scales.x.max]")
-    assert x_max - x_min == pytest.approx(10.0) and x_min > 2
+    assert x_max - x_min == pytest.approx(10.0) and x_min > 0
     assert page.evaluate("() => new Set(window.pm1r.charts().plots.map(p => p.plot.scales.x.min)).size") == 1
+    page.fill("#window-s", "4")
+    page.press("#window-s", "Tab")
+    page.wait_for_function("() => window.pm1r.charts().plots.every(p => Math.abs(p.plot.scales.x.max"
+                           " - p.plot.scales.x.min - 4) < 1e-9)")
     run = stop(page, server, run_id)
     page.wait_for_function("t => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
                            " && Math.abs(p.plot.scales.x.max - t) < 0.01)", arg=run["t"])
@@ -185,6 +224,13 @@ def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: 
     assert len(rows) == samples * len(run["lanes"])
     assert {r["lane"] for r in rows} == set(run["lanes"])
     assert {"t", "q_ref", "y", "u", "d_hat", "d_true"} <= set(rows[0])
+    # The run just finished also offers its Rerun recording, complete now that the run has ended.
+    rrd = page.locator("#downloads a[data-act=rrd]")
+    rrd.wait_for()
+    with page.expect_download() as recording:
+        rrd.click()
+    recording.value.save_as(tmp_path / "run.rrd")
+    assert {r.recording_id for r in RrdReader(tmp_path / "run.rrd").recordings()} == {run_id}
     # Opening it from the history draws the whole run.
     row.locator("button[data-act=open]").click()
     page.wait_for_function("id => window.pm1r.state.run.id === id && window.pm1r.state.run.finished", arg=run_id)
@@ -215,8 +261,158 @@ def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: 
                            " && p.plot.scales.x.max > 1.49)")
 
 
+def test_a_diverged_lane_is_named_at_its_lane_while_the_others_carry_on(page: Any, server: Served) -> None:
+    # Without the voltage limit a huge MFC gain drives its state to infinity; ADRC on the same plant is fine.
+    page.goto(server.base + "/#preset=C1&duration=60&pace=2&plant.u_max=null&lanes.mfc.kp=1e8&lanes.mfc.kd=1e5")
+    page.wait_for_function("() => window.pm1r.state.presetName === 'C1' && window.pm1r.state.scenario.duration === 60")
+    run_id = start(page)
+    status = page.locator(".lane-card.lane-mfc .lane-status")
+    status.wait_for(state="visible")
+    assert page.evaluate("() => window.pm1r.state.phase") == "running"
+    at = wait_for(lambda: server.run(run_id)["lanes"].get("mfc", {}).get("diverged_at"),
+                  "the server to report the divergence")
+    assert server.run(run_id)["status"] == "running" and server.run(run_id)["lanes"]["adrc"]["status"] != "diverged"
+    text = status.inner_text()
+    assert f"MFC diverged at t = {at:.3g} s" in text and "ADRC carries on" in text, text
+    assert "bad" in (status.get_attribute("class") or "")
+    assert page.locator(".lane-card.lane-adrc .lane-status").is_hidden()
+    # ADRC goes on being drawn after MFC's divergence, on a y range of its own samples, not of MFC's blow-up.
+    reached(page, at + 1.0)
+    drawn = page.evaluate("""() => {
+        const run = window.pm1r.state.run, y = window.pm1r.charts().plots[0].plot.scales.y;
+        return {adrc: run.latest('adrc', 'y'), mfc: run.data.mfc.y[run.length - 1], yMax: y.max, yMin: y.min};
+    }""")
+    assert drawn["adrc"] is not None and drawn["mfc"] is None
+    assert -5 < drawn["yMin"] < drawn["yMax"] < 5, drawn
+    assert "diverged" in page.locator('#metrics tr[data-lane="mfc"] th').inner_text()
+    assert page.locator('#arms figure[data-lane="mfc"] .angle').inner_text() == "diverged"
+    run = stop(page, server, run_id)
+    assert run["lanes"]["mfc"]["status"] == "diverged" and run["lanes"]["adrc"]["status"] != "diverged"
+    assert run["t"] > at + 1.0
+    assert f"MFC diverged at t = {at:.3g} s" in status.inner_text()
+    # The whole run on the charts: the error chart marks where MFC diverged, in its colour.
+    page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0)")
+    mfc_rgb = (0xFF, 0x7F, 0x0E)
+    assert page.evaluate(MARK_PIXELS, [2, at, mfc_rgb]) > 20
+
+
+def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_runs(page: Any, server: Served
+                                                                                     ) -> None:
+    # The demo's reference is 0.5 sin(t - pi/2) plus a constant 0.5; its load adds a sine from t = 10 s.
+    def value(pg: Any, path: str) -> str:
+        text: str = pg.locator(f'[data-path="{path}"] input[type=number], [data-path="{path}"] select').input_value()
+        return text
+
+    assert value(page, "reference.extra.0.kind") == "constant" and value(page, "reference.extra.0.amplitude") == "0.5"
+    assert [value(page, f"disturbance.extra.0.{k}") for k in ("kind", "where", "amplitude", "frequency", "t0")] == [
+        "sine", "load", "1.5", "3", "10"]
+    assert page.locator('[data-path="disturbance.extra.0.amplitude"] .unit').inner_text() == "Nm"
+    set_number(page, "reference.extra.0.amplitude", 0.7)
+    page.click('[data-term="disturbance.extra.0"] .remove-term')
+    page.wait_for_function("() => !document.querySelector('[data-term=\"disturbance.extra.0\"]')")
+    page.click('label[for="lane-pd"]')  # and without its PD baseline
+    link = page.evaluate("() => location.href")
+    assert "reference.extra.0.amplitude=0.7" in link and "disturbance.extra=%5B%5D" in link and "lanes.pd=null" in link
+    # The link reproduces the edits on a fresh page, and its run gets them.
+    fresh = page.context.new_page()
+    fresh.goto(link.replace("preset=demo", "preset=demo&duration=60&pace=2"))
+    fresh.wait_for_selector("body[data-ready='1']")
+    fresh.wait_for_function("() => window.pm1r.state.scenario && window.pm1r.state.scenario.duration === 60")
+    assert value(fresh, "reference.extra.0.amplitude") == "0.7" and not fresh.is_checked("#lane-pd")
+    assert fresh.locator('#disturbance-fields fieldset.term').count() == 0
+    page.close()
+    page = fresh
+    run_id = start(page)
+    scenario = server.run(run_id)["scenario"]
+    assert scenario["reference"]["extra"][0]["amplitude"] == 0.7 and scenario["disturbance"]["extra"] == []
+    assert set(scenario["lanes"]) == {"adrc", "mfc"}
+    reached(page, 0.3)
+    assert {"ADRC y", "MFC y"} <= set(labels(page)) and shown_lanes(page)["arms"] == ["adrc", "mfc"]
+    # A lane switched off leaves the charts, the arms and the table at once; the run goes on with both lanes.
+    page.click('label[for="lane-mfc"]')
+    page.wait_for_function("() => !window.pm1r.charts().plots[0].plot.series.some(s => s.label.startsWith('MFC'))")
+    assert not [name for chart in range(4) for name in labels(page, chart) if name.startswith("MFC")]
+    page.wait_for_function("() => !document.querySelector('#metrics tr[data-lane=mfc]')")
+    assert shown_lanes(page) == {"arms": ["adrc"], "metrics": ["adrc"]}
+    assert "Hidden" in page.locator(".lane-card.lane-mfc .lane-status").inner_text()
+    live = server.run(run_id)
+    assert live["status"] == "running" and set(live["scenario"]["lanes"]) == {"adrc", "mfc"}
+    # A hidden lane is still computed, so its gains still reach the run: it is right when shown again.
+    set_number(page, "lanes.mfc.kp", 20)
+    wait_for(lambda: server.run(run_id)["scenario"]["lanes"]["mfc"]["kp"] == 20, "the hidden lane's new gain")
+    # On again: back at once, with every sample it had all along.
+    page.click('label[for="lane-mfc"]')
+    page.wait_for_function("() => document.querySelector('#metrics tr[data-lane=mfc]')")
+    assert {"ADRC y", "MFC y"} <= set(labels(page)) and shown_lanes(page)["arms"] == ["adrc", "mfc"]
+    assert page.evaluate("""() => { const p = window.pm1r.charts().plots[0].plot;
+        const count = (label) => p.data[p.series.findIndex(s => s.label === label)].filter(v => v !== null).length;
+        return count('MFC y') === count('ADRC y') && count('MFC y') > 10; }""")
+    assert page.locator(".lane-card.lane-mfc .lane-status").is_hidden()
+    # A lane the run lacks cannot join it: its card says so, and the next start (R, or the link) has it.
+    page.click('label[for="lane-pd"]')
+    note = page.locator(".lane-card.lane-pd .lane-status")
+    note.wait_for(state="visible")
+    assert "cannot add a lane" in note.inner_text() and "Restart" in note.inner_text()
+    assert not any(name.startswith("PD") for name in labels(page))
+    assert "lanes.pd" not in page.evaluate("() => location.hash")  # the demo's own three lanes again
+    set_number(page, "lanes.pd.kp", 12)  # kept for that start, not sent to a run without PD
+    assert "lanes.pd.kp=12" in page.evaluate("() => location.hash")
+    assert page.locator('[data-path="lanes.pd.kp"] > .error').is_hidden()
+    # A term retuned while the run goes is applied from that sample on, like any gain.
+    set_number(page, "reference.extra.0.amplitude", 0.2)
+
+    def patched() -> list[dict[str, Any]]:
+        return [e for e in server.run(run_id)["events"] if "reference.extra.0.amplitude" in e["overrides"]]
+
+    event = wait_for(patched, "the run's events to show the new term")[0]
+    page.wait_for_function("() => window.pm1r.state.run.events.length === 2")
+    assert "ref term 2 amplitude 0.2" in page.locator("#event-list").inner_text()
+    page.wait_for_function("t => window.pm1r.state.run.tReached > t + 0.2", arg=event["t"])
+    run = stop(page, server, run_id)
+    assert [list(e["overrides"]) for e in run["events"]] == [["lanes.mfc.kp"], ["reference.extra.0.amplitude"]]
+    assert set(run["scenario"]["lanes"]) == {"adrc", "mfc"} and note.is_hidden()
+    table = server.http.get(f"/api/runs/{run_id}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
+    for t, q_ref in zip(table["t"], table["q_ref"], strict=True):
+        constant = 0.7 if t < event["t"] - 1e-9 else 0.2
+        assert q_ref == pytest.approx(0.5 * math.sin(t - math.pi / 2) + constant, abs=1e-9), (t, event)
+
+
+def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_server: Served, console: Console
+                                                       ) -> None:
+    viewer = rerun_server.http.get("/api/health").json()["rerun"]["viewer"]
+    assert viewer.startswith("http://127.0.0.1:")
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    context.set_default_timeout(DEADLINE_S * 1000)
+    # The viewer's page asks the internet for fonts: the machine has none, so answer those requests at once; and
+    # its WebAssembly (the viewer itself, a heavy compile) is not needed to see that the link opens the viewer.
+    context.route(re.compile(r"^https?://(?!127\.0\.0\.1[:/]).*"), lambda route: route.abort())
+    context.route(re.compile(r".*\.wasm(\?.*)?$"), lambda route: route.abort())
+    try:
+        page = context.new_page()
+        page.on("console", lambda m: console.messages.append((m.type, m.text)))
+        page.goto(rerun_server.base + "/#preset=C1&duration=60&pace=2")
+        page.wait_for_selector("body[data-ready='1']")
+        button = page.locator("#btn-rerun")
+        assert button.is_visible() and button.get_attribute("href") == viewer
+        run_id = start(page)
+        running = rerun_server.run(run_id)
+        assert running["links"]["viewer"] == viewer and button.get_attribute("href") == viewer
+        with page.expect_popup() as popup:
+            button.click()
+        opened = popup.value
+        opened.wait_for_load_state("domcontentloaded")
+        assert opened.url == viewer and opened.title() == "Rerun Viewer"
+        opened.close()
+        stop(page, rerun_server, run_id)
+        assert button.is_visible()
+        assert console.errors() == []
+    finally:
+        context.close()
+
+
 def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any, token_server: Served) -> None:
     context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    context.set_default_timeout(DEADLINE_S * 1000)
     try:
         page = context.new_page()
         asked: list[str] = []
@@ -266,6 +462,16 @@ def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: 
     # Fixing the value clears the message.
     set_number(page, "lanes.adrc.omega", 300)
     assert error.is_hidden()
+    # A run needs a lane: with every lane off, Start says so at the controllers.
+    for lane in ("adrc", "mfc"):
+        page.click(f'label[for="lane-{lane}"]')
+    page.click("#btn-start")
+    none = page.locator("#lanes > .error")
+    none.wait_for(state="visible")
+    assert "at least one controller" in none.inner_text()
+    page.click('label[for="lane-mfc"]')
+    assert none.is_hidden()
+    assert server.http.get("/api/runs").json()["total"] == runs_before
 
 
 def test_keys_pause_resume_and_restart_a_live_run_that_takes_pace_and_refuses_bad_gains(page: Any, server: Served
