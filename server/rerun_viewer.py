@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -40,10 +41,12 @@ class BundledViewer:
         home.mkdir(parents=True, exist_ok=True)
         env = {**os.environ, "XDG_CONFIG_HOME": str(home), "XDG_DATA_HOME": str(home), "XDG_CACHE_HOME": str(home)}
         self.log = (home / "viewer.log").open("ab")
+        # The wheel's ``rerun`` script runs the viewer binary as its child: in a process group of their own,
+        # both stop together.
         self.proc = subprocess.Popen(
             [_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
              "--web-viewer-port", str(web_port)],
-            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT, env=env,
+            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
         )
         deadline = time.monotonic() + 20.0
         while not (_listening(grpc_port) and _listening(web_port)):
@@ -65,12 +68,25 @@ class BundledViewer:
         return {"pid": self.proc.pid, "running": self.proc.poll() is None, "grpc": self.grpc_url,
                 "viewer": self.web_url}
 
+    def _group_alive(self) -> bool:
+        try:
+            os.killpg(self.proc.pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
+        """Stop the script and the viewer binary it started (the whole process group), within seconds."""
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            if not self._group_alive():
+                break
             try:
-                self.proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=5.0)
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                break
+            deadline = time.monotonic() + 5.0
+            while self._group_alive() and time.monotonic() < deadline:
+                self.proc.poll()  # reap the script, so only a live binary keeps the group
+                time.sleep(0.05)
+        self.proc.poll()
         self.log.close()

@@ -373,3 +373,6 @@ def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_t
         return False
 
     wait_for(gone, "the bundled viewer to stop with the server", timeout=15)
+    # the viewer binary the wheel's script started stops too: nothing listens on its ports any more
+    wait_for(lambda: not _listening_addresses(grpc_port) and not _listening_addresses(web_port),
+             "the viewer binary to stop with the server", timeout=15)
