@@ -160,7 +160,8 @@ def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served)
     assert "ADRC ω" in page.locator("#event-list").inner_text()
     page.wait_for_function("() => window.pm1r.state.run.events.length === 1")
     # The mark is drawn on the charts at the change's time, and nowhere else.
-    assert page.evaluate(MARK_PIXELS, [0, events[-1]["t"], EVENT_RGB]) > 20
+    # (waited for: the canvas redraws on the page's next animation frame, late on a loaded machine)
+    page.wait_for_function(f"a => ({MARK_PIXELS})(a) > 20", arg=[0, events[-1]["t"], EVENT_RGB])
     assert page.evaluate(MARK_PIXELS, [0, events[-1]["t"] - 1.0, EVENT_RGB]) == 0
     assert server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == pytest.approx(omega)
     reached(page, events[-1]["t"] + 6)  # the change still in the window, 4 s from its left edge
@@ -293,7 +294,7 @@ def test_a_diverged_lane_is_named_at_its_lane_while_the_others_carry_on(page: An
     # The whole run on the charts: the error chart marks where MFC diverged, in its colour.
     page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0)")
     mfc_rgb = (0xFF, 0x7F, 0x0E)
-    assert page.evaluate(MARK_PIXELS, [2, at, mfc_rgb]) > 20
+    page.wait_for_function(f"a => ({MARK_PIXELS})(a) > 20", arg=[2, at, mfc_rgb])
 
 
 def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_runs(page: Any, server: Served
