@@ -6,9 +6,8 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -16,77 +15,10 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from support import free_port, pm1r_command, wait_for
+from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, stitch, wait_for
 from websockets.exceptions import ConnectionClosedOK
-from websockets.sync.client import ClientConnection, connect
 
 import sim_core
-
-DEADLINE_S = 60.0
-FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
-
-
-class Served:
-    """``pm1r serve`` in a subprocess on its own data directory."""
-
-    def __init__(self, data_dir: Path, log: Path, env: dict[str, str] | None = None) -> None:
-        self.data_dir = data_dir
-        self.log = log
-        self.env = {**os.environ, **(env or {})}
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    def start(self) -> Served:
-        self.port = free_port()
-        self.base = f"http://127.0.0.1:{self.port}"
-        with self.log.open("ab") as log:
-            self.proc = subprocess.Popen(
-                [*pm1r_command(), "serve", "--port", str(self.port), "--data-dir", str(self.data_dir),
-                 "--workers", "1"], stdout=log, stderr=subprocess.STDOUT, env=self.env)
-        self.http = httpx.Client(base_url=self.base, timeout=30)
-        wait_for(self._up, "the server to answer /api/health")
-        return self
-
-    def _up(self) -> bool:
-        assert self.proc is not None
-        if self.proc.poll() is not None:
-            raise AssertionError(f"pm1r serve exited with {self.proc.returncode}:\n{self.log.read_text()}")
-        try:
-            return self.http.get("/api/health").status_code == 200
-        except httpx.TransportError:
-            return False
-
-    def stop(self, sig: int = signal.SIGTERM) -> int:
-        assert self.proc is not None
-        self.http.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-        return self.proc.returncode
-
-    def create(self, **body: Any) -> dict[str, Any]:
-        r = self.http.post("/api/runs", json=body)
-        assert r.status_code == 201, r.text
-        data: dict[str, Any] = r.json()
-        return data
-
-    def run(self, run_id: str) -> dict[str, Any]:
-        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}").json()
-        return data
-
-    def until(self, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S) -> dict[str, Any]:
-        def check() -> dict[str, Any] | None:
-            data = self.run(run_id)
-            return data if data["status"] in statuses else None
-
-        result: dict[str, Any] = wait_for(check, f"run {run_id} to be {statuses}", timeout)
-        return result
-
-    def stream(self, run_id: str, query: str = "") -> ClientConnection:
-        return connect(f"ws://127.0.0.1:{self.port}/api/runs/{run_id}/stream{query}", open_timeout=30)
 
 
 @pytest.fixture(scope="module")
@@ -95,29 +27,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     srv = Served(root / "data", root / "server.log").start()
     yield srv
     srv.stop()
-
-
-def receive_all(ws: ClientConnection, on_chunk: Callable[[dict[str, Any]], None] | None = None
-                ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
-    """hello, the chunk frames and the end frame of one stream, until the server closes it."""
-    hello = json.loads(ws.recv(timeout=DEADLINE_S))
-    chunks: list[dict[str, Any]] = []
-    while True:
-        frame = json.loads(ws.recv(timeout=DEADLINE_S))
-        if frame["type"] == "end":
-            with pytest.raises(ConnectionClosedOK):  # the server closes the socket after the end frame
-                ws.recv(timeout=DEADLINE_S)
-            return hello, chunks, frame
-        assert frame["type"] == "chunk"
-        chunks.append(frame)
-        if on_chunk is not None:
-            on_chunk(frame)
-
-
-def stitch(chunks: list[dict[str, Any]], lane: str, key: str) -> tuple[np.ndarray, np.ndarray]:
-    t = np.concatenate([np.array(c["t"], dtype=float) for c in chunks])
-    v = np.concatenate([np.array(c["lanes"][lane][key], dtype=float) for c in chunks])
-    return t, v
 
 
 # --------------------------------------------------------------------------------------------- streams
