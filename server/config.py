@@ -47,6 +47,9 @@ class Settings(BaseSettings):
         1_000_000, description="samples per run (a running run's signals are kept in memory)"
     )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
+    max_body_bytes: Annotated[int, Field(ge=1024, le=1 << 30)] = Field(
+        1 << 20, description="largest request body [bytes]; a larger one is refused with 413 before it is parsed"
+    )
 
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
     client_queue: Annotated[int, Field(ge=1, le=10_000)] = Field(64, description="frames a slow client may lag")
@@ -78,5 +81,5 @@ class Settings(BaseSettings):
         return {
             "max_live_runs": self.max_live_runs, "max_queued_batch": self.max_queued_batch,
             "max_lanes": self.max_lanes, "max_duration": self.max_duration, "max_samples": self.max_samples,
-            "max_realtime_factor": self.max_realtime_factor,
+            "max_realtime_factor": self.max_realtime_factor, "max_body_bytes": self.max_body_bytes,
         }

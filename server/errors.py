@@ -25,3 +25,11 @@ class Unauthorized(ServerError):
 
 class Unavailable(ServerError):
     """The service cannot take the request now (its batch workers cannot start)."""
+
+
+class StorageError(Unavailable):
+    """The data directory cannot be written (read-only, full, gone): the message names the directory and why."""
+
+
+class TooLarge(ServerError):
+    """A request body over the configured limit (``max_body_bytes``)."""

@@ -11,7 +11,7 @@ import sim_core
 from server.api import errors
 from server.api.main import api_router
 from server.config import Settings
-from server.middleware import SettingsCORS
+from server.middleware import BodyLimit, SettingsCORS
 from server.rerun_viewer import BundledViewer
 from server.services.runs import RunManager
 from server.store import Store
@@ -42,7 +42,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="pm1r", version=sim_core.__version__, lifespan=lifespan,
                   description="Simulate the PM1R testbed under ADRC and MFC: batch and live runs, streams, store.")
-    app.add_middleware(SettingsCORS)
+    app.add_middleware(BodyLimit)
+    app.add_middleware(SettingsCORS)  # outermost: a 413 carries the CORS headers too
     errors.install(app)
     app.include_router(api_router)
     mount_web(app)

@@ -1,9 +1,13 @@
-"""CORS from the settings the lifespan built: off (a pass-through) unless PM1R_CORS_ORIGINS names origins."""
+"""The app's middleware, configured on the first request from ``app.state.settings`` (the lifespan builds it):
+CORS, off (a pass-through) unless PM1R_CORS_ORIGINS names origins, and the request body limit."""
 
 from __future__ import annotations
 
 from starlette.middleware.cors import CORSMiddleware
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from server.api.errors import error_response
+from server.errors import TooLarge
 
 
 class SettingsCORS:
@@ -22,3 +26,62 @@ class SettingsCORS:
             self._inner = (CORSMiddleware(self.app, allow_origins=origins, allow_methods=["*"], allow_headers=["*"])
                            if origins else self.app)
         await self._inner(scope, receive, send)
+
+
+class BodyLimit:
+    """Refuse a request body over ``max_body_bytes`` with 413 before anything parses it: at once from its
+    Content-Length, or, for a body without one (chunked), as soon as what arrived passes the limit; the body of
+    such a request is read here first (it is small: at most the limit) and handed on whole."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        limit: int = scope["app"].state.settings.max_body_bytes
+        declared = next((v for k, v in scope["headers"] if k == b"content-length"), None)
+        if declared is not None:
+            if declared.isdigit() and int(declared) > limit:
+                await self._refuse(scope, receive, send, f"request body of {int(declared)} bytes: larger than "
+                                   f"max_body_bytes = {limit} (PM1R_MAX_BODY_BYTES)")
+                return
+            await self.app(scope, receive, send)
+            return
+        chunks: list[bytes] = []
+        size = 0
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":  # the client left: let the app see that
+                await self.app(scope, _replay([message], receive), send)
+                return
+            chunk: bytes = message.get("body", b"")
+            size += len(chunk)
+            if size > limit:
+                await self._refuse(scope, receive, send, f"request body: more than max_body_bytes = {limit} bytes "
+                                   "(PM1R_MAX_BODY_BYTES)")
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        whole: Message = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+        await self.app(scope, _replay([whole], receive), send)
+
+    @staticmethod
+    async def _refuse(scope: Scope, receive: Receive, send: Send, message: str) -> None:
+        response = error_response(TooLarge(message))
+        response.headers["Connection"] = "close"  # the rest of the body is not read
+        await response(scope, receive, send)
+
+
+def _replay(messages: list[Message], receive: Receive) -> Receive:
+    """``receive`` that first returns ``messages``, then whatever comes next (a disconnect)."""
+    pending = list(messages)
+
+    async def replay() -> Message:
+        if pending:
+            return pending.pop(0)
+        return await receive()
+
+    return replay

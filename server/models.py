@@ -10,7 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field
 class RunCreate(BaseModel):
     """A new run: a preset (or a full scenario), dotted-path overrides on top, and how to run it."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     preset: str | None = Field(None, description="preset to start from (GET /api/presets); default: demo")
     scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")
@@ -24,10 +24,16 @@ class RunCreate(BaseModel):
 class RunPatch(BaseModel):
     """Changes to a live run, applied at its next sample."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, validated like a new run")
     realtime_factor: Annotated[float | None, Field(gt=0)] = Field(None, description="a new live pace")
+
+
+class ErrorOut(BaseModel):
+    """Every error: one sentence naming what is wrong (the field, its value and the allowed range)."""
+
+    detail: str
 
 
 class LaneOut(BaseModel):

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+MAX_WAIT_S = 60.0  # the longest single wait for a command (a pace far below real time waits in such steps)
+
 
 def _finite(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (v if np.isfinite(v) else None) for k, v in d.items()}
@@ -123,9 +125,11 @@ class _Job:
     def _commands(self) -> None:
         """Handle every waiting command; while paused or ahead of the pace, wait for one (or the pace)."""
         while not self.stopped:
-            timeout = None if self.paused else max(0.0, self._due())
+            due = None if self.paused else max(0.0, self._due())
             try:
-                if not self.cmd.poll(timeout):
+                if not self.cmd.poll(None if due is None else min(due, MAX_WAIT_S)):
+                    if due is not None and due > MAX_WAIT_S:
+                        continue  # a very slow pace: still ahead of it
                     return
                 msg = self.cmd.recv()
             except (EOFError, OSError):  # the server is gone

@@ -1,32 +1,104 @@
-"""The one place where errors become HTTP statuses: ``{"detail": message}`` with the status below."""
+"""The one place where errors become HTTP statuses: ``{"detail": message}`` with the status below.
+
+Request validation (a body, query or path that does not fit its model) is a 422 like a bad scenario, and its
+message is one sentence too: each bad field by its path, the value given and what is allowed.
+"""
 
 from __future__ import annotations
 
-from fastapi import FastAPI, Request
+from collections.abc import Sequence
+from typing import Any
+
+from fastapi import FastAPI, Request, WebSocket
+from fastapi.exceptions import RequestValidationError, WebSocketRequestValidationError
 from fastapi.responses import JSONResponse
 
 import sim_core
-from server.errors import Conflict, LimitReached, NotFound, ServerError, Unauthorized, Unavailable
+from server.errors import Conflict, LimitReached, NotFound, ServerError, TooLarge, Unauthorized, Unavailable
+from server.models import ErrorOut
 
 STATUS: tuple[tuple[type[Exception], int], ...] = (
     (NotFound, 404),
     (Conflict, 409),
     (LimitReached, 429),
+    (TooLarge, 413),
     (Unauthorized, 401),
-    (Unavailable, 503),
+    (Unavailable, 503),  # includes StorageError: the data directory cannot be written
     (sim_core.ScenarioError, 422),  # includes UnknownPresetError when a run names an unknown preset
     (sim_core.RunStateError, 409),
 )
+
+_MEANING = {
+    400: "the body is not JSON text (UTF-8)",
+    401: "the API token is needed (PM1R_API_TOKEN is set)",
+    404: "no such run or preset",
+    409: "the request does not fit the run's state (e.g. a change to a run that has ended)",
+    413: "the request body is larger than the server's limit (PM1R_MAX_BODY_BYTES)",
+    422: "the request or scenario is not valid: the message names the field, its value and the allowed range",
+    429: "a limit on runs at once is reached: the message names it and its setting",
+    503: "the service cannot take the request now (workers cannot start, the data directory cannot be written)",
+}
+
+
+def documented(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for these error statuses, each an ``ErrorOut``."""
+    return {code: {"model": ErrorOut, "description": _MEANING[code]} for code in codes}
 
 
 def status_of(exc: Exception) -> int:
     return next((code for cls, code in STATUS if isinstance(exc, cls)), 500)
 
 
-async def _handle(request: Request, exc: Exception) -> JSONResponse:
+def error_response(exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, status_code=status_of(exc))
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def describe(errors: Sequence[Any]) -> str:
+    """pydantic's errors of a request as one sentence: ``realtime_factor = nan: Input should be ...; ...``."""
+    lines = []
+    for err in errors:
+        loc = [str(p) for p in err.get("loc", ())]
+        where, rest = (loc[0], loc[1:]) if loc else ("body", [])
+        if where == "body":
+            path = ".".join(rest) or "body"
+        else:  # query, path, header, cookie
+            path = f"{where} parameter {'.'.join(rest)}"
+        kind = err.get("type", "")
+        msg = str(err.get("msg", "not valid")).removeprefix("Value error, ")
+        if kind == "json_invalid":
+            reason = (err.get("ctx") or {}).get("error", "")
+            lines.append(f"body: not valid JSON at character {rest[0] if rest else '?'}" + (f" ({reason})"
+                                                                                            if reason else ""))
+        elif kind == "missing":
+            lines.append(f"{path}: required")
+        elif kind == "extra_forbidden":
+            lines.append(f"{path} = {_shown(err.get('input'))}: unknown field")
+        else:
+            lines.append(f"{path} = {_shown(err.get('input'))}: {msg}")
+    return "; ".join(lines) or "the request is not valid"
+
+
+async def _handle(request: Request, exc: Exception) -> JSONResponse:
+    return error_response(exc)
+
+
+async def _invalid_request(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    return JSONResponse({"detail": describe(exc.errors())}, status_code=422)
+
+
+async def _invalid_stream(ws: WebSocket, exc: Exception) -> None:
+    assert isinstance(exc, WebSocketRequestValidationError)
+    await ws.close(code=1008, reason=describe(exc.errors())[:120])  # a close reason has room for 123 bytes
 
 
 def install(app: FastAPI) -> None:
     for cls in (ServerError, sim_core.Pm1rError):
         app.add_exception_handler(cls, _handle)
+    app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(WebSocketRequestValidationError, _invalid_stream)

@@ -106,7 +106,7 @@ class RunManager:
         if req.scenario is not None and req.preset is not None:
             raise sim_core.ScenarioError("give either preset or scenario, not both")
         base = (sim_core.validate(req.scenario) if req.scenario is not None
-                else sim_core.preset(req.preset or sim_core.DEFAULT_PRESET))
+                else sim_core.preset(sim_core.DEFAULT_PRESET if req.preset is None else req.preset))
         return sim_core.with_overrides(base, req.overrides, self.settings.limits)
 
     def create(self, req: RunCreate) -> dict[str, Any]:

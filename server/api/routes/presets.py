@@ -6,6 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter
 
+from server.api.errors import documented
 from server.models import PresetSummary
 from server.services import presets
 
@@ -18,7 +19,7 @@ def list_presets() -> list[PresetSummary]:
     return presets.summaries()
 
 
-@router.get("/{name}")
+@router.get("/{name}", responses=documented(404))
 def get_preset(name: str) -> dict[str, Any]:
     """The full scenario of one preset."""
     return presets.scenario(name)

@@ -9,17 +9,20 @@ from fastapi import APIRouter, HTTPException, Path, Query, Response, status
 from fastapi.responses import FileResponse
 
 from server.api.deps import Authorized, ManagerDep
+from server.api.errors import documented
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signals as sig
 from server.store import STATUSES
 
 router = APIRouter(prefix="/runs", tags=["runs"])
+CHANGE = documented(401, 404, 409, 503)  # 503: the data directory cannot be written
 RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
 StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
 assert set(get_args(StatusName)) == set(STATUSES)
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, dependencies=[Authorized])
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, dependencies=[Authorized],
+             responses=documented(401, 409, 429, 503))
 async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
     """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
     run = manager.create(body)
@@ -39,37 +42,38 @@ async def list_runs(
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
-@router.get("/{run_id}", response_model=RunOut)
+@router.get("/{run_id}", response_model=RunOut, responses=documented(404))
 async def get_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """A run's status, scenario, simulated time reached, per-lane metrics and events."""
     return manager.get(run_id)
 
 
-@router.patch("/{run_id}", response_model=RunOut, dependencies=[Authorized])
+@router.patch("/{run_id}", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
 async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> dict[str, Any]:
     """Change a live run (dotted-path overrides, realtime_factor) from its next sample on."""
     return await manager.patch(run_id, body)
 
 
-@router.post("/{run_id}/pause", response_model=RunOut, dependencies=[Authorized])
+@router.post("/{run_id}/pause", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
 async def pause_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """Pause a live run."""
     return await manager.pause(run_id)
 
 
-@router.post("/{run_id}/resume", response_model=RunOut, dependencies=[Authorized])
+@router.post("/{run_id}/resume", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
 async def resume_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """Resume a paused live run."""
     return await manager.resume(run_id)
 
 
-@router.post("/{run_id}/stop", response_model=RunOut, dependencies=[Authorized])
+@router.post("/{run_id}/stop", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
 async def stop_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """Stop a queued or running run; it keeps what it recorded."""
     return await manager.stop(run_id)
 
 
-@router.delete("/{run_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized])
+@router.delete("/{run_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized],
+                responses=CHANGE)
 async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
     """Remove a finished run and its files."""
     await manager.delete(run_id)
@@ -77,7 +81,7 @@ async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
 
 
 @router.get("/{run_id}/signals", response_model=None, responses={200: {"content": {
-    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}})
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404)})
 async def get_signals(
     run_id: RunId,
     manager: ManagerDep,
@@ -99,7 +103,8 @@ async def get_signals(
 
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={
-    200: {"content": {"application/octet-stream": {}}, "description": "the run's Rerun recording"}})
+    200: {"content": {"application/octet-stream": {}}, "description": "the run's Rerun recording"},
+    **documented(404)})
 async def get_recording(run_id: RunId, manager: ManagerDep) -> FileResponse:
     """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended."""
     path = manager.recording(run_id)

@@ -86,8 +86,15 @@ def test_diverged_run_ends_diverged_at_its_time(client: TestClient, until_status
     assert mfc["status"] == "diverged" and mfc["diverged_at"] == expected.lanes["mfc"].diverged_at
     assert "mfc: diverged at t =" in done["message"]
     assert done["lanes"]["adrc"]["status"] == "completed"
+    assert done["t"] == pytest.approx(1.0)  # the other lanes ran to the end
+    # the diverged lane's signals run up to its divergence, equal to the engine's (non-finite values as null)
     signals = client.get(f"/api/runs/{run['id']}/signals", params={"lanes": "mfc"}).json()["lanes"]["mfc"]
-    assert len(signals["t"]) == len(expected.lanes["mfc"].signals["t"])  # type: ignore[index]
+    engine = expected.lanes["mfc"].signals
+    assert engine is not None
+    assert signals["t"][-1] == pytest.approx(mfc["diverged_at"]) and len(signals["t"]) == len(engine["t"])
+    for key in ("t", "q", "u", "e"):
+        got = np.array([math.nan if v is None else v for v in signals[key]])
+        np.testing.assert_array_equal(got, np.where(np.isfinite(engine[key]), engine[key], math.nan))
 
 
 @pytest.mark.parametrize(
