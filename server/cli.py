@@ -107,7 +107,8 @@ def _parser() -> argparse.ArgumentParser:
             Start the pm1r server (FastAPI under uvicorn): batch and live runs in worker processes, live changes,
             WebSocket streams, and a store of every finished run. Every option is also an environment variable
             (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_API_TOKEN, PM1R_CORS_ORIGINS and the limits
-            PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION, PM1R_MAX_SAMPLES).
+            PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION, PM1R_MAX_SAMPLES,
+            PM1R_MAX_BODY_BYTES).
             API docs at /docs once it runs."""),
     )
     srv.add_argument("--host", metavar="ADDR", help="address to bind (default 127.0.0.1: this machine only)")
@@ -335,7 +336,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from server.config import Settings
+    from server.errors import StorageError
     from server.main import create_app
+    from server.store import check_data_dir
 
     given = {"host": args.host, "port": args.port, "data_dir": args.data_dir, "workers": args.workers,
              "rerun_url": args.rerun_url, "rerun": args.rerun or None, "rerun_port": args.rerun_port,
@@ -346,9 +349,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise sim_core.ScenarioError(
             "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())) from None
     try:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create the data directory {settings.data_dir}: {exc.strerror or exc}") from None
+        check_data_dir(settings.data_dir)
+    except StorageError as exc:
+        raise CliError(f"{exc}; not starting (choose another with --data-dir or PM1R_DATA_DIR)") from None
     print(_startup_message(settings.host, settings.port, settings.api_token is not None), file=sys.stderr)
     print(f"runs are kept in {settings.data_dir}", file=sys.stderr)
     if settings.rerun:

@@ -1,12 +1,15 @@
 """Nothing finished is lost: an SQLite index of every run (stdlib sqlite3, WAL) and one Parquet file of
 signals per run, written to a temporary name and renamed into place.
 
-File names come from run ids the server generated (``RUN_ID``), never from request text.
+File names come from run ids the server generated (``RUN_ID``), never from request text. A data directory that
+cannot be written (read-only, full, gone) is a ``StorageError`` naming it and why, never a half-written file:
+a write that fails removes its temporary file, and a start removes those a crash left behind.
 """
 
 from __future__ import annotations
 
 import builtins
+import contextlib
 import json
 import os
 import re
@@ -22,10 +25,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
+from server.errors import StorageError
 
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
-RUN_ID = re.compile(r"^[0-9a-f]{16}$")
 SIGNAL_FILE = re.compile(r"^[0-9a-f]{16}(\.part[0-9]{6})?\.parquet$")  # a run's file, or a checkpoint part
+# what a write in progress looks like: a signal file's temporary name, a worker's unfinished recording
+TEMP_FILE = re.compile(r"^(\.[0-9a-f]{16}(\.part[0-9]{6})?\.parquet\.[0-9]+\.tmp|[0-9a-f]{16}\.rrd\.tmp)$")
+MIN_FREE_BYTES = 1 << 20  # a data directory with less room than this is full
 ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 STATUSES = (*ACTIVE, *FINISHED)
@@ -94,6 +100,38 @@ def arrow_table(signals: LaneSignals) -> Any:
     return pa.table({k: (pa.array(v.tolist(), pa.string()) if k == "lane" else v) for k, v in cols.items()})
 
 
+def _why(exc: BaseException) -> str:
+    """The reason in the system's words: 'No space left on device', 'Read-only file system', ..."""
+    code = re.search(r"\[errno (\d+)\]", str(exc), re.IGNORECASE)  # pyarrow's OSErrors name it in their text
+    if code:
+        return os.strerror(int(code.group(1)))
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return str(exc) or type(exc).__name__
+
+
+def check_data_dir(root: Path) -> None:
+    """Create ``root`` if needed and make sure a file can be written there and there is room; StorageError
+    naming the directory and why not."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        probe = root / f".write-test.{os.getpid()}.tmp"
+        try:
+            with probe.open("wb") as fh:
+                fh.write(b"\0" * 4096)
+                fh.flush()
+                os.fsync(fh.fileno())
+        finally:
+            probe.unlink(missing_ok=True)
+        st = os.statvfs(root)
+    except OSError as exc:
+        raise StorageError(f"the data directory {root} cannot be written: {_why(exc)}") from None
+    free = st.f_bavail * st.f_frsize
+    if free < MIN_FREE_BYTES:
+        raise StorageError(f"the data directory {root} is full: {free // 1024} KiB free, at least "
+                           f"{MIN_FREE_BYTES // 1024} KiB needed")
+
+
 def _row(r: sqlite3.Row) -> RunRow:
     return RunRow(
         id=r["id"], created=r["created"], status=r["status"], mode=r["mode"], scenario=json.loads(r["scenario"]),
@@ -109,30 +147,44 @@ class Store:
     def __init__(self, root: Path) -> None:
         self.root = root
         self.signal_dir = root / "runs"
-        self.signal_dir.mkdir(parents=True, exist_ok=True)
         self.path = root / "index.sqlite3"
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
-        self._db.row_factory = sqlite3.Row
-        self.journal_mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.executescript(_SCHEMA)
-        self.recovered = self._recover()
+        try:
+            self.signal_dir.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+            self._db.row_factory = sqlite3.Row
+            self.journal_mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.executescript(_SCHEMA)
+            self.recovered = self._recover()
+        except (OSError, sqlite3.Error, StorageError) as exc:
+            why = str(exc) if isinstance(exc, StorageError) else f"the data directory {root} cannot be used: " \
+                f"{_why(exc)}"
+            raise StorageError(why) from None
 
     def close(self) -> None:
         with self._lock:
             self._db.close()
 
+    def _failed(self, exc: BaseException) -> StorageError:
+        return StorageError(f"the data directory {self.root} cannot be written: {_why(exc)}")
+
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
         with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            self._db.execute("COMMIT")
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield self._db
+                except BaseException:
+                    if self._db.in_transaction:  # SQLite may have rolled back already (a full disk)
+                        self._db.execute("ROLLBACK")
+                    raise
+                self._db.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise self._failed(exc) from None
 
     def _recover(self) -> int:
         """Runs the index still holds as active were cut off by a stop of the server: now ``interrupted``, with
@@ -145,6 +197,9 @@ class Store:
                 "UPDATE runs SET status = 'interrupted', message = 'the server stopped while the run was ' || status "
                 f"WHERE status IN ({marks})", ACTIVE,
             )
+        for path in self.signal_dir.iterdir():  # writes a stop of the server cut off
+            if TEMP_FILE.match(path.name):
+                path.unlink(missing_ok=True)
         for run_id in cut:
             parts = self.parts(run_id)
             row = self.get(run_id)
@@ -208,10 +263,13 @@ class Store:
         row = self.get(run_id)
         with self._tx() as db:
             db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
-        if row is not None and row.signals:
-            self._file(row.signals).unlink(missing_ok=True)
-        self.recording_path(run_id).unlink(missing_ok=True)
-        self.drop_parts(run_id)
+        try:
+            if row is not None and row.signals:
+                self._file(row.signals).unlink(missing_ok=True)
+            self.recording_path(run_id).unlink(missing_ok=True)
+            self.drop_parts(run_id)
+        except OSError as exc:
+            raise self._failed(exc) from None
 
     # -------------------------------------------------------------------------------------- signals
 
@@ -226,6 +284,12 @@ class Store:
             raise ValueError(f"run id {run_id!r} is not 16 hex digits")
         return self.signal_dir / f"{run_id}.rrd"
 
+    def drop_partial_recording(self, run_id: str) -> None:
+        """Remove what a worker that died left of a run's recording (it is renamed into place only once complete)."""
+        path = self.recording_path(run_id)
+        with contextlib.suppress(OSError):
+            path.with_suffix(".rrd.tmp").unlink(missing_ok=True)
+
     def parts(self, run_id: str) -> builtins.list[str]:  # (``list`` is a method here)
         """A running run's checkpoint parts, in order."""
         if not RUN_ID.match(run_id):
@@ -233,8 +297,11 @@ class Store:
         return sorted(p.name for p in self.signal_dir.glob(f"{run_id}.part*.parquet") if SIGNAL_FILE.match(p.name))
 
     def drop_parts(self, run_id: str) -> None:
-        for name in self.parts(run_id):
-            self._file(name).unlink(missing_ok=True)
+        try:
+            for name in self.parts(run_id):
+                self._file(name).unlink(missing_ok=True)
+        except OSError as exc:
+            raise self._failed(exc) from None
 
     def write_part(self, run_id: str, index: int, signals: LaneSignals) -> str:
         """Checkpoint some samples of a running run, so a crash of the server does not lose them."""
@@ -248,8 +315,13 @@ class Store:
         path = self._file(name)
         table = arrow_table(signals)
         tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
-        pq.write_table(table, str(tmp))
-        os.replace(tmp, path)
+        try:
+            pq.write_table(table, str(tmp))
+            os.replace(tmp, path)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+            raise self._failed(exc) from None
         return name
 
     def read_signals(self, name: str) -> LaneSignals:

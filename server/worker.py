@@ -8,10 +8,15 @@ of wall time; batch jobs go as fast as the engine can, in chunks of ``batch_chun
 Messages to the server (plain picklable data): ``ready``, ``started``, ``chunk`` (the signals of samples
 k0 .. k0 + n - 1 of every lane as one (len(SIGNALS), n) array per lane, metrics and lane status so far),
 ``reply`` (to a command with a ``req`` id), ``end`` (final status, metrics, message).
+
+The recording is written to ``<id>.rrd.tmp`` and renamed into place once complete; one that cannot be written
+(the data directory is full or read-only) is removed and the run goes on without it, with a warning event. A
+worker told to exit, or whose server is gone, stops the run where it is and still completes the recording.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import time
@@ -62,15 +67,31 @@ class _Job:
         self.batch_chunk = int(msg.get("batch_chunk", 20_000))
         self.paused = False
         self.stopped = False
+        self.leaving = False  # told to exit, or the server is gone: no "end" message, just the recording
+        self.warnings: list[str] = []
         self._rebase()
         self.sink: Any = None
         if msg.get("recording"):
             from server.rerun_sink import RecordingSink
 
             self.recording = Path(msg["recording"])
-            self.sink = RecordingSink(self.recording.with_suffix(".rrd.tmp"), self.run_id,
-                                      grpc_url=msg.get("rerun_url"))
-            self.sink.start(self.run.scenario)
+            self.partial = self.recording.with_suffix(".rrd.tmp")
+            try:
+                self.sink = RecordingSink(self.partial, self.run_id, grpc_url=msg.get("rerun_url"))
+                self.sink.start(self.run.scenario)
+            except (OSError, RuntimeError) as exc:  # Rerun says RuntimeError for a file it cannot create
+                self._drop_recording(exc)
+
+    def _drop_recording(self, exc: BaseException) -> None:
+        """The recording cannot be written: remove what there is of it and go on without."""
+        sink, self.sink = self.sink, None
+        if sink is not None:
+            with contextlib.suppress(OSError, RuntimeError):  # the same fault again, most likely
+                sink.close()
+        with contextlib.suppress(OSError):
+            self.partial.unlink(missing_ok=True)
+        self.warnings.append(f"Rerun: the recording could not be written to {self.partial.parent} ({exc}): "
+                             "the run has none")
 
     def _rebase(self) -> None:
         self.base_wall = time.monotonic()
@@ -87,8 +108,14 @@ class _Job:
             return 0.0
         return self.base_wall + (self.run.t - self.base_t) / self.rate - time.monotonic()
 
+    def _send(self, msg: dict[str, Any]) -> None:
+        try:
+            self.out.send(msg)
+        except OSError:  # the server is gone: stop here
+            self.stopped = self.leaving = True
+
     def _reply(self, msg: dict[str, Any], **data: Any) -> None:
-        self.out.send({"type": "reply", "req": msg.get("req"), **data})
+        self._send({"type": "reply", "req": msg.get("req"), **data})
 
     def handle(self, msg: dict[str, Any]) -> None:
         import sim_core
@@ -133,37 +160,46 @@ class _Job:
                     return
                 msg = self.cmd.recv()
             except (EOFError, OSError):  # the server is gone
-                raise SystemExit(0) from None
+                msg = {"type": "exit"}
             if msg.get("type") == "exit":
-                self.stopped = True
-                raise SystemExit(0)
+                self.stopped = self.leaving = True
+                return
             self.handle(msg)
 
     def execute(self) -> None:
         import sim_core
 
         run = self.run
-        self.out.send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
+        self._send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
         while True:
             self._commands()
             if self.stopped or run.done:
                 break
             chunk = run.advance(self._chunk_samples())
             if self.sink is not None:
-                self.sink.log_chunk(chunk)
+                try:
+                    self.sink.log_chunk(chunk)
+                except (OSError, RuntimeError) as exc:
+                    self._drop_recording(exc)
             names = list(sim_core.SIGNALS)
             arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
-            self.out.send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
-                           "signals": arrays, "t": run.t, "lanes": lane_report(run)})
+            self._send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
+                        "signals": arrays, "t": run.t, "lanes": lane_report(run)})
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
-        events = list(run.events)
+        if self.leaving and not run.done:
+            status, message = "interrupted", f"the server stopped at t = {run.t:g} s"
         if self.sink is not None:
-            for warning in self.sink.finish(run.metrics(), message):
-                events.append({"t": run.t, "sample": run.k, "warning": f"Rerun: {warning}"})
-            os.replace(self.recording.with_suffix(".rrd.tmp"), self.recording)  # complete, or not there at all
-        self.out.send({"type": "end", "run": self.run_id, "status": status, "message": message, "t": run.t,
-                       "lanes": lane_report(run), "events": events})
+            try:
+                self.warnings.extend(f"Rerun: {w}" for w in self.sink.finish(run.metrics(), message))
+                os.replace(self.partial, self.recording)  # complete, or not there at all
+            except (OSError, RuntimeError) as exc:  # Rerun's file writer says RuntimeError on a full disk
+                self._drop_recording(exc)
+        if self.leaving:
+            raise SystemExit(0)
+        events = [*run.events, *({"t": run.t, "sample": run.k, "warning": w} for w in self.warnings)]
+        self._send({"type": "end", "run": self.run_id, "status": status, "message": message, "t": run.t,
+                    "lanes": lane_report(run), "events": events})
 
 
 def worker_main(cmd: Connection, out: Connection) -> None:
@@ -191,7 +227,10 @@ def worker_main(cmd: Connection, out: Connection) -> None:
             return
         except BaseException as exc:  # a crash of the job is the run's failure, not the worker's
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
-            out.send({"type": "end", "run": msg.get("run"), "status": "failed", "message": detail,
-                      "t": None, "lanes": None, "events": None})
+            try:
+                out.send({"type": "end", "run": msg.get("run"), "status": "failed", "message": detail,
+                          "t": None, "lanes": None, "events": None})
+            except OSError:  # the server is gone
+                return
         if msg.get("once"):
             return

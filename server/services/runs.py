@@ -9,6 +9,7 @@ worker process each; batch runs wait for a worker of the batch pool.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import secrets
 import time
@@ -19,7 +20,7 @@ from typing import Any
 
 import sim_core
 from server.config import Settings
-from server.errors import Conflict, LimitReached, NotFound, Unavailable
+from server.errors import Conflict, LimitReached, NotFound, StorageError, Unavailable
 from server.models import RunCreate, RunPatch
 from server.services.signals import NAMES, SignalBuffer
 from server.services.streams import End, Publisher
@@ -28,6 +29,7 @@ from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
 
 REPLY_TIMEOUT_S = 10.0
 CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
+SAVE_RETRY_S = 5.0  # how often a finished run that could not be saved is tried again
 
 
 def now() -> str:
@@ -59,7 +61,9 @@ class ActiveRun:
     saved: asyncio.Event = field(default_factory=asyncio.Event)
     checkpoint: float = 0.0  # loop time of the last progress write
     parts_k: int = 0  # samples already written as checkpoint parts
-    part_tasks: list[asyncio.Task[str]] = field(default_factory=list)
+    part_tasks: list[asyncio.Task[bool]] = field(default_factory=list)
+    save_error: str | None = None  # why the index or the files are behind (the data directory cannot be written)
+    worker_done: bool = False  # its worker said "end": it has finished with the run's recording
 
     @property
     def finished_state(self) -> bool:
@@ -223,7 +227,7 @@ class RunManager:
         if kind == "started":
             run.status = "running"
             run.started = now()
-            self.store.update(run.id, status=run.status, started=run.started)
+            self._persist(run, status=run.status, started=run.started)
         elif kind == "chunk":
             run.buffer.append(int(msg["k0"]), msg["signals"])
             run.t = float(msg["t"])
@@ -231,7 +235,7 @@ class RunManager:
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
             if self.loop.time() - run.checkpoint > CHECKPOINT_S:  # so a crash of the server loses little
                 run.checkpoint = self.loop.time()
-                self.store.update(run.id, t=run.t, lanes=run.lanes, events=run.events)
+                self._persist(run, t=run.t, lanes=run.lanes, events=run.events)
                 self._write_part(run)
         elif kind == "end":
             if msg.get("t") is not None:
@@ -240,16 +244,40 @@ class RunManager:
                 run.lanes = msg["lanes"]
             if msg.get("events") is not None:
                 run.events = list(msg["events"])
+            run.worker_done = True
             self._finish(run, str(msg["status"]), str(msg.get("message") or ""))
             self._worker_free(worker)
+
+    def _persist(self, run: ActiveRun, **fields: Any) -> None:
+        """An index update that a data directory which cannot be written does not fail: the run goes on in
+        memory and says so in its message."""
+        try:
+            self.store.update(run.id, **fields)
+        except StorageError as exc:
+            run.save_error = f"not saved yet: {exc}"
+        else:
+            run.save_error = None
 
     def _write_part(self, run: ActiveRun) -> None:
         """The samples since the last part, written in a thread as the next part file."""
         arrays = run.buffer.slice(run.parts_k, run.buffer.n)
         part = {lane: {name: arr[i] for i, name in enumerate(NAMES)} for lane, arr in arrays.items()}
-        task = self.loop.create_task(asyncio.to_thread(self.store.write_part, run.id, len(run.part_tasks), part))
-        run.part_tasks.append(task)
+        previous = run.part_tasks[-1] if run.part_tasks else None
+        run.part_tasks.append(self.loop.create_task(self._part(run, len(run.part_tasks), part, previous)))
         run.parts_k = run.buffer.n
+
+    async def _part(self, run: ActiveRun, index: int, part: LaneSignals, previous: asyncio.Task[bool] | None
+                    ) -> bool:
+        """One checkpoint part, after the one before it; none after one that failed, so that the parts on disk
+        are always the run's first samples without a gap."""
+        if previous is not None and not await previous:
+            return False
+        try:
+            await asyncio.to_thread(self.store.write_part, run.id, index, part)
+        except StorageError as exc:
+            run.save_error = f"not saved yet: {exc}"
+            return False
+        return True
 
     def _worker_free(self, worker: WorkerHandle) -> None:
         worker.run_id = None
@@ -261,6 +289,7 @@ class RunManager:
         run = self.active.get(worker.run_id or "")
         if run is not None and not run.finished_state:
             self._finish(run, "failed", f"{reason} (pid {worker.pid}) at t = {run.t:g} s")
+            self.store.drop_partial_recording(run.id)
         worker.run_id = None
         if worker.kind == "batch":
             self.pool.replace(worker, reason)
@@ -292,24 +321,38 @@ class RunManager:
         task.add_done_callback(self._saving.discard)
 
     async def _save(self, run: ActiveRun) -> None:
+        """Write the run's signals and its final row. While the data directory cannot be written the run stays
+        here (its signals too, served as before) and the save is tried again every SAVE_RETRY_S."""
+        kept = False
         try:
             await asyncio.gather(*run.part_tasks, return_exceptions=True)  # no part may land after the cleanup
             signals = run.buffer.lane_signals(run.lanes, run.scenario.ts)
-            name: str | None = None
-            message = run.message
-            if run.buffer.n:
-                try:
-                    name = await asyncio.to_thread(self.store.write_signals, run.id, signals)
-                except OSError as exc:
-                    message = f"{message}; signals not saved: {exc}".lstrip("; ")
-            self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
-                              scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
-                              message=message, signals=name)
-            if name is not None:
+            try:
+                name = await asyncio.to_thread(self.store.write_signals, run.id, signals) if run.buffer.n else None
+                self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
+                                  scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
+                                  message=run.message, signals=name)
+            except StorageError as exc:
+                run.save_error = f"not saved yet: {exc}"
+                kept = True
+                if not self.closing:
+                    self.loop.call_later(SAVE_RETRY_S, self._resave, run)
+                return
+            run.save_error = None
+            if run.worker_done:  # what its worker could not remove (a read-only directory); else it may still write
+                self.store.drop_partial_recording(run.id)
+            with contextlib.suppress(StorageError):  # parts left over are removed at the next start
                 await asyncio.to_thread(self.store.drop_parts, run.id)
         finally:
-            self.active.pop(run.id, None)
+            if not kept:
+                self.active.pop(run.id, None)
             run.saved.set()
+
+    def _resave(self, run: ActiveRun) -> None:
+        if self.active.get(run.id) is run and not self.closing:
+            task = self.loop.create_task(self._save(run))
+            self._saving.add(task)
+            task.add_done_callback(self._saving.discard)
 
     # ------------------------------------------------------------------------------------------- reads
 
@@ -320,7 +363,8 @@ class RunManager:
             data: dict[str, Any] = {
                 "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
                 "created": run.created, "started": run.started, "finished": run.finished,
-                "realtime_factor": run.realtime_factor, "t": run.t, "message": run.message, "worker_pid": pid,
+                "realtime_factor": run.realtime_factor, "t": run.t, "worker_pid": pid,
+                "message": "; ".join(m for m in (run.message, run.save_error) if m),
                 "lanes": run.lanes, "events": run.events,
             }
         else:
@@ -437,7 +481,7 @@ class RunManager:
             run.events.append(event)
             run.publisher.event(event)
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
-            self.store.update(run.id, events=run.events, scenario=run.scenario.to_data())
+            self._persist(run, events=run.events, scenario=run.scenario.to_data())
         out = self.view(run)
         out["event"] = event
         return out
@@ -447,7 +491,7 @@ class RunManager:
         await self._command(run, {"type": "pause"})
         if not run.finished_state:
             run.status = "paused"
-            self.store.update(run.id, status=run.status)
+            self._persist(run, status=run.status)
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
         return self.view(run)
 
@@ -456,7 +500,7 @@ class RunManager:
         await self._command(run, {"type": "resume"})
         if not run.finished_state:
             run.status = "running"
-            self.store.update(run.id, status=run.status)
+            self._persist(run, status=run.status)
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
         return self.view(run)
 
@@ -488,6 +532,7 @@ class RunManager:
                 raise Conflict(f"run {run_id} is {run.status}: stop it before deleting it")
             await run.saved.wait()  # it has just ended: let its files be written first
         await asyncio.to_thread(self.store.delete, run_id)
+        self.active.pop(run_id, None)  # one that could not be saved is kept here until then
 
     # ------------------------------------------------------------------------------------ health, stop
 
@@ -508,6 +553,9 @@ class RunManager:
         for run in list(self.active.values()):
             if not run.finished_state:
                 self._finish(run, "interrupted", f"the server stopped while the run was {run.status}")
+        for run in list(self.active.values()):  # ended before, not saved yet: one last try
+            if run.save_error is not None and run.saved.is_set():
+                self._saving.add(self.loop.create_task(self._save(run)))
         workers = [*self.pool.workers, *self.live_workers]
         for worker in workers:
             worker.close()

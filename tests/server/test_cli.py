@@ -404,4 +404,5 @@ def test_serve_refuses_bad_options_before_starting(tmp_path: Path, capsys: pytes
     assert "port" in fails(capsys, ["serve", "--port", "70000", "--data-dir", str(tmp_path)])
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert "cannot create the data directory" in fails(capsys, ["serve", "--data-dir", str(blocker / "d")], code=1)
+    said = fails(capsys, ["serve", "--data-dir", str(blocker / "d")], code=1)
+    assert f"the data directory {blocker / 'd'} cannot be written" in said and "not starting" in said

@@ -1,5 +1,5 @@
-"""The live paths against a real ``pm1r serve`` subprocess on a free loopback port: streams, mid-run changes,
-killed workers and a restarted server."""
+"""The live paths against a real ``pm1r serve`` subprocess on a free loopback port: streams, mid-run changes
+and killed workers (a restarted server is in test_faults.py)."""
 
 from __future__ import annotations
 
@@ -141,6 +141,10 @@ def test_killed_live_worker_fails_its_run_only(server: Served) -> None:
         assert ws.close_code == 1000 and ws.close_reason == "failed"
     failed = server.until(a["id"], ("failed",))
     assert "SIGKILL" in failed["message"] and end["status"] == "failed" and "SIGKILL" in end["message"]
+    # what it had recorded is kept; the recording it was writing is not left half-written
+    kept = server.http.get(f"/api/runs/{a['id']}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
+    assert 0 < len(kept["t"]) == round(failed["t"] / 0.001)
+    assert not list((server.data_dir / "runs").glob(f"{a['id']}*.tmp")) and "recording" not in failed["links"]
     t_b = server.run(b["id"])["t"]
     wait_for(lambda: server.run(b["id"])["t"] > t_b, "run b to go on")
     assert server.run(b["id"])["status"] == "running"
@@ -163,47 +167,7 @@ def test_killed_batch_worker_fails_its_run_and_is_replaced(server: Served) -> No
     assert server.until(after["id"], FINISHED)["status"] == "completed"
 
 
-# -------------------------------------------------------------------------------------------- restart
-
-
-def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: Path) -> None:
-    srv = Served(tmp_path / "data", tmp_path / "server.log").start()
-    try:
-        restart_and_check(srv)
-    finally:
-        srv.stop()
-
-
-def restart_and_check(srv: Served) -> None:
-    done = srv.create(preset="C2", overrides={"duration": 0.5})
-    srv.until(done["id"], FINISHED)
-    before = srv.http.get(f"/api/runs/{done['id']}/signals").json()
-    live = srv.create(preset="demo", mode="live", overrides={"duration": 120})
-    wait_for(lambda: srv.run(live["id"])["t"] > 0.2, "the live run to record something")
-    assert srv.stop(signal.SIGTERM) in (0, -signal.SIGTERM)  # uvicorn re-raises the signal after shutting down
-
-    srv.start()
-    listed = {item["id"]: item for item in srv.http.get("/api/runs").json()["items"]}
-    assert listed[done["id"]]["status"] == "completed"
-    assert srv.http.get(f"/api/runs/{done['id']}/signals").json() == before
-    cut = srv.run(live["id"])
-    assert cut["status"] == "interrupted" and 0.2 < cut["t"] < 120
-    assert "server stopped" in cut["message"]
-    kept = srv.http.get(f"/api/runs/{live['id']}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
-    assert len(kept["t"]) == round(cut["t"] / 0.001)
-
-    # a server that dies without shutting down: its live run is interrupted at the next start
-    lost = srv.create(preset="demo", mode="live", overrides={"duration": 120})
-    first_part = srv.data_dir / "runs" / f"{lost['id']}.part000000.parquet"
-    wait_for(first_part.exists, "the live run's first checkpoint")
-    srv.stop(signal.SIGKILL)
-    srv.start()
-    gone = srv.run(lost["id"])
-    assert gone["status"] == "interrupted" and "server stopped while the run was running" in gone["message"]
-    assert gone["t"] > 0 and set(gone["lanes"]) == {"adrc", "mfc", "pd"}  # its progress, as last checkpointed
-    cut_off = srv.http.get(f"/api/runs/{lost['id']}/signals", params={"lanes": "pd"}).json()["lanes"]["pd"]
-    assert 0 < len(cut_off["t"]) <= round(gone["t"] / 0.001)  # and its signals up to the last checkpoint
-    assert srv.run(done["id"])["status"] == "completed"
+# ---------------------------------------------------------------------------------------------- streams
 
 
 def test_late_joiner_gets_the_history_from_zero(server: Served) -> None:
