@@ -59,7 +59,8 @@ def test_stream_of_an_unknown_run_or_lane_or_signal_is_refused(client: TestClien
     run = client.post("/api/runs", json={"preset": "C1", "overrides": {"duration": 0.05}}).json()
     until_status(client, run["id"], ("completed",))
     for path, named in (("0123456789abcdef/stream", "no such run"), ("not-an-id/stream", "not a run id"),
-                        (f"{run['id']}/stream?lanes=pd", "lanes pd"), (f"{run['id']}/stream?signals=x", "signals x")):
+                        (f"{run['id']}/stream?lanes=pd", "lanes pd"), (f"{run['id']}/stream?signals=x", "signals x"),
+                        (f"{run['id']}/stream?every=0", "query parameter every = '0'")):
         with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"/api/runs/{path}") as ws:
             ws.receive_text()
         assert info.value.code == 1008 and named in info.value.reason, path
