@@ -1,14 +1,13 @@
-"""The live paths against a real ``pm1r serve`` subprocess on a free loopback port: streams, mid-run changes,
-killed workers and a restarted server."""
+"""The live paths against a real ``pm1r serve`` subprocess on a free loopback port: streams, mid-run changes
+and killed workers (a restarted server is in test_faults.py)."""
 
 from __future__ import annotations
 
 import json
 import os
 import signal
-import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -16,77 +15,10 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from support import free_port, pm1r_command, wait_for
+from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, stitch, wait_for
 from websockets.exceptions import ConnectionClosedOK
-from websockets.sync.client import ClientConnection, connect
 
 import sim_core
-
-DEADLINE_S = 60.0
-FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
-
-
-class Served:
-    """``pm1r serve`` in a subprocess on its own data directory."""
-
-    def __init__(self, data_dir: Path, log: Path, env: dict[str, str] | None = None) -> None:
-        self.data_dir = data_dir
-        self.log = log
-        self.env = {**os.environ, **(env or {})}
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    def start(self) -> Served:
-        self.port = free_port()
-        self.base = f"http://127.0.0.1:{self.port}"
-        with self.log.open("ab") as log:
-            self.proc = subprocess.Popen(
-                [*pm1r_command(), "serve", "--port", str(self.port), "--data-dir", str(self.data_dir),
-                 "--workers", "1"], stdout=log, stderr=subprocess.STDOUT, env=self.env)
-        self.http = httpx.Client(base_url=self.base, timeout=30)
-        wait_for(self._up, "the server to answer /api/health")
-        return self
-
-    def _up(self) -> bool:
-        assert self.proc is not None
-        if self.proc.poll() is not None:
-            raise AssertionError(f"pm1r serve exited with {self.proc.returncode}:\n{self.log.read_text()}")
-        try:
-            return self.http.get("/api/health").status_code == 200
-        except httpx.TransportError:
-            return False
-
-    def stop(self, sig: int = signal.SIGTERM) -> int:
-        assert self.proc is not None
-        self.http.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-        return self.proc.returncode
-
-    def create(self, **body: Any) -> dict[str, Any]:
-        r = self.http.post("/api/runs", json=body)
-        assert r.status_code == 201, r.text
-        data: dict[str, Any] = r.json()
-        return data
-
-    def run(self, run_id: str) -> dict[str, Any]:
-        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}").json()
-        return data
-
-    def until(self, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S) -> dict[str, Any]:
-        def check() -> dict[str, Any] | None:
-            data = self.run(run_id)
-            return data if data["status"] in statuses else None
-
-        result: dict[str, Any] = wait_for(check, f"run {run_id} to be {statuses}", timeout)
-        return result
-
-    def stream(self, run_id: str, query: str = "") -> ClientConnection:
-        return connect(f"ws://127.0.0.1:{self.port}/api/runs/{run_id}/stream{query}", open_timeout=30)
 
 
 @pytest.fixture(scope="module")
@@ -95,29 +27,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     srv = Served(root / "data", root / "server.log").start()
     yield srv
     srv.stop()
-
-
-def receive_all(ws: ClientConnection, on_chunk: Callable[[dict[str, Any]], None] | None = None
-                ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
-    """hello, the chunk frames and the end frame of one stream, until the server closes it."""
-    hello = json.loads(ws.recv(timeout=DEADLINE_S))
-    chunks: list[dict[str, Any]] = []
-    while True:
-        frame = json.loads(ws.recv(timeout=DEADLINE_S))
-        if frame["type"] == "end":
-            with pytest.raises(ConnectionClosedOK):  # the server closes the socket after the end frame
-                ws.recv(timeout=DEADLINE_S)
-            return hello, chunks, frame
-        assert frame["type"] == "chunk"
-        chunks.append(frame)
-        if on_chunk is not None:
-            on_chunk(frame)
-
-
-def stitch(chunks: list[dict[str, Any]], lane: str, key: str) -> tuple[np.ndarray, np.ndarray]:
-    t = np.concatenate([np.array(c["t"], dtype=float) for c in chunks])
-    v = np.concatenate([np.array(c["lanes"][lane][key], dtype=float) for c in chunks])
-    return t, v
 
 
 # --------------------------------------------------------------------------------------------- streams
@@ -232,6 +141,10 @@ def test_killed_live_worker_fails_its_run_only(server: Served) -> None:
         assert ws.close_code == 1000 and ws.close_reason == "failed"
     failed = server.until(a["id"], ("failed",))
     assert "SIGKILL" in failed["message"] and end["status"] == "failed" and "SIGKILL" in end["message"]
+    # what it had recorded is kept; the recording it was writing is not left half-written
+    kept = server.http.get(f"/api/runs/{a['id']}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
+    assert 0 < len(kept["t"]) == round(failed["t"] / 0.001)
+    assert not list((server.data_dir / "runs").glob(f"{a['id']}*.tmp")) and "recording" not in failed["links"]
     t_b = server.run(b["id"])["t"]
     wait_for(lambda: server.run(b["id"])["t"] > t_b, "run b to go on")
     assert server.run(b["id"])["status"] == "running"
@@ -254,47 +167,7 @@ def test_killed_batch_worker_fails_its_run_and_is_replaced(server: Served) -> No
     assert server.until(after["id"], FINISHED)["status"] == "completed"
 
 
-# -------------------------------------------------------------------------------------------- restart
-
-
-def test_restart_keeps_finished_runs_and_marks_live_ones_interrupted(tmp_path: Path) -> None:
-    srv = Served(tmp_path / "data", tmp_path / "server.log").start()
-    try:
-        restart_and_check(srv)
-    finally:
-        srv.stop()
-
-
-def restart_and_check(srv: Served) -> None:
-    done = srv.create(preset="C2", overrides={"duration": 0.5})
-    srv.until(done["id"], FINISHED)
-    before = srv.http.get(f"/api/runs/{done['id']}/signals").json()
-    live = srv.create(preset="demo", mode="live", overrides={"duration": 120})
-    wait_for(lambda: srv.run(live["id"])["t"] > 0.2, "the live run to record something")
-    assert srv.stop(signal.SIGTERM) in (0, -signal.SIGTERM)  # uvicorn re-raises the signal after shutting down
-
-    srv.start()
-    listed = {item["id"]: item for item in srv.http.get("/api/runs").json()["items"]}
-    assert listed[done["id"]]["status"] == "completed"
-    assert srv.http.get(f"/api/runs/{done['id']}/signals").json() == before
-    cut = srv.run(live["id"])
-    assert cut["status"] == "interrupted" and 0.2 < cut["t"] < 120
-    assert "server stopped" in cut["message"]
-    kept = srv.http.get(f"/api/runs/{live['id']}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
-    assert len(kept["t"]) == round(cut["t"] / 0.001)
-
-    # a server that dies without shutting down: its live run is interrupted at the next start
-    lost = srv.create(preset="demo", mode="live", overrides={"duration": 120})
-    first_part = srv.data_dir / "runs" / f"{lost['id']}.part000000.parquet"
-    wait_for(first_part.exists, "the live run's first checkpoint")
-    srv.stop(signal.SIGKILL)
-    srv.start()
-    gone = srv.run(lost["id"])
-    assert gone["status"] == "interrupted" and "server stopped while the run was running" in gone["message"]
-    assert gone["t"] > 0 and set(gone["lanes"]) == {"adrc", "mfc", "pd"}  # its progress, as last checkpointed
-    cut_off = srv.http.get(f"/api/runs/{lost['id']}/signals", params={"lanes": "pd"}).json()["lanes"]["pd"]
-    assert 0 < len(cut_off["t"]) <= round(gone["t"] / 0.001)  # and its signals up to the last checkpoint
-    assert srv.run(done["id"])["status"] == "completed"
+# ---------------------------------------------------------------------------------------------- streams
 
 
 def test_late_joiner_gets_the_history_from_zero(server: Served) -> None:
