@@ -105,7 +105,7 @@ class Health(BaseModel):
 class AxisSpec(BaseModel):
     """A grid axis given as data: listed ``values``, or ``start``, ``stop`` and ``num`` (linear or log)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)  # true is not a seed
 
     path: str = Field(min_length=1, description="dotted path of the field, e.g. lanes.adrc.omega")
     values: list[Any] | None = Field(None, min_length=1, description="the values, in order")
@@ -119,7 +119,7 @@ class MonteCarloSpec(BaseModel):
     """A random spread of one real-valued field: uniform on +-spread or normal with standard deviation spread,
     relative to the base value (rel) or absolute (abs)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)  # true is not a seed
 
     path: str = Field(min_length=1, description="dotted path, e.g. plant.J")
     distribution: Literal["uniform", "normal"] = "uniform"
@@ -131,7 +131,7 @@ class SweepCreate(BaseModel):
     """A sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads, as for
     ``pm1r sweep``; axes and spreads as the CLI's strings or as data."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)  # true is not a seed
 
     preset: str | None = Field(None, description="preset to start from (GET /api/presets); default: demo")
     scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal, get_args
 from fastapi import APIRouter, Path, Query, Response, status
 
 from server.api.deps import Authorized, SweepsDep
+from server.api.errors import documented
 from server.models import SweepCreate, SweepGrid, SweepOut, SweepPage
 from server.services.sweeps import MEDIA
 from server.store import SWEEP_STATUSES
@@ -17,7 +18,8 @@ StatusName = Literal["queued", "running", "completed", "cancelled", "failed", "i
 assert set(get_args(StatusName)) == set(SWEEP_STATUSES)
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=SweepOut, dependencies=[Authorized])
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=SweepOut, dependencies=[Authorized],
+             responses=documented(401, 409, 429, 503))
 async def create_sweep(body: SweepCreate, sweeps: SweepsDep, response: Response) -> dict[str, Any]:
     """Queue a sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads."""
     sweep = sweeps.create(body)
@@ -37,19 +39,21 @@ async def list_sweeps(
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
-@router.get("/{sweep_id}", response_model=SweepOut)
+@router.get("/{sweep_id}", response_model=SweepOut, responses=documented(404))
 async def get_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
     """A sweep's definition, status and progress (done/total, rate, ETA)."""
     return sweeps.get(sweep_id)
 
 
-@router.post("/{sweep_id}/cancel", response_model=SweepOut, dependencies=[Authorized])
+@router.post("/{sweep_id}/cancel", response_model=SweepOut, dependencies=[Authorized],
+             responses=documented(401, 404, 409))
 async def cancel_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
     """Cancel a queued or running sweep (its partial results are not kept)."""
     return await sweeps.cancel(sweep_id)
 
 
-@router.delete("/{sweep_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized])
+@router.delete("/{sweep_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized],
+               responses=documented(401, 404, 409))
 async def delete_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> Response:
     """Remove a finished sweep and its table."""
     await sweeps.delete(sweep_id)
@@ -57,7 +61,7 @@ async def delete_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> Response:
 
 
 @router.get("/{sweep_id}/results", response_model=None, responses={200: {"content": {
-    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}})
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404, 409)})
 async def get_results(sweep_id: SweepId, sweeps: SweepsDep,
                       format: Literal["json", "csv", "parquet"] = "json") -> Response:
     """The table of a completed sweep: one row per run, the values used and every metric of every lane."""
@@ -66,7 +70,7 @@ async def get_results(sweep_id: SweepId, sweeps: SweepsDep,
     return Response(body, media_type=MEDIA[format], headers=headers)
 
 
-@router.get("/{sweep_id}/grid", response_model=SweepGrid)
+@router.get("/{sweep_id}/grid", response_model=SweepGrid, responses=documented(404, 409))
 async def get_grid(
     sweep_id: SweepId,
     sweeps: SweepsDep,
