@@ -106,8 +106,9 @@ def _parser() -> argparse.ArgumentParser:
         description=textwrap.dedent("""\
             Start the pm1r server (FastAPI under uvicorn): batch and live runs in worker processes, live changes,
             WebSocket streams, and a store of every finished run. Every option is also an environment variable
-            (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_API_TOKEN, PM1R_CORS_ORIGINS and the limits
-            PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION, PM1R_MAX_SAMPLES).
+            (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_WEB_DIR, PM1R_API_TOKEN, PM1R_CORS_ORIGINS and
+            the limits PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION,
+            PM1R_MAX_SAMPLES).
             API docs at /docs once it runs."""),
     )
     srv.add_argument("--host", metavar="ADDR", help="address to bind (default 127.0.0.1: this machine only)")
@@ -336,6 +337,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from server.config import Settings
     from server.main import create_app
+    from server.web import dashboard_missing
 
     given = {"host": args.host, "port": args.port, "data_dir": args.data_dir, "workers": args.workers,
              "rerun_url": args.rerun_url, "rerun": args.rerun or None, "rerun_port": args.rerun_port,
@@ -351,6 +353,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise CliError(f"cannot create the data directory {settings.data_dir}: {exc.strerror or exc}") from None
     print(_startup_message(settings.host, settings.port, settings.api_token is not None), file=sys.stderr)
     print(f"runs are kept in {settings.data_dir}", file=sys.stderr)
+    missing = dashboard_missing(settings.web_dir)
+    if missing is not None:
+        print(f"warning: {missing}", file=sys.stderr)
     if settings.rerun:
         print(f"Rerun web viewer at http://127.0.0.1:{settings.rerun_web_port} (live runs stream to its gRPC "
               f"proxy, 127.0.0.1:{settings.rerun_port})", file=sys.stderr)

@@ -22,6 +22,11 @@ def _default_workers() -> int:
     return max(1, min(4, (os.cpu_count() or 2) - 1))
 
 
+def _default_web_dir() -> Path:
+    """The source checkout's web/ (beside server/): there for `make run` and editable installs."""
+    return Path(__file__).resolve().parent.parent / "web"
+
+
 class Settings(BaseSettings):
     """Where to listen, where to keep runs, how many workers, and the limits every request is held to."""
 
@@ -34,6 +39,10 @@ class Settings(BaseSettings):
         default_factory=_default_workers, description="processes in the batch pool"
     )
     warm_workers: bool = Field(True, description="start the batch pool and a spare live worker at start-up")
+    web_dir: Path = Field(
+        default_factory=_default_web_dir, description="the dashboard's files (index.html, node_modules/uplot); by "
+        "default the source checkout's web/, which an installed wheel does not contain"
+    )
     api_token: SecretStr | None = Field(None, description="when set, mutating requests and streams need it")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="origins allowed by CORS (comma-separated); none: CORS off"
@@ -60,6 +69,14 @@ class Settings(BaseSettings):
         None, description="a Rerun viewer or gRPC proxy that live runs also stream to, e.g. "
         "rerun+http://127.0.0.1:9876/proxy; a viewer that is down never blocks or fails a run"
     )
+
+    @field_validator("api_token", mode="before")
+    @classmethod
+    def _empty_token_is_none(cls, value: object) -> object:
+        # PM1R_API_TOKEN= (set but empty, as compose's ${PM1R_API_TOKEN:-} gives) means no token, not the empty one
+        if isinstance(value, str) and not value.strip():
+            return None
+        return value
 
     @field_validator("cors_origins", mode="before")
     @classmethod

@@ -1,8 +1,11 @@
-"""The dashboard: the static files of ``web/`` at ``/`` and uPlot from ``web/node_modules`` at ``/vendor/uplot``.
+"""The dashboard: the static files of the web directory at ``/`` and uPlot from its ``node_modules`` at
+``/vendor/uplot``.
 
-Mounted after the API routes, so ``/api/...``, ``/docs`` and ``/openapi.json`` win; a path under ``/api`` that no
-route knows stays a JSON 404 of the API, whatever its method. A missing ``web/node_modules`` (no ``npm install``
-yet) answers 404 for the vendor files, and the page says so in words.
+The web directory is the setting ``web_dir`` (``PM1R_WEB_DIR``; by default the source checkout's ``web/``, which
+an installed wheel does not contain), read from ``app.state.settings`` on the first request because the settings
+are built in the lifespan. Mounted after the API routes, so ``/api/...``, ``/docs`` and ``/openapi.json`` win; a
+path under ``/api`` that no route knows stays a JSON 404 of the API, whatever its method. A missing web directory
+or ``node_modules`` (no ``npm ci`` yet) answers 404 for its files, and the page says so in words.
 """
 
 from __future__ import annotations
@@ -13,11 +16,39 @@ from fastapi import FastAPI, HTTPException
 from fastapi.staticfiles import StaticFiles
 from starlette.types import Receive, Scope, Send
 
-WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+UPLOT = Path("node_modules") / "uplot" / "dist"
 
 
-class _Dashboard(StaticFiles):
-    """StaticFiles that leaves ``/api`` to the API: 404 there, never a file or a 405."""
+def dashboard_missing(web_dir: Path) -> str | None:
+    """What of the dashboard is missing under ``web_dir``, in words; None if it is all there."""
+    if not (web_dir / "index.html").is_file():
+        return f"no dashboard at {web_dir} (index.html missing): set PM1R_WEB_DIR to the web/ folder"
+    if not (web_dir / UPLOT).is_dir():
+        return f"the dashboard at {web_dir} has no {UPLOT}: run `npm ci` in {web_dir}"
+    return None
+
+
+class _SettingsFiles(StaticFiles):
+    """StaticFiles under ``settings.web_dir / sub``; a directory that is not there serves nothing (404)."""
+
+    def __init__(self, sub: Path | None = None, html: bool = False) -> None:
+        super().__init__(html=html, check_dir=False)
+        self._sub = sub
+        self._resolved = False
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if not self._resolved:
+            root: Path = scope["app"].state.settings.web_dir
+            directory = root / self._sub if self._sub is not None else root
+            if directory.is_dir():
+                self.directory = directory
+                self.all_directories = [directory]
+            self._resolved = True
+        await super().__call__(scope, receive, send)
+
+
+class _Dashboard(_SettingsFiles):
+    """The web directory at ``/``, leaving ``/api`` to the API: 404 there, never a file or a 405."""
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         path: str = scope.get("path", "")
@@ -26,8 +57,7 @@ class _Dashboard(StaticFiles):
         await super().__call__(scope, receive, send)
 
 
-def mount(app: FastAPI, web_dir: Path = WEB_DIR) -> None:
-    """Serve the dashboard from ``web_dir`` (index.html at ``/``) and uPlot under ``/vendor/uplot``."""
-    uplot = web_dir / "node_modules" / "uplot" / "dist"
-    app.mount("/vendor/uplot", StaticFiles(directory=uplot, check_dir=False), name="uplot")
-    app.mount("/", _Dashboard(directory=web_dir, html=True, check_dir=False), name="web")
+def mount(app: FastAPI) -> None:
+    """Serve the dashboard (index.html at ``/``) and uPlot under ``/vendor/uplot``."""
+    app.mount("/vendor/uplot", _SettingsFiles(UPLOT), name="uplot")
+    app.mount("/", _Dashboard(html=True), name="web")
