@@ -1,0 +1,384 @@
+"""docker/Dockerfile and docker/compose.yml, checked without a Docker engine: the compose file parses and names the
+image, ports, volume, health check and the dask profile; the Dockerfile's stages and install commands are the
+Makefile's install steps; what it copies exists and is not left out of the build context; its health check and
+kernel warm-up run here as they would in the image."""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+import re
+import shlex
+import subprocess
+import sys
+import threading
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import uvicorn
+import yaml
+from support import free_port, wait_for
+
+from server.config import Settings
+from server.main import create_app
+
+REPO = Path(__file__).resolve().parents[1]
+DOCKER = REPO / "docker"
+
+
+# ---------------------------------------------------------------------------------------- the Dockerfile
+
+
+@dataclass
+class Stage:
+    base: str
+    name: str
+    instructions: list[tuple[str, str]] = field(default_factory=list)
+
+    def args(self, keyword: str) -> list[str]:
+        return [a for k, a in self.instructions if k == keyword]
+
+    def env(self) -> dict[str, str]:
+        out: dict[str, str] = {}
+        for line in self.args("ENV"):
+            out.update(dict(item.split("=", 1) for item in shlex.split(line)))
+        return out
+
+    def runs(self) -> list[list[str]]:
+        """Every RUN as its shell commands (split at ``&&``), each a list of words."""
+        out = []
+        for line in self.args("RUN"):
+            for part in line.split("&&"):
+                out.append(shlex.split(part))
+        return out
+
+
+def dockerfile(path: Path) -> list[Stage]:
+    """The stages of a Dockerfile: continuation lines joined, comments dropped."""
+    text = re.sub(r"\\\n", "", path.read_text())
+    stages: list[Stage] = []
+    for line in text.splitlines():
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        keyword, _, rest = line.partition(" ")
+        keyword = keyword.upper()
+        if keyword == "FROM":
+            words = rest.split()
+            assert len(words) == 3 and words[1].upper() == "AS", f"every stage is named: FROM {rest}"
+            stages.append(Stage(words[0], words[2]))
+        else:
+            assert stages, f"{keyword} before the first FROM"
+            stages[-1].instructions.append((keyword, rest.strip()))
+    return stages
+
+
+def copies(stage: Stage) -> list[tuple[str | None, list[str], str]]:
+    """(--from stage or None, sources, destination) of every COPY."""
+    out = []
+    for line in stage.args("COPY"):
+        words = shlex.split(line)
+        source = next((w.split("=", 1)[1] for w in words if w.startswith("--from=")), None)
+        paths = [w for w in words if not w.startswith("--")]
+        out.append((source, paths[:-1], paths[-1]))
+    return out
+
+
+def exec_form(text: str) -> list[str]:
+    words = yaml.safe_load(text)  # a JSON array is YAML
+    assert isinstance(words, list), f"exec form expected: {text}"
+    return [str(w) for w in words]
+
+
+# ------------------------------------------------------------------------------------------ the Makefile
+
+
+def make_rules(path: Path) -> dict[str, tuple[list[str], list[str]]]:
+    """target -> (prerequisites, recipe lines), with the Makefile's simple variables expanded."""
+    variables: dict[str, str] = {}
+    rules: dict[str, tuple[list[str], list[str]]] = {}
+    current: str | None = None
+
+    def expand(text: str) -> str:
+        for _ in range(5):
+            text = re.sub(r"\$\((\w+)\)", lambda m: variables.get(m.group(1), m.group(0)), text)
+        return text
+
+    for raw in path.read_text().splitlines():
+        if raw.startswith("\t") and current is not None:
+            rules[current][1].append(expand(raw.strip()))
+            continue
+        line = raw.split("#", 1)[0].rstrip()
+        if m := re.match(r"^(\w+)\s*(\?=|:=|=)\s*(.*)$", line):
+            variables[m.group(1)] = expand(m.group(3).strip())
+            current = None
+        elif m := re.match(r"^([^:=\s][^:=]*):(?!=)(.*)$", line):
+            current = expand(m.group(1).strip())
+            prereqs = expand(m.group(2)).replace("|", " ").split()
+            rules[current] = (prereqs, [])
+        else:
+            current = None
+    return rules
+
+
+def install_steps(rules: dict[str, tuple[list[str], list[str]]], target: str) -> list[tuple[str, list[str]]]:
+    """(rule, command words) of every shell command ``make target`` runs before its own recipe: the rules it
+    depends on, depth first; ``cd`` steps dropped."""
+    out: list[tuple[str, list[str]]] = []
+    seen: set[str] = set()
+
+    def visit(name: str) -> None:
+        if name in seen or name not in rules:
+            return
+        seen.add(name)
+        prereqs, recipe = rules[name]
+        for p in prereqs:
+            visit(p)
+        if name != target:
+            out.extend((name, shlex.split(part)) for line in recipe for part in line.split("&&")
+                       if shlex.split(part)[:1] != ["cd"])
+
+    visit(target)
+    return out
+
+
+def one(steps: list[tuple[str, list[str]]], match: Any, what: str) -> tuple[str, list[str]]:
+    hits = [(rule, words) for rule, words in steps if match(words)]
+    assert len(hits) == 1, f"one {what} among the Makefile's install steps, found {hits}"
+    return hits[0]
+
+
+@pytest.fixture(scope="module")
+def stages() -> list[Stage]:
+    return dockerfile(DOCKER / "Dockerfile")
+
+
+@pytest.fixture(scope="module")
+def rules() -> dict[str, tuple[list[str], list[str]]]:
+    return make_rules(REPO / "Makefile")
+
+
+def by_base(stages: list[Stage], prefix: str) -> list[Stage]:
+    return [s for s in stages if s.base.startswith(prefix)]
+
+
+def test_stages_node_then_a_slim_python_runtime(stages: list[Stage]) -> None:
+    assert len({s.name for s in stages}) == len(stages)
+    assert len(by_base(stages, "node:")) == 1, "one node stage for the npm install"
+    runtime = stages[-1]
+    assert re.fullmatch(r"python:3\.11(\.\d+)?-slim(-\w+)?", runtime.base), runtime.base
+    assert stages.index(by_base(stages, "node:")[0]) < len(stages) - 1
+    for stage in stages[:-1]:  # every earlier stage feeds the runtime
+        assert any(src == stage.name for src, _, _ in copies(runtime)), f"stage {stage.name} is not used"
+
+
+def test_npm_step_is_the_makefiles(stages: list[Stage], rules: dict[str, tuple[list[str], list[str]]]) -> None:
+    rule, make_npm = one(install_steps(rules, "run"), lambda w: w[:1] == ["npm"], "npm command")
+    (web,) = by_base(stages, "node:")
+    npm_runs = [words for words in web.runs() if words[:1] == ["npm"]]
+    assert npm_runs == [make_npm]
+    # the web stage copies exactly the files the Makefile's npm step depends on, into the folder npm runs in
+    prereqs = rules[rule][0]
+    (workdir,) = web.args("WORKDIR")
+    ((_src, paths, dest),) = [c for c in copies(web) if c[0] is None]
+    assert sorted(paths) == sorted(prereqs)
+    assert Path(workdir).name == Path(os.path.commonpath(prereqs)).name and dest in ("./", ".", workdir + "/")
+
+
+def test_pip_step_is_the_makefiles_without_the_editable_and_test_extras(
+        stages: list[Stage], rules: dict[str, tuple[list[str], list[str]]]) -> None:
+    steps = install_steps(rules, "run")
+    _, make_pip = one(steps, lambda w: w[1:4] == ["-m", "pip", "install"] and "-e" in w, "editable pip install")
+    _, venv_make = one(steps, lambda w: w[1:3] == ["-m", "venv"], "venv")
+    # the Makefile: <venv>/bin/python -m pip install -e '.[extras]'; the image: the same, non-editable, no extras
+    assert make_pip[0] == f"{venv_make[3]}/bin/python" and make_pip[1:4] == ["-m", "pip", "install"]
+    make_target = [w for w in make_pip[4:] if not w.startswith("-")]
+    assert len(make_target) == 1 and "-e" in make_pip
+    project = make_target[0].split("[", 1)[0]
+    pips = [(s, words) for s in stages for words in s.runs() if words[1:4] == ["-m", "pip", "install"]]
+    assert len(pips) == 1
+    stage, pip = pips[0]
+    venvs = [words for words in stage.runs() if words[1:3] == ["-m", "venv"]]
+    assert len(venvs) == 1 and pip[0] == f"{venvs[0][3]}/bin/python"
+    assert pip[4:] == [project], "the image installs the package itself: not editable, no test extras"
+    # the image installs what pyproject.toml builds from: itself, its readme, its packages
+    (workdir,) = stage.args("WORKDIR")
+    copied = {Path(workdir) / p for src, paths, _dest in copies(stage) if src is None for p in paths}
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())
+    needed = ["pyproject.toml", config["project"]["readme"],
+              *(p.rstrip("*") for p in config["tool"]["setuptools"]["packages"]["find"]["include"])]
+    for name in needed:
+        assert Path(workdir) / name in copied, f"{name} is not copied into the stage that runs pip"
+    # and the runtime gets that environment, on its PATH
+    runtime = stages[-1]
+    venv = venvs[0][3]
+    assert (stage.name, [venv], venv) in copies(runtime)
+    assert runtime.env()["PATH"].startswith(f"{venv}/bin:")
+
+
+def dockerignore() -> list[str]:
+    lines = [ln.strip() for ln in (REPO / ".dockerignore").read_text().splitlines()]
+    patterns = [ln for ln in lines if ln and not ln.startswith("#")]
+    assert not any(p.startswith("!") for p in patterns), "exceptions are beyond this simple matcher"
+    return patterns
+
+
+def ignored(path: str, patterns: list[str]) -> bool:
+    parts = Path(path).parts
+    prefixes = ["/".join(parts[: i + 1]) for i in range(len(parts))]
+    return any(fnmatch.fnmatch(p, pat) or fnmatch.fnmatch(p, pat.removeprefix("**/"))
+               for p in prefixes for pat in patterns)
+
+
+def test_every_copied_path_exists_and_is_in_the_build_context(stages: list[Stage]) -> None:
+    patterns = dockerignore()
+    names = [s.name for s in stages]
+    for i, stage in enumerate(stages):
+        for src, paths, _dest in copies(stage):
+            if src is not None:
+                assert src in names[:i], f"COPY --from={src} in stage {stage.name}: no earlier stage of that name"
+                continue
+            for p in paths:
+                assert (REPO / p).exists(), f"COPY {p}: not in the repository"
+                assert not ignored(p.rstrip("/"), patterns), f"COPY {p}: left out by .dockerignore"
+    # the build context leaves out the heavy and private things
+    for p in (".git", ".venv", "web/node_modules", "data", "tests", "sim_core/__pycache__"):
+        assert ignored(p, patterns), f"{p} should be left out of the build context"
+    for p in ("README.md", "pyproject.toml", "server/web.py", "web/index.html"):
+        assert not ignored(p, patterns)
+
+
+def test_runtime_user_volume_port_and_the_web_dir(stages: list[Stage]) -> None:
+    runtime = stages[-1]
+    env = runtime.env()
+    users = runtime.args("USER")
+    assert users and users[-1] not in ("root", "0") and not users[-1].startswith("0:")
+    assert any(words[:1] == ["useradd"] and words[-1] == users[-1] for words in runtime.runs())
+    assert env["PM1R_HOST"] == "0.0.0.0"  # inside the container; compose publishes it on the host's loopback
+    assert runtime.args("EXPOSE") == [env["PM1R_PORT"]]
+    assert exec_form(runtime.args("VOLUME")[0]) == [env["PM1R_DATA_DIR"]]
+    # the dashboard: web/ and the node stage's node_modules under PM1R_WEB_DIR
+    web_dir = env["PM1R_WEB_DIR"].rstrip("/")
+    (web,) = by_base(stages, "node:")
+    (workdir,) = web.args("WORKDIR")
+    assert (None, ["web/"], f"{web_dir}/") in copies(runtime)
+    assert (web.name, [f"{workdir}/node_modules/"], f"{web_dir}/node_modules/") in copies(runtime)
+    assert exec_form(runtime.args("CMD")[-1]) == ["pm1r", "serve"]
+
+
+def healthcheck_command(runtime: Stage) -> list[str]:
+    (line,) = runtime.args("HEALTHCHECK")
+    options, _, command = line.partition("CMD ")
+    assert re.search(r"--interval=\d+s", options) and re.search(r"--start-period=\d+s", options)
+    words = exec_form(command)
+    assert words[0] == "python", "slim images have no curl: the check is Python's"
+    return words
+
+
+def test_healthcheck_asks_api_health_of_the_running_server(stages: list[Stage], tmp_path: Path) -> None:
+    words = healthcheck_command(stages[-1])
+    assert "/api/health" in words[-1]
+    port = free_port()
+    command = [sys.executable, *words[1:]]
+    env = {**os.environ, "PM1R_PORT": str(port)}
+    nothing = subprocess.run(command, env=env, capture_output=True, timeout=60)
+    assert nothing.returncode != 0, "a server that is not there is not healthy"
+    app = create_app(Settings(data_dir=tmp_path / "data", port=port, workers=1, warm_workers=False))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, "the server to start")
+        assert subprocess.run(command, env=env, capture_output=True, timeout=60).returncode == 0
+    finally:
+        server.should_exit = True
+        thread.join(30)
+
+
+def test_the_build_time_kernel_warm_up_runs(stages: list[Stage]) -> None:
+    runtime = stages[-1]
+    snippets = [words[2] for words in runtime.runs() if words[:2] == ["python", "-c"]]
+    assert len(snippets) == 1 and "sim_core" in snippets[0]
+    subprocess.run([sys.executable, "-c", snippets[0]], check=True, timeout=300, cwd=REPO)
+
+
+# ------------------------------------------------------------------------------------------- compose.yml
+
+
+def interpolate(text: str) -> str:
+    """Compose's ${VAR:-default} with nothing set: the defaults."""
+    return re.sub(r"\$\{\w+:-([^}]*)\}", r"\1", text)
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict[str, Any]:
+    data: dict[str, Any] = yaml.safe_load((DOCKER / "compose.yml").read_text())
+    return data
+
+
+def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list[Stage]) -> None:
+    env = stages[-1].env()
+    server = compose["services"]["pm1r"]
+    assert "profiles" not in server, "the server always starts"
+    build = server["build"]
+    assert (DOCKER / build["context"]).resolve() == REPO
+    assert (REPO / build["dockerfile"]).resolve() == DOCKER / "Dockerfile"
+    assert server["image"]
+    (port,) = server["ports"]
+    host, published, target = interpolate(port).split(":")
+    assert host == "127.0.0.1", "published on the host's loopback unless told otherwise"
+    assert target == env["PM1R_PORT"] and int(published) > 0
+    (volume,) = server["volumes"]
+    name, path = volume.split(":")
+    assert name in compose["volumes"] and path == env["PM1R_DATA_DIR"]
+    assert "healthcheck" not in server, "the server uses the image's health check"
+    token = server["environment"]["PM1R_API_TOKEN"]
+    assert interpolate(token) == "", "no token unless one is given (an empty one means none)"
+
+
+def test_compose_dask_profile(compose: dict[str, Any]) -> None:
+    services = compose["services"]
+    server = services["pm1r"]
+    dask = {name: s for name, s in services.items() if "dask" in s.get("profiles", [])}
+    assert set(dask) == {"scheduler", "worker"}
+    for s in dask.values():
+        assert s["image"] == server["image"] and s["build"] == server["build"], "the same image"
+    scheduler, worker = dask["scheduler"], dask["worker"]
+    assert scheduler["command"] == ["dask", "scheduler"]
+    assert worker["command"][:2] == ["dask", "worker"]
+    address = worker["command"][2]
+    host, port = re.fullmatch(r"tcp://(\w+):(\d+)", address).groups()  # type: ignore[union-attr]
+    assert host == "scheduler" and port == "8786"
+    assert worker["deploy"]["replicas"] == 2
+    assert worker["depends_on"]["scheduler"]["condition"] == "service_healthy"
+    assert f"'127.0.0.1', {port}" in " ".join(scheduler["healthcheck"]["test"])
+    assert worker["healthcheck"] == {"disable": True}, "a worker serves no /api/health"
+    # the server waits for the scheduler when the profile is on, and then (only then) is given its address
+    assert server["depends_on"]["scheduler"] == {"condition": "service_healthy", "required": False}
+    script = server["command"][-1]
+    assert server["command"][:2] == ["sh", "-c"]
+    assert f"getent hosts {host}" in script and f"export PM1R_DASK_ADDRESS={address}" in script
+    assert script.rstrip().endswith("exec pm1r serve")
+
+
+def test_compose_server_command_sets_the_address_only_when_the_scheduler_resolves(
+        compose: dict[str, Any], tmp_path: Path) -> None:
+    script = compose["services"]["pm1r"]["command"][-1].replace("exec pm1r serve", 'echo "[$PM1R_DASK_ADDRESS]"')
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    for answer in (0, 2):  # getent: 0 the name resolves, 2 it does not
+        (fake / "getent").write_text(f"#!/bin/sh\nexit {answer}\n")
+        (fake / "getent").chmod(0o755)
+        env = {k: v for k, v in os.environ.items() if k != "PM1R_DASK_ADDRESS"}
+        env["PATH"] = f"{fake}:{env['PATH']}"
+        out = subprocess.run(["sh", "-c", script], env=env, capture_output=True, text=True, check=True).stdout
+        assert out.strip() == ("[tcp://scheduler:8786]" if answer == 0 else "[]")
+
+
+def test_dask_is_a_dependency_of_the_image() -> None:
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())
+    assert any(re.match(r"dask\[[^\]]*distributed", d) for d in config["project"]["dependencies"]), \
+        "the image's `dask scheduler` and `dask worker` come from dask[distributed]"
