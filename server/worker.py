@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+RECORD_BATCH_S = 0.25  # wall time a live run's samples may wait to be logged to its recording (and live viewer)
+
 
 def _finite(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (v if np.isfinite(v) else None) for k, v in d.items()}
@@ -46,6 +48,18 @@ def final_status(run: Any) -> tuple[str, str]:
     return "diverged", text
 
 
+def joined(chunks: list[Any]) -> Any:
+    """One ``sim_core.Chunk`` of consecutive chunks (the same lanes, the lane status of the last)."""
+    import sim_core
+
+    if len(chunks) == 1:
+        return chunks[0]
+    first = chunks[0]
+    signals = {lane: {name: np.concatenate([c.signals[lane][name] for c in chunks]) for name in sig}
+               for lane, sig in first.signals.items()}
+    return sim_core.Chunk(first.k0, np.concatenate([c.t for c in chunks]), signals, dict(chunks[-1].status))
+
+
 class _Job:
     def __init__(self, msg: dict[str, Any], cmd: Connection, out: Connection) -> None:
         import sim_core
@@ -60,8 +74,9 @@ class _Job:
         self.batch_chunk = int(msg.get("batch_chunk", 20_000))
         self.paused = False
         self.stopped = False
-        self._rebase()
         self.sink: Any = None
+        self._unrecorded: list[Any] = []
+        self._recorded_at = 0.0
         if msg.get("recording"):
             from server.rerun_sink import RecordingSink
 
@@ -69,6 +84,18 @@ class _Job:
             self.sink = RecordingSink(self.recording.with_suffix(".rrd.tmp"), self.run_id,
                                       grpc_url=msg.get("rerun_url"))
             self.sink.start(self.run.scenario)
+
+    def _record(self, chunk: Any | None = None, now: bool = False) -> None:
+        """Log chunks to the recording, a live run's in batches of ``RECORD_BATCH_S`` of wall time: a Rerun call
+        costs about 10 ms of CPU whatever its size, so 30 chunks a second logged one by one took half a core."""
+        if self.sink is None:
+            return
+        if chunk is not None:
+            self._unrecorded.append(chunk)
+        if self._unrecorded and (now or not self.live or time.monotonic() - self._recorded_at >= RECORD_BATCH_S):
+            self.sink.log_chunk(joined(self._unrecorded))
+            self._unrecorded = []
+            self._recorded_at = time.monotonic()
 
     def _rebase(self) -> None:
         self.base_wall = time.monotonic()
@@ -99,12 +126,14 @@ class _Job:
                 self._reply(msg, ok=False, error=str(exc))
                 return
             event = self.run.events[-1]
+            self._record(now=True)  # the samples before the change, with the limits in force until it
             if self.sink is not None:
                 changes = ", ".join(f"{k} = {v!r}" for k, v in msg["overrides"].items())
                 self.sink.log_event(self.run.t, f"t = {self.run.t:g} s: {changes}", scenario=scenario)
             self._reply(msg, ok=True, event=event, scenario=scenario.to_data())
         elif kind == "pause":
             self.paused = True
+            self._record(now=True)
             self._reply(msg, ok=True, t=self.run.t)
         elif kind == "resume":
             self.paused = False
@@ -139,21 +168,25 @@ class _Job:
         import sim_core
 
         run = self.run
+        # the pace counts from here, when the server is told the run started, not from before the recording was
+        # set up: else a live run runs ahead of its start time by that set-up, its first samples in one burst
+        self._rebase()
+        self._recorded_at = self.base_wall
         self.out.send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
         while True:
             self._commands()
             if self.stopped or run.done:
                 break
             chunk = run.advance(self._chunk_samples())
-            if self.sink is not None:
-                self.sink.log_chunk(chunk)
             names = list(sim_core.SIGNALS)
             arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
             self.out.send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
                            "signals": arrays, "t": run.t, "lanes": lane_report(run)})
+            self._record(chunk)  # after the server has the chunk: the recording never delays the stream
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
         events = list(run.events)
+        self._record(now=True)
         if self.sink is not None:
             for warning in self.sink.finish(run.metrics(), message):
                 events.append({"t": run.t, "sample": run.k, "warning": f"Rerun: {warning}"})
@@ -167,8 +200,9 @@ def worker_main(cmd: Connection, out: Connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
     import sim_core
 
-    # load the compiled kernel now, so the first job does not pay for it
+    # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
+    import server.rerun_sink  # noqa: F401
     out.send({"type": "ready", "pid": os.getpid()})
     while True:
         try:

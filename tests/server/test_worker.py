@@ -1,0 +1,122 @@
+"""What runs in a worker process, run here in a thread: a live job's pace counts from the moment it says it
+started, whatever its recording took to set up; its recording is logged in batches, every sample once and in
+order, and what came before a change is logged before the change."""
+
+from __future__ import annotations
+
+import threading
+import time
+from multiprocessing import Pipe
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import sim_core
+from server.config import Settings
+from server.rerun_sink import RecordingSink
+from server.worker import RECORD_BATCH_S, _Job
+
+SETUP_S = 0.4  # a slow recording set-up (Rerun's first import alone can take longer on a loaded machine)
+
+
+class Sent:
+    """The worker's message pipe, stamping each message with the monotonic time it was sent."""
+
+    def __init__(self) -> None:
+        self.messages: list[tuple[float, dict[str, Any]]] = []
+
+    def send(self, msg: dict[str, Any]) -> None:
+        self.messages.append((time.monotonic(), msg))
+
+
+def start_message(scenario: sim_core.Scenario, tmp_path: Path) -> dict[str, Any]:
+    limits = Settings(data_dir=tmp_path).limits
+    return {"type": "start", "run": "0123456789abcdef", "scenario": scenario.to_data(), "mode": "live",
+            "realtime_factor": 1.0, "frame_rate": 30.0,
+            "limits": {"max_duration": limits.max_duration, "max_samples": limits.max_samples,
+                       "max_lanes": limits.max_lanes},
+            "recording": str(tmp_path / "run.rrd")}
+
+
+def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypatch: pytest.MonkeyPatch,
+                                                                         tmp_path: Path) -> None:
+    real_start = RecordingSink.start
+
+    def slow_start(self: RecordingSink, scenario: sim_core.Scenario, title: str = "Scenario") -> None:
+        time.sleep(SETUP_S)
+        real_start(self, scenario, title)
+
+    monkeypatch.setattr(RecordingSink, "start", slow_start)
+    sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()  # the kernel, as worker_main does
+    scenario = sim_core.preset("C1", overrides={"duration": 0.5})
+    cmd_r, cmd_w = Pipe(duplex=False)
+    out = Sent()
+    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    thread = threading.Thread(target=job.execute)
+    thread.start()
+    thread.join(60)
+    assert not thread.is_alive()
+    cmd_w.close()
+    kinds = [m["type"] for _, m in out.messages]
+    assert kinds[0] == "started" and kinds[-1] == "end" and out.messages[-1][1]["status"] == "completed"
+    started = out.messages[0][0]
+    chunks = [(at, m["k0"] * scenario.ts) for at, m in out.messages if m["type"] == "chunk"]
+    assert sum(m["n"] for _, m in out.messages if m["type"] == "chunk") == scenario.n_samples
+    # a chunk is computed when its first sample is due: never before that sample's time after the start (a
+    # loaded machine only makes it later)
+    early = [(round(t0, 3), round(at - started, 3)) for at, t0 in chunks if at - started < t0 - 0.01]
+    assert not early, f"chunks sent before their time (t0, sent at): {early}"
+    assert (tmp_path / "run.rrd").exists()
+
+
+def spy(job: _Job) -> list[tuple[str, Any]]:
+    """Every call the job makes to its recording: ("chunk", (k0, n)) or ("event", text)."""
+    calls: list[tuple[str, Any]] = []
+    sink = job.sink
+    log_chunk, log_event = sink.log_chunk, sink.log_event
+
+    def chunk(c: sim_core.Chunk) -> None:
+        calls.append(("chunk", (c.k0, len(c.t))))
+        log_chunk(c)
+
+    def event(t: float, text: str, **kw: Any) -> None:
+        calls.append(("event", text))
+        log_event(t, text, **kw)
+
+    sink.log_chunk, sink.log_event = chunk, event
+    return calls
+
+
+def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path) -> None:
+    scenario = sim_core.preset("C1", overrides={"duration": 1.0})
+    cmd_r, _cmd_w = Pipe(duplex=False)
+    out = Sent()
+    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    calls = spy(job)
+    job.execute()
+    sent = [m for _, m in out.messages if m["type"] == "chunk"]
+    logged = [args for kind, args in calls if kind == "chunk"]
+    assert [k0 for k0, _ in logged] == list(np.cumsum([0] + [n for _, n in logged[:-1]]))  # in order, no gap
+    assert sum(n for _, n in logged) == scenario.n_samples == sum(m["n"] for m in sent)
+    assert len(logged) <= 1.0 / RECORD_BATCH_S + 2 < len(sent), (len(logged), len(sent))
+    assert (tmp_path / "run.rrd").exists()
+
+
+def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
+    scenario = sim_core.preset("C1", overrides={"duration": 1.0})
+    cmd_r, _cmd_w = Pipe(duplex=False)
+    out = Sent()
+    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    calls = spy(job)
+    job._recorded_at = time.monotonic()
+    job._record(job.run.advance(10))
+    job._record(job.run.advance(10))
+    job.handle({"type": "patch", "req": 1, "overrides": {"lanes.adrc.kp": 20.0}})
+    job._record(job.run.advance(10), now=True)
+    assert [kind for kind, _ in calls] == ["chunk", "event", "chunk"] or \
+        [kind for kind, _ in calls] == ["chunk", "chunk", "event", "chunk"]  # a stalled machine: no batch
+    assert [args for kind, args in calls if kind == "chunk"][-1] == (20, 10)
+    assert out.messages[-1][1]["ok"] is True
+    job.sink.close()
