@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench reproduce clean
+.PHONY: run test bench load reproduce clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install -e '.[bench]'
 	$(BIN)/python benchmarks/bench_engine.py
 	$(BIN)/python benchmarks/bench_sweep.py
+
+# the server under load: max_live_runs live runs, WebSocket clients, REST calls, a stalled client (about a minute)
+load: $(STAMP)
+	$(BIN)/python -m pip install -e '.[bench]'
+	$(BIN)/python benchmarks/bench_load.py
 
 reproduce: $(STAMP)
 	$(BIN)/pm1r reproduce --out data/reproduce

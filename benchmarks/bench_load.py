@@ -1,0 +1,480 @@
+"""Load test of ``pm1r serve`` on loopback: the configured maximum of live runs at real time, several WebSocket
+clients on each, a steady stream of REST calls, and one deliberately stalled client.
+
+    python benchmarks/bench_load.py [--window 20] [--clients 3] [--rest-rate 20] [--json out.json]
+
+A real ``pm1r serve`` starts on a free loopback port in a temporary data directory (its defaults otherwise:
+``PM1R_MAX_LIVE_RUNS`` live runs, ``PM1R_FRAME_RATE`` frames per second, ``PM1R_CLIENT_QUEUE`` frames per
+client). It runs ``max_live_runs`` live runs of the demo at realtime_factor 1, each watched by ``--clients``
+clients that read every frame: one takes every signal at full rate, one what the dashboard asks for (its nine
+drawn signals, its decimation, the history first), one two signals at full rate, and so on in turn. A REST task
+sends ``--rest-rate`` requests per second in turn: GET a run, GET the list of runs, PATCH a gain of a run.
+After ``--window`` seconds of that, one more client connects to the first run and never reads (a raw socket with
+a small receive buffer, after the WebSocket handshake), and the same figures are taken over another window.
+
+Figures, for each window:
+
+- sample-to-client latency: for every sample a client receives, its wall-clock receipt time minus the wall time
+  that sample stands for, ``started + t / realtime_factor`` (``started`` as the server reports it, ms
+  resolution). A worker computes each chunk (one frame period of samples) when the chunk's first sample is due,
+  so a sample can arrive up to one frame period before its time: latencies from about ``-1000 / frame_rate`` ms.
+- frames dropped for the clients that read (the stream's ``dropped`` notices) and samples missing between
+  consecutive frames (``k0`` of a frame not the ``k1`` of the previous one); targets 0;
+- REST latency (p50, p99) and requests that did not answer 2xx;
+- the pace of each run: the slope of its simulated time ``t_reached`` against the wall time of receipt, over the
+  window; target within 1% of the realtime factor;
+- CPU time of the server and its worker processes over the window, as a share of one core; and of this script.
+
+The load average is printed: the machine may be shared. Bounded: at most ``max_live_runs`` runs, about
+``2 * window + 30`` s plus the start-up of the workers. Not a test: nothing here fails on a figure; the targets
+are printed beside the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import os
+import platform
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import psutil
+from websockets.asyncio.client import connect
+
+DRAWN = ["q_ref", "y", "q", "u", "e", "e_true", "d_hat", "d_true", "q_link"]  # web/frames.js
+DASHBOARD_POINTS = 10_000  # web/main.js: samples per signal over a whole run
+PACE_TOLERANCE = 0.01
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+    return port
+
+
+def pm1r() -> list[str]:
+    script = Path(sys.executable).with_name("pm1r")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "server.cli"]
+
+
+def machine() -> dict[str, Any]:
+    model = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError), open("/proc/cpuinfo", encoding="utf-8") as fh:
+        for line in fh:
+            if line.lower().startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform()}
+
+
+def wall(iso: str) -> float:
+    return datetime.fromisoformat(iso).timestamp()
+
+
+# --------------------------------------------------------------------------------------------- clients
+
+
+@dataclass
+class Client:
+    """One reading client of one run: what it received, frame by frame."""
+
+    run: str
+    kind: str
+    query: str
+    start: float  # wall time of the run's t = 0
+    rate: float
+    recv: list[float] = field(default_factory=list)  # wall time of each live chunk
+    t_reached: list[float] = field(default_factory=list)
+    latency: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (receipt, latency of each sample)
+    dropped: list[tuple[float, int, int]] = field(default_factory=list)  # (receipt, frames, samples)
+    gaps: list[tuple[float, int]] = field(default_factory=list)  # (receipt, samples missing)
+    ahead: float = 0.0  # the earliest a sample arrived before its time [s]
+    bytes: list[tuple[float, int]] = field(default_factory=list)  # (receipt, size) of every message
+    frame_rate: float | None = None
+    end: str | None = None
+    error: str | None = None
+
+
+async def watch(base: str, client: Client) -> None:
+    url = f"ws://{base}/api/runs/{client.run}/stream{client.query}"
+    last_k1: int | None = None
+    try:
+        async with connect(url, max_size=None, open_timeout=60) as ws:
+            async for message in ws:
+                now = time.time()
+                client.bytes.append((now, len(message)))
+                frame = json.loads(message)
+                if frame["type"] == "hello":
+                    client.frame_rate = float(frame["frame_rate"])
+                if frame["type"] == "end":
+                    client.end = frame["status"]
+                    break
+                if frame["type"] != "chunk":
+                    continue
+                if last_k1 is not None and frame["k0"] != last_k1:
+                    client.gaps.append((now, frame["k0"] - last_k1))
+                last_k1 = frame["k1"]
+                if "dropped" in frame:
+                    client.dropped.append((now, frame["dropped"]["frames"], frame["dropped"]["samples"]))
+                if frame["history"] or not frame["t"]:
+                    continue
+                lat = now - (client.start + np.asarray(frame["t"], dtype=float) / client.rate)
+                client.latency.append((now, lat))
+                client.ahead = min(client.ahead, float(lat.min()))
+                client.recv.append(now)
+                client.t_reached.append(float(frame["t_reached"]))
+    except Exception as exc:  # reported, not raised: the other clients go on
+        client.error = f"{type(exc).__name__}: {exc}"
+
+
+class StalledClient:
+    """A WebSocket client that completes the handshake and then never reads (a tiny receive buffer)."""
+
+    def __init__(self, host: str, port: int, path: str) -> None:
+        self.sock = socket.socket()
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        self.sock.settimeout(30)
+        self.sock.connect((host, port))
+        key = "dGhlIHNhbXBsZSBub25jZQ=="
+        self.sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
+                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+                           ).encode())
+        head = b""
+        while b"\r\n\r\n" not in head:  # the 101 and nothing more: read byte by byte up to the headers' end
+            head += self.sock.recv(1)
+        if not head.startswith(b"HTTP/1.1 101"):
+            raise RuntimeError(f"the stalled client's handshake failed: {head[:80]!r}")
+
+    def buffered(self) -> int:
+        """Bytes waiting for it (read now, at the end): what the server could push before it had to drop."""
+        self.sock.setblocking(False)
+        n = 0
+        with contextlib.suppress(BlockingIOError, ConnectionError):
+            while chunk := self.sock.recv(1 << 16):
+                n += len(chunk)
+        return n
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+# ------------------------------------------------------------------------------------------------ REST
+
+
+@dataclass
+class Call:
+    at: float
+    kind: str
+    seconds: float
+    status: int
+
+
+async def rest_load(http: httpx.AsyncClient, runs: list[str], gain: tuple[str, float], rate: float,
+                    until: float, calls: list[Call]) -> None:
+    path, value = gain
+    period = 1.0 / rate
+    i = 0
+    next_at = time.monotonic()
+    while time.time() < until:
+        run = runs[i % len(runs)]
+        kind = ("get run", "list runs", "patch gain")[i % 3]
+        t0 = time.perf_counter()
+        try:
+            if kind == "get run":
+                r = await http.get(f"/api/runs/{run}")
+            elif kind == "list runs":
+                r = await http.get("/api/runs", params={"limit": 20})
+            else:
+                changed = value * (1.1 if (i // 3) % 2 == 0 else 1.0)
+                r = await http.patch(f"/api/runs/{run}", json={"overrides": {path: changed}})
+            status = r.status_code
+        except httpx.HTTPError:
+            status = 0
+        calls.append(Call(time.time(), kind, time.perf_counter() - t0, status))
+        i += 1
+        next_at += period
+        await asyncio.sleep(max(0.0, next_at - time.monotonic()))
+
+
+# -------------------------------------------------------------------------------------------- CPU time
+
+
+def cpu_times(pid: int) -> dict[int, float]:
+    """User + system CPU seconds of the server and every process under it."""
+    out: dict[int, float] = {}
+    try:
+        root = psutil.Process(pid)
+        procs = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return out
+    for p in procs:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            t = p.cpu_times()
+            out[p.pid] = t.user + t.system
+    return out
+
+
+def cpu_share(before: dict[int, float], after: dict[int, float], server: int, seconds: float
+              ) -> dict[str, float]:
+    """Share of one core used between two snapshots: the server's own process, and its workers."""
+    main = (after.get(server, 0.0) - before.get(server, 0.0)) / seconds
+    workers = sum(after[p] - before.get(p, 0.0) for p in after if p != server) / seconds
+    return {"server": main, "workers": workers, "total": main + workers}
+
+
+# ---------------------------------------------------------------------------------------------- figures
+
+
+def pct(values: np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q)) if values.size else float("nan")
+
+
+def window_figures(clients: list[Client], calls: list[Call], t0: float, t1: float, rate: float
+                   ) -> dict[str, Any]:
+    lat = [x for c in clients for at, x in c.latency if t0 <= at <= t1]
+    lat_all = np.concatenate(lat) if lat else np.array([])
+    paces: dict[str, float] = {}
+    for run in sorted({c.run for c in clients}):
+        slopes = []
+        for c in clients:
+            if c.run != run:
+                continue
+            recv, tr = np.asarray(c.recv), np.asarray(c.t_reached)
+            inside = (recv >= t0) & (recv <= t1)
+            if inside.sum() > 10:
+                slopes.append(np.polyfit(recv[inside], tr[inside], 1)[0] / rate)
+        paces[run] = float(np.median(slopes)) if slopes else float("nan")
+    in_window = [c for c in calls if t0 <= c.at <= t1]
+    rest = np.asarray([c.seconds for c in in_window]) * 1e3
+    by_kind = {kind: pct(np.asarray([c.seconds for c in in_window if c.kind == kind]) * 1e3, 99)
+               for kind in ("get run", "list runs", "patch gain")}
+    return {
+        "seconds": t1 - t0,
+        "samples": int(lat_all.size),
+        "latency_ms": {"p50": pct(lat_all, 50) * 1e3, "p99": pct(lat_all, 99) * 1e3,
+                       "max": float(lat_all.max() * 1e3) if lat_all.size else float("nan")},
+        "dropped_frames": sum(f for c in clients for at, f, _s in c.dropped if t0 <= at <= t1),
+        "dropped_samples": sum(s for c in clients for at, _f, s in c.dropped if t0 <= at <= t1),
+        "missing_samples": sum(n for c in clients for at, n in c.gaps if t0 <= at <= t1),
+        "rest": {"calls": len(in_window), "p50_ms": pct(rest, 50), "p99_ms": pct(rest, 99),
+                 "p99_ms_by_kind": by_kind, "not_2xx": sum(not 200 <= c.status < 300 for c in in_window)},
+        "pace": paces,
+        "pace_min": min(paces.values()), "pace_max": max(paces.values()),
+    }
+
+
+def table(report: dict[str, Any]) -> str:
+    a, b = report["without_stall"], report["with_stall"]
+    rows: list[tuple[str, str, str, str]] = [
+        ("samples received", f"{a['samples']:,}", f"{b['samples']:,}", ""),
+        ("latency p50 [ms]", f"{a['latency_ms']['p50']:.1f}", f"{b['latency_ms']['p50']:.1f}", ""),
+        ("latency p99 [ms]", f"{a['latency_ms']['p99']:.1f}", f"{b['latency_ms']['p99']:.1f}", ""),
+        ("latency max [ms]", f"{a['latency_ms']['max']:.1f}", f"{b['latency_ms']['max']:.1f}", ""),
+        ("frames dropped (reading clients)", str(a["dropped_frames"]), str(b["dropped_frames"]), "0"),
+        ("samples missing between frames", str(a["missing_samples"]), str(b["missing_samples"]), "0"),
+        ("REST calls", str(a["rest"]["calls"]), str(b["rest"]["calls"]), ""),
+        ("REST p50 [ms]", f"{a['rest']['p50_ms']:.1f}", f"{b['rest']['p50_ms']:.1f}", ""),
+        ("REST p99 [ms]", f"{a['rest']['p99_ms']:.1f}", f"{b['rest']['p99_ms']:.1f}", ""),
+        *[(f"  p99 {kind} [ms]", f"{a['rest']['p99_ms_by_kind'][kind]:.1f}",
+           f"{b['rest']['p99_ms_by_kind'][kind]:.1f}", "") for kind in a["rest"]["p99_ms_by_kind"]],
+        ("REST not 2xx", str(a["rest"]["not_2xx"]), str(b["rest"]["not_2xx"]), "0"),
+        ("pace min (sim s / wall s)", f"{a['pace_min']:.4f}", f"{b['pace_min']:.4f}", f"{1 - PACE_TOLERANCE:g}"),
+        ("pace max", f"{a['pace_max']:.4f}", f"{b['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
+        ("CPU server process [% of a core]", f"{100 * a['cpu']['server']:.0f}", f"{100 * b['cpu']['server']:.0f}", ""),
+        ("CPU workers [% of a core]", f"{100 * a['cpu']['workers']:.0f}", f"{100 * b['cpu']['workers']:.0f}", ""),
+        ("CPU this script [% of a core]", f"{100 * a['cpu_bench']:.0f}", f"{100 * b['cpu_bench']:.0f}", ""),
+        ("load average (1 min) at the end", f"{a['load_average']:.2f}", f"{b['load_average']:.2f}", ""),
+    ]
+    head = ("", "without stall", "with stall", "target")
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(4)]
+    lines = ["  ".join([r[0].ljust(widths[0]), *(r[i].rjust(widths[i]) for i in (1, 2, 3))]).rstrip()
+             for r in (head, *rows)]
+    return "\n".join(lines)
+
+
+# -------------------------------------------------------------------------------------------------- main
+
+
+async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str, Any]:
+    base = f"127.0.0.1:{port}"
+    async with httpx.AsyncClient(base_url=f"http://{base}", timeout=30) as http:
+        health = (await http.get("/api/health")).json()
+        n_runs = args.runs or int(health["limits"]["max_live_runs"])
+        run_duration = args.window * 2 + 120.0  # stopped at the end; long enough for a slow start
+        runs = []
+        for _ in range(n_runs):
+            r = await http.post("/api/runs", json={"preset": "demo", "mode": "live", "realtime_factor": args.rate,
+                                                   "overrides": {"duration": run_duration}})
+            r.raise_for_status()
+            runs.append(r.json())
+        over = await http.post("/api/runs", json={"preset": "demo", "mode": "live"})
+        beyond_limit = over.status_code
+        if over.status_code == 201:  # not refused: do not let it add to the load
+            await http.post(f"/api/runs/{over.json()['id']}/stop")
+        deadline = time.time() + 180
+        while True:  # every run running (a worker process each)
+            views = [(await http.get(f"/api/runs/{r['id']}")).json() for r in runs]
+            if all(v["status"] == "running" and v["started"] for v in views):
+                break
+            if time.time() > deadline:
+                raise SystemExit(f"runs did not all start within 180 s: {[v['status'] for v in views]}")
+            await asyncio.sleep(0.2)
+        starts = {v["id"]: wall(v["started"]) for v in views}
+        scenario = views[0]["scenario"]
+        ts, duration = float(scenario["ts"]), float(scenario["duration"])
+        every = max(1, int(np.ceil(duration / ts / DASHBOARD_POINTS)))
+        kinds = [("full", ""), ("dashboard", f"?history=true&every={every}&signals={','.join(DRAWN)}"),
+                 ("two signals", "?signals=q,u")]
+        clients = [Client(r["id"], kinds[j % len(kinds)][0], kinds[j % len(kinds)][1], starts[r["id"]], args.rate)
+                   for r in runs for j in range(args.clients)]
+        tasks = [asyncio.create_task(watch(base, c)) for c in clients]
+        gain_path = "lanes.pd.kp"
+        gain = (gain_path, float(scenario["lanes"]["pd"]["kp"]))
+
+        settle = 3.0
+        a0 = time.time() + settle
+        a1 = a0 + args.window
+        b0 = a1 + settle
+        b1 = b0 + args.window
+        calls: list[Call] = []
+        rest = asyncio.create_task(rest_load(http, [r["id"] for r in runs], gain, args.rest_rate, b1, calls))
+        me = psutil.Process()
+
+        async def at(when: float) -> tuple[dict[int, float], float]:
+            await asyncio.sleep(max(0.0, when - time.time()))
+            t = me.cpu_times()
+            return cpu_times(server_pid), t.user + t.system
+
+        cpu_a0, me_a0 = await at(a0)
+        cpu_a1, me_a1 = await at(a1)
+        load_a = os.getloadavg()[0]
+        stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port, f"/api/runs/{runs[0]['id']}/stream")
+        cpu_b0, me_b0 = await at(b0)
+        cpu_b1, me_b1 = await at(b1)
+        load_b = os.getloadavg()[0]
+        await rest
+        try:
+            streams = (await http.get("/api/health")).json()["workers"]["streams"]
+        except httpx.HTTPError as exc:
+            streams = f"GET /api/health failed: {exc!r}"
+        for r in runs:
+            with contextlib.suppress(httpx.HTTPError):
+                await http.post(f"/api/runs/{r['id']}/stop")
+        done, pending = await asyncio.wait(tasks, timeout=60)
+        for task in pending:
+            task.cancel()
+        stalled_bytes = stalled.buffered()
+        stalled.close()
+
+    without = window_figures(clients, calls, a0, a1, args.rate)
+    without["cpu"] = cpu_share(cpu_a0, cpu_a1, server_pid, a1 - a0)
+    without["cpu_bench"] = (me_a1 - me_a0) / (a1 - a0)
+    without["load_average"] = load_a
+    with_stall = window_figures(clients, calls, b0, b1, args.rate)
+    with_stall["cpu"] = cpu_share(cpu_b0, cpu_b1, server_pid, b1 - b0)
+    with_stall["cpu_bench"] = (me_b1 - me_b0) / (b1 - b0)
+    with_stall["load_average"] = load_b
+    first = next(c for c in clients if c.run == runs[0]["id"] and c.kind == "full")
+    fast_bytes = sum(n for at, n in first.bytes if b0 - settle <= at <= b1)
+    frame_rate = next((c.frame_rate for c in clients if c.frame_rate), None)
+    return {
+        "runs": n_runs, "clients_per_run": args.clients, "client_kinds": [k for k, _ in kinds][: args.clients],
+        "realtime_factor": args.rate, "rest_rate": args.rest_rate, "window_s": args.window,
+        "frame_rate": frame_rate, "beyond_max_live_runs": beyond_limit,
+        "ahead_ms": min(c.ahead for c in clients) * 1e3,
+        "client_errors": [c.error for c in clients if c.error], "ended": sorted({str(c.end) for c in clients}),
+        "stalled_client_bytes": stalled_bytes, "fast_bytes": fast_bytes,
+        "streams_at_end": streams,
+        "without_stall": without, "with_stall": with_stall,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--window", type=float, default=20.0, help="seconds of each measured window (default 20)")
+    ap.add_argument("--clients", type=int, default=3, help="reading WebSocket clients per run (default 3)")
+    ap.add_argument("--runs", type=int, default=0, help="live runs (default: the server's max_live_runs)")
+    ap.add_argument("--rate", type=float, default=1.0, help="realtime_factor of the runs (default 1)")
+    ap.add_argument("--rest-rate", type=float, default=20.0, help="REST requests per second (default 20)")
+    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    args = ap.parse_args()
+    if not (1 <= args.window <= 120 and 1 <= args.clients <= 16 and 0 <= args.runs <= 64):
+        ap.error("bounded: --window 1..120, --clients 1..16, --runs 0..64")
+
+    info = machine()
+    info["load_average_at_start"] = os.getloadavg()[0]
+    print(f"machine {info['cpu']}, {info['cores']} cores, Python {info['python']}; load average "
+          f"{info['load_average_at_start']:.2f} at start", file=sys.stderr)
+    port = free_port()
+    with tempfile.TemporaryDirectory(prefix="pm1r-load-") as tmp:
+        log_path = Path(tmp) / "server.log"
+        with log_path.open("wb") as log:
+            server = subprocess.Popen([*pm1r(), "serve", "--port", str(port), "--data-dir", str(Path(tmp) / "data")],
+                                      stdout=log, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.time() + 120
+            while True:
+                if server.poll() is not None:
+                    raise SystemExit(f"pm1r serve exited:\n{log_path.read_text()}")
+                with contextlib.suppress(httpx.TransportError):
+                    if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=5).status_code == 200:
+                        break
+                if time.time() > deadline:
+                    raise SystemExit("pm1r serve did not answer within 120 s")
+                time.sleep(0.2)
+            t0 = time.time()
+            report = asyncio.run(load(args, port, server.pid))
+            report["wall_s"] = time.time() - t0
+        finally:
+            server.send_signal(signal.SIGINT)
+            try:
+                server.wait(60)
+            except subprocess.TimeoutExpired:
+                server.kill()
+        text = log_path.read_text(errors="replace")
+        report["server_log_errors"] = [ln for ln in text.splitlines() if "Traceback" in ln or "ERROR" in ln]
+    report["machine"] = info
+    report["load_average_at_end"] = os.getloadavg()[0]
+
+    a, b = report["without_stall"], report["with_stall"]
+    print(f"{report['runs']} live runs of the demo at realtime_factor {args.rate:g} (a run more: HTTP "
+          f"{report['beyond_max_live_runs']}), {args.clients} reading clients each ({', '.join(report['client_kinds'])}"
+          f"), {args.rest_rate:g} REST calls/s; windows of {args.window:g} s; the stalled client in the second")
+    print(table(report))
+    print("pace of each run, without / with the stalled client: " + ", ".join(
+        f"{a['pace'][r]:.4f}/{b['pace'][r]:.4f}" for r in a["pace"]))
+    print(f"earliest sample before its time: {-report['ahead_ms']:.1f} ms (frame period "
+          f"{1e3 / (report['frame_rate'] or 30):.1f} ms); the stalled client could be sent "
+          f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading full-rate client "
+          f"of the same run {report['fast_bytes']:,} over the same time")
+    problems = [*report["client_errors"], *report["server_log_errors"]]
+    if problems:
+        print("problems:\n  " + "\n  ".join(problems[:20]))
+    ok = (a["dropped_frames"] == b["dropped_frames"] == 0 and a["missing_samples"] == b["missing_samples"] == 0
+          and all(abs(p - 1) <= PACE_TOLERANCE for w in (a, b) for p in w["pace"].values()) and not problems)
+    print("targets met: pace within 1%, no frame dropped for a reading client" if ok else
+          "TARGETS MISSED: see the figures above")
+    print(f"load average {report['machine']['load_average_at_start']:.2f} at start, "
+          f"{report['load_average_at_end']:.2f} at the end; {report['wall_s']:.0f} s in all")
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
