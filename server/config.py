@@ -58,6 +58,9 @@ class Settings(BaseSettings):
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
 
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
+    ws_compression: bool = Field(
+        False, description="permessage-deflate on streams: about half the bytes for twice the server's CPU per frame"
+    )
     client_queue: Annotated[int, Field(ge=1, le=10_000)] = Field(64, description="frames a slow client may lag")
     batch_chunk: Annotated[int, Field(ge=1)] = Field(20_000, description="samples per batch chunk")
     record: bool = Field(True, description="write a Rerun recording (.rrd) of every run beside its signals")

@@ -172,7 +172,7 @@ class _Job:
         # set up: else a live run runs ahead of its start time by that set-up, its first samples in one burst
         self._rebase()
         self._recorded_at = self.base_wall
-        self.out.send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
+        self.out.send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t, "wall": time.time()})
         while True:
             self._commands()
             if self.stopped or run.done:

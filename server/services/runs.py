@@ -30,8 +30,10 @@ REPLY_TIMEOUT_S = 10.0
 CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
 
 
-def now() -> str:
-    return datetime.now(UTC).isoformat(timespec="milliseconds")
+def now(wall: float | None = None) -> str:
+    """UTC now (or at ``wall``, seconds since the epoch) to the millisecond."""
+    moment = datetime.now(UTC) if wall is None else datetime.fromtimestamp(wall, UTC)
+    return moment.isoformat(timespec="milliseconds")
 
 
 @dataclass
@@ -222,7 +224,7 @@ class RunManager:
             return
         if kind == "started":
             run.status = "running"
-            run.started = now()
+            run.started = now(msg.get("wall"))  # the worker's clock when its pace began: t = 0 of a live run
             self.store.update(run.id, status=run.status, started=run.started)
         elif kind == "chunk":
             run.buffer.append(int(msg["k0"]), msg["signals"])

@@ -405,3 +405,22 @@ def test_serve_refuses_bad_options_before_starting(tmp_path: Path, capsys: pytes
     blocker = tmp_path / "file"
     blocker.write_text("")
     assert "cannot create the data directory" in fails(capsys, ["serve", "--data-dir", str(blocker / "d")], code=1)
+
+
+def test_serve_passes_its_settings_to_uvicorn(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    import uvicorn
+
+    calls: list[dict[str, Any]] = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
+    monkeypatch.delenv("PM1R_WS_COMPRESSION", raising=False)
+    monkeypatch.setenv("PM1R_WEB_DIR", str(tmp_path / "no-web"))
+    assert main(["serve", "--port", "8123", "--data-dir", str(tmp_path / "data")]) == 0
+    assert calls[-1]["port"] == 8123 and calls[-1]["ws_per_message_deflate"] is False
+    err = capsys.readouterr().err
+    assert f"warning: no dashboard at {tmp_path / 'no-web'}" in err and "PM1R_WEB_DIR" in err
+    monkeypatch.setenv("PM1R_WS_COMPRESSION", "true")
+    monkeypatch.delenv("PM1R_WEB_DIR")
+    assert main(["serve", "--data-dir", str(tmp_path / "data")]) == 0
+    assert calls[-1]["ws_per_message_deflate"] is True
+    assert "warning" not in capsys.readouterr().err

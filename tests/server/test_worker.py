@@ -54,6 +54,7 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     cmd_r, cmd_w = Pipe(duplex=False)
     out = Sent()
     job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    before = time.time()
     thread = threading.Thread(target=job.execute)
     thread.start()
     thread.join(60)
@@ -62,6 +63,8 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     kinds = [m["type"] for _, m in out.messages]
     assert kinds[0] == "started" and kinds[-1] == "end" and out.messages[-1][1]["status"] == "completed"
     started = out.messages[0][0]
+    # the server dates the run's start by the worker's clock at the moment its pace began: that is t = 0
+    assert before <= out.messages[0][1]["wall"] <= before + (started - job.base_wall) + (time.monotonic() - started)
     chunks = [(at, m["k0"] * scenario.ts) for at, m in out.messages if m["type"] == "chunk"]
     assert sum(m["n"] for _, m in out.messages if m["type"] == "chunk") == scenario.n_samples
     # a chunk is computed when its first sample is due: never before that sample's time after the start (a
