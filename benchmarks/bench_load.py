@@ -21,8 +21,9 @@ Figures, for each window:
 - frames dropped for the clients that read (the stream's ``dropped`` notices) and samples missing between
   consecutive frames (``k0`` of a frame not the ``k1`` of the previous one); targets 0;
 - REST latency (p50, p99) and requests that did not answer 2xx;
-- the pace of each run: the slope of its simulated time ``t_reached`` against the wall time of receipt, over the
-  window; target within 1% of the realtime factor;
+- the pace of each run: delivered, the slope of its simulated time ``t_reached`` in the frames against their wall
+  time of receipt over the window; and kept, the simulated time it reached over the wall time from its start to
+  its stop (the server's ``started`` and ``finished``); target within 1% of the realtime factor;
 - CPU time of the server and its worker processes over the window, as a share of one core; and of this script.
 
 The load average is printed: the machine may be shared. Bounded: at most ``max_live_runs`` runs, about
@@ -148,7 +149,7 @@ class StalledClient:
     def __init__(self, host: str, port: int, path: str) -> None:
         self.sock = socket.socket()
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        self.sock.settimeout(30)
+        self.sock.settimeout(60)
         self.sock.connect((host, port))
         key = "dGhlIHNhbXBsZSBub25jZQ=="
         self.sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
@@ -293,8 +294,9 @@ def table(report: dict[str, Any]) -> str:
         *[(f"  p99 {kind} [ms]", f"{a['rest']['p99_ms_by_kind'][kind]:.1f}",
            f"{b['rest']['p99_ms_by_kind'][kind]:.1f}", "") for kind in a["rest"]["p99_ms_by_kind"]],
         ("REST not 2xx", str(a["rest"]["not_2xx"]), str(b["rest"]["not_2xx"]), "0"),
-        ("pace min (sim s / wall s)", f"{a['pace_min']:.4f}", f"{b['pace_min']:.4f}", f"{1 - PACE_TOLERANCE:g}"),
-        ("pace max", f"{a['pace_max']:.4f}", f"{b['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
+        ("pace delivered min (sim s / wall s)", f"{a['pace_min']:.4f}", f"{b['pace_min']:.4f}",
+         f"{1 - PACE_TOLERANCE:g}"),
+        ("pace delivered max", f"{a['pace_max']:.4f}", f"{b['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
         ("CPU server process [% of a core]", f"{100 * a['cpu']['server']:.0f}", f"{100 * b['cpu']['server']:.0f}", ""),
         ("CPU workers [% of a core]", f"{100 * a['cpu']['workers']:.0f}", f"{100 * b['cpu']['workers']:.0f}", ""),
         ("CPU this script [% of a core]", f"{100 * a['cpu_bench']:.0f}", f"{100 * b['cpu_bench']:.0f}", ""),
@@ -335,6 +337,8 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
                 raise SystemExit(f"runs did not all start within 180 s: {[v['status'] for v in views]}")
             await asyncio.sleep(0.2)
         starts = {v["id"]: wall(v["started"]) for v in views}
+        print(f"{n_runs} runs running; attaching {n_runs * args.clients} clients", file=sys.stderr)
+        problems: list[str] = []
         scenario = views[0]["scenario"]
         ts, duration = float(scenario["ts"]), float(scenario["duration"])
         every = max(1, int(np.ceil(duration / ts / DASHBOARD_POINTS)))
@@ -363,7 +367,13 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         cpu_a0, me_a0 = await at(a0)
         cpu_a1, me_a1 = await at(a1)
         load_a = os.getloadavg()[0]
-        stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port, f"/api/runs/{runs[0]['id']}/stream")
+        print(f"window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting the stalled client",
+              file=sys.stderr)
+        stalled: StalledClient | None = None
+        try:
+            stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port, f"/api/runs/{runs[0]['id']}/stream")
+        except (OSError, RuntimeError) as exc:
+            problems.append(f"the stalled client could not connect: {exc!r}")
         cpu_b0, me_b0 = await at(b0)
         cpu_b1, me_b1 = await at(b1)
         load_b = os.getloadavg()[0]
@@ -375,11 +385,17 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         for r in runs:
             with contextlib.suppress(httpx.HTTPError):
                 await http.post(f"/api/runs/{r['id']}/stop")
+        kept: dict[str, float] = {}
+        for r in runs:  # the pace of the whole run: simulated time reached over wall time from start to stop
+            with contextlib.suppress(httpx.HTTPError, KeyError, TypeError):
+                v = (await http.get(f"/api/runs/{r['id']}")).json()
+                kept[r["id"]] = v["t"] / (wall(v["finished"]) - wall(v["started"])) / args.rate
         done, pending = await asyncio.wait(tasks, timeout=60)
         for task in pending:
             task.cancel()
-        stalled_bytes = stalled.buffered()
-        stalled.close()
+        stalled_bytes = stalled.buffered() if stalled is not None else 0
+        if stalled is not None:
+            stalled.close()
 
     without = window_figures(clients, calls, a0, a1, args.rate)
     without["cpu"] = cpu_share(cpu_a0, cpu_a1, server_pid, a1 - a0)
@@ -397,9 +413,12 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         "realtime_factor": args.rate, "rest_rate": args.rest_rate, "window_s": args.window,
         "frame_rate": frame_rate, "beyond_max_live_runs": beyond_limit,
         "ahead_ms": min(c.ahead for c in clients) * 1e3,
-        "client_errors": [c.error for c in clients if c.error], "ended": sorted({str(c.end) for c in clients}),
+        "client_errors": [c.error for c in clients if c.error] + problems,
+        "ended": sorted({str(c.end) for c in clients}),
         "stalled_client_bytes": stalled_bytes, "fast_bytes": fast_bytes,
         "streams_at_end": streams,
+        "pace_kept": kept, "pace_kept_min": min(kept.values(), default=float("nan")),
+        "pace_kept_max": max(kept.values(), default=float("nan")),
         "without_stall": without, "with_stall": with_stall,
     }
 
@@ -412,6 +431,7 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=1.0, help="realtime_factor of the runs (default 1)")
     ap.add_argument("--rest-rate", type=float, default=20.0, help="REST requests per second (default 20)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE")
     args = ap.parse_args()
     if not (1 <= args.window <= 120 and 1 <= args.clients <= 16 and 0 <= args.runs <= 64):
         ap.error("bounded: --window 1..120, --clients 1..16, --runs 0..64")
@@ -424,7 +444,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="pm1r-load-") as tmp:
         log_path = Path(tmp) / "server.log"
         with log_path.open("wb") as log:
-            server = subprocess.Popen([*pm1r(), "serve", "--port", str(port), "--data-dir", str(Path(tmp) / "data")],
+            command = [sys.executable, "-m", "cProfile", "-o", args.profile, "-m", "server.cli"] if args.profile \
+                else pm1r()
+            server = subprocess.Popen([*command, "serve", "--port", str(port), "--data-dir", str(Path(tmp) / "data")],
                                       stdout=log, stderr=subprocess.STDOUT)
         try:
             deadline = time.time() + 120
@@ -456,8 +478,9 @@ def main() -> int:
           f"{report['beyond_max_live_runs']}), {args.clients} reading clients each ({', '.join(report['client_kinds'])}"
           f"), {args.rest_rate:g} REST calls/s; windows of {args.window:g} s; the stalled client in the second")
     print(table(report))
-    print("pace of each run, without / with the stalled client: " + ", ".join(
+    print("pace delivered to the clients of each run, without / with the stalled client: " + ", ".join(
         f"{a['pace'][r]:.4f}/{b['pace'][r]:.4f}" for r in a["pace"]))
+    print(f"pace each run kept from start to stop: {report['pace_kept_min']:.4f} .. {report['pace_kept_max']:.4f}")
     print(f"earliest sample before its time: {-report['ahead_ms']:.1f} ms (frame period "
           f"{1e3 / (report['frame_rate'] or 30):.1f} ms); the stalled client could be sent "
           f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading full-rate client "
@@ -465,8 +488,10 @@ def main() -> int:
     problems = [*report["client_errors"], *report["server_log_errors"]]
     if problems:
         print("problems:\n  " + "\n  ".join(problems[:20]))
+    paces = [*report["pace_kept"].values(), *(p for w in (a, b) for p in w["pace"].values())]
     ok = (a["dropped_frames"] == b["dropped_frames"] == 0 and a["missing_samples"] == b["missing_samples"] == 0
-          and all(abs(p - 1) <= PACE_TOLERANCE for w in (a, b) for p in w["pace"].values()) and not problems)
+          and len(report["pace_kept"]) == report["runs"] and all(abs(p - 1) <= PACE_TOLERANCE for p in paces)
+          and not problems)
     print("targets met: pace within 1%, no frame dropped for a reading client" if ok else
           "TARGETS MISSED: see the figures above")
     print(f"load average {report['machine']['load_average_at_start']:.2f} at start, "
