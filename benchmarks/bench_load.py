@@ -24,7 +24,9 @@ Figures, for each window:
 - the pace of each run: delivered, the slope of its simulated time ``t_reached`` in the frames against their wall
   time of receipt over the window; and kept, the simulated time it reached over the wall time from its start to
   its stop (the server's ``started`` and ``finished``); target within 1% of the realtime factor;
-- CPU time of the server and its worker processes over the window, as a share of one core; and of this script.
+- CPU time of the server and its worker processes over the window, as a share of one core; and of this script;
+  and the time they waited, runnable, for a CPU (``/proc/<pid>/task/*/schedstat``): on a machine shared with other
+  work, what they would have used had they had the cores.
 
 The load average is printed: the machine may be shared. Bounded: at most ``max_live_runs`` runs, about
 ``2 * window + 30`` s plus the start-up of the workers. Not a test: nothing here fails on a figure; the targets
@@ -230,6 +232,24 @@ def cpu_times(pid: int) -> dict[int, float]:
     return out
 
 
+def run_delay(pid: int) -> dict[int, float]:
+    """Seconds each process (all its threads) of the server has waited, runnable, for a CPU (/proc schedstat)."""
+    out: dict[int, float] = {}
+    try:
+        root = psutil.Process(pid)
+        procs = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return out
+    for p in procs:
+        total = 0.0
+        with contextlib.suppress(OSError):
+            for task in os.listdir(f"/proc/{p.pid}/task"):
+                with open(f"/proc/{p.pid}/task/{task}/schedstat") as fh:
+                    total += int(fh.read().split()[1]) / 1e9
+        out[p.pid] = total
+    return out
+
+
 def cpu_share(before: dict[int, float], after: dict[int, float], server: int, seconds: float
               ) -> dict[str, float]:
     """Share of one core used between two snapshots: the server's own process, and its workers."""
@@ -300,6 +320,10 @@ def table(report: dict[str, Any]) -> str:
         ("CPU server process [% of a core]", f"{100 * a['cpu']['server']:.0f}", f"{100 * b['cpu']['server']:.0f}", ""),
         ("CPU workers [% of a core]", f"{100 * a['cpu']['workers']:.0f}", f"{100 * b['cpu']['workers']:.0f}", ""),
         ("CPU this script [% of a core]", f"{100 * a['cpu_bench']:.0f}", f"{100 * b['cpu_bench']:.0f}", ""),
+        ("server waited for a CPU [% of the time]", f"{100 * a['waited']['server']:.0f}",
+         f"{100 * b['waited']['server']:.0f}", ""),
+        ("workers waited for a CPU [% of the time, summed]", f"{100 * a['waited']['workers']:.0f}",
+         f"{100 * b['waited']['workers']:.0f}", ""),
         ("load average (1 min) at the end", f"{a['load_average']:.2f}", f"{b['load_average']:.2f}", ""),
     ]
     head = ("", "without stall", "with stall", "target")
@@ -362,8 +386,10 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         async def at(when: float) -> tuple[dict[int, float], float]:
             await asyncio.sleep(max(0.0, when - time.time()))
             t = me.cpu_times()
+            waits.append(run_delay(server_pid))
             return cpu_times(server_pid), t.user + t.system
 
+        waits: list[dict[int, float]] = []
         cpu_a0, me_a0 = await at(a0)
         cpu_a1, me_a1 = await at(a1)
         load_a = os.getloadavg()[0]
@@ -401,10 +427,12 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
     without["cpu"] = cpu_share(cpu_a0, cpu_a1, server_pid, a1 - a0)
     without["cpu_bench"] = (me_a1 - me_a0) / (a1 - a0)
     without["load_average"] = load_a
+    without["waited"] = cpu_share(waits[0], waits[1], server_pid, a1 - a0)
     with_stall = window_figures(clients, calls, b0, b1, args.rate)
     with_stall["cpu"] = cpu_share(cpu_b0, cpu_b1, server_pid, b1 - b0)
     with_stall["cpu_bench"] = (me_b1 - me_b0) / (b1 - b0)
     with_stall["load_average"] = load_b
+    with_stall["waited"] = cpu_share(waits[2], waits[3], server_pid, b1 - b0)
     first = next(c for c in clients if c.run == runs[0]["id"] and c.kind == "full")
     fast_bytes = sum(n for at, n in first.bytes if b0 - settle <= at <= b1)
     frame_rate = next((c.frame_rate for c in clients if c.frame_rate), None)
