@@ -59,7 +59,7 @@ class Settings(BaseSettings):
 
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
     ws_compression: bool = Field(
-        False, description="permessage-deflate on streams: about half the bytes for twice the server's CPU per frame"
+        False, description="permessage-deflate on streams: about half the bytes for several times the CPU per frame"
     )
     client_queue: Annotated[int, Field(ge=1, le=10_000)] = Field(64, description="frames a slow client may lag")
     batch_chunk: Annotated[int, Field(ge=1)] = Field(20_000, description="samples per batch chunk")
