@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench reproduce reproduce-docs clean
+.PHONY: run test bench load reproduce reproduce-docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install -e '.[bench]'
 	$(BIN)/python benchmarks/bench_engine.py
 	$(BIN)/python benchmarks/bench_sweep.py
+
+# the server under load: max_live_runs live runs, WebSocket clients, REST calls, a stalled client (about a minute)
+load: $(STAMP)
+	$(BIN)/python -m pip install -e '.[bench]'
+	$(BIN)/python benchmarks/bench_load.py
 
 # report.md, the paper's figures, JSON, CSV and recordings; reproduce-docs refreshes the committed report and figures
 reproduce: $(STAMP)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 MAX_WAIT_S = 60.0  # the longest single wait for a command (a pace far below real time waits in such steps)
+RECORD_BATCH_S = 0.25  # wall time a live run's samples may wait to be logged to its recording (and live viewer)
 
 
 def _finite(d: dict[str, float]) -> dict[str, float | None]:
@@ -53,6 +54,18 @@ def final_status(run: Any) -> tuple[str, str]:
     return "diverged", text
 
 
+def joined(chunks: list[Any]) -> Any:
+    """One ``sim_core.Chunk`` of consecutive chunks (the same lanes, the lane status of the last)."""
+    import sim_core
+
+    if len(chunks) == 1:
+        return chunks[0]
+    first = chunks[0]
+    signals = {lane: {name: np.concatenate([c.signals[lane][name] for c in chunks]) for name in sig}
+               for lane, sig in first.signals.items()}
+    return sim_core.Chunk(first.k0, np.concatenate([c.t for c in chunks]), signals, dict(chunks[-1].status))
+
+
 class _Job:
     def __init__(self, msg: dict[str, Any], cmd: Connection, out: Connection) -> None:
         import sim_core
@@ -71,6 +84,8 @@ class _Job:
         self.warnings: list[str] = []
         self._rebase()
         self.sink: Any = None
+        self._unrecorded: list[Any] = []
+        self._recorded_at = 0.0
         if msg.get("recording"):
             from server.rerun_sink import RecordingSink
 
@@ -92,6 +107,21 @@ class _Job:
             self.partial.unlink(missing_ok=True)
         self.warnings.append(f"Rerun: the recording could not be written to {self.partial.parent} ({exc}): "
                              "the run has none")
+
+    def _record(self, chunk: Any | None = None, now: bool = False) -> None:
+        """Log chunks to the recording, a live run's in batches of ``RECORD_BATCH_S`` of wall time: a Rerun call
+        costs about 10 ms of CPU whatever its size, so 30 chunks a second logged one by one took half a core."""
+        if self.sink is None:
+            return
+        if chunk is not None:
+            self._unrecorded.append(chunk)
+        if self._unrecorded and (now or not self.live or time.monotonic() - self._recorded_at >= RECORD_BATCH_S):
+            try:
+                self.sink.log_chunk(joined(self._unrecorded))
+            except (OSError, RuntimeError) as exc:  # a full disk or a file gone: the run goes on without
+                self._drop_recording(exc)
+            self._unrecorded = []
+            self._recorded_at = time.monotonic()
 
     def _rebase(self) -> None:
         self.base_wall = time.monotonic()
@@ -128,12 +158,14 @@ class _Job:
                 self._reply(msg, ok=False, error=str(exc))
                 return
             event = self.run.events[-1]
+            self._record(now=True)  # the samples before the change, with the limits in force until it
             if self.sink is not None:
                 changes = ", ".join(f"{k} = {v!r}" for k, v in msg["overrides"].items())
                 self.sink.log_event(self.run.t, f"t = {self.run.t:g} s: {changes}", scenario=scenario)
             self._reply(msg, ok=True, event=event, scenario=scenario.to_data())
         elif kind == "pause":
             self.paused = True
+            self._record(now=True)
             self._reply(msg, ok=True, t=self.run.t)
         elif kind == "resume":
             self.paused = False
@@ -170,26 +202,26 @@ class _Job:
         import sim_core
 
         run = self.run
-        self._rebase()  # the pace counts from here: setting up the recording may have taken seconds
-        self._send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t})
+        # the pace counts from here, when the server is told the run started, not from before the recording was
+        # set up: else a live run runs ahead of its start time by that set-up, its first samples in one burst
+        self._rebase()
+        self._recorded_at = self.base_wall
+        self._send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t, "wall": time.time()})
         while True:
             self._commands()
             if self.stopped or run.done:
                 break
             chunk = run.advance(self._chunk_samples())
-            if self.sink is not None:
-                try:
-                    self.sink.log_chunk(chunk)
-                except (OSError, RuntimeError) as exc:
-                    self._drop_recording(exc)
             names = list(sim_core.SIGNALS)
             arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
             self._send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
                         "signals": arrays, "t": run.t, "lanes": lane_report(run)})
+            self._record(chunk)  # after the server has the chunk: the recording never delays the stream
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
         if self.leaving and not run.done:
             status, message = "interrupted", f"the server stopped at t = {run.t:g} s"
+        self._record(now=True)
         if self.sink is not None:
             try:
                 self.warnings.extend(f"Rerun: {w}" for w in self.sink.finish(run.metrics(), message))
@@ -208,8 +240,9 @@ def worker_main(cmd: Connection, out: Connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
     import sim_core
 
-    # load the compiled kernel now, so the first job does not pay for it
+    # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
+    import server.rerun_sink  # noqa: F401
     out.send({"type": "ready", "pid": os.getpid()})
     while True:
         try:
