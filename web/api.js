@@ -32,7 +32,7 @@ export function setToken(value) {
   else sessionStorage.removeItem(TOKEN_KEY);
 }
 
-async function request(method, path, { body, params } = {}) {
+export async function request(method, path, { body, params } = {}) {
   const headers = { Accept: 'application/json' };
   if (body !== undefined) headers['Content-Type'] = 'application/json';
   if (token() && method !== 'GET') headers.Authorization = `Bearer ${token()}`;

@@ -122,7 +122,7 @@ function termField(section, i, key) {
 
 const idOf = (path) => `f-${path.replace(/[^\w]+/g, '-')}`;
 
-function el(tag, attrs = {}, children = []) {
+export function el(tag, attrs = {}, children = []) {
   const node = document.createElement(tag);
   for (const [key, value] of Object.entries(attrs)) {
     if (value === undefined || value === null || value === false) continue;

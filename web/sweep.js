@@ -3,8 +3,8 @@
 // side: a heat map for two axes, a line for one. A click on a configuration opens it in the live view, whose URL
 // carries the preset and the overrides (scenario.js's share link).
 
-import { ApiError, apiUrl, NetworkError, token } from './api.js';
-import { LANE_COLORS, LANE_PARAMS, LANE_TITLES, SCENARIO_FIELDS } from './controls.js';
+import { ApiError, apiUrl, NetworkError, request } from './api.js';
+import { el, LANE_COLORS, LANE_PARAMS, LANE_TITLES, SCENARIO_FIELDS } from './controls.js';
 import { COLUMNS } from './metrics.js';
 import { encodeShare } from './scenario.js';
 
@@ -24,30 +24,7 @@ const state = {
   drawn: 0, // plots drawn (the tests wait for it)
 };
 
-// ---- the API (the sweep endpoints; api.js has the dashboard's) -----------------------------------------------------
-
-function detailText(detail) {
-  if (Array.isArray(detail)) return detail.map((d) => `${(d.loc ?? []).filter((p) => p !== 'body').join('.')}: ${d.msg}`).join('; ');
-  return typeof detail === 'string' ? detail : detail ? JSON.stringify(detail) : '';
-}
-
-async function request(method, path, { body, params } = {}) {
-  const headers = { Accept: 'application/json' };
-  if (body !== undefined) headers['Content-Type'] = 'application/json';
-  if (token() && method !== 'GET') headers.Authorization = `Bearer ${token()}`;
-  let response;
-  try {
-    response = await fetch(apiUrl(path, params), { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
-  } catch (err) {
-    throw new NetworkError(`the server does not answer (${err.message})`);
-  }
-  if (response.status === 204) return null;
-  const text = await response.text();
-  let data = null;
-  try { data = text ? JSON.parse(text) : null; } catch { data = null; }
-  if (!response.ok) throw new ApiError(response.status, detailText(data?.detail) || text || response.statusText);
-  return data;
-}
+// ---- the API (the sweep endpoints, through api.js's request) ---------------------------------------------------------
 
 const sweeps = {
   presets: () => request('GET', 'presets'),
@@ -59,18 +36,6 @@ const sweeps = {
 };
 
 // ---- the form ------------------------------------------------------------------------------------------------------
-
-function el(tag, attrs = {}, children = []) {
-  const node = document.createElement(tag);
-  for (const [key, value] of Object.entries(attrs)) {
-    if (value === undefined || value === null || value === false) continue;
-    if (key === 'text') node.textContent = value;
-    else if (key === 'className') node.className = value;
-    else node.setAttribute(key, value === true ? '' : value);
-  }
-  for (const child of children) if (child) node.append(child);
-  return node;
-}
 
 function svg(tag, attrs = {}, text = null) {
   const node = document.createElementNS(SVG, tag);
