@@ -6,6 +6,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+MIN_REALTIME_FACTOR = 1e-3  # a simulated second per 17 minutes: slower is a paused run, not a pace
+
 
 class RunCreate(BaseModel):
     """A new run: a preset (or a full scenario), dotted-path overrides on top, and how to run it."""
@@ -16,7 +18,7 @@ class RunCreate(BaseModel):
     scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")
     overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, e.g. lanes.adrc.omega")
     mode: Literal["batch", "live"] = Field("batch", description="batch: as fast as possible; live: paced")
-    realtime_factor: Annotated[float, Field(gt=0)] = Field(
+    realtime_factor: Annotated[float, Field(ge=MIN_REALTIME_FACTOR)] = Field(
         1.0, description="live pace: simulated seconds per wall-clock second"
     )
 
@@ -27,7 +29,7 @@ class RunPatch(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, validated like a new run")
-    realtime_factor: Annotated[float | None, Field(gt=0)] = Field(None, description="a new live pace")
+    realtime_factor: Annotated[float | None, Field(ge=MIN_REALTIME_FACTOR)] = Field(None, description="a new live pace")
 
 
 class ErrorOut(BaseModel):

@@ -78,7 +78,8 @@ class Scenario(Model):
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         if self.ts > self.duration:
-            raise ValueError(f"ts = {self.ts} s is longer than duration = {self.duration} s")
+            raise ValueError(
+                f"ts = {self.ts} s is longer than duration = {self.duration} s; allowed: 0 < ts <= duration")
         for name, lane in self.lanes.items():
             if isinstance(lane, ADRC) and lane.discretization == "euler":
                 limit = euler_omega_limit(self.ts)

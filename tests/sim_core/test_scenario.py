@@ -65,7 +65,7 @@ def test_overrides_set_nested_fields_lanes_and_list_items() -> None:
         ({"lanes.adrc.n_ext": 4}, ["lanes.adrc.n_ext", "4", "1 <= n_ext <= 3"]),
         ({"lanes.adrc.omega": 2500}, ["lanes.adrc.omega = 2500", "unstable", "below 2000 rad/s"]),
         ({"ts": 20.0}, ["ts", "20.0", "<= 10.0"]),
-        ({"ts": 0.5, "duration": 0.1}, ["ts = 0.5 s is longer than duration = 0.1 s"]),
+        ({"ts": 0.5, "duration": 0.1}, ["ts = 0.5 s is longer than duration = 0.1 s", "0 < ts <= duration"]),
         ({"disturbance.where": "motor"}, ["disturbance.where", "'motor'", "'output', 'input' or 'load'"]),
         ({"lanes.mfc.derivative": "magic"}, ["lanes.mfc.derivative", "'magic'"]),
         ({"plant.mass": 1}, ["plant.mass", "unknown field 'mass'"]),
