@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench load reproduce reproduce-docs clean
+.PHONY: run test chromium bench load reproduce reproduce-docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +24,14 @@ $(WEB_STAMP): web/package.json web/package-lock.json
 run: $(STAMP) $(WEB_STAMP)
 	$(BIN)/pm1r serve --data-dir data
 
-test: $(STAMP) $(WEB_STAMP)
+# the browser tests drive Debian's Chromium (Playwright's own browser download does not work offline)
+chromium:
+	@command -v chromium >/dev/null || { \
+	  [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null || { \
+	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; }; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+
+test: $(STAMP) $(WEB_STAMP) chromium
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest

@@ -306,18 +306,27 @@ class Store:
 
     def list(self, status: str | None = None, limit: int = 50, offset: int = 0) -> tuple[list[RunRow], int]:
         """Runs newest first, optionally of one status, and how many there are in all."""
-        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
-        with self._lock:
-            total = int(self._db.execute(f"SELECT COUNT(*) FROM runs {where}", args).fetchone()[0])
-            rows = self._db.execute(
-                f"SELECT * FROM runs {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
-            ).fetchall()
+        rows, total = self._page("runs", status, limit, offset)
         return [_row(r) for r in rows], total
 
-    def counts(self) -> dict[str, int]:
+    def _page(self, table: str, status: str | None, limit: int, offset: int
+              ) -> tuple[builtins.list[sqlite3.Row], int]:
+        """Rows of ``table`` (runs or sweeps) newest first, optionally of one status, and how many in all."""
+        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
         with self._lock:
-            rows = self._db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall()
+            total = int(self._db.execute(f"SELECT COUNT(*) FROM {table} {where}", args).fetchone()[0])
+            rows = self._db.execute(
+                f"SELECT * FROM {table} {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
+            ).fetchall()
+        return rows, total
+
+    def _counts(self, table: str) -> dict[str, int]:
+        with self._lock:
+            rows = self._db.execute(f"SELECT status, COUNT(*) FROM {table} GROUP BY status").fetchall()
         return {str(r[0]): int(r[1]) for r in rows}
+
+    def counts(self) -> dict[str, int]:
+        return self._counts("runs")
 
     def delete(self, run_id: str) -> None:
         row = self.get(run_id)
@@ -423,12 +432,7 @@ class Store:
     def list_sweeps(self, status: str | None = None, limit: int = 50, offset: int = 0
                     ) -> tuple[builtins.list[SweepRow], int]:
         """Sweeps newest first, optionally of one status, and how many there are in all."""
-        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
-        with self._lock:
-            total = int(self._db.execute(f"SELECT COUNT(*) FROM sweeps {where}", args).fetchone()[0])
-            rows = self._db.execute(
-                f"SELECT * FROM sweeps {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
-            ).fetchall()
+        rows, total = self._page("sweeps", status, limit, offset)
         return [_sweep_row(r) for r in rows], total
 
     def delete_sweep(self, sweep_id: str) -> None:
@@ -458,9 +462,7 @@ class Store:
         return pq.read_table(str(self.sweep_path(sweep_id)))
 
     def sweep_counts(self) -> dict[str, int]:
-        with self._lock:
-            rows = self._db.execute("SELECT status, COUNT(*) FROM sweeps GROUP BY status").fetchall()
-        return {str(r[0]): int(r[1]) for r in rows}
+        return self._counts("sweeps")
 
     def state(self) -> Mapping[str, Any]:
         return {"path": str(self.root), "journal_mode": self.journal_mode, "runs": self.counts(),

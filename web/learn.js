@@ -36,24 +36,27 @@ const wire = (d, cls = '') => `<path class="wire ${cls}" d="${d}" marker-end="ur
 const label = (x, y, text, cls = '') => `<text class="sig ${cls}" x="${x}" y="${y}">${text}</text>`;
 const sum = (x, y) => `<circle class="sum" cx="${x}" cy="${y}" r="10"/><text x="${x}" y="${y + 5}" text-anchor="middle">Σ</text>`;
 
-const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fig">
-  <title id="adrc-fig">ADRC: PD with feed-forward, minus the observer's disturbance estimate, scaled by 1/β̂; the ESO sees u and y</title>
-  ${DEFS}
-  ${label(14, 66, 'q_ref', 'plotted')}
+// the forward path both loops share: PD with feed-forward, minus the estimate, the gain, saturation, the plant
+const forward = (estimate, gain) => `${label(14, 66, 'q_ref', 'plotted')}
   ${wire('M20 75 H88')}
   ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
   ${wire('M240 75 H288')}
   ${sum(300, 75)}
-  ${label(306, 120, '− d̂', 'plotted est')}
+  ${label(306, 120, estimate, 'plotted est')}
   ${wire('M310 75 H358')}
-  ${block(360, 50, 60, 50, ['1/β̂'])}
+  ${block(360, 50, 60, 50, [gain])}
   ${wire('M420 75 H458')}
   ${block(460, 50, 64, 50, ['±u_max'], 'sat')}
   ${wire('M524 75 H586')}
   ${label(540, 66, 'u', 'plotted')}
   ${block(588, 40, 110, 70, ['PM1R plant', 'motor + link'], 'plant')}
   ${wire('M698 75 H752')}
-  ${label(712, 66, 'y', 'plotted')}
+  ${label(712, 66, 'y', 'plotted')}`;
+
+const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fig">
+  <title id="adrc-fig">ADRC: PD with feed-forward, minus the observer's disturbance estimate, scaled by 1/β̂; the ESO sees u and y</title>
+  ${DEFS}
+  ${forward('− d̂', '1/β̂')}
   ${wire('M730 75 V200 H560')}
   ${wire('M548 75 V148', 'thin')}
   ${block(330, 150, 228, 72, ['ESO (eq. 8)', 'x̂₁ ≈ y, x̂₂ ≈ ẏ, x̂₃ ≈ D'], 'obs')}
@@ -64,21 +67,7 @@ const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fi
 const MFC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="mfc-fig">
   <title id="mfc-fig">MFC: PD with feed-forward, minus the estimate of F, scaled by 1/α̂; F is estimated from y'' and the last u</title>
   ${DEFS}
-  ${label(14, 66, 'q_ref', 'plotted')}
-  ${wire('M20 75 H88')}
-  ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
-  ${wire('M240 75 H288')}
-  ${sum(300, 75)}
-  ${label(306, 120, '− F̂', 'plotted est')}
-  ${wire('M310 75 H358')}
-  ${block(360, 50, 60, 50, ['1/α̂'])}
-  ${wire('M420 75 H458')}
-  ${block(460, 50, 64, 50, ['±u_max'], 'sat')}
-  ${wire('M524 75 H586')}
-  ${label(540, 66, 'u', 'plotted')}
-  ${block(588, 40, 110, 70, ['PM1R plant', 'motor + link'], 'plant')}
-  ${wire('M698 75 H752')}
-  ${label(712, 66, 'y', 'plotted')}
+  ${forward('− F̂', '1/α̂')}
   ${wire('M730 75 V200 H662')}
   ${block(560, 168, 100, 56, ['y″ estimator', 'ŷ″'], 'obs')}
   ${wire('M560 196 H482')}

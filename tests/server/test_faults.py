@@ -59,9 +59,7 @@ def small_fs(tmp_path: Path) -> Iterator[Path]:
             raise OSError("not root")
         _mount("-t", "tmpfs", "-o", "size=24m,mode=0755", "tmpfs", str(mnt))
     except OSError as exc:
-        if os.environ.get("CI"):
-            pytest.fail(f"the data directory fault tests mount a tmpfs, which needs root: {exc}")
-        pytest.skip(f"mounting a tmpfs needs root: {exc}")
+        pytest.fail(f"the data directory fault tests mount a tmpfs, which needs root: {exc}")
     yield mnt
     subprocess.run(["chattr", "-R", "-i", str(mnt)], capture_output=True)
     subprocess.run(["umount", "-l", str(mnt)], check=True)

@@ -23,11 +23,8 @@ DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its 
 
 
 def missing(what: str) -> None:
-    """Skip on a developer machine; in CI (``CI`` set) the browser tests must run, so fail instead."""
-    message = f"{what}; see the dashboard section of the README for the install steps"
-    if os.environ.get("CI"):
-        pytest.fail(message)
-    pytest.skip(message)
+    """The browser tests must run wherever the suite runs: a missing browser is a failure, with its remedy."""
+    pytest.fail(f"{what}; `make test` installs Debian's chromium when it runs as root (see the README's Tests)")
 
 
 class Served:

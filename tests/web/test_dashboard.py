@@ -621,8 +621,6 @@ def screenshot(page: Any, name: str) -> None:
 def test_javascript_units() -> None:
     node = shutil.which("node")
     if node is None:
-        if os.environ.get("CI"):
-            pytest.fail("Node.js is not installed")
-        pytest.skip("Node.js is not installed")
+        pytest.fail("Node.js is not installed (make test needs it for the dashboard's npm packages too)")
     done = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
