@@ -58,85 +58,16 @@ def _accel(PB, ln, qm, dqm, v):  # type: ignore[no-untyped-def]
     return ddqm, v * ((v + PB[B_EMFKE, ln] * dqm) * PB[B_INVR, ln])
 
 
+_NO_TERMS = np.zeros((1, 6))
+
+
 @njit(cache=True, inline="always", fastmath=_FAST)
 def _rk(PB, ln, T, qm, dqm, en, u):  # type: ignore[no-untyped-def]
-    """One step of the padded table T (6 x 6 A, then B) from (qm, qm', energy), voltage u held: the lane
-    kernel's sums in the lane kernel's order (``s += h A[st, m] K[m]``), so that a state on its way to
-    overflowing overflows in the same step."""
-    h = PB[B_H, ln]
-    a0, p0 = _accel(PB, ln, qm, dqm, u)
-    k00, k01 = dqm, a0
-    s0 = qm
-    s1 = dqm
-    s0 += h * T[1, 0] * k00
-    s1 += h * T[1, 0] * k01
-    a1, p1 = _accel(PB, ln, s0, s1, u)
-    k10, k11 = s1, a1
-    s0 = qm
-    s1 = dqm
-    s0 += h * T[2, 0] * k00
-    s1 += h * T[2, 0] * k01
-    s0 += h * T[2, 1] * k10
-    s1 += h * T[2, 1] * k11
-    a2, p2 = _accel(PB, ln, s0, s1, u)
-    k20, k21 = s1, a2
-    s0 = qm
-    s1 = dqm
-    s0 += h * T[3, 0] * k00
-    s1 += h * T[3, 0] * k01
-    s0 += h * T[3, 1] * k10
-    s1 += h * T[3, 1] * k11
-    s0 += h * T[3, 2] * k20
-    s1 += h * T[3, 2] * k21
-    a3, p3 = _accel(PB, ln, s0, s1, u)
-    k30, k31 = s1, a3
-    s0 = qm
-    s1 = dqm
-    s0 += h * T[4, 0] * k00
-    s1 += h * T[4, 0] * k01
-    s0 += h * T[4, 1] * k10
-    s1 += h * T[4, 1] * k11
-    s0 += h * T[4, 2] * k20
-    s1 += h * T[4, 2] * k21
-    s0 += h * T[4, 3] * k30
-    s1 += h * T[4, 3] * k31
-    a4, p4 = _accel(PB, ln, s0, s1, u)
-    k40, k41 = s1, a4
-    s0 = qm
-    s1 = dqm
-    s0 += h * T[5, 0] * k00
-    s1 += h * T[5, 0] * k01
-    s0 += h * T[5, 1] * k10
-    s1 += h * T[5, 1] * k11
-    s0 += h * T[5, 2] * k20
-    s1 += h * T[5, 2] * k21
-    s0 += h * T[5, 3] * k30
-    s1 += h * T[5, 3] * k31
-    s0 += h * T[5, 4] * k40
-    s1 += h * T[5, 4] * k41
-    a5, p5 = _accel(PB, ln, s0, s1, u)
-    k50, k51 = s1, a5
-    x0 = qm
-    x1 = dqm
-    x2 = en
-    x0 += h * T[6, 0] * k00
-    x1 += h * T[6, 0] * k01
-    x2 += h * T[6, 0] * p0
-    x0 += h * T[6, 1] * k10
-    x1 += h * T[6, 1] * k11
-    x2 += h * T[6, 1] * p1
-    x0 += h * T[6, 2] * k20
-    x1 += h * T[6, 2] * k21
-    x2 += h * T[6, 2] * p2
-    x0 += h * T[6, 3] * k30
-    x1 += h * T[6, 3] * k31
-    x2 += h * T[6, 3] * p3
-    x0 += h * T[6, 4] * k40
-    x1 += h * T[6, 4] * k41
-    x2 += h * T[6, 4] * p4
-    x0 += h * T[6, 5] * k50
-    x1 += h * T[6, 5] * k51
-    x2 += h * T[6, 5] * p5
+    """One step of the padded table T from (qm, qm', energy), voltage u held: the lane kernel's ``_rk6``, with
+    lane ln's constants (exact-sign friction, no input/load terms: literals, so the lane loop stays branch-free)."""
+    cst = (PB[B_EMFKE, ln], PB[B_INVR, ln], 0.0, 1.0, PB[B_ETA, ln], PB[B_KV, ln], 0.0, PB[B_BETA, ln],
+           PB[B_GAMMA, ln], PB[B_DELTA, ln])  # in kn.C_* order
+    x0, x1, x2, _a0 = kn._rk6(qm, dqm, en, u, 0.0, PB[B_H, ln], T, T[6], T[7], _NO_TERMS, 0, cst)
     return x0, x1, x2
 
 
