@@ -5,6 +5,7 @@
     >>> result.lanes["adrc"].metrics["iae"]
 """
 
+from . import _simd  # noqa: F401  (first: it sets numba's CPU features before any kernel is compiled)
 from .engine import SIGNALS, Chunk, LaneResult, Result, Run, simulate, simulate_many, simulate_readable
 from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetError
 from .metrics import METRICS, UNITS, lane_metrics

@@ -4,13 +4,14 @@
 per ode5 step among them), so a core spends most of its time waiting for results. Here a block of ``LB``
 lanes that share everything structural (Butcher table, sub-steps, controller kind, derivative estimator
 and window, horizon) advances sample by sample together, each step a loop over the block's lanes that LLVM
-vectorises: the lanes' state lives in the rows of one array ``W[row, lane]``, parameters in
-``PB[row, lane]``, the sine is a branch-free polynomial (``_kernel.sin``, the lane kernel's too), branches
-are selects, every Butcher table runs padded to six stages (zero rows add nothing), and the sums run in the
-lane kernel's order. A lane that goes non-finite is frozen where the lane kernel would have stopped it. The
-results agree with the lane kernel's to rounding (about 1e-15 relative; more where a loop near instability
-amplifies it), and do not depend on which other lanes share the block. Lanes with tanh friction or with
-disturbances at the input or the load run in the lane kernel.
+vectorises: the lanes' state lives in the rows of one flat array ``W[row * LB + lane]``, parameters in
+``PB[row * LB + lane]``, the sine is a branch-free polynomial (``_kernel.sin``, the lane kernel's too),
+branches are selects, every Butcher table runs padded to six stages (zero rows add nothing) through the lane
+kernel's own ``_rk6``, and the sums run in the lane kernel's order. A lane that goes non-finite is frozen
+where the lane kernel would have stopped it. The results agree with the lane kernel's to rounding (about
+1e-15 relative; more where a loop near instability amplifies it), and do not depend on which other lanes
+share the block. Lanes with tanh friction or with disturbances at the input or the load run in the lane
+kernel.
 
 Only for one-shot batches without signals (sweeps, ``simulate_many``): no signals are recorded and the
 y history is not written back. ``tests/sim_core/test_block.py`` holds it equal to the lane kernel.
@@ -25,12 +26,13 @@ from numba import njit, prange
 
 from . import _kernel as kn
 
-LB = 8  # lanes per block: one AVX-512 register of doubles, two of AVX2
+LB = 32  # lanes per block: four AVX-512 registers of doubles, eight of AVX2
 NOBS = 5  # ESO states, padded
+CH = 64  # samples per chunk of gathered inputs
 
 _FAST = kn._FAST
 
-# parameter rows PB[row, lane]
+# parameter rows: PB[row * LB + lane]
 (B_TS, B_H, B_OUTG, B_UMAX, B_QUANT, B_KP, B_KD, B_KINT, B_BH, B_SETTLE, B_GROUP, B_NOISE, B_EMFKE, B_INVR,
  B_ETA, B_KV, B_BETA, B_GAMMA, B_DELTA) = range(19)
 B_PHI = 19  # 25 rows: PHI[j, m] at B_PHI + 5 j + m
@@ -40,196 +42,285 @@ B_LC = B_LP + 5
 B_MASK = B_LC + 5  # 1 for the ESO's own states, 0 for padding
 NPB = B_MASK + 5
 
-# state rows W[row, lane]
-(W_QM, W_DQM, W_EN, W_UPREV, W_INT, W_Y, W_Q, W_R, W_DR, W_DDR, W_DY, W_DDY, W_U, W_UCMD, W_ALIVE,
- W_DIVK) = range(16)
-W_XH = 16  # 5 rows
+# state rows: W[row * LB + lane]
+(W_QM, W_DQM, W_EN, W_UPREV, W_INT, W_Y, W_Q, W_DY, W_DDY, W_U, W_UCMD, W_ALIVE, W_DIVK) = range(13)
+W_XH = 13  # 5 rows
 W_ACC = W_XH + 5  # kn.NA rows, in kn.A_* order
 NW = W_ACC + kn.NA
 
-
-
-@njit(cache=True, inline="always", fastmath=_FAST)
-def _accel(PB, ln, qm, dqm, v):  # type: ignore[no-untyped-def]
-    """``_kernel._accel`` for lane ln of a block, exact-sign Coulomb friction (tanh lanes run the lane kernel)."""
-    coulomb = (1.0 if dqm > 0.0 else 0.0) - (1.0 if dqm < 0.0 else 0.0)
-    ddqm = PB[B_KV, ln] * v + PB[B_BETA, ln] * dqm - PB[B_GAMMA, ln] * coulomb \
-        - PB[B_DELTA, ln] * kn.sin(PB[B_ETA, ln] * qm)
-    return ddqm, v * ((v + PB[B_EMFKE, ln] * dqm) * PB[B_INVR, ln])
-
+# inputs of a chunk's sample j: BUF[(j * NIN + row) * LB + lane]
+I_R, I_DR, I_DDR, I_D0, I_NZ, I_D1, I_D2 = range(7)
+NIN = 7
 
 _NO_TERMS = np.zeros((1, 6))
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
-def _rk(PB, ln, T, qm, dqm, en, u):  # type: ignore[no-untyped-def]
-    """One step of the padded table T from (qm, qm', energy), voltage u held: the lane kernel's ``_rk6``, with
-    lane ln's constants (exact-sign friction, no input/load terms: literals, so the lane loop stays branch-free)."""
-    cst = (PB[B_EMFKE, ln], PB[B_INVR, ln], 0.0, 1.0, PB[B_ETA, ln], PB[B_KV, ln], 0.0, PB[B_BETA, ln],
-           PB[B_GAMMA, ln], PB[B_DELTA, ln])  # in kn.C_* order
-    x0, x1, x2, _a0 = kn._rk6(qm, dqm, en, u, 0.0, PB[B_H, ln], T, T[6], T[7], _NO_TERMS, 0, cst)
-    return x0, x1, x2
+# What LLVM's loop vectoriser needs to run a lane loop in SIMD (checked with -pass-remarks=loop-vectorize;
+# each point cost a factor of 2-10 where it was missed):
+# - one straight body: no calls (an inlined helper that takes arrays leaves reference counting in the loop),
+#   no inner loops (small ones written out: a loop over the ESO's rows turned every access into a gather),
+#   branches as selects, loads hoisted out of the ternaries;
+# - rows of a few flat arrays at offsets that differ by multiples of LB, so that it can prove them apart;
+# - no gathers: the inputs (reference, output disturbance, noise) are gathered by lane group into BUF a
+#   chunk at a time beforehand, because a gather inside the loop leaves it unable to bound what it reads.
+# The plant's loop is bound by arithmetic then, which is why ``_simd`` lets it use 512-bit vectors.
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
-def _metrics(W, PB, ln, k, e, u, u_cmd, alive):  # type: ignore[no-untyped-def]
-    """``_lane``'s metric accumulators at sample k (left Riemann sums), only while the lane is alive."""
-    ts = PB[B_TS, ln]
-    t = k * ts
-    ae = abs(e)
-    aet = abs(W[W_R, ln] - W[W_Q, ln])
-    a = W_ACC
-    W[a + kn.A_IAE, ln] += ae * ts if alive else 0.0
-    W[a + kn.A_IAE_T, ln] += aet * ts if alive else 0.0
-    W[a + kn.A_ISE, ln] += u * u * ts if alive else 0.0
-    W[a + kn.A_ITAE, ln] += t * ae * ts if alive else 0.0
-    W[a + kn.A_ISE_E, ln] += e * e * ts if alive else 0.0
-    late = alive and t >= PB[B_SETTLE, ln]
-    W[a + kn.A_MAXE, ln] = max(W[a + kn.A_MAXE, ln], ae) if late else W[a + kn.A_MAXE, ln]
-    W[a + kn.A_MAXE_T, ln] = max(W[a + kn.A_MAXE_T, ln], aet) if late else W[a + kn.A_MAXE_T, ln]
-    W[a + kn.A_TV, ln] += abs(u - W[W_UPREV, ln]) if (alive and k > 0) else 0.0
-    W[a + kn.A_NSAT, ln] += 1.0 if (alive and u != u_cmd) else 0.0
-    W[a + kn.A_N, ln] += 1.0 if alive else 0.0
-    W[W_UPREV, ln] = u if alive else W[W_UPREV, ln]
+@njit(cache=True, inline="always")
+def _cst(PB, ln):  # type: ignore[no-untyped-def]
+    """Lane ln's plant constants in ``kn.C_*`` order: exact-sign friction and no input/load terms as literals,
+    so that the lane kernel's branches on them fold away."""
+    return (PB[B_EMFKE * LB + ln], PB[B_INVR * LB + ln], 0.0, 1.0, PB[B_ETA * LB + ln], PB[B_KV * LB + ln], 0.0,
+            PB[B_BETA * LB + ln], PB[B_GAMMA * LB + ln], PB[B_DELTA * LB + ln])
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
-def _exact(W, PB, DOUT, i, nl):  # type: ignore[no-untyped-def]
-    """The exact derivatives of y at sample i (``DER_EXACT``)."""
-    for ln in range(nl):
-        g = int(PB[B_GROUP, ln])
-        a_prev, _pw = _accel(PB, ln, W[W_QM, ln], W[W_DQM, ln], W[W_UPREV, ln])
-        W[W_DY, ln] = PB[B_OUTG, ln] * W[W_DQM, ln] + DOUT[g, 1, i]
-        W[W_DDY, ln] = PB[B_OUTG, ln] * a_prev + DOUT[g, 2, i]
-
-
-@njit(cache=True, inline="always", fastmath=_FAST)
-def _plant(W, PB, T, nl, nsub):  # type: ignore[no-untyped-def]
-    """Every lane's plant over one sample's interval, ``nsub`` steps, the voltage held."""
-    for _sub in range(nsub):
+@njit(cache=True, inline="always")
+def _gather(i0, m, nl, PB, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-def]
+    """The inputs of samples i0 .. i0 + m - 1 for every lane, by the lane's group and noise row."""
+    for j in range(m):
+        i = i0 + j
         for ln in range(nl):
-            alive = W[W_ALIVE, ln] == 1.0
-            qm, dqm, en = _rk(PB, ln, T, W[W_QM, ln], W[W_DQM, ln], W[W_EN, ln], W[W_U, ln])
-            W[W_QM, ln] = qm if alive else W[W_QM, ln]
-            W[W_DQM, ln] = dqm if alive else W[W_DQM, ln]
-            W[W_EN, ln] = en if alive else W[W_EN, ln]
+            g = int(PB[B_GROUP * LB + ln])
+            o = j * NIN * LB + ln
+            BUF[o + I_R * LB] = REF[g, 0, i]
+            BUF[o + I_DR * LB] = REF[g, 1, i]
+            BUF[o + I_DDR * LB] = REF[g, 2, i]
+            BUF[o + I_D0 * LB] = DOUT[g, 0, i]
+            BUF[o + I_NZ * LB] = NOISE[int(PB[B_NOISE * LB + ln]), i]
+            BUF[o + I_D1 * LB] = DOUT[g, 1, i]
+            BUF[o + I_D2 * LB] = DOUT[g, 2, i]
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _measure(nl, PB, BUF, j, W, HB, pos):  # type: ignore[no-untyped-def]
+    """y = q + output disturbance + noise, quantised, into W and the history."""
+    for ln in range(nl):
+        o = j * NIN * LB + ln
+        q = PB[B_OUTG * LB + ln] * W[W_QM * LB + ln]
+        y = q + BUF[o + I_D0 * LB] + BUF[o + I_NZ * LB]
+        qu = PB[B_QUANT * LB + ln]
+        y = qu * math.floor(y / qu + 0.5) if qu > 0.0 else y
+        W[W_Q * LB + ln] = q
+        W[W_Y * LB + ln] = y
+        HB[pos * LB + ln] = y
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _score(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
+    """``_lane``'s metric accumulators at sample k (left Riemann sums), only while the lane is alive. A loop
+    of its own: a helper taking arrays inside a lane loop leaves reference counting in it, which stops the
+    vectoriser."""
+    for ln in range(nl):
+        alive = W[W_ALIVE * LB + ln] == 1.0
+        r = BUF[j * NIN * LB + ln + I_R * LB]
+        e = r - W[W_Y * LB + ln]
+        u = W[W_U * LB + ln]
+        u_cmd = W[W_UCMD * LB + ln]
+        u_prev = W[W_UPREV * LB + ln]
+        ts = PB[B_TS * LB + ln]
+        t = k * ts
+        ae = abs(e)
+        aet = abs(r - W[W_Q * LB + ln])
+        a = W_ACC * LB + ln
+        maxe = W[a + kn.A_MAXE * LB]
+        maxe_t = W[a + kn.A_MAXE_T * LB]
+        W[a + kn.A_IAE * LB] += ae * ts if alive else 0.0
+        W[a + kn.A_IAE_T * LB] += aet * ts if alive else 0.0
+        W[a + kn.A_ISE * LB] += u * u * ts if alive else 0.0
+        W[a + kn.A_ITAE * LB] += t * ae * ts if alive else 0.0
+        W[a + kn.A_ISE_E * LB] += e * e * ts if alive else 0.0
+        late = alive and t >= PB[B_SETTLE * LB + ln]
+        W[a + kn.A_MAXE * LB] = max(maxe, ae) if late else maxe
+        W[a + kn.A_MAXE_T * LB] = max(maxe_t, aet) if late else maxe_t
+        W[a + kn.A_TV * LB] += abs(u - u_prev) if (alive and k > 0) else 0.0
+        W[a + kn.A_NSAT * LB] += 1.0 if (alive and u != u_cmd) else 0.0
+        W[a + kn.A_N * LB] += 1.0 if alive else 0.0
+        W[W_UPREV * LB + ln] = u if alive else u_prev
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _adrc(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
+    """Observer correction, control law eqs. (9)/(19), saturation, observer prediction."""
+    for ln in range(nl):
+        o = j * NIN * LB + ln
+        alive = W[W_ALIVE * LB + ln] == 1.0
+        y = W[W_Y * LB + ln]
+        r = BUF[o + I_R * LB]
+        e = r - y
+        xo = W_XH * LB + ln
+        lc = B_LC * LB + ln
+        innov = y - W[xo]
+        x0 = W[xo] + PB[lc] * innov
+        x1 = W[xo + LB] + PB[lc + LB] * innov
+        x2 = W[xo + 2 * LB] + PB[lc + 2 * LB] * innov
+        x3 = W[xo + 3 * LB] + PB[lc + 3 * LB] * innov
+        x4 = W[xo + 4 * LB] + PB[lc + 4 * LB] * innov
+        u_cmd = (BUF[o + I_DDR * LB] + PB[B_KP * LB + ln] * e + PB[B_KD * LB + ln] * (BUF[o + I_DR * LB] - x1)
+                 - x2) / PB[B_BH * LB + ln]
+        umax = PB[B_UMAX * LB + ln]
+        u = min(max(u_cmd, -umax), umax)
+        innov = y - x0
+        gu = B_GAM * LB + ln
+        lp = B_LP * LB + ln
+        ph = B_PHI * LB + ln
+        n0 = PB[gu + 0 * LB] * u + PB[lp + 0 * LB] * innov + PB[ph + 0 * LB] * x0 + PB[ph + 1 * LB] * x1 \
+            + PB[ph + 2 * LB] * x2 + PB[ph + 3 * LB] * x3 + PB[ph + 4 * LB] * x4
+        n1 = PB[gu + 1 * LB] * u + PB[lp + 1 * LB] * innov + PB[ph + 5 * LB] * x0 + PB[ph + 6 * LB] * x1 \
+            + PB[ph + 7 * LB] * x2 + PB[ph + 8 * LB] * x3 + PB[ph + 9 * LB] * x4
+        n2 = PB[gu + 2 * LB] * u + PB[lp + 2 * LB] * innov + PB[ph + 10 * LB] * x0 + PB[ph + 11 * LB] * x1 \
+            + PB[ph + 12 * LB] * x2 + PB[ph + 13 * LB] * x3 + PB[ph + 14 * LB] * x4
+        n3 = PB[gu + 3 * LB] * u + PB[lp + 3 * LB] * innov + PB[ph + 15 * LB] * x0 + PB[ph + 16 * LB] * x1 \
+            + PB[ph + 17 * LB] * x2 + PB[ph + 18 * LB] * x3 + PB[ph + 19 * LB] * x4
+        n4 = PB[gu + 4 * LB] * u + PB[lp + 4 * LB] * innov + PB[ph + 20 * LB] * x0 + PB[ph + 21 * LB] * x1 \
+            + PB[ph + 22 * LB] * x2 + PB[ph + 23 * LB] * x3 + PB[ph + 24 * LB] * x4
+        # the new estimate (x_{k+1} = Phi x + Gamma u + L_p (y - x0); padding rows are zero)
+        W[xo + 0 * LB] = n0 if alive else W[xo + 0 * LB]
+        W[xo + 1 * LB] = n1 if alive else W[xo + 1 * LB]
+        W[xo + 2 * LB] = n2 if alive else W[xo + 2 * LB]
+        W[xo + 3 * LB] = n3 if alive else W[xo + 3 * LB]
+        W[xo + 4 * LB] = n4 if alive else W[xo + 4 * LB]
+        W[W_U * LB + ln] = u
+        W[W_UCMD * LB + ln] = u_cmd
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, der):  # type: ignore[no-untyped-def]
+    """MFC eqs. (24)/(17) or PID, from the derivative estimate ``der`` (a constant where this is inlined, so
+    that the branches on it fold before the vectoriser sees them), saturation, anti-windup."""
+    for ln in range(nl):
+        o = j * NIN * LB + ln
+        alive = W[W_ALIVE * LB + ln] == 1.0
+        y = W[W_Y * LB + ln]
+        r = BUF[o + I_R * LB]
+        e = r - y
+        ts = PB[B_TS * LB + ln]
+        u_prev = W[W_UPREV * LB + ln]
+        if der == kn.DER_EXACT:
+            outg = PB[B_OUTG * LB + ln]
+            dqm = W[W_DQM * LB + ln]
+            a_prev, _pw = kn._accel(W[W_QM * LB + ln], dqm, u_prev, 0.0, _cst(PB, ln))
+            dy = outg * dqm + BUF[o + I_D1 * LB]
+            ddy = outg * a_prev + BUF[o + I_D2 * LB]
+        elif der == kn.DER_DIFF:
+            y1 = HB[p1 * LB + ln]
+            dy = (y - y1) / ts
+            ddy = (y - 2.0 * y1 + HB[p2 * LB + ln]) / (ts * ts)
+        else:
+            dy = W[W_DY * LB + ln]
+            ddy = W[W_DDY * LB + ln]
+        bh = PB[B_BH * LB + ln]
+        ddr = BUF[o + I_DDR * LB]
+        pd = PB[B_KP * LB + ln] * e + PB[B_KD * LB + ln] * (BUF[o + I_DR * LB] - dy)
+        if ctrl == kn.CTRL_MFC:
+            d_hat = ddy - bh * u_prev  # eq. (24)
+            u_cmd = (ddr + pd - d_hat) / bh  # eq. (17)
+        else:
+            u_cmd = (ddr + pd + W[W_INT * LB + ln]) / bh
+        umax = PB[B_UMAX * LB + ln]
+        u = min(max(u_cmd, -umax), umax)
+        saturated = u != u_cmd
+        grow = ctrl == kn.CTRL_PD and alive and not (saturated and e * u_cmd > 0.0)
+        W[W_INT * LB + ln] += PB[B_KINT * LB + ln] * e * ts if grow else 0.0
+        W[W_U * LB + ln] = u
+        W[W_UCMD * LB + ln] = u_cmd
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _window(nl, W1, W2, HB, pos, win, hlen, W):  # type: ignore[no-untyped-def]
+    """The algebraic estimator's sums over the last ``win`` samples of y (lane loop innermost)."""
+    for ln in range(nl):
+        W[W_DY * LB + ln] = 0.0
+        W[W_DDY * LB + ln] = 0.0
+    first = pos - (win - 1)
+    if first < 0:
+        first += hlen
+    for jw in range(win):
+        idx = first + jw
+        idx = idx if idx < hlen else idx - hlen
+        for ln in range(nl):
+            W[W_DY * LB + ln] += W1[jw * LB + ln] * HB[idx * LB + ln]
+            W[W_DDY * LB + ln] += W2[jw * LB + ln] * HB[idx * LB + ln]
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _plant(nl, PB, T, nsub, k, W):  # type: ignore[no-untyped-def]
+    """Every lane's plant over one sample's interval (``nsub`` steps, the voltage held), then the lanes that
+    went non-finite are frozen at sample k. Returns how many lanes are alive."""
+    n_alive = 0
+    for sub in range(nsub):
+        last = sub == nsub - 1
+        for ln in range(nl):
+            alive = W[W_ALIVE * LB + ln] == 1.0
+            qm0 = W[W_QM * LB + ln]
+            dqm0 = W[W_DQM * LB + ln]
+            en0 = W[W_EN * LB + ln]
+            qm, dqm, en, _a0 = kn._rk6(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, PB[B_H * LB + ln], T, _NO_TERMS, 0,
+                                        _cst(PB, ln))
+            W[W_QM * LB + ln] = qm if alive else qm0
+            W[W_DQM * LB + ln] = dqm if alive else dqm0
+            W[W_EN * LB + ln] = en if alive else en0
+        for ln in range(nl):
+            alive = W[W_ALIVE * LB + ln] == 1.0
+            qm = W[W_QM * LB + ln]
+            dqm = W[W_DQM * LB + ln]
+            # NaN if any state is NaN or infinite, else 0 (the ESO's padding rows masked off)
+            probe = qm * 0.0 + dqm * 0.0 + W[W_UCMD * LB + ln] * 0.0
+            x0 = W[W_XH * LB + ln] * 0.0
+            x1 = W[(W_XH + 1) * LB + ln] * 0.0
+            x2 = W[(W_XH + 2) * LB + ln] * 0.0
+            x3 = W[(W_XH + 3) * LB + ln] * 0.0
+            x4 = W[(W_XH + 4) * LB + ln] * 0.0
+            probe += x0 if PB[B_MASK * LB + ln] == 1.0 else 0.0
+            probe += x1 if PB[(B_MASK + 1) * LB + ln] == 1.0 else 0.0
+            probe += x2 if PB[(B_MASK + 2) * LB + ln] == 1.0 else 0.0
+            probe += x3 if PB[(B_MASK + 3) * LB + ln] == 1.0 else 0.0
+            probe += x4 if PB[(B_MASK + 4) * LB + ln] == 1.0 else 0.0
+            bad = last and alive and probe != 0.0
+            divk = W[W_DIVK * LB + ln]
+            W[W_DIVK * LB + ln] = k if bad else divk
+            W[W_ALIVE * LB + ln] = 1.0 if (alive and not bad) else 0.0
+            n_alive += 1 if (last and alive and not bad) else 0
+    return n_alive
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _block(k0, n, nl, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, HB):  # type: ignore[no-untyped-def]  # noqa: E501
-    """Samples k0 .. k0 + n - 1 of one block of ``nl`` lanes (``nl`` is a run-time value on purpose: with a
-    compile-time trip count LLVM unrolls the lane loops before it can vectorise them)."""
-    hlen = HB.shape[0]
+def _block(k0, n, nl, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, HB, BUF):  # type: ignore[no-untyped-def]  # noqa: E501
+    """Samples k0 .. k0 + n - 1 of one block (``nl`` = LB lanes, a run-time value on purpose: with a
+    compile-time trip count LLVM unrolls the small lane loops instead of vectorising them)."""
+    hlen = HB.shape[0] // LB
     pos = 0
-    for i in range(n):
-        k = k0 + i
-        # measurement and reference
-        for ln in range(nl):
-            g = int(PB[B_GROUP, ln])
-            q = PB[B_OUTG, ln] * W[W_QM, ln]
-            y = q + DOUT[g, 0, i] + NOISE[int(PB[B_NOISE, ln]), i]
-            qu = PB[B_QUANT, ln]
-            y = qu * math.floor(y / qu + 0.5) if qu > 0.0 else y
-            W[W_Q, ln] = q
-            W[W_Y, ln] = y
-            W[W_R, ln] = REF[g, 0, i]
-            W[W_DR, ln] = REF[g, 1, i]
-            W[W_DDR, ln] = REF[g, 2, i]
-            HB[pos, ln] = y
-        # derivative estimates (MFC, PD)
-        if ctrl != kn.CTRL_ADRC:
-            if der == kn.DER_EXACT:
-                _exact(W, PB, DOUT, i, nl)
+    for c0 in range(0, n, CH):
+        m = min(CH, n - c0)
+        _gather(c0, m, nl, PB, REF, DOUT, NOISE, BUF)
+        for j in range(m):
+            k = k0 + c0 + j
+            _measure(nl, PB, BUF, j, W, HB, pos)
+            p1 = pos - 1 if pos >= 1 else pos - 1 + hlen
+            p2 = pos - 2 if pos >= 2 else pos - 2 + hlen
+            if ctrl == kn.CTRL_ADRC:
+                _adrc(nl, PB, BUF, j, k, W)
+            elif der == kn.DER_EXACT:
+                _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_EXACT)
             elif der == kn.DER_DIFF:
-                p1 = pos - 1 if pos >= 1 else pos - 1 + hlen
-                p2 = pos - 2 if pos >= 2 else pos - 2 + hlen
-                for ln in range(nl):
-                    ts = PB[B_TS, ln]
-                    y = W[W_Y, ln]
-                    W[W_DY, ln] = (y - HB[p1, ln]) / ts
-                    W[W_DDY, ln] = (y - 2.0 * HB[p1, ln] + HB[p2, ln]) / (ts * ts)
+                _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_DIFF)
             else:
-                for ln in range(nl):
-                    W[W_DY, ln] = 0.0
-                    W[W_DDY, ln] = 0.0
-                first = pos - (win - 1)
-                if first < 0:
-                    first += hlen
-                for j in range(win):
-                    idx = first + j
-                    idx = idx if idx < hlen else idx - hlen
-                    for ln in range(nl):
-                        W[W_DY, ln] += W1[j, ln] * HB[idx, ln]
-                        W[W_DDY, ln] += W2[j, ln] * HB[idx, ln]
-        pos = pos + 1 if pos + 1 < hlen else 0
-        # control law, observer, metrics
-        if ctrl == kn.CTRL_ADRC:
-            for ln in range(nl):
-                alive = W[W_ALIVE, ln] == 1.0
-                y = W[W_Y, ln]
-                e = W[W_R, ln] - y
-                innov = y - W[W_XH, ln]
-                x0 = W[W_XH, ln] + PB[B_LC, ln] * innov
-                x1 = W[W_XH + 1, ln] + PB[B_LC + 1, ln] * innov
-                x2 = W[W_XH + 2, ln] + PB[B_LC + 2, ln] * innov
-                x3 = W[W_XH + 3, ln] + PB[B_LC + 3, ln] * innov
-                x4 = W[W_XH + 4, ln] + PB[B_LC + 4, ln] * innov
-                u_cmd = (W[W_DDR, ln] + PB[B_KP, ln] * e + PB[B_KD, ln] * (W[W_DR, ln] - x1) - x2) / PB[B_BH, ln]
-                umax = PB[B_UMAX, ln]
-                u = min(max(u_cmd, -umax), umax)
-                innov = y - x0
-                for j in range(NOBS):
-                    o = B_PHI + 5 * j
-                    xj = PB[B_GAM + j, ln] * u + PB[B_LP + j, ln] * innov + PB[o, ln] * x0 + PB[o + 1, ln] * x1 \
-                        + PB[o + 2, ln] * x2 + PB[o + 3, ln] * x3 + PB[o + 4, ln] * x4
-                    W[W_XH + j, ln] = xj if alive else W[W_XH + j, ln]
-                W[W_U, ln] = u
-                W[W_UCMD, ln] = u_cmd
-                _metrics(W, PB, ln, k, e, u, u_cmd, alive)
-        else:
-            for ln in range(nl):
-                alive = W[W_ALIVE, ln] == 1.0
-                e = W[W_R, ln] - W[W_Y, ln]
-                dy = W[W_DY, ln]
-                ddy = W[W_DDY, ln]
-                bh = PB[B_BH, ln]
-                if ctrl == kn.CTRL_MFC:
-                    d_hat = ddy - bh * W[W_UPREV, ln]  # eq. (24)
-                    u_cmd = (W[W_DDR, ln] + PB[B_KP, ln] * e + PB[B_KD, ln] * (W[W_DR, ln] - dy) - d_hat) / bh
-                else:
-                    u_cmd = (W[W_DDR, ln] + PB[B_KP, ln] * e + PB[B_KD, ln] * (W[W_DR, ln] - dy) + W[W_INT, ln]) / bh
-                umax = PB[B_UMAX, ln]
-                u = min(max(u_cmd, -umax), umax)
-                saturated = u != u_cmd
-                grow = ctrl == kn.CTRL_PD and alive and not (saturated and e * u_cmd > 0.0)
-                W[W_INT, ln] += PB[B_KINT, ln] * e * PB[B_TS, ln] if grow else 0.0
-                W[W_U, ln] = u
-                W[W_UCMD, ln] = u_cmd
-                _metrics(W, PB, ln, k, e, u, u_cmd, alive)
-        # plant over [t, t + T_s], u held; a lane going non-finite is frozen there
-        _plant(W, PB, T, nl, nsub)
-        n_alive = 0.0
-        for ln in range(nl):
-            alive = W[W_ALIVE, ln] == 1.0
-            probe = W[W_QM, ln] * 0.0 + W[W_DQM, ln] * 0.0 + W[W_UCMD, ln] * 0.0
-            for j in range(NOBS):
-                probe += W[W_XH + j, ln] * 0.0 if PB[B_MASK + j, ln] == 1.0 else 0.0
-            bad = alive and probe != 0.0
-            W[W_DIVK, ln] = k if bad else W[W_DIVK, ln]
-            W[W_ALIVE, ln] = 0.0 if bad else W[W_ALIVE, ln]
-            n_alive += W[W_ALIVE, ln]
-        if n_alive == 0.0:
-            break
+                _window(nl, W1, W2, HB, pos, win, hlen, W)
+                _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_ALG)
+            _score(nl, PB, BUF, j, k, W)
+            pos = pos + 1 if pos + 1 < hlen else 0
+            if _plant(nl, PB, T, nsub, k, W) == 0:
+                return pos
     return pos
 
 
 @njit(cache=True)
 def run_blocks_serial(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen):  # type: ignore[no-untyped-def]  # noqa: E501
     """Every block (first axis of PB, W1, W2, W) over samples 0 .. n - 1, one after the other."""
-    HB = np.zeros((hlen, PB.shape[2]))
+    HB = np.zeros(hlen * LB)
+    BUF = np.empty(CH * NIN * LB)
     for b in range(PB.shape[0]):
         HB[:] = 0.0
-        _block(0, n, PB.shape[2], ctrl, der, win, nsub, T, PB[b], REF, DOUT, NOISE, W1[b], W2[b], W[b], HB)
+        _block(0, n, LB, ctrl, der, win, nsub, T, PB[b], REF, DOUT, NOISE, W1[b], W2[b], W[b], HB, BUF)
     return 0
 
 
@@ -238,8 +329,9 @@ def run_blocks_serial(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, 
 def run_blocks(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen):  # type: ignore[no-untyped-def]
     """Every block over samples 0 .. n - 1, blocks spread over the cores."""
     for b in prange(PB.shape[0]):
-        HB = np.zeros((hlen, PB.shape[2]))
-        _block(0, n, PB.shape[2], ctrl, der, win, nsub, T, PB[b], REF, DOUT, NOISE, W1[b], W2[b], W[b], HB)
+        HB = np.zeros(hlen * LB)
+        BUF = np.empty(CH * NIN * LB)
+        _block(0, n, LB, ctrl, der, win, nsub, T, PB[b], REF, DOUT, NOISE, W1[b], W2[b], W[b], HB, BUF)
     return 0
 
 
@@ -258,7 +350,8 @@ def pack(idx: np.ndarray, P: np.ndarray, PHI: np.ndarray, GAM: np.ndarray, LP: n
          LC: np.ndarray, W1: np.ndarray, W2: np.ndarray, X: np.ndarray, ACC: np.ndarray, win: int,
          noise_zero_row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The block kernel's arrays for the lanes ``idx`` of the lane kernel's arrays (padded with copies of the
-    last lane to a multiple of LB): PB (blocks, NPB, LB), W (blocks, NW, LB), W1 and W2 (blocks, win, LB)."""
+    last lane to a multiple of LB), each block's rows flat: PB (blocks, NPB LB), W (blocks, NW LB), W1 and W2
+    (blocks, win LB)."""
     n_blocks = -(-len(idx) // LB)
     full = np.concatenate([idx, np.full(n_blocks * LB - len(idx), idx[-1])])
     p = P[full]
@@ -289,16 +382,15 @@ def pack(idx: np.ndarray, P: np.ndarray, PHI: np.ndarray, GAM: np.ndarray, LP: n
     w[:, W_ACC : W_ACC + kn.NA] = ACC[full]
     w[:, W_ALIVE] = 1.0
     blocks = (n_blocks, LB)
-    pbb = np.ascontiguousarray(pb.reshape(*blocks, NPB).transpose(0, 2, 1))
-    wb = np.ascontiguousarray(w.reshape(*blocks, NW).transpose(0, 2, 1))
-    w1 = np.ascontiguousarray(W1[full][:, :win].reshape(*blocks, win).transpose(0, 2, 1))
-    w2 = np.ascontiguousarray(W2[full][:, :win].reshape(*blocks, win).transpose(0, 2, 1))
-    return pbb, wb, w1, w2
+    def rows(a: np.ndarray) -> np.ndarray:  # (lanes, rows) -> (blocks, rows * LB), row by row
+        return np.ascontiguousarray(a.reshape(*blocks, a.shape[1]).transpose(0, 2, 1)).reshape(n_blocks, -1)
+
+    return rows(pb), rows(w), rows(W1[full][:, :win]), rows(W2[full][:, :win])
 
 
 def unpack(idx: np.ndarray, wb: np.ndarray, X: np.ndarray, ACC: np.ndarray, STATUS: np.ndarray) -> None:
     """Write the block kernel's final state of the lanes ``idx`` back into the lane kernel's arrays."""
-    w = wb.transpose(0, 2, 1).reshape(-1, NW)[: len(idx)]
+    w = wb.reshape(wb.shape[0], NW, LB).transpose(0, 2, 1).reshape(-1, NW)[: len(idx)]
     X[idx, kn.X_QM] = w[:, W_QM]
     X[idx, kn.X_DQM] = w[:, W_DQM]
     X[idx, kn.X_E] = w[:, W_EN]
@@ -311,10 +403,11 @@ def unpack(idx: np.ndarray, wb: np.ndarray, X: np.ndarray, ACC: np.ndarray, STAT
     STATUS[idx[dead], 1] = w[dead, W_DIVK].astype(np.int64)
 
 
-def padded_tables(TA: np.ndarray, TB: np.ndarray, TC: np.ndarray) -> np.ndarray:
-    """The Butcher tables as the block kernel reads them: (solvers, 8, 6), rows A (6), B, C."""
+def padded_tables(TA: np.ndarray, TB: np.ndarray, TC: np.ndarray) -> list[tuple[float, ...]]:
+    """The Butcher tables as ``kn._rk6`` reads them in the block kernel: per solver, a flat tuple of 48
+    (A padded to 6 x 6 row by row, then B, then C)."""
     T = np.zeros((TA.shape[0], 8, 6))
     T[:, :6, :] = TA
     T[:, 6, :] = TB
     T[:, 7, :] = TC
-    return T
+    return [tuple(float(v) for v in row) for row in T.reshape(TA.shape[0], 48)]

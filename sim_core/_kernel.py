@@ -109,89 +109,91 @@ def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def _rk6(qm, dqm, en, u, t0, h, A, B, C, Dl, nd, cst):  # type: ignore[no-untyped-def]
-    """One step of a six-stage table (ode5) in straight lines: the sums of the stage loop below in its order
-    (``s += h A[st, m] K[m]``), so the same bits, with the stages in registers. Returns the new state and
-    the first stage's acceleration."""
-    vin, tau = _inputs(Dl, nd, t0 + C[0] * h)
+def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst):  # type: ignore[no-untyped-def]
+    """One step of a six-stage table (ode5) in straight lines: the sums of the stage loop in ``_lane`` in its
+    order (``s += h A[st, m] K[m]``), so the same bits, with the stages in registers. ``T`` is the table
+    flat (A row by row, then B, then C; an array here, a tuple in the block kernel, where constant indices
+    into it keep the lane loop free of memory the vectoriser would have to prove apart). Returns the new
+    state and the first stage's acceleration."""
+    vin, tau = _inputs(Dl, nd, t0 + T[42] * h)
     a0, p0 = _accel(qm, dqm, u + vin, tau, cst)
     k00 = dqm
     s0 = qm
     s1 = dqm
-    s0 += h * A[1, 0] * k00
-    s1 += h * A[1, 0] * a0
-    vin, tau = _inputs(Dl, nd, t0 + C[1] * h)
+    s0 += h * T[6] * k00
+    s1 += h * T[6] * a0
+    vin, tau = _inputs(Dl, nd, t0 + T[43] * h)
     a1, p1 = _accel(s0, s1, u + vin, tau, cst)
     k10 = s1
     s0 = qm
     s1 = dqm
-    s0 += h * A[2, 0] * k00
-    s1 += h * A[2, 0] * a0
-    s0 += h * A[2, 1] * k10
-    s1 += h * A[2, 1] * a1
-    vin, tau = _inputs(Dl, nd, t0 + C[2] * h)
+    s0 += h * T[12] * k00
+    s1 += h * T[12] * a0
+    s0 += h * T[13] * k10
+    s1 += h * T[13] * a1
+    vin, tau = _inputs(Dl, nd, t0 + T[44] * h)
     a2, p2 = _accel(s0, s1, u + vin, tau, cst)
     k20 = s1
     s0 = qm
     s1 = dqm
-    s0 += h * A[3, 0] * k00
-    s1 += h * A[3, 0] * a0
-    s0 += h * A[3, 1] * k10
-    s1 += h * A[3, 1] * a1
-    s0 += h * A[3, 2] * k20
-    s1 += h * A[3, 2] * a2
-    vin, tau = _inputs(Dl, nd, t0 + C[3] * h)
+    s0 += h * T[18] * k00
+    s1 += h * T[18] * a0
+    s0 += h * T[19] * k10
+    s1 += h * T[19] * a1
+    s0 += h * T[20] * k20
+    s1 += h * T[20] * a2
+    vin, tau = _inputs(Dl, nd, t0 + T[45] * h)
     a3, p3 = _accel(s0, s1, u + vin, tau, cst)
     k30 = s1
     s0 = qm
     s1 = dqm
-    s0 += h * A[4, 0] * k00
-    s1 += h * A[4, 0] * a0
-    s0 += h * A[4, 1] * k10
-    s1 += h * A[4, 1] * a1
-    s0 += h * A[4, 2] * k20
-    s1 += h * A[4, 2] * a2
-    s0 += h * A[4, 3] * k30
-    s1 += h * A[4, 3] * a3
-    vin, tau = _inputs(Dl, nd, t0 + C[4] * h)
+    s0 += h * T[24] * k00
+    s1 += h * T[24] * a0
+    s0 += h * T[25] * k10
+    s1 += h * T[25] * a1
+    s0 += h * T[26] * k20
+    s1 += h * T[26] * a2
+    s0 += h * T[27] * k30
+    s1 += h * T[27] * a3
+    vin, tau = _inputs(Dl, nd, t0 + T[46] * h)
     a4, p4 = _accel(s0, s1, u + vin, tau, cst)
     k40 = s1
     s0 = qm
     s1 = dqm
-    s0 += h * A[5, 0] * k00
-    s1 += h * A[5, 0] * a0
-    s0 += h * A[5, 1] * k10
-    s1 += h * A[5, 1] * a1
-    s0 += h * A[5, 2] * k20
-    s1 += h * A[5, 2] * a2
-    s0 += h * A[5, 3] * k30
-    s1 += h * A[5, 3] * a3
-    s0 += h * A[5, 4] * k40
-    s1 += h * A[5, 4] * a4
-    vin, tau = _inputs(Dl, nd, t0 + C[5] * h)
+    s0 += h * T[30] * k00
+    s1 += h * T[30] * a0
+    s0 += h * T[31] * k10
+    s1 += h * T[31] * a1
+    s0 += h * T[32] * k20
+    s1 += h * T[32] * a2
+    s0 += h * T[33] * k30
+    s1 += h * T[33] * a3
+    s0 += h * T[34] * k40
+    s1 += h * T[34] * a4
+    vin, tau = _inputs(Dl, nd, t0 + T[47] * h)
     a5, p5 = _accel(s0, s1, u + vin, tau, cst)
     k50 = s1
     x0 = qm
     x1 = dqm
     x2 = en
-    x0 += h * B[0] * k00
-    x1 += h * B[0] * a0
-    x2 += h * B[0] * p0
-    x0 += h * B[1] * k10
-    x1 += h * B[1] * a1
-    x2 += h * B[1] * p1
-    x0 += h * B[2] * k20
-    x1 += h * B[2] * a2
-    x2 += h * B[2] * p2
-    x0 += h * B[3] * k30
-    x1 += h * B[3] * a3
-    x2 += h * B[3] * p3
-    x0 += h * B[4] * k40
-    x1 += h * B[4] * a4
-    x2 += h * B[4] * p4
-    x0 += h * B[5] * k50
-    x1 += h * B[5] * a5
-    x2 += h * B[5] * p5
+    x0 += h * T[36] * k00
+    x1 += h * T[36] * a0
+    x2 += h * T[36] * p0
+    x0 += h * T[37] * k10
+    x1 += h * T[37] * a1
+    x2 += h * T[37] * p1
+    x0 += h * T[38] * k20
+    x1 += h * T[38] * a2
+    x2 += h * T[38] * p2
+    x0 += h * T[39] * k30
+    x1 += h * T[39] * a3
+    x2 += h * T[39] * p3
+    x0 += h * T[40] * k40
+    x1 += h * T[40] * a4
+    x2 += h * T[40] * p4
+    x0 += h * T[41] * k50
+    x1 += h * T[41] * a5
+    x2 += h * T[41] * p5
     return x0, x1, x2, a0
 
 
@@ -232,6 +234,10 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     A = TA[tab]
     B = TB[tab]
     C = TC[tab]
+    Tf = np.zeros(48)  # the table flat, for _rk6
+    Tf[:36] = A.ravel()
+    Tf[36:42] = B
+    Tf[42:] = C
     nd = int(p[P_NDIST])
     Dl = D[lane]
     ctrl = int(p[P_CTRL])
@@ -376,7 +382,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         for sub in range(nsub):
             t0 = t + sub * h
             if stages == 6:
-                qm, dqm, en, a_s = _rk6(qm, dqm, en, u, t0, h, A, B, C, Dl, nd, cst)
+                qm, dqm, en, a_s = _rk6(qm, dqm, en, u, t0, h, Tf, Dl, nd, cst)
                 if store and sub == 0:
                     d_true = outg * a_s - bh * u
                     o_dtrue[i] = d_true

@@ -35,7 +35,7 @@ def _spy(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     def spying(orig: Any) -> Any:
         def run(*args: Any) -> int:
             PB = args[6]
-            lanes.append(PB.shape[0] * PB.shape[2])
+            lanes.append(PB.shape[0] * bk.LB)
             return int(orig(*args))
         return run
 
