@@ -19,8 +19,6 @@ y history is not written back. ``tests/sim_core/test_block.py`` holds it equal t
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
@@ -99,7 +97,7 @@ def _measure(nl, PB, BUF, j, W, HB, pos):  # type: ignore[no-untyped-def]
         q = PB[B_OUTG * LB + ln] * W[W_QM * LB + ln]
         y = q + BUF[o + I_D0 * LB] + BUF[o + I_NZ * LB]
         qu = PB[B_QUANT * LB + ln]
-        y = qu * math.floor(y / qu + 0.5) if qu > 0.0 else y
+        y = qu * np.floor(y / qu + 0.5) if qu > 0.0 else y
         W[W_Q * LB + ln] = q
         W[W_Y * LB + ln] = y
         HB[pos * LB + ln] = y
@@ -245,7 +243,9 @@ def _window(nl, W1, W2, HB, pos, win, hlen, W):  # type: ignore[no-untyped-def]
 @njit(cache=True, inline="always", fastmath=_FAST)
 def _plant(nl, PB, T, nsub, k, W):  # type: ignore[no-untyped-def]
     """Every lane's plant over one sample's interval (``nsub`` steps, the voltage held), then the lanes that
-    went non-finite are frozen at sample k. Returns how many lanes are alive."""
+    went non-finite are frozen at sample k. Returns how many lanes are alive. The block's lanes share the step
+    h, and ``T`` holds h A and h B (``step_table``): the products ``_rk6`` forms as ``h * A[i, j]``, so the
+    same bits, without 27 multiplications per lane and step."""
     n_alive = 0
     for sub in range(nsub):
         last = sub == nsub - 1
@@ -254,7 +254,7 @@ def _plant(nl, PB, T, nsub, k, W):  # type: ignore[no-untyped-def]
             qm0 = W[W_QM * LB + ln]
             dqm0 = W[W_DQM * LB + ln]
             en0 = W[W_EN * LB + ln]
-            qm, dqm, en, _a0 = kn._rk6(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, PB[B_H * LB + ln], T, _NO_TERMS, 0,
+            qm, dqm, en, _a0 = kn._rk6(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, 1.0, T, _NO_TERMS, 0,
                                         _cst(PB, ln))
             W[W_QM * LB + ln] = qm if alive else qm0
             W[W_DQM * LB + ln] = dqm if alive else dqm0
@@ -335,7 +335,7 @@ def run_blocks(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen
     return 0
 
 
-def block_key(p: np.ndarray) -> tuple[int, ...] | None:
+def block_key(p: np.ndarray) -> tuple[int, int, int, int, int, float] | None:
     """What a lane (its lane-kernel parameter row ``p``) must share with the others of its block, or None if
     the block kernel does not run it (tanh friction; disturbances at the input or the load)."""
     if p[kn.P_FRIC] != 0.0 or p[kn.P_NDIST] != 0.0:
@@ -343,7 +343,8 @@ def block_key(p: np.ndarray) -> tuple[int, ...] | None:
     ctrl = int(p[kn.P_CTRL])
     der = -1 if ctrl == kn.CTRL_ADRC else int(p[kn.P_DERIV])
     win = int(p[kn.P_WIN]) if der == kn.DER_ALG else 0
-    return int(p[kn.P_TAB]), int(p[kn.P_SUB]), ctrl, der, win
+    nsub = int(p[kn.P_SUB])
+    return int(p[kn.P_TAB]), nsub, ctrl, der, win, float(p[kn.P_TS]) / nsub  # h as the lane kernel's ts / nsub
 
 
 def pack(idx: np.ndarray, P: np.ndarray, PHI: np.ndarray, GAM: np.ndarray, LP: np.ndarray,
@@ -403,11 +404,16 @@ def unpack(idx: np.ndarray, wb: np.ndarray, X: np.ndarray, ACC: np.ndarray, STAT
     STATUS[idx[dead], 1] = w[dead, W_DIVK].astype(np.int64)
 
 
-def padded_tables(TA: np.ndarray, TB: np.ndarray, TC: np.ndarray) -> list[tuple[float, ...]]:
-    """The Butcher tables as ``kn._rk6`` reads them in the block kernel: per solver, a flat tuple of 48
-    (A padded to 6 x 6 row by row, then B, then C)."""
+def padded_tables(TA: np.ndarray, TB: np.ndarray, TC: np.ndarray) -> np.ndarray:
+    """The Butcher tables flat, as ``kn._rk6`` reads them: (solvers, 48), A padded to 6 x 6 row by row, then
+    B, then C."""
     T = np.zeros((TA.shape[0], 8, 6))
     T[:, :6, :] = TA
     T[:, 6, :] = TB
     T[:, 7, :] = TC
-    return [tuple(float(v) for v in row) for row in T.reshape(TA.shape[0], 48)]
+    return T.reshape(TA.shape[0], 48)
+
+
+def step_table(flat: np.ndarray, h: float) -> tuple[float, ...]:
+    """One flat table with A and B times the step h (C as it is), as the block kernel's ``_rk6`` takes it."""
+    return tuple(h * float(v) for v in flat[:42]) + tuple(float(v) for v in flat[42:])

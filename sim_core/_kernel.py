@@ -52,7 +52,7 @@ def sin(x):  # type: ignore[no-untyped-def]
     """sin(x), branch-free: three-part Cody-Waite reduction by pi/2 (fdlibm's 33-bit parts, exact products for
     |x| < 1e6), then fdlibm's kernel polynomials for sin and cos on [-pi/4, pi/4], chosen by the quadrant.
     Within one ulp of glibc's sin for |x| < 1e4 (tested)."""
-    k = math.floor(x * 0.6366197723675814 + 0.5)
+    k = np.floor(x * 0.6366197723675814 + 0.5)  # np: a float; math.floor returns an int (two conversions)
     r = ((x - k * 1.57079632673412561417e+00) - k * 6.07710050630396597660e-11) - k * 2.02226624871116645580e-21
     # beyond |x| ~ 1e15 the reduction is meaningless; keep the result in [-1, 1] as libm's is (a diverging
     # lane must go non-finite when its state does, not when its angle passes 1e16 rad)
@@ -64,7 +64,7 @@ def sin(x):  # type: ignore[no-untyped-def]
     c = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * (
         2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07 + z * (
             2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))))
-    q = k - 4.0 * math.floor(k * 0.25)  # quadrant 0..3
+    q = k - 4.0 * np.floor(k * 0.25)  # quadrant 0..3
     v = c if (q == 1.0 or q == 3.0) else s
     return (-v if q >= 2.0 else v) + (x - x)  # x - x: NaN for a non-finite x, whatever the selects did
 
@@ -292,7 +292,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         if noise_id >= 0:
             y += NOISE[noise_id, i]
         if quant > 0.0:
-            y = quant * math.floor(y / quant + 0.5)
+            y = quant * np.floor(y / quant + 0.5)
         r = REF[g, 0, i]
         dr = REF[g, 1, i]
         ddr = REF[g, 2, i]

@@ -517,7 +517,7 @@ def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT:
 def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
                 ACC: Array, STATUS: NDArray[np.int64], parallel: bool) -> list[int]:
     """Run the lanes ``idx_list`` (horizon m samples) that the block kernel takes; returns the others."""
-    by_key: dict[tuple[int, ...], list[int]] = {}
+    by_key: dict[tuple[int, int, int, int, int, float], list[int]] = {}
     rest: list[int] = []
     for i in idx_list:
         key = bk.block_key(pack.P[i])
@@ -526,12 +526,12 @@ def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Arra
         else:
             by_key.setdefault(key, []).append(i)
     noise = np.concatenate([NOISE, np.zeros((1, NOISE.shape[1]))])
-    for (tab, nsub, ctrl, der, win), lanes in by_key.items():
+    for (tab, nsub, ctrl, der, win, h), lanes in by_key.items():
         idx = np.array(lanes)
         PB, W, W1, W2 = bk.pack(idx, pack.P, pack.PHI, pack.GAM, pack.LP, pack.LC, pack.W1, pack.W2, X,
                                 ACC, max(win, 1), noise.shape[0] - 1)
         run = bk.run_blocks if parallel else bk.run_blocks_serial
-        run(m, ctrl, der, win, nsub, _TBLOCK[tab], PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
+        run(m, ctrl, der, win, nsub, bk.step_table(_TBLOCK[tab], h), PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
         bk.unpack(idx, W, X, ACC, STATUS)
     return sorted(rest)
 
