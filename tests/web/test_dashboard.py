@@ -478,7 +478,7 @@ def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: 
 def test_keys_pause_resume_and_restart_a_live_run_that_takes_pace_and_refuses_bad_gains(page: Any, server: Served
                                                                                       ) -> None:
     load_preset(page, "C1")
-    set_number(page, "duration", 30)
+    set_number(page, "duration", 120)  # at pace 5 still 24 s: R comes before its end
     key(page, "Space")
     page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
     run_id: str = page.evaluate("() => window.pm1r.state.run.id")
