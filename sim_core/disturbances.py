@@ -48,6 +48,12 @@ class Disturbance(DisturbanceTerm):
         head = DisturbanceTerm(**self.model_dump(exclude={"extra", "enabled"}))
         return [term for term in (head, *self.extra) if term.kind != "none"]
 
+    def plant_terms(self) -> list[DisturbanceTerm]:
+        """The terms at the input or the load, which the plant integrates; none built when there are none."""
+        if not self.enabled or all(t.kind == "none" or t.where == "output" for t in (self, *self.extra)):
+            return []
+        return [term for term in self.terms() if term.where != "output"]
+
 
 def term_row(term: DisturbanceTerm) -> list[float]:
     """A term as the compiled kernel's row: kind, amplitude, frequency, phase, t0, where (codes as floats)."""

@@ -208,7 +208,7 @@ class _Pack:
                 w1, w2 = algebraic_weights(lane.window, sc.ts)
                 self.W1[i, : lane.window] = w1
                 self.W2[i, : lane.window] = w2
-        terms = [t for t in sc.disturbance.terms() if t.where != "output"]
+        terms = sc.disturbance.plant_terms()
         row[kn.P_NDIST] = len(terms)
         self.D[i] = 0.0
         for j, term in enumerate(terms):
@@ -429,7 +429,7 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     group_src: list[Scenario] = []
     noise_src: list[Scenario] = []
     for sc in scenarios:
-        key = repr((sc.ts, sc.n_samples, sc.reference.model_dump(), sc.disturbance.model_dump()))
+        key = f"{sc.ts!r} {sc.n_samples} {sc.reference.model_dump_json()} {sc.disturbance.model_dump_json()}"
         if key not in groups:
             groups[key] = len(groups)
             group_src.append(sc)
@@ -452,7 +452,9 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     for j, sc in enumerate(noise_src):
         m = sc.n_samples
         NOISE[j, :m] = np.random.default_rng(sc.measurement.seed).standard_normal(m) * sc.measurement.noise_std
-    X = np.concatenate([_initial_state(sc, 1) for sc, _ in items])
+    X = np.zeros((len(items), kn.NX))
+    X[:, kn.X_QM] = [sc.plant.qm0 for sc, _ in items]
+    X[:, kn.X_DQM] = [sc.plant.dqm0 for sc, _ in items]
     HIST = np.zeros((len(items), HIST_LEN))
     ACC = np.zeros((len(items), kn.NA))
     STATUS = np.zeros((len(items), 2), dtype=np.int64)
@@ -549,7 +551,7 @@ def simulate_readable(scenario: Scenario) -> dict[str, dict[str, Array]]:
     u_max = math.inf if p.u_max is None else p.u_max
     ref, dout = _sample_inputs(sc, 0, n)
     noise = np.random.default_rng(sc.measurement.seed).standard_normal(n) * sc.measurement.noise_std
-    terms = [t for t in sc.disturbance.terms() if t.where != "output"]
+    terms = sc.disturbance.plant_terms()
 
     def inputs(t: float) -> tuple[float, float]:
         v = tau = 0.0
