@@ -89,6 +89,25 @@ def _gather(i0, m, nl, PB, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-de
             BUF[o + I_D2 * LB] = DOUT[g, 2, i]
 
 
+@njit(cache=True, inline="always")
+def _spread(i0, m, nl, g, z, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-def]
+    """``_gather`` for a block whose lanes all read group g and noise row z: each value stored to every lane
+    (a loop LLVM vectorises, where the gather by lane is scalar)."""
+    for j in range(m):
+        i = i0 + j
+        o = j * NIN * LB
+        r, dr, ddr = REF[g, 0, i], REF[g, 1, i], REF[g, 2, i]
+        d0, d1, d2, nz = DOUT[g, 0, i], DOUT[g, 1, i], DOUT[g, 2, i], NOISE[z, i]
+        for ln in range(nl):
+            BUF[o + I_R * LB + ln] = r
+            BUF[o + I_DR * LB + ln] = dr
+            BUF[o + I_DDR * LB + ln] = ddr
+            BUF[o + I_D0 * LB + ln] = d0
+            BUF[o + I_NZ * LB + ln] = nz
+            BUF[o + I_D1 * LB + ln] = d1
+            BUF[o + I_D2 * LB + ln] = d2
+
+
 @njit(cache=True, inline="always", fastmath=_FAST)
 def _measure(nl, PB, BUF, j, W, HB, pos):  # type: ignore[no-untyped-def]
     """y = q + output disturbance + noise, quantised, into W and the history."""
@@ -289,9 +308,17 @@ def _block(k0, n, nl, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, 
     compile-time trip count LLVM unrolls the small lane loops instead of vectorising them)."""
     hlen = HB.shape[0] // LB
     pos = 0
+    g0 = PB[B_GROUP * LB]
+    z0 = PB[B_NOISE * LB]
+    uniform = True  # every lane reads the same inputs (a sweep over gains, not over references)
+    for ln in range(nl):
+        uniform = uniform and PB[B_GROUP * LB + ln] == g0 and PB[B_NOISE * LB + ln] == z0
     for c0 in range(0, n, CH):
         m = min(CH, n - c0)
-        _gather(c0, m, nl, PB, REF, DOUT, NOISE, BUF)
+        if uniform:
+            _spread(c0, m, nl, int(g0), int(z0), REF, DOUT, NOISE, BUF)
+        else:
+            _gather(c0, m, nl, PB, REF, DOUT, NOISE, BUF)
         for j in range(m):
             k = k0 + c0 + j
             _measure(nl, PB, BUF, j, W, HB, pos)
