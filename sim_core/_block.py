@@ -413,7 +413,7 @@ def pack(idx: np.ndarray, P: np.ndarray, PHI: np.ndarray, GAM: np.ndarray, LP: n
     def rows(a: np.ndarray) -> np.ndarray:  # (lanes, rows) -> (blocks, rows * LB), row by row
         return np.ascontiguousarray(a.reshape(*blocks, a.shape[1]).transpose(0, 2, 1)).reshape(n_blocks, -1)
 
-    return rows(pb), rows(w), rows(W1[full][:, :win]), rows(W2[full][:, :win])
+    return rows(pb), rows(w), rows(W1[full, :win]), rows(W2[full, :win])  # the window only: W1 is (lanes, 1001)
 
 
 def unpack(idx: np.ndarray, wb: np.ndarray, X: np.ndarray, ACC: np.ndarray, STATUS: np.ndarray) -> None:
