@@ -156,6 +156,9 @@ def _plant_params(p: Plant, row: Array) -> None:
     kn.constants(row)
 
 
+_PLANT_COLS = np.r_[kn.P_J : kn.P_UMAX + 1, kn.P_CST : kn.NP]  # what _plant_params fills
+
+
 class _Pack:
     """The kernel's per-lane arrays for a list of (scenario, lane name) pairs."""
 
@@ -169,6 +172,7 @@ class _Pack:
         self.LC = np.zeros((n, N_MAX))
         self.W1 = np.zeros((n, HIST_LEN))
         self.W2 = np.zeros((n, HIST_LEN))
+        self._plants: dict[tuple[Any, ...], Array] = {}  # a plant's columns by its values (a batch shares few)
         for i, (sc, name) in enumerate(items):
             self.fill(i, sc, name, group_of[i], noise_of[i])
 
@@ -178,7 +182,13 @@ class _Pack:
         row[kn.P_TS] = sc.ts
         row[kn.P_SUB] = sc.substeps
         row[kn.P_TAB] = SOLVER_ORDER.index(sc.solver)
-        _plant_params(sc.plant, row)
+        key = tuple(sc.plant.__dict__.values())
+        cols = self._plants.get(key)
+        if cols is None:
+            _plant_params(sc.plant, row)
+            self._plants[key] = row[_PLANT_COLS]
+        else:
+            row[_PLANT_COLS] = cols
         row[kn.P_QUANT] = sc.measurement.quantization
         row[kn.P_KP] = lane.kp
         row[kn.P_KD] = lane.kd

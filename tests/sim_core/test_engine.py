@@ -228,3 +228,16 @@ def test_result_as_arrow_and_pandas_tables() -> None:
     sig = res.lanes["mfc"].signals
     assert sig is not None
     np.testing.assert_array_equal(pd_lane["u"].to_numpy(), sig["u"])
+
+
+def test_a_batch_packs_shared_plants_as_it_packs_each_alone() -> None:
+    from sim_core import engine
+
+    scs = [preset("C1", {"lanes.adrc.omega": 150.0}), preset("C1", {"lanes.adrc.omega": 250.0}),
+           preset("C1", {"plant.J": 0.09, "plant.output": "motor"}), preset("C3", {"plant.u_max": None})]
+    items = [(sc, name) for sc in scs for name in sc.lanes]
+    batch = engine._Pack(items, [0] * len(items), [-1] * len(items))
+    assert len(batch._plants) == 3  # the first two share one plant
+    for i, item in enumerate(items):
+        alone = engine._Pack([item], [0], [-1])
+        np.testing.assert_array_equal(batch.P[i], alone.P[0])
