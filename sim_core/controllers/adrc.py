@@ -14,6 +14,7 @@ Discretisations, both written as "correct with y(n), compute u(n), predict":
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Annotated, Literal
@@ -52,14 +53,25 @@ class ADRC(Model):
         return self.beta_hat
 
 
+@functools.lru_cache(maxsize=256)
 def continuous_model(order: int, beta_hat: float) -> tuple[Array, Array, Array]:
-    """A, B, C of the extended model (7) generalised to ``order`` states (eq. (21))."""
+    """A, B, C of the extended model (7) generalised to ``order`` states (eq. (21)); read-only, because they are
+    cached (a batch packs thousands of lanes of a few models)."""
     A = np.eye(order, k=1)
     B = np.zeros(order)
     B[1] = beta_hat
     C = np.zeros(order)
     C[0] = 1.0
+    for m in (A, B, C):
+        m.flags.writeable = False
     return A, B, C
+
+
+@functools.lru_cache(maxsize=8)
+def _identity(order: int) -> Array:
+    eye = np.eye(order)
+    eye.flags.writeable = False
+    return eye
 
 
 def eso_gains(omega: float, order: int) -> Array:
@@ -89,7 +101,7 @@ def discretize(omega: float, beta_hat: float, order: int, ts: float, method: str
     A, B, C = continuous_model(order, beta_hat)
     if method == "euler":
         L = eso_gains(omega, order)
-        return DiscreteESO(np.eye(order) + ts * A, ts * B, ts * L, np.zeros(order))
+        return DiscreteESO(A * ts + _identity(order), ts * B, ts * L, np.zeros(order))
     # A is nilpotent, so exp(A ts) and its integral are finite sums.
     Phi = np.zeros((order, order))
     integral = np.zeros((order, order))
