@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import BaseModel
 
 from . import _block as bk
 from . import _kernel as kn
@@ -430,16 +431,21 @@ def simulate_many(
     return results
 
 
+def _fields(model: BaseModel) -> tuple[Any, ...]:
+    """A model's field values as a key (its lists of frozen, hence hashable, models as tuples)."""
+    return tuple(tuple(v) if isinstance(v, list) else v for v in model.__dict__.values())
+
+
 def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result]:
     items: list[tuple[Scenario, str]] = []
-    groups: dict[str, int] = {}
+    groups: dict[tuple[Any, ...], int] = {}
     group_of: list[int] = []
     noises: dict[tuple[int, float], int] = {}
     noise_of: list[int] = []
     group_src: list[Scenario] = []
     noise_src: list[Scenario] = []
     for sc in scenarios:
-        key = f"{sc.ts!r} {sc.n_samples} {sc.reference.model_dump_json()} {sc.disturbance.model_dump_json()}"
+        key = (sc.ts, sc.n_samples, _fields(sc.reference), _fields(sc.disturbance))
         if key not in groups:
             groups[key] = len(groups)
             group_src.append(sc)
