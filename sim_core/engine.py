@@ -247,7 +247,7 @@ def _lane_signals(sc: Scenario, t: Array, ref: Array, raw: dict[str, Array]) -> 
     return {key: sig[key] for key in SIGNALS}
 
 
-def _metrics_from_acc(acc: Array, energy: float) -> dict[str, float]:
+def _metrics_from_acc(acc: Sequence[float], energy: float) -> dict[str, float]:
     n = max(acc[kn.A_N], 1.0)
     return {
         "iae": float(acc[kn.A_IAE]),
@@ -390,7 +390,8 @@ class Run:
 
     def metrics(self) -> dict[str, dict[str, float]]:
         """Metrics of every lane over the samples simulated so far."""
-        return {name: _metrics_from_acc(self.ACC[i], self.X[i, kn.X_E]) for i, name in enumerate(self.names)}
+        return {name: _metrics_from_acc(self.ACC[i].tolist(), float(self.X[i, kn.X_E]))
+                for i, name in enumerate(self.names)}
 
     def result(self) -> Result:
         sc = self.scenario
@@ -477,21 +478,22 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
     _run_lanes(items, pack, REF, DOUT, NOISE, X, HIST, ACC, STATUS, OUT, parallel)
     results: list[Result] = []
+    acc_rows, energies, status = ACC.tolist(), X[:, kn.X_E].tolist(), STATUS.tolist()  # Python numbers at once
     i = 0
     for sc in scenarios:
         lanes: dict[str, LaneResult] = {}
         for name in sc.lanes:
-            diverged = STATUS[i, 0] != kn.STATUS_OK
-            at = float(STATUS[i, 1] * sc.ts) if diverged else None
+            diverged = status[i][0] != kn.STATUS_OK
+            at = status[i][1] * sc.ts if diverged else None
             signals = None
             if keep:
-                m = sc.n_samples if at is None else int(STATUS[i, 1]) + 1
+                m = sc.n_samples if at is None else status[i][1] + 1
                 g = group_of[i]
                 t = np.arange(m, dtype=np.float64) * sc.ts
                 raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
                 signals = _lane_signals(sc, t, REF[g, :, :m], raw)
             lanes[name] = LaneResult(
-                name, sc.lanes[name].controller, signals, _metrics_from_acc(ACC[i], X[i, kn.X_E]),
+                name, sc.lanes[name].controller, signals, _metrics_from_acc(acc_rows[i], energies[i]),
                 "diverged" if diverged else "completed", at,
                 f"diverged at t = {at:g} s: the state went non-finite" if at is not None else "",
             )
