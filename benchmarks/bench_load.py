@@ -217,15 +217,19 @@ async def rest_load(http: httpx.AsyncClient, runs: list[str], gain: tuple[str, f
 # -------------------------------------------------------------------------------------------- CPU time
 
 
+def process_tree(pid: int) -> list[psutil.Process]:
+    """The process ``pid`` and every process under it (none if it is gone)."""
+    try:
+        root = psutil.Process(pid)
+        return [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+
+
 def cpu_times(pid: int) -> dict[int, float]:
     """User + system CPU seconds of the server and every process under it."""
     out: dict[int, float] = {}
-    try:
-        root = psutil.Process(pid)
-        procs = [root, *root.children(recursive=True)]
-    except psutil.NoSuchProcess:
-        return out
-    for p in procs:
+    for p in process_tree(pid):
         with contextlib.suppress(psutil.NoSuchProcess):
             t = p.cpu_times()
             out[p.pid] = t.user + t.system
@@ -235,12 +239,7 @@ def cpu_times(pid: int) -> dict[int, float]:
 def run_delay(pid: int) -> dict[int, float]:
     """Seconds each process (all its threads) of the server has waited, runnable, for a CPU (/proc schedstat)."""
     out: dict[int, float] = {}
-    try:
-        root = psutil.Process(pid)
-        procs = [root, *root.children(recursive=True)]
-    except psutil.NoSuchProcess:
-        return out
-    for p in procs:
+    for p in process_tree(pid):
         total = 0.0
         with contextlib.suppress(OSError):
             for task in os.listdir(f"/proc/{p.pid}/task"):

@@ -124,6 +124,11 @@ class Served:
         return connect(f"ws://127.0.0.1:{self.port}/api/runs/{run_id}/stream{query}", open_timeout=30)
 
 
+def served(root: Path, env: dict[str, str] | None = None) -> Served:
+    """A started ``Served`` with its data directory and log under ``root``."""
+    return Served(root / "data", root / "server.log", env=env).start()
+
+
 def receive_all(ws: ClientConnection, on_chunk: Callable[[dict[str, Any]], None] | None = None
                 ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """hello, the chunk frames and the end frame of one stream, until the server closes it."""

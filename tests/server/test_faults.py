@@ -30,7 +30,7 @@ import pyarrow.parquet as pq
 import pytest
 import uvicorn
 from rerun.chunk import RrdReader
-from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, stitch, wait_for
+from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, served, stitch, wait_for
 
 import sim_core
 from server import cli
@@ -237,8 +237,7 @@ def _leave_mid_frame(port: int, run_id: str, read: int, reset: bool) -> None:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    root = tmp_path_factory.mktemp("faults")
-    srv = Served(root / "data", root / "server.log").start()
+    srv = served(tmp_path_factory.mktemp("faults"))
     yield srv
     srv.stop()
 

@@ -15,7 +15,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, stitch, wait_for
+from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, served, stitch, wait_for
 from websockets.exceptions import ConnectionClosedOK
 
 import sim_core
@@ -23,8 +23,7 @@ import sim_core
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    root = tmp_path_factory.mktemp("served")
-    srv = Served(root / "data", root / "server.log").start()
+    srv = served(tmp_path_factory.mktemp("served"))
     yield srv
     srv.stop()
 

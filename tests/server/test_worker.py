@@ -74,6 +74,16 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     assert (tmp_path / "run.rrd").exists()
 
 
+def spied_job(tmp_path: Path) -> tuple[sim_core.Scenario, _Job, Sent, list[tuple[str, Any]], Any]:
+    """A 1 s C1 live job recording into tmp_path, with its outbox, the calls it makes to its recording and the
+    write end of its command pipe (keep it: the job takes a closed pipe for a parent gone)."""
+    scenario = sim_core.preset("C1", overrides={"duration": 1.0})
+    cmd_r, _cmd_w = Pipe(duplex=False)
+    out = Sent()
+    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    return scenario, job, out, spy(job), _cmd_w
+
+
 def spy(job: _Job) -> list[tuple[str, Any]]:
     """Every call the job makes to its recording: ("chunk", (k0, n)) or ("event", text)."""
     calls: list[tuple[str, Any]] = []
@@ -93,11 +103,7 @@ def spy(job: _Job) -> list[tuple[str, Any]]:
 
 
 def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path) -> None:
-    scenario = sim_core.preset("C1", overrides={"duration": 1.0})
-    cmd_r, _cmd_w = Pipe(duplex=False)
-    out = Sent()
-    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
-    calls = spy(job)
+    scenario, job, out, calls, _cmd_w = spied_job(tmp_path)
     job.execute()
     sent = [m for _, m in out.messages if m["type"] == "chunk"]
     logged = [args for kind, args in calls if kind == "chunk"]
@@ -108,11 +114,7 @@ def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path)
 
 
 def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
-    scenario = sim_core.preset("C1", overrides={"duration": 1.0})
-    cmd_r, _cmd_w = Pipe(duplex=False)
-    out = Sent()
-    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
-    calls = spy(job)
+    scenario, job, out, calls, _cmd_w = spied_job(tmp_path)
     job._recorded_at = time.monotonic()
     job._record(job.run.advance(10))
     job._record(job.run.advance(10))

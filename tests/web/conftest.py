@@ -5,21 +5,17 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
-from support import free_port, wait_for
+from support import DEADLINE_S, Served, free_port, served
 
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = os.environ.get("PM1R_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
 
 
 def missing(what: str) -> None:
@@ -27,50 +23,11 @@ def missing(what: str) -> None:
     pytest.fail(f"{what}; `make test` installs Debian's chromium when it runs as root (see the README's Tests)")
 
 
-class Served:
-    """``pm1r serve`` in a subprocess: its base URL, an HTTP client on it, and its log."""
-
-    def __init__(self, root: Path, env: dict[str, str] | None = None) -> None:
-        self.log = root / "server.log"
-        self.port = free_port()
-        self.base = f"http://127.0.0.1:{self.port}"
-        script = Path(sys.executable).with_name("pm1r")
-        command = [str(script)] if script.exists() else [sys.executable, "-m", "server.cli"]
-        with self.log.open("ab") as log:
-            self.proc = subprocess.Popen(
-                [*command, "serve", "--port", str(self.port), "--data-dir", str(root / "data"), "--workers", "1"],
-                stdout=log, stderr=subprocess.STDOUT, cwd=REPO, env={**os.environ, **(env or {})})
-        self.http = httpx.Client(base_url=self.base, timeout=30)
-        wait_for(self._up, "pm1r serve to answer /api/health")
-
-    def _up(self) -> bool:
-        if self.proc.poll() is not None:
-            raise AssertionError(f"pm1r serve exited with {self.proc.returncode}:\n{self.log.read_text()}")
-        try:
-            return self.http.get("/api/health").status_code == 200
-        except httpx.TransportError:
-            return False
-
-    def run(self, run_id: str) -> dict[str, Any]:
-        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}").json()
-        return data
-
-    def stop(self) -> None:
-        self.http.close()
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-
-
 @pytest.fixture(scope="session")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     if not (REPO / "web" / "node_modules" / "uplot" / "dist" / "uPlot.esm.js").exists():
         missing("uPlot is not installed: run `npm install` in web/")
-    srv = Served(tmp_path_factory.mktemp("served"))
+    srv = served(tmp_path_factory.mktemp("served"))
     yield srv
     srv.stop()
 
@@ -81,7 +38,7 @@ TOKEN = "class-of-2026"
 @pytest.fixture(scope="session")
 def token_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     """A second server that wants ``TOKEN`` for every change (PM1R_API_TOKEN)."""
-    srv = Served(tmp_path_factory.mktemp("token"), env={"PM1R_API_TOKEN": TOKEN})
+    srv = served(tmp_path_factory.mktemp("token"), env={"PM1R_API_TOKEN": TOKEN})
     yield srv
     srv.stop()
 
@@ -89,7 +46,7 @@ def token_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
 @pytest.fixture(scope="session")
 def rerun_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     """A server that runs the Rerun viewer of the rerun-sdk wheel beside it (``pm1r serve --rerun``)."""
-    srv = Served(tmp_path_factory.mktemp("rerun"), env={
+    srv = served(tmp_path_factory.mktemp("rerun"), env={
         "PM1R_RERUN": "true", "PM1R_RERUN_PORT": str(free_port()), "PM1R_RERUN_WEB_PORT": str(free_port()),
         "PM1R_WARM_WORKERS": "false"})  # one live run and no batch run: no pool to start
     yield srv
