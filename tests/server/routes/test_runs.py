@@ -212,7 +212,12 @@ def test_delete_removes_a_finished_run_and_its_file(client: TestClient, until_st
     run = create(client, preset="C1", overrides={"duration": 0.05})
     until_status(client, run["id"], FINISHED)
     store = client.app.state.store  # type: ignore[attr-defined]
-    poll(lambda: list(store.signal_dir.glob(f"{run['id']}.parquet")), "the run's signal file")  # saved just after
+    names = [f"{run['id']}.parquet", f"{run['id']}.rrd"]  # its signals and its recording
+
+    def saved() -> bool:  # saved just after it finishes; its checkpoint parts are removed once the file is whole
+        return sorted(f.name for f in store.signal_dir.glob(f"{run['id']}*")) == names
+
+    poll(saved, "the run's signal file, whole, beside its recording")
     files = sorted(store.signal_dir.glob(f"{run['id']}*"))
     assert [f.suffix for f in files] == [".parquet", ".rrd"]  # its signals and its recording
     assert client.delete(f"/api/runs/{run['id']}").status_code == 204
