@@ -33,7 +33,8 @@ NA = 10
 
 # recorded signals OUT[lane, :, i]
 O_Q, O_DQ, O_Y, O_U, O_UCMD, O_DHAT, O_DTRUE, O_DTOT, O_QM, O_DQM, O_E = range(11)
-NO = 11
+O_ERR, O_ERR_T, O_QL, O_I = range(11, 15)  # derived in the loop, where they cost no latency: e, e_true, eta qm, i
+NO = 15
 
 # plant constants derived once per lane
 C_EMFKE, C_INVR, C_FRIC, C_INVEPS, C_ETA, C_KV, C_KT, C_BETA, C_GAMMA, C_DELTA = range(10)
@@ -48,10 +49,9 @@ STATUS_OK, STATUS_DIVERGED = 0, 1
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def sin(x):  # type: ignore[no-untyped-def]
-    """sin(x), branch-free: three-part Cody-Waite reduction by pi/2 (fdlibm's 33-bit parts, exact products for
-    |x| < 1e6), then fdlibm's kernel polynomials for sin and cos on [-pi/4, pi/4], chosen by the quadrant.
-    Within one ulp of glibc's sin for |x| < 1e4 (tested)."""
+def _reduced(x):  # type: ignore[no-untyped-def]
+    """sin and cos of x reduced to [-pi/4, pi/4], and x's quadrant 0..3: a three-part Cody-Waite reduction by
+    pi/2 (fdlibm's 33-bit parts, exact products for |x| < 1e6), then fdlibm's kernel polynomials."""
     k = np.floor(x * 0.6366197723675814 + 0.5)  # np: a float; math.floor returns an int (two conversions)
     r = ((x - k * 1.57079632673412561417e+00) - k * 6.07710050630396597660e-11) - k * 2.02226624871116645580e-21
     # beyond |x| ~ 1e15 the reduction is meaningless; keep the result in [-1, 1] as libm's is (a diverging
@@ -64,9 +64,60 @@ def sin(x):  # type: ignore[no-untyped-def]
     c = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * (
         2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07 + z * (
             2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)))))
-    q = k - 4.0 * np.floor(k * 0.25)  # quadrant 0..3
+    return s, c, k - 4.0 * np.floor(k * 0.25)
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def sin(x):  # type: ignore[no-untyped-def]
+    """sin(x), branch-free (``_reduced``, the polynomial chosen by the quadrant). Within one ulp of glibc's
+    sin for |x| < 1e4 (tested)."""
+    s, c, q = _reduced(x)
     v = c if (q == 1.0 or q == 3.0) else s
     return (-v if q >= 2.0 else v) + (x - x)  # x - x: NaN for a non-finite x, whatever the selects did
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def sincos(x):  # type: ignore[no-untyped-def]
+    """sin(x) and cos(x) from one reduction: within one ulp of glibc's for |x| <= 7, two up to 1e4 (tested)."""
+    s, c, q = _reduced(x)
+    odd = q == 1.0 or q == 3.0
+    vs = c if odd else s
+    vc = s if odd else c
+    nan = x - x
+    return (-vs if q >= 2.0 else vs) + nan, (-vc if (q == 1.0 or q == 2.0) else vc) + nan
+
+
+@njit(cache=True, fastmath=_FAST)
+def sine_wave(t, a, w, phase, out):  # type: ignore[no-untyped-def]
+    """out[:, i] = a sin(w t_i + phase) and its first two time derivatives: a sine reference at many
+    samples (SIMD, about 20x NumPy's sin and cos, which are scalar libm calls for float64)."""
+    aw = a * w
+    aww = -a * w * w
+    for i in range(t.shape[0]):
+        s, c = sincos(w * t[i] + phase)
+        out[0, i] = a * s
+        out[1, i] = aw * c
+        out[2, i] = aww * s
+
+
+SHIFT_MAX = 0.0625  # |d| up to which ``shifted_sin`` adds angles; beyond, it takes the full sine
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def shifted_sin(s0, c0, d, x):  # type: ignore[no-untyped-def]
+    """sin(x) for x = x0 + d, given s0 = sin x0 and c0 = cos x0: sin x0 cos d + cos x0 sin d, with Taylor
+    polynomials of sin d and cos d - 1 (for |d| <= 1/16 their first omitted terms are below 3e-19, under a
+    hundredth of an ulp). Much shorter than a full sine, which matters where the sine is on the chain of
+    dependent operations (a Runge-Kutta stage's angle is its step's start plus a small d). Beyond
+    ``SHIFT_MAX`` (a very fast link, or a diverging one) it is ``sin(x)``."""
+    if abs(d) > SHIFT_MAX:
+        return sin(x)
+    z = d * d
+    sd = d + (d * z) * (-1.66666666666666666667e-01 + z * (8.33333333333333333333e-03 + z * (
+        -1.98412698412698412698e-04 + z * 2.75573192239858906526e-06)))
+    cm = z * (-0.5 + z * (4.16666666666666666667e-02 + z * (-1.38888888888888888889e-03 + z * (
+        2.48015873015873015873e-05))))
+    return s0 + (s0 * cm + c0 * sd)
 
 
 @njit(cache=True, inline="always")
@@ -93,8 +144,9 @@ def _inputs(D, nd, t):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
-    """qm'' [rad/s^2] and electrical power v i [W]: eqs. (1)-(3), with the lane's constants ``c``.
+def _accel_s(sn, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
+    """qm'' [rad/s^2] and electrical power v i [W]: eqs. (1)-(3), with the lane's constants ``c`` and
+    sn = sin(eta qm).
 
     Written as qm'' = (k_i v / R - eta tau_d) / J + beta qm' - gamma sign(qm') - delta sin(eta qm) so that the
     chain of dependent operations from the stage's velocity to its acceleration is three multiply-adds long
@@ -104,26 +156,46 @@ def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
         coulomb = 0.0 if dqm == 0.0 else math.copysign(1.0, dqm)
     else:
         coulomb = math.tanh(dqm * c[C_INVEPS])
-    ddqm = (c[C_KV] * v - c[C_KT] * tau_d) + c[C_BETA] * dqm - c[C_GAMMA] * coulomb - c[C_DELTA] * sin(c[C_ETA] * qm)
+    ddqm = (c[C_KV] * v - c[C_KT] * tau_d) + c[C_BETA] * dqm - c[C_GAMMA] * coulomb - c[C_DELTA] * sn
     return ddqm, v * ((v + c[C_EMFKE] * dqm) * c[C_INVR])
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst):  # type: ignore[no-untyped-def]
+def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
+    """``_accel_s`` at the motor angle qm."""
+    return _accel_s(sin(c[C_ETA] * qm), dqm, v, tau_d, c)
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _stage(s0, s1, d, sc, u, t, Dl, nd, cst, shift):  # type: ignore[no-untyped-def]
+    """One stage's acceleration and power at (s0, s1): with ``shift`` (the lane kernel), the stage's sine
+    comes from its step's start sc = (sin, cos) and the stage's angle offset d (``shifted_sin``); without
+    (the block kernel, where the loop is bound by throughput, not latency), from a full sine."""
+    vin, tau = _inputs(Dl, nd, t)
+    x = cst[C_ETA] * s0
+    return _accel_s(shifted_sin(sc[0], sc[1], d, x) if shift else sin(x), s1, u + vin, tau, cst)
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst, shift=False):  # type: ignore[no-untyped-def]
     """One step of a six-stage table (ode5) in straight lines: the sums of the stage loop in ``_lane`` in its
     order (``s += h A[st, m] K[m]``), so the same bits, with the stages in registers. ``T`` is the table
     flat (A row by row, then B, then C; an array here, a tuple in the block kernel, where constant indices
-    into it keep the lane loop free of memory the vectoriser would have to prove apart). Returns the new
-    state and the first stage's acceleration."""
+    into it keep the lane loop free of memory the vectoriser would have to prove apart). With ``shift``
+    the stages' sines are shifted from the step's start (``_stage``): one full sine and cosine a step instead
+    of six, and the stage angle's offset d = eta (s0 - qm) summed on its own (as exact as eta s0). Returns
+    the new state and the first stage's acceleration."""
+    eh = cst[C_ETA] * h
+    sc = sincos(cst[C_ETA] * qm) if shift else (0.0, 0.0)
     vin, tau = _inputs(Dl, nd, t0 + T[42] * h)
-    a0, p0 = _accel(qm, dqm, u + vin, tau, cst)
+    a0, p0 = _accel_s(sc[0] if shift else sin(cst[C_ETA] * qm), dqm, u + vin, tau, cst)
     k00 = dqm
     s0 = qm
     s1 = dqm
     s0 += h * T[6] * k00
     s1 += h * T[6] * a0
-    vin, tau = _inputs(Dl, nd, t0 + T[43] * h)
-    a1, p1 = _accel(s0, s1, u + vin, tau, cst)
+    d = eh * T[6] * k00
+    a1, p1 = _stage(s0, s1, d, sc, u, t0 + T[43] * h, Dl, nd, cst, shift)
     k10 = s1
     s0 = qm
     s1 = dqm
@@ -131,8 +203,8 @@ def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst):  # type: ignore[no-untyped-def]
     s1 += h * T[12] * a0
     s0 += h * T[13] * k10
     s1 += h * T[13] * a1
-    vin, tau = _inputs(Dl, nd, t0 + T[44] * h)
-    a2, p2 = _accel(s0, s1, u + vin, tau, cst)
+    d = eh * T[12] * k00 + eh * T[13] * k10
+    a2, p2 = _stage(s0, s1, d, sc, u, t0 + T[44] * h, Dl, nd, cst, shift)
     k20 = s1
     s0 = qm
     s1 = dqm
@@ -142,8 +214,8 @@ def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst):  # type: ignore[no-untyped-def]
     s1 += h * T[19] * a1
     s0 += h * T[20] * k20
     s1 += h * T[20] * a2
-    vin, tau = _inputs(Dl, nd, t0 + T[45] * h)
-    a3, p3 = _accel(s0, s1, u + vin, tau, cst)
+    d = eh * T[18] * k00 + eh * T[19] * k10 + eh * T[20] * k20
+    a3, p3 = _stage(s0, s1, d, sc, u, t0 + T[45] * h, Dl, nd, cst, shift)
     k30 = s1
     s0 = qm
     s1 = dqm
@@ -155,8 +227,8 @@ def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst):  # type: ignore[no-untyped-def]
     s1 += h * T[26] * a2
     s0 += h * T[27] * k30
     s1 += h * T[27] * a3
-    vin, tau = _inputs(Dl, nd, t0 + T[46] * h)
-    a4, p4 = _accel(s0, s1, u + vin, tau, cst)
+    d = eh * T[24] * k00 + eh * T[25] * k10 + eh * T[26] * k20 + eh * T[27] * k30
+    a4, p4 = _stage(s0, s1, d, sc, u, t0 + T[46] * h, Dl, nd, cst, shift)
     k40 = s1
     s0 = qm
     s1 = dqm
@@ -170,8 +242,8 @@ def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst):  # type: ignore[no-untyped-def]
     s1 += h * T[33] * a3
     s0 += h * T[34] * k40
     s1 += h * T[34] * a4
-    vin, tau = _inputs(Dl, nd, t0 + T[47] * h)
-    a5, p5 = _accel(s0, s1, u + vin, tau, cst)
+    d = eh * T[30] * k00 + eh * T[31] * k10 + eh * T[32] * k20 + eh * T[33] * k30 + eh * T[34] * k40
+    a5, p5 = _stage(s0, s1, d, sc, u, t0 + T[47] * h, Dl, nd, cst, shift)
     k50 = s1
     x0 = qm
     x1 = dqm
@@ -241,7 +313,6 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     nd = int(p[P_NDIST])
     Dl = D[lane]
     ctrl = int(p[P_CTRL])
-    nobs = int(p[P_NOBS])
     der = int(p[P_DERIV])
     win = int(p[P_WIN])
     hlen = hist.shape[0]
@@ -259,13 +330,16 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     o_q, o_dq, o_y, o_u, o_ucmd = OUT[lane, O_Q], OUT[lane, O_DQ], OUT[lane, O_Y], OUT[lane, O_U], OUT[lane, O_UCMD]
     o_dhat, o_dtrue, o_dtot = OUT[lane, O_DHAT], OUT[lane, O_DTRUE], OUT[lane, O_DTOT]
     o_qm, o_dqm, o_e = OUT[lane, O_QM], OUT[lane, O_DQM], OUT[lane, O_E]
+    o_err, o_err_t, o_ql, o_i = OUT[lane, O_ERR], OUT[lane, O_ERR_T], OUT[lane, O_QL], OUT[lane, O_I]
     K0 = np.zeros(6)
     K1 = np.zeros(6)
     K2 = np.zeros(6)
-    xh = np.zeros(5)
-    tmp = np.zeros(5)
-    for j in range(nobs):
-        xh[j] = X[lane, X_OBS + j]
+    # the observer in scalars, padded to five states with zero gains (as the block kernel: the same sums)
+    lc0, lc1, lc2, lc3, lc4 = LC[lane, 0], LC[lane, 1], LC[lane, 2], LC[lane, 3], LC[lane, 4]
+    lp0, lp1, lp2, lp3, lp4 = LP[lane, 0], LP[lane, 1], LP[lane, 2], LP[lane, 3], LP[lane, 4]
+    g0, g1, g2, g3, g4 = GAM[lane, 0], GAM[lane, 1], GAM[lane, 2], GAM[lane, 3], GAM[lane, 4]
+    F = PHI[lane]
+    x0, x1, x2, x3, x4 = X[lane, X_OBS], X[lane, X_OBS + 1], X[lane, X_OBS + 2], X[lane, X_OBS + 3], X[lane, X_OBS + 4]
     qm = X[lane, X_QM]
     dqm = X[lane, X_DQM]
     en = X[lane, X_E]
@@ -326,11 +400,14 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         e = r - y
         # control law
         if ctrl == CTRL_ADRC:
-            innov = y - xh[0]
-            for j in range(nobs):
-                xh[j] += LC[lane, j] * innov
-            d_hat = xh[2]
-            u_cmd = (ddr + kp * e + kd * (dr - xh[1]) - d_hat) / bh  # eqs. (9), (19)
+            innov = y - x0
+            x0 += lc0 * innov
+            x1 += lc1 * innov
+            x2 += lc2 * innov
+            x3 += lc3 * innov
+            x4 += lc4 * innov
+            d_hat = x2
+            u_cmd = (ddr + kp * e + kd * (dr - x1) - d_hat) / bh  # eqs. (9), (19)
         elif ctrl == CTRL_MFC:
             d_hat = ddy - bh * u_prev  # eq. (24)
             u_cmd = (ddr + kp * e + kd * (dr - dy) - d_hat) / bh  # eq. (17)
@@ -340,14 +417,13 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         u = min(max(u_cmd, -umax), umax)
         saturated = u != u_cmd
         if ctrl == CTRL_ADRC:
-            innov = y - xh[0]
-            for j in range(nobs):
-                acc_j = GAM[lane, j] * u + LP[lane, j] * innov
-                for m in range(nobs):
-                    acc_j += PHI[lane, j, m] * xh[m]
-                tmp[j] = acc_j
-            for j in range(nobs):
-                xh[j] = tmp[j]
+            innov = y - x0
+            n0 = g0 * u + lp0 * innov + F[0, 0] * x0 + F[0, 1] * x1 + F[0, 2] * x2 + F[0, 3] * x3 + F[0, 4] * x4
+            n1 = g1 * u + lp1 * innov + F[1, 0] * x0 + F[1, 1] * x1 + F[1, 2] * x2 + F[1, 3] * x3 + F[1, 4] * x4
+            n2 = g2 * u + lp2 * innov + F[2, 0] * x0 + F[2, 1] * x1 + F[2, 2] * x2 + F[2, 3] * x3 + F[2, 4] * x4
+            n3 = g3 * u + lp3 * innov + F[3, 0] * x0 + F[3, 1] * x1 + F[3, 2] * x2 + F[3, 3] * x3 + F[3, 4] * x4
+            n4 = g4 * u + lp4 * innov + F[4, 0] * x0 + F[4, 1] * x1 + F[4, 2] * x2 + F[4, 3] * x3 + F[4, 4] * x4
+            x0, x1, x2, x3, x4 = n0, n1, n2, n3, n4
         elif ctrl == CTRL_PD:
             if not (saturated and e * u_cmd > 0.0):
                 integ += kint * e * ts
@@ -361,6 +437,11 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
             o_qm[i] = qm
             o_dqm[i] = dqm
             o_e[i] = en
+            o_err[i] = e
+            o_err_t[i] = r - q
+            o_ql[i] = cst[C_ETA] * qm
+            v0, _tau = _inputs(Dl, nd, t)
+            o_i[i] = (u + v0 + cst[C_EMFKE] * dqm) * cst[C_INVR]
         # metrics (left Riemann sums over [0, T): exact for the held voltage)
         ae = abs(e)
         aet = abs(r - q)
@@ -382,15 +463,15 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         for sub in range(nsub):
             t0 = t + sub * h
             if stages == 6:
-                qm, dqm, en, a_s = _rk6(qm, dqm, en, u, t0, h, Tf, Dl, nd, cst)
+                qm, dqm, en, a_s = _rk6(qm, dqm, en, u, t0, h, Tf, Dl, nd, cst, True)
                 if store and sub == 0:
                     d_true = outg * a_s - bh * u
                     o_dtrue[i] = d_true
                     o_dtot[i] = d_true + DOUT[g, 2, i]
                 continue
-            x0 = qm
-            x1 = dqm
-            x2 = en
+            z0 = qm
+            z1 = dqm
+            z2 = en
             for st in range(stages):
                 s0 = qm
                 s1 = dqm
@@ -409,15 +490,14 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
                     o_dtrue[i] = d_true
                     o_dtot[i] = d_true + DOUT[g, 2, i]
             for st in range(stages):
-                x0 += h * B[st] * K0[st]
-                x1 += h * B[st] * K1[st]
-                x2 += h * B[st] * K2[st]
-            qm = x0
-            dqm = x1
-            en = x2
-        probe = qm * 0.0 + dqm * 0.0 + u_cmd * 0.0  # NaN if any is NaN or infinite, else 0
-        for j in range(nobs):
-            probe += xh[j] * 0.0
+                z0 += h * B[st] * K0[st]
+                z1 += h * B[st] * K1[st]
+                z2 += h * B[st] * K2[st]
+            qm = z0
+            dqm = z1
+            en = z2
+        # NaN if any is NaN or infinite, else 0
+        probe = qm * 0.0 + dqm * 0.0 + u_cmd * 0.0 + x0 * 0.0 + x1 * 0.0 + x2 * 0.0 + x3 * 0.0 + x4 * 0.0
         if probe != 0.0:
             STATUS[lane, 0] = STATUS_DIVERGED
             STATUS[lane, 1] = k
@@ -428,8 +508,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     X[lane, X_UPREV] = u_prev
     X[lane, X_INT] = integ
     X[lane, X_HPOS] = float(pos)
-    for j in range(nobs):
-        X[lane, X_OBS + j] = xh[j]
+    X[lane, X_OBS], X[lane, X_OBS + 1], X[lane, X_OBS + 2], X[lane, X_OBS + 3], X[lane, X_OBS + 4] = x0, x1, x2, x3, x4
     ACC[lane, A_IAE] = a_iae
     ACC[lane, A_IAE_T] = a_iae_t
     ACC[lane, A_ISE] = a_ise

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from ._kernel import sine_wave
 from ._model import Model
 
 Array = NDArray[np.float64]
@@ -78,11 +79,9 @@ def evaluate(disturbance: Disturbance, t: Array, where: str) -> Array:
         if term.kind in ("constant", "step"):
             out[0] += np.where(on, a, 0.0)
         else:
-            w = term.frequency
-            arg = w * (t - term.t0) + term.phase
-            out[0] += np.where(on, a * np.sin(arg), 0.0)
-            out[1] += np.where(on, a * w * np.cos(arg), 0.0)
-            out[2] += np.where(on, -a * w * w * np.sin(arg), 0.0)
+            wave = np.empty_like(out)
+            sine_wave(t - term.t0, a, term.frequency, term.phase, wave)
+            out += np.where(on, wave, 0.0)
     return out
 
 

@@ -71,6 +71,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
 _OUT_COLS = {
     "q": kn.O_Q, "dq": kn.O_DQ, "y": kn.O_Y, "u": kn.O_U, "u_cmd": kn.O_UCMD, "d_hat": kn.O_DHAT,
     "d_true": kn.O_DTRUE, "d_total": kn.O_DTOT, "qm": kn.O_QM, "dqm": kn.O_DQM, "energy": kn.O_E,
+    "e": kn.O_ERR, "e_true": kn.O_ERR_T, "q_link": kn.O_QL, "current": kn.O_I,
 }
 
 
@@ -232,18 +233,10 @@ def _sample_inputs(sc: Scenario, k0: int, n: int) -> tuple[Array, Array]:
     return references.evaluate(sc.reference, t), disturbances.evaluate(sc.disturbance, t, "output")
 
 
-def _lane_signals(sc: Scenario, t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Array]:
-    """Every signal of ``SIGNALS`` from the kernel's columns and the reference."""
-    p = sc.plant
+def _lane_signals(t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Array]:
+    """Every signal of ``SIGNALS``: the kernel's columns (it derives e, e_true, q_link and the current in its
+    loop, where they cost nothing), the reference and the time."""
     sig = {"t": t, "q_ref": ref[0], "dq_ref": ref[1], "ddq_ref": ref[2], **raw}
-    with np.errstate(over="ignore", invalid="ignore"):  # a diverging lane's last samples may overflow
-        sig["e"] = ref[0] - sig["y"]
-        sig["e_true"] = ref[0] - sig["q"]
-        sig["q_link"] = p.eta * sig["qm"]
-        v = sig["u"]  # motor terminal voltage at t_n+
-        if any(term.where == "input" for term in sc.disturbance.terms()):
-            v = v + disturbances.evaluate(sc.disturbance, t, "input")[0]
-        sig["current"] = (v + p.emf_sign * p.k_e * sig["dqm"]) / p.R
     return {key: sig[key] for key in SIGNALS}
 
 
@@ -337,7 +330,7 @@ class Run:
         t: Array = (self.k + np.arange(n, dtype=np.float64)) * sc.ts
         chunk = Chunk(self.k, t, {}, {})
         for i, name in enumerate(self.names):
-            sig = _lane_signals(sc, t, ref, {key: out[i, col] for key, col in _OUT_COLS.items()})
+            sig = _lane_signals(t, ref, {key: out[i, col] for key, col in _OUT_COLS.items()})
             if self.STATUS[i, 0] != kn.STATUS_OK:  # nothing after the divergence is a signal
                 first_bad = 0 if before[i] != kn.STATUS_OK else int(self.STATUS[i, 1]) - self.k + 1
                 for key, arr in sig.items():
@@ -491,7 +484,7 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
                 g = group_of[i]
                 t = np.arange(m, dtype=np.float64) * sc.ts
                 raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
-                signals = _lane_signals(sc, t, REF[g, :, :m], raw)
+                signals = _lane_signals(t, REF[g, :, :m], raw)
             lanes[name] = LaneResult(
                 name, sc.lanes[name].controller, signals, _metrics_from_acc(acc_rows[i], energies[i]),
                 "diverged" if diverged else "completed", at,

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from ._kernel import sine_wave
 from ._model import Model
 
 Array = NDArray[np.float64]
@@ -60,15 +61,8 @@ def evaluate(reference: Reference, t: Array) -> Array:
     """q_ref, q_ref', q_ref'' at times ``t`` [s]: array (3, len(t)) in [rad], [rad/s], [rad/s^2]."""
     out = np.empty((3, t.shape[0]))
     for i, term in enumerate(reference.terms()):
-        if i == 0 and term.kind == "sine":  # the common case, without temporaries
-            a, w = term.amplitude, term.frequency
-            arg = np.multiply(t, w)
-            arg += term.phase
-            np.sin(arg, out=out[0])
-            np.cos(arg, out=out[1])
-            np.multiply(out[0], -a * w * w, out=out[2])
-            out[0] *= a
-            out[1] *= a * w
+        if i == 0 and term.kind == "sine":  # the common case, compiled
+            sine_wave(t, term.amplitude, term.frequency, term.phase, out)
             continue
         r, dr, ddr = _term(term, t)
         if i == 0:

@@ -28,6 +28,48 @@ def test_sine_is_within_an_ulp_of_libm() -> None:
     assert all(abs(kn.sin(x)) <= 1.0 for x in (1e16, -3e200, 1.7e308))  # as libm: bounded for any finite x
 
 
+def _ulps(got: np.ndarray, want: np.ndarray) -> np.ndarray:
+    return np.abs(got - want) / np.spacing(np.maximum(np.abs(want), 1e-300))
+
+
+def test_sincos_and_the_sine_wave_are_within_ulps_of_libm() -> None:
+    rng = np.random.default_rng(2)
+    xs = np.concatenate([np.linspace(-7.0, 7.0, 20001), rng.uniform(-1e4, 1e4, 20000)])
+    got = np.array([kn.sincos(float(x)) for x in xs])
+    small = np.abs(xs) <= 7.0
+    for col, ref, far in ((0, np.sin(xs), 1.0), (1, np.cos(xs), 2.0)):  # cos: 2 ulp at 2 of 20,000 large x
+        ulps = _ulps(got[:, col], ref)
+        assert bool(np.all((ulps[small] <= 1.0) | (np.abs(got[small, col] - ref[small]) <= 1e-30))), col
+        assert float(np.max(ulps[~small])) <= far, col
+    assert all(math.isnan(v) for v in kn.sincos(math.inf) + kn.sincos(math.nan))
+    # the reference's compiled sine: a sin(w t + phase) and its derivatives
+    t = np.arange(20000) * 1e-3
+    out = np.empty((3, t.size))
+    kn.sine_wave(t, 0.7, 3.0, 0.25, out)
+    arg = 3.0 * t + 0.25
+    np.testing.assert_allclose(out[0], 0.7 * np.sin(arg), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(out[1], 2.1 * np.cos(arg), rtol=0, atol=1.2e-15)
+    np.testing.assert_allclose(out[2], -6.3 * np.sin(arg), rtol=0, atol=3.6e-15)
+
+
+def test_the_shifted_sine_is_the_sine_of_the_sum() -> None:
+    """sin(x0 + d) from sin x0, cos x0 and d, against an 80-bit reference of the exact sum: within an ulp of 1
+    (the sine's scale) for |d| up to 1/16, where it adds angles, and the full sine beyond."""
+    rng = np.random.default_rng(3)
+    x0 = rng.uniform(-50.0, 50.0, 20000)
+    d = np.concatenate([rng.uniform(-kn.SHIFT_MAX, kn.SHIFT_MAX, 15000), rng.uniform(-1e-6, 1e-6, 4000),
+                        [0.0, kn.SHIFT_MAX, -kn.SHIFT_MAX], rng.uniform(-3.0, 3.0, 997)])
+    got = np.array([kn.shifted_sin(math.sin(a), math.cos(a), b, a + b) for a, b in zip(x0, d, strict=True)])
+    want = np.sin(np.longdouble(x0) + np.longdouble(d)).astype(np.float64)
+    near = np.abs(d) <= kn.SHIFT_MAX
+    err = np.abs(got - want)[near]
+    assert float(np.max(err)) <= np.spacing(1.0)  # measured: half of that (libm's sin and cos of x0, rounded)
+    # the full sine of the rounded sum x0 + d, what a stage computed before, is further off (its rounding)
+    assert float(np.max(err)) < float(np.max(np.abs(np.sin(x0 + d) - want)[near]))
+    far = ~near  # the full sine of the given x, as libm's
+    assert bool(np.all(_ulps(got[far], np.sin(x0[far] + d[far])) <= 1.0))
+
+
 def _spy(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """Count the lanes the block kernel runs (it must run them, or the comparison below means nothing)."""
     lanes: list[int] = []
