@@ -273,8 +273,8 @@ def _plant(nl, PB, T, nsub, k, W):  # type: ignore[no-untyped-def]
             qm0 = W[W_QM * LB + ln]
             dqm0 = W[W_DQM * LB + ln]
             en0 = W[W_EN * LB + ln]
-            qm, dqm, en, _a0 = kn._rk6(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, 1.0, T, _NO_TERMS, 0,
-                                        _cst(PB, ln))
+            qm, dqm, en, _a0, _sc = kn._rk6(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, 1.0, T, _NO_TERMS, 0,
+                                             _cst(PB, ln))
             W[W_QM * LB + ln] = qm if alive else qm0
             W[W_DQM * LB + ln] = dqm if alive else dqm0
             W[W_EN * LB + ln] = en if alive else en0

@@ -25,7 +25,9 @@ NP = P_CST + 10
 
 # state X[lane, :]
 X_QM, X_DQM, X_E, X_UPREV, X_INT, X_HPOS, X_OBS = 0, 1, 2, 3, 4, 5, 6
-NX = X_OBS + 5
+X_SIN, X_COS, X_SQM, X_SETA = X_OBS + 5, X_OBS + 6, X_OBS + 7, X_OBS + 8  # sin, cos of eta qm, for which qm, eta
+NX = X_OBS + 9
+RESYNC = 64  # samples between full sines of the lane kernel's carried sin and cos of eta qm
 
 # metric accumulators ACC[lane, :]
 A_IAE, A_IAE_T, A_ISE, A_ITAE, A_ISE_E, A_MAXE, A_MAXE_T, A_TV, A_NSAT, A_N = range(10)
@@ -104,20 +106,20 @@ SHIFT_MAX = 0.0625  # |d| up to which ``shifted_sin`` adds angles; beyond, it ta
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def shifted_sin(s0, c0, d, x):  # type: ignore[no-untyped-def]
-    """sin(x) for x = x0 + d, given s0 = sin x0 and c0 = cos x0: sin x0 cos d + cos x0 sin d, with Taylor
-    polynomials of sin d and cos d - 1 (for |d| <= 1/16 their first omitted terms are below 3e-19, under a
-    hundredth of an ulp). Much shorter than a full sine, which matters where the sine is on the chain of
-    dependent operations (a Runge-Kutta stage's angle is its step's start plus a small d). Beyond
-    ``SHIFT_MAX`` (a very fast link, or a diverging one) it is ``sin(x)``."""
+def shifted(s0, c0, d, x):  # type: ignore[no-untyped-def]
+    """sin(x) and cos(x) for x = x0 + d, given s0 = sin x0 and c0 = cos x0: sin x0 cos d + cos x0 sin d and
+    cos x0 cos d - sin x0 sin d, with Taylor polynomials of sin d and cos d - 1 (for |d| <= 1/16 their first
+    omitted terms are below 3e-19, under a hundredth of an ulp). Far shorter than a full sine, which matters
+    where the sine is on the chain of dependent operations (a Runge-Kutta stage's angle is its step's start
+    plus a small d). Beyond ``SHIFT_MAX`` (a very fast link, or a diverging one) it is ``sincos(x)``."""
     if abs(d) > SHIFT_MAX:
-        return sin(x)
+        return sincos(x)
     z = d * d
     sd = d + (d * z) * (-1.66666666666666666667e-01 + z * (8.33333333333333333333e-03 + z * (
         -1.98412698412698412698e-04 + z * 2.75573192239858906526e-06)))
     cm = z * (-0.5 + z * (4.16666666666666666667e-02 + z * (-1.38888888888888888889e-03 + z * (
         2.48015873015873015873e-05))))
-    return s0 + (s0 * cm + c0 * sd)
+    return s0 + (s0 * cm + c0 * sd), c0 + (c0 * cm - s0 * sd)
 
 
 @njit(cache=True, inline="always")
@@ -169,24 +171,24 @@ def _accel(qm, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
 @njit(cache=True, inline="always", fastmath=_FAST)
 def _stage(s0, s1, d, sc, u, t, Dl, nd, cst, shift):  # type: ignore[no-untyped-def]
     """One stage's acceleration and power at (s0, s1): with ``shift`` (the lane kernel), the stage's sine
-    comes from its step's start sc = (sin, cos) and the stage's angle offset d (``shifted_sin``); without
+    comes from its step's start sc = (sin, cos) and the stage's angle offset d (``shifted``); without
     (the block kernel, where the loop is bound by throughput, not latency), from a full sine."""
     vin, tau = _inputs(Dl, nd, t)
     x = cst[C_ETA] * s0
-    return _accel_s(shifted_sin(sc[0], sc[1], d, x) if shift else sin(x), s1, u + vin, tau, cst)
+    return _accel_s(shifted(sc[0], sc[1], d, x)[0] if shift else sin(x), s1, u + vin, tau, cst)
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst, shift=False):  # type: ignore[no-untyped-def]
+def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst, shift=False, sc=(0.0, 1.0)):  # type: ignore[no-untyped-def]
     """One step of a six-stage table (ode5) in straight lines: the sums of the stage loop in ``_lane`` in its
     order (``s += h A[st, m] K[m]``), so the same bits, with the stages in registers. ``T`` is the table
     flat (A row by row, then B, then C; an array here, a tuple in the block kernel, where constant indices
     into it keep the lane loop free of memory the vectoriser would have to prove apart). With ``shift``
-    the stages' sines are shifted from the step's start (``_stage``): one full sine and cosine a step instead
-    of six, and the stage angle's offset d = eta (s0 - qm) summed on its own (as exact as eta s0). Returns
-    the new state and the first stage's acceleration."""
+    (the lane kernel) the stages' sines are shifted from sc = (sin, cos) of eta qm at the step's start
+    (``_stage``), the stage angle's offset d = eta (s0 - qm) summed on its own, and the step's sc is carried
+    to its end the same way: no full sine on the chain at all. Returns the new state, the first stage's
+    acceleration and the new sc (sc as given without ``shift``)."""
     eh = cst[C_ETA] * h
-    sc = sincos(cst[C_ETA] * qm) if shift else (0.0, 0.0)
     vin, tau = _inputs(Dl, nd, t0 + T[42] * h)
     a0, p0 = _accel_s(sc[0] if shift else sin(cst[C_ETA] * qm), dqm, u + vin, tau, cst)
     k00 = dqm
@@ -266,7 +268,11 @@ def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst, shift=False):  # type: ignore[no
     x0 += h * T[41] * k50
     x1 += h * T[41] * a5
     x2 += h * T[41] * p5
-    return x0, x1, x2, a0
+    if shift:
+        d = eh * T[36] * k00 + eh * T[37] * k10 + eh * T[38] * k20 + eh * T[39] * k30 + eh * T[40] * k40 \
+            + eh * T[41] * k50
+        sc = shifted(sc[0], sc[1], d, cst[C_ETA] * x0)
+    return x0, x1, x2, a0, sc
 
 
 def constants(p: np.ndarray) -> None:
@@ -342,6 +348,11 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     x0, x1, x2, x3, x4 = X[lane, X_OBS], X[lane, X_OBS + 1], X[lane, X_OBS + 2], X[lane, X_OBS + 3], X[lane, X_OBS + 4]
     qm = X[lane, X_QM]
     dqm = X[lane, X_DQM]
+    eta = cst[C_ETA]
+    # sin and cos of eta qm, carried from step to step by _rk6 and made anew by a full sincos every RESYNC
+    # samples (by the sample's index, so that chunks do not matter), or when they are not this state's
+    sc = (X[lane, X_SIN], X[lane, X_COS])
+    synced = X[lane, X_SQM] == X[lane, X_QM] and X[lane, X_SETA] == eta and sc[0] * sc[0] + sc[1] * sc[1] > 0.5
     en = X[lane, X_E]
     u_prev = X[lane, X_UPREV]
     integ = X[lane, X_INT]
@@ -359,6 +370,9 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     for i in range(n):
         k = k0 + i
         t = k * ts
+        if stages == 6 and (k % RESYNC == 0 or not synced):
+            sc = sincos(eta * qm)
+            synced = True
         q = outg * qm
         dq = outg * dqm
         # measurement
@@ -463,7 +477,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         for sub in range(nsub):
             t0 = t + sub * h
             if stages == 6:
-                qm, dqm, en, a_s = _rk6(qm, dqm, en, u, t0, h, Tf, Dl, nd, cst, True)
+                qm, dqm, en, a_s, sc = _rk6(qm, dqm, en, u, t0, h, Tf, Dl, nd, cst, True, sc)
                 if store and sub == 0:
                     d_true = outg * a_s - bh * u
                     o_dtrue[i] = d_true
@@ -496,6 +510,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
             qm = z0
             dqm = z1
             en = z2
+            synced = False  # sc is the six-stage step's
         # NaN if any is NaN or infinite, else 0
         probe = qm * 0.0 + dqm * 0.0 + u_cmd * 0.0 + x0 * 0.0 + x1 * 0.0 + x2 * 0.0 + x3 * 0.0 + x4 * 0.0
         if probe != 0.0:
@@ -504,6 +519,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
             break
     X[lane, X_QM] = qm
     X[lane, X_DQM] = dqm
+    X[lane, X_SIN], X[lane, X_COS], X[lane, X_SQM], X[lane, X_SETA] = sc[0], sc[1], qm, eta if synced else 0.0
     X[lane, X_E] = en
     X[lane, X_UPREV] = u_prev
     X[lane, X_INT] = integ

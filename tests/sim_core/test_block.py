@@ -52,22 +52,24 @@ def test_sincos_and_the_sine_wave_are_within_ulps_of_libm() -> None:
     np.testing.assert_allclose(out[2], -6.3 * np.sin(arg), rtol=0, atol=3.6e-15)
 
 
-def test_the_shifted_sine_is_the_sine_of_the_sum() -> None:
-    """sin(x0 + d) from sin x0, cos x0 and d, against an 80-bit reference of the exact sum: within an ulp of 1
-    (the sine's scale) for |d| up to 1/16, where it adds angles, and the full sine beyond."""
+def test_the_shifted_sine_and_cosine_are_those_of_the_sum() -> None:
+    """sin and cos of x0 + d from sin x0, cos x0 and d, against an 80-bit reference of the exact sum: within an
+    ulp of 1 (their scale) for |d| up to 1/16, where they add angles, and the full sincos beyond."""
     rng = np.random.default_rng(3)
     x0 = rng.uniform(-50.0, 50.0, 20000)
     d = np.concatenate([rng.uniform(-kn.SHIFT_MAX, kn.SHIFT_MAX, 15000), rng.uniform(-1e-6, 1e-6, 4000),
                         [0.0, kn.SHIFT_MAX, -kn.SHIFT_MAX], rng.uniform(-3.0, 3.0, 997)])
-    got = np.array([kn.shifted_sin(math.sin(a), math.cos(a), b, a + b) for a, b in zip(x0, d, strict=True)])
-    want = np.sin(np.longdouble(x0) + np.longdouble(d)).astype(np.float64)
+    both = np.array([kn.shifted(math.sin(a), math.cos(a), b, a + b) for a, b in zip(x0, d, strict=True)])
+    exact = np.longdouble(x0) + np.longdouble(d)
     near = np.abs(d) <= kn.SHIFT_MAX
-    err = np.abs(got - want)[near]
-    assert float(np.max(err)) <= np.spacing(1.0)  # measured: half of that (libm's sin and cos of x0, rounded)
-    # the full sine of the rounded sum x0 + d, what a stage computed before, is further off (its rounding)
-    assert float(np.max(err)) < float(np.max(np.abs(np.sin(x0 + d) - want)[near]))
-    far = ~near  # the full sine of the given x, as libm's
-    assert bool(np.all(_ulps(got[far], np.sin(x0[far] + d[far])) <= 1.0))
+    for col, f in ((0, np.sin), (1, np.cos)):
+        got, want = both[:, col], f(exact).astype(np.float64)
+        err = np.abs(got - want)[near]
+        assert float(np.max(err)) <= np.spacing(1.0), col  # measured: half that (libm's sin and cos of x0)
+        # the full function of the rounded sum x0 + d, what a stage computed before, is further off
+        assert float(np.max(err)) < float(np.max(np.abs(f(x0 + d) - want)[near])), col
+        far = ~near  # the full sine or cosine of the given x, as libm's (within 2 ulp: the cosine at large x)
+        assert bool(np.all(_ulps(got[far], f(x0[far] + d[far])) <= 2.0)), col
 
 
 def _spy(monkeypatch: pytest.MonkeyPatch) -> list[int]:

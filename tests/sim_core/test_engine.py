@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from sim_core import Run, RunStateError, preset, simulate, simulate_many, simulate_readable, with_overrides
+from sim_core import _kernel as kn
 
 KEYS = ("q", "y", "u", "u_cmd", "d_hat", "d_true", "qm", "dqm", "energy")
 
@@ -72,6 +75,32 @@ def test_chunked_run_is_bit_identical_to_one_shot() -> None:
         assert whole.lanes[lane].metrics == chunked.lanes[lane].metrics
     with pytest.raises(RunStateError):
         run.advance(1)
+
+
+def test_the_carried_sine_of_the_link_angle_stays_that_of_the_state() -> None:
+    """The lane kernel carries sin and cos of eta qm from step to step by adding angles (a full sine every
+    kn.RESYNC samples): after a run and after a retune of eta, they are those of the state's angle."""
+    sc = preset("C1", {"duration": 10.0})
+    run = Run(sc)
+    moved = 0.0
+    while not run.done:
+        run.advance(1237)  # chunks end anywhere between two resyncs
+        for i in range(len(run.names)):
+            angle = sc.plant.eta * run.X[i, kn.X_QM]
+            moved = max(moved, abs(angle))
+            # within what qm's own rounding moves eta qm in the (at most 63) steps since the full sine:
+            # ulp(qm) / 2 at qm ~ 40 rad is 3.6e-15 rad, times eta
+            assert abs(run.X[i, kn.X_SIN] - math.sin(angle)) < 1e-14
+            assert abs(run.X[i, kn.X_COS] - math.cos(angle)) < 1e-14
+    assert moved > 0.5  # the link has swung
+    # a retuned eta makes the carried pair stale: the kernel starts from a full sine again
+    run = Run(sc)
+    run.advance(1000)
+    run.retune({"plant.eta": 0.5})
+    run.advance(10)
+    angle = 0.5 * run.X[0, kn.X_QM]
+    assert abs(run.X[0, kn.X_SIN] - math.sin(angle)) < 1e-15
+    assert run.X[0, kn.X_SETA] == 0.5
 
 
 def test_batch_path_equals_single_runs() -> None:
