@@ -15,7 +15,9 @@ Discretisations, both written as "correct with y(n), compute u(n), predict":
 from __future__ import annotations
 
 import functools
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -81,7 +83,9 @@ def eso_gains(omega: float, order: int) -> Array:
 
 @dataclass(frozen=True)
 class DiscreteESO:
-    """x(n) += Lc (y - x1);  u from x(n);  x(n+1) = Phi x(n) + Gamma u + Lp (y - x1)."""
+    """x(n) += Lc (y - x1);  u from x(n);  x(n+1) = Phi x(n) + Gamma u + Lp (y - x1).
+
+    The zoh observer's Phi and Lc are cached, hence read-only and shared."""
 
     Phi: Array
     Gamma: Array
@@ -102,6 +106,16 @@ def discretize(omega: float, beta_hat: float, order: int, ts: float, method: str
     if method == "euler":
         L = eso_gains(omega, order)
         return DiscreteESO(A * ts + _identity(order), ts * B, ts * L, np.zeros(order))
+    Phi, integral, _, _ = _zoh_parts(order, ts)
+    return DiscreteESO(Phi, integral @ B, np.zeros(order), _current_gain(omega, order, ts))
+
+
+@functools.lru_cache(maxsize=64)
+def _zoh_parts(order: int, ts: float) -> tuple[Array, Array, tuple[Array, ...], Array]:
+    """What zoh observers of one order and ``ts`` share whatever omega and beta_hat: Phi = exp(A ts), its
+    integral, the powers Phi^0 .. Phi^order and obs^-1 e_last for Ackermann's formula; read-only (cached:
+    these matrix products cost a batch most of its packing)."""
+    A, _, C = continuous_model(order, 1.0)  # A and C do not depend on beta_hat
     # A is nilpotent, so exp(A ts) and its integral are finite sums.
     Phi = np.zeros((order, order))
     integral = np.zeros((order, order))
@@ -110,17 +124,50 @@ def discretize(omega: float, beta_hat: float, order: int, ts: float, method: str
         Phi += power * ts**j / math.factorial(j)
         integral += power * ts ** (j + 1) / math.factorial(j + 1)
         power = power @ A
-    Gamma = integral @ B
-    # Ackermann's formula for the pair (Phi, C Phi): poles of (I - Lc C) Phi at exp(-omega ts).
-    z = math.exp(-omega * ts)
+    powers = tuple(np.linalg.matrix_power(Phi, i) for i in range(order + 1))
     H = C @ Phi
-    obs = np.array([H @ np.linalg.matrix_power(Phi, i) for i in range(order)])
-    poly = np.poly(np.full(order, z))
-    p_of_phi = sum(c * np.linalg.matrix_power(Phi, order - i) for i, c in enumerate(poly))
+    obs = np.array([H @ powers[i] for i in range(order)])
     e_last = np.zeros(order)
     e_last[-1] = 1.0
-    Lc = p_of_phi @ np.linalg.solve(obs, e_last)
-    return DiscreteESO(Phi, Gamma, np.zeros(order), Lc)
+    parts = (Phi, integral, *powers, np.linalg.solve(obs, e_last))
+    for m in parts:
+        m.flags.writeable = False
+    return Phi, integral, powers, parts[-1]
+
+
+@functools.lru_cache(maxsize=4096)
+def _current_gain(omega: float, order: int, ts: float) -> Array:
+    """Lc of the zoh current observer, by Ackermann's formula for the pair (Phi, C Phi): every pole of
+    (I - Lc C) Phi at exp(-omega ts). Read-only (cached: a sweep packs the same omega with many gains)."""
+    _, _, powers, obs_inv_e = _zoh_parts(order, ts)
+    z = math.exp(-omega * ts)
+    poly = np.poly(np.full(order, z))
+    p_of_phi = sum(c * powers[order - i] for i, c in enumerate(poly))
+    Lc: Array = p_of_phi @ obs_inv_e
+    Lc.flags.writeable = False
+    return Lc
+
+
+def discretize_many(omega: Sequence[float], beta_hat: Sequence[float], order: int, ts: Sequence[float],
+                    method: str) -> tuple[Array, Array, Array, Array]:
+    """``discretize`` for many observers of one order and method at once (what a batch packs): Phi
+    (n, order, order), Gamma, Lp and Lc (n, order), bit for bit what ``discretize`` gives one by one."""
+    n = len(omega)
+    if method != "euler":
+        esos = [discretize(w, b, order, t, method) for w, b, t in zip(omega, beta_hat, ts, strict=True)]
+        return (np.array([e.Phi for e in esos]), np.array([e.Gamma for e in esos]), np.zeros((n, order)),
+                np.array([e.Lc for e in esos]))
+    A, _, _ = continuous_model(order, 1.0)
+    t = np.array(ts, dtype=np.float64)[:, None]
+    B = np.zeros((n, order))
+    B[:, 1] = beta_hat
+    # eso_gains' comb(order, i) omega**i, the powers by Python's pow (libm's) as there: NumPy's vectorised
+    # power need not round as libm's does
+    L = np.empty((n, order))
+    for i in range(1, order + 1):
+        L[:, i - 1] = list(map(pow, omega, itertools.repeat(i)))
+    L *= [math.comb(order, i) for i in range(1, order + 1)]
+    return A * t[:, :, None] + _identity(order), t * B, t * L, np.zeros((n, order))
 
 
 def euler_omega_limit(ts: float) -> float:

@@ -20,7 +20,7 @@ import pytest
 import scipy.linalg as sla
 
 from sim_core import Scenario, simulate, validate
-from sim_core.controllers.adrc import continuous_model, discretize, eso_gains
+from sim_core.controllers.adrc import continuous_model, discretize, discretize_many, eso_gains
 
 K_I, J, R, ETA = 0.241, 0.083, 2.23, 1 / 21
 BETA_MOTOR = K_I / (J * R)  # qm'' = BETA_MOTOR v for the ideal plant
@@ -108,6 +108,20 @@ def test_zoh_error_matrix_polynomial(n: int, omega: float, ts: float) -> None:
     np.testing.assert_allclose(eso.Phi, E[:n, :n], rtol=1e-13, atol=1e-16)
     np.testing.assert_allclose(eso.Gamma, E[:n, n], rtol=1e-13, atol=1e-20)
     assert np.all(eso.Lp == 0.0)
+
+
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_discretize_many_is_discretize_one_by_one_bit_for_bit(method: str, n: int) -> None:
+    rng = np.random.default_rng(n)
+    ts = rng.choice([1e-4, 5e-4, 1e-3, 2e-3], 40)
+    omega = rng.uniform(0.01, 1.99, 40) / ts if method == "euler" else rng.uniform(1.0, 1e5, 40)
+    beta = rng.uniform(0.01, 1e3, 40)
+    many = discretize_many(omega.tolist(), beta.tolist(), n, ts.tolist(), method)
+    for i in range(40):
+        one = discretize(float(omega[i]), float(beta[i]), n, float(ts[i]), method)
+        for got, want in zip(many, (one.Phi, one.Gamma, one.Lp, one.Lc), strict=True):
+            assert got[i].tobytes() == want.tobytes(), i
 
 
 def _miklosovic_lc(omega: float, T: float) -> np.ndarray:
