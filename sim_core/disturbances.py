@@ -49,8 +49,9 @@ class Disturbance(DisturbanceTerm):
         return [term for term in (head, *self.extra) if term.kind != "none"]
 
     def plant_terms(self) -> list[DisturbanceTerm]:
-        """The terms at the input or the load, which the plant integrates; none built when there are none."""
-        if not self.enabled or all(t.kind == "none" or t.where == "output" for t in (self, *self.extra)):
+        """The terms at the input or the load, which the plant integrates; none built when there are none. The
+        usual case, one term or none at the output, is checked first (a batch asks for every lane)."""
+        if not self.enabled or (self.kind == "none" or self.where == "output") and not self.extra:
             return []
         return [term for term in self.terms() if term.where != "output"]
 

@@ -19,8 +19,8 @@ from . import _block as bk
 from . import _kernel as kn
 from . import disturbances, references
 from .controllers import ADRC, MFC, PD
-from .controllers.adrc import N_MAX, ADRCController, discretize
-from .controllers.derivative import OutputDerivative, algebraic_weights
+from .controllers.adrc import N_MAX, ADRCController, discretize_many
+from .controllers.derivative import DERIVATIVES, OutputDerivative, algebraic_weights
 from .exceptions import RunStateError, ScenarioError
 from .metrics import METRIC_NAMES, UNITS, lane_metrics
 from .plant import Plant, rhs
@@ -161,69 +161,99 @@ _PLANT_COLS = np.r_[kn.P_J : kn.P_UMAX + 1, kn.P_CST : kn.NP]  # what _plant_par
 
 
 class _Pack:
-    """The kernel's per-lane arrays for a list of (scenario, lane name) pairs."""
+    """The kernel's per-lane arrays for a list of (scenario, lane name) pairs.
+
+    Filled a column at a time from lists of field values, the ESOs of one structure together
+    (``discretize_many``), each distinct plant and algebraic window once: filled row by row, scalar by scalar,
+    packing cost a batch 20-30 us a lane."""
 
     def __init__(self, items: Sequence[tuple[Scenario, str]], group_of: Sequence[int], noise_of: Sequence[int]):
         n = len(items)
-        self.P = np.zeros((n, kn.NP))
+        self.P = P = np.zeros((n, kn.NP))
         self.D = np.zeros((n, 9, 6))
         self.PHI = np.zeros((n, N_MAX, N_MAX))
         self.GAM = np.zeros((n, N_MAX))
         self.LP = np.zeros((n, N_MAX))
         self.LC = np.zeros((n, N_MAX))
-        self.W1 = np.zeros((n, HIST_LEN))
-        self.W2 = np.zeros((n, HIST_LEN))
-        self._plants: dict[tuple[Any, ...], Array] = {}  # a plant's columns by its values (a batch shares few)
-        for i, (sc, name) in enumerate(items):
-            self.fill(i, sc, name, group_of[i], noise_of[i])
+        self.W1 = np.zeros((n, 1))  # algebraic weights, as wide as the longest window (_fill_derivatives)
+        self.W2 = np.zeros((n, 1))
+        self._plants: dict[tuple[Any, ...], int] = {}  # by a plant's field values: its row in _plant_cols
+        scs = [sc for sc, _ in items]
+        lanes = [sc.lanes[name] for sc, name in items]
+        ts = [sc.ts for sc in scs]
+        P[:, kn.P_TS] = ts
+        P[:, kn.P_SUB] = [sc.substeps for sc in scs]
+        P[:, kn.P_TAB] = [_SOLVER_INDEX[sc.solver] for sc in scs]
+        P[:, _PLANT_COLS] = self._plant_cols(scs)
+        P[:, kn.P_QUANT] = [sc.measurement.quantization for sc in scs]
+        P[:, kn.P_KP] = [lane.kp for lane in lanes]
+        P[:, kn.P_KD] = [lane.kd for lane in lanes]
+        P[:, kn.P_B] = [lane.b_hat for lane in lanes]
+        P[:, kn.P_SETTLE] = [sc.settle for sc in scs]
+        P[:, kn.P_GROUP] = group_of
+        P[:, kn.P_NOISE] = noise_of
+        esos: dict[tuple[int, str], list[tuple[int, ADRC]]] = {}  # by n_ext and discretisation
+        others: list[tuple[int, MFC | PD]] = []
+        for i, lane in enumerate(lanes):
+            if isinstance(lane, ADRC):
+                esos.setdefault((lane.n_ext, lane.discretization), []).append((i, lane))
+            else:
+                others.append((i, lane))
+        for (_, method), group in esos.items():
+            o = group[0][1].order
+            idx = np.array([i for i, _ in group])
+            Phi, Gamma, Lp, Lc = discretize_many([a.omega for _, a in group], [a.beta_hat for _, a in group], o,
+                                                 [ts[i] for i, _ in group], method)
+            P[idx, kn.P_CTRL] = kn.CTRL_ADRC
+            P[idx, kn.P_NOBS] = o
+            self.PHI[idx, :o, :o] = Phi
+            self.GAM[idx, :o] = Gamma
+            self.LP[idx, :o] = Lp
+            self.LC[idx, :o] = Lc
+        if others:
+            self._fill_derivatives(others, ts)
+        for i, sc in enumerate(scs):
+            terms = sc.disturbance.plant_terms()
+            if terms:
+                P[i, kn.P_NDIST] = len(terms)
+                self.D[i, : len(terms)] = [disturbances.term_row(term) for term in terms]
 
-    def fill(self, i: int, sc: Scenario, name: str, group: int, noise: int) -> None:
-        lane = sc.lanes[name]
-        row = self.P[i]
-        row[kn.P_TS] = sc.ts
-        row[kn.P_SUB] = sc.substeps
-        row[kn.P_TAB] = SOLVER_ORDER.index(sc.solver)
-        key = tuple(sc.plant.__dict__.values())
-        cols = self._plants.get(key)
-        if cols is None:
-            _plant_params(sc.plant, row)
-            self._plants[key] = row[_PLANT_COLS]
-        else:
-            row[_PLANT_COLS] = cols
-        row[kn.P_QUANT] = sc.measurement.quantization
-        row[kn.P_KP] = lane.kp
-        row[kn.P_KD] = lane.kd
-        row[kn.P_B] = _lane_b_hat(lane)
-        row[kn.P_SETTLE] = sc.settle
-        row[kn.P_GROUP] = group
-        row[kn.P_NOISE] = noise
-        self.PHI[i] = 0.0
-        self.GAM[i] = 0.0
-        self.LP[i] = 0.0
-        self.LC[i] = 0.0
-        if isinstance(lane, ADRC):
-            row[kn.P_CTRL] = kn.CTRL_ADRC
-            row[kn.P_NOBS] = lane.order
-            eso = discretize(lane.omega, lane.beta_hat, lane.order, sc.ts, lane.discretization)
-            o = lane.order
-            self.PHI[i, :o, :o] = eso.Phi
-            self.GAM[i, :o] = eso.Gamma
-            self.LP[i, :o] = eso.Lp
-            self.LC[i, :o] = eso.Lc
-        else:
-            row[kn.P_CTRL] = kn.CTRL_MFC if isinstance(lane, MFC) else kn.CTRL_PD
-            row[kn.P_KINT] = lane.ki if isinstance(lane, PD) else 0.0
-            row[kn.P_DERIV] = ("exact", "difference", "algebraic").index(lane.derivative)
-            row[kn.P_WIN] = lane.window
+    def _plant_cols(self, scs: list[Scenario]) -> Array:
+        """Every lane's ``_PLANT_COLS``, each distinct plant's worked out once."""
+        rows: list[Array] = []
+        of: list[int] = []
+        for sc in scs:
+            key = tuple(sc.plant.__dict__.values())
+            j = self._plants.get(key)
+            if j is None:
+                j = self._plants[key] = len(rows)
+                row = np.zeros(kn.NP)
+                _plant_params(sc.plant, row)
+                rows.append(row[_PLANT_COLS])
+            of.append(j)
+        return np.array(rows)[of]
+
+    def _fill_derivatives(self, lanes: list[tuple[int, MFC | PD]], ts: list[float]) -> None:
+        """The MFC and PD lanes (index, lane): controller, integral gain, derivative estimator, its weights."""
+        idx = np.array([i for i, _ in lanes])
+        P = self.P
+        P[idx, kn.P_CTRL] = [kn.CTRL_MFC if isinstance(lane, MFC) else kn.CTRL_PD for _, lane in lanes]
+        P[idx, kn.P_KINT] = [lane.ki if isinstance(lane, PD) else 0.0 for _, lane in lanes]
+        P[idx, kn.P_DERIV] = [_DERIV_INDEX[lane.derivative] for _, lane in lanes]
+        P[idx, kn.P_WIN] = [lane.window for _, lane in lanes]
+        windows: dict[tuple[int, float], list[int]] = {}
+        for i, lane in lanes:
             if lane.derivative == "algebraic":
-                w1, w2 = algebraic_weights(lane.window, sc.ts)
-                self.W1[i, : lane.window] = w1
-                self.W2[i, : lane.window] = w2
-        terms = sc.disturbance.plant_terms()
-        row[kn.P_NDIST] = len(terms)
-        self.D[i] = 0.0
-        for j, term in enumerate(terms):
-            self.D[i, j] = disturbances.term_row(term)
+                windows.setdefault((lane.window, ts[i]), []).append(i)
+        if windows:  # only as wide as needed: at (lanes, HIST_LEN), the pair cost a batch 16 kB a lane to zero
+            width = max(win for win, _ in windows)
+            self.W1, self.W2 = np.zeros((len(P), width)), np.zeros((len(P), width))
+        for (win, t), rows in windows.items():
+            self.W1[rows, :win], self.W2[rows, :win] = algebraic_weights(win, t)
+
+
+_SOLVER_INDEX = {name: i for i, name in enumerate(SOLVER_ORDER)}
+_DERIV_INDEX = {name: i for i, name in enumerate(DERIVATIVES)}
 
 
 def _sample_inputs(sc: Scenario, k0: int, n: int) -> tuple[Array, Array]:

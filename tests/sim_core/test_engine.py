@@ -230,14 +230,22 @@ def test_result_as_arrow_and_pandas_tables() -> None:
     np.testing.assert_array_equal(pd_lane["u"].to_numpy(), sig["u"])
 
 
-def test_a_batch_packs_shared_plants_as_it_packs_each_alone() -> None:
+def test_a_batch_packs_each_lane_as_it_packs_it_alone() -> None:
     from sim_core import engine
 
     scs = [preset("C1", {"lanes.adrc.omega": 150.0}), preset("C1", {"lanes.adrc.omega": 250.0}),
-           preset("C1", {"plant.J": 0.09, "plant.output": "motor"}), preset("C3", {"plant.u_max": None})]
+           preset("C1", {"plant.J": 0.09, "plant.output": "motor"}), preset("C3", {"plant.u_max": None}),
+           preset("C2", {"ts": 0.002, "lanes.adrc.discretization": "zoh", "lanes.adrc.n_ext": 3,
+                         "lanes.mfc.derivative": "algebraic", "lanes.mfc.window": 30}),
+           preset("demo", {"lanes.pd.ki": 2.0})]  # zoh, algebraic MFC and PID, load disturbances
     items = [(sc, name) for sc in scs for name in sc.lanes]
     batch = engine._Pack(items, [0] * len(items), [-1] * len(items))
-    assert len(batch._plants) == 3  # the first two share one plant
+    assert len(batch._plants) == 4  # C1 and C2 share one plant
     for i, item in enumerate(items):
         alone = engine._Pack([item], [0], [-1])
-        np.testing.assert_array_equal(batch.P[i], alone.P[0])
+        for key in ("P", "D", "PHI", "GAM", "LP", "LC"):
+            np.testing.assert_array_equal(getattr(batch, key)[i], getattr(alone, key)[0], err_msg=f"{i} {key}")
+        for key in ("W1", "W2"):  # as wide as the pack's longest algebraic window, zeros beyond the lane's
+            w = getattr(alone, key).shape[1]
+            np.testing.assert_array_equal(getattr(batch, key)[i, :w], getattr(alone, key)[0], err_msg=f"{i} {key}")
+            assert not getattr(batch, key)[i, w:].any()
