@@ -277,20 +277,15 @@ def _lane_signals(sc: Scenario, t: Array, ref: Array, raw: dict[str, Array]) -> 
     return {key: sig[key] for key in SIGNALS}
 
 
-def _metrics_from_acc(acc: Sequence[float], energy: float) -> dict[str, float]:
-    n = max(acc[kn.A_N], 1.0)
-    return {
-        "iae": float(acc[kn.A_IAE]),
-        "iae_true": float(acc[kn.A_IAE_T]),
-        "ise": float(acc[kn.A_ISE]),
-        "itae": float(acc[kn.A_ITAE]),
-        "ise_e": float(acc[kn.A_ISE_E]),
-        "max_e": float(acc[kn.A_MAXE]),
-        "max_e_true": float(acc[kn.A_MAXE_T]),
-        "tv_u": float(acc[kn.A_TV]),
-        "sat_frac": float(acc[kn.A_NSAT] / n),
-        "energy": float(energy),
-    }
+def _metrics(ACC: Array, energy: Array) -> list[dict[str, float]]:
+    """Every lane's metrics (``METRIC_NAMES``) from its accumulators (ACC's rows) and its energy, read as Python
+    floats at once and built as dict displays (number by number, or by dict(zip()), a lane cost 1.4 us)."""
+    cols = np.stack([ACC[:, kn.A_IAE], ACC[:, kn.A_IAE_T], ACC[:, kn.A_ISE], ACC[:, kn.A_ITAE], ACC[:, kn.A_ISE_E],
+                     ACC[:, kn.A_MAXE], ACC[:, kn.A_MAXE_T], ACC[:, kn.A_TV],
+                     ACC[:, kn.A_NSAT] / np.maximum(ACC[:, kn.A_N], 1.0), energy], axis=1)
+    return [{"iae": iae, "iae_true": iae_t, "ise": ise, "itae": itae, "ise_e": ise_e, "max_e": max_e,
+             "max_e_true": max_e_t, "tv_u": tv_u, "sat_frac": sat, "energy": en}
+            for iae, iae_t, ise, itae, ise_e, max_e, max_e_t, tv_u, sat, en in cols.tolist()]
 
 
 def _initial_state(sc: Scenario, n_lanes: int) -> Array:
@@ -420,8 +415,7 @@ class Run:
 
     def metrics(self) -> dict[str, dict[str, float]]:
         """Metrics of every lane over the samples simulated so far."""
-        return {name: _metrics_from_acc(self.ACC[i].tolist(), float(self.X[i, kn.X_E]))
-                for i, name in enumerate(self.names)}
+        return dict(zip(self.names, _metrics(self.ACC, self.X[:, kn.X_E]), strict=True))
 
     def result(self) -> Result:
         sc = self.scenario
@@ -464,11 +458,12 @@ def simulate_many(
 
 def _fields(model: BaseModel) -> tuple[Any, ...]:
     """A model's field values as a key (its lists of frozen, hence hashable, models as tuples)."""
-    return tuple(tuple(v) if isinstance(v, list) else v for v in model.__dict__.values())
+    return tuple([tuple(v) if v.__class__ is list else v for v in model.__dict__.values()])
 
 
 def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result]:
     items: list[tuple[Scenario, str]] = []
+    n_of: list[int] = []  # samples of each lane's run
     groups: dict[tuple[Any, ...], int] = {}
     group_of: list[int] = []
     noises: dict[tuple[int, float], int] = {}
@@ -476,21 +471,23 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     group_src: list[Scenario] = []
     noise_src: list[Scenario] = []
     for sc in scenarios:
-        key = (sc.ts, sc.n_samples, _fields(sc.reference), _fields(sc.disturbance))
-        if key not in groups:
-            groups[key] = len(groups)
+        m = sc.n_samples
+        key = (sc.ts, m, _fields(sc.reference), _fields(sc.disturbance))
+        g = groups.setdefault(key, len(groups))
+        if g == len(group_src):
             group_src.append(sc)
-        nkey = (sc.measurement.seed, sc.measurement.noise_std)
-        if sc.measurement.noise_std > 0 and nkey not in noises:
-            noises[nkey] = len(noises)
-            noise_src.append(sc)
+        z = -1
+        if sc.measurement.noise_std > 0:
+            z = noises.setdefault((sc.measurement.seed, sc.measurement.noise_std), len(noises))
+            if z == len(noise_src):
+                noise_src.append(sc)
         for name in sc.lanes:
             items.append((sc, name))
-            group_of.append(groups[key])
-            noise_of.append(noises[nkey] if sc.measurement.noise_std > 0 else -1)
-    n = max(sc.n_samples for sc in scenarios)
+            n_of.append(m)
+            group_of.append(g)
+            noise_of.append(z)
+    n = max(n_of)
     pack = _Pack(items, group_of, noise_of)
-    pack.P[:, kn.P_GROUP] = group_of
     REF = np.zeros((len(group_src), 3, n))
     DOUT = np.zeros((len(group_src), 3, n))
     for g, sc in enumerate(group_src):
@@ -502,48 +499,49 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     X = np.zeros((len(items), kn.NX))
     X[:, kn.X_QM] = [sc.plant.qm0 for sc, _ in items]
     X[:, kn.X_DQM] = [sc.plant.dqm0 for sc, _ in items]
-    HIST = np.zeros((len(items), HIST_LEN))
     ACC = np.zeros((len(items), kn.NA))
     STATUS = np.zeros((len(items), 2), dtype=np.int64)
     OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
-    _run_lanes(items, pack, REF, DOUT, NOISE, X, HIST, ACC, STATUS, OUT, parallel)
+    _run_lanes(n_of, pack, REF, DOUT, NOISE, X, ACC, STATUS, OUT, parallel)
     results: list[Result] = []
-    acc_rows, energies, status = ACC.tolist(), X[:, kn.X_E].tolist(), STATUS.tolist()  # Python numbers at once
+    metrics = _metrics(ACC, X[:, kn.X_E])
+    status = STATUS.tolist()  # Python numbers at once
     i = 0
     for sc in scenarios:
+        horizon = n_of[i]
         lanes: dict[str, LaneResult] = {}
-        for name in sc.lanes:
-            diverged = status[i][0] != kn.STATUS_OK
-            at = status[i][1] * sc.ts if diverged else None
+        diverged_at: list[float] = []
+        for name, lane in sc.lanes.items():
+            code, k_div = status[i]
+            at: float | None = None
+            state, msg = "completed", ""
+            if code != kn.STATUS_OK:
+                at, state = k_div * sc.ts, "diverged"
+                msg = f"diverged at t = {at:g} s: the state went non-finite"
+                diverged_at.append(at)
             signals = None
             if keep:
-                m = sc.n_samples if at is None else status[i][1] + 1
-                g = group_of[i]
+                m = horizon if at is None else k_div + 1
                 t = np.arange(m, dtype=np.float64) * sc.ts
                 raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
-                signals = _lane_signals(sc, t, REF[g, :, :m], raw)
-            lanes[name] = LaneResult(
-                name, sc.lanes[name].controller, signals, _metrics_from_acc(acc_rows[i], energies[i]),
-                "diverged" if diverged else "completed", at,
-                f"diverged at t = {at:g} s: the state went non-finite" if at is not None else "",
-            )
+                signals = _lane_signals(sc, t, REF[group_of[i], :, :m], raw)
+            lanes[name] = LaneResult(name, lane.controller, signals, metrics[i], state, at, msg)
             i += 1
-        t_end = min((lane.diverged_at for lane in lanes.values() if lane.diverged_at is not None),
-                    default=sc.n_samples * sc.ts)
-        results.append(Result(sc, lanes, t_end))
+        results.append(Result(sc, lanes, min(diverged_at) if diverged_at else horizon * sc.ts))
     return results
 
 
-def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
-               HIST: Array, ACC: Array, STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
-    """Every lane, in groups of equal horizon; signals only if OUT has room.
+def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array, ACC: Array,
+               STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
+    """Every lane (``n_of``: its horizon in samples), in groups of equal horizon, from a zero y history;
+    signals only if OUT has room.
 
     Without signals, lanes the block kernel takes run in SIMD blocks of lanes of one structure (``_block``),
     whatever their number, so that a lane's result does not depend on the company it is batched in; the
     rest, and every lane when signals are kept, run one by one in the lane kernel."""
     by_len: dict[int, list[int]] = {}
-    for i, (sc, _) in enumerate(items):
-        by_len.setdefault(sc.n_samples, []).append(i)
+    for i, m in enumerate(n_of):
+        by_len.setdefault(m, []).append(i)
     kernel = kn.run_parallel if parallel else kn.run_serial
     c = np.ascontiguousarray
     blocks = OUT.shape[2] == 0
@@ -554,7 +552,8 @@ def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT:
                 continue
         idx = np.array(idx_list)
         sub_out = c(OUT[idx][:, :, :m])
-        sub_x, sub_h, sub_a, sub_s = X[idx], HIST[idx], ACC[idx], STATUS[idx]
+        sub_x, sub_a, sub_s = X[idx], ACC[idx], STATUS[idx]
+        sub_h = np.zeros((len(idx), HIST_LEN))  # here only: the blocks keep their own
         kernel(
             0, m, c(pack.P[idx]), _TA, _TB, _TC, _TS, c(pack.D[idx]), REF, DOUT, NOISE, c(pack.PHI[idx]),
             c(pack.GAM[idx]), c(pack.LP[idx]), c(pack.LC[idx]), c(pack.W1[idx]), c(pack.W2[idx]),
