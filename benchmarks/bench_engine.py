@@ -351,13 +351,13 @@ def bench_batch(n_runs: int, quick: bool) -> dict[str, Any]:
     # the same tenth through the one-lane-at-a-time kernel alone (what batches ran before the SIMD blocks)
     import sim_core._block as bk
 
-    block_key = bk.block_key
-    bk.block_key = lambda p: None  # type: ignore[assignment]
+    block_keys = bk.block_keys
+    bk.block_keys = lambda P: [None] * len(P)  # type: ignore[assignment]
     try:
         sim_core.simulate_many(sub[:2])
         lane_only = min(timed(lambda: sim_core.simulate_many(sub, parallel=True), 2))
     finally:
-        bk.block_key = block_key
+        bk.block_keys = block_keys
     lane_rate = sum(sc.n_samples for sc in sub) / lane_only
 
     best = min(runs)

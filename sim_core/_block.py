@@ -362,16 +362,19 @@ def run_blocks(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen
     return 0
 
 
-def block_key(p: np.ndarray) -> tuple[int, int, int, int, int, float] | None:
-    """What a lane (its lane-kernel parameter row ``p``) must share with the others of its block, or None if
-    the block kernel does not run it (tanh friction; disturbances at the input or the load)."""
-    if p[kn.P_FRIC] != 0.0 or p[kn.P_NDIST] != 0.0:
-        return None
-    ctrl = int(p[kn.P_CTRL])
-    der = -1 if ctrl == kn.CTRL_ADRC else int(p[kn.P_DERIV])
-    win = int(p[kn.P_WIN]) if der == kn.DER_ALG else 0
-    nsub = int(p[kn.P_SUB])
-    return int(p[kn.P_TAB]), nsub, ctrl, der, win, float(p[kn.P_TS]) / nsub  # h as the lane kernel's ts / nsub
+def block_keys(P: np.ndarray) -> list[tuple[int, int, int, int, int, float] | None]:
+    """What each lane (a row of the lane kernel's parameters P) must share with the others of its block, or
+    None if the block kernel does not run it (tanh friction; disturbances at the input or the load). Read
+    from P's columns at once: a batch asks for thousands."""
+    ctrl = P[:, kn.P_CTRL].astype(np.int64)
+    der = np.where(ctrl == kn.CTRL_ADRC, -1, P[:, kn.P_DERIV].astype(np.int64))
+    win = np.where(der == kn.DER_ALG, P[:, kn.P_WIN].astype(np.int64), 0)
+    nsub = P[:, kn.P_SUB].astype(np.int64)
+    h = P[:, kn.P_TS] / nsub  # as the lane kernel's ts / nsub
+    taken = ((P[:, kn.P_FRIC] == 0.0) & (P[:, kn.P_NDIST] == 0.0)).tolist()
+    keys = zip(P[:, kn.P_TAB].astype(np.int64).tolist(), nsub.tolist(), ctrl.tolist(), der.tolist(), win.tolist(),
+               h.tolist(), strict=True)
+    return [key if ok else None for key, ok in zip(keys, taken, strict=True)]
 
 
 def pack(idx: np.ndarray, P: np.ndarray, PHI: np.ndarray, GAM: np.ndarray, LP: np.ndarray,

@@ -568,8 +568,7 @@ def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Arra
     """Run the lanes ``idx_list`` (horizon m samples) that the block kernel takes; returns the others."""
     by_key: dict[tuple[int, int, int, int, int, float], list[int]] = {}
     rest: list[int] = []
-    for i in idx_list:
-        key = bk.block_key(pack.P[i])
+    for i, key in zip(idx_list, bk.block_keys(pack.P[idx_list]), strict=True):
         if key is None:
             rest.append(i)
         else:
