@@ -19,8 +19,8 @@ from . import _block as bk
 from . import _kernel as kn
 from . import disturbances, references
 from .controllers import ADRC, MFC, PD
-from .controllers.adrc import N_MAX, ADRCController, discretize
-from .controllers.derivative import OutputDerivative, algebraic_weights
+from .controllers.adrc import N_MAX, ADRCController, discretize_many
+from .controllers.derivative import DERIVATIVES, OutputDerivative, algebraic_weights
 from .exceptions import RunStateError, ScenarioError
 from .metrics import METRIC_NAMES, UNITS, lane_metrics
 from .plant import Plant, rhs
@@ -162,69 +162,99 @@ _PLANT_COLS = np.r_[kn.P_J : kn.P_UMAX + 1, kn.P_CST : kn.NP]  # what _plant_par
 
 
 class _Pack:
-    """The kernel's per-lane arrays for a list of (scenario, lane name) pairs."""
+    """The kernel's per-lane arrays for a list of (scenario, lane name) pairs.
+
+    Filled a column at a time from lists of field values, the ESOs of one structure together
+    (``discretize_many``), each distinct plant and algebraic window once: filled row by row, scalar by scalar,
+    packing cost a batch 20-30 us a lane."""
 
     def __init__(self, items: Sequence[tuple[Scenario, str]], group_of: Sequence[int], noise_of: Sequence[int]):
         n = len(items)
-        self.P = np.zeros((n, kn.NP))
+        self.P = P = np.zeros((n, kn.NP))
         self.D = np.zeros((n, 9, 6))
         self.PHI = np.zeros((n, N_MAX, N_MAX))
         self.GAM = np.zeros((n, N_MAX))
         self.LP = np.zeros((n, N_MAX))
         self.LC = np.zeros((n, N_MAX))
-        self.W1 = np.zeros((n, HIST_LEN))
-        self.W2 = np.zeros((n, HIST_LEN))
-        self._plants: dict[tuple[Any, ...], Array] = {}  # a plant's columns by its values (a batch shares few)
-        for i, (sc, name) in enumerate(items):
-            self.fill(i, sc, name, group_of[i], noise_of[i])
+        self.W1 = np.zeros((n, 1))  # algebraic weights, as wide as the longest window (_fill_derivatives)
+        self.W2 = np.zeros((n, 1))
+        self._plants: dict[tuple[Any, ...], int] = {}  # by a plant's field values: its row in _plant_cols
+        scs = [sc for sc, _ in items]
+        lanes = [sc.lanes[name] for sc, name in items]
+        ts = [sc.ts for sc in scs]
+        P[:, kn.P_TS] = ts
+        P[:, kn.P_SUB] = [sc.substeps for sc in scs]
+        P[:, kn.P_TAB] = [_SOLVER_INDEX[sc.solver] for sc in scs]
+        P[:, _PLANT_COLS] = self._plant_cols(scs)
+        P[:, kn.P_QUANT] = [sc.measurement.quantization for sc in scs]
+        P[:, kn.P_KP] = [lane.kp for lane in lanes]
+        P[:, kn.P_KD] = [lane.kd for lane in lanes]
+        P[:, kn.P_B] = [lane.b_hat for lane in lanes]
+        P[:, kn.P_SETTLE] = [sc.settle for sc in scs]
+        P[:, kn.P_GROUP] = group_of
+        P[:, kn.P_NOISE] = noise_of
+        esos: dict[tuple[int, str], list[tuple[int, ADRC]]] = {}  # by n_ext and discretisation
+        others: list[tuple[int, MFC | PD]] = []
+        for i, lane in enumerate(lanes):
+            if isinstance(lane, ADRC):
+                esos.setdefault((lane.n_ext, lane.discretization), []).append((i, lane))
+            else:
+                others.append((i, lane))
+        for (_, method), group in esos.items():
+            o = group[0][1].order
+            idx = np.array([i for i, _ in group])
+            Phi, Gamma, Lp, Lc = discretize_many([a.omega for _, a in group], [a.beta_hat for _, a in group], o,
+                                                 [ts[i] for i, _ in group], method)
+            P[idx, kn.P_CTRL] = kn.CTRL_ADRC
+            P[idx, kn.P_NOBS] = o
+            self.PHI[idx, :o, :o] = Phi
+            self.GAM[idx, :o] = Gamma
+            self.LP[idx, :o] = Lp
+            self.LC[idx, :o] = Lc
+        if others:
+            self._fill_derivatives(others, ts)
+        for i, sc in enumerate(scs):
+            terms = sc.disturbance.plant_terms()
+            if terms:
+                P[i, kn.P_NDIST] = len(terms)
+                self.D[i, : len(terms)] = [disturbances.term_row(term) for term in terms]
 
-    def fill(self, i: int, sc: Scenario, name: str, group: int, noise: int) -> None:
-        lane = sc.lanes[name]
-        row = self.P[i]
-        row[kn.P_TS] = sc.ts
-        row[kn.P_SUB] = sc.substeps
-        row[kn.P_TAB] = SOLVER_ORDER.index(sc.solver)
-        key = tuple(sc.plant.__dict__.values())
-        cols = self._plants.get(key)
-        if cols is None:
-            _plant_params(sc.plant, row)
-            self._plants[key] = row[_PLANT_COLS]
-        else:
-            row[_PLANT_COLS] = cols
-        row[kn.P_QUANT] = sc.measurement.quantization
-        row[kn.P_KP] = lane.kp
-        row[kn.P_KD] = lane.kd
-        row[kn.P_B] = _lane_b_hat(lane)
-        row[kn.P_SETTLE] = sc.settle
-        row[kn.P_GROUP] = group
-        row[kn.P_NOISE] = noise
-        self.PHI[i] = 0.0
-        self.GAM[i] = 0.0
-        self.LP[i] = 0.0
-        self.LC[i] = 0.0
-        if isinstance(lane, ADRC):
-            row[kn.P_CTRL] = kn.CTRL_ADRC
-            row[kn.P_NOBS] = lane.order
-            eso = discretize(lane.omega, lane.beta_hat, lane.order, sc.ts, lane.discretization)
-            o = lane.order
-            self.PHI[i, :o, :o] = eso.Phi
-            self.GAM[i, :o] = eso.Gamma
-            self.LP[i, :o] = eso.Lp
-            self.LC[i, :o] = eso.Lc
-        else:
-            row[kn.P_CTRL] = kn.CTRL_MFC if isinstance(lane, MFC) else kn.CTRL_PD
-            row[kn.P_KINT] = lane.ki if isinstance(lane, PD) else 0.0
-            row[kn.P_DERIV] = ("exact", "difference", "algebraic").index(lane.derivative)
-            row[kn.P_WIN] = lane.window
+    def _plant_cols(self, scs: list[Scenario]) -> Array:
+        """Every lane's ``_PLANT_COLS``, each distinct plant's worked out once."""
+        rows: list[Array] = []
+        of: list[int] = []
+        for sc in scs:
+            key = tuple(sc.plant.__dict__.values())
+            j = self._plants.get(key)
+            if j is None:
+                j = self._plants[key] = len(rows)
+                row = np.zeros(kn.NP)
+                _plant_params(sc.plant, row)
+                rows.append(row[_PLANT_COLS])
+            of.append(j)
+        return np.array(rows)[of]
+
+    def _fill_derivatives(self, lanes: list[tuple[int, MFC | PD]], ts: list[float]) -> None:
+        """The MFC and PD lanes (index, lane): controller, integral gain, derivative estimator, its weights."""
+        idx = np.array([i for i, _ in lanes])
+        P = self.P
+        P[idx, kn.P_CTRL] = [kn.CTRL_MFC if isinstance(lane, MFC) else kn.CTRL_PD for _, lane in lanes]
+        P[idx, kn.P_KINT] = [lane.ki if isinstance(lane, PD) else 0.0 for _, lane in lanes]
+        P[idx, kn.P_DERIV] = [_DERIV_INDEX[lane.derivative] for _, lane in lanes]
+        P[idx, kn.P_WIN] = [lane.window for _, lane in lanes]
+        windows: dict[tuple[int, float], list[int]] = {}
+        for i, lane in lanes:
             if lane.derivative == "algebraic":
-                w1, w2 = algebraic_weights(lane.window, sc.ts)
-                self.W1[i, : lane.window] = w1
-                self.W2[i, : lane.window] = w2
-        terms = sc.disturbance.plant_terms()
-        row[kn.P_NDIST] = len(terms)
-        self.D[i] = 0.0
-        for j, term in enumerate(terms):
-            self.D[i, j] = disturbances.term_row(term)
+                windows.setdefault((lane.window, ts[i]), []).append(i)
+        if windows:  # only as wide as needed: at (lanes, HIST_LEN), the pair cost a batch 16 kB a lane to zero
+            width = max(win for win, _ in windows)
+            self.W1, self.W2 = np.zeros((len(P), width)), np.zeros((len(P), width))
+        for (win, t), rows in windows.items():
+            self.W1[rows, :win], self.W2[rows, :win] = algebraic_weights(win, t)
+
+
+_SOLVER_INDEX = {name: i for i, name in enumerate(SOLVER_ORDER)}
+_DERIV_INDEX = {name: i for i, name in enumerate(DERIVATIVES)}
 
 
 def _sample_inputs(sc: Scenario, k0: int, n: int) -> tuple[Array, Array]:
@@ -240,20 +270,15 @@ def _lane_signals(t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Arra
     return {key: sig[key] for key in SIGNALS}
 
 
-def _metrics_from_acc(acc: Sequence[float], energy: float) -> dict[str, float]:
-    n = max(acc[kn.A_N], 1.0)
-    return {
-        "iae": float(acc[kn.A_IAE]),
-        "iae_true": float(acc[kn.A_IAE_T]),
-        "ise": float(acc[kn.A_ISE]),
-        "itae": float(acc[kn.A_ITAE]),
-        "ise_e": float(acc[kn.A_ISE_E]),
-        "max_e": float(acc[kn.A_MAXE]),
-        "max_e_true": float(acc[kn.A_MAXE_T]),
-        "tv_u": float(acc[kn.A_TV]),
-        "sat_frac": float(acc[kn.A_NSAT] / n),
-        "energy": float(energy),
-    }
+def _metrics(ACC: Array, energy: Array) -> list[dict[str, float]]:
+    """Every lane's metrics (``METRIC_NAMES``) from its accumulators (ACC's rows) and its energy, read as Python
+    floats at once and built as dict displays (number by number, or by dict(zip()), a lane cost 1.4 us)."""
+    cols = np.stack([ACC[:, kn.A_IAE], ACC[:, kn.A_IAE_T], ACC[:, kn.A_ISE], ACC[:, kn.A_ITAE], ACC[:, kn.A_ISE_E],
+                     ACC[:, kn.A_MAXE], ACC[:, kn.A_MAXE_T], ACC[:, kn.A_TV],
+                     ACC[:, kn.A_NSAT] / np.maximum(ACC[:, kn.A_N], 1.0), energy], axis=1)
+    return [{"iae": iae, "iae_true": iae_t, "ise": ise, "itae": itae, "ise_e": ise_e, "max_e": max_e,
+             "max_e_true": max_e_t, "tv_u": tv_u, "sat_frac": sat, "energy": en}
+            for iae, iae_t, ise, itae, ise_e, max_e, max_e_t, tv_u, sat, en in cols.tolist()]
 
 
 def _initial_state(sc: Scenario, n_lanes: int) -> Array:
@@ -383,8 +408,7 @@ class Run:
 
     def metrics(self) -> dict[str, dict[str, float]]:
         """Metrics of every lane over the samples simulated so far."""
-        return {name: _metrics_from_acc(self.ACC[i].tolist(), float(self.X[i, kn.X_E]))
-                for i, name in enumerate(self.names)}
+        return dict(zip(self.names, _metrics(self.ACC, self.X[:, kn.X_E]), strict=True))
 
     def result(self) -> Result:
         sc = self.scenario
@@ -427,11 +451,12 @@ def simulate_many(
 
 def _fields(model: BaseModel) -> tuple[Any, ...]:
     """A model's field values as a key (its lists of frozen, hence hashable, models as tuples)."""
-    return tuple(tuple(v) if isinstance(v, list) else v for v in model.__dict__.values())
+    return tuple([tuple(v) if v.__class__ is list else v for v in model.__dict__.values()])
 
 
 def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result]:
     items: list[tuple[Scenario, str]] = []
+    n_of: list[int] = []  # samples of each lane's run
     groups: dict[tuple[Any, ...], int] = {}
     group_of: list[int] = []
     noises: dict[tuple[int, float], int] = {}
@@ -439,21 +464,23 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     group_src: list[Scenario] = []
     noise_src: list[Scenario] = []
     for sc in scenarios:
-        key = (sc.ts, sc.n_samples, _fields(sc.reference), _fields(sc.disturbance))
-        if key not in groups:
-            groups[key] = len(groups)
+        m = sc.n_samples
+        key = (sc.ts, m, _fields(sc.reference), _fields(sc.disturbance))
+        g = groups.setdefault(key, len(groups))
+        if g == len(group_src):
             group_src.append(sc)
-        nkey = (sc.measurement.seed, sc.measurement.noise_std)
-        if sc.measurement.noise_std > 0 and nkey not in noises:
-            noises[nkey] = len(noises)
-            noise_src.append(sc)
+        z = -1
+        if sc.measurement.noise_std > 0:
+            z = noises.setdefault((sc.measurement.seed, sc.measurement.noise_std), len(noises))
+            if z == len(noise_src):
+                noise_src.append(sc)
         for name in sc.lanes:
             items.append((sc, name))
-            group_of.append(groups[key])
-            noise_of.append(noises[nkey] if sc.measurement.noise_std > 0 else -1)
-    n = max(sc.n_samples for sc in scenarios)
+            n_of.append(m)
+            group_of.append(g)
+            noise_of.append(z)
+    n = max(n_of)
     pack = _Pack(items, group_of, noise_of)
-    pack.P[:, kn.P_GROUP] = group_of
     REF = np.zeros((len(group_src), 3, n))
     DOUT = np.zeros((len(group_src), 3, n))
     for g, sc in enumerate(group_src):
@@ -465,48 +492,49 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     X = np.zeros((len(items), kn.NX))
     X[:, kn.X_QM] = [sc.plant.qm0 for sc, _ in items]
     X[:, kn.X_DQM] = [sc.plant.dqm0 for sc, _ in items]
-    HIST = np.zeros((len(items), HIST_LEN))
     ACC = np.zeros((len(items), kn.NA))
     STATUS = np.zeros((len(items), 2), dtype=np.int64)
     OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
-    _run_lanes(items, pack, REF, DOUT, NOISE, X, HIST, ACC, STATUS, OUT, parallel)
+    _run_lanes(n_of, pack, REF, DOUT, NOISE, X, ACC, STATUS, OUT, parallel)
     results: list[Result] = []
-    acc_rows, energies, status = ACC.tolist(), X[:, kn.X_E].tolist(), STATUS.tolist()  # Python numbers at once
+    metrics = _metrics(ACC, X[:, kn.X_E])
+    status = STATUS.tolist()  # Python numbers at once
     i = 0
     for sc in scenarios:
+        horizon = n_of[i]
         lanes: dict[str, LaneResult] = {}
-        for name in sc.lanes:
-            diverged = status[i][0] != kn.STATUS_OK
-            at = status[i][1] * sc.ts if diverged else None
+        diverged_at: list[float] = []
+        for name, lane in sc.lanes.items():
+            code, k_div = status[i]
+            at: float | None = None
+            state, msg = "completed", ""
+            if code != kn.STATUS_OK:
+                at, state = k_div * sc.ts, "diverged"
+                msg = f"diverged at t = {at:g} s: the state went non-finite"
+                diverged_at.append(at)
             signals = None
             if keep:
-                m = sc.n_samples if at is None else status[i][1] + 1
-                g = group_of[i]
+                m = horizon if at is None else k_div + 1
                 t = np.arange(m, dtype=np.float64) * sc.ts
                 raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
-                signals = _lane_signals(t, REF[g, :, :m], raw)
-            lanes[name] = LaneResult(
-                name, sc.lanes[name].controller, signals, _metrics_from_acc(acc_rows[i], energies[i]),
-                "diverged" if diverged else "completed", at,
-                f"diverged at t = {at:g} s: the state went non-finite" if at is not None else "",
-            )
+                signals = _lane_signals(t, REF[group_of[i], :, :m], raw)
+            lanes[name] = LaneResult(name, lane.controller, signals, metrics[i], state, at, msg)
             i += 1
-        t_end = min((lane.diverged_at for lane in lanes.values() if lane.diverged_at is not None),
-                    default=sc.n_samples * sc.ts)
-        results.append(Result(sc, lanes, t_end))
+        results.append(Result(sc, lanes, min(diverged_at) if diverged_at else horizon * sc.ts))
     return results
 
 
-def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
-               HIST: Array, ACC: Array, STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
-    """Every lane, in groups of equal horizon; signals only if OUT has room.
+def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array, ACC: Array,
+               STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
+    """Every lane (``n_of``: its horizon in samples), in groups of equal horizon, from a zero y history;
+    signals only if OUT has room.
 
     Without signals, lanes the block kernel takes run in SIMD blocks of lanes of one structure (``_block``),
     whatever their number, so that a lane's result does not depend on the company it is batched in; the
     rest, and every lane when signals are kept, run one by one in the lane kernel."""
     by_len: dict[int, list[int]] = {}
-    for i, (sc, _) in enumerate(items):
-        by_len.setdefault(sc.n_samples, []).append(i)
+    for i, m in enumerate(n_of):
+        by_len.setdefault(m, []).append(i)
     kernel = kn.run_parallel if parallel else kn.run_serial
     c = np.ascontiguousarray
     blocks = OUT.shape[2] == 0
@@ -517,7 +545,8 @@ def _run_lanes(items: list[tuple[Scenario, str]], pack: _Pack, REF: Array, DOUT:
                 continue
         idx = np.array(idx_list)
         sub_out = c(OUT[idx][:, :, :m])
-        sub_x, sub_h, sub_a, sub_s = X[idx], HIST[idx], ACC[idx], STATUS[idx]
+        sub_x, sub_a, sub_s = X[idx], ACC[idx], STATUS[idx]
+        sub_h = np.zeros((len(idx), HIST_LEN))  # here only: the blocks keep their own
         kernel(
             0, m, c(pack.P[idx]), _TA, _TB, _TC, _TS, c(pack.D[idx]), REF, DOUT, NOISE, c(pack.PHI[idx]),
             c(pack.GAM[idx]), c(pack.LP[idx]), c(pack.LC[idx]), c(pack.W1[idx]), c(pack.W2[idx]),
@@ -532,8 +561,7 @@ def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Arra
     """Run the lanes ``idx_list`` (horizon m samples) that the block kernel takes; returns the others."""
     by_key: dict[tuple[int, int, int, int, int, float], list[int]] = {}
     rest: list[int] = []
-    for i in idx_list:
-        key = bk.block_key(pack.P[i])
+    for i, key in zip(idx_list, bk.block_keys(pack.P[idx_list]), strict=True):
         if key is None:
             rest.append(i)
         else:
