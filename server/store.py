@@ -260,7 +260,11 @@ class Store:
         for path in self.sweep_dir.iterdir():
             if SWEEP_TEMP_FILE.match(path.name):
                 path.unlink(missing_ok=True)
-        for run_id in cut:
+        # the parts of the runs cut off, and of runs whose final row was written but not yet their whole file
+        # (a run's status is saved as it ends, its signals after)
+        with_parts = {name.split(".part", 1)[0] for name in os.listdir(self.signal_dir)
+                      if ".part" in name and SIGNAL_FILE.match(name)}
+        for run_id in sorted(set(cut) | with_parts):
             parts = self.parts(run_id)
             row = self.get(run_id)
             if parts and row is not None and row.signals is None:

@@ -318,6 +318,10 @@ class RunManager:
         run.pending.clear()
         run.publisher.end(run.buffer.n, End(status, run.t, message, run.lanes, run.events))
         run.ended.set()
+        # the row's status now, so that listing by status agrees with the run's own view at once (its signals
+        # and the rest of the row follow in _save, which also retries when the store cannot be written)
+        with contextlib.suppress(StorageError):
+            self.store.update(run.id, status=status, finished=run.finished, t=run.t, message=message)
         task = self.loop.create_task(self._save(run))
         self._saving.add(task)
         task.add_done_callback(self._saving.discard)

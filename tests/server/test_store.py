@@ -130,3 +130,26 @@ def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path
         np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
     assert again.parts("00000000000000d1") == []  # joined, then removed
     again.close()
+
+
+def test_restart_joins_the_parts_of_a_run_that_ended_before_its_file_was_written(tmp_path: Path) -> None:
+    """A run's row takes its final status as the run ends, its signals file after: a stop in between leaves a
+    finished row without signals, whose checkpoint parts the next start joins."""
+    store = Store(tmp_path)
+    store.insert(row("00000000000000d2", "running"))
+    sig = signals()
+    store.write_part("00000000000000d2", 0, sig)
+    store.update("00000000000000d2", status="completed")
+    store.insert(row("00000000000000d3", "completed"))  # a finished run with neither parts nor signals
+    store.close()
+
+    again = Store(tmp_path)
+    got = again.get("00000000000000d2")
+    assert got is not None and got.status == "completed" and got.signals == "00000000000000d2.parquet"
+    back = again.read_signals(got.signals)
+    for lane in sig:
+        np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
+    assert again.parts("00000000000000d2") == []
+    other = again.get("00000000000000d3")
+    assert other is not None and other.status == "completed" and other.signals is None
+    again.close()

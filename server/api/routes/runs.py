@@ -35,7 +35,7 @@ async def list_runs(
     manager: ManagerDep,
     status: StatusName | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
 ) -> dict[str, Any]:
     """Runs, newest first, optionally of one status."""
     items, total = manager.list(status, limit, offset)

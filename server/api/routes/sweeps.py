@@ -32,7 +32,7 @@ async def list_sweeps(
     sweeps: SweepsDep,
     status: StatusName | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
 ) -> dict[str, Any]:
     """Sweeps, newest first, optionally of one status."""
     items, total = sweeps.list(status, limit, offset)

@@ -146,6 +146,12 @@ def test_list_is_newest_first_paged_and_filtered(client: TestClient, until_statu
     assert all(item["status"] == "completed" for item in done["items"])
     assert client.get("/api/runs", params={"status": "diverged", "limit": 500}).json()["total"] < page["total"]
     assert client.get("/api/runs", params={"status": "nonsense"}).status_code == 422
+    # an offset past SQLite's INTEGER was a 500 (found by the API fuzzer); now a 422 naming it and its bound
+    for path in ("/api/runs", "/api/sweeps"):
+        r = client.get(path, params={"offset": 2**70})
+        assert r.status_code == 422, path
+        assert "offset" in r.text and str(2**63 - 1) in r.text, r.text
+    assert client.get("/api/runs", params={"offset": 2**63 - 1}).json()["items"] == []
 
 
 # ---------------------------------------------------------------------------------------------- signals
