@@ -102,24 +102,31 @@ def sine_wave(t, a, w, phase, out):  # type: ignore[no-untyped-def]
         out[2, i] = aww * s
 
 
-SHIFT_MAX = 0.0625  # |d| up to which ``shifted_sin`` adds angles; beyond, it takes the full sine
+SHIFT_MAX = 0.0625  # |d| up to which ``shifted`` adds angles; beyond, it takes the full sine and cosine
+SHIFT_SHORT = 0.00390625  # |d| up to which shorter polynomials do (a link below 3.9 rad/s at h = 1 ms)
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
 def shifted(s0, c0, d, x):  # type: ignore[no-untyped-def]
-    """sin(x) and cos(x) for x = x0 + d, given s0 = sin x0 and c0 = cos x0: sin x0 cos d + cos x0 sin d and
-    cos x0 cos d - sin x0 sin d, with Taylor polynomials of sin d and cos d - 1 (for |d| <= 1/16 their first
-    omitted terms are below 3e-19, under a hundredth of an ulp). Far shorter than a full sine, which matters
-    where the sine is on the chain of dependent operations (a Runge-Kutta stage's angle is its step's start
-    plus a small d). Beyond ``SHIFT_MAX`` (a very fast link, or a diverging one) it is ``sincos(x)``."""
-    if abs(d) > SHIFT_MAX:
+    """sin(x) and cos(x) for x = x0 + d, given s0 = sin x0 and c0 = cos x0: sin x0 + cos x0 sin d + sin x0
+    (cos d - 1) and its cosine twin, with Taylor polynomials of sin d and cos d - 1. Their first omitted terms
+    stay below 5e-18 (a fiftieth of an ulp of 1): up to d^5 and d^4 for |d| <= 1/256, up to d^9 and d^8 for
+    |d| <= 1/16. Far shorter than a full sine, which matters where the sine is on the chain of dependent
+    operations (a Runge-Kutta stage's angle is its step's start plus a small d); the sums are ordered so that
+    d's terms come last. Beyond ``SHIFT_MAX`` (a very fast link, or a diverging one) it is ``sincos(x)``."""
+    ad = abs(d)
+    if ad > SHIFT_MAX:
         return sincos(x)
     z = d * d
-    sd = d + (d * z) * (-1.66666666666666666667e-01 + z * (8.33333333333333333333e-03 + z * (
-        -1.98412698412698412698e-04 + z * 2.75573192239858906526e-06)))
-    cm = z * (-0.5 + z * (4.16666666666666666667e-02 + z * (-1.38888888888888888889e-03 + z * (
-        2.48015873015873015873e-05))))
-    return s0 + (s0 * cm + c0 * sd), c0 + (c0 * cm - s0 * sd)
+    if ad <= SHIFT_SHORT:
+        sd = d + (d * z) * (-1.66666666666666666667e-01 + z * 8.33333333333333333333e-03)
+        cm = z * (-0.5 + z * 4.16666666666666666667e-02)
+    else:
+        sd = d + (d * z) * (-1.66666666666666666667e-01 + z * (8.33333333333333333333e-03 + z * (
+            -1.98412698412698412698e-04 + z * 2.75573192239858906526e-06)))
+        cm = z * (-0.5 + z * (4.16666666666666666667e-02 + z * (-1.38888888888888888889e-03 + z * (
+            2.48015873015873015873e-05))))
+    return (s0 + c0 * sd) + s0 * cm, (c0 - s0 * sd) + c0 * cm
 
 
 @njit(cache=True, inline="always")
@@ -146,19 +153,24 @@ def _inputs(D, nd, t):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def _accel_s(sn, dqm, v, tau_d, c):  # type: ignore[no-untyped-def]
+def _accel_s(sn, dqm, v, tau_d, c, u_late=0.0, late=False):  # type: ignore[no-untyped-def]
     """qm'' [rad/s^2] and electrical power v i [W]: eqs. (1)-(3), with the lane's constants ``c`` and
     sn = sin(eta qm).
 
     Written as qm'' = (k_i v / R - eta tau_d) / J + beta qm' - gamma sign(qm') - delta sin(eta qm) so that the
     chain of dependent operations from the stage's velocity to its acceleration is three multiply-adds long
-    (the loop is latency-bound); ``c`` is a tuple so that the constants stay in registers.
+    (the loop is latency-bound); ``c`` is a tuple so that the constants stay in registers. With ``late``
+    the voltage's part ``u_late`` (a step's first stage: the new u, the end of the chain through the
+    controller) comes in with the last multiply-add.
     """
     if c[C_FRIC] == 0.0:
         coulomb = 0.0 if dqm == 0.0 else math.copysign(1.0, dqm)
     else:
         coulomb = math.tanh(dqm * c[C_INVEPS])
     ddqm = (c[C_KV] * v - c[C_KT] * tau_d) + c[C_BETA] * dqm - c[C_GAMMA] * coulomb - c[C_DELTA] * sn
+    if late:  # the voltage is v + u_late, u_late's term added last (it arrives last)
+        ddqm += c[C_KV] * u_late
+        v += u_late
     return ddqm, v * ((v + c[C_EMFKE] * dqm) * c[C_INVR])
 
 
@@ -190,7 +202,10 @@ def _rk6(qm, dqm, en, u, t0, h, T, Dl, nd, cst, shift=False, sc=(0.0, 1.0)):  # 
     acceleration and the new sc (sc as given without ``shift``)."""
     eh = cst[C_ETA] * h
     vin, tau = _inputs(Dl, nd, t0 + T[42] * h)
-    a0, p0 = _accel_s(sc[0] if shift else sin(cst[C_ETA] * qm), dqm, u + vin, tau, cst)
+    if shift:
+        a0, p0 = _accel_s(sc[0], dqm, vin, tau, cst, u, True)
+    else:
+        a0, p0 = _accel_s(sin(cst[C_ETA] * qm), dqm, u + vin, tau, cst)
     k00 = dqm
     s0 = qm
     s1 = dqm
@@ -346,6 +361,10 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     g0, g1, g2, g3, g4 = GAM[lane, 0], GAM[lane, 1], GAM[lane, 2], GAM[lane, 3], GAM[lane, 4]
     F = PHI[lane]
     x0, x1, x2, x3, x4 = X[lane, X_OBS], X[lane, X_OBS + 1], X[lane, X_OBS + 2], X[lane, X_OBS + 3], X[lane, X_OBS + 4]
+    inv_ts = 1.0 / ts
+    inv_ts2 = 1.0 / (ts * ts)
+    g_innov = kd * lc1 + lc2  # what the correction adds to u per unit of innovation, times b_hat
+    inv_bh = 1.0 / bh
     qm = X[lane, X_QM]
     dqm = X[lane, X_DQM]
     eta = cst[C_ETA]
@@ -399,8 +418,8 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
                 p2 = pos - 2 if pos >= 2 else pos - 2 + hlen
                 y1 = hist[p1]
                 y2 = hist[p2]
-                dy = (y - y1) / ts
-                ddy = (y - 2.0 * y1 + y2) / (ts * ts)
+                dy = (y - y1) * inv_ts
+                ddy = (y - 2.0 * y1 + y2) * inv_ts2
             else:
                 first = pos - (win - 1)
                 if first < 0:
@@ -415,19 +434,22 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
         # control law
         if ctrl == CTRL_ADRC:
             innov = y - x0
+            # eqs. (9), (19) with the corrected x1, x2: ddr + kp e + kd (dr - x1 - lc1 innov) - x2 - lc2 innov,
+            # summed so that y's terms come last (y is where the chain from the plant's new angle to its next
+            # acceleration passes: what comes before it is ready in time)
+            u_cmd = (((ddr + kp * r + kd * (dr - x1) - x2) - kp * y) - g_innov * innov) * inv_bh
             x0 += lc0 * innov
             x1 += lc1 * innov
             x2 += lc2 * innov
             x3 += lc3 * innov
             x4 += lc4 * innov
             d_hat = x2
-            u_cmd = (ddr + kp * e + kd * (dr - x1) - d_hat) / bh  # eqs. (9), (19)
         elif ctrl == CTRL_MFC:
             d_hat = ddy - bh * u_prev  # eq. (24)
-            u_cmd = (ddr + kp * e + kd * (dr - dy) - d_hat) / bh  # eq. (17)
+            u_cmd = (ddr + kp * e + kd * (dr - dy) - d_hat) * inv_bh  # eq. (17)
         else:
             d_hat = 0.0
-            u_cmd = (ddr + kp * e + kd * (dr - dy) + integ) / bh
+            u_cmd = (ddr + kp * e + kd * (dr - dy) + integ) * inv_bh
         u = min(max(u_cmd, -umax), umax)
         saturated = u != u_cmd
         if ctrl == CTRL_ADRC:

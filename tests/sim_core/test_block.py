@@ -53,19 +53,24 @@ def test_sincos_and_the_sine_wave_are_within_ulps_of_libm() -> None:
 
 
 def test_the_shifted_sine_and_cosine_are_those_of_the_sum() -> None:
-    """sin and cos of x0 + d from sin x0, cos x0 and d, against an 80-bit reference of the exact sum: within an
-    ulp of 1 (their scale) for |d| up to 1/16, where they add angles, and the full sincos beyond."""
+    """sin and cos of x0 + d from sin x0, cos x0 and d, against an 80-bit reference of the exact sum: within 1.5
+    ulp of 1 (their scale) for |d| up to 1/16, where they add angles (two polynomial lengths), and the full
+    sincos beyond."""
     rng = np.random.default_rng(3)
     x0 = rng.uniform(-50.0, 50.0, 20000)
-    d = np.concatenate([rng.uniform(-kn.SHIFT_MAX, kn.SHIFT_MAX, 15000), rng.uniform(-1e-6, 1e-6, 4000),
-                        [0.0, kn.SHIFT_MAX, -kn.SHIFT_MAX], rng.uniform(-3.0, 3.0, 997)])
+    d = np.concatenate([rng.uniform(-kn.SHIFT_MAX, kn.SHIFT_MAX, 11000), rng.uniform(-1e-6, 1e-6, 2000),
+                        rng.uniform(-kn.SHIFT_SHORT, kn.SHIFT_SHORT, 5995),  # the shorter polynomials
+                        [0.0, kn.SHIFT_MAX, -kn.SHIFT_MAX, kn.SHIFT_SHORT, -kn.SHIFT_SHORT],
+                        rng.uniform(-3.0, 3.0, 1000)])
+    assert d.size == x0.size
     both = np.array([kn.shifted(math.sin(a), math.cos(a), b, a + b) for a, b in zip(x0, d, strict=True)])
     exact = np.longdouble(x0) + np.longdouble(d)
     near = np.abs(d) <= kn.SHIFT_MAX
     for col, f in ((0, np.sin), (1, np.cos)):
         got, want = both[:, col], f(exact).astype(np.float64)
         err = np.abs(got - want)[near]
-        assert float(np.max(err)) <= np.spacing(1.0), col  # measured: half that (libm's sin and cos of x0)
+        # three half-ulps of 1: libm's sin or cos of x0 and two roundings (measured: an ulp at most)
+        assert float(np.max(err)) <= 1.5 * np.spacing(1.0), col
         # the full function of the rounded sum x0 + d, what a stage computed before, is further off
         assert float(np.max(err)) < float(np.max(np.abs(f(x0 + d) - want)[near])), col
         far = ~near  # the full sine or cosine of the given x, as libm's (within 2 ulp: the cosine at large x)
