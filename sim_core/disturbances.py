@@ -49,6 +49,10 @@ class Disturbance(DisturbanceTerm):
         head = DisturbanceTerm(**self.model_dump(exclude={"extra", "enabled"}))
         return [term for term in (head, *self.extra) if term.kind != "none"]
 
+    def has_output_terms(self) -> bool:
+        """Whether any term is added to the measured output (without building the terms)."""
+        return self.enabled and any(t.kind != "none" and t.where == "output" for t in (self, *self.extra))
+
     def plant_terms(self) -> list[DisturbanceTerm]:
         """The terms at the input or the load, which the plant integrates; none built when there are none. The
         usual case, one term or none at the output, is checked first (a batch asks for every lane)."""

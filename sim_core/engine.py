@@ -6,6 +6,7 @@ output into result objects; ``simulate_readable`` is the plain-Python model the 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -257,10 +258,25 @@ _SOLVER_INDEX = {name: i for i, name in enumerate(SOLVER_ORDER)}
 _DERIV_INDEX = {name: i for i, name in enumerate(DERIVATIVES)}
 
 
-def _sample_inputs(sc: Scenario, k0: int, n: int) -> tuple[Array, Array]:
-    """Reference (3, n) and output disturbance (3, n) at the samples k0 .. k0 + n - 1."""
-    t: Array = (k0 + np.arange(n, dtype=np.float64)) * sc.ts
-    return references.evaluate(sc.reference, t), disturbances.evaluate(sc.disturbance, t, "output")
+def _sample_times(k0: int, n: int, ts: float) -> Array:
+    """t_k = k T_s [s] for the samples k0 .. k0 + n - 1."""
+    t: Array = (k0 + np.arange(n, dtype=np.float64)) * ts
+    return t
+
+
+@functools.lru_cache(maxsize=8)
+def _no_output_disturbance(n: int) -> Array:
+    """Zeros (3, n): the output disturbance of the many scenarios without one. Shared, so never written (the
+    kernels only read it; a read-only flag would make numba compile them once more for read-only arrays)."""
+    return np.zeros((3, n))
+
+
+def _sample_inputs(sc: Scenario, t: Array) -> tuple[Array, Array]:
+    """Reference (3, n) and output disturbance (3, n) at the sample times ``t``."""
+    ref = references.evaluate(sc.reference, t)
+    if not sc.disturbance.has_output_terms():
+        return ref, _no_output_disturbance(t.shape[0])
+    return ref, disturbances.evaluate(sc.disturbance, t, "output")
 
 
 def _lane_signals(t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Array]:
@@ -313,7 +329,7 @@ class Run:
         self.HIST = np.zeros((len(self.names), HIST_LEN))
         self.ACC = np.zeros((len(self.names), kn.NA))
         self.STATUS = np.zeros((len(self.names), 2), dtype=np.int64)
-        self._rng = np.random.default_rng(scenario.measurement.seed)
+        self._rng: np.random.Generator | None = None  # the noise generator, made at its first draw
         self._chunks: list[Chunk] = []
         self.events: list[dict[str, Any]] = []
 
@@ -340,8 +356,11 @@ class Run:
         n = remaining if n is None else min(int(n), remaining)
         if n <= 0:
             raise RunStateError(f"the run is finished at t = {self.t:g} s")
-        ref, dout = _sample_inputs(sc, self.k, n)
+        t = _sample_times(self.k, n, sc.ts)
+        ref, dout = _sample_inputs(sc, t)
         if sc.measurement.noise_std > 0:
+            if self._rng is None:  # made at the first draw: the same stream as one made at the start
+                self._rng = np.random.default_rng(sc.measurement.seed)
             noise = self._rng.standard_normal(n)[None, :] * sc.measurement.noise_std
         else:
             noise = _NO_NOISE
@@ -352,7 +371,6 @@ class Run:
             self._pack.PHI, self._pack.GAM, self._pack.LP, self._pack.LC, self._pack.W1, self._pack.W2,
             self.X, self.HIST, self.ACC, self.STATUS, out,
         )
-        t: Array = (self.k + np.arange(n, dtype=np.float64)) * sc.ts
         chunk = Chunk(self.k, t, {}, {})
         for i, name in enumerate(self.names):
             sig = _lane_signals(t, ref, {key: out[i, col] for key, col in _OUT_COLS.items()})
@@ -391,7 +409,7 @@ class Run:
                 obs[b.order :] = 0.0
                 obs[2] += (a.beta_hat - b.beta_hat) * self.X[i, kn.X_UPREV]
         if new.measurement.seed != old.measurement.seed:
-            self._rng = np.random.default_rng(new.measurement.seed)
+            self._rng = None  # a new stream, from the new seed
         self.scenario = new
         self._pack = _Pack([(new, n) for n in self.names], [0] * len(self.names), self._noise_ids())
         self.events.append({"t": self.t, "sample": self.k, "overrides": dict(overrides)})
@@ -484,7 +502,8 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     REF = np.zeros((len(group_src), 3, n))
     DOUT = np.zeros((len(group_src), 3, n))
     for g, sc in enumerate(group_src):
-        REF[g, :, : sc.n_samples], DOUT[g, :, : sc.n_samples] = _sample_inputs(sc, 0, sc.n_samples)
+        m = sc.n_samples
+        REF[g, :, :m], DOUT[g, :, :m] = _sample_inputs(sc, _sample_times(0, m, sc.ts))
     NOISE = np.zeros((max(len(noise_src), 1), n))
     for j, sc in enumerate(noise_src):
         m = sc.n_samples
@@ -588,7 +607,7 @@ def simulate_readable(scenario: Scenario) -> dict[str, dict[str, Array]]:
     table = SOLVERS[sc.solver]
     p = sc.plant
     u_max = math.inf if p.u_max is None else p.u_max
-    ref, dout = _sample_inputs(sc, 0, n)
+    ref, dout = _sample_inputs(sc, _sample_times(0, n, sc.ts))
     noise = np.random.default_rng(sc.measurement.seed).standard_normal(n) * sc.measurement.noise_std
     terms = sc.disturbance.plant_terms()
 
