@@ -6,11 +6,12 @@ Measured (wall clock, ``time.perf_counter``, garbage collector off while timing)
 
 1. One C1 run, 20 s, one ADRC lane, T_s = 1 ms, ode5: ``simulate(sc)`` and ``Run(sc, keep=False).advance()``,
    after a warm-up call that is reported on its own (numba compile or cache load). Project target: <= 2 ms.
-2. The same closed loop through (a) pm1r's plain-Python readable model, (b) a SciPy sampled-data loop
+2. A yardstick: the same loop in C (``c1_loop.c``, compiled with the system's ``cc -O2`` if there is one).
+3. The same closed loop through (a) pm1r's plain-Python readable model, (b) a SciPy sampled-data loop
    (``ADRCController`` every T_s, ``solve_ivp`` RK45 over each sample with u held), (c) python-control
    (continuous ``nlsys`` plant, ``input_output_response`` over each sample). Baselines run on a shorter horizon
    where noted and are scaled linearly to 20 s; each is checked against pm1r's q on its horizon.
-3. Batch throughput of ``simulate_many`` over C1 runs with varied ``lanes.adrc.omega`` in plant-steps per second
+4. Batch throughput of ``simulate_many`` over C1 runs with varied ``lanes.adrc.omega`` in plant-steps per second
    (runs x 20,000 samples / s); building the scenarios (pydantic validation) is timed apart.
    Project target: >= 5e7 plant-steps/s on 2 cores.
 
@@ -221,6 +222,57 @@ def bench_readable(horizon: float, repeats: int) -> dict[str, Any]:
     return {"horizon_s": horizon, **stats(times), "max_abs_dq": float(np.max(np.abs(q - q_pm1r(horizon))))}
 
 
+def bench_c(repeats: int) -> dict[str, Any]:
+    """The same loop in C (``benchmarks/c1_loop.c``, compiled here with the system's ``cc -O2``): the yardstick
+    the core's issue names. Fed pm1r's packed constants; its q is checked against pm1r's."""
+    import ctypes
+    import shutil
+    import subprocess
+    import tempfile
+
+    from sim_core import _kernel as kn
+    from sim_core import engine
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return {"skipped": "no C compiler (cc) on this machine"}
+    src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "c1_loop.c")
+    lib = os.path.join(tempfile.mkdtemp(prefix="pm1r-bench-"), "c1_loop.so")
+    done = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", lib, src, "-lm"], capture_output=True, text=True)
+    if done.returncode != 0:
+        return {"skipped": f"{cc} failed: {done.stderr.strip()[:200]}"}
+    fn = ctypes.CDLL(lib).c1_loop
+    fn.restype = ctypes.c_double
+    sc = scenario()
+    run = engine.Run(sc)
+    p = run._pack.P[0]
+    cst = p[kn.P_CST : kn.P_CST + kn.NC]
+    if run._pack.LC[0].any() or p[kn.P_FRIC] != 0.0 or p[kn.P_NOBS] != 3:
+        return {"skipped": "the C loop is written for C1's forward-Euler ESO and sign() friction"}
+    c = np.array([cst[kn.C_KV], cst[kn.C_BETA], cst[kn.C_GAMMA], cst[kn.C_DELTA], cst[kn.C_ETA]])
+    tab = int(p[kn.P_TAB])
+    A = np.ascontiguousarray(engine._TA[tab]).ravel()
+    B = np.ascontiguousarray(engine._TB[tab])
+    n = sc.n_samples
+    ref = np.ascontiguousarray(engine._sample_inputs(sc, engine._sample_times(0, n, sc.ts))[0])
+    phi = np.ascontiguousarray(run._pack.PHI[0, :3, :3])
+    gam = np.ascontiguousarray(run._pack.GAM[0, :3])
+    lp = np.ascontiguousarray(run._pack.LP[0, :3])
+    q = np.empty(n)
+    ise = ctypes.c_double()
+    dbl = ctypes.c_double
+
+    def ptr(a: np.ndarray) -> Any:
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    args = (ctypes.c_int(n), dbl(sc.ts), ptr(c), ptr(A), ptr(B), ptr(ref), ptr(phi), ptr(gam), ptr(lp),
+            dbl(p[kn.P_KP]), dbl(p[kn.P_KD]), dbl(p[kn.P_B]), dbl(p[kn.P_UMAX]), dbl(p[kn.P_OUTG]), ptr(q),
+            ctypes.byref(ise))
+    fn(*args)
+    times = timed(lambda: fn(*args), repeats, budget_s=10.0)
+    return {**stats(times), "cc": cc, "max_abs_dq": float(np.max(np.abs(q - q_pm1r(DURATION))))}
+
+
 def bench_scipy(horizon: float, repeats: int) -> dict[str, Any]:
     try:
         import scipy
@@ -398,6 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     log("single run (first call compiles or loads the numba cache)")
     single = bench_single(quick)
     ref_s = single["simulate"]["median_s"]
+    log("the same loop in C")
+    c_loop = bench_c(30 if quick else 60)
 
     log("readable model")
     readable = bench_readable(2.0 if quick else DURATION, 2 if quick else 3)
@@ -438,6 +492,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"   {'':<34} 2nd pass: kernel {kern} of {mean} mean "
                   f"({100 * single[key + '_kernel_share']:.0f} %); the rest is Python around it")
     print(f"   per sample (simulate median)                {fmt_t(ref_s / single['samples'])}")
+    if "skipped" in c_loop:
+        print(f"   C loop yardstick: skipped ({c_loop['skipped']})")
+    else:
+        print(f"   C loop yardstick (benchmarks/c1_loop.c, {os.path.basename(c_loop['cc'])} -O2, glibc sin): "
+              f"min {fmt_t(c_loop['min_s'])}  median {fmt_t(c_loop['median_s'])}")
+        print(f"   {'':<34} pm1r simulate takes {ref_s / c_loop['median_s']:.2f}x its time; "
+              f"max|q_C - q_pm1r| = {c_loop['max_abs_dq']:.1e} rad")
 
     print()
     print(f"2. the same closed loop, other ways (time per {DURATION:g} s run; speed-up = baseline / pm1r simulate "
@@ -498,7 +559,7 @@ def main(argv: list[str] | None = None) -> int:
           f"(this script keeps {info['numba_threads']} cores busy in the batch)")
 
     if args.json:
-        payload = {"machine": info, "single": single, "readable": readable, "scipy": scipy_r,
+        payload = {"machine": info, "single": single, "c_loop": c_loop, "readable": readable, "scipy": scipy_r,
                    "control": control_r, "batch": batch, "quick": quick, "total_s": total}
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(payload, fh, indent=2, default=float)
