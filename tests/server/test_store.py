@@ -123,13 +123,18 @@ def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path
     store.close()
 
     again = Store(tmp_path)
-    got = again.get("00000000000000d1")
-    assert got is not None and got.status == "interrupted" and got.signals == "00000000000000d1.parquet"
-    back = again.read_signals(got.signals)
+    _assert_joined(again, "00000000000000d1", "interrupted", sig)
+    again.close()
+
+
+def _assert_joined(store: Store, run_id: str, status: str, sig: dict[str, dict[str, np.ndarray]]) -> None:
+    """After a restart: the run is ``status``, with one whole signals file holding ``sig`` and no parts left."""
+    got = store.get(run_id)
+    assert got is not None and got.status == status and got.signals == f"{run_id}.parquet"
+    back = store.read_signals(got.signals)
     for lane in sig:
         np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
-    assert again.parts("00000000000000d1") == []  # joined, then removed
-    again.close()
+    assert store.parts(run_id) == []  # joined, then removed
 
 
 def test_restart_joins_the_parts_of_a_run_that_ended_before_its_file_was_written(tmp_path: Path) -> None:
@@ -144,12 +149,7 @@ def test_restart_joins_the_parts_of_a_run_that_ended_before_its_file_was_written
     store.close()
 
     again = Store(tmp_path)
-    got = again.get("00000000000000d2")
-    assert got is not None and got.status == "completed" and got.signals == "00000000000000d2.parquet"
-    back = again.read_signals(got.signals)
-    for lane in sig:
-        np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
-    assert again.parts("00000000000000d2") == []
+    _assert_joined(again, "00000000000000d2", "completed", sig)
     other = again.get("00000000000000d3")
     assert other is not None and other.status == "completed" and other.signals is None
     again.close()
