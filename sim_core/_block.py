@@ -1,17 +1,18 @@
 """The batch twin of the lane kernel: blocks of lanes of the same structure, the lanes of a block in SIMD.
 
-``_kernel._lane`` runs one lane at a time: its sample loop is a chain of dependent operations (six sines
-per ode5 step among them), so a core spends most of its time waiting for results. Here a block of ``LB``
+``_kernel._lane`` runs one lane at a time: its sample loop is a chain of dependent operations, so a core
+spends most of its time waiting for results (which is why the lane kernel gets its stage sines by adding
+angles, ``_kernel.shifted``, a short chain). Here a block of ``LB``
 lanes that share everything structural (Butcher table, sub-steps, controller kind, derivative estimator
 and window, horizon) advances sample by sample together, each step a loop over the block's lanes that LLVM
 vectorises: the lanes' state lives in the rows of one flat array ``W[row * LB + lane]``, parameters in
-``PB[row * LB + lane]``, the sine is a branch-free polynomial (``_kernel.sin``, the lane kernel's too),
-branches are selects, every Butcher table runs padded to six stages (zero rows add nothing) through the lane
-kernel's own ``_rk6``, and the sums run in the lane kernel's order. A lane that goes non-finite is frozen
-where the lane kernel would have stopped it. The results agree with the lane kernel's to rounding (about
-1e-15 relative; more where a loop near instability amplifies it), and do not depend on which other lanes
-share the block. Lanes with tanh friction or with disturbances at the input or the load run in the lane
-kernel.
+``PB[row * LB + lane]``, the sine is a full branch-free polynomial at every stage (``_kernel.sin``: bound by
+throughput, the blocks gain nothing from adding angles), branches are selects, every Butcher table runs padded
+to six stages (zero rows add nothing) through the lane kernel's own ``_rk6``, and the sums run in the lane
+kernel's order. A lane that goes non-finite is frozen where the lane kernel would have stopped it. The results
+agree with the lane kernel's to rounding (about 1e-15 relative; more where a loop near instability amplifies
+it), and do not depend on which other lanes share the block. Lanes with tanh friction or with disturbances
+at the input or the load run in the lane kernel.
 
 Only for one-shot batches without signals (sweeps, ``simulate_many``): no signals are recorded and the
 y history is not written back. ``tests/sim_core/test_block.py`` holds it equal to the lane kernel.

@@ -1,11 +1,14 @@
 """The compiled hot loop: every lane of every run, sample by sample (numba, arrays in, arrays out).
 
 This is the fast twin of the readable model (``plant.rhs``, ``solvers.rk_step``, the controller classes and
-``engine.simulate_readable``); ``tests/sim_core/test_kernel.py`` holds the two equal. The engine packs a
+``engine.simulate_readable``); ``tests/sim_core/test_engine.py`` holds the two equal. The engine packs a
 validated scenario into the flat arrays below; nothing here validates anything.
 
 Per lane, at sample n (t = n T_s): measure y, run the controller, saturate, record, then integrate the plant
 over [t, t + T_s] with the voltage held (zero-order hold) by ``substeps`` steps of the lane's Butcher table.
+The loop is a chain of dependent operations, so it is written for a short chain: six-stage steps take their
+stage sines from the step's start by adding angles (``shifted``), sin and cos of the link angle are carried
+from step to step, and the controller's sums take their latest input last.
 """
 
 from __future__ import annotations
