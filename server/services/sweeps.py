@@ -278,15 +278,21 @@ class SweepManager:
             raise Conflict(f"sweep {sweep_id} is {row.status}: results exist once it has completed")
         return row
 
-    async def results(self, sweep_id: str, fmt: str) -> bytes:
-        """The table as JSON (columns), CSV or Parquet."""
+    async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
+        """The table as JSON (columns; a page of ``limit`` rows from ``offset`` if asked), CSV or Parquet."""
         self._completed(sweep_id)
-        return await asyncio.to_thread(self._export, sweep_id, fmt)
+        if fmt != "json" and (limit is not None or offset):
+            raise sim_core.ScenarioError(f"limit, offset: pages are for format = json, not {fmt!r} (whole tables)")
+        return await asyncio.to_thread(self._export, sweep_id, fmt, limit, offset)
 
-    def _export(self, sweep_id: str, fmt: str) -> bytes:
+    def _export(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
         if fmt == "parquet":
             return self.store.sweep_path(sweep_id).read_bytes()
-        columns = self.store.read_sweep_table(sweep_id).to_pydict()
+        table = self.store.read_sweep_table(sweep_id)
+        total = table.num_rows
+        if fmt == "json":
+            table = table.slice(min(offset, total), limit)
+        columns = table.to_pydict()
         if fmt == "csv":
             out = io.StringIO()
             writer = csv.writer(out)
@@ -295,8 +301,8 @@ class SweepManager:
             return out.getvalue().encode()
         cols = {k: [None if isinstance(v, float) and not math.isfinite(v) else v for v in col]
                 for k, col in columns.items()}
-        rows = len(next(iter(cols.values()))) if cols else 0
-        return json.dumps({"id": sweep_id, "rows": rows, "columns": cols}).encode()
+        rows = table.num_rows
+        return json.dumps({"id": sweep_id, "rows": rows, "total": total, "offset": offset, "columns": cols}).encode()
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
         row = self._completed(sweep_id)

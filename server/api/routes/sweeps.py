@@ -62,10 +62,16 @@ async def delete_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> Response:
 
 @router.get("/{sweep_id}/results", response_model=None, responses={200: {"content": {
     "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404, 409)})
-async def get_results(sweep_id: SweepId, sweeps: SweepsDep,
-                      format: Literal["json", "csv", "parquet"] = "json") -> Response:
-    """The table of a completed sweep: one row per run, the values used and every metric of every lane."""
-    body = await sweeps.results(sweep_id, format)
+async def get_results(
+    sweep_id: SweepId,
+    sweeps: SweepsDep,
+    format: Literal["json", "csv", "parquet"] = "json",
+    limit: Annotated[int | None, Query(ge=1, le=1_000_000, description="JSON: rows of this page (all)")] = None,
+    offset: Annotated[int, Query(ge=0, le=2**63 - 1, description="JSON: the page's first row")] = 0,
+) -> Response:
+    """The table of a completed sweep: one row per run, the values used and every metric of every lane. JSON
+    pages with ``limit`` and ``offset`` (``total`` is every row); CSV and Parquet are the whole table."""
+    body = await sweeps.results(sweep_id, format, limit, offset)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="sweep-{sweep_id}.{format}"'}
     return Response(body, media_type=MEDIA[format], headers=headers)
 

@@ -122,6 +122,23 @@ def test_results_equal_run_sweep_of_the_same_sweep(app_client: TestClient, done_
     assert float(rows[5][rows[0].index("adrc.iae")]) == want["adrc.iae"][4]
 
 
+def test_json_results_come_in_pages(app_client: TestClient, done_sweep: dict[str, Any]) -> None:
+    url = f"/api/sweeps/{done_sweep['id']}/results"
+    whole = app_client.get(url).json()
+    assert whole["rows"] == whole["total"] == 12 and whole["offset"] == 0
+    page = app_client.get(url, params={"limit": 5, "offset": 3}).json()
+    assert (page["rows"], page["total"], page["offset"]) == (5, 12, 3)
+    assert page["columns"] == {key: col[3:8] for key, col in whole["columns"].items()}
+    pages = [app_client.get(url, params={"limit": 5, "offset": k}).json() for k in (0, 5, 10)]
+    assert [p["rows"] for p in pages] == [5, 5, 2]
+    assert sum((p["columns"]["adrc.iae"] for p in pages), []) == whole["columns"]["adrc.iae"]
+    assert app_client.get(url, params={"offset": 40}).json()["rows"] == 0  # past the end: an empty page
+    r = app_client.get(url, params={"format": "csv", "limit": 5})
+    assert r.status_code == 422 and "limit, offset: pages are for format = json" in r.json()["detail"]
+    r = app_client.get(url, params={"limit": 0})
+    assert r.status_code == 422 and "limit" in r.text
+
+
 def test_grid_is_the_mean_over_samples_shaped_like_the_axes(app_client: TestClient, done_sweep: dict[str, Any],
                                                             expected: SweepResult) -> None:
     grid = app_client.get(f"/api/sweeps/{done_sweep['id']}/grid", params={"metric": "ise"}).json()
