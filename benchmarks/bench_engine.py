@@ -44,6 +44,7 @@ DURATION = 20.0  # s, the horizon every result is reported for
 PRESET = "C1"
 BASE = {"duration": DURATION, "lanes.mfc": None}
 TARGET_SINGLE_S = 2e-3
+C_LOOP_EXPECTED_S = 1.0e-3  # what the core's issue says a compiled C loop takes on its machine
 TARGET_STEPS_PER_S = 5e7
 
 
@@ -497,8 +498,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"   C loop yardstick (benchmarks/c1_loop.c, {os.path.basename(c_loop['cc'])} -O2, glibc sin): "
               f"min {fmt_t(c_loop['min_s'])}  median {fmt_t(c_loop['median_s'])}")
-        print(f"   {'':<34} pm1r simulate takes {ref_s / c_loop['median_s']:.2f}x its time; "
-              f"max|q_C - q_pm1r| = {c_loop['max_abs_dq']:.1e} rad")
+        ratio = ref_s / c_loop["median_s"]
+        ok = "meets" if ratio <= TARGET_SINGLE_S / C_LOOP_EXPECTED_S else "MISSES"
+        print(f"   {'':<34} pm1r simulate takes {ratio:.2f}x its time ({ok} the target's ratio: 2 ms where a "
+              f"C loop takes {C_LOOP_EXPECTED_S * 1e3:.1f} ms); max|q_C - q_pm1r| = {c_loop['max_abs_dq']:.1e} rad")
 
     print()
     print(f"2. the same closed loop, other ways (time per {DURATION:g} s run; speed-up = baseline / pm1r simulate "
