@@ -61,12 +61,18 @@ class BundledViewer:
         return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
 
     @property
+    def web_origin(self) -> str:
+        """The web viewer's origin: the recordings' route lets it read them (CORS)."""
+        return f"http://127.0.0.1:{self.web_port}"
+
+    @property
     def web_url(self) -> str:
-        return f"http://127.0.0.1:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
+        """The web viewer showing the gRPC proxy, which live runs stream into."""
+        return f"{self.web_origin}/?url={quote(self.grpc_url, safe='')}"
 
     def state(self) -> dict[str, object]:
         return {"pid": self.proc.pid, "running": self.proc.poll() is None, "grpc": self.grpc_url,
-                "viewer": self.web_url}
+                "viewer": self.web_url, "web": self.web_origin + "/"}
 
     def _group_alive(self) -> bool:
         try:

@@ -36,6 +36,7 @@ const state = {
   hidden: new Set(), // lanes of the run on screen switched off: not drawn, not in the table
   laneNotes: {}, // lane -> a line under its title about switching it during a run
   viewer: null, // the Rerun web viewer the server runs (pm1r serve --rerun), if any
+  viewerWeb: null, // that viewer's page, without a recording named (health.rerun.web)
 };
 
 let charts = null;
@@ -62,6 +63,7 @@ async function load() {
     state.presets = presets;
     state.limits = health.limits ?? state.limits;
     showViewer(health.rerun?.viewer);
+    state.viewerWeb = webUrl(health.rerun?.web);
     const select = $('preset');
     select.replaceChildren(...presets.map((p) => new Option(p.name, p.name)));
     const shared = decodeShare(location.hash);
@@ -309,9 +311,18 @@ function finished() {
   showDownloads(run.id);
   history.refresh(run.id);
   redrawAll();
-  // The recording is linked once the run has ended and its file is complete.
+  linkRecording(run);
+}
+
+/**
+ * The recording is linked once the run has ended and its file is complete. Its worker may still be writing it
+ * (longer when it also streams to a viewer), so the run is asked again for a while, less often each time.
+ */
+function linkRecording(run, tries = 0) {
   api.run(run.id).then((done) => {
-    if (state.run === run) showDownloads(run.id, done.links);
+    if (state.run !== run) return;
+    showDownloads(run.id, done.links);
+    if (!done.links?.recording && tries < 8) setTimeout(() => linkRecording(run, tries + 1), Math.min(250 * 2 ** tries, 2000));
   }).catch(() => {});
 }
 
@@ -454,18 +465,31 @@ function showDownloads(id, links = state.links) {
     <a class="button" href="${api.signalsUrl(id, 'csv')}" download="${id}.csv" data-act="csv">CSV</a>
     <a class="button" href="${api.signalsUrl(id, 'parquet')}" download="${id}.parquet" data-act="parquet">Parquet</a>
     ${rrd ? `<a class="button" href="${safe(rrd)}" download="${id}.rrd" data-act="rrd" title="The run as a Rerun recording">Rerun .rrd</a>` : ''}`;
+  // With the bundled viewer, "Open in Rerun" opens this recording: the viewer's page names it in its url
+  // parameter and fetches it from here (the server lets that viewer's origin read recordings).
+  if (rrd && state.viewerWeb) {
+    const url = new URL(state.viewerWeb);
+    url.searchParams.set('url', safe(rrd));
+    showViewer(url.href, "This run's recording in the Rerun viewer");
+  }
+}
+
+/** ``href`` as an absolute http(s) URL, or null (only a page a browser can open gets a button). */
+function webUrl(href) {
+  let url = null;
+  try { url = href ? new URL(href, document.baseURI) : null; } catch { url = null; }
+  return url && ['http:', 'https:'].includes(url.protocol) ? url.href : null;
 }
 
 /**
  * "Open in Rerun": the web viewer that `pm1r serve --rerun` runs beside the server, which shows the live runs
- * as they stream to it. Only a viewer a browser can open (http or https) gets the button.
+ * as they stream to it, or (``showDownloads``) a finished run's recording.
  */
-function showViewer(href) {
-  let url = null;
-  try { url = href ? new URL(href, document.baseURI) : null; } catch { url = null; }
-  state.viewer = url && ['http:', 'https:'].includes(url.protocol) ? url.href : null;
+function showViewer(href, title = 'The Rerun viewer this server runs: live runs stream to it as they go') {
+  state.viewer = webUrl(href);
   const link = $('btn-rerun');
   link.hidden = !state.viewer;
+  link.title = title;
   if (state.viewer) link.href = state.viewer;
   else link.removeAttribute('href');
 }

@@ -13,6 +13,7 @@ import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import pytest
 from rerun.chunk import RrdReader
@@ -378,8 +379,8 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
         assert q_ref == pytest.approx(0.5 * math.sin(t - math.pi / 2) + constant, abs=1e-9), (t, event)
 
 
-def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_server: Served, console: Console
-                                                       ) -> None:
+def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_server: Served, console: Console,
+                                                       tmp_path: Path) -> None:
     viewer = rerun_server.http.get("/api/health").json()["rerun"]["viewer"]
     assert viewer.startswith("http://127.0.0.1:")
     context = browser.new_context(viewport={"width": 1600, "height": 1000})
@@ -404,8 +405,27 @@ def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_serve
         opened.wait_for_load_state("domcontentloaded")
         assert opened.url == viewer and opened.title() == "Rerun Viewer"
         opened.close()
+        reached(page, 0.3)  # samples to record (a run stopped before its first one has no recording)
         stop(page, rerun_server, run_id)
         assert button.is_visible()
+        # Finished, the run's recording is what "Open in Rerun" opens: the viewer's page names it in its url
+        # parameter, and the server lets that page (another origin) read it.
+        page.locator("#downloads a[data-act=rrd]").wait_for()
+        web = rerun_server.http.get("/api/health").json()["rerun"]["web"]
+        rrd = rerun_server.base + rerun_server.run(run_id)["links"]["recording"]
+        assert button.get_attribute("href") == web + "?url=" + quote(rrd, safe="")
+        assert "recording" in (button.get_attribute("title") or "")
+        origin = web.rstrip("/")
+        got = rerun_server.http.get(rrd, headers={"Origin": origin})
+        assert got.status_code == 200 and got.headers["access-control-allow-origin"] == origin
+        (tmp_path / "viewer.rrd").write_bytes(got.content)
+        assert {r.recording_id for r in RrdReader(tmp_path / "viewer.rrd").recordings()} == {run_id}
+        with page.expect_popup() as popup:
+            button.click()
+        opened = popup.value
+        opened.wait_for_load_state("domcontentloaded")
+        assert opened.url == button.get_attribute("href") and opened.title() == "Rerun Viewer"
+        opened.close()
         assert console.errors() == []
     finally:
         context.close()

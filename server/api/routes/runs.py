@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 from typing import Annotated, Any, Literal, get_args
 
-from fastapi import APIRouter, HTTPException, Path, Query, Response, status
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import FileResponse
 
 from server.api.deps import Authorized, ManagerDep
@@ -105,7 +105,10 @@ async def get_signals(
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={
     200: {"content": {"application/octet-stream": {}}, "description": "the run's Rerun recording"},
     **documented(404)})
-async def get_recording(run_id: RunId, manager: ManagerDep) -> FileResponse:
-    """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended."""
+async def get_recording(run_id: RunId, manager: ManagerDep, request: Request) -> FileResponse:
+    """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended. With the
+    bundled viewer (``pm1r serve --rerun``), that viewer's page may read it: ``<its web>?url=<this URL>``."""
     path = manager.recording(run_id)
-    return FileResponse(path, media_type="application/octet-stream", filename=f"pm1r-{run_id}.rrd")
+    viewer = getattr(request.app.state, "viewer", None)
+    headers = {"Access-Control-Allow-Origin": viewer.web_origin} if viewer is not None else None
+    return FileResponse(path, media_type="application/octet-stream", filename=f"pm1r-{run_id}.rrd", headers=headers)

@@ -52,6 +52,9 @@ def test_a_batch_run_has_a_recording_of_every_lane(client: TestClient, tmp_path:
     assert ids == {("pm1r", run["id"])}  # application id pm1r, recording id = the run id
     for lane in ("adrc", "mfc"):
         assert rows[f"/lanes/{lane}/control/u"] == 1000  # one row per sample
+    # only the bundled viewer's page may read recordings from another origin; this server runs none
+    r = client.get(done["links"]["recording"], headers={"Origin": "http://127.0.0.1:9090"})
+    assert r.status_code == 200 and "access-control-allow-origin" not in r.headers
     assert client.delete(f"/api/runs/{run['id']}").status_code == 204
     assert client.get(f"/api/runs/{run['id']}/recording.rrd").status_code == 404
 
