@@ -388,7 +388,8 @@ def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_serve
     # The viewer's page asks the internet for fonts: the machine has none, so answer those requests at once; and
     # its WebAssembly (the viewer itself, a heavy compile) is not needed to see that the link opens the viewer.
     context.route(re.compile(r"^https?://(?!127\.0\.0\.1[:/]).*"), lambda route: route.abort())
-    context.route(re.compile(r".*\.wasm(\?.*)?$"), lambda route: route.abort())
+    wasm = re.compile(r".*\.wasm(\?.*)?$")
+    context.route(wasm, lambda route: route.abort())
     try:
         page = context.new_page()
         page.on("console", lambda m: console.messages.append((m.type, m.text)))
@@ -420,11 +421,15 @@ def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_serve
         assert got.status_code == 200 and got.headers["access-control-allow-origin"] == origin
         (tmp_path / "viewer.rrd").write_bytes(got.content)
         assert {r.recording_id for r in RrdReader(tmp_path / "viewer.rrd").recordings()} == {run_id}
-        with page.expect_popup() as popup:
-            button.click()
-        opened = popup.value
-        opened.wait_for_load_state("domcontentloaded")
-        assert opened.url == button.get_attribute("href") and opened.title() == "Rerun Viewer"
+        # and the viewer itself (its WebAssembly let through now) fetches it from here, across origins
+        context.unroute(wasm)
+        with context.expect_event("response", lambda r: r.url == rrd, timeout=2 * DEADLINE_S * 1000) as fetched:
+            with page.expect_popup() as popup:
+                button.click()
+            opened = popup.value
+            opened.wait_for_load_state("domcontentloaded")
+            assert opened.url == button.get_attribute("href") and opened.title() == "Rerun Viewer"
+        assert fetched.value.status == 200 and fetched.value.headers["access-control-allow-origin"] == origin
         opened.close()
         assert console.errors() == []
     finally:
