@@ -374,7 +374,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
     # sin and cos of eta qm, carried from step to step by _rk6 and made anew by a full sincos every RESYNC
     # samples (by the sample's index, so that chunks do not matter), or when they are not this state's
     sc = (X[lane, X_SIN], X[lane, X_COS])
-    synced = X[lane, X_SQM] == X[lane, X_QM] and X[lane, X_SETA] == eta and sc[0] * sc[0] + sc[1] * sc[1] > 0.5
+    synced = X[lane, X_SQM] == qm and X[lane, X_SETA] == eta  # a new lane's X_SETA is 0, eta > 0
     en = X[lane, X_E]
     u_prev = X[lane, X_UPREV]
     integ = X[lane, X_INT]
@@ -478,7 +478,7 @@ def _lane(lane, k0, n, P, TA, TB, TC, TS, D, REF, DOUT, NOISE, PHI, GAM, LP, LC,
             o_e[i] = en
             o_err[i] = e
             o_err_t[i] = r - q
-            o_ql[i] = cst[C_ETA] * qm
+            o_ql[i] = eta * qm
             v0, _tau = _inputs(Dl, nd, t)
             o_i[i] = (u + v0 + cst[C_EMFKE] * dqm) * cst[C_INVR]
         # metrics (left Riemann sums over [0, T): exact for the held voltage)

@@ -49,14 +49,18 @@ class Disturbance(DisturbanceTerm):
         head = DisturbanceTerm(**self.model_dump(exclude={"extra", "enabled"}))
         return [term for term in (head, *self.extra) if term.kind != "none"]
 
+    def wheres(self) -> set[str]:
+        """Where the terms enter (``output``, ``input``, ``load``), without building them (a batch asks for
+        every lane)."""
+        return {t.where for t in (self, *self.extra) if t.kind != "none"} if self.enabled else set()
+
     def has_output_terms(self) -> bool:
-        """Whether any term is added to the measured output (without building the terms)."""
-        return self.enabled and any(t.kind != "none" and t.where == "output" for t in (self, *self.extra))
+        """Whether any term is added to the measured output."""
+        return "output" in self.wheres()
 
     def plant_terms(self) -> list[DisturbanceTerm]:
-        """The terms at the input or the load, which the plant integrates; none built when there are none. The
-        usual case, one term or none at the output, is checked first (a batch asks for every lane)."""
-        if not self.enabled or (self.kind == "none" or self.where == "output") and not self.extra:
+        """The terms at the input or the load, which the plant integrates; none built when there are none."""
+        if not self.wheres() - {"output"}:
             return []
         return [term for term in self.terms() if term.where != "output"]
 

@@ -138,10 +138,6 @@ class Result:
 # --------------------------------------------------------------------------------------------- packing
 
 
-def _lane_b_hat(lane: ADRC | MFC | PD) -> float:
-    return lane.beta_hat if isinstance(lane, ADRC) else lane.alpha_hat if isinstance(lane, MFC) else lane.b_hat
-
-
 def _plant_params(p: Plant, row: Array) -> None:
     row[kn.P_J] = p.J
     row[kn.P_FC] = p.f_c
@@ -297,10 +293,11 @@ def _metrics(ACC: Array, energy: Array) -> list[dict[str, float]]:
             for iae, iae_t, ise, itae, ise_e, max_e, max_e_t, tv_u, sat, en in cols.tolist()]
 
 
-def _initial_state(sc: Scenario, n_lanes: int) -> Array:
-    X = np.zeros((n_lanes, kn.NX))
-    X[:, kn.X_QM] = sc.plant.qm0
-    X[:, kn.X_DQM] = sc.plant.dqm0
+def _initial_state(plants: Sequence[Plant]) -> Array:
+    """The kernel's state X of lanes on these plants at t = 0."""
+    X = np.zeros((len(plants), kn.NX))
+    X[:, kn.X_QM] = [p.qm0 for p in plants]
+    X[:, kn.X_DQM] = [p.dqm0 for p in plants]
     return X
 
 
@@ -325,7 +322,7 @@ class Run:
         self.k = 0
         self._keep = keep
         self._pack = _Pack([(scenario, n) for n in self.names], [0] * len(self.names), self._noise_ids())
-        self.X = _initial_state(scenario, len(self.names))
+        self.X = _initial_state([scenario.plant] * len(self.names))
         self.HIST = np.zeros((len(self.names), HIST_LEN))
         self.ACC = np.zeros((len(self.names), kn.NA))
         self.STATUS = np.zeros((len(self.names), 2), dtype=np.int64)
@@ -508,9 +505,7 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
     for j, sc in enumerate(noise_src):
         m = sc.n_samples
         NOISE[j, :m] = np.random.default_rng(sc.measurement.seed).standard_normal(m) * sc.measurement.noise_std
-    X = np.zeros((len(items), kn.NX))
-    X[:, kn.X_QM] = [sc.plant.qm0 for sc, _ in items]
-    X[:, kn.X_DQM] = [sc.plant.dqm0 for sc, _ in items]
+    X = _initial_state([sc.plant for sc, _ in items])
     ACC = np.zeros((len(items), kn.NA))
     STATUS = np.zeros((len(items), 2), dtype=np.int64)
     OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
@@ -534,7 +529,7 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
             signals = None
             if keep:
                 m = horizon if at is None else k_div + 1
-                t = np.arange(m, dtype=np.float64) * sc.ts
+                t = _sample_times(0, m, sc.ts)
                 raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
                 signals = _lane_signals(t, REF[group_of[i], :, :m], raw)
             lanes[name] = LaneResult(name, lane.controller, signals, metrics[i], state, at, msg)
@@ -630,7 +625,7 @@ def simulate_readable(scenario: Scenario) -> dict[str, dict[str, Array]]:
         deriv = None if isinstance(lane, ADRC) else OutputDerivative(lane.derivative, lane.window, sc.ts)
         u_prev = 0.0
         integral = 0.0
-        b_hat = _lane_b_hat(lane)
+        b_hat = lane.b_hat
         for k in range(n):
             t = k * sc.ts
             q = p.out_gain * x[0]

@@ -1,4 +1,5 @@
-"""Disturbance terms: the plant's (input and load) terms are exactly the non-output ones."""
+"""Disturbance terms: the plant's (input and load) terms are exactly the non-output ones, and the output's
+are seen without building the terms."""
 
 from __future__ import annotations
 
@@ -24,4 +25,5 @@ def test_plant_terms_are_the_terms_not_at_the_output(case: int) -> None:
     d = Disturbance.model_validate(CASES[case])
     want = [t.model_dump() for t in d.terms() if t.where != "output"]
     assert [t.model_dump() for t in d.plant_terms()] == want
+    assert d.has_output_terms() == any(t.where == "output" for t in d.terms())
     assert len(want) == [0, 0, 1, 0, 1, 0][case]  # the cases cover none, some and switched off
