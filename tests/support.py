@@ -120,6 +120,12 @@ class Served:
         result: dict[str, Any] = wait_for(check, f"run {run_id} to be {statuses}", timeout)
         return result
 
+    def saved(self, run_id: str, timeout: float = DEADLINE_S) -> dict[str, Any]:
+        """The run once its signals and final state are on disk (a run is finished a moment before that)."""
+        result: dict[str, Any] = wait_for(lambda: (data := self.run(run_id))["saved"] and data,
+                                          f"run {run_id} to be saved", timeout)
+        return result
+
     def stream(self, run_id: str, query: str = "") -> ClientConnection:
         return connect(f"ws://127.0.0.1:{self.port}/api/runs/{run_id}/stream{query}", open_timeout=30)
 

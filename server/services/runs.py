@@ -229,6 +229,7 @@ class RunManager:
         if kind == "started":
             run.status = "running"
             run.started = now(msg.get("wall"))  # the worker's clock when its pace began: t = 0 of a live run
+            run.checkpoint = self.loop.time()  # the first checkpoint CHECKPOINT_S in (a short run writes none)
             self._persist(run, status=run.status, started=run.started)
         elif kind == "chunk":
             run.buffer.append(int(msg["k0"]), msg["signals"])
@@ -371,7 +372,7 @@ class RunManager:
                 "created": run.created, "started": run.started, "finished": run.finished,
                 "realtime_factor": run.realtime_factor, "t": run.t, "worker_pid": pid,
                 "message": "; ".join(m for m in (run.message, run.save_error) if m),
-                "lanes": run.lanes, "events": run.events,
+                "lanes": run.lanes, "events": run.events, "saved": False,
             }
         else:
             scenario = run.scenario
@@ -379,7 +380,7 @@ class RunManager:
                 "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
                 "created": run.created, "started": run.started, "finished": run.finished,
                 "realtime_factor": run.realtime_factor,
-                "t": run.t, "message": run.message, "lanes": run.lanes, "events": run.events,
+                "t": run.t, "message": run.message, "lanes": run.lanes, "events": run.events, "saved": True,
             }
         data["name"] = scenario.get("name", "")
         data["duration"] = scenario.get("duration", 0.0)

@@ -145,7 +145,7 @@ def test_a_data_directory_that_fills_up_is_a_clear_error_and_nothing_is_lost_or_
     # part is the worker's test below)
     srv = Served(data, small_fs.parent / "server.log", env={"PM1R_RECORD": "false"}).start()
     try:
-        done = srv.until(srv.create(preset="C1", overrides={"duration": 0.3})["id"], FINISHED)
+        done = srv.saved(srv.create(preset="C1", overrides={"duration": 0.3})["id"])
         kept = srv.http.get(f"/api/runs/{done['id']}/signals").json()
         live = srv.create(preset="C1", mode="live", overrides={"duration": 60})
         wait_for(lambda: srv.run(live["id"])["t"] > 0.3, "the live run to be under way")
@@ -163,18 +163,19 @@ def test_a_data_directory_that_fills_up_is_a_clear_error_and_nothing_is_lost_or_
         unsaved = wait_for(lambda: "not saved yet" in (r := srv.run(live["id"]))["message"] and r,
                            "the stopped run to say it is not saved")
         assert f"the data directory {data} cannot be written: No space left on device" in unsaved["message"]
+        assert unsaved["saved"] is False
         signals = srv.http.get(f"/api/runs/{live['id']}/signals").json()
         assert len(signals["lanes"]["adrc"]["t"]) == round(unsaved["t"] / 0.001)
         no_half_written_files(data)
 
         # room again: the run is saved (it is tried again every few seconds) as it was, new runs start
         filler.unlink()
-        saved = wait_for(lambda: (data / "runs" / f"{live['id']}.parquet").exists()
-                         and "not saved" not in (r := srv.run(live["id"]))["message"] and r, "the run's save")
+        saved = srv.saved(live["id"])
+        assert (data / "runs" / f"{live['id']}.parquet").exists() and "not saved" not in saved["message"]
         assert saved["status"] == "stopped" and saved["t"] == unsaved["t"]
         assert srv.http.get(f"/api/runs/{live['id']}/signals").json() == signals
         after = srv.create(preset="C1", overrides={"duration": 0.1})
-        assert srv.until(after["id"], FINISHED)["status"] == "completed"
+        assert srv.saved(after["id"])["status"] == "completed"  # (its files are written a moment after it ends)
         assert srv.http.get(f"/api/runs/{done['id']}/signals").json() == kept
         no_half_written_files(data)
     finally:

@@ -63,7 +63,7 @@ def test_batch_run_completes_with_the_engines_metrics(c2_run: dict[str, Any], c2
 
 def test_create_answers_201_queued_with_links(client: TestClient) -> None:
     run = create(client, preset="C1", overrides={"duration": 0.05})
-    assert run["status"] in ("queued", "running", "completed")
+    assert run["status"] in ("queued", "running", "completed") and run["saved"] is False
     assert len(run["id"]) == 16 and set(run["links"]) == {"self", "signals", "stream"}
 
 
@@ -220,11 +220,10 @@ def test_delete_removes_a_finished_run_and_its_file(client: TestClient, until_st
     store = client.app.state.store  # type: ignore[attr-defined]
     names = [f"{run['id']}.parquet", f"{run['id']}.rrd"]  # its signals and its recording
 
-    def saved() -> bool:  # saved just after it finishes; its checkpoint parts are removed once the file is whole
-        return sorted(f.name for f in store.signal_dir.glob(f"{run['id']}*")) == names
-
-    poll(saved, "the run's signal file, whole, beside its recording")
+    # saved just after it finishes, and said so: its files are then whole (no temporary ones) and nothing else
+    poll(lambda: client.get(f"/api/runs/{run['id']}").json()["saved"], "the run to say it is saved")
     files = sorted(store.signal_dir.glob(f"{run['id']}*"))
+    assert [f.name for f in files] == names and not list(store.signal_dir.glob(f".{run['id']}*"))
     assert [f.suffix for f in files] == [".parquet", ".rrd"]  # its signals and its recording
     assert client.delete(f"/api/runs/{run['id']}").status_code == 204
     assert client.get(f"/api/runs/{run['id']}").status_code == 404
