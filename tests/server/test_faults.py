@@ -306,7 +306,7 @@ def test_a_restart_keeps_every_finished_run_and_marks_live_ones_interrupted(serv
     finished: dict[str, dict[str, Any]] = {}
     for body in ({"preset": "C2", "overrides": {"duration": 0.5}},
                  {"preset": "C1", "mode": "live", "realtime_factor": 5.0, "overrides": {"duration": 0.5}}):
-        run = srv.until(srv.create(**body)["id"], FINISHED)
+        run = srv.saved(srv.create(**body)["id"])  # (read from disk below)
         assert run["status"] == "completed"
         finished[run["id"]] = {"run": run, "signals": srv.http.get(f"/api/runs/{run['id']}/signals").json(),
                                "recording": digest(data / "runs" / f"{run['id']}.rrd")}

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from support import wait_for
 
 from server.config import Settings
 
@@ -170,7 +171,8 @@ def test_a_refused_change_leaves_the_live_run_as_it_was(client: TestClient, live
 
 def test_changes_to_a_finished_run_are_409_naming_its_status(client: TestClient, until_status: Until) -> None:
     run = client.post("/api/runs", json={"preset": "C1", "overrides": {"duration": 0.05}}).json()
-    done = until_status(client, run["id"], ("completed",))
+    until_status(client, run["id"], ("completed",))
+    done = wait_for(lambda: (r := client.get(f"/api/runs/{run['id']}").json())["saved"] and r, "its save")
     for method, url, body in [("PATCH", "", {"overrides": {"lanes.adrc.kp": 1}}), ("POST", "/pause", None),
                               ("POST", "/resume", None), ("POST", "/stop", None)]:
         r = client.request(method, f"/api/runs/{run['id']}{url}", json=body)
