@@ -75,9 +75,10 @@ def client_with(tmp_path: Path) -> Callable[..., contextlib.AbstractContextManag
 @pytest.fixture(scope="session")
 def dask_cluster() -> Iterator[Any]:
     """A real Dask cluster on loopback: a scheduler and two single-threaded worker processes (nannies), shared
-    by the tests that need one (it takes seconds to start)."""
+    by the tests that need one (it takes seconds to start). Its HTTP endpoint takes a free port: with None,
+    Dask still listens on 8787, and a second cluster on the machine (another test run) would be in the way."""
     from distributed import LocalCluster
 
     with LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+                      dashboard_address="127.0.0.1:0") as cluster:
         yield cluster
