@@ -423,6 +423,9 @@ def main(argv: list[str] | None = None) -> int:
     except (CliError, sim_core.Pm1rError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C: no traceback (pm1r sweep stops at the first and keeps its runs)
+        print("\ninterrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

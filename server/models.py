@@ -156,14 +156,15 @@ class SweepOut(BaseModel):
     """A sweep: its definition, its state and progress, and where its results are."""
 
     id: str
-    status: str = Field(description="queued, running, completed, cancelled, failed, interrupted")
+    status: str = Field(description="queued, running, completed, cancelled, failed, interrupted (cancelled and "
+                                    "interrupted keep the results of the runs done, if any: see links)")
     preset: str | None
     name: str
     created: str
     started: str | None = None
     finished: str | None = None
     total: int = Field(description="runs in the sweep")
-    done: int = Field(description="runs simulated so far")
+    done: int = Field(description="runs simulated so far (a cancelled sweep's table has these runs' results)")
     rate: float | None = Field(None, description="runs per second so far (or over the whole sweep)")
     eta: float | None = Field(None, description="seconds left at the current rate")
     elapsed: float | None = Field(None, description="wall-clock seconds spent simulating")
@@ -175,7 +176,7 @@ class SweepOut(BaseModel):
     duration: float = Field(description="simulated horizon of each run [s]")
     axes: list[dict[str, Any]]
     monte_carlo: list[dict[str, Any]]
-    lanes: dict[str, str] = Field(default_factory=dict, description="lane -> controller, once completed")
+    lanes: dict[str, str] = Field(default_factory=dict, description="lane -> controller, once it has results")
     overrides: dict[str, Any] = Field(default_factory=dict)
     scenario: dict[str, Any] | None = Field(None, description="the base scenario (with the overrides)")
     links: dict[str, str] = Field(default_factory=dict)
@@ -194,7 +195,10 @@ class GridLane(BaseModel):
                                "(axis 0 outermost); null where the lane did not complete in every sample")
     low: Any = Field(description="its minimum over the samples, same shape")
     high: Any = Field(description="its maximum over the samples, same shape")
-    failed: int = Field(description="configurations with null")
+    failed: int = Field(description="configurations with null because the lane diverged, was absent or invalid "
+                                    "in a sample")
+    cancelled: int = Field(0, description="configurations with null because the sweep was cancelled before "
+                                          "running all their samples")
 
 
 class SweepGrid(BaseModel):

@@ -14,8 +14,10 @@ import argparse
 import csv
 import math
 import os
+import signal
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 from typing import Any, TextIO
@@ -26,7 +28,7 @@ import sim_core
 from sim_core.metrics import METRIC_NAMES
 from sim_core.sweep import AXIS_FORMS, MC_FORMS, Pick, Sweep, SweepResult, parse_axis, parse_monte_carlo
 
-from .services.sweep_backends import SweepFailed, backend_for
+from .services.sweep_backends import Control, SweepCancelled, SweepFailed, backend_for
 
 PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
 
@@ -45,8 +47,11 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
             "gives the same numbers); a configuration's value is the mean over its samples, and it is ranked "
             "only if the lane completed in all of them.",
             f"Metrics: {', '.join(METRIC_NAMES)} (lower is better).",
+            "Ctrl-C stops the sweep after the chunks being simulated (a second Ctrl-C quits at once): the runs "
+            "done so far are written to --out/--csv/--plot and summarised as usual, the others with status "
+            "'cancelled'.",
             "Exit codes: 0 done (runs that diverged are in the table), 1 a file could not be written or "
-            "matplotlib is missing for --plot, 2 a bad axis, spread or option.",
+            "matplotlib is missing for --plot, 2 a bad axis, spread or option, 130 stopped by Ctrl-C.",
         )),
     )
     p.add_argument("--preset", default=sim_core.DEFAULT_PRESET, metavar="NAME",
@@ -144,10 +149,14 @@ def summary(result: SweepResult, metric: str) -> str:
     unit = sim_core.UNITS[metric]
     head = (f"{s.base.name}: {s.n_configs} configuration(s) x {s.samples} sample(s) = {s.n_runs} runs of "
             f"{s.base.duration:g} s; {metric} [{unit}]" + (", mean over the samples" if s.samples > 1 else ""))
+    if result.not_run is not None:
+        head += f"; cancelled after {result.done} runs: ranked among the configurations done"
     rows: list[list[str]] = []
     for lane in result.lanes:
         best, worst = result.best(lane, metric), result.worst(lane, metric)
         failed = f"failed in {result.failed_configs(lane)} of {s.n_configs}"
+        if result.not_run is not None:
+            failed += f", not done in {result.cancelled_configs(lane)}"
         if best is None or worst is None:
             rows.append([lane, "-", "-", f"no configuration completed ({failed})"])
             continue
@@ -297,13 +306,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
          f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each, on "
          f"{backend.describe()}")
     progress = Progress(sweep.n_runs)
+    control = Control()
+
+    def interrupt(signum: int, frame: Any) -> None:
+        if control.cancelled:
+            raise KeyboardInterrupt
+        _say("\nsweep: stopping after the chunks being simulated (Ctrl-C again to quit at once)")
+        control.cancel()
+
+    main_thread = threading.current_thread() is threading.main_thread()  # (signals are the main thread's only)
+    previous = signal.signal(signal.SIGINT, interrupt) if main_thread else None
     try:
-        result = backend.run(sweep, args.chunk, progress)
+        result = backend.run(sweep, args.chunk, progress, control)
+    except SweepCancelled as cut:
+        result = cut.partial
     except SweepFailed as exc:
         raise CliError(f"sweep failed: {exc}") from None
     finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, previous)
         backend.close()
-    _say(f"sweep: {sweep.n_runs} runs in {progress.elapsed:.2f} s ({sweep.n_runs / progress.elapsed:.4g} runs/s)")
+    rate = result.done / progress.elapsed
+    if result.not_run is None:
+        _say(f"sweep: {sweep.n_runs} runs in {progress.elapsed:.2f} s ({rate:.4g} runs/s)")
+    else:
+        _say(f"sweep: cancelled after {result.done} of {sweep.n_runs} runs in {progress.elapsed:.2f} s "
+             f"({rate:.4g} runs/s); the table has those, the others with status 'cancelled'")
     if result.invalid:
         first, why = next(iter(result.invalid.items()))
         _say(f"warning: {len(result.invalid)} run(s) had an invalid scenario and were not simulated "
@@ -315,4 +343,4 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _write("plot", args.plot, write_plot, result, args.metric)
     _say(summary(result, args.metric), sys.stdout)
-    return 0
+    return 0 if result.not_run is None else 130

@@ -39,8 +39,9 @@ AXIS_FORMS = ("a:b:n (n >= 2 values from a to b inclusive), a:b:n:log (log-space
               "v1,v2,... (a list of numbers or strings) or a JSON list [...]")
 MC_FORMS = ("rel:s (uniform, base (1 +- s)), abs:s (uniform, base +- s), normal:rel:s or normal:abs:s "
             "(normal, standard deviation s relative or absolute), s >= 0")
-STATUSES = ("completed", "diverged", "invalid", "absent")  # "absent": the run's scenario has no such lane
-_COMPLETED, _DIVERGED, _INVALID, _ABSENT = range(4)
+# "absent": the run's scenario has no such lane; "cancelled": the sweep was cancelled before the run was simulated
+STATUSES = ("completed", "diverged", "invalid", "absent", "cancelled")
+_COMPLETED, _DIVERGED, _INVALID, _ABSENT, _CANCELLED = range(5)
 
 
 # ------------------------------------------------------------------------------------------------- axes
@@ -421,7 +422,8 @@ class SweepResult:
     Columns (``to_columns``): ``run``, one per axis (the value used), ``sample`` and one per Monte Carlo field
     when there are any, then per lane ``<lane>.<metric>`` for each of ``metrics.METRIC_NAMES`` (NaN unless the
     lane completed or diverged: a diverged lane's metrics cover the run up to the divergence),
-    ``<lane>.status`` (``completed``, ``diverged``, ``invalid`` or ``absent``) and ``<lane>.diverged_at`` [s].
+    ``<lane>.status`` (``completed``, ``diverged``, ``invalid``, ``absent``, or ``cancelled`` in the table of a
+    sweep cancelled before it simulated the run) and ``<lane>.diverged_at`` [s].
     """
 
     sweep: Sweep
@@ -431,9 +433,16 @@ class SweepResult:
     status: dict[str, NDArray[np.int8]]
     diverged_at: dict[str, Array]
     invalid: dict[int, str] = field(default_factory=dict)  # run -> why its scenario is not valid
+    # per run, True where the sweep was cancelled before simulating it (its row holds only its inputs); None: none
+    not_run: NDArray[np.bool_] | None = None
 
     def __len__(self) -> int:
         return self.sweep.n_runs
+
+    @property
+    def done(self) -> int:
+        """How many runs the table has results for (all of them unless the sweep was cancelled)."""
+        return self.sweep.n_runs - (0 if self.not_run is None else int(np.count_nonzero(self.not_run)))
 
     def column(self, name: str) -> NDArray[Any]:
         """One column by name, e.g. ``"adrc.iae"``, ``"lanes.adrc.omega"`` or ``"mfc.status"``."""
@@ -479,8 +488,11 @@ class SweepResult:
             if len(status[lane]) != n or len(diverged_at[lane]) != n:
                 raise ValueError(f"lane {lane}: the table has {len(status[lane])} rows, the sweep {n} runs")
         bad = sorted({int(i) for lane in lanes for i in np.flatnonzero(status[lane] == _INVALID)})
+        not_run = np.zeros(n, dtype=bool)
+        for lane in lanes:
+            not_run |= status[lane] == _CANCELLED
         return cls(sweep, sweep.inputs(), dict(lanes), metrics, status, diverged_at,
-                   {i: "invalid scenario" for i in bad})
+                   {i: "invalid scenario" for i in bad}, not_run if not_run.any() else None)
 
     def to_arrow(self) -> Any:
         """A ``pyarrow.Table`` of ``to_columns`` (needs pyarrow)."""
@@ -495,7 +507,8 @@ class SweepResult:
         """Mean, min and max of ``metric`` over each configuration's samples, each shaped ``sweep.shape``.
 
         A configuration counts only if the lane completed in every one of its samples: NaN otherwise (one
-        diverged plant makes a configuration fail).
+        diverged plant makes a configuration fail; a configuration of a cancelled sweep with a sample not run
+        has no value either).
         """
         if lane not in self.lanes:
             raise KeyError(f"lane {lane!r}: not in this sweep; lanes: {', '.join(self.lanes)}")
@@ -510,9 +523,16 @@ class SweepResult:
         return mean.reshape(s.shape), low.reshape(s.shape), high.reshape(s.shape)
 
     def failed_configs(self, lane: str) -> int:
-        """Configurations in which the lane did not complete in every sample (diverged, invalid or absent)."""
+        """Configurations in which the lane did not complete in every sample (diverged, invalid or absent);
+        those a cancelled sweep did not finish are ``cancelled_configs``, not failed."""
         s = self.sweep
-        return int(np.sum(np.any(self.status[lane].reshape(s.n_configs, s.samples) != _COMPLETED, axis=1)))
+        status = self.status[lane].reshape(s.n_configs, s.samples)
+        return int(np.sum(np.any((status != _COMPLETED) & (status != _CANCELLED), axis=1)))
+
+    def cancelled_configs(self, lane: str) -> int:
+        """Configurations with a sample the sweep was cancelled before simulating (none in a whole sweep)."""
+        s = self.sweep
+        return int(np.sum(np.any(self.status[lane].reshape(s.n_configs, s.samples) == _CANCELLED, axis=1)))
 
     def _pick(self, lane: str, metric: str, worst: bool) -> Pick | None:
         mean, low, high = self.grid(lane, metric)
@@ -601,20 +621,25 @@ def run_chunk(sweep: Sweep, start: int, stop: int, parallel: bool = True) -> Swe
     return SweepPart(start, stop, lanes, metrics, status, diverged_at, invalid)
 
 
-def assemble(sweep: Sweep, parts: Iterable[SweepPart]) -> SweepResult:
+def assemble(sweep: Sweep, parts: Iterable[SweepPart], cancelled: bool = False) -> SweepResult:
     """The ``SweepResult`` of parts that cover every run of ``sweep`` once, given in any order.
 
     Lanes are ordered by the first run that has them, as if the runs had been simulated in order; a lane a
     part lacks is ``absent`` in that part's runs, or ``invalid`` where the run's scenario was invalid.
+
+    ``cancelled``: the parts a cancelled sweep finished, which may leave runs out (each run still at most once):
+    the table has every run, and those left out have status ``cancelled`` in every lane (lanes no part has are
+    not in it).
     """
     ordered = sorted(parts, key=lambda p: p.start)
     at = 0
     for part in ordered:
-        if part.start != at:
-            what = "missing" if part.start > at else "given twice"
-            raise ValueError(f"sweep parts: runs {min(at, part.start)}..{max(at, part.start)} are {what}")
+        if part.start < at:
+            raise ValueError(f"sweep parts: runs {part.start}..{at} are given twice")
+        if part.start > at and not cancelled:
+            raise ValueError(f"sweep parts: runs {at}..{part.start} are missing")
         at = part.stop
-    if at != sweep.n_runs:
+    if at != sweep.n_runs and not cancelled:
         raise ValueError(f"sweep parts: runs {at}..{sweep.n_runs} are missing")
     n = sweep.n_runs
     lanes: dict[str, str] = {}
@@ -622,12 +647,17 @@ def assemble(sweep: Sweep, parts: Iterable[SweepPart]) -> SweepResult:
         for name, controller in part.lanes.items():
             lanes.setdefault(name, controller)
     metrics = {name: np.full((n, len(METRIC_NAMES)), np.nan) for name in lanes}
-    status = {name: np.full(n, _ABSENT, dtype=np.int8) for name in lanes}
+    status = {name: np.full(n, _CANCELLED if cancelled else _ABSENT, dtype=np.int8) for name in lanes}
     diverged_at = {name: np.full(n, np.nan) for name in lanes}
     invalid: dict[int, str] = {}
+    not_run = np.full(n, cancelled)
     for part in ordered:
         rows = slice(part.start, part.stop)
-        for name in part.lanes:
+        not_run[rows] = False
+        for name in lanes:
+            if name not in part.lanes:
+                status[name][rows] = _ABSENT
+                continue
             metrics[name][rows] = part.metrics[name]
             status[name][rows] = part.status[name]
             diverged_at[name][rows] = part.diverged_at[name]
@@ -636,7 +666,8 @@ def assemble(sweep: Sweep, parts: Iterable[SweepPart]) -> SweepResult:
         bad = np.fromiter(invalid, dtype=np.int64, count=len(invalid))
         for name in lanes:
             status[name][bad] = _INVALID
-    return SweepResult(sweep, sweep.inputs(), lanes, metrics, status, diverged_at, dict(sorted(invalid.items())))
+    return SweepResult(sweep, sweep.inputs(), lanes, metrics, status, diverged_at, dict(sorted(invalid.items())),
+                       not_run if not_run.any() else None)
 
 
 def run_sweep(

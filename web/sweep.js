@@ -206,8 +206,9 @@ async function finished(sweep) {
   $('btn-cancel').disabled = true;
   refreshList();
   const box = $('downloads');
-  box.hidden = sweep.status !== 'completed';
-  if (sweep.status !== 'completed') {
+  // a completed sweep has results; so has one cancelled (or interrupted) after some runs: those runs
+  box.hidden = !sweep.links?.results;
+  if (!sweep.links?.results) {
     $('plots').replaceChildren(el('p', { className: 'empty', text: `The sweep is ${sweep.status}: no results to show.` }));
     return;
   }
@@ -286,7 +287,7 @@ function heatMap(lane, data, grid, sc) {
         'data-i': i, 'data-j': j });
       if (v !== null) rect.setAttribute('fill', colour(sc.at(v)));
       rect.append(svg('title', {}, `${ax0.path} = ${label(ax0.values[i])}, ${ax1.path} = ${label(ax1.values[j])}: `
-        + `${grid.metric} ${num(v)}${grid.samples > 1 && v !== null ? ` (${num(data.low[i][j])} … ${num(data.high[i][j])})` : ''}`
+        + `${grid.metric} ${v === null && data.cancelled ? 'failed or not run' : num(v)}${grid.samples > 1 && v !== null ? ` (${num(data.low[i][j])} … ${num(data.high[i][j])})` : ''}`
         + ' — click to open in the live view'));
       rect.addEventListener('click', () => openConfig([ax0.values[i], ax1.values[j]]));
       root.append(rect);
@@ -312,7 +313,9 @@ function heatMap(lane, data, grid, sc) {
 
 function figure(lane, data, body) {
   const title = `${LANE_TITLES[lane] ?? lane}${data.controller !== lane ? ` (${data.controller})` : ''}`;
-  const failed = data.failed ? ` · ${data.failed} failed (grey)` : '';
+  const grey = [data.failed ? `${data.failed} failed` : '', data.cancelled ? `${data.cancelled} not run (cancelled)` : '']
+    .filter(Boolean).join(', ');
+  const failed = grey ? ` · ${grey} (grey)` : '';
   return el('figure', { className: 'plot', 'data-lane': lane, style: `--lane: ${LANE_COLORS[lane] ?? LANE_COLORS[data.controller] ?? '#7f7f7f'}` }, [
     el('figcaption', {}, [el('span', { className: 'swatch' }), el('span', { text: `${title}${failed}` })]),
     body,
@@ -372,7 +375,7 @@ async function linePlots(grid) {
 
 async function drawGrid() {
   const sweep = state.sweep;
-  if (!sweep || sweep.status !== 'completed') return;
+  if (!sweep || !sweep.links?.results) return;
   let grid;
   try {
     grid = await sweeps.grid(sweep.id, state.metric);

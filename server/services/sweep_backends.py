@@ -27,7 +27,12 @@ POLL_S = 0.2  # how often a waiting backend looks at the cancel flag
 
 
 class SweepCancelled(Exception):
-    """The sweep was cancelled before all its chunks were done."""
+    """The sweep was cancelled before all its chunks were done; ``partial`` is the table of the chunks that were
+    (``SweepResult.done`` runs; the others have status ``cancelled``)."""
+
+    def __init__(self, sweep: Sweep, parts: list[SweepPart]) -> None:
+        self.partial = assemble(sweep, parts, cancelled=True)
+        super().__init__(f"cancelled after {self.partial.done} of {sweep.n_runs} runs")
 
 
 class SweepFailed(Exception):
@@ -106,7 +111,7 @@ class InProcess:
         parts: list[SweepPart] = []
         for a, b in chunk_bounds(sweep.n_runs, chunk or 1000):
             if control is not None and control.cancelled:
-                raise SweepCancelled(f"cancelled after {a} of {sweep.n_runs} runs")
+                raise SweepCancelled(sweep, parts)
             parts.append(run_chunk(sweep, a, b, parallel=True))
             if progress is not None:
                 progress(b, sweep.n_runs)
@@ -165,7 +170,7 @@ class LocalPool:
         try:
             while pending:
                 if control is not None and control.cancelled:
-                    raise SweepCancelled(f"cancelled after {done} of {sweep.n_runs} runs")
+                    raise SweepCancelled(sweep, parts)
                 finished, pending = cf.wait(pending, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
                 for fut in finished:
                     try:
@@ -230,11 +235,11 @@ class DaskCluster:
             try:
                 for fut in dask.as_completed(futures, loop=client.loop):
                     if control is not None and control.cancelled:
-                        raise SweepCancelled(f"cancelled after {done} of {sweep.n_runs} runs")
+                        raise SweepCancelled(sweep, parts)
                     try:
                         part: SweepPart = fut.result()
                     except dask.CancelledError:
-                        raise SweepCancelled(f"cancelled after {done} of {sweep.n_runs} runs") from None
+                        raise SweepCancelled(sweep, parts) from None
                     except Exception as exc:  # the task's own error, or KilledWorker after repeated losses
                         raise SweepFailed(f"chunk {fut.key} failed on the cluster: {type(exc).__name__}: {exc}"
                                           ) from None

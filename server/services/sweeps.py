@@ -184,10 +184,8 @@ class SweepManager:
                     result = await asyncio.to_thread(
                         self.backend.run, job.sweep, self._chunk(job.sweep.n_runs),
                         lambda done, total: self._progress(job, done, total), job.control)
-                except SweepCancelled:
-                    self._end(job, "interrupted" if self.closing else "cancelled",
-                              f"{'the server stopped' if self.closing else 'cancelled'} after {row.done} of "
-                              f"{row.total} runs")
+                except SweepCancelled as cut:
+                    await self._keep_partial(job, cut.partial)
                     return
                 except SweepFailed as exc:
                     self._end(job, "failed", str(exc))
@@ -211,6 +209,23 @@ class SweepManager:
         finally:
             self.active.pop(job.id, None)
             job.ended.set()
+
+    async def _keep_partial(self, job: ActiveSweep, partial: SweepResult) -> None:
+        """A cancelled (or, at a server stop, interrupted) sweep keeps the table of the runs it finished."""
+        row = job.row
+        status = "interrupted" if self.closing else "cancelled"
+        why = "the server stopped" if self.closing else "cancelled"
+        row.done = partial.done
+        message = f"{why} after {row.done} of {row.total} runs"
+        if partial.done:
+            try:
+                row.results = await asyncio.to_thread(self.store.write_sweep_table, job.id, partial.to_arrow())
+            except OSError as exc:
+                message += f"; their table could not be saved: {exc}"
+            else:
+                row.lanes = dict(partial.lanes)
+                message += "; the table has their results (the other runs' status is 'cancelled')"
+        self._end(job, status, message)
 
     def _end(self, job: ActiveSweep, status: str, message: str) -> None:
         row = job.row
@@ -237,7 +252,7 @@ class SweepManager:
             eta = (row.total - row.done) / rate
         base = f"/api/sweeps/{row.id}"
         links = {"self": base, "cancel": f"{base}/cancel"}
-        if row.status == "completed":
+        if row.results:  # completed, or cancelled after some runs
             links |= {"results": f"{base}/results", "grid": f"{base}/grid"}
         return {
             "id": row.id, "status": row.status, "preset": spec.get("preset"), "name": scenario.get("name", ""),
@@ -274,8 +289,10 @@ class SweepManager:
 
     def _completed(self, sweep_id: str) -> SweepRow:
         row = self._row(sweep_id)
-        if row.status != "completed" or not row.results:
-            raise Conflict(f"sweep {sweep_id} is {row.status}: results exist once it has completed")
+        if not row.results:
+            why = "cancelled before any run was done" if row.status in ("cancelled", "interrupted") else row.status
+            raise Conflict(f"sweep {sweep_id} is {why}: results exist once it has completed, or once it is "
+                           "cancelled after some runs")
         return row
 
     async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
@@ -317,7 +334,7 @@ class SweepManager:
             mean, low, high = result.grid(name, metric)
             out[name] = {"controller": row.lanes[name], "z": _json_safe(mean.tolist()),
                          "low": _json_safe(low.tolist()), "high": _json_safe(high.tolist()),
-                         "failed": result.failed_configs(name)}
+                         "failed": result.failed_configs(name), "cancelled": result.cancelled_configs(name)}
         return {"metric": metric, "unit": sim_core.UNITS[metric], "samples": row.spec["samples"],
                 "axes": row.spec["axes"], "shape": list(result.sweep.shape), "lanes": out}
 

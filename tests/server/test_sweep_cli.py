@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import csv
+import re
+import signal
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -10,8 +13,10 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 
+import sim_core
 from server.cli import main
 from sim_core import METRICS
+from sim_core.sweep import Sweep, parse_axis, parse_monte_carlo
 
 SMALL = ["sweep", "--preset", "C3", "--duration", "0.2", "--workers", "0"]  # in this process: no pool to start
 METRIC_NAMES = [m.name for m in METRICS]
@@ -130,3 +135,41 @@ def test_sweep_on_a_dask_cluster_writes_the_same_table(tmp_path: Path, dask_clus
     assert dask.schema == local.schema and dask.num_rows == 6
     assert dask.to_pandas().equals(local.to_pandas())  # every value identical (NaN where NaN)
 
+
+
+def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
+    """A real process and a real SIGINT: the first Ctrl-C stops after the chunks running, writes the table of
+    the runs done (the others 'cancelled'), summarises them and exits 130."""
+    out = tmp_path / "cut.parquet"
+    argv = ["sweep", "--preset", "C3", "--duration", "2", "--axis", "lanes.adrc.omega=100:600:40",
+            "--axis", "lanes.adrc.n_ext=1,2,3", "--monte-carlo", "plant.J=rel:0.2", "--samples", "10",
+            "--workers", "1", "--chunk", "10", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "server.cli", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        err = []
+        for line in proc.stderr:  # the first progress line: some chunks are done, most are not
+            err.append(line)
+            if line.startswith("sweep: ") and "/1200 runs" in line:
+                proc.send_signal(signal.SIGINT)
+                break
+        stdout, rest = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    err_text = "".join(err) + rest
+    assert proc.returncode == 130, err_text
+    assert "sweep: stopping after the chunks being simulated" in err_text
+    m = re.search(r"sweep: cancelled after (\d+) of 1200 runs", err_text)
+    assert m is not None, err_text
+    done = int(m.group(1))
+    assert 0 < done < 1200 and f"wrote {out} (1200 rows)" in err_text
+    assert f"cancelled after {done} runs" in stdout.splitlines()[0]
+    table = pq.read_table(out)
+    status = table.column("adrc.status").to_pylist()
+    assert len(status) == 1200 and sum(s != "cancelled" for s in status) == done
+    assert status[0] == "completed"  # one worker: the chunks are done in order
+    sweep = Sweep(sim_core.preset("C3", {"duration": 2}), (parse_axis("lanes.adrc.omega=100:600:40"),
+                  parse_axis("lanes.adrc.n_ext=1,2,3")), parse_monte_carlo("plant.J=rel:0.2"), samples=10)
+    want = sim_core.simulate(sweep.scenario(0)).lanes["adrc"].metrics["iae"]
+    assert table.column("adrc.iae")[0].as_py() == pytest.approx(want, rel=1e-12)

@@ -364,6 +364,51 @@ def test_chunks_assembled_in_any_order_are_the_sweep() -> None:
         _equal_tables(assemble(sweep, order), whole)
 
 
+def test_a_cancelled_sweeps_parts_are_its_table_with_the_other_runs_cancelled() -> None:
+    base = preset("C3", {**SHORT, "lanes.adrc.omega": 100})
+    sweep = Sweep(base, (parse_axis("ts=0.001,0.01"), parse_axis("lanes.adrc.omega=100,300"),
+                         Axis("lanes.mfc", (None, {"controller": "pd"}))),
+                  parse_monte_carlo("plant.J=rel:0.3"), samples=2, seed=3)
+    whole = run_sweep(sweep, chunk=sweep.n_runs)
+    assert whole.not_run is None and whole.done == 16 and whole.cancelled_configs("adrc") == 0
+    bounds = chunk_bounds(sweep.n_runs, 2)
+    kept = [run_chunk(sweep, *bounds[i]) for i in (6, 0, 3)]  # finished in any order; 12, 13 are invalid
+    got = assemble(sweep, kept, cancelled=True)
+    ran = [0, 1, 6, 7, 12, 13]
+    assert got.not_run is not None and np.flatnonzero(~got.not_run).tolist() == ran and got.done == 6
+    assert got.lanes == whole.lanes and got.invalid == {12: whole.invalid[12], 13: whole.invalid[13]}
+    a, b = got.to_columns(), whole.to_columns()
+    assert list(a) == list(b)
+    other = got.not_run
+    for key, col in b.items():
+        if col.dtype == object:
+            assert a[key][ran].tolist() == col[ran].tolist(), key
+        else:
+            np.testing.assert_array_equal(a[key][ran], col[ran], err_msg=key)
+        if key.endswith(".status"):
+            assert set(a[key][other]) == {"cancelled"}
+        elif key not in whole.inputs:
+            assert np.isnan(a[key][other]).all(), key
+    # per configuration (2 samples each): those with a run not done have no value and are not counted failed
+    done_configs = [0, 3, 6]
+    for lane in whole.lanes:
+        mean, _, _ = got.grid(lane, "iae")
+        want, _, _ = whole.grid(lane, "iae")
+        flat, want_flat = mean.reshape(-1), want.reshape(-1)
+        np.testing.assert_array_equal(flat[done_configs], want_flat[done_configs])
+        assert np.isnan(np.delete(flat, done_configs)).all()
+        assert got.cancelled_configs(lane) == 5
+        status = whole.status[lane].reshape(8, 2)[done_configs]
+        assert got.failed_configs(lane) == int(np.any(status != 0, axis=1).sum())
+    # the table read back says the same; runs are still refused twice
+    back = SweepResult.from_columns(sweep, got.to_arrow().to_pydict(), got.lanes)
+    assert back.not_run is not None and (back.not_run == got.not_run).all() and back.done == 6
+    with pytest.raises(ValueError, match="given twice"):
+        assemble(sweep, [*kept, kept[0]], cancelled=True)
+    empty = assemble(sweep, [], cancelled=True)
+    assert empty.done == 0 and empty.lanes == {} and list(empty.to_columns()) == list(whole.inputs)
+
+
 def test_sweeps_and_parts_survive_pickling() -> None:
     sweep = Sweep(preset("C3", SHORT), (parse_axis("lanes.adrc.omega=100,200"),),
                   parse_monte_carlo("plant.J=normal:rel:0.2,plant.f_c=rel:0.5"), samples=500, seed=11)

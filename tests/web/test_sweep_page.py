@@ -91,6 +91,35 @@ def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: An
     assert console.errors() == []
 
 
+def test_a_cancelled_sweep_shows_the_configurations_it_finished(sweep_page: Any, server: Served,
+                                                                  console: Console) -> None:
+    page = sweep_page
+    # 120 configurations x 100 samples of 20 s: seconds of work, cancelled at the first progress
+    define(page, [("lanes.adrc.omega", "100:600:40"), ("lanes.adrc.n_ext", "1,2,3")], duration="20")
+    page.click("#mc-box summary")  # the Monte Carlo fields are folded away
+    page.fill("#monte-carlo", "plant.J=rel:0.2")
+    page.fill("#samples", "100")
+    page.click("#btn-run")
+    page.wait_for_function("() => Number(document.querySelector('#done').textContent) > 0", timeout=120_000)
+    page.click("#btn-cancel")
+    page.wait_for_selector("#sweep-status[data-status='cancelled']", timeout=60_000)
+    page.wait_for_selector("body[data-drawn]")
+    sweep_id = page.evaluate("() => window.pm1rSweep.state.sweep.id")
+    sweep = server.http.get(f"/api/sweeps/{sweep_id}").json()
+    assert 0 < sweep["done"] < 12_000 and page.inner_text("#done") == str(sweep["done"])
+    grid = server.http.get(f"/api/sweeps/{sweep_id}/grid").json()["lanes"]
+    for lane, title in (("adrc", "ADRC"), ("mfc", "MFC")):
+        not_run = grid[lane]["cancelled"]
+        assert grid[lane]["failed"] == 0 and 0 < not_run < 120
+        assert page.locator(f"svg.heat[data-lane='{lane}'] rect.cell").count() == 120
+        assert page.locator(f"svg.heat[data-lane='{lane}'] rect.cell.failed").count() == not_run
+        caption = page.locator(f"figure.plot[data-lane='{lane}'] figcaption").inner_text()
+        assert caption == f"{title} · {not_run} not run (cancelled) (grey)"
+    # the table of the runs done can be downloaded
+    assert page.locator("#downloads a").all_inner_texts() == ["CSV", "PARQUET", "JSON"]
+    assert console.errors() == []
+
+
 def test_a_bad_axis_is_shown_in_the_form(sweep_page: Any, console: Console) -> None:
     page = sweep_page
     define(page, [("lanes.adrc.omega", "50:600")])

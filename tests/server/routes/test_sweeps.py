@@ -197,9 +197,32 @@ def test_progress_moves_and_a_running_sweep_cancels(app_client: TestClient) -> N
     r = app_client.post(f"/api/sweeps/{sweep['id']}/cancel")
     assert r.status_code == 200, r.text
     data = until(app_client, sweep["id"])
-    assert data["status"] == "cancelled" and data["done"] < 1200 and "cancelled after" in data["message"]
+    assert data["status"] == "cancelled" and seen["done"] <= data["done"] < 1200
+    assert data["message"] == (f"cancelled after {data['done']} of 1200 runs; the table has their results (the "
+                               "other runs' status is 'cancelled')")
     assert app_client.post(f"/api/sweeps/{sweep['id']}/cancel").status_code == 409
-    assert app_client.get(f"/api/sweeps/{sweep['id']}/grid").status_code == 409
+
+    # the runs it finished are kept: each row as the engine gives that run alone; the others only say so
+    assert set(data["links"]) == {"self", "cancel", "results", "grid"}
+    table = app_client.get(f"/api/sweeps/{sweep['id']}/results").json()
+    assert table["total"] == 1200
+    cols = table["columns"]
+    ran = [i for i, st in enumerate(cols["adrc.status"]) if st != "cancelled"]
+    assert len(ran) == data["done"] and all(cols["mfc.status"][i] != "cancelled" for i in ran)
+    assert all(cols["adrc.iae"][i] is None and cols["mfc.status"][i] == "cancelled"
+               for i in set(range(1200)) - set(ran))
+    base = sim_core.with_overrides(sim_core.preset("C3"), LONG["overrides"])
+    full = Sweep(base, tuple(parse_axis(a) for a in LONG["axes"]), parse_monte_carlo("plant.J=rel:0.2"),
+                 samples=10, seed=sweep["seed"])
+    picked = ran[:: max(1, len(ran) // 4)]
+    for i, result in zip(picked, sim_core.simulate_many([full.scenario(i) for i in picked]), strict=True):
+        assert cols["adrc.status"][i] == "completed"
+        assert cols["adrc.iae"][i] == pytest.approx(result.lanes["adrc"].metrics["iae"], rel=1e-12)
+        assert cols["mfc.ise"][i] == pytest.approx(result.lanes["mfc"].metrics["ise"], rel=1e-12)
+    grid = app_client.get(f"/api/sweeps/{sweep['id']}/grid").json()["lanes"]["adrc"]
+    unfinished = {i // 10 for i in set(range(1200)) - set(ran)}  # configurations with a sample not run
+    assert grid["cancelled"] == len(unfinished) and grid["failed"] == 0
+    assert sum(v is None for row in grid["z"] for v in row) == len(unfinished)
     assert app_client.delete(f"/api/sweeps/{sweep['id']}").status_code == 204
 
 
@@ -258,13 +281,15 @@ def test_queue_limit_then_a_restart_interrupts_the_running_sweep(client_with: Cl
         sweep = create(c, LONG)
         r = c.post("/api/sweeps", json=BODY)
         assert r.status_code == 429 and "max_queued_sweeps = 1" in r.json()["detail"]
-        until(c, sweep["id"], ("running",))
-    # the server stopped while it ran: interrupted, and it says how far it got
+        wait_for(lambda: c.get(f"/api/sweeps/{sweep['id']}").json()["done"] > 0, "some runs done", 180)
+    # the server stopped while it ran: interrupted, it says how far it got, and it keeps the runs done
     with client_with(sweep_workers=1, max_queued_sweeps=1) as c:
         data = c.get(f"/api/sweeps/{sweep['id']}").json()
-        assert data["status"] == "interrupted" and data["done"] < 1200
-        assert "the server stopped" in data["message"]
-        assert c.get(f"/api/sweeps/{sweep['id']}/results").status_code == 409
+        assert data["status"] == "interrupted" and 0 < data["done"] < 1200
+        assert data["message"].startswith(f"the server stopped after {data['done']} of 1200 runs; the table has")
+        status = c.get(f"/api/sweeps/{sweep['id']}/results").json()["columns"]["adrc.status"]
+        assert len(status) == 1200 and sum(st == "completed" for st in status) == data["done"]
+        assert set(status) == {"completed", "cancelled"}
 
 
 def test_a_sweep_the_index_still_holds_as_running_is_interrupted_at_start(tmp_path: Path) -> None:

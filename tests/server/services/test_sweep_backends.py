@@ -69,12 +69,41 @@ def test_auto_chunk_and_backend_choice() -> None:
     assert isinstance(backend_for("tcp://127.0.0.1:1"), DaskCluster)
 
 
+def assert_partial_table(cut: SweepCancelled, want: SweepResult) -> list[int]:
+    """A cancelled sweep's table: the runs it finished as in the whole sweep's table, the others with their
+    inputs, status ``cancelled`` in every lane and no metrics; returns the runs it finished."""
+    got = cut.partial
+    assert got.not_run is not None
+    ran = [int(i) for i in np.flatnonzero(~got.not_run)]
+    assert got.done == len(ran) and str(cut) == f"cancelled after {len(ran)} of {want.sweep.n_runs} runs"
+    a, b = got.to_columns(), want.to_columns()
+    if not ran:  # no lane seen: only the inputs
+        assert got.lanes == {} and list(a) == list(want.inputs)
+        b = {k: b[k] for k in want.inputs}
+    else:
+        assert list(a) == list(b) and got.lanes == want.lanes
+    for key, col in b.items():
+        if key in want.inputs:
+            np.testing.assert_array_equal(a[key], col, err_msg=key)
+        elif key.endswith(".status"):
+            assert a[key][ran].tolist() == col[ran].tolist() and set(a[key][got.not_run]) <= {"cancelled"}
+        else:
+            np.testing.assert_array_equal(a[key][ran], col[ran], err_msg=key)
+            assert np.isnan(a[key][got.not_run]).all(), key
+    return ran
+
+
 def test_in_process_and_local_pool_equal_run_sweep() -> None:
     sweep = small_sweep()
     want = run_sweep(sweep, chunk=5)
     seen = Seen()
     assert_same_table(InProcess().run(sweep, 5, seen), want)
     check_progress(seen, 12, 3)
+    # cancelled after its first chunk: that chunk's runs are kept
+    control = Control()
+    with pytest.raises(SweepCancelled) as cut:
+        InProcess().run(sweep, 5, lambda done, total: control.cancel(), control)
+    assert assert_partial_table(cut.value, want) == [0, 1, 2, 3, 4]
     pool = LocalPool(2)
     try:
         seen = Seen()
@@ -82,8 +111,13 @@ def test_in_process_and_local_pool_equal_run_sweep() -> None:
         check_progress(seen, 12, 4)
         control = Control()
         control.cancel()
-        with pytest.raises(SweepCancelled, match="cancelled after 0 of 12 runs"):
+        with pytest.raises(SweepCancelled, match="cancelled after 0 of 12 runs") as cut:
             pool.run(sweep, 1, None, control)
+        assert assert_partial_table(cut.value, want) == []
+        control = Control()  # cancelled at the first chunk done: the chunks done by then, in whichever order
+        with pytest.raises(SweepCancelled) as cut:
+            pool.run(small_sweep(4), 1, lambda done, total: control.cancel(), control)
+        assert 1 <= len(assert_partial_table(cut.value, run_sweep(small_sweep(4)))) < 24
         # a worker that dies fails the sweep with a message, and the next sweep gets new processes
         procs = list(pool._pool()._processes.values())  # the executor's processes, to kill them
 
