@@ -194,6 +194,13 @@ def write_parquet(result: SweepResult, path: Path) -> int:
     return len(result)
 
 
+def _panel_title(result: SweepResult, lane: str, grey: str = "") -> str:
+    """A lane's panel title: its controller, and the configurations without a value and why."""
+    failed, cancelled = result.failed_configs(lane), result.cancelled_configs(lane)
+    notes = ([f"{failed} failed"] if failed else []) + ([f"{cancelled} not done"] if cancelled else [])
+    return f"{lane} ({result.lanes[lane]})" + (f": {', '.join(notes)}{grey}" if notes else "")
+
+
 def write_plot(result: SweepResult, metric: str, path: Path) -> None:
     """A heat map (two axes) or a line plot (one axis) of ``metric``, one panel per lane, on one colour/y scale."""
     from matplotlib import colormaps
@@ -224,8 +231,7 @@ def write_plot(result: SweepResult, metric: str, path: Path) -> None:
                 ax.set_xticks(x, [_value(v) for v in ax0.values], rotation=45, ha="right")
             if log:
                 ax.set_yscale("log")
-            failed = result.failed_configs(lane)
-            ax.set_title(f"{lane} ({result.lanes[lane]})" + (f": {failed} failed" if failed else ""))
+            ax.set_title(_panel_title(result, lane))
             ax.set_xlabel(ax0.path)
             ax.grid(True, alpha=0.3)
         axs[0].set_ylabel(label)
@@ -248,12 +254,12 @@ def write_plot(result: SweepResult, metric: str, path: Path) -> None:
                     if math.isfinite(v):
                         light = float(norm(v)) > 0.6  # viridis is light at its top
                         ax.text(i, j, f"{v:.3g}", ha="center", va="center", fontsize=6, color="k" if light else "w")
-            failed = result.failed_configs(lane)
-            ax.set_title(f"{lane} ({result.lanes[lane]})" + (f": {failed} failed (grey)" if failed else ""))
+            ax.set_title(_panel_title(result, lane, " (grey)"))
         axs[0].set_ylabel(ax1.path)
         if image is not None:
             fig.colorbar(image, ax=list(axs), label=label)
-    fig.suptitle(f"{s.base.name}: {metric}")
+    cut = "" if result.not_run is None else f" (cancelled after {result.done} of {s.n_runs} runs)"
+    fig.suptitle(f"{s.base.name}: {metric}{cut}")
     fig.savefig(str(path), dpi=120)
 
 

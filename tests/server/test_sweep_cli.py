@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -140,10 +141,10 @@ def test_sweep_on_a_dask_cluster_writes_the_same_table(tmp_path: Path, dask_clus
 def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
     """A real process and a real SIGINT: the first Ctrl-C stops after the chunks running, writes the table of
     the runs done (the others 'cancelled'), summarises them and exits 130."""
-    out = tmp_path / "cut.parquet"
+    out, plot = tmp_path / "cut.parquet", tmp_path / "cut.png"
     argv = ["sweep", "--preset", "C3", "--duration", "2", "--axis", "lanes.adrc.omega=100:600:40",
             "--axis", "lanes.adrc.n_ext=1,2,3", "--monte-carlo", "plant.J=rel:0.2", "--samples", "10",
-            "--workers", "1", "--chunk", "10", "--out", str(out)]
+            "--workers", "1", "--chunk", "10", "--out", str(out), "--plot", str(plot)]
     proc = subprocess.Popen([sys.executable, "-m", "server.cli", *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
@@ -163,7 +164,7 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
     m = re.search(r"sweep: cancelled after (\d+) of 1200 runs", err_text)
     assert m is not None, err_text
     done = int(m.group(1))
-    assert 0 < done < 1200 and f"wrote {out} (1200 rows)" in err_text
+    assert 0 < done < 1200 and f"wrote {out} (1200 rows)" in err_text and f"wrote {plot}" in err_text
     assert f"cancelled after {done} runs" in stdout.splitlines()[0]
     table = pq.read_table(out)
     status = table.column("adrc.status").to_pylist()
@@ -173,3 +174,22 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
                   parse_axis("lanes.adrc.n_ext=1,2,3")), parse_monte_carlo("plant.J=rel:0.2"), samples=10)
     want = sim_core.simulate(sweep.scenario(0)).lanes["adrc"].metrics["iae"]
     assert table.column("adrc.iae")[0].as_py() == pytest.approx(want, rel=1e-12)
+
+
+def test_a_cancelled_sweeps_summary_and_plot_titles_say_what_is_not_done() -> None:
+    from server.sweep_cli import _panel_title, summary
+    from sim_core.sweep import assemble, run_chunk
+
+    sweep = Sweep(sim_core.preset("C3", {"duration": 0.2}), (parse_axis("lanes.adrc.omega=100:300:3"),
+                  parse_axis("lanes.adrc.n_ext=1,2")))
+    whole = assemble(sweep, [run_chunk(sweep, 0, 6)])
+    cut = assemble(sweep, [run_chunk(sweep, 0, 2), run_chunk(sweep, 4, 5)], cancelled=True)  # runs 0, 1 and 4
+    assert _panel_title(whole, "adrc", " (grey)") == "adrc (adrc)"
+    assert _panel_title(cut, "adrc", " (grey)") == "adrc (adrc): 3 not done (grey)"
+    lines = summary(cut, "iae").splitlines()
+    assert lines[0].endswith("iae [rad s]; cancelled after 3 runs: ranked among the configurations done")
+    iae = cut.column("adrc.iae")
+    best = int(np.nanargmin(iae))
+    assert lines[1].split()[:3] == ["adrc", "best", f"{iae[best]:.4g}"] and f"(run {best})" in lines[1]
+    assert lines[2].endswith("failed in 0 of 6, not done in 3")
+    assert "not done" not in summary(whole, "iae")
