@@ -95,10 +95,15 @@ MARK_PIXELS = """([i, t, rgb]) => {
 EVENT_RGB = (0x8E, 0x44, 0xAD)  # the colour of the changes marked on the charts
 
 
+def ended(page: Any) -> None:
+    """The page has the run's end and has drawn it (it draws at the next animation frame, when it is dirty)."""
+    page.wait_for_function("() => window.pm1r.state.phase === 'finished' && !window.pm1r.state.dirty")
+
+
 def stop(page: Any, server: Served, run_id: str) -> dict[str, Any]:
     page.keyboard.press("Escape")
     run = finished(server, run_id)
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    ended(page)
     return run
 
 
@@ -134,7 +139,7 @@ def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served, cons
     assert colours == ["#1f77b4", "#ff7f0e"]
     run = finished(server, run_id)
     assert run["status"] == "completed" and set(run["lanes"]) == {"adrc", "mfc"}
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    ended(page)
     iae = page.locator('#metrics tr[data-lane="adrc"] td[data-key="iae"]').inner_text()
     assert float(iae) == pytest.approx(run["lanes"]["adrc"]["metrics"]["iae"], rel=1e-3)
     assert console.errors() == []
