@@ -428,5 +428,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m server.cli: the package's module, whose CliError the subcommands raise
+    from server.cli import main as entry
+
+    sys.exit(entry())

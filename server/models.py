@@ -70,8 +70,9 @@ class RunOut(BaseModel):
     t: float = Field(description="simulated time reached [s]")
     duration: float = Field(description="simulated horizon [s]")
     message: str = ""
-    saved: bool = Field(False, description="its signals and final state are on disk: false while it runs, for a "
-                        "moment after it ends, and while the data directory cannot be written")
+    saved: bool = Field(False, description="it is in the store with its signals and final state (after a crash "
+                        "of the server, as of its last checkpoint): false while it runs, for a moment after it "
+                        "ends, and while the data directory cannot be written")
     worker_pid: int | None = None
     lanes: dict[str, LaneOut] = Field(default_factory=dict)
     events: list[EventOut] = Field(default_factory=list)

@@ -151,6 +151,8 @@ def summary(result: SweepResult, metric: str) -> str:
             f"{s.base.duration:g} s; {metric} [{unit}]" + (", mean over the samples" if s.samples > 1 else ""))
     if result.not_run is not None:
         head += f"; cancelled after {result.done} runs: ranked among the configurations done"
+    if not result.lanes:
+        return f"{head}\nno lane to rank: each run done had an invalid scenario"
     rows: list[list[str]] = []
     for lane in result.lanes:
         best, worst = result.best(lane, metric), result.worst(lane, metric)
@@ -314,24 +316,37 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     progress = Progress(sweep.n_runs)
     control = Control()
 
+    pressed: list[int] = []
+
     def interrupt(signum: int, frame: Any) -> None:
-        if control.cancelled:
+        # It runs between two bytecodes of the main thread, which may hold a lock the cancel needs (a Dask
+        # client's) or be writing to stderr: so a raw write, and the cancel in a thread of its own.
+        if pressed:
             raise KeyboardInterrupt
-        _say("\nsweep: stopping after the chunks being simulated (Ctrl-C again to quit at once)")
-        control.cancel()
+        pressed.append(signum)
+        os.write(2, b"\nsweep: stopping after the chunks being simulated (Ctrl-C again to quit at once)\n")
+        threading.Thread(target=control.cancel, name="pm1r-sweep-cancel", daemon=True).start()
 
     main_thread = threading.current_thread() is threading.main_thread()  # (signals are the main thread's only)
     previous = signal.signal(signal.SIGINT, interrupt) if main_thread else None
     try:
-        result = backend.run(sweep, args.chunk, progress, control)
-    except SweepCancelled as cut:
-        result = cut.partial
+        try:
+            result = backend.run(sweep, args.chunk, progress, control)
+        except SweepCancelled as cut:
+            result = cut.partial
+        backend.close()  # (after a Ctrl-C nothing is left running: the chunks taken were waited for)
     except SweepFailed as exc:
+        backend.terminate()
         raise CliError(f"sweep failed: {exc}") from None
+    except BaseException:  # a second Ctrl-C (KeyboardInterrupt), or a bug: the processes go at once
+        backend.terminate()
+        raise
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
-        backend.close()
+    if result.done == 0:
+        _say(f"sweep: cancelled before any run was done, after {progress.elapsed:.2f} s; nothing written")
+        return 130
     rate = result.done / progress.elapsed
     if result.not_run is None:
         _say(f"sweep: {sweep.n_runs} runs in {progress.elapsed:.2f} s ({rate:.4g} runs/s)")
@@ -346,7 +361,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         _write("Parquet", args.out, write_parquet, result)
     if args.csv is not None:
         _write("CSV", args.csv, write_csv, result)
-    if args.plot is not None:
+    if args.plot is not None and not result.lanes:
+        _say(f"warning: no plot written to {args.plot}: no run done has a lane (each one's scenario was invalid)")
+    elif args.plot is not None:
         _write("plot", args.plot, write_plot, result, args.metric)
     _say(summary(result, args.metric), sys.stdout)
     return 0 if result.not_run is None else 130

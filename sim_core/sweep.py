@@ -522,17 +522,21 @@ class SweepResult:
         high = np.where(ok, values.max(axis=1), np.nan)
         return mean.reshape(s.shape), low.reshape(s.shape), high.reshape(s.shape)
 
-    def failed_configs(self, lane: str) -> int:
-        """Configurations in which the lane did not complete in every sample (diverged, invalid or absent);
-        those a cancelled sweep did not finish are ``cancelled_configs``, not failed."""
+    def _failed_and_cancelled(self, lane: str) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
         s = self.sweep
         status = self.status[lane].reshape(s.n_configs, s.samples)
-        return int(np.sum(np.any((status != _COMPLETED) & (status != _CANCELLED), axis=1)))
+        failed = np.any((status != _COMPLETED) & (status != _CANCELLED), axis=1)
+        return failed, ~failed & np.any(status == _CANCELLED, axis=1)
+
+    def failed_configs(self, lane: str) -> int:
+        """Configurations in which the lane did not complete in every sample it was run in (diverged, invalid or
+        absent). With ``cancelled_configs``, the configurations ``grid`` gives no value."""
+        return int(np.count_nonzero(self._failed_and_cancelled(lane)[0]))
 
     def cancelled_configs(self, lane: str) -> int:
-        """Configurations with a sample the sweep was cancelled before simulating (none in a whole sweep)."""
-        s = self.sweep
-        return int(np.sum(np.any(self.status[lane].reshape(s.n_configs, s.samples) == _CANCELLED, axis=1)))
+        """Configurations that did not fail in the samples run, but have a sample the sweep was cancelled before
+        simulating (none in a whole sweep)."""
+        return int(np.count_nonzero(self._failed_and_cancelled(lane)[1]))
 
     def _pick(self, lane: str, metric: str, worst: bool) -> Pick | None:
         mean, low, high = self.grid(lane, metric)

@@ -10,13 +10,14 @@ per core, a Dask worker one task per thread.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import math
 import multiprocessing as mp
 import os
 import secrets
 import signal
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
@@ -75,16 +76,38 @@ class Backend(Protocol):
     def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
             control: Control | None = None) -> SweepResult:
         """Every run of ``sweep``, ``chunk`` runs per task (default ``auto_chunk``); ``progress(done, total)``
-        after each chunk (an exception it raises stops the sweep); SweepCancelled, SweepFailed."""
+        after each chunk (an exception it raises stops the sweep); SweepFailed, or SweepCancelled once
+        ``control`` is cancelled: no chunk starts after that, those being simulated are waited for and kept."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release the backend's resources, waiting for the chunks still being simulated."""
+        ...
+
+    def terminate(self) -> None:
+        """Release them at once: chunks being simulated are lost (a second Ctrl-C, an error)."""
+        ...
 
 
 def auto_chunk(n_runs: int, workers: int, largest: int = 1000, per_worker: int = 4) -> int:
     """Runs per chunk: about ``per_worker`` chunks per worker (so they share the work and progress moves), at
     most ``largest`` (memory), at least one."""
     return max(1, min(largest, math.ceil(n_runs / (per_worker * max(1, workers)))))
+
+
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """SIGINT ignored while worker processes are started, when called from the main thread: a process inherits
+    that across exec, so that a Ctrl-C at a terminal, which reaches the whole process group, cannot kill one
+    before ``_worker_init`` (Python installs its KeyboardInterrupt handler only where SIGINT is not ignored)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _worker_init(nice: int) -> None:
@@ -104,6 +127,9 @@ class InProcess:
         return "this process"
 
     def close(self) -> None:
+        """Nothing to stop."""
+
+    def terminate(self) -> None:
         """Nothing to stop."""
 
     def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
@@ -156,21 +182,39 @@ class LocalPool:
         if executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
 
+    def terminate(self) -> None:
+        """Kill the processes now (the chunks they are running are lost)."""
+        with self._lock:
+            executor, self._executor = self._executor, None
+        if executor is not None:
+            processes = dict(getattr(executor, "_processes", None) or {})  # (no public way to reach them)
+            executor.shutdown(wait=False, cancel_futures=True)
+            for proc in processes.values():
+                with contextlib.suppress(OSError):
+                    proc.kill()
+
     def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
             control: Control | None = None) -> SweepResult:
         bounds = chunk_bounds(sweep.n_runs, chunk or auto_chunk(sweep.n_runs, self.workers))
         executor = self._pool()
         try:
-            pending = {executor.submit(run_chunk, sweep, a, b, False) for a, b in bounds}
+            with _interrupts_ignored():  # the processes started now ignore Ctrl-C from their start
+                pending = {executor.submit(run_chunk, sweep, a, b, False) for a, b in bounds}
         except BrokenProcessPool as exc:
             self._drop(executor)
             raise SweepFailed(f"the local worker processes are gone: {exc}") from None
         parts: list[SweepPart] = []
         done = 0
+        cancelled = False
         try:
             while pending:
-                if control is not None and control.cancelled:
-                    raise SweepCancelled(sweep, parts)
+                if control is not None and control.cancelled and not cancelled:
+                    # no chunk starts now; those the processes have taken are waited for, and kept
+                    cancelled = True
+                    for fut in pending:
+                        fut.cancel()
+                    pending = {fut for fut in pending if not fut.cancelled()}
+                    continue
                 finished, pending = cf.wait(pending, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
                 for fut in finished:
                     try:
@@ -186,6 +230,8 @@ class LocalPool:
         finally:
             for fut in pending:
                 fut.cancel()
+        if cancelled and done < sweep.n_runs:
+            raise SweepCancelled(sweep, parts)
         return assemble(sweep, parts)
 
 
@@ -210,6 +256,9 @@ class DaskCluster:
     def close(self) -> None:
         """Nothing to stop: each sweep has its own client."""
 
+    def terminate(self) -> None:
+        """Nothing to stop: a sweep's client cancels its chunks as it leaves."""
+
     def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
             control: Control | None = None) -> SweepResult:
         import distributed
@@ -228,25 +277,36 @@ class DaskCluster:
                               pure=False)
                 for a, b in chunk_bounds(sweep.n_runs, chunk)
             ]
-            if control is not None:
-                control.on_cancel(lambda: client.cancel(futures))
+            if control is not None:  # the chunks not done yet; those done are still fetched, below
+                control.on_cancel(lambda: client.cancel([f for f in futures if not f.done()]))
             parts: list[SweepPart] = []
+            fetched: set[str] = set()
             done = 0
+            cancelled = False
             try:
                 for fut in dask.as_completed(futures, loop=client.loop):
                     if control is not None and control.cancelled:
-                        raise SweepCancelled(sweep, parts)
+                        cancelled = True
+                        break
                     try:
                         part: SweepPart = fut.result()
                     except dask.CancelledError:
-                        raise SweepCancelled(sweep, parts) from None
+                        cancelled = True
+                        break
                     except Exception as exc:  # the task's own error, or KilledWorker after repeated losses
                         raise SweepFailed(f"chunk {fut.key} failed on the cluster: {type(exc).__name__}: {exc}"
                                           ) from None
                     parts.append(part)
+                    fetched.add(fut.key)
                     done += len(part)
                     if progress is not None:
                         progress(done, sweep.n_runs)
+                if cancelled:
+                    for fut in futures:  # the chunks that were done when the sweep was cancelled are kept
+                        if fut.key not in fetched and fut.status == "finished":
+                            with contextlib.suppress(Exception):
+                                parts.append(fut.result())
+                    raise SweepCancelled(sweep, parts)
             finally:
                 client.cancel([f for f in futures if not f.done()])
         return assemble(sweep, parts)

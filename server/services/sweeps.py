@@ -193,7 +193,7 @@ class SweepManager:
                 row.elapsed = time.monotonic() - job.t0
                 row.done = row.total
                 try:
-                    row.results = await asyncio.to_thread(self.store.write_sweep_table, job.id, result.to_arrow())
+                    row.results = await asyncio.to_thread(self._write_table, job.id, result)
                 except OSError as exc:
                     self._end(job, "failed", f"the table could not be saved: {exc}")
                     return
@@ -210,6 +210,10 @@ class SweepManager:
             self.active.pop(job.id, None)
             job.ended.set()
 
+    def _write_table(self, sweep_id: str, result: SweepResult) -> str:
+        """(In a thread: a table of a million rows takes a while to build.)"""
+        return self.store.write_sweep_table(sweep_id, result.to_arrow())
+
     async def _keep_partial(self, job: ActiveSweep, partial: SweepResult) -> None:
         """A cancelled (or, at a server stop, interrupted) sweep keeps the table of the runs it finished."""
         row = job.row
@@ -219,7 +223,7 @@ class SweepManager:
         message = f"{why} after {row.done} of {row.total} runs"
         if partial.done:
             try:
-                row.results = await asyncio.to_thread(self.store.write_sweep_table, job.id, partial.to_arrow())
+                row.results = await asyncio.to_thread(self._write_table, job.id, partial)
             except OSError as exc:
                 message += f"; their table could not be saved: {exc}"
             else:
@@ -352,7 +356,7 @@ class SweepManager:
         if row.status == "queued":
             self._end(job, "cancelled", "cancelled before it started")
         else:
-            job.control.cancel()
+            await asyncio.to_thread(job.control.cancel)  # (a Dask backend's hook waits for its client)
             try:
                 await asyncio.wait_for(job.ended.wait(), CANCEL_WAIT_S)
             except TimeoutError:
@@ -371,7 +375,7 @@ class SweepManager:
         for job in list(self.active.values()):
             if job.row.status == "queued":
                 self._end(job, "interrupted", "the server stopped before the sweep started")
-            job.control.cancel()
+            await asyncio.to_thread(job.control.cancel)
         if self._tasks:
             await asyncio.wait(list(self._tasks), timeout=30)
         await asyncio.to_thread(self.backend.close)

@@ -1,18 +1,22 @@
-"""``pm1r sweep`` end to end on small sweeps (``main([...])`` in-process): files, summary, progress, errors."""
+"""``pm1r sweep`` end to end on small sweeps (``main([...])`` in-process): files, summary, progress, errors; and
+Ctrl-C at a terminal (a real process group and real signals)."""
 
 from __future__ import annotations
 
 import csv
+import os
 import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from support import wait_for
 
 import sim_core
 from server.cli import main
@@ -138,33 +142,65 @@ def test_sweep_on_a_dask_cluster_writes_the_same_table(tmp_path: Path, dask_clus
 
 
 
-def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
-    """A real process and a real SIGINT: the first Ctrl-C stops after the chunks running, writes the table of
-    the runs done (the others 'cancelled'), summarises them and exits 130."""
-    out, plot = tmp_path / "cut.parquet", tmp_path / "cut.png"
-    argv = ["sweep", "--preset", "C3", "--duration", "2", "--axis", "lanes.adrc.omega=100:600:40",
-            "--axis", "lanes.adrc.n_ext=1,2,3", "--monte-carlo", "plant.J=rel:0.2", "--samples", "10",
-            "--workers", "1", "--chunk", "10", "--out", str(out), "--plot", str(plot)]
-    proc = subprocess.Popen([sys.executable, "-m", "server.cli", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+CUT_AXES = ["--axis", "lanes.adrc.omega=100:600:40", "--axis", "lanes.adrc.n_ext=1,2,3",
+            "--monte-carlo", "plant.J=rel:0.2", "--samples", "10"]  # 1200 runs
+
+
+class Terminal:
+    """``pm1r sweep`` in a process group of its own, as at a terminal, where Ctrl-C sends SIGINT to the whole
+    group: the command and its worker processes."""
+
+    def __init__(self, *args: str) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "server.cli", "sweep", "--preset", "C3", *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     start_new_session=True)
+        self.err: list[str] = []
+
+    def until(self, pattern: str) -> None:
+        """Read stderr up to a line that matches."""
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.err.append(line)
+            if re.search(pattern, line):
+                return
+        raise AssertionError(f"no line like {pattern!r} in: {''.join(self.err)}")
+
+    def ctrl_c(self) -> None:
+        os.killpg(self.proc.pid, signal.SIGINT)
+
+    def end(self) -> tuple[int, str, str]:
+        """Exit code, stdout and stderr; and no process of the group is left (its workers are gone too)."""
+        try:
+            out, rest = self.proc.communicate(timeout=120)
+        finally:
+            self.proc.kill()
+        wait_for(lambda: not _group_alive(self.proc.pid), "the sweep's worker processes to be gone", 30)
+        return self.proc.returncode, out, "".join(self.err) + rest
+
+
+def _group_alive(pgid: int) -> bool:
     try:
-        assert proc.stderr is not None
-        err = []
-        for line in proc.stderr:  # the first progress line: some chunks are done, most are not
-            err.append(line)
-            if line.startswith("sweep: ") and "/1200 runs" in line:
-                proc.send_signal(signal.SIGINT)
-                break
-        stdout, rest = proc.communicate(timeout=120)
-    finally:
-        proc.kill()
-    err_text = "".join(err) + rest
-    assert proc.returncode == 130, err_text
-    assert "sweep: stopping after the chunks being simulated" in err_text
-    m = re.search(r"sweep: cancelled after (\d+) of 1200 runs", err_text)
-    assert m is not None, err_text
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
+    """The first Ctrl-C stops after the chunks being simulated, writes the table of the runs done (the others
+    'cancelled'), summarises them and exits 130."""
+    out, plot = tmp_path / "cut.parquet", tmp_path / "cut.png"
+    term = Terminal("--duration", "2", *CUT_AXES, "--workers", "1", "--chunk", "10", "--out", str(out),
+                    "--plot", str(plot))
+    term.until(r"^sweep: \d+/1200 runs")  # the first chunk is done, most are not
+    term.ctrl_c()
+    code, stdout, err = term.end()
+    assert code == 130, err
+    assert "sweep: stopping after the chunks being simulated" in err and "Traceback" not in err
+    m = re.search(r"sweep: cancelled after (\d+) of 1200 runs", err)
+    assert m is not None, err
     done = int(m.group(1))
-    assert 0 < done < 1200 and f"wrote {out} (1200 rows)" in err_text and f"wrote {plot}" in err_text
+    assert 0 < done < 1200 and f"wrote {out} (1200 rows)" in err and f"wrote {plot}" in err
     assert f"cancelled after {done} runs" in stdout.splitlines()[0]
     table = pq.read_table(out)
     status = table.column("adrc.status").to_pylist()
@@ -174,6 +210,36 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_runs_done(tmp_path: Path) -> None:
                   parse_axis("lanes.adrc.n_ext=1,2,3")), parse_monte_carlo("plant.J=rel:0.2"), samples=10)
     want = sim_core.simulate(sweep.scenario(0)).lanes["adrc"].metrics["iae"]
     assert table.column("adrc.iae")[0].as_py() == pytest.approx(want, rel=1e-12)
+
+
+def test_ctrl_c_while_the_workers_start_cancels_without_failing(tmp_path: Path) -> None:
+    """A Ctrl-C that reaches the worker processes while they start (importing, for seconds) must not kill them:
+    the sweep is cancelled, not failed, and says how far it got."""
+    out = tmp_path / "early.parquet"
+    term = Terminal("--duration", "2", *CUT_AXES, "--workers", "2", "--chunk", "10", "--out", str(out))
+    term.until(r"^sweep: 1200 runs .* on 2 local process\(es\)")
+    time.sleep(0.2)  # the processes are being started (each imports the kernels before its first chunk)
+    term.ctrl_c()
+    code, _, err = term.end()
+    assert code == 130 and "Traceback" not in err and "sweep failed" not in err, err
+    cut = re.search(r"sweep: cancelled after (\d+) of 1200 runs", err)
+    if cut is None:  # no chunk had been taken yet
+        assert "sweep: cancelled before any run was done" in err and "nothing written" in err, err
+        assert not out.exists()
+    else:
+        assert pq.read_table(out).num_rows == 1200
+
+
+def test_a_second_ctrl_c_quits_at_once_and_leaves_no_process(tmp_path: Path) -> None:
+    out = tmp_path / "quit.parquet"
+    term = Terminal("--duration", "20", *CUT_AXES, "--workers", "1", "--chunk", "200", "--out", str(out))
+    term.until(r"^sweep: \d+/1200 runs")  # the next chunk takes about half a second
+    term.ctrl_c()
+    term.until("stopping after the chunks being simulated")
+    term.ctrl_c()
+    code, _, err = term.end()
+    assert code == 130 and err.rstrip().endswith("interrupted") and "Traceback" not in err, err
+    assert not out.exists()
 
 
 def test_a_cancelled_sweeps_summary_and_plot_titles_say_what_is_not_done() -> None:

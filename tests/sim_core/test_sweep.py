@@ -400,6 +400,11 @@ def test_a_cancelled_sweeps_parts_are_its_table_with_the_other_runs_cancelled() 
         assert got.cancelled_configs(lane) == 5
         status = whole.status[lane].reshape(8, 2)[done_configs]
         assert got.failed_configs(lane) == int(np.any(status != 0, axis=1).sum())
+    # half a configuration: a failed sample makes it failed, else a sample not run makes it cancelled, never both
+    half = assemble(sweep, [run_chunk(sweep, 2, 3), run_chunk(sweep, 12, 13)], cancelled=True)  # 12 is invalid
+    assert half.column("adrc.status")[[2, 3, 12, 13]].tolist() == ["completed", "cancelled", "invalid", "cancelled"]
+    assert half.failed_configs("adrc") == 1 and half.cancelled_configs("adrc") == 7
+    assert np.isnan(half.grid("adrc", "iae")[0]).all()  # no configuration has all its samples
     # the table read back says the same; runs are still refused twice
     back = SweepResult.from_columns(sweep, got.to_arrow().to_pydict(), got.lanes)
     assert back.not_run is not None and (back.not_run == got.not_run).all() and back.done == 6

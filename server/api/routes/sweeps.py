@@ -69,8 +69,9 @@ async def get_results(
     limit: Annotated[int | None, Query(ge=1, le=1_000_000, description="JSON: rows of this page (all)")] = None,
     offset: Annotated[int, Query(ge=0, le=2**63 - 1, description="JSON: the page's first row")] = 0,
 ) -> Response:
-    """The table of a completed sweep: one row per run, the values used and every metric of every lane. JSON
-    pages with ``limit`` and ``offset`` (``total`` is every row); CSV and Parquet are the whole table."""
+    """The table of a completed sweep, or of the runs a cancelled one had done (the others with status
+    ``cancelled``): one row per run, the values used and every metric of every lane. JSON pages with ``limit``
+    and ``offset`` (``total`` is every row); CSV and Parquet are the whole table."""
     body = await sweeps.results(sweep_id, format, limit, offset)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="sweep-{sweep_id}.{format}"'}
     return Response(body, media_type=MEDIA[format], headers=headers)

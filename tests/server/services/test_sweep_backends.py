@@ -182,8 +182,10 @@ def test_dask_cancel_and_unreachable_scheduler(dask_cluster: Any) -> None:
     def cancel_early(done: int, total: int) -> None:
         control.cancel()
 
-    with pytest.raises(SweepCancelled, match="cancelled after"):
+    with pytest.raises(SweepCancelled, match="cancelled after") as cut:
         DaskCluster(dask_cluster.scheduler_address, timeout=30).run(sweep, 1, cancel_early, control)
+    # the chunk that called progress, and any others done by then, are kept
+    assert 1 <= len(assert_partial_table(cut.value, run_sweep(sweep))) < 24
     closed = DaskCluster("tcp://127.0.0.1:9", timeout=2)
     with pytest.raises(SweepFailed, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         closed.run(sweep)
