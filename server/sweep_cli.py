@@ -336,10 +336,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             result = cut.partial
         backend.close()  # (after a Ctrl-C nothing is left running: the chunks taken were waited for)
     except SweepFailed as exc:
-        backend.terminate()
+        backend.close()
         raise CliError(f"sweep failed: {exc}") from None
-    except BaseException:  # a second Ctrl-C (KeyboardInterrupt), or a bug: the processes go at once
+    except KeyboardInterrupt:  # the second Ctrl-C: the worker processes killed, and out at once
         backend.terminate()
+        raise
+    except BaseException:
+        backend.close()
         raise
     finally:
         if main_thread:

@@ -85,7 +85,8 @@ class Backend(Protocol):
         ...
 
     def terminate(self) -> None:
-        """Release them at once: chunks being simulated are lost (a second Ctrl-C, an error)."""
+        """Stop what simulates chunks at once, for a process about to exit (a second Ctrl-C): the chunks being
+        simulated are lost."""
         ...
 
 
@@ -187,50 +188,49 @@ class LocalPool:
         with self._lock:
             executor, self._executor = self._executor, None
         if executor is not None:
-            processes = dict(getattr(executor, "_processes", None) or {})  # (no public way to reach them)
-            executor.shutdown(wait=False, cancel_futures=True)
-            for proc in processes.values():
+            for proc in list((getattr(executor, "_processes", None) or {}).values()):  # (no public way to them)
                 with contextlib.suppress(OSError):
                     proc.kill()
+            executor.shutdown(wait=True)  # its thread sees them gone, fails their futures and cleans up
 
     def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
             control: Control | None = None) -> SweepResult:
-        bounds = chunk_bounds(sweep.n_runs, chunk or auto_chunk(sweep.n_runs, self.workers))
+        """The chunks are handed out as the processes take them (as many in flight as the executor queues
+        itself: one per process and one more), so a cancel has only to stop handing them out: no future is ever
+        cancelled (Python 3.11's executor fails on cancelled futures when its processes die)."""
+        todo = iter(chunk_bounds(sweep.n_runs, chunk or auto_chunk(sweep.n_runs, self.workers)))
         executor = self._pool()
-        try:
-            with _interrupts_ignored():  # the processes started now ignore Ctrl-C from their start
-                pending = {executor.submit(run_chunk, sweep, a, b, False) for a, b in bounds}
-        except BrokenProcessPool as exc:
-            self._drop(executor)
-            raise SweepFailed(f"the local worker processes are gone: {exc}") from None
+        pending: set[cf.Future[SweepPart]] = set()
+
+        def hand_out() -> None:
+            if control is not None and control.cancelled:
+                return  # none after a cancel; those the processes have are waited for, and kept
+            try:
+                while len(pending) <= self.workers and (bounds := next(todo, None)) is not None:
+                    pending.add(executor.submit(run_chunk, sweep, *bounds, False))
+            except BrokenProcessPool as exc:
+                self._drop(executor)
+                raise SweepFailed(f"the local worker processes are gone: {exc}") from None
+
+        with _interrupts_ignored():  # the processes started now ignore Ctrl-C from their start
+            hand_out()
         parts: list[SweepPart] = []
         done = 0
-        cancelled = False
-        try:
-            while pending:
-                if control is not None and control.cancelled and not cancelled:
-                    # no chunk starts now; those the processes have taken are waited for, and kept
-                    cancelled = True
-                    for fut in pending:
-                        fut.cancel()
-                    pending = {fut for fut in pending if not fut.cancelled()}
-                    continue
-                finished, pending = cf.wait(pending, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
-                for fut in finished:
-                    try:
-                        part = fut.result()
-                    except BrokenProcessPool:
-                        self._drop(executor)
-                        raise SweepFailed("a local worker process died (killed, or out of memory) while "
-                                          "simulating a chunk") from None
-                    parts.append(part)
-                    done += len(part)
-                    if progress is not None:
-                        progress(done, sweep.n_runs)
-        finally:
-            for fut in pending:
-                fut.cancel()
-        if cancelled and done < sweep.n_runs:
+        while pending:
+            finished, pending = cf.wait(pending, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                try:
+                    part = fut.result()
+                except BrokenProcessPool:
+                    self._drop(executor)
+                    raise SweepFailed("a local worker process died (killed, or out of memory) while "
+                                      "simulating a chunk") from None
+                parts.append(part)
+                done += len(part)
+                if progress is not None:
+                    progress(done, sweep.n_runs)
+            hand_out()
+        if done < sweep.n_runs:
             raise SweepCancelled(sweep, parts)
         return assemble(sweep, parts)
 

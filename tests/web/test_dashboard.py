@@ -95,6 +95,13 @@ MARK_PIXELS = """([i, t, rgb]) => {
 EVENT_RGB = (0x8E, 0x44, 0xAD)  # the colour of the changes marked on the charts
 
 
+def shows(page: Any, selector: str, text: str) -> None:
+    """Wait for ``selector``'s text to include ``text``: the page draws what it has got at its next animation
+    frame, which comes late on a loaded machine."""
+    page.wait_for_function("([sel, text]) => (document.querySelector(sel)?.innerText ?? '').includes(text)",
+                           arg=[selector, text])
+
+
 def ended(page: Any) -> None:
     """The page has the run's end and has drawn it (it draws at the next animation frame, when it is dirty)."""
     page.wait_for_function("() => window.pm1r.state.phase === 'finished' && !window.pm1r.state.dirty")
@@ -373,7 +380,7 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
 
     event = wait_for(patched, "the run's events to show the new term")[0]
     page.wait_for_function("() => window.pm1r.state.run.events.length === 2")
-    assert "ref term 2 amplitude 0.2" in page.locator("#event-list").inner_text()
+    shows(page, "#event-list", "ref term 2 amplitude 0.2")
     page.wait_for_function("t => window.pm1r.state.run.tReached > t + 0.2", arg=event["t"])
     run = stop(page, server, run_id)
     assert [list(e["overrides"]) for e in run["events"]] == [["lanes.mfc.kp"], ["reference.extra.0.amplitude"]]
@@ -604,7 +611,7 @@ def test_two_runs_overlay_and_large_font(page: Any, server: Served) -> None:
     page.wait_for_function("id => window.pm1r.state.compare && window.pm1r.state.compare.id === id", arg=ids[1])
     labels = page.evaluate("() => window.pm1r.charts().plots[0].plot.series.map(s => s.label)")
     assert {"A ADRC y", "B ADRC y", "A MFC y", "B MFC y"} <= set(labels)
-    assert page.locator("#metrics tbody tr").count() == 4
+    page.wait_for_function("() => document.querySelectorAll('#metrics tbody tr').length === 4")
     assert "Comparing" in page.locator("#viewing").inner_text()
     size = page.evaluate("() => parseFloat(getComputedStyle(document.documentElement).fontSize)")
     page.keyboard.press("l")
