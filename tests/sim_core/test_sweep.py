@@ -344,12 +344,17 @@ def _equal_tables(a: SweepResult, b: SweepResult) -> None:
     assert a.lanes == b.lanes and a.invalid == b.invalid
 
 
-def test_chunks_assembled_in_any_order_are_the_sweep() -> None:
+def mixed_sweep() -> Sweep:
+    """16 runs, 8 configurations of 2 samples: runs 12-15 (ts = 0.01, omega = 300) are invalid, and the mfc lane
+    is a pd controller where lanes.mfc is replaced, absent where it is null."""
     base = preset("C3", {**SHORT, "lanes.adrc.omega": 100})
-    # run 3 (ts = 0.01, omega = 300) is invalid; the pd lane exists only where lanes.mfc is replaced
-    sweep = Sweep(base, (parse_axis("ts=0.001,0.01"), parse_axis("lanes.adrc.omega=100,300"),
-                         Axis("lanes.mfc", (None, {"controller": "pd"}))),
-                  parse_monte_carlo("plant.J=rel:0.3"), samples=2, seed=3)
+    return Sweep(base, (parse_axis("ts=0.001,0.01"), parse_axis("lanes.adrc.omega=100,300"),
+                        Axis("lanes.mfc", (None, {"controller": "pd"}))),
+                 parse_monte_carlo("plant.J=rel:0.3"), samples=2, seed=3)
+
+
+def test_chunks_assembled_in_any_order_are_the_sweep() -> None:
+    sweep = mixed_sweep()
     whole = run_sweep(sweep, chunk=sweep.n_runs)
     assert whole.lanes == {"adrc": "adrc", "mfc": "pd"} and sorted(whole.invalid) == [12, 13, 14, 15]
     assert chunk_bounds(sweep.n_runs, 3)[-1] == (15, 16)
@@ -365,10 +370,7 @@ def test_chunks_assembled_in_any_order_are_the_sweep() -> None:
 
 
 def test_a_cancelled_sweeps_parts_are_its_table_with_the_other_runs_cancelled() -> None:
-    base = preset("C3", {**SHORT, "lanes.adrc.omega": 100})
-    sweep = Sweep(base, (parse_axis("ts=0.001,0.01"), parse_axis("lanes.adrc.omega=100,300"),
-                         Axis("lanes.mfc", (None, {"controller": "pd"}))),
-                  parse_monte_carlo("plant.J=rel:0.3"), samples=2, seed=3)
+    sweep = mixed_sweep()
     whole = run_sweep(sweep, chunk=sweep.n_runs)
     assert whole.not_run is None and whole.done == 16 and whole.cancelled_configs("adrc") == 0
     bounds = chunk_bounds(sweep.n_runs, 2)
