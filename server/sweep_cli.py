@@ -268,6 +268,43 @@ def write_plot(result: SweepResult, metric: str, path: Path) -> None:
 # ----------------------------------------------------------------------------------------------- command
 
 
+class CtrlC:
+    """pm1r sweep's Ctrl-C, in the main thread: the first one cancels the sweep (the chunks being simulated are
+    finished and kept), or, once the runs are done, lets the files be written; a second one quits at once
+    (KeyboardInterrupt), and Ctrl-C is ignored from then on, so that more presses cannot break the exit.
+
+    The handler runs between two bytecodes of the main thread, which may hold a lock the cancel needs (a Dask
+    client's) or be writing to stderr: so it writes with os.write and cancels in a thread of its own.
+    """
+
+    def __init__(self, control: Control) -> None:
+        self.control = control
+        self.simulating = True
+        self.pressed = False
+        self.main = threading.current_thread() is threading.main_thread()  # (signals are the main thread's)
+        self.previous: Any = None
+
+    def __enter__(self) -> CtrlC:
+        if self.main:
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.main and self.previous is not None and signal.getsignal(signal.SIGINT) == self._handler:
+            signal.signal(signal.SIGINT, self.previous)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.pressed:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            raise KeyboardInterrupt
+        self.pressed = True
+        if self.simulating:
+            os.write(2, b"\nsweep: stopping after the chunks being simulated (Ctrl-C again to quit at once)\n")
+            threading.Thread(target=self.control.cancel, name="pm1r-sweep-cancel", daemon=True).start()
+        else:
+            os.write(2, b"\nsweep: the runs are done, writing their files (Ctrl-C again to quit at once)\n")
+
+
 def _sweep(args: argparse.Namespace) -> Sweep:
     from .cli import _scenario
 
@@ -293,7 +330,7 @@ def _check_plot(args: argparse.Namespace, n_axes: int) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .cli import CliError, _write
+    from .cli import CliError
 
     if args.metric not in METRIC_NAMES:
         raise sim_core.ScenarioError(f"--metric {args.metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
@@ -315,38 +352,30 @@ def cmd_sweep(args: argparse.Namespace) -> int:
          f"{backend.describe()}")
     progress = Progress(sweep.n_runs)
     control = Control()
-
-    pressed: list[int] = []
-
-    def interrupt(signum: int, frame: Any) -> None:
-        # It runs between two bytecodes of the main thread, which may hold a lock the cancel needs (a Dask
-        # client's) or be writing to stderr: so a raw write, and the cancel in a thread of its own.
-        if pressed:
-            raise KeyboardInterrupt
-        pressed.append(signum)
-        os.write(2, b"\nsweep: stopping after the chunks being simulated (Ctrl-C again to quit at once)\n")
-        threading.Thread(target=control.cancel, name="pm1r-sweep-cancel", daemon=True).start()
-
-    main_thread = threading.current_thread() is threading.main_thread()  # (signals are the main thread's only)
-    previous = signal.signal(signal.SIGINT, interrupt) if main_thread else None
-    try:
+    with CtrlC(control) as ctrl_c:
         try:
-            result = backend.run(sweep, args.chunk, progress, control)
-        except SweepCancelled as cut:
-            result = cut.partial
-        backend.close()  # (after a Ctrl-C nothing is left running: the chunks taken were waited for)
-    except SweepFailed as exc:
-        backend.close()
-        raise CliError(f"sweep failed: {exc}") from None
-    except KeyboardInterrupt:  # the second Ctrl-C: the worker processes killed, and out at once
-        backend.terminate()
-        raise
-    except BaseException:
-        backend.close()
-        raise
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGINT, previous)
+            try:
+                result = backend.run(sweep, args.chunk, progress, control)
+            except SweepCancelled as cut:
+                result = cut.partial
+            backend.close()  # (after a Ctrl-C nothing is left running: the chunks taken were waited for)
+        except SweepFailed as exc:
+            backend.close()
+            raise CliError(f"sweep failed: {exc}") from None
+        except KeyboardInterrupt:  # the second Ctrl-C: the worker processes killed, and out at once
+            backend.terminate()
+            raise
+        except BaseException:
+            backend.close()
+            raise
+        ctrl_c.simulating = False
+        return _report(args, sweep, result, progress)
+
+
+def _report(args: argparse.Namespace, sweep: Sweep, result: SweepResult, progress: Progress) -> int:
+    """What pm1r sweep says and writes once the runs are done (all of them, or those before a Ctrl-C)."""
+    from .cli import _write
+
     if result.done == 0:
         _say(f"sweep: cancelled before any run was done, after {progress.elapsed:.2f} s; nothing written")
         return 130

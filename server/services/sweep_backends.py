@@ -25,6 +25,7 @@ from sim_core.sweep import Sweep, SweepPart, SweepResult, assemble, chunk_bounds
 
 Progress = Callable[[int, int], None]
 POLL_S = 0.2  # how often a waiting backend looks at the cancel flag
+TERMINATE_WAIT_S = 10.0  # how long terminate lets the pool's thread clean up after its processes are killed
 
 
 class SweepCancelled(Exception):
@@ -97,18 +98,18 @@ def auto_chunk(n_runs: int, workers: int, largest: int = 1000, per_worker: int =
 
 
 @contextlib.contextmanager
-def _interrupts_ignored() -> Iterator[None]:
-    """SIGINT ignored while worker processes are started, when called from the main thread: a process inherits
-    that across exec, so that a Ctrl-C at a terminal, which reaches the whole process group, cannot kill one
-    before ``_worker_init`` (Python installs its KeyboardInterrupt handler only where SIGINT is not ignored)."""
-    if threading.current_thread() is not threading.main_thread():
+def _interrupts_blocked() -> Iterator[None]:
+    """SIGINT blocked in this thread while it starts worker processes: they inherit the mask across exec, so a
+    Ctrl-C at a terminal, which reaches the whole process group, cannot kill one while it starts (before
+    ``_worker_init``). Here a Ctrl-C then waits, pending, until the block ends: none is lost."""
+    if not hasattr(signal, "pthread_sigmask"):
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _worker_init(nice: int) -> None:
@@ -187,17 +188,21 @@ class LocalPool:
         """Kill the processes now (the chunks they are running are lost)."""
         with self._lock:
             executor, self._executor = self._executor, None
-        if executor is not None:
-            for proc in list((getattr(executor, "_processes", None) or {}).values()):  # (no public way to them)
+        if executor is not None:  # (no public way to the processes and the executor's thread)
+            for proc in list((getattr(executor, "_processes", None) or {}).values()):
                 with contextlib.suppress(OSError):
                     proc.kill()
-            executor.shutdown(wait=True)  # its thread sees them gone, fails their futures and cleans up
+            executor.shutdown(wait=False)
+            manager = getattr(executor, "_executor_manager_thread", None)
+            if manager is not None:  # it sees the processes gone, fails their futures and cleans up
+                manager.join(TERMINATE_WAIT_S)
 
     def run(self, sweep: Sweep, chunk: int | None = None, progress: Progress | None = None,
             control: Control | None = None) -> SweepResult:
-        """The chunks are handed out as the processes take them (as many in flight as the executor queues
-        itself: one per process and one more), so a cancel has only to stop handing them out: no future is ever
-        cancelled (Python 3.11's executor fails on cancelled futures when its processes die)."""
+        """The chunks are handed out as the processes take them, two per process in flight (one running, one
+        waiting), so a cancel has only to stop handing them out: no future is ever cancelled (Python 3.11's
+        executor fails on cancelled futures when its processes die). After a cancel the processes finish the
+        chunks they have, about two each, which are kept."""
         todo = iter(chunk_bounds(sweep.n_runs, chunk or auto_chunk(sweep.n_runs, self.workers)))
         executor = self._pool()
         pending: set[cf.Future[SweepPart]] = set()
@@ -206,13 +211,13 @@ class LocalPool:
             if control is not None and control.cancelled:
                 return  # none after a cancel; those the processes have are waited for, and kept
             try:
-                while len(pending) <= self.workers and (bounds := next(todo, None)) is not None:
+                while len(pending) < 2 * self.workers and (bounds := next(todo, None)) is not None:
                     pending.add(executor.submit(run_chunk, sweep, *bounds, False))
             except BrokenProcessPool as exc:
                 self._drop(executor)
                 raise SweepFailed(f"the local worker processes are gone: {exc}") from None
 
-        with _interrupts_ignored():  # the processes started now ignore Ctrl-C from their start
+        with _interrupts_blocked():  # the processes started now never see a Ctrl-C
             hand_out()
         parts: list[SweepPart] = []
         done = 0

@@ -168,7 +168,7 @@ class SweepManager:
     def _chunk(self, n_runs: int) -> int | None:
         if self.settings.dask_address:
             return None  # the backend sizes chunks by the cluster's threads
-        # small chunks: progress moves often, and a cancel waits for no more than one chunk per process
+        # small chunks: progress moves often, and a cancel waits for about two chunks per process
         return auto_chunk(n_runs, self.settings.sweep_workers, self.settings.sweep_chunk, per_worker=16)
 
     async def _run(self, job: ActiveSweep) -> None:

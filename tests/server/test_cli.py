@@ -185,6 +185,28 @@ def test_unwritable_output_is_an_error(tmp_path: Path, capsys: pytest.CaptureFix
     assert "cannot write" in err
 
 
+@pytest.mark.parametrize("stop", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+def test_a_write_cut_short_leaves_no_file_and_keeps_the_one_there(tmp_path: Path, stop: BaseException) -> None:
+    """Outputs are written beside their name and renamed once whole: a writer that fails, or a Ctrl-C in the
+    middle, leaves the earlier file as it was and no half-written one."""
+    from server.cli import CliError, _write
+
+    path = tmp_path / "table.csv"
+    path.write_text("the earlier table\n")
+
+    def half(p: Path) -> int:
+        p.write_text("lane,t\nadrc,")
+        raise stop
+
+    with pytest.raises(CliError if isinstance(stop, OSError) else KeyboardInterrupt) as got:
+        _write("CSV", path, half)
+    if isinstance(stop, OSError):
+        assert str(got.value) == f"cannot write CSV {path}: No space left on device"
+    assert [p.name for p in tmp_path.iterdir()] == ["table.csv"] and path.read_text() == "the earlier table\n"
+    _write("CSV", path, lambda p: p.write_text("lane,t\n") and None)
+    assert [p.name for p in tmp_path.iterdir()] == ["table.csv"] and path.read_text() == "lane,t\n"
+
+
 # --------------------------------------------------------------------------------------------- errors
 
 

@@ -236,10 +236,12 @@ def test_a_second_ctrl_c_quits_at_once_and_leaves_no_process(tmp_path: Path) -> 
     term.until(r"^sweep: \d+/1200 runs")  # the next chunk takes about half a second
     term.ctrl_c()
     term.until("stopping after the chunks being simulated")
-    term.ctrl_c()
+    for _ in range(4):  # the second quits; those after it change nothing, and break nothing on the way out
+        term.ctrl_c()
+        time.sleep(0.01)
     code, _, err = term.end()
     assert code == 130 and err.rstrip().endswith("interrupted") and "Traceback" not in err, err
-    assert not out.exists()
+    assert "Exception ignored" not in err and not list(tmp_path.iterdir())  # no file, whole or half-written
 
 
 def test_a_cancelled_sweeps_summary_and_plot_titles_say_what_is_not_done() -> None:
