@@ -13,7 +13,6 @@ command line or scenario (the message names the field, its value and its allowed
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import json
 import math
@@ -218,16 +217,14 @@ def write_json(data: dict[str, Any], path: Path) -> None:
 def _write(what: str, path: Path, fn: Callable[..., int | None], *args: Any) -> None:
     """``fn(*args, path)`` into a temporary file beside ``path`` (its suffix kept, for writers that go by it),
     renamed into place once whole: an error or a Ctrl-C leaves no half-written file."""
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    from .store import write_then_rename
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        rows = fn(*args, tmp)
-        os.replace(tmp, path)
+        rows = write_then_rename(path, path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}"),
+                                 lambda tmp: fn(*args, tmp))
     except OSError as exc:
         raise CliError(f"cannot write {what} {path}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
     print(f"wrote {path}" + (f" ({rows} rows)" if rows is not None else ""), file=sys.stderr)
 
 

@@ -15,11 +15,11 @@ import os
 import re
 import sqlite3
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 import sim_core
 from server.errors import StorageError
 
+T = TypeVar("T")
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
 SIGNAL_FILE = re.compile(r"^[0-9a-f]{16}(\.part[0-9]{6})?\.parquet$")  # a run's file, or a checkpoint part
 # what a write in progress looks like: a signal file's temporary name, a worker's unfinished recording
@@ -145,6 +146,18 @@ def arrow_table(signals: LaneSignals) -> Any:
 
     cols = tidy_columns(signals)
     return pa.table({k: (pa.array(v.tolist(), pa.string()) if k == "lane" else v) for k, v in cols.items()})
+
+
+def write_then_rename(path: Path, tmp: Path, write: Callable[[Path], T]) -> T:
+    """``write(tmp)``, then ``tmp`` renamed to ``path``, so that ``path`` is only ever whole: an error (or a
+    Ctrl-C) in between removes ``tmp`` and leaves ``path`` as it was. Returns what ``write`` returned."""
+    try:
+        out = write(tmp)
+        os.replace(tmp, path)
+        return out
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
 
 
 def _why(exc: BaseException) -> str:
@@ -387,13 +400,10 @@ class Store:
         name = name or f"{run_id}.parquet"
         path = self._file(name)
         table = arrow_table(signals)
-        tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
         try:
-            pq.write_table(table, str(tmp))
-            os.replace(tmp, path)
+            write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"),
+                              lambda tmp: pq.write_table(table, str(tmp)))
         except OSError as exc:
-            with contextlib.suppress(OSError):
-                tmp.unlink(missing_ok=True)
             raise self._failed(exc) from None
         return name
 
@@ -455,9 +465,8 @@ class Store:
         import pyarrow.parquet as pq
 
         path = self.sweep_path(sweep_id)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        pq.write_table(table, str(tmp))
-        os.replace(tmp, path)
+        write_then_rename(path, path.with_name(f".{path.name}.{os.getpid()}.tmp"),
+                          lambda tmp: pq.write_table(table, str(tmp)))
         return path.name
 
     def read_sweep_table(self, sweep_id: str) -> Any:

@@ -291,7 +291,7 @@ class SweepManager:
             items.append(item)
         return items, total
 
-    def _completed(self, sweep_id: str) -> SweepRow:
+    def _with_results(self, sweep_id: str) -> SweepRow:
         row = self._row(sweep_id)
         if not row.results:
             why = "cancelled before any run was done" if row.status in ("cancelled", "interrupted") else row.status
@@ -301,7 +301,7 @@ class SweepManager:
 
     async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
         """The table as JSON (columns; a page of ``limit`` rows from ``offset`` if asked), CSV or Parquet."""
-        self._completed(sweep_id)
+        self._with_results(sweep_id)
         if fmt != "json" and (limit is not None or offset):
             raise sim_core.ScenarioError(f"limit, offset: pages are for format = json, not {fmt!r} (whole tables)")
         return await asyncio.to_thread(self._export, sweep_id, fmt, limit, offset)
@@ -326,7 +326,7 @@ class SweepManager:
         return json.dumps({"id": sweep_id, "rows": rows, "total": total, "offset": offset, "columns": cols}).encode()
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
-        row = self._completed(sweep_id)
+        row = self._with_results(sweep_id)
         if metric not in METRIC_NAMES:
             raise sim_core.ScenarioError(f"metric = {metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
         if lane is not None and lane not in row.lanes:
