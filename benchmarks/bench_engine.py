@@ -232,6 +232,7 @@ def bench_c(repeats: int) -> dict[str, Any]:
     import tempfile
 
     from sim_core import _kernel as kn
+    from sim_core import _laws as lw
     from sim_core import engine
 
     cc = shutil.which("cc") or shutil.which("gcc")
@@ -247,10 +248,10 @@ def bench_c(repeats: int) -> dict[str, Any]:
     sc = scenario()
     run = engine.Run(sc)
     p = run._pack.P[0]
-    cst = p[kn.P_CST : kn.P_CST + kn.NC]
+    cst = p[kn.P_CST : kn.P_CST + lw.NC]
     if run._pack.LC[0].any() or p[kn.P_FRIC] != 0.0 or p[kn.P_NOBS] != 3:
         return {"skipped": "the C loop is written for C1's forward-Euler ESO and sign() friction"}
-    c = np.array([cst[kn.C_KV], cst[kn.C_BETA], cst[kn.C_GAMMA], cst[kn.C_DELTA], cst[kn.C_ETA]])
+    c = np.array([cst[lw.C_KV], cst[lw.C_BETA], cst[lw.C_GAMMA], cst[lw.C_DELTA], cst[lw.C_ETA]])
     tab = int(p[kn.P_TAB])
     A = np.ascontiguousarray(engine._TA[tab]).ravel()
     B = np.ascontiguousarray(engine._TB[tab])

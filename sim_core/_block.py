@@ -1,18 +1,17 @@
 """The batch twin of the lane kernel: blocks of lanes of the same structure, the lanes of a block in SIMD.
 
-``_kernel._lane`` runs one lane at a time: its sample loop is a chain of dependent operations, so a core
+``_kernel.run_serial`` runs one lane at a time: its sample loop is a chain of dependent operations, so a core
 spends most of its time waiting for results (which is why the lane kernel gets its stage sines by adding
-angles, ``_kernel.shifted``, a short chain). Here a block of ``LB``
-lanes that share everything structural (Butcher table, sub-steps, controller kind, derivative estimator
-and window, horizon) advances sample by sample together, each step a loop over the block's lanes that LLVM
-vectorises: the lanes' state lives in the rows of one flat array ``W[row * LB + lane]``, parameters in
-``PB[row * LB + lane]``, the sine is a full branch-free polynomial at every stage (``_kernel.sin``: bound by
-throughput, the blocks gain nothing from adding angles), branches are selects, every Butcher table runs padded
-to six stages (zero rows add nothing) through the lane kernel's own ``_rk6``, and the sums run in the lane
-kernel's order. A lane that goes non-finite is frozen where the lane kernel would have stopped it. The results
-agree with the lane kernel's to rounding (about 1e-15 relative; more where a loop near instability amplifies
-it), and do not depend on which other lanes share the block. Lanes with tanh friction or with disturbances
-at the input or the load run in the lane kernel.
+angles, ``_trig.shifted``, a short chain). Here a block of ``LB`` lanes that share everything structural
+(Butcher table, sub-steps, controller kind, derivative estimator and window, horizon) advances sample by
+sample together, each phase a loop over the block's lanes that LLVM vectorises: the lanes' state lives in the
+rows of one flat array ``W[row * LB + lane]``, parameters in ``PB[row * LB + lane]``, the sine is a full
+branch-free polynomial at every stage (``_trig.sin``: bound by throughput, the blocks gain nothing from adding
+angles), branches are selects, and every Butcher table runs padded to six stages (zero rows add nothing).
+The laws are the lane kernel's own (``_laws``), so the arithmetic is the same; a lane that goes non-finite is
+frozen where the lane kernel would have stopped it. The results agree with the lane kernel's to rounding
+(the lane kernel's stage sines come from added angles), and do not depend on which other lanes share the
+block. Lanes with tanh friction or with disturbances at the input or the load run in the lane kernel.
 
 Only for one-shot batches without signals (sweeps, ``simulate_many``): no signals are recorded and the
 y history is not written back. ``tests/sim_core/test_block.py`` holds it equal to the lane kernel.
@@ -24,17 +23,19 @@ import numpy as np
 from numba import njit, prange
 
 from . import _kernel as kn
+from . import _laws as lw
+from ._trig import FAST
 
 LB = 32  # lanes per block: four AVX-512 registers of doubles, eight of AVX2
 NOBS = 5  # ESO states, padded
 CH = 64  # samples per chunk of gathered inputs
 
-_FAST = kn._FAST
+_FAST = FAST
 
 # parameter rows: PB[row * LB + lane]
 (B_TS, B_H, B_OUTG, B_UMAX, B_QUANT, B_KP, B_KD, B_KINT, B_BH, B_SETTLE, B_GROUP, B_NOISE, B_EMFKE, B_INVR,
- B_ETA, B_KV, B_BETA, B_GAMMA, B_DELTA) = range(19)
-B_PHI = 19  # 25 rows: PHI[j, m] at B_PHI + 5 j + m
+ B_ETA, B_KV, B_BETA, B_GAMMA, B_DELTA, B_INVBH) = range(20)
+B_PHI = 20  # 25 rows: PHI[j, m] at B_PHI + 5 j + m
 B_GAM = B_PHI + 25
 B_LP = B_GAM + 5
 B_LC = B_LP + 5
@@ -51,9 +52,6 @@ NW = W_ACC + kn.NA
 I_R, I_DR, I_DDR, I_D0, I_NZ, I_D1, I_D2 = range(7)
 NIN = 7
 
-_NO_TERMS = np.zeros((1, 6))
-
-
 # What LLVM's loop vectoriser needs to run a lane loop in SIMD (checked with -pass-remarks=loop-vectorize;
 # each point cost a factor of 2-10 where it was missed):
 # - one straight body: no calls (an inlined helper that takes arrays leaves reference counting in the loop),
@@ -65,15 +63,15 @@ _NO_TERMS = np.zeros((1, 6))
 # The plant's loop is bound by arithmetic then, which is why ``_simd`` lets it use 512-bit vectors.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _cst(PB, ln):  # type: ignore[no-untyped-def]
-    """Lane ln's plant constants in ``kn.C_*`` order: exact-sign friction and no input/load terms as literals,
+    """Lane ln's plant constants in ``_laws.C_*`` order: exact-sign friction and no input/load terms as literals,
     so that the lane kernel's branches on them fold away."""
     return (PB[B_EMFKE * LB + ln], PB[B_INVR * LB + ln], 0.0, 1.0, PB[B_ETA * LB + ln], PB[B_KV * LB + ln], 0.0,
             PB[B_BETA * LB + ln], PB[B_GAMMA * LB + ln], PB[B_DELTA * LB + ln])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _gather(i0, m, nl, PB, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-def]
     """The inputs of samples i0 .. i0 + m - 1 for every lane, by the lane's group and noise row."""
     for j in range(m):
@@ -90,7 +88,7 @@ def _gather(i0, m, nl, PB, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-de
             BUF[o + I_D2 * LB] = DOUT[g, 2, i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _spread(i0, m, nl, g, z, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-def]
     """``_gather`` for a block whose lanes all read group g and noise row z: each value stored to every lane
     (a loop LLVM vectorises, where the gather by lane is scalar)."""
@@ -109,89 +107,74 @@ def _spread(i0, m, nl, g, z, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-
             BUF[o + I_D2 * LB + ln] = d2
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
+@njit(cache=True, forceinline=True, fastmath=_FAST)
 def _measure(nl, PB, BUF, j, W, HB, pos):  # type: ignore[no-untyped-def]
-    """y = q + output disturbance + noise, quantised, into W and the history."""
+    """y = q + output disturbance + noise, quantised (``_laws.measure``), into W and the history."""
     for ln in range(nl):
         o = j * NIN * LB + ln
         q = PB[B_OUTG * LB + ln] * W[W_QM * LB + ln]
-        y = q + BUF[o + I_D0 * LB] + BUF[o + I_NZ * LB]
-        qu = PB[B_QUANT * LB + ln]
-        y = qu * np.floor(y / qu + 0.5) if qu > 0.0 else y
+        y = lw.measure(q, BUF[o + I_D0 * LB], BUF[o + I_NZ * LB], PB[B_QUANT * LB + ln])
         W[W_Q * LB + ln] = q
         W[W_Y * LB + ln] = y
         HB[pos * LB + ln] = y
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
+@njit(cache=True, forceinline=True, fastmath=_FAST)
 def _score(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
-    """``_lane``'s metric accumulators at sample k (left Riemann sums), only while the lane is alive. A loop
-    of its own: a helper taking arrays inside a lane loop leaves reference counting in it, which stops the
-    vectoriser."""
+    """The metric accumulators at sample k (``_laws.score``), only while the lane is alive. A loop of its
+    own, so that each lane loop stays one straight body the vectoriser can widen."""
     for ln in range(nl):
         alive = W[W_ALIVE * LB + ln] == 1.0
         r = BUF[j * NIN * LB + ln + I_R * LB]
-        e = r - W[W_Y * LB + ln]
         u = W[W_U * LB + ln]
-        u_cmd = W[W_UCMD * LB + ln]
         u_prev = W[W_UPREV * LB + ln]
         ts = PB[B_TS * LB + ln]
         t = k * ts
-        ae = abs(e)
-        aet = abs(r - W[W_Q * LB + ln])
         a = W_ACC * LB + ln
-        maxe = W[a + kn.A_MAXE * LB]
-        maxe_t = W[a + kn.A_MAXE_T * LB]
-        W[a + kn.A_IAE * LB] += ae * ts if alive else 0.0
-        W[a + kn.A_IAE_T * LB] += aet * ts if alive else 0.0
-        W[a + kn.A_ISE * LB] += u * u * ts if alive else 0.0
-        W[a + kn.A_ITAE * LB] += t * ae * ts if alive else 0.0
-        W[a + kn.A_ISE_E * LB] += e * e * ts if alive else 0.0
-        late = alive and t >= PB[B_SETTLE * LB + ln]
-        W[a + kn.A_MAXE * LB] = max(maxe, ae) if late else maxe
-        W[a + kn.A_MAXE_T * LB] = max(maxe_t, aet) if late else maxe_t
-        W[a + kn.A_TV * LB] += abs(u - u_prev) if (alive and k > 0) else 0.0
-        W[a + kn.A_NSAT * LB] += 1.0 if (alive and u != u_cmd) else 0.0
-        W[a + kn.A_N * LB] += 1.0 if alive else 0.0
+        acc = (W[a], W[a + LB], W[a + 2 * LB], W[a + 3 * LB], W[a + 4 * LB], W[a + 5 * LB], W[a + 6 * LB],
+               W[a + 7 * LB], W[a + 8 * LB], W[a + 9 * LB])
+        new = lw.score(acc, r - W[W_Y * LB + ln], r - W[W_Q * LB + ln], u, u_prev, t, ts,
+                       t >= PB[B_SETTLE * LB + ln], k == 0, u != W[W_UCMD * LB + ln])
+        W[a] = new[0] if alive else acc[0]
+        W[a + LB] = new[1] if alive else acc[1]
+        W[a + 2 * LB] = new[2] if alive else acc[2]
+        W[a + 3 * LB] = new[3] if alive else acc[3]
+        W[a + 4 * LB] = new[4] if alive else acc[4]
+        W[a + 5 * LB] = new[5] if alive else acc[5]
+        W[a + 6 * LB] = new[6] if alive else acc[6]
+        W[a + 7 * LB] = new[7] if alive else acc[7]
+        W[a + 8 * LB] = new[8] if alive else acc[8]
+        W[a + 9 * LB] = new[9] if alive else acc[9]
         W[W_UPREV * LB + ln] = u if alive else u_prev
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
+@njit(cache=True, forceinline=True, fastmath=_FAST)
 def _adrc(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
-    """Observer correction, control law eqs. (9)/(19), saturation, observer prediction."""
+    """The ADRC law eqs. (9)/(19), saturation, the observer's correction and prediction (``_laws``)."""
     for ln in range(nl):
         o = j * NIN * LB + ln
         alive = W[W_ALIVE * LB + ln] == 1.0
         y = W[W_Y * LB + ln]
-        r = BUF[o + I_R * LB]
-        e = r - y
         xo = W_XH * LB + ln
-        lc = B_LC * LB + ln
-        innov = y - W[xo]
-        x0 = W[xo] + PB[lc] * innov
-        x1 = W[xo + LB] + PB[lc + LB] * innov
-        x2 = W[xo + 2 * LB] + PB[lc + 2 * LB] * innov
-        x3 = W[xo + 3 * LB] + PB[lc + 3 * LB] * innov
-        x4 = W[xo + 4 * LB] + PB[lc + 4 * LB] * innov
-        u_cmd = (BUF[o + I_DDR * LB] + PB[B_KP * LB + ln] * e + PB[B_KD * LB + ln] * (BUF[o + I_DR * LB] - x1)
-                 - x2) / PB[B_BH * LB + ln]
-        umax = PB[B_UMAX * LB + ln]
-        u = min(max(u_cmd, -umax), umax)
-        innov = y - x0
+        lcb = B_LC * LB + ln
         gu = B_GAM * LB + ln
-        lp = B_LP * LB + ln
+        lpb = B_LP * LB + ln
         ph = B_PHI * LB + ln
-        n0 = PB[gu + 0 * LB] * u + PB[lp + 0 * LB] * innov + PB[ph + 0 * LB] * x0 + PB[ph + 1 * LB] * x1 \
-            + PB[ph + 2 * LB] * x2 + PB[ph + 3 * LB] * x3 + PB[ph + 4 * LB] * x4
-        n1 = PB[gu + 1 * LB] * u + PB[lp + 1 * LB] * innov + PB[ph + 5 * LB] * x0 + PB[ph + 6 * LB] * x1 \
-            + PB[ph + 7 * LB] * x2 + PB[ph + 8 * LB] * x3 + PB[ph + 9 * LB] * x4
-        n2 = PB[gu + 2 * LB] * u + PB[lp + 2 * LB] * innov + PB[ph + 10 * LB] * x0 + PB[ph + 11 * LB] * x1 \
-            + PB[ph + 12 * LB] * x2 + PB[ph + 13 * LB] * x3 + PB[ph + 14 * LB] * x4
-        n3 = PB[gu + 3 * LB] * u + PB[lp + 3 * LB] * innov + PB[ph + 15 * LB] * x0 + PB[ph + 16 * LB] * x1 \
-            + PB[ph + 17 * LB] * x2 + PB[ph + 18 * LB] * x3 + PB[ph + 19 * LB] * x4
-        n4 = PB[gu + 4 * LB] * u + PB[lp + 4 * LB] * innov + PB[ph + 20 * LB] * x0 + PB[ph + 21 * LB] * x1 \
-            + PB[ph + 22 * LB] * x2 + PB[ph + 23 * LB] * x3 + PB[ph + 24 * LB] * x4
-        # the new estimate (x_{k+1} = Phi x + Gamma u + L_p (y - x0); padding rows are zero)
+        x = (W[xo], W[xo + LB], W[xo + 2 * LB], W[xo + 3 * LB], W[xo + 4 * LB])
+        lc = (PB[lcb], PB[lcb + LB], PB[lcb + 2 * LB], PB[lcb + 3 * LB], PB[lcb + 4 * LB])
+        gam = (PB[gu], PB[gu + LB], PB[gu + 2 * LB], PB[gu + 3 * LB], PB[gu + 4 * LB])
+        lp = (PB[lpb], PB[lpb + LB], PB[lpb + 2 * LB], PB[lpb + 3 * LB], PB[lpb + 4 * LB])
+        F = (PB[ph + 0 * LB], PB[ph + 1 * LB], PB[ph + 2 * LB], PB[ph + 3 * LB], PB[ph + 4 * LB], PB[ph + 5 * LB],
+             PB[ph + 6 * LB], PB[ph + 7 * LB], PB[ph + 8 * LB], PB[ph + 9 * LB], PB[ph + 10 * LB],
+             PB[ph + 11 * LB], PB[ph + 12 * LB], PB[ph + 13 * LB], PB[ph + 14 * LB], PB[ph + 15 * LB],
+             PB[ph + 16 * LB], PB[ph + 17 * LB], PB[ph + 18 * LB], PB[ph + 19 * LB], PB[ph + 20 * LB],
+             PB[ph + 21 * LB], PB[ph + 22 * LB], PB[ph + 23 * LB], PB[ph + 24 * LB])
+        kd = PB[B_KD * LB + ln]
+        u_cmd = lw.adrc_law(y, BUF[o + I_R * LB], BUF[o + I_DR * LB], BUF[o + I_DDR * LB], x[0], x[1], x[2],
+                            PB[B_KP * LB + ln], kd, kd * lc[1] + lc[2], PB[B_INVBH * LB + ln])
+        x = lw.eso_correct(y, x, lc)
+        u, _saturated = lw.saturate(u_cmd, PB[B_UMAX * LB + ln])
+        n0, n1, n2, n3, n4 = lw.eso_predict(u, y, x, gam, lp, F)
         W[xo + 0 * LB] = n0 if alive else W[xo + 0 * LB]
         W[xo + 1 * LB] = n1 if alive else W[xo + 1 * LB]
         W[xo + 2 * LB] = n2 if alive else W[xo + 2 * LB]
@@ -201,49 +184,41 @@ def _adrc(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
         W[W_UCMD * LB + ln] = u_cmd
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
+@njit(cache=True, forceinline=True, fastmath=_FAST)
 def _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, der):  # type: ignore[no-untyped-def]
-    """MFC eqs. (24)/(17) or PID, from the derivative estimate ``der`` (a constant where this is inlined, so
-    that the branches on it fold before the vectoriser sees them), saturation, anti-windup."""
+    """MFC eqs. (24)/(17) or PID (``_laws``), from the derivative estimate ``der`` (a constant where this is
+    called, so that the branches on it fold before the vectoriser sees them), saturation, anti-windup."""
     for ln in range(nl):
         o = j * NIN * LB + ln
         alive = W[W_ALIVE * LB + ln] == 1.0
         y = W[W_Y * LB + ln]
-        r = BUF[o + I_R * LB]
-        e = r - y
+        e = BUF[o + I_R * LB] - y
         ts = PB[B_TS * LB + ln]
         u_prev = W[W_UPREV * LB + ln]
         if der == kn.DER_EXACT:
-            outg = PB[B_OUTG * LB + ln]
-            dqm = W[W_DQM * LB + ln]
-            a_prev, _pw = kn._accel(W[W_QM * LB + ln], dqm, u_prev, 0.0, _cst(PB, ln))
-            dy = outg * dqm + BUF[o + I_D1 * LB]
-            ddy = outg * a_prev + BUF[o + I_D2 * LB]
+            dy, ddy = lw.exact_derivatives(W[W_QM * LB + ln], W[W_DQM * LB + ln], u_prev, 0.0, _cst(PB, ln),
+                                           PB[B_OUTG * LB + ln], BUF[o + I_D1 * LB], BUF[o + I_D2 * LB])
         elif der == kn.DER_DIFF:
-            y1 = HB[p1 * LB + ln]
-            dy = (y - y1) / ts
-            ddy = (y - 2.0 * y1 + HB[p2 * LB + ln]) / (ts * ts)
+            dy, ddy = lw.difference_derivatives(y, HB[p1 * LB + ln], HB[p2 * LB + ln], 1.0 / ts, 1.0 / (ts * ts))
         else:
             dy = W[W_DY * LB + ln]
             ddy = W[W_DDY * LB + ln]
-        bh = PB[B_BH * LB + ln]
-        ddr = BUF[o + I_DDR * LB]
-        pd = PB[B_KP * LB + ln] * e + PB[B_KD * LB + ln] * (BUF[o + I_DR * LB] - dy)
+        kp = PB[B_KP * LB + ln]
+        kd = PB[B_KD * LB + ln]
+        integ = W[W_INT * LB + ln]
         if ctrl == kn.CTRL_MFC:
-            d_hat = ddy - bh * u_prev  # eq. (24)
-            u_cmd = (ddr + pd - d_hat) / bh  # eq. (17)
+            u_cmd, _d_hat = lw.mfc_law(e, BUF[o + I_DR * LB], BUF[o + I_DDR * LB], dy, ddy, u_prev, kp, kd,
+                                       PB[B_BH * LB + ln], PB[B_INVBH * LB + ln])
         else:
-            u_cmd = (ddr + pd + W[W_INT * LB + ln]) / bh
-        umax = PB[B_UMAX * LB + ln]
-        u = min(max(u_cmd, -umax), umax)
-        saturated = u != u_cmd
-        grow = ctrl == kn.CTRL_PD and alive and not (saturated and e * u_cmd > 0.0)
-        W[W_INT * LB + ln] += PB[B_KINT * LB + ln] * e * ts if grow else 0.0
+            u_cmd = lw.pid_law(e, BUF[o + I_DR * LB], BUF[o + I_DDR * LB], dy, integ, kp, kd, PB[B_INVBH * LB + ln])
+        u, saturated = lw.saturate(u_cmd, PB[B_UMAX * LB + ln])
+        grown = lw.pid_integral(integ, PB[B_KINT * LB + ln], e, ts, saturated, u_cmd)
+        W[W_INT * LB + ln] = grown if (ctrl == kn.CTRL_PD and alive) else integ
         W[W_U * LB + ln] = u
         W[W_UCMD * LB + ln] = u_cmd
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
+@njit(cache=True, forceinline=True, fastmath=_FAST)
 def _window(nl, W1, W2, HB, pos, win, hlen, W):  # type: ignore[no-untyped-def]
     """The algebraic estimator's sums over the last ``win`` samples of y (lane loop innermost)."""
     for ln in range(nl):
@@ -260,11 +235,11 @@ def _window(nl, W1, W2, HB, pos, win, hlen, W):  # type: ignore[no-untyped-def]
             W[W_DDY * LB + ln] += W2[jw * LB + ln] * HB[idx * LB + ln]
 
 
-@njit(cache=True, inline="always", fastmath=_FAST)
-def _plant(nl, PB, T, nsub, k, W):  # type: ignore[no-untyped-def]
+@njit(cache=True, forceinline=True, fastmath=_FAST)
+def _plant(nl, PB, T, D0, nsub, k, W):  # type: ignore[no-untyped-def]
     """Every lane's plant over one sample's interval (``nsub`` steps, the voltage held), then the lanes that
     went non-finite are frozen at sample k. Returns how many lanes are alive. The block's lanes share the step
-    h, and ``T`` holds h A and h B (``step_table``): the products ``_rk6`` forms as ``h * A[i, j]``, so the
+    h, and ``T`` holds h A and h B (``step_table``): the products ``_laws.rk6_step`` forms as ``h * A[i, j]``, so the
     same bits, without 27 multiplications per lane and step."""
     n_alive = 0
     for sub in range(nsub):
@@ -274,8 +249,8 @@ def _plant(nl, PB, T, nsub, k, W):  # type: ignore[no-untyped-def]
             qm0 = W[W_QM * LB + ln]
             dqm0 = W[W_DQM * LB + ln]
             en0 = W[W_EN * LB + ln]
-            qm, dqm, en, _a0, _sc = kn._rk6(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, 1.0, T, _NO_TERMS, 0,
-                                             _cst(PB, ln))
+            qm, dqm, en, _a0, _sc = lw.rk6_step(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, 1.0, T, D0, 0,
+                                                _cst(PB, ln), False, (0.0, 1.0))
             W[W_QM * LB + ln] = qm if alive else qm0
             W[W_DQM * LB + ln] = dqm if alive else dqm0
             W[W_EN * LB + ln] = en if alive else en0
@@ -308,6 +283,7 @@ def _block(k0, n, nl, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, 
     """Samples k0 .. k0 + n - 1 of one block (``nl`` = LB lanes, a run-time value on purpose: with a
     compile-time trip count LLVM unrolls the small lane loops instead of vectorising them)."""
     hlen = HB.shape[0] // LB
+    D0 = np.zeros((1, 6))  # no input or load terms: the block kernel does not take lanes that have them
     pos = 0
     g0 = PB[B_GROUP * LB]
     z0 = PB[B_NOISE * LB]
@@ -336,7 +312,7 @@ def _block(k0, n, nl, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, 
                 _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_ALG)
             _score(nl, PB, BUF, j, k, W)
             pos = pos + 1 if pos + 1 < hlen else 0
-            if _plant(nl, PB, T, nsub, k, W) == 0:
+            if _plant(nl, PB, T, D0, nsub, k, W) == 0:
                 return pos
     return pos
 
@@ -393,9 +369,10 @@ def pack(idx: np.ndarray, P: np.ndarray, PHI: np.ndarray, GAM: np.ndarray, LP: n
                      (B_SETTLE, kn.P_SETTLE), (B_GROUP, kn.P_GROUP), (B_NOISE, kn.P_NOISE), (B_ETA, kn.P_ETA)):
         pb[:, row] = p[:, col]
     pb[:, B_H] = p[:, kn.P_TS] / p[:, kn.P_SUB]
+    pb[:, B_INVBH] = 1.0 / p[:, kn.P_B]  # as the lane kernel's 1.0 / b_hat
     pb[:, B_NOISE] = np.where(p[:, kn.P_NOISE] < 0, noise_zero_row, p[:, kn.P_NOISE])
-    for row, col in ((B_EMFKE, kn.C_EMFKE), (B_INVR, kn.C_INVR), (B_KV, kn.C_KV), (B_BETA, kn.C_BETA),
-                     (B_GAMMA, kn.C_GAMMA), (B_DELTA, kn.C_DELTA)):
+    for row, col in ((B_EMFKE, lw.C_EMFKE), (B_INVR, lw.C_INVR), (B_KV, lw.C_KV), (B_BETA, lw.C_BETA),
+                     (B_GAMMA, lw.C_GAMMA), (B_DELTA, lw.C_DELTA)):
         pb[:, row] = p[:, kn.P_CST + col]
     m = PHI.shape[1]
     pb[:, B_PHI : B_PHI + 25].reshape(-1, 5, 5)[:, :m, :m] = PHI[full]
@@ -436,7 +413,7 @@ def unpack(idx: np.ndarray, wb: np.ndarray, X: np.ndarray, ACC: np.ndarray, STAT
 
 
 def padded_tables(TA: np.ndarray, TB: np.ndarray, TC: np.ndarray) -> np.ndarray:
-    """The Butcher tables flat, as ``kn._rk6`` reads them: (solvers, 48), A padded to 6 x 6 row by row, then
+    """The Butcher tables flat, as ``lw.rk6_step`` reads them: (solvers, 48), A padded to 6 x 6 row by row, then
     B, then C."""
     T = np.zeros((TA.shape[0], 8, 6))
     T[:, :6, :] = TA
@@ -446,5 +423,5 @@ def padded_tables(TA: np.ndarray, TB: np.ndarray, TC: np.ndarray) -> np.ndarray:
 
 
 def step_table(flat: np.ndarray, h: float) -> tuple[float, ...]:
-    """One flat table with A and B times the step h (C as it is), as the block kernel's ``_rk6`` takes it."""
+    """One flat table with A and B times the step h (C as it is), as the block kernel's ``_laws.rk6_step`` takes it."""
     return tuple(h * float(v) for v in flat[:42]) + tuple(float(v) for v in flat[42:])

@@ -43,7 +43,7 @@ for _i, _name in enumerate(SOLVER_ORDER):
     _TC[_i, :_s] = _tab.C
     _TS[_i] = _s
 
-_TBLOCK = bk.padded_tables(_TA, _TB, _TC)
+_TFLAT = bk.padded_tables(_TA, _TB, _TC)  # (solvers, 48), as both kernels read them
 _NO_NOISE = np.zeros((1, 1))
 HIST_LEN = 1001  # y history per lane: room for the longest algebraic window, so it can be retuned live
 
@@ -216,6 +216,14 @@ class _Pack:
                 P[i, kn.P_NDIST] = len(terms)
                 self.D[i, : len(terms)] = [disturbances.term_row(term) for term in terms]
 
+    def params(self, idx: NDArray[np.int64] | None = None) -> kn.Params:
+        """The lane kernel's parameters of every lane, or of the lanes ``idx`` (contiguous copies)."""
+        if idx is None:
+            return kn.Params(self.P, _TFLAT, _TS, self.D, self.PHI, self.GAM, self.LP, self.LC, self.W1, self.W2)
+        c = np.ascontiguousarray
+        return kn.Params(c(self.P[idx]), _TFLAT, _TS, c(self.D[idx]), c(self.PHI[idx]), c(self.GAM[idx]),
+                         c(self.LP[idx]), c(self.LC[idx]), c(self.W1[idx]), c(self.W2[idx]))
+
     def _plant_cols(self, scs: list[Scenario]) -> Array:
         """Every lane's ``_PLANT_COLS``, each distinct plant's worked out once."""
         rows: list[Array] = []
@@ -363,11 +371,8 @@ class Run:
             noise = _NO_NOISE
         out = np.empty((len(self.names), kn.NO, n))
         before = self.STATUS[:, 0].copy()
-        kn.run_serial(
-            self.k, n, self._pack.P, _TA, _TB, _TC, _TS, self._pack.D, ref[None], dout[None], noise,
-            self._pack.PHI, self._pack.GAM, self._pack.LP, self._pack.LC, self._pack.W1, self._pack.W2,
-            self.X, self.HIST, self.ACC, self.STATUS, out,
-        )
+        kn.run_serial(0, len(self.names), self.k, n, self._pack.params(), kn.Inputs(ref[None], dout[None], noise),
+                      kn.State(self.X, self.HIST, self.ACC, self.STATUS), out)
         chunk = Chunk(self.k, t, {}, {})
         for i, name in enumerate(self.names):
             sig = _lane_signals(t, ref, {key: out[i, col] for key, col in _OUT_COLS.items()})
@@ -561,11 +566,8 @@ def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Arr
         sub_out = c(OUT[idx][:, :, :m])
         sub_x, sub_a, sub_s = X[idx], ACC[idx], STATUS[idx]
         sub_h = np.zeros((len(idx), HIST_LEN))  # here only: the blocks keep their own
-        kernel(
-            0, m, c(pack.P[idx]), _TA, _TB, _TC, _TS, c(pack.D[idx]), REF, DOUT, NOISE, c(pack.PHI[idx]),
-            c(pack.GAM[idx]), c(pack.LP[idx]), c(pack.LC[idx]), c(pack.W1[idx]), c(pack.W2[idx]),
-            sub_x, sub_h, sub_a, sub_s, sub_out,
-        )
+        kernel(0, len(idx), 0, m, pack.params(idx), kn.Inputs(REF, DOUT, NOISE),
+               kn.State(sub_x, sub_h, sub_a, sub_s), sub_out)
         X[idx], ACC[idx], STATUS[idx] = sub_x, sub_a, sub_s
         OUT[idx, :, :m] = sub_out
 
@@ -586,7 +588,7 @@ def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Arra
         PB, W, W1, W2 = bk.pack(idx, pack.P, pack.PHI, pack.GAM, pack.LP, pack.LC, pack.W1, pack.W2, X,
                                 ACC, max(win, 1), noise.shape[0] - 1)
         run = bk.run_blocks if parallel else bk.run_blocks_serial
-        run(m, ctrl, der, win, nsub, bk.step_table(_TBLOCK[tab], h), PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
+        run(m, ctrl, der, win, nsub, bk.step_table(_TFLAT[tab], h), PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
         bk.unpack(idx, W, X, ACC, STATUS)
     return sorted(rest)
 

@@ -16,8 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
-from ._kernel import sine_wave
 from ._model import Model
+from ._trig import sine_wave
 
 Array = NDArray[np.float64]
 
