@@ -14,6 +14,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e '.[test,parquet]'
 	touch $(STAMP)
 
+# the kernels compiled (or loaded from numba's cache) right after installing, so that no first run waits for them
+.PHONY: warmup
+warmup: $(STAMP)
+	@$(BIN)/pm1r warmup
+
 # the dashboard's third-party code (uPlot) comes from npm, pinned by web/package-lock.json
 WEB_STAMP := web/node_modules/.installed
 $(WEB_STAMP): web/package.json web/package-lock.json
@@ -21,7 +26,7 @@ $(WEB_STAMP): web/package.json web/package-lock.json
 	cd web && npm ci --no-audit --no-fund
 	touch $(WEB_STAMP)
 
-run: $(STAMP) $(WEB_STAMP)
+run: $(STAMP) $(WEB_STAMP) warmup
 	$(BIN)/pm1r serve --data-dir data
 
 # the browser tests drive Debian's Chromium (Playwright's own browser download does not work offline)
@@ -31,7 +36,7 @@ chromium:
 	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; }; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
-test: $(STAMP) $(WEB_STAMP) chromium
+test: $(STAMP) $(WEB_STAMP) chromium warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest

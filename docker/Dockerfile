@@ -31,12 +31,11 @@ ENV PATH=/opt/pm1r/bin:$PATH \
     PM1R_DATA_DIR=/data \
     PM1R_HOST=0.0.0.0 \
     PM1R_PORT=8000
-# the compiled kernels (single runs, batches), built once here so that workers start without compiling; the
-# cache stays writable for the user, whose CPU may want kernels of its own
+# the compiled kernels (single and live runs, batches and sweeps), built once here so that workers start
+# without compiling; the cache stays writable for the user, whose CPU may want kernels of its own
 RUN useradd --system --uid 10001 --user-group --create-home --home-dir /home/pm1r pm1r \
     && mkdir -p /data "$NUMBA_CACHE_DIR" \
-    && python -c "import sim_core; sc = sim_core.preset('demo', overrides={'duration': 0.01}); \
-sim_core.simulate(sc); sim_core.simulate_many([sc, sc])" \
+    && python -c "import sim_core; sim_core.warm_up()" \
     && chown -R pm1r:pm1r /data "$NUMBA_CACHE_DIR"
 USER pm1r
 WORKDIR /home/pm1r

@@ -105,6 +105,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --out: write only report.md and its figures (no JSON, CSV or recordings)")
 
     sub.add_parser("presets", help="list the preset scenarios", description="List the preset scenarios.")
+    sub.add_parser("warmup", help="compile the simulation kernels now (make run and make test do, after installing)",
+                   description="Compile the simulation kernels, or load them from numba's cache, so that the first "
+                               "run, live run or sweep starts at once; says how long it took.")
 
     srv = sub.add_parser(
         "serve", formatter_class=fmt, help="start the REST/WebSocket server",
@@ -360,6 +363,12 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_warmup(args: argparse.Namespace) -> int:
+    print("pm1r: compiling the simulation kernels (or loading them from numba's cache) ...", end=" ", flush=True)
+    print(f"done in {sim_core.warm_up():.1f} s", flush=True)
+    return 0
+
+
 def _startup_message(host: str, port: int, token: bool) -> str:
     url = f"http://{'[' + host + ']' if ':' in host else host}:{port}"
     if host in ("127.0.0.1", "localhost", "::1"):
@@ -412,7 +421,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
-            "sweep": sweep_cli.cmd_sweep}
+            "sweep": sweep_cli.cmd_sweep, "warmup": cmd_warmup}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,6 +12,7 @@ from .metrics import METRICS, UNITS, lane_metrics
 from .presets import DEFAULT_PRESET, PRESETS, preset
 from .scenario import Limits, Scenario, validate, with_overrides
 from .sweep import Sweep, SweepResult, run_sweep
+from .warmup import warm_up
 
 __version__ = "0.1.0"
 
@@ -19,5 +20,5 @@ __all__ = [
     "DEFAULT_PRESET", "METRICS", "PRESETS", "SIGNALS", "UNITS", "Chunk", "LaneResult", "Limits", "Pm1rError",
     "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "Sweep", "SweepResult", "UnknownPresetError",
     "lane_metrics", "preset", "run_sweep", "simulate", "simulate_many", "simulate_readable", "validate",
-    "with_overrides",
+    "warm_up", "with_overrides",
 ]

@@ -20,7 +20,7 @@ y history is not written back. ``tests/sim_core/test_block.py`` holds it equal t
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from . import _kernel as kn
 from . import _laws as lw
@@ -65,277 +65,221 @@ NIN = 7
 
 @njit(cache=True, forceinline=True)
 def _cst(PB, ln):  # type: ignore[no-untyped-def]
-    """Lane ln's plant constants in ``_laws.C_*`` order: exact-sign friction and no input/load terms as literals,
-    so that the lane kernel's branches on them fold away."""
+    """Lane ln's plant constants in ``_laws.C_*`` order: exact-sign friction and no input/load terms as
+    literals, so that the laws' branches on them fold away."""
     return (PB[B_EMFKE * LB + ln], PB[B_INVR * LB + ln], 0.0, 1.0, PB[B_ETA * LB + ln], PB[B_KV * LB + ln], 0.0,
             PB[B_BETA * LB + ln], PB[B_GAMMA * LB + ln], PB[B_DELTA * LB + ln])
 
 
-@njit(cache=True, forceinline=True)
-def _gather(i0, m, nl, PB, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-def]
-    """The inputs of samples i0 .. i0 + m - 1 for every lane, by the lane's group and noise row."""
-    for j in range(m):
-        i = i0 + j
-        for ln in range(nl):
-            g = int(PB[B_GROUP * LB + ln])
-            o = j * NIN * LB + ln
-            BUF[o + I_R * LB] = REF[g, 0, i]
-            BUF[o + I_DR * LB] = REF[g, 1, i]
-            BUF[o + I_DDR * LB] = REF[g, 2, i]
-            BUF[o + I_D0 * LB] = DOUT[g, 0, i]
-            BUF[o + I_NZ * LB] = NOISE[int(PB[B_NOISE * LB + ln]), i]
-            BUF[o + I_D1 * LB] = DOUT[g, 1, i]
-            BUF[o + I_D2 * LB] = DOUT[g, 2, i]
+@njit(cache=True, fastmath=_FAST, error_model="numpy", nogil=True)
+def run_blocks(b0, b1, n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen):  # type: ignore[no-untyped-def]  # noqa: E501
+    """Blocks b0 .. b1 - 1 (first axis of PB, W1, W2, W) over samples 0 .. n - 1, one after the other; it
+    releases the GIL, so that threads run blocks side by side.
 
-
-@njit(cache=True, forceinline=True)
-def _spread(i0, m, nl, g, z, REF, DOUT, NOISE, BUF):  # type: ignore[no-untyped-def]
-    """``_gather`` for a block whose lanes all read group g and noise row z: each value stored to every lane
-    (a loop LLVM vectorises, where the gather by lane is scalar)."""
-    for j in range(m):
-        i = i0 + j
-        o = j * NIN * LB
-        r, dr, ddr = REF[g, 0, i], REF[g, 1, i], REF[g, 2, i]
-        d0, d1, d2, nz = DOUT[g, 0, i], DOUT[g, 1, i], DOUT[g, 2, i], NOISE[z, i]
-        for ln in range(nl):
-            BUF[o + I_R * LB + ln] = r
-            BUF[o + I_DR * LB + ln] = dr
-            BUF[o + I_DDR * LB + ln] = ddr
-            BUF[o + I_D0 * LB + ln] = d0
-            BUF[o + I_NZ * LB + ln] = nz
-            BUF[o + I_D1 * LB + ln] = d1
-            BUF[o + I_D2 * LB + ln] = d2
-
-
-@njit(cache=True, forceinline=True, fastmath=_FAST)
-def _measure(nl, PB, BUF, j, W, HB, pos):  # type: ignore[no-untyped-def]
-    """y = q + output disturbance + noise, quantised (``_laws.measure``), into W and the history."""
-    for ln in range(nl):
-        o = j * NIN * LB + ln
-        q = PB[B_OUTG * LB + ln] * W[W_QM * LB + ln]
-        y = lw.measure(q, BUF[o + I_D0 * LB], BUF[o + I_NZ * LB], PB[B_QUANT * LB + ln])
-        W[W_Q * LB + ln] = q
-        W[W_Y * LB + ln] = y
-        HB[pos * LB + ln] = y
-
-
-@njit(cache=True, forceinline=True, fastmath=_FAST)
-def _score(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
-    """The metric accumulators at sample k (``_laws.score``), only while the lane is alive. A loop of its
-    own, so that each lane loop stays one straight body the vectoriser can widen."""
-    for ln in range(nl):
-        alive = W[W_ALIVE * LB + ln] == 1.0
-        r = BUF[j * NIN * LB + ln + I_R * LB]
-        u = W[W_U * LB + ln]
-        u_prev = W[W_UPREV * LB + ln]
-        ts = PB[B_TS * LB + ln]
-        t = k * ts
-        a = W_ACC * LB + ln
-        acc = (W[a], W[a + LB], W[a + 2 * LB], W[a + 3 * LB], W[a + 4 * LB], W[a + 5 * LB], W[a + 6 * LB],
-               W[a + 7 * LB], W[a + 8 * LB], W[a + 9 * LB])
-        new = lw.score(acc, r - W[W_Y * LB + ln], r - W[W_Q * LB + ln], u, u_prev, t, ts,
-                       t >= PB[B_SETTLE * LB + ln], k == 0, u != W[W_UCMD * LB + ln])
-        W[a] = new[0] if alive else acc[0]
-        W[a + LB] = new[1] if alive else acc[1]
-        W[a + 2 * LB] = new[2] if alive else acc[2]
-        W[a + 3 * LB] = new[3] if alive else acc[3]
-        W[a + 4 * LB] = new[4] if alive else acc[4]
-        W[a + 5 * LB] = new[5] if alive else acc[5]
-        W[a + 6 * LB] = new[6] if alive else acc[6]
-        W[a + 7 * LB] = new[7] if alive else acc[7]
-        W[a + 8 * LB] = new[8] if alive else acc[8]
-        W[a + 9 * LB] = new[9] if alive else acc[9]
-        W[W_UPREV * LB + ln] = u if alive else u_prev
-
-
-@njit(cache=True, forceinline=True, fastmath=_FAST)
-def _adrc(nl, PB, BUF, j, k, W):  # type: ignore[no-untyped-def]
-    """The ADRC law eqs. (9)/(19), saturation, the observer's correction and prediction (``_laws``)."""
-    for ln in range(nl):
-        o = j * NIN * LB + ln
-        alive = W[W_ALIVE * LB + ln] == 1.0
-        y = W[W_Y * LB + ln]
-        xo = W_XH * LB + ln
-        lcb = B_LC * LB + ln
-        gu = B_GAM * LB + ln
-        lpb = B_LP * LB + ln
-        ph = B_PHI * LB + ln
-        x = (W[xo], W[xo + LB], W[xo + 2 * LB], W[xo + 3 * LB], W[xo + 4 * LB])
-        lc = (PB[lcb], PB[lcb + LB], PB[lcb + 2 * LB], PB[lcb + 3 * LB], PB[lcb + 4 * LB])
-        gam = (PB[gu], PB[gu + LB], PB[gu + 2 * LB], PB[gu + 3 * LB], PB[gu + 4 * LB])
-        lp = (PB[lpb], PB[lpb + LB], PB[lpb + 2 * LB], PB[lpb + 3 * LB], PB[lpb + 4 * LB])
-        F = (PB[ph + 0 * LB], PB[ph + 1 * LB], PB[ph + 2 * LB], PB[ph + 3 * LB], PB[ph + 4 * LB], PB[ph + 5 * LB],
-             PB[ph + 6 * LB], PB[ph + 7 * LB], PB[ph + 8 * LB], PB[ph + 9 * LB], PB[ph + 10 * LB],
-             PB[ph + 11 * LB], PB[ph + 12 * LB], PB[ph + 13 * LB], PB[ph + 14 * LB], PB[ph + 15 * LB],
-             PB[ph + 16 * LB], PB[ph + 17 * LB], PB[ph + 18 * LB], PB[ph + 19 * LB], PB[ph + 20 * LB],
-             PB[ph + 21 * LB], PB[ph + 22 * LB], PB[ph + 23 * LB], PB[ph + 24 * LB])
-        kd = PB[B_KD * LB + ln]
-        u_cmd = lw.adrc_law(y, BUF[o + I_R * LB], BUF[o + I_DR * LB], BUF[o + I_DDR * LB], x[0], x[1], x[2],
-                            PB[B_KP * LB + ln], kd, kd * lc[1] + lc[2], PB[B_INVBH * LB + ln])
-        x = lw.eso_correct(y, x, lc)
-        u, _saturated = lw.saturate(u_cmd, PB[B_UMAX * LB + ln])
-        n0, n1, n2, n3, n4 = lw.eso_predict(u, y, x, gam, lp, F)
-        W[xo + 0 * LB] = n0 if alive else W[xo + 0 * LB]
-        W[xo + 1 * LB] = n1 if alive else W[xo + 1 * LB]
-        W[xo + 2 * LB] = n2 if alive else W[xo + 2 * LB]
-        W[xo + 3 * LB] = n3 if alive else W[xo + 3 * LB]
-        W[xo + 4 * LB] = n4 if alive else W[xo + 4 * LB]
-        W[W_U * LB + ln] = u
-        W[W_UCMD * LB + ln] = u_cmd
-
-
-@njit(cache=True, forceinline=True, fastmath=_FAST)
-def _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, der):  # type: ignore[no-untyped-def]
-    """MFC eqs. (24)/(17) or PID (``_laws``), from the derivative estimate ``der`` (a constant where this is
-    called, so that the branches on it fold before the vectoriser sees them), saturation, anti-windup."""
-    for ln in range(nl):
-        o = j * NIN * LB + ln
-        alive = W[W_ALIVE * LB + ln] == 1.0
-        y = W[W_Y * LB + ln]
-        e = BUF[o + I_R * LB] - y
-        ts = PB[B_TS * LB + ln]
-        u_prev = W[W_UPREV * LB + ln]
-        if der == kn.DER_EXACT:
-            dy, ddy = lw.exact_derivatives(W[W_QM * LB + ln], W[W_DQM * LB + ln], u_prev, 0.0, _cst(PB, ln),
-                                           PB[B_OUTG * LB + ln], BUF[o + I_D1 * LB], BUF[o + I_D2 * LB])
-        elif der == kn.DER_DIFF:
-            dy, ddy = lw.difference_derivatives(y, HB[p1 * LB + ln], HB[p2 * LB + ln], 1.0 / ts, 1.0 / (ts * ts))
-        else:
-            dy = W[W_DY * LB + ln]
-            ddy = W[W_DDY * LB + ln]
-        kp = PB[B_KP * LB + ln]
-        kd = PB[B_KD * LB + ln]
-        integ = W[W_INT * LB + ln]
-        if ctrl == kn.CTRL_MFC:
-            u_cmd, _d_hat = lw.mfc_law(e, BUF[o + I_DR * LB], BUF[o + I_DDR * LB], dy, ddy, u_prev, kp, kd,
-                                       PB[B_BH * LB + ln], PB[B_INVBH * LB + ln])
-        else:
-            u_cmd = lw.pid_law(e, BUF[o + I_DR * LB], BUF[o + I_DDR * LB], dy, integ, kp, kd, PB[B_INVBH * LB + ln])
-        u, saturated = lw.saturate(u_cmd, PB[B_UMAX * LB + ln])
-        grown = lw.pid_integral(integ, PB[B_KINT * LB + ln], e, ts, saturated, u_cmd)
-        W[W_INT * LB + ln] = grown if (ctrl == kn.CTRL_PD and alive) else integ
-        W[W_U * LB + ln] = u
-        W[W_UCMD * LB + ln] = u_cmd
-
-
-@njit(cache=True, forceinline=True, fastmath=_FAST)
-def _window(nl, W1, W2, HB, pos, win, hlen, W):  # type: ignore[no-untyped-def]
-    """The algebraic estimator's sums over the last ``win`` samples of y (lane loop innermost)."""
-    for ln in range(nl):
-        W[W_DY * LB + ln] = 0.0
-        W[W_DDY * LB + ln] = 0.0
-    first = pos - (win - 1)
-    if first < 0:
-        first += hlen
-    for jw in range(win):
-        idx = first + jw
-        idx = idx if idx < hlen else idx - hlen
-        for ln in range(nl):
-            W[W_DY * LB + ln] += W1[jw * LB + ln] * HB[idx * LB + ln]
-            W[W_DDY * LB + ln] += W2[jw * LB + ln] * HB[idx * LB + ln]
-
-
-@njit(cache=True, forceinline=True, fastmath=_FAST)
-def _plant(nl, PB, T, D0, nsub, k, W):  # type: ignore[no-untyped-def]
-    """Every lane's plant over one sample's interval (``nsub`` steps, the voltage held), then the lanes that
-    went non-finite are frozen at sample k. Returns how many lanes are alive. The block's lanes share the step
-    h, and ``T`` holds h A and h B (``step_table``): the products ``_laws.rk6_step`` forms as ``h * A[i, j]``, so the
-    same bits, without 27 multiplications per lane and step."""
-    n_alive = 0
-    for sub in range(nsub):
-        last = sub == nsub - 1
-        for ln in range(nl):
-            alive = W[W_ALIVE * LB + ln] == 1.0
-            qm0 = W[W_QM * LB + ln]
-            dqm0 = W[W_DQM * LB + ln]
-            en0 = W[W_EN * LB + ln]
-            qm, dqm, en, _a0, _sc = lw.rk6_step(qm0, dqm0, en0, W[W_U * LB + ln], 0.0, 1.0, T, D0, 0,
-                                                _cst(PB, ln), False, (0.0, 1.0))
-            W[W_QM * LB + ln] = qm if alive else qm0
-            W[W_DQM * LB + ln] = dqm if alive else dqm0
-            W[W_EN * LB + ln] = en if alive else en0
-        for ln in range(nl):
-            alive = W[W_ALIVE * LB + ln] == 1.0
-            qm = W[W_QM * LB + ln]
-            dqm = W[W_DQM * LB + ln]
-            # NaN if any state is NaN or infinite, else 0 (the ESO's padding rows masked off)
-            probe = qm * 0.0 + dqm * 0.0 + W[W_UCMD * LB + ln] * 0.0
-            x0 = W[W_XH * LB + ln] * 0.0
-            x1 = W[(W_XH + 1) * LB + ln] * 0.0
-            x2 = W[(W_XH + 2) * LB + ln] * 0.0
-            x3 = W[(W_XH + 3) * LB + ln] * 0.0
-            x4 = W[(W_XH + 4) * LB + ln] * 0.0
-            probe += x0 if PB[B_MASK * LB + ln] == 1.0 else 0.0
-            probe += x1 if PB[(B_MASK + 1) * LB + ln] == 1.0 else 0.0
-            probe += x2 if PB[(B_MASK + 2) * LB + ln] == 1.0 else 0.0
-            probe += x3 if PB[(B_MASK + 3) * LB + ln] == 1.0 else 0.0
-            probe += x4 if PB[(B_MASK + 4) * LB + ln] == 1.0 else 0.0
-            bad = last and alive and probe != 0.0
-            divk = W[W_DIVK * LB + ln]
-            W[W_DIVK * LB + ln] = k if bad else divk
-            W[W_ALIVE * LB + ln] = 1.0 if (alive and not bad) else 0.0
-            n_alive += 1 if (last and alive and not bad) else 0
-    return n_alive
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _block(k0, n, nl, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, HB, BUF):  # type: ignore[no-untyped-def]  # noqa: E501
-    """Samples k0 .. k0 + n - 1 of one block (``nl`` = LB lanes, a run-time value on purpose: with a
-    compile-time trip count LLVM unrolls the small lane loops instead of vectorising them)."""
-    hlen = HB.shape[0] // LB
-    D0 = np.zeros((1, 6))  # no input or load terms: the block kernel does not take lanes that have them
-    pos = 0
-    g0 = PB[B_GROUP * LB]
-    z0 = PB[B_NOISE * LB]
-    uniform = True  # every lane reads the same inputs (a sweep over gains, not over references)
-    for ln in range(nl):
-        uniform = uniform and PB[B_GROUP * LB + ln] == g0 and PB[B_NOISE * LB + ln] == z0
-    for c0 in range(0, n, CH):
-        m = min(CH, n - c0)
-        if uniform:
-            _spread(c0, m, nl, int(g0), int(z0), REF, DOUT, NOISE, BUF)
-        else:
-            _gather(c0, m, nl, PB, REF, DOUT, NOISE, BUF)
-        for j in range(m):
-            k = k0 + c0 + j
-            _measure(nl, PB, BUF, j, W, HB, pos)
-            p1 = pos - 1 if pos >= 1 else pos - 1 + hlen
-            p2 = pos - 2 if pos >= 2 else pos - 2 + hlen
-            if ctrl == kn.CTRL_ADRC:
-                _adrc(nl, PB, BUF, j, k, W)
-            elif der == kn.DER_EXACT:
-                _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_EXACT)
-            elif der == kn.DER_DIFF:
-                _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_DIFF)
-            else:
-                _window(nl, W1, W2, HB, pos, win, hlen, W)
-                _law(nl, PB, BUF, j, k, W, HB, p1, p2, ctrl, kn.DER_ALG)
-            _score(nl, PB, BUF, j, k, W)
-            pos = pos + 1 if pos + 1 < hlen else 0
-            if _plant(nl, PB, T, D0, nsub, k, W) == 0:
-                return pos
-    return pos
-
-
-@njit(cache=True)
-def run_blocks_serial(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen):  # type: ignore[no-untyped-def]  # noqa: E501
-    """Every block (first axis of PB, W1, W2, W) over samples 0 .. n - 1, one after the other."""
+    One function, its phases lane loops written out in its body and calling the scalar laws: each loop is
+    optimised (and vectorised) once, here, and the branches on the structure (``ctrl``, ``der``, the same for
+    every lane of a block) stand outside the loops. The block's lanes share the step h, and ``T`` holds h A
+    and h B (``step_table``): the products ``rk6_step`` forms as ``h * A[i, j]``, so the same bits."""
+    nl = LB
     HB = np.zeros(hlen * LB)
     BUF = np.empty(CH * NIN * LB)
-    for b in range(PB.shape[0]):
+    D0 = np.zeros((1, 6))  # no input or load terms: the block kernel does not take lanes that have them
+    mfc = ctrl == kn.CTRL_MFC
+    for b in range(b0, b1):
+        dead = False  # every lane of the block has diverged
         HB[:] = 0.0
-        _block(0, n, LB, ctrl, der, win, nsub, T, PB[b], REF, DOUT, NOISE, W1[b], W2[b], W[b], HB, BUF)
-    return 0
-
-
-# a separate function, not a second decoration of one (numba's cache is keyed by the function)
-@njit(cache=True, parallel=True)
-def run_blocks(n, ctrl, der, win, nsub, T, PB, REF, DOUT, NOISE, W1, W2, W, hlen):  # type: ignore[no-untyped-def]
-    """Every block over samples 0 .. n - 1, blocks spread over the cores."""
-    for b in prange(PB.shape[0]):
-        HB = np.zeros(hlen * LB)
-        BUF = np.empty(CH * NIN * LB)
-        _block(0, n, LB, ctrl, der, win, nsub, T, PB[b], REF, DOUT, NOISE, W1[b], W2[b], W[b], HB, BUF)
+        pb, w, w1, w2 = PB[b], W[b], W1[b], W2[b]
+        pos = 0
+        g0 = pb[B_GROUP * LB]
+        z0 = pb[B_NOISE * LB]
+        uniform = True  # every lane reads the same inputs (a sweep over gains, not over references)
+        for ln in range(nl):
+            uniform = uniform and pb[B_GROUP * LB + ln] == g0 and pb[B_NOISE * LB + ln] == z0
+        for c0 in range(0, n, CH):
+            m = min(CH, n - c0)
+            # the inputs of this chunk's samples for every lane, by the lane's group and noise row (each value
+            # stored to every lane where they all read the same: a loop that vectorises, where a gather is scalar)
+            for j in range(m):
+                i = c0 + j
+                o = j * NIN * LB
+                if uniform:
+                    g, z = int(g0), int(z0)
+                    r, dr, ddr = REF[g, 0, i], REF[g, 1, i], REF[g, 2, i]
+                    d0, d1, d2, nz = DOUT[g, 0, i], DOUT[g, 1, i], DOUT[g, 2, i], NOISE[z, i]
+                    for ln in range(nl):
+                        BUF[o + I_R * LB + ln] = r
+                        BUF[o + I_DR * LB + ln] = dr
+                        BUF[o + I_DDR * LB + ln] = ddr
+                        BUF[o + I_D0 * LB + ln] = d0
+                        BUF[o + I_NZ * LB + ln] = nz
+                        BUF[o + I_D1 * LB + ln] = d1
+                        BUF[o + I_D2 * LB + ln] = d2
+                else:
+                    for ln in range(nl):
+                        g = int(pb[B_GROUP * LB + ln])
+                        BUF[o + I_R * LB + ln] = REF[g, 0, i]
+                        BUF[o + I_DR * LB + ln] = REF[g, 1, i]
+                        BUF[o + I_DDR * LB + ln] = REF[g, 2, i]
+                        BUF[o + I_D0 * LB + ln] = DOUT[g, 0, i]
+                        BUF[o + I_NZ * LB + ln] = NOISE[int(pb[B_NOISE * LB + ln]), i]
+                        BUF[o + I_D1 * LB + ln] = DOUT[g, 1, i]
+                        BUF[o + I_D2 * LB + ln] = DOUT[g, 2, i]
+            for j in range(m):
+                k = c0 + j
+                o = j * NIN * LB
+                # measure
+                for ln in range(nl):
+                    q = pb[B_OUTG * LB + ln] * w[W_QM * LB + ln]
+                    y = lw.measure(q, BUF[o + I_D0 * LB + ln], BUF[o + I_NZ * LB + ln], pb[B_QUANT * LB + ln])
+                    w[W_Q * LB + ln] = q
+                    w[W_Y * LB + ln] = y
+                    HB[pos * LB + ln] = y
+                # control
+                if ctrl == kn.CTRL_ADRC:
+                    for ln in range(nl):
+                        alive = w[W_ALIVE * LB + ln] == 1.0
+                        y = w[W_Y * LB + ln]
+                        xo = W_XH * LB + ln
+                        lcb = B_LC * LB + ln
+                        gu = B_GAM * LB + ln
+                        lpb = B_LP * LB + ln
+                        ph = B_PHI * LB + ln
+                        x = (w[xo], w[xo + LB], w[xo + 2 * LB], w[xo + 3 * LB], w[xo + 4 * LB])
+                        lc = (pb[lcb], pb[lcb + LB], pb[lcb + 2 * LB], pb[lcb + 3 * LB], pb[lcb + 4 * LB])
+                        gam = (pb[gu], pb[gu + LB], pb[gu + 2 * LB], pb[gu + 3 * LB], pb[gu + 4 * LB])
+                        lp = (pb[lpb], pb[lpb + LB], pb[lpb + 2 * LB], pb[lpb + 3 * LB], pb[lpb + 4 * LB])
+                        F = (pb[ph], pb[ph + LB], pb[ph + 2 * LB], pb[ph + 3 * LB], pb[ph + 4 * LB], pb[ph + 5 * LB],
+                             pb[ph + 6 * LB], pb[ph + 7 * LB], pb[ph + 8 * LB], pb[ph + 9 * LB], pb[ph + 10 * LB],
+                             pb[ph + 11 * LB], pb[ph + 12 * LB], pb[ph + 13 * LB], pb[ph + 14 * LB],
+                             pb[ph + 15 * LB], pb[ph + 16 * LB], pb[ph + 17 * LB], pb[ph + 18 * LB],
+                             pb[ph + 19 * LB], pb[ph + 20 * LB], pb[ph + 21 * LB], pb[ph + 22 * LB],
+                             pb[ph + 23 * LB], pb[ph + 24 * LB])
+                        kd = pb[B_KD * LB + ln]
+                        u_cmd = lw.adrc_law(y, BUF[o + I_R * LB + ln], BUF[o + I_DR * LB + ln],
+                                            BUF[o + I_DDR * LB + ln], x[0], x[1], x[2], pb[B_KP * LB + ln], kd,
+                                            kd * lc[1] + lc[2], pb[B_INVBH * LB + ln])
+                        x = lw.eso_correct(y, x, lc)
+                        u, _saturated = lw.saturate(u_cmd, pb[B_UMAX * LB + ln])
+                        n0, n1, n2, n3, n4 = lw.eso_predict(u, y, x, gam, lp, F)
+                        w[xo] = n0 if alive else w[xo]
+                        w[xo + LB] = n1 if alive else w[xo + LB]
+                        w[xo + 2 * LB] = n2 if alive else w[xo + 2 * LB]
+                        w[xo + 3 * LB] = n3 if alive else w[xo + 3 * LB]
+                        w[xo + 4 * LB] = n4 if alive else w[xo + 4 * LB]
+                        w[W_U * LB + ln] = u
+                        w[W_UCMD * LB + ln] = u_cmd
+                else:
+                    # y' and y'' by the block's estimator, into W_DY and W_DDY
+                    if der == kn.DER_EXACT:
+                        for ln in range(nl):
+                            dy, ddy = lw.exact_derivatives(w[W_QM * LB + ln], w[W_DQM * LB + ln],
+                                                           w[W_UPREV * LB + ln], 0.0, _cst(pb, ln),
+                                                           pb[B_OUTG * LB + ln], BUF[o + I_D1 * LB + ln],
+                                                           BUF[o + I_D2 * LB + ln])
+                            w[W_DY * LB + ln] = dy
+                            w[W_DDY * LB + ln] = ddy
+                    elif der == kn.DER_DIFF:
+                        p1 = pos - 1 if pos >= 1 else pos - 1 + hlen
+                        p2 = pos - 2 if pos >= 2 else pos - 2 + hlen
+                        for ln in range(nl):
+                            ts = pb[B_TS * LB + ln]
+                            dy, ddy = lw.difference_derivatives(w[W_Y * LB + ln], HB[p1 * LB + ln], HB[p2 * LB + ln],
+                                                                1.0 / ts, 1.0 / (ts * ts))
+                            w[W_DY * LB + ln] = dy
+                            w[W_DDY * LB + ln] = ddy
+                    else:  # the algebraic window's sums, oldest sample first (lane loop innermost)
+                        for ln in range(nl):
+                            w[W_DY * LB + ln] = 0.0
+                            w[W_DDY * LB + ln] = 0.0
+                        first = pos - (win - 1)
+                        first = first + hlen if first < 0 else first
+                        for jw in range(win):
+                            idx = first + jw
+                            idx = idx if idx < hlen else idx - hlen
+                            for ln in range(nl):
+                                w[W_DY * LB + ln] += w1[jw * LB + ln] * HB[idx * LB + ln]
+                                w[W_DDY * LB + ln] += w2[jw * LB + ln] * HB[idx * LB + ln]
+                    # MFC eqs. (24)/(17) or PID, saturation, anti-windup
+                    for ln in range(nl):
+                        alive = w[W_ALIVE * LB + ln] == 1.0
+                        e = BUF[o + I_R * LB + ln] - w[W_Y * LB + ln]
+                        dr = BUF[o + I_DR * LB + ln]
+                        ddr = BUF[o + I_DDR * LB + ln]
+                        dy = w[W_DY * LB + ln]
+                        kp = pb[B_KP * LB + ln]
+                        kd = pb[B_KD * LB + ln]
+                        inv_bh = pb[B_INVBH * LB + ln]
+                        integ = w[W_INT * LB + ln]
+                        u_mfc, _d_hat = lw.mfc_law(e, dr, ddr, dy, w[W_DDY * LB + ln], w[W_UPREV * LB + ln], kp, kd,
+                                                   pb[B_BH * LB + ln], inv_bh)
+                        u_cmd = u_mfc if mfc else lw.pid_law(e, dr, ddr, dy, integ, kp, kd, inv_bh)
+                        u, saturated = lw.saturate(u_cmd, pb[B_UMAX * LB + ln])
+                        grown = lw.pid_integral(integ, pb[B_KINT * LB + ln], e, pb[B_TS * LB + ln], saturated, u_cmd)
+                        w[W_INT * LB + ln] = grown if (alive and not mfc) else integ
+                        w[W_U * LB + ln] = u
+                        w[W_UCMD * LB + ln] = u_cmd
+                # score (``_laws.score``), only while the lane is alive
+                for ln in range(nl):
+                    alive = w[W_ALIVE * LB + ln] == 1.0
+                    r = BUF[o + I_R * LB + ln]
+                    u = w[W_U * LB + ln]
+                    u_prev = w[W_UPREV * LB + ln]
+                    ts = pb[B_TS * LB + ln]
+                    t = k * ts
+                    a = W_ACC * LB + ln
+                    acc = (w[a], w[a + LB], w[a + 2 * LB], w[a + 3 * LB], w[a + 4 * LB], w[a + 5 * LB],
+                           w[a + 6 * LB], w[a + 7 * LB], w[a + 8 * LB], w[a + 9 * LB])
+                    new = lw.score(acc, r - w[W_Y * LB + ln], r - w[W_Q * LB + ln], u, u_prev, t, ts,
+                                   t >= pb[B_SETTLE * LB + ln], k == 0, u != w[W_UCMD * LB + ln])
+                    w[a] = new[0] if alive else acc[0]
+                    w[a + LB] = new[1] if alive else acc[1]
+                    w[a + 2 * LB] = new[2] if alive else acc[2]
+                    w[a + 3 * LB] = new[3] if alive else acc[3]
+                    w[a + 4 * LB] = new[4] if alive else acc[4]
+                    w[a + 5 * LB] = new[5] if alive else acc[5]
+                    w[a + 6 * LB] = new[6] if alive else acc[6]
+                    w[a + 7 * LB] = new[7] if alive else acc[7]
+                    w[a + 8 * LB] = new[8] if alive else acc[8]
+                    w[a + 9 * LB] = new[9] if alive else acc[9]
+                    w[W_UPREV * LB + ln] = u if alive else u_prev
+                pos = pos + 1 if pos + 1 < hlen else 0
+                # step the plant over the sample's interval (``nsub`` steps, u held)
+                for _sub in range(nsub):
+                    for ln in range(nl):
+                        alive = w[W_ALIVE * LB + ln] == 1.0
+                        qm0 = w[W_QM * LB + ln]
+                        dqm0 = w[W_DQM * LB + ln]
+                        en0 = w[W_EN * LB + ln]
+                        qm, dqm, en, _a0, _sc = lw.rk6_step(qm0, dqm0, en0, w[W_U * LB + ln], 0.0, 1.0, T, D0, 0,
+                                                            _cst(pb, ln), False, (0.0, 1.0))
+                        w[W_QM * LB + ln] = qm if alive else qm0
+                        w[W_DQM * LB + ln] = dqm if alive else dqm0
+                        w[W_EN * LB + ln] = en if alive else en0
+                # freeze the lanes that went non-finite at sample k (the ESO's padding rows masked off)
+                n_alive = 0
+                for ln in range(nl):
+                    alive = w[W_ALIVE * LB + ln] == 1.0
+                    probe = w[W_QM * LB + ln] * 0.0 + w[W_DQM * LB + ln] * 0.0 + w[W_UCMD * LB + ln] * 0.0
+                    x0 = w[W_XH * LB + ln] * 0.0
+                    x1 = w[(W_XH + 1) * LB + ln] * 0.0
+                    x2 = w[(W_XH + 2) * LB + ln] * 0.0
+                    x3 = w[(W_XH + 3) * LB + ln] * 0.0
+                    x4 = w[(W_XH + 4) * LB + ln] * 0.0
+                    probe += x0 if pb[B_MASK * LB + ln] == 1.0 else 0.0
+                    probe += x1 if pb[(B_MASK + 1) * LB + ln] == 1.0 else 0.0
+                    probe += x2 if pb[(B_MASK + 2) * LB + ln] == 1.0 else 0.0
+                    probe += x3 if pb[(B_MASK + 3) * LB + ln] == 1.0 else 0.0
+                    probe += x4 if pb[(B_MASK + 4) * LB + ln] == 1.0 else 0.0
+                    bad = alive and probe != 0.0
+                    divk = w[W_DIVK * LB + ln]
+                    w[W_DIVK * LB + ln] = k if bad else divk
+                    w[W_ALIVE * LB + ln] = 1.0 if (alive and not bad) else 0.0
+                    n_alive += 1 if (alive and not bad) else 0
+                if n_alive == 0:
+                    dead = True
+                    break
+            if dead:
+                break
     return 0
 
 

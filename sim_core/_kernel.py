@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import _laws as lw
@@ -140,11 +140,12 @@ def generic_steps(qm, dqm, en, u, t, h, nsub, T, stages, D, nd, c, K0, K1, K2): 
     return qm, dqm, en, a_first
 
 
-@njit(cache=True, fastmath=FAST, error_model="numpy")
+@njit(cache=True, fastmath=FAST, error_model="numpy", nogil=True)
 def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untyped-def]
     """Lanes first .. stop - 1 over samples k0 .. k0 + n - 1, one after the other. Each lane's state lives in
     local scalars during the loop and goes back to ``st`` at the end, so that the compiler can keep it in
-    registers. OUT (lanes, NO, n) receives the signals, or nothing if its last axis is empty."""
+    registers. OUT (lanes, NO, n) receives the signals, or nothing if its last axis is empty. It releases the
+    GIL: a batch runs ranges of lanes in threads side by side (``_threads``)."""
     store = OUT.shape[2] > 0
     K0 = np.zeros(6)
     K1 = np.zeros(6)
@@ -296,14 +297,4 @@ def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untype
         xs[X_OBS], xs[X_OBS + 1], xs[X_OBS + 2], xs[X_OBS + 3], xs[X_OBS + 4] = x
         for j in range(NA):
             a[j] = acc[j]
-    return 0
-
-
-# A separate function, not a second decoration of the same one: numba's cache is keyed by the function, so the
-# two would share (and overwrite) one cache entry.
-@njit(cache=True, parallel=True)
-def run_parallel(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untyped-def]
-    """``run_serial`` with the lanes spread over the cores (for batches)."""
-    for lane in prange(first, stop):
-        run_serial(lane, lane + 1, k0, n, prm, inp, st, OUT)
     return 0

@@ -18,7 +18,7 @@ from pydantic import BaseModel
 
 from . import _block as bk
 from . import _kernel as kn
-from . import disturbances, references
+from . import _threads, disturbances, references
 from .controllers import ADRC, MFC, PD
 from .controllers.adrc import N_MAX, ADRCController, discretize_many
 from .controllers.derivative import DERIVATIVES, OutputDerivative, algebraic_weights
@@ -554,7 +554,6 @@ def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Arr
     by_len: dict[int, list[int]] = {}
     for i, m in enumerate(n_of):
         by_len.setdefault(m, []).append(i)
-    kernel = kn.run_parallel if parallel else kn.run_serial
     c = np.ascontiguousarray
     blocks = OUT.shape[2] == 0
     for m, idx_list in by_len.items():
@@ -566,8 +565,8 @@ def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Arr
         sub_out = c(OUT[idx][:, :, :m])
         sub_x, sub_a, sub_s = X[idx], ACC[idx], STATUS[idx]
         sub_h = np.zeros((len(idx), HIST_LEN))  # here only: the blocks keep their own
-        kernel(0, len(idx), 0, m, pack.params(idx), kn.Inputs(REF, DOUT, NOISE),
-               kn.State(sub_x, sub_h, sub_a, sub_s), sub_out)
+        _threads.spread(kn.run_serial, len(idx), parallel, 0, m, pack.params(idx), kn.Inputs(REF, DOUT, NOISE),
+                        kn.State(sub_x, sub_h, sub_a, sub_s), sub_out)
         X[idx], ACC[idx], STATUS[idx] = sub_x, sub_a, sub_s
         OUT[idx, :, :m] = sub_out
 
@@ -587,8 +586,8 @@ def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Arra
         idx = np.array(lanes)
         PB, W, W1, W2 = bk.pack(idx, pack.P, pack.PHI, pack.GAM, pack.LP, pack.LC, pack.W1, pack.W2, X,
                                 ACC, max(win, 1), noise.shape[0] - 1)
-        run = bk.run_blocks if parallel else bk.run_blocks_serial
-        run(m, ctrl, der, win, nsub, bk.step_table(_TFLAT[tab], h), PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
+        _threads.spread(bk.run_blocks, PB.shape[0], parallel, m, ctrl, der, win, nsub,
+                        bk.step_table(_TFLAT[tab], h), PB, REF, DOUT, noise, W1, W2, W, HIST_LEN)
         bk.unpack(idx, W, X, ACC, STATUS)
     return sorted(rest)
 

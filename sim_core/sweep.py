@@ -592,7 +592,7 @@ def run_chunk(sweep: Sweep, start: int, stop: int, parallel: bool = True) -> Swe
     """Simulate runs ``start .. stop - 1`` of ``sweep`` in one ``simulate_many`` call (metrics only).
 
     Pure: the same arguments give the same part wherever it runs. ``parallel`` runs the lanes on all cores
-    (numba ``prange``); give False where several chunks run at once in one process (threads of a cluster
+    (threads, ``sim_core._threads``); give False where several chunks run at once in one process (threads of a cluster
     worker), which is also what a pool of single-threaded processes wants.
     """
     if not 0 <= start <= stop <= sweep.n_runs:
@@ -690,7 +690,7 @@ def run_sweep(
     progress : callable, optional
         ``progress(done, total)`` after each chunk, in runs. An exception it raises stops the sweep there.
     parallel : bool
-        Run the lanes of a chunk on all cores (numba ``prange``).
+        Run the lanes of a chunk on all cores (threads, ``sim_core._threads``).
 
     Returns
     -------

@@ -1,8 +1,8 @@
 """The whole session's set-up: every compiled kernel in numba's cache before the first test.
 
-A clean clone compiles them cold (about 35 s each for the lane kernel's serial and parallel forms and for the
-block kernel on this machine). Without this, the first server test's worker process compiles the lane kernel
-on its own while the test waits on a deadline, and other processes compile the same kernels beside it.
+A clean clone compiles them cold (the lane kernel and the block kernel, 20-25 s of CPU in all on this machine).
+Without this, the first server test's worker process compiles the lane kernel on its own while the test waits
+on a deadline, and other processes compile the same kernels beside it.
 """
 
 from __future__ import annotations
@@ -16,11 +16,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     import sim_core
 
     t0 = time.perf_counter()
-    sc = sim_core.preset("demo", overrides={"duration": 0.01})
-    sim_core.simulate(sc)  # the lane kernel, serial: single and live runs
-    sim_core.simulate_many([sc, sc], keep_signals=True)  # the lane kernel in parallel
-    sim_core.simulate_many([sc, sc])  # the block kernel in parallel: batches and sweeps
-    sim_core.simulate_many([sc, sc], parallel=False)  # and serial
+    sim_core.warm_up()
     session.config.stash[_WARM] = time.perf_counter() - t0
 
 

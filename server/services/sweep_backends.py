@@ -119,8 +119,8 @@ def _worker_init(nice: int) -> None:
 
 
 class InProcess:
-    """The chunks one after another in the calling thread, each on all cores (numba threads over the lanes):
-    no processes to start, for small sweeps and scripts."""
+    """The chunks one after another in the calling thread, each on all cores (threads over the lanes,
+    ``sim_core._threads``): no processes to start, for small sweeps and scripts."""
 
     name = "inline"
     workers = 1

@@ -16,13 +16,12 @@ def _spy(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 
     def spying(orig: Any) -> Any:
         def run(*args: Any) -> int:
-            PB = args[6]
-            lanes.append(PB.shape[0] * bk.LB)
+            b0, b1 = args[0], args[1]  # the blocks of this call
+            lanes.append((b1 - b0) * bk.LB)
             return int(orig(*args))
         return run
 
     monkeypatch.setattr(bk, "run_blocks", spying(bk.run_blocks))
-    monkeypatch.setattr(bk, "run_blocks_serial", spying(bk.run_blocks_serial))
     return lanes
 
 
