@@ -92,6 +92,9 @@ class Settings(BaseSettings):
     dask_retries: Annotated[int, Field(ge=0, le=10)] = Field(
         2, description="times Dask runs a sweep chunk again after its task failed"
     )
+    lessons_dir: Path | None = Field(
+        None, description="a teacher's lesson files (*.yaml, *.json), offered beside the shipped lessons"
+    )
     @field_validator("api_token", mode="before")
     @classmethod
     def _empty_token_is_none(cls, value: object) -> object:
