@@ -8,6 +8,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 import sim_core
+from server import lessons
 from server.api import errors
 from server.api.main import api_router
 from server.config import Settings
@@ -30,6 +31,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if viewer is not None:  # live runs stream into it
             chosen = chosen.model_copy(update={"rerun_url": viewer.grpc_url, "rerun_viewer_url": viewer.web_url})
         app.state.settings = chosen
+        app.state.lessons = lessons.load(chosen.lessons_dir)  # refused files are logged
         app.state.store = store = Store(chosen.data_dir)
         app.state.manager = manager = RunManager(chosen, store)
         await manager.start()

@@ -211,3 +211,86 @@ class SweepGrid(BaseModel):
     axes: list[dict[str, Any]] = Field(description="path, values and kind of each axis, in grid order")
     shape: list[int]
     lanes: dict[str, GridLane]
+
+
+class LessonSummary(BaseModel):
+    id: str
+    title: str
+    teaches: str = Field(description="what it teaches, in one sentence")
+    preset: str
+    source: Literal["shipped", "teacher"] = Field(description="shipped with pm1r, or from PM1R_LESSONS_DIR")
+    steps: int
+    conditions: list[str] = Field(description="the goal, one condition each")
+
+
+class RefusedLesson(BaseModel):
+    file: str
+    error: str = Field(description="the file's name, the field and the reason")
+
+
+class LessonPage(BaseModel):
+    items: list[LessonSummary]
+    refused: list[RefusedLesson] = Field(description="lesson files that were not loaded, and why")
+
+
+class LessonOut(BaseModel):
+    """A whole lesson, with the full scenario it starts from (``scenario``) and its source."""
+
+    model_config = ConfigDict(extra="allow")
+
+    id: str
+    title: str
+    teaches: str
+    preset: str
+    overrides: dict[str, Any]
+    controls: list[str] = Field(description="dotted paths the student may move; the rest are locked")
+    steps: list[dict[str, Any]]
+    goal: dict[str, Any]
+    hints: list[str]
+    solution: dict[str, Any]
+    solution_at: float | None
+    closing: str
+    source: Literal["shipped", "teacher"]
+    scenario: dict[str, Any] = Field(description="the start: the preset with the lesson's overrides")
+
+
+class LessonCheck(BaseModel):
+    """Which run to check the lesson's goal on."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    run: str = Field(pattern=r"^[0-9a-f]{16}$", description="run id (16 hex digits)")
+
+
+class ConditionOut(BaseModel):
+    text: str = Field(description="as the lesson writes it, e.g. 'adrc.iae < 0.1'")
+    lane: str
+    quantity: str = Field(description="a metric or 'status'")
+    op: str
+    unit: str
+    value: float | str | None = Field(description="the run's value so far (null: none yet, or not finite)")
+    target: float | str | None
+    met: bool
+
+
+class SetupDifference(BaseModel):
+    path: str
+    lesson: Any = Field(description="the lesson's value at the start")
+    run: Any = Field(description="the run's value")
+
+
+class LessonCheckOut(BaseModel):
+    """The goal on a run: each condition with its value, target and verdict; ``passed`` once the run is over."""
+
+    lesson: str
+    run: str
+    status: str = Field(description="the run's status")
+    t: float = Field(description="simulated time the run reached [s]")
+    t0: float | None = Field(description="the goal's window start [s] (null: the run's start)")
+    t1: float = Field(description="the goal's window end [s]: the run must reach it")
+    final: bool = Field(description="the run has ended: the values no longer change")
+    met: bool = Field(description="every condition holds on the values so far")
+    passed: bool = Field(description="final, past t1, the lesson's setup, and every condition met")
+    conditions: list[ConditionOut]
+    setup: list[SetupDifference] = Field(description="fields the run changed that the lesson locks")
+    message: str

@@ -9,6 +9,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, WebSocket
 
 from server.config import Settings
+from server.lessons import Library
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
 from server.store import Store
@@ -32,6 +33,11 @@ def get_manager(request: Request) -> RunManager:
 def get_sweeps(request: Request) -> SweepManager:
     sweeps: SweepManager = request.app.state.sweeps
     return sweeps
+
+
+def get_lessons(request: Request) -> Library:
+    lessons: Library = request.app.state.lessons
+    return lessons
 
 
 def token_ok(settings: Settings, presented: str | None) -> bool:
@@ -65,4 +71,5 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 SweepsDep = Annotated[SweepManager, Depends(get_sweeps)]
+LessonsDep = Annotated[Library, Depends(get_lessons)]
 Authorized = Depends(require_token)

@@ -51,13 +51,13 @@ def describe(exc: ValidationError) -> str:
     """pydantic's errors as one line each: ``goal.conditions.0: 'adrc.iea < 1': unknown metric ...``."""
     lines = []
     for err in exc.errors():
-        path = ".".join(str(p) for p in err["loc"]) or "(lesson)"
+        path = ".".join(str(p) for p in err["loc"])
         msg = str(err["msg"]).removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown field"
         elif err["type"] == "missing":
             msg = "required"
-        lines.append(f"{path}: {msg}")
+        lines.append(f"{path}: {msg}" if path else msg)  # a check across fields names its field itself
     return "; ".join(lines)
 
 

@@ -163,7 +163,7 @@ class Lesson(_Strict):
         for path in self.controls:
             _leaf(data, path)
         for path in self.solution:
-            if not any(path == c or path.startswith(c + ".") for c in self.controls):
+            if not self.allows(path):
                 raise ValueError(f"solution: {path!r} is not one of the controls ({', '.join(self.controls)})")
         _scenario(self.preset, {**self.overrides, **self.solution}, "solution")
         lanes = list(start.lanes)
@@ -188,12 +188,35 @@ class Lesson(_Strict):
         """The scenario with the solution applied from the start."""
         return sim_core.preset(self.preset, {**self.overrides, **self.solution})
 
+    def allows(self, path: str) -> bool:
+        """Whether the student may change the field at ``path`` (a control, or a field inside one)."""
+        return any(path == c or path.startswith(c + ".") for c in self.controls)
+
+    def locked_changes(self, data: Mapping[str, Any]) -> list[tuple[str, Any, Any]]:
+        """(path, lesson's value, run's value) of every field of a scenario's ``data`` that differs from the
+        lesson's start where the lesson locks it: a run of another setup does not pass the lesson."""
+        start = self.start().to_data()
+        return [(p, a, b) for p, a, b in _differences(start, dict(data), "")
+                if p not in ("name", "description") and not self.allows(p)]
+
 
 def _scenario(preset: str, overrides: Mapping[str, Any], field: str) -> sim_core.Scenario:
     try:
         return sim_core.preset(preset, overrides)
     except sim_core.ScenarioError as exc:
         raise ValueError(f"{field}: {exc}") from None
+
+
+def _differences(a: Any, b: Any, prefix: str) -> list[tuple[str, Any, Any]]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in list(a) + [k for k in b if k not in a]:
+            path = f"{prefix}.{key}" if prefix else str(key)
+            out += _differences(a.get(key), b.get(key), path)
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b, strict=True)) for d in _differences(x, y, f"{prefix}.{i}")]
+    return [] if a == b else [(prefix, a, b)]
 
 
 def _leaf(data: Mapping[str, Any], path: str) -> None:

@@ -1,0 +1,35 @@
+"""/api/lessons: the lessons on offer, one lesson whole, and its goal checked on a run."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path
+
+from server.api.deps import Authorized, LessonsDep, ManagerDep
+from server.api.errors import documented
+from server.models import LessonCheck, LessonCheckOut, LessonOut, LessonPage
+from server.services import lessons
+
+router = APIRouter(prefix="/lessons", tags=["lessons"])
+LessonId = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9-]{0,63}$", description="lesson id, e.g. wrong-beta")]
+
+
+@router.get("", response_model=LessonPage)
+async def list_lessons(lib: LessonsDep) -> dict[str, Any]:
+    """Every lesson (shipped, then the teacher's), and the lesson files that were refused with why."""
+    return lessons.summaries(lib)
+
+
+@router.get("/{lesson_id}", response_model=LessonOut, responses=documented(404))
+async def get_lesson(lesson_id: LessonId, lib: LessonsDep) -> dict[str, Any]:
+    """A lesson whole: steps, controls, goal, hints, solution, and the full scenario it starts from."""
+    return lessons.detail(lib, lesson_id)
+
+
+@router.post("/{lesson_id}/check", response_model=LessonCheckOut, dependencies=[Authorized],
+             responses=documented(401, 404))
+async def check_lesson(lesson_id: LessonId, body: LessonCheck, lib: LessonsDep, manager: ManagerDep
+                       ) -> dict[str, Any]:
+    """The lesson's goal on a run (running or finished): each condition's value, target and verdict."""
+    return await lessons.check(lib, manager, lesson_id, body.run)

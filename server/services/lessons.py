@@ -1,0 +1,69 @@
+"""The lessons as the API offers them, and a lesson's goal checked on a run of this server (running or
+finished): the values so far while it runs, the verdict once it has ended."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from server.errors import NotFound
+from server.lessons import Lesson, Library, evaluate, lane_facts
+from server.services.runs import RunManager
+from server.store import FINISHED
+
+
+def _lesson(lib: Library, lesson_id: str) -> Lesson:
+    lesson = lib.get(lesson_id)
+    if lesson is None:
+        raise NotFound(f"lesson {lesson_id!r}: no such lesson; lessons: {', '.join(lib.lessons) or 'none'}")
+    return lesson
+
+
+def summaries(lib: Library) -> dict[str, Any]:
+    items = [{"id": x.id, "title": x.title, "teaches": x.teaches, "preset": x.preset, "source": lib.source[x.id],
+              "steps": len(x.steps), "conditions": [c.text for c in x.goal.conditions]}
+             for x in lib.lessons.values()]
+    return {"items": items, "refused": [r.to_data() for r in lib.refused]}
+
+
+def detail(lib: Library, lesson_id: str) -> dict[str, Any]:
+    lesson = _lesson(lib, lesson_id)
+    return {**lesson.model_dump(mode="json"), "source": lib.source[lesson.id], "scenario": lesson.start().to_data()}
+
+
+async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) -> dict[str, Any]:
+    """The lesson's goal on the run: each condition's value (so far), target and verdict."""
+    lesson = _lesson(lib, lesson_id)
+    run = manager.get(run_id)
+    scenario = run["scenario"] or {}
+    ts, settle = float(scenario.get("ts", 0.001)), float(scenario.get("settle", 0.0))
+    goal = lesson.goal
+    lanes = run["lanes"]
+    status = {name: str(lanes[name]["status"]) if name in lanes else run["status"]
+              for name in scenario.get("lanes", {})}
+    metrics = {name: lane.get("metrics", {}) for name, lane in lanes.items()}
+    signals = None
+    if goal.windowed:
+        signals, _ = await manager.signals(run_id)
+    facts = await asyncio.to_thread(lane_facts, goal, status, metrics, signals, ts, settle)
+    checked = evaluate(goal, facts)
+    setup = [{"path": p, "lesson": a, "run": b} for p, a, b in lesson.locked_changes(scenario)]
+    t1 = goal.t1 if goal.t1 is not None else float(scenario.get("duration", 0.0))
+    final = run["status"] in FINISHED
+    reached = run["t"] >= t1 - 0.5 * ts
+    met = all(c.met for c in checked)
+    passed = final and reached and met and not setup
+    if setup:
+        message = ("this run is not the lesson's setup: it changed " + ", ".join(d["path"] for d in setup)
+                   + ", which the lesson locks")
+    elif passed:
+        message = "passed: the run meets every condition of the goal"
+    elif final and not reached:
+        message = f"the run ended at t = {run['t']:g} s, before the goal's window ends at t = {t1:g} s"
+    elif final:
+        message = f"not passed: {sum(not c.met for c in checked)} of {len(checked)} conditions do not hold"
+    else:
+        message = f"the run is {run['status']}: values so far, the verdict comes when it has ended"
+    return {"lesson": lesson.id, "run": run_id, "status": run["status"], "t": run["t"], "t0": goal.t0, "t1": t1,
+            "final": final, "met": met, "passed": passed, "conditions": [c.to_data() for c in checked],
+            "setup": setup, "message": message}
