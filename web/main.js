@@ -8,6 +8,7 @@ import { Controls, LANE_TITLES, LANES } from './controls.js';
 import { DRAWN, eventLabel, fmt, RunData } from './frames.js';
 import { History } from './history.js';
 import { presetNote, renderLearn, PRESET_NOTES } from './learn.js';
+import { lessonFromUrl, Lessons } from './lessons.js';
 import { renderMetrics } from './metrics.js';
 import { applyOverrides, clone, decodeShare, diffOverrides, encodeShare, errorField, getPath, setPath } from './scenario.js';
 import { RunStream, streamUrl } from './socket.js';
@@ -43,6 +44,8 @@ let charts = null;
 const arms = new Arms($('arms'));
 const controls = new Controls({ onChange, onLane });
 const history = new History($('history-list'), { onOpen: openRun, onOverlay: overlayRun, onError: apiFailed });
+const lessons = new Lessons({ root: $('lesson'), button: $('btn-lessons'), loadScenario: loadPreset,
+  getRun: () => state.run, getPhase: () => state.phase, onError: apiFailed });
 
 // ---- start-up --------------------------------------------------------------------------------------------------
 
@@ -72,7 +75,8 @@ async function load() {
     if (shared.pace) state.pace = String(shared.pace);
     $('pace').value = ['1', '2', '5', 'max'].includes(state.pace) ? state.pace : '1';
     state.pace = $('pace').value;
-    await loadPreset(name, shared.overrides);
+    const lessonId = lessonFromUrl(location.href); // ?lesson=ID opens that lesson
+    if (!(lessonId && await lessons.start(lessonId))) await loadPreset(name, shared.overrides);
     hideBanner();
   } catch (err) {
     apiFailed(err);
@@ -373,6 +377,7 @@ function setPhase(phase) {
   $('btn-stop').disabled = !(phase === 'running' || phase === 'paused');
   $('btn-restart').disabled = phase === 'starting' || !state.run;
   controls.setRunning(running);
+  lessons.relock();
   statusLine();
 }
 
@@ -664,6 +669,7 @@ function wireKeys() {
       if (state.run) restart();
     } else if (e.key === 'd' || e.key === 'D') {
       const sw = $('dist-switch');
+      if (sw.disabled) return; // locked by a lesson
       sw.checked = !sw.checked;
       sw.dispatchEvent(new Event('change'));
     } else if (e.key === 'l' || e.key === 'L') {
@@ -724,7 +730,7 @@ window.addEventListener('hashchange', async () => {
 });
 
 // For the browser tests and curious users: the state, read-only by convention.
-window.pm1r = { state, getPath, PRESET_NOTES, charts: () => charts };
+window.pm1r = { state, getPath, PRESET_NOTES, charts: () => charts, lessons };
 
 requestAnimationFrame(frame);
 boot();
