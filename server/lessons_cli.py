@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import textwrap
@@ -45,6 +46,7 @@ def _library(args: argparse.Namespace) -> Library:
     folder = args.lessons_dir
     if folder is None and os.environ.get("PM1R_LESSONS_DIR"):
         folder = Path(os.environ["PM1R_LESSONS_DIR"])
+    logging.getLogger("pm1r.lessons").addHandler(logging.NullHandler())  # said below, once, in the CLI's words
     lib = lessons.load(folder)
     for refused in lib.refused:
         print(f"warning: lesson refused: {refused.error}", file=sys.stderr)
