@@ -16,7 +16,7 @@ import re
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 import sim_core
 from sim_core._overrides import apply_overrides
@@ -141,6 +141,7 @@ class Lesson(_Strict):
         None, description="apply the solution to the running system at this time [s] (a live retune); none: "
         "from the start")
     closing: Annotated[str, Field(min_length=1, max_length=3000)] = Field(description="what was learned")
+    _start: sim_core.Scenario | None = PrivateAttr(None)  # validated once, when the lesson loads
 
     @field_validator("id")
     @classmethod
@@ -158,7 +159,7 @@ class Lesson(_Strict):
 
     @model_validator(mode="after")
     def _fits_scenario(self) -> Lesson:
-        start = _scenario(self.preset, self.overrides, "overrides")
+        start = self._start = _scenario(self.preset, self.overrides, "overrides")
         data = start.to_data()
         for path in self.controls:
             _leaf(data, path)
@@ -182,6 +183,8 @@ class Lesson(_Strict):
 
     def start(self, limits: sim_core.Limits = DEFAULT_LIMITS) -> sim_core.Scenario:
         """The scenario the student starts from."""
+        if self._start is not None and limits == DEFAULT_LIMITS:
+            return self._start
         return sim_core.preset(self.preset, self.overrides, limits)
 
     def solved(self) -> sim_core.Scenario:

@@ -7,7 +7,7 @@ import asyncio
 from typing import Any
 
 from server.errors import NotFound
-from server.lessons import Lesson, Library, evaluate, lane_facts
+from server.lessons import Checked, Lesson, Library, evaluate, lane_facts
 from server.services.runs import RunManager
 from server.store import FINISHED
 
@@ -45,9 +45,12 @@ async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) 
     signals = None
     if goal.windowed:
         signals, _ = await manager.signals(run_id)
-    facts = await asyncio.to_thread(lane_facts, goal, status, metrics, signals, ts, settle)
-    checked = evaluate(goal, facts)
-    setup = [{"path": p, "lesson": a, "run": b} for p, a, b in lesson.locked_changes(scenario)]
+
+    def judge() -> tuple[list[Checked], list[tuple[str, Any, Any]]]:  # off the loop: metrics over a window
+        return evaluate(goal, lane_facts(goal, status, metrics, signals, ts, settle)), lesson.locked_changes(scenario)
+
+    checked, locked = await asyncio.to_thread(judge)
+    setup = [{"path": p, "lesson": a, "run": b} for p, a, b in locked]
     t1 = goal.t1 if goal.t1 is not None else float(scenario.get("duration", 0.0))
     final = run["status"] in FINISHED
     reached = run["t"] >= t1 - 0.5 * ts
