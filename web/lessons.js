@@ -127,6 +127,7 @@ export class Lessons {
       return false;
     }
     this.unlock();
+    delete document.body.dataset.lesson;
     this.lesson = lesson;
     this.result = null;
     this.finalFor = null;

@@ -721,7 +721,7 @@ async function downloadPng() {
 }
 
 window.addEventListener('hashchange', async () => {
-  if (live() || !state.presets.length) return;
+  if (live() || !state.presets.length || lessons.lesson) return; // a lesson keeps its own scenario
   const shared = decodeShare(location.hash);
   const current = encodeShare({ preset: state.presetName, overrides: diffOverrides(state.base, state.scenario), pace: state.pace });
   if (location.hash.replace(/^#/, '') === current) return;

@@ -16,11 +16,16 @@ LIBRARY = lessons.load()
 LESSON = "wrong-beta"  # one permitted control, lanes.adrc.beta_hat; 8 s
 
 
+def opened(page: Any, lesson_id: str) -> None:
+    """The lesson is open and drawn (the page marks its body once the lesson's view is rendered)."""
+    page.wait_for_function("id => document.body.dataset.lesson === id && window.pm1r.lessons.lesson?.id === id",
+                           arg=lesson_id)
+
+
 def open_lesson(page: Any, server: Served, lesson_id: str) -> None:
     page.goto(f"{server.base}/?lesson={lesson_id}")
     page.wait_for_selector("body[data-ready='1']")
-    page.wait_for_function("id => document.body.dataset.lesson === id && window.pm1r.lessons.lesson?.id === id",
-                           arg=lesson_id)
+    opened(page, lesson_id)
 
 
 def number(page: Any, path: str) -> Any:
@@ -33,7 +38,7 @@ def test_the_list_shows_every_lesson_and_opens_one(page: Any, server: Served) ->
     ids = page.eval_on_selector_all("#lesson .lesson-list li", "els => els.map(e => e.dataset.lesson)")
     assert ids == list(LIBRARY.lessons)
     page.click(f'#lesson .lesson-open[data-id="{LESSON}"]')
-    page.wait_for_function("id => window.pm1r.lessons.lesson?.id === id", arg=LESSON)
+    opened(page, LESSON)
     lesson = LIBRARY.lessons[LESSON]
     assert page.locator("#lesson-h").inner_text() == lesson.title
     assert page.locator("#lesson .lesson-steps li").count() == len(lesson.steps)
@@ -92,6 +97,9 @@ def test_the_solution_value_passes_the_goal_live_and_the_progress_survives_a_rel
     page.wait_for_function("() => document.querySelector('#lesson-status')?.classList.contains('passed')")
     assert page.locator("#lesson-status").inner_text() == "Passed! The run meets the goal."
     assert page.locator("#lesson .lesson-closing").inner_text() == lesson.closing
+    # the run has ended and the page re-enabled its run controls: the lesson's locks hold
+    assert page.locator("#preset").is_disabled() and number(page, "lanes.adrc.omega").is_disabled()
+    assert number(page, path).is_enabled()
     verdict = server.http.post(f"/api/lessons/{LESSON}/check", json={"run": run_id}).json()
     assert verdict["passed"] is True
     shown = page.eval_on_selector_all("#lesson-goal tr[data-condition]", "els => els.map(e => e.className)")
