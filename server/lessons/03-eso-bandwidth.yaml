@@ -19,8 +19,9 @@ steps:
     chart: voltage
     equation: "(23): L = [3 omega, 3 omega², omega³]"
   - text: >-
-      The gains grow as omega³: the disturbance estimate x3 amplifies the noise a million times more at
-      omega = 400 than at omega = 4. Watch d_hat against the true disturbance.
+      The observer's gains grow as powers of omega (l3 = omega³ for the disturbance estimate x3): the faster the
+      observer, the more of the sensor's noise reaches d_hat, and through it the voltage. Watch d_hat against
+      the true disturbance.
     chart: disturbance
   - text: >-
       Lower omega until the voltage is calm (its total variation tv_u is under 2500 V) while the error after the

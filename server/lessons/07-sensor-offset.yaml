@@ -14,8 +14,8 @@ steps:
       see, with q, where the motor really is.
     chart: output
   - text: >-
-      Both controllers drive y onto the reference: their IAE (on y) is small once the start is over, IAE true
-      (on q) keeps growing, since q sits 10 rad away.
+      Both controllers drive y onto the reference: after the first second their IAE (on y) grows slowly, while
+      IAE true (on q) grows by about 10 rad s every second, since q sits 10 rad away.
     chart: metrics
     equation: "(5): q'' = D + beta u, with y = q + d measured"
   - text: >-

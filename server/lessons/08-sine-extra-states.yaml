@@ -17,7 +17,7 @@ steps:
       The ESO's last state obeys x3' = L3 (y - x1): a model of a constant disturbance. A sine at 12 rad/s
       is fast for it.
     chart: disturbance
-    equation: "(7): x3' = D' (taken as 0), (22): (s + omega)^3"
+    equation: "(7): the 3-state ESO takes the disturbance's derivative as 0; (22): (s + omega)^3"
   - text: >-
       Add observer states (ESO extra states): 2 estimates D and D', 3 also D''. Make ADRC's IAE lower than MFC's.
     chart: metrics

@@ -1,8 +1,8 @@
 id: pd-integral
 title: "The PD baseline: what an integral does, and what it cannot"
 teaches: >-
-  Without a disturbance estimate a PD loop sags under a load by k_p e = disturbance, and an integral gain
-  removes that offset only slowly; ADRC and MFC remove it at once.
+  Without a disturbance estimate a PD loop sags under a load until k_p e balances it, and an integral gain
+  removes that offset only as fast as it builds up; ADRC and MFC remove it as fast as they estimate it.
 preset: demo
 overrides:
   duration: 10
