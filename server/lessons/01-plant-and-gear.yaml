@@ -30,9 +30,9 @@ goal:
 hints:
   - The voltage the link needs grows with the amplitude of its acceleration, which is the amplitude of sin(t).
   - "16 V for an amplitude of 1 rad: 12 V leaves room for well under 0.75 rad once the start-up is included."
-  - Try 0.3 rad.
+  - Try 0.25 rad.
 solution:
-  reference.amplitude: 0.3
+  reference.amplitude: 0.25
 closing: >-
   Read literally, case C1 is beyond the testbed: the link cannot follow sin(t) within 12 V, so the paper's
   figures of the link reading are figures of a saturated loop. Read with the motor angle as the output (the

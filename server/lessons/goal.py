@@ -91,8 +91,10 @@ def lane_facts(goal: Goal, status: Mapping[str, str], metrics: Mapping[str, Mapp
     for lane, st in status.items():
         if goal.windowed:
             sig = (signals or {}).get(lane) or {}
-            m: Mapping[str, float | None] = (window_metrics(sig, ts, settle, goal.t0, goal.t1)
-                                             if sig.get("t") is not None and sig["t"].size else {})
+            t = sig.get("t")
+            # nothing yet before the window starts: the sums over no sample would read as a perfect score
+            started = t is not None and t.size > 0 and t[-1] >= (goal.t0 or 0.0) - 1e-12
+            m: Mapping[str, float | None] = window_metrics(sig, ts, settle, goal.t0, goal.t1) if started else {}
         else:
             m = metrics.get(lane, {})
         out[lane] = LaneFacts(st, m)

@@ -93,6 +93,25 @@ def test_window_metrics_over_the_whole_run_are_the_runs_own() -> None:
         assert later["iae"] == pytest.approx(float(abs(e[t >= 1.0 - 1e-12]).sum() * sc.ts), rel=1e-12)
 
 
+def test_a_window_not_yet_reached_has_no_values() -> None:
+    lesson = next(x for x in LIBRARY.lessons.values() if x.goal.t0)
+    assert lesson.goal.t0 is not None
+    run = sim_core.Run(lesson.start())
+    run.advance(round(0.5 * lesson.goal.t0 / run.scenario.ts))  # half-way to the window
+    partial = run.result()
+    facts = lessons.lane_facts(lesson.goal, {n: "running" for n in partial.lanes}, partial.metrics(),
+                               {n: lr.signals for n, lr in partial.lanes.items() if lr.signals is not None},
+                               partial.scenario.ts, partial.scenario.settle)
+    checked = lessons.evaluate(lesson.goal, facts)
+    assert [(c.value, c.met) for c in checked] == [(None, False)] * len(checked)
+    run.advance(round(0.5 * lesson.goal.t0 / run.scenario.ts) + 10)  # 10 samples into it
+    partial = run.result()
+    facts = lessons.lane_facts(lesson.goal, {n: "running" for n in partial.lanes}, partial.metrics(),
+                               {n: lr.signals for n, lr in partial.lanes.items() if lr.signals is not None},
+                               partial.scenario.ts, partial.scenario.settle)
+    assert all(isinstance(c.value, float) for c in lessons.evaluate(lesson.goal, facts))
+
+
 # ------------------------------------------------------------------------------------------ conditions
 
 
