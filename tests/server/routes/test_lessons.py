@@ -142,3 +142,13 @@ def test_a_teachers_lessons_are_listed_and_a_bad_file_is_reported(
         assert data["refused"] == [{"file": str(folder / "typo.yaml"), "error": "typo.yaml: controls: "
                                     "'lanes.adrc.omgea' is not a field of the lesson's scenario"}]
         assert c.get("/api/lessons/my-own").json()["source"] == "teacher"
+
+
+def test_with_a_token_the_check_needs_it_and_the_reads_do_not(client_with: Callable[..., Any]) -> None:
+    with client_with(api_token="s3cret") as c:
+        assert c.get("/api/lessons").status_code == 200
+        assert c.get(f"/api/lessons/{WHOLE}").status_code == 200
+        r = c.post(f"/api/lessons/{WHOLE}/check", json={"run": "0" * 16})
+        assert r.status_code == 401 and "PM1R_API_TOKEN" in r.json()["detail"]
+        r = c.post(f"/api/lessons/{WHOLE}/check", json={"run": "0" * 16}, headers={"Authorization": "Bearer s3cret"})
+        assert r.status_code == 404  # past the token: no such run
