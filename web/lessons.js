@@ -132,7 +132,13 @@ export class Lessons {
     this.result = null;
     this.finalFor = null;
     this.touch(id, { opened: true });
-    await this.loadScenario(lesson.preset, diffOverrides(base, lesson.scenario));
+    try {
+      await this.loadScenario(lesson.preset, diffOverrides(base, lesson.scenario));
+    } catch (err) {
+      this.lesson = null;
+      this.onError(err);
+      return false;
+    }
     const url = new URL(location.href);
     url.searchParams.set('lesson', id);
     window.history.replaceState(null, '', url.href);
