@@ -74,6 +74,8 @@ class _Job:
         self.run_id: str = msg["run"]
         limits = sim_core.Limits(**msg["limits"])
         self.run = sim_core.Run(sim_core.validate(msg["scenario"], limits), limits, keep=False)
+        first = self.run.scenario
+        changes = [(dict(o), self.run.retune(o)) for o in msg.get("changes") or ()]  # made while it was queued
         self.live = msg["mode"] == "live"
         self.rate = float(msg.get("realtime_factor") or 1.0)
         self.frame_s = 1.0 / float(msg.get("frame_rate", 30.0))
@@ -93,7 +95,9 @@ class _Job:
             self.partial = self.recording.with_suffix(".rrd.tmp")
             try:
                 self.sink = RecordingSink(self.partial, self.run_id, grpc_url=msg.get("rerun_url"))
-                self.sink.start(self.run.scenario)
+                self.sink.start(first)
+                for overrides, scenario in changes:
+                    self._log_change(overrides, scenario)
             except (OSError, RuntimeError) as exc:  # Rerun says RuntimeError for a file it cannot create
                 self._drop_recording(exc)
 
@@ -122,6 +126,11 @@ class _Job:
                 self._drop_recording(exc)
             self._unrecorded = []
             self._recorded_at = time.monotonic()
+
+    def _log_change(self, overrides: dict[str, Any], scenario: Any) -> None:
+        if self.sink is not None:
+            changes = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
+            self.sink.log_event(self.run.t, f"t = {self.run.t:g} s: {changes}", scenario=scenario)
 
     def _rebase(self) -> None:
         self.base_wall = time.monotonic()
@@ -159,9 +168,7 @@ class _Job:
                 return
             event = self.run.events[-1]
             self._record(now=True)  # the samples before the change, with the limits in force until it
-            if self.sink is not None:
-                changes = ", ".join(f"{k} = {v!r}" for k, v in msg["overrides"].items())
-                self.sink.log_event(self.run.t, f"t = {self.run.t:g} s: {changes}", scenario=scenario)
+            self._log_change(msg["overrides"], scenario)
             self._reply(msg, ok=True, event=event, scenario=scenario.to_data())
         elif kind == "pause":
             self.paused = True

@@ -46,7 +46,7 @@ class ActiveRun:
     mode: str
     preset: str | None
     realtime_factor: float | None
-    scenario: sim_core.Scenario
+    scenario: sim_core.Scenario  # as it is now, with every change applied
     created: str
     buffer: SignalBuffer
     publisher: Publisher
@@ -66,6 +66,9 @@ class ActiveRun:
     part_tasks: list[asyncio.Task[bool]] = field(default_factory=list)
     save_error: str | None = None  # why the index or the files are behind (the data directory cannot be written)
     worker_done: bool = False  # its worker said "end": it has finished with the run's recording
+    first: sim_core.Scenario | None = None  # the scenario it was created with (None: ``scenario``)
+    changes: list[dict[str, Any]] = field(default_factory=list)  # overrides accepted before its job was sent
+    job_sent: bool = False  # its worker has its job: changes go to the worker from now on
 
     @property
     def finished_state(self) -> bool:
@@ -140,7 +143,7 @@ class RunManager:
                                                                                      sim_core.DEFAULT_PRESET),
             realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
             created=now(), buffer=SignalBuffer(list(scenario.lanes)),
-            publisher=Publisher(s.frame_rate, s.client_queue),
+            publisher=Publisher(s.frame_rate, s.client_queue), first=scenario,
         )
         self.store.insert(RunRow(id=run.id, created=run.created, status=run.status, mode=run.mode,
                                  scenario=scenario.to_data(), preset=run.preset,
@@ -164,6 +167,7 @@ class RunManager:
         make sure a spare is on its way for the next live run."""
         spare = self.spare
         if spare is not None and spare.ready and spare.alive and spare.send(self._job(run, once=True)):
+            run.job_sent = True
             self.spare = None
             spare.run_id = run.id
             run.worker = spare
@@ -176,7 +180,9 @@ class RunManager:
     def _job(self, run: ActiveRun, once: bool) -> dict[str, Any]:
         s = self.settings
         limits = s.limits
-        return {"type": "start", "run": run.id, "scenario": run.scenario.to_data(), "mode": run.mode,
+        first = run.scenario if run.first is None else run.first
+        return {"type": "start", "run": run.id, "scenario": first.to_data(), "changes": list(run.changes),
+                "mode": run.mode,
                 "realtime_factor": run.realtime_factor, "frame_rate": s.frame_rate, "batch_chunk": s.batch_chunk,
                 "limits": {"max_duration": limits.max_duration, "max_samples": limits.max_samples,
                            "max_lanes": limits.max_lanes}, "once": once,
@@ -191,6 +197,7 @@ class RunManager:
                     continue
                 worker.run_id = run.id
                 run.worker = worker
+                run.job_sent = True
                 if not worker.send(self._job(run, once=False)):
                     self._finish(run, "failed", "the batch worker could not be reached")
                 break
@@ -213,7 +220,7 @@ class RunManager:
                 worker.run_id = None
                 worker.close()
                 return
-            worker.send(self._job(run, once=True))
+            run.job_sent = worker.send(self._job(run, once=True))
             return
         run = self.active.get(str(msg.get("run") or worker.run_id or ""))
         if kind == "reply":
@@ -443,13 +450,14 @@ class RunManager:
 
     # ---------------------------------------------------------------------------------------- commands
 
-    def _live(self, run_id: str, what: str) -> ActiveRun:
+    def _live(self, run_id: str, what: str, queued: bool = False) -> ActiveRun:
         run = self._lookup(run_id)
-        if not isinstance(run, ActiveRun) or run.mode != "live" or run.status not in ("running", "paused"):
+        allowed = ("queued", "running", "paused") if queued else ("running", "paused")
+        if not isinstance(run, ActiveRun) or run.mode != "live" or run.status not in allowed:
             status = run.status
             mode = run.mode
-            raise Conflict(f"run {run_id} is {status} ({mode}): only a live run that is running or paused "
-                           f"accepts {what}")
+            raise Conflict(f"run {run_id} is {status} ({mode}): only a live run that is "
+                           f"{', '.join(allowed[:-1])} or {allowed[-1]} accepts {what}")
         return run
 
     async def _command(self, run: ActiveRun, msg: dict[str, Any]) -> dict[str, Any]:
@@ -466,16 +474,39 @@ class RunManager:
             run.pending.pop(req, None)
             raise Conflict(f"run {run.id}: the worker did not answer within {REPLY_TIMEOUT_S:g} s") from None
 
+    def _patch_queued(self, run: ActiveRun, patch: RunPatch) -> dict[str, Any] | None:
+        """A change to a live run whose worker does not have its job yet: checked by the engine's own retune on
+        a run at t = 0 (so it is refused or accepted exactly as the worker will), kept with the job, applied by
+        the worker before the first sample."""
+        event = None
+        if patch.overrides:
+            probe = sim_core.Run(run.scenario, self.settings.limits, keep=False)
+            run.scenario = probe.retune(patch.overrides)
+            event = dict(probe.events[-1])
+            run.changes.append(dict(patch.overrides))
+        if patch.realtime_factor is not None:
+            run.realtime_factor = patch.realtime_factor  # the job carries it
+        return event
+
     async def patch(self, run_id: str, patch: RunPatch) -> dict[str, Any]:
-        run = self._live(run_id, "changes")
+        """Apply a change from the run's next sample; one made while the run is queued from its first sample,
+        recorded as an event at t = 0."""
+        run = self._live(run_id, "changes", queued=True)
+        if patch.realtime_factor is not None and patch.realtime_factor > self.settings.max_realtime_factor:
+            raise sim_core.ScenarioError(
+                f"realtime_factor = {patch.realtime_factor}: allowed 0 < realtime_factor <= "
+                f"{self.settings.max_realtime_factor} (server limit max_realtime_factor)")
+        if run.status == "queued" and not run.job_sent:
+            event = self._patch_queued(run, patch)
+            if event is not None:
+                self._record_event(run, event)
+            out = self.view(run)
+            out["event"] = event
+            return out
         if patch.overrides:
             # validated here exactly like a new scenario, then by the worker's Run.retune (ts, lanes, ...)
             sim_core.with_overrides(run.scenario, patch.overrides, self.settings.limits)
         if patch.realtime_factor is not None:
-            if patch.realtime_factor > self.settings.max_realtime_factor:
-                raise sim_core.ScenarioError(
-                    f"realtime_factor = {patch.realtime_factor}: allowed 0 < realtime_factor <= "
-                    f"{self.settings.max_realtime_factor} (server limit max_realtime_factor)")
             await self._command(run, {"type": "rate", "realtime_factor": patch.realtime_factor})
             run.realtime_factor = patch.realtime_factor
         event = None
@@ -485,13 +516,16 @@ class RunManager:
                 raise sim_core.ScenarioError(str(reply.get("error")))
             event = dict(reply["event"])
             run.scenario = sim_core.validate(reply["scenario"], self.settings.limits)
-            run.events.append(event)
-            run.publisher.event(event)
-            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
-            self._persist(run, events=run.events, scenario=run.scenario.to_data())
+            self._record_event(run, event)
         out = self.view(run)
         out["event"] = event
         return out
+
+    def _record_event(self, run: ActiveRun, event: dict[str, Any]) -> None:
+        run.events.append(event)
+        run.publisher.event(event)
+        run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
+        self._persist(run, events=run.events, scenario=run.scenario.to_data())
 
     async def pause(self, run_id: str) -> dict[str, Any]:
         run = self._live(run_id, "pause")
@@ -515,7 +549,7 @@ class RunManager:
         run = self._lookup(run_id)
         if not isinstance(run, ActiveRun) or run.finished_state:
             raise Conflict(f"run {run_id} is {run.status}: it has already ended")
-        if run.status == "queued":
+        if run.status == "queued" and not run.job_sent:  # else its worker has it: it stops it at t = 0
             if run.id in self.pool.queue:
                 self.pool.queue.remove(run.id)
             self._finish(run, "stopped", "stopped before it started")
