@@ -55,6 +55,15 @@ class EventOut(BaseModel):
     overrides: dict[str, Any] = Field(default_factory=dict, description="the change; none for a warning")
 
 
+class WaitingOut(BaseModel):
+    """Why a queued run has not started yet."""
+
+    reason: str = Field(description="starting the engine, compiling the kernels, waiting for a free batch "
+                        "worker, or starting the run")
+    since: str = Field(description="when the wait began (UTC, ISO 8601)")
+    seconds: float = Field(description="how long it has lasted so far [s]")
+
+
 class RunOut(BaseModel):
     """A run: its state, the simulated time reached, per-lane metrics and the changes applied."""
 
@@ -74,6 +83,7 @@ class RunOut(BaseModel):
                         "of the server, as of its last checkpoint): false while it runs, for a moment after it "
                         "ends, and while the data directory cannot be written")
     worker_pid: int | None = None
+    waiting: WaitingOut | None = Field(None, description="while queued: why, and since when")
     lanes: dict[str, LaneOut] = Field(default_factory=dict)
     events: list[EventOut] = Field(default_factory=list)
     scenario: dict[str, Any] | None = None

@@ -5,7 +5,8 @@ each to its end, between chunks handling ``patch`` (``Run.retune``, applied at t
 ``resume``, ``rate`` and ``stop``. Live jobs are paced to ``realtime_factor`` with chunks of about one frame
 of wall time; batch jobs go as fast as the engine can, in chunks of ``batch_chunk`` samples.
 
-Messages to the server (plain picklable data): ``ready``, ``started``, ``chunk`` (the signals of samples
+Messages to the server (plain picklable data): ``loading`` (whether it must compile the kernels), ``ready``,
+``started``, ``chunk`` (the signals of samples
 k0 .. k0 + n - 1 of every lane as one (len(SIGNALS), n) array per lane, metrics and lane status so far),
 ``reply`` (to a command with a ``req`` id), ``end`` (final status, metrics, message).
 
@@ -246,7 +247,9 @@ def worker_main(cmd: Connection, out: Connection) -> None:
     """The worker's loop: announce readiness, then run each ``start`` job until told to ``exit``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
     import sim_core
+    from sim_core.warmup import kernels_cached
 
+    out.send({"type": "loading", "compiling": kernels_cached() is False})  # the server says why runs wait
     # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
     import server.rerun_sink  # noqa: F401

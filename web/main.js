@@ -16,6 +16,7 @@ import { RunStream, streamUrl } from './socket.js';
 const $ = (id) => document.getElementById(id);
 const TARGET_POINTS = 10000; // per signal over a whole run: keeps the stream and the charts light
 const PATCH_DELAY_MS = 120; // a dragged slider sends at most one change per this
+const WAIT_POLL_MS = 1000; // a queued run is asked why it waits this often
 
 const state = {
   presets: [],
@@ -32,6 +33,8 @@ const state = {
   phase: 'idle', // idle | starting | running | paused | finished
   pending: {},
   pendingTimer: null,
+  waiting: null, // why the run on screen is queued: { reason, seconds, at } (at: when the page was told)
+  waitTimer: null,
   dirty: false,
   cursorIdx: null,
   hidden: new Set(), // lanes of the run on screen switched off: not drawn, not in the table
@@ -260,6 +263,8 @@ async function start(retried = false) {
   }
   setPhase('starting');
   const overrides = diffOverrides(state.base, state.scenario);
+  const sent = clone(state.scenario);
+  const sentPace = state.pace;
   let run;
   try {
     run = await api.createRun({ preset: state.presetName, overrides, mode: 'live', realtime_factor: paceValue() });
@@ -283,6 +288,40 @@ async function start(retried = false) {
   $('viewing').hidden = true;
   openStream(run.id, every);
   setPhase('running');
+  followWait(run);
+  // What was changed while the run was being created goes to it now (a queued run takes changes too).
+  const missed = Object.fromEntries(Object.entries(diffOverrides(sent, state.scenario))
+    .filter(([path]) => !/^lanes\.[^.]+$/.test(path))); // a lane switched on or off joins at the next start
+  if (state.pace !== sentPace) missed.realtime_factor = paceValue();
+  if (Object.keys(missed).length) queuePatch(missed);
+}
+
+/** While the run on screen is queued, ask the server why, each second, and say it in the status line. */
+function followWait(run) {
+  clearTimeout(state.waitTimer);
+  const shown = state.run;
+  const told = (answer) => {
+    // the server may know it started before the stream's first samples say so
+    if (shown.status === 'queued' && ['running', 'paused'].includes(answer.status)) shown.status = answer.status;
+    state.waiting = answer.status === 'queued' && answer.waiting ? { ...answer.waiting, at: Date.now() } : null;
+    statusLine();
+    return answer.status === 'queued';
+  };
+  const poll = async () => {
+    if (state.run !== shown || shown.status !== 'queued') {
+      state.waiting = null;
+      statusLine();
+      return;
+    }
+    let again = true;
+    try {
+      again = told(await api.run(shown.id));
+    } catch {
+      statusLine(); // the server did not answer: the same reason, counting on
+    }
+    if (again) state.waitTimer = setTimeout(poll, WAIT_POLL_MS);
+  };
+  if (told(run)) state.waitTimer = setTimeout(poll, WAIT_POLL_MS);
 }
 
 function openStream(id, every) {
@@ -384,8 +423,18 @@ function setPhase(phase) {
 function statusLine() {
   const run = state.run;
   const box = $('run-status');
-  const status = ['starting', 'running', 'paused'].includes(state.phase) ? state.phase : run ? run.status : 'ready';
+  const queued = live() && run?.status === 'queued';
+  const status = queued ? 'queued' : ['starting', 'running', 'paused'].includes(state.phase) ? state.phase
+    : run ? run.status : 'ready';
   box.dataset.status = status;
+  $('btn-pause').disabled = queued || !live(); // a run that has not started cannot pause yet
+  if (queued) {
+    // never "running t = 0.00" for a run that waits: what it waits for, and how long so far
+    const w = state.waiting;
+    const secs = w ? w.seconds + (Date.now() - w.at) / 1000 : 0;
+    box.querySelector('.text').textContent = w ? `${w.reason}: ${Math.floor(secs)} s` : 'queued';
+    return;
+  }
   const t = run ? ` t = ${run.tReached.toFixed(2)} / ${fmt(run.duration)} s` : '';
   box.querySelector('.text').textContent = `${status}${t}`;
 }

@@ -68,7 +68,7 @@ class ActiveRun:
     worker_done: bool = False  # its worker said "end": it has finished with the run's recording
     first: sim_core.Scenario | None = None  # the scenario it was created with (None: ``scenario``)
     changes: list[dict[str, Any]] = field(default_factory=list)  # overrides accepted before its job was sent
-    job_sent: bool = False  # its worker has its job: changes go to the worker from now on
+    job_sent: float | None = None  # when its worker got its job (wall clock): changes go to the worker from then
 
     @property
     def finished_state(self) -> bool:
@@ -105,7 +105,7 @@ class RunManager:
         self.pool = BatchPool(self.settings.workers, self.loop, self._on_message, self._on_exit)
         if self.settings.warm_workers:  # else they start with the first run of their kind
             self.pool.ensure_started()
-            self.spare = self._live_worker()
+            self._ensure_spare()
 
     # ------------------------------------------------------------------------------------------ create
 
@@ -163,19 +163,30 @@ class RunManager:
         return worker
 
     def _start_live(self, run: ActiveRun) -> None:
-        """Hand the run to the spare live worker if it is ready (no start-up wait), else to a new one; then
-        make sure a spare is on its way for the next live run."""
+        """Hand the run to the spare live worker (ready: no start-up wait; still starting: the job follows when it
+        is ready), else to a new one; then make sure a spare is on its way for the next live run."""
         spare = self.spare
-        if spare is not None and spare.ready and spare.alive and spare.send(self._job(run, once=True)):
-            run.job_sent = True
-            self.spare = None
-            spare.run_id = run.id
-            run.worker = spare
+        if spare is not None and spare.alive and (not spare.ready or self._send_job(run, spare, once=True)):
+            self.spare = None  # one still starting gets the job when it is ready: it is the nearest to it
+            worker = spare
         else:
-            run.worker = self._live_worker()
-            run.worker.run_id = run.id  # the job is sent when the worker says it is ready
-        if self.spare is None:
+            worker = self._live_worker()
+        worker.run_id = run.id
+        run.worker = worker
+        if worker.ready:
+            self._ensure_spare()
+        # else the next spare starts once this worker is ready: not beside it, where both would compete for the
+        # cores (and, after an install, both compile the kernels)
+
+    def _ensure_spare(self) -> None:
+        if self.spare is None and not self.closing:
             self.spare = self._live_worker()
+
+    def _send_job(self, run: ActiveRun, worker: WorkerHandle, once: bool) -> bool:
+        if worker.send(self._job(run, once)):
+            run.job_sent = time.time()
+            return True
+        return False
 
     def _job(self, run: ActiveRun, once: bool) -> dict[str, Any]:
         s = self.settings
@@ -197,8 +208,7 @@ class RunManager:
                     continue
                 worker.run_id = run.id
                 run.worker = worker
-                run.job_sent = True
-                if not worker.send(self._job(run, once=False)):
+                if not self._send_job(run, worker, once=False):
                     self._finish(run, "failed", "the batch worker could not be reached")
                 break
             if not self.pool.queue:
@@ -208,7 +218,11 @@ class RunManager:
 
     def _on_message(self, worker: WorkerHandle, msg: dict[str, Any]) -> None:
         kind = msg.get("type")
+        if kind == "loading":
+            worker.compiling = bool(msg.get("compiling"))
+            return
         if kind == "ready":
+            worker.compiling = False
             worker.ready = True
             if worker.kind == "batch":
                 self._dispatch()
@@ -220,7 +234,8 @@ class RunManager:
                 worker.run_id = None
                 worker.close()
                 return
-            run.job_sent = worker.send(self._job(run, once=True))
+            self._send_job(run, worker, once=True)
+            self._ensure_spare()
             return
         run = self.active.get(str(msg.get("run") or worker.run_id or ""))
         if kind == "reply":
@@ -370,6 +385,26 @@ class RunManager:
 
     # ------------------------------------------------------------------------------------------- reads
 
+    def waiting(self, run: ActiveRun) -> dict[str, Any] | None:
+        """Why a queued run has not started, from the server's own state, and since when."""
+        if run.status != "queued":
+            return None
+        if run.job_sent is not None:
+            reason, since = "starting the run (its worker has it)", run.job_sent
+        else:
+            starting = [w for w in ([run.worker] if run.mode == "live" else self.pool.workers)
+                        if w is not None and w.alive and not w.ready]
+            if run.mode == "batch" and any(w.ready and w.alive for w in self.pool.workers) or not starting:
+                ahead = list(self.pool.queue).index(run.id) if run.id in self.pool.queue else 0
+                reason = f"waiting for a free batch worker ({ahead} runs ahead)"
+                since = datetime.fromisoformat(run.created).timestamp()
+            else:
+                compiling = any(w.compiling for w in starting)
+                reason = ("compiling the kernels (the first run after an install; later ones load them)"
+                          if compiling else "starting the engine (a worker process loads the kernels)")
+                since = min(w.spawned for w in starting)
+        return {"reason": reason, "since": now(since), "seconds": round(max(0.0, time.time() - since), 3)}
+
     def view(self, run: ActiveRun | RunRow, detail: bool = True) -> dict[str, Any]:
         if isinstance(run, ActiveRun):
             scenario = run.scenario.to_data()
@@ -379,7 +414,7 @@ class RunManager:
                 "created": run.created, "started": run.started, "finished": run.finished,
                 "realtime_factor": run.realtime_factor, "t": run.t, "worker_pid": pid,
                 "message": "; ".join(m for m in (run.message, run.save_error) if m),
-                "lanes": run.lanes, "events": run.events, "saved": False,
+                "lanes": run.lanes, "events": run.events, "saved": False, "waiting": self.waiting(run),
             }
         else:
             scenario = run.scenario
@@ -496,7 +531,7 @@ class RunManager:
             raise sim_core.ScenarioError(
                 f"realtime_factor = {patch.realtime_factor}: allowed 0 < realtime_factor <= "
                 f"{self.settings.max_realtime_factor} (server limit max_realtime_factor)")
-        if run.status == "queued" and not run.job_sent:
+        if run.status == "queued" and run.job_sent is None:
             event = self._patch_queued(run, patch)
             if event is not None:
                 self._record_event(run, event)
@@ -549,7 +584,7 @@ class RunManager:
         run = self._lookup(run_id)
         if not isinstance(run, ActiveRun) or run.finished_state:
             raise Conflict(f"run {run_id} is {run.status}: it has already ended")
-        if run.status == "queued" and not run.job_sent:  # else its worker has it: it stops it at t = 0
+        if run.status == "queued" and run.job_sent is None:  # else its worker has it: it stops it at t = 0
             if run.id in self.pool.queue:
                 self.pool.queue.remove(run.id)
             self._finish(run, "stopped", "stopped before it started")

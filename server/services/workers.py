@@ -11,6 +11,7 @@ import asyncio
 import multiprocessing as mp
 import signal
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -47,6 +48,8 @@ class WorkerHandle:
         self.ready = False
         self.alive = True
         self.run_id: str | None = None
+        self.spawned = time.time()  # wall clock: "since" of a run waiting for this worker to start
+        self.compiling = False  # it said it compiles the kernels (numba's cache has none for this machine)
         cmd_r, cmd_w = SPAWN.Pipe(duplex=False)
         out_r, out_w = SPAWN.Pipe(duplex=False)
         self.process = SPAWN.Process(target=worker_main, args=(cmd_r, out_w), name=f"pm1r-{kind}-worker",

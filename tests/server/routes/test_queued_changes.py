@@ -33,6 +33,8 @@ def test_a_change_to_a_queued_run_applies_from_its_first_sample(client_with: Cli
     with client_with() as client:
         run = live(client)
         assert run["status"] == "queued"
+        assert run["waiting"]["reason"].startswith(("starting the engine", "compiling the kernels"))
+        assert run["waiting"]["since"] >= run["created"] and run["waiting"]["seconds"] >= 0  # its worker, spawned now
         url = f"/api/runs/{run['id']}"
         r = client.patch(url, json={"overrides": CHANGE, "realtime_factor": 10})
         assert r.status_code == 200, r.text
@@ -44,7 +46,7 @@ def test_a_change_to_a_queued_run_applies_from_its_first_sample(client_with: Cli
         final = until_status(client, run["id"], FINISHED)
         assert final["status"] == "completed"
         assert final["events"] == [answer["event"]]  # the worker's own record of it: the same
-        assert final["realtime_factor"] == 10
+        assert final["realtime_factor"] == 10 and final["waiting"] is None
         signals = client.get(f"{url}/signals").json()["lanes"]
 
     # a change at t = 0 is the run created with it: the same engine gives the same samples
