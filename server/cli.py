@@ -23,13 +23,11 @@ import sys
 import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import sim_core
-from sim_core import paper
-from sim_core._overrides import parse_assignment
-
-from . import lessons_cli, sweep_cli
+if TYPE_CHECKING:  # imported where used: `import sim_core` loads numba, which `pm1r --help` does not need
+    import sim_core
+    from sim_core import paper
 
 TABLE_METRICS = ("iae", "iae_true", "ise", "itae", "max_e", "tv_u", "sat_frac", "energy")
 INDEX_LABEL = {"iae": "IAE", "ise": "ISE", "iae_true": "IAE_true"}
@@ -42,18 +40,46 @@ class CliError(Exception):
 # --------------------------------------------------------------------------------------------- parser
 
 
-def _parser() -> argparse.ArgumentParser:
-    fmt = argparse.RawDescriptionHelpFormatter
+# what `pm1r --help` lists, in its order; shared by the full parser and the one that lists the commands only
+COMMAND_HELP = {
+    "run": "simulate one scenario and print its metrics",
+    "reproduce": "run the paper's cases C1-C3 and check its claims",
+    "presets": "list the preset scenarios",
+    "warmup": "compile the simulation kernels now (make run and make test do, after installing)",
+    "serve": "start the REST/WebSocket server",
+    "sweep": "run a parameter sweep / Monte Carlo study and tabulate the metrics",
+    "lessons": "list, show and check the guided lessons",
+}
+
+
+def _top(version: str) -> tuple[argparse.ArgumentParser, Any]:
     top = argparse.ArgumentParser(
-        prog="pm1r", formatter_class=fmt,
+        prog="pm1r", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Simulate the PM1R testbed (DC motor, 1:21 gear, unbalanced link) under ADRC and MFC.",
         epilog="Run 'pm1r COMMAND --help' for the options of a command.",
     )
-    top.add_argument("--version", action="version", version=f"pm1r {sim_core.__version__}")
-    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    top.add_argument("--version", action="version", version=f"pm1r {version}")
+    return top, top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+
+def _commands_parser() -> argparse.ArgumentParser:
+    """The top level alone (the commands and their one-line help): what `pm1r` and `pm1r --help` show, built
+    without importing the simulator."""
+    top, sub = _top("")
+    for name, text in COMMAND_HELP.items():
+        sub.add_parser(name, help=text)
+    return top
+
+
+def _parser() -> argparse.ArgumentParser:
+    import sim_core
+
+    from . import lessons_cli, sweep_cli
+
+    fmt = argparse.RawDescriptionHelpFormatter
+    top, sub = _top(sim_core.__version__)
     run = sub.add_parser(
-        "run", formatter_class=fmt, help="simulate one scenario and print its metrics",
+        "run", formatter_class=fmt, help=COMMAND_HELP["run"],
         description="Simulate one preset, changed by --controller/--set/--duration, and print each lane's metrics.",
         epilog=textwrap.dedent("""\
             --set examples (units as in the scenario; see 'pm1r presets' for the cases):
@@ -88,7 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print metrics, lane status and scenario as JSON")
 
     rep = sub.add_parser(
-        "reproduce", formatter_class=fmt, help="run the paper's cases C1-C3 and check its claims",
+        "reproduce", formatter_class=fmt, help=COMMAND_HELP["reproduce"],
         description=textwrap.dedent("""\
             Run the paper's cases C1-C3 with the link angle as output (as printed) and with the motor angle as
             output (C1-motor .. C3-motor), plus each C3 case again with a 5-state ESO (lanes.adrc.n_ext=3).
@@ -105,13 +131,13 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--report-only", action="store_true",
                      help="with --out: write only report.md and its figures (no JSON, CSV or recordings)")
 
-    sub.add_parser("presets", help="list the preset scenarios", description="List the preset scenarios.")
-    sub.add_parser("warmup", help="compile the simulation kernels now (make run and make test do, after installing)",
+    sub.add_parser("presets", help=COMMAND_HELP["presets"], description="List the preset scenarios.")
+    sub.add_parser("warmup", help=COMMAND_HELP["warmup"],
                    description="Compile the simulation kernels, or load them from numba's cache, so that the first "
                                "run, live run or sweep starts at once; says how long it took.")
 
     srv = sub.add_parser(
-        "serve", formatter_class=fmt, help="start the REST/WebSocket server",
+        "serve", formatter_class=fmt, help=COMMAND_HELP["serve"],
         description=textwrap.dedent("""\
             Start the pm1r server (FastAPI under uvicorn): batch and live runs in worker processes, live changes,
             WebSocket streams, and a store of every finished run. Every option is also an environment variable
@@ -167,6 +193,8 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) 
 
 
 def _metrics_table(result: sim_core.Result) -> str:
+    import sim_core
+
     header = ["lane", *(f"{m} [{sim_core.UNITS[m]}]" for m in TABLE_METRICS), "status"]
     rows = [[name, *(f"{lane.metrics[m]:.4g}" for m in TABLE_METRICS), _status(lane)]
             for name, lane in result.lanes.items()]
@@ -238,6 +266,8 @@ def _write(what: str, path: Path, fn: Callable[..., int | None], *args: Any) -> 
 
 def _lane_overrides(preset: str, controllers: str) -> dict[str, Any]:
     """--controller as overrides: remove the preset's lanes not listed, add listed ones it lacks."""
+    import sim_core
+
     wanted = [c.strip() for c in controllers.split(",") if c.strip()]
     if not wanted:
         raise sim_core.ScenarioError(f"--controller {controllers!r}: list at least one lane, e.g. adrc,mfc")
@@ -249,6 +279,9 @@ def _lane_overrides(preset: str, controllers: str) -> dict[str, Any]:
 
 def _scenario(args: argparse.Namespace) -> sim_core.Scenario:
     """The preset; then --controller; then --set and --duration (which see the added lanes' defaults)."""
+    import sim_core
+    from sim_core._overrides import parse_assignment
+
     lanes = _lane_overrides(args.preset, args.controller) if args.controller is not None else None
     scenario = sim_core.preset(args.preset, overrides=lanes)
     overrides = dict(parse_assignment(text) for text in args.sets)
@@ -257,7 +290,20 @@ def _scenario(args: argparse.Namespace) -> sim_core.Scenario:
     return sim_core.with_overrides(scenario, overrides) if overrides else scenario
 
 
+def say_if_compiling() -> None:
+    """A line on stderr before the long wait of a first run after an install: the kernels are not in numba's
+    cache yet (asked of the cache itself; nothing is said when it cannot tell)."""
+    from sim_core.warmup import kernels_cached
+
+    if kernels_cached() is False:
+        print("pm1r: compiling the simulation kernels first (once after an install or an upgrade; "
+              "`pm1r warmup` does it ahead) ...", file=sys.stderr, flush=True)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    import sim_core
+
+    say_if_compiling()
     result = sim_core.simulate(_scenario(args))
     if args.csv is not None:
         _write("CSV", args.csv, write_csv, result)
@@ -276,6 +322,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def reproduce() -> tuple[dict[str, sim_core.Result], list[paper.Verdict]]:
     """Run every case of ``paper.CASES`` (and the extended re-runs) and check the claims."""
+    import sim_core
+    from sim_core import paper
+
     results = {name: sim_core.simulate(sim_core.preset(name)) for name in paper.CASES}
     extended = {name: sim_core.simulate(sim_core.preset(name, overrides=paper.EXTENDED_OVERRIDES))
                 for name in paper.CASES if paper.needs_extended(name)}
@@ -283,6 +332,8 @@ def reproduce() -> tuple[dict[str, sim_core.Result], list[paper.Verdict]]:
 
 
 def _reproduce_data(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict]) -> dict[str, Any]:
+    from sim_core import paper
+
     cases = {
         name: {lane.controller: {k: _num(lane.metrics[k]) for k in ("iae", "ise", "iae_true")}
                for lane in result.lanes.values()}
@@ -292,6 +343,9 @@ def _reproduce_data(results: dict[str, sim_core.Result], verdicts: list[paper.Ve
 
 
 def _reproduce_text(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict]) -> str:
+    import sim_core
+    from sim_core import paper
+
     out = []
     for reading, cases in paper.READINGS.items():
         names = [name for name in cases if name in results]
@@ -323,6 +377,9 @@ MATPLOTLIB_HINT = ("pm1r reproduce --out draws its figures with matplotlib, whic
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    import sim_core
+
+    say_if_compiling()
     if args.report_only and args.out is None:
         raise sim_core.ScenarioError("--report-only: needs --out DIR, where the report and its figures go")
     if args.out is not None:  # fail before the runs, not after them
@@ -354,6 +411,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
+    import sim_core
+
     width = max(len(name) for name in sim_core.PRESETS)
     for name in sim_core.PRESETS:
         sc = sim_core.preset(name)
@@ -366,12 +425,16 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_warmup(args: argparse.Namespace) -> int:
+    import sim_core
+
     print("pm1r: compiling the simulation kernels (or loading them from numba's cache) ...", end=" ", flush=True)
     print(f"done in {sim_core.warm_up():.1f} s", flush=True)
     return 0
 
 
 def _startup_message(host: str, port: int, token: bool) -> str:
+    import sim_core
+
     url = f"http://{'[' + host + ']' if ':' in host else host}:{port}"
     if host in ("127.0.0.1", "localhost", "::1"):
         where = "this machine only (use --host to share it)"
@@ -385,6 +448,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import pydantic
     import uvicorn
 
+    import sim_core
     from server.config import Settings
     from server.errors import StorageError
     from server.main import create_app
@@ -422,16 +486,34 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep_cli
+
+    return sweep_cli.cmd_sweep(args)
+
+
+def cmd_lessons(args: argparse.Namespace) -> int:
+    from . import lessons_cli
+
+    return lessons_cli.cmd_lessons(args)
+
+
 COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
-            "sweep": sweep_cli.cmd_sweep, "lessons": lessons_cli.cmd_lessons, "warmup": cmd_warmup}
+            "sweep": cmd_sweep, "lessons": cmd_lessons, "warmup": cmd_warmup}
+assert set(COMMANDS) == set(COMMAND_HELP)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pm1r`` console script; returns the exit code."""
+    given = sys.argv[1:] if argv is None else argv
     try:
-        args = _parser().parse_args(argv)
+        if not given or given[0] in ("-h", "--help"):  # the list of commands: no simulator to load for it
+            _commands_parser().parse_args(given)
+        args = _parser().parse_args(given)
     except SystemExit as exc:  # --help, --version, or an argparse usage error (already printed)
         return exc.code if isinstance(exc.code, int) else 2
+    import sim_core
+
     try:
         return COMMANDS[args.command](args)
     except sim_core.ScenarioError as exc:

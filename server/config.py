@@ -82,6 +82,10 @@ class Settings(BaseSettings):
     sweep_nice: Annotated[int, Field(ge=0, le=19)] = Field(
         10, description="niceness of the sweep processes, so that live runs keep their pace"
     )
+    sweep_inline_samples: Annotated[int, Field(ge=0)] = Field(
+        3_000_000, description="a sweep of at most this many lane-samples (runs x samples x lanes) runs in the "
+        "server's process, where it starts at once, not niced: a fraction of a second of CPU (0: never)"
+    )
     sweep_chunk: Annotated[int, Field(ge=1, le=100_000)] = Field(1000, description="most runs in one sweep chunk")
     max_sweep_runs: Annotated[int, Field(ge=1)] = Field(1_000_000, description="runs in one sweep")
     max_queued_sweeps: Annotated[int, Field(ge=1, le=10_000)] = Field(16, description="sweeps waiting or running")

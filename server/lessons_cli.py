@@ -17,16 +17,18 @@ import os
 import sys
 import textwrap
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from server import lessons
-from server.lessons import Checked, Lesson, Library
+if TYPE_CHECKING:  # imported where used: the parser is built for every pm1r command
+    from server.lessons import Checked, Lesson, Library
 
 
 def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Register ``lessons`` on the ``pm1r`` subparsers ``sub``."""
+    from .cli import COMMAND_HELP
+
     p = sub.add_parser(
-        "lessons", formatter_class=fmt, help="list, show and check the guided lessons",
+        "lessons", formatter_class=fmt, help=COMMAND_HELP["lessons"],
         description="Guided, checked exercises: each starts from a preset, lets you move a few controls and "
                     "checks a goal on the run's metrics (docs/lessons.md).",
         epilog="Exit codes of check: 0 the goal is met, 1 it is not, 2 no such lesson.",
@@ -43,6 +45,8 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
 
 
 def _library(args: argparse.Namespace) -> Library:
+    from server import lessons
+
     folder = args.lessons_dir
     if folder is None and os.environ.get("PM1R_LESSONS_DIR"):
         folder = Path(os.environ["PM1R_LESSONS_DIR"])
@@ -98,6 +102,8 @@ def _show(lesson: Lesson) -> int:
 
 
 def _check(lesson: Lesson, solution: bool, as_json: bool) -> int:
+    from server import lessons
+
     result = lessons.simulate(lesson, solution)
     checked = lessons.check_result(lesson, result)
     met = all(c.met for c in checked)

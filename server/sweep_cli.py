@@ -28,15 +28,17 @@ import sim_core
 from sim_core.metrics import METRIC_NAMES
 from sim_core.sweep import AXIS_FORMS, MC_FORMS, Pick, Sweep, SweepResult, parse_axis, parse_monte_carlo
 
-from .services.sweep_backends import Control, SweepCancelled, SweepFailed, backend_for
+from .services.sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
 
 PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
 
 
 def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Register ``sweep`` on the ``pm1r`` subparsers ``sub``."""
+    from .cli import COMMAND_HELP
+
     p = sub.add_parser(
-        "sweep", formatter_class=fmt, help="run a parameter sweep / Monte Carlo study and tabulate the metrics",
+        "sweep", formatter_class=fmt, help=COMMAND_HELP["sweep"],
         description=textwrap.dedent("""\
             Run every combination of the --axis values (a grid), each with --samples Monte Carlo draws of the
             --monte-carlo fields, through the batch engine; write one row per run (the values used and every
@@ -76,7 +78,8 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     p.add_argument("--chunk", type=int, default=None, metavar="N",
                    help="runs per chunk (one batch call; default: about four chunks per worker, at most 1000)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: one per CPU); 0: run the chunks in this process")
+                   help="local worker processes (default: none for a small sweep, which runs in this process "
+                        "on every core; one per CPU for a large one); 0: always in this process")
     p.add_argument("--dask", default=os.environ.get("PM1R_DASK_ADDRESS") or None, metavar="ADDRESS",
                    help="run the chunks on the Dask scheduler at ADDRESS, e.g. tcp://scheduler:8786 (default: "
                         "$PM1R_DASK_ADDRESS, else the local processes); its workers need pm1r installed")
@@ -346,10 +349,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 path.parent.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise CliError(f"cannot create {path.parent}: {exc.strerror or exc}") from None
-    backend = backend_for(args.dask, args.workers)
+    # a small sweep runs here, where it starts at once; --workers N asks for the process pool whatever the size
+    backend = InProcess() if args.workers is None and not args.dask and runs_inline(sweep) else \
+        backend_for(args.dask, args.workers)
     _say(f"sweep: {sweep.n_runs} runs ({sweep.n_configs} configuration(s) x {sweep.samples} sample(s)) of "
          f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each, on "
          f"{backend.describe()}")
+    from .cli import say_if_compiling
+
+    say_if_compiling()  # (a pool's processes compile them too, each)
     progress = Progress(sweep.n_runs)
     control = Control()
     with CtrlC(control) as ctrl_c:

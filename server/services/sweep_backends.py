@@ -25,6 +25,8 @@ from sim_core.sweep import Sweep, SweepPart, SweepResult, assemble, chunk_bounds
 
 Progress = Callable[[int, int], None]
 POLL_S = 0.2  # how often a waiting backend looks at the cancel flag
+# the largest sweep run in the calling process when no backend is asked for (docs/first-minutes.md: measured)
+INLINE_MAX_LANE_SAMPLES = 50_000_000
 TERMINATE_WAIT_S = 10.0  # how long terminate lets the pool's thread clean up after its processes are killed
 
 
@@ -89,6 +91,18 @@ class Backend(Protocol):
         """Stop what simulates chunks at once, for a process about to exit (a second Ctrl-C): the chunks being
         simulated are lost."""
         ...
+
+
+def lane_samples(sweep: Sweep) -> int:
+    """The size of a sweep's work: runs x samples x lanes of its base scenario (an axis over the duration or
+    the lanes makes it an estimate)."""
+    return sweep.n_runs * sweep.base.n_samples * len(sweep.base.lanes)
+
+
+def runs_inline(sweep: Sweep, limit: int = INLINE_MAX_LANE_SAMPLES) -> bool:
+    """Whether a sweep is small enough to run in the calling process: worker processes have to start, import
+    numba and load the kernels before their first run, which costs more than a small sweep takes."""
+    return lane_samples(sweep) <= limit
 
 
 def auto_chunk(n_runs: int, workers: int, largest: int = 1000, per_worker: int = 4) -> int:
@@ -328,5 +342,5 @@ def backend_for(dask_address: str | None, workers: int | None = None, nice: int 
     return LocalPool(workers, nice)
 
 
-__all__ = ["Backend", "Control", "DaskCluster", "InProcess", "LocalPool", "SweepCancelled", "SweepFailed", "auto_chunk",
-           "backend_for"]
+__all__ = ["INLINE_MAX_LANE_SAMPLES", "Backend", "Control", "DaskCluster", "InProcess", "LocalPool", "SweepCancelled",
+           "SweepFailed", "auto_chunk", "backend_for", "lane_samples", "runs_inline"]

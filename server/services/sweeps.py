@@ -23,7 +23,16 @@ from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound
 from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services.runs import now
-from server.services.sweep_backends import Backend, Control, SweepCancelled, SweepFailed, auto_chunk, backend_for
+from server.services.sweep_backends import (
+    Backend,
+    Control,
+    InProcess,
+    SweepCancelled,
+    SweepFailed,
+    auto_chunk,
+    backend_for,
+    runs_inline,
+)
 from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
 from sim_core.metrics import METRIC_NAMES
 from sim_core.sweep import Axis, MonteCarloField, Sweep, SweepResult, parse_axis, parse_axis_values, parse_monte_carlo
@@ -111,6 +120,7 @@ class SweepManager:
         self.store = store
         self.backend: Backend = backend_for(settings.dask_address, settings.sweep_workers, settings.sweep_nice,
                                             settings.dask_retries)
+        self.inline = InProcess()  # small sweeps: no pool to start for them
         self.active: dict[str, ActiveSweep] = {}
         self._tasks: set[asyncio.Task[None]] = set()
         self._slot = asyncio.Lock()  # one sweep at a time: each takes every worker
@@ -146,7 +156,7 @@ class SweepManager:
         sweep, preset = self._build(req)
         row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued",
                        spec=spec_data(sweep, preset, req.overrides), total=sweep.n_runs,
-                       backend=self.backend.describe())
+                       backend=self._backend(sweep).describe())
         self.store.insert_sweep(row)
         job = ActiveSweep(row.id, row, sweep)
         self.active[row.id] = job
@@ -165,6 +175,10 @@ class SweepManager:
             job.last_write = t
             self.store.update_sweep(job.id, done=done)
 
+    def _backend(self, sweep: Sweep) -> Backend:
+        small = runs_inline(sweep, self.settings.sweep_inline_samples)
+        return self.inline if small and not self.settings.dask_address else self.backend
+
     def _chunk(self, n_runs: int) -> int | None:
         if self.settings.dask_address:
             return None  # the backend sizes chunks by the cluster's threads
@@ -182,7 +196,7 @@ class SweepManager:
                 job.t0 = time.monotonic()
                 try:
                     result = await asyncio.to_thread(
-                        self.backend.run, job.sweep, self._chunk(job.sweep.n_runs),
+                        self._backend(job.sweep).run, job.sweep, self._chunk(job.sweep.n_runs),
                         lambda done, total: self._progress(job, done, total), job.control)
                 except SweepCancelled as cut:
                     await self._keep_partial(job, cut.partial)

@@ -27,6 +27,16 @@ SMALL = ["sweep", "--preset", "C3", "--duration", "0.2", "--workers", "0"]  # in
 METRIC_NAMES = [m.name for m in METRICS]
 
 
+def test_a_small_sweep_runs_in_this_process_unless_workers_are_asked_for(capsys: pytest.CaptureFixture[str]
+                                                                          ) -> None:
+    argv = ["sweep", "--preset", "C3", "--duration", "0.2", "--axis", "lanes.adrc.omega=100:300:3"]
+    assert main(argv) == 0
+    assert "sweep: 3 runs (3 configuration(s) x 1 sample(s)) of 0.2 s, 2 lane(s) each, on this process" \
+        in capsys.readouterr().err
+    assert main([*argv, "--workers", "1"]) == 0
+    assert "on 1 local process(es)" in capsys.readouterr().err
+
+
 def test_sweep_writes_parquet_csv_and_prints_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, csv_path = tmp_path / "sub" / "sweep.parquet", tmp_path / "sweep.csv"
     argv = [*SMALL, "--axis", "lanes.adrc.omega=100:300:3", "--axis", "lanes.adrc.n_ext=1,2",

@@ -77,7 +77,7 @@ def done_sweep(app_client: TestClient) -> dict[str, Any]:
     assert sweep["status"] in ("queued", "running") and sweep["total"] == 12 and sweep["n_configs"] == 6
     assert sweep["axes"][0] == {"path": "lanes.adrc.omega", "values": [100, 200, 300], "kind": "linear"}
     assert sweep["monte_carlo"] == [{"path": "plant.J", "distribution": "uniform", "mode": "rel", "spread": 0.3}]
-    assert sweep["backend"] == "1 local process(es)"
+    assert sweep["backend"] == "this process"  # a small sweep: no pool to start for it
     return until(app_client, sweep["id"])
 
 

@@ -13,6 +13,7 @@ import pytest
 
 import sim_core
 from server.services.sweep_backends import (
+    INLINE_MAX_LANE_SAMPLES,
     Control,
     DaskCluster,
     InProcess,
@@ -21,6 +22,8 @@ from server.services.sweep_backends import (
     SweepFailed,
     auto_chunk,
     backend_for,
+    lane_samples,
+    runs_inline,
 )
 from sim_core.sweep import Sweep, SweepResult, parse_axis, parse_monte_carlo, run_sweep
 
@@ -67,6 +70,16 @@ def test_auto_chunk_and_backend_choice() -> None:
     assert isinstance(backend_for(None, 0), InProcess)
     assert isinstance(backend_for(None, 2), LocalPool) and backend_for(None, 2).describe() == "2 local process(es)"
     assert isinstance(backend_for("tcp://127.0.0.1:1"), DaskCluster)
+
+
+def test_a_sweep_runs_inline_up_to_the_threshold_of_its_work() -> None:
+    base = sim_core.preset("C1", {"duration": 10})  # 10 000 samples, two lanes: 20 000 lane-samples per run
+    per_run = base.n_samples * len(base.lanes)
+    fit = INLINE_MAX_LANE_SAMPLES // per_run
+    small = Sweep(base, (parse_axis(f"lanes.adrc.omega=50:600:{fit}"),))
+    large = Sweep(base, (parse_axis(f"lanes.adrc.omega=50:600:{fit + 1}"),))
+    assert lane_samples(small) == fit * per_run <= INLINE_MAX_LANE_SAMPLES < lane_samples(large)
+    assert runs_inline(small) and not runs_inline(large)
 
 
 def assert_partial_table(cut: SweepCancelled, want: SweepResult) -> list[int]:
