@@ -276,8 +276,10 @@ function heatMap(lane, data, grid, sc) {
   const ch = (H - m.t - m.b) / n1;
   const root = svg('svg', { viewBox: `0 0 ${W} ${H}`, class: 'heat', 'data-lane': lane, role: 'img',
     'aria-label': `${lane}: ${grid.metric} over ${ax0.path} and ${ax1.path}` });
-  const every0 = Math.ceil(n0 / 12);
-  const every1 = Math.ceil(n1 / 10);
+  // tick labels thinned to those that fit side by side (about 7 px a character at the page's font size)
+  const widest = Math.max(...ax0.values.map((v) => label(v).length));
+  const every0 = Math.max(1, Math.ceil((7 * widest + 8) / cw));
+  const every1 = Math.max(1, Math.ceil(15 / ch));
   for (let i = 0; i < n0; i += 1) {
     for (let j = 0; j < n1; j += 1) {
       const v = data.z[i][j];
@@ -291,7 +293,7 @@ function heatMap(lane, data, grid, sc) {
         + ' — click to open in the live view'));
       rect.addEventListener('click', () => openConfig([ax0.values[i], ax1.values[j]]));
       root.append(rect);
-      if (n0 * n1 <= 150 && v !== null && cw > 26) {
+      if (v !== null && cw >= 6.2 * num(v).length + 4 && ch >= 13) { // the number, where it fits in its cell
         root.append(svg('text', { x: x + cw / 2, y: y + ch / 2 + 3, 'text-anchor': 'middle', class: 'value',
           fill: sc.at(v) > 0.6 ? '#000' : '#fff', style: `fill: ${sc.at(v) > 0.6 ? '#000' : '#fff'}` }, num(v)));
       }
@@ -309,6 +311,20 @@ function heatMap(lane, data, grid, sc) {
   root.append(svg('text', { x: 12, y: m.t + (H - m.t - m.b) / 2, 'text-anchor': 'middle',
     transform: `rotate(-90 12 ${m.t + (H - m.t - m.b) / 2})` }, ax1.path));
   return root;
+}
+
+/** Whether an axis or a Monte Carlo field of the sweep changes `lane` (a setting of another lane does not). */
+function touches(grid, lane) {
+  const paths = [...grid.axes.map((a) => a.path), ...(state.sweep?.monte_carlo ?? []).map((m) => m.path)];
+  return paths.some((p) => !p.startsWith('lanes.') || p === `lanes.${lane}` || p.startsWith(`lanes.${lane}.`));
+}
+
+/** A lane no axis changes, said in words rather than drawn as a flat map or line. */
+function unchanged(lane, data, grid) {
+  const values = data.z.flat().filter((v) => v !== null);
+  const same = values.length && values.every((v) => v === values[0]);
+  return el('p', { className: 'unchanged', text: `Unchanged: no axis of this sweep touches ${LANE_TITLES[lane] ?? lane}`
+    + (same ? `; ${grid.metric} = ${num(values[0])} in every configuration.` : '.') });
 }
 
 function figure(lane, data, body) {
@@ -348,6 +364,10 @@ async function linePlots(grid) {
   const xs = numeric ? axis.values : axis.values.map((_, i) => i);
   const figures = [];
   for (const [lane, data] of Object.entries(grid.lanes)) {
+    if (!touches(grid, lane)) {
+      figures.push(figure(lane, data, unchanged(lane, data, grid)));
+      continue;
+    }
     const box = el('div', { className: 'line-plot' });
     const stroke = LANE_COLORS[lane] ?? LANE_COLORS[data.controller] ?? '#7f7f7f';
     const series = [{ label: axis.path }, { label: grid.metric, stroke, width: 2, points: { show: true, size: 6 } }];
@@ -388,7 +408,8 @@ async function drawGrid() {
   const sc = scale(grid);
   let parts;
   if (grid.axes.length === 2) {
-    parts = Object.entries(grid.lanes).map(([lane, data]) => figure(lane, data, heatMap(lane, data, grid, sc)));
+    parts = Object.entries(grid.lanes).map(([lane, data]) => figure(lane, data,
+      touches(grid, lane) ? heatMap(lane, data, grid, sc) : unchanged(lane, data, grid)));
     parts.push(ramp(sc, grid));
   } else if (grid.axes.length === 1) {
     parts = await linePlots(grid);

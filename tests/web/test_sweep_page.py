@@ -54,13 +54,20 @@ def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
     sweep_id = run_to_the_end(page, 6)
     assert server.http.get(f"/api/sweeps/{sweep_id}").json()["status"] == "completed"
     grid = server.http.get(f"/api/sweeps/{sweep_id}/grid").json()
-    for lane in ("adrc", "mfc"):
-        cells = page.locator(f"svg.heat[data-lane='{lane}'] rect.cell")
-        assert cells.count() == 6 and page.locator(f"svg.heat[data-lane='{lane}'] rect.cell.failed").count() == 0
-        # the cell of omega = 300, n_ext = 2 says the server's number
-        title = page.locator(f"svg.heat[data-lane='{lane}'] rect[data-i='2'][data-j='1'] title").text_content()
-        assert title.startswith("lanes.adrc.omega = 300, lanes.adrc.n_ext = 2: iae ")
-        assert float(title.split("iae ")[1].split()[0]) == pytest.approx(grid["lanes"][lane]["z"][2][1], rel=2e-3)
+    cells = page.locator("svg.heat[data-lane='adrc'] rect.cell")
+    assert cells.count() == 6 and page.locator("svg.heat[data-lane='adrc'] rect.cell.failed").count() == 0
+    # the cell of omega = 300, n_ext = 2 says the server's number
+    title = page.locator("svg.heat[data-lane='adrc'] rect[data-i='2'][data-j='1'] title").text_content()
+    assert title.startswith("lanes.adrc.omega = 300, lanes.adrc.n_ext = 2: iae ")
+    assert float(title.split("iae ")[1].split()[0]) == pytest.approx(grid["lanes"]["adrc"]["z"][2][1], rel=2e-3)
+    assert page.locator("svg.heat[data-lane='adrc'] text.value").count() == 6  # large cells: every number
+    # no axis touches MFC: said so, with its one value, not drawn as a flat map
+    assert page.locator("svg.heat[data-lane='mfc']").count() == 0
+    mfc = grid["lanes"]["mfc"]["z"]
+    assert len({v for row in mfc for v in row}) == 1
+    said = page.locator("figure.plot[data-lane='mfc'] .unchanged").inner_text()
+    assert said.startswith("Unchanged: no axis of this sweep touches MFC; iae = ")
+    assert float(said.split("iae = ")[1].split()[0]) == pytest.approx(mfc[0][0], rel=2e-3)
     assert page.locator("figure.plot figcaption").all_inner_texts() == ["ADRC", "MFC"]
     assert page.locator("#sweep-list tr[data-id]").first.get_attribute("data-id") == sweep_id
 
@@ -80,7 +87,8 @@ def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: An
     define(page, [("lanes.adrc.omega", "100,200,400")])
     run_to_the_end(page, 3)
     page.wait_for_selector(".line-plot[data-points='3']")
-    assert page.locator(".line-plot .uplot").count() == 2
+    assert page.locator(".line-plot .uplot").count() == 1  # ADRC's; MFC is not touched by the axis
+    assert "Unchanged" in page.locator("figure.plot[data-lane='mfc'] .unchanged").inner_text()
     over = page.locator("figure.plot[data-lane='adrc'] .u-over")
     box = over.bounding_box()
     page.mouse.move(box["x"] + 2, box["y"] + box["height"] / 2)  # the cursor snaps to the first point
@@ -115,6 +123,14 @@ def test_a_cancelled_sweep_shows_the_configurations_it_finished(sweep_page: Any,
         assert page.locator(f"svg.heat[data-lane='{lane}'] rect.cell.failed").count() == not_run
         caption = page.locator(f"figure.plot[data-lane='{lane}'] figcaption").inner_text()
         assert caption == f"{title} · {not_run} not run (cancelled) (grey)"
+    # 40 x 3 cells: labels thinned to those that fit side by side, no number squeezed into a narrow cell
+    boxes = page.eval_on_selector_all("svg.heat[data-lane='adrc'] > text:not(.value)", """els => els
+        .filter(e => e.getAttribute('text-anchor') === 'middle' && !e.getAttribute('transform'))
+        .map(e => e.getBBox()).map(b => [b.x, b.y, b.width, b.height])""")
+    ticks = sorted(b for b in boxes if b[1] == max(x[1] for x in boxes[:-1]))  # the row under the map
+    assert 2 <= len(ticks) < 40
+    assert all(a[0] + a[2] <= b[0] for a, b in zip(ticks, ticks[1:], strict=False))  # none overlaps the next
+    assert page.locator("svg.heat[data-lane='adrc'] text.value").count() == 0
     # the table of the runs done can be downloaded
     assert page.locator("#downloads a").all_inner_texts() == ["CSV", "PARQUET", "JSON"]
     assert console.errors() == []
