@@ -370,7 +370,7 @@ function linkRecording(run, tries = 0) {
 }
 
 async function pauseOrResume() {
-  if (!state.run) return;
+  if (!state.run || state.run.status === 'queued') return; // (Space too) it pauses once it has started
   try {
     if (state.phase === 'running') {
       await api.pause(state.run.id);
