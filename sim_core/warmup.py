@@ -15,7 +15,8 @@ from . import _block, _kernel
 from .engine import simulate, simulate_many
 from .presets import preset
 
-ENTRY_POINTS: tuple[Any, ...] = (_kernel.run_serial, _block.run_blocks)  # what warm_up compiles; the rest is inlined into them
+# what warm_up compiles; the rest is inlined into them
+ENTRY_POINTS: tuple[Any, ...] = (_kernel.run_serial, _block.run_blocks)
 
 
 def warm_up() -> float:
