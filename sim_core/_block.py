@@ -53,7 +53,7 @@ I_R, I_DR, I_DDR, I_D0, I_NZ, I_D1, I_D2 = range(7)
 NIN = 7
 
 # What LLVM's loop vectoriser needs to run a lane loop in SIMD (checked with -pass-remarks=loop-vectorize;
-# each point cost a factor of 2-10 where it was missed):
+# each point, where it was missed, cost a large factor: docs/performance.md):
 # - one straight body: no calls (an inlined helper that takes arrays leaves reference counting in the loop),
 #   no inner loops (small ones written out: a loop over the ESO's rows turned every access into a gather),
 #   branches as selects, loads hoisted out of the ternaries;

@@ -2,7 +2,7 @@
 
 On CPUs with AVX-512, LLVM's default tuning prefers 256-bit vectors (``prefer-256-bit``: older Xeons lower
 their clock for 512-bit code). The block kernel (``_block.py``) is bound by arithmetic once vectorised and
-runs 1.5x faster with 512-bit vectors on this project's machine (``benchmarks/bench_engine.py``), so pm1r
+runs faster with 512-bit vectors (measured in ``benchmarks/bench_engine.py``, see docs/performance.md), so pm1r
 asks numba for the host's features without that preference, before anything is compiled. The results are
 the same bits: the lanes are independent and every operation is the same elementwise operation at any width.
 

@@ -7,7 +7,7 @@ compiled serial kernel serves one run and a batch, so a batch compiles nothing m
 
 from __future__ import annotations
 
-import functools
+import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -23,9 +23,16 @@ def n_threads() -> int:
     return max(1, int(settings.NUMBA_NUM_THREADS))
 
 
-@functools.cache
+_pools: dict[int, ThreadPoolExecutor] = {}
+
+
 def _pool() -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(max_workers=n_threads(), thread_name_prefix="pm1r-kernel")
+    """This process's pool (a child forked from a process with one has none: its threads did not come along)."""
+    pid = os.getpid()
+    pool = _pools.get(pid)
+    if pool is None:
+        pool = _pools[pid] = ThreadPoolExecutor(max_workers=n_threads(), thread_name_prefix="pm1r-kernel")
+    return pool
 
 
 def ranges(n: int, pieces: int) -> list[tuple[int, int]]:

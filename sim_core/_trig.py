@@ -55,7 +55,7 @@ def sincos(x):  # type: ignore[no-untyped-def]
 @njit(cache=True, fastmath=FAST)
 def sine_wave(t, a, w, phase, out):  # type: ignore[no-untyped-def]
     """out[:, i] = a sin(w t_i + phase) and its first two time derivatives: a sine reference at many
-    samples (SIMD, about 20x NumPy's sin and cos, which are scalar libm calls for float64)."""
+    samples (SIMD, where NumPy's sin and cos are scalar libm calls for float64)."""
     aw = a * w
     aww = -a * w * w
     for i in range(t.shape[0]):

@@ -162,8 +162,7 @@ class _Pack:
     """The kernel's per-lane arrays for a list of (scenario, lane name) pairs.
 
     Filled a column at a time from lists of field values, the ESOs of one structure together
-    (``discretize_many``), each distinct plant and algebraic window once: filled row by row, scalar by scalar,
-    packing cost a batch 20-30 us a lane."""
+    (``discretize_many``), each distinct plant and algebraic window once: a batch packs thousands of lanes."""
 
     def __init__(self, items: Sequence[tuple[Scenario, str]], group_of: Sequence[int], noise_of: Sequence[int]):
         n = len(items)
@@ -251,7 +250,7 @@ class _Pack:
         for i, lane in lanes:
             if lane.derivative == "algebraic":
                 windows.setdefault((lane.window, ts[i]), []).append(i)
-        if windows:  # only as wide as needed: at (lanes, HIST_LEN), the pair cost a batch 16 kB a lane to zero
+        if windows:  # only as wide as the widest window: at (lanes, HIST_LEN) a batch would zero 16 kB a lane
             width = max(win for win, _ in windows)
             self.W1, self.W2 = np.zeros((len(P), width)), np.zeros((len(P), width))
         for (win, t), rows in windows.items():
@@ -292,7 +291,7 @@ def _lane_signals(t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Arra
 
 def _metrics(ACC: Array, energy: Array) -> list[dict[str, float]]:
     """Every lane's metrics (``METRIC_NAMES``) from its accumulators (ACC's rows) and its energy, read as Python
-    floats at once and built as dict displays (number by number, or by dict(zip()), a lane cost 1.4 us)."""
+    floats at once and built as dict displays (the cheapest way Python has; a batch builds thousands)."""
     cols = np.stack([ACC[:, kn.A_IAE], ACC[:, kn.A_IAE_T], ACC[:, kn.A_ISE], ACC[:, kn.A_ITAE], ACC[:, kn.A_ISE_E],
                      ACC[:, kn.A_MAXE], ACC[:, kn.A_MAXE_T], ACC[:, kn.A_TV],
                      ACC[:, kn.A_NSAT] / np.maximum(ACC[:, kn.A_N], 1.0), energy], axis=1)
