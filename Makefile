@@ -43,6 +43,7 @@ test: $(STAMP) $(WEB_STAMP) chromium warmup
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -e '.[bench]'
+	$(BIN)/python benchmarks/bench_compile.py
 	$(BIN)/python benchmarks/bench_engine.py
 	$(BIN)/python benchmarks/bench_sweep.py
 

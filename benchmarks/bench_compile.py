@@ -57,6 +57,7 @@ def scenarios_everything():
     return out
 
 t1 = time.perf_counter()
+c1 = time.process_time()
 if name == "run":
     sc = preset("C1", overrides={"duration": 0.05})
     simulate(sc)
@@ -86,7 +87,7 @@ elif name == "everything":
 else:
     raise SystemExit(f"unknown entry point {name!r}")
 t_first = time.perf_counter() - t1
-print(json.dumps({"import_s": t_import, "first_call_s": t_first}))
+print(json.dumps({"import_s": t_import, "first_call_s": t_first, "first_call_cpu_s": time.process_time() - c1}))
 """
 
 _YARDSTICK = r"""
@@ -114,8 +115,11 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", choices=ENTRY_POINTS, default=list(ENTRY_POINTS))
     ap.add_argument("--json", help="write the figures to this file")
     args = ap.parse_args()
+    import numba
+
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}")
+          f"Python {platform.python_version()}, numba {numba.__version__}, load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     rows = {}
     for name in args.only:
         with tempfile.TemporaryDirectory(prefix="pm1r-numba-") as cache:
@@ -125,10 +129,12 @@ def main() -> None:
             t0 = time.perf_counter()
             warm = _child(_CHILD, [name], cache)
             warm_wall = time.perf_counter() - t0
-        rows[name] = {"cold_first_call_s": cold["first_call_s"], "cold_process_s": cold_wall,
+        rows[name] = {"cold_first_call_s": cold["first_call_s"], "cold_first_call_cpu_s": cold["first_call_cpu_s"],
+                      "cold_process_s": cold_wall,
                       "warm_first_call_s": warm["first_call_s"], "warm_process_s": warm_wall,
                       "import_s": warm["import_s"]}
-        print(f"{name:>14}: cold {cold['first_call_s']:6.1f} s (process {cold_wall:5.1f} s), "
+        print(f"{name:>14}: cold {cold['first_call_s']:6.1f} s (CPU {cold['first_call_cpu_s']:5.1f} s, process "
+              f"{cold_wall:5.1f} s), "
               f"from cache {warm['first_call_s']:5.2f} s (process {warm_wall:4.1f} s, import {warm['import_s']:.2f} s)",
               flush=True)
     with tempfile.TemporaryDirectory(prefix="pm1r-numba-") as cache:

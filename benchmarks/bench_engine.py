@@ -81,15 +81,21 @@ def stats(times: list[float]) -> dict[str, float]:
 
 @contextmanager
 def kernel_clock() -> Iterator[list[float]]:
-    """Time every call of the kernel's entry points (``sim_core._kernel.run*`` dispatchers) made while inside.
+    """Time every call of the kernels' entry points (``run*`` dispatchers of ``sim_core._kernel`` and
+    ``sim_core._block``) made while inside: acc[0] is the kernel time of the busiest thread (batches call the
+    kernels from a thread pool, ``sim_core._threads``), acc[1] the number of calls.
 
     Informational only: it relies on the engine looking them up as module attributes per call; if it sees no
     calls, the share is reported as n/a.
     """
+    import threading
+
     import sim_core._block as bk
     import sim_core._kernel as kn
 
     acc = [0.0, 0.0]  # seconds, calls
+    per_thread: dict[int, float] = {}
+    lock = threading.Lock()
     originals = {(mod, name): obj for mod in (kn, bk) for name, obj in vars(mod).items()
                  if name.startswith("run") and hasattr(obj, "stats")}
 
@@ -99,8 +105,11 @@ def kernel_clock() -> Iterator[list[float]]:
             try:
                 return orig(*args, **kwargs)
             finally:
-                acc[0] += time.perf_counter() - t0
-                acc[1] += 1
+                dt = time.perf_counter() - t0
+                with lock:
+                    key = threading.get_ident()
+                    per_thread[key] = per_thread.get(key, 0.0) + dt
+                    acc[1] += 1
 
         return wrapped
 
@@ -111,6 +120,7 @@ def kernel_clock() -> Iterator[list[float]]:
     finally:
         for (mod, name), orig in originals.items():
             setattr(mod, name, orig)
+        acc[0] = max(per_thread.values(), default=0.0)
 
 
 def numba_cache_report() -> str:
