@@ -1,0 +1,562 @@
+"""The linearised sampled-data loop of each lane, in the frequency domain: why one controller wins.
+
+For a scenario and each of its lanes, the loop as the kernel runs it, linearised:
+
+- the plant of eqs. (1)-(3) about a rest point (gravity's slope M G L eta^2 cos(eta qm_rest) / J at the chosen
+  angle, viscous friction and back-EMF as damping), **without** Coulomb friction and the voltage saturation
+  (both nonlinear, both left out and said so in :attr:`Analysis.neglected`), and without quantisation;
+- discretised exactly: the voltage is held over each sample (zero-order hold), the input-voltage and load-torque
+  disturbances are continuous sines that the plant integrates between samples;
+- the controller sample by sample as the kernel runs it: ADRC corrects its ESO with y(n), computes u(n) from the
+  corrected state (eqs. (9), (19)) and predicts (Euler or ZOH, any ``n_ext``); MFC's eq. (24)
+  F(n) = y''(n) - alpha_hat u(n-1) and eq. (17) with y' and y'' from its estimator (backward differences, the
+  algebraic FIR window, or the exact derivatives of the plant); PD/PID likewise, its integral as the kernel sums it.
+
+A sine of frequency omega at one input and every signal of the loop is, in steady state, a sine of the same
+frequency at the samples: a phasor times z^n with z = exp(j omega T_s). The loop's equations at that z are a
+small linear system in the phasors of the plant state, the voltage and the controller's states; its solution for
+a unit input is the frequency response. FIR estimators enter as their polynomials in z^-1 (a 1000-sample window
+costs a polynomial evaluation, not a 1000-state system). The same system with the loop broken at the plant input
+gives the loop gain; its determinant, a polynomial in z, gives the closed-loop poles.
+
+Inputs (unit sine of frequency omega): ``reference`` (q_ref [rad], its analytic q_ref' and q_ref'' fed forward as
+the kernel does), ``output_disturbance`` (added to the measured output [rad], its derivatives given to the exact
+estimator), ``input_disturbance`` (added to the voltage after the controller [V]), ``load_torque`` (tau_d of
+eq. (1) [Nm]), ``noise`` (added to the measurement at the samples [rad], no derivatives). Outputs: ``y`` (the
+measured output [rad]), ``e`` = q_ref - y [rad], ``u`` (the controller's voltage [V]) and ``d_hat`` (ESO x3 or MFC's
+F [rad/s^2]; PD has none).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .controllers import ADRC, MFC, PD
+from .controllers.adrc import discretize
+from .controllers.derivative import algebraic_weights, difference_weights
+from .exceptions import ScenarioError
+from .scenario import Scenario
+
+Array = NDArray[np.float64]
+CArray = NDArray[np.complex128]
+
+INPUTS: Final = ("reference", "output_disturbance", "input_disturbance", "load_torque", "noise")
+OUTPUTS: Final = ("y", "e", "u", "d_hat")
+INPUT_UNITS: Final = {"reference": "rad", "output_disturbance": "rad", "input_disturbance": "V",
+                      "load_torque": "Nm", "noise": "rad"}
+OUTPUT_UNITS: Final = {"y": "rad", "e": "rad", "u": "V", "d_hat": "rad/s^2"}
+#: Where each disturbance entry point of a scenario (``disturbance.where``) enters the analysis.
+WHERE_INPUT: Final = {"output": "output_disturbance", "input": "input_disturbance", "load": "load_torque"}
+
+MAX_FREQUENCIES: Final = 10_000
+MARGIN_GRID: Final = 600  # log-spaced frequencies on which the margins are read
+POLE_DEGREE_MAX: Final = 400  # above: stability by the argument principle, no pole list (a long FIR window)
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """The rest point the plant is linearised about and what the linear model keeps of the plant."""
+
+    qm_rad: float  # motor angle at rest [rad]
+    q_rad: float  # controlled output at rest [rad]
+    u_rest_V: float  # voltage that holds the link there against gravity [V]
+    gravity_slope_1_s2: float  # -d(qm'')/d(qm) from gravity at the rest point [1/s^2]
+    damping_1_s: float  # d(qm'')/d(qm'): back-EMF and viscous friction [1/s] (> 0: the 'paper' sign amplifies)
+    gain_rad_s2_V: float  # d(output'')/dv, what beta_hat and alpha_hat estimate [rad/(s^2 V)]
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """One complex frequency response at the samples: ``response[i]`` at ``omega_rad_s[i]``."""
+
+    input: str
+    output: str
+    unit: str  # output unit per input unit, e.g. "V/rad"
+    omega_rad_s: Array
+    response: CArray
+
+    @property
+    def magnitude(self) -> Array:
+        return np.abs(self.response)
+
+    @property
+    def phase_deg(self) -> Array:
+        """Phase [deg], unwrapped along the frequencies and started in (-180, 180]."""
+        return np.degrees(np.unwrap(np.angle(self.response)))
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of the loop gain L broken at the plant input (read on a dense internal grid).
+
+    The gain margin is 1/|L| at the phase crossover (phase -180 deg mod 360) where |L| is largest; the phase
+    margin 180 deg + the phase of L at the gain crossover (|L| = 1) where it is smallest. ``None`` where L has
+    no such crossing below the Nyquist frequency. For a loop whose plant is unstable on its own (the 'paper'
+    back-EMF sign) positive margins do not imply stability: :attr:`LaneAnalysis.stable` comes from the poles.
+    """
+
+    gain_margin: float | None  # [1]
+    gain_margin_db: float | None  # [dB]
+    phase_crossover_rad_s: float | None
+    phase_margin_deg: float | None
+    gain_crossover_rad_s: float | None
+
+
+@dataclass(frozen=True)
+class LaneAnalysis:
+    """One lane's linearised loop: its closed-loop responses, loop gain, margins and poles."""
+
+    lane: str
+    controller: str
+    omega_rad_s: Array
+    responses: dict[str, dict[str, FrequencyResponse]]  # responses[input][output]
+    loop_gain: FrequencyResponse  # L(z) at the plant input, [V/V]
+    margins: Margins
+    poles: CArray | None  # closed-loop poles in z (None: too many to list, see POLE_DEGREE_MAX)
+    spectral_radius: float | None  # max |pole|
+    stable: bool
+    estimation: dict[str, FrequencyResponse] = field(default_factory=dict)  # D_hat / D per input
+
+    def response(self, input: str, output: str) -> FrequencyResponse:
+        return self.responses[input][output]
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Every lane of a scenario, linearised about one rest point, at the caller's frequencies."""
+
+    scenario: Scenario
+    ts: float
+    omega_rad_s: Array
+    operating_point: OperatingPoint
+    lanes: dict[str, LaneAnalysis]
+    neglected: tuple[str, ...]  # what the linear view leaves out, in words
+
+
+# ------------------------------------------------------------------------------------------ the plant
+
+
+def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:
+    """exp(M) of a small matrix by scaling and squaring of its Taylor series (M's norm is modest here)."""
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))
+    s = max(0, int(math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0)
+    X = M / 2.0**s
+    out = np.eye(M.shape[0])
+    term = np.eye(M.shape[0])
+    for k in range(1, 20):
+        term = term @ X / k
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+@dataclass(frozen=True)
+class _Plant:
+    A: Array  # continuous (2, 2) about the rest point, state [qm, qm']
+    b_v: Array  # (2,) per volt
+    b_tau: Array  # (2,) per Nm of load torque
+    Ad: Array  # exp(A ts)
+    bd: Array  # zero-order-hold input vector
+    out_gain: float
+
+
+def operating_point(scenario: Scenario, q_rest: float | None = None) -> OperatingPoint:
+    """The rest point: the controlled output at ``q_rest`` [rad] (default: where the plant starts)."""
+    p = scenario.plant
+    qm = p.qm0 if q_rest is None else q_rest / p.out_gain
+    mgl = p.M * p.G * p.L
+    slope = p.eta * p.eta * mgl * math.cos(p.eta * qm) / p.J
+    damping = (p.k_i / p.R * p.emf_sign * p.k_e - p.f_v) / p.J
+    u_rest = p.eta * mgl * math.sin(p.eta * qm) * p.R / p.k_i
+    return OperatingPoint(qm, p.out_gain * qm, u_rest, slope, damping, p.gain)
+
+
+def _plant(scenario: Scenario, op: OperatingPoint) -> _Plant:
+    p = scenario.plant
+    ts = scenario.ts
+    A = np.array([[0.0, 1.0], [-op.gravity_slope_1_s2, op.damping_1_s]])
+    b_v = np.array([0.0, p.k_i / (p.R * p.J)])
+    b_tau = np.array([0.0, -p.eta / p.J])
+    aug = np.zeros((3, 3))
+    aug[:2, :2] = A * ts
+    aug[:2, 2] = b_v * ts
+    E = _expm(aug)
+    return _Plant(A, b_v, b_tau, E[:2, :2], E[:2, 2], p.out_gain)
+
+
+def _fir(weights: Array, zinv: CArray) -> CArray:
+    """sum_k w_k z^-(len-1-k) (weights oldest sample first): blocks of 32 powers of z^-1 by one matrix product,
+    the blocks then by Horner in z^-32 (a 1000-sample window at a thousand frequencies in well under a ms)."""
+    coef = weights[::-1]  # coef[p] multiplies z^-p
+    block = min(32, coef.shape[0])
+    nb = -(-coef.shape[0] // block)
+    padded = np.zeros(nb * block)
+    padded[: coef.shape[0]] = coef
+    powers = zinv[:, None] ** np.arange(block)  # (nw, block)
+    blocks = np.ascontiguousarray(padded.reshape(nb, block).T)
+    # real and imaginary parts apart, by einsum's own loop: a complex-by-real matmul misses BLAS, and BLAS's
+    # threads cost more than they bring on matrices this small (the server computes this beside its workers)
+    parts = np.einsum("fb,bn->fn", powers.real, blocks) + 1j * np.einsum("fb,bn->fn", powers.imag, blocks)
+    step = zinv**block
+    out = parts[:, -1]
+    for j in range(nb - 2, -1, -1):
+        out = out * step + parts[:, j]
+    result: CArray = out.astype(np.complex128, copy=False)
+    return result
+
+
+# ------------------------------------------------------------------------------------------ the loop
+
+# unknown phasors: plant state qm, qm'; the plant's voltage U_p; the controller's voltage U_c; then the
+# controller's states (ADRC: the ESO's predicted state; PID: the integral)
+_QM, _DQM, _UP, _UC, _XC = 0, 1, 2, 3, 4
+# exogenous phasors at the samples: r, r', r'', d_out, d_out', d_out'', noise, v_in, tau_d; the plant forcing
+# of v_in and tau_d between samples is added per frequency
+_R, _DR, _DDR, _DO, _DDO, _DDDO, _N, _VIN, _TAU = range(9)
+_NEXO = 9
+
+
+@dataclass(frozen=True)
+class _Loop:
+    """The loop's linear equations at each frequency: M v = X w for exogenous phasors w."""
+
+    M: CArray  # (nw, k, k)
+    X: CArray  # (nw, k, NEXO)
+    out: dict[str, CArray]  # output = out[name] @ [v, w] per frequency: (nw, k + NEXO)
+    neg: int  # the largest power of z^-1 in M (for the characteristic polynomial)
+
+
+def _build_z(lane: ADRC | MFC | PD, pl: _Plant, ts: float, z: CArray) -> _Loop:
+    """The closed loop's equations at the points ``z`` (exp(j omega T_s) for the frequencies omega)."""
+    nw = z.shape[0]
+    zinv = 1.0 / z
+    n_obs = lane.order if isinstance(lane, ADRC) else (1 if isinstance(lane, PD) and lane.ki > 0 else 0)
+    k = _XC + n_obs
+    M = np.zeros((nw, k, k), dtype=np.complex128)
+    X = np.zeros((nw, k, _NEXO), dtype=np.complex128)
+    g = pl.out_gain
+    # plant: z x - Ad x - bd U_p = forcing (added per input by the caller)
+    for i in range(2):
+        M[:, i, _QM] = -pl.Ad[i, 0]
+        M[:, i, _DQM] = -pl.Ad[i, 1]
+        M[:, i, i] += z
+        M[:, i, _UP] = -pl.bd[i]
+    # the plant's voltage is the controller's (row 2; the loop gain breaks the loop here)
+    M[:, _UP, _UP] = 1.0
+    M[:, _UP, _UC] = -1.0
+    row = _UC
+    # y = g qm + d_out + noise as a row over [v, w]
+    y_row = np.zeros((nw, k + _NEXO), dtype=np.complex128)
+    y_row[:, _QM] = g
+    y_row[:, k + _DO] = 1.0
+    y_row[:, k + _N] = 1.0
+    out: dict[str, CArray] = {"y": y_row, "u": np.zeros_like(y_row)}
+    out["u"][:, _UC] = 1.0
+    e_row = -y_row.copy()
+    e_row[:, k + _R] += 1.0
+    out["e"] = e_row
+    neg = 0
+    if isinstance(lane, ADRC):
+        eso = discretize(lane.omega, lane.beta_hat, lane.order, ts, lane.discretization)
+        n = lane.order
+        Lc, Lp, Phi, Gam = eso.Lc, eso.Lp, eso.Phi, eso.Gamma
+        # corrected state xc = (I - Lc e0') xh + Lc y; u from xc (eqs. (9), (19)); xh(n+1) = Phi xc + Gam u
+        # + Lp (y - xc0), so xh(n+1) = Ao xh + Kc y + Gam u
+        e0 = np.zeros(n)
+        e0[0] = 1.0
+        Ao = Phi @ (np.eye(n) - np.outer(Lc, e0)) - (1.0 - Lc[0]) * np.outer(Lp, e0)
+        Kc = Phi @ Lc + (1.0 - Lc[0]) * Lp
+        # b u + kp y + kd xc1 + xc2 = r'' + kp r + kd r'
+        gy = lane.kp + lane.kd * Lc[1] + Lc[2]
+        M[:, row, _UC] = lane.beta_hat
+        M[:, row, _QM] = gy * g
+        M[:, row, _XC + 0] = -(lane.kd * Lc[1] + Lc[2])
+        M[:, row, _XC + 1] = lane.kd
+        M[:, row, _XC + 2] = 1.0
+        X[:, row, _DDR] = 1.0
+        X[:, row, _R] = lane.kp
+        X[:, row, _DR] = lane.kd
+        X[:, row, _DO] = -gy
+        X[:, row, _N] = -gy
+        for i in range(n):
+            r = _XC + i
+            M[:, r, _XC:_XC + n] = -Ao[i]
+            M[:, r, r] += z
+            M[:, r, _QM] = -Kc[i] * g
+            M[:, r, _UC] = -Gam[i]
+            X[:, r, _DO] = Kc[i]
+            X[:, r, _N] = Kc[i]
+        # d_hat = xc2 = xh2 + Lc2 (y - xh0)
+        d = Lc[2] * y_row
+        d[:, _XC + 2] += 1.0
+        d[:, _XC + 0] -= Lc[2]
+        out["d_hat"] = d
+        return _Loop(M, X, out, neg)
+    exact = lane.derivative == "exact"
+    if not exact:
+        w1, w2 = (algebraic_weights(lane.window, ts) if lane.derivative == "algebraic"
+                  else difference_weights(ts))
+        W1, W2 = _fir(w1, zinv), _fir(w2, zinv)
+        neg = w1.shape[0] - 1
+    # the exact estimator: y' = g qm' + d_out', y'' = g qm''(with u(n-1)) + d_out''
+    acc_row = np.zeros((nw, k + _NEXO), dtype=np.complex128)  # g qm'' at t_n with U_p(n-1), v_in(n), tau(n)
+    acc_row[:, _QM] = g * pl.A[1, 0]
+    acc_row[:, _DQM] = g * pl.A[1, 1]
+    acc_row[:, _UP] = g * pl.b_v[1] * zinv
+    acc_row[:, k + _VIN] = g * pl.b_v[1]
+    acc_row[:, k + _TAU] = g * pl.b_tau[1]
+    if exact:
+        dy_row = np.zeros_like(y_row)
+        dy_row[:, _DQM] = g
+        dy_row[:, k + _DDO] = 1.0
+        ddy_row = acc_row.copy()
+        ddy_row[:, k + _DDDO] += 1.0
+    else:
+        dy_row = W1[:, None] * y_row
+        ddy_row = W2[:, None] * y_row
+    b = lane.b_hat
+    # b u - [u(n-1) b, MFC] - r'' - kp e - kd (r' - y') + [F: y'', MFC] - [I, PID] = 0, as a row over [v, w]
+    law = np.zeros_like(y_row)
+    law[:, _UC] = b
+    law[:, k + _DDR] -= 1.0
+    law -= lane.kp * e_row
+    law[:, k + _DR] -= lane.kd
+    law += lane.kd * dy_row
+    if isinstance(lane, MFC):
+        f_row = ddy_row.copy()  # eq. (24): F = y'' - alpha_hat u(n-1)
+        f_row[:, _UC] -= b * zinv
+        law += f_row
+        out["d_hat"] = f_row
+        neg = max(neg, 1)
+    elif n_obs:
+        law[:, _XC] -= 1.0
+        # I(n+1) = I(n) + k_i T_s e(n)
+        r = _XC
+        i_row = -lane.ki * ts * e_row
+        i_row[:, _XC] += z - 1.0
+        M[:, r, :] = i_row[:, :k]
+        X[:, r, :] = -i_row[:, k:]
+    M[:, row, :] = law[:, :k]
+    X[:, row, :] = -law[:, k:]
+    return _Loop(M, X, out, neg)
+
+
+def _exogenous(name: str, omega: Array, z: CArray, pl: _Plant) -> tuple[CArray, CArray]:
+    """For a unit sine at input ``name``: the exogenous phasors w (nw, NEXO) and the plant forcing (nw, 2)."""
+    nw = omega.shape[0]
+    s = 1j * omega
+    w = np.zeros((nw, _NEXO), dtype=np.complex128)
+    force = np.zeros((nw, 2), dtype=np.complex128)
+    if name == "reference":
+        w[:, _R], w[:, _DR], w[:, _DDR] = 1.0, s, s * s
+    elif name == "output_disturbance":
+        w[:, _DO], w[:, _DDO], w[:, _DDDO] = 1.0, s, s * s
+    elif name == "noise":
+        w[:, _N] = 1.0
+    else:
+        bvec = pl.b_v if name == "input_disturbance" else pl.b_tau
+        w[:, _VIN if name == "input_disturbance" else _TAU] = 1.0
+        # x(T) from x(0) = 0 under the sine e^{s t} = (e^{s T} I - e^{A T}) (s I - A)^-1 b (the matrices commute)
+        eye = np.eye(2)
+        sIA = s[:, None, None] * eye - pl.A
+        part = np.linalg.solve(sIA, np.broadcast_to(bvec, (nw, 2))[..., None])[..., 0]
+        force = z[:, None] * part - part @ pl.Ad.T
+    return w, force
+
+
+def _solve(loop: _Loop, w: CArray, force: CArray) -> tuple[CArray, dict[str, CArray]]:
+    """The unknown phasors v (nw, k, m) and the outputs (nw, m) for m sets of exogenous phasors w (nw, NEXO, m)
+    and plant forcings (nw, 2, m)."""
+    rhs = loop.X @ w
+    rhs[:, :2] += force
+    v: CArray = np.linalg.solve(loop.M, rhs).astype(np.complex128, copy=False)
+    full = np.concatenate([v, w], axis=1)
+    return v, {name: np.einsum("fi,fim->fm", row, full) for name, row in loop.out.items()}
+
+
+def _loop_gain(loop: _Loop) -> CArray:
+    """L = -U_c / U_p with the loop broken at the plant input (every exogenous input zero)."""
+    M = loop.M.copy()
+    M[:, _UP, _UC] = 0.0  # U_p is no longer the controller's voltage, but the unit input
+    rhs = np.zeros(M.shape[:2], dtype=np.complex128)
+    rhs[:, _UP] = 1.0
+    v: CArray = np.linalg.solve(M, rhs[..., None])[..., 0].astype(np.complex128, copy=False)
+    result: CArray = -v[:, _UC]
+    return result
+
+
+def _crossings(x: Array, level: float) -> NDArray[np.intp]:
+    """Indices i with the segment [i, i+1] of x crossing ``level``."""
+    above = x >= level
+    return np.flatnonzero(above[:-1] != above[1:])
+
+
+def _interp(i: int, a: Array, level: float, lw: Array) -> float:
+    """log-frequency where the segment i of ``a`` reaches ``level`` (linear in log omega)."""
+    t = (level - a[i]) / (a[i + 1] - a[i])
+    return float(np.exp(lw[i] + t * (lw[i + 1] - lw[i])))
+
+
+def _margins(omega: Array, L: CArray) -> Margins:
+    """Margins of the loop gain ``L`` sampled densely at the increasing frequencies ``omega``."""
+    lw = np.log(omega)
+    mag_db = 20.0 * np.log10(np.maximum(np.abs(L), 1e-300))
+    phase = np.degrees(np.unwrap(np.angle(L)))
+    pm = wc = None
+    w_top = None  # the highest gain crossover
+    for i in _crossings(mag_db, 0.0):
+        t = (0.0 - mag_db[i]) / (mag_db[i + 1] - mag_db[i])
+        ph = phase[i] + t * (phase[i + 1] - phase[i])
+        margin = (ph + 180.0) % 360.0
+        margin = margin - 360.0 if margin > 180.0 else margin
+        wi = _interp(int(i), mag_db, 0.0, lw)
+        w_top = wi
+        if pm is None or margin < pm:
+            pm, wc = float(margin), wi
+    # phase crossovers: the phase passes -180 + 360 k; the one nearest the highest gain crossover counts (a
+    # double integrator's and an integrator's phase crosses -180 deg far below it too, where |L| >> 1)
+    gm = wp = None
+    turns = (phase + 180.0) / 360.0
+    cells = np.floor(turns)
+    best = math.inf
+    for i in np.flatnonzero(cells[:-1] != cells[1:]):
+        level = float(max(cells[i], cells[i + 1]))
+        t = (level - turns[i]) / (turns[i + 1] - turns[i])
+        m = mag_db[i] + t * (mag_db[i + 1] - mag_db[i])
+        wi = _interp(int(i), turns, level, lw)
+        dist = 0.0 if w_top is None else abs(math.log(wi / w_top))
+        if w_top is None and m < 0.0:
+            dist = -m  # no gain crossover: the crossover where |L| is largest
+        if dist < best:
+            best, gm, wp = dist, float(-m), wi
+    return Margins(None if gm is None else 10.0 ** (gm / 20.0), gm, wp, pm, wc)
+
+
+def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> tuple[CArray | None, float | None, bool]:
+    """Roots of z^neg det M(z): interpolated at roots of unity (an FFT gives the coefficients)."""
+    probe = _build_z(lane, pl, ts, np.array([1.0 + 0j]))
+    k = probe.M.shape[1]
+    degree = probe.neg + (k - 2)  # z appears in the 2 plant rows and each controller state's row
+    size = 1 << max(4, int(math.ceil(math.log2(degree + 1))))
+    zs = np.exp(2j * math.pi * np.arange(size) / size)
+    values = np.linalg.det(_build_z(lane, pl, ts, zs).M) * zs**probe.neg
+    coef = np.fft.fft(values) / size  # coef[j] multiplies z^j
+    coef = coef[: degree + 1]
+    scale = float(np.max(np.abs(coef)))
+    top = degree
+    while top > 0 and abs(coef[top]) <= 1e-12 * scale:
+        top -= 1
+    if top <= POLE_DEGREE_MAX:
+        roots: CArray = np.roots(coef[top::-1]).astype(np.complex128)
+        radius = float(np.max(np.abs(roots))) if roots.size else 0.0
+        return roots, radius, radius < 1.0
+    # the argument principle: zeros inside the unit circle = winding number of p(e^{j theta}) around 0
+    fine = 1 << int(math.ceil(math.log2(16 * (top + 1))))
+    vals = np.fft.ifft(coef[: top + 1], fine) * fine
+    winding = np.sum(np.diff(np.unwrap(np.angle(np.append(vals, vals[0]))))) / (2 * math.pi)
+    return None, None, bool(round(float(winding)) == top)
+
+
+def _check_omega(omega: ArrayLike, ts: float) -> Array:
+    w = np.asarray(omega, dtype=np.float64).ravel()
+    nyq = math.pi / ts
+    if w.size == 0 or w.size > MAX_FREQUENCIES:
+        raise ScenarioError(f"omega: {w.size} frequencies; allowed 1 .. {MAX_FREQUENCIES}")
+    bad = w[~((w > 0.0) & (w < nyq))] if np.all(np.isfinite(w)) else w[~np.isfinite(w)]
+    if bad.size:
+        raise ScenarioError(f"omega = {float(bad[0]):g} rad/s: allowed 0 < omega < pi/ts = {nyq:g} rad/s "
+                            "(the Nyquist frequency of the samples)")
+    return w
+
+
+def _check_names(names: Sequence[str], allowed: Sequence[str], what: str) -> tuple[str, ...]:
+    for n in names:
+        if n not in allowed:
+            raise ScenarioError(f"{what} = {n!r}: unknown; allowed: {', '.join(allowed)}")
+    return tuple(names)
+
+
+def neglected(scenario: Scenario) -> tuple[str, ...]:
+    """What the linear view of this scenario leaves out, in words."""
+    p = scenario.plant
+    out = []
+    if p.f_c > 0:
+        out.append(f"Coulomb friction f_c = {p.f_c:g} Nm (nonlinear: left out)")
+    if p.u_max is not None:
+        out.append(f"voltage saturation |u| <= {p.u_max:g} V (left out: the view holds while u stays inside)")
+    if scenario.measurement.quantization > 0:
+        out.append(f"quantisation {scenario.measurement.quantization:g} rad (left out)")
+    out.append("gravity's sin(eta qm) linearised about the rest point")
+    return tuple(out)
+
+
+def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS,
+            outputs: Sequence[str] = OUTPUTS, q_rest: float | None = None) -> Analysis:
+    """The linearised sampled-data loop of every lane of ``scenario`` at the frequencies ``omega``.
+
+    Parameters
+    ----------
+    scenario : a validated scenario; its lanes, plant, T_s and measurement are used.
+    omega : frequencies [rad/s], shape (nw,), each in (0, pi / ts).
+    inputs, outputs : names from :data:`INPUTS` and :data:`OUTPUTS` (``d_hat`` is skipped for PD lanes).
+    q_rest : the controlled output's rest angle [rad] to linearise about (default: the plant's start).
+
+    Returns
+    -------
+    Analysis : per lane, ``responses[input][output]`` (complex, output unit per input unit), the loop gain at
+    the plant input with its margins, the closed-loop poles in z and whether the loop is stable, and D_hat/D.
+    """
+    w = _check_omega(omega, scenario.ts)
+    ins = _check_names(inputs, INPUTS, "inputs")
+    outs = _check_names(outputs, OUTPUTS, "outputs")
+    op = operating_point(scenario, q_rest)
+    pl = _plant(scenario, op)
+    ts = scenario.ts
+    z = np.exp(1j * w * ts)
+    lanes: dict[str, LaneAnalysis] = {}
+    nyq = math.pi / ts
+    grid = np.geomspace(nyq * 1e-6, nyq * 0.9999, MARGIN_GRID)
+    exo = [_exogenous(inp, w, z, pl) for inp in ins]
+    wx = np.stack([e[0] for e in exo], axis=2)  # (nw, NEXO, n_inputs)
+    force = np.stack([e[1] for e in exo], axis=2)  # (nw, 2, n_inputs)
+    nw = w.shape[0]
+    z_all = np.concatenate([z, np.exp(1j * grid * ts)])
+    for name, lane in scenario.lanes.items():
+        both = _build_z(lane, pl, ts, z_all)
+        L_all = _loop_gain(both)
+        loop = _Loop(both.M[:nw], both.X[:nw], {k: r[:nw] for k, r in both.out.items()}, both.neg)
+        v, sol = _solve(loop, wx, force)
+        responses: dict[str, dict[str, FrequencyResponse]] = {}
+        estimation: dict[str, FrequencyResponse] = {}
+        d_true = _lumped(v, lane, pl, wx) if "d_hat" in sol else None
+        for j, inp in enumerate(ins):
+            responses[inp] = {
+                o: FrequencyResponse(inp, o, f"{OUTPUT_UNITS[o]}/{INPUT_UNITS[inp]}", w, sol[o][:, j])
+                for o in outs if o in sol
+            }
+            if d_true is not None:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = sol["d_hat"][:, j] / d_true[:, j]
+                estimation[inp] = FrequencyResponse(inp, "d_hat/d", "1", w, ratio)
+        poles, radius, stable = _poles(lane, pl, ts)
+        lanes[name] = LaneAnalysis(
+            name, lane.controller, w, responses,
+            FrequencyResponse("plant_input", "loop_gain", "V/V", w, L_all[:nw]),
+            _margins(grid, L_all[nw:]), poles, radius, stable, estimation)
+    return Analysis(scenario, ts, w, op, lanes, neglected(scenario))
+
+
+def _lumped(v: CArray, lane: ADRC | MFC | PD, pl: _Plant, wx: CArray) -> CArray:
+    """The lumped disturbance the estimator chases, D = y'' - b_hat u at t_n+ (the kernel's d_total)."""
+    g = pl.out_gain
+    acc = pl.A[1, 0] * v[:, _QM] + pl.A[1, 1] * v[:, _DQM] + pl.b_v[1] * (v[:, _UP] + wx[:, _VIN]) \
+        + pl.b_tau[1] * wx[:, _TAU]
+    result: CArray = g * acc - lane.b_hat * v[:, _UC] + wx[:, _DDDO]  # (nw, m)
+    return result
