@@ -121,6 +121,9 @@ class LaneAnalysis:
     poles: CArray | None  # closed-loop poles in z (None: too many to list, see POLE_DEGREE_MAX)
     spectral_radius: float | None  # max |pole|
     stable: bool
+    #: poles of the loop gain outside the unit circle (plant and controller each on its own; None: too
+    #: many to list). With any, the margins alone do not decide stability (Nyquist's criterion counts them).
+    open_loop_unstable: int | None
     estimation: dict[str, FrequencyResponse] = field(default_factory=dict)  # D_hat / D per input
 
     def response(self, input: str, output: str) -> FrequencyResponse:
@@ -439,14 +442,19 @@ def _margins(omega: Array, L: CArray) -> Margins:
     return Margins(None if gm is None else 10.0 ** (gm / 20.0), gm, wp, pm, wc)
 
 
-def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> tuple[CArray | None, float | None, bool]:
-    """Roots of z^neg det M(z): interpolated at roots of unity (an FFT gives the coefficients)."""
+def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float, broken: bool = False
+           ) -> tuple[CArray | None, float | None, bool]:
+    """Roots of z^neg det M(z): interpolated at roots of unity (an FFT gives the coefficients); ``broken``: of
+    the loop broken at the plant input (the poles of the loop gain: plant and controller each on its own)."""
     probe = _build_z(lane, pl, ts, np.array([1.0 + 0j]))
     k = probe.M.shape[1]
     degree = probe.neg + (k - 2)  # z appears in the 2 plant rows and each controller state's row
     size = 1 << max(4, int(math.ceil(math.log2(degree + 1))))
     zs = np.exp(2j * math.pi * np.arange(size) / size)
-    values = np.linalg.det(_build_z(lane, pl, ts, zs).M) * zs**probe.neg
+    M = _build_z(lane, pl, ts, zs).M
+    if broken:
+        M[:, _UP, _UC] = 0.0
+    values = np.linalg.det(M) * zs**probe.neg
     coef = np.fft.fft(values) / size  # coef[j] multiplies z^j
     coef = coef[: degree + 1]
     scale = float(np.max(np.abs(coef)))
@@ -546,10 +554,13 @@ def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS
                     ratio = sol["d_hat"][:, j] / d_true[:, j]
                 estimation[inp] = FrequencyResponse(inp, "d_hat/d", "1", w, ratio)
         poles, radius, stable = _poles(lane, pl, ts)
+        open_poles = _poles(lane, pl, ts, broken=True)[0]
+        # outside by more than a repeated root at z = 1 (an integrator chain) moves in floating point
+        n_open = None if open_poles is None else int(np.sum(np.abs(open_poles) > 1.0 + 1e-4))
         lanes[name] = LaneAnalysis(
             name, lane.controller, w, responses,
             FrequencyResponse("plant_input", "loop_gain", "V/V", w, L_all[:nw]),
-            _margins(grid, L_all[nw:]), poles, radius, stable, estimation)
+            _margins(grid, L_all[nw:]), poles, radius, stable, n_open, estimation)
     return Analysis(scenario, ts, w, op, lanes, neglected(scenario))
 
 
