@@ -4,6 +4,7 @@
     pm1r reproduce --out results/          (report.md, the paper's figures, CSV and recordings)
     pm1r presets
     pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
+    pm1r analyze --preset C3 --omega 0.1:1000:400 --csv c3.csv --plot c3.png
     pm1r serve --port 8000 --data-dir ./data
 
 Exit codes: 0 success, 1 an output file could not be written or an optional dependency is missing, 2 a bad
@@ -28,7 +29,7 @@ import sim_core
 from sim_core import paper
 from sim_core._overrides import parse_assignment
 
-from . import sweep_cli
+from . import analyze_cli, sweep_cli
 
 TABLE_METRICS = ("iae", "iae_true", "ise", "itae", "max_e", "tv_u", "sat_frac", "energy")
 INDEX_LABEL = {"iae": "IAE", "ise": "ISE", "iae_true": "IAE_true"}
@@ -136,6 +137,7 @@ def _parser() -> argparse.ArgumentParser:
                           "by default on a local process pool")
 
     sweep_cli.add_parser(sub, fmt)
+    analyze_cli.add_parser(sub, fmt)
     return top
 
 
@@ -412,7 +414,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
-            "sweep": sweep_cli.cmd_sweep}
+            "sweep": sweep_cli.cmd_sweep, "analyze": analyze_cli.cmd_analyze}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -211,3 +211,73 @@ class SweepGrid(BaseModel):
     axes: list[dict[str, Any]] = Field(description="path, values and kind of each axis, in grid order")
     shape: list[int]
     lanes: dict[str, GridLane]
+
+
+# ------------------------------------------------------------------------------------------- analysis
+
+MAX_ANALYSIS_FREQUENCIES = 2000
+
+
+class AnalysisRequest(BaseModel):
+    """The linearised loops of a scenario's lanes: a preset (or a scenario), overrides, frequencies."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    preset: str | None = Field(None, description="preset to start from (GET /api/presets); default: demo")
+    scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, e.g. lanes.adrc.omega")
+    omega: Annotated[list[float], Field(min_length=1, max_length=MAX_ANALYSIS_FREQUENCIES)] | None = Field(
+        None, description="frequencies [rad/s], each in (0, pi/ts); default 200 log-spaced from 0.1 rad/s to "
+                          "0.9 pi/ts")
+    inputs: list[Literal["reference", "output_disturbance", "input_disturbance", "load_torque", "noise"]] | None = \
+        Field(None, description="inputs of the closed-loop responses; default all")
+    outputs: list[Literal["y", "e", "u", "d_hat"]] | None = Field(None, description="outputs; default all")
+    q_rest: Annotated[float, Field(ge=-1e4, le=1e4)] | None = Field(
+        None, description="the controlled output's rest angle to linearise about [rad]; default the start")
+
+
+class BodeOut(BaseModel):
+    magnitude: list[float | None] = Field(description="|H| at each omega (output unit per input unit)")
+    phase_deg: list[float | None] = Field(description="phase [deg], unwrapped along omega")
+
+
+class MarginsOut(BaseModel):
+    gain_margin: float | None = Field(description="1/|L| at the phase crossover [1]")
+    gain_margin_db: float | None
+    phase_crossover_rad_s: float | None
+    phase_margin_deg: float | None
+    gain_crossover_rad_s: float | None
+
+
+class LaneAnalysisOut(BaseModel):
+    controller: str
+    stable: bool = Field(description="every closed-loop pole inside the unit circle")
+    spectral_radius: float | None = Field(description="largest |pole| (null: too many poles to list)")
+    open_loop_unstable: int | None = Field(description="loop-gain poles outside the unit circle: with any, the "
+                                                       "margins alone do not decide stability")
+    poles: list[list[float]] | None = Field(description="closed-loop poles in z as [re, im]")
+    margins: MarginsOut
+    loop_gain: BodeOut = Field(description="L at the plant input [V/V]")
+    responses: dict[str, dict[str, BodeOut]] = Field(description="responses[input][output]")
+    estimation: dict[str, BodeOut] = Field(description="D_hat / D per input (ADRC, MFC)")
+
+
+class DisturbanceMarker(BaseModel):
+    frequency_rad_s: float
+    where: str
+    input: str = Field(description="the analysis input the term enters at")
+    amplitude: float
+
+
+class AnalysisOut(BaseModel):
+    """Every lane's linearised loop at the frequencies asked for."""
+
+    scenario: dict[str, Any]
+    ts: float
+    omega: list[float]
+    units: dict[str, dict[str, str]] = Field(description="units of the inputs and outputs")
+    operating_point: dict[str, float]
+    neglected: list[str] = Field(description="what the linear view leaves out")
+    disturbance_input: str | None = Field(description="the input where the scenario's disturbance enters")
+    markers: list[DisturbanceMarker] = Field(description="the scenario's sine disturbance terms")
+    lanes: dict[str, LaneAnalysisOut]
