@@ -62,6 +62,7 @@ export const api = {
   health: () => request('GET', 'health'),
   presets: () => request('GET', 'presets'),
   preset: (name) => request('GET', `presets/${encodeURIComponent(name)}`),
+  analysis: (body) => request('POST', 'analysis', { body }),
   createRun: (body) => request('POST', 'runs', { body }),
   run: (id) => request('GET', `runs/${id}`),
   runs: (params) => request('GET', 'runs', { params }),

@@ -1,6 +1,7 @@
 // The dashboard: loads the presets, keeps the scenario being edited, starts and steers live runs, draws their
 // stream, and opens finished runs from the history.
 
+import { AnalysisPanel } from './analysis.js';
 import { api, ApiError, NetworkError, setToken, token } from './api.js';
 import { Arms } from './arm.js';
 import { Charts } from './charts.js';
@@ -42,6 +43,7 @@ const state = {
 let charts = null;
 const arms = new Arms($('arms'));
 const controls = new Controls({ onChange, onLane });
+const analysis = new AnalysisPanel($('analysis'));
 const history = new History($('history-list'), { onOpen: openRun, onOverlay: overlayRun, onError: apiFailed });
 
 // ---- start-up --------------------------------------------------------------------------------------------------
@@ -233,6 +235,7 @@ async function sendPatch() {
 }
 
 function updateShare() {
+  analysis.update(state.scenario); // every change of the scenario passes here
   if (!state.base) return;
   const hash = encodeShare({ preset: state.presetName, overrides: diffOverrides(state.base, state.scenario), pace: state.pace });
   window.history.replaceState(null, '', `#${hash}`);
@@ -417,6 +420,7 @@ function frame() {
     if (state.run) {
       if (!state.run.finished || state.cursorIdx === null) arms.show(state.run);
       renderMetrics($('metrics'), [state.run, state.compare], state.hidden);
+      analysis.setRun(state.run);
       $('metrics-sub').hidden = state.run.finished;
       renderEvents(state.run);
       statusLine();
@@ -724,7 +728,7 @@ window.addEventListener('hashchange', async () => {
 });
 
 // For the browser tests and curious users: the state, read-only by convention.
-window.pm1r = { state, getPath, PRESET_NOTES, charts: () => charts };
+window.pm1r = { state, getPath, PRESET_NOTES, charts: () => charts, analysis };
 
 requestAnimationFrame(frame);
 boot();

@@ -1,0 +1,219 @@
+// The Analysis panel: each lane's loop linearised about its rest point (POST /api/analysis), beside the signals.
+// Three log-log plots drawn as SVG: the error the disturbance leaves (at the scenario's entry point), the voltage
+// the measurement noise makes, and the loop gain at the plant input with its margins; vertical markers at the
+// frequencies of the scenario's sine disturbances with a readout in words. Redrawn shortly after every change of
+// the scenario; a run that saturates is said not to be described by the linear view.
+
+import { api } from './api.js';
+import { LANE_COLORS, LANE_TITLES } from './controls.js';
+
+const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
+const DELAY_MS = 40; // a dragged slider asks at most once per this (plus the request: well inside 100 ms)
+const SAT_LIMIT = 0.01; // a run that saturates in more than this fraction of its samples is not linear
+const W = 320;
+const H = 170;
+const PAD = { l: 44, r: 8, t: 18, b: 26 };
+const SVG = 'http://www.w3.org/2000/svg';
+
+const INPUT_WORDS = {
+  output_disturbance: 'the output disturbance',
+  input_disturbance: 'the input-voltage disturbance',
+  load_torque: 'the load torque',
+  reference: 'the reference',
+};
+
+const color = (lane, controller) => LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? '#7f7f7f';
+const title = (lane) => LANE_TITLES[lane] ?? lane;
+const fmt = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : Number(v).toPrecision(d));
+
+function el(name, attrs = {}, text = '') {
+  const node = document.createElementNS(SVG, name);
+  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, String(v));
+  if (text) node.textContent = text;
+  return node;
+}
+
+/** n log-spaced frequencies from 0.1 rad/s to 0.9 of the Nyquist frequency. */
+export function frequencies(ts, n = POINTS) {
+  const a = Math.log10(0.1);
+  const b = Math.log10((0.9 * Math.PI) / ts);
+  return Array.from({ length: n }, (_, i) => 10 ** (a + ((b - a) * i) / (n - 1)));
+}
+
+/** Where the scenario's first disturbance term enters, as an analysis input. */
+export function disturbanceInput(sc) {
+  const d = sc?.disturbance;
+  const where = d && d.enabled !== false && d.kind !== 'none' ? d.where
+    : (d?.extra ?? []).find((t) => t.kind !== 'none')?.where;
+  return { output: 'output_disturbance', input: 'input_disturbance', load: 'load_torque' }[where] ?? 'output_disturbance';
+}
+
+/** The value of a sampled curve at frequency f, interpolated in log-log. */
+export function interpolate(omega, values, f) {
+  if (!values.length || f <= omega[0]) return values[0] ?? null;
+  for (let i = 1; i < omega.length; i += 1) {
+    if (omega[i] >= f) {
+      const t = (Math.log(f) - Math.log(omega[i - 1])) / (Math.log(omega[i]) - Math.log(omega[i - 1]));
+      const a = values[i - 1];
+      const b = values[i];
+      if (a === null || b === null || a <= 0 || b <= 0) return a ?? b;
+      return Math.exp(Math.log(a) + t * (Math.log(b) - Math.log(a)));
+    }
+  }
+  return values[values.length - 1];
+}
+
+export class AnalysisPanel {
+  constructor(root) {
+    this.root = root;
+    this.timer = null;
+    this.seq = 0; // requests sent
+    this.answered = 0; // the request whose answer is shown
+    this.data = null;
+    this.scenario = null;
+    this.satFrac = {};
+    this.drawn = 0; // how many times the plots were drawn (the browser tests wait on it)
+    root.innerHTML = `
+      <div class="card-head"><h2 id="analysis-h">Analysis <span class="sub">the linearised loops</span></h2></div>
+      <p class="help">Each lane's loop linearised about its rest point and sampled as the controller runs it:
+        how much of a sine disturbance stays in the error, how much voltage the sensor noise makes, and the loop
+        gain with its margins. Orange lines: the frequencies of the scenario's disturbance.</p>
+      <p class="analysis-notice" role="status" hidden></p>
+      <p class="analysis-readout" aria-live="polite"></p>
+      <div class="analysis-plots"></div>
+      <p class="analysis-margins"></p>
+      <p class="error" role="alert" hidden></p>`;
+    this.notice = root.querySelector('.analysis-notice');
+    this.readout = root.querySelector('.analysis-readout');
+    this.plots = root.querySelector('.analysis-plots');
+    this.marginsBox = root.querySelector('.analysis-margins');
+    this.errorBox = root.querySelector('.error');
+  }
+
+  /** The scenario changed: ask again after a short pause (the last change wins). */
+  update(scenario) {
+    if (!scenario?.lanes || !Object.keys(scenario.lanes).length) return;
+    this.scenario = scenario;
+    clearTimeout(this.timer);
+    this.timer = setTimeout(() => this.fetch(), DELAY_MS);
+  }
+
+  /** The run on screen: its voltage saturation per lane (metrics.sat_frac) says whether the linear view holds. */
+  setRun(run) {
+    const sat = Object.fromEntries(Object.entries(run?.metrics ?? {}).map(([lane, m]) => [lane, m?.sat_frac ?? 0]));
+    if (JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
+    this.satFrac = sat;
+    this.showNotice();
+  }
+
+  async fetch() {
+    const sc = this.scenario;
+    const seq = ++this.seq;
+    const dist = disturbanceInput(sc);
+    const body = {
+      scenario: sc,
+      omega: frequencies(sc.ts ?? 0.001),
+      inputs: [...new Set([dist, 'noise'])],
+      outputs: ['e', 'u'],
+    };
+    try {
+      const data = await api.analysis(body);
+      if (seq !== this.seq) return; // a newer request is on its way
+      this.data = data;
+      this.answered = seq;
+      this.errorBox.hidden = true;
+      this.draw();
+    } catch (err) {
+      if (seq !== this.seq) return;
+      this.errorBox.textContent = `No analysis for this setup: ${err.message}`;
+      this.errorBox.hidden = false;
+    }
+  }
+
+  showNotice() {
+    const lanes = Object.entries(this.satFrac).filter(([, f]) => f > SAT_LIMIT);
+    if (!lanes.length) {
+      this.notice.hidden = true;
+      this.notice.textContent = '';
+      return;
+    }
+    const which = lanes.map(([lane, f]) => `${title(lane)} (saturated ${(100 * f).toFixed(0)}% of the time)`).join(', ');
+    this.notice.textContent = `The linear view does not describe this run for ${which}: the voltage hit its `
+      + 'limit, which the linearised loop leaves out. Read these plots as what the loop would do unsaturated.';
+    this.notice.hidden = false;
+  }
+
+  draw() {
+    const d = this.data;
+    const lanes = Object.entries(d.lanes);
+    const dist = d.disturbance_input ?? disturbanceInput(d.scenario);
+    const markers = d.markers.map((m) => m.frequency_rad_s);
+    const curves = (pick) => lanes.map(([lane, l]) => ({ lane, color: color(lane, l.controller), values: pick(l) }));
+    this.plots.replaceChildren(
+      this.plot('e-dist', `|e| per unit of ${INPUT_WORDS[dist] ?? dist}`, d.omega,
+        curves((l) => l.responses[dist]?.e?.magnitude ?? []), markers),
+      this.plot('u-noise', '|u| per rad of sensor noise [V/rad]', d.omega,
+        curves((l) => l.responses.noise?.u?.magnitude ?? []), markers),
+      this.plot('loop-gain', '|L|, the loop gain at the plant input', d.omega,
+        curves((l) => l.loop_gain.magnitude), markers, 1),
+    );
+    this.marginsBox.replaceChildren(...lanes.map(([lane, l]) => {
+      const m = l.margins;
+      const span = document.createElement('span');
+      span.className = 'lane-margins';
+      span.dataset.lane = lane;
+      span.style.color = color(lane, l.controller);
+      span.textContent = `${title(lane)}: ${l.stable ? 'stable' : 'UNSTABLE'}, phase margin ${fmt(m.phase_margin_deg)}° `
+        + `at ${fmt(m.gain_crossover_rad_s)} rad/s, gain margin ${fmt(m.gain_margin_db)} dB`
+        + (l.open_loop_unstable ? ` (${l.open_loop_unstable} unstable open-loop poles: read the poles, not the margins)` : '');
+      return span;
+    }));
+    this.readout.textContent = d.markers.map((m) => {
+      const parts = lanes.map(([lane, l]) => {
+        const resp = l.responses[m.input]?.e?.magnitude ?? l.responses[dist]?.e?.magnitude ?? [];
+        return `${title(lane)} ${fmt(interpolate(d.omega, resp, m.frequency_rad_s), 2)}`;
+      });
+      return `At ${fmt(m.frequency_rad_s)} rad/s: ${parts.join(', ')} of ${INPUT_WORDS[m.input] ?? m.input} stays in e.`;
+    }).join(' ') || 'This scenario has no sine disturbance to mark.';
+    this.showNotice();
+    this.drawn += 1;
+    this.root.dataset.drawn = String(this.drawn);
+  }
+
+  /** One log-log plot: a path per lane, markers at the disturbance frequencies, an optional unit line. */
+  plot(id, label, omega, curves, markers, unit = null) {
+    const svg = el('svg', { viewBox: `0 0 ${W} ${H}`, class: 'analysis-plot', 'data-plot': id, role: 'img',
+      'aria-label': label });
+    const all = curves.flatMap((c) => c.values).filter((v) => v !== null && v > 0);
+    let lo = Math.floor(Math.log10(Math.min(...all, unit ?? Infinity)));
+    let hi = Math.ceil(Math.log10(Math.max(...all, unit ?? 0)));
+    if (!Number.isFinite(lo) || !Number.isFinite(hi)) { lo = -1; hi = 1; }
+    if (hi - lo > 8) lo = hi - 8;
+    if (hi === lo) hi = lo + 1;
+    const x0 = Math.log10(omega[0]);
+    const x1 = Math.log10(omega[omega.length - 1]);
+    const X = (w) => PAD.l + ((Math.log10(w) - x0) / (x1 - x0)) * (W - PAD.l - PAD.r);
+    const Y = (v) => PAD.t + ((hi - Math.log10(Math.max(v, 10 ** (lo - 1)))) / (hi - lo)) * (H - PAD.t - PAD.b);
+    svg.append(el('text', { x: PAD.l, y: 12, class: 'plot-title' }, label));
+    for (let e = lo; e <= hi; e += 1) {
+      svg.append(el('line', { x1: PAD.l, x2: W - PAD.r, y1: Y(10 ** e), y2: Y(10 ** e), class: 'grid' }));
+      svg.append(el('text', { x: PAD.l - 4, y: Y(10 ** e) + 3, class: 'tick', 'text-anchor': 'end' }, `1e${e}`));
+    }
+    for (let e = Math.ceil(x0); e <= Math.floor(x1); e += 1) {
+      svg.append(el('line', { x1: X(10 ** e), x2: X(10 ** e), y1: PAD.t, y2: H - PAD.b, class: 'grid' }));
+      svg.append(el('text', { x: X(10 ** e), y: H - PAD.b + 12, class: 'tick', 'text-anchor': 'middle' }, `${10 ** e}`));
+    }
+    svg.append(el('text', { x: W - PAD.r, y: H - 2, class: 'tick', 'text-anchor': 'end' }, 'ω [rad/s]'));
+    if (unit !== null) svg.append(el('line', { x1: PAD.l, x2: W - PAD.r, y1: Y(unit), y2: Y(unit), class: 'unit' }));
+    for (const f of markers) {
+      if (f < omega[0] || f > omega[omega.length - 1]) continue;
+      svg.append(el('line', { x1: X(f), x2: X(f), y1: PAD.t, y2: H - PAD.b, class: 'marker', 'data-frequency': f }));
+    }
+    for (const c of curves) {
+      const pts = c.values.map((v, i) => (v === null || !(v > 0) ? null : `${X(omega[i]).toFixed(1)},${Y(v).toFixed(1)}`));
+      const d = pts.reduce((acc, p, i) => (p === null ? acc : `${acc}${acc && pts[i - 1] !== null ? 'L' : 'M'}${p}`), '');
+      if (d) svg.append(el('path', { d, class: 'curve', stroke: c.color, 'data-lane': c.lane }));
+    }
+    return svg;
+  }
+}
