@@ -236,8 +236,9 @@ class _Loop:
     neg: int  # the largest power of z^-1 in M (for the characteristic polynomial)
 
 
-def _build_z(lane: ADRC | MFC | PD, pl: _Plant, ts: float, z: CArray) -> _Loop:
-    """The closed loop's equations at the points ``z`` (exp(j omega T_s) for the frequencies omega)."""
+def _build_z(lane: ADRC | MFC | PD, pl: _Plant, ts: float, z: CArray, unity: bool = False) -> _Loop:
+    """The closed loop's equations at the points ``z`` (exp(j omega T_s) for the frequencies omega); ``unity``:
+    ``z`` are the len(z)-th roots of unity exp(2 pi j k / len(z)), k = 0, 1, ..., where an FIR is an FFT."""
     nw = z.shape[0]
     zinv = 1.0 / z
     n_obs = lane.order if isinstance(lane, ADRC) else (1 if isinstance(lane, PD) and lane.ki > 0 else 0)
@@ -306,7 +307,11 @@ def _build_z(lane: ADRC | MFC | PD, pl: _Plant, ts: float, z: CArray) -> _Loop:
     if not exact:
         w1, w2 = (algebraic_weights(lane.window, ts) if lane.derivative == "algebraic"
                   else difference_weights(ts))
-        W1, W2 = _fir(w1, zinv), _fir(w2, zinv)
+        if unity and z.shape[0] >= w1.shape[0]:
+            # sum_p c_p z_k^-p = sum_p c_p exp(-2 pi j k p / N): the FFT of the weights, newest first
+            W1, W2 = np.fft.fft(w1[::-1], z.shape[0]), np.fft.fft(w2[::-1], z.shape[0])
+        else:
+            W1, W2 = _fir(w1, zinv), _fir(w2, zinv)
         neg = w1.shape[0] - 1
     # the exact estimator: y' = g qm' + d_out', y'' = g qm''(with u(n-1)) + d_out''
     acc_row = np.zeros((nw, k + _NEXO), dtype=np.complex128)  # g qm'' at t_n with U_p(n-1), v_in(n), tau(n)
@@ -442,21 +447,28 @@ def _margins(omega: Array, L: CArray) -> Margins:
     return Margins(None if gm is None else 10.0 ** (gm / 20.0), gm, wp, pm, wc)
 
 
-def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float, broken: bool = False
-           ) -> tuple[CArray | None, float | None, bool]:
-    """Roots of z^neg det M(z): interpolated at roots of unity (an FFT gives the coefficients); ``broken``: of
-    the loop broken at the plant input (the poles of the loop gain: plant and controller each on its own)."""
+_Poles = tuple[CArray | None, float | None, bool]
+
+
+def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> tuple[_Poles, _Poles]:
+    """Roots of z^neg det M(z), interpolated at roots of unity (an FFT gives the coefficients): of the closed
+    loop, and of the loop broken at the plant input (the loop gain's: plant and controller each on its own).
+    Each as (poles or None, max |pole| or None, all inside the unit circle)."""
     probe = _build_z(lane, pl, ts, np.array([1.0 + 0j]))
     k = probe.M.shape[1]
     degree = probe.neg + (k - 2)  # z appears in the 2 plant rows and each controller state's row
     size = 1 << max(4, int(math.ceil(math.log2(degree + 1))))
     zs = np.exp(2j * math.pi * np.arange(size) / size)
-    M = _build_z(lane, pl, ts, zs).M
-    if broken:
-        M[:, _UP, _UC] = 0.0
-    values = np.linalg.det(M) * zs**probe.neg
-    coef = np.fft.fft(values) / size  # coef[j] multiplies z^j
-    coef = coef[: degree + 1]
+    M = _build_z(lane, pl, ts, zs, unity=True).M
+    closed = _roots(np.linalg.det(M) * zs**probe.neg, degree)
+    M[:, _UP, _UC] = 0.0
+    return closed, _roots(np.linalg.det(M) * zs**probe.neg, degree)
+
+
+def _roots(values: CArray, degree: int) -> _Poles:
+    """The roots of the polynomial of ``degree`` whose values at the len(values)-th roots of unity are given."""
+    size = values.shape[0]
+    coef = (np.fft.fft(values) / size)[: degree + 1]  # coef[j] multiplies z^j
     scale = float(np.max(np.abs(coef)))
     top = degree
     while top > 0 and abs(coef[top]) <= 1e-12 * scale:
@@ -553,8 +565,7 @@ def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ratio = sol["d_hat"][:, j] / d_true[:, j]
                 estimation[inp] = FrequencyResponse(inp, "d_hat/d", "1", w, ratio)
-        poles, radius, stable = _poles(lane, pl, ts)
-        open_poles = _poles(lane, pl, ts, broken=True)[0]
+        (poles, radius, stable), (open_poles, _, _) = _poles(lane, pl, ts)
         # outside by more than a repeated root at z = 1 (an integrator chain) moves in floating point
         n_open = None if open_poles is None else int(np.sum(np.abs(open_poles) > 1.0 + 1e-4))
         lanes[name] = LaneAnalysis(
