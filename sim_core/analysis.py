@@ -56,7 +56,8 @@ WHERE_INPUT: Final = {"output": "output_disturbance", "input": "input_disturbanc
 
 MAX_FREQUENCIES: Final = 10_000
 MARGIN_GRID: Final = 600  # log-spaced frequencies on which the margins are read
-POLE_DEGREE_MAX: Final = 400  # above: stability by the argument principle, no pole list (a long FIR window)
+POLE_DEGREE_MAX: Final = 80  # above: stability by the argument principle, no pole list (a long FIR window:
+# the eigenvalues of a 600-degree companion matrix take seconds, minutes on a loaded machine)
 
 
 @dataclass(frozen=True)

@@ -269,21 +269,22 @@ def test_every_input_and_output_is_reported() -> None:
 def test_long_windows_stability_by_the_argument_principle(monkeypatch: pytest.MonkeyPatch) -> None:
     """Above POLE_DEGREE_MAX the poles are not listed and stability comes from the winding number of the
     characteristic polynomial on the unit circle: it agrees with the roots and with the simulation (the demo's
-    PD with a 350-sample window is stable, with 600 samples its delay makes it grow)."""
+    MFC with a 10-sample window is stable, with 40 samples its delay makes the loop grow)."""
     import sim_core.analysis as an
 
     scenarios, verdicts = [], []
-    for window in (350, 600):
-        sc = preset("demo", {"lanes": {"pd": preset("demo").lanes["pd"].model_dump()}, "lanes.pd.window": window,
-                             "plant.f_c": 0.0, "plant.u_max": None, "duration": 40.0})
-        monkeypatch.setattr(an, "POLE_DEGREE_MAX", 2000)
-        listed = analyze(sc, [1.0]).lanes["pd"]
+    for window in (10, 40):
+        sc = preset("demo", {"lanes": {"mfc": preset("demo").lanes["mfc"].model_dump()}, "lanes.mfc.window": window,
+                             "plant.f_c": 0.0, "plant.u_max": None, "duration": 20.0})
+        listed = analyze(sc, [1.0]).lanes["mfc"]
         assert listed.poles is not None and listed.spectral_radius is not None
-        monkeypatch.setattr(an, "POLE_DEGREE_MAX", 100)
-        wound = analyze(sc, [1.0]).lanes["pd"]
+        monkeypatch.setattr(an, "POLE_DEGREE_MAX", 4)
+        wound = analyze(sc, [1.0]).lanes["mfc"]
+        monkeypatch.undo()
         assert wound.poles is None and wound.stable == listed.stable == (listed.spectral_radius < 1.0)
         scenarios.append(sc)
         verdicts.append(listed.stable)
     assert verdicts == [True, False]
     for sc, stable, res in zip(scenarios, verdicts, simulate_many(scenarios), strict=True):
-        assert (res.lanes["pd"].metrics["max_e"] < 1.0) == stable, sc.lanes["pd"]
+        run = res.lanes["mfc"]
+        assert (run.success and run.metrics["max_e"] < 1.0) == stable, sc.lanes["mfc"]
