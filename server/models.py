@@ -276,7 +276,7 @@ class AnalysisOut(BaseModel):
     ts: float
     omega: list[float]
     units: dict[str, dict[str, str]] = Field(description="units of the inputs and outputs")
-    operating_point: dict[str, float]
+    operating_point: dict[str, float | None] = Field(description="the rest point (units in the names)")
     neglected: list[str] = Field(description="what the linear view leaves out")
     disturbance_input: str | None = Field(description="the input where the scenario's disturbance enters")
     markers: list[DisturbanceMarker] = Field(description="the scenario's sine disturbance terms")

@@ -469,6 +469,8 @@ def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> tuple[_Poles, _Poles
 def _roots(values: CArray, degree: int) -> _Poles:
     """The roots of the polynomial of ``degree`` whose values at the len(values)-th roots of unity are given."""
     size = values.shape[0]
+    if not np.all(np.isfinite(values)):  # gains so extreme that the determinant overflows: no verdict to give
+        return None, None, False
     coef = (np.fft.fft(values) / size)[: degree + 1]  # coef[j] multiplies z^j
     scale = float(np.max(np.abs(coef)))
     top = degree
@@ -547,33 +549,44 @@ def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS
     exo = [_exogenous(inp, w, z, pl) for inp in ins]
     wx = np.stack([e[0] for e in exo], axis=2)  # (nw, NEXO, n_inputs)
     force = np.stack([e[1] for e in exo], axis=2)  # (nw, 2, n_inputs)
-    nw = w.shape[0]
     z_all = np.concatenate([z, np.exp(1j * grid * ts)])
     for name, lane in scenario.lanes.items():
-        both = _build_z(lane, pl, ts, z_all)
-        L_all = _loop_gain(both)
-        loop = _Loop(both.M[:nw], both.X[:nw], {k: r[:nw] for k, r in both.out.items()}, both.neg)
-        v, sol = _solve(loop, wx, force)
-        responses: dict[str, dict[str, FrequencyResponse]] = {}
-        estimation: dict[str, FrequencyResponse] = {}
-        d_true = _lumped(v, lane, pl, wx) if "d_hat" in sol else None
-        for j, inp in enumerate(ins):
-            responses[inp] = {
-                o: FrequencyResponse(inp, o, f"{OUTPUT_UNITS[o]}/{INPUT_UNITS[inp]}", w, sol[o][:, j])
-                for o in outs if o in sol
-            }
-            if d_true is not None:
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ratio = sol["d_hat"][:, j] / d_true[:, j]
-                estimation[inp] = FrequencyResponse(inp, "d_hat/d", "1", w, ratio)
-        (poles, radius, stable), (open_poles, _, _) = _poles(lane, pl, ts)
-        # outside by more than a repeated root at z = 1 (an integrator chain) moves in floating point
-        n_open = None if open_poles is None else int(np.sum(np.abs(open_poles) > 1.0 + 1e-4))
-        lanes[name] = LaneAnalysis(
-            name, lane.controller, w, responses,
-            FrequencyResponse("plant_input", "loop_gain", "V/V", w, L_all[:nw]),
-            _margins(grid, L_all[nw:]), poles, radius, stable, n_open, estimation)
+        try:
+            lanes[name] = _lane(name, lane, pl, ts, w, z, z_all, grid, wx, force, ins, outs)
+        except np.linalg.LinAlgError:
+            raise ScenarioError(f"lanes.{name}: the linearised loop is singular at one of the frequencies (a "
+                                "closed-loop pole on the unit circle there); move the frequencies or the gains"
+                                ) from None
     return Analysis(scenario, ts, w, op, lanes, neglected(scenario))
+
+
+def _lane(name: str, lane: ADRC | MFC | PD, pl: _Plant, ts: float, w: Array, z: CArray, z_all: CArray,
+          grid: Array, wx: CArray, force: CArray, ins: tuple[str, ...], outs: tuple[str, ...]) -> LaneAnalysis:
+    """One lane: its closed loop at the caller's frequencies, its loop gain there and on ``grid``, its poles."""
+    nw = w.shape[0]
+    both = _build_z(lane, pl, ts, z_all)
+    L_all = _loop_gain(both)
+    loop = _Loop(both.M[:nw], both.X[:nw], {k: r[:nw] for k, r in both.out.items()}, both.neg)
+    v, sol = _solve(loop, wx, force)
+    responses: dict[str, dict[str, FrequencyResponse]] = {}
+    estimation: dict[str, FrequencyResponse] = {}
+    d_true = _lumped(v, lane, pl, wx) if "d_hat" in sol else None
+    for j, inp in enumerate(ins):
+        responses[inp] = {
+            o: FrequencyResponse(inp, o, f"{OUTPUT_UNITS[o]}/{INPUT_UNITS[inp]}", w, sol[o][:, j])
+            for o in outs if o in sol
+        }
+        if d_true is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = sol["d_hat"][:, j] / d_true[:, j]
+            estimation[inp] = FrequencyResponse(inp, "d_hat/d", "1", w, ratio)
+    (poles, radius, stable), (open_poles, _, _) = _poles(lane, pl, ts)
+    # outside by more than a repeated root at z = 1 (an integrator chain) moves in floating point
+    n_open = None if open_poles is None else int(np.sum(np.abs(open_poles) > 1.0 + 1e-4))
+    return LaneAnalysis(
+        name, lane.controller, w, responses,
+        FrequencyResponse("plant_input", "loop_gain", "V/V", w, L_all[:nw]),
+        _margins(grid, L_all[nw:]), poles, radius, stable, n_open, estimation)
 
 
 def _lumped(v: CArray, lane: ADRC | MFC | PD, pl: _Plant, wx: CArray) -> CArray:

@@ -72,6 +72,11 @@ def _finite(values: NDArray[Any]) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
+def _num(value: float | None) -> float | None:
+    """A number JSON can carry: non-finite ones (an overflowed margin) become null."""
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
 def _bode(fr: FrequencyResponse) -> dict[str, list[float | None]]:
     return {"magnitude": _finite(fr.magnitude), "phase_deg": _finite(fr.phase_deg)}
 
@@ -94,17 +99,20 @@ def to_data(a: Analysis) -> dict[str, Any]:
     lanes = {}
     for name, la in a.lanes.items():
         lanes[name] = {
-            "controller": la.controller, "stable": la.stable, "spectral_radius": la.spectral_radius,
+            "controller": la.controller, "stable": la.stable, "spectral_radius": _num(la.spectral_radius),
             "open_loop_unstable": la.open_loop_unstable,
-            "poles": None if la.poles is None else [[float(p.real), float(p.imag)] for p in la.poles],
-            "margins": dataclasses.asdict(la.margins), "loop_gain": _bode(la.loop_gain),
+            "poles": None if la.poles is None or not np.all(np.isfinite(la.poles))
+            else [[float(p.real), float(p.imag)] for p in la.poles],
+            "margins": {k: _num(v) for k, v in dataclasses.asdict(la.margins).items()},
+            "loop_gain": _bode(la.loop_gain),
             "responses": {i: {o: _bode(fr) for o, fr in outs.items()} for i, outs in la.responses.items()},
             "estimation": {i: _bode(fr) for i, fr in la.estimation.items()},
         }
     return {
         "scenario": a.scenario.to_data(), "ts": a.ts, "omega": [float(w) for w in a.omega_rad_s],
         "units": {"inputs": dict(INPUT_UNITS), "outputs": dict(OUTPUT_UNITS)},
-        "operating_point": dataclasses.asdict(a.operating_point), "neglected": list(a.neglected),
+        "operating_point": {k: _num(v) for k, v in dataclasses.asdict(a.operating_point).items()},
+        "neglected": list(a.neglected),
         "disturbance_input": disturbance_input(a.scenario), "markers": markers(a.scenario), "lanes": lanes,
     }
 
