@@ -341,7 +341,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 _write("recording", args.out / f"{name}.rrd", write_rrd, result)
                 data_files += [(f"{name}.csv", f"{name}: every signal of both lanes, one row per lane and sample"),
                                (f"{name}.rrd", f"{name}: a Rerun recording of both lanes (`rerun {name}.rrd`)")]
-        figure_list = report.figures(results)
+        figure_list = report.figures(results) + report.frequency_figures(results)
         for spec in figure_list:
             _write("figure", args.out / spec.file, report.save_figure, report.draw(spec, results[spec.preset]))
         text = report.markdown(results, verdicts, figure_list, data_files)

@@ -66,6 +66,8 @@ class ReportFigure:
     @property
     def alt(self) -> str:
         """The image's text in the report."""
+        if self.kind == "frequency":
+            return f"{self.preset}: the linearised loops' disturbance rejection and loop gain"
         if self.number is None:
             return f"{self.preset}: disturbance estimates vs the true lumped disturbance"
         return f"{self.title} ({paper.reading_of(self.preset)} reading: {self.preset})"
@@ -87,6 +89,13 @@ def figures(presets: Iterable[str]) -> list[ReportFigure]:
                                 f"{paper.PAPER_CASE[name]}: disturbance estimates vs the true lumped disturbance "
                                 "(not in the paper)"))
     return out
+
+
+def frequency_figures(presets: Iterable[str]) -> list[ReportFigure]:
+    """One figure of the linearised loops (``sim_core.analysis``) per preset of ``paper.CASES``."""
+    return [ReportFigure(f"frequency-{name}.png", name, "frequency",
+                         f"{name}: the linearised loops in the frequency domain (not in the paper)")
+            for name in paper.CASES if name in set(presets)]
 
 
 # --------------------------------------------------------------------------------------------- figures
@@ -211,9 +220,57 @@ def disturbance_figure(result: sim_core.Result, title: str) -> Figure:
     return fig
 
 
+FREQUENCY_POINTS = 400
+SAT_NOTE = 0.01  # a lane saturated in more than this share of its samples is said not to be described
+
+
+def frequency_figure(result: sim_core.Result, title: str) -> Figure:
+    """|e| per unit of the disturbance where it enters (the output, for C1 that has none) and the loop gain |L|,
+    each lane in its colour (``gid`` "<lane>/e_dist", "<lane>/loop_gain"), the disturbance's frequencies marked;
+    a lane whose run saturated is said not to be described by the linear view."""
+    from sim_core.analysis import analyze
+
+    from .services.analysis import default_omega, disturbance_input, markers
+
+    sc = result.scenario
+    dist = disturbance_input(sc) or "output_disturbance"
+    a = analyze(sc, default_omega(sc.ts, FREQUENCY_POINTS), inputs=[dist], outputs=["e"])
+    fig, axs = _new(title, result, rows=2, height=5.2)
+    colors = lane_colors(sc)
+    notes = []
+    for name, la in a.lanes.items():
+        color = colors[name]
+        m = la.margins
+        pm = "-" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.0f}°"
+        label = f"{LANE_TITLE.get(la.controller, name)}: {'stable' if la.stable else 'unstable'}, PM {pm}"
+        axs[0].loglog(la.omega_rad_s, la.response(dist, "e").magnitude, color=color, label=label,
+                      gid=f"{name}/e_dist")
+        axs[1].loglog(la.omega_rad_s, la.loop_gain.magnitude, color=color, gid=f"{name}/loop_gain")
+        sat = result.lanes[name].metrics.get("sat_frac", 0.0)
+        if sat > SAT_NOTE:
+            notes.append(f"{LANE_TITLE.get(la.controller, name)} saturated {100 * sat:.0f}%")
+    for mk in markers(sc):
+        for ax in axs:
+            ax.axvline(mk["frequency_rad_s"], color=LIMIT_COLOR, lw=0.8, alpha=0.6)
+    axs[1].axhline(1.0, color=REF_COLOR, lw=0.6, ls="--")
+    axs[0].set_ylabel(f"|e| per unit of {dist}", fontsize=8.5)
+    axs[1].set_ylabel("loop gain |L|", fontsize=8.5)
+    axs[1].set_xlabel("omega [rad/s]")
+    if notes:
+        axs[0].text(0.01, 0.03, "linear view does not describe this run: " + ", ".join(notes),
+                    transform=axs[0].transAxes, fontsize=7, color=LIMIT_COLOR,
+                    bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5})
+    for ax in axs:
+        ax.set_xlim(float(a.omega_rad_s[0]), float(a.omega_rad_s[-1]))  # _new set a time axis
+        ax.grid(True, which="both", alpha=0.3)
+    _legend(axs[0])
+    return fig
+
+
 def draw(spec: ReportFigure, result: sim_core.Result) -> Figure:
     """The figure ``spec`` names, drawn from ``result`` (the run of ``spec.preset``)."""
-    builders = {"output": output_figure, "control": control_figure, "disturbance": disturbance_figure}
+    builders = {"output": output_figure, "control": control_figure, "disturbance": disturbance_figure,
+                "frequency": frequency_figure}
     return builders[spec.kind](result, spec.title)
 
 
@@ -395,6 +452,16 @@ def markdown(results: Mapping[str, sim_core.Result], verdicts: Sequence[paper.Ve
                   "Where a start-up spike (the sensor's jump in C2, which MFC's differences turn into a huge y'') "
                   "would flatten the rest, the view covers the 1st-99th percentile and says how far it goes.", ""]
         lines += [f"![{f.alt}]({f.file})" for f in extra]
+    freq = [f for f in figure_list if f.kind == "frequency"]
+    if freq:
+        lines += ["", "## Frequency responses (not in the paper)", "",
+                  "Each lane's loop linearised about the rest point and sampled as the controller runs it "
+                  "(`pm1r analyze`; docs/analysis.md in the repository explains the plots): above, how much of "
+                  "a sine disturbance of each frequency stays in the error e where the case's disturbance "
+                  "enters (red line: C3's 12 rad/s); below, the loop gain at the plant input. Coulomb friction "
+                  "and the saturation are left out, so a run that saturates is not described by these curves, "
+                  "and the figure says so.", ""]
+        lines += [f"![{f.alt}]({f.file})" for f in freq]
     if data_files:
         lines += ["", "## Data", ""]
         lines += [f"- [{file}]({file}): {what}" for file, what in data_files]

@@ -35,8 +35,9 @@ LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e"}  # web/style.css --adrc, --m
 # the paper's Figs. 4-9 as its captions describe them: case and which signals
 PAPER_FIGURES = {4: ("C1", "output"), 5: ("C1", "control"), 6: ("C2", "output"), 7: ("C2", "control"),
                  8: ("C3", "output"), 9: ("C3", "control")}
-PNGS = ({f"fig{n}.png" for n in PAPER_FIGURES} | {f"fig{n}-motor.png" for n in PAPER_FIGURES}
-        | {f"disturbance-{case}.png" for case in paper.CASES})
+TIME_PNGS = ({f"fig{n}.png" for n in PAPER_FIGURES} | {f"fig{n}-motor.png" for n in PAPER_FIGURES}
+             | {f"disturbance-{case}.png" for case in paper.CASES})  # report.figures: signals over time
+PNGS = TIME_PNGS | {f"frequency-{case}.png" for case in paper.CASES}  # and the linearised loops' figures
 SIGNAL_COLUMNS = {"lane", "t", "q_ref", "q", "y", "u", "e", "d_hat", "d_true", "qm", "dqm"}
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)\s]+)\)")
 LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)")
@@ -94,10 +95,12 @@ def test_report_only_writes_the_report_and_its_figures(monkeypatch: pytest.Monke
     out = tmp_path / "docs"
     code, _, err = _run(["reproduce", "--report-only", "--out", str(out)])
     assert code == 0, err
-    assert {p.name for p in out.iterdir()} == {"fig4.png", "fig5.png", "disturbance-C1.png", "report.md"}
+    assert {p.name for p in out.iterdir()} == {"fig4.png", "fig5.png", "disturbance-C1.png", "frequency-C1.png",
+                                               "report.md"}
     text = (out / "report.md").read_text()
     assert "## Data" not in text and ".csv" not in text and ".rrd" not in text
-    assert [target for _, target in IMAGE.findall(text)] == ["fig4.png", "fig5.png", "disturbance-C1.png"]
+    assert [target for _, target in IMAGE.findall(text)] == ["fig4.png", "fig5.png", "disturbance-C1.png",
+                                                             "frequency-C1.png"]
     assert not LINK.findall(text)
 
 
@@ -252,7 +255,7 @@ def _lines(fig: Any) -> dict[str, Line2D]:
 
 def test_the_figures_are_the_papers_figs_4_to_9_in_both_readings() -> None:
     specs = {spec.file: spec for spec in report.figures(paper.CASES)}
-    assert set(specs) == PNGS
+    assert set(specs) == TIME_PNGS
     for n, (case, kind) in PAPER_FIGURES.items():
         for file, preset in ((f"fig{n}.png", case), (f"fig{n}-motor.png", f"{case}-motor")):
             spec = specs[file]
@@ -263,7 +266,7 @@ def test_the_figures_are_the_papers_figs_4_to_9_in_both_readings() -> None:
                                                                                                   "disturbance")
 
 
-@pytest.mark.parametrize("file", sorted(PNGS))
+@pytest.mark.parametrize("file", sorted(TIME_PNGS))
 def test_figure_plots_the_simulated_signals(file: str, independent: dict[str, sim_core.Result]) -> None:
     (spec,) = [s for s in report.figures(paper.CASES) if s.file == file]
     result = independent[spec.preset]
