@@ -197,7 +197,7 @@ def _plant(scenario: Scenario, op: OperatingPoint) -> _Plant:
 
 def _fir(weights: Array, zinv: CArray) -> CArray:
     """sum_k w_k z^-(len-1-k) (weights oldest sample first): blocks of 32 powers of z^-1 by one matrix product,
-    the blocks then by Horner in z^-32 (a 1000-sample window at a thousand frequencies in well under a ms)."""
+    the blocks then by Horner in z^-32 (a long window costs len/32 vector operations, not len)."""
     coef = weights[::-1]  # coef[p] multiplies z^-p
     block = min(32, coef.shape[0])
     nb = -(-coef.shape[0] // block)
