@@ -8,7 +8,7 @@ import { api } from './api.js';
 import { LANE_COLORS, LANE_TITLES } from './controls.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
-const DELAY_MS = 40; // a dragged slider asks at most once per this (plus the request: well inside 100 ms)
+const DELAY_MS = 15; // a dragged slider asks at most once per this; an answer overtaken by a newer one is dropped
 const SAT_LIMIT = 0.01; // a run that saturates in more than this fraction of its samples is not linear
 const W = 320;
 const H = 170;
