@@ -4,6 +4,7 @@
     pm1r reproduce --out results/          (report.md, the paper's figures, CSV and recordings)
     pm1r presets
     pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
+    pm1r analyze --preset C3 --omega 0.1:1000:400 --csv c3.csv --plot c3.png
     pm1r serve --port 8000 --data-dir ./data
     pm1r lessons check wrong-beta --solution
 
@@ -29,7 +30,7 @@ import sim_core
 from sim_core import paper
 from sim_core._overrides import parse_assignment
 
-from . import lessons_cli, sweep_cli
+from . import analyze_cli, lessons_cli, sweep_cli
 
 TABLE_METRICS = ("iae", "iae_true", "ise", "itae", "max_e", "tv_u", "sat_frac", "energy")
 INDEX_LABEL = {"iae": "IAE", "ise": "ISE", "iae_true": "IAE_true"}
@@ -141,6 +142,7 @@ def _parser() -> argparse.ArgumentParser:
 
     sweep_cli.add_parser(sub, fmt)
     lessons_cli.add_parser(sub, fmt)
+    analyze_cli.add_parser(sub, fmt)
     return top
 
 
@@ -344,7 +346,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 _write("recording", args.out / f"{name}.rrd", write_rrd, result)
                 data_files += [(f"{name}.csv", f"{name}: every signal of both lanes, one row per lane and sample"),
                                (f"{name}.rrd", f"{name}: a Rerun recording of both lanes (`rerun {name}.rrd`)")]
-        figure_list = report.figures(results)
+        figure_list = report.figures(results) + report.frequency_figures(results)
         for spec in figure_list:
             _write("figure", args.out / spec.file, report.save_figure, report.draw(spec, results[spec.preset]))
         text = report.markdown(results, verdicts, figure_list, data_files)
@@ -423,7 +425,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
-            "sweep": sweep_cli.cmd_sweep, "lessons": lessons_cli.cmd_lessons, "warmup": cmd_warmup}
+            "sweep": sweep_cli.cmd_sweep, "lessons": lessons_cli.cmd_lessons, "analyze": analyze_cli.cmd_analyze,
+            "warmup": cmd_warmup}
 
 
 def main(argv: list[str] | None = None) -> int:
