@@ -11,9 +11,11 @@ import { diffOverrides } from './scenario.js';
 const STORE_KEY = 'pm1r-lessons';
 const CHECK_MS = 1000; // how often a running run is checked against the goal
 const CHART_NAMES = { output: 'the output chart', voltage: 'the voltage chart', error: 'the error chart',
-  disturbance: 'the disturbance chart', metrics: 'the metrics table', arm: 'the arm' };
+  disturbance: 'the disturbance chart', metrics: 'the metrics table', arm: 'the arm',
+  analysis: 'the Analysis panel' };
 const CHART_TARGET = { output: '#charts .chart-output', voltage: '#charts .chart-voltage', error: '#charts .chart-error',
-  disturbance: '#charts .chart-disturbance', metrics: '.metrics-card', arm: '.arms-card' };
+  disturbance: '#charts .chart-disturbance', metrics: '.metrics-card', arm: '.arms-card',
+  analysis: '#analysis' };
 
 export const lessonApi = {
   list: () => request('GET', 'lessons'),

@@ -24,6 +24,10 @@ steps:
       the true disturbance.
     chart: disturbance
   - text: >-
+      The Analysis panel draws the same trade-off for the linearised loop: the noise-to-u magnitude rises with
+      omega at high frequencies, while the disturbance-to-error curve drops. Move omega and watch both.
+    chart: analysis
+  - text: >-
       Lower omega until the voltage is calm (its total variation tv_u is under 2500 V) while the error after the
       load step stays small (IAE under 1.5 mrad s). Too low, and the observer is too slow for the load.
     chart: metrics

@@ -19,7 +19,12 @@ steps:
     chart: disturbance
     equation: "(7): the 3-state ESO takes the disturbance's derivative as 0; (22): (s + omega)^3"
   - text: >-
-      Add observer states (ESO extra states): 2 estimates D and D', 3 also D''. Make ADRC's IAE lower than MFC's.
+      The Analysis panel shows why, in the frequency domain: the marker at 12 rad/s reads how much of the
+      sensor's sine each controller leaves in the error. Compare ADRC's share with MFC's there.
+    chart: analysis
+  - text: >-
+      Add observer states (ESO extra states): 2 estimates D and D', 3 also D''. Watch ADRC's share at the
+      12 rad/s marker fall as you do, then make ADRC's IAE lower than MFC's.
     chart: metrics
 goal:
   conditions:

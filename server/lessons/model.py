@@ -116,8 +116,8 @@ class Step(_Strict):
     """One short thing to do: what, which chart to watch, which equation of the paper it shows."""
 
     text: Annotated[str, Field(min_length=1, max_length=1000)]
-    chart: Literal["output", "voltage", "error", "disturbance", "metrics", "arm"] | None = Field(
-        None, description="the dashboard's chart (or table, or arm) to look at")
+    chart: Literal["output", "voltage", "error", "disturbance", "metrics", "arm", "analysis"] | None = Field(
+        None, description="the dashboard's chart (or table, or arm, or the Analysis panel) to look at")
     equation: Annotated[str, Field(max_length=200)] | None = Field(
         None, description="the paper's equation it illustrates, e.g. '(23): L = [3ω, 3ω², ω³]'")
 
