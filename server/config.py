@@ -85,6 +85,12 @@ class Settings(BaseSettings):
     sweep_chunk: Annotated[int, Field(ge=1, le=100_000)] = Field(1000, description="most runs in one sweep chunk")
     max_sweep_runs: Annotated[int, Field(ge=1)] = Field(1_000_000, description="runs in one sweep")
     max_queued_sweeps: Annotated[int, Field(ge=1, le=10_000)] = Field(16, description="sweeps waiting or running")
+    max_axis_values: Annotated[int, Field(ge=2, le=1_000_000)] = Field(
+        4096, description="values over all the axes of one sweep (each is checked on its own before it is queued)"
+    )
+    max_sweep_fields: Annotated[int, Field(ge=1, le=1000)] = Field(
+        16, description="axes plus Monte Carlo fields in one sweep"
+    )
     dask_address: str | None = Field(
         None, description="run sweeps on the Dask scheduler at this address (tcp://host:8786) instead of local "
         "processes; its workers need pm1r installed. pm1r sweep reads it too (--dask overrides it)"
@@ -118,5 +124,6 @@ class Settings(BaseSettings):
             "max_live_runs": self.max_live_runs, "max_queued_batch": self.max_queued_batch,
             "max_lanes": self.max_lanes, "max_duration": self.max_duration, "max_samples": self.max_samples,
             "max_realtime_factor": self.max_realtime_factor, "max_sweep_runs": self.max_sweep_runs,
-            "max_queued_sweeps": self.max_queued_sweeps, "max_body_bytes": self.max_body_bytes,
+            "max_queued_sweeps": self.max_queued_sweeps, "max_axis_values": self.max_axis_values,
+            "max_sweep_fields": self.max_sweep_fields, "max_body_bytes": self.max_body_bytes,
         }

@@ -26,10 +26,22 @@ import numpy as np
 
 import sim_core
 from sim_core.metrics import METRIC_NAMES
-from sim_core.sweep import AXIS_FORMS, MC_FORMS, Pick, Sweep, SweepResult, parse_axis, parse_monte_carlo
+from sim_core.sweep import (
+    AXIS_FORMS,
+    MC_FORMS,
+    Axis,
+    Pick,
+    Sweep,
+    SweepResult,
+    axis_size,
+    parse_axis_values,
+    parse_monte_carlo,
+    split_axis,
+)
 
 from .services.sweep_backends import Control, SweepCancelled, SweepFailed, backend_for
 
+MAX_RUNS = 10_000_000  # pm1r sweep refuses more runs unless --max-runs says otherwise
 PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
 
 
@@ -67,6 +79,9 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     p.add_argument("--samples", type=int, default=None, metavar="N",
                    help="Monte Carlo draws per grid point (default 100 with --monte-carlo)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="Monte Carlo seed (default 0)")
+    p.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
+                   help=f"refuse a sweep of more runs, counted before anything is built (default {MAX_RUNS:,}; a "
+                        "run's row in the table takes about 100 bytes per lane)")
     p.add_argument("--out", type=Path, metavar="FILE", help="write the table as Parquet")
     p.add_argument("--csv", type=Path, metavar="FILE", help="write the table as CSV")
     p.add_argument("--metric", default="iae", metavar="NAME",
@@ -308,10 +323,17 @@ class CtrlC:
 def _sweep(args: argparse.Namespace) -> Sweep:
     from .cli import _scenario
 
-    base = _scenario(args)
-    axes = tuple(parse_axis(text) for text in args.axes)
+    specs = [split_axis(text) for text in args.axes]
     mc = parse_monte_carlo(",".join(args.monte_carlo)) if args.monte_carlo else ()
     samples = args.samples if args.samples is not None else (100 if mc else 1)
+    sizes = [axis_size(path, spec) for path, spec in specs]  # counted from the text: nothing built yet
+    n_runs = math.prod(sizes) * samples
+    if n_runs > args.max_runs:
+        shape = " x ".join(map(str, sizes)) or "1"
+        raise sim_core.ScenarioError(f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed "
+                                     f"<= {args.max_runs} (--max-runs)")
+    base = _scenario(args)
+    axes: tuple[Axis, ...] = tuple(parse_axis_values(path, spec) for path, spec in specs)
     return Sweep(base, axes, mc, samples=samples, seed=args.seed)
 
 

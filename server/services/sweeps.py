@@ -26,7 +26,17 @@ from server.services.runs import now
 from server.services.sweep_backends import Backend, Control, SweepCancelled, SweepFailed, auto_chunk, backend_for
 from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
 from sim_core.metrics import METRIC_NAMES
-from sim_core.sweep import Axis, MonteCarloField, Sweep, SweepResult, parse_axis, parse_axis_values, parse_monte_carlo
+from sim_core.sweep import (
+    Axis,
+    MonteCarloField,
+    Sweep,
+    SweepResult,
+    axis_size,
+    parse_axis,
+    parse_axis_values,
+    parse_monte_carlo,
+    split_axis,
+)
 
 PROGRESS_WRITE_S = 2.0  # how often a running sweep's progress is written to the index
 CANCEL_WAIT_S = 10.0
@@ -50,6 +60,20 @@ def _axis(item: str | AxisSpec, i: int) -> Axis:
         raise sim_core.ScenarioError(f"axes[{i}] ({item.path}): give values, or start, stop and num")
     spec = f"{json.dumps(item.start)}:{json.dumps(item.stop)}:{item.num}" + (":log" if item.scale == "log" else "")
     return parse_axis_values(item.path, spec)
+
+
+def _axis_size(item: str | AxisSpec) -> tuple[str, int]:
+    """An axis's path and how many values it has, counted from its specification (nothing is built)."""
+    if isinstance(item, str):
+        path, spec = split_axis(item)
+        return path, axis_size(path, spec)
+    if item.values is not None:
+        return item.path, len(item.values)
+    return item.path, item.num or 0  # start, stop or num missing: _axis says so
+
+
+def _mc_fields(items: list[str | MonteCarloSpec]) -> int:
+    return sum(sum(1 for t in item.split(",") if t.strip()) if isinstance(item, str) else 1 for item in items)
 
 
 def _monte_carlo(items: list[str | MonteCarloSpec]) -> tuple[MonteCarloField, ...]:
@@ -114,11 +138,39 @@ class SweepManager:
         self.active: dict[str, ActiveSweep] = {}
         self._tasks: set[asyncio.Task[None]] = set()
         self._slot = asyncio.Lock()  # one sweep at a time: each takes every worker
+        self._building = asyncio.Lock()
         self.closing = False
 
     # ------------------------------------------------------------------------------------------ create
 
+    def check_size(self, req: SweepCreate) -> None:
+        """Refuse a sweep over the limits from its specification alone, before any axis or draw is built: the
+        fields, the runs (each axis's count times the samples) and the axis values (each is validated on its
+        own when the sweep is built)."""
+        s = self.settings
+        n_mc = _mc_fields(req.monte_carlo)
+        fields = len(req.axes) + n_mc
+        if fields > s.max_sweep_fields:
+            raise sim_core.ScenarioError(
+                f"axes, monte_carlo: {fields} fields ({len(req.axes)} axes, {n_mc} Monte Carlo); allowed <= "
+                f"{s.max_sweep_fields} (server limit max_sweep_fields, PM1R_MAX_SWEEP_FIELDS)")
+        sizes = [_axis_size(item) for item in req.axes]
+        samples = req.samples if req.samples is not None else (100 if n_mc else 1)
+        n_runs = math.prod(n for _, n in sizes) * samples
+        if n_runs > s.max_sweep_runs:
+            shape = " x ".join(str(n) for _, n in sizes) or "1"
+            raise sim_core.ScenarioError(
+                f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed <= {s.max_sweep_runs} "
+                "(server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS)")
+        values = sum(n for _, n in sizes)
+        if values > s.max_axis_values:
+            each = ", ".join(f"{path} {n}" for path, n in sizes)
+            raise sim_core.ScenarioError(
+                f"axes: {values} values ({each}): allowed <= {s.max_axis_values} over all the axes of a sweep "
+                "(server limit max_axis_values, PM1R_MAX_AXIS_VALUES)")
+
     def _build(self, req: SweepCreate) -> tuple[Sweep, str | None]:
+        """(In a thread: every axis value is validated on its own, a quarter of a millisecond each.)"""
         s = self.settings
         if req.scenario is not None and req.preset is not None:
             raise sim_core.ScenarioError("give either preset or scenario, not both")
@@ -128,22 +180,22 @@ class SweepManager:
         axes = tuple(_axis(item, i) for i, item in enumerate(req.axes))
         mc = _monte_carlo(req.monte_carlo)
         samples = req.samples if req.samples is not None else (100 if mc else 1)
-        n_runs = math.prod(len(a) for a in axes) * samples
-        if n_runs > s.max_sweep_runs:
-            shape = " x ".join(str(len(a)) for a in axes) or "1"
-            raise sim_core.ScenarioError(
-                f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed <= {s.max_sweep_runs} "
-                "(server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS)")
         return Sweep(base, axes, mc, samples=samples, seed=req.seed, limits=s.limits), preset
 
-    def create(self, req: SweepCreate) -> dict[str, Any]:
+    def _check_room(self) -> None:
         if self.closing:
             raise Conflict("the server is shutting down")
         waiting = len(self.active)
         if waiting >= self.settings.max_queued_sweeps:
             raise LimitReached(f"limit max_queued_sweeps = {self.settings.max_queued_sweeps}: {waiting} sweeps are "
                                "queued or running; cancel one, or raise PM1R_MAX_QUEUED_SWEEPS")
-        sweep, preset = self._build(req)
+
+    async def create(self, req: SweepCreate) -> dict[str, Any]:
+        self._check_room()
+        self.check_size(req)
+        async with self._building:  # one sweep is built at a time, off the loop
+            sweep, preset = await asyncio.to_thread(self._build, req)
+        self._check_room()  # (it may have changed while this one was built)
         row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued",
                        spec=spec_data(sweep, preset, req.overrides), total=sweep.n_runs,
                        backend=self.backend.describe())

@@ -88,6 +88,13 @@ def test_monte_carlo_from_the_command_line_is_seeded(tmp_path: Path, capsys: pyt
         (["--monte-carlo", "plant.J=rel"], "Monte Carlo plant.J = 'rel': not a spread"),
         (["--samples", "5"], "samples = 5: Monte Carlo samples need"),
         (["--metric", "nope"], "--metric 'nope': unknown"),
+        # counted from the text, before anything is built (10^8 points, 10^12 runs)
+        (["--axis", "lanes.adrc.omega=1:2:100000000"],
+         "runs = 100000000 (100000000 configuration(s) x 1 sample(s)): allowed <= 10000000 (--max-runs)"),
+        (["--axis", "lanes.adrc.omega=1:2:1000000", "--monte-carlo", "plant.J=rel:0.1", "--samples", "1000000"],
+         "runs = 1000000000000 (1000000 configuration(s) x 1000000 sample(s)): allowed <= 10000000"),
+        (["--axis", "lanes.adrc.omega=100:300:3", "--axis", "lanes.adrc.n_ext=1,2", "--max-runs", "5"],
+         "runs = 6 (3 x 2 configuration(s) x 1 sample(s)): allowed <= 5 (--max-runs)"),
         (["--axis", "ts=0.001,0.002", "--axis", "solver=ode4,ode5", "--axis", "substeps=1,2", "--plot", "x.png"],
          "--plot: needs one axis (line plot) or two (heat map); this sweep has 3"),
     ],

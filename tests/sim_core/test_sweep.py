@@ -16,12 +16,14 @@ from sim_core.sweep import (
     Sweep,
     SweepResult,
     assemble,
+    axis_size,
     chunk_bounds,
     parse_axis,
     parse_axis_values,
     parse_monte_carlo,
     run_chunk,
     run_sweep,
+    split_axis,
 )
 
 METRIC_NAMES = [m.name for m in METRICS]
@@ -87,6 +89,43 @@ def test_axis_errors_name_axis_value_and_forms(text: str, needle: str) -> None:
     path = text.partition("=")[0]
     if path and "=" in text:
         assert path in msg
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["lanes.adrc.omega=50:600:12", "plant.J=0.01:1:7:log", "lanes.adrc.n_ext=1,2,3", "solver=ode1, ode5",
+     "lanes.adrc.omega=300", 'lanes.pd=[{"controller": "pd"}, null]', 'lanes.pd={"controller": "pd"}',
+     "plant.u_max=12,null"],
+)
+def test_axis_size_counts_what_parse_axis_builds(text: str) -> None:
+    path, spec = split_axis(text)
+    assert axis_size(path, spec) == len(parse_axis(text))
+
+
+@pytest.mark.parametrize(
+    ("spec", "count"),
+    [("1:2:100000000", 10**8), ("1:2:" + "9" * 30, 10**30 - 1), ("1:1000:10000000000:log", 10**10),
+     (",".join(["1"] * 200_000), 200_000)],
+)
+def test_axis_size_counts_huge_axes_without_building_them(spec: str, count: int) -> None:
+    # building any of these would take gigabytes (or, as the second, more memory than exists)
+    assert axis_size("lanes.adrc.omega", spec) == count
+
+
+def test_axis_size_refuses_a_count_too_long_to_be_a_number() -> None:
+    spec = "1:2:" + "9" * 5000  # int() of it would raise Python's own digit limit
+    with pytest.raises(ScenarioError, match=r"axis lanes\.adrc\.omega = '1:2:9999.*\(5004 characters\)': the count "
+                                            r"has 5000 digits"):
+        axis_size("lanes.adrc.omega", spec)
+    with pytest.raises(ScenarioError, match="count .* must be an integer >= 2"):
+        parse_axis_values("lanes.adrc.omega", spec)
+
+
+def test_a_deeply_nested_json_axis_is_an_axis_error() -> None:
+    spec = "[" * 100_000 + "]" * 100_000
+    for parse in (axis_size, parse_axis_values):
+        with pytest.raises(ScenarioError, match="not a valid JSON list"):
+            parse("lanes.adrc.omega", spec)
 
 
 def test_axis_value_invalid_on_its_own_names_the_axis() -> None:

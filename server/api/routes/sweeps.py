@@ -22,7 +22,7 @@ assert set(get_args(StatusName)) == set(SWEEP_STATUSES)
              responses=documented(401, 409, 429, 503))
 async def create_sweep(body: SweepCreate, sweeps: SweepsDep, response: Response) -> dict[str, Any]:
     """Queue a sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads."""
-    sweep = sweeps.create(body)
+    sweep = await sweeps.create(body)
     response.headers["Location"] = sweep["links"]["self"]
     return sweep
 
