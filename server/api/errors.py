@@ -6,12 +6,15 @@ message is one sentence too: each bad field by its path, the value given and wha
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
 from fastapi import FastAPI, Request, WebSocket
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError, WebSocketRequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import sim_core
 from server.errors import Conflict, LimitReached, NotFound, ServerError, TooLarge, Unauthorized, Unavailable
@@ -92,6 +95,26 @@ async def _invalid_request(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": describe(exc.errors())}, status_code=422)
 
 
+def parse_failure(exc: BaseException | None) -> str | None:
+    """Why a body that FastAPI could not read failed, in words; None if it is not a reason we know."""
+    if isinstance(exc, RecursionError):
+        return (f"body: nested too deeply to parse (JSON arrays and objects more than about "
+                f"{sys.getrecursionlimit()} levels deep); the API's bodies are a few levels deep")
+    if isinstance(exc, UnicodeDecodeError):
+        return f"body: not UTF-8 text: byte {exc.start} (0x{exc.object[exc.start]:02x}) is not valid UTF-8"
+    return None
+
+
+async def _http_error(request: Request, exc: Exception) -> Response:
+    """FastAPI's answer to an HTTPException, except that a body it could not parse says why (FastAPI's own
+    400 says only "There was an error parsing the body")."""
+    assert isinstance(exc, StarletteHTTPException)
+    why = parse_failure(exc.__cause__) if exc.status_code == 400 else None
+    if why is not None:
+        return JSONResponse({"detail": why}, status_code=400)
+    return await http_exception_handler(request, exc)
+
+
 async def _invalid_stream(ws: WebSocket, exc: Exception) -> None:
     assert isinstance(exc, WebSocketRequestValidationError)
     await ws.close(code=1008, reason=describe(exc.errors())[:120])  # a close reason has room for 123 bytes
@@ -101,4 +124,5 @@ def install(app: FastAPI) -> None:
     for cls in (ServerError, sim_core.Pm1rError):
         app.add_exception_handler(cls, _handle)
     app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
     app.add_exception_handler(WebSocketRequestValidationError, _invalid_stream)
