@@ -138,7 +138,7 @@ async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: Strea
                                          manager.settings.frame_rate)))
     if opts.history:
         signals, _ts = await manager.signals(row.id)
-        arrays, n = _stored_arrays(signals)
+        arrays, n = await asyncio.to_thread(_stored_arrays, signals)  # (a copy of every sample: off the loop)
         for a in range(0, n, HISTORY_PIECE):
             b = min(a + HISTORY_PIECE, n)
             await session.send_chunk(a, b, {k: v[:, a:b] for k, v in arrays.items()}, history=True,
@@ -159,8 +159,9 @@ async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -
     if session.opts.history:
         for a in range(0, start, HISTORY_PIECE):
             b = min(a + HISTORY_PIECE, start)
-            await session.send_chunk(a, b, run.buffer.slice(a, b), history=True, status=run.status,
-                                     t_reached=run.t, lanes=run.lanes, events=[])
+            arrays = await asyncio.to_thread(run.buffer.slice, a, b)  # (a copy of up to HISTORY_PIECE samples)
+            await session.send_chunk(a, b, arrays, history=True, status=run.status, t_reached=run.t,
+                                     lanes=run.lanes, events=[])
     while True:
         await sub.wake.wait()
         frames, dropped = sub.take()

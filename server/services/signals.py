@@ -39,6 +39,7 @@ class SignalBuffer:
 
     def slice(self, a: int, b: int) -> dict[str, Array]:
         """Samples a .. b - 1 of every lane, one (len(NAMES), b - a) array each."""
+        # a thread may read while the loop appends: append grows n last, so the chunks below n are all there
         b = min(b, self.n)
         if a >= b:
             return {lane: np.zeros((len(NAMES), 0)) for lane in self.lanes}
@@ -53,7 +54,9 @@ class SignalBuffer:
         return {lane: np.concatenate(p, axis=1) for lane, p in parts.items()}
 
     def lane_signals(self, lanes_status: dict[str, Any], ts: float) -> LaneSignals:
-        """Everything so far as named arrays; a diverged lane ends at its divergence, as in ``Run.result``."""
+        """Everything so far as named arrays; a diverged lane ends at its divergence, as in ``Run.result``.
+
+        It may run in a thread while the loop appends: it reads the samples there were when it began."""
         whole = self.slice(0, self.n)
         out: LaneSignals = {}
         for lane, arr in whole.items():
