@@ -102,6 +102,9 @@ class Scenario(Model):
 
 def validate(data: Mapping[str, Any] | Scenario, limits: Limits = DEFAULT_LIMITS) -> Scenario:
     """A Scenario from plain data, or ScenarioError naming every bad field, its value and its range."""
+    lanes = data.get("lanes") if not isinstance(data, Scenario) else None
+    if isinstance(lanes, Mapping) and len(lanes) > limits.max_lanes:  # counted before thousands are validated
+        raise ScenarioError(f"lanes: {len(lanes)} lanes, at most {limits.max_lanes} per run")
     try:
         scenario = data if isinstance(data, Scenario) else Scenario.model_validate(dict(data))
     except ValidationError as exc:

@@ -30,7 +30,7 @@ from server.services.signals import NAMES, Array, floats
 from server.services.streams import End, Subscriber
 from server.store import RunRow
 
-HISTORY_PIECE = 50_000  # samples per history frame
+HISTORY_VALUES = 200_000  # values per history frame (samples x lanes x signals): one encoding holds the GIL
 ENCODE_INLINE = 2_000  # frames of more samples are encoded in a thread
 _T = NAMES.index("t")
 
@@ -71,6 +71,9 @@ class Session:
         wanted = opts.signals or [n for n in NAMES if n != "t"]
         self.rows = [(name, NAMES.index(name)) for name in wanted if name != "t"]
         self.seq = 0
+        # samples per history frame: a frame's encoding and its sending hold the loop's thread, so its size is
+        # bounded in values, whatever the lanes and signals
+        self.piece = max(100, HISTORY_VALUES // max(1, len(self.lanes) * (len(self.rows) + 1)))
 
     def _data(self, k0: int, arrays: dict[str, Array]) -> tuple[list[float | None], dict[str, Any]]:
         any_lane = next(iter(arrays.values()))
@@ -139,8 +142,8 @@ async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: Strea
     if opts.history:
         signals, _ts = await manager.signals(row.id)
         arrays, n = await asyncio.to_thread(_stored_arrays, signals)  # (a copy of every sample: off the loop)
-        for a in range(0, n, HISTORY_PIECE):
-            b = min(a + HISTORY_PIECE, n)
+        for a in range(0, n, session.piece):
+            b = min(a + session.piece, n)
             await session.send_chunk(a, b, {k: v[:, a:b] for k, v in arrays.items()}, history=True,
                                      status=row.status, t_reached=row.t, lanes=row.lanes, events=[])
     await session.send_end(End(row.status, row.t, row.message, row.lanes, row.events))
@@ -157,9 +160,9 @@ def _hello(run_id: str, status: str, mode: str, scenario: dict[str, Any], events
 
 async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -> None:
     if session.opts.history:
-        for a in range(0, start, HISTORY_PIECE):
-            b = min(a + HISTORY_PIECE, start)
-            arrays = await asyncio.to_thread(run.buffer.slice, a, b)  # (a copy of up to HISTORY_PIECE samples)
+        for a in range(0, start, session.piece):
+            b = min(a + session.piece, start)
+            arrays = await asyncio.to_thread(run.buffer.slice, a, b)  # (a copy: off the loop)
             await session.send_chunk(a, b, arrays, history=True, status=run.status, t_reached=run.t,
                                      lanes=run.lanes, events=[])
     while True:

@@ -5,12 +5,12 @@ from __future__ import annotations
 import bisect
 import csv
 import io
-import json
 import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import orjson
 from numpy.typing import NDArray
 
 import sim_core
@@ -97,14 +97,28 @@ def to_json(signals: LaneSignals) -> dict[str, dict[str, list[float | None]]]:
     return {lane: {name: floats(arr) for name, arr in sig.items()} for lane, sig in signals.items()}
 
 
+# An export runs in a thread, but one C call (json.dumps, tolist, writerows of a whole table) holds the GIL from
+# its start to its end, and the event loop waits for it: exports are encoded in pieces of this many values.
+PIECE = 20_000
+
+
 def to_csv(signals: LaneSignals) -> str:
-    """The CLI's CSV: one row per lane and sample, floats at repr precision."""
+    """The CLI's CSV: one row per lane and sample, floats at repr precision (written PIECE rows at a time)."""
     cols = tidy_columns(signals)
     fh = io.StringIO()
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
-    writer.writerows(zip(*(cols[c].tolist() for c in COLUMNS), strict=True))
+    n, rows = len(cols["lane"]), max(1, PIECE // len(COLUMNS))
+    for a in range(0, n, rows):
+        writer.writerows(zip(*(cols[c][a:a + rows].tolist() for c in COLUMNS), strict=True))
     return fh.getvalue()
+
+
+def json_array(arr: Array) -> bytes:
+    """A float array as JSON text (nan/inf as null), encoded PIECE values at a time."""
+    pieces = [orjson.dumps(arr[a:a + PIECE], option=orjson.OPT_SERIALIZE_NUMPY)[1:-1]
+              for a in range(0, len(arr), PIECE)]
+    return b"[" + b",".join(p for p in pieces if p) + b"]"
 
 
 def to_parquet(signals: LaneSignals) -> bytes:
@@ -123,7 +137,10 @@ def export(run_id: str, signals: LaneSignals, fmt: str, lanes: Sequence[str] | N
            t0: float | None, t1: float | None, ts: float) -> bytes:
     """The chosen signals encoded as ``fmt`` (json, csv or parquet); CPU-bound, so call it off the loop."""
     chosen = select(signals, lanes, every, t0, t1, ts)
-    if fmt == "json":
-        data = {"run": run_id, "every": every, "columns": list(NAMES), "lanes": to_json(chosen)}
-        return json.dumps(data, allow_nan=False).encode()
+    if fmt == "json":  # {"run", "every", "columns", "lanes": {lane: {signal: [...]}}}, nan/inf as null
+        head = orjson.dumps({"run": run_id, "every": every, "columns": list(NAMES)})[:-1]
+        body = b",".join(orjson.dumps(lane) + b":{" + b",".join(
+            orjson.dumps(name) + b":" + json_array(np.ascontiguousarray(arr, dtype=np.float64))
+            for name, arr in sig.items()) + b"}" for lane, sig in chosen.items())
+        return head + b',"lanes":{' + body + b"}}"
     return to_csv(chosen).encode() if fmt == "csv" else to_parquet(chosen)

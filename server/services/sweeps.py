@@ -18,11 +18,14 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
+
 import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound
 from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services.runs import now
+from server.services.signals import PIECE
 from server.services.sweep_backends import Backend, Control, SweepCancelled, SweepFailed, auto_chunk, backend_for
 from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
 from sim_core.metrics import METRIC_NAMES
@@ -361,21 +364,24 @@ class SweepManager:
     def _export(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
         if fmt == "parquet":
             return self.store.sweep_path(sweep_id).read_bytes()
+        # in pieces of PIECE rows: one C call over a whole table (to_pydict, json.dumps) would hold the GIL, and
+        # so the event loop, for as long as it takes
         table = self.store.read_sweep_table(sweep_id)
         total = table.num_rows
-        if fmt == "json":
-            table = table.slice(min(offset, total), limit)
-        columns = table.to_pydict()
         if fmt == "csv":
             out = io.StringIO()
             writer = csv.writer(out)
-            writer.writerow(columns)
-            writer.writerows(zip(*columns.values(), strict=True))
+            writer.writerow(table.column_names)
+            for batch in table.to_batches(max_chunksize=max(1, PIECE // max(1, table.num_columns))):
+                writer.writerows(zip(*batch.to_pydict().values(), strict=True))
             return out.getvalue().encode()
-        cols = {k: [None if isinstance(v, float) and not math.isfinite(v) else v for v in col]
-                for k, col in columns.items()}
-        rows = table.num_rows
-        return json.dumps({"id": sweep_id, "rows": rows, "total": total, "offset": offset, "columns": cols}).encode()
+        table = table.slice(min(offset, total), limit)
+        cols = b",".join(orjson.dumps(name) + b":[" + b",".join(
+            piece for a in range(0, table.num_rows, PIECE)
+            if (piece := orjson.dumps(table.column(name).slice(a, PIECE).to_pylist())[1:-1])) + b"]"
+            for name in table.column_names)  # orjson writes nan and inf as null
+        head = orjson.dumps({"id": sweep_id, "rows": table.num_rows, "total": total, "offset": offset})[:-1]
+        return head + b',"columns":{' + cols + b"}}"
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
         row = self._with_results(sweep_id)
