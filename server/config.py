@@ -56,6 +56,9 @@ class Settings(BaseSettings):
         1_000_000, description="samples per run (a running run's signals are kept in memory)"
     )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
+    max_events: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
+        1000, description="changes (PATCHes) one live run accepts; beyond: 409 (every change is kept with the run)"
+    )
     max_body_bytes: Annotated[int, Field(ge=1024, le=1 << 30)] = Field(
         1 << 20, description="largest request body [bytes]; a larger one is refused with 413 before it is parsed"
     )
@@ -125,5 +128,6 @@ class Settings(BaseSettings):
             "max_lanes": self.max_lanes, "max_duration": self.max_duration, "max_samples": self.max_samples,
             "max_realtime_factor": self.max_realtime_factor, "max_sweep_runs": self.max_sweep_runs,
             "max_queued_sweeps": self.max_queued_sweeps, "max_axis_values": self.max_axis_values,
-            "max_sweep_fields": self.max_sweep_fields, "max_body_bytes": self.max_body_bytes,
+            "max_sweep_fields": self.max_sweep_fields, "max_events": self.max_events,
+            "max_body_bytes": self.max_body_bytes,
         }

@@ -30,6 +30,7 @@ from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
 REPLY_TIMEOUT_S = 10.0
 CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
 SAVE_RETRY_S = 5.0  # how often a finished run that could not be saved is tried again
+PERSIST_CHANGES_S = 0.5  # a live run's changes reach the index this long after a PATCH, at most
 
 
 def now(wall: float | None = None) -> str:
@@ -66,6 +67,8 @@ class ActiveRun:
     part_tasks: list[asyncio.Task[bool]] = field(default_factory=list)
     save_error: str | None = None  # why the index or the files are behind (the data directory cannot be written)
     worker_done: bool = False  # its worker said "end": it has finished with the run's recording
+    persist_pending: bool = False  # its changes are to be written to the index shortly (_persist_soon)
+    changing: int = 0  # PATCHes with overrides on their way to the worker
 
     @property
     def finished_state(self) -> bool:
@@ -261,22 +264,41 @@ class RunManager:
         else:
             run.save_error = None
 
+    def _persist_soon(self, run: ActiveRun) -> None:
+        """The run's changes and scenario to the index within PERSIST_CHANGES_S: one write for a burst of
+        PATCHes, not one each (the events grow with every change, and the write is on the loop)."""
+        if run.persist_pending:
+            return
+        run.persist_pending = True
+
+        def write() -> None:
+            run.persist_pending = False
+            if not run.finished_state:  # (a finished run's row is written whole by _save)
+                self._persist(run, events=run.events, scenario=run.scenario.to_data())
+
+        self.loop.call_later(PERSIST_CHANGES_S, write)
+
     def _write_part(self, run: ActiveRun) -> None:
         """The samples since the last part, written in a thread as the next part file."""
-        arrays = run.buffer.slice(run.parts_k, run.buffer.n)
-        part = {lane: {name: arr[i] for i, name in enumerate(NAMES)} for lane, arr in arrays.items()}
         previous = run.part_tasks[-1] if run.part_tasks else None
-        run.part_tasks.append(self.loop.create_task(self._part(run, len(run.part_tasks), part, previous)))
+        bounds = (run.parts_k, run.buffer.n)
+        run.part_tasks.append(self.loop.create_task(self._part(run, len(run.part_tasks), bounds, previous)))
         run.parts_k = run.buffer.n
 
-    async def _part(self, run: ActiveRun, index: int, part: LaneSignals, previous: asyncio.Task[bool] | None
+    def _write_part_now(self, run: ActiveRun, index: int, bounds: tuple[int, int]) -> None:
+        """(In a thread: the buffer only grows, so samples a .. b - 1 stay as they are while it is read.)"""
+        arrays = run.buffer.slice(*bounds)
+        part: LaneSignals = {lane: {name: arr[i] for i, name in enumerate(NAMES)} for lane, arr in arrays.items()}
+        self.store.write_part(run.id, index, part)
+
+    async def _part(self, run: ActiveRun, index: int, bounds: tuple[int, int], previous: asyncio.Task[bool] | None
                     ) -> bool:
         """One checkpoint part, after the one before it; none after one that failed, so that the parts on disk
         are always the run's first samples without a gap."""
         if previous is not None and not await previous:
             return False
         try:
-            await asyncio.to_thread(self.store.write_part, run.id, index, part)
+            await asyncio.to_thread(self._write_part_now, run, index, bounds)
         except StorageError as exc:
             run.save_error = f"not saved yet: {exc}"
             return False
@@ -333,7 +355,8 @@ class RunManager:
         kept = False
         try:
             await asyncio.gather(*run.part_tasks, return_exceptions=True)  # no part may land after the cleanup
-            signals = run.buffer.lane_signals(run.lanes, run.scenario.ts)
+            # (copying every sample into whole arrays takes a while for a long run: off the loop)
+            signals = await asyncio.to_thread(run.buffer.lane_signals, run.lanes, run.scenario.ts)
             try:
                 name = await asyncio.to_thread(self.store.write_signals, run.id, signals) if run.buffer.n else None
                 self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
@@ -434,8 +457,9 @@ class RunManager:
     async def signals(self, run_id: str) -> tuple[LaneSignals, float]:
         """Every recorded sample of a run (finished or running) and its sampling time."""
         run = self._lookup(run_id)
-        if isinstance(run, ActiveRun):
-            return run.buffer.lane_signals(run.lanes, run.scenario.ts), run.scenario.ts
+        if isinstance(run, ActiveRun):  # (the buffer only grows: what it had when asked is read in a thread)
+            return await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts), \
+                run.scenario.ts
         ts = float(run.scenario["ts"])
         if not run.signals:
             return {name: {} for name in run.scenario.get("lanes", {})}, ts
@@ -468,6 +492,17 @@ class RunManager:
 
     async def patch(self, run_id: str, patch: RunPatch) -> dict[str, Any]:
         run = self._live(run_id, "changes")
+        if patch.overrides and len(run.events) + run.changing >= self.settings.max_events:
+            raise Conflict(f"run {run_id} has had {self.settings.max_events} changes: allowed <= "
+                           f"{self.settings.max_events} per run (server limit max_events, PM1R_MAX_EVENTS); start a "
+                           "new run to change it further")
+        run.changing += bool(patch.overrides)  # (changes on their way to the worker count against the limit)
+        try:
+            return await self._patch(run, patch)
+        finally:
+            run.changing -= bool(patch.overrides)
+
+    async def _patch(self, run: ActiveRun, patch: RunPatch) -> dict[str, Any]:
         if patch.overrides:
             # validated here exactly like a new scenario, then by the worker's Run.retune (ts, lanes, ...)
             sim_core.with_overrides(run.scenario, patch.overrides, self.settings.limits)
@@ -488,7 +523,7 @@ class RunManager:
             run.events.append(event)
             run.publisher.event(event)
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
-            self._persist(run, events=run.events, scenario=run.scenario.to_data())
+            self._persist_soon(run)
         out = self.view(run)
         out["event"] = event
         return out
@@ -551,6 +586,7 @@ class RunManager:
                      "processes": len(self.live_workers),
                      "spare_pid": self.spare.pid if self.spare is not None and self.spare.ready else None},
             "streams": sum(len(r.publisher.subscribers) for r in self.active.values()),
+            "tasks": len(asyncio.all_tasks(self.loop)),  # on the event loop: what is left behind shows here
         }
 
     async def shutdown(self) -> None:
