@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -18,12 +19,17 @@ from server.services.sweeps import SweepManager
 from server.store import Store
 from server.web import mount as mount_web
 
+SWITCH_INTERVAL_S = 0.0005
+
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The app; ``settings`` for tests and the CLI, else built from PM1R_* variables in the lifespan."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # the loop hands work to threads (exports, sweeps being built, saves); a thread computing holds the GIL for
+        # up to the switch interval each time the loop wants it back, several times per request: 5 ms by default
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         chosen = settings or Settings()
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None

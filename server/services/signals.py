@@ -98,8 +98,10 @@ def to_json(signals: LaneSignals) -> dict[str, dict[str, list[float | None]]]:
 
 
 # An export runs in a thread, but one C call (json.dumps, tolist, writerows of a whole table) holds the GIL from
-# its start to its end, and the event loop waits for it: exports are encoded in pieces of this many values.
+# its start to its end, and the event loop waits for it: exports are encoded in pieces of this many values (orjson
+# encodes them in about a millisecond; csv's writer, which writes each float's repr, takes as long for CSV_VALUES)
 PIECE = 20_000
+CSV_VALUES = 2_000
 
 
 def to_csv(signals: LaneSignals) -> str:
@@ -108,7 +110,7 @@ def to_csv(signals: LaneSignals) -> str:
     fh = io.StringIO()
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
-    n, rows = len(cols["lane"]), max(1, PIECE // len(COLUMNS))
+    n, rows = len(cols["lane"]), max(1, CSV_VALUES // len(COLUMNS))
     for a in range(0, n, rows):
         writer.writerows(zip(*(cols[c][a:a + rows].tolist() for c in COLUMNS), strict=True))
     return fh.getvalue()

@@ -25,7 +25,7 @@ from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound
 from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services.runs import now
-from server.services.signals import PIECE
+from server.services.signals import CSV_VALUES, PIECE
 from server.services.sweep_backends import Backend, Control, SweepCancelled, SweepFailed, auto_chunk, backend_for
 from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
 from sim_core.metrics import METRIC_NAMES
@@ -372,7 +372,7 @@ class SweepManager:
             out = io.StringIO()
             writer = csv.writer(out)
             writer.writerow(table.column_names)
-            for batch in table.to_batches(max_chunksize=max(1, PIECE // max(1, table.num_columns))):
+            for batch in table.to_batches(max_chunksize=max(1, CSV_VALUES // max(1, table.num_columns))):
                 writer.writerows(zip(*batch.to_pydict().values(), strict=True))
             return out.getvalue().encode()
         table = table.slice(min(offset, total), limit)

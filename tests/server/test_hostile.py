@@ -102,7 +102,8 @@ def _urllib_post(url: str, body: bytes) -> tuple[int, dict[str, Any]]:
         with urllib.request.urlopen(request, timeout=30) as answer:
             return answer.status, json.loads(answer.read())
     except urllib.error.HTTPError as exc:
-        return exc.code, json.loads(exc.read())
+        with exc:
+            return exc.code, json.loads(exc.read())
 
 
 def test_urllib_sees_the_413_of_a_body_over_the_limit(server: Served) -> None:
