@@ -55,7 +55,10 @@ class BodyLimit:
         if declared is not None:
             if declared.isdigit() and int(declared) > limit:
                 size = int(declared)
-                if size <= drain:
+                # a client that waits for "100 Continue" has sent nothing yet (curl does, for large bodies):
+                # reading would ask it for the body, so it is answered at once
+                waits = any(k == b"expect" and v.lower() == b"100-continue" for k, v in scope["headers"])
+                if size <= drain and not waits:
                     await _discard(receive, size)
                 await self._refuse(scope, receive, send, f"request body of {size} bytes: larger than "
                                    f"max_body_bytes = {limit} (PM1R_MAX_BODY_BYTES)")

@@ -131,3 +131,12 @@ def test_a_chunked_body_over_the_limit_is_read_before_its_413(server: Served) ->
         answer = _read_until_closed(sock)
     assert answer.startswith(b"HTTP/1.1 413"), answer[:200]
     assert b"more than max_body_bytes = 1048576 bytes" in answer
+
+
+def test_a_client_waiting_for_100_continue_gets_the_413_without_sending_its_body(server: Served) -> None:
+    head = (b"POST /api/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+            b"Content-Length: %d\r\nExpect: 100-continue\r\n\r\n" % (3 * MB))
+    with socket.create_connection(("127.0.0.1", server.port), timeout=30) as sock:
+        sock.sendall(head)  # as curl does: the body only after "100 Continue", which must not come
+        answer = _read_until_closed(sock)
+    assert answer.startswith(b"HTTP/1.1 413"), answer[:200]
