@@ -54,9 +54,10 @@ NIN = 7
 
 # What LLVM's loop vectoriser needs to run a lane loop in SIMD (checked with -pass-remarks=loop-vectorize;
 # each point, where it was missed, cost a large factor: docs/performance.md):
-# - one straight body: no calls (an inlined helper that takes arrays leaves reference counting in the loop),
-#   no inner loops (small ones written out: a loop over the ESO's rows turned every access into a gather),
-#   branches as selects, loads hoisted out of the ternaries;
+# - one straight body: no calls left once LLVM has inlined the scalar laws (``_laws``: floats and tuples in and
+#   out; a helper that takes arrays would leave reference counting in the loop), no inner loops (small ones
+#   written out: a loop over the ESO's rows turned every access into a gather), branches as selects, loads
+#   hoisted out of the ternaries, the branches on the block's structure outside the lane loops;
 # - rows of a few flat arrays at offsets that differ by multiples of LB, so that it can prove them apart;
 # - no gathers: the inputs (reference, output disturbance, noise) are gathered by lane group into BUF a
 #   chunk at a time beforehand, because a gather inside the loop leaves it unable to bound what it reads.
