@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test chromium bench load reproduce reproduce-docs clean
+.PHONY: run test chromium docs bench load reproduce reproduce-docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ test: $(STAMP) $(WEB_STAMP) chromium warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest
+
+# the documentation site (MkDocs + Material, mkdocs.yml) into build/docs; --strict: a broken link is an error
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir build/docs
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -e '.[bench]'

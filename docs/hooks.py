@@ -13,9 +13,14 @@ import io
 import json
 import os
 import re
+import sys
+from pathlib import Path
 from typing import Any
 
 from mkdocs.structure.files import File, Files
+
+# this checkout's packages, not those of whichever checkout is installed in the venv
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 _schema: dict[str, Any] | None = None
 
