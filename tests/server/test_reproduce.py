@@ -225,18 +225,18 @@ def test_every_embedded_image_and_link_exists(full: tuple[Path, dict[str, Any]])
         assert not Path(target).is_absolute() and (out / target).is_file(), target
 
 
-def test_committed_report_and_readme_embed_files_that_exist() -> None:
+def test_committed_report_and_docs_embed_files_that_exist() -> None:
     docs = ROOT / "docs" / "reproduce"
     text = (docs / "report.md").read_text()
     assert {target for _, target in IMAGE.findall(text)} == PNGS
     for _, target in IMAGE.findall(text):
         assert (docs / target).is_file()
-    readme = (ROOT / "README.md").read_text()
-    used = [t for _, t in IMAGE.findall(readme) + [("", t) for t in LINK.findall(readme)]
-            if t.startswith("docs/reproduce/")]
-    assert "docs/reproduce/report.md" in used and len(used) >= 3
+    page = (ROOT / "docs" / "reproduce.md").read_text()  # the docs page on the reproduction, beside the report
+    used = [t for _, t in IMAGE.findall(page) + [("", t) for t in LINK.findall(page)] if t.startswith("reproduce/")]
+    assert "reproduce/report.md" in used and len(used) >= 3
     for target in used:
-        assert (ROOT / target).is_file(), target
+        assert (ROOT / "docs" / target).is_file(), target
+    assert "docs/reproduce/report.md" in LINK.findall((ROOT / "README.md").read_text())
 
 
 # ------------------------------------------------------------------------------------------- figures

@@ -20,7 +20,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 
 def missing(what: str) -> None:
     """The browser tests must run wherever the suite runs: a missing browser is a failure, with its remedy."""
-    pytest.fail(f"{what}; `make test` installs Debian's chromium when it runs as root (see the README's Tests)")
+    pytest.fail(f"{what}; `make test` installs Debian's chromium when it runs as root (see docs/testing.md)")
 
 
 @pytest.fixture(scope="session")
