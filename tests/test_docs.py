@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from server.config import Settings
 from server.main import create_app
 
 REPO = Path(__file__).resolve().parents[1]
@@ -87,6 +88,16 @@ def test_named_pm1r_commands_exist() -> None:
         named = set(re.findall(r"(?<![\w-])pm1r ([a-z][\w-]*)", _code(page.read_text())))
         unknown = named - commands
         assert not unknown, f"{page.relative_to(REPO)} names pm1r commands that do not exist: {sorted(unknown)}"
+
+
+def test_settings_table_names_every_setting() -> None:
+    text = (DOCS / "rest-api.md").read_text()
+    table = text[text.index("## Settings"):text.index("## Errors")]
+    documented = set(re.findall(r"`(PM1R_[A-Z_]+)`", table))
+    prefix = str(Settings.model_config.get("env_prefix", "")).upper()
+    settings = {prefix + name.upper() for name in Settings.model_fields}
+    assert settings - documented == set(), f"settings missing from docs/rest-api.md: {sorted(settings - documented)}"
+    assert documented - settings == set(), f"docs/rest-api.md names unknown settings: {sorted(documented - settings)}"
 
 
 # ---------------------------------------------------------------------------------------- the site
