@@ -7,10 +7,11 @@ nothing here validates anything. The laws themselves are in ``_laws``, shared wi
 
 Per lane, at sample n (t = n T_s), in named phases: measure y, estimate its derivatives (MFC, PD), run the
 control law and the observer, saturate, record, score, then step the plant over [t, t + T_s] with the voltage
-held (zero-order hold) by ``substeps`` steps of the lane's Butcher table. The loop is a chain of dependent
-operations, so it is written for a short chain: six-stage steps take their stage sines from the step's start
-by adding angles (``_trig.shifted``), sin and cos of the link angle are carried from step to step, and the
-controller's sums take their latest input last.
+held (zero-order hold) by ``substeps`` steps of the lane's Butcher table. Every table runs as six stages (the
+shorter ones padded with zero rows, which add exactly nothing): one straight step, one compiled kernel for
+every solver. The loop is a chain of dependent operations, so it is written for a short chain: the stages take
+their sines from the step's start by adding angles (``_trig.shifted``), sin and cos of the link angle are
+carried from step to step, and the controller's sums take their latest input last.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import _laws as lw
 from ._laws import C_BETA, C_DELTA, C_EMFKE, C_ETA, C_FRIC, C_GAMMA, C_INVEPS, C_INVR, C_KT, C_KV, NC  # noqa: F401
-from ._trig import FAST, sin, sincos
+from ._trig import FAST, sincos
 
 # parameters P[lane, :]
 P_TS, P_SUB, P_TAB = 0, 1, 2
@@ -60,7 +61,6 @@ class Params(NamedTuple):
 
     P: np.ndarray  # (lanes, NP): the scalars, P_* columns
     T: np.ndarray  # (solvers, 48): the Butcher tables flat (A 6 x 6 row by row, B, C), zero-padded
-    TS: np.ndarray  # (solvers,) int64: stages of each table
     D: np.ndarray  # (lanes, 9, 6): input and load disturbance terms (``disturbances.term_row``)
     PHI: np.ndarray  # (lanes, 5, 5): the ESO's Phi, zero-padded
     GAM: np.ndarray  # (lanes, 5): Gamma
@@ -106,40 +106,6 @@ def constants(p: np.ndarray) -> None:
     c[C_DELTA] = float(p[P_ETA]) * float(p[P_MGL]) * inv_j  # gravity
 
 
-@njit(cache=True, fastmath=FAST)
-def generic_steps(qm, dqm, en, u, t, h, nsub, T, stages, D, nd, c, K0, K1, K2):  # type: ignore[no-untyped-def]
-    """``nsub`` steps of any table (``stages`` stages, T flat) over one sample, u held; returns the new state
-    and the first stage's acceleration. Out of line: tables other than ode5's are the rare case, and one call
-    a sample costs nothing beside their stages."""
-    a_first = 0.0
-    for sub in range(nsub):
-        t0 = t + sub * h
-        z0 = qm
-        z1 = dqm
-        z2 = en
-        for st in range(stages):
-            s0 = qm
-            s1 = dqm
-            for m in range(st):
-                s0 += h * T[6 * st + m] * K0[m]
-                s1 += h * T[6 * st + m] * K1[m]
-            vin, tau = lw.disturbance_inputs(D, nd, t0 + T[42 + st] * h)
-            a_s, pw = lw.accel(sin(c[C_ETA] * s0), s1, u + vin, tau, c, 0.0, False)
-            K0[st] = s1
-            K1[st] = a_s
-            K2[st] = pw
-            if sub == 0 and st == 0:
-                a_first = a_s
-        for st in range(stages):
-            z0 += h * T[36 + st] * K0[st]
-            z1 += h * T[36 + st] * K1[st]
-            z2 += h * T[36 + st] * K2[st]
-        qm = z0
-        dqm = z1
-        en = z2
-    return qm, dqm, en, a_first
-
-
 @njit(cache=True, fastmath=FAST, error_model="numpy", nogil=True)
 def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untyped-def]
     """Lanes first .. stop - 1 over samples k0 .. k0 + n - 1, one after the other. Each lane's state lives in
@@ -147,9 +113,6 @@ def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untype
     registers. OUT (lanes, NO, n) receives the signals, or nothing if its last axis is empty. It releases the
     GIL: a batch runs ranges of lanes in threads side by side (``_threads``)."""
     store = OUT.shape[2] > 0
-    K0 = np.zeros(6)
-    K1 = np.zeros(6)
-    K2 = np.zeros(6)
     X, HIST, ACC, STATUS = st.X, st.HIST, st.ACC, st.STATUS
     REF, DOUT, NOISE = inp.REF, inp.DOUT, inp.NOISE
     for lane in range(first, stop):
@@ -166,9 +129,7 @@ def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untype
         nsub = int(p[P_SUB])
         h = ts / nsub
         tab = int(p[P_TAB])
-        stages = prm.TS[tab]
-        Tr = prm.T[tab]
-        T6 = to_fixed_tuple(Tr, 48)  # type: ignore[call-arg,var-annotated]  # the tuple rk6_step takes
+        T6 = to_fixed_tuple(prm.T[tab], 48)  # type: ignore[call-arg,var-annotated]  # the tuple rk6_step takes
         D = prm.D[lane]
         nd = int(p[P_NDIST])
         ctrl = int(p[P_CTRL])
@@ -204,7 +165,7 @@ def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untype
         for i in range(n):
             k = k0 + i
             t = k * ts
-            if stages == 6 and (k % RESYNC == 0 or not synced):
+            if k % RESYNC == 0 or not synced:
                 sc = sincos(eta * qm)
                 synced = True
             q = outg * qm
@@ -270,15 +231,10 @@ def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untype
             acc = lw.score(acc, e, r - q, u, u_prev, t, ts, t >= settle, k == 0, saturated)
             u_prev = u
             # step the plant over [t, t + T_s], u held
-            if stages == 6:
-                for sub in range(nsub):
-                    qm, dqm, en, a_s, sc = lw.rk6_step(qm, dqm, en, u, t + sub * h, h, T6, D, nd, c, True, sc)
-                    if sub == 0:
-                        a_first = a_s
-            else:
-                qm, dqm, en, a_first = generic_steps(qm, dqm, en, u, t, h, nsub, Tr, stages, D, nd, c, K0, K1,
-                                                     K2)
-                synced = False  # sc is the six-stage step's
+            for sub in range(nsub):
+                qm, dqm, en, a_s, sc = lw.rk6_step(qm, dqm, en, u, t + sub * h, h, T6, D, nd, c, True, sc)
+                if sub == 0:
+                    a_first = a_s
             if store:
                 # the first stage is the acceleration at t_n+ with the new u: the lumped disturbance's truth,
                 # q'' - b_hat u, to compare the estimate with
@@ -293,7 +249,7 @@ def run_serial(first, stop, k0, n, prm, inp, st, OUT):  # type: ignore[no-untype
                 STATUS[lane, 1] = k
                 break
         xs[X_QM], xs[X_DQM], xs[X_E], xs[X_UPREV], xs[X_INT], xs[X_HPOS] = qm, dqm, en, u_prev, integ, float(pos)
-        xs[X_SIN], xs[X_COS], xs[X_SQM], xs[X_SETA] = sc[0], sc[1], qm, eta if synced else 0.0
+        xs[X_SIN], xs[X_COS], xs[X_SQM], xs[X_SETA] = sc[0], sc[1], qm, eta
         xs[X_OBS], xs[X_OBS + 1], xs[X_OBS + 2], xs[X_OBS + 3], xs[X_OBS + 4] = x
         for j in range(NA):
             a[j] = acc[j]

@@ -218,9 +218,9 @@ class _Pack:
     def params(self, idx: NDArray[np.int64] | None = None) -> kn.Params:
         """The lane kernel's parameters of every lane, or of the lanes ``idx`` (contiguous copies)."""
         if idx is None:
-            return kn.Params(self.P, _TFLAT, _TS, self.D, self.PHI, self.GAM, self.LP, self.LC, self.W1, self.W2)
+            return kn.Params(self.P, _TFLAT, self.D, self.PHI, self.GAM, self.LP, self.LC, self.W1, self.W2)
         c = np.ascontiguousarray
-        return kn.Params(c(self.P[idx]), _TFLAT, _TS, c(self.D[idx]), c(self.PHI[idx]), c(self.GAM[idx]),
+        return kn.Params(c(self.P[idx]), _TFLAT, c(self.D[idx]), c(self.PHI[idx]), c(self.GAM[idx]),
                          c(self.LP[idx]), c(self.LC[idx]), c(self.W1[idx]), c(self.W2[idx]))
 
     def _plant_cols(self, scs: list[Scenario]) -> Array:
