@@ -34,16 +34,14 @@ SOLVER_ORDER = ("ode1", "ode2", "ode3", "ode4", "ode5")
 _TA = np.zeros((5, 6, 6))
 _TB = np.zeros((5, 6))
 _TC = np.zeros((5, 6))
-_TS = np.zeros(5, dtype=np.int64)
 for _i, _name in enumerate(SOLVER_ORDER):
     _tab = SOLVERS[_name]
     _s = _tab.stages
     _TA[_i, :_s, :_s] = _tab.A
     _TB[_i, :_s] = _tab.B
     _TC[_i, :_s] = _tab.C
-    _TS[_i] = _s
 
-_TFLAT = bk.padded_tables(_TA, _TB, _TC)  # (solvers, 48), as both kernels read them
+_TFLAT = bk.padded_tables(_TA, _TB, _TC)  # (solvers, 48), zero-padded to six stages, as both kernels read them
 _NO_NOISE = np.zeros((1, 1))
 HIST_LEN = 1001  # y history per lane: room for the longest algebraic window, so it can be retuned live
 
