@@ -4,6 +4,7 @@
     pm1r reproduce --out results/          (report.md, the paper's figures, CSV and recordings)
     pm1r presets
     pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
+    pm1r analyze --preset C3 --omega 0.1:1000:400 --csv c3.csv --plot c3.png
     pm1r serve --port 8000 --data-dir ./data
     pm1r lessons check wrong-beta --solution
 
@@ -49,6 +50,7 @@ COMMAND_HELP = {
     "serve": "start the REST/WebSocket server",
     "sweep": "run a parameter sweep / Monte Carlo study and tabulate the metrics",
     "lessons": "list, show and check the guided lessons",
+    "analyze": "frequency responses, margins and poles of the linearised loops",
 }
 
 
@@ -74,7 +76,7 @@ def _commands_parser() -> argparse.ArgumentParser:
 def _parser() -> argparse.ArgumentParser:
     import sim_core
 
-    from . import lessons_cli, sweep_cli
+    from . import analyze_cli, lessons_cli, sweep_cli
 
     fmt = argparse.RawDescriptionHelpFormatter
     top, sub = _top(sim_core.__version__)
@@ -167,6 +169,7 @@ def _parser() -> argparse.ArgumentParser:
 
     sweep_cli.add_parser(sub, fmt)
     lessons_cli.add_parser(sub, fmt)
+    analyze_cli.add_parser(sub, fmt)
     return top
 
 
@@ -401,7 +404,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 _write("recording", args.out / f"{name}.rrd", write_rrd, result)
                 data_files += [(f"{name}.csv", f"{name}: every signal of both lanes, one row per lane and sample"),
                                (f"{name}.rrd", f"{name}: a Rerun recording of both lanes (`rerun {name}.rrd`)")]
-        figure_list = report.figures(results)
+        figure_list = report.figures(results) + report.frequency_figures(results)
         for spec in figure_list:
             _write("figure", args.out / spec.file, report.save_figure, report.draw(spec, results[spec.preset]))
         text = report.markdown(results, verdicts, figure_list, data_files)
@@ -498,8 +501,14 @@ def cmd_lessons(args: argparse.Namespace) -> int:
     return lessons_cli.cmd_lessons(args)
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from . import analyze_cli
+
+    return analyze_cli.cmd_analyze(args)
+
+
 COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
-            "sweep": cmd_sweep, "lessons": cmd_lessons, "warmup": cmd_warmup}
+            "sweep": cmd_sweep, "lessons": cmd_lessons, "analyze": cmd_analyze, "warmup": cmd_warmup}
 assert set(COMMANDS) == set(COMMAND_HELP)
 
 
