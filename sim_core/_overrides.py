@@ -64,6 +64,17 @@ def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
     return out
 
 
+def lookup(data: Mapping[str, Any], path: str) -> Any:
+    """The value at the dotted ``path`` of ``data``; an unknown path raises ScenarioError naming it."""
+    parts = path.split(".")
+    if not path or any(not p for p in parts):
+        raise ScenarioError(f"{path!r}: not a dotted path like 'lanes.adrc.omega'")
+    node: Any = data
+    for depth, part in enumerate(parts):
+        node = _child(node, part, parts[: depth + 1], path)
+    return node
+
+
 def _index(node: list[Any], part: str, path: str) -> int:
     try:
         index = int(part)

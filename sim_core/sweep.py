@@ -27,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ._overrides import apply_overrides, parse_value
+from ._overrides import apply_overrides, lookup, parse_value
 from .engine import simulate_many
 from .exceptions import ScenarioError
 from .metrics import METRIC_NAMES
@@ -83,6 +83,21 @@ def _shown(spec: str) -> str:
     return text if len(text) <= 80 else text[:60] + f"... ({len(spec)} characters)'"
 
 
+def _stripped(path: str, spec: str) -> str:
+    text = spec.strip()
+    if not text:
+        raise ScenarioError(f"axis {path} = {_shown(spec)}: no values; allowed: {AXIS_FORMS}")
+    return text
+
+
+def _json_list(path: str, spec: str, text: str) -> Any:
+    """The axis's JSON text parsed (deep nesting is an axis error too, not a RecursionError)."""
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        raise ScenarioError(f"axis {path} = {_shown(spec)}: not a valid JSON list; allowed: {AXIS_FORMS}") from None
+
+
 MAX_COUNT_DIGITS = 30  # a range's count with more digits is refused as too large without converting it
 
 
@@ -97,15 +112,9 @@ def axis_size(path: str, spec: str) -> int:
         For a spec that is not an axis form, naming the axis and the allowed forms (``parse_axis_values``
         names the finer faults).
     """
-    text = spec.strip()
-    if not text:
-        raise ScenarioError(f"axis {path} = {_shown(spec)}: no values; allowed: {AXIS_FORMS}")
+    text = _stripped(path, spec)
     if text.startswith("["):
-        try:
-            items = json.loads(text)
-        except (json.JSONDecodeError, RecursionError):
-            raise ScenarioError(f"axis {path} = {_shown(spec)}: not a valid JSON list; allowed: {AXIS_FORMS}"
-                                ) from None
+        items = _json_list(path, spec, text)
         return len(items) if isinstance(items, list) else 1
     if text.startswith("{"):
         return 1
@@ -150,14 +159,9 @@ def parse_axis_values(path: str, spec: str) -> Axis:
     ScenarioError
         Naming the axis, the value and the allowed forms.
     """
-    text = spec.strip()
-    if not text:
-        raise ScenarioError(f"axis {path} = {_shown(spec)}: no values; allowed: {AXIS_FORMS}")
+    text = _stripped(path, spec)
     if text.startswith("["):
-        try:
-            items = json.loads(text)
-        except (json.JSONDecodeError, RecursionError):
-            raise ScenarioError(f"axis {path} = {_shown(spec)}: not a valid JSON list; allowed: {AXIS_FORMS}") from None
+        items = _json_list(path, spec, text)
         if not isinstance(items, list) or not items:
             raise ScenarioError(f"axis {path} = {_shown(spec)}: the JSON list is empty; allowed: {AXIS_FORMS}")
         return Axis(path, tuple(items), "list")
@@ -290,15 +294,10 @@ def parse_monte_carlo(text: str) -> tuple[MonteCarloField, ...]:
 
 
 def _lookup(data: Mapping[str, Any], path: str) -> Any:
-    node: Any = data
-    for part in path.split("."):
-        if isinstance(node, dict) and part in node:
-            node = node[part]
-        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
-            node = node[int(part)]
-        else:
-            raise ScenarioError(f"Monte Carlo {path}: no such field in the base scenario")
-    return node
+    try:
+        return lookup(data, path)
+    except ScenarioError:
+        raise ScenarioError(f"Monte Carlo {path}: no such field in the base scenario") from None
 
 
 def _overlaps(a: str, b: str) -> bool:

@@ -19,7 +19,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 import sim_core
-from sim_core._overrides import apply_overrides
+from sim_core._overrides import apply_overrides, lookup
 from sim_core.metrics import METRIC_NAMES
 from sim_core.scenario import DEFAULT_LIMITS
 
@@ -224,12 +224,8 @@ def _differences(a: Any, b: Any, prefix: str) -> list[tuple[str, Any, Any]]:
 
 def _leaf(data: Mapping[str, Any], path: str) -> None:
     """That ``path`` names a field of the scenario's data (setting it to its own value is a valid override)."""
-    node: Any = data
-    for part in path.split("."):
-        if isinstance(node, dict) and part in node:
-            node = node[part]
-        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
-            node = node[int(part)]
-        else:
-            raise ValueError(f"controls: {path!r} is not a field of the lesson's scenario")
+    try:
+        node = lookup(data, path)
+    except sim_core.ScenarioError:
+        raise ValueError(f"controls: {path!r} is not a field of the lesson's scenario") from None
     apply_overrides(data, {path: node})
