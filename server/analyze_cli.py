@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 import sim_core
-from sim_core._overrides import parse_assignment
 from sim_core.analysis import INPUTS, OUTPUTS, Analysis
 
 from .models import MAX_ANALYSIS_FREQUENCIES
@@ -56,11 +55,8 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
                    help="rest angle of the controlled output to linearise about (default: where it starts)")
     p.add_argument("--csv", type=Path, metavar="FILE", help="every response as a tidy CSV table")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="Bode plots, one column per lane")
+    p.set_defaults(controller=None, duration=None)  # what pm1r run's scenario builder reads besides --set
 
-
-def _scenario(args: argparse.Namespace) -> sim_core.Scenario:
-    overrides = dict(parse_assignment(text) for text in args.sets)
-    return sim_core.preset(args.preset, overrides=overrides or None)
 
 
 def _fmt(v: float | None, unit: str = "") -> str:
@@ -157,7 +153,7 @@ def write_plot(a: Analysis, path: Path) -> None:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from .cli import CliError, _write
+    from .cli import CliError, _scenario, _write
 
     if args.plot is not None:
         try:

@@ -34,8 +34,10 @@ from sim_core.sweep import (
     Sweep,
     SweepResult,
     axis_size,
+    count_runs,
     parse_axis_values,
     parse_monte_carlo,
+    samples_for,
     split_axis,
 )
 
@@ -373,13 +375,9 @@ def _sweep(args: argparse.Namespace) -> Sweep:
 
     specs = [split_axis(text) for text in args.axes]
     mc = parse_monte_carlo(",".join(args.monte_carlo)) if args.monte_carlo else ()
-    samples = args.samples if args.samples is not None else (100 if mc else 1)
-    sizes = [axis_size(path, spec) for path, spec in specs]  # counted from the text: nothing built yet
-    n_runs = math.prod(sizes) * samples
-    if n_runs > args.max_runs:
-        shape = " x ".join(map(str, sizes)) or "1"
-        raise sim_core.ScenarioError(f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed "
-                                     f"<= {args.max_runs} (--max-runs)")
+    samples = samples_for(args.samples, len(mc))
+    # counted from the text: nothing built yet
+    count_runs([axis_size(path, spec) for path, spec in specs], samples, args.max_runs, "--max-runs")
     base = _scenario(args)
     axes: tuple[Axis, ...] = tuple(parse_axis_values(path, spec) for path, spec in specs)
     return Sweep(base, axes, mc, samples=samples, seed=args.seed)

@@ -130,6 +130,25 @@ def axis_size(path: str, spec: str) -> int:
     return text.count(",") + 1
 
 
+MC_SAMPLES = 100  # Monte Carlo draws per grid point when none are given
+
+
+def samples_for(samples: int | None, n_monte_carlo: int) -> int:
+    """Draws per grid point: as given, else ``MC_SAMPLES`` with Monte Carlo fields and one without."""
+    return samples if samples is not None else (MC_SAMPLES if n_monte_carlo else 1)
+
+
+def count_runs(sizes: Sequence[int], samples: int, limit: int, setting: str) -> int:
+    """The runs of a sweep whose axes have ``sizes`` values, ``samples`` draws each, counted before anything
+    is built; over ``limit`` a ScenarioError naming the count, its shape and what sets the limit."""
+    n_runs = math.prod(sizes) * samples
+    if n_runs > limit:
+        shape = " x ".join(map(str, sizes)) or "1"
+        raise ScenarioError(f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed <= {limit} "
+                            f"({setting})")
+    return n_runs
+
+
 def split_axis(text: str) -> tuple[str, str]:
     """``PATH=VALUES`` as ``(path, values)``, as ``pm1r sweep --axis`` takes it."""
     path, sep, spec = text.partition("=")
@@ -759,5 +778,5 @@ def run_sweep(
 
 
 __all__ = ["AXIS_FORMS", "MC_FORMS", "STATUSES", "Axis", "MonteCarloField", "Pick", "Sweep", "SweepPart",
-           "SweepResult", "assemble", "axis_size", "chunk_bounds", "parse_axis", "parse_axis_values",
-           "parse_monte_carlo", "run_chunk", "run_sweep", "split_axis"]
+           "SweepResult", "assemble", "axis_size", "chunk_bounds", "count_runs", "parse_axis", "parse_axis_values",
+           "parse_monte_carlo", "run_chunk", "run_sweep", "samples_for", "split_axis"]

@@ -121,16 +121,19 @@ class RunManager:
                 else sim_core.preset(sim_core.DEFAULT_PRESET if req.preset is None else req.preset))
         return sim_core.with_overrides(base, req.overrides, self.settings.limits)
 
+    def _check_rate(self, realtime_factor: float) -> None:
+        limit = self.settings.max_realtime_factor
+        if realtime_factor > limit:
+            raise sim_core.ScenarioError(f"realtime_factor = {realtime_factor}: allowed 0 < realtime_factor <= "
+                                         f"{limit} (server limit max_realtime_factor)")
+
     def create(self, req: RunCreate) -> dict[str, Any]:
         s = self.settings
         if self.closing:
             raise Conflict("the server is shutting down")
         scenario = self._scenario(req)
         if req.mode == "live":
-            if req.realtime_factor > s.max_realtime_factor:
-                raise sim_core.ScenarioError(
-                    f"realtime_factor = {req.realtime_factor}: allowed 0 < realtime_factor <= "
-                    f"{s.max_realtime_factor} (server limit max_realtime_factor)")
+            self._check_rate(req.realtime_factor)
             live = sum(1 for r in self.active.values() if r.mode == "live" and not r.finished_state)
             if live >= s.max_live_runs:
                 raise LimitReached(f"limit max_live_runs = {s.max_live_runs}: {live} live runs are active; stop "
@@ -551,10 +554,8 @@ class RunManager:
         """Apply a change from the run's next sample; one made while the run is queued from its first sample,
         recorded as an event at t = 0."""
         run = self._live(run_id, "changes", queued=True)
-        if patch.realtime_factor is not None and patch.realtime_factor > self.settings.max_realtime_factor:
-            raise sim_core.ScenarioError(
-                f"realtime_factor = {patch.realtime_factor}: allowed 0 < realtime_factor <= "
-                f"{self.settings.max_realtime_factor} (server limit max_realtime_factor)")
+        if patch.realtime_factor is not None:
+            self._check_rate(patch.realtime_factor)
         if patch.overrides and len(run.events) + run.changing >= self.settings.max_events:
             raise Conflict(f"run {run_id} has had {self.settings.max_events} changes: allowed <= "
                            f"{self.settings.max_events} per run (server limit max_events, PM1R_MAX_EVENTS); start a "

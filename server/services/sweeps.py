@@ -44,9 +44,11 @@ from sim_core.sweep import (
     Sweep,
     SweepResult,
     axis_size,
+    count_runs,
     parse_axis,
     parse_axis_values,
     parse_monte_carlo,
+    samples_for,
     split_axis,
 )
 
@@ -168,13 +170,8 @@ class SweepManager:
                 f"axes, monte_carlo: {fields} fields ({len(req.axes)} axes, {n_mc} Monte Carlo); allowed <= "
                 f"{s.max_sweep_fields} (server limit max_sweep_fields, PM1R_MAX_SWEEP_FIELDS)")
         sizes = [_axis_size(item) for item in req.axes]
-        samples = req.samples if req.samples is not None else (100 if n_mc else 1)
-        n_runs = math.prod(n for _, n in sizes) * samples
-        if n_runs > s.max_sweep_runs:
-            shape = " x ".join(str(n) for _, n in sizes) or "1"
-            raise sim_core.ScenarioError(
-                f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed <= {s.max_sweep_runs} "
-                "(server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS)")
+        count_runs([n for _, n in sizes], samples_for(req.samples, n_mc), s.max_sweep_runs,
+                   "server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS")
         values = sum(n for _, n in sizes)
         if values > s.max_axis_values:
             each = ", ".join(f"{path} {n}" for path, n in sizes)
@@ -192,7 +189,7 @@ class SweepManager:
         base = sim_core.with_overrides(base, req.overrides, s.limits)
         axes = tuple(_axis(item, i) for i, item in enumerate(req.axes))
         mc = _monte_carlo(req.monte_carlo)
-        samples = req.samples if req.samples is not None else (100 if mc else 1)
+        samples = samples_for(req.samples, len(mc))
         return Sweep(base, axes, mc, samples=samples, seed=req.seed, limits=s.limits), preset
 
     def _check_room(self) -> None:
