@@ -309,7 +309,8 @@ class Store:
             )
 
     def update(self, run_id: str, **fields: Any) -> None:
-        allowed = {"status", "started", "finished", "t", "scenario", "lanes", "events", "message", "signals"}
+        allowed = {"status", "started", "finished", "t", "scenario", "lanes", "events", "message", "signals",
+                   "realtime_factor"}
         if not fields or not set(fields) <= allowed:
             raise ValueError(f"update: fields {sorted(fields)} not in {sorted(allowed)}")
         values = [json.dumps(v) if k in ("scenario", "lanes", "events") else v for k, v in fields.items()]

@@ -386,7 +386,7 @@ class RunManager:
                 name = await asyncio.to_thread(self.store.write_signals, run.id, signals) if run.buffer.n else None
                 self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
                                   scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
-                                  message=run.message, signals=name)
+                                  message=run.message, signals=name, realtime_factor=run.realtime_factor)
             except StorageError as exc:
                 run.save_error = f"not saved yet: {exc}"
                 kept = True

@@ -278,3 +278,15 @@ def test_live_runs_start_on_a_spare_worker(client: TestClient, until_status: Unt
     assert until_status(client, second["id"], ("running",))["worker_pid"] == spare
     for run in (first, second):
         assert client.post(f"/api/runs/{run['id']}/stop").json()["status"] == "stopped"
+
+
+def test_a_live_runs_changed_pace_is_kept_when_it_is_saved(client: TestClient, until_status: Until,
+                                                            poll: Any) -> None:
+    run = create(client, preset="C1", mode="live", realtime_factor=20, overrides={"duration": 1.0})
+    url = f"/api/runs/{run['id']}"
+    until_status(client, run["id"], ("running",))
+    r = client.patch(url, json={"realtime_factor": 40})
+    assert r.status_code == 200 and r.json()["realtime_factor"] == 40, r.text
+    until_status(client, run["id"], FINISHED)
+    poll(lambda: client.get(url).json()["saved"], "the run to say it is saved")
+    assert client.get(url).json()["realtime_factor"] == 40  # read back from the index, not the creation's 20
