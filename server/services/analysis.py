@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 import sim_core
 from server.models import AnalysisOut, AnalysisRequest
+from server.services import presets
 from sim_core.analysis import (
     INPUT_UNITS,
     INPUTS,
@@ -50,15 +51,6 @@ def parse_omega(text: str, max_points: int) -> NDArray[np.float64]:
     if not 1 <= values.size <= max_points:
         raise sim_core.ScenarioError(f"{what}: {values.size} frequencies, allowed 1 .. {max_points}")
     return values
-
-
-def scenario_of(req: AnalysisRequest, limits: sim_core.Limits) -> sim_core.Scenario:
-    """The preset or full scenario, then the overrides, validated against ``limits``."""
-    if req.scenario is not None and req.preset is not None:
-        raise sim_core.ScenarioError("give either preset or scenario, not both")
-    base = (sim_core.validate(req.scenario) if req.scenario is not None
-            else sim_core.preset(sim_core.DEFAULT_PRESET if req.preset is None else req.preset))
-    return sim_core.with_overrides(base, req.overrides, limits)
 
 
 def run(scenario: sim_core.Scenario, omega: Sequence[float] | NDArray[np.float64] | None = None,
@@ -119,6 +111,6 @@ def to_data(a: Analysis) -> dict[str, Any]:
 
 def analyze(req: AnalysisRequest, limits: sim_core.Limits) -> AnalysisOut:
     """The request's scenario analysed (CPU-bound: the route calls it off the event loop)."""
-    sc = scenario_of(req, limits)
+    sc = presets.requested(req.preset, req.scenario, req.overrides, limits)
     a = run(sc, req.omega, req.inputs, req.outputs, req.q_rest)
     return AnalysisOut.model_validate(to_data(a))

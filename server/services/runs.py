@@ -22,6 +22,7 @@ import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound, StorageError, Unavailable
 from server.models import RunCreate, RunPatch
+from server.services import presets
 from server.services.signals import NAMES, SignalBuffer
 from server.services.streams import End, Publisher
 from server.services.workers import BatchPool, WorkerHandle
@@ -112,15 +113,6 @@ class RunManager:
 
     # ------------------------------------------------------------------------------------------ create
 
-    def _scenario(self, req: RunCreate) -> sim_core.Scenario:
-        """The preset or full scenario, then the overrides; the server's limits apply to the result only
-        (so overrides may bring a preset within them, e.g. a shorter duration)."""
-        if req.scenario is not None and req.preset is not None:
-            raise sim_core.ScenarioError("give either preset or scenario, not both")
-        base = (sim_core.validate(req.scenario) if req.scenario is not None
-                else sim_core.preset(sim_core.DEFAULT_PRESET if req.preset is None else req.preset))
-        return sim_core.with_overrides(base, req.overrides, self.settings.limits)
-
     def _check_rate(self, realtime_factor: float) -> None:
         limit = self.settings.max_realtime_factor
         if realtime_factor > limit:
@@ -131,7 +123,7 @@ class RunManager:
         s = self.settings
         if self.closing:
             raise Conflict("the server is shutting down")
-        scenario = self._scenario(req)
+        scenario = presets.requested(req.preset, req.scenario, req.overrides, s.limits)
         if req.mode == "live":
             self._check_rate(req.realtime_factor)
             live = sum(1 for r in self.active.values() if r.mode == "live" and not r.finished_state)

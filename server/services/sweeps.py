@@ -24,6 +24,7 @@ import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound
 from server.models import AxisSpec, MonteCarloSpec, SweepCreate
+from server.services import presets
 from server.services.runs import now
 from server.services.signals import CSV_VALUES, PIECE
 from server.services.sweep_backends import (
@@ -182,11 +183,8 @@ class SweepManager:
     def _build(self, req: SweepCreate) -> tuple[Sweep, str | None]:
         """(In a thread: every axis value is validated on its own, a quarter of a millisecond each.)"""
         s = self.settings
-        if req.scenario is not None and req.preset is not None:
-            raise sim_core.ScenarioError("give either preset or scenario, not both")
+        base = presets.requested(req.preset, req.scenario, req.overrides, s.limits)
         preset = None if req.scenario is not None else (req.preset or sim_core.DEFAULT_PRESET)
-        base = sim_core.validate(req.scenario) if req.scenario is not None else sim_core.preset(preset or "")
-        base = sim_core.with_overrides(base, req.overrides, s.limits)
         axes = tuple(_axis(item, i) for i, item in enumerate(req.axes))
         mc = _monte_carlo(req.monte_carlo)
         samples = samples_for(req.samples, len(mc))
