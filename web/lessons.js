@@ -3,7 +3,7 @@
 // on the run as it goes (POST /api/lessons/{id}/check: the values so far, the verdict once the run has ended).
 // Progress (passed, hints shown) is kept in this browser's localStorage. A link opens a lesson: ?lesson=ID.
 
-import { request } from './api.js';
+import { api } from './api.js';
 import { fmt } from './frames.js';
 import { escapeHtml } from './history.js';
 import { diffOverrides } from './scenario.js';
@@ -16,13 +16,6 @@ const CHART_NAMES = { output: 'the output chart', voltage: 'the voltage chart', 
 const CHART_TARGET = { output: '#charts .chart-output', voltage: '#charts .chart-voltage', error: '#charts .chart-error',
   disturbance: '#charts .chart-disturbance', metrics: '.metrics-card', arm: '.arms-card',
   analysis: '#analysis' };
-
-export const lessonApi = {
-  list: () => request('GET', 'lessons'),
-  get: (id) => request('GET', `lessons/${encodeURIComponent(id)}`),
-  check: (id, run) => request('POST', `lessons/${encodeURIComponent(id)}/check`, { body: { run } }),
-  preset: (name) => request('GET', `presets/${encodeURIComponent(name)}`),
-};
 
 /** Progress per lesson id: {passed, hints, opened}; in localStorage, so it survives a reload. */
 export function loadProgress(storage = globalThis.localStorage) {
@@ -91,7 +84,7 @@ export class Lessons {
     this.root.hidden = false;
     this.button.setAttribute('aria-expanded', 'true');
     try {
-      const data = await lessonApi.list();
+      const data = await api.lessons();
       this.items = data.items;
       this.refused = data.refused;
     } catch (err) {
@@ -122,8 +115,8 @@ export class Lessons {
     let lesson;
     let base;
     try {
-      lesson = await lessonApi.get(id);
-      base = await lessonApi.preset(lesson.preset);
+      lesson = await api.lesson(id);
+      base = await api.preset(lesson.preset);
     } catch (err) {
       this.onError(err);
       return false;
@@ -306,7 +299,7 @@ export class Lessons {
     this.checking = true;
     const lesson = this.lesson;
     try {
-      const result = await lessonApi.check(lesson.id, run.id);
+      const result = await api.checkLesson(lesson.id, run.id);
       if (this.lesson !== lesson || this.getRun()?.id !== run.id) return;
       this.result = result;
       if (result.final) this.finalFor = run.id;
