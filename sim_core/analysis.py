@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -55,9 +55,17 @@ OUTPUT_UNITS: Final = {"y": "rad", "e": "rad", "u": "V", "d_hat": "rad/s^2"}
 WHERE_INPUT: Final = {"output": "output_disturbance", "input": "input_disturbance", "load": "load_torque"}
 
 MAX_FREQUENCIES: Final = 10_000
+#: the linear view describes a run while gravity's slope over its excursion changes the plant at the loop's
+#: crossover by at most this (relative), and the voltage is at its limit in at most SAT_FRAC_LIMIT of the samples
+PLANT_CHANGE_LIMIT: Final = 0.1
+SAT_FRAC_LIMIT: Final = 0.01
 MARGIN_GRID: Final = 600  # log-spaced frequencies on which the margins are read
-POLE_DEGREE_MAX: Final = 80  # above: stability by the argument principle, no pole list (a long FIR window:
-# the eigenvalues of a 600-degree companion matrix take seconds, minutes on a loaded machine)
+#: an open-loop pole counts as unstable when it grows faster than this [1/s]: |z| > exp(rate T_s). The 'paper'
+#: back-EMF sign's plant grows at about 0.01/s; a repeated root at z = 1 (an integrator chain) moves by about
+#: 1e-8 in floating point, 1e-5/s at T_s = 1 ms
+UNSTABLE_RATE: Final = 1e-3
+POLE_DEGREE_MAX: Final = 80  # states of the closed loop above which no pole list: stability by the argument principle
+# (a long FIR window: the eigenvalues of a 600-state loop take seconds, minutes on a loaded machine)
 
 
 @dataclass(frozen=True)
@@ -125,6 +133,7 @@ class LaneAnalysis:
     #: poles of the loop gain outside the unit circle (plant and controller each on its own; None: too
     #: many to list). With any, the margins alone do not decide stability (Nyquist's criterion counts them).
     open_loop_unstable: int | None
+    linear_range: LinearRange  # where a run must stay for this view to describe it
     estimation: dict[str, FrequencyResponse] = field(default_factory=dict)  # D_hat / D per input
 
     def response(self, input: str, output: str) -> FrequencyResponse:
@@ -143,22 +152,102 @@ class Analysis:
     neglected: tuple[str, ...]  # what the linear view leaves out, in words
 
 
-# ------------------------------------------------------------------------------------------ the plant
+@dataclass(frozen=True)
+class LinearRange:
+    """Where one lane's run must stay for the linear view to describe it.
+
+    Gravity's slope, eta^2 M G L cos(eta qm) / J, is frozen at the rest point. Away from it the plant the loop
+    sees changes, and what matters is how much against the loop itself: the band of the controlled output about
+    the rest point within which the changed slope alters the plant's response at the loop's gain crossover
+    ``crossover_rad_s`` by at most ``plant_change_limit`` (relative). Also the fraction of samples the voltage
+    may spend at its limit. ``None`` bounds: no such angle (no gravity, or gravity too weak beside the loop).
+    """
+
+    q_rest_rad: float
+    q_low_rad: float | None
+    q_high_rad: float | None
+    crossover_rad_s: float  # where the plant's change is weighed (the gain crossover, or sqrt(k_p) without one)
+    plant_change_limit: float  # [1]
+    sat_frac_limit: float  # [1]
 
 
-def _expm(M: NDArray[np.float64]) -> NDArray[np.float64]:
-    """exp(M) of a small matrix by scaling and squaring of its Taylor series (M's norm is modest here)."""
-    norm = float(np.max(np.sum(np.abs(M), axis=1)))
-    s = max(0, int(math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0)
-    X = M / 2.0**s
-    out = np.eye(M.shape[0])
-    term = np.eye(M.shape[0])
-    for k in range(1, 20):
-        term = term @ X / k
-        out = out + term
-    for _ in range(s):
-        out = out @ out
+@dataclass(frozen=True)
+class LinearView:
+    """Whether the linear view describes one lane's run, and why not in words."""
+
+    lane: str
+    holds: bool
+    reasons: tuple[str, ...]
+    sat_frac: float  # fraction of the samples at the voltage limit [1]
+    q_min_rad: float | None  # the run's true controlled output, lowest and highest [rad]
+    q_max_rad: float | None
+    plant_change: float  # the largest relative change of the plant at the crossover over the run's excursion [1]
+
+
+def _plant_change(scenario: Scenario, op: OperatingPoint, omega_c: float, theta: Array) -> Array:
+    """|P_theta / P_rest - 1| at omega_c: the plant with gravity's slope at link angles ``theta`` against the
+    linearised one, P = b / (s_g - omega^2 - j d omega)."""
+    p = scenario.plant
+    full = p.eta * p.eta * p.M * p.G * p.L / p.J
+    den = op.gravity_slope_1_s2 - omega_c * omega_c - 1j * op.damping_1_s * omega_c
+    delta = full * np.cos(theta) - op.gravity_slope_1_s2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        change: Array = np.abs(delta / (den + delta))
+    return change
+
+
+def _linear_range(scenario: Scenario, op: OperatingPoint, lane: ADRC | MFC | PD, margins: Margins) -> LinearRange:
+    p = scenario.plant
+    omega_c = margins.gain_crossover_rad_s or math.sqrt(max(lane.kp, 1e-12))
+    theta0 = p.eta * op.qm_rad  # the link angle gravity acts on
+    t = np.linspace(0.0, 2.0 * math.pi, 4001)
+    edges: list[float | None] = []
+    for sign in (1.0, -1.0):
+        over = np.flatnonzero(_plant_change(scenario, op, omega_c, theta0 + sign * t) > PLANT_CHANGE_LIMIT)
+        edges.append(None if over.size == 0 else float(t[over[0] - 1]))
+    to_q = p.out_gain / p.eta  # link angle -> controlled output
+    high = None if edges[0] is None else op.q_rad + edges[0] * to_q
+    low = None if edges[1] is None else op.q_rad - edges[1] * to_q
+    return LinearRange(op.q_rad, low, high, omega_c, PLANT_CHANGE_LIMIT, SAT_FRAC_LIMIT)
+
+
+def judge(analysis: Analysis, lane: str, sat_frac: float, q_min: float | None = None,
+          q_max: float | None = None) -> LinearView:
+    """Whether a run of ``lane`` that saturated ``sat_frac`` of its samples and whose true controlled output
+    stayed within [``q_min``, ``q_max``] [rad] is described by the linear view (see :class:`LinearRange`)."""
+    band = analysis.lanes[lane].linear_range
+    reasons = []
+    if sat_frac > band.sat_frac_limit:
+        reasons.append(f"the voltage was at its limit {100 * sat_frac:.0f}% of the time (the linear view leaves "
+                       "the limit out)")
+    change = 0.0
+    if q_min is not None and q_max is not None:
+        p = analysis.scenario.plant
+        theta = np.linspace(q_min, q_max, 201) * p.eta / p.out_gain
+        change = float(np.max(_plant_change(analysis.scenario, analysis.operating_point, band.crossover_rad_s,
+                                            theta)))
+    if change > band.plant_change_limit:
+        far = q_min if q_min is not None and band.q_low_rad is not None and q_min < band.q_low_rad else q_max
+        reasons.append(f"the output went to {far:.3g} rad, far from the rest point {band.q_rest_rad:.3g} rad: "
+                       f"gravity's slope there changes the plant at the loop's crossover "
+                       f"({band.crossover_rad_s:.3g} rad/s) by {100 * change:.0f}% (the view allows "
+                       f"{100 * band.plant_change_limit:.0f}%)")
+    return LinearView(lane, not reasons, tuple(reasons), sat_frac, q_min, q_max, change)
+
+
+def linear_view(analysis: Analysis, result: Any) -> dict[str, LinearView]:
+    """For each lane of a simulation ``result`` of the analysed scenario (a :class:`sim_core.Result`: metrics,
+    and signals for the excursion), whether the analysis describes its run."""
+    out = {}
+    for name, lane in result.lanes.items():
+        q = None if lane.signals is None else np.asarray(lane.signals["q"])
+        q = q[np.isfinite(q)] if q is not None else None
+        q_min, q_max = (None, None) if q is None or q.size == 0 else (float(q.min()), float(q.max()))
+        out[name] = judge(analysis, name, float(lane.metrics["sat_frac"]), q_min, q_max)
     return out
+
+
+# ------------------------------------------------------------------------------------------ the plant
 
 
 @dataclass(frozen=True)
@@ -169,6 +258,7 @@ class _Plant:
     Ad: Array  # exp(A ts)
     bd: Array  # zero-order-hold input vector
     out_gain: float
+    ss: Any  # control.StateSpace: the ZOH plant, voltage -> [y, y', y''] (see _controller_ss)
 
 
 def operating_point(scenario: Scenario, q_rest: float | None = None) -> OperatingPoint:
@@ -183,16 +273,24 @@ def operating_point(scenario: Scenario, q_rest: float | None = None) -> Operatin
 
 
 def _plant(scenario: Scenario, op: OperatingPoint) -> _Plant:
+    import control as ct  # here, not at the top: importing python-control takes seconds, sim_core must not
+
     p = scenario.plant
-    ts = scenario.ts
+    g = p.out_gain
     A = np.array([[0.0, 1.0], [-op.gravity_slope_1_s2, op.damping_1_s]])
     b_v = np.array([0.0, p.k_i / (p.R * p.J)])
     b_tau = np.array([0.0, -p.eta / p.J])
-    aug = np.zeros((3, 3))
-    aug[:2, :2] = A * ts
-    aug[:2, 2] = b_v * ts
-    E = _expm(aug)
-    return _Plant(A, b_v, b_tau, E[:2, :2], E[:2, 2], p.out_gain)
+    sysd = ct.sample_system(ct.ss(A, b_v[:, None], np.array([[g, 0.0]]), 0.0), scenario.ts, method="zoh")
+    Ad = np.asarray(sysd.A, dtype=np.float64)
+    bd = np.asarray(sysd.B, dtype=np.float64)[:, 0]
+    # for the loop's poles: the state [qm, qm', u(n-1)], the outputs y, y' and y'' (what the exact estimator reads:
+    # the acceleration at t_n under the voltage held since t_n-1)
+    A3 = np.zeros((3, 3))
+    A3[:2, :2] = Ad
+    B3 = np.array([[bd[0]], [bd[1]], [1.0]])
+    C3 = np.array([[g, 0.0, 0.0], [0.0, g, 0.0], [g * A[1, 0], g * A[1, 1], g * b_v[1]]])
+    sys3 = ct.ss(A3, B3, C3, np.zeros((3, 1)), scenario.ts)
+    return _Plant(A, b_v, b_tau, Ad, bd, g, sys3)
 
 
 def _fir(weights: Array, zinv: CArray) -> CArray:
@@ -451,10 +549,116 @@ def _margins(omega: Array, L: CArray) -> Margins:
 _Poles = tuple[CArray | None, float | None, bool]
 
 
+def _estimator(lane: MFC | PD, ts: float) -> tuple[Array, Array] | None:
+    """The FIR weights (oldest sample first) of y' and y'', or None for the exact derivatives."""
+    if lane.derivative == "exact":
+        return None
+    return algebraic_weights(lane.window, ts) if lane.derivative == "algebraic" else difference_weights(ts)
+
+
+def _controller_order(lane: ADRC | MFC | PD, ts: float) -> int:
+    """States of the controller as a state space: the ESO's, or the estimator's delay line, u(n-1) and the
+    integral."""
+    if isinstance(lane, ADRC):
+        return lane.order
+    line = 0 if lane.derivative == "exact" else (lane.window if lane.derivative == "algebraic" else 3) - 1
+    return line + (1 if isinstance(lane, MFC) else int(lane.ki > 0))
+
+
+def _controller_ss(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> Any:
+    """The controller as the kernel runs it, as a discrete-time state space from the plant's outputs [y, y',
+    y''] (see :func:`_plant`; only the exact estimator reads the last two) to the
+    voltage u, every reference and disturbance zero. With the plant it is the loop whose poles python-control
+    computes; the frequency responses come from the same equations in z (:func:`_build_z`), and a test holds
+    the two equal."""
+    import control as ct
+
+    if isinstance(lane, ADRC):
+        eso = discretize(lane.omega, lane.beta_hat, lane.order, ts, lane.discretization)
+        n = lane.order
+        Lc, Lp, Phi, Gam = eso.Lc, eso.Lp, eso.Phi, eso.Gamma
+        e0 = np.zeros(n)
+        e0[0] = 1.0
+        Ao = Phi @ (np.eye(n) - np.outer(Lc, e0)) - (1.0 - Lc[0]) * np.outer(Lp, e0)
+        Kc = Phi @ Lc + (1.0 - Lc[0]) * Lp
+        # eqs. (9), (19) from the corrected state xc = xh + Lc (y - xh0): u = -(kp y + kd xc1 + xc2) / b
+        Cu = np.zeros(n)
+        Cu[0] = lane.kd * Lc[1] + Lc[2]
+        Cu[1], Cu[2] = -lane.kd, -1.0
+        Cu /= lane.beta_hat
+        du = -(lane.kp + lane.kd * Lc[1] + Lc[2]) / lane.beta_hat
+        A = Ao + np.outer(Gam, Cu)
+        B = np.zeros((n, 3))
+        B[:, 0] = Kc + Gam * du
+        D = np.array([[du, 0.0, 0.0]])
+        return ct.ss(A, B, Cu[None, :], D, ts)
+    b = lane.b_hat
+    weights = _estimator(lane, ts)
+    m = 0 if weights is None else weights[0].shape[0] - 1  # the delay line y(n-1) ... y(n-m)
+    mfc = isinstance(lane, MFC)
+    ki = lane.ki if isinstance(lane, PD) else 0.0
+    integral = ki > 0
+    k = m + int(mfc) + int(integral)
+    A = np.zeros((k, k))
+    B = np.zeros((k, 3))
+    C = np.zeros(k)
+    D = np.zeros(3)
+    if m > 1:
+        A[1:m, : m - 1] = np.eye(m - 1)
+    if m:
+        B[0, 0] = 1.0
+    # y' and y'' as rows over [states], [inputs]
+    dy_x, dy_in, ddy_x, ddy_in = np.zeros(k), np.zeros(3), np.zeros(k), np.zeros(3)
+    if weights is None:
+        dy_in[1] = 1.0
+        ddy_in[2] = 1.0
+    else:
+        w1, w2 = weights[0][::-1], weights[1][::-1]  # newest first: w[0] multiplies y(n), w[i] y(n-i)
+        dy_in[0], ddy_in[0] = w1[0], w2[0]
+        dy_x[:m], ddy_x[:m] = w1[1:], w2[1:]
+    # b u = -kp y - kd y' [+ b u(n-1) - y'', MFC eqs. (17), (24)] [+ I, PID]
+    C -= lane.kd * dy_x
+    D -= lane.kd * dy_in
+    D[0] -= lane.kp
+    if mfc:
+        C -= ddy_x
+        D -= ddy_in
+        C[m] += b
+    if integral:  # I(n+1) = I(n) + k_i T_s e(n), e = -y
+        C[m] += 1.0
+        A[m, m] = 1.0
+        B[m, 0] = -ki * ts
+    C /= b
+    D /= b
+    if mfc:  # u(n-1) is the state m
+        A[m] = C
+        B[m] = D
+    return ct.ss(A, B, C[None, :], D[None, :], ts)
+
+
+def _listed(poles: CArray) -> _Poles:
+    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+    return poles, radius, radius < 1.0
+
+
 def _poles(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> tuple[_Poles, _Poles]:
+    """The closed loop's poles and the loop gain's (plant and controller each on its own), each as (poles or
+    None, max |pole| or None, all inside the unit circle): python-control's feedback interconnection of the
+    ZOH plant and the controller and its eigenvalues, up to POLE_DEGREE_MAX states; above (a long FIR window)
+    no list, stability by the argument principle on the equations in z."""
+    import control as ct
+
+    if 2 + _controller_order(lane, ts) > POLE_DEGREE_MAX:
+        return _poles_by_winding(lane, pl, ts)
+    K = _controller_ss(lane, pl, ts)
+    closed = ct.feedback(pl.ss, K, sign=1)  # u = K(y, y', ...): the controller's voltage is the plant's
+    opened = np.concatenate([pl.ss.poles(), K.poles()])
+    return _listed(np.asarray(closed.poles(), dtype=np.complex128)), _listed(opened.astype(np.complex128))
+
+
+def _poles_by_winding(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> tuple[_Poles, _Poles]:
     """Roots of z^neg det M(z), interpolated at roots of unity (an FFT gives the coefficients): of the closed
-    loop, and of the loop broken at the plant input (the loop gain's: plant and controller each on its own).
-    Each as (poles or None, max |pole| or None, all inside the unit circle)."""
+    loop, and of the loop broken at the plant input."""
     probe = _build_z(lane, pl, ts, np.array([1.0 + 0j]))
     k = probe.M.shape[1]
     degree = probe.neg + (k - 2)  # z appears in the 2 plant rows and each controller state's row
@@ -552,7 +756,7 @@ def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS
     z_all = np.concatenate([z, np.exp(1j * grid * ts)])
     for name, lane in scenario.lanes.items():
         try:
-            lanes[name] = _lane(name, lane, pl, ts, w, z, z_all, grid, wx, force, ins, outs)
+            lanes[name] = _lane(scenario, op, name, lane, pl, w, z_all, grid, wx, force, ins, outs)
         except np.linalg.LinAlgError:
             raise ScenarioError(f"lanes.{name}: the linearised loop is singular at one of the frequencies (a "
                                 "closed-loop pole on the unit circle there); move the frequencies or the gains"
@@ -560,9 +764,11 @@ def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS
     return Analysis(scenario, ts, w, op, lanes, neglected(scenario))
 
 
-def _lane(name: str, lane: ADRC | MFC | PD, pl: _Plant, ts: float, w: Array, z: CArray, z_all: CArray,
-          grid: Array, wx: CArray, force: CArray, ins: tuple[str, ...], outs: tuple[str, ...]) -> LaneAnalysis:
+def _lane(scenario: Scenario, op: OperatingPoint, name: str, lane: ADRC | MFC | PD, pl: _Plant, w: Array,
+          z_all: CArray, grid: Array, wx: CArray, force: CArray, ins: tuple[str, ...],
+          outs: tuple[str, ...]) -> LaneAnalysis:
     """One lane: its closed loop at the caller's frequencies, its loop gain there and on ``grid``, its poles."""
+    ts = scenario.ts
     nw = w.shape[0]
     both = _build_z(lane, pl, ts, z_all)
     L_all = _loop_gain(both)
@@ -581,12 +787,12 @@ def _lane(name: str, lane: ADRC | MFC | PD, pl: _Plant, ts: float, w: Array, z: 
                 ratio = sol["d_hat"][:, j] / d_true[:, j]
             estimation[inp] = FrequencyResponse(inp, "d_hat/d", "1", w, ratio)
     (poles, radius, stable), (open_poles, _, _) = _poles(lane, pl, ts)
-    # outside by more than a repeated root at z = 1 (an integrator chain) moves in floating point
-    n_open = None if open_poles is None else int(np.sum(np.abs(open_poles) > 1.0 + 1e-4))
+    n_open = None if open_poles is None else int(np.sum(np.abs(open_poles) > math.exp(UNSTABLE_RATE * ts)))
+    margins = _margins(grid, L_all[nw:])
     return LaneAnalysis(
         name, lane.controller, w, responses,
         FrequencyResponse("plant_input", "loop_gain", "V/V", w, L_all[:nw]),
-        _margins(grid, L_all[nw:]), poles, radius, stable, n_open, estimation)
+        margins, poles, radius, stable, n_open, _linear_range(scenario, op, lane, margins), estimation)
 
 
 def _lumped(v: CArray, lane: ADRC | MFC | PD, pl: _Plant, wx: CArray) -> CArray:

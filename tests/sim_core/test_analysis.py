@@ -288,3 +288,27 @@ def test_long_windows_stability_by_the_argument_principle(monkeypatch: pytest.Mo
     for sc, stable, res in zip(scenarios, verdicts, simulate_many(scenarios), strict=True):
         run = res.lanes["mfc"]
         assert (run.success and run.metrics["max_e"] < 1.0) == stable, sc.lanes["mfc"]
+
+
+@pytest.mark.parametrize("lane", list(LANES))
+def test_the_state_space_loop_is_the_loop_in_z(lane: str) -> None:
+    """python-control's interconnection of the ZOH plant and the controller's state space (where the poles come
+    from) and the equations in z (where the responses come from) are one loop: the same loop gain at every
+    frequency, and the same closed-loop poles as the characteristic polynomial's roots."""
+    import control as ct
+
+    import sim_core.analysis as an
+
+    sc = validate({**LINEAR, "lanes": {lane: LANES[lane]}})
+    w = np.geomspace(0.5, 3000.0, 40)
+    got = analyze(sc, w).lanes[lane]
+    pl = an._plant(sc, an.operating_point(sc))
+    K = an._controller_ss(sc.lanes[lane], pl, sc.ts)
+    series = -(K * pl.ss)  # the loop broken at the plant input: the voltage round the loop, negated
+    L = np.array([complex(np.squeeze(series(z))) for z in np.exp(1j * w * sc.ts)])
+    np.testing.assert_allclose(L, got.loop_gain.response, rtol=1e-8)
+    closed = ct.feedback(pl.ss, K, sign=1).poles()
+    (roots, _, stable), _ = an._poles_by_winding(sc.lanes[lane], pl, sc.ts)
+    assert roots is not None and got.poles is not None
+    np.testing.assert_allclose(np.poly(_nonzero(closed)).real, np.poly(_nonzero(roots)).real, atol=1e-8)
+    assert got.stable == stable
