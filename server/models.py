@@ -340,6 +340,18 @@ class MarginsOut(BaseModel):
     gain_crossover_rad_s: float | None
 
 
+class LinearRangeOut(BaseModel):
+    """Where a run must stay for the lane's linear view to describe it (sim_core.analysis.LinearRange)."""
+
+    q_rest_rad: float = Field(description="the rest point of the controlled output [rad]")
+    q_low_rad: float | None = Field(description="lowest output [rad] (null: no bound) within which gravity's slope "
+                                                "changes the plant at the crossover by at most plant_change_limit")
+    q_high_rad: float | None = Field(description="highest such output [rad] (null: no bound)")
+    crossover_rad_s: float = Field(description="where the plant's change is weighed: the loop's gain crossover")
+    plant_change_limit: float = Field(description="the relative change of the plant allowed [1]")
+    sat_frac_limit: float = Field(description="the fraction of samples the voltage may spend at its limit [1]")
+
+
 class LaneAnalysisOut(BaseModel):
     controller: str
     stable: bool = Field(description="every closed-loop pole inside the unit circle")
@@ -348,6 +360,7 @@ class LaneAnalysisOut(BaseModel):
                                                        "margins alone do not decide stability")
     poles: list[list[float]] | None = Field(description="closed-loop poles in z as [re, im]")
     margins: MarginsOut
+    linear_range: LinearRangeOut
     loop_gain: BodeOut = Field(description="L at the plant input [V/V]")
     responses: dict[str, dict[str, BodeOut]] = Field(description="responses[input][output]")
     estimation: dict[str, BodeOut] = Field(description="D_hat / D per input (ADRC, MFC)")

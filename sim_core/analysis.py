@@ -226,12 +226,14 @@ def judge(analysis: Analysis, lane: str, sat_frac: float, q_min: float | None = 
         theta = np.linspace(q_min, q_max, 201) * p.eta / p.out_gain
         change = float(np.max(_plant_change(analysis.scenario, analysis.operating_point, band.crossover_rad_s,
                                             theta)))
-    if change > band.plant_change_limit:
-        far = q_min if q_min is not None and band.q_low_rad is not None and q_min < band.q_low_rad else q_max
-        reasons.append(f"the output went to {far:.3g} rad, far from the rest point {band.q_rest_rad:.3g} rad: "
-                       f"gravity's slope there changes the plant at the loop's crossover "
-                       f"({band.crossover_rad_s:.3g} rad/s) by {100 * change:.0f}% (the view allows "
-                       f"{100 * band.plant_change_limit:.0f}%)")
+    below = q_min is not None and band.q_low_rad is not None and q_min < band.q_low_rad
+    above = q_max is not None and band.q_high_rad is not None and q_max > band.q_high_rad
+    if below or above:
+        low, high = (f"{v:.3g}" if v is not None else "none" for v in (band.q_low_rad, band.q_high_rad))
+        reasons.append(f"the output went to {q_min if below else q_max:.3g} rad, outside {low} .. {high} rad "
+                       "about the rest point: gravity's slope there changes the plant "
+                       f"at the loop's crossover ({band.crossover_rad_s:.3g} rad/s) by {100 * change:.0f}%, more "
+                       f"than the {100 * band.plant_change_limit:.0f}% the view allows")
     return LinearView(lane, not reasons, tuple(reasons), sat_frac, q_min, q_max, change)
 
 

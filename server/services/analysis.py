@@ -96,6 +96,7 @@ def to_data(a: Analysis) -> dict[str, Any]:
             "poles": None if la.poles is None or not np.all(np.isfinite(la.poles))
             else [[float(p.real), float(p.imag)] for p in la.poles],
             "margins": {k: _num(v) for k, v in dataclasses.asdict(la.margins).items()},
+            "linear_range": {k: _num(v) for k, v in dataclasses.asdict(la.linear_range).items()},
             "loop_gain": _bode(la.loop_gain),
             "responses": {i: {o: _bode(fr) for o, fr in outs.items()} for i, outs in la.responses.items()},
             "estimation": {i: _bode(fr) for i, fr in la.estimation.items()},

@@ -312,3 +312,21 @@ def test_the_state_space_loop_is_the_loop_in_z(lane: str) -> None:
     assert roots is not None and got.poles is not None
     np.testing.assert_allclose(np.poly(_nonzero(closed)).real, np.poly(_nonzero(roots)).real, atol=1e-8)
     assert got.stable == stable
+
+
+def test_the_linear_range_is_where_the_loop_gain_changes_by_the_limit() -> None:
+    """At the edges of a soft PD loop's linear range, the loop linearised there instead (q_rest = the edge) has a
+    loop gain at the crossover that differs from the rest point's by the limit (10%); ADRC's loop crosses over
+    so far above gravity's slope that no angle moves it that much."""
+    from sim_core.analysis import PLANT_CHANGE_LIMIT
+
+    sc = preset("demo", {"lanes.pd.kp": 0.05, "lanes.pd.kd": 0.3})
+    rest = analyze(sc, [1.0]).lanes
+    band = rest["pd"].linear_range
+    assert band.q_low_rad is not None and band.q_high_rad is not None
+    assert rest["adrc"].linear_range.q_low_rad is None and rest["adrc"].linear_range.q_high_rad is None
+    wc = band.crossover_rad_s
+    base = analyze(sc, [wc]).lanes["pd"].loop_gain.response[0]
+    for edge in (band.q_low_rad, band.q_high_rad):
+        moved = analyze(sc, [wc], q_rest=edge).lanes["pd"].loop_gain.response[0]
+        assert abs(moved / base - 1.0) == pytest.approx(PLANT_CHANGE_LIMIT, rel=0.02), edge

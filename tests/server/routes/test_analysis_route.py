@@ -71,3 +71,28 @@ def test_bad_requests_are_422_naming_field_value_and_range(client: TestClient, b
     detail = r.json()["detail"]
     for text in said:
         assert text in detail, detail
+
+
+def test_the_answer_says_where_a_run_must_stay(client: TestClient) -> None:
+    """Each lane's linear range is the core's; a run of a soft PD loop that leaves it is the one the core judges
+    not described, while ADRC and MFC, whose loops cross over far above gravity's slope, have no bound."""
+    soft = {"lanes.pd.kp": 0.05, "lanes.pd.kd": 0.3}
+    r = client.post("/api/analysis", json={"preset": "demo", "overrides": soft, "omega": [1.0]})
+    assert r.status_code == 200, r.text
+    got = {name: lane["linear_range"] for name, lane in r.json()["lanes"].items()}
+    sc = sim_core.preset("demo", soft)
+    core = analyze(sc, [1.0])
+    for name, la in core.lanes.items():
+        band = la.linear_range
+        assert got[name]["q_low_rad"] == (None if band.q_low_rad is None else pytest.approx(band.q_low_rad))
+        assert got[name]["q_high_rad"] == (None if band.q_high_rad is None else pytest.approx(band.q_high_rad))
+        assert got[name]["crossover_rad_s"] == pytest.approx(la.margins.gain_crossover_rad_s)
+    assert got["adrc"]["q_low_rad"] is None and got["mfc"]["q_high_rad"] is None
+    from sim_core.analysis import linear_view
+
+    run = sim_core.simulate(sc)
+    views = linear_view(core, run)
+    q = run.lanes["pd"].signals["q"]
+    outside = q.min() < got["pd"]["q_low_rad"] or q.max() > got["pd"]["q_high_rad"]
+    assert outside and not views["pd"].holds and "outside" in views["pd"].reasons[0]
+    assert views["adrc"].holds and views["mfc"].holds
