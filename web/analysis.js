@@ -2,14 +2,15 @@
 // Three log-log plots drawn as SVG: the error the disturbance leaves (at the scenario's entry point), the voltage
 // the measurement noise makes, and the loop gain at the plant input with its margins; vertical markers at the
 // frequencies of the scenario's sine disturbances with a readout in words. Redrawn shortly after every change of
-// the scenario; a run that saturates is said not to be described by the linear view.
+// the scenario; a run that saturates, or whose output goes where gravity's slope changes the plant the loop sees
+// (the band each lane's answer gives), is said not to be described by the linear view.
 
 import { api } from './api.js';
 import { LANE_COLORS, LANE_TITLES } from './controls.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
 const DELAY_MS = 15; // a dragged slider asks at most once per this; an answer overtaken by a newer one is dropped
-const SAT_LIMIT = 0.01; // a run that saturates in more than this fraction of its samples is not linear
+const SAT_LIMIT = 0.01; // saturated in more than this fraction of its samples: not linear (the answer's own wins)
 const W = 320;
 const H = 170;
 const PAD = { l: 44, r: 8, t: 18, b: 26 };
@@ -114,12 +115,59 @@ export class AnalysisPanel {
     this.timer = setTimeout(() => this.fetch(), DELAY_MS);
   }
 
-  /** The run on screen: its voltage saturation per lane (metrics.sat_frac) says whether the linear view holds. */
+  /** The run on screen: its voltage saturation per lane (metrics.sat_frac) and how far its true output q went
+   * (scanned as the samples arrive) say whether the linear view describes it. */
   setRun(run) {
     const sat = Object.fromEntries(Object.entries(run?.metrics ?? {}).map(([lane, m]) => [lane, m?.sat_frac ?? 0]));
-    if (JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
+    const moved = this.scan(run);
+    if (!moved && JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
     this.satFrac = sat;
     this.showNotice();
+  }
+
+  /** Extend each lane's lowest and highest q by the samples not yet seen; true when an extreme moved. */
+  scan(run) {
+    if (!run?.data) return false;
+    if (this.scanned?.id !== run.id || this.scanned.length > run.length) {
+      this.scanned = { id: run.id, length: 0 };
+      this.extent = {};
+    }
+    let moved = false;
+    for (const lane of run.lanes ?? []) {
+      const q = run.data[lane]?.q ?? [];
+      const ext = this.extent[lane] ?? { min: Infinity, max: -Infinity };
+      for (let i = this.scanned.length; i < q.length; i += 1) {
+        const v = q[i];
+        if (v === null || !Number.isFinite(v)) continue;
+        if (v < ext.min) { ext.min = v; moved = true; }
+        if (v > ext.max) { ext.max = v; moved = true; }
+      }
+      this.extent[lane] = ext;
+    }
+    this.scanned.length = run.length;
+    return moved;
+  }
+
+  /** Why the linear view does not describe a lane's run, in words ('' when it does). */
+  reasons(lane) {
+    const band = this.data?.lanes?.[lane]?.linear_range;
+    const limit = band?.sat_frac_limit ?? SAT_LIMIT;
+    const out = [];
+    const f = this.satFrac[lane] ?? 0;
+    if (f > limit) out.push(`saturated ${(100 * f).toFixed(0)}% of the time: the voltage hit its limit, which the `
+      + 'linearised loop leaves out');
+    const ext = this.extent?.[lane];
+    if (band && ext && ext.min <= ext.max) {
+      const low = band.q_low_rad;
+      const high = band.q_high_rad;
+      const far = low !== null && ext.min < low ? ext.min : (high !== null && ext.max > high ? ext.max : null);
+      if (far !== null) {
+        out.push(`far from the rest point: the output went to ${fmt(far)} rad, outside ${fmt(low)} .. ${fmt(high)} rad, `
+          + `where gravity's slope changes the plant at the loop's crossover (${fmt(band.crossover_rad_s)} rad/s) by `
+          + `more than ${(100 * band.plant_change_limit).toFixed(0)}%`);
+      }
+    }
+    return out.join('; ');
   }
 
   async fetch() {
@@ -147,15 +195,21 @@ export class AnalysisPanel {
   }
 
   showNotice() {
-    const lanes = Object.entries(this.satFrac).filter(([, f]) => f > SAT_LIMIT);
+    const lanes = Object.keys({ ...this.satFrac, ...(this.extent ?? {}) })
+      .map((lane) => [lane, this.reasons(lane)]).filter(([, why]) => why);
     if (!lanes.length) {
       this.notice.hidden = true;
       this.notice.textContent = '';
+      this.notice.dataset.lanes = '';
       return;
     }
-    const which = lanes.map(([lane, f]) => `${title(lane)} (saturated ${(100 * f).toFixed(0)}% of the time)`).join(', ');
-    this.notice.textContent = `The linear view does not describe this run for ${which}: the voltage hit its `
-      + 'limit, which the linearised loop leaves out. Read these plots as what the loop would do unsaturated.';
+    const which = lanes.map(([lane, why]) => `${title(lane)} (${why})`).join(', ');
+    const all = lanes.map(([, why]) => why).join(' ');
+    const would = [all.includes('saturated') ? 'without the voltage limit' : '',
+      all.includes('far from') ? 'near its rest point' : ''].filter(Boolean).join(' and ');
+    this.notice.textContent = `The linear view does not describe this run for ${which}. Read these plots as what `
+      + `the loop would do ${would}.`;
+    this.notice.dataset.lanes = lanes.map(([lane]) => lane).join(' ');
     this.notice.hidden = false;
   }
 

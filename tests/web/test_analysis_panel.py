@@ -12,7 +12,7 @@ import pytest
 from test_dashboard import load_preset, set_number
 
 import sim_core
-from sim_core.analysis import analyze
+from sim_core.analysis import analyze, linear_view
 
 Served = Any  # the conftest's fixture: pm1r serve in a subprocess
 
@@ -90,3 +90,26 @@ def test_a_saturating_run_is_said_not_to_be_described(page: Any, server: Served)
     page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
     assert notice.is_hidden()
     assert np.isfinite(drawn(page))
+
+
+def test_a_run_far_from_the_rest_point_is_said_not_to_be_described(page: Any, server: Served) -> None:
+    """A soft PD loop (k_p = 0.05, k_d = 0.3) on the demo swings the arm past the band its answer gives, where
+    gravity's slope changes the plant at its slow crossover by more than 10%: the panel names PD, far from the
+    rest point, and not ADRC or MFC (their fast loops have no such band), as sim_core's linear_view does."""
+    soft = {"lanes.pd.kp": 0.05, "lanes.pd.kd": 0.3}
+    page.goto(server.base + "/#preset=demo&" + "&".join(f"{k}={v}" for k, v in soft.items()))
+    page.wait_for_function("() => window.pm1r.state.presetName === 'demo' && "
+                           "window.pm1r.state.scenario.lanes.pd.kp === 0.05")
+    page.wait_for_function("() => window.pm1r.analysis.data?.scenario?.lanes?.pd?.kp === 0.05")
+    page.select_option("#pace", "max")
+    page.click("#btn-start")
+    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    notice = page.locator("#analysis .analysis-notice")
+    notice.wait_for(state="visible")
+    text = notice.inner_text()
+    assert "linear view does not describe this run for PD (far from the rest point" in text, text
+    assert "% of the time" not in text and "ADRC" not in text and "MFC" not in text, text
+    sc = sim_core.preset("demo", soft)
+    views = linear_view(analyze(sc, [1.0]), sim_core.simulate(sc))
+    assert page.evaluate("() => document.querySelector('#analysis .analysis-notice').dataset.lanes") == " ".join(
+        name for name, v in views.items() if not v.holds)
