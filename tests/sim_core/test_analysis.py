@@ -16,8 +16,8 @@ a sine at 2, 5, 12, 40 and 150 rad/s at each input, the steady-state amplitude a
 fitted over the last whole periods, within 1 % and 1 degree of the analysis, for ADRC (Euler, ZOH with
 n_ext = 2), MFC (algebraic, difference, exact) and PID. And where the analysis says unstable (MFC's alpha_hat
 too small, ADRC's Euler ESO at omega T_s = 1.5 < 2) the simulation diverges, where it says stable it does not.
-The noise input is checked by its identity with the output disturbance for estimators that do not see the
-disturbance's derivatives (the simulator's noise is Gaussian, not a sine).
+The noise input likewise: the simulator's noise draws are replaced by a sine in the test, so it enters at the
+samples through the simulator's own measurement path, giving the exact estimator no derivatives.
 """
 
 from __future__ import annotations
@@ -223,6 +223,55 @@ def test_responses_match_the_simulator(where: str, runs: dict[tuple[str, float],
                 measured = _phasor(t[keep], sig[out][keep], w) / (-1j * AMPLITUDE[where])
                 ratio = measured / fr.response[i]
                 label = f"{inp} at {w} rad/s, lane {name}, output {out}"
+                assert abs(ratio) == pytest.approx(1.0, abs=0.01), label
+                assert abs(math.degrees(np.angle(ratio))) < 1.0, label
+                checked += 1
+    assert checked == len(FREQS) * (4 * len(LANES) - 1)  # PID has no d_hat
+
+
+class _SineSource:
+    """Stands in for numpy's generator where the simulator draws its sensor noise: a unit sine at the frequency
+    the seed names, sample k at t_k = k T_s (the simulator scales it by measurement.noise_std)."""
+
+    def __init__(self, seed: int) -> None:
+        self.omega = FREQS[seed]
+
+    def standard_normal(self, n: int) -> np.ndarray:
+        sine: np.ndarray = np.sin(self.omega * LINEAR["ts"] * np.arange(n))
+        return sine
+
+
+NOISE_AMPLITUDE = 1e-3
+
+
+@pytest.fixture(scope="module")
+def noise_runs() -> list[Result]:
+    """The linear-regime runs with a sine as the sensor noise: the simulator's own measurement path (the noise
+    enters y at the samples and gives the exact estimator no derivatives), the sine in place of its draws."""
+    scenarios = [validate({**LINEAR, "measurement": {"noise_std": NOISE_AMPLITUDE, "seed": i}})
+                 for i in range(len(FREQS))]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(np.random, "default_rng", _SineSource)
+        return simulate_many(scenarios, keep_signals=True)
+
+
+def test_noise_responses_match_the_simulator(noise_runs: list[Result]) -> None:
+    analysis = analyze(validate(LINEAR), FREQS, inputs=["noise"])
+    checked = 0
+    for i, (w, result) in enumerate(zip(FREQS, noise_runs, strict=True)):
+        assert result.success
+        for name, lane in result.lanes.items():
+            sig = lane.signals
+            assert sig is not None and lane.metrics["sat_frac"] == 0.0
+            t = sig["t"]
+            # the sine went in where the noise does: y - q is the injected sine, nothing else
+            np.testing.assert_allclose(sig["y"] - sig["q"], NOISE_AMPLITUDE * np.sin(w * t), atol=1e-12)
+            period = 2 * math.pi / w
+            keep = t > t[-1] - period * max(1.0, math.floor(2.0 / period))
+            for out, fr in analysis.lanes[name].responses["noise"].items():
+                measured = _phasor(t[keep], sig[out][keep], w) / (-1j * NOISE_AMPLITUDE)
+                ratio = measured / fr.response[i]
+                label = f"noise at {w} rad/s, lane {name}, output {out}"
                 assert abs(ratio) == pytest.approx(1.0, abs=0.01), label
                 assert abs(math.degrees(np.angle(ratio))) < 1.0, label
                 checked += 1
