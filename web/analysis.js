@@ -7,6 +7,7 @@
 
 import { api } from './api.js';
 import { LANE_COLORS, LANE_TITLES } from './controls.js';
+import { analysisGuide } from './learn.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
 const DELAY_MS = 15; // a dragged slider asks at most once per this; an answer overtaken by a newer one is dropped
@@ -85,19 +86,7 @@ export class AnalysisPanel {
       <p class="analysis-margins"></p>
       <details class="analysis-learn">
         <summary>How to read these plots</summary>
-        <p><strong>Error per unit of disturbance</strong>: how much of a sine disturbance of each frequency stays in
-          the error once the loop has settled (1 = all of it, 0.01 = a hundredth). In C3 read with the motor angle,
-          at 12 rad/s ADRC leaves about 0.09 of the sine in e and MFC 0.009: MFC's F is recomputed from y'' at every
-          sample, while the 3-state ESO lags a 12 rad/s disturbance. Raise <em>n_ext</em> and watch ADRC's curve drop
-          (0.0075 with 2 extended states, 0.0005 with 3).</p>
-        <p><strong>Voltage per rad of sensor noise</strong>: what a noisy sensor does to u. Backward differences of
-          y'' multiply high-frequency noise by 1/T_s²; a longer algebraic window lowers it by orders of magnitude,
-          but its delay is lag inside MFC's loop, which can make the loop unstable (the margins say so).</p>
-        <p><strong>Loop gain</strong>: where |L| crosses 1, the phase margin says how close the loop is to
-          oscillating; the gain margin how much more gain it takes. With the Euler ESO, raising ω makes the
-          controller itself unstable long before ω T_s = 2; then the margins alone mislead, and the panel says
-          whether the closed-loop poles are inside the unit circle. When a run saturates, the curves describe the
-          loop without the limit, not the run.</p>
+        ${analysisGuide()}
       </details>
       <p class="error" role="alert" hidden></p>`;
     this.notice = root.querySelector('.analysis-notice');

@@ -25,6 +25,56 @@ export function presetNote(name) {
   return PRESET_NOTES[name] ?? 'Pick a preset and press Start; every control says what it does.';
 }
 
+// The Analysis panel's three plots, each in a few sentences with the paper's cases as the examples (the panel's
+// "How to read these plots" and the Learn card both show these). The figures are sim_core.analysis's for the
+// presets named; docs/analysis.md has the same with the commands that give them.
+export const ANALYSIS_NOTES = [
+  {
+    plot: 'e-dist',
+    title: 'Error per unit of disturbance',
+    text: 'How much of a sine disturbance of each frequency stays in the error once the loop has settled (1: all '
+      + 'of it, 0.01: a hundredth), at the point where the scenario\'s disturbance enters. C3\'s sine is marked '
+      + 'at 12 rad/s: read with the motor angle (C3-motor), ADRC leaves 0.093 of it in e and MFC 0.0093. MFC '
+      + 're-estimates F from y″ at every sample, while the 3-state ESO models the disturbance as constant and lags '
+      + 'a 12 rad/s sine. Raise ADRC\'s "ESO extra states": 0.0075 with 2, 0.0005 with 3, because each extra state '
+      + 'models one more derivative of the disturbance.',
+  },
+  {
+    plot: 'u-noise',
+    title: 'Voltage per rad of sensor noise',
+    text: 'What a noisy sensor does to the voltage. MFC needs y″ from the samples: backward differences multiply '
+      + 'high-frequency noise by about 4/T_s², 1.5 million V per rad at 1000 rad/s in C3-motor, so 1e-4 rad of '
+      + 'noise already swings u across its whole range. A longer algebraic window lowers that by orders of magnitude '
+      + '(28 V/rad with 100 samples), but its delay is lag inside MFC\'s own loop: with C3-motor\'s gains windows '
+      + 'of 5, 20 and 100 samples all make the linearised loop unstable. A short window breaks under noise, a long '
+      + 'one breaks the loop, unless the gains are retuned with it.',
+  },
+  {
+    plot: 'loop-gain',
+    title: 'Loop gain and margins',
+    text: 'The loop broken at the plant input. Where |L| crosses 1 (the gain crossover) the phase margin says how '
+      + 'far the loop is from oscillating; where the phase crosses −180°, the gain margin says how much more gain '
+      + 'it takes. Raise ADRC\'s ω with the Euler ESO in C3-motor: the closed-loop poles leave the unit circle '
+      + 'between 1000 and 1100 rad/s (ω T_s ≈ 1, well before the 2 at which the Euler ESO\'s own error dynamics '
+      + 'fail), while the ZOH ESO stays stable. There the margins mislead (a 63° phase margin at 1200 rad/s with an '
+      + 'unstable loop), because the loop gain has unstable poles of its own (the fast Euler ESO\'s, beside the slow '
+      + 'pair of the paper\'s plant with its back-EMF sign): the panel counts them, and then the poles decide. MFC with α̂ too small (C1, between 0.05 and 0.03) shows it in the margins directly.',
+  },
+];
+
+export const ANALYSIS_CAVEAT = 'The loops are linearised about the rest point, without Coulomb friction and the '
+  + 'voltage limit. When a run saturates, or goes so far that gravity\'s changed slope alters the plant the loop '
+  + 'sees at its crossover by more than 10%, the panel says the linear view does not describe it. The paper\'s '
+  + 'cases as printed (C1-C3) saturate most of the time; the -motor readings stay inside the limits.';
+
+function analysisNotes() {
+  return ANALYSIS_NOTES.map((n) => `<p data-plot="${n.plot}"><strong>${n.title}</strong>: ${n.text}</p>`).join('')
+    + `<p>${ANALYSIS_CAVEAT}</p>`;
+}
+
+/** The Analysis panel's reading guide, as HTML paragraphs. */
+export const analysisGuide = analysisNotes;
+
 const DEFS = `<defs><marker id="arr" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="7" markerHeight="7" orient="auto-start-reverse">
   <path d="M0,0 L10,5 L0,10 z" fill="#1b2330"/></marker></defs>`;
 
@@ -106,6 +156,10 @@ export function renderLearn(root, preset = null) {
         </div>
       </figure>
     </div>
+    <section class="learn-analysis">
+      <h3>Reading the Analysis panel: why one controller wins</h3>
+      ${analysisNotes()}
+    </section>
     <p class="help"><span class="plotted-key">Highlighted</span> signals are the ones on the charts: y and q_ref (output), u
       (voltage), d̂ (disturbance chart, beside the true lumped disturbance d = q″ − b̂ u).</p>`;
 }

@@ -113,3 +113,13 @@ def test_a_run_far_from_the_rest_point_is_said_not_to_be_described(page: Any, se
     views = linear_view(analyze(sc, [1.0]), sim_core.simulate(sc))
     assert page.evaluate("() => document.querySelector('#analysis .analysis-notice').dataset.lanes") == " ".join(
         name for name, v in views.items() if not v.holds)
+
+
+def test_the_plots_are_explained_beside_them_and_in_learn(page: Any) -> None:
+    """One reading guide (web/learn.js) in the panel and on the Learn card: a note per plot, each with its
+    paper case: C3's 12 rad/s, the short derivative window under noise, the Euler ESO at a high omega."""
+    for where in ("#analysis .analysis-learn", "#learn .learn-analysis"):
+        notes = page.locator(f"{where} p[data-plot]")
+        assert notes.evaluate_all("ps => ps.map(p => p.dataset.plot)") == ["e-dist", "u-noise", "loop-gain"]
+        texts = notes.evaluate_all("ps => ps.map(p => p.textContent)")  # folded away or hidden: not rendered
+        assert "12 rad/s" in texts[0] and "window" in texts[1] and "Euler ESO" in texts[2], texts
