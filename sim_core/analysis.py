@@ -17,7 +17,14 @@ frequency at the samples: a phasor times z^n with z = exp(j omega T_s). The loop
 small linear system in the phasors of the plant state, the voltage and the controller's states; its solution for
 a unit input is the frequency response. FIR estimators enter as their polynomials in z^-1 (a 1000-sample window
 costs a polynomial evaluation, not a 1000-state system). The same system with the loop broken at the plant input
-gives the loop gain; its determinant, a polynomial in z, gives the closed-loop poles.
+gives the loop gain. The poles come from python-control (imported at the first call, not with ``sim_core``):
+the ZOH plant (``control.sample_system``) and the controller as a discrete state space, closed by
+``control.feedback``; a test holds that loop and the equations in z equal. Above POLE_DEGREE_MAX states (a long
+FIR window) the equations' determinant, a polynomial in z, gives stability by the argument principle.
+
+Each lane also says where a run must stay for this view to describe it (:class:`LinearRange`), and
+:func:`linear_view` judges a simulated run against it: saturation, and an output so far from the rest point that
+gravity's changed slope alters the plant at the loop's crossover by more than PLANT_CHANGE_LIMIT.
 
 Inputs (unit sine of frequency omega): ``reference`` (q_ref [rad], its analytic q_ref' and q_ref'' fed forward as
 the kernel does), ``output_disturbance`` (added to the measured output [rad], its derivatives given to the exact
@@ -29,6 +36,7 @@ F [rad/s^2]; PD has none).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -150,6 +158,9 @@ class Analysis:
     operating_point: OperatingPoint
     lanes: dict[str, LaneAnalysis]
     neglected: tuple[str, ...]  # what the linear view leaves out, in words
+
+
+# ------------------------------------------------------------------------------------------ where the view holds
 
 
 @dataclass(frozen=True)
@@ -274,17 +285,33 @@ def operating_point(scenario: Scenario, q_rest: float | None = None) -> Operatin
     return OperatingPoint(qm, p.out_gain * qm, u_rest, slope, damping, p.gain)
 
 
-def _plant(scenario: Scenario, op: OperatingPoint) -> _Plant:
+@functools.lru_cache(maxsize=64)
+def _zoh(slope: float, damping: float, gain: float, ts: float) -> tuple[Array, Array]:
+    """The plant's zero-order-hold discretisation, [qm, qm'] under a held voltage: (Ad, bd).
+
+    Cached: the panel asks again at every move of a gain, the plant stays. SciPy's matrix exponential inside
+    ``control.sample_system`` wakes SciPy's own OpenBLAS thread pool, which on a loaded 2-core machine spins
+    beside numpy's and costs about 20 ms of CPU per call (benchmarks/bench_analysis.py --cold), not the 1 ms of
+    the arithmetic."""
     import control as ct  # here, not at the top: importing python-control takes seconds, sim_core must not
+
+    A = np.array([[0.0, 1.0], [-slope, damping]])
+    sysd = ct.sample_system(ct.ss(A, [[0.0], [gain]], [[1.0, 0.0]], 0.0), ts, method="zoh")
+    Ad = np.array(sysd.A, dtype=np.float64)
+    bd = np.array(sysd.B, dtype=np.float64)[:, 0]
+    Ad.flags.writeable = bd.flags.writeable = False  # shared by every caller of the cache
+    return Ad, bd
+
+
+def _plant(scenario: Scenario, op: OperatingPoint) -> _Plant:
+    import control as ct
 
     p = scenario.plant
     g = p.out_gain
     A = np.array([[0.0, 1.0], [-op.gravity_slope_1_s2, op.damping_1_s]])
     b_v = np.array([0.0, p.k_i / (p.R * p.J)])
     b_tau = np.array([0.0, -p.eta / p.J])
-    sysd = ct.sample_system(ct.ss(A, b_v[:, None], np.array([[g, 0.0]]), 0.0), scenario.ts, method="zoh")
-    Ad = np.asarray(sysd.A, dtype=np.float64)
-    bd = np.asarray(sysd.B, dtype=np.float64)[:, 0]
+    Ad, bd = _zoh(op.gravity_slope_1_s2, op.damping_1_s, float(b_v[1]), scenario.ts)
     # for the loop's poles: the state [qm, qm', u(n-1)], the outputs y, y' and y'' (what the exact estimator reads:
     # the acceleration at t_n under the voltage held since t_n-1)
     A3 = np.zeros((3, 3))
