@@ -379,3 +379,21 @@ def test_the_linear_range_is_where_the_loop_gain_changes_by_the_limit() -> None:
     for edge in (band.q_low_rad, band.q_high_rad):
         moved = analyze(sc, [wc], q_rest=edge).lanes["pd"].loop_gain.response[0]
         assert abs(moved / base - 1.0) == pytest.approx(PLANT_CHANGE_LIMIT, rel=0.02), edge
+
+
+@pytest.mark.parametrize("lane", list(LANES))
+def test_the_margins_are_where_the_loop_gain_says(lane: str) -> None:
+    """The loop gain evaluated at the crossovers the margins name: |L| = 1 and the phase 180 deg below the phase
+    margin at the gain crossover, the phase -180 deg and |L| = 1/gain margin at the phase crossover. (This is
+    also why the margins are not python-control's stability_margins: on the lane adrc its polynomial method puts
+    the gain crossovers at 26.1 and 26.4 rad/s, where |L| = 1.2; this reading finds |L| = 1 at 31.1 rad/s.)"""
+    sc = validate({**LINEAR, "lanes": {lane: LANES[lane]}})
+    m = analyze(sc, [1.0]).lanes[lane].margins
+    assert m.gain_crossover_rad_s is not None and m.phase_margin_deg is not None
+    assert m.phase_crossover_rad_s is not None and m.gain_margin is not None
+    at = analyze(sc, [m.gain_crossover_rad_s, m.phase_crossover_rad_s]).lanes[lane].loop_gain.response
+    assert abs(at[0]) == pytest.approx(1.0, abs=1e-3)
+    assert (math.degrees(np.angle(at[0])) - (m.phase_margin_deg - 180.0) + 180.0) % 360.0 - 180.0 == pytest.approx(
+        0.0, abs=0.1)
+    assert abs(at[1]) == pytest.approx(1.0 / m.gain_margin, rel=1e-2)
+    assert (math.degrees(np.angle(at[1])) + 180.0 + 180.0) % 360.0 - 180.0 == pytest.approx(0.0, abs=0.1)
