@@ -347,7 +347,8 @@ class LinearRangeOut(BaseModel):
     q_low_rad: float | None = Field(description="lowest output [rad] (null: no bound) within which gravity's slope "
                                                 "changes the plant at the crossover by at most plant_change_limit")
     q_high_rad: float | None = Field(description="highest such output [rad] (null: no bound)")
-    crossover_rad_s: float = Field(description="where the plant's change is weighed: the loop's gain crossover")
+    crossover_rad_s: float | None = Field(description="where the plant's change is weighed: the loop's gain "
+                                                      "crossover (null: not finite, gains beyond any sense)")
     plant_change_limit: float = Field(description="the relative change of the plant allowed [1]")
     sat_frac_limit: float = Field(description="the fraction of samples the voltage may spend at its limit [1]")
 
