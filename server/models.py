@@ -309,6 +309,17 @@ class LessonCheckOut(BaseModel):
 MAX_ANALYSIS_FREQUENCIES = 2000
 
 
+class ObservedRun(BaseModel):
+    """What one lane's run of the scenario did, for the verdict whether the linear view describes it."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    sat_frac: Annotated[float, Field(ge=0.0, le=1.0)] = Field(0.0, description="fraction of the samples at the "
+                                                                                 "voltage limit (metrics.sat_frac)")
+    q_min_rad: Annotated[float, Field(ge=-1e6, le=1e6)] | None = Field(None, description="lowest true output q")
+    q_max_rad: Annotated[float, Field(ge=-1e6, le=1e6)] | None = Field(None, description="highest true output q")
+
+
 class AnalysisRequest(BaseModel):
     """The linearised loops of a scenario's lanes: a preset (or a scenario), overrides, frequencies."""
 
@@ -325,6 +336,9 @@ class AnalysisRequest(BaseModel):
     outputs: list[Literal["y", "e", "u", "d_hat"]] | None = Field(None, description="outputs; default all")
     q_rest: Annotated[float, Field(ge=-1e4, le=1e4)] | None = Field(
         None, description="the controlled output's rest angle to linearise about [rad]; default the start")
+    observed: dict[str, ObservedRun] | None = Field(
+        None, description="per lane, what a run did: each such lane's answer then says in linear_view whether the "
+                          "linear view describes it")
 
 
 class BodeOut(BaseModel):
@@ -353,6 +367,15 @@ class LinearRangeOut(BaseModel):
     sat_frac_limit: float = Field(description="the fraction of samples the voltage may spend at its limit [1]")
 
 
+class LinearViewOut(BaseModel):
+    """Whether the linear view describes the observed run (sim_core.analysis.judge)."""
+
+    holds: bool
+    reasons: list[str] = Field(description="why not, in words")
+    plant_change: float | None = Field(description="largest relative change of the plant at the crossover over "
+                                                   "the run's excursion [1]")
+
+
 class LaneAnalysisOut(BaseModel):
     controller: str
     stable: bool = Field(description="every closed-loop pole inside the unit circle")
@@ -362,6 +385,7 @@ class LaneAnalysisOut(BaseModel):
     poles: list[list[float]] | None = Field(description="closed-loop poles in z as [re, im]")
     margins: MarginsOut
     linear_range: LinearRangeOut
+    linear_view: LinearViewOut | None = Field(None, description="the verdict on the observed run (null: none given)")
     loop_gain: BodeOut = Field(description="L at the plant input [V/V]")
     responses: dict[str, dict[str, BodeOut]] = Field(description="responses[input][output]")
     estimation: dict[str, BodeOut] = Field(description="D_hat / D per input (ADRC, MFC)")

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
-from server.models import AnalysisOut, AnalysisRequest
+from server.models import AnalysisOut, AnalysisRequest, ObservedRun
 from server.services import presets
 from sim_core.analysis import (
     INPUT_UNITS,
@@ -21,6 +21,8 @@ from sim_core.analysis import (
     WHERE_INPUT,
     Analysis,
     FrequencyResponse,
+    LinearView,
+    judge,
 )
 from sim_core.analysis import analyze as analyze_loops
 
@@ -86,10 +88,20 @@ def disturbance_input(scenario: sim_core.Scenario) -> str | None:
     return WHERE_INPUT[terms[0].where] if terms else None
 
 
-def to_data(a: Analysis) -> dict[str, Any]:
-    """The analysis as the API answers it (non-finite numbers as null)."""
+def verdicts(a: Analysis, observed: Mapping[str, ObservedRun]) -> dict[str, LinearView]:
+    """Whether the linear view describes each observed lane's run (an unknown lane is the caller's error)."""
+    for lane in observed:
+        if lane not in a.lanes:
+            raise sim_core.ScenarioError(f"observed.{lane}: not a lane of the scenario; lanes: {', '.join(a.lanes)}")
+    return {lane: judge(a, lane, o.sat_frac, o.q_min_rad, o.q_max_rad) for lane, o in observed.items()}
+
+
+def to_data(a: Analysis, views: Mapping[str, LinearView] | None = None) -> dict[str, Any]:
+    """The analysis as the API answers it (non-finite numbers as null), with the verdicts on observed runs."""
     lanes = {}
+    views = views or {}
     for name, la in a.lanes.items():
+        view = views.get(name)
         lanes[name] = {
             "controller": la.controller, "stable": la.stable, "spectral_radius": _num(la.spectral_radius),
             "open_loop_unstable": la.open_loop_unstable,
@@ -97,6 +109,8 @@ def to_data(a: Analysis) -> dict[str, Any]:
             else [[float(p.real), float(p.imag)] for p in la.poles],
             "margins": {k: _num(v) for k, v in dataclasses.asdict(la.margins).items()},
             "linear_range": {k: _num(v) for k, v in dataclasses.asdict(la.linear_range).items()},
+            "linear_view": None if view is None else {"holds": view.holds, "reasons": list(view.reasons),
+                                                      "plant_change": _num(view.plant_change)},
             "loop_gain": _bode(la.loop_gain),
             "responses": {i: {o: _bode(fr) for o, fr in outs.items()} for i, outs in la.responses.items()},
             "estimation": {i: _bode(fr) for i, fr in la.estimation.items()},
@@ -114,4 +128,4 @@ def analyze(req: AnalysisRequest, limits: sim_core.Limits) -> AnalysisOut:
     """The request's scenario analysed (CPU-bound: the route calls it off the event loop)."""
     sc = presets.requested(req.preset, req.scenario, req.overrides, limits)
     a = run(sc, req.omega, req.inputs, req.outputs, req.q_rest)
-    return AnalysisOut.model_validate(to_data(a))
+    return AnalysisOut.model_validate(to_data(a, verdicts(a, req.observed or {})))

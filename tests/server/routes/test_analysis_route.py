@@ -60,6 +60,8 @@ BAD: list[tuple[dict[str, Any], list[str]]] = [
     ({"preset": "C3", "overrides": {f"lanes.l{i}": {"controller": "pd"} for i in range(9)}}, ["lanes", "at most 8"]),
     ({"preset": "C3", "scenario": {}}, ["either preset or scenario"]),
     ({"preset": "C3", "frequencies": [1.0]}, ["frequencies"]),
+    ({"preset": "C3", "observed": {"pd": {}}}, ["observed.pd: not a lane of the scenario; lanes: adrc, mfc"]),
+    ({"preset": "C3", "observed": {"adrc": {"sat_frac": 2}}}, ["sat_frac", "2", "1"]),
 ]
 
 
@@ -88,6 +90,7 @@ def test_the_answer_says_where_a_run_must_stay(client: TestClient) -> None:
         assert got[name]["q_high_rad"] == (None if band.q_high_rad is None else pytest.approx(band.q_high_rad))
         assert got[name]["crossover_rad_s"] == pytest.approx(la.margins.gain_crossover_rad_s)
     assert got["adrc"]["q_low_rad"] is None and got["mfc"]["q_high_rad"] is None
+    assert all(lane["linear_view"] is None for lane in r.json()["lanes"].values())  # no run observed
     from sim_core.analysis import linear_view
 
     run = sim_core.simulate(sc)
@@ -96,3 +99,12 @@ def test_the_answer_says_where_a_run_must_stay(client: TestClient) -> None:
     outside = q.min() < got["pd"]["q_low_rad"] or q.max() > got["pd"]["q_high_rad"]
     assert outside and not views["pd"].holds and "outside" in views["pd"].reasons[0]
     assert views["adrc"].holds and views["mfc"].holds
+    # the same verdicts from the answer, given what the run did
+    observed = {name: {"sat_frac": lane.metrics["sat_frac"], "q_min_rad": float(lane.signals["q"].min()),
+                       "q_max_rad": float(lane.signals["q"].max())} for name, lane in run.lanes.items()}
+    r = client.post("/api/analysis", json={"preset": "demo", "overrides": soft, "omega": [1.0],
+                                           "observed": observed})
+    assert r.status_code == 200, r.text
+    for name, lane in r.json()["lanes"].items():
+        assert lane["linear_view"]["holds"] == views[name].holds
+        assert lane["linear_view"]["reasons"] == list(views[name].reasons)
