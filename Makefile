@@ -63,5 +63,10 @@ reproduce: $(STAMP)
 reproduce-docs: $(STAMP)
 	$(BIN)/pm1r reproduce --report-only --out docs/reproduce
 
+# the image built and used for real by a Docker engine (docs/docker.md); not part of `make test`
+.PHONY: docker-check
+docker-check:
+	$(PYTHON) docker/check.py
+
 clean:
 	rm -rf $(VENV) web/node_modules build *.egg-info .mypy_cache .pytest_cache .ruff_cache

@@ -12,12 +12,22 @@ RUN npm ci --no-audit --no-fund
 # --- the package in a virtual environment
 FROM python:3.11-slim AS build
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1
+# binutils for strip (docker/slim.py); the slim image has none
+RUN apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends binutils \
+    && rm -rf /var/lib/apt/lists/*
 RUN python -m venv /opt/pm1r
 WORKDIR /src
-COPY pyproject.toml README.md ./
+# the dependencies in a layer of their own, from pyproject.toml alone (an empty README and no packages yet), so
+# that a change to the code or the README installs the package again but not its dependencies
+COPY pyproject.toml ./
+RUN touch README.md && /opt/pm1r/bin/python -m pip install . && /opt/pm1r/bin/python -m pip uninstall --yes pm1r
+COPY README.md ./
 COPY sim_core/ sim_core/
 COPY server/ server/
-RUN /opt/pm1r/bin/python -m pip install .
+RUN /opt/pm1r/bin/python -m pip install --no-deps .
+# what the runtime does not need (debug symbols, installers, headers, test suites): docs/docker.md
+COPY docker/slim.py docker/
+RUN /opt/pm1r/bin/python docker/slim.py /opt/pm1r
 
 # --- the runtime: the virtual environment, the dashboard's files, a non-root user, the data volume
 FROM python:3.11-slim AS runtime
@@ -41,6 +51,7 @@ USER pm1r
 WORKDIR /home/pm1r
 VOLUME ["/data"]
 EXPOSE 8000
-HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+# asked every 10 s, so healthy about 10 s after the start (--start-interval needs Docker 25; 20.10 refuses it)
+HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
     CMD ["python", "-c", "import os, sys, urllib.request; port = os.environ.get('PM1R_PORT', '8000'); sys.exit(urllib.request.urlopen(f'http://127.0.0.1:{port}/api/health', timeout=4).status != 200)"]
 CMD ["pm1r", "serve"]

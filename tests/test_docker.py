@@ -6,6 +6,7 @@ kernel warm-up run here as they would in the image."""
 from __future__ import annotations
 
 import fnmatch
+import importlib.util
 import os
 import re
 import shlex
@@ -199,24 +200,45 @@ def test_pip_step_is_the_makefiles_without_the_editable_and_test_extras(
     assert len(make_target) == 1 and "-e" in make_pip
     project = make_target[0].split("[", 1)[0]
     pips = [(s, words) for s in stages for words in s.runs() if words[1:4] == ["-m", "pip", "install"]]
-    assert len(pips) == 1
-    stage, pip = pips[0]
+    assert len(pips) == 2 and pips[0][0] is pips[1][0], "the dependencies, then the package, in one stage"
+    stage = pips[0][0]
+    (deps, deps_i), (package, package_i) = ((words, runs_before(stage, words)) for _, words in pips)
     venvs = [words for words in stage.runs() if words[1:3] == ["-m", "venv"]]
-    assert len(venvs) == 1 and pip[0] == f"{venvs[0][3]}/bin/python"
-    assert pip[4:] == [project], "the image installs the package itself: not editable, no test extras"
-    # the image installs what pyproject.toml builds from: itself, its readme, its packages
+    assert len(venvs) == 1 and all(pip[0] == f"{venvs[0][3]}/bin/python" for _, pip in pips)
+    assert deps[4:] == [project] and package[4:] == ["--no-deps", project], \
+        "the image installs the package itself: not editable, no test extras"
+    # the image installs what pyproject.toml builds from: itself, its readme, its packages; the dependencies
+    # from pyproject.toml alone (the code copied after them: a change to it does not install them again)
     (workdir,) = stage.args("WORKDIR")
-    copied = {Path(workdir) / p for src, paths, _dest in copies(stage) if src is None for p in paths}
     config = tomllib.loads((REPO / "pyproject.toml").read_text())
-    needed = ["pyproject.toml", config["project"]["readme"],
-              *(p.rstrip("*") for p in config["tool"]["setuptools"]["packages"]["find"]["include"])]
+    packages = [p.rstrip("*") for p in config["tool"]["setuptools"]["packages"]["find"]["include"]]
+    needed = ["pyproject.toml", config["project"]["readme"], *packages]
     for name in needed:
-        assert Path(workdir) / name in copied, f"{name} is not copied into the stage that runs pip"
+        assert Path(workdir) / name in copied_before(stage, package_i), f"{name} is not copied before pip installs"
+    assert copied_before(stage, deps_i) == {Path(workdir) / "pyproject.toml"}
+    # the dependencies' install is left with no package of the project: only its dependencies stay
+    venv = venvs[0][3]
+    assert [f"{venv}/bin/python", "-m", "pip", "uninstall", "--yes", config["project"]["name"]] in stage.runs()
     # and the runtime gets that environment, on its PATH
     runtime = stages[-1]
-    venv = venvs[0][3]
     assert (stage.name, [venv], venv) in copies(runtime)
     assert runtime.env()["PATH"].startswith(f"{venv}/bin:")
+
+
+def runs_before(stage: Stage, words: list[str]) -> int:
+    """The index in ``stage.instructions`` of the RUN with the command ``words``."""
+    return next(i for i, (k, a) in enumerate(stage.instructions)
+                if k == "RUN" and words in [shlex.split(part) for part in a.split("&&")])
+
+
+def copied_before(stage: Stage, index: int) -> set[Path]:
+    """What the stage's COPYs from the build context put in its WORKDIR before instruction ``index``."""
+    (workdir,) = stage.args("WORKDIR")
+    out = set()
+    for k, a in stage.instructions[:index]:
+        if k == "COPY" and "--from=" not in a:
+            out.update(Path(workdir) / p for p in shlex.split(a)[:-1])
+    return out
 
 
 def dockerignore() -> list[str]:
@@ -382,3 +404,53 @@ def test_dask_is_a_dependency_of_the_image() -> None:
     config = tomllib.loads((REPO / "pyproject.toml").read_text())
     assert any(re.match(r"dask\[[^\]]*distributed", d) for d in config["project"]["dependencies"]), \
         "the image's `dask scheduler` and `dask worker` come from dask[distributed]"
+
+
+# ---------------------------------------------------------------------------------- docker/check.py's steps
+
+
+@pytest.fixture(scope="module")
+def check() -> Any:
+    """docker/check.py as a module (docker/ is no package)."""
+    spec = importlib.util.spec_from_file_location("docker_check", DOCKER / "check.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # (its dataclasses look their module up)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_checks_rest_steps_pass_against_the_server_run_here(check: Any, tmp_path: Path) -> None:
+    port = free_port()
+    app = create_app(Settings(data_dir=tmp_path / "data", port=port, workers=1, warm_workers=False))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, "the server to start")
+        api = check.Api(port)
+        assert api.answers()
+        batch = check.batch_run(api)
+        live, _first, event = check.live_run(api)
+        assert live["status"] == "completed" and event in live["events"]
+        files = check.downloads(api, batch)
+        assert files["rrd"] == app.state.manager.store.recording_path(batch["id"]).read_bytes()
+        row, table = check.sweep(api)
+        assert len(table) == row["total"] == row["n_configs"] * row["samples"] > 1
+        assert check.same_tables(table, table) == list(table[0])
+    finally:
+        server.should_exit = True
+        thread.join(30)
+
+
+def test_same_tables_names_the_first_column_and_row_that_differ(check: Any) -> None:
+    a = [{"i": "0", "adrc.iae": "0.5", "mfc.iae": "0.25"}, {"i": "1", "adrc.iae": "0.75", "mfc.iae": "0.125"}]
+    assert check.same_tables(a, [dict(r) for r in a]) == ["i", "adrc.iae", "mfc.iae"]
+    b = [dict(r) for r in a]
+    b[1]["mfc.iae"] = "0.12500000000000003"
+    with pytest.raises(check.CheckFailed, match=r"column mfc\.iae differs first at row 1: 0\.125 / 0\.125000"):
+        check.same_tables(a, b)
+    with pytest.raises(check.CheckFailed, match="columns differ"):
+        check.same_tables(a, [{"i": "0", "adrc.iae": "0.5"}, {"i": "1", "adrc.iae": "0.75"}])
+    with pytest.raises(check.CheckFailed, match="have 2 and 1 rows"):
+        check.same_tables(a, a[:1])
