@@ -321,7 +321,8 @@ def downloads(api: Api, run: dict[str, Any]) -> dict[str, bytes]:
     return {"rrd": rrd, "csv": text, "parquet": parquet}
 
 
-def sweep(api: Api) -> tuple[dict[str, Any], list[dict[str, str]]]:
+def sweep(api: Api, save: Path | None = None) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """SWEEP through /api/sweeps: (the sweep, its table as CSV rows); the CSV also written to ``save``."""
     sw = api.json("POST", "/api/sweeps", SWEEP, expect=201)
 
     def done() -> dict[str, Any] | None:
@@ -331,8 +332,11 @@ def sweep(api: Api) -> tuple[dict[str, Any], list[dict[str, str]]]:
         return row if row["status"] == "completed" else None
 
     row: dict[str, Any] = wait_for(f"sweep {sw['id']}", done, RUN_S, 0.2)
-    table = list(csv.DictReader(io.StringIO(api.request("GET", f"/api/sweeps/{sw['id']}/results?format=csv")
-                                            .decode())))
+    text = api.request("GET", f"/api/sweeps/{sw['id']}/results?format=csv").decode()
+    if save is not None:
+        save.parent.mkdir(parents=True, exist_ok=True)
+        save.write_text(text)
+    table = list(csv.DictReader(io.StringIO(text)))
     if len(table) != row["total"] or row["done"] != row["total"]:
         raise CheckFailed(f"sweep {sw['id']}: {len(table)} rows, {row['done']} of {row['total']} runs done")
     return row, table
@@ -356,10 +360,17 @@ def dask_profile(session: Session, local_table: list[dict[str, str]]) -> tuple[i
     """docker/compose.yml's dask profile with host networking: (workers, columns compared, the backend)."""
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    scheduler = session.run("scheduler", command=["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                                  "--no-dashboard"])
+    # compose's health checks: the scheduler's port answers; a worker has none (the image's asks /api/health)
+    probe = f"import socket; socket.create_connection(('127.0.0.1', {port}), timeout=4).close()"
+    scheduler = session.run("scheduler", "--health-cmd", f'python -c "{probe}"', "--health-interval", "10s",
+                            "--health-start-period", "20s",
+                            command=["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                     "--no-dashboard"])
+    # compose: the workers and the server start once the scheduler is healthy
+    wait_for("the scheduler's health check to say healthy", lambda: health(scheduler) == "healthy", HEALTHY_S, 0.2)
     for i in (1, 2):
-        session.run(f"worker{i}", command=["dask", "worker", address, "--host", "127.0.0.1", "--no-dashboard"])
+        session.run(f"worker{i}", "--no-healthcheck",
+                    command=["dask", "worker", address, "--host", "127.0.0.1", "--no-dashboard"])
     count = ("import sys; from distributed import Client\n"
              f"with Client('{address}', timeout=10) as c: print(len(c.nthreads()))")
 
@@ -370,7 +381,7 @@ def dask_profile(session: Session, local_table: list[dict[str, str]]) -> tuple[i
 
     n = wait_for("two Dask workers at the scheduler", workers, HEALTHY_S, 0.5)
     _, api, _, _ = start_server(session, "dask-server", env={"PM1R_DASK_ADDRESS": address})
-    row, table = sweep(api)
+    row, table = sweep(api, REPO / "build" / "docker-check-sweep-dask.csv")
     if "Dask" not in row["backend"]:
         raise CheckFailed(f"the sweep ran on {row['backend']}, not the Dask cluster")
     return int(n), same_tables(local_table, table), str(row["backend"])
@@ -455,7 +466,7 @@ def main(argv: list[str] | None = None) -> int:
             if root or not procs or user in ("", "root", "0"):
                 raise CheckFailed(f"image user {user!r}; processes as root: {root or procs}")
         with step("sweep on the server's own processes"):
-            local, local_table = sweep(api)
+            local, local_table = sweep(api, REPO / "build" / "docker-check-sweep-local.csv")
         with step("a new container on the same volume keeps the runs; --rerun's viewer answers"):
             session.remove(name)
             web_port = free_port()
@@ -475,13 +486,19 @@ def main(argv: list[str] | None = None) -> int:
             with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=30) as resp:
                 if resp.status != 200:
                     raise CheckFailed(f"the Rerun web viewer answers {resp.status}")
+        session.remove(name)
         with step("dask profile: scheduler, two workers, a server on it; its sweep table equals the local one"):
             workers, columns, backend = dask_profile(session, local_table)
             figures["dask"] = f"{workers} workers, {len(local_table)} rows x {len(columns)} columns equal " \
                               f"({local['backend']} / {backend})"
+        for container in list(session.containers):
+            session.remove(container)
         with step("pm1r reproduce in the image"):
-            out = docker("run", "--rm", "--network", "none", args.image, "sh", "-c",
-                         "pm1r reproduce --out /tmp/reproduce >/dev/null && ls /tmp/reproduce", timeout=RUN_S * 4)
+            reproduce = f"pm1r-check-{session.tag}-reproduce"
+            session.containers.append(reproduce)
+            out = docker("run", "--rm", "--name", reproduce, "--network", "none", "--no-healthcheck", args.image,
+                         "sh", "-c", "pm1r reproduce --out /tmp/reproduce >/dev/null && ls /tmp/reproduce",
+                         timeout=RUN_S * 4)
             made = out.split()
             if "report.md" not in made or not any(f.endswith(".png") for f in made) \
                     or not any(f.endswith(".rrd") for f in made):

@@ -25,7 +25,8 @@ LOADS = "import ctypes, sys; ctypes.CDLL(sys.argv[1])"
 PYARROW = ["libarrow_flight.so*", "libarrow_python_flight.so*", "_flight.*.so", "libarrow_s3.so*", "_s3fs.*.so",
            "_pyarrow_cpp_tests.*", "include", "src", "tests", "includes"]
 SOURCES = ["*.pyx", "*.pxd", "*.pxi", "*.h", "*.hpp"]
-TESTED = ["numba", "numpy", "llvmlite", "matplotlib", "pyarrow", "PIL", "fontTools", "kiwisolver", "contourpy"]
+TESTED = ["numba", "numpy", "llvmlite", "matplotlib", "pyarrow", "PIL", "fontTools", "kiwisolver", "contourpy",
+          "scipy", "control"]  # (scipy and control: should they become dependencies)
 
 
 def say(text: str) -> None:
