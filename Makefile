@@ -66,7 +66,7 @@ reproduce-docs: $(STAMP)
 # the image built and used for real by a Docker engine (docs/docker.md); not part of `make test`
 .PHONY: docker-check
 docker-check:
-	$(PYTHON) docker/check.py
+	$(PYTHON) docker/check.py --pm1r $(BIN)/pm1r
 
 clean:
 	rm -rf $(VENV) web/node_modules build *.egg-info .mypy_cache .pytest_cache .ruff_cache

@@ -217,7 +217,9 @@ class Session:
     def logs(self) -> None:
         for name in self.containers:
             say(f"--- docker logs {name} (last 30 lines)")
-            say(docker("logs", "--tail", "30", name, check=False))
+            logs = subprocess.run(["docker", "logs", "--tail", "30", name], stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True, timeout=60)  # (the container's stderr too)
+            say(logs.stdout)
 
 
 def health(name: str) -> str:
@@ -255,8 +257,8 @@ def uids(name: str) -> dict[str, int]:
 # ---------------------------------------------------------------------------------------------- the steps
 
 
-DEMO = {"preset": "demo", "overrides": {"duration": 4.0}}
-SWEEP = {"preset": "demo", "overrides": {"duration": 2.0}, "axes": ["lanes.adrc.omega=40:240:5"],
+DEMO: dict[str, Any] = {"preset": "demo", "overrides": {"duration": 4.0}}
+SWEEP: dict[str, Any] = {"preset": "demo", "overrides": {"duration": 2.0}, "axes": ["lanes.adrc.omega=40:240:5"],
          "monte_carlo": ["plant.J=rel:0.2"], "samples": 4, "seed": 7}
 
 
@@ -379,12 +381,28 @@ def dask_profile(session: Session, local_table: list[dict[str, str]]) -> tuple[i
         out = docker("exec", scheduler, "python", "-c", count, check=False, timeout=60)
         return int(out.strip()) if out.strip().isdigit() and int(out.strip()) >= 2 else 0
 
-    n = wait_for("two Dask workers at the scheduler", workers, HEALTHY_S, 0.5)
+    n = wait_for("two Dask workers at the scheduler", workers, HEALTHY_S, 2.0)  # (each look starts a Python)
     _, api, _, _ = start_server(session, "dask-server", env={"PM1R_DASK_ADDRESS": address})
     row, table = sweep(api, REPO / "build" / "docker-check-sweep-dask.csv")
     if "Dask" not in row["backend"]:
         raise CheckFailed(f"the sweep ran on {row['backend']}, not the Dask cluster")
     return int(n), same_tables(local_table, table), str(row["backend"])
+
+
+def cli_sweep(pm1r: Path, out: Path = REPO / "build" / "docker-check-sweep-host.csv") -> list[dict[str, str]]:
+    """SWEEP with ``pm1r sweep`` of this machine's installation (the engine outside any container), its table
+    also written to ``out``."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    args = [str(pm1r), "sweep", "--preset", str(SWEEP["preset"]), "--samples", str(SWEEP["samples"]),
+            "--seed", str(SWEEP["seed"]), "--csv", str(out)]
+    for path, value in SWEEP["overrides"].items():
+        args += ["--set", f"{path}={value}"]
+    args += [w for axis in SWEEP["axes"] for w in ("--axis", axis)]
+    args += [w for spread in SWEEP["monte_carlo"] for w in ("--monte-carlo", spread)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=RUN_S, cwd=REPO)
+    if proc.returncode:
+        raise CheckFailed(f"{' '.join(args)}: exit {proc.returncode}\n{proc.stderr[-2000:]}")
+    return list(csv.DictReader(io.StringIO(out.read_text())))
 
 
 def build(image: str, no_cache: bool) -> float:
@@ -437,6 +455,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-build", action="store_true", help="check the image as it is")
     parser.add_argument("--no-cache", action="store_true", help="build without the layer cache (a cold build)")
     parser.add_argument("--sizes", action="store_true", help="print what the image is made of, and stop")
+    parser.add_argument("--pm1r", type=Path, default=REPO / ".venv" / "bin" / "pm1r",
+                        help="this machine's pm1r, whose `pm1r sweep` gives the table too, if it is there "
+                             "(default .venv/bin/pm1r)")
     args = parser.parse_args(argv)
     figures: dict[str, str] = {}
     session = Session(args.image)
@@ -467,6 +488,14 @@ def main(argv: list[str] | None = None) -> int:
                 raise CheckFailed(f"image user {user!r}; processes as root: {root or procs}")
         with step("sweep on the server's own processes"):
             local, local_table = sweep(api, REPO / "build" / "docker-check-sweep-local.csv")
+        with step("the server shuts down on SIGTERM (docker stop), before it would be killed"):
+            t0 = time.monotonic()
+            docker("stop", "--time", "30", name, timeout=120)
+            figures["docker stop"] = f"{time.monotonic() - t0:.1f} s"
+            code = docker("inspect", "-f", "{{.State.ExitCode}}", name).strip()
+            # 143 = 128 + SIGTERM: uvicorn raises the signal again once it has shut down; 137: killed after 30 s
+            if code not in ("0", "143"):
+                raise CheckFailed(f"docker stop: the server exited with status {code}, not 0 or 143")
         with step("a new container on the same volume keeps the runs; --rerun's viewer answers"):
             session.remove(name)
             web_port = free_port()
@@ -493,6 +522,12 @@ def main(argv: list[str] | None = None) -> int:
                               f"({local['backend']} / {backend})"
         for container in list(session.containers):
             session.remove(container)
+        if args.pm1r.exists():
+            with step(f"the same sweep with {args.pm1r} sweep, outside the containers: the same table"):
+                columns = same_tables(local_table, cli_sweep(args.pm1r))
+                figures["dask"] += f"; {args.pm1r} sweep: the same {len(columns)} columns"
+        else:
+            say(f"skip  the sweep outside the containers: no {args.pm1r} (--pm1r)")
         with step("pm1r reproduce in the image"):
             reproduce = f"pm1r-check-{session.tag}-reproduce"
             session.containers.append(reproduce)

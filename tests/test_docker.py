@@ -438,6 +438,9 @@ def test_the_checks_rest_steps_pass_against_the_server_run_here(check: Any, tmp_
         row, table = check.sweep(api)
         assert len(table) == row["total"] == row["n_configs"] * row["samples"] > 1
         assert check.same_tables(table, table) == list(table[0])
+        # and pm1r sweep, as the check runs it outside the containers, gives the server's table
+        pm1r = Path(sys.executable).with_name("pm1r")
+        assert check.same_tables(table, check.cli_sweep(pm1r, tmp_path / "cli.csv")) == list(table[0])
     finally:
         server.should_exit = True
         thread.join(30)
