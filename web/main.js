@@ -8,11 +8,12 @@ import { Charts } from './charts.js';
 import { Controls, LANE_TITLES, LANES } from './controls.js';
 import { DRAWN, eventLabel, fmt, RunData } from './frames.js';
 import { History } from './history.js';
-import { presetNote, renderLearn, PRESET_NOTES } from './learn.js';
+import { presetNote, renderLearn } from './learn.js';
 import { lessonFromUrl, Lessons } from './lessons.js';
 import { renderMetrics } from './metrics.js';
 import { applyOverrides, clone, decodeShare, diffOverrides, encodeShare, errorField, getPath, setPath } from './scenario.js';
 import { RunStream, streamUrl } from './socket.js';
+import { expose } from './testapi.js';
 
 const $ = (id) => document.getElementById(id);
 const TARGET_POINTS = 10000; // per signal over a whole run: keeps the stream and the charts light
@@ -782,8 +783,11 @@ window.addEventListener('hashchange', async () => {
   try { await loadPreset(shared.preset ?? state.presetName, shared.overrides); } catch (err) { showApiError(err, 'preset'); }
 });
 
-// For the browser tests and curious users: the state, read-only by convention.
-window.pm1r = { state, getPath, PRESET_NOTES, charts: () => charts, lessons, analysis };
+expose('pm1r', {
+  phase: () => state.phase, run: () => state.run, compare: () => state.compare, presetName: () => state.presetName,
+  base: () => state.base, scenario: () => state.scenario, dirty: () => state.dirty,
+  lesson: () => lessons.lesson ?? null,
+}, { plots: () => (charts ? charts.plots.map((p) => p.plot) : []), analysis, getPath });
 
 requestAnimationFrame(frame);
 boot();

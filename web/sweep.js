@@ -7,6 +7,7 @@ import { ApiError, apiUrl, NetworkError, request } from './api.js';
 import { el, LANE_COLORS, LANE_PARAMS, LANE_TITLES, SCENARIO_FIELDS } from './controls.js';
 import { COLUMNS } from './metrics.js';
 import { encodeShare } from './scenario.js';
+import { expose } from './testapi.js';
 
 const $ = (id) => document.getElementById(id);
 const SVG = 'http://www.w3.org/2000/svg';
@@ -500,7 +501,6 @@ async function boot() {
   document.body.dataset.ready = '1';
 }
 
-// For the browser tests and curious users: the state, read-only by convention.
-window.pm1rSweep = { state, liveLink };
+expose('pm1rSweep', { sweep: () => state.sweep });
 
 boot();

@@ -80,13 +80,13 @@ def test_a_saturating_run_is_said_not_to_be_described(page: Any, server: Served)
     notice = page.locator("#analysis .analysis-notice")
     notice.wait_for(state="visible")
     assert "linear view does not describe this run" in notice.inner_text()
-    run_id = page.evaluate("() => window.pm1r.state.run.id")
+    run_id = page.evaluate("() => window.pm1r.run.id")
     sat = {lane: m["metrics"]["sat_frac"] for lane, m in server.run(run_id)["lanes"].items()}
     assert max(sat.values()) > 0.01
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    page.wait_for_function("() => window.pm1r.phase === 'finished'")
     # the demo does not saturate: no notice for its run
     load_preset(page, "demo")
     page.click("#btn-start")
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    page.wait_for_function("() => window.pm1r.phase === 'finished'")
     assert notice.is_hidden()
     assert np.isfinite(drawn(page))

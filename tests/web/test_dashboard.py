@@ -29,7 +29,7 @@ PRESETS = {"C1", "C2", "C3", "C1-motor", "C2-motor", "C3-motor", "demo"}
 
 def load_preset(page: Any, name: str) -> None:
     page.select_option("#preset", name)
-    page.wait_for_function("n => window.pm1r.state.presetName === n && window.pm1r.state.base.name === n", arg=name)
+    page.wait_for_function("n => window.pm1r.presetName === n && window.pm1r.base.name === n", arg=name)
 
 
 def set_number(page: Any, path: str, value: float | str) -> None:
@@ -49,13 +49,13 @@ def key(page: Any, name: str) -> None:
 
 def start(page: Any) -> str:
     page.click("#btn-start")
-    page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
-    run_id: str = page.evaluate("() => window.pm1r.state.run.id")
+    page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running'")
+    run_id: str = page.evaluate("() => window.pm1r.run.id")
     return run_id
 
 
 def reached(page: Any, t: float) -> None:
-    page.wait_for_function("t => window.pm1r.state.run.length > 0 && window.pm1r.state.run.tReached >= t", arg=t)
+    page.wait_for_function("t => window.pm1r.run.length > 0 && window.pm1r.run.tReached >= t", arg=t)
 
 
 def finished(server: Served, run_id: str) -> dict[str, Any]:
@@ -69,7 +69,7 @@ def finished(server: Served, run_id: str) -> dict[str, Any]:
 
 def labels(page: Any, chart: int = 0) -> list[str]:
     """The series a chart draws (its legend), the time axis left out."""
-    names: list[str] = page.evaluate("i => window.pm1r.charts().plots[i].plot.series.slice(1).map(s => s.label)", chart)
+    names: list[str] = page.evaluate("i => window.pm1r.plots()[i].series.slice(1).map(s => s.label)", chart)
     return names
 
 
@@ -83,7 +83,7 @@ def shown_lanes(page: Any) -> dict[str, list[str]]:
 
 # Pixels of a chart's canvas in a colour, in a column 5 px wide at time t (the marks are drawn on the canvas).
 MARK_PIXELS = """([i, t, rgb]) => {
-    const u = window.pm1r.charts().plots[i].plot;
+    const u = window.pm1r.plots()[i];
     const x = Math.round(u.valToPos(t, 'x', true));
     const px = u.ctx.getImageData(x - 2, u.bbox.top, 5, u.bbox.height).data;
     let n = 0;
@@ -104,7 +104,7 @@ def shows(page: Any, selector: str, text: str) -> None:
 
 def ended(page: Any) -> None:
     """The page has the run's end and has drawn it (it draws at the next animation frame, when it is dirty)."""
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished' && !window.pm1r.state.dirty")
+    page.wait_for_function("() => window.pm1r.phase === 'finished' && !window.pm1r.dirty")
 
 
 def stop(page: Any, server: Served, run_id: str) -> dict[str, Any]:
@@ -128,21 +128,36 @@ def test_page_loads_without_console_errors(page: Any, console: Console, server: 
     assert console.errors() == []
 
 
+def test_the_pages_expose_exactly_the_declared_test_api(page: Any, server: Served) -> None:
+    """``window.pm1r`` and ``window.pm1rSweep`` (web/testapi.js) hold what these tests read, read-only."""
+    sources = "".join(p.read_text() for p in Path(__file__).parent.glob("test_*.py"))
+    for name, url in (("pm1r", "/"), ("pm1rSweep", "/sweep.html")):
+        read = set(re.findall(rf"window\.{name}\.(\w+)", sources))
+        page.goto(server.base + url)
+        page.wait_for_selector("body[data-ready='1']")
+        exposed = set(page.evaluate(f"() => Object.keys(window.{name})"))
+        assert exposed == read, (name, exposed ^ read)
+        key = sorted(read)[0]
+        assert page.evaluate(f"""() => {{ 'use strict';
+            try {{ window.{name}.{key} = 'changed'; }} catch (e) {{ return e instanceof TypeError; }}
+            return false; }}""")
+
+
 def test_c2_start_shows_both_lanes_in_the_charts(page: Any, server: Served, console: Console) -> None:
     load_preset(page, "C2")
     set_number(page, "duration", 2)
     page.select_option("#pace", "5")
     run_id = start(page)
     page.wait_for_function("""() => {
-        const run = window.pm1r.state.run;
-        const plots = window.pm1r.charts().plots;
+        const run = window.pm1r.run;
+        const plots = window.pm1r.plots();
         return run.length > 20 && ['adrc', 'mfc'].every(l => run.data[l].y.some(v => v !== null))
-            && plots.every(p => p.plot.data[0].length > 20
-                && p.plot.data.slice(1).every(s => s.length === p.plot.data[0].length));
+            && plots.every(p => p.data[0].length > 20
+                && p.data.slice(1).every(s => s.length === p.data[0].length));
     }""")
-    labels = page.evaluate("() => window.pm1r.charts().plots[0].plot.series.map(s => s.label)")
+    labels = page.evaluate("() => window.pm1r.plots()[0].series.map(s => s.label)")
     assert {"ADRC y", "MFC y", "q_ref"} <= set(labels)
-    colours = page.evaluate("() => window.pm1r.charts().plots[1].plot.series.slice(1).map(s => s.stroke())")
+    colours = page.evaluate("() => window.pm1r.plots()[1].series.slice(1).map(s => s.stroke())")
     assert colours == ["#1f77b4", "#ff7f0e"]
     run = finished(server, run_id)
     assert run["status"] == "completed" and set(run["lanes"]) == {"adrc", "mfc"}
@@ -171,7 +186,7 @@ def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served)
     assert events[-1]["t"] >= 4.5
     page.wait_for_selector('#charts[data-events="1"]')
     assert "ADRC ω" in page.locator("#event-list").inner_text()
-    page.wait_for_function("() => window.pm1r.state.run.events.length === 1")
+    page.wait_for_function("() => window.pm1r.run.events.length === 1")
     # The mark is drawn on the charts at the change's time, and nowhere else.
     # (waited for: the canvas redraws on the page's next animation frame, late on a loaded machine)
     page.wait_for_function(f"a => ({MARK_PIXELS})(a) > 20", arg=[0, events[-1]["t"], EVENT_RGB])
@@ -180,17 +195,17 @@ def test_a_slider_moved_mid_run_is_applied_and_marked(page: Any, server: Served)
     reached(page, events[-1]["t"] + 6)  # the change still in the window, 4 s from its left edge
     screenshot(page, "dashboard.png")
     # While it runs the charts show the last 10 s, on every chart alike; when it is over, the whole run.
-    x_min, x_max = page.evaluate("() => [window.pm1r.charts().plots[0].plot.scales.x.min,"
-                                 " window.pm1r.charts().plots[0].plot.scales.x.max]")
+    x_min, x_max = page.evaluate("() => [window.pm1r.plots()[0].scales.x.min,"
+                                 " window.pm1r.plots()[0].scales.x.max]")
     assert x_max - x_min == pytest.approx(10.0) and x_min > 0
-    assert page.evaluate("() => new Set(window.pm1r.charts().plots.map(p => p.plot.scales.x.min)).size") == 1
+    assert page.evaluate("() => new Set(window.pm1r.plots().map(p => p.scales.x.min)).size") == 1
     page.fill("#window-s", "4")
     page.press("#window-s", "Tab")
-    page.wait_for_function("() => window.pm1r.charts().plots.every(p => Math.abs(p.plot.scales.x.max"
-                           " - p.plot.scales.x.min - 4) < 1e-9)")
+    page.wait_for_function("() => window.pm1r.plots().every(p => Math.abs(p.scales.x.max"
+                           " - p.scales.x.min - 4) < 1e-9)")
     run = stop(page, server, run_id)
-    page.wait_for_function("t => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
-                           " && Math.abs(p.plot.scales.x.max - t) < 0.01)", arg=run["t"])
+    page.wait_for_function("t => window.pm1r.plots().every(p => p.scales.x.min === 0"
+                           " && Math.abs(p.scales.x.max - t) < 0.01)", arg=run["t"])
 
 
 def test_the_disturbance_switch_hits_the_running_system(page: Any, server: Served) -> None:
@@ -206,7 +221,7 @@ def test_the_disturbance_switch_hits_the_running_system(page: Any, server: Serve
         return events[0] if events else None
 
     event = wait_for(switched, "the run's events to show the disturbance switched off")
-    page.wait_for_function("t => window.pm1r.state.run.tReached > t + 0.2", arg=event["t"])
+    page.wait_for_function("t => window.pm1r.run.tReached > t + 0.2", arg=event["t"])
     run = stop(page, server, run_id)
     assert run["scenario"]["disturbance"]["enabled"] is False
     # C2 adds 10 rad to the sensor: before the switch y - q = 10, from the switch on the sensor is the link.
@@ -247,9 +262,9 @@ def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: 
     assert {r.recording_id for r in RrdReader(tmp_path / "run.rrd").recordings()} == {run_id}
     # Opening it from the history draws the whole run.
     row.locator("button[data-act=open]").click()
-    page.wait_for_function("id => window.pm1r.state.run.id === id && window.pm1r.state.run.finished", arg=run_id)
+    page.wait_for_function("id => window.pm1r.run.id === id && window.pm1r.run.finished", arg=run_id)
     page.wait_for_function("() => document.querySelector('#viewing').textContent.startsWith('Viewing run')")
-    x_max = page.evaluate("() => window.pm1r.charts().plots[0].plot.scales.x.max")
+    x_max = page.evaluate("() => window.pm1r.plots()[0].scales.x.max")
     assert x_max == pytest.approx(1.5, abs=0.01)
     with page.expect_download() as png:
         page.click("#btn-png")
@@ -265,24 +280,24 @@ def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: 
     page.mouse.down()
     page.mouse.move(box["x"] + box["width"] * 0.5, y, steps=5)
     page.mouse.up()
-    ranges = page.evaluate("() => window.pm1r.charts().plots.map(p => [p.plot.scales.x.min, p.plot.scales.x.max])")
+    ranges = page.evaluate("() => window.pm1r.plots().map(p => [p.scales.x.min, p.scales.x.max])")
     assert len({tuple(r) for r in ranges}) == 1, "every chart shows the same span"
     x0, x1 = ranges[0]
     assert 0.25 < x0 < 0.5 and 0.6 < x1 < 0.9, ranges  # a quarter to a half of the 1.5 s run
     assert not page.locator("#follow").is_checked()
     page.locator(".chart-output .u-over").dblclick()
-    page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0"
-                           " && p.plot.scales.x.max > 1.49)")
+    page.wait_for_function("() => window.pm1r.plots().every(p => p.scales.x.min === 0"
+                           " && p.scales.x.max > 1.49)")
 
 
 def test_a_diverged_lane_is_named_at_its_lane_while_the_others_carry_on(page: Any, server: Served) -> None:
     # Without the voltage limit a huge MFC gain drives its state to infinity; ADRC on the same plant is fine.
     page.goto(server.base + "/#preset=C1&duration=60&pace=2&plant.u_max=null&lanes.mfc.kp=1e8&lanes.mfc.kd=1e5")
-    page.wait_for_function("() => window.pm1r.state.presetName === 'C1' && window.pm1r.state.scenario.duration === 60")
+    page.wait_for_function("() => window.pm1r.presetName === 'C1' && window.pm1r.scenario.duration === 60")
     run_id = start(page)
     status = page.locator(".lane-card.lane-mfc .lane-status")
     status.wait_for(state="visible")
-    assert page.evaluate("() => window.pm1r.state.phase") == "running"
+    assert page.evaluate("() => window.pm1r.phase") == "running"
     at = wait_for(lambda: server.run(run_id)["lanes"].get("mfc", {}).get("diverged_at"),
                   "the server to report the divergence")
     assert server.run(run_id)["status"] == "running" and server.run(run_id)["lanes"]["adrc"]["status"] != "diverged"
@@ -293,7 +308,7 @@ def test_a_diverged_lane_is_named_at_its_lane_while_the_others_carry_on(page: An
     # ADRC goes on being drawn after MFC's divergence, on a y range of its own samples, not of MFC's blow-up.
     reached(page, at + 1.0)
     drawn = page.evaluate("""() => {
-        const run = window.pm1r.state.run, y = window.pm1r.charts().plots[0].plot.scales.y;
+        const run = window.pm1r.run, y = window.pm1r.plots()[0].scales.y;
         return {adrc: run.latest('adrc', 'y'), mfc: run.data.mfc.y[run.length - 1], yMax: y.max, yMin: y.min};
     }""")
     assert drawn["adrc"] is not None and drawn["mfc"] is None
@@ -305,7 +320,7 @@ def test_a_diverged_lane_is_named_at_its_lane_while_the_others_carry_on(page: An
     assert run["t"] > at + 1.0
     assert f"MFC diverged at t = {at:.3g} s" in status.inner_text()
     # The whole run on the charts: the error chart marks where MFC diverged, in its colour.
-    page.wait_for_function("() => window.pm1r.charts().plots.every(p => p.plot.scales.x.min === 0)")
+    page.wait_for_function("() => window.pm1r.plots().every(p => p.scales.x.min === 0)")
     mfc_rgb = (0xFF, 0x7F, 0x0E)
     page.wait_for_function(f"a => ({MARK_PIXELS})(a) > 20", arg=[2, at, mfc_rgb])
 
@@ -331,7 +346,7 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
     fresh = page.context.new_page()
     fresh.goto(link.replace("preset=demo", "preset=demo&duration=60&pace=2"))
     fresh.wait_for_selector("body[data-ready='1']")
-    fresh.wait_for_function("() => window.pm1r.state.scenario && window.pm1r.state.scenario.duration === 60")
+    fresh.wait_for_function("() => window.pm1r.scenario && window.pm1r.scenario.duration === 60")
     assert value(fresh, "reference.extra.0.amplitude") == "0.7" and not fresh.is_checked("#lane-pd")
     assert fresh.locator('#disturbance-fields fieldset.term').count() == 0
     page.close()
@@ -344,7 +359,7 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
     assert {"ADRC y", "MFC y"} <= set(labels(page)) and shown_lanes(page)["arms"] == ["adrc", "mfc"]
     # A lane switched off leaves the charts, the arms and the table at once; the run goes on with both lanes.
     page.click('label[for="lane-mfc"]')
-    page.wait_for_function("() => !window.pm1r.charts().plots[0].plot.series.some(s => s.label.startsWith('MFC'))")
+    page.wait_for_function("() => !window.pm1r.plots()[0].series.some(s => s.label.startsWith('MFC'))")
     assert not [name for chart in range(4) for name in labels(page, chart) if name.startswith("MFC")]
     page.wait_for_function("() => !document.querySelector('#metrics tr[data-lane=mfc]')")
     assert shown_lanes(page) == {"arms": ["adrc"], "metrics": ["adrc"]}
@@ -358,7 +373,7 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
     page.click('label[for="lane-mfc"]')
     page.wait_for_function("() => document.querySelector('#metrics tr[data-lane=mfc]')")
     assert {"ADRC y", "MFC y"} <= set(labels(page)) and shown_lanes(page)["arms"] == ["adrc", "mfc"]
-    assert page.evaluate("""() => { const p = window.pm1r.charts().plots[0].plot;
+    assert page.evaluate("""() => { const p = window.pm1r.plots()[0];
         const count = (label) => p.data[p.series.findIndex(s => s.label === label)].filter(v => v !== null).length;
         return count('MFC y') === count('ADRC y') && count('MFC y') > 10; }""")
     assert page.locator(".lane-card.lane-mfc .lane-status").is_hidden()
@@ -379,9 +394,9 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
         return [e for e in server.run(run_id)["events"] if "reference.extra.0.amplitude" in e["overrides"]]
 
     event = wait_for(patched, "the run's events to show the new term")[0]
-    page.wait_for_function("() => window.pm1r.state.run.events.length === 2")
+    page.wait_for_function("() => window.pm1r.run.events.length === 2")
     shows(page, "#event-list", "ref term 2 amplitude 0.2")
-    page.wait_for_function("t => window.pm1r.state.run.tReached > t + 0.2", arg=event["t"])
+    page.wait_for_function("t => window.pm1r.run.tReached > t + 0.2", arg=event["t"])
     run = stop(page, server, run_id)
     assert [list(e["overrides"]) for e in run["events"]] == [["lanes.mfc.kp"], ["reference.extra.0.amplitude"]]
     assert set(run["scenario"]["lanes"]) == {"adrc", "mfc"} and note.is_hidden()
@@ -466,7 +481,7 @@ def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any
         assert len(asked) == 1 and "token" in asked[0].lower()
         run = finished(token_server, run_id)
         assert run["status"] == "completed"
-        page.wait_for_function("() => window.pm1r.state.phase === 'finished' && window.pm1r.state.run.length > 100")
+        page.wait_for_function("() => window.pm1r.phase === 'finished' && window.pm1r.run.length > 100")
     finally:
         context.close()
 
@@ -496,7 +511,7 @@ def test_a_validation_error_is_shown_in_words_at_its_control(page: Any, server: 
     assert "lanes.adrc.omega = 2500" in text and "unstable" in text
     assert page.locator('[data-path="lanes.adrc.omega"]').get_attribute("class") == "field invalid"
     assert server.http.get("/api/runs").json()["total"] == runs_before
-    assert page.evaluate("() => window.pm1r.state.phase") == "idle"
+    assert page.evaluate("() => window.pm1r.phase") == "idle"
     # Fixing the value clears the message.
     set_number(page, "lanes.adrc.omega", 300)
     assert error.is_hidden()
@@ -517,8 +532,8 @@ def test_keys_pause_resume_and_restart_a_live_run_that_takes_pace_and_refuses_ba
     load_preset(page, "C1")
     set_number(page, "duration", 120)  # at pace 5 still 24 s: R comes before its end
     key(page, "Space")
-    page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
-    run_id: str = page.evaluate("() => window.pm1r.state.run.id")
+    page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running'")
+    run_id: str = page.evaluate("() => window.pm1r.run.id")
     reached(page, 0.2)
     key(page, "Space")
     wait_for(lambda: server.run(run_id)["status"] == "paused", "the run to pause")
@@ -537,8 +552,8 @@ def test_keys_pause_resume_and_restart_a_live_run_that_takes_pace_and_refuses_ba
     set_number(page, "lanes.adrc.omega", 400)
     set_number(page, "lanes.mfc.kp", 9)
     key(page, "r")
-    page.wait_for_function("id => window.pm1r.state.run.id !== id && window.pm1r.state.phase === 'running'", arg=run_id)
-    second: str = page.evaluate("() => window.pm1r.state.run.id")
+    page.wait_for_function("id => window.pm1r.run.id !== id && window.pm1r.phase === 'running'", arg=run_id)
+    second: str = page.evaluate("() => window.pm1r.run.id")
     assert server.run(run_id)["status"] == "stopped"
     assert server.run(second)["scenario"]["lanes"]["mfc"]["kp"] == 9
     assert server.run(second)["scenario"]["lanes"]["adrc"]["omega"] == 400
@@ -555,7 +570,7 @@ def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
     fresh = page.context.new_page()
     fresh.goto(link)
     fresh.wait_for_selector("body[data-ready='1']")
-    fresh.wait_for_function("() => window.pm1r.state.presetName === 'C3-motor'")
+    fresh.wait_for_function("() => window.pm1r.presetName === 'C3-motor'")
     assert fresh.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "3"
     assert fresh.input_value("#pace") == "2"
     fresh.close()
@@ -592,7 +607,7 @@ def test_a_lost_stream_shows_a_banner_and_resumes(page: Any, server: Served) -> 
     banner.wait_for(state="hidden")
     reached(page, 1.0)
     assert cut["streams"] == 2
-    times = page.evaluate("() => window.pm1r.state.run.t")
+    times = page.evaluate("() => window.pm1r.run.t")
     assert times[0] == 0 and all(b > a for a, b in zip(times, times[1:], strict=False))
     stop(page, server, run_id)
 
@@ -606,10 +621,10 @@ def test_two_runs_overlay_and_large_font(page: Any, server: Served) -> None:
     first = page.locator(f'#history-list tr[data-run="{ids[0]}"]')
     first.wait_for()
     first.locator("button[data-act=open]").click()
-    page.wait_for_function("id => window.pm1r.state.run && window.pm1r.state.run.id === id", arg=ids[0])
+    page.wait_for_function("id => window.pm1r.run && window.pm1r.run.id === id", arg=ids[0])
     page.locator(f'#history-list tr[data-run="{ids[1]}"] button[data-act=overlay]').click()
-    page.wait_for_function("id => window.pm1r.state.compare && window.pm1r.state.compare.id === id", arg=ids[1])
-    labels = page.evaluate("() => window.pm1r.charts().plots[0].plot.series.map(s => s.label)")
+    page.wait_for_function("id => window.pm1r.compare && window.pm1r.compare.id === id", arg=ids[1])
+    labels = page.evaluate("() => window.pm1r.plots()[0].series.map(s => s.label)")
     assert {"A ADRC y", "B ADRC y", "A MFC y", "B MFC y"} <= set(labels)
     page.wait_for_function("() => document.querySelectorAll('#metrics tbody tr').length === 4")
     assert "Comparing" in page.locator("#viewing").inner_text()

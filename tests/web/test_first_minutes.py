@@ -55,8 +55,8 @@ def test_the_first_start_says_why_it_waits_and_keeps_a_change_made_meanwhile(col
     box.press("Tab")
     page.select_option("#pace", "5")
     page.click("#btn-start")
-    page.wait_for_function("() => window.pm1r.state.run && window.pm1r.state.phase === 'running'")
-    run_id: str = page.evaluate("() => window.pm1r.state.run.id")
+    page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running'")
+    run_id: str = page.evaluate("() => window.pm1r.run.id")
     # first the worker process starts (imports), then it finds no compiled kernels and says it compiles them
     assert cold_server.run(run_id)["waiting"]["reason"].startswith(("starting the engine", "compiling the kernels"))
     wait_for(lambda: cold_server.run(run_id)["waiting"]["reason"].startswith("compiling the kernels"),
@@ -74,7 +74,7 @@ def test_the_first_start_says_why_it_waits_and_keeps_a_change_made_meanwhile(col
     assert run["status"] == "queued"  # made while it waited: the worker was still compiling
     assert run["events"] == [{"t": 0.0, "sample": 0, "overrides": {"lanes.adrc.omega": OMEGA}}]
 
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    page.wait_for_function("() => window.pm1r.phase === 'finished'")
     final = cold_server.run(run_id)
     assert final["status"] == "completed" and final["events"] == run["events"]
     assert final["scenario"]["lanes"]["adrc"]["omega"] == OMEGA

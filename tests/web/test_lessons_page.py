@@ -18,7 +18,7 @@ LESSON = "wrong-beta"  # one permitted control, lanes.adrc.beta_hat; 8 s
 
 def opened(page: Any, lesson_id: str) -> None:
     """The lesson is open and drawn (the page marks its body once the lesson's view is rendered)."""
-    page.wait_for_function("id => document.body.dataset.lesson === id && window.pm1r.lessons.lesson?.id === id",
+    page.wait_for_function("id => document.body.dataset.lesson === id && window.pm1r.lesson?.id === id",
                            arg=lesson_id)
 
 
@@ -46,7 +46,7 @@ def test_the_list_shows_every_lesson_and_opens_one(page: Any, server: Served) ->
     # the controls show the lesson's start: ADRC alone, beta_hat = 1 on the demo
     assert page.input_value("#preset") == "demo"
     assert float(number(page, "lanes.adrc.beta_hat").input_value()) == 1.0
-    assert page.evaluate("() => Object.keys(window.pm1r.state.scenario.lanes)") == ["adrc"]
+    assert page.evaluate("() => Object.keys(window.pm1r.scenario.lanes)") == ["adrc"]
 
 
 def test_locked_controls_are_shown_but_cannot_be_moved(page: Any, server: Served) -> None:
@@ -65,10 +65,10 @@ def test_locked_controls_are_shown_but_cannot_be_moved(page: Any, server: Served
     page.evaluate("() => document.activeElement && document.activeElement.blur()")
     page.keyboard.press("d")
     assert page.locator("#dist-switch").is_checked()
-    assert page.evaluate("() => window.pm1r.state.scenario.disturbance.enabled") is True
+    assert page.evaluate("() => window.pm1r.scenario.disturbance.enabled") is True
     # leaving the lesson frees them all again
     page.click("#lesson .lesson-leave")
-    page.wait_for_function("() => !window.pm1r.lessons.lesson")
+    page.wait_for_function("() => !window.pm1r.lesson")
     assert number(page, "lanes.adrc.omega").is_enabled() and page.locator("#preset").is_enabled()
     assert "lesson=" not in page.url
 
@@ -82,11 +82,11 @@ def test_the_solution_value_passes_the_goal_live_and_the_progress_survives_a_rel
     box = number(page, path)
     box.fill(str(value))
     box.press("Tab")
-    page.wait_for_function("([p, v]) => window.pm1r.getPath(window.pm1r.state.scenario, p) === v", arg=[path, value])
+    page.wait_for_function("([p, v]) => window.pm1r.getPath(window.pm1r.scenario, p) === v", arg=[path, value])
     page.select_option("#pace", "5")
     page.click("#btn-start")
-    page.wait_for_function("() => window.pm1r.state.phase === 'running'")
-    run_id = page.evaluate("() => window.pm1r.state.run.id")
+    page.wait_for_function("() => window.pm1r.phase === 'running'")
+    run_id = page.evaluate("() => window.pm1r.run.id")
     # while it runs: each condition with its value so far
     page.wait_for_function("""() => document.querySelector('#lesson-status')?.classList.contains('running')
         && [...document.querySelectorAll('#lesson-goal tr[data-condition] td.value')]

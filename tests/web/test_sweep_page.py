@@ -42,7 +42,7 @@ def run_to_the_end(page: Any, total: int) -> str:
     assert page.inner_text("#done") == page.inner_text("#total") == str(total)
     assert page.eval_on_selector("#bar", "b => b.value === b.max")
     page.wait_for_selector("body[data-drawn]")
-    sweep_id: str = page.evaluate("() => window.pm1rSweep.state.sweep.id")
+    sweep_id: str = page.evaluate("() => window.pm1rSweep.sweep.id")
     return sweep_id
 
 
@@ -74,11 +74,11 @@ def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
     page.click("svg.heat[data-lane='adrc'] rect[data-i='2'][data-j='1']")
     page.wait_for_url("**/#*")
     page.wait_for_selector("body[data-ready='1']")
-    page.wait_for_function("() => window.pm1r && window.pm1r.state.presetName === 'C3'")
+    page.wait_for_function("() => window.pm1r && window.pm1r.presetName === 'C3'")
     assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "300"
     assert page.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "2"
     assert page.locator('[data-path="duration"] input[type=number]').input_value() == "1"
-    assert page.evaluate("() => window.pm1r.state.scenario.lanes.adrc.omega") == 300
+    assert page.evaluate("() => window.pm1r.scenario.lanes.adrc.omega") == 300
     assert console.errors() == []
 
 
@@ -94,7 +94,7 @@ def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: An
     page.mouse.move(box["x"] + 2, box["y"] + box["height"] / 2)  # the cursor snaps to the first point
     page.mouse.click(box["x"] + 2, box["y"] + box["height"] / 2)
     page.wait_for_url("**/#*")
-    page.wait_for_function("() => window.pm1r && window.pm1r.state.presetName === 'C3'")
+    page.wait_for_function("() => window.pm1r && window.pm1r.presetName === 'C3'")
     assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "100"
     assert console.errors() == []
 
@@ -112,7 +112,7 @@ def test_a_cancelled_sweep_shows_the_configurations_it_finished(sweep_page: Any,
     page.click("#btn-cancel")
     page.wait_for_selector("#sweep-status[data-status='cancelled']", timeout=60_000)
     page.wait_for_selector("body[data-drawn]")
-    sweep_id = page.evaluate("() => window.pm1rSweep.state.sweep.id")
+    sweep_id = page.evaluate("() => window.pm1rSweep.sweep.id")
     sweep = server.http.get(f"/api/sweeps/{sweep_id}").json()
     assert 0 < sweep["done"] < 12_000 and page.inner_text("#done") == str(sweep["done"])
     grid = server.http.get(f"/api/sweeps/{sweep_id}/grid").json()["lanes"]
