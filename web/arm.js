@@ -1,17 +1,11 @@
 // The PM1R link of each lane as a drawing: the pivot, the link at its angle (0 hangs down, as gravity pulls it) and
 // a grey ghost where the reference wants it. SVG, redrawn from the latest sample (or the one under the cursor).
 
-import { LANE_COLORS, LANE_TITLES } from './controls.js';
-import { fmt } from './frames.js';
+import { laneColor, laneTitle } from './catalog.js';
+import { el, svg } from './dom.js';
+import { fmt } from './plot.js';
 
-const NS = 'http://www.w3.org/2000/svg';
 const R = 52; // link length in the drawing [px]
-
-function svg(tag, attrs = {}) {
-  const node = document.createElementNS(NS, tag);
-  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, String(v));
-  return node;
-}
 
 // Angle q [rad] measured from hanging down, counter-clockwise on screen.
 const tip = (q) => [60 + R * Math.sin(q), 60 + R * Math.cos(q)];
@@ -28,11 +22,8 @@ export class Arms {
     this.root.replaceChildren();
     this.items.clear();
     for (const lane of lanes) {
-      const color = LANE_COLORS[lane] ?? LANE_COLORS[controllers[lane]] ?? '#7f7f7f';
-      const fig = document.createElement('figure');
-      fig.className = 'arm';
-      fig.dataset.lane = lane;
-      const drawing = svg('svg', { viewBox: '0 0 120 120', role: 'img', 'aria-label': `${LANE_TITLES[lane] ?? lane} link angle` });
+      const color = laneColor(lane, controllers[lane]);
+      const drawing = svg('svg', { viewBox: '0 0 120 120', role: 'img', 'aria-label': `${laneTitle(lane)} link angle` });
       drawing.append(
         svg('circle', { cx: 60, cy: 60, r: R + 6, fill: '#f6f7f9', stroke: '#e1e4e8' }),
         svg('line', { x1: 60, y1: 60 - R - 6, x2: 60, y2: 60 + R + 6, stroke: '#e1e4e8', 'stroke-dasharray': '2 3' }),
@@ -42,16 +33,9 @@ export class Arms {
       const link = svg('line', { x1: 60, y1: 60, x2: 60, y2: 60 + R, stroke: color, 'stroke-width': 7, 'stroke-linecap': 'round' });
       const mass = svg('circle', { cx: 60, cy: 60 + R, r: 8, fill: color });
       drawing.append(ghost, link, mass, svg('circle', { cx: 60, cy: 60, r: 5, fill: '#1b2330' }));
-      const cap = document.createElement('figcaption');
-      const name = document.createElement('strong');
-      name.style.color = color;
-      name.textContent = LANE_TITLES[lane] ?? lane;
-      const angle = document.createElement('span');
-      angle.className = 'angle';
-      angle.textContent = 'q = –';
-      cap.append(name, ' ', angle);
-      fig.append(drawing, cap);
-      this.root.append(fig);
+      const angle = el('span', { className: 'angle', text: 'q = –' });
+      const cap = el('figcaption', {}, [el('strong', { style: `color: ${color}`, text: laneTitle(lane) }), ' ', angle]);
+      this.root.append(el('figure', { className: 'arm', 'data-lane': lane }, [drawing, cap]));
       this.items.set(lane, { ghost, link, mass, angle });
     }
   }

@@ -4,8 +4,10 @@
 // A lane switched off is left out; a diverged lane is marked where it diverged and leaves the y ranges to the
 // lanes that carry on.
 
+import { laneColor, laneTitle } from './catalog.js';
+import { el } from './dom.js';
 import { eventLabel } from './frames.js';
-import { LANE_COLORS, LANE_TITLES } from './controls.js';
+import { theme, tickFmt, valueFmt } from './plot.js';
 
 const REF_COLOR = '#444b57';
 const EVENT_COLOR = '#8e44ad';
@@ -25,8 +27,6 @@ export const CHARTS = [
       { sig: 'd_true', label: 'd (true)', dash: [6, 4], width: 1.25 },
     ].filter(Boolean) },
 ];
-
-const laneColor = (lane, controller) => LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? '#7f7f7f';
 
 function fade(hex, alpha) {
   const n = parseInt(hex.slice(1), 16);
@@ -69,15 +69,10 @@ export class Charts {
     this.root.replaceChildren();
     const width = this.width();
     // Axis text follows the page's font size, so large-font mode reaches the canvas too.
-    const rem = parseFloat(getComputedStyle(document.documentElement).fontSize) || 15;
-    const font = `${Math.round(rem * 0.8)}px system-ui, sans-serif`;
-    const labelFont = `600 ${Math.round(rem * 0.85)}px system-ui, sans-serif`;
+    const { rem, font, labelFont, grid, ticks } = theme();
     for (const spec of CHARTS) {
-      const box = document.createElement('figure');
-      box.className = `chart chart-${spec.id}`;
-      const cap = document.createElement('figcaption');
-      cap.innerHTML = `${spec.title} <span class="unit">[${spec.unit}]</span>`;
-      box.append(cap);
+      const box = el('figure', { className: `chart chart-${spec.id}` },
+        [el('figcaption', {}, [`${spec.title} `, el('span', { className: 'unit', text: `[${spec.unit}]` })])]);
       this.root.append(box);
       const { series, columns } = this.seriesFor(spec);
       this.pendingColumns = columns;
@@ -85,10 +80,8 @@ export class Charts {
         width, height: this.height(), series, pxAlign: 0,
         scales: { x: { time: false }, y: { range: (u, min, max) => this.yRange(u, min, max, spec) } },
         axes: [
-          { label: 't [s]', labelSize: Math.round(rem * 1.2), size: Math.round(rem * 2.4), font, labelFont,
-            grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' } },
-          { size: Math.round(rem * 3.8), font, grid: { stroke: '#e6e8ec' }, ticks: { stroke: '#d0d4da' },
-            values: (u, ticks) => ticks.map(fmtTick) },
+          { label: 't [s]', labelSize: Math.round(rem * 1.2), size: Math.round(rem * 2.4), font, labelFont, grid, ticks },
+          { size: Math.round(rem * 3.8), font, grid: { ...grid }, ticks: { ...ticks }, values: (u, values) => values.map(tickFmt) },
         ],
         cursor: { sync: { key: 'pm1r', setSeries: false }, drag: { x: true, y: false, setScale: false } },
         legend: { live: true },
@@ -126,7 +119,7 @@ export class Charts {
         for (const s of spec.series(controller)) {
           const show = s.optional ? Boolean(this.options[s.optional]) : true;
           series.push({
-            label: `${tag}${LANE_TITLES[lane] ?? lane} ${s.label}`,
+            label: `${tag}${laneTitle(lane)} ${s.label}`,
             stroke: r === 0 ? color : fade(color, 0.75),
             width: s.width ?? laneWidth,
             dash: r === 0 ? s.dash : s.dash ?? [5, 4],
@@ -254,8 +247,7 @@ export class Charts {
     ctx.save();
     ctx.textAlign = 'left'; // uPlot leaves its axes' alignment on the context
     ctx.textBaseline = 'alphabetic';
-    const rem = parseFloat(getComputedStyle(document.documentElement).fontSize) || 15;
-    ctx.font = `${Math.round(rem * 0.75) * px}px system-ui, sans-serif`;
+    ctx.font = `${Math.round(theme().rem * 0.75) * px}px system-ui, sans-serif`;
     if (spec.limits && this.options.uMax) {
       ctx.strokeStyle = LIMIT_COLOR;
       ctx.fillStyle = LIMIT_COLOR;
@@ -307,7 +299,7 @@ export class Charts {
         ctx.lineTo(x, top + height);
         ctx.stroke();
         if (spec.id === 'output') {
-          const label = `${LANE_TITLES[lane] ?? lane} diverged`;
+          const label = `${laneTitle(lane)} diverged`;
           const w = ctx.measureText(label).width;
           const tx = x + 4 * px + w > left + width ? x - 4 * px - w : x + 4 * px;
           ctx.fillText(label, tx, top + height - 6 * px);
@@ -414,16 +406,4 @@ function visibleBounds(u, skip) {
     }
   }
   return lo <= hi ? [lo, hi] : [null, null];
-}
-
-function valueFmt(u, v) {
-  if (v === null || v === undefined) return '–';
-  const a = Math.abs(v);
-  return a !== 0 && (a < 1e-3 || a >= 1e5) ? v.toExponential(2) : v.toPrecision(4);
-}
-
-function fmtTick(v) {
-  if (v === null) return '';
-  const a = Math.abs(v);
-  return a !== 0 && (a < 1e-3 || a >= 1e5) ? v.toExponential(1) : String(Number(v.toPrecision(6)));
 }

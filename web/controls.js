@@ -1,16 +1,11 @@
 // The scenario panel and the lane cards: every control is bound to one dotted path of the scenario (the server's
 // override syntax), shows its unit and a one-line explanation, and shows the server's error about it in words.
 
+import { DIST_UNITS, LANE_COLORS, LANE_SUBTITLES, LANE_TITLES, LANES } from './catalog.js';
+import { el } from './dom.js';
 import { getPath } from './scenario.js';
 
-export const LANE_COLORS = { adrc: '#1f77b4', mfc: '#ff7f0e', pd: '#2ca02c' };
-export const LANE_TITLES = { adrc: 'ADRC', mfc: 'MFC', pd: 'PD' };
-export const LANE_SUBTITLES = {
-  adrc: 'active disturbance rejection: an extended state observer estimates the disturbance',
-  mfc: 'model-free control: an ultra-local model y″ = F + α u, F estimated each sample',
-  pd: 'the baseline: the same PD law with no disturbance estimate',
-};
-export const LANES = ['adrc', 'mfc', 'pd'];
+export { LANE_COLORS, LANE_TITLES } from './catalog.js'; // analysis.js takes them from here
 
 const DERIVATIVES = [['algebraic', 'algebraic fit'], ['difference', 'differences'], ['exact', 'exact (ideal)']];
 
@@ -58,8 +53,6 @@ export const LANE_PARAMS = {
       help: 'Samples used by the algebraic estimator.' },
   ],
 };
-
-const DIST_UNITS = { output: 'rad', input: 'V', load: 'Nm' };
 
 export const SCENARIO_FIELDS = {
   disturbance: [
@@ -121,18 +114,6 @@ function termField(section, i, key) {
 }
 
 const idOf = (path) => `f-${path.replace(/[^\w]+/g, '-')}`;
-
-export function el(tag, attrs = {}, children = []) {
-  const node = document.createElement(tag);
-  for (const [key, value] of Object.entries(attrs)) {
-    if (value === undefined || value === null || value === false) continue;
-    if (key === 'text') node.textContent = value;
-    else if (key === 'className') node.className = value;
-    else node.setAttribute(key, value === true ? '' : value);
-  }
-  for (const child of children) if (child) node.append(child);
-  return node;
-}
 
 // Slider position 0..1000 <-> value, linear or logarithmic.
 const POS = 1000;

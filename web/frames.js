@@ -1,7 +1,8 @@
 // A run's signals as the browser holds them, built from stream frames (hello, chunk, end; the README's Server section) or from
 // GET /api/runs/{id}/signals. Pure: no DOM, no uPlot, so `node --test web/tests/` covers the decoding.
 
-export const FINISHED = new Set(['completed', 'stopped', 'failed', 'diverged', 'interrupted']);
+import { RUN_FINISHED } from './catalog.js';
+import { fmt } from './plot.js';
 
 // The signals the dashboard draws: output and reference, voltage, errors, disturbance estimate and truth, the arm.
 export const DRAWN = ['q_ref', 'y', 'q', 'u', 'e', 'e_true', 'd_hat', 'd_true', 'q_link'];
@@ -36,7 +37,7 @@ export class RunData {
   }
 
   get finished() {
-    return FINISHED.has(this.status);
+    return RUN_FINISHED.has(this.status);
   }
 
   get length() {
@@ -180,14 +181,4 @@ export function eventLabel(overrides) {
     const leaf = parts[parts.length - 1];
     return `${section ? `${section} ` : ''}${term}${names[leaf] ?? leaf} ${fmt(value)}`;
   }).join(', ');
-}
-
-/** A number in at most 4 significant digits, anything else as text. */
-export function fmt(value, digits = 4) {
-  if (typeof value !== 'number') return value === null || value === undefined ? '–' : String(value);
-  if (!Number.isFinite(value)) return '–';
-  if (value === 0) return '0';
-  const abs = Math.abs(value);
-  if (abs >= 1e5 || abs < 1e-3) return value.toExponential(digits - 2).replace('e+', 'e');
-  return String(Number(value.toPrecision(digits)));
 }

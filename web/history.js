@@ -2,10 +2,9 @@
 // open, or to download.
 
 import { api } from './api.js';
-import { LANE_COLORS, LANE_TITLES } from './controls.js';
-import { fmt } from './frames.js';
-
-const FINISHED = new Set(['completed', 'stopped', 'failed', 'diverged', 'interrupted']);
+import { laneColor, laneTitle, RUN_FINISHED } from './catalog.js';
+import { el } from './dom.js';
+import { fmt } from './plot.js';
 
 export class History {
   /** `onOpen(id)` and `onOverlay(id)` when the user asks for it; `onError(err)` when the list cannot load. */
@@ -27,7 +26,7 @@ export class History {
       this.onError(err);
       return;
     }
-    const runs = page.items.filter((run) => FINISHED.has(run.status));
+    const runs = page.items.filter((run) => RUN_FINISHED.has(run.status));
     this.render(runs);
     if (expect && tries > 1 && !runs.some((run) => run.id === expect)) {
       setTimeout(() => this.refresh(expect, tries - 1), 300);
@@ -45,37 +44,33 @@ export class History {
 
   render(runs) {
     if (!runs.length) {
-      this.root.innerHTML = '<p class="empty">No finished runs yet.</p>';
+      this.root.replaceChildren(el('p', { className: 'empty', text: 'No finished runs yet.' }));
       return;
     }
-    const table = document.createElement('table');
-    table.className = 'history';
-    table.innerHTML = '<thead><tr><th scope="col">run</th><th scope="col">status</th><th scope="col">when</th>'
-      + '<th scope="col">t [s]</th><th scope="col">IAE per lane [rad s]</th><th scope="col"><span class="sr">actions</span></th></tr></thead>';
-    const body = document.createElement('tbody');
-    for (const run of runs) {
-      const tr = document.createElement('tr');
-      tr.dataset.run = run.id;
-      const when = new Date(run.created);
-      const iae = Object.entries(run.lanes ?? {}).map(([lane, l]) =>
-        `<span class="chip" style="--lane:${LANE_COLORS[lane] ?? '#7f7f7f'}">${escapeHtml(LANE_TITLES[lane] ?? lane)} ${fmt(l.metrics?.iae)}</span>`).join(' ');
-      tr.innerHTML = `<td><strong>${escapeHtml(run.name)}</strong> <code>${run.id.slice(0, 6)}</code></td>
-        <td><span class="badge ${run.status}">${run.status}</span></td>
-        <td>${when.toLocaleTimeString([], { hour: '2-digit', minute: '2-digit', second: '2-digit', hour12: false })}</td>
-        <td>${fmt(run.t, 3)}</td><td>${iae}</td>
-        <td class="actions"><button data-act="open">Open</button> <button data-act="overlay" title="Draw dashed on top of the open run">Overlay</button>
-        <a href="${api.signalsUrl(run.id, 'csv')}" download="${run.id}.csv" data-act="csv">CSV</a>
-        <a href="${api.signalsUrl(run.id, 'parquet')}" download="${run.id}.parquet">Parquet</a></td>`;
-      tr.querySelector('[data-act=open]').addEventListener('click', () => this.onOpen(run.id));
-      tr.querySelector('[data-act=overlay]').addEventListener('click', () => this.onOverlay(run.id));
-      body.append(tr);
-    }
-    table.append(body);
-    this.root.replaceChildren(table);
+    const head = el('tr', {}, ['run', 'status', 'when', 't [s]', 'IAE per lane [rad s]'].map((text) => el('th', { scope: 'col', text })));
+    head.append(el('th', { scope: 'col' }, [el('span', { className: 'sr', text: 'actions' })]));
+    const body = el('tbody', {}, runs.map((run) => this.row(run)));
+    this.root.replaceChildren(el('table', { className: 'history' }, [el('thead', {}, [head]), body]));
     this.mark(this.openId, this.overlayId);
   }
-}
 
-export function escapeHtml(text) {
-  return String(text ?? '').replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]);
+  row(run) {
+    const when = new Date(run.created).toLocaleTimeString([], { hour: '2-digit', minute: '2-digit', second: '2-digit', hour12: false });
+    const chips = Object.entries(run.lanes ?? {}).flatMap(([lane, l], i) => [i ? ' ' : null,
+      el('span', { className: 'chip', style: `--lane:${laneColor(lane)}`, text: `${laneTitle(lane)} ${fmt(l.metrics?.iae)}` })]);
+    const open = el('button', { 'data-act': 'open', text: 'Open' });
+    const overlay = el('button', { 'data-act': 'overlay', title: 'Draw dashed on top of the open run', text: 'Overlay' });
+    open.addEventListener('click', () => this.onOpen(run.id));
+    overlay.addEventListener('click', () => this.onOverlay(run.id));
+    return el('tr', { 'data-run': run.id }, [
+      el('td', {}, [el('strong', { text: run.name }), ' ', el('code', { text: run.id.slice(0, 6) })]),
+      el('td', {}, [el('span', { className: `badge ${run.status}`, text: run.status })]),
+      el('td', { text: when }),
+      el('td', { text: fmt(run.t, 3) }),
+      el('td', {}, chips),
+      el('td', { className: 'actions' }, [open, ' ', overlay, ' ',
+        el('a', { href: api.signalsUrl(run.id, 'csv'), download: `${run.id}.csv`, 'data-act': 'csv', text: 'CSV' }), ' ',
+        el('a', { href: api.signalsUrl(run.id, 'parquet'), download: `${run.id}.parquet`, text: 'Parquet' })]),
+    ]);
+  }
 }

@@ -4,8 +4,8 @@
 // Progress (passed, hints shown) is kept in this browser's localStorage. A link opens a lesson: ?lesson=ID.
 
 import { api } from './api.js';
-import { fmt } from './frames.js';
-import { escapeHtml } from './history.js';
+import { escapeHtml } from './dom.js';
+import { fmt } from './plot.js';
 import { diffOverrides } from './scenario.js';
 
 const STORE_KEY = 'pm1r-lessons';

@@ -5,12 +5,15 @@ import { AnalysisPanel } from './analysis.js';
 import { api, ApiError, NetworkError, setToken, token } from './api.js';
 import { Arms } from './arm.js';
 import { Charts } from './charts.js';
-import { Controls, LANE_TITLES, LANES } from './controls.js';
-import { DRAWN, eventLabel, fmt, RunData } from './frames.js';
+import { LANE_TITLES, LANES, RUN_BAD } from './catalog.js';
+import { Controls } from './controls.js';
+import { el } from './dom.js';
+import { DRAWN, eventLabel, RunData } from './frames.js';
 import { History } from './history.js';
 import { presetNote, renderLearn } from './learn.js';
 import { lessonFromUrl, Lessons } from './lessons.js';
-import { renderMetrics } from './metrics.js';
+import { MetricsTable } from './metrics.js';
+import { fmt, loadUPlot } from './plot.js';
 import { applyOverrides, clone, decodeShare, diffOverrides, encodeShare, errorField, getPath, setPath } from './scenario.js';
 import { RunStream, streamUrl } from './socket.js';
 import { expose } from './testapi.js';
@@ -47,6 +50,7 @@ const state = {
 
 let charts = null;
 const arms = new Arms($('arms'));
+const metrics = new MetricsTable($('metrics'));
 const controls = new Controls({ onChange, onLane });
 const analysis = new AnalysisPanel($('analysis'));
 const history = new History($('history-list'), { onOpen: openRun, onOverlay: overlayRun, onError: apiFailed });
@@ -60,7 +64,7 @@ function boot() {
   wireKeys();
   if (localStorage.getItem('pm1r-big') === '1') setBig(true);
   renderLearn($('learn'));
-  renderMetrics($('metrics'), []);
+  metrics.show([]);
   loadCharts();
   load();
 }
@@ -92,19 +96,14 @@ async function load() {
 }
 
 async function loadCharts() {
-  let uPlot;
-  try {
-    uPlot = (await import('./vendor/uplot/uPlot.esm.js')).default;
-  } catch {
-    $('charts').innerHTML = '<div class="missing"><strong>The charts need uPlot, which is not installed.</strong>'
-      + '<p>Run <code>npm install</code> in <code>web/</code> (or <code>make run</code>), then reload this page. '
-      + 'Everything else works without it.</p></div>';
+  const uPlot = await loadUPlot();
+  if (!uPlot) {
+    $('charts').replaceChildren(el('div', { className: 'missing' }, [
+      el('strong', { text: 'The charts need uPlot, which is not installed.' }),
+      el('p', {}, ['Run ', el('code', { text: 'npm install' }), ' in ', el('code', { text: 'web/' }), ' (or ',
+        el('code', { text: 'make run' }), '), then reload this page. Everything else works without it.'])]));
     return;
   }
-  const link = document.createElement('link');
-  link.rel = 'stylesheet';
-  link.href = 'vendor/uplot/uPlot.min.css';
-  document.head.prepend(link);
   charts = new Charts($('charts'), uPlot, {
     onCursor: (idx) => { state.cursorIdx = idx; if (state.run?.finished) arms.show(state.run, idx); },
     onZoom: () => { $('follow').checked = false; },
@@ -132,7 +131,7 @@ async function loadPreset(name, overrides = {}) {
   $('preset').value = name;
   const summary = state.presets.find((p) => p.name === name);
   $('preset-description').textContent = summary?.description ?? base.description ?? '';
-  $('preset-hint').innerHTML = `<strong>What to look for:</strong> ${presetNote(name)}`;
+  $('preset-hint').replaceChildren(el('strong', { text: 'What to look for:' }), ` ${presetNote(name)}`);
   controls.clearErrors();
   controls.show(state.scenario, state.laneStore);
   renderLearn($('learn'), name);
@@ -351,7 +350,7 @@ function openStream(id, every) {
 function finished() {
   setPhase('finished');
   const run = state.run;
-  const bad = ['failed', 'diverged', 'interrupted'].includes(run.status);
+  const bad = RUN_BAD.has(run.status);
   const msg = run.message || (run.status === 'stopped' ? `Stopped at t = ${fmt(run.tReached, 3)} s.` : '');
   if (bad || msg) showRunError(`Run ${run.status}${msg ? `: ${msg}` : ''}`, !bad);
   laneStatuses(run);
@@ -474,7 +473,7 @@ function frame() {
     charts?.update();
     if (state.run) {
       if (!state.run.finished || state.cursorIdx === null) arms.show(state.run);
-      renderMetrics($('metrics'), [state.run, state.compare], state.hidden);
+      metrics.show([state.run, state.compare], state.hidden);
       analysis.setRun(state.run);
       $('metrics-sub').hidden = state.run.finished;
       renderEvents(state.run);

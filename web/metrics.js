@@ -1,21 +1,13 @@
-// The metrics table: one row per lane, the numbers sim_core computes over the samples so far (the README's Server section),
-// the best of each column in bold.
+// The metrics table: one row per lane, the numbers sim_core computes over the samples so far (the README's Server
+// section), the best of each column in bold. The table is built when its rows change and patched in place as the
+// numbers come in, so a screen reader is not handed a new table many times a second.
 
-import { LANE_COLORS, LANE_TITLES } from './controls.js';
-import { fmt } from './frames.js';
-import { escapeHtml } from './history.js';
+import { laneColor, laneTitle, METRICS } from './catalog.js';
+import { el, setText } from './dom.js';
+import { fmt } from './plot.js';
 
-export const COLUMNS = [
-  { key: 'iae', label: 'IAE', unit: 'rad s', title: 'integral of |q_ref − y|: the paper\'s tracking index' },
-  { key: 'iae_true', label: 'IAE true', unit: 'rad s', title: 'integral of |q_ref − q|: where the link really is' },
-  { key: 'ise', label: 'ISE', unit: 'V² s', title: 'integral of u²: the paper\'s control effort index' },
-  { key: 'energy', label: 'energy', unit: 'J', title: 'electrical energy delivered to the motor' },
-  { key: 'max_e', label: 'max |e|', unit: 'rad', title: 'largest error after the settling time' },
-  { key: 'sat_frac', label: 'saturated', unit: '%', title: 'share of the time the voltage sits at its limit', scale: 100 },
-];
-
-/** One row per lane of each run, except the lanes in `hidden` (switched off on the page). */
-export function renderMetrics(root, runs, hidden = new Set()) {
+/** The rows of the table: one per lane of each run, except the lanes in `hidden` (switched off on the page). */
+export function metricRows(runs, hidden = new Set()) {
   const rows = [];
   runs = runs.filter(Boolean);
   runs.forEach((run, r) => {
@@ -24,30 +16,61 @@ export function renderMetrics(root, runs, hidden = new Set()) {
       rows.push({ tag: runs.length > 1 ? `${'AB'[r]} ` : '', lane, m: run.metrics?.[lane] ?? {}, st: run.laneStatus?.[lane] ?? {} });
     }
   });
+  return rows;
+}
+
+/** Each column's smallest value when more than one row has it (the best: every metric is a cost). */
+export function bestOf(rows) {
   const best = {};
-  for (const c of COLUMNS) {
+  for (const c of METRICS) {
     const values = rows.map((row) => row.m[c.key]).filter((v) => typeof v === 'number');
     best[c.key] = values.length > 1 ? Math.min(...values) : null;
   }
-  const table = document.createElement('table');
-  table.className = 'metrics';
-  table.innerHTML = `<thead><tr><th scope="col">lane</th>${COLUMNS.map((c) =>
-    `<th scope="col" title="${c.title}">${c.label}<span class="unit">${c.unit}</span></th>`).join('')}</tr></thead>`;
-  const body = document.createElement('tbody');
-  for (const row of rows) {
-    const tr = document.createElement('tr');
-    tr.dataset.lane = row.lane;
-    const diverged = row.st.status === 'diverged';
-    tr.innerHTML = `<th scope="row"><span class="swatch" style="background:${LANE_COLORS[row.lane] ?? '#7f7f7f'}"></span>${row.tag}${escapeHtml(LANE_TITLES[row.lane] ?? row.lane)}${
-      diverged ? ` <span class="bad">diverged at ${fmt(row.st.diverged_at, 3)} s</span>` : ''}</th>${COLUMNS.map((c) => {
-      const v = row.m[c.key];
-      const shown = typeof v === 'number' ? fmt(v * (c.scale ?? 1)) : '–';
-      return `<td data-key="${c.key}"${v === best[c.key] && v !== null ? ' class="best"' : ''}>${shown}</td>`;
-    }).join('')}`;
-    body.append(tr);
+  return best;
+}
+
+const rowHead = (row) => {
+  const diverged = row.st.status === 'diverged';
+  return [el('span', { className: 'swatch', style: `background:${laneColor(row.lane)}` }), `${row.tag}${laneTitle(row.lane)}`,
+    diverged ? ' ' : null, diverged ? el('span', { className: 'bad', text: `diverged at ${fmt(row.st.diverged_at, 3)} s` }) : null];
+};
+
+export class MetricsTable {
+  constructor(root) {
+    this.root = root;
+    this.shape = null; // what the rows are (lanes, tags, diverged): the table is rebuilt when it changes
+    this.cells = [];
+    this.builds = 0;
   }
-  const empty = runs.length ? 'Every lane of this run is switched off.' : 'Start a run to see its metrics.';
-  if (!rows.length) body.innerHTML = `<tr><td colspan="${COLUMNS.length + 1}" class="empty">${empty}</td></tr>`;
-  table.append(body);
-  root.replaceChildren(table);
+
+  /** Show `runs` (the run on screen and the one overlaid), without the lanes in `hidden`. */
+  show(runs, hidden = new Set()) {
+    const rows = metricRows(runs, hidden);
+    const shape = JSON.stringify([runs.filter(Boolean).length, rows.map((r) => [r.tag, r.lane, r.st.status, r.st.diverged_at])]);
+    if (shape !== this.shape) this.build(rows, runs.some(Boolean), shape);
+    const best = bestOf(rows);
+    rows.forEach((row, i) => {
+      for (const [k, c] of METRICS.entries()) {
+        const td = this.cells[i][k];
+        const v = row.m[c.key];
+        setText(td, typeof v === 'number' ? fmt(v * (c.scale ?? 1)) : '–');
+        td.classList.toggle('best', v === best[c.key] && v !== null);
+      }
+    });
+  }
+
+  build(rows, anyRun, shape) {
+    this.shape = shape;
+    this.builds += 1;
+    const head = el('tr', {}, [el('th', { scope: 'col', text: 'lane' }), ...METRICS.map((c) =>
+      el('th', { scope: 'col', title: c.title }, [c.label, el('span', { className: 'unit', text: c.unit })]))]);
+    this.cells = rows.map(() => METRICS.map((c) => el('td', { 'data-key': c.key })));
+    const body = el('tbody', {}, rows.map((row, i) => el('tr', { 'data-lane': row.lane },
+      [el('th', { scope: 'row' }, rowHead(row)), ...this.cells[i]])));
+    if (!rows.length) {
+      const empty = anyRun ? 'Every lane of this run is switched off.' : 'Start a run to see its metrics.';
+      body.append(el('tr', {}, [el('td', { colspan: METRICS.length + 1, className: 'empty', text: empty })]));
+    }
+    this.root.replaceChildren(el('table', { className: 'metrics' }, [el('thead', {}, [head]), body]));
+  }
 }

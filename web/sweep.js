@@ -4,14 +4,13 @@
 // carries the preset and the overrides (scenario.js's share link).
 
 import { ApiError, apiUrl, NetworkError, request } from './api.js';
-import { el, LANE_COLORS, LANE_PARAMS, LANE_TITLES, SCENARIO_FIELDS } from './controls.js';
-import { COLUMNS } from './metrics.js';
+import { laneColor, laneTitle, METRICS, SWEEP_FINISHED } from './catalog.js';
+import { LANE_PARAMS, SCENARIO_FIELDS } from './controls.js';
+import { byId as $, el, svg } from './dom.js';
+import { distr, loadUPlot, PlotSet, sig } from './plot.js';
 import { encodeShare } from './scenario.js';
 import { expose } from './testapi.js';
 
-const $ = (id) => document.getElementById(id);
-const SVG = 'http://www.w3.org/2000/svg';
-const FINISHED = new Set(['completed', 'cancelled', 'failed', 'interrupted']);
 const POLL_MS = 300;
 const VIRIDIS = ['#440154', '#3b528b', '#21918c', '#5ec962', '#fde725'];
 const DEFAULT_AXES = [['lanes.adrc.omega', '50:600:12'], ['lanes.adrc.n_ext', '1,2,3']];
@@ -23,6 +22,7 @@ const state = {
   metric: 'iae',
   timer: null,
   drawn: 0, // plots drawn (the tests wait for it)
+  plots: new PlotSet(), // the line plots on screen, destroyed before the next are drawn
 };
 
 // ---- the API (the sweep endpoints, through api.js's request) ---------------------------------------------------------
@@ -37,13 +37,6 @@ const sweeps = {
 };
 
 // ---- the form ------------------------------------------------------------------------------------------------------
-
-function svg(tag, attrs = {}, text = null) {
-  const node = document.createElementNS(SVG, tag);
-  for (const [key, value] of Object.entries(attrs)) node.setAttribute(key, value);
-  if (text !== null) node.textContent = text;
-  return node;
-}
 
 /** Every path the live view has a control for, as suggestions for an axis. */
 function fillPaths() {
@@ -168,9 +161,9 @@ function follow(sweep) {
   clearTimeout(state.timer);
   state.sweep = sweep;
   state.grid = null;
-  $('plots').replaceChildren();
+  showPlots();
   showProgress(sweep);
-  if (FINISHED.has(sweep.status)) { finished(sweep); return; }
+  if (SWEEP_FINISHED.has(sweep.status)) { finished(sweep); return; }
   $('btn-run').disabled = true;
   $('btn-cancel').disabled = false;
   const tick = async () => {
@@ -179,7 +172,7 @@ function follow(sweep) {
       if (state.sweep?.id !== sweep.id) return;
       state.sweep = now;
       showProgress(now);
-      if (FINISHED.has(now.status)) { finished(now); return; }
+      if (SWEEP_FINISHED.has(now.status)) { finished(now); return; }
     } catch (err) {
       showBanner(err.message);
     }
@@ -210,7 +203,7 @@ async function finished(sweep) {
   // a completed sweep has results; so has one cancelled (or interrupted) after some runs: those runs
   box.hidden = !sweep.links?.results;
   if (!sweep.links?.results) {
-    $('plots').replaceChildren(el('p', { className: 'empty', text: `The sweep is ${sweep.status}: no results to show.` }));
+    showPlots(el('p', { className: 'empty', text: `The sweep is ${sweep.status}: no results to show.` }));
     return;
   }
   box.replaceChildren(el('span', { text: 'Table:' }), ...['csv', 'parquet', 'json'].map((format) =>
@@ -240,8 +233,8 @@ function colour(t) {
   return `rgb(${mix(a[0], b[0])}, ${mix(a[1], b[1])}, ${mix(a[2], b[2])})`;
 }
 
-const label = (v) => (typeof v === 'number' ? Number(v.toPrecision(4)).toString() : typeof v === 'string' ? v : JSON.stringify(v));
-const num = (v) => (v === null || v === undefined ? 'failed' : Number(v.toPrecision(3)).toString());
+const label = (v) => (typeof v === 'number' ? sig(v, 4) : typeof v === 'string' ? v : JSON.stringify(v));
+const num = (v) => (v === null || v === undefined ? 'failed' : sig(v, 3));
 
 /** One shared colour scale for every lane (log when the values span more than a factor of 100). */
 function scale(grid) {
@@ -324,23 +317,23 @@ function touches(grid, lane) {
 function unchanged(lane, data, grid) {
   const values = data.z.flat().filter((v) => v !== null);
   const same = values.length && values.every((v) => v === values[0]);
-  return el('p', { className: 'unchanged', text: `Unchanged: no axis of this sweep touches ${LANE_TITLES[lane] ?? lane}`
+  return el('p', { className: 'unchanged', text: `Unchanged: no axis of this sweep touches ${laneTitle(lane)}`
     + (same ? `; ${grid.metric} = ${num(values[0])} in every configuration.` : '.') });
 }
 
 function figure(lane, data, body) {
-  const title = `${LANE_TITLES[lane] ?? lane}${data.controller !== lane ? ` (${data.controller})` : ''}`;
+  const title = `${laneTitle(lane)}${data.controller !== lane ? ` (${data.controller})` : ''}`;
   const grey = [data.failed ? `${data.failed} failed` : '', data.cancelled ? `${data.cancelled} not run (cancelled)` : '']
     .filter(Boolean).join(', ');
   const failed = grey ? ` · ${grey} (grey)` : '';
-  return el('figure', { className: 'plot', 'data-lane': lane, style: `--lane: ${LANE_COLORS[lane] ?? LANE_COLORS[data.controller] ?? '#7f7f7f'}` }, [
+  return el('figure', { className: 'plot', 'data-lane': lane, style: `--lane: ${laneColor(lane, data.controller)}` }, [
     el('figcaption', {}, [el('span', { className: 'swatch' }), el('span', { text: `${title}${failed}` })]),
     body,
   ]);
 }
 
 function ramp(sc, grid) {
-  const unit = COLUMNS.find((c) => c.key === grid.metric)?.unit ?? grid.unit;
+  const unit = METRICS.find((c) => c.key === grid.metric)?.unit ?? grid.unit;
   const stops = VIRIDIS.map((c, k) => `${c} ${(100 * k) / (VIRIDIS.length - 1)}%`).join(', ');
   return el('div', { className: 'scale' }, [
     el('span', { text: sc.empty ? '–' : num(sc.lo) }),
@@ -351,15 +344,8 @@ function ramp(sc, grid) {
 }
 
 async function linePlots(grid) {
-  let uPlot;
-  try {
-    uPlot = (await import('./vendor/uplot/uPlot.esm.js')).default;
-  } catch {
-    return [el('div', { className: 'missing', text: 'The line plot needs uPlot: run npm install in web/, then reload.' })];
-  }
-  if (!document.querySelector('link[href$="uPlot.min.css"]')) {
-    document.head.prepend(el('link', { rel: 'stylesheet', href: 'vendor/uplot/uPlot.min.css' }));
-  }
+  const uPlot = await loadUPlot();
+  if (!uPlot) return [el('div', { className: 'missing', text: 'The line plot needs uPlot: run npm install in web/, then reload.' })];
   const axis = grid.axes[0];
   const numeric = axis.values.every((v) => typeof v === 'number');
   const xs = numeric ? axis.values : axis.values.map((_, i) => i);
@@ -370,7 +356,7 @@ async function linePlots(grid) {
       continue;
     }
     const box = el('div', { className: 'line-plot' });
-    const stroke = LANE_COLORS[lane] ?? LANE_COLORS[data.controller] ?? '#7f7f7f';
+    const stroke = laneColor(lane, data.controller);
     const series = [{ label: axis.path }, { label: grid.metric, stroke, width: 2, points: { show: true, size: 6 } }];
     const rows = [xs, data.z];
     if (grid.samples > 1) {
@@ -379,11 +365,12 @@ async function linePlots(grid) {
     }
     figures.push(figure(lane, data, box));
     requestAnimationFrame(() => {
-      const plot = new uPlot({
+      if (!box.isConnected) return; // replaced before it was drawn
+      const plot = state.plots.add(new uPlot({
         width: Math.max(300, box.clientWidth || 420), height: 280, series,
-        scales: { x: { time: false, distr: numeric && axis.kind === 'log' ? 3 : 1 } },
+        scales: { x: { time: false, distr: distr(numeric && axis.kind === 'log') } },
         axes: [{ label: axis.path, values: numeric ? undefined : (_, ticks) => ticks.map((t) => label(axis.values[t] ?? '')) }, { label: grid.metric }],
-      }, rows, box);
+      }, rows, box));
       plot.over.addEventListener('click', () => {
         const i = plot.cursor.idx;
         if (i !== null && i !== undefined) openConfig([axis.values[i]]);
@@ -392,6 +379,12 @@ async function linePlots(grid) {
     });
   }
   return figures;
+}
+
+/** Put `parts` where the plots go, the line plots there before destroyed (uPlot keeps listeners until then). */
+function showPlots(...parts) {
+  state.plots.destroy();
+  $('plots').replaceChildren(...parts);
 }
 
 async function drawGrid() {
@@ -418,7 +411,7 @@ async function drawGrid() {
     parts = [el('p', { className: 'empty', text: `This sweep has ${grid.axes.length} axes: a heat map shows two, a line one. `
       + 'Download the table to look at it another way.' })];
   }
-  $('plots').replaceChildren(...parts);
+  showPlots(...parts);
   state.drawn += 1;
   document.body.dataset.drawn = String(state.drawn);
 }
@@ -475,7 +468,7 @@ function showBanner(text) {
 
 async function boot() {
   fillPaths();
-  $('metric').replaceChildren(...COLUMNS.map((c) => new Option(`${c.label} [${c.unit}]`, c.key)));
+  $('metric').replaceChildren(...METRICS.map((c) => new Option(`${c.label} [${c.unit}]`, c.key)));
   $('metric').value = state.metric;
   $('metric').addEventListener('change', () => { state.metric = $('metric').value; drawGrid(); });
   $('btn-add-axis').addEventListener('click', () => addAxis());

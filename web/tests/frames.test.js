@@ -1,7 +1,8 @@
 import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
-import { eventLabel, fmt, RunData } from '../frames.js';
+import { eventLabel, RunData } from '../frames.js';
+import { fmt } from '../plot.js';
 
 const hello = {
   type: 'hello', run: 'abc', status: 'running', mode: 'live', ts: 0.001, duration: 16, t_reached: 0,

@@ -1,0 +1,42 @@
+// What the dashboard's parts agree on, written once: the lanes (names, titles, colours), the statuses of runs and
+// sweeps, the metrics with their units. Pure data: no DOM, so the node tests import it too.
+
+export const LANES = ['adrc', 'mfc', 'pd'];
+export const LANE_TITLES = { adrc: 'ADRC', mfc: 'MFC', pd: 'PD' };
+export const LANE_SUBTITLES = {
+  adrc: 'active disturbance rejection: an extended state observer estimates the disturbance',
+  mfc: 'model-free control: an ultra-local model y″ = F + α u, F estimated each sample',
+  pd: 'the baseline: the same PD law with no disturbance estimate',
+};
+export const LANE_COLORS = { adrc: '#1f77b4', mfc: '#ff7f0e', pd: '#2ca02c' };
+/** The colour of a lane the catalogue does not know (and of no controller it knows either). */
+export const FALLBACK_COLOR = '#7f7f7f';
+
+/** A lane's colour: its own, else its controller's, else the fallback. */
+export function laneColor(lane, controller = null) {
+  return LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? FALLBACK_COLOR;
+}
+
+/** A lane's title ("ADRC"), or its name when the catalogue does not know it. */
+export function laneTitle(lane) {
+  return LANE_TITLES[lane] ?? lane;
+}
+
+/** Statuses of a run that has ended; the ones among them that went wrong. */
+export const RUN_FINISHED = new Set(['completed', 'stopped', 'failed', 'diverged', 'interrupted']);
+export const RUN_BAD = new Set(['failed', 'diverged', 'interrupted']);
+/** Statuses of a sweep that has ended. */
+export const SWEEP_FINISHED = new Set(['completed', 'cancelled', 'failed', 'interrupted']);
+
+/** The unit of a disturbance's amplitude, by where it enters. */
+export const DIST_UNITS = { output: 'rad', input: 'V', load: 'Nm' };
+
+/** The metrics sim_core computes per lane, in the order shown, with their units. */
+export const METRICS = [
+  { key: 'iae', label: 'IAE', unit: 'rad s', title: 'integral of |q_ref − y|: the paper\'s tracking index' },
+  { key: 'iae_true', label: 'IAE true', unit: 'rad s', title: 'integral of |q_ref − q|: where the link really is' },
+  { key: 'ise', label: 'ISE', unit: 'V² s', title: 'integral of u²: the paper\'s control effort index' },
+  { key: 'energy', label: 'energy', unit: 'J', title: 'electrical energy delivered to the motor' },
+  { key: 'max_e', label: 'max |e|', unit: 'rad', title: 'largest error after the settling time' },
+  { key: 'sat_frac', label: 'saturated', unit: '%', title: 'share of the time the voltage sits at its limit', scale: 100 },
+];
