@@ -1,0 +1,69 @@
+// The dashboard's state in one object, every field declared here, and an EventTarget that names each update: a
+// view listens to the names it draws ('phase', 'run', 'frame', ...) and nothing else. No DOM: the node tests use it.
+
+/** Every field the dashboard keeps, with its value before anything is loaded. */
+export function initialState() {
+  return {
+    presets: [], // GET /api/presets
+    limits: { max_realtime_factor: 1000 }, // GET /api/health -> limits
+    presetName: null,
+    base: null, // the preset's scenario, as the server gave it
+    scenario: null, // what the controls show, sent as the preset plus overrides
+    laneStore: {}, // every lane's settings, also of lanes switched off
+    demoLanes: null, // the demo's lanes: where a lane the preset lacks starts from
+    pace: '1', // '1' | '2' | '5' | 'max'
+    phase: 'idle', // idle | starting | running | paused | finished
+    run: null, // RunData of the run on screen
+    compare: null, // RunData drawn dashed beside it
+    placeholder: null, // the empty RunData drawn before the first run
+    chartOptions: {}, // { controllers, uMax, showTrue } of the run (or preview) on screen
+    armOptions: {}, // { controllers, toLink } of the run on screen
+    links: null, // the run's links (recording, viewer) as the server gave them
+    waiting: null, // why the run on screen is queued: { reason, seconds, at } (at: when the page was told)
+    hidden: new Set(), // lanes of the run on screen switched off: not drawn, not in the table
+    laneNotes: {}, // lane -> a line under its title about switching it during a run
+    viewer: null, // the Rerun web viewer the server runs (pm1r serve --rerun), if any
+    viewerWeb: null, // that viewer's page, without a recording named (health.rerun.web)
+    viewing: null, // the line above the charts about a run opened from the history, or null
+    cursorIdx: null, // the sample under the charts' cursor
+    dirty: false, // something waits to be drawn at the next animation frame
+  };
+}
+
+export const live = (phase) => phase === 'running' || phase === 'paused';
+
+export class Store extends EventTarget {
+  constructor(state = initialState()) {
+    super();
+    this.state = state;
+  }
+
+  /**
+   * Change `fields` (each must be declared in the state) and tell the listeners of `name`, with the fields and
+   * `about` (what the change was: a path, ...) as the event's detail.
+   */
+  update(name, fields = {}, about = {}) {
+    for (const key of Object.keys(fields)) {
+      if (!(key in this.state)) throw new Error(`store: no field ${key} (declare it in initialState)`);
+    }
+    Object.assign(this.state, fields);
+    this.emit(name, { ...fields, ...about });
+  }
+
+  /** Tell the listeners of `name`, with `detail`, without changing the state (errors, notices). */
+  emit(name, detail = {}) {
+    this.dispatchEvent(new CustomEvent(name, { detail }));
+  }
+
+  /** Call `fn(detail, state)` on every update named `name` (or any of `names`); returns the unsubscribe. */
+  on(names, fn) {
+    const list = [names].flat();
+    const handler = (event) => fn(event.detail, this.state, event.type);
+    for (const name of list) this.addEventListener(name, handler);
+    return () => { for (const name of list) this.removeEventListener(name, handler); };
+  }
+
+  get live() {
+    return live(this.state.phase);
+  }
+}

@@ -1,0 +1,242 @@
+import assert from 'node:assert/strict';
+import { test } from 'node:test';
+
+import { ApiError } from '../api.js';
+import { Editor } from '../editor.js';
+import { PATCH_DELAY_MS, Session, WAIT_POLL_MS, everyFor } from '../session.js';
+import { initialState, Store } from '../store.js';
+
+/** Timers that run when told: `tick(ms)` advances the clock and fires what is due, in order. */
+class Clock {
+  constructor() {
+    this.t = 0;
+    this.due = [];
+    this.setTimeout = (fn, ms = 0) => { const id = Symbol('timer'); this.due.push({ id, at: this.t + ms, fn }); return id; };
+    this.clearTimeout = (id) => { this.due = this.due.filter((d) => d.id !== id); };
+    this.now = () => this.t;
+  }
+
+  async tick(ms) {
+    const end = this.t + ms;
+    for (;;) {
+      this.due.sort((a, b) => a.at - b.at);
+      const next = this.due[0];
+      if (!next || next.at > end) break;
+      this.due.shift();
+      this.t = next.at;
+      next.fn();
+      await settle();
+    }
+    this.t = end;
+  }
+}
+
+const settle = () => new Promise((resolve) => { setImmediate(resolve); });
+
+const SCENARIO = {
+  name: 'demo', duration: 2, ts: 0.001, plant: { u_max: 12, output: 'link' },
+  disturbance: { where: 'load', enabled: true }, measurement: { noise_std: 0 },
+  lanes: { adrc: { controller: 'adrc', omega: 60, kp: 25, kd: 10 }, mfc: { controller: 'mfc', alpha_hat: 1, kp: 25, kd: 10 } },
+};
+
+/** The REST API as the session calls it, recording every call; `run` answers as `runs` says. */
+function fakeApi({ createFails = [] } = {}) {
+  const calls = [];
+  const api = {
+    calls,
+    status: 'running',
+    waiting: null,
+    preset: async (name) => { calls.push(['preset', name]); return structuredClone({ ...SCENARIO, name }); },
+    createRun: async (body) => {
+      calls.push(['createRun', body]);
+      const fail = createFails.shift();
+      if (fail) throw fail;
+      return { id: 'r1', status: api.status, waiting: api.waiting, scenario: structuredClone(SCENARIO), links: {} };
+    },
+    run: async (id) => { calls.push(['run', id]); return { id, status: api.status, waiting: api.waiting, links: api.links ?? {} }; },
+    patch: async (id, body) => { calls.push(['patch', id, body]); return { event: { t: 0.5, sample: 500, overrides: body.overrides } }; },
+    pause: async (id) => { calls.push(['pause', id]); },
+    resume: async (id) => { calls.push(['resume', id]); },
+    stop: async (id) => { calls.push(['stop', id]); },
+  };
+  return api;
+}
+
+function setUp(options = {}) {
+  const clock = new Clock();
+  const store = new Store(initialState());
+  const api = fakeApi(options);
+  const streams = [];
+  const stream = (id, every, handlers) => {
+    const s = { id, every, handlers, opened: 0, closed: 0, open() { this.opened += 1; }, close() { this.closed += 1; } };
+    streams.push(s);
+    return s;
+  };
+  const events = [];
+  for (const name of ['phase', 'run', 'frame', 'waiting', 'problem', 'notice', 'ended', 'links', 'scenario', 'hidden']) {
+    store.on(name, (detail) => events.push([name, detail]));
+  }
+  const session = new Session(store, { api, stream, timers: clock, now: clock.now, askToken: options.askToken });
+  const editor = new Editor(store, session, { api });
+  return { clock, store, api, streams, session, editor, events };
+}
+
+test('the store refuses a field it does not declare and names every update', () => {
+  const store = new Store();
+  const seen = [];
+  const off = store.on(['phase', 'run'], (detail, state, name) => seen.push([name, detail, state.phase]));
+  store.update('phase', { phase: 'running' });
+  store.update('run', { run: null }, { why: 'test' });
+  off();
+  store.update('phase', { phase: 'idle' });
+  assert.deepEqual(seen, [['phase', { phase: 'running' }, 'running'], ['run', { run: null, why: 'test' }, 'running']]);
+  assert.throws(() => store.update('x', { grown: 1 }), /no field grown/);
+  assert.equal('grown' in store.state, false);
+});
+
+test('a start sends the preset and the overrides, opens the stream and draws the frames it gets', async () => {
+  const { store, api, streams, session, editor, events } = setUp();
+  await editor.loadPreset('demo');
+  editor.change('lanes.adrc.omega', 80);
+  await session.start();
+  const [, body] = api.calls.find(([name]) => name === 'createRun');
+  assert.deepEqual(body, { preset: 'demo', overrides: { 'lanes.adrc.omega': 80 }, mode: 'live', realtime_factor: 1 });
+  assert.equal(store.state.phase, 'running');
+  assert.deepEqual(streams.map((s) => [s.id, s.every, s.opened]), [['r1', everyFor(2, 0.001), 1]]);
+  assert.deepEqual(store.state.run.lanes, ['adrc', 'mfc']);
+  const { onFrame } = streams[0].handlers;
+  onFrame({ type: 'hello', run: 'r1', status: 'running', lanes: ['adrc', 'mfc'], ts: 0.001, duration: 2 });
+  onFrame({ type: 'chunk', k0: 0, t: [0, 0.001], status: 'running', lanes: { adrc: { y: [0, 0.1] }, mfc: { y: [0, 0.2] } } });
+  assert.equal(store.state.run.length, 2);
+  assert.equal(store.state.dirty, true);
+  onFrame({ type: 'end', status: 'completed', t_reached: 0.001 });
+  assert.equal(store.state.phase, 'finished');
+  assert.deepEqual(events.filter(([n]) => n === 'phase').map(([, d]) => d.phase), ['starting', 'running', 'finished']);
+  assert.ok(events.some(([n, d]) => n === 'ended' && d.run === store.state.run));
+});
+
+test('changes while a run goes are gathered into one PATCH; a lane the run lacks is not sent', async () => {
+  const { clock, api, session, editor, store } = setUp();
+  await editor.loadPreset('demo');
+  editor.lane('pd', false);
+  await session.start();
+  for (const v of [70, 80, 90]) editor.change('lanes.adrc.omega', v, { sliding: true });
+  editor.change('lanes.pd.kp', 5); // off, and not in the run: kept aside
+  session.pace('5');
+  assert.equal(api.calls.filter(([n]) => n === 'patch').length, 0);
+  await clock.tick(PATCH_DELAY_MS);
+  const patches = api.calls.filter(([n]) => n === 'patch');
+  assert.deepEqual(patches, [['patch', 'r1', { overrides: { 'lanes.adrc.omega': 90 }, realtime_factor: 5 }]]);
+  assert.equal(store.state.run.events.length, 1); // the event the server answered, marked on the run
+  assert.equal(store.state.laneStore.pd.kp, 5);
+  assert.equal(store.state.scenario.lanes.pd, undefined);
+});
+
+test('a rejected change is said at the control it names', async () => {
+  const { clock, api, session, editor, events } = setUp();
+  api.patch = async () => { throw new ApiError(422, 'lanes.adrc.omega = 9000 is outside 5..1500'); };
+  await editor.loadPreset('demo');
+  await session.start();
+  editor.change('lanes.adrc.omega', 9000);
+  await clock.tick(PATCH_DELAY_MS);
+  const [, problem] = events.find(([n]) => n === 'problem');
+  assert.equal(problem.path, 'lanes.adrc.omega');
+  assert.match(problem.error.detail, /9000/);
+});
+
+test('a queued run is asked why it waits each second until it starts', async () => {
+  const { clock, api, session, editor, store } = setUp();
+  api.status = 'queued';
+  api.waiting = { reason: 'compiling the kernels', seconds: 3 };
+  await editor.loadPreset('demo');
+  await session.start();
+  assert.deepEqual(store.state.waiting, { reason: 'compiling the kernels', seconds: 3, at: 0 });
+  await clock.tick(WAIT_POLL_MS);
+  assert.equal(store.state.waiting.at, WAIT_POLL_MS);
+  api.status = 'running';
+  await clock.tick(WAIT_POLL_MS);
+  assert.equal(store.state.waiting, null);
+  assert.equal(store.state.run.status, 'running');
+  const polls = api.calls.filter(([n]) => n === 'run').length;
+  await clock.tick(5 * WAIT_POLL_MS);
+  assert.equal(api.calls.filter(([n]) => n === 'run').length, polls, 'no more polls once it runs');
+});
+
+test('after the end the recording is asked for until the server links it', async () => {
+  const { clock, api, session, editor, store, streams } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  streams[0].handlers.onFrame({ type: 'end', status: 'completed' });
+  await settle();
+  assert.equal(store.state.links.recording, undefined);
+  api.links = { recording: 'api/runs/r1/recording' };
+  await clock.tick(250);
+  assert.equal(store.state.links.recording, 'api/runs/r1/recording');
+  const asked = api.calls.filter(([n]) => n === 'run').length;
+  await clock.tick(10_000);
+  assert.equal(api.calls.filter(([n]) => n === 'run').length, asked);
+});
+
+test('a 401 asks for the token once and starts again; a second 401 is said', async () => {
+  const asked = [];
+  const { session, editor, store, api, events } = setUp({
+    createFails: [new ApiError(401, 'token needed'), new ApiError(401, 'token wrong')],
+    askToken: (detail) => { asked.push(detail); return true; },
+  });
+  await editor.loadPreset('demo');
+  await session.start();
+  assert.deepEqual(asked, ['token needed']);
+  assert.equal(api.calls.filter(([n]) => n === 'createRun').length, 2);
+  assert.equal(store.state.phase, 'idle');
+  assert.equal(events.filter(([n]) => n === 'problem')[0][1].error.detail, 'token wrong');
+});
+
+test('no lane switched on: no request, the lanes are told why', async () => {
+  const { session, editor, api, events } = setUp();
+  await editor.loadPreset('demo');
+  editor.lane('adrc', false);
+  editor.lane('mfc', false);
+  await session.start();
+  assert.equal(api.calls.some(([n]) => n === 'createRun'), false);
+  assert.equal(events.find(([n]) => n === 'problem')[1].path, 'lanes');
+});
+
+test('pause, resume and stop go to the run on screen; restart waits for the end', async () => {
+  const { clock, session, editor, store, api, streams } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  await session.pauseOrResume();
+  assert.equal(store.state.phase, 'paused');
+  await session.pauseOrResume();
+  assert.equal(store.state.phase, 'running');
+  const restarted = session.restart();
+  await settle();
+  assert.deepEqual(api.calls.filter(([n]) => ['pause', 'resume', 'stop'].includes(n)).map(([n]) => n), ['pause', 'resume', 'stop']);
+  streams[0].handlers.onFrame({ type: 'end', status: 'stopped' });
+  await clock.tick(50);
+  await restarted;
+  assert.equal(api.calls.filter(([n]) => n === 'createRun').length, 2);
+  assert.equal(streams[0].closed, 1);
+});
+
+test('switching a lane of the run off hides it; one the run lacks is noted to join at the next start', async () => {
+  const { session, editor, store } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  editor.lane('mfc', false);
+  assert.deepEqual([...store.state.hidden], ['mfc']);
+  assert.match(store.state.laneNotes.mfc, /^Hidden: the run goes on computing MFC/);
+  editor.lane('pd', true);
+  assert.match(store.state.laneNotes.pd, /PD was not in this run/);
+  editor.lane('mfc', true);
+  assert.deepEqual([...store.state.hidden], []);
+  assert.ok(store.state.scenario.lanes.pd && store.state.scenario.lanes.mfc);
+});
+
+test('a lane the preset lacks starts from the demo, with the preset\'s own gains', async () => {
+  const { editor, store } = setUp();
+  await editor.loadPreset('demo');
+  assert.equal(store.state.laneStore.pd.controller, 'pd');
+  assert.equal(store.state.laneStore.pd.kp, SCENARIO.lanes.adrc.kp);
+  assert.deepEqual(store.state.placeholder.lanes, ['adrc', 'mfc']);
+});
