@@ -135,13 +135,15 @@ export class Controls {
    * `onChange(path, value)` on every edit by the user (a term added or removed: the whole `<section>.extra`
    * list); `onLane(lane, on)` when a lane is switched.
    */
-  constructor({ onChange, onLane }) {
+  constructor(root, { onChange, onLane }) {
+    this.$ = (id) => root.querySelector(`#${id}`);
+    this.root = root;
     this.onChange = onChange;
     this.onLane = onLane;
     this.fields = new Map(); // path -> {f, row, update(value)}
     this.scenario = null;
     for (const [section, fields] of Object.entries(SCENARIO_FIELDS)) {
-      const root = document.getElementById(`${section}-fields`);
+      const root = this.$(`${section}-fields`);
       for (const f of fields) root.append(this.field(f.path, f));
     }
     this.terms = {};
@@ -154,7 +156,7 @@ export class Controls {
         const extra = [...(this.scenario?.[section]?.extra ?? []), { ...NEW_TERM[section] }];
         this.onChange(`${section}.extra`, extra);
       });
-      document.getElementById(`${section}-fields`).append(list, add);
+      this.$(`${section}-fields`).append(list, add);
       this.terms[section] = { list, add, count: -1 };
     }
     this.buildSwitch();
@@ -162,7 +164,7 @@ export class Controls {
   }
 
   buildSwitch() {
-    const root = document.getElementById('disturbance-switch');
+    const root = this.$('disturbance-switch');
     const input = el('input', { type: 'checkbox', id: 'dist-switch', role: 'switch', 'aria-describedby': 'dist-switch-help' });
     const row = el('div', { className: 'field big-switch', 'data-path': 'disturbance.enabled' }, [
       el('label', { for: 'dist-switch', className: 'switch' }, [input, el('span', { className: 'track', 'aria-hidden': 'true' }),
@@ -182,7 +184,7 @@ export class Controls {
   }
 
   buildLanes() {
-    const root = document.getElementById('lane-cards');
+    const root = this.$('lane-cards');
     for (const lane of LANES) {
       const toggle = el('input', { type: 'checkbox', id: `lane-${lane}`, 'aria-describedby': `lane-${lane}-sub` });
       const body = el('div', { className: 'lane-body' });
@@ -284,8 +286,8 @@ export class Controls {
     }
     for (const lane of LANES) {
       const on = Boolean(scenario.lanes?.[lane]);
-      document.getElementById(`lane-${lane}`).checked = on;
-      document.querySelector(`.lane-card.lane-${lane}`).classList.toggle('off', !on);
+      this.$(`lane-${lane}`).checked = on;
+      this.root.querySelector(`.lane-card.lane-${lane}`).classList.toggle('off', !on);
     }
     this.refreshUnits(scenario);
   }
@@ -317,9 +319,9 @@ export class Controls {
    * a lane the run does not have waits for the next start (the page says so).
    */
   setRunning(running) {
-    document.getElementById('preset').disabled = running;
+    this.$('preset').disabled = running;
     for (const lane of LANES) {
-      document.getElementById(`lane-${lane}`).title = running
+      this.$(`lane-${lane}`).title = running
         ? 'Off hides this lane of the running run; a lane the run lacks joins at the next start (R)' : '';
     }
   }
@@ -329,7 +331,7 @@ export class Controls {
     let parts = String(path).split('.');
     while (parts.length) {
       const p = parts.join('.');
-      const row = this.fields.get(p)?.row ?? document.querySelector(`[data-path="${CSS.escape(p)}"]`);
+      const row = this.fields.get(p)?.row ?? this.root.querySelector(`[data-path="${CSS.escape(p)}"]`);
       if (row) return row;
       parts = parts.slice(0, -1);
     }
@@ -358,7 +360,7 @@ export class Controls {
   }
 
   clearErrors() {
-    for (const row of document.querySelectorAll('.invalid')) {
+    for (const row of this.root.querySelectorAll('.invalid')) {
       row.classList.remove('invalid');
       const box = row.querySelector(':scope > .error');
       if (box) { box.hidden = true; box.textContent = ''; }
@@ -367,7 +369,7 @@ export class Controls {
 
   /** A line under each lane's title: diverged, hidden, waiting for a restart, ... */
   laneStatus(lane, text, bad = false) {
-    const p = document.querySelector(`.lane-card.lane-${lane} .lane-status`);
+    const p = this.root.querySelector(`.lane-card.lane-${lane} .lane-status`);
     if (!p) return;
     p.hidden = !text;
     p.textContent = text ?? '';

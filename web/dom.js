@@ -40,3 +40,9 @@ export function escapeHtml(text) {
 export function setText(node, text) {
   if (node.textContent !== text) node.textContent = text;
 }
+
+/** `node.addEventListener(type, fn)`; returns what removes it again. */
+export function listen(node, type, fn, options = undefined) {
+  node.addEventListener(type, fn, options);
+  return () => node.removeEventListener(type, fn, options);
+}

@@ -22,7 +22,6 @@ export function initialState() {
     waiting: null, // why the run on screen is queued: { reason, seconds, at } (at: when the page was told)
     hidden: new Set(), // lanes of the run on screen switched off: not drawn, not in the table
     laneNotes: {}, // lane -> a line under its title about switching it during a run
-    viewer: null, // the Rerun web viewer the server runs (pm1r serve --rerun), if any
     viewerWeb: null, // that viewer's page, without a recording named (health.rerun.web)
     viewing: null, // the line above the charts about a run opened from the history, or null
     cursorIdx: null, // the sample under the charts' cursor

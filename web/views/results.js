@@ -1,0 +1,81 @@
+// What the run on screen has given so far: the metrics table, the list of changes applied to it, and once it is
+// over its downloads and the "Open in Rerun" button.
+
+import { api } from '../api.js';
+import { el, setText } from '../dom.js';
+import { eventLabel } from '../frames.js';
+import { MetricsTable } from '../metrics.js';
+
+/** ``href`` as an absolute http(s) URL, or null (only a page a browser can open gets a button). */
+export function webUrl(href, base = document.baseURI) {
+  let url = null;
+  try { url = href ? new URL(href, base) : null; } catch { url = null; }
+  return url && ['http:', 'https:'].includes(url.protocol) ? url.href : null;
+}
+
+const LIVE_VIEWER = 'The Rerun viewer this server runs: live runs stream to it as they go';
+
+/** `root`: the page's main part (#metrics, #metrics-sub, #event-list, #downloads, #viewing, #btn-rerun in it). */
+export function mount(root, store) {
+  const $ = (id) => root.querySelector(`#${id}`);
+  const table = new MetricsTable($('metrics'));
+  const list = $('event-list');
+  const downloads = $('downloads');
+  const viewing = $('viewing');
+  const rerun = $('btn-rerun');
+  let shownEvents = null; // [run id, count] the list shows
+
+  function paint(_, s) {
+    table.show(s.run ? [s.run, s.compare] : [], s.hidden);
+    if (!s.run) return;
+    $('metrics-sub').hidden = s.run.finished;
+    const events = s.run.events;
+    if (shownEvents?.[0] === s.run.id && shownEvents[1] === events.length) return;
+    shownEvents = [s.run.id, events.length];
+    list.dataset.run = s.run.id;
+    list.replaceChildren(...events.map((ev, i) => el('li', {}, [el('span', { className: 'num', text: String(i + 1) }),
+      ` t = ${ev.t.toFixed(3)} s: ${eventLabel(ev.overrides)}`])));
+  }
+
+  /** "Open in Rerun": the viewer `pm1r serve --rerun` runs beside the server, or it showing one recording. */
+  function viewer(href, title = LIVE_VIEWER) {
+    const url = webUrl(href);
+    rerun.hidden = !url;
+    rerun.title = title;
+    if (url) rerun.href = url;
+    else rerun.removeAttribute('href');
+  }
+
+  function files(_, s) {
+    viewing.hidden = !s.viewing;
+    setText(viewing, s.viewing ?? '');
+    const run = s.run;
+    downloads.hidden = !run?.finished || !run.id;
+    if (downloads.hidden) return;
+    // A recording and a viewer are offered when the server links them (GET /api/runs/{id} -> links).
+    const rrd = s.links?.recording;
+    const safe = (href) => new URL(href, document.baseURI).href;
+    const id = run.id;
+    downloads.replaceChildren(el('span', { text: 'Download this run:' }), ' ',
+      el('a', { className: 'button', href: api.signalsUrl(id, 'csv'), download: `${id}.csv`, 'data-act': 'csv', text: 'CSV' }), ' ',
+      el('a', { className: 'button', href: api.signalsUrl(id, 'parquet'), download: `${id}.parquet`, 'data-act': 'parquet', text: 'Parquet' }),
+      rrd ? ' ' : null,
+      rrd ? el('a', { className: 'button', href: safe(rrd), download: `${id}.rrd`, 'data-act': 'rrd',
+        title: 'The run as a Rerun recording', text: 'Rerun .rrd' }) : null);
+    // With the bundled viewer, "Open in Rerun" opens this recording: the viewer's page names it in its url
+    // parameter and fetches it from here (the server lets that viewer's origin read recordings).
+    if (rrd && s.viewerWeb) {
+      const url = new URL(s.viewerWeb);
+      url.searchParams.set('url', safe(rrd));
+      viewer(url.href, "This run's recording in the Rerun viewer");
+    }
+  }
+
+  const offs = [
+    store.on('paint', paint),
+    store.on(['run', 'links', 'phase'], files),
+    store.on('viewer', ({ href }) => viewer(href)),
+  ];
+  table.show([]);
+  return { destroy: () => offs.forEach((off) => off()) };
+}

@@ -1,0 +1,66 @@
+// The run controls in the header: Start, Pause/Resume, Stop, Restart, and the status line. The line shows the time
+// as the run goes; its live region (for screen readers) speaks only when the status changes.
+
+import { el, listen, setText } from '../dom.js';
+import { fmt } from '../plot.js';
+import { live } from '../store.js';
+
+const PAUSE = ['❚❚', ' Pause '];
+const RESUME = ['▶', ' Resume '];
+
+/** The status a run on screen is in, as the status line names it. */
+export function statusOf({ phase, run }) {
+  if (live(phase) && run?.status === 'queued') return 'queued';
+  if (['starting', 'running', 'paused'].includes(phase)) return phase;
+  return run ? run.status : 'ready';
+}
+
+/** `root`: the run controls (buttons #btn-start ... and #run-status); `session`: the Session. */
+export function mount(root, store, { session }) {
+  const $ = (id) => root.querySelector(`#${id}`);
+  const [start, pause, stop, restart, box] = ['btn-start', 'btn-pause', 'btn-stop', 'btn-restart', 'run-status'].map($);
+  const text = box.querySelector('.text');
+  const spoken = box.querySelector('.spoken');
+  let paused = null;
+
+  function buttons() {
+    const { phase, run } = store.state;
+    start.disabled = ['running', 'paused', 'starting'].includes(phase);
+    stop.disabled = !live(phase);
+    restart.disabled = phase === 'starting' || !run;
+    if (paused !== (phase === 'paused')) {
+      paused = phase === 'paused';
+      const [icon, label] = paused ? RESUME : PAUSE;
+      pause.replaceChildren(el('span', { 'aria-hidden': 'true', text: icon }), label, el('kbd', { text: 'Space' }));
+    }
+    line();
+  }
+
+  function line() {
+    const s = store.state;
+    const status = statusOf(s);
+    box.dataset.status = status;
+    setText(spoken, status);
+    pause.disabled = status === 'queued' || !live(s.phase); // a run that has not started cannot pause yet
+    if (status === 'queued') {
+      // never "running t = 0.00" for a run that waits: what it waits for, and how long so far
+      const w = s.waiting;
+      const secs = w ? w.seconds + (Date.now() - w.at) / 1000 : 0;
+      setText(text, w ? `${w.reason}: ${Math.floor(secs)} s` : 'queued');
+      return;
+    }
+    const run = s.run;
+    setText(text, `${status}${run ? ` t = ${run.tReached.toFixed(2)} / ${fmt(run.duration)} s` : ''}`);
+  }
+
+  const offs = [
+    listen(start, 'click', () => session.start()),
+    listen(pause, 'click', () => session.pauseOrResume()),
+    listen(stop, 'click', () => session.stop()),
+    listen(restart, 'click', () => session.restart()),
+    store.on(['phase', 'run'], buttons),
+    store.on(['waiting', 'paint'], line),
+  ];
+  buttons();
+  return { destroy: () => offs.forEach((off) => off()) };
+}
