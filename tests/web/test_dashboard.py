@@ -561,6 +561,76 @@ def test_keys_pause_resume_and_restart_a_live_run_that_takes_pace_and_refuses_ba
     stop(page, server, second)
 
 
+# Times (performance.now, ms) of every history.replaceState and every PATCH the page makes, from before it loads.
+COUNT_WRITES = """(() => {
+    window.writes = { replace: [], patch: [] };
+    const replace = history.replaceState.bind(history);
+    history.replaceState = (...args) => { window.writes.replace.push(performance.now()); return replace(...args); };
+    const fetch0 = window.fetch.bind(window);
+    window.fetch = (url, init) => {
+        if (init && init.method === 'PATCH') window.writes.patch.push(performance.now());
+        return fetch0(url, init);
+    };
+})()"""
+
+
+def test_a_long_drag_retunes_the_run_with_paced_address_writes_and_patches(page: Any, server: Served) -> None:
+    page.add_init_script(COUNT_WRITES)
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    set_number(page, "duration", 120)
+    run_id = start(page)
+    reached(page, 0.2)
+    slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
+    box = slider.bounding_box()
+    y = box["y"] + box["height"] / 2
+    page.evaluate("() => { window.writes.replace = []; window.writes.patch = []; }")
+    page.mouse.move(box["x"] + 4, y)
+    page.mouse.down()
+    for i in range(125):  # an input event about every 16 ms for two seconds (longer on a loaded machine)
+        page.mouse.move(box["x"] + 4 + i * 0.6 * box["width"] / 124, y)
+        page.wait_for_timeout(16)
+    page.mouse.up()
+    shown = page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value()
+    omega = float(shown)
+    assert omega > 100
+    page.wait_for_function("v => new URLSearchParams(location.hash.slice(1)).get('lanes.adrc.omega') === v",
+                           arg=shown)  # on release, at once
+    wait_for(lambda: server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == omega, "the value to reach the run")
+    writes = page.evaluate("() => window.writes")
+    gaps = [b - a for a, b in zip(writes["replace"], writes["replace"][1:], strict=False)]
+    assert len(writes["replace"]) >= 2 and all(g >= 245 for g in gaps[:-1]), gaps  # the last: the release
+    patch_gaps = [b - a for a, b in zip(writes["patch"], writes["patch"][1:], strict=False)]
+    assert len(writes["patch"]) >= 2 and all(g >= 115 for g in patch_gaps), patch_gaps
+    stop(page, server, run_id)
+
+
+def test_the_status_live_region_speaks_only_when_the_status_changes(page: Any, server: Served) -> None:
+    page.evaluate("""() => {
+        window.spoken = [];
+        window.shown = 0;
+        const box = document.querySelector('#run-status');
+        const live = box.querySelector('[aria-live]');
+        new MutationObserver(() => window.spoken.push(live.textContent))
+            .observe(live, { childList: true, characterData: true, subtree: true });
+        new MutationObserver(() => { window.shown += 1; })
+            .observe(box.querySelector('.text'), { childList: true, characterData: true, subtree: true });
+    }""")
+    load_preset(page, "C1")
+    set_number(page, "duration", 1.5)
+    run_id = start(page)
+    finished(server, run_id)
+    ended(page)
+    spoken: list[str] = page.evaluate("() => window.spoken")
+    assert spoken == [s for i, s in enumerate(spoken) if i == 0 or s != spoken[i - 1]], spoken
+    assert set(spoken) <= {"starting", "queued", "running", "completed"} and spoken[-1] == "completed", spoken
+    assert page.evaluate("() => window.shown") > len(spoken)  # the time shown counts on meanwhile
+    # the region is the status word alone: the status line around it is not live
+    lives = "() => document.querySelectorAll('#run-status[aria-live], #run-status [aria-live]').length"
+    assert page.evaluate(lives) == 1
+    assert page.get_attribute("#run-status", "aria-live") is None
+
+
 def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
     load_preset(page, "C3-motor")
     set_number(page, "lanes.adrc.n_ext", 3)

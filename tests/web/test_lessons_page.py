@@ -49,6 +49,19 @@ def test_the_list_shows_every_lesson_and_opens_one(page: Any, server: Served) ->
     assert page.evaluate("() => Object.keys(window.pm1r.scenario.lanes)") == ["adrc"]
 
 
+def test_the_routes_open_a_lesson_and_a_shared_setup(page: Any, server: Served) -> None:
+    """``#/lessons/ID`` opens that lesson, at load and when the address changes; a share link loads its preset."""
+    page.goto(f"{server.base}/#/lessons/{LESSON}")
+    page.wait_for_selector("body[data-ready='1']")
+    opened(page, LESSON)
+    page.goto(f"{server.base}/#preset=C2&lanes.adrc.kp=11")
+    page.wait_for_selector("body[data-ready='1']")
+    page.wait_for_function("() => window.pm1r.presetName === 'C2' && window.pm1r.scenario.lanes.adrc.kp === 11")
+    other = next(i for i in LIBRARY.lessons if i != LESSON)
+    page.evaluate("id => { location.hash = `#/lessons/${id}`; }", other)
+    opened(page, other)
+
+
 def test_locked_controls_are_shown_but_cannot_be_moved(page: Any, server: Served) -> None:
     open_lesson(page, server, LESSON)
     free = page.locator('[data-path="lanes.adrc.beta_hat"]')

@@ -82,12 +82,37 @@ def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
     assert console.errors() == []
 
 
+def detached_plots(page: Any) -> int:
+    """uPlot roots no longer in the page that something still holds (counted on the heap, after a collection):
+    a plot replaced without being destroyed keeps its window listeners, and so its root."""
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("HeapProfiler.enable")
+    cdp.send("HeapProfiler.collectGarbage")
+    proto = cdp.send("Runtime.evaluate", {"expression": "HTMLDivElement.prototype"})["result"]["objectId"]
+    divs = cdp.send("Runtime.queryObjects", {"prototypeObjectId": proto})["objects"]["objectId"]
+    count_them = "function () { return this.filter(d => d.classList.contains('uplot') && !d.isConnected).length; }"
+    found = cdp.send("Runtime.callFunctionOn",
+                     {"objectId": divs, "returnByValue": True, "functionDeclaration": count_them})
+    cdp.detach()
+    count: int = found["result"]["value"]
+    return count
+
+
 def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: Any, console: Console) -> None:
     page = sweep_page
     define(page, [("lanes.adrc.omega", "100,200,400")])
     run_to_the_end(page, 3)
     page.wait_for_selector(".line-plot[data-points='3']")
     assert page.locator(".line-plot .uplot").count() == 1  # ADRC's; MFC is not touched by the axis
+    # Another metric draws new plots: the old ones are destroyed, not left behind.
+    for metric in ["ise", "energy", "max_e", "sat_frac", "iae"]:
+        drawn = page.evaluate("() => Number(document.body.dataset.drawn)")
+        page.select_option("#metric", metric)
+        # (a boolean, not the element: a handle the test holds would keep the old root alive by itself)
+        page.wait_for_function("n => Number(document.body.dataset.drawn) > n"
+                               " && Boolean(document.querySelector(\".line-plot[data-points='3'] .uplot\"))", arg=drawn)
+    assert page.locator(".line-plot .uplot").count() == 1
+    assert detached_plots(page) == 0
     assert "Unchanged" in page.locator("figure.plot[data-lane='mfc'] .unchanged").inner_text()
     over = page.locator("figure.plot[data-lane='adrc'] .u-over")
     box = over.bounding_box()
