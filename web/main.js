@@ -7,7 +7,6 @@ import { api, setToken, token } from './api.js';
 import { byId as $, listen } from './dom.js';
 import { DRAWN } from './frames.js';
 import { Editor } from './editor.js';
-import { History } from './history.js';
 import { renderLearn } from './learn.js';
 import { lessonFromUrl, Lessons } from './lessons.js';
 import { parseRoute, Router } from './router.js';
@@ -18,6 +17,7 @@ import { Store } from './store.js';
 import { expose } from './testapi.js';
 import * as armsView from './views/arms.js';
 import * as chartsView from './views/charts.js';
+import * as historyView from './views/history.js';
 import * as keysView from './views/keys.js';
 import * as noticesView from './views/notices.js';
 import * as resultsView from './views/results.js';
@@ -50,24 +50,20 @@ runbarView.mount(document.querySelector('.run-controls'), store, { session });
 armsView.mount($('arms'), store);
 resultsView.mount(document.body, store);
 noticesView.mount(document.body, store, { showError: scenario.showError, askToken, health: api.health,
-  onBack: () => (store.state.base ? history.refresh() : load()) });
+  onBack: () => (store.state.base ? runList.refresh() : load()) });
 const share = shareView.mount(document, store, { router });
 keysView.mount(document, store, { session, toggleBig: () => setBig(!document.documentElement.classList.contains('big')) });
 const charts = chartsView.mount(document.querySelector('.charts-card'), store);
 
 const analysis = new AnalysisPanel($('analysis'));
-const history = new History($('history-list'), { onOpen: (id) => session.open(id), onOverlay: (id) => session.overlay(id),
-  onError: failed });
+const runList = historyView.mount($('history'), store, { session, onError: failed });
 const lessons = new Lessons({ root: $('lesson'), button: $('btn-lessons'), loadScenario: (name, o) => editor.loadPreset(name, o),
   getRun: () => store.state.run, getPhase: () => store.state.phase, onError: failed });
 
 store.on(['preset', 'scenario', 'pace'], (_, s) => analysis.update(s.scenario)); // every change of the scenario
 store.on('preset', (_, s) => renderLearn($('learn'), s.presetName));
 store.on('phase', () => lessons.relock());
-store.on('ended', ({ run }) => history.refresh(run.id));
-store.on('opened', ({ open, overlay }) => history.mark(open, overlay));
 store.on('paint', (_, s) => { if (s.run) analysis.setRun(s.run); });
-listen($('btn-history'), 'click', () => history.refresh());
 listen($('btn-big'), 'click', () => setBig(!document.documentElement.classList.contains('big')));
 listen($('btn-learn'), 'click', () => {
   const learn = $('learn');
@@ -101,7 +97,7 @@ async function load() {
   } catch (err) {
     failed(err);
   }
-  history.refresh();
+  runList.refresh();
   document.body.dataset.ready = '1';
 }
 

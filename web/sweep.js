@@ -5,7 +5,7 @@
 
 import { ApiError, apiUrl, NetworkError, request } from './api.js';
 import { laneColor, laneTitle, METRICS, SWEEP_FINISHED } from './catalog.js';
-import { LANE_PARAMS, SCENARIO_FIELDS } from './controls.js';
+import { LANE_PARAMS, SCENARIO_FIELDS } from './fields.js';
 import { byId as $, el, svg } from './dom.js';
 import { distr, loadUPlot, PlotSet, sig } from './plot.js';
 import { encodeShare } from './scenario.js';
