@@ -279,13 +279,20 @@ function heatMap(lane, data, grid, sc) {
       const v = data.z[i][j];
       const x = m.l + i * cw;
       const y = H - m.b - (j + 1) * ch;
+      const said = `${ax0.path} = ${label(ax0.values[i])}, ${ax1.path} = ${label(ax1.values[j])}: `
+        + `${grid.metric} ${v === null && data.cancelled ? 'failed or not run' : num(v)}${grid.samples > 1 && v !== null ? ` (${num(data.low[i][j])} … ${num(data.high[i][j])})` : ''}`;
+      // a button for the keyboard too: Tab reaches it, Enter or Space opens it
       const rect = svg('rect', { x, y, width: cw, height: ch, class: v === null ? 'cell failed' : 'cell',
-        'data-i': i, 'data-j': j });
+        'data-i': i, 'data-j': j, tabindex: 0, role: 'button', 'aria-label': `${said}: open in the live view` });
       if (v !== null) rect.setAttribute('fill', colour(sc.at(v)));
-      rect.append(svg('title', {}, `${ax0.path} = ${label(ax0.values[i])}, ${ax1.path} = ${label(ax1.values[j])}: `
-        + `${grid.metric} ${v === null && data.cancelled ? 'failed or not run' : num(v)}${grid.samples > 1 && v !== null ? ` (${num(data.low[i][j])} … ${num(data.high[i][j])})` : ''}`
-        + ' — click to open in the live view'));
-      rect.addEventListener('click', () => openConfig([ax0.values[i], ax1.values[j]]));
+      rect.append(svg('title', {}, `${said} — click to open in the live view`));
+      const open = () => openConfig([ax0.values[i], ax1.values[j]]);
+      rect.addEventListener('click', open);
+      rect.addEventListener('keydown', (e) => {
+        if (e.key !== 'Enter' && e.key !== ' ') return;
+        e.preventDefault();
+        open();
+      });
       root.append(rect);
       if (v !== null && cw >= 6.2 * num(v).length + 4 && ch >= 13) { // the number, where it fits in its cell
         root.append(svg('text', { x: x + cw / 2, y: y + ch / 2 + 3, 'text-anchor': 'middle', class: 'value',
