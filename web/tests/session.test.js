@@ -240,3 +240,36 @@ test('a lane the preset lacks starts from the demo, with the preset\'s own gains
   assert.equal(store.state.laneStore.pd.kp, SCENARIO.lanes.adrc.kp);
   assert.deepEqual(store.state.placeholder.lanes, ['adrc', 'mfc']);
 });
+
+test('a finished run opens from the history, another overlays it; not while a run goes', async () => {
+  const { session, editor, store, api, events } = setUp();
+  const finishedRun = (id) => ({ id, name: `run ${id}`, status: 'completed', duration: 1, t: 1, created: '2026-01-01T00:00:00Z',
+    scenario: structuredClone(SCENARIO), lanes: { adrc: { status: 'completed', metrics: { iae: 0.1 } } }, links: { recording: 'x.rrd' } });
+  api.run = async (id) => finishedRun(id);
+  api.signals = async (id, params) => {
+    api.calls.push(['signals', id, params]);
+    return { lanes: { adrc: { t: [0, 0.5, 1], y: [0, 0.2, 0.3] } } };
+  };
+  await editor.loadPreset('demo');
+  await session.open('aaaaaa01');
+  assert.equal(store.state.phase, 'finished');
+  assert.equal(store.state.run.id, 'aaaaaa01');
+  assert.deepEqual(store.state.run.data.adrc.y, [0, 0.2, 0.3]);
+  assert.match(store.state.viewing, /^Viewing run run aaaaaa01 \(aaaaaa\), completed, from /);
+  assert.equal(store.state.links.recording, 'x.rrd');
+  assert.deepEqual(api.calls.find(([n]) => n === 'signals')[2], { every: 1 });
+  await session.overlay('bbbbbb02');
+  assert.equal(store.state.compare.id, 'bbbbbb02');
+  assert.equal(store.state.viewing, 'Comparing A = aaaaaa (solid) with B = bbbbbb (dashed).');
+  assert.deepEqual(events.filter(([n]) => n === 'phase').map(([, d]) => d.phase), ['finished']);
+  // a live run on screen: neither opens another
+  api.run = async (id) => ({ id, status: 'running', links: {} });
+  await session.start();
+  await session.open('cccccc03');
+  await session.overlay('cccccc03');
+  assert.equal(store.state.run.id, 'r1');
+  const notices = [];
+  store.on('notice', ({ text }) => notices.push(text));
+  await session.open('cccccc03');
+  assert.deepEqual(notices, ['A run is going: stop it before opening another one.']);
+});
