@@ -2,7 +2,7 @@
 // override syntax), shows its unit and a one-line explanation, and shows the server's error about it in words.
 
 import { DIST_UNITS, LANE_COLORS, LANE_SUBTITLES, LANE_TITLES, LANES } from './catalog.js';
-import { el } from './dom.js';
+import { el, setText } from './dom.js';
 import { fromPos, LANE_PARAMS, MAX_TERMS, NEW_TERM, POS, SCENARIO_FIELDS, TERM_KEYS, termField, toPos } from './fields.js';
 import { getPath } from './scenario.js';
 
@@ -252,7 +252,7 @@ export class Controls {
     const p = this.root.querySelector(`.lane-card.lane-${lane} .lane-status`);
     if (!p) return;
     p.hidden = !text;
-    p.textContent = text ?? '';
+    setText(p, text ?? ''); // patched, not rewritten at every frame
     p.classList.toggle('bad', bad);
   }
 }
