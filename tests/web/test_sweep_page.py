@@ -42,7 +42,7 @@ def run_to_the_end(page: Any, total: int) -> str:
     assert page.inner_text("#done") == page.inner_text("#total") == str(total)
     assert page.eval_on_selector("#bar", "b => b.value === b.max")
     page.wait_for_selector("body[data-drawn]")
-    sweep_id: str = page.evaluate("() => window.pm1rSweep.state.sweep.id")
+    sweep_id: str = page.evaluate("() => window.pm1rSweep.sweep.id")
     return sweep_id
 
 
@@ -74,12 +74,40 @@ def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
     page.click("svg.heat[data-lane='adrc'] rect[data-i='2'][data-j='1']")
     page.wait_for_url("**/#*")
     page.wait_for_selector("body[data-ready='1']")
-    page.wait_for_function("() => window.pm1r && window.pm1r.state.presetName === 'C3'")
+    page.wait_for_function("() => window.pm1r && window.pm1r.presetName === 'C3'")
     assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "300"
     assert page.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "2"
     assert page.locator('[data-path="duration"] input[type=number]').input_value() == "1"
-    assert page.evaluate("() => window.pm1r.state.scenario.lanes.adrc.omega") == 300
+    assert page.evaluate("() => window.pm1r.scenario.lanes.adrc.omega") == 300
+    # back on the sweep, the keyboard opens a cell too: Tab reaches it, Enter opens it
+    page.go_back()
+    cell = page.locator("svg.heat[data-lane='adrc'] rect[data-i='1'][data-j='0']")
+    cell.wait_for()
+    assert cell.get_attribute("role") == "button" and cell.get_attribute("tabindex") == "0"
+    assert cell.get_attribute("aria-label").startswith("lanes.adrc.omega = 200, lanes.adrc.n_ext = 1: iae ")
+    cell.focus()
+    page.keyboard.press("Enter")
+    page.wait_for_url("**/#*")
+    page.wait_for_function("() => window.pm1r && window.pm1r.presetName === 'C3'")
+    adrc = page.evaluate("() => window.pm1r.scenario.lanes.adrc")
+    assert (adrc["omega"], adrc["n_ext"]) == (200, 1)
     assert console.errors() == []
+
+
+def detached_plots(page: Any) -> int:
+    """uPlot roots no longer in the page that something still holds (counted on the heap, after a collection):
+    a plot replaced without being destroyed keeps its window listeners, and so its root."""
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("HeapProfiler.enable")
+    cdp.send("HeapProfiler.collectGarbage")
+    proto = cdp.send("Runtime.evaluate", {"expression": "HTMLDivElement.prototype"})["result"]["objectId"]
+    divs = cdp.send("Runtime.queryObjects", {"prototypeObjectId": proto})["objects"]["objectId"]
+    count_them = "function () { return this.filter(d => d.classList.contains('uplot') && !d.isConnected).length; }"
+    found = cdp.send("Runtime.callFunctionOn",
+                     {"objectId": divs, "returnByValue": True, "functionDeclaration": count_them})
+    cdp.detach()
+    count: int = found["result"]["value"]
+    return count
 
 
 def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: Any, console: Console) -> None:
@@ -88,13 +116,22 @@ def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: An
     run_to_the_end(page, 3)
     page.wait_for_selector(".line-plot[data-points='3']")
     assert page.locator(".line-plot .uplot").count() == 1  # ADRC's; MFC is not touched by the axis
+    # Another metric draws new plots: the old ones are destroyed, not left behind.
+    for metric in ["ise", "energy", "max_e", "sat_frac", "iae"]:
+        drawn = page.evaluate("() => Number(document.body.dataset.drawn)")
+        page.select_option("#metric", metric)
+        # (a boolean, not the element: a handle the test holds would keep the old root alive by itself)
+        page.wait_for_function("n => Number(document.body.dataset.drawn) > n"
+                               " && Boolean(document.querySelector(\".line-plot[data-points='3'] .uplot\"))", arg=drawn)
+    assert page.locator(".line-plot .uplot").count() == 1
+    assert detached_plots(page) == 0
     assert "Unchanged" in page.locator("figure.plot[data-lane='mfc'] .unchanged").inner_text()
     over = page.locator("figure.plot[data-lane='adrc'] .u-over")
     box = over.bounding_box()
     page.mouse.move(box["x"] + 2, box["y"] + box["height"] / 2)  # the cursor snaps to the first point
     page.mouse.click(box["x"] + 2, box["y"] + box["height"] / 2)
     page.wait_for_url("**/#*")
-    page.wait_for_function("() => window.pm1r && window.pm1r.state.presetName === 'C3'")
+    page.wait_for_function("() => window.pm1r && window.pm1r.presetName === 'C3'")
     assert page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value() == "100"
     assert console.errors() == []
 
@@ -112,7 +149,7 @@ def test_a_cancelled_sweep_shows_the_configurations_it_finished(sweep_page: Any,
     page.click("#btn-cancel")
     page.wait_for_selector("#sweep-status[data-status='cancelled']", timeout=60_000)
     page.wait_for_selector("body[data-drawn]")
-    sweep_id = page.evaluate("() => window.pm1rSweep.state.sweep.id")
+    sweep_id = page.evaluate("() => window.pm1rSweep.sweep.id")
     sweep = server.http.get(f"/api/sweeps/{sweep_id}").json()
     assert 0 < sweep["done"] < 12_000 and page.inner_text("#done") == str(sweep["done"])
     grid = server.http.get(f"/api/sweeps/{sweep_id}/grid").json()["lanes"]
