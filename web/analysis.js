@@ -6,7 +6,7 @@
 // (the band each lane's answer gives), is said not to be described by the linear view.
 
 import { api } from './api.js';
-import { LANE_COLORS, LANE_TITLES } from './controls.js';
+import { laneColor, laneTitle } from './catalog.js';
 import { analysisGuide } from './learn.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
@@ -24,8 +24,6 @@ const INPUT_WORDS = {
   reference: 'the reference',
 };
 
-const color = (lane, controller) => LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? '#7f7f7f';
-const title = (lane) => LANE_TITLES[lane] ?? lane;
 const fmt = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : Number(v).toPrecision(d));
 
 function el(name, attrs = {}, text = '') {
@@ -192,7 +190,7 @@ export class AnalysisPanel {
       this.notice.dataset.lanes = '';
       return;
     }
-    const which = lanes.map(([lane, why]) => `${title(lane)} (${why})`).join(', ');
+    const which = lanes.map(([lane, why]) => `${laneTitle(lane)} (${why})`).join(', ');
     const all = lanes.map(([, why]) => why).join(' ');
     const would = [all.includes('saturated') ? 'without the voltage limit' : '',
       all.includes('far from') ? 'near its rest point' : ''].filter(Boolean).join(' and ');
@@ -207,7 +205,7 @@ export class AnalysisPanel {
     const lanes = Object.entries(d.lanes);
     const dist = d.disturbance_input ?? disturbanceInput(d.scenario);
     const markers = d.markers.map((m) => m.frequency_rad_s);
-    const curves = (pick) => lanes.map(([lane, l]) => ({ lane, color: color(lane, l.controller), values: pick(l) }));
+    const curves = (pick) => lanes.map(([lane, l]) => ({ lane, color: laneColor(lane, l.controller), values: pick(l) }));
     this.plots.replaceChildren(
       this.plot('e-dist', `|e| per unit of ${INPUT_WORDS[dist] ?? dist}`, d.omega,
         curves((l) => l.responses[dist]?.e?.magnitude ?? []), markers),
@@ -221,8 +219,8 @@ export class AnalysisPanel {
       const span = document.createElement('span');
       span.className = 'lane-margins';
       span.dataset.lane = lane;
-      span.style.color = color(lane, l.controller);
-      span.textContent = `${title(lane)}: ${l.stable ? 'stable' : 'UNSTABLE'}, phase margin ${fmt(m.phase_margin_deg)}° `
+      span.style.color = laneColor(lane, l.controller);
+      span.textContent = `${laneTitle(lane)}: ${l.stable ? 'stable' : 'UNSTABLE'}, phase margin ${fmt(m.phase_margin_deg)}° `
         + `at ${fmt(m.gain_crossover_rad_s)} rad/s, gain margin ${fmt(m.gain_margin_db)} dB`
         + (l.open_loop_unstable ? ` (${l.open_loop_unstable} unstable open-loop poles: read the poles, not the margins)` : '');
       return span;
@@ -230,7 +228,7 @@ export class AnalysisPanel {
     this.readout.textContent = d.markers.map((m) => {
       const parts = lanes.map(([lane, l]) => {
         const resp = l.responses[m.input]?.e?.magnitude ?? l.responses[dist]?.e?.magnitude ?? [];
-        return `${title(lane)} ${fmt(interpolate(d.omega, resp, m.frequency_rad_s), 2)}`;
+        return `${laneTitle(lane)} ${fmt(interpolate(d.omega, resp, m.frequency_rad_s), 2)}`;
       });
       return `At ${fmt(m.frequency_rad_s)} rad/s: ${parts.join(', ')} of ${INPUT_WORDS[m.input] ?? m.input} stays in e.`;
     }).join(' ') || 'This scenario has no sine disturbance to mark.';

@@ -6,7 +6,6 @@ import { el, setText } from './dom.js';
 import { fromPos, LANE_PARAMS, MAX_TERMS, NEW_TERM, POS, SCENARIO_FIELDS, TERM_KEYS, termField, toPos } from './fields.js';
 import { getPath } from './scenario.js';
 
-export { LANE_COLORS, LANE_TITLES } from './catalog.js'; // analysis.js takes them from here
 
 const idOf = (path) => `f-${path.replace(/[^\w]+/g, '-')}`;
 

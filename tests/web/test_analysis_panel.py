@@ -98,12 +98,12 @@ def test_a_run_far_from_the_rest_point_is_said_not_to_be_described(page: Any, se
     rest point, and not ADRC or MFC (their fast loops have no such band), as sim_core's linear_view does."""
     soft = {"lanes.pd.kp": 0.05, "lanes.pd.kd": 0.3}
     page.goto(server.base + "/#preset=demo&" + "&".join(f"{k}={v}" for k, v in soft.items()))
-    page.wait_for_function("() => window.pm1r.state.presetName === 'demo' && "
-                           "window.pm1r.state.scenario.lanes.pd.kp === 0.05")
+    page.wait_for_function("() => window.pm1r.presetName === 'demo' && "
+                           "window.pm1r.scenario.lanes.pd.kp === 0.05")
     page.wait_for_function("() => window.pm1r.analysis.data?.scenario?.lanes?.pd?.kp === 0.05")
     page.select_option("#pace", "max")
     page.click("#btn-start")
-    page.wait_for_function("() => window.pm1r.state.phase === 'finished'")
+    page.wait_for_function("() => window.pm1r.phase === 'finished'")
     notice = page.locator("#analysis .analysis-notice")
     notice.wait_for(state="visible")
     text = notice.inner_text()
