@@ -241,9 +241,9 @@ def bench_c(repeats: int) -> dict[str, Any]:
     import subprocess
     import tempfile
 
+    from sim_core import Run, batch
     from sim_core import _kernel as kn
     from sim_core import _laws as lw
-    from sim_core import engine
 
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
@@ -256,17 +256,17 @@ def bench_c(repeats: int) -> dict[str, Any]:
     fn = ctypes.CDLL(lib).c1_loop
     fn.restype = ctypes.c_double
     sc = scenario()
-    run = engine.Run(sc)
+    run = Run(sc)
     p = run._pack.P[0]
     cst = p[kn.P_CST : kn.P_CST + lw.NC]
     if run._pack.LC[0].any() or p[kn.P_FRIC] != 0.0 or p[kn.P_NOBS] != 3:
         return {"skipped": "the C loop is written for C1's forward-Euler ESO and sign() friction"}
     c = np.array([cst[lw.C_KV], cst[lw.C_BETA], cst[lw.C_GAMMA], cst[lw.C_DELTA], cst[lw.C_ETA]])
     tab = int(p[kn.P_TAB])
-    A = np.ascontiguousarray(engine._TA[tab]).ravel()
-    B = np.ascontiguousarray(engine._TB[tab])
+    A = np.ascontiguousarray(batch._TA[tab]).ravel()
+    B = np.ascontiguousarray(batch._TB[tab])
     n = sc.n_samples
-    ref = np.ascontiguousarray(engine._sample_inputs(sc, engine._sample_times(0, n, sc.ts))[0])
+    ref = np.ascontiguousarray(batch.sample_inputs(sc, batch.sample_times(0, n, sc.ts))[0])
     phi = np.ascontiguousarray(run._pack.PHI[0, :3, :3])
     gam = np.ascontiguousarray(run._pack.GAM[0, :3])
     lp = np.ascontiguousarray(run._pack.LP[0, :3])

@@ -6,10 +6,13 @@
 """
 
 from . import _simd  # noqa: F401  (first: it sets numba's CPU features before any kernel is compiled)
-from .engine import SIGNALS, Chunk, LaneResult, Result, Run, simulate, simulate_many, simulate_readable
+from .batch import simulate_many
 from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetError
 from .metrics import METRICS, UNITS, lane_metrics
 from .presets import DEFAULT_PRESET, PRESETS, preset
+from .readable import simulate_readable
+from .results import SIGNALS, Chunk, LaneResult, Result
+from .run import Run, simulate
 from .scenario import Limits, Scenario, validate, with_overrides
 from .sweep import Sweep, SweepResult, run_sweep
 from .warmup import warm_up

@@ -1,15 +1,16 @@
-"""Run scenarios: one-shot, resumable (advance in chunks, retune between them) and in batches.
+"""Scenarios packed into the compiled kernel's arrays (``_kernel``, ``_block``), and many run at once.
 
-Everything here packs validated scenarios into the compiled kernel's arrays (``_kernel``) and unpacks its
-output into result objects; ``simulate_readable`` is the plain-Python model the kernel is held equal to.
+``Pack`` fills the kernel's per-lane parameters from validated scenarios, a column at a time; the sample
+inputs, initial state and metrics helpers here are shared with ``run.Run`` (one scenario, resumable) and
+``readable`` (the plain-Python model). ``simulate_many`` is the batch path: every lane of every scenario in
+one parallel kernel call per block.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -20,13 +21,12 @@ from . import _block as bk
 from . import _kernel as kn
 from . import _threads, disturbances, references
 from .controllers import ADRC, MFC, PD
-from .controllers.adrc import N_MAX, ADRCController, discretize_many
-from .controllers.derivative import DERIVATIVES, OutputDerivative, algebraic_weights
-from .exceptions import RunStateError, ScenarioError
-from .metrics import METRIC_NAMES, UNITS, lane_metrics
-from .plant import Plant, rhs
-from .scenario import DEFAULT_LIMITS, Limits, Scenario, with_overrides
-from .solvers import SOLVERS, rk_step
+from .controllers.adrc import N_MAX, discretize_many
+from .controllers.derivative import DERIVATIVES, algebraic_weights
+from .plant import Plant
+from .results import SIGNALS, LaneResult, Result
+from .scenario import Scenario
+from .solvers import SOLVERS
 
 Array = NDArray[np.float64]
 
@@ -42,95 +42,14 @@ for _i, _name in enumerate(SOLVER_ORDER):
     _TC[_i, :_s] = _tab.C
 
 _TFLAT = bk.padded_tables(_TA, _TB, _TC)  # (solvers, 48), zero-padded to six stages, as both kernels read them
-_NO_NOISE = np.zeros((1, 1))
+NO_NOISE = np.zeros((1, 1))
 HIST_LEN = 1001  # y history per lane: room for the longest algebraic window, so it can be retuned live
 
-SIGNALS: dict[str, tuple[str, str]] = {
-    "t": ("s", "sample time t_n = n T_s"),
-    "q_ref": ("rad", "reference q_ref"),
-    "dq_ref": ("rad/s", "reference velocity q_ref'"),
-    "ddq_ref": ("rad/s^2", "reference acceleration q_ref'' (fed forward)"),
-    "q": ("rad", "true controlled angle (link, or motor with plant.output = motor)"),
-    "dq": ("rad/s", "true controlled angular velocity"),
-    "y": ("rad", "measured output: q + output disturbance + noise, quantised"),
-    "u": ("V", "applied (saturated) voltage, held over [t_n, t_n + T_s)"),
-    "u_cmd": ("V", "commanded voltage before saturation"),
-    "e": ("rad", "e = q_ref - y, the error the controller sees"),
-    "e_true": ("rad", "e_true = q_ref - q, where the link really is"),
-    "d_hat": ("rad/s^2", "disturbance estimate: ESO x3 (ADRC), F (MFC), 0 (PD)"),
-    "d_true": ("rad/s^2", "true lumped disturbance q'' - b_hat u at t_n+"),
-    "d_total": ("rad/s^2", "what the estimator chases: d_true plus the output disturbance's y''"),
-    "qm": ("rad", "motor shaft angle"),
-    "dqm": ("rad/s", "motor shaft velocity"),
-    "q_link": ("rad", "link angle eta qm (for drawing the arm)"),
-    "current": ("A", "armature current at t_n+"),
-    "energy": ("J", "electrical energy delivered since t = 0"),
-}
-
-_OUT_COLS = {
+OUT_COLS = {
     "q": kn.O_Q, "dq": kn.O_DQ, "y": kn.O_Y, "u": kn.O_U, "u_cmd": kn.O_UCMD, "d_hat": kn.O_DHAT,
     "d_true": kn.O_DTRUE, "d_total": kn.O_DTOT, "qm": kn.O_QM, "dqm": kn.O_DQM, "energy": kn.O_E,
     "e": kn.O_ERR, "e_true": kn.O_ERR_T, "q_link": kn.O_QL, "current": kn.O_I,
 }
-
-
-@dataclass
-class LaneResult:
-    """One lane's signals (named arrays, units in ``SIGNALS``) and metrics (units in ``metrics.UNITS``)."""
-
-    name: str
-    controller: str
-    signals: dict[str, Array] | None
-    metrics: dict[str, float]
-    status: str = "completed"  # or "diverged"
-    diverged_at: float | None = None
-    message: str = ""
-
-    @property
-    def success(self) -> bool:
-        return self.status == "completed"
-
-
-@dataclass
-class Result:
-    """What a run produced: the scenario, per-lane signals and metrics, ``success`` and a ``message``."""
-
-    scenario: Scenario
-    lanes: dict[str, LaneResult]
-    t_end: float
-    message: str = ""
-
-    @property
-    def success(self) -> bool:
-        return all(lane.success for lane in self.lanes.values())
-
-    @property
-    def status(self) -> str:
-        return "completed" if self.success else "diverged"
-
-    def metrics(self) -> dict[str, dict[str, float]]:
-        return {name: dict(lane.metrics) for name, lane in self.lanes.items()}
-
-    def to_columns(self) -> dict[str, NDArray[Any]]:
-        """Tidy long format, one row per lane and sample (the columns of ``pm1r run --csv``)."""
-        cols: dict[str, list[NDArray[Any]]] = {"lane": []}
-        for name, lane in self.lanes.items():
-            if lane.signals is None:
-                raise RunStateError("this result kept no signals (simulate_many(..., keep_signals=False))")
-            n = lane.signals["t"].shape[0]
-            cols["lane"].append(np.full(n, name, dtype=object))
-            for key, arr in lane.signals.items():
-                cols.setdefault(key, []).append(arr)
-        return {k: np.concatenate(v) if v else np.array([]) for k, v in cols.items()}
-
-    def to_arrow(self) -> Any:
-        import pyarrow as pa
-
-        cols = self.to_columns()
-        return pa.table({k: (list(v) if k == "lane" else v) for k, v in cols.items()})
-
-    def to_pandas(self) -> Any:
-        return self.to_arrow().to_pandas()
 
 
 # --------------------------------------------------------------------------------------------- packing
@@ -156,7 +75,7 @@ def _plant_params(p: Plant, row: Array) -> None:
 _PLANT_COLS = np.r_[kn.P_J : kn.P_UMAX + 1, kn.P_CST : kn.NP]  # what _plant_params fills
 
 
-class _Pack:
+class Pack:
     """The kernel's per-lane arrays for a list of (scenario, lane name) pairs.
 
     Filled a column at a time from lists of field values, the ESOs of one structure together
@@ -259,7 +178,7 @@ _SOLVER_INDEX = {name: i for i, name in enumerate(SOLVER_ORDER)}
 _DERIV_INDEX = {name: i for i, name in enumerate(DERIVATIVES)}
 
 
-def _sample_times(k0: int, n: int, ts: float) -> Array:
+def sample_times(k0: int, n: int, ts: float) -> Array:
     """t_k = k T_s [s] for the samples k0 .. k0 + n - 1."""
     t: Array = (k0 + np.arange(n, dtype=np.float64)) * ts
     return t
@@ -272,7 +191,7 @@ def _no_output_disturbance(n: int) -> Array:
     return np.zeros((3, n))
 
 
-def _sample_inputs(sc: Scenario, t: Array) -> tuple[Array, Array]:
+def sample_inputs(sc: Scenario, t: Array) -> tuple[Array, Array]:
     """Reference (3, n) and output disturbance (3, n) at the sample times ``t``."""
     ref = references.evaluate(sc.reference, t)
     if not sc.disturbance.has_output_terms():
@@ -280,14 +199,14 @@ def _sample_inputs(sc: Scenario, t: Array) -> tuple[Array, Array]:
     return ref, disturbances.evaluate(sc.disturbance, t, "output")
 
 
-def _lane_signals(t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Array]:
+def lane_signals(t: Array, ref: Array, raw: dict[str, Array]) -> dict[str, Array]:
     """Every signal of ``SIGNALS``: the kernel's columns (it derives e, e_true, q_link and the current in its
     loop, where they cost nothing), the reference and the time."""
     sig = {"t": t, "q_ref": ref[0], "dq_ref": ref[1], "ddq_ref": ref[2], **raw}
     return {key: sig[key] for key in SIGNALS}
 
 
-def _metrics(ACC: Array, energy: Array) -> list[dict[str, float]]:
+def metrics_of(ACC: Array, energy: Array) -> list[dict[str, float]]:
     """Every lane's metrics (``METRIC_NAMES``) from its accumulators (ACC's rows) and its energy, read as Python
     floats at once and built as dict displays (the cheapest way Python has; a batch builds thousands)."""
     cols = np.stack([ACC[:, kn.A_IAE], ACC[:, kn.A_IAE_T], ACC[:, kn.A_ISE], ACC[:, kn.A_ITAE], ACC[:, kn.A_ISE_E],
@@ -298,7 +217,7 @@ def _metrics(ACC: Array, energy: Array) -> list[dict[str, float]]:
             for iae, iae_t, ise, itae, ise_e, max_e, max_e_t, tv_u, sat, en in cols.tolist()]
 
 
-def _initial_state(plants: Sequence[Plant]) -> Array:
+def initial_state(plants: Sequence[Plant]) -> Array:
     """The kernel's state X of lanes on these plants at t = 0."""
     X = np.zeros((len(plants), kn.NX))
     X[:, kn.X_QM] = [p.qm0 for p in plants]
@@ -306,153 +225,7 @@ def _initial_state(plants: Sequence[Plant]) -> Array:
     return X
 
 
-@dataclass
-class Chunk:
-    """Signals of samples k0 .. k0 + n - 1 of every lane (``signals[lane][name]``)."""
-
-    k0: int
-    t: Array
-    signals: dict[str, dict[str, Array]]
-    status: dict[str, str] = field(default_factory=dict)
-
-
-class Run:
-    """A resumable run: ``advance(n)`` simulates the next n samples and returns them; ``retune`` changes
-    the scenario between two samples. Advancing in chunks without changes is bit-identical to one shot."""
-
-    def __init__(self, scenario: Scenario, limits: Limits = DEFAULT_LIMITS, keep: bool = True) -> None:
-        self.scenario = scenario
-        self.limits = limits
-        self.names = list(scenario.lanes)
-        self.k = 0
-        self._keep = keep
-        self._pack = _Pack([(scenario, n) for n in self.names], [0] * len(self.names), self._noise_ids())
-        self.X = _initial_state([scenario.plant] * len(self.names))
-        self.HIST = np.zeros((len(self.names), HIST_LEN))
-        self.ACC = np.zeros((len(self.names), kn.NA))
-        self.STATUS = np.zeros((len(self.names), 2), dtype=np.int64)
-        self._rng: np.random.Generator | None = None  # the noise generator, made at its first draw
-        self._chunks: list[Chunk] = []
-        self.events: list[dict[str, Any]] = []
-
-    def _noise_ids(self) -> list[int]:
-        return [0 if self.scenario.measurement.noise_std > 0 else -1] * len(self.names)
-
-    @property
-    def n_total(self) -> int:
-        return self.scenario.n_samples
-
-    @property
-    def done(self) -> bool:
-        return self.k >= self.n_total or bool(np.all(self.STATUS[:, 0] != kn.STATUS_OK))
-
-    @property
-    def t(self) -> float:
-        """Simulated time reached [s]."""
-        return self.k * self.scenario.ts
-
-    def advance(self, n: int | None = None) -> Chunk:
-        """Simulate the next ``n`` samples (all that remain by default)."""
-        sc = self.scenario
-        remaining = self.n_total - self.k
-        n = remaining if n is None else min(int(n), remaining)
-        if n <= 0:
-            raise RunStateError(f"the run is finished at t = {self.t:g} s")
-        t = _sample_times(self.k, n, sc.ts)
-        ref, dout = _sample_inputs(sc, t)
-        if sc.measurement.noise_std > 0:
-            if self._rng is None:  # made at the first draw: the same stream as one made at the start
-                self._rng = np.random.default_rng(sc.measurement.seed)
-            noise = self._rng.standard_normal(n)[None, :] * sc.measurement.noise_std
-        else:
-            noise = _NO_NOISE
-        out = np.empty((len(self.names), kn.NO, n))
-        before = self.STATUS[:, 0].copy()
-        kn.run_serial(0, len(self.names), self.k, n, self._pack.params(), kn.Inputs(ref[None], dout[None], noise),
-                      kn.State(self.X, self.HIST, self.ACC, self.STATUS), out)
-        chunk = Chunk(self.k, t, {}, {})
-        for i, name in enumerate(self.names):
-            sig = _lane_signals(t, ref, {key: out[i, col] for key, col in _OUT_COLS.items()})
-            if self.STATUS[i, 0] != kn.STATUS_OK:  # nothing after the divergence is a signal
-                first_bad = 0 if before[i] != kn.STATUS_OK else int(self.STATUS[i, 1]) - self.k + 1
-                for key, arr in sig.items():
-                    if key not in ("t", "q_ref", "dq_ref", "ddq_ref"):
-                        arr[first_bad:] = np.nan
-            chunk.signals[name] = sig
-            chunk.status[name] = "diverged" if self.STATUS[i, 0] != kn.STATUS_OK else "running"
-        self.k += n
-        if self._keep:
-            self._chunks.append(chunk)
-        return chunk
-
-    def retune(self, overrides: Mapping[str, Any]) -> Scenario:
-        """Apply dotted-path overrides from the next sample on; returns the new scenario.
-
-        The controllers' states carry over in physical units, so a retune causes no jump of its own: a new
-        beta_hat re-expresses the ESO's D estimate for the new gain, a new observer order keeps the states
-        both orders share, a new window reuses the stored history.
-        """
-        new = with_overrides(self.scenario, overrides, self.limits)
-        old = self.scenario
-        for key in ("ts",):
-            if getattr(new, key) != getattr(old, key):
-                raise ScenarioError(f"{key} = {getattr(new, key)!r}: cannot change during a run")
-        if list(new.lanes) != self.names:
-            raise ScenarioError(f"lanes: cannot add or remove lanes during a run (lanes: {', '.join(self.names)})")
-        for i, name in enumerate(self.names):
-            a, b = old.lanes[name], new.lanes[name]
-            if type(a) is not type(b):
-                raise ScenarioError(f"lanes.{name}.controller: cannot change the controller during a run")
-            if isinstance(a, ADRC) and isinstance(b, ADRC):
-                obs = self.X[i, kn.X_OBS : kn.X_OBS + N_MAX]
-                obs[b.order :] = 0.0
-                obs[2] += (a.beta_hat - b.beta_hat) * self.X[i, kn.X_UPREV]
-        if new.measurement.seed != old.measurement.seed:
-            self._rng = None  # a new stream, from the new seed
-        self.scenario = new
-        self._pack = _Pack([(new, n) for n in self.names], [0] * len(self.names), self._noise_ids())
-        self.events.append({"t": self.t, "sample": self.k, "overrides": dict(overrides)})
-        return new
-
-    def lane_status(self) -> dict[str, tuple[str, float | None]]:
-        out: dict[str, tuple[str, float | None]] = {}
-        for i, name in enumerate(self.names):
-            if self.STATUS[i, 0] != kn.STATUS_OK:
-                out[name] = ("diverged", float(self.STATUS[i, 1] * self.scenario.ts))
-            else:
-                out[name] = ("completed" if self.k >= self.n_total else "running", None)
-        return out
-
-    def metrics(self) -> dict[str, dict[str, float]]:
-        """Metrics of every lane over the samples simulated so far."""
-        return dict(zip(self.names, _metrics(self.ACC, self.X[:, kn.X_E]), strict=True))
-
-    def result(self) -> Result:
-        sc = self.scenario
-        lanes: dict[str, LaneResult] = {}
-        metrics = self.metrics()
-        for name, (_status, at) in self.lane_status().items():
-            signals = None
-            if self._keep and self._chunks:
-                chunks = [c.signals[name] for c in self._chunks]
-                signals = dict(chunks[0]) if len(chunks) == 1 else {
-                    key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]
-                }
-                if at is not None:
-                    n_keep = int(round(at / sc.ts)) + 1
-                    signals = {key: arr[:n_keep] for key, arr in signals.items()}
-            msg = f"diverged at t = {at:g} s: the state went non-finite" if at is not None else ""
-            lanes[name] = LaneResult(name, sc.lanes[name].controller, signals, metrics[name],
-                                     "diverged" if at is not None else "completed", at, msg)
-        bad = [f"{n}: {lane.message}" for n, lane in lanes.items() if not lane.success]
-        return Result(sc, lanes, self.t, "; ".join(bad))
-
-
-def simulate(scenario: Scenario) -> Result:
-    """Run ``scenario`` over its whole horizon; returns signals and metrics of every lane."""
-    run = Run(scenario)
-    run.advance()
-    return run.result()
+# -------------------------------------------------------------------------------------------- batching
 
 
 def simulate_many(
@@ -497,23 +270,23 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
             group_of.append(g)
             noise_of.append(z)
     n = max(n_of)
-    pack = _Pack(items, group_of, noise_of)
+    pack = Pack(items, group_of, noise_of)
     REF = np.zeros((len(group_src), 3, n))
     DOUT = np.zeros((len(group_src), 3, n))
     for g, sc in enumerate(group_src):
         m = sc.n_samples
-        REF[g, :, :m], DOUT[g, :, :m] = _sample_inputs(sc, _sample_times(0, m, sc.ts))
+        REF[g, :, :m], DOUT[g, :, :m] = sample_inputs(sc, sample_times(0, m, sc.ts))
     NOISE = np.zeros((max(len(noise_src), 1), n))
     for j, sc in enumerate(noise_src):
         m = sc.n_samples
         NOISE[j, :m] = np.random.default_rng(sc.measurement.seed).standard_normal(m) * sc.measurement.noise_std
-    X = _initial_state([sc.plant for sc, _ in items])
+    X = initial_state([sc.plant for sc, _ in items])
     ACC = np.zeros((len(items), kn.NA))
     STATUS = np.zeros((len(items), 2), dtype=np.int64)
     OUT = np.full((len(items), kn.NO, n if keep else 0), np.nan)
     _run_lanes(n_of, pack, REF, DOUT, NOISE, X, ACC, STATUS, OUT, parallel)
     results: list[Result] = []
-    metrics = _metrics(ACC, X[:, kn.X_E])
+    metrics = metrics_of(ACC, X[:, kn.X_E])
     status = STATUS.tolist()  # Python numbers at once
     i = 0
     for sc in scenarios:
@@ -531,16 +304,16 @@ def _batch(scenarios: list[Scenario], keep: bool, parallel: bool) -> list[Result
             signals = None
             if keep:
                 m = horizon if at is None else k_div + 1
-                t = _sample_times(0, m, sc.ts)
-                raw = {key: OUT[i, col, :m].copy() for key, col in _OUT_COLS.items()}
-                signals = _lane_signals(t, REF[group_of[i], :, :m], raw)
+                t = sample_times(0, m, sc.ts)
+                raw = {key: OUT[i, col, :m].copy() for key, col in OUT_COLS.items()}
+                signals = lane_signals(t, REF[group_of[i], :, :m], raw)
             lanes[name] = LaneResult(name, lane.controller, signals, metrics[i], state, at, msg)
             i += 1
         results.append(Result(sc, lanes, min(diverged_at) if diverged_at else horizon * sc.ts))
     return results
 
 
-def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array, ACC: Array,
+def _run_lanes(n_of: list[int], pack: Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array, ACC: Array,
                STATUS: NDArray[np.int64], OUT: Array, parallel: bool) -> None:
     """Every lane (``n_of``: its horizon in samples), in groups of equal horizon, from a zero y history;
     signals only if OUT has room.
@@ -568,7 +341,7 @@ def _run_lanes(n_of: list[int], pack: _Pack, REF: Array, DOUT: Array, NOISE: Arr
         OUT[idx, :, :m] = sub_out
 
 
-def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
+def _run_blocks(idx_list: list[int], m: int, pack: Pack, REF: Array, DOUT: Array, NOISE: Array, X: Array,
                 ACC: Array, STATUS: NDArray[np.int64], parallel: bool) -> list[int]:
     """Run the lanes ``idx_list`` (horizon m samples) that the block kernel takes; returns the others."""
     by_key: dict[tuple[int, int, int, int, int, float], list[int]] = {}
@@ -589,83 +362,5 @@ def _run_blocks(idx_list: list[int], m: int, pack: _Pack, REF: Array, DOUT: Arra
     return sorted(rest)
 
 
-# ------------------------------------------------------------------------------------- readable model
-
-
-def simulate_readable(scenario: Scenario) -> dict[str, dict[str, Array]]:
-    """The same simulation in plain Python (plant.rhs, solvers.rk_step, controller objects): slow, readable,
-    and the reference the compiled kernel is tested against. Signals only, no divergence handling."""
-    sc = scenario
-    n = sc.n_samples
-    table = SOLVERS[sc.solver]
-    p = sc.plant
-    u_max = math.inf if p.u_max is None else p.u_max
-    ref, dout = _sample_inputs(sc, _sample_times(0, n, sc.ts))
-    noise = np.random.default_rng(sc.measurement.seed).standard_normal(n) * sc.measurement.noise_std
-    terms = sc.disturbance.plant_terms()
-
-    def inputs(t: float) -> tuple[float, float]:
-        v = tau = 0.0
-        for term in terms:
-            dist = disturbances.Disturbance(**term.model_dump())
-            val = float(disturbances.evaluate(dist, np.array([t]), term.where)[0, 0])
-            if term.where == "input":
-                v += val
-            else:
-                tau += val
-        return v, tau
-
-    out: dict[str, dict[str, Array]] = {}
-    for name, lane in sc.lanes.items():
-        x = np.array([p.qm0, p.dqm0, 0.0])
-        cols = {key: np.zeros(n) for key in ("q", "y", "u", "u_cmd", "d_hat", "d_true", "qm", "dqm", "energy")}
-        ctrl: Any = ADRCController(lane, sc.ts) if isinstance(lane, ADRC) else None
-        deriv = None if isinstance(lane, ADRC) else OutputDerivative(lane.derivative, lane.window, sc.ts)
-        u_prev = 0.0
-        integral = 0.0
-        b_hat = lane.b_hat
-        for k in range(n):
-            t = k * sc.ts
-            q = p.out_gain * x[0]
-            y = q + dout[0, k] + noise[k]
-            if sc.measurement.quantization > 0:
-                y = sc.measurement.quantization * math.floor(y / sc.measurement.quantization + 0.5)
-            r, dr, ddr = ref[:, k]
-            if ctrl is not None:
-                u, u_cmd, d_hat = ctrl.step(y, r, dr, ddr, u_max)
-            else:
-                assert deriv is not None
-                v_in, tau = inputs(t)
-                a_prev = p.out_gain * rhs(t, x, np.array([u_prev + v_in, tau]), p)[1]
-                dy, ddy = deriv.update(y, exact=(p.out_gain * x[1] + dout[1, k], a_prev + dout[2, k]))
-                e = r - y
-                if isinstance(lane, MFC):
-                    d_hat = ddy - b_hat * u_prev  # eq. (24)
-                    u_cmd = (ddr + lane.kp * e + lane.kd * (dr - dy) - d_hat) / b_hat  # eq. (17)
-                else:
-                    d_hat = 0.0
-                    u_cmd = (ddr + lane.kp * e + lane.kd * (dr - dy) + integral) / b_hat
-                u = min(max(u_cmd, -u_max), u_max)
-                if isinstance(lane, PD) and not (u != u_cmd and e * u_cmd > 0):
-                    integral += lane.ki * e * sc.ts
-            v_in, tau = inputs(t)
-            acc_now = p.out_gain * rhs(t, x, np.array([u + v_in, tau]), p)[1]
-            for key, val in (("q", q), ("y", y), ("u", u), ("u_cmd", u_cmd), ("d_hat", d_hat),
-                             ("d_true", acc_now - b_hat * u), ("qm", x[0]), ("dqm", x[1]), ("energy", x[2])):
-                cols[key][k] = val
-            h = sc.ts / sc.substeps
-            for sub in range(sc.substeps):
-                def f(tt: float, xx: Array, u: float = u) -> Array:
-                    v_in, tau = inputs(tt)
-                    return rhs(tt, xx, np.array([u + v_in, tau]), p)
-
-                x = rk_step(f, t + sub * h, x, h, table)
-            u_prev = u
-        cols["t"] = np.arange(n, dtype=np.float64) * sc.ts
-        cols["q_ref"] = ref[0]
-        out[name] = cols
-    return out
-
-
-__all__ = ["METRIC_NAMES", "SIGNALS", "UNITS", "Chunk", "LaneResult", "Result", "Run", "lane_metrics",
-           "simulate", "simulate_many", "simulate_readable"]
+__all__ = ["HIST_LEN", "NO_NOISE", "OUT_COLS", "SOLVER_ORDER", "Pack", "initial_state", "lane_signals",
+           "metrics_of", "sample_inputs", "sample_times", "simulate_many"]

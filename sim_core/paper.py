@@ -3,7 +3,7 @@
 The paper simulates three cases, C1-C3, and reads them with the link angle as the output. This project runs
 each case twice: as printed (presets ``C1``, ``C2``, ``C3``, the *link* reading) and with the motor angle as
 the controlled output (``C1-motor`` .. ``C3-motor``, the *motor* reading). Each claim is a small function of
-this project's :class:`~sim_core.engine.Result` objects that says whether the claim holds for one reading
+this project's :class:`~sim_core.results.Result` objects that says whether the claim holds for one reading
 and why, with the numbers. The paper's Table II values are reported numbers to show beside ours, not
 targets: nothing here compares against them.
 
@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from .metrics import UNITS
 
 if TYPE_CHECKING:
-    from .engine import LaneResult, Result
+    from .results import LaneResult, Result
 
 # ------------------------------------------------------------------------------------------------- data
 

@@ -12,8 +12,9 @@ import time
 from typing import Any
 
 from . import _block, _kernel
-from .engine import simulate, simulate_many
+from .batch import simulate_many
 from .presets import preset
+from .run import simulate
 
 # what warm_up compiles; the rest is inlined into them
 ENTRY_POINTS: tuple[Any, ...] = (_kernel.run_serial, _block.run_blocks)

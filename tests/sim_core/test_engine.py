@@ -86,21 +86,21 @@ def test_the_carried_sine_of_the_link_angle_stays_that_of_the_state() -> None:
     while not run.done:
         run.advance(1237)  # chunks end anywhere between two resyncs
         for i in range(len(run.names)):
-            angle = sc.plant.eta * run.X[i, kn.X_QM]
+            angle = sc.plant.eta * run._x[i, kn.X_QM]
             moved = max(moved, abs(angle))
             # within what qm's own rounding moves eta qm in the (at most 63) steps since the full sine:
             # ulp(qm) / 2 at qm ~ 40 rad is 3.6e-15 rad, times eta
-            assert abs(run.X[i, kn.X_SIN] - math.sin(angle)) < 1e-14
-            assert abs(run.X[i, kn.X_COS] - math.cos(angle)) < 1e-14
+            assert abs(run._x[i, kn.X_SIN] - math.sin(angle)) < 1e-14
+            assert abs(run._x[i, kn.X_COS] - math.cos(angle)) < 1e-14
     assert moved > 0.5  # the link has swung
     # a retuned eta makes the carried pair stale: the kernel starts from a full sine again
     run = Run(sc)
     run.advance(1000)
     run.retune({"plant.eta": 0.5})
     run.advance(10)
-    angle = 0.5 * run.X[0, kn.X_QM]
-    assert abs(run.X[0, kn.X_SIN] - math.sin(angle)) < 1e-15
-    assert run.X[0, kn.X_SETA] == 0.5
+    angle = 0.5 * run._x[0, kn.X_QM]
+    assert abs(run._x[0, kn.X_SIN] - math.sin(angle)) < 1e-15
+    assert run._x[0, kn.X_SETA] == 0.5
 
 
 def test_batch_path_equals_single_runs() -> None:
@@ -177,9 +177,9 @@ def test_naive_beta_hat_change_would_jump() -> None:
     sc = preset("demo", {"duration": 2.0, "disturbance.enabled": False})
     run = Run(sc)
     run.advance(1500)
-    state_before = run.X[0].copy()
+    state_before = run._x[0].copy()
     run.retune({"lanes.adrc.beta_hat": 0.1})
-    run.X[0] = state_before  # undo the re-expression of the disturbance state
+    run._x[0] = state_before  # undo the re-expression of the disturbance state
     run.advance(2)
     u = np.concatenate([c.signals["adrc"]["u"] for c in run._chunks])
     naive = abs(u[1500] - u[1499])
@@ -260,7 +260,7 @@ def test_result_as_arrow_and_pandas_tables() -> None:
 
 
 def test_a_batch_packs_each_lane_as_it_packs_it_alone() -> None:
-    from sim_core import engine
+    from sim_core.batch import Pack
 
     scs = [preset("C1", {"lanes.adrc.omega": 150.0}), preset("C1", {"lanes.adrc.omega": 250.0}),
            preset("C1", {"plant.J": 0.09, "plant.output": "motor"}), preset("C3", {"plant.u_max": None}),
@@ -268,10 +268,10 @@ def test_a_batch_packs_each_lane_as_it_packs_it_alone() -> None:
                          "lanes.mfc.derivative": "algebraic", "lanes.mfc.window": 30}),
            preset("demo", {"lanes.pd.ki": 2.0})]  # zoh, algebraic MFC and PID, load disturbances
     items = [(sc, name) for sc in scs for name in sc.lanes]
-    batch = engine._Pack(items, [0] * len(items), [-1] * len(items))
+    batch = Pack(items, [0] * len(items), [-1] * len(items))
     assert len(batch._plants) == 4  # C1 and C2 share one plant
     for i, item in enumerate(items):
-        alone = engine._Pack([item], [0], [-1])
+        alone = Pack([item], [0], [-1])
         for key in ("P", "D", "PHI", "GAM", "LP", "LC"):
             np.testing.assert_array_equal(getattr(batch, key)[i], getattr(alone, key)[0], err_msg=f"{i} {key}")
         for key in ("W1", "W2"):  # as wide as the pack's longest algebraic window, zeros beyond the lane's
