@@ -1,19 +1,12 @@
 """Parameter sweeps and Monte Carlo robustness studies: many scenarios from one, run through the batch path.
 
-A ``Sweep`` is a base scenario, grid *axes* over any field given by its dotted path (``lanes.adrc.omega``,
-``plant.J``, ``ts``, ...) and Monte Carlo spreads of numeric fields with a seed. Run ``i`` is the base with
-the overrides ``Sweep.overrides(i)`` applied by the one override mechanism (``with_overrides``), so a sweep run
-is exactly the scenario ``pm1r run --set ...`` would simulate. ``run_sweep`` simulates them in chunks through
-``simulate_many`` and returns a ``SweepResult``: one row per run with the values used and every metric per
-lane.
-
-Axis forms (``parse_axis``): ``a:b:n`` n values from a to b inclusive, ``a:b:n:log`` log-spaced,
-``v1,v2,...`` a list (each item JSON or a plain string, as ``--set`` reads it), ``[...]`` a JSON list.
-Monte Carlo forms (``parse_monte_carlo``): ``field=rel:s`` uniform in base (1 +- s), ``field=abs:s`` uniform in
-base +- s, ``field=normal:rel:s`` and ``field=normal:abs:s`` normal with standard deviation s (relative or
-absolute). Every grid point gets the same ``samples`` draws (common random numbers), so configurations are
-compared on the same perturbed plants; each field's draws come from their own stream seeded by ``seed`` and
-the field's path, so the same seed gives the same numbers whatever other fields are drawn.
+A ``Sweep`` is a base scenario, grid axes (``axes.Axis``) over any field given by its dotted path
+(``lanes.adrc.omega``, ``plant.J``, ``ts``, ...) and Monte Carlo spreads (``monte_carlo.MonteCarloField``) of
+numeric fields with a seed. Run ``i`` is the base with the overrides ``Sweep.overrides(i)`` applied by the one
+override mechanism (``with_overrides``), so a sweep run is exactly the scenario ``pm1r run --set ...`` would
+simulate. ``run_sweep`` simulates them in chunks through ``simulate_many`` and returns a ``SweepResult``: one row
+per run with the values used and every metric per lane. Every grid point gets the same ``samples`` draws
+(common random numbers), so configurations are compared on the same perturbed plants.
 """
 
 from __future__ import annotations
@@ -22,120 +15,31 @@ import json
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._overrides import apply_overrides, lookup, parse_value
-from .engine import simulate_many
+from ._overrides import apply_overrides, lookup
+from .axes import (  # (re-exported: the CLI imports them from here until it moves, server/sweep_cli.py)
+    AXIS_FORMS,
+    Axis,
+    axis_size,
+    parse_axis,
+    parse_axis_values,
+    split_axis,
+)
+from .batch import simulate_many
 from .exceptions import ScenarioError
 from .metrics import METRIC_NAMES
+from .monte_carlo import MC_FORMS, MonteCarloField, parse_monte_carlo, samples_for
 from .scenario import DEFAULT_LIMITS, Limits, Scenario, validate, with_overrides
 
 Array = NDArray[np.float64]
 
-AXIS_FORMS = ("a:b:n (n >= 2 values from a to b inclusive), a:b:n:log (log-spaced, a and b > 0), "
-              "v1,v2,... (a list of numbers or strings) or a JSON list [...]")
-MC_FORMS = ("rel:s (uniform, base (1 +- s)), abs:s (uniform, base +- s), normal:rel:s or normal:abs:s "
-            "(normal, standard deviation s relative or absolute), s >= 0")
 # "absent": the run's scenario has no such lane; "cancelled": the sweep was cancelled before the run was simulated
 STATUSES = ("completed", "diverged", "invalid", "absent", "cancelled")
 _COMPLETED, _DIVERGED, _INVALID, _ABSENT, _CANCELLED = range(5)
-
-
-# ------------------------------------------------------------------------------------------------- axes
-
-
-@dataclass(frozen=True)
-class Axis:
-    """One grid axis: a dotted path and the values it takes, in order.
-
-    ``kind`` is ``"linear"`` or ``"log"`` for ranges, ``"list"`` for listed values (plots use it).
-    """
-
-    path: str
-    values: tuple[Any, ...]
-    kind: Literal["linear", "log", "list"] = "list"
-
-    def __len__(self) -> int:
-        return len(self.values)
-
-
-def _number(text: str, what: str, path: str, spec: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise ScenarioError(
-            f"axis {path} = {_shown(spec)}: {what} {text!r} is not a number; allowed: {AXIS_FORMS}") from None
-    if not math.isfinite(x):
-        raise ScenarioError(f"axis {path} = {_shown(spec)}: {what} {text!r} is not finite; allowed: {AXIS_FORMS}")
-    return x
-
-
-def _is_int_literal(text: str) -> bool:
-    return text.strip().lstrip("+-").isdigit()
-
-
-def _shown(spec: str) -> str:
-    """``spec`` as an error message quotes it: its repr, cut short (a request may carry a megabyte of it)."""
-    text = repr(spec)
-    return text if len(text) <= 80 else text[:60] + f"... ({len(spec)} characters)'"
-
-
-def _stripped(path: str, spec: str) -> str:
-    text = spec.strip()
-    if not text:
-        raise ScenarioError(f"axis {path} = {_shown(spec)}: no values; allowed: {AXIS_FORMS}")
-    return text
-
-
-def _json_list(path: str, spec: str, text: str) -> Any:
-    """The axis's JSON text parsed (deep nesting is an axis error too, not a RecursionError)."""
-    try:
-        return json.loads(text)
-    except (json.JSONDecodeError, RecursionError):
-        raise ScenarioError(f"axis {path} = {_shown(spec)}: not a valid JSON list; allowed: {AXIS_FORMS}") from None
-
-
-MAX_COUNT_DIGITS = 30  # a range's count with more digits is refused as too large without converting it
-
-
-def axis_size(path: str, spec: str) -> int:
-    """How many values ``spec`` describes, counted from its text without building them: a range's count
-    ``n``, a list's length (items between commas), one for a JSON object, a JSON list's length (parsed: its
-    text bounds the work). Check it against a limit before ``parse_axis_values`` builds the axis.
-
-    Raises
-    ------
-    ScenarioError
-        For a spec that is not an axis form, naming the axis and the allowed forms (``parse_axis_values``
-        names the finer faults).
-    """
-    text = _stripped(path, spec)
-    if text.startswith("["):
-        items = _json_list(path, spec, text)
-        return len(items) if isinstance(items, list) else 1
-    if text.startswith("{"):
-        return 1
-    if ":" in text and "," not in text:
-        parts = text.split(":")
-        n_text = parts[2].strip() if len(parts) in (3, 4) else ""
-        if not n_text.isdigit() or len(n_text) > MAX_COUNT_DIGITS:
-            if n_text.isdigit():
-                raise ScenarioError(f"axis {path} = {_shown(spec)}: the count has {len(n_text)} digits; "
-                                    f"allowed: an integer >= 2 of at most {MAX_COUNT_DIGITS} digits")
-            return 0  # not a range: parse_axis_values says why
-        return int(n_text)
-    return text.count(",") + 1
-
-
-MC_SAMPLES = 100  # Monte Carlo draws per grid point when none are given
-
-
-def samples_for(samples: int | None, n_monte_carlo: int) -> int:
-    """Draws per grid point: as given, else ``MC_SAMPLES`` with Monte Carlo fields and one without."""
-    return samples if samples is not None else (MC_SAMPLES if n_monte_carlo else 1)
 
 
 def count_runs(sizes: Sequence[int], samples: int, limit: int, setting: str) -> int:
@@ -147,169 +51,6 @@ def count_runs(sizes: Sequence[int], samples: int, limit: int, setting: str) -> 
         raise ScenarioError(f"runs = {n_runs} ({shape} configuration(s) x {samples} sample(s)): allowed <= {limit} "
                             f"({setting})")
     return n_runs
-
-
-def split_axis(text: str) -> tuple[str, str]:
-    """``PATH=VALUES`` as ``(path, values)``, as ``pm1r sweep --axis`` takes it."""
-    path, sep, spec = text.partition("=")
-    if not sep or not path.strip():
-        raise ScenarioError(f"axis {_shown(text)}: expected PATH=VALUES, e.g. lanes.adrc.omega=50:600:12; "
-                            f"VALUES: {AXIS_FORMS}")
-    return path.strip(), spec
-
-
-def parse_axis_values(path: str, spec: str) -> Axis:
-    """The axis ``path`` over the values ``spec`` describes (see the module docstring for the forms).
-
-    Parameters
-    ----------
-    path : str
-        Dotted path of the field, e.g. ``"lanes.adrc.omega"``.
-    spec : str
-        ``"a:b:n"``, ``"a:b:n:log"``, ``"v1,v2,..."`` or a JSON list.
-
-    Returns
-    -------
-    Axis
-        Range values are floats, or ints when a, b are integers and every value is whole (``1:3:3``).
-
-    Raises
-    ------
-    ScenarioError
-        Naming the axis, the value and the allowed forms.
-    """
-    text = _stripped(path, spec)
-    if text.startswith("["):
-        items = _json_list(path, spec, text)
-        if not isinstance(items, list) or not items:
-            raise ScenarioError(f"axis {path} = {_shown(spec)}: the JSON list is empty; allowed: {AXIS_FORMS}")
-        return Axis(path, tuple(items), "list")
-    if text.startswith("{"):  # one JSON object (several: a JSON list)
-        try:
-            return Axis(path, (json.loads(text),), "list")
-        except (json.JSONDecodeError, RecursionError):
-            raise ScenarioError(f"axis {path} = {_shown(spec)}: not one JSON object; several objects go in a JSON list "
-                                f"[{{...}}, {{...}}]; allowed: {AXIS_FORMS}") from None
-    if ":" in text and "," not in text:
-        parts = text.split(":")
-        log = len(parts) == 4 and parts[3].strip() == "log"
-        if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
-            raise ScenarioError(f"axis {path} = {_shown(spec)}: not a range; allowed: {AXIS_FORMS}")
-        a = _number(parts[0], "start", path, spec)
-        b = _number(parts[1], "end", path, spec)
-        n_text = parts[2].strip()
-        if not n_text.isdigit() or len(n_text) > MAX_COUNT_DIGITS or int(n_text) < 2:
-            raise ScenarioError(
-                f"axis {path} = {_shown(spec)}: the count {_shown(n_text)} must be an integer >= 2; "
-                f"allowed: {AXIS_FORMS}")
-        n = int(n_text)
-        if log:
-            if a <= 0 or b <= 0:
-                raise ScenarioError(
-                    f"axis {path} = {_shown(spec)}: a log range needs a > 0 and b > 0; allowed: {AXIS_FORMS}")
-            grid = np.geomspace(a, b, n)
-            grid[0], grid[-1] = a, b  # geomspace's ends can be off by an ulp
-        else:
-            grid = np.linspace(a, b, n)
-        if _is_int_literal(parts[0]) and _is_int_literal(parts[1]) and np.all(grid == np.round(grid)):
-            return Axis(path, tuple(int(round(v)) for v in grid), "log" if log else "linear")
-        return Axis(path, tuple(float(v) for v in grid), "log" if log else "linear")
-    items_text = [item.strip() for item in text.split(",")]
-    if any(not item for item in items_text):
-        raise ScenarioError(f"axis {path} = {_shown(spec)}: an empty item in the list; allowed: {AXIS_FORMS}")
-    return Axis(path, tuple(parse_value(item) for item in items_text), "list")
-
-
-def parse_axis(text: str) -> Axis:
-    """An axis from ``PATH=VALUES``, as ``pm1r sweep --axis`` takes it.
-
-    Parameters
-    ----------
-    text : str
-        e.g. ``"lanes.adrc.omega=50:600:12"``, ``"lanes.adrc.n_ext=1,2,3"``, ``"solver=ode4,ode5"``.
-
-    Returns
-    -------
-    Axis
-        ``parse_axis("lanes.adrc.omega=50:600:12")`` is ``Axis("lanes.adrc.omega", (50, 100, ..., 600),
-        "linear")``.
-    """
-    path, spec = split_axis(text)
-    return parse_axis_values(path, spec)
-
-
-# ------------------------------------------------------------------------------------------ Monte Carlo
-
-
-@dataclass(frozen=True)
-class MonteCarloField:
-    """A random spread of one numeric field: ``uniform`` on [-1, 1] or standard ``normal`` draws z, scaled
-    by ``spread`` and applied relative (base (1 + s z)) or absolute (base + s z)."""
-
-    path: str
-    distribution: Literal["uniform", "normal"]
-    mode: Literal["rel", "abs"]
-    spread: float
-
-    def unit_draws(self, samples: int, seed: int) -> Array:
-        """The ``samples`` unit draws z of this field for ``seed``: its own stream, seeded by seed and path."""
-        rng = np.random.default_rng(np.random.SeedSequence([seed, *self.path.encode()]))
-        if self.distribution == "uniform":
-            return rng.uniform(-1.0, 1.0, samples)
-        return rng.standard_normal(samples)
-
-    def values(self, base: float, samples: int, seed: int) -> Array:
-        """The field's value in each of the ``samples`` runs of a grid point, around ``base``."""
-        z = self.unit_draws(samples, seed)
-        out: Array = base * (1.0 + self.spread * z) if self.mode == "rel" else base + self.spread * z
-        return out
-
-
-def _parse_mc_item(text: str) -> MonteCarloField:
-    path, sep, spec = text.partition("=")
-    path = path.strip()
-    if not sep or not path:
-        raise ScenarioError(f"Monte Carlo {text!r}: expected FIELD=SPREAD, e.g. plant.J=rel:0.3; "
-                            f"SPREAD: {MC_FORMS}")
-    parts = [p.strip() for p in spec.split(":")]
-    dist = "uniform"
-    if len(parts) == 3 and parts[0] in ("normal", "uniform"):
-        dist = parts[0]
-        parts = parts[1:]
-    if len(parts) != 2 or parts[0] not in ("rel", "abs"):
-        raise ScenarioError(f"Monte Carlo {path} = {spec.strip()!r}: not a spread; allowed: {MC_FORMS}")
-    try:
-        s = float(parts[1])
-    except ValueError:
-        raise ScenarioError(
-            f"Monte Carlo {path} = {spec.strip()!r}: s = {parts[1]!r} is not a number; allowed: {MC_FORMS}"
-        ) from None
-    if not (math.isfinite(s) and s >= 0):
-        raise ScenarioError(f"Monte Carlo {path} = {spec.strip()!r}: s must be finite and >= 0; allowed: {MC_FORMS}")
-    return MonteCarloField(path, "normal" if dist == "normal" else "uniform",
-                           "rel" if parts[0] == "rel" else "abs", s)
-
-
-def parse_monte_carlo(text: str) -> tuple[MonteCarloField, ...]:
-    """Monte Carlo spreads from ``FIELD=SPREAD,...``, as ``pm1r sweep --monte-carlo`` takes them.
-
-    Parameters
-    ----------
-    text : str
-        e.g. ``"plant.J=rel:0.3,plant.f_c=normal:abs:0.001"``; forms in ``MC_FORMS``.
-
-    Returns
-    -------
-    tuple of MonteCarloField
-        One per comma-separated item, in order.
-    """
-    items = [item for item in (t.strip() for t in text.split(",")) if item]
-    if not items:
-        raise ScenarioError(f"Monte Carlo {text!r}: no fields; expected FIELD=SPREAD,...; SPREAD: {MC_FORMS}")
-    return tuple(_parse_mc_item(item) for item in items)
-
-
-# ------------------------------------------------------------------------------------------------ sweep
 
 
 def _lookup(data: Mapping[str, Any], path: str) -> Any:

@@ -38,20 +38,10 @@ from server.services.sweep_backends import (
     runs_inline,
 )
 from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
+from sim_core.axes import Axis, axis_size, parse_axis, parse_axis_values, split_axis
 from sim_core.metrics import METRIC_NAMES
-from sim_core.sweep import (
-    Axis,
-    MonteCarloField,
-    Sweep,
-    SweepResult,
-    axis_size,
-    count_runs,
-    parse_axis,
-    parse_axis_values,
-    parse_monte_carlo,
-    samples_for,
-    split_axis,
-)
+from sim_core.monte_carlo import MonteCarloField, parse_monte_carlo, samples_for
+from sim_core.sweep import Sweep, SweepResult, count_runs
 
 PROGRESS_WRITE_S = 2.0  # how often a running sweep's progress is written to the index
 CANCEL_WAIT_S = 10.0

@@ -9,22 +9,9 @@ import numpy as np
 import pytest
 
 from sim_core import METRICS, ScenarioError, preset, simulate, with_overrides
-from sim_core.sweep import (
-    STATUSES,
-    Axis,
-    MonteCarloField,
-    Sweep,
-    SweepResult,
-    assemble,
-    axis_size,
-    chunk_bounds,
-    parse_axis,
-    parse_axis_values,
-    parse_monte_carlo,
-    run_chunk,
-    run_sweep,
-    split_axis,
-)
+from sim_core.axes import Axis, axis_size, parse_axis, parse_axis_values, split_axis
+from sim_core.monte_carlo import MonteCarloField, parse_monte_carlo
+from sim_core.sweep import STATUSES, Sweep, SweepResult, assemble, chunk_bounds, run_chunk, run_sweep
 
 METRIC_NAMES = [m.name for m in METRICS]
 SHORT = {"duration": 0.3}
