@@ -1,14 +1,10 @@
-"""What runs inside a worker process (spawn start method): the engine, never on the server's event loop.
+"""The worker process's side (spawn start method): the engine, never on the server's event loop.
 
-A worker reads commands from one pipe and writes messages to another. It waits for ``start`` jobs and runs
-each to its end, between chunks handling ``patch`` (``Run.retune``, applied at the next sample), ``pause``,
-``resume``, ``rate`` and ``stop``. Live jobs are paced to ``realtime_factor`` with chunks of about one frame
-of wall time; batch jobs go as fast as the engine can, in chunks of ``batch_chunk`` samples.
-
-Messages to the server (plain picklable data): ``loading`` (whether it must compile the kernels), ``ready``,
-``started``, ``chunk`` (the signals of samples
-k0 .. k0 + n - 1 of every lane as one (len(SIGNALS), n) array per lane, metrics and lane status so far),
-``reply`` (to a command with a ``req`` id), ``end`` (final status, metrics, message).
+A worker reads commands (``server.protocol``) from one pipe and writes reports to another. It waits for a
+``Start`` and runs that job to its end, between chunks handling ``Patch`` (``Run.retune``, applied at the next
+sample), ``Pause``, ``Resume``, ``Rate`` and ``Stop``. Live jobs are paced to ``realtime_factor`` with chunks
+of about one frame of wall time; batch jobs go as fast as the engine can, in chunks of ``batch_chunk``
+samples. The server's side of the pipes is ``server.services.worker_pool``.
 
 The recording is written to ``<id>.rrd.tmp`` and renamed into place once complete; one that cannot be written
 (the data directory is full or read-only) is removed and the run goes on without it, with a warning event. A
@@ -28,6 +24,26 @@ from typing import Any
 
 import numpy as np
 
+from server.protocol import (
+    Command,
+    Ended,
+    Exit,
+    JobCommand,
+    LaneReport,
+    Loading,
+    Patch,
+    Pause,
+    Rate,
+    Ready,
+    Reply,
+    Report,
+    Resume,
+    Samples,
+    Start,
+    Started,
+    Stop,
+)
+
 MAX_WAIT_S = 60.0  # the longest single wait for a command (a pace far below real time waits in such steps)
 RECORD_BATCH_S = 0.25  # wall time a live run's samples may wait to be logged to its recording (and live viewer)
 
@@ -36,7 +52,7 @@ def _finite(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (v if np.isfinite(v) else None) for k, v in d.items()}
 
 
-def lane_report(run: Any) -> dict[str, dict[str, Any]]:
+def lane_report(run: Any) -> LaneReport:
     """Each lane's controller, status, divergence time and metrics so far (JSON-safe)."""
     metrics = run.metrics()
     out: dict[str, dict[str, Any]] = {}
@@ -68,19 +84,18 @@ def joined(chunks: list[Any]) -> Any:
 
 
 class _Job:
-    def __init__(self, msg: dict[str, Any], cmd: Connection, out: Connection) -> None:
+    def __init__(self, job: Start, cmd: Connection, out: Connection) -> None:
         import sim_core
 
         self.cmd, self.out = cmd, out
-        self.run_id: str = msg["run"]
-        limits = sim_core.Limits(**msg["limits"])
-        self.run = sim_core.Run(sim_core.validate(msg["scenario"], limits), limits, keep=False)
+        self.run_id = job.run
+        self.run = sim_core.Run(job.scenario, job.limits, keep=False)
         first = self.run.scenario
-        changes = [(dict(o), self.run.retune(o)) for o in msg.get("changes") or ()]  # made while it was queued
-        self.live = msg["mode"] == "live"
-        self.rate = float(msg.get("realtime_factor") or 1.0)
-        self.frame_s = 1.0 / float(msg.get("frame_rate", 30.0))
-        self.batch_chunk = int(msg.get("batch_chunk", 20_000))
+        changes = [(dict(o), self.run.retune(o)) for o in job.changes]  # made while it was queued
+        self.live = job.mode == "live"
+        self.rate = float(job.realtime_factor or 1.0)
+        self.frame_s = 1.0 / job.frame_rate
+        self.batch_chunk = job.batch_chunk
         self.paused = False
         self.stopped = False
         self.leaving = False  # told to exit, or the server is gone: no "end" message, just the recording
@@ -89,13 +104,13 @@ class _Job:
         self.sink: Any = None
         self._unrecorded: list[Any] = []
         self._recorded_at = 0.0
-        if msg.get("recording"):
+        if job.recording:
             from server.rerun_sink import RecordingSink
 
-            self.recording = Path(msg["recording"])
+            self.recording = Path(job.recording)
             self.partial = self.recording.with_suffix(".rrd.tmp")
             try:
-                self.sink = RecordingSink(self.partial, self.run_id, grpc_url=msg.get("rerun_url"))
+                self.sink = RecordingSink(self.partial, self.run_id, grpc_url=job.rerun_url)
                 self.sink.start(first)
                 for overrides, scenario in changes:
                     self._log_change(overrides, scenario)
@@ -148,46 +163,41 @@ class _Job:
             return 0.0
         return self.base_wall + (self.run.t - self.base_t) / self.rate - time.monotonic()
 
-    def _send(self, msg: dict[str, Any]) -> None:
+    def _send(self, report: Report) -> None:
         try:
-            self.out.send(msg)
+            self.out.send(report)
         except OSError:  # the server is gone: stop here
             self.stopped = self.leaving = True
 
-    def _reply(self, msg: dict[str, Any], **data: Any) -> None:
-        self._send({"type": "reply", "req": msg.get("req"), **data})
-
-    def handle(self, msg: dict[str, Any]) -> None:
+    def handle(self, command: JobCommand) -> None:
         import sim_core
 
-        kind = msg.get("type")
-        if kind == "patch":
-            try:
-                scenario = self.run.retune(msg["overrides"])
-            except sim_core.ScenarioError as exc:
-                self._reply(msg, ok=False, error=str(exc))
-                return
-            event = self.run.events[-1]
-            self._record(now=True)  # the samples before the change, with the limits in force until it
-            self._log_change(msg["overrides"], scenario)
-            self._reply(msg, ok=True, event=event, scenario=scenario.to_data())
-        elif kind == "pause":
-            self.paused = True
-            self._record(now=True)
-            self._reply(msg, ok=True, t=self.run.t)
-        elif kind == "resume":
-            self.paused = False
-            self._rebase()
-            self._reply(msg, ok=True, t=self.run.t)
-        elif kind == "rate":
-            self.rate = float(msg["realtime_factor"])
-            self._rebase()
-            self._reply(msg, ok=True, t=self.run.t)
-        elif kind == "stop":
-            self.stopped = True
-            self._reply(msg, ok=True, t=self.run.t)
-        else:
-            self._reply(msg, ok=False, error=f"unknown command {kind!r}")
+        match command:
+            case Patch(req, overrides):
+                try:
+                    scenario = self.run.retune(overrides)
+                except sim_core.ScenarioError as exc:
+                    self._send(Reply(req, ok=False, error=str(exc)))
+                    return
+                event = self.run.events[-1]
+                self._record(now=True)  # the samples before the change, with the limits in force until it
+                self._log_change(overrides, scenario)
+                self._send(Reply(req, ok=True, t=self.run.t, event=event, scenario=scenario))
+            case Pause(req):
+                self.paused = True
+                self._record(now=True)
+                self._send(Reply(req, ok=True, t=self.run.t))
+            case Resume(req):
+                self.paused = False
+                self._rebase()
+                self._send(Reply(req, ok=True, t=self.run.t))
+            case Rate(req, realtime_factor):
+                self.rate = realtime_factor
+                self._rebase()
+                self._send(Reply(req, ok=True, t=self.run.t))
+            case Stop(req):
+                self.stopped = True
+                self._send(Reply(req, ok=True, t=self.run.t))
 
     def _commands(self) -> None:
         """Handle every waiting command; while paused or ahead of the pace, wait for one (or the pace)."""
@@ -198,13 +208,17 @@ class _Job:
                     if due is not None and due > MAX_WAIT_S:
                         continue  # a very slow pace: still ahead of it
                     return
-                msg = self.cmd.recv()
+                command: Command = self.cmd.recv()
             except (EOFError, OSError):  # the server is gone
-                msg = {"type": "exit"}
-            if msg.get("type") == "exit":
-                self.stopped = self.leaving = True
-                return
-            self.handle(msg)
+                command = Exit()
+            match command:
+                case Exit():
+                    self.stopped = self.leaving = True
+                    return
+                case Start():  # one job at a time: the server never sends a second
+                    continue
+                case _:
+                    self.handle(command)
 
     def execute(self) -> None:
         import sim_core
@@ -214,7 +228,7 @@ class _Job:
         # set up: else a live run runs ahead of its start time by that set-up, its first samples in one burst
         self._rebase()
         self._recorded_at = self.base_wall
-        self._send({"type": "started", "run": self.run_id, "pid": os.getpid(), "t": run.t, "wall": time.time()})
+        self._send(Started(self.run_id, os.getpid(), run.t, time.time()))
         while True:
             self._commands()
             if self.stopped or run.done:
@@ -222,8 +236,7 @@ class _Job:
             chunk = run.advance(self._chunk_samples())
             names = list(sim_core.SIGNALS)
             arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
-            self._send({"type": "chunk", "run": self.run_id, "k0": chunk.k0, "n": len(chunk.t),
-                        "signals": arrays, "t": run.t, "lanes": lane_report(run)})
+            self._send(Samples(self.run_id, chunk.k0, len(chunk.t), arrays, run.t, lane_report(run)))
             self._record(chunk)  # after the server has the chunk: the recording never delays the stream
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
@@ -239,42 +252,42 @@ class _Job:
         if self.leaving:
             raise SystemExit(0)
         events = [*run.events, *({"t": run.t, "sample": run.k, "warning": w} for w in self.warnings)]
-        self._send({"type": "end", "run": self.run_id, "status": status, "message": message, "t": run.t,
-                    "lanes": lane_report(run), "events": events})
+        self._send(Ended(self.run_id, status, message, run.t, lane_report(run), events))
 
 
 def worker_main(cmd: Connection, out: Connection) -> None:
-    """The worker's loop: announce readiness, then run each ``start`` job until told to ``exit``."""
+    """The worker's loop: announce readiness, then run each ``Start`` job until told to ``Exit``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
     import sim_core
     from sim_core.warmup import kernels_cached
 
-    out.send({"type": "loading", "compiling": kernels_cached() is False})  # the server says why runs wait
+    out.send(Loading(compiling=kernels_cached() is False))  # the server says why runs wait
     # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
     import server.rerun_sink  # noqa: F401
-    out.send({"type": "ready", "pid": os.getpid()})
+    out.send(Ready(os.getpid()))
     while True:
         try:
-            msg = cmd.recv()
+            command: Command = cmd.recv()
         except (EOFError, OSError):
             return
-        kind = msg.get("type")
-        if kind == "exit":
-            return
-        if kind != "start":
-            out.send({"type": "reply", "req": msg.get("req"), "ok": False, "error": "no job is running"})
-            continue
+        match command:
+            case Exit():
+                return
+            case Start():
+                job = command
+            case _:
+                out.send(Reply(command.req, ok=False, error="no job is running"))
+                continue
         try:
-            _Job(msg, cmd, out).execute()
+            _Job(job, cmd, out).execute()
         except SystemExit:
             return
         except BaseException as exc:  # a crash of the job is the run's failure, not the worker's
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             try:
-                out.send({"type": "end", "run": msg.get("run"), "status": "failed", "message": detail,
-                          "t": None, "lanes": None, "events": None})
+                out.send(Ended(job.run, "failed", detail))
             except OSError:  # the server is gone
                 return
-        if msg.get("once"):
+        if job.once:
             return

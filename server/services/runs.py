@@ -2,7 +2,7 @@
 and persists every finished run to the store.
 
 Everything here runs on the event loop (so the routes that call it are ``async def``, never run in FastAPI's
-thread pool); the engine runs in the workers (``server.worker``), file writes in threads. Live runs get a
+thread pool); the engine runs in the workers (``server.worker_process``), file writes in threads. Live runs get a
 worker process each; batch runs wait for a worker of the batch pool.
 """
 
@@ -13,6 +13,7 @@ import contextlib
 import itertools
 import secrets
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -22,10 +23,26 @@ import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound, StorageError, Unavailable
 from server.models import RunCreate, RunPatch
+from server.protocol import (
+    Ended,
+    JobCommand,
+    Loading,
+    Patch,
+    Pause,
+    Rate,
+    Ready,
+    Reply,
+    Report,
+    Resume,
+    Samples,
+    Start,
+    Started,
+    Stop,
+)
 from server.services import presets
 from server.services.signals import NAMES, SignalBuffer
 from server.services.streams import End, Publisher
-from server.services.workers import BatchPool, WorkerHandle
+from server.services.worker_pool import BatchPool, WorkerHandle
 from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
 
 REPLY_TIMEOUT_S = 10.0
@@ -60,7 +77,7 @@ class ActiveRun:
     started: str | None = None
     finished: str | None = None
     worker: WorkerHandle | None = None
-    pending: dict[int, asyncio.Future[dict[str, Any]]] = field(default_factory=dict)
+    pending: dict[int, asyncio.Future[Reply]] = field(default_factory=dict)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
     saved: asyncio.Event = field(default_factory=asyncio.Event)
     checkpoint: float = 0.0  # loop time of the last progress write
@@ -186,17 +203,13 @@ class RunManager:
             return True
         return False
 
-    def _job(self, run: ActiveRun, once: bool) -> dict[str, Any]:
+    def _job(self, run: ActiveRun, once: bool) -> Start:
         s = self.settings
-        limits = s.limits
-        first = run.scenario if run.first is None else run.first
-        return {"type": "start", "run": run.id, "scenario": first.to_data(), "changes": list(run.changes),
-                "mode": run.mode,
-                "realtime_factor": run.realtime_factor, "frame_rate": s.frame_rate, "batch_chunk": s.batch_chunk,
-                "limits": {"max_duration": limits.max_duration, "max_samples": limits.max_samples,
-                           "max_lanes": limits.max_lanes}, "once": once,
-                "recording": str(self.store.recording_path(run.id)) if s.record else None,
-                "rerun_url": s.rerun_url if run.mode == "live" else None}
+        return Start(run.id, run.scenario if run.first is None else run.first, s.limits,
+                     "live" if run.mode == "live" else "batch", tuple(run.changes), run.realtime_factor,
+                     s.frame_rate, s.batch_chunk, once,
+                     recording=str(self.store.recording_path(run.id)) if s.record else None,
+                     rerun_url=s.rerun_url if run.mode == "live" else None)
 
     def _dispatch(self) -> None:
         for worker in self.pool.idle():
@@ -214,62 +227,67 @@ class RunManager:
 
     # -------------------------------------------------------------------------------- worker messages
 
-    def _on_message(self, worker: WorkerHandle, msg: dict[str, Any]) -> None:
-        kind = msg.get("type")
-        if kind == "loading":
-            worker.compiling = bool(msg.get("compiling"))
-            return
-        if kind == "ready":
-            worker.compiling = False
-            worker.ready = True
-            if worker.kind == "batch":
-                self._dispatch()
-                return
-            if worker is self.spare and not self.closing:
-                return  # it waits for the next live run
-            run = self.active.get(worker.run_id or "")
-            if run is None or run.status != "queued" or self.closing:
-                worker.run_id = None
-                worker.close()
-                return
-            self._send_job(run, worker, once=True)
-            self._ensure_spare()
-            return
-        run = self.active.get(str(msg.get("run") or worker.run_id or ""))
-        if kind == "reply":
-            if run is not None:
-                fut = run.pending.pop(int(msg.get("req") or 0), None)
+    def _on_message(self, worker: WorkerHandle, report: Report) -> None:
+        match report:
+            case Loading(compiling):
+                worker.compiling = compiling
+            case Ready():
+                self._on_ready(worker)
+            case Reply(req):
+                run = self.active.get(worker.run_id or "")
+                fut = None if run is None else run.pending.pop(req, None)
                 if fut is not None and not fut.done():
-                    fut.set_result(msg)
+                    fut.set_result(report)
+            case Started() | Samples() | Ended():
+                self._on_job_report(worker, report)
+
+    def _on_ready(self, worker: WorkerHandle) -> None:
+        worker.compiling = False
+        worker.ready = True
+        if worker.kind == "batch":
+            self._dispatch()
             return
+        if worker is self.spare and not self.closing:
+            return  # it waits for the next live run
+        run = self.active.get(worker.run_id or "")
+        if run is None or run.status != "queued" or self.closing:
+            worker.run_id = None
+            worker.close()
+            return
+        self._send_job(run, worker, once=True)
+        self._ensure_spare()
+
+    def _on_job_report(self, worker: WorkerHandle, report: Started | Samples | Ended) -> None:
+        run = self.active.get(report.run)
         if run is None or run.finished_state:
-            if kind == "end" and worker.run_id == str(msg.get("run")):
+            if isinstance(report, Ended) and worker.run_id == report.run:
                 self._worker_free(worker)
             return
-        if kind == "started":
-            run.status = "running"
-            run.started = now(msg.get("wall"))  # the worker's clock when its pace began: t = 0 of a live run
-            run.checkpoint = self.loop.time()  # the first checkpoint CHECKPOINT_S in (a short run writes none)
-            self._persist(run, status=run.status, started=run.started)
-        elif kind == "chunk":
-            run.buffer.append(int(msg["k0"]), msg["signals"])
-            run.t = float(msg["t"])
-            run.lanes = msg["lanes"]
-            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
-            if self.loop.time() - run.checkpoint > CHECKPOINT_S:  # so a crash of the server loses little
-                run.checkpoint = self.loop.time()
-                self._persist(run, t=run.t, lanes=run.lanes, events=run.events)
-                self._write_part(run)
-        elif kind == "end":
-            if msg.get("t") is not None:
-                run.t = float(msg["t"])
-            if msg.get("lanes"):
-                run.lanes = msg["lanes"]
-            if msg.get("events") is not None:
-                run.events = list(msg["events"])
-            run.worker_done = True
-            self._finish(run, str(msg["status"]), str(msg.get("message") or ""))
-            self._worker_free(worker)
+        match report:
+            case Started(wall=wall):
+                run.status = "running"
+                run.started = now(wall)  # the worker's clock when its pace began: t = 0 of a live run
+                run.checkpoint = self.loop.time()  # the first checkpoint CHECKPOINT_S in (a short run writes none)
+                self._persist(run, status=run.status, started=run.started)
+            case Samples(k0=k0, signals=signals, t=t, lanes=lanes):
+                run.buffer.append(k0, signals)
+                run.t = t
+                run.lanes = lanes
+                run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
+                if self.loop.time() - run.checkpoint > CHECKPOINT_S:  # so a crash of the server loses little
+                    run.checkpoint = self.loop.time()
+                    self._persist(run, t=run.t, lanes=run.lanes, events=run.events)
+                    self._write_part(run)
+            case Ended(status=status, message=message, t=t, lanes=lanes, events=events):
+                if t is not None:
+                    run.t = t
+                if lanes:
+                    run.lanes = lanes
+                if events is not None:
+                    run.events = list(events)
+                run.worker_done = True
+                self._finish(run, status, message)
+                self._worker_free(worker)
 
     def _persist(self, run: ActiveRun, **fields: Any) -> None:
         """An index update that a data directory which cannot be written does not fail: the run goes on in
@@ -514,12 +532,13 @@ class RunManager:
                            f"{', '.join(allowed[:-1])} or {allowed[-1]} accepts {what}")
         return run
 
-    async def _command(self, run: ActiveRun, msg: dict[str, Any]) -> dict[str, Any]:
+    async def _command(self, run: ActiveRun, command: Callable[[int], JobCommand]) -> Reply:
+        """Send ``command(req)`` to the run's worker and wait for its reply."""
         assert run.worker is not None
         req = next(self._req)
-        fut: asyncio.Future[dict[str, Any]] = self.loop.create_future()
+        fut: asyncio.Future[Reply] = self.loop.create_future()
         run.pending[req] = fut
-        if not run.worker.send({**msg, "req": req}):
+        if not run.worker.send(command(req)):
             run.pending.pop(req, None)
             raise Conflict(f"run {run.id}: its worker is gone")
         try:
@@ -570,15 +589,17 @@ class RunManager:
             # validated here exactly like a new scenario, then by the worker's Run.retune (ts, lanes, ...)
             sim_core.with_overrides(run.scenario, patch.overrides, self.settings.limits)
         if patch.realtime_factor is not None:
-            await self._command(run, {"type": "rate", "realtime_factor": patch.realtime_factor})
-            run.realtime_factor = patch.realtime_factor
+            rate = patch.realtime_factor
+            await self._command(run, lambda req: Rate(req, rate))
+            run.realtime_factor = rate
         event = None
         if patch.overrides:
-            reply = await self._command(run, {"type": "patch", "overrides": patch.overrides})
-            if not reply.get("ok"):
-                raise sim_core.ScenarioError(str(reply.get("error")))
-            event = dict(reply["event"])
-            run.scenario = sim_core.validate(reply["scenario"], self.settings.limits)
+            overrides = patch.overrides
+            reply = await self._command(run, lambda req: Patch(req, overrides))
+            if not reply.ok or reply.event is None or reply.scenario is None:
+                raise sim_core.ScenarioError(reply.error)
+            event = dict(reply.event)
+            run.scenario = reply.scenario
             self._record_event(run, event)
         out = self.view(run)
         out["event"] = event
@@ -590,20 +611,12 @@ class RunManager:
         run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
         self._persist_soon(run)
 
-    async def pause(self, run_id: str) -> dict[str, Any]:
-        run = self._live(run_id, "pause")
-        await self._command(run, {"type": "pause"})
+    async def set_paused(self, run_id: str, paused: bool) -> dict[str, Any]:
+        """Pause a live run where it is, or resume a paused one from there."""
+        run = self._live(run_id, "pause" if paused else "resume")
+        await self._command(run, Pause if paused else Resume)
         if not run.finished_state:
-            run.status = "paused"
-            self._persist(run, status=run.status)
-            run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
-        return self.view(run)
-
-    async def resume(self, run_id: str) -> dict[str, Any]:
-        run = self._live(run_id, "resume")
-        await self._command(run, {"type": "resume"})
-        if not run.finished_state:
-            run.status = "running"
+            run.status = "paused" if paused else "running"
             self._persist(run, status=run.status)
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
         return self.view(run)
@@ -618,7 +631,7 @@ class RunManager:
             self._finish(run, "stopped", "stopped before it started")
             return self.view(run)
         try:
-            await self._command(run, {"type": "stop"})
+            await self._command(run, Stop)
         except Conflict:
             if not run.finished_state:
                 raise

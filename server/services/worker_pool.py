@@ -1,8 +1,9 @@
 """The server's side of the worker processes: a handle per process (two pipes and a reader thread) and the
 batch pool that keeps ``size`` of them, replacing any that dies.
 
-Everything a worker says is handed to the event loop with ``call_soon_threadsafe``; the reader thread is the
-only code that blocks on a pipe.
+Commands go down and reports come up as ``server.protocol`` messages; the process runs
+``server.worker_process.worker_main``. Every report is handed to the event loop with ``call_soon_threadsafe``;
+the reader thread is the only code that blocks on a pipe.
 """
 
 from __future__ import annotations
@@ -16,12 +17,13 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from server.worker import worker_main
+from server.protocol import Command, Exit, Report
+from server.worker_process import worker_main
 
 SPAWN = mp.get_context("spawn")
 MAX_FAILED_STARTS = 3
 
-OnMessage = Callable[["WorkerHandle", dict[str, Any]], None]
+OnMessage = Callable[["WorkerHandle", Report], None]
 OnExit = Callable[["WorkerHandle", str], None]
 
 
@@ -73,19 +75,19 @@ class WorkerHandle:
     def _read(self) -> None:
         while True:
             try:
-                msg = self._out.recv()
+                report: Report = self._out.recv()
             except (EOFError, OSError):
                 break
-            self._post(self._on_message, self, msg)
+            self._post(self._on_message, self, report)
         self.process.join(10)
         self._out.close()
         self._post(self._on_exit, self, describe_exit(self.process.exitcode))
 
-    def send(self, msg: dict[str, Any]) -> bool:
+    def send(self, command: Command) -> bool:
         """Send a command; False if the worker is gone."""
         try:
             with self._send_lock:
-                self._cmd.send(msg)
+                self._cmd.send(command)
         except (OSError, ValueError):
             return False
         return True
@@ -93,7 +95,7 @@ class WorkerHandle:
     def close(self) -> None:
         """Ask the worker to exit and close our end of its command pipe; one still starting up holds nothing
         worth waiting for and is terminated."""
-        self.send({"type": "exit"})
+        self.send(Exit())
         with self._send_lock:
             self._cmd.close()
         if not self.ready and self.run_id is None and self.process.is_alive():

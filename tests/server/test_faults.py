@@ -184,7 +184,8 @@ def test_a_data_directory_that_fills_up_is_a_clear_error_and_nothing_is_lost_or_
 
 @pytest.mark.parametrize("fault", ["full", "read-only"])
 def test_a_recording_that_cannot_be_written_is_removed_and_the_run_goes_on(small_fs: Path, fault: str) -> None:
-    from server.worker import _Job
+    from server.protocol import Ended, Samples, Start
+    from server.worker_process import _Job
 
     runs = small_fs / "runs"
     runs.mkdir()
@@ -196,18 +197,17 @@ def test_a_recording_that_cannot_be_written_is_removed_and_the_run_goes_on(small
     run_id = "0123456789abcdef"
     cmd_r, cmd_w = multiprocessing.Pipe(duplex=False)
     out_r, out_w = multiprocessing.Pipe(duplex=False)
-    got: list[dict[str, Any]] = []
+    got: list[Any] = []
     reader = threading.Thread(target=lambda: got.extend(iter(out_r.recv, None)), daemon=True)
     reader.start()
-    _Job({"run": run_id, "scenario": scenario.to_data(), "mode": "batch", "batch_chunk": 100, "once": True,
-          "limits": {"max_duration": 10.0, "max_samples": 10_000, "max_lanes": 8},
-          "recording": str(runs / f"{run_id}.rrd"), "rerun_url": None}, cmd_r, out_w).execute()
+    _Job(Start(run_id, scenario, sim_core.Limits(max_duration=10.0, max_samples=10_000, max_lanes=8), "batch",
+               batch_chunk=100, once=True, recording=str(runs / f"{run_id}.rrd")), cmd_r, out_w).execute()
     out_w.send(None)
     reader.join(DEADLINE_S)
     end = got[-1]
-    assert end["type"] == "end" and end["status"] == "completed" and end["t"] == pytest.approx(0.5)
-    assert sum(m["n"] for m in got if m["type"] == "chunk") == scenario.n_samples
-    warnings = [e["warning"] for e in end["events"] if "warning" in e]
+    assert isinstance(end, Ended) and end.status == "completed" and end.t == pytest.approx(0.5)
+    assert sum(m.n for m in got if isinstance(m, Samples)) == scenario.n_samples
+    warnings = [e["warning"] for e in end.events or () if "warning" in e]
     assert len(warnings) == 1 and f"the recording could not be written to {runs}" in warnings[0]
     assert list(runs.iterdir()) == []  # nothing half-written
 

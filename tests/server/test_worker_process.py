@@ -15,8 +15,9 @@ import pytest
 
 import sim_core
 from server.config import Settings
+from server.protocol import Ended, Patch, Reply, Report, Samples, Start, Started
 from server.rerun_sink import RecordingSink
-from server.worker import RECORD_BATCH_S, _Job
+from server.worker_process import RECORD_BATCH_S, _Job
 
 SETUP_S = 0.4  # a slow recording set-up (Rerun's first import alone can take longer on a loaded machine)
 
@@ -25,19 +26,15 @@ class Sent:
     """The worker's message pipe, stamping each message with the monotonic time it was sent."""
 
     def __init__(self) -> None:
-        self.messages: list[tuple[float, dict[str, Any]]] = []
+        self.messages: list[tuple[float, Report]] = []
 
-    def send(self, msg: dict[str, Any]) -> None:
+    def send(self, msg: Report) -> None:
         self.messages.append((time.monotonic(), msg))
 
 
-def start_message(scenario: sim_core.Scenario, tmp_path: Path) -> dict[str, Any]:
-    limits = Settings(data_dir=tmp_path).limits
-    return {"type": "start", "run": "0123456789abcdef", "scenario": scenario.to_data(), "mode": "live",
-            "realtime_factor": 1.0, "frame_rate": 30.0,
-            "limits": {"max_duration": limits.max_duration, "max_samples": limits.max_samples,
-                       "max_lanes": limits.max_lanes},
-            "recording": str(tmp_path / "run.rrd")}
+def start_message(scenario: sim_core.Scenario, tmp_path: Path) -> Start:
+    return Start("0123456789abcdef", scenario, Settings(data_dir=tmp_path).limits, "live", realtime_factor=1.0,
+                 frame_rate=30.0, recording=str(tmp_path / "run.rrd"))
 
 
 def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypatch: pytest.MonkeyPatch,
@@ -60,13 +57,13 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     thread.join(60)
     assert not thread.is_alive()
     cmd_w.close()
-    kinds = [m["type"] for _, m in out.messages]
-    assert kinds[0] == "started" and kinds[-1] == "end" and out.messages[-1][1]["status"] == "completed"
+    first, last = out.messages[0][1], out.messages[-1][1]
+    assert isinstance(first, Started) and isinstance(last, Ended) and last.status == "completed"
     started = out.messages[0][0]
     # the server dates the run's start by the worker's clock at the moment its pace began: that is t = 0
-    assert before <= out.messages[0][1]["wall"] <= before + (started - job.base_wall) + (time.monotonic() - started)
-    chunks = [(at, m["k0"] * scenario.ts) for at, m in out.messages if m["type"] == "chunk"]
-    assert sum(m["n"] for _, m in out.messages if m["type"] == "chunk") == scenario.n_samples
+    assert before <= first.wall <= before + (started - job.base_wall) + (time.monotonic() - started)
+    chunks = [(at, m.k0 * scenario.ts) for at, m in out.messages if isinstance(m, Samples)]
+    assert sum(m.n for _, m in out.messages if isinstance(m, Samples)) == scenario.n_samples
     # a chunk is computed when its first sample is due: never before that sample's time after the start (a
     # loaded machine only makes it later)
     early = [(round(t0, 3), round(at - started, 3)) for at, t0 in chunks if at - started < t0 - 0.01]
@@ -105,10 +102,10 @@ def spy(job: _Job) -> list[tuple[str, Any]]:
 def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path) -> None:
     scenario, job, out, calls, _cmd_w = spied_job(tmp_path)
     job.execute()
-    sent = [m for _, m in out.messages if m["type"] == "chunk"]
+    sent = [m for _, m in out.messages if isinstance(m, Samples)]
     logged = [args for kind, args in calls if kind == "chunk"]
     assert [k0 for k0, _ in logged] == list(np.cumsum([0] + [n for _, n in logged[:-1]]))  # in order, no gap
-    assert sum(n for _, n in logged) == scenario.n_samples == sum(m["n"] for m in sent)
+    assert sum(n for _, n in logged) == scenario.n_samples == sum(m.n for m in sent)
     assert len(logged) <= 1.0 / RECORD_BATCH_S + 2 < len(sent), (len(logged), len(sent))
     assert (tmp_path / "run.rrd").exists()
 
@@ -118,10 +115,11 @@ def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
     job._recorded_at = time.monotonic()
     job._record(job.run.advance(10))
     job._record(job.run.advance(10))
-    job.handle({"type": "patch", "req": 1, "overrides": {"lanes.adrc.kp": 20.0}})
+    job.handle(Patch(1, {"lanes.adrc.kp": 20.0}))
     job._record(job.run.advance(10), now=True)
     assert [kind for kind, _ in calls] == ["chunk", "event", "chunk"] or \
         [kind for kind, _ in calls] == ["chunk", "chunk", "event", "chunk"]  # a stalled machine: no batch
     assert [args for kind, args in calls if kind == "chunk"][-1] == (20, 10)
-    assert out.messages[-1][1]["ok"] is True
+    reply = out.messages[-1][1]
+    assert isinstance(reply, Reply) and reply.ok is True
     job.sink.close()

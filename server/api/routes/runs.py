@@ -57,13 +57,13 @@ async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> dict[
 @router.post("/{run_id}/pause", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
 async def pause_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """Pause a live run."""
-    return await manager.pause(run_id)
+    return await manager.set_paused(run_id, paused=True)
 
 
 @router.post("/{run_id}/resume", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
 async def resume_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
     """Resume a paused live run."""
-    return await manager.resume(run_id)
+    return await manager.set_paused(run_id, paused=False)
 
 
 @router.post("/{run_id}/stop", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)

@@ -1,0 +1,159 @@
+"""The messages between the server and its worker processes: one frozen dataclass per message.
+
+Commands go from the server (``server.services.worker_pool``) to a worker (``server.worker_process``) down one
+pipe; reports come back up another. Both sides dispatch with ``match`` on the class. Every message pickles as
+its class and its fields, no more than the dict it replaces: chunks of samples cross at up to a frame rate.
+
+Commands (server -> worker): ``Start`` a job, then while it runs ``Patch``, ``Pause``, ``Resume``, ``Rate``
+and ``Stop``, each with a request id ``req`` that its ``Reply`` carries back; ``Exit`` at any time.
+
+Reports (worker -> server): ``Loading`` (whether it compiles the kernels), ``Ready``, then per job
+``Started``, ``Samples`` (one chunk of every lane's signals), ``Reply`` (to a command) and ``Ended``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal, TypeAlias
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sim_core
+
+LaneReport = dict[str, dict[str, Any]]  # lane -> {controller, status, diverged_at, metrics} (JSON-safe)
+Event = dict[str, Any]  # a run's event: {t, sample, overrides} or {t, sample, warning}
+
+# ------------------------------------------------------------------------------- server -> worker
+
+
+@dataclass(frozen=True)
+class Start:
+    """Run a job: ``scenario`` as created, with ``changes`` (overrides accepted while it was queued) applied
+    before its first sample. A live job is paced to ``realtime_factor`` in chunks of one frame of wall time;
+    a batch job goes as fast as it can in chunks of ``batch_chunk`` samples. ``once``: exit after it."""
+
+    run: str
+    scenario: sim_core.Scenario
+    limits: sim_core.Limits
+    mode: Literal["live", "batch"]
+    changes: tuple[dict[str, Any], ...] = ()
+    realtime_factor: float | None = None
+    frame_rate: float = 30.0
+    batch_chunk: int = 20_000
+    once: bool = False
+    recording: str | None = None  # where the job's Rerun recording goes (None: no recording)
+    rerun_url: str | None = None  # a live viewer to stream the recording to as well
+
+
+@dataclass(frozen=True)
+class Patch:
+    """Apply dotted-path overrides from the run's next sample (``Run.retune``)."""
+
+    req: int
+    overrides: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Pause:
+    req: int
+
+
+@dataclass(frozen=True)
+class Resume:
+    req: int
+
+
+@dataclass(frozen=True)
+class Rate:
+    """Pace the live job to a new realtime factor from now on."""
+
+    req: int
+    realtime_factor: float
+
+
+@dataclass(frozen=True)
+class Stop:
+    """End the job where it is (its ``Ended`` says ``stopped``)."""
+
+    req: int
+
+
+@dataclass(frozen=True)
+class Exit:
+    """Leave: stop a running job where it is, complete its recording, and exit without an ``Ended``."""
+
+
+JobCommand: TypeAlias = Patch | Pause | Resume | Rate | Stop
+Command: TypeAlias = Start | JobCommand | Exit
+
+# ------------------------------------------------------------------------------- worker -> server
+
+
+@dataclass(frozen=True)
+class Loading:
+    """The worker has started; ``compiling``: numba's cache has no kernels for this machine, it compiles them."""
+
+    compiling: bool
+
+
+@dataclass(frozen=True)
+class Ready:
+    """The kernels and Rerun are loaded: the worker takes a ``Start``."""
+
+    pid: int
+
+
+@dataclass(frozen=True)
+class Started:
+    """The job's pace began at ``wall`` (the worker's clock, seconds since the epoch): its t = 0."""
+
+    run: str
+    pid: int
+    t: float
+    wall: float
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Samples ``k0 .. k0 + n - 1`` of every lane, one ``(len(SIGNALS), n)`` array per lane (rows in the order
+    of ``sim_core.SIGNALS``), the simulated time reached and each lane's report so far."""
+
+    run: str
+    k0: int
+    n: int
+    signals: dict[str, NDArray[np.float64]]
+    t: float
+    lanes: LaneReport
+
+
+@dataclass(frozen=True)
+class Reply:
+    """The answer to the command ``req``: ``ok`` or an ``error``; ``t`` the simulated time it took effect at;
+    a ``Patch``'s ``event`` and the run's new ``scenario``."""
+
+    req: int
+    ok: bool
+    error: str = ""
+    t: float | None = None
+    event: Event | None = None
+    scenario: sim_core.Scenario | None = None
+
+
+@dataclass(frozen=True)
+class Ended:
+    """The job's end: its final status, a message, and (None for a job that crashed) the time reached, the
+    lanes' final report and the run's events."""
+
+    run: str
+    status: str
+    message: str
+    t: float | None = None
+    lanes: LaneReport | None = None
+    events: list[Event] | None = field(default=None)
+
+
+Report: TypeAlias = Loading | Ready | Started | Samples | Reply | Ended
+
+__all__ = ["Command", "Ended", "Event", "Exit", "JobCommand", "LaneReport", "Loading", "Patch", "Pause", "Rate",
+           "Ready", "Reply", "Report", "Resume", "Samples", "Start", "Started", "Stop"]
