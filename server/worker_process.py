@@ -130,7 +130,7 @@ class _Job:
 
     def _record(self, chunk: Any | None = None, now: bool = False) -> None:
         """Log chunks to the recording, a live run's in batches of ``RECORD_BATCH_S`` of wall time: a Rerun call
-        costs about 10 ms of CPU whatever its size, so 30 chunks a second logged one by one took half a core."""
+        costs much the same whatever its size, so one per chunk would cost most of the worker's CPU."""
         if self.sink is None:
             return
         if chunk is not None:

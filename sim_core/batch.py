@@ -167,7 +167,7 @@ class Pack:
         for i, lane in lanes:
             if lane.derivative == "algebraic":
                 windows.setdefault((lane.window, ts[i]), []).append(i)
-        if windows:  # only as wide as the widest window: at (lanes, HIST_LEN) a batch would zero 16 kB a lane
+        if windows:  # only as wide as the widest window, not HIST_LEN: a batch zeroes them for every lane
             width = max(win for win, _ in windows)
             self.W1, self.W2 = np.zeros((len(P), width)), np.zeros((len(P), width))
         for (win, t), rows in windows.items():

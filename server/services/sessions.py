@@ -87,8 +87,7 @@ class Session:
     def _encode(self, k0: int, k1: int, arrays: dict[str, Array], head: dict[str, Any], tail: dict[str, Any]
                 ) -> str:
         t, data = self._data(k0, arrays) if arrays else ([], {})
-        # orjson: the float lists of a frame in a twentieth of json.dumps's time (0.09 against 2 ms for every
-        # signal of three lanes), the largest part of the server's CPU under load
+        # orjson, not json.dumps: encoding frames is the largest part of the server's CPU under load
         frame = {**head, "k0": k0, "k1": k1, "t": t, "lanes": data, **tail}
         return orjson.dumps(frame, option=orjson.OPT_SERIALIZE_NUMPY).decode()
 

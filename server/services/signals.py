@@ -98,8 +98,8 @@ def to_json(signals: LaneSignals) -> dict[str, dict[str, list[float | None]]]:
 
 
 # An export runs in a thread, but one C call (json.dumps, tolist, writerows of a whole table) holds the GIL from
-# its start to its end, and the event loop waits for it: exports are encoded in pieces of this many values (orjson
-# encodes them in about a millisecond; csv's writer, which writes each float's repr, takes as long for CSV_VALUES)
+# its start to its end, and the event loop waits for it: exports are encoded in pieces of this many values, each
+# short enough not to hold the loop up (csv's writer, which writes each float's repr, is slower: fewer values)
 PIECE = 20_000
 CSV_VALUES = 2_000
 

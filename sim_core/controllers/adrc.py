@@ -114,7 +114,7 @@ def discretize(omega: float, beta_hat: float, order: int, ts: float, method: str
 def _zoh_parts(order: int, ts: float) -> tuple[Array, Array, tuple[Array, ...], Array]:
     """What zoh observers of one order and ``ts`` share whatever omega and beta_hat: Phi = exp(A ts), its
     integral, the powers Phi^0 .. Phi^order and obs^-1 e_last for Ackermann's formula; read-only (cached:
-    these matrix products cost a batch most of its packing)."""
+    the lanes of a batch share them, and they are the dearest part of its packing)."""
     A, _, C = continuous_model(order, 1.0)  # A and C do not depend on beta_hat
     # A is nilpotent, so exp(A ts) and its integral are finite sums.
     Phi = np.zeros((order, order))
