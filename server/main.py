@@ -39,9 +39,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.settings = chosen
         app.state.lessons = lessons.load(chosen.lessons_dir)  # refused files are logged
         app.state.store = store = Store(chosen.data_dir)
-        app.state.manager = manager = RunManager(chosen, store)
+        app.state.manager = manager = RunManager(chosen, store.runs)
         await manager.start()
-        app.state.sweeps = sweeps = SweepManager(chosen, store)
+        app.state.sweeps = sweeps = SweepManager(chosen, store.sweeps)
         try:
             yield
         finally:

@@ -1,6 +1,9 @@
 """Nothing finished is lost: an SQLite index of every run and sweep (stdlib sqlite3, WAL), one Parquet file of
 signals per run and one Parquet table per sweep, each written to a temporary name and renamed into place.
 
+``Store`` is a data directory: one ``Database`` (connection, lock, transactions) shared by ``RunStore`` (the
+runs, their signal files and recordings) and ``SweepStore`` (the sweeps and their tables).
+
 File names come from run ids the server generated (``RUN_ID``), never from request text. A data directory that
 cannot be written (read-only, full, gone) is a ``StorageError`` naming it and why, never a half-written file:
 a write that fails removes its temporary file, and a start removes those a crash left behind.
@@ -18,6 +21,7 @@ import threading
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from dataclasses import fields as dataclass_fields
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -82,15 +86,14 @@ CREATE TABLE IF NOT EXISTS sweeps (
 """
 
 
-@dataclass
-class RunRow:
-    """One run as the index holds it."""
+@dataclass(kw_only=True)
+class RunRecord:
+    """What the index holds of every run and the run manager of each run it follows (``ActiveRun``)."""
 
     id: str
     created: str
     status: str
     mode: str
-    scenario: dict[str, Any]
     preset: str | None = None
     realtime_factor: float | None = None
     t: float = 0.0
@@ -99,6 +102,20 @@ class RunRow:
     message: str = ""
     started: str | None = None
     finished: str | None = None
+
+    def record(self) -> dict[str, Any]:
+        """The fields every run has, by name (the values themselves, not copies)."""
+        return {name: getattr(self, name) for name in RECORD_FIELDS}
+
+
+RECORD_FIELDS = tuple(f.name for f in dataclass_fields(RunRecord))
+
+
+@dataclass(kw_only=True)
+class RunRow(RunRecord):
+    """One run as the index holds it: its scenario as data and the name of its signal file."""
+
+    scenario: dict[str, Any]
     signals: str | None = None
 
 
@@ -201,77 +218,91 @@ def _row(r: sqlite3.Row) -> RunRow:
     )
 
 
-class Store:
-    """The run index and the signal files under ``root``."""
+class Database:
+    """The one SQLite connection of a data directory, its lock and its transactions: the run and sweep stores
+    share it, so one lock orders every statement."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, path: Path, root: Path) -> None:
         self.root = root
-        self.signal_dir = root / "runs"
-        self.path = root / "index.sqlite3"
-        self.sweep_dir = root / "sweeps"
-        self._lock = threading.Lock()
-        self.recovered_sweeps = 0
-        try:
-            self.signal_dir.mkdir(parents=True, exist_ok=True)
-            self.sweep_dir.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
-            self._db.row_factory = sqlite3.Row
-            self.journal_mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
-            self._db.execute("PRAGMA synchronous=NORMAL")
-            self._db.executescript(_SCHEMA)
-            self.recovered = self._recover()
-        except (OSError, sqlite3.Error, StorageError) as exc:
-            why = str(exc) if isinstance(exc, StorageError) else f"the data directory {root} cannot be used: " \
-                f"{_why(exc)}"
-            raise StorageError(why) from None
+        self.lock = threading.Lock()
+        self.conn = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        self.conn.row_factory = sqlite3.Row
+        self.journal_mode = str(self.conn.execute("PRAGMA journal_mode=WAL").fetchone()[0])
+        self.conn.execute("PRAGMA synchronous=NORMAL")
+        self.conn.executescript(_SCHEMA)
 
     def close(self) -> None:
-        with self._lock:
-            self._db.close()
+        with self.lock:
+            self.conn.close()
 
-    def _failed(self, exc: BaseException) -> StorageError:
+    def failed(self, exc: BaseException) -> StorageError:
         return StorageError(f"the data directory {self.root} cannot be written: {_why(exc)}")
 
     @contextmanager
-    def _tx(self) -> Iterator[sqlite3.Connection]:
-        with self._lock:
+    def tx(self) -> Iterator[sqlite3.Connection]:
+        with self.lock:
             try:
-                self._db.execute("BEGIN IMMEDIATE")
+                self.conn.execute("BEGIN IMMEDIATE")
                 try:
-                    yield self._db
+                    yield self.conn
                 except BaseException:
-                    if self._db.in_transaction:  # SQLite may have rolled back already (a full disk)
-                        self._db.execute("ROLLBACK")
+                    if self.conn.in_transaction:  # SQLite may have rolled back already (a full disk)
+                        self.conn.execute("ROLLBACK")
                     raise
-                self._db.execute("COMMIT")
+                self.conn.execute("COMMIT")
             except sqlite3.Error as exc:
-                if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
-                raise self._failed(exc) from None
+                if self.conn.in_transaction:
+                    self.conn.execute("ROLLBACK")
+                raise self.failed(exc) from None
 
-    def _recover(self) -> int:
+    def read(self, sql: str, args: tuple[Any, ...] = ()) -> list[sqlite3.Row]:
+        with self.lock:
+            return self.conn.execute(sql, args).fetchall()
+
+    def page(self, table: str, status: str | None, limit: int, offset: int) -> tuple[list[sqlite3.Row], int]:
+        """Rows of ``table`` (runs or sweeps) newest first, optionally of one status, and how many in all."""
+        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
+        with self.lock:
+            total = int(self.conn.execute(f"SELECT COUNT(*) FROM {table} {where}", args).fetchone()[0])
+            rows = self.conn.execute(
+                f"SELECT * FROM {table} {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
+            ).fetchall()
+        return rows, total
+
+    def counts(self, table: str) -> dict[str, int]:
+        rows = self.read(f"SELECT status, COUNT(*) FROM {table} GROUP BY status")
+        return {str(r[0]): int(r[1]) for r in rows}
+
+    def set_fields(self, table: str, row_id: str, fields: Mapping[str, Any], allowed: set[str],
+                   as_json: set[str]) -> None:
+        """``UPDATE table SET field = value, ... WHERE id = row_id`` for the ``allowed`` fields given."""
+        if not fields or not set(fields) <= allowed:
+            raise ValueError(f"update: fields {sorted(fields)} not in {sorted(allowed)}")
+        values = [json.dumps(v) if k in as_json else v for k, v in fields.items()]
+        with self.tx() as db:
+            db.execute(f"UPDATE {table} SET {', '.join(f'{k} = ?' for k in fields)} WHERE id = ?", (*values, row_id))
+
+
+class RunStore:
+    """The runs in the index, and their signal files, checkpoint parts and recordings under ``signal_dir``."""
+
+    def __init__(self, db: Database, signal_dir: Path) -> None:
+        self.db = db
+        self.signal_dir = signal_dir
+        self.recovered = 0  # runs found cut off at the start (``recover``)
+
+    def recover(self) -> int:
         """Runs the index still holds as active were cut off by a stop of the server: now ``interrupted``, with
         the signals of their checkpoint parts (if any) joined into the run's file."""
         marks = ",".join("?" * len(ACTIVE))
-        with self._lock:
-            cut = [str(r[0]) for r in self._db.execute(f"SELECT id FROM runs WHERE status IN ({marks})", ACTIVE)]
-        with self._tx() as db:
+        cut = [str(r[0]) for r in self.db.read(f"SELECT id FROM runs WHERE status IN ({marks})", ACTIVE)]
+        with self.db.tx() as db:
             db.execute(
                 "UPDATE runs SET status = 'interrupted', message = 'the server stopped while the run was ' || status "
                 f"WHERE status IN ({marks})", ACTIVE,
             )
-        marks_s = ",".join("?" * len(SWEEP_ACTIVE))
-        with self._tx() as db:
-            self.recovered_sweeps = db.execute(
-                "UPDATE sweeps SET status = 'interrupted', message = 'the server stopped while the sweep was ' || "
-                f"status || ' (' || done || ' of ' || total || ' runs done)' WHERE status IN ({marks_s})",
-                SWEEP_ACTIVE,
-            ).rowcount
         for path in self.signal_dir.iterdir():  # writes a stop of the server cut off
             if TEMP_FILE.match(path.name):
-                path.unlink(missing_ok=True)
-        for path in self.sweep_dir.iterdir():
-            if SWEEP_TEMP_FILE.match(path.name):
                 path.unlink(missing_ok=True)
         # the parts of the runs cut off, and of runs whose final row was written but not yet their whole file
         # (a run's status is saved as it ends, its signals after)
@@ -283,7 +314,8 @@ class Store:
             if parts and row is not None and row.signals is None:
                 self.update(run_id, signals=self.write_signals(run_id, self._join(parts, row)))
             self.drop_parts(run_id)
-        return len(cut)
+        self.recovered = len(cut)
+        return self.recovered
 
     def _join(self, parts: builtins.list[str], row: RunRow) -> LaneSignals:
         pieces = [self.read_signals(name) for name in parts]
@@ -300,7 +332,7 @@ class Store:
     # ---------------------------------------------------------------------------------------- index
 
     def insert(self, row: RunRow) -> None:
-        with self._tx() as db:
+        with self.db.tx() as db:
             db.execute(
                 "INSERT INTO runs (id, created, status, mode, preset, realtime_factor, t, scenario, lanes, events, "
                 "message) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -309,46 +341,25 @@ class Store:
             )
 
     def update(self, run_id: str, **fields: Any) -> None:
-        allowed = {"status", "started", "finished", "t", "scenario", "lanes", "events", "message", "signals",
-                   "realtime_factor"}
-        if not fields or not set(fields) <= allowed:
-            raise ValueError(f"update: fields {sorted(fields)} not in {sorted(allowed)}")
-        values = [json.dumps(v) if k in ("scenario", "lanes", "events") else v for k, v in fields.items()]
-        with self._tx() as db:
-            db.execute(f"UPDATE runs SET {', '.join(f'{k} = ?' for k in fields)} WHERE id = ?", (*values, run_id))
+        self.db.set_fields("runs", run_id, fields, {"status", "started", "finished", "t", "scenario", "lanes",
+                                                    "events", "message", "signals", "realtime_factor"},
+                           {"scenario", "lanes", "events"})
 
     def get(self, run_id: str) -> RunRow | None:
-        with self._lock:
-            r = self._db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
-        return None if r is None else _row(r)
+        rows = self.db.read("SELECT * FROM runs WHERE id = ?", (run_id,))
+        return _row(rows[0]) if rows else None
 
-    def list(self, status: str | None = None, limit: int = 50, offset: int = 0) -> tuple[list[RunRow], int]:
+    def list(self, status: str | None = None, limit: int = 50, offset: int = 0) -> tuple[builtins.list[RunRow], int]:
         """Runs newest first, optionally of one status, and how many there are in all."""
-        rows, total = self._page("runs", status, limit, offset)
+        rows, total = self.db.page("runs", status, limit, offset)
         return [_row(r) for r in rows], total
 
-    def _page(self, table: str, status: str | None, limit: int, offset: int
-              ) -> tuple[builtins.list[sqlite3.Row], int]:
-        """Rows of ``table`` (runs or sweeps) newest first, optionally of one status, and how many in all."""
-        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
-        with self._lock:
-            total = int(self._db.execute(f"SELECT COUNT(*) FROM {table} {where}", args).fetchone()[0])
-            rows = self._db.execute(
-                f"SELECT * FROM {table} {where} ORDER BY seq DESC LIMIT ? OFFSET ?", (*args, limit, offset)
-            ).fetchall()
-        return rows, total
-
-    def _counts(self, table: str) -> dict[str, int]:
-        with self._lock:
-            rows = self._db.execute(f"SELECT status, COUNT(*) FROM {table} GROUP BY status").fetchall()
-        return {str(r[0]): int(r[1]) for r in rows}
-
     def counts(self) -> dict[str, int]:
-        return self._counts("runs")
+        return self.db.counts("runs")
 
     def delete(self, run_id: str) -> None:
         row = self.get(run_id)
-        with self._tx() as db:
+        with self.db.tx() as db:
             db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
         try:
             if row is not None and row.signals:
@@ -356,7 +367,12 @@ class Store:
             self.recording_path(run_id).unlink(missing_ok=True)
             self.drop_parts(run_id)
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self.db.failed(exc) from None
+
+    def state(self) -> Mapping[str, Any]:
+        """The index as the health check shows it: where it is, its journal, the runs by status."""
+        return {"path": str(self.db.root), "journal_mode": self.db.journal_mode, "runs": self.counts(),
+                "recovered_at_start": self.recovered}
 
     # -------------------------------------------------------------------------------------- signals
 
@@ -388,7 +404,7 @@ class Store:
             for name in self.parts(run_id):
                 self._file(name).unlink(missing_ok=True)
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self.db.failed(exc) from None
 
     def write_part(self, run_id: str, index: int, signals: LaneSignals) -> str:
         """Checkpoint some samples of a running run, so a crash of the server does not lose them."""
@@ -405,7 +421,7 @@ class Store:
             write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"),
                               lambda tmp: pq.write_table(table, str(tmp)))
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self.db.failed(exc) from None
         return name
 
     def read_signals(self, name: str) -> LaneSignals:
@@ -419,10 +435,31 @@ class Store:
             out[str(lane)] = {key: np.asarray(table.column(key).to_numpy())[mask] for key in sim_core.SIGNALS}
         return out
 
-    # ----------------------------------------------------------------------------------------- sweeps
 
-    def insert_sweep(self, row: SweepRow) -> None:
-        with self._tx() as db:
+class SweepStore:
+    """The sweeps in the index, and their result tables under ``sweep_dir``."""
+
+    def __init__(self, db: Database, sweep_dir: Path) -> None:
+        self.db = db
+        self.sweep_dir = sweep_dir
+        self.recovered = 0  # sweeps found cut off at the start (``recover``)
+
+    def recover(self) -> int:
+        """Sweeps the index still holds as active were cut off by a stop of the server: now ``interrupted``."""
+        marks = ",".join("?" * len(SWEEP_ACTIVE))
+        with self.db.tx() as db:
+            self.recovered = db.execute(
+                "UPDATE sweeps SET status = 'interrupted', message = 'the server stopped while the sweep was ' || "
+                f"status || ' (' || done || ' of ' || total || ' runs done)' WHERE status IN ({marks})",
+                SWEEP_ACTIVE,
+            ).rowcount
+        for path in self.sweep_dir.iterdir():
+            if SWEEP_TEMP_FILE.match(path.name):
+                path.unlink(missing_ok=True)
+        return self.recovered
+
+    def insert(self, row: SweepRow) -> None:
+        with self.db.tx() as db:
             db.execute(
                 "INSERT INTO sweeps (id, created, status, spec, total, done, backend, message) "
                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
@@ -430,54 +467,76 @@ class Store:
                  row.message),
             )
 
-    def update_sweep(self, sweep_id: str, **fields: Any) -> None:
-        allowed = {"status", "started", "finished", "done", "elapsed", "lanes", "message", "results"}
-        if not fields or not set(fields) <= allowed:
-            raise ValueError(f"update_sweep: fields {sorted(fields)} not in {sorted(allowed)}")
-        values = [json.dumps(v) if k == "lanes" else v for k, v in fields.items()]
-        with self._tx() as db:
-            db.execute(f"UPDATE sweeps SET {', '.join(f'{k} = ?' for k in fields)} WHERE id = ?",
-                       (*values, sweep_id))
+    def update(self, sweep_id: str, **fields: Any) -> None:
+        self.db.set_fields("sweeps", sweep_id, fields, {"status", "started", "finished", "done", "elapsed", "lanes",
+                                                        "message", "results"}, {"lanes"})
 
-    def get_sweep(self, sweep_id: str) -> SweepRow | None:
-        with self._lock:
-            r = self._db.execute("SELECT * FROM sweeps WHERE id = ?", (sweep_id,)).fetchone()
-        return None if r is None else _sweep_row(r)
+    def get(self, sweep_id: str) -> SweepRow | None:
+        rows = self.db.read("SELECT * FROM sweeps WHERE id = ?", (sweep_id,))
+        return _sweep_row(rows[0]) if rows else None
 
-    def list_sweeps(self, status: str | None = None, limit: int = 50, offset: int = 0
-                    ) -> tuple[builtins.list[SweepRow], int]:
+    def list(self, status: str | None = None, limit: int = 50, offset: int = 0
+             ) -> tuple[builtins.list[SweepRow], int]:
         """Sweeps newest first, optionally of one status, and how many there are in all."""
-        rows, total = self._page("sweeps", status, limit, offset)
+        rows, total = self.db.page("sweeps", status, limit, offset)
         return [_sweep_row(r) for r in rows], total
 
-    def delete_sweep(self, sweep_id: str) -> None:
-        with self._tx() as db:
-            db.execute("DELETE FROM sweeps WHERE id = ?", (sweep_id,))
-        self.sweep_path(sweep_id).unlink(missing_ok=True)
+    def counts(self) -> dict[str, int]:
+        return self.db.counts("sweeps")
 
-    def sweep_path(self, sweep_id: str) -> Path:
+    def delete(self, sweep_id: str) -> None:
+        with self.db.tx() as db:
+            db.execute("DELETE FROM sweeps WHERE id = ?", (sweep_id,))
+        self.path(sweep_id).unlink(missing_ok=True)
+
+    def path(self, sweep_id: str) -> Path:
         """Where a sweep's table is kept (ids are server-made: 16 hex digits)."""
         if not RUN_ID.match(sweep_id):
             raise ValueError(f"sweep id {sweep_id!r} is not 16 hex digits")
         return self.sweep_dir / f"{sweep_id}.parquet"
 
-    def write_sweep_table(self, sweep_id: str, table: Any) -> str:
+    def write_table(self, sweep_id: str, table: Any) -> str:
         """Write a sweep's table (a pyarrow Table) atomically; returns the file name."""
         import pyarrow.parquet as pq
 
-        path = self.sweep_path(sweep_id)
+        path = self.path(sweep_id)
         write_then_rename(path, path.with_name(f".{path.name}.{os.getpid()}.tmp"),
                           lambda tmp: pq.write_table(table, str(tmp)))
         return path.name
 
-    def read_sweep_table(self, sweep_id: str) -> Any:
+    def read_table(self, sweep_id: str) -> Any:
         import pyarrow.parquet as pq
 
-        return pq.read_table(str(self.sweep_path(sweep_id)))
+        return pq.read_table(str(self.path(sweep_id)))
 
-    def sweep_counts(self) -> dict[str, int]:
-        return self._counts("sweeps")
+
+class Store:
+    """A data directory: one index database with its runs (``runs``) and its sweeps (``sweeps``)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.signal_dir = root / "runs"
+        self.sweep_dir = root / "sweeps"
+        self.path = root / "index.sqlite3"
+        try:
+            self.signal_dir.mkdir(parents=True, exist_ok=True)
+            self.sweep_dir.mkdir(parents=True, exist_ok=True)
+            self.db = Database(self.path, root)
+            self.runs = RunStore(self.db, self.signal_dir)
+            self.sweeps = SweepStore(self.db, self.sweep_dir)
+            self.recovered = self.runs.recover()
+            self.recovered_sweeps = self.sweeps.recover()
+        except (OSError, sqlite3.Error, StorageError) as exc:
+            why = str(exc) if isinstance(exc, StorageError) else f"the data directory {root} cannot be used: " \
+                f"{_why(exc)}"
+            raise StorageError(why) from None
+
+    @property
+    def journal_mode(self) -> str:
+        return self.db.journal_mode
+
+    def close(self) -> None:
+        self.db.close()
 
     def state(self) -> Mapping[str, Any]:
-        return {"path": str(self.root), "journal_mode": self.journal_mode, "runs": self.counts(),
-                "recovered_at_start": self.recovered}
+        return self.runs.state()

@@ -43,7 +43,7 @@ from server.services import presets
 from server.services.signals import NAMES, SignalBuffer
 from server.services.streams import End, Publisher
 from server.services.worker_pool import BatchPool, WorkerHandle
-from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRow, Store
+from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRecord, RunRow, RunStore
 
 REPLY_TIMEOUT_S = 10.0
 CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
@@ -57,25 +57,14 @@ def now(wall: float | None = None) -> str:
     return moment.isoformat(timespec="milliseconds")
 
 
-@dataclass
-class ActiveRun:
+@dataclass(kw_only=True)
+class ActiveRun(RunRecord):
     """A run the server is following: queued, running, paused, or finished and being saved."""
 
-    id: str
-    mode: str
-    preset: str | None
-    realtime_factor: float | None
     scenario: sim_core.Scenario  # as it is now, with every change applied
-    created: str
     buffer: SignalBuffer
     publisher: Publisher
     status: str = "queued"
-    t: float = 0.0
-    lanes: dict[str, Any] = field(default_factory=dict)
-    events: list[dict[str, Any]] = field(default_factory=list)
-    message: str = ""
-    started: str | None = None
-    finished: str | None = None
     worker: WorkerHandle | None = None
     pending: dict[int, asyncio.Future[Reply]] = field(default_factory=dict)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
@@ -110,7 +99,7 @@ def check_id(run_id: str) -> str:
 class RunManager:
     """Every run of this server: the active ones in memory, all of them in the store."""
 
-    def __init__(self, settings: Settings, store: Store) -> None:
+    def __init__(self, settings: Settings, store: RunStore) -> None:
         self.settings = settings
         self.store = store
         self.active: dict[str, ActiveRun] = {}
@@ -160,9 +149,7 @@ class RunManager:
             created=now(), buffer=SignalBuffer(list(scenario.lanes)),
             publisher=Publisher(s.frame_rate, s.client_queue), first=scenario,
         )
-        self.store.insert(RunRow(id=run.id, created=run.created, status=run.status, mode=run.mode,
-                                 scenario=scenario.to_data(), preset=run.preset,
-                                 realtime_factor=run.realtime_factor))
+        self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
         self.active[run_id] = run
         if req.mode == "live":
             self._start_live(run)
@@ -442,24 +429,16 @@ class RunManager:
         return {"reason": reason, "since": now(since), "seconds": round(max(0.0, time.time() - since), 3)}
 
     def view(self, run: ActiveRun | RunRow, detail: bool = True) -> dict[str, Any]:
+        data = run.record()
         if isinstance(run, ActiveRun):
             scenario = run.scenario.to_data()
-            pid = run.worker.pid if run.worker is not None and not run.finished_state else None
-            data: dict[str, Any] = {
-                "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
-                "created": run.created, "started": run.started, "finished": run.finished,
-                "realtime_factor": run.realtime_factor, "t": run.t, "worker_pid": pid,
-                "message": "; ".join(m for m in (run.message, run.save_error) if m),
-                "lanes": run.lanes, "events": run.events, "saved": False, "waiting": self.waiting(run),
-            }
+            data["worker_pid"] = run.worker.pid if run.worker is not None and not run.finished_state else None
+            data["message"] = "; ".join(m for m in (run.message, run.save_error) if m)
+            data["saved"] = False
+            data["waiting"] = self.waiting(run)
         else:
             scenario = run.scenario
-            data = {
-                "id": run.id, "status": run.status, "mode": run.mode, "preset": run.preset,
-                "created": run.created, "started": run.started, "finished": run.finished,
-                "realtime_factor": run.realtime_factor,
-                "t": run.t, "message": run.message, "lanes": run.lanes, "events": run.events, "saved": True,
-            }
+            data["saved"] = True
         data["name"] = scenario.get("name", "")
         data["duration"] = scenario.get("duration", 0.0)
         data["links"] = _links(run.id)

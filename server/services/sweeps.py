@@ -37,7 +37,7 @@ from server.services.sweep_backends import (
     backend_for,
     runs_inline,
 )
-from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
+from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
 from sim_core.axes import Axis, axis_size, parse_axis, parse_axis_values, split_axis
 from sim_core.metrics import METRIC_NAMES
 from sim_core.monte_carlo import MonteCarloField, parse_monte_carlo, samples_for
@@ -135,7 +135,7 @@ class ActiveSweep:
 class SweepManager:
     """Every sweep of this server: those queued or running in memory, all of them in the store."""
 
-    def __init__(self, settings: Settings, store: Store) -> None:
+    def __init__(self, settings: Settings, store: SweepStore) -> None:
         self.settings = settings
         self.store = store
         self.backend: Backend = backend_for(settings.dask_address, settings.sweep_workers, settings.sweep_nice,
@@ -197,7 +197,7 @@ class SweepManager:
         row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued",
                        spec=spec_data(sweep, preset, req.overrides), total=sweep.n_runs,
                        backend=self._backend(sweep).describe())
-        self.store.insert_sweep(row)
+        self.store.insert(row)
         job = ActiveSweep(row.id, row, sweep)
         self.active[row.id] = job
         task = asyncio.get_running_loop().create_task(self._run(job))
@@ -213,7 +213,7 @@ class SweepManager:
         t = time.monotonic()
         if t - job.last_write > PROGRESS_WRITE_S or done >= total:
             job.last_write = t
-            self.store.update_sweep(job.id, done=done)
+            self.store.update(job.id, done=done)
 
     def _backend(self, sweep: Sweep) -> Backend:
         small = runs_inline(sweep, self.settings.sweep_inline_samples)
@@ -232,7 +232,7 @@ class SweepManager:
                 if row.status != "queued":
                     return
                 row.status, row.started = "running", now()
-                self.store.update_sweep(job.id, status=row.status, started=row.started)
+                self.store.update(job.id, status=row.status, started=row.started)
                 job.t0 = time.monotonic()
                 try:
                     result = await asyncio.to_thread(
@@ -266,7 +266,7 @@ class SweepManager:
 
     def _write_table(self, sweep_id: str, result: SweepResult) -> str:
         """(In a thread: a table of a million rows takes a while to build.)"""
-        return self.store.write_sweep_table(sweep_id, result.to_arrow())
+        return self.store.write_table(sweep_id, result.to_arrow())
 
     async def _keep_partial(self, job: ActiveSweep, partial: SweepResult) -> None:
         """A cancelled (or, at a server stop, interrupted) sweep keeps the table of the runs it finished."""
@@ -290,7 +290,7 @@ class SweepManager:
         row.status, row.message, row.finished = status, message, now()
         if job.t0 is not None and row.elapsed is None:
             row.elapsed = time.monotonic() - job.t0
-        self.store.update_sweep(job.id, status=status, message=message, finished=row.finished, done=row.done,
+        self.store.update(job.id, status=status, message=message, finished=row.finished, done=row.done,
                                 elapsed=row.elapsed, lanes=row.lanes, results=row.results)
 
     # ------------------------------------------------------------------------------------------- reads
@@ -327,7 +327,7 @@ class SweepManager:
         job = self.active.get(sweep_id)
         if job is not None:
             return job.row
-        row = self.store.get_sweep(sweep_id)
+        row = self.store.get(sweep_id)
         if row is None:
             raise NotFound(f"sweep {sweep_id}: no such sweep")
         return row
@@ -336,7 +336,7 @@ class SweepManager:
         return self.view(self._row(sweep_id))
 
     def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
-        rows, total = self.store.list_sweeps(status, limit, offset)
+        rows, total = self.store.list(status, limit, offset)
         items = []
         for row in rows:
             job = self.active.get(row.id)
@@ -362,10 +362,10 @@ class SweepManager:
 
     def _export(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
         if fmt == "parquet":
-            return self.store.sweep_path(sweep_id).read_bytes()
+            return self.store.path(sweep_id).read_bytes()
         # in pieces of PIECE rows: one C call over a whole table (to_pydict, json.dumps) would hold the GIL, and
         # so the event loop, for as long as it takes
-        table = self.store.read_sweep_table(sweep_id)
+        table = self.store.read_table(sweep_id)
         total = table.num_rows
         if fmt == "csv":
             out = io.StringIO()
@@ -400,7 +400,7 @@ class SweepManager:
                 "axes": row.spec["axes"], "shape": list(result.sweep.shape), "lanes": out}
 
     def _result(self, row: SweepRow) -> SweepResult:
-        table = self.store.read_sweep_table(row.id)
+        table = self.store.read_table(row.id)
         return SweepResult.from_columns(sweep_from_spec(row.spec), table.to_pydict(), row.lanes)
 
     # ---------------------------------------------------------------------------------------- commands
@@ -424,7 +424,7 @@ class SweepManager:
         row = self._row(sweep_id)
         if row.status in SWEEP_ACTIVE:
             raise Conflict(f"sweep {sweep_id} is {row.status}: cancel it before deleting it")
-        await asyncio.to_thread(self.store.delete_sweep, sweep_id)
+        await asyncio.to_thread(self.store.delete, sweep_id)
 
     async def shutdown(self) -> None:
         """Cancel what is queued or running (``interrupted``), then stop the worker processes."""

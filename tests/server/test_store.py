@@ -27,30 +27,30 @@ def test_index_round_trip_newest_first(tmp_path: Path) -> None:
     store = Store(tmp_path)
     assert store.journal_mode == "wal"
     for i in range(5):
-        store.insert(row(f"{i:016x}", "completed" if i % 2 else "failed"))
-    store.update(f"{1:016x}", t=1.5, lanes={"adrc": {"metrics": {"iae": 1.0}}}, events=[{"t": 0.5}], message="m")
-    got = store.get(f"{1:016x}")
+        store.runs.insert(row(f"{i:016x}", "completed" if i % 2 else "failed"))
+    store.runs.update(f"{1:016x}", t=1.5, lanes={"adrc": {"metrics": {"iae": 1.0}}}, events=[{"t": 0.5}], message="m")
+    got = store.runs.get(f"{1:016x}")
     assert got is not None and got.t == 1.5 and got.events == [{"t": 0.5}] and got.message == "m"
     assert got.lanes["adrc"]["metrics"]["iae"] == 1.0 and got.scenario["name"] == "C1"
-    rows, total = store.list(limit=2)
+    rows, total = store.runs.list(limit=2)
     assert total == 5 and [r.id for r in rows] == [f"{4:016x}", f"{3:016x}"]
-    rows, total = store.list(status="completed", limit=10, offset=1)
+    rows, total = store.runs.list(status="completed", limit=10, offset=1)
     assert total == 2 and [r.id for r in rows] == [f"{1:016x}"]
-    assert store.counts() == {"completed": 2, "failed": 3}
+    assert store.runs.counts() == {"completed": 2, "failed": 3}
     with pytest.raises(ValueError, match="fields"):
-        store.update(f"{1:016x}", id="x")
+        store.runs.update(f"{1:016x}", id="x")
     store.close()
 
 
 def test_signals_are_written_atomically_and_read_back(tmp_path: Path) -> None:
     store = Store(tmp_path)
     sig = signals()
-    name = store.write_signals("00000000000000aa", sig)
+    name = store.runs.write_signals("00000000000000aa", sig)
     assert name == "00000000000000aa.parquet"
     assert [p.name for p in store.signal_dir.iterdir()] == [name]  # no temporary file left behind
     table = pq.read_table(store.signal_dir / name)
     assert tuple(table.column_names) == COLUMNS
-    back = store.read_signals(name)
+    back = store.runs.read_signals(name)
     assert list(back) == list(sig)
     for lane in sig:
         for key in sim_core.SIGNALS:
@@ -62,48 +62,48 @@ def test_file_names_must_be_run_ids(tmp_path: Path) -> None:
     store = Store(tmp_path)
     for bad in ("../index.sqlite3", "x.parquet", "00000000000000aa.csv", "/etc/passwd"):
         with pytest.raises(ValueError, match="not a run's file"):
-            store.read_signals(bad)
+            store.runs.read_signals(bad)
     with pytest.raises(ValueError):
-        store.write_signals("../../escape", signals())
+        store.runs.write_signals("../../escape", signals())
     store.close()
 
 
 def test_restart_marks_active_runs_interrupted_and_keeps_finished(tmp_path: Path) -> None:
     store = Store(tmp_path)
-    store.insert(row("00000000000000a1", "running"))
-    store.insert(row("00000000000000a2", "paused"))
-    store.insert(row("00000000000000a3", "queued"))
-    store.insert(row("00000000000000a4", "completed"))
-    store.update("00000000000000a4", signals=store.write_signals("00000000000000a4", signals()))
+    store.runs.insert(row("00000000000000a1", "running"))
+    store.runs.insert(row("00000000000000a2", "paused"))
+    store.runs.insert(row("00000000000000a3", "queued"))
+    store.runs.insert(row("00000000000000a4", "completed"))
+    store.runs.update("00000000000000a4", signals=store.runs.write_signals("00000000000000a4", signals()))
     store.close()  # as if the server had died: nothing else is written
 
     again = Store(tmp_path)
     assert again.recovered == 3
-    statuses = {r.id: r.status for r in again.list(limit=10)[0]}
+    statuses = {r.id: r.status for r in again.runs.list(limit=10)[0]}
     assert statuses == {"00000000000000a1": "interrupted", "00000000000000a2": "interrupted",
                         "00000000000000a3": "interrupted", "00000000000000a4": "completed"}
-    a1 = again.get("00000000000000a1")
+    a1 = again.runs.get("00000000000000a1")
     assert a1 is not None and a1.message == "the server stopped while the run was running"
-    done = again.get("00000000000000a4")
+    done = again.runs.get("00000000000000a4")
     assert done is not None and done.signals is not None
-    assert set(again.read_signals(done.signals)) == {"adrc", "mfc"}
+    assert set(again.runs.read_signals(done.signals)) == {"adrc", "mfc"}
     again.close()
 
 
 def test_delete_removes_row_and_file(tmp_path: Path) -> None:
     store = Store(tmp_path)
-    store.insert(row("00000000000000b1", "completed"))
-    name = store.write_signals("00000000000000b1", signals())
-    store.update("00000000000000b1", signals=name)
-    store.delete("00000000000000b1")
-    assert store.get("00000000000000b1") is None
+    store.runs.insert(row("00000000000000b1", "completed"))
+    name = store.runs.write_signals("00000000000000b1", signals())
+    store.runs.update("00000000000000b1", signals=name)
+    store.runs.delete("00000000000000b1")
+    assert store.runs.get("00000000000000b1") is None
     assert not (store.signal_dir / name).exists()
     store.close()
 
 
 def test_index_is_plain_sqlite(tmp_path: Path) -> None:
     store = Store(tmp_path)
-    store.insert(row("00000000000000c1", "completed"))
+    store.runs.insert(row("00000000000000c1", "completed"))
     store.close()
     with sqlite3.connect(tmp_path / "index.sqlite3") as db:
         assert db.execute("SELECT id, status FROM runs").fetchall() == [("00000000000000c1", "completed")]
@@ -112,13 +112,13 @@ def test_index_is_plain_sqlite(tmp_path: Path) -> None:
 
 def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path) -> None:
     store = Store(tmp_path)
-    store.insert(row("00000000000000d1", "running"))
+    store.runs.insert(row("00000000000000d1", "running"))
     sig = signals()
     first = {lane: {k: v[:120] for k, v in s.items()} for lane, s in sig.items()}
     second = {lane: {k: v[120:] for k, v in s.items()} for lane, s in sig.items()}
-    assert store.write_part("00000000000000d1", 0, first) == "00000000000000d1.part000000.parquet"
-    store.write_part("00000000000000d1", 1, second)
-    assert store.parts("00000000000000d1") == ["00000000000000d1.part000000.parquet",
+    assert store.runs.write_part("00000000000000d1", 0, first) == "00000000000000d1.part000000.parquet"
+    store.runs.write_part("00000000000000d1", 1, second)
+    assert store.runs.parts("00000000000000d1") == ["00000000000000d1.part000000.parquet",
                                                "00000000000000d1.part000001.parquet"]
     store.close()
 
@@ -129,27 +129,27 @@ def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path
 
 def _assert_joined(store: Store, run_id: str, status: str, sig: dict[str, dict[str, np.ndarray]]) -> None:
     """After a restart: the run is ``status``, with one whole signals file holding ``sig`` and no parts left."""
-    got = store.get(run_id)
+    got = store.runs.get(run_id)
     assert got is not None and got.status == status and got.signals == f"{run_id}.parquet"
-    back = store.read_signals(got.signals)
+    back = store.runs.read_signals(got.signals)
     for lane in sig:
         np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
-    assert store.parts(run_id) == []  # joined, then removed
+    assert store.runs.parts(run_id) == []  # joined, then removed
 
 
 def test_restart_joins_the_parts_of_a_run_that_ended_before_its_file_was_written(tmp_path: Path) -> None:
     """A run's row takes its final status as the run ends, its signals file after: a stop in between leaves a
     finished row without signals, whose checkpoint parts the next start joins."""
     store = Store(tmp_path)
-    store.insert(row("00000000000000d2", "running"))
+    store.runs.insert(row("00000000000000d2", "running"))
     sig = signals()
-    store.write_part("00000000000000d2", 0, sig)
-    store.update("00000000000000d2", status="completed")
-    store.insert(row("00000000000000d3", "completed"))  # a finished run with neither parts nor signals
+    store.runs.write_part("00000000000000d2", 0, sig)
+    store.runs.update("00000000000000d2", status="completed")
+    store.runs.insert(row("00000000000000d3", "completed"))  # a finished run with neither parts nor signals
     store.close()
 
     again = Store(tmp_path)
     _assert_joined(again, "00000000000000d2", "completed", sig)
-    other = again.get("00000000000000d3")
+    other = again.runs.get("00000000000000d3")
     assert other is not None and other.status == "completed" and other.signals is None
     again.close()

@@ -176,7 +176,7 @@ def test_list_filter_and_delete(app_client: TestClient, done_sweep: dict[str, An
     completed = app_client.get("/api/sweeps", params={"status": "completed"}).json()["items"]
     assert all(s["status"] == "completed" for s in completed)
     extra = until(app_client, create(app_client, {**BODY, "axes": ["lanes.adrc.omega=100,200"]})["id"])
-    path = Path(app_client.app.state.store.sweep_path(extra["id"]))  # type: ignore[attr-defined]
+    path = Path(app_client.app.state.store.sweeps.path(extra["id"]))  # type: ignore[attr-defined]
     assert path.exists()
     assert app_client.delete(f"/api/sweeps/{extra['id']}").status_code == 204
     assert app_client.get(f"/api/sweeps/{extra['id']}").status_code == 404 and not path.exists()
@@ -295,12 +295,12 @@ def test_queue_limit_then_a_restart_interrupts_the_running_sweep(client_with: Cl
 def test_a_sweep_the_index_still_holds_as_running_is_interrupted_at_start(tmp_path: Path) -> None:
     store = Store(tmp_path)
     for i, status in enumerate(("queued", "running", "completed")):
-        store.insert_sweep(SweepRow(id=f"{i:016x}", created="2026-01-01T00:00:00", status=status, spec={}, total=10))
-    store.update_sweep(f"{1:016x}", done=4)
+        store.sweeps.insert(SweepRow(id=f"{i:016x}", created="2026-01-01T00:00:00", status=status, spec={}, total=10))
+    store.sweeps.update(f"{1:016x}", done=4)
     store.close()
     again = Store(tmp_path)
     assert again.recovered_sweeps == 2
-    statuses = {row.id: (row.status, row.message) for row in again.list_sweeps()[0]}
+    statuses = {row.id: (row.status, row.message) for row in again.sweeps.list()[0]}
     assert statuses[f"{0:016x}"][0] == statuses[f"{1:016x}"][0] == "interrupted"
     assert statuses[f"{1:016x}"][1] == "the server stopped while the sweep was running (4 of 10 runs done)"
     assert statuses[f"{2:016x}"] == ("completed", "")
