@@ -40,8 +40,8 @@ from server.protocol import (
     Stop,
 )
 from server.services import presets
-from server.services.signals import NAMES, SignalBuffer
-from server.services.streams import End, Publisher
+from server.services.frame_publisher import End, Publisher
+from server.services.signal_buffer import NAMES, SignalBuffer
 from server.services.worker_pool import BatchPool, WorkerHandle
 from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRecord, RunRow, RunStore
 

@@ -26,7 +26,7 @@ from server.errors import Conflict, LimitReached, NotFound
 from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services import presets
 from server.services.runs import now
-from server.services.signals import CSV_VALUES, PIECE
+from server.services.signal_export import CSV_VALUES, PIECE
 from server.services.sweep_backends import (
     Backend,
     Control,

@@ -25,9 +25,10 @@ import numpy as np
 import orjson
 from fastapi import WebSocket, WebSocketDisconnect
 
+from server.services.frame_publisher import End, Subscriber
 from server.services.runs import ActiveRun, RunManager
-from server.services.signals import NAMES, Array, floats
-from server.services.streams import End, Subscriber
+from server.services.signal_buffer import NAMES, Array
+from server.services.signal_export import floats
 from server.store import RunRow
 
 HISTORY_VALUES = 200_000  # values per history frame (samples x lanes x signals): one encoding holds the GIL

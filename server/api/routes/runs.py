@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse
 from server.api.deps import Authorized, ManagerDep
 from server.api.errors import documented
 from server.models import RunCreate, RunOut, RunPage, RunPatch
-from server.services import signals as sig
+from server.services import signal_export as sig
 from server.store import STATUSES
 
 router = APIRouter(prefix="/runs", tags=["runs"])

@@ -1,4 +1,4 @@
-"""WS /api/runs/{id}/stream: batched frames of a run's signals (format in server.services.sessions)."""
+"""WS /api/runs/{id}/stream: batched frames of a run's signals (format in server.services.websocket_stream)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, WebSocket
 
 from server.api.deps import ws_token_ok
 from server.errors import NotFound
-from server.services import sessions
+from server.services import websocket_stream
 from server.services.runs import RunManager
 
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -29,9 +29,9 @@ async def stream_run(
         await ws.close(code=1008, reason="this stream needs the API token (?token=... or Authorization: Bearer)")
         return
     try:
-        opts = sessions.options(manager.lanes_of(run_id), history, every, lanes, signals)
+        opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals)
     except (NotFound, ValueError) as exc:
         await ws.close(code=1008, reason=str(exc)[:120])  # a close reason has room for 123 bytes
         return
     await ws.accept()
-    await sessions.serve(ws, manager, run_id, opts)
+    await websocket_stream.serve(ws, manager, run_id, opts)

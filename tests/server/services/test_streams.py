@@ -12,10 +12,10 @@ import numpy as np
 
 import sim_core
 from server.config import Settings
-from server.services import sessions
+from server.services import websocket_stream
+from server.services.frame_publisher import End, Frame, Publisher, Subscriber
 from server.services.runs import ActiveRun
-from server.services.signals import NAMES, SignalBuffer
-from server.services.streams import End, Frame, Publisher, Subscriber
+from server.services.signal_buffer import NAMES, SignalBuffer
 
 
 def frame(k0: int, k1: int, events: list[dict[str, Any]] | None = None) -> Frame:
@@ -102,8 +102,8 @@ def test_a_stalled_client_loses_old_frames_and_is_told_without_stalling_the_run(
                         created="", buffer=SignalBuffer(["adrc", "mfc"]), publisher=Publisher(1e9, maxlen=2),
                         status="running")
         ws = StalledSocket()
-        task = asyncio.ensure_future(sessions.serve(ws, Manager(run), run.id,  # type: ignore[arg-type]
-                                                    sessions.StreamOptions(signals=["u"])))
+        task = asyncio.ensure_future(websocket_stream.serve(ws, Manager(run), run.id,  # type: ignore[arg-type]
+                                                    websocket_stream.StreamOptions(signals=["u"])))
         await poll(lambda: len(ws.sent) == 1)  # hello
 
         def push(k0: int, m: int) -> None:
