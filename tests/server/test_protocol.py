@@ -1,0 +1,70 @@
+"""The worker protocol: every message survives the pipe's pickling whole, and a worker dispatches on the class."""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+import signal
+from multiprocessing import Pipe
+
+import numpy as np
+import pytest
+
+import sim_core
+from server import protocol
+from server.config import Settings
+from server.protocol import Ended, Exit, Loading, Patch, Ready, Reply, Samples, Start
+from server.worker_process import lane_report, worker_main
+
+
+def messages() -> list[object]:
+    """One of each message, with the fields a real run gives them."""
+    scenario = sim_core.preset("C3", overrides={"duration": 0.05})
+    run = sim_core.Run(scenario, keep=False)
+    chunk = run.advance(20)
+    arrays = {lane: np.stack([sig[k] for k in sim_core.SIGNALS]) for lane, sig in chunk.signals.items()}
+    retuned = run.retune({"lanes.adrc.omega": 300.0})
+    return [
+        Start("0123456789abcdef", scenario, Settings().limits, "live", ({"lanes.adrc.kp": 20.0},), 1.0),
+        Patch(3, {"lanes.adrc.omega": 300.0}), protocol.Pause(4), protocol.Resume(5), protocol.Rate(6, 2.0),
+        protocol.Stop(7), Exit(), Loading(True), Ready(4242),
+        protocol.Started("0123456789abcdef", 4242, 0.0, 1.7e9),
+        Samples("0123456789abcdef", chunk.k0, len(chunk.t), arrays, run.t, lane_report(run)),
+        Reply(3, True, t=run.t, event=run.events[-1], scenario=retuned),
+        Ended("0123456789abcdef", "completed", "", run.t, lane_report(run), list(run.events)),
+    ]
+
+
+def test_every_message_is_declared_and_survives_pickling() -> None:
+    sent = messages()
+    names = protocol.__all__
+    declared = {getattr(protocol, n) for n in names if dataclasses.is_dataclass(getattr(protocol, n))}
+    assert {type(m) for m in sent} == declared  # one of each, and nothing undeclared
+    for msg in sent:
+        back = pickle.loads(pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
+        assert type(back) is type(msg)
+        for f in dataclasses.fields(msg):  # type: ignore[arg-type]
+            a, b = getattr(msg, f.name), getattr(back, f.name)
+            if isinstance(a, dict) and a and all(isinstance(v, np.ndarray) for v in a.values()):
+                assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+            else:
+                assert a == b, f.name
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(msg, "x", 1)  # noqa: B010  (frozen: a message is never changed after it is made)
+
+
+def test_an_idle_worker_answers_a_job_command_with_an_error_and_leaves_on_exit() -> None:
+    cmd_r, cmd_w = Pipe(duplex=False)
+    out_r, out_w = Pipe(duplex=False)
+    cmd_w.send(Patch(9, {"lanes.adrc.kp": 20.0}))  # no job is running: refused by its class
+    cmd_w.send(Exit())
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        worker_main(cmd_r, out_w)  # (in this thread: it returns on Exit)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    got = []
+    while out_r.poll(0):
+        got.append(out_r.recv())
+    assert [type(m) for m in got] == [Loading, Ready, Reply]
+    assert got[2] == Reply(9, ok=False, error="no job is running")
