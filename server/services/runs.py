@@ -192,10 +192,10 @@ class RunManager:
 
     def _job(self, run: ActiveRun, once: bool) -> Start:
         s = self.settings
-        return Start(run.id, run.scenario if run.first is None else run.first, s.limits,
-                     "live" if run.mode == "live" else "batch", tuple(run.changes), run.realtime_factor,
-                     s.frame_rate, s.batch_chunk, once,
-                     recording=str(self.store.recording_path(run.id)) if s.record else None,
+        return Start(run=run.id, scenario=run.scenario if run.first is None else run.first, limits=s.limits,
+                     mode="live" if run.mode == "live" else "batch", changes=tuple(run.changes),
+                     realtime_factor=run.realtime_factor, frame_rate=s.frame_rate, batch_chunk=s.batch_chunk,
+                     once=once, recording=str(self.store.recording_path(run.id)) if s.record else None,
                      rerun_url=s.rerun_url if run.mode == "live" else None)
 
     def _dispatch(self) -> None:
