@@ -37,6 +37,7 @@ class Run:
         self.k = 0
         self._keep = keep
         self._pack = Pack([(scenario, n) for n in self.names], [0] * len(self.names), self._noise_ids())
+        # the kernel's arrays, one row per lane: state (kn.X_*), y history, metric accumulators, status
         self._x = initial_state([scenario.plant] * len(self.names))
         self._hist = np.zeros((len(self.names), HIST_LEN))
         self._acc = np.zeros((len(self.names), kn.NA))
