@@ -25,9 +25,10 @@ import numpy as np
 import orjson
 from fastapi import WebSocket, WebSocketDisconnect
 
+from server.services.frame_publisher import End, Subscriber
 from server.services.runs import ActiveRun, RunManager
-from server.services.signals import NAMES, Array, floats
-from server.services.streams import End, Subscriber
+from server.services.signal_buffer import NAMES, Array
+from server.services.signal_export import floats
 from server.store import RunRow
 
 HISTORY_VALUES = 200_000  # values per history frame (samples x lanes x signals): one encoding holds the GIL
@@ -87,8 +88,7 @@ class Session:
     def _encode(self, k0: int, k1: int, arrays: dict[str, Array], head: dict[str, Any], tail: dict[str, Any]
                 ) -> str:
         t, data = self._data(k0, arrays) if arrays else ([], {})
-        # orjson: the float lists of a frame in a twentieth of json.dumps's time (0.09 against 2 ms for every
-        # signal of three lanes), the largest part of the server's CPU under load
+        # orjson, not json.dumps: encoding frames is the largest part of the server's CPU under load
         frame = {**head, "k0": k0, "k1": k1, "t": t, "lanes": data, **tail}
         return orjson.dumps(frame, option=orjson.OPT_SERIALIZE_NUMPY).decode()
 
