@@ -1,7 +1,7 @@
 """The compiled hot loop: every lane of a run, sample by sample (numba, arrays in, arrays out).
 
 This is the fast twin of the readable model (``plant.rhs``, ``solvers.rk_step``, the controller classes and
-``engine.simulate_readable``); ``tests/sim_core/test_engine.py`` holds the two equal. The engine packs a
+``readable.simulate_readable``); ``tests/sim_core/test_engine.py`` holds the two equal. The engine packs a
 validated scenario into the arrays below, grouped in three named tuples (``Params``, ``Inputs``, ``State``);
 nothing here validates anything. The laws themselves are in ``_laws``, shared with the block kernel.
 

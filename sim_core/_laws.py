@@ -6,7 +6,7 @@ and the block kernel (``_block``: lanes side by side in SIMD), so that the two c
 They take and return floats and tuples of floats only: LLVM inlines them into their callers
 (``forceinline``: numba compiles each once and marks it ``alwaysinline``), and a lane loop that calls them
 is still one straight body that its vectoriser can widen. The readable model (``plant.rhs``,
-``solvers.rk_step``, the controller classes, ``engine.simulate_readable``) is the independent reference the
+``solvers.rk_step``, the controller classes, ``readable.simulate_readable``) is the independent reference the
 kernels are tested against.
 """
 
