@@ -41,7 +41,7 @@ from sim_core.sweep import (
     split_axis,
 )
 
-from .services.sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
+from .sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
 
 MAX_RUNS = 10_000_000  # pm1r sweep refuses more runs unless --max-runs says otherwise
 PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"

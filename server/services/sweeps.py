@@ -27,7 +27,8 @@ from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services import presets
 from server.services.runs import now
 from server.services.signals import CSV_VALUES, PIECE
-from server.services.sweep_backends import (
+from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
+from server.sweep_backends import (
     Backend,
     Control,
     InProcess,
@@ -37,7 +38,6 @@ from server.services.sweep_backends import (
     backend_for,
     runs_inline,
 )
-from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, Store, SweepRow
 from sim_core.metrics import METRIC_NAMES
 from sim_core.sweep import (
     Axis,
