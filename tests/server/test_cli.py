@@ -189,7 +189,7 @@ def test_unwritable_output_is_an_error(tmp_path: Path, capsys: pytest.CaptureFix
 def test_a_write_cut_short_leaves_no_file_and_keeps_the_one_there(tmp_path: Path, stop: BaseException) -> None:
     """Outputs are written beside their name and renamed once whole: a writer that fails, or a Ctrl-C in the
     middle, leaves the earlier file as it was and no half-written one."""
-    from server.cli import CliError, _write
+    from server.cli.commands import CliError, _write
 
     path = tmp_path / "table.csv"
     path.write_text("the earlier table\n")

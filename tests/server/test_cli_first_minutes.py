@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from server import cli
+from server.cli import commands as cli
 from server.cli import main
 
 REPO = Path(__file__).resolve().parents[2]

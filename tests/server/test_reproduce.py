@@ -26,7 +26,8 @@ from PIL import Image
 from support import recorded_lanes
 
 import sim_core
-from server import cli, report
+from server import report
+from server.cli import commands as cli
 from server.cli import main
 from sim_core import paper
 

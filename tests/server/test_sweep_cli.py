@@ -262,7 +262,7 @@ def test_a_second_ctrl_c_quits_at_once_and_leaves_no_process(tmp_path: Path) -> 
 
 
 def test_a_cancelled_sweeps_summary_and_plot_titles_say_what_is_not_done() -> None:
-    from server.sweep_cli import _panel_title, summary
+    from server.cli.sweep import _panel_title, summary
     from sim_core.sweep import assemble, run_chunk
 
     sweep = Sweep(sim_core.preset("C3", {"duration": 0.2}), (parse_axis("lanes.adrc.omega=100:300:3"),

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # imported where used: the parser is built for every pm1r com
 
 def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Register ``lessons`` on the ``pm1r`` subparsers ``sub``."""
-    from .cli import COMMAND_HELP
+    from .commands import COMMAND_HELP
 
     p = sub.add_parser(
         "lessons", formatter_class=fmt, help=COMMAND_HELP["lessons"],

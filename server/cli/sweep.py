@@ -41,7 +41,7 @@ from sim_core.sweep import (
     split_axis,
 )
 
-from .sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
+from ..sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
 
 MAX_RUNS = 10_000_000  # pm1r sweep refuses more runs unless --max-runs says otherwise
 PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
@@ -49,7 +49,7 @@ PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install m
 
 def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Register ``sweep`` on the ``pm1r`` subparsers ``sub``."""
-    from .cli import COMMAND_HELP
+    from .commands import COMMAND_HELP
 
     p = sub.add_parser(
         "sweep", formatter_class=fmt, help=COMMAND_HELP["sweep"],
@@ -206,7 +206,7 @@ def write_csv(result: SweepResult, path: Path) -> int:
 
 
 def write_parquet(result: SweepResult, path: Path) -> int:
-    from .cli import CliError
+    from .commands import CliError
 
     try:
         import pyarrow.parquet as pq
@@ -371,7 +371,7 @@ class CtrlC:
 
 
 def _sweep(args: argparse.Namespace) -> Sweep:
-    from .cli import _scenario
+    from .commands import _scenario
 
     specs = [split_axis(text) for text in args.axes]
     mc = parse_monte_carlo(",".join(args.monte_carlo)) if args.monte_carlo else ()
@@ -384,7 +384,7 @@ def _sweep(args: argparse.Namespace) -> Sweep:
 
 
 def _check_plot(args: argparse.Namespace, n_axes: int) -> None:
-    from .cli import CliError
+    from .commands import CliError
 
     if args.plot is None:
         return
@@ -398,7 +398,7 @@ def _check_plot(args: argparse.Namespace, n_axes: int) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .cli import CliError
+    from .commands import CliError
 
     if args.metric not in METRIC_NAMES:
         raise sim_core.ScenarioError(f"--metric {args.metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
@@ -420,7 +420,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     _say(f"sweep: {sweep.n_runs} runs ({sweep.n_configs} configuration(s) x {sweep.samples} sample(s)) of "
          f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each, on "
          f"{backend.describe()}")
-    from .cli import say_if_compiling
+    from .commands import say_if_compiling
 
     say_if_compiling()  # (a pool's processes compile them too, each)
     progress = Progress(sweep.n_runs)
@@ -447,7 +447,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace, sweep: Sweep, result: SweepResult, progress: Progress) -> int:
     """What pm1r sweep says and writes once the runs are done (all of them, or those before a Ctrl-C)."""
-    from .cli import _write
+    from .commands import _write
 
     if result.done == 0:
         _say(f"sweep: cancelled before any run was done, after {progress.elapsed:.2f} s; nothing written")

@@ -23,16 +23,16 @@ import numpy as np
 import sim_core
 from sim_core.analysis import INPUTS, OUTPUTS, Analysis
 
-from .models import MAX_ANALYSIS_FREQUENCIES
-from .services import analysis as service
-from .sweep_cli import PLOT_HINT
+from ..models import MAX_ANALYSIS_FREQUENCIES
+from ..services import analysis as service
+from .sweep import PLOT_HINT
 
 TABLE_ROWS = 25
 
 
 def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     """Register ``analyze`` on the ``pm1r`` subparsers ``sub``."""
-    from .cli import COMMAND_HELP
+    from .commands import COMMAND_HELP
 
     p = sub.add_parser(
         "analyze", formatter_class=fmt, help=COMMAND_HELP["analyze"],
@@ -153,7 +153,7 @@ def write_plot(a: Analysis, path: Path) -> None:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from .cli import CliError, _scenario, _write
+    from .commands import CliError, _scenario, _write
 
     if args.plot is not None:
         try:

@@ -76,7 +76,7 @@ def _commands_parser() -> argparse.ArgumentParser:
 def _parser() -> argparse.ArgumentParser:
     import sim_core
 
-    from . import analyze_cli, lessons_cli, sweep_cli
+    from . import analyze, lessons, sweep
 
     fmt = argparse.RawDescriptionHelpFormatter
     top, sub = _top(sim_core.__version__)
@@ -167,9 +167,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="run sweeps on this Dask scheduler, e.g. tcp://scheduler:8786 (PM1R_DASK_ADDRESS); "
                           "by default on a local process pool")
 
-    sweep_cli.add_parser(sub, fmt)
-    lessons_cli.add_parser(sub, fmt)
-    analyze_cli.add_parser(sub, fmt)
+    sweep.add_parser(sub, fmt)
+    lessons.add_parser(sub, fmt)
+    analyze.add_parser(sub, fmt)
     return top
 
 
@@ -241,7 +241,7 @@ def write_parquet(result: sim_core.Result, path: Path) -> int:
 
 def write_rrd(result: sim_core.Result, path: Path) -> None:
     """A Rerun recording of the whole result; its recording id is new for every file."""
-    from .rerun_sink import write_recording
+    from ..rerun_sink import write_recording
 
     write_recording(result, path, secrets.token_hex(8))
 
@@ -253,7 +253,7 @@ def write_json(data: dict[str, Any], path: Path) -> None:
 def _write(what: str, path: Path, fn: Callable[..., int | None], *args: Any) -> None:
     """``fn(*args, path)`` into a temporary file beside ``path`` (its suffix kept, for writers that go by it),
     renamed into place once whole: an error or a Ctrl-C leaves no half-written file."""
-    from .store import write_then_rename
+    from ..store import write_then_rename
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -393,7 +393,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     results, verdicts = reproduce()  # run once: the table, the claims, the files and the figures all use these
     data = _reproduce_data(results, verdicts)
     if args.out is not None:
-        from . import report
+        from .. import report
 
         data_files: list[tuple[str, str]] = []
         if not args.report_only:
@@ -490,21 +490,21 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from . import sweep_cli
+    from . import sweep
 
-    return sweep_cli.cmd_sweep(args)
+    return sweep.cmd_sweep(args)
 
 
 def cmd_lessons(args: argparse.Namespace) -> int:
-    from . import lessons_cli
+    from . import lessons
 
-    return lessons_cli.cmd_lessons(args)
+    return lessons.cmd_lessons(args)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from . import analyze_cli
+    from . import analyze
 
-    return analyze_cli.cmd_analyze(args)
+    return analyze.cmd_analyze(args)
 
 
 COMMANDS = {"run": cmd_run, "reproduce": cmd_reproduce, "presets": cmd_presets, "serve": cmd_serve,
@@ -535,8 +535,3 @@ def main(argv: list[str] | None = None) -> int:
         print("\ninterrupted", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":  # python -m server.cli: the package's module, whose CliError the subcommands raise
-    from server.cli import main as entry
-
-    sys.exit(entry())
