@@ -6,6 +6,7 @@
 """
 
 from . import _simd  # noqa: F401  (first: it sets numba's CPU features before any kernel is compiled)
+from ._overrides import apply_overrides, lookup, parse_assignment
 from .engine import SIGNALS, Chunk, LaneResult, Result, Run, simulate, simulate_many, simulate_readable
 from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetError
 from .metrics import METRICS, UNITS, lane_metrics
@@ -21,4 +22,5 @@ __all__ = [
     "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "Sweep", "SweepResult", "UnknownPresetError",
     "lane_metrics", "preset", "run_sweep", "simulate", "simulate_many", "simulate_readable", "validate",
     "warm_up", "with_overrides",
+    "apply_overrides", "lookup", "parse_assignment",  # the dotted-path overrides, for the CLI and the lessons
 ]

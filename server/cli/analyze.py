@@ -6,7 +6,7 @@
 Prints, per lane, whether the linearised loop is stable, its margins, and a table of the disturbance-to-error
 and noise-to-voltage magnitudes and the loop gain at the frequencies (at most 25 rows, spread over them);
 ``--csv`` writes every response as a tidy table (lane, input, output, omega, magnitude, phase_deg) and
-``--plot`` Bode plots per lane (needs matplotlib).
+``--plot`` Bode plots per lane.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ import csv
 import math
 import textwrap
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -25,27 +24,23 @@ from sim_core.analysis import INPUTS, OUTPUTS, Analysis
 
 from ..models import MAX_ANALYSIS_FREQUENCIES
 from ..services import analysis as service
-from .sweep import PLOT_HINT
+from .files import write
+from .scenario import scenario_from
 
 TABLE_ROWS = 25
+DESCRIPTION = """\
+    Linearise every lane's loop about a rest point (Coulomb friction and saturation left out), exactly
+    as sampled, and print whether it is stable, its margins and its disturbance rejection."""
 
 
-def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
-    """Register ``analyze`` on the ``pm1r`` subparsers ``sub``."""
-    from .commands import COMMAND_HELP
-
-    p = sub.add_parser(
-        "analyze", formatter_class=fmt, help=COMMAND_HELP["analyze"],
-        description=textwrap.dedent("""\
-            Linearise every lane's loop about a rest point (Coulomb friction and saturation left out), exactly
-            as sampled, and print whether it is stable, its margins and its disturbance rejection."""),
-        epilog=textwrap.dedent(f"""\
-            --omega: a:b:n (n log-spaced from a to b rad/s) or w1,w2,... [rad/s], each below pi/ts;
-              default 200 from 0.1 rad/s to 0.9 pi/ts, at most {MAX_ANALYSIS_FREQUENCIES}.
-            inputs: {', '.join(INPUTS)}; outputs: {', '.join(OUTPUTS)}.
-            Exit codes: 0 done, 1 a file could not be written or matplotlib is missing for --plot, 2 a bad
-            option or scenario."""),
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.description = textwrap.dedent(DESCRIPTION)
+    p.epilog = textwrap.dedent(f"""\
+        --omega: a:b:n (n log-spaced from a to b rad/s) or w1,w2,... [rad/s], each below pi/ts;
+          default 200 from 0.1 rad/s to 0.9 pi/ts, at most {MAX_ANALYSIS_FREQUENCIES}.
+        inputs: {', '.join(INPUTS)}; outputs: {', '.join(OUTPUTS)}.
+        Exit codes: 0 done, 1 a file could not be written, 2 a bad option or scenario.""")
     p.add_argument("--preset", default=sim_core.DEFAULT_PRESET, metavar="NAME",
                    help=f"scenario (default {sim_core.DEFAULT_PRESET}; list: pm1r presets)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
@@ -56,7 +51,6 @@ def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
     p.add_argument("--csv", type=Path, metavar="FILE", help="every response as a tidy CSV table")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="Bode plots, one column per lane")
     p.set_defaults(controller=None, duration=None)  # what pm1r run's scenario builder reads besides --set
-
 
 
 def _fmt(v: float | None, unit: str = "") -> str:
@@ -152,20 +146,13 @@ def write_plot(a: Analysis, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def cmd_analyze(args: argparse.Namespace) -> int:
-    from .commands import CliError, _scenario, _write
-
-    if args.plot is not None:
-        try:
-            import matplotlib  # noqa: F401
-        except ImportError:
-            raise CliError(PLOT_HINT) from None
-    sc = _scenario(args)
+def command(args: argparse.Namespace) -> int:
+    sc = scenario_from(args)
     omega = None if args.omega is None else service.parse_omega(args.omega, MAX_ANALYSIS_FREQUENCIES)
     a = service.run(sc, omega, q_rest=args.q_rest)
     if args.csv is not None:
-        _write("CSV", args.csv, write_csv, a)
+        write("CSV", args.csv, write_csv, a)
     if args.plot is not None:
-        _write("plot", args.plot, write_plot, a)
+        write("plot", args.plot, write_plot, a)
     print(table(a))
     return 0

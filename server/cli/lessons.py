@@ -17,22 +17,17 @@ import os
 import sys
 import textwrap
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # imported where used: the parser is built for every pm1r command
+if TYPE_CHECKING:  # imported where used: `pm1r lessons --help` needs none of it
     from server.lessons import Checked, Lesson, Library
 
 
-def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
-    """Register ``lessons`` on the ``pm1r`` subparsers ``sub``."""
-    from .commands import COMMAND_HELP
-
-    p = sub.add_parser(
-        "lessons", formatter_class=fmt, help=COMMAND_HELP["lessons"],
-        description="Guided, checked exercises: each starts from a preset, lets you move a few controls and "
-                    "checks a goal on the run's metrics (docs/lessons.md).",
-        epilog="Exit codes of check: 0 the goal is met, 1 it is not, 2 no such lesson.",
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.description = ("Guided, checked exercises: each starts from a preset, lets you move a few controls and "
+                     "checks a goal on the run's metrics (docs/lessons.md).")
+    p.epilog = "Exit codes of check: 0 the goal is met, 1 it is not, 2 no such lesson."
     p.add_argument("--lessons-dir", type=Path, metavar="DIR",
                    help="a teacher's lesson files, beside the shipped ones (default: PM1R_LESSONS_DIR)")
     actions = p.add_subparsers(dest="action", metavar="ACTION")
@@ -123,7 +118,7 @@ def _check(lesson: Lesson, solution: bool, as_json: bool) -> int:
     return 0 if met else 1
 
 
-def cmd_lessons(args: argparse.Namespace) -> int:
+def command(args: argparse.Namespace) -> int:
     lib = _library(args)
     if args.action is None:
         return _list(lib)

@@ -5,13 +5,12 @@
 
 Progress on stderr (runs done, rate, time left), the best and worst configuration per lane on stdout, the table
 as Parquet (``--out``) and/or CSV (``--csv``), and ``--plot`` a heat map (two axes) or line plot (one axis) of
-``--metric``, one panel per lane (needs matplotlib: ``pip install 'pm1r[plot]'``).
+``--metric``, one panel per lane (``sweep_plot``).
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import signal
@@ -21,8 +20,6 @@ import threading
 import time
 from pathlib import Path
 from typing import Any, TextIO
-
-import numpy as np
 
 import sim_core
 from sim_core.metrics import METRIC_NAMES
@@ -42,34 +39,35 @@ from sim_core.sweep import (
 )
 
 from ..sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
+from .errors import CliError
+from .files import write, write_sweep_csv, write_sweep_parquet
+from .scenario import scenario_from
+from .sweep_plot import write_plot
+from .tables import value
+from .warmup import say_if_compiling
 
 MAX_RUNS = 10_000_000  # pm1r sweep refuses more runs unless --max-runs says otherwise
-PLOT_HINT = "--plot needs matplotlib: pip install 'pm1r[plot]' (or pip install matplotlib)"
+DESCRIPTION = """\
+    Run every combination of the --axis values (a grid), each with --samples Monte Carlo draws of the
+    --monte-carlo fields, through the batch engine; write one row per run (the values used and every
+    metric of every lane) and print the best and worst configuration per lane for --metric."""
 
 
-def add_parser(sub: Any, fmt: type[argparse.HelpFormatter]) -> None:
-    """Register ``sweep`` on the ``pm1r`` subparsers ``sub``."""
-    from .commands import COMMAND_HELP
-
-    p = sub.add_parser(
-        "sweep", formatter_class=fmt, help=COMMAND_HELP["sweep"],
-        description=textwrap.dedent("""\
-            Run every combination of the --axis values (a grid), each with --samples Monte Carlo draws of the
-            --monte-carlo fields, through the batch engine; write one row per run (the values used and every
-            metric of every lane) and print the best and worst configuration per lane for --metric."""),
-        epilog="\n".join(textwrap.fill(text, width=100, subsequent_indent="  ") for text in (
-            f"--axis PATH=VALUES: {AXIS_FORMS}.",
-            f"--monte-carlo FIELD=SPREAD,...: {MC_FORMS}. Every grid point gets the same draws (the same seed "
-            "gives the same numbers); a configuration's value is the mean over its samples, and it is ranked "
-            "only if the lane completed in all of them.",
-            f"Metrics: {', '.join(METRIC_NAMES)} (lower is better).",
-            "Ctrl-C stops the sweep after the chunks being simulated (a second Ctrl-C quits at once): the runs "
-            "done so far are written to --out/--csv/--plot and summarised as usual, the others with status "
-            "'cancelled'.",
-            "Exit codes: 0 done (runs that diverged are in the table), 1 a file could not be written or "
-            "matplotlib is missing for --plot, 2 a bad axis, spread or option, 130 stopped by Ctrl-C.",
-        )),
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.description = textwrap.dedent(DESCRIPTION)
+    p.epilog = "\n".join(textwrap.fill(text, width=100, subsequent_indent="  ") for text in (
+        f"--axis PATH=VALUES: {AXIS_FORMS}.",
+        f"--monte-carlo FIELD=SPREAD,...: {MC_FORMS}. Every grid point gets the same draws (the same seed "
+        "gives the same numbers); a configuration's value is the mean over its samples, and it is ranked "
+        "only if the lane completed in all of them.",
+        f"Metrics: {', '.join(METRIC_NAMES)} (lower is better).",
+        "Ctrl-C stops the sweep after the chunks being simulated (a second Ctrl-C quits at once): the runs "
+        "done so far are written to --out/--csv/--plot and summarised as usual, the others with status "
+        "'cancelled'.",
+        "Exit codes: 0 done (runs that diverged are in the table), 1 a file could not be written or the sweep "
+        "failed, 2 a bad axis, spread or option, 130 stopped by Ctrl-C.",
+    ))
     p.add_argument("--preset", default=sim_core.DEFAULT_PRESET, metavar="NAME",
                    help=f"base scenario (default {sim_core.DEFAULT_PRESET}; list: pm1r presets)")
     p.add_argument("--controller", metavar="LIST", help="comma-separated lanes to keep or add, as for pm1r run")
@@ -150,12 +148,8 @@ def _duration(s: float) -> str:
 # ----------------------------------------------------------------------------------------------- summary
 
 
-def _value(v: Any) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
 def _at(pick: Pick) -> str:
-    where = ", ".join(f"{k}={_value(v)}" for k, v in pick.axes.items()) or "(the base scenario)"
+    where = ", ".join(f"{k}={value(v)}" for k, v in pick.axes.items()) or "(the base scenario)"
     return f"{where} (run {pick.runs[0]})"
 
 
@@ -193,141 +187,6 @@ def summary(result: SweepResult, metric: str) -> str:
     return "\n".join(lines)
 
 
-# ------------------------------------------------------------------------------------------------- files
-
-
-def write_csv(result: SweepResult, path: Path) -> int:
-    cols = result.to_columns()
-    with path.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(cols)
-        writer.writerows(zip(*(c.tolist() for c in cols.values()), strict=True))
-    return len(result)
-
-
-def write_parquet(result: SweepResult, path: Path) -> int:
-    from .commands import CliError
-
-    try:
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise CliError("--out needs pyarrow: pip install 'pm1r[parquet]' (or pyarrow)") from None
-    pq.write_table(result.to_arrow(), str(path))
-    return len(result)
-
-
-def _panel_title(result: SweepResult, lane: str, grey: str = "") -> str:
-    """A lane's panel title: its controller, and the configurations without a value and why."""
-    failed, cancelled = result.failed_configs(lane), result.cancelled_configs(lane)
-    notes = ([f"{failed} failed"] if failed else []) + ([f"{cancelled} not done"] if cancelled else [])
-    return f"{lane} ({result.lanes[lane]})" + (f": {', '.join(notes)}{grey}" if notes else "")
-
-
-def untouched(sweep: Sweep, lane: str) -> bool:
-    """Whether no axis and no Monte Carlo field changes ``lane``: each names another lane's setting."""
-    paths = [a.path for a in sweep.axes] + [f.path for f in sweep.monte_carlo]
-    return all(p.startswith("lanes.") and not p.startswith(f"lanes.{lane}.") and p != f"lanes.{lane}" for p in paths)
-
-
-def thinned(n: int, length_pt: float, label_pt: float) -> int:
-    """Every how many ticks a label fits: ``n`` ticks over ``length_pt``, each label ``label_pt`` long."""
-    return max(1, math.ceil(n * label_pt / max(length_pt, 1.0)))
-
-
-TICK_PT = 10.0  # a tick label's font size [pt] (matplotlib's default)
-VALUE_PT = 6.0  # a cell value's font size [pt]
-
-
-def write_plot(result: SweepResult, metric: str, path: Path) -> None:
-    """A heat map (two axes) or a line plot (one axis) of ``metric``, one panel per lane, on one colour/y scale."""
-    plot_figure(result, metric).savefig(str(path), dpi=120)
-
-
-def _say_unchanged(ax: Any, lane: str, metric: str, values: np.ndarray) -> None:
-    """A lane no axis changes: said in words, not drawn flat."""
-    values = values[np.isfinite(values)]
-    same = f"{values[0]:.4g} in every configuration" if values.size and np.ptp(values) == 0 else "see the table"
-    ax.text(0.5, 0.5, f"unchanged: the axes do not\ntouch {lane}; {metric} =\n{same}", ha="center", va="center",
-            transform=ax.transAxes)
-    ax.set_axis_off()  # (not its ticks: they are shared with the other panels)
-
-
-def plot_figure(result: SweepResult, metric: str) -> Any:
-    """The figure of ``write_plot`` (a matplotlib Figure)."""
-    from matplotlib import colormaps
-    from matplotlib.colors import LogNorm, Normalize
-    from matplotlib.figure import Figure
-
-    s = result.sweep
-    lanes = list(result.lanes)
-    grids = {lane: result.grid(lane, metric) for lane in lanes}
-    finite = np.concatenate([g[0][np.isfinite(g[0])] for g in grids.values()] + [np.zeros(0)])
-    label = f"{metric} [{sim_core.UNITS[metric]}]" + (f", mean of {s.samples} samples" if s.samples > 1 else "")
-    log = finite.size > 0 and finite.min() > 0 and finite.max() / finite.min() > 100
-    fig = Figure(figsize=(4.8 * len(lanes) + 1.2, 4.2), layout="constrained")
-    axs = fig.subplots(1, len(lanes), sharey=True, squeeze=False)[0]
-    ax0 = s.axes[0]
-    numeric0 = all(isinstance(v, int | float) and not isinstance(v, bool) for v in ax0.values)
-    if len(s.axes) == 1:
-        for ax, lane in zip(axs, lanes, strict=True):
-            mean, low, high = grids[lane]
-            if untouched(s, lane):
-                _say_unchanged(ax, lane, metric, mean)
-                ax.set_title(_panel_title(result, lane))
-                continue
-            x = np.array(ax0.values, dtype=float) if numeric0 else np.arange(len(ax0))
-            ax.plot(x, mean, marker="o", ms=3)
-            if s.samples > 1:
-                ax.fill_between(x, low, high, alpha=0.25, label=f"min-max over {s.samples} samples")
-                ax.legend(loc="best", fontsize="small")
-            if numeric0 and ax0.kind == "log":
-                ax.set_xscale("log")
-            if not numeric0:
-                ax.set_xticks(x, [_value(v) for v in ax0.values], rotation=45, ha="right")
-            if log:
-                ax.set_yscale("log")
-            ax.set_title(_panel_title(result, lane))
-            ax.set_xlabel(ax0.path)
-            ax.grid(True, alpha=0.3)
-        axs[0].set_ylabel(label)
-    else:
-        ax1 = s.axes[1]
-        cmap = colormaps["viridis"].with_extremes(bad="lightgrey")  # failed configurations
-        norm: Normalize = Normalize()
-        if finite.size:
-            norm = LogNorm(finite.min(), finite.max()) if log else Normalize(finite.min(), finite.max())
-        image = None
-        fig.draw_without_rendering()  # the panels' sizes, for what fits in them
-        for ax, lane in zip(axs, lanes, strict=True):
-            mean = grids[lane][0]
-            if untouched(s, lane):  # a flat map would say nothing: say it in words
-                _say_unchanged(ax, lane, metric, mean)
-                ax.set_title(_panel_title(result, lane))
-                continue
-            image = ax.imshow(np.ma.masked_invalid(mean.T), origin="lower", aspect="auto", norm=norm,
-                              cmap=cmap, interpolation="nearest")
-            box = ax.get_window_extent()
-            w_pt, h_pt = box.width * 72 / fig.dpi, box.height * 72 / fig.dpi  # the panel [pt]
-            x_labels = [_value(v) for v in ax0.values]
-            # upright labels, each about 0.62 em a character wide, a space between two
-            every0 = thinned(len(ax0), w_pt, 0.62 * TICK_PT * max(map(len, x_labels)) + TICK_PT)
-            every1 = thinned(len(ax1), h_pt, 1.3 * TICK_PT)
-            ax.set_xticks(range(0, len(ax0), every0), x_labels[::every0])
-            ax.set_yticks(range(0, len(ax1), every1), [_value(v) for v in ax1.values][::every1])
-            ax.set_xlabel(ax0.path)
-            cell_w, cell_h = w_pt / len(ax0), h_pt / len(ax1)
-            for (i, j), v in np.ndenumerate(mean):  # the numbers where they fit in their cell
-                text = f"{v:.3g}"
-                if math.isfinite(v) and 0.62 * VALUE_PT * len(text) + 2 <= cell_w and 1.3 * VALUE_PT <= cell_h:
-                    light = float(norm(v)) > 0.6  # viridis is light at its top
-                    ax.text(i, j, text, ha="center", va="center", fontsize=VALUE_PT, color="k" if light else "w")
-            ax.set_title(_panel_title(result, lane, " (grey)"))
-        axs[0].set_ylabel(ax1.path)
-        if image is not None:
-            fig.colorbar(image, ax=list(axs), label=label)
-    cut = "" if result.not_run is None else f" (cancelled after {result.done} of {s.n_runs} runs)"
-    fig.suptitle(f"{s.base.name}: {metric}{cut}")
-    return fig
 
 
 # ----------------------------------------------------------------------------------------------- command
@@ -371,35 +230,23 @@ class CtrlC:
 
 
 def _sweep(args: argparse.Namespace) -> Sweep:
-    from .commands import _scenario
-
     specs = [split_axis(text) for text in args.axes]
     mc = parse_monte_carlo(",".join(args.monte_carlo)) if args.monte_carlo else ()
     samples = samples_for(args.samples, len(mc))
     # counted from the text: nothing built yet
     count_runs([axis_size(path, spec) for path, spec in specs], samples, args.max_runs, "--max-runs")
-    base = _scenario(args)
+    base = scenario_from(args)
     axes: tuple[Axis, ...] = tuple(parse_axis_values(path, spec) for path, spec in specs)
     return Sweep(base, axes, mc, samples=samples, seed=args.seed)
 
 
 def _check_plot(args: argparse.Namespace, n_axes: int) -> None:
-    from .commands import CliError
-
-    if args.plot is None:
-        return
-    if n_axes not in (1, 2):
+    if args.plot is not None and n_axes not in (1, 2):
         raise sim_core.ScenarioError(f"--plot: needs one axis (line plot) or two (heat map); this sweep has "
                                      f"{n_axes}")
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise CliError(PLOT_HINT) from None
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
-    from .commands import CliError
-
+def command(args: argparse.Namespace) -> int:
     if args.metric not in METRIC_NAMES:
         raise sim_core.ScenarioError(f"--metric {args.metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
     if args.chunk is not None and args.chunk < 1:
@@ -420,8 +267,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     _say(f"sweep: {sweep.n_runs} runs ({sweep.n_configs} configuration(s) x {sweep.samples} sample(s)) of "
          f"{sweep.base.duration:g} s, {len(sweep.base.lanes)} lane(s) each, on "
          f"{backend.describe()}")
-    from .commands import say_if_compiling
-
     say_if_compiling()  # (a pool's processes compile them too, each)
     progress = Progress(sweep.n_runs)
     control = Control()
@@ -447,8 +292,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace, sweep: Sweep, result: SweepResult, progress: Progress) -> int:
     """What pm1r sweep says and writes once the runs are done (all of them, or those before a Ctrl-C)."""
-    from .commands import _write
-
     if result.done == 0:
         _say(f"sweep: cancelled before any run was done, after {progress.elapsed:.2f} s; nothing written")
         return 130
@@ -463,12 +306,12 @@ def _report(args: argparse.Namespace, sweep: Sweep, result: SweepResult, progres
         _say(f"warning: {len(result.invalid)} run(s) had an invalid scenario and were not simulated "
              f"(status 'invalid'); first, run {first}: {why}")
     if args.out is not None:
-        _write("Parquet", args.out, write_parquet, result)
+        write("Parquet", args.out, write_sweep_parquet, result)
     if args.csv is not None:
-        _write("CSV", args.csv, write_csv, result)
+        write("CSV", args.csv, write_sweep_csv, result)
     if args.plot is not None and not result.lanes:
         _say(f"warning: no plot written to {args.plot}: no run done has a lane (each one's scenario was invalid)")
     elif args.plot is not None:
-        _write("plot", args.plot, write_plot, result, args.metric)
+        write("plot", args.plot, write_plot, result, args.metric)
     _say(summary(result, args.metric), sys.stdout)
     return 0 if result.not_run is None else 130

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -168,16 +167,6 @@ def test_parquet_has_the_same_table(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert header == table.column_names
 
 
-def test_parquet_without_pyarrow_is_a_clear_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setitem(sys.modules, "pyarrow", None)
-    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
-    err = fails(capsys, ["run", "--duration", "0.1", "--parquet", str(tmp_path / "x.parquet")], code=1)
-    assert "pyarrow" in err
-    assert not (tmp_path / "x.parquet").exists()
-
-
 def test_unwritable_output_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("")
@@ -189,7 +178,8 @@ def test_unwritable_output_is_an_error(tmp_path: Path, capsys: pytest.CaptureFix
 def test_a_write_cut_short_leaves_no_file_and_keeps_the_one_there(tmp_path: Path, stop: BaseException) -> None:
     """Outputs are written beside their name and renamed once whole: a writer that fails, or a Ctrl-C in the
     middle, leaves the earlier file as it was and no half-written one."""
-    from server.cli.commands import CliError, _write
+    from server.cli.errors import CliError
+    from server.cli.files import write as _write
 
     path = tmp_path / "table.csv"
     path.write_text("the earlier table\n")

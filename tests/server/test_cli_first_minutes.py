@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from server.cli import commands as cli
 from server.cli import main
+from server.cli.commands import COMMAND_HELP, build_parser
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -23,7 +23,8 @@ def python(code: str, **env: str) -> str:
 
 
 def test_the_list_of_commands_is_the_full_parsers_and_loads_no_simulator() -> None:
-    assert cli._commands_parser().format_help() == cli._parser().format_help()
+    for name in COMMAND_HELP:  # the list is the same whichever command's options are built
+        assert build_parser().format_help() == build_parser(name).format_help()
     out = python("import sys; from server.cli import main; code = main(['--help']); "
                  "print(code, 'numba' in sys.modules, 'sim_core' in sys.modules)")
     assert out.splitlines()[-1] == "0 False False"

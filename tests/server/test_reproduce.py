@@ -12,8 +12,6 @@ import json
 import math
 import re
 import struct
-import sys
-from collections.abc import Iterator
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 from typing import Any
@@ -27,8 +25,8 @@ from support import recorded_lanes
 
 import sim_core
 from server import report
-from server.cli import commands as cli
 from server.cli import main
+from server.cli import reproduce as cli
 from sim_core import paper
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -316,23 +314,3 @@ def test_robust_limits_keep_the_bulk_in_view() -> None:
     spiked[1] = 1e7  # a derivative estimator at a jump of the sensor
     lo, hi, clipped = report.robust_limits([spiked, np.full(5, np.nan)])
     assert clipped and -1.5 < lo < -0.9 and 0.9 < hi < 1.5
-
-
-# ---------------------------------------------------------------------------------------- dependency
-
-
-@pytest.fixture
-def no_matplotlib(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
-        monkeypatch.setitem(sys.modules, name, None)  # None in sys.modules: importing it raises ImportError
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
-    yield
-
-
-def test_out_without_matplotlib_says_so_before_running(no_matplotlib: None, tmp_path: Path,
-                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "results"
-    assert main(["reproduce", "--out", str(out)]) == 1
-    captured = capsys.readouterr()
-    assert "matplotlib" in captured.err and "pip install matplotlib" in captured.err
-    assert captured.out == "" and not out.exists()  # nothing run, nothing written

@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
-from server.cli.commands import _startup_message
+from server.cli.serve import startup_message as _startup_message
 from server.config import Settings
 
 ClientWith = Callable[..., AbstractContextManager[TestClient]]

@@ -129,15 +129,6 @@ def test_plot_heat_map_and_line(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert f"wrote {heat}" in capsys.readouterr().err
 
 
-def test_plot_without_matplotlib_says_how_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
-    assert main([*SMALL, "--axis", "lanes.adrc.omega=100,200", "--plot", str(tmp_path / "p.png")]) == 1
-    err = capsys.readouterr().err
-    assert "pip install 'pm1r[plot]'" in err and "sweep: " not in err
-    assert not (tmp_path / "p.png").exists()
-
-
 def test_invalid_draws_are_reported_not_fatal(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sweep", "--preset", "C3", "--duration", "0.1", "--monte-carlo", "plant.J=normal:rel:3",
                  "--samples", "12"]) == 0
@@ -262,7 +253,8 @@ def test_a_second_ctrl_c_quits_at_once_and_leaves_no_process(tmp_path: Path) -> 
 
 
 def test_a_cancelled_sweeps_summary_and_plot_titles_say_what_is_not_done() -> None:
-    from server.cli.sweep import _panel_title, summary
+    from server.cli.sweep import summary
+    from server.cli.sweep_plot import panel_title as _panel_title
     from sim_core.sweep import assemble, run_chunk
 
     sweep = Sweep(sim_core.preset("C3", {"duration": 0.2}), (parse_axis("lanes.adrc.omega=100:300:3"),

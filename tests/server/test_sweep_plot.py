@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 import sim_core
-from server.cli.sweep import plot_figure
+from server.cli.sweep_plot import plot_figure
 from sim_core.sweep import Sweep, parse_axis, run_sweep
 
 

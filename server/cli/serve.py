@@ -1,0 +1,95 @@
+"""``pm1r serve``: the REST/WebSocket server under uvicorn, configured by options or PM1R_* variables."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+from pathlib import Path
+
+from .errors import CliError
+
+DESCRIPTION = """\
+    Start the pm1r server (FastAPI under uvicorn): batch and live runs in worker processes, live changes,
+    WebSocket streams, and a store of every finished run. Every option is also an environment variable
+    (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_WEB_DIR, PM1R_API_TOKEN, PM1R_CORS_ORIGINS and
+    the limits PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION,
+    PM1R_MAX_SAMPLES, PM1R_MAX_BODY_BYTES).
+    API docs at /docs once it runs."""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.description = textwrap.dedent(DESCRIPTION)
+    p.add_argument("--host", metavar="ADDR", help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, metavar="PORT", help="TCP port (default 8000)")
+    p.add_argument("--data-dir", type=Path, metavar="PATH",
+                   help="where runs are kept (default $XDG_DATA_HOME/pm1r or ~/.local/share/pm1r)")
+    p.add_argument("--workers", type=int, metavar="N", help="processes in the batch pool")
+    p.add_argument("--rerun", action="store_true",
+                   help="also start the Rerun viewer that ships with rerun-sdk, on 127.0.0.1 only: a gRPC proxy "
+                        "(--rerun-port, default 9876) that live runs stream to, and its web viewer "
+                        "(--rerun-web-port, default 9090); stopped with the server")
+    p.add_argument("--rerun-port", type=int, metavar="PORT", help="the bundled viewer's gRPC port (9876)")
+    p.add_argument("--rerun-web-port", type=int, metavar="PORT", help="the bundled web viewer's port (9090)")
+    p.add_argument("--rerun-url", metavar="URL",
+                   help="a Rerun viewer or gRPC proxy live runs also stream to, e.g. "
+                        "rerun+http://127.0.0.1:9876/proxy (PM1R_RERUN_URL); a viewer that is down never blocks "
+                        "or fails a run")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="run sweeps on this Dask scheduler, e.g. tcp://scheduler:8786 (PM1R_DASK_ADDRESS); "
+                        "by default on a local process pool")
+
+
+def startup_message(host: str, port: int, token: bool) -> str:
+    """The line that says where the server listens and who can reach it."""
+    import sim_core
+
+    url = f"http://{'[' + host + ']' if ':' in host else host}:{port}"
+    if host in ("127.0.0.1", "localhost", "::1"):
+        where = "this machine only (use --host to share it)"
+    else:
+        where = f"every machine that can reach {host}" + ("" if token else
+                                                         "; without PM1R_API_TOKEN anyone there can start runs")
+    return f"pm1r {sim_core.__version__} serving {url} (API docs {url}/docs), reachable from {where}"
+
+
+def command(args: argparse.Namespace) -> int:
+    import pydantic
+    import uvicorn
+
+    import sim_core
+    from server.config import Settings
+    from server.errors import StorageError
+    from server.main import create_app
+    from server.store import check_data_dir
+    from server.web import dashboard_missing
+
+    given = {"host": args.host, "port": args.port, "data_dir": args.data_dir, "workers": args.workers,
+             "rerun_url": args.rerun_url, "rerun": args.rerun or None, "rerun_port": args.rerun_port,
+             "rerun_web_port": args.rerun_web_port, "dask_address": args.dask}
+    try:
+        settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    except pydantic.ValidationError as exc:
+        raise sim_core.ScenarioError(
+            "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())) from None
+    try:
+        check_data_dir(settings.data_dir)
+    except StorageError as exc:
+        raise CliError(f"{exc}; not starting (choose another with --data-dir or PM1R_DATA_DIR)") from None
+    print(startup_message(settings.host, settings.port, settings.api_token is not None), file=sys.stderr)
+    print(f"runs are kept in {settings.data_dir}", file=sys.stderr)
+    missing = dashboard_missing(settings.web_dir)
+    if missing is not None:
+        print(f"warning: {missing}", file=sys.stderr)
+    if settings.rerun:
+        print(f"Rerun web viewer at http://127.0.0.1:{settings.rerun_web_port} (live runs stream to its gRPC "
+              f"proxy, 127.0.0.1:{settings.rerun_port})", file=sys.stderr)
+    elif settings.rerun_url:
+        print(f"live runs also stream to the Rerun viewer at {settings.rerun_url}", file=sys.stderr)
+    if settings.dask_address:
+        print(f"sweeps run on the Dask scheduler at {settings.dask_address}", file=sys.stderr)
+    # per-message deflate costs more CPU than a frame's JSON encoding to save half its bytes: off unless asked for
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning",
+                ws_per_message_deflate=settings.ws_compression)
+    return 0
