@@ -11,7 +11,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -e '.[test,parquet]'
+	$(BIN)/python -m pip install -e '.[test]'
 	touch $(STAMP)
 
 # the kernels compiled (or loaded from numba's cache) right after installing, so that no first run waits for them
