@@ -19,7 +19,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 import sim_core
-from sim_core._overrides import apply_overrides, lookup
+from sim_core import apply_overrides, lookup
 from sim_core.metrics import METRIC_NAMES
 from sim_core.scenario import DEFAULT_LIMITS
 
