@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test chromium docs bench load reproduce reproduce-docs clean
+.PHONY: run test check chromium docs bench load reproduce reproduce-docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,15 @@ test: $(STAMP) $(WEB_STAMP) chromium warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest
+
+# day to day: lint, types and the fast unit tests (the core's, the CLI's in-process ones, the import graph); no
+# browser, no server process, no cold compile (docs/testing.md: under a minute on a warm machine)
+CHECK_TESTS := tests/sim_core tests/test_imports.py \
+  --deselect tests/sim_core/test_compile.py::test_each_kernel_is_compiled_once_and_only_when_it_is_used
+check: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
+	$(BIN)/python -m pytest -q $(CHECK_TESTS)
 
 # the documentation site (MkDocs + Material, mkdocs.yml) into build/docs; --strict: a broken link is an error
 docs: $(STAMP)
