@@ -22,7 +22,7 @@ def _binary() -> str:
     beside = Path(sys.executable).with_name("rerun")  # the wheel's console script, in the same environment
     found = str(beside) if beside.exists() else shutil.which("rerun")
     if not found:
-        raise RuntimeError("the rerun binary is missing: install rerun-sdk (pip install 'rerun-sdk==0.41.0')")
+        raise RuntimeError(f"the rerun binary is neither beside {sys.executable} nor on the PATH (rerun-sdk has it)")
     return found
 
 
