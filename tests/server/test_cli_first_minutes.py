@@ -31,6 +31,22 @@ def test_the_list_of_commands_is_the_full_parsers_and_loads_no_simulator() -> No
     assert "sweep     run a parameter sweep" in out
 
 
+def test_a_command_imports_only_what_it_needs() -> None:
+    """pm1r run loads the simulator, not the server (FastAPI, the API's models) nor the other commands."""
+    out = python("import sys; from server.cli import main; code = main(['run', '--duration', '0.01']); "
+                 "print(code, sorted(m for m in ('fastapi', 'server.models', 'server.services', 'matplotlib', "
+                 "'pyarrow', 'rerun', 'server.cli.sweep', 'server.cli.serve') if m in sys.modules), "
+                 "'sim_core' in sys.modules)")
+    assert out.splitlines()[-1] == "0 [] True"
+
+
+def test_version_is_the_simulators(capsys: pytest.CaptureFixture[str]) -> None:
+    import sim_core
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"pm1r {sim_core.__version__}\n"
+
+
 def test_no_command_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main([]) == 2
     assert "the following arguments are required: COMMAND" in capsys.readouterr().err
