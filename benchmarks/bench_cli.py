@@ -9,6 +9,15 @@ minimum is the figure nearest to an idle one, and the CPU time tells what the co
 
 The yardstick is ``python -c pass``: the interpreter's own start, which no command can beat.
 
+The commands run as an installed pm1r runs: with its bytecode cached (``PYTHONDONTWRITEBYTECODE`` is dropped
+from their environment: pip compiles it at install, and an editable install writes it on the first import;
+a shell that sets it makes every start compile pm1r's sources again). ``--no-scipy`` rows run the same command
+with SciPy hidden (``sys.modules["scipy"] = None``), as pm1r's own install has it (SciPy is only in the test
+and bench extras); where it is installed numba's first compiled call imports ``scipy.linalg`` to check for BLAS.
+
+``--phases`` prints, instead, the CPU time of each step of a warm ``pm1r run --duration 1`` in one process
+(imports, numba's registries, the kernel's load from the cache, the simulation), with and without SciPy.
+
 Not a test: nothing here asserts a time. pytest does not collect it (testpaths = tests).
 """
 
@@ -26,13 +35,18 @@ import time
 from pathlib import Path
 
 PM1R = [sys.executable, "-m", "server.cli"]
+# pm1r with SciPy hidden, as its own install has it: `python -c NO_SCIPY ARGS` runs `pm1r ARGS`
+NO_SCIPY = ("import runpy, sys; sys.modules['scipy'] = None; "
+            "runpy.run_module('server.cli', run_name='__main__', alter_sys=True)")
 SWEEP_120 = ["sweep", "--preset", "C1", "--duration", "10", "--axis", "lanes.adrc.omega=50:600:40",
              "--axis", "lanes.adrc.n_ext=1,2,3"]
 COMMANDS: dict[str, list[str]] = {
     "python -c pass (yardstick)": [sys.executable, "-c", "pass"],
     "pm1r --help": [*PM1R, "--help"],
     "pm1r run --duration 1": [*PM1R, "run", "--duration", "1"],
+    "pm1r run --duration 1, --no-scipy": [sys.executable, "-c", NO_SCIPY, "run", "--duration", "1"],
     "pm1r sweep, 120 runs of 10 s": [*PM1R, *SWEEP_120],
+    "pm1r sweep, 120 runs of 10 s, --no-scipy": [sys.executable, "-c", NO_SCIPY, *SWEEP_120],
     "pm1r sweep, 120 runs of 10 s, --workers 2": [*PM1R, *SWEEP_120, "--workers", "2"],
 }
 
@@ -47,14 +61,67 @@ def timed(cmd: list[str]) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+PHASES = """
+import sys, time
+if sys.argv[1] == "no-scipy":
+    sys.modules["scipy"] = None
+clock, marks = time.process_time, []
+def mark(name):
+    marks.append((name, clock()))
+mark("interpreter start")
+import numpy
+mark("import numpy")
+import pydantic
+mark("import pydantic")
+import numba
+mark("import numba")
+import sim_core
+mark("import sim_core (the rest)")
+from server.cli import run
+mark("import server.cli.run")
+from numba.core.registry import cpu_target
+cpu_target.target_context.refresh()
+mark("numba's registries (first compiled call)")
+scenario = sim_core.preset(sim_core.DEFAULT_PRESET, overrides={"duration": 1.0})
+sim_core.simulate(scenario)
+mark("first simulate: kernels from the cache")
+sim_core.simulate(scenario)
+mark("second simulate: the simulation alone")
+print(repr(marks))
+"""
+
+
+def phases(env: dict[str, str]) -> None:
+    """CPU time of each step of a warm ``pm1r run --duration 1``, with and without SciPy, median of 5."""
+    import ast
+
+    subprocess.run([sys.executable, "-c", PHASES, "scipy"], check=True, env=env, stdout=subprocess.DEVNULL)
+    for variant in ("scipy", "no-scipy"):
+        runs = []
+        for _ in range(5):
+            out = subprocess.run([sys.executable, "-c", PHASES, variant], check=True, env=env,
+                                 capture_output=True, text=True).stdout
+            marks = ast.literal_eval(out.strip().splitlines()[-1])
+            runs.append([(name, t - (marks[i - 1][1] if i else 0.0)) for i, (name, t) in enumerate(marks)])
+        print(f"with {'SciPy' if variant == 'scipy' else 'SciPy hidden'}: CPU [s], median of 5")
+        for i, (name, _) in enumerate(runs[0]):
+            print(f"  {name:44} {statistics.median(r[i][1] for r in runs):6.3f}")
+        print(f"  {'total':44} {statistics.median(sum(t for _, t in r) for r in runs):6.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--only", action="append", help="substring of the commands to time (repeatable)")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--phases", action="store_true", help="where the time of pm1r run goes, step by step")
     args = parser.parse_args()
     repo = Path(__file__).resolve().parents[1]
     os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(repo), os.environ.get("PYTHONPATH")) if p)
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)  # as installed: bytecode cached (the module's docstring)
+    if args.phases:
+        phases(dict(os.environ))
+        return
     chosen = {k: v for k, v in COMMANDS.items() if not args.only or any(o in k for o in args.only)}
     load_before = os.getloadavg()
     rows = []
