@@ -170,7 +170,8 @@ def test_no_import_cycle_in_sim_core_or_server() -> None:
     found = [frozenset(c) for c in components(edges)]
     new = [c for c in found if c not in KNOWN_CYCLES]
     gone = [c for c in KNOWN_CYCLES if c not in found]
-    message = "\n".join(f"import cycle: {_describe(cycle_in(sorted(c), edges), edges)}" for c in new)
+    message = "\n".join(f"import cycle: {_describe(cycle_in(sorted(c), edges), edges)} (modules in the circle: "
+                        f"{', '.join(sorted(c))})" for c in new)
     assert not new, message
     assert not gone, f"known cycles no longer there (remove them from KNOWN_CYCLES): {[sorted(c) for c in gone]}"
 

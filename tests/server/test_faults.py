@@ -33,7 +33,7 @@ from rerun.chunk import RrdReader
 from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, served, stitch, wait_for
 
 import sim_core
-from server.cli import commands as cli
+from server import cli
 from server.errors import StorageError
 from server.store import Store
 
