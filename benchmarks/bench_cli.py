@@ -12,8 +12,9 @@ The yardstick is ``python -c pass``: the interpreter's own start, which no comma
 The commands run as an installed pm1r runs: with its bytecode cached (``PYTHONDONTWRITEBYTECODE`` is dropped
 from their environment: pip compiles it at install, and an editable install writes it on the first import;
 a shell that sets it makes every start compile pm1r's sources again). ``--no-scipy`` rows run the same command
-with SciPy hidden (``sys.modules["scipy"] = None``), as pm1r's own install has it (SciPy is only in the test
-and bench extras); where it is installed numba's first compiled call imports ``scipy.linalg`` to check for BLAS.
+with SciPy hidden (``sys.modules["scipy"] = None``): where SciPy is installed (a dependency since
+python-control came in for ``sim_core.analysis``; before, only in the test and bench extras), numba's first
+compiled call imports ``scipy.linalg`` to check for BLAS, and these rows show what that costs.
 
 ``--phases`` prints, instead, the CPU time of each step of a warm ``pm1r run --duration 1`` in one process
 (imports, numba's registries, the kernel's load from the cache, the simulation), with and without SciPy.
@@ -35,7 +36,7 @@ import time
 from pathlib import Path
 
 PM1R = [sys.executable, "-m", "server.cli"]
-# pm1r with SciPy hidden, as its own install has it: `python -c NO_SCIPY ARGS` runs `pm1r ARGS`
+# pm1r with SciPy hidden (what numba's BLAS check costs): `python -c NO_SCIPY ARGS` runs `pm1r ARGS`
 NO_SCIPY = ("import runpy, sys; sys.modules['scipy'] = None; "
             "runpy.run_module('server.cli', run_name='__main__', alter_sys=True)")
 SWEEP_120 = ["sweep", "--preset", "C1", "--duration", "10", "--axis", "lanes.adrc.omega=50:600:40",
