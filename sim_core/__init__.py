@@ -6,6 +6,7 @@
 """
 
 from . import _simd  # noqa: F401  (first: it sets numba's CPU features before any kernel is compiled)
+from ._overrides import apply_overrides, lookup, parse_assignment
 from .batch import simulate_many
 from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetError
 from .metrics import METRICS, UNITS, lane_metrics
@@ -24,4 +25,5 @@ __all__ = [
     "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "Sweep", "SweepResult", "UnknownPresetError",
     "lane_metrics", "preset", "run_sweep", "simulate", "simulate_many", "simulate_readable", "validate",
     "warm_up", "with_overrides",
+    "apply_overrides", "lookup", "parse_assignment",  # the dotted-path overrides, for the CLI and the lessons
 ]

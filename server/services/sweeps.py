@@ -27,7 +27,7 @@ from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services import presets
 from server.services.runs import now
 from server.services.signal_export import CSV_VALUES, PIECE
-from server.services.sweep_backends import (
+from server.sweep_backends import (
     Backend,
     Control,
     InProcess,

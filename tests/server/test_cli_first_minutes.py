@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from server import cli
 from server.cli import main
+from server.cli.commands import COMMAND_HELP, build_parser
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -23,11 +23,28 @@ def python(code: str, **env: str) -> str:
 
 
 def test_the_list_of_commands_is_the_full_parsers_and_loads_no_simulator() -> None:
-    assert cli._commands_parser().format_help() == cli._parser().format_help()
+    for name in COMMAND_HELP:  # the list is the same whichever command's options are built
+        assert build_parser().format_help() == build_parser(name).format_help()
     out = python("import sys; from server.cli import main; code = main(['--help']); "
                  "print(code, 'numba' in sys.modules, 'sim_core' in sys.modules)")
     assert out.splitlines()[-1] == "0 False False"
     assert "sweep     run a parameter sweep" in out
+
+
+def test_a_command_imports_only_what_it_needs() -> None:
+    """pm1r run loads the simulator, not the server (FastAPI, the API's models) nor the other commands."""
+    out = python("import sys; from server.cli import main; code = main(['run', '--duration', '0.01']); "
+                 "print(code, sorted(m for m in ('fastapi', 'server.models', 'server.services', 'matplotlib', "
+                 "'pyarrow', 'rerun', 'server.cli.sweep', 'server.cli.serve') if m in sys.modules), "
+                 "'sim_core' in sys.modules)")
+    assert out.splitlines()[-1] == "0 [] True"
+
+
+def test_version_is_the_simulators(capsys: pytest.CaptureFixture[str]) -> None:
+    import sim_core
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"pm1r {sim_core.__version__}\n"
 
 
 def test_no_command_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
