@@ -22,7 +22,9 @@ import time
 import numba
 
 import sim_core
-from sim_core.sweep import Sweep, parse_axis, parse_monte_carlo, run_sweep
+from sim_core.axes import parse_axis
+from sim_core.monte_carlo import parse_monte_carlo
+from sim_core.sweep import Sweep, run_sweep
 
 DURATION = 20.0
 

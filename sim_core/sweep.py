@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._overrides import apply_overrides, lookup
-from .axes import (  # (re-exported: the CLI imports them from here until it moves, server/sweep_cli.py)
+from .axes import (
     AXIS_FORMS,
     Axis,
     axis_size,

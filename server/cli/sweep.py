@@ -22,21 +22,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import sim_core
+from sim_core.axes import AXIS_FORMS, Axis, axis_size, parse_axis_values, split_axis
 from sim_core.metrics import METRIC_NAMES
-from sim_core.sweep import (
-    AXIS_FORMS,
-    MC_FORMS,
-    Axis,
-    Pick,
-    Sweep,
-    SweepResult,
-    axis_size,
-    count_runs,
-    parse_axis_values,
-    parse_monte_carlo,
-    samples_for,
-    split_axis,
-)
+from sim_core.monte_carlo import MC_FORMS, parse_monte_carlo, samples_for
+from sim_core.sweep import Pick, Sweep, SweepResult, count_runs
 
 from ..sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
 from .errors import CliError

@@ -27,6 +27,7 @@ from server.models import AxisSpec, MonteCarloSpec, SweepCreate
 from server.services import presets
 from server.services.runs import now
 from server.services.signal_export import CSV_VALUES, PIECE
+from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
 from server.sweep_backends import (
     Backend,
     Control,
@@ -37,7 +38,6 @@ from server.sweep_backends import (
     backend_for,
     runs_inline,
 )
-from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
 from sim_core.axes import Axis, axis_size, parse_axis, parse_axis_values, split_axis
 from sim_core.metrics import METRIC_NAMES
 from sim_core.monte_carlo import MonteCarloField, parse_monte_carlo, samples_for

@@ -25,7 +25,9 @@ from server.sweep_backends import (
     lane_samples,
     runs_inline,
 )
-from sim_core.sweep import Sweep, SweepResult, parse_axis, parse_monte_carlo, run_sweep
+from sim_core.axes import parse_axis
+from sim_core.monte_carlo import parse_monte_carlo
+from sim_core.sweep import Sweep, SweepResult, run_sweep
 
 pytestmark = pytest.mark.timeout(240)  # a cluster or a pool that stops answering fails the test, never hangs it
 

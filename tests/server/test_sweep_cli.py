@@ -21,7 +21,9 @@ from support import wait_for
 import sim_core
 from server.cli import main
 from sim_core import METRICS
-from sim_core.sweep import Sweep, parse_axis, parse_monte_carlo
+from sim_core.axes import parse_axis
+from sim_core.monte_carlo import parse_monte_carlo
+from sim_core.sweep import Sweep
 
 SMALL = ["sweep", "--preset", "C3", "--duration", "0.2", "--workers", "0"]  # in this process: no pool to start
 METRIC_NAMES = [m.name for m in METRICS]

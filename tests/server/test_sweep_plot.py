@@ -9,7 +9,8 @@ import pytest
 
 import sim_core
 from server.cli.sweep_plot import plot_figure
-from sim_core.sweep import Sweep, parse_axis, run_sweep
+from sim_core.axes import parse_axis
+from sim_core.sweep import Sweep, run_sweep
 
 
 def result(omega: str, n_ext: str | None) -> sim_core.SweepResult:

@@ -22,7 +22,9 @@ import sim_core
 from server.config import Settings
 from server.main import create_app
 from server.store import Store, SweepRow
-from sim_core.sweep import Sweep, SweepResult, parse_axis, parse_monte_carlo, run_sweep
+from sim_core.axes import parse_axis
+from sim_core.monte_carlo import parse_monte_carlo
+from sim_core.sweep import Sweep, SweepResult, run_sweep
 
 pytestmark = pytest.mark.timeout(300)
 FINISHED = ("completed", "cancelled", "failed", "interrupted")
