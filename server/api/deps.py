@@ -1,5 +1,9 @@
 """What routes depend on: the settings, the store, the run and sweep managers (all on ``app.state``) and the
-token."""
+token.
+
+Every dependency is ``async def``: FastAPI runs a plain ``def`` dependency in its thread pool, a hop to a thread and
+back (and a wait for the GIL, which an export in another thread may hold) for each dependency of each request,
+``GET /api/health`` included, to read an attribute."""
 
 from __future__ import annotations
 
@@ -15,27 +19,31 @@ from server.services.sweeps import SweepManager
 from server.store import Store
 
 
-def get_settings(request: Request) -> Settings:
+def settings_of(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_store(request: Request) -> Store:
+async def get_settings(request: Request) -> Settings:
+    return settings_of(request)
+
+
+async def get_store(request: Request) -> Store:
     store: Store = request.app.state.store
     return store
 
 
-def get_manager(request: Request) -> RunManager:
+async def get_manager(request: Request) -> RunManager:
     manager: RunManager = request.app.state.manager
     return manager
 
 
-def get_sweeps(request: Request) -> SweepManager:
+async def get_sweeps(request: Request) -> SweepManager:
     sweeps: SweepManager = request.app.state.sweeps
     return sweeps
 
 
-def get_lessons(request: Request) -> Library:
+async def get_lessons(request: Request) -> Library:
     lessons: Library = request.app.state.lessons
     return lessons
 
@@ -53,9 +61,9 @@ def bearer(header: str | None) -> str | None:
     return None
 
 
-def require_token(request: Request) -> None:
+async def require_token(request: Request) -> None:
     """With PM1R_API_TOKEN set, a mutating request needs ``Authorization: Bearer <token>``."""
-    if not token_ok(get_settings(request), bearer(request.headers.get("authorization"))):
+    if not token_ok(settings_of(request), bearer(request.headers.get("authorization"))):
         raise HTTPException(401, "this request needs Authorization: Bearer <PM1R_API_TOKEN>",
                             headers={"WWW-Authenticate": "Bearer"})
 
