@@ -119,11 +119,15 @@ class RunManager:
             raise sim_core.ScenarioError(f"realtime_factor = {realtime_factor}: allowed 0 < realtime_factor <= "
                                          f"{limit} (server limit max_realtime_factor)")
 
-    def create(self, req: RunCreate) -> dict[str, Any]:
+    async def create(self, req: RunCreate) -> dict[str, Any]:
         s = self.settings
         if self.closing:
             raise Conflict("the server is shutting down")
-        scenario = presets.requested(req.preset, req.scenario, req.overrides, s.limits)
+        # every override is validated, and a refusal worded, with the whole scenario: tens of milliseconds for a
+        # large body, so in a thread (the checks against the server's state below come after it, on the loop)
+        scenario = await asyncio.to_thread(presets.requested, req.preset, req.scenario, req.overrides, s.limits)
+        if self.closing:
+            raise Conflict("the server is shutting down")
         if req.mode == "live":
             self._check_rate(req.realtime_factor)
             live = sum(1 for r in self.active.values() if r.mode == "live" and not r.finished_state)

@@ -6,10 +6,11 @@ from fastapi import APIRouter
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import SettingsDep
+from server.api.offloop import OffLoopRoute
 from server.models import AnalysisOut, AnalysisRequest
 from server.services import analysis
 
-router = APIRouter(prefix="/analysis", tags=["analysis"])
+router = APIRouter(prefix="/analysis", tags=["analysis"], route_class=OffLoopRoute)
 
 
 @router.post("", response_model=AnalysisOut)

@@ -8,10 +8,11 @@ from fastapi import APIRouter, Path
 
 from server.api.deps import Authorized, LessonsDep, ManagerDep
 from server.api.errors import documented
+from server.api.offloop import OffLoopRoute
 from server.models import LessonCheck, LessonCheckOut, LessonOut, LessonPage
 from server.services import lessons
 
-router = APIRouter(prefix="/lessons", tags=["lessons"])
+router = APIRouter(prefix="/lessons", tags=["lessons"], route_class=OffLoopRoute)
 LessonId = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9-]{0,63}$", description="lesson id, e.g. wrong-beta")]
 
 

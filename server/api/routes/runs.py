@@ -10,11 +10,12 @@ from fastapi.responses import FileResponse
 
 from server.api.deps import Authorized, ManagerDep
 from server.api.errors import documented
+from server.api.offloop import OffLoopRoute
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signals as sig
 from server.store import STATUSES
 
-router = APIRouter(prefix="/runs", tags=["runs"])
+router = APIRouter(prefix="/runs", tags=["runs"], route_class=OffLoopRoute)
 CHANGE = documented(401, 404, 409, 503)  # 503: the data directory cannot be written
 RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
 StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
@@ -25,7 +26,7 @@ assert set(get_args(StatusName)) == set(STATUSES)
              responses=documented(401, 409, 429, 503))
 async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
     """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
-    run = manager.create(body)
+    run = await manager.create(body)
     response.headers["Location"] = run["links"]["self"]
     return run
 

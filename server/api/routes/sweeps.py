@@ -8,11 +8,12 @@ from fastapi import APIRouter, Path, Query, Response, status
 
 from server.api.deps import Authorized, SweepsDep
 from server.api.errors import documented
+from server.api.offloop import OffLoopRoute
 from server.models import SweepCreate, SweepGrid, SweepOut, SweepPage
 from server.services.sweeps import MEDIA
 from server.store import SWEEP_STATUSES
 
-router = APIRouter(prefix="/sweeps", tags=["sweeps"])
+router = APIRouter(prefix="/sweeps", tags=["sweeps"], route_class=OffLoopRoute)
 SweepId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="sweep id: 16 hex digits")]
 StatusName = Literal["queued", "running", "completed", "cancelled", "failed", "interrupted"]
 assert set(get_args(StatusName)) == set(SWEEP_STATUSES)

@@ -1,0 +1,115 @@
+"""The API's route class: a large body is parsed and validated, and an answer validated and encoded, in a thread.
+
+FastAPI does both on the event loop: ``json.loads`` of the body, pydantic's validation of it against the route's
+model, and, for an ``async def`` route, the validation of its answer against ``response_model`` and the encoding
+to JSON. A megabyte of body, or an answer of thousands of items, holds the loop for tens of milliseconds while
+every other client waits. ``OffLoopRoute`` does the same steps with FastAPI's own objects (the route's body field
+and response field, with its options), in a thread, so the answers and the errors are the ones FastAPI gives.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import email.message
+import functools
+import inspect
+import json
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+from fastapi import HTTPException, Request, Response
+from fastapi.datastructures import DefaultPlaceholder
+from fastapi.exceptions import RequestValidationError, ResponseValidationError
+from fastapi.routing import APIRoute
+
+BODY_IN_THREAD = 64 * 1024  # bytes: a smaller body is parsed and validated on the loop (well under a millisecond)
+
+
+class OffLoopRoute(APIRoute):
+    """An ``APIRoute`` whose large JSON body is parsed and validated in a thread, and whose answer (an ``async
+    def`` route's, with a ``response_model``) is validated and encoded in a thread."""
+
+    def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
+        if inspect.iscoroutinefunction(endpoint):
+            endpoint = self._answered_in_thread(endpoint)
+        super().__init__(path, endpoint, **kwargs)
+
+    def _answered_in_thread(self, endpoint: Callable[..., Coroutine[Any, Any, Any]]
+                            ) -> Callable[..., Coroutine[Any, Any, Any]]:
+        @functools.wraps(endpoint)  # FastAPI reads the parameters and the name through __wrapped__
+        async def answered(*args: Any, **kwargs: Any) -> Any:
+            content = await endpoint(*args, **kwargs)
+            field = self.response_field
+            if isinstance(content, Response) or field is None or not isinstance(self.response_class,
+                                                                                  DefaultPlaceholder):
+                return content  # FastAPI's own way: a Response as it is, jsonable_encoder without a model
+            body = await asyncio.to_thread(self._encode, content)
+            # what FastAPI does with the answer of a route: its status code unless the route set one on the
+            # Response it was given, whose headers (Location) it adds
+            given = next((v for v in kwargs.values() if isinstance(v, Response)), None)
+            status = given.status_code if given is not None and given.status_code else self.status_code
+            response = Response(body, status_code=status or 200, media_type="application/json")
+            if given is not None:
+                response.headers.raw.extend(given.headers.raw)
+            return response
+
+        return answered
+
+    def _encode(self, content: Any) -> bytes:
+        """The answer validated against the route's response model and encoded as FastAPI would (its fast path:
+        pydantic's ``dump_json``)."""
+        field = self.response_field
+        assert field is not None
+        value, errors = field.validate(content, {}, loc=("response",))
+        if errors:
+            raise ResponseValidationError(errors=errors, body=content)
+        body: bytes = field.serialize_json(
+            value, include=self.response_model_include, exclude=self.response_model_exclude,
+            by_alias=self.response_model_by_alias, exclude_unset=self.response_model_exclude_unset,
+            exclude_defaults=self.response_model_exclude_defaults, exclude_none=self.response_model_exclude_none)
+        return body
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        field = self.body_field
+        if field is None or self._embed_body_fields:
+            return handler
+
+        async def route(request: Request) -> Response:
+            body = await request.body()  # (read whole by BodyLimit; a Request keeps it)
+            if len(body) > BODY_IN_THREAD and _is_json(request):
+                # FastAPI then takes the body as parsed and validates the model instance again: pydantic returns
+                # an instance of the model as it is, at once
+                request._json = await asyncio.to_thread(self._parse, body)
+            return await handler(request)
+
+        return route
+
+    def _parse(self, body: bytes) -> Any:
+        """The body parsed and validated with the route's body field, or the errors FastAPI would raise."""
+        field = self.body_field
+        assert field is not None
+        try:
+            data = json.loads(body)
+        except json.JSONDecodeError as exc:  # as FastAPI words it
+            raise RequestValidationError([{"type": "json_invalid", "loc": ("body", exc.pos), "msg":
+                                           "JSON decode error", "input": {}, "ctx": {"error": exc.msg}}],
+                                         body=exc.doc) from exc
+        except Exception as exc:  # RecursionError, UnicodeDecodeError: server.api.errors says which
+            raise HTTPException(status_code=400, detail="There was an error parsing the body") from exc
+        value, errors = field.validate(data, {}, loc=("body",))
+        if errors:
+            raise RequestValidationError(errors, body=data)
+        return value
+
+
+def _is_json(request: Request) -> bool:
+    """Whether FastAPI parses this body as JSON: a content type ``application/json`` or ``application/*+json``
+    (without one, FastAPI's strict content type leaves the body as bytes)."""
+    declared = request.headers.get("content-type")
+    if not declared:
+        return False
+    message = email.message.Message()
+    message["content-type"] = declared
+    subtype = message.get_content_subtype()
+    return message.get_content_maintype() == "application" and (subtype == "json" or subtype.endswith("+json"))

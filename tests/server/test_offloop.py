@@ -1,0 +1,148 @@
+"""``OffLoopRoute`` against FastAPI's own ``APIRoute``: the same routes on both give the same answers, statuses,
+headers and errors, byte for byte, while a large body and every answer are handled in a thread, not on the loop's.
+"""
+
+from __future__ import annotations
+
+import threading
+import warnings
+from typing import Annotated, Any
+
+import pytest
+from fastapi import APIRouter, FastAPI, Response
+from fastapi.routing import APIRoute
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from server.api import errors
+from server.api.offloop import BODY_IN_THREAD, OffLoopRoute
+
+with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
+    from fastapi.testclient import TestClient
+
+SEEN: dict[str, str] = {}  # what ran in which thread: "body" and "answer"
+
+
+class Item(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    name: str
+    value: Annotated[float, Field(ge=0)]
+
+
+class Body(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    items: list[Item]
+    note: str = ""
+
+    @field_validator("items")
+    @classmethod
+    def _seen(cls, v: list[Item]) -> list[Item]:
+        SEEN["body"] = threading.current_thread().name
+        return v
+
+
+class Answer(BaseModel):
+    count: int
+    items: list[Item]
+    total: float
+
+    @field_validator("items")
+    @classmethod
+    def _seen(cls, v: list[Item]) -> list[Item]:
+        SEEN["answer"] = threading.current_thread().name
+        return v
+
+
+def _router(route_class: type[APIRoute]) -> APIRouter:
+    router = APIRouter(prefix="/x", route_class=route_class)
+
+    @router.post("", status_code=201, response_model=Answer)
+    async def create(body: Body, response: Response) -> dict[str, Any]:
+        SEEN["endpoint"] = threading.current_thread().name  # the loop's thread
+        response.headers["Location"] = "/x/1"
+        return {"count": len(body.items), "items": [i.model_dump() for i in body.items],
+                "total": sum(i.value for i in body.items), "ignored": "not in the model"}
+
+    @router.get("/{n}", response_model=Answer)
+    async def read(n: int) -> dict[str, Any]:
+        items = [{"name": f"item {k}", "value": k / 7} for k in range(n)]
+        return {"count": n, "items": items, "total": sum(i["value"] for i in items)}
+
+    @router.get("/{n}/accepted", response_model=Answer)
+    async def accepted(n: int, response: Response) -> dict[str, Any]:
+        response.status_code = 202
+        return {"count": n, "items": [], "total": 0.0}
+
+    @router.get("/{n}/broken", response_model=Answer)
+    async def broken(n: int) -> dict[str, Any]:
+        return {"count": "many", "items": [], "total": 0.0}
+
+    return router
+
+
+def _client(route_class: type[APIRoute]) -> TestClient:
+    app = FastAPI()
+    errors.install(app)
+    app.include_router(_router(route_class))
+    return TestClient(app)
+
+
+@pytest.fixture(scope="module")
+def both() -> tuple[TestClient, TestClient]:
+    return _client(APIRoute), _client(OffLoopRoute)
+
+
+def _items(n: int, bad: int | None = None) -> list[dict[str, Any]]:
+    return [{"name": f"item {k}", "value": -1.0 if k == bad else k / 3} for k in range(n)]
+
+
+BIG = 3 * BODY_IN_THREAD // 40  # items of about 40 bytes: a body three times the threshold
+CASES: list[tuple[str, str, Any]] = [
+    ("POST", "/x", {"json": {"items": _items(3)}}),
+    ("POST", "/x", {"json": {"items": _items(BIG)}}),
+    ("POST", "/x", {"json": {"items": _items(BIG, bad=BIG - 2)}}),  # 422: the item and its bound
+    ("POST", "/x", {"json": {"items": _items(BIG), "surplus": 1}}),  # 422: unknown field
+    ("POST", "/x", {"json": [_items(BIG)]}),  # 422: not an object
+    ("POST", "/x", {"content": b'{"items": [' + b'{"name": "a", "value": 1},' * BIG + b"]}",
+                    "headers": {"Content-Type": "application/json"}}),  # 422: not JSON at character N
+    ("POST", "/x", {"content": b"[" * BODY_IN_THREAD + b"]" * BODY_IN_THREAD,
+                    "headers": {"Content-Type": "application/json"}}),  # 400: nested too deeply
+    ("POST", "/x", {"content": b'{"note": "\xff' + b"x" * BIG * 40 + b'", "items": []}',
+                    "headers": {"Content-Type": "application/json"}}),  # 400: not UTF-8
+    ("POST", "/x", {"content": b'{"items": []}' + b" " * BIG * 40, "headers": {"Content-Type": "text/plain"}}),
+    ("POST", "/x", {"content": b'{"items": []}' + b" " * BIG * 40,
+                    "headers": {"Content-Type": "application/vnd.pm1r+json"}}),
+    ("GET", "/x/0", {}),
+    ("GET", "/x/5000", {}),
+    ("GET", "/x/3/accepted", {}),
+]
+
+
+@pytest.mark.parametrize(("method", "path", "kw"), CASES, ids=[f"{m} {p} {i}" for i, (m, p, _) in enumerate(CASES)])
+def test_the_answers_are_fastapis_own(both: tuple[TestClient, TestClient], method: str, path: str,
+                                      kw: dict[str, Any]) -> None:
+    plain, offloop = (c.request(method, path, **kw) for c in both)
+    assert offloop.status_code == plain.status_code, offloop.text[:300]
+    assert offloop.content == plain.content
+    assert offloop.headers == plain.headers
+
+
+def test_an_answer_that_does_not_fit_its_model_fails_as_in_fastapi(both: tuple[TestClient, TestClient]) -> None:
+    for client in both:
+        with pytest.raises(Exception) as info:
+            client.get("/x/1/broken")
+        assert type(info.value).__name__ == "ResponseValidationError"
+
+
+def test_a_large_body_and_every_answer_are_handled_in_a_thread(both: tuple[TestClient, TestClient]) -> None:
+    def seen(client: TestClient, n: int) -> dict[str, str]:
+        SEEN.clear()
+        assert client.post("/x", json={"items": _items(n)}).status_code == 201
+        return dict(SEEN)
+
+    plain, offloop = both
+    fastapi = seen(plain, BIG)
+    assert fastapi["body"] == fastapi["answer"] == fastapi["endpoint"]  # FastAPI: all on the loop
+    big, small = seen(offloop, BIG), seen(offloop, 3)
+    assert big["body"] != big["endpoint"] and big["answer"] != big["endpoint"], big
+    assert small["body"] == small["endpoint"] and small["answer"] != small["endpoint"], small
