@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -21,6 +23,28 @@ from server.store import Store
 from server.web import mount as mount_web
 
 SWITCH_INTERVAL_S = 0.0005
+M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
+MMAP_THRESHOLD_BYTES = 128 * 1024  # glibc's default, held fixed
+
+
+def _settle_memory() -> None:
+    """What the process holds once it has started, out of the garbage collector's way, and large buffers given
+    back to the system when they are freed.
+
+    A full collection walks every object the process holds, some 180,000 after the imports (pydantic's schemas,
+    numba, pyarrow), in whichever thread allocated the object that set it off, holding the GIL for tens of
+    milliseconds while the loop waits: ``gc.freeze`` leaves the objects of the start-up out of every collection.
+    glibc raises its threshold for mapping a buffer each time a mapped one is freed (up to 32 MB), after which
+    the buffers of an export (tens of megabytes, in a thread's own arena) stay resident once freed; held at its
+    default, each large buffer is mapped and given back when freed.
+    """
+    gc.collect()
+    gc.freeze()
+    if sys.platform == "linux":
+        try:
+            ctypes.CDLL(None).mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+        except (OSError, AttributeError):  # not glibc (musl has no mallopt): its own policy stays
+            pass
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -42,6 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.manager = manager = RunManager(chosen, store)
         await manager.start()
         app.state.sweeps = sweeps = SweepManager(chosen, store)
+        _settle_memory()
         try:
             yield
         finally:
@@ -50,6 +75,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store.close()
             if viewer is not None:
                 viewer.stop()
+            gc.unfreeze()  # (an app in a test ends before the next one starts: what it held may be collected)
 
     app = FastAPI(title="pm1r", version=sim_core.__version__, lifespan=lifespan,
                   description="Simulate the PM1R testbed under ADRC and MFC: batch and live runs, streams, store.")
