@@ -1,15 +1,21 @@
 """The event loop never waits on work: while a hostile client sends every operation of the schema (schemathesis,
 valid and invalid requests), extreme values chosen by hand (the largest sweep allowed, the longest exports and
-histories, absurd numbers) and the requests of issue 20, a probe asks ``GET /api/health`` over and over; the
-answers stay quick and the server's peak resident memory stays within a bound of its idle size.
+histories, absurd numbers) and the requests of issue 20, a probe asks ``GET /api/health`` over and over; every
+answer comes within 100 ms and the server's peak resident memory stays within 300 MB of its idle size.
 
-How it is measured, so that it is honest without being flaky on a machine of two cores shared with other test
-runs: the p99 of the probe's answers, not their maximum (one answer in a few hundred may wait for a core whatever
-the server does; a loop that blocks on work, as a sweep built on it did for 19 s, shows in far more answers than
-one in a hundred), and 100 ms above what the same probe sees from the idle server in the same run (its p99 over
-a few seconds before and after the hostile traffic: on a quiet machine a few milliseconds, on a loaded one what
-the load alone costs every answer). 100 ms is some fifty times an idle answer and a tenth of the shortest stall
-issue 20 found.
+The bound is absolute, on the maximum, and holds on a machine shared with others as follows. Each answer's time
+is split into what the machine's load cost it and the rest: the probe reads, before and after each answer, how
+long the server's threads and its own thread have waited for a core (``/proc/<pid>/task/<tid>/schedstat``: time
+runnable but not running). On an idle machine that wait is nil and the answer's time is the server's own; on a
+loaded one (two cores shared by six test runs: the probe saw single answers of the idle server take 300 ms) it is
+most of the answer's time, and it is not the server's doing. What is left is the time the loop computed, or
+waited for the GIL held by a thread that was computing: what a server that blocks on work shows (the sweep built on
+the loop that held it 19 s was 19 s of CPU), and what must stay under 100 ms, some fifty times an idle answer.
+The wait of a thread holding the GIL counts as load too: a C call of a few milliseconds (the longest the server
+makes in a thread) takes a hundred when the machine gives its thread a core one time slice in ten.
+
+The raw answers are held to a looser bound as well, their p99 within 100 ms of the idle server's p99 in the same
+run (a few seconds before and after the hostile traffic): the load raises both.
 """
 
 from __future__ import annotations
@@ -39,7 +45,8 @@ from websockets.sync.client import connect
 from server.config import Settings
 from server.main import create_app
 
-LAG_P99_S = 0.100  # above the idle p99
+LAG_S = 0.100  # the longest an answer may take, less the waits for a core (the module's docstring says why)
+LAG_P99_S = 0.100  # the raw answers' p99, above the idle p99
 IDLE_S = 3.0  # the probe's idle windows, before and after the hostile traffic
 MEMORY_BOUND_KIB = 300 * 1024  # above the idle server's resident size
 FUZZ_BUDGET_S = 12.0  # schemathesis stops generating after this
@@ -61,11 +68,26 @@ def memory_kib(pid: int, field: str) -> int:
 
 
 PROBE = """
-import http.client, sys, time
-host, port, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+import http.client, os, sys, time
+host, port, out, pid = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+
+def threads():
+    # per thread of the server, and this one: ns on a core, and ns runnable without one (schedstat)
+    got = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat") as fh:
+                got[tid] = [int(x) for x in fh.read().split()[:2]]
+        except OSError:  # the thread ended
+            pass
+    with open("/proc/thread-self/schedstat") as fh:
+        got["probe"] = [int(x) for x in fh.read().split()[:2]]
+    return got
+
 conn = http.client.HTTPConnection(host, port, timeout=30)
 with open(out, "w", buffering=1) as f:
     while True:
+        before = threads()
         t0 = time.monotonic()
         try:
             conn.request("GET", "/api/health")
@@ -76,15 +98,21 @@ with open(out, "w", buffering=1) as f:
             status = -1
             conn.close()
             conn = http.client.HTTPConnection(host, port, timeout=30)
-        f.write(f"{t0} {time.monotonic() - t0} {status}\\n")
+        dt = time.monotonic() - t0
+        after = threads()
+        waited = sum(w - before.get(tid, [0, 0])[1] for tid, (_, w) in after.items()) * 1e-9
+        loop_cpu = (after[pid][0] - before[pid][0]) * 1e-9 if pid in before and pid in after else 0.0
+        cpu = sum(c - before.get(tid, [0, 0])[0] for tid, (c, _) in after.items() if tid != "probe") * 1e-9
+        f.write(f"{t0} {dt} {status} {waited} {loop_cpu} {cpu}\\n")
         time.sleep(0.01)
 """
 
 
 class Probe:
     """Asks GET /api/health every 10 ms from a process of its own (this one's GIL, busy with hypothesis and with
-    reading large answers, would delay it) and writes when it asked and how long the answer took; ``phase`` names
-    what the hostile client was sending from then on."""
+    reading large answers, would delay it) and writes when it asked, how long the answer took and how long the
+    server's threads and the probe waited for a core meanwhile; ``phase`` names what the hostile client was sending
+    from then on."""
 
     def __init__(self, srv: Served, out: Path) -> None:
         self.srv = srv
@@ -101,20 +129,27 @@ class Probe:
         self.marks.append((time.monotonic(), label))
 
     def start(self) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-c", PROBE, "127.0.0.1", str(self.srv.port), str(self.out)])
+        assert self.srv.proc is not None
+        self.proc = subprocess.Popen([sys.executable, "-c", PROBE, "127.0.0.1", str(self.srv.port), str(self.out),
+                                      str(self.srv.proc.pid)])
 
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.terminate()
             self.proc.wait(10)
 
-    def answers(self) -> tuple[np.ndarray, np.ndarray, list[int]]:
-        """Each answer's time [s] and the phase it was asked in, and the statuses that were not 200."""
-        rows = [line.split() for line in self.out.read_text().splitlines() if line.count(" ") == 2]
+    def answers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
+        """Each answer's time [s], the part of it that is the server's own (less the waits for a core) [s] and the
+        phase it was asked in, and the statuses that were not 200."""
+        rows = [line.split() for line in self.out.read_text().splitlines() if line.count(" ") == 5]
+        # beside the probe's answers, for a look after a failure: when each phase began
+        self.out.with_name("phases.txt").write_text("".join(f"{t} {label}\n" for t, label in self.marks))
         starts = [t for t, _ in self.marks]
-        labels = [self.marks[bisect.bisect_right(starts, float(t0)) - 1][1] for t0, _, _ in rows]
-        bad = [int(status) for _, _, status in rows if status != "200"]
-        return np.array([float(dt) for _, dt, _ in rows]), np.array(labels), bad
+        labels = [self.marks[bisect.bisect_right(starts, float(row[0])) - 1][1] for row in rows]
+        bad = [int(row[2]) for row in rows if row[2] != "200"]
+        took = np.array([float(row[1]) for row in rows])
+        own = np.maximum(took - np.array([float(row[3]) for row in rows]), 0.0)
+        return took, own, np.array(labels), bad
 
 
 class Hostile:
@@ -271,15 +306,23 @@ def test_the_loop_kept_answering_and_memory_stayed_bounded(hostile: Hostile) -> 
     probe.phase = "idle"
     time.sleep(IDLE_S)  # the idle window after
     probe.stop()
-    times, phases, bad = probe.answers()
+    times, own, phases, bad = probe.answers()
     assert not bad, f"the probe had {len(bad)} answers that were not 200: {bad[:5]}"
-    idle, busy = times[phases == "idle"], times[phases != "idle"]
-    assert len(idle) >= 50 and len(busy) >= 100, f"the probe answered {len(idle)} idle, {len(busy)} busy"
-    p99, worst, p99_idle = float(np.quantile(busy, 0.99)), float(busy.max()), float(np.quantile(idle, 0.99))
-    slowest = sorted(((float(times[phases == p].max()), p) for p in set(phases)), reverse=True)[:6]
-    each = "; ".join(f"{p}: {t * 1e3:.0f} ms" for t, p in slowest)
+    idle, busy = phases == "idle", phases != "idle"
+    assert idle.sum() >= 50 and busy.sum() >= 100, f"the probe answered {idle.sum()} idle, {busy.sum()} busy"
+
+    def slowest(values: np.ndarray) -> str:
+        worst = sorted(((float(values[phases == p].max()), p) for p in set(phases)), reverse=True)[:6]
+        return "; ".join(f"{p}: {t * 1e3:.0f} ms" for t, p in worst)
+
+    worst = int(np.argmax(np.where(busy, own, -1.0)))
+    assert own[worst] < LAG_S, (
+        f"GET /api/health took {times[worst] * 1e3:.0f} ms, {own[worst] * 1e3:.0f} ms of it not waiting for a "
+        f"core, while the hostile client sent {phases[worst]}; the slowest, less the waits: {slowest(own)}")
+    p99, p99_idle = float(np.quantile(times[busy], 0.99)), float(np.quantile(times[idle], 0.99))
     assert p99 < p99_idle + LAG_P99_S, (
-        f"GET /api/health p99 {p99 * 1e3:.0f} ms (max {worst * 1e3:.0f} ms) over {len(busy)} answers, idle "
-        f"{p99_idle * 1e3:.0f} ms; the slowest answer while sending: {each}")
+        f"GET /api/health p99 {p99 * 1e3:.0f} ms (max {times[busy].max() * 1e3:.0f} ms) over {busy.sum()} answers, "
+        f"idle {p99_idle * 1e3:.0f} ms; the slowest answer while sending: {slowest(times)}")
     grown = memory_kib(hostile.pid, "VmHWM") - hostile.idle_kib
+    probe.out.with_name("memory.txt").write_text(f"idle {hostile.idle_kib} KiB, peak {grown} KiB above it\n")
     assert grown < MEMORY_BOUND_KIB, f"the server's peak resident memory rose {grown / 1024:.0f} MB above idle"
