@@ -1,15 +1,15 @@
 """Soak: a real ``pm1r serve`` on loopback, a live run PATCHed 100 times a second and streams opened and closed
 over and over, for an hour by default; every minute it prints the server's resident memory, open file
-descriptors, event-loop tasks and open streams, the run's events and the size of its GET answer, and the p99 of
-``GET /api/health`` over that minute.
+descriptors, event-loop tasks and open streams, the run's events and the size of its GET answer, and the p99 and
+the maximum of ``GET /api/health`` over that minute.
 
     python benchmarks/bench_soak.py                 # an hour
     python benchmarks/bench_soak.py --minutes 2     # a short look
 
-The p99 is seen from this process, whose threads share one GIL: it is an upper bound on the server's (the
-suite's ``tests/server/test_loop_lag.py`` probes from a process of its own). Nothing should grow: memory and
-descriptors level off, tasks and streams come back to their idle counts, and PATCHes past ``max_events`` are
-refused with 409 (the run's GET answer stops growing there).
+The p99 and the maximum are seen from this process, whose threads share one GIL: upper bounds on the server's
+(the suite's ``tests/server/test_loop_lag.py`` probes from a process of its own, and takes the machine's load
+out). Nothing should grow: memory and descriptors level off, tasks and streams come back to their idle counts,
+and PATCHes past ``max_events`` are refused with 409 (the run's GET answer stops growing there).
 """
 
 from __future__ import annotations
@@ -79,7 +79,8 @@ def main() -> None:
     threads = [threading.Thread(target=f, daemon=True) for f in (*[patcher] * PATCHERS, streamer, prober)]
     for t in threads:
         t.start()
-    print("min  rss_MB  fds  tasks  streams  events  get_kB  patches_ok  409s  streams_done  health_p99_ms")
+    print("min  rss_MB  fds  tasks  streams  events  get_kB  patches_ok  409s  streams_done  health_p99_ms"
+          "  health_max_ms")
     minute = 0
     while time.monotonic() < end:
         time.sleep(min(60.0, max(0.0, end - time.monotonic())))
@@ -88,10 +89,11 @@ def main() -> None:
         got = srv.http.get(f"/api/runs/{run['id']}")
         window, lags[:] = list(lags), []
         p99 = float(np.quantile(window, 0.99)) * 1e3 if window else float("nan")
+        worst = max(window) * 1e3 if window else float("nan")
         print(f"{minute:3d}  {status_kib(pid, 'VmRSS') / 1024:6.0f}  {len(list(Path(f'/proc/{pid}/fd').iterdir())):3d}"
               f"  {health['tasks']:5d}  {health['streams']:7d}  {len(got.json()['events']):6d}"
               f"  {len(got.content) / 1024:6.0f}  {counts['patch_ok']:10d}  {counts['patch_409']:4d}"
-              f"  {counts['streams']:12d}  {p99:13.1f}", flush=True)
+              f"  {counts['streams']:12d}  {p99:13.1f}  {worst:13.1f}", flush=True)
     halt.set()
     for t in threads:
         t.join(30)
