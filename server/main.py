@@ -43,7 +43,7 @@ def _settle_memory() -> None:
     if sys.platform == "linux":
         try:
             ctypes.CDLL(None).mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
-        except (OSError, AttributeError):  # not glibc (musl has no mallopt): its own policy stays
+        except (OSError, AttributeError):  # a C library without mallopt: its own policy stays
             pass
 
 

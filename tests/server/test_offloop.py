@@ -10,6 +10,7 @@ from typing import Annotated, Any
 
 import pytest
 from fastapi import APIRouter, FastAPI, Response
+from fastapi.exceptions import ResponseValidationError
 from fastapi.routing import APIRoute
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -129,9 +130,8 @@ def test_the_answers_are_fastapis_own(both: tuple[TestClient, TestClient], metho
 
 def test_an_answer_that_does_not_fit_its_model_fails_as_in_fastapi(both: tuple[TestClient, TestClient]) -> None:
     for client in both:
-        with pytest.raises(Exception) as info:
+        with pytest.raises(ResponseValidationError, match="count"):
             client.get("/x/1/broken")
-        assert type(info.value).__name__ == "ResponseValidationError"
 
 
 def test_a_large_body_and_every_answer_are_handled_in_a_thread(both: tuple[TestClient, TestClient]) -> None:
