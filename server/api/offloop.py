@@ -21,6 +21,7 @@ from fastapi import HTTPException, Request, Response
 from fastapi.datastructures import DefaultPlaceholder
 from fastapi.exceptions import RequestValidationError, ResponseValidationError
 from fastapi.routing import APIRoute
+from starlette.types import Receive, Scope, Send
 
 BODY_IN_THREAD = 64 * 1024  # bytes: a smaller body is parsed and validated on the loop (well under a millisecond)
 
@@ -101,6 +102,27 @@ class OffLoopRoute(APIRoute):
         if errors:
             raise RequestValidationError(errors, body=data)
         return value
+
+
+class Pieces(Response):
+    """An answer already encoded in pieces, sent one after another under the Content-Length of them all: the loop
+    hands the server one piece at a time, and nothing copies the whole answer (tens of megabytes) into one."""
+
+    def __init__(self, pieces: list[bytes], status_code: int = 200, headers: dict[str, str] | None = None,
+                 media_type: str | None = None) -> None:
+        self.pieces = pieces
+        super().__init__(b"", status_code, headers, media_type)
+        self.headers["content-length"] = str(sum(len(p) for p in pieces))
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        await send({"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers})
+        last = len(self.pieces) - 1
+        for k, piece in enumerate(self.pieces):
+            await send({"type": "http.response.body", "body": piece, "more_body": k < last})
+        if not self.pieces:
+            await send({"type": "http.response.body", "body": b"", "more_body": False})
+        if self.background is not None:
+            await self.background()
 
 
 def _is_json(request: Request) -> bool:

@@ -138,11 +138,23 @@ MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/
 def export(run_id: str, signals: LaneSignals, fmt: str, lanes: Sequence[str] | None, every: int,
            t0: float | None, t1: float | None, ts: float) -> bytes:
     """The chosen signals encoded as ``fmt`` (json, csv or parquet); CPU-bound, so call it off the loop."""
+    return b"".join(export_pieces(run_id, signals, fmt, lanes, every, t0, t1, ts))
+
+
+def export_pieces(run_id: str, signals: LaneSignals, fmt: str, lanes: Sequence[str] | None, every: int,
+                  t0: float | None, t1: float | None, ts: float) -> list[bytes]:
+    """``export`` in pieces whose concatenation is the answer, a JSON piece per signal of a lane: sent one after
+    another, they spare the copies of the whole answer (tens of megabytes, each one C call under the GIL)."""
     chosen = select(signals, lanes, every, t0, t1, ts)
-    if fmt == "json":  # {"run", "every", "columns", "lanes": {lane: {signal: [...]}}}, nan/inf as null
-        head = orjson.dumps({"run": run_id, "every": every, "columns": list(NAMES)})[:-1]
-        body = b",".join(orjson.dumps(lane) + b":{" + b",".join(
-            orjson.dumps(name) + b":" + json_array(np.ascontiguousarray(arr, dtype=np.float64))
-            for name, arr in sig.items()) + b"}" for lane, sig in chosen.items())
-        return head + b',"lanes":{' + body + b"}}"
-    return to_csv(chosen).encode() if fmt == "csv" else to_parquet(chosen)
+    if fmt != "json":
+        return [to_csv(chosen).encode() if fmt == "csv" else to_parquet(chosen)]
+    # {"run", "every", "columns", "lanes": {lane: {signal: [...]}}}, nan/inf as null
+    pieces = [orjson.dumps({"run": run_id, "every": every, "columns": list(NAMES)})[:-1] + b',"lanes":{']
+    for i, (lane, sig) in enumerate(chosen.items()):
+        pieces.append((b"," if i else b"") + orjson.dumps(lane) + b":{")
+        for j, (name, arr) in enumerate(sig.items()):
+            pieces.append((b"," if j else b"") + orjson.dumps(name) + b":"
+                          + json_array(np.ascontiguousarray(arr, dtype=np.float64)))
+        pieces.append(b"}")
+    pieces.append(b"}}")
+    return pieces

@@ -15,7 +15,7 @@ from fastapi.routing import APIRoute
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from server.api import errors
-from server.api.offloop import BODY_IN_THREAD, OffLoopRoute
+from server.api.offloop import BODY_IN_THREAD, OffLoopRoute, Pieces
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
@@ -78,6 +78,13 @@ def _router(route_class: type[APIRoute]) -> APIRouter:
     async def broken(n: int) -> dict[str, Any]:
         return {"count": "many", "items": [], "total": 0.0}
 
+    @router.get("/{n}/pieces", response_model=None)
+    async def pieces(n: int) -> Response:
+        parts = [b'{"values":['] + [(b"," if k else b"") + str(k / 7).encode() for k in range(n)] + [b"]}"]
+        if route_class is APIRoute:  # FastAPI's own: the answer whole
+            return Response(b"".join(parts), media_type="application/json", headers={"X-Seen": "1"})
+        return Pieces(parts, media_type="application/json", headers={"X-Seen": "1"})
+
     return router
 
 
@@ -116,6 +123,8 @@ CASES: list[tuple[str, str, Any]] = [
     ("GET", "/x/0", {}),
     ("GET", "/x/5000", {}),
     ("GET", "/x/3/accepted", {}),
+    ("GET", "/x/0/pieces", {}),
+    ("GET", "/x/3000/pieces", {}),
 ]
 
 

@@ -10,7 +10,7 @@ from fastapi.responses import FileResponse
 
 from server.api.deps import Authorized, ManagerDep
 from server.api.errors import documented
-from server.api.offloop import OffLoopRoute
+from server.api.offloop import OffLoopRoute, Pieces
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signals as sig
 from server.store import STATUSES
@@ -98,9 +98,9 @@ async def get_signals(
     unknown = sorted(set(wanted or ()) - set(recorded))
     if unknown:
         raise HTTPException(422, f"lanes = {','.join(unknown)}: not a lane of this run; lanes: {', '.join(recorded)}")
-    body = await asyncio.to_thread(sig.export, run_id, recorded, format, wanted, every, t0, t1, ts)
+    pieces = await asyncio.to_thread(sig.export_pieces, run_id, recorded, format, wanted, every, t0, t1, ts)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="{run_id}.{format}"'}
-    return Response(body, media_type=sig.MEDIA[format], headers=headers)
+    return Pieces(pieces, media_type=sig.MEDIA[format], headers=headers)
 
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={
