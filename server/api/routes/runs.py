@@ -10,11 +10,12 @@ from fastapi.responses import FileResponse
 
 from server.api.deps import Authorized, ManagerDep
 from server.api.errors import documented
+from server.api.offloop import OffLoopRoute, Pieces
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signal_export as sig
 from server.store import STATUSES
 
-router = APIRouter(prefix="/runs", tags=["runs"])
+router = APIRouter(prefix="/runs", tags=["runs"], route_class=OffLoopRoute)
 CHANGE = documented(401, 404, 409, 503)  # 503: the data directory cannot be written
 RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
 StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
@@ -25,7 +26,7 @@ assert set(get_args(StatusName)) == set(STATUSES)
              responses=documented(401, 409, 429, 503))
 async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
     """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
-    run = manager.create(body)
+    run = await manager.create(body)
     response.headers["Location"] = run["links"]["self"]
     return run
 
@@ -97,9 +98,9 @@ async def get_signals(
     unknown = sorted(set(wanted or ()) - set(recorded))
     if unknown:
         raise HTTPException(422, f"lanes = {','.join(unknown)}: not a lane of this run; lanes: {', '.join(recorded)}")
-    body = await asyncio.to_thread(sig.export, run_id, recorded, format, wanted, every, t0, t1, ts)
+    pieces = await asyncio.to_thread(sig.export_pieces, run_id, recorded, format, wanted, every, t0, t1, ts)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="{run_id}.{format}"'}
-    return Response(body, media_type=sig.MEDIA[format], headers=headers)
+    return Pieces(pieces, media_type=sig.MEDIA[format], headers=headers)
 
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={
