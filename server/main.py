@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import ctypes
 import gc
 import sys
@@ -21,6 +22,7 @@ from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
 from server.store import Store
 from server.web import mount as mount_web
+from sim_core.analysis import preload as preload_analysis
 
 SWITCH_INTERVAL_S = 0.0005
 M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
@@ -64,8 +66,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.lessons = lessons.load(chosen.lessons_dir)  # refused files are logged
         app.state.store = store = Store(chosen.data_dir)
         app.state.manager = manager = RunManager(chosen, store.runs)
+        # python-control's imports take seconds: in a thread while the workers start, not in a first analysis
+        preload = asyncio.create_task(asyncio.to_thread(preload_analysis))
         await manager.start()
         app.state.sweeps = sweeps = SweepManager(chosen, store.sweeps)
+        await preload
         _settle_memory()
         try:
             yield

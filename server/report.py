@@ -228,9 +228,7 @@ def frequency_figure(result: sim_core.Result, title: str) -> Figure:
     """|e| per unit of the disturbance where it enters (the output, for C1 that has none) and the loop gain |L|,
     each lane in its colour (``gid`` "<lane>/e_dist", "<lane>/loop_gain"), the disturbance's frequencies marked;
     a lane whose run saturated is said not to be described by the linear view."""
-    from sim_core.analysis import analyze
-
-    from .services.analysis import default_omega, disturbance_input, markers
+    from sim_core.analysis import analyze, default_omega, disturbance_input, disturbance_markers
 
     sc = result.scenario
     dist = disturbance_input(sc) or "output_disturbance"
@@ -249,7 +247,7 @@ def frequency_figure(result: sim_core.Result, title: str) -> Figure:
         sat = result.lanes[name].metrics.get("sat_frac", 0.0)
         if sat > SAT_NOTE:
             notes.append(f"{LANE_TITLE.get(la.controller, name)} saturated {100 * sat:.0f}%")
-    for mk in markers(sc):
+    for mk in disturbance_markers(sc):
         for ax in axs:
             ax.axvline(mk["frequency_rad_s"], color=LIMIT_COLOR, lw=0.8, alpha=0.6)
     axs[1].axhline(1.0, color=REF_COLOR, lw=0.6, ls="--")

@@ -753,14 +753,43 @@ def neglected(scenario: Scenario) -> tuple[str, ...]:
     return tuple(out)
 
 
-def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS,
+
+def preload() -> None:
+    """Import the linear-systems library (python-control, with SciPy's signal and stats) ahead of the first
+    analysis: a few seconds of imports that a service would rather spend at start-up than in a first request."""
+    import control  # noqa: F401
+
+
+DEFAULT_POINTS = 200
+
+
+def default_omega(ts: float, n: int = DEFAULT_POINTS) -> Array:
+    """n log-spaced frequencies from 0.1 rad/s to 0.9 of the Nyquist frequency pi/ts [rad/s]."""
+    return np.geomspace(0.1, 0.9 * math.pi / ts, n)
+
+
+def disturbance_markers(scenario: Scenario) -> list[dict[str, Any]]:
+    """The scenario's sine disturbance terms (frequency [rad/s], where, input, amplitude): where Bode plots of
+    the scenario get their vertical markers."""
+    return [{"frequency_rad_s": t.frequency, "where": t.where, "input": WHERE_INPUT[t.where],
+             "amplitude": t.amplitude}
+            for t in scenario.disturbance.terms() if t.kind == "sine" and t.frequency > 0]
+
+
+def disturbance_input(scenario: Scenario) -> str | None:
+    """The input where the scenario's (first) disturbance term enters, or None without one."""
+    terms = scenario.disturbance.terms()
+    return WHERE_INPUT[terms[0].where] if terms else None
+
+
+def analyze(scenario: Scenario, omega: ArrayLike | None = None, inputs: Sequence[str] = INPUTS,
             outputs: Sequence[str] = OUTPUTS, q_rest: float | None = None) -> Analysis:
     """The linearised sampled-data loop of every lane of ``scenario`` at the frequencies ``omega``.
 
     Parameters
     ----------
     scenario : a validated scenario; its lanes, plant, T_s and measurement are used.
-    omega : frequencies [rad/s], shape (nw,), each in (0, pi / ts).
+    omega : frequencies [rad/s], shape (nw,), each in (0, pi / ts); default :func:`default_omega`.
     inputs, outputs : names from :data:`INPUTS` and :data:`OUTPUTS` (``d_hat`` is skipped for PD lanes).
     q_rest : the controlled output's rest angle [rad] to linearise about (default: the plant's start).
 
@@ -769,7 +798,7 @@ def analyze(scenario: Scenario, omega: ArrayLike, inputs: Sequence[str] = INPUTS
     Analysis : per lane, ``responses[input][output]`` (complex, output unit per input unit), the loop gain at
     the plant input with its margins, the closed-loop poles in z and whether the loop is stable, and D_hat/D.
     """
-    w = _check_omega(omega, scenario.ts)
+    w = _check_omega(default_omega(scenario.ts) if omega is None else omega, scenario.ts)
     ins = _check_names(inputs, INPUTS, "inputs")
     outs = _check_names(outputs, OUTPUTS, "outputs")
     op = operating_point(scenario, q_rest)

@@ -18,12 +18,12 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 import sim_core
-from sim_core.analysis import INPUTS, OUTPUTS, Analysis
+from sim_core.analysis import INPUTS, OUTPUTS, Analysis, analyze, disturbance_input, disturbance_markers
 
 from ..models import MAX_ANALYSIS_FREQUENCIES
-from ..services import analysis as service
 from .files import write
 from .scenario import scenario_from
 
@@ -31,6 +31,27 @@ TABLE_ROWS = 25
 DESCRIPTION = """\
     Linearise every lane's loop about a rest point (Coulomb friction and saturation left out), exactly
     as sampled, and print whether it is stable, its margins and its disturbance rejection."""
+
+
+def parse_omega(text: str, max_points: int) -> NDArray[np.float64]:
+    """``a:b:n`` (n log-spaced from a to b) or a comma-separated list, in rad/s."""
+    what = f"--omega = {text!r}"
+    try:
+        if ":" in text:
+            a_s, b_s, n_s = text.split(":")  # a ValueError unless three parts
+            a, b, n = float(a_s), float(b_s), int(n_s)
+        else:
+            values = np.array([float(v) for v in text.split(",") if v.strip()])
+    except ValueError:
+        raise sim_core.ScenarioError(f"{what}: give a:b:n (n log-spaced from a to b rad/s) or a list "
+                                     "w1,w2,...") from None
+    if ":" in text:
+        if not (0 < a < b and math.isfinite(b) and 1 <= n <= max_points):
+            raise sim_core.ScenarioError(f"{what}: needs 0 < a < b and 1 <= n <= {max_points}")
+        return np.geomspace(a, b, n)
+    if not 1 <= values.size <= max_points:
+        raise sim_core.ScenarioError(f"{what}: {values.size} frequencies, allowed 1 .. {max_points}")
+    return values
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -68,7 +89,7 @@ def table(a: Analysis) -> str:
                    f"{_fmt(m.gain_margin_db, ' dB')} at {_fmt(m.phase_crossover_rad_s, ' rad/s')}, phase margin "
                    f"{_fmt(m.phase_margin_deg, ' deg')} at {_fmt(m.gain_crossover_rad_s, ' rad/s')}"
                    + (f"; {la.open_loop_unstable} unstable open-loop poles" if la.open_loop_unstable else ""))
-    dist = service.disturbance_input(a.scenario) or "output_disturbance"
+    dist = disturbance_input(a.scenario) or "output_disturbance"
     cols: list[tuple[str, str, str]] = []  # (lane, label, key)
     for name, la in a.lanes.items():
         if dist in la.responses and "e" in la.responses[dist]:
@@ -109,8 +130,8 @@ def write_plot(a: Analysis, path: Path) -> None:
     from matplotlib.figure import Figure
 
     lanes = list(a.lanes)
-    dist = service.disturbance_input(a.scenario) or "output_disturbance"
-    marks = [m["frequency_rad_s"] for m in service.markers(a.scenario)]
+    dist = disturbance_input(a.scenario) or "output_disturbance"
+    marks = [m["frequency_rad_s"] for m in disturbance_markers(a.scenario)]
     fig = Figure(figsize=(4.6 * len(lanes) + 0.8, 6.4), layout="constrained")
     axs = fig.subplots(2, len(lanes), sharex=True, squeeze=False)
     w = a.omega_rad_s
@@ -148,8 +169,8 @@ def write_plot(a: Analysis, path: Path) -> None:
 
 def command(args: argparse.Namespace) -> int:
     sc = scenario_from(args)
-    omega = None if args.omega is None else service.parse_omega(args.omega, MAX_ANALYSIS_FREQUENCIES)
-    a = service.run(sc, omega, q_rest=args.q_rest)
+    omega = None if args.omega is None else parse_omega(args.omega, MAX_ANALYSIS_FREQUENCIES)
+    a = analyze(sc, omega, q_rest=args.q_rest)
     if args.csv is not None:
         write("CSV", args.csv, write_csv, a)
     if args.plot is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -18,48 +18,14 @@ from sim_core.analysis import (
     INPUTS,
     OUTPUT_UNITS,
     OUTPUTS,
-    WHERE_INPUT,
     Analysis,
     FrequencyResponse,
     LinearView,
+    disturbance_input,
+    disturbance_markers,
     judge,
 )
 from sim_core.analysis import analyze as analyze_loops
-
-DEFAULT_POINTS = 200
-
-
-def default_omega(ts: float, n: int = DEFAULT_POINTS) -> NDArray[np.float64]:
-    """n log-spaced frequencies from 0.1 rad/s to 0.9 of the Nyquist frequency pi/ts [rad/s]."""
-    return np.geomspace(0.1, 0.9 * math.pi / ts, n)
-
-
-def parse_omega(text: str, max_points: int) -> NDArray[np.float64]:
-    """``a:b:n`` (n log-spaced from a to b) or a comma-separated list, in rad/s."""
-    what = f"--omega = {text!r}"
-    try:
-        if ":" in text:
-            a_s, b_s, n_s = text.split(":")  # a ValueError unless three parts
-            a, b, n = float(a_s), float(b_s), int(n_s)
-        else:
-            values = np.array([float(v) for v in text.split(",") if v.strip()])
-    except ValueError:
-        raise sim_core.ScenarioError(f"{what}: give a:b:n (n log-spaced from a to b rad/s) or a list "
-                                     "w1,w2,...") from None
-    if ":" in text:
-        if not (0 < a < b and math.isfinite(b) and 1 <= n <= max_points):
-            raise sim_core.ScenarioError(f"{what}: needs 0 < a < b and 1 <= n <= {max_points}")
-        return np.geomspace(a, b, n)
-    if not 1 <= values.size <= max_points:
-        raise sim_core.ScenarioError(f"{what}: {values.size} frequencies, allowed 1 .. {max_points}")
-    return values
-
-
-def run(scenario: sim_core.Scenario, omega: Sequence[float] | NDArray[np.float64] | None = None,
-        inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
-        q_rest: float | None = None) -> Analysis:
-    w = default_omega(scenario.ts) if omega is None else omega
-    return analyze_loops(scenario, w, inputs or INPUTS, outputs or OUTPUTS, q_rest)
 
 
 def _finite(values: NDArray[Any]) -> list[float | None]:
@@ -73,19 +39,6 @@ def _num(value: float | None) -> float | None:
 
 def _bode(fr: FrequencyResponse) -> dict[str, list[float | None]]:
     return {"magnitude": _finite(fr.magnitude), "phase_deg": _finite(fr.phase_deg)}
-
-
-def markers(scenario: sim_core.Scenario) -> list[dict[str, Any]]:
-    """The scenario's sine disturbance terms: where the Bode plots get their vertical markers."""
-    return [{"frequency_rad_s": t.frequency, "where": t.where, "input": WHERE_INPUT[t.where],
-             "amplitude": t.amplitude}
-            for t in scenario.disturbance.terms() if t.kind == "sine" and t.frequency > 0]
-
-
-def disturbance_input(scenario: sim_core.Scenario) -> str | None:
-    """The input where the scenario's (first) disturbance term enters, or None without one."""
-    terms = scenario.disturbance.terms()
-    return WHERE_INPUT[terms[0].where] if terms else None
 
 
 def verdicts(a: Analysis, observed: Mapping[str, ObservedRun]) -> dict[str, LinearView]:
@@ -120,12 +73,12 @@ def to_data(a: Analysis, views: Mapping[str, LinearView] | None = None) -> dict[
         "units": {"inputs": dict(INPUT_UNITS), "outputs": dict(OUTPUT_UNITS)},
         "operating_point": {k: _num(v) for k, v in dataclasses.asdict(a.operating_point).items()},
         "neglected": list(a.neglected),
-        "disturbance_input": disturbance_input(a.scenario), "markers": markers(a.scenario), "lanes": lanes,
+        "disturbance_input": disturbance_input(a.scenario), "markers": disturbance_markers(a.scenario), "lanes": lanes,
     }
 
 
 def analyze(req: AnalysisRequest, limits: sim_core.Limits) -> AnalysisOut:
     """The request's scenario analysed (CPU-bound: the route calls it off the event loop)."""
     sc = presets.requested(req.preset, req.scenario, req.overrides, limits)
-    a = run(sc, req.omega, req.inputs, req.outputs, req.q_rest)
+    a = analyze_loops(sc, req.omega, req.inputs or INPUTS, req.outputs or OUTPUTS, req.q_rest)
     return AnalysisOut.model_validate(to_data(a, verdicts(a, req.observed or {})))

@@ -8,9 +8,8 @@ import pytest
 
 import sim_core
 from server import report
-from server.services.analysis import default_omega
 from sim_core import paper
-from sim_core.analysis import analyze
+from sim_core.analysis import analyze, default_omega
 
 
 def test_one_frequency_figure_per_case() -> None:
