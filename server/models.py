@@ -6,6 +6,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from sim_core.analysis import MAX_REQUEST_FREQUENCIES
+
 MIN_REALTIME_FACTOR = 1e-3  # a simulated second per 17 minutes: slower is a paused run, not a pace
 
 
@@ -306,7 +308,7 @@ class LessonCheckOut(BaseModel):
     message: str
 # ------------------------------------------------------------------------------------------- analysis
 
-MAX_ANALYSIS_FREQUENCIES = 2000
+MAX_ANALYSIS_FREQUENCIES = MAX_REQUEST_FREQUENCIES
 
 
 class ObservedRun(BaseModel):

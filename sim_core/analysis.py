@@ -761,6 +761,7 @@ def preload() -> None:
 
 
 DEFAULT_POINTS = 200
+MAX_REQUEST_FREQUENCIES: Final = 2000  # in one request: what the REST API and the CLI accept
 
 
 def default_omega(ts: float, n: int = DEFAULT_POINTS) -> Array:

@@ -21,9 +21,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
-from sim_core.analysis import INPUTS, OUTPUTS, Analysis, analyze, disturbance_input, disturbance_markers
+from sim_core.analysis import (
+    INPUTS,
+    MAX_REQUEST_FREQUENCIES,
+    OUTPUTS,
+    Analysis,
+    analyze,
+    disturbance_input,
+    disturbance_markers,
+)
 
-from ..models import MAX_ANALYSIS_FREQUENCIES
 from .files import write
 from .scenario import scenario_from
 
@@ -59,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = textwrap.dedent(DESCRIPTION)
     p.epilog = textwrap.dedent(f"""\
         --omega: a:b:n (n log-spaced from a to b rad/s) or w1,w2,... [rad/s], each below pi/ts;
-          default 200 from 0.1 rad/s to 0.9 pi/ts, at most {MAX_ANALYSIS_FREQUENCIES}.
+          default 200 from 0.1 rad/s to 0.9 pi/ts, at most {MAX_REQUEST_FREQUENCIES}.
         inputs: {', '.join(INPUTS)}; outputs: {', '.join(OUTPUTS)}.
         Exit codes: 0 done, 1 a file could not be written, 2 a bad option or scenario.""")
     p.add_argument("--preset", default=sim_core.DEFAULT_PRESET, metavar="NAME",
@@ -169,7 +176,7 @@ def write_plot(a: Analysis, path: Path) -> None:
 
 def command(args: argparse.Namespace) -> int:
     sc = scenario_from(args)
-    omega = None if args.omega is None else parse_omega(args.omega, MAX_ANALYSIS_FREQUENCIES)
+    omega = None if args.omega is None else parse_omega(args.omega, MAX_REQUEST_FREQUENCIES)
     a = analyze(sc, omega, q_rest=args.q_rest)
     if args.csv is not None:
         write("CSV", args.csv, write_csv, a)
