@@ -187,7 +187,9 @@ class CtrlC:
     (KeyboardInterrupt), and Ctrl-C is ignored from then on, so that more presses cannot break the exit.
 
     The handler runs between two bytecodes of the main thread, which may hold a lock the cancel needs (a Dask
-    client's) or be writing to stderr: so it writes with os.write and cancels in a thread of its own.
+    client's) or be writing to stderr: so it writes with os.write and cancels in a thread of its own. Those
+    bytecodes may be a weakref callback's or a finaliser's, where Python prints and drops the KeyboardInterrupt
+    raised: so the second press is also remembered, its drop left unprinted, and ``check`` raises it again.
     """
 
     def __init__(self, control: Control) -> None:
@@ -196,19 +198,34 @@ class CtrlC:
         self.pressed = False
         self.main = threading.current_thread() is threading.main_thread()  # (signals are the main thread's)
         self.previous: Any = None
+        self.quit = False
+        self.unraisable = sys.unraisablehook
 
     def __enter__(self) -> CtrlC:
         if self.main:
             self.previous = signal.signal(signal.SIGINT, self._handler)
+            sys.unraisablehook = self._unraisable
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self.main and self.previous is not None and signal.getsignal(signal.SIGINT) == self._handler:
             signal.signal(signal.SIGINT, self.previous)
+        if sys.unraisablehook == self._unraisable:
+            sys.unraisablehook = self.unraisable
+
+    def check(self) -> None:
+        """Raise the second press's KeyboardInterrupt if Python dropped it where the handler raised it."""
+        if self.quit:
+            raise KeyboardInterrupt
+
+    def _unraisable(self, info: Any) -> None:
+        if not (self.quit and isinstance(info.exc_value, KeyboardInterrupt)):
+            self.unraisable(info)
 
     def _handler(self, signum: int, frame: Any) -> None:
         if self.pressed:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+            self.quit = True
             raise KeyboardInterrupt
         self.pressed = True
         if self.simulating:
@@ -266,6 +283,7 @@ def command(args: argparse.Namespace) -> int:
             except SweepCancelled as cut:
                 result = cut.partial
             backend.close()  # (after a Ctrl-C nothing is left running: the chunks taken were waited for)
+            ctrl_c.check()
         except SweepFailed as exc:
             backend.close()
             raise CliError(f"sweep failed: {exc}") from None

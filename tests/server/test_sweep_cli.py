@@ -254,6 +254,30 @@ def test_a_second_ctrl_c_quits_at_once_and_leaves_no_process(tmp_path: Path) -> 
     assert "Exception ignored" not in err and not list(tmp_path.iterdir())  # no file, whole or half-written
 
 
+def test_a_second_ctrl_c_that_python_dropped_is_raised_again_and_not_printed(capsys: Any) -> None:
+    """The second press's KeyboardInterrupt raised where Python drops it (a finaliser, a weakref callback: it
+    prints "Exception ignored" and goes on) is remembered: ``check`` raises it again, and nothing is printed."""
+    from server.cli.sweep import CtrlC
+    from server.sweep_backends import Control
+
+    class Finalised:
+        def __del__(self) -> None:
+            ctrl_c._handler(signal.SIGINT, None)  # the second press, arriving in a finaliser
+
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        with CtrlC(Control()) as ctrl_c:
+            ctrl_c._handler(signal.SIGINT, None)  # the first press: cancels
+            ctrl_c.check()  # nothing to raise yet
+            Finalised()  # dropped at once: its KeyboardInterrupt is unraisable
+            with pytest.raises(KeyboardInterrupt):
+                ctrl_c.check()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    err = capsys.readouterr().err
+    assert "Exception ignored" not in err and "KeyboardInterrupt" not in err, err
+
+
 def test_a_cancelled_sweeps_summary_and_plot_titles_say_what_is_not_done() -> None:
     from server.cli.sweep import summary
     from server.cli.sweep_plot import panel_title as _panel_title
