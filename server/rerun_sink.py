@@ -33,14 +33,19 @@ y negated, tip (L sin q_link, L cos q_link), and the arm hangs down on screen. L
 (i * ARM_SPACING * L, 0) so the arms stand side by side. The ghost is at eta / out_gain * q_ref, the link
 angle at which the controlled output equals its reference.
 
-Size: each recorded signal is its own entity, about 0.026 MB per lane-signal and simulated second at
-T_s = 1 ms (the ten ``DEFAULT_SIGNALS`` of three lanes: 13 MB for the 16 s demo).
+Size: each recorded signal is its own entity, about 24 bytes per sample (the value and both timelines), so
+about 0.8 MB per simulated second of the demo at T_s = 1 ms (the ten ``DEFAULT_SIGNALS`` of three lanes and
+the arm; ``docs/performance.md``).
 
-Liveness: the file always gets everything, logged synchronously. A gRPC URL adds a second recording stream with
-the same ids, fed by a daemon thread through a bounded queue, so a viewer that is down or goes away never
-blocks or fails the run: Rerun 0.41 blocks about 5 s in ``set_sinks`` and again in ``disconnect`` when the URL
-does not answer, and raises from ``flush`` on timeout; all of that happens on the thread, and ``finish``
-waits at most ``live_timeout`` seconds for it, then returns a warning instead.
+Batches: the file gets everything, a live run's chunks and events joined until ``FILE_BATCH_SAMPLES`` samples
+are pending (the rest at ``finish``/``close``), then one ``send_columns`` per entity: a call costs much the same
+CPU whatever its size, and each adds a chunk header to the file; a viewer streamed live gets each chunk at once.
+
+Liveness: a gRPC URL adds a second recording stream with the same ids, fed by a daemon thread through a
+bounded queue, so a viewer that is down or goes away never blocks or fails the run: Rerun 0.41 blocks about 5 s
+in ``set_sinks`` and again in ``disconnect`` when the URL does not answer, and raises from ``flush`` on timeout;
+all of that happens on the thread, and ``finish`` waits at most ``live_timeout`` seconds for it, then returns a
+warning instead.
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ import queue
 import socket
 import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -66,6 +72,7 @@ ARM_HZ = 50.0  # arm frames per second of simulated time
 ARM_SPACING = 2.5  # lane pivots apart, in link lengths
 ARM_DRAW_L = 0.25  # [m] drawn link length when plant.L = 0
 CHUNK_SAMPLES = 10_000  # samples per send_columns call in write_recording
+FILE_BATCH_SAMPLES = 5_000  # a live run's chunks are joined into batches of at least this many for the file
 LIVE_QUEUE = 1024  # pending live operations; beyond this the live stream drops them (the file never does)
 
 LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e", "pd": "#2ca02c"}  # by lane name, then by controller
@@ -96,6 +103,25 @@ Op = Callable[[rr.RecordingStream], None]
 Event = tuple[float, str] | Mapping[str, Any]
 
 
+@dataclass(frozen=True)
+class _Piece:
+    """A lane's samples ``k`` of one or more chunks: the kept signals and the saturation limits' points."""
+
+    k: NDArray[np.int64]
+    signals: dict[str, NDArray[np.float64]]
+    limits: tuple[NDArray[np.int64], NDArray[np.float64]] | None
+
+    @staticmethod
+    def join(pieces: Sequence[_Piece]) -> _Piece:
+        if len(pieces) == 1:
+            return pieces[0]
+        limits = [p.limits for p in pieces if p.limits is not None]
+        return _Piece(np.concatenate([p.k for p in pieces]),
+                      {name: np.concatenate([p.signals[name] for p in pieces]) for name in pieces[0].signals},
+                      (np.concatenate([lim[0] for lim in limits]), np.concatenate([lim[1] for lim in limits]))
+                      if limits else None)
+
+
 def entity(lane: str, signal: str) -> str:
     """The entity path of a lane's signal, e.g. ``lanes/adrc/output/q``."""
     return f"lanes/{lane}/{GROUP_OF[signal]}/{signal}"
@@ -122,6 +148,12 @@ def rgba(color: str, shade: float = 0.0, alpha: int = 255) -> Rgba:
     target = 255 if shade > 0 else 0
     r, g, b = (round(c + (target - c) * abs(shade)) for c in rgb)
     return (r, g, b, alpha)
+
+
+def packed(color: Rgba) -> int:
+    """RGBA bytes as one ``0xRRGGBBAA`` integer, the form Rerun stores a colour in."""
+    r, g, b, a = color
+    return r << 24 | g << 16 | b << 8 | a
 
 
 def time_ns_step(ts: float) -> int:
@@ -162,6 +194,12 @@ def default_blueprint(lanes: Sequence[str], arm_length: float = 1.0) -> rrb.Blue
         rrb.TimePanel(timeline="time"),
         collapse_panels=False,
     )
+
+
+def warm_up() -> None:
+    """Pay now what the first recording would: pyarrow imports pandas on its first ``pa.array`` of a list (the
+    blueprint's link axis makes one), about a second of CPU. For a worker process to call before it is ready."""
+    default_blueprint(["warm-up"])
 
 
 def scenario_markdown(scenario: sim_core.Scenario, title: str = "Scenario") -> str:
@@ -290,6 +328,10 @@ class RecordingSink:
         self._scenario: sim_core.Scenario | None = None
         self._colors: dict[str, str] = {}
         self._lane_index: dict[str, int] = {}
+        self._kept = tuple(dict.fromkeys([*self.signals, "q_link", "q_ref"]))  # the arm needs both
+        self._pending: list[dict[str, _Piece]] = []  # chunks not yet in the file
+        self._pending_samples = 0
+        self._pending_events: list[tuple[int, str, str]] = []  # (sample, text, level) not yet in the file
         self._closed = False
 
     # ------------------------------------------------------------------------------------------ plumbing
@@ -364,10 +406,15 @@ class RecordingSink:
         """One chunk of every lane with ``send_columns``: all signals, the limits and the decimated arm.
 
         Samples after a lane diverged (NaN-filled by the engine) are not logged, so a lane has the samples its
-        ``LaneResult`` keeps.
+        ``LaneResult`` keeps. The live stream gets the chunk at once; the file gets it in batches of at least
+        ``FILE_BATCH_SAMPLES`` samples (and the rest at ``finish``/``close``): a ``send_columns`` call costs
+        much the same CPU whatever its size, and every call adds a chunk header to the file.
         """
+        if self._closed:
+            raise sim_core.RunStateError(f"the recording of run {self.run_id} is closed")
         sc = self._need_scenario()
-        ops: list[Op] = []
+        u_max = sc.plant.u_max
+        part: dict[str, _Piece] = {}
         for lane, sig in chunk.signals.items():
             n = len(sig["q"])
             if chunk.status.get(lane) == "diverged":  # the engine NaN-fills the lane's samples after it
@@ -379,14 +426,47 @@ class RecordingSink:
             if n == 0:
                 continue
             k = chunk.k0 + np.arange(n, dtype=np.int64)
-            ops.append(self._signals_op(lane, sig, k, n))
-            if sc.plant.u_max is not None:
-                ops.append(self._limits_op(lane, k, sc.plant.u_max))
-            arm = self._arm_op(lane, sig, k, n)
+            ends = np.unique(k[[0, -1]])
+            # the limits in force for this chunk: two points, so that they follow a retune between chunks
+            limits = (ends, np.full(ends.size, u_max)) if u_max is not None else None
+            part[lane] = _Piece(k, {name: sig[name][:n] for name in self._kept}, limits)
+        if not part:
+            return
+        if self._live is not None:
+            for op in self._chunk_ops(part):
+                self._live.submit(op)
+        self._pending.append(part)
+        self._pending_samples += max(piece.k.size for piece in part.values())
+        if self._pending_samples >= FILE_BATCH_SAMPLES:
+            self._flush_file()
+
+    def _flush_file(self) -> None:
+        """Log the pending chunks to the file, each lane's joined into one ``send_columns`` per entity, and the
+        pending events in one call."""
+        if self._pending_events:
+            self._events_op(self._pending_events)(self._rec)
+            self._pending_events = []
+        if not self._pending:
+            return
+        lanes: dict[str, list[_Piece]] = {}
+        for part in self._pending:
+            for lane, piece in part.items():
+                lanes.setdefault(lane, []).append(piece)
+        self._pending, self._pending_samples = [], 0
+        joined = {lane: _Piece.join(pieces) for lane, pieces in lanes.items()}
+        for op in self._chunk_ops(joined):
+            op(self._rec)
+
+    def _chunk_ops(self, part: Mapping[str, _Piece]) -> list[Op]:
+        ops: list[Op] = []
+        for lane, piece in part.items():
+            ops.append(self._signals_op(lane, piece.signals, piece.k, piece.k.size))
+            if piece.limits is not None:
+                ops.append(self._limits_op(lane, *piece.limits))
+            arm = self._arm_op(lane, piece.signals, piece.k, piece.k.size)
             if arm is not None:
                 ops.append(arm)
-        for op in ops:
-            self._emit(op)
+        return ops
 
     def _signals_op(self, lane: str, sig: Mapping[str, NDArray[np.float64]], k: NDArray[np.int64], n: int) -> Op:
         indexes = self._indexes(k)
@@ -399,14 +479,13 @@ class RecordingSink:
 
         return op
 
-    def _limits_op(self, lane: str, k: NDArray[np.int64], u_max: float) -> Op:
-        ends = np.unique(k[[0, -1]])
-        indexes = self._indexes(ends)
+    def _limits_op(self, lane: str, k: NDArray[np.int64], values: NDArray[np.float64]) -> Op:
+        indexes = self._indexes(k)
 
         def op(rec: rr.RecordingStream) -> None:
-            for name, value in (("u_max", u_max), ("u_min", -u_max)):
+            for name, sign in (("u_max", 1.0), ("u_min", -1.0)):
                 rec.send_columns(f"lanes/{lane}/control/{name}", indexes=indexes,
-                                 columns=rr.Scalars.columns(scalars=np.full(ends.size, value)), strict=True)
+                                 columns=rr.Scalars.columns(scalars=sign * values), strict=True)
 
         return op
 
@@ -432,13 +511,15 @@ class RecordingSink:
         indexes = self._indexes(k[pick])
         base = self._colors.get(lane, PALETTE[0])
         m = pick.size
+        link_colors = np.full(m, packed(rgba(base)), dtype=np.uint32)
+        ghost_colors = np.full(m, packed(rgba(base, 0.3, 80)), dtype=np.uint32)
 
         def op(rec: rr.RecordingStream) -> None:
             rec.send_columns(f"lanes/{lane}/arm/link", indexes=indexes, columns=rr.LineStrips2D.columns(
-                strips=link, radii=np.full(m, 0.04 * length, dtype=np.float32), colors=[rgba(base)] * m,
+                strips=link, radii=np.full(m, 0.04 * length, dtype=np.float32), colors=link_colors,
                 draw_order=np.full(m, 2.0, dtype=np.float32)), strict=True)
             rec.send_columns(f"lanes/{lane}/arm/reference", indexes=indexes, columns=rr.LineStrips2D.columns(
-                strips=ghost, radii=np.full(m, 0.025 * length, dtype=np.float32), colors=[rgba(base, 0.3, 80)] * m,
+                strips=ghost, radii=np.full(m, 0.025 * length, dtype=np.float32), colors=ghost_colors,
                 draw_order=np.full(m, 1.0, dtype=np.float32)), strict=True)
 
         return op
@@ -451,14 +532,23 @@ class RecordingSink:
         sc = self._need_scenario()
         if scenario is not None:
             self._scenario = scenario
-        k = np.array([max(0, round(t / sc.ts))], dtype=np.int64)
-        indexes = self._indexes(k)
+        if self._closed:
+            raise sim_core.RunStateError(f"the recording of run {self.run_id} is closed")
+        event = (max(0, round(t / sc.ts)), text, level)
+        if self._live is not None:
+            self._live.submit(self._events_op([event]))
+        self._pending_events.append(event)  # to the file with the next batch of chunks: one call for many
+
+    def _events_op(self, events: Sequence[tuple[int, str, str]]) -> Op:
+        indexes = self._indexes(np.array([k for k, _, _ in events], dtype=np.int64))
+        texts = [text for _, text, _ in events]
+        levels = [level for _, _, level in events]
 
         def op(rec: rr.RecordingStream) -> None:
-            rec.send_columns("events", indexes=indexes, columns=rr.TextLog.columns(text=[text], level=[level]),
+            rec.send_columns("events", indexes=indexes, columns=rr.TextLog.columns(text=texts, level=levels),
                              strict=True)
 
-        self._emit(op)
+        return op
 
     def finish(self, metrics: Mapping[str, Mapping[str, float]], message: str = "") -> list[str]:
         """Log the metrics (a static table, and per lane static values) and close; returns warnings."""
@@ -482,6 +572,7 @@ class RecordingSink:
             return list(self.warnings)
         self._closed = True
         try:
+            self._flush_file()
             self._rec.flush(timeout_sec=120.0)
         finally:
             self._rec.disconnect()

@@ -31,7 +31,16 @@ from rerun.error_utils import RerunWarning
 from support import free_port
 
 import sim_core
-from server.rerun_sink import ARM_HZ, ARM_SPACING, DEFAULT_SIGNALS, GROUP_OF, RecordingSink, entity, write_recording
+from server.rerun_sink import (
+    ARM_HZ,
+    ARM_SPACING,
+    DEFAULT_SIGNALS,
+    FILE_BATCH_SAMPLES,
+    GROUP_OF,
+    RecordingSink,
+    entity,
+    write_recording,
+)
 
 RUN_ID = "0123456789abcdef"
 LIVE_ID = "fedcba9876543210"
@@ -277,6 +286,46 @@ def test_a_chunked_run_with_a_live_retune(chunked: Chunked) -> None:
     assert k.tolist() == [1000] and t_ns.tolist() == [1_000_000_000]
     k, _, u_max = rec.scalars("lanes/adrc/control/u_max")  # the limit lines follow the retune
     assert np.all(u_max[k < 1000] == 12.0) and np.all(u_max[k >= 1000] == 10.0)
+
+
+def test_a_live_run_in_frames_keeps_every_sample_in_few_file_chunks(tmp_path: Path) -> None:
+    """A worker hands the sink a frame of samples at a time (33 at 30 frames/s); the file gets them joined in
+    batches of ``FILE_BATCH_SAMPLES``: every sample of every signal, the arm at ``ARM_HZ``, the limits whole."""
+    run = sim_core.Run(sim_core.preset("demo", {"duration": 6.0}))
+    frame = 33
+    with RecordingSink(tmp_path / "frames.rrd", LIVE_ID) as sink:
+        sink.start(run.scenario)
+        while not run.done:
+            if run.k % 990 == 0:  # events come between chunks, as retunes do; joined in the file as well
+                sink.log_event(run.t, f"note at sample {run.k}")
+            sink.log_chunk(run.advance(frame))
+        assert sink.finish(run.metrics()) == []
+        with pytest.raises(sim_core.RunStateError, match="closed"):
+            sink.log_chunk(sim_core.Chunk(run.k, np.zeros(0), {}, {}))
+    rec = read(tmp_path / "frames.rrd")
+    res, sc = run.result(), run.scenario
+    n = sc.n_samples
+    per_batch = -(-FILE_BATCH_SAMPLES // frame) * frame  # whole frames up to at least FILE_BATCH_SAMPLES
+    assert n > per_batch  # the run spans more than one batch
+    stride = round(1.0 / (ARM_HZ * sc.ts))
+    for lane, lane_res in res.lanes.items():
+        signals = lane_res.signals
+        assert signals is not None
+        for sig in DEFAULT_SIGNALS:
+            k, t_ns, values = rec.scalars(entity(lane, sig))
+            assert k.tolist() == list(range(n)) and np.array_equal(t_ns, k * STEP_NS), (lane, sig)
+            np.testing.assert_array_equal(values, signals[sig], err_msg=f"{lane} {sig}")
+            assert len(rec.timed[f"/{entity(lane, sig)}"]) == -(-n // per_batch)  # one file chunk a batch
+        k, _, strips = rec.column(f"lanes/{lane}/arm/link", "LineStrips2D:strips")
+        assert k.tolist() == list(range(0, n, stride))
+        tips = np.array([row[0][1] for row in strips])
+        x0 = list(res.lanes).index(lane) * ARM_SPACING * sc.plant.L
+        np.testing.assert_allclose(tips[:, 0], x0 + sc.plant.L * np.sin(signals["q_link"][k]), atol=1e-6)
+        k, _, u_max = rec.scalars(f"lanes/{lane}/control/u_max")
+        assert k[0] == 0 and k[-1] == n - 1 and np.all(u_max == sc.plant.u_max)
+    k, t_ns, text = rec.column("events", "TextLog:text")
+    assert k.tolist() == list(range(0, n, 990)) and np.array_equal(t_ns, k * STEP_NS)
+    assert text == [[f"note at sample {i}"] for i in k]
 
 
 def test_a_diverged_lane_has_the_samples_its_result_keeps(tmp_path: Path) -> None:
