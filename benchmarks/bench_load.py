@@ -1,14 +1,15 @@
 """Load test of ``pm1r serve`` on loopback: the configured maximum of live runs at real time, several WebSocket
 clients on each, a steady stream of REST calls, and one deliberately stalled client.
 
-    python benchmarks/bench_load.py [--window 20] [--clients 3] [--rest-rate 20] [--json out.json]
+    python benchmarks/bench_load.py [--runs N] [--window 20] [--clients 3] [--rest-rate 20] [--json out.json]
 
 A real ``pm1r serve`` starts on a free loopback port in a temporary data directory (its defaults otherwise:
 ``PM1R_MAX_LIVE_RUNS`` live runs, ``PM1R_FRAME_RATE`` frames per second, ``PM1R_CLIENT_QUEUE`` frames per
-client). It runs ``max_live_runs`` live runs of the demo at realtime_factor 1, each watched by ``--clients``
-clients that read every frame: one takes every signal at full rate, one what the dashboard asks for (its nine
-drawn signals, its decimation, the history first), one two signals at full rate, and so on in turn. A REST task
-sends ``--rest-rate`` requests per second in turn: GET a run, GET the list of runs, PATCH a gain of a run.
+client). It runs ``max_live_runs`` live runs of the demo (``--runs N``: N of them) at realtime_factor 1, each
+watched by ``--clients`` clients that read every frame: one takes every signal at full rate, one what the dashboard
+asks for (its nine drawn signals, its decimation, the history first), one two signals at full rate, and so on in
+turn. A REST task sends ``--rest-rate`` requests per second in turn: GET a run, GET the list of runs, PATCH a gain
+of a run.
 After ``--window`` seconds of that, one more client connects to the first run and never reads (a raw socket with
 a small receive buffer, after the WebSocket handshake), and the same figures are taken over another window.
 
