@@ -529,11 +529,11 @@ class RecordingSink:
 
         ``scenario``: the scenario in force from then on, if it changed (the saturation limits follow it).
         """
+        if self._closed:
+            raise sim_core.RunStateError(f"the recording of run {self.run_id} is closed")
         sc = self._need_scenario()
         if scenario is not None:
             self._scenario = scenario
-        if self._closed:
-            raise sim_core.RunStateError(f"the recording of run {self.run_id} is closed")
         event = (max(0, round(t / sc.ts)), text, level)
         if self._live is not None:
             self._live.submit(self._events_op([event]))
