@@ -6,7 +6,7 @@
 // (the band each lane's answer gives), is said not to be described by the linear view.
 
 import { api } from './api.js';
-import { laneColor, laneTitle } from './catalog.js';
+import { laneColor, laneTextColor, laneTitle } from './catalog.js';
 import { analysisGuide } from './learn.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
@@ -219,7 +219,7 @@ export class AnalysisPanel {
       const span = document.createElement('span');
       span.className = 'lane-margins';
       span.dataset.lane = lane;
-      span.style.color = laneColor(lane, l.controller);
+      span.style.color = laneTextColor(lane, l.controller);
       span.textContent = `${laneTitle(lane)}: ${l.stable ? 'stable' : 'UNSTABLE'}, phase margin ${fmt(m.phase_margin_deg)}° `
         + `at ${fmt(m.gain_crossover_rad_s)} rad/s, gain margin ${fmt(m.gain_margin_db)} dB`
         + (l.open_loop_unstable ? ` (${l.open_loop_unstable} unstable open-loop poles: read the poles, not the margins)` : '');

@@ -1,7 +1,7 @@
 // The PM1R link of each lane as a drawing: the pivot, the link at its angle (0 hangs down, as gravity pulls it) and
 // a grey ghost where the reference wants it. SVG, redrawn from the latest sample (or the one under the cursor).
 
-import { laneColor, laneTitle } from './catalog.js';
+import { laneColor, laneTextColor, laneTitle } from './catalog.js';
 import { el, svg } from './dom.js';
 import { fmt } from './plot.js';
 
@@ -34,7 +34,7 @@ export class Arms {
       const mass = svg('circle', { cx: 60, cy: 60 + R, r: 8, fill: color });
       drawing.append(ghost, link, mass, svg('circle', { cx: 60, cy: 60, r: 5, fill: '#1b2330' }));
       const angle = el('span', { className: 'angle', text: 'q = –' });
-      const cap = el('figcaption', {}, [el('strong', { style: `color: ${color}`, text: laneTitle(lane) }), ' ', angle]);
+      const cap = el('figcaption', {}, [el('strong', { style: `color: ${laneTextColor(lane, controllers[lane])}`, text: laneTitle(lane) }), ' ', angle]);
       this.root.append(el('figure', { className: 'arm', 'data-lane': lane }, [drawing, cap]));
       this.items.set(lane, { ghost, link, mass, angle });
     }

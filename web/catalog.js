@@ -9,12 +9,20 @@ export const LANE_SUBTITLES = {
   pd: 'the baseline: the same PD law with no disturbance estimate',
 };
 export const LANE_COLORS = { adrc: '#1f77b4', mfc: '#ff7f0e', pd: '#2ca02c' };
+/** Darker shades of the lane colours for text: at least 4.5:1 (WCAG AA) on the page's white and grey; lines keep
+ * the lane colours themselves. */
+export const LANE_TEXT_COLORS = { adrc: '#1a6aa0', mfc: '#a64d00', pd: '#1e7b1e' };
 /** The colour of a lane the catalogue does not know (and of no controller it knows either). */
 export const FALLBACK_COLOR = '#7f7f7f';
 
 /** A lane's colour: its own, else its controller's, else the fallback. */
 export function laneColor(lane, controller = null) {
   return LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? FALLBACK_COLOR;
+}
+
+/** A lane's colour for text (WCAG AA on the page's backgrounds): its own, else its controller's, else a grey. */
+export function laneTextColor(lane, controller = null) {
+  return LANE_TEXT_COLORS[lane] ?? LANE_TEXT_COLORS[controller] ?? '#5f6b7a';
 }
 
 /** A lane's title ("ADRC"), or its name when the catalogue does not know it. */

@@ -1,7 +1,7 @@
 // The scenario panel and the lane cards: every control is bound to one dotted path of the scenario (the server's
 // override syntax), shows its unit and a one-line explanation, and shows the server's error about it in words.
 
-import { DIST_UNITS, LANE_COLORS, LANE_SUBTITLES, LANE_TITLES, LANES } from './catalog.js';
+import { DIST_UNITS, LANE_COLORS, LANE_SUBTITLES, LANE_TEXT_COLORS, LANE_TITLES, LANES } from './catalog.js';
 import { el, setText } from './dom.js';
 import { fromPos, LANE_PARAMS, MAX_TERMS, NEW_TERM, POS, SCENARIO_FIELDS, TERM_KEYS, termField, toPos } from './fields.js';
 import { getPath } from './scenario.js';
@@ -68,7 +68,7 @@ export class Controls {
       const toggle = el('input', { type: 'checkbox', id: `lane-${lane}`, 'aria-describedby': `lane-${lane}-sub` });
       const body = el('div', { className: 'lane-body' });
       for (const p of LANE_PARAMS[lane]) body.append(this.field(`lanes.${lane}.${p.key}`, p));
-      const card = el('div', { className: `lane-card lane-${lane}`, 'data-path': `lanes.${lane}`, style: `--lane: ${LANE_COLORS[lane]}` }, [
+      const card = el('div', { className: `lane-card lane-${lane}`, 'data-path': `lanes.${lane}`, style: `--lane: ${LANE_COLORS[lane]}; --lane-text: ${LANE_TEXT_COLORS[lane]}` }, [
         el('div', { className: 'lane-head' }, [
           el('label', { for: `lane-${lane}`, className: 'lane-toggle' }, [toggle, el('strong', { text: LANE_TITLES[lane] })]),
           el('p', { className: 'lane-sub', id: `lane-${lane}-sub`, text: LANE_SUBTITLES[lane] }),

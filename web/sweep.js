@@ -268,7 +268,7 @@ function heatMap(lane, data, grid, sc) {
   const m = { l: 64, r: 8, t: 8, b: 46 };
   const cw = (W - m.l - m.r) / n0;
   const ch = (H - m.t - m.b) / n1;
-  const root = svg('svg', { viewBox: `0 0 ${W} ${H}`, class: 'heat', 'data-lane': lane, role: 'img',
+  const root = svg('svg', { viewBox: `0 0 ${W} ${H}`, class: 'heat', 'data-lane': lane, role: 'group',
     'aria-label': `${lane}: ${grid.metric} over ${ax0.path} and ${ax1.path}` });
   // tick labels thinned to those that fit side by side (about 7 px a character at the page's font size)
   const widest = Math.max(...ax0.values.map((v) => label(v).length));
