@@ -3,7 +3,7 @@
 
 import { DIST_UNITS, LANE_COLORS, LANE_SUBTITLES, LANE_TEXT_COLORS, LANE_TITLES, LANES } from './catalog.js';
 import { el, setText } from './dom.js';
-import { fromPos, LANE_PARAMS, MAX_TERMS, NEW_TERM, POS, SCENARIO_FIELDS, TERM_KEYS, termField, toPos } from './fields.js';
+import { fromPos, LANE_PARAMS, MAX_TERMS, NEW_TERM, POS, SCENARIO_FIELDS, TERM_KEYS, termField, toPos, valueText } from './fields.js';
 import { getPath } from './scenario.js';
 
 
@@ -94,6 +94,7 @@ export class Controls {
     const unit = el('span', { className: 'unit', text: f.unit ?? '' });
     const row = el('div', { className: 'field', 'data-path': path });
     let update;
+    let say = null;
     if (f.kind === 'select') {
       const select = el('select', { id, 'aria-describedby': helpId },
         f.options.map(([value, text]) => el('option', { value, text })));
@@ -104,9 +105,12 @@ export class Controls {
       const range = el('input', { type: 'range', min: 0, max: POS, step: 1, 'aria-label': `${f.label} ${f.name ?? ''} slider`.trim(),
         'aria-describedby': helpId });
       const number = el('input', { type: 'number', id, step: f.int ? 1 : 'any', inputmode: 'decimal', 'aria-describedby': helpId });
+      // the slider says its value with the unit shown beside it ("149 rad/s"), not its 0..POS position
+      say = (v) => range.setAttribute('aria-valuetext', valueText(v, unit.textContent));
       range.addEventListener('input', () => {
         const v = fromPos(f, Number(range.value));
         number.value = String(v);
+        say(v);
         this.onChange(path, v, { sliding: true });
       });
       number.addEventListener('change', () => {
@@ -114,17 +118,20 @@ export class Controls {
         const v = f.int ? Math.round(Number(number.value)) : Number(number.value);
         if (!Number.isFinite(v)) return;
         range.value = String(toPos(f, v));
+        say(v);
         this.onChange(path, v);
       });
       update = (v) => {
+        say(v);
         if (v === undefined || v === null) { number.value = ''; return; }
         number.value = String(v);
         range.value = String(toPos(f, v));
       };
       row.append(label, el('div', { className: 'inputs' }, [range, number, unit]));
     }
-    row.append(el('p', { className: 'help', id: helpId, text: f.help }), el('p', { className: 'error', role: 'alert', hidden: true }));
-    this.fields.set(path, { f, row, update, unit });
+    row.append(el('p', { className: 'help', id: helpId, text: f.help }),
+      el('p', { className: 'error', id: `${id}-error`, role: 'alert', hidden: true }));
+    this.fields.set(path, { f, row, update, unit, say });
     return row;
   }
 
@@ -176,8 +183,11 @@ export class Controls {
     this.scenario = scenario;
     const dim = (path, off) => this.fields.get(path)?.row.classList.toggle('dim', off);
     const disturbance = (prefix, term) => {
-      const unit = this.fields.get(`${prefix}.amplitude`)?.unit;
-      if (unit) unit.textContent = DIST_UNITS[term?.where ?? 'output'] ?? '';
+      const amplitude = this.fields.get(`${prefix}.amplitude`);
+      if (amplitude) {
+        amplitude.unit.textContent = DIST_UNITS[term?.where ?? 'output'] ?? '';
+        amplitude.say?.(term?.amplitude); // the slider says the new unit too
+      }
       dim(`${prefix}.frequency`, term?.kind !== 'sine');
       dim(`${prefix}.phase`, term?.kind !== 'sine');
       dim(`${prefix}.t0`, term?.kind === 'constant' || term?.kind === 'none');
@@ -225,6 +235,7 @@ export class Controls {
     box.textContent = message;
     box.hidden = false;
     row.classList.add('invalid');
+    markInvalid(row, box, true);
     const details = row.closest('details');
     if (details) details.open = true;
     return true;
@@ -234,7 +245,7 @@ export class Controls {
     const row = this.rowFor(path);
     if (!row) return;
     const box = row.querySelector(':scope > .error');
-    if (box) { box.hidden = true; box.textContent = ''; }
+    if (box) { box.hidden = true; box.textContent = ''; markInvalid(row, box, false); }
     row.classList.remove('invalid');
   }
 
@@ -242,7 +253,7 @@ export class Controls {
     for (const row of this.root.querySelectorAll('.invalid')) {
       row.classList.remove('invalid');
       const box = row.querySelector(':scope > .error');
-      if (box) { box.hidden = true; box.textContent = ''; }
+      if (box) { box.hidden = true; box.textContent = ''; markInvalid(row, box, false); }
     }
   }
 
@@ -253,5 +264,22 @@ export class Controls {
     p.hidden = !text;
     setText(p, text ?? ''); // patched, not rewritten at every frame
     p.classList.toggle('bad', bad);
+  }
+}
+
+let errorIds = 0;
+
+/** Tie the error `box` of `row` to the row's own inputs (not those of the fields nested in it, as in a lane card):
+ * `aria-invalid` on them and the box's id in their `aria-describedby`, or both taken away again. */
+function markInvalid(row, box, invalid) {
+  if (!box.id) box.id = `error-${++errorIds}`;
+  const own = [...row.querySelectorAll('input, select')].filter((n) => n.closest('[data-path]') === row);
+  for (const input of own) {
+    const ids = (input.getAttribute('aria-describedby') ?? '').split(/\s+/).filter((t) => t && t !== box.id);
+    if (invalid) ids.push(box.id);
+    if (ids.length) input.setAttribute('aria-describedby', ids.join(' '));
+    else input.removeAttribute('aria-describedby');
+    if (invalid) input.setAttribute('aria-invalid', 'true');
+    else input.removeAttribute('aria-invalid');
   }
 }

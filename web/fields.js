@@ -126,3 +126,10 @@ export function fromPos(f, pos) {
   v = Number(v.toFixed(Math.min(6, digits)));
   return v;
 }
+
+/** What a slider says to a screen reader: its value and unit ("149 rad/s"), not its 0..POS position. */
+export function valueText(value, unit = '') {
+  if (value === undefined || value === null || !Number.isFinite(Number(value))) return 'not set';
+  const n = Number(Number(value).toPrecision(6)); // no float noise such as 0.30000000000000004
+  return unit ? `${n} ${unit}` : String(n);
+}

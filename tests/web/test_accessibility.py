@@ -88,3 +88,62 @@ def test_axe_passes_the_sweep_page_with_its_heat_maps(browser: Any, server: Serv
         assert violations(page) == []
     finally:
         context.close()
+
+
+SAID = """() => [...document.querySelectorAll('.field[data-path] input[type=range]')].map(r => {
+    const row = r.closest('.field');
+    return [row.dataset.path, r.getAttribute('aria-valuetext'), row.querySelector('input[type=number]').value,
+            row.querySelector('.unit').textContent, r.value];
+})"""
+
+
+def test_every_slider_says_its_value_and_unit_and_follows_the_keyboard(page: Any, server: Served) -> None:
+    page.select_option("#preset", "C2")
+    page.wait_for_function("() => window.pm1r.presetName === 'C2'")
+    sliders = page.evaluate(SAID)
+    assert len(sliders) > 10
+    for path, said, number, unit, _ in sliders:
+        assert said == (f"{float(number):g} {unit}".strip() if number else "not set"), path
+    # moved by the keyboard, the omega slider says the value its number field and the scenario now hold
+    range_ = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
+    before = range_.get_attribute("aria-valuetext")
+    range_.focus()
+    for _ in range(5):
+        page.keyboard.press("ArrowRight")
+    said = range_.get_attribute("aria-valuetext")
+    omega = page.evaluate("() => window.pm1r.scenario.lanes.adrc.omega")
+    assert said != before and said == f"{omega:g} rad/s"
+    assert said.split()[0] != range_.input_value()  # the value, not the slider's 0..1000 position
+    # the unit of a disturbance's amplitude follows where it enters, and the slider says it
+    page.evaluate("() => document.querySelectorAll('details').forEach(d => { d.open = true; })")
+    page.select_option("#f-disturbance-where", "input")
+    amplitude = page.locator('[data-path="disturbance.amplitude"] input[type=range]')
+    page.wait_for_function("el => el.getAttribute('aria-valuetext').endsWith(' V')", arg=amplitude.element_handle())
+
+
+def test_a_field_error_is_tied_to_its_input_and_untied_when_fixed(page: Any, server: Served) -> None:
+    page.select_option("#preset", "C1")
+    page.wait_for_function("() => window.pm1r.presetName === 'C1'")
+    box = page.locator('[data-path="lanes.adrc.omega"] input[type=number]')
+    box.fill("2500")
+    box.press("Tab")
+    page.click("#btn-start")
+    error = page.locator('[data-path="lanes.adrc.omega"] > .error')
+    error.wait_for(state="visible")
+    error_id = error.get_attribute("id")
+    assert error_id
+    for control in (box, page.locator('[data-path="lanes.adrc.omega"] input[type=range]')):
+        assert control.get_attribute("aria-invalid") == "true"
+        assert error_id in (control.get_attribute("aria-describedby") or "").split()
+    # what a screen reader says for the field: its help and the error, found through the input itself
+    described = page.evaluate("""el => el.getAttribute('aria-describedby').split(' ')
+        .map(id => document.getElementById(id).textContent).join(' ')""", box.element_handle())
+    assert "2500" in described and error.inner_text() in described
+    # no other field is marked
+    assert page.locator("[aria-invalid=true]").count() == 2
+    box.fill("300")
+    box.press("Tab")
+    assert error.is_hidden()
+    assert box.get_attribute("aria-invalid") is None
+    assert error_id not in (box.get_attribute("aria-describedby") or "").split()
+    assert page.locator("[aria-invalid=true]").count() == 0

@@ -1,7 +1,7 @@
 import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
-import { fromPos, LANE_PARAMS, POS, SCENARIO_FIELDS, termField, toPos } from '../fields.js';
+import { fromPos, LANE_PARAMS, POS, SCENARIO_FIELDS, termField, toPos, valueText } from '../fields.js';
 
 const sliders = [...Object.values(LANE_PARAMS).flat(), ...Object.values(SCENARIO_FIELDS).flat()]
   .filter((f) => f.kind !== 'select');
@@ -33,4 +33,15 @@ test('the fields of an extra term are the main term\'s, at the term\'s path', ()
   const main = SCENARIO_FIELDS.disturbance.find((m) => m.path === 'disturbance.amplitude');
   assert.equal(f.path, 'disturbance.extra.1.amplitude');
   assert.deepEqual([f.min, f.max, f.unit], [main.min, main.max, main.unit]);
+});
+
+test('a slider says its value and unit, not its position', () => {
+  const f = LANE_PARAMS.adrc.find((x) => x.key === 'omega');
+  const pos = 595;
+  const v = fromPos(f, pos);
+  assert.equal(valueText(v, 'rad/s'), `${v} rad/s`);
+  assert.notEqual(valueText(v, 'rad/s'), String(pos));
+  assert.equal(valueText(0.1 + 0.2, 'V'), '0.3 V');
+  assert.equal(valueText(12, ''), '12');
+  assert.equal(valueText(null, 'V'), 'not set');
 });
