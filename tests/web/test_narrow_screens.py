@@ -1,0 +1,114 @@
+"""The dashboard on a phone (390 x 844) and a tablet (768 x 1024), in headless Chromium with touch and a mobile
+viewport, against a real ``pm1r serve``: while a run goes nothing is wider than the screen, a chart and the
+Start/Pause controls are in the first screen and not covered, every touch target is at least 44 px, a slider tapped
+with a finger retunes the live run, and axe-core finds nothing serious at that size. The wide layout is what the
+other browser tests see (1600 px)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from support import DEADLINE_S, Served, wait_for
+from test_accessibility import violations
+
+SCREENS = {"phone": (390, 844), "tablet": (768, 1024)}
+
+# Elements that reach past the right edge of the screen, but for those clipped by a box that scrolls or hides
+# what overflows it (the metrics table scrolls inside its own card when it must).
+OVERFLOWING = """() => {
+    const W = window.innerWidth;
+    const clips = (a) => ['auto', 'scroll', 'hidden', 'clip'].includes(getComputedStyle(a).overflowX);
+    const clipped = (el) => {
+        for (let a = el.parentElement; a && a !== document.body; a = a.parentElement) if (clips(a)) return true;
+        return false;
+    };
+    return [...document.querySelectorAll('body *')].filter(el => {
+        const r = el.getBoundingClientRect();
+        return r.width > 0 && r.right > W + 0.5 && !clipped(el);
+    }).map(el => el.tagName.toLowerCase() + (el.id ? '#' + el.id : '') + '.' + el.className);
+}"""
+
+# Every control a finger may hit, as the box it is hit in (a checkbox's label), when smaller than 44 x 44 px.
+SMALL_TARGETS = """() => [...document.querySelectorAll('button, select, input, summary, a[href]')]
+    .filter(el => el.offsetParent !== null || el.closest('.switch'))
+    .map(el => [el, (el.type === 'checkbox' && el.labels?.length) ? el.labels[0] : el])
+    .map(([el, hit]) => [el, hit.getBoundingClientRect()])
+    .filter(([el, r]) => r.width > 0 && r.right > 0 && (r.width < 44 || r.height < 44))
+    .map(([el, r]) => `${el.outerHTML.slice(0, 70)} ${Math.round(r.width)}x${Math.round(r.height)}`)"""
+
+# Whether the element's box is inside the screen and what is drawn at its centre is the element itself (for a
+# chart's canvas: its chart, whose cursor layer lies over the canvas).
+IN_FIRST_SCREEN = """el => {
+    const r = el.getBoundingClientRect();
+    const inside = r.top >= 0 && r.left >= 0 && r.bottom <= window.innerHeight && r.right <= window.innerWidth;
+    const hit = document.elementFromPoint(r.left + r.width / 2, r.top + Math.min(r.height / 2, 40));
+    return inside && window.scrollY === 0 && (el.closest('.uplot') ?? el).contains(hit);
+}"""
+
+
+@pytest.fixture(params=list(SCREENS))
+def small_page(request: pytest.FixtureRequest, browser: Any, server: Served) -> Iterator[Any]:
+    width, height = SCREENS[request.param]
+    context = browser.new_context(viewport={"width": width, "height": height}, has_touch=True, is_mobile=True)
+    context.set_default_timeout(DEADLINE_S * 1000)
+    page = context.new_page()
+    page.goto(server.base + "/")
+    page.wait_for_selector("body[data-ready='1']")
+    page.select_option("#preset", "C2")
+    page.wait_for_function("() => window.pm1r.presetName === 'C2'")
+    yield page
+    context.close()
+
+
+def run(page: Any) -> str:
+    duration = page.locator('[data-path="duration"] input[type=number]')
+    duration.fill("60")  # long enough to go on while it is checked
+    duration.press("Tab")
+    page.evaluate("() => window.scrollTo(0, 0)")
+    page.tap("#btn-start")
+    page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running' && window.pm1r.run.length > 0")
+    page.evaluate("() => window.scrollTo(0, 0)")
+    run_id: str = page.evaluate("() => window.pm1r.run.id")
+    return run_id
+
+
+def test_a_run_on_a_small_screen_has_its_chart_and_controls_in_view_and_nothing_sideways(small_page: Any) -> None:
+    page = small_page
+    width = page.viewport_size["width"]
+    run(page)
+    # a mobile viewport widens itself to content wider than the screen: it must stay the screen's width
+    assert page.evaluate("() => [window.innerWidth, document.documentElement.scrollWidth]") == [width, width]
+    assert page.evaluate(OVERFLOWING) == []
+    canvas = page.locator("#charts canvas").first
+    assert page.evaluate(IN_FIRST_SCREEN, canvas.element_handle())
+    for button in ("#btn-start", "#btn-pause", "#btn-stop"):
+        assert page.evaluate(IN_FIRST_SCREEN, page.locator(button).element_handle()), button
+    # scrolled down to the controllers, Pause is still in view (the bar stays at the bottom of the screen)
+    page.locator("#lanes").scroll_into_view_if_needed()
+    pause = page.locator("#btn-pause").bounding_box()
+    assert pause is not None and 0 <= pause["y"] and pause["y"] + pause["height"] <= page.viewport_size["height"]
+    assert page.evaluate(SMALL_TARGETS) == []
+    assert violations(page) == []
+
+
+def test_a_slider_tapped_on_a_small_screen_retunes_the_live_run(small_page: Any, server: Served) -> None:
+    page = small_page
+    run_id = run(page)
+    slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
+    slider.scroll_into_view_if_needed()
+    box = slider.bounding_box()
+    assert box is not None
+    before = page.evaluate("() => window.pm1r.scenario.lanes.adrc.omega")
+    page.touchscreen.tap(box["x"] + 0.8 * box["width"], box["y"] + box["height"] / 2)
+    page.wait_for_function("v => window.pm1r.scenario.lanes.adrc.omega !== v", arg=before)
+    omega = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
+
+    def patched() -> list[dict[str, Any]]:
+        return [e for e in server.run(run_id)["events"] if "lanes.adrc.omega" in e["overrides"]]
+
+    events = wait_for(patched, "the run's events to show the tapped omega")
+    assert events[-1]["overrides"]["lanes.adrc.omega"] == pytest.approx(omega)
+    assert omega > before  # tapped at 80 % of the slider, right of where it was
+    page.keyboard.press("Escape")
