@@ -6,10 +6,13 @@ other browser tests see (1600 px)."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
+from PIL import Image
 from support import DEADLINE_S, Served, wait_for
 from test_accessibility import violations
 
@@ -48,6 +51,21 @@ IN_FIRST_SCREEN = """el => {
 }"""
 
 
+def screenshot(page: Any, name: str) -> None:
+    """The first screen to $PM1R_SCREENSHOTS/<name> when set (docs/ is refreshed that way), in 128 colours: small
+    enough for the docs."""
+    target = os.environ.get("PM1R_SCREENSHOTS")
+    if not target:
+        return
+    Path(target).mkdir(parents=True, exist_ok=True)
+    path = Path(target) / name
+    page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+    page.screenshot(path=str(path), full_page=False)
+    with Image.open(path) as shot:
+        small = shot.convert("RGB").quantize(colors=128)
+    small.save(path, optimize=True)
+
+
 @pytest.fixture(params=list(SCREENS))
 def small_page(request: pytest.FixtureRequest, browser: Any, server: Served) -> Iterator[Any]:
     width, height = SCREENS[request.param]
@@ -78,6 +96,7 @@ def test_a_run_on_a_small_screen_has_its_chart_and_controls_in_view_and_nothing_
     page = small_page
     width = page.viewport_size["width"]
     run(page)
+    page.wait_for_function("() => window.pm1r.run.tReached >= 2")  # charts with something to show
     # a mobile viewport widens itself to content wider than the screen: it must stay the screen's width
     assert page.evaluate("() => [window.innerWidth, document.documentElement.scrollWidth]") == [width, width]
     assert page.evaluate(OVERFLOWING) == []
@@ -85,6 +104,7 @@ def test_a_run_on_a_small_screen_has_its_chart_and_controls_in_view_and_nothing_
     assert page.evaluate(IN_FIRST_SCREEN, canvas.element_handle())
     for button in ("#btn-start", "#btn-pause", "#btn-stop"):
         assert page.evaluate(IN_FIRST_SCREEN, page.locator(button).element_handle()), button
+    screenshot(page, f"dashboard-{'phone' if width < 500 else 'tablet'}.png")
     # scrolled down to the controllers, Pause is still in view (the bar stays at the bottom of the screen)
     page.locator("#lanes").scroll_into_view_if_needed()
     pause = page.locator("#btn-pause").bounding_box()
@@ -111,4 +131,20 @@ def test_a_slider_tapped_on_a_small_screen_retunes_the_live_run(small_page: Any,
     events = wait_for(patched, "the run's events to show the tapped omega")
     assert events[-1]["overrides"]["lanes.adrc.omega"] == pytest.approx(omega)
     assert omega > before  # tapped at 80 % of the slider, right of where it was
+    page.keyboard.press("Escape")
+
+
+def test_the_wide_layout_keeps_the_scenario_beside_the_charts_and_the_controls_on_top(page: Any) -> None:
+    """At 1600 px (the other browser tests' size) nothing of the narrow layout applies."""
+    page.select_option("#preset", "C2")
+    page.wait_for_function("() => window.pm1r.presetName === 'C2'")
+    page.click("#btn-start")
+    page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running' && window.pm1r.run.tReached >= 2")
+    scenario, charts, header, start = (page.locator(s).bounding_box()
+                                       for s in ("#scenario", ".charts-card", "header.top", "#btn-start"))
+    assert scenario["x"] + scenario["width"] <= charts["x"] and abs(scenario["y"] - charts["y"]) < 2
+    assert header["y"] <= start["y"] and start["y"] + start["height"] <= header["y"] + header["height"]
+    assert page.evaluate("() => getComputedStyle(document.querySelector('.run-controls')).position") == "static"
+    assert page.evaluate("() => getComputedStyle(document.querySelector('#btn-start')).minHeight") in ("auto", "0px")
+    screenshot(page, "dashboard-wide.png")
     page.keyboard.press("Escape")
