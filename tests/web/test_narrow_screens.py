@@ -148,3 +148,28 @@ def test_the_wide_layout_keeps_the_scenario_beside_the_charts_and_the_controls_o
     assert page.evaluate("() => getComputedStyle(document.querySelector('#btn-start')).minHeight") in ("auto", "0px")
     screenshot(page, "dashboard-wide.png")
     page.keyboard.press("Escape")
+
+
+def test_the_sweep_page_on_a_phone_fits_the_screen_with_its_plot(browser: Any, server: Served) -> None:
+    width, height = SCREENS["phone"]
+    context = browser.new_context(viewport={"width": width, "height": height}, has_touch=True, is_mobile=True)
+    try:
+        page = context.new_page()
+        page.set_default_timeout(DEADLINE_S * 1000)
+        page.goto(server.base + "/sweep.html")
+        page.wait_for_selector("body[data-ready='1']")
+        assert page.evaluate(SMALL_TARGETS) == []
+        page.select_option("#preset", "C3")
+        page.fill("#duration", "1")
+        while page.locator(".axis-row").count() > 1:
+            page.locator(".axis-remove").last.tap()
+        page.locator(".axis-path").first.fill("lanes.adrc.omega")
+        page.locator(".axis-values").first.fill("100,300")
+        page.tap("#btn-run")
+        page.wait_for_selector("#sweep-status[data-status='completed']", timeout=120_000)
+        page.wait_for_selector("body[data-drawn]")
+        assert page.evaluate("() => [window.innerWidth, document.documentElement.scrollWidth]") == [width, width]
+        assert page.evaluate(OVERFLOWING) == []
+        assert violations(page) == []
+    finally:
+        context.close()
