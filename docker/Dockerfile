@@ -7,7 +7,8 @@
 FROM node:20-slim AS web
 WORKDIR /src/web
 COPY web/package.json web/package-lock.json ./
-RUN npm ci --no-audit --no-fund
+# (--omit=dev: axe-core, a devDependency, is for the browser tests)
+RUN npm ci --omit=dev --no-audit --no-fund
 
 # --- the package in a virtual environment
 FROM python:3.11-slim AS build

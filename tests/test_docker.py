@@ -180,7 +180,8 @@ def test_npm_step_is_the_makefiles(stages: list[Stage], rules: dict[str, tuple[l
     rule, make_npm = one(install_steps(rules, "run"), lambda w: w[:1] == ["npm"], "npm command")
     (web,) = by_base(stages, "node:")
     npm_runs = [words for words in web.runs() if words[:1] == ["npm"]]
-    assert npm_runs == [make_npm]
+    # the image leaves out the devDependencies (axe-core: the browser tests'), and is otherwise the same install
+    assert npm_runs == [make_npm[:2] + ["--omit=dev"] + make_npm[2:]]
     # the web stage copies exactly the files the Makefile's npm step depends on, into the folder npm runs in
     prereqs = rules[rule][0]
     (workdir,) = web.args("WORKDIR")
