@@ -4,6 +4,7 @@
   (``server.main.create_app().openapi()``, built without starting the app), and the schema itself is shipped
   beside the site as ``openapi.json``.
 - ``<!-- CLI_HELP -->`` becomes the ``--help`` of ``pm1r`` and of each of its subcommands.
+- ``<!-- README -->`` (the home page) becomes the repository's README.md, its ``docs/`` links made the site's.
 """
 
 from __future__ import annotations
@@ -81,7 +82,14 @@ def _cli_markdown() -> str:
     return "\n".join(parts)
 
 
+def _readme_markdown() -> str:
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    return re.sub(r"\]\(docs/", "](", text)
+
+
 def on_page_markdown(markdown: str, **kwargs: Any) -> str:
+    if "<!-- README -->" in markdown:
+        markdown = markdown.replace("<!-- README -->", _readme_markdown())
     if "<!-- OPENAPI_ENDPOINTS -->" in markdown:
         markdown = markdown.replace("<!-- OPENAPI_ENDPOINTS -->", _endpoints_markdown(_openapi()))
     if "<!-- CLI_HELP -->" in markdown:
