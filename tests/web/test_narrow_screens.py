@@ -173,3 +173,23 @@ def test_the_sweep_page_on_a_phone_fits_the_screen_with_its_plot(browser: Any, s
         assert violations(page) == []
     finally:
         context.close()
+
+
+def test_a_server_with_finished_runs_keeps_the_run_bar_on_a_small_screen(small_page: Any, server: Served) -> None:
+    """The history's table of finished runs (a classroom server has many) is wider than a phone: it scrolls in its
+    own card, so that it neither widens the layout viewport (which pushed the fixed run bar below the screen and
+    under the charts) nor leaves its download links under 44 px."""
+    import httpx
+
+    for _ in range(2):
+        httpx.post(server.base + "/api/runs", json={"preset": "C2", "mode": "batch"}, timeout=DEADLINE_S)
+    page = small_page
+    width = page.viewport_size["width"]
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    page.wait_for_selector("table.history")
+    assert page.evaluate("() => [window.innerWidth, document.documentElement.scrollWidth]") == [width, width]
+    assert page.evaluate(SMALL_TARGETS) == []
+    run(page)
+    for button in ("#btn-start", "#btn-pause", "#btn-stop"):
+        assert page.evaluate(IN_FIRST_SCREEN, page.locator(button).element_handle()), button
