@@ -282,7 +282,8 @@ def test_live_runs_start_on_a_spare_worker(client: TestClient, until_status: Unt
 
 def test_a_live_runs_changed_pace_is_kept_when_it_is_saved(client: TestClient, until_status: Until,
                                                             poll: Any) -> None:
-    run = create(client, preset="C1", mode="live", realtime_factor=20, overrides={"duration": 1.0})
+    # 2 s of wall clock at the first pace, so that the PATCH arrives while it runs however loaded the machine is
+    run = create(client, preset="C1", mode="live", realtime_factor=2, overrides={"duration": 4.0})
     url = f"/api/runs/{run['id']}"
     until_status(client, run["id"], ("running",))
     r = client.patch(url, json={"realtime_factor": 40})
