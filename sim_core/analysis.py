@@ -396,15 +396,9 @@ def _build_z(lane: ADRC | MFC | PD, pl: _Plant, ts: float, z: CArray, unity: boo
     out["e"] = e_row
     neg = 0
     if isinstance(lane, ADRC):
-        eso = discretize(lane.omega, lane.beta_hat, lane.order, ts, lane.discretization)
+        eso, Ao, Kc = _eso_recursion(lane, ts)
         n = lane.order
-        Lc, Lp, Phi, Gam = eso.Lc, eso.Lp, eso.Phi, eso.Gamma
-        # corrected state xc = (I - Lc e0') xh + Lc y; u from xc (eqs. (9), (19)); xh(n+1) = Phi xc + Gam u
-        # + Lp (y - xc0), so xh(n+1) = Ao xh + Kc y + Gam u
-        e0 = np.zeros(n)
-        e0[0] = 1.0
-        Ao = Phi @ (np.eye(n) - np.outer(Lc, e0)) - (1.0 - Lc[0]) * np.outer(Lp, e0)
-        Kc = Phi @ Lc + (1.0 - Lc[0]) * Lp
+        Lc, Gam = eso.Lc, eso.Gamma
         # b u + kp y + kd xc1 + xc2 = r'' + kp r + kd r'
         gy = lane.kp + lane.kd * Lc[1] + Lc[2]
         M[:, row, _UC] = lane.beta_hat
@@ -603,13 +597,9 @@ def _controller_ss(lane: ADRC | MFC | PD, pl: _Plant, ts: float) -> Any:
     import control as ct
 
     if isinstance(lane, ADRC):
-        eso = discretize(lane.omega, lane.beta_hat, lane.order, ts, lane.discretization)
+        eso, Ao, Kc = _eso_recursion(lane, ts)
         n = lane.order
-        Lc, Lp, Phi, Gam = eso.Lc, eso.Lp, eso.Phi, eso.Gamma
-        e0 = np.zeros(n)
-        e0[0] = 1.0
-        Ao = Phi @ (np.eye(n) - np.outer(Lc, e0)) - (1.0 - Lc[0]) * np.outer(Lp, e0)
-        Kc = Phi @ Lc + (1.0 - Lc[0]) * Lp
+        Lc, Gam = eso.Lc, eso.Gamma
         # eqs. (9), (19) from the corrected state xc = xh + Lc (y - xh0): u = -(kp y + kd xc1 + xc2) / b
         Cu = np.zeros(n)
         Cu[0] = lane.kd * Lc[1] + Lc[2]
@@ -781,6 +771,19 @@ def disturbance_input(scenario: Scenario) -> str | None:
     """The input where the scenario's (first) disturbance term enters, or None without one."""
     terms = scenario.disturbance.terms()
     return WHERE_INPUT[terms[0].where] if terms else None
+
+
+def _eso_recursion(lane: ADRC, ts: float) -> tuple[Any, Array, Array]:
+    """The lane's discrete ESO and its recursion in the predicted state: with the corrected state
+    xc = (I - Lc e0') xh + Lc y (u from xc, eqs. (9), (19)) and xh(n+1) = Phi xc + Gam u + Lp (y - xc0),
+    xh(n+1) = Ao xh + Kc y + Gam u. Returns (eso, Ao, Kc)."""
+    eso = discretize(lane.omega, lane.beta_hat, lane.order, ts, lane.discretization)
+    Lc, Lp, Phi = eso.Lc, eso.Lp, eso.Phi
+    e0 = np.zeros(lane.order)
+    e0[0] = 1.0
+    Ao = Phi @ (np.eye(lane.order) - np.outer(Lc, e0)) - (1.0 - Lc[0]) * np.outer(Lp, e0)
+    Kc = Phi @ Lc + (1.0 - Lc[0]) * Lp
+    return eso, Ao, Kc
 
 
 def analyze(scenario: Scenario, omega: ArrayLike | None = None, inputs: Sequence[str] = INPUTS,
