@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+TEST_STAMP := $(VENV)/.installed-test
 
 .PHONY: run test check chromium docs bench load reproduce reproduce-docs clean
 
@@ -10,9 +11,15 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 
+# `make run` installs what the server needs, no more; the test tools (Playwright, mypy, schemathesis, MkDocs...)
+# come with the first `make test`, `make check` or `make docs`
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -e '.[test]'
+	$(BIN)/python -m pip install -e .
 	touch $(STAMP)
+
+$(TEST_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -e '.[test]'
+	touch $(TEST_STAMP)
 
 # the kernels compiled (or loaded from numba's cache) right after installing, so that no first run waits for them
 .PHONY: warmup
@@ -36,7 +43,7 @@ chromium:
 	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; }; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
-test: $(STAMP) $(WEB_STAMP) chromium warmup
+test: $(TEST_STAMP) $(WEB_STAMP) chromium warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest
@@ -45,13 +52,13 @@ test: $(STAMP) $(WEB_STAMP) chromium warmup
 # browser, no server process, no cold compile (docs/testing.md: under a minute on a warm machine)
 CHECK_TESTS := tests/sim_core tests/test_imports.py \
   --deselect tests/sim_core/test_compile.py::test_each_kernel_is_compiled_once_and_only_when_it_is_used
-check: $(STAMP)
+check: $(TEST_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -q $(CHECK_TESTS)
 
 # the documentation site (MkDocs + Material, mkdocs.yml) into build/docs; --strict: a broken link is an error
-docs: $(STAMP)
+docs: $(TEST_STAMP)
 	$(BIN)/mkdocs build --strict --site-dir build/docs
 
 bench: $(STAMP)

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import ctypes
 import gc
 import sys
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -49,8 +50,9 @@ def _settle_memory() -> None:
             pass
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """The app; ``settings`` for tests and the CLI, else built from PM1R_* variables in the lifespan."""
+def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | None = None) -> FastAPI:
+    """The app; ``settings`` for tests and the CLI, else built from PM1R_* variables in the lifespan;
+    ``on_ready`` is called once it has started (the CLI says "serving" then, not before)."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -66,15 +68,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.lessons = lessons.load(chosen.lessons_dir)  # refused files are logged
         app.state.store = store = Store(chosen.data_dir)
         app.state.manager = manager = RunManager(chosen, store.runs)
-        # python-control's imports take seconds: in a thread while the workers start, not in a first analysis
+        # python-control's imports take seconds: in a thread from now on, not in a first analysis, and not before
+        # the server answers (an analysis asked for sooner waits for the same import); what they leave in memory is
+        # frozen out of the collector's way once they are done
         preload = asyncio.create_task(asyncio.to_thread(preload_analysis))
+        preload.add_done_callback(lambda _: gc.freeze())
         await manager.start()
         app.state.sweeps = sweeps = SweepManager(chosen, store.sweeps)
-        await preload
         _settle_memory()
+        if on_ready is not None:
+            on_ready()
         try:
             yield
         finally:
+            with contextlib.suppress(Exception):  # (a failed import is the first analysis's error to tell)
+                await preload
             await sweeps.shutdown()
             await manager.shutdown()
             store.close()

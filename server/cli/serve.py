@@ -54,6 +54,27 @@ def startup_message(host: str, port: int, token: bool) -> str:
     return f"pm1r {sim_core.__version__} serving {url} (API docs {url}/docs), reachable from {where}"
 
 
+def port_in_use(host: str, port: int) -> str | None:
+    """Why ``host:port`` cannot be listened on (another server holds it, the address is not this machine's), or
+    None: said before the slow start rather than after it."""
+    import socket
+
+    if port == 0:
+        return None
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except OSError as exc:
+        return str(exc)
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds: TIME_WAIT is no obstacle
+        try:
+            sock.bind(address)
+        except OSError as exc:
+            return exc.strerror or str(exc)
+    return None
+
+
 def command(args: argparse.Namespace) -> int:
     import pydantic
     import uvicorn
@@ -77,7 +98,12 @@ def command(args: argparse.Namespace) -> int:
         check_data_dir(settings.data_dir)
     except StorageError as exc:
         raise CliError(f"{exc}; not starting (choose another with --data-dir or PM1R_DATA_DIR)") from None
-    print(startup_message(settings.host, settings.port, settings.api_token is not None), file=sys.stderr)
+    busy = port_in_use(settings.host, settings.port)
+    if busy is not None:
+        raise CliError(f"cannot listen on {settings.host}:{settings.port} ({busy}): is another server running there? "
+                       "choose another with --port or PM1R_PORT")
+    print(f"pm1r {sim_core.__version__}: starting the server (its worker processes and the store) ...",
+          file=sys.stderr, flush=True)
     print(f"runs are kept in {settings.data_dir}", file=sys.stderr)
     missing = dashboard_missing(settings.web_dir)
     if missing is not None:
@@ -90,6 +116,8 @@ def command(args: argparse.Namespace) -> int:
     if settings.dask_address:
         print(f"sweeps run on the Dask scheduler at {settings.dask_address}", file=sys.stderr)
     # per-message deflate costs more CPU than a frame's JSON encoding to save half its bytes: off unless asked for
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning",
+    message = startup_message(settings.host, settings.port, settings.api_token is not None)
+    app = create_app(settings, on_ready=lambda: print(message, file=sys.stderr, flush=True))
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning",
                 ws_per_message_deflate=settings.ws_compression)
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -392,7 +393,7 @@ def test_serve_dask_option_reaches_the_settings(tmp_path: Path, monkeypatch: pyt
     from server.config import Settings
 
     seen: dict[str, Any] = {}
-    monkeypatch.setattr(server.main, "create_app", lambda settings: seen.setdefault("settings", settings))
+    monkeypatch.setattr(server.main, "create_app", lambda settings, **kw: seen.setdefault("settings", settings))
     monkeypatch.setattr(uvicorn, "run", lambda app, **kw: seen.setdefault("app", app))
     assert main(["serve", "--data-dir", str(tmp_path), "--dask", "tcp://10.0.0.5:8786"]) == 0
     assert isinstance(seen["settings"], Settings) and seen["settings"].dask_address == "tcp://10.0.0.5:8786"
@@ -426,3 +427,42 @@ def test_serve_passes_its_settings_to_uvicorn(tmp_path: Path, monkeypatch: pytes
     assert main(["serve", "--data-dir", str(tmp_path / "data")]) == 0
     assert calls[-1]["ws_per_message_deflate"] is True
     assert "warning" not in capsys.readouterr().err
+
+
+def test_serve_refuses_a_port_in_use_before_it_starts(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        said = fails(capsys, ["serve", "--port", str(port), "--data-dir", str(tmp_path)], code=1)
+    assert f"127.0.0.1:{port}" in said and "--port" in said and "starting" not in said
+    assert not (tmp_path / "runs").exists()  # nothing was set up
+
+
+def test_serve_says_serving_only_once_it_answers(tmp_path: Path) -> None:
+    """The line a newcomer waits for comes when the server listens, not before its (slow) start; a line before
+    it says what it is doing meanwhile."""
+    import subprocess
+
+    import httpx
+    from support import free_port, pm1r_command
+
+    port = free_port()
+    env = {**os.environ, "PM1R_WARM_WORKERS": "false", "PM1R_RECORD": "false"}
+    with subprocess.Popen([*pm1r_command(), "serve", "--port", str(port), "--data-dir", str(tmp_path / "data")],
+                          stderr=subprocess.PIPE, text=True, env=env) as proc:
+        try:
+            assert proc.stderr is not None
+            lines: list[str] = []
+            for line in proc.stderr:
+                lines.append(line)
+                if " serving http://" in line:
+                    break
+            answer = httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=5.0)  # at once: no retry
+            assert answer.status_code == 200
+            assert "starting the server" in lines[0] and " serving http://" in lines[-1], lines
+        finally:
+            proc.terminate()
+            proc.communicate(timeout=30)
