@@ -158,11 +158,17 @@ def tidy_columns(signals: LaneSignals) -> dict[str, NDArray[Any]]:
 
 
 def arrow_table(signals: LaneSignals) -> Any:
-    """``tidy_columns`` as a pyarrow Table (lane as a string column)."""
+    """``tidy_columns`` as a pyarrow Table (lane as a string column), built column by column: the lane column
+    from each lane's name and count, not from a Python string per row."""
     import pyarrow as pa
 
-    cols = tidy_columns(signals)
-    return pa.table({k: (pa.array(v.tolist(), pa.string()) if k == "lane" else v) for k, v in cols.items()})
+    names = list(signals)
+    counts = [len(sig["t"]) for sig in signals.values()]
+    codes = pa.array(np.repeat(np.arange(len(names), dtype=np.int32), counts))
+    lane = pa.DictionaryArray.from_arrays(codes, pa.array(names, pa.string())).cast(pa.string())
+    cols = {key: (np.concatenate([sig[key] for sig in signals.values()]) if names else np.array([], np.float64))
+            for key in sim_core.SIGNALS}
+    return pa.table({"lane": lane, **cols})
 
 
 def write_then_rename(path: Path, tmp: Path, write: Callable[[Path], T]) -> T:
@@ -230,6 +236,12 @@ class Database:
         self.journal_mode = str(self.conn.execute("PRAGMA journal_mode=WAL").fetchone()[0])
         self.conn.execute("PRAGMA synchronous=NORMAL")
         self.conn.executescript(_SCHEMA)
+        # rows by status, kept with every insert, change of status and delete: ``GET /api/health`` reads them
+        # without a query (on the loop, a query waits for the lock that a thread's write may hold)
+        self._counts: dict[str, dict[str, int]] = {table: {} for table in ("runs", "sweeps")}
+        self._counted: list[tuple[str, str, int]] = []  # a transaction's changes to them, kept once it commits
+        for table in self._counts:
+            self.recount(table)
 
     def close(self) -> None:
         with self.lock:
@@ -241,6 +253,7 @@ class Database:
     @contextmanager
     def tx(self) -> Iterator[sqlite3.Connection]:
         with self.lock:
+            self._counted.clear()
             try:
                 self.conn.execute("BEGIN IMMEDIATE")
                 try:
@@ -254,6 +267,11 @@ class Database:
                 if self.conn.in_transaction:
                     self.conn.execute("ROLLBACK")
                 raise self.failed(exc) from None
+            finally:
+                counted, self._counted = self._counted, []
+            for table, status, by in counted:  # committed
+                counts = self._counts[table]
+                counts[status] = counts.get(status, 0) + by
 
     def read(self, sql: str, args: tuple[Any, ...] = ()) -> list[sqlite3.Row]:
         with self.lock:
@@ -269,9 +287,32 @@ class Database:
             ).fetchall()
         return rows, total
 
-    def counts(self, table: str) -> dict[str, int]:
+    def recount(self, table: str) -> None:
+        """The counts of ``table`` by status queried again (after a statement that changes many rows)."""
         rows = self.read(f"SELECT status, COUNT(*) FROM {table} GROUP BY status")
-        return {str(r[0]): int(r[1]) for r in rows}
+        self._counts[table] = {str(r[0]): int(r[1]) for r in rows}
+
+    def counts(self, table: str) -> dict[str, int]:
+        """Rows of ``table`` by status, from memory (no query, no lock)."""
+        return {k: n for k, n in self._counts[table].copy().items() if n}
+
+    def _count(self, table: str, status: str | None, by: int) -> None:
+        """(In a transaction: kept if it commits.)"""
+        if status is not None:
+            self._counted.append((table, status, by))
+
+    def insert(self, table: str, fields: Mapping[str, Any]) -> None:
+        """``INSERT INTO table (field, ...) VALUES (value, ...)``, counted by its status."""
+        with self.tx() as db:
+            db.execute(f"INSERT INTO {table} ({', '.join(fields)}) VALUES ({', '.join('?' * len(fields))})",
+                       tuple(fields.values()))
+            self._count(table, fields.get("status"), 1)
+
+    def delete(self, table: str, row_id: str) -> None:
+        with self.tx() as db:
+            gone = db.execute(f"DELETE FROM {table} WHERE id = ? RETURNING status", (row_id,)).fetchall()
+            for r in gone:
+                self._count(table, str(r[0]), -1)
 
     def set_fields(self, table: str, row_id: str, fields: Mapping[str, Any], allowed: set[str],
                    as_json: set[str]) -> None:
@@ -280,7 +321,12 @@ class Database:
             raise ValueError(f"update: fields {sorted(fields)} not in {sorted(allowed)}")
         values = [json.dumps(v) if k in as_json else v for k, v in fields.items()]
         with self.tx() as db:
+            was = db.execute(f"SELECT status FROM {table} WHERE id = ?", (row_id,)).fetchone() \
+                if "status" in fields else None
             db.execute(f"UPDATE {table} SET {', '.join(f'{k} = ?' for k in fields)} WHERE id = ?", (*values, row_id))
+            if was is not None:
+                self._count(table, str(was[0]), -1)
+                self._count(table, str(fields["status"]), 1)
 
 
 class RunStore:
@@ -301,6 +347,7 @@ class RunStore:
                 "UPDATE runs SET status = 'interrupted', message = 'the server stopped while the run was ' || status "
                 f"WHERE status IN ({marks})", ACTIVE,
             )
+        self.db.recount("runs")
         for path in self.signal_dir.iterdir():  # writes a stop of the server cut off
             if TEMP_FILE.match(path.name):
                 path.unlink(missing_ok=True)
@@ -332,13 +379,10 @@ class RunStore:
     # ---------------------------------------------------------------------------------------- index
 
     def insert(self, row: RunRow) -> None:
-        with self.db.tx() as db:
-            db.execute(
-                "INSERT INTO runs (id, created, status, mode, preset, realtime_factor, t, scenario, lanes, events, "
-                "message) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (row.id, row.created, row.status, row.mode, row.preset, row.realtime_factor, row.t,
-                 json.dumps(row.scenario), json.dumps(row.lanes), json.dumps(row.events), row.message),
-            )
+        self.db.insert("runs", {
+            "id": row.id, "created": row.created, "status": row.status, "mode": row.mode, "preset": row.preset,
+            "realtime_factor": row.realtime_factor, "t": row.t, "scenario": json.dumps(row.scenario),
+            "lanes": json.dumps(row.lanes), "events": json.dumps(row.events), "message": row.message})
 
     def update(self, run_id: str, **fields: Any) -> None:
         self.db.set_fields("runs", run_id, fields, {"status", "started", "finished", "t", "scenario", "lanes",
@@ -359,8 +403,7 @@ class RunStore:
 
     def delete(self, run_id: str) -> None:
         row = self.get(run_id)
-        with self.db.tx() as db:
-            db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
+        self.db.delete("runs", run_id)
         try:
             if row is not None and row.signals:
                 self._file(row.signals).unlink(missing_ok=True)
@@ -428,11 +471,17 @@ class RunStore:
         import pyarrow.parquet as pq
 
         table = pq.read_table(str(self._file(name)))
-        lanes = table.column("lane").to_numpy(zero_copy_only=False)
+        # the lane column as codes into its few names (in the order they first come): no Python object per row
+        lanes = table.column("lane").combine_chunks().dictionary_encode()
+        codes = lanes.indices.to_numpy(zero_copy_only=False)
+        columns = {key: table.column(key).to_numpy() for key in sim_core.SIGNALS}
         out: LaneSignals = {}
-        for lane in dict.fromkeys(lanes.tolist()):
-            mask = lanes == lane
-            out[str(lane)] = {key: np.asarray(table.column(key).to_numpy())[mask] for key in sim_core.SIGNALS}
+        for k, lane in enumerate(lanes.dictionary.to_pylist()):
+            rows = np.flatnonzero(codes == k)
+            if len(rows) and rows[-1] - rows[0] + 1 == len(rows):  # one lane after another, as written: views
+                out[str(lane)] = {key: col[rows[0]:rows[-1] + 1] for key, col in columns.items()}
+            else:
+                out[str(lane)] = {key: col[rows] for key, col in columns.items()}
         return out
 
 
@@ -453,19 +502,16 @@ class SweepStore:
                 f"status || ' (' || done || ' of ' || total || ' runs done)' WHERE status IN ({marks})",
                 SWEEP_ACTIVE,
             ).rowcount
+        self.db.recount("sweeps")
         for path in self.sweep_dir.iterdir():
             if SWEEP_TEMP_FILE.match(path.name):
                 path.unlink(missing_ok=True)
         return self.recovered
 
     def insert(self, row: SweepRow) -> None:
-        with self.db.tx() as db:
-            db.execute(
-                "INSERT INTO sweeps (id, created, status, spec, total, done, backend, message) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                (row.id, row.created, row.status, json.dumps(row.spec), row.total, row.done, row.backend,
-                 row.message),
-            )
+        self.db.insert("sweeps", {
+            "id": row.id, "created": row.created, "status": row.status, "spec": json.dumps(row.spec),
+            "total": row.total, "done": row.done, "backend": row.backend, "message": row.message})
 
     def update(self, sweep_id: str, **fields: Any) -> None:
         self.db.set_fields("sweeps", sweep_id, fields, {"status", "started", "finished", "done", "elapsed", "lanes",
@@ -485,8 +531,7 @@ class SweepStore:
         return self.db.counts("sweeps")
 
     def delete(self, sweep_id: str) -> None:
-        with self.db.tx() as db:
-            db.execute("DELETE FROM sweeps WHERE id = ?", (sweep_id,))
+        self.db.delete("sweeps", sweep_id)
         self.path(sweep_id).unlink(missing_ok=True)
 
     def path(self, sweep_id: str) -> Path:

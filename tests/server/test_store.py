@@ -10,6 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import sim_core
+from server.errors import StorageError
 from server.store import COLUMNS, RunRow, Store
 
 
@@ -40,6 +41,39 @@ def test_index_round_trip_newest_first(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="fields"):
         store.runs.update(f"{1:016x}", id="x")
     store.close()
+
+
+def test_counts_by_status_follow_every_change_without_a_query(tmp_path: Path) -> None:
+    """The counts ``GET /api/health`` shows are kept in memory through inserts, changes of status (and other
+    changes), deletes, a failed transaction and a restart's recovery, and equal the index's own count; reading
+    them takes no lock (a thread's write may hold it)."""
+    store = Store(tmp_path)
+    rng = np.random.default_rng(7)
+    for i in range(40):
+        run_id = f"{i:016x}"
+        store.runs.insert(row(run_id, str(rng.choice(["queued", "running"]))))
+        if rng.random() < 0.7:
+            store.runs.update(run_id, status=str(rng.choice(["completed", "failed", "stopped"])), t=1.0)
+        if rng.random() < 0.3:
+            store.runs.update(run_id, message="only a message")
+        if rng.random() < 0.2:
+            store.runs.delete(run_id)
+    store.runs.update("ffffffffffffffff", status="completed")  # no such run: nothing counted
+    with pytest.raises(StorageError):  # a transaction that fails (the same id again) counts nothing
+        store.runs.insert(row(f"{1:016x}", "completed"))
+    assert store.runs.counts() == counted_in(store, "runs") and sum(store.runs.counts().values()) > 10
+    with store.db.lock:  # held, as a thread's write holds it
+        assert store.runs.counts() == counted_in(store, "runs")
+    store.close()
+    again = Store(tmp_path)  # the active ones are now interrupted
+    assert again.recovered > 0 and again.runs.counts() == counted_in(again, "runs")
+    assert "queued" not in again.runs.counts() and "running" not in again.runs.counts()
+    again.close()
+
+
+def counted_in(store: Store, table: str) -> dict[str, int]:
+    rows = store.db.conn.execute(f"SELECT status, COUNT(*) FROM {table} GROUP BY status").fetchall()
+    return {str(r[0]): int(r[1]) for r in rows}
 
 
 def test_signals_are_written_atomically_and_read_back(tmp_path: Path) -> None:
