@@ -52,8 +52,8 @@ def _is_int_literal(text: str) -> bool:
 
 def _shown(spec: str) -> str:
     """``spec`` as an error message quotes it: its repr, cut short (a request may carry a megabyte of it)."""
-    text = repr(spec)
-    return text if len(text) <= 80 else text[:60] + f"... ({len(spec)} characters)'"
+    text = repr(spec[:81])  # (not the whole of it: its repr would cost its size)
+    return text if len(spec) <= 80 and len(text) <= 80 else text[:60] + f"... ({len(spec)} characters)'"
 
 
 def _stripped(path: str, spec: str) -> str:

@@ -19,6 +19,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 import sim_core
 from server.errors import Conflict, LimitReached, NotFound, ServerError, TooLarge, Unauthorized, Unavailable
 from server.models import ErrorOut
+from sim_core._errors import shown
 
 STATUS: tuple[tuple[type[Exception], int], ...] = (
     (NotFound, 404),
@@ -56,11 +57,6 @@ def error_response(exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, status_code=status_of(exc))
 
 
-def _shown(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
 def describe(errors: Sequence[Any]) -> str:
     """pydantic's errors of a request as one sentence: ``realtime_factor = nan: Input should be ...; ...``."""
     lines = []
@@ -80,9 +76,9 @@ def describe(errors: Sequence[Any]) -> str:
         elif kind == "missing":
             lines.append(f"{path}: required")
         elif kind == "extra_forbidden":
-            lines.append(f"{path} = {_shown(err.get('input'))}: unknown field")
+            lines.append(f"{path} = {shown(err.get('input'))}: unknown field")
         else:
-            lines.append(f"{path} = {_shown(err.get('input'))}: {msg}")
+            lines.append(f"{path} = {shown(err.get('input'))}: {msg}")
     return "; ".join(lines) or "the request is not valid"
 
 

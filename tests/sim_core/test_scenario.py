@@ -114,3 +114,26 @@ def test_overrides_may_bring_a_preset_within_the_limits() -> None:
     assert preset("demo", {"duration": 1.0}, limits=limits).duration == 1.0
     with pytest.raises(ScenarioError, match=r"duration = 16.0: allowed 0 < duration <= 5.0 s"):
         preset("demo", limits=limits)
+
+
+def test_a_huge_value_is_described_from_its_first_characters() -> None:
+    """An error quotes a value cut to 80 characters, built from no more of it than that: a whole repr of a
+    10,000-level list would overflow the stack, of a 5000-digit integer raise (Python's limit on int to str), of a
+    million floats take its size."""
+    from sim_core._errors import shown
+
+    deep: list[object] = []
+    inner = deep
+    for _ in range(10_000):
+        inner.append([])
+        inner = inner[0]  # type: ignore[assignment]
+    floats = [0.5] * 1_000_000
+    for value, starts in ((deep, "[" * 77), (10**5000, "<an integer of about 5001 digits>"),
+                          (floats, repr(floats[:30])[:77]), ("x" * 10**7, "'" + "x" * 76),
+                          ({"k" * 10**6: 1}, "{'" + "k" * 75)):
+        with pytest.raises(ScenarioError) as info:
+            preset("C1", overrides={"duration": value})
+        quoted = str(info.value).split(": Input should", 1)[0].removeprefix("duration = ")
+        assert quoted.startswith(starts) and len(quoted) <= 80, quoted
+    for small in (1, -2.5, None, "abc", [1, [2, (3,)]], {"a": {"b": []}}, (), (1,)):
+        assert shown(small) == repr(small)
