@@ -15,6 +15,7 @@ import json
 import math
 import secrets
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -121,6 +122,56 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+SENT = 1 << 20  # bytes of an export per piece sent: each is one hop to a thread for the loop
+
+
+def _gathered(pieces: Iterable[bytes], size: int = SENT) -> Iterator[bytes]:
+    """``pieces`` joined into pieces of at least ``size`` bytes (the last may be smaller)."""
+    held: list[bytes] = []
+    n = 0
+    for piece in pieces:
+        held.append(piece)
+        n += len(piece)
+        if n >= size:
+            yield b"".join(held)
+            held, n = [], 0
+    if held:
+        yield b"".join(held)
+
+
+def _csv_pieces(table: Any) -> Iterator[bytes]:
+    """A table as CSV, ``CSV_VALUES`` values per ``writerows`` (each float's repr: 1-2 us under the GIL)."""
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(table.column_names)
+    for batch in table.to_batches(max_chunksize=max(1, CSV_VALUES // max(1, table.num_columns))):
+        writer.writerows(zip(*batch.to_pydict().values(), strict=True))
+        yield out.getvalue().encode()
+        out.seek(0)
+        out.truncate()
+    yield out.getvalue().encode()
+
+
+def _json_pieces(sweep_id: str, table: Any, limit: int | None, offset: int) -> Iterator[bytes]:
+    """``{"id", "rows", "total", "offset", "columns": {name: [...]}}``, ``PIECE`` values per orjson call (one
+    call over a whole column would hold the GIL, and so the event loop, for as long as it takes); orjson writes
+    nan and inf as null."""
+    total = table.num_rows
+    table = table.slice(min(offset, total), limit)
+    yield orjson.dumps({"id": sweep_id, "rows": table.num_rows, "total": total, "offset": offset})[:-1]
+    yield b',"columns":{'
+    for i, name in enumerate(table.column_names):
+        yield (b"," if i else b"") + orjson.dumps(name) + b":["
+        first = True
+        for a in range(0, table.num_rows, PIECE):
+            piece = orjson.dumps(table.column(name).slice(a, PIECE).to_pylist())[1:-1]
+            if piece:
+                yield piece if first else b"," + piece
+                first = False
+        yield b"]"
+    yield b"}}"
+
+
 @dataclass
 class ActiveSweep:
     id: str
@@ -180,6 +231,10 @@ class SweepManager:
         samples = samples_for(req.samples, len(mc))
         return Sweep(base, axes, mc, samples=samples, seed=req.seed, limits=s.limits), preset
 
+    def _insert(self, row: SweepRow, sweep: Sweep, preset: str | None, overrides: dict[str, Any]) -> None:
+        row.spec = spec_data(sweep, preset, overrides)
+        self.store.insert(row)
+
     def _check_room(self) -> None:
         if self.closing:
             raise Conflict("the server is shutting down")
@@ -191,15 +246,16 @@ class SweepManager:
     async def create(self, req: SweepCreate) -> dict[str, Any]:
         self._check_room()
         self.check_size(req)
-        async with self._building:  # one sweep is built at a time, off the loop
+        async with self._building:  # one sweep is built and saved at a time, off the loop
             sweep, preset = await asyncio.to_thread(self._build, req)
-        self._check_room()  # (it may have changed while this one was built)
-        row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued",
-                       spec=spec_data(sweep, preset, req.overrides), total=sweep.n_runs,
-                       backend=self._backend(sweep).describe())
-        self.store.insert(row)
-        job = ActiveSweep(row.id, row, sweep)
-        self.active[row.id] = job
+            self._check_room()  # (it may have changed while this one was built)
+            row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued", spec={}, total=sweep.n_runs,
+                           backend=self._backend(sweep).describe())
+            # its spec holds every axis value (up to max_axis_values) and the scenario: made and saved as JSON
+            # in a thread, and held by this lock until the sweep is active, so that max_queued_sweeps holds
+            await asyncio.to_thread(self._insert, row, sweep, preset, req.overrides)
+            job = ActiveSweep(row.id, row, sweep)
+            self.active[row.id] = job
         task = asyncio.get_running_loop().create_task(self._run(job))
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
@@ -335,8 +391,9 @@ class SweepManager:
     def get(self, sweep_id: str) -> dict[str, Any]:
         return self.view(self._row(sweep_id))
 
-    def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
-        rows, total = self.store.list(status, limit, offset)
+    async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
+        # in a thread: each row's spec is JSON of up to max_axis_values values (500 rows, a second of CPU)
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset)
         items = []
         for row in rows:
             job = self.active.get(row.id)
@@ -353,34 +410,20 @@ class SweepManager:
                            "cancelled after some runs")
         return row
 
-    async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
-        """The table as JSON (columns; a page of ``limit`` rows from ``offset`` if asked), CSV or Parquet."""
+    async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0
+                      ) -> Iterator[bytes]:
+        """The table as JSON (columns; a page of ``limit`` rows from ``offset`` if asked), CSV or Parquet, in
+        pieces of about ``SENT`` bytes: each is encoded when it is to be sent (``StreamingResponse`` asks for it
+        in a thread), so that the whole answer (hundreds of megabytes for a million rows) is never held or
+        joined. The table is read here, so that what cannot be read fails before the answer starts."""
         self._with_results(sweep_id)
         if fmt != "json" and (limit is not None or offset):
             raise sim_core.ScenarioError(f"limit, offset: pages are for format = json, not {fmt!r} (whole tables)")
-        return await asyncio.to_thread(self._export, sweep_id, fmt, limit, offset)
-
-    def _export(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
         if fmt == "parquet":
-            return self.store.path(sweep_id).read_bytes()
-        # in pieces of PIECE rows: one C call over a whole table (to_pydict, json.dumps) would hold the GIL, and
-        # so the event loop, for as long as it takes
-        table = self.store.read_table(sweep_id)
-        total = table.num_rows
-        if fmt == "csv":
-            out = io.StringIO()
-            writer = csv.writer(out)
-            writer.writerow(table.column_names)
-            for batch in table.to_batches(max_chunksize=max(1, CSV_VALUES // max(1, table.num_columns))):
-                writer.writerows(zip(*batch.to_pydict().values(), strict=True))
-            return out.getvalue().encode()
-        table = table.slice(min(offset, total), limit)
-        cols = b",".join(orjson.dumps(name) + b":[" + b",".join(
-            piece for a in range(0, table.num_rows, PIECE)
-            if (piece := orjson.dumps(table.column(name).slice(a, PIECE).to_pylist())[1:-1])) + b"]"
-            for name in table.column_names)  # orjson writes nan and inf as null
-        head = orjson.dumps({"id": sweep_id, "rows": table.num_rows, "total": total, "offset": offset})[:-1]
-        return head + b',"columns":{' + cols + b"}}"
+            data = await asyncio.to_thread(self.store.path(sweep_id).read_bytes)
+            return iter([data[a:a + SENT] for a in range(0, len(data), SENT)] or [b""])
+        table = await asyncio.to_thread(self.store.read_table, sweep_id)
+        return _gathered(_csv_pieces(table) if fmt == "csv" else _json_pieces(sweep_id, table, limit, offset))
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
         row = self._with_results(sweep_id)

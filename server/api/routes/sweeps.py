@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal, get_args
 
 from fastapi import APIRouter, Path, Query, Response, status
+from fastapi.responses import StreamingResponse
 
 from server.api.deps import Authorized, SweepsDep
 from server.api.errors import documented
@@ -36,7 +37,7 @@ async def list_sweeps(
     offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
 ) -> dict[str, Any]:
     """Sweeps, newest first, optionally of one status."""
-    items, total = sweeps.list(status, limit, offset)
+    items, total = await sweeps.list(status, limit, offset)
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
@@ -73,9 +74,9 @@ async def get_results(
     """The table of a completed sweep, or of the runs a cancelled one had done (the others with status
     ``cancelled``): one row per run, the values used and every metric of every lane. JSON pages with ``limit``
     and ``offset`` (``total`` is every row); CSV and Parquet are the whole table."""
-    body = await sweeps.results(sweep_id, format, limit, offset)
+    pieces = await sweeps.results(sweep_id, format, limit, offset)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="sweep-{sweep_id}.{format}"'}
-    return Response(body, media_type=MEDIA[format], headers=headers)
+    return StreamingResponse(pieces, media_type=MEDIA[format], headers=headers)
 
 
 @router.get("/{sweep_id}/grid", response_model=SweepGrid, responses=documented(404, 409))
