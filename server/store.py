@@ -215,12 +215,12 @@ def check_data_dir(root: Path) -> None:
                            f"{MIN_FREE_BYTES // 1024} KiB needed")
 
 
-def _row(r: sqlite3.Row) -> RunRow:
+def _row(r: sqlite3.Row, events: bool = True) -> RunRow:
     return RunRow(
         id=r["id"], created=r["created"], status=r["status"], mode=r["mode"], scenario=json.loads(r["scenario"]),
         preset=r["preset"], realtime_factor=r["realtime_factor"], t=r["t"], lanes=json.loads(r["lanes"]),
-        events=json.loads(r["events"]), message=r["message"], started=r["started"], finished=r["finished"],
-        signals=r["signals"],
+        events=json.loads(r["events"]) if events else [], message=r["message"], started=r["started"],
+        finished=r["finished"], signals=r["signals"],
     )
 
 
@@ -393,10 +393,13 @@ class RunStore:
         rows = self.db.read("SELECT * FROM runs WHERE id = ?", (run_id,))
         return _row(rows[0]) if rows else None
 
-    def list(self, status: str | None = None, limit: int = 50, offset: int = 0) -> tuple[builtins.list[RunRow], int]:
-        """Runs newest first, optionally of one status, and how many there are in all."""
+    def list(self, status: str | None = None, limit: int = 50, offset: int = 0, events: bool = True
+             ) -> tuple[builtins.list[RunRow], int]:
+        """Runs newest first, optionally of one status, and how many there are in all; with ``events=False``
+        their events are left unread (a list does not show them: up to ``max_events`` each). Each row's JSON is
+        parsed here: a page of 500 rows takes a second or more, so a server calls it in a thread."""
         rows, total = self.db.page("runs", status, limit, offset)
-        return [_row(r) for r in rows], total
+        return [_row(r, events) for r in rows], total
 
     def counts(self) -> dict[str, int]:
         return self.db.counts("runs")

@@ -484,8 +484,8 @@ class RunManager:
     def get(self, run_id: str) -> dict[str, Any]:
         return self.view(self._lookup(run_id))
 
-    def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
-        rows, total = self.store.list(status, limit, offset)
+    async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, False)  # (rows' JSON)
         items = []
         for row in rows:
             run = self.active.get(row.id)

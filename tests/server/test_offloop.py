@@ -4,18 +4,26 @@ headers and errors, byte for byte, while a large body and every answer are handl
 
 from __future__ import annotations
 
+import asyncio
+import csv
+import io
 import threading
 import warnings
 from typing import Annotated, Any
 
+import numpy as np
+import orjson
+import pyarrow as pa
 import pytest
 from fastapi import APIRouter, FastAPI, Response
 from fastapi.exceptions import ResponseValidationError
 from fastapi.routing import APIRoute
 from pydantic import BaseModel, ConfigDict, Field, field_validator
+from support import DEADLINE_S, wait_for
 
 from server.api import errors
 from server.api.offloop import BODY_IN_THREAD, OffLoopRoute, Pieces
+from server.services import sweeps as sweeps_service
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
@@ -155,3 +163,82 @@ def test_a_large_body_and_every_answer_are_handled_in_a_thread(both: tuple[TestC
     big, small = seen(offloop, BIG), seen(offloop, 3)
     assert big["body"] != big["endpoint"] and big["answer"] != big["endpoint"], big
     assert small["body"] == small["endpoint"] and small["answer"] != small["endpoint"], small
+
+
+# ---------------------------------------------------------------------------------- the app's own routes
+
+
+def _off_loop_calls(monkeypatch: pytest.MonkeyPatch, obj: object, name: str) -> list[bool]:
+    """Wrap ``obj.name`` to record, for each call, whether it ran off the event loop (no loop in its thread)."""
+    calls: list[bool] = []
+    original = getattr(obj, name)
+
+    def recorded(*args: Any, **kwargs: Any) -> Any:
+        try:
+            asyncio.get_running_loop()
+            calls.append(False)
+        except RuntimeError:
+            calls.append(True)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(obj, name, recorded)
+    return calls
+
+
+def test_health_answers_while_a_thread_holds_the_index(client: TestClient) -> None:
+    """``GET /api/health`` shows the runs by status without a query: a write in a thread (which holds the index's
+    lock) does not hold it up, nor the loop with it."""
+    store = client.app.state.store  # type: ignore[attr-defined]
+    assert client.post("/api/runs", json={"preset": "C1", "overrides": {"duration": 0.05}}).status_code == 201
+    answers: list[dict[str, Any]] = []
+    with store.db.lock:
+        asker = threading.Thread(target=lambda: answers.append(client.get("/api/health").json()))
+        asker.start()
+        asker.join(DEADLINE_S)
+        answered = not asker.is_alive()
+    asker.join()
+    assert answered, "GET /api/health waited for the index's lock"
+    assert sum(answers[0]["store"]["runs"].values()) == sum(store.runs.counts().values()) >= 1
+
+
+def test_lists_and_sweeps_read_and_write_the_index_off_the_loop(client: TestClient,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """A page of runs or sweeps parses each row's JSON (500 rows of long events or of 4096 axis values: a second
+    or more of CPU), and a sweep's spec is encoded as it is saved: in a thread, not on the loop."""
+    store = client.app.state.store  # type: ignore[attr-defined]
+    runs = _off_loop_calls(monkeypatch, store.runs, "list")
+    sweeps = _off_loop_calls(monkeypatch, store.sweeps, "list")
+    inserted = _off_loop_calls(monkeypatch, store.sweeps, "insert")
+    assert client.get("/api/runs", params={"limit": 500}).status_code == 200
+    assert client.get("/api/sweeps", params={"limit": 500}).status_code == 200
+    r = client.post("/api/sweeps", json={"preset": "C1", "overrides": {"duration": 0.01},
+                                         "axes": ["lanes.adrc.omega=100:300:2"]})
+    assert r.status_code == 201, r.text
+    assert runs == sweeps == inserted == [True]
+    wait_for(lambda: client.get(f"/api/sweeps/{r.json()['id']}").json()["status"] == "completed", "the sweep")
+
+
+def test_a_sweep_table_is_sent_in_pieces_that_join_to_the_whole() -> None:
+    """The table's JSON and CSV, encoded piece by piece as they are sent, are the table: the JSON equals orjson's
+    encoding of the whole (pages too), the CSV the csv module's, and no piece held is much over ``SENT`` bytes."""
+    rng = np.random.default_rng(3)
+    n = 30_000
+    iae = rng.random(n)
+    iae[::7] = np.nan
+    table = pa.table({"run": np.arange(n), "lanes.adrc.omega": rng.random(n) * 100, "adrc.iae": iae,
+                      "adrc.status": pa.array(["ok", "diverged", "invalid"] * (n // 3))})
+    whole = {"id": "ab" * 8, "rows": n, "total": n, "offset": 0,
+             "columns": {k: [None if isinstance(v, float) and v != v else v for v in col]
+                         for k, col in table.to_pydict().items()}}
+    pieces = list(sweeps_service._gathered(sweeps_service._json_pieces("ab" * 8, table, None, 0), 64 * 1024))
+    assert len(pieces) > 3 and orjson.loads(b"".join(pieces)) == whole
+    assert b"".join(pieces) == orjson.dumps(whole)
+    assert max(len(p) for p in pieces) < 64 * 1024 + 2 * sweeps_service.PIECE * 25  # at most a piece over
+    page = b"".join(sweeps_service._json_pieces("ab" * 8, table, 100, n - 40))
+    assert orjson.loads(page)["columns"]["run"] == list(range(n - 40, n)) and orjson.loads(page)["total"] == n
+    text = io.StringIO()
+    csv.writer(text).writerows([table.column_names, *zip(*table.to_pydict().values(), strict=True)])
+    pieces = list(sweeps_service._gathered(sweeps_service._csv_pieces(table), 64 * 1024))
+    assert len(pieces) > 3 and b"".join(pieces) == text.getvalue().encode()
+    assert list(sweeps_service._gathered(sweeps_service._csv_pieces(table.slice(0, 0)))) == [b"run,lanes.adrc.omega,"
+                                                                                           b"adrc.iae,adrc.status\r\n"]

@@ -39,7 +39,7 @@ async def list_runs(
     offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
 ) -> dict[str, Any]:
     """Runs, newest first, optionally of one status."""
-    items, total = manager.list(status, limit, offset)
+    items, total = await manager.list(status, limit, offset)
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
