@@ -51,16 +51,32 @@ PIECE = 20_000
 CSV_VALUES = 2_000
 
 
-def to_csv(signals: LaneSignals) -> str:
-    """The CLI's CSV: one row per lane and sample, floats at repr precision (written PIECE rows at a time)."""
+SENT = 1 << 20  # bytes of a CSV or Parquet export per piece sent (handing the server 40 MB at once costs the
+# loop tens of milliseconds of copies)
+
+
+def csv_pieces(signals: LaneSignals) -> list[bytes]:
+    """The CLI's CSV, one row per lane and sample, floats at repr precision, in pieces of about ``SENT`` bytes
+    (written ``CSV_VALUES`` values at a time)."""
     cols = tidy_columns(signals)
     fh = io.StringIO()
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
+    pieces = []
     n, rows = len(cols["lane"]), max(1, CSV_VALUES // len(COLUMNS))
     for a in range(0, n, rows):
         writer.writerows(zip(*(cols[c][a:a + rows].tolist() for c in COLUMNS), strict=True))
-    return fh.getvalue()
+        if fh.tell() >= SENT:
+            pieces.append(fh.getvalue().encode())
+            fh.seek(0)
+            fh.truncate()
+    pieces.append(fh.getvalue().encode())
+    return pieces
+
+
+def to_csv(signals: LaneSignals) -> str:
+    """``csv_pieces`` as one text."""
+    return b"".join(csv_pieces(signals)).decode()
 
 
 def json_array(arr: Array) -> bytes:
@@ -93,8 +109,11 @@ def export_pieces(run_id: str, signals: LaneSignals, fmt: str, lanes: Sequence[s
     """``export`` in pieces whose concatenation is the answer, a JSON piece per signal of a lane: sent one after
     another, they spare the copies of the whole answer (tens of megabytes, each one C call under the GIL)."""
     chosen = select(signals, lanes, every, t0, t1, ts)
-    if fmt != "json":
-        return [to_csv(chosen).encode() if fmt == "csv" else to_parquet(chosen)]
+    if fmt == "csv":
+        return csv_pieces(chosen)
+    if fmt == "parquet":
+        data = memoryview(to_parquet(chosen))  # (slices of a memoryview are not copies)
+        return [bytes(data[a:a + SENT]) for a in range(0, len(data), SENT)] or [b""]
     # {"run", "every", "columns", "lanes": {lane: {signal: [...]}}}, nan/inf as null
     pieces = [orjson.dumps({"run": run_id, "every": every, "columns": list(NAMES)})[:-1] + b',"lanes":{']
     for i, (lane, sig) in enumerate(chosen.items()):

@@ -40,3 +40,26 @@ def test_no_piece_holds_more_than_one_signal_of_one_lane() -> None:
     pieces = sig.export_pieces("0123456789abcdef", signals, "json", None, 1, None, None, TS)
     longest_signal = max(len(sig.json_array(a)) for lane in signals.values() for a in lane.values())
     assert max(len(p) for p in pieces) <= longest_signal + 64  # its name and punctuation
+
+
+def test_csv_and_parquet_come_in_pieces_that_join_to_the_whole() -> None:
+    """A CSV or Parquet export is handed to the server in pieces of about ``SENT`` bytes, not in one of tens of
+    megabytes: joined, the CSV is the csv module's of the tidy rows and the Parquet reads back to the samples."""
+    import csv
+    import io
+
+    import pyarrow.parquet as pq
+
+    signals = recorded(("adrc", "mfc", "pd"), 20_000)
+    pieces = sig.export_pieces("0123456789abcdef", signals, "csv", None, 1, None, None, TS)
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(sig.COLUMNS)
+    for lane, arrays in signals.items():
+        writer.writerows([lane, *row] for row in zip(*(arrays[c].tolist() for c in sig.COLUMNS[1:]), strict=True))
+    assert len(pieces) > 3 and b"".join(pieces) == text.getvalue().encode()
+    assert max(len(p) for p in pieces) < sig.SENT + 64 * sig.CSV_VALUES  # at most one block of rows over
+    pieces = sig.export_pieces("0123456789abcdef", signals, "parquet", ["mfc"], 1, None, None, TS)
+    table = pq.read_table(io.BytesIO(b"".join(pieces)))
+    assert len(pieces) > 1 and max(len(p) for p in pieces) <= sig.SENT
+    np.testing.assert_array_equal(table.column("u").to_numpy(), signals["mfc"]["u"])
