@@ -1,6 +1,6 @@
 """Bounded growth over time, at a scale that runs in well under a minute (``benchmarks/bench_soak.py`` is the
 hour-long version): a live run PATCHed 100 times a second keeps at most ``max_events`` changes and refuses the
-next with a 409 that says so, its GET answer stops growing there; a client that opens and closes a thousand
+next with a 409 that says so, its GET answer stops growing there; a client that opens and closes 600
 streams (politely or by dropping the connection) leaves no stream, task or file descriptor behind."""
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ from support import Served, wait_for
 from websockets.sync.client import connect
 
 MAX_EVENTS = 150
-STREAMS = 1000
+STREAMS = 600
+WARM_UP = 100  # streams before the counts are taken
+LEAK_KIB = 16  # per stream, the most resident memory may grow by (a stream that leaked its buffers: more)
 
 
 def fds(pid: int) -> int:
@@ -110,7 +112,7 @@ def test_opening_and_closing_streams_leaves_nothing_behind(server: Served) -> No
                 with connect(f"ws://127.0.0.1:{server.port}{path}?history=true", open_timeout=30) as ws:
                     ws.recv(timeout=30)  # the hello; then a normal close
 
-    streams(200)  # what is allocated once (buffers the allocator keeps) is out of the way of the count
+    streams(WARM_UP)  # what is allocated once (buffers the allocator keeps) is out of the way of the count
     wait_for(lambda: health()["streams"] == 0, "the warm-up streams to close")
     tasks, files, memory = health()["tasks"], fds(pid), rss_kib(pid)
     streams(STREAMS)
@@ -118,5 +120,5 @@ def test_opening_and_closing_streams_leaves_nothing_behind(server: Served) -> No
     wait_for(lambda: health()["tasks"] <= tasks, f"the loop's tasks to come back to {tasks}", timeout=30)
     wait_for(lambda: fds(pid) <= files, f"the server's file descriptors to come back to {files}", timeout=30)
     grown = rss_kib(pid) - memory
-    assert grown < 16 * 1024, f"resident memory grew {grown} KiB over {STREAMS} streams"
+    assert grown < LEAK_KIB * STREAMS, f"resident memory grew {grown} KiB over {STREAMS} streams"
     server.http.post(f"/api/runs/{run['id']}/stop")
