@@ -19,6 +19,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import orjson
 
 import sim_core
@@ -170,6 +171,23 @@ def _json_pieces(sweep_id: str, table: Any, limit: int | None, offset: int) -> I
                 first = False
         yield b"]"
     yield b"}}"
+
+
+def _columns(table: Any) -> dict[str, Any]:
+    """A table's columns as numpy arrays: numbers as they are, text ``PIECE`` values per conversion (a whole
+    table's ``to_pydict`` is one C call that makes a Python object per cell: seconds under the GIL for a million
+    rows, with the event loop waiting)."""
+    import pyarrow as pa
+
+    out: dict[str, Any] = {}
+    for name in table.column_names:
+        col = table.column(name)
+        if pa.types.is_integer(col.type) or pa.types.is_floating(col.type):
+            out[name] = col.to_numpy()
+        else:
+            pieces = [col.slice(a, PIECE).to_numpy(zero_copy_only=False) for a in range(0, len(col), PIECE)]
+            out[name] = np.concatenate(pieces) if pieces else np.array([], dtype=object)
+    return out
 
 
 @dataclass
@@ -388,8 +406,20 @@ class SweepManager:
             raise NotFound(f"sweep {sweep_id}: no such sweep")
         return row
 
-    def get(self, sweep_id: str) -> dict[str, Any]:
-        return self.view(self._row(sweep_id))
+    async def _found(self, sweep_id: str) -> SweepRow:
+        """``_row``, a finished sweep read from the index in a thread (its spec: JSON of up to max_axis_values
+        values and the scenario)."""
+        check_id(sweep_id)
+        job = self.active.get(sweep_id)
+        if job is not None:
+            return job.row
+        row = await asyncio.to_thread(self.store.get, sweep_id)
+        if row is None:
+            raise NotFound(f"sweep {sweep_id}: no such sweep")
+        return row
+
+    async def get(self, sweep_id: str) -> dict[str, Any]:
+        return self.view(await self._found(sweep_id))
 
     async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
         # in a thread: each row's spec is JSON of up to max_axis_values values (500 rows, a second of CPU)
@@ -402,8 +432,8 @@ class SweepManager:
             items.append(item)
         return items, total
 
-    def _with_results(self, sweep_id: str) -> SweepRow:
-        row = self._row(sweep_id)
+    async def _with_results(self, sweep_id: str) -> SweepRow:
+        row = await self._found(sweep_id)
         if not row.results:
             why = "cancelled before any run was done" if row.status in ("cancelled", "interrupted") else row.status
             raise Conflict(f"sweep {sweep_id} is {why}: results exist once it has completed, or once it is "
@@ -416,7 +446,7 @@ class SweepManager:
         pieces of about ``SENT`` bytes: each is encoded when it is to be sent (``StreamingResponse`` asks for it
         in a thread), so that the whole answer (hundreds of megabytes for a million rows) is never held or
         joined. The table is read here, so that what cannot be read fails before the answer starts."""
-        self._with_results(sweep_id)
+        await self._with_results(sweep_id)
         if fmt != "json" and (limit is not None or offset):
             raise sim_core.ScenarioError(f"limit, offset: pages are for format = json, not {fmt!r} (whole tables)")
         if fmt == "parquet":
@@ -426,13 +456,16 @@ class SweepManager:
         return _gathered(_csv_pieces(table) if fmt == "csv" else _json_pieces(sweep_id, table, limit, offset))
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
-        row = self._with_results(sweep_id)
+        row = await self._with_results(sweep_id)
         if metric not in METRIC_NAMES:
             raise sim_core.ScenarioError(f"metric = {metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
         if lane is not None and lane not in row.lanes:
             raise sim_core.ScenarioError(f"lane = {lane!r}: not a lane of this sweep; lanes: {', '.join(row.lanes)}")
-        result = await asyncio.to_thread(self._result, row)
-        lanes = [lane] if lane is not None else list(row.lanes)
+        return await asyncio.to_thread(self._grid, row, [lane] if lane is not None else list(row.lanes), metric)
+
+    def _grid(self, row: SweepRow, lanes: Iterable[str], metric: str) -> dict[str, Any]:
+        """(In a thread: the table read back and the grids made as lists, a value at a time in Python.)"""
+        result = self._result(row)
         out: dict[str, Any] = {}
         for name in lanes:
             mean, low, high = result.grid(name, metric)
@@ -444,7 +477,7 @@ class SweepManager:
 
     def _result(self, row: SweepRow) -> SweepResult:
         table = self.store.read_table(row.id)
-        return SweepResult.from_columns(sweep_from_spec(row.spec), table.to_pydict(), row.lanes)
+        return SweepResult.from_columns(sweep_from_spec(row.spec), _columns(table), row.lanes)
 
     # ---------------------------------------------------------------------------------------- commands
 
@@ -464,7 +497,7 @@ class SweepManager:
         return self.view(job.row)
 
     async def delete(self, sweep_id: str) -> None:
-        row = self._row(sweep_id)
+        row = await self._found(sweep_id)
         if row.status in SWEEP_ACTIVE:
             raise Conflict(f"sweep {sweep_id} is {row.status}: cancel it before deleting it")
         await asyncio.to_thread(self.store.delete, sweep_id)

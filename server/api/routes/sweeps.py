@@ -44,7 +44,7 @@ async def list_sweeps(
 @router.get("/{sweep_id}", response_model=SweepOut, responses=documented(404))
 async def get_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
     """A sweep's definition, status and progress (done/total, rate, ETA)."""
-    return sweeps.get(sweep_id)
+    return await sweeps.get(sweep_id)
 
 
 @router.post("/{sweep_id}/cancel", response_model=SweepOut, dependencies=[Authorized],
