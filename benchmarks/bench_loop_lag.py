@@ -30,6 +30,7 @@ from lag_harness import (  # noqa: E402
     extreme_values,
     fuzz_every_operation,
     memory_kib,
+    restore,
     start,
     stop,
     the_requests_of_issue_20,
@@ -70,6 +71,7 @@ def main() -> None:
             fuzz_every_operation(h, schema, args.examples, max(1.0, end - time.monotonic()))
             rounds += 1
             wait_for_sweeps(h)
+            restore(h, args.duration)
         h.probe.phase = "idle"
         time.sleep(args.idle)
         h.probe.stop()

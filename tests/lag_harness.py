@@ -169,23 +169,45 @@ class Hostile:
         return self.srv.http.request(method, path, **kw)
 
 
+def _targets(srv: Served, duration: float, need: tuple[str, ...] = ("done", "live", "sweep")) -> dict[str, str]:
+    """A finished run of ``duration`` seconds, a live run and a completed sweep, those of ``need``."""
+    made: dict[str, str] = {}
+    if "done" in need:
+        made["done"] = srv.create(preset="C1", overrides={"duration": duration})["id"]
+    if "live" in need:
+        made["live"] = srv.create(preset="C1", mode="live", overrides={"duration": 30}, realtime_factor=100)["id"]
+    if "sweep" in need:
+        made["sweep"] = srv.http.post("/api/sweeps", json={"preset": "C1", "overrides": {"duration": 0.05},
+                                                           "axes": ["lanes.adrc.omega=100:300:3"]}).json()["id"]
+    if "done" in made:
+        srv.until(made["done"], FINISHED)
+        srv.saved(made["done"])
+    if "sweep" in made:
+        wait_for(lambda: srv.http.get(f"/api/sweeps/{made['sweep']}").json()["status"] == "completed", "the sweep")
+    return made
+
+
+def restore(h: Hostile, duration: float) -> None:
+    """Make again the targets that the fuzzed operations deleted (a case may DELETE a known run or sweep)."""
+    (done, live), sweep = h.known_runs, h.known_sweeps[0]
+    gone = tuple(name for name, path in (("done", f"/api/runs/{done}"), ("live", f"/api/runs/{live}"),
+                                         ("sweep", f"/api/sweeps/{sweep}")) if h.srv.http.get(path).status_code == 404)
+    made = _targets(h.srv, duration, gone)
+    h.known_runs[:] = [made.get("done", done), made.get("live", live)]
+    h.known_sweeps[:] = [made.get("sweep", sweep)]
+
+
 def start(root: Path, duration: float = 30.0) -> Hostile:
     """The server with what the hostile client aims at (a finished run of ``duration`` seconds, 30 being the
     longest allowed: 30000 samples of three lanes; a live run; a sweep), its idle size taken once every route has
     been used once, and the probe started."""
     srv = Served(root / "data", root / "server.log", env=LIMITS).start()
     h = Hostile(srv)
-    done = srv.create(preset="C1", overrides={"duration": duration})
-    live = srv.create(preset="C1", mode="live", overrides={"duration": 30}, realtime_factor=100)
-    sweep = srv.http.post("/api/sweeps", json={"preset": "C1", "overrides": {"duration": 0.05},
-                                                "axes": ["lanes.adrc.omega=100:300:3"]}).json()
-    srv.until(done["id"], FINISHED)
-    srv.saved(done["id"])
-    wait_for(lambda: srv.http.get(f"/api/sweeps/{sweep['id']}").json()["status"] == "completed", "the sweep")
-    h.known_runs[:] = [done["id"], live["id"]]
-    h.known_sweeps[:] = [sweep["id"]]
-    for path in ("/api/health", "/api/runs", "/api/sweeps", f"/api/runs/{done['id']}/signals",
-                 f"/api/sweeps/{sweep['id']}/results"):
+    made = _targets(srv, duration)
+    h.known_runs[:] = [made["done"], made["live"]]
+    h.known_sweeps[:] = [made["sweep"]]
+    for path in ("/api/health", "/api/runs", "/api/sweeps", f"/api/runs/{made['done']}/signals",
+                 f"/api/sweeps/{made['sweep']}/results"):
         srv.http.get(path)  # every route's first use (imports, caches) before the idle size is taken
     h.idle_kib = memory_kib(h.pid, "VmRSS")
     h.loads.append(os.getloadavg()[0])
