@@ -333,9 +333,12 @@ class AnalysisRequest(BaseModel):
     omega: Annotated[list[float], Field(min_length=1, max_length=MAX_ANALYSIS_FREQUENCIES)] | None = Field(
         None, description="frequencies [rad/s], each in (0, pi/ts); default 200 log-spaced from 0.1 rad/s to "
                           "0.9 pi/ts")
-    inputs: list[Literal["reference", "output_disturbance", "input_disturbance", "load_torque", "noise"]] | None = \
-        Field(None, description="inputs of the closed-loop responses; default all")
-    outputs: list[Literal["y", "e", "u", "d_hat"]] | None = Field(None, description="outputs; default all")
+    # at most as many names as there are: each one named (again) is computed (again) at every frequency
+    inputs: Annotated[list[Literal["reference", "output_disturbance", "input_disturbance", "load_torque", "noise"]],
+                      Field(max_length=5)] | None = Field(
+        None, description="inputs of the closed-loop responses (at most the 5 there are); default all")
+    outputs: Annotated[list[Literal["y", "e", "u", "d_hat"]], Field(max_length=4)] | None = Field(
+        None, description="outputs (at most the 4 there are); default all")
     q_rest: Annotated[float, Field(ge=-1e4, le=1e4)] | None = Field(
         None, description="the controlled output's rest angle to linearise about [rad]; default the start")
     observed: dict[str, ObservedRun] | None = Field(

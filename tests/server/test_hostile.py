@@ -81,6 +81,23 @@ def test_huge_sweeps_are_refused_from_their_specification(server: Served) -> Non
     assert server.http.get("/api/sweeps").json()["total"] == 0  # none of them was queued
 
 
+def test_an_analysis_names_each_input_and_output_at_most_once_each(server: Served) -> None:
+    """An analysis computes each input and output it is given at every frequency, a name given again again: a
+    megabyte of ``"reference"`` (some 80,000 of them) would be gigabytes of responses. The lists hold at most the
+    names there are (5 inputs, 4 outputs), counted before anything is computed."""
+    assert server.proc is not None
+    peak = memory_kib(server.proc.pid, "VmHWM")
+    for field, name, most in (("inputs", "reference", 5), ("outputs", "y", 4)):
+        r = server.http.post("/api/analysis", json={"preset": "C1", field: [name] * 80_000})
+        assert r.status_code == 422, r.text[:300]
+        assert f"{field} = ['{name}', '{name}'" in r.json()["detail"] and f"at most {most} items" in \
+            r.json()["detail"], r.json()["detail"][:300]
+    assert memory_kib(server.proc.pid, "VmHWM") - peak < 64 * 1024
+    r = server.http.post("/api/analysis", json={"preset": "C1", "inputs": ["reference"], "outputs": ["y", "u"],
+                                                "omega": [1.0, 10.0]})
+    assert r.status_code == 200, r.text[:300]
+
+
 @pytest.mark.parametrize(
     ("body", "needle"),
     [
