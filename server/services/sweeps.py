@@ -15,9 +15,11 @@ import json
 import math
 import secrets
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import orjson
 
 import sim_core
@@ -121,6 +123,73 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+SENT = 1 << 20  # bytes of an export per piece sent: each is one hop to a thread for the loop
+
+
+def _gathered(pieces: Iterable[bytes], size: int = SENT) -> Iterator[bytes]:
+    """``pieces`` joined into pieces of at least ``size`` bytes (the last may be smaller)."""
+    held: list[bytes] = []
+    n = 0
+    for piece in pieces:
+        held.append(piece)
+        n += len(piece)
+        if n >= size:
+            yield b"".join(held)
+            held, n = [], 0
+    if held:
+        yield b"".join(held)
+
+
+def _csv_pieces(table: Any) -> Iterator[bytes]:
+    """A table as CSV, ``CSV_VALUES`` values per ``writerows`` (each float's repr: 1-2 us under the GIL)."""
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(table.column_names)
+    for batch in table.to_batches(max_chunksize=max(1, CSV_VALUES // max(1, table.num_columns))):
+        writer.writerows(zip(*batch.to_pydict().values(), strict=True))
+        yield out.getvalue().encode()
+        out.seek(0)
+        out.truncate()
+    yield out.getvalue().encode()
+
+
+def _json_pieces(sweep_id: str, table: Any, limit: int | None, offset: int) -> Iterator[bytes]:
+    """``{"id", "rows", "total", "offset", "columns": {name: [...]}}``, ``PIECE`` values per orjson call (one
+    call over a whole column would hold the GIL, and so the event loop, for as long as it takes); orjson writes
+    nan and inf as null."""
+    total = table.num_rows
+    table = table.slice(min(offset, total), limit)
+    yield orjson.dumps({"id": sweep_id, "rows": table.num_rows, "total": total, "offset": offset})[:-1]
+    yield b',"columns":{'
+    for i, name in enumerate(table.column_names):
+        yield (b"," if i else b"") + orjson.dumps(name) + b":["
+        first = True
+        for a in range(0, table.num_rows, PIECE):
+            piece = orjson.dumps(table.column(name).slice(a, PIECE).to_pylist())[1:-1]
+            if piece:
+                yield piece if first else b"," + piece
+                first = False
+        yield b"]"
+    yield b"}}"
+
+
+def _columns(table: Any) -> dict[str, Any]:
+    """A table's columns as numpy arrays: numbers as they are, text ``PIECE`` values per conversion (a whole
+    table's ``to_pydict`` is one C call that makes a Python object per cell: seconds under the GIL for a million
+    rows, with the event loop waiting)."""
+    import pyarrow as pa
+
+    out: dict[str, Any] = {}
+    for name in table.column_names:
+        col = table.column(name)
+        if pa.types.is_integer(col.type) or pa.types.is_floating(col.type):
+            out[name] = col.to_numpy()
+        else:
+            pieces = [col.slice(a, PIECE).to_numpy(zero_copy_only=False) for a in range(0, len(col), PIECE)]
+            out[name] = np.concatenate(pieces) if pieces else np.array([], dtype=object)
+    return out
+
+
 @dataclass
 class ActiveSweep:
     id: str
@@ -180,6 +249,10 @@ class SweepManager:
         samples = samples_for(req.samples, len(mc))
         return Sweep(base, axes, mc, samples=samples, seed=req.seed, limits=s.limits), preset
 
+    def _insert(self, row: SweepRow, sweep: Sweep, preset: str | None, overrides: dict[str, Any]) -> None:
+        row.spec = spec_data(sweep, preset, overrides)
+        self.store.insert(row)
+
     def _check_room(self) -> None:
         if self.closing:
             raise Conflict("the server is shutting down")
@@ -191,15 +264,16 @@ class SweepManager:
     async def create(self, req: SweepCreate) -> dict[str, Any]:
         self._check_room()
         self.check_size(req)
-        async with self._building:  # one sweep is built at a time, off the loop
+        async with self._building:  # one sweep is built and saved at a time, off the loop
             sweep, preset = await asyncio.to_thread(self._build, req)
-        self._check_room()  # (it may have changed while this one was built)
-        row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued",
-                       spec=spec_data(sweep, preset, req.overrides), total=sweep.n_runs,
-                       backend=self._backend(sweep).describe())
-        self.store.insert(row)
-        job = ActiveSweep(row.id, row, sweep)
-        self.active[row.id] = job
+            self._check_room()  # (it may have changed while this one was built)
+            row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued", spec={}, total=sweep.n_runs,
+                           backend=self._backend(sweep).describe())
+            # its spec holds every axis value (up to max_axis_values) and the scenario: made and saved as JSON
+            # in a thread, and held by this lock until the sweep is active, so that max_queued_sweeps holds
+            await asyncio.to_thread(self._insert, row, sweep, preset, req.overrides)
+            job = ActiveSweep(row.id, row, sweep)
+            self.active[row.id] = job
         task = asyncio.get_running_loop().create_task(self._run(job))
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
@@ -332,11 +406,24 @@ class SweepManager:
             raise NotFound(f"sweep {sweep_id}: no such sweep")
         return row
 
-    def get(self, sweep_id: str) -> dict[str, Any]:
-        return self.view(self._row(sweep_id))
+    async def _found(self, sweep_id: str) -> SweepRow:
+        """``_row``, a finished sweep read from the index in a thread (its spec: JSON of up to max_axis_values
+        values and the scenario)."""
+        check_id(sweep_id)
+        job = self.active.get(sweep_id)
+        if job is not None:
+            return job.row
+        row = await asyncio.to_thread(self.store.get, sweep_id)
+        if row is None:
+            raise NotFound(f"sweep {sweep_id}: no such sweep")
+        return row
 
-    def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
-        rows, total = self.store.list(status, limit, offset)
+    async def get(self, sweep_id: str) -> dict[str, Any]:
+        return self.view(await self._found(sweep_id))
+
+    async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
+        # in a thread: each row's spec is JSON of up to max_axis_values values (500 rows, a second of CPU)
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset)
         items = []
         for row in rows:
             job = self.active.get(row.id)
@@ -345,51 +432,40 @@ class SweepManager:
             items.append(item)
         return items, total
 
-    def _with_results(self, sweep_id: str) -> SweepRow:
-        row = self._row(sweep_id)
+    async def _with_results(self, sweep_id: str) -> SweepRow:
+        row = await self._found(sweep_id)
         if not row.results:
             why = "cancelled before any run was done" if row.status in ("cancelled", "interrupted") else row.status
             raise Conflict(f"sweep {sweep_id} is {why}: results exist once it has completed, or once it is "
                            "cancelled after some runs")
         return row
 
-    async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
-        """The table as JSON (columns; a page of ``limit`` rows from ``offset`` if asked), CSV or Parquet."""
-        self._with_results(sweep_id)
+    async def results(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0
+                      ) -> Iterator[bytes]:
+        """The table as JSON (columns; a page of ``limit`` rows from ``offset`` if asked), CSV or Parquet, in
+        pieces of about ``SENT`` bytes: each is encoded when it is to be sent (``StreamingResponse`` asks for it
+        in a thread), so that the whole answer (hundreds of megabytes for a million rows) is never held or
+        joined. The table is read here, so that what cannot be read fails before the answer starts."""
+        await self._with_results(sweep_id)
         if fmt != "json" and (limit is not None or offset):
             raise sim_core.ScenarioError(f"limit, offset: pages are for format = json, not {fmt!r} (whole tables)")
-        return await asyncio.to_thread(self._export, sweep_id, fmt, limit, offset)
-
-    def _export(self, sweep_id: str, fmt: str, limit: int | None = None, offset: int = 0) -> bytes:
         if fmt == "parquet":
-            return self.store.path(sweep_id).read_bytes()
-        # in pieces of PIECE rows: one C call over a whole table (to_pydict, json.dumps) would hold the GIL, and
-        # so the event loop, for as long as it takes
-        table = self.store.read_table(sweep_id)
-        total = table.num_rows
-        if fmt == "csv":
-            out = io.StringIO()
-            writer = csv.writer(out)
-            writer.writerow(table.column_names)
-            for batch in table.to_batches(max_chunksize=max(1, CSV_VALUES // max(1, table.num_columns))):
-                writer.writerows(zip(*batch.to_pydict().values(), strict=True))
-            return out.getvalue().encode()
-        table = table.slice(min(offset, total), limit)
-        cols = b",".join(orjson.dumps(name) + b":[" + b",".join(
-            piece for a in range(0, table.num_rows, PIECE)
-            if (piece := orjson.dumps(table.column(name).slice(a, PIECE).to_pylist())[1:-1])) + b"]"
-            for name in table.column_names)  # orjson writes nan and inf as null
-        head = orjson.dumps({"id": sweep_id, "rows": table.num_rows, "total": total, "offset": offset})[:-1]
-        return head + b',"columns":{' + cols + b"}}"
+            data = await asyncio.to_thread(self.store.path(sweep_id).read_bytes)
+            return iter([data[a:a + SENT] for a in range(0, len(data), SENT)] or [b""])
+        table = await asyncio.to_thread(self.store.read_table, sweep_id)
+        return _gathered(_csv_pieces(table) if fmt == "csv" else _json_pieces(sweep_id, table, limit, offset))
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
-        row = self._with_results(sweep_id)
+        row = await self._with_results(sweep_id)
         if metric not in METRIC_NAMES:
             raise sim_core.ScenarioError(f"metric = {metric!r}: unknown; metrics: {', '.join(METRIC_NAMES)}")
         if lane is not None and lane not in row.lanes:
             raise sim_core.ScenarioError(f"lane = {lane!r}: not a lane of this sweep; lanes: {', '.join(row.lanes)}")
-        result = await asyncio.to_thread(self._result, row)
-        lanes = [lane] if lane is not None else list(row.lanes)
+        return await asyncio.to_thread(self._grid, row, [lane] if lane is not None else list(row.lanes), metric)
+
+    def _grid(self, row: SweepRow, lanes: Iterable[str], metric: str) -> dict[str, Any]:
+        """(In a thread: the table read back and the grids made as lists, a value at a time in Python.)"""
+        result = self._result(row)
         out: dict[str, Any] = {}
         for name in lanes:
             mean, low, high = result.grid(name, metric)
@@ -401,7 +477,7 @@ class SweepManager:
 
     def _result(self, row: SweepRow) -> SweepResult:
         table = self.store.read_table(row.id)
-        return SweepResult.from_columns(sweep_from_spec(row.spec), table.to_pydict(), row.lanes)
+        return SweepResult.from_columns(sweep_from_spec(row.spec), _columns(table), row.lanes)
 
     # ---------------------------------------------------------------------------------------- commands
 
@@ -421,7 +497,7 @@ class SweepManager:
         return self.view(job.row)
 
     async def delete(self, sweep_id: str) -> None:
-        row = self._row(sweep_id)
+        row = await self._found(sweep_id)
         if row.status in SWEEP_ACTIVE:
             raise Conflict(f"sweep {sweep_id} is {row.status}: cancel it before deleting it")
         await asyncio.to_thread(self.store.delete, sweep_id)
