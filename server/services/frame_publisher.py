@@ -1,16 +1,22 @@
 """Live frames for WebSocket clients: each run publishes at most ``frame_rate`` frames per second, each a
 range of samples; every client has a bounded queue that drops its oldest frames when the client lags.
 
-A frame is built for each client when it is sent (its lanes, signals and decimation), so a slow client costs
-nothing until it reads, and never stalls the simulation or other clients.
+A frame is encoded when the first client of a subscription (its lanes, signals, decimation and format) sends
+it, and kept on the frame for the other clients of that subscription: N clients watching a run the same way
+cost one encoding, a slow client costs nothing until it reads, and none stalls the simulation or the others.
+Every subscriber queues the same ``Frame`` object; one that drops a frame queues a copy of the next one with
+the dropped frame's events, so what the others share is never changed.
 """
 
 from __future__ import annotations
 
 import asyncio
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Hashable
+from dataclasses import dataclass, field, replace
 from typing import Any
+
+from server.services.frame_codec import Body
 
 
 @dataclass
@@ -23,6 +29,8 @@ class Frame:
     status: str
     lanes: dict[str, Any]
     events: list[dict[str, Any]] = field(default_factory=list)
+    # encodings of this frame by subscription, made by the first client of each to send it
+    encoded: dict[Hashable, Body] = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
 @dataclass
@@ -50,11 +58,12 @@ class Subscriber:
             old = self.frames.popleft()
             self.dropped_frames += 1
             self.dropped_samples += old.k1 - old.k0
-            # the events of a dropped frame still reach the client: they ride on the next one
-            if self.frames:
-                self.frames[0].events[:0] = old.events
-            else:
-                frame.events[:0] = old.events
+            # the events of a dropped frame still reach the client: they ride on (a copy of) the next one
+            if old.events:
+                if self.frames:
+                    self.frames[0] = replace(self.frames[0], events=old.events + self.frames[0].events)
+                else:
+                    frame = replace(frame, events=old.events + frame.events)
         self.frames.append(frame)
         self.wake.set()
 
@@ -127,7 +136,7 @@ class Publisher:
         self._status = status
         self._last = asyncio.get_running_loop().time()
         for sub in self.subscribers:
-            sub.offer(Frame(frame.k0, frame.k1, frame.t, frame.status, frame.lanes, list(frame.events)))
+            sub.offer(frame)  # the same frame to all: its encodings are shared
 
     def end(self, n: int, end: End) -> None:
         if self._pending is not None:

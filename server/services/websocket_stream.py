@@ -1,10 +1,11 @@
 """One WebSocket client watching one run: a hello, optionally the history from t = 0, then batched chunk
 frames as the run goes, and an end frame before the socket closes with the run's final status.
 
-Frames (JSON text):
+Frames (JSON text; with ``format=binary`` each chunk is one binary message instead, laid out as in
+``server.services.frame_codec``):
 
 - ``{"type": "hello", "run", "status", "mode", "ts", "duration", "lanes", "signals", "every", "history",
-  "frame_rate", "events"}``
+  "format", "frame_rate", "events"}``
 - ``{"type": "chunk", "seq", "history", "k0", "k1", "t": [...], "lanes": {lane: {signal: [...]}},
   "metrics": {lane: {...}}, "lane_status": {lane: {"status", "diverged_at"}}, "status", "t_reached",
   "events": [...], "dropped": {"frames", "samples"}}`` -- samples k0 .. k1 - 1 (those with k % every == 0);
@@ -22,13 +23,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import orjson
 from fastapi import WebSocket, WebSocketDisconnect
 
-from server.services.frame_publisher import End, Subscriber
+from server.services import frame_codec
+from server.services.frame_codec import Format
+from server.services.frame_publisher import End, Frame, Subscriber
 from server.services.runs import ActiveRun, RunManager
 from server.services.signal_buffer import NAMES, Array
-from server.services.signal_export import floats
 from server.store import RunRow
 
 HISTORY_VALUES = 200_000  # values per history frame (samples x lanes x signals): one encoding holds the GIL
@@ -42,10 +43,11 @@ class StreamOptions:
     every: int = 1
     lanes: Sequence[str] | None = None
     signals: Sequence[str] | None = None
+    format: Format = "json"
 
 
-def options(known: Sequence[str], history: bool, every: int, lanes: str | None, signals: str | None
-            ) -> StreamOptions:
+def options(known: Sequence[str], history: bool, every: int, lanes: str | None, signals: str | None,
+            fmt: Format = "json") -> StreamOptions:
     """Stream options from the query; ValueError naming what is unknown."""
     wanted = [x.strip() for x in lanes.split(",") if x.strip()] if lanes else None
     bad = sorted(set(wanted or ()) - set(known))
@@ -55,7 +57,7 @@ def options(known: Sequence[str], history: bool, every: int, lanes: str | None, 
     bad = [n for n in names or () if n not in NAMES]
     if bad:
         raise ValueError(f"signals {','.join(bad)}: unknown; e.g. t, q, y, u, e, d_hat")
-    return StreamOptions(history=history, every=every, lanes=wanted, signals=names)
+    return StreamOptions(history=history, every=every, lanes=wanted, signals=names, format=fmt)
 
 
 def _metrics(lanes: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -76,37 +78,41 @@ class Session:
         # bounded in values, whatever the lanes and signals
         self.piece = max(100, HISTORY_VALUES // max(1, len(self.lanes) * (len(self.rows) + 1)))
 
-    def _data(self, k0: int, arrays: dict[str, Array]) -> tuple[list[float | None], dict[str, Any]]:
-        any_lane = next(iter(arrays.values()))
-        m = any_lane.shape[1]
-        idx = np.nonzero((k0 + np.arange(m)) % self.opts.every == 0)[0]
-        t = floats(any_lane[_T, idx])
-        lanes = {lane: {name: floats(arrays[lane][row, idx]) for name, row in self.rows} for lane in self.lanes
-                 if lane in arrays}
-        return t, lanes
+        # what every client watching this run the same way shares: one encoding of a frame per such key
+        self.key = (opts.format, tuple(self.lanes), tuple(self.rows), opts.every)
 
-    def _encode(self, k0: int, k1: int, arrays: dict[str, Array], head: dict[str, Any], tail: dict[str, Any]
-                ) -> str:
-        t, data = self._data(k0, arrays) if arrays else ([], {})
-        # orjson, not json.dumps: encoding frames is the largest part of the server's CPU under load
-        frame = {**head, "k0": k0, "k1": k1, "t": t, "lanes": data, **tail}
-        return orjson.dumps(frame, option=orjson.OPT_SERIALIZE_NUMPY).decode()
+    def _body(self, k0: int, k1: int, arrays: dict[str, Array], tail: dict[str, Any]) -> frame_codec.Body:
+        t: Array = np.zeros(0)
+        lanes: dict[str, dict[str, Array]] = {}
+        if arrays:
+            any_lane = next(iter(arrays.values()))
+            idx = np.nonzero((k0 + np.arange(any_lane.shape[1])) % self.opts.every == 0)[0]
+            t = any_lane[_T, idx]
+            lanes = {lane: {name: arrays[lane][row, idx] for name, row in self.rows} for lane in self.lanes
+                     if lane in arrays}
+        return frame_codec.body(self.opts.format, k0, k1, t, lanes, tail)
 
     async def send_chunk(self, k0: int, k1: int, arrays: dict[str, Array], *, history: bool, status: str,
                          t_reached: float, lanes: dict[str, Any], events: list[dict[str, Any]],
-                         dropped: dict[str, int] | None = None) -> None:
-        metrics, lane_status = _metrics(lanes)
-        tail: dict[str, Any] = {"metrics": metrics, "lane_status": lane_status, "status": status,
-                                "t_reached": t_reached, "events": events}
-        if dropped:
-            tail["dropped"] = dropped
-        head = {"type": "chunk", "seq": self.seq, "history": history}
+                         dropped: dict[str, int] | None = None, frame: Frame | None = None) -> None:
+        """Send samples k0 .. k1 - 1; ``frame``: the one published frame they are, whose encoding is shared."""
+        body = frame.encoded.get(self.key) if frame is not None else None
+        if body is None:
+            metrics, lane_status = _metrics(lanes)
+            tail: dict[str, Any] = {"metrics": metrics, "lane_status": lane_status, "status": status,
+                                    "t_reached": t_reached, "events": events}
+            if k1 - k0 > ENCODE_INLINE:  # a big frame (history) is encoded off the loop
+                body = await asyncio.to_thread(self._body, k0, k1, arrays, tail)
+            else:
+                body = self._body(k0, k1, arrays, tail)
+            if frame is not None:
+                frame.encoded[self.key] = body
+        seq = self.seq
         self.seq += 1
-        if k1 - k0 > ENCODE_INLINE:  # a big frame (history) is encoded off the loop
-            text = await asyncio.to_thread(self._encode, k0, k1, arrays, head, tail)
+        if self.opts.format == "binary":
+            await self.ws.send_bytes(frame_codec.binary(body, seq, history, dropped))
         else:
-            text = self._encode(k0, k1, arrays, head, tail)
-        await self.ws.send_text(text)
+            await self.ws.send_text(frame_codec.text(body, seq, history, dropped))
 
     async def send_end(self, end: End) -> None:
         metrics, lane_status = _metrics(end.lanes)
@@ -155,7 +161,7 @@ def _hello(run_id: str, status: str, mode: str, scenario: dict[str, Any], events
     return {"type": "hello", "run": run_id, "status": status, "mode": mode, "ts": scenario.get("ts"),
             "duration": scenario.get("duration"), "t_reached": t, "lanes": lanes,
             "signals": ["t", *[n for n in (opts.signals or NAMES) if n != "t"]], "every": opts.every,
-            "history": opts.history, "frame_rate": frame_rate, "events": events}
+            "history": opts.history, "format": opts.format, "frame_rate": frame_rate, "events": events}
 
 
 async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -> None:
@@ -172,8 +178,11 @@ async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -
             k0, k1 = frames[0].k0, frames[-1].k1
             last = frames[-1]
             events = [e for f in frames for e in f.events]
-            await session.send_chunk(k0, k1, run.buffer.slice(k0, k1), history=False, status=last.status,
-                                     t_reached=last.t, lanes=last.lanes, events=events, dropped=dropped)
+            # one frame, as a client that keeps up takes them: its encoding is shared with the run's other clients
+            shared = last if len(frames) == 1 else None
+            arrays = run.buffer.slice(k0, k1) if shared is None or session.key not in shared.encoded else {}
+            await session.send_chunk(k0, k1, arrays, history=False, status=last.status, t_reached=last.t,
+                                     lanes=last.lanes, events=events, dropped=dropped, frame=shared)
         if sub.end is not None and not sub.frames:
             await session.send_end(sub.end)
             return

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Query, WebSocket
 from server.api.deps import ws_token_ok
 from server.errors import NotFound
 from server.services import websocket_stream
+from server.services.frame_codec import Format
 from server.services.runs import RunManager
 
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -22,14 +23,16 @@ async def stream_run(
     every: Annotated[int, Query(ge=1, le=1_000_000)] = 1,
     lanes: str | None = None,
     signals: str | None = None,
+    format: Format = "json",
 ) -> None:
-    """Frames of the run as it goes; ``history=true`` first sends everything from t = 0."""
+    """Frames of the run as it goes; ``history=true`` first sends everything from t = 0; ``format=binary``
+    sends chunks as binary messages."""
     manager: RunManager = ws.app.state.manager
     if not ws_token_ok(ws):
         await ws.close(code=1008, reason="this stream needs the API token (?token=... or Authorization: Bearer)")
         return
     try:
-        opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals)
+        opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format)
     except (NotFound, ValueError) as exc:
         await ws.close(code=1008, reason=str(exc)[:120])  # a close reason has room for 123 bytes
         return
