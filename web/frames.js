@@ -44,9 +44,12 @@ export class RunData {
     return this.t.length;
   }
 
-  /** Apply one decoded frame; returns its type. A frame whose JSON does not parse throws a SyntaxError. */
+  /**
+   * Apply one frame (an object, JSON text, or a binary chunk's ArrayBuffer); returns its type. A frame whose JSON
+   * does not parse throws a SyntaxError.
+   */
   apply(frame) {
-    const f = typeof frame === 'string' ? JSON.parse(frame) : frame;
+    const f = typeof frame === 'string' ? JSON.parse(frame) : frame instanceof ArrayBuffer ? decodeChunk(frame) : frame;
     if (f.type === 'hello') this.hello(f);
     else if (f.type === 'chunk') this.chunk(f);
     else if (f.type === 'end') this.end(f);
@@ -158,6 +161,42 @@ export class RunData {
     out.addEvents(run.events);
     return out;
   }
+}
+
+const LITTLE_ENDIAN = new Uint8Array(new Uint16Array([1]).buffer)[0] === 1;
+const utf8 = new TextDecoder();
+
+function floats(buffer, offset, n, dtype) {
+  const wide = dtype === '<f8';
+  if (!wide && dtype !== '<f4') throw new TypeError(`binary chunk: unknown dtype ${dtype}`);
+  if (LITTLE_ENDIAN) return wide ? new Float64Array(buffer, offset, n) : new Float32Array(buffer, offset, n);
+  const view = new DataView(buffer, offset, n * (wide ? 8 : 4));
+  const out = wide ? new Float64Array(n) : new Float32Array(n);
+  for (let i = 0; i < n; i++) out[i] = wide ? view.getFloat64(8 * i, true) : view.getFloat32(4 * i, true);
+  return out;
+}
+
+/**
+ * A binary chunk message (the stream's `format=binary`; layout in docs/rest-api.md) as the chunk frame it stands
+ * for: its header's fields, `t` a Float64Array, `lanes[lane][signal]` Float32Arrays (nan where JSON has null).
+ */
+export function decodeChunk(buffer) {
+  const size = new DataView(buffer).getUint32(0, true);
+  const f = JSON.parse(utf8.decode(new Uint8Array(buffer, 4, size)));
+  const { n, lanes, signals } = f.layout;
+  let offset = 4 + size;
+  f.t = floats(buffer, offset, n, f.layout.t);
+  offset += f.t.byteLength;
+  f.lanes = {};
+  for (const lane of lanes) {
+    f.lanes[lane] = {};
+    for (const s of signals) {
+      f.lanes[lane][s] = floats(buffer, offset, n, f.layout.values);
+      offset += f.lanes[lane][s].byteLength;
+    }
+  }
+  delete f.layout;
+  return f;
 }
 
 function num(v) {

@@ -1,6 +1,8 @@
 // The stream of one run (WS /api/runs/{id}/stream): decoded frames to `onFrame`, and a connection that comes back
 // by itself. A reconnect asks for the history again, so the charts are whole after it.
 
+import { decodeChunk } from './frames.js';
+
 /** ws:// or wss:// URL of a run's stream, from the page's location. */
 export function streamUrl(base, runId, params = {}) {
   const url = new URL(`api/runs/${runId}/stream`, base);
@@ -11,13 +13,20 @@ export function streamUrl(base, runId, params = {}) {
   return url.href;
 }
 
+function withFormat(url) {
+  const u = new URL(url);
+  if (!u.searchParams.has('format')) u.searchParams.set('format', 'binary');
+  return u.href;
+}
+
 export class RunStream {
   /**
    * `onFrame(frame)` for every decoded frame; `onState(state, detail)` with 'open', 'reconnecting' (detail: the
    * seconds until the next try), 'closed' (the run ended) or 'refused' (detail: the close reason).
    */
-  constructor(url, { onFrame, onState = () => {} }) {
-    this.url = url;
+  constructor(url, { onFrame, onState = () => {}, binary = true }) {
+    // binary chunk frames (float32 signals): about a third of JSON's bytes, and no number printing on the server
+    this.url = binary ? withFormat(url) : url;
     this.onFrame = onFrame;
     this.onState = onState;
     this.tries = 0;
@@ -30,6 +39,7 @@ export class RunStream {
   open() {
     this.closed = false;
     const ws = new WebSocket(this.url);
+    ws.binaryType = 'arraybuffer';
     this.ws = ws;
     ws.onopen = () => {
       this.tries = 0;
@@ -37,7 +47,7 @@ export class RunStream {
     };
     ws.onmessage = (msg) => {
       let frame;
-      try { frame = JSON.parse(msg.data); } catch { return; }
+      try { frame = typeof msg.data === 'string' ? JSON.parse(msg.data) : decodeChunk(msg.data); } catch { return; }
       if (frame.type === 'end') this.ended = true;
       this.onFrame(frame);
     };
