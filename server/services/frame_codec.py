@@ -17,6 +17,7 @@ where n, the lanes and the signals are the header's ``layout``. nan and inf stay
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -42,25 +43,34 @@ class Body:
     samples: bytes = b""
 
 
-def body(fmt: Format, k0: int, k1: int, t: Array, lanes: dict[str, dict[str, Array]], tail: dict[str, Any]
-         ) -> Body:
+def body(fmt: Format, k0: int, k1: int, t: Array, lanes: Sequence[str], signals: Sequence[str], values: Array,
+         tail: dict[str, Any]) -> Body:
     """Encode the part of a chunk every client of a subscription shares.
 
-    ``t``: the frame's sample times [s], shape (n,); ``lanes``: lane -> signal -> values, each of shape (n,),
-    every lane with the same signals in the same order; ``tail``: metrics, lane status, status, t_reached,
-    events."""
+    ``t``: the frame's sample times [s], shape (n,); ``values``: shape (len(lanes) * len(signals), n), row
+    ``i * len(signals) + j`` signal j of lane i; ``tail``: metrics, lane status, status, t_reached, events."""
     if fmt == "json":
+        rows = _json_rows(values)
+        width = len(signals)
         frame = {"k0": k0, "k1": k1, "t": floats(t),
-                 "lanes": {lane: {name: floats(v) for name, v in sig.items()} for lane, sig in lanes.items()},
-                 **tail}
+                 "lanes": {lane: dict(zip(signals, rows[i * width:(i + 1) * width], strict=True))
+                           for i, lane in enumerate(lanes)}, **tail}
         # orjson, not json.dumps: encoding frames is the largest part of the server's CPU under load
         return Body(orjson.dumps(frame, option=orjson.OPT_SERIALIZE_NUMPY)[1:])
-    names = list(next(iter(lanes.values()))) if lanes else []
-    layout = {"n": len(t), "t": T_DTYPE, "values": VALUE_DTYPE, "lanes": list(lanes), "signals": names}
+    layout = {"n": len(t), "t": T_DTYPE, "values": VALUE_DTYPE, "lanes": list(lanes), "signals": list(signals)}
     head = orjson.dumps({"k0": k0, "k1": k1, **tail, "layout": layout}, option=orjson.OPT_SERIALIZE_NUMPY)[1:]
-    rows = [sig[name] for sig in lanes.values() for name in names]
-    values = np.array(rows, dtype=VALUE_DTYPE) if rows else np.zeros(0, VALUE_DTYPE)
-    return Body(head, np.ascontiguousarray(t, dtype=T_DTYPE).tobytes() + values.tobytes())
+    samples = np.ascontiguousarray(t, dtype=T_DTYPE).tobytes() + values.astype(VALUE_DTYPE, order="C").tobytes()
+    return Body(head, samples)
+
+
+def _json_rows(values: Array) -> list[list[float | None]]:
+    """The rows as JSON-safe lists (nan/inf as null): one tolist for the whole block, the rare bad rows fixed."""
+    rows: list[list[float | None]] = values.tolist()
+    finite = np.isfinite(values)
+    if not finite.all():
+        for i in np.nonzero(~finite.all(axis=1))[0]:
+            rows[i] = floats(values[i])
+    return rows
 
 
 def _own(seq: int, history: bool, dropped: dict[str, int] | None) -> bytes:

@@ -82,15 +82,17 @@ class Session:
         self.key = (opts.format, tuple(self.lanes), tuple(self.rows), opts.every)
 
     def _body(self, k0: int, k1: int, arrays: dict[str, Array], tail: dict[str, Any]) -> frame_codec.Body:
-        t: Array = np.zeros(0)
-        lanes: dict[str, dict[str, Array]] = {}
-        if arrays:
-            any_lane = next(iter(arrays.values()))
-            idx = np.nonzero((k0 + np.arange(any_lane.shape[1])) % self.opts.every == 0)[0]
-            t = any_lane[_T, idx]
-            lanes = {lane: {name: arrays[lane][row, idx] for name, row in self.rows} for lane in self.lanes
-                     if lane in arrays}
-        return frame_codec.body(self.opts.format, k0, k1, t, lanes, tail)
+        lanes = [lane for lane in self.lanes if lane in arrays]
+        names = [name for name, _ in self.rows]
+        if not arrays:
+            return frame_codec.body(self.opts.format, k0, k1, np.zeros(0), [], names, np.zeros((0, 0)), tail)
+        first = -k0 % self.opts.every  # the index of the first sample with k % every == 0
+        t = next(iter(arrays.values()))[_T, first::self.opts.every]
+        rows = [row for _, row in self.rows]
+        # one indexing per lane: its wanted rows at the wanted samples
+        values = np.concatenate([arrays[lane][rows, first::self.opts.every] for lane in lanes]) \
+            if rows and lanes else np.zeros((0, len(t)))
+        return frame_codec.body(self.opts.format, k0, k1, t, lanes, names, values, tail)
 
     async def send_chunk(self, k0: int, k1: int, arrays: dict[str, Array], *, history: bool, status: str,
                          t_reached: float, lanes: dict[str, Any], events: list[dict[str, Any]],

@@ -26,14 +26,15 @@ k0, k1, every, ts = 1001, 1067, 2, 0.001
 k = np.arange(k0, k1)
 k = k[k % every == 0]
 t = k * ts
-lanes = {lane: {s: rng.normal(0, 10.0 ** rng.integers(-6, 6), len(k)) for s in signals} for lane in ("adrc", "mfc", "pd")}
-lanes["mfc"]["u"][3] = np.nan
-lanes["pd"]["y"][:5] = [np.inf, -np.inf, np.nan, 1e-40, 0.1]
+lanes = ["adrc", "mfc", "pd"]
+values = rng.normal(0, 10.0 ** rng.integers(-6, 6, (3 * len(signals), 1)), (3 * len(signals), len(k)))
+values[1 * len(signals) + signals.index("u"), 3] = np.nan
+values[2 * len(signals) + signals.index("y"), :5] = [np.inf, -np.inf, np.nan, 1e-40, 0.1]
 tail = {"metrics": {"adrc": {"iae": 0.25}}, "lane_status": {"pd": {"status": "diverged", "diverged_at": 1.02}},
         "status": "running", "t_reached": 1.067, "events": [{"t": 1.01, "sample": 1010, "overrides": {"lanes.adrc.kp": 20}}]}
 out = {}
 for fmt in frame_codec.FORMATS:
-    body = frame_codec.body(fmt, k0, k1, t, lanes, tail)
+    body = frame_codec.body(fmt, k0, k1, t, lanes, signals, values, tail)
     out[fmt] = (frame_codec.text(body, 7, False, {"frames": 2, "samples": 66}) if fmt == "json" else
                 base64.b64encode(frame_codec.binary(body, 7, False, {"frames": 2, "samples": 66})).decode())
 print(json.dumps(out))

@@ -185,10 +185,9 @@ def test_a_lagging_binary_client_drops_its_own_frames_and_their_events_only() ->
 
 def test_decoding_follows_the_documented_layout() -> None:
     t: Array = np.arange(5) * 0.001
-    lanes = {"adrc": {"u": np.array([1.0, np.nan, np.inf, -2.5, 1e-3], dtype=np.float64), "q": np.arange(5.0)},
-             "pd": {"u": np.zeros(5), "q": np.ones(5)}}
-    data = frame_codec.binary(frame_codec.body("binary", 10, 15, t, lanes, {"status": "running"}), 4, False,
-                              {"frames": 1, "samples": 7})
+    values = np.array([[1.0, np.nan, np.inf, -2.5, 1e-3], np.arange(5.0), np.zeros(5), np.ones(5)])
+    shared = frame_codec.body("binary", 10, 15, t, ["adrc", "pd"], ["u", "q"], values, {"status": "running"})
+    data = frame_codec.binary(shared, 4, False, {"frames": 1, "samples": 7})
     size = int.from_bytes(data[:4], "little")
     assert (4 + size) % 8 == 0 and len(data) == 4 + size + 5 * 8 + 4 * 5 * 4
     head = json.loads(data[4:4 + size])
@@ -196,7 +195,7 @@ def test_decoding_follows_the_documented_layout() -> None:
     assert (head["seq"], head["k0"], head["k1"], head["dropped"]) == (4, 10, 15, {"frames": 1, "samples": 7})
     row = 1 * 2 + 1  # pd's q
     start = 4 + size + 5 * 8 + 4 * 5 * row
-    np.testing.assert_array_equal(np.frombuffer(data[start:start + 20], "<f4"), lanes["pd"]["q"])
+    np.testing.assert_array_equal(np.frombuffer(data[start:start + 20], "<f4"), values[row])
     frame = frame_codec.decode(data)
     assert frame["lanes"]["adrc"]["u"] == [1.0, None, None, -2.5, float(np.float32(1e-3))]
 
