@@ -2,7 +2,7 @@
 against binary chunk frames, and N clients on one run, against another checkout (before the sharing).
 
     python benchmarks/bench_stream.py [--clients 1,3,10] [--rounds 3] [--seconds 16] [--baseline /work/main]
-                                      [--json out.json]
+                                      [--server [--window 8]] [--json out.json]
 
 One child process per measurement (``PYTHONPATH`` at this tree or at ``--baseline``, so each imports its own
 ``server``) streams the demo's signals, as the engine computed them, to N in-process clients of one run: the
@@ -12,17 +12,26 @@ dashboard asks for (its nine drawn signals, the three lanes, every 2nd sample: `
 The sockets keep only the byte counts: what is measured is building and encoding the frames and the stream's
 Python around them (``time.process_time`` of the child over the frames, so the load of other processes on the
 machine does not count), not Starlette's and uvicorn's send, which is a little per message and per byte.
-Variants run interleaved (round 1: every variant in turn, then round 2, ...). Printed: CPU per client-frame [us],
-CPU per second of the run for all its clients [% of a core], bytes per second per client. Not a test.
+``--server``: a real ``pm1r serve`` (from this tree or ``--baseline``) on loopback instead, one live run of the
+demo at real time, and for each count of dashboard-like WebSocket clients (this script, another process) a window
+of ``--window`` s without a client and one with them: the server process's CPU (psutil) in the second beyond its
+rate in the first, per frame a client received; the sends and uvicorn's framing count there.
+Variants run interleaved (round 1: every variant in turn, then round 2, ...); each round first measures the driver
+alone (the samples appended and the frames published, no client), which is subtracted. Printed: CPU per
+client-frame [us], CPU per second of the run for all its clients [% of a core], bytes per second per client. Not a
+test: nothing here fails on a figure.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import platform
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -111,16 +120,89 @@ def child(data: Path, n_clients: int, fmt: str) -> dict[str, Any]:
             sent["want"] = frames * n_clients
             all_sent.clear()
             run.publisher.changed(k1, k1 * sc.ts, "running", state)
-            await all_sent.wait()  # every client has sent this frame
+            if n_clients:
+                await all_sent.wait()  # every client has sent this frame
+            else:
+                await asyncio.sleep(0)
         cpu = time.process_time() - cpu0
         run.publisher.end(n, End("completed", n * sc.ts, "", {}, []))
         await asyncio.gather(*tasks)
         seconds = n * sc.ts
         return {"frames": frames, "clients": n_clients, "cpu_s": cpu, "seconds": seconds,
-                "bytes_per_s_per_client": sum(s.bytes for s in socks) / n_clients / seconds,
+                "bytes_per_s_per_client": sum(s.bytes for s in socks) / max(1, n_clients) / seconds,
                 "names": len(NAMES)}
 
     return asyncio.run(main())
+
+
+def served_windows(tree: Path, fmt: str, counts: list[int], window: float) -> list[dict[str, Any]]:
+    """A real ``pm1r serve`` from ``tree``, one live run of the demo at real time, and in turn 0 and each of
+    ``counts`` dashboard-like clients over ``window`` s: the server process's CPU, the frames and bytes received."""
+    import httpx
+    import psutil
+    from websockets.asyncio.client import connect
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    query = f"?signals={','.join(DRAWN)}&every=2" + ("&format=binary" if fmt == "binary" else "")
+    out: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="pm1r-stream-") as tmp:
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        log = open(Path(tmp) / "server.log", "wb")  # noqa: SIM115 (closed below)
+        server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data-dir",
+                                   str(Path(tmp) / "data")], env=env, cwd=tree, stdout=log, stderr=subprocess.STDOUT)
+        base = f"http://127.0.0.1:{port}"
+        try:
+            deadline = time.time() + 120
+            while True:
+                with contextlib.suppress(httpx.TransportError):
+                    if httpx.get(f"{base}/api/health", timeout=5).status_code == 200:
+                        break
+                if server.poll() is not None or time.time() > deadline:
+                    raise SystemExit(f"pm1r serve did not start:\n{(Path(tmp) / 'server.log').read_text()}")
+                time.sleep(0.2)
+            run = httpx.post(f"{base}/api/runs", json={"preset": "demo", "mode": "live", "realtime_factor": 1.0,
+                                                       "overrides": {"duration": 600}}, timeout=30).json()
+            while httpx.get(f"{base}/api/runs/{run['id']}", timeout=30).json().get("t", 0) < 5.0:
+                time.sleep(0.2)  # (its first seconds: the spare worker's start-up, the first Parquet part)
+            proc = psutil.Process(server.pid)
+
+            async def one(n: int) -> dict[str, Any]:
+                got = {"frames": 0, "bytes": 0}
+                counting = asyncio.Event()
+
+                async def reader() -> None:
+                    url = f"ws://127.0.0.1:{port}/api/runs/{run['id']}/stream{query}"
+                    async with connect(url, max_size=None, open_timeout=60) as ws:
+                        async for message in ws:
+                            if counting.is_set():
+                                got["frames"] += 1
+                                got["bytes"] += len(message)
+
+                tasks = [asyncio.ensure_future(reader()) for _ in range(n)]
+                await asyncio.sleep(1.5)  # connected, hello sent, frames flowing
+                cpu0, t0 = sum(proc.cpu_times()[:2]), time.monotonic()
+                counting.set()
+                await asyncio.sleep(window)
+                counting.clear()
+                cpu1, t1 = sum(proc.cpu_times()[:2]), time.monotonic()
+                for task in tasks:
+                    task.cancel()
+                await asyncio.gather(*tasks, return_exceptions=True)
+                return {"clients": n, "cpu_s": cpu1 - cpu0, "wall_s": t1 - t0, **got}
+
+            for n in counts:  # each window of clients right after one without: the server's own use drifts
+                out.append(asyncio.run(one(0)))
+                out.append(asyncio.run(one(n)))
+        finally:
+            server.send_signal(signal.SIGINT)
+            try:
+                server.wait(60)
+            except subprocess.TimeoutExpired:
+                server.kill()
+            log.close()
+    return out
 
 
 def machine() -> str:
@@ -142,19 +224,26 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=16.0, help="simulated seconds of the demo (default 16)")
     ap.add_argument("--baseline", type=Path, help="another checkout (JSON only), e.g. /work/main")
     ap.add_argument("--json", metavar="FILE", help="also write every measurement as JSON")
+    ap.add_argument("--server", action="store_true",
+                    help="measure a real pm1r serve instead (its process's CPU, loopback clients)")
+    ap.add_argument("--window", type=float, default=8.0, help="--server: seconds per measured window (default 8)")
     ap.add_argument("--child", nargs=3, metavar=("DATA", "N", "FORMAT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         print(json.dumps(child(Path(args.child[0]), int(args.child[1]), args.child[2])))
         return 0
 
-    import sim_core
-
-    result = sim_core.simulate(sim_core.preset("demo", overrides={"duration": args.seconds}))
+    counts = [int(x) for x in args.clients.split(",")]
     variants = [("this tree, json", REPO, "json"), ("this tree, binary", REPO, "binary")]
     if args.baseline:
         variants.insert(0, ("baseline, json", args.baseline.resolve(), "json"))
-    counts = [int(x) for x in args.clients.split(",")]
+    if args.server:
+        return server_main(args, variants, counts)
+
+    import sim_core
+
+    result = sim_core.simulate(sim_core.preset("demo", overrides={"duration": args.seconds}))
+    driver: dict[int, float] = {}  # round -> CPU of the driver alone (no client): subtracted from the others
     print(f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC; {machine()}")
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -164,20 +253,52 @@ def main() -> int:
                   if lr.signals is not None}
         metrics = {lane: lr.metrics for lane, lr in result.lanes.items()}
         np.savez(data, metrics=json.dumps(metrics), **arrays)
+        def measure(tree: Path, n: int, fmt: str) -> dict[str, Any]:
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            out = subprocess.run([sys.executable, __file__, "--child", str(data), str(n), fmt], env=env,
+                                 capture_output=True, text=True, check=True, timeout=600)
+            got: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+            return got
+
         for r in range(args.rounds):
+            driver[r] = measure(REPO, 0, "json")["cpu_s"]
+            print(f"round {r}  the driver alone (samples in, frames published, no client): {driver[r]:.3f} s CPU",
+                  flush=True)
             for n in counts:
                 for label, tree, fmt in variants:
-                    env = {**os.environ, "PYTHONPATH": str(tree)}
-                    out = subprocess.run([sys.executable, __file__, "--child", str(data), str(n), fmt], env=env,
-                                         capture_output=True, text=True, check=True, timeout=600)
-                    got = json.loads(out.stdout.strip().splitlines()[-1])
-                    got.update(variant=label, round=r)
+                    got = measure(tree, n, fmt)
+                    got.update(variant=label, round=r, driver_cpu_s=driver[r])
                     rows.append(got)
-                    per = got["cpu_s"] / (got["frames"] * n) * 1e6
-                    share = got["cpu_s"] / got["seconds"] * 100
-                    print(f"round {r}  clients {n:3d}  {label:20s}  {per:7.1f} us per client-frame  "
+                    stream = got["cpu_s"] - driver[r]
+                    per = stream / (got["frames"] * n) * 1e6
+                    share = stream / got["seconds"] * 100
+                    print(f"round {r}  clients {n:3d}  {label:18s}  {per:6.1f} us per client-frame  "
                           f"{share:5.2f}% of a core for the run's clients  "
-                          f"{got['bytes_per_s_per_client'] / 1e3:7.1f} kB/s per client", flush=True)
+                          f"{got['bytes_per_s_per_client'] / 1e3:6.1f} kB/s per client", flush=True)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+def server_main(args: argparse.Namespace, variants: list[tuple[str, Path, str]], counts: list[int]) -> int:
+    """Each round, each variant: a fresh server and run; windows of 0, then each count of clients."""
+    print(f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC; {machine()}; a real pm1r serve, windows of {args.window:g} s")
+    rows: list[dict[str, Any]] = []
+    for r in range(args.rounds):
+        for label, tree, fmt in variants:
+            windows = served_windows(tree, fmt, counts, args.window)
+            for before, w in zip(windows[::2], windows[1::2], strict=True):
+                idle = before["cpu_s"] / before["wall_s"]  # the server with the run and no client, just before
+                w["idle_share"] = idle
+                stream = w["cpu_s"] - idle * w["wall_s"]
+                per = stream / max(1, w["frames"]) * 1e6
+                print(f"round {r}  {label:18s}  clients {w['clients']:3d}  (none: {100 * idle:4.1f}%)  "
+                      f"{per:6.1f} us per client-frame  "
+                      f"{100 * stream / w['wall_s']:5.2f}% of a core for the clients  "
+                      f"{w['bytes'] / w['clients'] / w['wall_s'] / 1e3:6.1f} kB/s per client  "
+                      f"{w['frames'] / w['clients'] / w['wall_s']:4.1f} frames/s per client", flush=True)
+            rows.extend({**w, "variant": label, "round": r} for w in windows)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
