@@ -11,6 +11,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -744,5 +745,7 @@ def test_javascript_units() -> None:
     node = shutil.which("node")
     if node is None:
         pytest.fail("Node.js is not installed (make test needs it for the dashboard's npm packages too)")
-    done = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    # (binary.test.js makes its fixture with the server's encoder, in this Python)
+    done = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PM1R_PYTHON": sys.executable})
     assert done.returncode == 0, done.stdout + done.stderr
