@@ -2,7 +2,7 @@
 against binary chunk frames, and N clients on one run, against another checkout (before the sharing).
 
     python benchmarks/bench_stream.py [--clients 1,3,10] [--rounds 3] [--seconds 16] [--baseline /work/main]
-                                      [--server [--window 8]] [--json out.json]
+                                      [--server [--window 8] [--py-spy PREFIX]] [--json out.json]
 
 One child process per measurement (``PYTHONPATH`` at this tree or at ``--baseline``, so each imports its own
 ``server``) streams the demo's signals, as the engine computed them, to N in-process clients of one run: the
@@ -135,7 +135,23 @@ def child(data: Path, n_clients: int, fmt: str) -> dict[str, Any]:
     return asyncio.run(main())
 
 
-def served_windows(tree: Path, fmt: str, counts: list[int], window: float) -> list[dict[str, Any]]:
+def spy_shares(path: Path) -> dict[str, float]:
+    """Shares of the server's busy py-spy samples (the event loop's waits left out) in a few places."""
+    total, where = 0, dict.fromkeys(("_pump", "send_chunk", "_body", "WorkerHandle._read", "_write_part_now"), 0)
+    for line in path.read_text().splitlines():
+        stack, _, count = line.rpartition(" ")
+        frames = stack.split(";")
+        if frames[-1].startswith("Runner.run"):  # the loop in select: waiting, not busy
+            continue
+        total += int(count)
+        for name in where:
+            if any(f.split(" (", 1)[0].split(".")[-1] == name.split(".")[-1] for f in frames):
+                where[name] += int(count)
+    return {name: n / max(1, total) for name, n in where.items()}
+
+
+def served_windows(tree: Path, fmt: str, counts: list[int], window: float, spy: Path | None = None
+                   ) -> list[dict[str, Any]]:
     """A real ``pm1r serve`` from ``tree``, one live run of the demo at real time, and in turn 0 and each of
     ``counts`` dashboard-like clients over ``window`` s: the server process's CPU, the frames and bytes received."""
     import httpx
@@ -184,7 +200,15 @@ def served_windows(tree: Path, fmt: str, counts: list[int], window: float) -> li
                 await asyncio.sleep(1.5)  # connected, hello sent, frames flowing
                 cpu0, t0 = sum(proc.cpu_times()[:2]), time.monotonic()
                 counting.set()
+                sampler = None
+                if spy is not None and n == max(counts):
+                    sampler = await asyncio.create_subprocess_exec(
+                        str(Path(sys.executable).with_name("py-spy")), "record", "--pid", str(server.pid),
+                        "--duration", str(int(window)), "--rate", "200", "--nonblocking", "--format", "raw",
+                        "--output", str(spy), stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL)
                 await asyncio.sleep(window)
+                if sampler is not None:
+                    await sampler.wait()
                 counting.clear()
                 cpu1, t1 = sum(proc.cpu_times()[:2]), time.monotonic()
                 for task in tasks:
@@ -227,6 +251,8 @@ def main() -> int:
     ap.add_argument("--server", action="store_true",
                     help="measure a real pm1r serve instead (its process's CPU, loopback clients)")
     ap.add_argument("--window", type=float, default=8.0, help="--server: seconds per measured window (default 8)")
+    ap.add_argument("--py-spy", metavar="PREFIX", help="--server: sample the server with py-spy in the window of "
+                    "the most clients, raw stacks to PREFIX.<round>.<variant>, and print where they are")
     ap.add_argument("--child", nargs=3, metavar=("DATA", "N", "FORMAT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -287,7 +313,11 @@ def server_main(args: argparse.Namespace, variants: list[tuple[str, Path, str]],
     rows: list[dict[str, Any]] = []
     for r in range(args.rounds):
         for label, tree, fmt in variants:
-            windows = served_windows(tree, fmt, counts, args.window)
+            spy = Path(f"{args.py_spy}.{r}.{label.replace(', ', '-').replace(' ', '_')}") if args.py_spy else None
+            windows = served_windows(tree, fmt, counts, args.window, spy)
+            if spy is not None and spy.exists():
+                print(f"round {r}  {label:18s}  py-spy, {max(counts)} clients, of the server's busy samples: "
+                      + ", ".join(f"{k} {100 * v:.1f}%" for k, v in spy_shares(spy).items()), flush=True)
             for before, w in zip(windows[::2], windows[1::2], strict=True):
                 idle = before["cpu_s"] / before["wall_s"]  # the server with the run and no client, just before
                 w["idle_share"] = idle
