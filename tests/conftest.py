@@ -7,9 +7,14 @@ on a deadline, and other processes compile the same kernels beside it.
 
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
+
+# no test leaves a resident warm pm1r process behind: the `pm1r` processes tests start run each command
+# themselves (tests/server/test_cli_resident.py turns it on for its own, and stops what it starts)
+os.environ["PM1R_RESIDENT"] = "0"
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

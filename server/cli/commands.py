@@ -25,6 +25,9 @@ from typing import Any, Protocol
 
 from .errors import CliError
 
+# the commands that run the engine: handed to the resident warm process, which preloads their modules
+RESIDENT_COMMANDS = ("run", "sweep", "reproduce", "presets", "lessons", "analyze", "warmup")
+
 # what `pm1r --help` lists, in its order
 COMMAND_HELP = {
     "run": "simulate one scenario and print its metrics",
@@ -35,6 +38,7 @@ COMMAND_HELP = {
     "sweep": "run a parameter sweep / Monte Carlo study and tabulate the metrics",
     "lessons": "list, show and check the guided lessons",
     "analyze": "frequency responses, margins and poles of the linearised loops",
+    "resident": "the resident warm process that runs commands at once: status, start, stop",
 }
 
 
@@ -74,6 +78,9 @@ def command_module(name: str) -> Command:
     if name == "analyze":
         from . import analyze
         return analyze
+    if name == "resident":
+        from . import resident
+        return resident
     raise KeyError(name)
 
 
@@ -115,9 +122,27 @@ def _command_named(argv: Sequence[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``pm1r`` console script; returns the exit code."""
+    """Entry point of the ``pm1r`` console script; returns the exit code.
+
+    As the console script (no ``argv``), a command that runs the engine is handed to the resident warm process
+    if one answers (``resident``), and run here otherwise, after which one is started for the next."""
     given = sys.argv[1:] if argv is None else argv
     name = _command_named(given)
+    if argv is None and name in RESIDENT_COMMANDS:
+        from . import resident
+
+        code = resident.handover(given)
+        if code is not None:
+            return code
+        try:
+            return _main(given, name)
+        finally:
+            resident.start()
+    return _main(given, name)
+
+
+def _main(given: list[str], name: str | None) -> int:
+    """``pm1r GIVEN`` in this process; returns the exit code."""
     try:
         args = build_parser(name).parse_args(given)
     except SystemExit as exc:  # --help, --version, or an argparse usage error (already printed)

@@ -1,0 +1,692 @@
+"""``pm1r resident``: a warm ``pm1r`` process that stays in the background, so that a command starts at once.
+
+A new process that runs a kernel pays numba's import and its set-up on the first compiled call (about a
+second here) before it simulates anything. The resident process has paid it once: numpy, numba, sim_core and
+the kernels are loaded. The ``pm1r`` entry point, before it imports anything heavy, asks it (``handover``):
+it sends the command (argv, cwd, environment, how the standard streams are set up) with its stdin, stdout
+and stderr file descriptors over a Unix socket, and the resident forks:
+
+- a *keeper*, which forks the *command* and waits for it: it passes the client's SIGINT, SIGTERM and SIGHUP on
+  to the command's process group and reports how the command ended (an exit code, or the signal that killed
+  it, which the client then dies of too);
+- the *command*, which takes the client's descriptors, cwd, environment and streams, and runs
+  ``commands.main(argv)``: the code a new process would run, with the same output and exit code.
+
+The first command that runs the engine without a resident starts one in the background (``start``), as does
+``pm1r warmup``: fully detached (a session of its own, stdin, stdout and stderr on /dev/null, no other
+descriptor), one per user and install. Its socket lives in a directory of mode 0700 (``$PM1R_RESIDENT_DIR``,
+else ``$XDG_RUNTIME_DIR/pm1r``, else ``~/.cache/pm1r/resident``) and is named by ``key()``: a hash of the
+interpreter, the installs of pm1r (every source file's size and time) and of the libraries it loads, and the
+environment variables read at import. A changed key is a new socket: a stale resident is never asked, and it
+exits within seconds of seeing its key change; it also exits after ``$PM1R_RESIDENT_IDLE`` seconds (default
+900) without a command. A socket or directory owned by another user is refused, and each side checks the
+other's uid on the socket (``SO_PEERCRED``). ``PM1R_RESIDENT=0`` turns it all off.
+
+The client's side imports only the standard library's light modules: the messages are ``NamedTuple``\\ s (a
+dataclass would import ``inspect``, some milliseconds of every command), pickled, each framed by its length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+import signal
+import socket
+import stat
+import struct
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn
+
+if TYPE_CHECKING:
+    from io import TextIOWrapper
+
+FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+IDLE_S = 900.0  # default of $PM1R_RESIDENT_IDLE
+CHECK_S = 2.0  # how often the resident looks at its key
+# where the libraries it loads are installed: a reinstall is a new key
+LIBRARIES = ("numba", "llvmlite", "numpy", "pydantic", "pydantic_core", "scipy")
+# environment variables read when those libraries are imported: a different value is a different resident
+ENV_PREFIXES = ("NUMBA_", "PYTHON", "OMP_", "MKL_", "OPENBLAS_", "LD_")
+SUPPORTED = hasattr(socket, "send_fds") and hasattr(os, "pidfd_open") and hasattr(socket, "SO_PEERCRED")
+
+
+# ----------------------------------------------------------------------------------------------- messages
+
+
+class StreamSetup(NamedTuple):
+    """How the client's ``sys.stdin``/``stdout``/``stderr`` is set up, for the command to set up its own alike."""
+
+    encoding: str
+    errors: str
+    line_buffering: bool
+    write_through: bool
+
+
+class Command(NamedTuple):
+    """Client to resident: run ``pm1r ARGV`` as this process would (its descriptors 0-2 come with it)."""
+
+    argv: tuple[str, ...]
+    argv0: str
+    cwd: str
+    env: dict[str, str]
+    path: tuple[str, ...]  # the client's sys.path, entries absolute
+    streams: tuple[StreamSetup, StreamSetup, StreamSetup]
+
+
+class Started(NamedTuple):
+    """Keeper to client: the command runs, as process ``pid``."""
+
+    pid: int
+
+
+class Forward(NamedTuple):
+    """Client to keeper: the client got signal ``signum``; pass it on to the command."""
+
+    signum: int
+
+
+class Exited(NamedTuple):
+    """Keeper to client: the command exited with ``code``."""
+
+    code: int
+
+
+class Killed(NamedTuple):
+    """Keeper to client: the command was killed by signal ``signum``."""
+
+    signum: int
+
+
+class Status(NamedTuple):
+    """Client to resident: say who you are."""
+
+
+class Info(NamedTuple):
+    """Resident to client: its process, key and settings, and what it has done."""
+
+    pid: int
+    key: str
+    started: float  # time.time() [s]
+    idle_s: float
+    served: int
+    running: int
+
+
+class Stop(NamedTuple):
+    """Client to resident: exit now (commands running go on)."""
+
+
+class Stopping(NamedTuple):
+    """Resident to client: exiting."""
+
+    pid: int
+
+
+Message = (StreamSetup | Command | Started | Forward | Exited | Killed | Status | Info | Stop | Stopping)
+_HEADER = struct.Struct("!I")
+
+
+def _frame(msg: Message) -> bytes:
+    data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
+    return _HEADER.pack(len(data)) + data
+
+
+def send(conn: socket.socket, msg: Message) -> None:
+    conn.sendall(_frame(msg))
+
+
+def _exactly(conn: socket.socket, n: int, start: bytes = b"") -> bytes | None:
+    data = start
+    while len(data) < n:
+        more = conn.recv(n - len(data))
+        if not more:
+            return None
+        data += more
+    return data
+
+
+def receive(conn: socket.socket, start: bytes = b"") -> Message | None:
+    """The next message on ``conn`` (``start``: bytes of it already read), None at its end."""
+    head = _exactly(conn, _HEADER.size, start[: _HEADER.size])
+    if head is None:
+        return None
+    body = _exactly(conn, _HEADER.unpack(head)[0], start[_HEADER.size :])
+    if body is None:
+        return None
+    msg: Message = pickle.loads(body)  # (from a process of this user: both sides check the peer's uid)
+    return msg
+
+
+def _peer_uid(conn: socket.socket) -> int:
+    creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    return int(struct.unpack("3i", creds)[1])
+
+
+# ------------------------------------------------------------------------------------------ where and who
+
+
+def enabled() -> bool:
+    return SUPPORTED and os.environ.get("PM1R_RESIDENT", "1") != "0"
+
+
+def directory() -> Path | None:
+    """The directory of this user's resident sockets (made with mode 0700), None if it is not this user's
+    alone (the resident is then not used)."""
+    given = os.environ.get("PM1R_RESIDENT_DIR")
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if given:
+        where = Path(given)
+    elif runtime and os.path.isdir(runtime):
+        where = Path(runtime, "pm1r")
+    else:
+        where = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache", "pm1r", "resident")
+    try:
+        where.mkdir(mode=0o700, parents=True, exist_ok=True)
+        st = os.lstat(where)
+    except OSError:
+        return None
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
+        return None
+    return where
+
+
+def _spec_dirs(name: str) -> list[str]:
+    """Where top-level package ``name`` would be imported from (without importing it)."""
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return []
+    if spec is None:
+        return []
+    if spec.submodule_search_locations:
+        return [os.path.realpath(p) for p in spec.submodule_search_locations]
+    return [os.path.realpath(spec.origin)] if spec.origin else []
+
+
+def _tree(top: str) -> Iterator[tuple[str, int, int]]:
+    """Every file under ``top`` but bytecode: its path, size and modification time [ns]."""
+    for entry in os.scandir(top):
+        if entry.is_dir(follow_symlinks=False):
+            if entry.name != "__pycache__":
+                yield from _tree(entry.path)
+        elif entry.is_file():
+            st = entry.stat()
+            yield entry.path, st.st_size, st.st_mtime_ns
+
+
+def _pm1r_dirs() -> list[str]:
+    """pm1r's own packages, as this process imports them: every file of theirs is in the key."""
+    return [os.path.dirname(os.path.dirname(os.path.realpath(__file__))), *_spec_dirs("sim_core")]
+
+
+def key() -> str:
+    """What names this install's resident: the interpreter, pm1r's sources (every file's size and time), where
+    the libraries it loads are installed, and the environment read at import; 24 hex digits."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=12)
+
+    def add(*parts: object) -> None:
+        h.update(repr(parts).encode())
+
+    exe = os.path.realpath(sys.executable)
+    st = os.stat(exe)
+    add(exe, st.st_size, st.st_mtime_ns, sys.version, tuple(sys.flags))
+    add(sorted((k, v) for k, v in os.environ.items() if k.startswith(ENV_PREFIXES)))
+    for d in _pm1r_dirs():
+        add(d, sorted(_tree(d)) if os.path.isdir(d) else None)
+    for name in LIBRARIES:
+        for d in _spec_dirs(name):
+            init = os.path.join(d, "__init__.py") if os.path.isdir(d) else d
+            if os.path.exists(init):
+                st = os.stat(init)
+                add(name, init, st.st_size, st.st_mtime_ns)
+    return h.hexdigest()
+
+
+def _socket_path(where: Path, k: str) -> Path:
+    return where / f"{k}.sock"
+
+
+def _connect(path: Path) -> socket.socket | None:
+    """A connection to the resident listening on ``path`` if it is this user's, else None."""
+    try:
+        if os.lstat(path).st_uid != os.getuid():
+            return None
+    except OSError:
+        return None
+    conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        conn.connect(str(path))
+        if _peer_uid(conn) != os.getuid():
+            raise OSError("the resident socket's peer is another user")
+    except OSError:
+        conn.close()
+        return None
+    return conn
+
+
+# ------------------------------------------------------------------------------------------------ client
+
+
+def _stream_setup(stream: Any) -> StreamSetup:
+    return StreamSetup(getattr(stream, "encoding", None) or "utf-8", getattr(stream, "errors", None) or "strict",
+                       bool(getattr(stream, "line_buffering", False)), bool(getattr(stream, "write_through", False)))
+
+
+def handover(argv: list[str]) -> int | None:
+    """Run ``pm1r ARGV`` in this install's resident process; its exit code, or None if no resident took it
+    (then nothing has run: the caller runs the command itself)."""
+    if not enabled():
+        return None
+    where = directory()
+    if where is None:
+        return None
+    try:
+        for fd in (0, 1, 2):
+            os.fstat(fd)
+        k = key()
+        cwd = os.getcwd()
+    except OSError:  # a standard descriptor closed, or the cwd gone: the command runs here and says so
+        return None
+    conn = _connect(_socket_path(where, k))
+    if conn is None:
+        return None
+    with conn:
+        cmd = Command(tuple(argv), sys.argv[0], cwd, dict(os.environ), tuple(os.path.abspath(p) for p in sys.path),
+                      (_stream_setup(sys.stdin), _stream_setup(sys.stdout), _stream_setup(sys.stderr)))
+        try:
+            socket.send_fds(conn, [_frame(cmd)], [0, 1, 2])
+            started = receive(conn)
+        except OSError:
+            return None
+        if not isinstance(started, Started):  # a resident on its way out
+            return None
+        return _wait(conn)
+
+
+def _wait(conn: socket.socket) -> int:
+    """Forward signals to the command until the keeper says how it ended; then end the same way."""
+    def forward(signum: int, frame: Any) -> None:
+        try:
+            send(conn, Forward(signum))
+        except OSError:
+            pass
+
+    previous = {sig: signal.signal(sig, forward) for sig in FORWARDED}
+    try:
+        end = receive(conn)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    match end:
+        case Exited(code=code):
+            return code
+        case Killed(signum=signum):
+            sys.stdout.flush()
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return 128 + signum  # (a signal this process does not die of)
+        case _:
+            print("pm1r: the resident process ended before the command did", file=sys.stderr)
+            return 1
+
+
+def _lock(where: Path, k: str) -> int | None:
+    """The lock of key ``k``'s resident, held (an open descriptor), or None if another process holds it."""
+    import fcntl
+
+    path = where / f"{k}.lock"
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            return None
+        try:
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:  # not a file a resident removed as it exited
+                return fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+_SPAWN = ("import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
+          "from server.cli.resident import serve; serve(sys.argv[2])")
+
+
+def start() -> bool:
+    """Start this install's resident in the background unless it runs or is starting; whether it was
+    started."""
+    if not enabled():
+        return False
+    where = directory()
+    if where is None:
+        return False
+    k = key()
+    fd = _lock(where, k)
+    if fd is None:  # it runs, or is starting
+        return False
+    os.close(fd)
+    import json
+
+    devnull = [(os.POSIX_SPAWN_OPEN, n, os.devnull, os.O_RDWR, 0) for n in (0, 1, 2)]
+    path = json.dumps([os.path.abspath(p) for p in sys.path])
+    os.posix_spawn(sys.executable, [sys.executable, "-c", _SPAWN, path, k], dict(os.environ),
+                   file_actions=devnull, setsid=True)
+    return True
+
+
+# ---------------------------------------------------------------------------------------------- resident
+
+
+class _Exit(Exception):
+    """SIGTERM to the resident."""
+
+
+def _on_term(signum: int, frame: Any) -> NoReturn:
+    raise _Exit
+
+
+def serve(want: str) -> None:
+    """The resident process of key ``want``: load everything, listen, fork a keeper per command; returns when
+    idle too long, stopped, or its key changed."""
+    os.closerange(3, 1 << 16)  # nothing of the parent's is held open (a CI job's pipe, a make's jobserver)
+    os.umask(0o077)
+    os.chdir("/")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _on_term)
+    where = directory()
+    if where is None:
+        return
+    lock = _lock(where, want)
+    if lock is None:  # another one is starting or running
+        return
+    path = _socket_path(where, want)
+    try:
+        _preload()
+        if key() != want:  # the code changed while it loaded, or this process finds another install
+            return
+        path.unlink(missing_ok=True)  # (one left by a resident that was killed: the lock was free)
+        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        listener.bind(str(path))
+        listener.listen(64)
+        _loop(listener, lock, want, float(os.environ.get("PM1R_RESIDENT_IDLE", IDLE_S)))
+    except _Exit:
+        pass
+    finally:
+        path.unlink(missing_ok=True)
+        (where / f"{want}.lock").unlink(missing_ok=True)
+        os.close(lock)
+
+
+def _preload() -> None:
+    """What the commands load: the libraries, the command modules, the kernels (from numba's cache), and
+    numba's set-up on a first compiled call."""
+    import sim_core
+
+    from . import commands
+
+    for name in commands.RESIDENT_COMMANDS:
+        commands.command_module(name)
+    sim_core.warm_up()
+
+
+def _loop(listener: socket.socket, lock: int, want: str, idle_s: float) -> None:
+    import select
+
+    keepers: set[int] = set()
+    served, started, last, checked = 0, time.time(), time.monotonic(), time.monotonic()
+    while True:
+        while keepers:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+            if pid == 0:
+                break
+            keepers.discard(pid)
+            last = time.monotonic()
+        now = time.monotonic()
+        if not keepers and now - last > idle_s:
+            return
+        if now - checked > CHECK_S:
+            checked = now
+            if key() != want:
+                return
+        wait = CHECK_S if keepers else min(CHECK_S, max(0.05, idle_s - (now - last)))
+        ready, _, _ = select.select([listener], [], [], wait)
+        if not ready:
+            continue
+        conn, _ = listener.accept()
+        last = time.monotonic()
+        with conn:
+            conn.settimeout(5.0)
+            try:
+                if _peer_uid(conn) != os.getuid():
+                    continue
+                data, fds, _, _ = socket.recv_fds(conn, 1 << 16, 3)
+                msg = receive(conn, data)
+            except OSError:
+                continue
+            match msg:
+                case Command() if len(fds) == 3:
+                    pid = os.fork()
+                    if pid == 0:
+                        listener.close()
+                        os.close(lock)
+                        conn.settimeout(None)
+                        _keep(conn, msg, fds)
+                    keepers.add(pid)
+                    served += 1
+                case Status():
+                    send(conn, Info(os.getpid(), want, started, idle_s, served, len(keepers)))
+                case Stop():
+                    send(conn, Stopping(os.getpid()))
+                    return
+                case _:
+                    pass
+            for fd in fds:
+                os.close(fd)
+
+
+def _keep(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
+    """The keeper: fork the command, pass the client's signals on to its process group, report its end."""
+    import select
+
+    try:
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_DFL)
+        pid = os.fork()
+        if pid == 0:
+            _command(conn, cmd, fds)
+        try:
+            os.setpgid(pid, pid)  # (the command does too: whichever runs first)
+        except OSError:
+            pass
+        for fd in fds:
+            os.close(fd)
+        pidfd = os.pidfd_open(pid)
+        send(conn, Started(pid))
+        while True:
+            ready, _, _ = select.select([conn.fileno(), pidfd], [], [])
+            if pidfd in ready:
+                break
+            msg = receive(conn)
+            if msg is None:  # the client is gone (killed): so is its command, as it would be in it
+                _signal_group(pid, signal.SIGKILL)
+                break
+            if isinstance(msg, Forward):
+                _signal_group(pid, msg.signum)
+        _, status = os.waitpid(pid, 0)
+        end: Message = Killed(os.WTERMSIG(status)) if os.WIFSIGNALED(status) else Exited(os.WEXITSTATUS(status))
+        send(conn, end)
+    except BaseException:
+        pass
+    os._exit(0)
+
+
+def _signal_group(pid: int, signum: int) -> None:
+    try:
+        os.killpg(pid, signum)
+    except ProcessLookupError:
+        pass
+
+
+def _text_stream(fd: int, mode: str, setup: StreamSetup) -> TextIOWrapper:
+    import io
+
+    raw = io.FileIO(fd, mode, closefd=False)
+    buffered = io.BufferedReader(raw) if mode == "r" else io.BufferedWriter(raw)
+    return io.TextIOWrapper(buffered, encoding=setup.encoding, errors=setup.errors,
+                            line_buffering=setup.line_buffering, write_through=setup.write_through)
+
+
+def _command(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
+    """The command: the client's descriptors, cwd, environment and streams, then ``commands.main``."""
+    import atexit
+    import traceback
+
+    code = 1
+    try:
+        conn.close()
+        os.setpgid(0, 0)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        for fd, target in zip(fds, (0, 1, 2), strict=True):
+            os.dup2(fd, target)
+            os.close(fd)
+        os.chdir(cmd.cwd)
+        os.environ.clear()
+        os.environ.update(cmd.env)
+        sys.argv = [cmd.argv0, *cmd.argv]
+        sys.path[:] = cmd.path
+        for n, name in enumerate(("stdin", "stdout", "stderr")):  # (and sys.__stdout__: the terminal's size)
+            stream = _text_stream(n, "r" if n == 0 else "w", cmd.streams[n])
+            setattr(sys, name, stream)
+            setattr(sys, f"__{name}__", stream)
+        _reseed()
+        from .commands import main
+
+        code = main(list(cmd.argv))
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if not isinstance(exc.code, int | None):
+            print(exc.code, file=sys.stderr)
+    except KeyboardInterrupt:  # as Python ends on one: the traceback, then killed by SIGINT
+        traceback.print_exc()
+        _flush()
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        _flush()
+        os._exit(code)
+
+
+def _flush() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+
+
+def _reseed() -> None:
+    """numpy's global generator from fresh entropy, as in a new process (Python's ``random`` reseeds itself
+    after a fork)."""
+    np = sys.modules.get("numpy")
+    if np is not None:
+        np.random.seed()
+
+
+# ----------------------------------------------------------------------------------------------- command
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.description = ("The resident warm pm1r process, which runs commands at once: its status, start it (pm1r "
+                     "warmup and the first command that runs the engine do), stop it.\n\n"
+                     "Settings: PM1R_RESIDENT=0 turns it off; PM1R_RESIDENT_IDLE, seconds without a command "
+                     f"before it exits (default {IDLE_S:g}); PM1R_RESIDENT_DIR, where its socket is.")
+    p.add_argument("action", choices=("status", "start", "stop"))
+    p.add_argument("--wait", type=float, default=60.0, metavar="S",
+                   help="start: wait at most S seconds for it to answer (default 60; 0: do not wait)")
+
+
+def _residents(where: Path) -> Iterator[tuple[Path, Info | None]]:
+    """Each socket in ``where`` and what its resident says (None: none answers)."""
+    for path in sorted(where.glob("*.sock")):
+        conn = _connect(path)
+        if conn is None:
+            yield path, None
+            continue
+        with conn:
+            conn.settimeout(5.0)
+            try:
+                send(conn, Status())
+                info = receive(conn)
+            except OSError:
+                info = None
+        yield path, info if isinstance(info, Info) else None
+
+
+def command(args: argparse.Namespace) -> int:
+    if not SUPPORTED:
+        print("pm1r resident: not on this platform (needs Linux)", file=sys.stderr)
+        return 1
+    where = directory()
+    if where is None:
+        print("pm1r resident: no directory of this user's alone for its socket (PM1R_RESIDENT_DIR, "
+              "XDG_RUNTIME_DIR or ~/.cache/pm1r/resident, mode 0700)", file=sys.stderr)
+        return 1
+    current = key()
+    if args.action == "start":
+        return _start(where, current, args.wait)
+    found = 0
+    for path, info in _residents(where):
+        if info is None:
+            continue
+        found += 1
+        which = "this install" if info.key == current else "stale: another install or version"
+        if args.action == "stop":
+            conn = _connect(path)
+            if conn is not None:
+                with conn:
+                    send(conn, Stop())
+                    receive(conn)
+            print(f"stopped pid {info.pid} ({which})")
+        else:
+            print(f"pid {info.pid} ({which}): up {time.time() - info.started:.0f} s, {info.served} command(s) "
+                  f"served, {info.running} running, exits after {info.idle_s:g} s idle; socket {path}")
+    if not found:
+        print(f"no resident process{' to stop' if args.action == 'stop' else ''} (socket directory {where})")
+    return 0
+
+
+def _start(where: Path, current: str, wait_s: float) -> int:
+    if not enabled():
+        print("pm1r resident: turned off (PM1R_RESIDENT=0)", file=sys.stderr)
+        return 1
+    start()
+    deadline = time.monotonic() + wait_s
+    while True:
+        conn = _connect(_socket_path(where, current))
+        if conn is not None:
+            conn.close()
+            print(f"resident process of this install ready (socket {_socket_path(where, current)})")
+            return 0
+        if time.monotonic() > deadline:
+            if wait_s > 0:
+                print(f"pm1r resident: not answering after {wait_s:g} s", file=sys.stderr)
+                return 1
+            return 0
+        time.sleep(0.05)
