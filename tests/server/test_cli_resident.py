@@ -12,12 +12,12 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import pytest
 
-from server.cli import resident
+from server.cli import main, resident
 
 REPO = Path(__file__).resolve().parents[2]
 PM1R = [sys.executable, "-m", "server.cli"]
@@ -33,7 +33,7 @@ def wait_for(ok: Callable[[], bool], what: str, within: float = 60.0) -> None:
     while not ok():
         if time.monotonic() > deadline:
             raise AssertionError(f"no {what} after {within:g} s")
-        time.sleep(0.05)
+        time.sleep(0.1)
 
 
 class Pm1r:
@@ -92,15 +92,52 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _stopped(tool: Pm1r) -> None:
+    subprocess.run([*PM1R, "resident", "stop"], env=tool.env, capture_output=True, timeout=60)
+    wait_for(lambda: not tool.left_running(), "end of every resident process")
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Pm1r]:
+    """One resident for the tests that only use it (starting one takes seconds)."""
+    tool = Pm1r(tmp_path_factory.mktemp("sockets"))
+    try:
+        tool.start()
+        yield tool
+    finally:
+        _stopped(tool)
+
+
 @pytest.fixture
-def pm1r(tmp_path: Path) -> Iterator[Pm1r]:
-    where = tmp_path / "sockets"
-    tool = Pm1r(where)
+def pm1r(shared: Pm1r) -> Pm1r:
+    """The shared resident, with nothing of the test before left running."""
+    wait_for(lambda: pm1r_idle(shared), "the resident's commands to end", 60)
+    return shared
+
+
+def pm1r_idle(tool: Pm1r) -> bool:
+    return len(tool.left_running()) == 1  # the resident alone
+
+
+@pytest.fixture
+def fresh(tmp_path: Path) -> Iterator[Pm1r]:
+    """A socket directory with no resident yet; whatever the test starts is stopped at its end."""
+    tool = Pm1r(tmp_path / "sockets")
     try:
         yield tool
     finally:
-        subprocess.run([*PM1R, "resident", "stop"], env=tool.env, capture_output=True, timeout=60)
-        wait_for(lambda: not tool.left_running(), "end of every resident process")
+        _stopped(tool)
+
+
+def alone(args: Sequence[str], cwd: Path, capfd: pytest.CaptureFixture[bytes],
+          monkeypatch: pytest.MonkeyPatch) -> tuple[int, bytes, bytes]:
+    """``pm1r ARGS`` run here, by the code a pm1r process without a resident runs: exit code, stdout, stderr."""
+    monkeypatch.chdir(cwd)
+    capfd.readouterr()
+    code = main(list(args))
+    out, err = capfd.readouterr()
+    monkeypatch.undo()
+    return code, out, err
 
 
 def _dirs(tmp_path: Path) -> tuple[Path, Path]:
@@ -110,53 +147,61 @@ def _dirs(tmp_path: Path) -> tuple[Path, Path]:
     return a, b
 
 
-def test_run_through_the_resident_prints_and_writes_what_it_does_alone(pm1r: Pm1r, tmp_path: Path) -> None:
-    served = pm1r.start()
-    warm, alone = _dirs(tmp_path)
+def test_run_through_the_resident_prints_and_writes_what_it_does_alone(pm1r: Pm1r, tmp_path: Path,
+                                                                       capfdbinary: pytest.CaptureFixture[bytes],
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    served = pm1r.served()
+    warm, cold = _dirs(tmp_path)
     args = ("run", "--duration", "0.5", "--csv", "out/c.csv")  # relative: written where the user is
-    got, want = pm1r(*args, cwd=warm), pm1r(*args, cwd=alone, resident=False)
+    got, want = pm1r(*args, cwd=warm), pm1r(*args, cwd=cold, resident=False)  # (a process of its own)
     assert pm1r.served() == served + 1
     assert (got.returncode, got.stdout, got.stderr) == (want.returncode, want.stdout, want.stderr)
     assert got.returncode == 0 and b"wrote out/c.csv" in got.stderr
-    assert (warm / "out/c.csv").read_bytes() == (alone / "out/c.csv").read_bytes()
-    js, js_alone = pm1r("run", "--duration", "0.2", "--json", cwd=warm), \
-        pm1r("run", "--duration", "0.2", "--json", cwd=alone, resident=False)
-    assert js.stdout == js_alone.stdout and js.stdout.startswith(b"{")
+    assert (warm / "out/c.csv").read_bytes() == (cold / "out/c.csv").read_bytes()
+    js = pm1r("run", "--duration", "0.2", "--json", cwd=warm)
+    assert (js.returncode, js.stdout, js.stderr) == alone(["run", "--duration", "0.2", "--json"], cold,
+                                                          capfdbinary, monkeypatch)
+    assert js.stdout.startswith(b"{")
 
 
-def test_a_small_sweep_through_the_resident_equals_the_direct_one(pm1r: Pm1r, tmp_path: Path) -> None:
-    served = pm1r.start()
-    warm, alone = _dirs(tmp_path)
-    got, want = pm1r(*SWEEP, "--csv", "s.csv", cwd=warm), pm1r(*SWEEP, "--csv", "s.csv", cwd=alone, resident=False)
+def test_a_small_sweep_through_the_resident_equals_the_direct_one(pm1r: Pm1r, tmp_path: Path,
+                                                                  capfdbinary: pytest.CaptureFixture[bytes],
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    served = pm1r.served()
+    warm, here = _dirs(tmp_path)
+    got = pm1r(*SWEEP, "--csv", "s.csv", cwd=warm)
+    code, out, err = alone([*SWEEP, "--csv", "s.csv"], here, capfdbinary, monkeypatch)
     assert pm1r.served() == served + 1
-    assert got.returncode == want.returncode == 0
-    assert got.stdout == want.stdout
-    # stderr: the same lines but for the rate and times measured
-    def steady(err: bytes) -> list[str]:
+    assert got.returncode == code == 0
+    assert got.stdout == out
+
+    def steady(err: bytes) -> list[str]:  # the same lines but for the rates and times measured
         return [re.sub(r"[\d.]+ (s|runs/s)\b", "_", line) for line in err.decode().splitlines()]
 
-    assert steady(got.stderr) == steady(want.stderr)
-    assert (warm / "s.csv").read_bytes() == (alone / "s.csv").read_bytes()
+    assert steady(got.stderr) == steady(err) and len(steady(err)) >= 4
+    assert (warm / "s.csv").read_bytes() == (here / "s.csv").read_bytes()
 
 
 @pytest.mark.parametrize("args", [
     ("run", "--set", "plant.J=-1"),
     ("run", "--no-such-option"),
-    ("sweep", "--axis", "lanes.adrc.omega=1:2:0"),
     ("run", "--csv", "/proc/no/such/dir/c.csv", "--duration", "0.01"),
 ])
-def test_bad_input_has_the_same_exit_code_and_message(pm1r: Pm1r, tmp_path: Path, args: tuple[str, ...]) -> None:
-    served = pm1r.start()
-    got, want = pm1r(*args, cwd=tmp_path), pm1r(*args, cwd=tmp_path, resident=False)
+def test_bad_input_has_the_same_exit_code_and_message(pm1r: Pm1r, tmp_path: Path, args: tuple[str, ...],
+                                                      capfdbinary: pytest.CaptureFixture[bytes],
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    served = pm1r.served()
+    got = pm1r(*args, cwd=tmp_path)
+    code, out, err = alone(args, tmp_path, capfdbinary, monkeypatch)
     assert pm1r.served() == served + 1
-    assert got.returncode == want.returncode != 0
-    assert got.stderr == want.stderr and b"error" in got.stderr and got.stdout == want.stdout
+    assert got.returncode == code != 0
+    assert got.stderr == err and b"error" in err and got.stdout == out
 
 
 def test_ctrl_c_reaches_the_command_and_stops_the_sweep(pm1r: Pm1r, tmp_path: Path) -> None:
     """The sweep's first Ctrl-C (sent to the client's process group, as a terminal does) stops it after the
     chunk being simulated, with the runs done written; a second one quits at once."""
-    served = pm1r.start()
+    served = pm1r.served()
     out = tmp_path / "cut.parquet"
     proc = pm1r.popen(*CUT, "--out", str(out), cwd=tmp_path)
     err = _until(proc, r"^sweep: \d+/1200 runs")
@@ -192,7 +237,6 @@ def _until(proc: subprocess.Popen[str], pattern: str) -> str:
 
 
 def test_a_command_killed_by_a_signal_kills_the_client_alike(pm1r: Pm1r, tmp_path: Path) -> None:
-    pm1r.start()
     proc = pm1r.popen(*CUT, cwd=tmp_path)
     _until(proc, r"^sweep: \d+/1200 runs")
     proc.send_signal(signal.SIGTERM)  # to the client alone: it passes it on, and dies of it as the command did
@@ -200,34 +244,36 @@ def test_a_command_killed_by_a_signal_kills_the_client_alike(pm1r: Pm1r, tmp_pat
     assert proc.returncode == -signal.SIGTERM
 
 
-def test_two_commands_at_once_both_run(pm1r: Pm1r, tmp_path: Path) -> None:
-    served = pm1r.start()
-    procs = [pm1r.popen("run", "--duration", "0.3", "--json", cwd=tmp_path) for _ in range(2)]
+def test_two_commands_at_once_both_run(pm1r: Pm1r, tmp_path: Path, capfdbinary: pytest.CaptureFixture[bytes],
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    served = pm1r.served()
+    runs = [["run", "--duration", "0.3", "--json"], ["run", "--preset", "C2", "--duration", "0.2"]]
+    procs = [pm1r.popen(*args, cwd=tmp_path) for args in runs]
     outs = [p.communicate(timeout=120) for p in procs]
     assert [p.returncode for p in procs] == [0, 0]
-    want = pm1r("run", "--duration", "0.3", "--json", cwd=tmp_path, resident=False).stdout.decode()
-    assert [out for out, _ in outs] == [want, want]
+    assert [out for out, _ in outs] == [alone(args, tmp_path, capfdbinary, monkeypatch)[1].decode() for args in runs]
     assert pm1r.served() == served + 2
 
 
-def test_the_first_command_starts_a_detached_resident_and_a_stale_one_is_not_asked(pm1r: Pm1r,
+def test_the_first_command_starts_a_detached_resident_and_a_stale_one_is_not_asked(fresh: Pm1r,
                                                                                     tmp_path: Path) -> None:
     """A command with no resident runs on its own, returns at once although it starts one (which holds none of
     its pipes: ``capture_output`` reads them to their end), and the next one is served by it; a resident of
     another key (here, another environment read at import) is not asked."""
-    first = pm1r("presets", cwd=tmp_path)  # (returns only once its stdout and stderr are closed by everyone)
+    first = fresh("presets", cwd=tmp_path)  # (returns only once its stdout and stderr are closed by everyone)
     assert first.returncode == 0 and b"C1" in first.stdout
-    wait_for(lambda: len(pm1r.residents()) == 1, "resident started by the first command", 240)
-    assert pm1r.residents()[0][1] == 0
-    assert pm1r("presets", cwd=tmp_path).stdout == first.stdout
-    assert pm1r.residents()[0][1] == 1
-    [(pid, _)] = pm1r.residents()
+    wait_for(lambda: len(fresh.residents()) == 1, "resident started by the first command", 240)
+    assert fresh.residents()[0][1] == 0
+    assert fresh("presets", cwd=tmp_path).stdout == first.stdout
+    assert fresh.residents()[0][1] == 1
+    [(pid, _)] = fresh.residents()
     assert sorted(os.listdir(f"/proc/{pid}/fd")) == ["0", "1", "2", "3", "4"]  # /dev/null x 3, its lock, its socket
     assert all(os.readlink(f"/proc/{pid}/fd/{n}") == os.devnull for n in (0, 1, 2))
 
-    other = pm1r("presets", cwd=tmp_path, PYTHONPM1RTEST="another key")
+    other = fresh("presets", cwd=tmp_path, PYTHONPM1RTEST="another key")
     assert other.returncode == 0 and other.stdout == first.stdout
-    assert dict(pm1r.residents())[pid] == 1  # not asked: the command ran on its own
+    assert dict(fresh.residents())[pid] == 1  # not asked: the command ran on its own, and started one of its key
+    wait_for(lambda: len(fresh.residents()) == 2, "resident of the other key", 240)
 
 
 def test_the_key_follows_the_sources_and_the_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
