@@ -443,15 +443,9 @@ def _preload() -> None:
 def _loop(listener: socket.socket, lock: int, want: str, idle_s: float) -> None:
     import select
 
-    keepers: set[int] = set()
+    keepers: dict[int, int] = {}  # pid: pidfd, to reap each keeper as it ends
     served, started, last, checked = 0, time.time(), time.monotonic(), time.monotonic()
     while True:
-        while keepers:
-            pid, _ = os.waitpid(-1, os.WNOHANG)
-            if pid == 0:
-                break
-            keepers.discard(pid)
-            last = time.monotonic()
         now = time.monotonic()
         if not keepers and now - last > idle_s:
             return
@@ -460,8 +454,14 @@ def _loop(listener: socket.socket, lock: int, want: str, idle_s: float) -> None:
             if key() != want:
                 return
         wait = CHECK_S if keepers else min(CHECK_S, max(0.05, idle_s - (now - last)))
-        ready, _, _ = select.select([listener], [], [], wait)
-        if not ready:
+        ready, _, _ = select.select([listener.fileno(), *keepers.values()], [], [], wait)
+        for pid, pidfd in list(keepers.items()):
+            if pidfd in ready:
+                os.waitpid(pid, 0)
+                os.close(pidfd)
+                del keepers[pid]
+                last = time.monotonic()
+        if listener.fileno() not in ready:
             continue
         conn, _ = listener.accept()
         last = time.monotonic()
@@ -480,9 +480,11 @@ def _loop(listener: socket.socket, lock: int, want: str, idle_s: float) -> None:
                     if pid == 0:
                         listener.close()
                         os.close(lock)
+                        for pidfd in keepers.values():
+                            os.close(pidfd)
                         conn.settimeout(None)
                         _keep(conn, msg, fds)
-                    keepers.add(pid)
+                    keepers[pid] = os.pidfd_open(pid)
                     served += 1
                 case Status():
                     send(conn, Info(os.getpid(), want, started, idle_s, served, len(keepers)))
