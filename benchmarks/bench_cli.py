@@ -59,10 +59,14 @@ COMMANDS: dict[str, list[str]] = {
 
 
 RESIDENT_ROWS: dict[str, list[str]] = {
+    "python -c pass (yardstick)": [sys.executable, "-c", "pass"],
     "pm1r --help": [*PM1R, "--help"],  # (never handed over: it loads no simulator)
     "pm1r run --duration 1": [*PM1R, "run", "--duration", "1"],
     "pm1r sweep, 120 runs of 10 s": [*PM1R, *SWEEP_120],
 }
+
+
+HANDED_OVER = ("pm1r run --duration 1", "pm1r sweep, 120 runs of 10 s")
 
 
 def timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
@@ -156,7 +160,7 @@ def resident_rows(repeat: int) -> list[dict[str, object]]:
                     before = _children_cpu(pid)
                     wall, cpu = timed(cmd, warm_env)
                     deadline = time.monotonic() + 2.0  # the resident reaps its keeper just after the client ends
-                    while _children_cpu(pid) == before and time.monotonic() < deadline and name != "pm1r --help":
+                    while _children_cpu(pid) == before and time.monotonic() < deadline and name in HANDED_OVER:
                         time.sleep(0.01)
                     warm.append((wall, cpu + _children_cpu(pid) - before))
                 for how, runs in (("cold", cold), ("warm", warm)):

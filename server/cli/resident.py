@@ -74,6 +74,7 @@ class Command(NamedTuple):
     cwd: str
     env: dict[str, str]
     path: tuple[str, ...]  # the client's sys.path, entries absolute
+    umask: int
     streams: tuple[StreamSetup, StreamSetup, StreamSetup]
 
 
@@ -293,6 +294,8 @@ def handover(argv: list[str]) -> int | None:
             os.fstat(fd)
         k = key()
         cwd = os.getcwd()
+        umask = os.umask(0o022)
+        os.umask(umask)
     except OSError:  # a standard descriptor closed, or the cwd gone: the command runs here and says so
         return None
     conn = _connect(_socket_path(where, k))
@@ -300,7 +303,7 @@ def handover(argv: list[str]) -> int | None:
         return None
     with conn:
         cmd = Command(tuple(argv), sys.argv[0], cwd, dict(os.environ), tuple(os.path.abspath(p) for p in sys.path),
-                      (_stream_setup(sys.stdin), _stream_setup(sys.stdout), _stream_setup(sys.stderr)))
+                      umask, (_stream_setup(sys.stdin), _stream_setup(sys.stdout), _stream_setup(sys.stderr)))
         try:
             socket.send_fds(conn, [_frame(cmd)], [0, 1, 2])
             started = receive(conn)
@@ -563,8 +566,10 @@ def _command(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
             os.dup2(fd, target)
             os.close(fd)
         os.chdir(cmd.cwd)
+        os.umask(cmd.umask)  # (the resident's is 0077: its socket)
         os.environ.clear()
         os.environ.update(cmd.env)
+        time.tzset()  # local time as the client's TZ says
         sys.argv = [cmd.argv0, *cmd.argv]
         sys.path[:] = cmd.path
         for n, name in enumerate(("stdin", "stdout", "stderr")):  # (and sys.__stdout__: the terminal's size)

@@ -158,6 +158,7 @@ def test_run_through_the_resident_prints_and_writes_what_it_does_alone(pm1r: Pm1
     assert (got.returncode, got.stdout, got.stderr) == (want.returncode, want.stdout, want.stderr)
     assert got.returncode == 0 and b"wrote out/c.csv" in got.stderr
     assert (warm / "out/c.csv").read_bytes() == (cold / "out/c.csv").read_bytes()
+    assert (warm / "out/c.csv").stat().st_mode == (cold / "out/c.csv").stat().st_mode  # the user's umask
     js = pm1r("run", "--duration", "0.2", "--json", cwd=warm)
     assert (js.returncode, js.stdout, js.stderr) == alone(["run", "--duration", "0.2", "--json"], cold,
                                                           capfdbinary, monkeypatch)
