@@ -245,6 +245,15 @@ def test_a_command_killed_by_a_signal_kills_the_client_alike(pm1r: Pm1r, tmp_pat
     assert proc.returncode == -signal.SIGTERM
 
 
+def test_a_client_killed_takes_its_command_along(pm1r: Pm1r, tmp_path: Path) -> None:
+    proc = pm1r.popen(*CUT, cwd=tmp_path)
+    _until(proc, r"^sweep: \d+/1200 runs")
+    assert len(pm1r.left_running()) == 4  # the resident, the client, the keeper, the command
+    proc.kill()  # SIGKILL: nothing to pass on; the keeper sees the socket close
+    proc.communicate(timeout=60)
+    wait_for(lambda: pm1r_idle(pm1r), "end of the command of a killed client", 60)
+
+
 def test_two_commands_at_once_both_run(pm1r: Pm1r, tmp_path: Path, capfdbinary: pytest.CaptureFixture[bytes],
                                        monkeypatch: pytest.MonkeyPatch) -> None:
     served = pm1r.served()
@@ -271,10 +280,10 @@ def test_the_first_command_starts_a_detached_resident_and_a_stale_one_is_not_ask
     assert sorted(os.listdir(f"/proc/{pid}/fd")) == ["0", "1", "2", "3", "4"]  # /dev/null x 3, its lock, its socket
     assert all(os.readlink(f"/proc/{pid}/fd/{n}") == os.devnull for n in (0, 1, 2))
 
-    other = fresh("presets", cwd=tmp_path, PYTHONPM1RTEST="another key")
+    other = fresh("presets", cwd=tmp_path, PYTHONPM1RTEST="another key", PM1R_RESIDENT_IDLE="1")
     assert other.returncode == 0 and other.stdout == first.stdout
-    assert dict(fresh.residents())[pid] == 1  # not asked: the command ran on its own, and started one of its key
-    wait_for(lambda: len(fresh.residents()) == 2, "resident of the other key", 240)
+    assert dict(fresh.residents())[pid] == 1  # not asked: the command ran on its own, and started one of its key,
+    wait_for(lambda: fresh.left_running() == [pid], "exit of the other key's resident once idle", 240)  # idle 1 s
 
 
 def test_the_key_follows_the_sources_and_the_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
