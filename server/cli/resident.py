@@ -251,6 +251,15 @@ def key() -> str:
     return h.hexdigest()
 
 
+def idle_s() -> float:
+    """``$PM1R_RESIDENT_IDLE`` [s]; its default where it is not a number > 0."""
+    try:
+        value = float(os.environ.get("PM1R_RESIDENT_IDLE", IDLE_S))
+    except ValueError:
+        return IDLE_S
+    return value if value > 0 else IDLE_S
+
+
 def _socket_path(where: Path, k: str) -> Path:
     return where / f"{k}.sock"
 
@@ -422,7 +431,7 @@ def serve(want: str) -> None:
         listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         listener.bind(str(path))
         listener.listen(64)
-        _loop(listener, lock, want, float(os.environ.get("PM1R_RESIDENT_IDLE", IDLE_S)))
+        _loop(listener, lock, want, idle_s())
     except _Exit:
         pass
     finally:
