@@ -22,8 +22,9 @@ exits within seconds of seeing its key change; it also exits after ``$PM1R_RESID
 900) without a command. A socket or directory owned by another user is refused, and each side checks the
 other's uid on the socket (``SO_PEERCRED``). ``PM1R_RESIDENT=0`` turns it all off.
 
-The client's side imports only the standard library's light modules: the messages are ``NamedTuple``\\ s (a
-dataclass would import ``inspect``, some milliseconds of every command), pickled, each framed by its length.
+The resident's side is ``resident_server``. The client's side imports only the standard library's light
+modules: the messages are ``NamedTuple`` classes (a dataclass would import ``inspect``, some milliseconds of
+every command), pickled, each framed by its length.
 """
 
 from __future__ import annotations
@@ -39,10 +40,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn
-
-if TYPE_CHECKING:
-    from io import TextIOWrapper
+from typing import Any, NamedTuple
 
 FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 IDLE_S = 900.0  # default of $PM1R_RESIDENT_IDLE
@@ -162,7 +160,7 @@ def receive(conn: socket.socket, start: bytes = b"") -> Message | None:
     return msg
 
 
-def _peer_uid(conn: socket.socket) -> int:
+def peer_uid(conn: socket.socket) -> int:
     creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
     return int(struct.unpack("3i", creds)[1])
 
@@ -260,7 +258,7 @@ def idle_s() -> float:
     return value if value > 0 else IDLE_S
 
 
-def _socket_path(where: Path, k: str) -> Path:
+def socket_path(where: Path, k: str) -> Path:
     return where / f"{k}.sock"
 
 
@@ -274,7 +272,7 @@ def _connect(path: Path) -> socket.socket | None:
     conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         conn.connect(str(path))
-        if _peer_uid(conn) != os.getuid():
+        if peer_uid(conn) != os.getuid():
             raise OSError("the resident socket's peer is another user")
     except OSError:
         conn.close()
@@ -307,7 +305,7 @@ def handover(argv: list[str]) -> int | None:
         os.umask(umask)
     except OSError:  # a standard descriptor closed, or the cwd gone: the command runs here and says so
         return None
-    conn = _connect(_socket_path(where, k))
+    conn = _connect(socket_path(where, k))
     if conn is None:
         return None
     with conn:
@@ -350,7 +348,7 @@ def _wait(conn: socket.socket) -> int:
             return 1
 
 
-def _lock(where: Path, k: str) -> int | None:
+def take_lock(where: Path, k: str) -> int | None:
     """The lock of key ``k``'s resident, held (an open descriptor), or None if another process holds it."""
     import fcntl
 
@@ -371,7 +369,7 @@ def _lock(where: Path, k: str) -> int | None:
 
 
 _SPAWN = ("import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
-          "from server.cli.resident import serve; serve(sys.argv[2])")
+          "from server.cli.resident_server import serve; serve(sys.argv[2])")
 
 
 def start() -> bool:
@@ -383,7 +381,7 @@ def start() -> bool:
     if where is None:
         return False
     k = key()
-    fd = _lock(where, k)
+    fd = take_lock(where, k)
     if fd is None:  # it runs, or is starting
         return False
     os.close(fd)
@@ -394,234 +392,6 @@ def start() -> bool:
     os.posix_spawn(sys.executable, [sys.executable, "-c", _SPAWN, path, k], dict(os.environ),
                    file_actions=devnull, setsid=True)
     return True
-
-
-# ---------------------------------------------------------------------------------------------- resident
-
-
-class _Exit(Exception):
-    """SIGTERM to the resident."""
-
-
-def _on_term(signum: int, frame: Any) -> NoReturn:
-    raise _Exit
-
-
-def serve(want: str) -> None:
-    """The resident process of key ``want``: load everything, listen, fork a keeper per command; returns when
-    idle too long, stopped, or its key changed."""
-    os.closerange(3, 1 << 16)  # nothing of the parent's is held open (a CI job's pipe, a make's jobserver)
-    os.umask(0o077)
-    os.chdir("/")
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _on_term)
-    where = directory()
-    if where is None:
-        return
-    lock = _lock(where, want)
-    if lock is None:  # another one is starting or running
-        return
-    path = _socket_path(where, want)
-    try:
-        _preload()
-        if key() != want:  # the code changed while it loaded, or this process finds another install
-            return
-        path.unlink(missing_ok=True)  # (one left by a resident that was killed: the lock was free)
-        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        listener.bind(str(path))
-        listener.listen(64)
-        _loop(listener, lock, want, idle_s())
-    except _Exit:
-        pass
-    finally:
-        path.unlink(missing_ok=True)
-        (where / f"{want}.lock").unlink(missing_ok=True)
-        os.close(lock)
-
-
-def _preload() -> None:
-    """What the commands load: the libraries, the command modules, the kernels (from numba's cache), and
-    numba's set-up on a first compiled call."""
-    import sim_core
-
-    from . import commands
-
-    for name in commands.RESIDENT_COMMANDS:
-        commands.command_module(name)
-    sim_core.warm_up()
-
-
-def _loop(listener: socket.socket, lock: int, want: str, idle_s: float) -> None:
-    import select
-
-    keepers: dict[int, int] = {}  # pid: pidfd, to reap each keeper as it ends
-    served, started, last, checked = 0, time.time(), time.monotonic(), time.monotonic()
-    while True:
-        now = time.monotonic()
-        if not keepers and now - last > idle_s:
-            return
-        if now - checked > CHECK_S:
-            checked = now
-            if key() != want:
-                return
-        wait = CHECK_S if keepers else min(CHECK_S, max(0.05, idle_s - (now - last)))
-        ready, _, _ = select.select([listener.fileno(), *keepers.values()], [], [], wait)
-        for pid, pidfd in list(keepers.items()):
-            if pidfd in ready:
-                os.waitpid(pid, 0)
-                os.close(pidfd)
-                del keepers[pid]
-                last = time.monotonic()
-        if listener.fileno() not in ready:
-            continue
-        conn, _ = listener.accept()
-        last = time.monotonic()
-        with conn:
-            conn.settimeout(5.0)
-            try:
-                if _peer_uid(conn) != os.getuid():
-                    continue
-                data, fds, _, _ = socket.recv_fds(conn, 1 << 16, 3)
-                msg = receive(conn, data)
-            except OSError:
-                continue
-            match msg:
-                case Command() if len(fds) == 3:
-                    pid = os.fork()
-                    if pid == 0:
-                        listener.close()
-                        os.close(lock)
-                        for pidfd in keepers.values():
-                            os.close(pidfd)
-                        conn.settimeout(None)
-                        _keep(conn, msg, fds)
-                    keepers[pid] = os.pidfd_open(pid)
-                    served += 1
-                case Status():
-                    send(conn, Info(os.getpid(), want, started, idle_s, served, len(keepers)))
-                case Stop():
-                    send(conn, Stopping(os.getpid()))
-                    return
-                case _:
-                    pass
-            for fd in fds:
-                os.close(fd)
-
-
-def _keep(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
-    """The keeper: fork the command, pass the client's signals on to its process group, report its end."""
-    import select
-
-    try:
-        for sig in (signal.SIGTERM, signal.SIGHUP):
-            signal.signal(sig, signal.SIG_DFL)
-        pid = os.fork()
-        if pid == 0:
-            _command(conn, cmd, fds)
-        try:
-            os.setpgid(pid, pid)  # (the command does too: whichever runs first)
-        except OSError:
-            pass
-        for fd in fds:
-            os.close(fd)
-        pidfd = os.pidfd_open(pid)
-        send(conn, Started(pid))
-        while True:
-            ready, _, _ = select.select([conn.fileno(), pidfd], [], [])
-            if pidfd in ready:
-                break
-            msg = receive(conn)
-            if msg is None:  # the client is gone (killed): so is its command, as it would be in it
-                _signal_group(pid, signal.SIGKILL)
-                break
-            if isinstance(msg, Forward):
-                _signal_group(pid, msg.signum)
-        _, status = os.waitpid(pid, 0)
-        end: Message = Killed(os.WTERMSIG(status)) if os.WIFSIGNALED(status) else Exited(os.WEXITSTATUS(status))
-        send(conn, end)
-    except BaseException:
-        pass
-    os._exit(0)
-
-
-def _signal_group(pid: int, signum: int) -> None:
-    try:
-        os.killpg(pid, signum)
-    except ProcessLookupError:
-        pass
-
-
-def _text_stream(fd: int, mode: str, setup: StreamSetup) -> TextIOWrapper:
-    import io
-
-    raw = io.FileIO(fd, mode, closefd=False)
-    buffered = io.BufferedReader(raw) if mode == "r" else io.BufferedWriter(raw)
-    return io.TextIOWrapper(buffered, encoding=setup.encoding, errors=setup.errors,
-                            line_buffering=setup.line_buffering, write_through=setup.write_through)
-
-
-def _command(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
-    """The command: the client's descriptors, cwd, environment and streams, then ``commands.main``."""
-    import atexit
-    import traceback
-
-    code = 1
-    try:
-        conn.close()
-        os.setpgid(0, 0)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        for fd, target in zip(fds, (0, 1, 2), strict=True):
-            os.dup2(fd, target)
-            os.close(fd)
-        os.chdir(cmd.cwd)
-        os.umask(cmd.umask)  # (the resident's is 0077: its socket)
-        os.environ.clear()
-        os.environ.update(cmd.env)
-        time.tzset()  # local time as the client's TZ says
-        sys.argv = [cmd.argv0, *cmd.argv]
-        sys.path[:] = cmd.path
-        for n, name in enumerate(("stdin", "stdout", "stderr")):  # (and sys.__stdout__: the terminal's size)
-            stream = _text_stream(n, "r" if n == 0 else "w", cmd.streams[n])
-            setattr(sys, name, stream)
-            setattr(sys, f"__{name}__", stream)
-        _reseed()
-        from .commands import main
-
-        code = main(list(cmd.argv))
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-        if not isinstance(exc.code, int | None):
-            print(exc.code, file=sys.stderr)
-    except KeyboardInterrupt:  # as Python ends on one: the traceback, then killed by SIGINT
-        traceback.print_exc()
-        _flush()
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
-        os.kill(os.getpid(), signal.SIGINT)
-    except BaseException:
-        traceback.print_exc()
-        code = 1
-    try:
-        atexit._run_exitfuncs()
-    finally:
-        _flush()
-        os._exit(code)
-
-
-def _flush() -> None:
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-
-
-def _reseed() -> None:
-    """numpy's global generator from fresh entropy, as in a new process (Python's ``random`` reseeds itself
-    after a fork)."""
-    np = sys.modules.get("numpy")
-    if np is not None:
-        np.random.seed()
 
 
 # ----------------------------------------------------------------------------------------------- command
@@ -695,10 +465,10 @@ def _start(where: Path, current: str, wait_s: float) -> int:
     start()
     deadline = time.monotonic() + wait_s
     while True:
-        conn = _connect(_socket_path(where, current))
+        conn = _connect(socket_path(where, current))
         if conn is not None:
             conn.close()
-            print(f"resident process of this install ready (socket {_socket_path(where, current)})")
+            print(f"resident process of this install ready (socket {socket_path(where, current)})")
             return 0
         if time.monotonic() > deadline:
             if wait_s > 0:
