@@ -42,7 +42,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
-FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 IDLE_S = 900.0  # default of $PM1R_RESIDENT_IDLE
 CHECK_S = 2.0  # how often the resident looks at its key
 # where the libraries it loads are installed: a reinstall is a new key
@@ -64,6 +64,24 @@ class StreamSetup(NamedTuple):
     write_through: bool
 
 
+class Limits(NamedTuple):
+    """What the client's process may use, which the command takes on: its nice value, its CPUs, its rlimits."""
+
+    nice: int
+    cpus: tuple[int, ...]
+    rlimits: tuple[tuple[int, int, int], ...]  # (resource, soft, hard)
+
+
+def limits() -> Limits:
+    """This process's."""
+    import resource
+
+    names = ("RLIMIT_AS", "RLIMIT_CORE", "RLIMIT_CPU", "RLIMIT_DATA", "RLIMIT_FSIZE", "RLIMIT_NOFILE",
+             "RLIMIT_STACK", "RLIMIT_NPROC", "RLIMIT_MEMLOCK")
+    rlimits = tuple((r, *resource.getrlimit(r)) for r in (getattr(resource, n) for n in names if hasattr(resource, n)))
+    return Limits(os.getpriority(os.PRIO_PROCESS, 0), tuple(sorted(os.sched_getaffinity(0))), rlimits)
+
+
 class Command(NamedTuple):
     """Client to resident: run ``pm1r ARGV`` as this process would (its descriptors 0-2 come with it)."""
 
@@ -73,6 +91,7 @@ class Command(NamedTuple):
     env: dict[str, str]
     path: tuple[str, ...]  # the client's sys.path, entries absolute
     umask: int
+    limits: Limits
     streams: tuple[StreamSetup, StreamSetup, StreamSetup]
 
 
@@ -125,7 +144,7 @@ class Stopping(NamedTuple):
     pid: int
 
 
-Message = (StreamSetup | Command | Started | Forward | Exited | Killed | Status | Info | Stop | Stopping)
+Message = (StreamSetup | Limits | Command | Started | Forward | Exited | Killed | Status | Info | Stop | Stopping)
 _HEADER = struct.Struct("!I")
 
 
@@ -310,7 +329,8 @@ def handover(argv: list[str]) -> int | None:
         return None
     with conn:
         cmd = Command(tuple(argv), sys.argv[0], cwd, dict(os.environ), tuple(os.path.abspath(p) for p in sys.path),
-                      umask, (_stream_setup(sys.stdin), _stream_setup(sys.stdout), _stream_setup(sys.stderr)))
+                      umask, limits(),
+                      (_stream_setup(sys.stdin), _stream_setup(sys.stdout), _stream_setup(sys.stderr)))
         try:
             socket.send_fds(conn, [_frame(cmd)], [0, 1, 2])
             started = receive(conn)

@@ -22,6 +22,7 @@ from .resident import (
     Forward,
     Info,
     Killed,
+    Limits,
     Message,
     Started,
     Status,
@@ -219,6 +220,7 @@ def _command(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
             os.close(fd)
         os.chdir(cmd.cwd)
         os.umask(cmd.umask)  # (the resident's is 0077: its socket)
+        _take_on(cmd.limits)
         os.environ.clear()
         os.environ.update(cmd.env)
         time.tzset()  # local time as the client's TZ says
@@ -249,6 +251,26 @@ def _command(conn: socket.socket, cmd: Command, fds: list[int]) -> NoReturn:
     finally:
         _flush()
         os._exit(code)
+
+
+def _take_on(limits: Limits) -> None:
+    """The client's nice value, CPUs and rlimits, as far as this process may take them (not above a hard
+    limit; a nice value lower than the resident's only as root)."""
+    import resource
+
+    for r, soft, hard in limits.rlimits:
+        try:
+            resource.setrlimit(r, (soft, hard))
+        except (OSError, ValueError):
+            pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, limits.nice)
+    except OSError:
+        pass
+    try:
+        os.sched_setaffinity(0, limits.cpus)
+    except OSError:
+        pass
 
 
 def _flush() -> None:

@@ -47,10 +47,10 @@ class Pm1r:
         return subprocess.run([*PM1R, *args], cwd=cwd, capture_output=True, timeout=300,
                               env={**self.env, "PM1R_RESIDENT": "1" if resident else "0", **env})
 
-    def popen(self, *args: str, cwd: Path, **env: str) -> subprocess.Popen[str]:
+    def popen(self, *args: str, cwd: Path, prefix: Sequence[str] = (), **env: str) -> subprocess.Popen[str]:
         """As at a terminal: a process group of its own (Ctrl-C goes to the group), output read as it comes."""
-        return subprocess.Popen([*PM1R, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                env={**self.env, **env}, start_new_session=True)
+        return subprocess.Popen([*prefix, *PM1R, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env={**self.env, **env}, start_new_session=True)
 
     def residents(self) -> list[tuple[int, int]]:
         """Pid and commands served of each resident answering in the directory."""
@@ -245,10 +245,18 @@ def test_a_command_killed_by_a_signal_kills_the_client_alike(pm1r: Pm1r, tmp_pat
     assert proc.returncode == -signal.SIGTERM
 
 
+def _nice(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[16])
+
+
 def test_a_client_killed_takes_its_command_along(pm1r: Pm1r, tmp_path: Path) -> None:
-    proc = pm1r.popen(*CUT, cwd=tmp_path)
+    """... and the command runs as nice as its client (the resident and the keeper as they were)."""
+    proc = pm1r.popen(*CUT, cwd=tmp_path, prefix=("nice", "-n", "7"))
     _until(proc, r"^sweep: \d+/1200 runs")
-    assert len(pm1r.left_running()) == 4  # the resident, the client, the keeper, the command
+    running = pm1r.left_running()
+    assert len(running) == 4  # the resident, the client, the keeper, the command
+    base = _nice(os.getpid())
+    assert sorted(_nice(pid) for pid in running) == [base, base, min(base + 7, 19), min(base + 7, 19)]
     proc.kill()  # SIGKILL: nothing to pass on; the keeper sees the socket close
     proc.communicate(timeout=60)
     wait_for(lambda: pm1r_idle(pm1r), "end of the command of a killed client", 60)
