@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -57,6 +58,18 @@ class Pm1r:
         out = subprocess.run([*PM1R, "resident", "status"], capture_output=True, text=True, env=self.env,
                              check=True, timeout=60).stdout
         return [(int(pid), int(n)) for pid, n in re.findall(r"pid (\d+) .*?(\d+) command\(s\) served", out)]
+
+    def answering(self) -> int:
+        """Sockets in the directory a resident answers on (asked here: polling with pm1r processes costs)."""
+        n = 0
+        for path in self.where.glob("*.sock") if self.where.is_dir() else ():
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+                try:
+                    conn.connect(str(path))
+                except OSError:
+                    continue
+                n += 1
+        return n
 
     def start(self, **env: str) -> int:
         subprocess.run([*PM1R, "resident", "start", "--wait", "240"], check=True, env={**self.env, **env},
@@ -280,7 +293,7 @@ def test_the_first_command_starts_a_detached_resident_and_a_stale_one_is_not_ask
     another key (here, another environment read at import) is not asked."""
     first = fresh("presets", cwd=tmp_path)  # (returns only once its stdout and stderr are closed by everyone)
     assert first.returncode == 0 and b"C1" in first.stdout
-    wait_for(lambda: len(fresh.residents()) == 1, "resident started by the first command", 240)
+    wait_for(lambda: fresh.answering() == 1, "resident started by the first command", 240)
     assert fresh.residents()[0][1] == 0
     assert fresh("presets", cwd=tmp_path).stdout == first.stdout
     assert fresh.residents()[0][1] == 1
