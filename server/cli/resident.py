@@ -49,6 +49,7 @@ CHECK_S = 2.0  # how often the resident looks at its key
 LIBRARIES = ("numba", "llvmlite", "numpy", "pydantic", "pydantic_core", "scipy")
 # environment variables read when those libraries are imported: a different value is a different resident
 ENV_PREFIXES = ("NUMBA_", "PYTHON", "OMP_", "MKL_", "OPENBLAS_", "LD_")
+ENV_NAMES = ("PM1R_VECTOR_BITS",)  # pm1r's own, read at import (sim_core._simd)
 SUPPORTED = hasattr(socket, "send_fds") and hasattr(os, "pidfd_open") and hasattr(socket, "SO_PEERCRED")
 
 
@@ -256,7 +257,7 @@ def key() -> str:
     exe = os.path.realpath(sys.executable)
     st = os.stat(exe)
     add(exe, st.st_size, st.st_mtime_ns, sys.version, tuple(sys.flags))
-    add(sorted((k, v) for k, v in os.environ.items() if k.startswith(ENV_PREFIXES)))
+    add(sorted((k, v) for k, v in os.environ.items() if k.startswith(ENV_PREFIXES) or k in ENV_NAMES))
     for d in _pm1r_dirs():
         add(d, sorted(_tree(d)) if os.path.isdir(d) else None)
     for name in LIBRARIES:

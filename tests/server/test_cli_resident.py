@@ -325,6 +325,8 @@ def test_the_key_follows_the_sources_and_the_environment(tmp_path: Path, monkeyp
     monkeypatch.delenv("NUMBA_OPT")
     monkeypatch.setenv("PM1R_SOMETHING", "read at run time, not at import")
     assert resident.key() == k
+    monkeypatch.setenv("PM1R_VECTOR_BITS", "256")  # read by sim_core at import
+    assert resident.key() != k
 
 
 def test_a_directory_not_this_users_alone_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
