@@ -43,6 +43,8 @@ chromium:
 	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; }; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
+# (no resident warm process: the suite starts and stops the ones it tests, and CI leaves nothing behind)
+test: export PM1R_RESIDENT := 0
 test: $(TEST_STAMP) $(WEB_STAMP) chromium warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
