@@ -75,7 +75,7 @@ CHUNK_SAMPLES = 10_000  # samples per send_columns call in write_recording
 FILE_BATCH_SAMPLES = 5_000  # a live run's chunks are joined into batches of at least this many for the file
 LIVE_QUEUE = 1024  # pending live operations; beyond this the live stream drops them (the file never does)
 
-LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e", "pd": "#2ca02c"}  # by lane name, then by controller
+LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e", "pd": "#883300"}  # as web/catalog.js; by lane, then controller
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
 LIMIT_COLOR = "#7f7f7f"
 

@@ -8,16 +8,28 @@ export const LANE_SUBTITLES = {
   mfc: 'model-free control: an ultra-local model y″ = F + α u, F estimated each sample',
   pd: 'the baseline: the same PD law with no disturbance estimate',
 };
-export const LANE_COLORS = { adrc: '#1f77b4', mfc: '#ff7f0e', pd: '#2ca02c' };
+/** Told apart by students with any of the three kinds of colour blindness as well: every pair differs by a CIEDE2000
+ * of at least 20 under a simulated protanopia, deuteranopia and tritanopia (tests/web/test_palette.py), which PD's
+ * old green (#2ca02c) did not against MFC's orange. */
+export const LANE_COLORS = { adrc: '#1f77b4', mfc: '#ff7f0e', pd: '#883300' };
 /** Darker shades of the lane colours for text: at least 4.5:1 (WCAG AA) on the page's white and grey; lines keep
  * the lane colours themselves. */
-export const LANE_TEXT_COLORS = { adrc: '#1a6aa0', mfc: '#a64d00', pd: '#1e7b1e' };
+export const LANE_TEXT_COLORS = { adrc: '#1a6aa0', mfc: '#a64d00', pd: '#883300' };
+/** The second cue besides the colour: the marker a lane's lines carry on the charts and in their legends. */
+export const LANE_MARKERS = { adrc: 'circle', mfc: 'triangle', pd: 'square' };
+/** The marker of a lane the catalogue does not know. */
+export const FALLBACK_MARKER = 'diamond';
 /** The colour of a lane the catalogue does not know (and of no controller it knows either). */
 export const FALLBACK_COLOR = '#7f7f7f';
 
 /** A lane's colour: its own, else its controller's, else the fallback. */
 export function laneColor(lane, controller = null) {
   return LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? FALLBACK_COLOR;
+}
+
+/** A lane's marker: its own, else its controller's, else the fallback. */
+export function laneMarker(lane, controller = null) {
+  return LANE_MARKERS[lane] ?? LANE_MARKERS[controller] ?? FALLBACK_MARKER;
 }
 
 /** A lane's colour for text (WCAG AA on the page's backgrounds): its own, else its controller's, else a grey. */

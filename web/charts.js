@@ -4,7 +4,7 @@
 // A lane switched off is left out; a diverged lane is marked where it diverged and leaves the y ranges to the
 // lanes that carry on.
 
-import { laneColor, laneTitle } from './catalog.js';
+import { laneColor, laneMarker, laneTitle } from './catalog.js';
 import { el } from './dom.js';
 import { eventLabel } from './frames.js';
 import { theme, tickFmt, valueFmt } from './plot.js';
@@ -12,6 +12,8 @@ import { theme, tickFmt, valueFmt } from './plot.js';
 const REF_COLOR = '#444b57';
 const EVENT_COLOR = '#8e44ad';
 const LIMIT_COLOR = '#d62728';
+/** Markers on a lane's solid line, one every this many CSS pixels (each lane shifted, so they do not cover each other). */
+const MARKER_EVERY_PX = 72;
 
 /** Which series each chart draws for a lane of a given controller. */
 export const CHARTS = [
@@ -84,9 +86,10 @@ export class Charts {
           { size: Math.round(rem * 3.8), font, grid: { ...grid }, ticks: { ...ticks }, values: (u, values) => values.map(tickFmt) },
         ],
         cursor: { sync: { key: 'pm1r', setSeries: false }, drag: { x: true, y: false, setScale: false } },
-        legend: { live: true },
+        // a lane's legend marker is its chart marker, filled in its colour (the shape by the stylesheet)
+        legend: { live: true, markers: { fill: (u, i) => (u.series[i].marker ? u.series[i].stroke(u, i) : u.series[i].fill(u, i)) } },
         hooks: {
-          draw: [(u) => this.drawMarks(u, spec)],
+          draw: [(u) => this.drawMarks(u, spec), (u) => this.drawMarkers(u)],
           setSelect: [(u) => this.selected(u)],
           setCursor: [(u) => { if (u.cursor.idx !== null && u.cursor.idx !== undefined) this.onCursor(u.cursor.idx, u.data[0][u.cursor.idx]); }],
         },
@@ -116,9 +119,13 @@ export class Charts {
         const laneWidth = r === 0 ? 1.6 + 1.1 * (lanes.length - 1 - li) : 1.5;
         const controller = this.options.controllers?.[lane] ?? lane;
         const color = laneColor(lane, controller);
+        const marker = laneMarker(lane, controller);
         for (const s of spec.series(controller)) {
           const show = s.optional ? Boolean(this.options[s.optional]) : true;
           series.push({
+            // the dashed lines (q, d, a second run) say what they are by their dash; the solid ones carry a marker
+            class: s.dash ? null : `marker-${marker}`,
+            marker: s.dash ? null : marker,
             label: `${tag}${laneTitle(lane)} ${s.label}`,
             stroke: r === 0 ? color : fade(color, 0.75),
             width: s.width ?? laneWidth,
@@ -309,6 +316,38 @@ export class Charts {
     ctx.restore();
   }
 
+  /** A second cue besides the colour: each lane's solid line carries its marker (catalog.js) every so often. */
+  drawMarkers(u) {
+    const { ctx } = u;
+    const px = devicePixelRatio || 1;
+    const { left, width } = u.bbox;
+    const t = u.data[0];
+    if (!t.length) return;
+    const r = 4 * px;
+    ctx.save();
+    ctx.setLineDash([]);
+    ctx.lineWidth = 1.2 * px;
+    ctx.strokeStyle = '#fff';
+    let nth = 0;
+    u.series.forEach((s, i) => {
+      if (i === 0 || !s.marker || s.show === false) return;
+      const shift = ((nth++ * 0.29) % 1) * MARKER_EVERY_PX * px;
+      ctx.fillStyle = s._stroke ?? s.stroke;
+      for (let x = left + shift + MARKER_EVERY_PX * px / 2; x < left + width; x += MARKER_EVERY_PX * px) {
+        const idx = u.valToIdx(u.posToVal((x - left) / px, 'x'));
+        const v = u.data[i][idx];
+        if (v === null || v === undefined || !Number.isFinite(v)) continue;
+        const cx = u.valToPos(t[idx], 'x', true);
+        const cy = u.valToPos(v, 'y', true);
+        if (cy < u.bbox.top || cy > u.bbox.top + u.bbox.height) continue;
+        markerPath(ctx, s.marker, cx, cy, r);
+        ctx.fill();
+        ctx.stroke();
+      }
+    });
+    ctx.restore();
+  }
+
   width() {
     const w = this.root.clientWidth;
     const cols = this.columns();
@@ -357,6 +396,24 @@ export class Charts {
     });
     return new Promise((resolve) => out.toBlob(resolve, 'image/png'));
   }
+}
+
+/** The path of a marker centred at (x, y) with "radius" r (canvas pixels). */
+function markerPath(ctx, marker, x, y, r) {
+  ctx.beginPath();
+  if (marker === 'circle') ctx.arc(x, y, r, 0, 2 * Math.PI);
+  else if (marker === 'triangle') {
+    ctx.moveTo(x, y - 1.2 * r);
+    ctx.lineTo(x + 1.1 * r, y + 0.75 * r);
+    ctx.lineTo(x - 1.1 * r, y + 0.75 * r);
+  } else if (marker === 'square') ctx.rect(x - 0.85 * r, y - 0.85 * r, 1.7 * r, 1.7 * r);
+  else {
+    ctx.moveTo(x, y - 1.2 * r);
+    ctx.lineTo(x + 1.2 * r, y);
+    ctx.lineTo(x, y + 1.2 * r);
+    ctx.lineTo(x - 1.2 * r, y);
+  }
+  ctx.closePath();
 }
 
 // A derivative estimator's spike (MFC's differences at a jump of the sensor) would flatten everything else: when

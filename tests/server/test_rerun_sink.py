@@ -207,7 +207,7 @@ def test_saturation_limits_span_the_run(demo: sim_core.Result, demo_rec: Recordi
 
 def test_series_are_styled_once_per_entity_in_lane_colours(demo_rec: Recording) -> None:
     style = demo_rec.static
-    for lane, color in (("adrc", "#1f77b4"), ("mfc", "#ff7f0e"), ("pd", "#2ca02c")):
+    for lane, color in (("adrc", "#1f77b4"), ("mfc", "#ff7f0e"), ("pd", "#883300")):
         u = style[f"/{entity(lane, 'u')}"]
         assert u["SeriesLines:names"] == [[f"{lane} u"]]
         assert u["SeriesLines:colors"] == [[packed(color)]]
