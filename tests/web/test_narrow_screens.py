@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 from PIL import Image
-from support import DEADLINE_S, Served, served, wait_for
+from support import DEADLINE_S, FINISHED, Served, served, wait_for
 from test_accessibility import violations
 
 SCREENS = {"phone": (390, 844), "tablet": (768, 1024)}
@@ -66,12 +66,29 @@ def screenshot(page: Any, name: str) -> None:
     small.save(path, optimize=True)
 
 
+# A classroom server's history, of every kind a phone must lay out: a name as long as a scenario's may be (64
+# characters, no space to break at), a run stopped half-way, one whose MFC diverged, several lanes, several presets.
+HISTORY: list[dict[str, Any]] = [
+    {"preset": "C2", "overrides": {"name": "x" * 64}},
+    {"preset": "C1", "overrides": {"plant.u_max": None, "lanes.mfc.kp": 1e8, "lanes.mfc.kd": 1e5}},
+    {"preset": "demo", "overrides": {"name": "the demo with a long name, as a teacher types it"}},
+    {"preset": "C3-motor", "overrides": {"duration": 1}},
+]
+
+
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    """A server of this module's own, whose history is only what these tests make: on the suite's shared server,
-    after the other browser tests' runs, the phone page measures 395 px wide (an overflow of 5 px not yet found;
-    issue 21 stays open for it)."""
+    """A server of this module's own, with a history of every kind (``HISTORY`` and a live run stopped). The
+    history's table is wider than a phone and scrolls in its card; the screen-reader text of its "actions" heading,
+    absolutely placed, escaped that box and widened a phone's page (395 px on the suite's shared server, 882 px with
+    a 64-character name), so these tests check the layouts with such a history."""
     srv = served(tmp_path_factory.mktemp("narrow"))
+    ids = [srv.create(mode="batch", **body)["id"] for body in HISTORY]
+    live = srv.create(preset="C2", mode="live", realtime_factor=1.0)["id"]
+    wait_for(lambda: srv.run(live)["t"] > 0.2, "the live run to go")
+    srv.http.post(f"/api/runs/{live}/stop")
+    statuses = {srv.until(i, FINISHED)["status"] for i in [*ids, live]}
+    assert {"completed", "stopped", "diverged"} <= statuses
     yield srv
     srv.stop()
 
