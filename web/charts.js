@@ -94,6 +94,7 @@ export class Charts {
           setCursor: [(u) => { if (u.cursor.idx !== null && u.cursor.idx !== undefined) this.onCursor(u.cursor.idx, u.data[0][u.cursor.idx]); }],
         },
       }, this.table(columns), box);
+      touchCursor(plot.over, this.root);
       box.addEventListener('dblclick', () => {
         this.userZoom = false;
         this.update();
@@ -414,6 +415,23 @@ function markerPath(ctx, marker, x, y, r) {
     ctx.lineTo(x - 1.2 * r, y);
   }
   ctx.closePath();
+}
+
+/**
+ * A finger on a chart moves the cursor of every chart, as the mouse does. uPlot listens to mouse events only and a
+ * browser sends none while a finger moves, so each touch is passed on as a mousemove (uPlot's sync then moves the
+ * other charts' cursors). A vertical swipe still scrolls the page (touch-action: pan-y in the stylesheet); once
+ * touched, the legends keep showing the values under the cursor (there is no hover to show them by).
+ */
+function touchCursor(over, root) {
+  const move = (e) => {
+    const t = e.touches[0];
+    if (!t) return;
+    root.classList.add('touched');
+    over.dispatchEvent(new MouseEvent('mousemove', { clientX: t.clientX, clientY: t.clientY, movementX: 1, bubbles: true }));
+  };
+  over.addEventListener('touchstart', move, { passive: true });
+  over.addEventListener('touchmove', move, { passive: true });
 }
 
 // A derivative estimator's spike (MFC's differences at a jump of the sensor) would flatten everything else: when

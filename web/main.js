@@ -20,6 +20,7 @@ import * as chartsView from './views/charts.js';
 import * as historyView from './views/history.js';
 import * as keysView from './views/keys.js';
 import * as noticesView from './views/notices.js';
+import * as panelsView from './views/panels.js';
 import * as resultsView from './views/results.js';
 import { webUrl } from './views/results.js';
 import * as runbarView from './views/runbar.js';
@@ -47,6 +48,7 @@ const failed = (error, path = null, atControl = false) => store.emit('problem', 
 const layout = document.querySelector('main.layout');
 const scenario = scenarioView.mount(layout, store, { editor, session, onError: (err, path) => failed(err, path, true) });
 runbarView.mount(document.querySelector('.run-controls'), store, { session });
+panelsView.mount(document, store);
 armsView.mount($('arms'), store);
 resultsView.mount(document.body, store);
 noticesView.mount(document.body, store, { showError: scenario.showError, askToken, health: api.health,

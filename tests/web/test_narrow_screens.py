@@ -99,18 +99,15 @@ def small_page(request: pytest.FixtureRequest, browser: Any, server: Served) -> 
     context = browser.new_context(viewport={"width": width, "height": height}, has_touch=True, is_mobile=True)
     context.set_default_timeout(DEADLINE_S * 1000)
     page = context.new_page()
-    page.goto(server.base + "/")
+    # C2 for 60 s: long enough to go on while it is checked (the scenario's fields are in a tab not shown)
+    page.goto(server.base + "/#preset=C2&duration=60")
     page.wait_for_selector("body[data-ready='1']")
-    page.select_option("#preset", "C2")
-    page.wait_for_function("() => window.pm1r.presetName === 'C2'")
+    page.wait_for_function("() => window.pm1r.presetName === 'C2' && window.pm1r.scenario.duration === 60")
     yield page
     context.close()
 
 
 def run(page: Any) -> str:
-    duration = page.locator('[data-path="duration"] input[type=number]')
-    duration.fill("60")  # long enough to go on while it is checked
-    duration.press("Tab")
     page.evaluate("() => window.scrollTo(0, 0)")
     page.tap("#btn-start")
     page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running' && window.pm1r.run.length > 0")
@@ -173,6 +170,11 @@ def test_the_wide_layout_keeps_the_scenario_beside_the_charts_and_the_controls_o
     assert header["y"] <= start["y"] and start["y"] + start["height"] <= header["y"] + header["height"]
     assert page.evaluate("() => getComputedStyle(document.querySelector('.run-controls')).position") == "static"
     assert page.evaluate("() => getComputedStyle(document.querySelector('#btn-start')).minHeight") in ("auto", "0px")
+    # no tabs: the controllers and the scenario are both shown, as sections with their own headings
+    assert not page.evaluate(SHOWN, ".panel-tabs")
+    assert page.evaluate(SHOWN, "#lanes") and page.evaluate(SHOWN, "#scenario")
+    assert page.get_attribute("#scenario", "role") is None
+    assert page.get_attribute("#scenario", "aria-labelledby") == "scenario-h"
     screenshot(page, "dashboard-wide.png")
     page.keyboard.press("Escape")
 
@@ -220,3 +222,90 @@ def test_a_server_with_finished_runs_keeps_the_run_bar_on_a_small_screen(small_p
     run(page)
     for button in ("#btn-start", "#btn-pause", "#btn-stop"):
         assert page.evaluate(IN_FIRST_SCREEN, page.locator(button).element_handle()), button
+
+
+# Per chart: the cursor's sample index and the values its legend shows, with whether they are shown at all.
+CURSORS = """() => window.pm1r.plots().map(u => ({
+    idx: u.cursor.idx,
+    data: u.series.slice(1).map((s, i) => s.show ? u.data[i + 1][u.cursor.idx] : null).filter(v => v !== null),
+    values: [...u.root.querySelectorAll('.u-legend .u-series')].filter(r => r.style.display !== 'none')
+        .slice(1).map(r => r.querySelector('.u-value').textContent),
+    shown: [...u.root.querySelectorAll('.u-legend .u-value')].slice(1)
+        .every(v => getComputedStyle(v).display !== 'none'),
+}))"""
+
+
+def test_a_finger_on_a_chart_moves_the_cursor_of_every_chart(small_page: Any) -> None:
+    """uPlot follows the mouse only: a finger held on one chart and moved sideways moves the cursor, and the values
+    under it in the legends, on all four charts (touch events sent as the browser sends them, through CDP)."""
+    page = small_page
+    run(page)
+    page.wait_for_function("() => window.pm1r.run.tReached >= 2")
+    page.tap("#btn-stop")
+    page.wait_for_function("() => window.pm1r.phase !== 'running' && window.pm1r.run.finished")
+    over = page.locator(".chart-output .u-over")
+    over.scroll_into_view_if_needed()
+    box = over.bounding_box()
+    assert box is not None
+    y = box["y"] + box["height"] / 2
+    cdp = page.context.new_cdp_session(page)
+
+    def touch(kind: str, fraction: float | None) -> list[dict[str, Any]]:
+        points = [] if fraction is None else [{"x": box["x"] + fraction * box["width"], "y": y}]
+        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+        cursors: list[dict[str, Any]] = page.evaluate(CURSORS)
+        return cursors
+
+    first = touch("touchStart", 0.25)
+    moved = touch("touchMove", 0.75)
+    touch("touchEnd", None)
+    assert len(first) == 4
+    for a, b in zip(first, moved, strict=True):
+        assert a["idx"] is not None and b["idx"] is not None
+        assert b["idx"] > a["idx"]  # moved right, later in time, on every chart
+        assert a["shown"] and b["shown"]  # the legends show the values under the cursor
+        assert all(v not in ("", "–") for v in a["values"] + b["values"])
+        # the legend shows the samples under the cursor: new values where the samples differ (a saturated voltage
+        # is -12 V at both places)
+        assert (a["values"] != b["values"]) == (a["data"] != b["data"]), (a, b)
+    assert first[0]["data"] != moved[0]["data"]  # the output chart's samples at two times do differ
+    assert len({c["idx"] for c in first}) == 1 and len({c["idx"] for c in moved}) == 1  # one time for all
+
+
+SHOWN = "s => { const el = document.querySelector(s); return Boolean(el) && el.getClientRects().length > 0; }"
+
+
+def test_the_controllers_and_the_scenario_are_two_tabs_on_a_small_screen(small_page: Any) -> None:
+    page = small_page
+    tabs = page.locator(".panel-tabs [role=tab]")
+    assert tabs.all_inner_texts() == ["Controllers", "Scenario"]
+    assert page.evaluate(SHOWN, "#lanes") and not page.evaluate(SHOWN, "#scenario")
+    assert page.get_attribute("#lanes", "role") == "tabpanel"
+    assert page.get_attribute("#lanes", "aria-labelledby") == "tab-lanes"
+    # under the charts: the run comes first
+    charts, strip = (page.locator(s).bounding_box() for s in (".charts-card", ".panel-tabs"))
+    assert charts["y"] + charts["height"] <= strip["y"]
+    page.tap("#tab-scenario")
+    assert page.evaluate(SHOWN, "#scenario") and not page.evaluate(SHOWN, "#lanes")
+    assert page.get_attribute("#tab-scenario", "aria-selected") == "true"
+    assert page.get_attribute("#tab-lanes", "aria-selected") == "false"
+    # by keyboard, as the WAI-ARIA tabs pattern has it: the arrows move between the tabs and select them
+    page.focus("#tab-scenario")
+    page.keyboard.press("ArrowLeft")
+    assert page.evaluate("() => document.activeElement.id") == "tab-lanes"
+    assert page.evaluate(SHOWN, "#lanes") and not page.evaluate(SHOWN, "#scenario")
+    assert page.evaluate("() => document.activeElement.tabIndex") == 0
+    assert page.get_attribute("#tab-scenario", "tabindex") == "-1"
+    assert violations(page) == []
+
+
+def test_a_field_marked_invalid_brings_its_tab_forward(small_page: Any) -> None:
+    """A field of the tab not shown turns invalid (as controls.js marks a value the server refused): its tab comes
+    forward by itself, so the error is seen where it is."""
+    page = small_page
+    assert not page.evaluate(SHOWN, "#scenario")
+    page.evaluate("""() => document.querySelector('[data-path="duration"] input[type=number]')
+        .setAttribute('aria-invalid', 'true')""")
+    page.wait_for_function("() => document.querySelector('#tab-scenario').getAttribute('aria-selected') === 'true'")
+    assert page.evaluate(SHOWN, "#scenario") and not page.evaluate(SHOWN, "#lanes")
+    assert page.locator('[data-path="duration"] input[type=number]').is_visible()
