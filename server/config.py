@@ -22,6 +22,18 @@ def _default_workers() -> int:
     return max(1, min(4, (os.cpu_count() or 2) - 1))
 
 
+LIVE_RUNS_PER_CORE = 16  # what one core holds at real time (docs/performance.md, "Live runs")
+
+
+def default_max_live_runs() -> int:
+    """Live runs at once by default: ``LIVE_RUNS_PER_CORE`` per core of this machine, at most 256."""
+    return max(1, min(256, LIVE_RUNS_PER_CORE * (os.cpu_count() or 1)))
+
+
+def _default_live_workers() -> int:
+    return max(1, min(4, os.cpu_count() or 1))
+
+
 def _default_web_dir() -> Path:
     """The source checkout's web/ (beside server/): there for `make run` and editable installs."""
     return Path(__file__).resolve().parent.parent / "web"
@@ -48,7 +60,16 @@ class Settings(BaseSettings):
         default_factory=list, description="origins allowed by CORS (comma-separated); none: CORS off"
     )
 
-    max_live_runs: Annotated[int, Field(ge=1, le=256)] = Field(8, description="live runs at once")
+    max_live_runs: Annotated[int, Field(ge=1, le=256)] = Field(
+        default_factory=default_max_live_runs, description="live runs at once (default: 16 per core, at most 256)"
+    )
+    live_runs_per_worker: Annotated[int, Field(ge=1, le=256)] = Field(
+        16, description="live runs one live worker process hosts, paced by its one scheduler"
+    )
+    live_workers: Annotated[int, Field(ge=1, le=64)] = Field(
+        default_factory=_default_live_workers, description="live worker processes kept started (default: one per "
+        "core, at most 4); a new live run goes to the one with the fewest runs, and another starts when all are full"
+    )
     max_queued_batch: Annotated[int, Field(ge=1, le=100_000)] = Field(64, description="batch runs waiting")
     max_lanes: Annotated[int, Field(ge=1, le=64)] = Field(8, description="lanes per run")
     max_duration: Annotated[float, Field(gt=0)] = Field(3600.0, description="simulated horizon per run [s]")

@@ -5,10 +5,13 @@ pipe; reports come back up another. Both sides dispatch with ``match`` on the cl
 its class and its fields, no more than the dict it replaces: chunks of samples cross at up to a frame rate.
 
 Commands (server -> worker): ``Start`` a job, then while it runs ``Patch``, ``Pause``, ``Resume``, ``Rate``
-and ``Stop``, each with a request id ``req`` that its ``Reply`` carries back; ``Exit`` at any time.
+and ``Stop``, each with a request id ``req`` that its ``Reply`` carries back and the ``run`` it is for (a live
+worker hosts many runs); ``Exit`` at any time.
 
 Reports (worker -> server): ``Loading`` (whether it compiles the kernels), ``Ready``, then per job
-``Started``, ``Samples`` (one chunk of every lane's signals), ``Reply`` (to a command) and ``Ended``.
+``Started``, ``Samples`` (one chunk of every lane's signals), ``Reply`` (to a command) and ``Ended``. A live
+worker sends the chunks of every run due in one tick of its scheduler as one ``Frames``: one pickle and one
+pipe write per tick rather than per run.
 """
 
 from __future__ import annotations
@@ -52,16 +55,19 @@ class Patch:
 
     req: int
     overrides: dict[str, Any]
+    run: str = ""
 
 
 @dataclass(frozen=True)
 class Pause:
     req: int
+    run: str = ""
 
 
 @dataclass(frozen=True)
 class Resume:
     req: int
+    run: str = ""
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,7 @@ class Rate:
 
     req: int
     realtime_factor: float
+    run: str = ""
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,7 @@ class Stop:
     """End the job where it is (its ``Ended`` says ``stopped``)."""
 
     req: int
+    run: str = ""
 
 
 @dataclass(frozen=True)
@@ -130,7 +138,7 @@ class Samples:
 @dataclass(frozen=True)
 class Reply:
     """The answer to the command ``req``: ``ok`` or an ``error``; ``t`` the simulated time it took effect at;
-    a ``Patch``'s ``event`` and the run's new ``scenario``."""
+    a ``Patch``'s ``event`` and the run's new ``scenario``; ``run`` that of the command."""
 
     req: int
     ok: bool
@@ -138,6 +146,15 @@ class Reply:
     t: float | None = None
     event: Event | None = None
     scenario: sim_core.Scenario | None = None
+    run: str = ""
+
+
+@dataclass(frozen=True)
+class Frames:
+    """The chunks of every live run that one tick of a live worker's scheduler advanced, in the order of that
+    tick (each run's chunks arrive in order, one ``Frames`` after another)."""
+
+    samples: tuple[Samples, ...]
 
 
 @dataclass(frozen=True)
@@ -153,7 +170,7 @@ class Ended:
     events: list[Event] | None = field(default=None)
 
 
-Report: TypeAlias = Loading | Ready | Started | Samples | Reply | Ended
+Report: TypeAlias = Loading | Ready | Started | Samples | Frames | Reply | Ended
 
-__all__ = ["Command", "Ended", "Event", "Exit", "JobCommand", "LaneReport", "Loading", "Patch", "Pause", "Rate",
-           "Ready", "Reply", "Report", "Resume", "Samples", "Start", "Started", "Stop"]
+__all__ = ["Command", "Ended", "Event", "Exit", "Frames", "JobCommand", "LaneReport", "Loading", "Patch", "Pause",
+           "Rate", "Ready", "Reply", "Report", "Resume", "Samples", "Start", "Started", "Stop"]

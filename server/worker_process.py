@@ -1,14 +1,18 @@
 """The worker process's side (spawn start method): the engine, never on the server's event loop.
 
-A worker reads commands (``server.protocol``) from one pipe and writes reports to another. It waits for a
-``Start`` and runs that job to its end, between chunks handling ``Patch`` (``Run.retune``, applied at the next
-sample), ``Pause``, ``Resume``, ``Rate`` and ``Stop``. Live jobs are paced to ``realtime_factor`` with chunks
-of about one frame of wall time; batch jobs go as fast as the engine can, in chunks of ``batch_chunk``
-samples. The server's side of the pipes is ``server.services.worker_pool``.
+A worker reads commands (``server.protocol``) from one pipe and writes reports to another. A batch worker waits
+for a ``Start`` and runs that job to its end (``_Job.execute``) as fast as the engine can, in chunks of
+``batch_chunk`` samples, then waits for the next. A live worker hosts many live jobs at once (``_LiveHost``):
+one scheduler advances whichever job's next chunk is due (about one frame of wall time each, paced to its
+``realtime_factor``), sends the chunks of one tick together as one ``Frames``, and between ticks sleeps on the
+command pipe until the next chunk is due or a command comes: ``Start`` (another job), and ``Patch``
+(``Run.retune``, applied at the job's next sample), ``Pause``, ``Resume``, ``Rate`` and ``Stop``, each for the
+job its ``run`` names. The server's side of the pipes is ``server.services.worker_pool``.
 
+A job that raises is that run's failure (an ``Ended`` saying ``failed``): the other jobs of its worker go on.
 The recording is written to ``<id>.rrd.tmp`` and renamed into place once complete; one that cannot be written
 (the data directory is full or read-only) is removed and the run goes on without it, with a warning event. A
-worker told to exit, or whose server is gone, stops the run where it is and still completes the recording.
+worker told to exit, or whose server is gone, stops its runs where they are and still completes the recordings.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from server.protocol import (
     Command,
     Ended,
     Exit,
+    Frames,
     JobCommand,
     LaneReport,
     Loading,
@@ -45,6 +50,7 @@ from server.protocol import (
 )
 
 MAX_WAIT_S = 60.0  # the longest single wait for a command (a pace far below real time waits in such steps)
+COALESCE_S = 0.005  # a live host advances, in the same tick, every job whose next chunk is due this soon
 RECORD_BATCH_S = 0.25  # wall time a live run's samples may wait to be logged to its recording (and live viewer)
 
 
@@ -100,6 +106,7 @@ class _Job:
         self.stopped = False
         self.leaving = False  # told to exit, or the server is gone: no "end" message, just the recording
         self.warnings: list[str] = []
+        self.grid: tuple[float, float] | None = None  # (origin, period) of a live host's frame grid
         self._rebase()
         self.sink: Any = None
         self._unrecorded: list[Any] = []
@@ -151,6 +158,13 @@ class _Job:
     def _rebase(self) -> None:
         self.base_wall = time.monotonic()
         self.base_t = self.run.t
+        if self.grid is not None:  # a live host's jobs tick together: the pace starts at its next frame
+            origin, period = self.grid
+            self.base_wall = origin + -((origin - self.base_wall) // period) * period
+
+    def due_at(self) -> float:
+        """The monotonic time the next chunk is due (live pacing)."""
+        return self.base_wall + (self.run.t - self.base_t) / self.rate
 
     def _chunk_samples(self) -> int:
         if not self.live:
@@ -173,31 +187,31 @@ class _Job:
         import sim_core
 
         match command:
-            case Patch(req, overrides):
+            case Patch(req=req, overrides=overrides):
                 try:
                     scenario = self.run.retune(overrides)
                 except sim_core.ScenarioError as exc:
-                    self._send(Reply(req, ok=False, error=str(exc)))
+                    self._send(Reply(req, ok=False, error=str(exc), run=self.run_id))
                     return
                 event = self.run.events[-1]
                 self._record(now=True)  # the samples before the change, with the limits in force until it
                 self._log_change(overrides, scenario)
-                self._send(Reply(req, ok=True, t=self.run.t, event=event, scenario=scenario))
-            case Pause(req):
+                self._send(Reply(req, ok=True, t=self.run.t, event=event, scenario=scenario, run=self.run_id))
+            case Pause(req=req):
                 self.paused = True
                 self._record(now=True)
-                self._send(Reply(req, ok=True, t=self.run.t))
-            case Resume(req):
+                self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
+            case Resume(req=req):
                 self.paused = False
                 self._rebase()
-                self._send(Reply(req, ok=True, t=self.run.t))
-            case Rate(req, realtime_factor):
+                self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
+            case Rate(req=req, realtime_factor=realtime_factor):
                 self.rate = realtime_factor
                 self._rebase()
-                self._send(Reply(req, ok=True, t=self.run.t))
-            case Stop(req):
+                self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
+            case Stop(req=req):
                 self.stopped = True
-                self._send(Reply(req, ok=True, t=self.run.t))
+                self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
 
     def _commands(self) -> None:
         """Handle every waiting command; while paused or ahead of the pace, wait for one (or the pace)."""
@@ -220,24 +234,28 @@ class _Job:
                 case _:
                     self.handle(command)
 
-    def execute(self) -> None:
-        import sim_core
-
-        run = self.run
+    def begin(self) -> None:
+        """Say the job started; the pace counts from here."""
         # the pace counts from here, when the server is told the run started, not from before the recording was
         # set up: else a live run runs ahead of its start time by that set-up, its first samples in one burst
         self._rebase()
         self._recorded_at = self.base_wall
-        self._send(Started(self.run_id, os.getpid(), run.t, time.time()))
-        while True:
-            self._commands()
-            if self.stopped or run.done:
-                break
-            chunk = run.advance(self._chunk_samples())
-            names = list(sim_core.SIGNALS)
-            arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
-            self._send(Samples(self.run_id, chunk.k0, len(chunk.t), arrays, run.t, lane_report(run)))
-            self._record(chunk)  # after the server has the chunk: the recording never delays the stream
+        wall = time.time() + max(0.0, self.base_wall - time.monotonic())
+        self._send(Started(self.run_id, os.getpid(), self.run.t, wall))
+
+    def step(self) -> tuple[Samples, Any]:
+        """The next chunk: its message for the server, and the chunk itself for the recording."""
+        import sim_core
+
+        run = self.run
+        chunk = run.advance(self._chunk_samples())
+        names = list(sim_core.SIGNALS)
+        arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
+        return Samples(self.run_id, chunk.k0, len(chunk.t), arrays, run.t, lane_report(run)), chunk
+
+    def finish(self) -> Ended | None:
+        """Complete the recording; the job's ``Ended``, or None when the worker is leaving (no one to tell)."""
+        run = self.run
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
         if self.leaving and not run.done:
@@ -250,13 +268,156 @@ class _Job:
             except (OSError, RuntimeError) as exc:  # Rerun's file writer says RuntimeError on a full disk
                 self._drop_recording(exc)
         if self.leaving:
-            raise SystemExit(0)
+            return None
         events = [*run.events, *({"t": run.t, "sample": run.k, "warning": w} for w in self.warnings)]
-        self._send(Ended(self.run_id, status, message, run.t, lane_report(run), events))
+        return Ended(self.run_id, status, message, run.t, lane_report(run), events)
+
+    def abandon(self) -> None:
+        """The job crashed: close its recording (left as ``.rrd.tmp``, which the server removes)."""
+        sink, self.sink = self.sink, None
+        if sink is not None:
+            with contextlib.suppress(Exception):
+                sink.close()
+
+    def execute(self) -> None:
+        """Run the job alone to its end (a batch worker's way; a test's)."""
+        self.begin()
+        while True:
+            self._commands()
+            if self.stopped or self.run.done:
+                break
+            samples, chunk = self.step()
+            self._send(samples)
+            self._record(chunk)  # after the server has the chunk: the recording never delays the stream
+        end = self.finish()
+        if end is None:
+            raise SystemExit(0)
+        self._send(end)
+
+
+def _failure(exc: BaseException) -> str:
+    return traceback.format_exception_only(type(exc), exc)[-1].strip()
+
+
+class _LiveHost:
+    """Every live job of one worker process, paced by one scheduler: each tick advances the jobs whose next
+    chunk is due and sends their chunks as one ``Frames``; between ticks it sleeps on the command pipe."""
+
+    def __init__(self, cmd: Connection, out: Connection, frame_rate: float) -> None:
+        self.cmd, self.out = cmd, out
+        self.jobs: dict[str, _Job] = {}
+        self.leaving = False
+        self.grid = (time.monotonic(), 1.0 / frame_rate)
+
+    def _send(self, report: Report) -> None:
+        if self.leaving:
+            return
+        try:
+            self.out.send(report)
+        except OSError:  # the server is gone: stop every job here, complete the recordings
+            self.leaving = True
+
+    def add(self, start: Start) -> None:
+        try:
+            job = _Job(start, self.cmd, self.out)
+            job.grid = self.grid
+            job.begin()
+        except Exception as exc:  # its own failure, not its worker's
+            self._send(Ended(start.run, "failed", _failure(exc)))
+            return
+        self.leaving = self.leaving or job.leaving
+        self.jobs[start.run] = job
+
+    def crash(self, job: _Job, exc: BaseException) -> None:
+        self.jobs.pop(job.run_id, None)
+        job.abandon()
+        self._send(Ended(job.run_id, "failed", _failure(exc)))
+
+    def command(self, command: Command) -> None:
+        match command:
+            case Exit():
+                self.leaving = True
+            case Start(mode="live"):
+                self.add(command)
+            case Start():
+                self._send(Ended(command.run, "failed", "a live worker was sent a batch job"))
+            case _:
+                job = self.jobs.get(command.run)
+                if job is None:
+                    self._send(Reply(command.req, ok=False, error=f"run {command.run} is not running in this "
+                                     "worker", run=command.run))
+                    return
+                try:
+                    job.handle(command)
+                except Exception as exc:
+                    self.crash(job, exc)
+                self.leaving = self.leaving or job.leaving
+
+    def _wait(self) -> None:
+        """Handle every waiting command; with none, sleep until one comes or the next chunk is due."""
+        dues = [j.due_at() for j in self.jobs.values() if not (j.paused or j.stopped or j.run.done)]
+        wait = None if not dues else max(0.0, min(dues) - time.monotonic())
+        if any(j.stopped or j.run.done for j in self.jobs.values()):
+            wait = 0.0
+        timeout = None if wait is None else min(wait, MAX_WAIT_S)
+        try:
+            ready = self.cmd.poll(timeout)
+            while ready and not self.leaving:
+                self.command(self.cmd.recv())
+                ready = self.cmd.poll(0)
+        except (EOFError, OSError):  # the server is gone
+            self.leaving = True
+
+    def tick(self) -> None:
+        soon = time.monotonic() + COALESCE_S
+        due = [j for j in self.jobs.values() if not (j.paused or j.stopped or j.run.done) and j.due_at() <= soon]
+        sent: list[tuple[_Job, Samples, Any]] = []
+        for job in due:
+            try:
+                samples, chunk = job.step()
+            except Exception as exc:
+                self.crash(job, exc)
+                continue
+            sent.append((job, samples, chunk))
+        if sent:
+            self._send(Frames(tuple(samples for _, samples, _ in sent)))
+        for job, _, chunk in sent:
+            try:
+                job._record(chunk)  # after the server has the chunks: the recordings never delay the streams
+            except Exception as exc:
+                self.crash(job, exc)
+        for job in [j for j in self.jobs.values() if j.stopped or j.run.done]:
+            self.end(job)
+
+    def end(self, job: _Job) -> None:
+        del self.jobs[job.run_id]
+        job.leaving = job.leaving or self.leaving
+        try:
+            end = job.finish()
+        except Exception as exc:
+            job.abandon()
+            end = Ended(job.run_id, "failed", _failure(exc))
+        if end is not None:
+            self._send(end)
+
+    def serve_first(self, start: Start) -> None:
+        self.add(start)
+        self.serve()
+
+    def serve(self) -> None:
+        """Run until told to exit (or the server is gone); then stop every job, completing its recording."""
+        while not self.leaving:
+            self._wait()
+            if not self.leaving:
+                self.tick()
+        for job in list(self.jobs.values()):
+            job.stopped = True
+            self.end(job)
 
 
 def worker_main(cmd: Connection, out: Connection) -> None:
-    """The worker's loop: announce readiness, then run each ``Start`` job until told to ``Exit``."""
+    """The worker's loop: announce readiness, then run each batch ``Start`` job until told to ``Exit``; the first
+    live ``Start`` makes it a live host for good."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
     import sim_core
     from sim_core.warmup import kernels_cached
@@ -276,19 +437,21 @@ def worker_main(cmd: Connection, out: Connection) -> None:
         match command:
             case Exit():
                 return
+            case Start(mode="live"):
+                _LiveHost(cmd, out, command.frame_rate).serve_first(command)
+                return
             case Start():
                 job = command
             case _:
-                out.send(Reply(command.req, ok=False, error="no job is running"))
+                out.send(Reply(command.req, ok=False, error="no job is running", run=command.run))
                 continue
         try:
             _Job(job, cmd, out).execute()
         except SystemExit:
             return
         except BaseException as exc:  # a crash of the job is the run's failure, not the worker's
-            detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             try:
-                out.send(Ended(job.run, "failed", detail))
+                out.send(Ended(job.run, "failed", _failure(exc)))
             except OSError:  # the server is gone
                 return
         if job.once:

@@ -2,15 +2,20 @@
 and persists every finished run to the store.
 
 Everything here runs on the event loop (so the routes that call it are ``async def``, never run in FastAPI's
-thread pool); the engine runs in the workers (``server.worker_process``), file writes in threads. Live runs get a
-worker process each; batch runs wait for a worker of the batch pool.
+thread pool); the engine runs in the workers (``server.worker_process``), file writes in threads. A live worker
+process hosts up to ``live_runs_per_worker`` live runs, spread: the first ``live_workers`` live runs get a process
+each (a core each to pace their runs on), later ones go to the ready one with the fewest runs. ``live_workers``
+of them are kept started, and one more once every started one is full, so that past the server's first seconds a
+live run does not wait for a process to start. Batch runs wait for a worker of the batch pool.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import itertools
+import math
 import secrets
 import time
 from collections.abc import Callable
@@ -25,6 +30,7 @@ from server.errors import Conflict, LimitReached, NotFound, StorageError, Unavai
 from server.models import RunCreate, RunPatch
 from server.protocol import (
     Ended,
+    Frames,
     JobCommand,
     Loading,
     Patch,
@@ -103,8 +109,7 @@ class RunManager:
         self.settings = settings
         self.store = store
         self.active: dict[str, ActiveRun] = {}
-        self.live_workers: set[WorkerHandle] = set()
-        self.spare: WorkerHandle | None = None  # a started live worker waiting for the next live run
+        self.live_workers: list[WorkerHandle] = []  # in the order they were started
         self._req = itertools.count(1)
         self._saving: set[asyncio.Task[None]] = set()
         self.closing = False
@@ -115,7 +120,7 @@ class RunManager:
         self.pool = BatchPool(self.settings.workers, self.loop, self._on_message, self._on_exit)
         if self.settings.warm_workers:  # else they start with the first run of their kind
             self.pool.ensure_started()
-            self._ensure_spare()
+            self._balance_live()
 
     # ------------------------------------------------------------------------------------------ create
 
@@ -165,28 +170,50 @@ class RunManager:
 
     def _live_worker(self) -> WorkerHandle:
         worker = WorkerHandle("live", self.loop, self._on_message, self._on_exit)
-        self.live_workers.add(worker)
+        self.live_workers.append(worker)
         return worker
 
+    def _live_target(self) -> WorkerHandle | None:
+        """Where a new live run goes: while fewer than ``live_workers`` processes host runs, one hosting none
+        (ready, else still starting: the first runs get a process, a core, each, as the first two got before live
+        workers hosted many); then the ready one with room and the fewest runs (the first started of those), else
+        one still starting with room. None: a new one is needed."""
+        per = self.settings.live_runs_per_worker
+        alive = [w for w in self.live_workers if w.alive]
+        if sum(1 for w in alive if w.runs) < self.settings.live_workers:
+            empty = sorted((w for w in alive if not w.runs), key=lambda w: not w.ready)
+            return empty[0] if empty else None
+        room = [w for w in alive if w.ready and len(w.runs) < per]
+        if room:
+            return min(room, key=lambda w: len(w.runs))
+        return next((w for w in alive if len(w.runs) < per), None)
+
     def _start_live(self, run: ActiveRun) -> None:
-        """Hand the run to the spare live worker (ready: no start-up wait; still starting: the job follows when it
-        is ready), else to a new one; then make sure a spare is on its way for the next live run."""
-        spare = self.spare
-        if spare is not None and spare.alive and (not spare.ready or self._send_job(run, spare, once=True)):
-            self.spare = None  # one still starting gets the job when it is ready: it is the nearest to it
-            worker = spare
-        else:
-            worker = self._live_worker()
-        worker.run_id = run.id
+        """Hand the run to its live worker (``_live_target``; a new one if there is none): one that is ready gets
+        the job now, one still starting when it is ready; then see that the next live run finds room too."""
+        worker = self._live_target() or self._live_worker()
+        worker.runs.add(run.id)
         run.worker = worker
         if worker.ready:
-            self._ensure_spare()
-        # else the next spare starts once this worker is ready: not beside it, where both would compete for the
-        # cores (and, after an install, both compile the kernels)
+            self._send_job(run, worker, once=False)  # (one that cannot be reached is gone: _on_exit fails it)
+        self._balance_live()
 
-    def _ensure_spare(self) -> None:
-        if self.spare is None and not self.closing:
-            self.spare = self._live_worker()
+    def _balance_live(self) -> None:
+        """Keep ``live_workers`` live worker processes started, and one with no run once every started one is
+        full; close those with no run beyond that. One starts at a time: not beside another still starting, where
+        both would compete for the cores (and, after an install, both compile the kernels)."""
+        s = self.settings
+        if self.closing or any(not w.ready for w in self.live_workers):
+            return
+        hosting = [w for w in self.live_workers if w.runs]
+        empty = [w for w in self.live_workers if not w.runs]
+        room = any(len(w.runs) < s.live_runs_per_worker for w in hosting)
+        need = max(s.live_workers - len(hosting), 0 if room else 1)
+        if len(empty) < need and len(self.live_workers) < math.ceil(s.max_live_runs / s.live_runs_per_worker) + 1:
+            self._live_worker()
+        for worker in empty[need:]:
+            self.live_workers.remove(worker)
+            worker.close()
 
     def _send_job(self, run: ActiveRun, worker: WorkerHandle, once: bool) -> bool:
         if worker.send(self._job(run, once)):
@@ -224,11 +251,14 @@ class RunManager:
                 worker.compiling = compiling
             case Ready():
                 self._on_ready(worker)
-            case Reply(req):
-                run = self.active.get(worker.run_id or "")
+            case Reply(req=req, run=run_id):
+                run = self.active.get(run_id or worker.run_id or "")
                 fut = None if run is None else run.pending.pop(req, None)
                 if fut is not None and not fut.done():
                     fut.set_result(report)
+            case Frames(samples):
+                for chunk in samples:
+                    self._on_job_report(worker, chunk)
             case Started() | Samples() | Ended():
                 self._on_job_report(worker, report)
 
@@ -238,21 +268,20 @@ class RunManager:
         if worker.kind == "batch":
             self._dispatch()
             return
-        if worker is self.spare and not self.closing:
-            return  # it waits for the next live run
-        run = self.active.get(worker.run_id or "")
-        if run is None or run.status != "queued" or self.closing:
-            worker.run_id = None
+        if self.closing:
             worker.close()
             return
-        self._send_job(run, worker, once=True)
-        self._ensure_spare()
+        for run_id in sorted(worker.runs):  # the live runs that waited for it
+            run = self.active.get(run_id)
+            if run is not None and run.status == "queued" and run.job_sent is None:
+                self._send_job(run, worker, once=False)
+        self._balance_live()
 
     def _on_job_report(self, worker: WorkerHandle, report: Started | Samples | Ended) -> None:
         run = self.active.get(report.run)
         if run is None or run.finished_state:
-            if isinstance(report, Ended) and worker.run_id == report.run:
-                self._worker_free(worker)
+            if isinstance(report, Ended):
+                self._worker_free(worker, report.run)
             return
         match report:
             case Started(wall=wall):
@@ -278,7 +307,7 @@ class RunManager:
                     run.events = list(events)
                 run.worker_done = True
                 self._finish(run, status, message)
-                self._worker_free(worker)
+                self._worker_free(worker, run.id)
 
     def _persist(self, run: ActiveRun, **fields: Any) -> None:
         """An index update that a data directory which cannot be written does not fail: the run goes on in
@@ -330,18 +359,27 @@ class RunManager:
             return False
         return True
 
-    def _worker_free(self, worker: WorkerHandle) -> None:
-        worker.run_id = None
+    def _worker_free(self, worker: WorkerHandle, run_id: str) -> None:
         if worker.kind == "batch":
-            self._dispatch()
+            if worker.run_id == run_id:
+                worker.run_id = None
+                self._dispatch()
+            return
+        worker.runs.discard(run_id)
+        self._balance_live()
 
     def _on_exit(self, worker: WorkerHandle, reason: str) -> None:
+        """A worker process is gone: exactly the runs it hosted fail, each saying how its worker ended."""
         worker.alive = False
-        run = self.active.get(worker.run_id or "")
-        if run is not None and not run.finished_state:
-            self._finish(run, "failed", f"{reason} (pid {worker.pid}) at t = {run.t:g} s")
-            self.store.drop_partial_recording(run.id)
+        hosted = sorted(worker.runs) if worker.kind == "live" else [worker.run_id] if worker.run_id else []
+        of = f", the live worker of {len(hosted)} runs" if len(hosted) > 1 else ""
+        for run_id in hosted:
+            run = self.active.get(run_id)
+            if run is not None and not run.finished_state:
+                self._finish(run, "failed", f"{reason} (pid {worker.pid}{of}) at t = {run.t:g} s")
+                self.store.drop_partial_recording(run.id)
         worker.run_id = None
+        worker.runs.clear()
         if worker.kind == "batch":
             self.pool.replace(worker, reason)
             if self.pool.broken is not None:
@@ -351,16 +389,17 @@ class RunManager:
                         self._finish(queued, "failed", f"batch runs cannot start: {self.pool.broken}")
                 self.pool.queue.clear()
             self._dispatch()
-        else:
-            self.live_workers.discard(worker)
-            if worker is self.spare:
-                self.spare = None  # the next live run starts a new one
+        elif worker in self.live_workers:
+            self.live_workers.remove(worker)
+            self._balance_live()
 
     def _finish(self, run: ActiveRun, status: str, message: str) -> None:
         """The run's end: tell its clients, fail its pending commands, save it (in the background)."""
         run.status = status
         run.message = message
         run.finished = now()
+        if run.mode == "live" and run.worker is not None and run.job_sent is None:  # its worker never had it
+            run.worker.runs.discard(run.id)
         for fut in run.pending.values():
             if not fut.done():
                 fut.set_exception(Conflict(f"run {run.id} ended ({status}) before the command was applied"))
@@ -521,7 +560,7 @@ class RunManager:
         req = next(self._req)
         fut: asyncio.Future[Reply] = self.loop.create_future()
         run.pending[req] = fut
-        if not run.worker.send(command(req)):
+        if not run.worker.send(dataclasses.replace(command(req), run=run.id)):
             run.pending.pop(req, None)
             raise Conflict(f"run {run.id}: its worker is gone")
         try:
@@ -641,8 +680,10 @@ class RunManager:
         return {
             "batch": self.pool.state(),
             "live": {"active": len(live), "max": self.settings.max_live_runs,
-                     "processes": len(self.live_workers),
-                     "spare_pid": self.spare.pid if self.spare is not None and self.spare.ready else None},
+                     "runs_per_worker": self.settings.live_runs_per_worker, "processes": len(self.live_workers),
+                     "spare_pid": next((w.pid for w in self.live_workers if w.ready and w.alive and not w.runs),
+                                       None),
+                     "workers": [{"pid": w.pid, "ready": w.ready, "runs": len(w.runs)} for w in self.live_workers]},
             "streams": sum(len(r.publisher.subscribers) for r in self.active.values()),
             "tasks": len(asyncio.all_tasks(self.loop)),  # on the event loop: what is left behind shows here
         }

@@ -1,5 +1,6 @@
 """The server's side of the worker processes: a handle per process (two pipes and a reader thread) and the
-batch pool that keeps ``size`` of them, replacing any that dies.
+batch pool that keeps ``size`` of them, replacing any that dies. (Live workers, each hosting many live runs, are
+placed by ``server.services.runs``.)
 
 Commands go down and reports come up as ``server.protocol`` messages; the process runs
 ``server.worker_process.worker_main``. Every report is handed to the event loop with ``call_soon_threadsafe``;
@@ -49,7 +50,8 @@ class WorkerHandle:
         self._on_exit = on_exit
         self.ready = False
         self.alive = True
-        self.run_id: str | None = None
+        self.run_id: str | None = None  # a batch worker's job
+        self.runs: set[str] = set()  # a live worker's jobs (it hosts many)
         self.spawned = time.time()  # wall clock: "since" of a run waiting for this worker to start
         self.compiling = False  # it said it compiles the kernels (numba's cache has none for this machine)
         cmd_r, cmd_w = SPAWN.Pipe(duplex=False)
@@ -98,7 +100,7 @@ class WorkerHandle:
         self.send(Exit())
         with self._send_lock:
             self._cmd.close()
-        if not self.ready and self.run_id is None and self.process.is_alive():
+        if not self.ready and self.run_id is None and not self.runs and self.process.is_alive():
             self.process.terminate()
 
     def join(self, timeout: float) -> None:

@@ -24,13 +24,14 @@ def messages() -> list[object]:
     chunk = run.advance(20)
     arrays = {lane: np.stack([sig[k] for k in sim_core.SIGNALS]) for lane, sig in chunk.signals.items()}
     retuned = run.retune({"lanes.adrc.omega": 300.0})
+    samples = Samples("0123456789abcdef", chunk.k0, len(chunk.t), arrays, run.t, lane_report(run))
     return [
         Start("0123456789abcdef", scenario, Settings().limits, "live", ({"lanes.adrc.kp": 20.0},), 1.0),
         Patch(3, {"lanes.adrc.omega": 300.0}), protocol.Pause(4), protocol.Resume(5), protocol.Rate(6, 2.0),
         protocol.Stop(7), Exit(), Loading(True), Ready(4242),
         protocol.Started("0123456789abcdef", 4242, 0.0, 1.7e9),
-        Samples("0123456789abcdef", chunk.k0, len(chunk.t), arrays, run.t, lane_report(run)),
-        Reply(3, True, t=run.t, event=run.events[-1], scenario=retuned),
+        samples, protocol.Frames((samples, samples)),
+        Reply(3, True, t=run.t, event=run.events[-1], scenario=retuned, run="0123456789abcdef"),
         Ended("0123456789abcdef", "completed", "", run.t, lane_report(run), list(run.events)),
     ]
 
@@ -47,6 +48,10 @@ def test_every_message_is_declared_and_survives_pickling() -> None:
             a, b = getattr(msg, f.name), getattr(back, f.name)
             if isinstance(a, dict) and a and all(isinstance(v, np.ndarray) for v in a.values()):
                 assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+            elif isinstance(a, tuple) and a and all(isinstance(v, Samples) for v in a):
+                assert [(v.run, v.k0, v.n, v.t, v.lanes) for v in a] == [(v.run, v.k0, v.n, v.t, v.lanes) for v in b]
+                assert all(np.array_equal(v.signals[k], w.signals[k]) for v, w in zip(a, b, strict=True)
+                           for k in v.signals)
             else:
                 assert a == b, f.name
         with pytest.raises(dataclasses.FrozenInstanceError):

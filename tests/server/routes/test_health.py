@@ -9,6 +9,7 @@ from typing import Any
 from fastapi.testclient import TestClient
 
 import sim_core
+from server.config import default_max_live_runs
 
 
 def test_health_reports_version_workers_store_and_limits(client: TestClient) -> None:
@@ -19,10 +20,10 @@ def test_health_reports_version_workers_store_and_limits(client: TestClient) -> 
     assert data["version"] == sim_core.__version__
     assert data["auth"] is False
     assert data["workers"]["batch"]["size"] == 1
-    assert data["workers"]["live"]["max"] == 8
+    assert data["workers"]["live"]["max"] == default_max_live_runs()  # (the app's settings leave it as it is)
     assert data["store"]["journal_mode"] == "wal"
     limits = data["limits"]
-    assert limits["max_live_runs"] == 8
+    assert limits["max_live_runs"] == default_max_live_runs()
     assert {"max_queued_batch", "max_lanes", "max_duration", "max_samples"} <= set(limits)
 
 
