@@ -50,6 +50,8 @@ from server.protocol import (
 )
 
 MAX_WAIT_S = 60.0  # the longest single wait for a command (a pace far below real time waits in such steps)
+LANES_EVERY_S = 0.25  # wall time a live run's lane report (metrics so far) may lag its samples; a status change,
+# a change of gains and the last chunk always carry one (the report costs about as much as the chunk's samples)
 COALESCE_S = 0.005  # a live host advances, in the same tick, every job whose next chunk is due this soon
 RECORD_BATCH_S = 0.25  # wall time a live run's samples may wait to be logged to its recording (and live viewer)
 
@@ -107,6 +109,8 @@ class _Job:
         self.leaving = False  # told to exit, or the server is gone: no "end" message, just the recording
         self.warnings: list[str] = []
         self.grid: tuple[float, float] | None = None  # (origin, period) of a live host's frame grid
+        self._reported_at = -float("inf")  # when the lane report last went with a chunk (monotonic)
+        self._reported_status: dict[str, Any] = {}
         self._rebase()
         self.sink: Any = None
         self._unrecorded: list[Any] = []
@@ -194,6 +198,7 @@ class _Job:
                     self._send(Reply(req, ok=False, error=str(exc), run=self.run_id))
                     return
                 event = self.run.events[-1]
+                self._reported_at = -float("inf")  # the next chunk says the lanes' new controllers
                 self._record(now=True)  # the samples before the change, with the limits in force until it
                 self._log_change(overrides, scenario)
                 self._send(Reply(req, ok=True, t=self.run.t, event=event, scenario=scenario, run=self.run_id))
@@ -251,7 +256,13 @@ class _Job:
         chunk = run.advance(self._chunk_samples())
         names = list(sim_core.SIGNALS)
         arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
-        return Samples(self.run_id, chunk.k0, len(chunk.t), arrays, run.t, lane_report(run)), chunk
+        lanes = None
+        now = time.monotonic()
+        if not self.live or run.done or now - self._reported_at >= LANES_EVERY_S or chunk.status != \
+                self._reported_status:
+            lanes = lane_report(run)
+            self._reported_at, self._reported_status = now, dict(chunk.status)
+        return Samples(self.run_id, chunk.k0, len(chunk.t), arrays, run.t, lanes), chunk
 
     def finish(self) -> Ended | None:
         """Complete the recording; the job's ``Ended``, or None when the worker is leaving (no one to tell)."""

@@ -292,7 +292,8 @@ class RunManager:
             case Samples(k0=k0, signals=signals, t=t, lanes=lanes):
                 run.buffer.append(k0, signals)
                 run.t = t
-                run.lanes = lanes
+                if lanes is not None:
+                    run.lanes = lanes
                 run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
                 if self.loop.time() - run.checkpoint > CHECKPOINT_S:  # so a crash of the server loses little
                     run.checkpoint = self.loop.time()
@@ -701,7 +702,8 @@ class RunManager:
         workers = [*self.pool.workers, *self.live_workers]
         for worker in workers:
             worker.close()
-        await asyncio.gather(*(asyncio.to_thread(w.join, 5.0) for w in workers))
+        # (a live worker completes the recording of every run it hosts before it exits: longer for more runs)
+        await asyncio.gather(*(asyncio.to_thread(w.join, 5.0 + 0.5 * len(w.runs)) for w in workers))
         if self._saving:
             await asyncio.gather(*list(self._saving))
 

@@ -1,6 +1,8 @@
 """Many live runs in few worker processes, against a real ``pm1r serve``: 32 live runs at 50 times real time,
 each a different scenario, some retuned mid-run; every run's signals are whole and bit-identical to the engine's
-run of the same scenario with the same retunes applied at the same samples (the samples its events give)."""
+run of the same scenario with the same retunes applied at the same samples (the samples its events give). The
+retuned ones go at 5 times real time (a pace changes when samples are computed, never what they are), so that
+their PATCH lands mid-run however loaded the machine is."""
 
 from __future__ import annotations
 
@@ -11,12 +13,13 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from support import Served, served
+from support import Served, served, wait_for
 
 import sim_core
 
 RUNS = 32
 RATE = 50.0  # realtime_factor: 20 s of simulated time in about 0.4 s of wall time
+RETUNED_RATE = 5.0  # the retuned runs': 4 s of wall time
 RETUNE = {"lanes.adrc.kp": 20.0, "lanes.mfc.kd": 3.0}
 
 
@@ -59,12 +62,14 @@ def signals(srv: Served, run_id: str) -> dict[str, dict[str, np.ndarray]]:
 def test_32_live_runs_share_few_workers_and_each_equals_the_engine_bit_for_bit(server: Served) -> None:
     runs, patched = [], {}
     for i in range(RUNS):
-        run = server.create(preset="C1", mode="live", realtime_factor=RATE, overrides=overrides(i))
-        runs.append(run)
-        if i % 4 == 1:  # retuned as soon as it is under way
-            r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": RETUNE})
-            assert r.status_code == 200, r.text
-            patched[run["id"]] = r.json()["event"]
+        rate = RETUNED_RATE if i % 4 == 1 else RATE
+        runs.append(server.create(preset="C1", mode="live", realtime_factor=rate, overrides=overrides(i)))
+    for run in runs[1::4]:  # retuned once under way
+        wait_for(lambda run=run: server.run(run["id"])["t"] > 1.0, "the run to be under way")
+        r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": RETUNE})
+        assert r.status_code == 200, r.text
+        patched[run["id"]] = r.json()["event"]
+        assert patched[run["id"]]["sample"] > 1000  # mid-run
     pids = {run["worker_pid"] for run in runs}
     assert None not in pids and len(pids) < RUNS / 4, pids  # processes host many runs each
     for i, run in enumerate(runs):
@@ -80,6 +85,5 @@ def test_32_live_runs_share_few_workers_and_each_equals_the_engine_bit_for_bit(s
             assert len(got[lane]["t"]) == 20_000  # whole: every sample once, in order
             for name, values in sig.items():
                 np.testing.assert_array_equal(got[lane][name], values, err_msg=f"run {i} {lane} {name}")
-    assert any(e["sample"] > 0 for e in patched.values())  # at least one change landed mid-run
     health = server.http.get("/api/health").json()["workers"]["live"]
     assert health["active"] == 0 and health["max"] == RUNS
