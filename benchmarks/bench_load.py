@@ -237,6 +237,20 @@ def cpu_times(pid: int) -> dict[int, float]:
     return out
 
 
+def memory(pid: int) -> dict[str, float]:
+    """Resident memory [MB] of the server's own process and of its worker processes (summed), and how many."""
+    out = {"server_mb": 0.0, "workers_mb": 0.0, "workers": 0.0}
+    for p in process_tree(pid):
+        with contextlib.suppress(psutil.NoSuchProcess):
+            rss = p.memory_info().rss / 1e6
+            if p.pid == pid:
+                out["server_mb"] = rss
+            else:
+                out["workers_mb"] += rss
+                out["workers"] += 1
+    return out
+
+
 def run_delay(pid: int) -> dict[int, float]:
     """Seconds each process (all its threads) of the server has waited, runnable, for a CPU (/proc schedstat)."""
     out: dict[int, float] = {}
@@ -319,6 +333,12 @@ def table(report: dict[str, Any]) -> str:
         ("pace delivered max", f"{a['pace_max']:.4f}", f"{b['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
         ("CPU server process [% of a core]", f"{100 * a['cpu']['server']:.0f}", f"{100 * b['cpu']['server']:.0f}", ""),
         ("CPU workers [% of a core]", f"{100 * a['cpu']['workers']:.0f}", f"{100 * b['cpu']['workers']:.0f}", ""),
+        ("CPU per live run: server / workers [% of a core]",
+         f"{100 * a['cpu']['server'] / report['runs']:.2f} / {100 * a['cpu']['workers'] / report['runs']:.2f}",
+         f"{100 * b['cpu']['server'] / report['runs']:.2f} / {100 * b['cpu']['workers'] / report['runs']:.2f}",
+         "1 / 1.5"),
+        ("RSS server / workers (processes) [MB]", f"{a['memory']['server_mb']:.0f} / {a['memory']['workers_mb']:.0f} "
+         f"({a['memory']['workers']:.0f})", "", ""),
         ("CPU this script [% of a core]", f"{100 * a['cpu_bench']:.0f}", f"{100 * b['cpu_bench']:.0f}", ""),
         ("server waited for a CPU [% of the time]", f"{100 * a['waited']['server']:.0f}",
          f"{100 * b['waited']['server']:.0f}", ""),
@@ -392,6 +412,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         waits: list[dict[int, float]] = []
         cpu_a0, me_a0 = await at(a0)
         cpu_a1, me_a1 = await at(a1)
+        mem_a = memory(server_pid)
         load_a = os.getloadavg()[0]
         print(f"window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting the stalled client",
               file=sys.stderr)
@@ -427,6 +448,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
     without["cpu"] = cpu_share(cpu_a0, cpu_a1, server_pid, a1 - a0)
     without["cpu_bench"] = (me_a1 - me_a0) / (a1 - a0)
     without["load_average"] = load_a
+    without["memory"] = mem_a
     without["waited"] = cpu_share(waits[0], waits[1], server_pid, a1 - a0)
     with_stall = window_figures(clients, calls, b0, b1, args.rate)
     with_stall["cpu"] = cpu_share(cpu_b0, cpu_b1, server_pid, b1 - b0)

@@ -62,14 +62,16 @@ def signals(srv: Served, run_id: str) -> dict[str, dict[str, np.ndarray]]:
 def test_32_live_runs_share_few_workers_and_each_equals_the_engine_bit_for_bit(server: Served) -> None:
     runs, patched = [], {}
     for i in range(RUNS):
-        rate = RETUNED_RATE if i % 4 == 1 else RATE
-        runs.append(server.create(preset="C1", mode="live", realtime_factor=rate, overrides=overrides(i)))
-    for run in runs[1::4]:  # retuned once under way
-        wait_for(lambda run=run: server.run(run["id"])["t"] > 1.0, "the run to be under way")
-        r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": RETUNE})
-        assert r.status_code == 200, r.text
-        patched[run["id"]] = r.json()["event"]
-        assert patched[run["id"]]["sample"] > 1000  # mid-run
+        retuned = i % 4 == 1
+        run = server.create(preset="C1", mode="live", realtime_factor=RETUNED_RATE if retuned else RATE,
+                            overrides=overrides(i))
+        runs.append(run)
+        if retuned:  # once under way
+            wait_for(lambda run=run: server.run(run["id"])["t"] > 0.5, "the run to be under way")
+            r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": RETUNE})
+            assert r.status_code == 200, r.text
+            patched[run["id"]] = r.json()["event"]
+            assert patched[run["id"]]["sample"] > 500  # mid-run
     pids = {run["worker_pid"] for run in runs}
     assert None not in pids and len(pids) < RUNS / 4, pids  # processes host many runs each
     for i, run in enumerate(runs):
