@@ -123,3 +123,51 @@ def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
     reply = out.messages[-1][1]
     assert isinstance(reply, Reply) and reply.ok is True
     job.sink.close()
+
+
+def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from server.protocol import Exit, Frames
+    from server.worker_process import _LiveHost
+
+    scenario = sim_core.preset("C1", overrides={"duration": 0.3})
+    limits = Settings(data_dir=tmp_path).limits
+    ids = [f"{i:016x}" for i in range(3)]
+    cmd_r, cmd_w = Pipe(duplex=False)
+    for run_id in ids:
+        cmd_w.send(Start(run_id, scenario, limits, "live", realtime_factor=1.0, frame_rate=30.0))
+    real_step = _Job.step
+
+    def step(self: _Job) -> tuple[Samples, Any]:
+        if self.run_id == ids[1] and self.run.k > 100:
+            raise RuntimeError("a fault in this job")
+        return real_step(self)
+
+    monkeypatch.setattr(_Job, "step", step)
+    out = Sent()
+    host = _LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
+
+    def leave_when_done() -> None:
+        deadline = time.monotonic() + 60
+        while sum(isinstance(m, Ended) for _, m in out.messages) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        cmd_w.send(Exit())
+
+    watcher = threading.Thread(target=leave_when_done)
+    watcher.start()
+    host.serve()
+    watcher.join()
+    ends = {m.run: m for _, m in out.messages if isinstance(m, Ended)}
+    assert ends[ids[1]].status == "failed" and "a fault in this job" in ends[ids[1]].message
+    assert ends[ids[0]].status == ends[ids[2]].status == "completed"
+    frames = [m for _, m in out.messages if isinstance(m, Frames)]
+    expected = sim_core.simulate(scenario).lanes["adrc"].signals
+    assert expected is not None
+    for run_id in (ids[0], ids[2]):  # every sample once, in order, as the engine gives it
+        mine = [s for f in frames for s in f.samples if s.run == run_id]
+        assert [s.k0 for s in mine] == list(np.cumsum([0] + [s.n for s in mine[:-1]]))
+        u = np.concatenate([s.signals["adrc"][list(sim_core.SIGNALS).index("u")] for s in mine])
+        np.testing.assert_array_equal(u, expected["u"])
+    # one message per tick carries the chunks of every job then due: the jobs share a frame grid
+    assert max(len(f.samples) for f in frames) == 3
+    assert len(frames) < sum(len(f.samples) for f in frames)
