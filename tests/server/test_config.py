@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
-from server.config import Settings, default_data_dir
+from server.config import LIVE_RUNS_PER_CORE, Settings, default_data_dir, default_max_live_runs
 from server.main import create_app
 
 
@@ -16,9 +17,19 @@ def test_defaults(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     s = Settings()
     assert (s.host, s.port, s.api_token, s.cors_origins) == ("127.0.0.1", 8000, None, [])
     assert s.data_dir == tmp_path / "pm1r" == default_data_dir()
-    assert s.max_live_runs == 8 and s.workers >= 1 and s.warm_workers is True
+    assert s.max_live_runs == default_max_live_runs() and s.workers >= 1 and s.warm_workers is True
     monkeypatch.delenv("XDG_DATA_HOME")
     assert default_data_dir() == Path.home() / ".local" / "share" / "pm1r"
+
+
+@pytest.mark.parametrize(("cores", "live_runs"), [(1, 16), (2, 32), (None, 16), (64, 256)])
+def test_the_default_of_live_runs_at_once_follows_the_cores(monkeypatch: pytest.MonkeyPatch, cores: int | None,
+                                                             live_runs: int) -> None:
+    """LIVE_RUNS_PER_CORE per core (an unknown count is one core), at most 256."""
+    monkeypatch.setattr(os, "cpu_count", lambda: cores)
+    s = Settings()
+    assert s.max_live_runs == live_runs == min(256, LIVE_RUNS_PER_CORE * (cores or 1))
+    assert s.live_workers == min(4, cores or 1) and s.live_runs_per_worker == 16
 
 
 def test_environment_variables(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
