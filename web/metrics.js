@@ -74,3 +74,19 @@ export class MetricsTable {
     this.root.replaceChildren(el('table', { className: 'metrics' }, [el('thead', {}, [head]), body]));
   }
 }
+
+/**
+ * The charts in one sentence, for a screen reader (and under the charts for everyone): how far the run is and
+ * how its lanes rank by the paper's tracking index, so the text says what the curves show. `run`: a RunData.
+ */
+export function summaryLine(run, hidden = new Set()) {
+  if (!run) return 'No run yet: the charts are empty.';
+  const rows = metricRows([run], hidden).filter((row) => typeof row.m.iae === 'number');
+  const when = run.finished ? `Run ${run.status} at t = ${fmt(run.tReached, 3)} s` : `t = ${fmt(run.tReached, 3)} of ${fmt(run.duration, 3)} s`;
+  if (!rows.length) return `${when}; no lane has data yet.`;
+  rows.sort((a, b) => a.m.iae - b.m.iae);
+  const ranked = rows.map((row) => `${laneTitle(row.lane)} ${fmt(row.m.iae)}` +
+    (row.st.status === 'diverged' ? ` (diverged at ${fmt(row.st.diverged_at, 3)} s)` : ''));
+  const lead = rows.length > 1 ? `; ${laneTitle(rows[0].lane)} tracks best` : '';
+  return `${when}. Tracking error IAE (rad s), lowest first: ${ranked.join(', ')}${lead}.`;
+}

@@ -245,6 +245,12 @@ def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: 
     row = page.locator(f'#history-list tr[data-run="{run_id}"]')
     row.wait_for()
     assert "completed" in row.inner_text()
+    # the charts' text alternative ranks the lanes as the server's metrics do
+    page.wait_for_function("() => document.querySelector('#charts-summary').textContent.startsWith('Run completed')")
+    summary = page.locator("#charts-summary").inner_text()
+    assert page.locator("#charts").get_attribute("aria-describedby") == "charts-summary"
+    by_iae = sorted(run["lanes"], key=lambda lane: run["lanes"][lane]["metrics"]["iae"])
+    assert [summary.index(lane.upper()) for lane in by_iae] == sorted(summary.index(lane.upper()) for lane in by_iae)
     with page.expect_download() as info:
         row.locator("a[data-act=csv]").click()
     path = tmp_path / "run.csv"

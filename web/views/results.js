@@ -4,7 +4,7 @@
 import { api } from '../api.js';
 import { el, setText } from '../dom.js';
 import { eventLabel } from '../frames.js';
-import { MetricsTable } from '../metrics.js';
+import { MetricsTable, summaryLine } from '../metrics.js';
 
 /** ``href`` as an absolute http(s) URL, or null (only a page a browser can open gets a button). */
 export function webUrl(href, base = document.baseURI) {
@@ -23,10 +23,22 @@ export function mount(root, store) {
   const downloads = $('downloads');
   const viewing = $('viewing');
   const rerun = $('btn-rerun');
+  const summary = $('charts-summary');
   let shownEvents = null; // [run id, count] the list shows
+  let summarised = [null, false, 0]; // [run id, finished, when] of the summary line's last update
+
+  /** The charts' text alternative: rewritten when the run or its phase changes, else at most once a second. */
+  function summarise(s) {
+    const key = [s.run?.id ?? null, s.run?.finished ?? false];
+    const now = performance.now();
+    if (key[0] === summarised[0] && key[1] === summarised[1] && now - summarised[2] < 1000) return;
+    summarised = [...key, now];
+    setText(summary, summaryLine(s.run, s.hidden));
+  }
 
   function paint(_, s) {
     table.show(s.run ? [s.run, s.compare] : [], s.hidden);
+    summarise(s);
     if (!s.run) return;
     $('metrics-sub').hidden = s.run.finished;
     const events = s.run.events;
