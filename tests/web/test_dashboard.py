@@ -589,6 +589,7 @@ def test_a_long_drag_retunes_the_run_with_paced_address_writes_and_patches(page:
     run_id = start(page)
     reached(page, 0.2)
     slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
+    slider.scroll_into_view_if_needed()  # (the mouse reaches only what is on the screen)
     box = slider.bounding_box()
     y = box["y"] + box["height"] / 2
     page.evaluate("() => { window.writes.replace = []; window.writes.patch = []; }")
