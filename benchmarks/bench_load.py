@@ -6,9 +6,10 @@ clients on each, a steady stream of REST calls, and one deliberately stalled cli
 A real ``pm1r serve`` starts on a free loopback port in a temporary data directory (its defaults otherwise:
 ``PM1R_MAX_LIVE_RUNS`` live runs, ``PM1R_FRAME_RATE`` frames per second, ``PM1R_CLIENT_QUEUE`` frames per
 client). It runs ``max_live_runs`` live runs of the demo (``--runs N``: N of them) at realtime_factor 1, each
-watched by ``--clients`` clients that read every frame: one takes every signal at full rate, one what the dashboard
-asks for (its nine drawn signals, its decimation, the history first), one two signals at full rate, and so on in
-turn. A REST task sends ``--rest-rate`` requests per second in turn: GET a run, GET the list of runs, PATCH a gain
+watched by ``--clients`` clients that read every frame: one what the dashboard asks for (its nine drawn signals,
+its decimation, the history first), one every signal at full rate, one two signals at full rate, and so on in
+turn; all in binary frames as the dashboard asks (``--format json``: JSON text).
+A REST task sends ``--rest-rate`` requests per second in turn: GET a run, GET the list of runs, PATCH a gain
 of a run.
 After ``--window`` seconds of that, one more client connects to the first run and never reads (a raw socket with
 a small receive buffer, after the WebSocket handshake), and the same figures are taken over another window.
@@ -44,6 +45,7 @@ import os
 import platform
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -114,6 +116,17 @@ class Client:
     error: str | None = None
 
 
+def chunk_of(data: bytes) -> dict[str, Any]:
+    """A binary chunk (``server.services.frame_codec``): its header and ``t``, as a browser decodes them (the
+    values stay bytes: a chart reads them as a Float32Array without a copy)."""
+    (size,) = struct.unpack_from("<I", data)
+    frame: dict[str, Any] = json.loads(data[4:4 + size])
+    layout = frame.pop("layout")
+    frame["type"] = frame.get("type", "chunk")
+    frame["t"] = np.frombuffer(data, dtype=layout["t"], count=layout["n"], offset=4 + size)
+    return frame
+
+
 async def watch(base: str, client: Client) -> None:
     url = f"ws://{base}/api/runs/{client.run}/stream{client.query}"
     last_k1: int | None = None
@@ -122,7 +135,7 @@ async def watch(base: str, client: Client) -> None:
             async for message in ws:
                 now = time.time()
                 client.bytes.append((now, len(message)))
-                frame = json.loads(message)
+                frame = json.loads(message) if isinstance(message, str) else chunk_of(message)
                 if frame["type"] == "hello":
                     client.frame_rate = float(frame["frame_rate"])
                 if frame["type"] == "end":
@@ -135,7 +148,7 @@ async def watch(base: str, client: Client) -> None:
                 last_k1 = frame["k1"]
                 if "dropped" in frame:
                     client.dropped.append((now, frame["dropped"]["frames"], frame["dropped"]["samples"]))
-                if frame["history"] or not frame["t"]:
+                if frame["history"] or not len(frame["t"]):
                     continue
                 lat = now - (client.start + np.asarray(frame["t"], dtype=float) / client.rate)
                 client.latency.append((now, lat))
@@ -386,8 +399,9 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         scenario = views[0]["scenario"]
         ts, duration = float(scenario["ts"]), float(scenario["duration"])
         every = max(1, int(np.ceil(duration / ts / DASHBOARD_POINTS)))
-        kinds = [("full", ""), ("dashboard", f"?history=true&every={every}&signals={','.join(DRAWN)}"),
-                 ("two signals", "?signals=q,u")]
+        fmt = f"format={args.format}"
+        kinds = [("dashboard", f"?history=true&every={every}&signals={','.join(DRAWN)}&{fmt}"),
+                 ("full", f"?{fmt}"), ("two signals", f"?signals=q,u&{fmt}")]
         clients = [Client(r["id"], kinds[j % len(kinds)][0], kinds[j % len(kinds)][1], starts[r["id"]], args.rate)
                    for r in runs for j in range(args.clients)]
         tasks = [asyncio.create_task(watch(base, c)) for c in clients]
@@ -455,7 +469,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
     with_stall["cpu_bench"] = (me_b1 - me_b0) / (b1 - b0)
     with_stall["load_average"] = load_b
     with_stall["waited"] = cpu_share(waits[2], waits[3], server_pid, b1 - b0)
-    first = next(c for c in clients if c.run == runs[0]["id"] and c.kind == "full")
+    first = next(c for c in clients if c.run == runs[0]["id"])  # a reading client of the stalled one's run
     fast_bytes = sum(n for at, n in first.bytes if b0 - settle <= at <= b1)
     frame_rate = next((c.frame_rate for c in clients if c.frame_rate), None)
     return {
@@ -480,6 +494,8 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=0, help="live runs (default: the server's max_live_runs)")
     ap.add_argument("--rate", type=float, default=1.0, help="realtime_factor of the runs (default 1)")
     ap.add_argument("--rest-rate", type=float, default=20.0, help="REST requests per second (default 20)")
+    ap.add_argument("--format", choices=("binary", "json"), default="binary",
+                    help="the clients' stream frames (default binary, as the dashboard asks)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE")
     args = ap.parse_args()
@@ -533,7 +549,7 @@ def main() -> int:
     print(f"pace each run kept from start to stop: {report['pace_kept_min']:.4f} .. {report['pace_kept_max']:.4f}")
     print(f"earliest sample before its time: {-report['ahead_ms']:.1f} ms (frame period "
           f"{1e3 / (report['frame_rate'] or 30):.1f} ms); the stalled client could be sent "
-          f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading full-rate client "
+          f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading client "
           f"of the same run {report['fast_bytes']:,} over the same time")
     problems = [*report["client_errors"], *report["server_log_errors"]]
     if problems:
