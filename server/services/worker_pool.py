@@ -1,17 +1,23 @@
-"""The server's side of the worker processes: a handle per process (two pipes and a reader thread) and the
-batch pool that keeps ``size`` of them, replacing any that dies. (Live workers, each hosting many live runs, are
-placed by ``server.services.runs``.)
+"""The server's side of the worker processes: a handle per process (two pipes) and the batch pool that keeps
+``size`` of them, replacing any that dies. (Live workers, each hosting many live runs, are placed by
+``server.services.runs``.)
 
 Commands go down and reports come up as ``server.protocol`` messages; the process runs
-``server.worker_process.worker_main``. Every report is handed to the event loop with ``call_soon_threadsafe``;
-the reader thread is the only code that blocks on a pipe.
+``server.worker_process.worker_main``. The reports are read on the event loop (``loop.add_reader`` on the
+message pipe, set non-blocking): whatever bytes are there are read at once and every whole message among them is
+handled in the same callback, so nothing waits on a pipe. (A reader thread per worker that handed each report
+over with ``call_soon_threadsafe`` was about half of the server's CPU at 32 live runs: a GIL hand-off and a
+loop wake-up per message; ``docs/performance.md``, "Load".) Only a process's exit is waited for in a thread.
 """
 
 from __future__ import annotations
 
 import asyncio
 import multiprocessing as mp
+import os
+import pickle
 import signal
+import struct
 import threading
 import time
 from collections import deque
@@ -23,6 +29,7 @@ from server.worker_process import worker_main
 
 SPAWN = mp.get_context("spawn")
 MAX_FAILED_STARTS = 3
+READ_BYTES = 1 << 20  # at most this much is read from a worker's pipe per wake-up of the loop
 
 OnMessage = Callable[["WorkerHandle", Report], None]
 OnExit = Callable[["WorkerHandle", str], None]
@@ -65,8 +72,11 @@ class WorkerHandle:
         self._out = out_r
         self._send_lock = threading.Lock()
         self.pid = self.process.pid
-        self._thread = threading.Thread(target=self._read, name=f"pm1r-reader-{self.pid}", daemon=True)
-        self._thread.start()
+        self._fd = self._out.fileno()
+        self._pending = bytearray()  # bytes read from the pipe that do not make a whole message yet
+        self._thread: threading.Thread | None = None  # waits for the process once its pipe is closed
+        os.set_blocking(self._fd, False)
+        self.loop.add_reader(self._fd, self._readable)
 
     def _post(self, fn: Callable[..., None], *args: Any) -> None:
         try:
@@ -74,16 +84,59 @@ class WorkerHandle:
         except RuntimeError:  # the loop is closed: the server is gone
             pass
 
-    def _read(self) -> None:
-        while True:
-            try:
-                report: Report = self._out.recv()
-            except (EOFError, OSError):
+    def _readable(self) -> bool:
+        """(On the loop.) The bytes there are, then every whole message in what has been read, in order; False
+        if there were none to read yet."""
+        try:
+            data = os.read(self._fd, READ_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            data = b""
+        if data:
+            self._pending += data
+        for report in self._messages():
+            self._on_message(self, report)
+        if not data:  # EOF: the child closed its end (it exited, or is about to)
+            self._gone()
+        return True
+
+    def drain(self) -> None:
+        """(On the loop, once the process has exited.) Handle what is left in its pipe, to the end."""
+        while not self._out.closed and self._readable():
+            pass
+
+    def _messages(self) -> list[Report]:
+        """The whole messages at the head of ``_pending``, framed as ``multiprocessing.Connection.send`` frames
+        them: a big-endian int32 length (-1: a uint64 length follows), then the pickle."""
+        buf, reports, at = self._pending, [], 0
+        while len(buf) - at >= 4:
+            (size,) = struct.unpack_from("!i", buf, at)
+            head = 4
+            if size == -1:
+                if len(buf) - at < 12:
+                    break
+                (size,) = struct.unpack_from("!Q", buf, at + 4)
+                head = 12
+            if len(buf) - at < head + size:
                 break
-            self._post(self._on_message, self, report)
-        self.process.join(10)
+            reports.append(pickle.loads(memoryview(buf)[at + head:at + head + size]))
+            at += head + size
+        if at:
+            del buf[:at]
+        return reports
+
+    def _gone(self) -> None:
+        """(On the loop.) Stop reading; wait for the process in a thread, then report how it ended."""
+        self.loop.remove_reader(self._fd)
         self._out.close()
-        self._post(self._on_exit, self, describe_exit(self.process.exitcode))
+
+        def reap() -> None:
+            self.process.join(10)
+            self._post(self._on_exit, self, describe_exit(self.process.exitcode))
+
+        self._thread = threading.Thread(target=reap, name=f"pm1r-reaper-{self.pid}", daemon=True)
+        self._thread.start()
 
     def send(self, command: Command) -> bool:
         """Send a command; False if the worker is gone."""
@@ -109,7 +162,8 @@ class WorkerHandle:
         if self.process.is_alive():
             self.process.kill()
             self.process.join(timeout)
-        self._thread.join(timeout)
+        if self._thread is not None:
+            self._thread.join(timeout)
 
 
 class BatchPool:
