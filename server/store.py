@@ -453,19 +453,24 @@ class RunStore:
             raise self.db.failed(exc) from None
 
     def write_part(self, run_id: str, index: int, signals: LaneSignals) -> str:
-        """Checkpoint some samples of a running run, so a crash of the server does not lose them."""
-        return self.write_signals(run_id, signals, name=f"{run_id}.part{index:06d}.parquet")
+        """Checkpoint some samples of a running run, so a crash of the server does not lose them: plain Parquet
+        (no dictionary, compression or statistics; the same file to read back), a quarter of the CPU of the
+        final file's encoding (the parts of 32 live runs were the largest cost of the server; they are removed
+        once the run is saved)."""
+        return self.write_signals(run_id, signals, name=f"{run_id}.part{index:06d}.parquet", plain=True)
 
-    def write_signals(self, run_id: str, signals: LaneSignals, name: str | None = None) -> str:
+    def write_signals(self, run_id: str, signals: LaneSignals, name: str | None = None, plain: bool = False) -> str:
         """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
         import pyarrow.parquet as pq
 
         name = name or f"{run_id}.parquet"
         path = self._file(name)
         table = arrow_table(signals)
+        options: dict[str, Any] = {"compression": "NONE", "use_dictionary": False, "write_statistics": False} \
+            if plain else {}
         try:
             write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"),
-                              lambda tmp: pq.write_table(table, str(tmp)))
+                              lambda tmp: pq.write_table(table, str(tmp), **options))
         except OSError as exc:
             raise self.db.failed(exc) from None
         return name

@@ -19,6 +19,7 @@ import math
 import secrets
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -114,6 +115,9 @@ class RunManager:
         self._saving: set[asyncio.Task[None]] = set()
         self.closing = False
         self.started_at = time.monotonic()
+        # the live runs' checkpoint parts, one after another in one thread: not several Parquet encodings at once
+        # contending for the GIL and the cores with the event loop
+        self._parts = ThreadPoolExecutor(1, thread_name_prefix="pm1r-parts")
 
     async def start(self) -> None:
         self.loop = asyncio.get_running_loop()
@@ -287,7 +291,9 @@ class RunManager:
             case Started(wall=wall):
                 run.status = "running"
                 run.started = now(wall)  # the worker's clock when its pace began: t = 0 of a live run
-                run.checkpoint = self.loop.time()  # the first checkpoint CHECKPOINT_S in (a short run writes none)
+                # the first checkpoint 2.5 .. 5 s in, by the run's id (a short run writes none): the runs of a
+                # class, started together, do not all write their parts in the same tick
+                run.checkpoint = self.loop.time() - CHECKPOINT_S * int(run.id[:4], 16) / 0x20000
                 self._persist(run, status=run.status, started=run.started)
             case Samples(k0=k0, signals=signals, t=t, lanes=lanes):
                 run.buffer.append(k0, signals)
@@ -354,7 +360,7 @@ class RunManager:
         if previous is not None and not await previous:
             return False
         try:
-            await asyncio.to_thread(self._write_part_now, run, index, bounds)
+            await self.loop.run_in_executor(self._parts, self._write_part_now, run, index, bounds)
         except StorageError as exc:
             run.save_error = f"not saved yet: {exc}"
             return False
@@ -704,8 +710,11 @@ class RunManager:
             worker.close()
         # (a live worker completes the recording of every run it hosts before it exits: longer for more runs)
         await asyncio.gather(*(asyncio.to_thread(w.join, 5.0 + 0.5 * len(w.runs)) for w in workers))
+        for worker in workers:  # (their last reports, read on the loop)
+            worker.drain()
         if self._saving:
             await asyncio.gather(*list(self._saving))
+        self._parts.shutdown(wait=False)
 
 
 __all__ = ["ACTIVE", "FINISHED", "ActiveRun", "RunManager", "check_id"]
