@@ -29,7 +29,7 @@ from server.worker_process import worker_main
 
 SPAWN = mp.get_context("spawn")
 MAX_FAILED_STARTS = 3
-READ_BYTES = 1 << 20  # at most this much is read from a worker's pipe per wake-up of the loop
+READ_BYTES = 1 << 16  # read per wake-up of the loop: a pipe holds 64 kB (a larger buffer only costs its allocation)
 
 OnMessage = Callable[["WorkerHandle", Report], None]
 OnExit = Callable[["WorkerHandle", str], None]
@@ -45,6 +45,28 @@ def describe_exit(code: int | None) -> str:
             name = f"signal {-code}"
         return f"the worker process was killed by {name}"
     return f"the worker process exited with code {code}"
+
+
+def take_messages(buf: bytearray) -> list[Any]:
+    """The whole messages at the head of ``buf``, removed from it, framed as ``multiprocessing.Connection.send``
+    frames them: a big-endian int32 length (-1: a uint64 length follows), then the pickle."""
+    messages, at = [], 0
+    while len(buf) - at >= 4:
+        (size,) = struct.unpack_from("!i", buf, at)
+        head = 4
+        if size == -1:
+            if len(buf) - at < 12:
+                break
+            (size,) = struct.unpack_from("!Q", buf, at + 4)
+            head = 12
+        if len(buf) - at < head + size:
+            break
+        with memoryview(buf) as view:
+            messages.append(pickle.loads(view[at + head:at + head + size]))
+        at += head + size
+    if at:
+        del buf[:at]
+    return messages
 
 
 class WorkerHandle:
@@ -107,24 +129,7 @@ class WorkerHandle:
             pass
 
     def _messages(self) -> list[Report]:
-        """The whole messages at the head of ``_pending``, framed as ``multiprocessing.Connection.send`` frames
-        them: a big-endian int32 length (-1: a uint64 length follows), then the pickle."""
-        buf, reports, at = self._pending, [], 0
-        while len(buf) - at >= 4:
-            (size,) = struct.unpack_from("!i", buf, at)
-            head = 4
-            if size == -1:
-                if len(buf) - at < 12:
-                    break
-                (size,) = struct.unpack_from("!Q", buf, at + 4)
-                head = 12
-            if len(buf) - at < head + size:
-                break
-            reports.append(pickle.loads(memoryview(buf)[at + head:at + head + size]))
-            at += head + size
-        if at:
-            del buf[:at]
-        return reports
+        return take_messages(self._pending)
 
     def _gone(self) -> None:
         """(On the loop.) Stop reading; wait for the process in a thread, then report how it ended."""
@@ -135,8 +140,9 @@ class WorkerHandle:
             self.process.join(10)
             self._post(self._on_exit, self, describe_exit(self.process.exitcode))
 
-        self._thread = threading.Thread(target=reap, name=f"pm1r-reaper-{self.pid}", daemon=True)
-        self._thread.start()
+        thread = threading.Thread(target=reap, name=f"pm1r-reaper-{self.pid}", daemon=True)
+        thread.start()
+        self._thread = thread  # (only once started: join() may look at it from another thread)
 
     def send(self, command: Command) -> bool:
         """Send a command; False if the worker is gone."""
