@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+# the project first: tests/sim_core (a folder of tests) would otherwise be imported as a namespace package sim_core
+sys.path[:0] = [str(Path(__file__).resolve().parent.parent)]
+sys.path.append(str(Path(__file__).resolve().parent.parent / "tests"))
 import schemathesis  # noqa: E402
 from lag_harness import (  # noqa: E402
     extreme_values,

@@ -23,7 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+# the project first: tests/sim_core (a folder of tests) would otherwise be imported as a namespace package sim_core
+sys.path[:0] = [str(Path(__file__).resolve().parent.parent)]
+sys.path.append(str(Path(__file__).resolve().parent.parent / "tests"))
 from support import Served  # noqa: E402
 from websockets.sync.client import connect  # noqa: E402
 
