@@ -6,6 +6,7 @@
 """
 
 from . import _simd  # noqa: F401  (first: it sets numba's CPU features before any kernel is compiled)
+from ._errors import shown
 from ._overrides import apply_overrides, lookup, parse_assignment
 from .batch import simulate_many
 from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetError
@@ -26,4 +27,5 @@ __all__ = [
     "lane_metrics", "preset", "run_sweep", "simulate", "simulate_many", "simulate_readable", "validate",
     "warm_up", "with_overrides",
     "apply_overrides", "lookup", "parse_assignment",  # the dotted-path overrides, for the CLI and the lessons
+    "shown",  # a value as an error message quotes it, bounded whatever its size (the API's errors too)
 ]

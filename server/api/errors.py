@@ -19,7 +19,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 import sim_core
 from server.errors import Conflict, LimitReached, NotFound, ServerError, TooLarge, Unauthorized, Unavailable
 from server.models import ErrorOut
-from sim_core._errors import shown
+from sim_core import shown
 
 STATUS: tuple[tuple[type[Exception], int], ...] = (
     (NotFound, 404),
