@@ -81,6 +81,11 @@ export class Session {
       return;
     }
     this.setPhase('starting');
+    // changes still gathered for the run before (a gain moved just before Restart) are in what is sent now: they
+    // must not reach the new run a second time, as a change at t = 0
+    this.timers.clearTimeout(this.pendingTimer);
+    this.pendingTimer = null;
+    this.pending = {};
     const sent = clone(s.scenario);
     const sentPace = s.pace;
     let run;

@@ -49,8 +49,12 @@ def key(page: Any, name: str) -> None:
 
 
 def start(page: Any) -> str:
+    """Press Start and wait for the new run to have started: running, or already over (a short run at the
+    fastest pace can finish between two of the browser's polls)."""
+    before = page.evaluate("() => window.pm1r.run?.id ?? null")
     page.click("#btn-start")
-    page.wait_for_function("() => window.pm1r.run && window.pm1r.phase === 'running'")
+    page.wait_for_function("""before => window.pm1r.run && window.pm1r.run.id && window.pm1r.run.id !== before
+        && ['running', 'paused', 'finished'].includes(window.pm1r.phase)""", arg=before)
     run_id: str = page.evaluate("() => window.pm1r.run.id")
     return run_id
 

@@ -273,3 +273,20 @@ test('a finished run opens from the history, another overlays it; not while a ru
   await session.open('cccccc03');
   assert.deepEqual(notices, ['A run is going: stop it before opening another one.']);
 });
+
+test('a gain moved just before Restart goes to the new run once, in its scenario, not again as a change', async () => {
+  const { clock, session, editor, api, streams } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  editor.change('lanes.mfc.kp', 9); // gathered for the running run: its PATCH is not sent yet
+  const restarted = session.restart();
+  await settle();
+  streams[0].handlers.onFrame({ type: 'end', status: 'stopped' });
+  await clock.tick(50);
+  await restarted;
+  await clock.tick(10 * PATCH_DELAY_MS);
+  const created = api.calls.filter(([n]) => n === 'createRun');
+  assert.equal(created.length, 2);
+  assert.equal(created[1][1].overrides['lanes.mfc.kp'], 9);
+  assert.deepEqual(api.calls.filter(([n]) => n === 'patch'), []);
+});
