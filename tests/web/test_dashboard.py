@@ -593,9 +593,16 @@ def test_a_long_drag_retunes_the_run_with_paced_address_writes_and_patches(page:
     run_id = start(page)
     reached(page, 0.2)
     slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
-    slider.scroll_into_view_if_needed()  # (the mouse reaches only what is on the screen)
-    box = slider.bounding_box()
-    y = box["y"] + box["height"] / 2
+    # the mouse reaches only what is on the screen, and the page may still move while the run starts (the
+    # analysis panel drawn, a notice): press where the slider is now, once the point is on it
+    for _ in range(100):
+        slider.scroll_into_view_if_needed()
+        box = slider.bounding_box()
+        y = box["y"] + box["height"] / 2
+        if page.evaluate("([x, y, el]) => document.elementFromPoint(x, y) === el",
+                         [box["x"] + 4, y, slider.element_handle()]):
+            break
+        page.wait_for_timeout(50)
     page.evaluate("() => { window.writes.replace = []; window.writes.patch = []; }")
     page.mouse.move(box["x"] + 4, y)
     page.mouse.down()
