@@ -141,7 +141,9 @@ def test_killed_live_worker_fails_its_run_only(server: Served) -> None:
     failed = server.until(a["id"], ("failed",))
     assert "SIGKILL" in failed["message"] and end["status"] == "failed" and "SIGKILL" in end["message"]
     # what it had recorded is kept; the recording it was writing is not left half-written
-    kept = server.http.get(f"/api/runs/{a['id']}/signals", params={"lanes": "adrc"}).json()["lanes"]["adrc"]
+    answer = server.http.get(f"/api/runs/{a['id']}/signals", params={"lanes": "adrc"})
+    assert answer.status_code == 200, (answer.status_code, answer.text[:2000], server.log.read_text()[-4000:])
+    kept = answer.json()["lanes"]["adrc"]
     assert 0 < len(kept["t"]) == round(failed["t"] / 0.001)
     assert not list((server.data_dir / "runs").glob(f"{a['id']}*.tmp")) and "recording" not in failed["links"]
     t_b = server.run(b["id"])["t"]
