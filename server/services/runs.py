@@ -25,6 +25,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound, StorageError, Unavailable
@@ -545,8 +547,8 @@ class RunManager:
             return await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts), \
                 run.scenario.ts
         ts = float(run.scenario["ts"])
-        if not run.signals:
-            return {name: {} for name in run.scenario.get("lanes", {})}, ts
+        if not run.signals:  # it ended before its first sample: every signal of every lane, empty
+            return {name: {key: np.zeros(0) for key in sim_core.SIGNALS} for name in run.scenario.get("lanes", {})}, ts
         return await asyncio.to_thread(self.store.read_signals, run.signals), ts
 
     # ---------------------------------------------------------------------------------------- commands

@@ -125,8 +125,9 @@ def test_patch_mid_run_shows_in_the_stream_from_its_time_on(server: Served) -> N
 def test_killed_live_worker_fails_its_run_only(server: Served) -> None:
     a = server.create(preset="demo", mode="live", overrides={"duration": 120})
     b = server.create(preset="demo", mode="live", overrides={"duration": 120})
-    a = wait_for(lambda: (r := server.run(a["id"]))["worker_pid"] and r["status"] == "running" and r,
-                 "run a to run")
+    # (killed once it has samples: a run killed before its first one keeps none, which test_queued_changes reads)
+    a = wait_for(lambda: (r := server.run(a["id"]))["worker_pid"] and r["status"] == "running" and r["t"] > 0
+                 and r, "run a to have recorded samples")
     server.until(b["id"], ("running",))
     with server.stream(a["id"]) as ws:
         json.loads(ws.recv(timeout=DEADLINE_S))  # hello
@@ -142,7 +143,9 @@ def test_killed_live_worker_fails_its_run_only(server: Served) -> None:
     assert "SIGKILL" in failed["message"] and end["status"] == "failed" and "SIGKILL" in end["message"]
     # what it had recorded is kept; the recording it was writing is not left half-written
     answer = server.http.get(f"/api/runs/{a['id']}/signals", params={"lanes": "adrc"})
-    assert answer.status_code == 200, (answer.status_code, answer.text[:2000], server.log.read_text()[-4000:])
+    if answer.status_code != 200:  # (the server logs a traceback just after it has answered)
+        time.sleep(1)
+        raise AssertionError((answer.status_code, answer.text[:2000], server.log.read_text()[-6000:]))
     kept = answer.json()["lanes"]["adrc"]
     assert 0 < len(kept["t"]) == round(failed["t"] / 0.001)
     assert not list((server.data_dir / "runs").glob(f"{a['id']}*.tmp")) and "recording" not in failed["links"]

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 from fastapi.testclient import TestClient
+from support import wait_for
 
 import sim_core
 
@@ -76,3 +77,10 @@ def test_a_queued_run_refuses_what_a_running_one_refuses(client_with: ClientWith
         assert client.patch(url, json={"overrides": {"lanes.adrc.kp": 1}}).status_code == 409
         final = until_status(client, run["id"], FINISHED)
         assert final["events"] == [] and final["t"] == 0.0
+        # it ended before its first sample: its signals are every lane's columns, empty, before and after its save
+        empty = {lane: {key: [] for key in sim_core.SIGNALS} for lane in ("adrc", "mfc", "pd")}
+        assert client.get(f"{url}/signals").json()["lanes"] == empty
+        wait_for(lambda: client.get(url).json()["saved"], "the stopped run to be saved")
+        assert client.get(f"{url}/signals").json()["lanes"] == empty
+        csv = client.get(f"{url}/signals", params={"format": "csv", "lanes": "mfc"})
+        assert csv.status_code == 200 and csv.text.splitlines()[1:] == []
