@@ -97,12 +97,15 @@ class Result:
 
 @dataclass
 class Chunk:
-    """Signals of samples k0 .. k0 + n - 1 of every lane (``signals[lane][name]``)."""
+    """Signals of samples k0 .. k0 + n - 1 of every lane (``signals[lane][name]``). ``block``, when there is
+    one: every lane's signals in one (lanes, len(SIGNALS), n) array, rows in ``SIGNALS``' order, lanes in
+    ``signals``' order, of which ``signals`` are views."""
 
     k0: int
     t: Array
     signals: dict[str, dict[str, Array]]
     status: dict[str, str] = field(default_factory=dict)
+    block: Array | None = None
 
 
 __all__ = ["SIGNALS", "Chunk", "LaneResult", "Result"]

@@ -14,7 +14,6 @@ from .batch import (
     OUT_COLS,
     Pack,
     initial_state,
-    lane_signals,
     metrics_of,
     sample_inputs,
     sample_times,
@@ -22,8 +21,16 @@ from .batch import (
 from .controllers import ADRC
 from .controllers.adrc import N_MAX
 from .exceptions import RunStateError, ScenarioError
-from .results import Chunk, LaneResult, Result
+from .results import SIGNALS, Chunk, LaneResult, Result
 from .scenario import DEFAULT_LIMITS, Limits, Scenario, with_overrides
+
+# the rows of a chunk's block (SIGNALS' order): the time, the reference and its derivatives, the kernel's columns
+_NAMES = list(SIGNALS)
+_ROW_T = _NAMES.index("t")
+_ROWS_REF = [_NAMES.index(key) for key in ("q_ref", "dq_ref", "ddq_ref")]
+_ROWS_OUT = [_NAMES.index(key) for key in OUT_COLS]
+_OUT_OF_ROWS = list(OUT_COLS.values())
+assert sorted([_ROW_T, *_ROWS_REF, *_ROWS_OUT]) == list(range(len(_NAMES)))  # every signal, once
 
 
 class Run:
@@ -42,6 +49,7 @@ class Run:
         self._hist = np.zeros((len(self.names), HIST_LEN))
         self._acc = np.zeros((len(self.names), kn.NA))
         self._status = np.zeros((len(self.names), 2), dtype=np.int64)
+        self._all_diverged = False  # every lane's status not OK: kept by advance (a live host asks done often)
         self._rng: np.random.Generator | None = None  # the noise generator, made at its first draw
         self._chunks: list[Chunk] = []
         self.events: list[dict[str, Any]] = []
@@ -55,7 +63,7 @@ class Run:
 
     @property
     def done(self) -> bool:
-        return self.k >= self.n_total or bool(np.all(self._status[:, 0] != kn.STATUS_OK))
+        return self.k >= self.n_total or self._all_diverged
 
     @property
     def t(self) -> float:
@@ -81,9 +89,15 @@ class Run:
         before = self._status[:, 0].copy()
         kn.run_serial(0, len(self.names), self.k, n, self._pack.params(), kn.Inputs(ref[None], dout[None], noise),
                       kn.State(self._x, self._hist, self._acc, self._status), out)
-        chunk = Chunk(self.k, t, {}, {})
+        # every lane's signals in one (lanes, SIGNALS, n) array, of which the signals are views: a live host
+        # sends it as it is (one copy here rather than one per lane and signal there)
+        block = np.empty((len(self.names), len(SIGNALS), n))
+        block[:, _ROW_T] = t
+        block[:, _ROWS_REF] = ref
+        block[:, _ROWS_OUT] = out[:, _OUT_OF_ROWS]
+        chunk = Chunk(self.k, t, {}, {}, block)
         for i, name in enumerate(self.names):
-            sig = lane_signals(t, ref, {key: out[i, col] for key, col in OUT_COLS.items()})
+            sig = dict(zip(SIGNALS, block[i], strict=True))
             if self._status[i, 0] != kn.STATUS_OK:  # nothing after the divergence is a signal
                 first_bad = 0 if before[i] != kn.STATUS_OK else int(self._status[i, 1]) - self.k + 1
                 for key, arr in sig.items():
@@ -92,6 +106,7 @@ class Run:
             chunk.signals[name] = sig
             chunk.status[name] = "diverged" if self._status[i, 0] != kn.STATUS_OK else "running"
         self.k += n
+        self._all_diverged = bool(np.all(self._status[:, 0] != kn.STATUS_OK))
         if self._keep:
             self._chunks.append(chunk)
         return chunk

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_core import Run, RunStateError, preset, simulate, simulate_many, simulate_readable, with_overrides
+from sim_core import SIGNALS, Run, RunStateError, preset, simulate, simulate_many, simulate_readable, with_overrides
 from sim_core import _kernel as kn
 
 KEYS = ("q", "y", "u", "u_cmd", "d_hat", "d_true", "qm", "dqm", "energy")
@@ -206,6 +206,33 @@ def test_unstable_gains_end_as_diverged_at_a_time() -> None:
     assert res.lanes["adrc"].status == "completed"  # the other lane carries on
     adrc = res.lanes["adrc"].signals
     assert adrc is not None and adrc["t"].shape[0] == sc.n_samples
+
+
+def test_a_chunk_block_holds_every_signal_of_every_lane_and_done_follows_the_divergences() -> None:
+    # MFC diverges within the run and ADRC does not; then every lane of an all-unstable run diverges
+    sc = preset("C1-motor", {"duration": 5.0, "plant.u_max": None, "lanes.mfc.alpha_hat": 0.05})
+    whole = simulate(sc)
+    run = Run(sc)
+    names = list(SIGNALS)
+    got: dict[str, dict[str, list[np.ndarray]]] = {lane: {key: [] for key in names} for lane in sc.lanes}
+    while not run.done:
+        chunk = run.advance(700)
+        assert chunk.block is not None and chunk.block.shape == (len(sc.lanes), len(names), len(chunk.t))
+        for i, (lane, sig) in enumerate(chunk.signals.items()):
+            for j, key in enumerate(names):  # the signals are the block's rows, not copies of them
+                assert np.shares_memory(sig[key], chunk.block) and np.array_equal(
+                    sig[key], chunk.block[i, j], equal_nan=True)
+                got[lane][key].append(sig[key])
+    for lane, result in whole.lanes.items():
+        assert result.signals is not None
+        n = len(result.signals["t"])
+        for key in names:  # the NaN after a divergence is in the block too; before it, the one-shot run's values
+            np.testing.assert_array_equal(np.concatenate(got[lane][key])[:n], result.signals[key])
+    assert run.k == sc.n_samples and whole.lanes["mfc"].status == "diverged"
+    unstable = Run(with_overrides(sc, {"lanes.adrc.beta_hat": 0.01}))
+    while not unstable.done:
+        unstable.advance(500)
+    assert unstable.k < sc.n_samples and all(s == "diverged" for s, _ in unstable.lane_status().values())
 
 
 def test_metrics_so_far_grow_with_the_run() -> None:
