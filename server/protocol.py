@@ -161,7 +161,8 @@ class Frames:
 @dataclass(frozen=True)
 class Ended:
     """The job's end: its final status, a message, and (None for a job that crashed) the time reached, the
-    lanes' final report and the run's events."""
+    lanes' final report, the run's events, and when it stopped advancing (the worker's clock, seconds since the
+    epoch: its recording is completed after that, and a worker ending several runs at once ends them in turn)."""
 
     run: str
     status: str
@@ -169,6 +170,7 @@ class Ended:
     t: float | None = None
     lanes: LaneReport | None = None
     events: list[Event] | None = field(default=None)
+    wall: float | None = None
 
 
 Report: TypeAlias = Loading | Ready | Started | Samples | Frames | Reply | Ended

@@ -337,6 +337,11 @@ class RecordingSink:
     # ------------------------------------------------------------------------------------------ plumbing
 
     @property
+    def streams_live(self) -> bool:
+        """Whether it also streams to a live viewer (which wants each chunk soon; the file wants few, large ones)."""
+        return self._live is not None
+
+    @property
     def live_error(self) -> str | None:
         """Why the live stream stopped (the viewer is down, ...), as soon as that is known; None while fine."""
         return None if self._live is None else self._live.error

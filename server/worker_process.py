@@ -107,6 +107,7 @@ class _Job:
         self.paused = False
         self.stopped = False
         self.leaving = False  # told to exit, or the server is gone: no "end" message, just the recording
+        self.ended_wall: float | None = None  # when it stopped advancing (time.time()): stopped or done
         self.warnings: list[str] = []
         self.grid: tuple[float, float] | None = None  # (origin, period) of a live host's frame grid
         self._reported_at = -float("inf")  # when the lane report last went with a chunk (monotonic)
@@ -114,9 +115,12 @@ class _Job:
         self._rebase()
         self.sink: Any = None
         self._unrecorded: list[Any] = []
+        self._unrecorded_samples = 0
         self._recorded_at = 0.0
         if job.recording:
-            from server.rerun_sink import RecordingSink
+            from server.rerun_sink import FILE_BATCH_SAMPLES, RecordingSink
+
+            self._file_batch = FILE_BATCH_SAMPLES
 
             self.recording = Path(job.recording)
             self.partial = self.recording.with_suffix(".rrd.tmp")
@@ -140,18 +144,27 @@ class _Job:
                              "the run has none")
 
     def _record(self, chunk: Any | None = None, now: bool = False) -> None:
-        """Log chunks to the recording, a live run's in batches of ``RECORD_BATCH_S`` of wall time: a Rerun call
-        costs much the same whatever its size, so one per chunk would cost most of the worker's CPU."""
+        """Log chunks to the recording, a live run's in batches: a Rerun call costs much the same whatever its
+        size, so one per chunk would cost most of the worker's CPU. With a live viewer, a batch per
+        ``RECORD_BATCH_S`` of wall time; with the file alone, per ``FILE_BATCH_SAMPLES`` samples (and at each
+        change, pause and the end), joined once."""
         if self.sink is None:
             return
         if chunk is not None:
             self._unrecorded.append(chunk)
-        if self._unrecorded and (now or not self.live or time.monotonic() - self._recorded_at >= RECORD_BATCH_S):
+            self._unrecorded_samples += len(chunk.t)
+        if not self._unrecorded:
+            return
+        if self.sink.streams_live:
+            due = time.monotonic() - self._recorded_at >= RECORD_BATCH_S
+        else:
+            due = self._unrecorded_samples >= self._file_batch
+        if now or not self.live or due:
             try:
                 self.sink.log_chunk(joined(self._unrecorded))
             except (OSError, RuntimeError) as exc:  # a full disk or a file gone: the run goes on without
                 self._drop_recording(exc)
-            self._unrecorded = []
+            self._unrecorded, self._unrecorded_samples = [], 0
             self._recorded_at = time.monotonic()
 
     def _log_change(self, overrides: dict[str, Any], scenario: Any) -> None:
@@ -173,7 +186,16 @@ class _Job:
     def _chunk_samples(self) -> int:
         if not self.live:
             return self.batch_chunk
-        return max(1, round(self.rate * self.frame_s / self.run.scenario.ts))
+        step = self.run.scenario.ts / self.rate  # wall seconds per sample
+        if self.grid is None:
+            return max(1, round(self.frame_s / step))
+        # a live host's jobs: as many samples as bring the next chunk's due time to a point of the frame grid
+        # (a frame's samples seldom fill its period exactly: 33 of 1 ms in 33.3 ms would move each job off the
+        # grid by its own amount, and the host would tick several times a frame, a few jobs each)
+        origin, period = self.grid
+        due = self.due_at()
+        target = origin + round((due + period - origin) / period) * period
+        return max(1, round((target - due) / step))
 
     def _due(self) -> float:
         """Seconds of wall time until the next chunk is due (live pacing)."""
@@ -216,6 +238,7 @@ class _Job:
                 self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
             case Stop(req=req):
                 self.stopped = True
+                self.ended_wall = time.time()
                 self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
 
     def _commands(self) -> None:
@@ -254,8 +277,13 @@ class _Job:
 
         run = self.run
         chunk = run.advance(self._chunk_samples())
+        if run.done:
+            self.ended_wall = time.time()
         names = list(sim_core.SIGNALS)
-        arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
+        if chunk.block is not None:  # (rows in SIGNALS' order already)
+            arrays = dict(zip(chunk.signals, chunk.block, strict=True))
+        else:
+            arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
         lanes = None
         now = time.monotonic()
         if not self.live or run.done or now - self._reported_at >= LANES_EVERY_S or chunk.status != \
@@ -267,6 +295,7 @@ class _Job:
     def finish(self) -> Ended | None:
         """Complete the recording; the job's ``Ended``, or None when the worker is leaving (no one to tell)."""
         run = self.run
+        wall = self.ended_wall or time.time()
         status, message = ("stopped", f"stopped at t = {run.t:g} s") if self.stopped and not run.done \
             else final_status(run)
         if self.leaving and not run.done:
@@ -281,7 +310,7 @@ class _Job:
         if self.leaving:
             return None
         events = [*run.events, *({"t": run.t, "sample": run.k, "warning": w} for w in self.warnings)]
-        return Ended(self.run_id, status, message, run.t, lane_report(run), events)
+        return Ended(self.run_id, status, message, run.t, lane_report(run), events, wall)
 
     def abandon(self) -> None:
         """The job crashed: close its recording (left as ``.rrd.tmp``, which the server removes)."""

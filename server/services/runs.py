@@ -307,7 +307,7 @@ class RunManager:
                     run.checkpoint = self.loop.time()
                     self._persist(run, t=run.t, lanes=run.lanes, events=run.events)
                     self._write_part(run)
-            case Ended(status=status, message=message, t=t, lanes=lanes, events=events):
+            case Ended(status=status, message=message, t=t, lanes=lanes, events=events, wall=wall):
                 if t is not None:
                     run.t = t
                 if lanes:
@@ -315,7 +315,7 @@ class RunManager:
                 if events is not None:
                     run.events = list(events)
                 run.worker_done = True
-                self._finish(run, status, message)
+                self._finish(run, status, message, wall)
                 self._worker_free(worker, run.id)
 
     def _persist(self, run: ActiveRun, **fields: Any) -> None:
@@ -402,11 +402,12 @@ class RunManager:
             self.live_workers.remove(worker)
             self._balance_live()
 
-    def _finish(self, run: ActiveRun, status: str, message: str) -> None:
-        """The run's end: tell its clients, fail its pending commands, save it (in the background)."""
+    def _finish(self, run: ActiveRun, status: str, message: str, wall: float | None = None) -> None:
+        """The run's end (at ``wall``, when its worker says it stopped advancing; else now): tell its clients,
+        fail its pending commands, save it (in the background)."""
         run.status = status
         run.message = message
-        run.finished = now()
+        run.finished = now(wall)
         if run.mode == "live" and run.worker is not None and run.job_sent is None:  # its worker never had it
             run.worker.runs.discard(run.id)
         for fut in run.pending.values():

@@ -15,8 +15,8 @@ import pytest
 
 import sim_core
 from server.config import Settings
-from server.protocol import Ended, Patch, Reply, Report, Samples, Start, Started
-from server.rerun_sink import RecordingSink
+from server.protocol import Ended, Patch, Reply, Report, Samples, Start, Started, Stop
+from server.rerun_sink import FILE_BATCH_SAMPLES, RecordingSink
 from server.worker_process import RECORD_BATCH_S, _Job
 
 SETUP_S = 0.4  # a slow recording set-up (Rerun's first import alone can take longer on a loaded machine)
@@ -71,10 +71,11 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     assert (tmp_path / "run.rrd").exists()
 
 
-def spied_job(tmp_path: Path) -> tuple[sim_core.Scenario, _Job, Sent, list[tuple[str, Any]], Any]:
+def spied_job(tmp_path: Path, duration: float = 1.0) -> tuple[sim_core.Scenario, _Job, Sent, list[tuple[str, Any]],
+                                                            Any]:
     """A 1 s C1 live job recording into tmp_path, with its outbox, the calls it makes to its recording and the
     write end of its command pipe (keep it: the job takes a closed pipe for a parent gone)."""
-    scenario = sim_core.preset("C1", overrides={"duration": 1.0})
+    scenario = sim_core.preset("C1", overrides={"duration": duration})
     cmd_r, _cmd_w = Pipe(duplex=False)
     out = Sent()
     job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
@@ -99,15 +100,53 @@ def spy(job: _Job) -> list[tuple[str, Any]]:
     return calls
 
 
-def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path) -> None:
-    scenario, job, out, calls, _cmd_w = spied_job(tmp_path)
+class FakeLive:
+    """A live viewer's stream that takes every operation and is never late."""
+
+    error = None
+
+    def submit(self, op: Any) -> None:
+        pass
+
+    def close(self) -> list[str]:
+        return []
+
+
+@pytest.mark.parametrize("viewer", [False, True])
+def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path, viewer: bool) -> None:
+    scenario, job, out, calls, _cmd_w = spied_job(tmp_path, duration=6.0 if not viewer else 1.0)
+    if viewer:
+        job.sink._live = FakeLive()
+    rate = 1.0 if viewer else 4.0  # (the 6 s run takes 1.5 s, in 45 chunks)
+    job.rate = rate
     job.execute()
     sent = [m for _, m in out.messages if isinstance(m, Samples)]
     logged = [args for kind, args in calls if kind == "chunk"]
     assert [k0 for k0, _ in logged] == list(np.cumsum([0] + [n for _, n in logged[:-1]]))  # in order, no gap
     assert sum(n for _, n in logged) == scenario.n_samples == sum(m.n for m in sent)
-    assert len(logged) <= 1.0 / RECORD_BATCH_S + 2 < len(sent), (len(logged), len(sent))
+    if viewer:  # a batch per RECORD_BATCH_S of wall time (and the rest at the end)
+        assert len(logged) <= scenario.duration / rate / RECORD_BATCH_S + 2 < len(sent), (len(logged), len(sent))
+    else:  # the file alone: batches of FILE_BATCH_SAMPLES samples, whatever the pace
+        chunk = max(m.n for m in sent)
+        assert all(FILE_BATCH_SAMPLES <= n < FILE_BATCH_SAMPLES + chunk for _, n in logged[:-1]), logged
+        assert len(logged) == 2 and len(sent) > 40, (logged, len(sent))
     assert (tmp_path / "run.rrd").exists()
+
+
+def test_a_stopped_job_ends_at_the_moment_it_was_stopped(tmp_path: Path) -> None:
+    scenario, job, out, calls, cmd_w = spied_job(tmp_path, duration=60.0)
+    thread = threading.Thread(target=job.execute)
+    thread.start()
+    time.sleep(0.3)
+    asked, asked_mono = time.time(), time.monotonic()
+    cmd_w.send(Stop(7))
+    thread.join(60)
+    end = out.messages[-1][1]
+    replied, reply = next((at, m) for at, m in out.messages if isinstance(m, Reply))
+    # its end is dated when it stopped advancing: before it replied, not once its recording was completed
+    assert isinstance(end, Ended) and end.status == "stopped" and end.wall is not None
+    assert asked <= end.wall <= asked + (replied - asked_mono) + 0.001
+    assert isinstance(reply, Reply) and end.t == reply.t and 0 < end.t < 60
 
 
 def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
@@ -171,3 +210,36 @@ def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
     # one message per tick carries the chunks of every job then due: the jobs share a frame grid
     assert max(len(f.samples) for f in frames) == 3
     assert len(frames) < sum(len(f.samples) for f in frames)
+
+
+def test_jobs_begun_at_different_frames_still_tick_together(tmp_path: Path) -> None:
+    from server.protocol import Exit, Frames
+    from server.worker_process import _LiveHost
+
+    limits = Settings(data_dir=tmp_path).limits
+    first, second = "0" * 16, "1" * 16
+    cmd_r, cmd_w = Pipe(duplex=False)
+    cmd_w.send(Start(first, sim_core.preset("C1", overrides={"duration": 2.5}), limits, "live", realtime_factor=1.0,
+                     frame_rate=30.0))
+    out = Sent()
+    host = _LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
+
+    def later() -> None:
+        time.sleep(0.75)  # 22.5 frames: a frame's 33 samples of 1 ms would put the two jobs 7.5 ms apart
+        cmd_w.send(Start(second, sim_core.preset("C1", overrides={"duration": 1.0}), limits, "live",
+                         realtime_factor=1.0, frame_rate=30.0))
+        deadline = time.monotonic() + 60
+        while sum(isinstance(m, Ended) for _, m in out.messages) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        cmd_w.send(Exit())
+
+    other = threading.Thread(target=later)
+    other.start()
+    host.serve()
+    other.join()
+    frames = [{s.run for s in m.samples} for _, m in out.messages if isinstance(m, Frames)]
+    both = [i for i, runs in enumerate(frames) if second in runs]
+    assert len(both) >= 25
+    # while both run (its first and last frames aside), every tick carries a chunk of each
+    alone = [i for i in both[1:-1] if frames[i] != {first, second}]
+    assert not alone, (len(alone), len(both))
