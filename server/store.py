@@ -18,7 +18,7 @@ import os
 import re
 import sqlite3
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Container, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from dataclasses import fields as dataclass_fields
@@ -393,13 +393,14 @@ class RunStore:
         rows = self.db.read("SELECT * FROM runs WHERE id = ?", (run_id,))
         return _row(rows[0]) if rows else None
 
-    def list(self, status: str | None = None, limit: int = 50, offset: int = 0, events: bool = True
-             ) -> tuple[builtins.list[RunRow], int]:
+    def list(self, status: str | None = None, limit: int = 50, offset: int = 0, events: bool = True,
+             unread: Container[str] = ()) -> tuple[builtins.list[RunRow | str], int]:
         """Runs newest first, optionally of one status, and how many there are in all; with ``events=False``
         their events are left unread (a list does not show them: up to ``max_events`` each). Each row's JSON is
-        parsed here: a page of 500 rows takes a second or more, so a server calls it in a thread."""
+        parsed here: a page of 500 rows takes a second or more, so a server calls it in a thread. The rows of
+        ``unread`` ids (those a server has in memory, running) are only their ids."""
         rows, total = self.db.page("runs", status, limit, offset)
-        return [_row(r, events) for r in rows], total
+        return [r["id"] if r["id"] in unread else _row(r, events) for r in rows], total
 
     def counts(self) -> dict[str, int]:
         return self.db.counts("runs")

@@ -14,9 +14,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import functools
 import itertools
 import math
+import os
 import secrets
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -58,6 +61,15 @@ REPLY_TIMEOUT_S = 10.0
 CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
 SAVE_RETRY_S = 5.0  # how often a finished run that could not be saved is tried again
 PERSIST_CHANGES_S = 0.5  # a live run's changes reach the index this long after a PATCH, at most
+
+
+BACKGROUND_NICE = 10  # the niceness of the thread that writes checkpoint parts and finished runs' files
+
+
+def _lower_priority() -> None:
+    """(A thread's initializer.) This thread's niceness to BACKGROUND_NICE (Linux keeps one per thread)."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), BACKGROUND_NICE)
 
 
 def now(wall: float | None = None) -> str:
@@ -117,9 +129,11 @@ class RunManager:
         self._saving: set[asyncio.Task[None]] = set()
         self.closing = False
         self.started_at = time.monotonic()
-        # the live runs' checkpoint parts, one after another in one thread: not several Parquet encodings at once
-        # contending for the GIL and the cores with the event loop
-        self._parts = ThreadPoolExecutor(1, thread_name_prefix="pm1r-parts")
+        # the live runs' checkpoint parts and the finished runs' files, one after another in one thread of a
+        # lower priority: not several Parquet encodings at once contending with the event loop, nor with the
+        # live workers (32 runs stopped at once are seconds of Parquet encoding, during which the others fell
+        # behind their pace)
+        self._background = ThreadPoolExecutor(1, thread_name_prefix="pm1r-save", initializer=_lower_priority)
 
     async def start(self) -> None:
         self.loop = asyncio.get_running_loop()
@@ -362,7 +376,7 @@ class RunManager:
         if previous is not None and not await previous:
             return False
         try:
-            await self.loop.run_in_executor(self._parts, self._write_part_now, run, index, bounds)
+            await self.loop.run_in_executor(self._background, self._write_part_now, run, index, bounds)
         except StorageError as exc:
             run.save_error = f"not saved yet: {exc}"
             return False
@@ -431,9 +445,10 @@ class RunManager:
         try:
             await asyncio.gather(*run.part_tasks, return_exceptions=True)  # no part may land after the cleanup
             # (copying every sample into whole arrays takes a while for a long run: off the loop)
-            signals = await asyncio.to_thread(run.buffer.lane_signals, run.lanes, run.scenario.ts)
+            background = functools.partial(self.loop.run_in_executor, self._background)
+            signals = await background(run.buffer.lane_signals, run.lanes, run.scenario.ts)
             try:
-                name = await asyncio.to_thread(self.store.write_signals, run.id, signals) if run.buffer.n else None
+                name = await background(self.store.write_signals, run.id, signals) if run.buffer.n else None
                 self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
                                   scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
                                   message=run.message, signals=name, realtime_factor=run.realtime_factor)
@@ -447,7 +462,7 @@ class RunManager:
             if run.worker_done:  # what its worker could not remove (a read-only directory); else it may still write
                 self.store.drop_partial_recording(run.id)
             with contextlib.suppress(StorageError):  # parts left over are removed at the next start
-                await asyncio.to_thread(self.store.drop_parts, run.id)
+                await background(self.store.drop_parts, run.id)
         finally:
             if not kept:
                 self.active.pop(run.id, None)
@@ -534,11 +549,17 @@ class RunManager:
         return self.view(self._lookup(run_id))
 
     async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
-        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, False)  # (rows' JSON)
+        # (the rows' JSON is parsed in a thread; not that of the runs here, whose state is this process's own)
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, False, frozenset(self.active))
         items = []
         for row in rows:
-            run = self.active.get(row.id)
-            items.append(self.view(run if run is not None else row, detail=False))
+            found: ActiveRun | RunRow | None
+            if isinstance(row, str):  # saved meanwhile: its row as it is now (deleted meanwhile: none)
+                found = self.active.get(row) or self.store.get(row)
+            else:
+                found = self.active.get(row.id) or row
+            if found is not None:
+                items.append(self.view(found, detail=False))
         return items, total
 
     async def signals(self, run_id: str) -> tuple[LaneSignals, float]:
@@ -717,7 +738,7 @@ class RunManager:
             worker.drain()
         if self._saving:
             await asyncio.gather(*list(self._saving))
-        self._parts.shutdown(wait=False)
+        self._background.shutdown(wait=False)
 
 
 __all__ = ["ACTIVE", "FINISHED", "ActiveRun", "RunManager", "check_id"]

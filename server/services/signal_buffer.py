@@ -47,7 +47,8 @@ class SignalBuffer:
                 arr = chunk[lane]
                 lo, hi = max(a - k0, 0), min(b - k0, arr.shape[1])
                 parts[lane].append(arr[:, lo:hi])
-        return {lane: np.concatenate(p, axis=1) for lane, p in parts.items()}
+        # (one piece, as a frame of one chunk is: that piece, not a copy; nothing writes a chunk once appended)
+        return {lane: p[0] if len(p) == 1 else np.concatenate(p, axis=1) for lane, p in parts.items()}
 
     def lane_signals(self, lanes_status: dict[str, Any], ts: float) -> LaneSignals:
         """Everything so far as named arrays; a diverged lane ends at its divergence, as in ``Run.result``.

@@ -13,6 +13,8 @@ loop wake-up per message; ``docs/performance.md``, "Load".) Only a process's exi
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import fcntl
 import multiprocessing as mp
 import os
 import pickle
@@ -29,7 +31,9 @@ from server.worker_process import worker_main
 
 SPAWN = mp.get_context("spawn")
 MAX_FAILED_STARTS = 3
-READ_BYTES = 1 << 16  # read per wake-up of the loop: a pipe holds 64 kB (a larger buffer only costs its allocation)
+PIPE_BYTES = 1 << 20  # what a worker's message pipe holds (Linux's default 64 kB: a worker wrote a tick's frames
+# of 16 runs, 200 kB, in pieces, waiting for the loop to read each, and the loop read them 64 kB a wake-up)
+READ_BYTES = PIPE_BYTES  # read per wake-up of the loop, into a buffer made once (not a new bytes object each)
 
 OnMessage = Callable[["WorkerHandle", Report], None]
 OnExit = Callable[["WorkerHandle", str], None]
@@ -96,6 +100,9 @@ class WorkerHandle:
         self.pid = self.process.pid
         self._fd = self._out.fileno()
         self._pending = bytearray()  # bytes read from the pipe that do not make a whole message yet
+        self._read = bytearray(READ_BYTES)
+        with contextlib.suppress(OSError, AttributeError):  # (Linux; a lower pipe-max-size: the default)
+            fcntl.fcntl(self._fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
         self._thread: threading.Thread | None = None  # waits for the process once its pipe is closed
         os.set_blocking(self._fd, False)
         self.loop.add_reader(self._fd, self._readable)
@@ -110,16 +117,17 @@ class WorkerHandle:
         """(On the loop.) The bytes there are, then every whole message in what has been read, in order; False
         if there were none to read yet."""
         try:
-            data = os.read(self._fd, READ_BYTES)
+            got = os.readv(self._fd, [self._read])
         except (BlockingIOError, InterruptedError):
             return False
         except OSError:
-            data = b""
-        if data:
-            self._pending += data
+            got = 0
+        if got:
+            with memoryview(self._read) as view:
+                self._pending += view[:got]
         for report in self._messages():
             self._on_message(self, report)
-        if not data:  # EOF: the child closed its end (it exited, or is about to)
+        if not got:  # EOF: the child closed its end (it exited, or is about to)
             self._gone()
         return True
 

@@ -38,6 +38,10 @@ def test_index_round_trip_newest_first(tmp_path: Path) -> None:
     rows, total = store.runs.list(status="completed", limit=10, offset=1)
     assert total == 2 and [r.id for r in rows] == [f"{1:016x}"]
     assert store.runs.counts() == {"completed": 2, "failed": 3}
+    # the rows a server has in memory (running) come back as their ids alone, their JSON left unread
+    rows, total = store.runs.list(limit=3, unread={f"{4:016x}", f"{2:016x}"})
+    assert total == 5 and rows[0] == f"{4:016x}" and rows[2] == f"{2:016x}"
+    assert isinstance(rows[1], RunRow) and rows[1].scenario["name"] == "C1"
     with pytest.raises(ValueError, match="fields"):
         store.runs.update(f"{1:016x}", id="x")
     store.close()
