@@ -22,7 +22,7 @@ def _default_workers() -> int:
     return max(1, min(4, (os.cpu_count() or 2) - 1))
 
 
-LIVE_RUNS_PER_CORE = 8  # what one core held at real time, measured (docs/performance.md, "Live runs")
+LIVE_RUNS_PER_CORE = 16  # what one core holds at real time, measured (docs/performance.md, "A classroom")
 
 
 def default_max_live_runs() -> int:
@@ -61,7 +61,7 @@ class Settings(BaseSettings):
     )
 
     max_live_runs: Annotated[int, Field(ge=1, le=256)] = Field(
-        default_factory=default_max_live_runs, description="live runs at once (default: 8 per core, at most 256)"
+        default_factory=default_max_live_runs, description="live runs at once (default: 16 per core, at most 256)"
     )
     live_runs_per_worker: Annotated[int, Field(ge=1, le=256)] = Field(
         16, description="live runs one live worker process hosts, paced by its one scheduler"

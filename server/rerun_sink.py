@@ -72,7 +72,7 @@ ARM_HZ = 50.0  # arm frames per second of simulated time
 ARM_SPACING = 2.5  # lane pivots apart, in link lengths
 ARM_DRAW_L = 0.25  # [m] drawn link length when plant.L = 0
 CHUNK_SAMPLES = 10_000  # samples per send_columns call in write_recording
-FILE_BATCH_SAMPLES = 5_000  # a live run's chunks are joined into batches of at least this many for the file
+FILE_BATCH_SAMPLES = 10_000  # a live run's chunks are joined into batches of at least this many for the file
 LIVE_QUEUE = 1024  # pending live operations; beyond this the live stream drops them (the file never does)
 
 LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e", "pd": "#883300"}  # as web/catalog.js; by lane, then controller

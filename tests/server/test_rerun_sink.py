@@ -291,7 +291,7 @@ def test_a_chunked_run_with_a_live_retune(chunked: Chunked) -> None:
 def test_a_live_run_in_frames_keeps_every_sample_in_few_file_chunks(tmp_path: Path) -> None:
     """A worker hands the sink a frame of samples at a time (33 at 30 frames/s); the file gets them joined in
     batches of ``FILE_BATCH_SAMPLES``: every sample of every signal, the arm at ``ARM_HZ``, the limits whole."""
-    run = sim_core.Run(sim_core.preset("demo", {"duration": 6.0}))
+    run = sim_core.Run(sim_core.preset("demo", {"duration": 1.2 * FILE_BATCH_SAMPLES * 0.001}))  # (1 ms samples)
     frame = 33
     with RecordingSink(tmp_path / "frames.rrd", LIVE_ID) as sink:
         sink.start(run.scenario)

@@ -114,10 +114,12 @@ class FakeLive:
 
 @pytest.mark.parametrize("viewer", [False, True])
 def test_a_live_recording_is_logged_in_batches_every_sample_once(tmp_path: Path, viewer: bool) -> None:
-    scenario, job, out, calls, _cmd_w = spied_job(tmp_path, duration=6.0 if not viewer else 1.0)
+    # (without a viewer: one and a half file batches of C1's 1 ms samples)
+    scenario, job, out, calls, _cmd_w = spied_job(tmp_path, duration=1.0 if viewer else
+                                                  1.5 * FILE_BATCH_SAMPLES * 0.001)
     if viewer:
         job.sink._live = FakeLive()
-    rate = 1.0 if viewer else 4.0  # (the 6 s run takes 1.5 s, in 45 chunks)
+    rate = 1.0 if viewer else 10.0  # (the run without a viewer takes 1.5 s, in 45 chunks)
     job.rate = rate
     job.execute()
     sent = [m for _, m in out.messages if isinstance(m, Samples)]
