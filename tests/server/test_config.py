@@ -22,7 +22,7 @@ def test_defaults(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     assert default_data_dir() == Path.home() / ".local" / "share" / "pm1r"
 
 
-@pytest.mark.parametrize(("cores", "live_runs"), [(1, 8), (2, 16), (None, 8), (64, 256)])
+@pytest.mark.parametrize(("cores", "live_runs"), [(1, 16), (2, 32), (None, 16), (64, 256)])
 def test_the_default_of_live_runs_at_once_follows_the_cores(monkeypatch: pytest.MonkeyPatch, cores: int | None,
                                                              live_runs: int) -> None:
     """LIVE_RUNS_PER_CORE per core (an unknown count is one core), at most 256."""
