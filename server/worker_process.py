@@ -18,6 +18,7 @@ worker told to exit, or whose server is gone, stops its runs where they are and 
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import signal
 import time
@@ -57,7 +58,7 @@ RECORD_BATCH_S = 0.25  # wall time a live run's samples may wait to be logged to
 
 
 def _finite(d: dict[str, float]) -> dict[str, float | None]:
-    return {k: (v if np.isfinite(v) else None) for k, v in d.items()}
+    return {k: (v if math.isfinite(v) else None) for k, v in d.items()}  # (math's: these are Python floats)
 
 
 def lane_report(run: Any) -> LaneReport:
