@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from multiprocessing import Pipe
 from pathlib import Path
 from typing import Any
@@ -166,9 +167,29 @@ def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
     job.sink.close()
 
 
+def serve_until_ended(host: Any, out: Sent, cmd_w: Any, jobs: int, first: Callable[[], None] | None = None
+                      ) -> None:
+    """Serve a live host here until ``jobs`` of its jobs have ended (60 s at most), then tell it to exit; in
+    another thread, ``first`` before that."""
+    from server.protocol import Exit
+
+    def leave_when_done() -> None:
+        if first is not None:
+            first()
+        deadline = time.monotonic() + 60
+        while sum(isinstance(m, Ended) for _, m in out.messages) < jobs and time.monotonic() < deadline:
+            time.sleep(0.01)
+        cmd_w.send(Exit())
+
+    watcher = threading.Thread(target=leave_when_done)
+    watcher.start()
+    host.serve()
+    watcher.join()
+
+
 def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from server.protocol import Exit, Frames
+    from server.protocol import Frames
     from server.worker_process import _LiveHost
 
     scenario = sim_core.preset("C1", overrides={"duration": 0.3})
@@ -188,16 +209,7 @@ def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
     out = Sent()
     host = _LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
 
-    def leave_when_done() -> None:
-        deadline = time.monotonic() + 60
-        while sum(isinstance(m, Ended) for _, m in out.messages) < 3 and time.monotonic() < deadline:
-            time.sleep(0.01)
-        cmd_w.send(Exit())
-
-    watcher = threading.Thread(target=leave_when_done)
-    watcher.start()
-    host.serve()
-    watcher.join()
+    serve_until_ended(host, out, cmd_w, 3)
     ends = {m.run: m for _, m in out.messages if isinstance(m, Ended)}
     assert ends[ids[1]].status == "failed" and "a fault in this job" in ends[ids[1]].message
     assert ends[ids[0]].status == ends[ids[2]].status == "completed"
@@ -215,7 +227,7 @@ def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
 
 
 def test_jobs_begun_at_different_frames_still_tick_together(tmp_path: Path) -> None:
-    from server.protocol import Exit, Frames
+    from server.protocol import Frames
     from server.worker_process import _LiveHost
 
     limits = Settings(data_dir=tmp_path).limits
@@ -230,15 +242,8 @@ def test_jobs_begun_at_different_frames_still_tick_together(tmp_path: Path) -> N
         time.sleep(0.75)  # 22.5 frames: a frame's 33 samples of 1 ms would put the two jobs 7.5 ms apart
         cmd_w.send(Start(second, sim_core.preset("C1", overrides={"duration": 1.0}), limits, "live",
                          realtime_factor=1.0, frame_rate=30.0))
-        deadline = time.monotonic() + 60
-        while sum(isinstance(m, Ended) for _, m in out.messages) < 2 and time.monotonic() < deadline:
-            time.sleep(0.01)
-        cmd_w.send(Exit())
 
-    other = threading.Thread(target=later)
-    other.start()
-    host.serve()
-    other.join()
+    serve_until_ended(host, out, cmd_w, 2, first=later)
     frames = [{s.run for s in m.samples} for _, m in out.messages if isinstance(m, Frames)]
     both = [i for i, runs in enumerate(frames) if second in runs]
     assert len(both) >= 25
