@@ -49,6 +49,7 @@ plugins:
 nav:
   - Home: index.md
   - The first minutes: first-minutes.md
+  - Teaching a class: classroom.md
   - Using pm1r:
       - The dashboard: dashboard.md
       - Lessons: lessons.md
