@@ -144,18 +144,18 @@ class _Job:
         self.warnings.append(f"Rerun: the recording could not be written to {self.partial.parent} ({exc}): "
                              "the run has none")
 
-    def _record(self, chunk: Any | None = None, now: bool = False) -> None:
+    def _record(self, chunk: Any | None = None, now: bool = False) -> bool:
         """Log chunks to the recording, a live run's in batches: a Rerun call costs much the same whatever its
         size, so one per chunk would cost most of the worker's CPU. With a live viewer, a batch per
         ``RECORD_BATCH_S`` of wall time; with the file alone, per ``FILE_BATCH_SAMPLES`` samples (and at each
-        change, pause and the end), joined once."""
+        change, pause and the end), joined once. True when it logged a batch."""
         if self.sink is None:
-            return
+            return False
         if chunk is not None:
             self._unrecorded.append(chunk)
             self._unrecorded_samples += len(chunk.t)
         if not self._unrecorded:
-            return
+            return False
         if self.sink.streams_live:
             due = time.monotonic() - self._recorded_at >= RECORD_BATCH_S
         else:
@@ -167,6 +167,14 @@ class _Job:
                 self._drop_recording(exc)
             self._unrecorded, self._unrecorded_samples = [], 0
             self._recorded_at = time.monotonic()
+            return True
+        return False
+
+    def keep(self, chunk: Any) -> None:
+        """Keep a chunk for the recording's next batch (logged by ``_record``)."""
+        if self.sink is not None:
+            self._unrecorded.append(chunk)
+            self._unrecorded_samples += len(chunk.t)
 
     def _log_change(self, overrides: dict[str, Any], scenario: Any) -> None:
         if self.sink is not None:
@@ -422,13 +430,30 @@ class _LiveHost:
             sent.append((job, samples, chunk))
         if sent:
             self._send(Frames(tuple(samples for _, samples, _ in sent)))
+        # after the server has the chunks: the recordings never delay the streams. Every chunk is kept first, so
+        # that a change handled between two jobs' batches comes after the samples before it
         for job, _, chunk in sent:
+            job.keep(chunk)
+        for job, _, _ in sent:
             try:
-                job._record(chunk)  # after the server has the chunks: the recordings never delay the streams
+                logged = job._record()
             except Exception as exc:
                 self.crash(job, exc)
+                continue
+            if logged:  # a batch takes milliseconds: the commands that came meanwhile do not wait for the next
+                self._take_commands()
         for job in [j for j in self.jobs.values() if j.stopped or j.run.done]:
-            self.end(job)
+            if job.run_id in self.jobs:  # (a command may have ended it meanwhile)
+                self.end(job)
+                self._take_commands()  # (completing a recording takes longer still)
+
+    def _take_commands(self) -> None:
+        """Handle the commands waiting now, without waiting for one."""
+        try:
+            while not self.leaving and self.cmd.poll(0):
+                self.command(self.cmd.recv())
+        except (EOFError, OSError):  # the server is gone
+            self.leaving = True
 
     def end(self, job: _Job) -> None:
         del self.jobs[job.run_id]

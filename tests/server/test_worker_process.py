@@ -250,3 +250,46 @@ def test_jobs_begun_at_different_frames_still_tick_together(tmp_path: Path) -> N
     # while both run (its first and last frames aside), every tick carries a chunk of each
     alone = [i for i in both[1:-1] if frames[i] != {first, second}]
     assert not alone, (len(alone), len(both))
+
+
+def test_a_change_is_applied_between_the_recordings_of_a_tick(monkeypatch: pytest.MonkeyPatch,
+                                                              tmp_path: Path) -> None:
+    """A tick that logs several recordings' batches handles the commands that came meanwhile after each batch,
+    not after all of them (each takes milliseconds), and the samples before a change are still logged first."""
+    from server.worker_process import _LiveHost
+
+    scenario = sim_core.preset("C1", overrides={"duration": 5.0})
+    limits = Settings(data_dir=tmp_path).limits
+    ids = [f"{i:016x}" for i in range(3)]
+    cmd_r, cmd_w = Pipe(duplex=False)
+    host = _LiveHost(cmd_r, Sent(), 30.0)  # type: ignore[arg-type]
+    for i, run_id in enumerate(ids):
+        host.add(Start(run_id, scenario, limits, "live", realtime_factor=1.0, frame_rate=30.0,
+                       recording=str(tmp_path / f"{i}.rrd")))
+    order: list[tuple[str, str, int]] = []
+    for job in host.jobs.values():
+        job._file_batch = 1  # every chunk is a batch of its own
+        logged = job.sink.log_chunk
+
+        def log(chunk: sim_core.Chunk, logged: Any = logged, run_id: str = job.run_id) -> None:
+            order.append(("logged", run_id, chunk.k0 + len(chunk.t)))
+            logged(chunk)
+
+        job.sink.log_chunk = log
+    handle = _Job.handle
+
+    def handled(self: _Job, command: Any) -> None:
+        order.append(("patch", self.run_id, self.run.k))
+        handle(self, command)
+
+    monkeypatch.setattr(_Job, "handle", handled)
+    cmd_w.send(Patch(1, {"lanes.adrc.kp": 20.0}, run=ids[2]))
+    time.sleep(max(0.0, max(j.due_at() for j in host.jobs.values()) - time.monotonic()))
+    host.tick()
+    # the first job's batch, then the change (the third job's samples of this tick logged before it), then the rest
+    assert [(kind, run) for kind, run, _ in order] == [("logged", ids[0]), ("patch", ids[2]), ("logged", ids[2]),
+                                                      ("logged", ids[1])], order
+    assert order[1][2] == order[2][2] > 0  # the change at the sample after the ones logged before it
+    for job in list(host.jobs.values()):
+        job.stopped = True
+        host.end(job)
