@@ -1,6 +1,6 @@
 """Loop lag under a hostile client, for a set time: the harness of ``tests/server/test_loop_lag.py`` (a real
 ``pm1r serve`` with a shared server's limits, a probe process asking ``GET /api/health`` every 10 ms) while the
-hostile traffic goes round and round (the requests of issue 20, the extreme values, every operation of the
+hostile traffic goes round and round (the careless requests, the extreme values, every operation of the
 schema through schemathesis) until the time is up. It prints the machine's load average at the start and at the
 end, then the probe's figures: the raw answers' p50, p99 and maximum (idle and under the hostile traffic), the
 answers' own time (less the waits of the server's threads and of the probe for a core, from schedstat) p99 and
@@ -35,7 +35,7 @@ from lag_harness import (  # noqa: E402
     restore,
     start,
     stop,
-    the_requests_of_issue_20,
+    the_careless_requests,
     wait_for_sweeps,
 )
 
@@ -68,7 +68,7 @@ def main() -> None:
         end = time.monotonic() + args.seconds
         rounds = 0
         while time.monotonic() < end:
-            the_requests_of_issue_20(h, repeat=1)
+            the_careless_requests(h, repeat=1)
             extreme_values(h)
             fuzz_every_operation(h, schema, args.examples, max(1.0, end - time.monotonic()))
             rounds += 1

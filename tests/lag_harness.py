@@ -1,7 +1,8 @@
 """The loop-lag harness: a real ``pm1r serve`` with the limits a shared server would have, a probe that asks
-``GET /api/health`` over and over from a process of its own, and the hostile traffic sent meanwhile (the requests
-of issue 20, extreme values chosen by hand, every operation of the schema through schemathesis). The suite's
-``tests/server/test_loop_lag.py`` asserts its bounds; ``benchmarks/bench_loop_lag.py`` runs it for a set time and
+``GET /api/health`` over and over from a process of its own, and the hostile traffic sent meanwhile (careless
+requests a shared server gets: a huge sweep, a deeply nested or oversized body, ...; extreme values chosen by
+hand; every operation of the schema through schemathesis). The suite's ``tests/server/test_loop_lag.py`` asserts
+its bounds; ``benchmarks/bench_loop_lag.py`` runs it for a set time and
 prints its figures.
 
 Each answer's time is split into what the machine's load cost it and the rest: the probe reads, before and after
@@ -220,8 +221,8 @@ def stop(h: Hostile) -> None:
     h.srv.stop()
 
 
-def the_requests_of_issue_20(h: Hostile, repeat: int = 3) -> None:
-    h.probe.phase = "the_requests_of_issue_20"
+def the_careless_requests(h: Hostile, repeat: int = 3) -> None:
+    h.probe.phase = "the_careless_requests"
     for _ in range(repeat):
         r = h.post("/api/sweeps", json={"preset": "C1", "axes": ["lanes.adrc.omega=1:2:100000000"]})
         assert r.status_code == 422 and "max_sweep_runs" in r.json()["detail"], r.text

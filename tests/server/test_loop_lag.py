@@ -1,7 +1,8 @@
-"""The event loop never waits on work: while a hostile client sends every operation of the schema (schemathesis,
-valid and invalid requests), extreme values chosen by hand (the largest sweep allowed, the longest exports and
-histories, absurd numbers) and the requests of issue 20, a probe asks ``GET /api/health`` over and over; every
-answer comes within 100 ms and the server's peak resident memory stays within 300 MB of its idle size.
+"""The event loop never waits on work: while a hostile client sends every operation of the schema
+(schemathesis, valid and invalid requests), extreme values chosen by hand (the largest sweep allowed, the longest
+exports and histories, absurd numbers) and careless requests (a huge sweep, deep or oversized bodies, ...), a
+probe asks ``GET /api/health`` over and over; every answer comes within 100 ms and the server's peak resident
+memory stays within 300 MB of its idle size.
 
 The bound is absolute, on the maximum, and holds on a machine shared with others as follows. Each answer's time
 is split into what the machine's load cost it and the rest: the probe reads, before and after each answer, how
@@ -39,7 +40,7 @@ from lag_harness import (
     memory_kib,
     start,
     stop,
-    the_requests_of_issue_20,
+    the_careless_requests,
     wait_for_sweeps,
 )
 
@@ -66,8 +67,8 @@ def hostile(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Hostile]:
     stop(h)
 
 
-def test_the_requests_of_issue_20(hostile: Hostile) -> None:
-    the_requests_of_issue_20(hostile)
+def test_the_careless_requests(hostile: Hostile) -> None:
+    the_careless_requests(hostile)
 
 
 def test_extreme_values(hostile: Hostile) -> None:
