@@ -3,6 +3,7 @@ Rerun recordings back, and a real ``pm1r serve`` in a subprocess with its stream
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
@@ -156,3 +157,46 @@ def stitch(chunks: list[dict[str, Any]], lane: str, key: str) -> tuple[np.ndarra
     t = np.concatenate([np.array(c["t"], dtype=float) for c in chunks])
     v = np.concatenate([np.array(c["lanes"][lane][key], dtype=float) for c in chunks])
     return t, v
+
+
+def define_sweep(page: Any, axes: list[tuple[str, str]], duration: str = "1", press: str = "click") -> None:
+    """Fill the sweep page's form: C3 over ``duration`` seconds with these (path, values) axes, the rows beyond
+    them removed by ``press`` ("click", or "tap" on a touch screen)."""
+    page.select_option("#preset", "C3")
+    page.fill("#duration", duration)
+    while page.locator(".axis-row").count() > len(axes):
+        getattr(page.locator(".axis-remove").last, press)()
+    for i, (path, values) in enumerate(axes):
+        page.locator(".axis-path").nth(i).fill(path)
+        page.locator(".axis-values").nth(i).fill(values)
+
+
+def run_sweep(page: Any, press: str = "click") -> None:
+    """Run the sweep defined on the page and wait until it is completed and its plots are drawn."""
+    getattr(page, press)("#btn-run")
+    page.wait_for_selector("#sweep-status[data-status='completed']", timeout=120_000)
+    page.wait_for_selector("body[data-drawn]")
+
+
+class SilentClient:
+    """What a fake WebSocket needs beside its sends to be served a stream: a client that never says anything,
+    and the close it was given."""
+
+    closed: tuple[int, str] | None = None
+
+    async def receive(self) -> dict[str, Any]:
+        await asyncio.Event().wait()
+        return {}
+
+    async def close(self, code: int, reason: str) -> None:
+        self.closed = (code, reason)
+
+
+class OneRunManager:
+    """The part of a RunManager that ``websocket_stream.serve`` reads, holding one active run."""
+
+    def __init__(self, run: Any) -> None:
+        from server.config import Settings
+
+        self.active = {run.id: run}
+        self.settings = Settings()

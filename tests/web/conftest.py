@@ -83,15 +83,28 @@ def console() -> Console:
     return Console()
 
 
+def opened(browser: Any, console: Console, url: str, timeout_s: float, **context: Any) -> Iterator[Any]:
+    """A fresh page (its own storage) on ``url``, loaded and ready, its console kept; closed after."""
+    ctx = browser.new_context(**context)
+    ctx.set_default_timeout(timeout_s * 1000)
+    pg = ctx.new_page()
+    pg.on("console", lambda m: console.messages.append((m.type, m.text)))
+    pg.on("pageerror", lambda e: console.page_errors.append(str(e)))
+    pg.goto(url)
+    pg.wait_for_selector("body[data-ready='1']")
+    yield pg
+    ctx.close()
+
+
 @pytest.fixture
 def page(browser: Any, server: Served, console: Console) -> Iterator[Any]:
     """A fresh page (its own storage) on the dashboard, loaded and ready."""
-    context = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
-    context.set_default_timeout(DEADLINE_S * 1000)  # a run's first samples may wait for a worker to load the kernel
-    pg = context.new_page()
-    pg.on("console", lambda m: console.messages.append((m.type, m.text)))
-    pg.on("pageerror", lambda e: console.page_errors.append(str(e)))
-    pg.goto(server.base + "/")
-    pg.wait_for_selector("body[data-ready='1']")
-    yield pg
-    context.close()
+    # (a run's first samples may wait for a worker to load the kernel)
+    yield from opened(browser, console, server.base + "/", DEADLINE_S, viewport={"width": 1600, "height": 1000},
+                      accept_downloads=True)
+
+
+@pytest.fixture
+def sweep_page(browser: Any, server: Served, console: Console) -> Iterator[Any]:
+    """A fresh page on the sweep page, loaded and ready."""
+    yield from opened(browser, console, server.base + "/sweep.html", 20.0, viewport={"width": 1500, "height": 1000})

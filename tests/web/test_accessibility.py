@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from support import Served
+from support import Served, define_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parents[2]
 AXE = REPO / "web" / "node_modules" / "axe-core" / "axe.min.js"
@@ -67,27 +67,11 @@ def test_axe_passes_the_lessons_view(page: Any, server: Served) -> None:
     assert violations(page) == []
 
 
-def test_axe_passes_the_sweep_page_with_its_heat_maps(browser: Any, server: Served) -> None:
-    context = browser.new_context(viewport={"width": 1500, "height": 1000})
-    try:
-        page = context.new_page()
-        page.set_default_timeout(20_000)
-        page.goto(server.base + "/sweep.html")
-        page.wait_for_selector("body[data-ready='1']")
-        assert violations(page) == []
-        page.select_option("#preset", "C3")
-        page.fill("#duration", "1")
-        while page.locator(".axis-row").count() > 2:
-            page.locator(".axis-remove").last.click()
-        for i, (path, values) in enumerate([("lanes.adrc.omega", "100:300:3"), ("lanes.adrc.n_ext", "1,2")]):
-            page.locator(".axis-path").nth(i).fill(path)
-            page.locator(".axis-values").nth(i).fill(values)
-        page.click("#btn-run")
-        page.wait_for_selector("#sweep-status[data-status='completed']", timeout=120_000)
-        page.wait_for_selector("body[data-drawn]")
-        assert violations(page) == []
-    finally:
-        context.close()
+def test_axe_passes_the_sweep_page_with_its_heat_maps(sweep_page: Any) -> None:
+    assert violations(sweep_page) == []
+    define_sweep(sweep_page, [("lanes.adrc.omega", "100:300:3"), ("lanes.adrc.n_ext", "1,2")])
+    run_sweep(sweep_page)
+    assert violations(sweep_page) == []
 
 
 SAID = """() => [...document.querySelectorAll('.field[data-path] input[type=range]')].map(r => {

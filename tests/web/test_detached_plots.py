@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from support import Served
+from support import Served, define_sweep, run_sweep
 
 # Run on the heap's objects: uPlot returns a plain object (no prototype of its own to query), known by its fields.
 COUNT = """function () {
@@ -84,29 +84,16 @@ def test_the_dashboard_leaves_no_plot_behind(page: Any, server: Served) -> None:
     assert (counted["detachedPlots"], counted["detachedRoots"]) == (0, 0), counted
 
 
-def test_the_sweep_page_leaves_no_plot_behind(browser: Any, server: Served) -> None:
-    context = browser.new_context(viewport={"width": 1500, "height": 1000})
-    try:
-        page = context.new_page()
-        page.set_default_timeout(60_000)
-        page.goto(server.base + "/sweep.html")
-        page.wait_for_selector("body[data-ready='1']")
-        page.select_option("#preset", "C3")
-        page.fill("#duration", "0.5")
-        while page.locator(".axis-row").count() > 1:
-            page.locator(".axis-remove").last.click()
-        page.locator(".axis-path").first.fill("lanes.adrc.omega")
-        page.locator(".axis-values").first.fill("100,300")
-        page.click("#btn-run")
-        page.wait_for_selector("#sweep-status[data-status='completed']", timeout=120_000)
-        page.wait_for_selector("body[data-drawn]")
-        for metric in ("ise", "energy", "max_e", "iae"):
-            drawn = page.evaluate("() => Number(document.body.dataset.drawn)")
-            page.select_option("#metric", metric)
-            page.wait_for_function("n => Number(document.body.dataset.drawn) > n"
-                                   " && Boolean(document.querySelector('.line-plot .uplot'))", arg=drawn)
-        counted = heap_plots(page)
-        assert counted["plots"] == page.locator(".uplot").count() >= 1
-        assert (counted["detachedPlots"], counted["detachedRoots"]) == (0, 0), counted
-    finally:
-        context.close()
+def test_the_sweep_page_leaves_no_plot_behind(sweep_page: Any) -> None:
+    page = sweep_page
+    page.set_default_timeout(60_000)
+    define_sweep(page, [("lanes.adrc.omega", "100,300")], duration="0.5")
+    run_sweep(page)
+    for metric in ("ise", "energy", "max_e", "iae"):
+        drawn = page.evaluate("() => Number(document.body.dataset.drawn)")
+        page.select_option("#metric", metric)
+        page.wait_for_function("n => Number(document.body.dataset.drawn) > n"
+                               " && Boolean(document.querySelector('.line-plot .uplot'))", arg=drawn)
+    counted = heap_plots(page)
+    assert counted["plots"] == page.locator(".uplot").count() >= 1
+    assert (counted["detachedPlots"], counted["detachedRoots"]) == (0, 0), counted

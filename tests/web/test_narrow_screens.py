@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 from PIL import Image
-from support import DEADLINE_S, FINISHED, Served, served, wait_for
+from support import DEADLINE_S, FINISHED, Served, define_sweep, run_sweep, served, wait_for
 from test_accessibility import violations
 
 SCREENS = {"phone": (390, 844), "tablet": (768, 1024)}
@@ -188,15 +188,8 @@ def test_the_sweep_page_on_a_phone_fits_the_screen_with_its_plot(browser: Any, s
         page.goto(server.base + "/sweep.html")
         page.wait_for_selector("body[data-ready='1']")
         assert page.evaluate(SMALL_TARGETS) == []
-        page.select_option("#preset", "C3")
-        page.fill("#duration", "1")
-        while page.locator(".axis-row").count() > 1:
-            page.locator(".axis-remove").last.tap()
-        page.locator(".axis-path").first.fill("lanes.adrc.omega")
-        page.locator(".axis-values").first.fill("100,300")
-        page.tap("#btn-run")
-        page.wait_for_selector("#sweep-status[data-status='completed']", timeout=120_000)
-        page.wait_for_selector("body[data-drawn]")
+        define_sweep(page, [("lanes.adrc.omega", "100,300")], press="tap")
+        run_sweep(page, press="tap")
         assert page.evaluate("() => [window.innerWidth, document.documentElement.scrollWidth]") == [width, width]
         assert page.evaluate(OVERFLOWING) == []
         assert violations(page) == []

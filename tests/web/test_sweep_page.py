@@ -4,36 +4,12 @@ opens that configuration in the live view; a line plot for one axis; the server'
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from support import define_sweep
 
 Served = Console = Any  # the conftest's fixtures: pm1r serve in a subprocess, the page's console
-
-
-@pytest.fixture
-def sweep_page(browser: Any, server: Served, console: Console) -> Iterator[Any]:
-    """A fresh page on the sweep page, loaded and ready."""
-    context = browser.new_context(viewport={"width": 1500, "height": 1000})
-    pg = context.new_page()
-    pg.set_default_timeout(20_000)
-    pg.on("console", lambda m: console.messages.append((m.type, m.text)))
-    pg.on("pageerror", lambda e: console.page_errors.append(str(e)))
-    pg.goto(server.base + "/sweep.html")
-    pg.wait_for_selector("body[data-ready='1']")
-    yield pg
-    context.close()
-
-
-def define(page: Any, axes: list[tuple[str, str]], duration: str = "1") -> None:
-    page.select_option("#preset", "C3")
-    page.fill("#duration", duration)
-    while page.locator(".axis-row").count() > len(axes):
-        page.locator(".axis-remove").last.click()
-    for i, (path, values) in enumerate(axes):
-        page.locator(".axis-path").nth(i).fill(path)
-        page.locator(".axis-values").nth(i).fill(values)
 
 
 def run_to_the_end(page: Any, total: int) -> str:
@@ -49,7 +25,7 @@ def run_to_the_end(page: Any, total: int) -> str:
 def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
         sweep_page: Any, server: Served, console: Console) -> None:
     page = sweep_page
-    define(page, [("lanes.adrc.omega", "100:300:3"), ("lanes.adrc.n_ext", "1,2")])
+    define_sweep(page, [("lanes.adrc.omega", "100:300:3"), ("lanes.adrc.n_ext", "1,2")])
     assert "6 configuration(s) × 1 sample(s) = 6 runs" in page.inner_text("#runs-count")
     sweep_id = run_to_the_end(page, 6)
     assert server.http.get(f"/api/sweeps/{sweep_id}").json()["status"] == "completed"
@@ -112,7 +88,7 @@ def detached_plots(page: Any) -> int:
 
 def test_one_axis_draws_lines_and_a_point_opens_its_configuration(sweep_page: Any, console: Console) -> None:
     page = sweep_page
-    define(page, [("lanes.adrc.omega", "100,200,400")])
+    define_sweep(page, [("lanes.adrc.omega", "100,200,400")])
     run_to_the_end(page, 3)
     page.wait_for_selector(".line-plot[data-points='3']")
     assert page.locator(".line-plot .uplot").count() == 1  # ADRC's; MFC is not touched by the axis
@@ -140,7 +116,7 @@ def test_a_cancelled_sweep_shows_the_configurations_it_finished(sweep_page: Any,
                                                                   console: Console) -> None:
     page = sweep_page
     # 120 configurations x 100 samples of 20 s: seconds of work, cancelled at the first progress
-    define(page, [("lanes.adrc.omega", "100:600:40"), ("lanes.adrc.n_ext", "1,2,3")], duration="20")
+    define_sweep(page, [("lanes.adrc.omega", "100:600:40"), ("lanes.adrc.n_ext", "1,2,3")], duration="20")
     page.click("#mc-box summary")  # the Monte Carlo fields are folded away
     page.fill("#monte-carlo", "plant.J=rel:0.2")
     page.fill("#samples", "100")
@@ -175,7 +151,7 @@ def test_a_cancelled_sweep_shows_the_configurations_it_finished(sweep_page: Any,
 
 def test_a_bad_axis_is_shown_in_the_form(sweep_page: Any, console: Console) -> None:
     page = sweep_page
-    define(page, [("lanes.adrc.omega", "50:600")])
+    define_sweep(page, [("lanes.adrc.omega", "50:600")])
     page.click("#btn-run")
     page.wait_for_selector("#form-error:not([hidden])")
     assert "axis lanes.adrc.omega = '50:600': not a range" in page.inner_text("#form-error")

@@ -9,9 +9,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from support import OneRunManager, SilentClient
 
 import sim_core
-from server.config import Settings
 from server.services import websocket_stream
 from server.services.frame_publisher import End, Frame, Publisher, Subscriber
 from server.services.runs import ActiveRun
@@ -65,14 +65,13 @@ def test_publisher_coalesces_chunks_to_the_frame_rate() -> None:
     asyncio.run(main())
 
 
-class StalledSocket:
+class StalledSocket(SilentClient):
     """A WebSocket whose client stops reading after the hello: every send waits for ``release``."""
 
     def __init__(self) -> None:
         self.sent: list[dict[str, Any]] = []
         self.release = asyncio.Event()
         self.blocked = asyncio.Event()
-        self.closed: tuple[int, str] | None = None
 
     async def send_text(self, text: str) -> None:
         data = json.loads(text)
@@ -81,18 +80,6 @@ class StalledSocket:
             await self.release.wait()
         self.sent.append(data)
 
-    async def receive(self) -> dict[str, Any]:
-        await asyncio.Event().wait()  # the client never says anything
-        return {}
-
-    async def close(self, code: int, reason: str) -> None:
-        self.closed = (code, reason)
-
-
-class Manager:
-    def __init__(self, run: ActiveRun) -> None:
-        self.active = {run.id: run}
-        self.settings = Settings()
 
 
 def test_a_stalled_client_loses_old_frames_and_is_told_without_stalling_the_run() -> None:
@@ -102,7 +89,7 @@ def test_a_stalled_client_loses_old_frames_and_is_told_without_stalling_the_run(
                         created="", buffer=SignalBuffer(["adrc", "mfc"]), publisher=Publisher(1e9, maxlen=2),
                         status="running")
         ws = StalledSocket()
-        task = asyncio.ensure_future(websocket_stream.serve(ws, Manager(run), run.id,  # type: ignore[arg-type]
+        task = asyncio.ensure_future(websocket_stream.serve(ws, OneRunManager(run), run.id,  # type: ignore[arg-type]
                                                     websocket_stream.StreamOptions(signals=["u"])))
         await poll(lambda: len(ws.sent) == 1)  # hello
 

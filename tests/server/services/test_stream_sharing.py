@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from support import OneRunManager, SilentClient
 
 import sim_core
-from server.config import Settings
 from server.services import frame_codec, websocket_stream
 from server.services.frame_publisher import End, Publisher
 from server.services.runs import ActiveRun
@@ -23,7 +23,7 @@ from server.services.websocket_stream import StreamOptions
 LANES = ("adrc", "mfc")
 
 
-class Socket:
+class Socket(SilentClient):
     """A WebSocket that keeps what is sent; with ``stalled``, every chunk waits for ``release`` first."""
 
     def __init__(self, stalled: bool = False) -> None:
@@ -33,7 +33,6 @@ class Socket:
         if not stalled:
             self.release.set()
         self.blocked = asyncio.Event()
-        self.closed: tuple[int, str] | None = None
 
     async def _chunk(self, data: str | bytes, frame: dict[str, Any]) -> None:
         if not self.release.is_set():
@@ -52,18 +51,6 @@ class Socket:
     async def send_bytes(self, data: bytes) -> None:
         await self._chunk(data, frame_codec.decode(data))
 
-    async def receive(self) -> dict[str, Any]:
-        await asyncio.Event().wait()  # the client never says anything
-        return {}
-
-    async def close(self, code: int, reason: str) -> None:
-        self.closed = (code, reason)
-
-
-class Manager:
-    def __init__(self, run: ActiveRun) -> None:
-        self.active = {run.id: run}
-        self.settings = Settings()
 
 
 async def poll(fn: Callable[[], bool], timeout: float = 10.0) -> None:
@@ -114,7 +101,7 @@ def test_clients_of_one_subscription_share_one_encoding_and_binary_equals_json(
                   "binary": StreamOptions(signals=["u", "q"], every=3, format="binary"),
                   "other": StreamOptions(signals=["y"], lanes=["mfc"], format="binary")}
         clients = [(name, Socket()) for name in ("json", "json", "binary", "binary", "binary", "other")]
-        tasks = [asyncio.ensure_future(websocket_stream.serve(ws, Manager(run), run.id,  # type: ignore[arg-type]
+        tasks = [asyncio.ensure_future(websocket_stream.serve(ws, OneRunManager(run), run.id,  # type: ignore[arg-type]
                                                               wanted[name])) for name, ws in clients]
         await poll(lambda: all(ws.sent for _, ws in clients))  # every hello
         for i in range(5):
@@ -156,7 +143,7 @@ def test_a_lagging_binary_client_drops_its_own_frames_and_their_events_only() ->
         run = live_run(maxlen=2)
         opts = StreamOptions(signals=["u"], format="binary")
         slow, fast = Socket(stalled=True), Socket()
-        tasks = [asyncio.ensure_future(websocket_stream.serve(ws, Manager(run), run.id, opts))  # type: ignore[arg-type]
+        tasks = [asyncio.ensure_future(websocket_stream.serve(ws, OneRunManager(run), run.id, opts))  # type: ignore[arg-type]
                  for ws in (slow, fast)]
         await poll(lambda: bool(slow.sent and fast.sent))
         push(run, 0, 100)
