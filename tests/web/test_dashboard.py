@@ -594,18 +594,24 @@ def test_a_long_drag_retunes_the_run_with_paced_address_writes_and_patches(page:
     reached(page, 0.2)
     slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
     # the mouse reaches only what is on the screen, and the page may still move while the run starts (the
-    # analysis panel drawn, a notice): press where the slider is now, once the point is on it
-    for _ in range(100):
-        slider.scroll_into_view_if_needed()
-        box = slider.bounding_box()
-        y = box["y"] + box["height"] / 2
-        if page.evaluate("([x, y, el]) => document.elementFromPoint(x, y) === el",
-                         [box["x"] + 4, y, slider.element_handle()]):
-            break
-        page.wait_for_timeout(50)
-    page.evaluate("() => { window.writes.replace = []; window.writes.patch = []; }")
-    page.mouse.move(box["x"] + 4, y)
-    page.mouse.down()
+    # analysis panel drawn, a notice)
+    # press where the slider is now, once the point is on it; and again if the page moved between the two
+    for _ in range(20):
+        for _ in range(100):
+            slider.scroll_into_view_if_needed()
+            box = slider.bounding_box()
+            y = box["y"] + box["height"] / 2
+            if page.evaluate("([x, y, el]) => document.elementFromPoint(x, y) === el",
+                             [box["x"] + 4, y, slider.element_handle()]):
+                break
+            page.wait_for_timeout(50)
+        page.evaluate("() => { window.writes.replace = []; window.writes.patch = []; }")
+        page.mouse.move(box["x"] + 4, y)
+        page.mouse.down()
+        if page.evaluate("el => document.activeElement === el", slider.element_handle()):
+            break  # (a press on a range input focuses it)
+        page.mouse.up()
+        page.wait_for_timeout(100)
     for i in range(125):  # an input event about every 16 ms for two seconds (longer on a loaded machine)
         page.mouse.move(box["x"] + 4 + i * 0.6 * box["width"] / 124, y)
         page.wait_for_timeout(16)
