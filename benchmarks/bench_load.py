@@ -10,7 +10,7 @@ watched by ``--clients`` clients that read every frame: one what the dashboard a
 its decimation, the history first), one every signal at full rate, one two signals at full rate, and so on in
 turn; all in binary frames as the dashboard asks (``--format json``: JSON text).
 A REST task sends ``--rest-rate`` requests per second in turn: GET a run, GET the list of runs, PATCH a gain
-of a run.
+of a run (``--rest-mix patch``: only the PATCHes, the runs in turn, as a class of students retuning makes them).
 After ``--window`` seconds of that, one more client connects to the first run and never reads (a raw socket with
 a small receive buffer, after the WebSocket handshake), and the same figures are taken over another window.
 
@@ -201,15 +201,19 @@ class Call:
     status: int
 
 
+REST_KINDS = ("get run", "list runs", "patch gain")
+REST_MIXES = {"mixed": REST_KINDS, "patch": ("patch gain",)}
+
+
 async def rest_load(http: httpx.AsyncClient, runs: list[str], gain: tuple[str, float], rate: float,
-                    until: float, calls: list[Call]) -> None:
+                    until: float, calls: list[Call], kinds: tuple[str, ...] = REST_KINDS) -> None:
     path, value = gain
     period = 1.0 / rate
     i = 0
     next_at = time.monotonic()
     while time.time() < until:
         run = runs[i % len(runs)]
-        kind = ("get run", "list runs", "patch gain")[i % 3]
+        kind = kinds[i % len(kinds)]
         t0 = time.perf_counter()
         try:
             if kind == "get run":
@@ -217,7 +221,7 @@ async def rest_load(http: httpx.AsyncClient, runs: list[str], gain: tuple[str, f
             elif kind == "list runs":
                 r = await http.get("/api/runs", params={"limit": 20})
             else:
-                changed = value * (1.1 if (i // 3) % 2 == 0 else 1.0)
+                changed = value * (1.1 if (i // len(kinds)) % 2 == 0 else 1.0)
                 r = await http.patch(f"/api/runs/{run}", json={"overrides": {path: changed}})
             status = r.status_code
         except httpx.HTTPError:
@@ -310,7 +314,7 @@ def window_figures(clients: list[Client], calls: list[Call], t0: float, t1: floa
     in_window = [c for c in calls if t0 <= c.at <= t1]
     rest = np.asarray([c.seconds for c in in_window]) * 1e3
     by_kind = {kind: pct(np.asarray([c.seconds for c in in_window if c.kind == kind]) * 1e3, 99)
-               for kind in ("get run", "list runs", "patch gain")}
+               for kind in REST_KINDS}
     return {
         "seconds": t1 - t0,
         "samples": int(lat_all.size),
@@ -414,7 +418,8 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         b0 = a1 + settle
         b1 = b0 + args.window
         calls: list[Call] = []
-        rest = asyncio.create_task(rest_load(http, [r["id"] for r in runs], gain, args.rest_rate, b1, calls))
+        rest = asyncio.create_task(rest_load(http, [r["id"] for r in runs], gain, args.rest_rate, b1, calls,
+                                               REST_MIXES[args.rest_mix]))
         me = psutil.Process()
 
         async def at(when: float) -> tuple[dict[int, float], float]:
@@ -474,7 +479,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
     frame_rate = next((c.frame_rate for c in clients if c.frame_rate), None)
     return {
         "runs": n_runs, "clients_per_run": args.clients, "client_kinds": [k for k, _ in kinds][: args.clients],
-        "realtime_factor": args.rate, "rest_rate": args.rest_rate, "window_s": args.window,
+        "realtime_factor": args.rate, "rest_rate": args.rest_rate, "rest_mix": args.rest_mix, "window_s": args.window,
         "frame_rate": frame_rate, "beyond_max_live_runs": beyond_limit,
         "ahead_ms": min(c.ahead for c in clients) * 1e3,
         "client_errors": [c.error for c in clients if c.error] + problems,
@@ -494,6 +499,10 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=0, help="live runs (default: the server's max_live_runs)")
     ap.add_argument("--rate", type=float, default=1.0, help="realtime_factor of the runs (default 1)")
     ap.add_argument("--rest-rate", type=float, default=20.0, help="REST requests per second (default 20)")
+    ap.add_argument("--rest-mix", choices=tuple(REST_MIXES), default="mixed",
+                    help="the REST calls: GET a run, GET the list, PATCH a gain in turn (mixed, the default), or "
+                         "only the PATCHes (patch: a class whose students retune, --rest-rate runs / 2 for one "
+                         "PATCH per run every 2 s)")
     ap.add_argument("--format", choices=("binary", "json"), default="binary",
                     help="the clients' stream frames (default binary, as the dashboard asks)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -542,7 +551,8 @@ def main() -> int:
     a, b = report["without_stall"], report["with_stall"]
     print(f"{report['runs']} live runs of the demo at realtime_factor {args.rate:g} (a run more: HTTP "
           f"{report['beyond_max_live_runs']}), {args.clients} reading clients each ({', '.join(report['client_kinds'])}"
-          f"), {args.rest_rate:g} REST calls/s; windows of {args.window:g} s; the stalled client in the second")
+          f"), {args.rest_rate:g} REST calls/s ({args.rest_mix}); windows of {args.window:g} s; the stalled client in "
+          "the second")
     print(table(report))
     print("pace delivered to the clients of each run, without / with the stalled client: " + ", ".join(
         f"{a['pace'][r]:.4f}/{b['pace'][r]:.4f}" for r in a["pace"]))

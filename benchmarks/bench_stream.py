@@ -100,6 +100,9 @@ def child(data: Path, n_clients: int, fmt: str) -> dict[str, Any]:
             self.active = {run.id: run}
             self.settings = Settings()
 
+    blocks = hasattr(SignalBuffer, "block")
+    block = np.stack([whole[lane] for lane in lanes])
+
     async def main() -> dict[str, Any]:
         kw: dict[str, Any] = {"signals": DRAWN, "every": 2}
         if fmt != "json":
@@ -114,7 +117,10 @@ def child(data: Path, n_clients: int, fmt: str) -> dict[str, Any]:
         cpu0 = time.process_time()
         for k0 in range(0, n, FRAME):
             k1 = min(k0 + FRAME, n)
-            run.buffer.append(k0, {lane: whole[lane][:, k0:k1] for lane in lanes})
+            if blocks:  # (a buffer of one block per chunk; an older tree's takes a dict of lanes)
+                run.buffer.append(k0, block[:, :, k0:k1])
+            else:
+                run.buffer.append(k0, {lane: whole[lane][:, k0:k1] for lane in lanes})
             state = {lane: {"status": "running", "diverged_at": None, "metrics": metrics[lane]} for lane in lanes}
             frames += 1
             sent["want"] = frames * n_clients

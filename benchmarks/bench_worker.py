@@ -19,7 +19,6 @@ import pickle
 import time
 import timeit
 
-import numpy as np
 import psutil
 
 import sim_core
@@ -60,9 +59,8 @@ def message_cost() -> tuple[int, float, float]:
     """(bytes, microseconds of dumps, of loads) of one frame's chunk message of C3: best of 30 rounds of 2,000."""
     run = sim_core.Run(sim_core.preset("C3"), keep=False)
     chunk = run.advance(33)  # one frame of samples at T_s = 1 ms, 30 frames a second, real time
-    names = list(sim_core.SIGNALS)
-    arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
-    msg = Samples("0123456789abcdef", chunk.k0, len(chunk.t), arrays, run.t, lane_report(run))
+    assert chunk.block is not None
+    msg = Samples("0123456789abcdef", chunk.k0, len(chunk.t), chunk.block, run.t, lane_report(run))
     data = pickle.dumps(msg, pickle.HIGHEST_PROTOCOL)
     n = 2_000
     dumps = min(timeit.repeat(lambda: pickle.dumps(msg, pickle.HIGHEST_PROTOCOL), number=n, repeat=30))

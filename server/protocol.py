@@ -124,14 +124,15 @@ class Started:
 
 @dataclass(frozen=True)
 class Samples:
-    """Samples ``k0 .. k0 + n - 1`` of every lane, one ``(len(SIGNALS), n)`` array per lane (rows in the order
-    of ``sim_core.SIGNALS``), the simulated time reached and each lane's report so far (None: as in the last
-    chunk that had one; a live job sends it a few times a second, on every change of status, and with its last)."""
+    """Samples ``k0 .. k0 + n - 1`` of every lane in one ``(lanes, len(SIGNALS), n)`` block (lanes in the order
+    of the scenario's, rows in that of ``sim_core.SIGNALS``: one array to pickle and to keep, not one per lane),
+    the simulated time reached and each lane's report so far (None: as in the last chunk that had one; a live
+    job sends it a few times a second, on every change of status, and with its last)."""
 
     run: str
     k0: int
     n: int
-    signals: dict[str, NDArray[np.float64]]
+    block: NDArray[np.float64]
     t: float
     lanes: LaneReport | None
 

@@ -18,7 +18,7 @@ import os
 import re
 import sqlite3
 import threading
-from collections.abc import Callable, Container, Iterator, Mapping
+from collections.abc import Callable, Container, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from dataclasses import fields as dataclass_fields
@@ -33,10 +33,12 @@ from server.errors import StorageError
 
 T = TypeVar("T")
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
-SIGNAL_FILE = re.compile(r"^[0-9a-f]{16}(\.part[0-9]{6})?\.parquet$")  # a run's file, or a checkpoint part
+# a run's file, or a checkpoint part (NumPy's .npz since parts are blocks; Parquet as an earlier version wrote them)
+_SIGNALS = r"[0-9a-f]{16}(\.parquet|\.part[0-9]{6}\.(npz|parquet))"
+SIGNAL_FILE = re.compile(rf"^{_SIGNALS}$")
 # what a write in progress looks like: a signal file's temporary name, a worker's unfinished recording
 SWEEP_TEMP_FILE = re.compile(r"^\.[0-9a-f]{16}\.parquet\.[0-9]+\.tmp$")  # a sweep table being written
-TEMP_FILE = re.compile(r"^(\.[0-9a-f]{16}(\.part[0-9]{6})?\.parquet\.[0-9]+\.tmp|[0-9a-f]{16}\.rrd\.tmp)$")
+TEMP_FILE = re.compile(rf"^(\.{_SIGNALS}\.[0-9]+\.tmp|[0-9a-f]{{16}}\.rrd\.tmp)$")
 MIN_FREE_BYTES = 1 << 20  # a data directory with less room than this is full
 ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
@@ -365,7 +367,7 @@ class RunStore:
         return self.recovered
 
     def _join(self, parts: builtins.list[str], row: RunRow) -> LaneSignals:
-        pieces = [self.read_signals(name) for name in parts]
+        pieces = [self.read_part(name) for name in parts]
         ts = float(row.scenario.get("ts", 1.0))
         out: LaneSignals = {}
         for lane in pieces[0]:
@@ -444,7 +446,7 @@ class RunStore:
         """A running run's checkpoint parts, in order."""
         if not RUN_ID.match(run_id):
             raise ValueError(f"run id {run_id!r}")
-        return sorted(p.name for p in self.signal_dir.glob(f"{run_id}.part*.parquet") if SIGNAL_FILE.match(p.name))
+        return sorted(p.name for p in self.signal_dir.glob(f"{run_id}.part*") if SIGNAL_FILE.match(p.name))
 
     def drop_parts(self, run_id: str) -> None:
         try:
@@ -453,25 +455,46 @@ class RunStore:
         except OSError as exc:
             raise self.db.failed(exc) from None
 
-    def write_part(self, run_id: str, index: int, signals: LaneSignals) -> str:
-        """Checkpoint some samples of a running run, so a crash of the server does not lose them: plain Parquet
-        (no dictionary, compression or statistics; the same file to read back), a quarter of the CPU of the
-        final file's encoding (the parts of 32 live runs were the largest cost of the server; they are removed
-        once the run is saved)."""
-        return self.write_signals(run_id, signals, name=f"{run_id}.part{index:06d}.parquet", plain=True)
+    def write_part(self, run_id: str, index: int, lanes: Sequence[str], block: NDArray[np.float64]) -> str:
+        """Checkpoint some samples of a running run, so a crash of the server does not lose them: its block of
+        shape (lanes, len(SIGNALS), n) as it is, in an uncompressed ``.npz`` with the lanes' and signals' names
+        (a tenth of the CPU of even plain Parquet: the parts of 32 live runs were the largest cost of the
+        server; they are removed once the run is saved, and joined into the run's file after a crash)."""
+        if block.shape[:2] != (len(lanes), len(sim_core.SIGNALS)):
+            raise ValueError(f"a part of shape {block.shape} for lanes {list(lanes)}")
+        name = f"{run_id}.part{index:06d}.npz"
+        path = self._file(name)
 
-    def write_signals(self, run_id: str, signals: LaneSignals, name: str | None = None, plain: bool = False) -> str:
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:
+                np.savez(f, block=block, lanes=np.array(list(lanes), dtype=str),
+                         signals=np.array(list(sim_core.SIGNALS), dtype=str))
+
+        try:
+            write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"), write)
+        except OSError as exc:
+            raise self.db.failed(exc) from None
+        return name
+
+    def read_part(self, name: str) -> LaneSignals:
+        """A checkpoint part's samples (a part an earlier version wrote is Parquet, read as a run's file)."""
+        if name.endswith(".parquet"):
+            return self.read_signals(name)
+        with np.load(self._file(name)) as part:
+            block, lanes, names = part["block"], [str(x) for x in part["lanes"]], [str(x) for x in part["signals"]]
+        row = {key: names.index(key) for key in sim_core.SIGNALS}
+        return {lane: {key: block[i, j] for key, j in row.items()} for i, lane in enumerate(lanes)}
+
+    def write_signals(self, run_id: str, signals: LaneSignals) -> str:
         """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
         import pyarrow.parquet as pq
 
-        name = name or f"{run_id}.parquet"
+        name = f"{run_id}.parquet"
         path = self._file(name)
         table = arrow_table(signals)
-        options: dict[str, Any] = {"compression": "NONE", "use_dictionary": False, "write_statistics": False} \
-            if plain else {}
         try:
             write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"),
-                              lambda tmp: pq.write_table(table, str(tmp), **options))
+                              lambda tmp: pq.write_table(table, str(tmp)))
         except OSError as exc:
             raise self.db.failed(exc) from None
         return name

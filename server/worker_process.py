@@ -87,6 +87,11 @@ def joined(chunks: list[Any]) -> Any:
     if len(chunks) == 1:
         return chunks[0]
     first = chunks[0]
+    if all(c.block is not None for c in chunks):  # one concatenation of the blocks, the signals its views
+        block = np.concatenate([c.block for c in chunks], axis=2)
+        signals = {lane: dict(zip(sim_core.SIGNALS, block[i], strict=True)) for i, lane in enumerate(first.signals)}
+        return sim_core.Chunk(first.k0, block[0, list(sim_core.SIGNALS).index("t")], signals, dict(chunks[-1].status),
+                              block)
     signals = {lane: {name: np.concatenate([c.signals[lane][name] for c in chunks]) for name in sig}
                for lane, sig in first.signals.items()}
     return sim_core.Chunk(first.k0, np.concatenate([c.t for c in chunks]), signals, dict(chunks[-1].status))
@@ -288,18 +293,15 @@ class _Job:
         chunk = run.advance(self._chunk_samples())
         if run.done:
             self.ended_wall = time.time()
-        names = list(sim_core.SIGNALS)
-        if chunk.block is not None:  # (rows in SIGNALS' order already)
-            arrays = dict(zip(chunk.signals, chunk.block, strict=True))
-        else:
-            arrays = {lane: np.stack([sig[k] for k in names]) for lane, sig in chunk.signals.items()}
+        block = chunk.block if chunk.block is not None else \
+            np.stack([[sig[k] for k in sim_core.SIGNALS] for sig in chunk.signals.values()])
         lanes = None
         now = time.monotonic()
         if not self.live or run.done or now - self._reported_at >= LANES_EVERY_S or chunk.status != \
                 self._reported_status:
             lanes = lane_report(run)
             self._reported_at, self._reported_status = now, dict(chunk.status)
-        return Samples(self.run_id, chunk.k0, len(chunk.t), arrays, run.t, lanes), chunk
+        return Samples(self.run_id, chunk.k0, len(chunk.t), block, run.t, lanes), chunk
 
     def finish(self) -> Ended | None:
         """Complete the recording; the job's ``Ended``, or None when the worker is leaving (no one to tell)."""

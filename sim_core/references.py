@@ -60,7 +60,9 @@ def _term(term: ReferenceTerm, t: Array) -> tuple[Array, Array, Array]:
 def evaluate(reference: Reference, t: Array) -> Array:
     """q_ref, q_ref', q_ref'' at times ``t`` [s]: array (3, len(t)) in [rad], [rad/s], [rad/s^2]."""
     out = np.empty((3, t.shape[0]))
-    for i, term in enumerate(reference.terms()):
+    # (the reference is its own first term: no term models built for each chunk of a live run)
+    first: ReferenceTerm = reference
+    for i, term in enumerate([first, *reference.extra]):
         if i == 0 and term.kind == "sine":  # the common case, compiled
             sine_wave(t, term.amplitude, term.frequency, term.phase, out)
             continue

@@ -53,7 +53,7 @@ from server.protocol import (
 )
 from server.services import presets
 from server.services.frame_publisher import End, Publisher
-from server.services.signal_buffer import NAMES, SignalBuffer
+from server.services.signal_buffer import SignalBuffer
 from server.services.worker_pool import BatchPool, WorkerHandle
 from server.store import ACTIVE, FINISHED, RUN_ID, LaneSignals, RunRecord, RunRow, RunStore
 
@@ -311,8 +311,8 @@ class RunManager:
                 # class, started together, do not all write their parts in the same tick
                 run.checkpoint = self.loop.time() - CHECKPOINT_S * int(run.id[:4], 16) / 0x20000
                 self._persist(run, status=run.status, started=run.started)
-            case Samples(k0=k0, signals=signals, t=t, lanes=lanes):
-                run.buffer.append(k0, signals)
+            case Samples(k0=k0, block=block, t=t, lanes=lanes):
+                run.buffer.append(k0, block)
                 run.t = t
                 if lanes is not None:
                     run.lanes = lanes
@@ -365,9 +365,7 @@ class RunManager:
 
     def _write_part_now(self, run: ActiveRun, index: int, bounds: tuple[int, int]) -> None:
         """(In a thread: the buffer only grows, so samples a .. b - 1 stay as they are while it is read.)"""
-        arrays = run.buffer.slice(*bounds)
-        part: LaneSignals = {lane: {name: arr[i] for i, name in enumerate(NAMES)} for lane, arr in arrays.items()}
-        self.store.write_part(run.id, index, part)
+        self.store.write_part(run.id, index, run.buffer.lanes, run.buffer.block(*bounds))
 
     async def _part(self, run: ActiveRun, index: int, bounds: tuple[int, int], previous: asyncio.Task[bool] | None
                     ) -> bool:
@@ -498,8 +496,11 @@ class RunManager:
 
     def view(self, run: ActiveRun | RunRow, detail: bool = True) -> dict[str, Any]:
         data = run.record()
+        scenario: dict[str, Any]
         if isinstance(run, ActiveRun):
-            scenario = run.scenario.to_data()
+            # (a list shows only the name and duration: no whole scenario as data for each of a class's runs)
+            scenario = run.scenario.to_data() if detail else \
+                {"name": run.scenario.name, "duration": run.scenario.duration}
             data["worker_pid"] = run.worker.pid if run.worker is not None and not run.finished_state else None
             data["message"] = "; ".join(m for m in (run.message, run.save_error) if m)
             data["saved"] = False

@@ -17,38 +17,40 @@ Array = NDArray[np.float64]
 
 
 class SignalBuffer:
-    """Chunks of every lane's signals as they arrive from a worker: samples 0 .. n - 1, append-only."""
+    """Chunks of every lane's signals as they arrive from a worker: samples 0 .. n - 1, append-only. A chunk is
+    one block of shape (len(lanes), len(NAMES), m): every lane's signals, lanes in ``lanes``' order."""
 
     def __init__(self, lanes: Sequence[str]) -> None:
         self.lanes = list(lanes)
         self.n = 0
         self._k0: list[int] = []
-        self._chunks: list[dict[str, Array]] = []  # lane -> (len(NAMES), m)
+        self._chunks: list[Array] = []  # (lanes, len(NAMES), m)
 
-    def append(self, k0: int, arrays: dict[str, Array]) -> None:
+    def append(self, k0: int, block: Array) -> None:
         if k0 != self.n:
             raise ValueError(f"chunk at sample {k0}, expected {self.n}")
-        m = next(iter(arrays.values())).shape[1]
+        if block.ndim != 3 or block.shape[:2] != (len(self.lanes), len(NAMES)):
+            raise ValueError(f"chunk of shape {block.shape}, expected ({len(self.lanes)}, {len(NAMES)}, m)")
         self._k0.append(k0)
-        self._chunks.append(arrays)
-        self.n += m
+        self._chunks.append(block)
+        self.n += block.shape[2]
 
-    def slice(self, a: int, b: int) -> dict[str, Array]:
-        """Samples a .. b - 1 of every lane, one (len(NAMES), b - a) array each."""
+    def block(self, a: int, b: int) -> Array:
+        """Samples a .. b - 1 of every lane in one (len(lanes), len(NAMES), b - a) array: within one chunk, a
+        view of it (a frame of one chunk is sent without a copy; nothing writes a chunk once appended)."""
         # a thread may read while the loop appends: append grows n last, so the chunks below n are all there
         b = min(b, self.n)
         if a >= b:
-            return {lane: np.zeros((len(NAMES), 0)) for lane in self.lanes}
+            return np.zeros((len(self.lanes), len(NAMES), 0))
         i = max(0, bisect.bisect_right(self._k0, a) - 1)
         j = bisect.bisect_left(self._k0, b)
-        parts: dict[str, list[Array]] = {lane: [] for lane in self.lanes}
-        for k0, chunk in zip(self._k0[i:j], self._chunks[i:j], strict=True):
-            for lane in self.lanes:
-                arr = chunk[lane]
-                lo, hi = max(a - k0, 0), min(b - k0, arr.shape[1])
-                parts[lane].append(arr[:, lo:hi])
-        # (one piece, as a frame of one chunk is: that piece, not a copy; nothing writes a chunk once appended)
-        return {lane: p[0] if len(p) == 1 else np.concatenate(p, axis=1) for lane, p in parts.items()}
+        parts = [chunk[:, :, max(a - k0, 0):min(b - k0, chunk.shape[2])]
+                 for k0, chunk in zip(self._k0[i:j], self._chunks[i:j], strict=True)]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=2)
+
+    def slice(self, a: int, b: int) -> dict[str, Array]:
+        """Samples a .. b - 1 of every lane, one (len(NAMES), b - a) array each (views of ``block``'s)."""
+        return dict(zip(self.lanes, self.block(a, b), strict=True))
 
     def lane_signals(self, lanes_status: dict[str, Any], ts: float) -> LaneSignals:
         """Everything so far as named arrays; a diverged lane ends at its divergence, as in ``Run.result``.

@@ -35,6 +35,8 @@ from server.store import RunRow
 HISTORY_VALUES = 200_000  # values per history frame (samples x lanes x signals): one encoding holds the GIL
 ENCODE_INLINE = 2_000  # frames of more samples are encoded in a thread
 _T = NAMES.index("t")
+Block = tuple[Sequence[str], Array]  # some lanes, and their signals: shape (lanes, len(NAMES), samples)
+NO_BLOCK: Block = ((), np.zeros((0, len(NAMES), 0)))
 
 
 @dataclass
@@ -81,32 +83,35 @@ class Session:
         # what every client watching this run the same way shares: one encoding of a frame per such key
         self.key = (opts.format, tuple(self.lanes), tuple(self.rows), opts.every)
 
-    def _body(self, k0: int, k1: int, arrays: dict[str, Array], tail: dict[str, Any]) -> frame_codec.Body:
-        lanes = [lane for lane in self.lanes if lane in arrays]
+    def _body(self, k0: int, k1: int, block: Block, tail: dict[str, Any]) -> frame_codec.Body:
         names = [name for name, _ in self.rows]
-        if not arrays:
+        have, values = block
+        lanes = [lane for lane in self.lanes if lane in have]
+        if not have:
             return frame_codec.body(self.opts.format, k0, k1, np.zeros(0), [], names, np.zeros((0, 0)), tail)
         first = -k0 % self.opts.every  # the index of the first sample with k % every == 0
-        t = next(iter(arrays.values()))[_T, first::self.opts.every]
+        wanted = values[:, :, first::self.opts.every]
+        t = wanted[0, _T]
         rows = [row for _, row in self.rows]
-        # one indexing per lane: its wanted rows at the wanted samples
-        values = np.concatenate([arrays[lane][rows, first::self.opts.every] for lane in lanes]) \
+        # one indexing of the block: the wanted lanes' wanted rows at the wanted samples
+        picked = wanted[np.ix_([have.index(lane) for lane in lanes], rows)].reshape(len(lanes) * len(rows), -1) \
             if rows and lanes else np.zeros((0, len(t)))
-        return frame_codec.body(self.opts.format, k0, k1, t, lanes, names, values, tail)
+        return frame_codec.body(self.opts.format, k0, k1, t, lanes, names, picked, tail)
 
-    async def send_chunk(self, k0: int, k1: int, arrays: dict[str, Array], *, history: bool, status: str,
+    async def send_chunk(self, k0: int, k1: int, block: Block, *, history: bool, status: str,
                          t_reached: float, lanes: dict[str, Any], events: list[dict[str, Any]],
                          dropped: dict[str, int] | None = None, frame: Frame | None = None) -> None:
-        """Send samples k0 .. k1 - 1; ``frame``: the one published frame they are, whose encoding is shared."""
+        """Send samples k0 .. k1 - 1 of ``block`` (its lanes, and their (lanes, NAMES, k1 - k0) signals);
+        ``frame``: the one published frame they are, whose encoding is shared."""
         body = frame.encoded.get(self.key) if frame is not None else None
         if body is None:
             metrics, lane_status = _metrics(lanes)
             tail: dict[str, Any] = {"metrics": metrics, "lane_status": lane_status, "status": status,
                                     "t_reached": t_reached, "events": events}
             if k1 - k0 > ENCODE_INLINE:  # a big frame (history) is encoded off the loop
-                body = await asyncio.to_thread(self._body, k0, k1, arrays, tail)
+                body = await asyncio.to_thread(self._body, k0, k1, block, tail)
             else:
-                body = self._body(k0, k1, arrays, tail)
+                body = self._body(k0, k1, block, tail)
             if frame is not None:
                 frame.encoded[self.key] = body
         seq = self.seq
@@ -125,7 +130,7 @@ class Session:
         await self.ws.close(code=1000, reason=end.status)
 
 
-def _stored_arrays(signals: dict[str, dict[str, Array]]) -> tuple[dict[str, Array], int]:
+def _stored_block(signals: dict[str, dict[str, Array]]) -> tuple[Block, int]:
     arrays: dict[str, Array] = {}
     n = 0
     for lane, sig in signals.items():
@@ -140,7 +145,7 @@ def _stored_arrays(signals: dict[str, dict[str, Array]]) -> tuple[dict[str, Arra
             pad = np.full((arr.shape[0], n - arr.shape[1]), np.nan)
             pad[_T] = t_all[arr.shape[1]:]
             arrays[lane] = np.concatenate([arr, pad], axis=1)
-    return arrays, n
+    return (list(arrays), np.stack(list(arrays.values())) if arrays else np.zeros((0, len(NAMES), 0))), n
 
 
 async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: StreamOptions) -> None:
@@ -149,10 +154,10 @@ async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: Strea
                                          manager.settings.frame_rate)))
     if opts.history:
         signals, _ts = await manager.signals(row.id)
-        arrays, n = await asyncio.to_thread(_stored_arrays, signals)  # (a copy of every sample: off the loop)
+        (lanes, block), n = await asyncio.to_thread(_stored_block, signals)  # (a copy of every sample: off the loop)
         for a in range(0, n, session.piece):
             b = min(a + session.piece, n)
-            await session.send_chunk(a, b, {k: v[:, a:b] for k, v in arrays.items()}, history=True,
+            await session.send_chunk(a, b, (lanes, block[:, :, a:b]), history=True,
                                      status=row.status, t_reached=row.t, lanes=row.lanes, events=[])
     await session.send_end(End(row.status, row.t, row.message, row.lanes, row.events))
 
@@ -170,8 +175,8 @@ async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -
     if session.opts.history:
         for a in range(0, start, session.piece):
             b = min(a + session.piece, start)
-            arrays = await asyncio.to_thread(run.buffer.slice, a, b)  # (a copy: off the loop)
-            await session.send_chunk(a, b, arrays, history=True, status=run.status, t_reached=run.t,
+            block = await asyncio.to_thread(run.buffer.block, a, b)  # (a copy: off the loop)
+            await session.send_chunk(a, b, (run.buffer.lanes, block), history=True, status=run.status, t_reached=run.t,
                                      lanes=run.lanes, events=[])
     while True:
         await sub.wake.wait()
@@ -182,8 +187,9 @@ async def _pump(session: Session, run: ActiveRun, sub: Subscriber, start: int) -
             events = [e for f in frames for e in f.events]
             # one frame, as a client that keeps up takes them: its encoding is shared with the run's other clients
             shared = last if len(frames) == 1 else None
-            arrays = run.buffer.slice(k0, k1) if shared is None or session.key not in shared.encoded else {}
-            await session.send_chunk(k0, k1, arrays, history=False, status=last.status, t_reached=last.t,
+            samples = (run.buffer.lanes, run.buffer.block(k0, k1)) \
+                if shared is None or session.key not in shared.encoded else NO_BLOCK
+            await session.send_chunk(k0, k1, samples, history=False, status=last.status, t_reached=last.t,
                                      lanes=last.lanes, events=events, dropped=dropped, frame=shared)
         if sub.end is not None and not sub.frames:
             await session.send_end(sub.end)

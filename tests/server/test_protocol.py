@@ -22,9 +22,9 @@ def messages() -> list[object]:
     scenario = sim_core.preset("C3", overrides={"duration": 0.05})
     run = sim_core.Run(scenario, keep=False)
     chunk = run.advance(20)
-    arrays = {lane: np.stack([sig[k] for k in sim_core.SIGNALS]) for lane, sig in chunk.signals.items()}
+    block = np.stack([[sig[k] for k in sim_core.SIGNALS] for sig in chunk.signals.values()])
     retuned = run.retune({"lanes.adrc.omega": 300.0})
-    samples = Samples("0123456789abcdef", chunk.k0, len(chunk.t), arrays, run.t, lane_report(run))
+    samples = Samples("0123456789abcdef", chunk.k0, len(chunk.t), block, run.t, lane_report(run))
     return [
         Start("0123456789abcdef", scenario, Settings().limits, "live", ({"lanes.adrc.kp": 20.0},), 1.0),
         Patch(3, {"lanes.adrc.omega": 300.0}), protocol.Pause(4), protocol.Resume(5), protocol.Rate(6, 2.0),
@@ -46,12 +46,11 @@ def test_every_message_is_declared_and_survives_pickling() -> None:
         assert type(back) is type(msg)
         for f in dataclasses.fields(msg):  # type: ignore[arg-type]
             a, b = getattr(msg, f.name), getattr(back, f.name)
-            if isinstance(a, dict) and a and all(isinstance(v, np.ndarray) for v in a.values()):
-                assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+            if isinstance(a, np.ndarray):
+                assert a.shape == b.shape and np.array_equal(a, b)
             elif isinstance(a, tuple) and a and all(isinstance(v, Samples) for v in a):
                 assert [(v.run, v.k0, v.n, v.t, v.lanes) for v in a] == [(v.run, v.k0, v.n, v.t, v.lanes) for v in b]
-                assert all(np.array_equal(v.signals[k], w.signals[k]) for v, w in zip(a, b, strict=True)
-                           for k in v.signals)
+                assert all(np.array_equal(v.block, w.block) for v, w in zip(a, b, strict=True))
             else:
                 assert a == b, f.name
         with pytest.raises(dataclasses.FrozenInstanceError):

@@ -24,6 +24,11 @@ def signals() -> dict[str, dict[str, np.ndarray]]:
     return {name: dict(lane.signals or {}) for name, lane in result.lanes.items()}
 
 
+def block(sig: dict[str, dict[str, np.ndarray]]) -> tuple[list[str], np.ndarray]:
+    """The lanes and their signals as one (lanes, SIGNALS, n) block, as a live run's buffer holds them."""
+    return list(sig), np.stack([[lane[key] for key in sim_core.SIGNALS] for lane in sig.values()])
+
+
 def test_index_round_trip_newest_first(tmp_path: Path) -> None:
     store = Store(tmp_path)
     assert store.journal_mode == "wal"
@@ -152,12 +157,11 @@ def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path
     store = Store(tmp_path)
     store.runs.insert(row("00000000000000d1", "running"))
     sig = signals()
-    first = {lane: {k: v[:120] for k, v in s.items()} for lane, s in sig.items()}
-    second = {lane: {k: v[120:] for k, v in s.items()} for lane, s in sig.items()}
-    assert store.runs.write_part("00000000000000d1", 0, first) == "00000000000000d1.part000000.parquet"
-    store.runs.write_part("00000000000000d1", 1, second)
-    assert store.runs.parts("00000000000000d1") == ["00000000000000d1.part000000.parquet",
-                                               "00000000000000d1.part000001.parquet"]
+    lanes, whole = block(sig)
+    assert store.runs.write_part("00000000000000d1", 0, lanes, whole[:, :, :120]) == "00000000000000d1.part000000.npz"
+    store.runs.write_part("00000000000000d1", 1, lanes, whole[:, :, 120:])
+    assert store.runs.parts("00000000000000d1") == ["00000000000000d1.part000000.npz",
+                                               "00000000000000d1.part000001.npz"]
     store.close()
 
     again = Store(tmp_path)
@@ -170,8 +174,10 @@ def _assert_joined(store: Store, run_id: str, status: str, sig: dict[str, dict[s
     got = store.runs.get(run_id)
     assert got is not None and got.status == status and got.signals == f"{run_id}.parquet"
     back = store.runs.read_signals(got.signals)
+    assert list(back) == list(sig)
     for lane in sig:
-        np.testing.assert_array_equal(back[lane]["u"], sig[lane]["u"])
+        for key in sim_core.SIGNALS:
+            np.testing.assert_array_equal(back[lane][key], sig[lane][key])
     assert store.runs.parts(run_id) == []  # joined, then removed
 
 
@@ -181,7 +187,7 @@ def test_restart_joins_the_parts_of_a_run_that_ended_before_its_file_was_written
     store = Store(tmp_path)
     store.runs.insert(row("00000000000000d2", "running"))
     sig = signals()
-    store.runs.write_part("00000000000000d2", 0, sig)
+    store.runs.write_part("00000000000000d2", 0, *block(sig))
     store.runs.update("00000000000000d2", status="completed")
     store.runs.insert(row("00000000000000d3", "completed"))  # a finished run with neither parts nor signals
     store.close()

@@ -219,7 +219,8 @@ def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
     for run_id in (ids[0], ids[2]):  # every sample once, in order, as the engine gives it
         mine = [s for f in frames for s in f.samples if s.run == run_id]
         assert [s.k0 for s in mine] == list(np.cumsum([0] + [s.n for s in mine[:-1]]))
-        u = np.concatenate([s.signals["adrc"][list(sim_core.SIGNALS).index("u")] for s in mine])
+        u = np.concatenate([s.block[list(scenario.lanes).index("adrc"), list(sim_core.SIGNALS).index("u")]
+                            for s in mine])
         np.testing.assert_array_equal(u, expected["u"])
     # one message per tick carries the chunks of every job then due: the jobs share a frame grid
     assert max(len(f.samples) for f in frames) == 3

@@ -97,7 +97,7 @@ def test_a_stalled_client_loses_old_frames_and_is_told_without_stalling_the_run(
             t = (k0 + np.arange(m)) * sc.ts
             arrays = {lane: np.vstack([t if name == "t" else np.full(m, 1.0) for name in NAMES])
                       for lane in ("adrc", "mfc")}
-            run.buffer.append(k0, arrays)
+            run.buffer.append(k0, np.stack(list(arrays.values())))
             run.publisher.changed(run.buffer.n, run.buffer.n * sc.ts, "running", {})
 
         push(0, 100)

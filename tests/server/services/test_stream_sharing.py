@@ -74,7 +74,7 @@ def push(run: ActiveRun, k0: int, m: int, event: dict[str, Any] | None = None) -
     arrays = {lane: np.vstack([k * ts if name == "t" else k + 1000.0 * i + 0.25 * j + 1 / 3
                                for i, name in enumerate(NAMES)]) for j, lane in enumerate(LANES)}
     arrays["mfc"][NAMES.index("u"), 0] = np.nan
-    run.buffer.append(k0, arrays)
+    run.buffer.append(k0, np.stack([arrays[lane] for lane in LANES]))
     if event is not None:
         run.publisher.event(event)
     run.publisher.changed(run.buffer.n, run.buffer.n * ts, "running", {})
