@@ -89,9 +89,8 @@ def joined(chunks: list[Any]) -> Any:
     first = chunks[0]
     if all(c.block is not None for c in chunks):  # one concatenation of the blocks, the signals its views
         block = np.concatenate([c.block for c in chunks], axis=2)
-        signals = {lane: dict(zip(sim_core.SIGNALS, block[i], strict=True)) for i, lane in enumerate(first.signals)}
-        return sim_core.Chunk(first.k0, block[0, list(sim_core.SIGNALS).index("t")], signals, dict(chunks[-1].status),
-                              block)
+        lanes = {lane: sim_core.BlockRows(block[i]) for i, lane in enumerate(first.signals)}
+        return sim_core.Chunk(first.k0, lanes[next(iter(lanes))]["t"], lanes, dict(chunks[-1].status), block)
     signals = {lane: {name: np.concatenate([c.signals[lane][name] for c in chunks]) for name in sig}
                for lane, sig in first.signals.items()}
     return sim_core.Chunk(first.k0, np.concatenate([c.t for c in chunks]), signals, dict(chunks[-1].status))

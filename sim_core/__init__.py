@@ -13,7 +13,7 @@ from .exceptions import Pm1rError, RunStateError, ScenarioError, UnknownPresetEr
 from .metrics import METRICS, UNITS, lane_metrics
 from .presets import DEFAULT_PRESET, PRESETS, preset
 from .readable import simulate_readable
-from .results import SIGNALS, Chunk, LaneResult, Result
+from .results import SIGNALS, BlockRows, Chunk, LaneResult, Result
 from .run import Run, simulate
 from .scenario import Limits, Scenario, validate, with_overrides
 from .sweep import Sweep, SweepResult, run_sweep
@@ -22,7 +22,8 @@ from .warmup import warm_up
 __version__ = "0.1.0"
 
 __all__ = [
-    "DEFAULT_PRESET", "METRICS", "PRESETS", "SIGNALS", "UNITS", "Chunk", "LaneResult", "Limits", "Pm1rError",
+    "DEFAULT_PRESET", "METRICS", "PRESETS", "SIGNALS", "UNITS", "BlockRows", "Chunk", "LaneResult", "Limits",
+    "Pm1rError",
     "Result", "Run", "RunStateError", "Scenario", "ScenarioError", "Sweep", "SweepResult", "UnknownPresetError",
     "lane_metrics", "preset", "run_sweep", "simulate", "simulate_many", "simulate_readable", "validate",
     "warm_up", "with_overrides",

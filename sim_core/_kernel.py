@@ -44,9 +44,9 @@ RESYNC = 64  # samples between full sines of the lane kernel's carried sin and c
 A_IAE, A_IAE_T, A_ISE, A_ITAE, A_ISE_E, A_MAXE, A_MAXE_T, A_TV, A_NSAT, A_N = range(10)
 NA = 10
 
-# recorded signals OUT[lane, :, i]
-O_Q, O_DQ, O_Y, O_U, O_UCMD, O_DHAT, O_DTRUE, O_DTOT, O_QM, O_DQM, O_E = range(11)
-O_ERR, O_ERR_T, O_QL, O_I = range(11, 15)  # derived in the loop, where they cost no latency: e, e_true, eta qm, i
+# recorded signals OUT[lane, :, i], in the order of SIGNALS (from q on: a run copies them as one block of rows);
+# e, e_true, q_link = eta qm and the current are derived in the loop, where they cost no latency
+O_Q, O_DQ, O_Y, O_U, O_UCMD, O_ERR, O_ERR_T, O_DHAT, O_DTRUE, O_DTOT, O_QM, O_DQM, O_QL, O_I, O_E = range(15)
 NO = 15
 
 CTRL_ADRC, CTRL_MFC, CTRL_PD = 0, 1, 2

@@ -66,6 +66,12 @@ def evaluate(reference: Reference, t: Array) -> Array:
         if i == 0 and term.kind == "sine":  # the common case, compiled
             sine_wave(t, term.amplitude, term.frequency, term.phase, out)
             continue
+        if term.kind == "constant":  # (no arrays of a constant and its zero derivatives)
+            if i == 0:
+                out[0], out[1:] = term.amplitude, 0.0
+            else:
+                out[0] += term.amplitude
+            continue
         r, dr, ddr = _term(term, t)
         if i == 0:
             out[0], out[1], out[2] = r, dr, ddr

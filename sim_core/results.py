@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -95,6 +96,26 @@ class Result:
         return self.to_arrow().to_pandas()
 
 
+class BlockRows(Mapping[str, Array]):
+    """One lane's signals as the rows of its (len(SIGNALS), n) block, by name: each row's view made when it is
+    asked for (a live run's chunk, 30 a second, is mostly sent as its block and never read by name)."""
+
+    __slots__ = ("rows",)
+
+    def __init__(self, rows: Array) -> None:
+        self.rows = rows
+
+    def __getitem__(self, key: str) -> Array:
+        row: Array = self.rows[_ROW_OF[key]]
+        return row
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(SIGNALS)
+
+    def __len__(self) -> int:
+        return len(SIGNALS)
+
+
 @dataclass
 class Chunk:
     """Signals of samples k0 .. k0 + n - 1 of every lane (``signals[lane][name]``). ``block``, when there is
@@ -103,9 +124,11 @@ class Chunk:
 
     k0: int
     t: Array
-    signals: dict[str, dict[str, Array]]
+    signals: Mapping[str, Mapping[str, Array]]
     status: dict[str, str] = field(default_factory=dict)
     block: Array | None = None
 
 
-__all__ = ["SIGNALS", "Chunk", "LaneResult", "Result"]
+_ROW_OF = {name: i for i, name in enumerate(SIGNALS)}
+
+__all__ = ["SIGNALS", "BlockRows", "Chunk", "LaneResult", "Result"]

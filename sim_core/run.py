@@ -21,16 +21,18 @@ from .batch import (
 from .controllers import ADRC
 from .controllers.adrc import N_MAX
 from .exceptions import RunStateError, ScenarioError
-from .results import SIGNALS, Chunk, LaneResult, Result
+from .results import SIGNALS, BlockRows, Chunk, LaneResult, Result
 from .scenario import DEFAULT_LIMITS, Limits, Scenario, with_overrides
 
 # the rows of a chunk's block (SIGNALS' order): the time, the reference and its derivatives, the kernel's columns
 _NAMES = list(SIGNALS)
 _ROW_T = _NAMES.index("t")
-_ROWS_REF = [_NAMES.index(key) for key in ("q_ref", "dq_ref", "ddq_ref")]
-_ROWS_OUT = [_NAMES.index(key) for key in OUT_COLS]
-_OUT_OF_ROWS = list(OUT_COLS.values())
-assert sorted([_ROW_T, *_ROWS_REF, *_ROWS_OUT]) == list(range(len(_NAMES)))  # every signal, once
+_ROWS_REF = slice(_NAMES.index("q_ref"), _NAMES.index("q_ref") + 3)
+_ROWS_OUT = slice(_NAMES.index("q"), _NAMES.index("q") + kn.NO)
+# the reference's rows and the kernel's columns in SIGNALS' order: each is copied as one slice of rows
+assert _NAMES[_ROWS_REF] == ["q_ref", "dq_ref", "ddq_ref"]
+assert [OUT_COLS[key] for key in _NAMES[_ROWS_OUT]] == list(range(kn.NO))
+assert _NAMES[_ROW_T] == "t" and len(_NAMES) == 1 + 3 + kn.NO  # every signal, once
 
 
 class Run:
@@ -94,19 +96,17 @@ class Run:
         block = np.empty((len(self.names), len(SIGNALS), n))
         block[:, _ROW_T] = t
         block[:, _ROWS_REF] = ref
-        block[:, _ROWS_OUT] = out[:, _OUT_OF_ROWS]
-        chunk = Chunk(self.k, t, {}, {}, block)
-        for i, name in enumerate(self.names):
-            sig = dict(zip(SIGNALS, block[i], strict=True))
-            if self._status[i, 0] != kn.STATUS_OK:  # nothing after the divergence is a signal
+        block[:, _ROWS_OUT] = out
+        ok = [s == kn.STATUS_OK for s in self._status[:, 0].tolist()]
+        for i in range(len(self.names)):
+            if not ok[i]:  # nothing after the divergence is a signal (but the time and the reference)
                 first_bad = 0 if before[i] != kn.STATUS_OK else int(self._status[i, 1]) - self.k + 1
-                for key, arr in sig.items():
-                    if key not in ("t", "q_ref", "dq_ref", "ddq_ref"):
-                        arr[first_bad:] = np.nan
-            chunk.signals[name] = sig
-            chunk.status[name] = "diverged" if self._status[i, 0] != kn.STATUS_OK else "running"
+                block[i, _ROWS_OUT, first_bad:] = np.nan
+        chunk = Chunk(self.k, t, {name: BlockRows(block[i]) for i, name in enumerate(self.names)},
+                      {name: "running" if good else "diverged" for name, good in zip(self.names, ok, strict=True)},
+                      block)
         self.k += n
-        self._all_diverged = bool(np.all(self._status[:, 0] != kn.STATUS_OK))
+        self._all_diverged = not any(ok)
         if self._keep:
             self._chunks.append(chunk)
         return chunk
