@@ -33,8 +33,8 @@ from server.errors import StorageError
 
 T = TypeVar("T")
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
-# a run's file, or a checkpoint part (NumPy's .npz since parts are blocks; Parquet as an earlier version wrote them)
-_SIGNALS = r"[0-9a-f]{16}(\.parquet|\.part[0-9]{6}\.(npz|parquet))"
+# a run's file, or a checkpoint part (.npy since parts are blocks; Parquet as an earlier version wrote them)
+_SIGNALS = r"[0-9a-f]{16}(\.parquet|\.part[0-9]{6}\.(npy|parquet))"
 SIGNAL_FILE = re.compile(rf"^{_SIGNALS}$")
 # what a write in progress looks like: a signal file's temporary name, a worker's unfinished recording
 SWEEP_TEMP_FILE = re.compile(r"^\.[0-9a-f]{16}\.parquet\.[0-9]+\.tmp$")  # a sweep table being written
@@ -457,18 +457,20 @@ class RunStore:
 
     def write_part(self, run_id: str, index: int, lanes: Sequence[str], block: NDArray[np.float64]) -> str:
         """Checkpoint some samples of a running run, so a crash of the server does not lose them: its block of
-        shape (lanes, len(SIGNALS), n) as it is, in an uncompressed ``.npz`` with the lanes' and signals' names
-        (a tenth of the CPU of even plain Parquet: the parts of 32 live runs were the largest cost of the
-        server; they are removed once the run is saved, and joined into the run's file after a crash)."""
+        shape (lanes, len(SIGNALS), n) as it is, after its lanes' and signals' names, three arrays one after the
+        other in a ``.npy`` file (a tenth of the CPU of even plain Parquet, and no zip's checksum: the parts of 32
+        live runs were the largest cost of the server; they are removed once the run is saved, and joined into
+        the run's file after a crash)."""
         if block.shape[:2] != (len(lanes), len(sim_core.SIGNALS)):
             raise ValueError(f"a part of shape {block.shape} for lanes {list(lanes)}")
-        name = f"{run_id}.part{index:06d}.npz"
+        name = f"{run_id}.part{index:06d}.npy"
         path = self._file(name)
 
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as f:
-                np.savez(f, block=block, lanes=np.array(list(lanes), dtype=str),
-                         signals=np.array(list(sim_core.SIGNALS), dtype=str))
+                np.save(f, np.array(list(lanes), dtype=str))
+                np.save(f, np.array(list(sim_core.SIGNALS), dtype=str))
+                np.save(f, block)
 
         try:
             write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"), write)
@@ -480,8 +482,9 @@ class RunStore:
         """A checkpoint part's samples (a part an earlier version wrote is Parquet, read as a run's file)."""
         if name.endswith(".parquet"):
             return self.read_signals(name)
-        with np.load(self._file(name)) as part:
-            block, lanes, names = part["block"], [str(x) for x in part["lanes"]], [str(x) for x in part["signals"]]
+        with open(self._file(name), "rb") as f:
+            lanes, names = [str(x) for x in np.load(f)], [str(x) for x in np.load(f)]
+            block = np.load(f)
         row = {key: names.index(key) for key in sim_core.SIGNALS}
         return {lane: {key: block[i, j] for key, j in row.items()} for i, lane in enumerate(lanes)}
 

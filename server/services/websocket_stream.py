@@ -82,20 +82,30 @@ class Session:
 
         # what every client watching this run the same way shares: one encoding of a frame per such key
         self.key = (opts.format, tuple(self.lanes), tuple(self.rows), opts.every)
+        self._picks: dict[tuple[str, ...], tuple[list[str], Any]] = {}  # a block's lanes -> what this client takes
+
+    def _pick(self, have: Sequence[str]) -> tuple[list[str], Any]:
+        """The lanes of a block with these lanes that this client wants, and the index of their wanted rows."""
+        key = tuple(have)
+        pick = self._picks.get(key)
+        if pick is None:
+            lanes = [lane for lane in self.lanes if lane in have]
+            rows = [row for _, row in self.rows]
+            index = np.ix_([key.index(lane) for lane in lanes], rows) if lanes and rows else None
+            pick = self._picks[key] = (lanes, index)
+        return pick
 
     def _body(self, k0: int, k1: int, block: Block, tail: dict[str, Any]) -> frame_codec.Body:
         names = [name for name, _ in self.rows]
         have, values = block
-        lanes = [lane for lane in self.lanes if lane in have]
         if not have:
             return frame_codec.body(self.opts.format, k0, k1, np.zeros(0), [], names, np.zeros((0, 0)), tail)
+        lanes, index = self._pick(have)
         first = -k0 % self.opts.every  # the index of the first sample with k % every == 0
         wanted = values[:, :, first::self.opts.every]
         t = wanted[0, _T]
-        rows = [row for _, row in self.rows]
         # one indexing of the block: the wanted lanes' wanted rows at the wanted samples
-        picked = wanted[np.ix_([have.index(lane) for lane in lanes], rows)].reshape(len(lanes) * len(rows), -1) \
-            if rows and lanes else np.zeros((0, len(t)))
+        picked = wanted[index].reshape(len(lanes) * len(names), -1) if index is not None else np.zeros((0, len(t)))
         return frame_codec.body(self.opts.format, k0, k1, t, lanes, names, picked, tail)
 
     async def send_chunk(self, k0: int, k1: int, block: Block, *, history: bool, status: str,

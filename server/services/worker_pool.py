@@ -51,25 +51,32 @@ def describe_exit(code: int | None) -> str:
     return f"the worker process exited with code {code}"
 
 
-def take_messages(buf: bytearray) -> list[Any]:
-    """The whole messages at the head of ``buf``, removed from it, framed as ``multiprocessing.Connection.send``
-    frames them: a big-endian int32 length (-1: a uint64 length follows), then the pickle."""
-    messages, at = [], 0
-    while len(buf) - at >= 4:
-        (size,) = struct.unpack_from("!i", buf, at)
+def read_messages(view: memoryview) -> tuple[list[Any], int]:
+    """The whole messages at the head of ``view`` and the bytes they took, framed as
+    ``multiprocessing.Connection.send`` frames them: a big-endian int32 length (-1: a uint64 length follows),
+    then the pickle."""
+    messages, at, end = [], 0, len(view)
+    while end - at >= 4:
+        (size,) = struct.unpack_from("!i", view, at)
         head = 4
         if size == -1:
-            if len(buf) - at < 12:
+            if end - at < 12:
                 break
-            (size,) = struct.unpack_from("!Q", buf, at + 4)
+            (size,) = struct.unpack_from("!Q", view, at + 4)
             head = 12
-        if len(buf) - at < head + size:
+        if end - at < head + size:
             break
-        with memoryview(buf) as view:
-            messages.append(pickle.loads(view[at + head:at + head + size]))
+        messages.append(pickle.loads(view[at + head:at + head + size]))
         at += head + size
-    if at:
-        del buf[:at]
+    return messages, at
+
+
+def take_messages(buf: bytearray) -> list[Any]:
+    """The whole messages at the head of ``buf``, removed from it (``read_messages``)."""
+    with memoryview(buf) as view:
+        messages, used = read_messages(view)
+    if used:
+        del buf[:used]
     return messages
 
 
@@ -122,10 +129,15 @@ class WorkerHandle:
             return False
         except OSError:
             got = 0
-        if got:
+        if self._pending or not got:
             with memoryview(self._read) as view:
                 self._pending += view[:got]
-        for report in self._messages():
+            reports = take_messages(self._pending)
+        else:  # (the common case, whole messages: read where they were read to, not copied on first)
+            with memoryview(self._read) as view, view[:got] as fresh:
+                reports, used = read_messages(fresh)
+                self._pending += fresh[used:]
+        for report in reports:
             self._on_message(self, report)
         if not got:  # EOF: the child closed its end (it exited, or is about to)
             self._gone()
@@ -135,9 +147,6 @@ class WorkerHandle:
         """(On the loop, once the process has exited.) Handle what is left in its pipe, to the end."""
         while not self._out.closed and self._readable():
             pass
-
-    def _messages(self) -> list[Report]:
-        return take_messages(self._pending)
 
     def _gone(self) -> None:
         """(On the loop.) Stop reading; wait for the process in a thread, then report how it ended."""

@@ -37,7 +37,7 @@ from server import cli
 from server.errors import StorageError
 from server.store import Store
 
-COMPLETE_FILE = re.compile(r"^[0-9a-f]{16}(\.parquet|\.part[0-9]{6}\.npz|\.rrd)$")
+COMPLETE_FILE = re.compile(r"^[0-9a-f]{16}(\.parquet|\.part[0-9]{6}\.npy|\.rrd)$")
 
 
 # ------------------------------------------------------------------------------------------- helpers
@@ -337,7 +337,7 @@ def test_a_restart_keeps_every_finished_run_and_marks_live_ones_interrupted(serv
     # a server killed mid-run (SIGKILL): at the next start its live run is interrupted with its progress and
     # signals as last checkpointed; its worker, left without a server, completes the recording and leaves
     lost = srv.create(preset="demo", mode="live", overrides={"duration": 120})
-    wait_for((data / "runs" / f"{lost['id']}.part000000.npz").exists, "the live run's first checkpoint")
+    wait_for((data / "runs" / f"{lost['id']}.part000000.npy").exists, "the live run's first checkpoint")
     pid = srv.run(lost["id"])["worker_pid"]
     srv.stop(signal.SIGKILL)
     wait_for(lambda: _gone(pid), "the live worker to finish its recording and leave")

@@ -11,7 +11,7 @@ import pytest
 
 import sim_core
 from server.errors import StorageError
-from server.store import COLUMNS, RunRow, Store
+from server.store import COLUMNS, RunRow, Store, arrow_table
 
 
 def row(run_id: str, status: str = "queued") -> RunRow:
@@ -158,14 +158,29 @@ def test_restart_joins_the_checkpoint_parts_of_an_interrupted_run(tmp_path: Path
     store.runs.insert(row("00000000000000d1", "running"))
     sig = signals()
     lanes, whole = block(sig)
-    assert store.runs.write_part("00000000000000d1", 0, lanes, whole[:, :, :120]) == "00000000000000d1.part000000.npz"
+    assert store.runs.write_part("00000000000000d1", 0, lanes, whole[:, :, :120]) == "00000000000000d1.part000000.npy"
     store.runs.write_part("00000000000000d1", 1, lanes, whole[:, :, 120:])
-    assert store.runs.parts("00000000000000d1") == ["00000000000000d1.part000000.npz",
-                                               "00000000000000d1.part000001.npz"]
+    assert store.runs.parts("00000000000000d1") == ["00000000000000d1.part000000.npy",
+                                               "00000000000000d1.part000001.npy"]
     store.close()
 
     again = Store(tmp_path)
     _assert_joined(again, "00000000000000d1", "interrupted", sig)
+    again.close()
+
+
+def test_restart_joins_checkpoint_parts_an_earlier_version_wrote_as_parquet(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.runs.insert(row("00000000000000d4", "running"))
+    sig = signals()
+    first = {lane: {k: v[:120] for k, v in s.items()} for lane, s in sig.items()}
+    pq.write_table(arrow_table(first), str(store.signal_dir / "00000000000000d4.part000000.parquet"))
+    lanes, whole = block(sig)
+    store.runs.write_part("00000000000000d4", 1, lanes, whole[:, :, 120:])
+    store.close()
+
+    again = Store(tmp_path)
+    _assert_joined(again, "00000000000000d4", "interrupted", sig)
     again.close()
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from server.services.worker_pool import take_messages
+from server.services.worker_pool import read_messages, take_messages
 
 
 def sent_bytes(messages: list[Any]) -> bytes:
@@ -62,3 +62,12 @@ def test_a_partial_message_waits_for_the_rest() -> None:
     buf += data[-1:]
     (arr,) = take_messages(buf)
     assert np.array_equal(arr, np.arange(1000.0)) and not buf
+
+
+def test_messages_read_in_place_say_how_many_bytes_they_took() -> None:
+    first, second = sent_bytes(["one"]), sent_bytes([np.arange(1000.0)])
+    data = first + second
+    got, used = read_messages(memoryview(data[:-1]))
+    assert got == ["one"] and used == len(first)  # the rest waits, whole
+    got, used = read_messages(memoryview(data))
+    assert got[0] == "one" and np.array_equal(got[1], np.arange(1000.0)) and used == len(data)
