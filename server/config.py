@@ -51,6 +51,9 @@ class Settings(BaseSettings):
         default_factory=_default_workers, description="processes in the batch pool"
     )
     warm_workers: bool = Field(True, description="start the batch pool and a spare live worker at start-up")
+    preload_analysis: bool = Field(
+        True, description="import python-control in a thread at start-up (2-4 s of CPU), so that the first analysis "
+        "does not wait for it")
     web_dir: Path = Field(
         default_factory=_default_web_dir, description="the dashboard's files (index.html, node_modules/uplot); by "
         "default the source checkout's web/, which an installed wheel does not contain"

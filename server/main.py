@@ -71,7 +71,8 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # python-control's imports take seconds: in a thread from now on, not in a first analysis, and not before
         # the server answers (an analysis asked for sooner waits for the same import); what they leave in memory is
         # frozen out of the collector's way once they are done
-        preload = asyncio.create_task(asyncio.to_thread(preload_analysis))
+        preload = asyncio.create_task(asyncio.to_thread(preload_analysis) if chosen.preload_analysis
+                                      else asyncio.sleep(0))
         preload.add_done_callback(lambda _: gc.freeze())
         await manager.start()
         app.state.sweeps = sweeps = SweepManager(chosen, store.sweeps)

@@ -63,12 +63,14 @@ def recorded_lanes(path: Path) -> set[str]:
 
 
 class Served:
-    """``pm1r serve`` in a subprocess on its own data directory; ``env`` adds PM1R_* settings."""
+    """``pm1r serve`` in a subprocess on its own data directory; ``env`` adds PM1R_* settings. Its python-control
+    is imported at its first analysis, not at its start (``PM1R_PRELOAD_ANALYSIS``): the suite starts about 40
+    servers, and most never analyse."""
 
     def __init__(self, data_dir: Path, log: Path, env: dict[str, str] | None = None) -> None:
         self.data_dir = data_dir
         self.log = log
-        self.env = {**os.environ, **(env or {})}
+        self.env = {**os.environ, "PM1R_PRELOAD_ANALYSIS": "false", **(env or {})}
         self.proc: subprocess.Popen[bytes] | None = None
 
     def start(self) -> Served:
