@@ -12,6 +12,11 @@ import { analysisGuide } from './learn.js';
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
 const DELAY_MS = 15; // a dragged slider asks at most once per this; an answer overtaken by a newer one is dropped
 const SAT_LIMIT = 0.01; // saturated in more than this fraction of its samples: not linear (the answer's own wins)
+// the saturation is judged once a live run has covered this much of its time (or ended): over its first instants a
+// start's transient saturates most samples, which says nothing of the loop. Once said of a live run, the notice
+// stays until the run ends (its share so far crosses the limit back and forth; each time the notice came or went,
+// it moved the controllers' card below it), then the run's final figures decide.
+const SAT_JUDGED_AFTER_S = 1;
 const W = 320;
 const H = 170;
 const PAD = { l: 44, r: 8, t: 18, b: 26 };
@@ -105,7 +110,10 @@ export class AnalysisPanel {
   /** The run on screen: its voltage saturation per lane (metrics.sat_frac) and how far its true output q went
    * (scanned as the samples arrive) say whether the linear view describes it. */
   setRun(run) {
-    const sat = Object.fromEntries(Object.entries(run?.metrics ?? {}).map(([lane, m]) => [lane, m?.sat_frac ?? 0]));
+    const judged = run && (run.finished || run.tReached >= Math.min(SAT_JUDGED_AFTER_S, run.duration || Infinity));
+    this.runOn = run && !run.finished ? run.id : null;
+    const sat = judged
+      ? Object.fromEntries(Object.entries(run?.metrics ?? {}).map(([lane, m]) => [lane, m?.sat_frac ?? 0])) : {};
     const moved = this.scan(run);
     if (!moved && JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
     this.satFrac = sat;
@@ -184,6 +192,8 @@ export class AnalysisPanel {
   showNotice() {
     const lanes = Object.keys({ ...this.satFrac, ...(this.extent ?? {}) })
       .map((lane) => [lane, this.reasons(lane)]).filter(([, why]) => why);
+    if (!lanes.length && this.noticeFor && this.noticeFor === this.runOn) return; // (said of this live run: it stays)
+    this.noticeFor = lanes.length ? this.runOn : null;
     if (!lanes.length) {
       this.notice.hidden = true;
       this.notice.textContent = '';

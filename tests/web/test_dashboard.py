@@ -630,6 +630,52 @@ def test_a_long_drag_retunes_the_run_with_paced_address_writes_and_patches(page:
     stop(page, server, run_id)
 
 
+WATCH_TOPS = """() => {
+    // the positions the header's bottom, the scenario panel and the controllers' card take, in turn, at each frame
+    window.tops = { header: [], scenario: [], lanes: [] };
+    const keep = (key, y) => { const seen = window.tops[key]; if (seen[seen.length - 1] !== y) seen.push(y); };
+    const look = () => {
+        keep('header', Math.round(document.querySelector('header.top').getBoundingClientRect().bottom));
+        for (const id of ['scenario', 'lanes']) {
+            keep(id, Math.round(document.getElementById(id).getBoundingClientRect().top));
+        }
+        window.watching = requestAnimationFrame(look);
+    };
+    look();
+}"""
+
+
+def test_starting_a_run_moves_none_of_the_controls(browser: Any, server: Served) -> None:
+    """While a run starts the scenario panel stays where it is: a waiting status line may not wrap the bar (at 1,400
+    px it did, for a moment). The controllers' card, under the analysis, moves at most once, when the analysis
+    says the linear view does not describe the run: it judges no saturation from the run's first instants (its
+    notice came and went, and moved the card under a pointer about to press a slider)."""
+    context = browser.new_context(viewport={"width": 1400, "height": 900})
+    context.set_default_timeout(DEADLINE_S * 1000)
+    try:
+        page = context.new_page()
+        page.goto(server.base + "/")
+        page.wait_for_selector("body[data-ready='1']")
+        page.wait_for_function("() => window.pm1r.analysis.drawn > 0")
+        drawn = page.evaluate("() => window.pm1r.analysis.drawn")
+        page.select_option("#pace", "5")  # (the whole demo in a few seconds; the analysis asked again)
+        page.wait_for_function("n => window.pm1r.analysis.drawn > n && "
+                               "window.pm1r.analysis.seq === window.pm1r.analysis.answered", arg=drawn)
+        page.evaluate(WATCH_TOPS)
+        start(page)
+        reached(page, 1.5)
+        tops = page.evaluate("() => { cancelAnimationFrame(window.watching); "
+                             "return window.tops; }")
+        assert len(tops["header"]) == len(tops["scenario"]) == 1, f"moved while the run started: {tops}"
+        assert len(tops["lanes"]) <= 2, f"moved more than once while the run started: {tops}"
+        # the saturation is judged later in the run: the demo's MFC lane hits its voltage limit under the load
+        page.wait_for_function("() => window.pm1r.phase === 'finished'")
+        notice = page.locator("#analysis .analysis-notice")
+        assert notice.is_visible() and "MFC (saturated" in notice.inner_text()
+    finally:
+        context.close()
+
+
 def test_the_status_live_region_speaks_only_when_the_status_changes(page: Any, server: Served) -> None:
     page.evaluate("""() => {
         window.spoken = [];

@@ -44,11 +44,15 @@ export function mount(root, store, { session }) {
     pause.disabled = status === 'queued' || !live(s.phase); // a run that has not started cannot pause yet
     if (status === 'queued') {
       // never "running t = 0.00" for a run that waits: what it waits for, and how long so far
+      // (the reason's words before its explanation in brackets, which the line's tooltip gives whole: a longer line
+      // would widen the header, and on a screen where it only just fits wrap it, moving the whole page down)
       const w = s.waiting;
       const secs = w ? w.seconds + (Date.now() - w.at) / 1000 : 0;
-      setText(text, w ? `${w.reason}: ${Math.floor(secs)} s` : 'queued');
+      setText(text, w ? `${w.reason.split(' (')[0]}: ${Math.floor(secs)} s` : 'queued');
+      box.title = w ? w.reason : '';
       return;
     }
+    box.title = '';
     const run = s.run;
     setText(text, `${status}${run ? ` t = ${run.tReached.toFixed(2)} / ${fmt(run.duration)} s` : ''}`);
   }
