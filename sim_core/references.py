@@ -37,18 +37,20 @@ class Reference(ReferenceTerm):
     extra: list[ReferenceTerm] = Field(default_factory=list, max_length=8, description="terms added")
 
     def terms(self) -> list[ReferenceTerm]:
-        return [ReferenceTerm(**self.model_dump(exclude={"extra"})), *self.extra]
+        """This term and the extra ones (the reference is its own first term: no model built for each chunk of a
+        live run)."""
+        return [self, *self.extra]
 
 
-def _term(term: ReferenceTerm, t: Array) -> tuple[Array, Array, Array]:
+def _term(term: ReferenceTerm, t: Array) -> tuple[Array | float, Array | float, Array | float]:
     a = term.amplitude
     if term.kind == "sine":
         w = term.frequency
         arg = w * t + term.phase
         sin = np.sin(arg)
         return a * sin, a * w * np.cos(arg), -a * w * w * sin
-    if term.kind == "constant":
-        return np.full_like(t, a), np.zeros_like(t), np.zeros_like(t)
+    if term.kind == "constant":  # (scalars: the sum takes them as they are, no arrays of zeros)
+        return a, 0.0, 0.0
     s = np.clip((t - term.t0) / term.rise, 0.0, 1.0)
     inside = (s > 0.0) & (s < 1.0)
     r = a * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
@@ -60,17 +62,9 @@ def _term(term: ReferenceTerm, t: Array) -> tuple[Array, Array, Array]:
 def evaluate(reference: Reference, t: Array) -> Array:
     """q_ref, q_ref', q_ref'' at times ``t`` [s]: array (3, len(t)) in [rad], [rad/s], [rad/s^2]."""
     out = np.empty((3, t.shape[0]))
-    # (the reference is its own first term: no term models built for each chunk of a live run)
-    first: ReferenceTerm = reference
-    for i, term in enumerate([first, *reference.extra]):
+    for i, term in enumerate(reference.terms()):
         if i == 0 and term.kind == "sine":  # the common case, compiled
             sine_wave(t, term.amplitude, term.frequency, term.phase, out)
-            continue
-        if term.kind == "constant":  # (no arrays of a constant and its zero derivatives)
-            if i == 0:
-                out[0], out[1:] = term.amplitude, 0.0
-            else:
-                out[0] += term.amplitude
             continue
         r, dr, ddr = _term(term, t)
         if i == 0:
