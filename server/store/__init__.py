@@ -1,27 +1,30 @@
-"""The data directory: its SQLite index of runs and sweeps and their files (see ``server.store.runs``)."""
+"""Nothing finished is lost: an SQLite index of every run and sweep (stdlib sqlite3, WAL), one Parquet file of
+signals per run and one Parquet table per sweep, each written to a temporary name and renamed into place.
 
-from server.store.runs import (
-    ACTIVE,
+``Store`` (``directory.py``) is a data directory: one ``Database`` (``database.py``: connection, lock,
+transactions) shared by ``RunStore`` (``runs.py``: the runs, their signal files and recordings) and ``SweepStore``
+(``sweeps.py``: the sweeps and their tables); ``files.py`` holds the file names, the signals' columns and
+``write_then_rename``.
+
+File names come from run ids the server generated (``RUN_ID``), never from request text. A data directory that
+cannot be written (read-only, full, gone) is a ``StorageError`` naming it and why, never a half-written file:
+a write that fails removes its temporary file, and a start removes those a crash left behind.
+"""
+
+from server.store.database import Database
+from server.store.directory import Store
+from server.store.files import (
     COLUMNS,
-    FINISHED,
     RUN_ID,
-    STATUSES,
-    SWEEP_ACTIVE,
-    SWEEP_FINISHED,
-    SWEEP_STATUSES,
     LaneSignals,
-    RunRecord,
-    RunRow,
-    RunStore,
-    Store,
-    SweepRow,
-    SweepStore,
     arrow_table,
     check_data_dir,
     tidy_columns,
     write_then_rename,
 )
+from server.store.runs import ACTIVE, FINISHED, STATUSES, RunRecord, RunRow, RunStore
+from server.store.sweeps import SWEEP_ACTIVE, SWEEP_FINISHED, SWEEP_STATUSES, SweepRow, SweepStore
 
 __all__ = ["ACTIVE", "COLUMNS", "FINISHED", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED", "SWEEP_STATUSES",
-           "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store", "SweepRow", "SweepStore", "arrow_table",
-           "check_data_dir", "tidy_columns", "write_then_rename"]
+           "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store", "SweepRow", "SweepStore",
+           "arrow_table", "check_data_dir", "tidy_columns", "write_then_rename"]
