@@ -11,7 +11,7 @@ the worker's user + system CPU seconds from the first ``Start`` to the last ``En
 core, in all and per run, and since it was spawned (its start-up and the kernels' loading too); its resident memory
 (RSS) at the end; the CPU of each of its threads by name; the ``.rrd`` size per simulated second. ``--py-spy FILE``:
 the first job is also sampled by py-spy (``record --format raw``, collapsed stacks to FILE) and the share of the
-worker's samples under a few functions is printed. For an A/B against another version of ``server/rerun_sink.py``,
+worker's samples under a few functions is printed. For an A/B against another version of ``server/recording/``,
 run this script in turn with ``PYTHONPATH`` pointing at each tree (the worker is spawned, so it imports from the
 same path). The load average is printed: the machine may be shared. Not a test: nothing here fails on a figure.
 """
@@ -167,9 +167,10 @@ def main() -> None:
     args = ap.parse_args()
     if not (1 <= args.duration <= 120 and 0 < args.rate <= 100 and 1 <= args.repeat <= 20 and 1 <= args.runs <= 64):
         ap.error("bounded: --duration 1..120, --rate 0..100, --repeat 1..20, --runs 1..64")
-    import server.rerun_sink
+    import server.recording.sink
 
-    print(f"load average {os.getloadavg()[0]:.2f} at start, {os.cpu_count()} cores; sink {server.rerun_sink.__file__}")
+    print(f"load average {os.getloadavg()[0]:.2f} at start, {os.cpu_count()} cores; "
+          f"sink {server.recording.sink.__file__}")
     with tempfile.TemporaryDirectory(prefix="pm1r-live-") as tmp:
         for i in range(args.repeat):
             job = live_job(args.duration, args.rate, Path(tmp), not args.no_recording, args.patch_every,

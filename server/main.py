@@ -18,7 +18,7 @@ from server.api import errors
 from server.api.main import api_router
 from server.config import Settings
 from server.middleware import BodyLimit, SettingsCORS
-from server.rerun_viewer import BundledViewer
+from server.recording.viewer import BundledViewer
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
 from server.store import Store

@@ -123,7 +123,7 @@ class _Job:
         self._unrecorded_samples = 0
         self._recorded_at = 0.0
         if job.recording:
-            from server.rerun_sink import FILE_BATCH_SAMPLES, RecordingSink
+            from server.recording.sink import FILE_BATCH_SAMPLES, RecordingSink
 
             self._file_batch = FILE_BATCH_SAMPLES
 
@@ -492,9 +492,9 @@ def worker_main(cmd: Connection, out: Connection) -> None:
     out.send(Loading(compiling=kernels_cached() is False))  # the server says why runs wait
     # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
-    import server.rerun_sink
+    import server.recording.sink
 
-    server.rerun_sink.warm_up()
+    server.recording.sink.warm_up()
     out.send(Ready(os.getpid()))
     while True:
         try:

@@ -60,7 +60,7 @@ def write_parquet(result: sim_core.Result, path: Path) -> int:
 
 def write_rrd(result: sim_core.Result, path: Path) -> None:
     """A Rerun recording of the whole result; its recording id is new for every file."""
-    from ..rerun_sink import write_recording
+    from ..recording.sink import write_recording
 
     write_recording(result, path, secrets.token_hex(8))
 

@@ -31,7 +31,7 @@ from rerun.error_utils import RerunWarning
 from support import free_port
 
 import sim_core
-from server.rerun_sink import (
+from server.recording.sink import (
     ARM_HZ,
     ARM_SPACING,
     DEFAULT_SIGNALS,

@@ -17,7 +17,7 @@ import pytest
 import sim_core
 from server.config import Settings
 from server.protocol import Ended, Patch, Reply, Report, Samples, Start, Started, Stop
-from server.rerun_sink import FILE_BATCH_SAMPLES, RecordingSink
+from server.recording.sink import FILE_BATCH_SAMPLES, RecordingSink
 from server.worker_process import RECORD_BATCH_S, _Job
 
 SETUP_S = 0.4  # a slow recording set-up (Rerun's first import alone can take longer on a loaded machine)
