@@ -2,9 +2,9 @@
 estimate against the truth, and ``report.md`` (settings, Table II beside the paper's, the claims, the figures).
 
 Figures are matplotlib ``Figure`` objects on the Agg canvas (no pyplot, no display, no global state), so a caller
-can look at one before it is saved. Lanes have the dashboard's colours (``recording.sink.lane_colors``: ADRC blue, MFC
-orange). Every line that plots a signal carries ``gid = "<lane>/<signal>"`` (the reference: ``"q_ref"``) and the
-simulated samples themselves as its data, not a decimated copy.
+can look at one before it is saved. Lanes have the dashboard's colours (``recording.blueprint.lane_colors``: ADRC
+blue, MFC orange). Every line that plots a signal carries ``gid = "<lane>/<signal>"`` (the reference: ``"q_ref"``)
+and the simulated samples themselves as its data, not a decimated copy.
 
 The paper's text keeps only the captions of its figures (``sim_core.paper.FIGURES``), so each figure draws what
 its caption names: "output signals" are q_ref and each controller's measured output y (the link or motor angle
@@ -35,7 +35,7 @@ import sim_core
 from sim_core import paper
 from sim_core.controllers import CONTROLLERS
 
-from .recording.sink import lane_colors
+from .recording.blueprint import lane_colors
 
 REF_COLOR = "#444b57"  # the dashboard's reference line
 LIMIT_COLOR = "#d62728"  # the dashboard's saturation limits

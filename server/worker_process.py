@@ -492,9 +492,9 @@ def worker_main(cmd: Connection, out: Connection) -> None:
     out.send(Loading(compiling=kernels_cached() is False))  # the server says why runs wait
     # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()
-    import server.recording.sink
+    import server.recording.blueprint
 
-    server.recording.sink.warm_up()
+    server.recording.blueprint.warm_up()
     out.send(Ready(os.getpid()))
     while True:
         try:

@@ -1,37 +1,5 @@
-"""Rerun recordings of runs: one ``.rrd`` per run with a ready layout, and optionally a live stream to a viewer.
-
-A recording has application id ``pm1r`` and recording id = the run id. Two timelines index every sample n:
-``time``, a duration of exactly n * round(T_s 1e9) nanoseconds (integer steps; float seconds would leave
-999999/1000001 ns steps), and ``sample``, the sequence n.
-
-Entities (``<lane>`` is the lane's name, units those of ``sim_core.SIGNALS``)::
-
-    scenario                          static TextDocument: the scenario as markdown with its JSON
-    metrics                           static TextDocument at the end: a table of every lane's metrics
-    events                            TextLog: live changes (retunes) and notes, at their simulated time
-    lanes/<lane>/output/{q_ref,q,y}                 rad      Scalars, every sample
-    lanes/<lane>/control/{u,u_cmd}                  V        Scalars, every sample
-    lanes/<lane>/control/{u_max,u_min}              V        the saturation limits +-u_max: two points per
-                                                             logged chunk (absent when plant.u_max is null)
-    lanes/<lane>/error/{e,e_true}                   rad      Scalars, every sample
-    lanes/<lane>/disturbance/{d_hat,d_true,d_total} rad/s^2  Scalars, every sample
-    lanes/<lane>/state/{dq_ref,ddq_ref,dq,qm,dqm,q_link,current,energy}   only with signals=tuple(GROUP_OF)
-    lanes/<lane>/metrics              static AnyValues at the end: one field per metric (``sim_core.UNITS``)
-    lanes/<lane>/arm/link             LineStrips2D: the link from its pivot to its tip, ARM_HZ of simulated time
-    lanes/<lane>/arm/reference        LineStrips2D: the link where the reference would put it (a ghost)
-    lanes/<lane>/arm/pivot            static Points2D
-
-Each series is styled once with a static ``SeriesLines`` named ``"<lane> <signal>"``, in the lane's colour
-(``lane_colors``: adrc blue, mfc orange, pd green, as on the dashboard): what the controller acts on or
-estimates (q, u, e, d_hat) in the full colour and wide, references and truths (q_ref, u_cmd, e_true, d_total)
-lighter, the measurement y and the true disturbance d_true darker and thin.
-
-The arm: the link angle q_link = 0 hangs straight down from the pivot and positive angles swing it to the
-right: in physical coordinates (x right, y up) the tip is at (L sin q_link, -L cos q_link). Rerun's 2D views
-draw y pointing down (view coordinates are ignored in 2D, rerun-io/rerun#1387), so the strips are logged with
-y negated, tip (L sin q_link, L cos q_link), and the arm hangs down on screen. Lane i's pivot sits at
-(i * ARM_SPACING * L, 0) so the arms stand side by side. The ghost is at eta / out_gain * q_ref, the link
-angle at which the controlled output equals its reference.
+"""Rerun recordings of runs: one ``.rrd`` per run with a ready layout (``blueprint``), and optionally a live
+stream to a viewer (``live``).
 
 Size: each recorded signal is its own entity, about 24 bytes per sample (the value and both timelines), so
 about 0.8 MB per simulated second of the demo at T_s = 1 ms (the ten ``DEFAULT_SIGNALS`` of three lanes and
@@ -40,66 +8,46 @@ the arm; ``docs/performance.md``).
 Batches: the file gets everything, a live run's chunks and events joined until ``FILE_BATCH_SAMPLES`` samples
 are pending (the rest at ``finish``/``close``), then one ``send_columns`` per entity: a call costs much the same
 CPU whatever its size, and each adds a chunk header to the file; a viewer streamed live gets each chunk at once.
-
-Liveness: a gRPC URL adds a second recording stream with the same ids, fed by a daemon thread through a
-bounded queue, so a viewer that is down or goes away never blocks or fails the run: Rerun 0.41 blocks about 5 s
-in ``set_sinks`` and again in ``disconnect`` when the URL does not answer, and raises from ``flush`` on timeout;
-all of that happens on the thread, and ``finish`` waits at most ``live_timeout`` seconds for it, then returns a
-warning instead.
 """
 
 from __future__ import annotations
 
 import json
-import queue
-import socket
-import threading
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlsplit
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 import sim_core
+from server.recording.blueprint import (
+    APP_ID,
+    ARM_DRAW_L,
+    ARM_HZ,
+    ARM_SPACING,
+    DEFAULT_SIGNALS,
+    GROUP_OF,
+    LIMIT_COLOR,
+    PALETTE,
+    SERIES_STYLE,
+    default_blueprint,
+    entity,
+    lane_colors,
+    metrics_markdown,
+    packed,
+    rgba,
+    scenario_markdown,
+    time_ns_step,
+)
+from server.recording.live import LiveStream, Op
 
-APP_ID = "pm1r"
-ARM_HZ = 50.0  # arm frames per second of simulated time
-ARM_SPACING = 2.5  # lane pivots apart, in link lengths
-ARM_DRAW_L = 0.25  # [m] drawn link length when plant.L = 0
 CHUNK_SAMPLES = 10_000  # samples per send_columns call in write_recording
 FILE_BATCH_SAMPLES = 10_000  # a live run's chunks are joined into batches of at least this many for the file
-LIVE_QUEUE = 1024  # pending live operations; beyond this the live stream drops them (the file never does)
-
-LANE_COLORS = {"adrc": "#1f77b4", "mfc": "#ff7f0e", "pd": "#883300"}  # as web/catalog.js; by lane, then controller
-PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
-LIMIT_COLOR = "#7f7f7f"
-
-GROUPS: dict[str, tuple[str, ...]] = {
-    "output": ("q_ref", "q", "y"),
-    "control": ("u", "u_cmd"),
-    "error": ("e", "e_true"),
-    "disturbance": ("d_hat", "d_true", "d_total"),
-    "state": ("dq_ref", "ddq_ref", "dq", "qm", "dqm", "q_link", "current", "energy"),
-}
-GROUP_OF = {sig: group for group, sigs in GROUPS.items() for sig in sigs}
-DEFAULT_SIGNALS = tuple(s for s, group in GROUP_OF.items() if group != "state")  # what a recording holds
 _NAN_AFTER_DIVERGENCE = tuple(s for s in GROUP_OF if s not in ("q_ref", "dq_ref", "ddq_ref"))
 
-# (shade, width): shade > 0 lightens towards white, < 0 darkens towards black
-_STYLE: dict[str, tuple[float, float]] = {
-    "q_ref": (0.5, 1.5), "q": (0.0, 2.0), "y": (-0.35, 1.0),
-    "u": (0.0, 2.0), "u_cmd": (0.5, 1.0),
-    "e": (0.0, 2.0), "e_true": (0.5, 1.5),
-    "d_hat": (0.0, 2.0), "d_true": (-0.35, 1.0), "d_total": (0.5, 1.0),
-}
-
-Rgba = tuple[int, int, int, int]
-Op = Callable[[rr.RecordingStream], None]
 Event = tuple[float, str] | Mapping[str, Any]
 
 
@@ -120,180 +68,6 @@ class _Piece:
                       {name: np.concatenate([p.signals[name] for p in pieces]) for name in pieces[0].signals},
                       (np.concatenate([lim[0] for lim in limits]), np.concatenate([lim[1] for lim in limits]))
                       if limits else None)
-
-
-def entity(lane: str, signal: str) -> str:
-    """The entity path of a lane's signal, e.g. ``lanes/adrc/output/q``."""
-    return f"lanes/{lane}/{GROUP_OF[signal]}/{signal}"
-
-
-def lane_colors(scenario: sim_core.Scenario) -> dict[str, str]:
-    """A colour per lane: by lane name (adrc, mfc, pd), else by controller if free, else the next free one."""
-    out: dict[str, str] = {}
-    for name in scenario.lanes:
-        if name in LANE_COLORS:
-            out[name] = LANE_COLORS[name]
-    for name, lane in scenario.lanes.items():
-        if name in out:
-            continue
-        free = [c for c in PALETTE if c not in out.values()] or list(PALETTE)
-        by_ctrl = LANE_COLORS.get(lane.controller)
-        out[name] = by_ctrl if by_ctrl in free else free[0]
-    return {name: out[name] for name in scenario.lanes}
-
-
-def rgba(color: str, shade: float = 0.0, alpha: int = 255) -> Rgba:
-    """``#rrggbb`` as RGBA bytes, lightened (shade > 0) or darkened (shade < 0) by |shade|."""
-    rgb = [int(color[i : i + 2], 16) for i in (1, 3, 5)]
-    target = 255 if shade > 0 else 0
-    r, g, b = (round(c + (target - c) * abs(shade)) for c in rgb)
-    return (r, g, b, alpha)
-
-
-def packed(color: Rgba) -> int:
-    """RGBA bytes as one ``0xRRGGBBAA`` integer, the form Rerun stores a colour in."""
-    r, g, b, a = color
-    return r << 24 | g << 16 | b << 8 | a
-
-
-def time_ns_step(ts: float) -> int:
-    """The ``time`` timeline's step per sample [ns]."""
-    return round(ts * 1e9)
-
-
-def default_blueprint(lanes: Sequence[str], arm_length: float = 1.0) -> rrb.Blueprint:
-    """Four time-series views (output vs reference, voltage, disturbance estimate vs truth, error) with their
-    time axes linked, the arm, and the scenario, metrics and events as text; the time panel on ``time``."""
-    link = rrb.archetypes.TimeAxis(link=rrb.components.LinkAxis.LinkToGlobal)
-
-    def series(name: str, group: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            origin="/", contents=[f"/lanes/{lane}/{group}/**" for lane in lanes], name=name, axis_x=link,
-            plot_legend=rrb.PlotLegend(visible=True),
-        )
-
-    plots = rrb.Vertical(
-        series("Output vs reference [rad]", "output"),
-        series("Control voltage [V]", "control"),
-        series("Disturbance estimate vs truth [rad/s^2]", "disturbance"),
-        series("Tracking error [rad]", "error"),
-    )
-    # every arm in view whatever the time cursor: pivots ARM_SPACING link lengths apart, links hang or swing up
-    reach = 1.25 * arm_length
-    bounds = rrb.VisualBounds2D(x_range=[-reach, (len(lanes) - 1) * ARM_SPACING * arm_length + reach],
-                                y_range=[-reach, reach])
-    arm = rrb.Spatial2DView(origin="/", contents=[f"/lanes/{lane}/arm/**" for lane in lanes], name="Arm",
-                            visual_bounds=bounds)
-    text = rrb.Tabs(
-        rrb.TextDocumentView(origin="/scenario", name="Scenario"),
-        rrb.TextLogView(origin="/events", name="Events"),
-        rrb.TextDocumentView(origin="/metrics", name="Metrics"),
-    )
-    return rrb.Blueprint(
-        rrb.Horizontal(plots, rrb.Vertical(arm, text, row_shares=[3, 2]), column_shares=[3, 2]),
-        rrb.TimePanel(timeline="time"),
-        collapse_panels=False,
-    )
-
-
-def warm_up() -> None:
-    """Pay now what the first recording would: pyarrow imports pandas on its first ``pa.array`` of a list (the
-    blueprint's link axis makes one), about a second of CPU. For a worker process to call before it is ready."""
-    default_blueprint(["warm-up"])
-
-
-def scenario_markdown(scenario: sim_core.Scenario, title: str = "Scenario") -> str:
-    data = json.dumps(scenario.to_data(), indent=2)
-    return f"# {title}: `{scenario.name}`\n\n{scenario.description}\n\n```json\n{data}\n```\n"
-
-
-def metrics_markdown(metrics: Mapping[str, Mapping[str, float]], message: str = "") -> str:
-    names = [m for m in sim_core.UNITS if any(m in lane for lane in metrics.values())]
-    lines = ["# Metrics", "", "| lane | " + " | ".join(f"{m} [{sim_core.UNITS[m]}]" for m in names) + " |",
-             "|---|" + "---|" * len(names)]
-    for lane, values in metrics.items():
-        lines.append(f"| {lane} | " + " | ".join(f"{values[m]:.6g}" if m in values else "" for m in names) + " |")
-    if message:
-        lines += ["", message]
-    return "\n".join(lines) + "\n"
-
-
-def _host_port(url: str) -> tuple[str, int]:
-    """Host and port of a ``rerun://``, ``rerun+http://`` or ``rerun+https://`` URL."""
-    parts = urlsplit(url)
-    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or not parts.hostname:
-        raise ValueError(f"{url!r} is not a Rerun gRPC URL (rerun+http://HOST:PORT/proxy)")
-    return parts.hostname, parts.port or (80 if parts.scheme == "rerun+http" else 443)
-
-
-class _Live:
-    """A second recording stream with the run's ids, streaming to ``url`` from a daemon thread.
-
-    Operations queue up (bounded: when full they are dropped and counted) and the thread applies them. A
-    viewer that is down is found by a TCP connect (bounded by ``timeout``), one that answers but does not take
-    the stream by a bounded flush; either way ``error`` is set and queued and later operations are dropped, so
-    nothing piles up.
-    """
-
-    def __init__(self, url: str, recording_id: str, timeout: float) -> None:
-        self.url = url
-        self.timeout = timeout
-        self.dropped = 0
-        self.error: str | None = None
-        self._queue: queue.Queue[Op] = queue.Queue(maxsize=LIVE_QUEUE)
-        self._closing = threading.Event()
-        self._done = threading.Event()
-        self._recording_id = recording_id
-        self._thread = threading.Thread(target=self._work, name=f"rerun-live-{recording_id}", daemon=True)
-        self._thread.start()
-
-    def submit(self, op: Op) -> None:
-        if self.error is not None:
-            return
-        try:
-            self._queue.put_nowait(op)
-        except queue.Full:
-            self.dropped += 1
-
-    def _work(self) -> None:
-        rec: rr.RecordingStream | None = None
-        try:
-            # Rerun's gRPC client blocks ~5 s in set_sinks and again at shutdown (also the interpreter's) when
-            # nothing listens; a plain TCP connect first finds a viewer that is down without starting it at all
-            host, port = _host_port(self.url)
-            socket.create_connection((host, port), timeout=self.timeout).close()
-            rec = rr.RecordingStream(APP_ID, recording_id=self._recording_id)
-            rec.set_sinks(rr.GrpcSink(self.url))
-            rec.flush(timeout_sec=self.timeout)  # raises when what answered is not taking the stream
-            while not (self._closing.is_set() and self._queue.empty()):
-                try:
-                    op = self._queue.get(timeout=0.05)
-                except queue.Empty:
-                    continue
-                op(rec)
-            rec.flush(timeout_sec=self.timeout)
-        except Exception as exc:  # whatever the viewer does, it must never fail the run
-            self.error = f"{type(exc).__name__}: {exc}"
-            while not self._queue.empty():
-                self._queue.get_nowait()
-        finally:
-            self._done.set()
-            if rec is not None:
-                rec.disconnect()  # may block ~5 s more on a URL that never answered; nobody waits for it
-
-    def close(self) -> list[str]:
-        """Let the thread send what is queued, wait at most ``timeout`` s; warnings, if any."""
-        self._closing.set()
-        finished = self._done.wait(self.timeout)
-        out: list[str] = []
-        if self.error is not None:
-            out.append(f"live Rerun viewer at {self.url}: {self.error}; the recording file is complete")
-        elif not finished:
-            out.append(f"live Rerun viewer at {self.url} did not take the recording within {self.timeout:g} s; "
-                       "the recording file is complete")
-        if self.dropped:
-            out.append(f"live Rerun viewer at {self.url}: {self.dropped} updates dropped (the viewer fell behind)")
-        return out
 
 
 class RecordingSink:
@@ -324,7 +98,7 @@ class RecordingSink:
         self.warnings: list[str] = []
         self._rec = rr.RecordingStream(APP_ID, recording_id=run_id)
         self._rec.set_sinks(rr.FileSink(str(self.path)))
-        self._live = _Live(grpc_url, run_id, live_timeout) if grpc_url else None
+        self._live = LiveStream(grpc_url, run_id, live_timeout) if grpc_url else None
         self._scenario: sim_core.Scenario | None = None
         self._colors: dict[str, str] = {}
         self._lane_index: dict[str, int] = {}
@@ -386,7 +160,7 @@ class RecordingSink:
             for lane in lanes:
                 base = colors[lane]
                 for sig in signals:
-                    shade, width = _STYLE.get(sig, (0.0, 1.5))
+                    shade, width = SERIES_STYLE.get(sig, (0.0, 1.5))
                     rec.log(entity(lane, sig), rr.SeriesLines(colors=[rgba(base, shade)], widths=[width],
                                                               names=[f"{lane} {sig}"]), static=True, strict=True)
                 if u_limits:
@@ -508,7 +282,7 @@ class RecordingSink:
             out = np.empty((angle.size, 2, 2), dtype=np.float32)
             out[:, 0, 0], out[:, 0, 1] = x0, y0
             out[:, 1, 0] = x0 + length * np.sin(angle)
-            out[:, 1, 1] = y0 + length * np.cos(angle)  # y down on screen: see the module docstring
+            out[:, 1, 1] = y0 + length * np.cos(angle)  # y down on screen: see recording.blueprint
             return out
 
         link = strips(sig["q_link"][:n][pick])
@@ -628,4 +402,3 @@ def write_recording(result: sim_core.Result, path: str | Path, run_id: str, even
             sink.log_chunk(sim_core.Chunk(k0, first["t"], part, {}))
         statuses = [f"{name}: {lane.message}" for name, lane in result.lanes.items() if lane.message]
         return sink.finish(result.metrics(), result.message or "; ".join(statuses))
-

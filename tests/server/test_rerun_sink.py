@@ -31,16 +31,8 @@ from rerun.error_utils import RerunWarning
 from support import free_port
 
 import sim_core
-from server.recording.sink import (
-    ARM_HZ,
-    ARM_SPACING,
-    DEFAULT_SIGNALS,
-    FILE_BATCH_SAMPLES,
-    GROUP_OF,
-    RecordingSink,
-    entity,
-    write_recording,
-)
+from server.recording.blueprint import ARM_HZ, ARM_SPACING, DEFAULT_SIGNALS, GROUP_OF, entity
+from server.recording.sink import FILE_BATCH_SAMPLES, RecordingSink, write_recording
 
 RUN_ID = "0123456789abcdef"
 LIVE_ID = "fedcba9876543210"

@@ -162,6 +162,6 @@ def test_the_lane_text_colours_meet_wcag_aa_on_the_page() -> None:
 
 
 def test_the_rerun_recordings_use_the_same_lane_colours() -> None:
-    from server.recording.sink import LANE_COLORS
+    from server.recording.blueprint import LANE_COLORS
 
     assert LANE_COLORS == LANES
