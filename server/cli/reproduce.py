@@ -87,7 +87,7 @@ def reproduce_text(results: dict[str, sim_core.Result], verdicts: list[paper.Ver
 def write_report(out: Path, results: dict[str, sim_core.Result], verdicts: list[paper.Verdict],
                  data: dict[str, Any], report_only: bool) -> None:
     """``--out``: the report and its figures, and (unless ``report_only``) the JSON, CSV and recordings."""
-    from .. import report
+    from . import report
 
     data_files: list[tuple[str, str]] = []
     if not report_only:

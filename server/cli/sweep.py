@@ -27,7 +27,7 @@ from sim_core.metrics import METRIC_NAMES
 from sim_core.monte_carlo import MC_FORMS, parse_monte_carlo, samples_for
 from sim_core.sweep import Pick, Sweep, SweepResult, count_runs
 
-from ..sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
+from ..workers.sweep_backends import Control, InProcess, SweepCancelled, SweepFailed, backend_for, runs_inline
 from .errors import CliError
 from .files import write, write_sweep_csv, write_sweep_parquet
 from .scenario import scenario_from

@@ -30,7 +30,7 @@ from server.services import presets
 from server.services.runs import now
 from server.services.signal_export import CSV_VALUES, PIECE
 from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
-from server.sweep_backends import (
+from server.workers.sweep_backends import (
     Backend,
     Control,
     InProcess,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import sim_core
-from server import report
+from server.cli import report
 from sim_core import paper
 from sim_core.analysis import analyze, default_omega
 

@@ -24,8 +24,7 @@ from PIL import Image
 from support import recorded_lanes
 
 import sim_core
-from server import report
-from server.cli import main
+from server.cli import main, report
 from server.cli import reproduce as cli
 from sim_core import paper
 

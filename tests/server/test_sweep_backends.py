@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import sim_core
-from server.sweep_backends import (
+from server.workers.sweep_backends import (
     INLINE_MAX_LANE_SAMPLES,
     Control,
     DaskCluster,

@@ -258,7 +258,7 @@ def test_a_second_ctrl_c_that_python_dropped_is_raised_again_and_not_printed(cap
     """The second press's KeyboardInterrupt raised where Python drops it (a finaliser, a weakref callback: it
     prints "Exception ignored" and goes on) is remembered: ``check`` raises it again, and nothing is printed."""
     from server.cli.sweep import CtrlC
-    from server.sweep_backends import Control
+    from server.workers.sweep_backends import Control
 
     class Finalised:
         def __del__(self) -> None:

@@ -35,7 +35,7 @@ import sim_core
 from sim_core import paper
 from sim_core.controllers import CONTROLLERS
 
-from .recording.blueprint import lane_colors
+from ..recording.blueprint import lane_colors
 
 REF_COLOR = "#444b57"  # the dashboard's reference line
 LIMIT_COLOR = "#d62728"  # the dashboard's saturation limits
