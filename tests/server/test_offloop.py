@@ -23,7 +23,7 @@ from support import DEADLINE_S, wait_for
 
 from server.api import errors
 from server.api.offloop import BODY_IN_THREAD, OffLoopRoute, Pieces
-from server.services.sweeps import manager as sweeps_service
+from server.services.sweeps import tables as sweeps_service
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")

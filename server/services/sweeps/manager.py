@@ -9,27 +9,21 @@ Sweeps run one at a time, each on all the backend's workers; the local processes
 from __future__ import annotations
 
 import asyncio
-import csv
-import io
-import json
-import math
 import secrets
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-import orjson
-
 import sim_core
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound
-from server.models import AxisSpec, MonteCarloSpec, SweepCreate
-from server.services import presets
+from server.models import SweepCreate
 from server.services.runs import now
-from server.services.signal_export import CSV_VALUES, PIECE
-from server.store import RUN_ID, SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
+from server.services.sweeps.specs import build, check_id, check_size, spec_data
+from server.services.sweeps.tables import encoded, result_of, sent_pieces
+from server.services.sweeps.views import grid_view, sweep_view
+from server.store import SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
 from server.workers.sweep_backends import (
     Backend,
     Control,
@@ -40,154 +34,11 @@ from server.workers.sweep_backends import (
     backend_for,
     runs_inline,
 )
-from sim_core.axes import Axis, axis_size, parse_axis, parse_axis_values, split_axis
 from sim_core.metrics import METRIC_NAMES
-from sim_core.monte_carlo import MonteCarloField, parse_monte_carlo, samples_for
-from sim_core.sweep import Sweep, SweepResult, count_runs
+from sim_core.sweep import Sweep, SweepResult
 
 PROGRESS_WRITE_S = 2.0  # how often a running sweep's progress is written to the index
 CANCEL_WAIT_S = 10.0
-MEDIA = {"json": "application/json", "csv": "text/csv", "parquet": "application/vnd.apache.parquet"}
-
-
-def check_id(sweep_id: str) -> str:
-    if not RUN_ID.match(sweep_id):
-        raise NotFound(f"sweep {sweep_id!r}: not a sweep id (16 hex digits)")
-    return sweep_id
-
-
-def _axis(item: str | AxisSpec, i: int) -> Axis:
-    if isinstance(item, str):
-        return parse_axis(item)
-    if item.values is not None:
-        if any(x is not None for x in (item.start, item.stop, item.num)):
-            raise sim_core.ScenarioError(f"axes[{i}] ({item.path}): give values, or start, stop and num; not both")
-        return Axis(item.path, tuple(item.values), "list")
-    if item.start is None or item.stop is None or item.num is None:
-        raise sim_core.ScenarioError(f"axes[{i}] ({item.path}): give values, or start, stop and num")
-    spec = f"{json.dumps(item.start)}:{json.dumps(item.stop)}:{item.num}" + (":log" if item.scale == "log" else "")
-    return parse_axis_values(item.path, spec)
-
-
-def _axis_size(item: str | AxisSpec) -> tuple[str, int]:
-    """An axis's path and how many values it has, counted from its specification (nothing is built)."""
-    if isinstance(item, str):
-        path, spec = split_axis(item)
-        return path, axis_size(path, spec)
-    if item.values is not None:
-        return item.path, len(item.values)
-    return item.path, item.num or 0  # start, stop or num missing: _axis says so
-
-
-def _mc_fields(items: list[str | MonteCarloSpec]) -> int:
-    return sum(sum(1 for t in item.split(",") if t.strip()) if isinstance(item, str) else 1 for item in items)
-
-
-def _monte_carlo(items: list[str | MonteCarloSpec]) -> tuple[MonteCarloField, ...]:
-    out: list[MonteCarloField] = []
-    for item in items:
-        if isinstance(item, str):
-            out.extend(parse_monte_carlo(item))
-        else:
-            out.append(MonteCarloField(item.path, item.distribution, item.mode, item.spread))
-    return tuple(out)
-
-
-def spec_data(sweep: Sweep, preset: str | None, overrides: dict[str, Any]) -> dict[str, Any]:
-    """What the index keeps of a sweep: enough to make the same ``Sweep`` again (``sweep_from_spec``)."""
-    return {
-        "preset": preset, "overrides": overrides, "scenario": sweep.base.to_data(),
-        "axes": [{"path": a.path, "values": list(a.values), "kind": a.kind} for a in sweep.axes],
-        "monte_carlo": [{"path": m.path, "distribution": m.distribution, "mode": m.mode, "spread": m.spread}
-                        for m in sweep.monte_carlo],
-        "samples": sweep.samples, "seed": sweep.seed,
-    }
-
-
-def sweep_from_spec(spec: dict[str, Any]) -> Sweep:
-    return Sweep(
-        sim_core.validate(spec["scenario"]),
-        tuple(Axis(a["path"], tuple(a["values"]), a["kind"]) for a in spec["axes"]),
-        tuple(MonteCarloField(m["path"], m["distribution"], m["mode"], float(m["spread"]))
-              for m in spec["monte_carlo"]),
-        samples=int(spec["samples"]), seed=int(spec["seed"]),
-    )
-
-
-def _json_safe(value: Any) -> Any:
-    """Nested lists of numbers with NaN as None."""
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-SENT = 1 << 20  # bytes of an export per piece sent: each is one hop to a thread for the loop
-
-
-def _gathered(pieces: Iterable[bytes], size: int = SENT) -> Iterator[bytes]:
-    """``pieces`` joined into pieces of at least ``size`` bytes (the last may be smaller)."""
-    held: list[bytes] = []
-    n = 0
-    for piece in pieces:
-        held.append(piece)
-        n += len(piece)
-        if n >= size:
-            yield b"".join(held)
-            held, n = [], 0
-    if held:
-        yield b"".join(held)
-
-
-def _csv_pieces(table: Any) -> Iterator[bytes]:
-    """A table as CSV, ``CSV_VALUES`` values per ``writerows`` (each float's repr: 1-2 us under the GIL)."""
-    out = io.StringIO()
-    writer = csv.writer(out)
-    writer.writerow(table.column_names)
-    for batch in table.to_batches(max_chunksize=max(1, CSV_VALUES // max(1, table.num_columns))):
-        writer.writerows(zip(*batch.to_pydict().values(), strict=True))
-        yield out.getvalue().encode()
-        out.seek(0)
-        out.truncate()
-    yield out.getvalue().encode()
-
-
-def _json_pieces(sweep_id: str, table: Any, limit: int | None, offset: int) -> Iterator[bytes]:
-    """``{"id", "rows", "total", "offset", "columns": {name: [...]}}``, ``PIECE`` values per orjson call (one
-    call over a whole column would hold the GIL, and so the event loop, for as long as it takes); orjson writes
-    nan and inf as null."""
-    total = table.num_rows
-    table = table.slice(min(offset, total), limit)
-    yield orjson.dumps({"id": sweep_id, "rows": table.num_rows, "total": total, "offset": offset})[:-1]
-    yield b',"columns":{'
-    for i, name in enumerate(table.column_names):
-        yield (b"," if i else b"") + orjson.dumps(name) + b":["
-        first = True
-        for a in range(0, table.num_rows, PIECE):
-            piece = orjson.dumps(table.column(name).slice(a, PIECE).to_pylist())[1:-1]
-            if piece:
-                yield piece if first else b"," + piece
-                first = False
-        yield b"]"
-    yield b"}}"
-
-
-def _columns(table: Any) -> dict[str, Any]:
-    """A table's columns as numpy arrays: numbers as they are, text ``PIECE`` values per conversion (a whole
-    table's ``to_pydict`` is one C call that makes a Python object per cell: seconds under the GIL for a million
-    rows, with the event loop waiting)."""
-    import pyarrow as pa
-
-    out: dict[str, Any] = {}
-    for name in table.column_names:
-        col = table.column(name)
-        if pa.types.is_integer(col.type) or pa.types.is_floating(col.type):
-            out[name] = col.to_numpy()
-        else:
-            pieces = [col.slice(a, PIECE).to_numpy(zero_copy_only=False) for a in range(0, len(col), PIECE)]
-            out[name] = np.concatenate(pieces) if pieces else np.array([], dtype=object)
-    return out
 
 
 @dataclass
@@ -219,35 +70,12 @@ class SweepManager:
     # ------------------------------------------------------------------------------------------ create
 
     def check_size(self, req: SweepCreate) -> None:
-        """Refuse a sweep over the limits from its specification alone, before any axis or draw is built: the
-        fields, the runs (each axis's count times the samples) and the axis values (each is validated on its
-        own when the sweep is built)."""
-        s = self.settings
-        n_mc = _mc_fields(req.monte_carlo)
-        fields = len(req.axes) + n_mc
-        if fields > s.max_sweep_fields:
-            raise sim_core.ScenarioError(
-                f"axes, monte_carlo: {fields} fields ({len(req.axes)} axes, {n_mc} Monte Carlo); allowed <= "
-                f"{s.max_sweep_fields} (server limit max_sweep_fields, PM1R_MAX_SWEEP_FIELDS)")
-        sizes = [_axis_size(item) for item in req.axes]
-        count_runs([n for _, n in sizes], samples_for(req.samples, n_mc), s.max_sweep_runs,
-                   "server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS")
-        values = sum(n for _, n in sizes)
-        if values > s.max_axis_values:
-            each = ", ".join(f"{path} {n}" for path, n in sizes)
-            raise sim_core.ScenarioError(
-                f"axes: {values} values ({each}): allowed <= {s.max_axis_values} over all the axes of a sweep "
-                "(server limit max_axis_values, PM1R_MAX_AXIS_VALUES)")
+        """Refuse a sweep over the limits from its specification alone (``specs.check_size``)."""
+        check_size(req, self.settings)
 
     def _build(self, req: SweepCreate) -> tuple[Sweep, str | None]:
         """(In a thread: every axis value is validated on its own, a quarter of a millisecond each.)"""
-        s = self.settings
-        base = presets.requested(req.preset, req.scenario, req.overrides, s.limits)
-        preset = None if req.scenario is not None else (req.preset or sim_core.DEFAULT_PRESET)
-        axes = tuple(_axis(item, i) for i, item in enumerate(req.axes))
-        mc = _monte_carlo(req.monte_carlo)
-        samples = samples_for(req.samples, len(mc))
-        return Sweep(base, axes, mc, samples=samples, seed=req.seed, limits=s.limits), preset
+        return build(req, self.settings)
 
     def _insert(self, row: SweepRow, sweep: Sweep, preset: str | None, overrides: dict[str, Any]) -> None:
         row.spec = spec_data(sweep, preset, overrides)
@@ -370,31 +198,8 @@ class SweepManager:
     # ------------------------------------------------------------------------------------------- reads
 
     def view(self, row: SweepRow) -> dict[str, Any]:
-        spec = row.spec
-        scenario = spec["scenario"]
         job = self.active.get(row.id)
-        elapsed = row.elapsed
-        if job is not None and job.t0 is not None and row.status == "running":
-            elapsed = time.monotonic() - job.t0
-        rate = row.done / elapsed if elapsed and row.done else None
-        eta: float | None = None
-        if row.status == "completed":
-            eta = 0.0
-        elif row.status == "running" and rate:
-            eta = (row.total - row.done) / rate
-        base = f"/api/sweeps/{row.id}"
-        links = {"self": base, "cancel": f"{base}/cancel"}
-        if row.results:  # completed, or cancelled after some runs
-            links |= {"results": f"{base}/results", "grid": f"{base}/grid"}
-        return {
-            "id": row.id, "status": row.status, "preset": spec.get("preset"), "name": scenario.get("name", ""),
-            "created": row.created, "started": row.started, "finished": row.finished, "total": row.total,
-            "done": row.done, "rate": rate, "eta": eta, "elapsed": elapsed, "backend": row.backend,
-            "message": row.message, "n_configs": math.prod(len(a["values"]) for a in spec["axes"]),
-            "samples": spec["samples"], "seed": spec["seed"], "duration": scenario.get("duration", 0.0),
-            "axes": spec["axes"], "monte_carlo": spec["monte_carlo"], "lanes": row.lanes,
-            "overrides": spec.get("overrides", {}), "scenario": scenario, "links": links,
-        }
+        return sweep_view(row, job.t0 if job is not None else None)
 
     def _row(self, sweep_id: str) -> SweepRow:
         check_id(sweep_id)
@@ -451,9 +256,9 @@ class SweepManager:
             raise sim_core.ScenarioError(f"limit, offset: pages are for format = json, not {fmt!r} (whole tables)")
         if fmt == "parquet":
             data = await asyncio.to_thread(self.store.path(sweep_id).read_bytes)
-            return iter([data[a:a + SENT] for a in range(0, len(data), SENT)] or [b""])
+            return sent_pieces(data)
         table = await asyncio.to_thread(self.store.read_table, sweep_id)
-        return _gathered(_csv_pieces(table) if fmt == "csv" else _json_pieces(sweep_id, table, limit, offset))
+        return encoded(sweep_id, table, fmt, limit, offset)
 
     async def grid(self, sweep_id: str, lane: str | None, metric: str) -> dict[str, Any]:
         row = await self._with_results(sweep_id)
@@ -465,19 +270,10 @@ class SweepManager:
 
     def _grid(self, row: SweepRow, lanes: Iterable[str], metric: str) -> dict[str, Any]:
         """(In a thread: the table read back and the grids made as lists, a value at a time in Python.)"""
-        result = self._result(row)
-        out: dict[str, Any] = {}
-        for name in lanes:
-            mean, low, high = result.grid(name, metric)
-            out[name] = {"controller": row.lanes[name], "z": _json_safe(mean.tolist()),
-                         "low": _json_safe(low.tolist()), "high": _json_safe(high.tolist()),
-                         "failed": result.failed_configs(name), "cancelled": result.cancelled_configs(name)}
-        return {"metric": metric, "unit": sim_core.UNITS[metric], "samples": row.spec["samples"],
-                "axes": row.spec["axes"], "shape": list(result.sweep.shape), "lanes": out}
+        return grid_view(row, self._result(row), lanes, metric)
 
     def _result(self, row: SweepRow) -> SweepResult:
-        table = self.store.read_table(row.id)
-        return SweepResult.from_columns(sweep_from_spec(row.spec), _columns(table), row.lanes)
+        return result_of(row, self.store.read_table(row.id))
 
     # ---------------------------------------------------------------------------------------- commands
 
@@ -514,4 +310,4 @@ class SweepManager:
         await asyncio.to_thread(self.backend.close)
 
 
-__all__ = ["MEDIA", "SweepManager", "check_id", "spec_data", "sweep_from_spec"]
+__all__ = ["SweepManager"]
