@@ -5,7 +5,7 @@ own), WebSocket clients that leave in the middle of a frame, and the server stop
 A file system cannot be made read-only under a running server (the kernel refuses while files are open for
 writing), so read-only is checked where it can happen: at start-up, and for a worker's recording; a full one is
 checked under a running server, which goes through the same path for any write that fails. (A worker killed with
-SIGKILL and a Rerun viewer that is down are in test_live.py and test_rerun_sink.py.)
+SIGKILL and a Rerun viewer that is down are in test_live.py and recording/test_sink.py.)
 """
 
 from __future__ import annotations
