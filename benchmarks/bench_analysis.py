@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-import sim_core.analysis
+import sim_core.analysis.plant
 from sim_core import preset
 from sim_core.analysis import analyze
 
@@ -52,7 +52,7 @@ def main() -> None:
         wall, cpu = [], []
         for _ in range(args.repeat):
             if args.cold:
-                sim_core.analysis._zoh.cache_clear()
+                sim_core.analysis.plant._zoh.cache_clear()
             t0, c0 = time.perf_counter(), time.process_time()
             analyze(sc, omega)
             wall.append(time.perf_counter() - t0)

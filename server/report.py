@@ -228,7 +228,8 @@ def frequency_figure(result: sim_core.Result, title: str) -> Figure:
     """|e| per unit of the disturbance where it enters (the output, for C1 that has none) and the loop gain |L|,
     each lane in its colour (``gid`` "<lane>/e_dist", "<lane>/loop_gain"), the disturbance's frequencies marked;
     a lane whose run saturated is said not to be described by the linear view."""
-    from sim_core.analysis import analyze, default_omega, disturbance_input, disturbance_markers
+    from server.services.disturbance_markers import disturbance_input, disturbance_markers
+    from sim_core.analysis import analyze, default_omega
 
     sc = result.scenario
     dist = disturbance_input(sc) or "output_disturbance"

@@ -21,14 +21,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
+from server.services.disturbance_markers import disturbance_input, disturbance_markers
 from sim_core.analysis import (
     INPUTS,
     MAX_REQUEST_FREQUENCIES,
     OUTPUTS,
     Analysis,
     analyze,
-    disturbance_input,
-    disturbance_markers,
 )
 
 from .files import write

@@ -20,12 +20,11 @@ from sim_core.analysis import (
     OUTPUTS,
     Analysis,
     FrequencyResponse,
-    LinearView,
-    disturbance_input,
-    disturbance_markers,
-    judge,
 )
 from sim_core.analysis import analyze as analyze_loops
+
+from .disturbance_markers import disturbance_input, disturbance_markers
+from .linear_view import LinearView, judge
 
 
 def _finite(values: NDArray[Any]) -> list[float | None]:

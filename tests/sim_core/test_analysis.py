@@ -29,7 +29,8 @@ import numpy as np
 import pytest
 
 from sim_core import Result, ScenarioError, preset, simulate_many, validate
-from sim_core.analysis import INPUTS, WHERE_INPUT, _fir, analyze
+from sim_core.analysis import INPUTS, WHERE_INPUT, analyze
+from sim_core.analysis.loops import _fir
 from sim_core.controllers.adrc import eso_gains
 from sim_core.controllers.derivative import algebraic_weights, difference_weights
 
@@ -319,7 +320,7 @@ def test_long_windows_stability_by_the_argument_principle(monkeypatch: pytest.Mo
     """Above POLE_DEGREE_MAX the poles are not listed and stability comes from the winding number of the
     characteristic polynomial on the unit circle: it agrees with the roots and with the simulation (the demo's
     MFC with a 10-sample window is stable, with 40 samples its delay makes the loop grow)."""
-    import sim_core.analysis as an
+    from sim_core.analysis import poles
 
     scenarios, verdicts = [], []
     for window in (10, 40):
@@ -327,7 +328,7 @@ def test_long_windows_stability_by_the_argument_principle(monkeypatch: pytest.Mo
                              "plant.f_c": 0.0, "plant.u_max": None, "duration": 20.0})
         listed = analyze(sc, [1.0]).lanes["mfc"]
         assert listed.poles is not None and listed.spectral_radius is not None
-        monkeypatch.setattr(an, "POLE_DEGREE_MAX", 4)
+        monkeypatch.setattr(poles, "POLE_DEGREE_MAX", 4)
         wound = analyze(sc, [1.0]).lanes["mfc"]
         monkeypatch.undo()
         assert wound.poles is None and wound.stable == listed.stable == (listed.spectral_radius < 1.0)
@@ -346,18 +347,18 @@ def test_the_state_space_loop_is_the_loop_in_z(lane: str) -> None:
     frequency, and the same closed-loop poles as the characteristic polynomial's roots."""
     import control as ct
 
-    import sim_core.analysis as an
+    from sim_core.analysis import loops, plant, poles
 
     sc = validate({**LINEAR, "lanes": {lane: LANES[lane]}})
     w = np.geomspace(0.5, 3000.0, 40)
     got = analyze(sc, w).lanes[lane]
-    pl = an._plant(sc, an.operating_point(sc))
-    K = an._controller_ss(sc.lanes[lane], pl, sc.ts)
+    pl = plant._plant(sc, plant.operating_point(sc))
+    K = loops._controller_ss(sc.lanes[lane], pl, sc.ts)
     series = -(K * pl.ss)  # the loop broken at the plant input: the voltage round the loop, negated
     L = np.array([complex(np.squeeze(series(z))) for z in np.exp(1j * w * sc.ts)])
     np.testing.assert_allclose(L, got.loop_gain.response, rtol=1e-8)
     closed = ct.feedback(pl.ss, K, sign=1).poles()
-    (roots, _, stable), _ = an._poles_by_winding(sc.lanes[lane], pl, sc.ts)
+    (roots, _, stable), _ = poles._poles_by_winding(sc.lanes[lane], pl, sc.ts)
     assert roots is not None and got.poles is not None
     np.testing.assert_allclose(np.poly(_nonzero(closed)).real, np.poly(_nonzero(roots)).real, atol=1e-8)
     assert got.stable == stable

@@ -12,7 +12,8 @@ import pytest
 from test_dashboard import load_preset, set_number
 
 import sim_core
-from sim_core.analysis import analyze, linear_view
+from server.services.linear_view import linear_view
+from sim_core.analysis import analyze
 
 Served = Any  # the conftest's fixture: pm1r serve in a subprocess
 

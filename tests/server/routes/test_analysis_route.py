@@ -91,7 +91,7 @@ def test_the_answer_says_where_a_run_must_stay(client: TestClient) -> None:
         assert got[name]["crossover_rad_s"] == pytest.approx(la.margins.gain_crossover_rad_s)
     assert got["adrc"]["q_low_rad"] is None and got["mfc"]["q_high_rad"] is None
     assert all(lane["linear_view"] is None for lane in r.json()["lanes"].values())  # no run observed
-    from sim_core.analysis import linear_view
+    from server.services.linear_view import linear_view
 
     run = sim_core.simulate(sc)
     views = linear_view(core, run)
