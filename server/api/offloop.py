@@ -5,6 +5,10 @@ model, and, for an ``async def`` route, the validation of its answer against ``r
 to JSON. A megabyte of body, or an answer of thousands of items, holds the loop for tens of milliseconds while
 every other client waits. ``OffLoopRoute`` does the same steps with FastAPI's own objects (the route's body field
 and response field, with its options), in a thread, so the answers and the errors are the ones FastAPI gives.
+
+It does so through what FastAPI lets a route class change (its documented ``get_route_handler`` and a ``Request`` of
+its own) and the route's public fields, never through a private attribute of FastAPI or Starlette: the route hands
+FastAPI a ``Request`` whose ``json()`` is the body already parsed and validated.
 """
 
 from __future__ import annotations
@@ -14,10 +18,10 @@ import email.message
 import functools
 import inspect
 import json
-from collections.abc import Callable, Coroutine
+from collections.abc import AsyncGenerator, Callable, Coroutine
 from typing import Any
 
-from fastapi import HTTPException, Request, Response
+from fastapi import HTTPException, Request, Response, params
 from fastapi.datastructures import DefaultPlaceholder
 from fastapi.exceptions import RequestValidationError, ResponseValidationError
 from fastapi.routing import APIRoute
@@ -72,8 +76,7 @@ class OffLoopRoute(APIRoute):
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
-        field = self.body_field
-        if field is None or self._embed_body_fields:
+        if not _whole_body(self):
             return handler
 
         async def route(request: Request) -> Response:
@@ -81,7 +84,7 @@ class OffLoopRoute(APIRoute):
             if len(body) > BODY_IN_THREAD and _is_json(request):
                 # FastAPI then takes the body as parsed and validates the model instance again: pydantic returns
                 # an instance of the model as it is, at once
-                request._json = await asyncio.to_thread(self._parse, body)
+                request = Parsed(request, body, await asyncio.to_thread(self._parse, body))
             return await handler(request)
 
         return route
@@ -102,6 +105,36 @@ class OffLoopRoute(APIRoute):
         if errors:
             raise RequestValidationError(errors, body=data)
         return value
+
+
+class Parsed(Request):
+    """A request whose body has been read and parsed already: FastAPI's ``await request.body()`` and ``await
+    request.json()`` get those (a ``Request`` of its own, as FastAPI's guide to custom route classes does; it has no
+    send channel, which only an HTTP/2 server push would use)."""
+
+    def __init__(self, request: Request, body: bytes, parsed: Any) -> None:
+        super().__init__(request.scope, request.receive)
+        self.parsed_body = body
+        self.parsed_json = parsed
+
+    async def stream(self) -> AsyncGenerator[bytes, None]:
+        yield self.parsed_body
+        yield b""
+
+    async def body(self) -> bytes:
+        return self.parsed_body
+
+    async def json(self) -> Any:
+        return self.parsed_json
+
+
+def _whole_body(route: APIRoute) -> bool:
+    """Whether the route's JSON body is its one body parameter, whole: FastAPI's body field is then that parameter's
+    own field, and FastAPI validates the whole body with it (else it is a model of several parameters, or of one
+    embedded under its name, whose fields FastAPI takes one by one out of the body)."""
+    field = route.body_field
+    return (field is not None and not isinstance(field.field_info, params.Form)
+            and any(p is field for p in route.dependant.body_params))
 
 
 class Pieces(Response):

@@ -16,6 +16,7 @@ import orjson
 import pyarrow as pa
 import pytest
 from fastapi import APIRouter, FastAPI, Response
+from fastapi import Body as BodyParam
 from fastapi.exceptions import ResponseValidationError
 from fastapi.routing import APIRoute
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -71,6 +72,16 @@ def _router(route_class: type[APIRoute]) -> APIRouter:
         response.headers["Location"] = "/x/1"
         return {"count": len(body.items), "items": [i.model_dump() for i in body.items],
                 "total": sum(i.value for i in body.items), "ignored": "not in the model"}
+
+    @router.post("/embedded", status_code=201, response_model=Answer)
+    async def embedded(body: Annotated[Body, BodyParam(embed=True)]) -> dict[str, Any]:
+        SEEN["endpoint"] = threading.current_thread().name
+        return {"count": len(body.items), "items": [i.model_dump() for i in body.items], "total": 0.0}
+
+    @router.post("/two", status_code=201, response_model=Answer)
+    async def two(body: Body, count: Annotated[int, BodyParam()]) -> dict[str, Any]:
+        SEEN["endpoint"] = threading.current_thread().name
+        return {"count": count, "items": [i.model_dump() for i in body.items], "total": 0.0}
 
     @router.get("/{n}", response_model=Answer)
     async def read(n: int) -> dict[str, Any]:
@@ -128,6 +139,11 @@ CASES: list[tuple[str, str, Any]] = [
     ("POST", "/x", {"content": b'{"items": []}' + b" " * BIG * 40, "headers": {"Content-Type": "text/plain"}}),
     ("POST", "/x", {"content": b'{"items": []}' + b" " * BIG * 40,
                     "headers": {"Content-Type": "application/vnd.pm1r+json"}}),
+    # bodies FastAPI takes apart by name (one embedded parameter, two parameters): left to FastAPI
+    ("POST", "/x/embedded", {"json": {"body": {"items": _items(BIG)}}}),
+    ("POST", "/x/embedded", {"json": {"items": _items(BIG)}}),  # 422: the name is missing
+    ("POST", "/x/two", {"json": {"body": {"items": _items(BIG)}, "count": 4}}),
+    ("POST", "/x/two", {"json": {"body": {"items": _items(BIG, bad=3)}, "count": "four"}}),  # 422: both
     ("GET", "/x/0", {}),
     ("GET", "/x/5000", {}),
     ("GET", "/x/3/accepted", {}),
@@ -163,6 +179,17 @@ def test_a_large_body_and_every_answer_are_handled_in_a_thread(both: tuple[TestC
     big, small = seen(offloop, BIG), seen(offloop, 3)
     assert big["body"] != big["endpoint"] and big["answer"] != big["endpoint"], big
     assert small["body"] == small["endpoint"] and small["answer"] != small["endpoint"], small
+
+
+def test_a_body_taken_apart_by_name_is_left_to_fastapi(both: tuple[TestClient, TestClient]) -> None:
+    """A body FastAPI takes apart by name (a parameter embedded under its name, or several) is not the validated
+    whole the route class would hand it: FastAPI parses and validates it, on the loop, as without the class."""
+    _, offloop = both
+    for path, body in (("/x/embedded", {"body": {"items": _items(BIG)}}),
+                       ("/x/two", {"body": {"items": _items(BIG)}, "count": 4})):
+        SEEN.clear()
+        assert offloop.post(path, json=body).status_code == 201
+        assert SEEN["body"] == SEEN["endpoint"] and SEEN["answer"] != SEEN["endpoint"], SEEN
 
 
 # ---------------------------------------------------------------------------------- the app's own routes
