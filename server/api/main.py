@@ -1,13 +1,29 @@
-"""Every router of the API under /api."""
+"""Every router of the API under /api, and the operation ids of its schema."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter
+from fastapi.routing import APIRoute
 
 from server.api.errors import documented
 from server.api.routes import analysis, health, lessons, presets, runs, stream, sweeps
 
-api_router = APIRouter(prefix="/api", responses=documented(400, 413, 422))  # body and validation: any route
+VERBS = {"GET": "get", "POST": "create", "PUT": "replace", "PATCH": "update", "DELETE": "delete"}
+
+
+def operation_id(route: APIRoute) -> str:
+    """``<resource>-<verb>``, what a client generated from the schema names its functions after: the route's tag
+    and the words of its name other than the resource (``create_run`` under ``runs``: ``runs-create``,
+    ``get_signals``: ``runs-get-signals``); a name that is the resource alone takes its method's verb
+    (``health``: ``health-get``)."""
+    tag = str(route.tags[0])
+    nouns = {tag, tag.removesuffix("s")}
+    words = [w for w in route.name.split("_") if w not in nouns] or [VERBS[m] for m in sorted(route.methods or ())]
+    return "-".join([tag, *words])
+
+
+api_router = APIRouter(prefix="/api", responses=documented(400, 413, 422),  # body and validation: any route
+                       generate_unique_id_function=operation_id)
 api_router.include_router(analysis.router)
 api_router.include_router(health.router)
 api_router.include_router(lessons.router)

@@ -13,7 +13,7 @@ from server.services import analysis
 router = APIRouter(prefix="/analysis", tags=["analysis"], route_class=OffLoopRoute)
 
 
-@router.post("", response_model=AnalysisOut)
+@router.post("", response_model=AnalysisOut, name="compute_analysis")
 async def analyze(body: AnalysisRequest, settings: SettingsDep) -> AnalysisOut:
     """Closed-loop responses, loop gain, margins and poles of every lane, linearised about a rest point."""
     return await run_in_threadpool(analysis.analyze, body, settings.limits)
