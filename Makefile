@@ -1,11 +1,17 @@
-# pm1r: `make run` and `make test` work on a fresh machine with Python 3.11+.
+# pm1r: `make run` and `make test` work on a fresh machine with Python 3.11 (the lock files': docs/testing.md).
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: run test check chromium docs bench load reproduce reproduce-docs clean
+.PHONY: run test check chromium docs bench load reproduce reproduce-docs clean lock
+
+# the exact versions, with their hashes, that every install takes (docs/testing.md: "Installs that can be
+# repeated"); pyproject.toml keeps the ranges the code supports, `make lock` resolves them again
+RUN_LOCK   := requirements/run.txt
+TEST_LOCK  := requirements/test.txt
+BENCH_LOCK := requirements/bench.txt
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -13,13 +19,25 @@ $(BIN)/python:
 
 # `make run` installs what the server needs, no more; the test tools (Playwright, mypy, schemathesis, MkDocs...)
 # come with the first `make test`, `make check` or `make docs`
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -e .
+$(STAMP): pyproject.toml $(RUN_LOCK) | $(BIN)/python
+	$(BIN)/python -m pip install --require-hashes -r $(RUN_LOCK)
+	$(BIN)/python -m pip install --no-deps -e .
 	touch $(STAMP)
 
-$(TEST_STAMP): $(STAMP)
-	$(BIN)/python -m pip install -e '.[test]'
+$(TEST_STAMP): $(STAMP) $(TEST_LOCK)
+	$(BIN)/python -m pip install --require-hashes -r $(TEST_LOCK)
 	touch $(TEST_STAMP)
+
+# the lock files resolved again from pyproject.toml, for CPython 3.11 on Linux x86_64 (the versions already locked
+# are kept where they still fit; `make lock UPGRADE=1` takes the newest); then `make test`
+UV_VERSION := 0.13.15
+LOCK_FLAGS  = --generate-hashes --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+  --custom-compile-command 'make lock' --quiet $(if $(UPGRADE),--upgrade)
+lock: | $(BIN)/python
+	$(BIN)/python -m pip install --quiet uv==$(UV_VERSION)
+	$(BIN)/uv pip compile pyproject.toml $(LOCK_FLAGS) -o $(RUN_LOCK)
+	$(BIN)/uv pip compile pyproject.toml --extra test -c $(RUN_LOCK) $(LOCK_FLAGS) -o $(TEST_LOCK)
+	$(BIN)/uv pip compile pyproject.toml --extra bench -c $(TEST_LOCK) $(LOCK_FLAGS) -o $(BENCH_LOCK)
 
 # the kernels compiled (or loaded from numba's cache) right after installing, so that no first run waits for them
 .PHONY: warmup
@@ -64,14 +82,14 @@ docs: $(TEST_STAMP)
 	$(BIN)/mkdocs build --strict --site-dir build/docs
 
 bench: $(STAMP)
-	$(BIN)/python -m pip install -e '.[bench]'
+	$(BIN)/python -m pip install --require-hashes -r $(BENCH_LOCK)
 	$(BIN)/python benchmarks/bench_compile.py
 	$(BIN)/python benchmarks/bench_engine.py
 	$(BIN)/python benchmarks/bench_sweep.py
 
 # the server under load: max_live_runs live runs, WebSocket clients, REST calls, a stalled client (about a minute)
 load: $(STAMP)
-	$(BIN)/python -m pip install -e '.[bench]'
+	$(BIN)/python -m pip install --require-hashes -r $(BENCH_LOCK)
 	$(BIN)/python benchmarks/bench_load.py
 
 # report.md, the paper's figures, JSON, CSV and recordings; reproduce-docs refreshes the committed report and figures

@@ -18,11 +18,11 @@ RUN apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq 
     && rm -rf /var/lib/apt/lists/*
 RUN python -m venv /opt/pm1r
 WORKDIR /src
-# the dependencies in a layer of their own, from pyproject.toml alone (an empty README and no packages yet), so
+# the dependencies in a layer of their own, from the lock alone (the versions and hashes `make run` installs), so
 # that a change to the code or the README installs the package again but not its dependencies
-COPY pyproject.toml ./
-RUN touch README.md && /opt/pm1r/bin/python -m pip install . && /opt/pm1r/bin/python -m pip uninstall --yes pm1r
-COPY README.md ./
+COPY requirements/run.txt requirements/
+RUN /opt/pm1r/bin/python -m pip install --require-hashes -r requirements/run.txt
+COPY pyproject.toml README.md ./
 COPY sim_core/ sim_core/
 COPY server/ server/
 RUN /opt/pm1r/bin/python -m pip install --no-deps .

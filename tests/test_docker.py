@@ -193,34 +193,37 @@ def test_npm_step_is_the_makefiles(stages: list[Stage], rules: dict[str, tuple[l
 def test_pip_step_is_the_makefiles_without_the_editable_and_test_extras(
         stages: list[Stage], rules: dict[str, tuple[list[str], list[str]]]) -> None:
     steps = install_steps(rules, "run")
+    _, make_deps = one(steps, lambda w: w[1:4] == ["-m", "pip", "install"] and "--require-hashes" in w,
+                       "pip install of the lock")
     _, make_pip = one(steps, lambda w: w[1:4] == ["-m", "pip", "install"] and "-e" in w, "editable pip install")
     _, venv_make = one(steps, lambda w: w[1:3] == ["-m", "venv"], "venv")
-    # the Makefile: <venv>/bin/python -m pip install -e '.[extras]'; the image: the same, non-editable, no extras
-    assert make_pip[0] == f"{venv_make[3]}/bin/python" and make_pip[1:4] == ["-m", "pip", "install"]
+    # the Makefile: <venv>/bin/python -m pip install --require-hashes -r <lock>, then --no-deps -e <project>; the
+    # image: the same lock, then the same package, not editable
+    assert make_pip[0] == make_deps[0] == f"{venv_make[3]}/bin/python"
+    assert make_deps[4:6] == ["--require-hashes", "-r"] and len(make_deps) == 7
+    lock = make_deps[6]
     make_target = [w for w in make_pip[4:] if not w.startswith("-")]
-    assert len(make_target) == 1 and "-e" in make_pip
-    project = make_target[0].split("[", 1)[0]
+    assert len(make_target) == 1 and make_pip[4:6] == ["--no-deps", "-e"]
+    project = make_target[0]
     pips = [(s, words) for s in stages for words in s.runs() if words[1:4] == ["-m", "pip", "install"]]
     assert len(pips) == 2 and pips[0][0] is pips[1][0], "the dependencies, then the package, in one stage"
     stage = pips[0][0]
     (deps, deps_i), (package, package_i) = ((words, runs_before(stage, words)) for _, words in pips)
     venvs = [words for words in stage.runs() if words[1:3] == ["-m", "venv"]]
     assert len(venvs) == 1 and all(pip[0] == f"{venvs[0][3]}/bin/python" for _, pip in pips)
-    assert deps[4:] == [project] and package[4:] == ["--no-deps", project], \
-        "the image installs the package itself: not editable, no test extras"
+    assert deps[4:] == make_deps[4:], "the image installs the dependencies from the Makefile's lock"
+    assert package[4:] == ["--no-deps", project], "the image installs the package itself: not editable"
     # the image installs what pyproject.toml builds from: itself, its readme, its packages; the dependencies
-    # from pyproject.toml alone (the code copied after them: a change to it does not install them again)
+    # from the lock alone (the code copied after them: a change to it does not install them again)
     (workdir,) = stage.args("WORKDIR")
     config = tomllib.loads((REPO / "pyproject.toml").read_text())
     packages = [p.rstrip("*") for p in config["tool"]["setuptools"]["packages"]["find"]["include"]]
     needed = ["pyproject.toml", config["project"]["readme"], *packages]
     for name in needed:
         assert Path(workdir) / name in copied_before(stage, package_i), f"{name} is not copied before pip installs"
-    assert copied_before(stage, deps_i) == {Path(workdir) / "pyproject.toml"}
-    # the dependencies' install is left with no package of the project: only its dependencies stay
-    venv = venvs[0][3]
-    assert [f"{venv}/bin/python", "-m", "pip", "uninstall", "--yes", config["project"]["name"]] in stage.runs()
+    assert copied_before(stage, deps_i) == {Path(workdir) / lock}
     # and the runtime gets that environment, on its PATH
+    venv = venvs[0][3]
     runtime = stages[-1]
     assert (stage.name, [venv], venv) in copies(runtime)
     assert runtime.env()["PATH"].startswith(f"{venv}/bin:")
