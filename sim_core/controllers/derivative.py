@@ -24,14 +24,28 @@ DERIVATIVES = ("exact", "difference", "algebraic")
 
 
 def algebraic_weights(window: int, ts: float) -> tuple[Array, Array]:
-    """FIR weights (oldest sample first) of y' and y'' at the newest of ``window`` samples spaced ``ts``."""
+    """FIR weights (oldest sample first) of y' and y'' at the newest of ``window`` samples spaced ``ts``.
+
+    Worked out in exact rational arithmetic and rounded once, so that they are the same bits on every
+    machine: a least-squares solve by LAPACK (``np.linalg.pinv``) gives weights that differ in their last
+    bits with the BLAS kernels OpenBLAS picks for the CPU and the install, and MFC's and PD's results with
+    them (docs/docker.md). With tau = -(window - 1) .. 0 the samples' times in steps and G = V^T V for
+    V's rows (1, tau, tau^2), the fit's slope and curvature at tau = 0 are rows 1 and 2 of G^-1 V^T:
+    integers over det(G) (G's adjugate), divided by ts and ts^2 / 2.
+    """
     if window < 3:
         raise ValueError(f"window = {window}: the algebraic estimator needs at least 3 samples")
-    span = (window - 1) * ts
-    s = np.arange(-(window - 1), 1, dtype=np.float64) / (window - 1)  # normalised time in [-1, 0]
-    vander = np.stack([np.ones_like(s), s, s * s], axis=1)
-    coef = np.linalg.pinv(vander)  # rows: c0, c1, c2 of y(s) = c0 + c1 s + c2 s^2
-    return coef[1] / span, 2.0 * coef[2] / span**2
+    taus = range(-(window - 1), 1)
+    s0, s1, s2, s3, s4 = (sum(tau**p for tau in taus) for p in range(5))
+    # G = [[s0, s1, s2], [s1, s2, s3], [s2, s3, s4]]: rows 1 and 2 of its adjugate (G is symmetric), its determinant
+    a10, a11, a12 = s2 * s3 - s1 * s4, s0 * s4 - s2 * s2, s1 * s2 - s0 * s3
+    a20, a21, a22 = s1 * s3 - s2 * s2, s1 * s2 - s0 * s3, s0 * s2 - s1 * s1
+    det = s0 * (s2 * s4 - s3 * s3) + s1 * a10 + s2 * a20
+    p, q = ts.as_integer_ratio()  # the float ts exactly, p / q
+    # Python's int / int is correctly rounded: one rounding per weight
+    w1 = np.array([(a10 + a11 * tau + a12 * tau * tau) * q / (det * p) for tau in taus])
+    w2 = np.array([2 * (a20 + a21 * tau + a22 * tau * tau) * q * q / (det * p * p) for tau in taus])
+    return w1, w2
 
 
 def difference_weights(ts: float) -> tuple[Array, Array]:
