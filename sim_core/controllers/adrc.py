@@ -19,6 +19,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Annotated, Literal
 
 import numpy as np
@@ -106,17 +107,16 @@ def discretize(omega: float, beta_hat: float, order: int, ts: float, method: str
     if method == "euler":
         L = eso_gains(omega, order)
         return DiscreteESO(A * ts + _identity(order), ts * B, ts * L, np.zeros(order))
-    Phi, integral, _, _ = _zoh_parts(order, ts)
+    Phi, integral = _zoh_parts(order, ts)
     return DiscreteESO(Phi, integral @ B, np.zeros(order), _current_gain(omega, order, ts))
 
 
 @functools.lru_cache(maxsize=64)
-def _zoh_parts(order: int, ts: float) -> tuple[Array, Array, tuple[Array, ...], Array]:
-    """What zoh observers of one order and ``ts`` share whatever omega and beta_hat: Phi = exp(A ts), its
-    integral, the powers Phi^0 .. Phi^order and obs^-1 e_last for Ackermann's formula; read-only (cached:
-    the lanes of a batch share them, and they are the dearest part of its packing)."""
-    A, _, C = continuous_model(order, 1.0)  # A and C do not depend on beta_hat
-    # A is nilpotent, so exp(A ts) and its integral are finite sums.
+def _zoh_parts(order: int, ts: float) -> tuple[Array, Array]:
+    """Phi = exp(A ts) and its integral, which zoh observers of one order and ``ts`` share whatever omega and
+    beta_hat; read-only (cached: the lanes of a batch share them)."""
+    A, _, _ = continuous_model(order, 1.0)  # A does not depend on beta_hat
+    # A is nilpotent, so exp(A ts) and its integral are finite sums (A's powers are 0/1 shifts: exact)
     Phi = np.zeros((order, order))
     integral = np.zeros((order, order))
     power = np.eye(order)
@@ -124,26 +124,63 @@ def _zoh_parts(order: int, ts: float) -> tuple[Array, Array, tuple[Array, ...], 
         Phi += power * ts**j / math.factorial(j)
         integral += power * ts ** (j + 1) / math.factorial(j + 1)
         power = power @ A
-    powers = tuple(np.linalg.matrix_power(Phi, i) for i in range(order + 1))
-    H = C @ Phi
-    obs = np.array([H @ powers[i] for i in range(order)])
-    e_last = np.zeros(order)
-    e_last[-1] = 1.0
-    parts = (Phi, integral, *powers, np.linalg.solve(obs, e_last))
-    for m in parts:
+    for m in (Phi, integral):
         m.flags.writeable = False
-    return Phi, integral, powers, parts[-1]
+    return Phi, integral
+
+
+@functools.lru_cache(maxsize=64)
+def _ackermann_columns(order: int, ts: float) -> tuple[tuple[tuple[int, ...], ...], int]:
+    """Phi^k obs^-1 e_last for k = 0 .. order, exactly (rationals of the float Phi), as integers over one
+    common denominator: the columns that Ackermann's formula combines with the coefficients of the wanted
+    characteristic polynomial. Exact rather than by NumPy's products and LAPACK's solve, whose last bits
+    change with the BLAS kernels that OpenBLAS picks for the CPU and the install (docs/docker.md)."""
+    Phi, _ = _zoh_parts(order, ts)
+    P = [[Fraction(float(x)) for x in row] for row in Phi]
+
+    def times(v: list[Fraction], M: list[list[Fraction]]) -> list[Fraction]:  # v M
+        return [sum((v[k] * M[k][j] for k in range(order)), Fraction(0)) for j in range(order)]
+
+    # obs's rows C Phi^(i+1), i = 0 .. order - 1 (Phi's first row times Phi^i), then x with obs x = e_last
+    rows = [P[0]]
+    for _ in range(order - 1):
+        rows.append(times(rows[-1], P))
+    columns = [_solve_exactly(rows, [Fraction(int(i == order - 1)) for i in range(order)])]
+    for _ in range(order):
+        columns.append([sum((a * b for a, b in zip(row, columns[-1], strict=True)), Fraction(0)) for row in P])
+    den = math.lcm(*(x.denominator for c in columns for x in c))
+    return tuple(tuple(int(x * den) for x in c) for c in columns), den
+
+
+def _solve_exactly(M: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
+    """x with M x = b, M square and invertible, in exact arithmetic (Gauss-Jordan, a non-zero pivot)."""
+    n = len(b)
+    aug = [[*row, rhs] for row, rhs in zip(M, b, strict=True)]
+    for c in range(n):
+        pivot = next(r for r in range(c, n) if aug[r][c] != 0)
+        aug[c], aug[pivot] = aug[pivot], aug[c]
+        lead = aug[c][c]
+        aug[c] = [a / lead for a in aug[c]]
+        for r in range(n):
+            if r != c and aug[r][c] != 0:
+                f = aug[r][c]
+                aug[r] = [a - f * p for a, p in zip(aug[r], aug[c], strict=True)]
+    return [row[n] for row in aug]
 
 
 @functools.lru_cache(maxsize=4096)
 def _current_gain(omega: float, order: int, ts: float) -> Array:
     """Lc of the zoh current observer, by Ackermann's formula for the pair (Phi, C Phi): every pole of
-    (I - Lc C) Phi at exp(-omega ts). Read-only (cached: a sweep packs the same omega with many gains)."""
-    _, _, powers, obs_inv_e = _zoh_parts(order, ts)
-    z = math.exp(-omega * ts)
-    poly = np.poly(np.full(order, z))
-    p_of_phi = sum(c * powers[order - i] for i, c in enumerate(poly))
-    Lc: Array = p_of_phi @ obs_inv_e
+    (I - Lc C) Phi at z = exp(-omega ts), Lc = (Phi - z I)^order obs^-1 e_last, summed exactly in integers
+    and rounded once (Python's int / int is correctly rounded). Read-only (cached: a sweep packs the same
+    omega with many gains)."""
+    columns, den = _ackermann_columns(order, ts)
+    zn, zd = math.exp(-omega * ts).as_integer_ratio()  # z = zn / zd, zd a power of two
+    # (Phi - z I)^order = sum_i comb(order, i) (-z)^i Phi^(order - i), times zd^order
+    coef = [math.comb(order, i) * (-zn) ** i * zd ** (order - i) for i in range(order + 1)]
+    scale = den * zd**order
+    Lc: Array = np.array([sum(coef[i] * columns[order - i][j] for i in range(order + 1)) / scale
+                          for j in range(order)])
     Lc.flags.writeable = False
     return Lc
 
