@@ -344,17 +344,32 @@ def sweep(api: Api, save: Path | None = None) -> tuple[dict[str, Any], list[dict
     return row, table
 
 
+def relative(x: str, y: str) -> float:
+    """|x - y| / max(|x|, |y|) of two values as written; inf if either is not a number."""
+    try:
+        u, v = float(x), float(y)
+    except ValueError:
+        return float("inf")
+    if u == v:
+        return 0.0
+    return abs(u - v) / max(abs(u), abs(v))
+
+
 def same_tables(a: list[dict[str, str]], b: list[dict[str, str]]) -> list[str]:
-    """The columns compared, or CheckFailed naming the first that differs (values as written, full precision)."""
+    """The columns compared, or CheckFailed naming the first that differs (values as written, full precision),
+    with how many differ and by how much: the same bits are promised on one machine (docs/docker.md)."""
     if not a or not b or list(a[0]) != list(b[0]):
         raise CheckFailed(f"the tables' columns differ: {list(a[0]) if a else []} / {list(b[0]) if b else []}")
     if len(a) != len(b):
         raise CheckFailed(f"the tables have {len(a)} and {len(b)} rows")
-    for col in a[0]:
-        left, right = [r[col] for r in a], [r[col] for r in b]
-        if left != right:
-            i = next(i for i, (x, y) in enumerate(zip(left, right, strict=True)) if x != y)
-            raise CheckFailed(f"column {col} differs first at row {i}: {left[i]} / {right[i]}")
+    differ = [col for col in a[0] if [r[col] for r in a] != [r[col] for r in b]]
+    if differ:
+        col = differ[0]
+        i = next(i for i, (x, y) in enumerate(zip(a, b, strict=True)) if x[col] != y[col])
+        worst = max(relative(x[c], y[c]) for c in differ for x, y in zip(a, b, strict=True))
+        raise CheckFailed(f"column {col} differs first at row {i}: {a[i][col]} / {b[i][col]} ({len(differ)} of "
+                          f"{len(a[0])} columns differ, by up to {worst:.2g} relative: {', '.join(differ[:8])}"
+                          + (" ..." if len(differ) > 8 else "") + ")")
     return list(a[0])
 
 

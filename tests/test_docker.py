@@ -1,7 +1,8 @@
 """docker/Dockerfile and docker/compose.yml, checked without a Docker engine: the compose file parses and names the
 image, ports, volume, health check and the dask profile; the Dockerfile's stages and install commands are the
 Makefile's install steps; what it copies exists and is not left out of the build context; its health check and
-kernel warm-up run here as they would in the image."""
+kernel warm-up run here as they would in the image; and the same bits whatever BLAS kernels an install runs, on
+which the check's comparison of the image's sweep with the host's rests."""
 
 from __future__ import annotations
 
@@ -454,7 +455,77 @@ def test_same_tables_names_the_first_column_and_row_that_differ(check: Any) -> N
     b[1]["mfc.iae"] = "0.12500000000000003"
     with pytest.raises(check.CheckFailed, match=r"column mfc\.iae differs first at row 1: 0\.125 / 0\.125000"):
         check.same_tables(a, b)
+    b[0]["adrc.iae"] = "0.50000001"
+    with pytest.raises(check.CheckFailed, match=r"adrc\.iae differs first at row 0: .*\(2 of 3 columns differ, by "
+                                                r"up to 2e-08 relative: adrc\.iae, mfc\.iae\)"):
+        check.same_tables(a, b)
     with pytest.raises(check.CheckFailed, match="columns differ"):
         check.same_tables(a, [{"i": "0", "adrc.iae": "0.5"}, {"i": "1", "adrc.iae": "0.75"}])
     with pytest.raises(check.CheckFailed, match="have 2 and 1 rows"):
         check.same_tables(a, a[:1])
+
+
+# ------------------------------------------------------------------ the same bits on every install of a CPU kind
+
+# OpenBLAS kernels to switch to (``OPENBLAS_CORETYPE``: OpenBLAS picks its BLAS and LAPACK kernels at run time, by
+# the CPU, unless told), the baseline ones first
+OPENBLAS_CORES = {"x86_64": ["Prescott", "Sandybridge", "Haswell"], "aarch64": ["ARMV8", "NEOVERSEN1"]}
+LAPACK_PROBE = ("import numpy as np\n"
+                "s = np.arange(-9, 1) / 9.0\n"
+                "print(np.linalg.pinv(np.stack([np.ones_like(s), s, s * s], axis=1)).tobytes().hex())\n")
+
+
+def test_the_algebraic_weights_are_the_exact_least_squares_ones_rounded_once() -> None:
+    """The weights MFC's and PD's kernels get are the exact rationals rounded once, which no library's
+    arithmetic changes (an independent exact fit: the normal equations solved in fractions)."""
+    from fractions import Fraction
+
+    from sim_core.controllers.derivative import algebraic_weights
+
+    for window, ts in [(3, 0.01), (10, 1e-3), (37, 2e-3), (250, 1e-4)]:
+        t = [Fraction(k - (window - 1)) * Fraction(ts) for k in range(window)]
+        rows = [[Fraction(1), x, x * x] for x in t]
+        g = [[sum(r[i] * r[j] for r in rows) for j in range(3)] + [Fraction(int(i == j)) for j in range(3)]
+             for i in range(3)]
+        for c in range(3):  # Gauss-Jordan: g's right half becomes (V^T V)^-1
+            g[c] = [a / g[c][c] for a in g[c]]
+            for r in range(3):
+                if r != c:
+                    g[r] = [a - g[r][c] * b for a, b in zip(g[r], g[c], strict=True)]
+        inv = [row[3:] for row in g]
+        slope = [float(sum(inv[1][j] * r[j] for j in range(3))) for r in rows]
+        curvature = [float(2 * sum(inv[2][j] * r[j] for j in range(3))) for r in rows]
+        w1, w2 = algebraic_weights(window, ts)
+        assert w1.tolist() == slope and w2.tolist() == curvature, (window, ts)
+
+
+def test_the_checks_sweep_is_the_same_bits_whatever_blas_kernels_openblas_picks(
+        check: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The check's sweep by ``pm1r sweep`` with OpenBLAS's kernels for this CPU and with others
+    (``OPENBLAS_CORETYPE``): LAPACK's own results differ between the two (else this proves nothing), the
+    table must not. What the
+    kernels are given is worked out by code of ours, not by BLAS or LAPACK, whose last bits change with the
+    kernels OpenBLAS picks for the CPU and the install (docs/docker.md: an AVX-512 machine's image and host
+    differed so in every MFC and PD column)."""
+    import platform
+
+    def probe(core: str | None) -> str | None:
+        """LAPACK's bits with OpenBLAS's kernels for this CPU or ``core``'s; None if the CPU cannot run them."""
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+        out = subprocess.run([sys.executable, "-c", LAPACK_PROBE], capture_output=True, text=True, timeout=60,
+                             env=env if core is None else {**env, "OPENBLAS_CORETYPE": core})
+        return out.stdout if out.returncode == 0 else None
+
+    monkeypatch.delenv("OPENBLAS_CORETYPE", raising=False)
+    here = probe(None)
+    cores = OPENBLAS_CORES.get(platform.machine(), [])
+    core = next((c for c in cores if probe(c) not in (None, here)), None)
+    assert here is not None and core is not None, \
+        f"none of OpenBLAS's kernels {cores} ({platform.machine()}) gives LAPACK other bits than this CPU's: " \
+        "this test cannot tell here whether the kernels depend on them (is NumPy's BLAS not OpenBLAS?)"
+    pm1r = Path(sys.executable).with_name("pm1r")
+    native = check.cli_sweep(pm1r, tmp_path / "native.csv")
+    monkeypatch.setenv("OPENBLAS_CORETYPE", core)
+    baseline = check.cli_sweep(pm1r, tmp_path / "baseline.csv")
+    assert check.same_tables(native, baseline) == list(native[0])
+    assert any(c.startswith("mfc.") for c in native[0]) and any(c.startswith("adrc.") for c in native[0])
