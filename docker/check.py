@@ -42,6 +42,13 @@ REPO = Path(__file__).resolve().parents[1]
 SITE = "/opt/pm1r/lib/python3.11/site-packages"
 HEALTHY_S = 240.0  # start-to-healthy allowed (the first start of a worker loads the cached kernels)
 RUN_S = 240.0  # a run, a sweep, the reproduction
+# the relative difference allowed between the image's table and the host's where their kernels are compiled for
+# different CPUs (docs/docker.md: the same bits are promised for one kind of CPU only)
+CROSS_CPU_RTOL = 1e-6
+# the CPU numba compiles the kernels for, once sim_core is imported (sim_core._simd may set its features)
+TARGET = ("import json, sim_core, llvmlite.binding as ll; from numba.core import config; "
+          "print(json.dumps([config.CPU_NAME or ll.get_host_cpu_name(), config.CPU_FEATURES "
+          "if config.CPU_FEATURES is not None else ll.get_host_cpu_features().flatten()]))")
 
 
 class CheckFailed(Exception):
@@ -355,22 +362,37 @@ def relative(x: str, y: str) -> float:
     return abs(u - v) / max(abs(u), abs(v))
 
 
-def same_tables(a: list[dict[str, str]], b: list[dict[str, str]]) -> list[str]:
-    """The columns compared, or CheckFailed naming the first that differs (values as written, full precision),
-    with how many differ and by how much: the same bits are promised on one machine (docs/docker.md)."""
+def same_tables(a: list[dict[str, str]], b: list[dict[str, str]], rtol: float = 0.0) -> list[str]:
+    """The columns compared, or CheckFailed naming the first that differs (values as written, full precision;
+    with ``rtol``, numbers further apart than that, relative), with how many differ and by how much: the same
+    bits are promised for one kind of CPU (docs/docker.md)."""
     if not a or not b or list(a[0]) != list(b[0]):
         raise CheckFailed(f"the tables' columns differ: {list(a[0]) if a else []} / {list(b[0]) if b else []}")
     if len(a) != len(b):
         raise CheckFailed(f"the tables have {len(a)} and {len(b)} rows")
-    differ = [col for col in a[0] if [r[col] for r in a] != [r[col] for r in b]]
+
+    def apart(x: str, y: str) -> bool:
+        return x != y and (rtol == 0.0 or not relative(x, y) <= rtol)
+
+    differ = [col for col in a[0] if any(apart(x[col], y[col]) for x, y in zip(a, b, strict=True))]
     if differ:
         col = differ[0]
-        i = next(i for i, (x, y) in enumerate(zip(a, b, strict=True)) if x[col] != y[col])
+        i = next(i for i, (x, y) in enumerate(zip(a, b, strict=True)) if apart(x[col], y[col]))
         worst = max(relative(x[c], y[c]) for c in differ for x, y in zip(a, b, strict=True))
         raise CheckFailed(f"column {col} differs first at row {i}: {a[i][col]} / {b[i][col]} ({len(differ)} of "
-                          f"{len(a[0])} columns differ, by up to {worst:.2g} relative: {', '.join(differ[:8])}"
-                          + (" ..." if len(differ) > 8 else "") + ")")
+                          f"{len(a[0])} columns differ{f' by more than {rtol:g}' if rtol else ''}, by up to "
+                          f"{worst:.2g} relative: {', '.join(differ[:8])}" + (" ..." if len(differ) > 8 else "")
+                          + ")")
     return list(a[0])
+
+
+def target(python: list[str]) -> str:
+    """The CPU (name and features) that numba compiles pm1r's kernels for, as ``python`` runs them."""
+    proc = subprocess.run([*python, "-c", TARGET], capture_output=True, text=True, timeout=RUN_S)
+    if proc.returncode:
+        raise CheckFailed(f"{' '.join(python)}: the kernels' CPU target: exit {proc.returncode}\n"
+                          f"{proc.stderr[-2000:]}")
+    return proc.stdout.strip()
 
 
 def dask_profile(session: Session, local_table: list[dict[str, str]]) -> tuple[int, list[str], str]:
@@ -539,8 +561,17 @@ def main(argv: list[str] | None = None) -> int:
             session.remove(container)
         if args.pm1r.exists():
             with step(f"the same sweep with {args.pm1r} sweep, outside the containers: the same table"):
-                columns = same_tables(local_table, cli_sweep(args.pm1r))
-                figures["dask"] += f"; {args.pm1r} sweep: the same {len(columns)} columns"
+                # bits where the host's kernels are compiled for the image's CPU, else within CROSS_CPU_RTOL
+                here = target([str(args.pm1r.with_name("python"))])
+                there = target(["docker", "run", "--rm", "--network", "none", "--no-healthcheck", args.image,
+                                "python"])
+                rtol = 0.0 if here == there else CROSS_CPU_RTOL
+                if rtol:
+                    say(f"note  the host compiles the kernels for {here[:80]}..., the image for {there[:80]}...: "
+                        f"the tables are compared within {rtol:g} relative, not bit for bit (docs/docker.md)")
+                columns = same_tables(local_table, cli_sweep(args.pm1r), rtol)
+                figures["dask"] += f"; {args.pm1r} sweep: the same {len(columns)} columns" \
+                    + (f" (within {rtol:g}: another CPU target)" if rtol else "")
         else:
             say(f"skip  the sweep outside the containers: no {args.pm1r} (--pm1r)")
         with step("pm1r reproduce in the image"):

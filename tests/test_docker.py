@@ -459,6 +459,14 @@ def test_same_tables_names_the_first_column_and_row_that_differ(check: Any) -> N
     with pytest.raises(check.CheckFailed, match=r"adrc\.iae differs first at row 0: .*\(2 of 3 columns differ, by "
                                                 r"up to 2e-08 relative: adrc\.iae, mfc\.iae\)"):
         check.same_tables(a, b)
+    # across kinds of CPU: within a relative tolerance, text columns still as written
+    assert check.same_tables(a, b, rtol=1e-7) == ["i", "adrc.iae", "mfc.iae"]
+    with pytest.raises(check.CheckFailed, match=r"adrc\.iae differs first at row 0: .*\(1 of 3 columns differ by "
+                                                r"more than 1e-09, by up to 2e-08 relative: adrc\.iae\)"):
+        check.same_tables(a, b, rtol=1e-9)
+    c = [dict(r, status="completed") for r in a]
+    with pytest.raises(check.CheckFailed, match="column status differs first at row 1"):
+        check.same_tables(c, [dict(r, status="completed" if r["i"] == "0" else "diverged") for r in a], rtol=1.0)
     with pytest.raises(check.CheckFailed, match="columns differ"):
         check.same_tables(a, [{"i": "0", "adrc.iae": "0.5"}, {"i": "1", "adrc.iae": "0.75"}])
     with pytest.raises(check.CheckFailed, match="have 2 and 1 rows"):
@@ -529,3 +537,22 @@ def test_the_checks_sweep_is_the_same_bits_whatever_blas_kernels_openblas_picks(
     baseline = check.cli_sweep(pm1r, tmp_path / "baseline.csv")
     assert check.same_tables(native, baseline) == list(native[0])
     assert any(c.startswith("mfc.") for c in native[0]) and any(c.startswith("adrc.") for c in native[0])
+
+
+def test_the_kernels_cpu_target_is_what_numba_compiles_for(check: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The check compares the host's table with the image's bit for bit where both compile the kernels for one
+    CPU target, within CROSS_CPU_RTOL where not: the target as a process of this install sees it, and another
+    one under numba's generic target."""
+    import json
+
+    import llvmlite.binding as ll
+
+    monkeypatch.delenv("NUMBA_CPU_NAME", raising=False)
+    monkeypatch.delenv("NUMBA_CPU_FEATURES", raising=False)
+    here = check.target([sys.executable])
+    assert check.target([sys.executable]) == here
+    assert json.loads(here)[0] == ll.get_host_cpu_name()
+    monkeypatch.setenv("NUMBA_CPU_NAME", "generic")
+    assert json.loads(check.target([sys.executable])) == ["generic", ""]
+    with pytest.raises(check.CheckFailed, match="the kernels' CPU target: exit 1"):
+        check.target([sys.executable, "-S", "-I"])  # no site-packages: no sim_core to import
