@@ -426,9 +426,10 @@ def dask_profile(session: Session, local_table: list[dict[str, str]]) -> tuple[i
     return int(n), same_tables(local_table, table), str(row["backend"])
 
 
-def cli_sweep(pm1r: Path, out: Path = REPO / "build" / "docker-check-sweep-host.csv") -> list[dict[str, str]]:
+def cli_sweep(pm1r: Path, out: Path = REPO / "build" / "docker-check-sweep-host.csv", *extra: str
+              ) -> list[dict[str, str]]:
     """SWEEP with ``pm1r sweep`` of this machine's installation (the engine outside any container), its table
-    also written to ``out``."""
+    also written to ``out``; ``extra``: more of the command's options (``--chunk N``)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     args = [str(pm1r), "sweep", "--preset", str(SWEEP["preset"]), "--samples", str(SWEEP["samples"]),
             "--seed", str(SWEEP["seed"]), "--csv", str(out)]
@@ -436,7 +437,7 @@ def cli_sweep(pm1r: Path, out: Path = REPO / "build" / "docker-check-sweep-host.
         args += ["--set", f"{path}={value}"]
     args += [w for axis in SWEEP["axes"] for w in ("--axis", axis)]
     args += [w for spread in SWEEP["monte_carlo"] for w in ("--monte-carlo", spread)]
-    proc = subprocess.run(args, capture_output=True, text=True, timeout=RUN_S, cwd=REPO)
+    proc = subprocess.run([*args, *extra], capture_output=True, text=True, timeout=RUN_S, cwd=REPO)
     if proc.returncode:
         raise CheckFailed(f"{' '.join(args)}: exit {proc.returncode}\n{proc.stderr[-2000:]}")
     return list(csv.DictReader(io.StringIO(out.read_text())))

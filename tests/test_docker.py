@@ -539,6 +539,21 @@ def test_the_checks_sweep_is_the_same_bits_whatever_blas_kernels_openblas_picks(
     assert any(c.startswith("mfc.") for c in native[0]) and any(c.startswith("adrc.") for c in native[0])
 
 
+def test_the_checks_sweep_is_the_same_bits_whatever_python_level_settings(
+        check: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The check's sweep in two processes, the second with another string hash seed, one kernel thread rather
+    than numba's default and chunks of three runs (blocks of the block kernel part filled, lanes grouped
+    otherwise): the same table, bit for bit."""
+    pm1r = Path(sys.executable).with_name("pm1r")
+    for name in ("PYTHONHASHSEED", "NUMBA_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    plain = check.cli_sweep(pm1r, tmp_path / "plain.csv")
+    monkeypatch.setenv("PYTHONHASHSEED", "12345")
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    other = check.cli_sweep(pm1r, tmp_path / "other.csv", "--chunk", "3")
+    assert check.same_tables(plain, other) == list(plain[0]) and len(plain) > 3
+
+
 def test_the_kernels_cpu_target_is_what_numba_compiles_for(check: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     """The check compares the host's table with the image's bit for bit where both compile the kernels for one
     CPU target, within CROSS_CPU_RTOL where not: the target as a process of this install sees it, and another
