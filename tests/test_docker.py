@@ -486,29 +486,6 @@ LAPACK_PROBE = ("import numpy as np\n"
                 "print(np.linalg.pinv(np.stack([np.ones_like(s), s, s * s], axis=1)).tobytes().hex())\n")
 
 
-def test_the_algebraic_weights_are_the_exact_least_squares_ones_rounded_once() -> None:
-    """The weights MFC's and PD's kernels get are the exact rationals rounded once, which no library's
-    arithmetic changes (an independent exact fit: the normal equations solved in fractions)."""
-    from fractions import Fraction
-
-    from sim_core.controllers.derivative import algebraic_weights
-
-    for window, ts in [(3, 0.01), (10, 1e-3), (37, 2e-3), (250, 1e-4)]:
-        t = [Fraction(k - (window - 1)) * Fraction(ts) for k in range(window)]
-        rows = [[Fraction(1), x, x * x] for x in t]
-        g = [[sum(r[i] * r[j] for r in rows) for j in range(3)] + [Fraction(int(i == j)) for j in range(3)]
-             for i in range(3)]
-        for c in range(3):  # Gauss-Jordan: g's right half becomes (V^T V)^-1
-            g[c] = [a / g[c][c] for a in g[c]]
-            for r in range(3):
-                if r != c:
-                    g[r] = [a - g[r][c] * b for a, b in zip(g[r], g[c], strict=True)]
-        inv = [row[3:] for row in g]
-        slope = [float(sum(inv[1][j] * r[j] for j in range(3))) for r in rows]
-        curvature = [float(2 * sum(inv[2][j] * r[j] for j in range(3))) for r in rows]
-        w1, w2 = algebraic_weights(window, ts)
-        assert w1.tolist() == slope and w2.tolist() == curvature, (window, ts)
-
 
 def test_the_checks_sweep_is_the_same_bits_whatever_blas_kernels_openblas_picks(
         check: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -540,21 +517,6 @@ def test_the_checks_sweep_is_the_same_bits_whatever_blas_kernels_openblas_picks(
     baseline = check.cli_sweep(pm1r, tmp_path / "baseline.csv")
     assert check.same_tables(native, baseline) == list(native[0])
     assert any(c.startswith("mfc.") for c in native[0]) and any(c.startswith("adrc.") for c in native[0])
-
-
-def test_the_checks_sweep_is_the_same_bits_whatever_python_level_settings(
-        check: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The check's sweep in two processes, the second with another string hash seed, one kernel thread rather
-    than numba's default and chunks of three runs (blocks of the block kernel part filled, lanes grouped
-    otherwise): the same table, bit for bit."""
-    pm1r = Path(sys.executable).with_name("pm1r")
-    for name in ("PYTHONHASHSEED", "NUMBA_NUM_THREADS"):
-        monkeypatch.delenv(name, raising=False)
-    plain = check.cli_sweep(pm1r, tmp_path / "plain.csv")
-    monkeypatch.setenv("PYTHONHASHSEED", "12345")
-    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
-    other = check.cli_sweep(pm1r, tmp_path / "other.csv", "--chunk", "3")
-    assert check.same_tables(plain, other) == list(plain[0]) and len(plain) > 3
 
 
 def test_the_kernels_cpu_target_is_what_numba_compiles_for(check: Any, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -4,6 +4,7 @@ polyfit, and noise gains against their closed forms and asymptotic rates."""
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -121,3 +122,23 @@ def test_output_derivative_on_a_sampled_quadratic(method: str, window: int) -> N
         else:
             assert math.isclose(dy, b + 2 * c * (t - ts / 2), rel_tol=1e-9, abs_tol=1e-9)
         assert math.isclose(ddy, 2 * c, rel_tol=1e-6)
+
+
+def test_the_algebraic_weights_are_the_exact_least_squares_ones_rounded_once() -> None:
+    """The weights MFC's and PD's kernels get are the exact rationals rounded once, which no library's
+    arithmetic changes (an independent exact fit: the normal equations solved in fractions)."""
+    for window, ts in [(3, 0.01), (10, 1e-3), (37, 2e-3), (250, 1e-4)]:
+        t = [Fraction(k - (window - 1)) * Fraction(ts) for k in range(window)]
+        rows = [[Fraction(1), x, x * x] for x in t]
+        g = [[sum(r[i] * r[j] for r in rows) for j in range(3)] + [Fraction(int(i == j)) for j in range(3)]
+             for i in range(3)]
+        for c in range(3):  # Gauss-Jordan: g's right half becomes (V^T V)^-1
+            g[c] = [a / g[c][c] for a in g[c]]
+            for r in range(3):
+                if r != c:
+                    g[r] = [a - g[r][c] * b for a, b in zip(g[r], g[c], strict=True)]
+        inv = [row[3:] for row in g]
+        slope = [float(sum(inv[1][j] * r[j] for j in range(3))) for r in rows]
+        curvature = [float(2 * sum(inv[2][j] * r[j] for j in range(3))) for r in rows]
+        w1, w2 = algebraic_weights(window, ts)
+        assert w1.tolist() == slope and w2.tolist() == curvature, (window, ts)

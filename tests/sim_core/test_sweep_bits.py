@@ -16,14 +16,12 @@ from __future__ import annotations
 
 import os
 import pickle
-import platform
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
 # the child: the sweeps, run as a user would (sim_core's public API), and what they ran with: the threads, the
 # hash seed's hash and how many lanes went to the SIMD blocks (counted, the blocks' arrays left as they are)
@@ -119,19 +117,3 @@ def test_a_sweep_gives_the_same_bits_in_processes_with_other_settings(tmp_path: 
         differences += [f"{base}: {d}" for name in a if (d := _differs(name, a[name], b[name])) is not None]
     assert not differences, "\n".join([f"{' / '.join(SETTINGS)}:", *differences])
 
-
-@pytest.mark.skipif(platform.machine() != "x86_64", reason="OPENBLAS_CORETYPE names x86 kernels here")
-@pytest.mark.xfail(strict=True, reason="issue 27 item 7: the kernels' inputs come from numpy's LAPACK and BLAS "
-                   "(pinv for the algebraic window's weights, solve and matrix products for the ESO), whose last "
-                   "bits depend on the OpenBLAS kernels picked for the CPU")
-def test_a_sweep_gives_the_same_bits_with_other_openblas_kernels(tmp_path: Path) -> None:
-    """The same sweep, the same settings, only OpenBLAS's kernels chosen otherwise (AVX2 or AVX): what a library
-    that detects another CPU kind, or another build of it, does. Today every lane's metrics differ in their last
-    bits (MFC's the most): a finding of this test, see the xfail's reason. It passes, and the
-    marker goes, once the kernels' inputs no longer depend on the BLAS."""
-    base = SETTINGS["chunks of 3, serial, one thread"]
-    runs = [_run(kind, base | {"env": base["env"] | {"OPENBLAS_CORETYPE": kind}}, tmp_path / f"{kind}.pickle")
-            for kind in ("Haswell", "Sandybridge")]
-    differences = [f"{b}: {d}" for b in BASES for name, col in runs[0]["tables"][b].items()
-                   if (d := _differs(name, col, runs[1]["tables"][b][name])) is not None]
-    assert not differences, "\n".join(["OPENBLAS_CORETYPE=Haswell / Sandybridge:", *differences])
