@@ -3,7 +3,7 @@
     python benchmarks/bench_live.py [--duration 10] [--rate 1] [--repeat 3] [--patch-every 2] [--py-spy FILE]
                                     [--no-recording] [--runs 1]
 
-A worker (``server.worker_process.worker_main``, spawn start method) runs ``--runs`` live jobs of the demo preset at
+A worker (``server.workers.process.worker_main``, spawn start method) runs ``--runs`` live jobs of the demo preset at
 once (its one scheduler paces them all), each of ``--duration`` simulated seconds at ``--rate`` times real time,
 writing its recording to a temporary folder, their chunks (``Frames``) read here as the server's reader thread reads
 them, a gain of each retuned (``Patch``) every ``--patch-every`` s as a dashboard's slider would. Printed per round:
@@ -35,8 +35,9 @@ import psutil
 
 import sim_core
 from server.config import Settings
-from server.protocol import Ended, Exit, Frames, Patch, Ready, Samples, Start
-from server.worker_process import worker_main
+from server.workers.process import worker_main
+from server.workers.protocol import Change, Ended, Exit, Frames, Patch, Ready, Samples, Start
+from sim_core.run import retuned
 
 # where a worker's time goes: (label, a frame's function name as py-spy writes it, "name (file.py:line)")
 BUCKETS = (
@@ -98,6 +99,8 @@ def live_job(duration: float, rate: float, folder: Path, record: bool, patch_eve
                          recording=str(rrd) if record else None))
     chunks = ticks = 0
     kp = scenario.lanes["pd"].kp
+    gains = [{"lanes.pd.kp": kp * 1.0}, {"lanes.pd.kp": kp * 1.1}]
+    changes = [Change(g, retuned(scenario, g)) for g in gains]  # checked once, as the server does
     next_patch = wall0 + patch_every if patch_every > 0 else float("inf")
     req = 0
     ended = 0
@@ -105,7 +108,7 @@ def live_job(duration: float, rate: float, folder: Path, record: bool, patch_eve
         if time.monotonic() >= next_patch:  # a retune as the dashboard's slider sends it, alternating two gains
             req += 1
             for run_id in ids:
-                cmd_w.send(Patch(req, {"lanes.pd.kp": kp * (1.1 if req % 2 else 1.0)}, run=run_id))
+                cmd_w.send(Patch(req, changes[req % 2], run=run_id))
             next_patch += patch_every
         if not out_r.poll(0.05):
             continue

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_worker.py [--duration 30] [--rate 1] [--repeat 2]
 
-A worker (``server.worker_process.worker_main``, spawn start method) runs a live C3 job of ``--duration``
+A worker (``server.workers.process.worker_main``, spawn start method) runs a live C3 job of ``--duration``
 simulated seconds at ``--rate`` times real time without a recording, its ``Samples`` read here as the server's
 reader thread reads them. Printed: the worker's user + system CPU seconds from its ``Start`` to its ``Ended``
 (psutil; the start-up and the kernels' loading are not counted) as a share of one core, the chunks it sent,
@@ -23,8 +23,9 @@ import psutil
 
 import sim_core
 from server.config import Settings
-from server.protocol import Ended, Exit, Ready, Samples, Start
-from server.worker_process import lane_report, worker_main
+from server.workers.job import lane_report
+from server.workers.process import worker_main
+from server.workers.protocol import Ended, Exit, Ready, Samples, Start
 
 
 def live_job(duration: float, rate: float) -> tuple[float, float, int]:

@@ -112,23 +112,23 @@ class Run:
         return chunk
 
     def retune(self, overrides: Mapping[str, Any]) -> Scenario:
-        """Apply dotted-path overrides from the next sample on; returns the new scenario.
+        """Apply dotted-path overrides from the next sample on; returns the new scenario (``retuned``, then
+        ``apply``)."""
+        new = retuned(self.scenario, overrides, self.limits)
+        self.apply(new, overrides)
+        return new
+
+    def apply(self, new: Scenario, overrides: Mapping[str, Any]) -> None:
+        """Run on ``new``, the scenario ``retuned`` made of this run's with ``overrides``, from the next sample on;
+        it is trusted as it is (not validated again).
 
         The controllers' states carry over in physical units, so a retune causes no jump of its own: a new
         beta_hat re-expresses the ESO's D estimate for the new gain, a new observer order keeps the states
         both orders share, a new window reuses the stored history.
         """
-        new = with_overrides(self.scenario, overrides, self.limits)
         old = self.scenario
-        for key in ("ts",):
-            if getattr(new, key) != getattr(old, key):
-                raise ScenarioError(f"{key} = {getattr(new, key)!r}: cannot change during a run")
-        if list(new.lanes) != self.names:
-            raise ScenarioError(f"lanes: cannot add or remove lanes during a run (lanes: {', '.join(self.names)})")
         for i, name in enumerate(self.names):
             a, b = old.lanes[name], new.lanes[name]
-            if type(a) is not type(b):
-                raise ScenarioError(f"lanes.{name}.controller: cannot change the controller during a run")
             if isinstance(a, ADRC) and isinstance(b, ADRC):
                 obs = self._x[i, kn.X_OBS : kn.X_OBS + N_MAX]
                 obs[b.order :] = 0.0
@@ -138,7 +138,6 @@ class Run:
         self.scenario = new
         self._pack = Pack([(new, n) for n in self.names], [0] * len(self.names), self._noise_ids())
         self.events.append({"t": self.t, "sample": self.k, "overrides": dict(overrides)})
-        return new
 
     def lane_status(self) -> dict[str, tuple[str, float | None]]:
         out: dict[str, tuple[str, float | None]] = {}
@@ -174,6 +173,24 @@ class Run:
         return Result(sc, lanes, self.t, "; ".join(bad))
 
 
+def retuned(scenario: Scenario, overrides: Mapping[str, Any], limits: Limits = DEFAULT_LIMITS) -> Scenario:
+    """``scenario`` with ``overrides``, validated as a change to a run of it: like a new scenario, and then with
+    the same sample time, lanes and controllers (``Run.apply`` runs on it). A pure function: the one check of a
+    live change, whether the run is queued or running; ScenarioError names the field, the value and what is
+    allowed."""
+    new = with_overrides(scenario, overrides, limits)
+    for key in ("ts",):
+        if getattr(new, key) != getattr(scenario, key):
+            raise ScenarioError(f"{key} = {getattr(new, key)!r}: cannot change during a run")
+    names = list(scenario.lanes)
+    if list(new.lanes) != names:
+        raise ScenarioError(f"lanes: cannot add or remove lanes during a run (lanes: {', '.join(names)})")
+    for name in names:
+        if type(scenario.lanes[name]) is not type(new.lanes[name]):
+            raise ScenarioError(f"lanes.{name}.controller: cannot change the controller during a run")
+    return new
+
+
 def simulate(scenario: Scenario) -> Result:
     """Run ``scenario`` over its whole horizon; returns signals and metrics of every lane."""
     run = Run(scenario)
@@ -181,4 +198,4 @@ def simulate(scenario: Scenario) -> Result:
     return run.result()
 
 
-__all__ = ["Run", "simulate"]
+__all__ = ["Run", "retuned", "simulate"]

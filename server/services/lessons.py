@@ -35,13 +35,12 @@ async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) 
     """The lesson's goal on the run: each condition's value (so far), target and verdict."""
     lesson = _lesson(lib, lesson_id)
     run = manager.get(run_id)
-    scenario = run["scenario"] or {}
+    scenario = run.scenario or {}
     ts, settle = float(scenario.get("ts", 0.001)), float(scenario.get("settle", 0.0))
     goal = lesson.goal
-    lanes = run["lanes"]
-    status = {name: str(lanes[name]["status"]) if name in lanes else run["status"]
-              for name in scenario.get("lanes", {})}
-    metrics = {name: lane.get("metrics", {}) for name, lane in lanes.items()}
+    lanes = run.lanes
+    status = {name: str(lanes[name].status) if name in lanes else run.status for name in scenario.get("lanes", {})}
+    metrics = {name: lane.metrics for name, lane in lanes.items()}
     signals = None
     if goal.windowed:
         signals, _ = await manager.signals(run_id)
@@ -52,8 +51,8 @@ async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) 
     checked, locked = await asyncio.to_thread(judge)
     setup = [{"path": p, "lesson": a, "run": b} for p, a, b in locked]
     t1 = goal.t1 if goal.t1 is not None else float(scenario.get("duration", 0.0))
-    final = run["status"] in FINISHED
-    reached = run["t"] >= t1 - 0.5 * ts
+    final = run.status in FINISHED
+    reached = run.t >= t1 - 0.5 * ts
     met = all(c.met for c in checked)
     passed = final and reached and met and not setup
     if setup:
@@ -62,11 +61,11 @@ async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) 
     elif passed:
         message = "passed: the run meets every condition of the goal"
     elif final and not reached:
-        message = f"the run ended at t = {run['t']:g} s, before the goal's window ends at t = {t1:g} s"
+        message = f"the run ended at t = {run.t:g} s, before the goal's window ends at t = {t1:g} s"
     elif final:
         message = f"not passed: {sum(not c.met for c in checked)} of {len(checked)} conditions do not hold"
     else:
-        message = f"the run is {run['status']}: values so far, the verdict comes when it has ended"
-    return {"lesson": lesson.id, "run": run_id, "status": run["status"], "t": run["t"], "t0": goal.t0, "t1": t1,
+        message = f"the run is {run.status}: values so far, the verdict comes when it has ended"
+    return {"lesson": lesson.id, "run": run_id, "status": run.status, "t": run.t, "t0": goal.t0, "t1": t1,
             "final": final, "met": met, "passed": passed, "conditions": [c.to_data() for c in checked],
             "setup": setup, "message": message}

@@ -184,8 +184,8 @@ def test_a_data_directory_that_fills_up_is_a_clear_error_and_nothing_is_lost_or_
 
 @pytest.mark.parametrize("fault", ["full", "read-only"])
 def test_a_recording_that_cannot_be_written_is_removed_and_the_run_goes_on(small_fs: Path, fault: str) -> None:
-    from server.protocol import Ended, Samples, Start
-    from server.worker_process import _Job
+    from server.workers.job import Job
+    from server.workers.protocol import Ended, Samples, Start
 
     runs = small_fs / "runs"
     runs.mkdir()
@@ -200,7 +200,7 @@ def test_a_recording_that_cannot_be_written_is_removed_and_the_run_goes_on(small
     got: list[Any] = []
     reader = threading.Thread(target=lambda: got.extend(iter(out_r.recv, None)), daemon=True)
     reader.start()
-    _Job(Start(run_id, scenario, sim_core.Limits(max_duration=10.0, max_samples=10_000, max_lanes=8), "batch",
+    Job(Start(run_id, scenario, sim_core.Limits(max_duration=10.0, max_samples=10_000, max_lanes=8), "batch",
                batch_chunk=100, once=True, recording=str(runs / f"{run_id}.rrd")), cmd_r, out_w).execute()
     out_w.send(None)
     reader.join(DEADLINE_S)

@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 
 import sim_core
-from server import protocol
 from server.config import Settings
-from server.protocol import Ended, Exit, Loading, Patch, Ready, Reply, Samples, Start
-from server.worker_process import lane_report, worker_main
+from server.workers import protocol
+from server.workers.job import lane_report
+from server.workers.process import worker_main
+from server.workers.protocol import Change, Ended, Exit, Loading, Patch, Ready, Reply, Samples, Start
+from sim_core.run import retuned
 
 
 def messages() -> list[object]:
@@ -23,15 +25,18 @@ def messages() -> list[object]:
     run = sim_core.Run(scenario, keep=False)
     chunk = run.advance(20)
     block = np.stack([[sig[k] for k in sim_core.SIGNALS] for sig in chunk.signals.values()])
-    retuned = run.retune({"lanes.adrc.omega": 300.0})
+    change = Change({"lanes.adrc.omega": 300.0}, retuned(scenario, {"lanes.adrc.omega": 300.0}))
+    run.apply(change.scenario, change.overrides)
     samples = Samples("0123456789abcdef", chunk.k0, len(chunk.t), block, run.t, lane_report(run))
     return [
-        Start("0123456789abcdef", scenario, Settings().limits, "live", ({"lanes.adrc.kp": 20.0},), 1.0),
-        Patch(3, {"lanes.adrc.omega": 300.0}), protocol.Pause(4), protocol.Resume(5), protocol.Rate(6, 2.0),
+        Start("0123456789abcdef", scenario, Settings().limits, "live",
+              (Change({"lanes.adrc.kp": 20.0}, retuned(scenario, {"lanes.adrc.kp": 20.0})),), 1.0),
+        change,  # (what a Start and a Patch carry)
+        Patch(3, change), protocol.Pause(4), protocol.Resume(5), protocol.Rate(6, 2.0),
         protocol.Stop(7), Exit(), Loading(True), Ready(4242),
         protocol.Started("0123456789abcdef", 4242, 0.0, 1.7e9),
         samples, protocol.Frames((samples, samples)),
-        Reply(3, True, t=run.t, event=run.events[-1], scenario=retuned, run="0123456789abcdef"),
+        Reply(3, True, t=run.t, sample=run.k, run="0123456789abcdef"),
         Ended("0123456789abcdef", "completed", "", run.t, lane_report(run), list(run.events)),
     ]
 
@@ -60,7 +65,9 @@ def test_every_message_is_declared_and_survives_pickling() -> None:
 def test_an_idle_worker_answers_a_job_command_with_an_error_and_leaves_on_exit() -> None:
     cmd_r, cmd_w = Pipe(duplex=False)
     out_r, out_w = Pipe(duplex=False)
-    cmd_w.send(Patch(9, {"lanes.adrc.kp": 20.0}))  # no job is running: refused by its class
+    scenario = sim_core.preset("C1")
+    change = Change({"lanes.adrc.kp": 20.0}, retuned(scenario, {"lanes.adrc.kp": 20.0}))
+    cmd_w.send(Patch(9, change))  # no job is running: refused by its class
     cmd_w.send(Exit())
     previous = signal.getsignal(signal.SIGINT)
     try:

@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 
 import sim_core
+import sim_core.scenario
 from server.config import Settings
-from server.protocol import Ended, Patch, Reply, Report, Samples, Start, Started, Stop
 from server.rerun_sink import FILE_BATCH_SAMPLES, RecordingSink
-from server.worker_process import RECORD_BATCH_S, _Job
+from server.workers.job import RECORD_BATCH_S, Job
+from server.workers.protocol import Change, Ended, Patch, Reply, Report, Samples, Start, Started, Stop
+from sim_core.run import retuned
 
 SETUP_S = 0.4  # a slow recording set-up (Rerun's first import alone can take longer on a loaded machine)
 
@@ -51,7 +53,7 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     scenario = sim_core.preset("C1", overrides={"duration": 0.5})
     cmd_r, cmd_w = Pipe(duplex=False)
     out = Sent()
-    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    job = Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
     before = time.time()
     thread = threading.Thread(target=job.execute)
     thread.start()
@@ -72,18 +74,18 @@ def test_live_pace_counts_from_the_start_not_from_before_the_recording(monkeypat
     assert (tmp_path / "run.rrd").exists()
 
 
-def spied_job(tmp_path: Path, duration: float = 1.0) -> tuple[sim_core.Scenario, _Job, Sent, list[tuple[str, Any]],
+def spied_job(tmp_path: Path, duration: float = 1.0) -> tuple[sim_core.Scenario, Job, Sent, list[tuple[str, Any]],
                                                             Any]:
     """A 1 s C1 live job recording into tmp_path, with its outbox, the calls it makes to its recording and the
     write end of its command pipe (keep it: the job takes a closed pipe for a parent gone)."""
     scenario = sim_core.preset("C1", overrides={"duration": duration})
     cmd_r, _cmd_w = Pipe(duplex=False)
     out = Sent()
-    job = _Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
+    job = Job(start_message(scenario, tmp_path), cmd_r, out)  # type: ignore[arg-type]
     return scenario, job, out, spy(job), _cmd_w
 
 
-def spy(job: _Job) -> list[tuple[str, Any]]:
+def spy(job: Job) -> list[tuple[str, Any]]:
     """Every call the job makes to its recording: ("chunk", (k0, n)) or ("event", text)."""
     calls: list[tuple[str, Any]] = []
     sink = job.sink
@@ -157,7 +159,7 @@ def test_samples_before_a_change_are_logged_before_it(tmp_path: Path) -> None:
     job._recorded_at = time.monotonic()
     job._record(job.run.advance(10))
     job._record(job.run.advance(10))
-    job.handle(Patch(1, {"lanes.adrc.kp": 20.0}))
+    job.handle(Patch(1, Change({"lanes.adrc.kp": 20.0}, retuned(job.run.scenario, {"lanes.adrc.kp": 20.0}))))
     job._record(job.run.advance(10), now=True)
     assert [kind for kind, _ in calls] == ["chunk", "event", "chunk"] or \
         [kind for kind, _ in calls] == ["chunk", "chunk", "event", "chunk"]  # a stalled machine: no batch
@@ -171,7 +173,7 @@ def serve_until_ended(host: Any, out: Sent, cmd_w: Any, jobs: int, first: Callab
                       ) -> None:
     """Serve a live host here until ``jobs`` of its jobs have ended (60 s at most), then tell it to exit; in
     another thread, ``first`` before that."""
-    from server.protocol import Exit
+    from server.workers.protocol import Exit
 
     def leave_when_done() -> None:
         if first is not None:
@@ -189,8 +191,8 @@ def serve_until_ended(host: Any, out: Sent, cmd_w: Any, jobs: int, first: Callab
 
 def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from server.protocol import Frames
-    from server.worker_process import _LiveHost
+    from server.workers.live_host import LiveHost
+    from server.workers.protocol import Frames
 
     scenario = sim_core.preset("C1", overrides={"duration": 0.3})
     limits = Settings(data_dir=tmp_path).limits
@@ -198,16 +200,16 @@ def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
     cmd_r, cmd_w = Pipe(duplex=False)
     for run_id in ids:
         cmd_w.send(Start(run_id, scenario, limits, "live", realtime_factor=1.0, frame_rate=30.0))
-    real_step = _Job.step
+    real_step = Job.step
 
-    def step(self: _Job) -> tuple[Samples, Any]:
+    def step(self: Job) -> tuple[Samples, Any]:
         if self.run_id == ids[1] and self.run.k > 100:
             raise RuntimeError("a fault in this job")
         return real_step(self)
 
-    monkeypatch.setattr(_Job, "step", step)
+    monkeypatch.setattr(Job, "step", step)
     out = Sent()
-    host = _LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
+    host = LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
 
     serve_until_ended(host, out, cmd_w, 3)
     ends = {m.run: m for _, m in out.messages if isinstance(m, Ended)}
@@ -228,8 +230,8 @@ def test_a_live_host_paces_its_jobs_together_and_a_job_that_raises_fails_alone(
 
 
 def test_jobs_begun_at_different_frames_still_tick_together(tmp_path: Path) -> None:
-    from server.protocol import Frames
-    from server.worker_process import _LiveHost
+    from server.workers.live_host import LiveHost
+    from server.workers.protocol import Frames
 
     limits = Settings(data_dir=tmp_path).limits
     first, second = "0" * 16, "1" * 16
@@ -237,7 +239,7 @@ def test_jobs_begun_at_different_frames_still_tick_together(tmp_path: Path) -> N
     cmd_w.send(Start(first, sim_core.preset("C1", overrides={"duration": 2.5}), limits, "live", realtime_factor=1.0,
                      frame_rate=30.0))
     out = Sent()
-    host = _LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
+    host = LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
 
     def later() -> None:
         time.sleep(0.75)  # 22.5 frames: a frame's 33 samples of 1 ms would put the two jobs 7.5 ms apart
@@ -257,13 +259,13 @@ def test_a_change_is_applied_between_the_recordings_of_a_tick(monkeypatch: pytes
                                                               tmp_path: Path) -> None:
     """A tick that logs several recordings' batches handles the commands that came meanwhile after each batch,
     not after all of them (each takes milliseconds), and the samples before a change are still logged first."""
-    from server.worker_process import _LiveHost
+    from server.workers.live_host import LiveHost
 
     scenario = sim_core.preset("C1", overrides={"duration": 5.0})
     limits = Settings(data_dir=tmp_path).limits
     ids = [f"{i:016x}" for i in range(3)]
     cmd_r, cmd_w = Pipe(duplex=False)
-    host = _LiveHost(cmd_r, Sent(), 30.0)  # type: ignore[arg-type]
+    host = LiveHost(cmd_r, Sent(), 30.0)  # type: ignore[arg-type]
     for i, run_id in enumerate(ids):
         host.add(Start(run_id, scenario, limits, "live", realtime_factor=1.0, frame_rate=30.0,
                        recording=str(tmp_path / f"{i}.rrd")))
@@ -277,14 +279,15 @@ def test_a_change_is_applied_between_the_recordings_of_a_tick(monkeypatch: pytes
             logged(chunk)
 
         job.sink.log_chunk = log
-    handle = _Job.handle
+    handle = Job.handle
 
-    def handled(self: _Job, command: Any) -> None:
+    def handled(self: Job, command: Any) -> None:
         order.append(("patch", self.run_id, self.run.k))
         handle(self, command)
 
-    monkeypatch.setattr(_Job, "handle", handled)
-    cmd_w.send(Patch(1, {"lanes.adrc.kp": 20.0}, run=ids[2]))
+    monkeypatch.setattr(Job, "handle", handled)
+    change = Change({"lanes.adrc.kp": 20.0}, retuned(host.jobs[ids[2]].run.scenario, {"lanes.adrc.kp": 20.0}))
+    cmd_w.send(Patch(1, change, run=ids[2]))
     time.sleep(max(0.0, max(j.due_at() for j in host.jobs.values()) - time.monotonic()))
     host.tick()
     # the first job's batch, then the change (the third job's samples of this tick logged before it), then the rest
@@ -294,3 +297,26 @@ def test_a_change_is_applied_between_the_recordings_of_a_tick(monkeypatch: pytes
     for job in list(host.jobs.values()):
         job.stopped = True
         host.end(job)
+
+
+def test_a_change_is_applied_as_the_server_checked_it_not_validated_again(monkeypatch: pytest.MonkeyPatch,
+                                                                         tmp_path: Path) -> None:
+    scenario, job, out, _calls, _cmd_w = spied_job(tmp_path)
+    job.run.advance(10)
+    change = Change({"lanes.adrc.kp": 20.0}, retuned(job.run.scenario, {"lanes.adrc.kp": 20.0}))
+    validated: list[object] = []
+    real = sim_core.scenario.validate
+
+    def counted(*args: Any, **kw: Any) -> sim_core.Scenario:
+        validated.append(args)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(sim_core.scenario, "validate", counted)
+    job.handle(Patch(1, change))
+    assert validated == []  # the worker trusts the change: no second validation
+    assert job.run.scenario is change.scenario and job.run.scenario.lanes["adrc"].kp == 20.0
+    reply = out.messages[-1][1]
+    # the reply says when it took effect, and nothing the server already has (no scenario, no overrides)
+    assert reply == Reply(1, ok=True, t=10 * scenario.ts, sample=10, run=job.run_id)
+    assert job.events == [{"t": 10 * scenario.ts, "sample": 10, "overrides": {"lanes.adrc.kp": 20.0}}]
+    job.sink.close()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Literal, get_args
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import FileResponse
@@ -24,10 +24,10 @@ assert set(get_args(StatusName)) == set(STATUSES)
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, dependencies=[Authorized],
              responses=documented(401, 409, 429, 503))
-async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> dict[str, Any]:
+async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> RunOut:
     """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
     run = await manager.create(body)
-    response.headers["Location"] = run["links"]["self"]
+    response.headers["Location"] = run.links["self"]
     return run
 
 
@@ -37,38 +37,38 @@ async def list_runs(
     status: StatusName | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
-) -> dict[str, Any]:
+) -> RunPage:
     """Runs, newest first, optionally of one status."""
     items, total = await manager.list(status, limit, offset)
-    return {"items": items, "total": total, "limit": limit, "offset": offset}
+    return RunPage(items=items, total=total, limit=limit, offset=offset)
 
 
 @router.get("/{run_id}", response_model=RunOut, responses=documented(404))
-async def get_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+async def get_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """A run's status, scenario, simulated time reached, per-lane metrics and events."""
     return manager.get(run_id)
 
 
 @router.patch("/{run_id}", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
-async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> dict[str, Any]:
+async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> RunOut:
     """Change a live run (dotted-path overrides, realtime_factor) from its next sample on."""
     return await manager.patch(run_id, body)
 
 
 @router.post("/{run_id}/pause", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
-async def pause_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+async def pause_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """Pause a live run."""
     return await manager.set_paused(run_id, paused=True)
 
 
 @router.post("/{run_id}/resume", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
-async def resume_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+async def resume_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """Resume a paused live run."""
     return await manager.set_paused(run_id, paused=False)
 
 
 @router.post("/{run_id}/stop", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
-async def stop_run(run_id: RunId, manager: ManagerDep) -> dict[str, Any]:
+async def stop_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """Stop a queued or running run; it keeps what it recorded."""
     return await manager.stop(run_id)
 

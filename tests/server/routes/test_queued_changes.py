@@ -8,10 +8,12 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pytest
 from fastapi.testclient import TestClient
 from support import wait_for
 
 import sim_core
+import sim_core.scenario
 
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 Until = Callable[..., dict[str, Any]]
@@ -84,3 +86,66 @@ def test_a_queued_run_refuses_what_a_running_one_refuses(client_with: ClientWith
         assert client.get(f"{url}/signals").json()["lanes"] == empty
         csv = client.get(f"{url}/signals", params={"format": "csv", "lanes": "mfc"})
         assert csv.status_code == 200 and csv.text.splitlines()[1:] == []
+
+
+REFUSED = [
+    {"overrides": {"lanes.adrc.omega": -3}},
+    {"overrides": {"ts": 0.002}},
+    {"overrides": {"lanes.mfc": None}},
+    {"overrides": {"lanes.adrc.controller": "pd"}},
+    {"overrides": {"lanes.adrc.no_such_gain": 1}},
+    {"overrides": {"reference.amplitude": "high"}},
+    {"realtime_factor": 1e9},
+    {"overrides": {"lanes.adrc.kp": 30}, "realtime_factor": 1e9},
+]
+
+
+def waiting_for_its_worker(client: TestClient, url: str) -> bool:
+    """The run is queued and its worker does not have its job: a PATCH takes the queued path."""
+    run = client.get(url).json()
+    return bool(run["status"] == "queued" and not run["waiting"]["reason"].startswith("starting the run"))
+
+
+def test_a_queued_and_a_running_run_refuse_the_same_changes_with_the_same_answers(client_with: ClientWith,
+                                                                                 until_status: Until) -> None:
+    with client_with() as client:
+        run = live(client, duration=30)
+        url = f"/api/runs/{run['id']}"
+        assert waiting_for_its_worker(client, url)
+        queued = [client.patch(url, json=body) for body in REFUSED]
+        assert waiting_for_its_worker(client, url)  # (every answer above came from the queued path)
+        until_status(client, run["id"], ("running",))
+        running = [client.patch(url, json=body) for body in REFUSED]
+        assert [(r.status_code, r.json()) for r in running] == [(r.status_code, r.json()) for r in queued]
+        assert all(r.status_code == 422 for r in queued), [r.text for r in queued]
+        assert client.get(url).json()["events"] == []  # nothing refused is kept
+        client.post(f"{url}/stop")
+
+
+def test_a_change_is_validated_once_whether_the_run_is_queued_or_running(
+        client_with: ClientWith, until_status: Until, monkeypatch: pytest.MonkeyPatch) -> None:
+    validated: list[object] = []
+    real = sim_core.scenario.validate
+
+    def counted(*args: Any, **kw: Any) -> sim_core.Scenario:
+        validated.append(args)
+        return real(*args, **kw)
+
+    with client_with() as client:
+        run = live(client, duration=30)
+        url = f"/api/runs/{run['id']}"
+        assert waiting_for_its_worker(client, url)
+        monkeypatch.setattr(sim_core.scenario, "validate", counted)
+        r = client.patch(url, json={"overrides": {"lanes.adrc.kp": 25}})
+        assert r.status_code == 200 and r.json()["event"]["t"] == 0.0
+        assert len(validated) == 1  # queued: checked once, kept with its job (the worker applies it as it is)
+        monkeypatch.undo()
+        until_status(client, run["id"], ("running",))
+        validated.clear()
+        monkeypatch.setattr(sim_core.scenario, "validate", counted)
+        r = client.patch(url, json={"overrides": {"lanes.adrc.kp": 30}})
+        assert r.status_code == 200 and r.json()["event"]["t"] > 0.0
+        assert len(validated) == 1  # running: checked once here, and the worker trusts it (test_worker_process)
+        assert r.json()["scenario"]["lanes"]["adrc"]["kp"] == 30
+        monkeypatch.undo()
+        client.post(f"{url}/stop")

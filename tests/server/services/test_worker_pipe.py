@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from server.services.worker_pool import read_messages, take_messages
+from server.workers.pool import read_messages, take_messages
 
 
 def sent_bytes(messages: list[Any]) -> bytes:

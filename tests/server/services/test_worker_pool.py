@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from server.services.worker_pool import MAX_FAILED_STARTS, BatchPool, WorkerHandle, describe_exit
+from server.workers.pool import MAX_FAILED_STARTS, BatchPool, WorkerHandle, describe_exit
 
 
 def test_exit_reasons() -> None:

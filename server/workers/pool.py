@@ -1,9 +1,9 @@
 """The server's side of the worker processes: a handle per process (two pipes) and the batch pool that keeps
 ``size`` of them, replacing any that dies. (Live workers, each hosting many live runs, are placed by
-``server.services.runs``.)
+``server.services.placement``.)
 
-Commands go down and reports come up as ``server.protocol`` messages; the process runs
-``server.worker_process.worker_main``. The reports are read on the event loop (``loop.add_reader`` on the
+Commands go down and reports come up as ``server.workers.protocol`` messages; the process runs
+``server.workers.process.worker_main``. The reports are read on the event loop (``loop.add_reader`` on the
 message pipe, set non-blocking): whatever bytes are there are read at once and every whole message among them is
 handled in the same callback, so nothing waits on a pipe. (A reader thread per worker that handed each report
 over with ``call_soon_threadsafe`` was about half of the server's CPU at 32 live runs: a GIL hand-off and a
@@ -26,8 +26,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from server.protocol import Command, Exit, Report
-from server.worker_process import worker_main
+from server.workers.process import worker_main
+from server.workers.protocol import Command, Exit, Report
 
 SPAWN = mp.get_context("spawn")
 MAX_FAILED_STARTS = 3

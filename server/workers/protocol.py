@@ -1,6 +1,6 @@
 """The messages between the server and its worker processes: one frozen dataclass per message.
 
-Commands go from the server (``server.services.worker_pool``) to a worker (``server.worker_process``) down one
+Commands go from the server (``server.workers.pool``) to a worker (``server.workers.process``) down one
 pipe; reports come back up another. Both sides dispatch with ``match`` on the class. Every message pickles as
 its class and its fields, no more than the dict it replaces: chunks of samples cross at up to a frame rate.
 
@@ -17,30 +17,65 @@ pipe write per tick rather than per run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypeAlias
+from typing import Any, Literal, NotRequired, TypeAlias, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
 
-LaneReport = dict[str, dict[str, Any]]  # lane -> {controller, status, diverged_at, metrics} (JSON-safe)
-Event = dict[str, Any]  # a run's event: {t, sample, overrides} or {t, sample, warning}
+# the payloads are dicts with declared keys, not classes: they are JSON as they are, kept in the store's rows
+# and sent to the browsers without a conversion
+
+Overrides: TypeAlias = dict[str, Any]  # dotted path -> a JSON value (``sim_core._overrides``)
+
+
+class LaneState(TypedDict):
+    """One lane's report: its controller, status (running, completed or diverged), when it diverged [s] and its
+    metrics so far (None: not finite)."""
+
+    controller: str
+    status: str
+    diverged_at: float | None
+    metrics: dict[str, float | None]
+
+
+LaneReport: TypeAlias = dict[str, LaneState]  # lane -> its report
+
+
+class Event(TypedDict):
+    """A run's event at simulated time ``t`` [s], from ``sample`` on: a change (its ``overrides``) or a
+    ``warning``."""
+
+    t: float
+    sample: int
+    overrides: NotRequired[Overrides]
+    warning: NotRequired[str]
+
+
+@dataclass(frozen=True)
+class Change:
+    """A change the server has checked (``sim_core.run.retuned``): its ``overrides`` and the run's
+    ``scenario`` with them. The worker applies it as it is (``Run.apply``), without validating it again."""
+
+    overrides: Overrides
+    scenario: sim_core.Scenario
+
 
 # ------------------------------------------------------------------------------- server -> worker
 
 
 @dataclass(frozen=True)
 class Start:
-    """Run a job: ``scenario`` as created, with ``changes`` (overrides accepted while it was queued) applied
-    before its first sample. A live job is paced to ``realtime_factor`` in chunks of one frame of wall time;
+    """Run a job: ``scenario`` as created, with ``changes`` (those accepted while it was queued) applied before
+    its first sample. A live job is paced to ``realtime_factor`` in chunks of one frame of wall time;
     a batch job goes as fast as it can in chunks of ``batch_chunk`` samples. ``once``: exit after it."""
 
     run: str
     scenario: sim_core.Scenario
     limits: sim_core.Limits
     mode: Literal["live", "batch"]
-    changes: tuple[dict[str, Any], ...] = ()
+    changes: tuple[Change, ...] = ()
     realtime_factor: float | None = None
     frame_rate: float = 30.0
     batch_chunk: int = 20_000
@@ -51,10 +86,10 @@ class Start:
 
 @dataclass(frozen=True)
 class Patch:
-    """Apply dotted-path overrides from the run's next sample (``Run.retune``)."""
+    """Apply a checked change from the run's next sample (``Run.apply``)."""
 
     req: int
-    overrides: dict[str, Any]
+    change: Change
     run: str = ""
 
 
@@ -139,15 +174,15 @@ class Samples:
 
 @dataclass(frozen=True)
 class Reply:
-    """The answer to the command ``req``: ``ok`` or an ``error``; ``t`` the simulated time it took effect at;
-    a ``Patch``'s ``event`` and the run's new ``scenario``; ``run`` that of the command."""
+    """The answer to the command ``req``: ``ok`` or an ``error``; ``t`` the simulated time it took effect at and
+    ``sample`` the first sample it applies to (a ``Patch``'s event, with the change the server sent); ``run`` that
+    of the command."""
 
     req: int
     ok: bool
     error: str = ""
     t: float | None = None
-    event: Event | None = None
-    scenario: sim_core.Scenario | None = None
+    sample: int | None = None
     run: str = ""
 
 
@@ -176,5 +211,6 @@ class Ended:
 
 Report: TypeAlias = Loading | Ready | Started | Samples | Frames | Reply | Ended
 
-__all__ = ["Command", "Ended", "Event", "Exit", "Frames", "JobCommand", "LaneReport", "Loading", "Patch", "Pause",
-           "Rate", "Ready", "Reply", "Report", "Resume", "Samples", "Start", "Started", "Stop"]
+__all__ = ["Change", "Command", "Ended", "Event", "Exit", "Frames", "JobCommand", "LaneReport", "LaneState", "Loading",
+           "Overrides", "Patch", "Pause", "Rate", "Ready", "Reply", "Report", "Resume", "Samples", "Start", "Started",
+           "Stop"]

@@ -1,0 +1,132 @@
+"""The run manager: creates runs, hands them to worker processes, follows their chunks, applies changes,
+and persists every finished run to the store.
+
+Everything here runs on the event loop (so the routes that call it are ``async def``, never run in FastAPI's
+thread pool); the engine runs in the workers (``server.workers``), file writes in threads. ``RunManager`` is the
+façade the routes use; its parts, each of one concern, build on one another: ``Persistence`` (writes to the
+store), ``Placement`` (runs onto workers), ``Reports`` (what the workers say), ``Views`` (the answers) and
+``Commands`` (changes, pause, resume, stop, delete).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import secrets
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import sim_core
+from server.config import Settings
+from server.errors import Conflict, LimitReached, Unavailable
+from server.models import RunCreate, RunOut
+from server.services import presets
+from server.services.frame_publisher import Publisher
+from server.services.runs.active import ActiveRun, now
+from server.services.runs.commands import Commands
+from server.services.runs.persistence import lower_priority
+from server.services.signal_buffer import SignalBuffer
+from server.store import RunRow, RunStore
+from server.workers.pool import BatchPool, WorkerHandle
+
+
+class RunManager(Commands):
+    """Every run of this server: the active ones in memory, all of them in the store."""
+
+    def __init__(self, settings: Settings, store: RunStore) -> None:
+        self.settings = settings
+        self.store = store
+        self.active: dict[str, ActiveRun] = {}
+        self.live_workers: list[WorkerHandle] = []  # in the order they were started
+        self._req = itertools.count(1)
+        self._saving: set[asyncio.Task[None]] = set()
+        self.closing = False
+        self.started_at = time.monotonic()
+        # the live runs' checkpoint parts and the finished runs' files, one after another in one thread of a
+        # lower priority: not several Parquet encodings at once contending with the event loop, nor with the
+        # live workers (32 runs stopped at once are seconds of Parquet encoding, during which the others fell
+        # behind their pace)
+        self._background = ThreadPoolExecutor(1, thread_name_prefix="pm1r-save", initializer=lower_priority)
+
+    async def start(self) -> None:
+        self.loop = asyncio.get_running_loop()
+        self.pool = BatchPool(self.settings.workers, self.loop, self._on_message, self._on_exit)
+        if self.settings.warm_workers:  # else they start with the first run of their kind
+            self.pool.ensure_started()
+            self._balance_live()
+
+    async def create(self, req: RunCreate) -> RunOut:
+        s = self.settings
+        if self.closing:
+            raise Conflict("the server is shutting down")
+        # every override is validated, and a refusal worded, with the whole scenario: tens of milliseconds for a
+        # large body, so in a thread (the checks against the server's state below come after it, on the loop)
+        scenario = await asyncio.to_thread(presets.requested, req.preset, req.scenario, req.overrides, s.limits)
+        if self.closing:
+            raise Conflict("the server is shutting down")
+        if req.mode == "live":
+            self._check_rate(req.realtime_factor)
+            live = sum(1 for r in self.active.values() if r.mode == "live" and not r.finished_state)
+            if live >= s.max_live_runs:
+                raise LimitReached(f"limit max_live_runs = {s.max_live_runs}: {live} live runs are active; stop "
+                                   "one, or raise PM1R_MAX_LIVE_RUNS")
+        elif self.pool.broken is not None:
+            raise Unavailable(f"batch runs cannot start: {self.pool.broken}")
+        elif len(self.pool.queue) >= s.max_queued_batch:
+            raise LimitReached(f"limit max_queued_batch = {s.max_queued_batch}: {len(self.pool.queue)} batch runs "
+                               "are waiting; try again later, or raise PM1R_MAX_QUEUED_BATCH")
+        run_id = secrets.token_hex(8)
+        run = ActiveRun(
+            id=run_id, mode=req.mode, preset=None if req.scenario is not None else (req.preset or
+                                                                                     sim_core.DEFAULT_PRESET),
+            realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
+            created=now(), buffer=SignalBuffer(list(scenario.lanes)),
+            publisher=Publisher(s.frame_rate, s.client_queue), first=scenario,
+        )
+        self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
+        self.active[run_id] = run
+        if req.mode == "live":
+            self._start_live(run)
+        else:
+            self.pool.queue.append(run_id)
+            self.pool.ensure_started()
+            self._dispatch()
+        return self.view(run)
+
+    def health(self) -> dict[str, Any]:
+        live = [r for r in self.active.values() if r.mode == "live" and not r.finished_state]
+        return {
+            "batch": self.pool.state(),
+            "live": {"active": len(live), "max": self.settings.max_live_runs,
+                     "runs_per_worker": self.settings.live_runs_per_worker, "processes": len(self.live_workers),
+                     "spare_pid": next((w.pid for w in self.live_workers if w.ready and w.alive and not w.runs),
+                                       None),
+                     "workers": [{"pid": w.pid, "ready": w.ready, "runs": len(w.runs)} for w in self.live_workers]},
+            "streams": sum(len(r.publisher.subscribers) for r in self.active.values()),
+            "tasks": len(asyncio.all_tasks(self.loop)),  # on the event loop: what is left behind shows here
+        }
+
+    async def shutdown(self) -> None:
+        """Mark every active run interrupted and save what it recorded; then stop every worker."""
+        self.closing = True
+        self.pool.closing = True
+        for run in list(self.active.values()):
+            if not run.finished_state:
+                self._finish(run, "interrupted", f"the server stopped while the run was {run.status}")
+        for run in list(self.active.values()):  # ended before, not saved yet: one last try
+            if run.save_error is not None and run.saved.is_set():
+                self._saving.add(self.loop.create_task(self._save(run)))
+        workers = [*self.pool.workers, *self.live_workers]
+        for worker in workers:
+            worker.close()
+        # (a live worker completes the recording of every run it hosts before it exits: longer for more runs)
+        await asyncio.gather(*(asyncio.to_thread(w.join, 5.0 + 0.5 * len(w.runs)) for w in workers))
+        for worker in workers:  # (their last reports, read on the loop)
+            worker.drain()
+        if self._saving:
+            await asyncio.gather(*list(self._saving))
+        self._background.shutdown(wait=False)
+
+
+__all__ = ["RunManager"]

@@ -1,0 +1,134 @@
+"""The run manager's answers: a run as ``RunOut``, why a queued run waits, a run's signals and recording."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import sim_core
+from server.errors import NotFound
+from server.models import RunOut, WaitingOut
+from server.services.runs.active import ActiveRun, check_id, links, now
+from server.services.runs.reports import Reports
+from server.store import FINISHED, LaneSignals, RunRow
+from server.workers.protocol import Event
+
+
+class Views(Reports):
+    """Reads: every answer about runs, from the active runs in memory and the store."""
+
+    def waiting(self, run: ActiveRun) -> WaitingOut | None:
+        """Why a queued run has not started, from the server's own state, and since when."""
+        if run.status != "queued":
+            return None
+        if run.job_sent is not None:
+            reason, since = "starting the run (its worker has it)", run.job_sent
+        else:
+            starting = [w for w in ([run.worker] if run.mode == "live" else self.pool.workers)
+                        if w is not None and w.alive and not w.ready]
+            if run.mode == "batch" and any(w.ready and w.alive for w in self.pool.workers) or not starting:
+                ahead = list(self.pool.queue).index(run.id) if run.id in self.pool.queue else 0
+                reason = f"waiting for a free batch worker ({ahead} runs ahead)"
+                since = datetime.fromisoformat(run.created).timestamp()
+            else:
+                compiling = any(w.compiling for w in starting)
+                reason = ("compiling the kernels (the first run after an install; later ones load them)"
+                          if compiling else "starting the engine (a worker process loads the kernels)")
+                since = min(w.spawned for w in starting)
+        return WaitingOut(reason=reason, since=now(since), seconds=round(max(0.0, time.time() - since), 3))
+
+    def view(self, run: ActiveRun | RunRow, detail: bool = True, event: Event | None = None) -> RunOut:
+        """The run as the API answers it (a PATCH's with the ``event`` it made)."""
+        return RunOut.model_validate(self._data(run, detail, event))
+
+    def _data(self, run: ActiveRun | RunRow, detail: bool = True, event: Event | None = None) -> dict[str, Any]:
+        """The fields of the run's ``RunOut``: a list's without the scenario and the events."""
+        data = run.record()
+        scenario: dict[str, Any]
+        if isinstance(run, ActiveRun):
+            # (a list shows only the name and duration: no whole scenario as data for each of a class's runs)
+            scenario = run.scenario.to_data() if detail else \
+                {"name": run.scenario.name, "duration": run.scenario.duration}
+            data["worker_pid"] = run.worker.pid if run.worker is not None and not run.finished_state else None
+            data["message"] = "; ".join(m for m in (run.message, run.save_error) if m)
+            data["saved"] = False
+            data["waiting"] = self.waiting(run)
+        else:
+            scenario = run.scenario
+            data["saved"] = True
+        data["name"] = scenario.get("name", "")
+        data["duration"] = scenario.get("duration", 0.0)
+        data["links"] = links(run.id)
+        if data["status"] in FINISHED and self.store.recording_path(run.id).exists():
+            data["links"]["recording"] = f"/api/runs/{run.id}/recording.rrd"
+        elif data["mode"] == "live" and self.settings.rerun_url and data["status"] not in FINISHED:
+            data["links"]["viewer"] = self.settings.rerun_viewer_url or self.settings.rerun_url
+        if detail:
+            data["scenario"] = scenario
+        else:
+            data["events"] = []
+        if event is not None:
+            data["event"] = event
+        return data
+
+    def _lookup(self, run_id: str) -> ActiveRun | RunRow:
+        check_id(run_id)
+        run = self.active.get(run_id)
+        if run is not None:
+            return run
+        row = self.store.get(run_id)
+        if row is None:
+            raise NotFound(f"run {run_id}: no such run")
+        return row
+
+    def recording(self, run_id: str) -> Path:
+        """The path of a finished run's recording, or NotFound saying why there is none."""
+        run = self._lookup(run_id)
+        path = self.store.recording_path(run_id)
+        if isinstance(run, ActiveRun) and run.status not in FINISHED:
+            raise NotFound(f"run {run_id}: its recording is written when it ends (status {run.status})")
+        if not path.exists():
+            why = "recordings are off (PM1R_RECORD=false)" if not self.settings.record else "it has none"
+            raise NotFound(f"run {run_id}: no recording ({why})")
+        return path
+
+    def lanes_of(self, run_id: str) -> list[str]:
+        run = self._lookup(run_id)
+        return list(run.scenario.lanes) if isinstance(run, ActiveRun) else list(run.scenario.get("lanes", {}))
+
+    def get(self, run_id: str) -> RunOut:
+        return self.view(self._lookup(run_id))
+
+    async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[RunOut], int]:
+        # (the rows' JSON is parsed in a thread; not that of the runs here, whose state is this process's own)
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, False, frozenset(self.active))
+        items = []
+        for row in rows:
+            found: ActiveRun | RunRow | None
+            if isinstance(row, str):  # saved meanwhile: its row as it is now (deleted meanwhile: none)
+                found = self.active.get(row) or self.store.get(row)
+            else:
+                found = self.active.get(row.id) or row
+            if found is not None:
+                items.append(self._data(found, detail=False))
+        # (the answers of a page of runs are validated in a thread, as their encoding is, not on the loop)
+        return await asyncio.to_thread(lambda: [RunOut.model_validate(item) for item in items]), total
+
+    async def signals(self, run_id: str) -> tuple[LaneSignals, float]:
+        """Every recorded sample of a run (finished or running) and its sampling time."""
+        run = self._lookup(run_id)
+        if isinstance(run, ActiveRun):  # (the buffer only grows: what it had when asked is read in a thread)
+            return await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts), \
+                run.scenario.ts
+        ts = float(run.scenario["ts"])
+        if not run.signals:  # it ended before its first sample: every signal of every lane, empty
+            return {name: {key: np.zeros(0) for key in sim_core.SIGNALS} for name in run.scenario.get("lanes", {})}, ts
+        return await asyncio.to_thread(self.store.read_signals, run.signals), ts
+
+
+__all__ = ["Views"]
