@@ -51,11 +51,12 @@ def describe_exit(code: int | None) -> str:
     return f"the worker process exited with code {code}"
 
 
-def read_messages(view: memoryview) -> tuple[list[Any], int]:
+def read_messages(view: memoryview) -> tuple[list[Report], int]:
     """The whole messages at the head of ``view`` and the bytes they took, framed as
     ``multiprocessing.Connection.send`` frames them: a big-endian int32 length (-1: a uint64 length follows),
     then the pickle."""
-    messages, at, end = [], 0, len(view)
+    messages: list[Report] = []
+    at, end = 0, len(view)
     while end - at >= 4:
         (size,) = struct.unpack_from("!i", view, at)
         head = 4
@@ -71,7 +72,7 @@ def read_messages(view: memoryview) -> tuple[list[Any], int]:
     return messages, at
 
 
-def take_messages(buf: bytearray) -> list[Any]:
+def take_messages(buf: bytearray) -> list[Report]:
     """The whole messages at the head of ``buf``, removed from it (``read_messages``)."""
     with memoryview(buf) as view:
         messages, used = read_messages(view)

@@ -24,7 +24,6 @@ def worker_main(cmd: Connection, out: Connection) -> None:
     """The worker's loop: announce readiness, then run each batch ``Start`` job until told to ``Exit``; the first
     live ``Start`` makes it a live host for good."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the server stops us
-
     out.send(Loading(compiling=kernels_cached() is False))  # the server says why runs wait
     # load the compiled kernel and Rerun now, so the first job (its recording) does not pay for them
     sim_core.Run(sim_core.preset("C1", overrides={"duration": 0.002})).advance()

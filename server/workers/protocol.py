@@ -17,7 +17,7 @@ pipe write per tick rather than per run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, NotRequired, TypeAlias, TypedDict
+from typing import Literal, NotRequired, TypeAlias, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +27,8 @@ import sim_core
 # the payloads are dicts with declared keys, not classes: they are JSON as they are, kept in the store's rows
 # and sent to the browsers without a conversion
 
-Overrides: TypeAlias = dict[str, Any]  # dotted path -> a JSON value (``sim_core._overrides``)
+JSONValue: TypeAlias = "str | int | float | bool | None | list[JSONValue] | dict[str, JSONValue]"
+Overrides: TypeAlias = dict[str, JSONValue]  # dotted path -> its value (``sim_core._overrides``)
 
 
 class LaneState(TypedDict):
@@ -211,6 +212,6 @@ class Ended:
 
 Report: TypeAlias = Loading | Ready | Started | Samples | Frames | Reply | Ended
 
-__all__ = ["Change", "Command", "Ended", "Event", "Exit", "Frames", "JobCommand", "LaneReport", "LaneState", "Loading",
-           "Overrides", "Patch", "Pause", "Rate", "Ready", "Reply", "Report", "Resume", "Samples", "Start", "Started",
-           "Stop"]
+__all__ = ["Change", "Command", "Ended", "Event", "Exit", "Frames", "JobCommand", "JSONValue", "LaneReport",
+           "LaneState", "Loading", "Overrides", "Patch", "Pause", "Rate", "Ready", "Reply", "Report", "Resume",
+           "Samples", "Start", "Started", "Stop"]

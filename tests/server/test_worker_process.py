@@ -4,6 +4,7 @@ order, and what came before a change is logged before the change."""
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
@@ -320,3 +321,12 @@ def test_a_change_is_applied_as_the_server_checked_it_not_validated_again(monkey
     assert reply == Reply(1, ok=True, t=10 * scenario.ts, sample=10, run=job.run_id)
     assert job.events == [{"t": 10 * scenario.ts, "sample": 10, "overrides": {"lanes.adrc.kp": 20.0}}]
     job.sink.close()
+    # a change made while the run was queued comes with its job, checked: applied before the first sample as it is
+    start = dataclasses.replace(start_message(scenario, tmp_path / "queued"), changes=(change,))
+    (tmp_path / "queued").mkdir()
+    cmd_r, _keep = Pipe(duplex=False)
+    queued = Job(start, cmd_r, Sent())  # type: ignore[arg-type]
+    assert validated == [] and queued.run.scenario is change.scenario
+    assert queued.events == [{"t": 0.0, "sample": 0, "overrides": {"lanes.adrc.kp": 20.0}}]
+    assert queued.sink is not None
+    queued.sink.close()

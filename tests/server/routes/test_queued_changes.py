@@ -141,6 +141,7 @@ def test_a_change_is_validated_once_whether_the_run_is_queued_or_running(
         assert len(validated) == 1  # queued: checked once, kept with its job (the worker applies it as it is)
         monkeypatch.undo()
         until_status(client, run["id"], ("running",))
+        wait_for(lambda: client.get(url).json()["t"] > 0, "the run's first samples")
         validated.clear()
         monkeypatch.setattr(sim_core.scenario, "validate", counted)
         r = client.patch(url, json={"overrides": {"lanes.adrc.kp": 30}})
