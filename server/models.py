@@ -373,7 +373,7 @@ class LinearRangeOut(BaseModel):
 
 
 class LinearViewOut(BaseModel):
-    """Whether the linear view describes the observed run (sim_core.analysis.judge)."""
+    """Whether the linear view describes the observed run (server.services.linear_view.judge)."""
 
     holds: bool
     reasons: list[str] = Field(description="why not, in words")

@@ -1,5 +1,5 @@
-"""The static import graph of ``sim_core`` and ``server``: no cycle, and nothing private of ``sim_core`` imported
-from outside it.
+"""The static import graph of ``sim_core`` and ``server``: no cycle, imports only downwards through the layers
+(``LAYERS``), and nothing private of a package imported from outside it.
 
 Every ``import`` and ``from ... import`` of the packages' modules counts, at module level or inside a function
 (an import inside a function is a cycle postponed, not one avoided); only imports under ``if TYPE_CHECKING:``
@@ -188,3 +188,66 @@ def test_nothing_private_of_sim_core_is_imported_from_outside_it(package: str) -
                 private.append(f"{path.relative_to(REPO)}:{line} imports {target}")
     assert not private, "private sim_core names imported (make them public in sim_core/__init__.py):\n" + \
         "\n".join(private)
+
+
+# The layers of the code, lowest first: a module may import from its own layer and the ones below it, never from
+# one above (the core knows nothing of the server; the store, recordings and workers nothing of the services that
+# orchestrate them; the services nothing of the routes; nothing below the command line of the command line).
+# Each entry: the layer's packages and modules, by dotted prefix; a module belongs to the longest prefix it has.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("sim_core",),
+    ("server", "server.config", "server.errors", "server.models"),
+    ("server.store", "server.recording", "server.lessons"),
+    ("server.workers",),
+    ("server.services",),
+    ("server.api", "server.middleware", "server.web"),
+    ("server.main",),
+    ("server.cli",),
+)
+
+
+def layer_of(module: str) -> int:
+    """The layer of ``module``: that of the longest prefix of it in ``LAYERS``."""
+    best = (-1, -1)
+    for level, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if module == prefix or module.startswith(prefix + "."):
+                best = max(best, (len(prefix), level))
+    assert best[1] >= 0, f"{module} is in no layer of LAYERS: add its package there"
+    return best[1]
+
+
+def test_the_layers_put_each_module_where_the_docs_say() -> None:
+    assert layer_of("sim_core.analysis") < layer_of("server.store.runs") < layer_of("server.workers.pool")
+    assert layer_of("server.workers.pool") < layer_of("server.services.runs") < layer_of("server.api.routes.runs")
+    assert layer_of("server") == layer_of("server.config") < layer_of("server.main") < layer_of("server.cli.serve")
+
+
+def test_imports_go_only_downwards_through_the_layers() -> None:
+    upwards = [f"{modules()[a].relative_to(REPO)}:{line} imports {b} (layer {layer_of(b)}, above its own {layer_of(a)})"
+               for a, targets in graph().items() for b, line in targets.items() if layer_of(b) > layer_of(a)]
+    assert not upwards, "imports up through the layers (see LAYERS):\n" + "\n".join(upwards)
+
+
+def _package(module: str, path: Path) -> str:
+    return module if path.name == "__init__.py" else module.rpartition(".")[0]
+
+
+def test_nothing_private_is_imported_from_another_package() -> None:
+    """A ``_name`` (a module or a name in one) is its package's own: only modules of that package (or of a package
+    inside it) import it."""
+    mods = modules()
+    private = []
+    for name, path in mods.items():
+        mine = _package(name, path)
+        for target, line in imported(name, path):
+            parts = target.split(".")
+            for i, part in enumerate(parts[1:], start=1):
+                if part.startswith("_") and not part.startswith("__"):
+                    owner = ".".join(parts[:i])  # the package (or module) the private name belongs to
+                    owner_pkg = owner if owner in mods and mods[owner].name == "__init__.py" else \
+                        owner.rpartition(".")[0] if owner in mods else owner
+                    if not (mine == owner_pkg or mine.startswith(owner_pkg + ".")):
+                        private.append(f"{path.relative_to(REPO)}:{line} imports {target}")
+                    break
+    assert not private, "private names imported from another package:\n" + "\n".join(private)
