@@ -34,9 +34,10 @@ def _settle_memory() -> None:
     """What the process holds once it has started, out of the garbage collector's way, and large buffers given
     back to the system when they are freed.
 
-    A full collection walks every object the process holds, some 180,000 after the imports (pydantic's schemas,
-    numba, pyarrow), in whichever thread allocated the object that set it off, holding the GIL for tens of
-    milliseconds while the loop waits: ``gc.freeze`` leaves the objects of the start-up out of every collection.
+    A full collection walks every object the process holds, and the imports (pydantic's schemas, numba, pyarrow)
+    leave many, in whichever thread allocated the object that set it off, holding the GIL while the loop waits
+    (the figures: docs/performance.md, figures behind the code's choices): ``gc.freeze`` leaves the objects of
+    the start-up out of every collection.
     glibc raises its threshold for mapping a buffer each time a mapped one is freed (up to 32 MB), after which
     the buffers of an export (tens of megabytes, in a thread's own arena) stay resident once freed; held at its
     default, each large buffer is mapped and given back when freed.

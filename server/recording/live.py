@@ -1,10 +1,10 @@
 """The live stream of a recording to a viewer (gRPC), beside its file.
 
-Liveness: a gRPC URL adds a second recording stream with the same ids, fed by a daemon thread through a
-bounded queue, so a viewer that is down or goes away never blocks or fails the run: Rerun 0.41 blocks about 5 s
-in ``set_sinks`` and again in ``disconnect`` when the URL does not answer, and raises from ``flush`` on timeout;
-all of that happens on the thread, and ``finish`` waits at most ``live_timeout`` seconds for it, then returns a
-warning instead.
+Liveness: a gRPC URL adds a second recording stream with the same ids, fed by a daemon thread through a bounded
+queue, so a viewer that is down or goes away never blocks or fails the run: Rerun 0.41 blocks for seconds in
+``set_sinks`` and again in ``disconnect`` when the URL does not answer (docs/performance.md), and raises from
+``flush`` on timeout; all of that happens on the thread, and ``finish`` waits at most ``live_timeout`` seconds for
+it, then returns a warning instead.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ class LiveStream:
     def _work(self) -> None:
         rec: rr.RecordingStream | None = None
         try:
-            # Rerun's gRPC client blocks ~5 s in set_sinks and again at shutdown (also the interpreter's) when
+            # Rerun's gRPC client blocks for seconds in set_sinks and again at shutdown (also the interpreter's) when
             # nothing listens; a plain TCP connect first finds a viewer that is down without starting it at all
             host, port = _host_port(self.url)
             socket.create_connection((host, port), timeout=self.timeout).close()
@@ -85,7 +85,7 @@ class LiveStream:
         finally:
             self._done.set()
             if rec is not None:
-                rec.disconnect()  # may block ~5 s more on a URL that never answered; nobody waits for it
+                rec.disconnect()  # may block again on a URL that never answered; nobody waits for it
 
     def close(self) -> list[str]:
         """Let the thread send what is queued, wait at most ``timeout`` s; warnings, if any."""

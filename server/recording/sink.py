@@ -1,9 +1,8 @@
 """Rerun recordings of runs: one ``.rrd`` per run with a ready layout (``blueprint``), and optionally a live
 stream to a viewer (``live``).
 
-Size: each recorded signal is its own entity, about 24 bytes per sample (the value and both timelines), so
-about 0.8 MB per simulated second of the demo at T_s = 1 ms (the ten ``DEFAULT_SIGNALS`` of three lanes and
-the arm; ``docs/performance.md``).
+Size: each recorded signal is its own entity, a float64 value and both timelines per sample (the ten
+``DEFAULT_SIGNALS`` of each lane and the arm; the bytes per simulated second: ``docs/performance.md``).
 
 Batches: the file gets everything, a live run's chunks and events joined until ``FILE_BATCH_SAMPLES`` samples
 are pending (the rest at ``finish``/``close``), then one ``send_columns`` per entity: a call costs much the same

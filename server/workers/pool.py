@@ -31,8 +31,8 @@ from server.workers.protocol import Command, Exit, Report
 
 SPAWN = mp.get_context("spawn")
 MAX_FAILED_STARTS = 3
-PIPE_BYTES = 1 << 20  # what a worker's message pipe holds (Linux's default 64 kB: a worker wrote a tick's frames
-# of 16 runs, 200 kB, in pieces, waiting for the loop to read each, and the loop read them 64 kB a wake-up)
+PIPE_BYTES = 1 << 20  # what a worker's message pipe holds (with Linux's default a tick's frames of many runs went
+# in pieces, the worker waiting for the loop to read each, a wake-up each: docs/performance.md)
 READ_BYTES = PIPE_BYTES  # read per wake-up of the loop, into a buffer made once (not a new bytes object each)
 
 OnMessage = Callable[["WorkerHandle", Report], None]

@@ -42,8 +42,8 @@ def _zoh(slope: float, damping: float, gain: float, ts: float) -> tuple[Array, A
 
     Cached: the panel asks again at every move of a gain, the plant stays. SciPy's matrix exponential inside
     ``control.sample_system`` wakes SciPy's own OpenBLAS thread pool, which on a loaded 2-core machine spins
-    beside numpy's and costs about 20 ms of CPU per call (benchmarks/bench_analysis.py --cold), not the 1 ms of
-    the arithmetic."""
+    beside numpy's and costs many times the arithmetic (benchmarks/bench_analysis.py --cold; the figure:
+    docs/performance.md)."""
     import control as ct  # here, not at the top: importing python-control takes seconds, sim_core must not
 
     A = np.array([[0.0, 1.0], [-slope, damping]])

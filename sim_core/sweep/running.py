@@ -141,9 +141,9 @@ def run_sweep(
     sweep : Sweep
         What to run.
     chunk : int
-        Runs built and simulated per batch call. Memory grows with it (about 25 kB per lane, plus
-        6 x 8 bytes per sample for every distinct reference/disturbance in the chunk); the default keeps a
-        chunk of C3 runs of 20 s well under 100 MB.
+        Runs built and simulated per batch call. Memory grows with it (the lanes' state, plus 6 x 8 bytes
+        per sample for every distinct reference/disturbance in the chunk); the default keeps a chunk of C3
+        runs of 20 s small (its figure: docs/performance.md).
     progress : callable, optional
         ``progress(done, total)`` after each chunk, in runs. An exception it raises stops the sweep there.
     parallel : bool

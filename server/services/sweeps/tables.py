@@ -35,7 +35,7 @@ def _gathered(pieces: Iterable[bytes], size: int = SENT) -> Iterator[bytes]:
 
 
 def _csv_pieces(table: Any) -> Iterator[bytes]:
-    """A table as CSV, ``CSV_VALUES`` values per ``writerows`` (each float's repr: 1-2 us under the GIL)."""
+    """A table as CSV, ``CSV_VALUES`` values per ``writerows`` (each float's repr is made under the GIL)."""
     out = io.StringIO()
     writer = csv.writer(out)
     writer.writerow(table.column_names)
