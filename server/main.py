@@ -17,7 +17,7 @@ from server import lessons
 from server.api import errors
 from server.api.main import api_router
 from server.config import Settings
-from server.middleware import BodyLimit, SettingsCORS
+from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
 from server.recording.viewer import BundledViewer
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
@@ -92,10 +92,12 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
                 viewer.stop()
             gc.unfreeze()  # (an app in a test ends before the next one starts: what it held may be collected)
 
-    app = FastAPI(title="pm1r", version=sim_core.__version__, lifespan=lifespan,
+    app = FastAPI(title="pm1r", version=sim_core.__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Simulate the PM1R testbed under ADRC and MFC: batch and live runs, streams, store.")
     app.add_middleware(BodyLimit)
-    app.add_middleware(SettingsCORS)  # outermost: a 413 carries the CORS headers too
+    app.add_middleware(SettingsCORS)  # a 413 carries the CORS headers too
+    app.add_middleware(BrowserGuard)  # a foreign Host or a WebSocket's foreign Origin: refused before anything
+    app.add_middleware(SecurityHeaders)  # outermost: every answer carries them, refusals included
     errors.install(app)
     app.include_router(api_router)
     mount_web(app)

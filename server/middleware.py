@@ -1,13 +1,150 @@
 """The app's middleware, configured on the first request from ``app.state.settings`` (the lifespan builds it):
-CORS, off (a pass-through) unless PM1R_CORS_ORIGINS names origins, and the request body limit."""
+the browser's guards (security headers, the loopback ``Host``, a WebSocket's ``Origin``), CORS, off (a
+pass-through) unless PM1R_CORS_ORIGINS names origins, and the request body limit."""
 
 from __future__ import annotations
 
+import ipaddress
+
+from fastapi.responses import JSONResponse
+from starlette.datastructures import Headers, MutableHeaders
 from starlette.middleware.cors import CORSMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from server.api.errors import error_response
+from server.config import Settings
 from server.errors import TooLarge
+
+# self only: the pages load their modules, styles and uPlot from this server and carry no inline script or style
+# (styles set from a script through the CSSOM are not inline markup); the charts' PNG export is a blob: and the
+# icon a data: image; 'self' in connect-src covers the streams (ws:/wss: of this origin)
+CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; "
+       "connect-src 'self'; font-src 'self'; worker-src 'self' blob:; object-src 'none'; base-uri 'self'; "
+       "form-action 'self'; frame-ancestors 'self'")
+# ReDoc (styled-components) writes its styles as <style> elements: on its page alone, inline styles (never scripts)
+CSP_REDOC = CSP.replace("style-src 'self'", "style-src 'self' 'unsafe-inline'")
+SECURITY_HEADERS = (
+    (b"x-content-type-options", b"nosniff"),
+    (b"referrer-policy", b"no-referrer"),
+    (b"x-frame-options", b"SAMEORIGIN"),  # frame-ancestors for browsers that predate it
+)
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1", "[::1]"})
+DEFAULT_PORTS = {"http": "80", "https": "443"}
+
+
+class SecurityHeaders:
+    """Every HTTP answer (API, pages, files, errors) carries the Content-Security-Policy, nosniff, the referrer
+    policy and the frame guard; a header the app set itself is left as it is."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        csp = (CSP_REDOC if scope.get("path") == "/redoc" else CSP).encode()
+
+        async def send_with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = MutableHeaders(scope=message)
+                for name, value in ((b"content-security-policy", csp), *SECURITY_HEADERS):
+                    if name.decode() not in headers:
+                        headers.append(name.decode(), value.decode())
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address, IPv6 with or without brackets) names this machine's loopback."""
+    if host.lower() in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def host_name(host_header: str) -> str:
+    """The name of a ``Host`` header without its port: ``[::1]:8000`` -> ``[::1]``, ``a:80`` -> ``a``."""
+    if host_header.startswith("["):
+        return host_header[: host_header.find("]") + 1] if "]" in host_header else host_header
+    return host_header.rsplit(":", 1)[0] if host_header.count(":") == 1 else host_header
+
+
+def origin_of(scheme: str, netloc: str) -> str:
+    """``scheme://netloc`` lower-cased, without the scheme's default port (as browsers send an Origin)."""
+    scheme, netloc = scheme.lower(), netloc.lower()
+    default = DEFAULT_PORTS.get(scheme)
+    if default is not None and netloc.endswith(":" + default):
+        netloc = netloc[: -len(default) - 1]
+    return f"{scheme}://{netloc}"
+
+
+def own_origins(scope: Scope, settings: Settings) -> set[str]:
+    """The origins a page of this server has: the request's ``Host`` with its scheme, plus PM1R_CORS_ORIGINS."""
+    host = Headers(scope=scope).get("host", "")
+    secure = scope.get("scheme") in ("https", "wss")
+    own = {origin_of("https" if secure else "http", host)} if host else set()
+    own.update(origin_of(*o.split("://", 1)) if "://" in o else o.lower() for o in settings.cors_origins)
+    return own
+
+
+def misdirected(scope: Scope, settings: Settings) -> str | None:
+    """Why a request's ``Host`` is refused, or None: a server on loopback answers loopback names only, so that a
+    page elsewhere whose name resolves to 127.0.0.1 (DNS rebinding) cannot reach it."""
+    server = scope.get("server")
+    if not is_loopback(settings.host) or server is None or not is_loopback(str(server[0])):
+        return None
+    host = Headers(scope=scope).get("host")
+    if host is not None and is_loopback(host_name(host)):
+        return None
+    return (f"Host {host!r} is not a loopback name: this server listens on {settings.host} (this machine only) and "
+            "answers http://127.0.0.1, http://localhost or http://[::1] only (DNS rebinding guard); to share it, "
+            "serve with --host")
+
+
+def foreign_origin(scope: Scope, settings: Settings) -> str | None:
+    """Why a WebSocket's ``Origin`` is refused, or None (no Origin, or one of the server's own)."""
+    origin = Headers(scope=scope).get("origin")
+    if origin is None:
+        return None
+    if "://" in origin and origin_of(*origin.split("://", 1)) in own_origins(scope, settings):
+        return None
+    return (f"Origin {origin!r} is not this server's own: a page elsewhere may not open its streams "
+            "(PM1R_CORS_ORIGINS names other origins allowed)")
+
+
+class BrowserGuard:
+    """A server on loopback refuses a ``Host`` that is not a loopback name (421, or a refused WebSocket
+    handshake); a WebSocket whose ``Origin`` is not the server's own (see ``own_origins``) is refused before it is
+    accepted (the handshake answers 403). A WebSocket without an ``Origin`` (a script's) is judged by its token
+    alone, further in."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        settings: Settings = scope["app"].state.settings
+        status, refused = 421, misdirected(scope, settings)
+        if refused is None and scope["type"] == "websocket":
+            status, refused = 403, foreign_origin(scope, settings)
+        if refused is None:
+            await self.app(scope, receive, send)
+            return
+        response = JSONResponse({"detail": refused}, status_code=status)
+        if scope["type"] == "http":
+            await response(scope, receive, send)
+        elif "websocket.http.response" in scope.get("extensions", {}):  # the handshake answered with the reason
+            await send({"type": "websocket.http.response.start", "status": status,
+                        "headers": response.raw_headers})
+            await send({"type": "websocket.http.response.body", "body": response.body})
+        else:  # refused before it is accepted: the handshake answers 403
+            await send({"type": "websocket.close", "code": 1008, "reason": refused[:120]})
 
 
 class SettingsCORS:

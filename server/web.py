@@ -1,5 +1,7 @@
 """The dashboard: the static files of the web directory at ``/`` and uPlot from its ``node_modules`` at
-``/vendor/uplot``.
+``/vendor/uplot``; the API's documentation, Swagger UI at ``/docs`` and ReDoc at ``/redoc``, from the same
+``node_modules`` (``swagger-ui-dist``, ``redoc``) and two small pages of the web directory, never from a CDN: an
+offline classroom has them too, and the pages carry no inline script (the Content-Security-Policy allows none).
 
 The web directory is the setting ``web_dir`` (``PM1R_WEB_DIR``; by default the source checkout's ``web/``, which
 an installed wheel does not contain), read from ``app.state.settings`` on the first request because the settings
@@ -12,11 +14,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import FastAPI, HTTPException
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.types import Receive, Scope, Send
 
 UPLOT = Path("node_modules") / "uplot" / "dist"
+SWAGGER_UI = Path("node_modules") / "swagger-ui-dist"
+REDOC = Path("node_modules") / "redoc" / "bundles"
+DOC_PAGES = {"/docs": "api-docs.html", "/redoc": "api-redoc.html"}
 
 
 def dashboard_missing(web_dir: Path) -> str | None:
@@ -57,7 +63,21 @@ class _Dashboard(_SettingsFiles):
         await super().__call__(scope, receive, send)
 
 
+async def doc_page(request: Request) -> FileResponse:
+    """Swagger UI (``/docs``) or ReDoc (``/redoc``): the web directory's page that loads it from vendor/."""
+    web_dir: Path = request.app.state.settings.web_dir
+    page = web_dir / DOC_PAGES[request.url.path]
+    if not page.is_file():
+        raise HTTPException(404, f"no {page.name} in the web directory {web_dir}: set PM1R_WEB_DIR to the web/ "
+                            "folder; the schema itself is at /openapi.json")
+    return FileResponse(page)
+
+
 def mount(app: FastAPI) -> None:
-    """Serve the dashboard (index.html at ``/``) and uPlot under ``/vendor/uplot``."""
+    """Serve the dashboard (index.html at ``/``), uPlot under ``/vendor/uplot``, the API's documentation."""
+    for path in DOC_PAGES:
+        app.add_api_route(path, doc_page, methods=["GET"], include_in_schema=False)
     app.mount("/vendor/uplot", _SettingsFiles(UPLOT), name="uplot")
+    app.mount("/vendor/swagger-ui", _SettingsFiles(SWAGGER_UI), name="swagger-ui")
+    app.mount("/vendor/redoc", _SettingsFiles(REDOC), name="redoc")
     app.mount("/", _Dashboard(html=True), name="web")

@@ -9,6 +9,8 @@ function fill(node, attrs, children, property) {
     if (key === 'text') node.textContent = value;
     else if (key === 'className' && property) node.className = value;
     else if (key === 'className') node.setAttribute('class', value);
+    // through the CSSOM: a style attribute is inline markup, which the server's Content-Security-Policy refuses
+    else if (key === 'style') node.style.cssText = value;
     else node.setAttribute(key, value === true ? '' : String(value));
   }
   for (const child of [children].flat()) if (child) node.append(child);
@@ -16,8 +18,9 @@ function fill(node, attrs, children, property) {
 }
 
 /**
- * An HTML element: `attrs` are attributes (`className` the class, `text` its text content; null, undefined and
- * false are left out, true is an empty attribute); `children` nodes or strings (strings become text).
+ * An HTML element: `attrs` are attributes (`className` the class, `text` its text content, `style` its declarations
+ * set through the CSSOM; null, undefined and false are left out, true is an empty attribute); `children` nodes or
+ * strings (strings become text).
  */
 export function el(tag, attrs = {}, children = []) {
   return fill(document.createElement(tag), attrs, children, true);
