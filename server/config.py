@@ -58,7 +58,11 @@ class Settings(BaseSettings):
         default_factory=_default_web_dir, description="the dashboard's files (index.html, node_modules/uplot); by "
         "default the source checkout's web/, which an installed wheel does not contain"
     )
-    api_token: SecretStr | None = Field(None, description="when set, mutating requests and streams need it")
+    api_token: SecretStr | None = Field(
+        None, description="when set, mutating requests and streams need it (the server keeps only its SHA-256)")
+    auth_failures_per_minute: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        20, description="wrong tokens one client address may present in a minute; beyond, 429 with Retry-After "
+        "until the oldest is a minute old")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="origins allowed by CORS (comma-separated); none: CORS off"
     )

@@ -15,6 +15,7 @@ from fastapi import FastAPI
 import sim_core
 from server import lessons
 from server.api import errors
+from server.api.credentials import BackOff, Token
 from server.api.main import api_router
 from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
@@ -61,6 +62,10 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # up to the switch interval each time the loop wants it back, several times per request: 5 ms by default
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         chosen = settings or Settings()
+        # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token
+        app.state.token = Token(chosen.api_token)
+        app.state.backoff = BackOff(chosen.auth_failures_per_minute)
+        chosen = chosen.model_copy(update={"api_token": None})
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None
         if viewer is not None:  # live runs stream into it

@@ -7,11 +7,12 @@ back (and a wait for the GIL, which an export in another thread may hold) for ea
 
 from __future__ import annotations
 
-import hmac
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, WebSocket
+from starlette.requests import HTTPConnection
 
+from server.api.credentials import BackOff, Token
 from server.config import Settings
 from server.lessons import Library
 from server.services.runs import RunManager
@@ -48,11 +49,9 @@ async def get_lessons(request: Request) -> Library:
     return lessons
 
 
-def token_ok(settings: Settings, presented: str | None) -> bool:
-    if settings.api_token is None:
-        return True
-    expected = settings.api_token.get_secret_value()
-    return presented is not None and hmac.compare_digest(presented.encode(), expected.encode())
+async def get_token(request: Request) -> Token:
+    token: Token = request.app.state.token
+    return token
 
 
 def bearer(header: str | None) -> str | None:
@@ -61,18 +60,37 @@ def bearer(header: str | None) -> str | None:
     return None
 
 
+def client_address(conn: HTTPConnection) -> str:
+    return conn.client.host if conn.client is not None else "unknown"
+
+
+def checked(conn: HTTPConnection, presented: str | None) -> tuple[int, str, dict[str, str]] | None:
+    """Why a request presenting ``presented`` is refused, as (status, message, headers), or None: 429 while its
+    address is backed off, 401 for a missing or wrong token (a wrong one counts as a failure of the address)."""
+    token: Token = conn.app.state.token
+    backoff: BackOff = conn.app.state.backoff
+    address = client_address(conn)
+    wait = backoff.retry_after(address) if token.required else None
+    if wait is not None:
+        return 429, backoff.refusal(address, wait), {"Retry-After": str(wait)}
+    if token.accepts(presented):
+        return None
+    if presented is not None:
+        backoff.failed(address)
+    return 401, "this request needs Authorization: Bearer <PM1R_API_TOKEN>", {"WWW-Authenticate": "Bearer"}
+
+
 async def require_token(request: Request) -> None:
     """With PM1R_API_TOKEN set, a mutating request needs ``Authorization: Bearer <token>``."""
-    if not token_ok(settings_of(request), bearer(request.headers.get("authorization"))):
-        raise HTTPException(401, "this request needs Authorization: Bearer <PM1R_API_TOKEN>",
-                            headers={"WWW-Authenticate": "Bearer"})
+    refused = checked(request, bearer(request.headers.get("authorization")))
+    if refused is not None:
+        status, message, headers = refused
+        raise HTTPException(status, message, headers=headers)
 
 
-def ws_token_ok(ws: WebSocket) -> bool:
+def ws_refusal(ws: WebSocket) -> tuple[int, str, dict[str, str]] | None:
     """A stream's token: the Authorization header or the ``token`` query parameter."""
-    settings: Settings = ws.app.state.settings
-    presented = bearer(ws.headers.get("authorization")) or ws.query_params.get("token")
-    return token_ok(settings, presented)
+    return checked(ws, bearer(ws.headers.get("authorization")) or ws.query_params.get("token"))
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
@@ -80,4 +98,5 @@ StoreDep = Annotated[Store, Depends(get_store)]
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 SweepsDep = Annotated[SweepManager, Depends(get_sweeps)]
 LessonsDep = Annotated[Library, Depends(get_lessons)]
+TokenDep = Annotated[Token, Depends(get_token)]
 Authorized = Depends(require_token)

@@ -5,8 +5,9 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, WebSocket
+from fastapi.responses import JSONResponse
 
-from server.api.deps import ws_token_ok
+from server.api.deps import ws_refusal
 from server.errors import NotFound
 from server.services import websocket_stream
 from server.services.frame_codec import Format
@@ -28,8 +29,14 @@ async def stream_run(
     """Frames of the run as it goes; ``history=true`` first sends everything from t = 0; ``format=binary``
     sends chunks as binary messages."""
     manager: RunManager = ws.app.state.manager
-    if not ws_token_ok(ws):
-        await ws.close(code=1008, reason="this stream needs the API token (?token=... or Authorization: Bearer)")
+    refused = ws_refusal(ws)
+    if refused is not None:
+        status, message, headers = refused
+        if status == 429 and "websocket.http.response" in ws.scope.get("extensions", {}):
+            await ws.send_denial_response(JSONResponse({"detail": message}, status, headers=headers))
+        else:
+            await ws.close(code=1008, reason="this stream needs the API token (?token=... or Authorization: Bearer)"
+                           if status == 401 else message[:120])
         return
     try:
         opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format)
