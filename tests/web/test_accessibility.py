@@ -21,7 +21,7 @@ def violations(page: Any) -> list[str]:
     if not AXE.exists():
         pytest.fail(f"axe-core is not installed at {AXE}: run `npm ci` in web/")
     if not page.evaluate("() => typeof window.axe === 'object'"):
-        page.add_script_tag(path=str(AXE))
+        page.evaluate(AXE.read_text())  # through the DevTools protocol: the page's CSP refuses a script tag of it
     found: list[dict[str, Any]] = page.evaluate("""async () => {
         const r = await window.axe.run(document, { resultTypes: ['violations'] });
         return r.violations.map(v => ({ id: v.id, impact: v.impact, help: v.help,
