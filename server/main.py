@@ -15,7 +15,7 @@ from fastapi import FastAPI
 import sim_core
 from server import lessons
 from server.api import errors
-from server.api.credentials import BackOff, Token
+from server.api.credentials import BackOff, Tickets, Token
 from server.api.main import api_router
 from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
@@ -65,6 +65,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token
         app.state.token = Token(chosen.api_token)
         app.state.backoff = BackOff(chosen.auth_failures_per_minute)
+        app.state.tickets = Tickets()
         chosen = chosen.model_copy(update={"api_token": None})
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None

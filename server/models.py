@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -415,3 +416,10 @@ class AnalysisOut(BaseModel):
     disturbance_input: str | None = Field(description="the input where the scenario's disturbance enters")
     markers: list[DisturbanceMarker] = Field(description="the scenario's sine disturbance terms")
     lanes: dict[str, LaneAnalysisOut]
+
+
+class StreamTicketOut(BaseModel):
+    """A one-time ticket for one stream: ``?ticket=`` on ``WS /api/runs/{id}/stream`` within its life."""
+
+    ticket: str = Field(description="random, 192 bits; accepted once")
+    expires: datetime = Field(description="when it is no longer accepted (UTC)")

@@ -76,4 +76,5 @@ export const api = {
   remove: (id) => request('DELETE', `runs/${id}`),
   signals: (id, params) => request('GET', `runs/${id}/signals`, { params }),
   signalsUrl: (id, format) => apiUrl(`runs/${id}/signals`, { format }).href,
+  streamTicket: () => request('POST', 'stream-tickets'),
 };

@@ -37,8 +37,10 @@ function askToken(detail) {
 }
 
 const store = new Store();
-const stream = (id, every, handlers) => new RunStream(streamUrl(document.baseURI, id,
-  { history: 'true', every, signals: DRAWN.join(','), token: token() || null }), handlers);
+// with a token, each connection takes a one-time ticket (POST /api/stream-tickets): the token never goes in a URL
+const stream = (id, every, handlers) => new RunStream(async () => streamUrl(document.baseURI, id,
+  { history: 'true', every, signals: DRAWN.join(','), ticket: token() ? (await api.streamTicket()).ticket : null }),
+  handlers);
 const session = new Session(store, { api, stream, askToken });
 const editor = new Editor(store, session, { api });
 const router = new Router({ onRoute: (route) => routed(route) });

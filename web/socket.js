@@ -21,12 +21,16 @@ function withFormat(url) {
 
 export class RunStream {
   /**
-   * `onFrame(frame)` for every decoded frame; `onState(state, detail)` with 'open', 'reconnecting' (detail: the
-   * seconds until the next try), 'closed' (the run ended) or 'refused' (detail: the close reason).
+   * `url`: the stream's URL, or an async function giving a fresh one for each connection (a one-time ticket in
+   * it: the token itself never goes in a URL; an error it throws with a `status` refuses the stream, another is
+   * a dropped connection). `onFrame(frame)` for every decoded frame; `onState(state, detail)` with 'open',
+   * 'reconnecting' (detail: the seconds until the next try), 'closed' (the run ended) or 'refused' (detail: the
+   * reason).
    */
   constructor(url, { onFrame, onState = () => {}, binary = true }) {
     // binary chunk frames (float32 signals): about a third of JSON's bytes, and no number printing on the server
-    this.url = binary ? withFormat(url) : url;
+    this.url = url;
+    this.binary = binary;
     this.onFrame = onFrame;
     this.onState = onState;
     this.tries = 0;
@@ -38,7 +42,29 @@ export class RunStream {
 
   open() {
     this.closed = false;
-    const ws = new WebSocket(this.url);
+    if (typeof this.url !== 'function') {
+      this.connect(this.url);
+      return;
+    }
+    const asked = this.url();
+    this.asked = asked;
+    asked.then((url) => {
+      if (!this.closed && this.asked === asked) this.connect(url);
+    }, (err) => {
+      if (this.closed || this.asked !== asked) return;
+      if (err?.status) this.onState('refused', err.detail ?? err.message);
+      else this.retry();
+    });
+  }
+
+  retry() {
+    const delay = Math.min(5, 0.5 * 2 ** this.tries++);
+    this.onState('reconnecting', delay);
+    this.timer = setTimeout(() => this.open(), delay * 1000);
+  }
+
+  connect(url) {
+    const ws = new WebSocket(this.binary ? withFormat(url) : url);
     ws.binaryType = 'arraybuffer';
     this.ws = ws;
     ws.onopen = () => {
@@ -59,15 +85,14 @@ export class RunStream {
       } else if (ev.code === 1008) {
         this.onState('refused', ev.reason || 'the server refused the stream');
       } else {
-        const delay = Math.min(5, 0.5 * 2 ** this.tries++);
-        this.onState('reconnecting', delay);
-        this.timer = setTimeout(() => this.open(), delay * 1000);
+        this.retry();
       }
     };
   }
 
   close() {
     this.closed = true;
+    this.asked = null;
     clearTimeout(this.timer);
     if (this.ws) this.ws.close(1000);
     this.ws = null;

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import math
+import secrets
 import time
 from collections import OrderedDict, deque
 from collections.abc import Callable
@@ -87,3 +88,37 @@ class BackOff:
     def refusal(self, address: str, retry_after: int) -> str:
         return (f"too many failed authentications from {address}: auth_failures_per_minute = {self.limit} "
                 f"(PM1R_AUTH_FAILURES_PER_MINUTE) reached; try again in {retry_after} s")
+
+
+TICKET_TTL_S = 30.0
+MAX_TICKETS = 1024  # tickets not yet used; beyond, the oldest is dropped
+
+
+class Tickets:
+    """Short-lived one-time stream tickets, for the browser (which cannot send a header on a WebSocket): random
+    (128 bits and more), kept as their SHA-256 until used or expired, each accepted once within ``ttl_s``."""
+
+    def __init__(self, ttl_s: float = TICKET_TTL_S, max_tickets: int = MAX_TICKETS,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.ttl_s = ttl_s
+        self.max_tickets = max_tickets
+        self.clock = clock
+        self._expiry: OrderedDict[bytes, float] = OrderedDict()
+
+    def issue(self) -> str:
+        now = self.clock()
+        while self._expiry and next(iter(self._expiry.values())) <= now:
+            self._expiry.popitem(last=False)
+        ticket = secrets.token_urlsafe(24)  # 192 bits
+        self._expiry[digest(ticket)] = now + self.ttl_s
+        while len(self._expiry) > self.max_tickets:
+            self._expiry.popitem(last=False)
+        return ticket
+
+    def redeem(self, ticket: str) -> bool:
+        """Whether ``ticket`` was issued, is not expired and was not used before; it is used up either way."""
+        expiry = self._expiry.pop(digest(ticket), None)
+        return expiry is not None and self.clock() < expiry
+
+    def __len__(self) -> int:
+        return len(self._expiry)

@@ -12,7 +12,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, WebSocket
 from starlette.requests import HTTPConnection
 
-from server.api.credentials import BackOff, Token
+from server.api.credentials import BackOff, Tickets, Token
 from server.config import Settings
 from server.lessons import Library
 from server.services.runs import RunManager
@@ -47,6 +47,11 @@ async def get_sweeps(request: Request) -> SweepManager:
 async def get_lessons(request: Request) -> Library:
     lessons: Library = request.app.state.lessons
     return lessons
+
+
+async def get_tickets(request: Request) -> Tickets:
+    tickets: Tickets = request.app.state.tickets
+    return tickets
 
 
 async def get_token(request: Request) -> Token:
@@ -88,9 +93,33 @@ async def require_token(request: Request) -> None:
         raise HTTPException(status, message, headers=headers)
 
 
+# (a close reason has room for 123 bytes)
+TOKEN_IN_URL = ("?token= is refused (a URL ends up in logs): send Authorization: Bearer, or ?ticket= of "
+                "POST /api/stream-tickets")
+STREAM_NEEDS = "this stream needs Authorization: Bearer <PM1R_API_TOKEN> or ?ticket= of POST /api/stream-tickets"
+
+
 def ws_refusal(ws: WebSocket) -> tuple[int, str, dict[str, str]] | None:
-    """A stream's token: the Authorization header or the ``token`` query parameter."""
-    return checked(ws, bearer(ws.headers.get("authorization")) or ws.query_params.get("token"))
+    """A stream's credential: the Authorization header (a script's), or a one-time ``ticket`` of
+    ``POST /api/stream-tickets`` (the browser's); never the token in the URL."""
+    token: Token = ws.app.state.token
+    ticket = ws.query_params.get("ticket")
+    if not token.required:
+        return None
+    if "token" in ws.query_params:
+        return 401, TOKEN_IN_URL, {}
+    if ticket is None:
+        refused = checked(ws, bearer(ws.headers.get("authorization")))
+        return (401, STREAM_NEEDS, {}) if refused is not None and refused[0] == 401 else refused
+    refused = checked(ws, None)  # backed off: 429 before the ticket is looked at
+    if refused is not None and refused[0] == 429:
+        return refused
+    tickets: Tickets = ws.app.state.tickets
+    if tickets.redeem(ticket):
+        return None
+    backoff: BackOff = ws.app.state.backoff
+    backoff.failed(client_address(ws))
+    return 401, "this stream's ticket is unknown, used or expired: get another (POST /api/stream-tickets)", {}
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
@@ -99,4 +128,5 @@ ManagerDep = Annotated[RunManager, Depends(get_manager)]
 SweepsDep = Annotated[SweepManager, Depends(get_sweeps)]
 LessonsDep = Annotated[Library, Depends(get_lessons)]
 TokenDep = Annotated[Token, Depends(get_token)]
+TicketsDep = Annotated[Tickets, Depends(get_tickets)]
 Authorized = Depends(require_token)

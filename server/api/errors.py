@@ -39,7 +39,8 @@ _MEANING = {
     409: "the request does not fit the run's state (e.g. a change to a run that has ended)",
     413: "the request body is larger than the server's limit (PM1R_MAX_BODY_BYTES)",
     422: "the request or scenario is not valid: the message names the field, its value and the allowed range",
-    429: "a limit on runs at once is reached: the message names it and its setting",
+    429: "a limit on runs at once is reached, or too many wrong tokens came from this address (Retry-After): the "
+         "message names it and its setting",
     503: "the service cannot take the request now (workers cannot start, the data directory cannot be written)",
 }
 

@@ -6,7 +6,7 @@ from fastapi import APIRouter
 from fastapi.routing import APIRoute
 
 from server.api.errors import documented
-from server.api.routes import analysis, health, lessons, presets, runs, stream, sweeps
+from server.api.routes import analysis, health, lessons, presets, runs, stream, sweeps, tickets
 
 VERBS = {"GET": "get", "POST": "create", "PUT": "replace", "PATCH": "update", "DELETE": "delete"}
 
@@ -31,3 +31,4 @@ api_router.include_router(presets.router)
 api_router.include_router(runs.router)
 api_router.include_router(stream.router)
 api_router.include_router(sweeps.router)
+api_router.include_router(tickets.router)

@@ -6,15 +6,17 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
+from datetime import UTC, datetime
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 from pydantic import SecretStr
 from starlette.testclient import WebSocketDenialResponse
+from starlette.websockets import WebSocketDisconnect
 from support import Served, served
 
-from server.api.credentials import BackOff, Token
+from server.api.credentials import TICKET_TTL_S, BackOff, Tickets, Token
 
 ClientWith = Callable[..., AbstractContextManager[TestClient]]
 TOKEN = "s3cret-token"
@@ -125,3 +127,58 @@ def test_a_real_server_backs_off_a_guesser(guarded: Served) -> None:
     assert [r.status_code for r in answers] == [401] * 20 + [429]
     assert 1 <= int(answers[-1].headers["retry-after"]) <= 60
     assert "PM1R_AUTH_FAILURES_PER_MINUTE" in answers[-1].json()["detail"]
+
+
+def refused(client: TestClient, url: str, **kw: Any) -> WebSocketDisconnect:
+    with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(url, **kw) as ws:
+        ws.receive_text()
+    assert info.value.code == 1008
+    return info.value
+
+
+def test_a_stream_takes_a_one_time_ticket_never_the_token_in_its_url(client_with: ClientWith,
+                                                                    until_status: Callable[..., Any]) -> None:
+    right = {"Authorization": f"Bearer {TOKEN}"}
+    with client_with(api_token=TOKEN) as client:
+        run = client.post("/api/runs", json=BODY, headers=right).json()
+        until_status(client, run["id"], ("completed",))
+        url = f"/api/runs/{run['id']}/stream"
+        assert client.post("/api/stream-tickets").status_code == 401  # a ticket needs the token
+        r = client.post("/api/stream-tickets", headers=right)
+        assert r.status_code == 201 and set(r.json()) == {"ticket", "expires"}
+        ticket = r.json()["ticket"]
+        assert len(ticket) >= 22 and ticket != client.post("/api/stream-tickets", headers=right).json()["ticket"]
+        left = datetime.fromisoformat(r.json()["expires"]) - datetime.now(UTC)
+        assert 0 < left.total_seconds() <= TICKET_TTL_S
+        with client.websocket_connect(f"{url}?ticket={ticket}") as ws:
+            assert ws.receive_json()["type"] == "hello"
+        assert "unknown, used or expired" in refused(client, f"{url}?ticket={ticket}").reason  # used once
+        assert "unknown, used or expired" in refused(client, f"{url}?ticket=made-up").reason
+        assert "?token= is refused" in refused(client, f"{url}?token={TOKEN}").reason
+        assert "needs Authorization: Bearer" in refused(client, url).reason
+        with client.websocket_connect(url, headers=right) as ws:  # a script's header
+            assert ws.receive_json()["type"] == "hello"
+        state = client.app.state  # type: ignore[attr-defined]
+        assert ticket not in repr(vars(state.tickets))  # kept hashed
+
+
+def test_a_ticket_expires_and_the_table_is_bounded() -> None:
+    clock = Clock()
+    tickets = Tickets(ttl_s=30.0, max_tickets=4, clock=clock)
+    old = tickets.issue()
+    clock.now += 30.0
+    assert not tickets.redeem(old)
+    for _ in range(10):
+        tickets.issue()
+    assert len(tickets) == 4
+    fresh = tickets.issue()
+    clock.now += 29.0
+    assert tickets.redeem(fresh) and not tickets.redeem(fresh)
+
+
+def test_solo_streams_need_nothing(client: TestClient, until_status: Callable[..., Any]) -> None:
+    run = client.post("/api/runs", json=BODY).json()
+    until_status(client, run["id"], ("completed",))
+    with client.websocket_connect(f"/api/runs/{run['id']}/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+    assert client.post("/api/stream-tickets").status_code == 201  # the page asks the same way in either mode

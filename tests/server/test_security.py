@@ -38,7 +38,8 @@ def test_token_guards_mutating_requests_and_streams(client_with: ClientWith,
         with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"{url}/stream") as ws:
             ws.receive_text()
         assert info.value.code == 1008
-        with client.websocket_connect(f"{url}/stream?token={TOKEN}") as ws:
+        ticket = client.post("/api/stream-tickets", headers=AUTH).json()["ticket"]
+        with client.websocket_connect(f"{url}/stream?ticket={ticket}") as ws:
             assert ws.receive_json()["type"] == "hello"
             assert ws.receive_json() == {"type": "end", "status": "completed", "t_reached": done["t"],
                                          "message": "", "metrics": {n: lane["metrics"] for n, lane in

@@ -486,6 +486,8 @@ def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any
             dialog.accept("class-of-2026")
 
         page.on("dialog", answer)
+        sockets: list[str] = []
+        page.on("websocket", lambda ws: sockets.append(ws.url))
         page.goto(token_server.base + "/#preset=C1&duration=1&pace=max")
         page.wait_for_selector("body[data-ready='1']")
         run_id = start(page)
@@ -493,6 +495,9 @@ def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any
         run = finished(token_server, run_id)
         assert run["status"] == "completed"
         page.wait_for_function("() => window.pm1r.phase === 'finished' && window.pm1r.run.length > 100")
+        # the stream took a one-time ticket: the token is in no URL
+        assert sockets and all("ticket=" in url and "token" not in url and "class-of-2026" not in url
+                               for url in sockets), sockets
     finally:
         context.close()
 

@@ -64,3 +64,26 @@ test('a refused stream (unknown run, missing token) is reported, not retried', (
   assert.equal(FakeSocket.made.length, 1);
   mock.timers.reset();
 });
+
+test('a stream whose URL is asked for each connection takes a fresh one every time, and a refused ask is said', async () => {
+  mock.timers.enable({ apis: ['setTimeout'] });
+  globalThis.WebSocket = FakeSocket;
+  FakeSocket.made = [];
+  const states = [];
+  let asked = 0;
+  const stream = new RunStream(async () => `ws://h/s?ticket=t${++asked}`, { onFrame: () => {}, onState: (s, d) => states.push([s, d]) });
+  stream.open();
+  await new Promise((resolve) => setImmediate(resolve));
+  assert.equal(FakeSocket.made[0].url, 'ws://h/s?ticket=t1&format=binary');
+  FakeSocket.made[0].onclose({ code: 1006, reason: '' });
+  mock.timers.tick(500);
+  await new Promise((resolve) => setImmediate(resolve));
+  assert.equal(FakeSocket.made[1].url, 'ws://h/s?ticket=t2&format=binary', 'a ticket is used once');
+  const refusing = new RunStream(async () => { throw Object.assign(new Error('x'), { status: 401, detail: 'token wrong' }); },
+    { onFrame: () => {}, onState: (s, d) => states.push([s, d]) });
+  refusing.open();
+  await new Promise((resolve) => setImmediate(resolve));
+  assert.deepEqual(states.at(-1), ['refused', 'token wrong']);
+  assert.equal(FakeSocket.made.length, 2);
+  mock.timers.reset();
+});

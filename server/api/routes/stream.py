@@ -35,8 +35,7 @@ async def stream_run(
         if status == 429 and "websocket.http.response" in ws.scope.get("extensions", {}):
             await ws.send_denial_response(JSONResponse({"detail": message}, status, headers=headers))
         else:
-            await ws.close(code=1008, reason="this stream needs the API token (?token=... or Authorization: Bearer)"
-                           if status == 401 else message[:120])
+            await ws.close(code=1008, reason=message[:120])
         return
     try:
         opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format)

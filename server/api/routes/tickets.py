@@ -1,0 +1,21 @@
+"""POST /api/stream-tickets: a one-time ticket for a stream, so that the browser never puts the token in a URL."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+from fastapi import APIRouter, status
+
+from server.api.deps import Authorized, TicketsDep
+from server.api.errors import documented
+from server.models import StreamTicketOut
+
+router = APIRouter(prefix="/stream-tickets", tags=["tickets"])
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=StreamTicketOut, dependencies=[Authorized],
+             responses=documented(401, 429))
+async def create(tickets: TicketsDep) -> StreamTicketOut:
+    """A ticket for one stream (``?ticket=``), accepted once within its life; needs the token when one is set."""
+    ticket = tickets.issue()
+    return StreamTicketOut(ticket=ticket, expires=datetime.now(UTC) + timedelta(seconds=tickets.ttl_s))
