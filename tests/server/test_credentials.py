@@ -4,6 +4,7 @@ the app and on a real ``pm1r serve``."""
 from __future__ import annotations
 
 import hashlib
+import json
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
 from datetime import UTC, datetime
@@ -15,6 +16,8 @@ from pydantic import SecretStr
 from starlette.testclient import WebSocketDenialResponse
 from starlette.websockets import WebSocketDisconnect
 from support import Served, served
+from websockets.exceptions import InvalidStatus
+from websockets.sync.client import connect
 
 from server.api.credentials import TICKET_TTL_S, BackOff, Tickets, Token
 
@@ -121,6 +124,22 @@ def guarded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     srv.stop()
 
 
+def test_a_real_server_streams_with_a_ticket_and_refuses_the_token_in_the_url(guarded: Served) -> None:
+    right = {"Authorization": f"Bearer {TOKEN}"}
+    run = guarded.http.post("/api/runs", json=BODY, headers=right).json()
+    guarded.until(run["id"], ("completed",))
+    ticket = guarded.http.post("/api/stream-tickets", headers=right).json()["ticket"]
+    with guarded.stream(run["id"], f"?ticket={ticket}") as ws:
+        assert json.loads(ws.recv(timeout=30))["type"] == "hello"
+    for query in (f"?token={TOKEN}", ""):  # the token in the URL, nothing (a used ticket would count as a failure)
+        with pytest.raises(InvalidStatus) as info:  # closed before it is accepted: the handshake is refused
+            guarded.stream(run["id"], query)
+        assert info.value.response.status_code == 403, query
+    with connect(f"ws://127.0.0.1:{guarded.port}/api/runs/{run['id']}/stream", additional_headers=right,
+                 open_timeout=30) as ws:  # a script's header
+        assert json.loads(ws.recv(timeout=30))["type"] == "hello"
+
+
 def test_a_real_server_backs_off_a_guesser(guarded: Served) -> None:
     answers: list[Any] = [guarded.http.post("/api/runs", json=BODY, headers={"Authorization": f"Bearer guess{i}"})
                           for i in range(21)]
@@ -182,3 +201,4 @@ def test_solo_streams_need_nothing(client: TestClient, until_status: Callable[..
     with client.websocket_connect(f"/api/runs/{run['id']}/stream") as ws:
         assert ws.receive_json()["type"] == "hello"
     assert client.post("/api/stream-tickets").status_code == 201  # the page asks the same way in either mode
+
