@@ -26,12 +26,18 @@ export function mount(root, store) {
   const summary = $('charts-summary');
   let shownEvents = null; // [run id, count] the list shows
   let summarised = [null, false, 0]; // [run id, finished, when] of the summary line's last update
+  let trailing = null; // the update held back by the once-a-second pace, so that the last state is always shown
 
-  /** The charts' text alternative: rewritten when the run or its phase changes, else at most once a second. */
+  /** The charts' text alternative: rewritten when the run or its phase changes, else at most once a second (and
+   * once more after the last change, so that metrics arriving just after the run's end are not left out). */
   function summarise(s) {
     const key = [s.run?.id ?? null, s.run?.finished ?? false];
     const now = performance.now();
-    if (key[0] === summarised[0] && key[1] === summarised[1] && now - summarised[2] < 1000) return;
+    const wait = 1000 - (now - summarised[2]);
+    if (key[0] === summarised[0] && key[1] === summarised[1] && wait > 0) {
+      if (trailing === null) trailing = setTimeout(() => { trailing = null; summarise(store.state); }, wait);
+      return;
+    }
     summarised = [...key, now];
     setText(summary, summaryLine(s.run, s.hidden));
   }
