@@ -362,8 +362,11 @@ def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list
     name, path = volume.split(":")
     assert name in compose["volumes"] and path == env["PM1R_DATA_DIR"]
     assert "healthcheck" not in server, "the server uses the image's health check"
-    token = server["environment"]["PM1R_API_TOKEN"]
+    environment = server["environment"]
+    token = environment["PM1R_TEACHER_TOKEN"]
+    assert token == "${PM1R_TEACHER_TOKEN:-}", "the teacher's token passed on when it is given"
     assert interpolate(token) == "", "no token unless one is given (an empty one means none)"
+    assert "PM1R_API_TOKEN" not in environment, "one name for the teacher's token in compose: PM1R_TEACHER_TOKEN"
 
 
 def test_compose_dask_profile(compose: dict[str, Any]) -> None:
@@ -374,7 +377,7 @@ def test_compose_dask_profile(compose: dict[str, Any]) -> None:
     for s in dask.values():
         assert s["image"] == server["image"] and s["build"] == server["build"], "the same image"
     scheduler, worker = dask["scheduler"], dask["worker"]
-    assert scheduler["command"] == ["dask", "scheduler"]
+    assert scheduler["command"][:2] == ["dask", "scheduler"]
     assert worker["command"][:2] == ["dask", "worker"]
     address = worker["command"][2]
     host, port = re.fullmatch(r"tcp://(\w+):(\d+)", address).groups()  # type: ignore[union-attr]
@@ -389,6 +392,58 @@ def test_compose_dask_profile(compose: dict[str, Any]) -> None:
     assert server["command"][:2] == ["sh", "-c"]
     assert f"getent hosts {host}" in script and f"export PM1R_DASK_ADDRESS={address}" in script
     assert script.rstrip().endswith("exec pm1r serve")
+
+
+def networks_of(service: dict[str, Any]) -> set[str]:
+    """A service's networks, given as a list or a mapping; compose puts one without any on ``default``."""
+    return set(service.get("networks") or ["default"])
+
+
+def dashboard_off_or_local(command: list[str]) -> bool:
+    """A ``dask scheduler`` or ``dask worker`` command line that serves no dashboard, or serves it on loopback."""
+    if "--no-dashboard" in command:
+        return True
+    address = next((w.split("=", 1)[1] for w in command if w.startswith("--dashboard-address=")), None)
+    if address is None and "--dashboard-address" in command:
+        address = command[command.index("--dashboard-address") + 1]
+    return address is not None and address.rsplit(":", 1)[0] in ("127.0.0.1", "localhost", "[::1]")
+
+
+def test_compose_publishes_the_server_only_and_keeps_dask_on_an_internal_network(compose: dict[str, Any],
+                                                                                  stages: list[Stage]) -> None:
+    """Dask's protocol has no authentication and no TLS: the scheduler and workers are on a network that is
+    ``internal`` (no route out, nothing published), shared with the server alone; only the server's port is
+    published, and the scheduler's dashboard is off."""
+    services = compose["services"]
+    declared = compose.get("networks") or {}
+    internal = {name for name, net in declared.items() if (net or {}).get("internal") is True}
+    assert internal, "an internal network for the Dask cluster"
+    server = services["pm1r"]
+    for name in ("scheduler", "worker"):
+        service = services[name]
+        assert "ports" not in service, f"{name} publishes {service.get('ports')}: nothing of Dask is published"
+        assert "network_mode" not in service, f"{name}: network_mode {service.get('network_mode')!r}"
+        assert networks_of(service) <= internal, f"{name} is on {sorted(networks_of(service))}, not only on " \
+                                                 f"the internal {sorted(internal)}"
+        assert dashboard_off_or_local(service["command"]), f"{name} serves a dashboard: {service['command']}"
+    # the server: on the scheduler's network (to send it sweeps) and on one that is not internal (to be reached)
+    assert networks_of(server) & networks_of(services["scheduler"]) & networks_of(services["worker"])
+    assert networks_of(server) - internal, "the server needs a network that is not internal to publish its port"
+    assert "network_mode" not in server
+    published = {name: s["ports"] for name, s in services.items() if s.get("ports")}
+    assert list(published) == ["pm1r"], f"only the server is published: {published}"
+    (port,) = published["pm1r"]
+    assert interpolate(port).rsplit(":", 1)[1] == stages[-1].env()["PM1R_PORT"]
+    assert "8786" not in " ".join(str(p) for ports in published.values() for p in ports)
+
+
+def test_the_dashboard_rule_tells_off_and_local_from_open() -> None:
+    assert dashboard_off_or_local(["dask", "scheduler", "--no-dashboard"])
+    assert dashboard_off_or_local(["dask", "scheduler", "--dashboard-address", "127.0.0.1:8787"])
+    assert dashboard_off_or_local(["dask", "scheduler", "--dashboard-address=localhost:8787"])
+    assert not dashboard_off_or_local(["dask", "scheduler"])  # dask's default: :8787 on every address
+    assert not dashboard_off_or_local(["dask", "scheduler", "--dashboard-address", ":8787"])
+    assert not dashboard_off_or_local(["dask", "scheduler", "--dashboard-address=0.0.0.0:8787"])
 
 
 def test_compose_server_command_sets_the_address_only_when_the_scheduler_resolves(
