@@ -87,7 +87,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_engine.py
 	$(BIN)/python benchmarks/bench_sweep.py
 
-# the server under load: max_live_runs live runs, WebSocket clients, REST calls, a stalled client (about a minute)
+# the server under load: max_live_runs live runs, WebSocket clients, REST calls, a stalled client; in solo mode,
+# then in class mode (a teacher, a class, a token per student), side by side (about three minutes)
 load: $(STAMP)
 	$(BIN)/python -m pip install --require-hashes -r $(BENCH_LOCK)
 	$(BIN)/python benchmarks/bench_load.py

@@ -1,7 +1,20 @@
 """Load test of ``pm1r serve`` on loopback: the configured maximum of live runs at real time, several WebSocket
-clients on each, a steady stream of REST calls, and one deliberately stalled client.
+clients on each, a steady stream of REST calls, and one deliberately stalled client; in solo mode and in class
+mode, each student with their own token.
 
-    python benchmarks/bench_load.py [--runs N] [--window 20] [--clients 3] [--rest-rate 20] [--json out.json]
+    python benchmarks/bench_load.py [--mode both|class|solo] [--runs N] [--window 20] [--clients 3]
+                                    [--rest-rate 20] [--json out.json]
+
+``--mode class``: the server starts with a teacher's token (``PM1R_TEACHER_TOKEN``), the teacher creates a class
+(``POST /api/classes``) and one student per run joins it with its code (``POST /api/join``), each given a token
+of their own. Each student has an HTTP client of their own (a browser's connections) and uses their own Bearer
+token for everything: their run's creation, its REST calls, the stream-ticket of their dashboard client (``POST
+/api/stream-tickets``, then ``?ticket=``, as the browser does) and the ``Authorization`` header of their other
+clients (as a script does); the stalled client is a student's too. Before the windows it checks that the
+server does refuse: an anonymous ``GET /api/runs`` (401) and a student's PATCH of a classmate's run (403).
+``--mode solo``: the same with no token and no class (today's laptop: anonymous, no quotas), the students'
+clients the same without credentials. ``--mode both`` (the default): solo, then class, each on a server of its
+own, and the figures side by side: what authentication, ownership and the quotas cost.
 
 A real ``pm1r serve`` starts on a free loopback port in a temporary data directory (its defaults otherwise:
 ``PM1R_MAX_LIVE_RUNS`` live runs, ``PM1R_FRAME_RATE`` frames per second, ``PM1R_CLIENT_QUEUE`` frames per
@@ -31,8 +44,8 @@ Figures, for each window:
   work, what they would have used had they had the cores.
 
 The load average is printed: the machine may be shared. Bounded: at most ``max_live_runs`` runs, about
-``2 * window + 30`` s plus the start-up of the workers. Not a test: nothing here fails on a figure; the targets
-are printed beside the figures.
+``2 * window + 30`` s plus the start-up of the workers for each mode. Not a test: nothing here fails on a figure;
+the targets are printed beside the figures.
 """
 
 from __future__ import annotations
@@ -43,6 +56,7 @@ import contextlib
 import json
 import os
 import platform
+import secrets
 import signal
 import socket
 import struct
@@ -53,7 +67,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import httpx
 import numpy as np
@@ -63,6 +77,8 @@ from websockets.asyncio.client import connect
 DRAWN = ["q_ref", "y", "q", "u", "e", "e_true", "d_hat", "d_true", "q_link"]  # web/frames.js
 DASHBOARD_POINTS = 10_000  # web/main.js: samples per signal over a whole run
 PACE_TOLERANCE = 0.01
+MODES = ("solo", "class")
+Credential = Literal["none", "ticket", "header"]
 
 
 def free_port() -> int:
@@ -92,6 +108,57 @@ def wall(iso: str) -> float:
     return datetime.fromisoformat(iso).timestamp()
 
 
+# -------------------------------------------------------------------------------------------- students
+
+
+@dataclass
+class Student:
+    """One student's browser: their name, their token's header (none in solo mode) and an HTTP client of their
+    own that sends it."""
+
+    name: str
+    headers: dict[str, str]
+    http: httpx.AsyncClient
+
+
+class Refused(Exception):
+    """A request of the set-up that the server did not answer as it should: the benchmark cannot go on."""
+
+
+def refused(r: httpx.Response, expected: int, what: str) -> None:
+    """Refused, saying what the server answered, when ``what`` did not answer ``expected``."""
+    if r.status_code != expected:
+        raise Refused(f"{what}: HTTP {r.status_code}, expected {expected}: {r.text[:300]}")
+
+
+async def enrol(http: httpx.AsyncClient, teacher: dict[str, str], n: int) -> tuple[list[tuple[str, str]],
+                                                                                    dict[str, Any]]:
+    """A class made by the teacher and ``n`` students joined with its code: [(name, token)], and the figures of
+    the joining (its time per student, the answers 429 waited out)."""
+    r = await http.post("/api/classes", json={"name": "make load"}, headers=teacher)
+    refused(r, 201, "POST /api/classes as the teacher")
+    code = r.json()["code"]
+    joined: list[tuple[str, str]] = []
+    seconds: list[float] = []
+    waited = 0
+    for i in range(n):
+        name = f"Student {i + 1:02d}"
+        t0 = time.perf_counter()
+        while True:
+            r = await http.post("/api/join", json={"code": code, "name": name})
+            if r.status_code == 429 and "retry-after" in r.headers:  # a bound on joining: wait as told
+                waited += 1
+                await asyncio.sleep(float(r.headers["retry-after"]))
+                continue
+            break
+        refused(r, 201, f"POST /api/join as {name}")
+        seconds.append(time.perf_counter() - t0)
+        joined.append((name, r.json()["token"]))
+    ms = np.asarray(seconds) * 1e3
+    return joined, {"students": n, "join_ms_p50": pct(ms, 50), "join_ms_max": float(ms.max()) if n else 0.0,
+                    "join_429_waited": waited}
+
+
 # --------------------------------------------------------------------------------------------- clients
 
 
@@ -104,6 +171,8 @@ class Client:
     query: str
     start: float  # wall time of the run's t = 0
     rate: float
+    student: Student
+    credential: Credential = "none"  # how it shows the student's token: a stream ticket, the header, not at all
     recv: list[float] = field(default_factory=list)  # wall time of each live chunk
     t_reached: list[float] = field(default_factory=list)
     latency: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (receipt, latency of each sample)
@@ -129,9 +198,16 @@ def chunk_of(data: bytes) -> dict[str, Any]:
 
 async def watch(base: str, client: Client) -> None:
     url = f"ws://{base}/api/runs/{client.run}/stream{client.query}"
+    headers: dict[str, str] = {}
     last_k1: int | None = None
     try:
-        async with connect(url, max_size=None, open_timeout=60) as ws:
+        if client.credential == "ticket":  # the browser's way: a one-time ticket, never the token, in the URL
+            r = await client.student.http.post("/api/stream-tickets")
+            refused(r, 201, f"POST /api/stream-tickets as {client.student.name}")
+            url += f"&ticket={r.json()['ticket']}"
+        elif client.credential == "header":  # a script's way: the token on the handshake
+            headers = client.student.headers
+        async with connect(url, max_size=None, open_timeout=60, additional_headers=headers or None) as ws:
             async for message in ws:
                 now = time.time()
                 client.bytes.append((now, len(message)))
@@ -162,15 +238,16 @@ async def watch(base: str, client: Client) -> None:
 class StalledClient:
     """A WebSocket client that completes the handshake and then never reads (a tiny receive buffer)."""
 
-    def __init__(self, host: str, port: int, path: str) -> None:
+    def __init__(self, host: str, port: int, path: str, headers: dict[str, str] | None = None) -> None:
         self.sock = socket.socket()
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         self.sock.settimeout(60)
         self.sock.connect((host, port))
         key = "dGhlIHNhbXBsZSBub25jZQ=="
+        extra = "".join(f"{name}: {value}\r\n" for name, value in (headers or {}).items())
         self.sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
-                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
-                           ).encode())
+                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                           f"{extra}\r\n").encode())
         head = b""
         while b"\r\n\r\n" not in head:  # the 101 and nothing more: read byte by byte up to the headers' end
             head += self.sock.recv(1)
@@ -205,14 +282,16 @@ REST_KINDS = ("get run", "list runs", "patch gain")
 REST_MIXES = {"mixed": REST_KINDS, "patch": ("patch gain",)}
 
 
-async def rest_load(http: httpx.AsyncClient, runs: list[str], gain: tuple[str, float], rate: float,
+async def rest_load(runs: list[tuple[str, Student]], gain: tuple[str, float], rate: float,
                     until: float, calls: list[Call], kinds: tuple[str, ...] = REST_KINDS) -> None:
+    """``rate`` calls a second, each by the student whose run it is, with their own client and token."""
     path, value = gain
     period = 1.0 / rate
     i = 0
     next_at = time.monotonic()
     while time.time() < until:
-        run = runs[i % len(runs)]
+        run, student = runs[i % len(runs)]
+        http = student.http
         kind = kinds[i % len(kinds)]
         t0 = time.perf_counter()
         try:
@@ -330,84 +409,122 @@ def window_figures(clients: list[Client], calls: list[Call], t0: float, t1: floa
     }
 
 
-def table(report: dict[str, Any]) -> str:
-    a, b = report["without_stall"], report["with_stall"]
-    rows: list[tuple[str, str, str, str]] = [
-        ("samples received", f"{a['samples']:,}", f"{b['samples']:,}", ""),
-        ("latency p50 [ms]", f"{a['latency_ms']['p50']:.1f}", f"{b['latency_ms']['p50']:.1f}", ""),
-        ("latency p99 [ms]", f"{a['latency_ms']['p99']:.1f}", f"{b['latency_ms']['p99']:.1f}", ""),
-        ("latency max [ms]", f"{a['latency_ms']['max']:.1f}", f"{b['latency_ms']['max']:.1f}", ""),
-        ("frames dropped (reading clients)", str(a["dropped_frames"]), str(b["dropped_frames"]), "0"),
-        ("samples missing between frames", str(a["missing_samples"]), str(b["missing_samples"]), "0"),
-        ("REST calls", str(a["rest"]["calls"]), str(b["rest"]["calls"]), ""),
-        ("REST p50 [ms]", f"{a['rest']['p50_ms']:.1f}", f"{b['rest']['p50_ms']:.1f}", ""),
-        ("REST p99 [ms]", f"{a['rest']['p99_ms']:.1f}", f"{b['rest']['p99_ms']:.1f}", ""),
-        *[(f"  p99 {kind} [ms]", f"{a['rest']['p99_ms_by_kind'][kind]:.1f}",
-           f"{b['rest']['p99_ms_by_kind'][kind]:.1f}", "") for kind in a["rest"]["p99_ms_by_kind"]],
-        ("REST not 2xx", str(a["rest"]["not_2xx"]), str(b["rest"]["not_2xx"]), "0"),
-        ("pace delivered min (sim s / wall s)", f"{a['pace_min']:.4f}", f"{b['pace_min']:.4f}",
-         f"{1 - PACE_TOLERANCE:g}"),
-        ("pace delivered max", f"{a['pace_max']:.4f}", f"{b['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
-        ("CPU server process [% of a core]", f"{100 * a['cpu']['server']:.0f}", f"{100 * b['cpu']['server']:.0f}", ""),
-        ("CPU workers [% of a core]", f"{100 * a['cpu']['workers']:.0f}", f"{100 * b['cpu']['workers']:.0f}", ""),
-        ("CPU per live run: server / workers [% of a core]",
-         f"{100 * a['cpu']['server'] / report['runs']:.2f} / {100 * a['cpu']['workers'] / report['runs']:.2f}",
-         f"{100 * b['cpu']['server'] / report['runs']:.2f} / {100 * b['cpu']['workers'] / report['runs']:.2f}",
-         "1 / 1.5"),
-        ("RSS server / workers (processes) [MB]", f"{a['memory']['server_mb']:.0f} / {a['memory']['workers_mb']:.0f} "
-         f"({a['memory']['workers']:.0f})", "", ""),
-        ("CPU this script [% of a core]", f"{100 * a['cpu_bench']:.0f}", f"{100 * b['cpu_bench']:.0f}", ""),
-        ("server waited for a CPU [% of the time]", f"{100 * a['waited']['server']:.0f}",
-         f"{100 * b['waited']['server']:.0f}", ""),
-        ("workers waited for a CPU [% of the time, summed]", f"{100 * a['waited']['workers']:.0f}",
-         f"{100 * b['waited']['workers']:.0f}", ""),
-        ("load average (1 min) at the end", f"{a['load_average']:.2f}", f"{b['load_average']:.2f}", ""),
-    ]
-    head = ("", "without stall", "with stall", "target")
-    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(4)]
-    lines = ["  ".join([r[0].ljust(widths[0]), *(r[i].rjust(widths[i]) for i in (1, 2, 3))]).rstrip()
-             for r in (head, *rows)]
+Row = tuple[str, Any, str]  # (label, the figure of a window and the report, target)
+
+
+def per_run(w: dict[str, Any], r: dict[str, Any]) -> str:
+    return f"{100 * w['cpu']['server'] / r['runs']:.2f} / {100 * w['cpu']['workers'] / r['runs']:.2f}"
+
+
+ROWS: list[Row] = [
+    ("samples received", lambda w, r: f"{w['samples']:,}", ""),
+    ("latency p50 [ms]", lambda w, r: f"{w['latency_ms']['p50']:.1f}", ""),
+    ("latency p99 [ms]", lambda w, r: f"{w['latency_ms']['p99']:.1f}", ""),
+    ("latency max [ms]", lambda w, r: f"{w['latency_ms']['max']:.1f}", ""),
+    ("frames dropped (reading clients)", lambda w, r: str(w["dropped_frames"]), "0"),
+    ("samples missing between frames", lambda w, r: str(w["missing_samples"]), "0"),
+    ("REST calls", lambda w, r: str(w["rest"]["calls"]), ""),
+    ("REST p50 [ms]", lambda w, r: f"{w['rest']['p50_ms']:.1f}", ""),
+    ("REST p99 [ms]", lambda w, r: f"{w['rest']['p99_ms']:.1f}", ""),
+    *[(f"  p99 {kind} [ms]", lambda w, r, kind=kind: f"{w['rest']['p99_ms_by_kind'][kind]:.1f}", "")
+      for kind in REST_KINDS],
+    ("REST not 2xx", lambda w, r: str(w["rest"]["not_2xx"]), "0"),
+    ("pace delivered min (sim s / wall s)", lambda w, r: f"{w['pace_min']:.4f}", f"{1 - PACE_TOLERANCE:g}"),
+    ("pace delivered max", lambda w, r: f"{w['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
+    ("CPU server process [% of a core]", lambda w, r: f"{100 * w['cpu']['server']:.0f}", ""),
+    ("CPU workers [% of a core]", lambda w, r: f"{100 * w['cpu']['workers']:.0f}", ""),
+    ("CPU per live run: server / workers [% of a core]", per_run, "1 / 1.5"),
+    ("RSS server / workers (processes) [MB]", lambda w, r: f"{w['memory']['server_mb']:.0f} / "
+     f"{w['memory']['workers_mb']:.0f} ({w['memory']['workers']:.0f})", ""),
+    ("CPU this script [% of a core]", lambda w, r: f"{100 * w['cpu_bench']:.0f}", ""),
+    ("server waited for a CPU [% of the time]", lambda w, r: f"{100 * w['waited']['server']:.0f}", ""),
+    ("workers waited for a CPU [% of the time, summed]", lambda w, r: f"{100 * w['waited']['workers']:.0f}", ""),
+    ("load average (1 min) at the end", lambda w, r: f"{w['load_average']:.2f}", ""),
+]
+
+
+def table(columns: list[tuple[str, dict[str, Any], dict[str, Any]]]) -> str:
+    """The figures of each (heading, window, its report) side by side, and their targets."""
+    head = ("", *(c[0] for c in columns), "target")
+    rows = [(label, *(figure(w, r) for _, w, r in columns), target) for label, figure, target in ROWS]
+    widths = [max(len(row[i]) for row in (head, *rows)) for i in range(len(head))]
+    lines = ["  ".join([row[0].ljust(widths[0]), *(row[i].rjust(widths[i]) for i in range(1, len(head)))]).rstrip()
+             for row in (head, *rows)]
     return "\n".join(lines)
 
 
 # -------------------------------------------------------------------------------------------------- main
 
 
-async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str, Any]:
+async def refusals(students: list[Student], runs: list[dict[str, Any]], base_url: str) -> dict[str, int]:
+    """That class mode is on while it is measured: what an anonymous list and a classmate's PATCH get."""
+    async with httpx.AsyncClient(base_url=base_url, timeout=30) as anonymous:
+        listed = (await anonymous.get("/api/runs")).status_code
+    out = {"anonymous GET /api/runs": listed}
+    if len(runs) > 1:
+        r = await students[0].http.patch(f"/api/runs/{runs[1]['id']}", json={"overrides": {"lanes.pd.kp": 1.0}})
+        out["a classmate's PATCH"] = r.status_code
+    return out
+
+
+async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, teacher_token: str | None
+               ) -> dict[str, Any]:
     base = f"127.0.0.1:{port}"
-    async with httpx.AsyncClient(base_url=f"http://{base}", timeout=30) as http:
+    base_url = f"http://{base}"
+    teacher = {"Authorization": f"Bearer {teacher_token}"} if teacher_token else {}
+    async with contextlib.AsyncExitStack() as stack:
+        http = await stack.enter_async_context(httpx.AsyncClient(base_url=base_url, timeout=30, headers=teacher))
         health = (await http.get("/api/health")).json()
         n_runs = args.runs or int(health["limits"]["max_live_runs"])
+        enrolment: dict[str, Any] = {}
+        if mode == "class":
+            joined, enrolment = await enrol(http, teacher, n_runs)
+        else:  # solo: as many browsers, with no credentials
+            joined = [(f"Browser {i + 1:02d}", "") for i in range(n_runs)]
+        students = []
+        for name, token in joined:
+            headers = {"Authorization": f"Bearer {token}"} if token else {}
+            client = await stack.enter_async_context(httpx.AsyncClient(base_url=base_url, timeout=30,
+                                                                       headers=headers))
+            students.append(Student(name, headers, client))
         run_duration = args.window * 2 + 120.0  # stopped at the end; long enough for a slow start
         runs = []
-        for _ in range(n_runs):
-            r = await http.post("/api/runs", json={"preset": "demo", "mode": "live", "realtime_factor": args.rate,
-                                                   "overrides": {"duration": run_duration}})
-            r.raise_for_status()
+        owner: dict[str, Student] = {}
+        for student in students:  # one live run each, created with the student's own token
+            r = await student.http.post("/api/runs", json={"preset": "demo", "mode": "live",
+                                                           "realtime_factor": args.rate,
+                                                           "overrides": {"duration": run_duration}})
+            refused(r, 201, f"POST /api/runs as {student.name}")
             runs.append(r.json())
-        over = await http.post("/api/runs", json={"preset": "demo", "mode": "live"})
+            owner[r.json()["id"]] = student
+        over = await students[0].http.post("/api/runs", json={"preset": "demo", "mode": "live"})
         beyond_limit = over.status_code
+        beyond_message = over.text[:200]
         if over.status_code == 201:  # not refused: do not let it add to the load
-            await http.post(f"/api/runs/{over.json()['id']}/stop")
+            await students[0].http.post(f"/api/runs/{over.json()['id']}/stop")
+        checks = await refusals(students, runs, base_url) if mode == "class" else {}
         deadline = time.time() + 180
         while True:  # every run running (a worker process each)
-            views = [(await http.get(f"/api/runs/{r['id']}")).json() for r in runs]
+            views = [(await owner[r["id"]].http.get(f"/api/runs/{r['id']}")).json() for r in runs]
             if all(v["status"] == "running" and v["started"] for v in views):
                 break
             if time.time() > deadline:
                 raise SystemExit(f"runs did not all start within 180 s: {[v['status'] for v in views]}")
             await asyncio.sleep(0.2)
         starts = {v["id"]: wall(v["started"]) for v in views}
-        print(f"{n_runs} runs running; attaching {n_runs * args.clients} clients", file=sys.stderr)
+        print(f"{mode}: {n_runs} runs running; attaching {n_runs * args.clients} clients", file=sys.stderr)
         problems: list[str] = []
         scenario = views[0]["scenario"]
         ts, duration = float(scenario["ts"]), float(scenario["duration"])
         every = max(1, int(np.ceil(duration / ts / DASHBOARD_POINTS)))
         fmt = f"format={args.format}"
-        kinds = [("dashboard", f"?history=true&every={every}&signals={','.join(DRAWN)}&{fmt}"),
-                 ("full", f"?{fmt}"), ("two signals", f"?signals=q,u&{fmt}")]
-        clients = [Client(r["id"], kinds[j % len(kinds)][0], kinds[j % len(kinds)][1], starts[r["id"]], args.rate)
-                   for r in runs for j in range(args.clients)]
+        # (kind, query, how a client of that kind shows the student's token in class mode)
+        kinds: list[tuple[str, str, Credential]] = [
+            ("dashboard", f"?history=true&every={every}&signals={','.join(DRAWN)}&{fmt}", "ticket"),
+            ("full", f"?{fmt}", "header"), ("two signals", f"?signals=q,u&{fmt}", "header")]
+        clients = [Client(r["id"], kind, query, starts[r["id"]], args.rate, owner[r["id"]],
+                          credential if mode == "class" else "none")
+                   for r in runs for kind, query, credential in (kinds[j % len(kinds)] for j in range(args.clients))]
         tasks = [asyncio.create_task(watch(base, c)) for c in clients]
         gain_path = "lanes.pd.kp"
         gain = (gain_path, float(scenario["lanes"]["pd"]["kp"]))
@@ -418,8 +535,8 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         b0 = a1 + settle
         b1 = b0 + args.window
         calls: list[Call] = []
-        rest = asyncio.create_task(rest_load(http, [r["id"] for r in runs], gain, args.rest_rate, b1, calls,
-                                               REST_MIXES[args.rest_mix]))
+        rest = asyncio.create_task(rest_load([(r["id"], owner[r["id"]]) for r in runs], gain, args.rest_rate, b1,
+                                             calls, REST_MIXES[args.rest_mix]))
         me = psutil.Process()
 
         async def at(when: float) -> tuple[dict[int, float], float]:
@@ -433,28 +550,30 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
         cpu_a1, me_a1 = await at(a1)
         mem_a = memory(server_pid)
         load_a = os.getloadavg()[0]
-        print(f"window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting the stalled client",
-              file=sys.stderr)
+        print(f"{mode}: window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting the stalled "
+              "client", file=sys.stderr)
         stalled: StalledClient | None = None
         try:
-            stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port, f"/api/runs/{runs[0]['id']}/stream")
+            stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port, f"/api/runs/{runs[0]['id']}/stream",
+                                              students[0].headers)
         except (OSError, RuntimeError) as exc:
             problems.append(f"the stalled client could not connect: {exc!r}")
         cpu_b0, me_b0 = await at(b0)
         cpu_b1, me_b1 = await at(b1)
+        mem_b = memory(server_pid)
         load_b = os.getloadavg()[0]
         await rest
         try:
             streams = (await http.get("/api/health")).json()["workers"]["streams"]
-        except httpx.HTTPError as exc:
-            streams = f"GET /api/health failed: {exc!r}"
+        except (httpx.HTTPError, KeyError) as exc:
+            streams = f"GET /api/health: {exc!r}"
         for r in runs:
             with contextlib.suppress(httpx.HTTPError):
-                await http.post(f"/api/runs/{r['id']}/stop")
+                await owner[r["id"]].http.post(f"/api/runs/{r['id']}/stop")
         kept: dict[str, float] = {}
         for r in runs:  # the pace of the whole run: simulated time reached over wall time from start to stop
             with contextlib.suppress(httpx.HTTPError, KeyError, TypeError):
-                v = (await http.get(f"/api/runs/{r['id']}")).json()
+                v = (await owner[r["id"]].http.get(f"/api/runs/{r['id']}")).json()
                 kept[r["id"]] = v["t"] / (wall(v["finished"]) - wall(v["started"])) / args.rate
         done, pending = await asyncio.wait(tasks, timeout=60)
         for task in pending:
@@ -473,14 +592,17 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
     with_stall["cpu"] = cpu_share(cpu_b0, cpu_b1, server_pid, b1 - b0)
     with_stall["cpu_bench"] = (me_b1 - me_b0) / (b1 - b0)
     with_stall["load_average"] = load_b
+    with_stall["memory"] = mem_b
     with_stall["waited"] = cpu_share(waits[2], waits[3], server_pid, b1 - b0)
     first = next(c for c in clients if c.run == runs[0]["id"])  # a reading client of the stalled one's run
     fast_bytes = sum(n for at, n in first.bytes if b0 - settle <= at <= b1)
     frame_rate = next((c.frame_rate for c in clients if c.frame_rate), None)
     return {
-        "runs": n_runs, "clients_per_run": args.clients, "client_kinds": [k for k, _ in kinds][: args.clients],
+        "mode": mode, "enrolment": enrolment, "refusals": checks,
+        "runs": n_runs, "clients_per_run": args.clients, "client_kinds": [k for k, _, _ in kinds][: args.clients],
+        "credentials": sorted({c.credential for c in clients}),
         "realtime_factor": args.rate, "rest_rate": args.rest_rate, "rest_mix": args.rest_mix, "window_s": args.window,
-        "frame_rate": frame_rate, "beyond_max_live_runs": beyond_limit,
+        "frame_rate": frame_rate, "beyond_max_live_runs": beyond_limit, "beyond_max_live_runs_message": beyond_message,
         "ahead_ms": min(c.ahead for c in clients) * 1e3,
         "client_errors": [c.error for c in clients if c.error] + problems,
         "ended": sorted({str(c.end) for c in clients}),
@@ -492,37 +614,21 @@ async def load(args: argparse.Namespace, port: int, server_pid: int) -> dict[str
     }
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--window", type=float, default=20.0, help="seconds of each measured window (default 20)")
-    ap.add_argument("--clients", type=int, default=3, help="reading WebSocket clients per run (default 3)")
-    ap.add_argument("--runs", type=int, default=0, help="live runs (default: the server's max_live_runs)")
-    ap.add_argument("--rate", type=float, default=1.0, help="realtime_factor of the runs (default 1)")
-    ap.add_argument("--rest-rate", type=float, default=20.0, help="REST requests per second (default 20)")
-    ap.add_argument("--rest-mix", choices=tuple(REST_MIXES), default="mixed",
-                    help="the REST calls: GET a run, GET the list, PATCH a gain in turn (mixed, the default), or "
-                         "only the PATCHes (patch: a class whose students retune, --rest-rate runs / 2 for one "
-                         "PATCH per run every 2 s)")
-    ap.add_argument("--format", choices=("binary", "json"), default="binary",
-                    help="the clients' stream frames (default binary, as the dashboard asks)")
-    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
-    ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE")
-    args = ap.parse_args()
-    if not (1 <= args.window <= 120 and 1 <= args.clients <= 16 and 0 <= args.runs <= 64):
-        ap.error("bounded: --window 1..120, --clients 1..16, --runs 0..64")
-
-    info = machine()
-    info["load_average_at_start"] = os.getloadavg()[0]
-    print(f"machine {info['cpu']}, {info['cores']} cores, Python {info['python']}; load average "
-          f"{info['load_average_at_start']:.2f} at start", file=sys.stderr)
+def serve_and_load(args: argparse.Namespace, mode: str) -> dict[str, Any]:
+    """A ``pm1r serve`` of its own in ``mode`` (class: with a teacher's token), the load, and the server stopped."""
     port = free_port()
-    with tempfile.TemporaryDirectory(prefix="pm1r-load-") as tmp:
+    # solo: no token of this shell's environment; class: a random teacher's token, given as the teacher would
+    env = {k: v for k, v in os.environ.items() if k not in ("PM1R_TEACHER_TOKEN", "PM1R_API_TOKEN")}
+    teacher_token = secrets.token_urlsafe(32) if mode == "class" else None
+    if teacher_token is not None:
+        env["PM1R_TEACHER_TOKEN"] = teacher_token
+    with tempfile.TemporaryDirectory(prefix=f"pm1r-load-{mode}-") as tmp:
         log_path = Path(tmp) / "server.log"
+        profile = f"{args.profile}.{mode}" if args.profile and args.mode == "both" else args.profile
         with log_path.open("wb") as log:
-            command = [sys.executable, "-m", "cProfile", "-o", args.profile, "-m", "server.cli"] if args.profile \
-                else pm1r()
+            command = [sys.executable, "-m", "cProfile", "-o", profile, "-m", "server.cli"] if profile else pm1r()
             server = subprocess.Popen([*command, "serve", "--port", str(port), "--data-dir", str(Path(tmp) / "data")],
-                                      stdout=log, stderr=subprocess.STDOUT)
+                                      stdout=log, stderr=subprocess.STDOUT, env=env)
         try:
             deadline = time.time() + 120
             while True:
@@ -535,7 +641,10 @@ def main() -> int:
                     raise SystemExit("pm1r serve did not answer within 120 s")
                 time.sleep(0.2)
             t0 = time.time()
-            report = asyncio.run(load(args, port, server.pid))
+            try:
+                report = asyncio.run(load(args, port, server.pid, mode, teacher_token))
+            except Refused as exc:
+                raise SystemExit(f"{mode} mode: {exc}\nthe server's log:\n{log_path.read_text()[-3000:]}") from exc
             report["wall_s"] = time.time() - t0
         finally:
             server.send_signal(signal.SIGINT)
@@ -545,35 +654,87 @@ def main() -> int:
                 server.kill()
         text = log_path.read_text(errors="replace")
         report["server_log_errors"] = [ln for ln in text.splitlines() if "Traceback" in ln or "ERROR" in ln]
-    report["machine"] = info
     report["load_average_at_end"] = os.getloadavg()[0]
+    return report
 
+
+def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
+    """The figures of one mode beyond the table; whether its targets were met."""
     a, b = report["without_stall"], report["with_stall"]
-    print(f"{report['runs']} live runs of the demo at realtime_factor {args.rate:g} (a run more: HTTP "
+    mode = report["mode"]
+    print(f"{mode}: {report['runs']} live runs of the demo at realtime_factor {args.rate:g} (a run more: HTTP "
           f"{report['beyond_max_live_runs']}), {args.clients} reading clients each ({', '.join(report['client_kinds'])}"
-          f"), {args.rest_rate:g} REST calls/s ({args.rest_mix}); windows of {args.window:g} s; the stalled client in "
-          "the second")
-    print(table(report))
-    print("pace delivered to the clients of each run, without / with the stalled client: " + ", ".join(
+          f"; credentials: {', '.join(report['credentials'])}), {args.rest_rate:g} REST calls/s ({args.rest_mix}); "
+          f"windows of {args.window:g} s; the stalled client in the second")
+    if report["enrolment"]:
+        e = report["enrolment"]
+        print(f"{mode}: {e['students']} students joined, {e['join_ms_p50']:.1f} ms each (p50), at most "
+              f"{e['join_ms_max']:.1f} ms; {e['join_429_waited']} answers 429 waited out")
+    if report["refusals"]:
+        print(f"{mode}: refused as class mode must: " + ", ".join(f"{k} {v}" for k, v in report["refusals"].items()))
+    print(f"{mode}: pace delivered to the clients of each run, without / with the stalled client: " + ", ".join(
         f"{a['pace'][r]:.4f}/{b['pace'][r]:.4f}" for r in a["pace"]))
-    print(f"pace each run kept from start to stop: {report['pace_kept_min']:.4f} .. {report['pace_kept_max']:.4f}")
-    print(f"earliest sample before its time: {-report['ahead_ms']:.1f} ms (frame period "
+    print(f"{mode}: pace each run kept from start to stop: {report['pace_kept_min']:.4f} .. "
+          f"{report['pace_kept_max']:.4f}")
+    print(f"{mode}: earliest sample before its time: {-report['ahead_ms']:.1f} ms (frame period "
           f"{1e3 / (report['frame_rate'] or 30):.1f} ms); the stalled client could be sent "
           f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading client "
           f"of the same run {report['fast_bytes']:,} over the same time")
     problems = [*report["client_errors"], *report["server_log_errors"]]
+    if report["refusals"] and report["refusals"] != {"anonymous GET /api/runs": 401, "a classmate's PATCH": 403}:
+        problems.append(f"class mode did not refuse as it must: {report['refusals']}")
     if problems:
-        print("problems:\n  " + "\n  ".join(problems[:20]))
+        print(f"{mode}: problems:\n  " + "\n  ".join(problems[:20]))
     paces = [*report["pace_kept"].values(), *(p for w in (a, b) for p in w["pace"].values())]
     ok = (a["dropped_frames"] == b["dropped_frames"] == 0 and a["missing_samples"] == b["missing_samples"] == 0
           and len(report["pace_kept"]) == report["runs"] and all(abs(p - 1) <= PACE_TOLERANCE for p in paces)
           and not problems)
-    print("targets met: pace within 1%, no frame dropped for a reading client" if ok else
-          "TARGETS MISSED: see the figures above")
-    print(f"load average {report['machine']['load_average_at_start']:.2f} at start, "
-          f"{report['load_average_at_end']:.2f} at the end; {report['wall_s']:.0f} s in all")
+    print(f"{mode}: " + ("targets met: pace within 1%, no frame dropped for a reading client" if ok else
+                         "TARGETS MISSED: see the figures above"))
+    return ok
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mode", choices=("both", *MODES), default="both",
+                    help="solo (no token), class (a teacher, a class, a token per student), or both in turn, "
+                         "side by side (the default)")
+    ap.add_argument("--window", type=float, default=20.0, help="seconds of each measured window (default 20)")
+    ap.add_argument("--clients", type=int, default=3, help="reading WebSocket clients per run (default 3)")
+    ap.add_argument("--runs", type=int, default=0, help="live runs (default: the server's max_live_runs)")
+    ap.add_argument("--rate", type=float, default=1.0, help="realtime_factor of the runs (default 1)")
+    ap.add_argument("--rest-rate", type=float, default=20.0, help="REST requests per second (default 20)")
+    ap.add_argument("--rest-mix", choices=tuple(REST_MIXES), default="mixed",
+                    help="the REST calls: GET a run, GET the list, PATCH a gain in turn (mixed, the default), or "
+                         "only the PATCHes (patch: a class whose students retune, --rest-rate runs / 2 for one "
+                         "PATCH per run every 2 s)")
+    ap.add_argument("--format", choices=("binary", "json"), default="binary",
+                    help="the clients' stream frames (default binary, as the dashboard asks)")
+    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE "
+                                                      "(FILE.solo and FILE.class with --mode both)")
+    args = ap.parse_args()
+    if not (1 <= args.window <= 120 and 1 <= args.clients <= 16 and 0 <= args.runs <= 64):
+        ap.error("bounded: --window 1..120, --clients 1..16, --runs 0..64")
+
+    info = machine()
+    info["load_average_at_start"] = os.getloadavg()[0]
+    print(f"machine {info['cpu']}, {info['cores']} cores, Python {info['python']}; load average "
+          f"{info['load_average_at_start']:.2f} at start", file=sys.stderr)
+    t0 = time.time()
+    modes = MODES if args.mode == "both" else (args.mode,)
+    reports = {mode: serve_and_load(args, mode) for mode in modes}
+    # one mode: without and with the stalled client; both: each window's solo and class side by side
+    columns = [(f"{mode}{', stall' if window == 'with_stall' else ''}" if len(modes) > 1 else
+                window.replace("_", " "), r[window], r)
+               for window in ("without_stall", "with_stall") for mode, r in reports.items()]
+    print(table(columns))
+    for report in reports.values():
+        summary(report, args)
+    print(f"load average {info['load_average_at_start']:.2f} at start, {os.getloadavg()[0]:.2f} at the end; "
+          f"{time.time() - t0:.0f} s in all")
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"machine": info, **reports}, indent=2) + "\n")
     return 0
 
 
