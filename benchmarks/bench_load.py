@@ -131,11 +131,10 @@ def refused(r: httpx.Response, expected: int, what: str) -> None:
         raise Refused(f"{what}: HTTP {r.status_code}, expected {expected}: {r.text[:300]}")
 
 
-async def enrol(http: httpx.AsyncClient, teacher: dict[str, str], n: int) -> tuple[list[tuple[str, str]],
-                                                                                    dict[str, Any]]:
-    """A class made by the teacher and ``n`` students joined with its code: [(name, token)], and the figures of
-    the joining (its time per student, the answers 429 waited out)."""
-    r = await http.post("/api/classes", json={"name": "make load"}, headers=teacher)
+async def enrol(teacher: httpx.AsyncClient, base_url: str, n: int) -> tuple[list[tuple[str, str]], dict[str, Any]]:
+    """A class made by the teacher and ``n`` students joined with its code, as a browser joins (no token yet):
+    [(name, token)], and the figures of the joining (its time per student, the answers 429 waited out)."""
+    r = await teacher.post("/api/classes", json={"name": "make load"})
     refused(r, 201, "POST /api/classes as the teacher")
     code = r.json()["code"]
     joined: list[tuple[str, str]] = []
@@ -145,7 +144,8 @@ async def enrol(http: httpx.AsyncClient, teacher: dict[str, str], n: int) -> tup
         name = f"Student {i + 1:02d}"
         t0 = time.perf_counter()
         while True:
-            r = await http.post("/api/join", json={"code": code, "name": name})
+            async with httpx.AsyncClient(base_url=base_url, timeout=30) as browser:
+                r = await browser.post("/api/join", json={"code": code, "name": name})
             if r.status_code == 429 and "retry-after" in r.headers:  # a bound on joining: wait as told
                 waited += 1
                 await asyncio.sleep(float(r.headers["retry-after"]))
@@ -478,7 +478,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         n_runs = args.runs or int(health["limits"]["max_live_runs"])
         enrolment: dict[str, Any] = {}
         if mode == "class":
-            joined, enrolment = await enrol(http, teacher, n_runs)
+            joined, enrolment = await enrol(http, base_url, n_runs)
         else:  # solo: as many browsers, with no credentials
             joined = [(f"Browser {i + 1:02d}", "") for i in range(n_runs)]
         students = []
