@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import AliasChoices, Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 import sim_core
+from server.access import is_loopback
 
 
 def default_data_dir() -> Path:
@@ -42,7 +43,7 @@ def _default_web_dir() -> Path:
 class Settings(BaseSettings):
     """Where to listen, where to keep runs, how many workers, and the limits every request is held to."""
 
-    model_config = SettingsConfigDict(env_prefix="PM1R_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix="PM1R_", extra="ignore", populate_by_name=True)
 
     host: str = Field("127.0.0.1", description="address to bind; 127.0.0.1 keeps the server on this machine")
     port: Annotated[int, Field(ge=0, le=65535)] = Field(8000, description="TCP port")
@@ -58,8 +59,15 @@ class Settings(BaseSettings):
         default_factory=_default_web_dir, description="the dashboard's files (index.html, node_modules/uplot); by "
         "default the source checkout's web/, which an installed wheel does not contain"
     )
-    api_token: SecretStr | None = Field(
-        None, description="when set, mutating requests and streams need it (the server keeps only its SHA-256)")
+    teacher_token: SecretStr | None = Field(
+        None, validation_alias=AliasChoices("PM1R_TEACHER_TOKEN", "PM1R_API_TOKEN"),
+        description="the teacher's Bearer token; setting it means class mode (PM1R_API_TOKEN is its old name; the "
+        "server keeps only its SHA-256). Class mode without one: made at the first start, kept hashed in the data "
+        "directory, the teacher's link printed once")
+    mode: Literal["auto", "solo", "class"] = Field(
+        "auto", description="solo: one person on this machine, nothing to log in to; class: a teacher, classes and "
+        "students, every run its owner's; auto: class when a teacher token is set or the server listens beyond "
+        "loopback, else solo")
     auth_failures_per_minute: Annotated[int, Field(ge=1, le=10_000)] = Field(
         20, description="wrong tokens one client address may present in a minute; beyond, 429 with Retry-After "
         "until the oldest is a minute old")
@@ -136,10 +144,10 @@ class Settings(BaseSettings):
     lessons_dir: Path | None = Field(
         None, description="a teacher's lesson files (*.yaml, *.json), offered beside the shipped lessons"
     )
-    @field_validator("api_token", mode="before")
+    @field_validator("teacher_token", mode="before")
     @classmethod
     def _empty_token_is_none(cls, value: object) -> object:
-        # PM1R_API_TOKEN= (set but empty, as compose's ${PM1R_API_TOKEN:-} gives) means no token, not the empty one
+        # PM1R_TEACHER_TOKEN= (set but empty, as compose's ${PM1R_API_TOKEN:-} gives) means no token, not the empty one
         if isinstance(value, str) and not value.strip():
             return None
         return value
@@ -150,6 +158,20 @@ class Settings(BaseSettings):
         if isinstance(value, str):
             return [o.strip() for o in value.split(",") if o.strip()]
         return value
+
+    @model_validator(mode="after")
+    def _class_beyond_loopback(self) -> Settings:
+        if self.mode == "solo" and not is_loopback(self.host):
+            raise ValueError(f"mode = solo with host = {self.host}: serving beyond loopback needs class mode (a "
+                             "teacher token and students' own tokens); use mode = class or auto, or host = 127.0.0.1")
+        return self
+
+    @property
+    def class_mode(self) -> bool:
+        """Class mode: asked for, or (auto) a teacher token is set or the server listens beyond loopback."""
+        if self.mode != "auto":
+            return self.mode == "class"
+        return self.teacher_token is not None or not is_loopback(self.host)
 
     @property
     def limits(self) -> sim_core.Limits:

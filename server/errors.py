@@ -20,7 +20,16 @@ class LimitReached(ServerError):
 
 
 class Unauthorized(ServerError):
-    """A mutating request or a stream without the API token."""
+    """A request or a stream without a valid token (class mode)."""
+
+
+class Forbidden(ServerError):
+    """Another's run or sweep, or what only the teacher may do; the message says whose it is and who may."""
+
+
+class OutOfBounds(ServerError):
+    """A request that can never be accepted (class mode's bounds on a student's run or sweep): the message names
+    the bound, its setting and the value asked for."""
 
 
 class Unavailable(ServerError):

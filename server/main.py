@@ -6,6 +6,8 @@ import asyncio
 import contextlib
 import ctypes
 import gc
+import logging
+import secrets
 import sys
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -15,17 +17,19 @@ from fastapi import FastAPI
 import sim_core
 from server import lessons
 from server.api import errors
-from server.api.credentials import BackOff, Tickets, Token
+from server.api.credentials import Access, BackOff, Tickets, Token, digest
 from server.api.main import api_router
 from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
 from server.recording.viewer import BundledViewer
+from server.services.classes import Roster
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
-from server.store import Store
+from server.store import ClassStore, Store
 from server.web import mount as mount_web
 from sim_core.analysis import preload as preload_analysis
 
+log = logging.getLogger("pm1r")
 SWITCH_INTERVAL_S = 0.0005
 M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
 MMAP_THRESHOLD_BYTES = 128 * 1024  # glibc's default, held fixed
@@ -52,9 +56,28 @@ def _settle_memory() -> None:
             pass
 
 
-def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | None = None) -> FastAPI:
+def made_teacher_token(settings: Settings, classes: ClassStore, say: Callable[[str], None]) -> bytes:
+    """Class mode without a teacher token: the one made at an earlier start (its SHA-256, in the data directory),
+    or a new one (192 bits), whose link is said this once (the fragment after ``#`` never reaches a server)."""
+    kept = classes.teacher_digest()
+    if kept is not None:
+        say(f"class mode: the teacher token is the one shown at the first start (its SHA-256 is in "
+            f"{classes.teacher_token_path}; delete that file for a new one, or set PM1R_TEACHER_TOKEN)")
+        return kept
+    token = secrets.token_urlsafe(24)
+    classes.keep_teacher_digest(digest(token))
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    say(f"class mode: the teacher's link, shown this once (keep it: it is the teacher's password; the server keeps "
+        f"only its SHA-256):\n    http://{host}:{settings.port}/#teacher={token}\n"
+        f"  (scripts: Authorization: Bearer {token})")
+    return digest(token)
+
+
+def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | None = None,
+               say: Callable[[str], None] = log.warning) -> FastAPI:
     """The app; ``settings`` for tests and the CLI, else built from PM1R_* variables in the lifespan;
-    ``on_ready`` is called once it has started (the CLI says "serving" then, not before)."""
+    ``on_ready`` is called once it has started (the CLI says "serving" then, not before); ``say`` tells the one
+    who started it what they must know (the teacher's link)."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -62,11 +85,12 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # up to the switch interval each time the loop wants it back, several times per request: 5 ms by default
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         chosen = settings or Settings()
-        # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token
-        app.state.token = Token(chosen.api_token)
+        class_mode = chosen.class_mode
         app.state.backoff = BackOff(chosen.auth_failures_per_minute)
         app.state.tickets = Tickets()
-        chosen = chosen.model_copy(update={"api_token": None})
+        teacher = Token(chosen.teacher_token)
+        # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token
+        chosen = chosen.model_copy(update={"teacher_token": None, "mode": "class" if class_mode else "solo"})
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None
         if viewer is not None:  # live runs stream into it
@@ -74,6 +98,9 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         app.state.settings = chosen
         app.state.lessons = lessons.load(chosen.lessons_dir)  # refused files are logged
         app.state.store = store = Store(chosen.data_dir)
+        if class_mode and not teacher.required:
+            teacher = Token.from_digest(made_teacher_token(chosen, store.classes, say))
+        app.state.access = access = Access(class_mode, teacher, Roster(store.classes))
         app.state.manager = manager = RunManager(chosen, store.runs)
         # python-control's imports take seconds: in a thread from now on, not in a first analysis, and not before
         # the server answers (an analysis asked for sooner waits for the same import); what they leave in memory is
@@ -83,6 +110,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         preload.add_done_callback(lambda _: gc.freeze())
         await manager.start()
         app.state.sweeps = sweeps = SweepManager(chosen, store.sweeps)
+        manager.owner_name = sweeps.owner_name = access.roster.name_of
         _settle_memory()
         if on_ready is not None:
             on_ready()

@@ -4,13 +4,12 @@ pass-through) unless PM1R_CORS_ORIGINS names origins, and the request body limit
 
 from __future__ import annotations
 
-import ipaddress
-
 from fastapi.responses import JSONResponse
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.middleware.cors import CORSMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from server.access import is_loopback
 from server.api.errors import error_response
 from server.config import Settings
 from server.errors import TooLarge
@@ -28,7 +27,6 @@ SECURITY_HEADERS = (
     (b"referrer-policy", b"no-referrer"),
     (b"x-frame-options", b"SAMEORIGIN"),  # frame-ancestors for browsers that predate it
 )
-LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1", "[::1]"})
 DEFAULT_PORTS = {"http": "80", "https": "443"}
 
 
@@ -54,16 +52,6 @@ class SecurityHeaders:
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
-
-
-def is_loopback(host: str) -> bool:
-    """Whether ``host`` (a name or an address, IPv6 with or without brackets) names this machine's loopback."""
-    if host.lower() in LOOPBACK_NAMES:
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
 
 
 def host_name(host_header: str) -> str:

@@ -90,6 +90,8 @@ class RunOut(BaseModel):
     lanes: dict[str, LaneOut] = Field(default_factory=dict)
     events: list[EventOut] = Field(default_factory=list)
     scenario: dict[str, Any] | None = None
+    owner: str | None = Field(None, description='who made it: "teacher", "student:<id>", or none (solo mode)')
+    owner_name: str | None = Field(None, description="the owner's name (a student's), or \"the teacher\"")
     links: dict[str, str] = Field(default_factory=dict)
     event: EventOut | None = Field(None, description="PATCH only: the change as applied")
 
@@ -113,10 +115,11 @@ class Health(BaseModel):
     status: str
     version: str
     uptime_s: float
-    auth: bool
-    workers: dict[str, Any]
-    store: dict[str, Any]
+    auth: bool = Field(description="requests need a token (class mode)")
+    mode: Literal["solo", "class"]
     limits: dict[str, float | int]
+    workers: dict[str, Any] | None = Field(None, description="solo and the teacher only")
+    store: dict[str, Any] | None = Field(None, description="solo and the teacher only")
     rerun: dict[str, Any] | None = None
 
 
@@ -193,6 +196,8 @@ class SweepOut(BaseModel):
     lanes: dict[str, str] = Field(default_factory=dict, description="lane -> controller, once it has results")
     overrides: dict[str, Any] = Field(default_factory=dict)
     scenario: dict[str, Any] | None = Field(None, description="the base scenario (with the overrides)")
+    owner: str | None = Field(None, description='who made it: "teacher", "student:<id>", or none (solo mode)')
+    owner_name: str | None = Field(None, description="the owner's name (a student's), or \"the teacher\"")
     links: dict[str, str] = Field(default_factory=dict)
 
 
@@ -423,3 +428,52 @@ class StreamTicketOut(BaseModel):
 
     ticket: str = Field(description="random, 192 bits; accepted once")
     expires: datetime = Field(description="when it is no longer accepted (UTC)")
+
+
+class ClassCreate(BaseModel):
+    """A new class: its name (a join code is made for it)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, max_length=40, description="e.g. Control 2B, Tuesday")
+
+
+class StudentOut(BaseModel):
+    id: str
+    name: str
+    class_id: str
+    joined: str | None = Field(None, description="when (UTC, ISO 8601)")
+    removed: str | None = Field(None, description="when the teacher removed them (their token no longer works)")
+
+
+class ClassOut(BaseModel):
+    id: str
+    name: str
+    code: str | None = Field(description="the join code (6 characters, no look-alikes); none: joining is closed")
+    created: str | None = None
+    students: list[StudentOut] | None = Field(None, description="GET /api/classes/{id} only")
+
+
+class JoinRequest(BaseModel):
+    """Joining a class: the code the teacher shows, and the name the student goes by."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    code: str = Field(min_length=1, max_length=32, description="the class's join code (any case)")
+    name: str = Field(min_length=1, max_length=40, description="the student's name, as the teacher will see it")
+
+
+class JoinOut(BaseModel):
+    student: StudentOut
+    token: str = Field(description="the student's own Bearer token: keep it; the server keeps only its SHA-256")
+
+
+class MeOut(BaseModel):
+    """Who the server takes the caller for."""
+
+    mode: Literal["solo", "class"]
+    role: Literal["solo", "teacher", "student", "anonymous"]
+    student: StudentOut | None = None
+    class_: ClassOut | None = Field(None, alias="class")
+
+    model_config = ConfigDict(populate_by_name=True)

@@ -72,6 +72,7 @@ class Served:
         self.log = log
         self.env = {**os.environ, "PM1R_PRELOAD_ANALYSIS": "false", **(env or {})}
         self.proc: subprocess.Popen[bytes] | None = None
+        self.auth: dict[str, str] = {}  # the headers of create, run and until (a class's token)
 
     def start(self) -> Served:
         self.port = free_port()
@@ -106,13 +107,13 @@ class Served:
         return self.proc.returncode
 
     def create(self, **body: Any) -> dict[str, Any]:
-        r = self.http.post("/api/runs", json=body)
+        r = self.http.post("/api/runs", json=body, headers=self.auth)
         assert r.status_code == 201, r.text
         data: dict[str, Any] = r.json()
         return data
 
     def run(self, run_id: str) -> dict[str, Any]:
-        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}").json()
+        data: dict[str, Any] = self.http.get(f"/api/runs/{run_id}", headers=self.auth).json()
         return data
 
     def until(self, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S) -> dict[str, Any]:

@@ -196,7 +196,7 @@ def test_nothing_private_of_sim_core_is_imported_from_outside_it(package: str) -
 # Each entry: the layer's packages and modules, by dotted prefix; a module belongs to the longest prefix it has.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim_core",),
-    ("server", "server.config", "server.errors", "server.models"),
+    ("server", "server.access", "server.config", "server.errors", "server.models"),
     ("server.store", "server.recording", "server.lessons"),
     ("server.workers",),
     ("server.services",),

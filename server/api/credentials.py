@@ -1,5 +1,6 @@
-"""The API token as the server keeps it (its SHA-256 only, compared in constant time) and the back-off after
-repeated authentication failures from one client address."""
+"""The teacher token as the server keeps it (its SHA-256 only, compared in constant time), who a request's token
+names (``Access``), the back-off after repeated authentication failures from one client address, and one-time
+stream tickets."""
 
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ from collections import OrderedDict, deque
 from collections.abc import Callable
 
 from pydantic import SecretStr
+
+from server.access import SOLO, TEACHER, Caller
+from server.services.classes import Roster
 
 WINDOW_S = 60.0
 MAX_ADDRESSES = 4096  # addresses whose failures are remembered; beyond, the one that failed longest ago is forgotten
@@ -27,6 +31,12 @@ class Token:
 
     def __init__(self, token: SecretStr | None) -> None:
         self._digest = digest(token.get_secret_value()) if token is not None else None
+
+    @classmethod
+    def from_digest(cls, sha256: bytes | None) -> Token:
+        token = cls(None)
+        token._digest = sha256
+        return token
 
     @property
     def required(self) -> bool:
@@ -96,29 +106,50 @@ MAX_TICKETS = 1024  # tickets not yet used; beyond, the oldest is dropped
 
 class Tickets:
     """Short-lived one-time stream tickets, for the browser (which cannot send a header on a WebSocket): random
-    (128 bits and more), kept as their SHA-256 until used or expired, each accepted once within ``ttl_s``."""
+    (128 bits and more), kept as their SHA-256 with the caller they were issued to until used or expired, each
+    accepted once within ``ttl_s``."""
 
     def __init__(self, ttl_s: float = TICKET_TTL_S, max_tickets: int = MAX_TICKETS,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.ttl_s = ttl_s
         self.max_tickets = max_tickets
         self.clock = clock
-        self._expiry: OrderedDict[bytes, float] = OrderedDict()
+        self._expiry: OrderedDict[bytes, tuple[float, Caller]] = OrderedDict()
 
-    def issue(self) -> str:
+    def issue(self, caller: Caller = SOLO) -> str:
         now = self.clock()
-        while self._expiry and next(iter(self._expiry.values())) <= now:
+        while self._expiry and next(iter(self._expiry.values()))[0] <= now:
             self._expiry.popitem(last=False)
         ticket = secrets.token_urlsafe(24)  # 192 bits
-        self._expiry[digest(ticket)] = now + self.ttl_s
+        self._expiry[digest(ticket)] = (now + self.ttl_s, caller)
         while len(self._expiry) > self.max_tickets:
             self._expiry.popitem(last=False)
         return ticket
 
-    def redeem(self, ticket: str) -> bool:
-        """Whether ``ticket`` was issued, is not expired and was not used before; it is used up either way."""
-        expiry = self._expiry.pop(digest(ticket), None)
-        return expiry is not None and self.clock() < expiry
+    def redeem(self, ticket: str) -> Caller | None:
+        """Whom ``ticket`` was issued to, if it was issued, is not expired and was not used before (else None); it
+        is used up either way."""
+        found = self._expiry.pop(digest(ticket), None)
+        return found[1] if found is not None and self.clock() < found[0] else None
 
     def __len__(self) -> int:
         return len(self._expiry)
+
+
+class Access:
+    """Who a presented token names: in solo mode everyone is the solo user; in class mode the teacher's token
+    (``teacher``) or a student's (``roster``), else no one."""
+
+    def __init__(self, class_mode: bool, teacher: Token, roster: Roster) -> None:
+        self.class_mode = class_mode
+        self.teacher = teacher
+        self.roster = roster
+
+    def caller(self, presented: str | None) -> Caller | None:
+        if not self.class_mode:
+            return SOLO
+        if presented is None:
+            return None
+        if self.teacher.accepts(presented):
+            return TEACHER
+        return self.roster.caller(presented)

@@ -1,5 +1,5 @@
 """What routes depend on: the settings, the store, the run and sweep managers (all on ``app.state``) and the
-token.
+caller (who the request's token names, ``server.access.Caller``).
 
 Every dependency is ``async def``: FastAPI runs a plain ``def`` dependency in its thread pool, a hop to a thread and
 back (and a wait for the GIL, which an export in another thread may hold) for each dependency of each request,
@@ -12,8 +12,10 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, WebSocket
 from starlette.requests import HTTPConnection
 
-from server.api.credentials import BackOff, Tickets, Token
+from server.access import SOLO, Caller
+from server.api.credentials import Access, BackOff, Tickets
 from server.config import Settings
+from server.errors import Forbidden
 from server.lessons import Library
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
@@ -54,9 +56,9 @@ async def get_tickets(request: Request) -> Tickets:
     return tickets
 
 
-async def get_token(request: Request) -> Token:
-    token: Token = request.app.state.token
-    return token
+async def get_access(request: Request) -> Access:
+    access: Access = request.app.state.access
+    return access
 
 
 def bearer(header: str | None) -> str | None:
@@ -69,56 +71,86 @@ def client_address(conn: HTTPConnection) -> str:
     return conn.client.host if conn.client is not None else "unknown"
 
 
-def checked(conn: HTTPConnection, presented: str | None) -> tuple[int, str, dict[str, str]] | None:
-    """Why a request presenting ``presented`` is refused, as (status, message, headers), or None: 429 while its
-    address is backed off, 401 for a missing or wrong token (a wrong one counts as a failure of the address)."""
-    token: Token = conn.app.state.token
+Refusal = tuple[int, str, dict[str, str]]
+NEEDS_TOKEN = ("this server is in class mode: send Authorization: Bearer <your token> (a student's comes from "
+               "joining the class, POST /api/join; the teacher's is PM1R_TEACHER_TOKEN)")
+
+
+def identified(conn: HTTPConnection, presented: str | None) -> Caller | Refusal:
+    """Whom a request presenting ``presented`` comes from, or why it is refused as (status, message, headers):
+    429 while its address is backed off, 401 for a missing or unknown token (an unknown one counts as a failure
+    of the address). In solo mode, everyone is the solo user."""
+    access: Access = conn.app.state.access
+    if not access.class_mode:
+        return SOLO
     backoff: BackOff = conn.app.state.backoff
     address = client_address(conn)
-    wait = backoff.retry_after(address) if token.required else None
+    wait = backoff.retry_after(address)
     if wait is not None:
         return 429, backoff.refusal(address, wait), {"Retry-After": str(wait)}
-    if token.accepts(presented):
-        return None
+    caller = access.caller(presented)
+    if caller is not None:
+        return caller
     if presented is not None:
         backoff.failed(address)
-    return 401, "this request needs Authorization: Bearer <PM1R_API_TOKEN>", {"WWW-Authenticate": "Bearer"}
+        return 401, "this token is not the teacher's nor any student's (a removed student's no longer works): " \
+            "join the class again (POST /api/join)", {"WWW-Authenticate": "Bearer"}
+    return 401, NEEDS_TOKEN, {"WWW-Authenticate": "Bearer"}
 
 
-async def require_token(request: Request) -> None:
-    """With PM1R_API_TOKEN set, a mutating request needs ``Authorization: Bearer <token>``."""
-    refused = checked(request, bearer(request.headers.get("authorization")))
-    if refused is not None:
-        status, message, headers = refused
-        raise HTTPException(status, message, headers=headers)
+async def current_caller(request: Request) -> Caller:
+    """The caller of a request that needs one: in class mode, ``Authorization: Bearer <token>``."""
+    found = identified(request, bearer(request.headers.get("authorization")))
+    if isinstance(found, Caller):
+        return found
+    status, message, headers = found
+    raise HTTPException(status, message, headers=headers)
+
+
+async def maybe_caller(request: Request) -> Caller | None:
+    """The caller of a request anyone may make (pages, health, presets, lessons): None when anonymous in class
+    mode; a wrong token is refused as for any request (and counted)."""
+    presented = bearer(request.headers.get("authorization"))
+    access: Access = request.app.state.access
+    if presented is None and access.class_mode:
+        return None
+    return await current_caller(request)
+
+
+async def the_teacher(caller: Annotated[Caller, Depends(current_caller)]) -> Caller:
+    if caller.role == "student":
+        raise Forbidden("only the teacher may do this (classes, codes and students are the teacher's)")
+    return caller
 
 
 # (a close reason has room for 123 bytes)
 TOKEN_IN_URL = ("?token= is refused (a URL ends up in logs): send Authorization: Bearer, or ?ticket= of "
                 "POST /api/stream-tickets")
-STREAM_NEEDS = "this stream needs Authorization: Bearer <PM1R_API_TOKEN> or ?ticket= of POST /api/stream-tickets"
+STREAM_NEEDS = "this stream needs Authorization: Bearer <token> or ?ticket= of POST /api/stream-tickets"
 
 
-def ws_refusal(ws: WebSocket) -> tuple[int, str, dict[str, str]] | None:
-    """A stream's credential: the Authorization header (a script's), or a one-time ``ticket`` of
-    ``POST /api/stream-tickets`` (the browser's); never the token in the URL."""
-    token: Token = ws.app.state.token
-    ticket = ws.query_params.get("ticket")
-    if not token.required:
-        return None
+def ws_caller(ws: WebSocket) -> Caller | Refusal:
+    """A stream's caller: by the Authorization header (a script's), or by a one-time ``ticket`` of
+    ``POST /api/stream-tickets`` (the browser's); never by a token in the URL."""
+    access: Access = ws.app.state.access
+    if not access.class_mode:
+        return SOLO
     if "token" in ws.query_params:
         return 401, TOKEN_IN_URL, {}
+    ticket = ws.query_params.get("ticket")
     if ticket is None:
-        refused = checked(ws, bearer(ws.headers.get("authorization")))
-        return (401, STREAM_NEEDS, {}) if refused is not None and refused[0] == 401 else refused
-    refused = checked(ws, None)  # backed off: 429 before the ticket is looked at
-    if refused is not None and refused[0] == 429:
-        return refused
-    tickets: Tickets = ws.app.state.tickets
-    if tickets.redeem(ticket):
-        return None
+        found = identified(ws, bearer(ws.headers.get("authorization")))
+        return (401, STREAM_NEEDS, {}) if isinstance(found, tuple) and found[0] == 401 else found
     backoff: BackOff = ws.app.state.backoff
-    backoff.failed(client_address(ws))
+    address = client_address(ws)
+    wait = backoff.retry_after(address)  # backed off: 429 before the ticket is looked at
+    if wait is not None:
+        return 429, backoff.refusal(address, wait), {"Retry-After": str(wait)}
+    tickets: Tickets = ws.app.state.tickets
+    caller = tickets.redeem(ticket)
+    if caller is not None:
+        return caller
+    backoff.failed(address)
     return 401, "this stream's ticket is unknown, used or expired: get another (POST /api/stream-tickets)", {}
 
 
@@ -127,6 +159,9 @@ StoreDep = Annotated[Store, Depends(get_store)]
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 SweepsDep = Annotated[SweepManager, Depends(get_sweeps)]
 LessonsDep = Annotated[Library, Depends(get_lessons)]
-TokenDep = Annotated[Token, Depends(get_token)]
+AccessDep = Annotated[Access, Depends(get_access)]
 TicketsDep = Annotated[Tickets, Depends(get_tickets)]
-Authorized = Depends(require_token)
+CallerDep = Annotated[Caller, Depends(current_caller)]
+MaybeCallerDep = Annotated[Caller | None, Depends(maybe_caller)]
+TeacherDep = Annotated[Caller, Depends(the_teacher)]
+Authorized = Depends(current_caller)

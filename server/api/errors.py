@@ -17,7 +17,17 @@ from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import sim_core
-from server.errors import Conflict, LimitReached, NotFound, ServerError, TooLarge, Unauthorized, Unavailable
+from server.errors import (
+    Conflict,
+    Forbidden,
+    LimitReached,
+    NotFound,
+    OutOfBounds,
+    ServerError,
+    TooLarge,
+    Unauthorized,
+    Unavailable,
+)
 from server.models import ErrorOut
 from sim_core import shown
 
@@ -27,6 +37,8 @@ STATUS: tuple[tuple[type[Exception], int], ...] = (
     (LimitReached, 429),
     (TooLarge, 413),
     (Unauthorized, 401),
+    (Forbidden, 403),
+    (OutOfBounds, 422),
     (Unavailable, 503),  # includes StorageError: the data directory cannot be written
     (sim_core.ScenarioError, 422),  # includes UnknownPresetError when a run names an unknown preset
     (sim_core.RunStateError, 409),
@@ -34,13 +46,15 @@ STATUS: tuple[tuple[type[Exception], int], ...] = (
 
 _MEANING = {
     400: "the body is not JSON text (UTF-8)",
-    401: "the API token is needed (PM1R_API_TOKEN is set)",
+    401: "class mode: a valid token is needed (a student's, from POST /api/join, or the teacher's)",
+    403: "another's run or sweep, or what only the teacher may do: the message says whose it is and who may",
     404: "no such run or preset",
     409: "the request does not fit the run's state (e.g. a change to a run that has ended)",
     413: "the request body is larger than the server's limit (PM1R_MAX_BODY_BYTES)",
-    422: "the request or scenario is not valid: the message names the field, its value and the allowed range",
-    429: "a limit on runs at once is reached, or too many wrong tokens came from this address (Retry-After): the "
-         "message names it and its setting",
+    422: "the request or scenario is not valid, or beyond a bound of class mode (it can never be accepted): the "
+         "message names the field, its value and the allowed range",
+    429: "a limit on runs at once or a student's quota is reached, or too many wrong tokens came from this address "
+         "(Retry-After): the message names it and its setting",
     503: "the service cannot take the request now (workers cannot start, the data directory cannot be written)",
 }
 

@@ -6,7 +6,7 @@ from fastapi import APIRouter
 from fastapi.routing import APIRoute
 
 from server.api.errors import documented
-from server.api.routes import analysis, health, lessons, presets, runs, stream, sweeps, tickets
+from server.api.routes import analysis, classes, health, lessons, presets, runs, stream, sweeps, tickets
 
 VERBS = {"GET": "get", "POST": "create", "PUT": "replace", "PATCH": "update", "DELETE": "delete"}
 
@@ -25,6 +25,7 @@ def operation_id(route: APIRoute) -> str:
 api_router = APIRouter(prefix="/api", responses=documented(400, 413, 422),  # body and validation: any route
                        generate_unique_id_function=operation_id)
 api_router.include_router(analysis.router)
+api_router.include_router(classes.router)
 api_router.include_router(health.router)
 api_router.include_router(lessons.router)
 api_router.include_router(presets.router)

@@ -41,17 +41,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "by default on a local process pool")
 
 
-def startup_message(host: str, port: int, token: bool) -> str:
-    """The line that says where the server listens and who can reach it."""
+def startup_message(host: str, port: int, class_mode: bool) -> str:
+    """The line that says where the server listens, who can reach it, and in which mode."""
     import sim_core
+    from server.access import is_loopback
 
     url = f"http://{'[' + host + ']' if ':' in host else host}:{port}"
-    if host in ("127.0.0.1", "localhost", "::1"):
-        where = "this machine only (use --host to share it)"
-    else:
-        where = f"every machine that can reach {host}" + ("" if token else
-                                                         "; without PM1R_API_TOKEN anyone there can start runs")
-    return f"pm1r {sim_core.__version__} serving {url} (API docs {url}/docs), reachable from {where}"
+    where = "this machine only (use --host to share it with a class)" if is_loopback(host) else \
+        f"every machine that can reach {host}"
+    mode = ("; class mode: students join a class with its code (the teacher makes classes with the teacher token)"
+            if class_mode else "")
+    return f"pm1r {sim_core.__version__} serving {url} (API docs {url}/docs), reachable from {where}{mode}"
 
 
 def port_in_use(host: str, port: int) -> str | None:
@@ -116,8 +116,9 @@ def command(args: argparse.Namespace) -> int:
     if settings.dask_address:
         print(f"sweeps run on the Dask scheduler at {settings.dask_address}", file=sys.stderr)
     # per-message deflate costs more CPU than a frame's JSON encoding to save half its bytes: off unless asked for
-    message = startup_message(settings.host, settings.port, settings.api_token is not None)
-    app = create_app(settings, on_ready=lambda: print(message, file=sys.stderr, flush=True))
+    message = startup_message(settings.host, settings.port, settings.class_mode)
+    app = create_app(settings, on_ready=lambda: print(message, file=sys.stderr, flush=True),
+                     say=lambda text: print(text, file=sys.stderr, flush=True))
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning",
                 ws_per_message_deflate=settings.ws_compression)
     return 0

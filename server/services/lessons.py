@@ -19,11 +19,12 @@ def _lesson(lib: Library, lesson_id: str) -> Lesson:
     return lesson
 
 
-def summaries(lib: Library) -> dict[str, Any]:
+def summaries(lib: Library, paths: bool = True) -> dict[str, Any]:
+    """Every lesson in short; with ``paths``, the files refused too (their names are the teacher's paths)."""
     items = [{"id": x.id, "title": x.title, "teaches": x.teaches, "preset": x.preset, "source": lib.source[x.id],
               "steps": len(x.steps), "conditions": [c.text for c in x.goal.conditions]}
              for x in lib.lessons.values()]
-    return {"items": items, "refused": [r.to_data() for r in lib.refused]}
+    return {"items": items, "refused": [r.to_data() for r in lib.refused] if paths else []}
 
 
 def detail(lib: Library, lesson_id: str) -> dict[str, Any]:

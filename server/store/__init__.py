@@ -11,6 +11,7 @@ cannot be written (read-only, full, gone) is a ``StorageError`` naming it and wh
 a write that fails removes its temporary file, and a start removes those a crash left behind.
 """
 
+from server.store.classes import ClassRow, ClassStore, StudentRow
 from server.store.database import Database
 from server.store.directory import Store
 from server.store.files import (
@@ -26,5 +27,6 @@ from server.store.runs import ACTIVE, FINISHED, STATUSES, RunRecord, RunRow, Run
 from server.store.sweeps import SWEEP_ACTIVE, SWEEP_FINISHED, SWEEP_STATUSES, SweepRow, SweepStore
 
 __all__ = ["ACTIVE", "COLUMNS", "FINISHED", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED", "SWEEP_STATUSES",
-           "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store", "SweepRow", "SweepStore",
-           "arrow_table", "check_data_dir", "tidy_columns", "write_then_rename"]
+           "ClassRow", "ClassStore", "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store",
+           "StudentRow", "SweepRow", "SweepStore", "arrow_table", "check_data_dir", "tidy_columns",
+           "write_then_rename"]

@@ -30,7 +30,8 @@ CREATE TABLE IF NOT EXISTS runs (
     lanes TEXT NOT NULL DEFAULT '{}',
     events TEXT NOT NULL DEFAULT '[]',
     message TEXT NOT NULL DEFAULT '',
-    signals TEXT
+    signals TEXT,
+    owner TEXT
 );
 CREATE INDEX IF NOT EXISTS runs_status ON runs (status, seq);
 CREATE TABLE IF NOT EXISTS sweeps (
@@ -47,8 +48,29 @@ CREATE TABLE IF NOT EXISTS sweeps (
     backend TEXT NOT NULL DEFAULT '',
     lanes TEXT NOT NULL DEFAULT '{}',
     message TEXT NOT NULL DEFAULT '',
-    results TEXT
+    results TEXT,
+    owner TEXT
 );
+CREATE TABLE IF NOT EXISTS classes (
+    id TEXT PRIMARY KEY,
+    created TEXT NOT NULL,
+    name TEXT NOT NULL,
+    code TEXT UNIQUE
+);
+CREATE TABLE IF NOT EXISTS students (
+    id TEXT PRIMARY KEY,
+    class_id TEXT NOT NULL REFERENCES classes (id),
+    created TEXT NOT NULL,
+    name TEXT NOT NULL,
+    token_sha256 BLOB NOT NULL UNIQUE,
+    revoked TEXT
+);
+"""
+# columns added since a data directory was first made: (table, column, type), added to an older index at start
+_ADDED = (("runs", "owner", "TEXT"), ("sweeps", "owner", "TEXT"))
+_INDEXES = """
+CREATE INDEX IF NOT EXISTS runs_owner ON runs (owner, seq);
+CREATE INDEX IF NOT EXISTS sweeps_owner ON sweeps (owner, seq);
 """
 
 
@@ -64,6 +86,11 @@ class Database:
         self.journal_mode = str(self.conn.execute("PRAGMA journal_mode=WAL").fetchone()[0])
         self.conn.execute("PRAGMA synchronous=NORMAL")
         self.conn.executescript(_SCHEMA)
+        for table, column, kind in _ADDED:
+            have = {str(r[1]) for r in self.conn.execute(f"PRAGMA table_info({table})")}
+            if column not in have:
+                self.conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+        self.conn.executescript(_INDEXES)
         # rows by status, kept with every insert, change of status and delete: ``GET /api/health`` reads them
         # without a query (on the loop, a query waits for the lock that a thread's write may hold)
         self._counts: dict[str, dict[str, int]] = {table: {} for table in ("runs", "sweeps")}
@@ -105,9 +132,19 @@ class Database:
         with self.lock:
             return self.conn.execute(sql, args).fetchall()
 
-    def page(self, table: str, status: str | None, limit: int, offset: int) -> tuple[list[sqlite3.Row], int]:
-        """Rows of ``table`` (runs or sweeps) newest first, optionally of one status, and how many in all."""
-        where, args = ("WHERE status = ?", (status,)) if status else ("", ())
+    def page(self, table: str, status: str | None, limit: int, offset: int,
+             owners: tuple[str, ...] | None = None) -> tuple[list[sqlite3.Row], int]:
+        """Rows of ``table`` (runs or sweeps) newest first, optionally of one status and of some owners only, and
+        how many in all."""
+        conditions: list[str] = []
+        args: tuple[Any, ...] = ()
+        if status:
+            conditions.append("status = ?")
+            args += (status,)
+        if owners is not None:
+            conditions.append(f"owner IN ({', '.join('?' * len(owners))})")
+            args += owners
+        where = f"WHERE {' AND '.join(conditions)}" if conditions else ""
         with self.lock:
             total = int(self.conn.execute(f"SELECT COUNT(*) FROM {table} {where}", args).fetchone()[0])
             rows = self.conn.execute(

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from server.errors import StorageError
+from server.store.classes import ClassStore
 from server.store.database import Database
 from server.store.files import _why
 from server.store.runs import RunStore
@@ -29,6 +30,7 @@ class Store:
             self.db = Database(self.path, root)
             self.runs = RunStore(self.db, self.signal_dir)
             self.sweeps = SweepStore(self.db, self.sweep_dir)
+            self.classes = ClassStore(self.db, root)
             self.recovered = self.runs.recover()
             self.recovered_sweeps = self.sweeps.recover()
         except (OSError, sqlite3.Error, StorageError) as exc:

@@ -42,6 +42,7 @@ class RunRecord:
     message: str = ""
     started: str | None = None
     finished: str | None = None
+    owner: str | None = None  # "teacher", "student:<id>", or None (solo mode)
 
     def record(self) -> dict[str, Any]:
         """The fields every run has, by name (the values themselves, not copies)."""
@@ -64,7 +65,7 @@ def _row(r: sqlite3.Row, events: bool = True) -> RunRow:
         id=r["id"], created=r["created"], status=r["status"], mode=r["mode"], scenario=json.loads(r["scenario"]),
         preset=r["preset"], realtime_factor=r["realtime_factor"], t=r["t"], lanes=json.loads(r["lanes"]),
         events=json.loads(r["events"]) if events else [], message=r["message"], started=r["started"],
-        finished=r["finished"], signals=r["signals"],
+        finished=r["finished"], signals=r["signals"], owner=r["owner"],
     )
 
 class RunStore:
@@ -120,7 +121,8 @@ class RunStore:
         self.db.insert("runs", {
             "id": row.id, "created": row.created, "status": row.status, "mode": row.mode, "preset": row.preset,
             "realtime_factor": row.realtime_factor, "t": row.t, "scenario": json.dumps(row.scenario),
-            "lanes": json.dumps(row.lanes), "events": json.dumps(row.events), "message": row.message})
+            "lanes": json.dumps(row.lanes), "events": json.dumps(row.events), "message": row.message,
+            "owner": row.owner})
 
     def update(self, run_id: str, **fields: Any) -> None:
         self.db.set_fields("runs", run_id, fields, {"status", "started", "finished", "t", "scenario", "lanes",
@@ -132,12 +134,13 @@ class RunStore:
         return _row(rows[0]) if rows else None
 
     def list(self, status: str | None = None, limit: int = 50, offset: int = 0, events: bool = True,
-             unread: Container[str] = ()) -> tuple[builtins.list[RunRow | str], int]:
+             unread: Container[str] = (), owners: tuple[str, ...] | None = None
+             ) -> tuple[builtins.list[RunRow | str], int]:
         """Runs newest first, optionally of one status, and how many there are in all; with ``events=False``
         their events are left unread (a list does not show them: up to ``max_events`` each). Each row's JSON is
         parsed here: a page of 500 rows takes a second or more, so a server calls it in a thread. The rows of
-        ``unread`` ids (those a server has in memory, running) are only their ids."""
-        rows, total = self.db.page("runs", status, limit, offset)
+        ``unread`` ids (those a server has in memory, running) are only their ids; ``owners``: only theirs."""
+        rows, total = self.db.page("runs", status, limit, offset, owners)
         return [r["id"] if r["id"] in unread else _row(r, events) for r in rows], total
 
     def counts(self) -> dict[str, int]:

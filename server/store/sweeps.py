@@ -35,13 +35,14 @@ class SweepRow:
     started: str | None = None
     finished: str | None = None
     results: str | None = None
+    owner: str | None = None  # "teacher", "student:<id>", or None (solo mode)
 
 
 def _sweep_row(r: sqlite3.Row) -> SweepRow:
     return SweepRow(
         id=r["id"], created=r["created"], status=r["status"], spec=json.loads(r["spec"]), total=r["total"],
         done=r["done"], elapsed=r["elapsed"], backend=r["backend"], lanes=json.loads(r["lanes"]),
-        message=r["message"], started=r["started"], finished=r["finished"], results=r["results"],
+        message=r["message"], started=r["started"], finished=r["finished"], results=r["results"], owner=r["owner"],
     )
 
 class SweepStore:
@@ -70,7 +71,8 @@ class SweepStore:
     def insert(self, row: SweepRow) -> None:
         self.db.insert("sweeps", {
             "id": row.id, "created": row.created, "status": row.status, "spec": json.dumps(row.spec),
-            "total": row.total, "done": row.done, "backend": row.backend, "message": row.message})
+            "total": row.total, "done": row.done, "backend": row.backend, "message": row.message,
+            "owner": row.owner})
 
     def update(self, sweep_id: str, **fields: Any) -> None:
         self.db.set_fields("sweeps", sweep_id, fields, {"status", "started", "finished", "done", "elapsed", "lanes",
@@ -80,10 +82,10 @@ class SweepStore:
         rows = self.db.read("SELECT * FROM sweeps WHERE id = ?", (sweep_id,))
         return _sweep_row(rows[0]) if rows else None
 
-    def list(self, status: str | None = None, limit: int = 50, offset: int = 0
-             ) -> tuple[builtins.list[SweepRow], int]:
-        """Sweeps newest first, optionally of one status, and how many there are in all."""
-        rows, total = self.db.page("sweeps", status, limit, offset)
+    def list(self, status: str | None = None, limit: int = 50, offset: int = 0,
+             owners: tuple[str, ...] | None = None) -> tuple[builtins.list[SweepRow], int]:
+        """Sweeps newest first, optionally of one status and of some owners only, and how many there are in all."""
+        rows, total = self.db.page("sweeps", status, limit, offset, owners)
         return [_sweep_row(r) for r in rows], total
 
     def counts(self) -> dict[str, int]:

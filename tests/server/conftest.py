@@ -35,10 +35,10 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
         yield c
 
 
-def wait_status(client: TestClient, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S
-                ) -> dict[str, Any]:
+def wait_status(client: TestClient, run_id: str, statuses: tuple[str, ...], timeout: float = DEADLINE_S,
+                headers: dict[str, str] | None = None) -> dict[str, Any]:
     def check() -> dict[str, Any] | None:
-        data: dict[str, Any] = client.get(f"/api/runs/{run_id}").json()
+        data: dict[str, Any] = client.get(f"/api/runs/{run_id}", headers=headers).json()
         return data if data["status"] in statuses else None
 
     return wait_for(check, f"run {run_id} to be {' or '.join(statuses)}", timeout)

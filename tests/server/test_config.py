@@ -15,7 +15,7 @@ from server.main import create_app
 def test_defaults(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
     s = Settings()
-    assert (s.host, s.port, s.api_token, s.cors_origins) == ("127.0.0.1", 8000, None, [])
+    assert (s.host, s.port, s.teacher_token, s.cors_origins) == ("127.0.0.1", 8000, None, [])
     assert s.data_dir == tmp_path / "pm1r" == default_data_dir()
     assert s.max_live_runs == default_max_live_runs() and s.workers >= 1 and s.warm_workers is True
     monkeypatch.delenv("XDG_DATA_HOME")
@@ -41,8 +41,8 @@ def test_environment_variables(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) 
         monkeypatch.setenv(key, value)
     s = Settings()
     assert (s.host, s.port, s.data_dir, s.workers) == ("0.0.0.0", 9001, tmp_path, 3)
-    assert s.api_token is not None and s.api_token.get_secret_value() == "tok-123"
-    assert "tok-123" not in repr(s.api_token)
+    assert s.teacher_token is not None and s.teacher_token.get_secret_value() == "tok-123"
+    assert "tok-123" not in repr(s.teacher_token)
     assert s.cors_origins == ["http://a.example", "http://b.example"]
     assert (s.max_live_runs, s.max_queued_batch, s.max_lanes, s.max_duration, s.max_samples) == (2, 5, 4, 60, 1000)
     assert s.limits.max_samples == 1000 and s.limits.max_lanes == 4

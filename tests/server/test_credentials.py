@@ -72,16 +72,16 @@ def test_the_token_is_kept_hashed_and_compared_whole() -> None:
 
 
 def test_nothing_the_app_holds_keeps_the_plain_token(client_with: ClientWith) -> None:
-    with client_with(api_token=TOKEN) as client:
+    with client_with(teacher_token=TOKEN) as client:
         state = client.app.state  # type: ignore[attr-defined]
-        assert state.settings.api_token is None and state.manager.settings.api_token is None
-        assert state.sweeps.settings.api_token is None
+        assert state.settings.teacher_token is None and state.manager.settings.teacher_token is None
+        assert state.sweeps.settings.teacher_token is None
         assert client.get("/api/health").json()["auth"] is True
         assert client.post("/api/runs", json=BODY, headers={"Authorization": f"Bearer {TOKEN}"}).status_code == 201
 
 
 def test_21_wrong_tokens_are_answered_429_until_the_window_passes(client_with: ClientWith) -> None:
-    with client_with(api_token=TOKEN) as client:
+    with client_with(teacher_token=TOKEN) as client:
         clock = Clock()
         client.app.state.backoff.clock = clock  # type: ignore[attr-defined]
         for i in range(20):
@@ -93,7 +93,7 @@ def test_21_wrong_tokens_are_answered_429_until_the_window_passes(client_with: C
         # the right token from that address waits too; a guesser's count is not erased by a success
         right = {"Authorization": f"Bearer {TOKEN}"}
         assert client.post("/api/runs", json=BODY, headers=right).status_code == 429
-        assert client.get("/api/runs").json()["total"] == 0  # reads need no token and are not refused
+        assert client.get("/api/runs", headers=right).status_code == 429  # reads need a token: refused too
         with pytest.raises(WebSocketDenialResponse) as info, client.websocket_connect(
                 "/api/runs/0123456789abcdef/stream", headers=WRONG):
             pass
@@ -106,7 +106,7 @@ def test_21_wrong_tokens_are_answered_429_until_the_window_passes(client_with: C
 
 
 def test_a_missing_token_is_no_failure(client_with: ClientWith) -> None:
-    with client_with(api_token=TOKEN, auth_failures_per_minute=2) as client:
+    with client_with(teacher_token=TOKEN, auth_failures_per_minute=2) as client:
         for _ in range(5):  # the dashboard tries without a token before it asks for one
             assert client.post("/api/runs", json=BODY).status_code == 401
 
@@ -120,6 +120,7 @@ def test_solo_mode_never_backs_off(client_with: ClientWith) -> None:
 @pytest.fixture(scope="module")
 def guarded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     srv = served(tmp_path_factory.mktemp("guarded"), env={"PM1R_API_TOKEN": TOKEN})
+    srv.auth = {"Authorization": f"Bearer {TOKEN}"}
     yield srv
     srv.stop()
 
@@ -158,9 +159,9 @@ def refused(client: TestClient, url: str, **kw: Any) -> WebSocketDisconnect:
 def test_a_stream_takes_a_one_time_ticket_never_the_token_in_its_url(client_with: ClientWith,
                                                                     until_status: Callable[..., Any]) -> None:
     right = {"Authorization": f"Bearer {TOKEN}"}
-    with client_with(api_token=TOKEN) as client:
+    with client_with(teacher_token=TOKEN) as client:
         run = client.post("/api/runs", json=BODY, headers=right).json()
-        until_status(client, run["id"], ("completed",))
+        until_status(client, run["id"], ("completed",), headers=right)
         url = f"/api/runs/{run['id']}/stream"
         assert client.post("/api/stream-tickets").status_code == 401  # a ticket needs the token
         r = client.post("/api/stream-tickets", headers=right)

@@ -1,4 +1,4 @@
-"""The optional API token (REST and streams), CORS off unless configured, loopback by default."""
+"""Class mode's tokens (REST and streams), CORS off unless configured, loopback by default."""
 
 from __future__ import annotations
 
@@ -18,22 +18,24 @@ TOKEN = "s3cret-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 
-def test_token_guards_mutating_requests_and_streams(client_with: ClientWith,
-                                                    until_status: Callable[..., dict[str, Any]]) -> None:
-    with client_with(api_token=TOKEN) as client:
+def test_class_mode_guards_every_run_request_and_stream(client_with: ClientWith,
+                                                        until_status: Callable[..., dict[str, Any]]) -> None:
+    with client_with(teacher_token=TOKEN) as client:
         assert client.get("/api/health").json()["auth"] is True
         body = {"preset": "C1", "overrides": {"duration": 0.05}}
         r = client.post("/api/runs", json=body)
         assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
-        assert "PM1R_API_TOKEN" in r.json()["detail"]
+        assert "class mode" in r.json()["detail"] and "POST /api/join" in r.json()["detail"]
         assert client.post("/api/runs", json=body, headers={"Authorization": "Bearer wrong"}).status_code == 401
         assert client.post("/api/runs", json=body, headers={"Authorization": TOKEN}).status_code == 401
         run = client.post("/api/runs", json=body, headers=AUTH).json()
-        done = until_status(client, run["id"], ("completed",))  # reading needs no token
+        assert run["owner"] == "teacher" and run["owner_name"] == "the teacher"
+        done = until_status(client, run["id"], ("completed",), headers=AUTH)
         url = f"/api/runs/{run['id']}"
-        assert client.get(f"{url}/signals").status_code == 200
-        for method, path in (("PATCH", url), ("DELETE", url), ("POST", f"{url}/stop"), ("POST", f"{url}/pause"),
-                             ("POST", f"{url}/resume")):
+        assert client.get(f"{url}/signals", headers=AUTH).status_code == 200
+        for method, path in (("GET", url), ("GET", f"{url}/signals"), ("GET", f"{url}/recording.rrd"),
+                             ("GET", "/api/runs"), ("GET", "/api/sweeps"), ("PATCH", url), ("DELETE", url),
+                             ("POST", f"{url}/stop"), ("POST", f"{url}/pause"), ("POST", f"{url}/resume")):
             assert client.request(method, path, json={}).status_code == 401, (method, path)
         with pytest.raises(WebSocketDisconnect) as info, client.websocket_connect(f"{url}/stream") as ws:
             ws.receive_text()
@@ -80,9 +82,12 @@ def test_cors_is_off_unless_origins_are_configured(client_with: ClientWith) -> N
         assert "access-control-allow-origin" not in other.headers
 
 
-def test_loopback_by_default_and_a_warning_otherwise() -> None:
-    assert Settings().host == "127.0.0.1"
-    assert "this machine only" in _startup_message("127.0.0.1", 8000, token=False)
-    shared = _startup_message("0.0.0.0", 8000, token=False)
-    assert "every machine" in shared and "PM1R_API_TOKEN" in shared
-    assert "PM1R_API_TOKEN" not in _startup_message("0.0.0.0", 8000, token=True)
+def test_loopback_by_default_and_class_mode_beyond_it() -> None:
+    assert Settings().host == "127.0.0.1" and not Settings().class_mode
+    assert "this machine only" in _startup_message("127.0.0.1", 8000, class_mode=False)
+    assert "class mode" not in _startup_message("127.0.0.1", 8000, class_mode=False)
+    shared = _startup_message("0.0.0.0", 8000, class_mode=True)
+    assert "every machine" in shared and "class mode" in shared
+    assert Settings(host="0.0.0.0").class_mode and Settings(teacher_token="t").class_mode
+    with pytest.raises(ValueError, match="serving beyond loopback needs class mode"):
+        Settings(host="0.0.0.0", mode="solo")

@@ -63,7 +63,7 @@ def test_a_missing_directory_is_a_404_not_a_500(tmp_path: Path, client_with: Cli
 
 def test_an_empty_token_means_no_token(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("PM1R_API_TOKEN", "")
-    assert Settings().api_token is None
+    assert Settings().teacher_token is None
     monkeypatch.setenv("PM1R_API_TOKEN", "s3cret")
-    token = Settings().api_token
+    token = Settings().teacher_token
     assert token is not None and token.get_secret_value() == "s3cret"

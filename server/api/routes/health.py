@@ -7,17 +7,23 @@ import time
 from fastapi import APIRouter, Request
 
 import sim_core
-from server.api.deps import ManagerDep, SettingsDep, TokenDep
+from server.api.deps import AccessDep, ManagerDep, MaybeCallerDep, SettingsDep
 from server.models import Health
 
 router = APIRouter(prefix="/health", tags=["health"])
 
 
-@router.get("", response_model=Health)
-async def health(manager: ManagerDep, settings: SettingsDep, token: TokenDep, request: Request) -> Health:
-    """Version, worker pool state, store state, the configured limits and the Rerun viewer, if any."""
+@router.get("", response_model=Health, response_model_exclude_none=True)
+async def health(manager: ManagerDep, settings: SettingsDep, access: AccessDep, caller: MaybeCallerDep,
+                 request: Request) -> Health:
+    """Version, the configured limits, and (for the solo user and the teacher only: they name the data directory
+    and the worker processes) worker pool state, store state and the Rerun viewer, if any."""
+    uptime = time.monotonic() - manager.started_at
+    if caller is None or caller.role == "student":
+        return Health(status="ok", version=sim_core.__version__, uptime_s=uptime, auth=access.class_mode,
+                      mode="class" if access.class_mode else "solo", limits=settings.limits_data())
     viewer = getattr(request.app.state, "viewer", None)
     rerun = viewer.state() if viewer is not None else ({"grpc": settings.rerun_url} if settings.rerun_url else None)
-    return Health(status="ok", version=sim_core.__version__, uptime_s=time.monotonic() - manager.started_at,
-                  auth=token.required, workers=manager.health(), store=dict(manager.store.state()),
-                  limits=settings.limits_data(), rerun=rerun)
+    return Health(status="ok", version=sim_core.__version__, uptime_s=uptime, auth=access.class_mode,
+                  mode="class" if access.class_mode else "solo", workers=manager.health(),
+                  store=dict(manager.store.state()), limits=settings.limits_data(), rerun=rerun)

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Request
 
-from server.api.deps import Authorized, LessonsDep, ManagerDep
+from server.access import Caller
+from server.api.deps import CallerDep, LessonsDep, ManagerDep, MaybeCallerDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
+from server.api.ownership import check_run
 from server.models import LessonCheck, LessonCheckOut, LessonOut, LessonPage
 from server.services import lessons
 
@@ -17,9 +19,10 @@ LessonId = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9-]{0,63}$", description
 
 
 @router.get("", response_model=LessonPage)
-async def list_lessons(lib: LessonsDep) -> dict[str, Any]:
-    """Every lesson (shipped, then the teacher's), and the lesson files that were refused with why."""
-    return lessons.summaries(lib)
+async def list_lessons(lib: LessonsDep, caller: MaybeCallerDep) -> dict[str, Any]:
+    """Every lesson (shipped, then the teacher's), and the lesson files that were refused with why (for the solo
+    user and the teacher only: their paths are the teacher's folders)."""
+    return lessons.summaries(lib, paths=_sees_paths(caller))
 
 
 @router.get("/{lesson_id}", response_model=LessonOut, responses=documented(404))
@@ -28,9 +31,14 @@ async def get_lesson(lesson_id: LessonId, lib: LessonsDep) -> dict[str, Any]:
     return lessons.detail(lib, lesson_id)
 
 
-@router.post("/{lesson_id}/check", response_model=LessonCheckOut, dependencies=[Authorized],
-             responses=documented(401, 404))
-async def check_lesson(lesson_id: LessonId, body: LessonCheck, lib: LessonsDep, manager: ManagerDep
-                       ) -> dict[str, Any]:
-    """The lesson's goal on a run (running or finished): each condition's value, target and verdict."""
+@router.post("/{lesson_id}/check", response_model=LessonCheckOut, responses=documented(401, 403, 404))
+async def check_lesson(lesson_id: LessonId, body: LessonCheck, lib: LessonsDep, manager: ManagerDep,
+                       caller: CallerDep, request: Request) -> dict[str, Any]:
+    """The lesson's goal on a run the caller may see (running or finished): each condition's value, target and
+    verdict."""
+    check_run(request, caller, body.run, change=False)
     return await lessons.check(lib, manager, lesson_id, body.run)
+
+
+def _sees_paths(caller: Caller | None) -> bool:
+    return caller is not None and caller.role != "student"

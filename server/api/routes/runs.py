@@ -5,75 +5,78 @@ from __future__ import annotations
 import asyncio
 from typing import Annotated, Literal, get_args
 
-from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
+from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse
 
-from server.api.deps import Authorized, ManagerDep
+from server.api.deps import CallerDep, ManagerDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute, Pieces
+from server.api.ownership import ChangesRun, ReadsRun, RunId
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signal_export as sig
 from server.store import STATUSES
 
 router = APIRouter(prefix="/runs", tags=["runs"], route_class=OffLoopRoute)
-CHANGE = documented(401, 404, 409, 503)  # 503: the data directory cannot be written
-RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
+CHANGE = documented(401, 403, 404, 409, 503)
+READ = documented(401, 403, 404)  # 503: the data directory cannot be written
 StatusName = Literal["queued", "running", "paused", "completed", "stopped", "failed", "diverged", "interrupted"]
 assert set(get_args(StatusName)) == set(STATUSES)
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut, dependencies=[Authorized],
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut,
              responses=documented(401, 409, 429, 503))
-async def create_run(body: RunCreate, manager: ManagerDep, response: Response) -> RunOut:
-    """Start a run from a preset (or a full scenario) with overrides, in batch or live mode."""
-    run = await manager.create(body)
+async def create_run(body: RunCreate, manager: ManagerDep, caller: CallerDep, response: Response) -> RunOut:
+    """Start a run from a preset (or a full scenario) with overrides, in batch or live mode; the caller owns it."""
+    run = await manager.create(body, caller)
     response.headers["Location"] = run.links["self"]
     return run
 
 
-@router.get("", response_model=RunPage)
+@router.get("", response_model=RunPage, responses=documented(401))
 async def list_runs(
     manager: ManagerDep,
+    caller: CallerDep,
     status: StatusName | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
 ) -> RunPage:
-    """Runs, newest first, optionally of one status."""
-    items, total = await manager.list(status, limit, offset)
+    """The runs the caller may see (a student: their own and the teacher's), newest first, optionally of one
+    status."""
+    items, total = await manager.list(status, limit, offset, caller.visible_owners())
     return RunPage(items=items, total=total, limit=limit, offset=offset)
 
 
-@router.get("/{run_id}", response_model=RunOut, responses=documented(404))
+@router.get("/{run_id}", response_model=RunOut, dependencies=[ReadsRun], responses=READ)
 async def get_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """A run's status, scenario, simulated time reached, per-lane metrics and events."""
     return manager.get(run_id)
 
 
-@router.patch("/{run_id}", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
+@router.patch("/{run_id}", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
 async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> RunOut:
     """Change a live run (dotted-path overrides, realtime_factor) from its next sample on."""
     return await manager.patch(run_id, body)
 
 
-@router.post("/{run_id}/pause", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
+@router.post("/{run_id}/pause", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
 async def pause_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """Pause a live run."""
     return await manager.set_paused(run_id, paused=True)
 
 
-@router.post("/{run_id}/resume", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
+@router.post("/{run_id}/resume", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
 async def resume_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """Resume a paused live run."""
     return await manager.set_paused(run_id, paused=False)
 
 
-@router.post("/{run_id}/stop", response_model=RunOut, dependencies=[Authorized], responses=CHANGE)
+@router.post("/{run_id}/stop", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
 async def stop_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     """Stop a queued or running run; it keeps what it recorded."""
     return await manager.stop(run_id)
 
 
-@router.delete("/{run_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized],
+@router.delete("/{run_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[ChangesRun],
                 responses=CHANGE)
 async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
     """Remove a finished run and its files."""
@@ -82,7 +85,8 @@ async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
 
 
 @router.get("/{run_id}/signals", response_model=None, responses={200: {"content": {
-    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404)})
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **READ},
+    dependencies=[ReadsRun])
 async def get_signals(
     run_id: RunId,
     manager: ManagerDep,
@@ -103,9 +107,9 @@ async def get_signals(
     return Pieces(pieces, media_type=sig.MEDIA[format], headers=headers)
 
 
-@router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={
+@router.get("/{run_id}/recording.rrd", response_class=FileResponse, dependencies=[ReadsRun], responses={
     200: {"content": {"application/octet-stream": {}}, "description": "the run's Rerun recording"},
-    **documented(404)})
+    **READ})
 async def get_recording(run_id: RunId, manager: ManagerDep, request: Request) -> FileResponse:
     """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended. With the
     bundled viewer (``pm1r serve --rerun``), that viewer's page may read it: ``<its web>?url=<this URL>``."""

@@ -7,8 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Query, WebSocket
 from fastapi.responses import JSONResponse
 
-from server.api.deps import ws_refusal
-from server.errors import NotFound
+from server.api.deps import ws_caller
+from server.api.ownership import check_run
+from server.errors import Forbidden, NotFound
 from server.services import websocket_stream
 from server.services.frame_codec import Format
 from server.services.runs import RunManager
@@ -29,17 +30,18 @@ async def stream_run(
     """Frames of the run as it goes; ``history=true`` first sends everything from t = 0; ``format=binary``
     sends chunks as binary messages."""
     manager: RunManager = ws.app.state.manager
-    refused = ws_refusal(ws)
-    if refused is not None:
-        status, message, headers = refused
+    found = ws_caller(ws)
+    if isinstance(found, tuple):
+        status, message, headers = found
         if status == 429 and "websocket.http.response" in ws.scope.get("extensions", {}):
             await ws.send_denial_response(JSONResponse({"detail": message}, status, headers=headers))
         else:
             await ws.close(code=1008, reason=message[:120])
         return
     try:
+        check_run(ws, found, run_id, change=False)  # (a student: their own runs and the teacher's)
         opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format)
-    except (NotFound, ValueError) as exc:
+    except (NotFound, Forbidden, ValueError) as exc:
         await ws.close(code=1008, reason=str(exc)[:120])  # a close reason has room for 123 bytes
         return
     await ws.accept()

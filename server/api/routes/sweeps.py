@@ -4,58 +4,62 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, get_args
 
-from fastapi import APIRouter, Path, Query, Response, status
+from fastapi import APIRouter, Query, Response, status
 from fastapi.responses import StreamingResponse
 
-from server.api.deps import Authorized, SweepsDep
+from server.api.deps import CallerDep, SweepsDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
+from server.api.ownership import ChangesSweep, ReadsSweep, SweepId
 from server.models import SweepCreate, SweepGrid, SweepOut, SweepPage
 from server.services.sweeps import MEDIA
 from server.store import SWEEP_STATUSES
 
 router = APIRouter(prefix="/sweeps", tags=["sweeps"], route_class=OffLoopRoute)
-SweepId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="sweep id: 16 hex digits")]
 StatusName = Literal["queued", "running", "completed", "cancelled", "failed", "interrupted"]
 assert set(get_args(StatusName)) == set(SWEEP_STATUSES)
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=SweepOut, dependencies=[Authorized],
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=SweepOut,
              responses=documented(401, 409, 429, 503))
-async def create_sweep(body: SweepCreate, sweeps: SweepsDep, response: Response) -> dict[str, Any]:
-    """Queue a sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads."""
-    sweep = await sweeps.create(body)
+async def create_sweep(body: SweepCreate, sweeps: SweepsDep, caller: CallerDep, response: Response
+                       ) -> dict[str, Any]:
+    """Queue a sweep: a preset (or a full scenario) with overrides, grid axes and Monte Carlo spreads; the caller
+    owns it."""
+    sweep = await sweeps.create(body, caller)
     response.headers["Location"] = sweep["links"]["self"]
     return sweep
 
 
-@router.get("", response_model=SweepPage)
+@router.get("", response_model=SweepPage, responses=documented(401))
 async def list_sweeps(
     sweeps: SweepsDep,
+    caller: CallerDep,
     status: StatusName | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,  # SQLite's INTEGER
 ) -> dict[str, Any]:
-    """Sweeps, newest first, optionally of one status."""
-    items, total = await sweeps.list(status, limit, offset)
+    """The sweeps the caller may see (a student: their own and the teacher's), newest first, optionally of one
+    status."""
+    items, total = await sweeps.list(status, limit, offset, caller.visible_owners())
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
-@router.get("/{sweep_id}", response_model=SweepOut, responses=documented(404))
+@router.get("/{sweep_id}", response_model=SweepOut, dependencies=[ReadsSweep], responses=documented(401, 403, 404))
 async def get_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
     """A sweep's definition, status and progress (done/total, rate, ETA)."""
     return await sweeps.get(sweep_id)
 
 
-@router.post("/{sweep_id}/cancel", response_model=SweepOut, dependencies=[Authorized],
-             responses=documented(401, 404, 409))
+@router.post("/{sweep_id}/cancel", response_model=SweepOut, dependencies=[ChangesSweep],
+             responses=documented(401, 403, 404, 409))
 async def cancel_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> dict[str, Any]:
     """Cancel a queued or running sweep (its partial results are not kept)."""
     return await sweeps.cancel(sweep_id)
 
 
-@router.delete("/{sweep_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Authorized],
-               responses=documented(401, 404, 409))
+@router.delete("/{sweep_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[ChangesSweep],
+               responses=documented(401, 403, 404, 409))
 async def delete_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> Response:
     """Remove a finished sweep and its table."""
     await sweeps.delete(sweep_id)
@@ -63,7 +67,8 @@ async def delete_sweep(sweep_id: SweepId, sweeps: SweepsDep) -> Response:
 
 
 @router.get("/{sweep_id}/results", response_model=None, responses={200: {"content": {
-    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404, 409)})
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(401, 403, 404, 409)},
+    dependencies=[ReadsSweep])
 async def get_results(
     sweep_id: SweepId,
     sweeps: SweepsDep,
@@ -79,7 +84,8 @@ async def get_results(
     return StreamingResponse(pieces, media_type=MEDIA[format], headers=headers)
 
 
-@router.get("/{sweep_id}/grid", response_model=SweepGrid, responses=documented(404, 409))
+@router.get("/{sweep_id}/grid", response_model=SweepGrid, dependencies=[ReadsSweep],
+            responses=documented(401, 403, 404, 409))
 async def get_grid(
     sweep_id: SweepId,
     sweeps: SweepsDep,

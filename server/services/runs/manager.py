@@ -14,10 +14,12 @@ import asyncio
 import itertools
 import secrets
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import sim_core
+from server.access import SOLO, Caller
 from server.config import Settings
 from server.errors import Conflict, LimitReached, Unavailable
 from server.models import RunCreate, RunOut
@@ -43,6 +45,7 @@ class RunManager(Commands):
         self._saving: set[asyncio.Task[None]] = set()
         self.closing = False
         self.started_at = time.monotonic()
+        self.owner_name: Callable[[str | None], str | None] = lambda owner: owner  # (the roster's, in an app)
         # the live runs' checkpoint parts and the finished runs' files, one after another in one thread of a
         # lower priority: not several Parquet encodings at once contending with the event loop, nor with the
         # live workers (32 runs stopped at once are seconds of Parquet encoding, during which the others fell
@@ -56,7 +59,7 @@ class RunManager(Commands):
             self.pool.ensure_started()
             self._balance_live()
 
-    async def create(self, req: RunCreate) -> RunOut:
+    async def create(self, req: RunCreate, caller: Caller = SOLO) -> RunOut:
         s = self.settings
         if self.closing:
             raise Conflict("the server is shutting down")
@@ -82,7 +85,7 @@ class RunManager(Commands):
                                                                                      sim_core.DEFAULT_PRESET),
             realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
             created=now(), buffer=SignalBuffer(list(scenario.lanes)),
-            publisher=Publisher(s.frame_rate, s.client_queue), first=scenario,
+            publisher=Publisher(s.frame_rate, s.client_queue), first=scenario, owner=caller.owner,
         )
         self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
         self.active[run_id] = run

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,8 @@ from server.workers.protocol import Event
 
 class Views(Reports):
     """Reads: every answer about runs, from the active runs in memory and the store."""
+
+    owner_name: Callable[[str | None], str | None]  # an owner's name as runs show it (set by ``RunManager``)
 
     def waiting(self, run: ActiveRun) -> WaitingOut | None:
         """Why a queued run has not started, from the server's own state, and since when."""
@@ -63,6 +66,7 @@ class Views(Reports):
             data["saved"] = True
         data["name"] = scenario.get("name", "")
         data["duration"] = scenario.get("duration", 0.0)
+        data["owner_name"] = self.owner_name(run.owner)
         data["links"] = links(run.id)
         if data["status"] in FINISHED and self.store.recording_path(run.id).exists():
             data["links"]["recording"] = f"/api/runs/{run.id}/recording.rrd"
@@ -104,9 +108,17 @@ class Views(Reports):
     def get(self, run_id: str) -> RunOut:
         return self.view(self._lookup(run_id))
 
-    async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[RunOut], int]:
+    def owner_of(self, run_id: str) -> str | None:
+        """Who made the run (NotFound if there is no such run)."""
+        return self._lookup(run_id).owner
+
+    async def list(self, status: str | None, limit: int, offset: int, owners: tuple[str, ...] | None = None
+                   ) -> tuple[list[RunOut], int]:
+        """A page of the runs, newest first; ``owners``: only theirs (a student's list: their own and the
+        teacher's)."""
         # (the rows' JSON is parsed in a thread; not that of the runs here, whose state is this process's own)
-        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, False, frozenset(self.active))
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, False, frozenset(self.active),
+                                              owners)
         items = []
         for row in rows:
             found: ActiveRun | RunRow | None

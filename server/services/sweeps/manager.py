@@ -11,11 +11,12 @@ from __future__ import annotations
 import asyncio
 import secrets
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import sim_core
+from server.access import SOLO, Caller
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound
 from server.models import SweepCreate
@@ -66,6 +67,7 @@ class SweepManager:
         self._slot = asyncio.Lock()  # one sweep at a time: each takes every worker
         self._building = asyncio.Lock()
         self.closing = False
+        self.owner_name: Callable[[str | None], str | None] = lambda owner: owner  # (the roster's, in an app)
 
     # ------------------------------------------------------------------------------------------ create
 
@@ -89,14 +91,14 @@ class SweepManager:
             raise LimitReached(f"limit max_queued_sweeps = {self.settings.max_queued_sweeps}: {waiting} sweeps are "
                                "queued or running; cancel one, or raise PM1R_MAX_QUEUED_SWEEPS")
 
-    async def create(self, req: SweepCreate) -> dict[str, Any]:
+    async def create(self, req: SweepCreate, caller: Caller = SOLO) -> dict[str, Any]:
         self._check_room()
         self.check_size(req)
         async with self._building:  # one sweep is built and saved at a time, off the loop
             sweep, preset = await asyncio.to_thread(self._build, req)
             self._check_room()  # (it may have changed while this one was built)
             row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued", spec={}, total=sweep.n_runs,
-                           backend=self._backend(sweep).describe())
+                           backend=self._backend(sweep).describe(), owner=caller.owner)
             # its spec holds every axis value (up to max_axis_values) and the scenario: made and saved as JSON
             # in a thread, and held by this lock until the sweep is active, so that max_queued_sweeps holds
             await asyncio.to_thread(self._insert, row, sweep, preset, req.overrides)
@@ -199,7 +201,12 @@ class SweepManager:
 
     def view(self, row: SweepRow) -> dict[str, Any]:
         job = self.active.get(row.id)
-        return sweep_view(row, job.t0 if job is not None else None)
+        return {**sweep_view(row, job.t0 if job is not None else None), "owner": row.owner,
+                "owner_name": self.owner_name(row.owner)}
+
+    def owner_of(self, sweep_id: str) -> str | None:
+        """Who made the sweep (NotFound if there is no such sweep)."""
+        return self._row(sweep_id).owner
 
     def _row(self, sweep_id: str) -> SweepRow:
         check_id(sweep_id)
@@ -226,9 +233,10 @@ class SweepManager:
     async def get(self, sweep_id: str) -> dict[str, Any]:
         return self.view(await self._found(sweep_id))
 
-    async def list(self, status: str | None, limit: int, offset: int) -> tuple[list[dict[str, Any]], int]:
+    async def list(self, status: str | None, limit: int, offset: int, owners: tuple[str, ...] | None = None
+                   ) -> tuple[list[dict[str, Any]], int]:
         # in a thread: each row's spec is JSON of up to max_axis_values values (500 rows, a second of CPU)
-        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset)
+        rows, total = await asyncio.to_thread(self.store.list, status, limit, offset, owners)
         items = []
         for row in rows:
             job = self.active.get(row.id)

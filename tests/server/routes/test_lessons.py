@@ -144,11 +144,11 @@ def test_a_teachers_lessons_are_listed_and_a_bad_file_is_reported(
         assert c.get("/api/lessons/my-own").json()["source"] == "teacher"
 
 
-def test_with_a_token_the_check_needs_it_and_the_reads_do_not(client_with: Callable[..., Any]) -> None:
-    with client_with(api_token="s3cret") as c:
+def test_in_class_mode_the_check_needs_a_token_and_the_reads_do_not(client_with: Callable[..., Any]) -> None:
+    with client_with(teacher_token="s3cret") as c:
         assert c.get("/api/lessons").status_code == 200
         assert c.get(f"/api/lessons/{WHOLE}").status_code == 200
         r = c.post(f"/api/lessons/{WHOLE}/check", json={"run": "0" * 16})
-        assert r.status_code == 401 and "PM1R_API_TOKEN" in r.json()["detail"]
+        assert r.status_code == 401 and "class mode" in r.json()["detail"]
         r = c.post(f"/api/lessons/{WHOLE}/check", json={"run": "0" * 16}, headers={"Authorization": "Bearer s3cret"})
         assert r.status_code == 404  # past the token: no such run

@@ -1,0 +1,71 @@
+"""Whose runs and sweeps a caller may read or change: route dependencies that refuse another's with 403 (the
+message says whose it is and who may), before the route does anything."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Path, Request
+from starlette.requests import HTTPConnection
+
+from server.access import Caller
+from server.api.deps import CallerDep
+from server.errors import Forbidden, NotFound
+from server.services.runs import RunManager
+from server.services.sweeps import SweepManager
+
+RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
+SweepId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="sweep id: 16 hex digits")]
+
+
+def refusal(kind: str, item_id: str, owner_name: str | None, verb: str) -> Forbidden:
+    whose = owner_name or "no one"
+    return Forbidden(f"{kind} {item_id} belongs to {whose}: only {whose} or the teacher may {verb} it")
+
+
+def check_run(request: HTTPConnection, caller: Caller, run_id: str, change: bool) -> None:
+    """403 if the caller may not see (or change) the run; no such run: left to the route (a 404 after the
+    route's own checks of its query)."""
+    manager: RunManager = request.app.state.manager
+    try:
+        owner = manager.owner_of(run_id)
+    except NotFound:
+        return
+    if not (caller.may_change(owner) if change else caller.may_read(owner)):
+        raise refusal("run", run_id, manager.owner_name(owner), "change" if change else "see")
+
+
+def check_sweep(request: HTTPConnection, caller: Caller, sweep_id: str, change: bool) -> None:
+    sweeps: SweepManager = request.app.state.sweeps
+    try:
+        owner = sweeps.owner_of(sweep_id)
+    except NotFound:
+        return
+    if not (caller.may_change(owner) if change else caller.may_read(owner)):
+        raise refusal("sweep", sweep_id, sweeps.owner_name(owner), "change" if change else "see")
+
+
+async def run_reader(run_id: RunId, request: Request, caller: CallerDep) -> Caller:
+    check_run(request, caller, run_id, change=False)
+    return caller
+
+
+async def run_changer(run_id: RunId, request: Request, caller: CallerDep) -> Caller:
+    check_run(request, caller, run_id, change=True)
+    return caller
+
+
+async def sweep_reader(sweep_id: SweepId, request: Request, caller: CallerDep) -> Caller:
+    check_sweep(request, caller, sweep_id, change=False)
+    return caller
+
+
+async def sweep_changer(sweep_id: SweepId, request: Request, caller: CallerDep) -> Caller:
+    check_sweep(request, caller, sweep_id, change=True)
+    return caller
+
+
+ReadsRun = Depends(run_reader)
+ChangesRun = Depends(run_changer)
+ReadsSweep = Depends(sweep_reader)
+ChangesSweep = Depends(sweep_changer)

@@ -1,0 +1,82 @@
+"""Classes and their students in the index, and the teacher token's SHA-256 in the data directory: a student's
+token and the teacher's are kept as their SHA-256 only, never as text."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from server.store.database import Database
+
+TEACHER_TOKEN_FILE = "teacher-token.sha256"
+
+
+@dataclass
+class ClassRow:
+    id: str
+    created: str
+    name: str
+    code: str | None  # the join code; None: joining is closed
+
+
+@dataclass
+class StudentRow:
+    id: str
+    class_id: str
+    created: str
+    name: str
+    token_sha256: bytes
+    revoked: str | None = None
+
+
+class ClassStore:
+    """The classes and students of a data directory (rows of its index), and the teacher token's digest (a file)."""
+
+    def __init__(self, db: Database, root: Path) -> None:
+        self.db = db
+        self.root = root
+
+    def classes(self) -> list[ClassRow]:
+        return [ClassRow(id=r["id"], created=r["created"], name=r["name"], code=r["code"])
+                for r in self.db.read("SELECT * FROM classes ORDER BY created, id")]
+
+    def students(self) -> list[StudentRow]:
+        return [StudentRow(id=r["id"], class_id=r["class_id"], created=r["created"], name=r["name"],
+                           token_sha256=bytes(r["token_sha256"]), revoked=r["revoked"])
+                for r in self.db.read("SELECT * FROM students ORDER BY created, id")]
+
+    def insert_class(self, row: ClassRow) -> None:
+        self.db.insert("classes", {"id": row.id, "created": row.created, "name": row.name, "code": row.code})
+
+    def set_code(self, class_id: str, code: str | None) -> None:
+        with self.db.tx() as db:
+            db.execute("UPDATE classes SET code = ? WHERE id = ?", (code, class_id))
+
+    def insert_student(self, row: StudentRow) -> None:
+        self.db.insert("students", {"id": row.id, "class_id": row.class_id, "created": row.created,
+                                    "name": row.name, "token_sha256": row.token_sha256, "revoked": row.revoked})
+
+    def revoke(self, student_id: str, when: str) -> None:
+        with self.db.tx() as db:
+            db.execute("UPDATE students SET revoked = ? WHERE id = ?", (when, student_id))
+
+    @property
+    def teacher_token_path(self) -> Path:
+        return self.root / TEACHER_TOKEN_FILE
+
+    def teacher_digest(self) -> bytes | None:
+        """The SHA-256 of the teacher token made at an earlier start, if any."""
+        try:
+            data = self.teacher_token_path.read_text().strip()
+        except FileNotFoundError:
+            return None
+        return bytes.fromhex(data) if len(data) == 64 else None
+
+    def keep_teacher_digest(self, digest: bytes) -> None:
+        path = self.teacher_token_path
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(digest.hex() + "\n")
+        os.replace(tmp, path)
