@@ -4,11 +4,12 @@ Builds docker/Dockerfile, starts the server in a container on a named volume and
 check, then: a batch run, a live run (its first stream frame, a PATCH while it runs, the stream to its end), the
 batch run's recording and signals (JSON, CSV, Parquet); the processes' user (not root); the container removed
 and a new one started on the same volume (the runs and their signals still there), with ``--rerun`` (the bundled
-viewer answers); the Dask profile of docker/compose.yml (a scheduler, two workers and a server pointed at it,
-from the same image) running a sweep whose table equals, column by column, the same sweep run by the server on
-its own; ``pm1r reproduce`` in the image. It removes every container and volume it started, keeps the image
-(the layer cache of the next build), and prints the build time, the image size, start-to-healthy and
-POST-to-first-frame. ``--sizes`` prints what the image is made of instead.
+viewer answers); class mode as compose starts it for a class (the teacher's link printed once, a class, a
+student and their run, all kept on the volume across a restart); the Dask profile of docker/compose.yml (a
+scheduler, two workers and a server pointed at it, from the same image) running a sweep whose table equals,
+column by column, the same sweep run by the server on its own; ``pm1r reproduce`` in the image. It removes every
+container and volume it started, keeps the image (the layer cache of the next build), and prints the build time,
+the image size, start-to-healthy and POST-to-first-frame. ``--sizes`` prints what the image is made of instead.
 
 Only the standard library and the ``docker`` command: it runs with any Python 3.11 on a machine with Docker.
 Containers use the host's network (``--network host``: the engine of ../shared/tools/docker-here.sh has no
@@ -26,6 +27,7 @@ import csv
 import io
 import json
 import os
+import re
 import secrets
 import socket
 import subprocess
@@ -93,14 +95,21 @@ def wait_for(what: str, ready: Callable[[], Any], timeout: float, every: float =
 class Api:
     port: int
     host: str = "127.0.0.1"
+    token: str | None = None  # sent as Authorization: Bearer (class mode: the teacher's or a student's)
+
+    def as_(self, token: str | None) -> Api:
+        """The same server, asked with ``token`` (None: anonymously)."""
+        return Api(self.port, self.host, token)
 
     def url(self, path: str) -> str:
         return f"http://{self.host}:{self.port}{path}"
 
     def request(self, method: str, path: str, body: Any = None, expect: int = 200) -> bytes:
         data = json.dumps(body).encode() if body is not None else None
-        req = urllib.request.Request(self.url(path), data=data, method=method,
-                                     headers={"content-type": "application/json"} if data else {})
+        headers = {"content-type": "application/json"} if data else {}
+        if self.token is not None:
+            headers["authorization"] = f"Bearer {self.token}"
+        req = urllib.request.Request(self.url(path), data=data, method=method, headers=headers)
         try:
             with urllib.request.urlopen(req, timeout=60) as resp:
                 status, payload = resp.status, bytes(resp.read())
@@ -351,6 +360,68 @@ def sweep(api: Api, save: Path | None = None) -> tuple[dict[str, Any], list[dict
     return row, table
 
 
+def a_class(teacher: Api) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """Class mode through REST: anonymous requests refused, a class made by the teacher, a student who joins
+    with its code, the student's batch run (theirs, by name) and the teacher seeing it: (the class, the join's
+    answer, the run)."""
+    anonymous = teacher.as_(None)
+    anonymous.request("GET", "/api/runs", expect=401)
+    anonymous.request("POST", "/api/runs", DEMO, expect=401)
+    made = teacher.json("POST", "/api/classes", {"name": "docker-check"}, expect=201)
+    joined = anonymous.json("POST", "/api/join", {"code": made["code"], "name": "Ada"}, expect=201)
+    student = teacher.as_(joined["token"])
+    run = batch_run(student)
+    if (run["owner_name"], run["owner"]) != ("Ada", f"student:{joined['student']['id']}"):
+        raise CheckFailed(f"the student's run shows owner {run['owner']!r} ({run['owner_name']!r})")
+    if run["id"] not in {r["id"] for r in teacher.json("GET", "/api/runs?limit=500")["items"]}:
+        raise CheckFailed("the teacher does not see the student's run")
+    return made, joined, run
+
+
+def the_class_kept(teacher: Api, made: dict[str, Any], joined: dict[str, Any], run: dict[str, Any]) -> None:
+    """After a restart on the same data: the teacher's and the student's tokens still valid, the class with its
+    student, the run still the student's; anonymous requests still refused."""
+    teacher.as_(None).request("GET", "/api/runs", expect=401)
+    roster = teacher.json("GET", f"/api/classes/{made['id']}")
+    if joined["student"]["id"] not in {s["id"] for s in roster["students"]}:
+        raise CheckFailed(f"the class lost its student across the restart: {roster}")
+    kept = teacher.as_(joined["token"]).json("GET", f"/api/runs/{run['id']}")
+    if (kept["owner"], kept["status"]) != (run["owner"], run["status"]):
+        raise CheckFailed(f"the student's run after the restart: {kept['owner']!r}, {kept['status']!r}")
+
+
+def teachers_links(text: str) -> list[str]:
+    """The teachers' tokens a server's log shows (in the link ``http://HOST:PORT/#teacher=<token>``)."""
+    return re.findall(r"/#teacher=([\w-]+)", text)
+
+
+def log_of(name: str) -> str:
+    return subprocess.run(["docker", "logs", name], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          timeout=60).stdout
+
+
+def class_mode(session: Session) -> str:
+    """The image in class mode with no teacher token given, as compose starts it for a class: the server makes
+    one, prints the teacher's link in its log once and keeps the token's SHA-256 in the volume; a class, a
+    student and their run (``a_class``); a new container on the same volume shows no link and keeps all that."""
+    volume = session.volume("class")
+    # (PM1R_MODE=class on loopback: with --network host, 0.0.0.0 would open the port on the machine's network)
+    env = {"PM1R_MODE": "class"}
+    name, api, _, _ = start_server(session, "class-a", env=env, volume=volume)
+    links = teachers_links(log_of(name))
+    if len(links) != 1:
+        raise CheckFailed(f"the teacher's link is in the log {len(links)} times, not once")
+    teacher = api.as_(links[0])
+    made, joined, run = a_class(teacher)
+    session.remove(name)
+    name, api, _, _ = start_server(session, "class-b", env=env, volume=volume)
+    if teachers_links(log_of(name)):
+        raise CheckFailed("a second start shows the teacher's link again")
+    the_class_kept(api.as_(links[0]), made, joined, run)
+    session.remove(name)
+    return f"the teacher's link once, a class {made['code']}, a student's run; kept across a restart"
+
+
 def relative(x: str, y: str) -> float:
     """|x - y| / max(|x|, |y|) of two values as written; inf if either is not a number."""
     try:
@@ -554,6 +625,8 @@ def main(argv: list[str] | None = None) -> int:
                 if resp.status != 200:
                     raise CheckFailed(f"the Rerun web viewer answers {resp.status}")
         session.remove(name)
+        with step("class mode: the teacher's link in the log, a class, a student's run; kept on the volume"):
+            figures["class mode"] = class_mode(session)
         with step("dask profile: scheduler, two workers, a server on it; its sweep table equals the local one"):
             workers, columns, backend = dask_profile(session, local_table)
             figures["dask"] = f"{workers} workers, {len(local_table)} rows x {len(columns)} columns equal " \

@@ -6,6 +6,7 @@ which the check's comparison of the image's sweep with the host's rests."""
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import importlib.util
 import os
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import threading
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -346,7 +348,8 @@ def compose() -> dict[str, Any]:
     return data
 
 
-def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list[Stage]) -> None:
+def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list[Stage],
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
     env = stages[-1].env()
     server = compose["services"]["pm1r"]
     assert "profiles" not in server, "the server always starts"
@@ -367,6 +370,11 @@ def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list
     assert token == "${PM1R_TEACHER_TOKEN:-}", "the teacher's token passed on when it is given"
     assert interpolate(token) == "", "no token unless one is given (an empty one means none)"
     assert "PM1R_API_TOKEN" not in environment, "one name for the teacher's token in compose: PM1R_TEACHER_TOKEN"
+    monkeypatch.delenv("PM1R_API_TOKEN", raising=False)
+    monkeypatch.setenv("PM1R_TEACHER_TOKEN", interpolate(token))
+    assert Settings().teacher_token is None, "the server reads compose's empty variable as no token"
+    monkeypatch.setenv("PM1R_TEACHER_TOKEN", "given")
+    assert Settings().teacher_token is not None and Settings().teacher_token.get_secret_value() == "given"
 
 
 def test_compose_dask_profile(compose: dict[str, Any]) -> None:
@@ -504,6 +512,41 @@ def test_the_checks_rest_steps_pass_against_the_server_run_here(check: Any, tmp_
     finally:
         server.should_exit = True
         thread.join(30)
+
+
+@contextlib.contextmanager
+def serving(settings: Settings, **app_options: Any) -> Iterator[None]:
+    """``settings``' server in a thread of this process, on its port, until the block ends."""
+    app = create_app(settings, **app_options)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=settings.port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, "the server to start")
+        yield
+    finally:
+        server.should_exit = True
+        thread.join(30)
+
+
+def test_the_checks_class_mode_steps_pass_against_a_server_in_class_mode(check: Any, tmp_path: Path) -> None:
+    """The check's class mode on a server run here with no teacher token: the link the server says once (what the
+    check reads from the container's log), a class, a student's run; then a new server on the same data."""
+    said: list[str] = []
+    data = tmp_path / "data"
+    first = Settings(data_dir=data, port=free_port(), workers=1, warm_workers=False, mode="class")
+    with serving(first, say=said.append):
+        (token,) = check.teachers_links("\n".join(said))
+        made, joined, run = check.a_class(check.Api(first.port, token=token))
+        assert run["status"] == "completed" and len(made["code"]) == 6
+    said.clear()
+    again = Settings(data_dir=data, port=free_port(), workers=1, warm_workers=False, mode="class")
+    with serving(again, say=said.append):
+        assert said and check.teachers_links("\n".join(said)) == [], "the link is shown at the first start only"
+        check.the_class_kept(check.Api(again.port, token=token), made, joined, run)
+        # and the step fails where it must: a token the server does not know
+        with pytest.raises(check.CheckFailed, match="401, expected 200"):
+            check.the_class_kept(check.Api(again.port, token="not-the-teacher"), made, joined, run)
 
 
 def test_same_tables_names_the_first_column_and_row_that_differ(check: Any) -> None:
