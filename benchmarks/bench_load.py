@@ -39,9 +39,10 @@ Figures, for each window:
 - the pace of each run: delivered, the slope of its simulated time ``t_reached`` in the frames against their wall
   time of receipt over the window; and kept, the simulated time it reached over the wall time from its start to
   its stop (the server's ``started`` and ``finished``); target within 1% of the realtime factor;
-- CPU time of the server and its worker processes over the window, as a share of one core; and of this script;
-  and the time they waited, runnable, for a CPU (``/proc/<pid>/task/*/schedstat``): on a machine shared with other
-  work, what they would have used had they had the cores.
+- CPU time of the server and its worker processes over the window, as a share of one core, and per 1000 samples
+  the clients received (the CPU for the work done, which a busy machine changes less than the share); of this
+  script; and the time they waited, runnable, for a CPU (``/proc/<pid>/task/*/schedstat``): on a machine shared
+  with other work, what they would have used had they had the cores.
 
 The load average is printed: the machine may be shared. Bounded: at most ``max_live_runs`` runs, about
 ``2 * window + 30`` s plus the start-up of the workers for each mode. Not a test: nothing here fails on a figure;
@@ -416,6 +417,12 @@ def per_run(w: dict[str, Any], r: dict[str, Any]) -> str:
     return f"{100 * w['cpu']['server'] / r['runs']:.2f} / {100 * w['cpu']['workers'] / r['runs']:.2f}"
 
 
+def per_samples(w: dict[str, Any], r: dict[str, Any]) -> str:
+    """CPU seconds over the window per 1000 samples the clients received, in ms (the server's, the workers')."""
+    n = max(w["samples"], 1) / 1e3
+    return f"{1e3 * w['cpu']['server'] * w['seconds'] / n:.2f} / {1e3 * w['cpu']['workers'] * w['seconds'] / n:.2f}"
+
+
 ROWS: list[Row] = [
     ("samples received", lambda w, r: f"{w['samples']:,}", ""),
     ("latency p50 [ms]", lambda w, r: f"{w['latency_ms']['p50']:.1f}", ""),
@@ -434,6 +441,8 @@ ROWS: list[Row] = [
     ("CPU server process [% of a core]", lambda w, r: f"{100 * w['cpu']['server']:.0f}", ""),
     ("CPU workers [% of a core]", lambda w, r: f"{100 * w['cpu']['workers']:.0f}", ""),
     ("CPU per live run: server / workers [% of a core]", per_run, "1 / 1.5"),
+    # the CPU for the work done: on a busy machine the runs fall behind and the CPU per run with them, not this
+    ("CPU per 1000 samples delivered: server / workers [ms]", per_samples, ""),
     ("RSS server / workers (processes) [MB]", lambda w, r: f"{w['memory']['server_mb']:.0f} / "
      f"{w['memory']['workers_mb']:.0f} ({w['memory']['workers']:.0f})", ""),
     ("CPU this script [% of a core]", lambda w, r: f"{100 * w['cpu_bench']:.0f}", ""),
