@@ -65,6 +65,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -404,7 +405,9 @@ def window_figures(clients: list[Client], calls: list[Call], t0: float, t1: floa
         "dropped_samples": sum(s for c in clients for at, _f, s in c.dropped if t0 <= at <= t1),
         "missing_samples": sum(n for c in clients for at, n in c.gaps if t0 <= at <= t1),
         "rest": {"calls": len(in_window), "p50_ms": pct(rest, 50), "p99_ms": pct(rest, 99),
-                 "p99_ms_by_kind": by_kind, "not_2xx": sum(not 200 <= c.status < 300 for c in in_window)},
+                 "p99_ms_by_kind": by_kind, "not_2xx": sum(not 200 <= c.status < 300 for c in in_window),
+                 # status -> calls, for those not 2xx (0: no answer, an httpx error)
+                 "not_2xx_by_status": dict(Counter(c.status for c in in_window if not 200 <= c.status < 300))},
         "pace": paces,
         "pace_min": min(paces.values()), "pace_max": max(paces.values()),
     }
@@ -435,7 +438,8 @@ ROWS: list[Row] = [
     ("REST p99 [ms]", lambda w, r: f"{w['rest']['p99_ms']:.1f}", ""),
     *[(f"  p99 {kind} [ms]", lambda w, r, kind=kind: f"{w['rest']['p99_ms_by_kind'][kind]:.1f}", "")
       for kind in REST_KINDS],
-    ("REST not 2xx", lambda w, r: str(w["rest"]["not_2xx"]), "0"),
+    ("REST not 2xx", lambda w, r: str(w["rest"]["not_2xx"]) + "".join(
+        f" ({status}: {n})" for status, n in sorted(w["rest"].get("not_2xx_by_status", {}).items())), "0"),
     ("pace delivered min (sim s / wall s)", lambda w, r: f"{w['pace_min']:.4f}", f"{1 - PACE_TOLERANCE:g}"),
     ("pace delivered max", lambda w, r: f"{w['pace_max']:.4f}", f"{1 + PACE_TOLERANCE:g}"),
     ("CPU server process [% of a core]", lambda w, r: f"{100 * w['cpu']['server']:.0f}", ""),
