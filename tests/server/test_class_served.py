@@ -1,0 +1,99 @@
+"""Class mode on a real ``pm1r serve``: the findings of a curious student with the old shared word, each refused
+now (another's run, the wipe loop, reading without a token), and the teacher's link said once."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from support import Served, served, wait_for
+
+TEACHER = "a-real-teachers-token"
+T = {"Authorization": f"Bearer {TEACHER}"}
+BODY = {"preset": "C1", "overrides": {"duration": 0.05}}
+
+
+@pytest.fixture(scope="module")
+def school(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    srv = served(tmp_path_factory.mktemp("school"), env={"PM1R_TEACHER_TOKEN": TEACHER})
+    srv.auth = T
+    yield srv
+    srv.stop()
+
+
+def join(srv: Served, code: str, name: str) -> dict[str, str]:
+    r = srv.http.post("/api/join", json={"code": code, "name": name})
+    assert r.status_code == 201, r.text
+    return {"Authorization": f"Bearer {r.json()['token']}"}
+
+
+def finished(srv: Served, run_id: str, headers: dict[str, str]) -> dict[str, Any]:
+    def check() -> dict[str, Any] | None:
+        data: dict[str, Any] = srv.http.get(f"/api/runs/{run_id}", headers=headers).json()
+        return data if data["status"] in ("completed", "stopped") else None
+
+    result: dict[str, Any] = wait_for(check, f"run {run_id} to end")
+    return result
+
+
+def test_b_cannot_touch_as_live_run_and_the_wipe_loop_removes_only_bs(school: Served) -> None:
+    code = school.http.post("/api/classes", json={"name": "2B"}, headers=T).json()["code"]
+    a, b = join(school, code, "A"), join(school, code, "B")
+    live = school.http.post("/api/runs", json={**BODY, "mode": "live", "realtime_factor": 0.1,
+                                                "overrides": {"duration": 20}}, headers=a).json()
+    mine = [school.http.post("/api/runs", json=BODY, headers=a).json()["id"] for _ in range(2)]
+    theirs = [school.http.post("/api/runs", json=BODY, headers=b).json()["id"] for _ in range(2)]
+    for run_id in mine:
+        finished(school, run_id, a)
+    for run_id in theirs:
+        finished(school, run_id, b)
+    url = f"/api/runs/{live['id']}"
+    for method, path, body in (("PATCH", url, {"overrides": {"lanes.adrc.omega": 1}}), ("POST", f"{url}/pause", None),
+                               ("POST", f"{url}/stop", None), ("DELETE", url, None)):
+        r = school.http.request(method, path, json=body, headers=b)
+        assert r.status_code == 403 and "belongs to A" in r.json()["detail"], (method, r.text)
+    # the list-stop-delete loop, as B: it reaches B's runs only
+    answers = []
+    for run in school.http.get("/api/runs", params={"limit": 500}, headers=b).json()["items"]:
+        school.http.post(f"/api/runs/{run['id']}/stop", headers=b)
+        answers.append(school.http.delete(f"/api/runs/{run['id']}", headers=b).status_code)
+    assert answers == [204, 204]
+    left = {r["id"] for r in school.http.get("/api/runs", params={"limit": 500}, headers=T).json()["items"]}
+    assert {live["id"], *mine} <= left and not set(theirs) & left
+    assert school.http.get(url, headers=a).json()["status"] in ("queued", "running")
+    assert school.http.post(f"{url}/stop", headers=a).status_code == 200
+
+
+def test_without_a_token_nothing_of_the_class_can_be_read(school: Served) -> None:
+    run = school.create(**BODY)
+    finished(school, run["id"], T)
+    health = school.http.get("/api/health").json()
+    assert health["status"] == "ok" and "workers" not in health and "store" not in health
+    assert str(school.data_dir) not in school.http.get("/api/health").text
+    for path in ("/api/runs", f"/api/runs/{run['id']}", f"/api/runs/{run['id']}/signals?format=csv",
+                 f"/api/runs/{run['id']}/recording.rrd", "/api/sweeps"):
+        assert school.http.get(path).status_code == 401, path
+    assert school.http.post("/api/analysis", json={}).status_code == 401
+    assert school.http.get("/").status_code == 200 and school.http.get("/api/presets").status_code == 200
+
+
+def test_class_mode_without_a_token_says_the_teachers_link_once(tmp_path: Path) -> None:
+    srv = served(tmp_path, env={"PM1R_MODE": "class"})
+    try:
+        found = re.search(r"#teacher=(\S+)", srv.log.read_text())
+        assert found is not None, srv.log.read_text()
+        token = found.group(1)
+        me = srv.http.get("/api/me", headers={"Authorization": f"Bearer {token}"}).json()
+        assert me == {"mode": "class", "role": "teacher", "student": None, "class": None}
+    finally:
+        srv.stop()
+    srv.start()
+    try:
+        second = srv.log.read_text().rsplit("starting the server", 1)[1]
+        assert token not in second and "the one shown at the first start" in second  # said at the first start only
+        assert srv.http.get("/api/me", headers={"Authorization": f"Bearer {token}"}).json()["role"] == "teacher"
+    finally:
+        srv.stop()
