@@ -95,9 +95,15 @@ def test_settings_table_names_every_setting() -> None:
     table = text[text.index("## Settings"):text.index("## Errors")]
     documented = set(re.findall(r"`(PM1R_[A-Z_]+)`", table))
     prefix = str(Settings.model_config.get("env_prefix", "")).upper()
-    settings = {prefix + name.upper() for name in Settings.model_fields}
+    settings, old_names = set(), set()
+    for name, field in Settings.model_fields.items():
+        choices = getattr(field.validation_alias, "choices", None)
+        names = [str(c) for c in choices] if choices else [prefix + name.upper()]
+        settings.add(names[0])  # a field's environment variable, and its old names after it
+        old_names |= set(names[1:])
     assert settings - documented == set(), f"settings missing from docs/rest-api.md: {sorted(settings - documented)}"
-    assert documented - settings == set(), f"docs/rest-api.md names unknown settings: {sorted(documented - settings)}"
+    unknown = documented - settings - old_names
+    assert unknown == set(), f"docs/rest-api.md names unknown settings: {sorted(unknown)}"
 
 
 # ---------------------------------------------------------------------------------------- the site

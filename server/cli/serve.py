@@ -12,9 +12,11 @@ from .errors import CliError
 DESCRIPTION = """\
     Start the pm1r server (FastAPI under uvicorn): batch and live runs in worker processes, live changes,
     WebSocket streams, and a store of every finished run. Every option is also an environment variable
-    (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_WEB_DIR, PM1R_API_TOKEN, PM1R_CORS_ORIGINS and
-    the limits PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES, PM1R_MAX_DURATION,
-    PM1R_MAX_SAMPLES, PM1R_MAX_BODY_BYTES).
+    (PM1R_HOST, PM1R_PORT, PM1R_DATA_DIR, PM1R_WORKERS; PM1R_WEB_DIR, PM1R_TEACHER_TOKEN, PM1R_MODE,
+    PM1R_CORS_ORIGINS and the limits PM1R_MAX_LIVE_RUNS, PM1R_MAX_QUEUED_BATCH, PM1R_MAX_LANES,
+    PM1R_MAX_DURATION, PM1R_MAX_SAMPLES, PM1R_MAX_BODY_BYTES).
+    On loopback it is solo (one person, nothing to log in to); with --host beyond loopback, or a teacher token,
+    it is a class: the teacher makes classes, students join with the class's code and own their runs.
     API docs at /docs once it runs."""
 
 
