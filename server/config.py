@@ -99,6 +99,27 @@ class Settings(BaseSettings):
         1 << 20, description="largest request body [bytes]; a larger one is refused with 413 before it is parsed"
     )
 
+    # a student's fair share and the classroom's bounds (class mode, students only; solo and the teacher: none)
+    max_live_runs_per_student: Annotated[int, Field(ge=1, le=256)] = Field(
+        2, description="live runs one student may have at once (queued, running or paused); beyond: 429")
+    max_live_wall_s: Annotated[float, Field(gt=0)] = Field(
+        1800.0, description="a student's live run's wall-clock life, duration / realtime_factor [s]; a run or a "
+        "change of pace beyond it: 422")
+    idle_end_s: Annotated[float, Field(gt=0)] = Field(
+        600.0, description="a student's live run paused by them, or with no stream watching it, this long [s] is "
+        "ended (stopped); a pause by the teacher is not idleness")
+    idle_check_s: Annotated[float, Field(gt=0, le=3600)] = Field(
+        5.0, description="how often the idle live runs are looked for [s]: one ends at most this long after "
+        "idle_end_s")
+    max_sweeps_per_student: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        1, description="sweeps one student may have queued or running; beyond: 429")
+    max_student_sweep_runs: Annotated[int, Field(ge=1)] = Field(
+        10_000, description="runs in one sweep of a student (10,000 of the demo: about 66 s of CPU, a minute on the "
+        "one sweep process of a 2-core server); beyond: 422")
+    max_student_lane_samples: Annotated[int, Field(ge=1)] = Field(
+        400_000, description="lanes x samples of one run of a student (the demo's 3 lanes for 120 s at 1 kHz is "
+        "360,000; its file about 150 bytes and its recording about 260 bytes per lane-sample); beyond: 422")
+
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
     ws_compression: bool = Field(
         False, description="permessage-deflate on streams: about half the bytes for several times the CPU per frame"
@@ -187,4 +208,9 @@ class Settings(BaseSettings):
             "max_queued_sweeps": self.max_queued_sweeps, "max_axis_values": self.max_axis_values,
             "max_sweep_fields": self.max_sweep_fields, "max_events": self.max_events,
             "max_body_bytes": self.max_body_bytes,
+            # a student's share (class mode): the dashboard says them before a request is refused
+            "max_live_runs_per_student": self.max_live_runs_per_student, "max_live_wall_s": self.max_live_wall_s,
+            "idle_end_s": self.idle_end_s, "max_sweeps_per_student": self.max_sweeps_per_student,
+            "max_student_sweep_runs": self.max_student_sweep_runs,
+            "max_student_lane_samples": self.max_student_lane_samples,
         }

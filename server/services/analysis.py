@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import math
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
+from server.errors import Conflict
 from server.models import AnalysisOut, AnalysisRequest, ObservedRun
 from server.services import presets
 from sim_core.analysis import (
@@ -81,3 +84,58 @@ def analyze(req: AnalysisRequest, limits: sim_core.Limits) -> AnalysisOut:
     sc = presets.requested(req.preset, req.scenario, req.overrides, limits)
     a = analyze_loops(sc, req.omega, req.inputs or INPUTS, req.outputs or OUTPUTS, req.q_rest)
     return AnalysisOut.model_validate(to_data(a, verdicts(a, req.observed or {})))
+
+
+T = TypeVar("T")
+SUPERSEDED = ("superseded by a newer analysis of yours: a student has one analysis computed at a time, and of "
+              "those sent meanwhile only the newest waits for it")
+
+
+@dataclass(eq=False)
+class _Client:
+    waiter: asyncio.Future[None] | None = None  # the one request waiting for this client's analysis to end
+
+
+class OneInFlight:
+    """At most one analysis computing per client (a student, in class mode) and one waiting for it: a newer
+    request supersedes the one waiting, which is answered 409 (``SUPERSEDED``). A computation in a thread cannot
+    be interrupted, so the newest waits for it, once, and then computes. On the event loop only."""
+
+    def __init__(self) -> None:
+        self._busy: dict[str, _Client] = {}  # key -> the client whose analysis is computing
+
+    def waiting(self, key: str) -> bool:
+        client = self._busy.get(key)
+        return client is not None and client.waiter is not None
+
+    async def run(self, key: str, compute: Callable[[], T], offload: Callable[[Callable[[], T]], Any]) -> T:
+        """``compute`` (through ``offload``, e.g. to a thread) once this client's turn comes; Conflict if a newer
+        request of the same client supersedes this one while it waits."""
+        client = self._busy.get(key)
+        if client is None:
+            client = self._busy[key] = _Client()
+        else:
+            if client.waiter is not None and not client.waiter.done():
+                client.waiter.set_exception(Conflict(SUPERSEDED))
+            turn: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+            client.waiter = turn
+            try:
+                await turn  # its result: this request's turn (handed over by the one computing, see _done)
+            except asyncio.CancelledError:
+                if client.waiter is turn:
+                    client.waiter = None
+                if turn.done() and not turn.cancelled() and turn.exception() is None:
+                    self._done(key, client)  # it had been handed the turn: hand it on
+                raise
+        try:
+            result: T = await offload(compute)
+            return result
+        finally:
+            self._done(key, client)
+
+    def _done(self, key: str, client: _Client) -> None:
+        waiter, client.waiter = client.waiter, None
+        if waiter is not None and not waiter.done():
+            waiter.set_result(None)  # the slot goes straight to it: no request in between can take it
+        else:
+            self._busy.pop(key, None)

@@ -59,15 +59,15 @@ async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> RunOu
 
 
 @router.post("/{run_id}/pause", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
-async def pause_run(run_id: RunId, manager: ManagerDep) -> RunOut:
-    """Pause a live run."""
-    return await manager.set_paused(run_id, paused=True)
+async def pause_run(run_id: RunId, manager: ManagerDep, caller: CallerDep) -> RunOut:
+    """Pause a live run (a student's, paused by the teacher, waits for them: it is not idle)."""
+    return await manager.set_paused(run_id, paused=True, caller=caller)
 
 
 @router.post("/{run_id}/resume", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
-async def resume_run(run_id: RunId, manager: ManagerDep) -> RunOut:
+async def resume_run(run_id: RunId, manager: ManagerDep, caller: CallerDep) -> RunOut:
     """Resume a paused live run."""
-    return await manager.set_paused(run_id, paused=False)
+    return await manager.set_paused(run_id, paused=False, caller=caller)
 
 
 @router.post("/{run_id}/stop", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)

@@ -13,9 +13,11 @@ import itertools
 from collections.abc import Callable
 
 import sim_core
+from server.access import SOLO, Caller
 from server.errors import Conflict
 from server.models import RunOut, RunPatch
 from server.services.runs.active import ActiveRun
+from server.services.runs.share import check_lane_samples, check_wall, is_student
 from server.services.runs.views import Views
 from server.workers.protocol import Change, Event, JobCommand, Patch, Pause, Rate, Reply, Resume, Stop
 from sim_core.run import retuned
@@ -63,8 +65,11 @@ class Commands(Views):
         """A change to a live run whose worker does not have its job yet: checked (``retuned``), kept with the
         job, applied by the worker before the first sample."""
         event: Event | None = None
+        change = None
         if patch.overrides:
             change = Change(dict(patch.overrides), retuned(run.scenario, patch.overrides, self.settings.limits))
+        self._check_share(run, change, patch.realtime_factor)
+        if change is not None:
             run.scenario = change.scenario
             event = {"t": 0.0, "sample": 0, "overrides": dict(change.overrides)}
             run.changes.append(change)
@@ -98,6 +103,7 @@ class Commands(Views):
         change = None
         if patch.overrides:  # checked before anything is sent: a refused change leaves the pace as it was too
             change = Change(dict(patch.overrides), retuned(run.scenario, patch.overrides, self.settings.limits))
+        self._check_share(run, change, patch.realtime_factor)
         if patch.realtime_factor is not None:
             rate = patch.realtime_factor
             await self._command(run, lambda req: Rate(req, rate))
@@ -113,17 +119,34 @@ class Commands(Views):
             self._record_event(run, event)
         return self.view(run, event=event)
 
+    def _check_share(self, run: ActiveRun, change: Change | None, realtime_factor: float | None) -> None:
+        """A change to a student's run is held to the bounds of a new one: its lanes x samples (a longer
+        duration), and the wall-clock life it has left at its pace (a longer duration or a slower pace)."""
+        if not is_student(run.owner) or (change is None and realtime_factor is None):
+            return
+        scenario = run.scenario if change is None else change.scenario
+        if change is not None:
+            check_lane_samples(scenario, self.settings, "change")
+        rate = realtime_factor if realtime_factor is not None else run.realtime_factor
+        if rate is not None:
+            check_wall(scenario.duration, run.t, rate, self.settings, "change")
+
+    def _on_pause(self, run: ActiveRun, caller: Caller, paused: bool) -> None:
+        """(Who paused a run, for the idle rule: ``IdleEnd``.)"""
+
     def _record_event(self, run: ActiveRun, event: Event) -> None:
         run.events.append(dict(event))
         run.publisher.event(dict(event))
         run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)
         self._persist_soon(run)
 
-    async def set_paused(self, run_id: str, paused: bool) -> RunOut:
-        """Pause a live run where it is, or resume a paused one from there."""
+    async def set_paused(self, run_id: str, paused: bool, caller: Caller = SOLO) -> RunOut:
+        """Pause a live run where it is, or resume a paused one from there (``caller``: who did, for the idle
+        rule of a student's run)."""
         run = self._live(run_id, "pause" if paused else "resume")
         await self._command(run, Pause if paused else Resume)
         if not run.finished_state:
+            self._on_pause(run, caller, paused)
             run.status = "paused" if paused else "running"
             self._persist(run, status=run.status)
             run.publisher.changed(run.buffer.n, run.t, run.status, run.lanes)

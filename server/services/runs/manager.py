@@ -26,14 +26,15 @@ from server.models import RunCreate, RunOut
 from server.services import presets
 from server.services.frame_publisher import Publisher
 from server.services.runs.active import ActiveRun, now
-from server.services.runs.commands import Commands
+from server.services.runs.idle import IdleEnd
 from server.services.runs.persistence import lower_priority
+from server.services.runs.share import check_lane_samples, check_live_count, check_wall
 from server.services.signal_buffer import SignalBuffer
 from server.store import RunRow, RunStore
 from server.workers.pool import BatchPool, WorkerHandle
 
 
-class RunManager(Commands):
+class RunManager(IdleEnd):
     """Every run of this server: the active ones in memory, all of them in the store."""
 
     def __init__(self, settings: Settings, store: RunStore) -> None:
@@ -51,6 +52,7 @@ class RunManager(Commands):
         # live workers (32 runs stopped at once are seconds of Parquet encoding, during which the others fell
         # behind their pace)
         self._background = ThreadPoolExecutor(1, thread_name_prefix="pm1r-save", initializer=lower_priority)
+        self._idle_init()
 
     async def start(self) -> None:
         self.loop = asyncio.get_running_loop()
@@ -58,6 +60,7 @@ class RunManager(Commands):
         if self.settings.warm_workers:  # else they start with the first run of their kind
             self.pool.ensure_started()
             self._balance_live()
+        self._idle_start()
 
     async def create(self, req: RunCreate, caller: Caller = SOLO) -> RunOut:
         s = self.settings
@@ -70,6 +73,14 @@ class RunManager(Commands):
             raise Conflict("the server is shutting down")
         if req.mode == "live":
             self._check_rate(req.realtime_factor)
+        if caller.limited:  # a student's share: the bounds first (never accepted), then what is in use now
+            if req.mode == "live":
+                check_wall(scenario.duration, 0.0, req.realtime_factor, s, "run")
+            check_lane_samples(scenario, s, "run")
+            if req.mode == "live":
+                assert caller.owner is not None
+                check_live_count(self.active.values(), caller.owner, s)
+        if req.mode == "live":
             live = sum(1 for r in self.active.values() if r.mode == "live" and not r.finished_state)
             if live >= s.max_live_runs:
                 raise LimitReached(f"limit max_live_runs = {s.max_live_runs}: {live} live runs are active; stop "
@@ -89,6 +100,7 @@ class RunManager(Commands):
         )
         self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
         self.active[run_id] = run
+        self._track_idle(run)
         if req.mode == "live":
             self._start_live(run)
         else:
@@ -114,6 +126,7 @@ class RunManager(Commands):
         """Mark every active run interrupted and save what it recorded; then stop every worker."""
         self.closing = True
         self.pool.closing = True
+        self._idle_stop()
         for run in list(self.active.values()):
             if not run.finished_state:
                 self._finish(run, "interrupted", f"the server stopped while the run was {run.status}")

@@ -2,8 +2,11 @@
 from a thread so the event loop never waits, follows its progress, and keeps every sweep in the store (the
 index row and, once completed, its table as Parquet).
 
-Sweeps run one at a time, each on all the backend's workers; the local processes run at a lower priority
-(``sweep_nice``) than the live runs, which must keep their pace.
+Sweeps run one at a time, each on all the backend's workers, served fairly across owners (``turns``): a sweep
+gives the turn up between two chunks to another owner's who has used less, so that a small sweep is not stuck
+behind a classmate's large one. The local processes run at a lower priority (``sweep_nice``) than the live runs,
+which must keep their pace. A student (class mode) has a share: ``max_sweeps_per_student`` queued or running
+(429 beyond) of at most ``max_student_sweep_runs`` runs each (422 beyond).
 """
 
 from __future__ import annotations
@@ -12,17 +15,19 @@ import asyncio
 import secrets
 import time
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
 import sim_core
 from server.access import SOLO, Caller
 from server.config import Settings
-from server.errors import Conflict, LimitReached, NotFound
+from server.errors import Conflict, LimitReached, NotFound, OutOfBounds
 from server.models import SweepCreate
 from server.services.runs import now
 from server.services.sweeps.specs import build, check_id, check_size, spec_data
 from server.services.sweeps.tables import encoded, result_of, sent_pieces
+from server.services.sweeps.turns import Turns
 from server.services.sweeps.views import grid_view, sweep_view
 from server.store import SWEEP_ACTIVE, SWEEP_FINISHED, SweepRow, SweepStore
 from server.workers.sweep_backends import (
@@ -52,6 +57,10 @@ class ActiveSweep:
     last_write: float = 0.0
     ended: asyncio.Event = field(default_factory=asyncio.Event)
 
+    @property
+    def owner_key(self) -> str:
+        return self.row.owner or "solo"
+
 
 class SweepManager:
     """Every sweep of this server: those queued or running in memory, all of them in the store."""
@@ -64,16 +73,24 @@ class SweepManager:
         self.inline = InProcess()  # small sweeps: no pool to start for them
         self.active: dict[str, ActiveSweep] = {}
         self._tasks: set[asyncio.Task[None]] = set()
-        self._slot = asyncio.Lock()  # one sweep at a time: each takes every worker
+        self.turns = Turns()  # one sweep at a time (each takes every worker), fairly across owners
+        # a thread per sweep begun: one that gave its turn up waits in its thread, so these are not the loop's
+        # few default threads (sweeps waiting there would starve every other to_thread, or each other)
+        self._threads = ThreadPoolExecutor(settings.max_queued_sweeps, thread_name_prefix="pm1r-sweep")
         self._building = asyncio.Lock()
         self.closing = False
         self.owner_name: Callable[[str | None], str | None] = lambda owner: owner  # (the roster's, in an app)
 
     # ------------------------------------------------------------------------------------------ create
 
-    def check_size(self, req: SweepCreate) -> None:
-        """Refuse a sweep over the limits from its specification alone (``specs.check_size``)."""
-        check_size(req, self.settings)
+    def check_size(self, req: SweepCreate, caller: Caller = SOLO) -> None:
+        """Refuse a sweep over the limits from its specification alone (``specs.check_size``), and a student's
+        beyond ``max_student_sweep_runs``."""
+        n_runs = check_size(req, self.settings)
+        limit = self.settings.max_student_sweep_runs
+        if caller.limited and n_runs > limit:
+            raise OutOfBounds(f"runs = {n_runs}: allowed <= {limit} in a student's sweep (max_student_sweep_runs, "
+                              "PM1R_MAX_STUDENT_SWEEP_RUNS): fewer axis values or Monte Carlo samples")
 
     def _build(self, req: SweepCreate) -> tuple[Sweep, str | None]:
         """(In a thread: every axis value is validated on its own, a quarter of a millisecond each.)"""
@@ -83,20 +100,27 @@ class SweepManager:
         row.spec = spec_data(sweep, preset, overrides)
         self.store.insert(row)
 
-    def _check_room(self) -> None:
+    def _check_room(self, caller: Caller) -> None:
         if self.closing:
             raise Conflict("the server is shutting down")
+        s = self.settings
+        if caller.limited:
+            mine = sum(1 for job in self.active.values() if job.row.owner == caller.owner)
+            if mine >= s.max_sweeps_per_student:
+                raise LimitReached(f"sweeps per student: max_sweeps_per_student = {s.max_sweeps_per_student} "
+                                   f"(PM1R_MAX_SWEEPS_PER_STUDENT); you have {mine} queued or running: wait for it "
+                                   "to end, or cancel it (POST /api/sweeps/{id}/cancel)")
         waiting = len(self.active)
-        if waiting >= self.settings.max_queued_sweeps:
-            raise LimitReached(f"limit max_queued_sweeps = {self.settings.max_queued_sweeps}: {waiting} sweeps are "
+        if waiting >= s.max_queued_sweeps:
+            raise LimitReached(f"limit max_queued_sweeps = {s.max_queued_sweeps}: {waiting} sweeps are "
                                "queued or running; cancel one, or raise PM1R_MAX_QUEUED_SWEEPS")
 
     async def create(self, req: SweepCreate, caller: Caller = SOLO) -> dict[str, Any]:
-        self._check_room()
-        self.check_size(req)
+        self._check_room(caller)
+        self.check_size(req, caller)
         async with self._building:  # one sweep is built and saved at a time, off the loop
             sweep, preset = await asyncio.to_thread(self._build, req)
-            self._check_room()  # (it may have changed while this one was built)
+            self._check_room(caller)  # (it may have changed while this one was built)
             row = SweepRow(id=secrets.token_hex(8), created=now(), status="queued", spec={}, total=sweep.n_runs,
                            backend=self._backend(sweep).describe(), owner=caller.owner)
             # its spec holds every axis value (up to max_axis_values) and the scenario: made and saved as JSON
@@ -112,12 +136,15 @@ class SweepManager:
     # --------------------------------------------------------------------------------------------- run
 
     def _progress(self, job: ActiveSweep, done: int, total: int) -> None:
-        """Called by the backend (in its thread) after each chunk."""
+        """Called by the backend (in its thread) after each chunk: the progress, and the turn given up if
+        another owner's sweep is owed it (this thread then waits for it to come back)."""
         job.row.done = done
         t = time.monotonic()
         if t - job.last_write > PROGRESS_WRITE_S or done >= total:
             job.last_write = t
             self.store.update(job.id, done=done)
+        if done < total:
+            self.turns.between_chunks(job.id, lambda: job.control.cancelled)
 
     def _backend(self, sweep: Sweep) -> Backend:
         small = runs_inline(sweep, self.settings.sweep_inline_samples)
@@ -132,15 +159,19 @@ class SweepManager:
     async def _run(self, job: ActiveSweep) -> None:
         row = job.row
         try:
-            async with self._slot:
+            if not await self.turns.acquire(job.id, job.owner_key):
+                return  # cancelled while it waited
+            try:
                 if row.status != "queued":
                     return
                 row.status, row.started = "running", now()
                 self.store.update(job.id, status=row.status, started=row.started)
                 job.t0 = time.monotonic()
+                # a sweep that gives its turn up and waits for it wakes when it is cancelled
+                job.control.on_cancel(lambda: self.turns.withdraw(job.id))
                 try:
-                    result = await asyncio.to_thread(
-                        self._backend(job.sweep).run, job.sweep, self._chunk(job.sweep.n_runs),
+                    result = await asyncio.get_running_loop().run_in_executor(
+                        self._threads, self._backend(job.sweep).run, job.sweep, self._chunk(job.sweep.n_runs),
                         lambda done, total: self._progress(job, done, total), job.control)
                 except SweepCancelled as cut:
                     await self._keep_partial(job, cut.partial)
@@ -162,6 +193,8 @@ class SweepManager:
                     message = (f"{len(result.invalid)} run(s) had an invalid scenario and were not simulated "
                                f"(status 'invalid'); first, run {first}: {why}")
                 self._end(job, "completed", message)
+            finally:
+                self.turns.release(job.id)
         except Exception as exc:  # a bug must fail the sweep, never leave it running forever
             self._end(job, "failed", f"{type(exc).__name__}: {exc}")
         finally:
@@ -292,6 +325,7 @@ class SweepManager:
             raise Conflict(f"sweep {sweep_id} is {row.status}: it has already ended")
         if row.status == "queued":
             self._end(job, "cancelled", "cancelled before it started")
+            self.turns.withdraw(sweep_id)
         else:
             await asyncio.to_thread(job.control.cancel)  # (a Dask backend's hook waits for its client)
             try:
@@ -312,10 +346,12 @@ class SweepManager:
         for job in list(self.active.values()):
             if job.row.status == "queued":
                 self._end(job, "interrupted", "the server stopped before the sweep started")
+                self.turns.withdraw(job.id)
             await asyncio.to_thread(job.control.cancel)
         if self._tasks:
             await asyncio.wait(list(self._tasks), timeout=30)
         await asyncio.to_thread(self.backend.close)
+        self._threads.shutdown(wait=False)
 
 
 __all__ = ["SweepManager"]

@@ -81,10 +81,10 @@ def sweep_from_spec(spec: dict[str, Any]) -> Sweep:
     )
 
 
-def check_size(req: SweepCreate, s: Settings) -> None:
+def check_size(req: SweepCreate, s: Settings) -> int:
     """Refuse a sweep over the limits from its specification alone, before any axis or draw is built: the
     fields, the runs (each axis's count times the samples) and the axis values (each is validated on its
-    own when the sweep is built)."""
+    own when the sweep is built). Gives the runs counted."""
     n_mc = _mc_fields(req.monte_carlo)
     fields = len(req.axes) + n_mc
     if fields > s.max_sweep_fields:
@@ -92,14 +92,15 @@ def check_size(req: SweepCreate, s: Settings) -> None:
             f"axes, monte_carlo: {fields} fields ({len(req.axes)} axes, {n_mc} Monte Carlo); allowed <= "
             f"{s.max_sweep_fields} (server limit max_sweep_fields, PM1R_MAX_SWEEP_FIELDS)")
     sizes = [_axis_size(item) for item in req.axes]
-    count_runs([n for _, n in sizes], samples_for(req.samples, n_mc), s.max_sweep_runs,
-               "server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS")
+    n_runs = count_runs([n for _, n in sizes], samples_for(req.samples, n_mc), s.max_sweep_runs,
+                        "server limit max_sweep_runs, PM1R_MAX_SWEEP_RUNS")
     values = sum(n for _, n in sizes)
     if values > s.max_axis_values:
         each = ", ".join(f"{path} {n}" for path, n in sizes)
         raise sim_core.ScenarioError(
             f"axes: {values} values ({each}): allowed <= {s.max_axis_values} over all the axes of a sweep "
             "(server limit max_axis_values, PM1R_MAX_AXIS_VALUES)")
+    return n_runs
 
 
 def build(req: SweepCreate, s: Settings) -> tuple[Sweep, str | None]:
