@@ -114,6 +114,7 @@ def test_idle_live_runs_of_students_end_and_a_teachers_pause_is_not_idleness(
                 until_status(client, held, ("running",), headers=ada)
                 r = client.post(f"/api/runs/{held}/pause", headers=TEACHER)
                 assert r.status_code == 200 and r.json()["status"] == "paused", r.text
+                read_until_paused(ws)
             ended = until_status(client, unwatched, ("stopped",), headers=ada)
             assert "ended after 1 s unwatched (idle_end_s = 1 s, PM1R_IDLE_END_S)" in ended["message"]
 
@@ -133,6 +134,12 @@ def test_idle_live_runs_of_students_end_and_a_teachers_pause_is_not_idleness(
             assert "unwatched" in ended["message"]
         finally:
             stop_all(client)
+
+
+def read_until_paused(ws: Any) -> None:
+    """Read the stream up to its frame saying ``paused``: then nothing is on its way when the test closes it."""
+    while ws.receive_json().get("status") != "paused":
+        pass
 
 
 def sweep_body(runs: int, duration: float = 1.0, preset: str = "C1") -> dict[str, Any]:

@@ -45,6 +45,9 @@ from sim_core.sweep import Sweep, SweepResult
 
 PROGRESS_WRITE_S = 2.0  # how often a running sweep's progress is written to the index
 CANCEL_WAIT_S = 10.0
+# class mode: at most this many lane-samples in one chunk (about 100 runs of the demo, well under a second of one
+# core), so that another owner's sweep waits for its turn no longer than that
+CLASS_CHUNK_LANE_SAMPLES = 5_000_000
 
 
 @dataclass
@@ -150,11 +153,15 @@ class SweepManager:
         small = runs_inline(sweep, self.settings.sweep_inline_samples)
         return self.inline if small and not self.settings.dask_address else self.backend
 
-    def _chunk(self, n_runs: int) -> int | None:
+    def _chunk(self, sweep: Sweep) -> int | None:
         if self.settings.dask_address:
             return None  # the backend sizes chunks by the cluster's threads
         # small chunks: progress moves often, and a cancel waits for about two chunks per process
-        return auto_chunk(n_runs, self.settings.sweep_workers, self.settings.sweep_chunk, per_worker=16)
+        chunk = auto_chunk(sweep.n_runs, self.settings.sweep_workers, self.settings.sweep_chunk, per_worker=16)
+        if self.settings.class_mode:  # a sweep gives its turn up between chunks: each a fraction of a second
+            per_run = max(1, sweep.base.n_samples * len(sweep.base.lanes))
+            chunk = max(1, min(chunk, CLASS_CHUNK_LANE_SAMPLES // per_run))
+        return chunk
 
     async def _run(self, job: ActiveSweep) -> None:
         row = job.row
@@ -171,7 +178,7 @@ class SweepManager:
                 job.control.on_cancel(lambda: self.turns.withdraw(job.id))
                 try:
                     result = await asyncio.get_running_loop().run_in_executor(
-                        self._threads, self._backend(job.sweep).run, job.sweep, self._chunk(job.sweep.n_runs),
+                        self._threads, self._backend(job.sweep).run, job.sweep, self._chunk(job.sweep),
                         lambda done, total: self._progress(job, done, total), job.control)
                 except SweepCancelled as cut:
                     await self._keep_partial(job, cut.partial)
