@@ -126,10 +126,10 @@ class Commands(Views):
             return
         scenario = run.scenario if change is None else change.scenario
         if change is not None:
-            check_lane_samples(scenario, self.settings, "change")
+            check_lane_samples(scenario, self.settings, change=True)
         rate = realtime_factor if realtime_factor is not None else run.realtime_factor
         if rate is not None:
-            check_wall(scenario.duration, run.t, rate, self.settings, "change")
+            check_wall(scenario.duration, run.t, rate, self.settings, change=True)
 
     def _on_pause(self, run: ActiveRun, caller: Caller, paused: bool) -> None:
         """(Who paused a run, for the idle rule: ``IdleEnd``.)"""

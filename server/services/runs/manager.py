@@ -75,8 +75,8 @@ class RunManager(IdleEnd):
             self._check_rate(req.realtime_factor)
         if caller.limited:  # a student's share: the bounds first (never accepted), then what is in use now
             if req.mode == "live":
-                check_wall(scenario.duration, 0.0, req.realtime_factor, s, "run")
-            check_lane_samples(scenario, s, "run")
+                check_wall(scenario.duration, 0.0, req.realtime_factor, s)
+            check_lane_samples(scenario, s)
             if req.mode == "live":
                 assert caller.owner is not None
                 check_live_count(self.active.values(), caller.owner, s)

@@ -39,26 +39,29 @@ def check_live_count(runs: Iterable[ActiveRun], owner: str, s: Settings) -> None
             "them (POST /api/runs/{id}/stop), then start this one")
 
 
-def check_wall(duration: float, t: float, realtime_factor: float, s: Settings, what: str) -> None:
-    """422 when a live run's life left, ``(duration - t) / realtime_factor``, is beyond ``max_live_wall_s``."""
+def check_wall(duration: float, t: float, realtime_factor: float, s: Settings, change: bool = False) -> None:
+    """422 when a live run's life left, ``(duration - t) / realtime_factor``, is beyond ``max_live_wall_s``
+    (``change``: the run's life after a PATCH)."""
     wall = max(0.0, duration - t) / realtime_factor
     if wall > s.max_live_wall_s:
         left = f"(duration - t) / realtime_factor = ({duration:g} - {t:g}) s" if t else f"duration / " \
             f"realtime_factor = {duration:g} s"
+        after = "after this change, " if change else ""
         raise OutOfBounds(
-            f"{what}: {left} / {realtime_factor:g} = {wall:.6g} s ({span(wall)}) of wall clock; allowed <= "
+            f"{after}{left} / {realtime_factor:g} = {wall:.6g} s ({span(wall)}) of wall clock; allowed <= "
             f"{s.max_live_wall_s:g} s ({span(s.max_live_wall_s)}) for a student's live run (max_live_wall_s, "
             "PM1R_MAX_LIVE_WALL_S): shorten the duration or raise the realtime_factor")
 
 
-def check_lane_samples(scenario: sim_core.Scenario, s: Settings, what: str) -> None:
+def check_lane_samples(scenario: sim_core.Scenario, s: Settings, change: bool = False) -> None:
     """422 when a run's lanes x samples (every sample of every lane kept, saved and recorded) is beyond
-    ``max_student_lane_samples``."""
+    ``max_student_lane_samples`` (``change``: the run's after a PATCH)."""
     lanes, samples = len(scenario.lanes), scenario.n_samples
     if lanes * samples > s.max_student_lane_samples:
+        after = "after this change, " if change else ""
         raise OutOfBounds(
-            f"{what}: lanes x samples = {lanes} x {samples} (duration {scenario.duration:g} s / ts "
-            f"{scenario.ts:g} s) = {lanes * samples}; allowed <= {s.max_student_lane_samples} for a student's run "
+            f"{after}lanes x samples = {lanes} x {samples} (duration {scenario.duration:g} s / ts {scenario.ts:g} s)"
+            f" = {lanes * samples}; allowed <= {s.max_student_lane_samples} for a student's run "
             "(max_student_lane_samples, PM1R_MAX_STUDENT_LANE_SAMPLES): shorten the duration, raise ts or keep "
             "fewer lanes")
 
