@@ -51,8 +51,8 @@ class IdleEnd(Commands):
             self.paused_by[run.id] = caller.owner
             if caller.owner == TEACHER_OWNER:
                 self.idle_since.pop(run.id, None)
-            else:  # from the pause, even if a stream watches it
-                self.idle_since[run.id] = self.loop.time()
+            else:  # from the pause, even if a stream watches it (or from earlier, if no stream did)
+                self.idle_since.setdefault(run.id, self.loop.time())
         else:
             self.paused_by.pop(run.id, None)
             self.idle_since.pop(run.id, None)  # (unwatched: the next pass starts its clock)
