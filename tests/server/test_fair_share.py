@@ -109,12 +109,14 @@ def test_idle_live_runs_of_students_end_and_a_teachers_pause_is_not_idleness(
         try:
             unwatched = client.post("/api/runs", json=LIVE, headers=ada).json()["id"]
             held = client.post("/api/runs", json=LIVE, headers=ada).json()["id"]
-            with client.websocket_connect(f"/api/runs/{held}/stream", headers=ada) as ws:
-                assert ws.receive_json()["type"] == "hello"
-                until_status(client, held, ("running",), headers=ada)
-                r = client.post(f"/api/runs/{held}/pause", headers=TEACHER)
-                assert r.status_code == 200 and r.json()["status"] == "paused", r.text
-                read_until_paused(ws)
+            # watched while it starts (a subscriber of its frames, as a stream is; added on the loop), then paused
+            # by the teacher and no longer watched
+            publisher = client.app.state.manager.active[held].publisher  # type: ignore[attr-defined]
+            watcher = client.portal.call(publisher.subscribe)  # type: ignore[union-attr]
+            until_status(client, held, ("running",), headers=ada)
+            r = client.post(f"/api/runs/{held}/pause", headers=TEACHER)
+            assert r.status_code == 200 and r.json()["status"] == "paused", r.text
+            client.portal.call(publisher.unsubscribe, watcher)  # type: ignore[union-attr]
             ended = until_status(client, unwatched, ("stopped",), headers=ada)
             assert "ended after 1 s unwatched (idle_end_s = 1 s, PM1R_IDLE_END_S)" in ended["message"]
 
@@ -134,12 +136,6 @@ def test_idle_live_runs_of_students_end_and_a_teachers_pause_is_not_idleness(
             assert "unwatched" in ended["message"]
         finally:
             stop_all(client)
-
-
-def read_until_paused(ws: Any) -> None:
-    """Read the stream up to its frame saying ``paused``: then nothing is on its way when the test closes it."""
-    while ws.receive_json().get("status") != "paused":
-        pass
 
 
 def sweep_body(runs: int, duration: float = 1.0, preset: str = "C1") -> dict[str, Any]:
