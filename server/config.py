@@ -117,8 +117,13 @@ class Settings(BaseSettings):
         10_000, description="runs in one sweep of a student (10,000 of the demo: about 66 s of CPU, a minute on the "
         "one sweep process of a 2-core server); beyond: 422")
     max_student_lane_samples: Annotated[int, Field(ge=1)] = Field(
-        400_000, description="lanes x samples of one run of a student (the demo's 3 lanes for 120 s at 1 kHz is "
-        "360,000; its file about 150 bytes and its recording about 260 bytes per lane-sample); beyond: 422")
+        400_000, description="lanes x samples of one batch run of a student (the demo's 3 lanes for 120 s at 1 kHz "
+        "is 360,000; held whole in its worker's memory, about 140 bytes per lane-sample; its file about 150 bytes "
+        "and its recording about 260 bytes per lane-sample); beyond: 422")
+    max_student_live_lane_samples: Annotated[int, Field(ge=1)] = Field(
+        6_000_000, description="lanes x samples of one live run of a student (in memory only a window; on disk "
+        "about 410 bytes per lane-sample, file and recording: 2.5 GB at most; the demo's 3 lanes at max_samples "
+        "are 3,000,000); beyond: 422")
 
     frame_rate: Annotated[float, Field(gt=0, le=120)] = Field(30.0, description="stream frames per second")
     ws_compression: bool = Field(
@@ -213,4 +218,5 @@ class Settings(BaseSettings):
             "idle_end_s": self.idle_end_s, "max_sweeps_per_student": self.max_sweeps_per_student,
             "max_student_sweep_runs": self.max_student_sweep_runs,
             "max_student_lane_samples": self.max_student_lane_samples,
+            "max_student_live_lane_samples": self.max_student_live_lane_samples,
         }

@@ -47,7 +47,7 @@ def stop_all(client: TestClient, headers: dict[str, str] = TEACHER) -> None:
 
 
 def test_live_runs_per_student_wall_clock_life_and_lane_samples(client_with: ClientWith) -> None:
-    with a_class(client_with) as (client, ada, bo):
+    with a_class(client_with, max_student_live_lane_samples=1_000_000) as (client, ada, bo):
         try:
             runs = [client.post("/api/runs", json=LIVE, headers=ada) for _ in range(2)]
             assert [r.status_code for r in runs] == [201, 201], [r.text for r in runs]
@@ -71,11 +71,11 @@ def test_live_runs_per_student_wall_clock_life_and_lane_samples(client_with: Cli
             slow = client.patch(f"/api/runs/{run_id}", json={"realtime_factor": 0.01}, headers=ada)
             assert slow.status_code == 422 and "PM1R_MAX_LIVE_WALL_S" in slow.json()["detail"]
             assert "/ 0.01 =" in slow.json()["detail"]
-            longer = client.patch(f"/api/runs/{run_id}", json={"overrides": {"duration": 200.0}}, headers=ada)
+            longer = client.patch(f"/api/runs/{run_id}", json={"overrides": {"duration": 400.0}}, headers=ada)
             assert longer.status_code == 422
             detail = longer.json()["detail"]
-            assert "3 x 200000" in detail and "600000" in detail and "400000" in detail
-            assert "PM1R_MAX_STUDENT_LANE_SAMPLES" in detail
+            assert "3 x 400000" in detail and "1200000" in detail and "allowed <= 1000000" in detail
+            assert "live run" in detail and "PM1R_MAX_STUDENT_LIVE_LANE_SAMPLES" in detail
             assert client.get(f"/api/runs/{run_id}", headers=ada).json()["realtime_factor"] == 1.0
             ok = client.patch(f"/api/runs/{run_id}", json={"realtime_factor": 2.0}, headers=ada)
             assert ok.status_code == 200, ok.text

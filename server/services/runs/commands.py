@@ -126,7 +126,7 @@ class Commands(Views):
             return
         scenario = run.scenario if change is None else change.scenario
         if change is not None:
-            check_lane_samples(scenario, self.settings, change=True)
+            check_lane_samples(scenario, self.settings, change=True, live=run.mode == "live")
         rate = realtime_factor if realtime_factor is not None else run.realtime_factor
         if rate is not None:
             check_wall(scenario.duration, run.t, rate, self.settings, change=True)

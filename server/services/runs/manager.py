@@ -76,7 +76,7 @@ class RunManager(IdleEnd):
         if caller.limited:  # a student's share: the bounds first (never accepted), then what is in use now
             if req.mode == "live":
                 check_wall(scenario.duration, 0.0, req.realtime_factor, s)
-            check_lane_samples(scenario, s)
+            check_lane_samples(scenario, s, live=req.mode == "live")
             if req.mode == "live":
                 assert caller.owner is not None
                 check_live_count(self.active.values(), caller.owner, s)

@@ -53,17 +53,20 @@ def check_wall(duration: float, t: float, realtime_factor: float, s: Settings, c
             "PM1R_MAX_LIVE_WALL_S): shorten the duration or raise the realtime_factor")
 
 
-def check_lane_samples(scenario: sim_core.Scenario, s: Settings, change: bool = False) -> None:
-    """422 when a run's lanes x samples (every sample of every lane kept, saved and recorded) is beyond
-    ``max_student_lane_samples`` (``change``: the run's after a PATCH)."""
+def check_lane_samples(scenario: sim_core.Scenario, s: Settings, change: bool = False, live: bool = False) -> None:
+    """422 when a run's lanes x samples (every sample of every lane saved and recorded; a batch run's also held
+    whole in its worker's memory) is beyond ``max_student_lane_samples``, or a live run's beyond
+    ``max_student_live_lane_samples`` (a live run keeps only a window in memory) (``change``: the run's after a
+    PATCH)."""
     lanes, samples = len(scenario.lanes), scenario.n_samples
-    if lanes * samples > s.max_student_lane_samples:
+    bound, name = (s.max_student_live_lane_samples, "max_student_live_lane_samples") if live else \
+        (s.max_student_lane_samples, "max_student_lane_samples")
+    if lanes * samples > bound:
         after = "after this change, " if change else ""
         raise OutOfBounds(
             f"{after}lanes x samples = {lanes} x {samples} (duration {scenario.duration:g} s / ts {scenario.ts:g} s)"
-            f" = {lanes * samples}; allowed <= {s.max_student_lane_samples} for a student's run "
-            "(max_student_lane_samples, PM1R_MAX_STUDENT_LANE_SAMPLES): shorten the duration, raise ts or keep "
-            "fewer lanes")
+            f" = {lanes * samples}; allowed <= {bound} for a student's {'live' if live else 'batch'} run "
+            f"({name}, PM1R_{name.upper()}): shorten the duration, raise ts or keep fewer lanes")
 
 
 __all__ = ["check_lane_samples", "check_live_count", "check_wall", "is_student", "span"]
