@@ -81,7 +81,16 @@ class Settings(BaseSettings):
     max_lanes: Annotated[int, Field(ge=1, le=64)] = Field(8, description="lanes per run")
     max_duration: Annotated[float, Field(gt=0)] = Field(3600.0, description="simulated horizon per run [s]")
     max_samples: Annotated[int, Field(ge=1)] = Field(
-        1_000_000, description="samples per run (a running run's signals are kept in memory)"
+        1_000_000, description="samples per run"
+    )
+    # memory: a running run keeps its latest samples in memory, older ones are read back from disk; exports
+    # stream from the run's file, a bounded number at a time
+    live_window_mb: Annotated[float, Field(ge=1, le=100_000)] = Field(
+        32.0, description="megabytes of a running run's latest samples kept in memory (what streams and late "
+        "joiners read); older ones are read back from its checkpoint parts on disk (docs/limits.md)"
+    )
+    max_concurrent_exports: Annotated[int, Field(ge=1, le=1000)] = Field(
+        4, description="signal exports (GET /api/runs/{id}/signals) sent at once; beyond: 429"
     )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
     max_events: Annotated[int, Field(ge=1, le=1_000_000)] = Field(

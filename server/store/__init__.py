@@ -17,6 +17,7 @@ from server.store.files import (
     COLUMNS,
     RUN_ID,
     LaneSignals,
+    arrow_piece,
     arrow_table,
     check_data_dir,
     tidy_columns,
@@ -27,4 +28,4 @@ from server.store.sweeps import SWEEP_ACTIVE, SWEEP_FINISHED, SWEEP_STATUSES, Sw
 
 __all__ = ["ACTIVE", "COLUMNS", "FINISHED", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED", "SWEEP_STATUSES",
            "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store", "SweepRow", "SweepStore",
-           "arrow_table", "check_data_dir", "tidy_columns", "write_then_rename"]
+           "arrow_piece", "arrow_table", "check_data_dir", "tidy_columns", "write_then_rename"]

@@ -59,6 +59,15 @@ def arrow_table(signals: LaneSignals) -> Any:
     return pa.table({"lane": lane, **cols})
 
 
+def arrow_piece(lane: str, sig: dict[str, NDArray[np.float64]]) -> Any:
+    """Some samples of one lane as a pyarrow Table of ``arrow_table``'s columns (a piece of a run's file)."""
+    import pyarrow as pa
+
+    n = len(sig["t"])
+    lane_col = pa.DictionaryArray.from_arrays(pa.array(np.zeros(n, np.int32)), pa.array([lane], pa.string()))
+    return pa.table({"lane": lane_col.cast(pa.string()), **{key: sig[key] for key in sim_core.SIGNALS}})
+
+
 def write_then_rename(path: Path, tmp: Path, write: Callable[[Path], T]) -> T:
     """``write(tmp)``, then ``tmp`` renamed to ``path``, so that ``path`` is only ever whole: an error (or a
     Ctrl-C) in between removes ``tmp`` and leaves ``path`` as it was. Returns what ``write`` returned."""

@@ -8,7 +8,7 @@ import contextlib
 import json
 import os
 import sqlite3
-from collections.abc import Container, Mapping, Sequence
+from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from dataclasses import fields as dataclass_fields
 from pathlib import Path
@@ -19,11 +19,21 @@ from numpy.typing import NDArray
 
 import sim_core
 from server.store.database import Database
-from server.store.files import RUN_ID, SIGNAL_FILE, TEMP_FILE, LaneSignals, arrow_table, write_then_rename
+from server.store.files import (
+    RUN_ID,
+    SIGNAL_FILE,
+    TEMP_FILE,
+    LaneSignals,
+    arrow_piece,
+    arrow_table,
+    write_then_rename,
+)
 
 ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 STATUSES = (*ACTIVE, *FINISHED)
+Piece = tuple[str, dict[str, NDArray[np.float64]]]  # a lane's next samples: its name, its signals by name
+ROW_GROUP = 65_536  # rows per row group of a run's file written piece by piece (10 MB of samples held, at most)
 
 
 @dataclass(kw_only=True)
@@ -97,22 +107,26 @@ class RunStore:
             parts = self.parts(run_id)
             row = self.get(run_id)
             if parts and row is not None and row.signals is None:
-                self.update(run_id, signals=self.write_signals(run_id, self._join(parts, row)))
+                self.update(run_id, signals=self.write_signal_pieces(run_id, self._joined(parts, row)))
             self.drop_parts(run_id)
         self.recovered = len(cut)
         return self.recovered
 
-    def _join(self, parts: builtins.list[str], row: RunRow) -> LaneSignals:
-        pieces = [self.read_part(name) for name in parts]
+    def _joined(self, parts: builtins.list[str], row: RunRow) -> Iterator[Piece]:
+        """The parts' samples lane after lane, a part at a time (never the whole run in memory); a diverged lane
+        ends at its divergence, as in a finished run."""
         ts = float(row.scenario.get("ts", 1.0))
-        out: LaneSignals = {}
-        for lane in pieces[0]:
-            sig = {key: np.concatenate([p[lane][key] for p in pieces]) for key in sim_core.SIGNALS}
+        for lane in self.read_part(parts[0]):
             at = (row.lanes.get(lane) or {}).get("diverged_at")
-            if at is not None:  # a diverged lane ends at its divergence, as in a finished run
-                sig = {key: arr[: int(round(at / ts)) + 1] for key, arr in sig.items()}
-            out[lane] = sig
-        return out
+            end = None if at is None else int(round(at / ts)) + 1
+            k = 0
+            for name in parts:
+                if end is not None and k >= end:
+                    break
+                sig = self.read_part(name)[lane]
+                n = len(sig["t"]) if end is None else min(len(sig["t"]), end - k)
+                k += n
+                yield lane, {key: np.array(arr[:n]) for key, arr in sig.items()}
 
     # ---------------------------------------------------------------------------------------- index
 
@@ -215,14 +229,35 @@ class RunStore:
         return name
 
     def read_part(self, name: str) -> LaneSignals:
-        """A checkpoint part's samples (a part an earlier version wrote is Parquet, read as a run's file)."""
+        """A checkpoint part's samples (a part an earlier version wrote is Parquet, read as a run's file), as
+        views of the file mapped into memory: only what is read of them is read from the disk."""
         if name.endswith(".parquet"):
             return self.read_signals(name)
-        with open(self._file(name), "rb") as f:
-            lanes, names = [str(x) for x in np.load(f)], [str(x) for x in np.load(f)]
-            block = np.load(f)
+        lanes, names, block = self._part(name)
         row = {key: names.index(key) for key in sim_core.SIGNALS}
         return {lane: {key: block[i, j] for key, j in row.items()} for i, lane in enumerate(lanes)}
+
+    def part_block(self, name: str) -> NDArray[np.float64]:
+        """A checkpoint part's block of shape (lanes, len(SIGNALS), n) as ``write_part`` was given it, mapped into
+        memory (a copy of what is read of it, not the whole file, is what it costs)."""
+        if name.endswith(".parquet"):
+            sig = self.read_signals(name)
+            return np.stack([np.stack([lane[key] for key in sim_core.SIGNALS]) for lane in sig.values()])
+        return self._part(name)[2]
+
+    def _part(self, name: str) -> tuple[builtins.list[str], builtins.list[str], NDArray[np.float64]]:
+        path = self._file(name)
+        fmt = np.lib.format
+        with open(path, "rb") as f:
+            lanes, names = [str(x) for x in np.load(f)], [str(x) for x in np.load(f)]
+            version = fmt.read_magic(f)
+            header = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+            shape, fortran, dtype = header(f)
+            offset = f.tell()
+        if not all(shape):  # (an empty part: nothing to map)
+            return lanes, names, np.zeros(shape, dtype)
+        block = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C")
+        return lanes, names, block
 
     def write_signals(self, run_id: str, signals: LaneSignals) -> str:
         """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
@@ -237,6 +272,40 @@ class RunStore:
         except OSError as exc:
             raise self.db.failed(exc) from None
         return name
+
+    def write_signal_pieces(self, run_id: str, pieces: Iterable[Piece]) -> str:
+        """``write_signals`` of the samples given piece by piece, lane after lane (each a lane's next samples, in
+        order): the same table in row groups of ``ROW_GROUP`` rows, with no more than one of them in memory."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        name = f"{run_id}.parquet"
+        path = self._file(name)
+
+        def write(tmp: Path) -> None:
+            schema = arrow_table({}).schema
+            with pq.ParquetWriter(str(tmp), schema) as writer:
+                held: builtins.list[Any] = []
+                rows = 0
+                for lane, sig in pieces:
+                    held.append(arrow_piece(lane, sig))
+                    rows += len(sig["t"])
+                    while rows >= ROW_GROUP:
+                        table = pa.concat_tables(held)
+                        writer.write_table(table.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
+                        held, rows = [table.slice(ROW_GROUP)], rows - ROW_GROUP
+                if rows:
+                    writer.write_table(pa.concat_tables(held), row_group_size=ROW_GROUP)
+
+        try:
+            write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"), write)
+        except OSError as exc:
+            raise self.db.failed(exc) from None
+        return name
+
+    def signal_path(self, name: str) -> Path:
+        """Where a run's signal file is (to be read piece by piece)."""
+        return self._file(name)
 
     def read_signals(self, name: str) -> LaneSignals:
         import pyarrow.parquet as pq

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import asyncio
 from typing import Annotated, Literal, get_args
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, StreamingResponse
 
 from server.api.deps import Authorized, ManagerDep
 from server.api.errors import documented
-from server.api.offloop import OffLoopRoute, Pieces
+from server.api.offloop import OffLoopRoute
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signal_export as sig
 from server.store import STATUSES
@@ -82,7 +81,7 @@ async def delete_run(run_id: RunId, manager: ManagerDep) -> Response:
 
 
 @router.get("/{run_id}/signals", response_model=None, responses={200: {"content": {
-    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404)})
+    "application/json": {}, "text/csv": {}, "application/vnd.apache.parquet": {}}}, **documented(404, 429)})
 async def get_signals(
     run_id: RunId,
     manager: ManagerDep,
@@ -93,14 +92,16 @@ async def get_signals(
     t1: Annotated[float | None, Query(description="to this time [s]")] = None,
 ) -> Response:
     """The recorded signals (the columns of `pm1r run --csv`), for finished and for running runs."""
-    recorded, ts = await manager.signals(run_id)
+    recorded = manager.lanes_of(run_id)
     wanted = [x.strip() for x in lanes.split(",") if x.strip()] if lanes else None
     unknown = sorted(set(wanted or ()) - set(recorded))
     if unknown:
         raise HTTPException(422, f"lanes = {','.join(unknown)}: not a lane of this run; lanes: {', '.join(recorded)}")
-    pieces = await asyncio.to_thread(sig.export_pieces, run_id, recorded, format, wanted, every, t0, t1, ts)
+    # encoded as it is sent, a piece at a time in a thread: a run of any length
+    # costs the server a few pieces of memory, and at most max_concurrent_exports are sent at once (else 429)
+    export = await manager.export(run_id, format, wanted, every, t0, t1)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="{run_id}.{format}"'}
-    return Pieces(pieces, media_type=sig.MEDIA[format], headers=headers)
+    return StreamingResponse(export.sent(), media_type=sig.MEDIA[format], headers=headers)
 
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, responses={

@@ -81,7 +81,8 @@ class RunManager(Commands):
             id=run_id, mode=req.mode, preset=None if req.scenario is not None else (req.preset or
                                                                                      sim_core.DEFAULT_PRESET),
             realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
-            created=now(), buffer=SignalBuffer(list(scenario.lanes)),
+            created=now(),
+            buffer=SignalBuffer(list(scenario.lanes), int(s.live_window_mb * 1e6), self.store.part_block),
             publisher=Publisher(s.frame_rate, s.client_queue), first=scenario,
         )
         self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))

@@ -25,6 +25,7 @@ from server.workers.pool import BatchPool, WorkerHandle
 CHECKPOINT_S = 5.0  # how often a running run's progress (t, metrics, events) is written to the index
 SAVE_RETRY_S = 5.0  # how often a finished run that could not be saved is tried again
 PERSIST_CHANGES_S = 0.5  # a live run's changes reach the index this long after a PATCH, at most
+PARTS_WAIT_S = 1.0  # how often a saved run's parts are tried again for removal while a stream of it reads them
 
 
 BACKGROUND_NICE = 10  # the niceness of the thread that writes checkpoint parts and finished runs' files
@@ -80,9 +81,9 @@ class Persistence:
         run.part_tasks.append(self.loop.create_task(self._part(run, len(run.part_tasks), bounds, previous)))
         run.parts_k = run.buffer.n
 
-    def _write_part_now(self, run: ActiveRun, index: int, bounds: tuple[int, int]) -> None:
-        """(In a thread: the buffer only grows, so samples a .. b - 1 stay as they are while it is read.)"""
-        self.store.write_part(run.id, index, run.buffer.lanes, run.buffer.block(*bounds))
+    def _write_part_now(self, run: ActiveRun, index: int, bounds: tuple[int, int]) -> str:
+        """(In a thread: samples a .. b - 1 stay in memory until they are in a part, so they are read there.)"""
+        return self.store.write_part(run.id, index, run.buffer.lanes, run.buffer.block(*bounds))
 
     async def _part(self, run: ActiveRun, index: int, bounds: tuple[int, int], previous: asyncio.Task[bool] | None
                     ) -> bool:
@@ -91,11 +92,13 @@ class Persistence:
         if previous is not None and not await previous:
             return False
         try:
-            await self.loop.run_in_executor(self._background, self._write_part_now, run, index, bounds)
+            name = await self.loop.run_in_executor(self._background, self._write_part_now, run, index, bounds)
         except StorageError as exc:
             run.save_error = f"not saved yet: {exc}"
             return False
+        run.buffer.spilled(*bounds, name)  # (those samples may leave memory now: they are read from the part)
         return True
+
     def _finish(self, run: ActiveRun, status: str, message: str, wall: float | None = None) -> None:
         """The run's end (at ``wall``, when its worker says it stopped advancing; else now): tell its clients,
         fail its pending commands, save it (in the background)."""
@@ -126,9 +129,11 @@ class Persistence:
             await asyncio.gather(*run.part_tasks, return_exceptions=True)  # no part may land after the cleanup
             # (copying every sample into whole arrays takes a while for a long run: off the loop)
             background = functools.partial(self.loop.run_in_executor, self._background)
-            signals = await background(run.buffer.lane_signals, run.lanes, run.scenario.ts)
+            # (the samples lane after lane, a piece at a time, from the parts and the window in memory: never the
+            # whole run in memory, whatever its length)
+            pieces = run.buffer.lane_pieces(dict(run.lanes), run.scenario.ts)
             try:
-                name = await background(self.store.write_signals, run.id, signals) if run.buffer.n else None
+                name = await background(self.store.write_signal_pieces, run.id, pieces) if run.buffer.n else None
                 self.store.update(run.id, status=run.status, finished=run.finished, t=run.t,
                                   scenario=run.scenario.to_data(), lanes=run.lanes, events=run.events,
                                   message=run.message, signals=name, realtime_factor=run.realtime_factor)
@@ -141,12 +146,28 @@ class Persistence:
             run.save_error = None
             if run.worker_done:  # what its worker could not remove (a read-only directory); else it may still write
                 self.store.drop_partial_recording(run.id)
-            with contextlib.suppress(StorageError):  # parts left over are removed at the next start
-                await background(self.store.drop_parts, run.id)
+            self._drop_parts(run)
         finally:
             if not kept:
                 self.active.pop(run.id, None)
             run.saved.set()
+
+    def _drop_parts(self, run: ActiveRun) -> None:
+        """Remove the run's parts once nothing reads them: no stream of it (a late joiner reads its history
+        there) and no export of it as it was running."""
+        if run.publisher.subscribers and not self.closing:
+            self.loop.call_later(PARTS_WAIT_S, self._drop_parts, run)
+            return
+
+        def drop() -> None:
+            with contextlib.suppress(StorageError):  # parts left over are removed at the next start
+                self.store.drop_parts(run.id)
+
+        def soon() -> None:
+            with contextlib.suppress(RuntimeError):  # (the server is stopping: the next start removes them)
+                self._background.submit(drop)
+
+        run.buffer.when_unread(soon)
 
     def _resave(self, run: ActiveRun) -> None:
         if self.active.get(run.id) is run and not self.closing:

@@ -68,6 +68,8 @@ class Reports(Placement):
                     run.checkpoint = self.loop.time()
                     self._persist(run, t=run.t, lanes=run.lanes, events=run.events)
                     self._write_part(run)
+                elif run.buffer.spill_due(run.parts_k):  # a fast run's samples reach disk before they fill memory
+                    self._write_part(run)
             case Ended(status=status, message=message, t=t, lanes=lanes, events=events, wall=wall):
                 if t is not None:
                     run.t = t

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import time
+from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -15,6 +17,7 @@ from server.errors import NotFound
 from server.models import RunOut, WaitingOut
 from server.services.runs.active import ActiveRun, check_id, links, now
 from server.services.runs.reports import Reports
+from server.services.signal_export import BufferSource, Export, ExportSlots, FileSource, MemorySource, Source, stream
 from server.store import FINISHED, LaneSignals, RunRow
 from server.workers.protocol import Event
 
@@ -129,6 +132,36 @@ class Views(Reports):
         if not run.signals:  # it ended before its first sample: every signal of every lane, empty
             return {name: {key: np.zeros(0) for key in sim_core.SIGNALS} for name in run.scenario.get("lanes", {})}, ts
         return await asyncio.to_thread(self.store.read_signals, run.signals), ts
+
+    @functools.cached_property
+    def exports(self) -> ExportSlots:
+        return ExportSlots(self.settings.max_concurrent_exports)
+
+    async def export(self, run_id: str, fmt: str, lanes: Sequence[str] | None, every: int, t0: float | None,
+                     t1: float | None) -> Export:
+        """A run's chosen signals encoded as ``fmt`` as they are sent (``signal_export.stream``): a running run's
+        from its buffer as it is now (its parts stay until the export ends), a finished one's from its file;
+        LimitReached beyond ``max_concurrent_exports`` at once."""
+        run = self._lookup(run_id)
+        releases = [self.exports.take()]
+        try:
+            source: Source
+            if isinstance(run, ActiveRun):
+                ts = run.scenario.ts
+                releases.append(run.buffer.reader())
+                source = BufferSource(run.buffer, dict(run.lanes), ts)
+            else:
+                ts = float(run.scenario["ts"])
+                if not run.signals:  # it ended before its first sample: every signal of every lane, empty
+                    source = MemorySource({name: {key: np.zeros(0) for key in sim_core.SIGNALS}
+                                           for name in run.scenario.get("lanes", {})})
+                else:  # (its metadata read in a thread: what cannot be read fails before the answer starts)
+                    source = await asyncio.to_thread(FileSource, self.store.signal_path(run.signals))
+        except BaseException:
+            for release in releases:
+                release()
+            raise
+        return Export(stream(run_id, source, fmt, lanes, every, t0, t1, ts), releases)
 
 
 __all__ = ["Views"]
