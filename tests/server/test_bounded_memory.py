@@ -157,7 +157,6 @@ def test_a_large_runs_export_streams_in_bounded_memory(server: Served, fmt: str)
     assert received > rows * 8  # the whole answer: more than one float per row
     assert last.endswith(b"}}" if fmt == "json" else b"PAR1" if fmt == "parquet" else b"\n")
     assert peak.growth < EXPORT_MIB, f"the server grew by {peak.growth:.0f} MiB sending {received >> 20} MiB"
-    print(f"export {fmt}: {received >> 20} MiB sent, the server's peak {peak.growth:.0f} MiB over its start")
 
 
 def test_exports_beyond_the_limit_are_refused_until_one_ends(server: Served) -> None:

@@ -4,6 +4,7 @@ no piece holds more than one signal of one lane, so that nothing copies the whol
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -63,3 +64,61 @@ def test_csv_and_parquet_come_in_pieces_that_join_to_the_whole() -> None:
     table = pq.read_table(io.BytesIO(b"".join(pieces)))
     assert len(pieces) > 1 and max(len(p) for p in pieces) <= sig.SENT
     np.testing.assert_array_equal(table.column("u").to_numpy(), signals["mfc"]["u"])
+
+
+@pytest.mark.parametrize("fmt", ["json", "csv", "parquet"])
+@pytest.mark.parametrize(("lanes", "every", "t0", "t1"), [(None, 1, None, None), (["mfc"], 7, 30.0, 150.5)])
+def test_a_file_or_a_running_runs_buffer_exports_what_the_signals_in_memory_do(
+        tmp_path: Path, fmt: str, lanes: list[str] | None, every: int, t0: float | None, t1: float | None) -> None:
+    """The same answer, byte for byte, from a run's Parquet file (read a row group at a time)
+    and from a running run's buffer (most of it in parts on disk), as from the signals themselves."""
+    from server.services.signal_buffer import SignalBuffer
+    from server.store import Store
+
+    n = 70_000  # row groups of 65,536 rows: one holds the end of a lane and the start of the next
+    signals = recorded(("adrc", "mfc"), n)
+    store = Store(tmp_path)
+    run_id = "00000000000000f1"
+    name = store.runs.write_signal_pieces(run_id, ((lane, {k: v[a:a + 30_000] for k, v in sig.items()})
+                                                   for lane, sig in signals.items() for a in range(0, n, 30_000)))
+    buf = SignalBuffer(list(signals), 20_000 * 2 * len(sig.NAMES) * 8, store.runs.part_block)
+    block = np.stack([np.stack([s[k] for k in sig.NAMES]) for s in signals.values()])
+    for index, a in enumerate(range(0, n, 5000)):
+        buf.append(a, block[:, :, a:a + 5000])
+        buf.spilled(a, a + 5000, store.runs.write_part(run_id, index, buf.lanes, block[:, :, a:a + 5000]))
+    assert buf.held < n // 4
+    want = b"".join(sig.export_pieces(run_id, signals, fmt, lanes, every, t0, t1, TS))
+    from_file = sig.stream(run_id, sig.FileSource(store.runs.signal_path(name)), fmt, lanes, every, t0, t1, TS)
+    from_buffer = sig.stream(run_id, sig.BufferSource(buf, {}, TS), fmt, lanes, every, t0, t1, TS)
+    if fmt == "parquet":  # (row groups may differ: the table is the same)
+        import io
+
+        import pyarrow.parquet as pq
+
+        expected = pq.read_table(io.BytesIO(want))
+        assert expected.num_rows > 0
+        for got in (pq.read_table(io.BytesIO(b"".join(from_file))), pq.read_table(io.BytesIO(b"".join(from_buffer)))):
+            assert got.schema == expected.schema
+            for column in expected.column_names:  # (nan as nan: the table's equals has nan != nan)
+                np.testing.assert_array_equal(got.column(column).to_numpy(), expected.column(column).to_numpy())
+    else:
+        assert len(want) > 1000
+        assert b"".join(from_file) == want
+        assert b"".join(from_buffer) == want
+    store.close()
+
+
+def test_exports_beyond_the_limit_are_refused_and_a_slot_is_given_back_once() -> None:
+    from server.errors import LimitReached
+
+    slots = sig.ExportSlots(2)
+    first, second = slots.take(), slots.take()
+    with pytest.raises(LimitReached, match=r"max_concurrent_exports = 2: 2 exports .* PM1R_MAX_CONCURRENT_EXPORTS"):
+        slots.take()
+    first()
+    first()  # (twice: given back once)
+    assert slots.busy == 1
+    export = sig.Export(iter([b"a", b"b"]), [slots.take()])
+    assert slots.busy == 2 and list(export) == [b"a", b"b"] and slots.busy == 1  # all sent: given back
+    second()
+    assert slots.busy == 0
