@@ -7,8 +7,10 @@ simulated seconds each at ``--rate`` times real time, on a real ``pm1r serve``; 
 The server is started on a fresh data directory (recordings off: they cost the workers' CPU, not the server's
 memory), warmed up with one short run saved and exported (pyarrow's modules and allocator arenas are paid once, not
 per run), and its resident memory (VmRSS, ``/proc``) is sampled every 50 ms from then until every run is saved.
-Printed: the idle and peak RSS, the peak's growth per run, the simulated seconds reached, the wall time, and the
-growth the unbounded buffer would have had (0.45 MB per simulated second per run, as measured with
+The runs' files are deleted once all are saved, but the first (exported with ``--export``); a run's
+checkpoint parts and its file take 0.45 MB per simulated second on the disk while it runs (26 GB for 32 runs of
+30 minutes). Printed: the idle and peak RSS, the peak's growth per run, the simulated seconds reached, the wall
+time, and the growth the unbounded buffer would have had (0.45 MB per simulated second per run, as measured with
 ``--window-mb 100000``: every sample kept, as before ``live_window_mb``). ``--export``: then one run's signals are
 exported as CSV, JSON and Parquet in turn, and each export's peak growth printed. Solo mode (no teacher token):
 the runs are anonymous, as 32 students' would be in class mode once that is merged. The load average is printed:
@@ -109,6 +111,8 @@ def main() -> None:
         wall = time.monotonic() - start
         top = peak.stop()
         statuses = {srv.run(run_id)["status"] for run_id in ids}
+        for run_id in ids[1:]:  # (their files: 0.45 MB per simulated second each, on the disk)
+            srv.http.delete(f"/api/runs/{run_id}")
         print(f"all saved after {wall:.0f} s ({statuses}); RSS idle {idle:.0f} MiB, peak {top:.0f} MiB, "
               f"now {rss_mib(pid):.0f} MiB")
         print(f"peak growth {top - idle:.0f} MiB: {(top - idle) / args.runs:.1f} MiB per run; an unbounded buffer: "

@@ -48,6 +48,9 @@ class RunManager(Commands):
         # live workers (32 runs stopped at once are seconds of Parquet encoding, during which the others fell
         # behind their pace)
         self._background = ThreadPoolExecutor(1, thread_name_prefix="pm1r-save", initializer=lower_priority)
+        # the checkpoint parts in a thread of their own at the normal priority: a running run's samples leave
+        # memory once they are in a part, so a part writer starved by busy workers was memory growing
+        self._parts = ThreadPoolExecutor(1, thread_name_prefix="pm1r-parts")
 
     async def start(self) -> None:
         self.loop = asyncio.get_running_loop()
@@ -128,6 +131,7 @@ class RunManager(Commands):
         if self._saving:
             await asyncio.gather(*list(self._saving))
         self._background.shutdown(wait=False)
+        self._parts.shutdown(wait=False)
 
 
 __all__ = ["RunManager"]

@@ -1,8 +1,9 @@
 """The run manager's writes: a running run's progress and checkpoint parts, a finished run's signals and row.
 
 A data directory that cannot be written fails no run: the run goes on in memory and says so in its message, and a
-finished run's save is tried again until it succeeds. The checkpoint parts and the finished runs' files are
-written one after another in one thread of a lower priority (``BACKGROUND_NICE``).
+finished run's save is tried again until it succeeds. The finished runs' files are written one after another in
+one thread of a lower priority (``BACKGROUND_NICE``); the checkpoint parts in another, of the normal priority: a
+running run's samples leave memory once they are in a part (``live_window_mb``), so parts must keep up.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ class Persistence:
     closing: bool
     _saving: set[asyncio.Task[None]]
     _background: ThreadPoolExecutor
+    _parts: ThreadPoolExecutor  # (the checkpoint parts': at the normal priority, see RunManager)
 
     def _persist(self, run: ActiveRun, **fields: Any) -> None:
         """An index update that a data directory which cannot be written does not fail: the run goes on in
@@ -92,7 +94,7 @@ class Persistence:
         if previous is not None and not await previous:
             return False
         try:
-            name = await self.loop.run_in_executor(self._background, self._write_part_now, run, index, bounds)
+            name = await self.loop.run_in_executor(self._parts, self._write_part_now, run, index, bounds)
         except StorageError as exc:
             run.save_error = f"not saved yet: {exc}"
             return False
