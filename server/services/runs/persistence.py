@@ -29,7 +29,7 @@ PERSIST_CHANGES_S = 0.5  # a live run's changes reach the index this long after 
 PARTS_WAIT_S = 1.0  # how often a saved run's parts are tried again for removal while a stream of it reads them
 
 
-BACKGROUND_NICE = 10  # the niceness of the thread that writes checkpoint parts and finished runs' files
+BACKGROUND_NICE = 10  # the niceness of the thread that writes finished runs' files
 
 
 def lower_priority() -> None:
@@ -129,7 +129,7 @@ class Persistence:
         kept = False
         try:
             await asyncio.gather(*run.part_tasks, return_exceptions=True)  # no part may land after the cleanup
-            # (copying every sample into whole arrays takes a while for a long run: off the loop)
+            # (reading the parts back and encoding a long run's file take a while: off the loop)
             background = functools.partial(self.loop.run_in_executor, self._background)
             # (the samples lane after lane, a piece at a time, from the parts and the window in memory: never the
             # whole run in memory, whatever its length)

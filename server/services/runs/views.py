@@ -125,9 +125,13 @@ class Views(Reports):
     async def signals(self, run_id: str) -> tuple[LaneSignals, float]:
         """Every recorded sample of a run (finished or running) and its sampling time."""
         run = self._lookup(run_id)
-        if isinstance(run, ActiveRun):  # (the buffer only grows: what it had when asked is read in a thread)
-            return await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts), \
-                run.scenario.ts
+        if isinstance(run, ActiveRun):  # (what its buffer had when asked, read in a thread; its parts stay)
+            release = run.buffer.reader()
+            try:
+                return await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts), \
+                    run.scenario.ts
+            finally:
+                release()
         ts = float(run.scenario["ts"])
         if not run.signals:  # it ended before its first sample: every signal of every lane, empty
             return {name: {key: np.zeros(0) for key in sim_core.SIGNALS} for name in run.scenario.get("lanes", {})}, ts
