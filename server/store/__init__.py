@@ -18,6 +18,7 @@ from server.store.files import (
     COLUMNS,
     RUN_ID,
     LaneSignals,
+    arrow_piece,
     arrow_table,
     check_data_dir,
     tidy_columns,
@@ -28,5 +29,5 @@ from server.store.sweeps import SWEEP_ACTIVE, SWEEP_FINISHED, SWEEP_STATUSES, Sw
 
 __all__ = ["ACTIVE", "COLUMNS", "FINISHED", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED", "SWEEP_STATUSES",
            "ClassRow", "ClassStore", "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store",
-           "StudentRow", "SweepRow", "SweepStore", "arrow_table", "check_data_dir", "tidy_columns",
+           "StudentRow", "SweepRow", "SweepStore", "arrow_piece", "arrow_table", "check_data_dir", "tidy_columns",
            "write_then_rename"]

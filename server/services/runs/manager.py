@@ -52,6 +52,9 @@ class RunManager(IdleEnd):
         # live workers (32 runs stopped at once are seconds of Parquet encoding, during which the others fell
         # behind their pace)
         self._background = ThreadPoolExecutor(1, thread_name_prefix="pm1r-save", initializer=lower_priority)
+        # the checkpoint parts in a thread of their own at the normal priority: a running run's samples leave
+        # memory once they are in a part, so a part writer starved by busy workers was memory growing
+        self._parts = ThreadPoolExecutor(1, thread_name_prefix="pm1r-parts")
         self._idle_init()
 
     async def start(self) -> None:
@@ -95,7 +98,8 @@ class RunManager(IdleEnd):
             id=run_id, mode=req.mode, preset=None if req.scenario is not None else (req.preset or
                                                                                      sim_core.DEFAULT_PRESET),
             realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
-            created=now(), buffer=SignalBuffer(list(scenario.lanes)),
+            created=now(),
+            buffer=SignalBuffer(list(scenario.lanes), int(s.live_window_mb * 1e6), self.store.part_block),
             publisher=Publisher(s.frame_rate, s.client_queue), first=scenario, owner=caller.owner,
         )
         self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
@@ -143,6 +147,7 @@ class RunManager(IdleEnd):
         if self._saving:
             await asyncio.gather(*list(self._saving))
         self._background.shutdown(wait=False)
+        self._parts.shutdown(wait=False)
 
 
 __all__ = ["RunManager"]
