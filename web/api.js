@@ -1,14 +1,17 @@
 // The REST API of the README's Server section, with URLs built from the page's own location (never localhost), so the
-// dashboard works wherever `pm1r serve` listens, also behind a path prefix.
+// dashboard works wherever `pm1r serve` listens, also behind a path prefix. In class mode every request carries this
+// browser's credential (classroom.js) as `Authorization: Bearer`; this is the one place requests are made.
 
-const TOKEN_KEY = 'pm1r-token';
+import { loadCredential } from './classroom.js';
+import { retryAfterSeconds } from './refusals.js';
 
-/** An answer other than 2xx: `status` and the server's `detail` in words. */
+/** An answer other than 2xx: `status`, the server's `detail` in words, and `retryAfter` (s) when it gave one. */
 export class ApiError extends Error {
-  constructor(status, detail) {
+  constructor(status, detail, retryAfter = null) {
     super(detail);
     this.status = status;
     this.detail = detail;
+    this.retryAfter = retryAfter;
   }
 }
 
@@ -23,31 +26,64 @@ export function apiUrl(path, params = {}) {
   return url;
 }
 
+let solo = false;
+/** The server said it runs solo (GET /api/me): a credential kept from a class is not sent to it. */
+export function setSolo(on) {
+  solo = on;
+}
+
+/** The Bearer token this browser holds (a student's or the teacher's), or '' (solo mode, or not joined). */
 export function token() {
-  return sessionStorage.getItem(TOKEN_KEY) || '';
+  if (solo) return '';
+  try { return loadCredential()?.token ?? ''; } catch { return ''; } // (storage refused: no credential)
 }
 
-export function setToken(value) {
-  if (value) sessionStorage.setItem(TOKEN_KEY, value);
-  else sessionStorage.removeItem(TOKEN_KEY);
+let lost = () => {};
+/** `fn(error)` when a request that carried a token is answered 401: the token is no longer valid. */
+export function onTokenRefused(fn) {
+  lost = fn;
 }
 
-export async function request(method, path, { body, params } = {}) {
-  const headers = { Accept: 'application/json' };
+async function send(method, url, { body, accept = 'application/json' } = {}) {
+  const headers = { Accept: accept };
   if (body !== undefined) headers['Content-Type'] = 'application/json';
-  if (token() && method !== 'GET') headers.Authorization = `Bearer ${token()}`;
+  const bearer = token();
+  if (bearer) headers.Authorization = `Bearer ${bearer}`;
   let response;
   try {
-    response = await fetch(apiUrl(path, params), { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
+    response = await fetch(url, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
   } catch (err) {
     throw new NetworkError(`the server does not answer (${err.message})`);
   }
-  if (response.status === 204) return null;
+  if (response.ok) return response;
   const text = await response.text();
   let data = null;
   try { data = text ? JSON.parse(text) : null; } catch { data = null; }
-  if (!response.ok) throw new ApiError(response.status, detailText(data?.detail) || text || response.statusText);
-  return data;
+  const error = new ApiError(response.status, detailText(data?.detail) || text || response.statusText,
+    retryAfterSeconds(response.headers.get('Retry-After')));
+  if (response.status === 401 && bearer) lost(error);
+  throw error;
+}
+
+export async function request(method, path, { body, params } = {}) {
+  const response = await send(method, apiUrl(path, params), { body });
+  if (response.status === 204) return null;
+  const text = await response.text();
+  try { return text ? JSON.parse(text) : null; } catch { return null; }
+}
+
+/**
+ * Save a file the API serves (`href`: a run's CSV, Parquet or recording) as `filename`. A link alone cannot carry
+ * the Bearer header, so with a token the file is fetched with it and handed to the browser to save.
+ */
+export async function download(href, filename) {
+  const response = await send('GET', new URL(href, document.baseURI), { accept: '*/*' });
+  const url = URL.createObjectURL(await response.blob());
+  const a = Object.assign(document.createElement('a'), { href: url, download: filename });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60_000);
 }
 
 // FastAPI's own 422s carry a list of {loc, msg}; pm1r's carry a sentence. Both become one sentence.
@@ -59,6 +95,8 @@ function detailText(detail) {
 }
 
 export const api = {
+  me: () => request('GET', 'me'),
+  join: (code, name) => request('POST', 'join', { body: { code, name } }),
   health: () => request('GET', 'health'),
   presets: () => request('GET', 'presets'),
   preset: (name) => request('GET', `presets/${encodeURIComponent(name)}`),

@@ -1,15 +1,20 @@
 // The runs the server keeps: newest first, with their status and IAE per lane, to open, to overlay on the one
-// open, or to download.
+// open, or to download. In class mode the server lists what the caller may see; a run of someone else's names them.
 
 import { api } from './api.js';
 import { laneColor, laneTitle, RUN_FINISHED } from './catalog.js';
+import { ownerLabel } from './classroom.js';
 import { el } from './dom.js';
 import { fmt } from './plot.js';
 
 export class History {
-  /** `onOpen(id)` and `onOverlay(id)` when the user asks for it; `onError(err)` when the list cannot load. */
-  constructor(root, { onOpen, onOverlay, onError }) {
+  /**
+   * `onOpen(id)` and `onOverlay(id)` when the user asks for it; `onError(err)` when the list cannot load; `me()`:
+   * who asks (GET /api/me), so that the runs of others name their owner.
+   */
+  constructor(root, { onOpen, onOverlay, onError, me = () => null }) {
     this.root = root;
+    this.me = me;
     this.onOpen = onOpen;
     this.onOverlay = onOverlay;
     this.onError = onError;
@@ -58,12 +63,14 @@ export class History {
     const when = new Date(run.created).toLocaleTimeString([], { hour: '2-digit', minute: '2-digit', second: '2-digit', hour12: false });
     const chips = Object.entries(run.lanes ?? {}).flatMap(([lane, l], i) => [i ? ' ' : null,
       el('span', { className: 'chip', style: `--lane:${laneColor(lane)}`, text: `${laneTitle(lane)} ${fmt(l.metrics?.iae)}` })]);
+    const owner = ownerLabel(run, this.me());
     const open = el('button', { 'data-act': 'open', text: 'Open' });
     const overlay = el('button', { 'data-act': 'overlay', title: 'Draw dashed on top of the open run', text: 'Overlay' });
     open.addEventListener('click', () => this.onOpen(run.id));
     overlay.addEventListener('click', () => this.onOverlay(run.id));
     return el('tr', { 'data-run': run.id }, [
-      el('td', {}, [el('strong', { text: run.name }), ' ', el('code', { text: run.id.slice(0, 6) })]),
+      el('td', {}, [el('strong', { text: run.name }), ' ', el('code', { text: run.id.slice(0, 6) }),
+        owner ? ' ' : null, owner ? el('span', { className: 'owner', 'data-owner': run.owner, text: `by ${owner}` }) : null]),
       el('td', {}, [el('span', { className: `badge ${run.status}`, text: run.status })]),
       el('td', { text: when }),
       el('td', { text: fmt(run.t, 3) }),

@@ -3,12 +3,14 @@
 // once an animation frame. The parts do the work; this file only joins them.
 
 import { AnalysisPanel } from './analysis.js';
-import { api, setToken, token } from './api.js';
+import { api, ApiError, onTokenRefused, setSolo, token } from './api.js';
+import { forgetCredential, loadCredential, takeTeacherLink } from './classroom.js';
 import { byId as $, listen } from './dom.js';
 import { DRAWN } from './frames.js';
 import { Editor } from './editor.js';
 import { renderLearn } from './learn.js';
 import { lessonFromUrl, Lessons } from './lessons.js';
+import { explain } from './refusals.js';
 import { parseRoute, Router } from './router.js';
 import { getPath } from './scenario.js';
 import { Session } from './session.js';
@@ -17,6 +19,7 @@ import { Store } from './store.js';
 import { expose } from './testapi.js';
 import * as armsView from './views/arms.js';
 import * as chartsView from './views/charts.js';
+import * as classroomView from './views/classroom.js';
 import * as historyView from './views/history.js';
 import * as keysView from './views/keys.js';
 import * as noticesView from './views/notices.js';
@@ -28,20 +31,16 @@ import * as scenarioView from './views/scenario.js';
 import { paceOf } from './views/scenario.js';
 import * as shareView from './views/share.js';
 
-/** Ask for the server's API token; true when one was given (kept for this browser tab only). */
-function askToken(detail) {
-  const value = window.prompt(`${detail}\n\nThis server needs its API token (PM1R_API_TOKEN):`);
-  if (!value || !value.trim()) return false;
-  setToken(value.trim());
-  return true;
-}
+// the teacher's link (#teacher=<token>) is kept as the teacher's credential and taken out of the address at once,
+// before the router or anything else reads it
+takeTeacherLink();
 
 const store = new Store();
 // with a token, each connection takes a one-time ticket (POST /api/stream-tickets): the token never goes in a URL
 const stream = (id, every, handlers) => new RunStream(async () => streamUrl(document.baseURI, id,
   { history: 'true', every, signals: DRAWN.join(','), ticket: token() ? (await api.streamTicket()).ticket : null }),
   handlers);
-const session = new Session(store, { api, stream, askToken });
+const session = new Session(store, { api, stream });
 const editor = new Editor(store, session, { api });
 const router = new Router({ onRoute: (route) => routed(route) });
 /** A request failed: said at the control `path` names when `atControl`, else under the run controls. */
@@ -53,8 +52,9 @@ runbarView.mount(document.querySelector('.run-controls'), store, { session });
 panelsView.mount(document, store);
 armsView.mount($('arms'), store);
 resultsView.mount(document.body, store);
-noticesView.mount(document.body, store, { showError: scenario.showError, askToken, health: api.health,
-  onBack: () => (store.state.base ? runList.refresh() : load()) });
+noticesView.mount(document.body, store, { showError: scenario.showError, health: api.health,
+  onBack: () => (store.state.base ? runList.refresh() : enter()) });
+const classroom = classroomView.mount(document, store, { api, session, onSignedIn: () => enter() });
 const share = shareView.mount(document, store, { router });
 keysView.mount(document, store, { session, toggleBig: () => setBig(!document.documentElement.classList.contains('big')) });
 const charts = chartsView.mount(document.querySelector('.charts-card'), store);
@@ -83,6 +83,46 @@ function setBig(on) {
   store.emit('large-font', { on });
 }
 
+/**
+ * Who this browser is (GET /api/me), then the page. Solo mode: the dashboard as it always was. Class mode: the
+ * join screen until this browser holds a credential the server takes, then the dashboard with the name on top.
+ */
+async function enter() {
+  const held = loadCredential();
+  let me;
+  try {
+    me = await api.me();
+  } catch (err) {
+    if (err instanceof ApiError && err.status === 401) return; // the token was refused: the join screen says so
+    if (!(err instanceof ApiError && err.status === 404)) {
+      failed(err); // (the server does not answer: the banner says so, and this is done again once it does)
+      document.body.dataset.ready = '1';
+      return;
+    }
+    me = { mode: 'solo', role: 'solo', student: null, class: null }; // a server from before classes
+  }
+  setSolo(me.mode !== 'class');
+  store.update('me', { me });
+  if (me.mode === 'class' && me.role !== 'teacher' && me.role !== 'student') {
+    if (held) forgetCredential(); // kept, but the server does not know it (any more)
+    classroom.showJoin(held ? explain({ status: 401 }, { role: held.role }).text : null);
+    document.body.dataset.ready = '1';
+    return;
+  }
+  classroom.showDashboard(me);
+  await load();
+}
+
+// a token the server no longer takes (a student removed, a class restarted): forgotten, and the join screen says why
+onTokenRefused((error) => {
+  const held = loadCredential();
+  if (!held) return; // (said already: several requests may come back 401 together)
+  forgetCredential();
+  session.stream?.close();
+  store.update('me', { me: { ...store.state.me, role: 'anonymous', student: null } });
+  classroom.showJoin(explain(error, { role: held.role }).text);
+});
+
 /** Presets, limits and the shared setup from the server; again once it answers, if it did not at first. */
 async function load() {
   try {
@@ -107,6 +147,7 @@ async function load() {
 
 /** The user changed the address: another view, a lesson, or a shared setup (not while a run goes or in a lesson). */
 async function routed(route) {
+  if (takeTeacherLink()) { location.reload(); return; } // a teacher link pasted into an open page
   if (route.view === 'sweeps') { location.assign('sweep.html'); return; }
   if (route.view === 'analysis') { $('analysis').scrollIntoView({ block: 'start' }); return; }
   if (route.view === 'lessons' && route.id) { await lessons.start(route.id); return; }
@@ -143,4 +184,4 @@ if (localStorage.getItem('pm1r-big') === '1') setBig(true);
 renderLearn($('learn'));
 router.start();
 requestAnimationFrame(paint);
-load();
+enter();

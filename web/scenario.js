@@ -83,7 +83,7 @@ export function applyOverrides(base, overrides) {
 // A share link is the hash "preset=C2&pace=2&lanes.adrc.omega=200&disturbance.where=load": readable, and each
 // override in the syntax of `pm1r run --set`. Numbers, booleans and null are written bare, strings bare unless
 // they would read back as something else, objects and lists as JSON.
-const RESERVED = new Set(['preset', 'pace']);
+const RESERVED = new Set(['preset', 'pace', 'teacher']); // (teacher: the teacher link's token, never an override)
 
 function encodeValue(value) {
   if (typeof value === 'string') {

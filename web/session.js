@@ -1,9 +1,7 @@
-// A live run's life on the page, without the page: starting it (and once more with a token when the server asks
-// for one), the queue of changes sent to it (PATCH), its stream, why it waits while queued, pause, stop and
-// restart, and the recording asked for after it ends; also opening finished runs. Everything it learns goes to the
+// A live run's life on the page, without the page: starting it, the queue of changes sent to it (PATCH), its
+// stream, why it waits while queued, pause, stop and restart, and the recording asked for after it ends; also opening finished runs. Everything it learns goes to the
 // store under a name; the API, the stream and the clock come in, so the node tests drive it with fakes.
 
-import { ApiError } from './api.js';
 import { RUN_BAD } from './catalog.js';
 import { RunData } from './frames.js';
 import { fmt } from './plot.js';
@@ -34,13 +32,12 @@ export class Session {
   /**
    * `store`: the Store; `api`: api.js's api object (or a fake); `stream(id, every)`: a RunStream-like object
    * ({open, close}) of run `id` whose handlers are given as `stream(id, every, {onFrame, onState})`;
-   * `askToken(detail)`: true when the user gave a token; `timers`: {setTimeout, clearTimeout}; `now()`: ms.
+   * `timers`: {setTimeout, clearTimeout}; `now()`: ms.
    */
-  constructor(store, { api, stream, askToken = () => false, timers = globalThis, now = () => Date.now() }) {
+  constructor(store, { api, stream, timers = globalThis, now = () => Date.now() }) {
     this.store = store;
     this.api = api;
     this.makeStream = stream;
-    this.askToken = askToken;
     this.timers = timers;
     this.now = now;
     this.stream = null;
@@ -72,7 +69,7 @@ export class Session {
 
   // ---- starting --------------------------------------------------------------------------------------------------
 
-  async start(retried = false) {
+  async start() {
     const s = this.state;
     if (s.phase === 'starting' || live(s.phase) || !s.base) return;
     this.store.emit('clear-errors');
@@ -94,12 +91,7 @@ export class Session {
         realtime_factor: this.paceValue() });
     } catch (err) {
       this.setPhase(s.run?.finished ? 'finished' : 'idle');
-      // A server with PM1R_API_TOKEN: ask for it once, then start again with it.
-      if (err instanceof ApiError && err.status === 401 && !retried && this.askToken(err.detail)) {
-        await this.start(true);
-        return;
-      }
-      this.failed(err);
+      this.failed(err); // (a 401 in class mode: api.js's onTokenRefused brings the join screen back)
       return;
     }
     const sc = run.scenario;

@@ -4,6 +4,7 @@
 /** Every field the dashboard keeps, with its value before anything is loaded. */
 export function initialState() {
   return {
+    me: null, // GET /api/me: { mode: 'solo' | 'class', role, student, class }; null until it answers
     presets: [], // GET /api/presets
     limits: { max_realtime_factor: 1000 }, // GET /api/health -> limits
     presetName: null,

@@ -76,7 +76,7 @@ function setUp(options = {}) {
   for (const name of ['phase', 'run', 'frame', 'waiting', 'problem', 'notice', 'ended', 'links', 'scenario', 'hidden']) {
     store.on(name, (detail) => events.push([name, detail]));
   }
-  const session = new Session(store, { api, stream, timers: clock, now: clock.now, askToken: options.askToken });
+  const session = new Session(store, { api, stream, timers: clock, now: clock.now });
   const editor = new Editor(store, session, { api });
   return { clock, store, api, streams, session, editor, events };
 }
@@ -177,18 +177,15 @@ test('after the end the recording is asked for until the server links it', async
   assert.equal(api.calls.filter(([n]) => n === 'run').length, asked);
 });
 
-test('a 401 asks for the token once and starts again; a second 401 is said', async () => {
-  const asked = [];
-  const { session, editor, store, api, events } = setUp({
-    createFails: [new ApiError(401, 'token needed'), new ApiError(401, 'token wrong')],
-    askToken: (detail) => { asked.push(detail); return true; },
-  });
-  await editor.loadPreset('demo');
-  await session.start();
-  assert.deepEqual(asked, ['token needed']);
-  assert.equal(api.calls.filter(([n]) => n === 'createRun').length, 2);
-  assert.equal(store.state.phase, 'idle');
-  assert.equal(events.filter(([n]) => n === 'problem')[0][1].error.detail, 'token wrong');
+test('a refused start (401, 403, 429) is said once, not retried, and the page is as before', async () => {
+  for (const refusal of [new ApiError(401, 'no valid token'), new ApiError(429, 'live_runs_per_student = 2 reached', 30)]) {
+    const { session, editor, store, api, events } = setUp({ createFails: [refusal] });
+    await editor.loadPreset('demo');
+    await session.start();
+    assert.equal(api.calls.filter(([n]) => n === 'createRun').length, 1);
+    assert.equal(store.state.phase, 'idle');
+    assert.deepEqual(events.filter(([n]) => n === 'problem').map(([, d]) => d.error), [refusal]);
+  }
 });
 
 test('no lane switched on: no request, the lanes are told why', async () => {

@@ -7,7 +7,7 @@ import { History } from '../history.js';
 /** `root`: the history card (#history-list, #btn-history); `session`: the Session; `onError(err)`. */
 export function mount(root, store, { session, onError }) {
   const history = new History(root.querySelector('#history-list'), {
-    onOpen: (id) => session.open(id), onOverlay: (id) => session.overlay(id), onError });
+    onOpen: (id) => session.open(id), onOverlay: (id) => session.overlay(id), onError, me: () => store.state.me });
   const offs = [
     store.on('ended', ({ run }) => history.refresh(run.id)),
     store.on('opened', ({ open, overlay }) => history.mark(open, overlay)),

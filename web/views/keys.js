@@ -8,6 +8,7 @@ export function mount(root, store, { session, toggleBig }) {
   const $ = (id) => root.getElementById(id);
   const onKey = (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
+    if (root.getElementById('join')?.hidden === false) return; // class mode, not joined: no dashboard to steer
     const t = e.target;
     const typing = t instanceof HTMLElement && (t.isContentEditable || t.tagName === 'TEXTAREA' || t.tagName === 'SELECT'
       || (t.tagName === 'INPUT' && !['range', 'checkbox'].includes(t.type)));

@@ -1,17 +1,18 @@
 // What went wrong, in words: an error at the control it names (or under the run controls), the banner while the
-// server does not answer (asking it again every few seconds), and the token a server with PM1R_API_TOKEN wants.
+// server does not answer (asking it again every few seconds), and in class mode a refusal (401, 403, 429) with what
+// to do about it (refusals.js).
 
 import { ApiError, NetworkError } from '../api.js';
+import { explain } from '../refusals.js';
 import { errorField } from '../scenario.js';
 
 const RETRY_MS = 2000;
 
 /**
  * `root`: the page (#banner, #run-error); `showError(path, text)`: shows text at a control, false when none
- * matches; `askToken(detail)`: true when the user gave one; `health()`: resolves once the server answers;
- * `onBack()`: when it answers again.
+ * matches; `health()`: resolves once the server answers; `onBack()`: when it answers again.
  */
-export function mount(root, store, { showError, askToken, health, onBack }) {
+export function mount(root, store, { showError, health, onBack }) {
   const $ = (id) => root.querySelector(`#${id}`);
   let waiting = null;
 
@@ -47,14 +48,15 @@ export function mount(root, store, { showError, askToken, health, onBack }) {
       waitForServer();
       return;
     }
+    const refused = error instanceof ApiError ? explain(error, { role: store.state.me?.role }) : null;
+    if (refused) {
+      // (a 401 brings the join screen back, which says why: said again here it would speak over that)
+      if (!(refused.rejoin && !$('join').hidden)) runError(refused.text);
+      return;
+    }
     const detail = error instanceof ApiError ? error.detail : String(error.message ?? error);
     if (!atControl) {
       runError(detail);
-      return;
-    }
-    if (error instanceof ApiError && error.status === 401) {
-      if (askToken(error.detail)) runError('Token saved: try again.', true);
-      else runError(error.detail);
       return;
     }
     if (showError(errorField(detail) ?? path, detail)) return;
