@@ -3,7 +3,10 @@
 // side: a heat map for two axes, a line for one. A click on a configuration opens it in the live view, whose URL
 // carries the preset and the overrides (scenario.js's share link).
 
-import { ApiError, apiUrl, NetworkError, request } from './api.js';
+import { ApiError, apiUrl, NetworkError, onTokenRefused, request } from './api.js';
+import { forgetCredential, loadCredential } from './classroom.js';
+import { carryToken } from './downloads.js';
+import { explain } from './refusals.js';
 import { laneColor, laneTitle, METRICS, SWEEP_FINISHED } from './catalog.js';
 import { LANE_PARAMS, SCENARIO_FIELDS } from './fields.js';
 import { byId as $, el, svg } from './dom.js';
@@ -110,8 +113,16 @@ function clearErrors() {
 }
 
 /** The server's 422 in words, and the field it names marked. */
+/** An error in words; in class mode a refusal (401, 403, 429) with what to do (refusals.js). */
+let refusedRole = null; // the role of a token the server no longer took (it is forgotten at once)
+function words(err) {
+  const refused = err instanceof ApiError ? explain(err, { role: loadCredential()?.role ?? refusedRole }) : null;
+  if (refused?.rejoin) return `${refused.text} (The join screen is on the Live view.)`;
+  return refused ? refused.text : err.message;
+}
+
 function showFormError(err) {
-  const detail = err instanceof ApiError || err instanceof NetworkError ? err.message : String(err);
+  const detail = err instanceof ApiError || err instanceof NetworkError ? words(err) : String(err);
   $('form-error').textContent = detail;
   $('form-error').hidden = false;
   for (const a of axisRows()) if (a.path && detail.includes(`axis ${a.path} `)) a.row.classList.add('invalid');
@@ -174,7 +185,7 @@ function follow(sweep) {
       showProgress(now);
       if (SWEEP_FINISHED.has(now.status)) { finished(now); return; }
     } catch (err) {
-      showBanner(err.message);
+      showBanner(words(err));
     }
     state.timer = setTimeout(tick, POLL_MS);
   };
@@ -218,7 +229,7 @@ async function cancel() {
   try {
     follow(await sweeps.cancel(state.sweep.id));
   } catch (err) {
-    showBanner(err.message);
+    showBanner(words(err));
   }
 }
 
@@ -401,7 +412,7 @@ async function drawGrid() {
   try {
     grid = await sweeps.grid(sweep.id, state.metric);
   } catch (err) {
-    showBanner(err.message);
+    showBanner(words(err));
     return;
   }
   if (state.sweep?.id !== sweep.id) return;
@@ -430,7 +441,7 @@ async function refreshList() {
   try {
     page = await sweeps.list();
   } catch (err) {
-    showBanner(err.message);
+    showBanner(words(err));
     return;
   }
   if (!page.items.length) {
@@ -462,7 +473,7 @@ async function openSweep(id) {
     fillForm(sweep);
     follow(sweep);
   } catch (err) {
-    showBanner(err.message);
+    showBanner(words(err));
   }
 }
 
@@ -475,6 +486,10 @@ function showBanner(text) {
 
 async function boot() {
   fillPaths();
+  // class mode: a token the server no longer takes is forgotten (the Live view asks to join again); downloads
+  // carry the token
+  onTokenRefused(() => { refusedRole = loadCredential()?.role ?? refusedRole; forgetCredential(); });
+  carryToken(document, { onError: (err) => showBanner(words(err)) });
   $('metric').replaceChildren(...METRICS.map((c) => new Option(`${c.label} [${c.unit}]`, c.key)));
   $('metric').value = state.metric;
   $('metric').addEventListener('change', () => { state.metric = $('metric').value; drawGrid(); });
@@ -493,7 +508,7 @@ async function boot() {
     describePreset();
     $('banner').hidden = true;
   } catch (err) {
-    showBanner(`${err.message}; reload the page once the server is up.`);
+    showBanner(err instanceof NetworkError ? `${err.message}; reload the page once the server is up.` : words(err));
   }
   const wanted = /^#sweep=([0-9a-f]{16})$/.exec(location.hash);
   if (wanted) await openSweep(wanted[1]);

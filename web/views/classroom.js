@@ -1,9 +1,10 @@
 // Class mode on the page: the join screen (class code and name, or the teacher's token), who is signed in (in the
 // top bar, with Leave), and downloads that carry this browser's token. In solo mode nothing of it is shown.
 
-import { ApiError, apiUrl, download, NetworkError, token } from '../api.js';
+import { ApiError } from '../api.js';
 import { displayName, forgetCredential, normalizeCode, normalizeName, saveCredential } from '../classroom.js';
 import { listen, setText } from '../dom.js';
+import { carryToken } from '../downloads.js';
 import { explainJoin } from '../refusals.js';
 
 /**
@@ -97,23 +98,12 @@ export function mount(root, store, { api, session, onSignedIn }) {
     location.reload(); // a clean page: no run, stream or list of the one who left
   }
 
-  /** A link to a file of the API cannot send the token: with one, the file is fetched with it, then saved. */
-  function onClick(event) {
-    const a = event.target instanceof Element ? event.target.closest('a[download]') : null;
-    if (!a || !token() || !a.href.startsWith(apiUrl('').href)) return;
-    event.preventDefault();
-    const file = a.getAttribute('download') || 'download';
-    say(`Downloading ${file}…`, true);
-    download(a.href, file).then(() => say(`${file} downloaded.`, true),
-      (error) => store.emit('problem', { error: error instanceof NetworkError || error instanceof ApiError ? error
-        : new Error(`${file} could not be saved: ${error.message}`), atControl: false }));
-  }
-
   const offs = [
     listen($('join-form'), 'submit', onJoin),
     listen($('teacher-form'), 'submit', onTeacher),
     listen($('btn-leave'), 'click', onLeave),
-    listen(root, 'click', onClick),
+    // a download carries the token (a link alone cannot): the file is fetched with it, then saved
+    carryToken(root, { say: (text) => say(text, true), onError: (error) => store.emit('problem', { error, atControl: false }) }),
   ];
   return { showJoin, showDashboard, destroy: () => offs.forEach((off) => off()) };
 }
