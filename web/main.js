@@ -94,6 +94,13 @@ async function enter() {
     me = await api.me();
   } catch (err) {
     if (err instanceof ApiError && err.status === 401) return; // the token was refused: the join screen says so
+    if (err instanceof ApiError && err.status === 429) { // the back-off: said, with when, and tried again then
+      const wait = err.retryAfter ?? 10;
+      store.emit('notice', { text: `${explain(err, { role: held?.role }).text} The page tries again by itself then.` });
+      setTimeout(enter, wait * 1000);
+      document.body.dataset.ready = '1';
+      return;
+    }
     if (!(err instanceof ApiError && err.status === 404)) {
       failed(err); // (the server does not answer: the banner says so, and this is done again once it does)
       document.body.dataset.ready = '1';
@@ -105,7 +112,7 @@ async function enter() {
   store.update('me', { me });
   if (me.mode === 'class' && me.role !== 'teacher' && me.role !== 'student') {
     if (held) forgetCredential(); // kept, but the server does not know it (any more)
-    classroom.showJoin(held ? explain({ status: 401 }, { role: held.role }).text : null);
+    classroom.showJoin(held ? explain({ status: 401 }, { role: held.role, fresh: classroom.fresh }).text : null);
     document.body.dataset.ready = '1';
     return;
   }
@@ -120,7 +127,7 @@ onTokenRefused((error) => {
   forgetCredential();
   session.stream?.close();
   store.update('me', { me: { ...store.state.me, role: 'anonymous', student: null } });
-  classroom.showJoin(explain(error, { role: held.role }).text);
+  classroom.showJoin(explain(error, { role: held.role, fresh: classroom.fresh }).text);
 });
 
 /** Presets, limits and the shared setup from the server; again once it answers, if it did not at first. */

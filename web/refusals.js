@@ -27,13 +27,18 @@ const sentence = (text) => {
 
 /**
  * What to tell the user about an error with `status` (401, 403, 429), `detail` (the server's words) and
- * `retryAfter` (seconds, or null); `role`: 'student', 'teacher' or anything else (no credential). Returns
+ * `retryAfter` (seconds, or null); `role`: 'student', 'teacher' or anything else (no credential); `fresh`: the
+ * token was given just now (typed, not kept from before). Returns
  * `{ text, rejoin }` (`rejoin`: the credential is no longer valid, back to the join screen), or null for any other
  * status (said as before).
  */
-export function explain({ status, detail, retryAfter = null }, { role = null, now = Date.now() } = {}) {
+export function explain({ status, detail, retryAfter = null }, { role = null, now = Date.now(), fresh = false } = {}) {
   const said = sentence(detail);
   if (status === 401) {
+    if (role === 'teacher' && fresh) {
+      return { rejoin: true, text: 'The server did not accept this teacher token: check it against the one pm1r '
+        + 'serve printed (or was given as PM1R_TEACHER_TOKEN), or open the teacher link.' };
+    }
     if (role === 'teacher') {
       return { rejoin: true, text: 'The teacher token is no longer valid (the server may have been given a new '
         + 'one): open the teacher link pm1r serve printed again, or type the token on the join screen.' };

@@ -33,6 +33,10 @@ test('401: a student is told the token is gone and to join again; the teacher to
   assert.match(teacher.text, /teacher token is no longer valid/);
   assert.match(teacher.text, /teacher link/);
   assert.match(explain({ status: 401 }, {}).text, /join it with the class code/);
+  // a teacher token typed just now and refused was never valid: it is said so
+  const typed = explain({ status: 401 }, { role: 'teacher', fresh: true });
+  assert.equal(typed.rejoin, true);
+  assert.match(typed.text, /did not accept this teacher token/);
 });
 
 test("403: the server's words (whose it is) and what to do instead", () => {

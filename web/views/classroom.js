@@ -22,9 +22,11 @@ export function mount(root, store, { api, session, onSignedIn }) {
   const teacher = $('teacher-token');
   const parts = [root.querySelector('main.layout'), root.querySelector('.run-controls'), root.querySelector('.top-tools')];
   const say = (text, soft = false) => store.emit('notice', { text, soft });
+  let fresh = false; // a token typed just now, not yet taken by the server
 
   /** The join screen instead of the dashboard; `reason`: why (said in the page's alert region). */
   function showJoin(reason = null) {
+    fresh = false;
     for (const part of parts) part.hidden = true;
     $('who').hidden = true;
     root.querySelector('header.top').classList.remove('signed-in');
@@ -38,6 +40,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
 
   /** The dashboard, with who is signed in in the top bar (nobody in solo mode). */
   function showDashboard(me) {
+    fresh = false;
     join.hidden = true;
     for (const part of parts) part.hidden = false;
     const who = displayName(me);
@@ -84,6 +87,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     const value = teacher.value.trim();
     if (!value) { invalid(teacher, 'Teacher token: paste the token pm1r serve printed (PM1R_TEACHER_TOKEN).'); return; }
     teacher.value = '';
+    fresh = true; // (until the server has answered who we are)
     saveCredential({ role: 'teacher', token: value });
     setText(status, 'Checking the teacher token…');
     onSignedIn();
@@ -105,5 +109,5 @@ export function mount(root, store, { api, session, onSignedIn }) {
     // a download carries the token (a link alone cannot): the file is fetched with it, then saved
     carryToken(root, { say: (text) => say(text, true), onError: (error) => store.emit('problem', { error, atControl: false }) }),
   ];
-  return { showJoin, showDashboard, destroy: () => offs.forEach((off) => off()) };
+  return { showJoin, showDashboard, get fresh() { return fresh; }, destroy: () => offs.forEach((off) => off()) };
 }
