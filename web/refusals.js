@@ -55,6 +55,9 @@ export function explain({ status, detail, retryAfter = null }, { role = null, no
     return { rejoin: false, text: `${said || 'This belongs to someone else.'} ${what}` };
   }
   if (status === 429) {
+    if (retryAfter !== null && /try again in \d+ s\.$/i.test(said)) { // the server said when: the clock's time too
+      return { rejoin: false, text: `${said.slice(0, -1)} (at ${clock(now + retryAfter * 1000)}).` };
+    }
     const then = retryAfter !== null
       ? `Try again ${whenAgain(retryAfter, now)}.`
       : 'Stop one of your runs or sweeps, or wait for it to end, then try again.';
@@ -68,5 +71,6 @@ export function explainJoin({ status, detail, retryAfter = null }, { now = Date.
   if (status === 429) return explain({ status, detail, retryAfter }, { now }).text;
   const said = sentence(detail) || `The server refused to join (HTTP ${status}).`;
   if (status === 422) return `${said} Correct it and join again.`;
+  if (/check it/i.test(said)) return said; // (the server says what to do already)
   return `${said} Check the code with your teacher: it may have been changed, or joining may be closed.`;
 }

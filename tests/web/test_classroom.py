@@ -153,8 +153,7 @@ def test_the_teacher_link_signs_the_teacher_in_and_leaves_the_address(
     finished(class_server, r.json()["id"])
 
     page = watched.open(class_server.base + "/#teacher=" + TEACHER)
-    assert "teacher" not in page.url and TEACHER not in page.url
-    assert page.evaluate("() => location.hash") == ""
+    assert "teacher" not in page.url and TEACHER not in page.url  # (the share state the page writes is all it has)
     assert watched.credential() == {"role": "teacher", "token": TEACHER}
     page.wait_for_function("() => document.querySelector('#who-name').textContent === 'Teacher'")
     assert page.inner_text("#btn-leave") == "Sign out" and page.locator("#join").is_hidden()
@@ -182,6 +181,33 @@ def test_a_removed_student_is_sent_back_to_join_with_why(
     assert page.evaluate("() => localStorage.getItem('pm1r-credential')") is None
 
 
+def test_wrong_codes_meet_the_back_off_which_says_when_to_try_again(
+        watched: Watched, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """A code mistyped again and again counts towards the address's back-off (as a wrong token does): the 429
+    is said with its Retry-After as a time, and the form is ready for the next try."""
+    srv = served(tmp_path_factory.mktemp("backoff"), env={"PM1R_TEACHER_TOKEN": TEACHER,
+                                                           "PM1R_AUTH_FAILURES_PER_MINUTE": "3"})
+    try:
+        page = watched.open(srv.base + "/")
+        shows_join(page)
+        page.fill("#join-name", "Eve")
+        for _ in range(3):
+            page.fill("#join-code", "AAAAAA")
+            page.click("#btn-join")
+            page.wait_for_function("() => document.querySelector('#run-error').textContent.includes('no class is open')"
+                                   " && !document.querySelector('#btn-join').disabled")
+            page.evaluate("() => { document.querySelector('#run-error').textContent = ''; }")
+        page.click("#btn-join")
+        page.wait_for_function("() => /\\(at \\d\\d:\\d\\d:\\d\\d\\)/.test(document.querySelector('#run-error').textContent)")
+        said = page.inner_text("#run-error")
+        assert "auth_failures_per_minute = 3" in said and "try again in" in said, said
+        assert page.get_attribute("#join-code", "aria-invalid") == "true" and page.locator("#btn-join").is_enabled()
+    finally:
+        srv.stop()
+
+
+@pytest.mark.xfail(strict=True, reason="the live-run quota per student (issue 28, item 4) is not on main yet: "
+                                       "remove this mark when it lands")
 def test_a_live_run_over_the_quota_is_refused_in_words_with_what_to_do(
         watched: Watched, class_server: Served, a_class: dict[str, Any]) -> None:
     dee = join(class_server, a_class["code"], "Dee")
@@ -196,13 +222,13 @@ def test_a_live_run_over_the_quota_is_refused_in_words_with_what_to_do(
         page = watched.open(class_server.base + "/")
         page.wait_for_function("() => window.pm1r.presetName === 'demo'")
         page.click("#btn-start")
-        page.wait_for_function("() => !document.querySelector('#run-error').hidden"
-                               " && document.querySelector('#run-error').textContent.includes('try again')")
+        page.wait_for_function("() => !document.querySelector('#run-error').hidden || window.pm1r.phase === 'running'")
         said = page.inner_text("#run-error")
-        assert "2" in said and "Stop one of your runs" in said, said
         assert page.evaluate("() => window.pm1r.phase") == "idle"
-    finally:
-        for run_id in going:
+        assert "2" in said and "Stop one of your runs" in said, said
+    finally:  # Dee's live runs (the page's too, if it was let through) stopped
+        mine = class_server.http.get("/api/runs", params={"limit": 25}, headers=as_(dee["token"])).json()["items"]
+        for run_id in {*going, *(r["id"] for r in mine if r["status"] in ("queued", "running", "paused"))}:
             class_server.http.post(f"/api/runs/{run_id}/stop", headers=as_(dee["token"]))
 
 

@@ -56,7 +56,9 @@ test("429: the server's words (the quota) and, with Retry-After, when to try aga
   assert.match(quota.text, /Stop one of your runs or sweeps, or wait for it to end, then try again\./);
   const backOff = explain({ status: 429, detail: 'too many failed authentications; try again in 12 s', retryAfter: 12 },
     { role: 'student', now: NOW });
-  assert.match(backOff.text, /^too many failed authentications; try again in 12 s\. Try again in 12 s \(at \d\d:\d\d:\d\d\)\.$/);
+  assert.match(backOff.text, /^too many failed authentications; try again in 12 s \(at \d\d:\d\d:\d\d\)\.$/);
+  const paced = explain({ status: 429, detail: 'too many analyses at once', retryAfter: 5 }, { role: 'student', now: NOW });
+  assert.match(paced.text, /^too many analyses at once\. Try again in 5 s \(at \d\d:\d\d:\d\d\)\.$/);
 });
 
 test('other statuses are left to the notices as before', () => {
@@ -66,6 +68,8 @@ test('other statuses are left to the notices as before', () => {
 test('joining refused: a wrong or closed code, a refused name, or the back-off', () => {
   assert.match(explainJoin({ status: 404, detail: 'no class has the code AB3K7X' }),
     /^no class has the code AB3K7X\. Check the code with your teacher/);
+  const told = "code = 'AAAAAA': no class is open to join with this code; check it with your teacher";
+  assert.equal(explainJoin({ status: 404, detail: told }), `${told}.`);
   assert.match(explainJoin({ status: 422, detail: 'name: at most 40 characters, got 41' }), /got 41\. Correct it/);
   assert.match(explainJoin({ status: 429, detail: 'too many attempts', retryAfter: 20 }, { now: NOW }), /Try again in 20 s/);
 });
