@@ -198,7 +198,8 @@ def test_wrong_codes_meet_the_back_off_which_says_when_to_try_again(
                                    " && !document.querySelector('#btn-join').disabled")
             page.evaluate("() => { document.querySelector('#run-error').textContent = ''; }")
         page.click("#btn-join")
-        page.wait_for_function("() => /\\(at \\d\\d:\\d\\d:\\d\\d\\)/.test(document.querySelector('#run-error').textContent)")
+        page.wait_for_function("() => /\\(at \\d\\d:\\d\\d:\\d\\d\\)/"
+                               ".test(document.querySelector('#run-error').textContent)")
         said = page.inner_text("#run-error")
         assert "auth_failures_per_minute = 3" in said and "try again in" in said, said
         assert page.get_attribute("#join-code", "aria-invalid") == "true" and page.locator("#btn-join").is_enabled()

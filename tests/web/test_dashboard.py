@@ -474,26 +474,25 @@ def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_serve
         context.close()
 
 
-def test_a_server_with_a_token_asks_for_it_once_and_streams_with_it(browser: Any, token_server: Served) -> None:
+def test_a_server_with_a_token_takes_the_teacher_link_and_streams_with_a_ticket(browser: Any, token_server: Served
+                                                                                  ) -> None:
+    """PM1R_API_TOKEN (the teacher token's old name) makes a class: the teacher's link signs the page in, and the
+    stream takes a one-time ticket (tests/web/test_classroom.py tests class mode itself)."""
     context = browser.new_context(viewport={"width": 1600, "height": 1000})
     context.set_default_timeout(DEADLINE_S * 1000)
+    token_server.auth = {"Authorization": "Bearer class-of-2026"}
     try:
         page = context.new_page()
         asked: list[str] = []
-
-        def answer(dialog: Any) -> None:
-            asked.append(dialog.message)
-            dialog.accept("class-of-2026")
-
-        page.on("dialog", answer)
+        page.on("dialog", lambda dialog: (asked.append(dialog.message), dialog.dismiss()))
         sockets: list[str] = []
         page.on("websocket", lambda ws: sockets.append(ws.url))
-        page.goto(token_server.base + "/#preset=C1&duration=1&pace=max")
+        page.goto(token_server.base + "/#preset=C1&duration=1&pace=max&teacher=class-of-2026")
         page.wait_for_selector("body[data-ready='1']")
         run_id = start(page)
-        assert len(asked) == 1 and "token" in asked[0].lower()
+        assert asked == [] and "class-of-2026" not in page.url
         run = finished(token_server, run_id)
-        assert run["status"] == "completed"
+        assert run["status"] == "completed" and run["owner"] == "teacher"
         page.wait_for_function("() => window.pm1r.phase === 'finished' && window.pm1r.run.length > 100")
         # the stream took a one-time ticket: the token is in no URL
         assert sockets and all("ticket=" in url and "token" not in url and "class-of-2026" not in url
