@@ -15,6 +15,7 @@ import pytest
 from support import DEADLINE_S, Served, served, wait_for
 from test_accessibility import violations
 from test_dashboard import start
+from test_hardening import WATCH
 
 Console = Any  # the conftest's fixture: the page's console
 
@@ -62,8 +63,9 @@ class Watched:
     """A fresh browser context (its own localStorage) with every URL it asked for and every WebSocket it opened."""
 
     def __init__(self, browser: Any, console: Console) -> None:
-        self.ctx = browser.new_context(viewport={"width": 1500, "height": 1000})
+        self.ctx = browser.new_context(viewport={"width": 1500, "height": 1000}, accept_downloads=True)
         self.ctx.set_default_timeout(DEADLINE_S * 1000)
+        self.ctx.add_init_script(WATCH)  # the Content-Security-Policy's refusals, kept in window.__violations
         self.urls: list[str] = []
         self.page = self.ctx.new_page()
         self.page.on("request", lambda r: self.urls.append(r.url))
@@ -141,6 +143,7 @@ def test_a_student_joins_with_the_code_runs_and_finds_the_run_in_the_history(
     page.click("#btn-join")
     page.wait_for_function("() => document.querySelector('#run-error').textContent.includes('has 3 characters')")
     assert page.get_attribute("#join-code", "aria-invalid") == "true"
+    assert page.evaluate("() => window.__violations") == []  # the join screen, the run and the history: CSP-clean
     assert console.errors() == []
 
 
@@ -150,7 +153,7 @@ def test_the_teacher_link_signs_the_teacher_in_and_leaves_the_address(
     r = class_server.http.post("/api/runs", headers=as_(ben["token"]),
                                json={"preset": "C1", "mode": "batch", "overrides": {"duration": 0.5}})
     assert r.status_code == 201, r.text
-    finished(class_server, r.json()["id"])
+    bens = finished(class_server, r.json()["id"])
 
     page = watched.open(class_server.base + "/#teacher=" + TEACHER)
     assert "teacher" not in page.url and TEACHER not in page.url  # (the share state the page writes is all it has)
@@ -163,6 +166,13 @@ def test_the_teacher_link_signs_the_teacher_in_and_leaves_the_address(
     page.wait_for_function("() => window.pm1r.presetName === 'demo'")  # the fragment was no share state
     assert page.evaluate("() => window.pm1r.scenario.teacher") is None
     assert not [u for u in watched.urls if TEACHER in u and "#" not in u]  # the fragment never reached the server
+    with page.expect_download() as got:  # a download carries the token (a link alone cannot)
+        page.click(f"#history-list tr[data-run='{r.json()['id']}'] a[data-act=csv]")
+    assert got.value.failure() is None and got.value.suggested_filename == f"{r.json()['id']}.csv"
+    with open(got.value.path()) as saved:
+        samples = round(bens["duration"] / bens["scenario"]["ts"]) * len(bens["lanes"])
+        assert saved.readline().startswith("lane,t,") and len(saved.readlines()) == samples
+    assert page.evaluate("() => window.__violations") == []
     assert console.errors() == []
 
 
