@@ -71,6 +71,11 @@ export function explainJoin({ status, detail, retryAfter = null }, { now = Date.
   if (status === 429) return explain({ status, detail, retryAfter }, { now }).text;
   const said = sentence(detail) || `The server refused to join (HTTP ${status}).`;
   if (status === 422) return `${said} Correct it and join again.`;
-  if (/check it/i.test(said)) return said; // (the server says what to do already)
-  return `${said} Check the code with your teacher: it may have been changed, or joining may be closed.`;
+  if (status === 404 && !/check it/i.test(said)) {
+    return `${said} Check the code with your teacher: it may have been changed, or joining may be closed.`;
+  }
+  return said; // (a name taken, 409: the server says what to do)
 }
+
+/** The join form's field a refusal of POST /api/join is about: 'name' or 'code'. */
+export const joinField = (detail) => (/^name\b/.test(String(detail ?? '')) ? 'name' : 'code');

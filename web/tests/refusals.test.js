@@ -1,7 +1,7 @@
 import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
-import { explain, explainJoin, retryAfterSeconds, whenAgain } from '../refusals.js';
+import { explain, explainJoin, joinField, retryAfterSeconds, whenAgain } from '../refusals.js';
 
 const NOW = Date.UTC(2026, 11, 24, 10, 0, 0);
 
@@ -72,4 +72,14 @@ test('joining refused: a wrong or closed code, a refused name, or the back-off',
   assert.equal(explainJoin({ status: 404, detail: told }), `${told}.`);
   assert.match(explainJoin({ status: 422, detail: 'name: at most 40 characters, got 41' }), /got 41\. Correct it/);
   assert.match(explainJoin({ status: 429, detail: 'too many attempts', retryAfter: 20 }, { now: NOW }), /Try again in 20 s/);
+});
+
+test('a name taken is said as the server says it, at the name; anything else at the code', () => {
+  const taken = "name = 'Ana': a student of class 'Physics 2B' already has it; choose another";
+  assert.equal(explainJoin({ status: 409, detail: taken }), `${taken}.`);
+  assert.equal(joinField(taken), 'name');
+  assert.equal(joinField('name: at most 40 characters'), 'name');
+  assert.equal(joinField("code = 'AAAAAA': no class is open to join with this code"), 'code');
+  assert.equal(joinField('too many failed authentications'), 'code');
+  assert.equal(joinField(undefined), 'code');
 });

@@ -5,7 +5,7 @@ import { ApiError } from '../api.js';
 import { displayName, forgetCredential, normalizeCode, normalizeName, saveCredential } from '../classroom.js';
 import { listen, setText } from '../dom.js';
 import { carryToken } from '../downloads.js';
-import { explainJoin } from '../refusals.js';
+import { explainJoin, joinField } from '../refusals.js';
 
 /**
  * `root`: the page (#join with its two forms, #who, the header's .run-controls and .top-tools, main.layout);
@@ -48,6 +48,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     root.querySelector('header.top').classList.toggle('signed-in', Boolean(who));
     const where = me?.class?.name ? ` (${me.class.name})` : '';
     setText($('who-name'), who ? `${who}${where}` : '');
+    $('who-name').title = who ? `${who}${where}` : ''; // (the whole of a long name, which the top bar cuts)
     $('btn-leave').textContent = me?.role === 'teacher' ? 'Sign out' : 'Leave';
   }
 
@@ -74,7 +75,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     } catch (err) {
       button.disabled = false;
       setText(status, '');
-      if (err instanceof ApiError) invalid(err.status === 422 && /name/i.test(err.detail) ? name : code, explainJoin(err));
+      if (err instanceof ApiError) invalid(joinField(err.detail) === 'name' ? name : code, explainJoin(err));
       else store.emit('problem', { error: err, atControl: false });
       return;
     }
