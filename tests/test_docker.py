@@ -6,6 +6,7 @@ which the check's comparison of the image's sweep with the host's rests."""
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import importlib.util
 import os
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import threading
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -346,7 +348,8 @@ def compose() -> dict[str, Any]:
     return data
 
 
-def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list[Stage]) -> None:
+def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list[Stage],
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
     env = stages[-1].env()
     server = compose["services"]["pm1r"]
     assert "profiles" not in server, "the server always starts"
@@ -362,8 +365,16 @@ def test_compose_service_image_port_volume(compose: dict[str, Any], stages: list
     name, path = volume.split(":")
     assert name in compose["volumes"] and path == env["PM1R_DATA_DIR"]
     assert "healthcheck" not in server, "the server uses the image's health check"
-    token = server["environment"]["PM1R_API_TOKEN"]
+    environment = server["environment"]
+    token = environment["PM1R_TEACHER_TOKEN"]
+    assert token == "${PM1R_TEACHER_TOKEN:-}", "the teacher's token passed on when it is given"
     assert interpolate(token) == "", "no token unless one is given (an empty one means none)"
+    assert "PM1R_API_TOKEN" not in environment, "one name for the teacher's token in compose: PM1R_TEACHER_TOKEN"
+    monkeypatch.delenv("PM1R_API_TOKEN", raising=False)
+    monkeypatch.setenv("PM1R_TEACHER_TOKEN", interpolate(token))
+    assert Settings().teacher_token is None, "the server reads compose's empty variable as no token"
+    monkeypatch.setenv("PM1R_TEACHER_TOKEN", "given")
+    assert Settings().teacher_token is not None and Settings().teacher_token.get_secret_value() == "given"
 
 
 def test_compose_dask_profile(compose: dict[str, Any]) -> None:
@@ -374,7 +385,7 @@ def test_compose_dask_profile(compose: dict[str, Any]) -> None:
     for s in dask.values():
         assert s["image"] == server["image"] and s["build"] == server["build"], "the same image"
     scheduler, worker = dask["scheduler"], dask["worker"]
-    assert scheduler["command"] == ["dask", "scheduler"]
+    assert scheduler["command"][:2] == ["dask", "scheduler"]
     assert worker["command"][:2] == ["dask", "worker"]
     address = worker["command"][2]
     host, port = re.fullmatch(r"tcp://(\w+):(\d+)", address).groups()  # type: ignore[union-attr]
@@ -389,6 +400,58 @@ def test_compose_dask_profile(compose: dict[str, Any]) -> None:
     assert server["command"][:2] == ["sh", "-c"]
     assert f"getent hosts {host}" in script and f"export PM1R_DASK_ADDRESS={address}" in script
     assert script.rstrip().endswith("exec pm1r serve")
+
+
+def networks_of(service: dict[str, Any]) -> set[str]:
+    """A service's networks, given as a list or a mapping; compose puts one without any on ``default``."""
+    return set(service.get("networks") or ["default"])
+
+
+def dashboard_off_or_local(command: list[str]) -> bool:
+    """A ``dask scheduler`` or ``dask worker`` command line that serves no dashboard, or serves it on loopback."""
+    if "--no-dashboard" in command:
+        return True
+    address = next((w.split("=", 1)[1] for w in command if w.startswith("--dashboard-address=")), None)
+    if address is None and "--dashboard-address" in command:
+        address = command[command.index("--dashboard-address") + 1]
+    return address is not None and address.rsplit(":", 1)[0] in ("127.0.0.1", "localhost", "[::1]")
+
+
+def test_compose_publishes_the_server_only_and_keeps_dask_on_an_internal_network(compose: dict[str, Any],
+                                                                                  stages: list[Stage]) -> None:
+    """Dask's protocol has no authentication and no TLS: the scheduler and workers are on a network that is
+    ``internal`` (no route out, nothing published), shared with the server alone; only the server's port is
+    published, and the scheduler's dashboard is off."""
+    services = compose["services"]
+    declared = compose.get("networks") or {}
+    internal = {name for name, net in declared.items() if (net or {}).get("internal") is True}
+    assert internal, "an internal network for the Dask cluster"
+    server = services["pm1r"]
+    for name in ("scheduler", "worker"):
+        service = services[name]
+        assert "ports" not in service, f"{name} publishes {service.get('ports')}: nothing of Dask is published"
+        assert "network_mode" not in service, f"{name}: network_mode {service.get('network_mode')!r}"
+        assert networks_of(service) <= internal, f"{name} is on {sorted(networks_of(service))}, not only on " \
+                                                 f"the internal {sorted(internal)}"
+        assert dashboard_off_or_local(service["command"]), f"{name} serves a dashboard: {service['command']}"
+    # the server: on the scheduler's network (to send it sweeps) and on one that is not internal (to be reached)
+    assert networks_of(server) & networks_of(services["scheduler"]) & networks_of(services["worker"])
+    assert networks_of(server) - internal, "the server needs a network that is not internal to publish its port"
+    assert "network_mode" not in server
+    published = {name: s["ports"] for name, s in services.items() if s.get("ports")}
+    assert list(published) == ["pm1r"], f"only the server is published: {published}"
+    (port,) = published["pm1r"]
+    assert interpolate(port).rsplit(":", 1)[1] == stages[-1].env()["PM1R_PORT"]
+    assert "8786" not in " ".join(str(p) for ports in published.values() for p in ports)
+
+
+def test_the_dashboard_rule_tells_off_and_local_from_open() -> None:
+    assert dashboard_off_or_local(["dask", "scheduler", "--no-dashboard"])
+    assert dashboard_off_or_local(["dask", "scheduler", "--dashboard-address", "127.0.0.1:8787"])
+    assert dashboard_off_or_local(["dask", "scheduler", "--dashboard-address=localhost:8787"])
+    assert not dashboard_off_or_local(["dask", "scheduler"])  # dask's default: :8787 on every address
+    assert not dashboard_off_or_local(["dask", "scheduler", "--dashboard-address", ":8787"])
+    assert not dashboard_off_or_local(["dask", "scheduler", "--dashboard-address=0.0.0.0:8787"])
 
 
 def test_compose_server_command_sets_the_address_only_when_the_scheduler_resolves(
@@ -449,6 +512,41 @@ def test_the_checks_rest_steps_pass_against_the_server_run_here(check: Any, tmp_
     finally:
         server.should_exit = True
         thread.join(30)
+
+
+@contextlib.contextmanager
+def serving(settings: Settings, **app_options: Any) -> Iterator[None]:
+    """``settings``' server in a thread of this process, on its port, until the block ends."""
+    app = create_app(settings, **app_options)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=settings.port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, "the server to start")
+        yield
+    finally:
+        server.should_exit = True
+        thread.join(30)
+
+
+def test_the_checks_class_mode_steps_pass_against_a_server_in_class_mode(check: Any, tmp_path: Path) -> None:
+    """The check's class mode on a server run here with no teacher token: the link the server says once (what the
+    check reads from the container's log), a class, a student's run; then a new server on the same data."""
+    said: list[str] = []
+    data = tmp_path / "data"
+    first = Settings(data_dir=data, port=free_port(), workers=1, warm_workers=False, mode="class")
+    with serving(first, say=said.append):
+        (token,) = check.teachers_links("\n".join(said))
+        made, joined, run = check.a_class(check.Api(first.port, token=token))
+        assert run["status"] == "completed" and len(made["code"]) == 6
+    said.clear()
+    again = Settings(data_dir=data, port=free_port(), workers=1, warm_workers=False, mode="class")
+    with serving(again, say=said.append):
+        assert said and check.teachers_links("\n".join(said)) == [], "the link is shown at the first start only"
+        check.the_class_kept(check.Api(again.port, token=token), made, joined, run)
+        # and the step fails where it must: a token the server does not know
+        with pytest.raises(check.CheckFailed, match="401, expected 200"):
+            check.the_class_kept(check.Api(again.port, token="not-the-teacher"), made, joined, run)
 
 
 def test_same_tables_names_the_first_column_and_row_that_differ(check: Any) -> None:
