@@ -58,6 +58,7 @@ export function explain({ status, detail, retryAfter = null }, { role = null, no
     if (retryAfter !== null && /try again in \d+ s\.$/i.test(said)) { // the server said when: the clock's time too
       return { rejoin: false, text: `${said.slice(0, -1)} (at ${clock(now + retryAfter * 1000)}).` };
     }
+    if (retryAfter === null && /\bstop one\b/i.test(said)) return { rejoin: false, text: said }; // (says what to do)
     const then = retryAfter !== null
       ? `Try again ${whenAgain(retryAfter, now)}.`
       : 'Stop one of your runs or sweeps, or wait for it to end, then try again.';

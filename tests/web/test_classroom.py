@@ -217,8 +217,6 @@ def test_wrong_codes_meet_the_back_off_which_says_when_to_try_again(
         srv.stop()
 
 
-@pytest.mark.xfail(strict=True, reason="the live-run quota per student (issue 28, item 4) is not on main yet: "
-                                       "remove this mark when it lands")
 def test_a_live_run_over_the_quota_is_refused_in_words_with_what_to_do(
         watched: Watched, class_server: Served, a_class: dict[str, Any]) -> None:
     dee = join(class_server, a_class["code"], "Dee")
@@ -236,7 +234,7 @@ def test_a_live_run_over_the_quota_is_refused_in_words_with_what_to_do(
         page.wait_for_function("() => !document.querySelector('#run-error').hidden || window.pm1r.phase === 'running'")
         said = page.inner_text("#run-error")
         assert page.evaluate("() => window.pm1r.phase") == "idle"
-        assert "2" in said and "Stop one of your runs" in said, said
+        assert "max_live_runs_per_student = 2" in said and "stop one of them" in said, said
     finally:  # Dee's live runs (the page's too, if it was let through) stopped
         mine = class_server.http.get("/api/runs", params={"limit": 25}, headers=as_(dee["token"])).json()["items"]
         for run_id in {*going, *(r["id"] for r in mine if r["status"] in ("queued", "running", "paused"))}:

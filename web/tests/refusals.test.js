@@ -57,6 +57,8 @@ test("429: the server's words (the quota) and, with Retry-After, when to try aga
   const backOff = explain({ status: 429, detail: 'too many failed authentications; try again in 12 s', retryAfter: 12 },
     { role: 'student', now: NOW });
   assert.match(backOff.text, /^too many failed authentications; try again in 12 s \(at \d\d:\d\d:\d\d\)\.$/);
+  const told = 'max_live_runs_per_student = 2; you have 2 live runs: stop one of them, then start this one';
+  assert.equal(explain({ status: 429, detail: told }, { role: 'student' }).text, `${told}.`); // nothing added
   const paced = explain({ status: 429, detail: 'too many analyses at once', retryAfter: 5 }, { role: 'student', now: NOW });
   assert.match(paced.text, /^too many analyses at once\. Try again in 5 s \(at \d\d:\d\d:\d\d\)\.$/);
 });
