@@ -87,6 +87,9 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         chosen = settings or Settings()
         class_mode = chosen.class_mode
         app.state.backoff = BackOff(chosen.auth_failures_per_minute)
+        # wrong join codes on a count of their own: a class behind one address (a NAT, a proxy) whose students
+        # mistype the code is held back from joining, not locked out of the runs it has
+        app.state.join_backoff = BackOff(chosen.auth_failures_per_minute, what="join codes")
         app.state.tickets = Tickets()
         teacher = Token(chosen.teacher_token)
         # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token

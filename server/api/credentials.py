@@ -55,8 +55,9 @@ class BackOff:
     ``max_addresses`` addresses. ``clock`` gives seconds (monotonic), for tests."""
 
     def __init__(self, limit: int, window_s: float = WINDOW_S, max_addresses: int = MAX_ADDRESSES,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, what: str = "authentications") -> None:
         self.limit = limit
+        self.what = what
         self.window_s = window_s
         self.max_addresses = max_addresses
         self.clock = clock
@@ -96,7 +97,7 @@ class BackOff:
         return len(self._failures)
 
     def refusal(self, address: str, retry_after: int) -> str:
-        return (f"too many failed authentications from {address}: auth_failures_per_minute = {self.limit} "
+        return (f"too many failed {self.what} from {address}: auth_failures_per_minute = {self.limit} "
                 f"(PM1R_AUTH_FAILURES_PER_MINUTE) reached; try again in {retry_after} s")
 
 

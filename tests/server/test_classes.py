@@ -104,10 +104,15 @@ def test_a_rotated_or_closed_code_admits_no_one_and_a_removed_student_is_out(cli
 def test_wrong_join_codes_count_towards_the_back_off(client_with: ClientWith) -> None:
     with client_with(teacher_token=TEACHER, auth_failures_per_minute=3) as client:
         klass = a_class(client)
+        ada = join(client, klass["code"], "Ada")
         for _ in range(3):
             assert client.post("/api/join", json={"code": "AAAAAA", "name": "Eve"}).status_code == 404
         r = client.post("/api/join", json={"code": klass["code"], "name": "Eve"})
         assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1
+        assert "too many failed join codes" in r.json()["detail"]
+        # a count of its own: the tokens of the teacher and of those who joined still work from that address
+        assert client.get("/api/runs", headers=T).status_code == 200
+        assert client.get("/api/runs", headers=ada).status_code == 200
 
 
 def test_a_student_cannot_touch_a_classmates_run(client_with: ClientWith,

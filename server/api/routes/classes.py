@@ -101,10 +101,10 @@ async def remove_student(class_id: ClassId, student_id: StudentId, teacher: Teac
 @router.post("/join", status_code=status.HTTP_201_CREATED, response_model=JoinOut,
              responses=documented(404, 409, 429))
 async def join(body: JoinRequest, access: AccessDep, request: Request) -> JoinOut:
-    """Join a class with its code and a name: the student's own token (anyone may; a wrong code counts, like a
-    wrong token, towards the back-off of the address)."""
+    """Join a class with its code and a name: the student's own token (anyone may; wrong codes are counted per
+    address, as wrong tokens are, on a count of their own: beyond, joining waits, tokens still work)."""
     roster = class_mode_only(access)
-    backoff: BackOff = request.app.state.backoff
+    backoff: BackOff = request.app.state.join_backoff
     address = client_address(request)
     wait = backoff.retry_after(address)
     if wait is not None:
