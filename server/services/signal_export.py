@@ -161,6 +161,42 @@ class FileSource:
         return (t0 is None or stats.max >= t0) and (t1 is None or stats.min <= t1)
 
 
+def aligned_blocks(source: Source, names: Sequence[str], size: int) -> Iterator[tuple[list[str], Array]]:
+    """Every lane's samples together, ``size`` at a time: (lanes, a (lanes, len(names), m) block), m <= size,
+    read a piece at a time (a run of any length costs a few pieces of memory). A lane that ended early (it
+    diverged) is padded with nan, its times (``names[0]`` must be ``t``) taken from a lane that goes on."""
+    assert names[0] == "t"
+    lanes = list(source.lanes)
+    gens = {lane: source.pieces(lane, names) for lane in lanes}
+    held: dict[str, list[Array]] = {lane: [] for lane in lanes}  # each lane's pieces not sent yet, (names, k)
+    count = dict.fromkeys(lanes, 0)
+    done: set[str] = set()
+    while True:
+        for lane in lanes:
+            while lane not in done and count[lane] < size:
+                piece = next(gens[lane], None)
+                if piece is None:
+                    done.add(lane)
+                else:
+                    arr = np.stack([np.asarray(piece[name], dtype=np.float64) for name in names])
+                    held[lane].append(arr)
+                    count[lane] += arr.shape[1]
+        m = min(size, max(count.values(), default=0))
+        if m == 0:
+            return
+        taken: dict[str, Array] = {}
+        for lane in lanes:
+            have = np.concatenate(held[lane], axis=1) if held[lane] else np.zeros((len(names), 0))
+            taken[lane], rest = have[:, :m], have[:, m:]
+            held[lane], count[lane] = ([rest] if rest.shape[1] else []), rest.shape[1]
+        t = next(arr[0] for arr in taken.values() if arr.shape[1] == m)
+        block = np.full((len(lanes), len(names), m), np.nan)
+        for i, lane in enumerate(lanes):
+            block[i, :, :taken[lane].shape[1]] = taken[lane]
+            block[i, 0] = t
+        yield lanes, block
+
+
 # ----------------------------------------------------------------------------------------------- encoders
 
 def stream(run_id: str, source: Source, fmt: str, lanes: Sequence[str] | None, every: int, t0: float | None,

@@ -30,6 +30,7 @@ from server.services.frame_codec import Format
 from server.services.frame_publisher import End, Frame, Subscriber
 from server.services.runs import ActiveRun, RunManager
 from server.services.signal_buffer import NAMES, Array
+from server.services.signal_export import FileSource, aligned_blocks
 from server.store import RunRow
 
 HISTORY_VALUES = 200_000  # values per history frame (samples x lanes x signals): one encoding holds the GIL
@@ -140,35 +141,22 @@ class Session:
         await self.ws.close(code=1000, reason=end.status)
 
 
-def _stored_block(signals: dict[str, dict[str, Array]]) -> tuple[Block, int]:
-    arrays: dict[str, Array] = {}
-    n = 0
-    for lane, sig in signals.items():
-        if not sig:
-            continue
-        arrays[lane] = np.stack([sig[name] for name in NAMES])
-        n = max(n, arrays[lane].shape[1])
-    # a diverged lane ends early: pad it with nan (and the run's sample times) to the run's length
-    t_all = next((arr[_T] for arr in arrays.values() if arr.shape[1] == n), None)
-    for lane, arr in arrays.items():
-        if arr.shape[1] < n and t_all is not None:
-            pad = np.full((arr.shape[0], n - arr.shape[1]), np.nan)
-            pad[_T] = t_all[arr.shape[1]:]
-            arrays[lane] = np.concatenate([arr, pad], axis=1)
-    return (list(arrays), np.stack(list(arrays.values())) if arrays else np.zeros((0, len(NAMES), 0))), n
-
-
 async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: StreamOptions) -> None:
     session = Session(ws, opts, list(row.scenario.get("lanes", {})))
     await ws.send_text(json.dumps(_hello(row.id, row.status, row.mode, row.scenario, row.events, row.t, opts,
                                          manager.settings.frame_rate)))
-    if opts.history:
-        signals, _ts = await manager.signals(row.id)
-        (lanes, block), n = await asyncio.to_thread(_stored_block, signals)  # (a copy of every sample: off the loop)
-        for a in range(0, n, session.piece):
-            b = min(a + session.piece, n)
-            await session.send_chunk(a, b, (lanes, block[:, :, a:b]), history=True,
-                                     status=row.status, t_reached=row.t, lanes=row.lanes, events=[])
+    if opts.history and row.signals:
+        # read from the run's file a block of every lane at a time, in a thread: a run of any length costs the
+        # server a few pieces of memory, not the run
+        source = await asyncio.to_thread(FileSource, manager.store.signal_path(row.signals))
+        blocks = aligned_blocks(source, NAMES, session.piece)
+        a = 0
+        while (found := await asyncio.to_thread(next, blocks, None)) is not None:
+            lanes, block = found
+            b = a + block.shape[2]
+            await session.send_chunk(a, b, (lanes, block), history=True, status=row.status, t_reached=row.t,
+                                     lanes=row.lanes, events=[])
+            a = b
     await session.send_end(End(row.status, row.t, row.message, row.lanes, row.events))
 
 

@@ -122,3 +122,31 @@ def test_exports_beyond_the_limit_are_refused_and_a_slot_is_given_back_once() ->
     assert slots.busy == 2 and list(export) == [b"a", b"b"] and slots.busy == 1  # all sent: given back
     second()
     assert slots.busy == 0
+
+
+def test_every_lanes_blocks_from_a_file_are_its_samples_with_an_early_end_padded(tmp_path: Path) -> None:
+    """A finished run's history, read from its file a block of every lane at a time: the blocks joined are each
+    lane's samples, a lane that diverged early padded with nan after its end and given the run's times."""
+    from server.store import Store
+
+    n, cut = 70_000, 41_234
+    signals = recorded(("adrc", "mfc", "pd"), n)
+    signals["mfc"] = {k: v[:cut] for k, v in signals["mfc"].items()}  # diverged at sample cut
+    store = Store(tmp_path)
+    name = store.runs.write_signal_pieces("00000000000000f2", ((lane, sig) for lane, sig in signals.items()))
+    source = sig.FileSource(store.runs.signal_path(name))
+    blocks = list(sig.aligned_blocks(source, sig.NAMES, 9_000))
+    assert [b.shape[2] for _, b in blocks] == [9_000] * 7 + [n - 63_000]
+    assert all(lanes == ["adrc", "mfc", "pd"] for lanes, _ in blocks)
+    whole = np.concatenate([b for _, b in blocks], axis=2)
+    for i, lane in enumerate(("adrc", "mfc", "pd")):
+        for j, name_ in enumerate(sig.NAMES):
+            got = whole[i, j]
+            if name_ == "t":
+                np.testing.assert_array_equal(got, signals["adrc"]["t"])
+            elif lane == "mfc":
+                np.testing.assert_array_equal(got[:cut], signals["mfc"][name_])
+                assert np.isnan(got[cut:]).all()
+            else:
+                np.testing.assert_array_equal(got, signals[lane][name_])
+    store.close()
