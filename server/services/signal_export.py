@@ -23,7 +23,7 @@ import orjson
 
 from server.errors import LimitReached
 from server.services.signal_buffer import NAMES, READ, Array, SignalBuffer
-from server.store import COLUMNS, LaneSignals, arrow_piece, arrow_table
+from server.store import COLUMNS, LaneSignals, arrow_table, write_row_groups
 
 
 def select(signals: LaneSignals, lanes: Sequence[str] | None, every: int, t0: float | None,
@@ -61,7 +61,6 @@ PIECE = 20_000
 CSV_VALUES = 2_000
 SENT = 1 << 20  # bytes of an export per piece sent (handing the server 40 MB at once costs the loop tens of
 # milliseconds of copies; each piece is one hop to a thread)
-ROW_GROUP = 65_536  # rows per row group of a Parquet export (what it holds before it writes them)
 
 
 # ------------------------------------------------------------------------------------------------ sources
@@ -319,24 +318,12 @@ class _Sink:
 
 def _parquet(lanes: list[str], pieces: Pieces) -> Iterator[bytes]:
     """The tidy table (``arrow_table``'s columns) as Parquet, a row group of ``ROW_GROUP`` rows at a time."""
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     sink = _Sink()
     writer = pq.ParquetWriter(sink, arrow_table({}).schema)
-    held: list[Any] = []
-    rows = 0
-    for lane in lanes:
-        for piece in pieces(lane, NAMES):
-            held.append(arrow_piece(lane, piece))
-            rows += len(piece["t"])
-            while rows >= ROW_GROUP:
-                table = pa.concat_tables(held)
-                writer.write_table(table.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
-                held, rows = [table.slice(ROW_GROUP)], rows - ROW_GROUP
-                yield from sink.take()
-    if rows:
-        writer.write_table(pa.concat_tables(held), row_group_size=ROW_GROUP)
+    for _ in write_row_groups(writer, ((lane, piece) for lane in lanes for piece in pieces(lane, NAMES))):
+        yield from sink.take()
     writer.close()
     yield from sink.take()
 

@@ -16,18 +16,20 @@ from server.store.database import Database
 from server.store.directory import Store
 from server.store.files import (
     COLUMNS,
+    ROW_GROUP,
     RUN_ID,
     LaneSignals,
     arrow_piece,
     arrow_table,
     check_data_dir,
     tidy_columns,
+    write_row_groups,
     write_then_rename,
 )
 from server.store.runs import ACTIVE, FINISHED, STATUSES, RunRecord, RunRow, RunStore
 from server.store.sweeps import SWEEP_ACTIVE, SWEEP_FINISHED, SWEEP_STATUSES, SweepRow, SweepStore
 
-__all__ = ["ACTIVE", "COLUMNS", "FINISHED", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED", "SWEEP_STATUSES",
-           "ClassRow", "ClassStore", "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore", "Store",
-           "StudentRow", "SweepRow", "SweepStore", "arrow_piece", "arrow_table", "check_data_dir", "tidy_columns",
-           "write_then_rename"]
+__all__ = ["ACTIVE", "COLUMNS", "FINISHED", "ROW_GROUP", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED",
+           "SWEEP_STATUSES", "ClassRow", "ClassStore", "Database", "LaneSignals", "RunRecord", "RunRow", "RunStore",
+           "Store", "StudentRow", "SweepRow", "SweepStore", "arrow_piece", "arrow_table", "check_data_dir",
+           "tidy_columns", "write_row_groups", "write_then_rename"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -66,6 +66,30 @@ def arrow_piece(lane: str, sig: dict[str, NDArray[np.float64]]) -> Any:
     n = len(sig["t"])
     lane_col = pa.DictionaryArray.from_arrays(pa.array(np.zeros(n, np.int32)), pa.array([lane], pa.string()))
     return pa.table({"lane": lane_col.cast(pa.string()), **{key: sig[key] for key in sim_core.SIGNALS}})
+
+
+ROW_GROUP = 65_536  # rows per row group of a file written piece by piece (10 MB of samples held, at most)
+
+
+def write_row_groups(writer: Any, pieces: Iterable[tuple[str, dict[str, NDArray[np.float64]]]]) -> Iterator[int]:
+    """Write (lane, samples) pieces to a ``pyarrow.parquet.ParquetWriter`` of ``arrow_table``'s schema in row
+    groups of ``ROW_GROUP`` rows, holding at most one row group; yields after each row group written (the rows
+    so far), so that a caller may send what was written; the writer is left open."""
+    import pyarrow as pa
+
+    held: list[Any] = []
+    rows = written = 0
+    for lane, sig in pieces:
+        held.append(arrow_piece(lane, sig))
+        rows += len(sig["t"])
+        while rows >= ROW_GROUP:
+            table = pa.concat_tables(held)
+            writer.write_table(table.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
+            held, rows, written = [table.slice(ROW_GROUP)], rows - ROW_GROUP, written + ROW_GROUP
+            yield written
+    if rows:
+        writer.write_table(pa.concat_tables(held), row_group_size=ROW_GROUP)
+        yield written + rows
 
 
 def write_then_rename(path: Path, tmp: Path, write: Callable[[Path], T]) -> T:

@@ -24,8 +24,8 @@ from server.store.files import (
     SIGNAL_FILE,
     TEMP_FILE,
     LaneSignals,
-    arrow_piece,
     arrow_table,
+    write_row_groups,
     write_then_rename,
 )
 
@@ -33,7 +33,6 @@ ACTIVE = ("queued", "running", "paused")
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 STATUSES = (*ACTIVE, *FINISHED)
 Piece = tuple[str, dict[str, NDArray[np.float64]]]  # a lane's next samples: its name, its signals by name
-ROW_GROUP = 65_536  # rows per row group of a run's file written piece by piece (10 MB of samples held, at most)
 
 
 @dataclass(kw_only=True)
@@ -279,7 +278,6 @@ class RunStore:
     def write_signal_pieces(self, run_id: str, pieces: Iterable[Piece]) -> str:
         """``write_signals`` of the samples given piece by piece, lane after lane (each a lane's next samples, in
         order): the same table in row groups of ``ROW_GROUP`` rows, with no more than one of them in memory."""
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
         name = f"{run_id}.parquet"
@@ -288,17 +286,8 @@ class RunStore:
         def write(tmp: Path) -> None:
             schema = arrow_table({}).schema
             with pq.ParquetWriter(str(tmp), schema) as writer:
-                held: builtins.list[Any] = []
-                rows = 0
-                for lane, sig in pieces:
-                    held.append(arrow_piece(lane, sig))
-                    rows += len(sig["t"])
-                    while rows >= ROW_GROUP:
-                        table = pa.concat_tables(held)
-                        writer.write_table(table.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
-                        held, rows = [table.slice(ROW_GROUP)], rows - ROW_GROUP
-                if rows:
-                    writer.write_table(pa.concat_tables(held), row_group_size=ROW_GROUP)
+                for _ in write_row_groups(writer, pieces):
+                    pass
 
         try:
             write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"), write)
