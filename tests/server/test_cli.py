@@ -381,7 +381,7 @@ def test_serve_help_lists_its_options(capsys: pytest.CaptureFixture[str]) -> Non
     assert "serve" in capsys.readouterr().out
     assert main(["serve", "--help"]) == 0
     out = capsys.readouterr().out
-    for option in ("--host", "--port", "--data-dir", "--workers", "PM1R_API_TOKEN", "127.0.0.1", "/docs"):
+    for option in ("--host", "--port", "--data-dir", "--workers", "PM1R_TEACHER_TOKEN", "127.0.0.1", "/docs"):
         assert option in out
 
 

@@ -675,7 +675,8 @@ def test_starting_a_run_moves_none_of_the_controls(browser: Any, server: Served)
         # the saturation is judged later in the run: the demo's MFC lane hits its voltage limit under the load
         page.wait_for_function("() => window.pm1r.phase === 'finished'")
         notice = page.locator("#analysis .analysis-notice")
-        assert notice.is_visible() and "MFC (saturated" in notice.inner_text()
+        notice.wait_for(state="visible", timeout=10_000)  # (the run's final figures, judged as they arrive)
+        assert "MFC (saturated" in notice.inner_text()
     finally:
         context.close()
 
