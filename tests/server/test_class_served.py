@@ -97,3 +97,34 @@ def test_class_mode_without_a_token_says_the_teachers_link_once(tmp_path: Path) 
         assert srv.http.get("/api/me", headers={"Authorization": f"Bearer {token}"}).json()["role"] == "teacher"
     finally:
         srv.stop()
+
+
+def test_a_students_share_holds_on_a_real_server(school: Served) -> None:
+    """A student's third live run is refused while a classmate's first is accepted; the 41-day run is refused
+    whatever is running; a classmate's 3-run sweep finishes while a large sweep runs."""
+    code = school.http.post("/api/classes", json={"name": "share"}, headers=T).json()["code"]
+    a, b = join(school, code, "Ann"), join(school, code, "Ben")
+    live = {"preset": "C1", "mode": "live", "realtime_factor": 1.0, "overrides": {"duration": 60}}
+    mine = [school.http.post("/api/runs", json=live, headers=a) for _ in range(3)]
+    assert [r.status_code for r in mine] == [201, 201, 429]
+    assert "PM1R_MAX_LIVE_RUNS_PER_STUDENT" in mine[2].json()["detail"]
+    theirs = school.http.post("/api/runs", json=live, headers=b)
+    assert theirs.status_code == 201
+    days = {**live, "realtime_factor": 0.001, "overrides": {"duration": 3600, "ts": 0.004}}
+    r = school.http.post("/api/runs", json=days, headers=b)
+    assert r.status_code == 422 and "41.7 days" in r.json()["detail"]
+    for run in (*mine[:2], theirs):
+        assert school.http.post(f"/api/runs/{run.json()['id']}/stop", headers=T).status_code == 200
+    large = school.http.post("/api/sweeps", headers=a, json={
+        "preset": "demo", "overrides": {"duration": 5.0}, "monte_carlo": ["plant.J=rel:0.2"], "samples": 8000})
+    assert large.status_code == 201, large.text
+    url = f"/api/sweeps/{large.json()['id']}"
+    wait_for(lambda: school.http.get(url, headers=a).json()["done"] > 0, "the large sweep to run")
+    small = school.http.post("/api/sweeps", headers=b, json={
+        "preset": "C1", "overrides": {"duration": 1.0}, "monte_carlo": ["plant.J=rel:0.2"], "samples": 3}).json()
+    done = wait_for(lambda: (s := school.http.get(f"/api/sweeps/{small['id']}", headers=b).json())["status"]
+                    in ("completed", "failed") and s, "the small sweep to end")
+    assert done["status"] == "completed"
+    still = school.http.get(url, headers=a).json()
+    assert still["status"] == "running" and still["done"] < still["total"], still
+    assert school.http.post(f"{url}/cancel", headers=a).json()["status"] == "cancelled"
