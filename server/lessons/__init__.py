@@ -4,9 +4,9 @@
 lesson's start or solution.
 """
 
-from .goal import Checked, LaneFacts, evaluate, lane_facts
+from .goal import WINDOW_SIGNALS, Checked, LaneFacts, evaluate, lane_facts
 from .library import Library, Refused, check_result, load, parse, simulate
 from .model import Condition, Goal, Lesson, Step
 
-__all__ = ["Checked", "Condition", "Goal", "LaneFacts", "Lesson", "Library", "Refused", "Step", "check_result",
-           "evaluate", "lane_facts", "load", "parse", "simulate"]
+__all__ = ["WINDOW_SIGNALS", "Checked", "Condition", "Goal", "LaneFacts", "Lesson", "Library", "Refused", "Step",
+           "check_result", "evaluate", "lane_facts", "load", "parse", "simulate"]

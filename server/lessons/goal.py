@@ -74,6 +74,9 @@ def evaluate(goal: Goal, lanes: Mapping[str, LaneFacts]) -> list[Checked]:
     return [check(c, lanes) for c in goal.conditions]
 
 
+WINDOW_SIGNALS = ("t", "q_ref", "y", "q", "u", "u_cmd", "energy")  # what window_metrics reads of a lane
+
+
 def window_metrics(signals: Mapping[str, Array], ts: float, settle: float, t0: float | None,
                    t1: float | None) -> dict[str, float]:
     """sim_core's metrics of one lane over t0 <= t < t1, from its recorded signals."""

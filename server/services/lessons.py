@@ -7,7 +7,7 @@ import asyncio
 from typing import Any
 
 from server.errors import NotFound
-from server.lessons import Checked, Lesson, Library, evaluate, lane_facts
+from server.lessons import WINDOW_SIGNALS, Checked, Lesson, Library, evaluate, lane_facts
 from server.services.runs import RunManager
 from server.store import FINISHED
 
@@ -43,13 +43,21 @@ async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) 
     status = {name: str(lanes[name].status) if name in lanes else run.status for name in scenario.get("lanes", {})}
     metrics = {name: lane.metrics for name, lane in lanes.items()}
     signals = None
-    if goal.windowed:
-        signals, _ = await manager.signals(run_id)
+    # a goal over a window reads the run's samples whole (the signals its metrics need): one of the slots of
+    # the exports, so that checks at once cost the server at most max_concurrent_exports runs
+    release = manager.exports.take("exports or lesson checks are reading runs") if goal.windowed else None
+    try:
+        if goal.windowed:
+            signals, _ = await manager.signals(run_id, WINDOW_SIGNALS)
 
-    def judge() -> tuple[list[Checked], list[tuple[str, Any, Any]]]:  # off the loop: metrics over a window
-        return evaluate(goal, lane_facts(goal, status, metrics, signals, ts, settle)), lesson.locked_changes(scenario)
+        def judge() -> tuple[list[Checked], list[tuple[str, Any, Any]]]:  # off the loop: metrics over a window
+            return evaluate(goal, lane_facts(goal, status, metrics, signals, ts, settle)), \
+                lesson.locked_changes(scenario)
 
-    checked, locked = await asyncio.to_thread(judge)
+        checked, locked = await asyncio.to_thread(judge)
+    finally:
+        if release is not None:
+            release()
     setup = [{"path": p, "lesson": a, "run": b} for p, a, b in locked]
     t1 = goal.t1 if goal.t1 is not None else float(scenario.get("duration", 0.0))
     final = run.status in FINISHED

@@ -347,13 +347,12 @@ class ExportSlots:
         self.busy = 0
         self._lock = threading.Lock()  # (released in the threads the exports are encoded in)
 
-    def take(self) -> Callable[[], None]:
+    def take(self, what: str = "exports of signals are being sent") -> Callable[[], None]:
         """A slot, or LimitReached naming the setting; returns what gives it back (once)."""
         with self._lock:
             if self.busy >= self.limit:
-                raise LimitReached(f"limit max_concurrent_exports = {self.limit}: {self.busy} exports of signals "
-                                   "are being sent; try again when one is done, or raise "
-                                   "PM1R_MAX_CONCURRENT_EXPORTS")
+                raise LimitReached(f"limit max_concurrent_exports = {self.limit}: {self.busy} {what}; try again "
+                                   "when one is done, or raise PM1R_MAX_CONCURRENT_EXPORTS")
             self.busy += 1
         given = threading.Event()
 

@@ -299,14 +299,15 @@ class RunStore:
         """Where a run's signal file is (to be read piece by piece)."""
         return self._file(name)
 
-    def read_signals(self, name: str) -> LaneSignals:
+    def read_signals(self, name: str, names: Sequence[str] = tuple(sim_core.SIGNALS)) -> LaneSignals:
+        """A run's file whole, its signals ``names`` only (the others are not read)."""
         import pyarrow.parquet as pq
 
-        table = pq.read_table(str(self._file(name)))
+        table = pq.read_table(str(self._file(name)), columns=["lane", *names])
         # the lane column as codes into its few names (in the order they first come): no Python object per row
         lanes = table.column("lane").combine_chunks().dictionary_encode()
         codes = lanes.indices.to_numpy(zero_copy_only=False)
-        columns = {key: table.column(key).to_numpy() for key in sim_core.SIGNALS}
+        columns = {key: table.column(key).to_numpy() for key in names}
         out: LaneSignals = {}
         for k, lane in enumerate(lanes.dictionary.to_pylist()):
             rows = np.flatnonzero(codes == k)

@@ -31,7 +31,7 @@ async def get_lesson(lesson_id: LessonId, lib: LessonsDep) -> dict[str, Any]:
     return lessons.detail(lib, lesson_id)
 
 
-@router.post("/{lesson_id}/check", response_model=LessonCheckOut, responses=documented(401, 403, 404))
+@router.post("/{lesson_id}/check", response_model=LessonCheckOut, responses=documented(401, 403, 404, 429))
 async def check_lesson(lesson_id: LessonId, body: LessonCheck, lib: LessonsDep, manager: ManagerDep,
                        caller: CallerDep, request: Request) -> dict[str, Any]:
     """The lesson's goal on a run the caller may see (running or finished): each condition's value, target and

@@ -133,20 +133,21 @@ class Views(Reports):
         # (the answers of a page of runs are validated in a thread, as their encoding is, not on the loop)
         return await asyncio.to_thread(lambda: [RunOut.model_validate(item) for item in items]), total
 
-    async def signals(self, run_id: str) -> tuple[LaneSignals, float]:
-        """Every recorded sample of a run (finished or running) and its sampling time."""
+    async def signals(self, run_id: str, names: Sequence[str] = tuple(sim_core.SIGNALS)
+                      ) -> tuple[LaneSignals, float]:
+        """Every recorded sample of a run (finished or running), its signals ``names``, and its sampling time."""
         run = self._lookup(run_id)
         if isinstance(run, ActiveRun):  # (what its buffer had when asked, read in a thread; its parts stay)
             release = run.buffer.reader()
             try:
-                return await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts), \
-                    run.scenario.ts
+                whole = await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts)
+                return {lane: {k: sig[k] for k in names} for lane, sig in whole.items()}, run.scenario.ts
             finally:
                 release()
         ts = float(run.scenario["ts"])
         if not run.signals:  # it ended before its first sample: every signal of every lane, empty
-            return {name: {key: np.zeros(0) for key in sim_core.SIGNALS} for name in run.scenario.get("lanes", {})}, ts
-        return await asyncio.to_thread(self.store.read_signals, run.signals), ts
+            return {name: {key: np.zeros(0) for key in names} for name in run.scenario.get("lanes", {})}, ts
+        return await asyncio.to_thread(self.store.read_signals, run.signals, names), ts
 
     @functools.cached_property
     def exports(self) -> ExportSlots:

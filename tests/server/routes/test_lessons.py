@@ -152,3 +152,22 @@ def test_in_class_mode_the_check_needs_a_token_and_the_reads_do_not(client_with:
         assert r.status_code == 401 and "class mode" in r.json()["detail"]
         r = c.post(f"/api/lessons/{WHOLE}/check", json={"run": "0" * 16}, headers={"Authorization": "Bearer s3cret"})
         assert r.status_code == 404  # past the token: no such run
+
+
+def test_a_check_over_a_window_takes_a_slot_of_the_exports(client: TestClient, until_status: Until) -> None:
+    """A goal over a window reads the run's samples whole: checks and exports at once are bounded together
+    (max_concurrent_exports), beyond which a check is 429 naming the setting; a goal over the whole run is not."""
+    assert LIBRARY.lessons["pd-integral"].goal.windowed and not LIBRARY.lessons[WHOLE].goal.windowed
+    windowed, whole = batch(client, until_status, "pd-integral", True), batch(client, until_status, WHOLE, True)
+    slots = client.app.state.manager.exports  # type: ignore[attr-defined]
+    taken = [slots.take() for _ in range(slots.limit)]
+    try:
+        r = client.post("/api/lessons/pd-integral/check", json={"run": windowed["id"]})
+        assert r.status_code == 429
+        assert "lesson checks" in r.json()["detail"] and "PM1R_MAX_CONCURRENT_EXPORTS" in r.json()["detail"]
+        assert check(client, WHOLE, whole["id"])["passed"]
+    finally:
+        for give_back in taken:
+            give_back()
+    assert check(client, "pd-integral", windowed["id"])["passed"]
+    assert slots.busy == 0
