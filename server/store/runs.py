@@ -8,7 +8,7 @@ import contextlib
 import json
 import os
 import sqlite3
-from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from dataclasses import fields as dataclass_fields
 from pathlib import Path
@@ -216,7 +216,6 @@ class RunStore:
         if block.shape[:2] != (len(lanes), len(sim_core.SIGNALS)):
             raise ValueError(f"a part of shape {block.shape} for lanes {list(lanes)}")
         name = f"{run_id}.part{index:06d}.npy"
-        path = self._file(name)
 
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as f:
@@ -224,11 +223,7 @@ class RunStore:
                 np.save(f, np.array(list(sim_core.SIGNALS), dtype=str))
                 np.save(f, block)
 
-        try:
-            write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"), write)
-        except OSError as exc:
-            raise self.db.failed(exc) from None
-        return name
+        return self._written(name, write)
 
     def read_part(self, name: str) -> LaneSignals:
         """A checkpoint part's samples (a part an earlier version wrote is Parquet, read as a run's file), as
@@ -265,30 +260,25 @@ class RunStore:
         """Write one run's signals (tidy long format, the CLI's columns) atomically; returns the file name."""
         import pyarrow.parquet as pq
 
-        name = f"{run_id}.parquet"
-        path = self._file(name)
         table = arrow_table(signals)
-        try:
-            write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"),
-                              lambda tmp: pq.write_table(table, str(tmp)))
-        except OSError as exc:
-            raise self.db.failed(exc) from None
-        return name
+        return self._written(f"{run_id}.parquet", lambda tmp: pq.write_table(table, str(tmp)))
 
     def write_signal_pieces(self, run_id: str, pieces: Iterable[Piece]) -> str:
         """``write_signals`` of the samples given piece by piece, lane after lane (each a lane's next samples, in
         order): the same table in row groups of ``ROW_GROUP`` rows, with no more than one of them in memory."""
         import pyarrow.parquet as pq
 
-        name = f"{run_id}.parquet"
-        path = self._file(name)
-
         def write(tmp: Path) -> None:
-            schema = arrow_table({}).schema
-            with pq.ParquetWriter(str(tmp), schema) as writer:
+            with pq.ParquetWriter(str(tmp), arrow_table({}).schema) as writer:
                 for _ in write_row_groups(writer, pieces):
                     pass
 
+        return self._written(f"{run_id}.parquet", write)
+
+    def _written(self, name: str, write: Callable[[Path], object]) -> str:
+        """The file ``name`` written by ``write(tmp)`` to a temporary name and renamed into place; a failure is a
+        StorageError naming the data directory. Returns the name."""
+        path = self._file(name)
         try:
             write_then_rename(path, path.with_name(f".{name}.{os.getpid()}.tmp"), write)
         except OSError as exc:
