@@ -22,6 +22,7 @@ from server.api.main import api_router
 from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
 from server.recording.viewer import BundledViewer
+from server.services.analysis import OneInFlight
 from server.services.classes import Roster
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
@@ -91,6 +92,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # mistype the code is held back from joining, not locked out of the runs it has
         app.state.join_backoff = BackOff(chosen.auth_failures_per_minute, what="join codes")
         app.state.tickets = Tickets()
+        app.state.analyses = OneInFlight()  # a student's analyses: one computing, the newest waiting
         teacher = Token(chosen.teacher_token)
         # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token
         chosen = chosen.model_copy(update={"teacher_token": None, "mode": "class" if class_mode else "solo"})

@@ -23,26 +23,23 @@ def refusal(kind: str, item_id: str, owner_name: str | None, verb: str) -> Forbi
     return Forbidden(f"{kind} {item_id} belongs to {whose}: only {whose} or the teacher may {verb} it")
 
 
-def check_run(request: HTTPConnection, caller: Caller, run_id: str, change: bool) -> None:
-    """403 if the caller may not see (or change) the run; no such run: left to the route (a 404 after the
-    route's own checks of its query)."""
-    manager: RunManager = request.app.state.manager
+def _check(kind: str, owners: RunManager | SweepManager, caller: Caller, item_id: str, change: bool) -> None:
+    """403 if the caller may not see (or change) the run or sweep; no such one: left to the route (a 404 after
+    the route's own checks of its query)."""
     try:
-        owner = manager.owner_of(run_id)
+        owner = owners.owner_of(item_id)
     except NotFound:
         return
     if not (caller.may_change(owner) if change else caller.may_read(owner)):
-        raise refusal("run", run_id, manager.owner_name(owner), "change" if change else "see")
+        raise refusal(kind, item_id, owners.owner_name(owner), "change" if change else "see")
+
+
+def check_run(request: HTTPConnection, caller: Caller, run_id: str, change: bool) -> None:
+    _check("run", request.app.state.manager, caller, run_id, change)
 
 
 def check_sweep(request: HTTPConnection, caller: Caller, sweep_id: str, change: bool) -> None:
-    sweeps: SweepManager = request.app.state.sweeps
-    try:
-        owner = sweeps.owner_of(sweep_id)
-    except NotFound:
-        return
-    if not (caller.may_change(owner) if change else caller.may_read(owner)):
-        raise refusal("sweep", sweep_id, sweeps.owner_name(owner), "change" if change else "see")
+    _check("sweep", request.app.state.sweeps, caller, sweep_id, change)
 
 
 async def run_reader(run_id: RunId, request: Request, caller: CallerDep) -> Caller:

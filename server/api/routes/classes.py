@@ -6,7 +6,7 @@ from __future__ import annotations
 import asyncio
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Path, Request, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, status
 
 from server.api.credentials import BackOff
 from server.api.deps import AccessDep, MaybeCallerDep, TeacherDep, client_address
@@ -31,11 +31,15 @@ def class_out(c: ClassRow, roster: Roster | None = None) -> ClassOut:
     return ClassOut(id=c.id, name=c.name, code=c.code, created=c.created, students=students)
 
 
-def class_mode_only(access: AccessDep) -> Roster:
+async def class_roster(access: AccessDep) -> Roster:
+    """The classes of a server in class mode; a solo server has none (409)."""
     if not access.class_mode:
         raise Conflict("this server is in solo mode (loopback, no teacher token): there are no classes; start it "
                        "with PM1R_TEACHER_TOKEN set, or PM1R_MODE=class")
     return access.roster
+
+
+RosterDep = Annotated[Roster, Depends(class_roster)]
 
 
 @router.get("/me", response_model=MeOut, response_model_by_alias=True)
@@ -54,56 +58,49 @@ async def me(caller: MaybeCallerDep, access: AccessDep) -> MeOut:
 
 @router.post("/classes", status_code=status.HTTP_201_CREATED, response_model=ClassOut,
              responses=documented(401, 403, 409, 429))
-async def create_class(body: ClassCreate, teacher: TeacherDep, access: AccessDep) -> ClassOut:
+async def create_class(body: ClassCreate, teacher: TeacherDep, roster: RosterDep) -> ClassOut:
     """A new class with a join code to write on the board (the teacher only)."""
-    roster = class_mode_only(access)
     return class_out(await asyncio.to_thread(roster.create, body.name))
 
 
 @router.get("/classes", response_model=list[ClassOut], responses=TEACHER_ONLY)
-async def list_classes(teacher: TeacherDep, access: AccessDep) -> list[ClassOut]:
+async def list_classes(teacher: TeacherDep, roster: RosterDep) -> list[ClassOut]:
     """Every class, oldest first, with its code (the teacher only)."""
-    roster = class_mode_only(access)
     return [class_out(c) for c in roster.classes.values()]
 
 
 @router.get("/classes/{class_id}", response_model=ClassOut, responses={**TEACHER_ONLY, **documented(404)})
-async def get_class(class_id: ClassId, teacher: TeacherDep, access: AccessDep) -> ClassOut:
+async def get_class(class_id: ClassId, teacher: TeacherDep, roster: RosterDep) -> ClassOut:
     """A class, its code and its students (the teacher only)."""
-    roster = class_mode_only(access)
     return class_out(roster.get(class_id), roster)
 
 
 @router.post("/classes/{class_id}/code", response_model=ClassOut, responses={**TEACHER_ONLY, **documented(404)})
-async def rotate_code(class_id: ClassId, teacher: TeacherDep, access: AccessDep) -> ClassOut:
+async def rotate_code(class_id: ClassId, teacher: TeacherDep, roster: RosterDep) -> ClassOut:
     """A new join code for the class (or a first one, if joining was closed); the old one admits no one."""
-    roster = class_mode_only(access)
     return class_out(await asyncio.to_thread(roster.rotate, class_id))
 
 
 @router.delete("/classes/{class_id}/code", response_model=ClassOut, responses={**TEACHER_ONLY, **documented(404)})
-async def close_code(class_id: ClassId, teacher: TeacherDep, access: AccessDep) -> ClassOut:
+async def close_code(class_id: ClassId, teacher: TeacherDep, roster: RosterDep) -> ClassOut:
     """Joining closed: no code admits anyone to the class (those in it stay) until a new one is made."""
-    roster = class_mode_only(access)
     return class_out(await asyncio.to_thread(roster.close, class_id))
 
 
 @router.delete("/classes/{class_id}/students/{student_id}", status_code=status.HTTP_204_NO_CONTENT,
                responses={**TEACHER_ONLY, **documented(404)})
-async def remove_student(class_id: ClassId, student_id: StudentId, teacher: TeacherDep, access: AccessDep
+async def remove_student(class_id: ClassId, student_id: StudentId, teacher: TeacherDep, roster: RosterDep
                          ) -> Response:
     """The student's token no longer works (their runs and sweeps stay, the teacher's to see and delete)."""
-    roster = class_mode_only(access)
     await asyncio.to_thread(roster.revoke, class_id, student_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.post("/join", status_code=status.HTTP_201_CREATED, response_model=JoinOut,
              responses=documented(404, 409, 429))
-async def join(body: JoinRequest, access: AccessDep, request: Request) -> JoinOut:
+async def join(body: JoinRequest, roster: RosterDep, request: Request) -> JoinOut:
     """Join a class with its code and a name: the student's own token (anyone may; wrong codes are counted per
     address, as wrong tokens are, on a count of their own: beyond, joining waits, tokens still work)."""
-    roster = class_mode_only(access)
     backoff: BackOff = request.app.state.join_backoff
     address = client_address(request)
     wait = backoff.retry_after(address)
@@ -119,6 +116,3 @@ async def join(body: JoinRequest, access: AccessDep, request: Request) -> JoinOu
                                  "your teacher (6 letters and digits, as on the board)")
     student, token = joined
     return JoinOut(student=student_out(student), token=token)
-
-
-
