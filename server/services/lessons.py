@@ -43,21 +43,19 @@ async def check(lib: Library, manager: RunManager, lesson_id: str, run_id: str) 
     status = {name: str(lanes[name].status) if name in lanes else run.status for name in scenario.get("lanes", {})}
     metrics = {name: lane.metrics for name, lane in lanes.items()}
     signals = None
-    # a goal over a window reads the run's samples whole (the signals its metrics need): one of the slots of
-    # the exports, so that checks at once cost the server at most max_concurrent_exports runs
-    release = manager.exports.take("exports or lesson checks are reading runs") if goal.windowed else None
-    try:
-        if goal.windowed:
-            signals, _ = await manager.signals(run_id, WINDOW_SIGNALS)
+    if goal.windowed:
+        # the samples of the goal's window and one on each side (the metrics read the step into it and the
+        # energy after it), from the pieces of the run that hold them: a check costs its window, whatever the
+        # run's length; it takes one of the exports' slots while it reads
+        t0 = None if goal.t0 is None else goal.t0 - 1.5 * ts
+        t1 = None if goal.t1 is None else goal.t1 + 1.5 * ts
+        signals, _ = await manager.signals_between(run_id, WINDOW_SIGNALS, t0, t1,
+                                                   "exports or lesson checks are reading runs")
 
-        def judge() -> tuple[list[Checked], list[tuple[str, Any, Any]]]:  # off the loop: metrics over a window
-            return evaluate(goal, lane_facts(goal, status, metrics, signals, ts, settle)), \
-                lesson.locked_changes(scenario)
+    def judge() -> tuple[list[Checked], list[tuple[str, Any, Any]]]:  # off the loop: metrics over a window
+        return evaluate(goal, lane_facts(goal, status, metrics, signals, ts, settle)), lesson.locked_changes(scenario)
 
-        checked, locked = await asyncio.to_thread(judge)
-    finally:
-        if release is not None:
-            release()
+    checked, locked = await asyncio.to_thread(judge)
     setup = [{"path": p, "lesson": a, "run": b} for p, a, b in locked]
     t1 = goal.t1 if goal.t1 is not None else float(scenario.get("duration", 0.0))
     final = run.status in FINISHED

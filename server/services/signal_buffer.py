@@ -148,15 +148,17 @@ class SignalBuffer:
         return out
 
     def lane_pieces(self, lanes_status: dict[str, Any], ts: float, n: int | None = None,
-                    names: Sequence[str] = NAMES, only: Sequence[str] | None = None) -> Iterator[Piece]:
-        """The samples so far (the first ``n``), lane after lane, ``READ`` samples at a time: never more of them
-        in memory than that, whatever the run's length. ``names``: the signals wanted; ``only``: the lanes."""
+                    names: Sequence[str] = NAMES, only: Sequence[str] | None = None,
+                    first: int = 0) -> Iterator[Piece]:
+        """The samples so far (the first ``n``, from sample ``first`` on), lane after lane, ``READ`` samples at a
+        time: never more of them in memory than that, whatever the run's length, and no part before ``first``
+        read. ``names``: the signals wanted; ``only``: the lanes."""
         rows = [NAMES.index(name) for name in names]
         for lane, end in self.ends(lanes_status, ts, n).items():
             if only is not None and lane not in only:
                 continue
             i = self.lanes.index(lane)
-            for a in range(0, end, READ):
+            for a in range(max(first, 0), end, READ):
                 arr = self.lane_block(i, a, min(a + READ, end))
                 yield lane, {name: arr[j] for name, j in zip(names, rows, strict=True)}
 

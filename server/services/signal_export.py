@@ -101,7 +101,10 @@ class BufferSource:
 
     def pieces(self, lane: str, names: Sequence[str], t0: float | None = None, t1: float | None = None
                ) -> Iterator[dict[str, Array]]:
-        for _, piece in self.buffer.lane_pieces(self.status, self.ts, self.n, names, only=[lane]):
+        # (sample k is at t = k ts: the pieces before t0 are not read, those after t1 not asked for)
+        first = 0 if t0 is None else max(0, math.floor(t0 / self.ts) - 1)
+        n = self.n if t1 is None else min(self.n, math.ceil(t1 / self.ts) + 2)
+        for _, piece in self.buffer.lane_pieces(self.status, self.ts, n, names, only=[lane], first=first):
             yield piece
 
 
@@ -158,6 +161,26 @@ class FileSource:
         if stats is None or not stats.has_min_max:
             return True
         return (t0 is None or stats.max >= t0) and (t1 is None or stats.min <= t1)
+
+
+def between(source: Source, names: Sequence[str], t0: float | None, t1: float | None) -> LaneSignals:
+    """Every lane's signals ``names`` (``names[0]`` must be ``t``) at t0 <= t <= t1, read a piece at a time from
+    the pieces that may hold them: what this costs grows with the span asked for, not with the run's length."""
+    assert names[0] == "t"
+    out: LaneSignals = {}
+    for lane in source.lanes:
+        kept: list[dict[str, Array]] = []
+        for piece in source.pieces(lane, names, t0, t1):
+            t = piece["t"]
+            mask = np.ones(t.shape, dtype=bool)
+            if t0 is not None:
+                mask &= t >= t0
+            if t1 is not None:
+                mask &= t <= t1
+            if mask.any():
+                kept.append({name: np.asarray(piece[name], dtype=np.float64)[mask] for name in names})
+        out[lane] = {name: np.concatenate([p[name] for p in kept]) if kept else np.zeros(0) for name in names}
+    return out
 
 
 def aligned_blocks(source: Source, names: Sequence[str], size: int) -> Iterator[tuple[list[str], Array]]:

@@ -17,7 +17,16 @@ from server.errors import NotFound
 from server.models import RunOut, WaitingOut
 from server.services.runs.active import ActiveRun, check_id, links, now
 from server.services.runs.reports import Reports
-from server.services.signal_export import BufferSource, Export, ExportSlots, FileSource, MemorySource, Source, stream
+from server.services.signal_export import (
+    BufferSource,
+    Export,
+    ExportSlots,
+    FileSource,
+    MemorySource,
+    Source,
+    between,
+    stream,
+)
 from server.store import FINISHED, LaneSignals, RunRow
 from server.workers.protocol import Event
 
@@ -133,22 +142,6 @@ class Views(Reports):
         # (the answers of a page of runs are validated in a thread, as their encoding is, not on the loop)
         return await asyncio.to_thread(lambda: [RunOut.model_validate(item) for item in items]), total
 
-    async def signals(self, run_id: str, names: Sequence[str] = tuple(sim_core.SIGNALS)
-                      ) -> tuple[LaneSignals, float]:
-        """Every recorded sample of a run (finished or running), its signals ``names``, and its sampling time."""
-        run = self._lookup(run_id)
-        if isinstance(run, ActiveRun):  # (what its buffer had when asked, read in a thread; its parts stay)
-            release = run.buffer.reader()
-            try:
-                whole = await asyncio.to_thread(run.buffer.lane_signals, dict(run.lanes), run.scenario.ts)
-                return {lane: {k: sig[k] for k in names} for lane, sig in whole.items()}, run.scenario.ts
-            finally:
-                release()
-        ts = float(run.scenario["ts"])
-        if not run.signals:  # it ended before its first sample: every signal of every lane, empty
-            return {name: {key: np.zeros(0) for key in names} for name in run.scenario.get("lanes", {})}, ts
-        return await asyncio.to_thread(self.store.read_signals, run.signals, names), ts
-
     @functools.cached_property
     def exports(self) -> ExportSlots:
         return ExportSlots(self.settings.max_concurrent_exports)
@@ -158,26 +151,40 @@ class Views(Reports):
         """A run's chosen signals encoded as ``fmt`` as they are sent (``signal_export.stream``): a running run's
         from its buffer as it is now (its parts stay until the export ends), a finished one's from its file;
         LimitReached beyond ``max_concurrent_exports`` at once."""
-        run = self._lookup(run_id)
         releases = [self.exports.take()]
         try:
-            source: Source
-            if isinstance(run, ActiveRun):
-                ts = run.scenario.ts
-                releases.append(run.buffer.reader())
-                source = BufferSource(run.buffer, dict(run.lanes), ts)
-            else:
-                ts = float(run.scenario["ts"])
-                if not run.signals:  # it ended before its first sample: every signal of every lane, empty
-                    source = MemorySource({name: {key: np.zeros(0) for key in sim_core.SIGNALS}
-                                           for name in run.scenario.get("lanes", {})})
-                else:  # (its metadata read in a thread: what cannot be read fails before the answer starts)
-                    source = await asyncio.to_thread(FileSource, self.store.signal_path(run.signals))
+            source, ts = await self._source(self._lookup(run_id), releases)
         except BaseException:
             for release in releases:
                 release()
             raise
         return Export(stream(run_id, source, fmt, lanes, every, t0, t1, ts), releases)
+
+    async def signals_between(self, run_id: str, names: Sequence[str], t0: float | None, t1: float | None,
+                              busy: str = "exports are reading runs") -> tuple[LaneSignals, float]:
+        """A run's signals ``names`` (``t`` first) at t0 <= t <= t1 (finished or running), and its sampling time:
+        read from the pieces that hold that span alone, so the cost is the span's, whatever the run's length.
+        It takes one of the exports' slots while it reads (LimitReached, saying ``busy``, when none is free)."""
+        releases = [self.exports.take(busy)]
+        try:
+            source, ts = await self._source(self._lookup(run_id), releases)
+            return await asyncio.to_thread(between, source, names, t0, t1), ts
+        finally:
+            for release in releases:
+                release()
+
+    async def _source(self, run: ActiveRun | RunRow, releases: list[Callable[[], None]]) -> tuple[Source, float]:
+        """Where a run's samples are read from, and its sampling time; what ends the reading goes to
+        ``releases`` (a running run's parts stay on disk until then)."""
+        if isinstance(run, ActiveRun):
+            releases.append(run.buffer.reader())
+            return BufferSource(run.buffer, dict(run.lanes), run.scenario.ts), run.scenario.ts
+        ts = float(run.scenario["ts"])
+        if not run.signals:  # it ended before its first sample: every signal of every lane, empty
+            return MemorySource({name: {key: np.zeros(0) for key in sim_core.SIGNALS}
+                                 for name in run.scenario.get("lanes", {})}), ts
+        # (its metadata read in a thread: what cannot be read fails before an answer starts)
+        return await asyncio.to_thread(FileSource, self.store.signal_path(run.signals)), ts
 
 
 __all__ = ["Views"]

@@ -150,3 +150,44 @@ def test_every_lanes_blocks_from_a_file_are_its_samples_with_an_early_end_padded
             else:
                 np.testing.assert_array_equal(got, signals[lane][name_])
     store.close()
+
+
+@pytest.mark.parametrize(("t0", "t1"), [(None, None), (40.0, 41.5), (0.0, 0.0105), (69.99, None), (80.0, 90.0)])
+def test_a_span_read_from_a_file_or_a_buffer_is_the_span_of_the_signals_and_reads_only_its_pieces(
+        tmp_path: Path, t0: float | None, t1: float | None) -> None:
+    """``between``, which a lesson's check over a window reads: the samples at t0 <= t <= t1 of every lane, the
+    same from a run's file and from a running run's buffer as from the signals themselves; a short span of a long
+    run reads the parts (and row groups) that hold it, not the run's others."""
+    from server.services.signal_buffer import SignalBuffer
+    from server.store import Store
+
+    n = 70_000
+    signals = recorded(("adrc", "mfc"), n)
+    names = ("t", "q", "u")
+    store = Store(tmp_path)
+    run_id = "00000000000000f3"
+    name = store.runs.write_signal_pieces(run_id, ((lane, sig) for lane, sig in signals.items()))
+    read: list[str] = []
+
+    def part(part_name: str) -> sig.Array:
+        read.append(part_name)
+        return store.runs.part_block(part_name)
+
+    buf = SignalBuffer(list(signals), 20_000 * 2 * len(sig.NAMES) * 8, part)
+    block = np.stack([np.stack([s[k] for k in sig.NAMES]) for s in signals.values()])
+    for index, a in enumerate(range(0, n, 5000)):
+        buf.append(a, block[:, :, a:a + 5000])
+        buf.spilled(a, a + 5000, store.runs.write_part(run_id, index, buf.lanes, block[:, :, a:a + 5000]))
+    lo, hi = -np.inf if t0 is None else t0, np.inf if t1 is None else t1
+    want = {lane: {k: s[k][(s["t"] >= lo) & (s["t"] <= hi)] for k in names} for lane, s in signals.items()}
+    for source in (sig.MemorySource(signals), sig.FileSource(store.runs.signal_path(name)),
+                   sig.BufferSource(buf, {}, TS)):
+        got = sig.between(source, names, t0, t1)
+        assert list(got) == ["adrc", "mfc"]
+        for lane in got:
+            for k in names:
+                np.testing.assert_array_equal(got[lane][k], want[lane][k])
+    if t0 == 40.0:  # 1.5 s of 70 (14 parts of 5 s): the part that holds it and the one before (a sample of
+        # margin), for each lane, and no other
+        assert want["adrc"]["t"].size == 1501 and len(read) == 4 and len(set(read)) == 2
+    store.close()
