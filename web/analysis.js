@@ -111,11 +111,14 @@ export class AnalysisPanel {
    * (scanned as the samples arrive) say whether the linear view describes it. */
   setRun(run) {
     const judged = run && (run.finished || run.tReached >= Math.min(SAT_JUDGED_AFTER_S, run.duration || Infinity));
-    this.runOn = run && !run.finished ? run.id : null;
+    const on = run && !run.finished ? run.id : null;
+    // the live run has ended (or another is shown): its final figures decide, even if they are the last ones seen
+    const ended = Boolean(this.runOn) && on !== this.runOn;
+    this.runOn = on;
     const sat = judged
       ? Object.fromEntries(Object.entries(run?.metrics ?? {}).map(([lane, m]) => [lane, m?.sat_frac ?? 0])) : {};
     const moved = this.scan(run);
-    if (!moved && JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
+    if (!moved && !ended && JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
     this.satFrac = sat;
     this.showNotice();
   }

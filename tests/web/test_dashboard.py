@@ -672,11 +672,12 @@ def test_starting_a_run_moves_none_of_the_controls(browser: Any, server: Served)
                              "return window.tops; }")
         assert len(tops["header"]) == len(tops["scenario"]) == 1, f"moved while the run started: {tops}"
         assert len(tops["lanes"]) <= 2, f"moved more than once while the run started: {tops}"
-        # the saturation is judged later in the run: the demo's MFC lane hits its voltage limit under the load
+        # once the run has ended its final figures decide, whatever was said while it ran: the demo's MFC lane
+        # touches its voltage limit under the load for 2 of 16,000 samples, below the 1 % that says "saturated"
         page.wait_for_function("() => window.pm1r.phase === 'finished'")
-        notice = page.locator("#analysis .analysis-notice")
-        notice.wait_for(state="visible", timeout=10_000)  # (the run's final figures, judged as they arrive)
-        assert "MFC (saturated" in notice.inner_text()
+        final = page.evaluate("() => window.pm1r.run.metrics.mfc.sat_frac")
+        assert 0 < final < 0.01, final
+        page.locator("#analysis .analysis-notice").wait_for(state="hidden", timeout=10_000)
     finally:
         context.close()
 
