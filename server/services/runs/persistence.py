@@ -166,8 +166,10 @@ class Persistence:
                 self.store.drop_parts(run.id)
 
         def soon() -> None:
+            # (in the parts' thread, not behind the finished runs' saves: 32 runs ended at once kept every part
+            # until the last file was written, their parts and their files on the disk together)
             with contextlib.suppress(RuntimeError):  # (the server is stopping: the next start removes them)
-                self._background.submit(drop)
+                self._parts.submit(drop)
 
         run.buffer.when_unread(soon)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableSequence, Sequence
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -173,7 +173,8 @@ class Views(Reports):
             for release in releases:
                 release()
 
-    async def _source(self, run: ActiveRun | RunRow, releases: list[Callable[[], None]]) -> tuple[Source, float]:
+    async def _source(self, run: ActiveRun | RunRow, releases: MutableSequence[Callable[[], None]]
+                      ) -> tuple[Source, float]:
         """Where a run's samples are read from, and its sampling time; what ends the reading goes to
         ``releases`` (a running run's parts stay on disk until then)."""
         if isinstance(run, ActiveRun):
