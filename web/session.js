@@ -43,6 +43,7 @@ export class Session {
     this.stream = null;
     this.pending = {};
     this.pendingTimer = null;
+    this.patching = false; // a PATCH is in flight: the changes meanwhile wait for its answer, merged
     this.waitTimer = null;
   }
 
@@ -190,10 +191,14 @@ export class Session {
 
   // ---- steering --------------------------------------------------------------------------------------------------
 
-  /** Send `overrides` (dotted paths, and `realtime_factor`) to the live run, gathered for PATCH_DELAY_MS. */
+  /**
+   * Send `overrides` (dotted paths, and `realtime_factor`) to the live run, gathered for PATCH_DELAY_MS. One PATCH
+   * is in flight at a time: what changes meanwhile is merged (the latest value of each path) into the next, sent
+   * once the answer is in, so that on a slow network the changes land in order and the last value is the run's.
+   */
   queuePatch(overrides) {
     Object.assign(this.pending, overrides);
-    if (this.pendingTimer) return;
+    if (this.pendingTimer || this.patching) return;
     this.pendingTimer = this.timers.setTimeout(() => this.sendPatch(), PATCH_DELAY_MS);
   }
 
@@ -206,6 +211,7 @@ export class Session {
     const { realtime_factor: pace, ...rest } = overrides;
     const body = { overrides: rest };
     if (pace !== undefined) body.realtime_factor = pace;
+    this.patching = true;
     try {
       const answer = await this.api.patch(run.id, body);
       if (answer?.duration) run.duration = answer.duration;
@@ -216,6 +222,12 @@ export class Session {
     } catch (err) {
       const paths = Object.keys(rest);
       this.failed(err, paths.length ? paths[0] : 'pace');
+    } finally {
+      this.patching = false;
+      // what changed while it was in flight goes next (at once: it has waited for the answer already)
+      if (Object.keys(this.pending).length && !this.pendingTimer) {
+        this.pendingTimer = this.timers.setTimeout(() => this.sendPatch(), 0);
+      }
     }
   }
 

@@ -132,6 +132,35 @@ test('changes while a run goes are gathered into one PATCH; a lane the run lacks
   assert.equal(store.state.scenario.lanes.pd, undefined);
 });
 
+test('one PATCH is in flight at a time: the changes meanwhile go next, merged, the last value last', async () => {
+  const { clock, api, session, editor } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  const answers = []; // the PATCHes sent, each answered when the test says (a slow network)
+  let inFlight = 0;
+  let most = 0;
+  api.patch = (id, body) => new Promise((resolve) => {
+    inFlight += 1;
+    most = Math.max(most, inFlight);
+    answers.push({ body, answer: () => { inFlight -= 1; resolve({}); } });
+  });
+  for (let v = 61; v <= 100; v += 1) { // 40 keyboard steps, 40 ms apart, each answer 300 ms away
+    editor.change('lanes.adrc.omega', v);
+    await clock.tick(40);
+    for (const a of answers.filter((x) => !x.done && clock.t - x.sentAt >= 300)) { a.done = true; a.answer(); await settle(); }
+    for (const a of answers) a.sentAt ??= clock.t;
+  }
+  for (let i = 0; i < 20 && answers.some((a) => !a.done); i += 1) {
+    for (const a of answers.filter((x) => !x.done)) { a.done = true; a.answer(); await settle(); }
+    await clock.tick(PATCH_DELAY_MS);
+  }
+  assert.equal(most, 1);
+  assert.ok(answers.length < 40 && answers.length >= 2, `${answers.length} PATCHes`);
+  const sent = answers.map((a) => a.body.overrides['lanes.adrc.omega']);
+  assert.deepEqual(sent, [...sent].sort((a, b) => a - b)); // in order
+  assert.equal(sent.at(-1), 100); // the last value is the run's
+});
+
 test('a rejected change is said at the control it names', async () => {
   const { clock, api, session, editor, events } = setUp();
   api.patch = async () => { throw new ApiError(422, 'lanes.adrc.omega = 9000 is outside 5..1500'); };
