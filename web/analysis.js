@@ -10,7 +10,8 @@ import { laneColor, laneTextColor, laneTitle } from './catalog.js';
 import { analysisGuide } from './learn.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
-const DELAY_MS = 15; // a dragged slider asks at most once per this; an answer overtaken by a newer one is dropped
+const DELAY_MS = 15; // a dragged slider asks at most once per this; one request is in flight at a time: a newer one
+// aborts it (AbortController), and the newest wins
 const SAT_LIMIT = 0.01; // saturated in more than this fraction of its samples: not linear (the answer's own wins)
 // the saturation is judged once a live run has covered this much of its time (or ended): over its first instants a
 // start's transient saturates most samples, which says nothing of the loop. Once said of a live run, the notice
@@ -72,6 +73,7 @@ export class AnalysisPanel {
   constructor(root) {
     this.root = root;
     this.timer = null;
+    this.inFlight = null; // the AbortController of the request on its way
     this.seq = 0; // requests sent
     this.answered = 0; // the request whose answer is shown
     this.data = null;
@@ -171,6 +173,9 @@ export class AnalysisPanel {
   async fetch() {
     const sc = this.scenario;
     const seq = ++this.seq;
+    this.inFlight?.abort(); // (overtaken: its answer would be dropped, so it is not waited for)
+    const controller = new AbortController();
+    this.inFlight = controller;
     const dist = disturbanceInput(sc);
     const body = {
       scenario: sc,
@@ -179,16 +184,18 @@ export class AnalysisPanel {
       outputs: ['e', 'u'],
     };
     try {
-      const data = await api.analysis(body);
+      const data = await api.analysis(body, controller.signal);
       if (seq !== this.seq) return; // a newer request is on its way
       this.data = data;
       this.answered = seq;
       this.errorBox.hidden = true;
       this.draw();
     } catch (err) {
-      if (seq !== this.seq) return;
+      if (seq !== this.seq || err?.name === 'AbortError') return;
       this.errorBox.textContent = `No analysis for this setup: ${err.message}`;
       this.errorBox.hidden = false;
+    } finally {
+      if (this.inFlight === controller) this.inFlight = null;
     }
   }
 

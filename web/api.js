@@ -44,15 +44,17 @@ export function onTokenRefused(fn) {
   lost = fn;
 }
 
-async function send(method, url, { body, accept = 'application/json' } = {}) {
+async function send(method, url, { body, accept = 'application/json', signal } = {}) {
   const headers = { Accept: accept };
   if (body !== undefined) headers['Content-Type'] = 'application/json';
   const bearer = token();
   if (bearer) headers.Authorization = `Bearer ${bearer}`;
   let response;
   try {
-    response = await fetch(url, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
+    response = await fetch(url, { method, headers, signal,
+      body: body === undefined ? undefined : JSON.stringify(body) });
   } catch (err) {
+    if (err?.name === 'AbortError') throw err; // (the caller gave the request up: nothing to say)
     throw new NetworkError(`the server does not answer (${err.message})`);
   }
   if (response.ok) return response;
@@ -65,8 +67,8 @@ async function send(method, url, { body, accept = 'application/json' } = {}) {
   throw error;
 }
 
-export async function request(method, path, { body, params } = {}) {
-  const response = await send(method, apiUrl(path, params), { body });
+export async function request(method, path, { body, params, signal } = {}) {
+  const response = await send(method, apiUrl(path, params), { body, signal });
   if (response.status === 204) return null;
   const text = await response.text();
   try { return text ? JSON.parse(text) : null; } catch { return null; }
@@ -100,7 +102,7 @@ export const api = {
   health: () => request('GET', 'health'),
   presets: () => request('GET', 'presets'),
   preset: (name) => request('GET', `presets/${encodeURIComponent(name)}`),
-  analysis: (body) => request('POST', 'analysis', { body }),
+  analysis: (body, signal) => request('POST', 'analysis', { body, signal }),
   lessons: () => request('GET', 'lessons'),
   lesson: (id) => request('GET', `lessons/${encodeURIComponent(id)}`),
   checkLesson: (id, run) => request('POST', `lessons/${encodeURIComponent(id)}/check`, { body: { run } }),

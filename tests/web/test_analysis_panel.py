@@ -124,3 +124,34 @@ def test_the_plots_are_explained_beside_them_and_in_learn(page: Any) -> None:
         assert notes.evaluate_all("ps => ps.map(p => p.dataset.plot)") == ["e-dist", "u-noise", "loop-gain"]
         texts = notes.evaluate_all("ps => ps.map(p => p.textContent)")  # folded away or hidden: not rendered
         assert "12 rad/s" in texts[0] and "window" in texts[1] and "Euler ESO" in texts[2], texts
+
+
+def test_one_analysis_is_in_flight_at_a_time_and_the_last_setup_is_drawn(page: Any) -> None:
+    """40 keyboard steps of a slider, each asking for the analysis again: a newer request aborts the one on its
+    way, so the page never has two in flight, and the setup drawn at the end is the slider's last."""
+    load_preset(page, "C3")
+    wait_scenario(page, "C3")
+    page.evaluate("""() => {
+        const flights = window.flights = { now: 0, most: 0, sent: 0, aborted: 0 };
+        const real = window.fetch;
+        window.fetch = (url, init = {}) => {
+            if (!String(url).includes('/api/analysis')) return real(url, init);
+            let open = true;
+            const done = () => { if (open) { open = false; flights.now -= 1; } };
+            flights.now += 1; flights.sent += 1;
+            flights.most = Math.max(flights.most, flights.now);
+            init.signal?.addEventListener('abort', () => { flights.aborted += 1; done(); });
+            return real(url, init).finally(done);
+        };
+    }""")
+    slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
+    slider.focus()
+    for _ in range(40):
+        page.keyboard.press("ArrowRight")
+        page.wait_for_timeout(5)
+    value = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
+    page.wait_for_function("v => window.pm1r.analysis.data?.scenario?.lanes?.adrc?.omega === v "
+                           "&& window.flights.now === 0", arg=value)
+    flights = page.evaluate("() => window.flights")
+    assert flights["most"] == 1 and flights["sent"] >= 2, flights
+    assert page.evaluate("() => window.pm1r.analysis.answered === window.pm1r.analysis.seq")
