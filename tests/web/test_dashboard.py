@@ -825,3 +825,47 @@ def test_javascript_units() -> None:
     done = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True, timeout=120,
                           env={**os.environ, "PM1R_PYTHON": sys.executable})
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_on_a_slow_network_the_slider_s_last_value_is_the_run_s(page: Any, server: Served) -> None:
+    """Chromium's network at 300 ms of latency and 1.5 Mbit/s (a classroom's Wi-Fi), 40 keyboard steps of the
+    ADRC omega slider 40 ms apart while a run goes: one PATCH at a time, the changes meanwhile merged into the
+    next, so the run ends up with the slider's last value, soon after the last step (issue 29: the PATCHes used
+    to trickle in one by one, the run 11 rad/s behind the slider 6 s later)."""
+    set_number(page, "duration", 120)
+    run_id = start(page)
+    reached(page, 0.2)
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Network.enable")
+    cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 300,
+                                                  "downloadThroughput": 1.5e6 / 8, "uploadThroughput": 1.5e6 / 8})
+    page.evaluate("""() => {
+        const flights = window.patches = { now: 0, most: 0, sent: 0 };
+        const real = window.fetch;
+        window.fetch = (url, init = {}) => {
+            if (init.method !== 'PATCH') return real(url, init);
+            flights.now += 1; flights.sent += 1;
+            flights.most = Math.max(flights.most, flights.now);
+            return real(url, init).finally(() => { flights.now -= 1; });
+        };
+    }""")
+    try:
+        slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
+        slider.focus()
+        for _ in range(40):
+            page.keyboard.press("ArrowRight")
+            page.wait_for_timeout(40)
+        shown = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
+        assert shown > 60
+        wait_for(lambda: server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == shown,
+                 "the slider's last value to reach the run", 10)
+        events = [e["overrides"]["lanes.adrc.omega"] for e in server.run(run_id)["events"]
+                  if "lanes.adrc.omega" in e["overrides"]]
+        assert events == sorted(events) and events[-1] == shown and len(events) < 40, events
+        patches = page.evaluate("() => window.patches")
+        assert patches["most"] == 1 and patches["sent"] == len(events), patches  # one at a time, each applied
+    finally:
+        cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 0,
+                                                      "downloadThroughput": -1, "uploadThroughput": -1})
+        cdp.detach()
+        page.keyboard.press("Escape")
