@@ -113,7 +113,7 @@ def ended(page: Any) -> None:
 
 
 def stop(page: Any, server: Served, run_id: str) -> dict[str, Any]:
-    page.keyboard.press("Escape")
+    key(page, "Escape")  # (Esc in a field is the field's)
     run = finished(server, run_id)
     ended(page)
     return run
@@ -869,3 +869,21 @@ def test_on_a_slow_network_the_slider_s_last_value_is_the_run_s(page: Any, serve
                                                       "downloadThroughput": -1, "uploadThroughput": -1})
         cdp.detach()
         page.keyboard.press("Escape")
+
+
+def test_esc_in_a_field_or_the_help_does_not_stop_the_run_and_stops_it_elsewhere(page: Any, server: Served) -> None:
+    set_number(page, "duration", 60)
+    run_id = start(page)
+    reached(page, 0.2)
+    field = page.locator('[data-path="lanes.adrc.omega"] input[type=number]')
+    field.focus()
+    page.keyboard.press("Escape")  # the field's
+    key(page, "?")
+    page.wait_for_function("() => document.getElementById('shortcuts').open")
+    page.keyboard.press("Escape")  # the dialog's: it closes
+    page.wait_for_function("() => !document.getElementById('shortcuts').open")
+    t = page.evaluate("() => window.pm1r.run.tReached")
+    reached(page, t + 0.3)  # the run goes on
+    assert server.run(run_id)["status"] == "running" and page.evaluate("() => window.pm1r.phase") == "running"
+    run = stop(page, server, run_id)  # Esc on the page stops it
+    assert run["status"] == "stopped"

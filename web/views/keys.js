@@ -1,5 +1,5 @@
 // The keyboard: Space starts, pauses and resumes, Esc stops, R restarts, D switches the disturbance, L the large
-// font, ? the help. Keys typed into a text field are the field's.
+// font, ? the help. Keys typed into a text field are the field's, Esc included; Esc in an open dialog closes it.
 
 import { listen } from '../dom.js';
 
@@ -12,8 +12,12 @@ export function mount(root, store, { session, toggleBig }) {
     const t = e.target;
     const typing = t instanceof HTMLElement && (t.isContentEditable || t.tagName === 'TEXTAREA' || t.tagName === 'SELECT'
       || (t.tagName === 'INPUT' && !['range', 'checkbox'].includes(t.type)));
-    if (e.key === 'Escape' && store.live) { e.preventDefault(); session.stop(); return; }
-    if (typing) return;
+    if (typing) return; // (Esc too: in a field it is the field's, and it does not stop the run)
+    if (e.key === 'Escape') {
+      // a dialog open (the shortcuts' help) takes Esc to close itself, and the run goes on
+      if (store.live && !root.querySelector('dialog[open]')) { e.preventDefault(); session.stop(); }
+      return;
+    }
     if (e.key === ' ' && !(t instanceof HTMLButtonElement) && !(t instanceof HTMLInputElement)) {
       e.preventDefault();
       if (store.live) session.pauseOrResume(); else session.start();
