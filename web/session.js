@@ -212,6 +212,7 @@ export class Session {
     const body = { overrides: rest };
     if (pace !== undefined) body.realtime_factor = pace;
     this.patching = true;
+    const sentAt = this.now();
     try {
       const answer = await this.api.patch(run.id, body);
       if (answer?.duration) run.duration = answer.duration;
@@ -224,9 +225,11 @@ export class Session {
       this.failed(err, paths.length ? paths[0] : 'pace');
     } finally {
       this.patching = false;
-      // what changed while it was in flight goes next (at once: it has waited for the answer already)
+      // what changed while it was in flight goes next: once the answer is in, and PATCH_DELAY_MS after this one
+      // was sent at the soonest (the PATCHes stay as paced as the changes are gathered)
       if (Object.keys(this.pending).length && !this.pendingTimer) {
-        this.pendingTimer = this.timers.setTimeout(() => this.sendPatch(), 0);
+        const wait = Math.max(0, PATCH_DELAY_MS - (this.now() - sentAt));
+        this.pendingTimer = this.timers.setTimeout(() => this.sendPatch(), wait);
       }
     }
   }
