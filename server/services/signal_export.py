@@ -425,5 +425,5 @@ class Export:
             self.close()
 
 
-__all__ = ["CSV_VALUES", "MEDIA", "PIECE", "SENT", "BufferSource", "Export", "ExportSlots", "FileSource",
+__all__ = ["CSV_VALUES", "MEDIA", "PIECE", "SENT", "BufferSource", "Export", "ExportSlots", "FileSource", "between",
            "MemorySource", "Source", "export_pieces", "floats", "json_array", "select", "stream", "to_json"]
