@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_dashboard import load_preset, set_number
+from test_dashboard import count_flights, load_preset, set_number, step_slider
 
 import sim_core
 from server.services.linear_view import linear_view
@@ -131,25 +131,8 @@ def test_one_analysis_is_in_flight_at_a_time_and_the_last_setup_is_drawn(page: A
     way, so the page never has two in flight, and the setup drawn at the end is the slider's last."""
     load_preset(page, "C3")
     wait_scenario(page, "C3")
-    page.evaluate("""() => {
-        const flights = window.flights = { now: 0, most: 0, sent: 0, aborted: 0 };
-        const real = window.fetch;
-        window.fetch = (url, init = {}) => {
-            if (!String(url).includes('/api/analysis')) return real(url, init);
-            let open = true;
-            const done = () => { if (open) { open = false; flights.now -= 1; } };
-            flights.now += 1; flights.sent += 1;
-            flights.most = Math.max(flights.most, flights.now);
-            init.signal?.addEventListener('abort', () => { flights.aborted += 1; done(); });
-            return real(url, init).finally(done);
-        };
-    }""")
-    slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
-    slider.focus()
-    for _ in range(40):
-        page.keyboard.press("ArrowRight")
-        page.wait_for_timeout(5)
-    value = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
+    count_flights(page, "flights", "POST", "/api/analysis")
+    value = step_slider(page, "lanes.adrc.omega", 40, 5)
     page.wait_for_function("v => window.pm1r.analysis.data?.scenario?.lanes?.adrc?.omega === v "
                            "&& window.flights.now === 0", arg=value)
     flights = page.evaluate("() => window.flights")

@@ -100,6 +100,33 @@ MARK_PIXELS = """([i, t, rgb]) => {
 EVENT_RGB = (0x8E, 0x44, 0xAD)  # the colour of the changes marked on the charts
 
 
+def count_flights(page: Any, name: str, method: str, path: str) -> None:
+    """Count the page's ``method`` requests to a URL holding ``path``, as ``window[name]``: in flight now, the
+    most at once, sent; one aborted leaves the flight at its abort."""
+    page.evaluate("""([name, method, path]) => {
+        const flights = window[name] = { now: 0, most: 0, sent: 0, aborted: 0 };
+        const real = window.fetch;
+        window.fetch = (url, init = {}) => {
+            if ((init.method ?? 'GET') !== method || !String(url).includes(path)) return real(url, init);
+            let open = true;
+            const done = () => { if (open) { open = false; flights.now -= 1; } };
+            flights.now += 1; flights.sent += 1;
+            flights.most = Math.max(flights.most, flights.now);
+            init.signal?.addEventListener('abort', () => { flights.aborted += 1; done(); });
+            return real(url, init).finally(done);
+        };
+    }""", [name, method, path])
+
+
+def step_slider(page: Any, path: str, steps: int, gap_ms: int) -> float:
+    """``steps`` presses of the right arrow on ``path``'s slider, ``gap_ms`` apart; the value it shows then."""
+    page.locator(f'[data-path="{path}"] input[type=range]').focus()
+    for _ in range(steps):
+        page.keyboard.press("ArrowRight")
+        page.wait_for_timeout(gap_ms)
+    return float(page.locator(f'[data-path="{path}"] input[type=number]').input_value())
+
+
 def shows(page: Any, selector: str, text: str) -> None:
     """Wait for ``selector``'s text to include ``text``: the page draws what it has got at its next animation
     frame, which comes late on a loaded machine."""
@@ -839,23 +866,9 @@ def test_on_a_slow_network_the_slider_s_last_value_is_the_run_s(page: Any, serve
     cdp.send("Network.enable")
     cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 300,
                                                   "downloadThroughput": 1.5e6 / 8, "uploadThroughput": 1.5e6 / 8})
-    page.evaluate("""() => {
-        const flights = window.patches = { now: 0, most: 0, sent: 0 };
-        const real = window.fetch;
-        window.fetch = (url, init = {}) => {
-            if (init.method !== 'PATCH') return real(url, init);
-            flights.now += 1; flights.sent += 1;
-            flights.most = Math.max(flights.most, flights.now);
-            return real(url, init).finally(() => { flights.now -= 1; });
-        };
-    }""")
+    count_flights(page, "patches", "PATCH", "/api/runs/")
     try:
-        slider = page.locator('[data-path="lanes.adrc.omega"] input[type=range]')
-        slider.focus()
-        for _ in range(40):
-            page.keyboard.press("ArrowRight")
-            page.wait_for_timeout(40)
-        shown = float(page.locator('[data-path="lanes.adrc.omega"] input[type=number]').input_value())
+        shown = step_slider(page, "lanes.adrc.omega", 40, 40)
         assert shown > 60
         wait_for(lambda: server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == shown,
                  "the slider's last value to reach the run", 10)
