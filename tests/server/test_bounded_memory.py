@@ -164,11 +164,15 @@ def test_exports_beyond_the_limit_are_refused_until_one_ends(server: Served) -> 
     with httpx.Client(base_url=server.base, timeout=60) as http:
         with http.stream("GET", f"/api/runs/{big}/signals", params={"format": "csv"}) as first:
             assert first.status_code == 200
-            next(first.iter_raw())  # under way, and held
+            # under way, and held: the iterator is kept, for a dropped one closes the connection when the
+            # garbage collector finds it (whenever that is), and the server rightly gives the slot back
+            pieces = first.iter_raw()
+            next(pieces)
             r = http.get(f"/api/runs/{big}/signals", params={"format": "json"})
             assert r.status_code == 429
             assert "max_concurrent_exports = 1" in r.json()["detail"]
             assert "PM1R_MAX_CONCURRENT_EXPORTS" in r.json()["detail"]
+            pieces.close()
         # the client left: its slot is given back
         wait_for(lambda: http.get(f"/api/runs/{big}/signals", params={"format": "json", "t1": "0.01"}
                                   ).status_code == 200, "the first export's slot to be given back")
