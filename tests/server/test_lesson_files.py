@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
@@ -157,6 +158,25 @@ def test_a_condition_holds_on_values_and_never_on_a_missing_one() -> None:
     assert not check(Condition.parse("adrc.iae < mfc.iae"), lanes).met
     cmp = check(Condition.parse("mfc.sat_frac > adrc.sat_frac"), lanes)
     assert (cmp.value, cmp.target, cmp.met) == (0.5, 0.0, True)
+
+
+# what each operator says of a value just below, at and just above its target (written out, not computed)
+TRUTH = {"<": (True, False, False), "<=": (True, True, False), ">": (False, False, True),
+         ">=": (False, True, True), "==": (False, True, False), "!=": (True, False, True)}
+
+
+@pytest.mark.parametrize("op", list(TRUTH))
+@pytest.mark.parametrize("against", ["number", "lane"])
+def test_every_operator_below_at_and_above_its_target(op: str, against: str) -> None:
+    target = 0.25
+    for value, expected in zip((np.nextafter(target, -1), target, np.nextafter(target, 1)), TRUTH[op], strict=True):
+        lanes = {"adrc": LaneFacts("completed", {"sat_frac": float(value)}),
+                 "mfc": LaneFacts("completed", {"sat_frac": target})}
+        rhs = "0.25" if against == "number" else "mfc.sat_frac"
+        got = check(Condition.parse(f"adrc.sat_frac {op} {rhs}"), lanes)
+        assert (got.value, got.target, got.met) == (float(value), target, expected), f"{value!r} {op} {target}"
+    # a lane that never saturates does not pass "sat_frac > 0"
+    assert not check(Condition.parse("adrc.sat_frac > 0"), {"adrc": LaneFacts("completed", {"sat_frac": 0.0})}).met
 
 
 # ----------------------------------------------------------------------------------- lesson files
