@@ -9,7 +9,7 @@ from fastapi import Depends, Path, Request
 from starlette.requests import HTTPConnection
 
 from server.access import Caller
-from server.api.deps import CallerDep
+from server.api.deps import AccessDep, CallerDep
 from server.errors import Forbidden, NotFound
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
@@ -62,7 +62,16 @@ async def sweep_changer(sweep_id: SweepId, request: Request, caller: CallerDep) 
     return caller
 
 
+async def controls_unlocked(caller: CallerDep, access: AccessDep) -> Caller:
+    """403 for a student whose class's controls the teacher has locked (``POST /api/classes/{id}/push``)."""
+    if caller.role == "student" and caller.class_id is not None and access.roster.state_of(caller.class_id).locked:
+        raise Forbidden(f"the teacher has locked the controls of class {access.roster.get(caller.class_id).name!r}: "
+                        "changes to a live run wait until they unlock them")
+    return caller
+
+
 ReadsRun = Depends(run_reader)
 ChangesRun = Depends(run_changer)
 ReadsSweep = Depends(sweep_reader)
 ChangesSweep = Depends(sweep_changer)
+ControlsUnlocked = Depends(controls_unlocked)

@@ -14,7 +14,7 @@ from datetime import UTC, datetime
 
 from server.access import STUDENT_PREFIX, TEACHER_OWNER, Caller
 from server.errors import Conflict, NotFound
-from server.store import ClassRow, ClassStore, StudentRow
+from server.store import ClassRow, ClassState, ClassStore, ProgressRow, StudentRow
 
 CODE_ALPHABET = "ACEFGHJKMNPRTUVWXY34679"  # no look-alikes: 0 O D Q, 1 I L, 2 Z, 5 S, 8 B left out
 CODE_LENGTH = 6
@@ -55,6 +55,9 @@ class Roster:
         self.classes: dict[str, ClassRow] = {c.id: c for c in store.classes()}
         self.students: dict[str, StudentRow] = {s.id: s for s in store.students()}
         self._by_digest = {s.token_sha256: s for s in self.students.values() if s.revoked is None}
+        self.progress: dict[tuple[str, str], ProgressRow] = {(p.student_id, p.lesson_id): p for p in store.progress()}
+        self.states: dict[str, ClassState] = {c.class_id: c for c in store.class_states()}
+        self.last_seen: dict[str, str] = {}  # student id -> their last request (in memory: "connected" on the console)
 
     # ------------------------------------------------------------------------------------------ reads
 
@@ -63,6 +66,7 @@ class Roster:
         student = self._by_digest.get(token_digest(presented))
         if student is None or student.revoked is not None:
             return None
+        self.last_seen[student.id] = _now()
         return Caller("student", student_id=student.id, name=student.name, class_id=student.class_id)
 
     def get(self, class_id: str) -> ClassRow:
@@ -73,6 +77,19 @@ class Roster:
 
     def students_of(self, class_id: str) -> list[StudentRow]:
         return [s for s in self.students.values() if s.class_id == class_id]
+
+    def state_of(self, class_id: str) -> ClassState:
+        """What the teacher set for the class (nothing pushed, no spotlight, unlocked, until they do)."""
+        self.get(class_id)
+        return self.states.get(class_id) or ClassState(class_id)
+
+    def progress_of(self, student_id: str) -> list[ProgressRow]:
+        """The student's progress in each lesson they opened, in the order they opened them."""
+        return sorted((p for (s, _), p in self.progress.items() if s == student_id), key=lambda p: p.opened)
+
+    def current(self, student_id: str) -> ProgressRow | None:
+        """The lesson the student worked on last."""
+        return max(self.progress_of(student_id), key=lambda p: p.updated, default=None)
 
     def name_of(self, owner: str | None) -> str | None:
         """The name an owner is shown by: the teacher, a student's name, or None (no owner: solo mode)."""
@@ -145,3 +162,35 @@ class Roster:
                 self.store.revoke(student_id, student.revoked)
                 self._by_digest.pop(student.token_sha256, None)
             return student
+
+    # ------------------------------------------------------------------------------------ the console
+
+    def record(self, student_id: str, lesson_id: str, step: int | None, run_id: str, passed: bool,
+               values: dict[str, object]) -> ProgressRow:
+        """A lesson checked by a student: their progress in it, kept (a pass stays a pass, with the values that
+        passed it, whatever later checks say)."""
+        with self._lock:
+            now = _now()
+            row = self.progress.get((student_id, lesson_id)) or ProgressRow(student_id, lesson_id, opened=now,
+                                                                            updated=now)
+            row.updated = now
+            row.checks += 1
+            row.run_id = run_id
+            if step is not None:
+                row.step = max(row.step, step)
+            if passed and row.passed_at is None:
+                row.passed_at = now
+                row.metrics = dict(values)
+            self.store.keep_progress(row)
+            self.progress[(student_id, lesson_id)] = row
+            return row
+
+    def set_state(self, class_id: str, **changes: object) -> ClassState:
+        """Change what the teacher set for the class (``push``, ``spotlight``, ``locked``), kept."""
+        with self._lock:
+            state = self.state_of(class_id)
+            for key, value in changes.items():
+                setattr(state, key, value)
+            self.store.keep_class_state(state)
+            self.states[class_id] = state
+            return state

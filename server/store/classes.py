@@ -3,9 +3,11 @@ token and the teacher's are kept as their SHA-256 only, never as text."""
 
 from __future__ import annotations
 
+import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from server.store.database import Database
 
@@ -28,6 +30,33 @@ class StudentRow:
     name: str
     token_sha256: bytes
     revoked: str | None = None
+
+
+@dataclass
+class ProgressRow:
+    """How far one student is in one lesson: opened, the step they are on, checked how often, passed when and with
+    which values (the goal's conditions, by their text)."""
+
+    student_id: str
+    lesson_id: str
+    opened: str
+    updated: str
+    step: int = 0
+    checks: int = 0
+    run_id: str | None = None
+    passed_at: str | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class ClassState:
+    """What the teacher set for a class: the scenario or lesson pushed to every student's next Start, the run on
+    the projector, and whether the students' controls are locked."""
+
+    class_id: str
+    push: dict[str, Any] | None = None
+    spotlight: dict[str, Any] | None = None
+    locked: bool = False
 
 
 class ClassStore:
@@ -60,6 +89,30 @@ class ClassStore:
     def revoke(self, student_id: str, when: str) -> None:
         with self.db.tx() as db:
             db.execute("UPDATE students SET revoked = ? WHERE id = ?", (when, student_id))
+
+    def progress(self) -> list[ProgressRow]:
+        return [ProgressRow(student_id=r["student_id"], lesson_id=r["lesson_id"], opened=r["opened"],
+                            updated=r["updated"], step=int(r["step"]), checks=int(r["checks"]), run_id=r["run_id"],
+                            passed_at=r["passed_at"], metrics=json.loads(r["metrics"]))
+                for r in self.db.read("SELECT * FROM progress ORDER BY opened, student_id, lesson_id")]
+
+    def keep_progress(self, row: ProgressRow) -> None:
+        with self.db.tx() as db:
+            db.execute("INSERT OR REPLACE INTO progress (student_id, lesson_id, opened, updated, step, checks, run_id, "
+                       "passed_at, metrics) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (row.student_id, row.lesson_id, row.opened, row.updated, row.step, row.checks, row.run_id,
+                        row.passed_at, json.dumps(row.metrics)))
+
+    def class_states(self) -> list[ClassState]:
+        return [ClassState(class_id=r["class_id"], push=json.loads(r["push"]) if r["push"] else None,
+                           spotlight=json.loads(r["spotlight"]) if r["spotlight"] else None, locked=bool(r["locked"]))
+                for r in self.db.read("SELECT * FROM class_state")]
+
+    def keep_class_state(self, state: ClassState) -> None:
+        with self.db.tx() as db:
+            db.execute("INSERT OR REPLACE INTO class_state (class_id, push, spotlight, locked) VALUES (?, ?, ?, ?)",
+                       (state.class_id, json.dumps(state.push) if state.push is not None else None,
+                        json.dumps(state.spotlight) if state.spotlight is not None else None, int(state.locked)))
 
     @property
     def teacher_token_path(self) -> Path:

@@ -65,6 +65,24 @@ CREATE TABLE IF NOT EXISTS students (
     token_sha256 BLOB NOT NULL UNIQUE,
     revoked TEXT
 );
+CREATE TABLE IF NOT EXISTS progress (
+    student_id TEXT NOT NULL REFERENCES students (id),
+    lesson_id TEXT NOT NULL,
+    opened TEXT NOT NULL,
+    updated TEXT NOT NULL,
+    step INTEGER NOT NULL DEFAULT 0,
+    checks INTEGER NOT NULL DEFAULT 0,
+    run_id TEXT,
+    passed_at TEXT,
+    metrics TEXT NOT NULL DEFAULT '{}',
+    PRIMARY KEY (student_id, lesson_id)
+);
+CREATE TABLE IF NOT EXISTS class_state (
+    class_id TEXT PRIMARY KEY REFERENCES classes (id),
+    push TEXT,
+    spotlight TEXT,
+    locked INTEGER NOT NULL DEFAULT 0
+);
 """
 # columns added since a data directory was first made: (table, column, type), added to an older index at start
 _ADDED = (("runs", "owner", "TEXT"), ("sweeps", "owner", "TEXT"))

@@ -9,10 +9,31 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, status
 
 from server.api.credentials import BackOff
-from server.api.deps import AccessDep, MaybeCallerDep, TeacherDep, client_address
+from server.api.deps import (
+    AccessDep,
+    CallerDep,
+    LessonsDep,
+    ManagerDep,
+    MaybeCallerDep,
+    SettingsDep,
+    TeacherDep,
+    client_address,
+)
 from server.api.errors import documented
 from server.errors import Conflict
-from server.models import ClassCreate, ClassOut, JoinOut, JoinRequest, MeOut, StudentOut
+from server.models import (
+    ClassCreate,
+    ClassOut,
+    ClassPush,
+    ClassRuns,
+    JoinOut,
+    JoinRequest,
+    MeOut,
+    ProgressOut,
+    SpotlightIn,
+    StudentOut,
+)
+from server.services import console
 from server.services.classes import Roster
 from server.store import ClassRow, StudentRow
 
@@ -26,9 +47,8 @@ def student_out(s: StudentRow) -> StudentOut:
     return StudentOut(id=s.id, name=s.name, class_id=s.class_id, joined=s.created, removed=s.revoked)
 
 
-def class_out(c: ClassRow, roster: Roster | None = None) -> ClassOut:
-    students = [student_out(s) for s in roster.students_of(c.id)] if roster is not None else None
-    return ClassOut(id=c.id, name=c.name, code=c.code, created=c.created, students=students)
+def class_out(c: ClassRow) -> ClassOut:
+    return ClassOut(id=c.id, name=c.name, code=c.code, created=c.created)
 
 
 async def class_roster(access: AccessDep) -> Roster:
@@ -53,7 +73,17 @@ async def me(caller: MaybeCallerDep, access: AccessDep) -> MeOut:
         return MeOut(mode=mode, role=caller.role)
     student = access.roster.students[caller.student_id]
     return MeOut.model_validate({"mode": mode, "role": "student", "student": student_out(student),
-                                 "class": class_out(access.roster.get(student.class_id))})
+                                 "class": console.class_view(access.roster.get(student.class_id), access.roster)})
+
+
+@router.get("/me/progress", response_model=list[ProgressOut], responses=documented(401, 409))
+async def my_progress(caller: CallerDep, access: AccessDep) -> list[ProgressOut]:
+    """A student's progress in each lesson they checked, kept on the server (their page on another machine
+    shows it too); the solo user's and the teacher's are in their browser (409)."""
+    if caller.role != "student" or caller.student_id is None:
+        raise Conflict(f"progress is kept on the server for the students of a class; the {caller.role} user's is "
+                       "kept in the browser")
+    return [console.progress_out(p) for p in access.roster.progress_of(caller.student_id)]
 
 
 @router.post("/classes", status_code=status.HTTP_201_CREATED, response_model=ClassOut,
@@ -70,9 +100,55 @@ async def list_classes(teacher: TeacherDep, roster: RosterDep) -> list[ClassOut]
 
 
 @router.get("/classes/{class_id}", response_model=ClassOut, responses={**TEACHER_ONLY, **documented(404)})
-async def get_class(class_id: ClassId, teacher: TeacherDep, roster: RosterDep) -> ClassOut:
-    """A class, its code and its students (the teacher only)."""
-    return class_out(roster.get(class_id), roster)
+async def get_class(class_id: ClassId, teacher: TeacherDep, roster: RosterDep, manager: ManagerDep) -> ClassOut:
+    """A class, its code and its students (the teacher only), each with their live runs, the lesson they checked
+    last, their step in it and the lessons they passed; what is pushed, and the run on the projector."""
+    return console.class_view(roster.get(class_id), roster, manager)
+
+
+@router.get("/classes/{class_id}/progress.csv", response_model=None,
+            responses={200: {"content": {"text/csv": {}}}, **TEACHER_ONLY, **documented(404)})
+async def get_progress_csv(class_id: ClassId, teacher: TeacherDep, roster: RosterDep, lib: LessonsDep) -> Response:
+    """One row per student and lesson: name, lesson id, passed (``true``/``false``), when, the step reached,
+    the checks, and the values of the goal's conditions that passed it (JSON)."""
+    text = await asyncio.to_thread(console.progress_csv, roster, lib, class_id)
+    return Response(text, media_type="text/csv", headers={
+        "Content-Disposition": f'attachment; filename="pm1r-class-{class_id}-progress.csv"'})
+
+
+@router.post("/classes/{class_id}/pause", response_model=ClassRuns, responses={**TEACHER_ONLY, **documented(404)})
+async def pause_class(class_id: ClassId, teacher: TeacherDep, roster: RosterDep, manager: ManagerDep) -> ClassRuns:
+    """Pause every running live run of the class's students, and only those (paused by the teacher, they wait:
+    the idle rule does not end them)."""
+    return await console.pause_class(roster, manager, class_id, paused=True, caller=teacher)
+
+
+@router.post("/classes/{class_id}/resume", response_model=ClassRuns, responses={**TEACHER_ONLY, **documented(404)})
+async def resume_class(class_id: ClassId, teacher: TeacherDep, roster: RosterDep, manager: ManagerDep) -> ClassRuns:
+    """Resume every paused live run of the class's students."""
+    return await console.pause_class(roster, manager, class_id, paused=False, caller=teacher)
+
+
+@router.post("/classes/{class_id}/push", response_model=ClassOut,
+             responses={**TEACHER_ONLY, **documented(404, 422)})
+async def push(class_id: ClassId, body: ClassPush, teacher: TeacherDep, roster: RosterDep, lib: LessonsDep,
+               settings: SettingsDep) -> ClassOut:
+    """What every student's next Start uses (a preset with overrides, or a lesson; checked as a Start is; an
+    empty body takes it back), and whether their controls are locked (a student's PATCH is then refused)."""
+    kept = console.check_push(body, lib, settings)
+    await asyncio.to_thread(roster.set_state, class_id, push=kept, locked=body.locked)
+    return console.class_view(roster.get(class_id), roster)
+
+
+@router.post("/classes/{class_id}/spotlight", response_model=ClassOut,
+             responses={**TEACHER_ONLY, **documented(404)})
+async def set_spotlight(class_id: ClassId, body: SpotlightIn, teacher: TeacherDep, roster: RosterDep,
+                        manager: ManagerDep) -> ClassOut:
+    """The run the projector view shows (a run of the class's students or the teacher's; null: none), names
+    hidden on demand."""
+    spot = console.spotlight(roster, manager, class_id, body)
+    await asyncio.to_thread(roster.set_state, class_id, spotlight=spot)
+    return console.class_view(roster.get(class_id), roster, manager)
 
 
 @router.post("/classes/{class_id}/code", response_model=ClassOut, responses={**TEACHER_ONLY, **documented(404)})

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Request
 
 from server.access import Caller
-from server.api.deps import CallerDep, LessonsDep, ManagerDep, MaybeCallerDep
+from server.api.deps import AccessDep, CallerDep, LessonsDep, ManagerDep, MaybeCallerDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
 from server.api.ownership import check_run
@@ -33,11 +34,16 @@ async def get_lesson(lesson_id: LessonId, lib: LessonsDep) -> dict[str, Any]:
 
 @router.post("/{lesson_id}/check", response_model=LessonCheckOut, responses=documented(401, 403, 404, 429))
 async def check_lesson(lesson_id: LessonId, body: LessonCheck, lib: LessonsDep, manager: ManagerDep,
-                       caller: CallerDep, request: Request) -> dict[str, Any]:
+                       caller: CallerDep, access: AccessDep, request: Request) -> dict[str, Any]:
     """The lesson's goal on a run the caller may see (running or finished): each condition's value, target and
     verdict."""
     check_run(request, caller, body.run, change=False)
-    return await lessons.check(lib, manager, lesson_id, body.run)
+    checked = await lessons.check(lib, manager, lesson_id, body.run)
+    if caller.role == "student" and caller.student_id is not None:  # their progress, kept on the server
+        values = {c["text"]: c["value"] for c in checked["conditions"]}
+        await asyncio.to_thread(access.roster.record, caller.student_id, lesson_id, body.step, body.run,
+                                checked["passed"], values)
+    return checked
 
 
 def _sees_paths(caller: Caller | None) -> bool:

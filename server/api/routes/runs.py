@@ -10,7 +10,7 @@ from fastapi.responses import FileResponse, StreamingResponse
 from server.api.deps import CallerDep, ManagerDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
-from server.api.ownership import ChangesRun, ReadsRun, RunId
+from server.api.ownership import ChangesRun, ControlsUnlocked, ReadsRun, RunId
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signal_export as sig
 from server.store import STATUSES
@@ -51,7 +51,7 @@ async def get_run(run_id: RunId, manager: ManagerDep) -> RunOut:
     return manager.get(run_id)
 
 
-@router.patch("/{run_id}", response_model=RunOut, dependencies=[ChangesRun], responses=CHANGE)
+@router.patch("/{run_id}", response_model=RunOut, dependencies=[ChangesRun, ControlsUnlocked], responses=CHANGE)
 async def patch_run(run_id: RunId, body: RunPatch, manager: ManagerDep) -> RunOut:
     """Change a live run (dotted-path overrides, realtime_factor) from its next sample on."""
     return await manager.patch(run_id, body)
