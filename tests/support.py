@@ -74,8 +74,9 @@ class Served:
         self.proc: subprocess.Popen[bytes] | None = None
         self.auth: dict[str, str] = {}  # the headers of create, run and until (a class's token)
 
-    def start(self) -> Served:
-        self.port = free_port()
+    def start(self, port: int | None = None) -> Served:
+        """Start the server on a free port, or on ``port`` (the one it had: a restart under open pages)."""
+        self.port = port or free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         with self.log.open("ab") as log:
             self.proc = subprocess.Popen(

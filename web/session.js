@@ -1,8 +1,12 @@
 // A live run's life on the page, without the page: starting it, the queue of changes sent to it (PATCH), its
 // stream, why it waits while queued, pause, stop and restart, and the recording asked for after it ends; also opening finished runs. Everything it learns goes to the
 // store under a name; the API, the stream and the clock come in, so the node tests drive it with fakes.
+// Healing: a stream that drops or is refused makes the session ask the server for the run's real state (finished,
+// gone, or still going: streamed again), and a server that does not answer is asked for its health, less often each
+// time, until it answers ('server-back').
 
-import { RUN_BAD } from './catalog.js';
+import { ApiError } from './api.js';
+import { RUN_BAD, RUN_FINISHED } from './catalog.js';
 import { RunData } from './frames.js';
 import { fmt } from './plot.js';
 import { clone, diffOverrides } from './scenario.js';
@@ -11,6 +15,10 @@ import { live } from './store.js';
 export const TARGET_POINTS = 10000; // per signal over a whole run: keeps the stream and the charts light
 export const PATCH_DELAY_MS = 120; // a dragged slider sends at most one change per this
 export const WAIT_POLL_MS = 1000; // a queued run is asked why it waits this often
+// a server that does not answer is asked for its health after these delays, then every last one: the page notices
+// it is back within that last delay (and a room of pages asks it a few times a minute, not a few times a second)
+export const HEALTH_BACKOFF_MS = [500, 1000, 2000];
+export const RESUMES = 3; // a live run whose stream is refused is streamed again this many times, then it is said
 
 /** Samples to skip so that a run of `duration` s at `ts` s a sample streams about TARGET_POINTS per signal. */
 export const everyFor = (duration, ts) => Math.max(1, Math.ceil(duration / ts / TARGET_POINTS));
@@ -26,6 +34,14 @@ export function drawOptions(sc, { noiseShowsTrue = true } = {}) {
   const eta = sc.plant?.eta ?? 1 / 21;
   const armOptions = { controllers, toLink: sc.plant?.output === 'motor' ? (q) => eta * q : (q) => q };
   return { chartOptions, armOptions };
+}
+
+/** The end frame a finished run's GET /api/runs/{id} answer stands for (the stream missed it). */
+export function endOf(run) {
+  const lanes = Object.entries(run.lanes ?? {});
+  return { type: 'end', status: run.status, t_reached: run.t, message: run.message ?? '', events: run.events ?? [],
+    metrics: Object.fromEntries(lanes.map(([lane, l]) => [lane, l.metrics])),
+    lane_status: Object.fromEntries(lanes.map(([lane, l]) => [lane, { status: l.status, diverged_at: l.diverged_at }])) };
 }
 
 export class Session {
@@ -45,6 +61,12 @@ export class Session {
     this.pendingTimer = null;
     this.patching = false; // a PATCH is in flight: the changes meanwhile wait for its answer, merged
     this.waitTimer = null;
+    this.watchTimer = null; // the next health check while the server does not answer
+    this.watchTries = 0;
+    this.backCallers = []; // what to do once it answers again
+    this.checking = null; // the run being asked for after its stream dropped
+    this.resumes = 0;
+    store.on('server-lost', () => this.watchServer());
   }
 
   get state() {
@@ -84,6 +106,7 @@ export class Session {
     this.timers.clearTimeout(this.pendingTimer);
     this.pendingTimer = null;
     this.pending = {};
+    this.resumes = 0;
     const sent = clone(s.scenario);
     const sentPace = s.pace;
     let run;
@@ -159,10 +182,107 @@ export class Session {
         else if (state === 'reconnecting') {
           this.store.emit('banner', { text: `The connection to the server was lost. Reconnecting in ${detail} s; `
             + 'the charts resume where the run is.' });
-        } else if (state === 'refused') this.notice(`The server refused the stream: ${detail}`);
+          if (this.watchTimer === null) this.checkRun(id, every);
+        } else if (state === 'refused') this.checkRun(id, every, detail);
       },
     });
     this.stream.open();
+  }
+
+  /**
+   * The stream of live run `id` dropped (or was refused, `refused`: the reason): ask the server what the run is.
+   * Finished: shown as it ended. Gone (404): said, and the page is free. Still going: a dropped stream reconnects
+   * by itself; a refused one is opened again (RESUMES times). No answer: the server is watched until it is back.
+   */
+  async checkRun(id, every, refused = null) {
+    const shown = this.state.run;
+    if (!shown || shown.id !== id || this.checking === id) return;
+    this.checking = id;
+    const stale = () => this.state.run !== shown || !live(this.state.phase);
+    let answer;
+    try {
+      answer = await this.api.run(id);
+    } catch (err) {
+      this.checking = null;
+      if (stale()) return;
+      if (!(err instanceof ApiError)) {
+        this.watchServer(() => this.checkRun(id, every, refused));
+      } else if (err.status === 404) {
+        this.gone(shown);
+      } else {
+        this.lost(shown, `The server refused the stream: ${refused ?? err.detail}`);
+      }
+      return;
+    }
+    this.checking = null;
+    if (stale()) return;
+    if (RUN_FINISHED.has(answer.status)) {
+      this.stream?.close();
+      this.stream = null;
+      this.store.emit('banner', { text: null });
+      shown.apply(endOf(answer));
+      this.store.update('frame', { dirty: true });
+      this.ended();
+    } else if (refused === null) {
+      this.stream?.reconnectNow?.(); // it goes on: its stream need not wait out its back-off
+    } else {
+      if (this.resumes >= RESUMES) {
+        this.lost(shown, `The server refused the stream: ${refused}. The run goes on there (${answer.status}).`);
+        return;
+      }
+      this.resumes += 1;
+      const wait = HEALTH_BACKOFF_MS[Math.min(this.resumes - 1, HEALTH_BACKOFF_MS.length - 1)];
+      this.timers.setTimeout(() => { if (!stale()) this.openStream(id, every); }, wait);
+    }
+  }
+
+  /** The run on screen is no longer on the server (a cleared data directory, another server on the port). */
+  gone(run) {
+    this.stream?.close();
+    this.stream = null;
+    run.status = 'gone';
+    run.message = 'the server no longer has this run';
+    this.store.emit('banner', { text: null });
+    this.setPhase('finished');
+    this.notice(`Run ${run.id.slice(0, 6)} is gone: the server no longer has it. Start a new one.`);
+    this.store.emit('ended', { run });
+  }
+
+  /** The run's stream cannot be had: the page stops following it, and is free for another. */
+  lost(run, text) {
+    this.stream?.close();
+    this.stream = null;
+    this.store.emit('banner', { text: null });
+    this.setPhase('finished');
+    this.notice(text);
+  }
+
+  /**
+   * The server does not answer: ask its health after HEALTH_BACKOFF_MS, until it does; then tell the store
+   * ('server-back') and call `then` (each caller while it was away), or, with none, let a stream waiting to
+   * reconnect try at once.
+   */
+  watchServer(then = null) {
+    if (then) this.backCallers.push(then);
+    if (this.watchTimer !== null) return;
+    const check = async () => {
+      try {
+        await this.api.health();
+      } catch {
+        const wait = HEALTH_BACKOFF_MS[Math.min(this.watchTries++, HEALTH_BACKOFF_MS.length - 1)];
+        this.watchTimer = this.timers.setTimeout(check, wait);
+        return;
+      }
+      this.watchTimer = null;
+      this.watchTries = 0;
+      const callers = this.backCallers;
+      this.backCallers = [];
+      this.store.emit('server-back');
+      // a run asked for first: its stream reconnects once it is known to go on (a finished one is shown as it is)
+      if (callers.length) callers.forEach((fn) => fn());
+      else this.stream?.reconnectNow?.();
+    };
+    this.watchTimer = this.timers.setTimeout(check, HEALTH_BACKOFF_MS[this.watchTries++]);
   }
 
   ended() {

@@ -60,7 +60,16 @@ export class RunStream {
   retry() {
     const delay = Math.min(5, 0.5 * 2 ** this.tries++);
     this.onState('reconnecting', delay);
-    this.timer = setTimeout(() => this.open(), delay * 1000);
+    this.timer = setTimeout(() => { this.timer = null; this.open(); }, delay * 1000);
+  }
+
+  /** The server answers again: a stream waiting to reconnect tries now, its back-off started over. */
+  reconnectNow() {
+    if (this.closed || this.ended || this.timer === null) return;
+    clearTimeout(this.timer);
+    this.timer = null;
+    this.tries = 0;
+    this.open();
   }
 
   connect(url) {
@@ -72,6 +81,7 @@ export class RunStream {
       this.onState('open');
     };
     ws.onmessage = (msg) => {
+      if (this.ws !== ws) return; // closed by the page: what was still on its way is not this stream's
       let frame;
       try { frame = typeof msg.data === 'string' ? JSON.parse(msg.data) : decodeChunk(msg.data); } catch { return; }
       if (frame.type === 'end') this.ended = true;
@@ -94,6 +104,7 @@ export class RunStream {
     this.closed = true;
     this.asked = null;
     clearTimeout(this.timer);
+    this.timer = null;
     if (this.ws) this.ws.close(1000);
     this.ws = null;
   }

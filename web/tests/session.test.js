@@ -1,9 +1,9 @@
 import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
-import { ApiError } from '../api.js';
+import { ApiError, NetworkError } from '../api.js';
 import { Editor } from '../editor.js';
-import { PATCH_DELAY_MS, Session, WAIT_POLL_MS, everyFor } from '../session.js';
+import { HEALTH_BACKOFF_MS, PATCH_DELAY_MS, RESUMES, Session, WAIT_POLL_MS, everyFor } from '../session.js';
 import { initialState, Store } from '../store.js';
 
 /** Timers that run when told: `tick(ms)` advances the clock and fires what is due, in order. */
@@ -58,6 +58,7 @@ function fakeApi({ createFails = [] } = {}) {
     pause: async (id) => { calls.push(['pause', id]); },
     resume: async (id) => { calls.push(['resume', id]); },
     stop: async (id) => { calls.push(['stop', id]); },
+    health: async () => { calls.push(['health']); return { status: 'ok' }; },
   };
   return api;
 }
@@ -68,12 +69,14 @@ function setUp(options = {}) {
   const api = fakeApi(options);
   const streams = [];
   const stream = (id, every, handlers) => {
-    const s = { id, every, handlers, opened: 0, closed: 0, open() { this.opened += 1; }, close() { this.closed += 1; } };
+    const s = { id, every, handlers, opened: 0, closed: 0, kicked: 0, open() { this.opened += 1; },
+      close() { this.closed += 1; }, reconnectNow() { this.kicked += 1; } };
     streams.push(s);
     return s;
   };
   const events = [];
-  for (const name of ['phase', 'run', 'frame', 'waiting', 'problem', 'notice', 'ended', 'links', 'scenario', 'hidden']) {
+  for (const name of ['phase', 'run', 'frame', 'waiting', 'problem', 'notice', 'ended', 'links', 'scenario', 'hidden',
+    'banner', 'server-back']) {
     store.on(name, (detail) => events.push([name, detail]));
   }
   const session = new Session(store, { api, stream, timers: clock, now: clock.now });
@@ -315,4 +318,117 @@ test('a gain moved just before Restart goes to the new run once, in its scenario
   assert.equal(created.length, 2);
   assert.equal(created[1][1].overrides['lanes.mfc.kp'], 9);
   assert.deepEqual(api.calls.filter(([n]) => n === 'patch'), []);
+});
+
+// ---- healing: a stream that drops or is refused, a server that goes away ------------------------------------------
+
+const INTERRUPTED = { id: 'r1', status: 'interrupted', t: 0.7, message: 'the server stopped while the run was running',
+  lanes: { adrc: { status: 'running', metrics: { iae: 0.5 } } }, events: [], links: {} };
+
+test('a dropped stream of a server that went away: its health is asked less often each time, then the truth', async () => {
+  const { clock, store, api, streams, session, editor, events } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  let up = false;
+  api.run = async (id) => {
+    api.calls.push(['run', id]);
+    if (!up) throw new NetworkError('the server does not answer');
+    return INTERRUPTED;
+  };
+  api.health = async () => {
+    api.calls.push(['health', clock.t]);
+    if (!up) throw new NetworkError('the server does not answer');
+    return { status: 'ok' };
+  };
+  streams[0].handlers.onState('reconnecting', 0.5);
+  await settle();
+  streams[0].handlers.onState('reconnecting', 1); // the socket's next try: no second watch
+  await settle();
+  await clock.tick(10000);
+  const asked = api.calls.filter(([n]) => n === 'health').map(([, t]) => t);
+  const gaps = asked.map((t, i) => t - (i ? asked[i - 1] : 0));
+  const last = HEALTH_BACKOFF_MS.at(-1);
+  assert.deepEqual(gaps.slice(0, HEALTH_BACKOFF_MS.length), HEALTH_BACKOFF_MS);
+  assert.ok(gaps.every((g) => g <= last), `${gaps}`);
+  assert.equal(asked.length, HEALTH_BACKOFF_MS.length + Math.floor((10000 - HEALTH_BACKOFF_MS.reduce((a, b) => a + b)) / last));
+  assert.equal(store.state.phase, 'running', 'nothing is known yet: the run is as it was');
+  up = true;
+  const backAt = clock.t;
+  await clock.tick(last);
+  assert.ok(events.some(([n]) => n === 'server-back'));
+  assert.ok(clock.t - backAt <= last);
+  assert.equal(store.state.phase, 'finished');
+  assert.equal(store.state.run.status, 'interrupted');
+  assert.equal(store.state.run.tReached, 0.7);
+  assert.deepEqual(store.state.run.metrics, { adrc: { iae: 0.5 } });
+  assert.equal(streams[0].closed, 1, 'the stream of a finished run is closed, not reconnected');
+  assert.equal(streams[0].kicked, 0);
+  assert.ok(events.some(([n, d]) => n === 'notice' && /interrupted: the server stopped/.test(d.text)));
+  assert.ok(events.some(([n, d]) => n === 'ended' && d.run === store.state.run));
+  assert.deepEqual(events.filter(([n]) => n === 'banner').at(-1)[1], { text: null });
+  const healthCalls = api.calls.filter(([n]) => n === 'health').length;
+  await clock.tick(10000);
+  assert.equal(api.calls.filter(([n]) => n === 'health').length, healthCalls, 'the watch ends once it is back');
+});
+
+test('a dropped stream of a run that goes on reconnects at once; a refused one is opened again', async () => {
+  const { clock, store, streams, session, editor, events } = setUp();
+  await editor.loadPreset('demo');
+  await session.start();
+  streams[0].handlers.onState('reconnecting', 4);
+  await settle();
+  assert.equal(streams[0].kicked, 1, 'the server answers: no need to wait out the back-off');
+  assert.equal(store.state.phase, 'running');
+  streams[0].handlers.onState('refused', 'no ticket');
+  await settle();
+  assert.equal(streams.length, 1);
+  await clock.tick(HEALTH_BACKOFF_MS[0]);
+  assert.equal(streams.length, 2, 'streamed again');
+  assert.deepEqual([streams[0].closed, streams[1].opened], [1, 1]);
+  // refused again and again: after RESUMES tries the page says so and is free for another run
+  for (let i = 1; i <= RESUMES; i++) {
+    streams.at(-1).handlers.onState('refused', 'no ticket');
+    await settle();
+    await clock.tick(HEALTH_BACKOFF_MS.at(-1));
+  }
+  assert.equal(streams.length, RESUMES + 1);
+  assert.equal(store.state.phase, 'finished');
+  assert.equal(store.state.run.status, 'running', 'as the server says it is');
+  assert.match(events.filter(([n]) => n === 'notice').at(-1)[1].text, /refused the stream: no ticket\. The run goes on there \(running\)/);
+});
+
+test('a refused stream shows the run as the server has it: finished, gone (404), or refused', async () => {
+  for (const [answer, phase, status, said] of [
+    [{ ...INTERRUPTED, status: 'completed', message: '' }, 'finished', 'completed', null],
+    [new ApiError(404, 'run r1 not found'), 'finished', 'gone', /gone: the server no longer has it/],
+    [new ApiError(403, 'not your run'), 'finished', 'running', /refused the stream: not yours/],
+  ]) {
+    const { store, api, streams, session, editor, events } = setUp();
+    await editor.loadPreset('demo');
+    await session.start();
+    api.run = async () => { if (answer instanceof Error) throw answer; return answer; };
+    streams[0].handlers.onState('refused', 'not yours');
+    await settle();
+    assert.equal(store.state.phase, phase, status);
+    assert.equal(store.state.run.status, status);
+    assert.equal(streams.length, 1, 'not streamed again');
+    assert.equal(streams[0].closed, 1);
+    const notices = events.filter(([n]) => n === 'notice').map(([, d]) => d.text);
+    if (said) assert.match(notices.join('\n'), said);
+    assert.ok(events.some(([n]) => n === 'ended') === (status !== 'running'), status);
+  }
+});
+
+test('a failed request that finds no server starts the watch; the run list hears it is back', async () => {
+  const { clock, store, api, session, events } = setUp();
+  let up = false;
+  api.health = async () => { api.calls.push(['health']); if (!up) throw new NetworkError('down'); return {}; };
+  store.emit('server-lost');
+  store.emit('server-lost'); // (a second request failing meanwhile)
+  await clock.tick(HEALTH_BACKOFF_MS[0]);
+  assert.equal(api.calls.filter(([n]) => n === 'health').length, 1);
+  up = true;
+  await clock.tick(HEALTH_BACKOFF_MS[1]);
+  assert.equal(events.filter(([n]) => n === 'server-back').length, 1);
+  assert.equal(session.watchTimer, null);
 });

@@ -87,3 +87,33 @@ test('a stream whose URL is asked for each connection takes a fresh one every ti
   assert.equal(FakeSocket.made.length, 2);
   mock.timers.reset();
 });
+
+test('a stream waiting to reconnect tries at once when told the server is back, its back-off started over', () => {
+  mock.timers.enable({ apis: ['setTimeout'] });
+  globalThis.WebSocket = FakeSocket;
+  FakeSocket.made = [];
+  const states = [];
+  const stream = new RunStream('ws://h/s', { onFrame: () => {}, onState: (s, d) => states.push([s, d]) });
+  stream.open();
+  stream.reconnectNow(); // connected (or connecting): nothing to hurry
+  assert.equal(FakeSocket.made.length, 1);
+  for (let i = 0; i < 4; i++) {
+    FakeSocket.made.at(-1).onclose({ code: 1006, reason: '' });
+    mock.timers.tick(states.at(-1)[1] * 1000);
+  }
+  FakeSocket.made.at(-1).onclose({ code: 1006, reason: '' });
+  assert.deepEqual(states.at(-1), ['reconnecting', 5]);
+  const before = FakeSocket.made.length;
+  stream.reconnectNow();
+  assert.equal(FakeSocket.made.length, before + 1, 'no wait for the 5 s');
+  mock.timers.tick(5000);
+  assert.equal(FakeSocket.made.length, before + 1, 'the timer it replaced does not open a second one');
+  FakeSocket.made.at(-1).onclose({ code: 1006, reason: '' });
+  assert.deepEqual(states.at(-1), ['reconnecting', 0.5]);
+  const old = FakeSocket.made.at(-1);
+  stream.close();
+  stream.reconnectNow();
+  mock.timers.tick(10000);
+  assert.equal(FakeSocket.made.at(-1), old, 'a stream the page closed stays closed');
+  mock.timers.reset();
+});

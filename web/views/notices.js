@@ -1,20 +1,17 @@
 // What went wrong, in words: an error at the control it names (or under the run controls), the banner while the
-// server does not answer (asking it again every few seconds), and in class mode a refusal (401, 403, 429) with what
-// to do about it (refusals.js).
+// server does not answer (the session asks it again, less often each time, and says 'server-back'), and in class
+// mode a refusal (401, 403, 429) with what to do about it (refusals.js).
 
 import { ApiError, NetworkError } from '../api.js';
 import { explain } from '../refusals.js';
 import { errorField } from '../scenario.js';
 
-const RETRY_MS = 2000;
-
 /**
  * `root`: the page (#banner, #run-error); `showError(path, text)`: shows text at a control, false when none
- * matches; `health()`: resolves once the server answers; `onBack()`: when it answers again.
+ * matches; `onBack()`: when the server answers again.
  */
-export function mount(root, store, { showError, health, onBack }) {
+export function mount(root, store, { showError, onBack }) {
   const $ = (id) => root.querySelector(`#${id}`);
-  let waiting = null;
 
   function banner(text) {
     $('banner').hidden = !text;
@@ -28,24 +25,11 @@ export function mount(root, store, { showError, health, onBack }) {
     p.classList.toggle('soft', soft);
   }
 
-  function waitForServer() {
-    if (waiting) return;
-    waiting = setInterval(async () => {
-      try {
-        await health();
-      } catch { return; } // still down
-      clearInterval(waiting);
-      waiting = null;
-      banner(null);
-      onBack();
-    }, RETRY_MS);
-  }
-
   /** A request failed; `path`: the control it is about; `atControl`: say it there when a control matches. */
   function problem({ error, path = null, atControl = true }) {
     if (error instanceof NetworkError) {
       banner('The server does not answer. Is pm1r serve running? Retrying…');
-      waitForServer();
+      store.emit('server-lost'); // (the session watches the server until it is back)
       return;
     }
     const refused = error instanceof ApiError ? explain(error, { role: store.state.me?.role }) : null;
@@ -67,8 +51,9 @@ export function mount(root, store, { showError, health, onBack }) {
     store.on('problem', problem),
     store.on('notice', ({ text, soft }) => runError(text, soft)),
     store.on('banner', ({ text }) => banner(text)),
+    store.on('server-back', () => { banner(null); onBack(); }),
     store.on('clear-errors', () => { $('run-error').hidden = true; }),
     store.on('opened', ({ overlay }) => { if (!overlay) $('run-error').hidden = true; }),
   ];
-  return { destroy: () => { offs.forEach((off) => off()); clearInterval(waiting); } };
+  return { destroy: () => offs.forEach((off) => off()) };
 }
