@@ -6,6 +6,7 @@
 import { api } from './api.js';
 import { escapeHtml } from './dom.js';
 import { fmt } from './plot.js';
+import { pageAddress } from './router.js';
 import { diffOverrides } from './scenario.js';
 
 const STORE_KEY = 'pm1r-lessons';
@@ -134,9 +135,7 @@ export class Lessons {
       this.onError(err);
       return false;
     }
-    const url = new URL(location.href);
-    url.searchParams.set('lesson', id);
-    window.history.replaceState(null, '', url.href);
+    pageAddress().set({ params: { lesson: id } });
     this.root.hidden = false;
     this.button.setAttribute('aria-expanded', 'true');
     document.body.dataset.lesson = id;
@@ -150,9 +149,7 @@ export class Lessons {
     this.unlock();
     this.lesson = null;
     delete document.body.dataset.lesson;
-    const url = new URL(location.href);
-    url.searchParams.delete('lesson');
-    window.history.replaceState(null, '', url.href);
+    pageAddress().set({ params: { lesson: null } });
     this.showList();
   }
 

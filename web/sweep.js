@@ -11,6 +11,7 @@ import { laneColor, laneTitle, METRICS, SWEEP_FINISHED } from './catalog.js';
 import { LANE_PARAMS, SCENARIO_FIELDS } from './fields.js';
 import { byId as $, el, svg } from './dom.js';
 import { distr, loadUPlot, PlotSet, sig } from './plot.js';
+import { pageAddress } from './router.js';
 import { encodeShare } from './scenario.js';
 import { expose } from './testapi.js';
 
@@ -160,7 +161,7 @@ async function start(event) {
   $('btn-run').disabled = true;
   try {
     const sweep = await sweeps.create(requestBody());
-    history.replaceState(null, '', `#sweep=${sweep.id}`);
+    pageAddress().set({ hash: `#sweep=${sweep.id}` });
     follow(sweep);
   } catch (err) {
     showFormError(err);
@@ -469,7 +470,7 @@ async function refreshList() {
 async function openSweep(id) {
   try {
     const sweep = await sweeps.get(id);
-    history.replaceState(null, '', `#sweep=${id}`);
+    pageAddress().set({ hash: `#sweep=${id}` });
     fillForm(sweep);
     follow(sweep);
   } catch (err) {

@@ -1,5 +1,5 @@
-// The share link: the address follows the preset, the overrides and the pace (the router paces its writes while a
-// slider is dragged and writes at once on its release), and the Share button copies it.
+// The share link: the address follows the preset, the overrides and the pace (the router paces every write: a drag
+// or a key held on a slider writes at most once a second, and its last value lands), and the Share button copies it.
 
 import { listen } from '../dom.js';
 import { diffOverrides } from '../scenario.js';
@@ -9,21 +9,20 @@ export function mount(root, store, { router }) {
   const $ = (id) => root.querySelector(`#${id}`);
   const shareOf = (s) => ({ preset: s.presetName, overrides: diffOverrides(s.base, s.scenario), pace: s.pace });
 
-  function follow(detail, s) {
+  function follow(_detail, s) {
     if (!s.base) return;
-    router.share(shareOf(s), { now: !detail.sliding });
-    $('share-url').value = location.href;
+    router.share(shareOf(s));
+    $('share-url').value = router.href;
   }
 
   async function share() {
     router.share(shareOf(store.state));
-    router.flush();
     $('share-box').hidden = false;
     const input = $('share-url');
-    input.value = location.href;
+    input.value = router.href; // (the address itself may wait a moment for the pacing)
     input.select();
     try {
-      await navigator.clipboard.writeText(location.href);
+      await navigator.clipboard.writeText(router.href);
       $('share-note').textContent = 'Copied. Anyone opening it gets this preset with these settings.';
     } catch {
       $('share-note').textContent = 'Copy this link: it reproduces the preset with these settings.';
@@ -32,8 +31,6 @@ export function mount(root, store, { router }) {
 
   const offs = [
     store.on(['preset', 'scenario', 'pace'], follow),
-    // a slider released: the address has its last value now
-    listen(root, 'change', (e) => { if (e.target instanceof HTMLInputElement && e.target.type === 'range') router.flush(); }),
     listen($('btn-share'), 'click', share),
   ];
   return {
