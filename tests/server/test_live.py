@@ -91,6 +91,8 @@ def test_patch_mid_run_shows_in_the_stream_from_its_time_on(server: Served) -> N
             r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": change})
             assert r.status_code == 200, r.text
             events.append(r.json()["event"])
+            going = server.run(run["id"])  # the run as the page asks for it while it goes
+            assert going["status"] == "running" and going["events"] == events, going
 
     with server.stream(run["id"], "?history=true&signals=u,q") as ws:
         _, chunks, end = receive_all(ws, maybe_patch)

@@ -131,6 +131,12 @@ def test_clients_of_one_subscription_share_one_encoding_and_binary_equals_json(
                     assert b["lanes"][lane][name] == want
         first = as_binary[0]
         assert first["t"] == [k * run.scenario.ts for k in range(0, 100, 3)]
+        # decimated in phase with t = 0: every frame's times are whole multiples of every * ts, all of them there
+        step = wanted["json"].every * run.scenario.ts
+        for c in as_json + as_binary:
+            multiples = [t / step for t in c["t"]]
+            assert multiples == pytest.approx([round(m) for m in multiples], abs=1e-6), (c["k0"], c["t"][:3])
+            assert len(c["t"]) == sum(1 for k in range(c["k0"], c["k1"]) if k % wanted["json"].every == 0)
         assert first["lanes"]["mfc"]["u"][0] is None  # nan, as in JSON
         other = by_name["other"][0][0]
         assert set(other["lanes"]) == {"mfc"} and set(other["lanes"]["mfc"]) == {"y"} and len(other["t"]) == 100
