@@ -42,7 +42,8 @@ def test_the_list_shows_every_lesson_and_opens_one(page: Any, server: Served) ->
     lesson = LIBRARY.lessons[LESSON]
     assert page.locator("#lesson-h").inner_text() == lesson.title
     assert page.locator("#lesson .lesson-steps li").count() == len(lesson.steps)
-    assert "?lesson=wrong-beta" in page.url  # the page's address opens this lesson again
+    # the page's address opens this lesson again (written as soon as the address's pacing allows)
+    page.wait_for_function("() => new URLSearchParams(location.search).get('lesson') === 'wrong-beta'")
     # the controls show the lesson's start: ADRC alone, beta_hat = 1 on the demo
     assert page.input_value("#preset") == "demo"
     assert float(number(page, "lanes.adrc.beta_hat").input_value()) == 1.0
@@ -54,6 +55,7 @@ def test_the_routes_open_a_lesson_and_a_shared_setup(page: Any, server: Served) 
     page.goto(f"{server.base}/#/lessons/{LESSON}")
     page.wait_for_selector("body[data-ready='1']")
     opened(page, LESSON)
+    page.wait_for_function("() => location.search.includes('lesson=')")  # (the address's pacing: within a second)
     page.goto(f"{server.base}/#preset=C2&lanes.adrc.kp=11")
     page.wait_for_selector("body[data-ready='1']")
     page.wait_for_function("() => window.pm1r.presetName === 'C2' && window.pm1r.scenario.lanes.adrc.kp === 11")
@@ -83,7 +85,7 @@ def test_locked_controls_are_shown_but_cannot_be_moved(page: Any, server: Served
     page.click("#lesson .lesson-leave")
     page.wait_for_function("() => !window.pm1r.lesson")
     assert number(page, "lanes.adrc.omega").is_enabled() and page.locator("#preset").is_enabled()
-    assert "lesson=" not in page.url
+    page.wait_for_function("() => !location.search.includes('lesson=')")
 
 
 def test_the_solution_value_passes_the_goal_live_and_the_progress_survives_a_reload(
