@@ -28,6 +28,13 @@ Served = Console = Any  # the conftest's fixtures: pm1r serve in a subprocess, t
 PRESETS = {"C1", "C2", "C3", "C1-motor", "C2-motor", "C3-motor", "demo"}
 
 
+def address_with(page: Any, *parts: str) -> str:
+    """The page's address once it holds every one of ``parts`` (it is written at a paced rate: within a second)."""
+    page.wait_for_function("parts => parts.every(p => location.href.includes(p))", arg=list(parts))
+    href: str = page.evaluate("() => location.href")
+    return href
+
+
 def load_preset(page: Any, name: str) -> None:
     page.select_option("#preset", name)
     page.wait_for_function("n => window.pm1r.presetName === n && window.pm1r.base.name === n", arg=name)
@@ -378,8 +385,7 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
     page.click('[data-term="disturbance.extra.0"] .remove-term')
     page.wait_for_function("() => !document.querySelector('[data-term=\"disturbance.extra.0\"]')")
     page.click('label[for="lane-pd"]')  # and without its PD baseline
-    link = page.evaluate("() => location.href")
-    assert "reference.extra.0.amplitude=0.7" in link and "disturbance.extra=%5B%5D" in link and "lanes.pd=null" in link
+    link = address_with(page, "reference.extra.0.amplitude=0.7", "disturbance.extra=%5B%5D", "lanes.pd=null")
     # The link reproduces the edits on a fresh page, and its run gets them.
     fresh = page.context.new_page()
     fresh.goto(link.replace("preset=demo", "preset=demo&duration=60&pace=2"))
@@ -421,9 +427,9 @@ def test_the_demo_edited_in_its_terms_and_lanes_is_shared_and_steered_while_it_r
     note.wait_for(state="visible")
     assert "cannot add a lane" in note.inner_text() and "Restart" in note.inner_text()
     assert not any(name.startswith("PD") for name in labels(page))
-    assert "lanes.pd" not in page.evaluate("() => location.hash")  # the demo's own three lanes again
+    page.wait_for_function("() => !location.hash.includes('lanes.pd')")  # the demo's own three lanes again
     set_number(page, "lanes.pd.kp", 12)  # kept for that start, not sent to a run without PD
-    assert "lanes.pd.kp=12" in page.evaluate("() => location.hash")
+    address_with(page, "lanes.pd.kp=12")
     assert page.locator('[data-path="lanes.pd.kp"] > .error').is_hidden()
     # A term retuned while the run goes is applied from that sample on, like any gain.
     set_number(page, "reference.extra.0.amplitude", 0.2)
@@ -739,8 +745,7 @@ def test_a_shared_link_reproduces_the_setup(page: Any, server: Served) -> None:
     load_preset(page, "C3-motor")
     set_number(page, "lanes.adrc.n_ext", 3)
     page.select_option("#pace", "2")
-    link = page.evaluate("() => location.href")
-    assert "preset=C3-motor" in link and "lanes.adrc.n_ext=3" in link
+    link = address_with(page, "preset=C3-motor", "lanes.adrc.n_ext=3")
     fresh = page.context.new_page()
     fresh.goto(link)
     fresh.wait_for_selector("body[data-ready='1']")
