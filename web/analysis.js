@@ -5,6 +5,7 @@
 // the scenario; a run that saturates, or whose output goes where gravity's slope changes the plant the loop sees
 // (the band each lane's answer gives), is said not to be described by the linear view.
 
+import { announcer } from './announce.js';
 import { api } from './api.js';
 import { laneColor, laneTextColor, laneTitle } from './catalog.js';
 import { analysisGuide } from './learn.js';
@@ -86,7 +87,8 @@ export class AnalysisPanel {
         how much of a sine disturbance stays in the error, how much voltage the sensor noise makes, and the loop
         gain with its margins. Dashed purple lines: the frequencies of the scenario's disturbance.</p>
       <p class="analysis-notice" role="status" hidden></p>
-      <p class="analysis-readout" aria-live="polite"></p>
+      <p class="analysis-readout"></p>
+      <p class="sr analysis-said" role="status"></p>
       <div class="analysis-plots"></div>
       <p class="analysis-margins"></p>
       <details class="analysis-learn">
@@ -96,6 +98,7 @@ export class AnalysisPanel {
       <p class="error" role="alert" hidden></p>`;
     this.notice = root.querySelector('.analysis-notice');
     this.readout = root.querySelector('.analysis-readout');
+    this.said = announcer(root.querySelector('.analysis-said')); // the readout, spoken on change, every few seconds
     this.plots = root.querySelector('.analysis-plots');
     this.marginsBox = root.querySelector('.analysis-margins');
     this.errorBox = root.querySelector('.error');
@@ -252,6 +255,7 @@ export class AnalysisPanel {
       });
       return `At ${fmt(m.frequency_rad_s)} rad/s: ${parts.join(', ')} of ${INPUT_WORDS[m.input] ?? m.input} stays in e.`;
     }).join(' ') || 'This scenario has no sine disturbance to mark.';
+    this.said.say(this.readout.textContent);
     this.showNotice();
     this.drawn += 1;
     this.root.dataset.drawn = String(this.drawn);
