@@ -3,6 +3,7 @@
 // on the run as it goes (POST /api/lessons/{id}/check: the values so far, the verdict once the run has ended).
 // Progress (passed, hints shown) is kept in this browser's localStorage. A link opens a lesson: ?lesson=ID.
 
+import { announcer } from './announce.js';
 import { api } from './api.js';
 import { escapeHtml } from './dom.js';
 import { fmt } from './plot.js';
@@ -62,6 +63,11 @@ export class Lessons {
     this.checking = false;
     this.finalFor = null; // the run whose final verdict is shown
     this.lockedNodes = [];
+    // the goal in words for screen readers, outside the panel that is rebuilt: said on change, every few seconds
+    const region = Object.assign(document.createElement('p'), { className: 'sr', id: 'lesson-said' });
+    region.setAttribute('role', 'status');
+    root.after(region);
+    this.said = announcer(region);
     button.addEventListener('click', () => this.toggle());
     setInterval(() => this.tick(), CHECK_MS);
   }
@@ -101,13 +107,15 @@ export class Lessons {
     }).join('');
     const passed = this.items.filter((item) => this.progress[item.id]?.passed).length;
     const refused = (this.refused ?? []).map((r) => `<li>${escapeHtml(r.error)}</li>`).join('');
-    this.root.innerHTML = `<div class="card-head"><h2 id="lesson-h">Lessons</h2>
+    const refocus = focusKeeper(this.root);
+    this.root.innerHTML = `<div class="card-head"><h2 id="lesson-h" tabindex="-1">Lessons</h2>
         <button type="button" class="lesson-close" aria-label="Close the lessons">×</button></div>
       <p class="help">Guided exercises with a goal that the run is checked against. Passed: <span id="lessons-passed">${passed}</span> of ${this.items.length}.</p>
       <ol class="lesson-list">${rows}</ol>
       ${refused ? `<details class="lesson-refused"><summary>Lesson files not loaded</summary><ul>${refused}</ul></details>` : ''}`;
     this.root.querySelector('.lesson-close').addEventListener('click', () => this.hide());
     for (const b of this.root.querySelectorAll('.lesson-open')) b.addEventListener('click', () => this.start(b.dataset.id));
+    refocus();
   }
 
   /** Open the lesson `id`: its scenario in the controls, everything else locked, its steps shown. */
@@ -237,12 +245,13 @@ export class Lessons {
     const more = hints < l.hints.length
       ? `<button type="button" class="lesson-hint">Show a hint (${hints + 1} of ${l.hints.length})</button>`
       : p.solution ? '' : '<button type="button" class="lesson-show-solution">Show the solution</button>';
-    this.root.innerHTML = `<div class="card-head"><h2 id="lesson-h">${escapeHtml(l.title)}</h2>
+    const refocus = focusKeeper(this.root);
+    this.root.innerHTML = `<div class="card-head"><h2 id="lesson-h" tabindex="-1">${escapeHtml(l.title)}</h2>
         <button type="button" class="lesson-back" title="Back to the list of lessons">All lessons</button></div>
       <p class="lesson-teaches">${escapeHtml(l.teaches)}</p>
       <ol class="lesson-steps">${steps}</ol>
       <div class="lesson-controls"><span>You may move:</span><ul>${controls}</ul><span class="help">The other controls are locked for this lesson.</span></div>
-      <section class="lesson-goal" aria-live="polite"><h3>Goal<span class="help">${span}</span></h3><div id="lesson-goal"></div></section>
+      <section class="lesson-goal"><h3>Goal<span class="help">${span}</span></h3><div id="lesson-goal"></div></section>
       <div class="lesson-hints"><ol>${shownHints}</ol>${more}${solution}</div>
       <p class="lesson-closing" hidden></p>
       <p><button type="button" class="lesson-leave">Leave the lesson</button></p>`;
@@ -261,6 +270,7 @@ export class Lessons {
       });
     }
     this.renderGoal();
+    refocus();
   }
 
   /** The goal: each condition with its value so far and its target, and the verdict. */
@@ -284,6 +294,10 @@ export class Lessons {
     else if (r) { status = `Running: the values so far (t = ${fmt(r.t, 3)} s); the verdict comes when the run ends.`; cls = 'running'; }
     box.innerHTML = `<p class="lesson-status ${cls}" id="lesson-status">${escapeHtml(status)}</p>
       <table class="lesson-conditions"><thead><tr><th scope="col">condition</th><th scope="col">value</th><th scope="col">target</th><th scope="col"><span class="sr">met</span></th></tr></thead><tbody>${rows}</tbody></table>`;
+    const met = r?.conditions?.filter((c) => c.met).length ?? 0;
+    const n = this.lesson.goal.conditions.length;
+    this.said.say(r?.passed || r?.final || !r ? status
+      : `Running: ${met} of ${n} condition${n === 1 ? '' : 's'} met so far; the verdict comes when the run ends.`);
     const closing = this.root.querySelector('.lesson-closing');
     closing.hidden = !r?.passed;
     closing.textContent = r?.passed ? this.lesson.closing : '';
@@ -312,6 +326,32 @@ export class Lessons {
       this.checking = false;
     }
   }
+}
+
+/** A CSS selector that finds `node` again in a rebuilt panel: its id, a data attribute that names it, its classes. */
+function focusKey(node) {
+  const tag = node.tagName.toLowerCase();
+  if (node.id) return `#${CSS.escape(node.id)}`;
+  for (const name of ['data-key', 'data-id', 'data-path', 'data-chart']) {
+    if (node.hasAttribute(name)) return `${tag}[${name}="${CSS.escape(node.getAttribute(name))}"]`;
+  }
+  return node.classList.length ? `${tag}.${[...node.classList].map((c) => CSS.escape(c)).join('.')}` : null;
+}
+
+/**
+ * Before `root` is rebuilt: what puts the focus back after, when it was inside: on the element that stands for the
+ * one focused, else on the first button where that one was (a hint button that became the solution's), else on
+ * the panel's heading; never on <body>.
+ */
+function focusKeeper(root) {
+  const was = root.contains(document.activeElement) ? document.activeElement : null;
+  if (!was) return () => {};
+  const key = focusKey(was);
+  const box = was.parentElement?.classList.length ? focusKey(was.parentElement) : null;
+  return () => {
+    const again = (key && root.querySelector(key)) || (box && root.querySelector(`${box} button`)) || root.querySelector('h2');
+    again?.focus();
+  };
 }
 
 function spotlight(selector) {

@@ -3,6 +3,7 @@
 // side: a heat map for two axes, a line for one. A click on a configuration opens it in the live view, whose URL
 // carries the preset and the overrides (scenario.js's share link).
 
+import { announcer } from './announce.js';
 import { ApiError, apiUrl, NetworkError, onTokenRefused, request } from './api.js';
 import { forgetCredential, loadCredential } from './classroom.js';
 import { carryToken } from './downloads.js';
@@ -15,6 +16,7 @@ import { encodeShare } from './scenario.js';
 import { expose } from './testapi.js';
 
 const POLL_MS = 300;
+const SAY_EVERY_MS = 5000; // the progress, spoken: on change, at most this often
 const VIRIDIS = ['#440154', '#3b528b', '#21918c', '#5ec962', '#fde725'];
 const DEFAULT_AXES = [['lanes.adrc.omega', '50:600:12'], ['lanes.adrc.n_ext', '1,2,3']];
 
@@ -194,6 +196,8 @@ function follow(sweep) {
 
 const seconds = (s) => (s === null || s === undefined ? '–' : s < 60 ? `${s.toFixed(1)} s` : `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`);
 
+let said = null; // the announcer of the progress
+
 function showProgress(s) {
   $('sweep-status').dataset.status = s.status;
   $('status-text').textContent = s.status;
@@ -204,6 +208,8 @@ function showProgress(s) {
   $('rate').textContent = s.rate ? s.rate.toPrecision(3) : '–';
   $('eta').textContent = seconds(s.eta);
   $('sweep-message').textContent = [s.message, `on ${s.backend}`].filter(Boolean).join(' · ');
+  said ??= announcer($('sweep-said'), { everyMs: SAY_EVERY_MS });
+  said.say(`Sweep ${s.status}: ${s.done} of ${s.total} runs${s.message ? `. ${s.message}` : ''}`);
 }
 
 async function finished(sweep) {
@@ -235,13 +241,27 @@ async function cancel() {
 
 // ---- plots -----------------------------------------------------------------------------------------------------------
 
-function colour(t) {
+function rgbAt(t) {
   const x = Math.min(1, Math.max(0, t)) * (VIRIDIS.length - 1);
   const i = Math.min(VIRIDIS.length - 2, Math.floor(x));
   const mix = (a, b) => Math.round(a + (b - a) * (x - i));
   const rgb = (hex) => [1, 3, 5].map((k) => parseInt(hex.slice(k, k + 2), 16));
   const [a, b] = [rgb(VIRIDIS[i]), rgb(VIRIDIS[i + 1])];
-  return `rgb(${mix(a[0], b[0])}, ${mix(a[1], b[1])}, ${mix(a[2], b[2])})`;
+  return [mix(a[0], b[0]), mix(a[1], b[1]), mix(a[2], b[2])];
+}
+
+const colour = (t) => `rgb(${rgbAt(t).join(', ')})`;
+
+/** WCAG 2.1's relative luminance of an sRGB colour [0-255 each]. */
+function luminance(rgb) {
+  const [r, g, b] = rgb.map((c) => { const s = c / 255; return s <= 0.04045 ? s / 12.92 : ((s + 0.055) / 1.055) ** 2.4; });
+  return 0.2126 * r + 0.7152 * g + 0.0722 * b;
+}
+
+/** Black or white, whichever stands out more on `rgb`: 4.58:1 or more on any colour (WCAG 1.4.3 asks 4.5:1). */
+export function inkOn(rgb) {
+  const l = luminance(rgb);
+  return (l + 0.05) / 0.05 >= 1.05 / (l + 0.05) ? '#000' : '#fff';
 }
 
 const label = (v) => (typeof v === 'number' ? sig(v, 4) : typeof v === 'string' ? v : JSON.stringify(v));
@@ -271,6 +291,22 @@ function openConfig(values) {
   location.assign(liveLink(state.sweep, values));
 }
 
+/** Where an arrow key (or Home, End) moves from cell (i, j) of an n0 × n1 map: axis 0 across, axis 1 upwards. */
+const STEPS = {
+  ArrowRight: (i, j, n0) => [Math.min(n0 - 1, i + 1), j],
+  ArrowLeft: (i, j) => [Math.max(0, i - 1), j],
+  ArrowUp: (i, j, n0, n1) => [i, Math.min(n1 - 1, j + 1)],
+  ArrowDown: (i, j) => [i, Math.max(0, j - 1)],
+  Home: (i, j) => [0, j],
+  End: (i, j, n0) => [n0 - 1, j],
+};
+
+/** The roving tab stop: `cell` takes it (and the focus) from the others of its map. */
+function rove(cells, cell) {
+  for (const c of cells.flat()) c.setAttribute('tabindex', c === cell ? '0' : '-1');
+  cell.focus();
+}
+
 function heatMap(lane, data, grid, sc) {
   const [ax0, ax1] = grid.axes;
   const [n0, n1] = grid.shape;
@@ -280,34 +316,43 @@ function heatMap(lane, data, grid, sc) {
   const cw = (W - m.l - m.r) / n0;
   const ch = (H - m.t - m.b) / n1;
   const root = svg('svg', { viewBox: `0 0 ${W} ${H}`, class: 'heat', 'data-lane': lane, role: 'group',
-    'aria-label': `${lane}: ${grid.metric} over ${ax0.path} and ${ax1.path}` });
+    'aria-label': `${lane}: ${grid.metric} over ${ax0.path} and ${ax1.path}; the arrow keys move between the cells` });
   // tick labels thinned to those that fit side by side (about 7 px a character at the page's font size)
   const widest = Math.max(...ax0.values.map((v) => label(v).length));
   const every0 = Math.max(1, Math.ceil((7 * widest + 8) / cw));
   const every1 = Math.max(1, Math.ceil(15 / ch));
+  const cells = [];
   for (let i = 0; i < n0; i += 1) {
+    cells.push([]);
     for (let j = 0; j < n1; j += 1) {
       const v = data.z[i][j];
       const x = m.l + i * cw;
       const y = H - m.b - (j + 1) * ch;
       const said = `${ax0.path} = ${label(ax0.values[i])}, ${ax1.path} = ${label(ax1.values[j])}: `
         + `${grid.metric} ${v === null && data.cancelled ? 'failed or not run' : num(v)}${grid.samples > 1 && v !== null ? ` (${num(data.low[i][j])} … ${num(data.high[i][j])})` : ''}`;
-      // a button for the keyboard too: Tab reaches it, Enter or Space opens it
-      const rect = svg('rect', { x, y, width: cw, height: ch, class: v === null ? 'cell failed' : 'cell',
-        'data-i': i, 'data-j': j, tabindex: 0, role: 'button', 'aria-label': `${said}: open in the live view` });
+      // a button for the keyboard too: the map is one tab stop, the arrows move between its cells, Enter or Space
+      // opens one; the ink (black or white) of its number and of its focus outline stands out on its fill
+      const ink = v === null ? '#000' : inkOn(rgbAt(sc.at(v)));
+      const rect = svg('rect', { x, y, width: cw, height: ch,
+        class: `${v === null ? 'cell failed' : 'cell'} ${ink === '#000' ? 'on-light' : 'on-dark'}`,
+        'data-i': i, 'data-j': j, tabindex: i === 0 && j === 0 ? 0 : -1, role: 'button',
+        'aria-label': `${said}: open in the live view` });
       if (v !== null) rect.setAttribute('fill', colour(sc.at(v)));
       rect.append(svg('title', {}, `${said} — click to open in the live view`));
       const open = () => openConfig([ax0.values[i], ax1.values[j]]);
       rect.addEventListener('click', open);
       rect.addEventListener('keydown', (e) => {
-        if (e.key !== 'Enter' && e.key !== ' ') return;
+        if (e.key === 'Enter' || e.key === ' ') { e.preventDefault(); open(); return; }
+        const to = STEPS[e.key]?.(i, j, n0, n1);
+        if (!to) return;
         e.preventDefault();
-        open();
+        rove(cells, cells[to[0]][to[1]]);
       });
+      cells[i].push(rect);
       root.append(rect);
       if (v !== null && cw >= 6.2 * num(v).length + 4 && ch >= 13) { // the number, where it fits in its cell
         root.append(svg('text', { x: x + cw / 2, y: y + ch / 2 + 3, 'text-anchor': 'middle', class: 'value',
-          fill: sc.at(v) > 0.6 ? '#000' : '#fff', style: `fill: ${sc.at(v) > 0.6 ? '#000' : '#fff'}` }, num(v)));
+          fill: ink, style: `fill: ${ink}` }, num(v)));
       }
     }
   }

@@ -55,13 +55,15 @@ def test_a_two_axis_sweep_draws_heat_maps_and_a_cell_opens_the_live_view(
     assert page.locator('[data-path="lanes.adrc.n_ext"] input[type=number]').input_value() == "2"
     assert page.locator('[data-path="duration"] input[type=number]').input_value() == "1"
     assert page.evaluate("() => window.pm1r.scenario.lanes.adrc.omega") == 300
-    # back on the sweep, the keyboard opens a cell too: Tab reaches it, Enter opens it
+    # back on the sweep, the keyboard opens a cell too: the map's tab stop, an arrow to the cell, Enter opens it
     page.go_back()
     cell = page.locator("svg.heat[data-lane='adrc'] rect[data-i='1'][data-j='0']")
     cell.wait_for()
-    assert cell.get_attribute("role") == "button" and cell.get_attribute("tabindex") == "0"
+    assert cell.get_attribute("role") == "button"
     assert cell.get_attribute("aria-label").startswith("lanes.adrc.omega = 200, lanes.adrc.n_ext = 1: iae ")
-    cell.focus()
+    page.locator("svg.heat[data-lane='adrc'] rect[tabindex='0']").focus()
+    page.keyboard.press("ArrowRight")
+    assert cell.evaluate("c => c === document.activeElement")
     page.keyboard.press("Enter")
     page.wait_for_url("**/#*")
     page.wait_for_function("() => window.pm1r && window.pm1r.presetName === 'C3'")

@@ -1,11 +1,38 @@
 // The keyboard: Space starts, pauses and resumes, Esc stops, R restarts, D switches the disturbance, L the large
 // font, ? the help. Keys typed into a text field are the field's, Esc included; Esc in an open dialog closes it.
+// The one-letter keys (R, D, L, ?) can be switched off in the help (WCAG 2.1.4: speech input types letters too);
+// the choice is kept in this browser, and the help also opens from its button at the foot of the page.
 
 import { listen } from '../dom.js';
 
+const SINGLE_KEYS = 'pm1r-single-keys';
+
+/** Whether the one-letter keys are on in `storage` (on unless switched off; on where storage is refused). */
+export function singleKeysOn(storage = globalThis.localStorage) {
+  try {
+    return storage?.getItem(SINGLE_KEYS) !== 'off';
+  } catch {
+    return true;
+  }
+}
+
+/** Keep the one-letter keys `on` or off in `storage` (a browser that refuses storage keeps it for the page). */
+export function keepSingleKeys(on, storage = globalThis.localStorage) {
+  try {
+    storage?.setItem(SINGLE_KEYS, on ? 'on' : 'off');
+  } catch { /* private mode: the choice lasts as long as the page */ }
+}
+
 /** `root`: the document; `session`: the Session; `toggleBig()`: the large-font mode on or off. */
-export function mount(root, store, { session, toggleBig }) {
+export function mount(root, store, { session, toggleBig, storage = globalThis.localStorage }) {
   const $ = (id) => root.getElementById(id);
+  const setting = $('single-keys');
+  let single = singleKeysOn(storage);
+  if (setting) setting.checked = single;
+  const help = () => {
+    const dlg = $('shortcuts');
+    if (dlg.open) dlg.close(); else dlg.showModal();
+  };
   const onKey = (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
     if (root.getElementById('join')?.hidden === false) return; // class mode, not joined: no dashboard to steer
@@ -21,6 +48,8 @@ export function mount(root, store, { session, toggleBig }) {
     if (e.key === ' ' && !(t instanceof HTMLButtonElement) && !(t instanceof HTMLInputElement)) {
       e.preventDefault();
       if (store.live) session.pauseOrResume(); else session.start();
+    } else if (!single) {
+      // the one-letter keys are off: a letter is nobody's
     } else if (e.key === 'r' || e.key === 'R') {
       if (store.state.run) session.restart();
     } else if (e.key === 'd' || e.key === 'D') {
@@ -31,10 +60,12 @@ export function mount(root, store, { session, toggleBig }) {
     } else if (e.key === 'l' || e.key === 'L') {
       toggleBig();
     } else if (e.key === '?') {
-      const dlg = $('shortcuts');
-      if (dlg.open) dlg.close(); else dlg.showModal();
+      help();
     }
   };
-  const off = listen(root, 'keydown', onKey);
-  return { destroy: off };
+  const offs = [listen(root, 'keydown', onKey)];
+  if (setting) offs.push(listen(setting, 'change', () => { single = setting.checked; keepSingleKeys(single, storage); }));
+  const opener = $('btn-keys');
+  if (opener) offs.push(listen(opener, 'click', help));
+  return { destroy: () => offs.forEach((off) => off()) };
 }

@@ -23,7 +23,27 @@ export function mount(root, store, { session }) {
   const spoken = box.querySelector('.spoken');
   let paused = null;
 
+  // a button that disables itself while it has the focus would drop it on <body>: it goes to the one that now
+  // does what comes next (Start -> Pause or Stop, Stop or Pause at the end -> Start)
+  const NEXT = new Map([[start, [pause, stop]], [pause, [start, restart]], [stop, [start, restart]],
+    [restart, [pause, stop, start]]]);
+
+  // (while a run starts every button is disabled: the focus is owed until one is enabled, unless it went elsewhere)
+  let owed = null;
+
   function buttons() {
+    const doc = root.ownerDocument;
+    const focused = [...NEXT.keys()].find((b) => b === doc.activeElement);
+    buttonStates();
+    const from = focused ?? (owed && [null, doc.body, ...NEXT.keys()].includes(doc.activeElement) ? owed : null);
+    owed = null;
+    if (!from) return;
+    if (!from.disabled) { if (from !== focused) from.focus(); return; } // (a start refused: Start is back)
+    const to = NEXT.get(from).find((b) => !b.disabled);
+    if (to) to.focus(); else owed = from;
+  }
+
+  function buttonStates() {
     const { phase, run } = store.state;
     start.disabled = ['running', 'paused', 'starting'].includes(phase);
     stop.disabled = !live(phase);
