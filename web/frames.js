@@ -30,6 +30,9 @@ export class RunData {
     this.t = [];
     this.data = Object.fromEntries(this.lanes.map((lane) => [lane, this.emptyLane()]));
     this.lastK = -1;
+    this.jBase = null; // a reduced stream: the column at index 0 (two points a column)
+    this.last = null; // a reduced stream: each lane's latest samples
+    this.exact = null; // the exact samples of a span, fetched when the charts are zoomed in or the run paused
   }
 
   emptyLane() {
@@ -62,6 +65,9 @@ export class RunData {
     this.ts = f.ts ?? this.ts;
     this.duration = f.duration ?? this.duration;
     this.every = f.every ?? 1;
+    // px and window asked: each column's extremes instead of every sample (null samples: every sample after all)
+    this.view = f.view?.samples ? f.view : null;
+    this.metricNames = f.metric_names ?? null;
     if (Array.isArray(f.signals)) this.signals = f.signals.filter((s) => s !== 't');
     this.reset(f.lanes ?? this.lanes);
     this.events = [];
@@ -69,6 +75,10 @@ export class RunData {
   }
 
   chunk(f) {
+    if (f.view) {
+      this.columns(f);
+      return;
+    }
     // A chunk may repeat samples we hold (a reconnect replays history from t = 0): keep only the new ones.
     const t = f.t ?? [];
     const every = this.every ?? 1;
@@ -95,6 +105,43 @@ export class RunData {
     if (f.metrics) this.metrics = f.metrics;
     if (f.lane_status) this.laneStatus = f.lane_status;
     this.addEvents(f.events);
+  }
+
+  /** A reduced chunk: its columns merged into those held (a column sent in parts, or again, is their union). */
+  columns(f) {
+    const { j0, n, samples } = f.view;
+    if (n && this.jBase === null) this.jBase = j0;
+    const ts = this.ts;
+    if (n) {
+      // columns not held yet: their two points' times, and nulls (a column nothing reached stays a gap)
+      for (let j = this.jBase + this.t.length / 2; j < j0 + n; j++) {
+        this.t.push(j * samples * ts, ((j + 1) * samples - 1) * ts);
+        for (const lane of this.lanes) for (const s of this.signals) this.data[lane][s].push(null, null);
+      }
+      for (const lane of this.lanes) {
+        const got = f.lanes?.[lane];
+        for (const s of this.signals) {
+          const values = got?.[s];
+          if (values) mergeColumns(this.data[lane][s], 2 * (j0 - this.jBase), values);
+        }
+      }
+    }
+    if (f.last) this.last = f.last;
+    if (f.dropped) {
+      this.dropped.frames += f.dropped.frames ?? 0;
+      this.dropped.samples += f.dropped.samples ?? 0;
+    }
+    this.status = f.status ?? this.status;
+    this.tReached = f.t_reached ?? this.tReached;
+    if (f.metrics) this.metrics = f.metrics;
+    if (f.lane_status) this.laneStatus = f.lane_status;
+    this.addEvents(f.events);
+  }
+
+  /** The exact samples of a span (GET .../signals?t0=&t1= as JSON), drawn instead of the columns where they cover. */
+  setExact(table) {
+    const part = RunData.fromSignals({ id: this.id, lanes: {}, scenario: { ts: this.ts } }, table);
+    this.exact = part.t.length ? { t: part.t, data: part.data, t0: part.t[0], t1: part.t[part.t.length - 1] } : null;
   }
 
   end(f) {
@@ -125,6 +172,8 @@ export class RunData {
 
   /** The latest finite value of a lane's signal, or null. */
   latest(lane, signal) {
+    const last = this.last?.[lane]?.[signal];
+    if (typeof last === 'number' && Number.isFinite(last)) return last;
     const values = this.data[lane]?.[signal];
     if (!values) return null;
     for (let i = values.length - 1; i >= 0 && i >= values.length - 50; i--) if (values[i] !== null) return values[i];
@@ -178,11 +227,14 @@ function floats(buffer, offset, n, dtype) {
 
 /**
  * A binary chunk message (the stream's `format=binary`; layout in docs/rest-api.md) as the chunk frame it stands
- * for: its header's fields, `t` a Float64Array, `lanes[lane][signal]` Float32Arrays (nan where JSON has null).
+ * for: its header's fields, `t` a Float64Array, `lanes[lane][signal]` Float32Arrays (nan where JSON has null). A
+ * reduced chunk (px and window asked) takes its lanes and signals from the stream's `hello`: `view` {j0, n, samples},
+ * `lanes[lane][signal]` each column's two extremes, `last[lane][signal]`, and now and then `metrics`.
  */
-export function decodeChunk(buffer) {
+export function decodeChunk(buffer, hello = null) {
   const size = new DataView(buffer).getUint32(0, true);
   const f = JSON.parse(utf8.decode(new Uint8Array(buffer, 4, size)));
+  if (f.layout.view) return decodeColumns(buffer, 4 + size, f, hello);
   const { n, lanes, signals } = f.layout;
   let offset = 4 + size;
   f.t = floats(buffer, offset, n, f.layout.t);
@@ -197,6 +249,93 @@ export function decodeChunk(buffer) {
   }
   delete f.layout;
   return f;
+}
+
+function decodeColumns(buffer, start, f, hello) {
+  if (!hello) throw new TypeError('binary chunk: a reduced chunk needs the stream\'s hello');
+  const [j0, n, samples] = f.layout.view;
+  const signals = hello.signals.filter((s) => s !== 't');
+  const values = floats(buffer, start, hello.lanes.length * signals.length * (2 * n + 1) + (f.layout.m
+    ? hello.lanes.length * hello.metric_names.length : 0), '<f4');
+  let i = 0;
+  f.view = { j0, n, samples };
+  f.lanes = {};
+  for (const lane of hello.lanes) {
+    f.lanes[lane] = {};
+    for (const s of signals) {
+      f.lanes[lane][s] = values.subarray(i, i + 2 * n);
+      i += 2 * n;
+    }
+  }
+  f.last = {};
+  for (const lane of hello.lanes) {
+    f.last[lane] = {};
+    for (const s of signals) f.last[lane][s] = num(values[i++]);
+  }
+  if (f.layout.m) {
+    f.metrics = {};
+    for (const lane of hello.lanes) {
+      f.metrics[lane] = {};
+      for (const name of hello.metric_names) f.metrics[lane][name] = num(values[i++]);
+    }
+  }
+  delete f.layout;
+  return f;
+}
+
+/**
+ * Merge columns (each two values: its extremes in the order they occurred) into `held` from index `at` (even):
+ * the union of what is held and what came, the extremes kept in the order they occurred. What comes is later in
+ * the run than what is held (the rest of a column) or the same again (a history sent anew): either way the merged
+ * column's min and max are those of every sample that reached it.
+ */
+export function mergeColumns(held, at, values) {
+  for (let i = 0; i + 1 < values.length; i += 2) {
+    const [a, b] = mergePair(held[at + i], held[at + i + 1], num(values[i]), num(values[i + 1]));
+    held[at + i] = a;
+    held[at + i + 1] = b;
+  }
+}
+
+/** Two columns' extremes (a1, b1 held; a2, b2 later) as one column's, in the order they occurred. */
+export function mergePair(a1, b1, a2, b2) {
+  const lo = (a, b) => (a === null ? b : b === null ? a : Math.min(a, b));
+  const hi = (a, b) => (a === null ? b : b === null ? a : Math.max(a, b));
+  const lo1 = lo(a1, b1);
+  const lo2 = lo(a2, b2);
+  if (lo1 === null) return [a2 ?? b2, b2 ?? a2];
+  if (lo2 === null) return [a1 ?? b1, b1 ?? a1];
+  const hi1 = hi(a1, b1);
+  const hi2 = hi(a2, b2);
+  const loNew = lo2 < lo1;
+  const hiNew = hi2 > hi1;
+  if (!loNew && !hiNew) return [a1 ?? b1, b1 ?? a1];
+  if (loNew && hiNew) return [a2 ?? b2, b2 ?? a2];
+  return loNew ? [hi1, lo2] : [lo1, hi2]; // the held extreme came first
+}
+
+/**
+ * Reduce samples `values[k - k0]` (samples k0 ..) to columns of `samples` samples, as a reduced stream sends them:
+ * the first column's index and each column's extremes in the order they occurred (null for no finite value).
+ */
+export function reduceColumns(values, k0, samples) {
+  const j0 = Math.floor(k0 / samples);
+  const j1 = Math.ceil((k0 + values.length) / samples);
+  const out = [];
+  for (let j = j0; j < j1; j++) {
+    let lo = null;
+    let hi = null;
+    let loAt = 0;
+    let hiAt = 0;
+    for (let k = Math.max(j * samples, k0); k < Math.min((j + 1) * samples, k0 + values.length); k++) {
+      const v = num(values[k - k0]);
+      if (v === null) continue;
+      if (lo === null || v < lo) { lo = v; loAt = k; }
+      if (hi === null || v > hi) { hi = v; hiAt = k; }
+    }
+    out.push(loAt <= hiAt ? lo : hi, loAt <= hiAt ? hi : lo);
+  }
+  return { j0, values: out };
 }
 
 function num(v) {

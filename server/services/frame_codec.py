@@ -11,6 +11,16 @@ status and events: ``Body``), encoded once, and the few fields of one client (``
                 header's order: row r = lane_index * len(signals) + signal_index at 4 + H + 8n + 4nr
 
 where n, the lanes and the signals are the header's ``layout``. nan and inf stay IEEE values (JSON: null).
+
+A reduced chunk (a stream asked for ``px`` and ``window``: ``server.services.stream_view``) has the layout
+``{"view": [j0, n, samples], "m": 0 or 1}`` and no t: its lanes and signals are the hello's, and after the header
+
+    2n x 4 each one float32 row per lane and signal, as above: columns j0 .. j0 + n - 1 of ``samples`` samples,
+                each column's two extremes in the order they occurred (a0, b0, a1, b1, ...)
+    4 each      the frame's last sample of every lane and signal, in the same order
+    4 each      with "m": 1, the metrics of every lane, lane by lane, in the order of the hello's ``metric_names``
+                (nan where a lane has none yet); ``lane_status`` is in the header then
+
 ``decode`` reads one back (for tests and Python clients); ``web/frames.js`` is the browser's decoder.
 """
 
@@ -63,6 +73,18 @@ def body(fmt: Format, k0: int, k1: int, t: Array, lanes: Sequence[str], signals:
     return Body(head, samples)
 
 
+def view_body(k0: int, k1: int, j0: int, samples: int, columns: Array, last: Array, metrics: Array | None,
+              tail: dict[str, Any]) -> Body:
+    """Encode the shared part of a reduced binary chunk: ``columns`` (lanes x signals, 2n), ``last`` (lanes x
+    signals,), ``metrics`` (lanes, len(metric_names)) or None; ``tail``: status, t_reached, and what else is sent."""
+    layout = {"view": [j0, columns.shape[1] // 2, samples], "m": int(metrics is not None)}
+    head = orjson.dumps({"k0": k0, "k1": k1, **tail, "layout": layout}, option=orjson.OPT_SERIALIZE_NUMPY)[1:]
+    parts = [columns.astype(VALUE_DTYPE, order="C").tobytes(), last.astype(VALUE_DTYPE).tobytes()]
+    if metrics is not None:
+        parts.append(metrics.astype(VALUE_DTYPE, order="C").tobytes())
+    return Body(head, b"".join(parts))
+
+
 def _json_rows(values: Array) -> list[list[float | None]]:
     """The rows as JSON-safe lists (nan/inf as null): one tolist for the whole block, the rare bad rows fixed."""
     rows: list[list[float | None]] = values.tolist()
@@ -93,11 +115,16 @@ def binary(shared: Body, seq: int, history: bool, dropped: dict[str, int] | None
     return b"".join((struct.pack("<I", size + pad), own, shared.text, b" " * pad, shared.samples))
 
 
-def decode(data: bytes) -> dict[str, Any]:
-    """A binary chunk message as the JSON frame it stands for: t and values as float lists, nan/inf as None."""
+def decode(data: bytes, hello: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A binary chunk message as the JSON frame it stands for: t and values as float lists, nan/inf as None. A
+    reduced chunk (its lanes and signals are the ``hello``'s) has ``view`` {j0, n, samples}, ``lanes`` with 2n
+    values per signal, ``last`` {lane: {signal: value}} and, with every few frames, ``metrics``."""
     (size,) = struct.unpack_from("<I", data)
     frame: dict[str, Any] = orjson.loads(data[4:4 + size])
     layout = frame.pop("layout")
+    if "view" in layout:
+        assert hello is not None, "a reduced chunk takes its lanes and signals from the hello"
+        return _decode_view(frame, layout, data[4 + size:], hello)
     n, start = layout["n"], 4 + size
     t = np.frombuffer(data, dtype=layout["t"], count=n, offset=start)
     width = len(layout["lanes"]) * len(layout["signals"])
@@ -106,4 +133,23 @@ def decode(data: bytes) -> dict[str, Any]:
     names = layout["signals"]
     frame["lanes"] = {lane: {name: floats(values[i * len(names) + j].astype(np.float64))
                              for j, name in enumerate(names)} for i, lane in enumerate(layout["lanes"])}
+    return frame
+
+
+def _decode_view(frame: dict[str, Any], layout: dict[str, Any], data: bytes, hello: dict[str, Any]) -> dict[str, Any]:
+    j0, n, samples = layout["view"]
+    lanes, names = hello["lanes"], [s for s in hello["signals"] if s != "t"]
+    width = len(lanes) * len(names)
+    values = np.frombuffer(data, dtype=VALUE_DTYPE, count=width * (2 * n + 1)).astype(np.float64)
+    columns, last = values[:width * 2 * n].reshape(width, 2 * n), values[width * 2 * n:]
+    frame["view"] = {"j0": j0, "n": n, "samples": samples}
+    frame["lanes"] = {lane: {name: floats(columns[i * len(names) + j]) for j, name in enumerate(names)}
+                      for i, lane in enumerate(lanes)}
+    frame["last"] = {lane: dict(zip(names, floats(last[i * len(names):(i + 1) * len(names)]), strict=True))
+                     for i, lane in enumerate(lanes)}
+    if layout["m"]:
+        metric_names = hello["metric_names"]
+        m = np.frombuffer(data, dtype=VALUE_DTYPE, count=len(lanes) * len(metric_names),
+                          offset=4 * width * (2 * n + 1)).astype(np.float64).reshape(len(lanes), -1)
+        frame["metrics"] = {lane: dict(zip(metric_names, floats(m[i]), strict=True)) for i, lane in enumerate(lanes)}
     return frame

@@ -29,6 +29,7 @@ class Frame:
     status: str
     lanes: dict[str, Any]
     events: list[dict[str, Any]] = field(default_factory=list)
+    index: int = 0  # frames the run published before this one
     # encodings of this frame by subscription, made by the first client of each to send it
     encoded: dict[Hashable, Body] = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -96,6 +97,7 @@ class Publisher:
         self._events: list[dict[str, Any]] = []
         self.ended: End | None = None
         self._state: tuple[int, float, str, dict[str, Any]] | None = None
+        self.frames = 0  # frames published
         self._status = ""  # the status in the last frame: a change (e.g. paused) is worth a frame of its own
 
     def subscribe(self) -> Subscriber:
@@ -130,7 +132,8 @@ class Publisher:
         n, t, status, lanes = self._state
         if n == self.published and not self._events and status == self._status:
             return
-        frame = Frame(self.published, n, t, status, lanes, self._events)
+        frame = Frame(self.published, n, t, status, lanes, self._events, index=self.frames)
+        self.frames += 1
         self._events = []
         self.published = n
         self._status = status

@@ -13,6 +13,7 @@ from server.errors import Forbidden, NotFound
 from server.services import websocket_stream
 from server.services.frame_codec import Format
 from server.services.runs import RunManager
+from server.services.stream_view import ViewError
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 
@@ -26,9 +27,12 @@ async def stream_run(
     lanes: str | None = None,
     signals: str | None = None,
     format: Format = "json",
+    px: int | None = None,
+    window: float | None = None,
 ) -> None:
     """Frames of the run as it goes; ``history=true`` first sends everything from t = 0; ``format=binary``
-    sends chunks as binary messages."""
+    sends chunks as binary messages; ``px`` and ``window`` (binary): what a chart that wide showing that many
+    seconds can show, min and max per pixel column."""
     manager: RunManager = ws.app.state.manager
     found = ws_caller(ws)
     if isinstance(found, tuple):
@@ -40,7 +44,14 @@ async def stream_run(
         return
     try:
         check_run(ws, found, run_id, change=False)  # (a student: their own runs and the teacher's)
-        opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format)
+        opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format, px,
+                                        window)
+    except ViewError as exc:  # a bad value of the new options: a 422 where the server can answer with one
+        if "websocket.http.response" in ws.scope.get("extensions", {}):
+            await ws.send_denial_response(JSONResponse({"detail": str(exc)}, 422))
+        else:
+            await ws.close(code=1008, reason=str(exc)[:120])
+        return
     except (NotFound, Forbidden, ValueError) as exc:
         await ws.close(code=1008, reason=str(exc)[:120])  # a close reason has room for 123 bytes
         return
