@@ -37,11 +37,17 @@ function fade(hex, alpha) {
 
 export class Charts {
   /** `root`: the container; `uPlot`: the library (imported by the caller, so a missing one is its message). */
-  constructor(root, uPlot, { onCursor = () => {}, onZoom = () => {} } = {}) {
+  constructor(root, uPlot, { onCursor = () => {}, onZoom = () => {}, onExact = () => {}, onView = () => {} } = {}) {
     this.root = root;
     this.uPlot = uPlot;
     this.onCursor = onCursor;
     this.onZoom = onZoom;
+    // a reduced stream (px and window): the exact samples of a span zoomed into or paused on are asked for, and a
+    // window or width the stream's columns no longer fit asks for the stream anew
+    this.onExact = onExact;
+    this.onView = onView;
+    this.asked = null;
+    this.viewAsked = null;
     this.plots = [];
     this.runs = [];
     this.window = 10;
@@ -142,12 +148,54 @@ export class Charts {
     return { series, columns };
   }
 
+  /**
+   * What the stream should send for these charts: a plot's width in pixel columns and the seconds it shows (the
+   * rolling window), for the server to send each pixel column's min and max instead of every sample.
+   */
+  viewParams() {
+    const plot = this.plots[0]?.plot;
+    const px = plot ? plot.bbox.width / (devicePixelRatio || 1) : this.width() - 70;
+    return { px: Math.max(100, Math.min(4096, Math.round(px))), window: Math.max(0.5, this.window) };
+  }
+
+  /** The width or window changed: when the stream's columns are now too coarse (or far too fine), ask anew. */
+  checkView() {
+    const asked = this.viewAsked;
+    if (!asked) return;
+    const now = this.viewParams();
+    const ratio = (now.window / now.px) / (asked.window / asked.px);
+    if (ratio < 0.8 || ratio > 2) {
+      this.viewAsked = now;
+      this.onView(now);
+    }
+  }
+
+  /** The exact samples of the span drawn, when they are fetched and the charts are zoomed in or the run paused. */
+  source(run) {
+    const ex = run.exact;
+    if (!ex || !run.view || !(this.userZoom || run.status === 'paused')) return run;
+    return ex;
+  }
+
+  /** Zoomed in, or paused, on a reduced stream: ask for the exact samples of the span shown (once per span). */
+  wantExact(run, x) {
+    if (!run?.view || !x || !(this.userZoom || run.status === 'paused')) return;
+    const [t0, t1] = x;
+    const ex = run.exact;
+    if (ex && ex.t0 <= t0 + run.ts && ex.t1 >= Math.min(t1, run.tReached) - run.ts) return;
+    const key = `${run.id} ${t0} ${t1}`;
+    if (this.asked === key) return;
+    this.asked = key;
+    this.onExact(run, Math.max(0, t0), t1);
+  }
+
   /** The aligned data table: [t, ...series]; two runs are joined on their sample times. */
   table(columns) {
     if (this.runs.length <= 1) {
       const run = this.runs[0];
       if (!run) return [[]];
-      return [run.t, ...columns.map(([, lane, sig]) => run.data[lane]?.[sig] ?? [])];
+      const src = this.source(run);
+      return [src.t, ...columns.map(([, lane, sig]) => src.data[lane]?.[sig] ?? [])];
     }
     const parts = this.runs.map((run, r) => [run.t, ...columns.filter(([ri]) => ri === r)
       .map(([, lane, sig]) => run.data[lane]?.[sig] ?? [])]);
@@ -177,12 +225,15 @@ export class Charts {
     if (!this.plots.length) return;
     const run = this.runs[0];
     const range = this.xRange();
+    let shown = null;
     for (const { plot, columns } of this.plots) {
       plot.setData(this.table(columns), !this.userZoom && !range);
       // Setting x re-fits every y scale to the samples inside the window.
       const x = range ?? (this.userZoom ? [plot.scales.x.min, plot.scales.x.max] : null);
       if (x) plot.setScale('x', { min: x[0], max: x[1] });
+      shown = x;
     }
+    this.wantExact(run, shown);
     this.root.dataset.events = String(run ? run.events.length : 0);
     this.root.dataset.samples = String(run ? run.length : 0);
   }
@@ -211,7 +262,9 @@ export class Charts {
     const max = u.posToVal(left + width, 'x');
     u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
     this.userZoom = true;
+    this.update(); // (the table of the exact samples, once they are in)
     this.setX(min, max);
+    this.wantExact(this.runs[0], [min, max]);
     this.onZoom(min, max);
   }
 
@@ -370,6 +423,7 @@ export class Charts {
     const width = this.width();
     const height = this.height();
     for (const { plot } of this.plots) if (plot.width !== width || plot.height !== height) plot.setSize({ width, height });
+    this.checkView();
   }
 
   /** The charts as one PNG (a Blob), titles included, on white. */

@@ -37,9 +37,15 @@ takeTeacherLink();
 
 const store = new Store();
 // with a token, each connection takes a one-time ticket (POST /api/stream-tickets): the token never goes in a URL
+// once the charts are there, the stream sends what they can show (min and max per pixel column) instead of `every`
+// (and of the signals, those the charts and arms draw: e_true is in the downloads)
+const streamView = (every) => {
+  const view = chartsReady?.viewParams() ?? null;
+  if (chartsReady) chartsReady.viewAsked = view;
+  return view ? { ...view, signals: DRAWN.filter((s) => s !== 'e_true').join(',') } : { every, signals: DRAWN.join(',') };
+};
 const stream = (id, every, handlers) => new RunStream(async () => streamUrl(document.baseURI, id,
-  { history: 'true', every, signals: DRAWN.join(','), ticket: token() ? (await api.streamTicket()).ticket : null }),
-  handlers);
+  { history: 'true', ...streamView(every), ticket: token() ? (await api.streamTicket()).ticket : null }), handlers);
 const session = new Session(store, { api, stream });
 const editor = new Editor(store, session, { api });
 const router = new Router({ onRoute: (route) => routed(route) });
@@ -57,7 +63,8 @@ noticesView.mount(document.body, store, { showError: scenario.showError, health:
 const classroom = classroomView.mount(document, store, { api, session, onSignedIn: () => enter() });
 const share = shareView.mount(document, store, { router });
 keysView.mount(document, store, { session, toggleBig: () => setBig(!document.documentElement.classList.contains('big')) });
-const charts = chartsView.mount(document.querySelector('.charts-card'), store);
+const charts = chartsView.mount(document.querySelector('.charts-card'), store,
+  { onView: () => session.stream?.reopen?.() });
 
 const analysis = new AnalysisPanel($('analysis'));
 const runList = historyView.mount($('history'), store, { session, onError: failed });

@@ -71,9 +71,11 @@ export class RunStream {
       this.tries = 0;
       this.onState('open');
     };
+    let hello = null; // a reduced chunk's lanes and signals are its stream's hello's
     ws.onmessage = (msg) => {
       let frame;
-      try { frame = typeof msg.data === 'string' ? JSON.parse(msg.data) : decodeChunk(msg.data); } catch { return; }
+      try { frame = typeof msg.data === 'string' ? JSON.parse(msg.data) : decodeChunk(msg.data, hello); } catch { return; }
+      if (frame.type === 'hello') hello = frame;
       if (frame.type === 'end') this.ended = true;
       this.onFrame(frame);
     };
@@ -88,6 +90,16 @@ export class RunStream {
         this.retry();
       }
     };
+  }
+
+  /** Connect again now, with a fresh URL (the charts' width or window changed): the history comes anew. */
+  reopen() {
+    if (this.closed || this.ended) return;
+    const ws = this.ws;
+    this.ws = null;
+    clearTimeout(this.timer);
+    if (ws) ws.close(1000);
+    this.open();
   }
 
   close() {

@@ -1,12 +1,16 @@
 // The four charts of the run on screen (charts.js's Charts over uPlot), their window and follow settings and the
 // PNG download; a message in their place when uPlot is not installed.
 
+import { api } from '../api.js';
 import { Charts } from '../charts.js';
 import { byId, el, listen } from '../dom.js';
 import { loadUPlot } from '../plot.js';
 
-/** `root`: the charts card. Resolves to the view once uPlot is loaded (or is known to be missing). */
-export async function mount(root, store) {
+/**
+ * `root`: the charts card; `onView(params)`: the charts' width or window changed so much that the stream should be
+ * asked anew. Resolves to the view once uPlot is loaded (or is known to be missing).
+ */
+export async function mount(root, store, { onView = () => {} } = {}) {
   const $ = (id) => root.querySelector(`#${id}`);
   const box = $('charts');
   const uPlot = await loadUPlot();
@@ -20,6 +24,17 @@ export async function mount(root, store) {
   const charts = new Charts(box, uPlot, {
     onCursor: (idx) => store.update('cursor', { cursorIdx: idx }),
     onZoom: () => { $('follow').checked = false; },
+    onExact: async (run, t0, t1) => {
+      try {
+        const table = await api.signals(run.id, { t0, t1, lanes: run.lanes.join(',') });
+        if (store.state.run !== run) return;
+        run.setExact(table);
+        store.update('frame', { dirty: true });
+      } catch {
+        charts.asked = null; // the columns stay drawn; the next redraw asks again
+      }
+    },
+    onView,
   });
   const draw = () => {
     const s = store.state;
@@ -43,6 +58,7 @@ export async function mount(root, store) {
     store.on('large-font', () => setTimeout(() => charts.rebuild(), 0)),
     listen($('window-s'), 'change', (e) => {
       charts.window = Math.max(0.5, Number(e.target.value) || 10);
+      charts.checkView();
       store.update('frame', { dirty: true });
     }),
     listen($('follow'), 'change', (e) => {
