@@ -13,7 +13,8 @@ status and events: ``Body``), encoded once, and the few fields of one client (``
 where n, the lanes and the signals are the header's ``layout``. nan and inf stay IEEE values (JSON: null).
 
 A reduced chunk (a stream asked for ``px`` and ``window``: ``server.services.stream_view``) has the layout
-``{"view": [j0, n, samples], "m": 0 or 1}`` and no t: its lanes and signals are the hello's, and after the header
+``{"view": [j0, n, samples]}`` (``"m": 1`` with the metrics), no k0 and no t: its lanes and signals are the
+hello's, and after the header
 
     2n x 4 each one float32 row per lane and signal, as above: columns j0 .. j0 + n - 1 of ``samples`` samples,
                 each column's two extremes in the order they occurred (a0, b0, a1, b1, ...)
@@ -77,8 +78,11 @@ def view_body(k0: int, k1: int, j0: int, samples: int, columns: Array, last: Arr
               tail: dict[str, Any]) -> Body:
     """Encode the shared part of a reduced binary chunk: ``columns`` (lanes x signals, 2n), ``last`` (lanes x
     signals,), ``metrics`` (lanes, len(metric_names)) or None; ``tail``: status, t_reached, and what else is sent."""
-    layout = {"view": [j0, columns.shape[1] // 2, samples], "m": int(metrics is not None)}
-    head = orjson.dumps({"k0": k0, "k1": k1, **tail, "layout": layout}, option=orjson.OPT_SERIALIZE_NUMPY)[1:]
+    layout: dict[str, Any] = {"view": [j0, columns.shape[1] // 2, samples]}
+    if metrics is not None:
+        layout["m"] = 1
+    # (no k0: the columns say which samples they hold, and every byte of a header is 30 a second)
+    head = orjson.dumps({"k1": k1, **tail, "layout": layout}, option=orjson.OPT_SERIALIZE_NUMPY)[1:]
     parts = [columns.astype(VALUE_DTYPE, order="C").tobytes(), last.astype(VALUE_DTYPE).tobytes()]
     if metrics is not None:
         parts.append(metrics.astype(VALUE_DTYPE, order="C").tobytes())
@@ -147,7 +151,7 @@ def _decode_view(frame: dict[str, Any], layout: dict[str, Any], data: bytes, hel
                       for i, lane in enumerate(lanes)}
     frame["last"] = {lane: dict(zip(names, floats(last[i * len(names):(i + 1) * len(names)]), strict=True))
                      for i, lane in enumerate(lanes)}
-    if layout["m"]:
+    if layout.get("m"):
         metric_names = hello["metric_names"]
         m = np.frombuffer(data, dtype=VALUE_DTYPE, count=len(lanes) * len(metric_names),
                           offset=4 * width * (2 * n + 1)).astype(np.float64).reshape(len(lanes), -1)

@@ -3,8 +3,8 @@ column of samples, the smallest and the largest value, in the order they occurre
 falls through a column they are its first and last samples, and the line drawn through them runs on as the full
 data's does). A stream asked for ``px`` and ``window`` sends these columns instead of every sample.
 
-The column is a whole number of samples from a short ladder (1, 2, 3, 4, 5, 6, 7, 8, 10, 12, 13, 16, 19, ...:
-about 2^(1/4) apart), the largest that is no wider than ``window / px``: whatever ``px`` and ``window`` a caller
+The column is a whole number of samples from a short ladder (every whole number to 32, then about 2^(1/8)
+apart), the largest that is no wider than ``window / px``: whatever ``px`` and ``window`` a caller
 asks for, a run's streams are reduced in at most ``len(LADDER)`` ways, and clients whose charts differ a little
 share one encoding. A column finer than a pixel costs a few more bytes and shows the same. Where a column would be
 two samples or fewer the reduction saves nothing: the stream sends the exact samples, as without ``px``.
@@ -21,7 +21,7 @@ from server.services.signal_buffer import Array
 
 PX = (100, 4096)  # pixel columns of a chart: the allowed range of ``px``
 WINDOW_S = (0.1, 86_400.0)  # seconds a chart shows: the allowed range of ``window``
-LADDER: tuple[int, ...] = tuple(sorted({round(2 ** (i / 4)) for i in range(81)}))  # 1 .. 2^20 samples
+LADDER: tuple[int, ...] = tuple(sorted({*range(1, 33), *(round(2 ** (i / 8)) for i in range(40, 161))}))  # to 2^20
 EXACT_BELOW = 3  # columns of fewer samples than this: the exact samples are no more bytes
 STATE_EVERY = 6  # frames: a reduced stream sends metrics and lane status with every 6th (5 a second at 30)
 

@@ -32,7 +32,8 @@ def test_three_live_lanes_cost_the_page_under_20_kB_a_second(page: Any) -> None:
     drawn = page.evaluate("""() => {
         const run = window.pm1r.run;
         const y = run.data.adrc.y.filter((v) => v !== null);
-        return { view: run.view, points: run.t.length, y: y.length, samples: Number(document.querySelector('#charts').dataset.samples) };
+        const samples = Number(document.querySelector('#charts').dataset.samples);
+        return { view: run.view, points: run.t.length, y: y.length, samples };
     }""")
     assert drawn["view"] and drawn["view"]["samples"] >= 3, drawn  # the reduced stream, not every sample
     assert drawn["y"] > 100 and drawn["samples"] > 100, drawn  # columns held, and drawn on the charts

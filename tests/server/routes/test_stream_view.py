@@ -85,15 +85,16 @@ def test_the_extremes_come_in_the_order_they_occurred(streams: dict[str, Any]) -
     hello, chunks, _ = streams["stored"]
     c = hello["view"]["samples"]
     full = streams["expected"].lanes["adrc"].signals["y"].astype(np.float32)
-    seen = 0
-    for ch in chunks:
+    seen = k0 = 0
+    for ch in chunks:  # (a history: each chunk's samples follow the last one's)
         values = ch["lanes"]["adrc"]["y"]
         for i in range(ch["view"]["n"]):
             j = ch["view"]["j0"] + i
-            part = full[max(j * c, ch["k0"]):min((j + 1) * c, ch["k1"])]
+            part = full[max(j * c, k0):min((j + 1) * c, ch["k1"])]
             first_is_min = int(np.argmin(part)) <= int(np.argmax(part))
             assert values[2 * i] == (part.min() if first_is_min else part.max())
             seen += 1
+        k0 = ch["k1"]
     assert seen >= len(full) // c
 
 
