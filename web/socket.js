@@ -80,10 +80,12 @@ export class RunStream {
       this.tries = 0;
       this.onState('open');
     };
+    let hello = null; // a reduced chunk's lanes and signals are its stream's hello's
     ws.onmessage = (msg) => {
       if (this.ws !== ws) return; // closed by the page: what was still on its way is not this stream's
       let frame;
-      try { frame = typeof msg.data === 'string' ? JSON.parse(msg.data) : decodeChunk(msg.data); } catch { return; }
+      try { frame = typeof msg.data === 'string' ? JSON.parse(msg.data) : decodeChunk(msg.data, hello); } catch { return; }
+      if (frame.type === 'hello') hello = frame;
       if (frame.type === 'end') this.ended = true;
       this.onFrame(frame);
     };
@@ -98,6 +100,16 @@ export class RunStream {
         this.retry();
       }
     };
+  }
+
+  /** Connect again now, with a fresh URL (the charts' width or window changed): the history comes anew. */
+  reopen() {
+    if (this.closed || this.ended) return;
+    const ws = this.ws;
+    this.ws = null;
+    clearTimeout(this.timer);
+    if (ws) ws.close(1000);
+    this.open();
   }
 
   close() {
