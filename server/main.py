@@ -23,6 +23,7 @@ from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
 from server.recording.viewer import BundledViewer
 from server.services.analysis import OneInFlight
+from server.services.class_watch import Watchers
 from server.services.classes import Roster
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
@@ -92,6 +93,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # mistype the code is held back from joining, not locked out of the runs it has
         app.state.join_backoff = BackOff(chosen.auth_failures_per_minute, what="join codes")
         app.state.tickets = Tickets()
+        app.state.class_watchers = Watchers()  # consoles watching each class (at most MAX_WATCHERS)
         app.state.analyses = OneInFlight()  # a student's analyses: one computing, the newest waiting
         teacher = Token(chosen.teacher_token)
         # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token

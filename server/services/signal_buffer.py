@@ -133,6 +133,25 @@ class SignalBuffer:
             del mapped, piece
         return out
 
+    def in_memory(self, ks: NDArray[np.int64], rows: Sequence[int]) -> tuple[NDArray[np.int64], Array]:
+        """The samples ``ks`` (increasing) that are still in memory, rows ``rows`` of every lane: those ks, and a
+        (len(lanes), len(rows), len(those ks)) array. A few samples picked from the chunks that hold them, never a
+        copy of a chunk: what a sparkline needs of a run's latest samples (older ones are left out, not read)."""
+        k0s, chunks = self._mem
+        got_k: list[NDArray[np.int64]] = []
+        got: list[Array] = []
+        if ks.size and k0s:
+            i = max(0, bisect.bisect_right(k0s, int(ks[0])) - 1)
+            j = bisect.bisect_right(k0s, int(ks[-1]))
+            for k0, chunk in zip(k0s[i:j], chunks[i:j], strict=True):
+                sel = ks[(ks >= k0) & (ks < k0 + chunk.shape[2])]
+                if sel.size:
+                    got_k.append(sel)
+                    got.append(chunk[:, :, sel - k0][:, list(rows)])
+        if not got:
+            return np.zeros(0, dtype=np.int64), np.zeros((len(self.lanes), len(rows), 0))
+        return np.concatenate(got_k), np.concatenate(got, axis=2)
+
     def slice(self, a: int, b: int) -> dict[str, Array]:
         """Samples a .. b - 1 of every lane, one (len(NAMES), b - a) array each (views of ``block``'s)."""
         return dict(zip(self.lanes, self.block(a, b), strict=True))

@@ -6,7 +6,8 @@ from __future__ import annotations
 import asyncio
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, WebSocket, status
+from fastapi.responses import JSONResponse
 
 from server.api.credentials import BackOff
 from server.api.deps import (
@@ -18,6 +19,7 @@ from server.api.deps import (
     SettingsDep,
     TeacherDep,
     client_address,
+    ws_caller,
 )
 from server.api.errors import documented
 from server.errors import Conflict
@@ -33,7 +35,7 @@ from server.models import (
     SpotlightIn,
     StudentOut,
 )
-from server.services import console
+from server.services import class_watch, console
 from server.services.classes import Roster
 from server.store import ClassRow, StudentRow
 
@@ -192,3 +194,35 @@ async def join(body: JoinRequest, roster: RosterDep, request: Request) -> JoinOu
                                  "your teacher (6 letters and digits, as on the board)")
     student, token = joined
     return JoinOut(student=student_out(student), token=token)
+
+
+@router.websocket("/classes/{class_id}/watch")
+async def watch_class(ws: WebSocket, class_id: str) -> None:
+    """The console's view of a class as it goes (the teacher only, with a ticket or the Authorization header):
+    the roster whenever it changes, and every 0.5 s each live run's status, time and new sparkline points of e and
+    u (``server.services.class_watch``); at most ``MAX_WATCHERS`` consoles per class."""
+    found = ws_caller(ws)
+    access = ws.app.state.access
+    if isinstance(found, tuple):
+        code, message, headers = found
+        if code == 429 and "websocket.http.response" in ws.scope.get("extensions", {}):
+            await ws.send_denial_response(JSONResponse({"detail": message}, code, headers=headers))
+        else:
+            await ws.close(code=1008, reason=message[:120])
+        return
+    if not access.class_mode or found.role != "teacher":
+        why = "only the teacher may watch a class" if access.class_mode else "a solo server has no classes"
+        await ws.close(code=1008, reason=why)
+        return
+    if class_id not in access.roster.classes:
+        await ws.close(code=1008, reason=f"class {class_id[:20]}: no such class")
+        return
+    watchers: class_watch.Watchers = ws.app.state.class_watchers
+    if not watchers.take(class_id):
+        await ws.close(code=1008, reason=f"at most {class_watch.MAX_WATCHERS} consoles watch a class at once")
+        return
+    try:
+        await ws.accept()
+        await class_watch.serve(ws, class_watch.Watch(access.roster, ws.app.state.manager, class_id))
+    finally:
+        watchers.give_back(class_id)

@@ -107,6 +107,13 @@ def test_only_a_window_stays_in_memory_and_reads_across_it_equal_the_samples(tmp
     for i, lane in enumerate(lanes):
         for j, name in enumerate(NAMES):
             np.testing.assert_array_equal(got[lane][name], whole[i, j])
+    # samples picked from memory: those still there, exactly; the ones that left are left out, not read
+    rows = [NAMES.index("e"), NAMES.index("u")]
+    for ks in (np.arange(0, 20_000, 100), np.arange(start - 7, start + 300, 3), np.array([19_999]),
+               np.arange(0, 10), np.zeros(0, dtype=np.int64)):
+        kept, values = buf.in_memory(ks, rows)
+        np.testing.assert_array_equal(kept, ks[ks >= start])
+        np.testing.assert_array_equal(values, whole[:, rows][:, :, kept])
     store.close()
 
 
