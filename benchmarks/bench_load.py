@@ -26,6 +26,9 @@ A REST task sends ``--rest-rate`` requests per second in turn: GET a run, GET th
 of a run (``--rest-mix patch``: only the PATCHes, the runs in turn, as a class of students retuning makes them).
 After ``--window`` seconds of that, one more client connects to the first run and never reads (a raw socket with
 a small receive buffer, after the WebSocket handshake), and the same figures are taken over another window.
+``--second console`` (class mode): instead, the teacher's console watches the class (``WS
+/api/classes/{id}/watch``) in the second window: what it receives, and what it adds to the CPU of the server and
+its workers, beside the classroom figures without it.
 
 Figures, for each window:
 
@@ -158,7 +161,7 @@ async def enrol(teacher: httpx.AsyncClient, base_url: str, n: int) -> tuple[list
         joined.append((name, r.json()["token"]))
     ms = np.asarray(seconds) * 1e3
     return joined, {"students": n, "join_ms_p50": pct(ms, 50), "join_ms_max": float(ms.max()) if n else 0.0,
-                    "join_429_waited": waited}
+                    "join_429_waited": waited, "class_id": r.json()["student"]["class_id"] if n else None}
 
 
 # --------------------------------------------------------------------------------------------- clients
@@ -235,6 +238,22 @@ async def watch(base: str, client: Client) -> None:
                 client.t_reached.append(float(frame["t_reached"]))
     except Exception as exc:  # reported, not raised: the other clients go on
         client.error = f"{type(exc).__name__}: {exc}"
+
+
+async def console_watch(base: str, headers: dict[str, str], class_id: str, until: float,
+                        got: list[tuple[float, int, int]]) -> None:
+    """The teacher's console watching the class (``WS /api/classes/{id}/watch``): (receipt, bytes, sparkline
+    points) of every message, until ``until``."""
+    async with connect(f"ws://{base}/api/classes/{class_id}/watch", max_size=None, open_timeout=60,
+                       additional_headers=headers) as ws:
+        while time.time() < until:
+            try:
+                message = await asyncio.wait_for(ws.recv(), timeout=max(0.1, until - time.time()))
+            except TimeoutError:
+                break
+            data = json.loads(message)
+            points = sum(len(lane["t"]) for run in data.get("runs", {}).values() for lane in run["lanes"].values())
+            got.append((time.time(), len(message), points))
 
 
 class StalledClient:
@@ -566,16 +585,26 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         print(f"{mode}: window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting the stalled "
               "client", file=sys.stderr)
         stalled: StalledClient | None = None
-        try:
-            stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port, f"/api/runs/{runs[0]['id']}/stream",
-                                              students[0].headers)
-        except (OSError, RuntimeError) as exc:
-            problems.append(f"the stalled client could not connect: {exc!r}")
+        console: list[tuple[float, int, int]] = []
+        console_task = None
+        if args.second == "console":  # the teacher's console watching the class, from the second window on
+            console_task = asyncio.create_task(console_watch(base, teacher, enrolment["class_id"], b1, console))
+        else:
+            try:
+                stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port,
+                                                  f"/api/runs/{runs[0]['id']}/stream", students[0].headers)
+            except (OSError, RuntimeError) as exc:
+                problems.append(f"the stalled client could not connect: {exc!r}")
         cpu_b0, me_b0 = await at(b0)
         cpu_b1, me_b1 = await at(b1)
         mem_b = memory(server_pid)
         load_b = os.getloadavg()[0]
         await rest
+        if console_task is not None:
+            try:
+                await console_task
+            except Exception as exc:  # reported, as the clients' errors are
+                problems.append(f"the console: {type(exc).__name__}: {exc}")
         try:
             streams = (await http.get("/api/health")).json()["workers"]["streams"]
         except (httpx.HTTPError, KeyError) as exc:
@@ -619,7 +648,10 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         "ahead_ms": min(c.ahead for c in clients) * 1e3,
         "client_errors": [c.error for c in clients if c.error] + problems,
         "ended": sorted({str(c.end) for c in clients}),
-        "stalled_client_bytes": stalled_bytes, "fast_bytes": fast_bytes,
+        "stalled_client_bytes": stalled_bytes, "fast_bytes": fast_bytes, "second": args.second,
+        "console": {"bytes_per_s": sum(n for at, n, _ in console if b0 <= at <= b1) / (b1 - b0),
+                    "messages": sum(1 for at, _, _ in console if b0 <= at <= b1),
+                    "points": sum(p for at, _, p in console if b0 <= at <= b1)} if console_task else None,
         "streams_at_end": streams,
         "pace_kept": kept, "pace_kept_min": min(kept.values(), default=float("nan")),
         "pace_kept_max": max(kept.values(), default=float("nan")),
@@ -675,17 +707,18 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
     """The figures of one mode beyond the table; whether its targets were met."""
     a, b = report["without_stall"], report["with_stall"]
     mode = report["mode"]
+    second = "the console" if report["second"] == "console" else "the stalled client"
     print(f"{mode}: {report['runs']} live runs of the demo at realtime_factor {args.rate:g} (a run more: HTTP "
           f"{report['beyond_max_live_runs']}), {args.clients} reading clients each ({', '.join(report['client_kinds'])}"
           f"; credentials: {', '.join(report['credentials'])}), {args.rest_rate:g} REST calls/s ({args.rest_mix}); "
-          f"windows of {args.window:g} s; the stalled client in the second")
+          f"windows of {args.window:g} s; {second} in the second")
     if report["enrolment"]:
         e = report["enrolment"]
         print(f"{mode}: {e['students']} students joined, {e['join_ms_p50']:.1f} ms each (p50), at most "
               f"{e['join_ms_max']:.1f} ms; {e['join_429_waited']} answers 429 waited out")
     if report["refusals"]:
         print(f"{mode}: refused as class mode must: " + ", ".join(f"{k} {v}" for k, v in report["refusals"].items()))
-    print(f"{mode}: pace delivered to the clients of each run, without / with the stalled client: " + ", ".join(
+    print(f"{mode}: pace delivered to the clients of each run, without / with {second}: " + ", ".join(
         f"{a['pace'][r]:.4f}/{b['pace'][r]:.4f}" for r in a["pace"]))
     print(f"{mode}: pace each run kept from start to stop: {report['pace_kept_min']:.4f} .. "
           f"{report['pace_kept_max']:.4f}")
@@ -693,6 +726,13 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
           f"{1e3 / (report['frame_rate'] or 30):.1f} ms); the stalled client could be sent "
           f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading client "
           f"of the same run {report['fast_bytes']:,} over the same time")
+    if report["console"] is not None:
+        c = report["console"]
+        cpu_a, cpu_b = a["cpu"]["server"] + a["cpu"]["workers"], b["cpu"]["server"] + b["cpu"]["workers"]
+        print(f"{mode}: the console received {c['bytes_per_s'] / 1e3:.1f} kB/s ({c['messages']} messages, "
+              f"{c['points']:,} sparkline points) over the second window (target <= 100 kB/s); the server and its "
+              f"workers used {100 * cpu_a:.0f} % of a core without it, {100 * cpu_b:.0f} % with it "
+              f"({100 * (cpu_b - cpu_a) / cpu_a:+.1f} %, target <= +10 %)")
     problems = [*report["client_errors"], *report["server_log_errors"]]
     if report["refusals"] and report["refusals"] != {"anonymous GET /api/runs": 401, "a classmate's PATCH": 403}:
         problems.append(f"class mode did not refuse as it must: {report['refusals']}")
@@ -723,6 +763,9 @@ def main() -> int:
                          "PATCH per run every 2 s)")
     ap.add_argument("--format", choices=("binary", "json"), default="binary",
                     help="the clients' stream frames (default binary, as the dashboard asks)")
+    ap.add_argument("--second", choices=("stall", "console"), default="stall",
+                    help="what joins in the second window: a client that never reads (stall, the default), or "
+                         "the teacher's console watching the class (console: class mode only)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE "
                                                       "(FILE.solo and FILE.class with --mode both)")
@@ -730,6 +773,8 @@ def main() -> int:
     if not (1 <= args.window <= 120 and 1 <= args.clients <= 16 and 0 <= args.runs <= 64):
         ap.error("bounded: --window 1..120, --clients 1..16, --runs 0..64")
 
+    if args.second == "console" and args.mode != "class":
+        ap.error("--second console needs --mode class (a console watches a class)")
     info = machine()
     info["load_average_at_start"] = os.getloadavg()[0]
     print(f"machine {info['cpu']}, {info['cores']} cores, Python {info['python']}; load average "
@@ -738,8 +783,9 @@ def main() -> int:
     modes = MODES if args.mode == "both" else (args.mode,)
     reports = {mode: serve_and_load(args, mode) for mode in modes}
     # one mode: without and with the stalled client; both: each window's solo and class side by side
+    second = "console" if args.second == "console" else "stall"
     columns = [(f"{mode}{', stall' if window == 'with_stall' else ''}" if len(modes) > 1 else
-                window.replace("_", " "), r[window], r)
+                window.replace("_", " ").replace("stall", second), r[window], r)
                for window in ("without_stall", "with_stall") for mode, r in reports.items()]
     print(table(columns))
     for report in reports.values():
