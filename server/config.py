@@ -101,6 +101,11 @@ class Settings(BaseSettings):
         4, description="signal exports (GET /api/runs/{id}/signals) sent at once; beyond: 429"
     )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
+    share_lifetime_s: Annotated[float, Field(ge=1, le=90 * 86400)] = Field(
+        7 * 86400.0, description="how long a recording's share link works [s] (POST /api/runs/{id}/shares), unless "
+        "revoked first")
+    max_shares_per_run: Annotated[int, Field(ge=1, le=1000)] = Field(
+        16, description="share links of one run that work at once; beyond: 429")
     max_events: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
         1000, description="changes (PATCHes) one live run accepts; beyond: 409 (every change is kept with the run)"
     )

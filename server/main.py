@@ -26,6 +26,7 @@ from server.services.analysis import OneInFlight
 from server.services.class_watch import Watchers
 from server.services.classes import Roster
 from server.services.runs import RunManager
+from server.services.shares import Shares
 from server.services.sweeps import SweepManager
 from server.store import ClassStore, Store
 from server.web import mount as mount_web
@@ -93,6 +94,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         # mistype the code is held back from joining, not locked out of the runs it has
         app.state.join_backoff = BackOff(chosen.auth_failures_per_minute, what="join codes")
         app.state.tickets = Tickets()
+        app.state.share_backoff = BackOff(chosen.auth_failures_per_minute, what="share links")
         app.state.class_watchers = Watchers()  # consoles watching each class (at most MAX_WATCHERS)
         app.state.analyses = OneInFlight()  # a student's analyses: one computing, the newest waiting
         teacher = Token(chosen.teacher_token)
@@ -108,6 +110,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         if class_mode and not teacher.required:
             teacher = Token.from_digest(made_teacher_token(chosen, store.classes, say))
         app.state.access = access = Access(class_mode, teacher, Roster(store.classes))
+        app.state.shares = Shares(store.classes)
         app.state.manager = manager = RunManager(chosen, store.runs)
         # python-control's imports take seconds: in a thread from now on, not in a first analysis, and not before
         # the server answers (an analysis asked for sooner waits for the same import); what they leave in memory is

@@ -526,6 +526,19 @@ class ClassOut(BaseModel):
     spotlight: SpotlightOut | None = Field(None, description="the run on the projector (GET /api/classes/{id})")
 
 
+class ShareOut(BaseModel):
+    """A share link of a run's recording."""
+
+    id: str
+    run: str
+    created: str
+    expires: str = Field(description="when it stops working (UTC), unless revoked first")
+    revoked: str | None = None
+    working: bool = Field(description="neither revoked nor expired")
+    url: str | None = Field(None, description="the recording, without a token: given once, when the link is made")
+    viewer_url: str | None = Field(None, description="the bundled Rerun viewer showing it (pm1r serve --rerun)")
+
+
 class ClassRuns(BaseModel):
     """The class's live runs that a pause or resume changed."""
 

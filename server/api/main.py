@@ -6,7 +6,7 @@ from fastapi import APIRouter
 from fastapi.routing import APIRoute
 
 from server.api.errors import documented
-from server.api.routes import analysis, classes, health, lessons, presets, runs, stream, sweeps, tickets
+from server.api.routes import analysis, classes, health, lessons, presets, runs, shares, stream, sweeps, tickets
 
 VERBS = {"GET": "get", "POST": "create", "PUT": "replace", "PATCH": "update", "DELETE": "delete"}
 
@@ -30,6 +30,7 @@ api_router.include_router(health.router)
 api_router.include_router(lessons.router)
 api_router.include_router(presets.router)
 api_router.include_router(runs.router)
+api_router.include_router(shares.router)
 api_router.include_router(stream.router)
 api_router.include_router(sweeps.router)
 api_router.include_router(tickets.router)

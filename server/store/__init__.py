@@ -11,7 +11,7 @@ cannot be written (read-only, full, gone) is a ``StorageError`` naming it and wh
 a write that fails removes its temporary file, and a start removes those a crash left behind.
 """
 
-from server.store.classes import ClassRow, ClassState, ClassStore, ProgressRow, StudentRow
+from server.store.classes import ClassRow, ClassState, ClassStore, ProgressRow, ShareRow, StudentRow
 from server.store.database import Database
 from server.store.directory import Store
 from server.store.files import (
@@ -31,5 +31,5 @@ from server.store.sweeps import SWEEP_ACTIVE, SWEEP_FINISHED, SWEEP_STATUSES, Sw
 
 __all__ = ["ACTIVE", "COLUMNS", "FINISHED", "ROW_GROUP", "RUN_ID", "STATUSES", "SWEEP_ACTIVE", "SWEEP_FINISHED",
            "SWEEP_STATUSES", "ClassRow", "ClassState", "ClassStore", "Database", "LaneSignals", "ProgressRow",
-           "RunRecord", "RunRow", "RunStore", "Store", "StudentRow", "SweepRow", "SweepStore", "arrow_piece",
-           "arrow_table", "check_data_dir", "tidy_columns", "write_row_groups", "write_then_rename"]
+           "RunRecord", "RunRow", "RunStore", "ShareRow", "Store", "StudentRow", "SweepRow", "SweepStore",
+           "arrow_piece", "arrow_table", "check_data_dir", "tidy_columns", "write_row_groups", "write_then_rename"]

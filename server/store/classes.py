@@ -59,6 +59,19 @@ class ClassState:
     locked: bool = False
 
 
+@dataclass
+class ShareRow:
+    """A capability link to one run's recording: its secret kept as its SHA-256 only."""
+
+    id: str
+    run_id: str
+    secret_sha256: bytes
+    created: str
+    expires: str
+    revoked: str | None = None
+    owner: str | None = None
+
+
 class ClassStore:
     """The classes and students of a data directory (rows of its index), and the teacher token's digest (a file)."""
 
@@ -113,6 +126,20 @@ class ClassStore:
             db.execute("INSERT OR REPLACE INTO class_state (class_id, push, spotlight, locked) VALUES (?, ?, ?, ?)",
                        (state.class_id, json.dumps(state.push) if state.push is not None else None,
                         json.dumps(state.spotlight) if state.spotlight is not None else None, int(state.locked)))
+
+    def shares(self) -> list[ShareRow]:
+        return [ShareRow(id=r["id"], run_id=r["run_id"], secret_sha256=bytes(r["secret_sha256"]), created=r["created"],
+                         expires=r["expires"], revoked=r["revoked"], owner=r["owner"])
+                for r in self.db.read("SELECT * FROM shares ORDER BY created, id")]
+
+    def insert_share(self, row: ShareRow) -> None:
+        self.db.insert("shares", {"id": row.id, "run_id": row.run_id, "secret_sha256": row.secret_sha256,
+                                  "created": row.created, "expires": row.expires, "revoked": row.revoked,
+                                  "owner": row.owner})
+
+    def revoke_share(self, share_id: str, when: str) -> None:
+        with self.db.tx() as db:
+            db.execute("UPDATE shares SET revoked = ? WHERE id = ?", (when, share_id))
 
     @property
     def teacher_token_path(self) -> Path:

@@ -77,6 +77,15 @@ CREATE TABLE IF NOT EXISTS progress (
     metrics TEXT NOT NULL DEFAULT '{}',
     PRIMARY KEY (student_id, lesson_id)
 );
+CREATE TABLE IF NOT EXISTS shares (
+    id TEXT PRIMARY KEY,
+    run_id TEXT NOT NULL,
+    secret_sha256 BLOB NOT NULL UNIQUE,
+    created TEXT NOT NULL,
+    expires TEXT NOT NULL,
+    revoked TEXT,
+    owner TEXT
+);
 CREATE TABLE IF NOT EXISTS class_state (
     class_id TEXT PRIMARY KEY REFERENCES classes (id),
     push TEXT,
