@@ -22,6 +22,7 @@ from server.api.main import api_router
 from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
 from server.recording.viewer import BundledViewer
+from server.recording.web_proxy import ViewerProxy
 from server.services.analysis import OneInFlight
 from server.services.class_watch import Watchers
 from server.services.classes import Roster
@@ -102,6 +103,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         chosen = chosen.model_copy(update={"teacher_token": None, "mode": "class" if class_mode else "solo"})
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None
+        app.state.viewer_proxy = ViewerProxy(viewer) if viewer is not None else None  # at /rerun/, for any browser
         if viewer is not None:  # live runs stream into it
             chosen = chosen.model_copy(update={"rerun_url": viewer.grpc_url, "rerun_viewer_url": viewer.web_url})
         app.state.settings = chosen
@@ -133,6 +135,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
             await manager.shutdown()
             store.close()
             if viewer is not None:
+                await app.state.viewer_proxy.close()
                 viewer.stop()
             gc.unfreeze()  # (an app in a test ends before the next one starts: what it held may be collected)
 

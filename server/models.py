@@ -121,6 +121,8 @@ class Health(BaseModel):
     workers: dict[str, Any] | None = Field(None, description="solo and the teacher only")
     store: dict[str, Any] | None = Field(None, description="solo and the teacher only")
     rerun: dict[str, Any] | None = None
+    viewer: str | None = Field(None, description="the bundled Rerun web viewer on this server's address (/rerun/, "
+                               "pm1r serve --rerun), for every caller")
 
 
 class AxisSpec(BaseModel):

@@ -19,6 +19,8 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.types import Receive, Scope, Send
 
+from server.recording.web_proxy import viewer_file, viewer_root
+
 UPLOT = Path("node_modules") / "uplot" / "dist"
 SWAGGER_UI = Path("node_modules") / "swagger-ui-dist"
 REDOC = Path("node_modules") / "redoc" / "bundles"
@@ -77,6 +79,9 @@ def mount(app: FastAPI) -> None:
     """Serve the dashboard (index.html at ``/``), uPlot under ``/vendor/uplot``, the API's documentation."""
     for path in DOC_PAGES:
         app.add_api_route(path, doc_page, methods=["GET"], include_in_schema=False)
+    # the bundled Rerun viewer (pm1r serve --rerun) through this server, before the dashboard's files
+    app.add_api_route("/rerun", viewer_root, methods=["GET"], include_in_schema=False)
+    app.add_api_route("/rerun/{path:path}", viewer_file, methods=["GET"], include_in_schema=False)
     app.mount("/vendor/uplot", _SettingsFiles(UPLOT), name="uplot")
     app.mount("/vendor/swagger-ui", _SettingsFiles(SWAGGER_UI), name="swagger-ui")
     app.mount("/vendor/redoc", _SettingsFiles(REDOC), name="redoc")

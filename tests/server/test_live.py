@@ -3,8 +3,11 @@ and killed workers (a restarted server is in test_faults.py)."""
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import json
 import os
+import re
 import signal
 import time
 from collections.abc import Iterator
@@ -232,7 +235,26 @@ def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_t
         rerun = srv.http.get("/api/health").json()["rerun"]
         assert rerun["running"] and rerun["grpc"] == f"rerun+http://127.0.0.1:{grpc_port}/proxy"
         assert _listening_addresses(grpc_port) == {"127.0.0.1"} and _listening_addresses(web_port) == {"127.0.0.1"}
-        assert httpx.get(f"http://127.0.0.1:{web_port}/", timeout=10).status_code == 200  # the web viewer
+        direct = httpx.get(f"http://127.0.0.1:{web_port}/", timeout=10)  # the web viewer
+        assert direct.status_code == 200
+        # and the same viewer from the server's own address, for a browser on another machine
+        assert rerun["web"] == "/rerun/" and srv.http.get("/api/health").json()["viewer"] == "/rerun/"
+        page = srv.http.get("/rerun/")
+        assert page.status_code == 200 and page.content == direct.content
+        csp = page.headers["content-security-policy"]  # its inline scripts by their hashes, nothing else
+        inline = re.findall(rb"<script>(.*?)</script>", page.content, re.S)
+        assert inline and all(f"'sha256-{base64.b64encode(hashlib.sha256(x).digest()).decode()}'" in csp
+                              for x in inline)
+        assert "'unsafe-inline'" not in csp.split("script-src")[1].split(";")[0] and "connect-src 'self'" in csp
+        assert srv.http.get("/rerun?url=x", follow_redirects=False).headers["location"] == "/rerun/?url=x"
+        with srv.http.stream("GET", "/rerun/re_viewer_bg.wasm") as wasm:  # streamed, cached by the browser
+            assert wasm.status_code == 200 and wasm.headers["content-type"] == "application/wasm"
+            assert "max-age" in wasm.headers["cache-control"] and wasm.headers["etag"].startswith('"rerun-sdk-')
+            assert next(wasm.iter_bytes())[:4] == b"\0asm"
+            etag = wasm.headers["etag"]
+        assert srv.http.get("/rerun/re_viewer_bg.wasm", headers={"If-None-Match": etag}).status_code == 304
+        for bad in ("..%2Findex.html", "a%2F..%2F..%2Fetc", "nothing-here.js", ".hidden"):
+            assert srv.http.get(f"/rerun/{bad}").status_code == 404, bad
         run = srv.create(preset="demo", mode="live", realtime_factor=5.0, overrides={"duration": 1.0})
         running = srv.until(run["id"], ("running", "completed"))
         if running["status"] == "running":

@@ -480,28 +480,34 @@ def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_serve
         reached(page, 0.3)  # samples to record (a run stopped before its first one has no recording)
         stop(page, rerun_server, run_id)
         assert button.is_visible()
-        # Finished, the run's recording is what "Open in Rerun" opens: the viewer's page names it in its url
-        # parameter, and the server lets that page (another origin) read it.
+        # Finished, the run's recording is what "Open in Rerun" opens: the viewer from this server's own address
+        # (/rerun/), its page naming the recording in its url parameter.
         page.locator("#downloads a[data-act=rrd]").wait_for()
-        web = rerun_server.http.get("/api/health").json()["rerun"]["web"]
+        health = rerun_server.http.get("/api/health").json()
+        assert health["rerun"]["web"] == health["viewer"] == "/rerun/"
         rrd = rerun_server.base + rerun_server.run(run_id)["links"]["recording"]
-        assert button.get_attribute("href") == web + "?url=" + quote(rrd, safe="")
+        href = button.get_attribute("href")
+        assert href == rerun_server.base + "/rerun/?url=" + quote(rrd, safe="")
         assert "recording" in (button.get_attribute("title") or "")
-        origin = web.rstrip("/")
+        # the loopback viewer itself (another origin) may read it too
+        origin = health["rerun"]["direct"].rstrip("/")
         got = rerun_server.http.get(rrd, headers={"Origin": origin})
         assert got.status_code == 200 and got.headers["access-control-allow-origin"] == origin
         (tmp_path / "viewer.rrd").write_bytes(got.content)
         assert {r.recording_id for r in RrdReader(tmp_path / "viewer.rrd").recordings()} == {run_id}
-        # and the viewer itself (its WebAssembly let through now) fetches it from here, across origins
-        context.unroute(wasm)
-        with context.expect_event("response", lambda r: r.url == rrd, timeout=2 * DEADLINE_S * 1000) as fetched:
-            with page.expect_popup() as popup:
-                button.click()
-            opened = popup.value
-            opened.wait_for_load_state("domcontentloaded")
-            assert opened.url == button.get_attribute("href") and opened.title() == "Rerun Viewer"
-        assert fetched.value.status == 200 and fetched.value.headers["access-control-allow-origin"] == origin
-        opened.close()
+        # and on another machine (a browser context of its own), that link loads the viewer from this server,
+        # its WebAssembly let through now, and the viewer fetches the recording from here
+        other = browser.new_context()
+        other.set_default_timeout(2 * DEADLINE_S * 1000)
+        other.route(re.compile(r"^https?://(?!127\.0\.0\.1[:/]).*"), lambda route: route.abort())
+        try:
+            viewer_page = other.new_page()
+            with viewer_page.expect_response(lambda r: r.url == rrd) as fetched:
+                viewer_page.goto(href)
+            assert viewer_page.title() == "Rerun Viewer" and viewer_page.url.startswith(rerun_server.base + "/rerun/")
+            assert fetched.value.status == 200
+        finally:
+            other.close()
         assert console.errors() == []
     finally:
         context.close()

@@ -34,9 +34,8 @@ def share_out(row: ShareRow, request: Request, secret: str | None = None) -> Sha
     url = viewer_url = None
     if secret is not None:
         url = str(request.url_for("shared_recording", secret=secret))
-        viewer = getattr(request.app.state, "viewer", None)
-        if viewer is not None:
-            viewer_url = f"{viewer.web_origin}/?url={quote(url, safe='')}"
+        if getattr(request.app.state, "viewer", None) is not None:  # the viewer through this server (/rerun/)
+            viewer_url = f"{str(request.base_url).rstrip('/')}/rerun/?url={quote(url, safe='')}"
     return ShareOut(id=row.id, run=row.run_id, created=row.created, expires=row.expires, revoked=row.revoked,
                     working=shares_of(request).working(row), url=url, viewer_url=viewer_url)
 

@@ -1,0 +1,91 @@
+"""The bundled Rerun web viewer served from pm1r's own address, ``/rerun/``: a reverse proxy to the viewer that
+``pm1r serve --rerun`` runs on loopback, so any browser that reaches the dashboard reaches the viewer too.
+
+Its page carries inline scripts and styles: its answer has a Content-Security-Policy of its own that allows those
+scripts by their SHA-256 (and no other), WebAssembly, and this server alone for everything it fetches (the
+fonts and analytics it would load from the internet are not allowed: an offline classroom has none of them).
+Its files (the 43 MB WebAssembly among them) are the viewer of the installed rerun-sdk: cached by the browser for
+a day under that version's ETag, so a student downloads the viewer once, not once per run."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import re
+from importlib.metadata import version
+
+import httpx
+from fastapi import HTTPException, Request
+from fastapi.responses import RedirectResponse, Response, StreamingResponse
+from starlette.background import BackgroundTask
+
+from server.recording.viewer import BundledViewer
+
+_INLINE = re.compile(rb"<script>(.*?)</script>", re.S)
+PAGE = "index.html"
+ASSET_MAX_AGE_S = 86400
+_PATH = re.compile(r"^[A-Za-z0-9_.-]*$")  # the viewer's files are flat: index.html, re_viewer.js, its .wasm, icons
+
+
+def page_csp(html: bytes) -> str:
+    """The viewer page's policy: its own inline scripts by hash, nothing from another origin."""
+    hashes = " ".join(f"'sha256-{base64.b64encode(hashlib.sha256(s).digest()).decode()}'"
+                      for s in _INLINE.findall(html))
+    return (f"default-src 'self'; script-src 'self' {hashes} 'wasm-unsafe-eval'; style-src 'self' 'unsafe-inline'; "
+            "img-src 'self' data: blob:; connect-src 'self'; font-src 'self'; worker-src 'self' blob:; "
+            "object-src 'none'; base-uri 'self'; form-action 'self'; frame-ancestors 'self'")
+
+
+class ViewerProxy:
+    """GETs of ``/rerun/<file>`` answered from the loopback viewer (one HTTP client, its connections kept)."""
+
+    def __init__(self, viewer: BundledViewer) -> None:
+        self.viewer = viewer
+        self.client = httpx.AsyncClient(base_url=viewer.web_origin, timeout=httpx.Timeout(30.0, read=120.0))
+        self.etag = f'"rerun-sdk-{version("rerun-sdk")}"'
+
+    async def close(self) -> None:
+        await self.client.aclose()
+
+    async def get(self, path: str, request: Request) -> Response:
+        if not _PATH.match(path) or path.startswith("."):
+            raise HTTPException(404, f"/rerun/{path[:80]}: not a file of the Rerun viewer")
+        name = path or PAGE
+        if name != PAGE and request.headers.get("if-none-match") == self.etag:
+            return Response(status_code=304, headers={"ETag": self.etag})
+        try:
+            upstream = await self.client.send(self.client.build_request("GET", "/" + name), stream=True)
+        except httpx.HTTPError as exc:
+            raise HTTPException(503, f"the Rerun viewer on {self.viewer.web_origin} does not answer ({exc!r}); "
+                                     "restart pm1r serve --rerun") from None
+        if upstream.status_code != 200:
+            await upstream.aclose()
+            raise HTTPException(404, f"/rerun/{name}: not a file of the Rerun viewer")
+        media = upstream.headers.get("content-type", "application/octet-stream")
+        if name == PAGE:
+            html = await upstream.aread()
+            await upstream.aclose()
+            return Response(html, media_type=media, headers={"Content-Security-Policy": page_csp(html),
+                                                             "Cache-Control": "no-cache"})
+        headers = {"Cache-Control": f"public, max-age={ASSET_MAX_AGE_S}", "ETag": self.etag}
+        if "content-length" in upstream.headers:
+            headers["Content-Length"] = upstream.headers["content-length"]
+        return StreamingResponse(upstream.aiter_raw(), media_type=media, headers=headers,
+                                 background=BackgroundTask(upstream.aclose))
+
+
+async def viewer_file(path: str, request: Request) -> Response:
+    """``/rerun/<file>`` (anyone: the viewer's own files), 404 when the server runs no viewer."""
+    proxy: ViewerProxy | None = getattr(request.app.state, "viewer_proxy", None)
+    if proxy is None:
+        raise HTTPException(404, "this server runs no Rerun viewer: start it with pm1r serve --rerun")
+    return await proxy.get(path, request)
+
+
+async def viewer_root(request: Request) -> Response:
+    """``/rerun`` -> ``/rerun/`` (the viewer's files are named relative to its page), the query kept."""
+    query = f"?{request.url.query}" if request.url.query else ""
+    return RedirectResponse(f"/rerun/{query}", status_code=307)
+
+
+__all__ = ["ViewerProxy", "page_csp", "viewer_file", "viewer_root"]
