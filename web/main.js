@@ -143,7 +143,7 @@ async function load() {
   try {
     const [presets, health] = await Promise.all([api.presets(), api.health()]);
     store.update('presets', { presets, limits: health.limits ?? store.state.limits,
-      viewerWeb: webUrl(health.rerun?.web) });
+      viewerWeb: webUrl(health.viewer ?? health.rerun?.web) });
     store.emit('viewer', { href: health.rerun?.viewer });
     const route = parseRoute(location.hash);
     const fallback = presets.find((p) => p.default)?.name ?? presets[0]?.name;
