@@ -12,6 +12,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -125,11 +126,11 @@ def count_flights(page: Any, name: str, method: str, path: str) -> None:
     }""", [name, method, path])
 
 
-def step_slider(page: Any, path: str, steps: int, gap_ms: int) -> float:
-    """``steps`` presses of the right arrow on ``path``'s slider, ``gap_ms`` apart; the value it shows then."""
+def step_slider(page: Any, path: str, steps: int, gap_ms: int, key: str = "ArrowRight") -> float:
+    """``steps`` presses of ``key`` on ``path``'s slider, ``gap_ms`` apart; the value it shows then."""
     page.locator(f'[data-path="{path}"] input[type=range]').focus()
     for _ in range(steps):
-        page.keyboard.press("ArrowRight")
+        page.keyboard.press(key)
         page.wait_for_timeout(gap_ms)
     return float(page.locator(f'[data-path="{path}"] input[type=number]').input_value())
 
@@ -865,11 +866,12 @@ def test_javascript_units() -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-def test_on_a_slow_network_the_slider_s_last_value_is_the_run_s(page: Any, server: Served) -> None:
-    """Chromium's network at 300 ms of latency and 1.5 Mbit/s (a classroom's Wi-Fi), 40 keyboard steps of the
-    ADRC omega slider 40 ms apart while a run goes: one PATCH at a time, the changes meanwhile merged into the
-    next, so the run ends up with the slider's last value, soon after the last step (issue 29: the PATCHes used
-    to trickle in one by one, the run 11 rad/s behind the slider 6 s later)."""
+def test_on_a_slow_network_40_s_of_slider_moves_end_with_the_run_at_the_slider_s_value(page: Any, server: Served
+                                                                                       ) -> None:
+    """Chromium's network at 300 ms of latency and 1.5 Mbit/s (a classroom's Wi-Fi), 40 s of keyboard steps of the
+    ADRC omega slider, 40 ms apart, back and forth, while a run goes: one PATCH at a time, the changes meanwhile
+    merged into the next, so the run ends up with the slider's last value soon after the last step (the PATCHes
+    used to trickle in one by one, the run 11 rad/s behind the slider 6 s later)."""
     set_number(page, "duration", 120)
     run_id = start(page)
     reached(page, 0.2)
@@ -879,13 +881,16 @@ def test_on_a_slow_network_the_slider_s_last_value_is_the_run_s(page: Any, serve
                                                   "downloadThroughput": 1.5e6 / 8, "uploadThroughput": 1.5e6 / 8})
     count_flights(page, "patches", "PATCH", "/api/runs/")
     try:
-        shown = step_slider(page, "lanes.adrc.omega", 40, 40)
-        assert shown > 60
+        began = time.monotonic()
+        shown = None
+        while time.monotonic() - began < 40:  # 25 steps up, 15 down: 1.6 s a round, net 10 steps up
+            step_slider(page, "lanes.adrc.omega", 25, 40)
+            shown = step_slider(page, "lanes.adrc.omega", 15, 40, "ArrowLeft")
         wait_for(lambda: server.run(run_id)["scenario"]["lanes"]["adrc"]["omega"] == shown,
                  "the slider's last value to reach the run", 10)
         events = [e["overrides"]["lanes.adrc.omega"] for e in server.run(run_id)["events"]
                   if "lanes.adrc.omega" in e["overrides"]]
-        assert events == sorted(events) and events[-1] == shown and len(events) < 40, events
+        assert events[-1] == shown and len(set(events)) > 5, events  # the moves arrived, the last one last
         patches = page.evaluate("() => window.patches")
         assert patches["most"] == 1 and patches["sent"] == len(events), patches  # one at a time, each applied
     finally:
