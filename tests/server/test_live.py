@@ -18,6 +18,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 from support import DEADLINE_S, FINISHED, Served, free_port, receive_all, served, stitch, wait_for
 from websockets.exceptions import ConnectionClosedOK
 
@@ -277,3 +278,33 @@ def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_t
     # the viewer binary the wheel's script started stops too: nothing listens on its ports any more
     wait_for(lambda: not _listening_addresses(grpc_port) and not _listening_addresses(web_port),
              "the viewer binary to stop with the server", timeout=15)
+
+
+def test_a_running_runs_recording_is_followed_as_it_is_written_and_ends_whole(server: Served,
+                                                                              tmp_path: Path) -> None:
+    """``recording.rrd?follow=true``: the bytes written so far while the run goes, then the rest; at the end they
+    are the run's recording file, which holds that run alone."""
+    run = server.create(preset="demo", mode="live", realtime_factor=2.0, overrides={"duration": 24.0})
+    got = bytearray()
+    while_running = 0
+    with server.http.stream("GET", f"/api/runs/{run['id']}/recording.rrd", params={"follow": "true"},
+                            timeout=120) as r:
+        assert r.status_code == 200 and r.headers["cache-control"] == "no-store"
+        for piece in r.iter_bytes():
+            if not got or len(got) // (1 << 16) != (len(got) + len(piece)) // (1 << 16):
+                while_running += server.run(run["id"])["status"] == "running"  # (looked at now and then)
+            got += piece
+    done = server.saved(run["id"])
+    assert done["status"] == "completed"
+    assert while_running >= 2  # it came as the run went, not all at its end
+    whole = server.http.get(f"/api/runs/{run['id']}/recording.rrd")
+    assert whole.status_code == 200 and bytes(got) == whole.content
+    (tmp_path / "followed.rrd").write_bytes(got)
+    assert {r.recording_id for r in RrdReader(tmp_path / "followed.rrd").recordings()} == {run["id"]}
+    # without follow, a running run has none yet (404 saying so); a finished one's follow is its file
+    other = server.create(preset="demo", mode="live", realtime_factor=1.0, overrides={"duration": 30.0})
+    server.until(other["id"], ("running",))
+    r = server.http.get(f"/api/runs/{other['id']}/recording.rrd")
+    assert r.status_code == 404 and "written when it ends" in r.json()["detail"]
+    server.http.post(f"/api/runs/{other['id']}/stop")
+    assert server.http.get(f"/api/runs/{run['id']}/recording.rrd", params={"follow": "true"}).content == whole.content

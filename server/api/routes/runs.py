@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Literal, get_args
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response, status
@@ -110,11 +111,19 @@ async def get_signals(
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, dependencies=[ReadsRun], responses={
     200: {"content": {"application/octet-stream": {}}, "description": "the run's Rerun recording"},
-    **READ})
-async def get_recording(run_id: RunId, manager: ManagerDep, request: Request) -> FileResponse:
-    """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended. With the
-    bundled viewer (``pm1r serve --rerun``), that viewer's page may read it: ``<its web>?url=<this URL>``."""
-    path = manager.recording(run_id)
+    **READ, **documented(429)})
+async def get_recording(run_id: RunId, manager: ManagerDep, request: Request,
+                        follow: Annotated[bool, Query(description="a running run's recording as it is written, "
+                                                                  "until the run ends")] = False) -> Response:
+    """The run's Rerun recording (every lane, the arm, a default layout), once the run has ended; with
+    ``follow=true``, a running run's too: what is written so far and then the rest as it comes, ending with the
+    run (a Rerun viewer shows the run as it goes, that run alone). With the bundled viewer (``pm1r serve --rerun``),
+    ``/rerun/?url=<this URL>`` opens it."""
     viewer = getattr(request.app.state, "viewer", None)
-    headers = {"Access-Control-Allow-Origin": viewer.web_origin} if viewer is not None else None
-    return FileResponse(path, media_type="application/octet-stream", filename=f"pm1r-{run_id}.rrd", headers=headers)
+    headers = {"Access-Control-Allow-Origin": viewer.web_origin} if viewer is not None else {}
+    found = manager.recording_or_tail(run_id) if follow else manager.recording(run_id)
+    if isinstance(found, Path):
+        return FileResponse(found, media_type="application/octet-stream", filename=f"pm1r-{run_id}.rrd",
+                            headers=headers)
+    return StreamingResponse(found, media_type="application/octet-stream",
+                             headers={**headers, "Cache-Control": "no-store"})

@@ -4,11 +4,12 @@ it expires (``PM1R_SHARE_LIFETIME_S``, a week by default) or is revoked (``serve
 from __future__ import annotations
 
 import asyncio
+import pathlib
 from typing import Annotated
 from urllib.parse import quote
 
 from fastapi import APIRouter, HTTPException, Path, Request, Response, status
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, StreamingResponse
 
 from server.api.credentials import BackOff
 from server.api.deps import CallerDep, ManagerDep, SettingsDep, client_address
@@ -45,9 +46,11 @@ def share_out(row: ShareRow, request: Request, secret: str | None = None) -> Sha
 async def create_share(run_id: RunId, request: Request, manager: ManagerDep, settings: SettingsDep,
                        caller: CallerDep) -> ShareOut:
     """A link to the run's recording that anyone may open without a token until it expires or is revoked (the
-    run's owner or the teacher; the run must have ended and have its recording). ``url`` (and ``viewer_url``, with
-    the bundled viewer) are given this once."""
-    manager.recording(run_id)  # 404 saying why there is none
+    run's owner or the teacher); a running run's link follows its recording as it is written, until it ends.
+    ``url`` (and ``viewer_url``, with the bundled viewer) are given this once."""
+    found = manager.recording_or_tail(run_id)  # 404 saying why there is none (a running run's: followed)
+    if not isinstance(found, pathlib.Path):
+        await found.aclose()  # (not followed here: the link does that)
     row, secret = await asyncio.to_thread(shares_of(request).create, run_id, caller.owner, settings.share_lifetime_s,
                                           settings.max_shares_per_run)
     return share_out(row, request, secret)
@@ -70,9 +73,9 @@ async def revoke_share(run_id: RunId, share_id: ShareId, request: Request) -> Re
 
 
 @router.get("/shared/{secret}/recording.rrd", name="shared_recording", response_class=FileResponse,
-            responses={200: {"content": {"application/octet-stream": {}},
+            response_model=None, responses={200: {"content": {"application/octet-stream": {}},
                              "description": "the shared run's Rerun recording"}, **documented(404, 429)})
-async def shared_recording(secret: Secret, request: Request, manager: ManagerDep) -> FileResponse:
+async def shared_recording(secret: Secret, request: Request, manager: ManagerDep) -> Response:
     """The recording a share link opens (anyone with the link, no token; any origin may read it, so any Rerun
     viewer can open it); 404 saying whether the link is unknown, revoked or expired. Links that open nothing count
     towards the address's back-off, as wrong tokens do (then 429)."""
@@ -85,6 +88,9 @@ async def shared_recording(secret: Secret, request: Request, manager: ManagerDep
     if isinstance(found, str):
         backoff.failed(address)
         raise HTTPException(404, found)
-    path = manager.recording(found.run_id)
-    return FileResponse(path, media_type="application/octet-stream", filename=f"pm1r-{found.run_id}.rrd",
-                        headers={"Access-Control-Allow-Origin": "*", "Cache-Control": "private, no-store"})
+    headers = {"Access-Control-Allow-Origin": "*", "Cache-Control": "private, no-store"}
+    recording = manager.recording_or_tail(found.run_id)  # a running run's followed until it ends
+    if isinstance(recording, pathlib.Path):
+        return FileResponse(recording, media_type="application/octet-stream", filename=f"pm1r-{found.run_id}.rrd",
+                            headers=headers)
+    return StreamingResponse(recording, media_type="application/octet-stream", headers=headers)

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import time
-from collections.abc import Callable, MutableSequence, Sequence
+from collections.abc import AsyncGenerator, Callable, MutableSequence, Sequence
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -13,7 +14,7 @@ from typing import Any
 import numpy as np
 
 import sim_core
-from server.errors import NotFound
+from server.errors import LimitReached, NotFound
 from server.models import RunOut, WaitingOut
 from server.services.runs.active import ActiveRun, check_id, links, now
 from server.services.runs.reports import Reports
@@ -30,11 +31,16 @@ from server.services.signal_export import (
 from server.store import FINISHED, LaneSignals, RunRow
 from server.workers.protocol import Event
 
+MAX_TAILS = 256  # running runs' recordings followed at once (a viewer each)
+TAIL_POLL_S = 0.25  # how often a followed recording is looked at for more
+TAIL_READ = 1 << 20
+
 
 class Views(Reports):
     """Reads: every answer about runs, from the active runs in memory and the store."""
 
     owner_name: Callable[[str | None], str | None]  # an owner's name as runs show it (set by ``RunManager``)
+    tails: int = 0  # running runs' recordings being followed (``recording_or_tail``)
 
     def waiting(self, run: ActiveRun) -> WaitingOut | None:
         """Why a queued run has not started, from the server's own state, and since when."""
@@ -111,6 +117,48 @@ class Views(Reports):
             why = "recordings are off (PM1R_RECORD=false)" if not self.settings.record else "it has none"
             raise NotFound(f"run {run_id}: no recording ({why})")
         return path
+
+    def recording_or_tail(self, run_id: str) -> Path | AsyncGenerator[bytes, None]:
+        """A finished run's recording (its path), or a running one's as it is being written: the bytes so far and
+        then the rest as they come, ending when its worker has closed it (``tail``)."""
+        run = self._lookup(run_id)
+        if not isinstance(run, ActiveRun) or (run.finished_state and run.worker_done):
+            return self.recording(run_id)
+        if not self.settings.record:
+            raise NotFound(f"run {run_id}: no recording (recordings are off: PM1R_RECORD=false)")
+        if self.tails >= MAX_TAILS:
+            raise LimitReached(f"{MAX_TAILS} recordings of running runs are being followed at once: the most this "
+                               "server follows; try again when one has ended")
+        return self._tail(run, self.store.recording_path(run_id))
+
+    async def _tail(self, run: ActiveRun, path: Path) -> AsyncGenerator[bytes, None]:
+        self.tails += 1
+        f = None
+        try:
+            while f is None:  # the worker makes <id>.rrd.tmp when it starts the run, and renames it when done
+                for candidate in (path.with_suffix(".rrd.tmp"), path):
+                    with contextlib.suppress(FileNotFoundError):
+                        f = candidate.open("rb")
+                        break
+                if f is None:
+                    if run.worker_done:
+                        return  # it ended without a recording (a failed run's is removed)
+                    await asyncio.sleep(TAIL_POLL_S)
+            while True:  # (the open file follows the renamed one: the same file, complete at the end)
+                data = await asyncio.to_thread(f.read, TAIL_READ)
+                if data:
+                    yield data
+                elif run.worker_done:
+                    rest = await asyncio.to_thread(f.read)
+                    if rest:
+                        yield rest
+                    return
+                else:
+                    await asyncio.sleep(TAIL_POLL_S)
+        finally:
+            self.tails -= 1
+            if f is not None:
+                f.close()
 
     def lanes_of(self, run_id: str) -> list[str]:
         run = self._lookup(run_id)
