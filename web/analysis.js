@@ -8,6 +8,7 @@
 import { announcer } from './announce.js';
 import { api } from './api.js';
 import { laneColor, laneTextColor, laneTitle } from './catalog.js';
+import { el, svg } from './dom.js';
 import { analysisGuide } from './learn.js';
 
 const POINTS = 160; // frequencies per request: smooth curves, a few ms of server time
@@ -22,7 +23,6 @@ const SAT_JUDGED_AFTER_S = 1;
 const W = 320;
 const H = 170;
 const PAD = { l: 44, r: 8, t: 18, b: 26 };
-const SVG = 'http://www.w3.org/2000/svg';
 
 const INPUT_WORDS = {
   output_disturbance: 'the output disturbance',
@@ -32,13 +32,6 @@ const INPUT_WORDS = {
 };
 
 const fmt = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : Number(v).toPrecision(d));
-
-function el(name, attrs = {}, text = '') {
-  const node = document.createElementNS(SVG, name);
-  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, String(v));
-  if (text) node.textContent = text;
-  return node;
-}
 
 /** n log-spaced frequencies from 0.1 rad/s to 0.9 of the Nyquist frequency. */
 export function frequencies(ts, n = POINTS) {
@@ -71,8 +64,10 @@ export function interpolate(omega, values, f) {
 }
 
 export class AnalysisPanel {
-  constructor(root) {
+  /** `root`: the panel's card; `onDrawn(data)`: an answer was drawn. */
+  constructor(root, { onDrawn = () => {} } = {}) {
     this.root = root;
+    this.onDrawn = onDrawn;
     this.timer = null;
     this.inFlight = null; // the AbortController of the request on its way
     this.seq = 0; // requests sent
@@ -81,27 +76,33 @@ export class AnalysisPanel {
     this.scenario = null;
     this.satFrac = {};
     this.drawn = 0; // how many times the plots were drawn (the browser tests wait on it)
-    root.innerHTML = `
-      <div class="card-head"><h2 id="analysis-h">Analysis <span class="sub">the linearised loops</span></h2></div>
-      <p class="help">Each lane's loop linearised about its rest point and sampled as the controller runs it:
-        how much of a sine disturbance stays in the error, how much voltage the sensor noise makes, and the loop
-        gain with its margins. Dashed purple lines: the frequencies of the scenario's disturbance.</p>
-      <p class="analysis-notice" role="status" hidden></p>
-      <p class="analysis-readout"></p>
-      <p class="sr analysis-said" role="status"></p>
-      <div class="analysis-plots"></div>
-      <p class="analysis-margins"></p>
-      <details class="analysis-learn">
-        <summary>How to read these plots</summary>
-        ${analysisGuide()}
-      </details>
-      <p class="error" role="alert" hidden></p>`;
-    this.notice = root.querySelector('.analysis-notice');
-    this.readout = root.querySelector('.analysis-readout');
-    this.said = announcer(root.querySelector('.analysis-said')); // the readout, spoken on change, every few seconds
-    this.plots = root.querySelector('.analysis-plots');
-    this.marginsBox = root.querySelector('.analysis-margins');
-    this.errorBox = root.querySelector('.error');
+    this.notice = el('p', { className: 'analysis-notice', role: 'status', hidden: true });
+    this.readout = el('p', { className: 'analysis-readout' });
+    const said = el('p', { className: 'sr analysis-said', role: 'status' });
+    this.plots = el('div', { className: 'analysis-plots' });
+    this.marginsBox = el('p', { className: 'analysis-margins' });
+    this.errorBox = el('p', { className: 'error', role: 'alert', hidden: true });
+    root.replaceChildren(
+      el('div', { className: 'card-head' }, [el('h2', { id: 'analysis-h' }, ['Analysis ',
+        el('span', { className: 'sub', text: 'the linearised loops' })])]),
+      el('p', { className: 'help', text: 'Each lane\'s loop linearised about its rest point and sampled as the '
+        + 'controller runs it: how much of a sine disturbance stays in the error, how much voltage the sensor noise '
+        + 'makes, and the loop gain with its margins. Dashed purple lines: the frequencies of the scenario\'s '
+        + 'disturbance.' }),
+      this.notice, this.readout, said, this.plots, this.marginsBox,
+      el('details', { className: 'analysis-learn' }, [el('summary', { text: 'How to read these plots' }), ...analysisGuide()]),
+      this.errorBox);
+    this.said = announcer(said); // the readout, spoken on change, every few seconds
+  }
+
+  /** Nothing left waiting: no timer, no request on its way, no answer drawn after this. */
+  destroy() {
+    clearTimeout(this.timer);
+    this.timer = null;
+    this.seq += 1; // (an answer still on its way is dropped)
+    this.inFlight?.abort();
+    this.inFlight = null;
+    this.said.destroy();
   }
 
   /** The scenario changed: ask again after a short pause (the last change wins). */
@@ -239,14 +240,10 @@ export class AnalysisPanel {
     );
     this.marginsBox.replaceChildren(...lanes.map(([lane, l]) => {
       const m = l.margins;
-      const span = document.createElement('span');
-      span.className = 'lane-margins';
-      span.dataset.lane = lane;
-      span.style.color = laneTextColor(lane, l.controller);
-      span.textContent = `${laneTitle(lane)}: ${l.stable ? 'stable' : 'UNSTABLE'}, phase margin ${fmt(m.phase_margin_deg)}° `
+      return el('span', { className: 'lane-margins', 'data-lane': lane, style: `color: ${laneTextColor(lane, l.controller)}`,
+        text: `${laneTitle(lane)}: ${l.stable ? 'stable' : 'UNSTABLE'}, phase margin ${fmt(m.phase_margin_deg)}° `
         + `at ${fmt(m.gain_crossover_rad_s)} rad/s, gain margin ${fmt(m.gain_margin_db)} dB`
-        + (l.open_loop_unstable ? ` (${l.open_loop_unstable} unstable open-loop poles: read the poles, not the margins)` : '');
-      return span;
+        + (l.open_loop_unstable ? ` (${l.open_loop_unstable} unstable open-loop poles: read the poles, not the margins)` : '') });
     }));
     this.readout.textContent = d.markers.map((m) => {
       const parts = lanes.map(([lane, l]) => {
@@ -259,11 +256,12 @@ export class AnalysisPanel {
     this.showNotice();
     this.drawn += 1;
     this.root.dataset.drawn = String(this.drawn);
+    this.onDrawn(d);
   }
 
   /** One log-log plot: a path per lane, markers at the disturbance frequencies, an optional unit line. */
   plot(id, label, omega, curves, markers, unit = null) {
-    const svg = el('svg', { viewBox: `0 0 ${W} ${H}`, class: 'analysis-plot', 'data-plot': id, role: 'img',
+    const box = svg('svg', { viewBox: `0 0 ${W} ${H}`, class: 'analysis-plot', 'data-plot': id, role: 'img',
       'aria-label': label });
     const all = curves.flatMap((c) => c.values).filter((v) => v !== null && v > 0);
     let lo = Math.floor(Math.log10(Math.min(...all, unit ?? Infinity)));
@@ -275,26 +273,47 @@ export class AnalysisPanel {
     const x1 = Math.log10(omega[omega.length - 1]);
     const X = (w) => PAD.l + ((Math.log10(w) - x0) / (x1 - x0)) * (W - PAD.l - PAD.r);
     const Y = (v) => PAD.t + ((hi - Math.log10(Math.max(v, 10 ** (lo - 1)))) / (hi - lo)) * (H - PAD.t - PAD.b);
-    svg.append(el('text', { x: PAD.l, y: 12, class: 'plot-title' }, label));
+    box.append(svg('text', { x: PAD.l, y: 12, class: 'plot-title' }, label));
     for (let e = lo; e <= hi; e += 1) {
-      svg.append(el('line', { x1: PAD.l, x2: W - PAD.r, y1: Y(10 ** e), y2: Y(10 ** e), class: 'grid' }));
-      svg.append(el('text', { x: PAD.l - 4, y: Y(10 ** e) + 3, class: 'tick', 'text-anchor': 'end' }, `1e${e}`));
+      box.append(svg('line', { x1: PAD.l, x2: W - PAD.r, y1: Y(10 ** e), y2: Y(10 ** e), class: 'grid' }));
+      box.append(svg('text', { x: PAD.l - 4, y: Y(10 ** e) + 3, class: 'tick', 'text-anchor': 'end' }, `1e${e}`));
     }
     for (let e = Math.ceil(x0); e <= Math.floor(x1); e += 1) {
-      svg.append(el('line', { x1: X(10 ** e), x2: X(10 ** e), y1: PAD.t, y2: H - PAD.b, class: 'grid' }));
-      svg.append(el('text', { x: X(10 ** e), y: H - PAD.b + 12, class: 'tick', 'text-anchor': 'middle' }, `${10 ** e}`));
+      box.append(svg('line', { x1: X(10 ** e), x2: X(10 ** e), y1: PAD.t, y2: H - PAD.b, class: 'grid' }));
+      box.append(svg('text', { x: X(10 ** e), y: H - PAD.b + 12, class: 'tick', 'text-anchor': 'middle' }, `${10 ** e}`));
     }
-    svg.append(el('text', { x: W - PAD.r, y: H - 2, class: 'tick', 'text-anchor': 'end' }, 'ω [rad/s]'));
-    if (unit !== null) svg.append(el('line', { x1: PAD.l, x2: W - PAD.r, y1: Y(unit), y2: Y(unit), class: 'unit' }));
+    box.append(svg('text', { x: W - PAD.r, y: H - 2, class: 'tick', 'text-anchor': 'end' }, 'ω [rad/s]'));
+    if (unit !== null) box.append(svg('line', { x1: PAD.l, x2: W - PAD.r, y1: Y(unit), y2: Y(unit), class: 'unit' }));
     for (const f of markers) {
       if (f < omega[0] || f > omega[omega.length - 1]) continue;
-      svg.append(el('line', { x1: X(f), x2: X(f), y1: PAD.t, y2: H - PAD.b, class: 'marker', 'data-frequency': f }));
+      box.append(svg('line', { x1: X(f), x2: X(f), y1: PAD.t, y2: H - PAD.b, class: 'marker', 'data-frequency': f }));
     }
     for (const c of curves) {
       const pts = c.values.map((v, i) => (v === null || !(v > 0) ? null : `${X(omega[i]).toFixed(1)},${Y(v).toFixed(1)}`));
       const d = pts.reduce((acc, p, i) => (p === null ? acc : `${acc}${acc && pts[i - 1] !== null ? 'L' : 'M'}${p}`), '');
-      if (d) svg.append(el('path', { d, class: 'curve', stroke: c.color, 'data-lane': c.lane }));
+      if (d) box.append(svg('path', { d, class: 'curve', stroke: c.color, 'data-lane': c.lane }));
     }
-    return svg;
+    return box;
   }
+}
+
+/**
+ * The Analysis panel as a view: `root` its card. Asks again on every change of the scenario, judges the run on
+ * screen at each paint, and keeps the answer drawn in the store (`analysis`). `destroy()` leaves nothing behind.
+ */
+export function mount(root, store) {
+  const panel = new AnalysisPanel(root, { onDrawn: (data) => store.update('analysis', { analysis: data }) });
+  const offs = [
+    store.on(['preset', 'scenario', 'pace'], (_, s) => panel.update(s.scenario)), // every change of the scenario
+    store.on('paint', (_, s) => { if (s.run) panel.setRun(s.run); }),
+  ];
+  if (store.state.scenario) panel.update(store.state.scenario);
+  return {
+    panel,
+    destroy() {
+      offs.forEach((off) => off());
+      panel.destroy();
+      root.replaceChildren();
+    },
+  };
 }

@@ -105,7 +105,10 @@ export const api = {
   analysis: (body, signal) => request('POST', 'analysis', { body, signal }),
   lessons: () => request('GET', 'lessons'),
   lesson: (id) => request('GET', `lessons/${encodeURIComponent(id)}`),
-  checkLesson: (id, run) => request('POST', `lessons/${encodeURIComponent(id)}/check`, { body: { run } }),
+  // `step`: the lesson's step the page shows (0: the first), kept with a student's progress in class mode
+  checkLesson: (id, run, step = null) => request('POST', `lessons/${encodeURIComponent(id)}/check`,
+    { body: step === null ? { run } : { run, step } }),
+  myProgress: () => request('GET', 'me/progress'),
   createRun: (body) => request('POST', 'runs', { body }),
   run: (id) => request('GET', `runs/${id}`),
   runs: (params) => request('GET', 'runs', { params }),

@@ -1,5 +1,6 @@
-// The one way the dashboard builds elements: text is always set as text, so data from the server is never parsed
-// as markup. No innerHTML with data anywhere; `escapeHtml` is for the few templates of static markup.
+// The one way the dashboard builds elements, HTML and SVG: text is always set as text and attributes as attribute
+// values, so data from the server is never parsed as markup. No module parses markup (innerHTML, outerHTML,
+// insertAdjacentHTML): web/tests/dom.test.js fails when one does.
 
 const SVG_NS = 'http://www.w3.org/2000/svg';
 
@@ -26,18 +27,18 @@ export function el(tag, attrs = {}, children = []) {
   return fill(document.createElement(tag), attrs, children, true);
 }
 
-/** An SVG element, attributes as for `el`; `text` its text content. */
-export function svg(tag, attrs = {}, text = null) {
-  return fill(document.createElementNS(SVG_NS, tag), text === null ? attrs : { ...attrs, text }, [], false);
+/**
+ * An SVG element (in the SVG namespace), attributes as for `el` (`className` is the class attribute); `content`
+ * its text content (a string or a number) or its children (SVG nodes, or strings that become text).
+ */
+export function svg(tag, attrs = {}, content = null) {
+  const node = document.createElementNS(SVG_NS, tag);
+  if (typeof content === 'string' || typeof content === 'number') return fill(node, { ...attrs, text: String(content) }, [], false);
+  return fill(node, attrs, content ?? [], false);
 }
 
 /** The element of an id in the page. */
 export const byId = (id) => document.getElementById(id);
-
-/** `text` with the five characters HTML gives a meaning escaped. */
-export function escapeHtml(text) {
-  return String(text ?? '').replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]);
-}
 
 /** Set a node's text only when it changed (a live region then speaks only of changes). */
 export function setText(node, text) {

@@ -8,6 +8,11 @@ import { drawOptions } from './session.js';
 import { applyOverrides, clone, setPath } from './scenario.js';
 import { live } from './store.js';
 
+/** Whether the field at `path` may be moved under a lesson that allows `controls` (a control or inside one). */
+export function allowed(controls, path) {
+  return controls.some((c) => path === c || path.startsWith(`${c}.`));
+}
+
 export class Editor {
   /** `store`: the Store; `session`: the Session (its queue of changes); `api`: api.js's api (or a fake). */
   constructor(store, session, { api }) {
@@ -20,8 +25,15 @@ export class Editor {
     return this.store.state;
   }
 
-  /** Load a preset into the controls, with the overrides of a shared link on top. */
+  /** Whether the open lesson (the store's `lessonControls`) lets the student move `path`; true without a lesson. */
+  permits(path) {
+    const controls = this.state.lessonControls;
+    return !controls || allowed(controls, path);
+  }
+
+  /** Load a preset into the controls, with the overrides of a shared link on top (refused while a lesson locks it). */
   async loadPreset(name, overrides = {}) {
+    if (!this.permits('preset')) throw new Error(`the preset is locked by the lesson: leave the lesson to load ${name}`);
     const s = this.state;
     const [base, demo] = await Promise.all([this.api.preset(name),
       s.demoLanes ? null : this.api.preset('demo').catch(() => null)]);
@@ -52,8 +64,10 @@ export class Editor {
    * The user set `path` to `value`. The live run gets the change when it has the lane, also one hidden on the page
    * (it still computes it); a lane switched off keeps its settings aside until it is switched on again.
    * `sliding`: the change comes from a slider being dragged (the share link follows it at a slower pace).
+   * Returns false, and changes nothing, when the open lesson locks `path`.
    */
   change(path, value, { sliding = false } = {}) {
+    if (!this.permits(path)) return false;
     const s = this.state;
     const parts = path.split('.');
     let patch = live(s.phase) && Boolean(s.run);
@@ -65,7 +79,7 @@ export class Editor {
       if (!s.scenario.lanes?.[lane]) {
         if (patch) this.session.queuePatch({ [path]: value });
         this.store.update('lane-settings', { laneStore }, { path });
-        return;
+        return true;
       }
       fields.laneStore = laneStore;
     }
@@ -73,14 +87,17 @@ export class Editor {
     if (patch) this.session.queuePatch({ [path]: value });
     fields.scenario = setPath(s.scenario, path, value);
     this.store.update('scenario', fields, { path, sliding, rebuild: /\.extra$/.test(path) });
+    return true;
   }
 
   /**
    * A lane switched on or off. The next run has exactly the lanes switched on; the run on screen hides a lane
    * switched off at once and shows it again when it is switched back on. A running run cannot add a lane, so a
-   * lane it lacks says that it joins at the next start.
+   * lane it lacks says that it joins at the next start. Returns false, and changes nothing, when the open lesson
+   * locks the lane.
    */
   lane(lane, on) {
+    if (!this.permits(`lanes.${lane}`)) return false;
     const s = this.state;
     const scenario = setPath(s.scenario, `lanes.${lane}`, on ? s.laneStore[lane] : null);
     const { run, compare } = s;
@@ -102,5 +119,6 @@ export class Editor {
     this.store.update('scenario', { scenario }, { path: `lanes.${lane}`, sliding: false, rebuild: false });
     this.store.update('hidden', { hidden, laneNotes, dirty: true });
     if (!run) this.preview();
+    return true;
   }
 }

@@ -1,6 +1,8 @@
 // Learn: the block diagrams of ADRC and MFC (the paper's Fig. 2 and Fig. 3, drawn anew), their equations, and
 // what to look for in each preset. The signals the charts draw are highlighted in the diagrams.
 
+import { el, svg } from './dom.js';
+
 export const PRESET_NOTES = {
   demo: 'At t = 4 s a 3 Nm load torque pushes the arm. ADRC and MFC estimate it (in the disturbance chart d̂ jumps '
     + 'to meet the true d) and the arm barely moves; PD has no estimate and sags. From t = 10 s the load also swings: '
@@ -67,99 +69,119 @@ export const ANALYSIS_CAVEAT = 'The loops are linearised about the rest point, w
   + 'sees at its crossover by more than 10%, the panel says the linear view does not describe it. The paper\'s '
   + 'cases as printed (C1-C3) saturate most of the time; the -motor readings stay inside the limits.';
 
-function analysisNotes() {
-  return ANALYSIS_NOTES.map((n) => `<p data-plot="${n.plot}"><strong>${n.title}</strong>: ${n.text}</p>`).join('')
-    + `<p>${ANALYSIS_CAVEAT}</p>`;
+/** The Analysis panel's reading guide: a paragraph per plot and the caveat (new nodes at each call). */
+export function analysisGuide() {
+  return [...ANALYSIS_NOTES.map((n) => el('p', { 'data-plot': n.plot }, [el('strong', { text: n.title }), `: ${n.text}`])),
+    el('p', { text: ANALYSIS_CAVEAT })];
 }
 
-/** The Analysis panel's reading guide, as HTML paragraphs. */
-export const analysisGuide = analysisNotes;
-
-const DEFS = `<defs><marker id="arr" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="7" markerHeight="7" orient="auto-start-reverse">
-  <path d="M0,0 L10,5 L0,10 z" fill="#1b2330"/></marker></defs>`;
+const defs = () => svg('defs', {}, [svg('marker', { id: 'arr', viewBox: '0 0 10 10', refX: 9, refY: 5, markerWidth: 7,
+  markerHeight: 7, orient: 'auto-start-reverse' }, [svg('path', { d: 'M0,0 L10,5 L0,10 z', fill: '#1b2330' })])]);
 
 function block(x, y, w, h, lines, cls = '') {
-  const text = lines.map((line, i) => `<text x="${x + w / 2}" y="${y + h / 2 + (i - (lines.length - 1) / 2) * 17 + 5}" text-anchor="middle">${line}</text>`).join('');
-  return `<rect class="blk ${cls}" x="${x}" y="${y}" width="${w}" height="${h}" rx="8"/>${text}`;
+  return [svg('rect', { className: `blk ${cls}`.trim(), x, y, width: w, height: h, rx: 8 }),
+    ...lines.map((line, i) => svg('text', { x: x + w / 2, y: y + h / 2 + (i - (lines.length - 1) / 2) * 17 + 5,
+      'text-anchor': 'middle' }, line))];
 }
-const wire = (d, cls = '') => `<path class="wire ${cls}" d="${d}" marker-end="url(#arr)"/>`;
-const label = (x, y, text, cls = '') => `<text class="sig ${cls}" x="${x}" y="${y}">${text}</text>`;
-const sum = (x, y) => `<circle class="sum" cx="${x}" cy="${y}" r="10"/><text x="${x}" y="${y + 5}" text-anchor="middle">Σ</text>`;
+const wire = (d, cls = '') => svg('path', { className: `wire ${cls}`.trim(), d, 'marker-end': 'url(#arr)' });
+const label = (x, y, text, cls = '') => svg('text', { className: `sig ${cls}`.trim(), x, y }, text);
+const sum = (x, y) => [svg('circle', { className: 'sum', cx: x, cy: y, r: 10 }),
+  svg('text', { x, y: y + 5, 'text-anchor': 'middle' }, 'Σ')];
 
 // the forward path both loops share: PD with feed-forward, minus the estimate, the gain, saturation, the plant
-const forward = (estimate, gain) => `${label(14, 66, 'q_ref', 'plotted')}
-  ${wire('M20 75 H88')}
-  ${block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė'])}
-  ${wire('M240 75 H288')}
-  ${sum(300, 75)}
-  ${label(306, 120, estimate, 'plotted est')}
-  ${wire('M310 75 H358')}
-  ${block(360, 50, 60, 50, [gain])}
-  ${wire('M420 75 H458')}
-  ${block(460, 50, 64, 50, ['±u_max'], 'sat')}
-  ${wire('M524 75 H586')}
-  ${label(540, 66, 'u', 'plotted')}
-  ${block(588, 40, 110, 70, ['PM1R plant', 'motor + link'], 'plant')}
-  ${wire('M698 75 H752')}
-  ${label(712, 66, 'y', 'plotted')}`;
+const forward = (estimate, gain) => [
+  label(14, 66, 'q_ref', 'plotted'),
+  wire('M20 75 H88'),
+  ...block(90, 45, 150, 60, ['PD + feed-forward', 'q̈_ref + k_p e + k_d ė']),
+  wire('M240 75 H288'),
+  ...sum(300, 75),
+  label(306, 120, estimate, 'plotted est'),
+  wire('M310 75 H358'),
+  ...block(360, 50, 60, 50, [gain]),
+  wire('M420 75 H458'),
+  ...block(460, 50, 64, 50, ['±u_max'], 'sat'),
+  wire('M524 75 H586'),
+  label(540, 66, 'u', 'plotted'),
+  ...block(588, 40, 110, 70, ['PM1R plant', 'motor + link'], 'plant'),
+  wire('M698 75 H752'),
+  label(712, 66, 'y', 'plotted'),
+];
 
-const ADRC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="adrc-fig">
-  <title id="adrc-fig">ADRC: PD with feed-forward, minus the observer's disturbance estimate, scaled by 1/β̂; the ESO sees u and y</title>
-  ${DEFS}
-  ${forward('− d̂', '1/β̂')}
-  ${wire('M730 75 V200 H560')}
-  ${wire('M548 75 V148', 'thin')}
-  ${block(330, 150, 228, 72, ['ESO (eq. 8)', 'x̂₁ ≈ y, x̂₂ ≈ ẏ, x̂₃ ≈ D'], 'obs')}
-  ${wire('M330 186 H300 V87')}
-  ${label(322, 176, 'd̂ = x̂₃', 'plotted est end')}
-</svg>`;
+const diagram = (id, title, parts) => svg('svg', { viewBox: '0 0 760 250', role: 'img', 'aria-labelledby': id },
+  [svg('title', { id }, title), defs(), ...parts]);
 
-const MFC_SVG = `<svg viewBox="0 0 760 250" role="img" aria-labelledby="mfc-fig">
-  <title id="mfc-fig">MFC: PD with feed-forward, minus the estimate of F, scaled by 1/α̂; F is estimated from y'' and the last u</title>
-  ${DEFS}
-  ${forward('− F̂', '1/α̂')}
-  ${wire('M730 75 V200 H662')}
-  ${block(560, 168, 100, 56, ['y″ estimator', 'ŷ″'], 'obs')}
-  ${wire('M560 196 H482')}
-  ${wire('M555 75 V130 H420 V166', 'thin')}
-  ${label(428, 150, 'u(n−1)')}
-  ${block(330, 168, 150, 56, ['F̂ = ŷ″ − α̂ u(n−1)', '(eq. 24)'], 'obs')}
-  ${wire('M330 196 H300 V87')}
-  ${label(322, 188, 'd̂ = F̂', 'plotted est end')}
-</svg>`;
+const adrcDiagram = () => diagram('adrc-fig', 'ADRC: PD with feed-forward, minus the observer\'s disturbance estimate, '
+  + 'scaled by 1/β̂; the ESO sees u and y', [
+  ...forward('− d̂', '1/β̂'),
+  wire('M730 75 V200 H560'),
+  wire('M548 75 V148', 'thin'),
+  ...block(330, 150, 228, 72, ['ESO (eq. 8)', 'x̂₁ ≈ y, x̂₂ ≈ ẏ, x̂₃ ≈ D'], 'obs'),
+  wire('M330 186 H300 V87'),
+  label(322, 176, 'd̂ = x̂₃', 'plotted est end'),
+]);
 
+const mfcDiagram = () => diagram('mfc-fig', 'MFC: PD with feed-forward, minus the estimate of F, scaled by 1/α̂; F is '
+  + 'estimated from y\'\' and the last u', [
+  ...forward('− F̂', '1/α̂'),
+  wire('M730 75 V200 H662'),
+  ...block(560, 168, 100, 56, ['y″ estimator', 'ŷ″'], 'obs'),
+  wire('M560 196 H482'),
+  wire('M555 75 V130 H420 V166', 'thin'),
+  label(428, 150, 'u(n−1)'),
+  ...block(330, 168, 150, 56, ['F̂ = ŷ″ − α̂ u(n−1)', '(eq. 24)'], 'obs'),
+  wire('M330 196 H300 V87'),
+  label(322, 188, 'd̂ = F̂', 'plotted est end'),
+]);
+
+/** An equation line: the equation and the paper's number for it. */
+const equation = (text, ref) => el('p', {}, [el('span', { className: 'eq', text }), ' ', el('span', { className: 'ref', text: `(${ref})` })]);
+
+/** The note on `preset` (its name shown as text, whatever it holds). */
+function presetLine(preset) {
+  return el('p', { className: 'note', id: 'preset-note' }, [el('strong', { text: `${preset ?? 'This preset'}:` }),
+    ` ${presetNote(preset)}`]);
+}
+
+/** The Learn card in `root`: built once, the preset's note replaced when the preset changes. */
 export function renderLearn(root, preset = null) {
-  root.innerHTML = `
-    <div class="card-head"><h2 id="learn-h">Learn: how the two controllers see the disturbance</h2></div>
-    <p class="note" id="preset-note"><strong>${preset ?? 'This preset'}:</strong> ${presetNote(preset)}</p>
-    <div class="learn-grid">
-      <figure class="diagram">
-        <figcaption><strong>ADRC</strong> (the paper's Fig. 2): an extended state observer estimates the lumped disturbance D
-          from u and y, and the control law subtracts it.</figcaption>
-        ${ADRC_SVG}
-        <div class="eqs">
-          <p><span class="eq">x̂̇₁ = x̂₂ + l₁ (y − x̂₁),&nbsp; x̂̇₂ = x̂₃ + β̂ u + l₂ (y − x̂₁),&nbsp; x̂̇₃ = l₃ (y − x̂₁)</span> <span class="ref">(8)</span></p>
-          <p><span class="eq">(s + ω)³ → l₁ = 3ω, l₂ = 3ω², l₃ = ω³</span> <span class="ref">(23)</span></p>
-          <p><span class="eq">u = (q̈_ref + k_p (q_ref − y) + k_d (q̇_ref − x̂₂) − x̂₃) / β̂</span> <span class="ref">(9)</span></p>
-          <p class="help">"ESO extra states" 2 and 3 add x̂₄ ≈ Ḋ and x̂₅ ≈ D̈: a sine disturbance is then followed, not lagged.</p>
-        </div>
-      </figure>
-      <figure class="diagram">
-        <figcaption><strong>MFC</strong> (the paper's Fig. 3): an ultra-local model lumps everything unknown into F, re-estimated
-          at every sample from the measured acceleration and the last voltage.</figcaption>
-        ${MFC_SVG}
-        <div class="eqs">
-          <p><span class="eq">y″ = F + α u</span> <span class="ref">(15)</span></p>
-          <p><span class="eq">F̂(n) = ŷ″(n) − α̂ u(n − 1)</span> <span class="ref">(24)</span></p>
-          <p><span class="eq">u = (q̈_ref − F̂ + k_p e + k_d ė) / α̂</span> <span class="ref">(17)</span></p>
-          <p class="help">ŷ″ comes from the samples of y: backward differences (the paper's) or a sliding least-squares fit.</p>
-        </div>
-      </figure>
-    </div>
-    <section class="learn-analysis">
-      <h3>Reading the Analysis panel: why one controller wins</h3>
-      ${analysisNotes()}
-    </section>
-    <p class="help"><span class="plotted-key">Highlighted</span> signals are the ones on the charts: y and q_ref (output), u
-      (voltage), d̂ (disturbance chart, beside the true lumped disturbance d = q″ − b̂ u).</p>`;
+  const note = root.querySelector('#preset-note');
+  if (note) { note.replaceWith(presetLine(preset)); return; }
+  const nbsp = '\u00a0';
+  root.replaceChildren(
+    el('div', { className: 'card-head' }, [el('h2', { id: 'learn-h', text: 'Learn: how the two controllers see the disturbance' })]),
+    presetLine(preset),
+    el('div', { className: 'learn-grid' }, [
+      el('figure', { className: 'diagram' }, [
+        el('figcaption', {}, [el('strong', { text: 'ADRC' }), ' (the paper\'s Fig. 2): an extended state observer '
+          + 'estimates the lumped disturbance D from u and y, and the control law subtracts it.']),
+        adrcDiagram(),
+        el('div', { className: 'eqs' }, [
+          equation(`x̂̇₁ = x̂₂ + l₁ (y − x̂₁),${nbsp} x̂̇₂ = x̂₃ + β̂ u + l₂ (y − x̂₁),${nbsp} x̂̇₃ = l₃ (y − x̂₁)`, 8),
+          equation('(s + ω)³ → l₁ = 3ω, l₂ = 3ω², l₃ = ω³', 23),
+          equation('u = (q̈_ref + k_p (q_ref − y) + k_d (q̇_ref − x̂₂) − x̂₃) / β̂', 9),
+          el('p', { className: 'help', text: '"ESO extra states" 2 and 3 add x̂₄ ≈ Ḋ and x̂₅ ≈ D̈: a sine disturbance is '
+            + 'then followed, not lagged.' }),
+        ]),
+      ]),
+      el('figure', { className: 'diagram' }, [
+        el('figcaption', {}, [el('strong', { text: 'MFC' }), ' (the paper\'s Fig. 3): an ultra-local model lumps '
+          + 'everything unknown into F, re-estimated at every sample from the measured acceleration and the last voltage.']),
+        mfcDiagram(),
+        el('div', { className: 'eqs' }, [
+          equation('y″ = F + α u', 15),
+          equation('F̂(n) = ŷ″(n) − α̂ u(n − 1)', 24),
+          equation('u = (q̈_ref − F̂ + k_p e + k_d ė) / α̂', 17),
+          el('p', { className: 'help', text: 'ŷ″ comes from the samples of y: backward differences (the paper\'s) or a '
+            + 'sliding least-squares fit.' }),
+        ]),
+      ]),
+    ]),
+    el('section', { className: 'learn-analysis' }, [
+      el('h3', { text: 'Reading the Analysis panel: why one controller wins' }),
+      ...analysisGuide(),
+    ]),
+    el('p', { className: 'help' }, [el('span', { className: 'plotted-key', text: 'Highlighted' }), ' signals are the '
+      + 'ones on the charts: y and q_ref (output), u (voltage), d̂ (disturbance chart, beside the true lumped '
+      + 'disturbance d = q″ − b̂ u).']),
+  );
 }

@@ -1,14 +1,19 @@
-// Lessons: guided, checked exercises (GET /api/lessons). A lesson loads its scenario into the controls, locks
-// every control but the ones it lets the student move, shows its steps beside the charts, and checks its goal
-// on the run as it goes (POST /api/lessons/{id}/check: the values so far, the verdict once the run has ended).
-// Progress (passed, hints shown) is kept in this browser's localStorage. A link opens a lesson: ?lesson=ID.
+// Lessons: guided, checked exercises (GET /api/lessons), as a view. A lesson loads its scenario into the controls,
+// locks every control but the ones it lets the student move (the store's `lessonControls`, which the editor
+// enforces; the controls are also shown greyed), shows its steps beside the charts with the one the student is on,
+// and checks its goal on the run as it goes (POST /api/lessons/{id}/check: the values so far, the verdict once the
+// run has ended, and the step shown). Progress (opened, passed, step, hints shown) is kept in this browser's
+// localStorage; a student of a class also has it on the server (GET /api/me/progress), merged in: passed wins, the
+// furthest step wins. A link opens a lesson: ?lesson=ID.
 
 import { announcer } from './announce.js';
-import { api } from './api.js';
-import { escapeHtml } from './dom.js';
+import { el, listen } from './dom.js';
+import { allowed } from './editor.js';
 import { fmt } from './plot.js';
 import { pageAddress } from './router.js';
 import { diffOverrides } from './scenario.js';
+
+export { allowed };
 
 const STORE_KEY = 'pm1r-lessons';
 const CHECK_MS = 1000; // how often a running run is checked against the goal
@@ -19,7 +24,7 @@ const CHART_TARGET = { output: '#charts .chart-output', voltage: '#charts .chart
   disturbance: '#charts .chart-disturbance', metrics: '.metrics-card', arm: '.arms-card',
   analysis: '#analysis' };
 
-/** Progress per lesson id: {passed, hints, opened}; in localStorage, so it survives a reload. */
+/** Progress per lesson id: {passed, hints, opened, step}; in localStorage, so it survives a reload. */
 export function loadProgress(storage = globalThis.localStorage) {
   try {
     const data = JSON.parse(storage?.getItem(STORE_KEY) ?? '{}');
@@ -30,12 +35,27 @@ export function loadProgress(storage = globalThis.localStorage) {
 }
 
 export function saveProgress(progress, storage = globalThis.localStorage) {
-  storage?.setItem(STORE_KEY, JSON.stringify(progress));
+  try {
+    storage?.setItem(STORE_KEY, JSON.stringify(progress));
+  } catch { /* storage refused (private mode): the progress lasts as long as the page */ }
 }
 
-/** Whether the field at `path` may be moved under a lesson that allows `controls` (a control or inside one). */
-export function allowed(controls, path) {
-  return controls.some((c) => path === c || path.startsWith(`${c}.`));
+/**
+ * This browser's progress (`local`, as loadProgress gives it) with the server's (`server`: GET /api/me/progress's
+ * list of {lesson, step, passed, passed_at, ...}): a lesson the server knows is opened, passed when either says so,
+ * at the furthest step either reached; hints and the solution shown stay this browser's. Returns a new object.
+ */
+export function mergeProgress(local, server) {
+  if (!Array.isArray(server)) throw new TypeError(`mergeProgress: the server's progress must be a list, not ${typeof server}`);
+  const merged = { ...local };
+  for (const row of server) {
+    if (!row || typeof row.lesson !== 'string') continue;
+    const mine = merged[row.lesson] ?? {};
+    const step = Math.max(Number.isInteger(mine.step) ? mine.step : 0, Number.isInteger(row.step) ? row.step : 0);
+    merged[row.lesson] = { ...mine, opened: true, passed: Boolean(mine.passed || row.passed), step,
+      ...(row.passed_at ? { passedAt: row.passed_at } : {}) };
+  }
+  return merged;
 }
 
 /** The lesson id of a page address (?lesson=ID), or null. */
@@ -49,137 +69,276 @@ function valueText(value, unit) {
   return value === null || value === undefined ? '–' : String(value);
 }
 
-export class Lessons {
-  /**
-   * `root`: the panel; `loadScenario(preset, overrides)`: load a preset with overrides into the controls (the
-   * page's own loader); `getRun()`: the RunData on screen; `getPhase()`: idle, starting, running, paused,
-   * finished; `onError(err)`.
-   */
-  constructor({ root, button, loadScenario, getRun, getPhase, onError }) {
-    Object.assign(this, { root, button, loadScenario, getRun, getPhase, onError });
-    this.items = [];
-    this.lesson = null;
-    this.progress = loadProgress();
-    this.result = null; // the last check of the run on screen
-    this.checking = false;
-    this.finalFor = null; // the run whose final verdict is shown
-    this.lockedNodes = [];
-    // the goal in words for screen readers, outside the panel that is rebuilt: said on change, every few seconds
-    const region = Object.assign(document.createElement('p'), { className: 'sr', id: 'lesson-said' });
-    region.setAttribute('role', 'status');
-    root.after(region);
-    this.said = announcer(region);
-    button.addEventListener('click', () => this.toggle());
-    setInterval(() => this.tick(), CHECK_MS);
+/** The step shown of a lesson with `count` steps, from its progress: 0 (the first) up to the last. */
+const stepOf = (progress, count) => Math.min(Math.max(Number.isInteger(progress?.step) ? progress.step : 0, 0), count - 1);
+
+/**
+ * The Lessons panel as a view. `root`: the panel (#lesson); `button`: what opens it (#btn-lessons); `api`: api.js's
+ * api (lessons, lesson, preset, checkLesson, myProgress); `editor`: the Editor (loads a lesson's scenario, refuses
+ * what the lesson locks); `onError(err)`; `storage`: where the progress is kept; `timers`: {setInterval,
+ * clearInterval}. Returns `{ start(id), leave(), showList(), destroy() }`; destroy() removes every listener, the
+ * interval and the live region it made, and frees the controls.
+ */
+export function mount(root, store, { button, api, editor, onError, storage = globalThis.localStorage,
+  timers = globalThis }) {
+  let checking = false;
+  let finalFor = null; // the run whose final verdict is shown
+  let lockedNodes = [];
+  // the goal in words for screen readers, outside the panel that is rebuilt: said on change, every few seconds
+  const region = el('p', { className: 'sr', id: 'lesson-said', role: 'status' });
+  root.after(region);
+  const said = announcer(region);
+  const s = () => store.state;
+  const classProgress = () => s().me?.mode === 'class' && s().me?.role === 'student';
+
+  const isOpen = () => !root.hidden;
+  function show(on) {
+    root.hidden = !on;
+    button.setAttribute('aria-expanded', String(on));
   }
 
-  get open() {
-    return !this.root.hidden;
+  // ---- progress -----------------------------------------------------------------------------------------------
+
+  function touch(id, fields) {
+    const progress = { ...loadProgress(storage) };
+    const kept = s().lessonProgress[id] ?? {};
+    // (the store's is this browser's merged with the server's: a pass or a step reached there stays)
+    progress[id] = { ...(progress[id] ?? {}), ...kept, ...fields };
+    saveProgress(progress, storage);
+    store.update('lesson-progress', { lessonProgress: { ...s().lessonProgress, [id]: progress[id] } });
   }
 
-  toggle() {
-    if (this.open && !this.lesson) this.hide();
-    else this.showList();
+  /** This browser's progress, and in class mode the student's from the server, into the store. */
+  async function refreshProgress() {
+    let progress = loadProgress(storage);
+    if (classProgress()) {
+      try {
+        progress = mergeProgress(progress, await api.myProgress());
+      } catch (err) {
+        onError(err);
+      }
+    }
+    store.update('lesson-progress', { lessonProgress: progress });
   }
 
-  hide() {
-    this.root.hidden = true;
-    this.button.setAttribute('aria-expanded', 'false');
-  }
+  // ---- the list -----------------------------------------------------------------------------------------------
 
-  async showList() {
-    this.root.hidden = false;
-    this.button.setAttribute('aria-expanded', 'true');
+  async function showList() {
+    show(true);
     try {
-      const data = await api.lessons();
-      this.items = data.items;
-      this.refused = data.refused;
+      const [data] = await Promise.all([api.lessons(), refreshProgress()]);
+      store.update('lessons', { lessons: { items: data.items, refused: data.refused ?? [] } });
     } catch (err) {
-      this.onError(err);
+      onError(err);
       return;
     }
-    if (this.lesson) { this.render(); return; }
-    const rows = this.items.map((item) => {
-      const p = this.progress[item.id] ?? {};
-      const mark = p.passed ? '<span class="lesson-mark passed" title="passed">✓ passed</span>'
-        : p.opened ? '<span class="lesson-mark started">started</span>' : '';
-      return `<li data-lesson="${escapeHtml(item.id)}"><button type="button" class="lesson-open" data-id="${escapeHtml(item.id)}">
-        <strong>${escapeHtml(item.title)}</strong>${mark}<span class="help">${escapeHtml(item.teaches)}</span></button></li>`;
-    }).join('');
-    const passed = this.items.filter((item) => this.progress[item.id]?.passed).length;
-    const refused = (this.refused ?? []).map((r) => `<li>${escapeHtml(r.error)}</li>`).join('');
-    const refocus = focusKeeper(this.root);
-    this.root.innerHTML = `<div class="card-head"><h2 id="lesson-h" tabindex="-1">Lessons</h2>
-        <button type="button" class="lesson-close" aria-label="Close the lessons">×</button></div>
-      <p class="help">Guided exercises with a goal that the run is checked against. Passed: <span id="lessons-passed">${passed}</span> of ${this.items.length}.</p>
-      <ol class="lesson-list">${rows}</ol>
-      ${refused ? `<details class="lesson-refused"><summary>Lesson files not loaded</summary><ul>${refused}</ul></details>` : ''}`;
-    this.root.querySelector('.lesson-close').addEventListener('click', () => this.hide());
-    for (const b of this.root.querySelectorAll('.lesson-open')) b.addEventListener('click', () => this.start(b.dataset.id));
-    refocus();
+    render();
   }
 
+  function renderList() {
+    const { items, refused } = s().lessons ?? { items: [], refused: [] };
+    const progress = s().lessonProgress;
+    const passed = items.filter((item) => progress[item.id]?.passed).length;
+    const rows = items.map((item) => {
+      const p = progress[item.id] ?? {};
+      const mark = p.passed ? el('span', { className: 'lesson-mark passed', title: 'passed', text: '✓ passed' })
+        : p.opened ? el('span', { className: 'lesson-mark started', text: 'started' }) : null;
+      return el('li', { 'data-lesson': item.id }, [
+        el('button', { type: 'button', className: 'lesson-open', 'data-id': item.id, 'data-action': 'open' }, [
+          el('strong', { text: item.title }), mark, el('span', { className: 'help', text: item.teaches })])]);
+    });
+    return [
+      el('div', { className: 'card-head' }, [el('h2', { id: 'lesson-h', tabindex: -1, text: 'Lessons' }),
+        el('button', { type: 'button', className: 'lesson-close', 'aria-label': 'Close the lessons', 'data-action': 'close',
+          text: '×' })]),
+      el('p', { className: 'help' }, ['Guided exercises with a goal that the run is checked against. Passed: ',
+        el('span', { id: 'lessons-passed', text: String(passed) }), ` of ${items.length}.`]),
+      el('ol', { className: 'lesson-list' }, rows),
+      refused.length ? el('details', { className: 'lesson-refused' }, [el('summary', { text: 'Lesson files not loaded' }),
+        el('ul', {}, refused.map((r) => el('li', { text: r.error })))]) : null,
+    ];
+  }
+
+  // ---- a lesson -----------------------------------------------------------------------------------------------
+
   /** Open the lesson `id`: its scenario in the controls, everything else locked, its steps shown. */
-  async start(id) {
+  async function start(id) {
     let lesson;
     let base;
     try {
-      lesson = await api.lesson(id);
-      base = await api.preset(lesson.preset);
+      [lesson, base] = await api.lesson(id).then(async (l) => [l, await api.preset(l.preset)]);
     } catch (err) {
-      this.onError(err);
+      onError(err);
       return false;
     }
-    this.unlock();
+    unlock();
     delete document.body.dataset.lesson;
-    this.lesson = lesson;
-    this.result = null;
-    this.finalFor = null;
-    this.touch(id, { opened: true });
+    finalFor = null;
+    store.update('lesson', { lesson: null, lessonControls: null, lessonResult: null });
     try {
-      await this.loadScenario(lesson.preset, diffOverrides(base, lesson.scenario));
+      await refreshProgress();
+      await editor.loadPreset(lesson.preset, diffOverrides(base, lesson.scenario));
     } catch (err) {
-      this.lesson = null;
-      this.onError(err);
+      onError(err);
       return false;
     }
+    touch(id, { opened: true });
+    store.update('lesson', { lesson, lessonControls: lesson.controls, lessonResult: null });
     pageAddress().set({ params: { lesson: id } });
-    this.root.hidden = false;
-    this.button.setAttribute('aria-expanded', 'true');
+    show(true);
     document.body.dataset.lesson = id;
-    this.render();
-    this.lock();
+    render();
+    lock();
     return true;
   }
 
-  /** Leave the lesson: every control free again; the scenario stays as it is. */
-  leave() {
-    this.unlock();
-    this.lesson = null;
+  /** Back to the list, the lesson closed: every control free again; the scenario stays as it is. */
+  function close() {
+    unlock();
+    store.update('lesson', { lesson: null, lessonControls: null, lessonResult: null });
     delete document.body.dataset.lesson;
-    pageAddress().set({ params: { lesson: null } });
-    this.showList();
   }
 
-  touch(id, fields) {
-    this.progress = loadProgress();
-    this.progress[id] = { ...(this.progress[id] ?? {}), ...fields };
-    saveProgress(this.progress);
+  /** Leave the lesson (and its address). */
+  function leave() {
+    close();
+    pageAddress().set({ params: { lesson: null } });
+    showList();
+  }
+
+  function controlLabel(path) {
+    const row = document.querySelector(`.field[data-path="${CSS.escape(path)}"]`);
+    const label = row?.querySelector('label')?.textContent?.trim() ?? path;
+    const lane = path.startsWith('lanes.') ? ` (${path.split('.')[1].toUpperCase()})` : '';
+    return `${label}${lane}`;
+  }
+
+  function renderLesson() {
+    const l = s().lesson;
+    const p = s().lessonProgress[l.id] ?? {};
+    const hints = Math.min(p.hints ?? 0, l.hints.length);
+    const step = stepOf(p, l.steps.length);
+    const steps = l.steps.map((st, i) => el('li', { 'aria-current': i === step ? 'step' : null }, [st.text,
+      st.chart ? ' ' : null,
+      st.chart ? el('button', { type: 'button', className: 'lesson-chip', 'data-chart': st.chart, 'data-action': 'chart',
+        text: `look at ${CHART_NAMES[st.chart] ?? st.chart}` }) : null,
+      st.equation ? el('span', { className: 'eq', text: `eq. ${st.equation}` }) : null]));
+    const controls = l.controls.map((c) => el('li', {}, [el('button', { type: 'button', className: 'lesson-chip control',
+      'data-path': c, 'data-action': 'control', text: controlLabel(c) })]));
+    const span = l.goal.t0 !== null || l.goal.t1 !== null
+      ? ` over ${fmt(l.goal.t0 ?? 0)} s ≤ t < ${fmt(l.goal.t1 ?? l.scenario.duration)} s` : ' over the whole run';
+    const solution = p.solution ? el('p', { className: 'lesson-solution' }, ['Solution: ',
+      ...Object.entries(l.solution).flatMap(([k, v], i) => [i ? ', ' : null, `${controlLabel(k)} = `,
+        el('code', { text: JSON.stringify(v) })]),
+      l.solution_at !== null ? `, set while the run goes at t = ${fmt(l.solution_at)} s` : null]) : null;
+    const more = hints < l.hints.length
+      ? el('button', { type: 'button', className: 'lesson-hint', 'data-action': 'hint',
+        text: `Show a hint (${hints + 1} of ${l.hints.length})` })
+      : p.solution ? null : el('button', { type: 'button', className: 'lesson-show-solution', 'data-action': 'solution',
+        text: 'Show the solution' });
+    return [
+      el('div', { className: 'card-head' }, [el('h2', { id: 'lesson-h', tabindex: -1, text: l.title }),
+        el('button', { type: 'button', className: 'lesson-back', title: 'Back to the list of lessons', 'data-action': 'back',
+          text: 'All lessons' })]),
+      el('p', { className: 'lesson-teaches', text: l.teaches }),
+      el('ol', { className: 'lesson-steps' }, steps),
+      el('p', { className: 'lesson-step-nav' }, [el('span', { className: 'help', id: 'lesson-step',
+        text: `Step ${step + 1} of ${l.steps.length}` }), step < l.steps.length - 1 ? ' ' : null,
+      step < l.steps.length - 1 ? el('button', { type: 'button', className: 'lesson-next', 'data-action': 'next',
+        text: 'Next step' }) : null]),
+      el('div', { className: 'lesson-controls' }, [el('span', { text: 'You may move:' }), el('ul', {}, controls),
+        el('span', { className: 'help', text: 'The other controls are locked for this lesson.' })]),
+      el('section', { className: 'lesson-goal' }, [el('h3', {}, ['Goal', el('span', { className: 'help', text: span })]),
+        el('div', { id: 'lesson-goal' })]),
+      el('div', { className: 'lesson-hints' }, [el('ol', {}, l.hints.slice(0, hints).map((h) => el('li', { text: h }))),
+        more, solution]),
+      el('p', { className: 'lesson-closing', hidden: true }),
+      el('p', {}, [el('button', { type: 'button', className: 'lesson-leave', 'data-action': 'leave',
+        text: 'Leave the lesson' })]),
+    ];
+  }
+
+  /** The panel rebuilt from the store: the list, or the lesson open; the focus kept where it was. */
+  function render() {
+    const refocus = focusKeeper(root);
+    root.replaceChildren(...(s().lesson ? renderLesson() : renderList()).filter(Boolean));
+    if (s().lesson) renderGoal();
+    refocus();
+  }
+
+  /** The goal: each condition with its value so far and its target, and the verdict. */
+  function renderGoal() {
+    const box = root.querySelector('#lesson-goal');
+    const lesson = s().lesson;
+    if (!box || !lesson) return;
+    const r = s().lessonResult && s().lessonResult.run === s().run?.id ? s().lessonResult : null;
+    const rows = lesson.goal.conditions.map((c, i) => {
+      const got = r?.conditions?.[i];
+      const state = !got ? 'pending' : got.met ? 'met' : 'unmet';
+      const target = got && typeof got.target === 'number' ? valueText(got.target, c.unit) : String(got?.target ?? c.target);
+      return el('tr', { className: state, 'data-condition': i }, [
+        el('td', { className: 'cond' }, [el('code', { text: c.text })]),
+        el('td', { className: 'value', text: got ? valueText(got.value, got.unit) : '–' }),
+        el('td', { className: 'target', text: `${c.op} ${target}` }),
+        el('td', { className: 'verdict', 'aria-label': state, text: state === 'met' ? '✓' : state === 'unmet' ? '✗' : '·' })]);
+    });
+    let status = 'Press Start: the goal is checked while the run goes.';
+    let cls = 'waiting';
+    if (r?.passed) { status = 'Passed! The run meets the goal.'; cls = 'passed'; }
+    else if (r?.final) { status = `Not passed yet. ${r.message}.`; cls = 'failed'; }
+    else if (r) { status = `Running: the values so far (t = ${fmt(r.t, 3)} s); the verdict comes when the run ends.`; cls = 'running'; }
+    box.replaceChildren(el('p', { className: `lesson-status ${cls}`, id: 'lesson-status', text: status }),
+      el('table', { className: 'lesson-conditions' }, [
+        el('thead', {}, [el('tr', {}, [el('th', { scope: 'col', text: 'condition' }), el('th', { scope: 'col', text: 'value' }),
+          el('th', { scope: 'col', text: 'target' }), el('th', { scope: 'col' }, [el('span', { className: 'sr', text: 'met' })])])]),
+        el('tbody', {}, rows)]));
+    const met = r?.conditions?.filter((c) => c.met).length ?? 0;
+    const n = lesson.goal.conditions.length;
+    said.say(r?.passed || r?.final || !r ? status
+      : `Running: ${met} of ${n} condition${n === 1 ? '' : 's'} met so far; the verdict comes when the run ends.`);
+    const closing = root.querySelector('.lesson-closing');
+    closing.hidden = !r?.passed;
+    closing.textContent = r?.passed ? lesson.closing : '';
+  }
+
+  /** Check the run on screen: while it goes, and once more when it has ended. */
+  async function tick() {
+    const lesson = s().lesson;
+    if (!lesson || checking) return;
+    const run = s().run;
+    const phase = s().phase;
+    if (!run?.id || !['running', 'paused', 'finished'].includes(phase)) return;
+    if (phase === 'finished' && finalFor === run.id) return;
+    checking = true;
+    try {
+      const step = stepOf(s().lessonProgress[lesson.id], lesson.steps.length);
+      const result = await api.checkLesson(lesson.id, run.id, step);
+      if (s().lesson !== lesson || s().run?.id !== run.id) return;
+      if (result.final) finalFor = run.id;
+      store.update('lesson-result', { lessonResult: result });
+      if (result.passed && !s().lessonProgress[lesson.id]?.passed) touch(lesson.id, { passed: true });
+      renderGoal();
+    } catch (err) {
+      // a run that has just started may not be known yet; any other error is shown once, then checked again
+      if (err?.status !== 404) onError(err);
+    } finally {
+      checking = false;
+    }
   }
 
   // ---- locking ------------------------------------------------------------------------------------------------
 
   /** Disable every control the lesson does not allow (shown, greyed, with a title saying why). */
-  lock() {
-    if (!this.lesson) return;
-    const controls = this.lesson.controls;
+  function lock() {
+    const controls = s().lessonControls;
+    if (!controls) return;
     const disable = (node, why = 'Locked by the lesson') => {
       if (!node || node.disabled) return;
       node.disabled = true;
       node.dataset.lessonLocked = '1';
       node.dataset.lessonTitle = node.title ?? '';
       node.title = why;
-      this.lockedNodes.push(node);
+      lockedNodes.push(node);
     };
     for (const row of document.querySelectorAll('.sidebar .field[data-path], #lanes .field[data-path]')) {
       const path = row.dataset.path;
@@ -198,131 +357,73 @@ export class Lessons {
     }
   }
 
-  unlock() {
-    for (const node of this.lockedNodes) {
+  function unlock() {
+    for (const node of lockedNodes) {
       if (node.dataset.lessonLocked !== '1') continue;
       node.disabled = false;
       node.title = node.dataset.lessonTitle ?? '';
       delete node.dataset.lessonLocked;
       delete node.dataset.lessonTitle;
     }
-    this.lockedNodes = [];
+    lockedNodes = [];
     document.querySelectorAll('.field.locked, .field.lesson-control').forEach((row) => row.classList.remove('locked', 'lesson-control'));
   }
 
   /** Lock again after the page re-enabled a control (a run ended, terms rebuilt). */
-  relock() {
-    if (!this.lesson) return;
-    this.lockedNodes = this.lockedNodes.filter((n) => n.isConnected && n.disabled);
-    this.lock();
+  function relock() {
+    if (!s().lessonControls) return;
+    lockedNodes = lockedNodes.filter((n) => n.isConnected && n.disabled);
+    lock();
   }
 
-  // ---- the lesson view -----------------------------------------------------------------------------------------
+  // ---- what the panel's buttons do (one listener for them all) ------------------------------------------------
 
-  controlLabel(path) {
-    const row = document.querySelector(`.field[data-path="${CSS.escape(path)}"]`);
-    const label = row?.querySelector('label')?.textContent?.trim() ?? path;
-    const lane = path.startsWith('lanes.') ? ` (${path.split('.')[1].toUpperCase()})` : '';
-    return `${label}${lane}`;
-  }
-
-  render() {
-    const l = this.lesson;
-    const p = this.progress[l.id] ?? {};
-    const hints = Math.min(p.hints ?? 0, l.hints.length);
-    const steps = l.steps.map((s) => `<li>${escapeHtml(s.text)}${s.chart ? ` <button type="button" class="lesson-chip" data-chart="${s.chart}">look at ${CHART_NAMES[s.chart]}</button>` : ''}${
-      s.equation ? `<span class="eq">eq. ${escapeHtml(s.equation)}</span>` : ''}</li>`).join('');
-    const controls = l.controls.map((c) => `<li><button type="button" class="lesson-chip control" data-path="${escapeHtml(c)}">${escapeHtml(this.controlLabel(c))}</button></li>`).join('');
-    const span = l.goal.t0 !== null || l.goal.t1 !== null
-      ? ` over ${fmt(l.goal.t0 ?? 0)} s ≤ t < ${fmt(l.goal.t1 ?? l.scenario.duration)} s` : ' over the whole run';
-    const shownHints = l.hints.slice(0, hints).map((h) => `<li>${escapeHtml(h)}</li>`).join('');
-    const solution = p.solution ? `<p class="lesson-solution">Solution: ${Object.entries(l.solution).map(([k, v]) =>
-      `${escapeHtml(this.controlLabel(k))} = <code>${escapeHtml(JSON.stringify(v))}</code>`).join(', ')}${
-      l.solution_at !== null ? `, set while the run goes at t = ${fmt(l.solution_at)} s` : ''}</p>` : '';
-    const more = hints < l.hints.length
-      ? `<button type="button" class="lesson-hint">Show a hint (${hints + 1} of ${l.hints.length})</button>`
-      : p.solution ? '' : '<button type="button" class="lesson-show-solution">Show the solution</button>';
-    const refocus = focusKeeper(this.root);
-    this.root.innerHTML = `<div class="card-head"><h2 id="lesson-h" tabindex="-1">${escapeHtml(l.title)}</h2>
-        <button type="button" class="lesson-back" title="Back to the list of lessons">All lessons</button></div>
-      <p class="lesson-teaches">${escapeHtml(l.teaches)}</p>
-      <ol class="lesson-steps">${steps}</ol>
-      <div class="lesson-controls"><span>You may move:</span><ul>${controls}</ul><span class="help">The other controls are locked for this lesson.</span></div>
-      <section class="lesson-goal"><h3>Goal<span class="help">${span}</span></h3><div id="lesson-goal"></div></section>
-      <div class="lesson-hints"><ol>${shownHints}</ol>${more}${solution}</div>
-      <p class="lesson-closing" hidden></p>
-      <p><button type="button" class="lesson-leave">Leave the lesson</button></p>`;
-    this.root.querySelector('.lesson-back').addEventListener('click', () => { this.lesson = null; this.unlock(); this.showList(); });
-    this.root.querySelector('.lesson-leave').addEventListener('click', () => this.leave());
-    this.root.querySelector('.lesson-hint')?.addEventListener('click', () => { this.touch(l.id, { hints: hints + 1 }); this.render(); });
-    this.root.querySelector('.lesson-show-solution')?.addEventListener('click', () => { this.touch(l.id, { solution: true }); this.render(); });
-    for (const b of this.root.querySelectorAll('.lesson-chip[data-chart]')) b.addEventListener('click', () => spotlight(CHART_TARGET[b.dataset.chart]));
-    for (const b of this.root.querySelectorAll('.lesson-chip.control')) {
-      b.addEventListener('click', () => {
-        const row = document.querySelector(`.field[data-path="${CSS.escape(b.dataset.path)}"]`);
+  function onClick(e) {
+    const target = e.target instanceof Element ? e.target.closest('[data-action]') : null;
+    if (!target || !root.contains(target)) return;
+    const lesson = s().lesson;
+    const p = lesson ? s().lessonProgress[lesson.id] ?? {} : {};
+    switch (target.dataset.action) {
+      case 'close': show(false); break;
+      case 'open': start(target.dataset.id); break;
+      case 'back': close(); showList(); break;
+      case 'leave': leave(); break;
+      case 'hint': touch(lesson.id, { hints: Math.min(p.hints ?? 0, lesson.hints.length) + 1 }); render(); break;
+      case 'solution': touch(lesson.id, { solution: true }); render(); break;
+      case 'next': touch(lesson.id, { step: stepOf(p, lesson.steps.length) + 1 }); render(); break;
+      case 'chart': spotlight(CHART_TARGET[target.dataset.chart]); break;
+      case 'control': {
+        const row = document.querySelector(`.field[data-path="${CSS.escape(target.dataset.path)}"]`);
         const details = row?.closest('details');
         if (details) details.open = true;
         row?.scrollIntoView({ behavior: 'smooth', block: 'center' });
         row?.querySelector('input[type=number], select')?.focus();
-      });
-    }
-    this.renderGoal();
-    refocus();
-  }
-
-  /** The goal: each condition with its value so far and its target, and the verdict. */
-  renderGoal() {
-    const box = this.root.querySelector('#lesson-goal');
-    if (!box || !this.lesson) return;
-    const r = this.result && this.result.run === this.getRun()?.id ? this.result : null;
-    const rows = this.lesson.goal.conditions.map((c, i) => {
-      const got = r?.conditions?.[i];
-      const state = !got ? 'pending' : got.met ? 'met' : 'unmet';
-      const target = got && typeof got.target === 'number' ? valueText(got.target, c.unit) : escapeHtml(String(got?.target ?? c.target));
-      return `<tr class="${state}" data-condition="${i}"><td class="cond"><code>${escapeHtml(c.text)}</code></td>
-        <td class="value">${got ? escapeHtml(valueText(got.value, got.unit)) : '–'}</td>
-        <td class="target">${escapeHtml(c.op)} ${target}</td>
-        <td class="verdict" aria-label="${state}">${state === 'met' ? '✓' : state === 'unmet' ? '✗' : '·'}</td></tr>`;
-    }).join('');
-    let status = 'Press Start: the goal is checked while the run goes.';
-    let cls = 'waiting';
-    if (r?.passed) { status = 'Passed! The run meets the goal.'; cls = 'passed'; }
-    else if (r?.final) { status = `Not passed yet. ${r.message}.`; cls = 'failed'; }
-    else if (r) { status = `Running: the values so far (t = ${fmt(r.t, 3)} s); the verdict comes when the run ends.`; cls = 'running'; }
-    box.innerHTML = `<p class="lesson-status ${cls}" id="lesson-status">${escapeHtml(status)}</p>
-      <table class="lesson-conditions"><thead><tr><th scope="col">condition</th><th scope="col">value</th><th scope="col">target</th><th scope="col"><span class="sr">met</span></th></tr></thead><tbody>${rows}</tbody></table>`;
-    const met = r?.conditions?.filter((c) => c.met).length ?? 0;
-    const n = this.lesson.goal.conditions.length;
-    this.said.say(r?.passed || r?.final || !r ? status
-      : `Running: ${met} of ${n} condition${n === 1 ? '' : 's'} met so far; the verdict comes when the run ends.`);
-    const closing = this.root.querySelector('.lesson-closing');
-    closing.hidden = !r?.passed;
-    closing.textContent = r?.passed ? this.lesson.closing : '';
-  }
-
-  /** Check the run on screen: while it goes, and once more when it has ended. */
-  async tick() {
-    if (!this.lesson || this.checking) return;
-    const run = this.getRun();
-    const phase = this.getPhase();
-    if (!run?.id || !['running', 'paused', 'finished'].includes(phase)) return;
-    if (phase === 'finished' && this.finalFor === run.id) return;
-    this.checking = true;
-    const lesson = this.lesson;
-    try {
-      const result = await api.checkLesson(lesson.id, run.id);
-      if (this.lesson !== lesson || this.getRun()?.id !== run.id) return;
-      this.result = result;
-      if (result.final) this.finalFor = run.id;
-      if (result.passed) this.touch(lesson.id, { passed: true });
-      this.renderGoal();
-    } catch (err) {
-      // a run that has just started may not be known yet; any other error is shown once, then checked again
-      if (err?.status !== 404) this.onError(err);
-    } finally {
-      this.checking = false;
+        break;
+      }
+      default: break;
     }
   }
+
+  const interval = timers.setInterval(tick, CHECK_MS);
+  const offs = [
+    listen(button, 'click', () => { if (isOpen() && !s().lesson) show(false); else showList(); }),
+    listen(root, 'click', onClick),
+    store.on('phase', relock),
+  ];
+  return {
+    start,
+    leave,
+    showList,
+    destroy() {
+      timers.clearInterval(interval);
+      offs.forEach((off) => off());
+      said.destroy();
+      region.remove();
+      unlock();
+      if (s().lesson) delete document.body.dataset.lesson;
+      root.replaceChildren();
+    },
+  };
 }
 
 /** A CSS selector that finds `node` again in a rebuilt panel: its id, a data attribute that names it, its classes. */

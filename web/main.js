@@ -2,14 +2,14 @@
 // router (the address), mounts the views on their parts of index.html, loads the presets, and paints what changed
 // once an animation frame. The parts do the work; this file only joins them.
 
-import { AnalysisPanel } from './analysis.js';
+import * as analysisView from './analysis.js';
 import { api, ApiError, onTokenRefused, setSolo, token } from './api.js';
 import { forgetCredential, loadCredential, takeTeacherLink } from './classroom.js';
 import { byId as $, listen } from './dom.js';
 import { DRAWN } from './frames.js';
 import { Editor } from './editor.js';
 import { renderLearn } from './learn.js';
-import { lessonFromUrl, Lessons } from './lessons.js';
+import * as lessonsView from './lessons.js';
 import { explain } from './refusals.js';
 import { parseRoute, Router } from './router.js';
 import { getPath } from './scenario.js';
@@ -67,15 +67,11 @@ keysView.mount(document, store, { session, toggleBig: () => setBig(!document.doc
 const charts = chartsView.mount(document.querySelector('.charts-card'), store,
   { onView: () => session.stream?.reopen?.() });
 
-const analysis = new AnalysisPanel($('analysis'));
+const analysis = analysisView.mount($('analysis'), store);
 const runList = historyView.mount($('history'), store, { session, onError: failed });
-const lessons = new Lessons({ root: $('lesson'), button: $('btn-lessons'), loadScenario: (name, o) => editor.loadPreset(name, o),
-  getRun: () => store.state.run, getPhase: () => store.state.phase, onError: failed });
+const lessons = lessonsView.mount($('lesson'), store, { button: $('btn-lessons'), api, editor, onError: failed });
 
-store.on(['preset', 'scenario', 'pace'], (_, s) => analysis.update(s.scenario)); // every change of the scenario
 store.on('preset', (_, s) => renderLearn($('learn'), s.presetName));
-store.on('phase', () => lessons.relock());
-store.on('paint', (_, s) => { if (s.run) analysis.setRun(s.run); });
 listen($('btn-big'), 'click', () => setBig(!document.documentElement.classList.contains('big')));
 listen($('btn-learn'), 'click', () => {
   const learn = $('learn');
@@ -149,7 +145,7 @@ async function load() {
     const fallback = presets.find((p) => p.default)?.name ?? presets[0]?.name;
     const name = presets.some((p) => p.name === route.share.preset) ? route.share.preset : fallback;
     store.update('pace', { pace: paceOf(route.share.pace ?? store.state.pace) });
-    const lessonId = lessonFromUrl(location.href) ?? (route.view === 'lessons' ? route.id : null);
+    const lessonId = lessonsView.lessonFromUrl(location.href) ?? (route.view === 'lessons' ? route.id : null);
     if (!(lessonId && await lessons.start(lessonId))) await editor.loadPreset(name, route.share.overrides);
     if (route.view === 'analysis') $('analysis').scrollIntoView({ block: 'start' });
     store.emit('banner', { text: null });
@@ -167,7 +163,7 @@ async function routed(route) {
   if (route.view === 'analysis') { $('analysis').scrollIntoView({ block: 'start' }); return; }
   if (route.view === 'lessons' && route.id) { await lessons.start(route.id); return; }
   const s = store.state;
-  if (store.live || !s.presets.length || lessons.lesson) return; // a lesson keeps its own scenario
+  if (store.live || !s.presets.length || s.lesson) return; // a lesson keeps its own scenario
   if (location.hash === share.current()) return;
   if (route.share.pace) store.update('pace', { pace: paceOf(route.share.pace) });
   try {
@@ -188,8 +184,8 @@ function paint() {
 expose('pm1r', {
   phase: () => store.state.phase, run: () => store.state.run, compare: () => store.state.compare,
   presetName: () => store.state.presetName, base: () => store.state.base, scenario: () => store.state.scenario,
-  dirty: () => store.state.dirty, lesson: () => lessons.lesson ?? null,
-}, { plots: () => chartsPlots(), analysis, getPath });
+  dirty: () => store.state.dirty, lesson: () => store.state.lesson,
+}, { plots: () => chartsPlots(), analysis: analysis.panel, getPath });
 
 let chartsReady = null;
 charts.then((view) => { chartsReady = view.charts; });

@@ -26,6 +26,12 @@ export function initialState() {
     viewerWeb: null, // that viewer's page, without a recording named (health.rerun.web)
     viewing: null, // the line above the charts about a run opened from the history, or null
     cursorIdx: null, // the sample under the charts' cursor
+    analysis: null, // POST /api/analysis's answer drawn in the Analysis panel, or null
+    lessons: null, // GET /api/lessons: { items, refused }, once the list was asked for
+    lesson: null, // the lesson open (GET /api/lessons/{id}), or null
+    lessonControls: null, // the paths the open lesson lets the student move (the editor refuses others), or null
+    lessonProgress: {}, // lesson id -> { opened, passed, hints, solution, step }: this browser's, with the server's in class mode
+    lessonResult: null, // the last check of the run on screen against the open lesson's goal
     dirty: false, // something waits to be drawn at the next animation frame
   };
 }
