@@ -1,6 +1,6 @@
 """The bytes per second a dashboard with the demo's three lanes receives on its stream: as it asked before (every
 2nd sample of its nine drawn signals) against what its charts can show (``px`` and ``window``: min and max per
-pixel column, the seven signals the demo's charts and arms draw), in the same run.
+pixel column, the eight signals the demo's charts, arms and Analysis panel read), in the same run.
 
     python benchmarks/bench_stream_bytes.py [--px 700] [--window 10] [--json out.json]
 
@@ -53,7 +53,7 @@ def measure(px: int, window: float) -> dict[str, Any]:
                     created="", buffer=SignalBuffer(lanes), publisher=Publisher(1e9, maxlen=64), status="running")
     variants = {
         "today (every=2, 9 signals)": StreamOptions(every=2, signals=DRAWN, format="binary"),
-        f"reduced (px={px}, window={window:g})": StreamOptions(signals=[s for s in DRAWN if s not in ("e_true", "q")],
+        f"reduced (px={px}, window={window:g})": StreamOptions(signals=[s for s in DRAWN if s != "e_true"],
                                                               format="binary", px=px, window=window),
     }
 

@@ -126,7 +126,8 @@ export class RunData {
         }
       }
     }
-    if (f.last) this.last = f.last;
+    if (f.view) this.last = f.last ?? null; // (a reduced chunk without them: the last column's are the latest)
+    else if (f.last) this.last = f.last;
     if (f.dropped) {
       this.dropped.frames += f.dropped.frames ?? 0;
       this.dropped.samples += f.dropped.samples ?? 0;
@@ -229,7 +230,7 @@ function floats(buffer, offset, n, dtype) {
  * A binary chunk message (the stream's `format=binary`; layout in docs/rest-api.md) as the chunk frame it stands
  * for: its header's fields, `t` a Float64Array, `lanes[lane][signal]` Float32Arrays (nan where JSON has null). A
  * reduced chunk (px and window asked) takes its lanes and signals from the stream's `hello`: `view` {j0, n, samples},
- * `lanes[lane][signal]` each column's two extremes, `last[lane][signal]`, and now and then `metrics`.
+ * `lanes[lane][signal]` each column's two extremes, and now and then `last[lane][signal]` and `metrics`.
  */
 export function decodeChunk(buffer, hello = null) {
   const size = new DataView(buffer).getUint32(0, true);
@@ -255,7 +256,8 @@ function decodeColumns(buffer, start, f, hello) {
   if (!hello) throw new TypeError('binary chunk: a reduced chunk needs the stream\'s hello');
   const [j0, n, samples] = f.layout.view;
   const signals = hello.signals.filter((s) => s !== 't');
-  const values = floats(buffer, start, hello.lanes.length * signals.length * (2 * n + 1) + (f.layout.m
+  const rows = 2 * n + (f.layout.l ? 1 : 0);
+  const values = floats(buffer, start, hello.lanes.length * signals.length * rows + (f.layout.m
     ? hello.lanes.length * hello.metric_names.length : 0), '<f4');
   let i = 0;
   f.view = { j0, n, samples };
@@ -267,10 +269,12 @@ function decodeColumns(buffer, start, f, hello) {
       i += 2 * n;
     }
   }
-  f.last = {};
-  for (const lane of hello.lanes) {
-    f.last[lane] = {};
-    for (const s of signals) f.last[lane][s] = num(values[i++]);
+  if (f.layout.l) {
+    f.last = {};
+    for (const lane of hello.lanes) {
+      f.last[lane] = {};
+      for (const s of signals) f.last[lane][s] = num(values[i++]);
+    }
   }
   if (f.layout.m) {
     f.metrics = {};

@@ -38,11 +38,12 @@ takeTeacherLink();
 const store = new Store();
 // with a token, each connection takes a one-time ticket (POST /api/stream-tickets): the token never goes in a URL
 // once the charts are there, the stream sends what they can show (min and max per pixel column) instead of `every`
-// (and of the signals, those the charts and arms draw: e_true is in the downloads, q drawn only beside a noisy y)
+// (and of the signals, those the charts, the arms and the Analysis panel read: e_true is in the downloads; q, drawn
+// only beside a noisy y, is how far the arm went, which says whether the linear view describes the run)
 const streamView = (every) => {
   const view = chartsReady?.viewParams() ?? null;
   if (chartsReady) chartsReady.viewAsked = view;
-  const drawn = DRAWN.filter((s) => s !== 'e_true' && (s !== 'q' || store.state.chartOptions?.showTrue));
+  const drawn = DRAWN.filter((s) => s !== 'e_true');
   return view ? { ...view, signals: drawn.join(',') } : { every, signals: DRAWN.join(',') };
 };
 const stream = (id, every, handlers) => new RunStream(async () => streamUrl(document.baseURI, id,

@@ -74,16 +74,21 @@ def body(fmt: Format, k0: int, k1: int, t: Array, lanes: Sequence[str], signals:
     return Body(head, samples)
 
 
-def view_body(k0: int, k1: int, j0: int, samples: int, columns: Array, last: Array, metrics: Array | None,
+def view_body(k0: int, k1: int, j0: int, samples: int, columns: Array, last: Array | None, metrics: Array | None,
               tail: dict[str, Any]) -> Body:
     """Encode the shared part of a reduced binary chunk: ``columns`` (lanes x signals, 2n), ``last`` (lanes x
-    signals,), ``metrics`` (lanes, len(metric_names)) or None; ``tail``: status, t_reached, and what else is sent."""
+    signals,) or None, ``metrics`` (lanes, len(metric_names)) or None; ``tail``: status, t_reached, and what else
+    is sent."""
     layout: dict[str, Any] = {"view": [j0, columns.shape[1] // 2, samples]}
+    if last is not None:
+        layout["l"] = 1
     if metrics is not None:
         layout["m"] = 1
     # (no k0: the columns say which samples they hold, and every byte of a header is 30 a second)
     head = orjson.dumps({"k1": k1, **tail, "layout": layout}, option=orjson.OPT_SERIALIZE_NUMPY)[1:]
-    parts = [columns.astype(VALUE_DTYPE, order="C").tobytes(), last.astype(VALUE_DTYPE).tobytes()]
+    parts = [columns.astype(VALUE_DTYPE, order="C").tobytes()]
+    if last is not None:
+        parts.append(last.astype(VALUE_DTYPE).tobytes())
     if metrics is not None:
         parts.append(metrics.astype(VALUE_DTYPE, order="C").tobytes())
     return Body(head, b"".join(parts))
@@ -122,7 +127,7 @@ def binary(shared: Body, seq: int, history: bool, dropped: dict[str, int] | None
 def decode(data: bytes, hello: dict[str, Any] | None = None) -> dict[str, Any]:
     """A binary chunk message as the JSON frame it stands for: t and values as float lists, nan/inf as None. A
     reduced chunk (its lanes and signals are the ``hello``'s) has ``view`` {j0, n, samples}, ``lanes`` with 2n
-    values per signal, ``last`` {lane: {signal: value}} and, with every few frames, ``metrics``."""
+    values per signal and, with every few frames, ``last`` {lane: {signal: value}} and ``metrics``."""
     (size,) = struct.unpack_from("<I", data)
     frame: dict[str, Any] = orjson.loads(data[4:4 + size])
     layout = frame.pop("layout")
@@ -144,16 +149,18 @@ def _decode_view(frame: dict[str, Any], layout: dict[str, Any], data: bytes, hel
     j0, n, samples = layout["view"]
     lanes, names = hello["lanes"], [s for s in hello["signals"] if s != "t"]
     width = len(lanes) * len(names)
-    values = np.frombuffer(data, dtype=VALUE_DTYPE, count=width * (2 * n + 1)).astype(np.float64)
+    rows = 2 * n + (1 if layout.get("l") else 0)
+    values = np.frombuffer(data, dtype=VALUE_DTYPE, count=width * rows).astype(np.float64)
     columns, last = values[:width * 2 * n].reshape(width, 2 * n), values[width * 2 * n:]
     frame["view"] = {"j0": j0, "n": n, "samples": samples}
     frame["lanes"] = {lane: {name: floats(columns[i * len(names) + j]) for j, name in enumerate(names)}
                       for i, lane in enumerate(lanes)}
-    frame["last"] = {lane: dict(zip(names, floats(last[i * len(names):(i + 1) * len(names)]), strict=True))
-                     for i, lane in enumerate(lanes)}
+    if layout.get("l"):
+        frame["last"] = {lane: dict(zip(names, floats(last[i * len(names):(i + 1) * len(names)]), strict=True))
+                         for i, lane in enumerate(lanes)}
     if layout.get("m"):
         metric_names = hello["metric_names"]
         m = np.frombuffer(data, dtype=VALUE_DTYPE, count=len(lanes) * len(metric_names),
-                          offset=4 * width * (2 * n + 1)).astype(np.float64).reshape(len(lanes), -1)
+                          offset=4 * width * rows).astype(np.float64).reshape(len(lanes), -1)
         frame["metrics"] = {lane: dict(zip(metric_names, floats(m[i]), strict=True)) for i, lane in enumerate(lanes)}
     return frame

@@ -14,8 +14,9 @@ Frames (JSON text; with ``format=binary`` each chunk is one binary message inste
   show, ``server.services.stream_view``) the hello also has ``view`` {"px", "window", "samples"} (``samples`` per
   column, null where the stream sends every sample because a column would be two samples or fewer) and
   ``metric_names``; each chunk holds the columns that were completed by its samples (the last, incomplete one too
-  once the run pauses or ends), the frame's last samples, and with every 6th frame, a frame whose status is not
-  running, and the history, the metrics and ``lane_status``; ``events`` only when there are some
+  once the run pauses or ends), and with every 6th frame, a frame whose status is not running, and the history,
+  the frame's last samples (``last``), the metrics and ``lane_status`` (between, the last column is the latest
+  a chart and the arm need); ``events`` only when there are some
 - ``{"type": "end", "status", "t_reached", "message", "metrics", "lane_status", "events"}``
 """
 
@@ -148,7 +149,8 @@ class Session:
             j0, cols = stream_view.columns(picked[:, :end - a], a, c)
         else:
             j0, cols = a // c, np.zeros((picked.shape[0], 0))
-        last = picked[:, -1] if m else np.full(picked.shape[0], np.nan)
+        # the latest samples (the arm, the readouts) with the state only: between, a page reads the last column's
+        last = (picked[:, -1] if m else np.full(picked.shape[0], np.nan)) if state else None
         metrics = None
         small = {"status": tail["status"], "t_reached": tail["t_reached"]}
         if tail["events"]:

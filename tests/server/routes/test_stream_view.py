@@ -103,13 +103,14 @@ def test_live_chunks_carry_the_last_samples_and_the_metrics_now_and_then(streams
     expected = streams["expected"].lanes
     live = [ch for ch in chunks if not ch["history"] and ch["k1"] > 0]
     assert live, "the run streamed no live chunk"
-    for ch in live:
-        for lane in expected:
-            want = float(np.float32(expected[lane].signals["u"][ch["k1"] - 1]))
-            assert ch["last"][lane]["u"] == want
     with_state = [ch for ch in live if "metrics" in ch]
     assert with_state and len(with_state) < len(live)  # every few frames, not with each
     assert all(set(ch["lane_status"]) == set(expected) for ch in with_state)
+    assert [ch for ch in live if "last" in ch] == with_state  # the latest samples with the state, no more
+    for ch in with_state:
+        for lane in expected:
+            want = float(np.float32(expected[lane].signals["u"][ch["k1"] - 1]))
+            assert ch["last"][lane]["u"] == want
 
 
 @pytest.mark.parametrize(("query", "words"), [
