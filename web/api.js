@@ -120,4 +120,6 @@ export const api = {
   signals: (id, params) => request('GET', `runs/${id}/signals`, { params }),
   signalsUrl: (id, format) => apiUrl(`runs/${id}/signals`, { format }).href,
   streamTicket: () => request('POST', 'stream-tickets'),
+  // a link to the run's recording that needs no token (the Rerun viewer's own fetch cannot send one)
+  share: (id) => request('POST', `runs/${id}/shares`),
 };

@@ -471,12 +471,16 @@ def test_open_in_rerun_when_the_server_runs_the_viewer(browser: Any, rerun_serve
         assert button.is_visible() and button.get_attribute("href") == viewer
         run_id = start(page)
         running = rerun_server.run(run_id)
-        assert running["links"]["viewer"] == viewer and button.get_attribute("href") == viewer
+        assert running["links"]["viewer"] == viewer
+        # a live run: the viewer on this server's address, following the run's recording as it is written
+        follow = f"{rerun_server.base}/api/runs/{run_id}/recording.rrd?follow=true"
+        live_href = rerun_server.base + "/rerun/?url=" + quote(follow, safe="")
+        page.wait_for_function("href => document.querySelector('#btn-rerun').href === href", arg=live_href)
         with page.expect_popup() as popup:
             button.click()
         opened = popup.value
         opened.wait_for_load_state("domcontentloaded")
-        assert opened.url == viewer and opened.title() == "Rerun Viewer"
+        assert opened.url == live_href and opened.title() == "Rerun Viewer"
         opened.close()
         reached(page, 0.3)  # samples to record (a run stopped before its first one has no recording)
         stop(page, rerun_server, run_id)

@@ -1,7 +1,7 @@
 // What the run on screen has given so far: the metrics table, the list of changes applied to it, and once it is
 // over its downloads and the "Open in Rerun" button.
 
-import { api } from '../api.js';
+import { api, token } from '../api.js';
 import { el, setText } from '../dom.js';
 import { eventLabel } from '../frames.js';
 import { MetricsTable, summaryLine } from '../metrics.js';
@@ -14,6 +14,15 @@ export function webUrl(href, base = document.baseURI) {
 }
 
 const LIVE_VIEWER = 'The Rerun viewer this server runs: live runs stream to it as they go';
+const FOLLOWED = 'This run in the Rerun viewer, as it goes (its recording as it is written)';
+const RECORDED = "This run's recording in the Rerun viewer";
+
+/** The viewer's page (``viewerWeb``, the server's /rerun/) showing the recording at ``recording``. */
+export function viewerPage(viewerWeb, recording) {
+  const url = new URL(viewerWeb);
+  url.searchParams.set('url', recording);
+  return url.href;
+}
 
 /** `root`: the page's main part (#metrics, #metrics-sub, #event-list, #downloads, #viewing, #btn-rerun in it). */
 export function mount(root, store) {
@@ -80,19 +89,46 @@ export function mount(root, store) {
       rrd ? ' ' : null,
       rrd ? el('a', { className: 'button', href: safe(rrd), download: `${id}.rrd`, 'data-act': 'rrd',
         title: 'The run as a Rerun recording', text: 'Rerun .rrd' }) : null);
-    // With the bundled viewer, "Open in Rerun" opens this recording: the viewer's page names it in its url
-    // parameter and fetches it from here (the server lets that viewer's origin read recordings).
-    if (rrd && s.viewerWeb) {
-      const url = new URL(s.viewerWeb);
-      url.searchParams.set('url', safe(rrd));
-      viewer(url.href, "This run's recording in the Rerun viewer");
+  }
+
+  /** "Open in Rerun" for the run on screen, with the viewer on this server's address (/rerun/): its recording, a
+   * live run's followed as it is written. With a token held, the viewer's own fetch could not send it: a click
+   * makes a share link of the run (POST /api/runs/{id}/shares) and opens the viewer on that. */
+  function forRun(_, s) {
+    const run = s.run;
+    if (!s.viewerWeb || !run?.id) return;
+    if (!run.finished && s.phase !== 'running' && s.phase !== 'paused') return;
+    if (run.finished && !s.links?.recording) return;
+    const path = run.finished ? s.links.recording : `/api/runs/${run.id}/recording.rrd?follow=true`;
+    viewer(viewerPage(s.viewerWeb, new URL(path, document.baseURI).href), run.finished ? RECORDED : FOLLOWED);
+    rerun.dataset.run = run.id;
+  }
+
+  /** With a token: the click shares the run and opens the viewer on the link (a window opened at once, as the
+   * click's own, then sent there: a window opened after the request would be a pop-up the browser blocks). */
+  async function shared(event) {
+    const id = rerun.dataset.run;
+    if (!token() || !id || !store.state.viewerWeb) return;
+    event.preventDefault();
+    const opened = window.open('about:blank', '_blank');
+    try {
+      const share = await api.share(id);
+      const href = share.viewer_url ?? viewerPage(store.state.viewerWeb, share.url);
+      if (opened) opened.location.href = href;
+      else window.location.assign(href);
+    } catch (err) {
+      opened?.close();
+      store.emit('problem', { error: err, path: null, atControl: false });
     }
   }
+  rerun.addEventListener('click', shared);
 
   const offs = [
     store.on('paint', paint),
     store.on(['run', 'links', 'phase'], files),
-    store.on('viewer', ({ href }) => viewer(href)),
+    store.on(['run', 'links', 'phase'], forRun),
+    store.on('viewer', ({ href }) => { delete rerun.dataset.run; viewer(href); }),
+    () => rerun.removeEventListener('click', shared),
   ];
   table.show([]);
   return { destroy: () => offs.forEach((off) => off()) };
