@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: run test check chromium docs bench load load-console reproduce reproduce-docs clean lock
+.PHONY: run test check chromium docs bench load load-console load-viewers reproduce reproduce-docs clean lock
 
 # the exact versions, with their hashes, that every install takes (docs/testing.md: "Installs that can be
 # repeated"); pyproject.toml keeps the ranges the code supports, `make lock` resolves them again
@@ -97,6 +97,11 @@ load: $(STAMP)
 load-console: $(STAMP)
 	$(BIN)/python -m pip install --require-hashes -r $(BENCH_LOCK)
 	$(BIN)/python benchmarks/bench_load.py --mode class --second console
+
+# the same with every student opening their live run in the Rerun viewer served from /rerun/ (pm1r serve --rerun)
+load-viewers: $(STAMP)
+	$(BIN)/python -m pip install --require-hashes -r $(BENCH_LOCK)
+	$(BIN)/python benchmarks/bench_load.py --mode class --second viewers
 
 # report.md, the paper's figures, JSON, CSV and recordings; reproduce-docs refreshes the committed report and figures
 reproduce: $(STAMP)

@@ -28,7 +28,9 @@ After ``--window`` seconds of that, one more client connects to the first run an
 a small receive buffer, after the WebSocket handshake), and the same figures are taken over another window.
 ``--second console`` (class mode): instead, the teacher's console watches the class (``WS
 /api/classes/{id}/watch``) in the second window: what it receives, and what it adds to the CPU of the server and
-its workers, beside the classroom figures without it.
+its workers, beside the classroom figures without it. ``--second viewers``: every student opens their live run in
+the Rerun viewer the server serves (``--rerun``, ``/rerun/``): the page, its script and its 43 MB WebAssembly
+uncached, then the run's recording followed as it is written.
 
 Figures, for each window:
 
@@ -254,6 +256,31 @@ async def console_watch(base: str, headers: dict[str, str], class_id: str, until
             data = json.loads(message)
             points = sum(len(lane["t"]) for run in data.get("runs", {}).values() for lane in run["lanes"].values())
             got.append((time.time(), len(message), points))
+
+
+async def viewer_client(student: Student, run_id: str, until: float, got: dict[str, Any]) -> None:
+    """A student opening their live run in the Rerun viewer served by pm1r (/rerun/): the page, its script and
+    its WebAssembly (a first visit: nothing cached), then the run's recording followed as it is written, until
+    ``until``; what it took, in ``got``."""
+    t0 = time.time()
+    size = 0
+    for name in ("", "re_viewer.js", "re_viewer_bg.wasm"):
+        async with student.http.stream("GET", f"/rerun/{name}") as r:
+            refused(r, 200, f"GET /rerun/{name} as {student.name}")
+            async for piece in r.aiter_raw():
+                size += len(piece)
+    got["viewer_s"] = time.time() - t0
+    got["viewer_bytes"] = size
+    followed = 0
+    with contextlib.suppress(httpx.ReadTimeout, TimeoutError):
+        async with student.http.stream("GET", f"/api/runs/{run_id}/recording.rrd", params={"follow": "true"},
+                                       timeout=max(1.0, until - time.time())) as r:
+            refused(r, 200, f"GET recording.rrd?follow=true as {student.name}")
+            async for piece in r.aiter_raw():
+                followed += len(piece)
+                if time.time() >= until:
+                    break
+    got["followed_bytes"] = followed
 
 
 class StalledClient:
@@ -587,8 +614,14 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         stalled: StalledClient | None = None
         console: list[tuple[float, int, int]] = []
         console_task = None
+        viewers: list[dict[str, Any]] = []
+        viewer_tasks: list[asyncio.Task[None]] = []
         if args.second == "console":  # the teacher's console watching the class, from the second window on
             console_task = asyncio.create_task(console_watch(base, teacher, enrolment["class_id"], b1, console))
+        elif args.second == "viewers":  # every student opens their live run in the viewer served from here
+            for r in runs:
+                viewers.append({})
+                viewer_tasks.append(asyncio.create_task(viewer_client(owner[r["id"]], r["id"], b1, viewers[-1])))
         else:
             try:
                 stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port,
@@ -600,6 +633,11 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         mem_b = memory(server_pid)
         load_b = os.getloadavg()[0]
         await rest
+        for task in viewer_tasks:
+            try:
+                await task
+            except Exception as exc:
+                problems.append(f"a viewer: {type(exc).__name__}: {exc}")
         if console_task is not None:
             try:
                 await console_task
@@ -649,6 +687,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         "client_errors": [c.error for c in clients if c.error] + problems,
         "ended": sorted({str(c.end) for c in clients}),
         "stalled_client_bytes": stalled_bytes, "fast_bytes": fast_bytes, "second": args.second,
+        "viewers": viewers or None,
         "console": {"bytes_per_s": sum(n for at, n, _ in console if b0 <= at <= b1) / (b1 - b0),
                     "messages": sum(1 for at, _, _ in console if b0 <= at <= b1),
                     "points": sum(p for at, _, p in console if b0 <= at <= b1)} if console_task else None,
@@ -672,7 +711,10 @@ def serve_and_load(args: argparse.Namespace, mode: str) -> dict[str, Any]:
         profile = f"{args.profile}.{mode}" if args.profile and args.mode == "both" else args.profile
         with log_path.open("wb") as log:
             command = [sys.executable, "-m", "cProfile", "-o", profile, "-m", "server.cli"] if profile else pm1r()
-            server = subprocess.Popen([*command, "serve", "--port", str(port), "--data-dir", str(Path(tmp) / "data")],
+            rerun = ["--rerun", "--rerun-port", str(free_port()), "--rerun-web-port", str(free_port())] \
+                if args.second == "viewers" else []
+            server = subprocess.Popen([*command, "serve", "--port", str(port), "--data-dir", str(Path(tmp) / "data"),
+                                       *rerun],
                                       stdout=log, stderr=subprocess.STDOUT, env=env)
         try:
             deadline = time.time() + 120
@@ -707,7 +749,8 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
     """The figures of one mode beyond the table; whether its targets were met."""
     a, b = report["without_stall"], report["with_stall"]
     mode = report["mode"]
-    second = "the console" if report["second"] == "console" else "the stalled client"
+    second = {"console": "the console", "viewers": "the students' viewers"}.get(report["second"],
+                                                                               "the stalled client")
     print(f"{mode}: {report['runs']} live runs of the demo at realtime_factor {args.rate:g} (a run more: HTTP "
           f"{report['beyond_max_live_runs']}), {args.clients} reading clients each ({', '.join(report['client_kinds'])}"
           f"; credentials: {', '.join(report['credentials'])}), {args.rest_rate:g} REST calls/s ({args.rest_mix}); "
@@ -726,6 +769,14 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
           f"{1e3 / (report['frame_rate'] or 30):.1f} ms); the stalled client could be sent "
           f"{report['stalled_client_bytes']:,} bytes in all (it read none until the end), a reading client "
           f"of the same run {report['fast_bytes']:,} over the same time")
+    if report["viewers"]:
+        v = [x for x in report["viewers"] if "viewer_s" in x]
+        secs = np.asarray([x["viewer_s"] for x in v])
+        print(f"{mode}: {len(v)} of {len(report['viewers'])} students loaded the viewer from /rerun/ "
+              f"({v[0]['viewer_bytes'] / 1e6:.1f} MB each, uncached) in {pct(secs, 50):.1f} s (p50), "
+              f"{secs.max():.1f} s at most; then followed their run's recording: "
+              f"{sum(x.get('followed_bytes', 0) for x in v) / 1e6:.1f} MB in all" if v else
+              f"{mode}: no student loaded the viewer")
     if report["console"] is not None:
         c = report["console"]
         cpu_a, cpu_b = a["cpu"]["server"] + a["cpu"]["workers"], b["cpu"]["server"] + b["cpu"]["workers"]
@@ -763,9 +814,11 @@ def main() -> int:
                          "PATCH per run every 2 s)")
     ap.add_argument("--format", choices=("binary", "json"), default="binary",
                     help="the clients' stream frames (default binary, as the dashboard asks)")
-    ap.add_argument("--second", choices=("stall", "console"), default="stall",
-                    help="what joins in the second window: a client that never reads (stall, the default), or "
-                         "the teacher's console watching the class (console: class mode only)")
+    ap.add_argument("--second", choices=("stall", "console", "viewers"), default="stall",
+                    help="what joins in the second window: a client that never reads (stall, the default), the "
+                         "teacher's console watching the class (console: class mode only), or every student "
+                         "opening their live run in the Rerun viewer served from /rerun/ (viewers: the server "
+                         "runs with --rerun)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE "
                                                       "(FILE.solo and FILE.class with --mode both)")
@@ -783,7 +836,7 @@ def main() -> int:
     modes = MODES if args.mode == "both" else (args.mode,)
     reports = {mode: serve_and_load(args, mode) for mode in modes}
     # one mode: without and with the stalled client; both: each window's solo and class side by side
-    second = "console" if args.second == "console" else "stall"
+    second = args.second
     columns = [(f"{mode}{', stall' if window == 'with_stall' else ''}" if len(modes) > 1 else
                 window.replace("_", " ").replace("stall", second), r[window], r)
                for window in ("without_stall", "with_stall") for mode, r in reports.items()]
