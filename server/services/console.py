@@ -12,10 +12,7 @@ from typing import Any
 
 import sim_core
 from server.access import TEACHER_OWNER, Caller, student_owner
-from server.config import Settings
-from server.errors import Conflict, NotFound
-from server.lessons import Library
-from server.models import (
+from server.class_models import (
     ClassOut,
     ClassPush,
     ClassRuns,
@@ -26,6 +23,9 @@ from server.models import (
     SpotlightIn,
     SpotlightOut,
 )
+from server.config import Settings
+from server.errors import Conflict, NotFound
+from server.lessons import Library
 from server.services import presets
 from server.services.classes import Roster
 from server.services.runs import RunManager

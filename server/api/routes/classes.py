@@ -22,8 +22,7 @@ from server.api.deps import (
     ws_caller,
 )
 from server.api.errors import documented
-from server.errors import Conflict
-from server.models import (
+from server.class_models import (
     ClassCreate,
     ClassOut,
     ClassPush,
@@ -35,6 +34,7 @@ from server.models import (
     SpotlightIn,
     StudentOut,
 )
+from server.errors import Conflict
 from server.services import class_watch, console
 from server.services.classes import Roster
 from server.store import ClassRow, StudentRow
