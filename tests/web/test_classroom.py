@@ -6,13 +6,15 @@ sent back to the join screen with why; a quota refused is said with what to do. 
 from __future__ import annotations
 
 import json
+import re
 import secrets
 from collections.abc import Iterator
 from typing import Any
+from urllib.parse import parse_qs, quote, urlparse
 
 import httpx
 import pytest
-from support import DEADLINE_S, Served, served, wait_for
+from support import DEADLINE_S, Served, free_port, served, wait_for
 from test_accessibility import violations
 from test_dashboard import start
 from test_hardening import WATCH
@@ -25,7 +27,10 @@ SHORT_RUN = "#preset=C1&duration=1&pace=max"  # a run that is over in a moment
 
 @pytest.fixture(scope="module")
 def class_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    srv = served(tmp_path_factory.mktemp("class"), env={"PM1R_TEACHER_TOKEN": TEACHER})
+    """A class-mode server that also runs the bundled Rerun viewer (served from its own address at /rerun/)."""
+    srv = served(tmp_path_factory.mktemp("class"), env={
+        "PM1R_TEACHER_TOKEN": TEACHER, "PM1R_RERUN": "true", "PM1R_RERUN_PORT": str(free_port()),
+        "PM1R_RERUN_WEB_PORT": str(free_port())})
     yield srv
     srv.stop()
 
@@ -123,7 +128,8 @@ def test_a_student_joins_with_the_code_runs_and_finds_the_run_in_the_history(
     assert run["owner"] == f"student:{held['student']['id']}" and run["owner_name"] == "Ana"
     row = page.wait_for_selector(f"#history-list tr[data-run='{run_id}']")
     assert row.query_selector(".owner") is None  # one's own run names no owner
-    page.wait_for_function("() => window.pm1r.phase === 'finished' && window.pm1r.run.length > 100")
+    # (the stream sends what the charts can show: two points a pixel column, about 90 for this 1 s run)
+    page.wait_for_function("() => window.pm1r.phase === 'finished' && window.pm1r.run.length > 50")
     # the token went as a header and a one-time ticket for the stream, never in a URL
     assert any("ticket=" in u for u in watched.urls if u.startswith("ws"))
     assert not [u for u in watched.urls if held["token"] in u or TEACHER in u]
@@ -145,6 +151,33 @@ def test_a_student_joins_with_the_code_runs_and_finds_the_run_in_the_history(
     assert page.get_attribute("#join-code", "aria-invalid") == "true"
     assert page.evaluate("() => window.__violations") == []  # the join screen, the run and the history: CSP-clean
     assert console.errors() == []
+
+
+def test_open_in_rerun_shares_a_students_run_so_the_viewer_can_fetch_it(
+        watched: Watched, class_server: Served, a_class: dict[str, Any]) -> None:
+    """The viewer's own fetch carries no token: a student's "Open in Rerun" makes a share link of their run and
+    opens the viewer (from this server's address) on it; the link fetches the recording without a token."""
+    joined = join(class_server, a_class["code"], "Rosa")
+    watched.remember({"role": "student", "token": joined["token"], "student": joined["student"]})
+    watched.ctx.route(re.compile(r".*\.wasm(\?.*)?$"), lambda route: route.abort())  # (the viewer's compile)
+    page = watched.open(class_server.base + "/" + SHORT_RUN)
+    run_id = start(page)
+    finished(class_server, run_id, joined["token"])
+    recorded = f"{class_server.base}/api/runs/{run_id}/recording.rrd"
+    page.wait_for_function("href => document.querySelector('#btn-rerun').href === href",
+                           arg=class_server.base + "/rerun/?url=" + quote(recorded, safe=""))
+    with page.expect_popup() as popup:
+        page.click("#btn-rerun")
+    viewer = popup.value
+    viewer.wait_for_url(re.compile(r".*/rerun/\?url=.*api%2Fshared%2F.*"))
+    shared = parse_qs(urlparse(viewer.url).query)["url"][0]
+    assert shared.startswith(class_server.base + "/api/shared/") and joined["token"] not in viewer.url
+    got = httpx.get(shared, timeout=30)  # no token: the link is the capability
+    assert got.status_code == 200
+    assert got.content == class_server.http.get(recorded, headers=as_(joined["token"])).content
+    assert [s["run"] for s in class_server.http.get(f"/api/runs/{run_id}/shares",
+                                                    headers=as_(joined["token"])).json()] == [run_id]
+    viewer.close()
 
 
 def test_the_teacher_link_signs_the_teacher_in_and_leaves_the_address(
