@@ -3,6 +3,7 @@
 // switched on or off (hidden from the run on screen, or noted to join at the next start). No DOM.
 
 import { LANES, laneTitle } from './catalog.js';
+import { EVENTS } from './events.js';
 import { RunData } from './frames.js';
 import { drawOptions } from './session.js';
 import { applyOverrides, clone, setPath } from './scenario.js';
@@ -35,7 +36,7 @@ export class Editor {
       laneStore[lane] = clone(scenario.lanes[lane] ?? base.lanes[lane])
         ?? { ...fallback, kp: first.kp ?? fallback.kp, kd: first.kd ?? fallback.kd };
     }
-    this.store.update('preset', { presetName: name, base, scenario, laneStore, demoLanes });
+    this.store.update(EVENTS.preset, { presetName: name, base, scenario, laneStore, demoLanes });
     this.preview();
   }
 
@@ -45,7 +46,7 @@ export class Editor {
     if (this.state.run || !sc) return;
     const placeholder = new RunData({ lanes: Object.keys(sc.lanes ?? {}), duration: sc.duration, ts: sc.ts });
     const { chartOptions, armOptions } = drawOptions(sc, { noiseShowsTrue: false });
-    this.store.update('preview', { placeholder, chartOptions, armOptions: { controllers: armOptions.controllers } });
+    this.store.update(EVENTS.preview, { placeholder, chartOptions, armOptions: { controllers: armOptions.controllers } });
   }
 
   /**
@@ -64,7 +65,7 @@ export class Editor {
       patch = patch && s.run.lanes.includes(lane);
       if (!s.scenario.lanes?.[lane]) {
         if (patch) this.session.queuePatch({ [path]: value });
-        this.store.update('lane-settings', { laneStore }, { path });
+        this.store.update(EVENTS.laneSettings, { laneStore }, { path });
         return;
       }
       fields.laneStore = laneStore;
@@ -72,7 +73,7 @@ export class Editor {
     // The change is queued first: nothing the page does after it (the share link) can keep it from the run.
     if (patch) this.session.queuePatch({ [path]: value });
     fields.scenario = setPath(s.scenario, path, value);
-    this.store.update('scenario', fields, { path, sliding, rebuild: /\.extra$/.test(path) });
+    this.store.update(EVENTS.scenario, fields, { path, sliding, rebuild: /\.extra$/.test(path) });
   }
 
   /**
@@ -99,8 +100,8 @@ export class Editor {
         laneNotes[lane] = `Hidden: the run goes on computing ${name}; Restart (R) runs without it.`;
       }
     }
-    this.store.update('scenario', { scenario }, { path: `lanes.${lane}`, sliding: false, rebuild: false });
-    this.store.update('hidden', { hidden, laneNotes, dirty: true });
+    this.store.update(EVENTS.scenario, { scenario }, { path: `lanes.${lane}`, sliding: false, rebuild: false });
+    this.store.update(EVENTS.hidden, { hidden, laneNotes, dirty: true });
     if (!run) this.preview();
   }
 }

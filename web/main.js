@@ -6,6 +6,7 @@ import { AnalysisPanel } from './analysis.js';
 import { api, ApiError, onTokenRefused, setSolo, token } from './api.js';
 import { forgetCredential, loadCredential, takeTeacherLink } from './classroom.js';
 import { byId as $, listen } from './dom.js';
+import { EVENTS } from './events.js';
 import { DRAWN } from './frames.js';
 import { Editor } from './editor.js';
 import { renderLearn } from './learn.js';
@@ -51,7 +52,7 @@ const session = new Session(store, { api, stream });
 const editor = new Editor(store, session, { api });
 const router = new Router({ onRoute: (route) => routed(route) });
 /** A request failed: said at the control `path` names when `atControl`, else under the run controls. */
-const failed = (error, path = null, atControl = false) => store.emit('problem', { error, path, atControl });
+const failed = (error, path = null, atControl = false) => store.emit(EVENTS.problem, { error, path, atControl });
 
 const layout = document.querySelector('main.layout');
 const scenario = scenarioView.mount(layout, store, { editor, session, onError: (err, path) => failed(err, path, true) });
@@ -72,10 +73,10 @@ const runList = historyView.mount($('history'), store, { session, onError: faile
 const lessons = new Lessons({ root: $('lesson'), button: $('btn-lessons'), loadScenario: (name, o) => editor.loadPreset(name, o),
   getRun: () => store.state.run, getPhase: () => store.state.phase, onError: failed });
 
-store.on(['preset', 'scenario', 'pace'], (_, s) => analysis.update(s.scenario)); // every change of the scenario
-store.on('preset', (_, s) => renderLearn($('learn'), s.presetName));
-store.on('phase', () => lessons.relock());
-store.on('paint', (_, s) => { if (s.run) analysis.setRun(s.run); });
+store.on([EVENTS.preset, EVENTS.scenario, EVENTS.pace], (_, s) => analysis.update(s.scenario)); // every change of the scenario
+store.on(EVENTS.preset, (_, s) => renderLearn($('learn'), s.presetName));
+store.on(EVENTS.phase, () => lessons.relock());
+store.on(EVENTS.paint, (_, s) => { if (s.run) analysis.setRun(s.run); });
 listen($('btn-big'), 'click', () => setBig(!document.documentElement.classList.contains('big')));
 listen($('btn-learn'), 'click', () => {
   const learn = $('learn');
@@ -88,7 +89,7 @@ function setBig(on) {
   document.documentElement.classList.toggle('big', on);
   $('btn-big').setAttribute('aria-pressed', String(on));
   localStorage.setItem('pm1r-big', on ? '1' : '0');
-  store.emit('large-font', { on });
+  store.emit(EVENTS.largeFont, { on });
 }
 
 /**
@@ -104,7 +105,7 @@ async function enter() {
     if (err instanceof ApiError && err.status === 401) return; // the token was refused: the join screen says so
     if (err instanceof ApiError && err.status === 429) { // the back-off: said, with when, and tried again then
       const wait = err.retryAfter ?? 10;
-      store.emit('notice', { text: `${explain(err, { role: held?.role }).text} The page tries again by itself then.` });
+      store.emit(EVENTS.notice, { text: `${explain(err, { role: held?.role }).text} The page tries again by itself then.` });
       setTimeout(enter, wait * 1000);
       document.body.dataset.ready = '1';
       return;
@@ -117,7 +118,7 @@ async function enter() {
     me = { mode: 'solo', role: 'solo', student: null, class: null }; // a server from before classes
   }
   setSolo(me.mode !== 'class');
-  store.update('me', { me });
+  store.update(EVENTS.me, { me });
   if (me.mode === 'class' && me.role !== 'teacher' && me.role !== 'student') {
     if (held) forgetCredential(); // kept, but the server does not know it (any more)
     classroom.showJoin(held ? explain({ status: 401 }, { role: held.role, fresh: classroom.fresh }).text : null);
@@ -134,7 +135,7 @@ onTokenRefused((error) => {
   if (!held) return; // (said already: several requests may come back 401 together)
   forgetCredential();
   session.stream?.close();
-  store.update('me', { me: { ...store.state.me, role: 'anonymous', student: null } });
+  store.update(EVENTS.me, { me: { ...store.state.me, role: 'anonymous', student: null } });
   classroom.showJoin(explain(error, { role: held.role, fresh: classroom.fresh }).text);
 });
 
@@ -142,17 +143,17 @@ onTokenRefused((error) => {
 async function load() {
   try {
     const [presets, health] = await Promise.all([api.presets(), api.health()]);
-    store.update('presets', { presets, limits: health.limits ?? store.state.limits,
+    store.update(EVENTS.presets, { presets, limits: health.limits ?? store.state.limits,
       viewerWeb: webUrl(health.rerun?.web) });
-    store.emit('viewer', { href: health.rerun?.viewer });
+    store.emit(EVENTS.viewer, { href: health.rerun?.viewer });
     const route = parseRoute(location.hash);
     const fallback = presets.find((p) => p.default)?.name ?? presets[0]?.name;
     const name = presets.some((p) => p.name === route.share.preset) ? route.share.preset : fallback;
-    store.update('pace', { pace: paceOf(route.share.pace ?? store.state.pace) });
+    store.update(EVENTS.pace, { pace: paceOf(route.share.pace ?? store.state.pace) });
     const lessonId = lessonFromUrl(location.href) ?? (route.view === 'lessons' ? route.id : null);
     if (!(lessonId && await lessons.start(lessonId))) await editor.loadPreset(name, route.share.overrides);
     if (route.view === 'analysis') $('analysis').scrollIntoView({ block: 'start' });
-    store.emit('banner', { text: null });
+    store.emit(EVENTS.banner, { text: null });
   } catch (err) {
     failed(err);
   }
@@ -169,7 +170,7 @@ async function routed(route) {
   const s = store.state;
   if (store.live || !s.presets.length || lessons.lesson) return; // a lesson keeps its own scenario
   if (location.hash === share.current()) return;
-  if (route.share.pace) store.update('pace', { pace: paceOf(route.share.pace) });
+  if (route.share.pace) store.update(EVENTS.pace, { pace: paceOf(route.share.pace) });
   try {
     await editor.loadPreset(route.share.preset ?? s.presetName, route.share.overrides);
   } catch (err) {
@@ -180,7 +181,7 @@ async function routed(route) {
 /** Draw what changed since the last frame: the charts, the arms, the tables, the status line. */
 function paint() {
   if (store.state.dirty) {
-    store.update('paint', { dirty: false });
+    store.update(EVENTS.paint, { dirty: false });
   }
   requestAnimationFrame(paint);
 }

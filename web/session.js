@@ -7,6 +7,7 @@
 
 import { ApiError } from './api.js';
 import { RUN_BAD, RUN_FINISHED } from './catalog.js';
+import { EVENTS, STREAM } from './events.js';
 import { RunData } from './frames.js';
 import { fmt } from './plot.js';
 import { clone, diffOverrides } from './scenario.js';
@@ -66,7 +67,7 @@ export class Session {
     this.backCallers = []; // what to do once it answers again
     this.checking = null; // the run being asked for after its stream dropped
     this.resumes = 0;
-    store.on('server-lost', () => this.watchServer());
+    store.on(EVENTS.serverLost, () => this.watchServer());
   }
 
   get state() {
@@ -74,16 +75,16 @@ export class Session {
   }
 
   setPhase(phase) {
-    this.store.update('phase', { phase });
+    this.store.update(EVENTS.phase, { phase });
   }
 
   /** Something to say about a request that failed: `path` names the control it is about, if any. */
   failed(error, path = null) {
-    this.store.emit('problem', { error, path });
+    this.store.emit(EVENTS.problem, { error, path });
   }
 
   notice(text, soft = false) {
-    this.store.emit('notice', { text, soft });
+    this.store.emit(EVENTS.notice, { text, soft });
   }
 
   paceValue(pace = this.state.pace) {
@@ -95,7 +96,7 @@ export class Session {
   async start() {
     const s = this.state;
     if (s.phase === 'starting' || live(s.phase) || !s.base) return;
-    this.store.emit('clear-errors');
+    this.store.emit(EVENTS.clearErrors);
     if (!Object.keys(s.scenario.lanes ?? {}).length) {
       this.failed(new Error('Switch on at least one controller: a run needs a lane.'), 'lanes');
       return;
@@ -119,7 +120,7 @@ export class Session {
       return;
     }
     const sc = run.scenario;
-    if (run.links?.viewer) this.store.emit('viewer', { href: run.links.viewer });
+    if (run.links?.viewer) this.store.emit(EVENTS.viewer, { href: run.links.viewer });
     const data = new RunData({ id: run.id, lanes: Object.keys(sc.lanes), status: run.status, duration: sc.duration, ts: sc.ts });
     this.show(data, null, sc, run.links ?? null, null);
     this.openStream(run.id, everyFor(sc.duration, sc.ts));
@@ -135,7 +136,7 @@ export class Session {
   /** Put a run (and one to compare) on screen, drawn with the options of scenario `sc`. */
   show(run, compare, sc, links, viewing) {
     const { chartOptions, armOptions } = drawOptions(sc);
-    this.store.update('run', { run, compare, chartOptions, armOptions, links, viewing, hidden: new Set(), laneNotes: {},
+    this.store.update(EVENTS.run, { run, compare, chartOptions, armOptions, links, viewing, hidden: new Set(), laneNotes: {},
       cursorIdx: null, dirty: true });
   }
 
@@ -147,19 +148,19 @@ export class Session {
       // the server may know it started before the stream's first samples say so
       if (shown.status === 'queued' && ['running', 'paused'].includes(answer.status)) shown.status = answer.status;
       const waiting = answer.status === 'queued' && answer.waiting ? { ...answer.waiting, at: this.now() } : null;
-      this.store.update('waiting', { waiting });
+      this.store.update(EVENTS.waiting, { waiting });
       return answer.status === 'queued';
     };
     const poll = async () => {
       if (this.state.run !== shown || shown.status !== 'queued') {
-        this.store.update('waiting', { waiting: null });
+        this.store.update(EVENTS.waiting, { waiting: null });
         return;
       }
       let again = true;
       try {
         again = told(await this.api.run(shown.id));
       } catch {
-        this.store.update('waiting', {}); // the server did not answer: the same reason, counting on
+        this.store.update(EVENTS.waiting, {}); // the server did not answer: the same reason, counting on
       }
       if (again) this.waitTimer = this.timers.setTimeout(poll, WAIT_POLL_MS);
     };
@@ -175,15 +176,15 @@ export class Session {
         run.apply(frame);
         // Pause and resume are this page's own actions (a chunk already on its way may still say 'running').
         if (frame.type === 'end') this.ended();
-        this.store.update('frame', { dirty: true });
+        this.store.update(EVENTS.frame, { dirty: true });
       },
       onState: (state, detail) => {
-        if (state === 'open') this.store.emit('banner', { text: null });
-        else if (state === 'reconnecting') {
-          this.store.emit('banner', { text: `The connection to the server was lost. Reconnecting in ${detail} s; `
+        if (state === STREAM.open) this.store.emit(EVENTS.banner, { text: null });
+        else if (state === STREAM.reconnecting) {
+          this.store.emit(EVENTS.banner, { text: `The connection to the server was lost. Reconnecting in ${detail} s; `
             + 'the charts resume where the run is.' });
           if (this.watchTimer === null) this.checkRun(id, every);
-        } else if (state === 'refused') this.checkRun(id, every, detail);
+        } else if (state === STREAM.refused) this.checkRun(id, every, detail);
       },
     });
     this.stream.open();
@@ -219,9 +220,9 @@ export class Session {
     if (RUN_FINISHED.has(answer.status)) {
       this.stream?.close();
       this.stream = null;
-      this.store.emit('banner', { text: null });
+      this.store.emit(EVENTS.banner, { text: null });
       shown.apply(endOf(answer));
-      this.store.update('frame', { dirty: true });
+      this.store.update(EVENTS.frame, { dirty: true });
       this.ended();
     } else if (refused === null) {
       this.stream?.reconnectNow?.(); // it goes on: its stream need not wait out its back-off
@@ -242,17 +243,17 @@ export class Session {
     this.stream = null;
     run.status = 'gone';
     run.message = 'the server no longer has this run';
-    this.store.emit('banner', { text: null });
+    this.store.emit(EVENTS.banner, { text: null });
     this.setPhase('finished');
     this.notice(`Run ${run.id.slice(0, 6)} is gone: the server no longer has it. Start a new one.`);
-    this.store.emit('ended', { run });
+    this.store.emit(EVENTS.ended, { run });
   }
 
   /** The run's stream cannot be had: the page stops following it, and is free for another. */
   lost(run, text) {
     this.stream?.close();
     this.stream = null;
-    this.store.emit('banner', { text: null });
+    this.store.emit(EVENTS.banner, { text: null });
     this.setPhase('finished');
     this.notice(text);
   }
@@ -277,7 +278,7 @@ export class Session {
       this.watchTries = 0;
       const callers = this.backCallers;
       this.backCallers = [];
-      this.store.emit('server-back');
+      this.store.emit(EVENTS.serverBack);
       // a run asked for first: its stream reconnects once it is known to go on (a finished one is shown as it is)
       if (callers.length) callers.forEach((fn) => fn());
       else this.stream?.reconnectNow?.();
@@ -291,7 +292,7 @@ export class Session {
     const bad = RUN_BAD.has(run.status);
     const msg = run.message || (run.status === 'stopped' ? `Stopped at t = ${fmt(run.tReached, 3)} s.` : '');
     if (bad || msg) this.notice(`Run ${run.status}${msg ? `: ${msg}` : ''}`, !bad);
-    this.store.emit('ended', { run });
+    this.store.emit(EVENTS.ended, { run });
     this.linkRecording(run);
   }
 
@@ -302,7 +303,7 @@ export class Session {
   linkRecording(run, tries = 0) {
     this.api.run(run.id).then((done) => {
       if (this.state.run !== run) return;
-      this.store.update('links', { links: done.links ?? null });
+      this.store.update(EVENTS.links, { links: done.links ?? null });
       if (!done.links?.recording && tries < 8) {
         this.timers.setTimeout(() => this.linkRecording(run, tries + 1), Math.min(250 * 2 ** tries, 2000));
       }
@@ -338,7 +339,7 @@ export class Session {
       if (answer?.duration) run.duration = answer.duration;
       if (answer?.event) {
         run.addEvents([answer.event]);
-        this.store.update('frame', { dirty: true });
+        this.store.update(EVENTS.frame, { dirty: true });
       }
     } catch (err) {
       const paths = Object.keys(rest);
@@ -356,7 +357,7 @@ export class Session {
 
   /** The pace changed on the page: the live run takes it too. */
   pace(pace) {
-    this.store.update('pace', { pace });
+    this.store.update(EVENTS.pace, { pace });
     if (live(this.state.phase)) this.queuePatch({ realtime_factor: this.paceValue() });
   }
 
@@ -421,7 +422,7 @@ export class Session {
       this.show(data, null, run.scenario, run.links ?? null,
         `Viewing run ${run.name} (${id.slice(0, 6)}), ${run.status}, from ${when}.`);
       this.setPhase('finished');
-      this.store.emit('opened', { open: id, overlay: null });
+      this.store.emit(EVENTS.opened, { open: id, overlay: null });
     } catch (err) {
       this.failed(err);
     }
@@ -437,9 +438,9 @@ export class Session {
     if (id === run.id) return;
     try {
       const { data } = await this.loadFinished(id);
-      this.store.update('run', { compare: data, viewing: `Comparing A = ${run.id.slice(0, 6)} (solid) with B = ${id.slice(0, 6)} (dashed).`,
+      this.store.update(EVENTS.run, { compare: data, viewing: `Comparing A = ${run.id.slice(0, 6)} (solid) with B = ${id.slice(0, 6)} (dashed).`,
         dirty: true });
-      this.store.emit('opened', { open: run.id, overlay: id });
+      this.store.emit(EVENTS.opened, { open: run.id, overlay: id });
     } catch (err) {
       this.failed(err);
     }

@@ -1,6 +1,7 @@
 // The stream of one run (WS /api/runs/{id}/stream): decoded frames to `onFrame`, and a connection that comes back
 // by itself. A reconnect asks for the history again, so the charts are whole after it.
 
+import { STREAM } from './events.js';
 import { decodeChunk } from './frames.js';
 
 /** ws:// or wss:// URL of a run's stream, from the page's location. */
@@ -52,14 +53,14 @@ export class RunStream {
       if (!this.closed && this.asked === asked) this.connect(url);
     }, (err) => {
       if (this.closed || this.asked !== asked) return;
-      if (err?.status) this.onState('refused', err.detail ?? err.message);
+      if (err?.status) this.onState(STREAM.refused, err.detail ?? err.message);
       else this.retry();
     });
   }
 
   retry() {
     const delay = Math.min(5, 0.5 * 2 ** this.tries++);
-    this.onState('reconnecting', delay);
+    this.onState(STREAM.reconnecting, delay);
     this.timer = setTimeout(() => { this.timer = null; this.open(); }, delay * 1000);
   }
 
@@ -78,7 +79,7 @@ export class RunStream {
     this.ws = ws;
     ws.onopen = () => {
       this.tries = 0;
-      this.onState('open');
+      this.onState(STREAM.open);
     };
     let hello = null; // a reduced chunk's lanes and signals are its stream's hello's
     ws.onmessage = (msg) => {
@@ -93,9 +94,9 @@ export class RunStream {
       if (this.ws !== ws) return;
       this.ws = null;
       if (this.closed || this.ended) {
-        this.onState('closed');
+        this.onState(STREAM.closed);
       } else if (ev.code === 1008) {
-        this.onState('refused', ev.reason || 'the server refused the stream');
+        this.onState(STREAM.refused, ev.reason || 'the server refused the stream');
       } else {
         this.retry();
       }

@@ -1,5 +1,8 @@
 // The dashboard's state in one object, every field declared here, and an EventTarget that names each update: a
-// view listens to the names it draws ('phase', 'run', 'frame', ...) and nothing else. No DOM: the node tests use it.
+// view listens to the names it draws (events.js's EVENTS.phase, .run, .frame, ...) and nothing else. No DOM: the
+// node tests use it.
+
+import { EVENTS } from './events.js';
 
 /** Every field the dashboard keeps, with its value before anything is loaded. */
 export function initialState() {
@@ -33,9 +36,17 @@ export function initialState() {
 export const live = (phase) => phase === 'running' || phase === 'paused';
 
 export class Store extends EventTarget {
-  constructor(state = initialState()) {
+  /** `state`: every field, declared; `names`: the event names it knows (a frozen table such as events.js's). */
+  constructor(state = initialState(), names = EVENTS) {
     super();
     this.state = state;
+    this.names = new Set(Object.values(names));
+  }
+
+  /** `name` itself, or an error naming it when it is not declared. */
+  known(name) {
+    if (!this.names.has(name)) throw new Error(`store: no event ${JSON.stringify(name)} (declare it in events.js)`);
+    return name;
   }
 
   /**
@@ -43,6 +54,7 @@ export class Store extends EventTarget {
    * `about` (what the change was: a path, ...) as the event's detail.
    */
   update(name, fields = {}, about = {}) {
+    this.known(name);
     for (const key of Object.keys(fields)) {
       if (!(key in this.state)) throw new Error(`store: no field ${key} (declare it in initialState)`);
     }
@@ -52,12 +64,13 @@ export class Store extends EventTarget {
 
   /** Tell the listeners of `name`, with `detail`, without changing the state (errors, notices). */
   emit(name, detail = {}) {
+    this.known(name);
     this.dispatchEvent(new CustomEvent(name, { detail }));
   }
 
   /** Call `fn(detail, state)` on every update named `name` (or any of `names`); returns the unsubscribe. */
   on(names, fn) {
-    const list = [names].flat();
+    const list = [names].flat().map((name) => this.known(name));
     const handler = (event) => fn(event.detail, this.state, event.type);
     for (const name of list) this.addEventListener(name, handler);
     return () => { for (const name of list) this.removeEventListener(name, handler); };

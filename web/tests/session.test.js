@@ -93,8 +93,13 @@ test('the store refuses a field it does not declare and names every update', () 
   off();
   store.update('phase', { phase: 'idle' });
   assert.deepEqual(seen, [['phase', { phase: 'running' }, 'running'], ['run', { run: null, why: 'test' }, 'running']]);
-  assert.throws(() => store.update('x', { grown: 1 }), /no field grown/);
+  assert.throws(() => store.update('phase', { grown: 1 }), /no field grown/);
   assert.equal('grown' in store.state, false);
+  // an event name not declared in events.js is refused too, whether updated, told or listened for
+  assert.throws(() => store.update('phaze', { phase: 'idle' }), /no event "phaze" \(declare it in events.js\)/);
+  assert.throws(() => store.emit('server-gone'), /no event "server-gone"/);
+  assert.throws(() => store.on(['phase', 'frames'], () => {}), /no event "frames"/);
+  assert.equal(store.state.phase, 'idle');
 });
 
 test('a start sends the preset and the overrides, opens the stream and draws the frames it gets', async () => {

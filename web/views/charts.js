@@ -4,6 +4,7 @@
 import { api } from '../api.js';
 import { Charts } from '../charts.js';
 import { byId, el, listen } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { loadUPlot } from '../plot.js';
 
 /**
@@ -22,14 +23,14 @@ export async function mount(root, store, { onView = () => {} } = {}) {
     return { charts: null, destroy() {} };
   }
   const charts = new Charts(box, uPlot, {
-    onCursor: (idx) => store.update('cursor', { cursorIdx: idx }),
+    onCursor: (idx) => store.update(EVENTS.cursor, { cursorIdx: idx }),
     onZoom: () => { $('follow').checked = false; },
     onExact: async (run, t0, t1) => {
       try {
         const table = await api.signals(run.id, { t0, t1, lanes: run.lanes.join(',') });
         if (store.state.run !== run) return;
         run.setExact(table);
-        store.update('frame', { dirty: true });
+        store.update(EVENTS.frame, { dirty: true });
       } catch {
         charts.asked = null; // the columns stay drawn; the next redraw asks again
       }
@@ -52,24 +53,24 @@ export async function mount(root, store, { onView = () => {} } = {}) {
   }
 
   const offs = [
-    store.on(['run', 'preview'], draw),
-    store.on('hidden', (_, s) => { if (s.run) charts.setHidden(s.hidden); }),
-    store.on('paint', () => charts.update()),
-    store.on('large-font', () => setTimeout(() => charts.rebuild(), 0)),
+    store.on([EVENTS.run, EVENTS.preview], draw),
+    store.on(EVENTS.hidden, (_, s) => { if (s.run) charts.setHidden(s.hidden); }),
+    store.on(EVENTS.paint, () => charts.update()),
+    store.on(EVENTS.largeFont, () => setTimeout(() => charts.rebuild(), 0)),
     listen($('window-s'), 'change', (e) => {
       charts.window = Math.max(0.5, Number(e.target.value) || 10);
       charts.checkView();
-      store.update('frame', { dirty: true });
+      store.update(EVENTS.frame, { dirty: true });
     }),
     listen($('follow'), 'change', (e) => {
       charts.follow = e.target.checked;
       if (e.target.checked) charts.userZoom = false;
-      store.update('frame', { dirty: true });
+      store.update(EVENTS.frame, { dirty: true });
     }),
     listen(byId('btn-png'), 'click', png),
   ];
   draw();
-  store.update('frame', { dirty: true });
+  store.update(EVENTS.frame, { dirty: true });
   return {
     charts,
     destroy() {

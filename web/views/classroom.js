@@ -5,6 +5,7 @@ import { ApiError } from '../api.js';
 import { displayName, forgetCredential, normalizeCode, normalizeName, saveCredential } from '../classroom.js';
 import { listen, setText } from '../dom.js';
 import { carryToken } from '../downloads.js';
+import { EVENTS } from '../events.js';
 import { explainJoin, joinField } from '../refusals.js';
 
 /**
@@ -21,7 +22,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
   const status = $('join-status');
   const teacher = $('teacher-token');
   const parts = [root.querySelector('main.layout'), root.querySelector('.run-controls'), root.querySelector('.top-tools')];
-  const say = (text, soft = false) => store.emit('notice', { text, soft });
+  const say = (text, soft = false) => store.emit(EVENTS.notice, { text, soft });
   let fresh = false; // a token typed just now, not yet taken by the server
 
   /** The join screen instead of the dashboard; `reason`: why (said in the page's alert region). */
@@ -32,7 +33,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     root.querySelector('header.top').classList.remove('signed-in');
     join.hidden = false;
     if (reason) say(reason);
-    else store.emit('clear-errors');
+    else store.emit(EVENTS.clearErrors);
     setText(status, '');
     button.disabled = false;
     code.focus();
@@ -66,7 +67,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     const n = normalizeName(name.value);
     if (n.error) { invalid(name, n.error); return; }
     code.value = c.code;
-    store.emit('clear-errors');
+    store.emit(EVENTS.clearErrors);
     button.disabled = true;
     setText(status, `Joining class ${c.code}…`);
     try {
@@ -76,7 +77,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
       button.disabled = false;
       setText(status, '');
       if (err instanceof ApiError) invalid(joinField(err.detail) === 'name' ? name : code, explainJoin(err));
-      else store.emit('problem', { error: err, atControl: false });
+      else store.emit(EVENTS.problem, { error: err, atControl: false });
       return;
     }
     setText(status, `Joined as ${n.name}: loading the dashboard…`);
@@ -108,7 +109,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     listen($('teacher-form'), 'submit', onTeacher),
     listen($('btn-leave'), 'click', onLeave),
     // a download carries the token (a link alone cannot): the file is fetched with it, then saved
-    carryToken(root, { say: (text) => say(text, true), onError: (error) => store.emit('problem', { error, atControl: false }) }),
+    carryToken(root, { say: (text) => say(text, true), onError: (error) => store.emit(EVENTS.problem, { error, atControl: false }) }),
   ];
   return { showJoin, showDashboard, get fresh() { return fresh; }, destroy: () => offs.forEach((off) => off()) };
 }

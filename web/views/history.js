@@ -2,6 +2,7 @@
 // one overlaid marked; Open and Overlay go to the session.
 
 import { listen } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { History } from '../history.js';
 
 /** `root`: the history card (#history-list, #btn-history); `session`: the Session; `onError(err)`. */
@@ -9,8 +10,8 @@ export function mount(root, store, { session, onError }) {
   const history = new History(root.querySelector('#history-list'), {
     onOpen: (id) => session.open(id), onOverlay: (id) => session.overlay(id), onError, me: () => store.state.me });
   const offs = [
-    store.on('ended', ({ run }) => history.refresh(run.id)),
-    store.on('opened', ({ open, overlay }) => history.mark(open, overlay)),
+    store.on(EVENTS.ended, ({ run }) => history.refresh(run.id)),
+    store.on(EVENTS.opened, ({ open, overlay }) => history.mark(open, overlay)),
     listen(root.querySelector('#btn-history'), 'click', () => history.refresh()),
   ];
   return { refresh: () => history.refresh(), destroy: () => offs.forEach((off) => off()) };

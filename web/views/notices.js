@@ -3,6 +3,7 @@
 // mode a refusal (401, 403, 429) with what to do about it (refusals.js).
 
 import { ApiError, NetworkError } from '../api.js';
+import { EVENTS } from '../events.js';
 import { explain } from '../refusals.js';
 import { errorField } from '../scenario.js';
 
@@ -29,7 +30,7 @@ export function mount(root, store, { showError, onBack }) {
   function problem({ error, path = null, atControl = true }) {
     if (error instanceof NetworkError) {
       banner('The server does not answer. Is pm1r serve running? Retrying…');
-      store.emit('server-lost'); // (the session watches the server until it is back)
+      store.emit(EVENTS.serverLost); // (the session watches the server until it is back)
       return;
     }
     const refused = error instanceof ApiError ? explain(error, { role: store.state.me?.role }) : null;
@@ -48,12 +49,12 @@ export function mount(root, store, { showError, onBack }) {
   }
 
   const offs = [
-    store.on('problem', problem),
-    store.on('notice', ({ text, soft }) => runError(text, soft)),
-    store.on('banner', ({ text }) => banner(text)),
-    store.on('server-back', () => { banner(null); onBack(); }),
-    store.on('clear-errors', () => { $('run-error').hidden = true; }),
-    store.on('opened', ({ overlay }) => { if (!overlay) $('run-error').hidden = true; }),
+    store.on(EVENTS.problem, problem),
+    store.on(EVENTS.notice, ({ text, soft }) => runError(text, soft)),
+    store.on(EVENTS.banner, ({ text }) => banner(text)),
+    store.on(EVENTS.serverBack, () => { banner(null); onBack(); }),
+    store.on(EVENTS.clearErrors, () => { $('run-error').hidden = true; }),
+    store.on(EVENTS.opened, ({ overlay }) => { if (!overlay) $('run-error').hidden = true; }),
   ];
   return { destroy: () => offs.forEach((off) => off()) };
 }

@@ -3,6 +3,7 @@
 
 import { api } from '../api.js';
 import { el, setText } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { eventLabel } from '../frames.js';
 import { MetricsTable, summaryLine } from '../metrics.js';
 
@@ -90,9 +91,9 @@ export function mount(root, store) {
   }
 
   const offs = [
-    store.on('paint', paint),
-    store.on(['run', 'links', 'phase'], files),
-    store.on('viewer', ({ href }) => viewer(href)),
+    store.on(EVENTS.paint, paint),
+    store.on([EVENTS.run, EVENTS.links, EVENTS.phase], files),
+    store.on(EVENTS.viewer, ({ href }) => viewer(href)),
   ];
   table.show([]);
   return { destroy: () => offs.forEach((off) => off()) };

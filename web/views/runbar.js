@@ -2,6 +2,7 @@
 // as the run goes; its live region (for screen readers) speaks only when the status changes.
 
 import { el, listen, setText } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { fmt } from '../plot.js';
 import { live } from '../store.js';
 
@@ -82,8 +83,8 @@ export function mount(root, store, { session }) {
     listen(pause, 'click', () => session.pauseOrResume()),
     listen(stop, 'click', () => session.stop()),
     listen(restart, 'click', () => session.restart()),
-    store.on(['phase', 'run'], buttons),
-    store.on(['waiting', 'paint'], line),
+    store.on([EVENTS.phase, EVENTS.run], buttons),
+    store.on([EVENTS.waiting, EVENTS.paint], line),
   ];
   buttons();
   return { destroy: () => offs.forEach((off) => off()) };

@@ -5,6 +5,7 @@
 import { LANES, laneTitle } from '../catalog.js';
 import { Controls } from '../controls.js';
 import { el, listen } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { presetNote } from '../learn.js';
 import { fmt } from '../plot.js';
 import { live } from '../store.js';
@@ -66,15 +67,15 @@ export function mount(root, store, { editor, session, onError }) {
   }
 
   const offs = [
-    store.on('presets', presets),
-    store.on('preset', preset),
-    store.on('scenario', edited),
-    store.on('lane-settings', ({ path }) => controls.clearError(path)),
-    store.on('pace', (_, s) => { $('pace').value = s.pace; }),
-    store.on('phase', (_, s) => controls.setRunning(['running', 'paused', 'starting'].includes(s.phase))),
-    store.on(['run', 'hidden', 'phase'], lanes),
-    store.on('paint', (_, s) => { if (s.run && !s.run.finished) lanes(_, s); }),
-    store.on('clear-errors', () => controls.clearErrors()),
+    store.on(EVENTS.presets, presets),
+    store.on(EVENTS.preset, preset),
+    store.on(EVENTS.scenario, edited),
+    store.on(EVENTS.laneSettings, ({ path }) => controls.clearError(path)),
+    store.on(EVENTS.pace, (_, s) => { $('pace').value = s.pace; }),
+    store.on(EVENTS.phase, (_, s) => controls.setRunning(['running', 'paused', 'starting'].includes(s.phase))),
+    store.on([EVENTS.run, EVENTS.hidden, EVENTS.phase], lanes),
+    store.on(EVENTS.paint, (_, s) => { if (s.run && !s.run.finished) lanes(_, s); }),
+    store.on(EVENTS.clearErrors, () => controls.clearErrors()),
     listen($('preset'), 'change', async (e) => {
       try { await editor.loadPreset(e.target.value); } catch (err) { onError(err, 'preset'); }
     }),

@@ -2,6 +2,7 @@
 // or a key held on a slider writes at most once a second, and its last value lands), and the Share button copies it.
 
 import { listen } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { diffOverrides } from '../scenario.js';
 
 /** `root`: the page (#btn-share, #share-box, #share-url, #share-note); `router`: the Router. */
@@ -30,7 +31,7 @@ export function mount(root, store, { router }) {
   }
 
   const offs = [
-    store.on(['preset', 'scenario', 'pace'], follow),
+    store.on([EVENTS.preset, EVENTS.scenario, EVENTS.pace], follow),
     listen($('btn-share'), 'click', share),
   ];
   return {
