@@ -55,7 +55,16 @@ export class Charts {
     this.userZoom = false;
     this.hidden = new Set();
     this.options = { uMax: 12, showTrue: false, controllers: {} };
-    new ResizeObserver(() => this.resize()).observe(root);
+    this.resizer = new ResizeObserver(() => this.resize());
+    this.resizer.observe(root);
+  }
+
+  /** Take the charts away: the plots destroyed (uPlot's window listeners with them), the size no longer watched. */
+  destroy() {
+    this.resizer.disconnect();
+    for (const p of this.plots) p.plot.destroy();
+    this.plots = [];
+    this.root.replaceChildren();
   }
 
   /**

@@ -42,6 +42,15 @@ export class Controls {
     this.buildLanes();
   }
 
+  /** Take away every control this made (their listeners go with them). */
+  destroy() {
+    for (const section of Object.keys(SCENARIO_FIELDS)) this.$(`${section}-fields`)?.replaceChildren();
+    for (const section of Object.keys(TERM_KEYS)) this.$(`${section}-fields`)?.replaceChildren();
+    this.$('disturbance-switch')?.replaceChildren();
+    this.$('lane-cards')?.replaceChildren();
+    this.fields.clear();
+  }
+
   buildSwitch() {
     const root = this.$('disturbance-switch');
     const input = el('input', { type: 'checkbox', id: 'dist-switch', role: 'switch', 'aria-describedby': 'dist-switch-help' });

@@ -20,6 +20,7 @@ export const EVENTS = Object.freeze({
   frame: 'frame', // new samples: something waits to be drawn
   paint: 'paint', // the animation frame that draws what waits
   cursor: 'cursor', // the sample under the charts' cursor
+  joining: 'joining', // the join screen shown instead of the dashboard (class mode, not signed in), or hidden
   // notices
   problem: 'problem', // a request failed (detail: error, path, atControl)
   notice: 'notice', // a line under the run controls (detail: text, soft)
@@ -31,6 +32,7 @@ export const EVENTS = Object.freeze({
   serverLost: 'server-lost', // a request found no server: the session watches it
   serverBack: 'server-back', // it answers again
   largeFont: 'large-font', // the large-font mode switched (detail: on)
+  reveal: 'reveal', // a control needs the student (turned invalid, pointed at): its panel comes forward (detail: node)
 });
 
 /** The sweep page's store (sweep/store.js). */

@@ -1,10 +1,11 @@
 // The dashboard's composition root: it makes the store, the session (runs), the editor (the scenario) and the
-// router (the address), mounts the views on their parts of index.html, loads the presets, and paints what changed
-// once an animation frame. The parts do the work; this file only joins them.
+// router (the address), shows the screen of the address (screens.js: the dashboard's views, dashboard.js), loads
+// the presets, and paints what changed once an animation frame. The parts do the work; this file only joins them.
 
 import { AnalysisPanel } from './analysis.js';
 import { api, ApiError, onTokenRefused, setSolo, token } from './api.js';
 import { forgetCredential, loadCredential, takeTeacherLink } from './classroom.js';
+import { mountDashboard } from './dashboard.js';
 import { byId as $, listen } from './dom.js';
 import { EVENTS } from './events.js';
 import { DRAWN } from './frames.js';
@@ -13,24 +14,14 @@ import { renderLearn } from './learn.js';
 import { lessonFromUrl, Lessons } from './lessons.js';
 import { explain } from './refusals.js';
 import { parseRoute, Router } from './router.js';
+import { Screens } from './screens.js';
 import { getPath } from './scenario.js';
 import { Session } from './session.js';
 import { RunStream, streamUrl } from './socket.js';
 import { Store } from './store.js';
 import { expose } from './testapi.js';
-import * as armsView from './views/arms.js';
-import * as chartsView from './views/charts.js';
-import * as classroomView from './views/classroom.js';
-import * as historyView from './views/history.js';
-import * as keysView from './views/keys.js';
-import * as noticesView from './views/notices.js';
-import * as panelsView from './views/panels.js';
-import * as resultsView from './views/results.js';
 import { webUrl } from './views/results.js';
-import * as runbarView from './views/runbar.js';
-import * as scenarioView from './views/scenario.js';
 import { paceOf } from './views/scenario.js';
-import * as shareView from './views/share.js';
 
 // the teacher's link (#teacher=<token>) is kept as the teacher's credential and taken out of the address at once,
 // before the router or anything else reads it
@@ -54,22 +45,23 @@ const router = new Router({ onRoute: (route) => routed(route) });
 /** A request failed: said at the control `path` names when `atControl`, else under the run controls. */
 const failed = (error, path = null, atControl = false) => store.emit(EVENTS.problem, { error, path, atControl });
 
-const layout = document.querySelector('main.layout');
-const scenario = scenarioView.mount(layout, store, { editor, session, onError: (err, path) => failed(err, path, true) });
-runbarView.mount(document.querySelector('.run-controls'), store, { session });
-panelsView.mount(document, store);
-armsView.mount($('arms'), store);
-resultsView.mount(document.body, store);
-noticesView.mount(document.body, store, { showError: scenario.showError, health: api.health,
-  onBack: () => (store.state.base ? runList.refresh() : enter()) });
-const classroom = classroomView.mount(document, store, { api, session, onSignedIn: () => enter() });
-const share = shareView.mount(document, store, { router });
-keysView.mount(document, store, { session, toggleBig: () => setBig(!document.documentElement.classList.contains('big')) });
-const charts = chartsView.mount(document.querySelector('.charts-card'), store,
-  { onView: () => session.stream?.reopen?.() });
+// the screens of the address (#/live, #/analysis and #/lessons/ID are the dashboard's; #/sweeps is another page):
+// showing one destroys the views of the one before
+const screens = new Screens({
+  dashboard: () => mountDashboard(document, store, { api, session, editor, router, failed,
+    onBack: () => (store.state.base ? runList.refresh() : enter()), onSignedIn: () => enter(),
+    toggleBig: () => setBig(!document.documentElement.classList.contains('big')),
+    onView: () => session.stream?.reopen?.() }),
+});
+const { scenario, classroom, share, history: runList, charts } = screens.show('dashboard').views;
+// a lesson's control chip points at a control: its panel comes forward (captured: before the chip's own handler
+// scrolls to the control and focuses it)
+listen(document, 'click', (e) => {
+  const chip = e.target instanceof Element ? e.target.closest('.lesson-chip.control') : null;
+  if (chip) store.emit(EVENTS.reveal, { node: scenario.fieldOf(chip.dataset.path) });
+}, true);
 
 const analysis = new AnalysisPanel($('analysis'));
-const runList = historyView.mount($('history'), store, { session, onError: failed });
 const lessons = new Lessons({ root: $('lesson'), button: $('btn-lessons'), loadScenario: (name, o) => editor.loadPreset(name, o),
   getRun: () => store.state.run, getPhase: () => store.state.phase, onError: failed });
 

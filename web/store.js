@@ -29,6 +29,7 @@ export function initialState() {
     viewerWeb: null, // that viewer's page, without a recording named (health.rerun.web)
     viewing: null, // the line above the charts about a run opened from the history, or null
     cursorIdx: null, // the sample under the charts' cursor
+    joining: false, // the join screen is shown instead of the dashboard (class mode, not signed in)
     dirty: false, // something waits to be drawn at the next animation frame
   };
 }

@@ -52,11 +52,15 @@ export async function mount(root, store, { onView = () => {} } = {}) {
     setTimeout(() => URL.revokeObjectURL(a.href), 1000);
   }
 
+  let rebuild = null;
   const offs = [
     store.on([EVENTS.run, EVENTS.preview], draw),
     store.on(EVENTS.hidden, (_, s) => { if (s.run) charts.setHidden(s.hidden); }),
     store.on(EVENTS.paint, () => charts.update()),
-    store.on(EVENTS.largeFont, () => setTimeout(() => charts.rebuild(), 0)),
+    store.on(EVENTS.largeFont, () => {
+      clearTimeout(rebuild);
+      rebuild = setTimeout(() => charts.rebuild(), 0); // (once the page has its new font size)
+    }),
     listen($('window-s'), 'change', (e) => {
       charts.window = Math.max(0.5, Number(e.target.value) || 10);
       charts.checkView();
@@ -75,8 +79,8 @@ export async function mount(root, store, { onView = () => {} } = {}) {
     charts,
     destroy() {
       offs.forEach((off) => off());
-      for (const p of charts.plots) p.plot.destroy();
-      charts.plots = [];
+      clearTimeout(rebuild);
+      charts.destroy();
     },
   };
 }

@@ -32,6 +32,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
     $('who').hidden = true;
     root.querySelector('header.top').classList.remove('signed-in');
     join.hidden = false;
+    store.update(EVENTS.joining, { joining: true });
     if (reason) say(reason);
     else store.emit(EVENTS.clearErrors);
     setText(status, '');
@@ -43,6 +44,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
   function showDashboard(me) {
     fresh = false;
     join.hidden = true;
+    store.update(EVENTS.joining, { joining: false });
     for (const part of parts) part.hidden = false;
     const who = displayName(me);
     $('who').hidden = !who;

@@ -23,8 +23,12 @@ export function keepSingleKeys(on, storage = globalThis.localStorage) {
   } catch { /* private mode: the choice lasts as long as the page */ }
 }
 
-/** `root`: the document; `session`: the Session; `toggleBig()`: the large-font mode on or off. */
-export function mount(root, store, { session, toggleBig, storage = globalThis.localStorage }) {
+/**
+ * `root`: the document (the help dialog #shortcuts, its #single-keys setting, its opener #btn-keys); `session`: the
+ * Session; `toggleBig()`: the large-font mode on or off; `toggleDisturbance()`: the disturbance on or off (unless
+ * a lesson locks it).
+ */
+export function mount(root, store, { session, toggleBig, toggleDisturbance, storage = globalThis.localStorage }) {
   const $ = (id) => root.getElementById(id);
   const setting = $('single-keys');
   let single = singleKeysOn(storage);
@@ -35,7 +39,7 @@ export function mount(root, store, { session, toggleBig, storage = globalThis.lo
   };
   const onKey = (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
-    if (root.getElementById('join')?.hidden === false) return; // class mode, not joined: no dashboard to steer
+    if (store.state.joining) return; // class mode, not joined: no dashboard to steer
     const t = e.target;
     const typing = t instanceof HTMLElement && (t.isContentEditable || t.tagName === 'TEXTAREA' || t.tagName === 'SELECT'
       || (t.tagName === 'INPUT' && !['range', 'checkbox'].includes(t.type)));
@@ -53,10 +57,7 @@ export function mount(root, store, { session, toggleBig, storage = globalThis.lo
     } else if (e.key === 'r' || e.key === 'R') {
       if (store.state.run) session.restart();
     } else if (e.key === 'd' || e.key === 'D') {
-      const sw = $('dist-switch');
-      if (sw.disabled) return; // locked by a lesson
-      sw.checked = !sw.checked;
-      sw.dispatchEvent(new Event('change'));
+      toggleDisturbance();
     } else if (e.key === 'l' || e.key === 'L') {
       toggleBig();
     } else if (e.key === '?') {

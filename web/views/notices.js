@@ -36,7 +36,7 @@ export function mount(root, store, { showError, onBack }) {
     const refused = error instanceof ApiError ? explain(error, { role: store.state.me?.role }) : null;
     if (refused) {
       // (a 401 brings the join screen back, which says why: said again here it would speak over that)
-      if (!(refused.rejoin && !$('join').hidden)) runError(refused.text);
+      if (!(refused.rejoin && store.state.joining)) runError(refused.text);
       return;
     }
     const detail = error instanceof ApiError ? error.detail : String(error.message ?? error);

@@ -1,10 +1,11 @@
 // On narrow screens the controllers and the scenario are two tabs of one panel, under the charts, so that a phone
 // shows one long panel at a time instead of both one after the other. On wide screens the tab strip is hidden and
 // the two panels are plain sections again (the stylesheet lays them out; this view keeps the ARIA in step). A panel
-// comes forward by itself when something in it needs the student: a field turned invalid, or a lesson's control
-// chip pointing at it.
+// comes forward by itself when something in it needs the student (EVENTS.reveal: a field turned invalid, or a
+// lesson's control chip pointing at it).
 
 import { listen } from '../dom.js';
+import { EVENTS } from '../events.js';
 
 const NARROW = '(max-width: 980px)';
 
@@ -56,28 +57,13 @@ export function mount(root, store) {
   }
 
   for (const tab of tabs) panelOf(tab).dataset.heading = panelOf(tab).getAttribute('aria-labelledby');
-  const invalid = new MutationObserver((records) => {
-    const turned = records.find((r) => r.target.getAttribute('aria-invalid') === 'true');
-    if (turned) reveal(turned.target);
-  });
-  for (const tab of tabs) invalid.observe(panelOf(tab), { subtree: true, attributeFilter: ['aria-invalid'] });
   const offs = [
     ...tabs.map((tab) => listen(tab, 'click', () => select(tab))),
     listen(strip, 'keydown', onKey),
     listen(narrow, 'change', roles),
-    // capture: before the chip's own handler scrolls to the control and focuses it
-    listen(root, 'click', (e) => {
-      const chip = e.target instanceof Element ? e.target.closest('.lesson-chip.control') : null;
-      if (chip) reveal(root.querySelector(`.field[data-path="${CSS.escape(chip.dataset.path)}"]`));
-    }, true),
+    store.on(EVENTS.reveal, ({ node }) => reveal(node)),
   ];
   select(tabs[0]);
   roles();
-  return {
-    reveal,
-    destroy() {
-      offs.forEach((off) => off());
-      invalid.disconnect();
-    },
-  };
+  return { reveal, destroy: () => offs.forEach((off) => off()) };
 }

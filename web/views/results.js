@@ -96,5 +96,11 @@ export function mount(root, store) {
     store.on(EVENTS.viewer, ({ href }) => viewer(href)),
   ];
   table.show([]);
-  return { destroy: () => offs.forEach((off) => off()) };
+  return {
+    destroy() {
+      offs.forEach((off) => off());
+      clearTimeout(trailing);
+      trailing = null;
+    },
+  };
 }

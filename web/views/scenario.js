@@ -1,6 +1,7 @@
 // The scenario panel and the lane cards (controls.js's Controls): the preset and its notes, the pace, every
 // control showing the scenario in the store, a line under each lane's title (diverged, hidden, joins at the next
-// start), and an error at the control it is about.
+// start), and an error at the control it is about. A field that turns invalid asks for its panel to come forward
+// (EVENTS.reveal: on a phone the panels are tabs, views/panels.js).
 
 import { LANES, laneTitle } from '../catalog.js';
 import { Controls } from '../controls.js';
@@ -66,6 +67,16 @@ export function mount(root, store, { editor, session, onError }) {
     for (const [lane, { text, bad }] of Object.entries(laneLines(s))) controls.laneStatus(lane, text, bad);
   }
 
+  /** The field of `path` (its row, with the label, the control and the error box), or null. */
+  const fieldOf = (path) => root.querySelector(`.field[data-path="${CSS.escape(path)}"]`);
+
+  // however a field turns invalid (a value the server refused, a lesson), its panel is asked to come forward
+  const invalid = new MutationObserver((records) => {
+    const turned = records.find((r) => r.target.getAttribute('aria-invalid') === 'true');
+    if (turned) store.emit(EVENTS.reveal, { node: turned.target });
+  });
+  invalid.observe(root, { subtree: true, attributeFilter: ['aria-invalid'] });
+
   const offs = [
     store.on(EVENTS.presets, presets),
     store.on(EVENTS.preset, preset),
@@ -84,6 +95,18 @@ export function mount(root, store, { editor, session, onError }) {
   return {
     /** Show `message` at the control of `path`; false when there is none. */
     showError: (path, message) => controls.showError(path, message),
-    destroy: () => offs.forEach((off) => off()),
+    fieldOf,
+    /** The disturbance switched on or off, as its switch does (not while a lesson locks it). */
+    toggleDisturbance() {
+      const sw = $('dist-switch');
+      if (!sw || sw.disabled) return;
+      sw.checked = !sw.checked;
+      sw.dispatchEvent(new Event('change'));
+    },
+    destroy() {
+      offs.forEach((off) => off());
+      invalid.disconnect();
+      controls.destroy();
+    },
   };
 }
