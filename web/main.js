@@ -13,7 +13,7 @@ import { Editor } from './editor.js';
 import { renderLearn } from './learn.js';
 import { lessonFromUrl, Lessons } from './lessons.js';
 import { explain } from './refusals.js';
-import { parseRoute, Router } from './router.js';
+import { parseRoute, Router, screenOf } from './router.js';
 import { Screens } from './screens.js';
 import { getPath } from './scenario.js';
 import { Session } from './session.js';
@@ -156,7 +156,9 @@ async function load() {
 /** The user changed the address: another view, a lesson, or a shared setup (not while a run goes or in a lesson). */
 async function routed(route) {
   if (takeTeacherLink()) { location.reload(); return; } // a teacher link pasted into an open page
-  if (route.view === 'sweeps') { location.assign('sweep.html'); return; }
+  const screen = screenOf(route);
+  if (screen === null) { location.assign('sweep.html'); return; } // (the page goes, and its views with it)
+  screens.show(screen); // (another screen's views destroyed first)
   if (route.view === 'analysis') { $('analysis').scrollIntoView({ block: 'start' }); return; }
   if (route.view === 'lessons' && route.id) { await lessons.start(route.id); return; }
   const s = store.state;

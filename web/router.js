@@ -121,6 +121,12 @@ export function pageAddress() {
   return page;
 }
 
+/** The screen a route shows (screens.js): the dashboard's for the live view, Analysis and a lesson; null for the
+ * sweeps, which are a page of their own (sweep.html). */
+export function screenOf(route) {
+  return route.view === 'sweeps' ? null : 'dashboard';
+}
+
 export class Router {
   /**
    * `onRoute(route)` when the user changes the address (not when this router writes it). With the page's own

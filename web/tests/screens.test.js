@@ -1,6 +1,7 @@
 import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
+import { parseRoute, screenOf } from '../router.js';
 import { group, Screens } from '../screens.js';
 
 /** A fake view that logs its mount and destroy in `log`. */
@@ -42,6 +43,13 @@ test('a view still being mounted is destroyed once it is there; a group is destr
   const failing = group({ broken: Promise.reject(new Error('no uPlot')) });
   failing.destroy();
   await new Promise((resolve) => { setTimeout(resolve, 0); });
+});
+
+test('the live view, Analysis and a lesson are the dashboard; the sweeps a page of their own', () => {
+  for (const hash of ['', '#preset=C3', '#/live', '#/analysis', '#/lessons/eso-bandwidth', '#/nowhere']) {
+    assert.equal(screenOf(parseRoute(hash)), 'dashboard', hash);
+  }
+  assert.equal(screenOf(parseRoute('#/sweeps')), null);
 });
 
 test('a screen not declared, or not a function, is an error that names it', () => {
