@@ -5,6 +5,7 @@
 // the scenario; a run that saturates, or whose output goes where gravity's slope changes the plant the loop sees
 // (the band each lane's answer gives), is said not to be described by the linear view.
 
+import { EVENTS } from './events.js';
 import { announcer } from './announce.js';
 import { api } from './api.js';
 import { laneColor, laneTextColor, laneTitle } from './catalog.js';
@@ -302,10 +303,10 @@ export class AnalysisPanel {
  * screen at each paint, and keeps the answer drawn in the store (`analysis`). `destroy()` leaves nothing behind.
  */
 export function mount(root, store) {
-  const panel = new AnalysisPanel(root, { onDrawn: (data) => store.update('analysis', { analysis: data }) });
+  const panel = new AnalysisPanel(root, { onDrawn: (data) => store.update(EVENTS.analysis, { analysis: data }) });
   const offs = [
-    store.on(['preset', 'scenario', 'pace'], (_, s) => panel.update(s.scenario)), // every change of the scenario
-    store.on('paint', (_, s) => { if (s.run) panel.setRun(s.run); }),
+    store.on([EVENTS.preset, EVENTS.scenario, EVENTS.pace], (_, s) => panel.update(s.scenario)), // every change of the scenario
+    store.on(EVENTS.paint, (_, s) => { if (s.run) panel.setRun(s.run); }),
   ];
   if (store.state.scenario) panel.update(store.state.scenario);
   return {

@@ -6,6 +6,7 @@
 // localStorage; a student of a class also has it on the server (GET /api/me/progress), merged in: passed wins, the
 // furthest step wins. A link opens a lesson: ?lesson=ID.
 
+import { EVENTS } from './events.js';
 import { announcer } from './announce.js';
 import { el, listen } from './dom.js';
 import { allowed } from './editor.js';
@@ -105,7 +106,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
     // (the store's is this browser's merged with the server's: a pass or a step reached there stays)
     progress[id] = { ...(progress[id] ?? {}), ...kept, ...fields };
     saveProgress(progress, storage);
-    store.update('lesson-progress', { lessonProgress: { ...s().lessonProgress, [id]: progress[id] } });
+    store.update(EVENTS.lessonProgress, { lessonProgress: { ...s().lessonProgress, [id]: progress[id] } });
   }
 
   /** This browser's progress, and in class mode the student's from the server, into the store. */
@@ -118,7 +119,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
         onError(err);
       }
     }
-    store.update('lesson-progress', { lessonProgress: progress });
+    store.update(EVENTS.lessonProgress, { lessonProgress: progress });
   }
 
   // ---- the list -----------------------------------------------------------------------------------------------
@@ -127,7 +128,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
     show(true);
     try {
       const [data] = await Promise.all([api.lessons(), refreshProgress()]);
-      store.update('lessons', { lessons: { items: data.items, refused: data.refused ?? [] } });
+      store.update(EVENTS.lessons, { lessons: { items: data.items, refused: data.refused ?? [] } });
     } catch (err) {
       onError(err);
       return;
@@ -174,7 +175,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
     unlock();
     delete document.body.dataset.lesson;
     finalFor = null;
-    store.update('lesson', { lesson: null, lessonControls: null, lessonResult: null });
+    store.update(EVENTS.lesson, { lesson: null, lessonControls: null, lessonResult: null });
     try {
       await refreshProgress();
       await editor.loadPreset(lesson.preset, diffOverrides(base, lesson.scenario));
@@ -183,7 +184,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
       return false;
     }
     touch(id, { opened: true });
-    store.update('lesson', { lesson, lessonControls: lesson.controls, lessonResult: null });
+    store.update(EVENTS.lesson, { lesson, lessonControls: lesson.controls, lessonResult: null });
     pageAddress().set({ params: { lesson: id } });
     show(true);
     document.body.dataset.lesson = id;
@@ -195,7 +196,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
   /** Back to the list, the lesson closed: every control free again; the scenario stays as it is. */
   function close() {
     unlock();
-    store.update('lesson', { lesson: null, lessonControls: null, lessonResult: null });
+    store.update(EVENTS.lesson, { lesson: null, lessonControls: null, lessonResult: null });
     delete document.body.dataset.lesson;
   }
 
@@ -315,7 +316,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
       const result = await api.checkLesson(lesson.id, run.id, step);
       if (s().lesson !== lesson || s().run?.id !== run.id) return;
       if (result.final) finalFor = run.id;
-      store.update('lesson-result', { lessonResult: result });
+      store.update(EVENTS.lessonResult, { lessonResult: result });
       if (result.passed && !s().lessonProgress[lesson.id]?.passed) touch(lesson.id, { passed: true });
       renderGoal();
     } catch (err) {
@@ -408,7 +409,7 @@ export function mount(root, store, { button, api, editor, onError, storage = glo
   const offs = [
     listen(button, 'click', () => { if (isOpen() && !s().lesson) show(false); else showList(); }),
     listen(root, 'click', onClick),
-    store.on('phase', relock),
+    store.on(EVENTS.phase, relock),
   ];
   return {
     start,

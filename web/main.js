@@ -1,35 +1,27 @@
 // The dashboard's composition root: it makes the store, the session (runs), the editor (the scenario) and the
-// router (the address), mounts the views on their parts of index.html, loads the presets, and paints what changed
-// once an animation frame. The parts do the work; this file only joins them.
+// router (the address), shows the screen of the address (screens.js: the dashboard's views, dashboard.js), loads
+// the presets, and paints what changed once an animation frame. The parts do the work; this file only joins them.
 
 import * as analysisView from './analysis.js';
 import { api, ApiError, onTokenRefused, setSolo, token } from './api.js';
 import { forgetCredential, loadCredential, takeTeacherLink } from './classroom.js';
+import { mountDashboard } from './dashboard.js';
 import { byId as $, listen } from './dom.js';
+import { EVENTS } from './events.js';
 import { DRAWN } from './frames.js';
 import { Editor } from './editor.js';
 import { renderLearn } from './learn.js';
 import * as lessonsView from './lessons.js';
 import { explain } from './refusals.js';
-import { parseRoute, Router } from './router.js';
+import { parseRoute, Router, screenOf } from './router.js';
+import { Screens } from './screens.js';
 import { getPath } from './scenario.js';
 import { Session } from './session.js';
 import { RunStream, streamUrl } from './socket.js';
 import { Store } from './store.js';
 import { expose } from './testapi.js';
-import * as armsView from './views/arms.js';
-import * as chartsView from './views/charts.js';
-import * as classroomView from './views/classroom.js';
-import * as historyView from './views/history.js';
-import * as keysView from './views/keys.js';
-import * as noticesView from './views/notices.js';
-import * as panelsView from './views/panels.js';
-import * as resultsView from './views/results.js';
 import { webUrl } from './views/results.js';
-import * as runbarView from './views/runbar.js';
-import * as scenarioView from './views/scenario.js';
 import { paceOf } from './views/scenario.js';
-import * as shareView from './views/share.js';
 
 // the teacher's link (#teacher=<token>) is kept as the teacher's credential and taken out of the address at once,
 // before the router or anything else reads it
@@ -52,27 +44,28 @@ const session = new Session(store, { api, stream });
 const editor = new Editor(store, session, { api });
 const router = new Router({ onRoute: (route) => routed(route) });
 /** A request failed: said at the control `path` names when `atControl`, else under the run controls. */
-const failed = (error, path = null, atControl = false) => store.emit('problem', { error, path, atControl });
+const failed = (error, path = null, atControl = false) => store.emit(EVENTS.problem, { error, path, atControl });
 
-const layout = document.querySelector('main.layout');
-const scenario = scenarioView.mount(layout, store, { editor, session, onError: (err, path) => failed(err, path, true) });
-runbarView.mount(document.querySelector('.run-controls'), store, { session });
-panelsView.mount(document, store);
-armsView.mount($('arms'), store);
-resultsView.mount(document.body, store);
-noticesView.mount(document.body, store, { showError: scenario.showError, health: api.health,
-  onBack: () => (store.state.base ? runList.refresh() : enter()) });
-const classroom = classroomView.mount(document, store, { api, session, onSignedIn: () => enter() });
-const share = shareView.mount(document, store, { router });
-keysView.mount(document, store, { session, toggleBig: () => setBig(!document.documentElement.classList.contains('big')) });
-const charts = chartsView.mount(document.querySelector('.charts-card'), store,
-  { onView: () => session.stream?.reopen?.() });
+// the screens of the address (#/live, #/analysis and #/lessons/ID are the dashboard's; #/sweeps is another page):
+// showing one destroys the views of the one before
+const screens = new Screens({
+  dashboard: () => mountDashboard(document, store, { api, session, editor, router, failed,
+    onBack: () => (store.state.base ? runList.refresh() : enter()), onSignedIn: () => enter(),
+    toggleBig: () => setBig(!document.documentElement.classList.contains('big')),
+    onView: () => session.stream?.reopen?.() }),
+});
+const { scenario, classroom, share, history: runList, charts } = screens.show('dashboard').views;
+// a lesson's control chip points at a control: its panel comes forward (captured: before the chip's own handler
+// scrolls to the control and focuses it)
+listen(document, 'click', (e) => {
+  const chip = e.target instanceof Element ? e.target.closest('.lesson-chip.control') : null;
+  if (chip) store.emit(EVENTS.reveal, { node: scenario.fieldOf(chip.dataset.path) });
+}, true);
 
 const analysis = analysisView.mount($('analysis'), store);
-const runList = historyView.mount($('history'), store, { session, onError: failed });
 const lessons = lessonsView.mount($('lesson'), store, { button: $('btn-lessons'), api, editor, onError: failed });
 
-store.on('preset', (_, s) => renderLearn($('learn'), s.presetName));
+store.on(EVENTS.preset, (_, s) => renderLearn($('learn'), s.presetName));
 listen($('btn-big'), 'click', () => setBig(!document.documentElement.classList.contains('big')));
 listen($('btn-learn'), 'click', () => {
   const learn = $('learn');
@@ -85,7 +78,7 @@ function setBig(on) {
   document.documentElement.classList.toggle('big', on);
   $('btn-big').setAttribute('aria-pressed', String(on));
   localStorage.setItem('pm1r-big', on ? '1' : '0');
-  store.emit('large-font', { on });
+  store.emit(EVENTS.largeFont, { on });
 }
 
 /**
@@ -101,7 +94,7 @@ async function enter() {
     if (err instanceof ApiError && err.status === 401) return; // the token was refused: the join screen says so
     if (err instanceof ApiError && err.status === 429) { // the back-off: said, with when, and tried again then
       const wait = err.retryAfter ?? 10;
-      store.emit('notice', { text: `${explain(err, { role: held?.role }).text} The page tries again by itself then.` });
+      store.emit(EVENTS.notice, { text: `${explain(err, { role: held?.role }).text} The page tries again by itself then.` });
       setTimeout(enter, wait * 1000);
       document.body.dataset.ready = '1';
       return;
@@ -114,7 +107,7 @@ async function enter() {
     me = { mode: 'solo', role: 'solo', student: null, class: null }; // a server from before classes
   }
   setSolo(me.mode !== 'class');
-  store.update('me', { me });
+  store.update(EVENTS.me, { me });
   if (me.mode === 'class' && me.role !== 'teacher' && me.role !== 'student') {
     if (held) forgetCredential(); // kept, but the server does not know it (any more)
     classroom.showJoin(held ? explain({ status: 401 }, { role: held.role, fresh: classroom.fresh }).text : null);
@@ -131,7 +124,7 @@ onTokenRefused((error) => {
   if (!held) return; // (said already: several requests may come back 401 together)
   forgetCredential();
   session.stream?.close();
-  store.update('me', { me: { ...store.state.me, role: 'anonymous', student: null } });
+  store.update(EVENTS.me, { me: { ...store.state.me, role: 'anonymous', student: null } });
   classroom.showJoin(explain(error, { role: held.role, fresh: classroom.fresh }).text);
 });
 
@@ -139,17 +132,17 @@ onTokenRefused((error) => {
 async function load() {
   try {
     const [presets, health] = await Promise.all([api.presets(), api.health()]);
-    store.update('presets', { presets, limits: health.limits ?? store.state.limits,
+    store.update(EVENTS.presets, { presets, limits: health.limits ?? store.state.limits,
       viewerWeb: webUrl(health.viewer ?? health.rerun?.web) });
-    store.emit('viewer', { href: health.rerun?.viewer });
+    store.emit(EVENTS.viewer, { href: health.rerun?.viewer });
     const route = parseRoute(location.hash);
     const fallback = presets.find((p) => p.default)?.name ?? presets[0]?.name;
     const name = presets.some((p) => p.name === route.share.preset) ? route.share.preset : fallback;
-    store.update('pace', { pace: paceOf(route.share.pace ?? store.state.pace) });
+    store.update(EVENTS.pace, { pace: paceOf(route.share.pace ?? store.state.pace) });
     const lessonId = lessonsView.lessonFromUrl(location.href) ?? (route.view === 'lessons' ? route.id : null);
     if (!(lessonId && await lessons.start(lessonId))) await editor.loadPreset(name, route.share.overrides);
     if (route.view === 'analysis') $('analysis').scrollIntoView({ block: 'start' });
-    store.emit('banner', { text: null });
+    store.emit(EVENTS.banner, { text: null });
   } catch (err) {
     failed(err);
   }
@@ -160,13 +153,15 @@ async function load() {
 /** The user changed the address: another view, a lesson, or a shared setup (not while a run goes or in a lesson). */
 async function routed(route) {
   if (takeTeacherLink()) { location.reload(); return; } // a teacher link pasted into an open page
-  if (route.view === 'sweeps') { location.assign('sweep.html'); return; }
+  const screen = screenOf(route);
+  if (screen === null) { location.assign('sweep.html'); return; } // (the page goes, and its views with it)
+  screens.show(screen); // (another screen's views destroyed first)
   if (route.view === 'analysis') { $('analysis').scrollIntoView({ block: 'start' }); return; }
   if (route.view === 'lessons' && route.id) { await lessons.start(route.id); return; }
   const s = store.state;
   if (store.live || !s.presets.length || s.lesson) return; // a lesson keeps its own scenario
   if (location.hash === share.current()) return;
-  if (route.share.pace) store.update('pace', { pace: paceOf(route.share.pace) });
+  if (route.share.pace) store.update(EVENTS.pace, { pace: paceOf(route.share.pace) });
   try {
     await editor.loadPreset(route.share.preset ?? s.presetName, route.share.overrides);
   } catch (err) {
@@ -177,7 +172,7 @@ async function routed(route) {
 /** Draw what changed since the last frame: the charts, the arms, the tables, the status line. */
 function paint() {
   if (store.state.dirty) {
-    store.update('paint', { dirty: false });
+    store.update(EVENTS.paint, { dirty: false });
   }
   requestAnimationFrame(paint);
 }

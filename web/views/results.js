@@ -3,6 +3,7 @@
 
 import { api, token } from '../api.js';
 import { el, setText } from '../dom.js';
+import { EVENTS } from '../events.js';
 import { eventLabel } from '../frames.js';
 import { MetricsTable, summaryLine } from '../metrics.js';
 
@@ -118,18 +119,24 @@ export function mount(root, store) {
       else window.location.assign(href);
     } catch (err) {
       opened?.close();
-      store.emit('problem', { error: err, path: null, atControl: false });
+      store.emit(EVENTS.problem, { error: err, path: null, atControl: false });
     }
   }
   rerun.addEventListener('click', shared);
 
   const offs = [
-    store.on('paint', paint),
-    store.on(['run', 'links', 'phase'], files),
-    store.on(['run', 'links', 'phase'], forRun),
-    store.on('viewer', ({ href }) => { delete rerun.dataset.run; viewer(href); }),
+    store.on(EVENTS.paint, paint),
+    store.on([EVENTS.run, EVENTS.links, EVENTS.phase], files),
+    store.on([EVENTS.run, EVENTS.links, EVENTS.phase], forRun),
+    store.on(EVENTS.viewer, ({ href }) => { delete rerun.dataset.run; viewer(href); }),
     () => rerun.removeEventListener('click', shared),
   ];
   table.show([]);
-  return { destroy: () => offs.forEach((off) => off()) };
+  return {
+    destroy() {
+      offs.forEach((off) => off());
+      clearTimeout(trailing);
+      trailing = null;
+    },
+  };
 }
