@@ -117,4 +117,15 @@ export const api = {
   signals: (id, params) => request('GET', `runs/${id}/signals`, { params }),
   signalsUrl: (id, format) => apiUrl(`runs/${id}/signals`, { format }).href,
   streamTicket: () => request('POST', 'stream-tickets'),
+  // the teacher's console (docs/rest-api.md, "The teacher's console")
+  classes: () => request('GET', 'classes'),
+  createClass: (name) => request('POST', 'classes', { body: { name } }),
+  classRoster: (id) => request('GET', `classes/${id}`),
+  rotateCode: (id) => request('POST', `classes/${id}/code`),
+  closeCode: (id) => request('DELETE', `classes/${id}/code`),
+  pauseClass: (id) => request('POST', `classes/${id}/pause`),
+  resumeClass: (id) => request('POST', `classes/${id}/resume`),
+  pushClass: (id, body) => request('POST', `classes/${id}/push`, { body }),
+  spotlight: (id, body) => request('POST', `classes/${id}/spotlight`, { body }),
+  progressCsvUrl: (id) => apiUrl(`classes/${id}/progress.csv`).href,
 };

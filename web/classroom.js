@@ -5,6 +5,7 @@
 export const CREDENTIAL_KEY = 'pm1r-credential';
 export const TEACHER_PARAM = 'teacher';
 export const CODE_LENGTH = 6;
+export const PUSH_USED_KEY = 'pm1r-push-used';
 
 /**
  * The credential kept in `storage` (localStorage: it outlives the tab, as a class outlives a lesson), or null:
@@ -95,4 +96,21 @@ export function displayName(me) {
   if (me?.role === 'teacher') return 'Teacher';
   if (me?.role === 'student' && me.student?.name) return me.student.name;
   return null;
+}
+
+/**
+ * The class's push this browser has not used yet: `me.class.push` (GET /api/me, a student's) when it names a
+ * lesson or a preset and its `at` is not the one kept in `storage` as used; else null. A page uses a push once.
+ */
+export function pendingPush(me, storage = globalThis.localStorage) {
+  const push = me?.role === 'student' ? me.class?.push : null;
+  if (!push || typeof push.at !== 'string' || !(push.lesson || push.preset)) return null;
+  let used = null;
+  try { used = storage.getItem(PUSH_USED_KEY); } catch { used = null; }
+  return used === `${me.class.id}@${push.at}` ? null : push;
+}
+
+/** Keep `push` of class `classId` as used by this browser (its next Start took it). */
+export function markPushUsed(classId, push, storage = globalThis.localStorage) {
+  try { storage.setItem(PUSH_USED_KEY, `${classId}@${push.at}`); } catch { /* storage refused: used this page only */ }
 }

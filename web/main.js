@@ -20,6 +20,7 @@ import { expose } from './testapi.js';
 import * as armsView from './views/arms.js';
 import * as chartsView from './views/charts.js';
 import * as classroomView from './views/classroom.js';
+import * as consoleView from './views/console.js';
 import * as historyView from './views/history.js';
 import * as keysView from './views/keys.js';
 import * as noticesView from './views/notices.js';
@@ -61,8 +62,16 @@ armsView.mount($('arms'), store);
 resultsView.mount(document.body, store);
 noticesView.mount(document.body, store, { showError: scenario.showError, health: api.health,
   onBack: () => (store.state.base ? runList.refresh() : enter()) });
-const classroom = classroomView.mount(document, store, { api, session, onSignedIn: () => enter() });
+const classroom = classroomView.mount(document, store, { api, session, onSignedIn: () => enter(),
+  applyPush: async (push) => { // a class's push, taken by a student's next Start: its lesson, or its preset
+    if (push.lesson) { await lessons.start(push.lesson); return; }
+    if (lessons.lesson) lessons.leave();
+    await editor.loadPreset(push.preset ?? 'demo', push.overrides ?? {});
+  } });
+const startRun = session.start.bind(session); // (Restart starts through it too)
+session.start = async () => { if (!store.live && store.state.phase !== 'starting') await classroom.beforeStart(); return startRun(); };
 const share = shareView.mount(document, store, { router });
+const classPages = consoleView.mount(document, store, { api, shareHash: () => share.current() });
 keysView.mount(document, store, { session, toggleBig: () => setBig(!document.documentElement.classList.contains('big')) });
 const charts = chartsView.mount(document.querySelector('.charts-card'), store,
   { onView: () => session.stream?.reopen?.() });
@@ -125,6 +134,7 @@ async function enter() {
     return;
   }
   classroom.showDashboard(me);
+  classPages.route(parseRoute(location.hash)); // #/class and #/spotlight: the console or the projector instead
   await load();
 }
 
@@ -163,6 +173,7 @@ async function load() {
 /** The user changed the address: another view, a lesson, or a shared setup (not while a run goes or in a lesson). */
 async function routed(route) {
   if (takeTeacherLink()) { location.reload(); return; } // a teacher link pasted into an open page
+  if (classPages.route(route)) return; // the console or the projector; any other view gives the dashboard back
   if (route.view === 'sweeps') { location.assign('sweep.html'); return; }
   if (route.view === 'analysis') { $('analysis').scrollIntoView({ block: 'start' }); return; }
   if (route.view === 'lessons' && route.id) { await lessons.start(route.id); return; }

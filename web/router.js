@@ -1,4 +1,5 @@
-// The page's address: which view it shows (#/live, #/sweeps, #/analysis, #/lessons/ID) and, on the live view, the
+// The page's address: which view it shows (#/live, #/sweeps, #/analysis, #/lessons/ID, the teacher's console
+// #/class/ID and the projector's #/spotlight/ID, the class id optional) and, on the live view, the
 // share state (the preset, the overrides and the pace, scenario.js's share link: #preset=demo&lanes.adrc.omega=80).
 // Every write of the address goes through one pacer per page (`pageAddress()`: the router, the lessons' ?lesson=ID,
 // the sweep page's #sweep=ID): at most one history.replaceState per MIN_INTERVAL_MS and MAX_PER_WINDOW in any
@@ -11,6 +12,7 @@ export const MIN_INTERVAL_MS = 1000;
 export const WINDOW_MS = 30000;
 export const MAX_PER_WINDOW = 80;
 const LESSON_ID = /^[a-z0-9][a-z0-9-]{0,63}$/;
+const CLASS_ID = /^[0-9a-f]{8}$/;
 
 /** The route of an address's hash: `{ view, id, share }`; a bare share state (or nothing) is the live view. */
 export function parseRoute(hash) {
@@ -19,6 +21,7 @@ export function parseRoute(hash) {
   if (!route) return { view: 'live', id: null, share: decodeShare(text) };
   const [, view, id, query] = route;
   if (view === 'lessons' && id && LESSON_ID.test(id)) return { view, id, share: decodeShare(query ?? '') };
+  if (view === 'class' || view === 'spotlight') return { view, id: id && CLASS_ID.test(id) ? id : null, share: decodeShare('') };
   if (['live', 'sweeps', 'analysis', 'lessons'].includes(view)) return { view, id: null, share: decodeShare(query ?? '') };
   return { view: 'live', id: null, share: decodeShare('') };
 }

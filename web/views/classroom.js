@@ -1,18 +1,28 @@
 // Class mode on the page: the join screen (class code and name, or the teacher's token), who is signed in (in the
 // top bar, with Leave), and downloads that carry this browser's token. In solo mode nothing of it is shown.
+// A student's page also follows their class (GET /api/me every ME_EVERY_MS, and when the page gets the focus): the
+// teacher's push is used by their next Start, once per push, and while the class is locked the controls say so.
 
 import { ApiError } from '../api.js';
-import { displayName, forgetCredential, normalizeCode, normalizeName, saveCredential } from '../classroom.js';
+import {
+  displayName, forgetCredential, markPushUsed, normalizeCode, normalizeName, pendingPush, saveCredential,
+} from '../classroom.js';
+import { describePush } from '../console.js';
 import { listen, setText } from '../dom.js';
 import { carryToken } from '../downloads.js';
 import { explainJoin, joinField } from '../refusals.js';
 
+/** A student's page asks who it is (and so what its class pushes) this often [ms]. */
+export const ME_EVERY_MS = 10_000;
+const LOCKED_TITLE = 'Locked by your teacher';
+
 /**
  * `root`: the page (#join with its two forms, #who, the header's .run-controls and .top-tools, main.layout);
  * `api`: api.js's api; `session`: the Session (a live run is stopped on Leave); `onSignedIn()`: a credential was
- * just kept (ask the server who we are and load the page).
+ * just kept (ask the server who we are and load the page); `applyPush(push)`: load a push's lesson or preset
+ * with its overrides into the dashboard (async).
  */
-export function mount(root, store, { api, session, onSignedIn }) {
+export function mount(root, store, { api, session, onSignedIn, applyPush = async () => {} }) {
   const $ = (id) => root.getElementById(id);
   const join = $('join');
   const code = $('join-code');
@@ -27,6 +37,7 @@ export function mount(root, store, { api, session, onSignedIn }) {
   /** The join screen instead of the dashboard; `reason`: why (said in the page's alert region). */
   function showJoin(reason = null) {
     fresh = false;
+    follow(null);
     for (const part of parts) part.hidden = true;
     $('who').hidden = true;
     root.querySelector('header.top').classList.remove('signed-in');
@@ -50,6 +61,85 @@ export function mount(root, store, { api, session, onSignedIn }) {
     setText($('who-name'), who ? `${who}${where}` : '');
     $('who-name').title = who ? `${who}${where}` : ''; // (the whole of a long name, which the top bar cuts)
     $('btn-leave').textContent = me?.role === 'teacher' ? 'Sign out' : 'Leave';
+    follow(me);
+  }
+
+  // ---- the class's push and lock (a student's page) ---------------------------------------------------------------
+
+  let meTimer = null;
+  const lockNote = Object.assign(root.createElement('p'), { id: 'class-lock', className: 'class-lock', hidden: true });
+  lockNote.setAttribute('role', 'status');
+  root.querySelector('main.layout .sidebar')?.prepend(lockNote);
+
+  /** Follow the class of `me` (a student: their push and lock), or stop following (anyone else). */
+  function follow(me) {
+    clearInterval(meTimer);
+    meTimer = null;
+    classState(me);
+    if (me?.role !== 'student') return;
+    meTimer = setInterval(reread, ME_EVERY_MS);
+  }
+
+  async function reread() {
+    if (store.state.me?.role !== 'student') return;
+    try {
+      const me = await api.me();
+      if (me.role !== 'student') return; // (a token refused: api.js's onTokenRefused says so)
+      store.update('me', { me });
+      classState(me);
+    } catch { /* the server does not answer: the page's banner says so; asked again later */ }
+  }
+
+  /** What the class says now: the lock on the controls, and a push waiting for the next Start. */
+  function classState(me) {
+    const c = me?.role === 'student' ? me.class : null;
+    const push = pendingPush(me);
+    const locked = Boolean(c?.locked);
+    document.body.dataset.classLocked = locked ? '1' : '0';
+    lockNote.hidden = !locked && !push;
+    setText(lockNote, [locked ? 'Your teacher has locked the controls: your runs use the class\'s scenario, and '
+      + 'changes during a run are refused.' : '', push ? `Your next Start uses what your teacher pushed: `
+      + `${describePush(push)}.` : ''].filter(Boolean).join(' '));
+    lock(locked);
+  }
+
+  /** Disable (or free) every control of the scenario and the lanes, the pace aside, with a title saying why. */
+  function lock(locked) {
+    const nodes = root.querySelectorAll('.sidebar .field[data-path]:not([data-path="pace"]) :is(input, select, button),'
+      + ' #lanes :is(input, select, button), #disturbance-switch :is(input, button)');
+    for (const node of nodes) {
+      if (locked && !node.disabled) {
+        node.disabled = true;
+        node.dataset.classLocked = '1';
+        node.dataset.classTitle = node.title ?? '';
+        node.title = LOCKED_TITLE;
+      } else if (!locked && node.dataset.classLocked === '1') {
+        node.disabled = false;
+        node.title = node.dataset.classTitle ?? '';
+        delete node.dataset.classLocked;
+        delete node.dataset.classTitle;
+      }
+    }
+  }
+
+  /**
+   * Before a Start: the class asked for anew (a push made a moment ago counts), and a push this page has not used
+   * loaded into the dashboard (its lesson opened, or its preset with the overrides); used once.
+   */
+  async function beforeStart() {
+    if (store.state.me?.role !== 'student') return;
+    await reread();
+    const me = store.state.me;
+    const push = pendingPush(me);
+    if (!push) return;
+    markPushUsed(me.class.id, push);
+    say(`Starting with what your teacher pushed: ${describePush(push)}.`, true);
+    try {
+      await applyPush(push);
+    } catch (err) {
+      store.emit('problem', { error: err, atControl: false });
+    }
+    classState(me);
   }
 
   function invalid(field, text) {
@@ -107,8 +197,11 @@ export function mount(root, store, { api, session, onSignedIn }) {
     listen($('join-form'), 'submit', onJoin),
     listen($('teacher-form'), 'submit', onTeacher),
     listen($('btn-leave'), 'click', onLeave),
+    listen(globalThis, 'focus', () => { if (store.state.me?.role === 'student') reread(); }),
+    store.on(['preset', 'phase', 'run'], (_, st) => { if (st.me?.class?.locked) lock(true); }),
     // a download carries the token (a link alone cannot): the file is fetched with it, then saved
     carryToken(root, { say: (text) => say(text, true), onError: (error) => store.emit('problem', { error, atControl: false }) }),
   ];
-  return { showJoin, showDashboard, get fresh() { return fresh; }, destroy: () => offs.forEach((off) => off()) };
+  return { showJoin, showDashboard, beforeStart, get fresh() { return fresh; },
+    destroy: () => { clearInterval(meTimer); offs.forEach((off) => off()); } };
 }

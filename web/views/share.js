@@ -10,7 +10,7 @@ export function mount(root, store, { router }) {
   const shareOf = (s) => ({ preset: s.presetName, overrides: diffOverrides(s.base, s.scenario), pace: s.pace });
 
   function follow(_detail, s) {
-    if (!s.base) return;
+    if (!s.base || /^#\/(class|spotlight)\b/.test(router.hash)) return; // the console's address is its own
     router.share(shareOf(s));
     $('share-url').value = router.href;
   }
