@@ -87,6 +87,8 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
               && tiles.map(t => t.querySelector('.tile-name').textContent).join() === names.join();
         }""", arg=names)
         assert "running t = " in page.inner_text("#console-tiles li.tile >> nth=0")
+        page.evaluate("() => document.activeElement?.blur()")
+        page.keyboard.press("Space")  # the dashboard's Start key: on the console there is no run to start
         assert violations(page) == []
 
         # the spotlight on Ben's run, names hidden: the projector view follows it and names no one
@@ -127,6 +129,8 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         ben.wait_for_selector("#class-lock", state="visible")
         assert "locked" in ben.inner_text("#class-lock")
         assert ben.locator("#preset").is_disabled()
+        teachers = class_server.http.get("/api/runs", params={"limit": 50}, headers=as_(TEACHER)).json()["items"]
+        assert [r["id"] for r in teachers if r["owner"] == "teacher"] == [own]
         for w in contexts:
             assert w.page.evaluate("() => window.__violations") == []
         # (until the server has a class stream, the console's one try at it is refused, and the browser says so)

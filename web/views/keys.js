@@ -36,6 +36,8 @@ export function mount(root, store, { session, toggleBig, storage = globalThis.lo
   const onKey = (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
     if (root.getElementById('join')?.hidden === false) return; // class mode, not joined: no dashboard to steer
+    // the teacher's console or the projector in the dashboard's place: no run on screen to steer (L and ? still work)
+    if (root.querySelector('main.layout')?.hidden && [' ', 'Escape', 'r', 'R', 'd', 'D'].includes(e.key)) return;
     const t = e.target;
     const typing = t instanceof HTMLElement && (t.isContentEditable || t.tagName === 'TEXTAREA' || t.tagName === 'SELECT'
       || (t.tagName === 'INPUT' && !['range', 'checkbox'].includes(t.type)));
