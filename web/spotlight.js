@@ -13,7 +13,7 @@ import { RunStream, streamUrl } from './socket.js';
 export const WINDOW_S = 20;
 const SIGNALS = ['q_ref', 'y', 'e', 'u'];
 const PANELS = [
-  { title: 'output y (solid) and reference q_ref (dotted) [rad]', signals: ['y', 'q_ref'] },
+  { title: 'output y (solid) and reference q_ref (dotted grey) [rad]', signals: ['y', 'q_ref'] },
   { title: 'error e = q_ref − y [rad]', signals: ['e'] },
   { title: 'control u [V]', signals: ['u'] },
 ];
@@ -123,14 +123,14 @@ export function mount(root, store, { api = defaultApi, cover = [] } = {}) {
       if (!Number.isFinite(lo)) { lo = -1; hi = 1; }
       const pad = (hi - lo) * 0.05 || 0.5;
       const lines = [];
+      const line = (lane, s, stroke, dash = null) => svg('polyline', { points: sparkPoints(t, data.data[lane][s].slice(i0, i1),
+        { width: W, height: H, t0, t1: Math.max(t1, t0 + WINDOW_S), lo: lo - pad, hi: hi + pad }), fill: 'none', stroke,
+      'stroke-width': '2.5', 'stroke-dasharray': dash, 'data-lane': lane, 'data-signal': s });
       for (const lane of data.lanes) {
-        for (const s of panel.signals) {
-          const values = data.data[lane][s].slice(i0, i1);
-          lines.push(svg('polyline', { points: sparkPoints(t, values, { width: W, height: H, t0, t1: Math.max(t1, t0 + WINDOW_S),
-            lo: lo - pad, hi: hi + pad }), fill: 'none', stroke: laneColor(lane), 'stroke-width': '2.5',
-          'stroke-dasharray': s === 'q_ref' ? '4 6' : null, 'data-lane': lane, 'data-signal': s }));
-        }
+        for (const s of panel.signals) if (s !== 'q_ref') lines.push(line(lane, s, laneColor(lane)));
       }
+      // the reference is every lane's: drawn once, dotted grey, over the outputs
+      if (panel.signals.includes('q_ref') && data.lanes.length) lines.push(line(data.lanes[0], 'q_ref', '#5f6b7a', '3 7'));
       const zero = lo - pad < 0 && hi + pad > 0 ? H - ((0 - (lo - pad)) / (hi - lo + 2 * pad)) * H : null;
       return el('figure', { className: 'spotlight-panel' }, [
         el('figcaption', { text: `${panel.title}: from ${(lo).toPrecision(3)} to ${(hi).toPrecision(3)}` }),

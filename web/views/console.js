@@ -44,6 +44,7 @@ export function mount(root, store, { api, shareHash = () => '#/live' }) {
   const clock = new ProgressClock();
   const tiles = new Map(); // student id -> { li, parts }
   let said = null;
+  let ageTimer = null;
 
   const q = (sel) => box.querySelector(sel);
   const fail = (error) => store.emit('problem', { error, atControl: false });
@@ -108,6 +109,8 @@ export function mount(root, store, { api, shareHash = () => '#/live' }) {
   function close() {
     feed?.close();
     feed = null;
+    clearInterval(ageTimer);
+    ageTimer = null;
     said?.destroy();
   }
 
@@ -288,6 +291,8 @@ export function mount(root, store, { api, shareHash = () => '#/live' }) {
       onError: (err) => { if (err instanceof ApiError && err.status !== 429) fail(err); },
     });
     feed.start();
+    clearInterval(ageTimer);
+    ageTimer = setInterval(render, 5000); // "connected" ages between two reads of the roster
   }
 
   const liveIds = (c) => (c.students ?? []).flatMap((s) => (s.live ?? []).map((r) => r.id));
@@ -357,6 +362,7 @@ export function mount(root, store, { api, shareHash = () => '#/live' }) {
     setText(parts.lesson, s.lesson ? `lesson ${s.lesson}${s.step !== null && s.step !== undefined ? `, step ${s.step + 1}` : ''}` : 'no lesson');
     setText(parts.passed, (s.passed ?? []).length ? `passed: ${s.passed.join(', ')}` : 'passed: none yet');
     parts.spark.dataset.run = run?.id ?? '';
+    t.duration = run?.duration;
     if (t.runId !== (run?.id ?? null)) {
       t.runId = run?.id ?? null;
       parts.buttons.replaceChildren(...(run ? [
@@ -375,6 +381,9 @@ export function mount(root, store, { api, shareHash = () => '#/live' }) {
       const data = t.runId ? sparks.get(t.runId) : null;
       const g = t.parts.spark;
       if (!data) { if (g.childNodes.length) g.replaceChildren(); continue; }
+      if (t.duration !== undefined) { // the stream's time is newer than the roster's
+        setText(t.parts.run, `${WORDS[data.status] ?? data.status} t = ${data.t.toFixed(1)} / ${t.duration} s`);
+      }
       const lines = [];
       const lanes = Object.entries(data.lanes);
       const ends = lanes.flatMap(([, b]) => (b.t.length ? [b.t[0], b.t[b.t.length - 1]] : []));
