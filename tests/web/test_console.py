@@ -1,11 +1,15 @@
 """The teacher's console in a real browser against a real ``pm1r serve`` in class mode, with four browser contexts:
 the teacher makes a class on the console, three students join and start live runs, the console shows their three
-tiles with their live status; the projector view shows the spotlighted run with names hidden; pause all pauses
-every live run of the class's students and only those (the teacher's own stays running); a push makes a student's
-next Start use the pushed scenario, and their locked controls say so."""
+tiles with their live status (and, on the class stream, moving sparklines); the projector view shows the
+spotlighted run with names hidden; pause all pauses every live run of the class's students and only those (the
+teacher's own stays running); a push makes a student's next Start use the pushed scenario, and their locked
+controls say so."""
 
 from __future__ import annotations
 
+import json
+import math
+import re
 import secrets
 from collections.abc import Iterator
 from typing import Any
@@ -90,6 +94,31 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         page.evaluate("() => document.activeElement?.blur()")
         page.keyboard.press("Space")  # the dashboard's Start key: on the console there is no run to start
         assert violations(page) == []
+
+        # the class stream (WS .../watch), its messages made up here as its protocol has them: the console follows
+        # it, and each tick's samples move the tile's sparkline
+        streams: list[Any] = []
+        watcher = teacher.ctx.new_page()
+        watcher.route_web_socket(re.compile(r"/api/classes/[0-9a-f]{8}/watch\?ticket="), streams.append)
+        watcher.goto(class_server.base + f"/#/class/{class_id}")
+        watcher.wait_for_function("() => document.querySelector('#console').dataset.feed === 'stream'")
+        roster = class_server.http.get(f"/api/classes/{class_id}", headers=as_(TEACHER)).json()
+        streams[0].send(json.dumps({"type": "class", "class": roster}))
+        ana_run = students["Ana"][2]
+        tile = f"#console-tiles li[data-student='{roster['students'][0]['id']}']"
+        points = []
+        for k in range(2):
+            t = [round(0.1 * (10 * k + i), 1) for i in range(10)]
+            lanes = {lane: {"t": t, "e": [math.sin(x + j) for x in t], "u": [2 * math.cos(x + j) for x in t]}
+                     for j, lane in enumerate(("adrc", "mfc"))}
+            streams[0].send(json.dumps({"type": "tick", "at": "2026-12-24T10:00:00Z",
+                                        "runs": {ana_run: {"status": "running", "t": t[-1], "lanes": lanes}}}))
+            watcher.wait_for_function("""([sel, t]) => document.querySelector(sel + ' .tile-run').textContent
+                .includes('t = ' + t.toFixed(1)) && document.querySelectorAll(sel + ' .spark polyline').length === 4""",
+                                      arg=[tile, t[-1]])
+            points.append(watcher.get_attribute(f"{tile} .spark polyline[data-lane=adrc][data-signal=e]", "points"))
+        assert points[0] != points[1] and len(points[1].split(" ")) == 20, points
+        watcher.close()
 
         # the spotlight on Ben's run, names hidden: the projector view follows it and names no one
         ben_run = students["Ben"][2]
