@@ -158,6 +158,11 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         ben.wait_for_selector("#class-lock", state="visible")
         assert "locked" in ben.inner_text("#class-lock")
         assert ben.locator("#preset").is_disabled()
+        # a student who opens the console is told whose it is, and sees no one's name
+        cam = students["Cam"][1]
+        cam.evaluate("() => { location.hash = '#/class'; }")
+        said = cam.wait_for_selector("#console .console-refused").inner_text()
+        assert "the teacher's" in said and not any(n in cam.inner_text("#console") for n in names), said
         teachers = class_server.http.get("/api/runs", params={"limit": 50}, headers=as_(TEACHER)).json()["items"]
         assert [r["id"] for r in teachers if r["owner"] == "teacher"] == [own]
         for w in contexts:
