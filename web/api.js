@@ -122,4 +122,15 @@ export const api = {
   streamTicket: () => request('POST', 'stream-tickets'),
   // a link to the run's recording that needs no token (the Rerun viewer's own fetch cannot send one)
   share: (id) => request('POST', `runs/${id}/shares`),
+  // the teacher's console (docs/rest-api.md, "The teacher's console")
+  classes: () => request('GET', 'classes'),
+  createClass: (name) => request('POST', 'classes', { body: { name } }),
+  classRoster: (id) => request('GET', `classes/${id}`),
+  rotateCode: (id) => request('POST', `classes/${id}/code`),
+  closeCode: (id) => request('DELETE', `classes/${id}/code`),
+  pauseClass: (id) => request('POST', `classes/${id}/pause`),
+  resumeClass: (id) => request('POST', `classes/${id}/resume`),
+  pushClass: (id, body) => request('POST', `classes/${id}/push`, { body }),
+  spotlight: (id, body) => request('POST', `classes/${id}/spotlight`, { body }),
+  progressCsvUrl: (id) => apiUrl(`classes/${id}/progress.csv`).href,
 };

@@ -18,10 +18,11 @@ import { group } from './screens.js';
 /**
  * Mount the dashboard's views on `doc` (index.html). `deps`: `api`, `session`, `editor`, `router`; `failed(error,
  * path, atControl)`: say a request failed; `onBack()`: the server answers again; `onSignedIn()`: a credential was
- * just kept; `toggleBig()`: the large-font mode; `onView()`: the charts want the stream asked anew. Returns the
+ * just kept; `applyPush(push)`: load a class's push (its lesson or preset); `toggleBig()`: the large-font mode; `onView()`: the charts want the stream asked anew. Returns the
  * group (screens.js) whose `views` are the views by name (`charts` a promise: it waits for uPlot).
  */
-export function mountDashboard(doc, store, { api, session, editor, router, failed, onBack, onSignedIn, toggleBig, onView }) {
+export function mountDashboard(doc, store, { api, session, editor, router, failed, onBack, onSignedIn, applyPush, toggleBig,
+  onView }) {
   const $ = (id) => doc.getElementById(id);
   const views = {};
   views.scenario = scenarioView.mount(doc.querySelector('main.layout'), store,
@@ -31,7 +32,7 @@ export function mountDashboard(doc, store, { api, session, editor, router, faile
   views.arms = armsView.mount($('arms'), store);
   views.results = resultsView.mount(doc.body, store);
   views.notices = noticesView.mount(doc.body, store, { showError: views.scenario.showError, onBack });
-  views.classroom = classroomView.mount(doc, store, { api, session, onSignedIn });
+  views.classroom = classroomView.mount(doc, store, { api, session, onSignedIn, applyPush });
   views.share = shareView.mount(doc, store, { router });
   views.keys = keysView.mount(doc, store, { session, toggleBig, toggleDisturbance: () => views.scenario.toggleDisturbance() });
   views.charts = chartsView.mount(doc.querySelector('.charts-card'), store, { onView });

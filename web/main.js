@@ -20,6 +20,7 @@ import { Session } from './session.js';
 import { RunStream, streamUrl } from './socket.js';
 import { Store } from './store.js';
 import { expose } from './testapi.js';
+import * as consoleView from './views/console.js';
 import { webUrl } from './views/results.js';
 import { paceOf } from './views/scenario.js';
 
@@ -43,6 +44,12 @@ const stream = (id, every, handlers) => new RunStream(async () => streamUrl(docu
 const session = new Session(store, { api, stream });
 const editor = new Editor(store, session, { api });
 const router = new Router({ onRoute: (route) => routed(route) });
+/** A class's push, taken by a student's next Start: its lesson, or its preset with its overrides. */
+async function applyPush(push) {
+  if (push.lesson) { await lessons.start(push.lesson); return; }
+  if (store.state.lesson) lessons.leave();
+  await editor.loadPreset(push.preset ?? 'demo', push.overrides ?? {});
+}
 /** A request failed: said at the control `path` names when `atControl`, else under the run controls. */
 const failed = (error, path = null, atControl = false) => store.emit(EVENTS.problem, { error, path, atControl });
 
@@ -50,11 +57,16 @@ const failed = (error, path = null, atControl = false) => store.emit(EVENTS.prob
 // showing one destroys the views of the one before
 const screens = new Screens({
   dashboard: () => mountDashboard(document, store, { api, session, editor, router, failed,
-    onBack: () => (store.state.base ? runList.refresh() : enter()), onSignedIn: () => enter(),
+    onBack: () => (store.state.base ? runList.refresh() : enter()), onSignedIn: () => enter(), applyPush,
     toggleBig: () => setBig(!document.documentElement.classList.contains('big')),
     onView: () => session.stream?.reopen?.() }),
 });
 const { scenario, classroom, share, history: runList, charts } = screens.show('dashboard').views;
+// a class's push is taken by a student's next Start (Restart starts through it too)
+const startRun = session.start.bind(session);
+session.start = async () => { if (!store.live && store.state.phase !== 'starting') await classroom.beforeStart(); return startRun(); };
+// the teacher's console (#/class) and the projector (#/spotlight), in the dashboard's place when routed to
+const classPages = consoleView.mount(document, store, { api, shareHash: () => share.current() });
 // a lesson's control chip points at a control: its panel comes forward (captured: before the chip's own handler
 // scrolls to the control and focuses it)
 listen(document, 'click', (e) => {
@@ -115,6 +127,7 @@ async function enter() {
     return;
   }
   classroom.showDashboard(me);
+  classPages.route(parseRoute(location.hash)); // #/class and #/spotlight: the console or the projector instead
   await load();
 }
 
@@ -153,6 +166,7 @@ async function load() {
 /** The user changed the address: another view, a lesson, or a shared setup (not while a run goes or in a lesson). */
 async function routed(route) {
   if (takeTeacherLink()) { location.reload(); return; } // a teacher link pasted into an open page
+  if (classPages.route(route)) return; // the console or the projector; any other view gives the dashboard back
   const screen = screenOf(route);
   if (screen === null) { location.assign('sweep.html'); return; } // (the page goes, and its views with it)
   screens.show(screen); // (another screen's views destroyed first)
