@@ -21,7 +21,8 @@ class RunCreate(BaseModel):
     scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")
     overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, e.g. lanes.adrc.omega")
     mode: Literal["batch", "live"] = Field("batch", description="batch: as fast as possible; live: paced")
-    realtime_factor: Annotated[float, Field(ge=MIN_REALTIME_FACTOR)] = Field(
+    # (strict: a JSON number, not a boolean or a string a lax float would take)
+    realtime_factor: Annotated[float, Field(ge=MIN_REALTIME_FACTOR, strict=True)] = Field(
         1.0, description="live pace: simulated seconds per wall-clock second"
     )
 
@@ -32,7 +33,8 @@ class RunPatch(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, validated like a new run")
-    realtime_factor: Annotated[float | None, Field(ge=MIN_REALTIME_FACTOR)] = Field(None, description="a new live pace")
+    realtime_factor: Annotated[float | None, Field(ge=MIN_REALTIME_FACTOR, strict=True)] = Field(
+        None, description="a new live pace")
 
 
 class ErrorOut(BaseModel):
