@@ -127,12 +127,13 @@ def test_the_plots_are_explained_beside_them_and_in_learn(page: Any) -> None:
 
 
 def test_one_analysis_is_in_flight_at_a_time_and_the_last_setup_is_drawn(page: Any) -> None:
-    """40 keyboard steps of a slider, each asking for the analysis again: a newer request aborts the one on its
-    way, so the page never has two in flight, and the setup drawn at the end is the slider's last."""
+    """40 keyboard steps of a slider, 40 ms apart (beyond the panel's 15 ms pause: each asks for the analysis
+    again): a newer request aborts the one on its way, so the page never has two in flight, and the setup drawn at
+    the end is the slider's last."""
     load_preset(page, "C3")
     wait_scenario(page, "C3")
     count_flights(page, "flights", "POST", "/api/analysis")
-    value = step_slider(page, "lanes.adrc.omega", 40, 5)
+    value = step_slider(page, "lanes.adrc.omega", 40, 40)
     page.wait_for_function("v => window.pm1r.analysis.data?.scenario?.lanes?.adrc?.omega === v "
                            "&& window.flights.now === 0", arg=value)
     flights = page.evaluate("() => window.flights")

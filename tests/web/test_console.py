@@ -1,15 +1,13 @@
 """The teacher's console in a real browser against a real ``pm1r serve`` in class mode, with four browser contexts:
 the teacher makes a class on the console, three students join and start live runs, the console shows their three
-tiles with their live status (and, on the class stream, moving sparklines); the projector view shows the
+tiles with their live status and, on the class stream, moving sparklines; a student's lesson passed shows on
+their tile within seconds; the projector view shows the
 spotlighted run with names hidden; pause all pauses every live run of the class's students and only those (the
 teacher's own stays running); a push makes a student's next Start use the pushed scenario, and their locked
 controls say so."""
 
 from __future__ import annotations
 
-import json
-import math
-import re
 import secrets
 from collections.abc import Iterator
 from typing import Any
@@ -19,12 +17,17 @@ from support import Served, served, wait_for
 from test_accessibility import violations
 from test_classroom import Watched, as_, join
 from test_dashboard import start
+from test_lessons_page import screenshot
+
+from server import lessons
 
 Console = Any  # the conftest's fixture: the pages' console
 
 TEACHER = secrets.token_urlsafe(24)
 LIVE = {"preset": "C1", "mode": "live", "realtime_factor": 1, "overrides": {"duration": 120}}
 OMEGA = 123.0  # the pushed scenario's mark: no preset has it
+LIBRARY = lessons.load()
+PASSED = "euler-limit"  # a lesson whose solution passes in a batch run of 3 s
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +67,11 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         # three students join and start (their pages loaded side by side); the teacher has a live run of their own
         names = ["Ana", "Ben", "Cam"]
         students: dict[str, tuple[Watched, Any, str]] = {}
+        cam_joined: dict[str, Any] = {}
         for name in names:
             joined = join(class_server, code, name)
+            if name == "Cam":
+                cam_joined = joined
             w = Watched(browser, console)
             contexts.append(w)
             w.remember({"role": "student", "token": joined["token"], "student": joined["student"]})
@@ -95,30 +101,31 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         page.keyboard.press("Space")  # the dashboard's Start key: on the console there is no run to start
         assert violations(page) == []
 
-        # the class stream (WS .../watch), its messages made up here as its protocol has them: the console follows
-        # it, and each tick's samples move the tile's sparkline
-        streams: list[Any] = []
-        watcher = teacher.ctx.new_page()
-        watcher.route_web_socket(re.compile(r"/api/classes/[0-9a-f]{8}/watch\?ticket="), streams.append)
-        watcher.goto(class_server.base + f"/#/class/{class_id}")
-        watcher.wait_for_function("() => document.querySelector('#console').dataset.feed === 'stream'")
-        roster = class_server.http.get(f"/api/classes/{class_id}", headers=as_(TEACHER)).json()
-        streams[0].send(json.dumps({"type": "class", "class": roster}))
+        # the class stream (WS .../watch): the console follows it, and the live runs' samples move each sparkline
+        page.wait_for_function("() => document.querySelector('#console').dataset.feed === 'stream'")
         ana_run = students["Ana"][2]
-        tile = f"#console-tiles li[data-student='{roster['students'][0]['id']}']"
-        points = []
-        for k in range(2):
-            t = [round(0.1 * (10 * k + i), 1) for i in range(10)]
-            lanes = {lane: {"t": t, "e": [math.sin(x + j) for x in t], "u": [2 * math.cos(x + j) for x in t]}
-                     for j, lane in enumerate(("adrc", "mfc"))}
-            streams[0].send(json.dumps({"type": "tick", "at": "2026-12-24T10:00:00Z",
-                                        "runs": {ana_run: {"status": "running", "t": t[-1], "lanes": lanes}}}))
-            watcher.wait_for_function("""([sel, t]) => document.querySelector(sel + ' .tile-run').textContent
-                .includes('t = ' + t.toFixed(1)) && document.querySelectorAll(sel + ' .spark polyline').length === 4""",
-                                      arg=[tile, t[-1]])
-            points.append(watcher.get_attribute(f"{tile} .spark polyline[data-lane=adrc][data-signal=e]", "points"))
-        assert points[0] != points[1] and len(points[1].split(" ")) == 20, points
-        watcher.close()
+        roster = class_server.http.get(f"/api/classes/{class_id}", headers=as_(TEACHER)).json()
+        ana_id = next(s["id"] for s in roster["students"] if s["name"] == "Ana")
+        line = f"#console-tiles li[data-student='{ana_id}'] .spark polyline[data-lane=adrc][data-signal=e]"
+        page.wait_for_selector(line)
+        first = page.get_attribute(line, "points")
+        page.wait_for_function("([sel, was]) => document.querySelector(sel)?.getAttribute('points') !== was",
+                               arg=[line, first])
+        assert ana_run in [r["id"] for s in roster["students"] for r in s["live"]]
+
+        # Cam passes a lesson (checked with Cam's own token): the console shows the pass within seconds
+        lesson = LIBRARY.lessons[PASSED]
+        cam_token = cam_joined["token"]
+        run = class_server.http.post("/api/runs", headers=as_(cam_token), json={
+            "preset": lesson.preset, "overrides": {**lesson.overrides, **lesson.solution}}).json()
+        wait_for(lambda: status(class_server, run["id"]) == "completed", "Cam's lesson run")
+        checked = class_server.http.post(f"/api/lessons/{PASSED}/check", headers=as_(cam_token),
+                                         json={"run": run["id"], "step": 1}).json()
+        assert checked["passed"], checked
+        cam_id = cam_joined["student"]["id"]
+        page.wait_for_function("([sel, id]) => (document.querySelector(sel)?.textContent ?? '').includes(id)",
+                               arg=[f"#console-tiles li[data-student='{cam_id}'] .tile-passed", PASSED])
+        screenshot(page, "console.png")
 
         # the spotlight on Ben's run, names hidden: the projector view follows it and names no one
         ben_run = students["Ben"][2]
@@ -130,6 +137,7 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         projector.wait_for_selector(f"#spotlight[data-run='{ben_run}'][data-hide-names='1']")
         projector.wait_for_function("""() => [...document.querySelectorAll('#spotlight polyline[data-signal=e]')]
             .some(l => l.getAttribute('points').split(' ').length > 20)""")
+        screenshot(projector, "spotlight.png")
         shown = projector.inner_text("#spotlight")
         assert "A student's run" in shown and not any(n in shown for n in names), shown
         assert projector.locator("main.layout").is_hidden()
@@ -167,8 +175,7 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         assert [r["id"] for r in teachers if r["owner"] == "teacher"] == [own]
         for w in contexts:
             assert w.page.evaluate("() => window.__violations") == []
-        # (until the server has a class stream, the console's one try at it is refused, and the browser says so)
-        assert [e for e in console.errors() if not ("/watch?ticket=" in e and "404" in e)] == []
+        assert console.errors() == []
     finally:
         for run_id in going:
             class_server.http.post(f"/api/runs/{run_id}/stop", headers=as_(TEACHER))
