@@ -104,7 +104,9 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None
         app.state.viewer_proxy = ViewerProxy(viewer) if viewer is not None else None  # at /rerun/, for any browser
-        if viewer is not None:  # live runs stream into it
+        # solo: live runs stream into it as well; class: not (its proxy would send every run to every viewer, and
+        # 32 live runs logging to it take more CPU than the class has): a live run is followed by its recording
+        if viewer is not None and not class_mode:
             chosen = chosen.model_copy(update={"rerun_url": viewer.grpc_url, "rerun_viewer_url": viewer.web_url})
         app.state.settings = chosen
         app.state.lessons = lessons.load(chosen.lessons_dir)  # refused files are logged
