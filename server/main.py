@@ -103,7 +103,9 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         chosen = chosen.model_copy(update={"teacher_token": None, "mode": "class" if class_mode else "solo"})
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None
-        app.state.viewer_proxy = ViewerProxy(viewer) if viewer is not None else None  # at /rerun/, for any browser
+        # at /rerun/, for any browser; its files copied once into the data directory
+        app.state.viewer_proxy = ViewerProxy(viewer, chosen.data_dir / "rerun" / "web") if viewer is not None \
+            else None
         # solo: live runs stream into it as well; class: not (its proxy would send every run to every viewer, and
         # 32 live runs logging to it take more CPU than the class has): a live run is followed by its recording
         if viewer is not None and not class_mode:

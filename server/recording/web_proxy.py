@@ -4,20 +4,23 @@
 Its page carries inline scripts and styles: its answer has a Content-Security-Policy of its own that allows those
 scripts by their SHA-256 (and no other), WebAssembly, and this server alone for everything it fetches (the
 fonts and analytics it would load from the internet are not allowed: an offline classroom has none of them).
-Its files (the 43 MB WebAssembly among them) are the viewer of the installed rerun-sdk: cached by the browser for
-a day under that version's ETag, so a student downloads the viewer once, not once per run."""
+Its files (the 43 MB WebAssembly among them) are the viewer of the installed rerun-sdk: fetched from it once into
+the data directory (``rerun/web/<version>/``) and sent from there as files, cached by the browser for a day under
+that version's ETag, so a student downloads the viewer once, not once per run."""
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import hashlib
+import os
 import re
 from importlib.metadata import version
+from pathlib import Path
 
 import httpx
 from fastapi import HTTPException, Request
-from fastapi.responses import RedirectResponse, Response, StreamingResponse
-from starlette.background import BackgroundTask
+from fastapi.responses import FileResponse, RedirectResponse, Response
 
 from server.recording.viewer import BundledViewer
 
@@ -39,10 +42,13 @@ def page_csp(html: bytes) -> str:
 class ViewerProxy:
     """GETs of ``/rerun/<file>`` answered from the loopback viewer (one HTTP client, its connections kept)."""
 
-    def __init__(self, viewer: BundledViewer) -> None:
+    def __init__(self, viewer: BundledViewer, cache: Path) -> None:
         self.viewer = viewer
         self.client = httpx.AsyncClient(base_url=viewer.web_origin, timeout=httpx.Timeout(30.0, read=120.0))
-        self.etag = f'"rerun-sdk-{version("rerun-sdk")}"'
+        sdk = version("rerun-sdk")
+        self.etag = f'"rerun-sdk-{sdk}"'
+        self.cache = cache / sdk  # the viewer's files as this rerun-sdk serves them, each fetched once
+        self._fetching: dict[str, asyncio.Lock] = {}
 
     async def close(self) -> None:
         await self.client.aclose()
@@ -53,25 +59,45 @@ class ViewerProxy:
         name = path or PAGE
         if name != PAGE and request.headers.get("if-none-match") == self.etag:
             return Response(status_code=304, headers={"ETag": self.etag})
+        if name == PAGE:
+            html, media = await self._fetch(name)
+            return Response(html, media_type=media, headers={"Content-Security-Policy": page_csp(html),
+                                                             "Cache-Control": "no-cache"})
+        file = await self._cached(name)
+        return FileResponse(file, media_type=_MEDIA.get(file.suffix, "application/octet-stream"),
+                            headers={"Cache-Control": f"public, max-age={ASSET_MAX_AGE_S}", "ETag": self.etag})
+
+    async def _fetch(self, name: str) -> tuple[bytes, str]:
         try:
-            upstream = await self.client.send(self.client.build_request("GET", "/" + name), stream=True)
+            r = await self.client.get("/" + name)
         except httpx.HTTPError as exc:
             raise HTTPException(503, f"the Rerun viewer on {self.viewer.web_origin} does not answer ({exc!r}); "
                                      "restart pm1r serve --rerun") from None
-        if upstream.status_code != 200:
-            await upstream.aclose()
+        if r.status_code != 200:
             raise HTTPException(404, f"/rerun/{name}: not a file of the Rerun viewer")
-        media = upstream.headers.get("content-type", "application/octet-stream")
-        if name == PAGE:
-            html = await upstream.aread()
-            await upstream.aclose()
-            return Response(html, media_type=media, headers={"Content-Security-Policy": page_csp(html),
-                                                             "Cache-Control": "no-cache"})
-        headers = {"Cache-Control": f"public, max-age={ASSET_MAX_AGE_S}", "ETag": self.etag}
-        if "content-length" in upstream.headers:
-            headers["Content-Length"] = upstream.headers["content-length"]
-        return StreamingResponse(upstream.aiter_raw(), media_type=media, headers=headers,
-                                 background=BackgroundTask(upstream.aclose))
+        return r.content, r.headers.get("content-type", "application/octet-stream")
+
+    async def _cached(self, name: str) -> Path:
+        """The file in the cache, fetched from the viewer the first time (once, however many ask at once)."""
+        path = self.cache / name
+        if path.is_file():
+            return path
+        async with self._fetching.setdefault(name, asyncio.Lock()):
+            if not path.is_file():
+                data, _ = await self._fetch(name)
+                await asyncio.to_thread(_write, path, data)
+        return path
+
+
+_MEDIA = {".wasm": "application/wasm", ".js": "text/javascript", ".png": "image/png", ".ico": "image/x-icon",
+          ".html": "text/html", ".css": "text/css", ".json": "application/json", ".svg": "image/svg+xml"}
+
+
+def _write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 async def viewer_file(path: str, request: Request) -> Response:

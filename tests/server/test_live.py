@@ -254,6 +254,9 @@ def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_t
             assert next(wasm.iter_bytes())[:4] == b"\0asm"
             etag = wasm.headers["etag"]
         assert srv.http.get("/rerun/re_viewer_bg.wasm", headers={"If-None-Match": etag}).status_code == 304
+        kept = list((tmp_path / "data" / "rerun" / "web").rglob("re_viewer_bg.wasm"))  # fetched once, then a file
+        assert len(kept) == 1 and kept[0].read_bytes()[:4] == b"\0asm"
+        assert srv.http.get("/rerun/re_viewer_bg.wasm").content == kept[0].read_bytes()
         for bad in ("..%2Findex.html", "a%2F..%2F..%2Fetc", "nothing-here.js", ".hidden"):
             assert srv.http.get(f"/rerun/{bad}").status_code == 404, bad
         run = srv.create(preset="demo", mode="live", realtime_factor=5.0, overrides={"duration": 1.0})
