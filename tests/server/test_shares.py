@@ -82,8 +82,8 @@ def test_a_link_expires_and_links_outlive_a_restart(client_with: ClientWith, unt
         assert [s["working"] for s in client.get(f"/api/runs/{run_id}/shares").json()] == [False, True]
 
 
-def test_a_run_has_a_bounded_number_of_links_and_an_unfinished_run_none(client_with: ClientWith,
-                                                                        until_status: Until) -> None:
+def test_a_run_has_a_bounded_number_of_links_and_a_running_runs_link_follows_it(client_with: ClientWith,
+                                                                               until_status: Until) -> None:
     with client_with(max_shares_per_run=2) as client:
         run_id = finished_run(client, until_status, {})
         first = client.post(f"/api/runs/{run_id}/shares").json()
@@ -92,8 +92,18 @@ def test_a_run_has_a_bounded_number_of_links_and_an_unfinished_run_none(client_w
         assert r.status_code == 429 and "max_shares_per_run = 2" in r.json()["detail"]
         client.delete(f"/api/runs/{run_id}/shares/{first['id']}")  # a revoked one makes room
         assert client.post(f"/api/runs/{run_id}/shares").status_code == 201
-        live = client.post("/api/runs", json={**BODY, "mode": "live", "realtime_factor": 0.1}).json()
-        r = client.post(f"/api/runs/{live['id']}/shares")
-        assert r.status_code == 404 and "written when it ends" in r.json()["detail"]
         assert client.post("/api/runs/0123456789abcdef/shares").status_code == 404
-        client.post(f"/api/runs/{live['id']}/stop")
+        # a running run's link: made while it runs, it follows its recording until the run ends, whole
+        live = client.post("/api/runs", json={"preset": "C1", "mode": "live", "realtime_factor": 1.0,
+                                              "overrides": {"duration": 2.0}}).json()
+        until_status(client, live["id"], ("running",))  # (2 s of wall time: seen running)
+        r = client.post(f"/api/runs/{live['id']}/shares")
+        assert r.status_code == 201, r.text
+        followed = client.get(r.json()["url"])  # (the test client reads it to its end: the run's)
+        assert followed.status_code == 200
+        until_status(client, live["id"], ("completed",))
+        assert followed.content == client.get(f"/api/runs/{live['id']}/recording.rrd").content
+    with client_with(record=False) as client:  # no recordings: nothing to share, and said why
+        run_id = finished_run(client, until_status, {})
+        r = client.post(f"/api/runs/{run_id}/shares")
+        assert r.status_code == 404 and "PM1R_RECORD=false" in r.json()["detail"]
