@@ -609,8 +609,9 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         cpu_a1, me_a1 = await at(a1)
         mem_a = memory(server_pid)
         load_a = os.getloadavg()[0]
-        print(f"{mode}: window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting the stalled "
-              "client", file=sys.stderr)
+        joining = {"console": "the console", "viewers": "the students' viewers"}.get(args.second, "the stalled client")
+        print(f"{mode}: window 1 done: {sum(len(c.recv) for c in clients)} frames so far; connecting {joining}",
+              file=sys.stderr)
         stalled: StalledClient | None = None
         console: list[tuple[float, int, int]] = []
         console_task = None
