@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, WebSocket
+from fastapi.responses import JSONResponse
 from starlette.requests import HTTPConnection
 
 from server.access import SOLO, Caller
@@ -152,6 +153,17 @@ def ws_caller(ws: WebSocket) -> Caller | Refusal:
         return caller
     backoff.failed(address)
     return 401, "this stream's ticket is unknown, used or expired: get another (POST /api/stream-tickets)", {}
+
+
+async def refuse_ws(ws: WebSocket, status: int, message: str, headers: dict[str, str] | None = None,
+                    deny: tuple[int, ...] = (429,)) -> None:
+    """A stream refused before it is accepted: with an HTTP answer of ``status`` where the server can send one
+    and ``status`` is one of ``deny`` (a 429's Retry-After, a 422 naming the field), else a 1008 close saying why
+    (a close reason has room for 123 bytes)."""
+    if status in deny and "websocket.http.response" in ws.scope.get("extensions", {}):
+        await ws.send_denial_response(JSONResponse({"detail": message}, status, headers=headers))
+    else:
+        await ws.close(code=1008, reason=message[:120])
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]

@@ -7,7 +7,6 @@ import asyncio
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, WebSocket, status
-from fastapi.responses import JSONResponse
 
 from server.api.credentials import BackOff
 from server.api.deps import (
@@ -19,6 +18,7 @@ from server.api.deps import (
     SettingsDep,
     TeacherDep,
     client_address,
+    refuse_ws,
     ws_caller,
 )
 from server.api.errors import documented
@@ -204,11 +204,7 @@ async def watch_class(ws: WebSocket, class_id: str) -> None:
     found = ws_caller(ws)
     access = ws.app.state.access
     if isinstance(found, tuple):
-        code, message, headers = found
-        if code == 429 and "websocket.http.response" in ws.scope.get("extensions", {}):
-            await ws.send_denial_response(JSONResponse({"detail": message}, code, headers=headers))
-        else:
-            await ws.close(code=1008, reason=message[:120])
+        await refuse_ws(ws, *found)
         return
     if not access.class_mode or found.role != "teacher":
         why = "only the teacher may watch a class" if access.class_mode else "a solo server has no classes"

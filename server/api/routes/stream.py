@@ -5,9 +5,8 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, WebSocket
-from fastapi.responses import JSONResponse
 
-from server.api.deps import ws_caller
+from server.api.deps import refuse_ws, ws_caller
 from server.api.ownership import check_run
 from server.errors import Forbidden, NotFound
 from server.services import websocket_stream
@@ -36,21 +35,14 @@ async def stream_run(
     manager: RunManager = ws.app.state.manager
     found = ws_caller(ws)
     if isinstance(found, tuple):
-        status, message, headers = found
-        if status == 429 and "websocket.http.response" in ws.scope.get("extensions", {}):
-            await ws.send_denial_response(JSONResponse({"detail": message}, status, headers=headers))
-        else:
-            await ws.close(code=1008, reason=message[:120])
+        await refuse_ws(ws, *found)
         return
     try:
         check_run(ws, found, run_id, change=False)  # (a student: their own runs and the teacher's)
         opts = websocket_stream.options(manager.lanes_of(run_id), history, every, lanes, signals, format, px,
                                         window)
     except ViewError as exc:  # a bad value of the new options: a 422 where the server can answer with one
-        if "websocket.http.response" in ws.scope.get("extensions", {}):
-            await ws.send_denial_response(JSONResponse({"detail": str(exc)}, 422))
-        else:
-            await ws.close(code=1008, reason=str(exc)[:120])
+        await refuse_ws(ws, 422, str(exc), deny=(422,))
         return
     except (NotFound, Forbidden, ValueError) as exc:
         await ws.close(code=1008, reason=str(exc)[:120])  # a close reason has room for 123 bytes
