@@ -101,6 +101,10 @@ class Settings(BaseSettings):
         4, description="signal exports (GET /api/runs/{id}/signals) sent at once; beyond: 429"
     )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
+    bulk_mb_per_s: Annotated[float, Field(gt=0, le=100_000)] = Field(
+        32.0, description="pace of every bulk send together [MB/s]: the Rerun viewer's files and the recordings, "
+        "whole or followed, share it in turn, so that a class opening the viewer at once leaves the live streams "
+        "their time")
     share_lifetime_s: Annotated[float, Field(ge=1, le=90 * 86400)] = Field(
         7 * 86400.0, description="how long a recording's share link works [s] (POST /api/runs/{id}/shares), unless "
         "revoked first")

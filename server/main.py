@@ -103,9 +103,6 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         chosen = chosen.model_copy(update={"teacher_token": None, "mode": "class" if class_mode else "solo"})
         app.state.viewer = viewer = BundledViewer(chosen.rerun_port, chosen.rerun_web_port, chosen.data_dir) \
             if chosen.rerun else None
-        # at /rerun/, for any browser; its files copied once into the data directory
-        app.state.viewer_proxy = ViewerProxy(viewer, chosen.data_dir / "rerun" / "web") if viewer is not None \
-            else None
         # solo: live runs stream into it as well; class: not (its proxy would send every run to every viewer, and
         # 32 live runs logging to it take more CPU than the class has): a live run is followed by its recording
         if viewer is not None and not class_mode:
@@ -118,6 +115,9 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         app.state.access = access = Access(class_mode, teacher, Roster(store.classes))
         app.state.shares = Shares(store.classes)
         app.state.manager = manager = RunManager(chosen, store.runs)
+        # at /rerun/, for any browser; its files copied once into the data directory, sent at the bulk pace
+        app.state.viewer_proxy = ViewerProxy(viewer, chosen.data_dir / "rerun" / "web", manager.bulk) \
+            if viewer is not None else None
         # python-control's imports take seconds: in a thread from now on, not in a first analysis, and not before
         # the server answers (an analysis asked for sooner waits for the same import); what they leave in memory is
         # frozen out of the collector's way once they are done

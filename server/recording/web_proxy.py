@@ -5,13 +5,15 @@ Its page carries inline scripts and styles: its answer has a Content-Security-Po
 scripts by their SHA-256 (and no other), WebAssembly, and this server alone for everything it fetches (the
 fonts and analytics it would load from the internet are not allowed: an offline classroom has none of them).
 Its files (the 43 MB WebAssembly among them) are the viewer of the installed rerun-sdk: fetched from it once into
-the data directory (``rerun/web/<version>/``) and sent from there as files, cached by the browser for a day under
-that version's ETag, so a student downloads the viewer once, not once per run."""
+the data directory (``rerun/web/<version>/``), compressed there once (gzip: the WebAssembly is 14 MB), sent from
+there at the bulk pace (``server.services.bulk``), cached by the browser for a day under that version's ETag, so a
+student downloads the viewer once, not once per run."""
 
 from __future__ import annotations
 
 import asyncio
 import base64
+import gzip
 import hashlib
 import os
 import re
@@ -20,13 +22,15 @@ from pathlib import Path
 
 import httpx
 from fastapi import HTTPException, Request
-from fastapi.responses import FileResponse, RedirectResponse, Response
+from fastapi.responses import RedirectResponse, Response
 
 from server.recording.viewer import BundledViewer
+from server.services.bulk import BulkPacer
 
 _INLINE = re.compile(rb"<script>(.*?)</script>", re.S)
 PAGE = "index.html"
 ASSET_MAX_AGE_S = 86400
+_PACKED = {".wasm", ".js", ".css", ".json", ".svg", ".html"}  # the files worth compressing (not the images)
 _PATH = re.compile(r"^[A-Za-z0-9_.-]*$")  # the viewer's files are flat: index.html, re_viewer.js, its .wasm, icons
 
 
@@ -42,11 +46,13 @@ def page_csp(html: bytes) -> str:
 class ViewerProxy:
     """GETs of ``/rerun/<file>`` answered from the loopback viewer (one HTTP client, its connections kept)."""
 
-    def __init__(self, viewer: BundledViewer, cache: Path) -> None:
+    def __init__(self, viewer: BundledViewer, cache: Path, bulk: BulkPacer) -> None:
         self.viewer = viewer
+        self.bulk = bulk
         self.client = httpx.AsyncClient(base_url=viewer.web_origin, timeout=httpx.Timeout(30.0, read=120.0))
         sdk = version("rerun-sdk")
         self.etag = f'"rerun-sdk-{sdk}"'
+        self.etag_gz = f'"rerun-sdk-{sdk}-gzip"'  # (the compressed answer is another representation: its own tag)
         self.cache = cache / sdk  # the viewer's files as this rerun-sdk serves them, each fetched once
         self._fetching: dict[str, asyncio.Lock] = {}
 
@@ -57,15 +63,20 @@ class ViewerProxy:
         if not _PATH.match(path) or path.startswith("."):
             raise HTTPException(404, f"/rerun/{path[:80]}: not a file of the Rerun viewer")
         name = path or PAGE
-        if name != PAGE and request.headers.get("if-none-match") == self.etag:
-            return Response(status_code=304, headers={"ETag": self.etag})
+        gz = "gzip" in request.headers.get("accept-encoding", "") and Path(name).suffix in _PACKED
+        etag = self.etag_gz if gz else self.etag
+        if name != PAGE and request.headers.get("if-none-match") == etag:
+            return Response(status_code=304, headers={"ETag": etag, "Vary": "Accept-Encoding"})
         if name == PAGE:
             html, media = await self._fetch(name)
             return Response(html, media_type=media, headers={"Content-Security-Policy": page_csp(html),
                                                              "Cache-Control": "no-cache"})
         file = await self._cached(name)
-        return FileResponse(file, media_type=_MEDIA.get(file.suffix, "application/octet-stream"),
-                            headers={"Cache-Control": f"public, max-age={ASSET_MAX_AGE_S}", "ETag": self.etag})
+        headers = {"Cache-Control": f"public, max-age={ASSET_MAX_AGE_S}", "ETag": etag, "Vary": "Accept-Encoding"}
+        if gz:
+            headers["Content-Encoding"] = "gzip"
+        return self.bulk.file(file.with_name(file.name + ".gz") if gz else file,
+                              _MEDIA.get(file.suffix, "application/octet-stream"), headers)
 
     async def _fetch(self, name: str) -> tuple[bytes, str]:
         try:
@@ -78,14 +89,18 @@ class ViewerProxy:
         return r.content, r.headers.get("content-type", "application/octet-stream")
 
     async def _cached(self, name: str) -> Path:
-        """The file in the cache, fetched from the viewer the first time (once, however many ask at once)."""
+        """The file in the cache, fetched from the viewer the first time (once, however many ask at once), with its
+        compressed copy beside it (``<name>.gz``) if it is worth one."""
         path = self.cache / name
-        if path.is_file():
+        packed = path.with_name(name + ".gz") if path.suffix in _PACKED else path
+        if path.is_file() and packed.is_file():
             return path
         async with self._fetching.setdefault(name, asyncio.Lock()):
             if not path.is_file():
                 data, _ = await self._fetch(name)
                 await asyncio.to_thread(_write, path, data)
+            if not packed.is_file():  # (3 s for the WebAssembly, once, in a thread)
+                await asyncio.to_thread(lambda: _write(packed, gzip.compress(path.read_bytes(), 6, mtime=0)))
         return path
 
 

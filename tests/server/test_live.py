@@ -4,6 +4,7 @@ and killed workers (a restarted server is in test_faults.py)."""
 from __future__ import annotations
 
 import base64
+import gzip
 import hashlib
 import json
 import os
@@ -253,10 +254,21 @@ def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_t
             assert "max-age" in wasm.headers["cache-control"] and wasm.headers["etag"].startswith('"rerun-sdk-')
             assert next(wasm.iter_bytes())[:4] == b"\0asm"
             etag = wasm.headers["etag"]
+            # compressed for a browser that takes gzip (every one): a third of the bytes, said in its length
+            assert wasm.headers["content-encoding"] == "gzip" and wasm.headers["vary"] == "Accept-Encoding"
+            sent = int(wasm.headers["content-length"])
         assert srv.http.get("/rerun/re_viewer_bg.wasm", headers={"If-None-Match": etag}).status_code == 304
         kept = list((tmp_path / "data" / "rerun" / "web").rglob("re_viewer_bg.wasm"))  # fetched once, then a file
         assert len(kept) == 1 and kept[0].read_bytes()[:4] == b"\0asm"
         assert srv.http.get("/rerun/re_viewer_bg.wasm").content == kept[0].read_bytes()
+        packed = kept[0].with_name("re_viewer_bg.wasm.gz")
+        assert gzip.decompress(packed.read_bytes()) == kept[0].read_bytes() and sent == packed.stat().st_size
+        assert sent < kept[0].stat().st_size / 2
+        plain = srv.http.get("/rerun/re_viewer_bg.wasm", headers={"Accept-Encoding": "identity"})
+        assert "content-encoding" not in plain.headers and plain.content == kept[0].read_bytes()
+        assert plain.headers["etag"] != etag  # (another representation, another tag: no 304 across them)
+        assert srv.http.get("/rerun/re_viewer_bg.wasm", headers={"If-None-Match": etag,
+                                                                 "Accept-Encoding": "identity"}).status_code == 200
         for bad in ("..%2Findex.html", "a%2F..%2F..%2Fetc", "nothing-here.js", ".hidden"):
             assert srv.http.get(f"/rerun/{bad}").status_code == 404, bad
         run = srv.create(preset="demo", mode="live", realtime_factor=5.0, overrides={"duration": 1.0})

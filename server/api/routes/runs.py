@@ -123,7 +123,6 @@ async def get_recording(run_id: RunId, manager: ManagerDep, request: Request,
     headers = {"Access-Control-Allow-Origin": viewer.web_origin} if viewer is not None else {}
     found = manager.recording_or_tail(run_id) if follow else manager.recording(run_id)
     if isinstance(found, Path):
-        return FileResponse(found, media_type="application/octet-stream", filename=f"pm1r-{run_id}.rrd",
-                            headers=headers)
+        return manager.bulk.file(found, "application/octet-stream", headers, filename=f"pm1r-{run_id}.rrd")
     return StreamingResponse(found, media_type="application/octet-stream",
                              headers={**headers, "Cache-Control": "no-store"})

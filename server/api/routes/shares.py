@@ -48,9 +48,7 @@ async def create_share(run_id: RunId, request: Request, manager: ManagerDep, set
     """A link to the run's recording that anyone may open without a token until it expires or is revoked (the
     run's owner or the teacher); a running run's link follows its recording as it is written, until it ends.
     ``url`` (and ``viewer_url``, with the bundled viewer) are given this once."""
-    found = manager.recording_or_tail(run_id)  # 404 saying why there is none (a running run's: followed)
-    if not isinstance(found, pathlib.Path):
-        await found.aclose()  # (not followed here: the link does that)
+    manager.has_recording(run_id)  # 404 saying why there is none (a running run's: followed by the link)
     row, secret = await asyncio.to_thread(shares_of(request).create, run_id, caller.owner, settings.share_lifetime_s,
                                           settings.max_shares_per_run)
     return share_out(row, request, secret)
@@ -91,6 +89,5 @@ async def shared_recording(secret: Secret, request: Request, manager: ManagerDep
     headers = {"Access-Control-Allow-Origin": "*", "Cache-Control": "private, no-store"}
     recording = manager.recording_or_tail(found.run_id)  # a running run's followed until it ends
     if isinstance(recording, pathlib.Path):
-        return FileResponse(recording, media_type="application/octet-stream", filename=f"pm1r-{found.run_id}.rrd",
-                            headers=headers)
+        return manager.bulk.file(recording, "application/octet-stream", headers, filename=f"pm1r-{found.run_id}.rrd")
     return StreamingResponse(recording, media_type="application/octet-stream", headers=headers)

@@ -16,6 +16,7 @@ import numpy as np
 import sim_core
 from server.errors import LimitReached, NotFound
 from server.models import RunOut, WaitingOut
+from server.services.bulk import BulkPacer
 from server.services.runs.active import ActiveRun, check_id, links, now
 from server.services.runs.reports import Reports
 from server.services.signal_export import (
@@ -33,7 +34,7 @@ from server.workers.protocol import Event
 
 MAX_TAILS = 256  # running runs' recordings followed at once (a viewer each)
 TAIL_POLL_S = 0.25  # how often a followed recording is looked at for more
-TAIL_READ = 1 << 20
+TAIL_READ = 1 << 18
 
 
 class Views(Reports):
@@ -118,18 +119,31 @@ class Views(Reports):
             raise NotFound(f"run {run_id}: no recording ({why})")
         return path
 
-    def recording_or_tail(self, run_id: str) -> Path | AsyncGenerator[bytes, None]:
-        """A finished run's recording (its path), or a running one's as it is being written: the bytes so far and
-        then the rest as they come, ending when its worker has closed it (``tail``)."""
+    @functools.cached_property
+    def bulk(self) -> BulkPacer:
+        """The pace every bulk send of this server shares (``bulk_mb_per_s``): recordings, the viewer's files."""
+        return BulkPacer(self.settings.bulk_mb_per_s * 1e6)
+
+    def has_recording(self, run_id: str) -> None:
+        """Nothing if the run has a recording, finished or being written (a running run's); else NotFound saying
+        why not."""
         run = self._lookup(run_id)
         if not isinstance(run, ActiveRun) or (run.finished_state and run.worker_done):
-            return self.recording(run_id)
-        if not self.settings.record:
+            self.recording(run_id)
+        elif not self.settings.record:
             raise NotFound(f"run {run_id}: no recording (recordings are off: PM1R_RECORD=false)")
+
+    def recording_or_tail(self, run_id: str) -> Path | AsyncGenerator[bytes, None]:
+        """A finished run's recording (its path), or a running one's as it is being written: the bytes so far and
+        then the rest as they come, ending when its worker has closed it (``tail``), at the bulk pace."""
+        run = self._lookup(run_id)
+        self.has_recording(run_id)
+        if not isinstance(run, ActiveRun) or (run.finished_state and run.worker_done):
+            return self.recording(run_id)
         if self.tails >= MAX_TAILS:
             raise LimitReached(f"{MAX_TAILS} recordings of running runs are being followed at once: the most this "
                                "server follows; try again when one has ended")
-        return self._tail(run, self.store.recording_path(run_id))
+        return self.bulk.paced(self._tail(run, self.store.recording_path(run_id)))
 
     async def _tail(self, run: ActiveRun, path: Path) -> AsyncGenerator[bytes, None]:
         self.tails += 1
