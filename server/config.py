@@ -105,6 +105,9 @@ class Settings(BaseSettings):
         32.0, description="pace of every bulk send together [MB/s]: the Rerun viewer's files and the recordings, "
         "whole or followed, share it in turn, so that a class opening the viewer at once leaves the live streams "
         "their time")
+    max_followed_recordings: Annotated[int, Field(ge=1, le=4096)] = Field(
+        256, description="running runs' recordings followed at once (recording.rrd?follow=true, a viewer each); "
+        "beyond: 429")
     share_lifetime_s: Annotated[float, Field(ge=1, le=90 * 86400)] = Field(
         7 * 86400.0, description="how long a recording's share link works [s] (POST /api/runs/{id}/shares), unless "
         "revoked first")

@@ -15,9 +15,24 @@ from collections.abc import AsyncGenerator
 from pathlib import Path
 
 from fastapi.responses import StreamingResponse
+from starlette.types import Receive, Scope, Send
 
 PIECE = 1 << 16  # bytes read and sent at a time (a turn at the bucket)
 BURST = 1 << 20  # what an idle bucket lets through at once
+
+
+class BulkResponse(StreamingResponse):
+    """A streamed answer whose pieces' generator is closed when the answer ends, however it ends (sent, or its
+    client gone): Starlette leaves a generator it stopped reading to the collector, and with it the file it reads
+    from, open until then."""
+
+    body_iterator: AsyncGenerator[bytes, None]
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        try:
+            await super().__call__(scope, receive, send)
+        finally:
+            await self.body_iterator.aclose()
 
 
 class BulkPacer:
@@ -62,7 +77,7 @@ class BulkPacer:
             await pieces.aclose()
 
     def file(self, path: Path, media_type: str, headers: dict[str, str] | None = None,
-             filename: str | None = None) -> StreamingResponse:
+             filename: str | None = None) -> BulkResponse:
         """The whole file at ``path`` as an answer sent at the pace (its length said first, its bytes read a piece
         at a time in a thread: no copy in memory)."""
         f = path.open("rb")  # (opened now: a file removed meanwhile is still sent whole)
@@ -78,7 +93,7 @@ class BulkPacer:
         extra = {"Content-Length": str(size), **(headers or {})}
         if filename is not None:
             extra["Content-Disposition"] = f'attachment; filename="{filename}"'
-        return StreamingResponse(self.paced(pieces()), media_type=media_type, headers=extra)
+        return BulkResponse(self.paced(pieces()), media_type=media_type, headers=extra)
 
 
-__all__ = ["BURST", "PIECE", "BulkPacer"]
+__all__ = ["BURST", "PIECE", "BulkPacer", "BulkResponse"]

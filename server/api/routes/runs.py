@@ -14,6 +14,7 @@ from server.api.offloop import OffLoopRoute
 from server.api.ownership import ChangesRun, ControlsUnlocked, ReadsRun, RunId
 from server.models import RunCreate, RunOut, RunPage, RunPatch
 from server.services import signal_export as sig
+from server.services.bulk import BulkResponse
 from server.store import STATUSES
 
 router = APIRouter(prefix="/runs", tags=["runs"], route_class=OffLoopRoute)
@@ -124,5 +125,5 @@ async def get_recording(run_id: RunId, manager: ManagerDep, request: Request,
     found = manager.recording_or_tail(run_id) if follow else manager.recording(run_id)
     if isinstance(found, Path):
         return manager.bulk.file(found, "application/octet-stream", headers, filename=f"pm1r-{run_id}.rrd")
-    return StreamingResponse(found, media_type="application/octet-stream",
+    return BulkResponse(found, media_type="application/octet-stream",
                              headers={**headers, "Cache-Control": "no-store"})

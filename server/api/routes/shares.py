@@ -9,13 +9,14 @@ from typing import Annotated
 from urllib.parse import quote
 
 from fastapi import APIRouter, HTTPException, Path, Request, Response, status
-from fastapi.responses import FileResponse, StreamingResponse
+from fastapi.responses import FileResponse
 
 from server.api.credentials import BackOff
 from server.api.deps import CallerDep, ManagerDep, SettingsDep, client_address
 from server.api.errors import documented
 from server.api.ownership import ChangesRun, RunId
 from server.class_models import ShareOut
+from server.services.bulk import BulkResponse
 from server.services.shares import Shares
 from server.store import ShareRow
 
@@ -90,4 +91,4 @@ async def shared_recording(secret: Secret, request: Request, manager: ManagerDep
     recording = manager.recording_or_tail(found.run_id)  # a running run's followed until it ends
     if isinstance(recording, pathlib.Path):
         return manager.bulk.file(recording, "application/octet-stream", headers, filename=f"pm1r-{found.run_id}.rrd")
-    return StreamingResponse(recording, media_type="application/octet-stream", headers=headers)
+    return BulkResponse(recording, media_type="application/octet-stream", headers=headers)

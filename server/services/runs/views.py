@@ -32,7 +32,6 @@ from server.services.signal_export import (
 from server.store import FINISHED, LaneSignals, RunRow
 from server.workers.protocol import Event
 
-MAX_TAILS = 256  # running runs' recordings followed at once (a viewer each)
 TAIL_POLL_S = 0.25  # how often a followed recording is looked at for more
 TAIL_READ = 1 << 18
 
@@ -140,8 +139,9 @@ class Views(Reports):
         self.has_recording(run_id)
         if not isinstance(run, ActiveRun) or (run.finished_state and run.worker_done):
             return self.recording(run_id)
-        if self.tails >= MAX_TAILS:
-            raise LimitReached(f"{MAX_TAILS} recordings of running runs are being followed at once: the most this "
+        most = self.settings.max_followed_recordings
+        if self.tails >= most:
+            raise LimitReached(f"{most} recordings of running runs are being followed at once: the most this "
                                "server follows; try again when one has ended")
         return self.bulk.paced(self._tail(run, self.store.recording_path(run_id)))
 

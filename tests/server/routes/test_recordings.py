@@ -86,3 +86,23 @@ def test_recordings_can_be_switched_off(client_with: Any, until_status: Any) -> 
         assert "recording" not in done["links"]
         r = c.get(f"/api/runs/{run['id']}/recording.rrd")
         assert r.status_code == 404 and "PM1R_RECORD=false" in r.json()["detail"]
+
+
+def test_followed_recordings_are_bounded_and_one_more_is_refused_until_one_ends(client_with: Any, poll: Any,
+                                                                               until_status: Any) -> None:
+    with client_with(max_followed_recordings=1) as c:
+        run = c.post("/api/runs", json={"preset": "demo", "mode": "live", "realtime_factor": 1.0,
+                                        "overrides": {"duration": 30.0}}).json()
+        until_status(c, run["id"], ("running",))
+        url = f"/api/runs/{run['id']}/recording.rrd"
+        with c.stream("GET", url, params={"follow": "true"}) as first:
+            assert first.status_code == 200
+            refused = poll(lambda: (r := c.get(url, params={"follow": "true"})).status_code == 429 and r,
+                           "a second follow refused while the first is open")
+            assert "1 recordings of running runs are being followed at once" in refused.json()["detail"]
+        # the first closed: a follow is let in again (its answer's head is enough to know)
+        def admitted() -> bool:
+            with c.stream("GET", url, params={"follow": "true"}) as again:
+                return again.status_code == 200
+        poll(admitted, "a follow admitted once the first has closed")
+        c.post(f"/api/runs/{run['id']}/stop")
