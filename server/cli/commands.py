@@ -5,6 +5,7 @@
     pm1r presets
     pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
     pm1r analyze --preset C3 --omega 0.1:1000:400 --csv c3.csv --plot c3.png
+    pm1r export c --preset C3 --lane adrc --out build/adrc
     pm1r serve --port 8000 --data-dir ./data
     pm1r lessons check wrong-beta --solution
 
@@ -26,7 +27,7 @@ from typing import Any, Protocol
 from .errors import CliError
 
 # the commands that run the engine: handed to the resident warm process, which preloads their modules
-RESIDENT_COMMANDS = ("run", "sweep", "reproduce", "presets", "lessons", "analyze", "warmup")
+RESIDENT_COMMANDS = ("run", "sweep", "reproduce", "presets", "lessons", "analyze", "warmup", "export")
 
 # what `pm1r --help` lists, in its order
 COMMAND_HELP = {
@@ -38,6 +39,7 @@ COMMAND_HELP = {
     "sweep": "run a parameter sweep / Monte Carlo study and tabulate the metrics",
     "lessons": "list, show and check the guided lessons",
     "analyze": "frequency responses, margins and poles of the linearised loops",
+    "export": "write one lane's controller as C code, with the simulation's voltage to check it",
     "resident": "the resident warm process that runs commands at once: status, start, stop",
 }
 
@@ -78,6 +80,9 @@ def command_module(name: str) -> Command:
     if name == "analyze":
         from . import analyze
         return analyze
+    if name == "export":
+        from . import export
+        return export
     if name == "resident":
         from . import resident
         return resident
