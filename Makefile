@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: run test check chromium docs bench load load-console load-viewers reproduce reproduce-docs clean lock
+.PHONY: run test check chromium cc docs bench load load-console load-viewers reproduce reproduce-docs clean lock
 
 # the exact versions, with their hashes, that every install takes (docs/testing.md: "Installs that can be
 # repeated"); pyproject.toml keeps the ranges the code supports, `make lock` resolves them again
@@ -61,9 +61,16 @@ chromium:
 	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; }; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
+# the C export's tests compile the exported controllers with the system's cc (docs/export.md)
+cc:
+	@command -v cc >/dev/null || { \
+	  [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null || { \
+	    echo "the C export's tests need a C compiler: sudo apt-get install gcc"; exit 1; }; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc libc6-dev >/dev/null; }
+
 # (no resident warm process: the suite starts and stops the ones it tests, and CI leaves nothing behind)
 test: export PM1R_RESIDENT := 0
-test: $(TEST_STAMP) $(WEB_STAMP) chromium warmup
+test: $(TEST_STAMP) $(WEB_STAMP) chromium cc warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest

@@ -1,0 +1,205 @@
+"""``pm1r export c``: every controller variant, exported, compiled with the system's cc and replayed through its own
+check.c, gives the simulation's voltage within 1e-9 V in double precision; the float build within the tolerance
+docs/export.md states over the paper's cases; golden.csv is ``pm1r run --csv``'s signals; bad input exits 2."""
+
+from __future__ import annotations
+
+import csv
+import ctypes
+import json
+import re
+import shutil
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from server.cli import main
+
+CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+DOUBLE_TOL = 1e-9  # V: the promise (docs/export.md)
+# V, the float build over the paper's cases C1-C3 (10 s): its inputs rounded to float, amplified by the laws
+# (the backward differences by 4 / T_s^2 on y''): docs/export.md
+FLOAT_TOL = {"adrc": 0.05, "mfc": 0.3}
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "adrc_e1": {"controller": "adrc", "discretization": "euler", "n_ext": 1},
+    "adrc_e2": {"controller": "adrc", "discretization": "euler", "n_ext": 2},
+    # five euler states at omega T_s = 0.3 amplify rounding a millionfold (docs/export.md): a gentler omega
+    "adrc_e3": {"controller": "adrc", "discretization": "euler", "n_ext": 3, "omega": 100.0},
+    "adrc_z1": {"controller": "adrc", "discretization": "zoh", "n_ext": 1},
+    "adrc_z2": {"controller": "adrc", "discretization": "zoh", "n_ext": 2},
+    "adrc_z3": {"controller": "adrc", "discretization": "zoh", "n_ext": 3},
+    "mfc_diff": {"controller": "mfc", "derivative": "difference"},
+    "mfc_alg": {"controller": "mfc", "derivative": "algebraic", "window": 10},
+    "pd": {"controller": "pd", "derivative": "difference"},
+    "pid": {"controller": "pd", "derivative": "algebraic", "window": 10, "ki": 20.0},
+}
+FAMILIES = ["C1", "C2", "C3", "C3-motor"]
+DURATION = 1.0  # s: 1000 samples per case
+
+
+def _cc() -> str:
+    cc = shutil.which("cc")
+    assert cc is not None, "no C compiler: the export's tests need the system's cc (make test installs gcc)"
+    return cc
+
+
+def _export(out: Path, preset: str, lane: str, *sets: str, duration: float | None = DURATION) -> None:
+    argv = ["export", "c", "--preset", preset, "--lane", lane, "--out", str(out), *sets]
+    assert main(argv + (["--duration", str(duration)] if duration is not None else [])) == 0
+
+
+def _compile(d: Path, real: str, shared: bool = False) -> Path:
+    source = next(d.glob("pm1r_*.c"))
+    out = d / (f"lib_{real}.so" if shared else f"check_{real}")
+    files = [str(source)] + ([] if shared else [str(d / "check.c")])
+    extra = ["-shared", "-fPIC"] if shared else []
+    done = subprocess.run([_cc(), *CFLAGS, *extra, f"-DPM1R_REAL={real}", "-o", str(out), *files, "-lm"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, f"cc failed on {source}:\n{done.stderr}"
+    return out
+
+
+def _replay(d: Path, real: str, tol: float) -> tuple[int, float]:
+    done = subprocess.run([str(d / f"check_{real}"), str(d / "golden.csv"), repr(tol)], capture_output=True,
+                          text=True)
+    found = re.search(r"max \|u - u_golden\| = (\S+) V", done.stdout)
+    assert found, done.stdout + done.stderr
+    return done.returncode, float(found.group(1))
+
+
+def _golden(d: Path) -> dict[str, np.ndarray]:
+    with (d / "golden.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path]:
+    """Every variant of every family exported and compiled (double), two compilers at a time."""
+    _cc()
+    root = tmp_path_factory.mktemp("export")
+    dirs: dict[tuple[str, str], Path] = {}
+    for family in FAMILIES:
+        for name, lane in VARIANTS.items():
+            d = dirs[family, name] = root / family / name
+            _export(d, family, name, "--set", f"lanes={json.dumps({name: lane})}")
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(lambda d: _compile(d, "double"), dirs.values()))
+    return dirs
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_every_variant_equals_the_simulation_in_double(built: dict[tuple[str, str], Path], family: str) -> None:
+    worst = {}
+    for name in VARIANTS:
+        code, diff = _replay(built[family, name], "double", DOUBLE_TOL)
+        worst[name] = diff
+        assert code == 0 and diff <= DOUBLE_TOL, f"{family} {name}: max |u - u_sim| = {diff:g} V"
+    assert len(worst) == len(VARIANTS)
+
+
+def test_saturation_and_anti_windup_are_exercised(built: dict[tuple[str, str], Path]) -> None:
+    """The cases drive every controller into the 12 V limit, and the PID's integral freezes there."""
+    for name in VARIANTS:
+        hits = [family for family in FAMILIES if np.any(np.abs(_golden(built[family, name])["u"]) == 12.0)]
+        assert hits, f"{name} never saturates"
+    frozen = {family: int(np.sum((np.abs(g["u"]) == 12.0) & ((g["r"] - g["y"]) * g["u"] > 0)))
+              for family in FAMILIES for g in [_golden(built[family, "pid"])]}
+    assert sum(frozen.values()) > 100, f"the PID hardly winds against the limit: {frozen}"
+
+
+def test_float_build_is_within_the_stated_tolerance_over_the_papers_cases(tmp_path: Path) -> None:
+    dirs = []
+    for family in ("C1", "C2", "C3"):
+        for lane in FLOAT_TOL:  # the paper's lanes as the presets have them, over their 10 s
+            d = tmp_path / family / lane
+            _export(d, family, lane, duration=None)
+            dirs.append((d, lane))
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(lambda dl: _compile(dl[0], "float"), dirs))
+    for d, lane in dirs:
+        code, diff = _replay(d, "float", FLOAT_TOL[lane])
+        assert len(_golden(d)["k"]) == 10000
+        assert code == 0 and diff <= FLOAT_TOL[lane], f"{d}: float build off by {diff:g} V"
+        assert diff > 1e-6  # it is a float build: its rounding shows
+
+
+def test_ctypes_sees_the_stated_state_size_and_the_same_voltage(built: dict[tuple[str, str], Path],
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    for name in ("adrc_z3", "mfc_alg", "pid"):
+        d = built["C3", name]
+        _export(d, "C3", name, "--set", f"lanes={json.dumps({name: VARIANTS[name]})}")
+        printed = capsys.readouterr().out
+        size, size_f = map(int, re.search(r"state: (\d+) bytes \(double\), (\d+) bytes \(float\)", printed).groups())
+        ops = re.search(r"per step: (.*)", printed).group(1)
+        assert f"Per step: {ops}" in next(d.glob("pm1r_*.c")).read_text()
+        for real, expected in (("double", size), ("float", size_f)):
+            lib = ctypes.CDLL(str(_compile(d, real, shared=True)))
+            getattr(lib, f"pm1r_{name}_state_size").restype = ctypes.c_size_t
+            assert getattr(lib, f"pm1r_{name}_state_size")() == expected, (name, real)
+        step = getattr(lib, f"pm1r_{name}_step")  # the float build's, fed doubles
+        step.restype = ctypes.c_double
+        step.argtypes = [ctypes.c_void_p] + [ctypes.c_double] * 4
+        state = ctypes.create_string_buffer(size_f)
+        getattr(lib, f"pm1r_{name}_init")(state)
+        g = _golden(d)
+        u = [step(state, *(g[k][i] for k in ("y", "r", "dr", "ddr"))) for i in range(len(g["k"]))]
+        assert np.max(np.abs(np.array(u) - g["u"])) <= 0.05
+
+
+def test_golden_is_pm1r_runs_csv_of_the_same_scenario(tmp_path: Path) -> None:
+    sets = ["--set", "lanes.adrc.discretization=zoh", "--set", "lanes.adrc.n_ext=2", "--set",
+            "measurement.noise_std=0.0005", "--duration", "0.5"]
+    _export(tmp_path / "out", "C3", "adrc", *sets, duration=None)
+    assert main(["run", "--preset", "C3", *sets, "--csv", str(tmp_path / "run.csv")]) == 0
+    with (tmp_path / "run.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["lane"] == "adrc"]
+    g = _golden(tmp_path / "out")
+    for gold, run in (("t", "t"), ("y", "y"), ("r", "q_ref"), ("dr", "dq_ref"), ("ddr", "ddq_ref"), ("u", "u")):
+        assert g[gold].tolist() == [float(r[run]) for r in rows], gold
+
+
+def test_check_fails_above_its_tolerance(built: dict[tuple[str, str], Path], tmp_path: Path) -> None:
+    d = tmp_path / "bad"
+    shutil.copytree(built["C2", "mfc_diff"], d)
+    lines = (d / "golden.csv").read_text().splitlines()
+    k = 400
+    cells = lines[1 + k].split(",")
+    cells[-1] = repr(float(cells[-1]) + 1e-6)
+    lines[1 + k] = ",".join(cells)
+    (d / "golden.csv").write_text("\n".join(lines) + "\n")
+    code, diff = _replay(d, "double", DOUBLE_TOL)
+    assert code == 1 and abs(diff - 1e-6) < 1e-9
+    missing = subprocess.run([str(d / "check_double"), str(d / "missing.csv"), "1e-9"], capture_output=True)
+    assert missing.returncode == 2
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["--preset", "C3", "--lane", "pid"], ["--lane = 'pid'", "its lanes: adrc, mfc"]),
+    (["--preset", "C3", "--lane", "mfc", "--set", "lanes.mfc.derivative=exact"],
+     ["lanes.mfc.derivative = 'exact'", "'difference', 'algebraic'"]),
+    (["--preset", "C3", "--lane", "pd", "--set", 'lanes.pd={"controller": "pd", "derivative": "exact"}'],
+     ["lanes.pd.derivative = 'exact'"]),
+    (["--preset", "C3", "--lane", "adrc", "--set", "lanes.adrc.n_ext=4"], ["lanes.adrc.n_ext", "4"]),
+])
+def test_bad_input_exits_2_naming_the_field_and_value(argv: list[str], words: list[str], tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["export", "c", *argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Traceback" not in err
+    for word in words:
+        assert word in err
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_an_unwritable_out_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert main(["export", "c", "--preset", "C1", "--lane", "adrc", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --out = ") and str(blocker / "sub") in err and "Not a directory" in err
