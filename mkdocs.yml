@@ -60,6 +60,7 @@ nav:
       - Limits: limits.md
       - Rerun recordings: rerun.md
       - Sweeps and Monte Carlo: sweeps.md
+      - "From a lane to a motor: C export": export.md
       - Docker: docker.md
   - The science:
       - The model and its options: model.md
