@@ -294,9 +294,15 @@ typedef struct {{
 {members}
 }} {ident}_state;
 
+#ifdef __cplusplus
+extern "C" {{
+#endif
 size_t {ident}_state_size(void);
 void {ident}_init(void *state);
 double {ident}_step(void *state, double y, double r, double dr, double ddr);
+#ifdef __cplusplus
+}}
+#endif
 
 #endif
 """

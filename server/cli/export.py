@@ -15,6 +15,7 @@ import textwrap
 from pathlib import Path
 
 import sim_core
+from sim_core.export_arduino import arduino_sketch
 from sim_core.export_c import CExport, export_c, golden_csv
 
 from .files import write
@@ -41,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="horizon of golden.csv [s] (--set duration=S)")
     p.add_argument("--lane", required=True, metavar="NAME", help="the lane to export, e.g. adrc")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
+    p.add_argument("--arduino", action="store_true",
+                   help="also write DIR/pm1r_LANE.ino, an Arduino-style sketch around the same C code (the loop at "
+                        "T_s, the scenario's reference, stubs for the encoder and the PWM)")
     p.set_defaults(controller=None)
 
 
@@ -77,7 +81,10 @@ def command(args: argparse.Namespace) -> int:
         return 2
     say_if_compiling()
     golden = golden_csv(sim_core.simulate(scenario), args.lane)
-    for name, text in [*ex.files().items(), ("golden.csv", golden)]:
+    files = [*ex.files().items(), ("golden.csv", golden)]
+    if args.arduino:
+        files.append((f"{ex.ident}.ino", arduino_sketch(ex, scenario)))
+    for name, text in files:
         write(name, args.out / name, _write_text, text)
     print(summary(ex))
     print(f"  check: cc -std=c99 -O2 -o check {args.out / 'check.c'} {args.out / (ex.ident + '.c')} -lm && "

@@ -203,3 +203,67 @@ def test_an_unwritable_out_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture
     assert main(["export", "c", "--preset", "C1", "--lane", "adrc", "--out", str(blocker / "sub")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: --out = ") and str(blocker / "sub") in err and "Not a directory" in err
+
+
+MOCK_ARDUINO = r"""
+#include <stdio.h>
+#define HIGH 1
+#define LOW 0
+#define OUTPUT 1
+#define INPUT_PULLUP 2
+#define RISING 3
+static unsigned long mock_us = 0;
+static long mock_writes = 0;
+static void pinMode(int p, int m) { (void)p; (void)m; }
+static void digitalWrite(int p, int v) { (void)p; (void)v; }
+static int digitalRead(int p) { (void)p; return 0; }
+static void analogWrite(int p, int v) { (void)p; if (v >= 0 && v <= 255) ++mock_writes; }
+static int digitalPinToInterrupt(int p) { return p; }
+static void attachInterrupt(int i, void (*f)(void), int m) { (void)i; (void)m; f(); }
+static unsigned long micros(void) { return mock_us; }
+static void noInterrupts(void) { }
+static void interrupts(void) { }
+"""
+MOCK_MAIN = r"""
+int main(void)
+{
+    long i;
+    double r, dr, ddr;
+    setup();
+    for (i = 0; i < 4000; ++i) {  /* 1 s at T_s = 1 ms, loop() called four times per sample */
+        loop();
+        mock_us += 250;
+    }
+    printf("%ld\n", mock_writes);
+    for (i = 0; i < N; ++i) {
+        reference((double)i * TS, &r, &dr, &ddr);
+        printf("%.17g %.17g %.17g\n", r, dr, ddr);
+    }
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize(("preset", "sets"), [
+    ("demo", []),  # 0.5 (1 - cos t): a sine and a constant
+    ("C1", ["--set", 'reference.kind=step', "--set", "reference.t0=0.2", "--set", "reference.rise=0.3",
+            "--set", 'reference.extra=[{"kind": "sine", "amplitude": 0.1, "frequency": 7, "phase": 0.5}]']),
+])
+def test_the_arduino_sketch_builds_against_a_mock_and_steps_at_ts(preset: str, sets: list[str],
+                                                                   tmp_path: Path) -> None:
+    """The sketch is a template for a board (not built for one here): as C against a mock of the Arduino calls it
+    compiles cleanly, calls the step once per T_s, and its reference is the scenario's."""
+    d = tmp_path / "sketch"
+    _export(d, preset, "mfc", *sets, "--arduino")
+    sketch = (d / "pm1r_mfc.ino").read_text()
+    (d / "all.c").write_text(MOCK_ARDUINO + sketch + MOCK_MAIN)
+    n = 1000
+    done = subprocess.run([_cc(), *CFLAGS, f"-DN={n}", "-DTS=1e-3", "-o", str(d / "sketch"), str(d / "all.c"),
+                           str(d / "pm1r_mfc.c"), "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    out = subprocess.run([str(d / "sketch")], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert int(out[0]) == 1000  # one voltage per sample over 1 s
+    ref = np.array([[float(v) for v in line.split()] for line in out[1:]])
+    g = _golden(d)
+    for col, key in enumerate(("r", "dr", "ddr")):
+        np.testing.assert_allclose(ref[:, col], g[key], rtol=1e-12, atol=1e-12, err_msg=key)
