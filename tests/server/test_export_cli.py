@@ -11,6 +11,7 @@ import re
 import shutil
 import subprocess
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -78,38 +79,70 @@ def _golden(d: Path) -> dict[str, np.ndarray]:
     return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
 
 
+@dataclass
+class Built:
+    """An exported lane: its directory, its C prefix and its step in the double build (through ctypes)."""
+
+    dir: Path
+    ident: str
+    lib: ctypes.CDLL
+
+    def replay(self) -> float:
+        """The largest |u - u_golden| [V] of the step fed golden.csv's inputs."""
+        step = getattr(self.lib, f"{self.ident}_step")
+        step.restype = ctypes.c_double
+        step.argtypes = [ctypes.c_void_p] + [ctypes.c_double] * 4
+        size = getattr(self.lib, f"{self.ident}_state_size")
+        size.restype = ctypes.c_size_t
+        state = ctypes.create_string_buffer(size())
+        getattr(self.lib, f"{self.ident}_init")(state)
+        g = _golden(self.dir)
+        u = [step(state, y, r, dr, ddr) for y, r, dr, ddr in zip(g["y"], g["r"], g["dr"], g["ddr"], strict=True)]
+        return float(np.max(np.abs(np.array(u) - g["u"])))
+
+
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path]:
-    """Every variant of every family exported and compiled (double), two compilers at a time."""
+def built(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Built]:
+    """Every variant of every family exported (each a lane named after both) and compiled (double) into two shared
+    libraries, one cc call each, side by side."""
     _cc()
     root = tmp_path_factory.mktemp("export")
-    dirs: dict[tuple[str, str], Path] = {}
+    dirs: dict[tuple[str, str], tuple[Path, str]] = {}
     for family in FAMILIES:
         for name, lane in VARIANTS.items():
-            d = dirs[family, name] = root / family / name
-            _export(d, family, name, "--set", f"lanes={json.dumps({name: lane})}")
+            lane_name = f"{name}-{family.lower()}"
+            d = root / family / name
+            _export(d, family, lane_name, "--set", f"lanes={json.dumps({lane_name: lane})}")
+            dirs[family, name] = d, "pm1r_" + lane_name.replace("-", "_")
+    halves = [[key for key in dirs if key[0] in FAMILIES[i::2]] for i in range(2)]
+
+    def build(i: int) -> ctypes.CDLL:
+        lib = root / f"lanes{i}.so"
+        sources = [str(dirs[key][0] / f"{dirs[key][1]}.c") for key in halves[i]]
+        done = subprocess.run([_cc(), *CFLAGS, "-shared", "-fPIC", "-o", str(lib), *sources], capture_output=True,
+                              text=True)
+        assert done.returncode == 0, f"cc failed:\n{done.stderr}"
+        return ctypes.CDLL(str(lib))
+
     with ThreadPoolExecutor(2) as pool:
-        list(pool.map(lambda d: _compile(d, "double"), dirs.values()))
-    return dirs
+        libs = list(pool.map(build, range(2)))
+    return {key: Built(dirs[key][0], dirs[key][1], libs[i]) for i in range(2) for key in halves[i]}
 
 
 @pytest.mark.parametrize("family", FAMILIES)
-def test_every_variant_equals_the_simulation_in_double(built: dict[tuple[str, str], Path], family: str) -> None:
-    worst = {}
-    for name in VARIANTS:
-        code, diff = _replay(built[family, name], "double", DOUBLE_TOL)
-        worst[name] = diff
-        assert code == 0 and diff <= DOUBLE_TOL, f"{family} {name}: max |u - u_sim| = {diff:g} V"
-    assert len(worst) == len(VARIANTS)
+def test_every_variant_equals_the_simulation_in_double(built: dict[tuple[str, str], Built], family: str) -> None:
+    worst = {name: built[family, name].replay() for name in VARIANTS}
+    bad = {name: diff for name, diff in worst.items() if not diff <= DOUBLE_TOL}
+    assert not bad, f"{family}: max |u - u_sim| [V] above {DOUBLE_TOL:g}: {bad}"
 
 
-def test_saturation_and_anti_windup_are_exercised(built: dict[tuple[str, str], Path]) -> None:
+def test_saturation_and_anti_windup_are_exercised(built: dict[tuple[str, str], Built]) -> None:
     """The cases drive every controller into the 12 V limit, and the PID's integral freezes there."""
     for name in VARIANTS:
-        hits = [family for family in FAMILIES if np.any(np.abs(_golden(built[family, name])["u"]) == 12.0)]
+        hits = [family for family in FAMILIES if np.any(np.abs(_golden(built[family, name].dir)["u"]) == 12.0)]
         assert hits, f"{name} never saturates"
     frozen = {family: int(np.sum((np.abs(g["u"]) == 12.0) & ((g["r"] - g["y"]) * g["u"] > 0)))
-              for family in FAMILIES for g in [_golden(built[family, "pid"])]}
+              for family in FAMILIES for g in [_golden(built[family, "pid"].dir)]}
     assert sum(frozen.values()) > 100, f"the PID hardly winds against the limit: {frozen}"
 
 
@@ -129,27 +162,19 @@ def test_float_build_is_within_the_stated_tolerance_over_the_papers_cases(tmp_pa
         assert diff > 1e-6  # it is a float build: its rounding shows
 
 
-def test_ctypes_sees_the_stated_state_size_and_the_same_voltage(built: dict[tuple[str, str], Path],
-                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_state_size_printed_is_sizeof_the_state(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for name in ("adrc_z3", "mfc_alg", "pid"):
-        d = built["C3", name]
+        d = tmp_path / name
         _export(d, "C3", name, "--set", f"lanes={json.dumps({name: VARIANTS[name]})}")
         printed = capsys.readouterr().out
-        size, size_f = map(int, re.search(r"state: (\d+) bytes \(double\), (\d+) bytes \(float\)", printed).groups())
-        ops = re.search(r"per step: (.*)", printed).group(1)
-        assert f"Per step: {ops}" in next(d.glob("pm1r_*.c")).read_text()
-        for real, expected in (("double", size), ("float", size_f)):
+        found = re.search(r"state: (\d+) bytes \(double\), (\d+) bytes \(float\)", printed)
+        ops = re.search(r"per step: (.*)", printed)
+        assert found and ops, printed
+        assert f"Per step: {ops.group(1)}" in (d / f"pm1r_{name}.c").read_text()
+        for real, expected in (("double", int(found.group(1))), ("float", int(found.group(2)))):
             lib = ctypes.CDLL(str(_compile(d, real, shared=True)))
             getattr(lib, f"pm1r_{name}_state_size").restype = ctypes.c_size_t
             assert getattr(lib, f"pm1r_{name}_state_size")() == expected, (name, real)
-        step = getattr(lib, f"pm1r_{name}_step")  # the float build's, fed doubles
-        step.restype = ctypes.c_double
-        step.argtypes = [ctypes.c_void_p] + [ctypes.c_double] * 4
-        state = ctypes.create_string_buffer(size_f)
-        getattr(lib, f"pm1r_{name}_init")(state)
-        g = _golden(d)
-        u = [step(state, *(g[k][i] for k in ("y", "r", "dr", "ddr"))) for i in range(len(g["k"]))]
-        assert np.max(np.abs(np.array(u) - g["u"])) <= 0.05
 
 
 def test_golden_is_pm1r_runs_csv_of_the_same_scenario(tmp_path: Path) -> None:
@@ -164,9 +189,11 @@ def test_golden_is_pm1r_runs_csv_of_the_same_scenario(tmp_path: Path) -> None:
         assert g[gold].tolist() == [float(r[run]) for r in rows], gold
 
 
-def test_check_fails_above_its_tolerance(built: dict[tuple[str, str], Path], tmp_path: Path) -> None:
+def test_check_c_replays_and_fails_above_its_tolerance(tmp_path: Path) -> None:
     d = tmp_path / "bad"
-    shutil.copytree(built["C2", "mfc_diff"], d)
+    _export(d, "C2", "mfc")
+    _compile(d, "double")
+    assert _replay(d, "double", DOUBLE_TOL) == (0, pytest.approx(0.0, abs=DOUBLE_TOL))
     lines = (d / "golden.csv").read_text().splitlines()
     k = 400
     cells = lines[1 + k].split(",")
