@@ -148,3 +148,24 @@ def test_golden_csv_holds_what_the_controller_saw_and_gave() -> None:
     # y is the measured angle: the output disturbance (10 rad in C2), noise and quantisation in it, not q
     assert np.all(np.abs(rows[:, 2] - (s["q"] + 10.0)) <= 0.5e-3 + 5e-3)
     assert not np.array_equal(rows[:, 2], s["q"])
+
+
+@pytest.mark.parametrize("n_ext", [1, 2, 3])
+def test_the_controllers_integrators_behind_the_documented_drift(n_ext: int) -> None:
+    """docs/export.md: the ESO and the law, from y to u, have n_ext poles at z = 1 with the euler observer and one
+    with zoh (the others inside the unit circle): why rounding differences drift rather than fade."""
+    from sim_core.controllers.adrc import discretize
+
+    n = 2 + n_ext
+    k = np.zeros(n)
+    k[1], k[2] = 3.0, 1.0  # u = (... - kd x1 - x2) / b_hat, b_hat = 1
+    c = np.zeros(n)
+    c[0] = 1.0
+    at_one = {}
+    for method in ("euler", "zoh"):
+        e = discretize(300.0, 1.0, n, 1e-3, method)
+        m = (e.Phi - np.outer(e.Gamma, k) - np.outer(e.Lp, c)) @ (np.eye(n) - np.outer(e.Lc, c))
+        ev = np.linalg.eigvals(m)
+        at_one[method] = int(np.sum(np.abs(ev - 1.0) < 1e-4))
+        assert np.all(np.abs(ev[np.abs(ev - 1.0) >= 1e-4]) < 1.0)
+    assert at_one == {"euler": n_ext, "zoh": 1}
