@@ -146,6 +146,27 @@ def test_saturation_and_anti_windup_are_exercised(built: dict[tuple[str, str], B
     assert sum(frozen.values()) > 100, f"the PID hardly winds against the limit: {frozen}"
 
 
+def test_another_sampling_time_than_the_solvers_step_noise_and_quantisation(tmp_path: Path) -> None:
+    """The controller runs at T_s whatever the solver's step (T_s / substeps) and sees the measured y: noise and
+    quantisation are the plant's side, in golden.csv's y."""
+    sets = ["--set", "ts=0.002", "--set", "substeps=4", "--set", "solver=ode4", "--set",
+            "measurement.noise_std=0.0002", "--set", "measurement.quantization=0.0005", "--duration", "2"]
+    lanes = {"z2": VARIANTS["adrc_z2"], "e2": VARIANTS["adrc_e2"], "alg": VARIANTS["mfc_alg"], "pid": VARIANTS["pid"]}
+    for name in lanes:
+        _export(tmp_path / name, "C3-motor", name, "--set", f"lanes={json.dumps(lanes)}", *sets, duration=None)
+    lib = tmp_path / "lanes.so"
+    sources = [str(tmp_path / name / f"pm1r_{name}.c") for name in lanes]
+    done = subprocess.run([_cc(), *CFLAGS, "-shared", "-fPIC", "-o", str(lib), *sources], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    for name in lanes:
+        g = _golden(tmp_path / name)
+        assert len(g["k"]) == 1000 and g["t"][1] == 0.002
+        assert np.all(np.abs(g["y"] / 0.0005 - np.round(g["y"] / 0.0005)) < 1e-6)  # quantised
+        assert Built(tmp_path / name, f"pm1r_{name}", ctypes.CDLL(str(lib))).replay() <= DOUBLE_TOL, name
+    assert "#define PM1R_Z2_TS 0.002 " in (tmp_path / "z2" / "pm1r_z2.h").read_text()
+
+
 def test_float_build_is_within_the_stated_tolerance_over_the_papers_cases(tmp_path: Path) -> None:
     dirs = []
     for family in ("C1", "C2", "C3"):
