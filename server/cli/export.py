@@ -74,13 +74,13 @@ def summary(ex: CExport) -> str:
 def command(args: argparse.Namespace) -> int:
     scenario = scenario_from(args)
     ex = export_c(scenario, args.lane)  # ScenarioError (exit 2): an unknown lane, the exact estimator
+    say_if_compiling()
+    golden = golden_csv(sim_core.simulate(scenario), args.lane)  # ScenarioError: the lane diverged
     why = _writable(args.out)
     if why is not None:
         print(f"error: --out = {str(args.out)!r}: cannot write there ({why}); give a directory pm1r may create "
               "or write", file=sys.stderr)
         return 2
-    say_if_compiling()
-    golden = golden_csv(sim_core.simulate(scenario), args.lane)
     files = [*ex.files().items(), ("golden.csv", golden)]
     if args.arduino:
         files.append((f"{ex.ident}.ino", arduino_sketch(ex, scenario)))

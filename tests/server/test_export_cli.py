@@ -245,6 +245,15 @@ def test_bad_input_exits_2_naming_the_field_and_value(argv: list[str], words: li
     assert not (tmp_path / "out").exists()  # nothing written
 
 
+def test_a_lane_that_diverges_has_no_golden_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["export", "c", "--preset", "C1", "--lane", "adrc", "--set", "plant.u_max=null", "--set",
+            "lanes.adrc.kp=1e8", "--set", "lanes.adrc.kd=1e5", "--duration", "1", "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--lane = 'adrc': the lane diverged at t = " in err and "a golden run must complete" in err
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
 def test_an_unwritable_out_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     blocker = tmp_path / "a-file"
     blocker.write_text("")
