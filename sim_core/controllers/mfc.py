@@ -8,11 +8,13 @@ y' and y'' come from the estimator chosen by ``derivative`` (see ``_derivative``
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from pydantic import Field
 
 from .._model import Model
+from .derivative import OutputDerivative
 
 
 class MFC(Model):
@@ -34,3 +36,25 @@ class MFC(Model):
     @property
     def b_hat(self) -> float:
         return self.alpha_hat
+
+
+class MFCController:
+    """The readable, sample-by-sample MFC; the compiled kernel does the same arithmetic."""
+
+    def __init__(self, cfg: MFC, ts: float) -> None:
+        self.cfg = cfg
+        self.deriv = OutputDerivative(cfg.derivative, cfg.window, ts)
+        self.u_prev = 0.0  # u(n-1), the saturated voltage applied over the last step [V]
+
+    def step(self, y: float, r: float, dr: float, ddr: float, u_max: float,
+             exact: tuple[float, float] = (math.nan, math.nan)) -> tuple[float, float, float]:
+        """One sample: returns (u applied [V], u commanded [V], F [rad/s^2]). ``exact``: the plant's true y' and
+        y'' (the ``exact`` estimator's, which only a simulation has)."""
+        cfg = self.cfg
+        dy, ddy = self.deriv.update(y, exact=exact)
+        e = r - y
+        d_hat = ddy - cfg.alpha_hat * self.u_prev  # eq. (24)
+        u_cmd = (ddr + cfg.kp * e + cfg.kd * (dr - dy) - d_hat) / cfg.alpha_hat  # eq. (17)
+        u = min(max(u_cmd, -u_max), u_max)
+        self.u_prev = u
+        return u, u_cmd, d_hat

@@ -8,11 +8,13 @@ integrating while the voltage is saturated in the direction the error pushes (co
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from pydantic import Field
 
 from .._model import Model
+from .derivative import OutputDerivative
 
 
 class PD(Model):
@@ -31,3 +33,25 @@ class PD(Model):
     window: Annotated[int, Field(ge=3, le=1000)] = Field(
         20, description="samples in the algebraic estimator's window"
     )
+
+
+class PDController:
+    """The readable, sample-by-sample PD/PID; the compiled kernel does the same arithmetic."""
+
+    def __init__(self, cfg: PD, ts: float) -> None:
+        self.cfg = cfg
+        self.ts = ts
+        self.deriv = OutputDerivative(cfg.derivative, cfg.window, ts)
+        self.integral = 0.0  # k_i times the integrated error [rad/s^2]
+
+    def step(self, y: float, r: float, dr: float, ddr: float, u_max: float,
+             exact: tuple[float, float] = (math.nan, math.nan)) -> tuple[float, float, float]:
+        """One sample: returns (u applied [V], u commanded [V], 0). ``exact`` as for ``MFCController.step``."""
+        cfg = self.cfg
+        dy, _ddy = self.deriv.update(y, exact=exact)
+        e = r - y
+        u_cmd = (ddr + cfg.kp * e + cfg.kd * (dr - dy) + self.integral) / cfg.b_hat
+        u = min(max(u_cmd, -u_max), u_max)
+        if not (u != u_cmd and e * u_cmd > 0):  # conditional integration: no windup against the limit
+            self.integral += cfg.ki * e * self.ts
+        return u, u_cmd, 0.0
