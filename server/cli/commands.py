@@ -41,6 +41,7 @@ COMMAND_HELP = {
     "analyze": "frequency responses, margins and poles of the linearised loops",
     "export": "write one lane's controller as C code, with the simulation's voltage to check it",
     "resident": "the resident warm process that runs commands at once: status, start, stop",
+    "rig": "serve a virtual PM1R over the rig protocol (UDP or a pseudo-terminal)",
 }
 
 
@@ -86,6 +87,9 @@ def command_module(name: str) -> Command:
     if name == "resident":
         from . import resident
         return resident
+    if name == "rig":
+        from . import rig
+        return rig
     raise KeyError(name)
 
 

@@ -51,6 +51,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", type=Path, metavar="FILE",
                    help="write a Rerun recording (every lane, the arm, a ready layout): open with `rerun FILE`")
     p.add_argument("--json", action="store_true", help="print metrics, lane status and scenario as JSON")
+    p.add_argument("--rig", type=_rig_address, metavar="ADDRESS",
+                   help="run one lane (--lane) against a rig instead of the simulated plant: udp://HOST:PORT or "
+                        "serial:PATH, e.g. a 'pm1r rig' (docs/rig.md); --csv gets that lane's rows with the rig's "
+                        "round trip (rtt [s]), the voltage it applied (u_rig [V]) and its flags")
+    p.add_argument("--lane", metavar="NAME", help="with --rig: the lane run against the rig (default: the only one)")
+    p.add_argument("--rig-timeout", type=float, default=2.0, metavar="S",
+                   help="with --rig: give up when the rig sends no sample for S seconds (default 2)")
+
+
+def _rig_address(text: str) -> Any:
+    from server.rig.link import parse_address
+
+    try:
+        return parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _status(lane: sim_core.LaneResult) -> str:
@@ -76,6 +92,8 @@ def run_data(result: sim_core.Result) -> dict[str, Any]:
 
 
 def command(args: argparse.Namespace) -> int:
+    if args.rig is not None or args.lane is not None:
+        return _against_rig(args, scenario_from(args))
     say_if_compiling()
     result = sim_core.simulate(scenario_from(args))
     if args.csv is not None:
@@ -90,4 +108,28 @@ def command(args: argparse.Namespace) -> int:
         sc = result.scenario
         print(f"{sc.name}: {sc.duration:g} s, ts = {sc.ts:g} s, {sc.solver}, {sc.n_samples} samples per lane")
         print(metrics_table(result))
+    return 0
+
+
+def _against_rig(args: argparse.Namespace, scenario: sim_core.Scenario) -> int:
+    """``--rig``: the lane against the rig (server/rig/drive.py), its rows written, also those done when the
+    rig fails."""
+    from server.rig.drive import RigError, check_lane, drive, write_csv
+
+    if args.rig is None:
+        raise sim_core.ScenarioError("--lane names the lane run against a rig: give the rig with --rig ADDRESS")
+    for option in ("parquet", "rrd"):
+        if getattr(args, option) is not None:
+            raise sim_core.ScenarioError(f"--{option} is not written with --rig (use --csv)")
+    if not 0.0 < args.rig_timeout <= 3600.0:
+        raise sim_core.ScenarioError(f"--rig-timeout {args.rig_timeout:g}: allowed 0 < S <= 3600")
+    try:
+        run = drive(scenario, check_lane(scenario, args.lane), args.rig, args.rig_timeout)
+    except RigError as exc:
+        if exc.run is not None and exc.run.done and args.csv is not None:
+            write("CSV", args.csv, write_csv, exc.run)
+        raise
+    if args.csv is not None:
+        write("CSV", args.csv, write_csv, run)
+    print(json.dumps(run.to_data(), indent=2) if args.json else run.report(), flush=True)
     return 0
