@@ -17,7 +17,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from . import disturbances
+from . import _kernel, disturbances
+from ._plant_step import plant_sample
 from .batch import sample_inputs, sample_times
 from .controllers import ADRC, MFC, PD
 from .controllers.adrc import ADRCController
@@ -150,4 +151,27 @@ class PlantStepper:
         self.k += 1
 
 
-__all__ = ["BLOCK", "LaneController", "PlantStepper", "lane_controller", "voltage_limit"]
+class CompiledPlant(PlantStepper):
+    """The same plant, integrated by the compiled kernel's step (``_plant_step``): bit for bit the lane kernel's
+    plant (``simulate``) where ``PlantStepper`` is the readable model's, and a few microseconds a sample rather
+    than a hundred (what a rig in real time at 1 kHz needs). The kernel is compiled at the first use (cached)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        super().__init__(scenario)
+        from . import batch
+
+        name = next(iter(scenario.lanes))
+        pack = batch.Pack([(scenario, name)], [0], [-1])
+        self._p = pack.P[0].copy()
+        self._d = pack.D[0].copy()
+        self._nd = int(self._p[_kernel.P_NDIST])
+        self._t = batch._TFLAT[int(self._p[_kernel.P_TAB])].copy()
+        self._carried = np.zeros(2)
+
+    def step(self, u: float) -> None:
+        sc = self.scenario
+        plant_sample(self.x, self._carried, self.k, u, sc.ts, sc.substeps, self._t, self._d, self._nd, self._p)
+        self.k += 1
+
+
+__all__ = ["BLOCK", "CompiledPlant", "LaneController", "PlantStepper", "lane_controller", "voltage_limit"]

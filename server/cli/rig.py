@@ -101,6 +101,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def command(args: argparse.Namespace) -> int:
     from server.rig.link import Link, SerialLink, UdpLink, raw
     from server.rig.virtual import RigOptions, VirtualRig
+    from sim_core.stepper import CompiledPlant
 
     from .scenario import scenario_from
 
@@ -140,6 +141,7 @@ def command(args: argparse.Namespace) -> int:
         bound = sock.getsockname()
         where = f"udp://{'[' + bound[0] + ']' if ':' in bound[0] else bound[0]}:{bound[1]}"
     rig = VirtualRig(scenario, options, say)
+    CompiledPlant(scenario).step(0.0)  # its kernel compiled (or loaded from the cache) before the first session
     clock = "lockstep" if options.lockstep else f"real time, deadline {rig.deadline * 1e3:g} ms"
     say(f"rig: {scenario.name}, ts = {scenario.ts:g} s, {scenario.solver} x {scenario.substeps}, "
         f"u_max = {rig.u_max:g} V, {clock}")

@@ -89,9 +89,9 @@ class RigRun:
 
     def to_data(self) -> dict[str, Any]:
         """What ``--json`` prints."""
-        return {"lane": self.lane, "rig": self.address, "samples": self.done, "misses": self.misses,
-                "rtt_s": {k: None if math.isnan(v) else v for k, v in self.rtt_summary().items()}, "lost": self.lost, "garbage": self.garbage, "wall_s": self.wall,
-                "scenario": self.scenario.to_data()}
+        rtt = {k: None if math.isnan(v) else v for k, v in self.rtt_summary().items()}
+        return {"lane": self.lane, "rig": self.address, "samples": self.done, "misses": self.misses, "rtt_s": rtt,
+                "lost": self.lost, "garbage": self.garbage, "wall_s": self.wall, "scenario": self.scenario.to_data()}
 
     def rows(self) -> tuple[list[str], list[list[Any]]]:
         """The CSV's header and rows: ``lane``, ``t``, then ``COLUMNS``."""
@@ -185,7 +185,7 @@ def drive(scenario: sim_core.Scenario, lane: str, address: RigAddress, timeout: 
                 break
             r, dr, ddr = ref[:, k]
             u, u_cmd, d_hat = ctrl.step(s.q, r, dr, ddr, u_max)
-            link.send(Voltage(k, u))
+            link.send(Voltage(k, float(u)))
             signals["y"][k], signals["t_rig"][k] = s.q, s.t
             signals["e"][k] = r - s.q
             signals["u"][k], signals["u_cmd"][k], signals["d_hat"][k] = u, u_cmd, d_hat

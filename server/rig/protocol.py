@@ -175,11 +175,11 @@ def encode_line(msg: Message) -> bytes:
     """``msg`` as one line of the serial format (floats at repr precision: they read back to the same bits)."""
     match msg:
         case Open(ts):
-            return f"O {_positive_ts(ts)!r}\n".encode()
+            return f"O {float(_positive_ts(ts))!r}\n".encode()
         case Sample(seq, t, q, u, rtt, flags):
-            return f"S {_seq(seq)} {t!r} {q!r} {u!r} {rtt!r} {int(flags)}\n".encode()
+            return f"S {_seq(seq)} {float(t)!r} {float(q)!r} {float(u)!r} {float(rtt)!r} {int(flags)}\n".encode()
         case Voltage(seq, u):
-            return f"U {_seq(seq)} {_finite('u', u)!r}\n".encode()
+            return f"U {_seq(seq)} {float(_finite('u', u))!r}\n".encode()
         case Close(seq):
             return f"C {_seq(seq)}\n".encode()
         case Refusal(message):

@@ -1,6 +1,6 @@
-"""A virtual PM1R: the scenario's plant (``sim_core.stepper.PlantStepper``) behind the rig protocol, in real
-time or in lockstep, with what real rigs have and the model lacks (an encoder's counts, backlash, latency and
-jitter). ``pm1r rig`` serves one on a UDP port or a pseudo-terminal (docs/rig.md).
+"""A virtual PM1R: the scenario's plant (``sim_core.stepper.CompiledPlant``, the kernel's) behind the rig
+protocol, in real time or in lockstep, with what real rigs have and the model lacks (an encoder's counts,
+backlash, latency and jitter). ``pm1r rig`` serves one on a UDP port or a pseudo-terminal (docs/rig.md).
 
 A session, opened by a controller's ``Open``: the plant starts from its initial state; at each sample n the rig
 measures y(n) and sends it, with the voltage it applied over the period before and that period's flags. In
@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import sim_core
-from sim_core.stepper import PlantStepper, voltage_limit
+from sim_core.stepper import CompiledPlant, voltage_limit
 
 from .link import Link, Received
 from .protocol import Close, Flag, Open, ProtocolError, Refusal, Sample, Voltage
@@ -108,7 +108,7 @@ class VirtualRig:
     # ----------------------------------------------------------------------------------------- the plant
 
     def _open(self) -> None:
-        self.plant = PlantStepper(self.scenario)
+        self.plant = CompiledPlant(self.scenario)
         self._backlash = _Backlash(self.options.backlash, self.plant.q) if self.options.backlash > 0 else None
 
     def _measure(self) -> float:
