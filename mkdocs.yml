@@ -61,6 +61,7 @@ nav:
       - Rerun recordings: rerun.md
       - Sweeps and Monte Carlo: sweeps.md
       - "From a lane to a motor: C export": export.md
+      - Rigs and the wire protocol: rig.md
       - Docker: docker.md
   - The science:
       - The model and its options: model.md

@@ -10,6 +10,7 @@ from typing import Any
 
 import sim_core
 
+from .errors import CliError
 from .files import write, write_csv, write_parquet, write_rrd
 from .scenario import scenario_from
 from .tables import num, table
@@ -114,7 +115,8 @@ def command(args: argparse.Namespace) -> int:
 def _against_rig(args: argparse.Namespace, scenario: sim_core.Scenario) -> int:
     """``--rig``: the lane against the rig (server/rig/drive.py), its rows written, also those done when the
     rig fails."""
-    from server.rig.drive import RigError, check_lane, drive, write_csv
+    from server.rig.drive import RigError, check_lane, drive
+    from server.rig.drive import write_csv as write_rows
 
     if args.rig is None:
         raise sim_core.ScenarioError("--lane names the lane run against a rig: give the rig with --rig ADDRESS")
@@ -127,9 +129,9 @@ def _against_rig(args: argparse.Namespace, scenario: sim_core.Scenario) -> int:
         run = drive(scenario, check_lane(scenario, args.lane), args.rig, args.rig_timeout)
     except RigError as exc:
         if exc.run is not None and exc.run.done and args.csv is not None:
-            write("CSV", args.csv, write_csv, exc.run)
-        raise
+            write("CSV", args.csv, write_rows, exc.run)
+        raise CliError(str(exc)) from None
     if args.csv is not None:
-        write("CSV", args.csv, write_csv, run)
+        write("CSV", args.csv, write_rows, run)
     print(json.dumps(run.to_data(), indent=2) if args.json else run.report(), flush=True)
     return 0

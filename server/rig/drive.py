@@ -23,7 +23,6 @@ from sim_core.batch import sample_inputs, sample_times
 from sim_core.controllers import ADRC
 from sim_core.stepper import lane_controller, voltage_limit
 
-from ..cli.errors import CliError
 from .link import Link, RigAddress, connect
 from .protocol import Close, Flag, Open, ProtocolError, Refusal, Sample, Voltage
 
@@ -35,7 +34,7 @@ COLUMNS = {  # the CSV's columns after lane and t, with their units
 }
 
 
-class RigError(CliError):
+class RigError(Exception):
     """The rig did not answer, refused, or sent what is not the protocol; ``run`` holds the samples done."""
 
     def __init__(self, message: str, run: RigRun | None = None) -> None:

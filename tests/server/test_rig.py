@@ -417,3 +417,34 @@ def test_a_rig_that_is_not_there_is_said_at_once(capsys: pytest.CaptureFixture[s
     code, _out, err = _run(capsys, "--preset", "C2", "--lane", "adrc", "--rig", f"udp://127.0.0.1:{port}")
     assert code == 1 and f"nothing listens at udp://127.0.0.1:{port}" in err
     assert time.monotonic() - t0 < 1.5  # the port's refusal, not the 2 s timeout
+
+
+def test_a_rig_that_stops_mid_run_loses_none_of_the_samples_done(capsys: pytest.CaptureFixture[str],
+                                                                 tmp_path: Path) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+
+    def serve() -> None:  # samples 0 .. 5 in lockstep, then silence
+        link = UdpLink(sock)
+        seq = 0
+        while seq <= 5:
+            got = link.receive(5.0)
+            if got is None:
+                return
+            link.send(pr.Sample(seq, seq * 0.001, 0.001 * seq, 0.0 if seq == 0 else 1.0, 1e-4), got.peer)
+            seq += 1
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    host, port = sock.getsockname()
+    out = tmp_path / "part.csv"
+    try:
+        code, _out, err = _run(capsys, "--preset", "C2", "--lane", "adrc", "--rig", f"udp://{host}:{port}",
+                               "--rig-timeout", "0.5", "--csv", str(out))
+    finally:
+        thread.join(5)
+        sock.close()
+    assert code == 1 and "sent no sample after sample 5 within 0.5 s" in err
+    rows = _rows(out)
+    assert [float(r["t"]) for r in rows] == pytest.approx([0.0, 0.001, 0.002, 0.003, 0.004])
+    assert all(float(r["rtt"]) == 1e-4 and float(r["u_rig"]) == 1.0 for r in rows)
