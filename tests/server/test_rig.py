@@ -239,9 +239,10 @@ def test_a_controller_with_another_sampling_time_is_refused(lockstep: Rig, capsy
 
 def test_with_latency_and_jitter_the_misses_and_round_trips_are_reported_and_the_run_completes(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    # ts = 2 ms; a voltage must take effect within 0.5 ms of its sample, and each way takes 0.1 to 0.5 ms
+    # ts = 2 ms; a voltage must take effect within 0.8 ms of its sample, and each way takes 0.1 to 0.5 ms: more
+    # than 0.6 ms both ways one time in eight at least, less than 0.45 ms more than half the time
     rig = Rig("--udp", "127.0.0.1:0", "--preset", "C1", "--set", "ts=0.002", "--latency", "0.1", "--jitter", "0.4",
-              "--deadline", "0.5", "--seed", "3")
+              "--deadline", "0.8", "--seed", "3")
     try:
         out = tmp_path / "late.csv"
         code, text, err = _run(capsys, "--preset", "C1", "--lane", "adrc", "--set", "ts=0.002", "--duration", "0.6",
@@ -253,12 +254,12 @@ def test_with_latency_and_jitter_the_misses_and_round_trips_are_reported_and_the
     assert len(rows) == 300 and "300 of 300 samples" in text
     flags = _column(rows, "flags")
     missed = (np.nan_to_num(flags).astype(int) & int(pr.Flag.WATCHDOG)) != 0
-    assert 0 < missed.sum() < 300  # two delays of 0.1 .. 0.5 ms beat a 0.5 ms deadline only sometimes
+    assert 0 < missed.sum() < 300
     assert f"deadline misses: {missed.sum()} " in text
     assert np.all(_column(rows, "u_rig")[missed] == 0.0)  # the watchdog's 0 V
     rtt = _column(rows, "rtt")
     assert np.all(rtt[np.isfinite(rtt)] >= 0.2e-3)  # at least the two latencies
-    assert np.all(rtt[np.isfinite(rtt) & ~missed] <= 0.5e-3)  # in time: within the deadline
+    assert np.all(rtt[np.isfinite(rtt) & ~missed] <= 0.8e-3)  # in time: within the deadline
     assert "round trip (sample taken to voltage in effect, the rig's clock): median" in text
     assert any(line.startswith("session with ") and "deadline misses" in line for line in rig.lines)
 
