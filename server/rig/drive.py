@@ -168,9 +168,9 @@ def drive(scenario: sim_core.Scenario, lane: str, address: RigAddress, timeout: 
     u_max = voltage_limit(sc)
     receiver = _Receiver(link, run, timeout)
     start = time.monotonic()
+    k = 0
     try:
         link.send(Open(sc.ts))
-        k = 0
         while True:
             s = receiver.sample(k)
             if s.seq > 0:  # what the rig says of the period before
@@ -190,6 +190,9 @@ def drive(scenario: sim_core.Scenario, lane: str, address: RigAddress, timeout: 
             signals["u"][k], signals["u_cmd"][k], signals["d_hat"][k] = u, u_cmd, d_hat
             k += 1
         link.send(Close(n - 1))
+    except KeyboardInterrupt:  # Ctrl-C: the rig's session ends now, not at its timeout
+        link.send(Close(max(k - 1, 0)))
+        raise
     except ConnectionRefusedError:
         raise RigError(f"nothing listens at {address} (the port is closed: is pm1r rig running there?)",
                        run) from None
