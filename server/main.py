@@ -19,10 +19,10 @@ from server import lessons
 from server.api import errors
 from server.api.credentials import Access, BackOff, Tickets, Token, digest
 from server.api.main import api_router
+from server.api.web_proxy import ViewerProxy
 from server.config import Settings
 from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
 from server.recording.viewer import BundledViewer
-from server.recording.web_proxy import ViewerProxy
 from server.services.analysis import OneInFlight
 from server.services.class_watch import Watchers
 from server.services.classes import Roster

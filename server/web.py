@@ -19,7 +19,7 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.types import Receive, Scope, Send
 
-from server.recording.web_proxy import viewer_file, viewer_root
+from server.api.web_proxy import viewer_file, viewer_root
 
 UPLOT = Path("node_modules") / "uplot" / "dist"
 SWAGGER_UI = Path("node_modules") / "swagger-ui-dist"
