@@ -6,6 +6,8 @@
     pm1r sweep --preset C3 --axis lanes.adrc.omega=50:600:12 --axis lanes.adrc.n_ext=1,2,3 --out sweep.parquet
     pm1r analyze --preset C3 --omega 0.1:1000:400 --csv c3.csv --plot c3.png
     pm1r export c --preset C3 --lane adrc --out build/adrc
+    pm1r tune --preset C1-motor --lane adrc --param lanes.adrc.omega=50:1500 --constraint 'tv_u<40' --json
+    pm1r compare --preset C3-motor --lanes adrc,mfc,pd --objective iae --constraint 'tv_u<40' --plot c3.png
     pm1r serve --port 8000 --data-dir ./data
     pm1r lessons check wrong-beta --solution
 
@@ -27,7 +29,8 @@ from typing import Any, Protocol
 from .errors import CliError
 
 # the commands that run the engine: handed to the resident warm process, which preloads their modules
-RESIDENT_COMMANDS = ("run", "sweep", "reproduce", "presets", "lessons", "analyze", "warmup", "export")
+RESIDENT_COMMANDS = ("run", "sweep", "reproduce", "presets", "lessons", "analyze", "warmup", "export", "tune",
+                     "compare")
 
 # what `pm1r --help` lists, in its order
 COMMAND_HELP = {
@@ -40,6 +43,8 @@ COMMAND_HELP = {
     "lessons": "list, show and check the guided lessons",
     "analyze": "frequency responses, margins and poles of the linearised loops",
     "export": "write one lane's controller as C code, with the simulation's voltage to check it",
+    "tune": "search one lane's gains for the lowest metric under constraints",
+    "compare": "tune several lanes under the same constraints and compare their Pareto fronts",
     "resident": "the resident warm process that runs commands at once: status, start, stop",
     "rig": "serve a virtual PM1R over the rig protocol (UDP or a pseudo-terminal)",
 }
@@ -84,6 +89,12 @@ def command_module(name: str) -> Command:
     if name == "export":
         from . import export
         return export
+    if name == "tune":
+        from . import tune
+        return tune
+    if name == "compare":
+        from . import compare
+        return compare
     if name == "resident":
         from . import resident
         return resident

@@ -25,9 +25,9 @@ from .constraints import (
 from .loop import LoopFigures, loop_figures
 from .result import BatchRecord, Candidates, TuneResult, pareto_front
 from .search import Progress, population_size, tune
-from .space import PARAM_FORMS, Param, Space, make_space, parse_param
+from .space import PARAM_FORMS, Param, Space, default_ranges, make_space, parse_param
 
 __all__ = ["CONSTRAINT_FORMS", "LOOP_DESCRIPTIONS", "LOOP_QUANTITIES", "PARAM_FORMS", "QUANTITIES", "BatchRecord",
            "Candidates", "Constraint", "LoopFigures", "Param", "Progress", "Space", "TuneResult", "check_objective",
-           "loop_figures", "make_space", "pareto_front", "parse_constraint", "parse_param", "population_size",
-           "tune"]
+           "default_ranges", "loop_figures", "make_space", "pareto_front", "parse_constraint", "parse_param",
+           "population_size", "tune"]

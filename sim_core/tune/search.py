@@ -58,10 +58,10 @@ class _Evaluator:
     """Runs batches of unit points as candidates of the lane and keeps every one of them."""
 
     def __init__(self, base: Scenario, lane: str, space: Space, objective: str, constraints: tuple[Constraint, ...],
-                 limits: Limits, parallel: bool) -> None:
+                 limits: Limits, parallel: bool, figures: bool) -> None:
         self.base, self.lane, self.space, self.objective = base, lane, space, objective
         self.constraints, self.limits, self.parallel = constraints, limits, parallel
-        self.on_loop = any(c.on_loop for c in constraints)
+        self.on_loop = figures or any(c.on_loop for c in constraints)
         self.data = base.to_data()
         self.values: list[Array] = []
         self.columns: dict[str, list[Array]] = {}
@@ -96,7 +96,7 @@ class _Evaluator:
                 fig = loop_figures(sc, self.lane)
                 for name, v in fig.as_dict().items():
                     loop[name][i] = v
-                if not fig.stable:
+                if not fig.stable and any(c.on_loop for c in self.constraints):
                     extra[i] = 1.0 + max(fig.growth_1_s, 0.0) if np.isfinite(fig.growth_1_s) else np.inf
         everything = {**cols, **loop}
         viol = total_violation(self.constraints, everything, n) + extra
@@ -205,6 +205,7 @@ def tune(
     limits: Limits = DEFAULT_LIMITS,
     parallel: bool = True,
     progress: Callable[[Progress], None] | None = None,
+    figures: bool = False,
 ) -> TuneResult:
     """Search ``params`` of ``lane`` in ``scenario`` for the lowest ``objective`` under ``constraints``.
 
@@ -222,6 +223,8 @@ def tune(
     scales : per path ``"log"`` or ``"linear"``, overriding the automatic choice.
     population : candidates per batch (default ``population_size``).
     progress : ``progress(Progress)`` after each batch; an exception it raises stops the tune there (cancels).
+    figures : compute every candidate's loop figures (``Candidates.columns``) even without a loop constraint,
+        e.g. for a Pareto front against the noise-to-voltage gain.
 
     Returns
     -------
@@ -243,7 +246,7 @@ def tune(
         raise ScenarioError(f"population = {pop!r}: must be an integer >= 4 (candidates per batch)")
     pop = min(pop, budget)
     rng = np.random.default_rng(seed)
-    evaluate = _Evaluator(base, lane, space, objective, cons, limits, parallel)
+    evaluate = _Evaluator(base, lane, space, objective, cons, limits, parallel, figures)
     history: list[BatchRecord] = []
     all_obj: list[Array] = []
     all_viol: list[Array] = []

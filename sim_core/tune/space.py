@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._overrides import lookup
+from ..controllers import ADRC, MFC
 from ..exceptions import ScenarioError
 from ..scenario import DEFAULT_LIMITS, Limits, Scenario, with_overrides
 
@@ -138,3 +139,24 @@ def make_space(base: Scenario, ranges: Mapping[str, tuple[float, float]], lane: 
             scale = "log" if not integer and lo > 0 and hi / lo >= LOG_SPAN else "linear"
         params.append(Param(path, float(lo), float(hi), scale, integer))
     return Space(tuple(params))
+
+
+GAIN_RANGE = (0.2, 20.0)  # beta_hat, alpha_hat, b_hat [rad/(s^2 V)]: a decade either side of the motor's 1.30
+KP_RANGE = (1.0, 1e4)  # [1/s^2]
+KD_RANGE = (0.5, 200.0)  # [1/s]
+OMEGA_RANGE = (20.0, 5000.0)  # the ESO's bandwidth [rad/s], below 0.9 of Euler's limit 2 / ts for that ESO
+
+
+def default_ranges(scenario: Scenario, lane: str) -> dict[str, tuple[float, float]]:
+    """The space a fair comparison searches for ``lane``, by its controller: the input-gain estimate and the PD
+    gains of every controller, and the ESO's bandwidth of ADRC (below 0.9 x 2 / ts for a forward-Euler ESO)."""
+    model = scenario.lanes[lane]
+    p = f"lanes.{lane}."
+    if isinstance(model, ADRC):
+        top = OMEGA_RANGE[1] if model.discretization == "zoh" else min(OMEGA_RANGE[1], 0.9 * 2.0 / scenario.ts)
+        gain = {p + "omega": (OMEGA_RANGE[0], top), p + "beta_hat": GAIN_RANGE}
+    elif isinstance(model, MFC):
+        gain = {p + "alpha_hat": GAIN_RANGE}
+    else:
+        gain = {p + "b_hat": GAIN_RANGE}
+    return {**gain, p + "kp": KP_RANGE, p + "kd": KD_RANGE}
