@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +34,8 @@ from .space import Scale, Space, make_space
 
 CR = 0.9  # crossover probability
 F_LOW, F_HIGH = 0.5, 1.0  # the mutation factor's dither
-MIN_POP, MAX_POP, POP_PER_DIM = 16, 64, 12
+MIN_POP, MAX_POP, POP_PER_DIM = 16, 128, 12
+GENERATIONS = 32  # a large budget: batches of budget / GENERATIONS (the batch path is cheaper per run in large ones)
 CONVERGED = 1e-9
 SIGMA0 = 0.2  # CMA-ES's first step, in the unit cube
 
@@ -48,9 +50,10 @@ class Progress:
 
 
 def population_size(dim: int, budget: int) -> int:
-    """Candidates per generation: POP_PER_DIM per dimension within [MIN_POP, MAX_POP], and at most a quarter of
-    the budget (four generations at least) but never below 4 unless the budget is."""
-    size = min(MAX_POP, max(MIN_POP, POP_PER_DIM * dim))
+    """Candidates per generation: POP_PER_DIM per dimension or budget / GENERATIONS, whichever is more, within
+    [MIN_POP, MAX_POP], and at most a quarter of the budget (four generations at least) but never below 4 unless
+    the budget is."""
+    size = min(MAX_POP, max(MIN_POP, POP_PER_DIM * dim, budget // GENERATIONS))
     return max(min(size, budget // 4), min(4, budget))
 
 
@@ -63,6 +66,9 @@ class _Evaluator:
         self.constraints, self.limits, self.parallel = constraints, limits, parallel
         self.on_loop = figures or any(c.on_loop for c in constraints)
         self.data = base.to_data()
+        # only the lane's fields searched: overrides applied to a copy of the lane's data alone (copying the
+        # whole scenario's, reference and disturbance lists included, costs more than validating it)
+        self.lane_only = all(p.startswith(f"lanes.{lane}.") for p in space.paths)
         self.values: list[Array] = []
         self.columns: dict[str, list[Array]] = {}
         self.viol: list[Array] = []
@@ -76,7 +82,7 @@ class _Evaluator:
         built: list[Scenario | None] = []
         for row in X:
             try:
-                built.append(validate(apply_overrides(self.data, self.space.overrides(row)), self.limits))
+                built.append(validate(self._data(self.space.overrides(row)), self.limits))
             except ScenarioError:
                 built.append(None)
         valid = [sc for sc in built if sc is not None]
@@ -110,6 +116,13 @@ class _Evaluator:
         self.obj.append(obj)
         self.status.append(status)
         return obj.copy(), viol.copy()  # the caller's to change (its population), these are kept
+
+    def _data(self, overrides: dict[str, Any]) -> dict[str, Any]:
+        """The base's data with ``overrides`` (the one override mechanism, on the lane's part alone if it can)."""
+        if not self.lane_only:
+            return apply_overrides(self.data, overrides)
+        lanes = apply_overrides({"lanes": {self.lane: self.data["lanes"][self.lane]}}, overrides)
+        return {**self.data, "lanes": lanes["lanes"]}
 
     def candidates(self) -> Candidates:
         cat = np.concatenate
