@@ -55,8 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = textwrap.dedent(DESCRIPTION)
     p.epilog = epilog() + "\n" + textwrap.fill(
         "Default spaces: ADRC lanes.L.omega=20:5000 (below 0.9 x 2/ts for a forward-Euler ESO), "
-        "lanes.L.beta_hat=0.2:20; MFC lanes.L.alpha_hat=0.2:20; PD lanes.L.b_hat=0.2:20; every lane "
-        "lanes.L.kp=1:1e4, lanes.L.kd=0.5:200 (log scales). --budget is per lane.", width=100,
+        "lanes.L.beta_hat=0.1:100; MFC lanes.L.alpha_hat=0.1:100; PD lanes.L.b_hat=0.1:100; every lane "
+        "lanes.L.kp=0.1:1e4, lanes.L.kd=0.1:200 (log scales). --budget is per lane.", width=100,
         subsequent_indent="  ")
     add_common(p)
     p.add_argument("--lanes", required=True, metavar="LIST",
@@ -105,12 +105,15 @@ def report(results: dict[str, TuneResult], front: dict[str, np.ndarray], effort:
     rows = []
     for lane, r in results.items():
         m = r.metrics
-        best = ", ".join(f"{k.rpartition('.')[2]}={value(v)}" for k, v in r.best.items())
+        best = ", ".join(f"{k.rpartition('.')[2]}={value(v)}" + ("*" if k in r.at_bound else "")
+                         for k, v in r.best.items())
         rows.append([lane, r.scenario.lanes[lane].controller, "yes" if r.feasible else "NO", f"{m[obj]:.4g}",
                      f"{m[effort]:.4g}", f"{m[NOISE]:.4g}", f"{m['phase_margin_deg']:.3g}",
                      f"{m['modulus_margin']:.3g}", str(len(front[lane])), best])
     lines.append(table(["lane", "controller", "feasible", obj, effort, NOISE, "PM [deg]", "mod. margin", "front",
                         "best"], rows, left=3))
+    if any(r.at_bound for r in results.values()):
+        lines.append("* an end of its range: the optimum may lie beyond it (widen it with --param)")
     for lane, r in results.items():
         idx = front[lane]
         lines += ["", f"{lane}: Pareto front of {obj} against {effort} and {NOISE} ({len(idx)} of "
@@ -129,7 +132,8 @@ def report(results: dict[str, TuneResult], front: dict[str, np.ndarray], effort:
 
 def write_plot(results: dict[str, TuneResult], front: dict[str, np.ndarray], effort: str, path: Path) -> None:
     """Two panels: the objective against the effort and against the noise sensitivity; each lane's feasible
-    candidates faint, its front drawn, its tuned best a star."""
+    candidates faint, those on its front (in all three) as dots, the front of that panel's two as a step line,
+    its tuned best a star."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 4.5), layout="constrained")
@@ -138,13 +142,14 @@ def write_plot(results: dict[str, TuneResult], front: dict[str, np.ndarray], eff
     for k, (lane, r) in enumerate(results.items()):
         colour = f"C{k}"
         c = r.candidates
-        ok = c.feasible
-        for ax, x in zip(axes, (effort, NOISE), strict=True):
-            ax.scatter(c.columns[x][ok], c.columns[obj][ok], s=6, alpha=0.2, color=colour)
-            idx = front[lane]
-            order = np.argsort(c.columns[x][idx])
-            ax.plot(c.columns[x][idx][order], c.columns[obj][idx][order], "o-", ms=3, color=colour,
-                    label=f"{lane} front ({len(idx)})")
+        ok = np.flatnonzero(c.feasible)
+        label = f"{lane}: {len(front[lane])} on the front" if len(ok) else f"{lane}: no candidate met the constraints"
+        for j, (ax, x) in enumerate(zip(axes, (effort, NOISE), strict=True)):
+            xs, ys = c.columns[x], c.columns[obj]
+            ax.scatter(xs[ok], ys[ok], s=6, alpha=0.2, color=colour)
+            ax.scatter(xs[front[lane]], ys[front[lane]], s=12, color=colour, label=label if j == 0 else None)
+            two = ok[pareto_front(np.stack([xs[ok], ys[ok]], axis=1))]
+            ax.step(xs[two], ys[two], where="post", color=colour, lw=1.2)
             if r.feasible:
                 ax.plot([r.metrics[x]], [r.metrics[obj]], "*", ms=14, color=colour, mec="k")
     for ax, x in zip(axes, (effort, NOISE), strict=True):
@@ -154,8 +159,10 @@ def write_plot(results: dict[str, TuneResult], front: dict[str, np.ndarray], eff
         ax.set_ylabel(f"{obj} [{sim_core.UNITS[obj]}]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"{next(iter(results.values())).scenario.name}: each lane tuned under the same constraints "
-                 "(stars: the best; lines: the Pareto fronts)")
+    first = next(iter(results.values()))
+    cons = ", ".join(str(c) for c in first.constraints) or "no constraint"
+    fig.suptitle(f"{first.scenario.name}: each lane tuned under {cons} (stars: the best; dots: the Pareto front "
+                 f"of {obj}, {effort} and {NOISE}; lines: each panel's two)", fontsize=9)
     fig.savefig(str(path), dpi=120)
 
 

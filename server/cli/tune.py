@@ -118,6 +118,7 @@ def result_json(result: TuneResult) -> dict[str, Any]:
         "seed": result.seed,
         "feasible": result.feasible,
         "violation": num(result.violation),
+        "at_bound": list(result.at_bound),
         "history": [{"evaluations": h.evaluations, "objective": num(h.objective), "violation": num(h.violation),
                      "feasible": h.feasible} for h in result.history],
     }
@@ -131,7 +132,9 @@ def summary(result: TuneResult, seconds: float) -> str:
     cons = ", ".join(str(c) for c in result.constraints) or "none"
     lines = [f"{result.scenario.name}: lane {result.lane}, {result.objective} minimised, constraints: {cons}",
              f"{result.evaluations} of {result.budget} runs in {seconds:.2f} s (seed {result.seed}); {verdict}",
-             table(["field", "best"], [[k, value(v)] for k, v in result.best.items()]), ""]
+             table(["field", "best"], [[k, value(v) + ("  (an end of its range: the optimum may lie beyond)"
+                                                     if k in result.at_bound else "")]
+                                       for k, v in result.best.items()]), ""]
     rows = [[k, f"{v:.4g}", QUANTITIES[k]] for k, v in result.metrics.items()]
     lines.append(table(["quantity", "value", "unit"], rows))
     return "\n".join(lines)

@@ -82,6 +82,13 @@ class TuneResult:
         """The best candidate's objective."""
         return self.metrics[self.objective]
 
+    @property
+    def at_bound(self) -> tuple[str, ...]:
+        """The searched fields whose best value is an end of its range: the optimum may lie beyond it."""
+        return tuple(p.path for p in self.space.params if self.best[p.path] in (p.lo, p.hi)
+                     or (not p.integer and min(abs(self.best[p.path] - p.lo), abs(self.best[p.path] - p.hi))
+                         <= 1e-9 * max(abs(p.lo), abs(p.hi))))
+
 
 def pareto_front(points: Array) -> NDArray[np.intp]:
     """Indices of the non-dominated rows of ``points`` (n, k), every column minimised, in increasing order of

@@ -141,9 +141,9 @@ def make_space(base: Scenario, ranges: Mapping[str, tuple[float, float]], lane: 
     return Space(tuple(params))
 
 
-GAIN_RANGE = (0.2, 20.0)  # beta_hat, alpha_hat, b_hat [rad/(s^2 V)]: a decade either side of the motor's 1.30
-KP_RANGE = (1.0, 1e4)  # [1/s^2]
-KD_RANGE = (0.5, 200.0)  # [1/s]
+GAIN_RANGE = (0.1, 100.0)  # beta_hat, alpha_hat, b_hat [rad/(s^2 V)]: about the motor's 1.30, low and high
+KP_RANGE = (0.1, 1e4)  # [1/s^2]
+KD_RANGE = (0.1, 200.0)  # [1/s]
 OMEGA_RANGE = (20.0, 5000.0)  # the ESO's bandwidth [rad/s], below 0.9 of Euler's limit 2 / ts for that ESO
 
 
