@@ -11,7 +11,7 @@ import pytest
 
 from sim_core import ScenarioError, preset, simulate, simulate_many, with_overrides
 from sim_core.analysis import analyze
-from sim_core.tune import Param, make_space, pareto_front, parse_constraint, parse_param, tune
+from sim_core.tune import Param, Progress, make_space, pareto_front, parse_constraint, parse_param, tune
 
 BASE = preset("C1-motor", {"duration": 3.0, "lanes.mfc": None})
 SPACE = {"lanes.adrc.omega": (50.0, 1500.0), "lanes.adrc.kp": (1.0, 1e4)}
@@ -153,3 +153,17 @@ def test_the_pareto_front_is_the_set_no_other_point_dominates() -> None:
             equal = {j for j in finite if np.array_equal(points[j], points[i])}
             assert len(equal & front) == 1
     assert 5 not in front
+
+
+def test_progress_is_told_after_each_batch_and_an_exception_in_it_cancels() -> None:
+    seen: list[int] = []
+
+    def progress(p: Progress) -> None:
+        seen.append(p.evaluations)
+        assert p.budget == 64 and p.best.evaluations == p.evaluations
+        if p.evaluations >= 32:
+            raise KeyboardInterrupt  # a cancel: the search stops here, nothing more is run
+
+    with pytest.raises(KeyboardInterrupt):
+        tune(BASE, "adrc", SPACE, "iae", [TV], budget=64, seed=0, population=16, progress=progress)
+    assert seen == [16, 32]
