@@ -36,6 +36,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "lanes in each)")
     p.add_argument("--report-only", action="store_true",
                    help="with --out: write only report.md and its figures (no JSON, CSV or recordings)")
+    p.add_argument("--best", action="store_true",
+                   help="also tune both lanes of each case within the effort the paper's gains spent and check "
+                        "the claims again: the section 'both at their best'")
+    p.add_argument("--best-budget", type=int, default=300, metavar="N",
+                   help="with --best: candidate runs per lane and case (default 300)")
 
 
 def reproduce() -> tuple[dict[str, sim_core.Result], list[paper.Verdict]]:
@@ -85,7 +90,7 @@ def reproduce_text(results: dict[str, sim_core.Result], verdicts: list[paper.Ver
 
 
 def write_report(out: Path, results: dict[str, sim_core.Result], verdicts: list[paper.Verdict],
-                 data: dict[str, Any], report_only: bool) -> None:
+                 data: dict[str, Any], report_only: bool, extra: str = "") -> None:
     """``--out``: the report and its figures, and (unless ``report_only``) the JSON, CSV and recordings."""
     from . import report
 
@@ -101,7 +106,7 @@ def write_report(out: Path, results: dict[str, sim_core.Result], verdicts: list[
     figure_list = report.figures(results) + report.frequency_figures(results)
     for spec in figure_list:
         write("figure", out / spec.file, report.save_figure, report.draw(spec, results[spec.preset]))
-    text = report.markdown(results, verdicts, figure_list, data_files)
+    text = report.markdown(results, verdicts, figure_list, data_files) + extra
     write("report", out / "report.md", report.write_markdown, text)
 
 
@@ -109,9 +114,19 @@ def command(args: argparse.Namespace) -> int:
     say_if_compiling()
     if args.report_only and args.out is None:
         raise sim_core.ScenarioError("--report-only: needs --out DIR, where the report and its figures go")
+    if args.best_budget < 1:
+        raise sim_core.ScenarioError(f"--best-budget {args.best_budget}: must be >= 1 (candidate runs)")
     results, verdicts = reproduce()  # run once: the table, the claims, the files and the figures all use these
     data = reproduce_data(results, verdicts)
+    text, extra = reproduce_text(results, verdicts), ""
+    if args.best:
+        from . import best
+
+        at_best, after = best.at_their_best(results, args.best_budget)
+        data["best"] = best.best_data(at_best, after)
+        text += "\n\n" + best.best_text(results, verdicts, at_best, after)
+        extra = best.best_markdown(results, verdicts, at_best, after, args.best_budget)
     if args.out is not None:
-        write_report(args.out, results, verdicts, data, args.report_only)
-    print(json.dumps(data, indent=2) if args.json else reproduce_text(results, verdicts))
+        write_report(args.out, results, verdicts, data, args.report_only, extra)
+    print(json.dumps(data, indent=2) if args.json else text)
     return 0

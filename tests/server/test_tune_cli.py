@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from server.cli import main
-from sim_core import preset
+from sim_core import paper, preset
 from sim_core.tune import parse_constraint, tune
 
 TUNE = ["tune", "--preset", "C1-motor", "--lane", "adrc", "--duration", "2", "--param", "lanes.adrc.omega=50:1500",
@@ -84,3 +84,24 @@ def test_compare_refuses_a_param_of_a_lane_not_compared(capsys: pytest.CaptureFi
     argv = ["compare", "--preset", "C3-motor", "--lanes", "adrc", "--param", "lanes.mfc.kp=1:10", "--budget", "8"]
     assert main(argv) == 2
     assert "--param lanes.mfc.kp: name a field of one of --lanes" in capsys.readouterr().err
+
+
+def test_reproduce_best_tunes_both_lanes_within_the_papers_effort(monkeypatch: pytest.MonkeyPatch,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from server.cli import reproduce as cli
+    from sim_core import simulate
+
+    short = {"C1-motor": simulate(preset("C1-motor", {"duration": 2.0}))}
+    monkeypatch.setattr(cli, "reproduce", lambda: (short, paper.evaluate_all(short, {})))
+    assert main(["reproduce", "--best", "--best-budget", "48", "--json"]) == 0
+    best = json.loads(capsys.readouterr().out)["best"]
+    paper_lanes = short["C1-motor"].lanes
+    tv = max(lane.metrics["tv_u"] for lane in paper_lanes.values())
+    for lane, r in best["cases"]["C1-motor"].items():
+        assert r["feasible"] and r["evaluations"] <= 48
+        assert r["metrics"]["tv_u"] <= tv
+        assert r["metrics"]["iae"] < paper_lanes[lane].metrics["iae"]  # the paper's gains are in the space
+    assert [c["preset"] for c in best["claims"]] == ["C1-motor"]
+    assert main(["reproduce", "--best", "--best-budget", "16"]) == 0
+    assert "== both at their best" in capsys.readouterr().out
+    assert main(["reproduce", "--best", "--best-budget", "0"]) == 2
