@@ -101,6 +101,11 @@ def best_text(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict]
     return "\n".join(lines)
 
 
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell (a '|' of its own would end the cell)."""
+    return text.replace("|", "\\|")
+
+
 def best_markdown(results: dict[str, sim_core.Result], verdicts: list[paper.Verdict], best: dict[str, AtBest],
                   after: list[paper.Verdict], budget: int) -> str:
     """The report's section "Both at their best"."""
@@ -115,8 +120,8 @@ def best_markdown(results: dict[str, sim_core.Result], verdicts: list[paper.Verd
     lines += ["", f"\\* {AT_BOUND}", "", "| case | claim | paper's gains | at their best | detail |",
               "|---|---|---|---|---|"]
     for a, b in zip(verdicts, after, strict=True):
-        lines.append(f"| {b.preset} | {b.claim} | {'holds' if a.holds else 'fails'} | "
-                     f"{'holds' if b.holds else 'fails'} | {b.detail} |")
+        lines.append(f"| {b.preset} | {_cell(b.claim)} | {'holds' if a.holds else 'fails'} | "
+                     f"{'holds' if b.holds else 'fails'} | {_cell(b.detail)} |")
     diff = changes(verdicts, after)
     lines += ["", f"{len(diff)} of {len(after)} verdicts change at their best" + (":" if diff else "."), ""]
     lines += [f"- {d}" for d in diff]

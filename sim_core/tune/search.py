@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._overrides import apply_overrides
+from .._overrides import apply_overrides, lookup
 from ..batch import simulate_many
 from ..exceptions import ScenarioError
 from ..metrics import METRIC_NAMES
@@ -75,9 +75,12 @@ class _Evaluator:
         self.obj: list[Array] = []
         self.status: list[NDArray[np.str_]] = []
 
-    def __call__(self, U: Array) -> tuple[Array, Array]:
-        """The objective and total violation of the candidates at the unit points ``U`` (n, d)."""
+    def __call__(self, U: Array, start: Array | None = None) -> tuple[Array, Array]:
+        """The objective and total violation of the candidates at the unit points ``U`` (n, d); ``start``: the
+        first candidate's values exactly (a unit point's round trip through a log scale may move them an ulp)."""
         X = self.space.values(U)
+        if start is not None:
+            X[0] = start
         n = X.shape[0]
         built: list[Scenario | None] = []
         for row in X:
@@ -219,6 +222,7 @@ def tune(
     parallel: bool = True,
     progress: Callable[[Progress], None] | None = None,
     figures: bool = False,
+    from_base: bool = True,
 ) -> TuneResult:
     """Search ``params`` of ``lane`` in ``scenario`` for the lowest ``objective`` under ``constraints``.
 
@@ -236,6 +240,8 @@ def tune(
     scales : per path ``"log"`` or ``"linear"``, overriding the automatic choice.
     population : candidates per batch (default ``population_size``).
     progress : ``progress(Progress)`` after each batch; an exception it raises stops the tune there (cancels).
+    from_base : make the base scenario's own values (when each lies in its range) the first candidate, so
+        that a feasible start is never beaten by a worse result.
     figures : compute every candidate's loop figures (``Candidates.columns``) even without a loop constraint,
         e.g. for a Pareto front against the noise-to-voltage gain.
 
@@ -276,8 +282,15 @@ def tune(
             progress(Progress(used, budget, record))
 
     X = _latin_hypercube(rng, pop, d)
+    start = None
+    if from_base:  # the base's own values, where they lie in the space: the tune is never worse than its start
+        data = base.to_data()
+        here = [lookup(data, p.path) for p in space.params]
+        if all(p.lo <= v <= p.hi for p, v in zip(space.params, here, strict=True)):
+            X[0] = [p.unit(v) for p, v in zip(space.params, here, strict=True)]
+            start = np.array(here, dtype=np.float64)
     used += pop
-    fx, vx = evaluate(X)
+    fx, vx = evaluate(X, start)
     told(fx, vx)
     polish = budget // 4 if budget >= 8 * pop else 0  # the last quarter: a local search about the best
     while used < budget - polish and np.ptp(X, axis=0).max() > CONVERGED:

@@ -167,3 +167,11 @@ def test_progress_is_told_after_each_batch_and_an_exception_in_it_cancels() -> N
     with pytest.raises(KeyboardInterrupt):
         tune(BASE, "adrc", SPACE, "iae", [TV], budget=64, seed=0, population=16, progress=progress)
     assert seen == [16, 32]
+
+
+def test_a_tune_is_never_worse_than_its_feasible_start() -> None:
+    start = simulate(BASE).lanes["adrc"].metrics  # the preset's own gains lie in SPACE and meet tv_u<40
+    assert start["tv_u"] < 40.0
+    result = tune(BASE, "adrc", SPACE, "iae", [TV], budget=8, seed=0, population=8)  # one batch, no search
+    assert result.feasible and result.value <= start["iae"]
+    assert result.candidates.values[0].tolist() == [300.0, 6.0]
