@@ -3,7 +3,8 @@
 Per case, ADRC and MFC are each tuned (``sim_core.tune``, over ``default_ranges``) for the lowest IAE within the
 effort the paper's tuning spent there: the total variation of the voltage below the larger of the two lanes'
 under the paper's gains, and the fraction of saturated samples no higher than the larger of theirs (at least
-0.01). The tuned lanes then run side by side, as the paper's do, and its claims are checked on them.
+0.01). The tuned lanes then run side by side, as the paper's do, and its claims are checked on them; the claim
+that more observer states help ADRC compares it with ADRC with n_ext = 3 tuned on its own under the same limits.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from sim_core.tune import Constraint, TuneResult, default_ranges, tune
 
 from .tables import num, table
 
-BEST_BUDGET = 300  # candidate runs per lane and case
+BEST_BUDGET = 500  # candidate runs per lane and case
 LANES = ("adrc", "mfc")
 
 
@@ -50,8 +51,10 @@ def at_their_best(results: dict[str, sim_core.Result], budget: int = BEST_BUDGET
         tuned = {lane: tune(sc, lane, default_ranges(sc, lane), "iae", cons, budget, seed) for lane in LANES}
         both = sim_core.with_overrides(sc, {k: v for t in tuned.values() for k, v in t.best.items()})
         best[name] = AtBest(name, cons, tuned, sim_core.simulate(both))
-        if paper.needs_extended(name):
-            extended[name] = sim_core.simulate(sim_core.with_overrides(both, paper.EXTENDED_OVERRIDES))
+        if paper.needs_extended(name):  # the 5-state ESO tuned on its own, under the same limits
+            ext = sim_core.with_overrides(sc, paper.EXTENDED_OVERRIDES)
+            t = tune(ext, "adrc", default_ranges(ext, "adrc"), "iae", cons, budget, seed)
+            extended[name] = sim_core.simulate(sim_core.with_overrides(both, {**paper.EXTENDED_OVERRIDES, **t.best}))
     return best, paper.evaluate_all({n: b.result for n, b in best.items()}, extended)
 
 
@@ -71,8 +74,8 @@ def best_rows(results: dict[str, sim_core.Result], best: dict[str, AtBest]) -> l
     return rows
 
 
-AT_BOUND = ("an end of its range: the optimum may lie beyond. The claim on more observer states runs the tuned "
-            "ADRC again with n_ext = 3 at the same gains.")
+AT_BOUND = ("an end of its range: the optimum may lie beyond. For the claim on more observer states, ADRC with "
+            "n_ext = 3 is tuned on its own under the same limits.")
 HEADER = ["case", "lane", "IAE paper's gains", "IAE at best", "tv_u paper's gains", "tv_u at best", "within",
           "best gains"]
 

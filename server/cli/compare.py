@@ -135,6 +135,7 @@ def write_plot(results: dict[str, TuneResult], front: dict[str, np.ndarray], eff
     candidates faint, those on its front (in all three) as dots, the front of that panel's two as a step line,
     its tuned best a star."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     fig = Figure(figsize=(11, 4.5), layout="constrained")
     axes = fig.subplots(1, 2)
@@ -155,6 +156,8 @@ def write_plot(results: dict[str, TuneResult], front: dict[str, np.ndarray], eff
     for ax, x in zip(axes, (effort, NOISE), strict=True):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):  # (labels on the decades only: a short span crowds the minor ones)
+            axis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(f"{x} [{QUANTITIES[x]}]")
         ax.set_ylabel(f"{obj} [{sim_core.UNITS[obj]}]")
         ax.grid(True, which="both", alpha=0.3)

@@ -39,8 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--best", action="store_true",
                    help="also tune both lanes of each case within the effort the paper's gains spent and check "
                         "the claims again: the section 'both at their best'")
-    p.add_argument("--best-budget", type=int, default=300, metavar="N",
-                   help="with --best: candidate runs per lane and case (default 300)")
+    p.add_argument("--best-budget", type=int, default=500, metavar="N",
+                   help="with --best: candidate runs per lane and case (default 500)")
 
 
 def reproduce() -> tuple[dict[str, sim_core.Result], list[paper.Verdict]]:

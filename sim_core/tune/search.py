@@ -111,7 +111,7 @@ class _Evaluator:
         viol = total_violation(self.constraints, everything, n) + extra
         viol[status != "completed"] = np.inf
         obj = cols[self.objective].copy()
-        obj[~np.isfinite(obj)] = np.inf
+        obj[~np.isfinite(obj) | (status != "completed")] = np.inf  # (a diverged run's metrics stop where it did)
         self.values.append(X)
         for name, col in everything.items():
             self.columns.setdefault(name, []).append(col)
