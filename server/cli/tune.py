@@ -66,8 +66,8 @@ def epilog() -> str:
     return "\n".join(textwrap.fill(text, width=100, subsequent_indent="  ") for text in (
         f"--param: {PARAM_FORMS}; integer fields take the integers LO..HI.",
         f"--constraint: {CONSTRAINT_FORMS}. Quantities: the run metrics ({', '.join(METRIC_NAMES)}) and the "
-        f"linearised loop's figures ({loops}). A loop constraint analyses every candidate (about 3 ms each) "
-        "and counts an unstable linearised loop as violated.",
+        f"linearised loop's figures ({loops}). A loop constraint analyses every candidate (several times the "
+        "cost of its run) and counts an unstable linearised loop as violated.",
         "Exit codes: 0 done (also when no candidate met the constraints: see 'feasible'), 2 a bad option, "
         "range, constraint or scenario.",
     ))

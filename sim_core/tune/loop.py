@@ -1,5 +1,5 @@
 """A candidate's linearised loop in figures a constraint can name (``constraints.LOOP_QUANTITIES``), from
-``sim_core.analysis.analyze`` at DEFAULT_POINTS frequencies (about 3 ms a lane)."""
+``sim_core.analysis.analyze`` at DEFAULT_POINTS frequencies (several times the cost of a run)."""
 
 from __future__ import annotations
 

@@ -234,7 +234,7 @@ def tune(
         or the scenario's. Log scale where a range spans a decade (``space``), integer fields take integers.
     objective : a run metric, minimised (``sim_core.metrics.METRIC_NAMES``).
     constraints : limits on run metrics and on the linearised loop (``constraints.parse_constraint``); a loop
-        constraint analyses every candidate (about 3 ms each) and counts an unstable loop as violated.
+        constraint analyses every candidate (several times the cost of its run) and counts an unstable loop as violated.
     budget : candidate runs in all (>= 1); the search makes at most that many.
     seed : the optimiser's seed (>= 0): the same seed gives the same best, bit for bit.
     scales : per path ``"log"`` or ``"linear"``, overriding the automatic choice.
