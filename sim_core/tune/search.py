@@ -77,10 +77,10 @@ class _Evaluator:
 
     def __call__(self, U: Array, start: Array | None = None) -> tuple[Array, Array]:
         """The objective and total violation of the candidates at the unit points ``U`` (n, d); ``start``: the
-        first candidate's values exactly (a unit point's round trip through a log scale may move them an ulp)."""
+        last candidate's values exactly (a unit point's round trip through a log scale may move them an ulp)."""
         X = self.space.values(U)
         if start is not None:
-            X[0] = start
+            X[-1] = start
         n = X.shape[0]
         built: list[Scenario | None] = []
         for row in X:
@@ -240,8 +240,8 @@ def tune(
     scales : per path ``"log"`` or ``"linear"``, overriding the automatic choice.
     population : candidates per batch (default ``population_size``).
     progress : ``progress(Progress)`` after each batch; an exception it raises stops the tune there (cancels).
-    from_base : make the base scenario's own values (when each lies in its range) the first candidate, so
-        that a feasible start is never beaten by a worse result.
+    from_base : run the base scenario's own values (when each lies in its range) in the first batch, so that
+        a feasible start is never beaten by a worse result.
     figures : compute every candidate's loop figures (``Candidates.columns``) even without a loop constraint,
         e.g. for a Pareto front against the noise-to-voltage gain.
 
@@ -281,17 +281,20 @@ def tune(
         if progress is not None:
             progress(Progress(used, budget, record))
 
-    X = _latin_hypercube(rng, pop, d)
+    # the first batch: a Latin hypercube, and the base's own values where they lie in the space, so that the tune
+    # is never worse than its start; the base joins the population only when the budget has no room beside it
+    # (a population pulled towards the start searches less of the space)
+    here = [lookup(base.to_data(), p.path) for p in space.params]
     start = None
-    if from_base:  # the base's own values, where they lie in the space: the tune is never worse than its start
-        data = base.to_data()
-        here = [lookup(data, p.path) for p in space.params]
-        if all(p.lo <= v <= p.hi for p, v in zip(space.params, here, strict=True)):
-            X[0] = [p.unit(v) for p, v in zip(space.params, here, strict=True)]
-            start = np.array(here, dtype=np.float64)
-    used += pop
-    fx, vx = evaluate(X, start)
-    told(fx, vx)
+    if from_base and all(p.lo <= v <= p.hi for p, v in zip(space.params, here, strict=True)):
+        start = np.array(here, dtype=np.float64)
+    n_lhs = pop if start is None or budget > pop else pop - 1
+    X = _latin_hypercube(rng, n_lhs, d)
+    first = X if start is None else np.vstack([X, [[p.unit(v) for p, v in zip(space.params, here, strict=True)]]])
+    used += first.shape[0]
+    f0, v0 = evaluate(first, start)
+    told(f0, v0)
+    X, fx, vx = first[:pop].copy(), f0[:pop].copy(), v0[:pop].copy()
     polish = budget // 4 if budget >= 8 * pop else 0  # the last quarter: a local search about the best
     while used < budget - polish and np.ptp(X, axis=0).max() > CONVERGED:
         k = min(pop, budget - polish - used)

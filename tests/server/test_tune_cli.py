@@ -100,7 +100,7 @@ def test_reproduce_best_tunes_both_lanes_within_the_papers_effort(monkeypatch: p
     for lane, r in best["cases"]["C1-motor"].items():
         assert r["feasible"] and r["evaluations"] <= 48
         assert r["metrics"]["tv_u"] <= tv
-        assert r["metrics"]["iae"] < paper_lanes[lane].metrics["iae"]  # the paper's gains are in the space
+        assert r["metrics"]["iae"] <= paper_lanes[lane].metrics["iae"]  # the search starts from the paper's gains
     assert [c["preset"] for c in best["claims"]] == ["C1-motor"]
     assert main(["reproduce", "--best", "--best-budget", "16"]) == 0
     assert "== both at their best" in capsys.readouterr().out

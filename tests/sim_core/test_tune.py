@@ -166,7 +166,7 @@ def test_progress_is_told_after_each_batch_and_an_exception_in_it_cancels() -> N
 
     with pytest.raises(KeyboardInterrupt):
         tune(BASE, "adrc", SPACE, "iae", [TV], budget=64, seed=0, population=16, progress=progress)
-    assert seen == [16, 32]
+    assert seen == [17, 33]  # (the first batch: 16 of a Latin hypercube and the preset's own gains)
 
 
 def test_a_tune_is_never_worse_than_its_feasible_start() -> None:
@@ -174,4 +174,4 @@ def test_a_tune_is_never_worse_than_its_feasible_start() -> None:
     assert start["tv_u"] < 40.0
     result = tune(BASE, "adrc", SPACE, "iae", [TV], budget=8, seed=0, population=8)  # one batch, no search
     assert result.feasible and result.value <= start["iae"]
-    assert result.candidates.values[0].tolist() == [300.0, 6.0]
+    assert result.evaluations == 8 and result.candidates.values[7].tolist() == [300.0, 6.0]
