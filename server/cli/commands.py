@@ -10,6 +10,8 @@
     pm1r compare --preset C3-motor --lanes adrc,mfc,pd --objective iae --constraint 'tv_u<40' --plot c3.png
     pm1r serve --port 8000 --data-dir ./data
     pm1r lessons check wrong-beta --solution
+    pm1r excite --signal multisine --reference --out ref.csv
+    pm1r identify run.csv --lane adrc --fix plant.R=2.23 --plot fit.png
 
 Each command is a module of this package with ``add_arguments(parser)`` and ``command(args) -> exit code``. Only
 the module of the command given is imported, and only its options are built: ``pm1r --help`` loads no simulator,
@@ -30,7 +32,7 @@ from .errors import CliError
 
 # the commands that run the engine: handed to the resident warm process, which preloads their modules
 RESIDENT_COMMANDS = ("run", "sweep", "reproduce", "presets", "lessons", "analyze", "warmup", "export", "tune",
-                     "compare")
+                     "compare", "identify")
 
 # what `pm1r --help` lists, in its order
 COMMAND_HELP = {
@@ -45,6 +47,8 @@ COMMAND_HELP = {
     "export": "write one lane's controller as C code, with the simulation's voltage to check it",
     "tune": "search one lane's gains for the lowest metric under constraints",
     "compare": "tune several lanes under the same constraints and compare their Pareto fronts",
+    "identify": "fit the plant to a record of voltage and angle, with 95 % intervals",
+    "excite": "write a chirp, PRBS or multisine that identifies the plant well",
     "resident": "the resident warm process that runs commands at once: status, start, stop",
     "rig": "serve a virtual PM1R over the rig protocol (UDP or a pseudo-terminal)",
 }
@@ -95,6 +99,12 @@ def command_module(name: str) -> Command:
     if name == "compare":
         from . import compare
         return compare
+    if name == "identify":
+        from . import identify
+        return identify
+    if name == "excite":
+        from . import excite
+        return excite
     if name == "resident":
         from . import resident
         return resident
