@@ -8,9 +8,13 @@ The model is the plant's eq. (1)-(3) divided by J, in the motor angle qm:
 
 b = k_i/(J R), a = (f_v - s k_i k_e/R)/J, c = f_c/J, g = eta M G L/J, phi = sign or tanh(./eps). The
 sensitivities dqm/dp, p = (b, a, c, g, qm0, dqm0), are the Runge-Kutta method applied to the variational
-equations beside the state: for an explicit method that is the exact derivative of the discrete trajectory
-(with phi' = 0 for sign, whose jump at qm' = 0 it cannot see). ``trajectory_readable`` is the same model through
-``plant.rhs`` and ``solvers.rk_step``, the independent reference the kernel is tested against.
+equations beside the state: for an explicit method (and a smooth phi) that is the exact derivative of the
+discrete trajectory. phi = sign has no derivative to take: where the velocity reverses, and above all where the
+link sticks and the fixed step dithers about qm' = 0 (by c h a step: ``plant``), the trajectory hardly moves
+with the parameters, which phi' = 0 would not see (a fit's intervals came out three to eight times too narrow
+on records that stick). So the sensitivities take phi' from tanh(qm'/(2 c h)), which holds them still in the
+dither and gives a reversal its jump, while the state keeps the exact sign. ``trajectory_readable`` is the same
+model through ``plant.rhs`` and ``solvers.rk_step``, the independent reference the kernel is tested against.
 """
 
 from __future__ import annotations
@@ -29,12 +33,13 @@ NP = 6  # sensitivity columns: b, a, c, g, qm0, dqm0
 
 
 @njit(cache=True, nogil=True)
-def _run(u, x0, theta, eta, h, substeps, A, B, fric, inv_eps, q_out, s_out):  # type: ignore[no-untyped-def]
+def _run(u, x0, theta, eta, h, substeps, A, B, fric, inv_eps, stick, q_out, s_out):  # type: ignore[no-untyped-def]
     """Segments k = 0 .. nseg - 1 of ``u`` (nseg, L) [V] from x0[k] = (qm0, dqm0): q_out[k, j] = qm at sample
     j [rad], s_out[k, j] its sensitivities (NP). ``fric`` 0: sign, 1: tanh(qm' inv_eps)."""
     nseg, n = u.shape
     st = B.shape[0]
     b, a, c, g = theta[0], theta[1], theta[2], theta[3]
+    inv_stick = 1.0 / (2.0 * abs(c) * h) if (c != 0.0 and stick) else 0.0
     kq = np.empty(st)
     kw = np.empty(st)
     ksq = np.empty((st, NP))
@@ -73,6 +78,9 @@ def _run(u, x0, theta, eta, h, substeps, A, B, fric, inv_eps, q_out, s_out):  # 
                     if fric == 0:
                         phi = 0.0 if wi == 0.0 else math.copysign(1.0, wi)
                         dphi = 0.0
+                        if inv_stick != 0.0:  # sign's derivative for the sensitivities, smoothed over 2 c h
+                            sm = math.tanh(wi * inv_stick)
+                            dphi = (1.0 - sm * sm) * inv_stick
                     else:
                         phi = math.tanh(wi * inv_eps)
                         dphi = (1.0 - phi * phi) * inv_eps
@@ -100,7 +108,7 @@ def _run(u, x0, theta, eta, h, substeps, A, B, fric, inv_eps, q_out, s_out):  # 
 
 
 def trajectories(u: Array, x0: Array, theta: Array, plant: Plant, table: ButcherTable, ts: float,
-                 substeps: int = 1) -> tuple[Array, Array]:
+                 substeps: int = 1, stick: bool = True) -> tuple[Array, Array]:
     """The motor angle of every segment and its sensitivities.
 
     Parameters
@@ -110,6 +118,7 @@ def trajectories(u: Array, x0: Array, theta: Array, plant: Plant, table: Butcher
     theta : ndarray (4,), b [rad/(s^2 V)], a [1/s], c [rad/s^2], g [rad/s^2] (motor side)
     plant : the structure: eta, the Coulomb law and its friction_eps
     table : the Runge-Kutta method; ts : sample time [s]; substeps : steps per sample
+    stick : with sign friction, the sensitivities' phi' from tanh(qm'/(2 c h)) (the module docstring); else 0
 
     Returns
     -------
@@ -120,7 +129,8 @@ def trajectories(u: Array, x0: Array, theta: Array, plant: Plant, table: Butcher
     s = np.empty((*u.shape, NP))
     _run(u, np.ascontiguousarray(x0, dtype=np.float64), np.ascontiguousarray(theta, dtype=np.float64),
          float(plant.eta), ts / substeps, int(substeps), np.ascontiguousarray(table.A),
-         np.ascontiguousarray(table.B), 0 if plant.friction == "sign" else 1, 1.0 / plant.friction_eps, q, s)
+         np.ascontiguousarray(table.B), 0 if plant.friction == "sign" else 1, 1.0 / plant.friction_eps, stick, q,
+         s)
     return q, s
 
 

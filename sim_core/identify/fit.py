@@ -145,7 +145,8 @@ class _Problem:
 
     def simulate(self, x: Array) -> tuple[Array, Array]:
         groups, x0 = self.split(x)
-        q, sens = trajectories(self.u, x0, self.theta(groups), self.plant, self.table, self.ts, self.substeps)
+        q, sens = trajectories(self.u, x0, self.theta(groups), self.plant, self.table, self.ts, self.substeps,
+                               stick=True)
         return q, sens
 
     def residuals(self, x: Array) -> Array:
@@ -256,7 +257,7 @@ def identify(t: Array, u: Array, y: Array, scenario: Scenario, fix: Mapping[str,
             x0s.append(np.concatenate([[g[k] for k in s.fitted], starts.reshape(-1)]))
     x0 = min(x0s, key=lambda x: float(np.sum(prob.residuals(x) ** 2)))
     res = least_squares(prob.residuals, x0, jac=prob.jacobian, bounds=_bounds(s.fitted, prob.nseg),
-                        method="trf", x_scale="jac", tr_solver="lsmr", max_nfev=200)
+                        method="trf", x_scale="jac", tr_solver="lsmr", max_nfev=200, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     fitted, _ = prob.split(res.x)
     dof = max(1, n_est - res.x.size)
     s2 = float(res.fun @ res.fun) / dof

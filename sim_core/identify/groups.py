@@ -60,8 +60,8 @@ def held_plant(plant: Plant, fix: Mapping[str, float]) -> Plant:
         values[name] = value
     try:
         return Plant.model_validate({**plant.model_dump(), **values})
-    except ValidationError as exc:
-        raise scenario_error(exc, Plant) from None
+    except ValidationError as exc:  # its message starts with the field's name: "J = -1.0: ..."
+        raise ScenarioError(f"fix plant.{scenario_error(exc, Plant)}") from None
 
 
 @dataclass(frozen=True)
