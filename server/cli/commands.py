@@ -47,7 +47,7 @@ COMMAND_HELP = {
     "export": "write one lane's controller as C code, with the simulation's voltage to check it",
     "tune": "search one lane's gains for the lowest metric under constraints",
     "compare": "tune several lanes under the same constraints and compare their Pareto fronts",
-    "identify": "fit the plant to a record of voltage and angle, with 95 % intervals",
+    "identify": "fit the plant to a record of voltage and angle; its parameters, intervals and gains",
     "excite": "write a chirp, PRBS or multisine that identifies the plant well",
     "resident": "the resident warm process that runs commands at once: status, start, stop",
     "rig": "serve a virtual PM1R over the rig protocol (UDP or a pseudo-terminal)",

@@ -35,16 +35,18 @@ COLUMNS = {"t": ("t", "time"), "u": ("u", "v", "voltage"), "y": ("y", "q")}
 UNITS = {"t": "s", "u": "V", "y": "rad"}
 EPILOG = f"""\
     FILE: CSV with a header row (or Parquet, by the suffix .parquet), one row a sample, evenly spaced:
-      time [s]           t or time
-      applied voltage [V] u, v or voltage  (what reached the motor, after any limit: held until the next sample)
-      measured angle [rad] y or q          (the link angle, or the motor angle with --set plant.output=motor)
+      time [s]              t or time
+      applied voltage [V]   u, v or voltage (what reached the motor, after any limit, held to the next sample)
+      measured angle [rad]  y or q (the link angle, or the motor angle with --set plant.output=motor)
     A file with a lane column (pm1r run --csv) holds several lanes: --lane picks one (default the only one).
-    --preset/--set give the model's structure (plant.output, plant.back_emf, plant.friction, plant.eta) and its
-    starting values, as for pm1r run; the lanes of that scenario get the suggested gains.
-    --fix holds a plant parameter ({', '.join(f'plant.{n}' for n in FIXABLE)}); of the rest, the
-    four groups give J (or k_i, or R), f_v (or k_e), f_c and M (or L). The last --holdout of the record is not
-    fitted: its NRMSE (|y - y_fit| / |y - mean y|, 0 is perfect) tells how well the model predicts.
-    A good record: pm1r excite writes one. Exit codes: 0 done, 1 a file could not be written, 2 bad input."""
+    --preset/--set give the model's structure (plant.output, plant.back_emf, plant.friction, plant.eta) and
+    its starting values, as for pm1r run; the lanes of that scenario get the suggested gains.
+    --fix may hold {', '.join(f'plant.{n}' for n in FIXABLE[:6])},
+      {', '.join(f'plant.{n}' for n in FIXABLE[6:])}; the four groups give J (or k_i, or R), f_v (or k_e), f_c
+      and M (or L) of the rest.
+    The last --holdout of the record is not fitted: its NRMSE (|y - y_fit| / |y - mean y|, 0 is perfect)
+    says how well the model predicts. pm1r excite writes a signal that makes a good record.
+    Exit codes: 0 done, 1 a file could not be written, 2 bad input (the message names the column or field)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
