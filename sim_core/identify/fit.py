@@ -34,6 +34,8 @@ from .groups import GROUPS, UNITS, Structure, groups_of, parameters, structure
 
 Array = NDArray[np.float64]
 MIN_SAMPLES = 200
+# least_squares' tolerances: a noise-free record to 1e-7 (the default gtol stops at 1e-4 on the viscous group)
+TOLERANCES = {"ftol": 1e-10, "xtol": 1e-10, "gtol": 1e-12}
 MFC_ALPHA_FACTOR = 4.0  # the demo preset's MFC alpha_hat: 4x the gain, for a damped F loop (docs/model.md)
 _THETA_SCALE = {"gain": True, "viscous": False, "coulomb": True, "gravity": True}  # divided by c_out in theta
 
@@ -257,7 +259,7 @@ def identify(t: Array, u: Array, y: Array, scenario: Scenario, fix: Mapping[str,
             x0s.append(np.concatenate([[g[k] for k in s.fitted], starts.reshape(-1)]))
     x0 = min(x0s, key=lambda x: float(np.sum(prob.residuals(x) ** 2)))
     res = least_squares(prob.residuals, x0, jac=prob.jacobian, bounds=_bounds(s.fitted, prob.nseg),
-                        method="trf", x_scale="jac", tr_solver="lsmr", max_nfev=200, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+                        method="trf", x_scale="jac", tr_solver="lsmr", max_nfev=200, **TOLERANCES)
     fitted, _ = prob.split(res.x)
     dof = max(1, n_est - res.x.size)
     s2 = float(res.fun @ res.fun) / dof
