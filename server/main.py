@@ -26,6 +26,7 @@ from server.recording.viewer import BundledViewer
 from server.services.analysis import OneInFlight
 from server.services.class_watch import Watchers
 from server.services.classes import Roster
+from server.services.identifications import SUPERSEDED as IDENTIFICATION_SUPERSEDED
 from server.services.runs import RunManager
 from server.services.shares import Shares
 from server.services.sweeps import SweepManager
@@ -98,6 +99,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         app.state.share_backoff = BackOff(chosen.auth_failures_per_minute, what="share links")
         app.state.class_watchers = Watchers()  # consoles watching each class (at most MAX_WATCHERS)
         app.state.analyses = OneInFlight()  # a student's analyses: one computing, the newest waiting
+        app.state.identifications = OneInFlight(IDENTIFICATION_SUPERSEDED)  # and identifications, the same way
         teacher = Token(chosen.teacher_token)
         # the token's SHA-256 only, from here on: nothing the app holds keeps the plain token
         chosen = chosen.model_copy(update={"teacher_token": None, "mode": "class" if class_mode else "solo"})

@@ -434,3 +434,48 @@ class StreamTicketOut(BaseModel):
 
     ticket: str = Field(description="random, 192 bits; accepted once")
     expires: datetime = Field(description="when it is no longer accepted (UTC)")
+
+
+# ------------------------------------------------------------------------------------------- identification
+
+MAX_IDENTIFICATION_CSV = 64 << 20  # characters; the body limit (PM1R_MAX_BODY_BYTES) is the one that binds
+
+
+class IdentificationRequest(BaseModel):
+    """A record to fit the plant to (CSV text), and the scenario whose structure and starting values to fit."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    csv: Annotated[str, Field(min_length=1, max_length=MAX_IDENTIFICATION_CSV)] = Field(
+        description="the record: a header row naming t (or time) [s], u (or v, voltage) [V, applied] and y (or q) "
+                    "[rad, measured], one row a sample, evenly spaced; a lane column if it holds several lanes "
+                    "(what pm1r run --csv writes)")
+    lane: str | None = Field(None, max_length=32, description="the lane of a record with several; default the only")
+    preset: str | None = Field(None, description="preset for the structure and starting values; default: demo")
+    scenario: dict[str, Any] | None = Field(None, description="a full scenario instead of a preset")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths, e.g. plant.output")
+    fix: Annotated[dict[str, Annotated[float, Field(ge=-1e6, le=1e6)]], Field(max_length=10)] = Field(
+        default_factory=dict, description="plant parameters held, e.g. {\"plant.R\": 2.23}; the fit gives the others")
+    holdout: Annotated[float, Field(ge=0.0, le=0.5)] = Field(
+        0.3, description="fraction of the record, at its end, kept out of the fit to test it")
+    segment_s: Annotated[float, Field(ge=0.01, le=1000.0)] = Field(
+        1.0, description="length of the segments fitted each from its own initial state [s]")
+
+
+class EstimateOut(BaseModel):
+    value: float | None = Field(description="the estimate (null if not finite)")
+    ci95: list[float | None] = Field(description="its 95 % interval [low, high]")
+    unit: str
+    held: bool = Field(description="held (by fix), not fitted")
+
+
+class IdentificationOut(BaseModel):
+    """The plant fitted to a record: what ``pm1r identify --json`` prints."""
+
+    parameters: dict[str, EstimateOut] = Field(description="the plant parameters the fitted groups give (plant.J, ...)")
+    groups: dict[str, EstimateOut] = Field(description="gain, viscous, coulomb and gravity: what the record tells")
+    fixed: dict[str, float] = Field(description="the plant parameters held")
+    fit: dict[str, Any] = Field(description="NRMSE fitted and held out, rms residual, samples, segments, ...")
+    suggested: dict[str, float] = Field(description="the input-gain estimates of the scenario's lanes it implies")
+    overrides: dict[str, float | None] = Field(description="dotted paths that apply the fitted plant and gains to "
+                                                           "the scenario (POST /api/runs's overrides)")

@@ -6,7 +6,19 @@ from fastapi import APIRouter
 from fastapi.routing import APIRoute
 
 from server.api.errors import documented
-from server.api.routes import analysis, classes, health, lessons, presets, runs, shares, stream, sweeps, tickets
+from server.api.routes import (
+    analysis,
+    classes,
+    health,
+    identifications,
+    lessons,
+    presets,
+    runs,
+    shares,
+    stream,
+    sweeps,
+    tickets,
+)
 
 VERBS = {"GET": "get", "POST": "create", "PUT": "replace", "PATCH": "update", "DELETE": "delete"}
 
@@ -27,6 +39,7 @@ api_router = APIRouter(prefix="/api", responses=documented(400, 413, 422),  # bo
 api_router.include_router(analysis.router)
 api_router.include_router(classes.router)
 api_router.include_router(health.router)
+api_router.include_router(identifications.router)
 api_router.include_router(lessons.router)
 api_router.include_router(presets.router)
 api_router.include_router(runs.router)

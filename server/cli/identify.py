@@ -4,18 +4,16 @@
     pm1r run --preset demo --controller adrc --csv run.csv && pm1r identify run.csv --json
 
 FILE is a CSV with a header, or Parquet (by its suffix): a time column, the voltage applied and the measured
-output (``COLUMNS``), one row a sample; a pm1r run's signals (``pm1r run --csv`` / ``--parquet``) are such a
-file, with a ``lane`` column that ``--lane`` picks from.
+output (``server.services.identifications.COLUMNS``), one row a sample; a pm1r run's signals (``pm1r run
+--csv`` / ``--parquet``) are such a file, with a ``lane`` column that ``--lane`` picks from.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import textwrap
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -23,16 +21,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
+from server.services import identifications as records
+from server.services.identifications import csv_columns
 from sim_core.identify import FIXABLE, GROUPS, DataError, Identification, identify
 
 from .files import write
 from .scenario import scenario_from
-from .tables import num, table
+from .tables import table
 
 Array = NDArray[np.float64]
-# each column's accepted names, the first found used: y (the measurement) before q (pm1r's true angle)
-COLUMNS = {"t": ("t", "time"), "u": ("u", "v", "voltage"), "y": ("y", "q")}
-UNITS = {"t": "s", "u": "V", "y": "rad"}
 EPILOG = f"""\
     FILE: CSV with a header row (or Parquet, by the suffix .parquet), one row a sample, evenly spaced:
       time [s]              t or time
@@ -84,57 +81,18 @@ def read_table(path: Path) -> dict[str, NDArray[Any]]:
             raise DataError(f"FILE = {str(path)!r}: not a Parquet table ({exc})") from None
         return {name: tab.column(name).to_numpy(zero_copy_only=False) for name in tab.column_names}
     try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
+        text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"FILE = {str(path)!r}: cannot read it as CSV ({exc})") from None
-    if not rows:
-        raise DataError(f"FILE = {str(path)!r}: empty; a header row of column names is needed")
-    header, body = [h.strip() for h in rows[0]], rows[1:]
-    for i, row in enumerate(body):
-        if len(row) != len(header):
-            raise DataError(f"FILE line {i + 2}: {len(row)} fields, the header has {len(header)}")
-    return {name: np.array([r[j] for r in body], dtype=object) for j, name in enumerate(header)}
-
-
-def _column(cols: dict[str, NDArray[Any]], key: str, rows: NDArray[Any] | slice) -> Array:
-    names = COLUMNS[key]
-    name = next((n for n in names if n in cols), None)
-    if name is None:
-        raise DataError(f"{key}: no column named {' or '.join(names)} ({UNITS[key]}); the file has "
-                        f"{', '.join(cols) or 'none'}")
-    raw = cols[name][rows]
-    try:
-        return np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError):
-        bad = next(i for i, v in enumerate(raw.tolist()) if not _is_number(v))
-        raise DataError(f"{name}[{bad}] = {raw[bad]!r}: not a number") from None
-
-
-def _is_number(v: Any) -> bool:
-    try:
-        float(v)
-    except (TypeError, ValueError):
-        return False
-    return True
+    return csv_columns(text, str(path))
 
 
 def record(path: Path, lane: str | None) -> tuple[Array, Array, Array, str | None]:
     """t, u, y of ``path`` (of ``lane`` in a file with a lane column), and the lane read."""
-    cols = read_table(path)
-    rows: NDArray[Any] | slice = slice(None)
-    if "lane" in cols:
-        names = list(dict.fromkeys(str(v) for v in cols["lane"].tolist()))
-        if lane is None:
-            if len(names) > 1:
-                raise DataError(f"--lane: {path} holds lanes {', '.join(names)}; pick one with --lane")
-            lane = names[0] if names else None
-        elif lane not in names:
-            raise DataError(f"--lane = {lane!r}: not in {path}; its lanes: {', '.join(names)}")
-        rows = np.flatnonzero(cols["lane"].astype(str) == lane)
-    elif lane is not None:
-        raise DataError(f"--lane = {lane!r}: {path} has no lane column")
-    return _column(cols, "t", rows), _column(cols, "u", rows), _column(cols, "y", rows), lane
+    try:
+        return records.record(read_table(path), lane, str(path))
+    except DataError as exc:  # the field as the command line names it
+        raise DataError(str(exc).replace("lane: ", "--lane: ", 1).replace("lane = ", "--lane = ", 1)) from None
 
 
 def fixes(texts: list[str]) -> dict[str, float]:
@@ -146,23 +104,6 @@ def fixes(texts: list[str]) -> dict[str, float]:
             raise sim_core.ScenarioError(f"--fix {path} = {value!r}: a finite number is needed")
         out[path] = float(value)
     return out
-
-
-def _estimate(e: Any) -> dict[str, Any]:
-    return {"value": num(e.value), "ci95": [num(e.ci95[0]), num(e.ci95[1])], "unit": e.unit, "held": e.held}
-
-
-def identification_data(ident: Identification, lane: str | None) -> dict[str, Any]:
-    """What ``--json`` prints."""
-    fit = {k: (num(v) if isinstance(v, float) else v) for k, v in asdict(ident.fit).items()}
-    return {
-        "parameters": {k: _estimate(e) for k, e in ident.parameters.items()},
-        "groups": {k: _estimate(e) for k, e in ident.groups.items()},
-        "fixed": ident.fixed,
-        "fit": {**fit, "lane": lane},
-        "suggested": ident.suggested,
-        "overrides": {k: num(v) for k, v in ident.overrides().items()},
-    }
 
 
 def _g(x: float) -> str:
@@ -221,7 +162,7 @@ def command(args: argparse.Namespace) -> int:
     if args.plot is not None:
         write("plot", args.plot, write_plot, ident)
     if args.json:
-        print(json.dumps(identification_data(ident, lane), indent=2))
+        print(json.dumps(records.to_data(ident, lane), indent=2))
     else:
         print(report(ident, args.preset))
     return 0

@@ -101,8 +101,9 @@ class OneInFlight:
     request supersedes the one waiting, which is answered 409 (``SUPERSEDED``). A computation in a thread cannot
     be interrupted, so the newest waits for it, once, and then computes. On the event loop only."""
 
-    def __init__(self) -> None:
+    def __init__(self, superseded: str = SUPERSEDED) -> None:
         self._busy: dict[str, _Client] = {}  # key -> the client whose analysis is computing
+        self._superseded = superseded  # what a superseded request is answered
 
     def waiting(self, key: str) -> bool:
         client = self._busy.get(key)
@@ -116,7 +117,7 @@ class OneInFlight:
             client = self._busy[key] = _Client()
         else:
             if client.waiter is not None and not client.waiter.done():
-                client.waiter.set_exception(Conflict(SUPERSEDED))
+                client.waiter.set_exception(Conflict(self._superseded))
             turn: asyncio.Future[None] = asyncio.get_running_loop().create_future()
             client.waiter = turn
             try:

@@ -235,6 +235,7 @@ def identify(t: Array, u: Array, y: Array, scenario: Scenario, fix: Mapping[str,
     -------
     Identification
     """
+    s = structure(scenario.plant, fix or {})  # the held values first: a bad one is the caller's, not the data's
     t, u, y = (np.asarray(a, dtype=np.float64) for a in (t, u, y))
     ts = check_record(t, u, y)
     if not 0.0 <= holdout <= 0.5:
@@ -247,7 +248,6 @@ def identify(t: Array, u: Array, y: Array, scenario: Scenario, fix: Mapping[str,
     seg = max(20, min(n_est, int(round(segment_s / ts))))
     if not segment_s > 0:
         raise DataError(f"segment_s = {segment_s}: allowed > 0 s")
-    s = structure(scenario.plant, fix or {})
     prob = _Problem(s, scenario, u[:n_est], y[:n_est], ts, seg)
     ys, dy, _ = _smoothed(y[:n_est], ts)
     starts = np.concatenate([ys[::seg, None], dy[::seg, None]], axis=1) / s.plant.out_gain
