@@ -476,6 +476,7 @@ class IdentificationOut(BaseModel):
     groups: dict[str, EstimateOut] = Field(description="gain, viscous, coulomb and gravity: what the record tells")
     fixed: dict[str, float] = Field(description="the plant parameters held")
     fit: dict[str, Any] = Field(description="NRMSE fitted and held out, rms residual, samples, segments, ...")
-    suggested: dict[str, float] = Field(description="the input-gain estimates of the scenario's lanes it implies")
+    suggested: dict[str, float | None] = Field(description="the input-gain estimates of the scenario's lanes it "
+                                                           "implies")
     overrides: dict[str, float | None] = Field(description="dotted paths that apply the fitted plant and gains to "
                                                            "the scenario (POST /api/runs's overrides)")

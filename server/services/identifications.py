@@ -99,7 +99,7 @@ def to_data(ident: Identification, lane: str | None) -> dict[str, Any]:
         "groups": {k: _estimate(e) for k, e in ident.groups.items()},
         "fixed": dict(ident.fixed),
         "fit": {**fit, "lane": lane},
-        "suggested": dict(ident.suggested),
+        "suggested": {k: _num(v) for k, v in ident.suggested.items()},
         "overrides": {k: _num(v) for k, v in ident.overrides().items()},
     }
 

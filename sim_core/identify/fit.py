@@ -136,6 +136,8 @@ class _Problem:
         self.valid = np.arange(self.nseg * seg) < n
         self.fitted = s.fitted
         self.nf = len(self.fitted)
+        self._key: bytes | None = None  # the x of the last simulation, and its trajectory
+        self._last: tuple[Array, Array] | None = None
 
     def theta(self, groups: Mapping[str, float]) -> Array:
         g = {**self.s.held, **groups}
@@ -176,8 +178,9 @@ class _Problem:
                           shape=(self.n, self.nf + 2 * self.nseg))
 
     def _cached(self, x: Array) -> tuple[Array, Array]:
+        """The trajectory at x: least_squares asks for the residuals and then the Jacobian at the same x."""
         key = x.tobytes()
-        if getattr(self, "_key", None) != key:
+        if self._last is None or self._key != key:
             self._key, self._last = key, self.simulate(x)
         return self._last
 
@@ -245,14 +248,14 @@ def identify(t: Array, u: Array, y: Array, scenario: Scenario, fix: Mapping[str,
     if n_est < MIN_SAMPLES or (n_hold and n_hold < MIN_SAMPLES // 4):
         raise DataError(f"t: {t.shape[0]} samples leave {n_est} to fit and {n_hold} to test; at least "
                         f"{MIN_SAMPLES} and {MIN_SAMPLES // 4} are needed")
-    seg = max(20, min(n_est, int(round(segment_s / ts))))
     if not segment_s > 0:
         raise DataError(f"segment_s = {segment_s}: allowed > 0 s")
+    seg = max(20, min(n_est, int(round(segment_s / ts))))
     prob = _Problem(s, scenario, u[:n_est], y[:n_est], ts, seg)
-    ys, dy, _ = _smoothed(y[:n_est], ts)
+    ys, dy, ddy = _smoothed(y[:n_est], ts)
     starts = np.concatenate([ys[::seg, None], dy[::seg, None]], axis=1) / s.plant.out_gain
-    x0s = []
-    for cand in (_equation_error(s, u[:n_est], *_smoothed(y[:n_est], ts)), groups_of(s.plant)):
+    x0s = []  # the scenario's plant always gives one (its gain is positive)
+    for cand in (_equation_error(s, u[:n_est], ys, dy, ddy), groups_of(s.plant)):
         g = {k: cand[k] for k in s.fitted}
         if _start_ok(g):
             g = {k: max(v, 0.0) if k in ("coulomb", "gravity") else v for k, v in g.items()}
