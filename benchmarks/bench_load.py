@@ -283,6 +283,39 @@ async def viewer_client(student: Student, run_id: str, until: float, got: dict[s
     got["followed_bytes"] = followed
 
 
+async def viewers_elsewhere(base_url: str, students: list[Student], run_ids: list[str], until: float,
+                            got: list[dict[str, Any]]) -> None:
+    """``viewer_client`` for each student, in a process of its own (``--viewers-child``), as the students'
+    browsers are on machines of their own: the bytes they receive do not take this process's time from the
+    dashboards' clients that measure the latency. What each took, in ``got``."""
+    spec = {"base": base_url, "until": until,
+            "viewers": [{"name": s.name, "headers": s.headers, "run": r}
+                        for s, r in zip(students, run_ids, strict=True)]}
+    child = await asyncio.create_subprocess_exec(sys.executable, __file__, "--viewers-child",
+                                                 stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE)
+    out, _ = await child.communicate(json.dumps(spec).encode())
+    if child.returncode != 0:
+        raise RuntimeError(f"the viewers' process ended with {child.returncode}")
+    got.extend(json.loads(out))
+
+
+async def viewers_child() -> None:
+    """The other end of ``viewers_elsewhere``: the spec on stdin, what each viewer took on stdout, as JSON."""
+    spec = json.loads(sys.stdin.read())
+    async with contextlib.AsyncExitStack() as stack:
+        tasks, got = [], []
+        for v in spec["viewers"]:
+            http = await stack.enter_async_context(httpx.AsyncClient(base_url=spec["base"], timeout=30,
+                                                                     headers=v["headers"]))
+            got.append({})
+            tasks.append(viewer_client(Student(v["name"], v["headers"], http), v["run"], spec["until"], got[-1]))
+        outcome = await asyncio.gather(*tasks, return_exceptions=True)
+    for one, error in zip(got, outcome, strict=True):
+        if isinstance(error, BaseException):
+            one["error"] = f"{type(error).__name__}: {error}"
+    print(json.dumps(got))
+
+
 class StalledClient:
     """A WebSocket client that completes the handshake and then never reads (a tiny receive buffer)."""
 
@@ -620,9 +653,8 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         if args.second == "console":  # the teacher's console watching the class, from the second window on
             console_task = asyncio.create_task(console_watch(base, teacher, enrolment["class_id"], b1, console))
         elif args.second == "viewers":  # every student opens their live run in the viewer served from here
-            for r in runs:
-                viewers.append({})
-                viewer_tasks.append(asyncio.create_task(viewer_client(owner[r["id"]], r["id"], b1, viewers[-1])))
+            viewer_tasks.append(asyncio.create_task(viewers_elsewhere(
+                base_url, [owner[r["id"]] for r in runs], [r["id"] for r in runs], b1, viewers)))
         else:
             try:
                 stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port,
@@ -639,6 +671,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
                 await task
             except Exception as exc:
                 problems.append(f"a viewer: {type(exc).__name__}: {exc}")
+        problems.extend(f"a viewer: {v['error']}" for v in viewers if "error" in v)
         if console_task is not None:
             try:
                 await console_task
@@ -800,6 +833,9 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
 
 
 def main() -> int:
+    if sys.argv[1:] == ["--viewers-child"]:  # (the students' viewers, started by viewers_elsewhere)
+        asyncio.run(viewers_child())
+        return 0
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", choices=("both", *MODES), default="both",
                     help="solo (no token), class (a teacher, a class, a token per student), or both in turn, "
