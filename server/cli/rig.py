@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import socket
 import sys
 import textwrap
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import sim_core
+
+if TYPE_CHECKING:
+    from server.rig.virtual import SessionReport
 
 DESCRIPTION = """\
     Serve a virtual PM1R: the preset's plant (changed by --set, e.g. plant.J=0.1 for another load), sampled at
@@ -20,6 +27,7 @@ DESCRIPTION = """\
 EPILOG = """\
     pm1r rig --udp 127.0.0.1:9999 --preset C1
     pm1r rig --udp 127.0.0.1:0 --lockstep                  (port 0: any free port, printed)
+    pm1r rig --udp 127.0.0.1:9999 --lockstep --csv rig.csv (what the rig applied, per period)
     pm1r rig --serial --preset C3 --encoder-counts 4096 --backlash 0.002
     pm1r rig --udp 127.0.0.1:9999 --latency 0.2 --jitter 0.3 --set plant.J=0.1"""
 
@@ -96,6 +104,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=_seconds, default=5.0, metavar="S",
                    help="end a session after S seconds without an answer (default 5)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the jitter (default 0)")
+    p.add_argument("--csv", type=Path, metavar="PATH",
+                   help="write what the rig did, one row per period (session, k, t, y, u, rtt, flags), each "
+                        "session's rows added as it ends")
+
+
+CSV_COLUMNS = ("session", "k", "t", "y", "u", "rtt", "flags")
+
+
+def _record(path: Path) -> Callable[[SessionReport], None]:
+    """What writes each session's periods to ``path`` (started anew, with its header) as the session ends."""
+    path.write_text(",".join(CSV_COLUMNS) + "\n")
+    sessions = 0
+
+    def ended(report: SessionReport) -> None:
+        nonlocal sessions
+        sessions += 1
+        with path.open("a", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerows((sessions, row.k, repr(row.t), repr(row.y), repr(row.u), repr(row.rtt), int(row.flags))
+                             for row in report.periods)
+
+    return ended
 
 
 def command(args: argparse.Namespace) -> int:
@@ -117,7 +147,14 @@ def command(args: argparse.Namespace) -> int:
         return 2
     options = RigOptions(encoder_counts=args.encoder_counts, backlash=args.backlash, latency=args.latency,
                          jitter=args.jitter, deadline=args.deadline, lockstep=args.lockstep,
-                         timeout=args.timeout, seed=args.seed)
+                         timeout=args.timeout, seed=args.seed, record=args.csv is not None)
+    ended = None
+    if args.csv is not None:
+        try:
+            ended = _record(args.csv)
+        except OSError as exc:
+            print(f"error: --csv {str(args.csv)!r}: cannot write there ({exc.strerror or exc})", file=sys.stderr)
+            return 2
 
     def say(line: str) -> None:
         print(line, flush=True)
@@ -140,7 +177,7 @@ def command(args: argparse.Namespace) -> int:
         link = UdpLink(sock)
         bound = sock.getsockname()
         where = f"udp://{'[' + bound[0] + ']' if ':' in bound[0] else bound[0]}:{bound[1]}"
-    rig = VirtualRig(scenario, options, say)
+    rig = VirtualRig(scenario, options, say, ended)
     CompiledPlant(scenario).step(0.0)  # its kernel compiled (or loaded from the cache) before the first session
     clock = "lockstep" if options.lockstep else f"real time, deadline {rig.deadline * 1e3:g} ms"
     say(f"rig: {scenario.name}, ts = {scenario.ts:g} s, {scenario.solver} x {scenario.substeps}, "

@@ -41,6 +41,19 @@ class RigOptions:
     lockstep: bool = False  # no clock: each sample waits for its answer
     timeout: float = 5.0  # a session ends after this long without an answer [s]
     seed: int = 0  # of the jitter
+    record: bool = False  # keep each period's row in the session's report (``SessionReport.periods``)
+
+
+@dataclass(frozen=True)
+class Period:
+    """What the rig did over one sample's period [t_k, t_k + T_s): its record, for ``pm1r rig --csv``."""
+
+    k: int
+    t: float  # the rig's time of sample k, k T_s [s]
+    y: float  # the angle it measured and sent [rad]
+    u: float  # the voltage it applied over the period [V]: the answer, 0 V (the watchdog) or its limit
+    rtt: float  # sample k to its voltage in effect, on the rig's clock [s]; NaN: no answer came in the period
+    flags: Flag  # the period's flags, as Sample k + 1 carries them
 
 
 @dataclass
@@ -55,6 +68,7 @@ class SessionReport:
     overruns: int = 0
     ended: str = "closed by the controller"
     rtts: list[float] = field(default_factory=list)
+    periods: list[Period] = field(default_factory=list)  # with ``RigOptions.record``
 
     def line(self) -> str:
         rtt = ""
@@ -91,10 +105,12 @@ class _Backlash:
 class VirtualRig:
     """The scenario's plant behind the protocol; ``serve`` answers sessions on a link until ``stop()``."""
 
-    def __init__(self, scenario: sim_core.Scenario, options: RigOptions, say: Callable[[str], None]) -> None:
+    def __init__(self, scenario: sim_core.Scenario, options: RigOptions, say: Callable[[str], None],
+                 ended: Callable[[SessionReport], None] | None = None) -> None:
         self.scenario = scenario
         self.options = options
         self.say = say
+        self.ended = ended  # called with each session's report as it ends
         self.u_max = voltage_limit(scenario)
         self.deadline = scenario.ts if options.deadline is None else options.deadline
         self._random = random.Random(options.seed)
@@ -165,6 +181,8 @@ class VirtualRig:
             run = self._lockstep if self.options.lockstep else self._real_time
             opening = run(link, opening.peer, report)  # another Open of the same peer: a new session
             self.reports.append(report)
+            if self.ended is not None:  # before the line: whoever reads it finds the record written
+                self.ended(report)
             self.say(report.line())
 
     def _other(self, link: Link, got: Received, peer: Any, report: SessionReport) -> Received | None:
@@ -217,6 +235,8 @@ class VirtualRig:
             if clamped:
                 flags |= Flag.CLAMPED
                 report.clamped += 1
+            if self.options.record:
+                report.periods.append(Period(sample.seq, sample.t, sample.q, u_applied, rtt, flags))
             self.plant.step(u_applied)
             report.samples += 1
         report.ended = "the rig stopped"
@@ -277,10 +297,12 @@ class VirtualRig:
                 if clamped:
                     flags |= Flag.CLAMPED
                     report.clamped += 1
+            if self.options.record:
+                report.periods.append(Period(sample.seq, sample.t, sample.q, u_applied, rtt, flags))
             self.plant.step(u_applied)
             report.samples += 1
         report.ended = "the rig stopped"
         return None
 
 
-__all__ = ["RigOptions", "SessionReport", "VirtualRig"]
+__all__ = ["Period", "RigOptions", "SessionReport", "VirtualRig"]
