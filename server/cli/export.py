@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arduino", action="store_true",
                    help="also write DIR/pm1r_LANE.ino, an Arduino-style sketch around the same C code (the loop at "
                         "T_s, the scenario's reference, stubs for the encoder and the PWM)")
+    p.add_argument("--host-main", action="store_true",
+                   help="also write DIR/rig_main.c, a POSIX host program that runs the lane against a rig over UDP "
+                        "(the rig protocol, docs/rig.md): firmware in the loop with pm1r rig")
     p.set_defaults(controller=None)
 
 
@@ -84,9 +87,16 @@ def command(args: argparse.Namespace) -> int:
     files = [*ex.files().items(), ("golden.csv", golden)]
     if args.arduino:
         files.append((f"{ex.ident}.ino", arduino_sketch(ex, scenario)))
+    if args.host_main:
+        from server.rig.host_main import rig_main
+
+        files.append(("rig_main.c", rig_main(ex, scenario)))
     for name, text in files:
         write(name, args.out / name, _write_text, text)
     print(summary(ex))
     print(f"  check: cc -std=c99 -O2 -o check {args.out / 'check.c'} {args.out / (ex.ident + '.c')} -lm && "
           f"./check {args.out / 'golden.csv'} 1e-9")
+    if args.host_main:
+        print(f"  rig: cc -std=c99 -O2 -o rig_main {args.out / 'rig_main.c'} {args.out / (ex.ident + '.c')} -lm && "
+              "./rig_main HOST PORT   (against pm1r rig --udp HOST:PORT)")
     return 0
