@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import shutil
 import signal
+import socket
 import subprocess
 import time
 from collections.abc import Iterator
@@ -128,3 +129,20 @@ def test_the_rig_s_watchdog_applies_0_V_when_the_firmware_is_killed_mid_run(tmp_
     assert len(u[silent]) >= 40  # 0.5 s of 10 ms periods before the rig gives up
     misses = int(ended.split(" deadline misses")[0].rsplit(" ", 1)[1])
     assert misses >= len(u[silent])  # the rig's count: these, and any answer that came too late before
+
+
+def test_the_firmware_says_why_when_the_rig_refuses_or_is_not_there(lockstep: tuple[Rig, Path],
+                                                                    tmp_path: Path) -> None:
+    rig, _record = lockstep
+    exe = _build(tmp_path, "C1", "adrc", "--duration", "0.1", "--set", "ts=0.002")
+    done = subprocess.run([str(exe), *_host_port(rig)], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 1
+    assert (f"error: the rig at {rig.address} refused: this rig samples at ts = 0.001 s, the controller at "
+            "0.002 s") in done.stderr
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]  # free once closed
+    done = subprocess.run([str(exe), "127.0.0.1", str(port)], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 1 and f"nothing listens at udp://127.0.0.1:{port}" in done.stderr
+    done = subprocess.run([str(exe), "127.0.0.1", str(port), "--samples", "0"], capture_output=True, text=True)
+    assert done.returncode == 2 and "--samples 0: allowed 1 <= N <= 2147483647" in done.stderr
