@@ -27,7 +27,8 @@ EPILOG = """\
     difference or the algebraic estimator, saturated at plant.u_max (PID: conditional integration). The exact
     estimator reads the plant's true derivatives and is refused.
     Then: cc -std=c99 -O2 -o check DIR/check.c DIR/pm1r_LANE.c && ./check DIR/golden.csv 1e-9
-    (-DPM1R_REAL=float for the single-precision build). See docs/export.md."""
+    (-DPM1R_REAL=float for the single-precision build). --host-main: rig_main.c runs the lane against
+    pm1r rig over UDP (firmware in the loop). See docs/export.md."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
