@@ -5,7 +5,8 @@
 
 FILE is a CSV with a header, or Parquet (by its suffix): a time column, the voltage applied and the measured
 output (``server.services.identifications.COLUMNS``), one row a sample; a pm1r run's signals (``pm1r run
---csv`` / ``--parquet``) are such a file, with a ``lane`` column that ``--lane`` picks from.
+--csv`` / ``--parquet``) are such a file, with a ``lane`` column that ``--lane`` picks from; so is a pm1r
+run's recording (``.rrd``: ``pm1r run --rrd``, the server's recording of a run), read for its lanes' u and y.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ EPILOG = f"""\
       time [s]              t or time
       applied voltage [V]   u, v or voltage (what reached the motor, after any limit, held to the next sample)
       measured angle [rad]  y or q (the link angle, or the motor angle with --set plant.output=motor)
+    Or a pm1r recording (.rrd: pm1r run --rrd, a server run's recording.rrd): each lane's u and y.
     A file with a lane column (pm1r run --csv) holds several lanes: --lane picks one (default the only one).
     --preset/--set give the model's structure (plant.output, plant.back_emf, plant.friction, plant.eta) and
     its starting values, as for pm1r run; the lanes of that scenario get the suggested gains.
@@ -69,9 +71,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def read_table(path: Path) -> dict[str, NDArray[Any]]:
-    """The columns of a CSV or Parquet file by name; DataError names what is wrong."""
+    """The columns of a CSV or Parquet file by name, or a pm1r recording's (``.rrd``: t, lane, u and y); DataError
+    names what is wrong."""
     if not path.is_file():
         raise DataError(f"FILE = {str(path)!r}: no such file")
+    if path.suffix == ".rrd":  # a pm1r run's recording: each lane's applied voltage and measured output
+        from server.recording.reader import NotARecording, read_signals
+
+        try:
+            return read_signals(path, ("u", "y"))
+        except NotARecording as exc:
+            raise DataError(f"FILE = {str(path)!r}: {exc}") from None
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 

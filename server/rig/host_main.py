@@ -10,7 +10,7 @@ sizes below are its structs', and the bytes are put little-endian one by one, wh
 from __future__ import annotations
 
 from sim_core.export_arduino import reference_code
-from sim_core.export_c import CExport, _num
+from sim_core.export_c import CExport, c_number
 from sim_core.scenario import Scenario
 
 from .protocol import CLOSE, HEADER, MAGIC, OPEN, REFUSAL, SAMPLE, VERSION, VOLTAGE, Flag
@@ -256,7 +256,7 @@ def rig_main(ex: CExport, scenario: Scenario) -> str:
     assert MAGIC == b"PR" and SAMPLE.format == "<2sBcIHxxdddd" and VOLTAGE.format == "<2sBcId"  # the offsets
     values = {
         "ID": ex.ident, "LANE": ex.lane, "SCENARIO": scenario.name, "SUMMARY": ex.summary,
-        "SAMPLES": str(scenario.n_samples), "TS": _num(ex.ts), "REFERENCE": reference_code(scenario),
+        "SAMPLES": str(scenario.n_samples), "TS": c_number(ex.ts), "REFERENCE": reference_code(scenario),
         "HEADER": str(HEADER.size), "OPEN": str(OPEN.size), "SAMPLE": str(SAMPLE.size),
         "VOLTAGE": str(VOLTAGE.size), "CLOSE": str(CLOSE.size), "REFUSAL": str(REFUSAL.size),
         "VERSION": str(VERSION), "M0": chr(MAGIC[0]), "M1": chr(MAGIC[1]),

@@ -28,7 +28,8 @@ RUN = ["--preset", "demo", "--duration", "3", "--set", "disturbance.enabled=fals
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, sim_core.Result]:
     """One run of two lanes (ADRC and PD) as pm1r run writes it, CSV and Parquet, and its result."""
     d = tmp_path_factory.mktemp("rec")
-    assert main(["run", *RUN, "--csv", str(d / "run.csv"), "--parquet", str(d / "run.parquet")]) == 0
+    assert main(["run", *RUN, "--csv", str(d / "run.csv"), "--parquet", str(d / "run.parquet"),
+                 "--rrd", str(d / "run.rrd")]) == 0
     sc = sim_core.with_overrides(sim_core.preset("demo"), {
         "duration": 3, "disturbance.enabled": False, "plant.J": 0.1, "measurement.noise_std": 1e-4,
         "reference.frequency": 2.5, "reference.amplitude": 0.05, "lanes.mfc": None})
@@ -79,6 +80,21 @@ def test_identify_on_a_run_csv_gives_the_librarys_numbers(recorded: tuple[Path, 
 def test_parquet_gives_what_csv_gives(recorded: tuple[Path, Path, sim_core.Result], from_csv: dict[str, Any],
                                       capsys: pytest.CaptureFixture[str]) -> None:
     assert identify_json(capsys, str(recorded[1]), *FIX) == from_csv
+
+
+def test_a_recording_gives_what_csv_gives_and_a_foreign_file_is_refused(
+        recorded: tuple[Path, Path, sim_core.Result], from_csv: dict[str, Any], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    rrd = recorded[0].with_name("run.rrd")
+    assert identify_json(capsys, str(rrd), *FIX) == from_csv
+    capsys.readouterr()
+    assert main(["identify", str(rrd), "--lane", "mfc"]) == 2  # (the run had no MFC lane)
+    assert "--lane = 'mfc'" in capsys.readouterr().err
+    foreign = tmp_path / "not.rrd"
+    foreign.write_bytes(b"RRF2" + bytes(64))
+    assert main(["identify", str(foreign)]) == 2
+    err = capsys.readouterr().err
+    assert str(foreign) in err and "not a Rerun recording" in err
 
 
 def test_a_plain_csv_of_t_v_q_and_a_plot(tmp_path: Path, recorded: tuple[Path, Path, sim_core.Result],
