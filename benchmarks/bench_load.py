@@ -62,6 +62,7 @@ import contextlib
 import json
 import os
 import platform
+import resource
 import secrets
 import signal
 import socket
@@ -293,10 +294,14 @@ async def viewers_elsewhere(base_url: str, students: list[Student], run_ids: lis
                         for s, r in zip(students, run_ids, strict=True)]}
     child = await asyncio.create_subprocess_exec(sys.executable, __file__, "--viewers-child",
                                                  stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE)
+    t0 = time.time()
     out, _ = await child.communicate(json.dumps(spec).encode())
     if child.returncode != 0:
         raise RuntimeError(f"the viewers' process ended with {child.returncode}")
-    got.extend(json.loads(out))
+    answer = json.loads(out)
+    for one in answer["viewers"]:  # (what the students' own machines would spend, here on the server's cores)
+        one["process_cpu_pct"] = 100 * answer["cpu_s"] / max(1e-9, time.time() - t0)
+    got.extend(answer["viewers"])
 
 
 async def viewers_child() -> None:
@@ -313,7 +318,8 @@ async def viewers_child() -> None:
     for one, error in zip(got, outcome, strict=True):
         if isinstance(error, BaseException):
             one["error"] = f"{type(error).__name__}: {error}"
-    print(json.dumps(got))
+    used = resource.getrusage(resource.RUSAGE_SELF)
+    print(json.dumps({"viewers": got, "cpu_s": used.ru_utime + used.ru_stime}))
 
 
 class StalledClient:
@@ -809,7 +815,8 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
         print(f"{mode}: {len(v)} of {len(report['viewers'])} students loaded the viewer from /rerun/ "
               f"({v[0]['viewer_bytes'] / 1e6:.1f} MB each, uncached) in {pct(secs, 50):.1f} s (p50), "
               f"{secs.max():.1f} s at most; then followed their run's recording: "
-              f"{sum(x.get('followed_bytes', 0) for x in v) / 1e6:.1f} MB in all" if v else
+              f"{sum(x.get('followed_bytes', 0) for x in v) / 1e6:.1f} MB in all; their process (on this machine's "
+              f"cores, as the server) used {v[0]['process_cpu_pct']:.0f}% of a core" if v else
               f"{mode}: no student loaded the viewer")
     if report["console"] is not None:
         c = report["console"]

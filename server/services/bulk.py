@@ -17,7 +17,7 @@ from pathlib import Path
 from fastapi.responses import StreamingResponse
 from starlette.types import Receive, Scope, Send
 
-PIECE = 1 << 16  # bytes read and sent at a time (a turn at the bucket)
+PIECE = 1 << 18  # bytes read and sent at a time (a turn at the bucket)
 BURST = 1 << 20  # what an idle bucket lets through at once
 
 
