@@ -30,8 +30,9 @@ def test_the_pace_holds_the_bytes_to_its_rate_beyond_its_burst() -> None:
         return loop.time() - t0
 
     elapsed = asyncio.run(go())
-    # (what the burst lets through at once aside, the rest comes at the rate at most: never sooner)
-    assert elapsed >= (1_000_000 - burst) / rate * 0.95
+    # (what the burst lets through at once aside, the rest comes at the rate at most: never sooner; the last
+    # piece's own time is not waited for, since nothing comes after it)
+    assert elapsed >= (1_000_000 - burst - 100_000) / rate * 0.95
 
 
 def test_senders_take_turns_a_piece_each() -> None:
