@@ -118,8 +118,10 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         app.state.shares = Shares(store.classes)
         app.state.manager = manager = RunManager(chosen, store.runs)
         # at /rerun/, for any browser; its files copied once into the data directory, sent at the bulk pace
-        app.state.viewer_proxy = ViewerProxy(viewer, chosen.data_dir / "rerun" / "web", manager.bulk) \
+        app.state.viewer_proxy = proxy = ViewerProxy(viewer, chosen.data_dir / "rerun" / "web", manager.bulk) \
             if viewer is not None else None
+        # (its large files copied and compressed from the start, in a thread: not at the first student's request)
+        prefetch = asyncio.create_task(proxy.prefetch() if proxy is not None else asyncio.sleep(0))
         # python-control's imports take seconds: in a thread from now on, not in a first analysis, and not before
         # the server answers (an analysis asked for sooner waits for the same import); what they leave in memory is
         # frozen out of the collector's way once they are done
@@ -137,6 +139,9 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         finally:
             with contextlib.suppress(Exception):  # (a failed import is the first analysis's error to tell)
                 await preload
+            prefetch.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await prefetch
             await sweeps.shutdown()
             await manager.shutdown()
             store.close()

@@ -78,6 +78,20 @@ class ViewerProxy:
         return self.bulk.file(file.with_name(file.name + ".gz") if gz else file,
                               _MEDIA.get(file.suffix, "application/octet-stream"), headers)
 
+    async def prefetch(self, names: tuple[str, ...] = ("re_viewer_bg.wasm", "re_viewer.js"), tries: int = 60) -> None:
+        """The viewer's large files into the cache, compressed, now (the server's start), so that the first
+        student to open the viewer does not wait for them; a viewer not answering yet is asked again, every
+        0.5 s, ``tries`` times in all."""
+        for name in names:
+            for _ in range(tries):
+                try:
+                    await self._cached(name)
+                    break
+                except HTTPException as exc:
+                    if exc.status_code == 404:
+                        break  # (not a file of this viewer's version)
+                    await asyncio.sleep(0.5)
+
     async def _fetch(self, name: str) -> tuple[bytes, str]:
         try:
             r = await self.client.get("/" + name)

@@ -249,6 +249,12 @@ def test_serve_rerun_runs_the_bundled_viewer_on_loopback_and_streams_live_runs_t
                               for x in inline)
         assert "'unsafe-inline'" not in csp.split("script-src")[1].split(";")[0] and "connect-src 'self'" in csp
         assert srv.http.get("/rerun?url=x", follow_redirects=False).headers["location"] == "/rerun/?url=x"
+        # the WebAssembly copied and compressed as the server started, before any browser asked for it
+        cache = tmp_path / "data" / "rerun" / "web"
+        deadline = time.time() + DEADLINE_S
+        while not list(cache.rglob("re_viewer_bg.wasm.gz")) and time.time() < deadline:
+            time.sleep(0.2)
+        assert list(cache.rglob("re_viewer_bg.wasm.gz")), "the viewer's files were not prefetched"
         with srv.http.stream("GET", "/rerun/re_viewer_bg.wasm") as wasm:  # streamed, cached by the browser
             assert wasm.status_code == 200 and wasm.headers["content-type"] == "application/wasm"
             assert "max-age" in wasm.headers["cache-control"] and wasm.headers["etag"].startswith('"rerun-sdk-')
