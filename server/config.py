@@ -181,6 +181,13 @@ class Settings(BaseSettings):
     max_sweep_fields: Annotated[int, Field(ge=1, le=1000)] = Field(
         16, description="axes plus Monte Carlo fields in one sweep"
     )
+    max_tune_budget: Annotated[int, Field(ge=1)] = Field(
+        5000, description="candidate runs in one tune (POST /api/tunes); beyond: 422")
+    max_tunes_per_owner: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        2, description="tunes one owner (a student, the teacher, the solo user) may have queued or running; "
+        "beyond: 429")
+    max_queued_tunes: Annotated[int, Field(ge=1, le=10_000)] = Field(16, description="tunes waiting or running; "
+                                                                    "beyond: 429")
     dask_address: str | None = Field(
         None, description="run sweeps on the Dask scheduler at this address (tcp://host:8786) instead of local "
         "processes; its workers need pm1r installed. pm1r sweep reads it too (--dask overrides it)"
@@ -240,4 +247,6 @@ class Settings(BaseSettings):
             "max_student_sweep_runs": self.max_student_sweep_runs,
             "max_student_lane_samples": self.max_student_lane_samples,
             "max_student_live_lane_samples": self.max_student_live_lane_samples,
+            "max_tune_budget": self.max_tune_budget, "max_tunes_per_owner": self.max_tunes_per_owner,
+            "max_queued_tunes": self.max_queued_tunes,
         }

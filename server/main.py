@@ -30,6 +30,7 @@ from server.services.identifications import SUPERSEDED as IDENTIFICATION_SUPERSE
 from server.services.runs import RunManager
 from server.services.shares import Shares
 from server.services.sweeps import SweepManager
+from server.services.tunes import TuneManager
 from server.store import ClassStore, Store
 from server.web import mount as mount_web
 from sim_core.analysis import preload as preload_analysis
@@ -130,7 +131,8 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
         preload.add_done_callback(lambda _: gc.freeze())
         await manager.start()
         app.state.sweeps = sweeps = SweepManager(chosen, store.sweeps)
-        manager.owner_name = sweeps.owner_name = access.roster.name_of
+        app.state.tunes = tunes = TuneManager(chosen)
+        manager.owner_name = sweeps.owner_name = tunes.owner_name = access.roster.name_of
         _settle_memory()
         if on_ready is not None:
             on_ready()
@@ -142,6 +144,7 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
             prefetch.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await prefetch
+            await tunes.shutdown()
             await sweeps.shutdown()
             await manager.shutdown()
             store.close()

@@ -173,6 +173,67 @@ class SweepCreate(BaseModel):
     seed: Annotated[int, Field(ge=0)] = Field(0, description="Monte Carlo seed: the same seed, the same draws")
 
 
+class TuneCreate(BaseModel):
+    """A tune of one lane, as for ``pm1r tune``: a preset with overrides, the searched fields and their ranges, the
+    objective, the constraints, the budget and the seed."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+    preset: str | None = Field(None, description="preset to start from (GET /api/presets); default: demo")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted paths applied to the preset first")
+    lane: str = Field(description="the lane to tune, e.g. adrc")
+    params: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+        description='searched field -> [lo, hi], e.g. {"lanes.adrc.omega": [50, 1500]}; log scale where a range '
+        "spans a decade, integer fields take integers")
+    objective: str = Field("iae", description="run metric to minimise (iae, ise, itae, tv_u, max_e, ...)")
+    constraints: list[str] = Field(default_factory=list, max_length=32,
+                                   description='limits, e.g. "tv_u<40", "phase_margin_deg>45"')
+    budget: Annotated[int, Field(ge=1)] = Field(500, description="candidate runs in all (<= max_tune_budget)")
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="the search's seed: the same seed, the same best")
+
+
+class TuneBest(BaseModel):
+    objective: float | None = Field(description="the best candidate's objective so far")
+    violation: float | None = Field(description="its total relative violation of the constraints (0: feasible)")
+    feasible: bool
+
+
+class TuneProgress(BaseModel):
+    evaluations: int = Field(description="candidate runs made so far")
+    budget: int
+    best: TuneBest | None = Field(description="the best so far (none before the first batch)")
+
+
+class TuneOut(BaseModel):
+    """A tune: its request, its state and progress, and its result once completed (``pm1r tune --json``'s)."""
+
+    id: str
+    status: str = Field(description="queued, running, completed, failed, cancelled")
+    message: str = ""
+    created: str
+    started: str | None = None
+    finished: str | None = None
+    elapsed: float | None = Field(None, description="wall-clock seconds spent tuning")
+    preset: str | None
+    overrides: dict[str, Any]
+    lane: str
+    params: dict[str, list[float]]
+    objective: str
+    constraints: list[str]
+    budget: int
+    seed: int
+    progress: TuneProgress
+    history: list[dict[str, Any]] = Field(description="the best so far after each batch")
+    result: dict[str, Any] | None = Field(None, description="once completed: as pm1r tune --json prints it")
+    owner: str | None = None
+    owner_name: str | None = None
+    links: dict[str, str] = Field(default_factory=dict)
+
+
+class TunePage(BaseModel):
+    items: list[TuneOut]
+
+
 class SweepOut(BaseModel):
     """A sweep: its definition, its state and progress, and where its results are."""
 

@@ -20,6 +20,7 @@ from server.errors import Forbidden
 from server.lessons import Library
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
+from server.services.tunes import TuneManager
 from server.store import Store
 
 
@@ -45,6 +46,11 @@ async def get_manager(request: Request) -> RunManager:
 async def get_sweeps(request: Request) -> SweepManager:
     sweeps: SweepManager = request.app.state.sweeps
     return sweeps
+
+
+async def get_tunes(request: Request) -> TuneManager:
+    tunes: TuneManager = request.app.state.tunes
+    return tunes
 
 
 async def get_lessons(request: Request) -> Library:
@@ -170,6 +176,7 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 SweepsDep = Annotated[SweepManager, Depends(get_sweeps)]
+TunesDep = Annotated[TuneManager, Depends(get_tunes)]
 LessonsDep = Annotated[Library, Depends(get_lessons)]
 AccessDep = Annotated[Access, Depends(get_access)]
 TicketsDep = Annotated[Tickets, Depends(get_tickets)]

@@ -18,6 +18,7 @@ from server.api.routes import (
     stream,
     sweeps,
     tickets,
+    tunes,
 )
 
 VERBS = {"GET": "get", "POST": "create", "PUT": "replace", "PATCH": "update", "DELETE": "delete"}
@@ -47,3 +48,4 @@ api_router.include_router(shares.router)
 api_router.include_router(stream.router)
 api_router.include_router(sweeps.router)
 api_router.include_router(tickets.router)
+api_router.include_router(tunes.router)

@@ -13,9 +13,11 @@ from server.api.deps import AccessDep, CallerDep
 from server.errors import Forbidden, NotFound
 from server.services.runs import RunManager
 from server.services.sweeps import SweepManager
+from server.services.tunes import TuneManager
 
 RunId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="run id: 16 hex digits")]
 SweepId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="sweep id: 16 hex digits")]
+TuneId = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="tune id: 16 hex digits")]
 
 
 def refusal(kind: str, item_id: str, owner_name: str | None, verb: str) -> Forbidden:
@@ -23,7 +25,8 @@ def refusal(kind: str, item_id: str, owner_name: str | None, verb: str) -> Forbi
     return Forbidden(f"{kind} {item_id} belongs to {whose}: only {whose} or the teacher may {verb} it")
 
 
-def _check(kind: str, owners: RunManager | SweepManager, caller: Caller, item_id: str, change: bool) -> None:
+def _check(kind: str, owners: RunManager | SweepManager | TuneManager, caller: Caller, item_id: str,
+           change: bool) -> None:
     """403 if the caller may not see (or change) the run or sweep; no such one: left to the route (a 404 after
     the route's own checks of its query)."""
     try:
@@ -40,6 +43,16 @@ def check_run(request: HTTPConnection, caller: Caller, run_id: str, change: bool
 
 def check_sweep(request: HTTPConnection, caller: Caller, sweep_id: str, change: bool) -> None:
     _check("sweep", request.app.state.sweeps, caller, sweep_id, change)
+
+
+def check_tune(request: HTTPConnection, caller: Caller, tune_id: str) -> None:
+    """A tune is its owner's alone (a student sees and cancels only their own; the teacher every one)."""
+    _check("tune", request.app.state.tunes, caller, tune_id, change=True)
+
+
+async def tune_owner(tune_id: TuneId, request: Request, caller: CallerDep) -> Caller:
+    check_tune(request, caller, tune_id)
+    return caller
 
 
 async def run_reader(run_id: RunId, request: Request, caller: CallerDep) -> Caller:
@@ -75,3 +88,4 @@ ChangesRun = Depends(run_changer)
 ReadsSweep = Depends(sweep_reader)
 ChangesSweep = Depends(sweep_changer)
 ControlsUnlocked = Depends(controls_unlocked)
+OwnsTune = Depends(tune_owner)
