@@ -5,7 +5,8 @@ A tune is a loop of small batches with the optimiser's step between two of them 
 thread of this process with ``parallel=False`` (one core; the batch kernel releases the GIL): sending each batch of
 a few dozen runs to the sweep processes would cost a round trip per batch for no gain. Tunes run one at a time,
 served fairly across owners by the sweeps' ``Turns``: a tune gives its turn up between two batches to another
-owner's that has used less. Tunes live in memory: a restart forgets them.
+owner's that has used less. Tunes live in memory, the last KEPT finished ones with their results: a restart
+forgets them.
 
 Bounds: ``max_tune_budget`` runs in one tune (422 beyond), ``max_tunes_per_owner`` queued or running per owner
 and ``max_queued_tunes`` in all (429 beyond).
@@ -37,6 +38,7 @@ from sim_core.tune import Constraint, Progress, TuneResult, check_objective, mak
 TUNE_STATUSES = ("queued", "running", "completed", "failed", "cancelled")
 ACTIVE = ("queued", "running")
 CANCEL_WAIT_S = 10.0
+KEPT = 256  # finished tunes remembered (the oldest forgotten beyond): each holds its result's JSON, a few kB
 ID = re.compile(r"^[0-9a-f]{16}$")
 
 
@@ -70,7 +72,7 @@ class ActiveTune:
     finished: str | None = None
     message: str = ""
     progress: Progress | None = None
-    result: TuneResult | None = None
+    result: dict[str, Any] | None = None  # once completed: ``pm1r tune --json``'s (not the candidates: memory)
     history: list[dict[str, Any]] = field(default_factory=list)
     cancelled: threading.Event = field(default_factory=threading.Event)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
@@ -185,8 +187,9 @@ class TuneManager:
                 if item.status != "queued":
                     return
                 item.status, item.started, item.t0 = "running", now(), time.monotonic()
-                item.result = await asyncio.get_running_loop().run_in_executor(self._threads, self._tune, item)
-                self._end(item, "completed", "" if item.result.feasible else
+                result = await asyncio.get_running_loop().run_in_executor(self._threads, self._tune, item)
+                item.result = result_json(result)
+                self._end(item, "completed", "" if result.feasible else
                           "no candidate met the constraints: the best is the one that misses them least")
             except TuneCancelled:
                 done = item.progress.evaluations if item.progress is not None else 0
@@ -203,6 +206,9 @@ class TuneManager:
         item.status, item.message, item.finished = status, message, now()
         if item.t0 is not None:
             item.elapsed = time.monotonic() - item.t0
+        finished = [t.id for t in self.tunes.values() if t.status not in ACTIVE]
+        for old in finished[:max(0, len(finished) - KEPT)]:  # (in the order created: the oldest first)
+            del self.tunes[old]
 
     # ------------------------------------------------------------------------------------------- reads
 
@@ -233,7 +239,7 @@ class TuneManager:
             "constraints": [str(c) for c in item.job.constraints], "budget": item.job.budget, "seed": item.job.seed,
             "progress": {"evaluations": 0 if p is None else p.evaluations, "budget": item.job.budget, "best": best},
             "history": list(item.history),
-            "result": None if item.result is None else result_json(item.result),
+            "result": item.result,
             "owner": item.owner, "owner_name": self.owner_name(item.owner),
             "links": {"self": base, "cancel": f"{base}/cancel"},
         }

@@ -148,3 +148,15 @@ def test_class_mode_owners_queue_and_refusals(client_with: ClientWith) -> None:
         assert r.status_code == 200, r.text
         until(client, tune["id"], lambda d: d["status"] == "cancelled", TEACHER)
         create(client, BODY, ada)  # room again
+
+
+def test_only_the_last_finished_tunes_are_kept(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+    from server.services import tunes
+
+    monkeypatch.setattr(tunes, "KEPT", 1)
+    older = [t["id"] for t in client.get("/api/tunes").json()["items"]]
+    assert older  # (the tunes of the tests above)
+    tune = create(client, {**BODY, "budget": 8})
+    until(client, tune["id"], lambda d: d["status"] in FINISHED)
+    assert [t["id"] for t in client.get("/api/tunes").json()["items"]] == [tune["id"]]
+    assert client.get(f"/api/tunes/{older[0]}").status_code == 404
