@@ -1,6 +1,7 @@
 """/api/tunes through the real app (TestClient, lifespan): a tune created (201) and followed to its result, which
 equals ``pm1r tune --json``'s for the same seed; progress seen while it runs; cancel; who may see and cancel a tune
-in class mode (anonymous 401, a classmate 403, beyond the queue 429); bad input refused at once with 422."""
+in class mode (anonymous 401, a classmate 403, beyond the queue 429) and their turns across owners; bad input
+refused at once with 422; only the last finished tunes kept."""
 
 from __future__ import annotations
 
@@ -129,6 +130,12 @@ def test_class_mode_owners_queue_and_refusals(client_with: ClientWith) -> None:
         assert client.get("/api/tunes").status_code == 401
         tune = create(client, LONG, ada)
         assert tune["owner_name"] == "Ada"
+        until(client, tune["id"], lambda d: d["progress"]["evaluations"] > 0, TEACHER, "running")
+        # turns across owners: Bo's small tune is not held behind Ada's large one; it runs between two of its batches
+        small = create(client, BODY, bo)
+        assert until(client, small["id"], lambda d: d["status"] in FINISHED, bo)["status"] == "completed"
+        ada_now = client.get(f"/api/tunes/{tune['id']}", headers=ada).json()
+        assert ada_now["status"] == "running" and ada_now["progress"]["evaluations"] < 5000
         assert client.get(f"/api/tunes/{tune['id']}").status_code == 401
         second = client.post("/api/tunes", json=BODY, headers=ada)
         assert second.status_code == 429
@@ -139,9 +146,9 @@ def test_class_mode_owners_queue_and_refusals(client_with: ClientWith) -> None:
                  client.delete(f"/api/tunes/{tune['id']}", headers=bo))
             assert r.status_code == 403, (verb, r.text)
             assert "belongs to Ada" in r.json()["detail"]
-        assert client.get("/api/tunes", headers=bo).json()["items"] == []
+        assert [t["id"] for t in client.get("/api/tunes", headers=bo).json()["items"]] == [small["id"]]
         assert [t["id"] for t in client.get("/api/tunes", headers=ada).json()["items"]] == [tune["id"]]
-        assert [t["id"] for t in client.get("/api/tunes", headers=TEACHER).json()["items"]] == [tune["id"]]
+        assert [t["id"] for t in client.get("/api/tunes", headers=TEACHER).json()["items"]] == [small["id"], tune["id"]]
         assert client.get(f"/api/tunes/{tune['id']}", headers=ada).status_code == 200
         assert client.get("/api/tunes/0123456789abcdef", headers=TEACHER).status_code == 404
         r = client.delete(f"/api/tunes/{tune['id']}", headers=TEACHER)  # the teacher may cancel anyone's
