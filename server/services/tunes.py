@@ -84,9 +84,10 @@ class ActiveTune:
         return self.owner or "solo"
 
 
-def check(req: TuneCreate, settings: Settings) -> TuneJob:
+def check(req: TuneCreate, settings: Settings, caller: Caller = SOLO) -> TuneJob:
     """The request checked and built: every error names the field, the value and what is allowed
-    (``ScenarioError``, 422)."""
+    (``ScenarioError``, 422). A student's candidate runs are bounded as their batch runs are
+    (``max_student_lane_samples``: one lane, the tuned one, runs)."""
     limit = settings.max_tune_budget
     if req.budget > limit:
         raise OutOfBounds(f"budget = {req.budget}: allowed 1..{limit} candidate runs in one tune (max_tune_budget, "
@@ -109,6 +110,11 @@ def check(req: TuneCreate, settings: Settings) -> TuneJob:
         make_space(base, params, req.lane, None, settings.limits)
     except sim_core.ScenarioError as exc:
         raise sim_core.ScenarioError(f"params: {exc}") from None
+    bound = settings.max_student_lane_samples
+    if caller.limited and base.n_samples > bound:
+        raise OutOfBounds(f"samples = {base.n_samples} (duration {base.duration:g} s / ts {base.ts:g} s) of each "
+                          f"candidate run; allowed <= {bound} in a student's tune (max_student_lane_samples, "
+                          "PM1R_MAX_STUDENT_LANE_SAMPLES): shorten the duration or raise ts")
     return TuneJob(base, preset, req.lane, params, req.objective, constraints, req.budget, req.seed)
 
 
@@ -150,7 +156,7 @@ class TuneManager:
 
     async def create(self, req: TuneCreate, caller: Caller = SOLO) -> dict[str, Any]:
         self._check_room(caller)
-        job = await asyncio.to_thread(check, req, self.settings)
+        job = await asyncio.to_thread(check, req, self.settings, caller)
         self._check_room(caller)  # (it may have changed while this one was checked)
         item = ActiveTune(secrets.token_hex(8), job, req.model_dump(), caller.owner, now())
         self.tunes[item.id] = item

@@ -137,6 +137,11 @@ def test_class_mode_owners_queue_and_refusals(client_with: ClientWith) -> None:
         ada_now = client.get(f"/api/tunes/{tune['id']}", headers=ada).json()
         assert ada_now["status"] == "running" and ada_now["progress"]["evaluations"] < 5000
         assert client.get(f"/api/tunes/{tune['id']}").status_code == 401
+        # a student's candidates are bounded as their batch runs are (the teacher's: not)
+        big = client.post("/api/tunes", json={**BODY, "overrides": {"duration": 500.0}}, headers=bo)
+        assert big.status_code == 422, big.text
+        assert "samples = 500000" in big.text and "allowed <= 400000" in big.text
+        assert "PM1R_MAX_STUDENT_LANE_SAMPLES" in big.text
         second = client.post("/api/tunes", json=BODY, headers=ada)
         assert second.status_code == 429
         assert "max_tunes_per_owner = 1" in second.json()["detail"] and "you have 1" in second.json()["detail"]
