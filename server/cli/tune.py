@@ -14,9 +14,9 @@ import json
 import sys
 import textwrap
 import time
-from typing import Any
 
 import sim_core
+from server.services.tune_json import result_json as result_json  # (pm1r compare prints it too)
 from sim_core.metrics import METRIC_NAMES
 from sim_core.tune import (
     CONSTRAINT_FORMS,
@@ -32,7 +32,7 @@ from sim_core.tune import (
 from sim_core.tune.space import Scale
 
 from .scenario import scenario_from
-from .tables import num, table, value
+from .tables import table, value
 from .warmup import say_if_compiling
 
 DEFAULT_BUDGET = 500
@@ -102,26 +102,6 @@ def parsed_params(texts: list[str]) -> tuple[dict[str, tuple[float, float]], dic
         if scale is not None:
             scales[path] = scale
     return ranges, scales
-
-
-def result_json(result: TuneResult) -> dict[str, Any]:
-    """The result as ``--json`` prints it (non-finite numbers as null)."""
-    return {
-        "lane": result.lane,
-        "objective": result.objective,
-        "constraints": [str(c) for c in result.constraints],
-        "best": result.best,
-        "metrics": {k: num(v) for k, v in result.metrics.items()},
-        "units": {k: QUANTITIES[k] for k in result.metrics},
-        "evaluations": result.evaluations,
-        "budget": result.budget,
-        "seed": result.seed,
-        "feasible": result.feasible,
-        "violation": num(result.violation),
-        "at_bound": list(result.at_bound),
-        "history": [{"evaluations": h.evaluations, "objective": num(h.objective), "violation": num(h.violation),
-                     "feasible": h.feasible} for h in result.history],
-    }
 
 
 def summary(result: TuneResult, seconds: float) -> str:

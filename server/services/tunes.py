@@ -26,13 +26,13 @@ from typing import Any
 
 import sim_core
 from server.access import SOLO, Caller
-from server.cli.tune import result_json
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound, OutOfBounds
 from server.models import TuneCreate
 from server.services.presets import requested
 from server.services.runs import now
 from server.services.sweeps.turns import Turns
+from server.services.tune_json import result_json
 from sim_core.tune import Constraint, Progress, TuneResult, check_objective, make_space, parse_constraint, tune
 
 TUNE_STATUSES = ("queued", "running", "completed", "failed", "cancelled")
