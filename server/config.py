@@ -116,6 +116,9 @@ class Settings(BaseSettings):
     max_events: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
         1000, description="changes (PATCHes) one live run accepts; beyond: 409 (every change is kept with the run)"
     )
+    max_record_bytes: Annotated[int, Field(ge=1024, le=1 << 30)] = Field(
+        16 << 20, description="largest body of POST /api/identifications (a measured record, CSV in JSON) [bytes]: "
+        "about 4 minutes at 1 kHz of t, u and y; parsed off the event loop, one at a time per student")
     max_body_bytes: Annotated[int, Field(ge=1024, le=1 << 30)] = Field(
         1 << 20, description="largest request body [bytes]; a larger one is refused with 413 before it is parsed"
     )
@@ -240,7 +243,7 @@ class Settings(BaseSettings):
             "max_realtime_factor": self.max_realtime_factor, "max_sweep_runs": self.max_sweep_runs,
             "max_queued_sweeps": self.max_queued_sweeps, "max_axis_values": self.max_axis_values,
             "max_sweep_fields": self.max_sweep_fields, "max_events": self.max_events,
-            "max_body_bytes": self.max_body_bytes,
+            "max_body_bytes": self.max_body_bytes, "max_record_bytes": self.max_record_bytes,
             # a student's share (class mode): the dashboard says them before a request is refused
             "max_live_runs_per_student": self.max_live_runs_per_student, "max_live_wall_s": self.max_live_wall_s,
             "idle_end_s": self.idle_end_s, "max_sweeps_per_student": self.max_sweeps_per_student,

@@ -174,7 +174,11 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        limit: int = scope["app"].state.settings.max_body_bytes
+        settings = scope["app"].state.settings
+        # a record to identify the plant from is data, not a request: a larger limit of its own
+        record = scope["path"].rstrip("/").endswith("/api/identifications")
+        limit: int = settings.max_record_bytes if record else settings.max_body_bytes
+        name = "max_record_bytes" if record else "max_body_bytes"
         drain = DRAIN_FACTOR * limit
         declared = next((v for k, v in scope["headers"] if k == b"content-length"), None)
         if declared is not None:
@@ -186,7 +190,7 @@ class BodyLimit:
                 if size <= drain and not waits:
                     await _discard(receive, size)
                 await self._refuse(scope, receive, send, f"request body of {size} bytes: larger than "
-                                   f"max_body_bytes = {limit} (PM1R_MAX_BODY_BYTES)")
+                                   f"{name} = {limit} (PM1R_{name.upper()})")
                 return
             await self.app(scope, receive, send)
             return
@@ -208,8 +212,8 @@ class BodyLimit:
                         return  # the client left: nobody to answer
                     size += len(message.get("body", b""))
                     more = bool(message.get("more_body", False))
-                await self._refuse(scope, receive, send, f"request body: more than max_body_bytes = {limit} bytes "
-                                   "(PM1R_MAX_BODY_BYTES)")
+                await self._refuse(scope, receive, send, f"request body: more than {name} = {limit} bytes "
+                                   f"(PM1R_{name.upper()})")
                 return
             chunks.append(chunk)
             if not more:

@@ -103,6 +103,7 @@ export const api = {
   presets: () => request('GET', 'presets'),
   preset: (name) => request('GET', `presets/${encodeURIComponent(name)}`),
   analysis: (body, signal) => request('POST', 'analysis', { body, signal }),
+  identify: (body) => request('POST', 'identifications', { body }),
   lessons: () => request('GET', 'lessons'),
   lesson: (id) => request('GET', `lessons/${encodeURIComponent(id)}`),
   // `step`: the lesson's step the page shows (0: the first), kept with a student's progress in class mode

@@ -6,6 +6,7 @@ import * as armsView from './views/arms.js';
 import * as chartsView from './views/charts.js';
 import * as classroomView from './views/classroom.js';
 import * as historyView from './views/history.js';
+import * as identifyView from './views/identify.js';
 import * as keysView from './views/keys.js';
 import * as noticesView from './views/notices.js';
 import * as panelsView from './views/panels.js';
@@ -37,5 +38,6 @@ export function mountDashboard(doc, store, { api, session, editor, router, faile
   views.keys = keysView.mount(doc, store, { session, toggleBig, toggleDisturbance: () => views.scenario.toggleDisturbance() });
   views.charts = chartsView.mount(doc.querySelector('.charts-card'), store, { onView });
   views.history = historyView.mount($('history'), store, { session, onError: failed });
+  views.identify = identifyView.mount(doc, store, { api, editor });
   return group(views);
 }

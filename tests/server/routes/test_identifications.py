@@ -96,3 +96,16 @@ def test_a_student_identifies_too(client_with: Callable[..., Any], recorded: tup
                    headers={"Authorization": f"Bearer {token}"})
     assert r.status_code == 200, r.text
     assert set(r.json()["parameters"]) == {"plant.J", "plant.f_v", "plant.f_c", "plant.M"}
+
+
+def test_a_record_has_a_body_limit_of_its_own(client_with: Any) -> None:
+    """A record is data: past max_body_bytes up to max_record_bytes, and refused beyond it, naming that limit;
+    every other route keeps max_body_bytes."""
+    with client_with(max_body_bytes=4096, max_record_bytes=64 << 10) as c:
+        rows = "".join(f"{k * 0.001:.3f},0.0,0.0\n" for k in range(1000))  # about 14 kB: over 4 kB, under 64 kB
+        r = c.post("/api/identifications", json={"csv": "t,u,y\n" + rows})
+        assert r.status_code != 413, r.text  # (answered on its merits: a record without motion is a 422)
+        big = c.post("/api/identifications", json={"csv": "t,u,y\n" + rows * 6})
+        assert big.status_code == 413 and "max_record_bytes = 65536 (PM1R_MAX_RECORD_BYTES)" in big.text
+        other = c.post("/api/analysis", json={"preset": "demo", "overrides": {"name": "x" * 5000}})
+        assert other.status_code == 413 and "max_body_bytes = 4096" in other.text
