@@ -102,7 +102,7 @@ class Settings(BaseSettings):
     )
     max_realtime_factor: Annotated[float, Field(gt=0)] = Field(1000.0, description="fastest live pace")
     bulk_mb_per_s: Annotated[float, Field(gt=0, le=100_000)] = Field(
-        32.0, description="pace of every bulk send together [MB/s]: the Rerun viewer's files and the recordings, "
+        16.0, description="pace of every bulk send together [MB/s]: the Rerun viewer's files and the recordings, "
         "whole or followed, share it in turn, so that a class opening the viewer at once leaves the live streams "
         "their time")
     max_followed_recordings: Annotated[int, Field(ge=1, le=4096)] = Field(
