@@ -104,6 +104,9 @@ export const api = {
   preset: (name) => request('GET', `presets/${encodeURIComponent(name)}`),
   analysis: (body, signal) => request('POST', 'analysis', { body, signal }),
   identify: (body) => request('POST', 'identifications', { body }),
+  tune: (body) => request('POST', 'tunes', { body }),
+  tuneGet: (id) => request('GET', `tunes/${encodeURIComponent(id)}`),
+  tuneCancel: (id) => request('POST', `tunes/${encodeURIComponent(id)}/cancel`),
   lessons: () => request('GET', 'lessons'),
   lesson: (id) => request('GET', `lessons/${encodeURIComponent(id)}`),
   // `step`: the lesson's step the page shows (0: the first), kept with a student's progress in class mode

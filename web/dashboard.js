@@ -14,6 +14,7 @@ import * as resultsView from './views/results.js';
 import * as runbarView from './views/runbar.js';
 import * as scenarioView from './views/scenario.js';
 import * as shareView from './views/share.js';
+import * as tuneView from './views/tune.js';
 import { group } from './screens.js';
 
 /**
@@ -39,5 +40,6 @@ export function mountDashboard(doc, store, { api, session, editor, router, faile
   views.charts = chartsView.mount(doc.querySelector('.charts-card'), store, { onView });
   views.history = historyView.mount($('history'), store, { session, onError: failed });
   views.identify = identifyView.mount(doc, store, { api, editor });
+  views.tune = tuneView.mount(doc, store, { api, editor });
   return group(views);
 }

@@ -64,10 +64,11 @@ export class Editor {
   /**
    * The user set `path` to `value`. The live run gets the change when it has the lane, also one hidden on the page
    * (it still computes it); a lane switched off keeps its settings aside until it is switched on again.
-   * `sliding`: the change comes from a slider being dragged (the share link follows it at a slower pace).
-   * Returns false, and changes nothing, when the open lesson locks `path`.
+   * `sliding`: the change comes from a slider being dragged (the share link follows it at a slower pace);
+   * `applied`: it comes from elsewhere than its control (a tune's best, a fitted plant): the controls are drawn
+   * again to show it. Returns false, and changes nothing, when the open lesson locks `path`.
    */
-  change(path, value, { sliding = false } = {}) {
+  change(path, value, { sliding = false, applied = false } = {}) {
     if (!this.permits(path)) return false;
     const s = this.state;
     const parts = path.split('.');
@@ -87,7 +88,7 @@ export class Editor {
     // The change is queued first: nothing the page does after it (the share link) can keep it from the run.
     if (patch) this.session.queuePatch({ [path]: value });
     fields.scenario = setPath(s.scenario, path, value);
-    this.store.update(EVENTS.scenario, fields, { path, sliding, rebuild: /\.extra$/.test(path) });
+    this.store.update(EVENTS.scenario, fields, { path, sliding, rebuild: applied || /\.extra$/.test(path) });
     return true;
   }
 

@@ -55,7 +55,8 @@ export function mount(root, store, { api, editor }) {
     const file = $('identify-file').files?.[0];
     if (!file) return;
     if (file.size > MAX_BYTES) {
-      status(`${file.name}: ${(file.size / 1e6).toFixed(1)} MB; at most ${MAX_BYTES / 1e6} MB can be fitted here`, true);
+      status(`${file.name}: ${(file.size / 1e6).toFixed(1)} MB; at most ${MAX_BYTES / 1e6} MB can be fitted here`,
+        true);
       return;
     }
     const mine = ++asked;
@@ -77,7 +78,8 @@ export function mount(root, store, { api, editor }) {
 
   function apply() {
     if (!fitted) return;
-    const refused = Object.entries(fitted).filter(([path, value]) => !editor.change(path, value)).map(([p]) => p);
+    const refused = Object.entries(fitted).filter(([path, value]) => !editor.change(path, value, { applied: true }))
+      .map(([p]) => p);
     status(refused.length ? `Applied, except ${refused.join(', ')} (locked by the lesson).`
       : `Applied: ${Object.entries(fitted).map(([p, v]) => `${p} = ${num(v)}`).join(', ')}.`);
   }
