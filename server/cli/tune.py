@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import textwrap
 import time
@@ -31,6 +32,7 @@ from sim_core.tune import (
 )
 from sim_core.tune.space import Scale
 
+from .errors import CliError
 from .scenario import scenario_from
 from .tables import table, value
 from .warmup import say_if_compiling
@@ -81,6 +83,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lane", required=True, metavar="NAME", help="the lane to tune, e.g. adrc")
     p.add_argument("--param", dest="params", action="append", default=[], metavar="PATH=LO:HI",
                    help="a searched field and its range (repeatable), e.g. lanes.adrc.omega=50:1500")
+    p.add_argument("--dask", default=os.environ.get("PM1R_DASK_ADDRESS") or None, metavar="ADDRESS",
+                   help="run each batch on the Dask scheduler at ADDRESS (tcp://host:8786), a part per worker "
+                        "(default $PM1R_DASK_ADDRESS; else here): the same best as here")
 
 
 def check_budget(budget: int) -> None:
@@ -128,7 +133,17 @@ def command(args: argparse.Namespace) -> int:
     base = scenario_from(args)
     say_if_compiling()
     t0 = time.perf_counter()
-    result = tune(base, args.lane, ranges, args.objective, constraints, args.budget, args.seed, scales)
+    if args.dask:
+        from server.workers.sweep_backends import DaskRunner, SweepFailed
+
+        try:
+            with DaskRunner(args.dask) as runner:
+                result = tune(base, args.lane, ranges, args.objective, constraints, args.budget, args.seed, scales,
+                              runner=runner)
+        except SweepFailed as exc:
+            raise CliError(f"--dask {args.dask}: {exc}") from None
+    else:
+        result = tune(base, args.lane, ranges, args.objective, constraints, args.budget, args.seed, scales)
     elapsed = time.perf_counter() - t0
     if args.json:
         sys.stdout.write(json.dumps(result_json(result)) + "\n")

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
+import sim_core
 from sim_core.sweep import Sweep, SweepPart, SweepResult, assemble, chunk_bounds, run_chunk
 
 Progress = Callable[[int, int], None]
@@ -252,6 +253,43 @@ class LocalPool:
         if done < sweep.n_runs:
             raise SweepCancelled(sweep, parts)
         return assemble(sweep, parts)
+
+
+def _run_part(scenarios: list[Any]) -> list[Any]:
+    """On a Dask worker: a part of a tune's batch through the batch kernel (``DaskRunner``)."""
+    return sim_core.simulate_many(scenarios, parallel=False, block=max(1, len(scenarios)))
+
+
+class DaskRunner:
+    """A tune's batches on a Dask scheduler at ``address`` (``sim_core.tune``'s ``runner``): each batch split in
+    one part per worker, run there, and gathered in order. A context manager: its client lives as long as it."""
+
+    def __init__(self, address: str, timeout: float = 30.0, retries: int = 2) -> None:
+        import distributed
+
+        dask: Any = distributed  # partly typed: used through Any
+        self.address = address
+        self.retries = retries
+        try:
+            self.client = dask.Client(address, timeout=timeout, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise SweepFailed(f"the Dask scheduler at {address} does not answer ({exc})") from None
+        self.parts = max(1, len(self.client.scheduler_info(n_workers=-1).get("workers", {})))
+
+    def __call__(self, scenarios: list[Any]) -> list[Any]:
+        size = -(-len(scenarios) // self.parts)
+        pieces = [scenarios[i:i + size] for i in range(0, len(scenarios), size)]
+        futures = [self.client.submit(_run_part, piece, pure=False, retries=self.retries) for piece in pieces]
+        out: list[Any] = []
+        for part in self.client.gather(futures):
+            out.extend(part)
+        return out
+
+    def __enter__(self) -> DaskRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.client.close()
 
 
 class DaskCluster:

@@ -15,7 +15,7 @@ lane the same bits in any company).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +26,7 @@ from .._overrides import apply_overrides, lookup
 from ..batch import simulate_many
 from ..exceptions import ScenarioError
 from ..metrics import METRIC_NAMES
+from ..results import Result
 from ..scenario import DEFAULT_LIMITS, Limits, Scenario, validate, with_overrides
 from .constraints import LOOP_QUANTITIES, Constraint, check_objective, total_violation
 from .loop import NOT_ANALYSED, loop_figures
@@ -57,13 +58,19 @@ def population_size(dim: int, budget: int) -> int:
     return max(min(size, budget // 4), min(4, budget))
 
 
+Runner = Callable[[list[Scenario]], list[Result]]
+"""Runs a batch of candidates and gives their results in order (``simulate_many`` by default; a Dask cluster's
+workers through ``server.workers.sweep_backends.DaskRunner``): the same arithmetic wherever it runs."""
+
+
 class _Evaluator:
     """Runs batches of unit points as candidates of the lane and keeps every one of them."""
 
     def __init__(self, base: Scenario, lane: str, space: Space, objective: str, constraints: tuple[Constraint, ...],
-                 limits: Limits, parallel: bool, figures: bool) -> None:
+                 limits: Limits, parallel: bool, figures: bool, runner: Runner | None = None) -> None:
         self.base, self.lane, self.space, self.objective = base, lane, space, objective
         self.constraints, self.limits, self.parallel = constraints, limits, parallel
+        self.runner = runner
         self.on_loop = figures or any(c.on_loop for c in constraints)
         self.data = base.to_data()
         # only the lane's fields searched: overrides applied to a copy of the lane's data alone (copying the
@@ -89,7 +96,12 @@ class _Evaluator:
             except ScenarioError:
                 built.append(None)
         valid = [sc for sc in built if sc is not None]
-        results = iter(simulate_many(valid, parallel=self.parallel, block=max(1, len(valid))) if valid else [])
+        if not valid:
+            results: Iterator[Result] = iter([])
+        elif self.runner is not None:  # (elsewhere: a Dask cluster's workers, each running a part of the batch)
+            results = iter(self.runner(valid))
+        else:
+            results = iter(simulate_many(valid, parallel=self.parallel, block=max(1, len(valid))))
         cols = {name: np.full(n, np.nan) for name in METRIC_NAMES}
         loop = {name: np.full(n, np.nan) for name in LOOP_QUANTITIES} if self.on_loop else {}
         status = np.full(n, "invalid", dtype="<U9")
@@ -223,6 +235,7 @@ def tune(
     progress: Callable[[Progress], None] | None = None,
     figures: bool = False,
     from_base: bool = True,
+    runner: Runner | None = None,
 ) -> TuneResult:
     """Search ``params`` of ``lane`` in ``scenario`` for the lowest ``objective`` under ``constraints``.
 
@@ -244,6 +257,8 @@ def tune(
         a feasible start is never beaten by a worse result.
     figures : compute every candidate's loop figures (``Candidates.columns``) even without a loop constraint,
         e.g. for a Pareto front against the noise-to-voltage gain.
+    runner : what runs each batch (``Runner``); default ``simulate_many`` here. The best is the same wherever the
+        batches run (the kernel's arithmetic does not depend on the process).
 
     Returns
     -------
@@ -265,7 +280,7 @@ def tune(
         raise ScenarioError(f"population = {pop!r}: must be an integer >= 4 (candidates per batch)")
     pop = min(pop, budget)
     rng = np.random.default_rng(seed)
-    evaluate = _Evaluator(base, lane, space, objective, cons, limits, parallel, figures)
+    evaluate = _Evaluator(base, lane, space, objective, cons, limits, parallel, figures, runner)
     history: list[BatchRecord] = []
     all_obj: list[Array] = []
     all_viol: list[Array] = []

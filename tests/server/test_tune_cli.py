@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,6 +31,16 @@ def test_json_equals_the_library_result(capsys: pytest.CaptureFixture[str]) -> N
     assert out["feasible"] is lib.feasible is True
     assert out["history"] == [{"evaluations": h.evaluations, "objective": h.objective, "violation": h.violation,
                                "feasible": h.feasible} for h in lib.history]
+
+
+def test_a_tune_on_a_dask_cluster_finds_the_same_best_bit_for_bit(capsys: pytest.CaptureFixture[str],
+                                                                   dask_cluster: Any) -> None:
+    """Its batches split across the cluster's two worker processes: the same runs, the same arithmetic."""
+    assert main([*TUNE, "--json"]) == 0
+    here = json.loads(capsys.readouterr().out)
+    assert main([*TUNE, "--json", "--dask", dask_cluster.scheduler_address]) == 0
+    there = json.loads(capsys.readouterr().out)
+    assert there == here and there["evaluations"] == 40
 
 
 def test_the_summary_says_an_impossible_constraint_is_not_met(capsys: pytest.CaptureFixture[str]) -> None:
