@@ -62,8 +62,7 @@ nav:
       - Sweeps and Monte Carlo: sweeps.md
       - "From a lane to a motor: C export": export.md
       - Rigs and the wire protocol: rig.md
-      - Identifying the plant: tune.md
-      - Tuning a lane and the fair comparison: tune-lanes.md
+      - Identifying the plant and tuning: tune.md
       - Docker: docker.md
   - The science:
       - The model and its options: model.md
