@@ -115,7 +115,7 @@ reproduce: $(STAMP)
 	$(BIN)/pm1r reproduce --out data/reproduce
 
 reproduce-docs: $(STAMP)
-	$(BIN)/pm1r reproduce --report-only --out docs/reproduce
+	$(BIN)/pm1r reproduce --report-only --best --out docs/reproduce
 
 # the image built and used for real by a Docker engine (docs/docker.md); not part of `make test`
 .PHONY: docker-check

@@ -141,6 +141,21 @@ class VirtualRig:
         v = min(max(u, -self.u_max), self.u_max)
         return v, v != u
 
+    def _limited(self, u: float, flags: Flag, report: SessionReport) -> tuple[float, Flag]:
+        """The voltage ``u`` within the rig's limit, and the flags with CLAMPED if it was not (counted)."""
+        v, clamped = self._clamp(u)
+        if clamped:
+            report.clamped += 1
+            return v, flags | Flag.CLAMPED
+        return v, flags
+
+    def _apply(self, sample: Sample, u: float, rtt: float, flags: Flag, report: SessionReport) -> None:
+        """``u`` applied for the period after ``sample``: recorded (``--csv``), the plant stepped, counted."""
+        if self.options.record:
+            report.periods.append(Period(sample.seq, sample.t, sample.q, u, rtt, flags))
+        self.plant.step(u)
+        report.samples += 1
+
     def _delay(self) -> float:
         jitter = self.options.jitter
         return self.options.latency + (self._random.uniform(0.0, jitter) if jitter > 0 else 0.0)
@@ -231,14 +246,8 @@ class VirtualRig:
                     return again
             rtt = time.monotonic() - sent
             report.rtts.append(rtt)
-            u_applied, clamped = self._clamp(msg.u)
-            if clamped:
-                flags |= Flag.CLAMPED
-                report.clamped += 1
-            if self.options.record:
-                report.periods.append(Period(sample.seq, sample.t, sample.q, u_applied, rtt, flags))
-            self.plant.step(u_applied)
-            report.samples += 1
+            u_applied, flags = self._limited(msg.u, flags, report)
+            self._apply(sample, u_applied, rtt, flags, report)
         report.ended = "the rig stopped"
         return None
 
@@ -293,14 +302,8 @@ class VirtualRig:
                     report.ended = f"no answer in time for {self.options.timeout:g} s"
                     return None
             else:
-                u_applied, clamped = self._clamp(answer)
-                if clamped:
-                    flags |= Flag.CLAMPED
-                    report.clamped += 1
-            if self.options.record:
-                report.periods.append(Period(sample.seq, sample.t, sample.q, u_applied, rtt, flags))
-            self.plant.step(u_applied)
-            report.samples += 1
+                u_applied, flags = self._limited(answer, flags, report)
+            self._apply(sample, u_applied, rtt, flags, report)
         report.ended = "the rig stopped"
         return None
 
