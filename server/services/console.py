@@ -12,7 +12,10 @@ from typing import Any
 
 import sim_core
 from server.access import TEACHER_OWNER, Caller, student_owner
-from server.class_models import (
+from server.config import Settings
+from server.errors import Conflict, NotFound
+from server.lessons import Library
+from server.models.classes import (
     ClassOut,
     ClassPush,
     ClassRuns,
@@ -23,9 +26,6 @@ from server.class_models import (
     SpotlightIn,
     SpotlightOut,
 )
-from server.config import Settings
-from server.errors import Conflict, NotFound
-from server.lessons import Library
 from server.services import presets
 from server.services.classes import Roster
 from server.services.runs import RunManager

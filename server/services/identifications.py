@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sim_core
-from server.models import IdentificationOut, IdentificationRequest
+from server.models.lab import IdentificationOut, IdentificationRequest
 from sim_core.identify import DataError, Estimate, Identification, identify
 
 from .presets import requested

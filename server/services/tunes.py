@@ -28,7 +28,7 @@ import sim_core
 from server.access import SOLO, Caller
 from server.config import Settings
 from server.errors import Conflict, LimitReached, NotFound, OutOfBounds
-from server.models import TuneCreate
+from server.models.lab import TuneCreate
 from server.services.presets import requested
 from server.services.runs import now
 from server.services.sweeps.turns import Turns

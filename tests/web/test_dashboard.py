@@ -285,7 +285,10 @@ def test_a_finished_run_is_in_history_with_its_csv_and_zooms(page: Any, server: 
     row.wait_for()
     assert "completed" in row.inner_text()
     # the charts' text alternative ranks the lanes as the server's metrics do
-    page.wait_for_function("() => document.querySelector('#charts-summary').textContent.startsWith('Run completed')")
+    # (the metrics may come just after the run's end: the line is rewritten once more within a second)
+    names = [lane.upper() for lane in run["lanes"]]
+    page.wait_for_function("names => { const t = document.querySelector('#charts-summary').textContent; "
+                           "return t.startsWith('Run completed') && names.every((n) => t.includes(n)); }", arg=names)
     summary = page.locator("#charts-summary").inner_text()
     assert page.locator("#charts").get_attribute("aria-describedby") == "charts-summary"
     by_iae = sorted(run["lanes"], key=lambda lane: run["lanes"][lane]["metrics"]["iae"])

@@ -22,7 +22,8 @@ from server.api.deps import (
     ws_caller,
 )
 from server.api.errors import documented
-from server.class_models import (
+from server.errors import Conflict
+from server.models.classes import (
     ClassCreate,
     ClassOut,
     ClassPush,
@@ -34,7 +35,6 @@ from server.class_models import (
     SpotlightIn,
     StudentOut,
 )
-from server.errors import Conflict
 from server.services import class_watch, console
 from server.services.classes import Roster
 from server.store import ClassRow, StudentRow

@@ -8,7 +8,7 @@ from starlette.concurrency import run_in_threadpool
 from server.api.deps import CallerDep, SettingsDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
-from server.models import IdentificationOut, IdentificationRequest
+from server.models.lab import IdentificationOut, IdentificationRequest
 from server.services import identifications
 from server.services.analysis import OneInFlight
 

@@ -15,7 +15,7 @@ from server.api.credentials import BackOff
 from server.api.deps import CallerDep, ManagerDep, SettingsDep, client_address
 from server.api.errors import documented
 from server.api.ownership import ChangesRun, RunId
-from server.class_models import ShareOut
+from server.models.classes import ShareOut
 from server.services.bulk import BulkResponse
 from server.services.shares import Shares
 from server.store import ShareRow

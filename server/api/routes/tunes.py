@@ -10,7 +10,7 @@ from server.api.deps import CallerDep, TunesDep
 from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
 from server.api.ownership import OwnsTune, TuneId
-from server.models import TuneCreate, TuneOut, TunePage
+from server.models.lab import TuneCreate, TuneOut, TunePage
 
 router = APIRouter(prefix="/tunes", tags=["tunes"], route_class=OffLoopRoute)
 StatusName = Literal["queued", "running", "completed", "failed", "cancelled"]
