@@ -41,40 +41,31 @@ def _port(text: str) -> tuple[str, int]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _milliseconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: not a number of milliseconds") from None
-    if not 0.0 <= value <= 10_000.0:
-        raise argparse.ArgumentTypeError(f"{text!r}: allowed 0 <= MS <= 10000")
-    return value / 1e3
-
-
 def _counts(text: str) -> int:
     if not text.isdigit() or not 1 <= int(text) <= 2**31:
         raise argparse.ArgumentTypeError(f"{text!r}: allowed 1 <= N <= 2^31 counts per turn")
     return int(text)
 
 
-def _radians(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: not a number of radians") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r}: allowed 0 <= RAD <= 1")
-    return value
+def _number(unit: str, symbol: str, lo: float, hi: float, scale: float = 1.0,
+            above: bool = False) -> Callable[[str], float]:
+    """An option's parser: a number of ``unit`` within [lo, hi] (``above``: lo excluded), times ``scale``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: not a number of {unit}") from None
+        if not (lo < value if above else lo <= value) or not value <= hi:
+            raise argparse.ArgumentTypeError(f"{text!r}: allowed {lo:g} {'<' if above else '<='} {symbol} <= {hi:g}")
+        return value * scale
+
+    return parse
 
 
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: not a number of seconds") from None
-    if not 0.0 < value <= 3600.0:
-        raise argparse.ArgumentTypeError(f"{text!r}: allowed 0 < S <= 3600")
-    return value
+_milliseconds = _number("milliseconds", "MS", 0.0, 10_000.0, scale=1e-3)
+_radians = _number("radians", "RAD", 0.0, 1.0)
+_seconds = _number("seconds", "S", 0.0, 3600.0, above=True)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
