@@ -793,11 +793,17 @@ def test_a_lost_stream_shows_a_banner_and_resumes(page: Any, server: Served) -> 
     page.route_web_socket(re.compile(r".*/api/runs/[0-9a-f]+/stream.*"), flaky)
     load_preset(page, "C2")
     set_number(page, "duration", 30)
+    # The banner may be shown for less than a poll of Playwright's on a loaded machine (the stream comes back within
+    # a second): what it showed is recorded by the page as it happens, and read afterwards.
+    page.evaluate("""() => {
+        const banner = document.getElementById('banner');
+        window.shownBanners = [];
+        new MutationObserver(() => { if (!banner.hidden) window.shownBanners.push(banner.textContent); })
+            .observe(banner, { attributes: true, childList: true, characterData: true, subtree: true });
+    }""")
     run_id = start(page)
-    banner = page.locator("#banner")
-    banner.wait_for(state="visible")
-    assert "Reconnecting" in banner.inner_text()
-    banner.wait_for(state="hidden")
+    page.wait_for_function("() => window.shownBanners.some(text => text.includes('Reconnecting'))")
+    page.locator("#banner").wait_for(state="hidden")
     reached(page, 1.0)
     assert cut["streams"] == 2
     times = page.evaluate("() => window.pm1r.run.t")
