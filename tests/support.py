@@ -10,16 +10,19 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import httpx
 import numpy as np
 import pytest
 from websockets.exceptions import ConnectionClosedOK
 from websockets.sync.client import ClientConnection, connect
+
+T = TypeVar("T")
 
 DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
@@ -35,6 +38,26 @@ def wait_for(fn: Callable[[], Any], what: str, timeout: float = DEADLINE_S) -> A
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(0.02)
+
+
+def run_async(main: Coroutine[Any, Any, T]) -> T:
+    """``asyncio.run(main)`` in a thread of its own: the browser tests' Playwright keeps its event loop running in
+    the main thread of the process they share with the other tests (under pytest-xdist, any of them)."""
+    out: list[T] = []
+    failed: list[BaseException] = []
+
+    def go() -> None:
+        try:
+            out.append(asyncio.run(main))
+        except BaseException as exc:  # (re-raised in the caller's thread)
+            failed.append(exc)
+
+    thread = threading.Thread(target=go, name="run_async")
+    thread.start()
+    thread.join()
+    if failed:
+        raise failed[0]
+    return out[0]
 
 
 def free_port() -> int:

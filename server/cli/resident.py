@@ -50,6 +50,7 @@ LIBRARIES = ("numba", "llvmlite", "numpy", "pydantic", "pydantic_core", "scipy")
 # environment variables read when those libraries are imported: a different value is a different resident
 ENV_PREFIXES = ("NUMBA_", "PYTHON", "OMP_", "MKL_", "OPENBLAS_", "LD_")
 ENV_NAMES = ("PM1R_VECTOR_BITS",)  # pm1r's own, read at import (sim_core._simd)
+SOCKET_PATH_MAX = 107  # bytes of a Unix socket's path (sun_path, less its terminating NUL)
 SUPPORTED = hasattr(socket, "send_fds") and hasattr(os, "pidfd_open") and hasattr(socket, "SO_PEERCRED")
 
 
@@ -194,7 +195,7 @@ def enabled() -> bool:
 
 def directory() -> Path | None:
     """The directory of this user's resident sockets (made with mode 0700), None if it is not this user's
-    alone (the resident is then not used)."""
+    alone or too long a path for a socket (the resident is then not used)."""
     given = os.environ.get("PM1R_RESIDENT_DIR")
     runtime = os.environ.get("XDG_RUNTIME_DIR")
     if given:
@@ -210,6 +211,8 @@ def directory() -> Path | None:
         return None
     if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
         return None
+    if len(os.fsencode(where / f"{'0' * 24}.sock")) > SOCKET_PATH_MAX:
+        return None  # its sockets could not be bound there: commands run on their own
     return where
 
 

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -133,9 +135,19 @@ def pm1r_idle(tool: Pm1r) -> bool:
 
 
 @pytest.fixture
-def fresh(tmp_path: Path) -> Iterator[Pm1r]:
+def short_tmp() -> Iterator[Path]:
+    """A temporary directory of a short path (under pytest-xdist's ``tmp_path``, a socket's path is too long)."""
+    where = Path(tempfile.mkdtemp(prefix="pm1r-resident-"))
+    try:
+        yield where
+    finally:
+        shutil.rmtree(where, ignore_errors=True)
+
+
+@pytest.fixture
+def fresh(short_tmp: Path) -> Iterator[Pm1r]:
     """A socket directory with no resident yet; whatever the test starts is stopped at its end."""
-    tool = Pm1r(tmp_path / "sockets")
+    tool = Pm1r(short_tmp / "sockets")
     try:
         yield tool
     finally:
@@ -307,6 +319,18 @@ def test_the_first_command_starts_a_detached_resident_and_a_stale_one_is_not_ask
     wait_for(lambda: fresh.left_running() == [pid], "exit of the other key's resident once idle", 240)  # idle 1 s
 
 
+def test_a_directory_too_long_for_a_socket_is_not_used(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A socket's path holds at most 107 bytes: past that, the command runs on its own (no resident that could
+    never be bound), and up to it the directory is used."""
+    fits = tmp_path / ("d" * (resident.SOCKET_PATH_MAX - len(os.fsencode(tmp_path)) - len("/") - len("/.sock") - 24))
+    monkeypatch.setenv("PM1R_RESIDENT_DIR", str(fits))
+    assert resident.directory() == fits
+    assert len(os.fsencode(fits / ("0" * 24 + ".sock"))) == resident.SOCKET_PATH_MAX
+    monkeypatch.setenv("PM1R_RESIDENT_DIR", str(fits) + "d")
+    assert resident.directory() is None
+    assert resident.start() is False
+
+
 def test_the_key_follows_the_sources_and_the_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     tree = tmp_path / "server"
     (tree / "cli").mkdir(parents=True)
@@ -329,8 +353,8 @@ def test_the_key_follows_the_sources_and_the_environment(tmp_path: Path, monkeyp
     assert resident.key() != k
 
 
-def test_a_directory_not_this_users_alone_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    shared = tmp_path / "shared"
+def test_a_directory_not_this_users_alone_is_refused(short_tmp: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    shared = short_tmp / "shared"
     shared.mkdir(mode=0o755)
     shared.chmod(0o755)
     monkeypatch.setenv("PM1R_RESIDENT", "1")

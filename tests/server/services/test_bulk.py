@@ -9,6 +9,7 @@ from collections.abc import AsyncGenerator
 from pathlib import Path
 
 import pytest
+from support import run_async
 
 from server.services.bulk import PIECE, BulkPacer
 
@@ -29,7 +30,7 @@ def test_the_pace_holds_the_bytes_to_its_rate_beyond_its_burst() -> None:
         assert len(got) == 1_000_000 and pacer.sent == 1_000_000
         return loop.time() - t0
 
-    elapsed = asyncio.run(go())
+    elapsed = run_async(go())
     # (what the burst lets through at once aside, the rest comes at the rate at most: never sooner; the last
     # piece's own time is not waited for, since nothing comes after it)
     assert elapsed >= (1_000_000 - burst - 100_000) / rate * 0.95
@@ -47,7 +48,7 @@ def test_senders_take_turns_a_piece_each() -> None:
         await asyncio.gather(sender("a"), sender("b"), sender("c"))
         return order
 
-    order = asyncio.run(go())
+    order = run_async(go())
     assert sorted(order) == ["a"] * 6 + ["b"] * 6 + ["c"] * 6
     # each gets a piece in turn: none is served more than its burst's worth while another waits (a sender that
     # came first, or a loop late enough to refill the bucket, may take what the burst allows: 3 pieces at most)
@@ -64,7 +65,7 @@ def test_a_file_is_sent_whole_with_its_length_and_without_a_pace_when_none(tmp_p
         body = b"".join([p async for p in answer.body_iterator])  # type: ignore[misc]
         return body, dict(answer.headers)
 
-    body, headers = asyncio.run(go())
+    body, headers = run_async(go())
     assert body == data and headers["content-length"] == str(len(data)) and headers["x-a"] == "1"
     assert headers["content-disposition"] == 'attachment; filename="f.rrd"'
 

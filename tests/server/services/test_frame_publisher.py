@@ -9,7 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from support import OneRunManager, SilentClient
+from support import OneRunManager, SilentClient, run_async
 
 import sim_core
 from server.services import websocket_stream
@@ -34,7 +34,7 @@ def test_subscriber_drops_oldest_frames_and_counts_them() -> None:
         sub.offer(frame(50, 60))
         assert sub.take() == ([frame(50, 60)], None)  # told once
 
-    asyncio.run(main())
+    run_async(main())
 
 
 async def poll(fn: Callable[[], bool], timeout: float = 10.0) -> None:
@@ -62,7 +62,7 @@ def test_publisher_coalesces_chunks_to_the_frame_rate() -> None:
         late = pub.subscribe()
         assert late.end is not None  # a client joining after the end is told at once
 
-    asyncio.run(main())
+    run_async(main())
 
 
 class StalledSocket(SilentClient):
@@ -115,4 +115,4 @@ def test_a_stalled_client_loses_old_frames_and_is_told_without_stalling_the_run(
         await asyncio.wait_for(task, 10)
         assert ws.sent[-1]["type"] == "end" and ws.closed == (1000, "completed")
 
-    asyncio.run(main())
+    run_async(main())

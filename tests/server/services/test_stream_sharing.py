@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import OneRunManager, SilentClient
+from support import OneRunManager, SilentClient, run_async
 
 import sim_core
 from server.services import frame_codec, websocket_stream
@@ -141,7 +141,7 @@ def test_clients_of_one_subscription_share_one_encoding_and_binary_equals_json(
         other = by_name["other"][0][0]
         assert set(other["lanes"]) == {"mfc"} and set(other["lanes"]["mfc"]) == {"y"} and len(other["t"]) == 100
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_a_lagging_binary_client_drops_its_own_frames_and_their_events_only() -> None:
@@ -173,7 +173,7 @@ def test_a_lagging_binary_client_drops_its_own_frames_and_their_events_only() ->
         await asyncio.wait_for(asyncio.gather(*tasks), 10)
         assert slow.sent[-1]["type"] == "end" and slow.closed == (1000, "completed")
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_decoding_follows_the_documented_layout() -> None:
@@ -209,4 +209,4 @@ def test_a_drop_in_one_queue_leaves_the_shared_frames_of_the_others_as_they_were
         assert [f.events for f in frames] == [[], [{"t": 2, "sample": 200}], [], []]
         assert frames[-1] is not kept[0]  # a copy carries the events, the shared frame is untouched
 
-    asyncio.run(main())
+    run_async(main())

@@ -7,6 +7,8 @@ from __future__ import annotations
 import asyncio
 import threading
 
+from support import run_async
+
 from server.services.sweeps.turns import Turns
 
 
@@ -40,7 +42,7 @@ def test_one_owners_sweeps_run_in_the_order_they_came_each_to_its_end() -> None:
         assert turns.holder() is None and turns.used == {}  # the busy period is over: forgotten
         return order
 
-    assert asyncio.run(main()) == ["a", "b", "c"]
+    assert run_async(main()) == ["a", "b", "c"]
 
 
 def test_a_sweep_gives_its_turn_up_between_chunks_to_an_owner_who_used_less() -> None:
@@ -76,7 +78,7 @@ def test_a_sweep_gives_its_turn_up_between_chunks_to_an_owner_who_used_less() ->
         assert await asyncio.wait_for(third, 5) is True
         turns.release("other")
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_a_sweep_waiting_for_its_turn_back_wakes_when_it_is_cancelled() -> None:
@@ -102,4 +104,4 @@ def test_a_sweep_waiting_for_its_turn_back_wakes_when_it_is_cancelled() -> None:
         turns.release("small")
         assert turns.holder() is None
 
-    asyncio.run(main())
+    run_async(main())
