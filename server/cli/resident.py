@@ -211,9 +211,7 @@ def directory() -> Path | None:
         return None
     if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
         return None
-    if len(os.fsencode(where / f"{'0' * 24}.sock")) > SOCKET_PATH_MAX:
-        return None  # its sockets could not be bound there: commands run on their own
-    return where
+    return where if len(os.fsencode(where / f"{'0' * 24}.sock")) <= SOCKET_PATH_MAX else None  # (else unbindable)
 
 
 def _spec_dirs(name: str) -> list[str]:
