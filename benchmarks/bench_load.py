@@ -285,11 +285,13 @@ async def viewer_client(student: Student, run_id: str, until: float, got: dict[s
 
 
 async def viewers_elsewhere(base_url: str, students: list[Student], run_ids: list[str], until: float,
-                            got: list[dict[str, Any]]) -> None:
+                            got: list[dict[str, Any]], nice: int) -> None:
     """``viewer_client`` for each student, in a process of its own (``--viewers-child``), as the students'
     browsers are on machines of their own: the bytes they receive do not take this process's time from the
-    dashboards' clients that measure the latency. What each took, in ``got``."""
-    spec = {"base": base_url, "until": until,
+    dashboards' clients that measure the latency. At niceness ``nice`` (19: it takes only the CPU that the
+    server leaves, as machines of their own would; 0: it competes with the server). What each took, in
+    ``got``."""
+    spec = {"base": base_url, "until": until, "nice": nice,
             "viewers": [{"name": s.name, "headers": s.headers, "run": r}
                         for s, r in zip(students, run_ids, strict=True)]}
     child = await asyncio.create_subprocess_exec(sys.executable, __file__, "--viewers-child",
@@ -307,6 +309,7 @@ async def viewers_elsewhere(base_url: str, students: list[Student], run_ids: lis
 async def viewers_child() -> None:
     """The other end of ``viewers_elsewhere``: the spec on stdin, what each viewer took on stdout, as JSON."""
     spec = json.loads(sys.stdin.read())
+    os.nice(spec["nice"])
     async with contextlib.AsyncExitStack() as stack:
         tasks, got = [], []
         for v in spec["viewers"]:
@@ -660,7 +663,8 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
             console_task = asyncio.create_task(console_watch(base, teacher, enrolment["class_id"], b1, console))
         elif args.second == "viewers":  # every student opens their live run in the viewer served from here
             viewer_tasks.append(asyncio.create_task(viewers_elsewhere(
-                base_url, [owner[r["id"]] for r in runs], [r["id"] for r in runs], b1, viewers)))
+                base_url, [owner[r["id"]] for r in runs], [r["id"] for r in runs], b1, viewers,
+                args.viewers_nice)))
         else:
             try:
                 stalled = await asyncio.to_thread(StalledClient, "127.0.0.1", port,
@@ -727,6 +731,7 @@ async def load(args: argparse.Namespace, port: int, server_pid: int, mode: str, 
         "client_errors": [c.error for c in clients if c.error] + problems,
         "ended": sorted({str(c.end) for c in clients}),
         "stalled_client_bytes": stalled_bytes, "fast_bytes": fast_bytes, "second": args.second,
+        "viewers_nice": args.viewers_nice,
         "viewers": viewers or None,
         "console": {"bytes_per_s": sum(n for at, n, _ in console if b0 <= at <= b1) / (b1 - b0),
                     "messages": sum(1 for at, _, _ in console if b0 <= at <= b1),
@@ -816,7 +821,8 @@ def summary(report: dict[str, Any], args: argparse.Namespace) -> bool:
               f"({v[0]['viewer_bytes'] / 1e6:.1f} MB each, uncached) in {pct(secs, 50):.1f} s (p50), "
               f"{secs.max():.1f} s at most; then followed their run's recording: "
               f"{sum(x.get('followed_bytes', 0) for x in v) / 1e6:.1f} MB in all; their process (on this machine's "
-              f"cores, as the server) used {v[0]['process_cpu_pct']:.0f}% of a core" if v else
+              f"cores, as the server, at nice {report['viewers_nice']}) used {v[0]['process_cpu_pct']:.0f}% of a "
+              "core" if v else
               f"{mode}: no student loaded the viewer")
     if report["console"] is not None:
         c = report["console"]
@@ -863,6 +869,10 @@ def main() -> int:
                          "teacher's console watching the class (console: class mode only), or every student "
                          "opening their live run in the Rerun viewer served from /rerun/ (viewers: the server "
                          "runs with --rerun)")
+    ap.add_argument("--viewers-nice", type=int, default=19, choices=range(20), metavar="N",
+                    help="--second viewers: the niceness of the viewers' process (default 19: the students' "
+                         "machines are not the server's, so their downloads take only the CPU it leaves; 0: "
+                         "they compete with it for the server's cores)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--profile", metavar="FILE", help="run the server's event loop under cProfile, stats to FILE "
                                                       "(FILE.solo and FILE.class with --mode both)")

@@ -114,11 +114,16 @@ def test_opening_and_closing_streams_leaves_nothing_behind(server: Served) -> No
 
     streams(WARM_UP)  # what is allocated once (buffers the allocator keeps) is out of the way of the count
     wait_for(lambda: health()["streams"] == 0, "the warm-up streams to close")
-    tasks, files, memory = health()["tasks"], fds(pid), rss_kib(pid)
-    streams(STREAMS)
-    wait_for(lambda: health()["streams"] == 0, "every stream to be closed on the server's side", timeout=30)
-    wait_for(lambda: health()["tasks"] <= tasks, f"the loop's tasks to come back to {tasks}", timeout=30)
-    wait_for(lambda: fds(pid) <= files, f"the server's file descriptors to come back to {files}", timeout=30)
-    grown = rss_kib(pid) - memory
-    assert grown < LEAK_KIB * STREAMS, f"resident memory grew {grown} KiB over {STREAMS} streams"
+    tasks, files = health()["tasks"], fds(pid)
+    # a leak grows the memory in each half of the streams alike; what the allocator takes once (a new arena for
+    # a thread when the machine is loaded) shows in one half only: the smaller growth is the one counted
+    grown = []
+    for _ in range(2):
+        memory = rss_kib(pid)
+        streams(STREAMS // 2)
+        wait_for(lambda: health()["streams"] == 0, "every stream to be closed on the server's side", timeout=30)
+        wait_for(lambda: health()["tasks"] <= tasks, f"the loop's tasks to come back to {tasks}", timeout=30)
+        wait_for(lambda: fds(pid) <= files, f"the server's file descriptors to come back to {files}", timeout=30)
+        grown.append(rss_kib(pid) - memory)
+    assert min(grown) < LEAK_KIB * STREAMS // 2, f"resident memory grew {grown} KiB over {STREAMS // 2} streams each"
     server.http.post(f"/api/runs/{run['id']}/stop")
