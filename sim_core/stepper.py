@@ -51,6 +51,32 @@ def lane_controller(lane: ADRC | MFC | PD, ts: float) -> ADRCController | MFCCon
     return PDController(lane, ts)
 
 
+def retuned_controller(old: ADRCController | MFCController | PDController, lane: ADRC | MFC | PD, ts: float,
+                       u_prev: float, y_past: Array) -> ADRCController | MFCController | PDController:
+    """The readable controller of ``lane`` (the same kind as ``old``, new settings) that carries on from ``old``'s
+    state, as ``Run.apply`` carries a compiled lane's: the ESO states both orders share, its D estimate
+    re-expressed for a new beta_hat (``u_prev``: u(n-1) [V]); an integral kept; a derivative estimator's history
+    refilled from ``y_past``, the measured outputs y(0) .. y(n-1) [rad] (zeros before t = 0)."""
+    new = lane_controller(lane, ts)
+    if isinstance(old, ADRCController) and isinstance(new, ADRCController):
+        m = min(old.x.shape[0], new.x.shape[0])
+        new.x[:m] = old.x[:m]
+        new.x[2] += (old.cfg.beta_hat - new.cfg.beta_hat) * u_prev
+    elif isinstance(old, MFCController) and isinstance(new, MFCController):
+        new.u_prev = old.u_prev
+    elif isinstance(old, PDController) and isinstance(new, PDController):
+        new.integral = old.integral
+    else:
+        raise TypeError(f"cannot retune a {type(old).__name__} as a {type(new).__name__}")
+    if not isinstance(new, ADRCController):
+        hist = new.deriv.hist
+        m = min(hist.shape[0], y_past.shape[0])
+        hist[:] = 0.0
+        if m:
+            hist[-m:] = y_past[-m:]
+    return new
+
+
 def voltage_limit(scenario: Scenario) -> float:
     """The plant's voltage limit u_max [V]; infinite when the scenario has none."""
     return math.inf if scenario.plant.u_max is None else scenario.plant.u_max
@@ -174,4 +200,5 @@ class CompiledPlant(PlantStepper):
         self.k += 1
 
 
-__all__ = ["BLOCK", "CompiledPlant", "LaneController", "PlantStepper", "lane_controller", "voltage_limit"]
+__all__ = ["BLOCK", "CompiledPlant", "LaneController", "PlantStepper", "lane_controller", "retuned_controller",
+           "voltage_limit"]

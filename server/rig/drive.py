@@ -11,9 +11,10 @@ from __future__ import annotations
 import csv
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,12 +22,16 @@ from numpy.typing import NDArray
 import sim_core
 from sim_core.batch import sample_inputs, sample_times
 from sim_core.controllers import ADRC
-from sim_core.stepper import lane_controller, voltage_limit
+from sim_core.controllers.adrc import ADRCController
+from sim_core.controllers.mfc import MFCController
+from sim_core.controllers.pd import PDController
+from sim_core.stepper import lane_controller, retuned_controller, voltage_limit
 
 from .link import Link, RigAddress, connect
 from .protocol import Close, Flag, Open, ProtocolError, Refusal, Sample, Voltage
 
 Array = NDArray[np.float64]
+T = TypeVar("T")
 
 COLUMNS = {  # the CSV's columns after lane and t, with their units
     "q_ref": "rad", "y": "rad", "e": "rad", "u": "V", "u_cmd": "V", "d_hat": "rad/s^2", "rtt": "s",
@@ -99,19 +104,21 @@ class RigRun:
         return names, [[self.lane, *row] for row in zip(*cols, strict=True)]
 
 
-def check_lane(scenario: sim_core.Scenario, lane: str | None) -> str:
-    """The lane to run against the rig (``lane``, or the scenario's only one), or ScenarioError."""
+def check_lane(scenario: sim_core.Scenario, lane: str | None, field: str = "--lane") -> str:
+    """The lane to run against the rig (``lane``, or the scenario's only one), or ScenarioError naming ``field``
+    (the command line's ``--lane``, a request's ``rig.lane =``)."""
     names = list(scenario.lanes)
     if lane is None:
         if len(names) == 1:
             return names[0]
         raise sim_core.ScenarioError(f"--rig runs one lane: name it with --lane (lanes: {', '.join(names)})")
     if lane not in scenario.lanes:
-        raise sim_core.ScenarioError(f"--lane {lane!r}: not a lane of {scenario.name} (lanes: {', '.join(names)})")
+        raise sim_core.ScenarioError(f"{field} {lane!r}: not a lane of {scenario.name} (lanes: {', '.join(names)})")
     cfg = scenario.lanes[lane]
     if not isinstance(cfg, ADRC) and cfg.derivative == "exact":
+        where = "" if field == "--lane" else f"{field} {lane!r}: "
         raise sim_core.ScenarioError(
-            f"lanes.{lane}.derivative = 'exact': reads the plant's true derivatives, which a rig does not send; "
+            f"{where}lanes.{lane}.derivative = 'exact': reads the plant's true derivatives, which a rig does not send; "
             "allowed against a rig: 'difference' or 'algebraic'")
     return lane
 
@@ -148,62 +155,112 @@ class _Receiver:
                 return msg
 
 
-def drive(scenario: sim_core.Scenario, lane: str, address: RigAddress, timeout: float = 2.0) -> RigRun:
-    """Run ``lane`` of ``scenario`` against the rig at ``address`` for the scenario's duration.
+class RigSession:
+    """The per-sample exchange of a lane's readable controller with a rig, on a link already made: ``open``, then
+    ``exchange`` once per sample (receive the rig's ``Sample``, step the controller, send the ``Voltage``) until it
+    says the scenario's samples are done, then ``close``. Each exchange writes its row of ``run.signals``; the
+    link's failures come out as RigError naming the rig."""
 
-    RigError if the link cannot be made, the rig refuses, or sends no sample within ``timeout`` seconds."""
+    def __init__(self, scenario: sim_core.Scenario, lane: str, address: RigAddress, link: Link,
+                 timeout: float = 2.0) -> None:
+        sc = scenario
+        self.n = n = sc.n_samples
+        self.ref, _dout = sample_inputs(sc, sample_times(0, n, sc.ts))
+        signals = {key: np.full(n, math.nan) for key in COLUMNS}
+        signals["t"] = sample_times(0, n, sc.ts)
+        signals["q_ref"] = self.ref[0].copy()
+        self.run = RigRun(sc, lane, str(address), signals)
+        self.address = address
+        self.link = link
+        self.ctrl: ADRCController | MFCController | PDController = lane_controller(sc.lanes[lane], sc.ts)
+        self.u_max = voltage_limit(sc)
+        self.receiver = _Receiver(link, self.run, timeout)
+        self.k = 0  # the next sample the controller answers
+
+    def open(self) -> None:
+        self._guarded(lambda: self.link.send(Open(self.run.scenario.ts)))
+
+    def exchange(self) -> bool:
+        """One sample: the rig's, the controller's answer to it; False once the rig has said the last period's
+        (every row done: nothing more to answer)."""
+        return self._guarded(self._exchange)
+
+    def _exchange(self) -> bool:
+        run, signals, n = self.run, self.run.signals, self.n
+        k = self.k
+        s = self.receiver.sample(k)
+        if s.seq > 0:  # what the rig says of the period before
+            j = min(s.seq, n) - 1
+            signals["rtt"][j], signals["u_rig"][j], signals["flags"][j] = s.rtt, s.u, int(s.flags)
+            run.done = j + 1
+        if s.seq > k:  # samples lost on the way: the controller steps on from the one that came
+            run.lost += s.seq - k
+            self.k = k = s.seq
+        if k >= n:
+            return False
+        r, dr, ddr = self.ref[:, k]
+        u, u_cmd, d_hat = self.ctrl.step(s.q, r, dr, ddr, self.u_max)
+        self.link.send(Voltage(k, float(u)))
+        signals["y"][k], signals["t_rig"][k] = s.q, s.t
+        signals["e"][k] = r - s.q
+        signals["u"][k], signals["u_cmd"][k], signals["d_hat"][k] = u, u_cmd, d_hat
+        self.k = k + 1
+        return True
+
+    def retune(self, scenario: sim_core.Scenario) -> None:
+        """The lane of ``scenario`` (the same controller, new settings) from the next sample, its state kept as a
+        simulated lane's is (``sim_core.stepper.retuned_controller``)."""
+        k = self.k
+        u_prev = float(self.run.signals["u"][k - 1]) if k > 0 else 0.0
+        self.ctrl = retuned_controller(self.ctrl, scenario.lanes[self.run.lane], scenario.ts,
+                                       u_prev, self.run.signals["y"][:k])
+        self.u_max = voltage_limit(scenario)
+        self.run.scenario = scenario
+
+    def close(self) -> None:
+        """End the rig's session (at the last sample answered)."""
+        self._guarded(lambda: self.link.send(Close(max(min(self.k, self.n) - 1, 0))))
+
+    def _guarded(self, fn: Callable[[], T]) -> T:
+        try:
+            return fn()
+        except ConnectionRefusedError:
+            raise RigError(f"nothing listens at {self.address} (the port is closed: is pm1r rig running there?)",
+                           self.run) from None
+        except OSError as exc:
+            raise RigError(f"the link to the rig at {self.address} failed: {exc.strerror or exc}", self.run) \
+                from None
+
+
+def connect_session(scenario: sim_core.Scenario, lane: str, address: RigAddress, timeout: float = 2.0
+                    ) -> RigSession:
+    """A session of ``lane`` of ``scenario`` with the rig at ``address`` (RigError if the link cannot be made)."""
     lane = check_lane(scenario, lane)
-    sc = scenario
-    n = sc.n_samples
-    ref, _dout = sample_inputs(sc, sample_times(0, n, sc.ts))
-    signals = {key: np.full(n, math.nan) for key in COLUMNS}
-    signals["t"] = sample_times(0, n, sc.ts)
-    signals["q_ref"] = ref[0].copy()
-    run = RigRun(sc, lane, str(address), signals)
     try:
         link = connect(address)
     except OSError as exc:
         raise RigError(f"cannot reach the rig at {address}: {exc.strerror or exc}") from None
-    ctrl = lane_controller(sc.lanes[lane], sc.ts)
-    u_max = voltage_limit(sc)
-    receiver = _Receiver(link, run, timeout)
+    return RigSession(scenario, lane, address, link, timeout)
+
+
+def drive(scenario: sim_core.Scenario, lane: str, address: RigAddress, timeout: float = 2.0) -> RigRun:
+    """Run ``lane`` of ``scenario`` against the rig at ``address`` for the scenario's duration.
+
+    RigError if the link cannot be made, the rig refuses, or sends no sample within ``timeout`` seconds."""
+    session = connect_session(scenario, lane, address, timeout)
     start = time.monotonic()
-    k = 0
     try:
-        link.send(Open(sc.ts))
-        while True:
-            s = receiver.sample(k)
-            if s.seq > 0:  # what the rig says of the period before
-                j = min(s.seq, n) - 1
-                signals["rtt"][j], signals["u_rig"][j], signals["flags"][j] = s.rtt, s.u, int(s.flags)
-                run.done = j + 1
-            if s.seq > k:  # samples lost on the way: the controller steps on from the one that came
-                run.lost += s.seq - k
-                k = s.seq
-            if k >= n:
-                break
-            r, dr, ddr = ref[:, k]
-            u, u_cmd, d_hat = ctrl.step(s.q, r, dr, ddr, u_max)
-            link.send(Voltage(k, float(u)))
-            signals["y"][k], signals["t_rig"][k] = s.q, s.t
-            signals["e"][k] = r - s.q
-            signals["u"][k], signals["u_cmd"][k], signals["d_hat"][k] = u, u_cmd, d_hat
-            k += 1
-        link.send(Close(n - 1))
+        session.open()
+        while session.exchange():
+            pass
+        session.close()
     except KeyboardInterrupt:  # Ctrl-C: the rig's session ends now, not at its timeout
-        link.send(Close(max(k - 1, 0)))
+        session.close()
         raise
-    except ConnectionRefusedError:
-        raise RigError(f"nothing listens at {address} (the port is closed: is pm1r rig running there?)",
-                       run) from None
-    except OSError as exc:
-        raise RigError(f"the link to the rig at {address} failed: {exc.strerror or exc}", run) from None
     finally:
-        run.wall = time.monotonic() - start
-        link.close()
-    return run
-
-
+        session.run.wall = time.monotonic() - start
+        session.link.close()
+    return session.run
 
 
 def write_csv(run: RigRun, path: Path) -> int:
@@ -216,4 +273,4 @@ def write_csv(run: RigRun, path: Path) -> int:
     return len(rows)
 
 
-__all__ = ["COLUMNS", "RigError", "RigRun", "check_lane", "drive", "write_csv"]
+__all__ = ["COLUMNS", "RigError", "RigRun", "RigSession", "check_lane", "connect_session", "drive", "write_csv"]
