@@ -11,6 +11,7 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 import sim_core
 from server.access import is_loopback
+from server.rig.link import parse_address
 
 
 def default_data_dir() -> Path:
@@ -201,6 +202,13 @@ class Settings(BaseSettings):
     lessons_dir: Path | None = Field(
         None, description="a teacher's lesson files (*.yaml, *.json), offered beside the shipped lessons"
     )
+    rigs: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="rigs this server may drive, comma-separated udp://HOST:PORT or "
+        "serial:PATH (a live run's lane against one: POST /api/runs with rig); none by default"
+    )
+    rig_timeout_s: Annotated[float, Field(gt=0.0, le=60.0)] = Field(
+        2.0, description="a run against a rig fails when the rig sends no sample for this long [s]"
+    )
     @field_validator("teacher_token", mode="before")
     @classmethod
     def _empty_token_is_none(cls, value: object) -> object:
@@ -208,6 +216,20 @@ class Settings(BaseSettings):
         if isinstance(value, str) and not value.strip():
             return None
         return value
+
+    @field_validator("rigs", mode="before")
+    @classmethod
+    def _split_rigs(cls, value: object) -> object:
+        items = [r.strip() for r in value.split(",") if r.strip()] if isinstance(value, str) else value
+        if not isinstance(items, list):
+            return items
+        out = []
+        for item in items:
+            try:  # one spelling of each (udp://localhost:9 and udp://localhost:0009 are one rig)
+                out.append(str(parse_address(str(item))))
+            except ValueError as exc:
+                raise ValueError(f"rigs: {exc}") from None
+        return out
 
     @field_validator("cors_origins", mode="before")
     @classmethod

@@ -13,6 +13,7 @@ from server.api.routes import (
     identifications,
     lessons,
     presets,
+    rigs,
     runs,
     shares,
     stream,
@@ -43,6 +44,7 @@ api_router.include_router(health.router)
 api_router.include_router(identifications.router)
 api_router.include_router(lessons.router)
 api_router.include_router(presets.router)
+api_router.include_router(rigs.router)
 api_router.include_router(runs.router)
 api_router.include_router(shares.router)
 api_router.include_router(stream.router)

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from server.models.rigs import RigRequest, RigSummaryOut
 from sim_core.analysis import MAX_REQUEST_FREQUENCIES
 
 MIN_REALTIME_FACTOR = 1e-3  # a simulated second per 17 minutes: slower is a paused run, not a pace
@@ -25,6 +26,7 @@ class RunCreate(BaseModel):
     realtime_factor: Annotated[float, Field(ge=MIN_REALTIME_FACTOR, strict=True)] = Field(
         1.0, description="live pace: simulated seconds per wall-clock second"
     )
+    rig: RigRequest | None = Field(None, description="run one lane against a rig as well (live, realtime_factor 1)")
 
 
 class RunPatch(BaseModel):
@@ -96,6 +98,7 @@ class RunOut(BaseModel):
     owner_name: str | None = Field(None, description="the owner's name (a student's), or \"the teacher\"")
     links: dict[str, str] = Field(default_factory=dict)
     event: EventOut | None = Field(None, description="PATCH only: the change as applied")
+    rig: RigSummaryOut | None = Field(None, description="a run with a lane against a rig: the exchange so far")
 
 
 class RunPage(BaseModel):

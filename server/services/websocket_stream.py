@@ -215,9 +215,9 @@ class Session:
 
 
 async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: StreamOptions) -> None:
-    session = Session(ws, opts, list(row.scenario.get("lanes", {})), float(row.scenario.get("ts", 1e-3)))
+    session = Session(ws, opts, row.lane_names, float(row.scenario.get("ts", 1e-3)))
     await ws.send_text(json.dumps(_hello(row.id, row.status, row.mode, row.scenario, row.events, row.t, opts,
-                                         manager.settings.frame_rate, session)))
+                                         manager.settings.frame_rate, session, row.lane_names)))
     if opts.history and row.signals:
         # read from the run's file a block of every lane at a time, in a thread: a run of any length costs the
         # server a few pieces of memory, not the run
@@ -234,8 +234,8 @@ async def _finished(ws: WebSocket, manager: RunManager, row: RunRow, opts: Strea
 
 
 def _hello(run_id: str, status: str, mode: str, scenario: dict[str, Any], events: list[dict[str, Any]], t: float,
-           opts: StreamOptions, frame_rate: float, session: Session) -> dict[str, Any]:
-    lanes = [lane for lane in scenario.get("lanes", {}) if not opts.lanes or lane in opts.lanes]
+           opts: StreamOptions, frame_rate: float, session: Session, recorded: list[str]) -> dict[str, Any]:
+    lanes = [lane for lane in recorded if not opts.lanes or lane in opts.lanes]
     hello = {"type": "hello", "run": run_id, "status": status, "mode": mode, "ts": scenario.get("ts"),
              "duration": scenario.get("duration"), "t_reached": t, "lanes": lanes,
              "signals": ["t", *[n for n in (opts.signals or NAMES) if n != "t"]], "every": opts.every,
@@ -296,7 +296,7 @@ async def serve(ws: WebSocket, manager: RunManager, run_id: str, opts: StreamOpt
     start = run.publisher.published  # history below this sample, frames from it on: same loop step, no gap
     sub = run.publisher.subscribe()
     await ws.send_text(json.dumps(_hello(run.id, run.status, run.mode, run.scenario.to_data(), run.events, run.t,
-                                         opts, manager.settings.frame_rate, session)))
+                                         opts, manager.settings.frame_rate, session, run.buffer.lanes)))
     pump = asyncio.ensure_future(_pump(session, run, sub, start))
     drain = asyncio.ensure_future(_drain(ws))
     try:

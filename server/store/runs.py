@@ -68,6 +68,12 @@ class RunRow(RunRecord):
     scenario: dict[str, Any]
     signals: str | None = None
 
+    @property
+    def lane_names(self) -> list[str]:
+        """The lanes of its signals: the scenario's, then any other its lane report has (a rig run's rig lane)."""
+        names = list(self.scenario.get("lanes", {}))
+        return names + [name for name in self.lanes if name not in names]
+
 
 def _row(r: sqlite3.Row, events: bool = True) -> RunRow:
     return RunRow(

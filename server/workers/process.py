@@ -9,6 +9,7 @@ they are and still completes the recordings.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 from multiprocessing.connection import Connection
@@ -16,7 +17,8 @@ from multiprocessing.connection import Connection
 import sim_core
 from server.workers.job import Job, failure
 from server.workers.live_host import LiveHost
-from server.workers.protocol import Command, Ended, Exit, Loading, Ready, Reply, Start
+from server.workers.protocol import Command, Ended, Exit, Loading, Ready, Reply, RigSpec, Start
+from server.workers.rig_job import RigJob
 from sim_core.warmup import kernels_cached
 
 
@@ -39,6 +41,17 @@ def worker_main(cmd: Connection, out: Connection) -> None:
         match command:
             case Exit():
                 return
+            case Start(mode="live", rig=RigSpec()):  # one run at a time, paced by the rig's clock
+                try:
+                    RigJob(command, cmd, out).execute()
+                except SystemExit:
+                    return
+                except BaseException as exc:
+                    with contextlib.suppress(OSError):
+                        out.send(Ended(command.run, "failed", failure(exc)))
+                if command.once:
+                    return
+                continue
             case Start(mode="live"):
                 LiveHost(cmd, out, command.frame_rate).serve_first(command)
                 return

@@ -44,14 +44,29 @@ class LaneState(TypedDict):
 LaneReport: TypeAlias = dict[str, LaneState]  # lane -> its report
 
 
+class RigSummary(TypedDict):
+    """A rig run's exchange so far: the lane and the rig's address, the periods the rig reported (``samples``),
+    its deadline misses (periods its watchdog applied 0 V to), samples lost on the way, datagrams or lines that
+    were no message, and the round trips it measured [s] (median, p99, max; None: none yet)."""
+
+    lane: str
+    address: str
+    samples: int
+    misses: int
+    lost: int
+    garbage: int
+    rtt_s: dict[str, float | None]
+
+
 class Event(TypedDict):
-    """A run's event at simulated time ``t`` [s], from ``sample`` on: a change (its ``overrides``) or a
-    ``warning``."""
+    """A run's event at simulated time ``t`` [s], from ``sample`` on: a change (its ``overrides``), a
+    ``warning``, or a rig run's summary at its end (``rig``)."""
 
     t: float
     sample: int
     overrides: NotRequired[Overrides]
     warning: NotRequired[str]
+    rig: NotRequired[RigSummary]
 
 
 @dataclass(frozen=True)
@@ -64,6 +79,16 @@ class Change:
 
 
 # ------------------------------------------------------------------------------- server -> worker
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """Run lane ``lane`` against the rig at ``address`` (``udp://HOST:PORT`` or ``serial:PATH``), in a worker
+    of its own paced by the rig's clock; ``timeout``: the longest wait for one of its samples [s]."""
+
+    lane: str
+    address: str
+    timeout: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +108,7 @@ class Start:
     once: bool = False
     recording: str | None = None  # where the job's Rerun recording goes (None: no recording)
     rerun_url: str | None = None  # a live viewer to stream the recording to as well
+    rig: RigSpec | None = None  # a live job one of whose lanes runs against a rig as well
 
 
 @dataclass(frozen=True)
@@ -158,6 +184,20 @@ class Started:
     wall: float
 
 
+RIG_ROWS = {"t": "s", "rtt": "s", "flags": "1", "residual": "rad", "u_rig": "V"}  # a rig's extras per sample:
+# the round trip it measured, its flags, y_rig - y_twin (the simulated lane's y) and the voltage it applied
+
+
+@dataclass(frozen=True)
+class RigRows:
+    """A rig's extras of samples ``k0 .. k0 + n - 1`` in one ``(len(RIG_ROWS), n)`` block, and its summary so far
+    (the rig says a period's round trip in the next sample: these rows lag the lane's by a sample)."""
+
+    k0: int
+    block: NDArray[np.float64]
+    summary: RigSummary
+
+
 @dataclass(frozen=True)
 class Samples:
     """Samples ``k0 .. k0 + n - 1`` of every lane in one ``(lanes, len(SIGNALS), n)`` block (lanes in the order
@@ -171,6 +211,7 @@ class Samples:
     block: NDArray[np.float64]
     t: float
     lanes: LaneReport | None
+    rig: RigRows | None = None  # a rig run's: its extras (its lane's rows are in the block, the last lane)
 
 
 @dataclass(frozen=True)
@@ -213,5 +254,5 @@ class Ended:
 Report: TypeAlias = Loading | Ready | Started | Samples | Frames | Reply | Ended
 
 __all__ = ["Change", "Command", "Ended", "Event", "Exit", "Frames", "JobCommand", "JSONValue", "LaneReport",
-           "LaneState", "Loading", "Overrides", "Patch", "Pause", "Rate", "Ready", "Reply", "Report", "Resume",
-           "Samples", "Start", "Started", "Stop"]
+           "LaneState", "Loading", "Overrides", "Patch", "Pause", "RIG_ROWS", "Rate", "Ready", "Reply", "Report",
+           "Resume", "RigRows", "RigSpec", "RigSummary", "Samples", "Start", "Started", "Stop"]

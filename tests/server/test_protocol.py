@@ -28,10 +28,16 @@ def messages() -> list[object]:
     change = Change({"lanes.adrc.omega": 300.0}, retuned(scenario, {"lanes.adrc.omega": 300.0}))
     run.apply(change.scenario, change.overrides)
     samples = Samples("0123456789abcdef", chunk.k0, len(chunk.t), block, run.t, lane_report(run))
+    rig = protocol.RigSpec("adrc", "udp://127.0.0.1:9999")
     return [
         Start("0123456789abcdef", scenario, Settings().limits, "live",
               (Change({"lanes.adrc.kp": 20.0}, retuned(scenario, {"lanes.adrc.kp": 20.0})),), 1.0),
         change,  # (what a Start and a Patch carry)
+        Start("0123456789abcdef", scenario, Settings().limits, "live", rig=rig),
+        rig,  # (what a rig run's Start carries)
+        protocol.RigRows(3, np.arange(15.0).reshape(len(protocol.RIG_ROWS), 3), {
+            "lane": "adrc", "address": rig.address, "samples": 3, "misses": 1, "lost": 0, "garbage": 0,
+            "rtt_s": {"median": 2e-4, "p99": 3e-4, "max": None}}),  # (what a rig run's Samples carry)
         Patch(3, change), protocol.Pause(4), protocol.Resume(5), protocol.Rate(6, 2.0),
         protocol.Stop(7), Exit(), Loading(True), Ready(4242),
         protocol.Started("0123456789abcdef", 4242, 0.0, 1.7e9),

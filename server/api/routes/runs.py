@@ -13,6 +13,7 @@ from server.api.errors import documented
 from server.api.offloop import OffLoopRoute
 from server.api.ownership import ChangesRun, ControlsUnlocked, ReadsRun, RunId
 from server.models import RunCreate, RunOut, RunPage, RunPatch
+from server.models.rigs import RigRowsOut
 from server.services import signal_export as sig
 from server.services.bulk import BulkResponse
 from server.store import STATUSES
@@ -25,7 +26,7 @@ assert set(get_args(StatusName)) == set(STATUSES)
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=RunOut,
-             responses=documented(401, 409, 429, 503))
+             responses=documented(401, 403, 409, 422, 429, 503))
 async def create_run(body: RunCreate, manager: ManagerDep, caller: CallerDep, response: Response) -> RunOut:
     """Start a run from a preset (or a full scenario) with overrides, in batch or live mode; the caller owns it."""
     run = await manager.create(body, caller)
@@ -108,6 +109,17 @@ async def get_signals(
     export = await manager.export(run_id, format, wanted, every, t0, t1)
     headers = {} if format == "json" else {"Content-Disposition": f'attachment; filename="{run_id}.{format}"'}
     return StreamingResponse(export.sent(), media_type=sig.MEDIA[format], headers=headers)
+
+
+@router.get("/{run_id}/rig", response_model=RigRowsOut, dependencies=[ReadsRun], responses=READ)
+async def get_rig(
+    run_id: RunId,
+    manager: ManagerDep,
+    since: Annotated[int, Query(ge=0, le=2**63 - 1, description="the first sample of the page")] = 0,
+) -> RigRowsOut:
+    """A rig run's extras per sample from ``since`` (round trip, flags, residual y_rig - y_twin, the rig's
+    voltage), at most 5000 samples a page (``next``: where the next one starts), and its summary."""
+    return RigRowsOut.model_validate(manager.rig_rows(run_id, since))
 
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, dependencies=[ReadsRun], responses={

@@ -12,7 +12,7 @@ from server.services.frame_publisher import Publisher
 from server.services.signal_buffer import SignalBuffer
 from server.store import FINISHED, RUN_ID, RunRecord
 from server.workers.pool import WorkerHandle
-from server.workers.protocol import Change, Reply
+from server.workers.protocol import Change, Reply, RigSpec
 
 
 def now(wall: float | None = None) -> str:
@@ -44,6 +44,7 @@ class ActiveRun(RunRecord):
     persist_pending: bool = False  # its changes are to be written to the index shortly (_persist_soon)
     changing: int = 0  # PATCHes with overrides on their way to the worker
     patching: asyncio.Lock = field(default_factory=asyncio.Lock)  # one change at a time checked and sent
+    rig: RigSpec | None = None  # a lane of it against a rig, in a worker of its own (``server.workers.rig_job``)
 
     @property
     def finished_state(self) -> bool:

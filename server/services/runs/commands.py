@@ -16,6 +16,7 @@ import sim_core
 from server.access import SOLO, Caller
 from server.errors import Conflict
 from server.models import RunOut, RunPatch
+from server.rig.drive import check_lane
 from server.services.runs.active import ActiveRun
 from server.services.runs.share import check_lane_samples, check_wall, is_student
 from server.services.runs.views import Views
@@ -35,6 +36,11 @@ class Commands(Views):
         if realtime_factor > limit:
             raise sim_core.ScenarioError(f"realtime_factor = {realtime_factor}: allowed 0 < realtime_factor <= "
                                          f"{limit} (server limit max_realtime_factor)")
+
+    def _not_rig(self, run: ActiveRun, what: str) -> None:
+        if run.rig is not None:
+            raise Conflict(f"run {run.id} runs lane {run.rig.lane} against the rig at {run.rig.address}: it cannot "
+                           f"{what}; the rig's clock paces it at real time (stop it instead)")
 
     def _live(self, run_id: str, what: str, queued: bool = False) -> ActiveRun:
         run = self._lookup(run_id)
@@ -68,6 +74,7 @@ class Commands(Views):
         change = None
         if patch.overrides:
             change = Change(dict(patch.overrides), retuned(run.scenario, patch.overrides, self.settings.limits))
+            self._check_rig_lane(run, change)
         self._check_share(run, change, patch.realtime_factor)
         if change is not None:
             run.scenario = change.scenario
@@ -82,6 +89,7 @@ class Commands(Views):
         recorded as an event at t = 0."""
         run = self._live(run_id, "changes", queued=True)
         if patch.realtime_factor is not None:
+            self._not_rig(run, "change its pace")
             self._check_rate(patch.realtime_factor)
         if patch.overrides and len(run.events) + run.changing >= self.settings.max_events:
             raise Conflict(f"run {run_id} has had {self.settings.max_events} changes: allowed <= "
@@ -103,6 +111,7 @@ class Commands(Views):
         change = None
         if patch.overrides:  # checked before anything is sent: a refused change leaves the pace as it was too
             change = Change(dict(patch.overrides), retuned(run.scenario, patch.overrides, self.settings.limits))
+            self._check_rig_lane(run, change)
         self._check_share(run, change, patch.realtime_factor)
         if patch.realtime_factor is not None:
             rate = patch.realtime_factor
@@ -118,6 +127,11 @@ class Commands(Views):
             run.scenario = change.scenario
             self._record_event(run, event)
         return self.view(run, event=event)
+
+    def _check_rig_lane(self, run: ActiveRun, change: Change) -> None:
+        """The rig's lane stays one a rig can run (no ``exact`` derivative: a rig does not send it)."""
+        if run.rig is not None:
+            check_lane(change.scenario, run.rig.lane, "rig.lane =")
 
     def _check_share(self, run: ActiveRun, change: Change | None, realtime_factor: float | None) -> None:
         """A change to a student's run is held to the bounds of a new one: its lanes x samples (a longer
@@ -144,6 +158,7 @@ class Commands(Views):
         """Pause a live run where it is, or resume a paused one from there (``caller``: who did, for the idle
         rule of a student's run)."""
         run = self._live(run_id, "pause" if paused else "resume")
+        self._not_rig(run, "pause" if paused else "resume")
         await self._command(run, Pause if paused else Resume)
         if not run.finished_state:
             self._on_pause(run, caller, paused)
@@ -180,7 +195,8 @@ class Commands(Views):
                 raise Conflict(f"run {run_id} is {run.status}: stop it before deleting it")
             await run.saved.wait()  # it has just ended: let its files be written first
         await asyncio.to_thread(self.store.delete, run_id)
-        self.active.pop(run_id, None)  # one that could not be saved is kept here until then
+        self.active.pop(run_id, None)
+        self.rigs.forget(run_id)  # one that could not be saved is kept here until then
 
 
 __all__ = ["REPLY_TIMEOUT_S", "Commands"]

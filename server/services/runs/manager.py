@@ -28,6 +28,7 @@ from server.services.frame_publisher import Publisher
 from server.services.runs.active import ActiveRun, now
 from server.services.runs.idle import IdleEnd
 from server.services.runs.persistence import lower_priority
+from server.services.runs.rig import RigBook, check_rig, rig_lane
 from server.services.runs.share import check_lane_samples, check_live_count, check_wall
 from server.services.signal_buffer import SignalBuffer
 from server.store import RunRow, RunStore
@@ -42,6 +43,8 @@ class RunManager(IdleEnd):
         self.store = store
         self.active: dict[str, ActiveRun] = {}
         self.live_workers: list[WorkerHandle] = []  # in the order they were started
+        self.rig_workers: list[WorkerHandle] = []  # one per run against a rig
+        self.rigs = RigBook()
         self._req = itertools.count(1)
         self._saving: set[asyncio.Task[None]] = set()
         self.closing = False
@@ -76,6 +79,7 @@ class RunManager(IdleEnd):
             raise Conflict("the server is shutting down")
         if req.mode == "live":
             self._check_rate(req.realtime_factor)
+        rig = None if req.rig is None else check_rig(req.rig, req.mode, req.realtime_factor, scenario, s)
         if caller.limited:  # a student's share: the bounds first (never accepted), then what is in use now
             if req.mode == "live":
                 check_wall(scenario.duration, 0.0, req.realtime_factor, s)
@@ -94,24 +98,36 @@ class RunManager(IdleEnd):
             raise LimitReached(f"limit max_queued_batch = {s.max_queued_batch}: {len(self.pool.queue)} batch runs "
                                "are waiting; try again later, or raise PM1R_MAX_QUEUED_BATCH")
         run_id = secrets.token_hex(8)
+        lanes = list(scenario.lanes)
+        if rig is not None:  # (last of the checks: 409 while another run holds it)
+            self.rigs.take(rig, run_id, scenario.n_samples)
+            lanes.append(rig_lane(rig.lane))
         run = ActiveRun(
             id=run_id, mode=req.mode, preset=None if req.scenario is not None else (req.preset or
                                                                                      sim_core.DEFAULT_PRESET),
             realtime_factor=req.realtime_factor if req.mode == "live" else None, scenario=scenario,
             created=now(),
-            buffer=SignalBuffer(list(scenario.lanes), int(s.live_window_mb * 1e6), self.store.part_block),
-            publisher=Publisher(s.frame_rate, s.client_queue), first=scenario, owner=caller.owner,
+            buffer=SignalBuffer(lanes, int(s.live_window_mb * 1e6), self.store.part_block),
+            publisher=Publisher(s.frame_rate, s.client_queue), first=scenario, owner=caller.owner, rig=rig,
         )
         self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
         self.active[run_id] = run
         self._track_idle(run)
-        if req.mode == "live":
+        if rig is not None:
+            self._start_rig(run)
+        elif req.mode == "live":
             self._start_live(run)
         else:
             self.pool.queue.append(run_id)
             self.pool.ensure_started()
             self._dispatch()
         return self.view(run)
+
+    def _finish(self, run: ActiveRun, status: str, message: str, wall: float | None = None) -> None:
+        super()._finish(run, status, message, wall)
+        self.rigs.release(run.id)  # (however it ended: its rig is free for the next run)
+        if run.rig is not None and run.job_sent is None:
+            self._trim_rig_workers()  # (its worker, still starting, may be one too many now)
 
     def health(self) -> dict[str, Any]:
         live = [r for r in self.active.values() if r.mode == "live" and not r.finished_state]
@@ -137,7 +153,7 @@ class RunManager(IdleEnd):
         for run in list(self.active.values()):  # ended before, not saved yet: one last try
             if run.save_error is not None and run.saved.is_set():
                 self._saving.add(self.loop.create_task(self._save(run)))
-        workers = [*self.pool.workers, *self.live_workers]
+        workers = [*self.pool.workers, *self.live_workers, *self.rig_workers]
         for worker in workers:
             worker.close()
         # (a live worker completes the recording of every run it hosts before it exits: longer for more runs)

@@ -20,6 +20,7 @@ from server.config import Settings
 from server.errors import Conflict, StorageError
 from server.services.frame_publisher import End
 from server.services.runs.active import ActiveRun, now
+from server.services.runs.rig import RigBook
 from server.store import RunStore
 from server.workers.pool import BatchPool, WorkerHandle
 
@@ -47,6 +48,8 @@ class Persistence:
     loop: asyncio.AbstractEventLoop
     pool: BatchPool
     live_workers: list[WorkerHandle]  # in the order they were started
+    rig_workers: list[WorkerHandle]  # one per run against a rig
+    rigs: RigBook  # who holds which rig, and the rig runs' extras
     closing: bool
     _saving: set[asyncio.Task[None]]
     _background: ThreadPoolExecutor

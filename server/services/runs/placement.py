@@ -56,6 +56,27 @@ class Placement(Persistence):
             self._send_job(run, worker, once=False)  # (one that cannot be reached is gone: _on_exit fails it)
         self._balance_live()
 
+    def _start_rig(self, run: ActiveRun) -> None:
+        """A run against a rig gets a worker process of its own: its exchange with the rig, sample by sample,
+        waits for no other run's chunks. One that a rig run has left (kept, ``_worker_free``) takes it now, else a
+        new one once it is ready (``_on_ready``)."""
+        idle = [w for w in self.rig_workers if w.alive and w.ready and not w.runs]
+        worker = idle[0] if idle else WorkerHandle("live", self.loop, self._on_message, self._on_exit)
+        if not idle:
+            self.rig_workers.append(worker)
+        worker.runs.add(run.id)
+        run.worker = worker
+        if worker.ready:
+            self._send_job(run, worker, once=False)
+
+    def _trim_rig_workers(self) -> None:
+        """A rig run has ended: one rig worker with no run is kept for the next (a ready one first), the others
+        are closed."""
+        spare = sorted((w for w in self.rig_workers if not w.runs), key=lambda w: not (w.alive and w.ready))
+        for extra in spare[1:]:
+            self.rig_workers.remove(extra)
+            extra.close()
+
     def _balance_live(self) -> None:
         """Keep ``live_workers`` live worker processes started, and one with no run once every started one is
         full; close those with no run beyond that. One starts at a time: not beside another still starting, where
@@ -84,8 +105,9 @@ class Placement(Persistence):
         return Start(run=run.id, scenario=run.scenario if run.first is None else run.first, limits=s.limits,
                      mode="live" if run.mode == "live" else "batch", changes=tuple(run.changes),
                      realtime_factor=run.realtime_factor, frame_rate=s.frame_rate, batch_chunk=s.batch_chunk,
-                     once=once, recording=str(self.store.recording_path(run.id)) if s.record else None,
-                     rerun_url=s.rerun_url if run.mode == "live" else None)
+                     once=once,
+                     recording=str(self.store.recording_path(run.id)) if s.record else None,
+                     rerun_url=s.rerun_url if run.mode == "live" else None, rig=run.rig)
 
     def _dispatch(self) -> None:
         for worker in self.pool.idle():
@@ -107,6 +129,9 @@ class Placement(Persistence):
                 self._dispatch()
             return
         worker.runs.discard(run_id)
+        if worker in self.rig_workers:
+            self._trim_rig_workers()
+            return
         self._balance_live()
 
 

@@ -58,8 +58,12 @@ class Reports(Placement):
                 # class, started together, do not all write their parts in the same tick
                 run.checkpoint = self.loop.time() - CHECKPOINT_S * int(run.id[:4], 16) / 0x20000
                 self._persist(run, status=run.status, started=run.started)
-            case Samples(k0=k0, block=block, t=t, lanes=lanes):
-                run.buffer.append(k0, block)
+            case Samples(k0=k0, block=block, t=t, lanes=lanes, rig=rig):
+                extras = None if rig is None else self.rigs.extras.get(run.id)
+                if extras is not None and rig is not None:
+                    extras.add(rig)
+                if block.shape[2]:
+                    run.buffer.append(k0, block)
                 run.t = t
                 if lanes is not None:
                     run.lanes = lanes
@@ -104,6 +108,8 @@ class Reports(Placement):
         elif worker in self.live_workers:
             self.live_workers.remove(worker)
             self._balance_live()
+        elif worker in self.rig_workers:
+            self.rig_workers.remove(worker)
 
 
 __all__ = ["Reports"]

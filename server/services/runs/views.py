@@ -85,6 +85,10 @@ class Views(Reports):
         data["duration"] = scenario.get("duration", 0.0)
         data["owner_name"] = self.owner_name(run.owner)
         data["links"] = links(run.id)
+        rig = self.rig_summary(run)
+        if rig is not None:
+            data["rig"] = rig
+            data["links"]["rig"] = f"/api/runs/{run.id}/rig"
         if data["status"] in FINISHED and self.store.recording_path(run.id).exists():
             data["links"]["recording"] = f"/api/runs/{run.id}/recording.rrd"
         elif data["mode"] == "live" and self.settings.rerun_url and data["status"] not in FINISHED:
@@ -96,6 +100,19 @@ class Views(Reports):
         if event is not None:
             data["event"] = event
         return data
+
+    def rig_summary(self, run: ActiveRun | RunRow) -> dict[str, Any] | None:
+        """A rig run's summary: as its worker last sent it, else as its end's event says (a saved run's)."""
+        extras = self.rigs.extras.get(run.id)
+        if extras is not None:
+            return extras.summary_data()
+        ends = [e["rig"] for e in run.events if isinstance(e.get("rig"), dict)]
+        return dict(ends[-1]) if ends else None
+
+    def rig_rows(self, run_id: str, since: int) -> dict[str, Any]:
+        """A page of a rig run's extras from sample ``since`` (``RigExtras.page``); NotFound for a run without."""
+        self._lookup(run_id)
+        return self.rigs.of(run_id).page(since)
 
     def _lookup(self, run_id: str) -> ActiveRun | RunRow:
         check_id(run_id)
@@ -176,7 +193,7 @@ class Views(Reports):
 
     def lanes_of(self, run_id: str) -> list[str]:
         run = self._lookup(run_id)
-        return list(run.scenario.lanes) if isinstance(run, ActiveRun) else list(run.scenario.get("lanes", {}))
+        return list(run.buffer.lanes) if isinstance(run, ActiveRun) else run.lane_names
 
     def get(self, run_id: str) -> RunOut:
         return self.view(self._lookup(run_id))
@@ -245,7 +262,7 @@ class Views(Reports):
         ts = float(run.scenario["ts"])
         if not run.signals:  # it ended before its first sample: every signal of every lane, empty
             return MemorySource({name: {key: np.zeros(0) for key in sim_core.SIGNALS}
-                                 for name in run.scenario.get("lanes", {})}), ts
+                                 for name in run.lane_names}), ts
         # (its metadata read in a thread: what cannot be read fails before an answer starts)
         return await asyncio.to_thread(FileSource, self.store.signal_path(run.signals)), ts
 
