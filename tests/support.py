@@ -24,6 +24,8 @@ from websockets.sync.client import ClientConnection, connect
 
 T = TypeVar("T")
 
+REPO = Path(__file__).resolve().parents[1]
+
 DEADLINE_S = 60.0  # generous: a worker may have to compile the kernel when its cache is stale
 FINISHED = ("completed", "stopped", "failed", "diverged", "interrupted")
 
@@ -83,6 +85,32 @@ def recorded_lanes(path: Path) -> set[str]:
     assert app_id == "pm1r"
     paths = {str(chunk.entity_path) for chunk in reader.stream()}
     return {p.split("/")[2] for p in paths if p.startswith("/lanes/") and p.endswith("/control/u")}
+
+
+class ProcessRig:
+    """``pm1r rig`` on a loopback UDP port, in a process of its own (in a thread of the test, the server's
+    TestClient would hold the GIL for milliseconds at a time: each lockstep sample would wait for it)."""
+
+    def __init__(self, *args: str) -> None:
+        env = {**os.environ, "PYTHONPATH": str(REPO), "PM1R_RESIDENT": "0"}
+        self.proc = subprocess.Popen([sys.executable, "-m", "server.cli", "rig", "--udp", "127.0.0.1:0", *args],
+                                     cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:  # (it says where it listens before anything else)
+            if line.startswith("listening on "):
+                self.address = line.removeprefix("listening on ").strip()
+                break
+        else:
+            raise AssertionError(f"pm1r rig {' '.join(args)} ended without listening")
+        self._drain = threading.Thread(target=self.proc.stdout.read, daemon=True)  # (its log: never a full pipe)
+        self._drain.start()
+
+    def close(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(10)
+        self._drain.join(5)
+        assert self.proc.stdout is not None
+        self.proc.stdout.close()
 
 
 class Served:

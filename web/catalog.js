@@ -22,23 +22,40 @@ export const FALLBACK_MARKER = 'diamond';
 /** The colour of a lane the catalogue does not know (and of no controller it knows either). */
 export const FALLBACK_COLOR = '#7f7f7f';
 
-/** A lane's colour: its own, else its controller's, else the fallback. */
+/** A run against a rig has one more lane, `<lane>_rig`: the rig's, beside its simulated twin `<lane>`. Its lines are
+ * near-black with their own marker, so that the rig and its twin are told apart at once. */
+export const RIG_SUFFIX = '_rig';
+export const RIG_COLOR = '#222222';
+export const RIG_MARKER = 'diamond';
+
+/** The simulated twin of a rig's lane (`adrc` of `adrc_rig`), or null for a lane that is no rig's. */
+export function rigTwin(lane) {
+  return typeof lane === 'string' && lane.endsWith(RIG_SUFFIX) && lane.length > RIG_SUFFIX.length
+    ? lane.slice(0, -RIG_SUFFIX.length) : null;
+}
+
+/** A lane's colour: its own, else its controller's, else the fallback (a rig's lane: the rig's colour). */
 export function laneColor(lane, controller = null) {
+  if (rigTwin(lane)) return RIG_COLOR;
   return LANE_COLORS[lane] ?? LANE_COLORS[controller] ?? FALLBACK_COLOR;
 }
 
 /** A lane's marker: its own, else its controller's, else the fallback. */
 export function laneMarker(lane, controller = null) {
+  if (rigTwin(lane)) return RIG_MARKER;
   return LANE_MARKERS[lane] ?? LANE_MARKERS[controller] ?? FALLBACK_MARKER;
 }
 
 /** A lane's colour for text (WCAG AA on the page's backgrounds): its own, else its controller's, else a grey. */
 export function laneTextColor(lane, controller = null) {
+  if (rigTwin(lane)) return RIG_COLOR;
   return LANE_TEXT_COLORS[lane] ?? LANE_TEXT_COLORS[controller] ?? '#5f6b7a';
 }
 
-/** A lane's title ("ADRC"), or its name when the catalogue does not know it. */
+/** A lane's title ("ADRC"; a rig's lane "ADRC (rig)"), or its name when the catalogue does not know it. */
 export function laneTitle(lane) {
+  const twin = rigTwin(lane);
+  if (twin) return `${laneTitle(twin)} (rig)`;
   return LANE_TITLES[lane] ?? lane;
 }
 

@@ -11,6 +11,7 @@ import * as keysView from './views/keys.js';
 import * as noticesView from './views/notices.js';
 import * as panelsView from './views/panels.js';
 import * as resultsView from './views/results.js';
+import * as rigView from './views/rig.js';
 import * as runbarView from './views/runbar.js';
 import * as scenarioView from './views/scenario.js';
 import * as shareView from './views/share.js';
@@ -41,5 +42,6 @@ export function mountDashboard(doc, store, { api, session, editor, router, faile
   views.history = historyView.mount($('history'), store, { session, onError: failed });
   views.identify = identifyView.mount(doc, store, { api, editor });
   views.tune = tuneView.mount(doc, store, { api, editor });
+  views.rig = rigView.mount(doc, store, { api });
   return group(views);
 }

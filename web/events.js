@@ -13,6 +13,7 @@ export const EVENTS = Object.freeze({
   laneSettings: 'lane-settings', // a setting of a lane switched off (detail: path)
   hidden: 'hidden', // lanes of the run on screen switched on or off
   pace: 'pace',
+  rigs: 'rigs', // the rigs this server may drive (GET /api/rigs), and the one chosen for the next run
   phase: 'phase', // idle | starting | running | paused | finished
   run: 'run', // the run on screen (and the one compared with it)
   waiting: 'waiting', // why the run on screen is queued

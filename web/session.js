@@ -6,7 +6,7 @@
 // time, until it answers ('server-back').
 
 import { ApiError } from './api.js';
-import { RUN_BAD, RUN_FINISHED } from './catalog.js';
+import { RIG_SUFFIX, RUN_BAD, RUN_FINISHED, rigTwin } from './catalog.js';
 import { EVENTS, STREAM } from './events.js';
 import { RunData } from './frames.js';
 import { fmt } from './plot.js';
@@ -24,9 +24,14 @@ export const RESUMES = 3; // a live run whose stream is refused is streamed agai
 /** Samples to skip so that a run of `duration` s at `ts` s a sample streams about TARGET_POINTS per signal. */
 export const everyFor = (duration, ts) => Math.max(1, Math.ceil(duration / ts / TARGET_POINTS));
 
+/** Whether the run on screen (RunData) has a lane against a rig: it cannot pause nor change its pace. */
+export const hasRig = (run) => Boolean(run?.lanes?.some((lane) => rigTwin(lane)));
+
 /** The charts' and arms' options for a scenario's lanes. */
 export function drawOptions(sc, { noiseShowsTrue = true } = {}) {
   const controllers = Object.fromEntries(Object.entries(sc.lanes ?? {}).map(([lane, l]) => [lane, l.controller]));
+  // a rig's lane (<lane>_rig) draws the signals of its twin's controller
+  for (const [lane, c] of Object.entries({ ...controllers })) controllers[`${lane}${RIG_SUFFIX}`] = c;
   const chartOptions = {
     controllers,
     uMax: sc.plant?.u_max ?? null,
@@ -112,8 +117,10 @@ export class Session {
     const sentPace = s.pace;
     let run;
     try {
+      // a lane against a rig goes at the rig's pace: real time
+      const rig = s.rig && s.scenario.lanes?.[s.rig.lane] ? { ...s.rig } : null;
       run = await this.api.createRun({ preset: s.presetName, overrides: diffOverrides(s.base, sent), mode: 'live',
-        realtime_factor: this.paceValue() });
+        realtime_factor: rig ? 1 : this.paceValue(), ...(rig ? { rig } : {}) });
     } catch (err) {
       this.setPhase(s.run?.finished ? 'finished' : 'idle');
       this.failed(err); // (a 401 in class mode: api.js's onTokenRefused brings the join screen back)
@@ -121,7 +128,8 @@ export class Session {
     }
     const sc = run.scenario;
     if (run.links?.viewer) this.store.emit(EVENTS.viewer, { href: run.links.viewer });
-    const data = new RunData({ id: run.id, lanes: Object.keys(sc.lanes), status: run.status, duration: sc.duration, ts: sc.ts });
+    const lanes = [...Object.keys(sc.lanes), ...(run.rig ? [`${run.rig.lane}${RIG_SUFFIX}`] : [])];
+    const data = new RunData({ id: run.id, lanes, status: run.status, duration: sc.duration, ts: sc.ts });
     this.show(data, null, sc, run.links ?? null, null);
     this.openStream(run.id, everyFor(sc.duration, sc.ts));
     this.setPhase('running');
@@ -358,12 +366,17 @@ export class Session {
   /** The pace changed on the page: the live run takes it too. */
   pace(pace) {
     this.store.update(EVENTS.pace, { pace });
-    if (live(this.state.phase)) this.queuePatch({ realtime_factor: this.paceValue() });
+    // (a run against a rig keeps the rig's pace: its clock cannot go faster; the next run takes this one)
+    if (live(this.state.phase) && !hasRig(this.state.run)) this.queuePatch({ realtime_factor: this.paceValue() });
   }
 
   async pauseOrResume() {
     const { run, phase } = this.state;
     if (!run || run.status === 'queued') return; // (Space too) it pauses once it has started
+    if (hasRig(run)) {
+      this.store.emit(EVENTS.notice, { text: 'A run against a rig cannot pause: the rig\'s clock does not stop. Stop it instead.' });
+      return;
+    }
     try {
       if (phase === 'running') {
         await this.api.pause(run.id);

@@ -16,6 +16,8 @@ export function initialState() {
     laneStore: {}, // every lane's settings, also of lanes switched off
     demoLanes: null, // the demo's lanes: where a lane the preset lacks starts from
     pace: '1', // '1' | '2' | '5' | 'max'
+    rigs: [], // GET /api/rigs: { address, busy, run } of each rig this server may drive
+    rig: null, // the next run's lane against a rig, { lane, address }, or null
     phase: 'idle', // idle | starting | running | paused | finished
     run: null, // RunData of the run on screen
     compare: null, // RunData drawn dashed beside it

@@ -4,11 +4,7 @@ real-time rig with latency, and a rig that is not there."""
 
 from __future__ import annotations
 
-import os
 import socket
-import subprocess
-import sys
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,39 +13,12 @@ import numpy as np
 import pytest
 from conftest import FINISHED, make_settings, wait_status
 from fastapi.testclient import TestClient
-from support import wait_for
+from support import ProcessRig, wait_for
 
 import sim_core
 from server.main import create_app
 
 C1_FAST = {"ts": 0.002}
-REPO = Path(__file__).resolve().parents[2]
-
-
-class ProcessRig:
-    """``pm1r rig`` on a loopback UDP port, in a process of its own (in a thread of the test, the server's
-    TestClient would hold the GIL for milliseconds at a time: each lockstep sample would wait for it)."""
-
-    def __init__(self, *args: str) -> None:
-        env = {**os.environ, "PYTHONPATH": str(REPO), "PM1R_RESIDENT": "0"}
-        self.proc = subprocess.Popen([sys.executable, "-m", "server.cli", "rig", "--udp", "127.0.0.1:0", *args],
-                                     cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:  # (it says where it listens before anything else)
-            if line.startswith("listening on "):
-                self.address = line.removeprefix("listening on ").strip()
-                break
-        else:
-            raise AssertionError(f"pm1r rig {' '.join(args)} ended without listening")
-        self._drain = threading.Thread(target=self.proc.stdout.read, daemon=True)  # (its log: never a full pipe)
-        self._drain.start()
-
-    def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(10)
-        self._drain.join(5)
-        assert self.proc.stdout is not None
-        self.proc.stdout.close()
 
 
 def _closed_port() -> str:

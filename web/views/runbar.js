@@ -4,6 +4,7 @@
 import { el, listen, setText } from '../dom.js';
 import { EVENTS } from '../events.js';
 import { fmt } from '../plot.js';
+import { hasRig } from '../session.js';
 import { live } from '../store.js';
 
 const PAUSE = ['❚❚', ' Pause '];
@@ -62,7 +63,8 @@ export function mount(root, store, { session }) {
     const status = statusOf(s);
     box.dataset.status = status;
     setText(spoken, status);
-    pause.disabled = status === 'queued' || !live(s.phase); // a run that has not started cannot pause yet
+    // a run that has not started cannot pause yet; one against a rig never (the rig's clock does not stop)
+    pause.disabled = status === 'queued' || !live(s.phase) || hasRig(s.run);
     if (status === 'queued') {
       // never "running t = 0.00" for a run that waits: what it waits for, and how long so far
       // (the reason's words before its explanation in brackets, which the line's tooltip gives whole: a longer line
