@@ -161,9 +161,11 @@ export class RunData {
     for (const lane of this.lanes) for (const s of this.signals) this.data[lane][s].push(null);
   }
 
-  /** Events (changes applied to the run), each once, in time order. */
+  /** Events (changes applied to the run), each once, in time order (a rig run's summary at its end is the Rig
+   * panel's: not a change). */
   addEvents(events) {
     for (const ev of events ?? []) {
+      if (ev.rig) continue;
       if (!this.events.some((e) => e.sample === ev.sample && JSON.stringify(e.overrides) === JSON.stringify(ev.overrides))) {
         this.events.push(ev);
       }
