@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from multiprocessing.connection import Connection
 
 import numpy as np
@@ -69,6 +70,17 @@ def rig_lane_block(reference: Array, rows: dict[str, Array]) -> Array:
     return out
 
 
+def rig_metrics(signals: dict[str, Array], done: int, ts: float, settle: float) -> dict[str, float | None]:
+    """A rig lane's metrics over its first ``done`` samples, the max-error ones from ``settle`` [s] on (None: not
+    finite, as those of the true state that a rig does not send)."""
+    if not done:
+        return {}
+    sig = {k: v[:done] for k, v in signals.items()}  # (rows below ``done`` are written and stay as they are)
+    nan = np.full(done, math.nan)
+    metrics = lane_metrics(sig["t"], sig["q_ref"], sig["y"], nan, sig["u"], sig["u_cmd"], nan, ts, settle)
+    return {k: (v if math.isfinite(v) else None) for k, v in metrics.items()}
+
+
 def summary(run: RigRun) -> RigSummary:
     """The exchange so far, JSON-safe."""
     rtt = {k: (v if math.isfinite(v) else None) for k, v in run.rtt_summary().items()}
@@ -91,6 +103,9 @@ class RigJob(Job):
         self.session: RigSession | None = None
         self.error = ""
         self._lanes_at = -math.inf
+        self._metrics_pool = ThreadPoolExecutor(1, thread_name_prefix="pm1r-rig-metrics")
+        self._metrics_job: Future[dict[str, float | None]] | None = None
+        self._metrics: dict[str, float | None] = {}
 
     # ------------------------------------------------------------------------------------------- commands
 
@@ -122,21 +137,31 @@ class RigJob(Job):
 
     # ------------------------------------------------------------------------------------------- samples
 
+    def _rig_metrics(self, session: RigSession, now: bool) -> dict[str, float | None]:
+        """The rig lane's metrics over its samples so far: at the end at once; while it runs, as last computed in
+        the metrics thread, which is then given the samples there are now. (Over a long run they take tens of
+        milliseconds, NumPy's loops without the GIL: the exchange with the rig does not wait for them.)"""
+        job = self._metrics_job
+        if job is not None and (job.done() or now):
+            self._metrics = job.result()
+            self._metrics_job = job = None
+        args = (session.run.signals, session.k, self.run.scenario.ts, self.run.scenario.settle)
+        if now:
+            self._metrics = rig_metrics(*args)
+        elif job is None:
+            self._metrics_job = self._metrics_pool.submit(rig_metrics, *args)
+        return self._metrics
+
     def _lanes(self, session: RigSession, force: bool) -> LaneReport | None:
         now = time.monotonic()
         if not force and now - self._lanes_at < LANES_EVERY_S:
             return None
         self._lanes_at = now
         report = lane_report(self.run)
-        sig, done = session.run.signals, session.k
-        nan = np.full(done, math.nan)
-        metrics = lane_metrics(
-            sig["t"][:done], sig["q_ref"][:done], sig["y"][:done], nan, sig["u"][:done], sig["u_cmd"][:done],
-            nan, self.run.scenario.ts) if done else {}
-        status = "completed" if done >= self.run.n_total and not self.error else "running"
+        status = "completed" if session.k >= self.run.n_total and not self.error else "running"
         report[rig_lane(self.lane)] = {"controller": self.run.scenario.lanes[self.lane].controller,
                                        "status": status, "diverged_at": None,
-                                       "metrics": {k: (v if math.isfinite(v) else None) for k, v in metrics.items()}}
+                                       "metrics": self._rig_metrics(session, force)}
         return report
 
     def _flush(self, force: bool = False) -> None:
@@ -206,6 +231,7 @@ class RigJob(Job):
         self._send(end)
 
     def finish(self) -> Ended | None:
+        self._metrics_pool.shutdown(wait=True)
         end = super().finish()
         if end is None or self.session is None:
             return end
@@ -214,4 +240,4 @@ class RigJob(Job):
         return Ended(end.run, end.status, end.message, end.t, lanes, [*(end.events or []), event], end.wall)
 
 
-__all__ = ["RigJob", "rig_lane", "rig_lane_block", "summary"]
+__all__ = ["RigJob", "rig_lane", "rig_lane_block", "rig_metrics", "summary"]

@@ -99,6 +99,11 @@ def test_the_rig_lane_against_an_ideal_rig_in_lockstep_is_its_simulated_twin_thr
     run = wait_status(client, again.json()["id"], FINISHED)
     assert run["status"] == "completed", run["message"]
     assert "adrc_rig" in run["lanes"] and run["lanes"]["adrc_rig"]["status"] == "completed"
+    # over the rig lane's arrays, and the kernel's sums for its twin
+    mine, twin = run["lanes"]["adrc_rig"]["metrics"], run["lanes"]["adrc"]["metrics"]
+    for key in ("iae", "ise", "max_e", "tv_u", "sat_frac"):
+        assert mine[key] == pytest.approx(twin[key], rel=1e-6, abs=1e-12), key
+    assert mine["iae_true"] is None and mine["energy"] is None  # (the rig does not say where the link truly is)
     assert run["rig"]["samples"] == 300 and run["rig"]["misses"] == 0 and run["rig"]["lost"] == 0
     assert run["events"][-1]["rig"]["samples"] == 300
     rows = client.get(f"/api/runs/{run['id']}/rig").json()
