@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 from conftest import Console, opened
 from support import DEADLINE_S, ProcessRig, Served, served, wait_for
+from test_accessibility import violations
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,9 @@ def test_a_run_against_a_rig_shows_its_lane_beside_the_twin_and_the_rig_panel(
     choice = page.locator("#rig-choice")
     choice.wait_for()
     assert page.locator("#rig-address option").all_inner_texts() == [rig.address]
-    page.check("#rig-on")
+    page.focus("#rig-on")  # (by the keyboard, as the rest of the form)
+    page.keyboard.press("Space")
+    assert page.locator("#rig-on").is_checked() and page.locator("#rig-lane").is_enabled()
     page.select_option("#rig-lane", "adrc")
     assert page.locator("#rig").is_hidden()  # (no run with a rig on screen yet)
     page.click("#btn-start")
@@ -56,6 +59,7 @@ def test_a_run_against_a_rig_shows_its_lane_beside_the_twin_and_the_rig_panel(
     shown = wait_for(figures, "the Rig panel's round trips", DEADLINE_S)
     assert int(shown["deadline misses"]) >= 0 and int(shown["periods"]) > 0
     assert page.locator("#rig-chart canvas").count() >= 1
+    assert violations(page) == []  # the choice and the panel, labelled
     assert page.locator("#btn-pause").is_disabled()  # the rig's clock cannot pause
     run_id = rig_server.http.get("/api/runs").json()["items"][0]["id"]
     assert rig_server.run(run_id)["rig"]["address"] == rig.address

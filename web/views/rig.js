@@ -170,7 +170,8 @@ export function mount(doc, store, { api }) {
     listen(addrSel, 'change', chosen),
     store.on([EVENTS.preset, EVENTS.scenario], form),
     store.on(EVENTS.run, runChanged),
-    store.on(EVENTS.ended, () => { if (shown && !timer) poll(); }),
+    store.on(EVENTS.ended, () => { if (shown && !timer) poll(); loadRigs(); }), // (a rig it held is free now)
+    store.on(EVENTS.phase, (_, s) => { if (s.phase === 'running') loadRigs(); }),
     store.on(EVENTS.frame, () => { if (shown) shown.dirty = true; }),
     store.on(EVENTS.paint, () => {
       // d̂ comes with the run's frames: redrawn a few times a second at most
