@@ -110,7 +110,11 @@ class RunManager(IdleEnd):
             buffer=SignalBuffer(lanes, int(s.live_window_mb * 1e6), self.store.part_block),
             publisher=Publisher(s.frame_rate, s.client_queue), first=scenario, owner=caller.owner, rig=rig,
         )
-        self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
+        try:
+            self.store.insert(RunRow(**run.record(), scenario=scenario.to_data()))
+        except BaseException:
+            self.rigs.forget(run_id)  # (no run: the rig it took is free again)
+            raise
         self.active[run_id] = run
         self._track_idle(run)
         if rig is not None:
