@@ -172,6 +172,7 @@ class RunStore:
             if row is not None and row.signals:
                 self._file(row.signals).unlink(missing_ok=True)
             self.recording_path(run_id).unlink(missing_ok=True)
+            self.rig_path(run_id).unlink(missing_ok=True)
             self.drop_parts(run_id)
         except OSError as exc:
             raise self.db.failed(exc) from None
@@ -193,6 +194,12 @@ class RunStore:
         if not RUN_ID.match(run_id):
             raise ValueError(f"run id {run_id!r} is not 16 hex digits")
         return self.signal_dir / f"{run_id}.rrd"
+
+    def rig_path(self, run_id: str) -> Path:
+        """Where a rig run's extras per sample are kept once it has ended (``server.services.runs.rig``)."""
+        if not RUN_ID.match(run_id):
+            raise ValueError(f"run id {run_id!r} is not 16 hex digits")
+        return self.signal_dir / f"{run_id}.rig.npy"
 
     def drop_partial_recording(self, run_id: str) -> None:
         """Remove what a worker that died left of a run's recording (it is renamed into place only once complete)."""

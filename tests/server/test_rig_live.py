@@ -113,6 +113,11 @@ def test_the_rig_lane_against_an_ideal_rig_in_lockstep_is_its_simulated_twin_thr
     assert rows["summary"]["samples"] == 300
     page = client.get(f"/api/runs/{run['id']}/rig", params={"since": 290}).json()
     assert page["k0"] == 290 and len(page["t"]) == 10 and page["t"][0] == pytest.approx(0.29)
+    # kept with the run's files too: read back from there once the server no longer holds them
+    manager = client.app.state.manager
+    wait_for(lambda: manager.store.rig_path(run["id"]).exists(), "the rig's extras to be written")
+    manager.rigs.extras.clear()
+    assert client.get(f"/api/runs/{run['id']}/rig").json() == rows
 
 
 def test_against_a_real_time_rig_round_trips_and_deadline_misses_are_recorded(

@@ -119,7 +119,7 @@ async def get_rig(
 ) -> RigRowsOut:
     """A rig run's extras per sample from ``since`` (round trip, flags, residual y_rig - y_twin, the rig's
     voltage), at most 5000 samples a page (``next``: where the next one starts), and its summary."""
-    return RigRowsOut.model_validate(manager.rig_rows(run_id, since))
+    return RigRowsOut.model_validate(await manager.rig_rows(run_id, since))
 
 
 @router.get("/{run_id}/recording.rrd", response_class=FileResponse, dependencies=[ReadsRun], responses={

@@ -11,6 +11,7 @@ store), ``Placement`` (runs onto workers), ``Reports`` (what the workers say), `
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import secrets
 import time
@@ -129,7 +130,16 @@ class RunManager(IdleEnd):
 
     def _finish(self, run: ActiveRun, status: str, message: str, wall: float | None = None) -> None:
         super()._finish(run, status, message, wall)
+        extras = self.rigs.extras.get(run.id)
         self.rigs.release(run.id)  # (however it ended: its rig is free for the next run)
+        if extras is not None:  # kept with the run's files, in the background (GET /api/runs/{id}/rig reads it)
+            path = self.store.rig_path(run.id)
+
+            def save() -> None:
+                with contextlib.suppress(OSError):  # (a data directory that cannot be written: memory only)
+                    extras.save(path)
+
+            self._background.submit(save)
         if run.rig is not None and run.job_sent is None:
             self._trim_rig_workers()  # (its worker, still starting, may be one too many now)
 

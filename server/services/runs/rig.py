@@ -3,13 +3,16 @@
 Who may drive which rig: the addresses in ``rigs`` (``PM1R_RIGS``), one run at a time each (``RigBook``); anyone
 who may start a live run may use one. The run goes at the rig's pace (realtime_factor 1), its lane one a rig can
 run (``server.rig.drive.check_lane``). Its worker sends the rig's extras per sample (``RigRows``), kept here for
-the whole run (bounded by its samples, and so by ``max_duration``): ``GET /api/runs/{id}/rig`` pages them.
+the whole run (bounded by its samples, and so by ``max_duration``) and in a file beside its signals once it ends:
+``GET /api/runs/{id}/rig`` pages them.
 """
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,7 +27,7 @@ from server.workers.protocol import RIG_ROWS, RigRows, RigSpec, RigSummary
 
 Array = NDArray[np.float64]
 PAGE = 5_000  # the most samples of a rig's extras one answer of GET /api/runs/{id}/rig carries (paged: since=)
-KEPT = 16  # finished rig runs whose extras stay in memory after they end (the newest; a restart forgets them)
+KEPT = 16  # finished rig runs whose extras stay in memory after they end (the newest; then read from their file)
 
 
 def rig_lane(lane: str) -> str:
@@ -89,6 +92,20 @@ class RigExtras:
         out["summary"] = self.summary_data()
         return out
 
+    def save(self, path: Path) -> None:
+        """(In a thread.) The extras so far to ``path`` (NumPy's .npy: rows of RIG_ROWS), written whole or not at
+        all."""
+        tmp = path.with_suffix(".tmp")
+        with tmp.open("wb") as fh:
+            np.save(fh, self.rows[:, :self.n])
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: Path, summary: RigSummary) -> RigExtras:
+        """A saved run's extras (``save``), with its summary (its last event's)."""
+        rows = np.load(path, mmap_mode="r")
+        return cls(RigSpec(summary["lane"], summary["address"]), rows, rows.shape[1], summary)
+
     def summary_data(self) -> dict[str, Any]:
         if self.summary is not None:
             return dict(self.summary)
@@ -130,8 +147,8 @@ class RigBook:
     def of(self, run_id: str) -> RigExtras:
         extras = self.extras.get(run_id)
         if extras is None:
-            raise NotFound(f"run {run_id}: no rig's extras (it ran no lane against a rig, or it ended before this "
-                           "server last started)")
+            raise NotFound(f"run {run_id}: no rig's extras (it ran no lane against a rig, or its worker ended "
+                           "before it could say how its run ended)")
         return extras
 
     def listing(self, allowed: list[str]) -> list[dict[str, Any]]:

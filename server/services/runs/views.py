@@ -19,6 +19,7 @@ from server.models import RunOut, WaitingOut
 from server.services.bulk import BulkPacer
 from server.services.runs.active import ActiveRun, check_id, links, now
 from server.services.runs.reports import Reports
+from server.services.runs.rig import RigExtras
 from server.services.signal_export import (
     BufferSource,
     Export,
@@ -109,10 +110,22 @@ class Views(Reports):
         ends = [e["rig"] for e in run.events if isinstance(e.get("rig"), dict)]
         return dict(ends[-1]) if ends else None
 
-    def rig_rows(self, run_id: str, since: int) -> dict[str, Any]:
-        """A page of a rig run's extras from sample ``since`` (``RigExtras.page``); NotFound for a run without."""
-        self._lookup(run_id)
-        return self.rigs.of(run_id).page(since)
+    async def rig_rows(self, run_id: str, since: int) -> dict[str, Any]:
+        """A page of a rig run's extras from sample ``since`` (``RigExtras.page``): those of a run the server
+        follows or has just followed, else the file its end left; NotFound for a run without."""
+        run = self._lookup(run_id)
+        if run.id in self.rigs.extras:
+            return self.rigs.of(run_id).page(since)
+        ends = [e["rig"] for e in run.events if isinstance(e.get("rig"), dict)]
+        path = self.store.rig_path(run_id)
+        if not ends or not path.exists():
+            return self.rigs.of(run_id).page(since)  # (NotFound, saying why)
+        summary = ends[-1]
+
+        def read() -> dict[str, Any]:
+            return RigExtras.load(path, summary).page(since)
+
+        return await asyncio.to_thread(read)
 
     def _lookup(self, run_id: str) -> ActiveRun | RunRow:
         check_id(run_id)
