@@ -59,10 +59,12 @@ def test_a_run_against_a_rig_shows_its_lane_beside_the_twin_and_the_rig_panel(
     shown = wait_for(figures, "the Rig panel's round trips", DEADLINE_S)
     assert int(shown["deadline misses"]) >= 0 and int(shown["periods"]) > 0
     assert page.locator("#rig-chart canvas").count() >= 1
-    assert violations(page) == []  # the choice and the panel, labelled
+    found = violations(page)
+    assert found == [], found  # the choice and the panel, labelled
     assert page.locator("#btn-pause").is_disabled()  # the rig's clock cannot pause
     run_id = rig_server.http.get("/api/runs").json()["items"][0]["id"]
     assert rig_server.run(run_id)["rig"]["address"] == rig.address
     page.click("#btn-stop")
-    assert rig_server.until(run_id, ("stopped", "completed"))["lanes"].keys() >= {"adrc", "adrc_rig"}
-    assert not console.errors()
+    ended = rig_server.until(run_id, ("stopped", "completed", "failed"))
+    assert ended["status"] in ("stopped", "completed") and ended["lanes"].keys() >= {"adrc", "adrc_rig"}, ended
+    assert not console.errors(), console.errors()
