@@ -234,13 +234,15 @@ class Job:
             case Patch(req=req, change=change):
                 self._apply(change)
                 self._reported_at = -float("inf")  # the next chunk says the lanes' new controllers
+                # answered first: the change is in force, and the recording's logging (milliseconds) need not
+                # delay the student's answer
+                self._send(Reply(req, ok=True, t=self.run.t, sample=self.run.k, run=self.run_id))
                 self._record(now=True)  # the samples before the change, with the limits in force until it
                 self._log_change(change.overrides, change.scenario)
-                self._send(Reply(req, ok=True, t=self.run.t, sample=self.run.k, run=self.run_id))
             case Pause(req=req):
                 self.paused = True
-                self._record(now=True)
                 self._send(Reply(req, ok=True, t=self.run.t, run=self.run_id))
+                self._record(now=True)
             case Resume(req=req):
                 self.paused = False
                 self._rebase()

@@ -55,6 +55,9 @@ def test_b_cannot_touch_as_live_run_and_the_wipe_loop_removes_only_bs(school: Se
                                ("POST", f"{url}/stop", None), ("DELETE", url, None)):
         r = school.http.request(method, path, json=body, headers=b)
         assert r.status_code == 403 and "belongs to A" in r.json()["detail"], (method, r.text)
+    for path in (url, f"{url}/signals", f"{url}/rig"):  # nor read it: its signals, a rig's extras (before a 404)
+        assert school.http.get(path, headers=b).status_code == 403, path
+    assert school.http.get(f"{url}/rig", headers=a).status_code == 404  # (its owner: a run without a rig)
     # the list-stop-delete loop, as B: it reaches B's runs only
     answers = []
     for run in school.http.get("/api/runs", params={"limit": 500}, headers=b).json()["items"]:
@@ -74,7 +77,7 @@ def test_without_a_token_nothing_of_the_class_can_be_read(school: Served) -> Non
     assert health["status"] == "ok" and "workers" not in health and "store" not in health
     assert str(school.data_dir) not in school.http.get("/api/health").text
     for path in ("/api/runs", f"/api/runs/{run['id']}", f"/api/runs/{run['id']}/signals?format=csv",
-                 f"/api/runs/{run['id']}/recording.rrd", "/api/sweeps"):
+                 f"/api/runs/{run['id']}/recording.rrd", f"/api/runs/{run['id']}/rig", "/api/sweeps", "/api/rigs"):
         assert school.http.get(path).status_code == 401, path
     assert school.http.post("/api/analysis", json={}).status_code == 401
     assert school.http.get("/").status_code == 200 and school.http.get("/api/presets").status_code == 200
