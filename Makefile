@@ -69,14 +69,14 @@ cc:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc libc6-dev >/dev/null; }
 
 # (no resident warm process: the suite starts and stops the ones it tests, and CI leaves nothing behind)
-# in one pytest-xdist process per core, at most TEST_PROCESSES, each file in one of them (a module's server is
-# started once) (docs/testing.md: "Duration")
-TEST_PROCESSES ?= 2
+# `make test TEST_PROCESSES=N`: in N pytest-xdist processes, each file in one of them (a module's server is started
+# once); one by default, as two were no faster on 2 cores (docs/testing.md: "Duration")
+TEST_PROCESSES ?= 1
 test: export PM1R_RESIDENT := 0
 test: $(TEST_STAMP) $(WEB_STAMP) chromium cc warmup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -n auto --maxprocesses $(TEST_PROCESSES) --dist loadfile
+	$(BIN)/python -m pytest $(if $(filter-out 1,$(TEST_PROCESSES)),-n $(TEST_PROCESSES) --dist loadfile)
 
 # day to day: lint, types and the fast unit tests (the core's, the CLI's in-process ones, the import graph); no
 # browser, no server process, no cold compile (docs/testing.md: under a minute on a warm machine)

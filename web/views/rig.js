@@ -50,6 +50,9 @@ export function mount(doc, store, { api }) {
   }
 
   async function loadRigs() {
+    // (GET /api/rigs is for who may start a run: not asked before /api/me says who the page is, nor while the
+    // join screen waits for a student in class mode, where it answers 401)
+    if (!mayRun()) return;
     try {
       const { items } = await api.rigs();
       if (!destroyed) store.update(EVENTS.rigs, { rigs: items });
@@ -164,7 +167,12 @@ export function mount(doc, store, { api }) {
     poll();
   }
 
+  const mayRun = () => !!store.state.me && store.state.me.role !== 'anonymous';
+  let signedIn = mayRun();
   const offs = [
+    store.on(EVENTS.me, () => { // once signed in (the page re-reads /api/me: asked again only when that changes)
+      if (mayRun() !== signedIn && (signedIn = mayRun())) loadRigs();
+    }),
     listen(on, 'change', chosen),
     listen(laneSel, 'change', chosen),
     listen(addrSel, 'change', chosen),
