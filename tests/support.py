@@ -87,28 +87,36 @@ def recorded_lanes(path: Path) -> set[str]:
     return {p.split("/")[2] for p in paths if p.startswith("/lanes/") and p.endswith("/control/u")}
 
 
-class ProcessRig:
-    """``pm1r rig`` on a loopback UDP port, in a process of its own (in a thread of the test, the server's
-    TestClient would hold the GIL for milliseconds at a time: each lockstep sample would wait for it)."""
+class Rig:
+    """A ``pm1r rig`` subprocess, its address from its 'listening on' line, its output kept. (A process of its own:
+    in a thread of the test, the server's TestClient would hold the GIL for milliseconds at a time, and each
+    lockstep sample would wait for it.)"""
 
     def __init__(self, *args: str) -> None:
         env = {**os.environ, "PYTHONPATH": str(REPO), "PM1R_RESIDENT": "0"}
-        self.proc = subprocess.Popen([sys.executable, "-m", "server.cli", "rig", "--udp", "127.0.0.1:0", *args],
-                                     cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.proc = subprocess.Popen([sys.executable, "-m", "server.cli", "rig", *args], cwd=REPO, env=env,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        try:
+            line = wait_for(lambda: next((x for x in self.lines if x.startswith("listening on ")), None)
+                            or self.proc.poll() is not None, f"pm1r rig {' '.join(args)} to listen")
+        except AssertionError:
+            self.close()
+            raise
+        assert isinstance(line, str), f"pm1r rig {' '.join(args)} ended: {self.lines}"
+        self.address = line.removeprefix("listening on ")
+
+    def _read(self) -> None:
         assert self.proc.stdout is not None
-        for line in self.proc.stdout:  # (it says where it listens before anything else)
-            if line.startswith("listening on "):
-                self.address = line.removeprefix("listening on ").strip()
-                break
-        else:
-            raise AssertionError(f"pm1r rig {' '.join(args)} ended without listening")
-        self._drain = threading.Thread(target=self.proc.stdout.read, daemon=True)  # (its log: never a full pipe)
-        self._drain.start()
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
 
     def close(self) -> None:
         self.proc.terminate()
         self.proc.wait(10)
-        self._drain.join(5)
+        self._reader.join(5)
         assert self.proc.stdout is not None
         self.proc.stdout.close()
 

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import wait_for
-from test_rig import Rig
+from support import Rig, wait_for
 
 import sim_core
 from server.cli import main

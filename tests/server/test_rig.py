@@ -5,11 +5,8 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import re
 import socket
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -17,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import wait_for
+from support import Rig
 
 import sim_core
 from server.cli import main
@@ -110,38 +107,6 @@ def test_backlash_holds_the_measured_angle_until_the_gap_is_closed() -> None:
 
 
 # ----------------------------------------------------------------------------------------- rigs to drive
-
-
-class Rig:
-    """A ``pm1r rig`` subprocess, its address from its 'listening on' line, its output kept."""
-
-    def __init__(self, *args: str) -> None:
-        env = {**os.environ, "PYTHONPATH": str(REPO), "PM1R_RESIDENT": "0"}
-        self.proc = subprocess.Popen([sys.executable, "-m", "server.cli", "rig", *args], cwd=REPO, env=env,
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-        try:
-            line = wait_for(lambda: next((x for x in self.lines if x.startswith("listening on ")), None)
-                            or self.proc.poll() is not None, f"pm1r rig {' '.join(args)} to listen")
-        except AssertionError:
-            self.close()
-            raise
-        assert isinstance(line, str), f"pm1r rig {' '.join(args)} ended: {self.lines}"
-        self.address = line.removeprefix("listening on ")
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(10)
-        self._reader.join(5)
-        assert self.proc.stdout is not None
-        self.proc.stdout.close()
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from conftest import FINISHED, make_settings, wait_status
 from fastapi.testclient import TestClient
-from support import ProcessRig, wait_for
+from support import Rig, wait_for
 
 import sim_core
 from server.main import create_app
@@ -29,9 +29,9 @@ def _closed_port() -> str:
 
 @pytest.fixture(scope="module")
 def rigs() -> Iterator[dict[str, Any]]:
-    lockstep = ProcessRig("--preset", "C1", "--lockstep", "--timeout", "2")
-    late = ProcessRig("--preset", "C1", "--set", "ts=0.002", "--latency", "0.1", "--jitter", "0.4", "--deadline",
-                      "0.8", "--seed", "3")
+    lockstep = Rig("--udp", "127.0.0.1:0", "--preset", "C1", "--lockstep", "--timeout", "2")
+    late = Rig("--udp", "127.0.0.1:0", "--preset", "C1", "--set", "ts=0.002", "--latency", "0.1", "--jitter", "0.4",
+               "--deadline", "0.8", "--seed", "3")
     yield {"lockstep": lockstep.address, "late": late.address, "dead": _closed_port()}
     lockstep.close()
     late.close()

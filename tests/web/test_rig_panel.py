@@ -8,19 +8,19 @@ from typing import Any
 
 import pytest
 from conftest import Console, opened
-from support import DEADLINE_S, ProcessRig, Served, served, wait_for
+from support import DEADLINE_S, Rig, Served, served, wait_for
 from test_accessibility import violations
 
 
 @pytest.fixture(scope="module")
-def rig() -> Iterator[ProcessRig]:
-    rig = ProcessRig("--preset", "demo")  # real time, the rig's own clock
+def rig() -> Iterator[Rig]:
+    rig = Rig("--udp", "127.0.0.1:0", "--preset", "demo")  # real time, the rig's own clock
     yield rig
     rig.close()
 
 
 @pytest.fixture(scope="module")
-def rig_server(rig: ProcessRig, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+def rig_server(rig: Rig, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     srv = served(tmp_path_factory.mktemp("rig"), env={"PM1R_RIGS": rig.address, "PM1R_WARM_WORKERS": "false",
                                                       "PM1R_RECORD": "false"})
     yield srv
@@ -33,7 +33,7 @@ def rig_page(browser: Any, rig_server: Served, console: Console) -> Iterator[Any
 
 
 def test_a_run_against_a_rig_shows_its_lane_beside_the_twin_and_the_rig_panel(
-        rig_page: Any, rig_server: Served, rig: ProcessRig, console: Console) -> None:
+        rig_page: Any, rig_server: Served, rig: Rig, console: Console) -> None:
     page = rig_page
     choice = page.locator("#rig-choice")
     choice.wait_for()
