@@ -17,31 +17,35 @@ def test_a_saved_runs_parts_go_while_another_runs_save_waits(client_with: Callab
         manager = c.app.state.manager
         store = manager.store
         real = store.write_signal_pieces
-        b_queued, b_go = threading.Event(), threading.Event()
-        ids: dict[str, str] = {}
+        second_queued, second_go = threading.Event(), threading.Event()
+        order: list[str] = []  # the runs in the order their saves reach the (one) saves' thread
 
         def write(run_id: str, pieces: Iterable[Any]) -> str:
-            if run_id == ids.get("a"):  # A's save waits until B's is queued behind it in the same thread
-                wait_for(lambda: manager._background._work_queue.qsize() >= 1, "B's save to be queued", 60)
-                b_queued.set()
-            elif run_id == ids.get("b"):
-                assert b_go.wait(60), "B's save was never let go"
+            order.append(run_id)
+            if len(order) == 1:  # the first save waits until the other is queued behind it in the same thread
+                wait_for(lambda: manager._background._work_queue.qsize() >= 1, "the second save to be queued", 60)
+                second_queued.set()
+            else:
+                assert second_go.wait(60), "the second save was never let go"
             name: str = real(run_id, pieces)
             return name
 
         store.write_signal_pieces = write
-        body = {"preset": "demo", "mode": "live", "realtime_factor": 10}  # (A ends first: 0.5 s of wall, B 1 s)
-        ids["a"] = c.post("/api/runs", json={**body, "overrides": {"duration": 5.0}}).json()["id"]
-        ids["b"] = c.post("/api/runs", json={**body, "overrides": {"duration": 10.0}}).json()["id"]
-        wait_for(lambda: store.parts(ids["a"]) and store.parts(ids["b"]), "both runs to write parts")
-        for run_id in ids.values():
+        # (the shorter run usually ends and is saved first, but a loaded machine may end them in either order)
+        body = {"preset": "demo", "mode": "live", "realtime_factor": 10}
+        ids = [c.post("/api/runs", json={**body, "overrides": {"duration": d}}).json()["id"] for d in (5.0, 10.0)]
+        wait_for(lambda: all(store.parts(run_id) for run_id in ids), "both runs to write parts")
+        for run_id in ids:
             wait_status(c, run_id, FINISHED)
-        assert b_queued.wait(60)
+        assert second_queued.wait(60)
+        first, second = order[0], next(run_id for run_id in ids if run_id != order[0])
         try:
-            # A is saved; B's save holds the saves' thread: A's parts are gone all the same, B's are there
-            wait_for(lambda: store.get(ids["a"]).signals and not store.parts(ids["a"]),
-                     "A's parts to leave the disk while B's save waits")
-            assert store.parts(ids["b"])
+            # the first is saved; the second's save holds the saves' thread: the first's parts are gone all the
+            # same, the second's are there
+            wait_for(lambda: store.get(first).signals and not store.parts(first),
+                     "the first run's parts to leave the disk while the second's save waits")
+            assert store.parts(second)
         finally:
-            b_go.set()
-        wait_for(lambda: not store.parts(ids["b"]), "B's parts to leave once it is saved")
+            second_go.set()
+        wait_for(lambda: not store.parts(second), "the second run's parts to leave once it is saved")
+        assert sorted(order) == sorted(ids)
