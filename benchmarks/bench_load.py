@@ -40,7 +40,9 @@ Figures, for each window:
   so a sample can arrive up to one frame period before its time: latencies from about ``-1000 / frame_rate`` ms.
 - frames dropped for the clients that read (the stream's ``dropped`` notices) and samples missing between
   consecutive frames (``k0`` of a frame not the ``k1`` of the previous one); targets 0;
-- REST latency (p50, p99) and requests that did not answer 2xx;
+- REST latency (p50, p99) and requests that did not answer 2xx; a PATCH's time split by its answer's
+  ``Server-Timing``: the live worker's turn (the command sent to the reply), the rest of the server's own time,
+  and what is outside the app (the connection, the event loop's queue before the request is read);
 - the pace of each run: delivered, the slope of its simulated time ``t_reached`` in the frames against their wall
   time of receipt over the window; and kept, the simulated time it reached over the wall time from its start to
   its stop (the server's ``started`` and ``finished``); target within 1% of the realtime factor;
@@ -366,6 +368,18 @@ class Call:
     kind: str
     seconds: float
     status: int
+    timing: dict[str, float] = field(default_factory=dict)  # its answer's Server-Timing [ms]: app, worker
+
+
+def server_timing(header: str | None) -> dict[str, float]:
+    """``app;dur=3.1;desc="...", worker;dur=2.0`` -> {"app": 3.1, "worker": 2.0}."""
+    out: dict[str, float] = {}
+    for metric in (header or "").split(","):
+        name, _, params = metric.strip().partition(";")
+        for param in params.split(";"):
+            if param.startswith("dur="):
+                out[name] = float(param[4:])
+    return out
 
 
 REST_KINDS = ("get run", "list runs", "patch gain")
@@ -392,10 +406,10 @@ async def rest_load(runs: list[tuple[str, Student]], gain: tuple[str, float], ra
             else:
                 changed = value * (1.1 if (i // len(kinds)) % 2 == 0 else 1.0)
                 r = await http.patch(f"/api/runs/{run}", json={"overrides": {path: changed}})
-            status = r.status_code
+            status, timing = r.status_code, server_timing(r.headers.get("server-timing"))
         except httpx.HTTPError:
-            status = 0
-        calls.append(Call(time.time(), kind, time.perf_counter() - t0, status))
+            status, timing = 0, {}
+        calls.append(Call(time.time(), kind, time.perf_counter() - t0, status, timing))
         i += 1
         next_at += period
         await asyncio.sleep(max(0.0, next_at - time.monotonic()))
@@ -484,6 +498,12 @@ def window_figures(clients: list[Client], calls: list[Call], t0: float, t1: floa
     rest = np.asarray([c.seconds for c in in_window]) * 1e3
     by_kind = {kind: pct(np.asarray([c.seconds for c in in_window if c.kind == kind]) * 1e3, 99)
                for kind in REST_KINDS}
+    # a PATCH's time, as its answer's Server-Timing splits it: the live worker's turn, the rest of the server's
+    # own time, and what is left (the HTTP connection, the event loop's queue before the request was read)
+    patches = [c for c in in_window if c.kind == "patch gain" and "worker" in c.timing]
+    split = {name: np.asarray([f(c) for c in patches]) for name, f in (
+        ("worker", lambda c: c.timing["worker"]), ("server", lambda c: c.timing["app"] - c.timing["worker"]),
+        ("outside", lambda c: c.seconds * 1e3 - c.timing["app"]))}
     return {
         "seconds": t1 - t0,
         "samples": int(lat_all.size),
@@ -493,7 +513,9 @@ def window_figures(clients: list[Client], calls: list[Call], t0: float, t1: floa
         "dropped_samples": sum(s for c in clients for at, _f, s in c.dropped if t0 <= at <= t1),
         "missing_samples": sum(n for c in clients for at, n in c.gaps if t0 <= at <= t1),
         "rest": {"calls": len(in_window), "p50_ms": pct(rest, 50), "p99_ms": pct(rest, 99),
-                 "p99_ms_by_kind": by_kind, "not_2xx": sum(not 200 <= c.status < 300 for c in in_window),
+                 "p99_ms_by_kind": by_kind,
+                 "patch_split_ms": {name: {"p50": pct(v, 50), "p99": pct(v, 99)} for name, v in split.items()},
+                 "not_2xx": sum(not 200 <= c.status < 300 for c in in_window),
                  # status -> calls, for those not 2xx (0: no answer, an httpx error)
                  "not_2xx_by_status": dict(Counter(c.status for c in in_window if not 200 <= c.status < 300))},
         "pace": paces,
@@ -526,6 +548,9 @@ ROWS: list[Row] = [
     ("REST p99 [ms]", lambda w, r: f"{w['rest']['p99_ms']:.1f}", ""),
     *[(f"  p99 {kind} [ms]", lambda w, r, kind=kind: f"{w['rest']['p99_ms_by_kind'][kind]:.1f}", "")
       for kind in REST_KINDS],
+    *[(f"  PATCH {label} p50 / p99 [ms]", lambda w, r, name=name: "{p50:.1f} / {p99:.1f}".format(
+        **w["rest"]["patch_split_ms"][name]), "") for name, label in (
+        ("worker", "worker's turn"), ("server", "server's own"), ("outside", "outside the app"))],
     ("REST not 2xx", lambda w, r: str(w["rest"]["not_2xx"]) + "".join(
         f" ({status}: {n})" for status, n in sorted(w["rest"].get("not_2xx_by_status", {}).items())), "0"),
     ("pace delivered min (sim s / wall s)", lambda w, r: f"{w['pace_min']:.4f}", f"{1 - PACE_TOLERANCE:g}"),

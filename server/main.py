@@ -21,7 +21,7 @@ from server.api.credentials import Access, BackOff, Tickets, Token, digest
 from server.api.main import api_router
 from server.api.web_proxy import ViewerProxy
 from server.config import Settings
-from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, SettingsCORS
+from server.middleware import BodyLimit, BrowserGuard, SecurityHeaders, ServerTiming, SettingsCORS
 from server.recording.viewer import BundledViewer
 from server.services.analysis import OneInFlight
 from server.services.class_watch import Watchers
@@ -158,7 +158,8 @@ def create_app(settings: Settings | None = None, on_ready: Callable[[], None] | 
     app.add_middleware(BodyLimit)
     app.add_middleware(SettingsCORS)  # a 413 carries the CORS headers too
     app.add_middleware(BrowserGuard)  # a foreign Host or a WebSocket's foreign Origin: refused before anything
-    app.add_middleware(SecurityHeaders)  # outermost: every answer carries them, refusals included
+    app.add_middleware(SecurityHeaders)  # every answer carries them, refusals included
+    app.add_middleware(ServerTiming)  # outermost: the whole of the server's time
     errors.install(app)
     app.include_router(api_router)
     mount_web(app)

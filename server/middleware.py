@@ -1,8 +1,11 @@
 """The app's middleware, configured on the first request from ``app.state.settings`` (the lifespan builds it):
 the browser's guards (security headers, the loopback ``Host``, a WebSocket's ``Origin``), CORS, off (a
-pass-through) unless PM1R_CORS_ORIGINS names origins, and the request body limit."""
+pass-through) unless PM1R_CORS_ORIGINS names origins, the request body limit, and each answer's
+``Server-Timing``."""
 
 from __future__ import annotations
+
+import time
 
 from fastapi.responses import JSONResponse
 from starlette.datastructures import Headers, MutableHeaders
@@ -13,6 +16,7 @@ from server.access import is_loopback
 from server.api.errors import error_response
 from server.config import Settings
 from server.errors import TooLarge
+from server.services.runs.timing import TIMINGS
 
 # self only: the pages load their modules, styles and uPlot from this server and carry no inline script or style
 # (styles set from a script through the CSSOM are not inline markup); the charts' PNG export is a blob: and the
@@ -52,6 +56,38 @@ class SecurityHeaders:
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
+
+
+TIMING_DESC = {"app": "in the server", "worker": "the live worker's turn"}
+
+
+class ServerTiming:
+    """Every HTTP answer says, in ``Server-Timing``, how long the server took to start it (``app``) and what of
+    that it waited for by name (``worker``: a live run's worker applying a command; see
+    ``server.services.runs.timing``)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        timings: dict[str, float] = {}
+        token = TIMINGS.set(timings)
+
+        async def send_with_timing(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                parts = {"app": (time.perf_counter() - start) * 1000.0, **timings}
+                MutableHeaders(scope=message).append("server-timing", ", ".join(
+                    f'{name};dur={ms:.2f};desc="{TIMING_DESC.get(name, name)}"' for name, ms in parts.items()))
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_timing)
+        finally:
+            TIMINGS.reset(token)
 
 
 def host_name(host_header: str) -> str:

@@ -30,6 +30,7 @@ def assert_hardened(r: httpx.Response) -> None:
         assert r.headers.get(name) == value, (r.request.url, name, r.headers)
     csp = r.headers["content-security-policy"]
     assert "frame-ancestors 'self'" in csp and "'unsafe-inline'" not in csp and "script-src 'self';" in csp
+    assert r.headers["server-timing"].startswith("app;dur="), r.headers  # (and how long the server took)
 
 
 def test_every_answer_carries_the_security_headers(client: TestClient) -> None:

@@ -95,6 +95,10 @@ def test_patch_mid_run_shows_in_the_stream_from_its_time_on(server: Served) -> N
         if not events and frame["t_reached"] >= 0.5:
             r = server.http.patch(f"/api/runs/{run['id']}", json={"overrides": change})
             assert r.status_code == 200, r.text
+            # the answer says how long the worker took to apply it, within the server's own time
+            timing = {m.split(";")[0].strip(): float(m.split("dur=")[1].split(";")[0])
+                      for m in r.headers["server-timing"].split(",")}
+            assert 0 < timing["worker"] <= timing["app"] < r.elapsed.total_seconds() * 1000 + 1, timing
             events.append(r.json()["event"])
             going = server.run(run["id"])  # the run as the page asks for it while it goes
             assert going["status"] == "running" and going["events"] == events, going

@@ -19,6 +19,7 @@ from server.models import RunOut, RunPatch
 from server.rig.drive import check_lane
 from server.services.runs.active import ActiveRun
 from server.services.runs.share import check_lane_samples, check_wall, is_student
+from server.services.runs.timing import timed
 from server.services.runs.views import Views
 from server.workers.protocol import Change, Event, JobCommand, Patch, Pause, Rate, Reply, Resume, Stop
 from sim_core.run import retuned
@@ -62,7 +63,8 @@ class Commands(Views):
             run.pending.pop(req, None)
             raise Conflict(f"run {run.id}: its worker is gone")
         try:
-            return await asyncio.wait_for(fut, REPLY_TIMEOUT_S)
+            with timed("worker"):
+                return await asyncio.wait_for(fut, REPLY_TIMEOUT_S)
         except TimeoutError:
             run.pending.pop(req, None)
             raise Conflict(f"run {run.id}: the worker did not answer within {REPLY_TIMEOUT_S:g} s") from None
