@@ -7,11 +7,18 @@ Size: each recorded signal is its own entity, a float64 value and both timelines
 Batches: the file gets everything, a live run's chunks and events joined until ``FILE_BATCH_SAMPLES`` samples
 are pending (the rest at ``finish``/``close``), then one ``send_columns`` per entity: a call costs much the same
 CPU whatever its size, and each adds a chunk header to the file; a viewer streamed live gets each chunk at once.
+
+Deferred (``deferred=True``, a live worker's): a batch's calls (about one per entity, a millisecond each) are
+queued, not made, and ``work()`` makes the next one; the live worker makes them in its spare time between two
+frames, a command that comes meanwhile first. A batch made at once would hold its worker for tens of
+milliseconds, and the batches of runs started together fall due together (a class's 16 runs of a worker: half a
+second), the frames and the students' changes waiting behind them.
 """
 
 from __future__ import annotations
 
 import json
+from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,10 +91,11 @@ class RecordingSink:
     grpc_url : a viewer or proxy to stream to as well, ``rerun+http://HOST:PORT/proxy``; None for the file only
     live_timeout : [s] the longest ``finish``/``close`` waits for the live stream, and each of its flushes
     signals : the lane signals recorded (``DEFAULT_SIGNALS``; ``tuple(GROUP_OF)`` adds the ``state`` group)
+    deferred : queue the file's batches, made a call at a time by ``work()`` (the rest by ``finish``/``close``)
     """
 
     def __init__(self, path: str | Path, run_id: str, grpc_url: str | None = None, live_timeout: float = 2.0,
-                 signals: Sequence[str] = DEFAULT_SIGNALS) -> None:
+                 signals: Sequence[str] = DEFAULT_SIGNALS, deferred: bool = False) -> None:
         unknown = [s for s in signals if s not in GROUP_OF]
         if unknown:
             raise ValueError(f"signals: {', '.join(unknown)} unknown; allowed: {', '.join(GROUP_OF)}")
@@ -105,6 +113,8 @@ class RecordingSink:
         self._pending: list[dict[str, _Piece]] = []  # chunks not yet in the file
         self._pending_samples = 0
         self._pending_events: list[tuple[int, str, str]] = []  # (sample, text, level) not yet in the file
+        self._deferred = deferred
+        self._queued: deque[Op] = deque()  # the file's calls not yet made (deferred), in order
         self._closed = False
 
     # ------------------------------------------------------------------------------------------ plumbing
@@ -119,9 +129,26 @@ class RecordingSink:
         """Why the live stream stopped (the viewer is down, ...), as soon as that is known; None while fine."""
         return None if self._live is None else self._live.error
 
+    @property
+    def queued(self) -> int:
+        """The file's calls queued and not yet made (``deferred``)."""
+        return len(self._queued)
+
+    def work(self) -> bool:
+        """Make the file's next queued call (about a millisecond); False when none is queued."""
+        if not self._queued:
+            return False
+        self._queued.popleft()(self._rec)
+        return True
+
+    def _drain(self) -> None:
+        while self._queued:
+            self._queued.popleft()(self._rec)
+
     def _emit(self, op: Op) -> None:
         if self._closed:
             raise sim_core.RunStateError(f"the recording of run {self.run_id} is closed")
+        self._drain()  # (after what was queued before it)
         op(self._rec)
         if self._live is not None:
             self._live.submit(op)
@@ -220,25 +247,29 @@ class RecordingSink:
 
     def _flush_file(self) -> None:
         """Log the pending chunks to the file, each lane's joined into one ``send_columns`` per entity, and the
-        pending events in one call."""
+        pending events in one call: made now, or queued for ``work`` (``deferred``)."""
         if self._pending_events:
-            self._events_op(self._pending_events)(self._rec)
+            self._queued.append(self._events_op(self._pending_events))
             self._pending_events = []
-        if not self._pending:
-            return
-        lanes: dict[str, list[_Piece]] = {}
-        for part in self._pending:
-            for lane, piece in part.items():
-                lanes.setdefault(lane, []).append(piece)
-        self._pending, self._pending_samples = [], 0
-        joined = {lane: _Piece.join(pieces) for lane, pieces in lanes.items()}
-        for op in self._chunk_ops(joined):
-            op(self._rec)
+        if self._pending:
+            lanes: dict[str, list[_Piece]] = {}
+            for part in self._pending:
+                for lane, piece in part.items():
+                    lanes.setdefault(lane, []).append(piece)
+            self._pending, self._pending_samples = [], 0
+            joined = {lane: _Piece.join(pieces) for lane, pieces in lanes.items()}
+            self._queued.extend(self._chunk_ops(joined, per_entity=True))
+        if not self._deferred:
+            self._drain()
 
-    def _chunk_ops(self, part: Mapping[str, _Piece]) -> list[Op]:
+    def _chunk_ops(self, part: Mapping[str, _Piece], per_entity: bool = False) -> list[Op]:
+        """The calls that log ``part``: per lane, its signals, limits and arm; ``per_entity``, a call per signal
+        (the file's batches, a millisecond each: see ``deferred``), else one for all of a lane's signals."""
         ops: list[Op] = []
         for lane, piece in part.items():
-            ops.append(self._signals_op(lane, piece.signals, piece.k, piece.k.size))
+            indexes = self._indexes(piece.k)
+            for names in ([(name,) for name in self.signals] if per_entity else [self.signals]):
+                ops.append(self._signals_op(lane, piece.signals, indexes, piece.k.size, names))
             if piece.limits is not None:
                 ops.append(self._limits_op(lane, *piece.limits))
             arm = self._arm_op(lane, piece.signals, piece.k, piece.k.size)
@@ -246,10 +277,9 @@ class RecordingSink:
                 ops.append(arm)
         return ops
 
-    def _signals_op(self, lane: str, sig: Mapping[str, NDArray[np.float64]], k: NDArray[np.int64], n: int) -> Op:
-        indexes = self._indexes(k)
-        columns = {entity(lane, name): np.ascontiguousarray(sig[name][:n], dtype=np.float64)
-                   for name in self.signals}
+    def _signals_op(self, lane: str, sig: Mapping[str, NDArray[np.float64]], indexes: list[rr.TimeColumn], n: int,
+                    names: Sequence[str]) -> Op:
+        columns = {entity(lane, name): np.ascontiguousarray(sig[name][:n], dtype=np.float64) for name in names}
 
         def op(rec: rr.RecordingStream) -> None:
             for path, values in columns.items():
@@ -351,6 +381,7 @@ class RecordingSink:
         self._closed = True
         try:
             self._flush_file()
+            self._drain()
             self._rec.flush(timeout_sec=120.0)
         finally:
             self._rec.disconnect()

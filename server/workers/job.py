@@ -132,7 +132,8 @@ class Job:
             self.recording = Path(job.recording)
             self.partial = self.recording.with_suffix(".rrd.tmp")
             try:
-                self.sink = RecordingSink(self.partial, self.run_id, grpc_url=job.rerun_url)
+                # (a live job's file calls are made in its worker's spare time: ``work``)
+                self.sink = RecordingSink(self.partial, self.run_id, grpc_url=job.rerun_url, deferred=self.live)
                 self.sink.start(first)
                 for change in job.changes:
                     self._log_change(change.overrides, change.scenario)
@@ -175,6 +176,19 @@ class Job:
             self._recorded_at = time.monotonic()
             return True
         return False
+
+    @property
+    def queued(self) -> int:
+        """The recording's file calls not yet made (a live job's: ``work`` makes them)."""
+        return 0 if self.sink is None else self.sink.queued
+
+    def work(self) -> None:
+        """Make the recording's next queued file call (about a millisecond)."""
+        if self.sink is not None:
+            try:
+                self.sink.work()
+            except (OSError, RuntimeError) as exc:  # a full disk or a file gone: the run goes on without
+                self._drop_recording(exc)
 
     def keep(self, chunk: sim_core.Chunk) -> None:
         """Keep a chunk for the recording's next batch (logged by ``_record``)."""
@@ -339,6 +353,8 @@ class Job:
             samples, chunk = self.step()
             self._send(samples)
             self._record(chunk)  # after the server has the chunk: the recording never delays the stream
+            while self.queued:  # (alone, it has no spare time to wait for)
+                self.work()
         end = self.finish()
         if end is None:
             raise SystemExit(0)

@@ -6,6 +6,10 @@ sends the chunks of one tick together as one ``Frames``, and between ticks sleep
 next chunk is due or a command comes: ``Start`` (another job), and ``Patch``, ``Pause``, ``Resume``, ``Rate`` and
 ``Stop``, each for the job its ``run`` names. A job that raises is that run's failure (an ``Ended`` saying
 ``failed``): the other jobs of its worker go on.
+
+The recordings' file calls (``Job.work``, a millisecond each) are made in the spare time before a tick, a
+command that comes meanwhile first; only a backlog of more than ``QUEUED_MAX`` of them (a worker with no spare
+time) is made at the end of a tick.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from server.workers.job import MAX_WAIT_S, Job, failure
 from server.workers.protocol import Command, Ended, Exit, Frames, Reply, Report, Samples, Start
 
 COALESCE_S = 0.005  # a live host advances, in the same tick, every job whose next chunk is due this soon
+QUEUED_MAX = 1000  # recording calls a live host may keep queued for its spare time (about 25 MB and 1 s of CPU)
 
 
 class LiveHost:
@@ -74,12 +79,32 @@ class LiveHost:
                     self.crash(job, exc)
                 self.leaving = self.leaving or job.leaving
 
-    def _wait(self) -> None:
-        """Handle every waiting command; with none, sleep until one comes or the next chunk is due."""
+    def _until_due(self) -> float | None:
+        """Seconds until the next tick is due (0: now); None when no job advances (all paused)."""
         dues = [j.due_at() for j in self.jobs.values() if not (j.paused or j.stopped or j.run.done)]
-        wait = None if not dues else max(0.0, min(dues) - time.monotonic())
         if any(j.stopped or j.run.done for j in self.jobs.values()):
-            wait = 0.0
+            return 0.0
+        return None if not dues else max(0.0, min(dues) - time.monotonic())
+
+    def _spare(self) -> bool:
+        """Make one of the recordings' queued file calls; False when none is queued."""
+        job = next((j for j in self.jobs.values() if j.queued), None)
+        if job is None:
+            return False
+        try:
+            job.work()
+        except Exception as exc:
+            self.crash(job, exc)
+        return True
+
+    def _wait(self) -> None:
+        """Handle every waiting command; until the next chunk is due, make the recordings' queued calls (a
+        command that comes meanwhile first); then sleep until a command comes or the next chunk is due."""
+        while not self.leaving and self._until_due() != 0.0:
+            self._take_commands()
+            if not self._spare():
+                break
+        wait = self._until_due()
         timeout = None if wait is None else min(wait, MAX_WAIT_S)
         try:
             ready = self.cmd.poll(timeout)
@@ -114,6 +139,9 @@ class LiveHost:
                 continue
             if logged:  # a batch takes milliseconds: the commands that came meanwhile do not wait for the next
                 self._take_commands()
+        while not self.leaving and sum(j.queued for j in self.jobs.values()) > QUEUED_MAX:  # no spare time
+            self._take_commands()
+            self._spare()
         for job in [j for j in self.jobs.values() if j.stopped or j.run.done]:
             if job.run_id in self.jobs:  # (a command may have ended it meanwhile)
                 self.end(job)
@@ -153,4 +181,4 @@ class LiveHost:
             self.end(job)
 
 
-__all__ = ["COALESCE_S", "LiveHost"]
+__all__ = ["COALESCE_S", "QUEUED_MAX", "LiveHost"]

@@ -330,3 +330,58 @@ def test_a_change_is_applied_as_the_server_checked_it_not_validated_again(monkey
     assert queued.events == [{"t": 0.0, "sample": 0, "overrides": {"lanes.adrc.kp": 20.0}}]
     assert queued.sink is not None
     queued.sink.close()
+
+
+def test_a_live_host_makes_its_recordings_calls_in_its_spare_time_a_change_first(tmp_path: Path) -> None:
+    """The recordings' file calls are made between ticks, until the next is due, and a change that comes
+    meanwhile is answered after the call being made, not after the queue (a class's 16 runs of a worker fall due
+    for their files' batches together: half a second of calls); a worker with no spare time makes its backlog
+    over ``QUEUED_MAX`` at the end of a tick."""
+    from server.workers.live_host import QUEUED_MAX, LiveHost
+
+    scenario = sim_core.preset("C1", overrides={"duration": 5.0})
+    limits = Settings(data_dir=tmp_path).limits
+    ids = [f"{i:016x}" for i in range(2)]
+    cmd_r, cmd_w = Pipe(duplex=False)
+    out = Sent()
+    host = LiveHost(cmd_r, out, 30.0)  # type: ignore[arg-type]
+    for i, run_id in enumerate(ids):
+        host.add(Start(run_id, scenario, limits, "live", realtime_factor=1.0, frame_rate=30.0,
+                       recording=str(tmp_path / f"{i}.rrd")))
+    for job in host.jobs.values():
+        job.base_wall += 0.2  # the next tick 0.2 s away at least: 0.4 s of calls do not fit before it
+    made: list[float] = []
+
+    def call(rec: Any) -> None:
+        time.sleep(0.002)
+        made.append(time.monotonic())
+
+    sink = host.jobs[ids[0]].sink
+    assert sink is not None
+    sink._queued.extend([call] * 200)
+    sent_at: list[float] = []
+
+    def change_meanwhile() -> None:
+        time.sleep(0.05)
+        change = Change({"lanes.adrc.kp": 20.0}, retuned(scenario, {"lanes.adrc.kp": 20.0}))
+        cmd_w.send(Patch(1, change, run=ids[1]))
+        sent_at.append(time.monotonic())
+
+    sender = threading.Thread(target=change_meanwhile)
+    sender.start()
+    due = min(j.due_at() for j in host.jobs.values())
+    host._wait()
+    sender.join()
+    assert time.monotonic() >= due - 0.001  # it waited for the tick
+    assert 0 < len(made) < 200 and sink.queued == 200 - len(made)  # calls made until the tick was due, no more
+    assert made[-1] < due + 0.1, (made[-1] - due)
+    replied = next(at for at, m in out.messages if isinstance(m, Reply) and m.req == 1)
+    assert sum(sent_at[0] < at < replied for at in made) <= 1  # answered once the call being made was done
+    # no spare time: a backlog over QUEUED_MAX is made at the end of a tick, down to QUEUED_MAX
+    sink._queued.extend([lambda rec: None] * (QUEUED_MAX + 50))
+    time.sleep(max(0.0, due - time.monotonic()))
+    host.tick()
+    assert sink.queued == QUEUED_MAX
+    for job in list(host.jobs.values()):
+        job.stopped = True
+        host.end(job)

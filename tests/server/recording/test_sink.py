@@ -280,17 +280,24 @@ def test_a_chunked_run_with_a_live_retune(chunked: Chunked) -> None:
     assert np.all(u_max[k < 1000] == 12.0) and np.all(u_max[k >= 1000] == 10.0)
 
 
-def test_a_live_run_in_frames_keeps_every_sample_in_few_file_chunks(tmp_path: Path) -> None:
+@pytest.mark.parametrize("deferred", [False, True])
+def test_a_live_run_in_frames_keeps_every_sample_in_few_file_chunks(tmp_path: Path, deferred: bool) -> None:
     """A worker hands the sink a frame of samples at a time (33 at 30 frames/s); the file gets them joined in
-    batches of ``FILE_BATCH_SAMPLES``: every sample of every signal, the arm at ``ARM_HZ``, the limits whole."""
+    batches of ``FILE_BATCH_SAMPLES``: every sample of every signal, the arm at ``ARM_HZ``, the limits whole.
+    Deferred (a live worker's), a batch's calls are queued and made one at a time by ``work``: the same file."""
     run = sim_core.Run(sim_core.preset("demo", {"duration": 1.2 * FILE_BATCH_SAMPLES * 0.001}))  # (1 ms samples)
     frame = 33
-    with RecordingSink(tmp_path / "frames.rrd", LIVE_ID) as sink:
+    queued = 0
+    with RecordingSink(tmp_path / "frames.rrd", LIVE_ID, deferred=deferred) as sink:
         sink.start(run.scenario)
         while not run.done:
             if run.k % 990 == 0:  # events come between chunks, as retunes do; joined in the file as well
                 sink.log_event(run.t, f"note at sample {run.k}")
             sink.log_chunk(run.advance(frame))
+            before = sink.queued
+            queued = max(queued, before)
+            assert sink.work() == (before > 0)  # (a call a frame, when one is queued)
+        assert (queued > 10) == deferred, queued  # a batch's calls queued (one per entity), or made at once
         assert sink.finish(run.metrics()) == []
         with pytest.raises(sim_core.RunStateError, match="closed"):
             sink.log_chunk(sim_core.Chunk(run.k, np.zeros(0), {}, {}))
