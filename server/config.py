@@ -172,6 +172,10 @@ class Settings(BaseSettings):
     sweep_nice: Annotated[int, Field(ge=0, le=19)] = Field(
         10, description="niceness of the sweep processes, so that live runs keep their pace"
     )
+    live_nice: Annotated[int, Field(ge=0, le=19)] = Field(
+        5, description="niceness of the live runs' processes: the server's answers and streams come first, the "
+        "runs keep their pace on what is left (below sweep_nice)"
+    )
     sweep_inline_samples: Annotated[int, Field(ge=0)] = Field(
         3_000_000, description="a sweep of at most this many lane-samples (runs x samples x lanes) runs in the "
         "server's process, where it starts at once, not niced: a fraction of a second of CPU (0: never)"
@@ -237,6 +241,13 @@ class Settings(BaseSettings):
         if isinstance(value, str):
             return [o.strip() for o in value.split(",") if o.strip()]
         return value
+
+    @model_validator(mode="after")
+    def _live_above_sweeps(self) -> Settings:
+        if self.sweep_nice and self.live_nice >= self.sweep_nice:
+            raise ValueError(f"live_nice = {self.live_nice} with sweep_nice = {self.sweep_nice}: allowed live_nice < "
+                             "sweep_nice (the sweeps' processes yield to the live runs, which must keep their pace)")
+        return self
 
     @model_validator(mode="after")
     def _class_beyond_loopback(self) -> Settings:

@@ -3,7 +3,8 @@
 A worker reads commands (``server.workers.protocol``) from one pipe and writes reports to another. A batch worker
 waits for a ``Start`` and runs that job to its end (``server.workers.job``), then waits for the next; the first
 live ``Start`` makes it a live host of many live jobs for good (``server.workers.live_host``). The server's side
-of the pipes is ``server.workers.pool``. A worker told to exit, or whose server is gone, stops its runs where
+of the pipes is ``server.workers.pool``. A live host runs at the niceness its first ``Start`` says (the settings'
+``live_nice``); a rig's job at the server's. A worker told to exit, or whose server is gone, stops its runs where
 they are and still completes the recordings.
 """
 
@@ -53,6 +54,10 @@ def worker_main(cmd: Connection, out: Connection) -> None:
                     return
                 continue
             case Start(mode="live"):
+                # for good, below the server (its event loop answers the students' changes and feeds the streams:
+                # a live host's frame of slack absorbs the wait) and above the sweeps (PM1R_LIVE_NICE)
+                if command.nice:
+                    os.nice(command.nice)
                 LiveHost(cmd, out, command.frame_rate).serve_first(command)
                 return
             case Start():

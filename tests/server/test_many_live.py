@@ -7,6 +7,7 @@ their PATCH lands mid-run however loaded the machine is."""
 from __future__ import annotations
 
 import io
+import os
 from collections.abc import Iterator
 from typing import Any
 
@@ -16,6 +17,7 @@ import pytest
 from support import Served, served, wait_for
 
 import sim_core
+from server.config import Settings
 
 RUNS = 32
 RATE = 50.0  # realtime_factor: 20 s of simulated time in about 0.4 s of wall time
@@ -74,6 +76,9 @@ def test_32_live_runs_share_few_workers_and_each_equals_the_engine_bit_for_bit(s
             assert patched[run["id"]]["sample"] > 500  # mid-run
     pids = {run["worker_pid"] for run in runs}
     assert None not in pids and len(pids) < RUNS / 4, pids  # processes host many runs each
+    # below the server in priority (its answers and streams first), by the default PM1R_LIVE_NICE
+    assert {os.getpriority(os.PRIO_PROCESS, pid) for pid in pids} == {Settings().live_nice}, pids
+    assert os.getpriority(os.PRIO_PROCESS, server.proc.pid) == os.getpriority(os.PRIO_PROCESS, 0)
     for i, run in enumerate(runs):
         done = server.saved(run["id"])
         assert done["status"] == "completed" and done["t"] == pytest.approx(20.0), done

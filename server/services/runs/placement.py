@@ -107,7 +107,8 @@ class Placement(Persistence):
                      realtime_factor=run.realtime_factor, frame_rate=s.frame_rate, batch_chunk=s.batch_chunk,
                      once=once,
                      recording=str(self.store.recording_path(run.id)) if s.record else None,
-                     rerun_url=s.rerun_url if run.mode == "live" else None, rig=run.rig)
+                     rerun_url=s.rerun_url if run.mode == "live" else None, rig=run.rig,
+                     nice=s.live_nice if run.mode == "live" else 0)
 
     def _dispatch(self) -> None:
         for worker in self.pool.idle():
