@@ -170,11 +170,11 @@ class Settings(BaseSettings):
         default_factory=_default_workers, description="local processes that run sweep chunks"
     )
     sweep_nice: Annotated[int, Field(ge=0, le=19)] = Field(
-        10, description="niceness of the sweep processes, so that live runs keep their pace"
+        15, description="niceness of the sweep processes, so that live runs keep their pace"
     )
-    live_nice: Annotated[int, Field(ge=0, le=19)] = Field(
-        5, description="niceness of the live runs' processes: the server's answers and streams come first, the "
-        "runs keep their pace on what is left (below sweep_nice)"
+    worker_nice: Annotated[int, Field(ge=0, le=19)] = Field(
+        9, description="niceness of the processes of live and batch runs (not a rig's): the server's answers and "
+        "streams come first, the live runs keep their pace on what is left (below sweep_nice)"
     )
     sweep_inline_samples: Annotated[int, Field(ge=0)] = Field(
         3_000_000, description="a sweep of at most this many lane-samples (runs x samples x lanes) runs in the "
@@ -243,10 +243,11 @@ class Settings(BaseSettings):
         return value
 
     @model_validator(mode="after")
-    def _live_above_sweeps(self) -> Settings:
-        if self.sweep_nice and self.live_nice >= self.sweep_nice:
-            raise ValueError(f"live_nice = {self.live_nice} with sweep_nice = {self.sweep_nice}: allowed live_nice < "
-                             "sweep_nice (the sweeps' processes yield to the live runs, which must keep their pace)")
+    def _runs_above_sweeps(self) -> Settings:
+        if self.sweep_nice and self.worker_nice >= self.sweep_nice:
+            raise ValueError(f"worker_nice = {self.worker_nice} with sweep_nice = {self.sweep_nice}: allowed "
+                             "worker_nice < sweep_nice (the sweeps' processes yield to the live runs, which must keep "
+                             "their pace)")
         return self
 
     @model_validator(mode="after")

@@ -3,9 +3,9 @@
 A worker reads commands (``server.workers.protocol``) from one pipe and writes reports to another. A batch worker
 waits for a ``Start`` and runs that job to its end (``server.workers.job``), then waits for the next; the first
 live ``Start`` makes it a live host of many live jobs for good (``server.workers.live_host``). The server's side
-of the pipes is ``server.workers.pool``. A live host runs at the niceness its first ``Start`` says (the settings'
-``live_nice``); a rig's job at the server's. A worker told to exit, or whose server is gone, stops its runs where
-they are and still completes the recordings.
+of the pipes is ``server.workers.pool``. A worker runs its jobs at the niceness their ``Start`` says above the
+server's (the settings' ``worker_nice``); a rig's job at the server's. A worker told to exit, or whose server is
+gone, stops its runs where they are and still completes the recordings.
 """
 
 from __future__ import annotations
@@ -34,11 +34,16 @@ def worker_main(cmd: Connection, out: Connection) -> None:
 
     server.recording.blueprint.warm_up()
     out.send(Ready(os.getpid()))
+    base = os.getpriority(os.PRIO_PROCESS, 0)  # (the server's)
     while True:
         try:
             command: Command = cmd.recv()
         except (EOFError, OSError):
             return
+        if isinstance(command, Start) and command.rig is None:
+            # below the server (its event loop answers the students' changes and feeds the streams: a live host's
+            # frame of slack absorbs the wait) and above the sweeps (PM1R_WORKER_NICE)
+            os.setpriority(os.PRIO_PROCESS, 0, min(19, base + command.nice))
         match command:
             case Exit():
                 return
@@ -54,10 +59,6 @@ def worker_main(cmd: Connection, out: Connection) -> None:
                     return
                 continue
             case Start(mode="live"):
-                # for good, below the server (its event loop answers the students' changes and feeds the streams:
-                # a live host's frame of slack absorbs the wait) and above the sweeps (PM1R_LIVE_NICE)
-                if command.nice:
-                    os.nice(command.nice)
                 LiveHost(cmd, out, command.frame_rate).serve_first(command)
                 return
             case Start():

@@ -109,7 +109,7 @@ class Start:
     recording: str | None = None  # where the job's Rerun recording goes (None: no recording)
     rerun_url: str | None = None  # a live viewer to stream the recording to as well
     rig: RigSpec | None = None  # a live job one of whose lanes runs against a rig as well
-    nice: int = 0  # a live job's worker lowers its priority by this much when it becomes a live host
+    nice: int = 0  # the worker runs this much below the server's priority from this job on (not a rig's)
 
 
 @dataclass(frozen=True)

@@ -55,12 +55,12 @@ def test_bad_environment_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_live_runs_stay_above_sweeps_in_priority(monkeypatch: pytest.MonkeyPatch) -> None:
-    assert 0 < Settings().live_nice < Settings().sweep_nice  # below the server, above the sweeps
-    monkeypatch.setenv("PM1R_LIVE_NICE", "12")
-    with pytest.raises(ValueError, match=r"live_nice = 12 with sweep_nice = 10: allowed live_nice < sweep_nice"):
+    assert 0 < Settings().worker_nice < Settings().sweep_nice  # below the server, above the sweeps
+    monkeypatch.setenv("PM1R_WORKER_NICE", "15")
+    with pytest.raises(ValueError, match=r"worker_nice = 15 with sweep_nice = 15: allowed worker_nice < sweep_nice"):
         Settings()
     monkeypatch.setenv("PM1R_SWEEP_NICE", "0")  # (sweeps not niced: the operator's choice, the live runs' stays)
-    assert Settings().live_nice == 12
+    assert Settings().worker_nice == 15
 
 
 def test_app_builds_its_settings_in_the_lifespan(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

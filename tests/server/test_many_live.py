@@ -76,9 +76,10 @@ def test_32_live_runs_share_few_workers_and_each_equals_the_engine_bit_for_bit(s
             assert patched[run["id"]]["sample"] > 500  # mid-run
     pids = {run["worker_pid"] for run in runs}
     assert None not in pids and len(pids) < RUNS / 4, pids  # processes host many runs each
-    # below the server in priority (its answers and streams first), by the default PM1R_LIVE_NICE
-    assert {os.getpriority(os.PRIO_PROCESS, pid) for pid in pids} == {Settings().live_nice}, pids
-    assert os.getpriority(os.PRIO_PROCESS, server.proc.pid) == os.getpriority(os.PRIO_PROCESS, 0)
+    # below the server in priority (its answers and streams first), by the default PM1R_WORKER_NICE
+    mine = os.getpriority(os.PRIO_PROCESS, 0)  # (the server's: it inherits it)
+    assert {os.getpriority(os.PRIO_PROCESS, pid) for pid in pids} == {min(19, mine + Settings().worker_nice)}, pids
+    assert os.getpriority(os.PRIO_PROCESS, server.proc.pid) == mine
     for i, run in enumerate(runs):
         done = server.saved(run["id"])
         assert done["status"] == "completed" and done["t"] == pytest.approx(20.0), done

@@ -4,6 +4,7 @@ real-time rig with latency, and a rig that is not there."""
 
 from __future__ import annotations
 
+import os
 import socket
 from collections.abc import Iterator
 from pathlib import Path
@@ -134,6 +135,9 @@ def test_against_a_real_time_rig_round_trips_and_deadline_misses_are_recorded(
     missed = [f is not None and f & 1 for f in rows["flags"]]
     assert 0 < sum(missed) == rig["misses"] < 300
     assert all(u == 0.0 for u, m in zip(rows["u_rig"], missed, strict=True) if m)  # the watchdog's 0 V
+    # its worker runs at the server's priority, not below it as the simulations' do (its deadlines are the rig's)
+    pids = [w.pid for w in client.app.state.manager.rig_workers if w.alive]  # (one is kept for the next)
+    assert pids and all(os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) for pid in pids)
 
 
 def test_a_rig_that_is_not_there_fails_the_run_saying_so(client: TestClient, rigs: dict[str, str]) -> None:

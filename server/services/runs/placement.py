@@ -108,7 +108,7 @@ class Placement(Persistence):
                      once=once,
                      recording=str(self.store.recording_path(run.id)) if s.record else None,
                      rerun_url=s.rerun_url if run.mode == "live" else None, rig=run.rig,
-                     nice=s.live_nice if run.mode == "live" else 0)
+                     nice=0 if run.rig is not None else s.worker_nice)
 
     def _dispatch(self) -> None:
         for worker in self.pool.idle():

@@ -194,8 +194,9 @@ def test_progress_moves_and_a_running_sweep_cancels(app_client: TestClient) -> N
     assert app_client.delete(f"/api/sweeps/{sweep['id']}").status_code == 409  # cancel it first
     # the sweep runs in niced worker processes, below the live runs
     procs = app_client.app.state.sweeps.backend._executor._processes  # type: ignore[attr-defined]
-    parent = os.getpriority(os.PRIO_PROCESS, 0)
-    assert procs and all(os.getpriority(os.PRIO_PROCESS, pid) == min(19, parent + 10) for pid in procs)
+    parent, settings = os.getpriority(os.PRIO_PROCESS, 0), app_client.app.state.settings
+    assert settings.sweep_nice > settings.worker_nice
+    assert procs and all(os.getpriority(os.PRIO_PROCESS, pid) == min(19, parent + settings.sweep_nice) for pid in procs)
     r = app_client.post(f"/api/sweeps/{sweep['id']}/cancel")
     assert r.status_code == 200, r.text
     data = until(app_client, sweep["id"])
