@@ -35,6 +35,13 @@ const INPUT_WORDS = {
 const fmt = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : Number(v).toPrecision(d));
 
 /** n log-spaced frequencies from 0.1 rad/s to 0.9 of the Nyquist frequency. */
+/** The lanes of ``run`` the linear view describes: the scenario's own (a run against a rig also has the rig's
+ * lane, ``<lane>_rig``, which no model of the scenario's is). */
+export function describedLanes(run, scenario) {
+  const own = scenario?.lanes;
+  return (run?.lanes ?? []).filter((lane) => !own || Object.hasOwn(own, lane));
+}
+
 export function frequencies(ts, n = POINTS) {
   const a = Math.log10(0.1);
   const b = Math.log10((0.9 * Math.PI) / ts);
@@ -122,8 +129,9 @@ export class AnalysisPanel {
     // the live run has ended (or another is shown): its final figures decide, even if they are the last ones seen
     const ended = Boolean(this.runOn) && on !== this.runOn;
     this.runOn = on;
-    const sat = judged
-      ? Object.fromEntries(Object.entries(run?.metrics ?? {}).map(([lane, m]) => [lane, m?.sat_frac ?? 0])) : {};
+    const described = new Set(describedLanes(run, this.scenario));
+    const sat = judged ? Object.fromEntries(Object.entries(run?.metrics ?? {}).filter(([lane]) => described.has(lane))
+      .map(([lane, m]) => [lane, m?.sat_frac ?? 0])) : {};
     const moved = this.scan(run);
     if (!moved && !ended && JSON.stringify(sat) === JSON.stringify(this.satFrac)) return;
     this.satFrac = sat;
@@ -138,7 +146,7 @@ export class AnalysisPanel {
       this.extent = {};
     }
     let moved = false;
-    for (const lane of run.lanes ?? []) {
+    for (const lane of describedLanes(run, this.scenario)) {
       const q = run.data[lane]?.q ?? [];
       const ext = this.extent[lane] ?? { min: Infinity, max: -Infinity };
       for (let i = this.scanned.length; i < q.length; i += 1) {

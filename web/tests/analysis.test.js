@@ -1,7 +1,7 @@
 import assert from 'node:assert/strict';
 import { test } from 'node:test';
 
-import { disturbanceInput, frequencies, interpolate } from '../analysis.js';
+import { describedLanes, disturbanceInput, frequencies, interpolate } from '../analysis.js';
 
 test('frequencies are log-spaced from 0.1 rad/s to 0.9 of Nyquist', () => {
   const w = frequencies(0.001, 5);
@@ -27,4 +27,12 @@ test('interpolation is linear in log-log: exact on a power law', () => {
   assert.ok(Math.abs(interpolate(w, v, 50) - 3 * 2500) < 1e-6);
   assert.equal(interpolate(w, v, 0.5), v[0]);
   assert.equal(interpolate(w, v, 1000), v[2]);
+});
+
+test('the linear view judges the scenario\'s lanes, never a rig\'s', () => {
+  const scenario = { lanes: { adrc: {}, mfc: {} } };
+  const run = { lanes: ['adrc', 'mfc', 'adrc_rig'] };
+  assert.deepEqual(describedLanes(run, scenario), ['adrc', 'mfc']);
+  assert.deepEqual(describedLanes(run, null), ['adrc', 'mfc', 'adrc_rig']); // (no scenario yet: every lane)
+  assert.deepEqual(describedLanes(null, scenario), []);
 });
