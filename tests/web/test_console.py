@@ -60,9 +60,12 @@ def test_the_console_watches_spotlights_pauses_and_pushes_to_a_class(
         page.click("#console-new button[type=submit]")
         page.wait_for_function("() => /^#\\/class\\/[0-9a-f]{8}$/.test(location.hash)")
         class_id = page.evaluate("() => location.hash.split('/')[2]")
-        code = page.wait_for_selector("#console-code").inner_text()
         made = class_server.http.get(f"/api/classes/{class_id}", headers=as_(TEACHER)).json()
-        assert code == made["code"] and made["name"] == "Control 2B"
+        assert made["name"] == "Control 2B" and made["code"]
+        # (the code is shown once the console has read the class: until then it says "reading…")
+        page.wait_for_function("(code) => document.querySelector('#console-code')?.textContent === code",
+                               arg=made["code"])
+        code = made["code"]
 
         # three students join and start (their pages loaded side by side); the teacher has a live run of their own
         names = ["Ana", "Ben", "Cam"]

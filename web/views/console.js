@@ -137,7 +137,8 @@ export function mount(root, store, { api, shareHash = () => '#/live' }) {
       ]),
       chosen ? el('div', { className: 'console-code' }, [
         el('span', { className: 'console-code-label', id: 'console-code-label', text: 'Join code' }),
-        el('output', { id: 'console-code', className: 'join-code-big', 'aria-labelledby': 'console-code-label' }),
+        el('output', { id: 'console-code', className: 'join-code-big', 'aria-labelledby': 'console-code-label',
+          text: 'reading…' }),
         el('button', { id: 'btn-rotate', type: 'button', title: 'A new code; the old one admits no one', text: 'New code' }),
         el('button', { id: 'btn-close-code', type: 'button', title: 'No one may join until a new code is made', text: 'Close joining' }),
         el('a', { className: 'button', id: 'console-csv', href: api.progressCsvUrl(chosen.id),
