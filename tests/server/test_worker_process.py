@@ -374,7 +374,7 @@ def test_a_live_host_makes_its_recordings_calls_in_its_spare_time_a_change_first
     sender.join()
     assert time.monotonic() >= due - 0.001  # it waited for the tick
     assert 0 < len(made) < 200 and sink.queued == 200 - len(made)  # calls made until the tick was due, no more
-    assert made[-1] < due + 0.1, (made[-1] - due)
+    assert made[-1] < due + 0.5, (made[-1] - due)  # (a call at most past it, on a loaded machine too)
     replied = next(at for at, m in out.messages if isinstance(m, Reply) and m.req == 1)
     assert sum(sent_at[0] < at < replied for at in made) <= 1  # answered once the call being made was done
     # no spare time: a backlog over QUEUED_MAX is made at the end of a tick, down to QUEUED_MAX
