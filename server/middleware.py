@@ -6,6 +6,7 @@ pass-through) unless PM1R_CORS_ORIGINS names origins, the request body limit, an
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from fastapi.responses import JSONResponse
 from starlette.datastructures import Headers, MutableHeaders
@@ -34,6 +35,18 @@ SECURITY_HEADERS = (
 DEFAULT_PORTS = {"http": "80", "https": "443"}
 
 
+async def with_headers(app: ASGIApp, scope: Scope, receive: Receive, send: Send,
+                       add: Callable[[MutableHeaders], None]) -> None:
+    """Call ``app``, letting ``add`` put headers on its answer as it starts."""
+
+    async def sending(message: Message) -> None:
+        if message["type"] == "http.response.start":
+            add(MutableHeaders(scope=message))
+        await send(message)
+
+    await app(scope, receive, sending)
+
+
 class SecurityHeaders:
     """Every HTTP answer (API, pages, files, errors) carries the Content-Security-Policy, nosniff, the referrer
     policy and the frame guard; a header the app set itself is left as it is."""
@@ -47,15 +60,12 @@ class SecurityHeaders:
             return
         csp = (CSP_REDOC if scope.get("path") == "/redoc" else CSP).encode()
 
-        async def send_with_headers(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                headers = MutableHeaders(scope=message)
-                for name, value in ((b"content-security-policy", csp), *SECURITY_HEADERS):
-                    if name.decode() not in headers:
-                        headers.append(name.decode(), value.decode())
-            await send(message)
+        def add(headers: MutableHeaders) -> None:
+            for name, value in ((b"content-security-policy", csp), *SECURITY_HEADERS):
+                if name.decode() not in headers:
+                    headers.append(name.decode(), value.decode())
 
-        await self.app(scope, receive, send_with_headers)
+        await with_headers(self.app, scope, receive, send, add)
 
 
 TIMING_DESC = {"app": "in the server", "worker": "the live worker's turn"}
@@ -77,15 +87,13 @@ class ServerTiming:
         timings: dict[str, float] = {}
         token = TIMINGS.set(timings)
 
-        async def send_with_timing(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                parts = {"app": (time.perf_counter() - start) * 1000.0, **timings}
-                MutableHeaders(scope=message).append("server-timing", ", ".join(
-                    f'{name};dur={ms:.2f};desc="{TIMING_DESC.get(name, name)}"' for name, ms in parts.items()))
-            await send(message)
+        def add(headers: MutableHeaders) -> None:
+            parts = {"app": (time.perf_counter() - start) * 1000.0, **timings}
+            headers.append("server-timing", ", ".join(
+                f'{name};dur={ms:.2f};desc="{TIMING_DESC.get(name, name)}"' for name, ms in parts.items()))
 
         try:
-            await self.app(scope, receive, send_with_timing)
+            await with_headers(self.app, scope, receive, send, add)
         finally:
             TIMINGS.reset(token)
 

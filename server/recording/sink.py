@@ -142,8 +142,8 @@ class RecordingSink:
         return True
 
     def _drain(self) -> None:
-        while self._queued:
-            self._queued.popleft()(self._rec)
+        while self.work():
+            pass
 
     def _emit(self, op: Op) -> None:
         if self._closed:
